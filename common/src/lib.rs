@@ -1,0 +1,11 @@
+//! goodbody's science core: the phototaxis simulator, the exhaustive design sweep and
+//! its metrics.
+//!
+//! Everything here is pure computation: no I/O, no async, no clocks. Every result is
+//! a deterministic function of its inputs, whatever the thread count.
+
+pub mod error;
+pub mod sim;
+pub mod sweep;
+
+pub use error::SpecError;
