@@ -1,0 +1,119 @@
+//! Command-line definitions of `coordctl` and the parsing of its values.
+
+use clap::{Args, Parser, Subcommand};
+use goodbody_common::sim::{SimParams, Vec2};
+
+/// goodbody's control tool: run science locally, drive and inspect campaigns.
+#[derive(Debug, Parser)]
+#[command(name = "coordctl", version, about)]
+pub struct Cli {
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The subcommands of `coordctl`.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Sweep every policy of one design: its g counts, M_L and M_CI.
+    Design(DesignArgs),
+    /// Simulate one policy of one design in the four environments.
+    Simulate(SimulateArgs),
+}
+
+/// Simulation parameters shared by the local science commands.
+#[derive(Debug, Args)]
+pub struct SimArgs {
+    /// Named parameter preset: `reference` (dt 0.05, 10,000 steps) or `prose` (dt 0.1, 100,000 steps).
+    #[arg(long, default_value = "reference")]
+    pub preset: String,
+    /// Euler time step (overrides the preset).
+    #[arg(long, value_parser = parse_finite, allow_hyphen_values = true)]
+    pub dt: Option<f64>,
+    /// Number of Euler steps (overrides the preset).
+    #[arg(long)]
+    pub steps: Option<u32>,
+}
+
+impl SimArgs {
+    /// The validated simulation parameters these flags describe.
+    pub fn params(&self) -> anyhow::Result<SimParams> {
+        let mut p = SimParams::preset(&self.preset).map_err(|e| anyhow::anyhow!("--preset: {e}"))?;
+        if let Some(dt) = self.dt {
+            p.dt = dt;
+        }
+        if let Some(steps) = self.steps {
+            p.steps = steps;
+        }
+        p.validate().map_err(|e| anyhow::anyhow!("--{}", e))?;
+        Ok(p)
+    }
+}
+
+/// Arguments of `coordctl design`.
+#[derive(Debug, Args)]
+pub struct DesignArgs {
+    /// Offset of sensor 1 in the body frame, as X,Y (each in [-0.5, 0.5]).
+    #[arg(long, value_parser = parse_point, allow_hyphen_values = true)]
+    pub l1: Vec2,
+    /// Offset of sensor 2 in the body frame, as X,Y (each in [-0.5, 0.5]).
+    #[arg(long, value_parser = parse_point, allow_hyphen_values = true)]
+    pub l2: Vec2,
+    /// Values per weight on the policy grid (121 in the paper).
+    #[arg(long, default_value_t = 121)]
+    pub weights: usize,
+    /// Simulation parameters.
+    #[command(flatten)]
+    pub sim: SimArgs,
+    /// Print machine-readable JSON.
+    #[arg(long)]
+    pub json: bool,
+    /// Write the overlap matrix (environments solved per policy) to this CSV file.
+    #[arg(long)]
+    pub matrix: Option<std::path::PathBuf>,
+}
+
+/// Arguments of `coordctl simulate`.
+#[derive(Debug, Args)]
+pub struct SimulateArgs {
+    /// Offset of sensor 1 in the body frame, as X,Y (each in [-0.5, 0.5]).
+    #[arg(long, value_parser = parse_point, allow_hyphen_values = true)]
+    pub l1: Vec2,
+    /// Offset of sensor 2 in the body frame, as X,Y (each in [-0.5, 0.5]).
+    #[arg(long, value_parser = parse_point, allow_hyphen_values = true)]
+    pub l2: Vec2,
+    /// Weight from sensor 2 to motor 1, in [-1, 1].
+    #[arg(long, value_parser = parse_finite, allow_hyphen_values = true)]
+    pub w1: f64,
+    /// Weight from sensor 1 to motor 2, in [-1, 1].
+    #[arg(long, value_parser = parse_finite, allow_hyphen_values = true)]
+    pub w2: f64,
+    /// Simulation parameters.
+    #[command(flatten)]
+    pub sim: SimArgs,
+    /// Print machine-readable JSON.
+    #[arg(long)]
+    pub json: bool,
+    /// Write every kept state with its sensor readings to this CSV file.
+    #[arg(long)]
+    pub trace: Option<std::path::PathBuf>,
+}
+
+/// Parses a finite number.
+pub fn parse_finite(s: &str) -> Result<f64, String> {
+    let v: f64 = s.trim().parse().map_err(|_| format!("'{s}' is not a number"))?;
+    if v.is_finite() {
+        Ok(v)
+    } else {
+        Err(format!("'{s}' is not a finite number"))
+    }
+}
+
+/// Parses `X,Y` into a point.
+pub fn parse_point(s: &str) -> Result<Vec2, String> {
+    let parts: Vec<&str> = s.split(',').collect();
+    if parts.len() != 2 {
+        return Err(format!("expected X,Y (two numbers separated by a comma), got '{s}'"));
+    }
+    Ok(Vec2::new(parse_finite(parts[0])?, parse_finite(parts[1])?))
+}

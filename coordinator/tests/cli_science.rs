@@ -1,0 +1,114 @@
+//! `coordctl design` and `coordctl simulate` as a user runs them: a real process,
+//! real flags, real files.
+
+use std::process::{Command, Output};
+
+fn coordctl(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_coordctl")).args(args).output().expect("run coordctl")
+}
+
+fn json(out: &Output) -> serde_json::Value {
+    assert!(out.status.success(), "stderr: {}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout).expect("valid JSON on stdout")
+}
+
+#[test]
+fn design_json_has_the_contract_fields_and_matches_the_library() {
+    let out = coordctl(&["design", "--l1", "0.5,0.5", "--l2", "0.5,-0.5", "--weights", "21", "--json"]);
+    let v = json(&out);
+    let grid = goodbody_common::sweep::Grid::new(9, 21).unwrap();
+    let r = goodbody_common::sweep::sweep_design(
+        &goodbody_common::sim::Design::baseline(),
+        &grid,
+        &goodbody_common::sim::SimParams::reference(),
+    );
+    let g: Vec<u64> = v["g"].as_array().unwrap().iter().map(|x| x.as_u64().unwrap()).collect();
+    assert_eq!(g, r.g.to_vec());
+    assert_eq!(v["m_l"].as_f64().unwrap(), r.m_l);
+    assert_eq!(v["m_ci"].as_f64().unwrap(), r.m_ci);
+    assert_eq!(v["steps_executed"].as_u64().unwrap(), r.steps_executed);
+    assert_eq!(v["design"].as_u64(), Some(6552));
+}
+
+#[test]
+fn design_writes_its_overlap_matrix_as_csv() {
+    let dir = std::env::temp_dir().join(format!("gb-matrix-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("m.csv");
+    let out = coordctl(&[
+        "design", "--l1", "0.5,0.5", "--l2", "0.5,-0.5", "--weights", "11", "--json", "--matrix", path.to_str().unwrap(),
+    ]);
+    let v = json(&out);
+    let text = std::fs::read_to_string(&path).unwrap();
+    let rows: Vec<&str> = text.lines().collect();
+    assert_eq!(rows.len(), 12);
+    let mut g = [0u64; 5];
+    for row in &rows[1..] {
+        let cells: Vec<&str> = row.split(',').collect();
+        assert_eq!(cells.len(), 12);
+        for c in &cells[1..] {
+            g[c.parse::<usize>().unwrap()] += 1;
+        }
+    }
+    let expected: Vec<u64> = v["g"].as_array().unwrap().iter().map(|x| x.as_u64().unwrap()).collect();
+    assert_eq!(g.to_vec(), expected);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn simulate_json_reports_scores_and_success_and_writes_a_trace() {
+    let dir = std::env::temp_dir().join(format!("gb-trace-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("t.csv");
+    let out = coordctl(&[
+        "simulate", "--l1", "0.5,0.5", "--l2", "0.5,-0.5", "--w1", "1", "--w2", "1", "--json", "--trace",
+        path.to_str().unwrap(),
+    ]);
+    let v = json(&out);
+    let scores = v["scores"].as_array().unwrap();
+    let success = v["success"].as_array().unwrap();
+    assert_eq!((scores.len(), success.len()), (4, 4));
+    for (s, ok) in scores.iter().zip(success) {
+        assert_eq!(s.as_f64().unwrap() < 0.075, ok.as_bool().unwrap());
+    }
+    let text = std::fs::read_to_string(&path).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(lines.next(), Some("env,step,t,x,y,a,s1,s2"));
+    // Environment 0's minimum distance over the trace equals its score.
+    let best = lines
+        .filter(|l| l.starts_with("0,"))
+        .map(|l| {
+            let c: Vec<f64> = l.split(',').map(|x| x.parse().unwrap()).collect();
+            (c[3] * c[3] + c[4] * c[4]).sqrt()
+        })
+        .fold(f64::INFINITY, f64::min);
+    assert_eq!(best, scores[0].as_f64().unwrap());
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn bad_flags_fail_with_a_message_naming_the_problem() {
+    let cases: &[(&[&str], &str)] = &[
+        (&["design", "--l1", "0.6,0", "--l2", "0,0"], "l1.x"),
+        (&["design", "--l1", "abc,0", "--l2", "0,0"], "--l1"),
+        (&["design", "--l1", "0.1", "--l2", "0,0"], "X,Y"),
+        (&["design", "--l1", "0,0", "--l2", "0,0", "--dt", "0"], "dt"),
+        (&["design", "--l1", "0,0", "--l2", "0,0", "--dt", "-0.05"], "dt"),
+        (&["design", "--l1", "0,0", "--l2", "0,0", "--dt", "NaN"], "--dt"),
+        (&["design", "--l1", "0,0", "--l2", "0,0", "--steps", "0"], "steps"),
+        (&["design", "--l1", "0,0", "--l2", "0,0", "--steps", "ten"], "--steps"),
+        (&["design", "--l1", "0,0", "--l2", "0,0", "--weights", "1"], "weights"),
+        (&["design", "--l1", "0,0", "--l2", "0,0", "--preset", "fast"], "preset"),
+        (&["simulate", "--l1", "0,0", "--l2", "0,0", "--w1", "1.5", "--w2", "0"], "w1"),
+        (&["simulate", "--l1", "0,0", "--l2", "0,0", "--w1", "0", "--w2", "inf"], "--w2"),
+        (&["simulate", "--l1", "0,0", "--l2", "0,0", "--w1", "0"], "--w2"),
+    ];
+    for (args, needle) in cases {
+        let out = coordctl(args);
+        assert!(!out.status.success(), "{args:?} should fail");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(needle), "{args:?}: stderr should name {needle}: {err}");
+        assert!(!err.contains("panicked"), "{args:?} panicked: {err}");
+        assert!(out.stdout.is_empty(), "{args:?} printed a result despite the error");
+    }
+}
