@@ -6,6 +6,8 @@
 
 pub mod error;
 pub mod sim;
+pub mod optim;
+pub mod rng;
 pub mod sweep;
 
 pub use error::SpecError;

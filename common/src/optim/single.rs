@@ -1,0 +1,209 @@
+//! The run loop shared by the single-objective methods (`optimizers.md` §1.4–1.5):
+//! the counting evaluator, the top-list archive and the stop rules.
+
+use serde::{Deserialize, Serialize};
+
+use super::de::{De, DeVariant};
+use super::gss::Gss;
+use super::snes::Snes;
+use super::toplist::TopList;
+use super::{sanitize, Budget, Method, SearchSpace, StopReason, MAX_STEPS_WITHOUT_EVALS};
+use crate::error::SpecError;
+use crate::rng::Rng;
+
+/// `MinDeltaFitnessTolerance` of the reference.
+pub const MIN_DELTA_FITNESS: f64 = 1e-50;
+
+/// Options of a single-objective run.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SingleOptions {
+    /// Run length; the reference default is `MaxSteps = 10,000` (so 10,001 steps run).
+    pub budget: Budget,
+    /// Population size for DE (`PopulationSize`, default 50).
+    pub population_size: usize,
+}
+
+impl Default for SingleOptions {
+    fn default() -> Self {
+        Self { budget: Budget::default(), population_size: 50 }
+    }
+}
+
+/// The counting evaluator handed to a method's step: every call is counted and archived.
+pub struct Evaluator<'a> {
+    pub(super) space: &'a SearchSpace,
+    pub(super) rng: &'a mut Rng,
+    archive: &'a mut TopList,
+    evaluations: &'a mut u64,
+    f: &'a mut dyn FnMut(&[f64]) -> f64,
+}
+
+impl Evaluator<'_> {
+    /// Evaluates a point: calls the objective, counts it, archives it.
+    pub(super) fn eval(&mut self, x: &[f64]) -> f64 {
+        let v = sanitize((self.f)(x));
+        *self.evaluations += 1;
+        self.archive.add(v, x, *self.evaluations);
+        v
+    }
+}
+
+/// A method's own state.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+enum State {
+    RandomSearch,
+    Gss(Gss),
+    Snes(Snes),
+    De(De),
+}
+
+/// One single-objective optimisation run, serialisable after any step.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SingleRun {
+    method: Method,
+    space: SearchSpace,
+    budget: Budget,
+    rng: Rng,
+    archive: TopList,
+    evaluations: u64,
+    steps: u64,
+    steps_without_evals: u64,
+    state: State,
+    stopped: Option<StopReason>,
+}
+
+impl SingleRun {
+    /// Sets a run up as `bbsetup` does: the uncounted validation draw, then the method's
+    /// initialisation (which, for generating set search, already evaluates one point).
+    pub fn new(
+        method: Method,
+        space: SearchSpace,
+        options: SingleOptions,
+        mut rng: Rng,
+        f: &mut dyn FnMut(&[f64]) -> f64,
+    ) -> Result<Self, SpecError> {
+        let budget = options.budget.normalised();
+        budget.validate()?;
+        if options.population_size < 4 {
+            return Err(SpecError::Invalid {
+                name: "population_size".into(),
+                reason: format!("DE needs at least 4 individuals, got {}", options.population_size),
+            });
+        }
+        // setup_problem's type check: D uniform draws on a point whose value is never used.
+        let _ = space.uniform_point(&mut rng);
+        let mut archive = TopList::default();
+        let mut evaluations = 0;
+        let state = {
+            let mut ev = Evaluator { space: &space, rng: &mut rng, archive: &mut archive, evaluations: &mut evaluations, f };
+            match method {
+                Method::RandomSearch => State::RandomSearch,
+                Method::GeneratingSetSearch => State::Gss(Gss::new(&mut ev)),
+                Method::SeparableNes => State::Snes(Snes::new(&mut ev)),
+                Method::DeRand1Bin => State::De(De::new(DeVariant::Classic, options.population_size, &mut ev)),
+                Method::AdaptiveDeRand1BinRadiuslimited => {
+                    State::De(De::new(DeVariant::AdaptiveRadiusLimited, options.population_size, &mut ev))
+                }
+                Method::BorgMoea => {
+                    return Err(SpecError::Invalid {
+                        name: "method".into(),
+                        reason: "borg_moea is multi-objective: use BorgRun".into(),
+                    })
+                }
+            }
+        };
+        Ok(Self { method, space, budget, rng, archive, evaluations, steps: 0, steps_without_evals: 0, state, stopped: None })
+    }
+
+    /// Runs one step, then the stop test (which always follows a step). Returns the
+    /// stop reason once the run has stopped; a stopped run does not step again.
+    pub fn step(&mut self, f: &mut dyn FnMut(&[f64]) -> f64) -> Option<StopReason> {
+        if self.stopped.is_some() {
+            return self.stopped;
+        }
+        let before = self.evaluations;
+        {
+            let mut ev = Evaluator {
+                space: &self.space,
+                rng: &mut self.rng,
+                archive: &mut self.archive,
+                evaluations: &mut self.evaluations,
+                f,
+            };
+            match &mut self.state {
+                State::RandomSearch => {
+                    let x = ev.space.uniform_point(ev.rng);
+                    ev.eval(&x);
+                }
+                State::Gss(g) => g.step(&mut ev),
+                State::Snes(s) => s.step(&mut ev),
+                State::De(d) => d.step(&mut ev),
+            }
+        }
+        self.steps += 1;
+        if self.evaluations == before {
+            self.steps_without_evals += 1;
+        } else {
+            self.steps_without_evals = 0;
+        }
+        self.stopped = self.check_stop();
+        self.stopped
+    }
+
+    fn check_stop(&self) -> Option<StopReason> {
+        if let Some(r) = self.budget.exhausted(self.steps, self.evaluations) {
+            return Some(r);
+        }
+        if self.steps_without_evals > MAX_STEPS_WITHOUT_EVALS {
+            return Some(StopReason::NoEvaluations);
+        }
+        if self.archive.delta_fitness() < MIN_DELTA_FITNESS {
+            return Some(StopReason::DeltaFitness);
+        }
+        None
+    }
+
+    /// Steps until a stop rule fires.
+    pub fn run(&mut self, f: &mut dyn FnMut(&[f64]) -> f64) -> StopReason {
+        loop {
+            if let Some(r) = self.step(f) {
+                return r;
+            }
+        }
+    }
+
+    /// Marks the run as stopped by the caller (e.g. its goal was reached).
+    pub fn stop(&mut self, reason: StopReason) {
+        self.stopped.get_or_insert(reason);
+    }
+
+    /// The method.
+    pub fn method(&self) -> Method {
+        self.method
+    }
+
+    /// Counted evaluations so far.
+    pub fn evaluations(&self) -> u64 {
+        self.evaluations
+    }
+
+    /// Steps run so far.
+    pub fn steps(&self) -> u64 {
+        self.steps
+    }
+
+    /// Why the run stopped, if it has.
+    pub fn stopped(&self) -> Option<StopReason> {
+        self.stopped
+    }
+
+    /// The best point and its fitness (the archive's first entry).
+    pub fn best(&self) -> Option<(&[f64], f64)> {
+        self.archive.best().map(|e| (e.x.as_slice(), e.fitness))
+    }
+
+    /// The top-list archive.
+    pub fn archive(&self) -> &TopList {
+        &self.archive
+    }
+}
