@@ -4,10 +4,14 @@
 //! Everything here is pure computation: no I/O, no async, no clocks. Every result is
 //! a deterministic function of its inputs, whatever the thread count.
 
+pub mod checkpoint;
+pub mod coopt;
+pub mod dtw;
 pub mod error;
 pub mod sim;
 pub mod optim;
 pub mod rng;
 pub mod sweep;
+pub mod training;
 
 pub use error::SpecError;

@@ -354,3 +354,13 @@ pub fn trace(design: &Design, policy: &Policy, start: State, params: &SimParams,
     }
     (Outcome { min_distance: best, success: best < params.success_radius, steps_executed: executed }, points)
 }
+
+/// Scores a policy in all four environments at once, the environments in parallel on
+/// the current rayon pool. The result is independent of the thread count.
+pub fn score_policy(design: &Design, policy: &Policy, params: &SimParams, stop: Stop) -> [Outcome; ENVIRONMENTS] {
+    use rayon::prelude::*;
+    let starts = params.start_states();
+    let mut out = [Outcome { min_distance: f64::INFINITY, success: false, steps_executed: 0 }; ENVIRONMENTS];
+    out.par_iter_mut().zip(starts.par_iter()).for_each(|(o, &s)| *o = simulate(design, policy, s, params, stop));
+    out
+}

@@ -1,0 +1,294 @@
+//! The co-optimization job of model.md §5 and its homeostasis (DTW) progression (§6).
+//!
+//! Borg MOEA minimises the four per-environment scores. Variant `coopt` searches body
+//! and policy (`l1x, l1y, l2x, l2y` in `[-0.5, 0.5]`, `w1, w2` in `[-1, 1]`); variant
+//! `baseline` searches the policy only, on the fixed baseline body.
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::dtw;
+use crate::error::SpecError;
+use crate::optim::{BorgOptions, BorgRun, Budget, SearchSpace, StopReason};
+use crate::rng::Rng;
+use crate::sim::{self, Design, Policy, SimParams, Stop, Vec2, SENSOR_LIMIT, WEIGHT_LIMIT};
+
+/// Which co-optimization.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Variant {
+    /// Body and policy together (6 parameters).
+    Coopt,
+    /// Policy only, on the baseline body (2 parameters).
+    Baseline,
+}
+
+impl Variant {
+    /// Both variants.
+    pub const ALL: [Variant; 2] = [Variant::Coopt, Variant::Baseline];
+
+    /// The variant's name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Variant::Coopt => "coopt",
+            Variant::Baseline => "baseline",
+        }
+    }
+
+    /// Parses a variant name.
+    pub fn parse(name: &str) -> Result<Self, SpecError> {
+        Self::ALL.into_iter().find(|v| v.name() == name).ok_or_else(|| SpecError::UnknownName {
+            what: "co-optimization variant".into(),
+            name: name.into(),
+            expected: "coopt, baseline".into(),
+        })
+    }
+
+    /// The search space of the genome.
+    pub fn space(self) -> SearchSpace {
+        let s = (-SENSOR_LIMIT, SENSOR_LIMIT);
+        let w = (-WEIGHT_LIMIT, WEIGHT_LIMIT);
+        match self {
+            Variant::Coopt => SearchSpace::new(&[s, s, s, s, w, w]),
+            Variant::Baseline => SearchSpace::new(&[w, w]),
+        }
+        .expect("fixed, valid ranges")
+    }
+
+    /// The body and policy a genome stands for.
+    pub fn decode(self, g: &[f64]) -> (Design, Policy) {
+        match self {
+            Variant::Coopt => (Design::new(Vec2::new(g[0], g[1]), Vec2::new(g[2], g[3])), Policy::new(g[4], g[5])),
+            Variant::Baseline => (Design::baseline(), Policy::new(g[0], g[1])),
+        }
+    }
+}
+
+impl std::fmt::Display for Variant {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// What a co-optimization job computes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CooptSpec {
+    /// The variant.
+    pub variant: Variant,
+    /// Borg's options; the paper's budget is 500 evaluations.
+    pub borg: BorgOptions,
+    /// Simulation parameters.
+    pub params: SimParams,
+    /// Compute the DTW progression (model.md §6).
+    pub dtw: bool,
+    /// Use every `dtw_stride`-th kept state in the DTW signals (1: every state, as the
+    /// reference; larger values trade fidelity for speed and are recorded with the result).
+    pub dtw_stride: usize,
+}
+
+impl CooptSpec {
+    /// The paper's protocol for a variant: 500 evaluations, DTW over every kept state.
+    pub fn new(variant: Variant) -> Self {
+        Self {
+            variant,
+            borg: BorgOptions { budget: Budget::evals(500), ..BorgOptions::default() },
+            params: SimParams::reference(),
+            dtw: true,
+            dtw_stride: 1,
+        }
+    }
+
+    /// Checks the spec.
+    pub fn validate(&self) -> Result<(), SpecError> {
+        self.params.validate()?;
+        self.borg.budget.normalised().validate()?;
+        if self.dtw_stride == 0 {
+            return Err(SpecError::Invalid { name: "dtw_stride".into(), reason: "must be at least 1".into() });
+        }
+        Ok(())
+    }
+}
+
+/// The reference's per-step trace row, for the current best candidate.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CooptTracePoint {
+    /// Evaluations so far.
+    pub evaluation: u64,
+    /// Mean of the best candidate's four objectives.
+    pub mean: f64,
+    /// Best (smallest) of them.
+    pub best: f64,
+    /// Worst (largest) of them.
+    pub worst: f64,
+    /// How many of the four are below the success radius.
+    pub solved: u8,
+}
+
+/// The homeostasis score of one best candidate.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DtwPoint {
+    /// Evaluations when this candidate became the best.
+    pub evaluation: u64,
+    /// Its genome.
+    pub genome: Vec<f64>,
+    /// Its design's DTW score (lower: the four environments feel more alike).
+    pub score: f64,
+}
+
+/// The result of a co-optimization job.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CooptResult {
+    /// Counted evaluations.
+    pub evaluations: u64,
+    /// First evaluation whose candidate solved all four environments (`None`: censored).
+    pub evals_to_success: Option<u64>,
+    /// True when no candidate solved all four.
+    pub censored: bool,
+    /// The best candidate's genome (6 values, or 2 for the baseline variant).
+    pub best_genome: Vec<f64>,
+    /// The best candidate's four objectives.
+    pub best_objectives: Vec<f64>,
+    /// One row per step.
+    pub trace: Vec<CooptTracePoint>,
+    /// The DTW score each time the best candidate changed (empty when disabled).
+    pub dtw: Vec<DtwPoint>,
+    /// The stride used for the DTW signals.
+    pub dtw_stride: usize,
+    /// Borg steps run.
+    pub steps: u64,
+    /// Why the run stopped.
+    pub stop_reason: StopReason,
+}
+
+/// A co-optimization job in progress; serialisable after any step.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CooptJob {
+    spec: CooptSpec,
+    run: BorgRun,
+    evaluations: u64,
+    evals_to_success: Option<u64>,
+    trace: Vec<CooptTracePoint>,
+    /// Each new best candidate: (evaluation, genome).
+    bests: Vec<(u64, Vec<f64>)>,
+}
+
+/// The checkpoint kind of co-optimization jobs.
+pub const CHECKPOINT_KIND: &str = "coopt";
+
+/// The homeostasis score of one body and policy: sensor signals over the whole
+/// trajectory in each environment, DTW over the 6 environment pairs per sensor.
+///
+/// A signal ends at its first non-finite reading (a sensor on the light).
+pub fn design_dtw(design: &Design, policy: &Policy, params: &SimParams, stride: usize) -> f64 {
+    let starts = params.start_states();
+    let signals: Vec<[Vec<f64>; 2]> = starts
+        .par_iter()
+        .map(|&s| {
+            let (_, points) = sim::trace(design, policy, s, params, Stop::Exact);
+            let mut out = [Vec::new(), Vec::new()];
+            for p in points.iter().step_by(stride) {
+                if !(p.sensors[0].is_finite() && p.sensors[1].is_finite()) {
+                    break;
+                }
+                out[0].push(p.sensors[0]);
+                out[1].push(p.sensors[1]);
+            }
+            out
+        })
+        .collect();
+    let signals: [[Vec<f64>; 2]; 4] = signals.try_into().expect("four environments");
+    dtw::homeostasis_score(&signals)
+}
+
+impl CooptJob {
+    /// Sets the job up.
+    pub fn new(spec: CooptSpec, rng: Rng) -> Result<Self, SpecError> {
+        spec.validate()?;
+        let run = BorgRun::new(spec.variant.space(), 4, spec.borg.clone(), rng)?;
+        Ok(Self { spec, run, evaluations: 0, evals_to_success: None, trace: Vec::new(), bests: Vec::new() })
+    }
+
+    /// Runs one Borg step and records the trace row. Returns true once finished.
+    pub fn step(&mut self) -> bool {
+        if self.run.stopped().is_some() {
+            return true;
+        }
+        let (variant, params) = (self.spec.variant, self.spec.params);
+        let evaluations = &mut self.evaluations;
+        let evals_to_success = &mut self.evals_to_success;
+        let mut f = |g: &[f64]| {
+            let (design, policy) = variant.decode(g);
+            let outcomes = sim::score_policy(&design, &policy, &params, Stop::Exact);
+            *evaluations += 1;
+            if outcomes.iter().all(|o| o.success) && evals_to_success.is_none() {
+                *evals_to_success = Some(*evaluations);
+            }
+            outcomes.iter().map(|o| o.min_distance).collect()
+        };
+        self.run.step(&mut f);
+        if let Some((genome, fit)) = self.run.best() {
+            let o = &fit.orig;
+            self.trace.push(CooptTracePoint {
+                evaluation: self.run.evaluations(),
+                mean: o.iter().sum::<f64>() / o.len() as f64,
+                best: o.iter().copied().fold(f64::INFINITY, f64::min),
+                worst: o.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+                solved: fit.count_below(params.success_radius) as u8,
+            });
+            if self.bests.last().is_none_or(|(_, g)| g.as_slice() != genome) {
+                self.bests.push((self.run.evaluations(), genome.to_vec()));
+            }
+        }
+        self.run.stopped().is_some()
+    }
+
+    /// Whether the job has finished.
+    pub fn is_done(&self) -> bool {
+        self.run.stopped().is_some()
+    }
+
+    /// Evaluations so far.
+    pub fn evaluations(&self) -> u64 {
+        self.run.evaluations()
+    }
+
+    /// The spec.
+    pub fn spec(&self) -> &CooptSpec {
+        &self.spec
+    }
+
+    /// Runs to the end and returns the result.
+    pub fn run_to_end(&mut self) -> CooptResult {
+        while !self.step() {}
+        self.result().expect("a finished job has a result")
+    }
+
+    /// The result (with the DTW progression computed now, in parallel), once finished.
+    pub fn result(&self) -> Option<CooptResult> {
+        let stop_reason = self.run.stopped()?;
+        let (genome, fit) = self.run.best()?;
+        let dtw = if self.spec.dtw {
+            self.bests
+                .par_iter()
+                .map(|(evaluation, g)| {
+                    let (d, p) = self.spec.variant.decode(g);
+                    DtwPoint { evaluation: *evaluation, genome: g.clone(), score: design_dtw(&d, &p, &self.spec.params, self.spec.dtw_stride) }
+                })
+                .collect()
+        } else {
+            Vec::new()
+        };
+        Some(CooptResult {
+            evaluations: self.run.evaluations(),
+            evals_to_success: self.evals_to_success,
+            censored: self.evals_to_success.is_none(),
+            best_genome: genome.to_vec(),
+            best_objectives: fit.orig.clone(),
+            trace: self.trace.clone(),
+            dtw,
+            dtw_stride: self.spec.dtw_stride,
+            steps: self.run.steps(),
+            stop_reason,
+        })
+    }
+}

@@ -1,0 +1,193 @@
+//! The policy-training job of model.md §4: one optimizer, one fixed body, one seed.
+//!
+//! The loss (minimised) is the sum over the four environments of the trajectory scores
+//! (minimum distances, each over the whole trajectory). A run records the evaluation at
+//! which a candidate first solved all four environments, and stops there by default.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::SpecError;
+use crate::optim::{Budget, Method, SearchSpace, SingleOptions, SingleRun, StopReason};
+use crate::rng::Rng;
+use crate::sim::{self, Design, Policy, SimParams, Stop, WEIGHT_LIMIT};
+
+/// What a training job computes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrainingSpec {
+    /// The fixed body.
+    pub design: Design,
+    /// The optimizer (single-objective).
+    pub method: Method,
+    /// Run length; the default is the reference's `MaxSteps = 10,000`.
+    pub budget: Budget,
+    /// Simulation parameters.
+    pub params: SimParams,
+    /// Stop at the step in which a candidate first solves all four environments.
+    pub stop_at_success: bool,
+}
+
+impl TrainingSpec {
+    /// A spec with the reference defaults for everything but body and method.
+    pub fn new(design: Design, method: Method) -> Self {
+        Self { design, method, budget: Budget::default(), params: SimParams::reference(), stop_at_success: true }
+    }
+
+    /// Checks the spec.
+    pub fn validate(&self) -> Result<(), SpecError> {
+        self.design.validate()?;
+        self.params.validate()?;
+        self.budget.normalised().validate()?;
+        if !self.method.is_single_objective() {
+            return Err(SpecError::Invalid {
+                name: "method".into(),
+                reason: format!("{} is not a single-objective training method", self.method),
+            });
+        }
+        Ok(())
+    }
+}
+
+/// One improvement of the best loss.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrainingTracePoint {
+    /// Evaluation count at the improvement.
+    pub evaluation: u64,
+    /// The new best loss.
+    pub best_loss: f64,
+    /// Environments the new best candidate solves.
+    pub solved: u8,
+}
+
+/// The result of a training job.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrainingResult {
+    /// Counted evaluations.
+    pub evaluations: u64,
+    /// First evaluation whose candidate solved all four environments (`None`: censored).
+    pub evals_to_success: Option<u64>,
+    /// True when no candidate solved all four within the budget.
+    pub censored: bool,
+    /// Best loss found.
+    pub best_loss: f64,
+    /// The weights `[w1, w2]` of the best candidate.
+    pub best_weights: [f64; 2],
+    /// Every improvement of the best loss.
+    pub trace: Vec<TrainingTracePoint>,
+    /// Optimizer steps run.
+    pub steps: u64,
+    /// Why the run stopped.
+    pub stop_reason: StopReason,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct Progress {
+    evaluations: u64,
+    best_loss: f64,
+    evals_to_success: Option<u64>,
+    trace: Vec<TrainingTracePoint>,
+}
+
+impl Progress {
+    fn objective<'a>(&'a mut self, spec: &'a TrainingSpec) -> impl FnMut(&[f64]) -> f64 + 'a {
+        move |x: &[f64]| {
+            let policy = Policy::new(x[0], x[1]);
+            let outcomes = sim::score_policy(&spec.design, &policy, &spec.params, Stop::Exact);
+            let loss: f64 = outcomes.iter().map(|o| o.min_distance).sum();
+            let solved = outcomes.iter().filter(|o| o.success).count() as u8;
+            self.evaluations += 1;
+            if loss < self.best_loss {
+                self.best_loss = loss;
+                self.trace.push(TrainingTracePoint { evaluation: self.evaluations, best_loss: loss, solved });
+            }
+            if solved == 4 && self.evals_to_success.is_none() {
+                self.evals_to_success = Some(self.evaluations);
+            }
+            loss
+        }
+    }
+}
+
+/// A training job in progress; serialisable after any step (its checkpoint).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrainingJob {
+    spec: TrainingSpec,
+    run: SingleRun,
+    progress: Progress,
+}
+
+/// The checkpoint kind of training jobs.
+pub const CHECKPOINT_KIND: &str = "training";
+
+impl TrainingJob {
+    /// Sets the job up (for generating set search this already evaluates one point).
+    pub fn new(spec: TrainingSpec, rng: Rng) -> Result<Self, SpecError> {
+        spec.validate()?;
+        let space = SearchSpace::uniform_box(2, -WEIGHT_LIMIT, WEIGHT_LIMIT)?;
+        let mut progress = Progress { evaluations: 0, best_loss: f64::INFINITY, evals_to_success: None, trace: Vec::new() };
+        let options = SingleOptions { budget: spec.budget, ..SingleOptions::default() };
+        let run = SingleRun::new(spec.method, space, options, rng, &mut progress.objective(&spec))?;
+        let mut job = Self { spec, run, progress };
+        job.check_goal();
+        Ok(job)
+    }
+
+    fn check_goal(&mut self) {
+        if self.spec.stop_at_success && self.progress.evals_to_success.is_some() {
+            self.run.stop(StopReason::GoalReached);
+        }
+    }
+
+    /// Runs one optimizer step. Returns true once the job is finished.
+    pub fn step(&mut self) -> bool {
+        if self.run.stopped().is_none() {
+            {
+                let mut f = self.progress.objective(&self.spec);
+                self.run.step(&mut f);
+            }
+            self.check_goal();
+        }
+        self.is_done()
+    }
+
+    /// Runs to the end.
+    pub fn run_to_end(&mut self) -> TrainingResult {
+        while !self.step() {}
+        self.result().expect("a finished job has a result")
+    }
+
+    /// Whether the job has finished.
+    pub fn is_done(&self) -> bool {
+        self.run.stopped().is_some()
+    }
+
+    /// Steps run so far.
+    pub fn steps(&self) -> u64 {
+        self.run.steps()
+    }
+
+    /// Evaluations so far.
+    pub fn evaluations(&self) -> u64 {
+        self.run.evaluations()
+    }
+
+    /// The spec.
+    pub fn spec(&self) -> &TrainingSpec {
+        &self.spec
+    }
+
+    /// The result, once finished.
+    pub fn result(&self) -> Option<TrainingResult> {
+        let stop_reason = self.run.stopped()?;
+        let (best, best_loss) = self.run.best()?;
+        Some(TrainingResult {
+            evaluations: self.run.evaluations(),
+            evals_to_success: self.progress.evals_to_success,
+            censored: self.progress.evals_to_success.is_none(),
+            best_loss,
+            best_weights: [best[0], best[1]],
+            trace: self.progress.trace.clone(),
+            steps: self.run.steps(),
+            stop_reason,
+        })
+    }
+}
