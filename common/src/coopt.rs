@@ -292,3 +292,8 @@ impl CooptJob {
         })
     }
 }
+
+/// The stable key of a co-optimization job: variant and seed.
+pub fn job_key(variant: Variant, seed: u64) -> String {
+    format!("coopt/{variant}/seed={seed}")
+}

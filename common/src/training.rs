@@ -191,3 +191,14 @@ impl TrainingJob {
         })
     }
 }
+
+/// The stable key of a training job: body coordinates, method and seed.
+///
+/// The job's random stream is `Rng::for_job(campaign_seed, key)`, so the same job gives
+/// the same result wherever and however often it runs.
+pub fn job_key(design: &Design, method: Method, seed: u64) -> String {
+    format!(
+        "training/l1={},{}/l2={},{}/{}/seed={}",
+        design.l1.x, design.l1.y, design.l2.x, design.l2.y, method, seed
+    )
+}

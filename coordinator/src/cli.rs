@@ -19,6 +19,10 @@ pub enum Command {
     Design(DesignArgs),
     /// Simulate one policy of one design in the four environments.
     Simulate(SimulateArgs),
+    /// Train a policy for one fixed design with one optimizer and seed (one training job).
+    Train(TrainArgs),
+    /// Co-optimize body and policy with Borg MOEA (one co-optimization job).
+    Coopt(CooptArgs),
 }
 
 /// Simulation parameters shared by the local science commands.
@@ -116,4 +120,75 @@ pub fn parse_point(s: &str) -> Result<Vec2, String> {
         return Err(format!("expected X,Y (two numbers separated by a comma), got '{s}'"));
     }
     Ok(Vec2::new(parse_finite(parts[0])?, parse_finite(parts[1])?))
+}
+
+/// Arguments of `coordctl train`.
+#[derive(Debug, Args)]
+pub struct TrainArgs {
+    /// Offset of sensor 1 in the body frame, as X,Y (each in [-0.5, 0.5]).
+    #[arg(long, value_parser = parse_point, allow_hyphen_values = true)]
+    pub l1: Vec2,
+    /// Offset of sensor 2 in the body frame, as X,Y (each in [-0.5, 0.5]).
+    #[arg(long, value_parser = parse_point, allow_hyphen_values = true)]
+    pub l2: Vec2,
+    /// Optimizer: random_search, generating_set_search, separable_nes, de_rand_1_bin,
+    /// adaptive_de_rand_1_bin_radiuslimited.
+    #[arg(long)]
+    pub method: String,
+    /// The run's seed (the paper uses 1..5).
+    #[arg(long)]
+    pub seed: u64,
+    /// The campaign seed the job's random stream is derived from.
+    #[arg(long, default_value_t = 1)]
+    pub campaign_seed: u64,
+    /// Step budget (MaxSteps; the reference default is 10,000).
+    #[arg(long)]
+    pub max_steps: Option<u64>,
+    /// Evaluation budget (MaxFuncEvals; disables the step budget).
+    #[arg(long)]
+    pub max_evals: Option<u64>,
+    /// Keep optimizing after the first candidate that solves all four environments.
+    #[arg(long)]
+    pub no_stop_at_success: bool,
+    /// Simulation parameters.
+    #[command(flatten)]
+    pub sim: SimArgs,
+    /// Print machine-readable JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Arguments of `coordctl coopt`.
+#[derive(Debug, Args)]
+pub struct CooptArgs {
+    /// `coopt` (body and policy, 6 parameters) or `baseline` (policy on the baseline body).
+    #[arg(long)]
+    pub variant: String,
+    /// The run's seed (the paper uses 1..30).
+    #[arg(long)]
+    pub seed: u64,
+    /// The campaign seed the job's random stream is derived from.
+    #[arg(long, default_value_t = 1)]
+    pub campaign_seed: u64,
+    /// Evaluation budget (MaxFuncEvals; the paper uses 500).
+    #[arg(long, default_value_t = 500)]
+    pub max_evals: u64,
+    /// Use every N-th kept state in the DTW signals (1 = every state, as the reference).
+    #[arg(long, default_value_t = 1)]
+    pub dtw_stride: usize,
+    /// Skip the DTW homeostasis progression.
+    #[arg(long)]
+    pub no_dtw: bool,
+    /// Write the reference's fix of Borg's population-slot defect (see optimizers.md pitfall 6).
+    #[arg(long)]
+    pub fix_transient_slot: bool,
+    /// Simulation parameters.
+    #[command(flatten)]
+    pub sim: SimArgs,
+    /// Print machine-readable JSON.
+    #[arg(long)]
+    pub json: bool,
+    /// Write the per-step trace to this CSV file.
+    #[arg(long)]
+    pub trace: Option<std::path::PathBuf>,
 }

@@ -9,7 +9,12 @@ use goodbody_common::sim::{self, Design, Policy, Stop};
 use goodbody_common::sweep::{sweep_design, DesignSweep, Grid};
 use serde::Serialize;
 
-use crate::cli::{DesignArgs, SimulateArgs};
+use goodbody_common::coopt::{self, CooptJob, CooptSpec, Variant};
+use goodbody_common::optim::{Budget, Method};
+use goodbody_common::rng::Rng;
+use goodbody_common::training::{self, TrainingJob, TrainingSpec};
+
+use crate::cli::{CooptArgs, DesignArgs, SimulateArgs, TrainArgs};
 
 fn design_of(l1: sim::Vec2, l2: sim::Vec2) -> Result<Design> {
     let d = Design::new(l1, l2);
@@ -148,6 +153,94 @@ pub fn simulate(args: &SimulateArgs, out: &mut dyn Write) -> Result<()> {
                 report.scores[k],
                 if report.success[k] { "solved" } else { "not solved" }
             )?;
+        }
+    }
+    Ok(())
+}
+
+/// Runs `coordctl train`: one training job, locally.
+pub fn train(args: &TrainArgs, out: &mut dyn Write) -> Result<()> {
+    let design = design_of(args.l1, args.l2)?;
+    let method = Method::parse(&args.method).map_err(|e| anyhow::anyhow!("--method: {e}"))?;
+    if !method.is_single_objective() {
+        anyhow::bail!("--method: {method} is multi-objective; use `coordctl coopt`");
+    }
+    let mut spec = TrainingSpec::new(design, method);
+    spec.params = args.sim.params()?;
+    spec.stop_at_success = !args.no_stop_at_success;
+    spec.budget = match (args.max_steps, args.max_evals) {
+        (_, Some(0)) => anyhow::bail!("--max-evals must be at least 1"),
+        (Some(0), _) => anyhow::bail!("--max-steps must be at least 1"),
+        (_, Some(n)) => Budget::evals(n),
+        (Some(n), None) => Budget::steps(n),
+        (None, None) => Budget::default(),
+    };
+    let key = training::job_key(&design, method, args.seed);
+    let mut job = TrainingJob::new(spec, Rng::for_job(args.campaign_seed, &key)).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let r = job.run_to_end();
+    if args.json {
+        let mut v = serde_json::to_value(&r)?;
+        v["method"] = method.name().into();
+        v["seed"] = args.seed.into();
+        v["job_key"] = key.into();
+        writeln!(out, "{}", serde_json::to_string_pretty(&v)?)?;
+    } else {
+        writeln!(out, "{method} seed {} on l1=({}, {}) l2=({}, {})", args.seed, design.l1.x, design.l1.y, design.l2.x, design.l2.y)?;
+        writeln!(out, "evaluations       {} ({} steps, stopped: {:?})", r.evaluations, r.steps, r.stop_reason)?;
+        match r.evals_to_success {
+            Some(n) => writeln!(out, "evals to success  {n}")?,
+            None => writeln!(out, "evals to success  censored (no candidate solved all four)")?,
+        }
+        writeln!(out, "best loss         {:.6} at w1={:.6} w2={:.6}", r.best_loss, r.best_weights[0], r.best_weights[1])?;
+    }
+    Ok(())
+}
+
+/// Runs `coordctl coopt`: one co-optimization job, locally.
+pub fn coopt(args: &CooptArgs, out: &mut dyn Write) -> Result<()> {
+    let variant = Variant::parse(&args.variant).map_err(|e| anyhow::anyhow!("--variant: {e}"))?;
+    if args.max_evals == 0 {
+        anyhow::bail!("--max-evals must be at least 1");
+    }
+    if args.dtw_stride == 0 {
+        anyhow::bail!("--dtw-stride must be at least 1");
+    }
+    let mut spec = CooptSpec::new(variant);
+    spec.params = args.sim.params()?;
+    spec.borg.budget = Budget::evals(args.max_evals);
+    spec.borg.fix_transient_slot = args.fix_transient_slot;
+    spec.dtw = !args.no_dtw;
+    spec.dtw_stride = args.dtw_stride;
+    let key = coopt::job_key(variant, args.seed);
+    let mut job = CooptJob::new(spec, Rng::for_job(args.campaign_seed, &key)).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let r = job.run_to_end();
+    if let Some(path) = &args.trace {
+        let mut f = std::io::BufWriter::new(
+            std::fs::File::create(path).with_context(|| format!("creating --trace {}", path.display()))?,
+        );
+        writeln!(f, "evaluation,mean,best,worst,solved")?;
+        for t in &r.trace {
+            writeln!(f, "{},{},{},{},{}", t.evaluation, t.mean, t.best, t.worst, t.solved)?;
+        }
+        f.flush().context("writing --trace")?;
+    }
+    if args.json {
+        let mut v = serde_json::to_value(&r)?;
+        v["variant"] = variant.name().into();
+        v["seed"] = args.seed.into();
+        v["job_key"] = key.into();
+        writeln!(out, "{}", serde_json::to_string_pretty(&v)?)?;
+    } else {
+        writeln!(out, "{variant} seed {}", args.seed)?;
+        writeln!(out, "evaluations       {} ({} steps)", r.evaluations, r.steps)?;
+        match r.evals_to_success {
+            Some(n) => writeln!(out, "evals to success  {n}")?,
+            None => writeln!(out, "evals to success  censored")?,
+        }
+        writeln!(out, "best genome       {:?}", r.best_genome)?;
+        writeln!(out, "best objectives   {:?}", r.best_objectives)?;
+        if let (Some(first), Some(last)) = (r.dtw.first(), r.dtw.last()) {
+            writeln!(out, "DTW score         {:.6} -> {:.6} over {} best changes", first.score, last.score, r.dtw.len())?;
         }
     }
     Ok(())

@@ -12,6 +12,8 @@ fn main() -> ExitCode {
     let result = match &cli.command {
         Command::Design(a) => local::design(a, &mut out),
         Command::Simulate(a) => local::simulate(a, &mut out),
+        Command::Train(a) => local::train(a, &mut out),
+        Command::Coopt(a) => local::coopt(a, &mut out),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

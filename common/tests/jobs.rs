@@ -1,0 +1,136 @@
+//! Training and co-optimization jobs (model.md §4–6): outcomes, determinism and
+//! checkpoint-resume bit identity of whole jobs.
+
+use goodbody_common::checkpoint;
+use goodbody_common::coopt::{self, CooptJob, CooptSpec, Variant};
+use goodbody_common::optim::{Budget, Method, StopReason};
+use goodbody_common::rng::Rng;
+use goodbody_common::sim::{Design, SimParams, Vec2};
+use goodbody_common::training::{self, TrainingJob, TrainingSpec, CHECKPOINT_KIND};
+
+fn short_params() -> SimParams {
+    SimParams { steps: 2000, ..SimParams::reference() }
+}
+
+fn training_job(design: Design, method: Method, budget: Budget, params: SimParams, seed: u64) -> TrainingJob {
+    let spec = TrainingSpec { budget, params, ..TrainingSpec::new(design, method) };
+    TrainingJob::new(spec, Rng::for_job(1, &training::job_key(&design, method, seed))).unwrap()
+}
+
+#[test]
+fn coincident_sensors_are_censored_at_the_budget_and_the_same_seed_gives_identical_json() {
+    let p = Vec2::new(0.0, 0.0);
+    let design = Design::new(p, p);
+    let run = || training_job(design, Method::RandomSearch, Budget::steps(300), SimParams::reference(), 1).run_to_end();
+    let a = run();
+    assert!(a.censored && a.evals_to_success.is_none());
+    assert_eq!(a.evaluations, 301);
+    assert_eq!(a.stop_reason, StopReason::MaxSteps);
+    let b = run();
+    assert_eq!(serde_json::to_string(&a).unwrap(), serde_json::to_string(&b).unwrap());
+    let other = training_job(design, Method::RandomSearch, Budget::steps(300), SimParams::reference(), 2).run_to_end();
+    assert_ne!(a.best_weights, other.best_weights, "another seed is another run");
+}
+
+#[test]
+fn training_on_the_baseline_body_finds_a_full_solution_and_stops_there() {
+    let r = training_job(Design::baseline(), Method::DeRand1Bin, Budget::default(), SimParams::reference(), 1).run_to_end();
+    let at = r.evals_to_success.expect("DE solves the baseline body within its default budget");
+    assert!(!r.censored);
+    assert_eq!(r.stop_reason, StopReason::GoalReached);
+    assert!(r.evaluations >= at && r.evaluations <= at + 1, "stops in the step of the first success");
+    // The trace is a strictly improving sequence of best losses.
+    for w in r.trace.windows(2) {
+        assert!(w[1].evaluation > w[0].evaluation && w[1].best_loss < w[0].best_loss);
+    }
+    assert_eq!(r.trace.last().unwrap().best_loss, r.best_loss);
+    // The best weights really have the best loss.
+    let outcomes = goodbody_common::sim::simulate_all(
+        &Design::baseline(),
+        &goodbody_common::sim::Policy::new(r.best_weights[0], r.best_weights[1]),
+        &SimParams::reference(),
+        goodbody_common::sim::Stop::Exact,
+    );
+    assert_eq!(outcomes.iter().map(|o| o.min_distance).sum::<f64>(), r.best_loss);
+}
+
+#[test]
+fn a_whole_training_job_resumes_bit_identically_for_every_method() {
+    for method in Method::TRAINING.into_iter().chain([Method::AdaptiveDeRand1BinRadiuslimited]) {
+        let fresh = || training_job(Design::baseline(), method, Budget::steps(40), short_params(), 3);
+        let mut reference = fresh();
+        let want = reference.run_to_end();
+        for cut in [0usize, 1, 2, 17, 39] {
+            let mut job = fresh();
+            for _ in 0..cut {
+                job.step();
+            }
+            let bytes = checkpoint::encode(CHECKPOINT_KIND, &job);
+            let mut resumed: TrainingJob = checkpoint::decode(CHECKPOINT_KIND, &bytes).unwrap();
+            let got = resumed.run_to_end();
+            assert_eq!(got, want, "{method} resumed after step {cut}");
+            assert_eq!(serde_json::to_string(&got).unwrap(), serde_json::to_string(&want).unwrap());
+        }
+    }
+}
+
+fn coopt_job(variant: Variant, seed: u64) -> CooptJob {
+    let mut spec = CooptSpec::new(variant);
+    spec.borg.budget = Budget::evals(150);
+    spec.params = short_params();
+    spec.dtw_stride = 20;
+    CooptJob::new(spec, Rng::for_job(1, &coopt::job_key(variant, seed))).unwrap()
+}
+
+#[test]
+fn a_whole_coopt_job_resumes_bit_identically() {
+    for variant in Variant::ALL {
+        let mut reference = coopt_job(variant, 4);
+        let want = reference.run_to_end();
+        assert!((151..=152).contains(&want.evaluations));
+        assert_eq!(want.best_genome.len(), if variant == Variant::Coopt { 6 } else { 2 });
+        assert_eq!(want.trace.len() as u64, want.steps);
+        assert!(!want.dtw.is_empty());
+        for cut in [0usize, 1, 2, 40] {
+            let mut job = coopt_job(variant, 4);
+            for _ in 0..cut {
+                job.step();
+            }
+            let bytes = checkpoint::encode(coopt::CHECKPOINT_KIND, &job);
+            let mut resumed: CooptJob = checkpoint::decode(coopt::CHECKPOINT_KIND, &bytes).unwrap();
+            assert_eq!(resumed.run_to_end(), want, "{variant} resumed after step {cut}");
+        }
+    }
+}
+
+#[test]
+fn coopt_trace_follows_the_reference_row() {
+    let r = coopt_job(Variant::Coopt, 5).run_to_end();
+    for t in &r.trace {
+        assert!(t.best <= t.mean && t.mean <= t.worst);
+        assert!(t.solved <= 4);
+    }
+    let last = r.trace.last().unwrap();
+    assert_eq!(last.evaluation, r.evaluations);
+    let solved = r.best_objectives.iter().filter(|&&o| o < 0.075).count() as u8;
+    assert_eq!(last.solved, solved);
+    if let Some(at) = r.evals_to_success {
+        assert!(at <= r.evaluations && !r.censored);
+    }
+    for d in &r.dtw {
+        assert!(d.score.is_finite() && d.score >= 0.0);
+    }
+}
+
+#[test]
+fn job_specs_with_bad_values_are_refused() {
+    let bad = Design::new(Vec2::new(0.7, 0.0), Vec2::new(0.0, 0.0));
+    let spec = TrainingSpec::new(bad, Method::RandomSearch);
+    assert!(TrainingJob::new(spec, Rng::seed(1)).is_err());
+    let spec = TrainingSpec::new(Design::baseline(), Method::BorgMoea);
+    assert!(TrainingJob::new(spec, Rng::seed(1)).is_err());
+    let mut spec = CooptSpec::new(Variant::Coopt);
+    spec.dtw_stride = 0;
+    assert!(CooptJob::new(spec, Rng::seed(1)).is_err());
+    assert!(checkpoint::decode::<TrainingJob>(CHECKPOINT_KIND, b"GBCK\x01\x00garbage").is_err());
+}

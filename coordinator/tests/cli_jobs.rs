@@ -1,0 +1,61 @@
+//! `coordctl train` and `coordctl coopt` run as processes, with the contract's JSON.
+
+use std::process::{Command, Output};
+
+fn coordctl(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_coordctl")).args(args).output().expect("run coordctl")
+}
+
+fn json(out: &Output) -> serde_json::Value {
+    assert!(out.status.success(), "stderr: {}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout).expect("valid JSON on stdout")
+}
+
+#[test]
+fn train_on_coincident_sensors_is_censored_after_10001_evaluations() {
+    let v = json(&coordctl(&["train", "--l1", "0,0", "--l2", "0,0", "--method", "random_search", "--seed", "1", "--json"]));
+    assert_eq!(v["evaluations"], 10001);
+    assert_eq!(v["censored"], true);
+    assert!(v["evals_to_success"].is_null());
+    assert!(v["best_loss"].as_f64().unwrap() > 0.0);
+    assert_eq!(v["best_weights"].as_array().unwrap().len(), 2);
+    assert!(v["trace"].is_array());
+}
+
+#[test]
+fn coopt_reports_501_or_502_evaluations_and_a_six_value_genome() {
+    let v = json(&coordctl(&["coopt", "--variant", "coopt", "--seed", "1", "--json", "--dtw-stride", "25"]));
+    let evals = v["evaluations"].as_u64().unwrap();
+    assert!((501..=502).contains(&evals), "{evals}");
+    assert_eq!(v["best_genome"].as_array().unwrap().len(), 6);
+    assert_eq!(v["censored"].as_bool().unwrap(), v["evals_to_success"].is_null());
+    assert!(!v["trace"].as_array().unwrap().is_empty());
+    assert!(!v["dtw"].as_array().unwrap().is_empty());
+    let again = json(&coordctl(&["coopt", "--variant", "coopt", "--seed", "1", "--json", "--dtw-stride", "25"]));
+    assert_eq!(v, again, "the same seed gives the same run");
+}
+
+#[test]
+fn baseline_coopt_has_a_two_value_genome() {
+    let v = json(&coordctl(&["coopt", "--variant", "baseline", "--seed", "2", "--json", "--no-dtw"]));
+    assert_eq!(v["best_genome"].as_array().unwrap().len(), 2);
+    assert!(v["dtw"].as_array().unwrap().is_empty());
+}
+
+#[test]
+fn unknown_methods_and_variants_are_refused_by_name() {
+    for (args, needle) in [
+        (vec!["train", "--l1", "0,0", "--l2", "0,0", "--method", "annealing", "--seed", "1"], "annealing"),
+        (vec!["train", "--l1", "0,0", "--l2", "0,0", "--method", "borg_moea", "--seed", "1"], "coopt"),
+        (vec!["train", "--l1", "0,0", "--l2", "0,0", "--method", "random_search", "--seed", "x"], "--seed"),
+        (vec!["train", "--l1", "0,0", "--l2", "0,0", "--method", "random_search", "--seed", "1", "--max-steps", "0"], "max-steps"),
+        (vec!["coopt", "--variant", "both", "--seed", "1"], "both"),
+        (vec!["coopt", "--variant", "coopt", "--seed", "1", "--dtw-stride", "0"], "dtw-stride"),
+    ] {
+        let out = coordctl(&args);
+        assert!(!out.status.success(), "{args:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(needle), "{args:?}: {err}");
+        assert!(!err.contains("panicked"));
+    }
+}
