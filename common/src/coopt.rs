@@ -170,6 +170,8 @@ pub struct CooptJob {
     trace: Vec<CooptTracePoint>,
     /// Each new best candidate: (evaluation, genome).
     bests: Vec<(u64, Vec<f64>)>,
+    /// DTW scores computed so far, one per entry of `bests` (after the Borg run).
+    dtw: Vec<DtwPoint>,
 }
 
 /// The checkpoint kind of co-optimization jobs.
@@ -205,13 +207,19 @@ impl CooptJob {
     pub fn new(spec: CooptSpec, rng: Rng) -> Result<Self, SpecError> {
         spec.validate()?;
         let run = BorgRun::new(spec.variant.space(), 4, spec.borg.clone(), rng)?;
-        Ok(Self { spec, run, evaluations: 0, evals_to_success: None, trace: Vec::new(), bests: Vec::new() })
+        Ok(Self { spec, run, evaluations: 0, evals_to_success: None, trace: Vec::new(), bests: Vec::new(), dtw: Vec::new() })
     }
 
-    /// Runs one Borg step and records the trace row. Returns true once finished.
+    /// Runs one step: a Borg step with its trace row while the run lasts, then one DTW
+    /// score per step. Returns true once finished.
     pub fn step(&mut self) -> bool {
         if self.run.stopped().is_some() {
-            return true;
+            if let Some((evaluation, g)) = self.pending_dtw() {
+                let (d, p) = self.spec.variant.decode(&g);
+                let score = design_dtw(&d, &p, &self.spec.params, self.spec.dtw_stride);
+                self.dtw.push(DtwPoint { evaluation, genome: g, score });
+            }
+            return self.is_done();
         }
         let (variant, params) = (self.spec.variant, self.spec.params);
         let evaluations = &mut self.evaluations;
@@ -239,12 +247,19 @@ impl CooptJob {
                 self.bests.push((self.run.evaluations(), genome.to_vec()));
             }
         }
-        self.run.stopped().is_some()
+        self.is_done()
     }
 
-    /// Whether the job has finished.
+    fn pending_dtw(&self) -> Option<(u64, Vec<f64>)> {
+        if !self.spec.dtw {
+            return None;
+        }
+        self.bests.get(self.dtw.len()).cloned()
+    }
+
+    /// Whether the job has finished (the Borg run and every DTW score).
     pub fn is_done(&self) -> bool {
-        self.run.stopped().is_some()
+        self.run.stopped().is_some() && self.pending_dtw().is_none()
     }
 
     /// Evaluations so far.
@@ -263,21 +278,14 @@ impl CooptJob {
         self.result().expect("a finished job has a result")
     }
 
-    /// The result (with the DTW progression computed now, in parallel), once finished.
+    /// The result, once finished.
     pub fn result(&self) -> Option<CooptResult> {
+        if !self.is_done() {
+            return None;
+        }
         let stop_reason = self.run.stopped()?;
         let (genome, fit) = self.run.best()?;
-        let dtw = if self.spec.dtw {
-            self.bests
-                .par_iter()
-                .map(|(evaluation, g)| {
-                    let (d, p) = self.spec.variant.decode(g);
-                    DtwPoint { evaluation: *evaluation, genome: g.clone(), score: design_dtw(&d, &p, &self.spec.params, self.spec.dtw_stride) }
-                })
-                .collect()
-        } else {
-            Vec::new()
-        };
+        let dtw = self.dtw.clone();
         Some(CooptResult {
             evaluations: self.run.evaluations(),
             evals_to_success: self.evals_to_success,

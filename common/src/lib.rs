@@ -4,10 +4,12 @@
 //! Everything here is pure computation: no I/O, no async, no clocks. Every result is
 //! a deterministic function of its inputs, whatever the thread count.
 
+pub mod campaign;
 pub mod checkpoint;
 pub mod coopt;
 pub mod dtw;
 pub mod error;
+pub mod job;
 pub mod sim;
 pub mod optim;
 pub mod rng;

@@ -215,27 +215,41 @@ fn policy_overlap(design: &Design, policy: &Policy, params: &SimParams) -> (u8, 
     (solved, steps)
 }
 
+/// One row of the overlap matrix (all `w2` for `w1 = w1_i`) and the steps it took.
+pub fn sweep_row(design: &Design, grid: &Grid, params: &SimParams, i: usize) -> (Vec<u8>, u64) {
+    let mut row = Vec::with_capacity(grid.weight_points);
+    let mut steps = 0;
+    for j in 0..grid.weight_points {
+        let (o, s) = policy_overlap(design, &grid.policy(i, j), params);
+        row.push(o);
+        steps += s;
+    }
+    (row, steps)
+}
+
 /// Sweeps every policy of the weight grid for one design with the scalar reference,
 /// in parallel over weight rows on the current rayon pool. The result does not
 /// depend on the number of threads.
 pub fn sweep_design(design: &Design, grid: &Grid, params: &SimParams) -> DesignSweep {
     let n = grid.weight_points;
-    let rows: Vec<(Vec<u8>, u64)> = (0..n)
-        .into_par_iter()
-        .map(|i| {
-            let mut row = Vec::with_capacity(n);
-            let mut steps = 0;
-            for j in 0..n {
-                let (o, s) = policy_overlap(design, &grid.policy(i, j), params);
-                row.push(o);
-                steps += s;
-            }
-            (row, steps)
-        })
-        .collect();
+    let rows: Vec<(Vec<u8>, u64)> = (0..n).into_par_iter().map(|i| sweep_row(design, grid, params, i)).collect();
     let steps = rows.iter().map(|r| r.1).sum();
     let overlap = rows.into_iter().flat_map(|r| r.0).collect();
     DesignSweep::from_overlap(n, overlap, steps)
+}
+
+/// Packs an overlap matrix (entries 0..4) two entries per byte, low nibble first.
+pub fn pack_overlap(overlap: &[u8]) -> Vec<u8> {
+    overlap.chunks(2).map(|c| c[0] | (c.get(1).copied().unwrap_or(0) << 4)).collect()
+}
+
+/// Unpacks `n` entries packed by [`pack_overlap`]; `None` if the bytes do not fit.
+pub fn unpack_overlap(packed: &[u8], n: usize) -> Option<Vec<u8>> {
+    if packed.len() != n.div_ceil(2) {
+        return None;
+    }
+    let out: Vec<u8> = (0..n).map(|k| (packed[k / 2] >> (4 * (k % 2))) & 0x0f).collect();
+    out.iter().all(|&v| v as usize <= ENVIRONMENTS).then_some(out)
 }
 
 /// The overlap matrix of a design's mirror image, derived exactly from the design's own.

@@ -1,0 +1,430 @@
+//! Campaign files: parsing and validating the TOML, and enumerating its jobs.
+//!
+//! A campaign names its phases (`[sweep]`, `[training]`, `[coopt]`, `[noop]`); each
+//! phase expands into independent jobs with stable keys. Errors name the offending key
+//! and, where the source text shows it, its line.
+
+use serde::Deserialize;
+use thiserror::Error;
+
+use crate::coopt::{self, CooptSpec, Variant};
+use crate::job::{JobSpec, Phase};
+use crate::optim::{Budget, Method};
+use crate::sim::SimParams;
+use crate::sweep::Grid;
+use crate::training::{self, TrainingSpec};
+
+/// A campaign file that cannot be used, with the key and line at fault.
+#[derive(Debug, Clone, PartialEq, Eq, Error)]
+#[error("{source_name}: {location}{message}")]
+pub struct CampaignError {
+    /// File name (or "campaign") for the message.
+    pub source_name: String,
+    /// The dotted key at fault, when known.
+    pub key: Option<String>,
+    /// 1-based line, when known.
+    pub line: Option<usize>,
+    /// What is wrong.
+    pub message: String,
+    location: String,
+}
+
+impl CampaignError {
+    fn new(source_name: &str, key: Option<String>, line: Option<usize>, message: String) -> Self {
+        let location = match (&key, line) {
+            (Some(k), Some(l)) => format!("line {l}: key '{k}': "),
+            (Some(k), None) => format!("key '{k}': "),
+            (None, Some(l)) => format!("line {l}: "),
+            (None, None) => String::new(),
+        };
+        Self { source_name: source_name.to_string(), key, line, message, location }
+    }
+}
+
+/// A list of seeds, written as a count (`seeds = 5` means 1..=5) or explicitly.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(untagged)]
+pub enum Seeds {
+    /// Seeds `1..=n`.
+    Count(u64),
+    /// These seeds.
+    List(Vec<u64>),
+}
+
+impl Seeds {
+    /// The seeds.
+    pub fn values(&self) -> Vec<u64> {
+        match self {
+            Seeds::Count(n) => (1..=*n).collect(),
+            Seeds::List(v) => v.clone(),
+        }
+    }
+}
+
+/// `[sim]`: simulation parameters shared by every phase.
+#[derive(Debug, Clone, PartialEq, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SimSection {
+    /// `reference` (default) or `prose`.
+    pub preset: Option<String>,
+    /// Euler time step (overrides the preset).
+    pub dt: Option<f64>,
+    /// Euler steps (overrides the preset).
+    pub steps: Option<u32>,
+}
+
+/// `[sweep]`: the exhaustive policy sweep, one job per design.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SweepSection {
+    /// Values per sensor coordinate (9 in the paper).
+    pub sensor_points: usize,
+    /// Values per weight (121 in the paper).
+    pub weight_points: usize,
+    /// Only these design indices (default: all).
+    pub designs: Option<Vec<usize>>,
+}
+
+/// `[training]`: every method × design × seed.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainingSection {
+    /// Methods (single-objective).
+    pub methods: Vec<String>,
+    /// Seeds per (design, method).
+    pub seeds: Seeds,
+    /// Sensor grid of the designs (default: the sweep's, else 9).
+    pub sensor_points: Option<usize>,
+    /// Only these design indices (default: all).
+    pub designs: Option<Vec<usize>>,
+    /// Step budget (default 10,000, the reference's MaxSteps).
+    pub max_steps: Option<u64>,
+    /// Evaluation budget (disables the step budget).
+    pub max_evals: Option<u64>,
+    /// Stop at the first full success (default true).
+    pub stop_at_success: Option<bool>,
+}
+
+/// `[coopt]`: Borg co-optimization, variant × seed.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CooptSection {
+    /// Variants (`coopt`, `baseline`).
+    pub variants: Vec<String>,
+    /// Seeds per variant (the paper: 30).
+    pub seeds: Seeds,
+    /// Evaluation budget (default 500).
+    pub max_evals: Option<u64>,
+    /// Compute the DTW progression (default true).
+    pub dtw: Option<bool>,
+    /// DTW signal stride (default 1: every kept state).
+    pub dtw_stride: Option<usize>,
+    /// Fix Borg's population-slot defect (default false: faithful).
+    pub fix_transient_slot: Option<bool>,
+}
+
+/// `[noop]`: jobs that only wait, for load tests.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NoopSection {
+    /// Number of jobs.
+    pub count: u64,
+    /// How long each waits, in milliseconds.
+    pub millis: u64,
+}
+
+/// `[jobs]`: retry policy.
+#[derive(Debug, Clone, PartialEq, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct JobsSection {
+    /// Errors a job may have before it is failed (default 3).
+    pub max_attempts: Option<u32>,
+    /// Base of the exponential retry backoff, in milliseconds (default 1000).
+    pub retry_backoff_ms: Option<u64>,
+}
+
+/// A campaign file as written.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CampaignFile {
+    /// The campaign's name; part of every job key.
+    pub name: String,
+    /// The campaign seed every job's random stream derives from (default 1).
+    pub seed: Option<u64>,
+    /// Simulation parameters.
+    #[serde(default)]
+    pub sim: SimSection,
+    /// The sweep phase.
+    pub sweep: Option<SweepSection>,
+    /// The training phase.
+    pub training: Option<TrainingSection>,
+    /// The co-optimization phase.
+    pub coopt: Option<CooptSection>,
+    /// The noop phase.
+    pub noop: Option<NoopSection>,
+    /// Retry policy.
+    #[serde(default)]
+    pub jobs: JobsSection,
+}
+
+/// One job of a campaign.
+#[derive(Debug, Clone, PartialEq)]
+pub struct JobDef {
+    /// The job's identity within the campaign (also its random stream's key).
+    pub identity: String,
+    /// Its phase.
+    pub phase: Phase,
+    /// What it computes.
+    pub spec: JobSpec,
+}
+
+/// A validated campaign.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Campaign {
+    /// The campaign's name.
+    pub name: String,
+    /// The campaign seed.
+    pub seed: u64,
+    /// Errors allowed per job.
+    pub max_attempts: u32,
+    /// Retry backoff base, milliseconds.
+    pub retry_backoff_ms: u64,
+    /// Every job.
+    pub jobs: Vec<JobDef>,
+}
+
+/// Largest number of jobs a campaign may expand to.
+pub const MAX_JOBS: usize = 2_000_000;
+
+/// The 1-based line of `key` inside table `[table]` (or at top level), if it can be seen.
+fn locate(source: &str, table: Option<&str>, key: &str) -> Option<usize> {
+    let mut current: Option<String> = None;
+    for (i, line) in source.lines().enumerate() {
+        let t = line.trim();
+        if t.starts_with('[') {
+            current = Some(t.trim_matches(|c| c == '[' || c == ']').trim().to_string());
+            continue;
+        }
+        let in_table = match table {
+            None => current.is_none(),
+            Some(tb) => current.as_deref() == Some(tb),
+        };
+        if in_table {
+            if let Some(rest) = t.strip_prefix(key) {
+                if rest.trim_start().starts_with('=') {
+                    return Some(i + 1);
+                }
+            }
+        }
+    }
+    if let Some(tb) = table {
+        return source.lines().position(|l| l.trim() == format!("[{tb}]")).map(|i| i + 1);
+    }
+    None
+}
+
+struct Ctx<'a> {
+    source: &'a str,
+    name: &'a str,
+}
+
+impl Ctx<'_> {
+    fn err(&self, table: Option<&str>, key: &str, message: impl Into<String>) -> CampaignError {
+        let dotted = match table {
+            Some(t) => format!("{t}.{key}"),
+            None => key.to_string(),
+        };
+        CampaignError::new(self.name, Some(dotted), locate(self.source, table, key), message.into())
+    }
+}
+
+/// Parses and validates a campaign file and enumerates its jobs.
+pub fn parse(source: &str, source_name: &str) -> Result<Campaign, CampaignError> {
+    let file: CampaignFile = toml::from_str(source).map_err(|e| {
+        let line = e.span().map(|s| source[..s.start.min(source.len())].matches('\n').count() + 1);
+        let msg = e.message().to_string();
+        let key = msg.split('`').nth(1).map(|k| k.to_string());
+        CampaignError::new(source_name, key, line, msg)
+    })?;
+    let cx = Ctx { source, name: source_name };
+    build(&file, &cx)
+}
+
+fn sim_params(file: &CampaignFile, cx: &Ctx) -> Result<SimParams, CampaignError> {
+    let mut p = match &file.sim.preset {
+        Some(name) => SimParams::preset(name).map_err(|e| cx.err(Some("sim"), "preset", e.to_string()))?,
+        None => SimParams::reference(),
+    };
+    if let Some(dt) = file.sim.dt {
+        if !(dt.is_finite() && dt > 0.0) {
+            return Err(cx.err(Some("sim"), "dt", format!("must be a finite number > 0, got {dt}")));
+        }
+        p.dt = dt;
+    }
+    if let Some(steps) = file.sim.steps {
+        if steps == 0 {
+            return Err(cx.err(Some("sim"), "steps", "must be at least 1"));
+        }
+        p.steps = steps;
+    }
+    Ok(p)
+}
+
+fn grid(cx: &Ctx, table: &str, sensor_points: usize, weight_points: usize) -> Result<Grid, CampaignError> {
+    let g = Grid { sensor_points, weight_points };
+    g.validate().map_err(|e| {
+        let key = if e.to_string().starts_with("sensor") { "sensor_points" } else { "weight_points" };
+        cx.err(Some(table), key, e.to_string())
+    })?;
+    Ok(g)
+}
+
+fn designs(cx: &Ctx, table: &str, grid: &Grid, only: &Option<Vec<usize>>) -> Result<Vec<usize>, CampaignError> {
+    match only {
+        None => Ok((0..grid.designs()).collect()),
+        Some(list) => {
+            if list.is_empty() {
+                return Err(cx.err(Some(table), "designs", "is empty"));
+            }
+            for &d in list {
+                if d >= grid.designs() {
+                    return Err(cx.err(
+                        Some(table),
+                        "designs",
+                        format!("design {d} is beyond the grid's {} designs", grid.designs()),
+                    ));
+                }
+            }
+            let mut v = list.clone();
+            v.sort_unstable();
+            v.dedup();
+            Ok(v)
+        }
+    }
+}
+
+fn seeds(cx: &Ctx, table: &str, s: &Seeds) -> Result<Vec<u64>, CampaignError> {
+    let v = s.values();
+    if v.is_empty() {
+        return Err(cx.err(Some(table), "seeds", "needs at least one seed"));
+    }
+    let mut d = v.clone();
+    d.sort_unstable();
+    d.dedup();
+    if d.len() != v.len() {
+        return Err(cx.err(Some(table), "seeds", "lists a seed twice"));
+    }
+    Ok(v)
+}
+
+fn budget(cx: &Ctx, table: &str, max_steps: Option<u64>, max_evals: Option<u64>, default: Budget) -> Result<Budget, CampaignError> {
+    match (max_steps, max_evals) {
+        (Some(_), Some(_)) => Err(cx.err(Some(table), "max_evals", "set max_steps or max_evals, not both")),
+        (Some(0), _) => Err(cx.err(Some(table), "max_steps", "must be at least 1")),
+        (_, Some(0)) => Err(cx.err(Some(table), "max_evals", "must be at least 1")),
+        (Some(n), None) => Ok(Budget::steps(n)),
+        (None, Some(n)) => Ok(Budget::evals(n)),
+        (None, None) => Ok(default),
+    }
+}
+
+fn build(file: &CampaignFile, cx: &Ctx) -> Result<Campaign, CampaignError> {
+    let name = file.name.trim();
+    if name.is_empty() || name.len() > 100 || !name.chars().all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c)) {
+        return Err(cx.err(None, "name", "must be 1-100 characters of letters, digits, '-', '_' or '.'"));
+    }
+    let params = sim_params(file, cx)?;
+    let mut jobs = Vec::new();
+    let mut sweep_points = None;
+    if let Some(s) = &file.sweep {
+        let g = grid(cx, "sweep", s.sensor_points, s.weight_points)?;
+        sweep_points = Some(g.sensor_points);
+        for d in designs(cx, "sweep", &g, &s.designs)? {
+            jobs.push(JobDef {
+                identity: format!("sweep/s{}w{}/design={d}", g.sensor_points, g.weight_points),
+                phase: Phase::Sweep,
+                spec: JobSpec::Sweep { design: d, grid: g, params },
+            });
+        }
+    }
+    if let Some(t) = &file.training {
+        if t.methods.is_empty() {
+            return Err(cx.err(Some("training"), "methods", "needs at least one method"));
+        }
+        let mut methods = Vec::new();
+        for m in &t.methods {
+            let method = Method::parse(m).map_err(|e| cx.err(Some("training"), "methods", e.to_string()))?;
+            if !method.is_single_objective() {
+                return Err(cx.err(Some("training"), "methods", format!("{method} is multi-objective; use [coopt]")));
+            }
+            methods.push(method);
+        }
+        let points = t.sensor_points.or(sweep_points).unwrap_or(Grid::paper().sensor_points);
+        let g = grid(cx, "training", points, 2)?;
+        let b = budget(cx, "training", t.max_steps, t.max_evals, Budget::default())?;
+        let seed_list = seeds(cx, "training", &t.seeds)?;
+        for d in designs(cx, "training", &g, &t.designs)? {
+            let design = g.design(d).expect("validated index");
+            for &method in &methods {
+                for &seed in &seed_list {
+                    let spec = TrainingSpec {
+                        budget: b,
+                        params,
+                        stop_at_success: t.stop_at_success.unwrap_or(true),
+                        ..TrainingSpec::new(design, method)
+                    };
+                    jobs.push(JobDef {
+                        identity: training::job_key(&design, method, seed),
+                        phase: Phase::Training,
+                        spec: JobSpec::Training { design_index: d, sensor_points: points, seed, spec },
+                    });
+                }
+            }
+        }
+    }
+    if let Some(c) = &file.coopt {
+        if c.variants.is_empty() {
+            return Err(cx.err(Some("coopt"), "variants", "needs at least one variant"));
+        }
+        let stride = c.dtw_stride.unwrap_or(1);
+        if stride == 0 {
+            return Err(cx.err(Some("coopt"), "dtw_stride", "must be at least 1"));
+        }
+        let b = budget(cx, "coopt", None, c.max_evals, Budget::evals(500))?;
+        let seed_list = seeds(cx, "coopt", &c.seeds)?;
+        for v in &c.variants {
+            let variant = Variant::parse(v).map_err(|e| cx.err(Some("coopt"), "variants", e.to_string()))?;
+            for &seed in &seed_list {
+                let mut spec = CooptSpec::new(variant);
+                spec.params = params;
+                spec.borg.budget = b;
+                spec.borg.fix_transient_slot = c.fix_transient_slot.unwrap_or(false);
+                spec.dtw = c.dtw.unwrap_or(true);
+                spec.dtw_stride = stride;
+                jobs.push(JobDef { identity: coopt::job_key(variant, seed), phase: Phase::Coopt, spec: JobSpec::Coopt { seed, spec } });
+            }
+        }
+    }
+    if let Some(n) = &file.noop {
+        if n.millis > 3_600_000 {
+            return Err(cx.err(Some("noop"), "millis", "must be at most 3,600,000 (one hour)"));
+        }
+        for i in 0..n.count {
+            jobs.push(JobDef { identity: format!("noop/{i}"), phase: Phase::Noop, spec: JobSpec::Noop { millis: n.millis } });
+            if jobs.len() > MAX_JOBS {
+                break;
+            }
+        }
+    }
+    if jobs.is_empty() {
+        return Err(CampaignError::new(cx.name, None, None, "defines no jobs: add a [sweep], [training], [coopt] or [noop] table".into()));
+    }
+    if jobs.len() > MAX_JOBS {
+        return Err(CampaignError::new(cx.name, None, None, format!("expands to more than {MAX_JOBS} jobs")));
+    }
+    let (max_attempts, retry_backoff_ms) = (file.jobs.max_attempts.unwrap_or(3), file.jobs.retry_backoff_ms.unwrap_or(1000));
+    if max_attempts == 0 {
+        return Err(cx.err(Some("jobs"), "max_attempts", "must be at least 1"));
+    }
+    Ok(Campaign { name: name.to_string(), seed: file.seed.unwrap_or(1), max_attempts, retry_backoff_ms, jobs })
+}
