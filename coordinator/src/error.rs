@@ -1,0 +1,62 @@
+//! The coordinator's error type and its one mapping to `tonic::Status`.
+
+use thiserror::Error;
+
+use crate::lease::Fenced;
+
+/// Everything that can go wrong handling a request.
+#[derive(Debug, Error)]
+pub enum CoordError {
+    /// The request is malformed or names impossible values.
+    #[error("invalid argument: {0}")]
+    InvalidArgument(String),
+    /// A lease may not act on its job (fencing).
+    #[error("lease {lease}: {reason}")]
+    Fenced {
+        /// The lease.
+        lease: u64,
+        /// Why.
+        reason: Fenced,
+    },
+    /// The request conflicts with stored state.
+    #[error("{0}")]
+    FailedPrecondition(String),
+    /// A named thing does not exist.
+    #[error("not found: {0}")]
+    NotFound(String),
+    /// Missing or wrong credentials.
+    #[error("missing or invalid token")]
+    Unauthenticated,
+    /// The worker speaks another protocol version.
+    #[error("protocol version {found} is not supported (coordinator speaks {expected})")]
+    Protocol {
+        /// The worker's version.
+        found: u32,
+        /// Ours.
+        expected: u32,
+    },
+    /// The database failed.
+    #[error("store error: {0}")]
+    Store(#[from] sqlx::Error),
+    /// Anything else.
+    #[error("internal error: {0}")]
+    Internal(String),
+}
+
+impl From<CoordError> for tonic::Status {
+    fn from(e: CoordError) -> Self {
+        let msg = e.to_string();
+        match e {
+            CoordError::InvalidArgument(_) => tonic::Status::invalid_argument(msg),
+            CoordError::Fenced { .. } | CoordError::FailedPrecondition(_) | CoordError::Protocol { .. } => {
+                tonic::Status::failed_precondition(msg)
+            }
+            CoordError::NotFound(_) => tonic::Status::not_found(msg),
+            CoordError::Unauthenticated => tonic::Status::unauthenticated(msg),
+            CoordError::Store(_) | CoordError::Internal(_) => tonic::Status::internal(msg),
+        }
+    }
+}
+
+/// Result alias of the coordinator.
+pub type CoordResult<T> = Result<T, CoordError>;

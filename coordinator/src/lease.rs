@@ -1,0 +1,229 @@
+//! Lease rules as plain functions over an injected clock: expiry, fencing, retry
+//! backoff and what an error or a lost lease does to a job. The store applies these
+//! inside its transactions; tests exercise them without a database or real time.
+
+use std::sync::atomic::{AtomicI64, Ordering};
+use std::sync::Arc;
+
+/// A source of "now" in milliseconds since the Unix epoch.
+pub trait Clock: Send + Sync {
+    /// The current time.
+    fn now_ms(&self) -> i64;
+}
+
+/// The system clock.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct SystemClock;
+
+impl Clock for SystemClock {
+    fn now_ms(&self) -> i64 {
+        std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_millis() as i64).unwrap_or(0)
+    }
+}
+
+/// A clock that moves only when told to (for tests).
+#[derive(Debug, Clone, Default)]
+pub struct ManualClock(Arc<AtomicI64>);
+
+impl ManualClock {
+    /// A clock showing `start`.
+    pub fn new(start: i64) -> Self {
+        Self(Arc::new(AtomicI64::new(start)))
+    }
+
+    /// Moves the clock forward.
+    pub fn advance(&self, ms: i64) {
+        self.0.fetch_add(ms, Ordering::SeqCst);
+    }
+}
+
+impl Clock for ManualClock {
+    fn now_ms(&self) -> i64 {
+        self.0.load(Ordering::SeqCst)
+    }
+}
+
+/// Lease timing policy.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct LeasePolicy {
+    /// How long a lease lives without a heartbeat.
+    pub ttl_ms: i64,
+    /// Extra life given to live leases when the coordinator starts.
+    pub restart_grace_ms: i64,
+    /// Leases a job may lose (worker crashes) before it is failed.
+    pub max_lost_leases: i64,
+}
+
+impl Default for LeasePolicy {
+    fn default() -> Self {
+        Self { ttl_ms: 30_000, restart_grace_ms: 30_000, max_lost_leases: 25 }
+    }
+}
+
+impl LeasePolicy {
+    /// The expiry of a lease granted or extended at `now`.
+    pub fn expiry(&self, now: i64) -> i64 {
+        now + self.ttl_ms
+    }
+
+    /// How often workers should heartbeat: a third of the TTL.
+    pub fn heartbeat_interval_ms(&self) -> i64 {
+        (self.ttl_ms / 3).max(1)
+    }
+
+    /// The expiry of a live lease after a coordinator restart at `now`.
+    pub fn after_restart(&self, expires_ms: i64, now: i64) -> i64 {
+        expires_ms.max(now + self.restart_grace_ms)
+    }
+}
+
+/// Why a lease may not act on its job.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Fenced {
+    /// The lease does not exist.
+    Unknown,
+    /// The job's current lease is another one (or none): the job was reassigned,
+    /// resubmitted, cancelled or finished.
+    NotCurrent,
+    /// The lease has expired.
+    Expired,
+    /// The lease belongs to another worker.
+    WrongWorker,
+}
+
+impl std::fmt::Display for Fenced {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Fenced::Unknown => "unknown lease",
+            Fenced::NotCurrent => "lease is no longer the job's current lease",
+            Fenced::Expired => "lease has expired",
+            Fenced::WrongWorker => "lease belongs to another worker",
+        })
+    }
+}
+
+/// What the store knows about a lease and its job when a request arrives.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct LeaseView {
+    /// The lease.
+    pub lease_id: i64,
+    /// Its worker.
+    pub worker_id: i64,
+    /// Its expiry.
+    pub expires_ms: i64,
+    /// The lease's own state (`live`, ...).
+    pub lease_state: String,
+    /// The job's current lease.
+    pub job_current_lease: Option<i64>,
+    /// The job's state.
+    pub job_state: String,
+}
+
+/// The fencing rule: a request may act only through the job's current, unexpired,
+/// live lease, held by the requesting worker.
+pub fn fence(view: Option<&LeaseView>, worker_id: i64, now: i64) -> Result<(), Fenced> {
+    let v = view.ok_or(Fenced::Unknown)?;
+    if v.worker_id != worker_id {
+        return Err(Fenced::WrongWorker);
+    }
+    if v.job_current_lease != Some(v.lease_id) || v.job_state != "leased" || v.lease_state != "live" {
+        return Err(Fenced::NotCurrent);
+    }
+    if v.expires_ms <= now {
+        return Err(Fenced::Expired);
+    }
+    Ok(())
+}
+
+/// What happens to a job after an error is reported.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum AfterError {
+    /// Back to pending, not before this time.
+    Retry {
+        /// Earliest time of the next lease.
+        not_before_ms: i64,
+    },
+    /// Failed for good.
+    Fail,
+}
+
+/// Exponential backoff: `base · 2^(attempts − 1)`, capped at 10 minutes.
+pub fn backoff_ms(base_ms: i64, attempts: i64) -> i64 {
+    let exp = (attempts - 1).clamp(0, 20) as u32;
+    base_ms.saturating_mul(1i64 << exp).min(600_000)
+}
+
+/// The error rule: charge an attempt; fail at `max_attempts`, else retry after backoff.
+pub fn after_error(attempts_after: i64, max_attempts: i64, base_backoff_ms: i64, now: i64) -> AfterError {
+    if attempts_after >= max_attempts {
+        AfterError::Fail
+    } else {
+        AfterError::Retry { not_before_ms: now + backoff_ms(base_backoff_ms, attempts_after) }
+    }
+}
+
+/// Seconds of work lost when a lease expires: from the later of its grant and its last
+/// checkpoint to its last heartbeat.
+pub fn wasted_seconds(granted_ms: i64, last_checkpoint_ms: Option<i64>, last_heartbeat_ms: i64) -> f64 {
+    let from = last_checkpoint_ms.unwrap_or(granted_ms).max(granted_ms);
+    (last_heartbeat_ms - from).max(0) as f64 / 1000.0
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn view(expires: i64) -> LeaseView {
+        LeaseView {
+            lease_id: 7,
+            worker_id: 1,
+            expires_ms: expires,
+            lease_state: "live".into(),
+            job_current_lease: Some(7),
+            job_state: "leased".into(),
+        }
+    }
+
+    #[test]
+    fn fencing_accepts_only_the_current_unexpired_lease_of_the_worker() {
+        let clock = ManualClock::new(1_000);
+        let policy = LeasePolicy { ttl_ms: 100, ..Default::default() };
+        let v = view(policy.expiry(clock.now_ms()));
+        assert_eq!(fence(Some(&v), 1, clock.now_ms()), Ok(()));
+        assert_eq!(fence(Some(&v), 2, clock.now_ms()), Err(Fenced::WrongWorker));
+        assert_eq!(fence(None, 1, clock.now_ms()), Err(Fenced::Unknown));
+        clock.advance(100);
+        assert_eq!(fence(Some(&v), 1, clock.now_ms()), Err(Fenced::Expired));
+        let replaced = LeaseView { job_current_lease: Some(8), ..view(5_000) };
+        assert_eq!(fence(Some(&replaced), 1, clock.now_ms()), Err(Fenced::NotCurrent));
+        let done = LeaseView { job_state: "done".into(), ..view(5_000) };
+        assert_eq!(fence(Some(&done), 1, clock.now_ms()), Err(Fenced::NotCurrent));
+        let released = LeaseView { lease_state: "released".into(), ..view(5_000) };
+        assert_eq!(fence(Some(&released), 1, clock.now_ms()), Err(Fenced::NotCurrent));
+    }
+
+    #[test]
+    fn errors_back_off_exponentially_and_fail_at_the_cap() {
+        assert_eq!(backoff_ms(1000, 1), 1000);
+        assert_eq!(backoff_ms(1000, 3), 4000);
+        assert_eq!(backoff_ms(1000, 60), 600_000);
+        assert_eq!(after_error(1, 3, 500, 10), AfterError::Retry { not_before_ms: 510 });
+        assert_eq!(after_error(2, 3, 500, 10), AfterError::Retry { not_before_ms: 1010 });
+        assert_eq!(after_error(3, 3, 500, 10), AfterError::Fail);
+    }
+
+    #[test]
+    fn restart_grace_extends_but_never_shortens() {
+        let p = LeasePolicy { ttl_ms: 30_000, restart_grace_ms: 10_000, ..Default::default() };
+        assert_eq!(p.after_restart(5_000, 1_000), 11_000);
+        assert_eq!(p.after_restart(50_000, 1_000), 50_000);
+        assert_eq!(p.heartbeat_interval_ms(), 10_000);
+    }
+
+    #[test]
+    fn wasted_time_counts_from_the_last_checkpoint() {
+        assert_eq!(wasted_seconds(1_000, None, 11_000), 10.0);
+        assert_eq!(wasted_seconds(1_000, Some(9_000), 11_000), 2.0);
+        assert_eq!(wasted_seconds(1_000, Some(12_000), 11_000), 0.0);
+    }
+}

@@ -1,0 +1,202 @@
+//! The coordinator's own records: what the store returns and the services and
+//! `coordctl` exchange, free of protobuf and SQL types.
+
+use serde::Serialize;
+
+/// SLURM identity of a worker's allocation (empty strings outside SLURM).
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize)]
+pub struct SlurmIds {
+    /// `SLURM_JOB_ID`.
+    pub job_id: String,
+    /// `SLURM_ARRAY_JOB_ID`.
+    pub array_job_id: String,
+    /// `SLURM_ARRAY_TASK_ID`.
+    pub array_task_id: String,
+    /// `SLURM_RESTART_COUNT`.
+    pub restart_count: u32,
+}
+
+/// A worker announcing itself.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize)]
+pub struct WorkerRegistration {
+    /// Host name.
+    pub host: String,
+    /// Process id.
+    pub pid: u32,
+    /// Concurrent job slots.
+    pub slots: u32,
+    /// SLURM identity.
+    pub slurm: SlurmIds,
+    /// Build version.
+    pub build: String,
+}
+
+/// A lease handed to a worker.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LeaseGrant {
+    /// Lease id.
+    pub lease_id: u64,
+    /// Job id.
+    pub job_id: u64,
+    /// The job's identity (its random stream's key).
+    pub identity: String,
+    /// Attempt number (1 for the first lease of the job).
+    pub attempt: u32,
+    /// The job spec, JSON.
+    pub spec_json: String,
+    /// The latest checkpoint, if any.
+    pub checkpoint: Vec<u8>,
+    /// Expiry.
+    pub expires_ms: i64,
+    /// The campaign seed.
+    pub campaign_seed: u64,
+}
+
+/// The answer to one heartbeat of one lease.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct LeaseCheck {
+    /// Lease id.
+    pub lease_id: u64,
+    /// Still valid (and extended).
+    pub valid: bool,
+    /// Why not.
+    pub reason: String,
+    /// New expiry.
+    pub expires_ms: i64,
+}
+
+/// Provenance of a result.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct Provenance {
+    /// Host.
+    pub host: String,
+    /// SLURM identity.
+    pub slurm: SlurmIds,
+    /// CPU seconds the job took (summed over its attempts' checkpoints).
+    pub cpu_seconds: f64,
+    /// Wall seconds of the final attempt.
+    pub wall_seconds: f64,
+    /// Build version.
+    pub build: String,
+}
+
+/// Counts of jobs by state.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize)]
+pub struct StateCounts {
+    /// Group name (phase, method or design), or "total".
+    pub group: String,
+    /// Waiting for a lease.
+    pub pending: u64,
+    /// Leased to a worker.
+    pub leased: u64,
+    /// Finished with a result.
+    pub done: u64,
+    /// Failed for good.
+    pub failed: u64,
+}
+
+/// What `coordctl status` shows.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct StatusSummary {
+    /// Campaign totals.
+    pub jobs: StateCounts,
+    /// Per group.
+    pub groups: Vec<StateCounts>,
+    /// Workers seen within three heartbeat TTLs.
+    pub workers_alive: u64,
+    /// Results stored in the last minute.
+    pub completions_per_minute: f64,
+    /// CPU seconds of all stored results.
+    pub cpu_seconds: f64,
+    /// Seconds of work lost to expired leases.
+    pub wasted_cpu_seconds: f64,
+    /// Estimated seconds to finish (None when unknown).
+    pub eta_seconds: Option<f64>,
+    /// Preemptions (releases) over all jobs.
+    pub preemptions: u64,
+    /// Expired leases over all jobs.
+    pub expirations: u64,
+    /// Error attempts over all jobs.
+    pub attempts: u64,
+}
+
+/// One stored result.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ResultRecord {
+    /// Job id.
+    pub job_id: u64,
+    /// Job key (campaign/identity).
+    pub job_key: String,
+    /// Phase.
+    pub phase: String,
+    /// The output, JSON.
+    pub result_json: String,
+    /// The binary side-car (packed overlap matrix for sweeps).
+    #[serde(skip)]
+    pub blob: Vec<u8>,
+    /// Attempt that produced it.
+    pub attempt: u32,
+    /// Worker that produced it.
+    pub worker_id: u64,
+    /// Provenance.
+    pub provenance: Provenance,
+}
+
+/// A registered worker.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct WorkerRecord {
+    /// Worker id.
+    pub worker_id: u64,
+    /// Registration.
+    pub registration: WorkerRegistration,
+    /// Last contact.
+    pub last_seen_ms: i64,
+    /// Seen recently.
+    pub alive: bool,
+    /// Live leases held.
+    pub leases: u64,
+}
+
+/// What `coordctl submit` reports per phase.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct PhaseCount {
+    /// Phase.
+    pub phase: String,
+    /// Jobs of the campaign in this phase.
+    pub total: u64,
+    /// Jobs this submission added.
+    pub added: u64,
+}
+
+/// The outcome of a submission.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct SubmitSummary {
+    /// Campaign id.
+    pub campaign_id: u64,
+    /// Campaign name.
+    pub name: String,
+    /// Per phase.
+    pub phases: Vec<PhaseCount>,
+}
+
+/// Which jobs to resubmit.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Selector {
+    /// Every failed job.
+    Failed,
+    /// These jobs.
+    Jobs(Vec<u64>),
+    /// Every job of a phase.
+    Phase(String),
+}
+
+/// How `status` groups jobs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum GroupBy {
+    /// By phase.
+    Phase,
+    /// By optimizer (training and co-optimization jobs).
+    Method,
+    /// By design index (sweep and training jobs).
+    Design,
+}

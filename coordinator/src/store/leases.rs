@@ -1,0 +1,356 @@
+//! Lease operations: grant, heartbeat, checkpoint, complete, fail, release, reap.
+//! Every check of a lease (fencing) happens in the transaction that writes.
+
+use sqlx::{Row, Sqlite, Transaction};
+
+use super::Store;
+use crate::error::{CoordError, CoordResult};
+use crate::lease::{self, AfterError, LeasePolicy, LeaseView};
+use crate::records::{LeaseCheck, LeaseGrant, Provenance};
+
+async fn lease_view(tx: &mut Transaction<'_, Sqlite>, lease_id: i64) -> CoordResult<Option<LeaseView>> {
+    let row = sqlx::query(
+        "SELECT l.id, l.worker_id, l.expires_ms, l.state AS lstate, j.current_lease, j.state AS jstate
+         FROM leases l JOIN jobs j ON j.id = l.job_id WHERE l.id = ?",
+    )
+    .bind(lease_id)
+    .fetch_optional(&mut **tx)
+    .await?;
+    Ok(row.map(|r| LeaseView {
+        lease_id: r.get("id"),
+        worker_id: r.get("worker_id"),
+        expires_ms: r.get("expires_ms"),
+        lease_state: r.get("lstate"),
+        job_current_lease: r.get("current_lease"),
+        job_state: r.get("jstate"),
+    }))
+}
+
+async fn fenced(tx: &mut Transaction<'_, Sqlite>, lease_id: u64, worker_id: u64, now: i64) -> CoordResult<()> {
+    let view = lease_view(tx, lease_id as i64).await?;
+    lease::fence(view.as_ref(), worker_id as i64, now).map_err(|reason| CoordError::Fenced { lease: lease_id, reason })
+}
+
+async fn job_of(tx: &mut Transaction<'_, Sqlite>, lease_id: u64) -> CoordResult<i64> {
+    Ok(sqlx::query_scalar("SELECT job_id FROM leases WHERE id = ?").bind(lease_id as i64).fetch_one(&mut **tx).await?)
+}
+
+async fn touch_worker(tx: &mut Transaction<'_, Sqlite>, worker_id: u64, now: i64) -> CoordResult<()> {
+    sqlx::query("UPDATE workers SET last_seen_ms = ? WHERE id = ?").bind(now).bind(worker_id as i64).execute(&mut **tx).await?;
+    Ok(())
+}
+
+impl Store {
+    /// Grants up to `max` leases on pending jobs, oldest first. With `remaining_s > 0`,
+    /// phases whose finished jobs took longer on average than that are skipped.
+    pub async fn acquire(
+        &self,
+        worker_id: u64,
+        max: u32,
+        remaining_s: u64,
+        policy: &LeasePolicy,
+        now: i64,
+    ) -> CoordResult<Vec<LeaseGrant>> {
+        let mut tx = self.pool.begin().await?;
+        let known: Option<i64> =
+            sqlx::query_scalar("SELECT id FROM workers WHERE id = ?").bind(worker_id as i64).fetch_optional(&mut *tx).await?;
+        if known.is_none() {
+            return Err(CoordError::NotFound(format!("worker {worker_id} (register first)")));
+        }
+        touch_worker(&mut tx, worker_id, now).await?;
+        let mut too_long: Vec<String> = Vec::new();
+        if remaining_s > 0 {
+            let rows = sqlx::query("SELECT phase, AVG(wall_seconds) AS w FROM results GROUP BY phase").fetch_all(&mut *tx).await?;
+            for r in rows {
+                let w: f64 = r.get("w");
+                if w > remaining_s as f64 {
+                    too_long.push(r.get("phase"));
+                }
+            }
+        }
+        let rows = sqlx::query(
+            "SELECT j.id, j.identity, j.phase, j.spec, j.leases, c.seed FROM jobs j JOIN campaigns c ON c.id = j.campaign_id
+             WHERE j.state = 'pending' AND j.not_before_ms <= ? ORDER BY j.id LIMIT ?",
+        )
+        .bind(now)
+        .bind((max as i64 + too_long.len() as i64 * 64).min(10_000))
+        .fetch_all(&mut *tx)
+        .await?;
+        let mut grants = Vec::new();
+        for r in rows {
+            if grants.len() >= max as usize {
+                break;
+            }
+            let phase: String = r.get("phase");
+            if too_long.contains(&phase) {
+                continue;
+            }
+            let job_id: i64 = r.get("id");
+            let attempt = r.get::<i64, _>("leases") + 1;
+            let expires = policy.expiry(now);
+            let lease_id = sqlx::query(
+                "INSERT INTO leases (job_id, attempt, worker_id, granted_ms, expires_ms, last_heartbeat_ms, state)
+                 VALUES (?, ?, ?, ?, ?, ?, 'live')",
+            )
+            .bind(job_id)
+            .bind(attempt)
+            .bind(worker_id as i64)
+            .bind(now)
+            .bind(expires)
+            .bind(now)
+            .execute(&mut *tx)
+            .await?
+            .last_insert_rowid();
+            sqlx::query("UPDATE jobs SET state = 'leased', current_lease = ?, leases = leases + 1, updated_ms = ? WHERE id = ?")
+                .bind(lease_id)
+                .bind(now)
+                .bind(job_id)
+                .execute(&mut *tx)
+                .await?;
+            let checkpoint: Option<Vec<u8>> = sqlx::query_scalar("SELECT data FROM checkpoints WHERE job_id = ?")
+                .bind(job_id)
+                .fetch_optional(&mut *tx)
+                .await?;
+            grants.push(LeaseGrant {
+                lease_id: lease_id as u64,
+                job_id: job_id as u64,
+                identity: r.get("identity"),
+                attempt: attempt as u32,
+                spec_json: r.get("spec"),
+                checkpoint: checkpoint.unwrap_or_default(),
+                expires_ms: expires,
+                campaign_seed: r.get::<i64, _>("seed") as u64,
+            });
+        }
+        tx.commit().await?;
+        Ok(grants)
+    }
+
+    /// Extends every listed lease that is still valid; reports the others.
+    pub async fn heartbeat(&self, worker_id: u64, lease_ids: &[u64], policy: &LeasePolicy, now: i64) -> CoordResult<Vec<LeaseCheck>> {
+        let mut tx = self.pool.begin().await?;
+        touch_worker(&mut tx, worker_id, now).await?;
+        let mut out = Vec::with_capacity(lease_ids.len());
+        for &id in lease_ids {
+            match fenced(&mut tx, id, worker_id, now).await {
+                Ok(()) => {
+                    let expires = policy.expiry(now);
+                    sqlx::query("UPDATE leases SET expires_ms = ?, last_heartbeat_ms = ? WHERE id = ?")
+                        .bind(expires)
+                        .bind(now)
+                        .bind(id as i64)
+                        .execute(&mut *tx)
+                        .await?;
+                    out.push(LeaseCheck { lease_id: id, valid: true, reason: String::new(), expires_ms: expires });
+                }
+                Err(CoordError::Fenced { reason, .. }) => {
+                    out.push(LeaseCheck { lease_id: id, valid: false, reason: reason.to_string(), expires_ms: 0 })
+                }
+                Err(e) => return Err(e),
+            }
+        }
+        tx.commit().await?;
+        Ok(out)
+    }
+
+    /// Stores the latest checkpoint of a leased job.
+    pub async fn put_checkpoint(
+        &self,
+        worker_id: u64,
+        lease_id: u64,
+        version: u32,
+        data: &[u8],
+        cpu_seconds: f64,
+        now: i64,
+    ) -> CoordResult<()> {
+        let mut tx = self.pool.begin().await?;
+        fenced(&mut tx, lease_id, worker_id, now).await?;
+        let job_id = job_of(&mut tx, lease_id).await?;
+        let hash = format!("{:016x}", goodbody_common::rng::stable_hash(data));
+        sqlx::query(
+            "INSERT INTO checkpoints (job_id, lease_id, version, data, hash, cpu_seconds, created_ms) VALUES (?, ?, ?, ?, ?, ?, ?)
+             ON CONFLICT(job_id) DO UPDATE SET lease_id = excluded.lease_id, version = excluded.version, data = excluded.data,
+             hash = excluded.hash, cpu_seconds = excluded.cpu_seconds, created_ms = excluded.created_ms",
+        )
+        .bind(job_id)
+        .bind(lease_id as i64)
+        .bind(version as i64)
+        .bind(data)
+        .bind(&hash)
+        .bind(cpu_seconds)
+        .bind(now)
+        .execute(&mut *tx)
+        .await?;
+        sqlx::query("UPDATE leases SET last_checkpoint_ms = ? WHERE id = ?").bind(now).bind(lease_id as i64).execute(&mut *tx).await?;
+        tx.commit().await?;
+        Ok(())
+    }
+
+    /// Stores a result and marks its job done. A repeat with the same lease is a
+    /// harmless duplicate (returns true); any other stale lease is refused.
+    pub async fn complete(
+        &self,
+        worker_id: u64,
+        lease_id: u64,
+        phase: &str,
+        payload: &str,
+        blob: &[u8],
+        prov: &Provenance,
+        now: i64,
+    ) -> CoordResult<bool> {
+        let mut tx = self.pool.begin().await?;
+        if let Err(e) = fenced(&mut tx, lease_id, worker_id, now).await {
+            let same: Option<i64> =
+                sqlx::query_scalar("SELECT job_id FROM results WHERE lease_id = ?").bind(lease_id as i64).fetch_optional(&mut *tx).await?;
+            return if same.is_some() { Ok(true) } else { Err(e) };
+        }
+        let row = sqlx::query("SELECT l.job_id, l.attempt, j.phase FROM leases l JOIN jobs j ON j.id = l.job_id WHERE l.id = ?")
+            .bind(lease_id as i64)
+            .fetch_one(&mut *tx)
+            .await?;
+        let job_id: i64 = row.get("job_id");
+        let job_phase: String = row.get("phase");
+        if job_phase != phase {
+            return Err(CoordError::InvalidArgument(format!("a {phase} result for a {job_phase} job")));
+        }
+        let prior_cpu: f64 = sqlx::query_scalar("SELECT COALESCE(SUM(cpu_seconds), 0.0) FROM checkpoints WHERE job_id = ? AND lease_id <> ?")
+            .bind(job_id)
+            .bind(lease_id as i64)
+            .fetch_one(&mut *tx)
+            .await?;
+        sqlx::query(
+            "INSERT INTO results (job_id, lease_id, phase, payload, blob, worker_id, host, slurm_job_id, slurm_array_job_id,
+             slurm_array_task_id, slurm_restart_count, attempt, cpu_seconds, wall_seconds, build, created_ms)
+             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+        )
+        .bind(job_id)
+        .bind(lease_id as i64)
+        .bind(phase)
+        .bind(payload)
+        .bind(blob)
+        .bind(worker_id as i64)
+        .bind(&prov.host)
+        .bind(&prov.slurm.job_id)
+        .bind(&prov.slurm.array_job_id)
+        .bind(&prov.slurm.array_task_id)
+        .bind(prov.slurm.restart_count as i64)
+        .bind(row.get::<i64, _>("attempt"))
+        .bind(prov.cpu_seconds + prior_cpu)
+        .bind(prov.wall_seconds)
+        .bind(&prov.build)
+        .bind(now)
+        .execute(&mut *tx)
+        .await?;
+        sqlx::query("UPDATE jobs SET state = 'done', current_lease = NULL, updated_ms = ? WHERE id = ?")
+            .bind(now)
+            .bind(job_id)
+            .execute(&mut *tx)
+            .await?;
+        sqlx::query("UPDATE leases SET state = 'done' WHERE id = ?").bind(lease_id as i64).execute(&mut *tx).await?;
+        sqlx::query("DELETE FROM checkpoints WHERE job_id = ?").bind(job_id).execute(&mut *tx).await?;
+        tx.commit().await?;
+        Ok(false)
+    }
+
+    /// Records a job error: charges an attempt, then retries after backoff or fails.
+    pub async fn fail(&self, worker_id: u64, lease_id: u64, error: &str, now: i64) -> CoordResult<()> {
+        let mut tx = self.pool.begin().await?;
+        fenced(&mut tx, lease_id, worker_id, now).await?;
+        let job_id = job_of(&mut tx, lease_id).await?;
+        let r = sqlx::query("SELECT attempts, max_attempts, backoff_ms FROM jobs WHERE id = ?").bind(job_id).fetch_one(&mut *tx).await?;
+        let attempts = r.get::<i64, _>("attempts") + 1;
+        let (state, not_before) = match lease::after_error(attempts, r.get("max_attempts"), r.get("backoff_ms"), now) {
+            AfterError::Fail => ("failed", 0),
+            AfterError::Retry { not_before_ms } => ("pending", not_before_ms),
+        };
+        let error: String = error.chars().take(4000).collect();
+        sqlx::query(
+            "UPDATE jobs SET state = ?, attempts = ?, last_error = ?, not_before_ms = ?, current_lease = NULL, updated_ms = ? WHERE id = ?",
+        )
+        .bind(state)
+        .bind(attempts)
+        .bind(&error)
+        .bind(not_before)
+        .bind(now)
+        .bind(job_id)
+        .execute(&mut *tx)
+        .await?;
+        sqlx::query("UPDATE leases SET state = 'failed' WHERE id = ?").bind(lease_id as i64).execute(&mut *tx).await?;
+        tx.commit().await?;
+        Ok(())
+    }
+
+    /// Gives leases back without charging an attempt (preemption, shutdown). Leases
+    /// that are no longer valid are skipped: there is nothing left to release.
+    pub async fn release(&self, worker_id: u64, lease_ids: &[u64], now: i64) -> CoordResult<u64> {
+        let mut tx = self.pool.begin().await?;
+        let mut released = 0;
+        for &id in lease_ids {
+            if fenced(&mut tx, id, worker_id, now).await.is_err() {
+                continue;
+            }
+            let job_id = job_of(&mut tx, id).await?;
+            sqlx::query(
+                "UPDATE jobs SET state = 'pending', preemptions = preemptions + 1, current_lease = NULL, not_before_ms = 0,
+                 updated_ms = ? WHERE id = ?",
+            )
+            .bind(now)
+            .bind(job_id)
+            .execute(&mut *tx)
+            .await?;
+            sqlx::query("UPDATE leases SET state = 'released' WHERE id = ?").bind(id as i64).execute(&mut *tx).await?;
+            released += 1;
+        }
+        tx.commit().await?;
+        Ok(released)
+    }
+
+    /// Returns the jobs of expired leases to pending (failing those that lost too many).
+    pub async fn reap(&self, policy: &LeasePolicy, now: i64) -> CoordResult<u64> {
+        let mut tx = self.pool.begin().await?;
+        let rows = sqlx::query(
+            "SELECT l.id, l.job_id, l.granted_ms, l.last_checkpoint_ms, l.last_heartbeat_ms, j.expirations
+             FROM leases l JOIN jobs j ON j.id = l.job_id WHERE l.state = 'live' AND l.expires_ms <= ?",
+        )
+        .bind(now)
+        .fetch_all(&mut *tx)
+        .await?;
+        for r in &rows {
+            let lease_id: i64 = r.get("id");
+            let job_id: i64 = r.get("job_id");
+            let wasted = lease::wasted_seconds(r.get("granted_ms"), r.get("last_checkpoint_ms"), r.get("last_heartbeat_ms"));
+            let expirations = r.get::<i64, _>("expirations") + 1;
+            let (state, error) = if expirations >= policy.max_lost_leases {
+                ("failed", Some(format!("lost its lease {expirations} times (workers crashed or hung)")))
+            } else {
+                ("pending", None)
+            };
+            sqlx::query(
+                "UPDATE jobs SET state = ?, expirations = ?, wasted_seconds = wasted_seconds + ?, current_lease = NULL,
+                 last_error = COALESCE(?, last_error), updated_ms = ? WHERE id = ? AND current_lease = ?",
+            )
+            .bind(state)
+            .bind(expirations)
+            .bind(wasted)
+            .bind(error)
+            .bind(now)
+            .bind(job_id)
+            .bind(lease_id)
+            .execute(&mut *tx)
+            .await?;
+            sqlx::query("UPDATE leases SET state = 'expired' WHERE id = ?").bind(lease_id).execute(&mut *tx).await?;
+        }
+        tx.commit().await?;
+        Ok(rows.len() as u64)
+    }
+
+    /// On coordinator start: gives every live lease a grace window so that connected
+    /// workers re-attach instead of losing their work.
+    pub async fn grant_restart_grace(&self, policy: &LeasePolicy, now: i64) -> CoordResult<u64> {
+        let r = sqlx::query("UPDATE leases SET expires_ms = MAX(expires_ms, ?) WHERE state = 'live'")
+            .bind(policy.after_restart(0, now))
+            .execute(&self.pool)
+            .await?;
+        Ok(r.rows_affected())
+    }
+}

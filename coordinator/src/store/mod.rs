@@ -1,0 +1,196 @@
+//! The SQLite store: the only module that writes SQL.
+//!
+//! One file holds the whole campaign state (WAL journal, `synchronous = NORMAL`). All
+//! access goes through a single connection, so there is exactly one writer and every
+//! multi-statement change is one transaction: a crash (kill -9) loses at most the
+//! request in flight, never half of one. `synchronous = NORMAL` in WAL mode survives
+//! process crashes; on power loss or an OS crash the last transactions before it may
+//! be rolled back (never corrupted), which workers then redo.
+
+mod leases;
+mod queries;
+
+use std::path::Path;
+use std::str::FromStr;
+use std::time::Duration;
+
+use goodbody_common::campaign::Campaign;
+use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteSynchronous};
+use sqlx::Row;
+
+use crate::error::{CoordError, CoordResult};
+use crate::records::{PhaseCount, SubmitSummary, WorkerRegistration};
+
+/// Numbered migrations, applied in order once each.
+const MIGRATIONS: &[(i64, &str)] = &[(1, include_str!("../../migrations/0001_init.sql"))];
+
+/// The campaign database.
+#[derive(Debug, Clone)]
+pub struct Store {
+    pool: SqlitePool,
+}
+
+impl Store {
+    /// Opens (creating if needed) the database at `path` and applies migrations.
+    pub async fn open(path: &Path) -> CoordResult<Self> {
+        let opts = SqliteConnectOptions::from_str(&format!("sqlite://{}", path.display()))
+            .map_err(|e| CoordError::InvalidArgument(format!("database path {}: {e}", path.display())))?
+            .create_if_missing(true)
+            .journal_mode(SqliteJournalMode::Wal)
+            .synchronous(SqliteSynchronous::Normal)
+            .foreign_keys(true)
+            .busy_timeout(Duration::from_secs(30));
+        let pool = SqlitePoolOptions::new()
+            .max_connections(1)
+            .min_connections(1)
+            .acquire_timeout(Duration::from_secs(60))
+            .connect_with(opts)
+            .await?;
+        let store = Self { pool };
+        store.migrate().await?;
+        Ok(store)
+    }
+
+    /// Opens an existing database for reading (offline `status`, `export`, `report`).
+    pub async fn open_existing(path: &Path) -> CoordResult<Self> {
+        if !path.exists() {
+            return Err(CoordError::NotFound(format!("database {}", path.display())));
+        }
+        Self::open(path).await
+    }
+
+    async fn migrate(&self) -> CoordResult<()> {
+        let mut tx = self.pool.begin().await?;
+        sqlx::query("CREATE TABLE IF NOT EXISTS schema_migrations (version INTEGER PRIMARY KEY, applied_ms INTEGER NOT NULL)")
+            .execute(&mut *tx)
+            .await?;
+        for (version, sql) in MIGRATIONS {
+            let done: Option<i64> = sqlx::query_scalar("SELECT version FROM schema_migrations WHERE version = ?")
+                .bind(version)
+                .fetch_optional(&mut *tx)
+                .await?;
+            if done.is_none() {
+                sqlx::raw_sql(sql).execute(&mut *tx).await?;
+                sqlx::query("INSERT INTO schema_migrations (version, applied_ms) VALUES (?, 0)")
+                    .bind(version)
+                    .execute(&mut *tx)
+                    .await?;
+            }
+        }
+        tx.commit().await?;
+        Ok(())
+    }
+
+    /// Stores a campaign and its jobs. Re-submitting the same campaign adds nothing;
+    /// a different campaign under an existing name is refused.
+    pub async fn submit(&self, c: &Campaign, source: &str, now: i64) -> CoordResult<SubmitSummary> {
+        let mut tx = self.pool.begin().await?;
+        let existing = sqlx::query("SELECT id, seed FROM campaigns WHERE name = ?")
+            .bind(&c.name)
+            .fetch_optional(&mut *tx)
+            .await?;
+        let campaign_id: i64 = match existing {
+            Some(row) => {
+                let seed: i64 = row.get("seed");
+                if seed as u64 != c.seed {
+                    return Err(CoordError::FailedPrecondition(format!(
+                        "campaign '{}' already exists with seed {seed}; a changed seed would change every result",
+                        c.name
+                    )));
+                }
+                row.get("id")
+            }
+            None => sqlx::query("INSERT INTO campaigns (name, seed, source, created_ms) VALUES (?, ?, ?, ?)")
+                .bind(&c.name)
+                .bind(c.seed as i64)
+                .bind(source)
+                .bind(now)
+                .execute(&mut *tx)
+                .await?
+                .last_insert_rowid(),
+        };
+        let mut phases: Vec<PhaseCount> = Vec::new();
+        for job in &c.jobs {
+            let key = format!("{}:{}", c.name, job.identity);
+            let spec = serde_json::to_string(&job.spec).map_err(|e| CoordError::Internal(e.to_string()))?;
+            let prior: Option<String> =
+                sqlx::query_scalar("SELECT spec FROM jobs WHERE key = ?").bind(&key).fetch_optional(&mut *tx).await?;
+            let added = match prior {
+                Some(p) if p == spec => false,
+                Some(_) => {
+                    return Err(CoordError::FailedPrecondition(format!(
+                        "job {key} already exists with different settings; give the changed campaign a new name"
+                    )))
+                }
+                None => {
+                    sqlx::query(
+                        "INSERT INTO jobs (campaign_id, key, identity, phase, spec, state, max_attempts, backoff_ms, updated_ms)
+                         VALUES (?, ?, ?, ?, ?, 'pending', ?, ?, ?)",
+                    )
+                    .bind(campaign_id)
+                    .bind(&key)
+                    .bind(&job.identity)
+                    .bind(job.phase.name())
+                    .bind(&spec)
+                    .bind(c.max_attempts as i64)
+                    .bind(c.retry_backoff_ms as i64)
+                    .bind(now)
+                    .execute(&mut *tx)
+                    .await?;
+                    true
+                }
+            };
+            match phases.iter_mut().find(|p| p.phase == job.phase.name()) {
+                Some(p) => {
+                    p.total += 1;
+                    p.added += added as u64;
+                }
+                None => phases.push(PhaseCount { phase: job.phase.name().into(), total: 1, added: added as u64 }),
+            }
+        }
+        tx.commit().await?;
+        Ok(SubmitSummary { campaign_id: campaign_id as u64, name: c.name.clone(), phases })
+    }
+
+    /// Registers a worker and returns its id.
+    pub async fn register_worker(&self, w: &WorkerRegistration, now: i64) -> CoordResult<u64> {
+        let id = sqlx::query(
+            "INSERT INTO workers (host, pid, slots, slurm_job_id, slurm_array_job_id, slurm_array_task_id,
+             slurm_restart_count, build, registered_ms, last_seen_ms) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+        )
+        .bind(&w.host)
+        .bind(w.pid as i64)
+        .bind(w.slots as i64)
+        .bind(&w.slurm.job_id)
+        .bind(&w.slurm.array_job_id)
+        .bind(&w.slurm.array_task_id)
+        .bind(w.slurm.restart_count as i64)
+        .bind(&w.build)
+        .bind(now)
+        .bind(now)
+        .execute(&self.pool)
+        .await?
+        .last_insert_rowid();
+        Ok(id as u64)
+    }
+
+    /// Writes a consistent snapshot of the database to `path` (`VACUUM INTO`).
+    pub async fn backup(&self, path: &Path) -> CoordResult<()> {
+        if path.exists() {
+            return Err(CoordError::FailedPrecondition(format!("{} already exists", path.display())));
+        }
+        sqlx::query("VACUUM INTO ?").bind(path.display().to_string()).execute(&self.pool).await?;
+        Ok(())
+    }
+
+    /// Runs SQLite's integrity check; returns its report ("ok" when sound).
+    pub async fn integrity_check(&self) -> CoordResult<String> {
+        let rows: Vec<String> = sqlx::query_scalar("PRAGMA integrity_check").fetch_all(&self.pool).await?;
+        Ok(rows.join("; "))
+    }
+
+    /// Closes the pool, checkpointing the WAL.
+    pub async fn close(&self) {
+        self.pool.close().await;
+    }
+}

@@ -1,0 +1,227 @@
+//! Read-side queries (status, export, workers) and the admin changes (resubmit, cancel).
+
+use sqlx::Row;
+
+use super::Store;
+use crate::error::{CoordError, CoordResult};
+use crate::records::{
+    GroupBy, Provenance, ResultRecord, Selector, SlurmIds, StateCounts, StatusSummary, WorkerRecord, WorkerRegistration,
+};
+
+fn add(c: &mut StateCounts, state: &str, n: u64) {
+    match state {
+        "pending" => c.pending += n,
+        "leased" => c.leased += n,
+        "done" => c.done += n,
+        "failed" => c.failed += n,
+        _ => {}
+    }
+}
+
+impl Store {
+    /// Job counts, workers, throughput, CPU time and ETA.
+    pub async fn status(&self, by: GroupBy, alive_within_ms: i64, now: i64) -> CoordResult<StatusSummary> {
+        let group = match by {
+            GroupBy::Phase => "phase",
+            GroupBy::Method => {
+                "COALESCE(json_extract(spec, '$.spec.method'), json_extract(spec, '$.spec.variant'), phase)"
+            }
+            GroupBy::Design => "COALESCE(CAST(json_extract(spec, '$.design') AS TEXT), CAST(json_extract(spec, '$.design_index') AS TEXT), phase)",
+        };
+        let sql = format!("SELECT {group} AS g, state, COUNT(*) AS n FROM jobs GROUP BY g, state ORDER BY g");
+        let rows = sqlx::query(&sql).fetch_all(&self.pool).await?;
+        let mut s = StatusSummary { jobs: StateCounts { group: "total".into(), ..Default::default() }, ..Default::default() };
+        for r in rows {
+            let g: String = r.try_get("g").unwrap_or_else(|_| "?".into());
+            let state: String = r.get("state");
+            let n = r.get::<i64, _>("n") as u64;
+            add(&mut s.jobs, &state, n);
+            match s.groups.iter_mut().find(|c| c.group == g) {
+                Some(c) => add(c, &state, n),
+                None => {
+                    let mut c = StateCounts { group: g, ..Default::default() };
+                    add(&mut c, &state, n);
+                    s.groups.push(c);
+                }
+            }
+        }
+        let t = sqlx::query(
+            "SELECT COALESCE(SUM(preemptions), 0) AS p, COALESCE(SUM(expirations), 0) AS e, COALESCE(SUM(attempts), 0) AS a,
+             COALESCE(SUM(wasted_seconds), 0.0) AS w FROM jobs",
+        )
+        .fetch_one(&self.pool)
+        .await?;
+        s.preemptions = t.get::<i64, _>("p") as u64;
+        s.expirations = t.get::<i64, _>("e") as u64;
+        s.attempts = t.get::<i64, _>("a") as u64;
+        s.wasted_cpu_seconds = t.get("w");
+        s.cpu_seconds = sqlx::query_scalar("SELECT COALESCE(SUM(cpu_seconds), 0.0) FROM results").fetch_one(&self.pool).await?;
+        let last_minute: i64 =
+            sqlx::query_scalar("SELECT COUNT(*) FROM results WHERE created_ms > ?").bind(now - 60_000).fetch_one(&self.pool).await?;
+        s.completions_per_minute = last_minute as f64;
+        let last5: i64 =
+            sqlx::query_scalar("SELECT COUNT(*) FROM results WHERE created_ms > ?").bind(now - 300_000).fetch_one(&self.pool).await?;
+        let remaining = s.jobs.pending + s.jobs.leased;
+        s.eta_seconds = if remaining == 0 {
+            Some(0.0)
+        } else if last5 > 0 {
+            let first: i64 = sqlx::query_scalar("SELECT MIN(created_ms) FROM results WHERE created_ms > ?")
+                .bind(now - 300_000)
+                .fetch_one(&self.pool)
+                .await?;
+            let span = ((now - first).max(1_000)) as f64 / 1000.0;
+            Some(remaining as f64 / (last5 as f64 / span))
+        } else {
+            None
+        };
+        s.workers_alive = sqlx::query_scalar::<_, i64>("SELECT COUNT(*) FROM workers WHERE last_seen_ms > ?")
+            .bind(now - alive_within_ms)
+            .fetch_one(&self.pool)
+            .await? as u64;
+        Ok(s)
+    }
+
+    /// Every stored result of a phase (all phases with `None`), in job order.
+    pub async fn export(&self, phase: Option<&str>) -> CoordResult<Vec<ResultRecord>> {
+        let rows = sqlx::query(
+            "SELECT j.id, j.key, r.phase, r.payload, r.blob, r.attempt, r.worker_id, r.host, r.slurm_job_id, r.slurm_array_job_id,
+             r.slurm_array_task_id, r.slurm_restart_count, r.cpu_seconds, r.wall_seconds, r.build
+             FROM results r JOIN jobs j ON j.id = r.job_id WHERE (? IS NULL OR r.phase = ?) ORDER BY j.id",
+        )
+        .bind(phase)
+        .bind(phase)
+        .fetch_all(&self.pool)
+        .await?;
+        Ok(rows
+            .into_iter()
+            .map(|r| ResultRecord {
+                job_id: r.get::<i64, _>("id") as u64,
+                job_key: r.get("key"),
+                phase: r.get("phase"),
+                result_json: r.get("payload"),
+                blob: r.get("blob"),
+                attempt: r.get::<i64, _>("attempt") as u32,
+                worker_id: r.get::<i64, _>("worker_id") as u64,
+                provenance: Provenance {
+                    host: r.get("host"),
+                    slurm: SlurmIds {
+                        job_id: r.get("slurm_job_id"),
+                        array_job_id: r.get("slurm_array_job_id"),
+                        array_task_id: r.get("slurm_array_task_id"),
+                        restart_count: r.get::<i64, _>("slurm_restart_count") as u32,
+                    },
+                    cpu_seconds: r.get("cpu_seconds"),
+                    wall_seconds: r.get("wall_seconds"),
+                    build: r.get("build"),
+                },
+            })
+            .collect())
+    }
+
+    /// Registered workers, most recent first.
+    pub async fn workers(&self, alive_within_ms: i64, now: i64) -> CoordResult<Vec<WorkerRecord>> {
+        let rows = sqlx::query(
+            "SELECT w.*, (SELECT COUNT(*) FROM leases l WHERE l.worker_id = w.id AND l.state = 'live') AS live
+             FROM workers w ORDER BY w.id DESC LIMIT 10000",
+        )
+        .fetch_all(&self.pool)
+        .await?;
+        Ok(rows
+            .into_iter()
+            .map(|r| {
+                let last: i64 = r.get("last_seen_ms");
+                WorkerRecord {
+                    worker_id: r.get::<i64, _>("id") as u64,
+                    registration: WorkerRegistration {
+                        host: r.get("host"),
+                        pid: r.get::<i64, _>("pid") as u32,
+                        slots: r.get::<i64, _>("slots") as u32,
+                        slurm: SlurmIds {
+                            job_id: r.get("slurm_job_id"),
+                            array_job_id: r.get("slurm_array_job_id"),
+                            array_task_id: r.get("slurm_array_task_id"),
+                            restart_count: r.get::<i64, _>("slurm_restart_count") as u32,
+                        },
+                        build: r.get("build"),
+                    },
+                    last_seen_ms: last,
+                    alive: last > now - alive_within_ms,
+                    leases: r.get::<i64, _>("live") as u64,
+                }
+            })
+            .collect())
+    }
+
+    async fn select(&self, sel: &Selector) -> CoordResult<Vec<i64>> {
+        Ok(match sel {
+            Selector::Failed => sqlx::query_scalar("SELECT id FROM jobs WHERE state = 'failed' ORDER BY id").fetch_all(&self.pool).await?,
+            Selector::Phase(p) => {
+                sqlx::query_scalar("SELECT id FROM jobs WHERE phase = ? ORDER BY id").bind(p).fetch_all(&self.pool).await?
+            }
+            Selector::Jobs(ids) => {
+                let mut out = Vec::new();
+                for &id in ids {
+                    let found: Option<i64> =
+                        sqlx::query_scalar("SELECT id FROM jobs WHERE id = ?").bind(id as i64).fetch_optional(&self.pool).await?;
+                    out.push(found.ok_or_else(|| CoordError::NotFound(format!("job {id}")))?);
+                }
+                out
+            }
+        })
+    }
+
+    /// Returns jobs to pending with fresh attempt counts, dropping their results and
+    /// revoking their leases (the worker is told to stop at its next heartbeat).
+    pub async fn resubmit(&self, sel: &Selector, dry_run: bool, now: i64) -> CoordResult<Vec<u64>> {
+        let ids = self.select(sel).await?;
+        if !dry_run {
+            let mut tx = self.pool.begin().await?;
+            for &id in &ids {
+                sqlx::query("UPDATE leases SET state = 'revoked' WHERE job_id = ? AND state = 'live'").bind(id).execute(&mut *tx).await?;
+                sqlx::query("DELETE FROM results WHERE job_id = ?").bind(id).execute(&mut *tx).await?;
+                sqlx::query(
+                    "UPDATE jobs SET state = 'pending', attempts = 0, expirations = 0, not_before_ms = 0, current_lease = NULL,
+                     updated_ms = ? WHERE id = ?",
+                )
+                .bind(now)
+                .bind(id)
+                .execute(&mut *tx)
+                .await?;
+            }
+            tx.commit().await?;
+        }
+        Ok(ids.into_iter().map(|i| i as u64).collect())
+    }
+
+    /// Cancels jobs that are not finished (their leases are revoked).
+    pub async fn cancel(&self, sel: &Selector, now: i64) -> CoordResult<Vec<u64>> {
+        let ids = self.select(sel).await?;
+        let mut tx = self.pool.begin().await?;
+        let mut done = Vec::new();
+        for id in ids {
+            let r = sqlx::query(
+                "UPDATE jobs SET state = 'cancelled', current_lease = NULL, updated_ms = ? WHERE id = ? AND state IN ('pending', 'leased')",
+            )
+            .bind(now)
+            .bind(id)
+            .execute(&mut *tx)
+            .await?;
+            if r.rows_affected() > 0 {
+                sqlx::query("UPDATE leases SET state = 'revoked' WHERE job_id = ? AND state = 'live'").bind(id).execute(&mut *tx).await?;
+                done.push(id as u64);
+            }
+        }
+        tx.commit().await?;
+        Ok(done)
+    }
+
+    /// The state, attempts, preemptions and last error of one job (for tests and status).
+    pub async fn job_summary(&self, job_id: u64) -> CoordResult<(String, i64, i64, i64, Option<String>)> {
+        let r = sqlx::query("SELECT state, attempts, preemptions, expirations, last_error FROM jobs WHERE id = ?")
+            .bind(job_id as i64)
+            .fetch_optional(&self.pool)
+            .await?
+            .ok_or_else(|| CoordError::NotFound(format!("job {job_id}")))?;
+        Ok((r.get("state"), r.get("attempts"), r.get("preemptions"), r.get("expirations"), r.get("last_error")))
+    }
+}
