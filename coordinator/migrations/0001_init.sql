@@ -50,6 +50,7 @@ CREATE TABLE checkpoints (
     data        BLOB NOT NULL,
     hash        TEXT NOT NULL,
     cpu_seconds REAL NOT NULL,
+    base_cpu_seconds REAL NOT NULL DEFAULT 0,
     created_ms  INTEGER NOT NULL
 );
 

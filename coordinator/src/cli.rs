@@ -23,6 +23,165 @@ pub enum Command {
     Train(TrainArgs),
     /// Co-optimize body and policy with Borg MOEA (one co-optimization job).
     Coopt(CooptArgs),
+    /// Validate a campaign file and submit its jobs (submitting twice adds nothing).
+    Submit(SubmitArgs),
+    /// Job counts per phase, workers, throughput, CPU time and ETA.
+    Status(StatusArgs),
+    /// Return jobs to pending (failed ones, given ids, or a whole phase).
+    Resubmit(ResubmitArgs),
+    /// Cancel jobs that have not finished.
+    Cancel(CancelArgs),
+    /// Write one phase's results as CSV or JSON.
+    Export(ExportArgs),
+    /// List registered workers.
+    Workers(WorkersArgs),
+    /// Run a whole campaign on this machine: embedded coordinator and local workers.
+    Run(RunArgs),
+}
+
+/// How to reach a coordinator.
+#[derive(Debug, Args, Clone)]
+pub struct ConnArgs {
+    /// Coordinator URL (or GOODBODY_COORDINATOR), e.g. http://127.0.0.1:50051.
+    #[arg(long, env = "GOODBODY_COORDINATOR")]
+    pub coordinator: Option<String>,
+    /// File holding the shared token (else GOODBODY_TOKEN_FILE, else GOODBODY_TOKEN).
+    #[arg(long)]
+    pub token_file: Option<std::path::PathBuf>,
+    /// PEM CA certificate to trust when the coordinator uses TLS.
+    #[arg(long)]
+    pub tls_ca: Option<std::path::PathBuf>,
+}
+
+/// A coordinator, or a database file read directly.
+#[derive(Debug, Args, Clone)]
+pub struct SourceArgs {
+    /// Connection to a running coordinator.
+    #[command(flatten)]
+    pub conn: ConnArgs,
+    /// Read this campaign database directly instead (no server needed).
+    #[arg(long, conflicts_with = "coordinator")]
+    pub db: Option<std::path::PathBuf>,
+}
+
+/// Arguments of `coordctl submit`.
+#[derive(Debug, Args)]
+pub struct SubmitArgs {
+    /// The campaign file.
+    pub campaign: std::path::PathBuf,
+    /// Where to submit.
+    #[command(flatten)]
+    pub source: SourceArgs,
+    /// Print machine-readable JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Arguments of `coordctl status`.
+#[derive(Debug, Args)]
+pub struct StatusArgs {
+    /// Where to look.
+    #[command(flatten)]
+    pub source: SourceArgs,
+    /// Group by phase, method or design.
+    #[arg(long, default_value = "phase")]
+    pub by: String,
+    /// Keep showing live progress bars until every job is finished.
+    #[arg(long)]
+    pub watch: bool,
+    /// Print machine-readable JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Arguments of `coordctl resubmit`.
+#[derive(Debug, Args)]
+pub struct ResubmitArgs {
+    /// Where.
+    #[command(flatten)]
+    pub source: SourceArgs,
+    /// Every failed job.
+    #[arg(long, conflicts_with_all = ["job", "phase"])]
+    pub failed: bool,
+    /// These job ids.
+    #[arg(long, num_args = 1.., conflicts_with = "phase")]
+    pub job: Vec<u64>,
+    /// Every job of this phase (sweep, training, coopt, noop).
+    #[arg(long)]
+    pub phase: Option<String>,
+    /// Only list the jobs that would be resubmitted.
+    #[arg(long)]
+    pub dry_run: bool,
+    /// Print machine-readable JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Arguments of `coordctl cancel`.
+#[derive(Debug, Args)]
+pub struct CancelArgs {
+    /// Where.
+    #[command(flatten)]
+    pub source: SourceArgs,
+    /// These job ids.
+    #[arg(long, num_args = 1.., conflicts_with = "phase")]
+    pub job: Vec<u64>,
+    /// Every unfinished job of this phase.
+    #[arg(long)]
+    pub phase: Option<String>,
+}
+
+/// Arguments of `coordctl export`.
+#[derive(Debug, Args)]
+pub struct ExportArgs {
+    /// Where to read.
+    #[command(flatten)]
+    pub source: SourceArgs,
+    /// sweep, training, coopt or dtw.
+    #[arg(long)]
+    pub what: String,
+    /// csv or json.
+    #[arg(long, default_value = "csv")]
+    pub format: String,
+    /// Output file ("-" for standard output).
+    #[arg(long)]
+    pub out: std::path::PathBuf,
+    /// Leave out the provenance columns (worker, host, attempt, timings, SLURM ids).
+    #[arg(long)]
+    pub no_provenance: bool,
+}
+
+/// Arguments of `coordctl workers`.
+#[derive(Debug, Args)]
+pub struct WorkersArgs {
+    /// Where to look.
+    #[command(flatten)]
+    pub source: SourceArgs,
+    /// Print machine-readable JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Arguments of `coordctl run`.
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    /// The campaign file.
+    pub campaign: std::path::PathBuf,
+    /// The campaign database (default: OUT/campaign.db).
+    #[arg(long)]
+    pub db: Option<std::path::PathBuf>,
+    /// Local workers (default: the number of cores).
+    #[arg(long)]
+    pub workers: Option<usize>,
+    /// Output folder for the database and the report (default: out/NAME).
+    #[arg(long)]
+    pub out: Option<std::path::PathBuf>,
+    /// Checkpoint running jobs this often.
+    #[arg(long, value_parser = goodbody_worker::flags::parse_duration, default_value = "30s")]
+    pub checkpoint_every: std::time::Duration,
+    /// Do not show progress bars.
+    #[arg(long)]
+    pub quiet: bool,
 }
 
 /// Simulation parameters shared by the local science commands.

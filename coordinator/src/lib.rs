@@ -2,8 +2,15 @@
 //! the `coordctl` command line.
 
 pub mod cli;
+pub mod client;
+pub mod convert;
+pub mod ctl;
+pub mod embedded;
 pub mod error;
+pub mod export;
 pub mod lease;
 pub mod local;
 pub mod records;
+pub mod server;
+pub mod service;
 pub mod store;

@@ -1,4 +1,10 @@
-//! The goodbody worker. The lease loop arrives with the coordinator; for now this
-//! crate only re-exports the job runners it will drive.
+//! The goodbody worker: a stateless process that pulls leases from the coordinator,
+//! runs their jobs on threads of their own, and reports heartbeats, checkpoints and
+//! results back.
 
-pub use goodbody_common::sweep::sweep_design;
+pub mod flags;
+pub mod rpc;
+pub mod runner;
+pub mod session;
+
+pub use session::{run, ExitReason, WorkerConfig};

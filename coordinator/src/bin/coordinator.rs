@@ -1,1 +1,109 @@
-fn main() {}
+//! `coordinator`: the goodbody gRPC coordinator over one SQLite file.
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::time::Duration;
+
+use clap::Parser;
+use goodbody_coordinator::lease::{LeasePolicy, SystemClock};
+use goodbody_coordinator::server::{self, ServerConfig};
+use goodbody_coordinator::store::Store;
+use goodbody_worker::flags::{parse_duration, read_token};
+
+/// The goodbody coordinator.
+#[derive(Debug, Parser)]
+#[command(name = "coordinator", version, about)]
+struct Args {
+    /// The campaign database (created if missing). Keep it on node-local disk.
+    #[arg(long)]
+    db: PathBuf,
+    /// Address to listen on, e.g. 127.0.0.1:50051 (port 0 picks a free port).
+    #[arg(long, default_value = "127.0.0.1:50051")]
+    listen: SocketAddr,
+    /// File holding the shared token (else GOODBODY_TOKEN_FILE, else GOODBODY_TOKEN).
+    #[arg(long)]
+    token_file: Option<PathBuf>,
+    /// PEM certificate for TLS (with --tls-key).
+    #[arg(long, requires = "tls_key")]
+    tls_cert: Option<PathBuf>,
+    /// PEM private key for TLS (with --tls-cert).
+    #[arg(long, requires = "tls_cert")]
+    tls_key: Option<PathBuf>,
+    /// Lease lifetime without a heartbeat.
+    #[arg(long, value_parser = parse_duration, default_value = "30s")]
+    lease_ttl: Duration,
+    /// Grace given to live leases when the coordinator starts.
+    #[arg(long, value_parser = parse_duration, default_value = "30s")]
+    restart_grace: Duration,
+    /// Write the bound address to this file once listening (for scripts and SLURM).
+    #[arg(long)]
+    addr_file: Option<PathBuf>,
+}
+
+async fn shutdown_signal() {
+    use tokio::signal::unix::{signal, SignalKind};
+    let mut term = signal(SignalKind::terminate()).expect("install SIGTERM handler");
+    let mut int = signal(SignalKind::interrupt()).expect("install SIGINT handler");
+    tokio::select! {
+        _ = term.recv() => {}
+        _ = int.recv() => {}
+    }
+    tracing::info!("shutting down");
+}
+
+async fn serve(args: Args) -> anyhow::Result<()> {
+    let token = read_token(args.token_file.as_deref())?;
+    if token.is_none() && !args.listen.ip().is_loopback() {
+        anyhow::bail!("refusing to listen on non-loopback address {} without a token (--token-file or GOODBODY_TOKEN)", args.listen);
+    }
+    let tls = match (&args.tls_cert, &args.tls_key) {
+        (Some(c), Some(k)) => Some((
+            std::fs::read(c).map_err(|e| anyhow::anyhow!("--tls-cert {}: {e}", c.display()))?,
+            std::fs::read(k).map_err(|e| anyhow::anyhow!("--tls-key {}: {e}", k.display()))?,
+        )),
+        _ => None,
+    };
+    let config = ServerConfig {
+        policy: LeasePolicy {
+            ttl_ms: args.lease_ttl.as_millis() as i64,
+            restart_grace_ms: args.restart_grace.as_millis() as i64,
+            ..LeasePolicy::default()
+        },
+        token,
+        tls,
+        ..ServerConfig::default()
+    };
+    let store = Store::open(&args.db).await.map_err(|e| anyhow::anyhow!("--db {}: {e}", args.db.display()))?;
+    let listener = tokio::net::TcpListener::bind(args.listen).await.map_err(|e| anyhow::anyhow!("--listen {}: {e}", args.listen))?;
+    let addr = listener.local_addr()?;
+    println!("listening on {addr}");
+    if let Some(f) = &args.addr_file {
+        std::fs::write(f, format!("{addr}\n")).map_err(|e| anyhow::anyhow!("--addr-file {}: {e}", f.display()))?;
+    }
+    tracing::info!(%addr, db = %args.db.display(), "coordinator ready");
+    server::run(listener, store, config, Arc::new(SystemClock), shutdown_signal()).await
+}
+
+fn main() -> ExitCode {
+    let args = Args::parse();
+    tracing_subscriber::fmt()
+        .with_env_filter(tracing_subscriber::EnvFilter::try_from_env("GOODBODY_LOG").unwrap_or_else(|_| "info".into()))
+        .with_writer(std::io::stderr)
+        .init();
+    let rt = match tokio::runtime::Builder::new_multi_thread().enable_all().build() {
+        Ok(rt) => rt,
+        Err(e) => {
+            eprintln!("coordinator: error: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    match rt.block_on(serve(args)) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("coordinator: error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -126,6 +126,12 @@ impl Store {
         Ok(grants)
     }
 
+    /// Jobs still pending or leased, over all campaigns.
+    pub async fn remaining_jobs(&self) -> CoordResult<u64> {
+        let n: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM jobs WHERE state IN ('pending', 'leased')").fetch_one(&self.pool).await?;
+        Ok(n as u64)
+    }
+
     /// Extends every listed lease that is still valid; reports the others.
     pub async fn heartbeat(&self, worker_id: u64, lease_ids: &[u64], policy: &LeasePolicy, now: i64) -> CoordResult<Vec<LeaseCheck>> {
         let mut tx = self.pool.begin().await?;
@@ -167,10 +173,25 @@ impl Store {
         fenced(&mut tx, lease_id, worker_id, now).await?;
         let job_id = job_of(&mut tx, lease_id).await?;
         let hash = format!("{:016x}", goodbody_common::rng::stable_hash(data));
+        // CPU time of earlier attempts carries over: when a new lease first checkpoints,
+        // the previous lease's total becomes the base.
+        let prior = sqlx::query("SELECT lease_id, cpu_seconds, base_cpu_seconds FROM checkpoints WHERE job_id = ?")
+            .bind(job_id)
+            .fetch_optional(&mut *tx)
+            .await?;
+        let base: f64 = match prior {
+            Some(r) if r.get::<i64, _>("lease_id") != lease_id as i64 => {
+                r.get::<f64, _>("base_cpu_seconds") + r.get::<f64, _>("cpu_seconds")
+            }
+            Some(r) => r.get("base_cpu_seconds"),
+            None => 0.0,
+        };
         sqlx::query(
-            "INSERT INTO checkpoints (job_id, lease_id, version, data, hash, cpu_seconds, created_ms) VALUES (?, ?, ?, ?, ?, ?, ?)
+            "INSERT INTO checkpoints (job_id, lease_id, version, data, hash, cpu_seconds, base_cpu_seconds, created_ms)
+             VALUES (?, ?, ?, ?, ?, ?, ?, ?)
              ON CONFLICT(job_id) DO UPDATE SET lease_id = excluded.lease_id, version = excluded.version, data = excluded.data,
-             hash = excluded.hash, cpu_seconds = excluded.cpu_seconds, created_ms = excluded.created_ms",
+             hash = excluded.hash, cpu_seconds = excluded.cpu_seconds, base_cpu_seconds = excluded.base_cpu_seconds,
+             created_ms = excluded.created_ms",
         )
         .bind(job_id)
         .bind(lease_id as i64)
@@ -178,6 +199,7 @@ impl Store {
         .bind(data)
         .bind(&hash)
         .bind(cpu_seconds)
+        .bind(base)
         .bind(now)
         .execute(&mut *tx)
         .await?;
@@ -213,11 +235,15 @@ impl Store {
         if job_phase != phase {
             return Err(CoordError::InvalidArgument(format!("a {phase} result for a {job_phase} job")));
         }
-        let prior_cpu: f64 = sqlx::query_scalar("SELECT COALESCE(SUM(cpu_seconds), 0.0) FROM checkpoints WHERE job_id = ? AND lease_id <> ?")
+        let prior_cpu: f64 = match sqlx::query("SELECT lease_id, cpu_seconds, base_cpu_seconds FROM checkpoints WHERE job_id = ?")
             .bind(job_id)
-            .bind(lease_id as i64)
-            .fetch_one(&mut *tx)
-            .await?;
+            .fetch_optional(&mut *tx)
+            .await?
+        {
+            Some(r) if r.get::<i64, _>("lease_id") == lease_id as i64 => r.get("base_cpu_seconds"),
+            Some(r) => r.get::<f64, _>("base_cpu_seconds") + r.get::<f64, _>("cpu_seconds"),
+            None => 0.0,
+        };
         sqlx::query(
             "INSERT INTO results (job_id, lease_id, phase, payload, blob, worker_id, host, slurm_job_id, slurm_array_job_id,
              slurm_array_task_id, slurm_restart_count, attempt, cpu_seconds, wall_seconds, build, created_ms)

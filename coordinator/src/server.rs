@@ -1,0 +1,127 @@
+//! Running the coordinator: the gRPC server on a given listener, the bearer-token
+//! check, optional TLS, and the lease reaper, all stopped by one shutdown future.
+
+use std::future::Future;
+use std::sync::Arc;
+use std::time::Duration;
+
+use goodbody_proto::v1::admin_server::AdminServer;
+use goodbody_proto::v1::worker_server::WorkerServer;
+use tokio::net::TcpListener;
+use tonic::service::interceptor::InterceptedService;
+use tonic::transport::{Identity, Server, ServerTlsConfig};
+use tonic::{Request, Status};
+
+use crate::error::CoordError;
+use crate::lease::{Clock, LeasePolicy};
+use crate::service::Coordinator;
+use crate::store::Store;
+
+/// Largest request message accepted (checkpoints, results, campaign files).
+pub const MAX_MESSAGE_BYTES: usize = 32 << 20;
+
+/// A validated coordinator configuration (built from flags, or directly by tests).
+#[derive(Debug, Clone)]
+pub struct ServerConfig {
+    /// Lease timing.
+    pub policy: LeasePolicy,
+    /// Shared bearer token; every RPC must carry it when set.
+    pub token: Option<String>,
+    /// PEM certificate and key for TLS.
+    pub tls: Option<(Vec<u8>, Vec<u8>)>,
+    /// How often expired leases are reaped.
+    pub reap_interval: Duration,
+}
+
+impl Default for ServerConfig {
+    fn default() -> Self {
+        Self { policy: LeasePolicy::default(), token: None, tls: None, reap_interval: Duration::from_millis(500) }
+    }
+}
+
+/// Compares two byte strings in time that depends only on their lengths.
+pub fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
+    if a.len() != b.len() {
+        return false;
+    }
+    a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
+}
+
+/// The bearer-token interceptor (a no-op when no token is configured).
+#[derive(Clone)]
+pub struct Auth {
+    expected: Option<Arc<Vec<u8>>>,
+}
+
+impl Auth {
+    /// Checks `authorization: Bearer <token>` against `token`.
+    pub fn new(token: Option<&str>) -> Self {
+        Self { expected: token.map(|t| Arc::new(format!("Bearer {t}").into_bytes())) }
+    }
+}
+
+impl tonic::service::Interceptor for Auth {
+    fn call(&mut self, req: Request<()>) -> Result<Request<()>, Status> {
+        let Some(expected) = &self.expected else { return Ok(req) };
+        match req.metadata().get("authorization") {
+            Some(v) if constant_time_eq(v.as_bytes(), expected) => Ok(req),
+            _ => Err(CoordError::Unauthenticated.into()),
+        }
+    }
+}
+
+/// Serves until `shutdown` resolves. Live leases first get the restart grace window.
+pub async fn run(
+    listener: TcpListener,
+    store: Store,
+    config: ServerConfig,
+    clock: Arc<dyn Clock>,
+    shutdown: impl Future<Output = ()> + Send,
+) -> anyhow::Result<()> {
+    let graced = store.grant_restart_grace(&config.policy, clock.now_ms()).await?;
+    if graced > 0 {
+        tracing::info!(leases = graced, "gave live leases a restart grace window");
+    }
+    let coordinator = Coordinator { store: store.clone(), clock: clock.clone(), policy: config.policy };
+    let reaper = {
+        let (store, policy, clock, every) = (store.clone(), config.policy, clock.clone(), config.reap_interval);
+        tokio::spawn(async move {
+            let mut tick = tokio::time::interval(every);
+            loop {
+                tick.tick().await;
+                match store.reap(&policy, clock.now_ms()).await {
+                    Ok(0) => {}
+                    Ok(n) => tracing::info!(leases = n, "expired leases returned their jobs to pending"),
+                    Err(e) => tracing::warn!(error = %e, "lease reaper failed"),
+                }
+            }
+        })
+    };
+    let auth = Auth::new(config.token.as_deref());
+    let worker = WorkerServer::new(coordinator.clone()).max_decoding_message_size(MAX_MESSAGE_BYTES);
+    let admin = AdminServer::new(coordinator).max_decoding_message_size(MAX_MESSAGE_BYTES).max_encoding_message_size(1 << 30);
+    let mut builder = Server::builder();
+    if let Some((cert, key)) = &config.tls {
+        builder = builder.tls_config(ServerTlsConfig::new().identity(Identity::from_pem(cert, key)))?;
+    }
+    let result = builder
+        .add_service(InterceptedService::new(worker, auth.clone()))
+        .add_service(InterceptedService::new(admin, auth))
+        .serve_with_incoming_shutdown(tonic::transport::server::TcpIncoming::from(listener), shutdown)
+        .await;
+    reaper.abort();
+    store.close().await;
+    result.map_err(Into::into)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn constant_time_comparison_is_equality() {
+        assert!(constant_time_eq(b"Bearer abc", b"Bearer abc"));
+        assert!(!constant_time_eq(b"Bearer abc", b"Bearer abd"));
+        assert!(!constant_time_eq(b"Bearer abc", b"Bearer ab"));
+    }
+}

@@ -1,0 +1,205 @@
+//! The gRPC services: request validation, then one store call per request.
+
+use std::sync::Arc;
+
+use goodbody_common::job::JobOutput;
+use goodbody_proto::v1 as pb;
+use goodbody_proto::v1::admin_server::Admin;
+use goodbody_proto::v1::worker_server::Worker;
+use goodbody_proto::PROTOCOL_VERSION;
+use tonic::{Request, Response, Status};
+
+use crate::convert;
+use crate::error::CoordError;
+use crate::lease::{Clock, LeasePolicy};
+use crate::records::{GroupBy, Selector};
+use crate::store::Store;
+
+/// Most leases one request may ask for or heartbeat.
+pub const MAX_LEASES_PER_REQUEST: usize = 4096;
+/// Largest result document accepted.
+pub const MAX_RESULT_BYTES: usize = 16 << 20;
+/// Largest campaign file accepted.
+pub const MAX_CAMPAIGN_BYTES: usize = 1 << 20;
+
+/// Shared state of both services.
+#[derive(Clone)]
+pub struct Coordinator {
+    /// The store.
+    pub store: Store,
+    /// Time.
+    pub clock: Arc<dyn Clock>,
+    /// Lease timing.
+    pub policy: LeasePolicy,
+}
+
+impl Coordinator {
+    fn now(&self) -> i64 {
+        self.clock.now_ms()
+    }
+
+    fn alive_window(&self) -> i64 {
+        3 * self.policy.ttl_ms
+    }
+}
+
+fn invalid(msg: impl Into<String>) -> Status {
+    CoordError::InvalidArgument(msg.into()).into()
+}
+
+#[tonic::async_trait]
+impl Worker for Coordinator {
+    async fn register(&self, req: Request<pb::RegisterRequest>) -> Result<Response<pb::RegisterReply>, Status> {
+        let r = req.into_inner();
+        if r.protocol_version != PROTOCOL_VERSION {
+            return Err(CoordError::Protocol { found: r.protocol_version, expected: PROTOCOL_VERSION }.into());
+        }
+        if r.slots == 0 || r.slots > 4096 {
+            return Err(invalid(format!("slots must be 1..4096, got {}", r.slots)));
+        }
+        let id = self.store.register_worker(&convert::registration_from(r), self.now()).await?;
+        Ok(Response::new(pb::RegisterReply {
+            worker_id: id,
+            lease_ttl_ms: self.policy.ttl_ms as u64,
+            heartbeat_interval_ms: self.policy.heartbeat_interval_ms() as u64,
+        }))
+    }
+
+    async fn acquire(&self, req: Request<pb::AcquireRequest>) -> Result<Response<pb::AcquireReply>, Status> {
+        let r = req.into_inner();
+        if r.max_leases as usize > MAX_LEASES_PER_REQUEST {
+            return Err(invalid(format!("max_leases must be at most {MAX_LEASES_PER_REQUEST}")));
+        }
+        let grants = self.store.acquire(r.worker_id, r.max_leases, r.remaining_seconds, &self.policy, self.now()).await?;
+        let remaining_jobs = if grants.is_empty() { self.store.remaining_jobs().await? } else { u64::MAX };
+        Ok(Response::new(pb::AcquireReply { leases: grants.into_iter().map(convert::lease_to).collect(), remaining_jobs }))
+    }
+
+    async fn heartbeat(&self, req: Request<pb::HeartbeatRequest>) -> Result<Response<pb::HeartbeatReply>, Status> {
+        let r = req.into_inner();
+        if r.lease_ids.len() > MAX_LEASES_PER_REQUEST {
+            return Err(invalid(format!("at most {MAX_LEASES_PER_REQUEST} leases per heartbeat")));
+        }
+        let checks = self.store.heartbeat(r.worker_id, &r.lease_ids, &self.policy, self.now()).await?;
+        Ok(Response::new(pb::HeartbeatReply { leases: checks.into_iter().map(convert::lease_check_to).collect() }))
+    }
+
+    async fn put_checkpoint(&self, req: Request<pb::PutCheckpointRequest>) -> Result<Response<pb::Ack>, Status> {
+        let r = req.into_inner();
+        if r.data.is_empty() {
+            return Err(invalid("empty checkpoint"));
+        }
+        if !(r.cpu_seconds.is_finite() && r.cpu_seconds >= 0.0) {
+            return Err(invalid("cpu_seconds must be a finite number >= 0"));
+        }
+        self.store.put_checkpoint(r.worker_id, r.lease_id, r.version, &r.data, r.cpu_seconds, self.now()).await?;
+        Ok(Response::new(pb::Ack { duplicate: false }))
+    }
+
+    async fn complete(&self, req: Request<pb::CompleteRequest>) -> Result<Response<pb::Ack>, Status> {
+        let r = req.into_inner();
+        if r.result_json.len() > MAX_RESULT_BYTES {
+            return Err(invalid(format!("result larger than {MAX_RESULT_BYTES} bytes")));
+        }
+        let output: JobOutput =
+            serde_json::from_str(&r.result_json).map_err(|e| invalid(format!("result is not a job output: {e}")))?;
+        output.validate().map_err(|e| invalid(format!("result rejected: {e}")))?;
+        let prov = convert::provenance_from(r.provenance);
+        if !(prov.cpu_seconds.is_finite() && prov.cpu_seconds >= 0.0 && prov.wall_seconds.is_finite() && prov.wall_seconds >= 0.0) {
+            return Err(invalid("provenance times must be finite numbers >= 0"));
+        }
+        let duplicate = self
+            .store
+            .complete(r.worker_id, r.lease_id, output.phase().name(), &r.result_json, &r.blob, &prov, self.now())
+            .await?;
+        Ok(Response::new(pb::Ack { duplicate }))
+    }
+
+    async fn fail(&self, req: Request<pb::FailRequest>) -> Result<Response<pb::Ack>, Status> {
+        let r = req.into_inner();
+        self.store.fail(r.worker_id, r.lease_id, &r.error, self.now()).await?;
+        Ok(Response::new(pb::Ack { duplicate: false }))
+    }
+
+    async fn release(&self, req: Request<pb::ReleaseRequest>) -> Result<Response<pb::Ack>, Status> {
+        let r = req.into_inner();
+        if r.lease_ids.len() > MAX_LEASES_PER_REQUEST {
+            return Err(invalid(format!("at most {MAX_LEASES_PER_REQUEST} leases per release")));
+        }
+        if r.reason != "preempted" && r.reason != "shutdown" {
+            return Err(invalid(format!("release reason must be 'preempted' or 'shutdown', got '{}'", r.reason)));
+        }
+        self.store.release(r.worker_id, &r.lease_ids, self.now()).await?;
+        Ok(Response::new(pb::Ack { duplicate: false }))
+    }
+}
+
+fn group_by(s: &str) -> Result<GroupBy, Status> {
+    match s {
+        "" | "phase" => Ok(GroupBy::Phase),
+        "method" => Ok(GroupBy::Method),
+        "design" => Ok(GroupBy::Design),
+        other => Err(invalid(format!("status groups by phase, method or design, not '{other}'"))),
+    }
+}
+
+fn phase_name(s: &str) -> Result<Option<String>, Status> {
+    if s.is_empty() {
+        return Ok(None);
+    }
+    goodbody_common::job::Phase::parse(s).map(|p| Some(p.name().to_string())).map_err(|e| invalid(e.to_string()))
+}
+
+fn selector(failed: bool, ids: Vec<u64>, phase: &str) -> Result<Selector, Status> {
+    match (failed, ids.is_empty(), phase_name(phase)?) {
+        (true, true, None) => Ok(Selector::Failed),
+        (false, false, None) => Ok(Selector::Jobs(ids)),
+        (false, true, Some(p)) => Ok(Selector::Phase(p)),
+        _ => Err(invalid("choose exactly one of: failed jobs, job ids, a phase")),
+    }
+}
+
+#[tonic::async_trait]
+impl Admin for Coordinator {
+    async fn submit(&self, req: Request<pb::SubmitRequest>) -> Result<Response<pb::SubmitReply>, Status> {
+        let r = req.into_inner();
+        if r.campaign_toml.len() > MAX_CAMPAIGN_BYTES {
+            return Err(invalid(format!("campaign file larger than {MAX_CAMPAIGN_BYTES} bytes")));
+        }
+        let source = if r.source.is_empty() { "campaign".to_string() } else { r.source };
+        let campaign = goodbody_common::campaign::parse(&r.campaign_toml, &source).map_err(|e| invalid(e.to_string()))?;
+        let summary = self.store.submit(&campaign, &r.campaign_toml, self.now()).await?;
+        Ok(Response::new(convert::submit_to(&summary)))
+    }
+
+    async fn status(&self, req: Request<pb::StatusRequest>) -> Result<Response<pb::StatusReply>, Status> {
+        let by = group_by(&req.into_inner().by)?;
+        let s = self.store.status(by, self.alive_window(), self.now()).await?;
+        Ok(Response::new(convert::status_to(&s)))
+    }
+
+    async fn resubmit(&self, req: Request<pb::ResubmitRequest>) -> Result<Response<pb::ResubmitReply>, Status> {
+        let r = req.into_inner();
+        let sel = selector(r.failed, r.job_ids, &r.phase)?;
+        let ids = self.store.resubmit(&sel, r.dry_run, self.now()).await?;
+        Ok(Response::new(pb::ResubmitReply { job_ids: ids }))
+    }
+
+    async fn export(&self, req: Request<pb::ExportRequest>) -> Result<Response<pb::ExportReply>, Status> {
+        let phase = phase_name(&req.into_inner().phase)?;
+        let rows = self.store.export(phase.as_deref()).await?;
+        Ok(Response::new(pb::ExportReply { rows: rows.into_iter().map(convert::result_to).collect() }))
+    }
+
+    async fn workers(&self, _req: Request<pb::WorkersRequest>) -> Result<Response<pb::WorkersReply>, Status> {
+        let w = self.store.workers(self.alive_window(), self.now()).await?;
+        Ok(Response::new(pb::WorkersReply { workers: w.into_iter().map(convert::worker_to).collect() }))
+    }
+
+    async fn cancel(&self, req: Request<pb::CancelRequest>) -> Result<Response<pb::CancelReply>, Status> {
+        let r = req.into_inner();
+        let sel = selector(false, r.job_ids, &r.phase)?;
+        let ids = self.store.cancel(&sel, self.now()).await?;
+        Ok(Response::new(pb::CancelReply { job_ids: ids }))
+    }
+}

@@ -1,0 +1,63 @@
+//! Command-line value helpers shared by `worker`, `coordinator` and `coordctl`:
+//! durations and the shared token.
+
+use std::path::Path;
+use std::time::Duration;
+
+/// Parses `90`, `90s`, `500ms`, `45m`, `12h`, `1d`.
+pub fn parse_duration(s: &str) -> Result<Duration, String> {
+    let s = s.trim();
+    let split = s.find(|c: char| !c.is_ascii_digit() && c != '.').unwrap_or(s.len());
+    let (num, unit) = s.split_at(split);
+    let v: f64 = num.parse().map_err(|_| format!("'{s}' is not a duration (e.g. 90s, 45m, 12h)"))?;
+    let secs = match unit {
+        "" | "s" => v,
+        "ms" => v / 1000.0,
+        "m" => v * 60.0,
+        "h" => v * 3600.0,
+        "d" => v * 86400.0,
+        _ => return Err(format!("unknown duration unit '{unit}' in '{s}' (use ms, s, m, h or d)")),
+    };
+    if !(secs.is_finite() && secs > 0.0 && secs < 1e9) {
+        return Err(format!("'{s}' must be a positive duration"));
+    }
+    Ok(Duration::from_secs_f64(secs))
+}
+
+/// The shared token: from `--token-file`, else the file named by `GOODBODY_TOKEN_FILE`,
+/// else `GOODBODY_TOKEN`; `None` when none is set.
+pub fn read_token(token_file: Option<&Path>) -> anyhow::Result<Option<String>> {
+    let from_file = |path: &Path, what: &str| -> anyhow::Result<Option<String>> {
+        let t = std::fs::read_to_string(path).map_err(|e| anyhow::anyhow!("{what} {}: {e}", path.display()))?;
+        let t = t.trim().to_string();
+        anyhow::ensure!(!t.is_empty(), "{what} {} is empty", path.display());
+        anyhow::ensure!(t.chars().all(|c| c.is_ascii_graphic()), "{what} {}: the token must be printable ASCII without spaces", path.display());
+        Ok(Some(t))
+    };
+    if let Some(path) = token_file {
+        return from_file(path, "--token-file");
+    }
+    if let Ok(path) = std::env::var("GOODBODY_TOKEN_FILE") {
+        if !path.is_empty() {
+            return from_file(Path::new(&path), "GOODBODY_TOKEN_FILE");
+        }
+    }
+    Ok(std::env::var("GOODBODY_TOKEN").ok().filter(|t| !t.is_empty()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn durations_parse_with_units_and_refuse_nonsense() {
+        assert_eq!(parse_duration("90").unwrap(), Duration::from_secs(90));
+        assert_eq!(parse_duration("500ms").unwrap(), Duration::from_millis(500));
+        assert_eq!(parse_duration("2m").unwrap(), Duration::from_secs(120));
+        assert_eq!(parse_duration("1.5h").unwrap(), Duration::from_secs(5400));
+        assert!(parse_duration("0s").is_err());
+        assert!(parse_duration("-3s").is_err());
+        assert!(parse_duration("3 weeks").is_err());
+        assert!(parse_duration("").is_err());
+    }
+}

@@ -1,0 +1,172 @@
+//! Running one leased job on its own thread, away from the async runtime.
+//!
+//! The job runs inside a one-thread rayon pool, so the science's internal parallelism
+//! stays on this thread (jobs run side by side, one per slot) and the thread's CPU
+//! clock measures exactly the job's CPU time. Between steps the job looks at its
+//! control flags: stop (checkpoint and hand back) or checkpoint now.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use goodbody_common::job::{JobOutput, JobSpec, JobState};
+use tokio::sync::mpsc::UnboundedSender;
+
+use crate::rpc::Lease;
+
+/// Flags the async side sets for a running job.
+#[derive(Debug, Default)]
+pub struct Control {
+    /// Stop at the next step boundary and hand the state back.
+    pub stop: AtomicBool,
+    /// Send a checkpoint at the next step boundary.
+    pub checkpoint: AtomicBool,
+}
+
+/// What a job thread reports.
+#[derive(Debug)]
+pub enum Event {
+    /// A periodic checkpoint.
+    Checkpoint {
+        /// Lease.
+        lease_id: u64,
+        /// State bytes.
+        data: Vec<u8>,
+        /// CPU seconds so far in this attempt.
+        cpu_seconds: f64,
+    },
+    /// Stopped on request; `data` is the checkpoint (empty for noop jobs).
+    Stopped {
+        /// Lease.
+        lease_id: u64,
+        /// State bytes.
+        data: Vec<u8>,
+        /// CPU seconds so far in this attempt.
+        cpu_seconds: f64,
+    },
+    /// Finished.
+    Finished {
+        /// Lease.
+        lease_id: u64,
+        /// The output, JSON.
+        result_json: String,
+        /// The output's binary side-car.
+        blob: Vec<u8>,
+        /// CPU seconds of this attempt.
+        cpu_seconds: f64,
+        /// Wall seconds of this attempt.
+        wall_seconds: f64,
+    },
+    /// Could not run.
+    Failed {
+        /// Lease.
+        lease_id: u64,
+        /// Why.
+        error: String,
+    },
+}
+
+/// CPU time of the calling thread, in seconds.
+pub fn thread_cpu_seconds() -> f64 {
+    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: clock_gettime writes into the timespec we own; CLOCK_THREAD_CPUTIME_ID is valid on Linux.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    if rc == 0 {
+        ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9
+    } else {
+        0.0
+    }
+}
+
+/// Starts the job of `lease` on a new thread.
+pub fn spawn(lease: Lease, control: Arc<Control>, events: UnboundedSender<Event>) -> std::io::Result<()> {
+    std::thread::Builder::new().name(format!("job-{}", lease.job_id)).spawn(move || {
+        let lease_id = lease.lease_id;
+        let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| run(&lease, &control, &events)));
+        if let Err(panic) = outcome {
+            let msg = panic
+                .downcast_ref::<String>()
+                .cloned()
+                .or_else(|| panic.downcast_ref::<&str>().map(|s| s.to_string()))
+                .unwrap_or_else(|| "unknown panic".into());
+            let _ = events.send(Event::Failed { lease_id, error: format!("job panicked: {msg}") });
+        }
+    })?;
+    Ok(())
+}
+
+fn run(lease: &Lease, control: &Control, events: &UnboundedSender<Event>) {
+    let lease_id = lease.lease_id;
+    let fail = |error: String| {
+        let _ = events.send(Event::Failed { lease_id, error });
+    };
+    let spec: JobSpec = match serde_json::from_str(&lease.spec_json) {
+        Ok(s) => s,
+        Err(e) => return fail(format!("unreadable job spec: {e}")),
+    };
+    let pool = match rayon::ThreadPoolBuilder::new().num_threads(1).thread_name(move |_| format!("job-{lease_id}-pool")).build() {
+        Ok(p) => p,
+        Err(e) => return fail(format!("cannot start a thread pool: {e}")),
+    };
+    pool.install(|| {
+        let cpu0 = thread_cpu_seconds();
+        let wall0 = Instant::now();
+        let cpu = || thread_cpu_seconds() - cpu0;
+        if let JobSpec::Noop { millis } = spec {
+            let end = wall0 + Duration::from_millis(millis);
+            while Instant::now() < end {
+                if control.stop.load(Ordering::Relaxed) {
+                    let _ = events.send(Event::Stopped { lease_id, data: Vec::new(), cpu_seconds: cpu() });
+                    return;
+                }
+                std::thread::sleep((end - Instant::now()).min(Duration::from_millis(20)));
+            }
+            let json = serde_json::to_string(&JobOutput::Noop).expect("noop output");
+            let _ = events.send(Event::Finished {
+                lease_id,
+                result_json: json,
+                blob: Vec::new(),
+                cpu_seconds: cpu(),
+                wall_seconds: wall0.elapsed().as_secs_f64(),
+            });
+            return;
+        }
+        let mut state = if lease.checkpoint.is_empty() {
+            JobState::start(&spec, lease.campaign_seed, &lease.identity)
+        } else {
+            JobState::resume(&spec, &lease.checkpoint).or_else(|e| {
+                tracing::warn!(job = lease.job_id, error = %e, "checkpoint unusable; starting the job over");
+                JobState::start(&spec, lease.campaign_seed, &lease.identity)
+            })
+        };
+        let state = match &mut state {
+            Ok(s) => s,
+            Err(e) => return fail(e.to_string()),
+        };
+        loop {
+            if control.stop.load(Ordering::Relaxed) {
+                let _ = events.send(Event::Stopped { lease_id, data: state.checkpoint(), cpu_seconds: cpu() });
+                return;
+            }
+            if control.checkpoint.swap(false, Ordering::Relaxed) {
+                let _ = events.send(Event::Checkpoint { lease_id, data: state.checkpoint(), cpu_seconds: cpu() });
+            }
+            if state.is_done() || state.step() {
+                break;
+            }
+        }
+        let Some(output) = state.output() else { return fail("job ended without an output".into()) };
+        match serde_json::to_string(&output) {
+            Ok(json) => {
+                let _ = events.send(Event::Finished {
+                    lease_id,
+                    result_json: json,
+                    blob: output.blob(),
+                    cpu_seconds: cpu(),
+                    wall_seconds: wall0.elapsed().as_secs_f64(),
+                });
+            }
+            Err(e) => fail(format!("cannot encode the output: {e}")),
+        }
+    });
+}
