@@ -131,6 +131,8 @@ pub struct NoopSection {
     pub count: u64,
     /// How long each waits, in milliseconds.
     pub millis: u64,
+    /// Make every noop job fail (a fixture for retry tests; default false).
+    pub fail: Option<bool>,
 }
 
 /// `[jobs]`: retry policy.
@@ -410,7 +412,7 @@ fn build(file: &CampaignFile, cx: &Ctx) -> Result<Campaign, CampaignError> {
             return Err(cx.err(Some("noop"), "millis", "must be at most 3,600,000 (one hour)"));
         }
         for i in 0..n.count {
-            jobs.push(JobDef { identity: format!("noop/{i}"), phase: Phase::Noop, spec: JobSpec::Noop { millis: n.millis } });
+            jobs.push(JobDef { identity: format!("noop/{i}"), phase: Phase::Noop, spec: JobSpec::Noop { millis: n.millis, fail: n.fail.unwrap_or(false) } });
             if jobs.len() > MAX_JOBS {
                 break;
             }

@@ -89,10 +89,14 @@ pub enum JobSpec {
         /// The job.
         spec: CooptSpec,
     },
-    /// Wait `millis` milliseconds and finish.
+    /// Wait `millis` milliseconds and finish (or, with `fail`, report an error: a
+    /// fixture for retry and fault-injection tests).
     Noop {
         /// How long to wait.
         millis: u64,
+        /// Fail instead of finishing.
+        #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+        fail: bool,
     },
 }
 
@@ -117,7 +121,7 @@ impl JobSpec {
             }
             JobSpec::Training { spec, .. } => spec.validate(),
             JobSpec::Coopt { spec, .. } => spec.validate(),
-            JobSpec::Noop { millis } => {
+            JobSpec::Noop { millis, .. } => {
                 if *millis > 3_600_000 {
                     return Err(SpecError::Invalid { name: "millis".into(), reason: "at most one hour".into() });
                 }

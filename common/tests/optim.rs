@@ -257,5 +257,7 @@ fn bad_options_are_refused_not_panicked_on() {
     assert!(Method::parse("simulated_annealing").is_err());
     for m in Method::ALL {
         assert_eq!(Method::parse(m.name()).unwrap(), m);
+        // The serde name is the same name everywhere (campaign files, results, exports).
+        assert_eq!(serde_json::to_string(&m).unwrap(), format!("\"{}\"", m.name()));
     }
 }

@@ -112,7 +112,7 @@ fn run(lease: &Lease, control: &Control, events: &UnboundedSender<Event>) {
         let cpu0 = thread_cpu_seconds();
         let wall0 = Instant::now();
         let cpu = || thread_cpu_seconds() - cpu0;
-        if let JobSpec::Noop { millis } = spec {
+        if let JobSpec::Noop { millis, fail: fails } = spec {
             let end = wall0 + Duration::from_millis(millis);
             while Instant::now() < end {
                 if control.stop.load(Ordering::Relaxed) {
@@ -120,6 +120,9 @@ fn run(lease: &Lease, control: &Control, events: &UnboundedSender<Event>) {
                     return;
                 }
                 std::thread::sleep((end - Instant::now()).min(Duration::from_millis(20)));
+            }
+            if fails {
+                return fail("noop job configured to fail".into());
             }
             let json = serde_json::to_string(&JobOutput::Noop).expect("noop output");
             let _ = events.send(Event::Finished {
@@ -134,6 +137,7 @@ fn run(lease: &Lease, control: &Control, events: &UnboundedSender<Event>) {
         let mut state = if lease.checkpoint.is_empty() {
             JobState::start(&spec, lease.campaign_seed, &lease.identity)
         } else {
+            tracing::info!(job = lease.job_id, bytes = lease.checkpoint.len(), "resuming job from checkpoint");
             JobState::resume(&spec, &lease.checkpoint).or_else(|e| {
                 tracing::warn!(job = lease.job_id, error = %e, "checkpoint unusable; starting the job over");
                 JobState::start(&spec, lease.campaign_seed, &lease.identity)

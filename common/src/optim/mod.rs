@@ -37,19 +37,24 @@ uniform only while the frontier fits one leaf (10 elements).";
 
 /// The optimizers, by the names used everywhere (CLI, campaign files, exports).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
 pub enum Method {
     /// One uniform point per step.
+    #[serde(rename = "random_search")]
     RandomSearch,
     /// Compass generating set search with step-size adaptation and restarts.
+    #[serde(rename = "generating_set_search")]
     GeneratingSetSearch,
     /// Separable natural evolution strategies.
+    #[serde(rename = "separable_nes")]
     SeparableNes,
     /// Differential evolution DE/rand/1/bin with fixed F and CR.
+    #[serde(rename = "de_rand_1_bin")]
     DeRand1Bin,
     /// Adaptive DE/rand/1/bin with radius-limited selection (BlackBoxOptim's default method).
+    #[serde(rename = "adaptive_de_rand_1_bin_radiuslimited")]
     AdaptiveDeRand1BinRadiuslimited,
     /// Borg MOEA (multi-objective).
+    #[serde(rename = "borg_moea")]
     BorgMoea,
 }
 

@@ -1,0 +1,142 @@
+//! Fencing, authentication, bad input and retries, against a real coordinator.
+
+use std::time::Duration;
+
+use goodbody_proto::v1 as pb;
+use goodbody_proto::v1::worker_client::WorkerClient;
+use goodbody_tests::*;
+
+fn rt() -> tokio::runtime::Runtime {
+    tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap()
+}
+
+fn noop_output() -> String {
+    serde_json::to_string(&goodbody_common::job::JobOutput::Noop).unwrap()
+}
+
+#[test]
+fn completions_with_expired_or_replaced_leases_are_refused_and_not_stored() {
+    let s = Scratch::new("fencing");
+    let campaign = s.write("c.toml", "name = \"f\"\n[noop]\ncount = 1\nmillis = 10\n");
+    let db = s.path("c.db");
+    let coord = Coordinator::start(&db, &[]);
+    coordctl_ok(&["submit", campaign.to_str().unwrap(), "--coordinator", &coord.url()]);
+    rt().block_on(async {
+        let mut c = WorkerClient::connect(coord.url()).await.unwrap();
+        let reg = c
+            .register(pb::RegisterRequest { protocol_version: goodbody_proto::PROTOCOL_VERSION, host: "t".into(), pid: 1, slots: 1, ..Default::default() })
+            .await
+            .unwrap()
+            .into_inner();
+        let w = reg.worker_id;
+        let old = c.acquire(pb::AcquireRequest { worker_id: w, max_leases: 1, remaining_seconds: 0 }).await.unwrap().into_inner().leases;
+        assert_eq!(old.len(), 1);
+        let old = old[0].lease_id;
+        // Let the lease expire (TTL 2 s) and be reaped, then lease the job again.
+        tokio::time::sleep(Duration::from_millis(3000)).await;
+        let new = c.acquire(pb::AcquireRequest { worker_id: w, max_leases: 1, remaining_seconds: 0 }).await.unwrap().into_inner().leases;
+        assert_eq!(new.len(), 1, "the expired job was leased again");
+        let new = new[0].lease_id;
+        assert_ne!(old, new);
+        let complete = |lease_id| pb::CompleteRequest { worker_id: w, lease_id, result_json: noop_output(), blob: vec![], provenance: None };
+        let e = c.complete(complete(old)).await.unwrap_err();
+        assert_eq!(e.code(), tonic::Code::FailedPrecondition, "{e:?}");
+        let e = c.heartbeat(pb::HeartbeatRequest { worker_id: w, lease_ids: vec![old] }).await.unwrap().into_inner();
+        assert!(!e.leases[0].valid);
+        let e = c.put_checkpoint(pb::PutCheckpointRequest { worker_id: w, lease_id: old, version: 1, data: vec![1], cpu_seconds: 0.0 }).await.unwrap_err();
+        assert_eq!(e.code(), tonic::Code::FailedPrecondition);
+        // Another worker cannot complete this worker's lease.
+        let e = c.complete(pb::CompleteRequest { worker_id: w + 100, ..complete(new) }).await.unwrap_err();
+        assert_eq!(e.code(), tonic::Code::FailedPrecondition);
+        // NaN and garbage results are refused with a clear status.
+        let nan = pb::CompleteRequest { result_json: "{\"kind\":\"sweep\",\"m_l\":NaN}".into(), ..complete(new) };
+        assert_eq!(c.complete(nan).await.unwrap_err().code(), tonic::Code::InvalidArgument);
+        let ok = c.complete(complete(new)).await.unwrap().into_inner();
+        assert!(!ok.duplicate);
+        let again = c.complete(complete(new)).await.unwrap().into_inner();
+        assert!(again.duplicate, "completing twice with the same lease is harmless");
+        let e = c.complete(complete(old)).await.unwrap_err();
+        assert_eq!(e.code(), tonic::Code::FailedPrecondition, "the stale lease is still refused");
+    });
+    let st = status(&coord.url());
+    assert_eq!(st["jobs"]["done"], 1);
+    drop(coord);
+    let rows = rt().block_on(async { goodbody_coordinator::store::Store::open_existing(&db).await.unwrap().export(None).await.unwrap() });
+    assert_eq!(rows.len(), 1, "exactly one stored result");
+}
+
+#[test]
+fn missing_or_wrong_tokens_are_unauthenticated() {
+    let s = Scratch::new("auth");
+    let token = s.write("token", "s3cret-token\n");
+    let wrong = s.write("wrong", "not-the-token\n");
+    let db = s.path("c.db");
+    let coord = Coordinator::start(&db, &["--token-file", token.to_str().unwrap()]);
+    let url = coord.url();
+    let out = coordctl(&["status", "--coordinator", &url]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("Unauthenticated"), "{err}");
+    assert!(!err.contains("s3cret"), "the token never appears in output");
+    let out = coordctl(&["status", "--coordinator", &url, "--token-file", wrong.to_str().unwrap()]);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("Unauthenticated"));
+    coordctl_ok(&["status", "--coordinator", &url, "--token-file", token.to_str().unwrap()]);
+    rt().block_on(async {
+        let mut c = WorkerClient::connect(url.clone()).await.unwrap();
+        let e = c.register(pb::RegisterRequest { protocol_version: 1, slots: 1, ..Default::default() }).await.unwrap_err();
+        assert_eq!(e.code(), tonic::Code::Unauthenticated);
+    });
+    let mut w = worker(&url, &["--token-file", wrong.to_str().unwrap()]);
+    let code = wait_exit(&mut w, Duration::from_secs(20));
+    assert!(!code.success(), "a worker with a wrong token exits non-zero");
+    // A non-loopback address without a token is refused.
+    let out = std::process::Command::new(bin("coordinator"))
+        .args(["--db", s.path("x.db").to_str().unwrap(), "--listen", "0.0.0.0:0"])
+        .env_remove("GOODBODY_TOKEN")
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("without a token"));
+}
+
+#[test]
+fn malformed_campaign_files_fail_naming_the_key_and_line() {
+    let s = Scratch::new("bad-campaign");
+    let bad = s.write("bad.toml", "name = \"b\"\n\n[training]\nmethods = [\"random_search\"]\nseeds = 0\n");
+    let db = s.path("c.db");
+    let coord = Coordinator::start(&db, &[]);
+    let out = coordctl(&["submit", bad.to_str().unwrap(), "--coordinator", &coord.url()]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("training.seeds") && err.contains("line 5"), "{err}");
+    let typo = s.write("typo.toml", "name = \"b\"\n[sweep]\nsensor_points = 3\nweight_point = 5\n");
+    let err = String::from_utf8_lossy(&coordctl(&["submit", typo.to_str().unwrap(), "--coordinator", &coord.url()]).stderr).to_string();
+    assert!(err.contains("weight_point") && err.contains("line 4"), "{err}");
+    assert_eq!(status(&coord.url())["jobs"]["pending"], 0, "nothing was stored");
+}
+
+#[test]
+fn a_job_that_always_fails_is_retried_to_its_cap_then_resubmitted() {
+    let s = Scratch::new("retries");
+    let campaign = s.write("c.toml", "name = \"r\"\n[noop]\ncount = 1\nmillis = 10\nfail = true\n[jobs]\nmax_attempts = 3\nretry_backoff_ms = 50\n");
+    let db = s.path("c.db");
+    let coord = Coordinator::start(&db, &[]);
+    coordctl_ok(&["submit", campaign.to_str().unwrap(), "--coordinator", &coord.url()]);
+    let mut w = worker(&coord.url(), &["--exit-when-idle"]);
+    assert!(wait_exit(&mut w, Duration::from_secs(60)).success());
+    let st = status(&coord.url());
+    assert_eq!(st["jobs"]["failed"], 1);
+    assert_eq!(st["attempts"], 3, "three attempts were charged");
+    let summary = rt().block_on(async {
+        let store = goodbody_coordinator::store::Store::open_existing(&db).await.unwrap();
+        store.job_summary(1).await.unwrap()
+    });
+    assert_eq!(summary.0, "failed");
+    assert!(summary.4.unwrap().contains("configured to fail"), "the error is kept");
+    let dry = coordctl_ok(&["resubmit", "--failed", "--dry-run", "--coordinator", &coord.url(), "--json"]);
+    assert!(dry.contains("[1]"), "{dry}");
+    assert_eq!(status(&coord.url())["jobs"]["failed"], 1, "a dry run changes nothing");
+    coordctl_ok(&["resubmit", "--failed", "--coordinator", &coord.url()]);
+    let st = status(&coord.url());
+    assert_eq!((st["jobs"]["pending"].as_u64(), st["jobs"]["failed"].as_u64()), (Some(1), Some(0)));
+}

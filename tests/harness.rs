@@ -1,0 +1,217 @@
+//! The harness of goodbody's integration tests: real coordinator, worker and
+//! coordctl processes on 127.0.0.1, a real SQLite file, real signals.
+//!
+//! Binaries are the workspace's own, built by `cargo test --workspace` next to the
+//! test executables.
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+/// The path of a workspace binary (`coordinator`, `worker`, `coordctl`).
+pub fn bin(name: &str) -> PathBuf {
+    let exe = std::env::current_exe().expect("test executable path");
+    let dir = exe.parent().and_then(|d| d.parent()).expect("target profile directory");
+    let p = dir.join(name);
+    assert!(p.exists(), "{} is missing: build the workspace binaries (cargo test --workspace does)", p.display());
+    p
+}
+
+/// A fresh scratch folder, removed on drop.
+pub struct Scratch(pub PathBuf);
+
+impl Scratch {
+    /// A new folder named after the test.
+    pub fn new(name: &str) -> Self {
+        let p = std::env::temp_dir().join(format!("goodbody-{name}-{}-{}", std::process::id(), nanos()));
+        std::fs::create_dir_all(&p).expect("create scratch folder");
+        Self(p)
+    }
+
+    /// A path inside the folder.
+    pub fn path(&self, name: &str) -> PathBuf {
+        self.0.join(name)
+    }
+
+    /// Writes a file and returns its path.
+    pub fn write(&self, name: &str, text: &str) -> PathBuf {
+        let p = self.path(name);
+        std::fs::write(&p, text).expect("write scratch file");
+        p
+    }
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+fn nanos() -> u128 {
+    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().as_nanos()
+}
+
+/// Sends a signal to a child.
+pub fn signal(child: &Child, sig: i32) {
+    // SAFETY: kill(2) on a pid we spawned; failure (already exited) is harmless.
+    unsafe {
+        libc::kill(child.id() as i32, sig);
+    }
+}
+
+/// Waits for a child to exit, at most `limit`; kills it and panics past that.
+pub fn wait_exit(child: &mut Child, limit: Duration) -> std::process::ExitStatus {
+    let start = Instant::now();
+    loop {
+        if let Some(s) = child.try_wait().expect("wait") {
+            return s;
+        }
+        if start.elapsed() > limit {
+            let _ = child.kill();
+            panic!("process {} did not exit within {limit:?}", child.id());
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// Polls `f` until it returns `Some`, at most `limit`.
+pub fn wait_for<T>(what: &str, limit: Duration, mut f: impl FnMut() -> Option<T>) -> T {
+    let start = Instant::now();
+    loop {
+        if let Some(v) = f() {
+            return v;
+        }
+        assert!(start.elapsed() < limit, "timed out after {limit:?} waiting for {what}");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+/// A coordinator process.
+pub struct Coordinator {
+    /// The process.
+    pub child: Child,
+    /// Its address, e.g. `127.0.0.1:41234`.
+    pub addr: String,
+}
+
+impl Coordinator {
+    /// Starts a coordinator on a free loopback port over `db`, with short leases.
+    pub fn start(db: &Path, extra: &[&str]) -> Self {
+        Self::start_on(db, "127.0.0.1:0", extra)
+    }
+
+    /// Starts a coordinator on a given address.
+    pub fn start_on(db: &Path, listen: &str, extra: &[&str]) -> Self {
+        let mut child = Command::new(bin("coordinator"))
+            .args(["--db", db.to_str().unwrap(), "--listen", listen, "--lease-ttl", "2s", "--restart-grace", "3s"])
+            .args(extra)
+            .env("GOODBODY_LOG", "warn")
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .expect("start coordinator");
+        let mut line = String::new();
+        BufReader::new(child.stdout.take().unwrap()).read_line(&mut line).expect("coordinator prints its address");
+        let addr = line.trim().strip_prefix("listening on ").unwrap_or_else(|| panic!("unexpected first line: {line}")).to_string();
+        Self { child, addr }
+    }
+
+    /// The coordinator's URL.
+    pub fn url(&self) -> String {
+        format!("http://{}", self.addr)
+    }
+
+    /// SIGKILLs it.
+    pub fn kill9(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+impl Drop for Coordinator {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// Starts a worker process.
+pub fn worker(url: &str, extra: &[&str]) -> Child {
+    Command::new(bin("worker"))
+        .args(["--coordinator", url, "--threads", "1", "--checkpoint-every", "1s"])
+        .args(extra)
+        .env("GOODBODY_LOG", "info")
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start worker")
+}
+
+/// Runs coordctl to completion.
+pub fn coordctl(args: &[&str]) -> Output {
+    Command::new(bin("coordctl")).args(args).env("GOODBODY_LOG", "warn").output().expect("run coordctl")
+}
+
+/// Runs coordctl and returns its stdout, asserting success.
+pub fn coordctl_ok(args: &[&str]) -> String {
+    let out = coordctl(args);
+    assert!(out.status.success(), "coordctl {args:?} failed: {}", String::from_utf8_lossy(&out.stderr));
+    String::from_utf8(out.stdout).unwrap()
+}
+
+/// `coordctl status --json` of a coordinator.
+pub fn status(url: &str) -> serde_json::Value {
+    serde_json::from_str(&coordctl_ok(&["status", "--coordinator", url, "--json"])).expect("status JSON")
+}
+
+/// Exports every science table (no provenance) of a database as one string.
+pub fn export_all(db: &Path) -> String {
+    let mut all = String::new();
+    for what in ["sweep", "training", "coopt", "dtw"] {
+        all.push_str(&coordctl_ok(&["export", "--db", db.to_str().unwrap(), "--what", what, "--out", "-", "--no-provenance"]));
+    }
+    all
+}
+
+/// Runs a campaign with `coordctl run` in a scratch folder and returns its export.
+pub fn reference_export(campaign: &Path, scratch: &Scratch) -> String {
+    let out = scratch.path("reference");
+    coordctl_ok(&["run", campaign.to_str().unwrap(), "--out", out.to_str().unwrap(), "--workers", "2", "--quiet"]);
+    export_all(&out.join("campaign.db"))
+}
+
+/// A small campaign with every phase, quick to run.
+pub const SMALL_CAMPAIGN: &str = r#"
+name = "small"
+seed = 7
+
+[sim]
+steps = 1500
+
+[sweep]
+sensor_points = 3
+weight_points = 5
+designs = [0, 13, 40, 66, 78]
+
+[training]
+methods = ["random_search", "separable_nes", "de_rand_1_bin"]
+seeds = 2
+sensor_points = 3
+designs = [40, 78]
+max_steps = 8
+
+[coopt]
+variants = ["coopt", "baseline"]
+seeds = 1
+max_evals = 60
+dtw_stride = 40
+
+[noop]
+count = 6
+millis = 100
+
+[jobs]
+max_attempts = 3
+retry_backoff_ms = 100
+"#;
