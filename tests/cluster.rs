@@ -132,3 +132,50 @@ fn sigterm_checkpoints_releases_and_the_job_resumes_bit_identically() {
     drop(coord);
     assert_eq!(export_all(&db), reference_export(&campaign, &s), "bit-identical to an uninterrupted run");
 }
+
+#[test]
+fn coordctl_run_is_interrupted_by_ctrl_c_and_resumes_without_redoing_finished_jobs() {
+    let s = Scratch::new("resume-run");
+    let campaign = s.write("small.toml", SMALL_CAMPAIGN);
+    let out = s.path("run");
+    let db = out.join("campaign.db");
+    let mut run = std::process::Command::new(bin("coordctl"))
+        .args(["run", campaign.to_str().unwrap(), "--out", out.to_str().unwrap(), "--workers", "2", "--quiet"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::inherit())
+        .spawn()
+        .unwrap();
+    let results = |db: &std::path::Path| -> Vec<(u64, String)> {
+        let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
+        rt.block_on(async {
+            match goodbody_coordinator::store::Store::open_existing(db).await {
+                Ok(st) => st.export(None).await.map(|v| v.into_iter().map(|r| (r.job_id, r.result_json)).collect()).unwrap_or_default(),
+                Err(_) => Vec::new(),
+            }
+        })
+    };
+    let before = wait_for("some finished jobs", Duration::from_secs(60), || {
+        let r = results(&db);
+        (r.len() >= 4).then_some(())
+    });
+    let _ = before;
+    signal(&run, libc::SIGINT);
+    let code = wait_exit(&mut run, Duration::from_secs(30));
+    assert_eq!(code.code(), Some(130), "Ctrl-C ends coordctl run with 130");
+    let finished = results(&db);
+    assert!(!finished.is_empty());
+    let total_jobs = 5 + 3 * 2 * 2 + 2 + 6;
+    assert!(finished.len() < total_jobs, "interrupted before the end");
+    let mut text = String::new();
+    std::io::Read::read_to_string(run.stdout.as_mut().unwrap(), &mut text).unwrap();
+    assert!(text.contains("run the same command again to resume"), "{text}");
+    let again = coordctl_ok(&["run", campaign.to_str().unwrap(), "--out", out.to_str().unwrap(), "--workers", "2", "--quiet"]);
+    assert!(again.contains("(0 new)") && again.contains("finished"), "{again}");
+    let after = results(&db);
+    assert_eq!(after.len(), total_jobs);
+    for (id, json) in &finished {
+        let kept = after.iter().find(|(j, _)| j == id).expect("finished job still there");
+        assert_eq!(&kept.1, json, "job {id} was not redone");
+    }
+    assert_eq!(export_all(&db), reference_export(&campaign, &s));
+}

@@ -140,3 +140,31 @@ fn a_job_that_always_fails_is_retried_to_its_cap_then_resubmitted() {
     let st = status(&coord.url());
     assert_eq!((st["jobs"]["pending"].as_u64(), st["jobs"]["failed"].as_u64()), (Some(1), Some(0)));
 }
+
+#[test]
+fn tls_round_trip_with_a_certificate_made_here() {
+    let s = Scratch::new("tls");
+    let rcgen::CertifiedKey { cert, key_pair } = rcgen::generate_simple_self_signed(vec!["localhost".into()]).unwrap();
+    let cert_path = s.write("cert.pem", &cert.pem());
+    let key_path = s.write("key.pem", &key_pair.serialize_pem());
+    let token = s.write("token", "tls-token\n");
+    let db = s.path("c.db");
+    let coord = Coordinator::start(
+        &db,
+        &["--tls-cert", cert_path.to_str().unwrap(), "--tls-key", key_path.to_str().unwrap(), "--token-file", token.to_str().unwrap()],
+    );
+    let port = coord.addr.rsplit(':').next().unwrap().to_string();
+    let url = format!("https://localhost:{port}");
+    let campaign = s.write("c.toml", "name = \"tls\"\n[noop]\ncount = 2\nmillis = 10\n");
+    let tok = token.to_str().unwrap();
+    let ca = cert_path.to_str().unwrap();
+    coordctl_ok(&["submit", campaign.to_str().unwrap(), "--coordinator", &url, "--tls-ca", ca, "--token-file", tok]);
+    let mut w = worker(&url, &["--tls-ca", ca, "--token-file", tok, "--exit-when-idle"]);
+    assert!(wait_exit(&mut w, Duration::from_secs(60)).success());
+    let st: serde_json::Value =
+        serde_json::from_str(&coordctl_ok(&["status", "--coordinator", &url, "--tls-ca", ca, "--token-file", tok, "--json"])).unwrap();
+    assert_eq!(st["jobs"]["done"], 2, "jobs completed over TLS");
+    // Plain text to a TLS port fails.
+    let out = coordctl(&["status", "--coordinator", &coord.url(), "--token-file", tok]);
+    assert!(!out.status.success());
+}
