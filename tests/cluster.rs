@@ -164,7 +164,7 @@ fn coordctl_run_is_interrupted_by_ctrl_c_and_resumes_without_redoing_finished_jo
     assert_eq!(code.code(), Some(130), "Ctrl-C ends coordctl run with 130");
     let finished = results(&db);
     assert!(!finished.is_empty());
-    let total_jobs = 5 + 3 * 2 * 2 + 2 + 6;
+    let total_jobs = 5 + 3 * 2 * 3 + 2 + 6;
     assert!(finished.len() < total_jobs, "interrupted before the end");
     let mut text = String::new();
     std::io::Read::read_to_string(run.stdout.as_mut().unwrap(), &mut text).unwrap();

@@ -198,7 +198,7 @@ designs = [0, 13, 40, 66, 78]
 methods = ["random_search", "separable_nes", "de_rand_1_bin"]
 seeds = 2
 sensor_points = 3
-designs = [40, 78]
+designs = [13, 40, 78]
 max_steps = 8
 
 [coopt]

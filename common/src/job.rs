@@ -280,7 +280,7 @@ impl JobState {
         Some(match self {
             JobState::Sweep(s) => {
                 let r = DesignSweep::from_overlap(s.grid.weight_points, s.overlap.clone(), s.steps_executed);
-                JobOutput::Sweep(SweepOutput::new(s.design_index, &s.design, &r))
+                JobOutput::Sweep(SweepOutput::new(s.design_index, &s.design, &s.grid, &s.params, &r))
             }
             JobState::Training { design_index, seed, job } => JobOutput::Training(TrainingOutput {
                 design: *design_index,
@@ -317,6 +317,13 @@ pub struct SweepOutput {
     pub steps_executed: u64,
     /// Weight grid size.
     pub weight_points: usize,
+    /// Sensor grid size (0 in results stored before it was recorded).
+    #[serde(default)]
+    pub sensor_points: usize,
+    /// Simulation parameters of the sweep (so figures can redraw its trajectories);
+    /// the reference values in results stored before they were recorded.
+    #[serde(default)]
+    pub params: SimParams,
     /// The packed overlap matrix (not serialised into the JSON document).
     #[serde(skip)]
     pub overlap_packed: Vec<u8>,
@@ -324,7 +331,7 @@ pub struct SweepOutput {
 
 impl SweepOutput {
     /// Builds the output of a finished sweep.
-    pub fn new(design_index: usize, design: &Design, r: &DesignSweep) -> Self {
+    pub fn new(design_index: usize, design: &Design, grid: &Grid, params: &SimParams, r: &DesignSweep) -> Self {
         Self {
             design: design_index,
             l1: [design.l1.x, design.l1.y],
@@ -334,6 +341,8 @@ impl SweepOutput {
             m_ci: r.m_ci,
             steps_executed: r.steps_executed,
             weight_points: r.weight_points,
+            sensor_points: grid.sensor_points,
+            params: *params,
             overlap_packed: sweep::pack_overlap(&r.overlap),
         }
     }

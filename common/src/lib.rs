@@ -11,6 +11,7 @@ pub mod dtw;
 pub mod error;
 pub mod job;
 pub mod sim;
+pub mod stats;
 pub mod optim;
 pub mod rng;
 pub mod sweep;

@@ -37,6 +37,19 @@ pub enum Command {
     Workers(WorkersArgs),
     /// Run a whole campaign on this machine: embedded coordinator and local workers.
     Run(RunArgs),
+    /// Write the report (report.md, report.json, figures) of a campaign's results.
+    Report(ReportArgs),
+}
+
+/// Arguments of `coordctl report`.
+#[derive(Debug, Args)]
+pub struct ReportArgs {
+    /// Where to read.
+    #[command(flatten)]
+    pub source: SourceArgs,
+    /// Output folder.
+    #[arg(long)]
+    pub out: std::path::PathBuf,
 }
 
 /// How to reach a coordinator.

@@ -5,14 +5,23 @@ use std::time::Duration;
 
 use anyhow::Context;
 
-use crate::cli::{CancelArgs, ExportArgs, ResubmitArgs, SourceArgs, StatusArgs, SubmitArgs, WorkersArgs};
+use crate::cli::{CancelArgs, ExportArgs, ReportArgs, ResubmitArgs, SourceArgs, StatusArgs, SubmitArgs, WorkersArgs};
 use crate::client::Source;
 use crate::export::{self, What};
 use crate::records::{GroupBy, Selector, StatusSummary};
 
 /// Opens the source the flags name.
 pub async fn open(args: &SourceArgs) -> anyhow::Result<Source> {
+    open_with(args, false).await
+}
+
+/// Opens the source; with `create`, a database file that does not exist yet is created.
+pub async fn open_with(args: &SourceArgs, create: bool) -> anyhow::Result<Source> {
     if let Some(db) = &args.db {
+        if create {
+            let store = crate::store::Store::open(db).await.map_err(|e| anyhow::anyhow!("--db {}: {e}", db.display()))?;
+            return Ok(Source::Local(store));
+        }
         return Source::local(db).await;
     }
     let url = args
@@ -34,7 +43,7 @@ pub async fn submit(args: &SubmitArgs, out: &mut dyn Write) -> anyhow::Result<()
     let name = args.campaign.display().to_string();
     // Validate locally first so the message names the file, key and line even offline.
     goodbody_common::campaign::parse(&text, &name)?;
-    let mut src = open(&args.source).await?;
+    let mut src = open_with(&args.source, true).await?;
     let s = src.submit(&text, &name).await?;
     if args.json {
         writeln!(out, "{}", serde_json::to_string_pretty(&s)?)?;
@@ -200,5 +209,13 @@ pub async fn workers(args: &WorkersArgs, out: &mut dyn Write) -> anyhow::Result<
             )?;
         }
     }
+    Ok(())
+}
+
+/// `coordctl report`.
+pub async fn report(args: &ReportArgs, out: &mut dyn Write) -> anyhow::Result<()> {
+    let mut src = open(&args.source).await?;
+    let path = crate::report::write(&mut src, &args.out).await?;
+    writeln!(out, "report: {}", path.display())?;
     Ok(())
 }

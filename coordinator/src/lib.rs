@@ -11,6 +11,7 @@ pub mod export;
 pub mod lease;
 pub mod local;
 pub mod records;
+pub mod report;
 pub mod server;
 pub mod service;
 pub mod store;

@@ -1,0 +1,359 @@
+//! The numbers of the report, computed from stored results alone (so they can be
+//! recomputed from an export): sweep metrics and their correlation, training sample
+//! efficiency against the metrics, co-optimization against the fixed baseline, and
+//! the homeostasis (DTW) trend.
+
+use std::collections::BTreeMap;
+
+use goodbody_common::job::{CooptOutput, JobOutput, SweepOutput, TrainingOutput};
+use goodbody_common::stats::{self, Correlation, MannWhitney, MeanCi};
+use goodbody_common::sweep;
+use serde::Serialize;
+
+use crate::export::output_of;
+use crate::records::{ResultRecord, StatusSummary};
+
+/// One design of the sweep, as the report shows it.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct DesignSummary {
+    /// Design index.
+    pub design: usize,
+    /// Sensor 1 offset.
+    pub l1: [f64; 2],
+    /// Sensor 2 offset.
+    pub l2: [f64; 2],
+    /// `g_0..g_4`.
+    pub g: [u64; 5],
+    /// Learnability.
+    pub m_l: f64,
+    /// Resistance to catastrophic interference.
+    pub m_ci: f64,
+    /// Weight grid size.
+    pub weight_points: usize,
+    /// Overlap matrix (row `w1`, column `w2`).
+    #[serde(skip)]
+    pub overlap: Vec<u8>,
+    /// Simulation parameters of the sweep.
+    #[serde(skip)]
+    pub params: goodbody_common::sim::SimParams,
+}
+
+/// The sweep section.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SweepReport {
+    /// Designs swept.
+    pub designs: usize,
+    /// The baseline body (sensors at the two front corners), when swept.
+    pub baseline: Option<DesignSummary>,
+    /// The design with the highest `M_L` (lowest index on ties).
+    pub best_ml: DesignSummary,
+    /// The design with the highest `M_CI` (lowest index on ties).
+    pub best_mci: DesignSummary,
+    /// Pearson correlation of `M_L` and `M_CI` over all designs.
+    pub corr_ml_mci: Option<Correlation>,
+    /// `(M_L, M_CI)` of every design, for the scatter.
+    #[serde(skip)]
+    pub points: Vec<(f64, f64)>,
+}
+
+/// One optimizer's training section.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct MethodReport {
+    /// Training runs.
+    pub runs: usize,
+    /// Runs that never solved all four environments.
+    pub censored: usize,
+    /// Designs with runs and sweep metrics.
+    pub designs: usize,
+    /// Mean over all runs of evaluations to success (censored runs at their evaluations).
+    pub mean_evals_to_success: f64,
+    /// Correlation of `M_L` with the per-design mean evaluations to success.
+    pub ml: Option<Correlation>,
+    /// Correlation of `M_CI` with the per-design mean evaluations to success.
+    pub mci: Option<Correlation>,
+    /// `(M_L, M_CI, mean evaluations)` per design, for the scatters.
+    #[serde(skip)]
+    pub points: Vec<(f64, f64, f64)>,
+}
+
+/// A mean curve with its 95% band over runs.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Curve {
+    /// Evaluation counts.
+    pub evaluations: Vec<u64>,
+    /// Mean and interval at each count.
+    pub values: Vec<MeanCi>,
+}
+
+/// One co-optimization variant.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct VariantReport {
+    /// Runs.
+    pub runs: usize,
+    /// Runs that solved all four environments.
+    pub successes: usize,
+    /// Evaluations to success (censored runs at their evaluations), mean with 95% CI.
+    pub evals_to_success: Option<MeanCi>,
+    /// Mean environments solved by the best candidate against evaluations.
+    #[serde(skip)]
+    pub solved: Curve,
+    /// Mean DTW homeostasis score against evaluations.
+    #[serde(skip)]
+    pub dtw: Curve,
+}
+
+/// How the DTW score moved over a variant's runs.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct DtwTrend {
+    /// Mean score at the first evaluation count with data.
+    pub first: f64,
+    /// Mean score at the last.
+    pub last: f64,
+    /// Correlation of the mean score with the evaluation count.
+    pub r_vs_evaluations: Option<Correlation>,
+}
+
+/// The co-optimization section.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct CooptReport {
+    /// Per variant (`coopt`, `baseline`).
+    pub variants: BTreeMap<String, VariantReport>,
+    /// Two-sided Mann–Whitney U test of evaluations to success, coopt against baseline.
+    pub mannwhitney: Option<MannWhitney>,
+    /// The DTW trend of each variant.
+    pub dtw_trend: BTreeMap<String, DtwTrend>,
+}
+
+/// What the campaign has and has not finished.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Completeness {
+    /// Per-phase counts.
+    pub phases: Vec<crate::records::StateCounts>,
+    /// Plain statements of what is missing.
+    pub missing: Vec<String>,
+}
+
+/// Everything `report.json` holds.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Report {
+    /// Finished and missing work.
+    pub completeness: Completeness,
+    /// Run statistics.
+    pub run: StatusSummary,
+    /// The sweep, when any design is done.
+    pub sweep: Option<SweepReport>,
+    /// Training per method.
+    pub training: BTreeMap<String, MethodReport>,
+    /// Co-optimization, when any run is done.
+    pub coopt: Option<CooptReport>,
+    /// Figure files written (filled in when rendering).
+    pub figures: Vec<String>,
+}
+
+fn key(l1: [f64; 2], l2: [f64; 2]) -> [u64; 4] {
+    [l1[0].to_bits(), l1[1].to_bits(), l2[0].to_bits(), l2[1].to_bits()]
+}
+
+fn summary(s: &SweepOutput) -> DesignSummary {
+    DesignSummary {
+        design: s.design,
+        l1: s.l1,
+        l2: s.l2,
+        g: s.g,
+        m_l: s.m_l,
+        m_ci: s.m_ci,
+        weight_points: s.weight_points,
+        overlap: sweep::unpack_overlap(&s.overlap_packed, s.weight_points * s.weight_points).unwrap_or_default(),
+        params: s.params,
+    }
+}
+
+fn best_by(sweeps: &[SweepOutput], f: impl Fn(&SweepOutput) -> f64) -> &SweepOutput {
+    let mut best = &sweeps[0];
+    for s in sweeps {
+        if f(s) > f(best) || (f(s) == f(best) && s.design < best.design) {
+            best = s;
+        }
+    }
+    best
+}
+
+/// Evaluations to success of a run, censored runs counted at their evaluations.
+pub fn evals_or_budget(evals_to_success: Option<u64>, evaluations: u64) -> f64 {
+    evals_to_success.unwrap_or(evaluations) as f64
+}
+
+fn step_value(points: &[(u64, f64)], e: u64) -> Option<f64> {
+    points.iter().take_while(|(x, _)| *x <= e).last().map(|(_, v)| *v)
+}
+
+fn curve(runs: &[Vec<(u64, f64)>], step: u64) -> Curve {
+    let start = runs.iter().filter_map(|r| r.first().map(|p| p.0)).max().unwrap_or(0);
+    let end = runs.iter().filter_map(|r| r.last().map(|p| p.0)).max().unwrap_or(0);
+    let mut evaluations = Vec::new();
+    let mut values = Vec::new();
+    if runs.is_empty() || start > end {
+        return Curve { evaluations, values };
+    }
+    let mut e = start;
+    loop {
+        let at: Vec<f64> = runs.iter().filter_map(|r| step_value(r, e)).collect();
+        if let Some(m) = stats::mean_ci95(&at) {
+            evaluations.push(e);
+            values.push(m);
+        }
+        if e >= end {
+            break;
+        }
+        e = (e + step).min(end);
+    }
+    Curve { evaluations, values }
+}
+
+fn coopt_report(runs: &[CooptOutput]) -> CooptReport {
+    let mut variants = BTreeMap::new();
+    let mut dtw_trend = BTreeMap::new();
+    let mut samples: BTreeMap<String, Vec<f64>> = BTreeMap::new();
+    for variant in ["coopt", "baseline"] {
+        let mine: Vec<&CooptOutput> = runs.iter().filter(|c| c.variant.name() == variant).collect();
+        if mine.is_empty() {
+            continue;
+        }
+        let evals: Vec<f64> = mine.iter().map(|c| evals_or_budget(c.result.evals_to_success, c.result.evaluations)).collect();
+        let solved: Vec<Vec<(u64, f64)>> =
+            mine.iter().map(|c| c.result.trace.iter().map(|t| (t.evaluation, t.solved as f64)).collect()).collect();
+        // Each run's DTW score holds from one best candidate to the next, up to its last evaluation.
+        let dtw: Vec<Vec<(u64, f64)>> = mine
+            .iter()
+            .map(|c| {
+                let mut v: Vec<(u64, f64)> = c.result.dtw.iter().map(|d| (d.evaluation, d.score)).collect();
+                if let Some(&(e, score)) = v.last() {
+                    if e < c.result.evaluations {
+                        v.push((c.result.evaluations, score));
+                    }
+                }
+                v
+            })
+            .filter(|v| !v.is_empty())
+            .collect();
+        let dtw_curve = curve(&dtw, 5);
+        if let (Some(first), Some(last)) = (dtw_curve.values.first(), dtw_curve.values.last()) {
+            let x: Vec<f64> = dtw_curve.evaluations.iter().map(|&e| e as f64).collect();
+            let y: Vec<f64> = dtw_curve.values.iter().map(|m| m.mean).collect();
+            dtw_trend.insert(variant.to_string(), DtwTrend { first: first.mean, last: last.mean, r_vs_evaluations: stats::pearson(&x, &y) });
+        }
+        variants.insert(
+            variant.to_string(),
+            VariantReport {
+                runs: mine.len(),
+                successes: mine.iter().filter(|c| !c.result.censored).count(),
+                evals_to_success: stats::mean_ci95(&evals),
+                solved: curve(&solved, 5),
+                dtw: dtw_curve,
+            },
+        );
+        samples.insert(variant.to_string(), evals);
+    }
+    let mannwhitney = match (samples.get("coopt"), samples.get("baseline")) {
+        (Some(a), Some(b)) => stats::mann_whitney(a, b),
+        _ => None,
+    };
+    CooptReport { variants, mannwhitney, dtw_trend }
+}
+
+/// Computes the report from results and the campaign status.
+pub fn analyze(records: &[ResultRecord], status: &StatusSummary) -> anyhow::Result<Report> {
+    let mut sweeps: Vec<SweepOutput> = Vec::new();
+    let mut trainings: Vec<TrainingOutput> = Vec::new();
+    let mut coopts: Vec<CooptOutput> = Vec::new();
+    for r in records {
+        match output_of(r)? {
+            JobOutput::Sweep(mut s) => {
+                s.overlap_packed = r.blob.clone();
+                sweeps.push(s);
+            }
+            JobOutput::Training(t) => trainings.push(t),
+            JobOutput::Coopt(c) => coopts.push(c),
+            JobOutput::Noop => {}
+        }
+    }
+    sweeps.sort_by_key(|s| s.design);
+    let mut missing = Vec::new();
+    for g in &status.groups {
+        let open = g.pending + g.leased;
+        if open > 0 {
+            missing.push(format!("{}: {open} of {} jobs not finished", g.group, open + g.done + g.failed));
+        }
+        if g.failed > 0 {
+            missing.push(format!("{}: {} jobs failed", g.group, g.failed));
+        }
+    }
+    let sweep = if sweeps.is_empty() {
+        missing.push("no sweep results: the sweep section and its figures are left out".into());
+        None
+    } else {
+        let x: Vec<f64> = sweeps.iter().map(|s| s.m_l).collect();
+        let y: Vec<f64> = sweeps.iter().map(|s| s.m_ci).collect();
+        let baseline = sweeps.iter().find(|s| s.l1 == [0.5, 0.5] && s.l2 == [0.5, -0.5]).map(summary);
+        if baseline.is_none() {
+            missing.push("the baseline body (0.5,0.5)/(0.5,-0.5) was not swept".into());
+        }
+        Some(SweepReport {
+            designs: sweeps.len(),
+            baseline,
+            best_ml: summary(best_by(&sweeps, |s| s.m_l)),
+            best_mci: summary(best_by(&sweeps, |s| s.m_ci)),
+            corr_ml_mci: stats::pearson(&x, &y),
+            points: x.into_iter().zip(y).collect(),
+        })
+    };
+    let metrics: BTreeMap<[u64; 4], (f64, f64)> = sweeps.iter().map(|s| (key(s.l1, s.l2), (s.m_l, s.m_ci))).collect();
+    let mut training = BTreeMap::new();
+    let mut methods: Vec<_> = trainings.iter().map(|t| t.method).collect();
+    methods.sort();
+    methods.dedup();
+    for method in methods {
+        let runs: Vec<&TrainingOutput> = trainings.iter().filter(|t| t.method == method).collect();
+        let mut per_design: BTreeMap<[u64; 4], Vec<f64>> = BTreeMap::new();
+        for t in &runs {
+            per_design.entry(key(t.l1, t.l2)).or_default().push(evals_or_budget(t.result.evals_to_success, t.result.evaluations));
+        }
+        let points: Vec<(f64, f64, f64)> = per_design
+            .iter()
+            .filter_map(|(k, v)| metrics.get(k).map(|(ml, mci)| (*ml, *mci, v.iter().sum::<f64>() / v.len() as f64)))
+            .collect();
+        let all: Vec<f64> = runs.iter().map(|t| evals_or_budget(t.result.evals_to_success, t.result.evaluations)).collect();
+        let ml: Vec<f64> = points.iter().map(|p| p.0).collect();
+        let mci: Vec<f64> = points.iter().map(|p| p.1).collect();
+        let ev: Vec<f64> = points.iter().map(|p| p.2).collect();
+        training.insert(
+            method.name().to_string(),
+            MethodReport {
+                runs: runs.len(),
+                censored: runs.iter().filter(|t| t.result.censored).count(),
+                designs: points.len(),
+                mean_evals_to_success: all.iter().sum::<f64>() / all.len() as f64,
+                ml: stats::pearson(&ml, &ev),
+                mci: stats::pearson(&mci, &ev),
+                points,
+            },
+        );
+    }
+    if trainings.is_empty() {
+        missing.push("no training results: the sample-efficiency section is left out".into());
+    }
+    let coopt = if coopts.is_empty() {
+        missing.push("no co-optimization results: that section is left out".into());
+        None
+    } else {
+        Some(coopt_report(&coopts))
+    };
+    Ok(Report {
+        completeness: Completeness { phases: status.groups.clone(), missing },
+        run: status.clone(),
+        sweep,
+        training,
+        coopt,
+        figures: Vec::new(),
+    })
+}

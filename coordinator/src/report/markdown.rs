@@ -1,0 +1,136 @@
+//! `report.md`: the report as a document readable on its own.
+
+use std::fmt::Write;
+
+use goodbody_common::stats::Correlation;
+
+use super::analysis::{DesignSummary, Report};
+
+fn corr(c: &Option<Correlation>) -> String {
+    match c {
+        Some(c) => format!("r = {:.4}, p = {:.3e} (n = {})", c.r, c.p, c.n),
+        None => "undefined (too few designs, or constant values)".into(),
+    }
+}
+
+fn design_row(label: &str, d: &DesignSummary) -> String {
+    format!(
+        "| {label} | {} | ({}, {}) | ({}, {}) | {:?} | {:.4} | {:.4} |\n",
+        d.design, d.l1[0], d.l1[1], d.l2[0], d.l2[1], d.g, d.m_l, d.m_ci
+    )
+}
+
+fn figure(out: &mut String, r: &Report, name: &str, caption: &str) {
+    let png = format!("figures/{name}.png");
+    if r.figures.contains(&png) {
+        let _ = writeln!(out, "![{caption}]({png})\n\n*{caption}* ([SVG](figures/{name}.svg))\n");
+    }
+}
+
+/// Renders the report.
+pub fn render(r: &Report) -> String {
+    let mut s = String::new();
+    let _ = writeln!(s, "# goodbody campaign report\n");
+    let _ = writeln!(s, "Every number here is in `report.json`, computed from the stored results alone.\n");
+    let _ = writeln!(s, "## Completeness\n");
+    let _ = writeln!(s, "| phase | done | failed | pending | running |\n|---|---|---|---|---|");
+    for p in &r.completeness.phases {
+        let _ = writeln!(s, "| {} | {} | {} | {} | {} |", p.group, p.done, p.failed, p.pending, p.leased);
+    }
+    if r.completeness.missing.is_empty() {
+        let _ = writeln!(s, "\nThe campaign is complete.\n");
+    } else {
+        let _ = writeln!(s, "\n**Missing:**\n");
+        for m in &r.completeness.missing {
+            let _ = writeln!(s, "- {m}");
+        }
+        s.push('\n');
+    }
+
+    let _ = writeln!(s, "## Exhaustive sweep (model.md §2)\n");
+    match &r.sweep {
+        None => {
+            let _ = writeln!(s, "No sweep results yet.\n");
+        }
+        Some(sw) => {
+            let _ = writeln!(s, "{} designs swept.\n", sw.designs);
+            let _ = writeln!(s, "| | design | l1 | l2 | g0..g4 | M_L | M_CI |\n|---|---|---|---|---|---|---|");
+            if let Some(b) = &sw.baseline {
+                s.push_str(&design_row("baseline", b));
+            }
+            s.push_str(&design_row("best M_L", &sw.best_ml));
+            s.push_str(&design_row("best M_CI", &sw.best_mci));
+            let _ = writeln!(s, "\nCorrelation of M_L and M_CI over all designs: {}.\n", corr(&sw.corr_ml_mci));
+            figure(&mut s, r, "design_baseline", "Baseline body: sensors, four trajectories of its best grid policy, overlap matrix");
+            figure(&mut s, r, "design_best_ml", "Best-M_L body");
+            figure(&mut s, r, "design_best_mci", "Best-M_CI body");
+            figure(&mut s, r, "ml_vs_mci", "M_L against M_CI over all designs");
+        }
+    }
+
+    let _ = writeln!(s, "## Sample efficiency of training (model.md §4)\n");
+    if r.training.is_empty() {
+        let _ = writeln!(s, "No training results yet.\n");
+    } else {
+        let _ = writeln!(
+            s,
+            "Mean evaluations to success over seeds (censored runs counted at their evaluations), correlated over designs with each metric.\n"
+        );
+        let _ = writeln!(s, "| method | runs | censored | designs | mean evals | vs M_L | vs M_CI |\n|---|---|---|---|---|---|---|");
+        for (m, t) in &r.training {
+            let _ = writeln!(
+                s,
+                "| {m} | {} | {} | {} | {:.1} | {} | {} |",
+                t.runs,
+                t.censored,
+                t.designs,
+                t.mean_evals_to_success,
+                corr(&t.ml),
+                corr(&t.mci)
+            );
+        }
+        s.push('\n');
+        for m in r.training.keys() {
+            figure(&mut s, r, &format!("training_{m}"), &format!("{m}: evaluations to success against M_L and M_CI"));
+        }
+    }
+
+    let _ = writeln!(s, "## Co-optimization against the fixed baseline (model.md §5–6)\n");
+    match &r.coopt {
+        None => {
+            let _ = writeln!(s, "No co-optimization results yet.\n");
+        }
+        Some(c) => {
+            let _ = writeln!(s, "| variant | runs | solved all four | evaluations to success (mean, 95% CI) |\n|---|---|---|---|");
+            for (k, v) in &c.variants {
+                let ci = v.evals_to_success.map(|m| format!("{:.1} [{:.1}, {:.1}]", m.mean, m.lo, m.hi)).unwrap_or_default();
+                let _ = writeln!(s, "| {k} | {} | {} | {ci} |", v.runs, v.successes);
+            }
+            match &c.mannwhitney {
+                Some(m) => {
+                    let _ = writeln!(s, "\nTwo-sided Mann–Whitney U test, coopt against baseline: U = {}, p = {:.3e} ({:?} method).\n", m.u, m.p, m.method);
+                }
+                None => {
+                    let _ = writeln!(s, "\nThe Mann–Whitney test needs runs of both variants.\n");
+                }
+            }
+            for (k, t) in &c.dtw_trend {
+                let _ = writeln!(
+                    s,
+                    "DTW homeostasis score, {k}: {:.5} at the first best candidate, {:.5} at the end; against evaluations {}.\n",
+                    t.first,
+                    t.last,
+                    corr(&t.r_vs_evaluations)
+                );
+            }
+            figure(&mut s, r, "coopt_solved", "Mean environments solved against evaluations, 95% bands over seeds");
+            figure(&mut s, r, "coopt_dtw", "Mean DTW score against evaluations, 95% bands over seeds");
+        }
+    }
+
+    let _ = writeln!(s, "## Run statistics\n");
+    let _ = writeln!(s, "- CPU time of stored results: {:.1} s", r.run.cpu_seconds);
+    let _ = writeln!(s, "- work lost to expired leases: {:.1} s", r.run.wasted_cpu_seconds);
+    let _ = writeln!(s, "- preemptions: {}, expired leases: {}, error attempts: {}", r.run.preemptions, r.run.expirations, r.run.attempts);
+    s
+}

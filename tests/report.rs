@@ -1,0 +1,145 @@
+//! The report of a tiny campaign agrees with statistics recomputed from its exported CSVs.
+
+use std::collections::BTreeMap;
+
+use goodbody_common::stats;
+use goodbody_tests::*;
+
+fn csv(text: &str) -> Vec<BTreeMap<String, String>> {
+    let mut lines = text.lines();
+    let header: Vec<String> = lines.next().unwrap().split(',').map(String::from).collect();
+    lines.map(|l| header.iter().cloned().zip(l.split(',').map(String::from)).collect()).collect()
+}
+
+fn f(row: &BTreeMap<String, String>, k: &str) -> f64 {
+    row[k].parse().unwrap_or_else(|_| panic!("{k} = {:?}", row[k]))
+}
+
+fn close(a: f64, b: f64) -> bool {
+    (a - b).abs() <= 1e-9 * b.abs().max(1e-12)
+}
+
+/// Full-length trajectories on designs that include the best of the 3-point grid, so
+/// every statistic has variation to work with.
+const REPORT_CAMPAIGN: &str = r#"
+name = "report"
+seed = 11
+[sweep]
+sensor_points = 3
+weight_points = 9
+designs = [8, 13, 40, 66, 78]
+[training]
+methods = ["random_search", "generating_set_search", "de_rand_1_bin"]
+seeds = 2
+designs = [8, 13, 40, 66, 78]
+max_steps = 8
+[coopt]
+variants = ["coopt", "baseline"]
+seeds = 2
+max_evals = 80
+dtw_stride = 50
+"#;
+
+#[test]
+fn report_numbers_match_a_recomputation_from_the_export() {
+    let s = Scratch::new("report");
+    let campaign = s.write("report.toml", REPORT_CAMPAIGN);
+    let out = s.path("run");
+    let text = coordctl_ok(&["run", campaign.to_str().unwrap(), "--out", out.to_str().unwrap(), "--workers", "2", "--quiet"]);
+    assert!(text.contains("report: "), "coordctl run ends by printing the report path: {text}");
+    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    let db = out.join("campaign.db");
+    let export = |what: &str| csv(&coordctl_ok(&["export", "--db", db.to_str().unwrap(), "--what", what, "--out", "-"]));
+
+    // Sweep: M_L against M_CI.
+    let sweep = export("sweep");
+    let ml: Vec<f64> = sweep.iter().map(|r| f(r, "m_l")).collect();
+    let mci: Vec<f64> = sweep.iter().map(|r| f(r, "m_ci")).collect();
+    let c = stats::pearson(&ml, &mci).unwrap();
+    assert!(close(report["sweep"]["corr_ml_mci"]["r"].as_f64().unwrap(), c.r));
+    assert!(close(report["sweep"]["corr_ml_mci"]["p"].as_f64().unwrap(), c.p));
+    let metrics: BTreeMap<String, (f64, f64)> = sweep
+        .iter()
+        .map(|r| (format!("{},{},{},{}", r["l1x"], r["l1y"], r["l2x"], r["l2y"]), (f(r, "m_l"), f(r, "m_ci"))))
+        .collect();
+
+    // Training: per method, metric against the per-design mean evaluations to success.
+    let training = export("training");
+    let sweep_by_design: BTreeMap<String, String> = sweep
+        .iter()
+        .map(|r| (r["design"].clone(), format!("{},{},{},{}", r["l1x"], r["l1y"], r["l2x"], r["l2y"])))
+        .collect();
+    let mut methods: Vec<String> = training.iter().map(|r| r["method"].clone()).collect();
+    methods.sort();
+    methods.dedup();
+    assert_eq!(methods.len(), 3);
+    for m in &methods {
+        let mut per: BTreeMap<String, Vec<f64>> = BTreeMap::new();
+        for r in training.iter().filter(|r| &r["method"] == m) {
+            let e = if r["evals_to_success"].is_empty() { f(r, "evaluations") } else { f(r, "evals_to_success") };
+            per.entry(r["design"].clone()).or_default().push(e);
+        }
+        let (mut x1, mut x2, mut y) = (vec![], vec![], vec![]);
+        for (d, v) in &per {
+            let (a, b) = metrics[&sweep_by_design[d]];
+            x1.push(a);
+            x2.push(b);
+            y.push(v.iter().sum::<f64>() / v.len() as f64);
+        }
+        for (key, x) in [("ml", &x1), ("mci", &x2)] {
+            let want = &report["training"][m][key];
+            match stats::pearson(x, &y) {
+                Some(c) => {
+                    assert!(close(want["r"].as_f64().unwrap(), c.r), "{m} {key}");
+                    assert!(close(want["p"].as_f64().unwrap(), c.p), "{m} {key}");
+                }
+                None => assert!(want.is_null(), "{m} {key}: {want}"),
+            }
+        }
+    }
+
+    // Co-optimization: Mann-Whitney U of evaluations to success (censored at evaluations).
+    let coopt = export("coopt");
+    let sample = |v: &str| -> Vec<f64> {
+        coopt
+            .iter()
+            .filter(|r| r["variant"] == v)
+            .map(|r| if r["evals_to_success"].is_empty() { f(r, "evaluations") } else { f(r, "evals_to_success") })
+            .collect()
+    };
+    let mw = stats::mann_whitney(&sample("coopt"), &sample("baseline")).unwrap();
+    assert_eq!(report["coopt"]["mannwhitney"]["u"].as_f64().unwrap(), mw.u);
+    assert!(close(report["coopt"]["mannwhitney"]["p"].as_f64().unwrap(), mw.p));
+    assert_eq!(report["coopt"]["mannwhitney"]["method"], serde_json::to_value(mw.method).unwrap());
+
+    // Every figure of model.md §7 is there, as PNG and SVG, and linked from report.md.
+    for name in ["design_baseline", "design_best_ml", "design_best_mci", "ml_vs_mci", "coopt_solved", "coopt_dtw"]
+        .into_iter()
+        .map(String::from)
+        .chain(methods.iter().map(|m| format!("training_{m}")))
+    {
+        for ext in ["png", "svg"] {
+            let p = out.join("figures").join(format!("{name}.{ext}"));
+            assert!(std::fs::metadata(&p).map(|m| m.len() > 1000).unwrap_or(false), "{} missing or empty", p.display());
+        }
+        assert!(md.contains(&format!("figures/{name}.png")), "report.md links {name}");
+    }
+    assert!(md.contains("The campaign is complete."));
+}
+
+#[test]
+fn a_partial_campaign_reports_what_is_missing() {
+    let s = Scratch::new("partial");
+    let campaign = s.write("c.toml", "name = \"p\"\n[sim]\nsteps = 500\n[sweep]\nsensor_points = 3\nweight_points = 3\ndesigns = [0, 78]\n[noop]\ncount = 2\nmillis = 10\n");
+    let db = s.path("c.db");
+    coordctl_ok(&["submit", campaign.to_str().unwrap(), "--db", db.to_str().unwrap()]);
+    let out = s.path("rep");
+    coordctl_ok(&["report", "--db", db.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(md.contains("sweep: 2 of 2 jobs not finished"), "{md}");
+    assert!(md.contains("No sweep results yet."));
+    let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    assert!(json["sweep"].is_null());
+    assert!(!json["completeness"]["missing"].as_array().unwrap().is_empty());
+}
