@@ -168,3 +168,24 @@ fn tls_round_trip_with_a_certificate_made_here() {
     let out = coordctl(&["status", "--coordinator", &coord.url(), "--token-file", tok]);
     assert!(!out.status.success());
 }
+
+#[test]
+fn backup_snapshots_a_live_database() {
+    let s = Scratch::new("backup");
+    let campaign = s.write("c.toml", "name = \"b\"\n[noop]\ncount = 20\nmillis = 10\n");
+    let db = s.path("c.db");
+    let coord = Coordinator::start(&db, &[]);
+    coordctl_ok(&["submit", campaign.to_str().unwrap(), "--coordinator", &coord.url()]);
+    let mut w = worker(&coord.url(), &["--exit-when-idle"]);
+    let copy = s.path("copy.db");
+    // While the coordinator is running and the worker is completing jobs.
+    let text = coordctl_ok(&["backup", "--db", db.to_str().unwrap(), "--out", copy.to_str().unwrap()]);
+    assert!(text.contains("integrity ok"), "{text}");
+    assert!(wait_exit(&mut w, Duration::from_secs(60)).success());
+    let st: serde_json::Value = serde_json::from_str(&coordctl_ok(&["status", "--db", copy.to_str().unwrap(), "--json"])).unwrap();
+    let j = &st["jobs"];
+    let total = j["pending"].as_u64().unwrap() + j["leased"].as_u64().unwrap() + j["done"].as_u64().unwrap();
+    assert_eq!(total, 20, "the snapshot holds the whole campaign");
+    let again = coordctl(&["backup", "--db", db.to_str().unwrap(), "--out", copy.to_str().unwrap()]);
+    assert!(!again.status.success(), "an existing snapshot is never overwritten");
+}

@@ -39,6 +39,19 @@ pub enum Command {
     Run(RunArgs),
     /// Write the report (report.md, report.json, figures) of a campaign's results.
     Report(ReportArgs),
+    /// Write a consistent snapshot of a campaign database (safe while the coordinator runs).
+    Backup(BackupArgs),
+}
+
+/// Arguments of `coordctl backup`.
+#[derive(Debug, Args)]
+pub struct BackupArgs {
+    /// The campaign database.
+    #[arg(long)]
+    pub db: std::path::PathBuf,
+    /// The snapshot file to create (must not exist).
+    #[arg(long)]
+    pub out: std::path::PathBuf,
 }
 
 /// Arguments of `coordctl report`.

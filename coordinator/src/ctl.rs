@@ -5,7 +5,7 @@ use std::time::Duration;
 
 use anyhow::Context;
 
-use crate::cli::{CancelArgs, ExportArgs, ReportArgs, ResubmitArgs, SourceArgs, StatusArgs, SubmitArgs, WorkersArgs};
+use crate::cli::{BackupArgs, CancelArgs, ExportArgs, ReportArgs, ResubmitArgs, SourceArgs, StatusArgs, SubmitArgs, WorkersArgs};
 use crate::client::Source;
 use crate::export::{self, What};
 use crate::records::{GroupBy, Selector, StatusSummary};
@@ -217,5 +217,18 @@ pub async fn report(args: &ReportArgs, out: &mut dyn Write) -> anyhow::Result<()
     let mut src = open(&args.source).await?;
     let path = crate::report::write(&mut src, &args.out).await?;
     writeln!(out, "report: {}", path.display())?;
+    Ok(())
+}
+
+/// `coordctl backup`: `VACUUM INTO` a new file, then check the copy's integrity.
+pub async fn backup(args: &BackupArgs, out: &mut dyn Write) -> anyhow::Result<()> {
+    let store = crate::store::Store::open_existing(&args.db).await.map_err(|e| anyhow::anyhow!("--db {}: {e}", args.db.display()))?;
+    store.backup(&args.out).await.map_err(|e| anyhow::anyhow!("--out {}: {e}", args.out.display()))?;
+    store.close().await;
+    let copy = crate::store::Store::open_existing(&args.out).await?;
+    let check = copy.integrity_check().await?;
+    copy.close().await;
+    anyhow::ensure!(check == "ok", "the snapshot failed its integrity check: {check}");
+    writeln!(out, "backup: {} (integrity ok)", args.out.display())?;
     Ok(())
 }

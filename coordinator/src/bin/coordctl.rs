@@ -33,6 +33,7 @@ fn main() -> ExitCode {
                     Command::Export(a) => ctl::export(a, &mut out).await,
                     Command::Workers(a) => ctl::workers(a, &mut out).await,
                     Command::Report(a) => ctl::report(a, &mut out).await,
+                    Command::Backup(a) => ctl::backup(a, &mut out).await,
                     Command::Run(a) => match embedded::run(a, &mut out).await? {
                         RunOutcome::Finished { .. } => Ok(()),
                         RunOutcome::Interrupted => std::process::exit(130),

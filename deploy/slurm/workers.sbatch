@@ -1,0 +1,58 @@
+#!/bin/bash
+# goodbody workers as a SLURM array. Each array task is one worker process that pulls
+# leases from the coordinator until no work is left or its allocation ends.
+#
+# Submit (the environment is passed through to the tasks):
+#   export GOODBODY_COORDINATOR=http://service-node:50051
+#   export GOODBODY_TOKEN_FILE=$HOME/.goodbody/token      # optional: the shared token
+#   export GOODBODY_WORKER=$HOME/goodbody/target/release/worker   # optional: the binary
+#   sbatch deploy/slurm/workers.sbatch                    # or --array=0-199%50 etc.
+#
+# Preemption, scancel, the time limit and requeue all send SIGTERM first; the worker is
+# exec'd so it receives it directly, checkpoints its jobs, releases their leases (no
+# attempt is charged) and exits 0 within seconds. A requeued task starts a new worker
+# (same array index, SLURM_RESTART_COUNT + 1) that resumes from the checkpoints.
+#SBATCH --job-name=goodbody-workers
+#SBATCH --array=0-15%8
+#SBATCH --cpus-per-task=1
+#SBATCH --time=04:00:00
+#SBATCH --signal=B:TERM@120
+#SBATCH --requeue
+#SBATCH --open-mode=append
+#SBATCH --output=goodbody-worker-%A_%a.out
+set -euo pipefail
+
+: "${GOODBODY_COORDINATOR:?set GOODBODY_COORDINATOR to the coordinator URL, e.g. http://host:50051}"
+WORKER=${GOODBODY_WORKER:-worker}
+THREADS=${SLURM_CPUS_PER_TASK:-1}
+MARGIN=${GOODBODY_RUNTIME_MARGIN:-150}
+
+# Seconds left in this allocation, from squeue's %L (days-hh:mm:ss, hh:mm:ss or mm:ss).
+seconds_left() {
+  local left d=0 h=0 m=0 s=0
+  left=$(squeue -h -j "${SLURM_JOB_ID:-0}" -o %L 2>/dev/null | head -n1 || true)
+  case "$left" in
+    ""|UNLIMITED|NOT_SET|INVALID) echo 0; return ;;
+  esac
+  if [[ $left == *-* ]]; then d=${left%%-*}; left=${left#*-}; fi
+  IFS=: read -r -a p <<<"$left"
+  case ${#p[@]} in
+    3) h=${p[0]}; m=${p[1]}; s=${p[2]} ;;
+    2) m=${p[0]}; s=${p[1]} ;;
+    1) s=${p[0]} ;;
+  esac
+  echo $(( 10#$d * 86400 + 10#$h * 3600 + 10#$m * 60 + 10#$s ))
+}
+
+args=(--coordinator "$GOODBODY_COORDINATOR" --threads "$THREADS" --exit-when-idle)
+if [ -n "${GOODBODY_TOKEN_FILE:-}" ]; then
+  args+=(--token-file "$GOODBODY_TOKEN_FILE")
+fi
+left=$(seconds_left)
+if [ "$left" -gt 0 ]; then
+  budget=$(( left - MARGIN ))
+  [ "$budget" -ge 30 ] || budget=30
+  args+=(--max-runtime "${budget}s")
+fi
+echo "goodbody worker: job ${SLURM_JOB_ID:-?} task ${SLURM_ARRAY_TASK_ID:-?} restart ${SLURM_RESTART_COUNT:-0} on $(hostname), ${left}s left"
+exec "$WORKER" "${args[@]}"

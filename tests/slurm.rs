@@ -1,0 +1,174 @@
+//! goodbody on a real single-node SLURM cluster: array-job workers, SIGTERM
+//! preemption with `scancel --signal=TERM --full`, `scontrol requeue`, and a result
+//! identical to a local `coordctl run`.
+//!
+//! It needs root and Debian's SLURM packages, which `../shared/tools/slurm-local/`
+//! installs and starts. It runs whenever those scripts are there and the tests run as
+//! root (so `.ci/run`'s plain `cargo test --workspace` runs it); `GOODBODY_SLURM_TEST=0`
+//! skips it, `GOODBODY_SLURM_TEST=1` makes a missing prerequisite a failure.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::Duration;
+
+use goodbody_tests::*;
+
+fn tools() -> PathBuf {
+    std::env::var_os("GOODBODY_SLURM_TOOLS")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/tools/slurm-local"))
+}
+
+fn sh(cmd: &str, args: &[&str]) -> String {
+    let out = Command::new(cmd).args(args).output().unwrap_or_else(|e| panic!("{cmd}: {e}"));
+    assert!(out.status.success(), "{cmd} {args:?}: {}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    String::from_utf8_lossy(&out.stdout).to_string()
+}
+
+/// Brings the cluster up; tears it down when dropped, also when the test fails.
+struct Cluster;
+
+impl Cluster {
+    fn up() -> Self {
+        let script = tools().join("slurm-up.sh");
+        assert!(script.exists(), "{} is missing (set GOODBODY_SLURM_TOOLS)", script.display());
+        let out = Command::new("bash")
+            .arg(&script)
+            .env("SLURM_LOCAL_CPUS", "4")
+            .env("SLURM_LOCAL_KILLWAIT", "10")
+            .env("SLURM_LOCAL_CRED_EXPIRE", "5")
+            .output()
+            .expect("run slurm-up.sh");
+        assert!(out.status.success(), "slurm-up.sh failed:\n{}", String::from_utf8_lossy(&out.stderr));
+        Cluster
+    }
+}
+
+impl Drop for Cluster {
+    fn drop(&mut self) {
+        let _ = Command::new("bash").arg(tools().join("slurm-down.sh")).output();
+    }
+}
+
+const CAMPAIGN: &str = r#"
+name = "slurm"
+seed = 5
+[sim]
+steps = 3000
+[training]
+methods = ["random_search"]
+seeds = 8
+sensor_points = 3
+designs = [40]
+[sweep]
+sensor_points = 3
+weight_points = 5
+designs = [8, 78]
+"#;
+
+#[test]
+fn slurm_array_workers_survive_preemption_and_requeue() {
+    let wanted = std::env::var("GOODBODY_SLURM_TEST").ok();
+    // SAFETY: geteuid has no preconditions.
+    let root = unsafe { libc::geteuid() } == 0;
+    let have_tools = tools().join("slurm-up.sh").exists();
+    match wanted.as_deref() {
+        Some("0") => {
+            eprintln!("SLURM test skipped: GOODBODY_SLURM_TEST=0");
+            return;
+        }
+        Some("1") => assert!(root && have_tools, "GOODBODY_SLURM_TEST=1 needs root and {}", tools().display()),
+        _ if !(root && have_tools) => {
+            eprintln!("SLURM test skipped: needs root and {} (set GOODBODY_SLURM_TEST=1 to insist)", tools().display());
+            return;
+        }
+        _ => {}
+    }
+    let _cluster = Cluster::up();
+    let s = Scratch::new("slurm");
+    std::fs::set_permissions(&s.0, std::os::unix::fs::PermissionsExt::from_mode(0o755)).unwrap();
+    let token = s.write("token", "slurm-test-token\n");
+    let db = s.path("c.db");
+    let coord = Coordinator::start(&db, &["--token-file", token.to_str().unwrap(), "--lease-ttl", "5s"]);
+    let url = coord.url();
+    let tok = token.to_str().unwrap();
+    let campaign = s.write("slurm.toml", CAMPAIGN);
+    coordctl_ok(&["submit", campaign.to_str().unwrap(), "--coordinator", &url, "--token-file", tok]);
+
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/slurm/workers.sbatch");
+    let export = format!("ALL,GOODBODY_COORDINATOR={url},GOODBODY_TOKEN_FILE={tok},GOODBODY_WORKER={}", bin("worker").display());
+    let out_pattern = s.path("worker-%A_%a.out");
+    let array = sh(
+        "sbatch",
+        &[
+            "--parsable",
+            "--array=0-1",
+            "--time=10",
+            "--output",
+            out_pattern.to_str().unwrap(),
+            "--chdir",
+            s.0.to_str().unwrap(),
+            "--export",
+            &export,
+            script.to_str().unwrap(),
+        ],
+    )
+    .trim()
+    .to_string();
+    let workers = |min_restart: u64| -> Vec<serde_json::Value> {
+        let w: serde_json::Value =
+            serde_json::from_str(&coordctl_ok(&["workers", "--coordinator", &url, "--token-file", tok, "--json"])).unwrap();
+        w.as_array()
+            .unwrap()
+            .iter()
+            .filter(|w| w["alive"] == true && w["registration"]["slurm"]["restart_count"].as_u64().unwrap_or(0) >= min_restart)
+            .cloned()
+            .collect()
+    };
+    wait_for("both array tasks working", Duration::from_secs(120), || {
+        let w = workers(0);
+        (w.len() >= 2 && w.iter().all(|w| w["leases"].as_u64().unwrap_or(0) > 0)).then_some(())
+    });
+    // Preempt task 1 the way SLURM does, then requeue it.
+    std::thread::sleep(Duration::from_secs(2));
+    let task = format!("{array}_1");
+    sh("scancel", &["--signal=TERM", "--full", &task]);
+    let st = |k: &str| status_with(&url, tok)[k].as_u64().unwrap();
+    wait_for("the preempted worker to release its job", Duration::from_secs(30), || (st("preemptions") >= 1).then_some(()));
+    wait_for("task 1 to end", Duration::from_secs(30), || sh("squeue", &["-h", "-j", &task]).trim().is_empty().then_some(()));
+    sh("scontrol", &["requeue", &task]);
+    wait_for("the requeued task to work again", Duration::from_secs(120), || (!workers(1).is_empty()).then_some(()));
+    wait_for("the campaign to finish", Duration::from_secs(300), || {
+        let s = status_with(&url, tok);
+        (s["jobs"]["pending"] == 0 && s["jobs"]["leased"] == 0).then_some(())
+    });
+    wait_for("the array to end", Duration::from_secs(60), || sh("squeue", &["-h", "-j", &array]).trim().is_empty().then_some(()));
+
+    let s2 = status_with(&url, tok);
+    assert_eq!(s2["jobs"]["failed"], 0, "no job failed");
+    assert_eq!(s2["attempts"], 0, "preemption charged no attempt");
+    assert!(s2["preemptions"].as_u64().unwrap() >= 1);
+    let logs: String = std::fs::read_dir(&s.0)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().starts_with("worker-"))
+        .map(|e| std::fs::read_to_string(e.path()).unwrap_or_default())
+        .collect();
+    assert!(logs.contains("resuming job from checkpoint"), "the preempted job resumed from its checkpoint:\n{logs}");
+    assert!(logs.contains("restart 1"), "the requeued task ran again with SLURM_RESTART_COUNT=1:\n{logs}");
+    let prov = coordctl_ok(&["export", "--coordinator", &url, "--token-file", tok, "--what", "training", "--out", "-"]);
+    let header: Vec<&str> = prov.lines().next().unwrap().split(',').collect();
+    let col = header.iter().position(|h| *h == "slurm_restart_count").unwrap();
+    let job_col = header.iter().position(|h| *h == "slurm_array_job_id").unwrap();
+    assert!(prov.lines().skip(1).all(|l| l.split(',').nth(job_col) == Some(array.as_str())), "SLURM ids are recorded:\n{prov}");
+    assert!(
+        prov.lines().skip(1).any(|l| l.split(',').nth(col) == Some("1")),
+        "SLURM_RESTART_COUNT appears in provenance:\n{prov}"
+    );
+    drop(coord);
+    assert_eq!(export_all(&db), reference_export(&campaign, &s), "results equal a local coordctl run");
+}
+
+fn status_with(url: &str, token: &str) -> serde_json::Value {
+    serde_json::from_str(&coordctl_ok(&["status", "--coordinator", url, "--token-file", token, "--json"])).unwrap()
+}
