@@ -103,8 +103,15 @@ impl Coordinator {
 
     /// Starts a coordinator on a given address.
     pub fn start_on(db: &Path, listen: &str, extra: &[&str]) -> Self {
+        let mut args = vec!["--db", db.to_str().unwrap(), "--listen", listen];
+        if !extra.contains(&"--lease-ttl") {
+            args.extend(["--lease-ttl", "2s"]);
+        }
+        if !extra.contains(&"--restart-grace") {
+            args.extend(["--restart-grace", "3s"]);
+        }
         let mut child = Command::new(bin("coordinator"))
-            .args(["--db", db.to_str().unwrap(), "--listen", listen, "--lease-ttl", "2s", "--restart-grace", "3s"])
+            .args(&args)
             .args(extra)
             .env("GOODBODY_LOG", "warn")
             .stdout(Stdio::piped())

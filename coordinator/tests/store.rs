@@ -1,0 +1,72 @@
+//! The store's lease rules against a real SQLite file, with time given explicitly.
+
+use goodbody_coordinator::lease::LeasePolicy;
+use goodbody_coordinator::records::{Provenance, WorkerRegistration};
+use goodbody_coordinator::store::Store;
+
+fn rt() -> tokio::runtime::Runtime {
+    tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap()
+}
+
+fn db(name: &str) -> std::path::PathBuf {
+    let p = std::env::temp_dir().join(format!("gb-store-{name}-{}.db", std::process::id()));
+    let _ = std::fs::remove_file(&p);
+    p
+}
+
+fn noop_campaign(name: &str, count: u32) -> goodbody_common::campaign::Campaign {
+    goodbody_common::campaign::parse(&format!("name = \"{name}\"\n[noop]\ncount = {count}\nmillis = 1\n"), "t").unwrap()
+}
+
+#[test]
+fn no_lease_is_granted_for_jobs_longer_than_the_time_a_worker_has_left() {
+    rt().block_on(async {
+        let path = db("remaining");
+        let store = Store::open(&path).await.unwrap();
+        let policy = LeasePolicy::default();
+        store.submit(&noop_campaign("r", 3), "", 0).await.unwrap();
+        let w = store.register_worker(&WorkerRegistration { slots: 1, ..Default::default() }, 0).await.unwrap();
+        let output = serde_json::to_string(&goodbody_common::job::JobOutput::Noop).unwrap();
+        let g = store.acquire(w, 1, 0, &policy, 1_000).await.unwrap();
+        let prov = Provenance { wall_seconds: 100.0, ..Default::default() };
+        store.complete(w, g[0].lease_id, "noop", &output, &[], &prov, 2_000).await.unwrap();
+        // Noop jobs take 100 s on average: a worker with 50 s left gets none, with 500 s one.
+        assert!(store.acquire(w, 1, 50, &policy, 3_000).await.unwrap().is_empty());
+        assert_eq!(store.acquire(w, 1, 500, &policy, 3_000).await.unwrap().len(), 1);
+        assert_eq!(store.acquire(w, 1, 0, &policy, 3_000).await.unwrap().len(), 1, "0 means no limit");
+        store.close().await;
+        let _ = std::fs::remove_file(&path);
+    });
+}
+
+#[test]
+fn expiry_grace_release_and_fencing_through_the_store() {
+    rt().block_on(async {
+        let path = db("leases");
+        let store = Store::open(&path).await.unwrap();
+        let policy = LeasePolicy { ttl_ms: 1_000, restart_grace_ms: 5_000, max_lost_leases: 2 };
+        store.submit(&noop_campaign("l", 1), "", 0).await.unwrap();
+        let w = store.register_worker(&WorkerRegistration { slots: 1, ..Default::default() }, 0).await.unwrap();
+        let a = store.acquire(w, 1, 0, &policy, 0).await.unwrap()[0].lease_id;
+        // A heartbeat before expiry extends the lease; reaping before the new expiry does nothing.
+        assert!(store.heartbeat(w, &[a], &policy, 900).await.unwrap()[0].valid);
+        assert_eq!(store.reap(&policy, 1_500).await.unwrap(), 0);
+        // A coordinator restart at 1,800 gives it until 6,800.
+        store.grant_restart_grace(&policy, 1_800).await.unwrap();
+        assert_eq!(store.reap(&policy, 6_000).await.unwrap(), 0);
+        assert!(store.heartbeat(w, &[a], &policy, 6_500).await.unwrap()[0].valid);
+        // Expired: reaped, and the lease is fenced from then on.
+        assert_eq!(store.reap(&policy, 8_000).await.unwrap(), 1);
+        assert!(!store.heartbeat(w, &[a], &policy, 8_001).await.unwrap()[0].valid);
+        assert!(store.put_checkpoint(w, a, 1, b"x", 0.0, 8_001).await.is_err());
+        // A second lost lease fails the job (max_lost_leases = 2).
+        let b = store.acquire(w, 1, 0, &policy, 9_000).await.unwrap()[0].lease_id;
+        assert_eq!(store.reap(&policy, 20_000).await.unwrap(), 1);
+        let (state, attempts, _, expirations, error) = store.job_summary(1).await.unwrap();
+        assert_eq!((state.as_str(), attempts, expirations), ("failed", 0, 2));
+        assert!(error.unwrap().contains("lost its lease"));
+        assert!(store.release(w, &[b], 20_001).await.unwrap() == 0, "nothing to release on a fenced lease");
+        store.close().await;
+        let _ = std::fs::remove_file(&path);
+    });
+}
