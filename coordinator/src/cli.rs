@@ -41,6 +41,25 @@ pub enum Command {
     Report(ReportArgs),
     /// Write a consistent snapshot of a campaign database (safe while the coordinator runs).
     Backup(BackupArgs),
+    /// Load-test the coordinator with noop jobs through real gRPC and a real SQLite file.
+    Bench(BenchArgs),
+}
+
+/// Arguments of `coordctl bench`.
+#[derive(Debug, Args)]
+pub struct BenchArgs {
+    /// Noop jobs to push through.
+    #[arg(long, default_value_t = 20_000)]
+    pub jobs: u64,
+    /// Concurrent simulated workers (each with its own connection).
+    #[arg(long, default_value_t = 64)]
+    pub workers: usize,
+    /// Leases per acquire and results per completion request.
+    #[arg(long, default_value_t = 16)]
+    pub batch: u32,
+    /// Print machine-readable JSON.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// Arguments of `coordctl backup`.

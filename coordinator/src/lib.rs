@@ -1,6 +1,7 @@
 //! The goodbody coordinator crate: the gRPC coordinator with its SQLite store, and
 //! the `coordctl` command line.
 
+pub mod bench;
 pub mod cli;
 pub mod client;
 pub mod convert;

@@ -80,6 +80,21 @@ pub struct Provenance {
     pub build: String,
 }
 
+/// One result a worker hands in.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Completion {
+    /// The lease it was computed under.
+    pub lease_id: u64,
+    /// The phase of the output.
+    pub phase: String,
+    /// The output, JSON.
+    pub payload: String,
+    /// Its binary side-car.
+    pub blob: Vec<u8>,
+    /// Provenance.
+    pub provenance: Provenance,
+}
+
 /// Counts of jobs by state.
 #[derive(Debug, Clone, Default, PartialEq, Eq, Serialize)]
 pub struct StateCounts {

@@ -12,7 +12,7 @@ use tonic::{Request, Response, Status};
 use crate::convert;
 use crate::error::CoordError;
 use crate::lease::{Clock, LeasePolicy};
-use crate::records::{GroupBy, Selector};
+use crate::records::{Completion, GroupBy, Selector};
 use crate::store::Store;
 
 /// Most leases one request may ask for or heartbeat.
@@ -45,6 +45,31 @@ impl Coordinator {
 
 fn invalid(msg: impl Into<String>) -> Status {
     CoordError::InvalidArgument(msg.into()).into()
+}
+
+/// Validates one result: a job output without NaN, sane provenance times.
+fn completion(r: pb::CompleteRequest) -> Result<Completion, Status> {
+    if r.result_json.len() > MAX_RESULT_BYTES {
+        return Err(invalid(format!("result larger than {MAX_RESULT_BYTES} bytes")));
+    }
+    let output: JobOutput = serde_json::from_str(&r.result_json).map_err(|e| invalid(format!("result is not a job output: {e}")))?;
+    output.validate().map_err(|e| invalid(format!("result rejected: {e}")))?;
+    let provenance = convert::provenance_from(r.provenance);
+    let times_ok = provenance.cpu_seconds.is_finite()
+        && provenance.cpu_seconds >= 0.0
+        && provenance.wall_seconds.is_finite()
+        && provenance.wall_seconds >= 0.0;
+    if !times_ok {
+        return Err(invalid("provenance times must be finite numbers >= 0"));
+    }
+    Ok(Completion { lease_id: r.lease_id, phase: output.phase().name().into(), payload: r.result_json, blob: r.blob, provenance })
+}
+
+fn item_result(lease_id: u64, r: Result<bool, Status>) -> pb::ItemResult {
+    match r {
+        Ok(duplicate) => pb::ItemResult { lease_id, ok: true, duplicate, code: 0, message: String::new() },
+        Err(s) => pb::ItemResult { lease_id, ok: false, duplicate: false, code: s.code() as i32, message: s.message().into() },
+    }
 }
 
 #[tonic::async_trait]
@@ -98,21 +123,49 @@ impl Worker for Coordinator {
 
     async fn complete(&self, req: Request<pb::CompleteRequest>) -> Result<Response<pb::Ack>, Status> {
         let r = req.into_inner();
-        if r.result_json.len() > MAX_RESULT_BYTES {
-            return Err(invalid(format!("result larger than {MAX_RESULT_BYTES} bytes")));
-        }
-        let output: JobOutput =
-            serde_json::from_str(&r.result_json).map_err(|e| invalid(format!("result is not a job output: {e}")))?;
-        output.validate().map_err(|e| invalid(format!("result rejected: {e}")))?;
-        let prov = convert::provenance_from(r.provenance);
-        if !(prov.cpu_seconds.is_finite() && prov.cpu_seconds >= 0.0 && prov.wall_seconds.is_finite() && prov.wall_seconds >= 0.0) {
-            return Err(invalid("provenance times must be finite numbers >= 0"));
-        }
-        let duplicate = self
-            .store
-            .complete(r.worker_id, r.lease_id, output.phase().name(), &r.result_json, &r.blob, &prov, self.now())
-            .await?;
+        let worker_id = r.worker_id;
+        let c = completion(r)?;
+        let mut answers = self.store.complete_many(worker_id, std::slice::from_ref(&c), self.now()).await?;
+        let duplicate = answers.pop().expect("one answer")?;
         Ok(Response::new(pb::Ack { duplicate }))
+    }
+
+    async fn complete_many(&self, req: Request<pb::CompleteManyRequest>) -> Result<Response<pb::CompleteManyReply>, Status> {
+        let items = req.into_inner().items;
+        if items.len() > MAX_LEASES_PER_REQUEST {
+            return Err(invalid(format!("at most {MAX_LEASES_PER_REQUEST} results per request")));
+        }
+        let Some(worker_id) = items.first().map(|i| i.worker_id) else {
+            return Ok(Response::new(pb::CompleteManyReply { items: vec![] }));
+        };
+        if items.iter().any(|i| i.worker_id != worker_id) {
+            return Err(invalid("every result of one request must come from the same worker"));
+        }
+        // Malformed items are answered on their own; the valid ones are committed together.
+        let mut answers: Vec<Option<pb::ItemResult>> = Vec::with_capacity(items.len());
+        let mut valid = Vec::new();
+        for item in items {
+            let lease_id = item.lease_id;
+            match completion(item) {
+                Ok(c) => {
+                    valid.push(c);
+                    answers.push(None);
+                }
+                Err(s) => answers.push(Some(item_result(lease_id, Err(s)))),
+            }
+        }
+        let stored = self.store.complete_many(worker_id, &valid, self.now()).await?;
+        let mut stored = valid.iter().zip(stored);
+        let items = answers
+            .into_iter()
+            .map(|a| {
+                a.unwrap_or_else(|| {
+                    let (c, r) = stored.next().expect("one answer per valid item");
+                    item_result(c.lease_id, r.map_err(Status::from))
+                })
+            })
+            .collect();
+        Ok(Response::new(pb::CompleteManyReply { items }))
     }
 
     async fn fail(&self, req: Request<pb::FailRequest>) -> Result<Response<pb::Ack>, Status> {

@@ -230,6 +230,38 @@ impl Client {
         Ok(())
     }
 
+    /// Sends many results in one request; answers each (`Err` carries the refusal).
+    pub async fn complete_many(
+        &mut self,
+        worker_id: u64,
+        items: Vec<(u64, String, Vec<u8>, Provenance)>,
+    ) -> Result<Vec<(u64, Result<(), Status>)>, Status> {
+        let req = pb::CompleteManyRequest {
+            items: items
+                .into_iter()
+                .map(|(lease_id, result_json, blob, p)| pb::CompleteRequest {
+                    worker_id,
+                    lease_id,
+                    result_json,
+                    blob,
+                    provenance: Some(pb::Provenance {
+                        host: p.host,
+                        slurm: Some(p.slurm.to_pb()),
+                        cpu_seconds: p.cpu_seconds,
+                        wall_seconds: p.wall_seconds,
+                        build: p.build,
+                    }),
+                })
+                .collect(),
+        };
+        let r = self.inner.complete_many(req).await?.into_inner();
+        Ok(r
+            .items
+            .into_iter()
+            .map(|i| (i.lease_id, if i.ok { Ok(()) } else { Err(Status::new(Code::from_i32(i.code), i.message)) }))
+            .collect())
+    }
+
     /// Reports a job error.
     pub async fn fail(&mut self, worker_id: u64, lease_id: u64, error: String) -> Result<(), Status> {
         self.inner.fail(pb::FailRequest { worker_id, lease_id, error }).await?;

@@ -182,19 +182,42 @@ pub async fn run(config: WorkerConfig, stop: impl Future<Output = ()>) -> anyhow
             }
         }
 
-        // Deliver results and errors in order; keep them while the coordinator is away.
-        while let Some(msg) = outbox.front() {
-            let sent = match msg {
-                Outgoing::Complete { lease_id, result_json, blob, prov } => {
-                    timed(client.complete(reg.worker_id, *lease_id, result_json.clone(), blob.clone(), prov)).await
+        // Deliver results (in one request, one transaction) and errors; keep them while
+        // the coordinator is away.
+        if outbox.iter().any(|m| matches!(m, Outgoing::Complete { .. })) {
+            let batch: Vec<(u64, String, Vec<u8>, Provenance)> = outbox
+                .iter()
+                .filter_map(|m| match m {
+                    Outgoing::Complete { lease_id, result_json, blob, prov } => Some((*lease_id, result_json.clone(), blob.clone(), prov.clone())),
+                    Outgoing::Fail { .. } => None,
+                })
+                .take(256)
+                .collect();
+            if let Ok(answers) = timed(client.complete_many(reg.worker_id, batch)).await {
+                for (lease_id, r) in answers {
+                    let settled = match r {
+                        Ok(()) => true,
+                        Err(e) if rpc::is_final(&e) => {
+                            tracing::warn!(lease = lease_id, error = %e.message(), "coordinator refused a result; dropping it");
+                            true
+                        }
+                        Err(_) => false,
+                    };
+                    if settled {
+                        outbox.retain(|m| !matches!(m, Outgoing::Complete { lease_id: l, .. } if *l == lease_id));
+                    }
                 }
-                Outgoing::Fail { lease_id, error } => timed(client.fail(reg.worker_id, *lease_id, error.clone())).await,
-            };
-            match sent {
-                Ok(()) => { outbox.pop_front(); }
+            }
+        }
+        while let Some(pos) = outbox.iter().position(|m| matches!(m, Outgoing::Fail { .. })) {
+            let Outgoing::Fail { lease_id, error } = &outbox[pos] else { unreachable!() };
+            match timed(client.fail(reg.worker_id, *lease_id, error.clone())).await {
+                Ok(()) => {
+                    outbox.remove(pos);
+                }
                 Err(e) if rpc::is_final(&e) => {
-                    tracing::warn!(error = %e.message(), "coordinator refused a result; dropping it");
-                    outbox.pop_front();
+                    tracing::warn!(error = %e.message(), "coordinator refused an error report; dropping it");
+                    outbox.remove(pos);
                 }
                 Err(_) => break,
             }

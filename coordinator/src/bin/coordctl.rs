@@ -34,6 +34,7 @@ fn main() -> ExitCode {
                     Command::Workers(a) => ctl::workers(a, &mut out).await,
                     Command::Report(a) => ctl::report(a, &mut out).await,
                     Command::Backup(a) => ctl::backup(a, &mut out).await,
+                    Command::Bench(a) => goodbody_coordinator::bench::run(a, &mut out).await,
                     Command::Run(a) => match embedded::run(a, &mut out).await? {
                         RunOutcome::Finished { .. } => Ok(()),
                         RunOutcome::Interrupted => std::process::exit(130),

@@ -1,12 +1,12 @@
 //! Lease operations: grant, heartbeat, checkpoint, complete, fail, release, reap.
 //! Every check of a lease (fencing) happens in the transaction that writes.
 
-use sqlx::{Row, Sqlite, Transaction};
+use sqlx::{QueryBuilder, Row, Sqlite, Transaction};
 
 use super::Store;
 use crate::error::{CoordError, CoordResult};
 use crate::lease::{self, AfterError, LeasePolicy, LeaseView};
-use crate::records::{LeaseCheck, LeaseGrant, Provenance};
+use crate::records::{Completion, LeaseCheck, LeaseGrant, Provenance};
 
 async fn lease_view(tx: &mut Transaction<'_, Sqlite>, lease_id: i64) -> CoordResult<Option<LeaseView>> {
     let row = sqlx::query(
@@ -76,52 +76,66 @@ impl Store {
         .bind((max as i64 + too_long.len() as i64 * 64).min(10_000))
         .fetch_all(&mut *tx)
         .await?;
-        let mut grants = Vec::new();
-        for r in rows {
-            if grants.len() >= max as usize {
-                break;
-            }
-            let phase: String = r.get("phase");
-            if too_long.contains(&phase) {
-                continue;
-            }
-            let job_id: i64 = r.get("id");
-            let attempt = r.get::<i64, _>("leases") + 1;
-            let expires = policy.expiry(now);
-            let lease_id = sqlx::query(
-                "INSERT INTO leases (job_id, attempt, worker_id, granted_ms, expires_ms, last_heartbeat_ms, state)
-                 VALUES (?, ?, ?, ?, ?, ?, 'live')",
-            )
-            .bind(job_id)
-            .bind(attempt)
-            .bind(worker_id as i64)
-            .bind(now)
-            .bind(expires)
-            .bind(now)
-            .execute(&mut *tx)
-            .await?
-            .last_insert_rowid();
-            sqlx::query("UPDATE jobs SET state = 'leased', current_lease = ?, leases = leases + 1, updated_ms = ? WHERE id = ?")
-                .bind(lease_id)
-                .bind(now)
-                .bind(job_id)
-                .execute(&mut *tx)
-                .await?;
-            let checkpoint: Option<Vec<u8>> = sqlx::query_scalar("SELECT data FROM checkpoints WHERE job_id = ?")
-                .bind(job_id)
-                .fetch_optional(&mut *tx)
-                .await?;
-            grants.push(LeaseGrant {
-                lease_id: lease_id as u64,
-                job_id: job_id as u64,
-                identity: r.get("identity"),
-                attempt: attempt as u32,
-                spec_json: r.get("spec"),
-                checkpoint: checkpoint.unwrap_or_default(),
-                expires_ms: expires,
-                campaign_seed: r.get::<i64, _>("seed") as u64,
-            });
+        let chosen: Vec<sqlx::sqlite::SqliteRow> =
+            rows.into_iter().filter(|r| !too_long.contains(&r.get::<String, _>("phase"))).take(max as usize).collect();
+        if chosen.is_empty() {
+            tx.commit().await?;
+            return Ok(Vec::new());
         }
+        let expires = policy.expiry(now);
+        // One INSERT for all leases, one UPDATE for all jobs, one SELECT for their checkpoints.
+        let mut insert = QueryBuilder::<Sqlite>::new(
+            "INSERT INTO leases (job_id, attempt, worker_id, granted_ms, expires_ms, last_heartbeat_ms, state) ",
+        );
+        insert.push_values(&chosen, |mut b, r| {
+            b.push_bind(r.get::<i64, _>("id"))
+                .push_bind(r.get::<i64, _>("leases") + 1)
+                .push_bind(worker_id as i64)
+                .push_bind(now)
+                .push_bind(expires)
+                .push_bind(now)
+                .push_bind("live");
+        });
+        insert.push(" RETURNING id, job_id");
+        let lease_of: std::collections::HashMap<i64, i64> =
+            insert.build().fetch_all(&mut *tx).await?.iter().map(|r| (r.get::<i64, _>("job_id"), r.get::<i64, _>("id"))).collect();
+        let mut update = QueryBuilder::<Sqlite>::new("UPDATE jobs SET state = 'leased', leases = leases + 1, updated_ms = ");
+        update.push_bind(now);
+        update.push(", current_lease = CASE id");
+        for (job, lease) in &lease_of {
+            update.push(" WHEN ").push_bind(*job).push(" THEN ").push_bind(*lease);
+        }
+        update.push(" END WHERE id IN (");
+        let mut sep = update.separated(", ");
+        for job in lease_of.keys() {
+            sep.push_bind(*job);
+        }
+        update.push(")");
+        update.build().execute(&mut *tx).await?;
+        let mut cps = QueryBuilder::<Sqlite>::new("SELECT job_id, data FROM checkpoints WHERE job_id IN (");
+        let mut sep = cps.separated(", ");
+        for job in lease_of.keys() {
+            sep.push_bind(*job);
+        }
+        cps.push(")");
+        let checkpoints: std::collections::HashMap<i64, Vec<u8>> =
+            cps.build().fetch_all(&mut *tx).await?.iter().map(|r| (r.get::<i64, _>("job_id"), r.get::<Vec<u8>, _>("data"))).collect();
+        let grants = chosen
+            .iter()
+            .map(|r| {
+                let job_id: i64 = r.get("id");
+                LeaseGrant {
+                    lease_id: lease_of[&job_id] as u64,
+                    job_id: job_id as u64,
+                    identity: r.get("identity"),
+                    attempt: (r.get::<i64, _>("leases") + 1) as u32,
+                    spec_json: r.get("spec"),
+                    checkpoint: checkpoints.get(&job_id).cloned().unwrap_or_default(),
+                    expires_ms: expires,
+                    campaign_seed: r.get::<i64, _>("seed") as u64,
+                }
+            })
+            .collect();
         tx.commit().await?;
         Ok(grants)
     }
@@ -220,62 +234,138 @@ impl Store {
         prov: &Provenance,
         now: i64,
     ) -> CoordResult<bool> {
+        let c = Completion { lease_id, phase: phase.into(), payload: payload.into(), blob: blob.to_vec(), provenance: prov.clone() };
+        let mut r = self.complete_many(worker_id, std::slice::from_ref(&c), now).await?;
+        r.pop().expect("one answer per completion")
+    }
+
+    /// Stores many results in one transaction (group commit); each is fenced on its own
+    /// and gets its own answer.
+    pub async fn complete_many(&self, worker_id: u64, items: &[Completion], now: i64) -> CoordResult<Vec<CoordResult<bool>>> {
+        if items.is_empty() {
+            return Ok(Vec::new());
+        }
         let mut tx = self.pool.begin().await?;
-        if let Err(e) = fenced(&mut tx, lease_id, worker_id, now).await {
-            let same: Option<i64> =
-                sqlx::query_scalar("SELECT job_id FROM results WHERE lease_id = ?").bind(lease_id as i64).fetch_optional(&mut *tx).await?;
-            return if same.is_some() { Ok(true) } else { Err(e) };
+        let mut q = QueryBuilder::<Sqlite>::new(
+            "SELECT l.id, l.worker_id, l.expires_ms, l.state AS lstate, l.attempt, l.job_id, j.current_lease, j.state AS jstate,
+             j.phase FROM leases l JOIN jobs j ON j.id = l.job_id WHERE l.id IN (",
+        );
+        let mut sep = q.separated(", ");
+        for c in items {
+            sep.push_bind(c.lease_id as i64);
         }
-        let row = sqlx::query("SELECT l.job_id, l.attempt, j.phase FROM leases l JOIN jobs j ON j.id = l.job_id WHERE l.id = ?")
-            .bind(lease_id as i64)
-            .fetch_one(&mut *tx)
-            .await?;
-        let job_id: i64 = row.get("job_id");
-        let job_phase: String = row.get("phase");
-        if job_phase != phase {
-            return Err(CoordError::InvalidArgument(format!("a {phase} result for a {job_phase} job")));
+        q.push(")");
+        let rows: std::collections::HashMap<i64, sqlx::sqlite::SqliteRow> =
+            q.build().fetch_all(&mut *tx).await?.into_iter().map(|r| (r.get::<i64, _>("id"), r)).collect();
+        let mut answers: Vec<Option<CoordResult<bool>>> = Vec::with_capacity(items.len());
+        let mut accepted: Vec<(&Completion, i64, i64)> = Vec::new(); // (completion, job, attempt)
+        let mut seen = std::collections::HashSet::new();
+        for c in items {
+            let row = rows.get(&(c.lease_id as i64));
+            let view = row.map(|r| LeaseView {
+                lease_id: r.get("id"),
+                worker_id: r.get("worker_id"),
+                expires_ms: r.get("expires_ms"),
+                lease_state: r.get("lstate"),
+                job_current_lease: r.get("current_lease"),
+                job_state: r.get("jstate"),
+            });
+            let verdict = match lease::fence(view.as_ref(), worker_id as i64, now) {
+                Err(reason) => Err(reason),
+                Ok(()) if !seen.insert(c.lease_id) => {
+                    answers.push(Some(Ok(true)));
+                    continue;
+                }
+                Ok(()) => Ok(()),
+            };
+            match verdict {
+                Ok(()) => {
+                    let r = row.expect("fenced-in lease");
+                    let phase: String = r.get("phase");
+                    if phase != c.phase {
+                        answers.push(Some(Err(CoordError::InvalidArgument(format!("a {} result for a {phase} job", c.phase)))));
+                        continue;
+                    }
+                    accepted.push((c, r.get("job_id"), r.get("attempt")));
+                    answers.push(None);
+                }
+                Err(reason) => {
+                    let same: Option<i64> = sqlx::query_scalar("SELECT job_id FROM results WHERE lease_id = ?")
+                        .bind(c.lease_id as i64)
+                        .fetch_optional(&mut *tx)
+                        .await?;
+                    answers.push(Some(if same.is_some() { Ok(true) } else { Err(CoordError::Fenced { lease: c.lease_id, reason }) }));
+                }
+            }
         }
-        let prior_cpu: f64 = match sqlx::query("SELECT lease_id, cpu_seconds, base_cpu_seconds FROM checkpoints WHERE job_id = ?")
-            .bind(job_id)
-            .fetch_optional(&mut *tx)
-            .await?
-        {
-            Some(r) if r.get::<i64, _>("lease_id") == lease_id as i64 => r.get("base_cpu_seconds"),
-            Some(r) => r.get::<f64, _>("base_cpu_seconds") + r.get::<f64, _>("cpu_seconds"),
-            None => 0.0,
-        };
-        sqlx::query(
-            "INSERT INTO results (job_id, lease_id, phase, payload, blob, worker_id, host, slurm_job_id, slurm_array_job_id,
-             slurm_array_task_id, slurm_restart_count, attempt, cpu_seconds, wall_seconds, build, created_ms)
-             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-        )
-        .bind(job_id)
-        .bind(lease_id as i64)
-        .bind(phase)
-        .bind(payload)
-        .bind(blob)
-        .bind(worker_id as i64)
-        .bind(&prov.host)
-        .bind(&prov.slurm.job_id)
-        .bind(&prov.slurm.array_job_id)
-        .bind(&prov.slurm.array_task_id)
-        .bind(prov.slurm.restart_count as i64)
-        .bind(row.get::<i64, _>("attempt"))
-        .bind(prov.cpu_seconds + prior_cpu)
-        .bind(prov.wall_seconds)
-        .bind(&prov.build)
-        .bind(now)
-        .execute(&mut *tx)
-        .await?;
-        sqlx::query("UPDATE jobs SET state = 'done', current_lease = NULL, updated_ms = ? WHERE id = ?")
-            .bind(now)
-            .bind(job_id)
-            .execute(&mut *tx)
-            .await?;
-        sqlx::query("UPDATE leases SET state = 'done' WHERE id = ?").bind(lease_id as i64).execute(&mut *tx).await?;
-        sqlx::query("DELETE FROM checkpoints WHERE job_id = ?").bind(job_id).execute(&mut *tx).await?;
+        if !accepted.is_empty() {
+            let mut cps = QueryBuilder::<Sqlite>::new("SELECT job_id, lease_id, cpu_seconds, base_cpu_seconds FROM checkpoints WHERE job_id IN (");
+            let mut sep = cps.separated(", ");
+            for (_, job, _) in &accepted {
+                sep.push_bind(*job);
+            }
+            cps.push(")");
+            let prior: std::collections::HashMap<i64, f64> = cps
+                .build()
+                .fetch_all(&mut *tx)
+                .await?
+                .iter()
+                .map(|r| {
+                    let job: i64 = r.get("job_id");
+                    let lease: i64 = r.get("lease_id");
+                    let this = accepted.iter().find(|a| a.1 == job).map(|a| a.0.lease_id as i64);
+                    let base: f64 = r.get("base_cpu_seconds");
+                    (job, if Some(lease) == this { base } else { base + r.get::<f64, _>("cpu_seconds") })
+                })
+                .collect();
+            let mut insert = QueryBuilder::<Sqlite>::new(
+                "INSERT INTO results (job_id, lease_id, phase, payload, blob, worker_id, host, slurm_job_id, slurm_array_job_id,
+                 slurm_array_task_id, slurm_restart_count, attempt, cpu_seconds, wall_seconds, build, created_ms) ",
+            );
+            insert.push_values(&accepted, |mut b, (c, job, attempt)| {
+                let p = &c.provenance;
+                b.push_bind(*job)
+                    .push_bind(c.lease_id as i64)
+                    .push_bind(&c.phase)
+                    .push_bind(&c.payload)
+                    .push_bind(&c.blob)
+                    .push_bind(worker_id as i64)
+                    .push_bind(&p.host)
+                    .push_bind(&p.slurm.job_id)
+                    .push_bind(&p.slurm.array_job_id)
+                    .push_bind(&p.slurm.array_task_id)
+                    .push_bind(p.slurm.restart_count as i64)
+                    .push_bind(*attempt)
+                    .push_bind(p.cpu_seconds + prior.get(job).copied().unwrap_or(0.0))
+                    .push_bind(p.wall_seconds)
+                    .push_bind(&p.build)
+                    .push_bind(now);
+            });
+            insert.build().execute(&mut *tx).await?;
+            let ids = |sql: &str, leases: bool| {
+                let mut q = QueryBuilder::<Sqlite>::new(sql);
+                let mut sep = q.separated(", ");
+                for (c, job, _) in &accepted {
+                    sep.push_bind(if leases { c.lease_id as i64 } else { *job });
+                }
+                q.push(")");
+                q
+            };
+            let mut jobs = QueryBuilder::<Sqlite>::new("UPDATE jobs SET state = 'done', current_lease = NULL, updated_ms = ");
+            jobs.push_bind(now).push(" WHERE id IN (");
+            let mut sep = jobs.separated(", ");
+            for (_, job, _) in &accepted {
+                sep.push_bind(*job);
+            }
+            jobs.push(")");
+            jobs.build().execute(&mut *tx).await?;
+            ids("UPDATE leases SET state = 'done' WHERE id IN (", true).build().execute(&mut *tx).await?;
+            if !prior.is_empty() {
+                ids("DELETE FROM checkpoints WHERE job_id IN (", false).build().execute(&mut *tx).await?;
+            }
+        }
         tx.commit().await?;
-        Ok(false)
+        Ok(answers.into_iter().map(|a| a.unwrap_or(Ok(false))).collect())
     }
 
     /// Records a job error: charges an attempt, then retries after backoff or fails.

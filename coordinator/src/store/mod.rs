@@ -22,7 +22,10 @@ use crate::error::{CoordError, CoordResult};
 use crate::records::{PhaseCount, SubmitSummary, WorkerRegistration};
 
 /// Numbered migrations, applied in order once each.
-const MIGRATIONS: &[(i64, &str)] = &[(1, include_str!("../../migrations/0001_init.sql"))];
+const MIGRATIONS: &[(i64, &str)] = &[
+    (1, include_str!("../../migrations/0001_init.sql")),
+    (2, include_str!("../../migrations/0002_pending_order.sql")),
+];
 
 /// The campaign database.
 #[derive(Debug, Clone)]

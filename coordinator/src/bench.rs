@@ -1,0 +1,138 @@
+//! `coordctl bench`: a load test of the coordinator through the real gRPC path and the
+//! real SQLite store. Simulated workers lease `noop` jobs in batches and hand the results
+//! back in batches (one transaction each), as real workers do.
+
+use std::io::Write;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use goodbody_worker::rpc::{self, BearerToken, Client, Provenance, Slurm};
+use serde::Serialize;
+use tokio::sync::watch;
+
+use crate::cli::BenchArgs;
+use crate::lease::{Clock, LeasePolicy, SystemClock};
+use crate::server::{self, ServerConfig};
+use crate::store::Store;
+
+/// What `coordctl bench --json` prints.
+#[derive(Debug, Serialize)]
+pub struct BenchReport {
+    /// Jobs completed.
+    pub jobs: u64,
+    /// Concurrent simulated workers.
+    pub workers: usize,
+    /// Leases per acquire and results per completion request.
+    pub batch: u32,
+    /// Wall time from the first acquire to the last completion.
+    pub elapsed_s: f64,
+    /// Completions per second.
+    pub completions_per_s: f64,
+    /// Median RPC latency (acquire and complete).
+    pub rpc_p50_ms: f64,
+    /// 99th-percentile RPC latency.
+    pub rpc_p99_ms: f64,
+    /// RPCs measured.
+    pub rpcs: usize,
+    /// SQLite durability setting of the store.
+    pub sqlite_synchronous: &'static str,
+}
+
+async fn simulated_worker(url: String, batch: u32) -> anyhow::Result<(u64, Vec<f64>)> {
+    let mut c = Client::new(rpc::channel(&url, None)?, BearerToken::new(None)?);
+    let reg = c.register("bench", 1, &Slurm::default(), "bench").await?;
+    let output = serde_json::to_string(&goodbody_common::job::JobOutput::Noop)?;
+    let mut latencies = Vec::new();
+    let mut done = 0;
+    loop {
+        let t = Instant::now();
+        let (leases, left) = c.acquire(reg.worker_id, batch, 0).await?;
+        latencies.push(t.elapsed().as_secs_f64() * 1e3);
+        if leases.is_empty() {
+            if left == 0 {
+                return Ok((done, latencies));
+            }
+            tokio::time::sleep(Duration::from_millis(5)).await;
+            continue;
+        }
+        let items = leases.iter().map(|l| (l.lease_id, output.clone(), Vec::new(), Provenance::default())).collect();
+        let t = Instant::now();
+        let answers = c.complete_many(reg.worker_id, items).await?;
+        latencies.push(t.elapsed().as_secs_f64() * 1e3);
+        for (lease, r) in answers {
+            r.map_err(|e| anyhow::anyhow!("lease {lease} refused: {}", e.message()))?;
+            done += 1;
+        }
+    }
+}
+
+fn percentile(sorted: &[f64], q: f64) -> f64 {
+    if sorted.is_empty() {
+        return 0.0;
+    }
+    sorted[((sorted.len() - 1) as f64 * q).round() as usize]
+}
+
+/// Runs the load test.
+pub async fn run(args: &BenchArgs, out: &mut dyn Write) -> anyhow::Result<()> {
+    anyhow::ensure!(args.jobs >= 1 && args.jobs <= 10_000_000, "--jobs must be between 1 and 10,000,000");
+    anyhow::ensure!(args.workers >= 1 && args.workers <= 4096, "--workers must be between 1 and 4096");
+    anyhow::ensure!(args.batch >= 1 && args.batch <= 4096, "--batch must be between 1 and 4096");
+    let dir = std::env::temp_dir().join(format!("goodbody-bench-{}", std::process::id()));
+    std::fs::create_dir_all(&dir)?;
+    let db = dir.join("bench.db");
+    let result = async {
+        let store = Store::open(&db).await?;
+        let campaign = goodbody_common::campaign::parse(&format!("name = \"bench\"\n[noop]\ncount = {}\nmillis = 0\n", args.jobs), "bench")?;
+        let clock: Arc<dyn Clock> = Arc::new(SystemClock);
+        store.submit(&campaign, "", clock.now_ms()).await?;
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
+        let url = format!("http://{}", listener.local_addr()?);
+        let (stop, stopped) = watch::channel(false);
+        let config = ServerConfig { policy: LeasePolicy::default(), ..ServerConfig::default() };
+        let server = {
+            let mut rx = stopped.clone();
+            tokio::spawn(server::run(listener, store, config, clock, async move {
+                let _ = rx.wait_for(|s| *s).await;
+            }))
+        };
+        let t0 = Instant::now();
+        let tasks: Vec<_> = (0..args.workers).map(|_| tokio::spawn(simulated_worker(url.clone(), args.batch))).collect();
+        let mut completed = 0;
+        let mut latencies = Vec::new();
+        for t in tasks {
+            let (n, l) = t.await??;
+            completed += n;
+            latencies.extend(l);
+        }
+        let elapsed = t0.elapsed().as_secs_f64();
+        let _ = stop.send(true);
+        server.await??;
+        anyhow::ensure!(completed == args.jobs, "completed {completed} of {} jobs", args.jobs);
+        latencies.sort_by(f64::total_cmp);
+        Ok::<_, anyhow::Error>(BenchReport {
+            jobs: completed,
+            workers: args.workers,
+            batch: args.batch,
+            elapsed_s: elapsed,
+            completions_per_s: completed as f64 / elapsed,
+            rpc_p50_ms: percentile(&latencies, 0.5),
+            rpc_p99_ms: percentile(&latencies, 0.99),
+            rpcs: latencies.len(),
+            sqlite_synchronous: "NORMAL (WAL)",
+        })
+    }
+    .await;
+    let _ = std::fs::remove_dir_all(&dir);
+    let r = result?;
+    if args.json {
+        writeln!(out, "{}", serde_json::to_string_pretty(&r)?)?;
+    } else {
+        writeln!(
+            out,
+            "{} noop jobs, {} workers, batch {}: {:.0} completions/s, RPC p50 {:.2} ms, p99 {:.2} ms ({} RPCs, {:.2} s)",
+            r.jobs, r.workers, r.batch, r.completions_per_s, r.rpc_p50_ms, r.rpc_p99_ms, r.rpcs, r.elapsed_s
+        )?;
+    }
+    Ok(())
+}
