@@ -1,0 +1,256 @@
+//! Property-based fuzzing of everything that parses untrusted input: campaign files,
+//! checkpoints, and every RPC handler with arbitrary request messages. Nothing may
+//! panic, and the store must stay consistent. Also: oversized messages and missing
+//! tokens, over real gRPC.
+
+use std::sync::Arc;
+
+use goodbody_common::campaign;
+use goodbody_common::job::{JobSpec, JobState};
+use goodbody_coordinator::lease::{LeasePolicy, SystemClock};
+use goodbody_coordinator::service::Coordinator as Service;
+use goodbody_coordinator::store::Store;
+use goodbody_proto::v1 as pb;
+use goodbody_proto::v1::admin_server::Admin;
+use goodbody_proto::v1::worker_server::Worker;
+use goodbody_tests::*;
+use proptest::prelude::*;
+use tonic::Request;
+
+fn code<T>(r: Result<tonic::Response<T>, tonic::Status>) -> Result<tonic::Code, tonic::Code> {
+    r.map(|_| tonic::Code::Ok).map_err(|e| e.code())
+}
+
+fn quick() -> String {
+    std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../campaigns/quick.toml")).unwrap()
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 300, ..ProptestConfig::default() })]
+
+    #[test]
+    fn campaign_parsing_never_panics_on_arbitrary_text(text in "\\PC{0,400}") {
+        let _ = campaign::parse(&text, "fuzz.toml");
+    }
+
+    #[test]
+    fn campaign_parsing_never_panics_on_mutated_campaigns(cuts in proptest::collection::vec((0usize..2000, any::<u8>()), 1..8)) {
+        let mut bytes = quick().into_bytes();
+        for (at, b) in cuts {
+            let i = at % bytes.len();
+            bytes[i] = b;
+        }
+        if let Ok(text) = String::from_utf8(bytes) {
+            if let Ok(c) = campaign::parse(&text, "fuzz.toml") {
+                for j in c.jobs.iter().take(50) {
+                    prop_assert!(j.spec.validate().is_ok(), "an accepted campaign only makes valid jobs");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn checkpoint_decoding_never_panics(bytes in proptest::collection::vec(any::<u8>(), 0..600), flips in proptest::collection::vec((any::<usize>(), any::<u8>()), 0..6)) {
+        let c = campaign::parse("name = \"f\"\n[sim]\nsteps = 50\n[training]\nmethods = [\"de_rand_1_bin\"]\nseeds = 1\nsensor_points = 3\ndesigns = [8]\nmax_steps = 3\n[coopt]\nvariants = [\"coopt\"]\nseeds = 1\nmax_evals = 60\n", "f").unwrap();
+        for job in &c.jobs {
+            let _ = JobState::resume(&job.spec, &bytes);
+            let mut state = JobState::start(&job.spec, 1, &job.identity).unwrap();
+            state.step();
+            let mut real = state.checkpoint();
+            for (at, b) in &flips {
+                let i = at % real.len();
+                real[i] = *b;
+            }
+            let _ = JobState::resume(&job.spec, &real);
+        }
+        let _ = serde_json::from_slice::<JobSpec>(&bytes);
+    }
+}
+
+fn arb_string() -> impl Strategy<Value = String> {
+    prop_oneof![Just(String::new()), "\\PC{0,40}", Just("{\"kind\":\"noop\"}".to_string()), Just("preempted".to_string())]
+}
+
+#[derive(Debug, Clone)]
+enum Call {
+    Register(u32, u32, String),
+    Acquire(u64, u32, u64),
+    Heartbeat(u64, Vec<u64>),
+    Checkpoint(u64, u64, Vec<u8>, f64),
+    Complete(u64, u64, String, Vec<u8>, f64),
+    CompleteMany(u64, Vec<(u64, String)>),
+    Fail(u64, u64, String),
+    Release(u64, Vec<u64>, String),
+    Submit(String),
+    Status(String),
+    Resubmit(bool, Vec<u64>, String, bool),
+    Export(String),
+    Cancel(Vec<u64>, String),
+}
+
+fn arb_call() -> impl Strategy<Value = Call> {
+    let id = prop_oneof![0u64..6, any::<u64>()];
+    prop_oneof![
+        (0u32..3, 0u32..5000, arb_string()).prop_map(|(v, s, h)| Call::Register(v, s, h)),
+        (id.clone(), 0u32..6000, any::<u64>()).prop_map(|(w, n, r)| Call::Acquire(w, n, r)),
+        (id.clone(), proptest::collection::vec(0u64..20, 0..6)).prop_map(|(w, l)| Call::Heartbeat(w, l)),
+        (id.clone(), 0u64..20, proptest::collection::vec(any::<u8>(), 0..20), prop_oneof![Just(f64::NAN), Just(-1.0), Just(0.5)])
+            .prop_map(|(w, l, d, c)| Call::Checkpoint(w, l, d, c)),
+        (id.clone(), 0u64..20, arb_string(), proptest::collection::vec(any::<u8>(), 0..8), prop_oneof![Just(f64::INFINITY), Just(0.1)])
+            .prop_map(|(w, l, j, b, c)| Call::Complete(w, l, j, b, c)),
+        (id.clone(), proptest::collection::vec((0u64..20, arb_string()), 0..5)).prop_map(|(w, v)| Call::CompleteMany(w, v)),
+        (id.clone(), 0u64..20, arb_string()).prop_map(|(w, l, e)| Call::Fail(w, l, e)),
+        (id.clone(), proptest::collection::vec(0u64..20, 0..4), arb_string()).prop_map(|(w, l, r)| Call::Release(w, l, r)),
+        prop_oneof![arb_string(), Just("name = \"z\"\n[noop]\ncount = 3\nmillis = 1\n".to_string())].prop_map(Call::Submit),
+        prop_oneof![arb_string(), Just("method".to_string()), Just("design".to_string())].prop_map(Call::Status),
+        (any::<bool>(), proptest::collection::vec(0u64..20, 0..3), prop_oneof![Just(String::new()), Just("noop".to_string()), arb_string()], any::<bool>())
+            .prop_map(|(f, j, p, d)| Call::Resubmit(f, j, p, d)),
+        arb_string().prop_map(Call::Export),
+        (proptest::collection::vec(0u64..20, 0..3), arb_string()).prop_map(|(j, p)| Call::Cancel(j, p)),
+    ]
+}
+
+async fn apply(c: &Service, call: Call) {
+    match call {
+        Call::Register(v, slots, host) => drop(c.register(Request::new(pb::RegisterRequest { protocol_version: v, slots, host, ..Default::default() })).await),
+        Call::Acquire(w, n, r) => drop(c.acquire(Request::new(pb::AcquireRequest { worker_id: w, max_leases: n, remaining_seconds: r })).await),
+        Call::Heartbeat(w, l) => drop(c.heartbeat(Request::new(pb::HeartbeatRequest { worker_id: w, lease_ids: l })).await),
+        Call::Checkpoint(w, l, d, cpu) => drop(
+            c.put_checkpoint(Request::new(pb::PutCheckpointRequest { worker_id: w, lease_id: l, version: 1, data: d, cpu_seconds: cpu })).await,
+        ),
+        Call::Complete(w, l, j, b, cpu) => drop(
+            c.complete(Request::new(pb::CompleteRequest {
+                worker_id: w,
+                lease_id: l,
+                result_json: j,
+                blob: b,
+                provenance: Some(pb::Provenance { cpu_seconds: cpu, ..Default::default() }),
+            }))
+            .await,
+        ),
+        Call::CompleteMany(w, v) => drop(
+            c.complete_many(Request::new(pb::CompleteManyRequest {
+                items: v
+                    .into_iter()
+                    .map(|(l, j)| pb::CompleteRequest { worker_id: w, lease_id: l, result_json: j, ..Default::default() })
+                    .collect(),
+            }))
+            .await,
+        ),
+        Call::Fail(w, l, e) => drop(c.fail(Request::new(pb::FailRequest { worker_id: w, lease_id: l, error: e })).await),
+        Call::Release(w, l, r) => drop(c.release(Request::new(pb::ReleaseRequest { worker_id: w, lease_ids: l, reason: r })).await),
+        Call::Submit(t) => drop(c.submit(Request::new(pb::SubmitRequest { campaign_toml: t, source: String::new() })).await),
+        Call::Status(by) => drop(c.status(Request::new(pb::StatusRequest { by })).await),
+        Call::Resubmit(f, j, p, d) => drop(c.resubmit(Request::new(pb::ResubmitRequest { failed: f, job_ids: j, phase: p, dry_run: d })).await),
+        Call::Export(p) => drop(c.export(Request::new(pb::ExportRequest { phase: p })).await),
+        Call::Cancel(j, p) => drop(c.cancel(Request::new(pb::CancelRequest { job_ids: j, phase: p })).await),
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 40, ..ProptestConfig::default() })]
+
+    #[test]
+    fn rpc_handlers_survive_arbitrary_requests(calls in proptest::collection::vec(arb_call(), 1..40)) {
+        let s = Scratch::new("fuzz-rpc");
+        let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
+        rt.block_on(async {
+            let store = Store::open(&s.path("f.db")).await.unwrap();
+            let c = Service { store: store.clone(), clock: Arc::new(SystemClock), policy: LeasePolicy::default() };
+            // A campaign and a registered worker, so that many calls reach real state.
+            apply(&c, Call::Submit("name = \"seed\"\n[noop]\ncount = 5\nmillis = 1\n".into())).await;
+            apply(&c, Call::Register(1, 1, "w".into())).await;
+            for call in calls {
+                apply(&c, call).await;
+            }
+            assert_eq!(store.integrity_check().await.unwrap(), "ok");
+            let st = store.status(goodbody_coordinator::records::GroupBy::Phase, 60_000, 0).await.unwrap();
+            let results = store.export(None).await.unwrap();
+            assert_eq!(st.jobs.done as usize, results.len(), "done jobs and stored results agree");
+            store.close().await;
+        });
+    }
+}
+
+#[test]
+fn oversized_messages_are_refused_with_a_clear_status() {
+    let s = Scratch::new("oversize");
+    let coord = Coordinator::start(&s.path("c.db"), &[]);
+    let url = coord.url();
+    tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap().block_on(async {
+        let mut c = goodbody_proto::v1::worker_client::WorkerClient::connect(url.clone()).await.unwrap().max_encoding_message_size(64 << 20);
+        let huge = pb::PutCheckpointRequest { worker_id: 1, lease_id: 1, version: 1, data: vec![7u8; 40 << 20], cpu_seconds: 0.0 };
+        let e = c.put_checkpoint(huge).await.unwrap_err();
+        assert!(matches!(e.code(), tonic::Code::OutOfRange | tonic::Code::ResourceExhausted), "{e:?}");
+        assert!(e.message().to_lowercase().contains("message") || e.message().to_lowercase().contains("large"), "{e:?}");
+        // The server is still fine afterwards.
+        let r = c.register(pb::RegisterRequest { protocol_version: 1, slots: 1, ..Default::default() }).await;
+        assert!(r.is_ok());
+        let mut a = goodbody_proto::v1::admin_client::AdminClient::connect(url).await.unwrap();
+        let big = "#".repeat(2 << 20);
+        let e = a.submit(pb::SubmitRequest { campaign_toml: big, source: String::new() }).await.unwrap_err();
+        assert_eq!(e.code(), tonic::Code::InvalidArgument, "an oversized campaign file is refused by name: {e:?}");
+    });
+}
+
+#[test]
+fn every_rpc_without_a_valid_token_is_refused_and_tokens_stay_out_of_logs() {
+    let s = Scratch::new("token-all");
+    let secret = "tok-7f3a9c1e-never-printed";
+    let token = s.write("token", secret);
+    // The log goes to a file: a pipe nobody reads would fill up and stall the coordinator.
+    let log_path = s.path("coordinator.log");
+    let mut child = std::process::Command::new(bin("coordinator"))
+        .args(["--db", s.path("c.db").to_str().unwrap(), "--listen", "127.0.0.1:0", "--token-file", token.to_str().unwrap()])
+        .env("GOODBODY_LOG", "debug")
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::fs::File::create(&log_path).unwrap())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    std::io::BufRead::read_line(&mut std::io::BufReader::new(child.stdout.take().unwrap()), &mut line).unwrap();
+    let url = format!("http://{}", line.trim().strip_prefix("listening on ").unwrap());
+    tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap().block_on(async {
+        use goodbody_proto::v1::admin_client::AdminClient;
+        use goodbody_proto::v1::worker_client::WorkerClient;
+        let mut w = WorkerClient::connect(url.clone()).await.unwrap();
+        let mut a = AdminClient::connect(url.clone()).await.unwrap();
+        let unauth = |r: Result<tonic::Code, tonic::Code>| assert_eq!(r, Err(tonic::Code::Unauthenticated));
+        unauth(code(w.register(pb::RegisterRequest::default()).await));
+        unauth(code(w.acquire(pb::AcquireRequest::default()).await));
+        unauth(code(w.heartbeat(pb::HeartbeatRequest::default()).await));
+        unauth(code(w.put_checkpoint(pb::PutCheckpointRequest::default()).await));
+        unauth(code(w.complete(pb::CompleteRequest::default()).await));
+        unauth(code(w.complete_many(pb::CompleteManyRequest::default()).await));
+        unauth(code(w.fail(pb::FailRequest::default()).await));
+        unauth(code(w.release(pb::ReleaseRequest::default()).await));
+        unauth(code(a.submit(pb::SubmitRequest::default()).await));
+        unauth(code(a.status(pb::StatusRequest::default()).await));
+        unauth(code(a.resubmit(pb::ResubmitRequest::default()).await));
+        unauth(code(a.export(pb::ExportRequest::default()).await));
+        unauth(code(a.workers(pb::WorkersRequest::default()).await));
+        unauth(code(a.cancel(pb::CancelRequest::default()).await));
+    });
+    let campaign = s.write("c.toml", "name = \"t\"\n[noop]\ncount = 3\nmillis = 5\n");
+    let tok = token.to_str().unwrap();
+    let out = coordctl(&["submit", campaign.to_str().unwrap(), "--coordinator", &url, "--token-file", tok]);
+    assert!(out.status.success());
+    let w = std::process::Command::new(bin("worker"))
+        .args(["--coordinator", &url, "--token-file", tok, "--exit-when-idle", "--threads", "1"])
+        .env("GOODBODY_LOG", "debug")
+        .output()
+        .unwrap();
+    assert!(w.status.success());
+    let st = coordctl(&["status", "--coordinator", &url, "--token-file", tok]);
+    let _ = child.kill();
+    let _ = child.wait();
+    let coord_log = std::fs::read_to_string(&log_path).unwrap();
+    assert!(coord_log.contains("coordinator ready"), "the debug log was captured");
+    for (what, text) in [
+        ("coordinator log", coord_log),
+        ("worker log", String::from_utf8_lossy(&w.stderr).to_string()),
+        ("coordctl output", String::from_utf8_lossy(&out.stdout).to_string() + &String::from_utf8_lossy(&st.stdout)),
+    ] {
+        assert!(!text.contains(secret), "the token appears in the {what}");
+    }
+}
