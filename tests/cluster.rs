@@ -45,7 +45,8 @@ fn a_sigkilled_worker_loses_its_lease_and_the_job_reruns_once() {
     coordctl_ok(&["submit", campaign.to_str().unwrap(), "--coordinator", &coord.url()]);
     let mut victim = worker(&coord.url(), &[]);
     wait_for("the victim to hold a lease", Duration::from_secs(20), || (status(&coord.url())["jobs"]["leased"] == 1).then_some(()));
-    std::thread::sleep(Duration::from_millis(500));
+    // Long enough for a heartbeat or two: that work is lost with the worker.
+    std::thread::sleep(Duration::from_millis(1500));
     let _ = victim.kill(); // SIGKILL mid-job
     let _ = victim.wait();
     let mut rescuer = worker(&coord.url(), &["--exit-when-idle"]);
@@ -54,6 +55,8 @@ fn a_sigkilled_worker_loses_its_lease_and_the_job_reruns_once() {
     assert_eq!(st["jobs"]["done"], 3);
     assert_eq!(st["expirations"], 1, "exactly one lease expired: the killed worker's");
     assert_eq!(st["attempts"], 0, "a lost lease is not an error attempt");
+    let wasted = st["wasted_cpu_seconds"].as_f64().unwrap();
+    assert!(wasted > 0.3 && wasted < 3.0, "the work lost with the lease is accounted: {wasted} s");
     let csv = coordctl_ok(&["export", "--db", db.to_str().unwrap(), "--what", "sweep", "--out", "-"]);
     assert_eq!(csv.lines().count(), 1, "noop jobs export no sweep rows");
     let store_rows = wait_for("export", Duration::from_secs(5), || {

@@ -189,3 +189,39 @@ fn backup_snapshots_a_live_database() {
     let again = coordctl(&["backup", "--db", db.to_str().unwrap(), "--out", copy.to_str().unwrap()]);
     assert!(!again.status.success(), "an existing snapshot is never overwritten");
 }
+
+#[test]
+fn prometheus_metrics_show_jobs_leases_and_rpc_latencies() {
+    use std::io::{BufRead, Read, Write};
+    let s = Scratch::new("metrics");
+    let mut child = std::process::Command::new(bin("coordinator"))
+        .args(["--db", s.path("c.db").to_str().unwrap(), "--listen", "127.0.0.1:0", "--metrics-listen", "127.0.0.1:0"])
+        .env("GOODBODY_LOG", "warn")
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut lines = std::io::BufReader::new(child.stdout.take().unwrap()).lines();
+    let url = format!("http://{}", lines.next().unwrap().unwrap().strip_prefix("listening on ").unwrap());
+    let metrics_addr = lines.next().unwrap().unwrap().strip_prefix("metrics on ").unwrap().to_string();
+    let campaign = s.write("c.toml", "name = \"m\"\n[noop]\ncount = 3\nmillis = 5\n");
+    coordctl_ok(&["submit", campaign.to_str().unwrap(), "--coordinator", &url]);
+    let mut w = worker(&url, &["--exit-when-idle"]);
+    assert!(wait_exit(&mut w, Duration::from_secs(60)).success());
+    rt().block_on(async {
+        let mut c = WorkerClient::connect(url.clone()).await.unwrap();
+        let r = c.register(pb::RegisterRequest { protocol_version: 1, slots: 1, ..Default::default() }).await.unwrap().into_inner();
+        c.heartbeat(pb::HeartbeatRequest { worker_id: r.worker_id, lease_ids: vec![999] }).await.unwrap();
+    });
+    let mut sock = std::net::TcpStream::connect(&metrics_addr).unwrap();
+    sock.write_all(b"GET /metrics HTTP/1.1\r\nHost: x\r\n\r\n").unwrap();
+    let mut body = String::new();
+    sock.read_to_string(&mut body).unwrap();
+    let _ = child.kill();
+    let _ = child.wait();
+    assert!(body.starts_with("HTTP/1.1 200 OK"), "{body}");
+    assert!(body.contains("goodbody_jobs{phase=\"noop\",state=\"done\"} 3"), "{body}");
+    assert!(body.contains("goodbody_leases_granted_total 3"), "{body}");
+    assert!(body.contains("goodbody_fenced_total 1"), "the bogus heartbeat was fenced: {body}");
+    assert!(body.contains("goodbody_rpc_duration_seconds_count{method=\"acquire\"}"), "{body}");
+    assert!(body.contains("goodbody_workers_alive"), "{body}");
+}

@@ -11,6 +11,7 @@ pub mod error;
 pub mod export;
 pub mod lease;
 pub mod local;
+pub mod metrics;
 pub mod records;
 pub mod report;
 pub mod server;

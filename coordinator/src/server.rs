@@ -14,6 +14,7 @@ use tonic::{Request, Status};
 
 use crate::error::CoordError;
 use crate::lease::{Clock, LeasePolicy};
+use crate::metrics::Metrics;
 use crate::service::Coordinator;
 use crate::store::Store;
 
@@ -31,11 +32,13 @@ pub struct ServerConfig {
     pub tls: Option<(Vec<u8>, Vec<u8>)>,
     /// How often expired leases are reaped.
     pub reap_interval: Duration,
+    /// Where to serve Prometheus metrics (`GET /metrics`), if anywhere.
+    pub metrics: Option<std::net::SocketAddr>,
 }
 
 impl Default for ServerConfig {
     fn default() -> Self {
-        Self { policy: LeasePolicy::default(), token: None, tls: None, reap_interval: Duration::from_millis(500) }
+        Self { policy: LeasePolicy::default(), token: None, tls: None, reap_interval: Duration::from_millis(500), metrics: None }
     }
 }
 
@@ -82,16 +85,29 @@ pub async fn run(
     if graced > 0 {
         tracing::info!(leases = graced, "gave live leases a restart grace window");
     }
-    let coordinator = Coordinator { store: store.clone(), clock: clock.clone(), policy: config.policy };
+    let metrics = Arc::new(Metrics::default());
+    let coordinator = Coordinator { store: store.clone(), clock: clock.clone(), policy: config.policy, metrics: metrics.clone() };
+    let metrics_task = match config.metrics {
+        Some(addr) => {
+            let l = TcpListener::bind(addr).await.map_err(|e| anyhow::anyhow!("metrics address {addr}: {e}"))?;
+            tracing::info!(addr = %l.local_addr()?, "metrics at /metrics");
+            println!("metrics on {}", l.local_addr()?);
+            Some(tokio::spawn(crate::metrics::serve(l, metrics.clone(), store.clone(), clock.clone(), 3 * config.policy.ttl_ms)))
+        }
+        None => None,
+    };
     let reaper = {
-        let (store, policy, clock, every) = (store.clone(), config.policy, clock.clone(), config.reap_interval);
+        let (store, policy, clock, every, metrics) = (store.clone(), config.policy, clock.clone(), config.reap_interval, metrics.clone());
         tokio::spawn(async move {
             let mut tick = tokio::time::interval(every);
             loop {
                 tick.tick().await;
                 match store.reap(&policy, clock.now_ms()).await {
                     Ok(0) => {}
-                    Ok(n) => tracing::info!(leases = n, "expired leases returned their jobs to pending"),
+                    Ok(n) => {
+                        Metrics::add(&metrics.leases_expired, n);
+                        tracing::info!(leases = n, "expired leases returned their jobs to pending");
+                    }
                     Err(e) => tracing::warn!(error = %e, "lease reaper failed"),
                 }
             }
@@ -110,6 +126,9 @@ pub async fn run(
         .serve_with_incoming_shutdown(tonic::transport::server::TcpIncoming::from(listener).with_nodelay(Some(true)), shutdown)
         .await;
     reaper.abort();
+    if let Some(m) = metrics_task {
+        m.abort();
+    }
     store.close().await;
     result.map_err(Into::into)
 }

@@ -12,6 +12,7 @@ use tonic::{Request, Response, Status};
 use crate::convert;
 use crate::error::CoordError;
 use crate::lease::{Clock, LeasePolicy};
+use crate::metrics::Metrics;
 use crate::records::{Completion, GroupBy, Selector};
 use crate::store::Store;
 
@@ -31,6 +32,8 @@ pub struct Coordinator {
     pub clock: Arc<dyn Clock>,
     /// Lease timing.
     pub policy: LeasePolicy,
+    /// Counters and latencies.
+    pub metrics: Arc<Metrics>,
 }
 
 impl Coordinator {
@@ -75,6 +78,7 @@ fn item_result(lease_id: u64, r: Result<bool, Status>) -> pb::ItemResult {
 #[tonic::async_trait]
 impl Worker for Coordinator {
     async fn register(&self, req: Request<pb::RegisterRequest>) -> Result<Response<pb::RegisterReply>, Status> {
+        let _timer = self.metrics.time("register");
         let r = req.into_inner();
         if r.protocol_version != PROTOCOL_VERSION {
             return Err(CoordError::Protocol { found: r.protocol_version, expected: PROTOCOL_VERSION }.into());
@@ -91,25 +95,30 @@ impl Worker for Coordinator {
     }
 
     async fn acquire(&self, req: Request<pb::AcquireRequest>) -> Result<Response<pb::AcquireReply>, Status> {
+        let _timer = self.metrics.time("acquire");
         let r = req.into_inner();
         if r.max_leases as usize > MAX_LEASES_PER_REQUEST {
             return Err(invalid(format!("max_leases must be at most {MAX_LEASES_PER_REQUEST}")));
         }
         let grants = self.store.acquire(r.worker_id, r.max_leases, r.remaining_seconds, &self.policy, self.now()).await?;
+        Metrics::add(&self.metrics.leases_granted, grants.len() as u64);
         let remaining_jobs = if grants.is_empty() { self.store.remaining_jobs().await? } else { u64::MAX };
         Ok(Response::new(pb::AcquireReply { leases: grants.into_iter().map(convert::lease_to).collect(), remaining_jobs }))
     }
 
     async fn heartbeat(&self, req: Request<pb::HeartbeatRequest>) -> Result<Response<pb::HeartbeatReply>, Status> {
+        let _timer = self.metrics.time("heartbeat");
         let r = req.into_inner();
         if r.lease_ids.len() > MAX_LEASES_PER_REQUEST {
             return Err(invalid(format!("at most {MAX_LEASES_PER_REQUEST} leases per heartbeat")));
         }
         let checks = self.store.heartbeat(r.worker_id, &r.lease_ids, &self.policy, self.now()).await?;
+        Metrics::add(&self.metrics.fenced, checks.iter().filter(|c| !c.valid).count() as u64);
         Ok(Response::new(pb::HeartbeatReply { leases: checks.into_iter().map(convert::lease_check_to).collect() }))
     }
 
     async fn put_checkpoint(&self, req: Request<pb::PutCheckpointRequest>) -> Result<Response<pb::Ack>, Status> {
+        let _timer = self.metrics.time("put_checkpoint");
         let r = req.into_inner();
         if r.data.is_empty() {
             return Err(invalid("empty checkpoint"));
@@ -122,15 +131,20 @@ impl Worker for Coordinator {
     }
 
     async fn complete(&self, req: Request<pb::CompleteRequest>) -> Result<Response<pb::Ack>, Status> {
+        let _timer = self.metrics.time("complete");
         let r = req.into_inner();
         let worker_id = r.worker_id;
         let c = completion(r)?;
         let mut answers = self.store.complete_many(worker_id, std::slice::from_ref(&c), self.now()).await?;
+        if matches!(answers.first(), Some(Err(CoordError::Fenced { .. }))) {
+            Metrics::add(&self.metrics.fenced, 1);
+        }
         let duplicate = answers.pop().expect("one answer")?;
         Ok(Response::new(pb::Ack { duplicate }))
     }
 
     async fn complete_many(&self, req: Request<pb::CompleteManyRequest>) -> Result<Response<pb::CompleteManyReply>, Status> {
+        let _timer = self.metrics.time("complete_many");
         let items = req.into_inner().items;
         if items.len() > MAX_LEASES_PER_REQUEST {
             return Err(invalid(format!("at most {MAX_LEASES_PER_REQUEST} results per request")));
@@ -155,6 +169,7 @@ impl Worker for Coordinator {
             }
         }
         let stored = self.store.complete_many(worker_id, &valid, self.now()).await?;
+        Metrics::add(&self.metrics.fenced, stored.iter().filter(|r| matches!(r, Err(CoordError::Fenced { .. }))).count() as u64);
         let mut stored = valid.iter().zip(stored);
         let items = answers
             .into_iter()
@@ -169,12 +184,14 @@ impl Worker for Coordinator {
     }
 
     async fn fail(&self, req: Request<pb::FailRequest>) -> Result<Response<pb::Ack>, Status> {
+        let _timer = self.metrics.time("fail");
         let r = req.into_inner();
         self.store.fail(r.worker_id, r.lease_id, &r.error, self.now()).await?;
         Ok(Response::new(pb::Ack { duplicate: false }))
     }
 
     async fn release(&self, req: Request<pb::ReleaseRequest>) -> Result<Response<pb::Ack>, Status> {
+        let _timer = self.metrics.time("release");
         let r = req.into_inner();
         if r.lease_ids.len() > MAX_LEASES_PER_REQUEST {
             return Err(invalid(format!("at most {MAX_LEASES_PER_REQUEST} leases per release")));
@@ -215,6 +232,7 @@ fn selector(failed: bool, ids: Vec<u64>, phase: &str) -> Result<Selector, Status
 #[tonic::async_trait]
 impl Admin for Coordinator {
     async fn submit(&self, req: Request<pb::SubmitRequest>) -> Result<Response<pb::SubmitReply>, Status> {
+        let _timer = self.metrics.time("submit");
         let r = req.into_inner();
         if r.campaign_toml.len() > MAX_CAMPAIGN_BYTES {
             return Err(invalid(format!("campaign file larger than {MAX_CAMPAIGN_BYTES} bytes")));
@@ -226,12 +244,14 @@ impl Admin for Coordinator {
     }
 
     async fn status(&self, req: Request<pb::StatusRequest>) -> Result<Response<pb::StatusReply>, Status> {
+        let _timer = self.metrics.time("status");
         let by = group_by(&req.into_inner().by)?;
         let s = self.store.status(by, self.alive_window(), self.now()).await?;
         Ok(Response::new(convert::status_to(&s)))
     }
 
     async fn resubmit(&self, req: Request<pb::ResubmitRequest>) -> Result<Response<pb::ResubmitReply>, Status> {
+        let _timer = self.metrics.time("resubmit");
         let r = req.into_inner();
         let sel = selector(r.failed, r.job_ids, &r.phase)?;
         let ids = self.store.resubmit(&sel, r.dry_run, self.now()).await?;
@@ -239,17 +259,20 @@ impl Admin for Coordinator {
     }
 
     async fn export(&self, req: Request<pb::ExportRequest>) -> Result<Response<pb::ExportReply>, Status> {
+        let _timer = self.metrics.time("export");
         let phase = phase_name(&req.into_inner().phase)?;
         let rows = self.store.export(phase.as_deref()).await?;
         Ok(Response::new(pb::ExportReply { rows: rows.into_iter().map(convert::result_to).collect() }))
     }
 
     async fn workers(&self, _req: Request<pb::WorkersRequest>) -> Result<Response<pb::WorkersReply>, Status> {
+        let _timer = self.metrics.time("workers");
         let w = self.store.workers(self.alive_window(), self.now()).await?;
         Ok(Response::new(pb::WorkersReply { workers: w.into_iter().map(convert::worker_to).collect() }))
     }
 
     async fn cancel(&self, req: Request<pb::CancelRequest>) -> Result<Response<pb::CancelReply>, Status> {
+        let _timer = self.metrics.time("cancel");
         let r = req.into_inner();
         let sel = selector(false, r.job_ids, &r.phase)?;
         let ids = self.store.cancel(&sel, self.now()).await?;

@@ -37,6 +37,9 @@ struct Args {
     /// Grace given to live leases when the coordinator starts.
     #[arg(long, value_parser = parse_duration, default_value = "30s")]
     restart_grace: Duration,
+    /// Serve Prometheus metrics on this address (GET /metrics), e.g. 127.0.0.1:9464.
+    #[arg(long)]
+    metrics_listen: Option<SocketAddr>,
     /// Write the bound address to this file once listening (for scripts and SLURM).
     #[arg(long)]
     addr_file: Option<PathBuf>,
@@ -73,6 +76,7 @@ async fn serve(args: Args) -> anyhow::Result<()> {
         },
         token,
         tls,
+        metrics: args.metrics_listen,
         ..ServerConfig::default()
     };
     let store = Store::open(&args.db).await.map_err(|e| anyhow::anyhow!("--db {}: {e}", args.db.display()))?;

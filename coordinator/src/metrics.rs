@@ -1,0 +1,131 @@
+//! Prometheus metrics of the coordinator: RPC counts and latency histograms, leases
+//! granted, expired and fenced, and (read from the store at scrape time) jobs by state
+//! and workers alive. Served as text on `GET /metrics` by a tiny HTTP/1.1 responder.
+
+use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+use tokio::io::{AsyncReadExt, AsyncWriteExt};
+use tokio::net::TcpListener;
+
+use crate::lease::Clock;
+use crate::records::GroupBy;
+use crate::store::Store;
+
+/// Upper bounds of the latency histogram buckets, in seconds.
+const BUCKETS: [f64; 9] = [0.0005, 0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 1.0];
+
+#[derive(Debug, Default, Clone)]
+struct Histogram {
+    counts: [u64; BUCKETS.len()],
+    count: u64,
+    sum: f64,
+}
+
+/// The coordinator's counters.
+#[derive(Debug, Default)]
+pub struct Metrics {
+    rpcs: Mutex<BTreeMap<&'static str, Histogram>>,
+    /// Leases handed out.
+    pub leases_granted: AtomicU64,
+    /// Leases the reaper expired.
+    pub leases_expired: AtomicU64,
+    /// Requests (or items of a request) refused by fencing.
+    pub fenced: AtomicU64,
+}
+
+/// Records one RPC's latency when dropped.
+pub struct Timer<'a> {
+    metrics: &'a Metrics,
+    method: &'static str,
+    start: Instant,
+}
+
+impl Drop for Timer<'_> {
+    fn drop(&mut self) {
+        let secs = self.start.elapsed().as_secs_f64();
+        let mut rpcs = self.metrics.rpcs.lock().unwrap_or_else(|p| p.into_inner());
+        let h = rpcs.entry(self.method).or_default();
+        h.count += 1;
+        h.sum += secs;
+        for (i, b) in BUCKETS.iter().enumerate() {
+            if secs <= *b {
+                h.counts[i] += 1;
+            }
+        }
+    }
+}
+
+impl Metrics {
+    /// Starts timing one RPC.
+    pub fn time(&self, method: &'static str) -> Timer<'_> {
+        Timer { metrics: self, method, start: Instant::now() }
+    }
+
+    /// Adds to a counter.
+    pub fn add(counter: &AtomicU64, n: u64) {
+        counter.fetch_add(n, Ordering::Relaxed);
+    }
+
+    /// The metrics in Prometheus text format.
+    pub async fn render(&self, store: &Store, clock: &dyn Clock, alive_within_ms: i64) -> String {
+        let mut s = String::new();
+        if let Ok(st) = store.status(GroupBy::Phase, alive_within_ms, clock.now_ms()).await {
+            s.push_str("# HELP goodbody_jobs Jobs by phase and state.\n# TYPE goodbody_jobs gauge\n");
+            for g in &st.groups {
+                for (state, n) in [("pending", g.pending), ("leased", g.leased), ("done", g.done), ("failed", g.failed)] {
+                    s.push_str(&format!("goodbody_jobs{{phase=\"{}\",state=\"{state}\"}} {n}\n", g.group));
+                }
+            }
+            s.push_str(&format!("# HELP goodbody_workers_alive Workers seen recently.\n# TYPE goodbody_workers_alive gauge\ngoodbody_workers_alive {}\n", st.workers_alive));
+            s.push_str(&format!("# HELP goodbody_wasted_seconds Work lost to expired leases.\n# TYPE goodbody_wasted_seconds gauge\ngoodbody_wasted_seconds {}\n", st.wasted_cpu_seconds));
+        }
+        for (name, help, v) in [
+            ("goodbody_leases_granted_total", "Leases handed out.", &self.leases_granted),
+            ("goodbody_leases_expired_total", "Leases expired by the reaper.", &self.leases_expired),
+            ("goodbody_fenced_total", "Requests refused by lease fencing.", &self.fenced),
+        ] {
+            s.push_str(&format!("# HELP {name} {help}\n# TYPE {name} counter\n{name} {}\n", v.load(Ordering::Relaxed)));
+        }
+        s.push_str("# HELP goodbody_rpc_duration_seconds RPC latency.\n# TYPE goodbody_rpc_duration_seconds histogram\n");
+        let rpcs = self.rpcs.lock().unwrap_or_else(|p| p.into_inner()).clone();
+        for (method, h) in rpcs {
+            for (i, b) in BUCKETS.iter().enumerate() {
+                s.push_str(&format!("goodbody_rpc_duration_seconds_bucket{{method=\"{method}\",le=\"{b}\"}} {}\n", h.counts[i]));
+            }
+            s.push_str(&format!("goodbody_rpc_duration_seconds_bucket{{method=\"{method}\",le=\"+Inf\"}} {}\n", h.count));
+            s.push_str(&format!("goodbody_rpc_duration_seconds_sum{{method=\"{method}\"}} {}\n", h.sum));
+            s.push_str(&format!("goodbody_rpc_duration_seconds_count{{method=\"{method}\"}} {}\n", h.count));
+        }
+        s
+    }
+}
+
+/// Serves `GET /metrics` on `listener` until the task is aborted.
+pub async fn serve(listener: TcpListener, metrics: Arc<Metrics>, store: Store, clock: Arc<dyn Clock>, alive_within_ms: i64) {
+    loop {
+        let Ok((mut sock, _)) = listener.accept().await else { continue };
+        let (metrics, store, clock) = (metrics.clone(), store.clone(), clock.clone());
+        tokio::spawn(async move {
+            let mut buf = [0u8; 2048];
+            let n = match tokio::time::timeout(std::time::Duration::from_secs(5), sock.read(&mut buf)).await {
+                Ok(Ok(n)) => n,
+                _ => return,
+            };
+            let req = String::from_utf8_lossy(&buf[..n]);
+            let (status, body) = if req.starts_with("GET /metrics") {
+                ("200 OK", metrics.render(&store, clock.as_ref(), alive_within_ms).await)
+            } else {
+                ("404 Not Found", "try /metrics\n".to_string())
+            };
+            let resp = format!(
+                "HTTP/1.1 {status}\r\nContent-Type: text/plain; version=0.0.4\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{body}",
+                body.len()
+            );
+            let _ = sock.write_all(resp.as_bytes()).await;
+            let _ = sock.shutdown().await;
+        });
+    }
+}
