@@ -258,15 +258,23 @@ impl SimArgs {
     }
 }
 
-/// Arguments of `coordctl design`.
+/// A body's two sensor offsets.
 #[derive(Debug, Args)]
-pub struct DesignArgs {
+pub struct BodyArgs {
     /// Offset of sensor 1 in the body frame, as X,Y (each in [-0.5, 0.5]).
     #[arg(long, value_parser = parse_point, allow_hyphen_values = true)]
     pub l1: Vec2,
     /// Offset of sensor 2 in the body frame, as X,Y (each in [-0.5, 0.5]).
     #[arg(long, value_parser = parse_point, allow_hyphen_values = true)]
     pub l2: Vec2,
+}
+
+/// Arguments of `coordctl design`.
+#[derive(Debug, Args)]
+pub struct DesignArgs {
+    /// The body.
+    #[command(flatten)]
+    pub body: BodyArgs,
     /// Values per weight on the policy grid (121 in the paper).
     #[arg(long, default_value_t = 121)]
     pub weights: usize,
@@ -284,12 +292,9 @@ pub struct DesignArgs {
 /// Arguments of `coordctl simulate`.
 #[derive(Debug, Args)]
 pub struct SimulateArgs {
-    /// Offset of sensor 1 in the body frame, as X,Y (each in [-0.5, 0.5]).
-    #[arg(long, value_parser = parse_point, allow_hyphen_values = true)]
-    pub l1: Vec2,
-    /// Offset of sensor 2 in the body frame, as X,Y (each in [-0.5, 0.5]).
-    #[arg(long, value_parser = parse_point, allow_hyphen_values = true)]
-    pub l2: Vec2,
+    /// The body.
+    #[command(flatten)]
+    pub body: BodyArgs,
     /// Weight from sensor 2 to motor 1, in [-1, 1].
     #[arg(long, value_parser = parse_finite, allow_hyphen_values = true)]
     pub w1: f64,
@@ -329,12 +334,9 @@ pub fn parse_point(s: &str) -> Result<Vec2, String> {
 /// Arguments of `coordctl train`.
 #[derive(Debug, Args)]
 pub struct TrainArgs {
-    /// Offset of sensor 1 in the body frame, as X,Y (each in [-0.5, 0.5]).
-    #[arg(long, value_parser = parse_point, allow_hyphen_values = true)]
-    pub l1: Vec2,
-    /// Offset of sensor 2 in the body frame, as X,Y (each in [-0.5, 0.5]).
-    #[arg(long, value_parser = parse_point, allow_hyphen_values = true)]
-    pub l2: Vec2,
+    /// The body.
+    #[command(flatten)]
+    pub body: BodyArgs,
     /// Optimizer: random_search, generating_set_search, separable_nes, de_rand_1_bin,
     /// adaptive_de_rand_1_bin_radiuslimited.
     #[arg(long)]

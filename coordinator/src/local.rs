@@ -49,7 +49,7 @@ pub struct DesignReport {
 
 /// Runs `coordctl design`.
 pub fn design(args: &DesignArgs, out: &mut dyn Write) -> Result<()> {
-    let design = design_of(args.l1, args.l2)?;
+    let design = design_of(args.body.l1, args.body.l2)?;
     let params = args.sim.params()?;
     let grid = Grid::new(Grid::paper().sensor_points, args.weights).map_err(|e| anyhow::anyhow!("--weights: {e}"))?;
     let r = sweep_design(&design, &grid, &params);
@@ -113,7 +113,7 @@ pub struct SimulateReport {
 
 /// Runs `coordctl simulate`.
 pub fn simulate(args: &SimulateArgs, out: &mut dyn Write) -> Result<()> {
-    let design = design_of(args.l1, args.l2)?;
+    let design = design_of(args.body.l1, args.body.l2)?;
     let policy = Policy::new(args.w1, args.w2);
     policy.validate().map_err(|e| anyhow::anyhow!("invalid policy (--w1/--w2): {e}"))?;
     let params = args.sim.params()?;
@@ -160,7 +160,7 @@ pub fn simulate(args: &SimulateArgs, out: &mut dyn Write) -> Result<()> {
 
 /// Runs `coordctl train`: one training job, locally.
 pub fn train(args: &TrainArgs, out: &mut dyn Write) -> Result<()> {
-    let design = design_of(args.l1, args.l2)?;
+    let design = design_of(args.body.l1, args.body.l2)?;
     let method = Method::parse(&args.method).map_err(|e| anyhow::anyhow!("--method: {e}"))?;
     if !method.is_single_objective() {
         anyhow::bail!("--method: {method} is multi-objective; use `coordctl coopt`");

@@ -45,6 +45,14 @@ pub fn read_token(token_file: Option<&Path>) -> anyhow::Result<Option<String>> {
     Ok(std::env::var("GOODBODY_TOKEN").ok().filter(|t| !t.is_empty()))
 }
 
+/// Logs to standard error, filtered by `GOODBODY_LOG` (default `default_level`).
+pub fn init_logging(default_level: &str) {
+    tracing_subscriber::fmt()
+        .with_env_filter(tracing_subscriber::EnvFilter::try_from_env("GOODBODY_LOG").unwrap_or_else(|_| default_level.into()))
+        .with_writer(std::io::stderr)
+        .init();
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -13,10 +13,7 @@ fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    tracing_subscriber::fmt()
-        .with_env_filter(tracing_subscriber::EnvFilter::try_from_env("GOODBODY_LOG").unwrap_or_else(|_| "warn".into()))
-        .with_writer(std::io::stderr)
-        .init();
+    goodbody_worker::flags::init_logging("warn");
     let mut out = std::io::stdout().lock();
     let result = match &cli.command {
         Command::Design(a) => local::design(a, &mut out),

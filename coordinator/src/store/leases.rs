@@ -16,14 +16,19 @@ async fn lease_view(tx: &mut Transaction<'_, Sqlite>, lease_id: i64) -> CoordRes
     .bind(lease_id)
     .fetch_optional(&mut **tx)
     .await?;
-    Ok(row.map(|r| LeaseView {
+    Ok(row.as_ref().map(view_of))
+}
+
+/// The fencing view of a row with columns id, worker_id, expires_ms, lstate, current_lease, jstate.
+fn view_of(r: &sqlx::sqlite::SqliteRow) -> LeaseView {
+    LeaseView {
         lease_id: r.get("id"),
         worker_id: r.get("worker_id"),
         expires_ms: r.get("expires_ms"),
         lease_state: r.get("lstate"),
         job_current_lease: r.get("current_lease"),
         job_state: r.get("jstate"),
-    }))
+    }
 }
 
 async fn fenced(tx: &mut Transaction<'_, Sqlite>, lease_id: u64, worker_id: u64, now: i64) -> CoordResult<()> {
@@ -262,14 +267,7 @@ impl Store {
         let mut seen = std::collections::HashSet::new();
         for c in items {
             let row = rows.get(&(c.lease_id as i64));
-            let view = row.map(|r| LeaseView {
-                lease_id: r.get("id"),
-                worker_id: r.get("worker_id"),
-                expires_ms: r.get("expires_ms"),
-                lease_state: r.get("lstate"),
-                job_current_lease: r.get("current_lease"),
-                job_state: r.get("jstate"),
-            });
+            let view = row.map(view_of);
             let verdict = match lease::fence(view.as_ref(), worker_id as i64, now) {
                 Err(reason) => Err(reason),
                 Ok(()) if !seen.insert(c.lease_id) => {

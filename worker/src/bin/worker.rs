@@ -47,10 +47,7 @@ async fn stop_signal() {
 
 fn main() -> ExitCode {
     let args = Args::parse();
-    tracing_subscriber::fmt()
-        .with_env_filter(tracing_subscriber::EnvFilter::try_from_env("GOODBODY_LOG").unwrap_or_else(|_| "info".into()))
-        .with_writer(std::io::stderr)
-        .init();
+    goodbody_worker::flags::init_logging("info");
     let result = (|| -> anyhow::Result<ExitReason> {
         let mut config = WorkerConfig::new(args.coordinator.clone());
         config.token = read_token(args.token_file.as_deref())?;
