@@ -225,3 +225,28 @@ fn prometheus_metrics_show_jobs_leases_and_rpc_latencies() {
     assert!(body.contains("goodbody_rpc_duration_seconds_count{method=\"acquire\"}"), "{body}");
     assert!(body.contains("goodbody_workers_alive"), "{body}");
 }
+
+#[test]
+fn status_watch_and_json_export_work_offline() {
+    let s = Scratch::new("watch");
+    let campaign = s.write("c.toml", "name = \"wj\"\n[sim]\nsteps = 500\n[sweep]\nsensor_points = 3\nweight_points = 3\ndesigns = [8, 78]\n");
+    let out = s.path("run");
+    coordctl_ok(&["run", campaign.to_str().unwrap(), "--out", out.to_str().unwrap(), "--workers", "1", "--quiet"]);
+    let db = out.join("campaign.db");
+    // --watch returns once nothing is pending or running.
+    let t = std::time::Instant::now();
+    let w = coordctl(&["status", "--watch", "--db", db.to_str().unwrap()]);
+    assert!(w.status.success() && t.elapsed() < Duration::from_secs(10));
+    let text = coordctl_ok(&["status", "--db", db.to_str().unwrap(), "--by", "design"]);
+    assert!(text.contains("total") && text.contains("78"), "{text}");
+    let json: serde_json::Value =
+        serde_json::from_str(&coordctl_ok(&["export", "--db", db.to_str().unwrap(), "--what", "sweep", "--format", "json", "--out", "-"])).unwrap();
+    let rows = json.as_array().unwrap();
+    assert_eq!(rows.len(), 2);
+    assert_eq!(rows[1]["design"], 78);
+    assert!(rows[0]["m_l"].is_number() && rows[0]["worker"].is_number());
+    let bad = coordctl(&["export", "--db", db.to_str().unwrap(), "--what", "everything", "--out", "-"]);
+    assert!(!bad.status.success() && String::from_utf8_lossy(&bad.stderr).contains("--what"));
+    let missing = coordctl(&["status", "--db", s.path("nope.db").to_str().unwrap()]);
+    assert!(!missing.status.success() && String::from_utf8_lossy(&missing.stderr).contains("nope.db"));
+}
