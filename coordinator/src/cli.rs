@@ -284,7 +284,8 @@ pub struct DesignArgs {
     /// Print machine-readable JSON.
     #[arg(long)]
     pub json: bool,
-    /// Write the overlap matrix (environments solved per policy) to this CSV file.
+    /// Write the overlap matrix (environments solved per policy) to this file: a picture
+    /// for .png or .svg, CSV otherwise.
     #[arg(long)]
     pub matrix: Option<std::path::PathBuf>,
 }

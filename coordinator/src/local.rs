@@ -54,7 +54,14 @@ pub fn design(args: &DesignArgs, out: &mut dyn Write) -> Result<()> {
     let grid = Grid::new(Grid::paper().sensor_points, args.weights).map_err(|e| anyhow::anyhow!("--weights: {e}"))?;
     let r = sweep_design(&design, &grid, &params);
     if let Some(path) = &args.matrix {
-        write_matrix(path, &grid, &r).with_context(|| format!("writing --matrix {}", path.display()))?;
+        match path.extension().and_then(|e| e.to_str()) {
+            Some("png") | Some("svg") => {
+                let title = format!("l1=({}, {}) l2=({}, {}): environments solved (red 0 .. blue 4)", design.l1.x, design.l1.y, design.l2.x, design.l2.y);
+                crate::report::figures::overlap_figure(path, &title, grid.weight_points, &r.overlap)
+            }
+            _ => write_matrix(path, &grid, &r),
+        }
+        .with_context(|| format!("writing --matrix {}", path.display()))?;
     }
     let report = DesignReport {
         l1: [design.l1.x, design.l1.y],

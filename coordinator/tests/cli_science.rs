@@ -56,6 +56,24 @@ fn design_writes_its_overlap_matrix_as_csv() {
 }
 
 #[test]
+fn design_draws_its_overlap_matrix_as_png_and_svg() {
+    let dir = std::env::temp_dir().join(format!("gb-matrix-fig-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    for ext in ["png", "svg"] {
+        let path = dir.join(format!("m.{ext}"));
+        let out = coordctl(&["design", "--l1", "0.5,0.5", "--l2", "0.5,-0.5", "--weights", "7", "--steps", "2000", "--matrix", path.to_str().unwrap()]);
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let bytes = std::fs::read(&path).unwrap();
+        if ext == "png" {
+            assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
+        } else {
+            assert!(String::from_utf8_lossy(&bytes).contains("<svg"));
+        }
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
 fn simulate_json_reports_scores_and_success_and_writes_a_trace() {
     let dir = std::env::temp_dir().join(format!("gb-trace-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();

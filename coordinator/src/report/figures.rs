@@ -116,29 +116,50 @@ fn design_panels<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, label: &str,
         e(c.draw_series(std::iter::once(Circle::new((0.0, 0.0), 5, YELLOW.filled()))))?;
         e(c.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw())?;
     }
-    // Overlap matrix.
-    {
-        let n = d.weight_points as f64;
-        let mut c = e(ChartBuilder::on(&panels[2])
-            .caption("environments solved per policy (red 0 .. blue 4)", ("sans-serif", 18))
-            .margin(12)
-            .x_label_area_size(40)
-            .y_label_area_size(50)
-            .build_cartesian_2d(-1.0f64..1.0f64, -1.0f64..1.0f64))?;
-        e(c.configure_mesh().disable_mesh().x_desc("w2").y_desc("w1").draw())?;
-        let grid = Grid { sensor_points: 1, weight_points: d.weight_points };
-        let half = 1.0 / (n - 1.0).max(1.0);
-        e(c.draw_series((0..d.weight_points).flat_map(|i| {
-            let grid = grid;
-            let overlap = &d.overlap;
-            (0..d.weight_points).map(move |j| {
-                let (w1, w2) = (grid.weight_value(i), grid.weight_value(j));
-                let o = overlap.get(i * grid.weight_points + j).copied().unwrap_or(0) as usize;
-                Rectangle::new([(w2 - half, w1 - half), (w2 + half, w1 + half)], SOLVED_COLOURS[o.min(4)].filled())
-            })
-        })))?;
-    }
+    overlap_panel(&panels[2], "environments solved per policy (red 0 .. blue 4)", d.weight_points, &d.overlap)?;
     Ok(())
+}
+
+fn overlap_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, title: &str, weight_points: usize, overlap: &[u8]) -> anyhow::Result<()> {
+    let n = weight_points as f64;
+    let mut c = e(ChartBuilder::on(area)
+        .caption(title, ("sans-serif", 18))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(50)
+        .build_cartesian_2d(-1.0f64..1.0f64, -1.0f64..1.0f64))?;
+    e(c.configure_mesh().disable_mesh().x_desc("w2").y_desc("w1").draw())?;
+    let grid = Grid { sensor_points: 1, weight_points };
+    let half = 1.0 / (n - 1.0).max(1.0);
+    e(c.draw_series((0..weight_points).flat_map(|i| {
+        (0..weight_points).map(move |j| {
+            let (w1, w2) = (grid.weight_value(i), grid.weight_value(j));
+            let o = overlap.get(i * weight_points + j).copied().unwrap_or(0) as usize;
+            Rectangle::new([(w2 - half, w1 - half), (w2 + half, w1 + half)], SOLVED_COLOURS[o.min(4)].filled())
+        })
+    })))?;
+    Ok(())
+}
+
+/// Draws one overlap matrix alone, as PNG or SVG by the file's extension.
+pub fn overlap_figure(path: &Path, title: &str, weight_points: usize, overlap: &[u8]) -> anyhow::Result<()> {
+    fonts();
+    let size = (700, 650);
+    match path.extension().and_then(|e| e.to_str()) {
+        Some("png") => {
+            let root = BitMapBackend::new(path, size).into_drawing_area();
+            e(root.fill(&WHITE))?;
+            overlap_panel(&root, title, weight_points, overlap)?;
+            e(root.present())
+        }
+        Some("svg") => {
+            let root = SVGBackend::new(path, size).into_drawing_area();
+            e(root.fill(&WHITE))?;
+            overlap_panel(&root, title, weight_points, overlap)?;
+            e(root.present())
+        }
+        _ => anyhow::bail!("{}: a figure must end in .png or .svg", path.display()),
+    }
 }
 
 fn scatter<DB: DrawingBackend>(
