@@ -23,6 +23,9 @@ fn completions_with_expired_or_replaced_leases_are_refused_and_not_stored() {
     coordctl_ok(&["submit", campaign.to_str().unwrap(), "--coordinator", &coord.url()]);
     rt().block_on(async {
         let mut c = WorkerClient::connect(coord.url()).await.unwrap();
+        let e = c.register(pb::RegisterRequest { protocol_version: 99, slots: 1, ..Default::default() }).await.unwrap_err();
+        assert_eq!(e.code(), tonic::Code::FailedPrecondition, "another protocol version is refused at registration");
+        assert!(e.message().contains("protocol version 99"), "{e:?}");
         let reg = c
             .register(pb::RegisterRequest { protocol_version: goodbody_proto::PROTOCOL_VERSION, host: "t".into(), pid: 1, slots: 1, ..Default::default() })
             .await
