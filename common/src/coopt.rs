@@ -9,6 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::dtw;
 use crate::error::SpecError;
+use crate::kernel;
 use crate::optim::{BorgOptions, BorgRun, Budget, SearchSpace, StopReason};
 use crate::rng::Rng;
 use crate::sim::{self, Design, Policy, SimParams, Stop, Vec2, SENSOR_LIMIT, WEIGHT_LIMIT};
@@ -226,7 +227,7 @@ impl CooptJob {
         let evals_to_success = &mut self.evals_to_success;
         let mut f = |g: &[f64]| {
             let (design, policy) = variant.decode(g);
-            let outcomes = sim::score_policy(&design, &policy, &params, Stop::Exact);
+            let outcomes = kernel::score_policy(&design, &policy, &params, Stop::Exact);
             *evaluations += 1;
             if outcomes.iter().all(|o| o.success) && evals_to_success.is_none() {
                 *evals_to_success = Some(*evaluations);

@@ -10,6 +10,7 @@ pub mod coopt;
 pub mod dtw;
 pub mod error;
 pub mod job;
+pub mod kernel;
 pub mod sim;
 pub mod stats;
 pub mod optim;

@@ -6,6 +6,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::error::SpecError;
+use crate::kernel::{self, Trajectory};
 use crate::sim::{self, Design, Policy, SimParams, Stop, Vec2, ENVIRONMENTS, SENSOR_LIMIT, WEIGHT_LIMIT};
 
 /// The sensor and weight grids of a sweep.
@@ -203,6 +204,36 @@ impl DesignSweep {
     }
 }
 
+/// Which simulator computes a sweep.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Engine {
+    /// The batched SIMD kernel of [`crate::kernel`] (the default).
+    #[default]
+    Fast,
+    /// The scalar reference of [`crate::sim`], one trajectory at a time.
+    Reference,
+}
+
+impl Engine {
+    /// The engine's name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Engine::Fast => "fast",
+            Engine::Reference => "reference",
+        }
+    }
+
+    /// Parses an engine name (`fast` or `reference`).
+    pub fn parse(name: &str) -> Result<Self, SpecError> {
+        match name {
+            "fast" => Ok(Engine::Fast),
+            "reference" => Ok(Engine::Reference),
+            other => Err(SpecError::UnknownName { what: "engine".into(), name: other.into(), expected: "fast, reference".into() }),
+        }
+    }
+}
+
 /// Overlap value and steps of one policy with the scalar reference.
 fn policy_overlap(design: &Design, policy: &Policy, params: &SimParams) -> (u8, u64) {
     let mut solved = 0u8;
@@ -215,24 +246,52 @@ fn policy_overlap(design: &Design, policy: &Policy, params: &SimParams) -> (u8, 
     (solved, steps)
 }
 
-/// One row of the overlap matrix (all `w2` for `w1 = w1_i`) and the steps it took.
+/// One row of the overlap matrix (all `w2` for `w1 = w1_i`) and the steps it took,
+/// with the fast kernel.
 pub fn sweep_row(design: &Design, grid: &Grid, params: &SimParams, i: usize) -> (Vec<u8>, u64) {
-    let mut row = Vec::with_capacity(grid.weight_points);
-    let mut steps = 0;
-    for j in 0..grid.weight_points {
-        let (o, s) = policy_overlap(design, &grid.policy(i, j), params);
-        row.push(o);
-        steps += s;
-    }
-    (row, steps)
+    sweep_row_with(Engine::Fast, design, grid, params, i)
 }
 
-/// Sweeps every policy of the weight grid for one design with the scalar reference,
-/// in parallel over weight rows on the current rayon pool. The result does not
-/// depend on the number of threads.
-pub fn sweep_design(design: &Design, grid: &Grid, params: &SimParams) -> DesignSweep {
+/// One row of the overlap matrix with the chosen engine.
+pub fn sweep_row_with(engine: Engine, design: &Design, grid: &Grid, params: &SimParams, i: usize) -> (Vec<u8>, u64) {
     let n = grid.weight_points;
-    let rows: Vec<(Vec<u8>, u64)> = (0..n).into_par_iter().map(|i| sweep_row(design, grid, params, i)).collect();
+    match engine {
+        Engine::Reference => {
+            let mut row = Vec::with_capacity(n);
+            let mut steps = 0;
+            for j in 0..n {
+                let (o, s) = policy_overlap(design, &grid.policy(i, j), params);
+                row.push(o);
+                steps += s;
+            }
+            (row, steps)
+        }
+        Engine::Fast => {
+            let starts = params.start_states();
+            let items: Vec<Trajectory> = (0..n)
+                .flat_map(|j| starts.map(|start| Trajectory { policy: grid.policy(i, j), start }))
+                .collect();
+            let mut out = vec![sim::Outcome { min_distance: f64::INFINITY, success: false, steps_executed: 0 }; items.len()];
+            kernel::simulate_batch(design, params, Stop::Early, &items, &mut out);
+            let steps = out.iter().map(|o| o.steps_executed as u64).sum();
+            let row = out.chunks(ENVIRONMENTS).map(|c| c.iter().filter(|o| o.success).count() as u8).collect();
+            (row, steps)
+        }
+    }
+}
+
+/// Sweeps every policy of the weight grid for one design with the fast kernel, in
+/// parallel over weight rows on the current rayon pool. The result does not depend
+/// on the number of threads.
+pub fn sweep_design(design: &Design, grid: &Grid, params: &SimParams) -> DesignSweep {
+    sweep_design_with(Engine::Fast, design, grid, params)
+}
+
+/// [`sweep_design`] with the chosen engine.
+pub fn sweep_design_with(engine: Engine, design: &Design, grid: &Grid, params: &SimParams) -> DesignSweep {
+    let n = grid.weight_points;
+    let rows: Vec<(Vec<u8>, u64)> =
+        (0..n).into_par_iter().map(|i| sweep_row_with(engine, design, grid, params, i)).collect();
     let steps = rows.iter().map(|r| r.1).sum();
     let overlap = rows.into_iter().flat_map(|r| r.0).collect();
     DesignSweep::from_overlap(n, overlap, steps)

@@ -7,9 +7,10 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::SpecError;
+use crate::kernel;
 use crate::optim::{Budget, Method, SearchSpace, SingleOptions, SingleRun, StopReason};
 use crate::rng::Rng;
-use crate::sim::{self, Design, Policy, SimParams, Stop, WEIGHT_LIMIT};
+use crate::sim::{Design, Policy, SimParams, Stop, WEIGHT_LIMIT};
 
 /// What a training job computes.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -91,7 +92,7 @@ impl Progress {
     fn objective<'a>(&'a mut self, spec: &'a TrainingSpec) -> impl FnMut(&[f64]) -> f64 + 'a {
         move |x: &[f64]| {
             let policy = Policy::new(x[0], x[1]);
-            let outcomes = sim::score_policy(&spec.design, &policy, &spec.params, Stop::Exact);
+            let outcomes = kernel::score_policy(&spec.design, &policy, &spec.params, Stop::Exact);
             let loss: f64 = outcomes.iter().map(|o| o.min_distance).sum();
             let solved = outcomes.iter().filter(|o| o.success).count() as u8;
             self.evaluations += 1;

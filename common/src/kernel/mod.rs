@@ -1,0 +1,368 @@
+//! The fast simulation kernel: many trajectories advanced together in SIMD lanes.
+//!
+//! [`simulate_batch`] runs a list of trajectories (policy × start state) of one design
+//! and returns the same [`Outcome`]s as [`sim::simulate`] would, lane by lane:
+//!
+//! - **Lanes**: `LANES` trajectories per step, held in fixed arrays that LLVM maps
+//!   to SIMD registers; each lane performs exactly the scalar reference's IEEE
+//!   operations in the same order (no fused multiply-add), only the sine/cosine pair
+//!   comes from [`trig`] instead of libm (both within one ulp; they agree on about
+//!   99% of arguments).
+//! - **Refill**: a lane whose trajectory ends takes the next one from the list, so
+//!   finished trajectories do not burn cycles.
+//! - **Early stops**: success (with [`Stop::Early`]), a non-finite state, and the
+//!   provable bound of [`bound`]: the trajectory can no longer come closer than its
+//!   minimum so far, so neither its score nor its success can change.
+//! - **Dispatch**: the same code is compiled for AVX-512, AVX2 and the x86-64
+//!   baseline; [`Isa::detect`] picks the best the CPU has at run time, so one portable
+//!   binary is fast everywhere. Results are bit-identical on every instruction set,
+//!   for every lane count and for every order of trajectories.
+//!
+//! Differences from the scalar reference: the minimum distance is tracked squared
+//! (`sqrt` is monotone, so the final `sqrt` of the minimum is the minimum of the
+//! `sqrt`s), and `steps_executed` counts the steps actually run, which for a
+//! non-finite or provably hopeless trajectory can be a few more or many fewer than
+//! the reference's (those checks run every `CHECK_INTERVAL` steps of the trajectory's
+//! own count, so the figure is still a function of the trajectory alone). [`Stop::Never`] is served by the scalar reference itself.
+
+pub mod bound;
+pub mod lanes;
+pub mod trig;
+
+use crate::sim::{self, Design, Outcome, Policy, SimParams, State, Stop};
+use bound::Reach;
+use lanes::F;
+
+/// Steps between checks for finished, non-finite and hopeless lanes.
+const CHECK_INTERVAL: u32 = 64;
+
+/// One trajectory to run: a policy from a start state.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Trajectory {
+    /// The policy.
+    pub policy: Policy,
+    /// The start state.
+    pub start: State,
+}
+
+/// The instruction sets the kernel is compiled for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Isa {
+    /// x86-64 AVX-512F (8 doubles per register).
+    Avx512,
+    /// x86-64 AVX2 with FMA (4 doubles per register).
+    Avx2,
+    /// Whatever the target's baseline is (SSE2 on x86-64).
+    Baseline,
+}
+
+impl Isa {
+    /// The best instruction set this CPU supports.
+    pub fn detect() -> Self {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                return Isa::Avx512;
+            }
+            if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+                return Isa::Avx2;
+            }
+        }
+        Isa::Baseline
+    }
+
+    /// The instruction set's name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Isa::Avx512 => "avx512",
+            Isa::Avx2 => "avx2",
+            Isa::Baseline => "baseline",
+        }
+    }
+
+    /// Whether this CPU can run code compiled for the instruction set.
+    pub fn available(self) -> bool {
+        match self {
+            Isa::Baseline => true,
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx2 => std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma"),
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx512 => std::arch::is_x86_feature_detected!("avx512f"),
+            #[cfg(not(target_arch = "x86_64"))]
+            _ => false,
+        }
+    }
+}
+
+/// Runs every trajectory of `items` for `design` and writes outcome `i` to `out[i]`,
+/// with the best instruction set of this CPU.
+///
+/// # Panics
+/// If `out` is shorter than `items` (a programming error, not an input error).
+pub fn simulate_batch(design: &Design, params: &SimParams, stop: Stop, items: &[Trajectory], out: &mut [Outcome]) {
+    simulate_batch_with(Isa::detect(), design, params, stop, items, out)
+}
+
+/// How the kernel runs (for tests and measurements; the defaults are what the
+/// campaign uses).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Options {
+    /// The instruction set (one the CPU lacks falls back to the best available one).
+    pub isa: Isa,
+    /// Stop provably hopeless trajectories early ([`bound`]); never changes an outcome.
+    pub prune: bool,
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Self { isa: Isa::detect(), prune: true }
+    }
+}
+
+/// [`simulate_batch`] with a chosen instruction set.
+pub fn simulate_batch_with(isa: Isa, design: &Design, params: &SimParams, stop: Stop, items: &[Trajectory], out: &mut [Outcome]) {
+    simulate_batch_opts(Options { isa, ..Options::default() }, design, params, stop, items, out)
+}
+
+/// [`simulate_batch`] with explicit [`Options`].
+pub fn simulate_batch_opts(opts: Options, design: &Design, params: &SimParams, stop: Stop, items: &[Trajectory], out: &mut [Outcome]) {
+    let isa = opts.isa;
+    assert!(out.len() >= items.len(), "one outcome slot per trajectory");
+    if stop == Stop::Never {
+        for (o, t) in out.iter_mut().zip(items) {
+            *o = sim::simulate(design, &t.policy, t.start, params, stop);
+        }
+        return;
+    }
+    let isa = if isa.available() { isa } else { Isa::detect() };
+    let job = Job { prune: opts.prune, ..Job::new(design, params, stop) };
+    match isa {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: the CPU supports AVX-512F (checked by `available`/`detect`).
+        Isa::Avx512 => unsafe { run_avx512(&job, items, out) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: the CPU supports AVX2 (checked by `available`/`detect`).
+        Isa::Avx2 => unsafe { run_avx2(&job, items, out) },
+        _ => run_lanes::<4>(&job, items, out),
+    }
+}
+
+/// Scores one policy in all four environments with the kernel (the four
+/// trajectories share one lane group).
+pub fn score_policy(design: &Design, policy: &Policy, params: &SimParams, stop: Stop) -> [Outcome; sim::ENVIRONMENTS] {
+    let items = params.start_states().map(|start| Trajectory { policy: *policy, start });
+    let mut out = [Outcome { min_distance: f64::INFINITY, success: false, steps_executed: 0 }; sim::ENVIRONMENTS];
+    simulate_batch(design, params, stop, &items, &mut out);
+    out
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,fma")]
+unsafe fn run_avx512(job: &Job, items: &[Trajectory], out: &mut [Outcome]) {
+    run_lanes::<16>(job, items, out)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn run_avx2(job: &Job, items: &[Trajectory], out: &mut [Outcome]) {
+    run_lanes::<16>(job, items, out)
+}
+
+/// What every trajectory of a batch shares.
+struct Job {
+    design: Design,
+    params: SimParams,
+    stop: Stop,
+    /// `q < success_q` ⇔ `sqrt(q) < success_radius`.
+    success_q: f64,
+    l1: f64,
+    l2: f64,
+    prune: bool,
+}
+
+impl Job {
+    fn new(design: &Design, params: &SimParams, stop: Stop) -> Self {
+        Self {
+            design: *design,
+            params: *params,
+            stop,
+            success_q: squared_threshold(params.success_radius),
+            l1: design.l1.x.hypot(design.l1.y),
+            l2: design.l2.x.hypot(design.l2.y),
+            prune: true,
+        }
+    }
+}
+
+/// The smallest `q` with `sqrt(q) ≥ r`, so that `q < result` ⇔ `sqrt(q) < r`.
+fn squared_threshold(r: f64) -> f64 {
+    let mut q = r * r;
+    while q > 0.0 && f64::from_bits(q.to_bits() - 1).sqrt() >= r {
+        q = f64::from_bits(q.to_bits() - 1);
+    }
+    while q.sqrt() < r {
+        q = f64::from_bits(q.to_bits() + 1);
+    }
+    q
+}
+
+/// The state of `N` lanes.
+struct Lanes<const N: usize> {
+    x: F<N>,
+    y: F<N>,
+    a: F<N>,
+    w1: F<N>,
+    w2: F<N>,
+    /// Smallest squared distance so far.
+    qmin: F<N>,
+    /// Which trajectory each lane runs (`usize::MAX`: idle).
+    item: [usize; N],
+    /// Steps executed per lane (a multiple of `CHECK_INTERVAL` until the lane ends).
+    done: [u32; N],
+    /// Whether the lane has succeeded (with [`Stop::Early`] it then stops).
+    succeeded: [bool; N],
+    reach: [Reach; N],
+}
+
+/// An idle lane's harmless state: far from the light, not moving.
+const IDLE: State = State { x: 3.0, y: 3.0, a: 0.0 };
+
+#[inline(always)]
+fn run_lanes<const N: usize>(job: &Job, items: &[Trajectory], out: &mut [Outcome]) {
+    let p = &job.params;
+    let mut lanes = Lanes::<N> {
+        x: F::splat(IDLE.x),
+        y: F::splat(IDLE.y),
+        a: F::splat(IDLE.a),
+        w1: F::splat(0.0),
+        w2: F::splat(0.0),
+        qmin: F::splat(f64::INFINITY),
+        item: [usize::MAX; N],
+        done: [0; N],
+        succeeded: [false; N],
+        reach: [Reach::new(0.0, 0.0, 0.0, 0.0, 0.0); N],
+    };
+    let mut next = 0;
+    loop {
+        // Refill idle lanes; a trajectory that needs no step at all ends at once.
+        let mut active = 0;
+        for i in 0..N {
+            while lanes.item[i] == usize::MAX && next < items.len() {
+                let t = &items[next];
+                lanes.item[i] = next;
+                lanes.x.0[i] = t.start.x;
+                lanes.y.0[i] = t.start.y;
+                lanes.a.0[i] = t.start.a;
+                lanes.w1.0[i] = t.policy.w1;
+                lanes.w2.0[i] = t.policy.w2;
+                let q = t.start.x * t.start.x + t.start.y * t.start.y;
+                lanes.qmin.0[i] = if q < f64::INFINITY { q } else { f64::INFINITY };
+                lanes.done[i] = 0;
+                lanes.succeeded[i] = q < job.success_q;
+                lanes.reach[i] = Reach::new(job.l1, job.l2, t.policy.w1, t.policy.w2, p.dt);
+                next += 1;
+                retire_lane(job, &mut lanes, i, out);
+            }
+            active += (lanes.item[i] != usize::MAX) as usize;
+        }
+        if active == 0 {
+            return;
+        }
+        advance(job, &mut lanes);
+        for i in 0..N {
+            if lanes.item[i] != usize::MAX {
+                retire_lane(job, &mut lanes, i, out);
+            }
+        }
+    }
+}
+
+/// Runs one chunk of `CHECK_INTERVAL` steps on every lane. A lane stops counting
+/// (its minimum and step count freeze) when it reaches its step budget or, with
+/// [`Stop::Early`], at its first successful state; its later states are discarded.
+/// Every lane starts its trajectory at a chunk boundary, so each trajectory's checks
+/// fall on multiples of `CHECK_INTERVAL` of its own steps whatever its neighbours do.
+#[inline(always)]
+fn advance<const N: usize>(job: &Job, lanes: &mut Lanes<N>) {
+    let d = &job.design;
+    let p = &job.params;
+    let dt = p.dt;
+    let early = job.stop == Stop::Early;
+    let thr = F::<N>::splat(job.success_q);
+    let (mut x, mut y, mut a, mut qmin) = (lanes.x, lanes.y, lanes.a, lanes.qmin);
+    let (w1, w2) = (lanes.w1, lanes.w2);
+    // Steps each lane may still count in this chunk (0 for idle or finished lanes).
+    let mut budget = F::<N>::splat(0.0);
+    for i in 0..N {
+        if lanes.item[i] != usize::MAX && !(early && lanes.succeeded[i]) {
+            budget.0[i] = (p.steps - lanes.done[i]).min(CHECK_INTERVAL) as f64;
+        }
+    }
+    // Step (1-based) at which a lane succeeded in this chunk, else its budget.
+    let mut counted = budget;
+    let mut k = 0.0;
+    let mut live = F::<N>::splat(0.0).lt(budget);
+    while k < CHECK_INTERVAL as f64 && live.any() {
+        let (sin, cos) = trig::sin_cos_any(a);
+        let p1x = x + cos * d.l1.x - sin * d.l1.y;
+        let p1y = y + sin * d.l1.x + cos * d.l1.y;
+        let p2x = x + cos * d.l2.x - sin * d.l2.y;
+        let p2y = y + sin * d.l2.x + cos * d.l2.y;
+        let s1 = F::splat(1.0) / (p1x * p1x + p1y * p1y);
+        let s2 = F::splat(1.0) / (p2x * p2x + p2y * p2y);
+        let m1 = w1 * s2;
+        let m2 = w2 * s1;
+        let v = (m1 + m2) * 0.5;
+        x = x + (v * cos) * dt;
+        y = y + (v * sin) * dt;
+        a = a + (m2 - m1) * dt;
+        let q = x * x + y * y;
+        qmin = q.lt(qmin).and(live).select(q, qmin);
+        k += 1.0;
+        if early {
+            let hit = qmin.lt(thr).and(live);
+            counted = hit.select(F::splat(k), counted);
+            live = live.and_not(hit);
+        }
+        live = live.and(F::splat(k).lt(budget));
+    }
+    for i in 0..N {
+        if lanes.item[i] != usize::MAX {
+            lanes.done[i] += counted.0[i] as u32;
+            lanes.succeeded[i] |= qmin.0[i] < job.success_q;
+        }
+    }
+    lanes.x = x;
+    lanes.y = y;
+    lanes.a = a;
+    lanes.qmin = qmin;
+}
+
+/// Writes the outcome of lane `i` and marks it idle if its trajectory is over:
+/// budget spent, success with [`Stop::Early`], a non-finite state, or provably
+/// nothing left to gain ([`bound`]).
+#[inline(always)]
+fn retire_lane<const N: usize>(job: &Job, lanes: &mut Lanes<N>, i: usize, out: &mut [Outcome]) {
+    let p = &job.params;
+    let qmin = lanes.qmin.0[i];
+    let success = lanes.succeeded[i];
+    let (x, y, a) = (lanes.x.0[i], lanes.y.0[i], lanes.a.0[i]);
+    let left = p.steps - lanes.done[i];
+    let finished = left == 0
+        || (job.stop == Stop::Early && success)
+        || !(x.is_finite() && y.is_finite() && a.is_finite())
+        || job.prune && {
+            // Not closer than the minimum so far: neither the minimum nor success can change.
+            lanes.reach[i].unreachable((x * x + y * y).sqrt(), left as u64, qmin.sqrt())
+        };
+    if finished {
+        out[lanes.item[i]] = Outcome { min_distance: qmin.sqrt(), success, steps_executed: lanes.done[i] };
+        lanes.item[i] = usize::MAX;
+        lanes.x.0[i] = IDLE.x;
+        lanes.y.0[i] = IDLE.y;
+        lanes.a.0[i] = IDLE.a;
+        lanes.w1.0[i] = 0.0;
+        lanes.w2.0[i] = 0.0;
+        lanes.qmin.0[i] = f64::INFINITY;
+    }
+}
