@@ -44,14 +44,15 @@ fn training_on_the_baseline_body_finds_a_full_solution_and_stops_there() {
         assert!(w[1].evaluation > w[0].evaluation && w[1].best_loss < w[0].best_loss);
     }
     assert_eq!(r.trace.last().unwrap().best_loss, r.best_loss);
-    // The best weights really have the best loss.
-    let outcomes = goodbody_common::sim::simulate_all(
-        &Design::baseline(),
-        &goodbody_common::sim::Policy::new(r.best_weights[0], r.best_weights[1]),
-        &SimParams::reference(),
-        goodbody_common::sim::Stop::Exact,
-    );
-    assert_eq!(outcomes.iter().map(|o| o.min_distance).sum::<f64>(), r.best_loss);
+    // The best weights really have the best loss (training scores with the fast kernel;
+    // the scalar reference agrees up to the kernel's last-ulp sine/cosine differences).
+    let policy = goodbody_common::sim::Policy::new(r.best_weights[0], r.best_weights[1]);
+    let stop = goodbody_common::sim::Stop::Exact;
+    let fast = goodbody_common::kernel::score_policy(&Design::baseline(), &policy, &SimParams::reference(), stop);
+    assert_eq!(fast.iter().map(|o| o.min_distance).sum::<f64>(), r.best_loss);
+    let scalar = goodbody_common::sim::simulate_all(&Design::baseline(), &policy, &SimParams::reference(), stop);
+    let scalar_loss: f64 = scalar.iter().map(|o| o.min_distance).sum();
+    assert!((scalar_loss - r.best_loss).abs() <= 1e-9 * r.best_loss, "{scalar_loss} vs {}", r.best_loss);
 }
 
 #[test]

@@ -2,6 +2,7 @@
 
 use clap::{Args, Parser, Subcommand};
 use goodbody_common::sim::{SimParams, Vec2};
+use goodbody_common::sweep::Engine;
 
 /// goodbody's control tool: run science locally, drive and inspect campaigns.
 #[derive(Debug, Parser)]
@@ -43,6 +44,28 @@ pub enum Command {
     Backup(BackupArgs),
     /// Load-test the coordinator with noop jobs through real gRPC and a real SQLite file.
     Bench(BenchArgs),
+    /// Compare the fast kernel's sweeps with the scalar reference's on sampled designs.
+    VerifyKernel(VerifyKernelArgs),
+}
+
+/// Arguments of `coordctl verify-kernel`.
+#[derive(Debug, Args)]
+pub struct VerifyKernelArgs {
+    /// Designs to compare: the baseline plus this many minus one drawn at random.
+    #[arg(long, default_value_t = 20)]
+    pub designs: usize,
+    /// Seed of the design sample.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Values per weight on the policy grid (121 in the paper).
+    #[arg(long, default_value_t = 121)]
+    pub weights: usize,
+    /// Simulation parameters.
+    #[command(flatten)]
+    pub sim: SimArgs,
+    /// Print machine-readable JSON.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// Arguments of `coordctl bench`.
@@ -288,6 +311,14 @@ pub struct DesignArgs {
     /// for .png or .svg, CSV otherwise.
     #[arg(long)]
     pub matrix: Option<std::path::PathBuf>,
+    /// Simulator: `fast` (the SIMD kernel) or `reference` (the scalar oracle).
+    #[arg(long, default_value = "fast", value_parser = parse_engine)]
+    pub engine: Engine,
+}
+
+/// Parses an engine name.
+pub fn parse_engine(s: &str) -> Result<Engine, String> {
+    Engine::parse(s).map_err(|e| e.to_string())
 }
 
 /// Arguments of `coordctl simulate`.

@@ -6,7 +6,8 @@ use std::path::Path;
 
 use anyhow::{Context, Result};
 use goodbody_common::sim::{self, Design, Policy, Stop};
-use goodbody_common::sweep::{sweep_design, DesignSweep, Grid};
+use goodbody_common::kernel::Isa;
+use goodbody_common::sweep::{sweep_design_with, DesignSweep, Grid};
 use serde::Serialize;
 
 use goodbody_common::coopt::{self, CooptJob, CooptSpec, Variant};
@@ -45,6 +46,10 @@ pub struct DesignReport {
     pub dt: f64,
     /// Maximum Euler steps per trajectory.
     pub steps: u32,
+    /// The simulator (`fast` or `reference`).
+    pub engine: &'static str,
+    /// The instruction set the fast kernel ran with.
+    pub isa: &'static str,
 }
 
 /// Runs `coordctl design`.
@@ -52,7 +57,7 @@ pub fn design(args: &DesignArgs, out: &mut dyn Write) -> Result<()> {
     let design = design_of(args.body.l1, args.body.l2)?;
     let params = args.sim.params()?;
     let grid = Grid::new(Grid::paper().sensor_points, args.weights).map_err(|e| anyhow::anyhow!("--weights: {e}"))?;
-    let r = sweep_design(&design, &grid, &params);
+    let r = sweep_design_with(args.engine, &design, &grid, &params);
     if let Some(path) = &args.matrix {
         match path.extension().and_then(|e| e.to_str()) {
             Some("png") | Some("svg") => {
@@ -74,6 +79,8 @@ pub fn design(args: &DesignArgs, out: &mut dyn Write) -> Result<()> {
         weight_points: grid.weight_points,
         dt: params.dt,
         steps: params.steps,
+        engine: args.engine.name(),
+        isa: Isa::detect().name(),
     };
     if args.json {
         writeln!(out, "{}", serde_json::to_string_pretty(&report)?)?;

@@ -20,6 +20,7 @@ fn main() -> ExitCode {
         Command::Simulate(a) => local::simulate(a, &mut out),
         Command::Train(a) => local::train(a, &mut out),
         Command::Coopt(a) => local::coopt(a, &mut out),
+        Command::VerifyKernel(a) => goodbody_coordinator::verify::run(a, &mut out),
         command => runtime().and_then(|rt| {
             rt.block_on(async {
                 match command {

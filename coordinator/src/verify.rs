@@ -1,0 +1,157 @@
+//! `coordctl verify-kernel`: the fast kernel's sweeps against the scalar reference's
+//! on sampled designs, as an agreement table with the fidelity criteria of issue #6
+//! (≥ 99.9% of policies agree, every `g_k` within 2, the baseline exact).
+
+use std::io::Write;
+use std::time::Instant;
+
+use anyhow::{bail, Result};
+use goodbody_common::kernel::Isa;
+use goodbody_common::rng::Rng;
+use goodbody_common::sim::Design;
+use goodbody_common::sweep::{sweep_design_with, Engine, GCounts, Grid};
+use serde::Serialize;
+
+use crate::cli::VerifyKernelArgs;
+
+/// Smallest share of policies whose overlap value must agree.
+pub const MIN_AGREEMENT: f64 = 0.999;
+/// Largest allowed difference of any `g_k`.
+pub const MAX_G_DIFFERENCE: u64 = 2;
+
+/// One compared design.
+#[derive(Debug, Serialize)]
+pub struct DesignCheck {
+    /// Design index on the grid.
+    pub design: usize,
+    /// Sensor 1 offset.
+    pub l1: [f64; 2],
+    /// Sensor 2 offset.
+    pub l2: [f64; 2],
+    /// Share of policies with the same overlap value.
+    pub agreement: f64,
+    /// Policies whose overlap value differs.
+    pub differing: usize,
+    /// `g` of the fast kernel.
+    pub g_fast: GCounts,
+    /// `g` of the reference.
+    pub g_reference: GCounts,
+    /// `max_k |g_fast[k] - g_reference[k]|`.
+    pub max_g_difference: u64,
+    /// Wall seconds of the fast sweep.
+    pub fast_seconds: f64,
+    /// Wall seconds of the reference sweep.
+    pub reference_seconds: f64,
+}
+
+/// The whole comparison.
+#[derive(Debug, Serialize)]
+pub struct Verification {
+    /// Instruction set of the fast kernel.
+    pub isa: &'static str,
+    /// Every compared design.
+    pub designs: Vec<DesignCheck>,
+    /// Smallest agreement over the designs.
+    pub min_agreement: f64,
+    /// Largest `g` difference over the designs.
+    pub max_g_difference: u64,
+    /// Whether the baseline's `g` is identical.
+    pub baseline_exact: bool,
+    /// Whether every criterion holds.
+    pub passed: bool,
+}
+
+/// The baseline and `n - 1` other distinct designs drawn with `seed`.
+fn sample(grid: &Grid, n: usize, seed: u64) -> Vec<usize> {
+    let baseline = grid.design_index(&Design::baseline());
+    let mut out: Vec<usize> = baseline.into_iter().collect();
+    let mut rng = Rng::seed(seed);
+    while out.len() < n.min(grid.designs()) {
+        let d = rng.below(grid.designs());
+        if !out.contains(&d) {
+            out.push(d);
+        }
+    }
+    out.truncate(n);
+    out
+}
+
+/// Runs `coordctl verify-kernel`. Fails (non-zero exit) when a criterion does not hold.
+pub fn run(args: &VerifyKernelArgs, out: &mut dyn Write) -> Result<()> {
+    if args.designs == 0 {
+        bail!("--designs must be at least 1");
+    }
+    let params = args.sim.params()?;
+    let grid = Grid::new(Grid::paper().sensor_points, args.weights).map_err(|e| anyhow::anyhow!("--weights: {e}"))?;
+    let baseline = grid.design_index(&Design::baseline());
+    let mut designs = Vec::new();
+    if !args.json {
+        writeln!(out, "fast kernel ({}) against the scalar reference, {}x{} policies", Isa::detect().name(), grid.weight_points, grid.weight_points)?;
+        writeln!(out, "{:>6}  {:>16} {:>16}  {:>9} {:>5}  {:>32}  {:>32}  {:>4}  {:>7} {:>7}", "design", "l1", "l2", "agree", "diff", "g fast", "g reference", "|dg|", "fast s", "ref s")?;
+    }
+    for d in sample(&grid, args.designs, args.seed) {
+        let design = grid.design(d)?;
+        let t = Instant::now();
+        let fast = sweep_design_with(Engine::Fast, &design, &grid, &params);
+        let fast_seconds = t.elapsed().as_secs_f64();
+        let t = Instant::now();
+        let slow = sweep_design_with(Engine::Reference, &design, &grid, &params);
+        let reference_seconds = t.elapsed().as_secs_f64();
+        let differing = fast.overlap.iter().zip(&slow.overlap).filter(|(a, b)| a != b).count();
+        let max_g_difference = (0..5).map(|k| fast.g[k].abs_diff(slow.g[k])).max().unwrap_or(0);
+        let c = DesignCheck {
+            design: d,
+            l1: [design.l1.x, design.l1.y],
+            l2: [design.l2.x, design.l2.y],
+            agreement: 1.0 - differing as f64 / grid.policies() as f64,
+            differing,
+            g_fast: fast.g,
+            g_reference: slow.g,
+            max_g_difference,
+            fast_seconds,
+            reference_seconds,
+        };
+        if !args.json {
+            writeln!(
+                out,
+                "{:>6}  {:>16} {:>16}  {:>8.4}% {:>5}  {:>32}  {:>32}  {:>4}  {:>7.2} {:>7.2}",
+                c.design,
+                format!("({}, {})", c.l1[0], c.l1[1]),
+                format!("({}, {})", c.l2[0], c.l2[1]),
+                100.0 * c.agreement,
+                c.differing,
+                format!("{:?}", c.g_fast),
+                format!("{:?}", c.g_reference),
+                c.max_g_difference,
+                c.fast_seconds,
+                c.reference_seconds
+            )?;
+        }
+        designs.push(c);
+    }
+    let min_agreement = designs.iter().map(|c| c.agreement).fold(1.0, f64::min);
+    let max_g_difference = designs.iter().map(|c| c.max_g_difference).max().unwrap_or(0);
+    let baseline_exact = designs.iter().filter(|c| Some(c.design) == baseline).all(|c| c.g_fast == c.g_reference);
+    let passed = min_agreement >= MIN_AGREEMENT && max_g_difference <= MAX_G_DIFFERENCE && baseline_exact;
+    let v = Verification { isa: Isa::detect().name(), designs, min_agreement, max_g_difference, baseline_exact, passed };
+    if args.json {
+        writeln!(out, "{}", serde_json::to_string_pretty(&v)?)?;
+    } else {
+        let speedup: f64 = v.designs.iter().map(|c| c.reference_seconds).sum::<f64>() / v.designs.iter().map(|c| c.fast_seconds).sum::<f64>();
+        writeln!(
+            out,
+            "min agreement {:.4}% (need >= {:.1}%), max |dg| {} (need <= {}), baseline exact: {}, wall speed-up {:.1}x: {}",
+            100.0 * v.min_agreement,
+            100.0 * MIN_AGREEMENT,
+            v.max_g_difference,
+            MAX_G_DIFFERENCE,
+            v.baseline_exact,
+            speedup,
+            if v.passed { "PASS" } else { "FAIL" }
+        )?;
+    }
+    if !v.passed {
+        bail!("the fast kernel does not meet the fidelity criteria");
+    }
+    Ok(())
+}
