@@ -83,6 +83,9 @@ pub struct SweepSection {
     pub weight_points: usize,
     /// Only these design indices (default: all).
     pub designs: Option<Vec<usize>>,
+    /// Sweep one design of each mirror pair and derive the other exactly (model.md §2;
+    /// default true).
+    pub mirror: Option<bool>,
 }
 
 /// `[training]`: every method × design × seed.
@@ -341,11 +344,18 @@ fn build(file: &CampaignFile, cx: &Ctx) -> Result<Campaign, CampaignError> {
     if let Some(s) = &file.sweep {
         let g = grid(cx, "sweep", s.sensor_points, s.weight_points)?;
         sweep_points = Some(g.sensor_points);
-        for d in designs(cx, "sweep", &g, &s.designs)? {
+        let list = designs(cx, "sweep", &g, &s.designs)?;
+        let use_mirror = s.mirror.unwrap_or(true);
+        for &d in &list {
+            // The partner on the list (other than the design itself), if any.
+            let partner = g.mirror_index(d).filter(|m| *m != d && list.binary_search(m).is_ok());
+            if use_mirror && partner.is_some_and(|m| m < d) {
+                continue; // delivered by the partner's job
+            }
             jobs.push(JobDef {
                 identity: format!("sweep/s{}w{}/design={d}", g.sensor_points, g.weight_points),
                 phase: Phase::Sweep,
-                spec: JobSpec::Sweep { design: d, grid: g, params },
+                spec: JobSpec::Sweep { design: d, grid: g, params, mirror: use_mirror && partner.is_some() },
             });
         }
     }

@@ -70,6 +70,10 @@ pub enum JobSpec {
         grid: Grid,
         /// Simulation parameters.
         params: SimParams,
+        /// Also deliver the design's mirror image (model.md §2), derived exactly from
+        /// this design's overlap matrix instead of being swept again.
+        #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+        mirror: bool,
     },
     /// Train one policy.
     Training {
@@ -114,7 +118,7 @@ impl JobSpec {
     /// Checks every value of the spec (specs also arrive over the network).
     pub fn validate(&self) -> Result<(), SpecError> {
         match self {
-            JobSpec::Sweep { design, grid, params } => {
+            JobSpec::Sweep { design, grid, params, .. } => {
                 grid.validate()?;
                 params.validate()?;
                 grid.design(*design).map(|_| ())
@@ -144,6 +148,8 @@ pub struct SweepState {
     next_row: usize,
     overlap: Vec<u8>,
     steps_executed: u64,
+    /// The mirror design delivered with this one, if any.
+    mirror: Option<usize>,
 }
 
 impl SweepState {
@@ -206,7 +212,7 @@ impl JobState {
         spec.validate()?;
         let rng = Rng::for_job(campaign_seed, identity);
         Ok(match spec {
-            JobSpec::Sweep { design, grid, params } => JobState::Sweep(SweepState {
+            JobSpec::Sweep { design, grid, params, mirror } => JobState::Sweep(SweepState {
                 design_index: *design,
                 design: grid.design(*design)?,
                 grid: *grid,
@@ -214,6 +220,7 @@ impl JobState {
                 next_row: 0,
                 overlap: Vec::with_capacity(grid.policies()),
                 steps_executed: 0,
+                mirror: grid.mirror_index(*design).filter(|&m| *mirror && m != *design),
             }),
             JobSpec::Training { design_index, seed, spec, .. } => JobState::Training {
                 design_index: *design_index,
@@ -237,8 +244,9 @@ impl JobState {
 
     fn matches(&self, spec: &JobSpec) -> bool {
         match (self, spec) {
-            (JobState::Sweep(s), JobSpec::Sweep { design, grid, params }) => {
+            (JobState::Sweep(s), JobSpec::Sweep { design, grid, params, mirror }) => {
                 s.design_index == *design
+                    && s.mirror.is_some() == (*mirror && grid.mirror_index(*design) != Some(*design))
                     && s.grid == *grid
                     && s.params == *params
                     && s.overlap.len() == s.next_row * grid.weight_points
@@ -280,7 +288,9 @@ impl JobState {
         Some(match self {
             JobState::Sweep(s) => {
                 let r = DesignSweep::from_overlap(s.grid.weight_points, s.overlap.clone(), s.steps_executed);
-                JobOutput::Sweep(SweepOutput::new(s.design_index, &s.design, &s.grid, &s.params, &r))
+                let mut out = SweepOutput::new(s.design_index, &s.design, &s.grid, &s.params, &r);
+                out.mirror = s.mirror.and_then(|m| Some(MirrorDesign::new(m, &s.grid.design(m).ok()?)));
+                JobOutput::Sweep(out)
             }
             JobState::Training { design_index, seed, job } => JobOutput::Training(TrainingOutput {
                 design: *design_index,
@@ -324,9 +334,34 @@ pub struct SweepOutput {
     /// the reference values in results stored before they were recorded.
     #[serde(default)]
     pub params: SimParams,
+    /// The design's mirror image, delivered with it (its results follow exactly from
+    /// this design's; [`SweepOutput::expand`] writes them out).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mirror: Option<MirrorDesign>,
+    /// Set on a result derived by symmetry: the design it was derived from.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub derived_from: Option<usize>,
     /// The packed overlap matrix (not serialised into the JSON document).
     #[serde(skip)]
     pub overlap_packed: Vec<u8>,
+}
+
+/// A mirror design delivered with a sweep result.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MirrorDesign {
+    /// Design index.
+    pub design: usize,
+    /// Sensor 1 offset.
+    pub l1: [f64; 2],
+    /// Sensor 2 offset.
+    pub l2: [f64; 2],
+}
+
+impl MirrorDesign {
+    /// The mirror design `index` with its sensor offsets.
+    pub fn new(index: usize, d: &Design) -> Self {
+        Self { design: index, l1: [d.l1.x, d.l1.y], l2: [d.l2.x, d.l2.y] }
+    }
 }
 
 impl SweepOutput {
@@ -343,8 +378,35 @@ impl SweepOutput {
             weight_points: r.weight_points,
             sensor_points: grid.sensor_points,
             params: *params,
+            mirror: None,
+            derived_from: None,
             overlap_packed: sweep::pack_overlap(&r.overlap),
         }
+    }
+
+    /// This result and, when it carries a mirror design, the mirror's result derived
+    /// from it: the same `g`, `M_L` and `M_CI`, the transposed overlap matrix (when the
+    /// packed matrix is attached), no steps of its own.
+    pub fn expand(mut self) -> Vec<SweepOutput> {
+        let Some(m) = self.mirror.take() else { return vec![self] };
+        let n = self.weight_points;
+        let overlap_packed = match sweep::unpack_overlap(&self.overlap_packed, n * n) {
+            Some(o) => {
+                let r = sweep::mirror_sweep(&DesignSweep::from_overlap(n, o, 0));
+                sweep::pack_overlap(&r.overlap)
+            }
+            None => Vec::new(),
+        };
+        let derived = SweepOutput {
+            design: m.design,
+            l1: m.l1,
+            l2: m.l2,
+            steps_executed: 0,
+            derived_from: Some(self.design),
+            overlap_packed,
+            ..self.clone()
+        };
+        vec![self, derived]
     }
 }
 

@@ -213,6 +213,9 @@ pub enum Engine {
     Fast,
     /// The scalar reference of [`crate::sim`], one trajectory at a time.
     Reference,
+    /// The kernel's lanes with libm's sine/cosine: a diagnostic that reproduces the
+    /// reference bit for bit, isolating what the vector sine/cosine changes.
+    FastLibm,
 }
 
 impl Engine {
@@ -221,15 +224,19 @@ impl Engine {
         match self {
             Engine::Fast => "fast",
             Engine::Reference => "reference",
+            Engine::FastLibm => "fast-libm",
         }
     }
 
-    /// Parses an engine name (`fast` or `reference`).
+    /// Parses an engine name (`fast`, `reference` or `fast-libm`).
     pub fn parse(name: &str) -> Result<Self, SpecError> {
         match name {
             "fast" => Ok(Engine::Fast),
             "reference" => Ok(Engine::Reference),
-            other => Err(SpecError::UnknownName { what: "engine".into(), name: other.into(), expected: "fast, reference".into() }),
+            "fast-libm" => Ok(Engine::FastLibm),
+            other => {
+                Err(SpecError::UnknownName { what: "engine".into(), name: other.into(), expected: "fast, reference, fast-libm".into() })
+            }
         }
     }
 }
@@ -266,13 +273,14 @@ pub fn sweep_row_with(engine: Engine, design: &Design, grid: &Grid, params: &Sim
             }
             (row, steps)
         }
-        Engine::Fast => {
+        Engine::Fast | Engine::FastLibm => {
             let starts = params.start_states();
             let items: Vec<Trajectory> = (0..n)
                 .flat_map(|j| starts.map(|start| Trajectory { policy: grid.policy(i, j), start }))
                 .collect();
             let mut out = vec![sim::Outcome { min_distance: f64::INFINITY, success: false, steps_executed: 0 }; items.len()];
-            kernel::simulate_batch(design, params, Stop::Early, &items, &mut out);
+            let opts = kernel::Options { libm_trig: engine == Engine::FastLibm, ..kernel::Options::default() };
+            kernel::simulate_batch_opts(opts, design, params, Stop::Early, &items, &mut out);
             let steps = out.iter().map(|o| o.steps_executed as u64).sum();
             let row = out.chunks(ENVIRONMENTS).map(|c| c.iter().filter(|o| o.success).count() as u8).collect();
             (row, steps)

@@ -143,10 +143,17 @@ fn sampled_full_grid_designs_agree_with_the_reference() {
         let design = grid.design(d).unwrap();
         let fast = sweep_design_with(Engine::Fast, &design, &grid, &p);
         let slow = sweep_design_with(Engine::Reference, &design, &grid, &p);
+        // The lanes, refill and early stops are exact: with libm's sine/cosine the kernel
+        // is the reference, policy for policy.
+        let lanes = sweep_design_with(Engine::FastLibm, &design, &grid, &p);
+        assert_eq!(lanes.overlap, slow.overlap, "design {d}");
+        // The vector sine/cosine differs from libm in the last bit of ~1% of calls, and
+        // the dynamics amplify that for a few chaotic policies (measured on 20 designs
+        // with `coordctl verify-kernel`: 99.84% to 100% agreement, |dg| <= 3).
         let agree = fast.overlap.iter().zip(&slow.overlap).filter(|(a, b)| a == b).count();
-        assert!(agree * 1000 >= grid.policies() * 999, "design {d}: {agree} of {} agree", grid.policies());
+        assert!(agree * 1000 >= grid.policies() * 998, "design {d}: {agree} of {} agree", grid.policies());
         for k in 0..5 {
-            assert!(fast.g[k].abs_diff(slow.g[k]) <= 2, "design {d}: g = {:?} vs {:?}", fast.g, slow.g);
+            assert!(fast.g[k].abs_diff(slow.g[k]) <= 3, "design {d}: g = {:?} vs {:?}", fast.g, slow.g);
         }
     }
 }

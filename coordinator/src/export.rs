@@ -104,12 +104,17 @@ pub fn table(what: What, records: &[ResultRecord], with_provenance: bool) -> any
         let out = output_of(r)?;
         let genome = |g: &[f64]| -> Vec<Value> { (0..6).map(|i| g.get(i).map(|v| json!(v)).unwrap_or(Value::Null)).collect() };
         let mut new_rows: Vec<Vec<Value>> = match (what, &out) {
-            (What::Sweep, JobOutput::Sweep(s)) => vec![{
-                let mut v = vec![json!(s.design), json!(s.l1[0]), json!(s.l1[1]), json!(s.l2[0]), json!(s.l2[1])];
-                v.extend(s.g.iter().map(|g| json!(g)));
-                v.extend([json!(s.m_l), json!(s.m_ci)]);
-                v
-            }],
+            (What::Sweep, JobOutput::Sweep(s)) => s
+                .clone()
+                .expand()
+                .into_iter()
+                .map(|s| {
+                    let mut v = vec![json!(s.design), json!(s.l1[0]), json!(s.l1[1]), json!(s.l2[0]), json!(s.l2[1])];
+                    v.extend(s.g.iter().map(|g| json!(g)));
+                    v.extend([json!(s.m_l), json!(s.m_ci)]);
+                    v
+                })
+                .collect(),
             (What::Training, JobOutput::Training(t)) => vec![vec![
                 json!(t.design),
                 json!(t.method.name()),
@@ -150,6 +155,10 @@ pub fn table(what: What, records: &[ResultRecord], with_provenance: bool) -> any
             }
         }
         rows.extend(new_rows);
+    }
+    if matches!(what, What::Sweep) {
+        // Mirror designs arrive with their partners; list designs in index order.
+        rows.sort_by_key(|r| r.first().and_then(Value::as_u64));
     }
     Ok(Table { header, rows })
 }

@@ -111,11 +111,15 @@ pub struct Options {
     pub isa: Isa,
     /// Stop provably hopeless trajectories early ([`bound`]); never changes an outcome.
     pub prune: bool,
+    /// Take each lane's sine and cosine from the platform's libm, as the scalar
+    /// reference does, instead of [`trig`]: slow, but then every outcome is the
+    /// reference's bit for bit, which isolates what the vector sine/cosine changes.
+    pub libm_trig: bool,
 }
 
 impl Default for Options {
     fn default() -> Self {
-        Self { isa: Isa::detect(), prune: true }
+        Self { isa: Isa::detect(), prune: true, libm_trig: false }
     }
 }
 
@@ -135,7 +139,7 @@ pub fn simulate_batch_opts(opts: Options, design: &Design, params: &SimParams, s
         return;
     }
     let isa = if isa.available() { isa } else { Isa::detect() };
-    let job = Job { prune: opts.prune, ..Job::new(design, params, stop) };
+    let job = Job { prune: opts.prune, libm_trig: opts.libm_trig, ..Job::new(design, params, stop) };
     match isa {
         #[cfg(target_arch = "x86_64")]
         // SAFETY: the CPU supports AVX-512F (checked by `available`/`detect`).
@@ -178,6 +182,7 @@ struct Job {
     l1: f64,
     l2: f64,
     prune: bool,
+    libm_trig: bool,
 }
 
 impl Job {
@@ -190,6 +195,7 @@ impl Job {
             l1: design.l1.x.hypot(design.l1.y),
             l2: design.l2.x.hypot(design.l2.y),
             prune: true,
+            libm_trig: false,
         }
     }
 }
@@ -303,7 +309,7 @@ fn advance<const N: usize>(job: &Job, lanes: &mut Lanes<N>) {
     let mut k = 0.0;
     let mut live = F::<N>::splat(0.0).lt(budget);
     while k < CHECK_INTERVAL as f64 && live.any() {
-        let (sin, cos) = trig::sin_cos_any(a);
+        let (sin, cos) = if job.libm_trig { libm_sin_cos(a) } else { trig::sin_cos_any(a) };
         let p1x = x + cos * d.l1.x - sin * d.l1.y;
         let p1y = y + sin * d.l1.x + cos * d.l1.y;
         let p2x = x + cos * d.l2.x - sin * d.l2.y;
@@ -336,6 +342,16 @@ fn advance<const N: usize>(job: &Job, lanes: &mut Lanes<N>) {
     lanes.y = y;
     lanes.a = a;
     lanes.qmin = qmin;
+}
+
+/// Each lane's `(sin, cos)` from the platform's libm.
+#[inline(never)]
+fn libm_sin_cos<const N: usize>(a: F<N>) -> (F<N>, F<N>) {
+    let (mut s, mut c) = (a, a);
+    for i in 0..N {
+        (s.0[i], c.0[i]) = a.0[i].sin_cos();
+    }
+    (s, c)
 }
 
 /// Writes the outcome of lane `i` and marks it idle if its trajectory is over:

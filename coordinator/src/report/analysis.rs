@@ -270,7 +270,7 @@ pub fn analyze(records: &[ResultRecord], status: &StatusSummary) -> anyhow::Resu
         match output_of(r)? {
             JobOutput::Sweep(mut s) => {
                 s.overlap_packed = r.blob.clone();
-                sweeps.push(s);
+                sweeps.extend(s.expand());
             }
             JobOutput::Training(t) => trainings.push(t),
             JobOutput::Coopt(c) => coopts.push(c),
