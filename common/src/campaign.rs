@@ -358,6 +358,9 @@ fn build(file: &CampaignFile, cx: &Ctx) -> Result<Campaign, CampaignError> {
                 spec: JobSpec::Sweep { design: d, grid: g, params, mirror: use_mirror && partner.is_some() },
             });
         }
+        // Jobs are leased in submission order: scramble the designs (a fixed hash of the
+        // identity) so that a partly finished sweep is an even sample of the design space.
+        jobs.sort_by_key(|j| crate::rng::stable_hash(j.identity.as_bytes()));
     }
     if let Some(t) = &file.training {
         if t.methods.is_empty() {

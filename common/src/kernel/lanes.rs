@@ -75,16 +75,6 @@ impl<const N: usize> F<N> {
         F(out)
     }
 
-    /// Lane `i` of `a` where lane `i` of `sign` has its sign bit set, else of `b`.
-    #[inline(always)]
-    pub fn select_by_sign(sign: [u64; N], a: Self, b: Self) -> Self {
-        let mut out = [0.0; N];
-        for i in 0..N {
-            out[i] = if (sign[i] as i64) < 0 { a.0[i] } else { b.0[i] };
-        }
-        F(out)
-    }
-
     /// Applies `f` to every lane.
     #[inline(always)]
     pub fn map(self, f: impl Fn(f64) -> f64) -> Self {

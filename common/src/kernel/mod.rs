@@ -160,16 +160,28 @@ pub fn score_policy(design: &Design, policy: &Policy, params: &SimParams, stop: 
     out
 }
 
+// Lane counts: a small batch (the four trajectories of one training evaluation) gets
+// a lane group of its own size, so no idle lanes are stepped; a large batch gets 16
+// lanes (four AVX2 or two AVX-512 registers per value), enough independent work to
+// hide the latency of the sine/cosine and the divisions (measured: 8 lanes are 20%
+// and 32 lanes 15% slower than 16 on AVX2).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,fma")]
 unsafe fn run_avx512(job: &Job, items: &[Trajectory], out: &mut [Outcome]) {
-    run_lanes::<16>(job, items, out)
+    match items.len() {
+        0..=8 => run_lanes::<8>(job, items, out),
+        _ => run_lanes::<16>(job, items, out),
+    }
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 unsafe fn run_avx2(job: &Job, items: &[Trajectory], out: &mut [Outcome]) {
-    run_lanes::<16>(job, items, out)
+    match items.len() {
+        0..=4 => run_lanes::<4>(job, items, out),
+        5..=8 => run_lanes::<8>(job, items, out),
+        _ => run_lanes::<16>(job, items, out),
+    }
 }
 
 /// What every trajectory of a batch shares.

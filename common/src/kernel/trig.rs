@@ -59,12 +59,6 @@ pub fn needs_fallback<const N: usize>(a: F<N>) -> bool {
     !in_range.0.iter().all(|&m| m != 0)
 }
 
-/// `z / 2` (the cosine's leading term, shared by the sine's tail correction).
-#[inline(always)]
-fn hz_of<const N: usize>(z: F<N>) -> F<N> {
-    z * 0.5
-}
-
 /// `(sin a, cos a)` per lane, for `|a| ≤ REDUCTION_LIMIT` (other lanes give garbage).
 #[inline(always)]
 pub fn sin_cos<const N: usize>(a: F<N>) -> (F<N>, F<N>) {
@@ -85,6 +79,7 @@ pub fn sin_cos<const N: usize>(a: F<N>) -> (F<N>, F<N>) {
     let z = r * r;
     let zl = r.mul_add(r, -z);
     let z2 = z * z;
+    let hz = z * 0.5;
 
     // sin(r + lo) = r + S1·r³ + r⁵·P(z) + lo·(1 − z/2): the leading correction S1·r³
     // is carried in double-double so that only the final addition rounds noticeably.
@@ -96,11 +91,10 @@ pub fn sin_cos<const N: usize>(a: F<N>) -> (F<N>, F<N>) {
     let head = r + t;
     let head_err = (r - head) + t;
     // sin r has the sign of r on [-π/4, π/4] (this also keeps sin(−0) = −0).
-    let sin_r = (head + (head_err + (tl + (c3 * z * sp + (lo - lo * hz_of(z)))))).abs().flip_sign(r.to_bits());
+    let sin_r = (head + (head_err + (tl + (c3 * z * sp + (lo - lo * hz))))).abs().flip_sign(r.to_bits());
 
     // cos(r + lo) = 1 − z/2 + z²·C(z) − r·lo, with the rounding error of z/2 folded in.
     let cp = z * ((f(C2) + z * C3) * z + C1) + z2 * z2 * ((f(C5) + z * C6) * z + C4);
-    let hz = z * 0.5;
     let wc = f(1.0) - hz;
     let cos_r = wc + ((((f(1.0) - wc) - hz) - zl * 0.5) + (z * cp - r * lo));
 
