@@ -26,13 +26,14 @@ sensor_points = 3
 designs = [0, 4, 8, 12, 13, 17, 21, 26, 30, 35, 40, 44, 48, 53, 57, 61, 66, 70, 74, 78]
 max_steps = 6
 [noop]
-count = 400
+count = 436
 millis = 40
 [jobs]
 max_attempts = 3
 retry_backoff_ms = 100
 "#;
-const JOBS: u64 = 81 + 40 + 400;
+// 81 designs in 45 sweep jobs (one per mirror pair), 40 training runs, 436 noops.
+const JOBS: u64 = 45 + 40 + 436;
 
 #[derive(Default, Debug)]
 struct Figures {

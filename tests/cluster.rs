@@ -105,6 +105,8 @@ methods = ["random_search"]
 seeds = [1]
 sensor_points = 3
 designs = [40]
+# Long enough (about 10 s with the fast kernel) to be interrupted mid-run.
+max_steps = 40000
 "#;
 
 #[test]

@@ -60,6 +60,8 @@ methods = ["random_search"]
 seeds = 8
 sensor_points = 3
 designs = [40]
+# Jobs of several seconds each with the fast kernel, so a preemption finds one running.
+max_steps = 30000
 [sweep]
 sensor_points = 3
 weight_points = 5

@@ -135,8 +135,9 @@ impl JobSpec {
     }
 }
 
-/// Sweep rows computed per step (the checkpoint granularity of a sweep job).
-pub const SWEEP_ROWS_PER_STEP: usize = 4;
+/// Sweep rows computed per step (the checkpoint granularity of a sweep job; one kernel
+/// batch of 8 × 121 × 4 trajectories on the paper grid).
+pub const SWEEP_ROWS_PER_STEP: usize = 8;
 
 /// A sweep job in progress.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -155,11 +156,9 @@ pub struct SweepState {
 impl SweepState {
     fn step(&mut self) -> bool {
         let end = (self.next_row + SWEEP_ROWS_PER_STEP).min(self.grid.weight_points);
-        for i in self.next_row..end {
-            let (row, steps) = sweep::sweep_row(&self.design, &self.grid, &self.params, i);
-            self.overlap.extend(row);
-            self.steps_executed += steps;
-        }
+        let (rows, steps) = sweep::sweep_rows_with(sweep::Engine::Fast, &self.design, &self.grid, &self.params, self.next_row..end);
+        self.overlap.extend(rows);
+        self.steps_executed += steps;
         self.next_row = end;
         self.next_row == self.grid.weight_points
     }

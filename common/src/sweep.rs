@@ -256,41 +256,52 @@ fn policy_overlap(design: &Design, policy: &Policy, params: &SimParams) -> (u8, 
 /// One row of the overlap matrix (all `w2` for `w1 = w1_i`) and the steps it took,
 /// with the fast kernel.
 pub fn sweep_row(design: &Design, grid: &Grid, params: &SimParams, i: usize) -> (Vec<u8>, u64) {
-    sweep_row_with(Engine::Fast, design, grid, params, i)
+    sweep_rows_with(Engine::Fast, design, grid, params, i..i + 1)
 }
 
-/// One row of the overlap matrix with the chosen engine.
-pub fn sweep_row_with(engine: Engine, design: &Design, grid: &Grid, params: &SimParams, i: usize) -> (Vec<u8>, u64) {
+/// Consecutive rows of the overlap matrix, concatenated, and the steps they took, with
+/// the chosen engine. The fast kernel runs all their trajectories as one batch (fewer
+/// half-empty lane groups at the end of a batch); the values are the same however the
+/// rows are grouped.
+pub fn sweep_rows_with(
+    engine: Engine,
+    design: &Design,
+    grid: &Grid,
+    params: &SimParams,
+    rows: std::ops::Range<usize>,
+) -> (Vec<u8>, u64) {
     let n = grid.weight_points;
+    let policies = || rows.clone().flat_map(|i| (0..n).map(move |j| grid.policy(i, j)));
     match engine {
         Engine::Reference => {
-            let mut row = Vec::with_capacity(n);
+            let mut overlap = Vec::with_capacity(rows.len() * n);
             let mut steps = 0;
-            for j in 0..n {
-                let (o, s) = policy_overlap(design, &grid.policy(i, j), params);
-                row.push(o);
+            for policy in policies() {
+                let (o, s) = policy_overlap(design, &policy, params);
+                overlap.push(o);
                 steps += s;
             }
-            (row, steps)
+            (overlap, steps)
         }
         Engine::Fast | Engine::FastLibm => {
             let starts = params.start_states();
-            let items: Vec<Trajectory> = (0..n)
-                .flat_map(|j| starts.map(|start| Trajectory { policy: grid.policy(i, j), start }))
-                .collect();
+            let items: Vec<Trajectory> = policies().flat_map(|policy| starts.map(|start| Trajectory { policy, start })).collect();
             let mut out = vec![sim::Outcome { min_distance: f64::INFINITY, success: false, steps_executed: 0 }; items.len()];
             let opts = kernel::Options { libm_trig: engine == Engine::FastLibm, ..kernel::Options::default() };
             kernel::simulate_batch_opts(opts, design, params, Stop::Early, &items, &mut out);
             let steps = out.iter().map(|o| o.steps_executed as u64).sum();
-            let row = out.chunks(ENVIRONMENTS).map(|c| c.iter().filter(|o| o.success).count() as u8).collect();
-            (row, steps)
+            let overlap = out.chunks(ENVIRONMENTS).map(|c| c.iter().filter(|o| o.success).count() as u8).collect();
+            (overlap, steps)
         }
     }
 }
 
+/// Rows per parallel task of a whole-design sweep.
+const ROWS_PER_TASK: usize = 8;
+
 /// Sweeps every policy of the weight grid for one design with the fast kernel, in
-/// parallel over weight rows on the current rayon pool. The result does not depend
-/// on the number of threads.
+/// parallel over groups of weight rows on the current rayon pool. The result does not
+/// depend on the number of threads.
 pub fn sweep_design(design: &Design, grid: &Grid, params: &SimParams) -> DesignSweep {
     sweep_design_with(Engine::Fast, design, grid, params)
 }
@@ -298,10 +309,12 @@ pub fn sweep_design(design: &Design, grid: &Grid, params: &SimParams) -> DesignS
 /// [`sweep_design`] with the chosen engine.
 pub fn sweep_design_with(engine: Engine, design: &Design, grid: &Grid, params: &SimParams) -> DesignSweep {
     let n = grid.weight_points;
-    let rows: Vec<(Vec<u8>, u64)> =
-        (0..n).into_par_iter().map(|i| sweep_row_with(engine, design, grid, params, i)).collect();
-    let steps = rows.iter().map(|r| r.1).sum();
-    let overlap = rows.into_iter().flat_map(|r| r.0).collect();
+    let parts: Vec<(Vec<u8>, u64)> = (0..n.div_ceil(ROWS_PER_TASK))
+        .into_par_iter()
+        .map(|t| sweep_rows_with(engine, design, grid, params, t * ROWS_PER_TASK..((t + 1) * ROWS_PER_TASK).min(n)))
+        .collect();
+    let steps = parts.iter().map(|r| r.1).sum();
+    let overlap = parts.into_iter().flat_map(|r| r.0).collect();
     DesignSweep::from_overlap(n, overlap, steps)
 }
 
