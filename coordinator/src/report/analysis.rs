@@ -41,8 +41,10 @@ pub struct DesignSummary {
 /// The sweep section.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct SweepReport {
-    /// Designs swept.
+    /// Designs with results (swept or derived by mirror symmetry).
     pub designs: usize,
+    /// Of those, the designs derived from their mirror partner's sweep.
+    pub derived_by_symmetry: usize,
     /// The baseline body (sensors at the two front corners), when swept.
     pub baseline: Option<DesignSummary>,
     /// The design with the highest `M_L` (lowest index on ties).
@@ -300,6 +302,7 @@ pub fn analyze(records: &[ResultRecord], status: &StatusSummary) -> anyhow::Resu
         }
         Some(SweepReport {
             designs: sweeps.len(),
+            derived_by_symmetry: sweeps.iter().filter(|s| s.derived_from.is_some()).count(),
             baseline,
             best_ml: summary(best_by(&sweeps, |s| s.m_l)),
             best_mci: summary(best_by(&sweeps, |s| s.m_ci)),

@@ -319,7 +319,7 @@ mod tests {
         let report = Report {
             completeness: crate::report::analysis::Completeness { phases: vec![], missing: vec![] },
             run: Default::default(),
-            sweep: Some(SweepReport { designs: 1, baseline: None, best_ml: d.clone(), best_mci: d, corr_ml_mci: None, points: vec![(0.0, 0.0)] }),
+            sweep: Some(SweepReport { designs: 1, derived_by_symmetry: 0, baseline: None, best_ml: d.clone(), best_mci: d, corr_ml_mci: None, points: vec![(0.0, 0.0)] }),
             training: Default::default(),
             coopt: None,
             figures: vec![],

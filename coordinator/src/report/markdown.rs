@@ -53,7 +53,13 @@ pub fn render(r: &Report) -> String {
             let _ = writeln!(s, "No sweep results yet.\n");
         }
         Some(sw) => {
-            let _ = writeln!(s, "{} designs swept.\n", sw.designs);
+            let _ = writeln!(
+                s,
+                "{} designs: {} swept, {} derived exactly from their mirror image's sweep (model.md §2).\n",
+                sw.designs,
+                sw.designs - sw.derived_by_symmetry,
+                sw.derived_by_symmetry
+            );
             let _ = writeln!(s, "| | design | l1 | l2 | g0..g4 | M_L | M_CI |\n|---|---|---|---|---|---|---|");
             if let Some(b) = &sw.baseline {
                 s.push_str(&design_row("baseline", b));
