@@ -27,7 +27,8 @@ designs = [0, 4, 8, 12, 13, 17, 21, 26, 30, 35, 40, 44, 48, 53, 57, 61, 66, 70, 
 max_steps = 6
 [noop]
 count = 436
-millis = 40
+# Long enough that work is still running when the schedule's later signals arrive.
+millis = 150
 [jobs]
 max_attempts = 3
 retry_backoff_ms = 100
