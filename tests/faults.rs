@@ -227,6 +227,8 @@ fn prometheus_metrics_show_jobs_leases_and_rpc_latencies() {
     assert!(body.contains("goodbody_fenced_total 1"), "the bogus heartbeat was fenced: {body}");
     assert!(body.contains("goodbody_rpc_duration_seconds_count{method=\"acquire\"}"), "{body}");
     assert!(body.contains("goodbody_workers_alive"), "{body}");
+    let groups = body.lines().find_map(|l| l.strip_prefix("goodbody_store_groups_total ")).and_then(|v| v.parse::<u64>().ok());
+    assert!(groups.is_some_and(|g| g >= 1), "acquires and completions went through the group writer: {body}");
 }
 
 #[test]

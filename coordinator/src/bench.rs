@@ -1,6 +1,10 @@
 //! `coordctl bench`: a load test of the coordinator through the real gRPC path and the
 //! real SQLite store. Simulated workers lease `noop` jobs in batches and hand the results
-//! back in batches (one transaction each), as real workers do.
+//! back in batches, as real workers do. Closed loop (the default) every worker asks again
+//! the moment it has an answer, so latency is mostly the queue of the other workers'
+//! requests; with `--rate` the workers follow a fixed schedule that together offers that
+//! many completions per second, and the latencies are those of a coordinator under that
+//! load.
 
 use std::io::Write;
 use std::sync::Arc;
@@ -24,7 +28,9 @@ pub struct BenchReport {
     pub workers: usize,
     /// Leases per acquire and results per completion request.
     pub batch: u32,
-    /// Wall time from the first acquire to the last completion.
+    /// Offered completions per second (0: closed loop).
+    pub offered_per_s: f64,
+    /// Wall time from the first acquire to the last result taken.
     pub elapsed_s: f64,
     /// Completions per second.
     pub completions_per_s: f64,
@@ -38,19 +44,26 @@ pub struct BenchReport {
     pub sqlite_synchronous: &'static str,
 }
 
-async fn simulated_worker(url: String, batch: u32) -> anyhow::Result<(u64, Vec<f64>)> {
+/// One simulated worker; with a schedule `(start, period)` its k-th cycle starts at
+/// `start + k * period`. Returns the jobs it completed, its RPC latencies and when its last
+/// result was taken.
+async fn simulated_worker(url: String, batch: u32, schedule: Option<(tokio::time::Instant, Duration)>) -> anyhow::Result<(u64, Vec<f64>, Instant)> {
     let mut c = Client::new(rpc::channel(&url, None)?, BearerToken::new(None)?);
     let reg = c.register("bench", 1, &Slurm::default(), "bench").await?;
     let output = serde_json::to_string(&goodbody_common::job::JobOutput::Noop)?;
     let mut latencies = Vec::new();
     let mut done = 0;
-    loop {
+    let mut last = Instant::now();
+    for cycle in 0u32.. {
+        if let Some((start, period)) = schedule {
+            tokio::time::sleep_until(start + period * cycle).await;
+        }
         let t = Instant::now();
         let (leases, left) = c.acquire(reg.worker_id, batch, 0).await?;
         latencies.push(t.elapsed().as_secs_f64() * 1e3);
         if leases.is_empty() {
             if left == 0 {
-                return Ok((done, latencies));
+                return Ok((done, latencies, last));
             }
             tokio::time::sleep(Duration::from_millis(5)).await;
             continue;
@@ -63,7 +76,9 @@ async fn simulated_worker(url: String, batch: u32) -> anyhow::Result<(u64, Vec<f
             r.map_err(|e| anyhow::anyhow!("lease {lease} refused: {}", e.message()))?;
             done += 1;
         }
+        last = Instant::now();
     }
+    Ok((done, latencies, last))
 }
 
 fn percentile(sorted: &[f64], q: f64) -> f64 {
@@ -78,6 +93,7 @@ pub async fn run(args: &BenchArgs, out: &mut dyn Write) -> anyhow::Result<()> {
     anyhow::ensure!(args.jobs >= 1 && args.jobs <= 10_000_000, "--jobs must be between 1 and 10,000,000");
     anyhow::ensure!(args.workers >= 1 && args.workers <= 4096, "--workers must be between 1 and 4096");
     anyhow::ensure!(args.batch >= 1 && args.batch <= 4096, "--batch must be between 1 and 4096");
+    anyhow::ensure!(args.rate.is_finite() && (0.0..=1e7).contains(&args.rate), "--rate must be between 0 and 10,000,000 completions per second");
     let dir = std::env::temp_dir().join(format!("goodbody-bench-{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
     let db = dir.join("bench.db");
@@ -96,16 +112,27 @@ pub async fn run(args: &BenchArgs, out: &mut dyn Write) -> anyhow::Result<()> {
                 let _ = rx.wait_for(|s| *s).await;
             }))
         };
-        let t0 = Instant::now();
-        let tasks: Vec<_> = (0..args.workers).map(|_| tokio::spawn(simulated_worker(url.clone(), args.batch))).collect();
+        // Paced workers share the offered load evenly, their schedules staggered.
+        let period = (args.rate > 0.0).then(|| Duration::from_secs_f64(args.workers as f64 * args.batch as f64 / args.rate));
+        let start = tokio::time::Instant::now() + Duration::from_millis(50);
+        let t0 = start.into_std();
+        let tasks: Vec<_> = (0..args.workers)
+            .map(|w| {
+                let schedule = period.map(|p| (start + p.mul_f64(w as f64 / args.workers as f64), p));
+                tokio::spawn(simulated_worker(url.clone(), args.batch, schedule))
+            })
+            .collect();
         let mut completed = 0;
         let mut latencies = Vec::new();
+        let mut end = t0;
         for t in tasks {
-            let (n, l) = t.await??;
+            let (n, l, last) = t.await??;
             completed += n;
             latencies.extend(l);
+            end = end.max(last);
         }
-        let elapsed = t0.elapsed().as_secs_f64();
+        // From the first scheduled request to the last result taken.
+        let elapsed = end.saturating_duration_since(t0).as_secs_f64().max(1e-9);
         let _ = stop.send(true);
         server.await??;
         anyhow::ensure!(completed == args.jobs, "completed {completed} of {} jobs", args.jobs);
@@ -114,6 +141,7 @@ pub async fn run(args: &BenchArgs, out: &mut dyn Write) -> anyhow::Result<()> {
             jobs: completed,
             workers: args.workers,
             batch: args.batch,
+            offered_per_s: args.rate,
             elapsed_s: elapsed,
             completions_per_s: completed as f64 / elapsed,
             rpc_p50_ms: percentile(&latencies, 0.5),
@@ -128,9 +156,10 @@ pub async fn run(args: &BenchArgs, out: &mut dyn Write) -> anyhow::Result<()> {
     if args.json {
         writeln!(out, "{}", serde_json::to_string_pretty(&r)?)?;
     } else {
+        let mode = if r.offered_per_s > 0.0 { format!("offered {:.0}/s", r.offered_per_s) } else { "closed loop".into() };
         writeln!(
             out,
-            "{} noop jobs, {} workers, batch {}: {:.0} completions/s, RPC p50 {:.2} ms, p99 {:.2} ms ({} RPCs, {:.2} s)",
+            "{} noop jobs, {} workers, batch {}, {mode}: {:.0} completions/s, RPC p50 {:.2} ms, p99 {:.2} ms ({} RPCs, {:.2} s)",
             r.jobs, r.workers, r.batch, r.completions_per_s, r.rpc_p50_ms, r.rpc_p99_ms, r.rpcs, r.elapsed_s
         )?;
     }

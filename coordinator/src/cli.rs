@@ -78,8 +78,13 @@ pub struct BenchArgs {
     #[arg(long, default_value_t = 64)]
     pub workers: usize,
     /// Leases per acquire and results per completion request.
-    #[arg(long, default_value_t = 16)]
+    #[arg(long, default_value_t = 4)]
     pub batch: u32,
+    /// Offered load in completions per second over all workers, each worker pacing its
+    /// acquire/complete cycles on a fixed schedule (open loop). 0: every worker runs
+    /// flat out (closed loop), which measures the most the coordinator can take.
+    #[arg(long, default_value_t = 0.0)]
+    pub rate: f64,
     /// Print machine-readable JSON.
     #[arg(long)]
     pub json: bool,

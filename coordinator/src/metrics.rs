@@ -89,6 +89,14 @@ impl Metrics {
         ] {
             s.push_str(&format!("# HELP {name} {help}\n# TYPE {name} counter\n{name} {}\n", v.load(Ordering::Relaxed)));
         }
+        let g = store.group_stats();
+        for (name, help, v) in [
+            ("goodbody_store_groups_total", "Group-commit transactions of acquire and complete requests.", g.groups),
+            ("goodbody_store_grouped_requests_total", "Requests carried by those transactions.", g.requests),
+            ("goodbody_store_groups_retried_alone_total", "Groups that failed whole and were retried request by request.", g.retried_alone),
+        ] {
+            s.push_str(&format!("# HELP {name} {help}\n# TYPE {name} counter\n{name} {v}\n"));
+        }
         s.push_str("# HELP goodbody_rpc_duration_seconds RPC latency.\n# TYPE goodbody_rpc_duration_seconds histogram\n");
         let rpcs = self.rpcs.lock().unwrap_or_else(|p| p.into_inner()).clone();
         for (method, h) in rpcs {

@@ -135,7 +135,7 @@ impl Worker for Coordinator {
         let r = req.into_inner();
         let worker_id = r.worker_id;
         let c = completion(r)?;
-        let mut answers = self.store.complete_many(worker_id, std::slice::from_ref(&c), self.now()).await?;
+        let mut answers = self.store.complete_many(worker_id, vec![c], self.now()).await?;
         if matches!(answers.first(), Some(Err(CoordError::Fenced { .. }))) {
             Metrics::add(&self.metrics.fenced, 1);
         }
@@ -168,15 +168,16 @@ impl Worker for Coordinator {
                 Err(s) => answers.push(Some(item_result(lease_id, Err(s)))),
             }
         }
-        let stored = self.store.complete_many(worker_id, &valid, self.now()).await?;
+        let leases: Vec<u64> = valid.iter().map(|c| c.lease_id).collect();
+        let stored = self.store.complete_many(worker_id, valid, self.now()).await?;
         Metrics::add(&self.metrics.fenced, stored.iter().filter(|r| matches!(r, Err(CoordError::Fenced { .. }))).count() as u64);
-        let mut stored = valid.iter().zip(stored);
+        let mut stored = leases.into_iter().zip(stored);
         let items = answers
             .into_iter()
             .map(|a| {
                 a.unwrap_or_else(|| {
-                    let (c, r) = stored.next().expect("one answer per valid item");
-                    item_result(c.lease_id, r.map_err(Status::from))
+                    let (lease_id, r) = stored.next().expect("one answer per valid item");
+                    item_result(lease_id, r.map_err(Status::from))
                 })
             })
             .collect();

@@ -59,3 +59,29 @@ fn unknown_methods_and_variants_are_refused_by_name() {
         assert!(!err.contains("panicked"));
     }
 }
+
+#[test]
+fn bench_pushes_every_job_through_grpc_and_sqlite_closed_loop_and_paced() {
+    let v = json(&coordctl(&["bench", "--jobs", "300", "--workers", "8", "--json"]));
+    assert_eq!(v["jobs"], 300);
+    assert_eq!(v["workers"], 8);
+    assert!(v["completions_per_s"].as_f64().unwrap() > 0.0);
+    let (p50, p99) = (v["rpc_p50_ms"].as_f64().unwrap(), v["rpc_p99_ms"].as_f64().unwrap());
+    assert!(p50 > 0.0 && p50 <= p99, "{p50} {p99}");
+    // Paced: 300 jobs offered at 600/s take about half a second, never much less.
+    let v = json(&coordctl(&["bench", "--jobs", "300", "--workers", "4", "--batch", "2", "--rate", "600", "--json"]));
+    assert_eq!(v["jobs"], 300);
+    assert_eq!(v["offered_per_s"], 600.0);
+    assert!(v["elapsed_s"].as_f64().unwrap() >= 0.45, "{v}");
+}
+
+#[test]
+fn bench_refuses_impossible_settings_by_name() {
+    for (flag, value) in [("--rate", "NaN"), ("--rate", "-1"), ("--workers", "0"), ("--batch", "0"), ("--jobs", "0")] {
+        let out = coordctl(&["bench", &format!("{flag}={value}")]);
+        assert!(!out.status.success(), "{flag} {value} accepted");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(flag), "{flag} {value}: {err}");
+        assert!(!err.contains("panicked"), "{err}");
+    }
+}

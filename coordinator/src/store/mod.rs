@@ -3,12 +3,18 @@
 //! One file holds the whole campaign state (WAL journal, `synchronous = NORMAL`). All
 //! access goes through a single connection, so there is exactly one writer and every
 //! multi-statement change is one transaction: a crash (kill -9) loses at most the
-//! request in flight, never half of one. `synchronous = NORMAL` in WAL mode survives
+//! requests in flight, never half of one. Acquire and complete requests are group
+//! committed: one writer task runs all that are waiting in one transaction (`group`);
+//! the WAL is checkpointed off the commit path (`wal`). `synchronous = NORMAL` in WAL mode survives
 //! process crashes; on power loss or an OS crash the last transactions before it may
 //! be rolled back (never corrupted), which workers then redo.
 
+mod acquire;
+mod complete;
+mod group;
 mod leases;
 mod queries;
+mod wal;
 
 use std::path::Path;
 use std::str::FromStr;
@@ -18,8 +24,13 @@ use goodbody_common::campaign::Campaign;
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteSynchronous};
 use sqlx::Row;
 
+use self::acquire::AcquireRequest;
+use self::complete::CompleteItem;
+pub use self::group::GroupStats;
+use self::group::{Answer, GroupWriter, Request};
 use crate::error::{CoordError, CoordResult};
-use crate::records::{PhaseCount, SubmitSummary, WorkerRegistration};
+use crate::lease::LeasePolicy;
+use crate::records::{Completion, LeaseGrant, PhaseCount, Provenance, SubmitSummary, WorkerRegistration};
 
 /// Numbered migrations, applied in order once each.
 const MIGRATIONS: &[(i64, &str)] = &[
@@ -31,6 +42,7 @@ const MIGRATIONS: &[(i64, &str)] = &[
 #[derive(Debug, Clone)]
 pub struct Store {
     pool: SqlitePool,
+    group: GroupWriter,
 }
 
 impl Store {
@@ -47,9 +59,11 @@ impl Store {
             .max_connections(1)
             .min_connections(1)
             .acquire_timeout(Duration::from_secs(60))
-            .connect_with(opts)
+            .connect_with(opts.clone().pragma("wal_autocheckpoint", "0"))
             .await?;
-        let store = Self { pool };
+        wal::spawn(opts, pool.clone()).await?;
+        let group = GroupWriter::spawn(pool.clone());
+        let store = Self { pool, group };
         store.migrate().await?;
         Ok(store)
     }
@@ -153,6 +167,52 @@ impl Store {
         }
         tx.commit().await?;
         Ok(SubmitSummary { campaign_id: campaign_id as u64, name: c.name.clone(), phases })
+    }
+
+    /// Grants up to `max` leases on pending jobs, oldest first. With `remaining_s > 0`,
+    /// phases whose finished jobs took longer on average than that are skipped.
+    /// Group committed with the other acquire and complete requests waiting.
+    pub async fn acquire(&self, worker_id: u64, max: u32, remaining_s: u64, policy: &LeasePolicy, now: i64) -> CoordResult<Vec<LeaseGrant>> {
+        let request = AcquireRequest { worker_id, max, remaining_s, now, expires_ms: policy.expiry(now) };
+        match self.group.call(Request::Acquire(request)).await? {
+            Answer::Acquire(grants) => grants,
+            Answer::Complete(_) => Err(CoordError::Internal("the writer answered an acquire with completions".into())),
+        }
+    }
+
+    /// Stores results and marks their jobs done; each result is fenced on its own and
+    /// gets its own answer: `Ok(true)` for a harmless duplicate (the same lease's result
+    /// again), `Ok(false)` when newly stored. Group committed.
+    pub async fn complete_many(&self, worker_id: u64, items: Vec<Completion>, now: i64) -> CoordResult<Vec<CoordResult<bool>>> {
+        if items.is_empty() {
+            return Ok(Vec::new());
+        }
+        let items = items.into_iter().map(|completion| CompleteItem { worker_id, completion, now }).collect();
+        match self.group.call(Request::Complete(items)).await? {
+            Answer::Complete(answers) => Ok(answers),
+            Answer::Acquire(_) => Err(CoordError::Internal("the writer answered completions with leases".into())),
+        }
+    }
+
+    /// Stores one result (see [`Store::complete_many`]).
+    #[allow(clippy::too_many_arguments)]
+    pub async fn complete(
+        &self,
+        worker_id: u64,
+        lease_id: u64,
+        phase: &str,
+        payload: &str,
+        blob: &[u8],
+        prov: &Provenance,
+        now: i64,
+    ) -> CoordResult<bool> {
+        let c = Completion { lease_id, phase: phase.into(), payload: payload.into(), blob: blob.to_vec(), provenance: prov.clone() };
+        self.complete_many(worker_id, vec![c], now).await?.pop().ok_or_else(|| CoordError::Internal("no answer".into()))?
+    }
+
+    /// What the group writer has done since the store was opened.
+    pub fn group_stats(&self) -> GroupStats {
+        self.group.stats()
     }
 
     /// Registers a worker and returns its id.

@@ -1,0 +1,186 @@
+//! Granting leases for a whole group of acquire requests at once: one walk of the pending
+//! jobs in id order, one INSERT of every lease, one UPDATE of every job, one SELECT of
+//! their checkpoints. The jobs are dealt to the requests in arrival order, exactly as if
+//! the requests had run one after the other.
+
+use std::collections::{HashMap, HashSet};
+
+use sqlx::sqlite::SqliteRow;
+use sqlx::{Row, Sqlite, Transaction};
+
+use crate::error::{CoordError, CoordResult};
+use crate::records::LeaseGrant;
+
+/// One acquire request as the group writer holds it.
+#[derive(Debug, Clone)]
+pub(super) struct AcquireRequest {
+    /// The asking worker.
+    pub worker_id: u64,
+    /// Most leases wanted.
+    pub max: u32,
+    /// Seconds the worker has left (0: no limit).
+    pub remaining_s: u64,
+    /// When the request arrived.
+    pub now: i64,
+    /// Expiry of the leases it is granted.
+    pub expires_ms: i64,
+}
+
+/// A JSON array of `values`. Id lists and per-row values travel to SQLite as one JSON text
+/// read with `json_each`, so every statement's text is fixed and prepared once, whatever
+/// the size of the group.
+pub(super) fn json<T: serde::Serialize + ?Sized>(values: &T) -> String {
+    serde_json::to_string(values).unwrap_or_else(|_| "[]".into())
+}
+
+/// Phases whose finished jobs took longer on average than `remaining_s` seconds.
+async fn too_long_phases(tx: &mut Transaction<'_, Sqlite>, limits: &[u64]) -> CoordResult<Vec<(String, f64)>> {
+    if limits.iter().all(|&s| s == 0) {
+        return Ok(Vec::new());
+    }
+    let rows = sqlx::query("SELECT phase, AVG(wall_seconds) AS w FROM results GROUP BY phase").fetch_all(&mut **tx).await?;
+    Ok(rows.iter().map(|r| (r.get("phase"), r.get("w"))).collect())
+}
+
+/// Grants leases to every request of `reqs`; each gets its own answer.
+pub(super) async fn acquire_group(
+    tx: &mut Transaction<'_, Sqlite>,
+    reqs: &[AcquireRequest],
+) -> CoordResult<Vec<CoordResult<Vec<LeaseGrant>>>> {
+    let worker_ids: Vec<u64> = reqs.iter().map(|r| r.worker_id).collect();
+    let known: HashSet<u64> = sqlx::query_scalar::<_, i64>("SELECT id FROM workers WHERE id IN (SELECT value FROM json_each(?))")
+        .bind(json(&worker_ids))
+        .fetch_all(&mut **tx)
+        .await?
+        .into_iter()
+        .map(|id| id as u64)
+        .collect();
+    let mut last_seen: HashMap<u64, i64> = HashMap::new();
+    for r in reqs.iter().filter(|r| known.contains(&r.worker_id)) {
+        let t = last_seen.entry(r.worker_id).or_insert(r.now);
+        *t = (*t).max(r.now);
+    }
+    if !last_seen.is_empty() {
+        sqlx::query("UPDATE workers SET last_seen_ms = v.value->>1 FROM json_each(?) v WHERE workers.id = v.value->>0")
+            .bind(json(&last_seen.into_iter().collect::<Vec<_>>()))
+            .execute(&mut **tx)
+            .await?;
+    }
+    let averages = too_long_phases(tx, &reqs.iter().map(|r| r.remaining_s).collect::<Vec<_>>()).await?;
+    let wanted: i64 = reqs.iter().filter(|r| known.contains(&r.worker_id)).map(|r| r.max as i64).sum();
+    // Requests that skip phases may pass over some rows; read a margin beyond what is wanted.
+    let margin = if averages.is_empty() { 0 } else { 64 * averages.len() as i64 * reqs.len() as i64 };
+    let since = reqs.iter().map(|r| r.now).min().unwrap_or(0);
+    let pending: Vec<SqliteRow> = if wanted == 0 {
+        Vec::new()
+    } else {
+        sqlx::query(
+            "SELECT j.id, j.identity, j.phase, j.spec, j.leases, c.seed FROM jobs j JOIN campaigns c ON c.id = j.campaign_id
+             WHERE j.state = 'pending' AND j.not_before_ms <= ? ORDER BY j.id LIMIT ?",
+        )
+        .bind(since)
+        .bind((wanted + margin).min(200_000))
+        .fetch_all(&mut **tx)
+        .await?
+    };
+    // Deal the pending jobs out in arrival order.
+    let mut taken = vec![false; pending.len()];
+    let mut first_free = 0; // every row before it is taken
+    let mut dealt: Vec<Vec<usize>> = Vec::with_capacity(reqs.len());
+    for r in reqs {
+        let mut mine = Vec::new();
+        if known.contains(&r.worker_id) {
+            let skip: Vec<&str> =
+                averages.iter().filter(|(_, w)| r.remaining_s > 0 && *w > r.remaining_s as f64).map(|(p, _)| p.as_str()).collect();
+            while first_free < taken.len() && taken[first_free] {
+                first_free += 1;
+            }
+            for (i, row) in pending.iter().enumerate().skip(first_free) {
+                if mine.len() == r.max as usize {
+                    break;
+                }
+                if !taken[i] && !skip.contains(&row.get::<&str, _>("phase")) {
+                    taken[i] = true;
+                    mine.push(i);
+                }
+            }
+        }
+        dealt.push(mine);
+    }
+    let chosen: Vec<(usize, usize)> = dealt.iter().enumerate().flat_map(|(q, rows)| rows.iter().map(move |&i| (q, i))).collect();
+    // (job, attempt, worker, granted, expires) per lease, in dealing order.
+    let rows: Vec<(i64, i64, u64, i64, i64)> = chosen
+        .iter()
+        .map(|&(q, i)| {
+            let (r, row) = (&reqs[q], &pending[i]);
+            (row.get("id"), row.get::<i64, _>("leases") + 1, r.worker_id, r.now, r.expires_ms)
+        })
+        .collect();
+    let mut lease_of: HashMap<i64, i64> = HashMap::new();
+    let mut checkpoints: HashMap<i64, Vec<u8>> = HashMap::new();
+    if !rows.is_empty() {
+        let rows = json(&rows);
+        let inserted = sqlx::query(
+            "INSERT INTO leases (job_id, attempt, worker_id, granted_ms, expires_ms, last_heartbeat_ms, state)
+             SELECT value->>0, value->>1, value->>2, value->>3, value->>4, value->>3, 'live' FROM json_each(?)
+             RETURNING id, job_id",
+        )
+        .bind(&rows)
+        .fetch_all(&mut **tx)
+        .await?;
+        for row in inserted {
+            lease_of.insert(row.get("job_id"), row.get("id"));
+        }
+        if lease_of.len() != chosen.len() {
+            return Err(CoordError::Internal(format!("{} leases inserted for {} jobs", lease_of.len(), chosen.len())));
+        }
+        let granted: Vec<(i64, i64, i64)> = chosen
+            .iter()
+            .map(|&(q, i)| {
+                let job: i64 = pending[i].get("id");
+                (job, lease_of.get(&job).copied().unwrap_or(0), reqs[q].now)
+            })
+            .collect();
+        sqlx::query(
+            "UPDATE jobs SET state = 'leased', leases = leases + 1, current_lease = v.value->>1, updated_ms = v.value->>2
+             FROM json_each(?) v WHERE jobs.id = v.value->>0",
+        )
+        .bind(json(&granted))
+        .execute(&mut **tx)
+        .await?;
+        let jobs: Vec<i64> = lease_of.keys().copied().collect();
+        for r in sqlx::query("SELECT job_id, data FROM checkpoints WHERE job_id IN (SELECT value FROM json_each(?))")
+            .bind(json(&jobs))
+            .fetch_all(&mut **tx)
+            .await?
+        {
+            checkpoints.insert(r.get("job_id"), r.get("data"));
+        }
+    }
+    Ok(reqs
+        .iter()
+        .zip(dealt)
+        .map(|(r, rows)| {
+            if !known.contains(&r.worker_id) {
+                return Err(CoordError::NotFound(format!("worker {} (register first)", r.worker_id)));
+            }
+            Ok(rows
+                .into_iter()
+                .map(|i| {
+                    let row = &pending[i];
+                    let job_id: i64 = row.get("id");
+                    LeaseGrant {
+                        lease_id: lease_of[&job_id] as u64,
+                        job_id: job_id as u64,
+                        identity: row.get("identity"),
+                        attempt: (row.get::<i64, _>("leases") + 1) as u32,
+                        spec_json: row.get("spec"),
+                        checkpoint: checkpoints.get(&job_id).cloned().unwrap_or_default(),
+                        expires_ms: r.expires_ms,
+                        campaign_seed: row.get::<i64, _>("seed") as u64,
+                    }
+                })
+                .collect())
+        })
+        .collect())
+}

@@ -1,0 +1,167 @@
+//! Group commit. The hot-path requests of every worker — acquire and complete — go to one
+//! writer task, which takes all requests waiting in its queue, executes them together in
+//! one transaction (one walk of the pending jobs, one INSERT of leases, one INSERT of
+//! results ...) and then answers each. Under load one transaction serves dozens of
+//! requests; a request arriving alone runs at once, it never waits for company.
+//!
+//! A group is all-or-nothing only as a transaction: should it fail as a whole (an SQL
+//! error), its requests are retried one by one in their own transactions, so one bad
+//! request cannot take its neighbours down with it.
+
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+
+use sqlx::SqlitePool;
+use tokio::sync::{mpsc, oneshot};
+
+use super::acquire::{acquire_group, AcquireRequest};
+use super::complete::{complete_group, CompleteItem};
+use crate::error::{CoordError, CoordResult};
+use crate::records::LeaseGrant;
+
+/// Most leases plus results one group may carry.
+const MAX_GROUP_ITEMS: usize = 8192;
+/// Requests that may wait for the writer before senders are held back.
+const QUEUE: usize = 4096;
+
+/// A request for the writer.
+#[derive(Debug)]
+pub(super) enum Request {
+    /// Grant leases.
+    Acquire(AcquireRequest),
+    /// Store results.
+    Complete(Vec<CompleteItem>),
+}
+
+impl Request {
+    fn weight(&self) -> usize {
+        match self {
+            Request::Acquire(a) => a.max as usize,
+            Request::Complete(items) => items.len(),
+        }
+    }
+}
+
+/// The writer's answer to one request.
+#[derive(Debug)]
+pub(super) enum Answer {
+    /// Leases granted.
+    Acquire(CoordResult<Vec<LeaseGrant>>),
+    /// One answer per result.
+    Complete(Vec<CoordResult<bool>>),
+}
+
+/// A request with the way back to its caller.
+#[derive(Debug)]
+pub(super) struct Op {
+    request: Request,
+    reply: oneshot::Sender<CoordResult<Answer>>,
+}
+
+/// Counts of the writer's work since the store was opened.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct GroupStats {
+    /// Transactions the writer ran for groups.
+    pub groups: u64,
+    /// Requests those groups carried.
+    pub requests: u64,
+    /// Groups that failed as a whole and had their requests retried one by one.
+    pub retried_alone: u64,
+}
+
+#[derive(Debug, Default)]
+struct Counters {
+    groups: AtomicU64,
+    requests: AtomicU64,
+    retried_alone: AtomicU64,
+}
+
+/// The sending side of the writer task.
+#[derive(Debug, Clone)]
+pub(super) struct GroupWriter {
+    tx: mpsc::Sender<Op>,
+    counters: Arc<Counters>,
+}
+
+impl GroupWriter {
+    /// Starts the writer task on the current runtime; it ends when the last sender is dropped.
+    pub(super) fn spawn(pool: SqlitePool) -> Self {
+        let (tx, rx) = mpsc::channel(QUEUE);
+        let counters = Arc::new(Counters::default());
+        tokio::spawn(run(pool, rx, counters.clone()));
+        Self { tx, counters }
+    }
+
+    /// What the writer has done so far.
+    pub(super) fn stats(&self) -> GroupStats {
+        GroupStats {
+            groups: self.counters.groups.load(Ordering::Relaxed),
+            requests: self.counters.requests.load(Ordering::Relaxed),
+            retried_alone: self.counters.retried_alone.load(Ordering::Relaxed),
+        }
+    }
+
+    /// Queues a request and waits for its answer.
+    pub(super) async fn call(&self, request: Request) -> CoordResult<Answer> {
+        let (reply, answer) = oneshot::channel();
+        self.tx.send(Op { request, reply }).await.map_err(|_| CoordError::Internal("the store's writer has stopped".into()))?;
+        answer.await.map_err(|_| CoordError::Internal("the store's writer dropped a request".into()))?
+    }
+}
+
+async fn run(pool: SqlitePool, mut rx: mpsc::Receiver<Op>, counters: Arc<Counters>) {
+    while let Some(first) = rx.recv().await {
+        let mut size = first.request.weight();
+        let mut ops = vec![first];
+        while size < MAX_GROUP_ITEMS {
+            match rx.try_recv() {
+                Ok(op) => {
+                    size += op.request.weight();
+                    ops.push(op);
+                }
+                Err(_) => break,
+            }
+        }
+        counters.groups.fetch_add(1, Ordering::Relaxed);
+        counters.requests.fetch_add(ops.len() as u64, Ordering::Relaxed);
+        let requests: Vec<&Request> = ops.iter().map(|o| &o.request).collect();
+        match execute(&pool, &requests).await {
+            Ok(answers) => {
+                for (op, answer) in ops.into_iter().zip(answers) {
+                    let _ = op.reply.send(Ok(answer));
+                }
+            }
+            Err(e) if ops.len() == 1 => {
+                let _ = ops.pop().expect("one op").reply.send(Err(e));
+            }
+            Err(e) => {
+                tracing::warn!("a group of {} requests failed ({e}); retrying them one by one", ops.len());
+                counters.retried_alone.fetch_add(1, Ordering::Relaxed);
+                for op in ops {
+                    let answer = execute(&pool, &[&op.request]).await.map(|mut a| a.pop().expect("one answer"));
+                    let _ = op.reply.send(answer);
+                }
+            }
+        }
+    }
+}
+
+/// Executes `requests` in one transaction and returns their answers in order.
+async fn execute(pool: &SqlitePool, requests: &[&Request]) -> CoordResult<Vec<Answer>> {
+    let mut tx = pool.begin().await?;
+    let items: Vec<&CompleteItem> =
+        requests.iter().filter_map(|r| if let Request::Complete(i) = r { Some(i.iter()) } else { None }).flatten().collect();
+    let acquires: Vec<AcquireRequest> =
+        requests.iter().filter_map(|r| if let Request::Acquire(a) = r { Some(a.clone()) } else { None }).collect();
+    // Results first, so that a group's results are stored even before its new leases.
+    let mut stored = complete_group(&mut tx, &items).await?.into_iter();
+    let mut granted = acquire_group(&mut tx, &acquires).await?.into_iter();
+    tx.commit().await?;
+    Ok(requests
+        .iter()
+        .map(|r| match r {
+            Request::Acquire(_) => Answer::Acquire(granted.next().expect("one answer per acquire")),
+            Request::Complete(i) => Answer::Complete(stored.by_ref().take(i.len()).collect()),
+        })
+        .collect())
+}
