@@ -17,5 +17,6 @@ pub mod optim;
 pub mod rng;
 pub mod sweep;
 pub mod training;
+pub mod trig;
 
 pub use error::SpecError;

@@ -9,10 +9,15 @@
 //! contralaterally: `m1 = w1 * s2`, `m2 = w2 * s1`. The dynamics
 //! `v = (m1 + m2) / 2`, `dx = v cos a`, `dy = v sin a`, `da = m2 - m1` are
 //! integrated by forward Euler, keeping every state including the initial one.
+//!
+//! Sine and cosine are goodbody's own ([`crate::trig`]): within one ulp, the same bits on
+//! every machine, and the very function the SIMD kernel uses, so the two engines agree
+//! exactly. `*_with(Trig::Libm, ..)` runs the same model on the platform's libm.
 
 use serde::{Deserialize, Serialize};
 
 use crate::error::SpecError;
+use crate::trig::{self, Trig};
 
 /// Number of environments (start positions) every policy is scored in.
 pub const ENVIRONMENTS: usize = 4;
@@ -230,7 +235,7 @@ impl SimParams {
 
 /// World positions of the two sensors for a state: `p_i = (x, y) + R(a) l_i`.
 pub fn sensor_positions(design: &Design, s: &State) -> [Vec2; 2] {
-    let (sin, cos) = s.a.sin_cos();
+    let (sin, cos) = trig::sin_cos(s.a);
     sensor_positions_rotated(design, s, sin, cos)
 }
 
@@ -250,7 +255,12 @@ pub fn sensor_values(design: &Design, s: &State) -> [f64; 2] {
 
 /// The time derivative `f(u)` of the state.
 pub fn derivative(design: &Design, policy: &Policy, s: &State) -> State {
-    let (sin, cos) = s.a.sin_cos();
+    derivative_with(Trig::Goodbody, design, policy, s)
+}
+
+/// [`derivative`] with a chosen sine/cosine.
+pub fn derivative_with(trig: Trig, design: &Design, policy: &Policy, s: &State) -> State {
+    let (sin, cos) = trig.sin_cos(s.a);
     let [s1, s2] = sensor_positions_rotated(design, s, sin, cos).map(light);
     let m1 = policy.w1 * s2;
     let m2 = policy.w2 * s1;
@@ -260,7 +270,12 @@ pub fn derivative(design: &Design, policy: &Policy, s: &State) -> State {
 
 /// One forward Euler step: `u + dt * f(u)`.
 pub fn euler_step(design: &Design, policy: &Policy, s: &State, dt: f64) -> State {
-    let d = derivative(design, policy, s);
+    euler_step_with(Trig::Goodbody, design, policy, s, dt)
+}
+
+/// [`euler_step`] with a chosen sine/cosine.
+pub fn euler_step_with(trig: Trig, design: &Design, policy: &Policy, s: &State, dt: f64) -> State {
+    let d = derivative_with(trig, design, policy, s);
     State { x: s.x + dt * d.x, y: s.y + dt * d.y, a: s.a + dt * d.a }
 }
 
@@ -291,6 +306,11 @@ pub enum Stop {
 ///
 /// The minimum is updated only on `d < best`, so a `NaN` distance never counts.
 pub fn simulate(design: &Design, policy: &Policy, start: State, params: &SimParams, stop: Stop) -> Outcome {
+    simulate_with(Trig::Goodbody, design, policy, start, params, stop)
+}
+
+/// [`simulate`] with a chosen sine/cosine ([`Trig::Libm`] for the platform's libm).
+pub fn simulate_with(trig: Trig, design: &Design, policy: &Policy, start: State, params: &SimParams, stop: Stop) -> Outcome {
     let mut s = start;
     let mut best = f64::INFINITY;
     let d = s.distance();
@@ -305,7 +325,7 @@ pub fn simulate(design: &Design, policy: &Policy, start: State, params: &SimPara
         if stop != Stop::Never && !s.is_finite() {
             break;
         }
-        s = euler_step(design, policy, &s, params.dt);
+        s = euler_step_with(trig, design, policy, &s, params.dt);
         executed += 1;
         let d = s.distance();
         if d < best {

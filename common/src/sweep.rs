@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::SpecError;
 use crate::kernel::{self, Trajectory};
 use crate::sim::{self, Design, Policy, SimParams, Stop, Vec2, ENVIRONMENTS, SENSOR_LIMIT, WEIGHT_LIMIT};
+use crate::trig::Trig;
 
 /// The sensor and weight grids of a sweep.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -211,11 +212,14 @@ pub enum Engine {
     /// The batched SIMD kernel of [`crate::kernel`] (the default).
     #[default]
     Fast,
-    /// The scalar reference of [`crate::sim`], one trajectory at a time.
+    /// The scalar reference of [`crate::sim`], one trajectory at a time. Same sine and
+    /// cosine as the kernel ([`crate::trig`]), so it gives the fast engine's bits.
     Reference,
-    /// The kernel's lanes with libm's sine/cosine: a diagnostic that reproduces the
-    /// reference bit for bit, isolating what the vector sine/cosine changes.
+    /// The kernel's lanes with the platform libm's sine/cosine.
     FastLibm,
+    /// The scalar reference with the platform libm's sine/cosine: what the model gives
+    /// with another (equally accurate) sine; `fast-libm` reproduces it bit for bit.
+    ReferenceLibm,
 }
 
 impl Engine {
@@ -225,28 +229,42 @@ impl Engine {
             Engine::Fast => "fast",
             Engine::Reference => "reference",
             Engine::FastLibm => "fast-libm",
+            Engine::ReferenceLibm => "reference-libm",
         }
     }
 
-    /// Parses an engine name (`fast`, `reference` or `fast-libm`).
+    /// Parses an engine name (`fast`, `reference`, `fast-libm` or `reference-libm`).
     pub fn parse(name: &str) -> Result<Self, SpecError> {
         match name {
             "fast" => Ok(Engine::Fast),
             "reference" => Ok(Engine::Reference),
             "fast-libm" => Ok(Engine::FastLibm),
-            other => {
-                Err(SpecError::UnknownName { what: "engine".into(), name: other.into(), expected: "fast, reference, fast-libm".into() })
-            }
+            "reference-libm" => Ok(Engine::ReferenceLibm),
+            other => Err(SpecError::UnknownName {
+                what: "engine".into(),
+                name: other.into(),
+                expected: "fast, reference, fast-libm, reference-libm".into(),
+            }),
+        }
+    }
+
+    /// The engine with the same sine/cosine and the other simulator (fast ↔ reference).
+    pub fn counterpart(self) -> Self {
+        match self {
+            Engine::Fast => Engine::Reference,
+            Engine::Reference => Engine::Fast,
+            Engine::FastLibm => Engine::ReferenceLibm,
+            Engine::ReferenceLibm => Engine::FastLibm,
         }
     }
 }
 
 /// Overlap value and steps of one policy with the scalar reference.
-fn policy_overlap(design: &Design, policy: &Policy, params: &SimParams) -> (u8, u64) {
+fn policy_overlap(trig: Trig, design: &Design, policy: &Policy, params: &SimParams) -> (u8, u64) {
     let mut solved = 0u8;
     let mut steps = 0u64;
     for start in params.start_states() {
-        let o = sim::simulate(design, policy, start, params, Stop::Early);
+        let o = sim::simulate_with(trig, design, policy, start, params, Stop::Early);
         solved += o.success as u8;
         steps += o.steps_executed as u64;
     }
@@ -273,11 +291,12 @@ pub fn sweep_rows_with(
     let n = grid.weight_points;
     let policies = || rows.clone().flat_map(|i| (0..n).map(move |j| grid.policy(i, j)));
     match engine {
-        Engine::Reference => {
+        Engine::Reference | Engine::ReferenceLibm => {
+            let trig = if engine == Engine::ReferenceLibm { Trig::Libm } else { Trig::Goodbody };
             let mut overlap = Vec::with_capacity(rows.len() * n);
             let mut steps = 0;
             for policy in policies() {
-                let (o, s) = policy_overlap(design, &policy, params);
+                let (o, s) = policy_overlap(trig, design, &policy, params);
                 overlap.push(o);
                 steps += s;
             }

@@ -5,6 +5,7 @@ use goodbody_common::kernel::{self, Isa, Options, Trajectory};
 use goodbody_common::rng::Rng;
 use goodbody_common::sim::{self, Design, Outcome, Policy, SimParams, State, Stop, Vec2};
 use goodbody_common::sweep::{sweep_design_with, Engine, Grid};
+use goodbody_common::trig::Trig;
 
 fn empty(n: usize) -> Vec<Outcome> {
     vec![Outcome { min_distance: f64::NAN, success: false, steps_executed: 0 }; n]
@@ -26,32 +27,26 @@ fn sample(rng: &mut Rng, n: usize) -> (Design, Vec<Trajectory>) {
 
 #[test]
 fn outcomes_match_the_reference_trajectory_by_trajectory() {
+    // Bit for bit, with goodbody's sine/cosine and with libm's, early and exact stops.
     let p = SimParams { steps: 3000, ..SimParams::reference() };
     let mut rng = Rng::seed(11);
-    let (mut total, mut same_success, mut same_min) = (0, 0, 0);
     for _ in 0..6 {
         let (design, items) = sample(&mut rng, 200);
-        for stop in [Stop::Early, Stop::Exact] {
-            let mut out = empty(items.len());
-            kernel::simulate_batch(&design, &p, stop, &items, &mut out);
-            for (t, o) in items.iter().zip(&out) {
-                let r = sim::simulate(&design, &t.policy, t.start, &p, stop);
-                total += 1;
-                same_success += (r.success == o.success) as usize;
-                same_min += (r.min_distance == o.min_distance) as usize;
-                if r.success {
-                    assert!(o.steps_executed <= p.steps);
-                }
-                if stop == Stop::Early && r.success && o.success && r.min_distance == o.min_distance {
-                    assert_eq!(r.steps_executed, o.steps_executed, "a success stops at the same step");
+        for (libm_trig, trig) in [(false, Trig::Goodbody), (true, Trig::Libm)] {
+            let opts = Options { libm_trig, ..Options::default() };
+            for stop in [Stop::Early, Stop::Exact] {
+                let mut out = empty(items.len());
+                kernel::simulate_batch_opts(opts, &design, &p, stop, &items, &mut out);
+                for (t, o) in items.iter().zip(&out) {
+                    let r = sim::simulate_with(trig, &design, &t.policy, t.start, &p, stop);
+                    assert_eq!((r.success, r.min_distance.to_bits()), (o.success, o.min_distance.to_bits()), "{t:?} {stop:?} {trig:?}");
+                    if stop == Stop::Early && r.success {
+                        assert_eq!(r.steps_executed, o.steps_executed, "a success stops at the same step");
+                    }
                 }
             }
         }
     }
-    // The lanes repeat the reference's arithmetic; only sin/cos may differ by an ulp.
-    assert!(same_success * 1000 >= total * 999, "success agrees on {same_success} of {total}");
-    // Chaotic trajectories amplify an ulp, so not every minimum is bit-identical.
-    assert!(same_min * 100 >= total * 80, "minimum distance bit-identical on {same_min} of {total}");
 }
 
 #[test]
@@ -143,17 +138,18 @@ fn sampled_full_grid_designs_agree_with_the_reference() {
         let design = grid.design(d).unwrap();
         let fast = sweep_design_with(Engine::Fast, &design, &grid, &p);
         let slow = sweep_design_with(Engine::Reference, &design, &grid, &p);
-        // The lanes, refill and early stops are exact: with libm's sine/cosine the kernel
-        // is the reference, policy for policy.
-        let lanes = sweep_design_with(Engine::FastLibm, &design, &grid, &p);
-        assert_eq!(lanes.overlap, slow.overlap, "design {d}");
-        // The vector sine/cosine differs from libm in the last bit of ~1% of calls, and
-        // the dynamics amplify that for a few chaotic policies (measured on 20 designs
-        // with `coordctl verify-kernel`: 99.84% to 100% agreement, |dg| <= 3).
-        let agree = fast.overlap.iter().zip(&slow.overlap).filter(|(a, b)| a == b).count();
+        // Same sine/cosine: the lanes, refill and early stops are exact, so the kernel is
+        // the reference, policy for policy.
+        assert_eq!(fast.overlap, slow.overlap, "design {d}");
+        assert_eq!(fast.g, slow.g, "design {d}");
+        // On libm's sine/cosine (another function within one ulp, differing in the last
+        // bit of ~1% of calls) a few chaotic policies end differently (measured on 20
+        // designs with `coordctl verify-kernel --against reference-libm`).
+        let libm = sweep_design_with(Engine::FastLibm, &design, &grid, &p);
+        let agree = fast.overlap.iter().zip(&libm.overlap).filter(|(a, b)| a == b).count();
         assert!(agree * 1000 >= grid.policies() * 998, "design {d}: {agree} of {} agree", grid.policies());
         for k in 0..5 {
-            assert!(fast.g[k].abs_diff(slow.g[k]) <= 3, "design {d}: g = {:?} vs {:?}", fast.g, slow.g);
+            assert!(fast.g[k].abs_diff(libm.g[k]) <= 3, "design {d}: g = {:?} vs {:?}", fast.g, libm.g);
         }
     }
 }

@@ -60,6 +60,11 @@ pub struct VerifyKernelArgs {
     /// Values per weight on the policy grid (121 in the paper).
     #[arg(long, default_value_t = 121)]
     pub weights: usize,
+    /// The engine the fast kernel is compared with: `reference` (the scalar oracle, same
+    /// sine/cosine: must agree exactly) or `reference-libm` (the scalar model on the
+    /// platform's libm: shows how much a last-bit change of sin/cos moves the results).
+    #[arg(long, default_value = "reference", value_parser = parse_engine)]
+    pub against: Engine,
     /// Simulation parameters.
     #[command(flatten)]
     pub sim: SimArgs,
@@ -316,7 +321,8 @@ pub struct DesignArgs {
     /// for .png or .svg, CSV otherwise.
     #[arg(long)]
     pub matrix: Option<std::path::PathBuf>,
-    /// Simulator: `fast` (the SIMD kernel) or `reference` (the scalar oracle).
+    /// Simulator: `fast` (the SIMD kernel), `reference` (the scalar oracle), or
+    /// `fast-libm` / `reference-libm` (the same on the platform's libm sine/cosine).
     #[arg(long, default_value = "fast", value_parser = parse_engine)]
     pub engine: Engine,
 }

@@ -1,6 +1,9 @@
 //! `coordctl verify-kernel`: the fast kernel's sweeps against the scalar reference's
 //! on sampled designs, as an agreement table with the fidelity criteria of issue #6
-//! (≥ 99.9% of policies agree, every `g_k` within 2, the baseline exact).
+//! (≥ 99.9% of policies agree, every `g_k` within 2, the baseline exact). Against
+//! `reference` (same sine/cosine) agreement is exact by construction and anything less is
+//! a bug; `--against reference-libm` measures the model's sensitivity to the last bit of
+//! sin/cos instead.
 
 use std::io::Write;
 use std::time::Instant;
@@ -49,6 +52,8 @@ pub struct DesignCheck {
 pub struct Verification {
     /// Instruction set of the fast kernel.
     pub isa: &'static str,
+    /// The engine compared with.
+    pub against: &'static str,
     /// Every compared design.
     pub designs: Vec<DesignCheck>,
     /// Smallest agreement over the designs.
@@ -81,12 +86,15 @@ pub fn run(args: &VerifyKernelArgs, out: &mut dyn Write) -> Result<()> {
     if args.designs == 0 {
         bail!("--designs must be at least 1");
     }
+    if !matches!(args.against, Engine::Reference | Engine::ReferenceLibm) {
+        bail!("--against must be reference or reference-libm, not {}", args.against.name());
+    }
     let params = args.sim.params()?;
     let grid = Grid::new(Grid::paper().sensor_points, args.weights).map_err(|e| anyhow::anyhow!("--weights: {e}"))?;
     let baseline = grid.design_index(&Design::baseline());
     let mut designs = Vec::new();
     if !args.json {
-        writeln!(out, "fast kernel ({}) against the scalar reference, {}x{} policies", Isa::detect().name(), grid.weight_points, grid.weight_points)?;
+        writeln!(out, "fast kernel ({}) against {}, {}x{} policies", Isa::detect().name(), args.against.name(), grid.weight_points, grid.weight_points)?;
         writeln!(out, "{:>6}  {:>16} {:>16}  {:>9} {:>5}  {:>32}  {:>32}  {:>4}  {:>7} {:>7}", "design", "l1", "l2", "agree", "diff", "g fast", "g reference", "|dg|", "fast s", "ref s")?;
     }
     for d in sample(&grid, args.designs, args.seed) {
@@ -95,7 +103,7 @@ pub fn run(args: &VerifyKernelArgs, out: &mut dyn Write) -> Result<()> {
         let fast = sweep_design_with(Engine::Fast, &design, &grid, &params);
         let fast_seconds = t.elapsed().as_secs_f64();
         let t = Instant::now();
-        let slow = sweep_design_with(Engine::Reference, &design, &grid, &params);
+        let slow = sweep_design_with(args.against, &design, &grid, &params);
         let reference_seconds = t.elapsed().as_secs_f64();
         let differing = fast.overlap.iter().zip(&slow.overlap).filter(|(a, b)| a != b).count();
         let max_g_difference = (0..5).map(|k| fast.g[k].abs_diff(slow.g[k])).max().unwrap_or(0);
@@ -133,7 +141,7 @@ pub fn run(args: &VerifyKernelArgs, out: &mut dyn Write) -> Result<()> {
     let max_g_difference = designs.iter().map(|c| c.max_g_difference).max().unwrap_or(0);
     let baseline_exact = designs.iter().filter(|c| Some(c.design) == baseline).all(|c| c.g_fast == c.g_reference);
     let passed = min_agreement >= MIN_AGREEMENT && max_g_difference <= MAX_G_DIFFERENCE && baseline_exact;
-    let v = Verification { isa: Isa::detect().name(), designs, min_agreement, max_g_difference, baseline_exact, passed };
+    let v = Verification { isa: Isa::detect().name(), against: args.against.name(), designs, min_agreement, max_g_difference, baseline_exact, passed };
     if args.json {
         writeln!(out, "{}", serde_json::to_string_pretty(&v)?)?;
     } else {

@@ -5,9 +5,9 @@
 //!
 //! - **Lanes**: `LANES` trajectories per step, held in fixed arrays that LLVM maps
 //!   to SIMD registers; each lane performs exactly the scalar reference's IEEE
-//!   operations in the same order (no fused multiply-add), only the sine/cosine pair
-//!   comes from [`trig`] instead of libm (both within one ulp; they agree on about
-//!   99% of arguments).
+//!   operations in the same order (no fused multiply-add in the model), with the same
+//!   sine/cosine ([`trig`]), so every outcome is the reference's, bit for bit
+//!   (`Options::libm_trig` swaps in the platform's libm on both sides).
 //! - **Refill**: a lane whose trajectory ends takes the next one from the list, so
 //!   finished trajectories do not burn cycles.
 //! - **Early stops**: success (with [`Stop::Early`]), a non-finite state, and the
@@ -27,9 +27,9 @@
 
 pub mod bound;
 pub mod lanes;
-pub mod trig;
 
 use crate::sim::{self, Design, Outcome, Policy, SimParams, State, Stop};
+use crate::trig;
 use bound::Reach;
 use lanes::F;
 

@@ -1,4 +1,13 @@
-//! A lane-parallel sine/cosine pair accurate to within one ulp.
+//! The simulator's sine/cosine pair: goodbody's own, within one ulp, lane-parallel, and
+//! the same bits on every machine.
+//!
+//! Both the scalar reference ([`crate::sim`]) and the SIMD kernel use it — [`sin_cos`] is
+//! exactly one lane of [`sin_cos_any`] — so the two engines agree bit for bit. The
+//! platform's libm is not a fixed function: glibc 2.36 picks an FMA or an SSE2 variant of
+//! `sin`/`cos` at load time, and the two differ on about 0.07% of arguments in [−60, 60]
+//! (measured on this machine with `GLIBC_TUNABLES=glibc.cpu.hwcaps=-AVX2,-FMA`), which a
+//! chaotic trajectory amplifies into a different outcome. [`Trig::Libm`] keeps the libm
+//! path available as an explicit comparison.
 //!
 //! # Method
 //!
@@ -22,12 +31,15 @@
 //! bit 1 of `k + 1` negates the cosine.
 //!
 //! Headings beyond `REDUCTION_LIMIT` (in practice: a robot spun up by a sensor on the
-//! light) are handed to the scalar libm per lane by the caller, as are NaN and ±∞.
+//! light) are reduced exactly per lane by the Payne–Hanek method of [`large`] and then go
+//! through the same kernels; NaN and ±∞ give NaN.
 //!
 //! Only IEEE additions, multiplications and correctly rounded fused multiply-adds are
 //! used, so the result is bit-identical on every instruction set.
 
-use super::lanes::{F, M};
+mod large;
+
+use crate::kernel::lanes::{F, M};
 
 /// Largest `|a|` the vector reduction handles (well inside `|k| < 2²⁰`).
 pub const REDUCTION_LIMIT: f64 = 5.0e5;
@@ -59,9 +71,10 @@ pub fn needs_fallback<const N: usize>(a: F<N>) -> bool {
     !in_range.0.iter().all(|&m| m != 0)
 }
 
-/// `(sin a, cos a)` per lane, for `|a| ≤ REDUCTION_LIMIT` (other lanes give garbage).
+/// The reduced argument of every lane: `a = k·π/2 + r + lo` with `|r| ≲ π/4`, and the
+/// low bits of `k`, for `|a| ≤ REDUCTION_LIMIT` (other lanes get garbage).
 #[inline(always)]
-pub fn sin_cos<const N: usize>(a: F<N>) -> (F<N>, F<N>) {
+fn reduce<const N: usize>(a: F<N>) -> (F<N>, F<N>, [u64; N]) {
     let t = a * FRAC_2_PI + MAGIC;
     let k = t - MAGIC;
     let quadrant = t.to_bits();
@@ -73,7 +86,12 @@ pub fn sin_cos<const N: usize>(a: F<N>) -> (F<N>, F<N>) {
     let bb = r - r1;
     let err = (r1 - (r - bb)) + (-w - bb);
     let lo = err - k * P2T;
+    (r, lo, quadrant)
+}
 
+/// `(sin, cos)` of `k·π/2 + r + lo` per lane, `quadrant` holding the low bits of `k`.
+#[inline(always)]
+fn evaluate<const N: usize>(r: F<N>, lo: F<N>, quadrant: [u64; N]) -> (F<N>, F<N>) {
     let f = |c: f64| F::<N>::splat(c);
     // z = r² as an unevaluated sum z + zl (exact, by fused multiply-add).
     let z = r * r;
@@ -112,21 +130,48 @@ pub fn sin_cos<const N: usize>(a: F<N>) -> (F<N>, F<N>) {
     (sin, cos)
 }
 
-/// `(sin a, cos a)` per lane for any `a`: the vector path, with the platform's libm
-/// for lanes outside the reduction range.
+/// Which sine/cosine a simulation uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Trig {
+    /// goodbody's own ([`sin_cos`]): the default, identical on every machine.
+    #[default]
+    Goodbody,
+    /// The platform's libm (`f64::sin_cos`), for comparison.
+    Libm,
+}
+
+impl Trig {
+    /// `(sin a, cos a)` by this implementation.
+    #[inline(always)]
+    pub fn sin_cos(self, a: f64) -> (f64, f64) {
+        match self {
+            Trig::Goodbody => sin_cos(a),
+            Trig::Libm => a.sin_cos(),
+        }
+    }
+}
+
+/// `(sin a, cos a)` for one argument: the very operations of one lane of [`sin_cos_any`].
+#[inline]
+pub fn sin_cos(a: f64) -> (f64, f64) {
+    let (s, c) = sin_cos_any(F::<1>([a]));
+    (s.0[0], c.0[0])
+}
+
+/// `(sin a, cos a)` per lane for any `a`: the Cody–Waite reduction, with the exact
+/// large-argument reduction for lanes beyond `REDUCTION_LIMIT` and NaN for NaN and ±∞.
 #[inline(always)]
 pub fn sin_cos_any<const N: usize>(a: F<N>) -> (F<N>, F<N>) {
-    let (mut s, mut c) = sin_cos(a);
+    let (mut r, mut lo, mut quadrant) = reduce(a);
     if needs_fallback(a) {
         for i in 0..N {
-            if !(a.0[i].abs() <= REDUCTION_LIMIT) {
-                let (si, ci) = a.0[i].sin_cos();
-                s.0[i] = si;
-                c.0[i] = ci;
+            let x = a.0[i];
+            if !(x.abs() <= REDUCTION_LIMIT) {
+                (r.0[i], lo.0[i], quadrant[i]) = if x.is_finite() { large::reduce(x) } else { (f64::NAN, f64::NAN, 0) };
             }
         }
     }
-    (s, c)
+    evaluate(r, lo, quadrant)
 }
 
 #[cfg(test)]
@@ -175,6 +220,46 @@ mod tests {
     }
 
     #[test]
+    fn large_arguments_are_reduced_exactly() {
+        // Log-uniform magnitudes from the reduction limit to the largest doubles: within
+        // one ulp of glibc, whose reduction is exact too.
+        let mut rng = Rng::seed(9);
+        let (mut worst, mut differ, n) = (0, 0, 100_000);
+        for _ in 0..n {
+            let mag = (REDUCTION_LIMIT.ln() + (f64::MAX.ln() - REDUCTION_LIMIT.ln()) * rng.uniform()).exp();
+            let a = if rng.uniform() < 0.5 { -mag } else { mag };
+            let (s, c) = sin_cos_any(F::<1>([a]));
+            let (rs, rc) = a.sin_cos();
+            for u in [ulps(s.0[0], rs), ulps(c.0[0], rc)] {
+                worst = worst.max(u);
+                differ += (u != 0) as usize;
+            }
+        }
+        eprintln!("large arguments: worst {worst} ulp, {differ} of {} values differ from libm", 2 * n);
+        assert!(worst <= 1, "worst {worst} ulp");
+        assert!(differ < 2 * n * 5 / 100, "{differ} differ");
+        // The largest finite values and the powers of two are exact cases worth pinning.
+        for a in [f64::MAX, -f64::MAX, 2f64.powi(1000), 2f64.powi(60), 1e22] {
+            let (s, c) = sin_cos(a);
+            let (rs, rc) = a.sin_cos();
+            assert!(ulps(s, rs) <= 1 && ulps(c, rc) <= 1, "{a}: {s} {c} vs {rs} {rc}");
+        }
+    }
+
+    #[test]
+    fn the_scalar_function_is_one_lane() {
+        let mut rng = Rng::seed(4);
+        for _ in 0..10_000 {
+            let a = F::<8>([0; 8].map(|_| (rng.uniform() - 0.5) * 200.0));
+            let (s, c) = sin_cos_any(a);
+            for i in 0..8 {
+                let (si, ci) = sin_cos(a.0[i]);
+                assert_eq!((si.to_bits(), ci.to_bits()), (s.0[i].to_bits(), c.0[i].to_bits()));
+            }
+        }
+    }
+
+    #[test]
     fn special_values() {
         let a = F::<4>([0.0, -0.0, f64::NAN, f64::INFINITY]);
         let (s, c) = sin_cos_any(a);
@@ -185,7 +270,8 @@ mod tests {
         let big = F::<4>([1e7, -3e9, 1e300, REDUCTION_LIMIT]);
         let (s, c) = sin_cos_any(big);
         for i in 0..3 {
-            assert_eq!((s.0[i], c.0[i]), big.0[i].sin_cos());
+            let (rs, rc) = big.0[i].sin_cos();
+            assert!(ulps(s.0[i], rs) <= 1 && ulps(c.0[i], rc) <= 1, "{}", big.0[i]);
         }
         let (rs, rc) = REDUCTION_LIMIT.sin_cos();
         assert!(ulps(s.0[3], rs) <= 1 && ulps(c.0[3], rc) <= 1);
