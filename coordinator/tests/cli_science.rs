@@ -130,3 +130,24 @@ fn bad_flags_fail_with_a_message_naming_the_problem() {
         assert!(out.stdout.is_empty(), "{args:?} printed a result despite the error");
     }
 }
+
+#[test]
+fn verify_kernel_finds_the_fast_engine_identical_to_the_reference() {
+    let v = json(&coordctl(&["verify-kernel", "--designs", "4", "--weights", "13", "--seed", "3", "--json"]));
+    assert_eq!(v["against"], "reference");
+    assert_eq!(v["passed"], true);
+    assert_eq!(v["baseline_exact"], true);
+    assert_eq!(v["min_agreement"].as_f64(), Some(1.0), "same sine/cosine: every policy agrees");
+    let designs = v["designs"].as_array().unwrap();
+    assert_eq!(designs.len(), 4);
+    for d in designs {
+        assert_eq!(d["g_fast"], d["g_reference"], "{d}");
+        assert_eq!(d["differing"], 0);
+    }
+    // The libm comparison runs and reports its own table; only the engine name is checked.
+    let v = json(&coordctl(&["verify-kernel", "--designs", "1", "--weights", "5", "--against", "reference-libm", "--json"]));
+    assert_eq!(v["against"], "reference-libm");
+    let out = coordctl(&["verify-kernel", "--designs", "1", "--against", "fast"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--against"), "{}", String::from_utf8_lossy(&out.stderr));
+}
