@@ -46,7 +46,9 @@ pub struct Store {
 }
 
 impl Store {
-    /// Opens (creating if needed) the database at `path` and applies migrations.
+    /// Opens (creating if needed) the database at `path` and applies migrations. The
+    /// group writer and the WAL checkpointer run as tasks of the calling Tokio runtime,
+    /// so the store is used within the runtime that opened it.
     pub async fn open(path: &Path) -> CoordResult<Self> {
         let opts = SqliteConnectOptions::from_str(&format!("sqlite://{}", path.display()))
             .map_err(|e| CoordError::InvalidArgument(format!("database path {}: {e}", path.display())))?
