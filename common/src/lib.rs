@@ -11,6 +11,7 @@ pub mod dtw;
 pub mod error;
 pub mod job;
 pub mod kernel;
+pub mod math;
 pub mod sim;
 pub mod stats;
 pub mod optim;

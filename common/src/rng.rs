@@ -94,17 +94,17 @@ impl Rng {
     pub fn normal(&mut self) -> f64 {
         let u1 = 1.0 - self.uniform(); // (0, 1]
         let u2 = self.uniform();
-        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+        (-2.0 * crate::math::ln(u1)).sqrt() * crate::math::cos(std::f64::consts::TAU * u2)
     }
 
     /// A Cauchy draw with the given location and scale.
     pub fn cauchy(&mut self, location: f64, scale: f64) -> f64 {
-        location + scale * (std::f64::consts::PI * (self.uniform() - 0.5)).tan()
+        location + scale * crate::math::tan(std::f64::consts::PI * (self.uniform() - 0.5))
     }
 
     /// An exponential draw with rate 1.
     pub fn exponential(&mut self) -> f64 {
-        -(1.0 - self.uniform()).ln()
+        -crate::math::ln(1.0 - self.uniform())
     }
 
     /// Shuffles a slice in place (Fisher–Yates).

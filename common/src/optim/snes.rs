@@ -3,6 +3,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::single::Evaluator;
+use crate::math;
 
 /// `max_sigma`.
 const MAX_SIGMA: f64 = 1e10;
@@ -21,12 +22,12 @@ pub(super) struct Snes {
 
 /// `λ = 4 + ceil(ln(3d))`.
 pub(super) fn lambda(d: usize) -> usize {
-    4 + (3.0 * d as f64).ln().ceil() as usize
+    4 + math::ln(3.0 * d as f64).ceil() as usize
 }
 
 /// Log-shaped fitness utilities: `max(0, ln(λ/2 + 1) − ln k)`, normalised to sum 1, minus 1/λ.
 pub(super) fn utilities(lambda: usize) -> Vec<f64> {
-    let raw: Vec<f64> = (1..=lambda).map(|k| ((lambda as f64 / 2.0 + 1.0).ln() - (k as f64).ln()).max(0.0)).collect();
+    let raw: Vec<f64> = (1..=lambda).map(|k| (math::ln(lambda as f64 / 2.0 + 1.0) - math::ln(k as f64)).max(0.0)).collect();
     let sum: f64 = raw.iter().sum();
     raw.iter().map(|u| u / sum - 1.0 / lambda as f64).collect()
 }
@@ -41,7 +42,7 @@ impl Snes {
             mu,
             sigma: vec![1.0; d],
             lambda,
-            eta_sigma: (3.0 + (d as f64).ln()) / (5.0 * (d as f64).sqrt()),
+            eta_sigma: (3.0 + math::ln(d as f64)) / (5.0 * (d as f64).sqrt()),
             utilities: utilities(lambda),
         }
     }
@@ -72,7 +73,7 @@ impl Snes {
         let old_mu = self.mu.clone();
         let mut mu: Vec<f64> = (0..d).map(|i| self.mu[i] + ETA_MU * (self.sigma[i] * g_mu[i])).collect();
         for i in 0..d {
-            self.sigma[i] = (self.sigma[i] * (0.5 * self.eta_sigma * g_sigma[i]).exp()).clamp(0.0, MAX_SIGMA);
+            self.sigma[i] = (self.sigma[i] * math::exp(0.5 * self.eta_sigma * g_sigma[i])).clamp(0.0, MAX_SIGMA);
         }
         ev.space.random_bound(&mut mu, &old_mu, ev.rng);
         self.mu = mu;

@@ -6,6 +6,7 @@
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 
+use crate::math;
 use crate::optim::SearchSpace;
 use crate::rng::Rng;
 
@@ -83,9 +84,9 @@ fn sbx(x1: &[f64], xa: &[f64], rng: &mut Rng) -> Vec<Vec<f64>> {
         if rng.uniform() <= SBX_P {
             let u = rng.uniform();
             let beta = if u < 0.5 {
-                (2.0 * u).powf(1.0 / (SBX_ETA + 1.0))
+                math::powf(2.0 * u, 1.0 / (SBX_ETA + 1.0))
             } else {
-                (1.0 / (2.0 * (1.0 - u))).powf(1.0 / (SBX_ETA + 1.0))
+                math::powf(1.0 / (2.0 * (1.0 - u)), 1.0 / (SBX_ETA + 1.0))
             };
             let m = (x1[i] + xa[i]) / 2.0;
             let mut delta = (x1[i] - xa[i]) / 2.0;
@@ -110,7 +111,7 @@ fn spx(p: &[&[f64]], rng: &mut Rng) -> Vec<f64> {
     let center = mean_of(p);
     let mut c = vec![0.0; d];
     for i in 1..n {
-        let r = rng.uniform().powf(1.0 / i as f64);
+        let r = math::powf(rng.uniform(), 1.0 / i as f64);
         for k in 0..d {
             c[k] = r * (SPX_EPS * (p[i - 1][k] - p[i][k]) + c[k]);
         }
@@ -217,9 +218,9 @@ impl MutationClock {
 pub fn polynomial_mutation(v: f64, lo: f64, hi: f64, eta: f64, rng: &mut Rng) -> f64 {
     let u = 2.0 * rng.uniform();
     if u <= 1.0 {
-        v + (u.powf(1.0 / (1.0 + eta)) - 1.0) * (v - lo)
+        v + (math::powf(u, 1.0 / (1.0 + eta)) - 1.0) * (v - lo)
     } else {
-        v + (1.0 - (2.0 - u).powf(1.0 / (1.0 + eta))) * (hi - v)
+        v + (1.0 - math::powf(2.0 - u, 1.0 / (1.0 + eta))) * (hi - v)
     }
 }
 
