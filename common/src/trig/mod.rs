@@ -152,8 +152,26 @@ impl Trig {
 }
 
 /// `(sin a, cos a)` for one argument: the very operations of one lane of [`sin_cos_any`].
+/// On CPUs with FMA the fused multiply-adds are the instruction rather than libm's `fma`
+/// (both are exact, so the bits are the same).
 #[inline]
 pub fn sin_cos(a: f64) -> (f64, f64) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("fma") {
+        // SAFETY: the CPU has just been found to support FMA.
+        return unsafe { sin_cos_fma(a) };
+    }
+    one_lane(a)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "fma")]
+unsafe fn sin_cos_fma(a: f64) -> (f64, f64) {
+    one_lane(a)
+}
+
+#[inline(always)]
+fn one_lane(a: f64) -> (f64, f64) {
     let (s, c) = sin_cos_any(F::<1>([a]));
     (s.0[0], c.0[0])
 }
@@ -243,6 +261,17 @@ mod tests {
             let (s, c) = sin_cos(a);
             let (rs, rc) = a.sin_cos();
             assert!(ulps(s, rs) <= 1 && ulps(c, rc) <= 1, "{a}: {s} {c} vs {rs} {rc}");
+        }
+    }
+
+    #[test]
+    fn the_fma_instruction_and_libm_fma_give_the_same_bits() {
+        let mut rng = Rng::seed(6);
+        for _ in 0..100_000 {
+            let a = (rng.uniform() - 0.5) * 2e6;
+            let (s, c) = one_lane(a);
+            let (fs, fc) = sin_cos(a);
+            assert_eq!((s.to_bits(), c.to_bits()), (fs.to_bits(), fc.to_bits()), "{a}");
         }
     }
 
