@@ -26,15 +26,16 @@ sensor_points = 3
 designs = [0, 4, 8, 12, 13, 17, 21, 26, 30, 35, 40, 44, 48, 53, 57, 61, 66, 70, 74, 78]
 max_steps = 6
 [noop]
-count = 436
+count = 454
 # Long enough that work is still running when the schedule's later signals arrive.
 millis = 150
 [jobs]
 max_attempts = 3
 retry_backoff_ms = 100
 "#;
-// 81 designs in 45 sweep jobs (one per mirror pair), 40 training runs, 436 noops.
-const JOBS: u64 = 45 + 40 + 436;
+// 81 designs in 27 sweep jobs (one per orbit of the two symmetries), 40 training runs,
+// 454 noops.
+const JOBS: u64 = 27 + 40 + 454;
 
 #[derive(Default, Debug)]
 struct Figures {

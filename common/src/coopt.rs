@@ -216,8 +216,16 @@ impl CooptJob {
     pub fn step(&mut self) -> bool {
         if self.run.stopped().is_some() {
             if let Some((evaluation, g)) = self.pending_dtw() {
-                let (d, p) = self.spec.variant.decode(&g);
-                let score = design_dtw(&d, &p, &self.spec.params, self.spec.dtw_stride);
+                // A best candidate that was best before (and was displaced in between) has
+                // its score already: DTW is a pure function of the genome, never run twice.
+                let known = self.dtw.iter().find(|p| p.genome.iter().map(|v| v.to_bits()).eq(g.iter().map(|v| v.to_bits())));
+                let score = match known {
+                    Some(p) => p.score,
+                    None => {
+                        let (d, p) = self.spec.variant.decode(&g);
+                        design_dtw(&d, &p, &self.spec.params, self.spec.dtw_stride)
+                    }
+                };
                 self.dtw.push(DtwPoint { evaluation, genome: g, score });
             }
             return self.is_done();

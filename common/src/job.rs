@@ -11,7 +11,7 @@ use crate::error::SpecError;
 use crate::optim::Method;
 use crate::rng::Rng;
 use crate::sim::{Design, SimParams};
-use crate::sweep::{self, DesignSweep, GCounts, Grid};
+use crate::sweep::{self, DesignSweep, GCounts, Grid, Symmetry};
 use crate::training::{TrainingJob, TrainingResult, TrainingSpec};
 
 /// A campaign phase.
@@ -71,9 +71,14 @@ pub enum JobSpec {
         /// Simulation parameters.
         params: SimParams,
         /// Also deliver the design's mirror image (model.md §2), derived exactly from
-        /// this design's overlap matrix instead of being swept again.
+        /// this design's overlap matrix instead of being swept again. Written by
+        /// campaigns submitted before `symmetric`; new campaigns write `symmetric` only.
         #[serde(default, skip_serializing_if = "std::ops::Not::not")]
         mirror: bool,
+        /// Also deliver the images of this design under these symmetries (each a
+        /// different design of the grid), derived exactly from its overlap matrix.
+        #[serde(default, skip_serializing_if = "Vec::is_empty")]
+        symmetric: Vec<Symmetry>,
     },
     /// Train one policy.
     Training {
@@ -118,10 +123,17 @@ impl JobSpec {
     /// Checks every value of the spec (specs also arrive over the network).
     pub fn validate(&self) -> Result<(), SpecError> {
         match self {
-            JobSpec::Sweep { design, grid, params, .. } => {
+            JobSpec::Sweep { design, grid, params, symmetric, .. } => {
                 grid.validate()?;
                 params.validate()?;
-                grid.design(*design).map(|_| ())
+                grid.design(*design)?;
+                if !symmetric.is_empty() && self.sweep_partners().len() != symmetric.len() {
+                    return Err(SpecError::Invalid {
+                        name: "symmetric".into(),
+                        reason: "lists a symmetry twice, or one that maps the design to itself or to another listed image".into(),
+                    });
+                }
+                Ok(())
             }
             JobSpec::Training { spec, .. } => spec.validate(),
             JobSpec::Coopt { spec, .. } => spec.validate(),
@@ -132,6 +144,24 @@ impl JobSpec {
                 Ok(())
             }
         }
+    }
+}
+
+impl JobSpec {
+    /// The symmetries whose images a sweep job delivers (empty for other jobs).
+    fn sweep_symmetries(&self) -> Vec<Symmetry> {
+        match self {
+            JobSpec::Sweep { mirror, symmetric, .. } if symmetric.is_empty() && *mirror => vec![Symmetry::Mirror],
+            JobSpec::Sweep { symmetric, .. } => symmetric.clone(),
+            _ => Vec::new(),
+        }
+    }
+
+    /// The designs a sweep job delivers besides its own, with the symmetry of each:
+    /// distinct images, none equal to the design itself.
+    pub fn sweep_partners(&self) -> Vec<(Symmetry, usize)> {
+        let JobSpec::Sweep { design, grid, .. } = self else { return Vec::new() };
+        grid.orbit(*design, &self.sweep_symmetries())
     }
 }
 
@@ -149,8 +179,8 @@ pub struct SweepState {
     next_row: usize,
     overlap: Vec<u8>,
     steps_executed: u64,
-    /// The mirror design delivered with this one, if any.
-    mirror: Option<usize>,
+    /// The symmetric designs delivered with this one.
+    symmetric: Vec<(Symmetry, usize)>,
 }
 
 impl SweepState {
@@ -211,7 +241,7 @@ impl JobState {
         spec.validate()?;
         let rng = Rng::for_job(campaign_seed, identity);
         Ok(match spec {
-            JobSpec::Sweep { design, grid, params, mirror } => JobState::Sweep(SweepState {
+            JobSpec::Sweep { design, grid, params, .. } => JobState::Sweep(SweepState {
                 design_index: *design,
                 design: grid.design(*design)?,
                 grid: *grid,
@@ -219,7 +249,7 @@ impl JobState {
                 next_row: 0,
                 overlap: Vec::with_capacity(grid.policies()),
                 steps_executed: 0,
-                mirror: grid.mirror_index(*design).filter(|&m| *mirror && m != *design),
+                symmetric: spec.sweep_partners(),
             }),
             JobSpec::Training { design_index, seed, spec, .. } => JobState::Training {
                 design_index: *design_index,
@@ -243,9 +273,9 @@ impl JobState {
 
     fn matches(&self, spec: &JobSpec) -> bool {
         match (self, spec) {
-            (JobState::Sweep(s), JobSpec::Sweep { design, grid, params, mirror }) => {
+            (JobState::Sweep(s), JobSpec::Sweep { design, grid, params, .. }) => {
                 s.design_index == *design
-                    && s.mirror.is_some() == (*mirror && grid.mirror_index(*design) != Some(*design))
+                    && s.symmetric == spec.sweep_partners()
                     && s.grid == *grid
                     && s.params == *params
                     && s.overlap.len() == s.next_row * grid.weight_points
@@ -288,7 +318,11 @@ impl JobState {
             JobState::Sweep(s) => {
                 let r = DesignSweep::from_overlap(s.grid.weight_points, s.overlap.clone(), s.steps_executed);
                 let mut out = SweepOutput::new(s.design_index, &s.design, &s.grid, &s.params, &r);
-                out.mirror = s.mirror.and_then(|m| Some(MirrorDesign::new(m, &s.grid.design(m).ok()?)));
+                out.symmetric = s
+                    .symmetric
+                    .iter()
+                    .filter_map(|&(symmetry, m)| Some(SymmetricDesign::new(symmetry, m, &s.grid.design(m).ok()?)))
+                    .collect();
                 JobOutput::Sweep(out)
             }
             JobState::Training { design_index, seed, job } => JobOutput::Training(TrainingOutput {
@@ -333,10 +367,14 @@ pub struct SweepOutput {
     /// the reference values in results stored before they were recorded.
     #[serde(default)]
     pub params: SimParams,
-    /// The design's mirror image, delivered with it (its results follow exactly from
-    /// this design's; [`SweepOutput::expand`] writes them out).
+    /// The design's mirror image, delivered with it, in results stored before
+    /// `symmetric` (read, never written).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub mirror: Option<MirrorDesign>,
+    /// The design's images under the model's symmetries, delivered with it (their
+    /// results follow exactly from this design's; [`SweepOutput::expand`] writes them out).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub symmetric: Vec<SymmetricDesign>,
     /// Set on a result derived by symmetry: the design it was derived from.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub derived_from: Option<usize>,
@@ -345,7 +383,28 @@ pub struct SweepOutput {
     pub overlap_packed: Vec<u8>,
 }
 
-/// A mirror design delivered with a sweep result.
+/// A design delivered with a sweep result, derived by one of the model's symmetries.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SymmetricDesign {
+    /// The symmetry that maps the swept design to this one.
+    pub symmetry: Symmetry,
+    /// Design index.
+    pub design: usize,
+    /// Sensor 1 offset.
+    pub l1: [f64; 2],
+    /// Sensor 2 offset.
+    pub l2: [f64; 2],
+}
+
+impl SymmetricDesign {
+    /// Design `index`, the image under `symmetry`, with its sensor offsets.
+    pub fn new(symmetry: Symmetry, index: usize, d: &Design) -> Self {
+        Self { symmetry, design: index, l1: [d.l1.x, d.l1.y], l2: [d.l2.x, d.l2.y] }
+    }
+}
+
+/// A mirror design delivered with a sweep result (results stored before
+/// [`SymmetricDesign`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct MirrorDesign {
     /// Design index.
@@ -378,34 +437,40 @@ impl SweepOutput {
             sensor_points: grid.sensor_points,
             params: *params,
             mirror: None,
+            symmetric: Vec::new(),
             derived_from: None,
             overlap_packed: sweep::pack_overlap(&r.overlap),
         }
     }
 
-    /// This result and, when it carries a mirror design, the mirror's result derived
-    /// from it: the same `g`, `M_L` and `M_CI`, the transposed overlap matrix (when the
-    /// packed matrix is attached), no steps of its own.
+    /// This result and the result of every symmetric design it carries, derived from
+    /// it: the same `g`, `M_L` and `M_CI`, the overlap matrix permuted by the symmetry
+    /// (when the packed matrix is attached), no steps of their own.
     pub fn expand(mut self) -> Vec<SweepOutput> {
-        let Some(m) = self.mirror.take() else { return vec![self] };
+        let mut partners = std::mem::take(&mut self.symmetric);
+        if let Some(m) = self.mirror.take() {
+            partners.push(SymmetricDesign { symmetry: Symmetry::Mirror, design: m.design, l1: m.l1, l2: m.l2 });
+        }
+        if partners.is_empty() {
+            return vec![self];
+        }
         let n = self.weight_points;
-        let overlap_packed = match sweep::unpack_overlap(&self.overlap_packed, n * n) {
-            Some(o) => {
-                let r = sweep::mirror_sweep(&DesignSweep::from_overlap(n, o, 0));
-                sweep::pack_overlap(&r.overlap)
-            }
-            None => Vec::new(),
-        };
-        let derived = SweepOutput {
-            design: m.design,
-            l1: m.l1,
-            l2: m.l2,
-            steps_executed: 0,
-            derived_from: Some(self.design),
-            overlap_packed,
-            ..self.clone()
-        };
-        vec![self, derived]
+        let own = sweep::unpack_overlap(&self.overlap_packed, n * n).map(|o| DesignSweep::from_overlap(n, o, 0));
+        let mut out = Vec::with_capacity(partners.len() + 1);
+        for p in partners {
+            let overlap_packed = own.as_ref().map(|o| sweep::pack_overlap(&p.symmetry.sweep(o).overlap)).unwrap_or_default();
+            out.push(SweepOutput {
+                design: p.design,
+                l1: p.l1,
+                l2: p.l2,
+                steps_executed: 0,
+                derived_from: Some(self.design),
+                overlap_packed,
+                ..self.clone()
+            });
+        }
+        out.insert(0, self);
+        out
     }
 }
 

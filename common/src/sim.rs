@@ -41,6 +41,11 @@ impl Vec2 {
     pub fn mirror(self) -> Self {
         Self::new(self.x, -self.y)
     }
+
+    /// Reflects the vector through the origin: `(x, y) -> (-x, -y)`.
+    pub fn negate(self) -> Self {
+        Self::new(-self.x, -self.y)
+    }
 }
 
 /// A body: the two sensor offsets in the body frame, each coordinate in `[-0.5, 0.5]`.
@@ -95,6 +100,36 @@ impl Design {
     pub fn mirror(&self) -> Self {
         Self::new(self.l2.mirror(), self.l1.mirror())
     }
+
+    /// The design seen in a world turned by half a turn about the light: `(-l2, -l1)`.
+    ///
+    /// Together with the policy `(w1, w2) -> (-w2, -w1)` and the environments 1↔3, 2↔4
+    /// (see [`negate_environment`]) this is a second exact symmetry of the model: a state
+    /// `(x, y, a)` of the one is the state `(-x, -y, a)` of the other at every step, bit for
+    /// bit. The proof, operation by operation of [`derivative`] and the Euler step:
+    ///
+    /// - sensor positions: `-x + cos a·(-l2x) - sin a·(-l2y) = -(x + cos a·l2x - sin a·l2y)`,
+    ///   because IEEE negation is exact and rounding to nearest is symmetric (with or
+    ///   without a fused multiply-add), so the new sensor 1 sits exactly at the negated
+    ///   position of the old sensor 2 and reads the same `1 / (px² + py²)`; the readings swap;
+    /// - motors: `m1' = (-w2)·s1 = -m2` and `m2' = (-w1)·s2 = -m1`, exactly;
+    /// - `v' = (m1' + m2') / 2 = -(m2 + m1) / 2 = -v` (addition commutes exactly) and
+    ///   `da' = m2' - m1' = m2 - m1 = da`, so the heading is the same at every step and
+    ///   `x' += dt·(v'·cos a) = -(x + dt·(v·cos a))`, likewise for `y`;
+    /// - distances `sqrt(x² + y²)` are equal, so are minima, successes and early stops.
+    ///
+    /// The sensor and weight grids are symmetric about 0 (see [`crate::sweep::Grid`]), so
+    /// grid designs and policies map onto grid designs and policies.
+    pub fn negate(&self) -> Self {
+        Self::new(self.l2.negate(), self.l1.negate())
+    }
+}
+
+/// The environment a given environment becomes under the half turn of [`Design::negate`].
+///
+/// Starts `(L, L), (L, -L), (-L, -L), (-L, L)` map to `(-L, -L), (-L, L), (L, L), (L, -L)`.
+pub const fn negate_environment(k: usize) -> usize {
+    [2, 3, 0, 1][k]
 }
 
 /// The environment a given environment becomes under the x-axis mirror.

@@ -178,6 +178,28 @@ pub fn mean_ci95(v: &[f64]) -> Option<MeanCi> {
     Some(MeanCi { mean, lo: mean - half, hi: mean + half, n })
 }
 
+/// The exact two-sided sign test: the probability, under a fair coin, of a split of
+/// `n = up + down` at least as uneven as the one seen (ties are left out by the caller).
+/// `None` when `n = 0`.
+pub fn sign_test(up: u64, down: u64) -> Option<f64> {
+    let n = up + down;
+    if n == 0 {
+        return None;
+    }
+    let k = up.min(down);
+    // P(X <= k) for X ~ Binomial(n, 1/2), summed in logs so that large n stays finite.
+    let ln_half_n = n as f64 * std::f64::consts::LN_2;
+    let mut ln_choose = 0.0; // ln C(n, 0)
+    let mut tail = 0.0;
+    for i in 0..=k {
+        if i > 0 {
+            ln_choose += ((n - i + 1) as f64).ln() - (i as f64).ln();
+        }
+        tail += (ln_choose - ln_half_n).exp();
+    }
+    Some((2.0 * tail).min(1.0))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -240,6 +262,18 @@ mod tests {
         for u in 0..=20 {
             assert_eq!(c[u], c[20 - u], "symmetric");
         }
+    }
+
+    #[test]
+    fn sign_test_matches_the_binomial_tails() {
+        // 10 of 10 one way: 2 / 2^10; SciPy's binomtest(10, 10).pvalue = 0.001953125.
+        assert!(close(sign_test(10, 0).unwrap(), 0.001953125, 1e-12));
+        // 7 of 10: 2 · (1 + 10 + 45 + 120) / 1024 = 0.34375 (binomtest(7, 10)).
+        assert!(close(sign_test(7, 3).unwrap(), 0.34375, 1e-12));
+        assert_eq!(sign_test(5, 5).unwrap(), 1.0);
+        // 25 of 30: 2 · (C(30,0) + .. + C(30,5)) / 2^30 = 0.00032491423189640045 (exact sum).
+        assert!(close(sign_test(25, 5).unwrap(), 0.00032491423189640045, 1e-9));
+        assert!(sign_test(0, 0).is_none());
     }
 
     #[test]

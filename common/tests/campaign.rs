@@ -15,18 +15,22 @@ fn count(c: &goodbody_common::campaign::Campaign, p: Phase) -> usize {
 #[test]
 fn shipped_campaigns_expand_to_the_documented_jobs() {
     let paper = parse(&read("paper.toml"), "paper.toml").unwrap();
-    // One sweep job per mirror pair: (6561 - 81) / 2 pairs + 81 self-mirror designs.
-    assert_eq!(count(&paper, Phase::Sweep), 3321);
+    // One sweep job per orbit of the group of four (identity, mirror, negation, both);
+    // by Burnside's lemma (6561 + 81 + 81 + 81) / 4, each symmetry fixing 81 designs.
+    assert_eq!(count(&paper, Phase::Sweep), 1701);
     assert_eq!(count(&paper, Phase::Training), 4 * 6561 * 5);
     assert_eq!(count(&paper, Phase::Coopt), 60);
     let quick = parse(&read("quick.toml"), "quick.toml").unwrap();
-    assert_eq!(count(&quick, Phase::Sweep), (81 - 9) / 2 + 9);
+    assert_eq!(count(&quick, Phase::Sweep), (81 + 9 + 9 + 9) / 4);
     assert_eq!(count(&quick, Phase::Training), 81 * 5 * 2);
     assert_eq!(count(&quick, Phase::Coopt), 6);
     let sweep = parse(&read("sweep.toml"), "sweep.toml").unwrap();
-    assert_eq!(sweep.jobs.len(), 3321);
-    let all = parse(&read("sweep.toml").replace("weight_points = 121", "weight_points = 121\nmirror = false"), "s").unwrap();
-    assert_eq!(all.jobs.len(), 6561);
+    assert_eq!(sweep.jobs.len(), 1701);
+    let with = |keys: &str| parse(&read("sweep.toml").replace("weight_points = 121", &format!("weight_points = 121\n{keys}")), "s").unwrap();
+    // One job per mirror pair: (6561 - 81) / 2 pairs + 81 self-mirror designs.
+    assert_eq!(with("negation = false").jobs.len(), 3321);
+    assert_eq!(with("mirror = false").jobs.len(), 3321);
+    assert_eq!(with("mirror = false\nnegation = false").jobs.len(), 6561);
     let mut ids: Vec<&str> = paper.jobs.iter().map(|j| j.identity.as_str()).collect();
     ids.sort();
     ids.dedup();
@@ -68,7 +72,8 @@ fn bad_campaigns_name_the_key_and_line() {
 #[test]
 fn a_sweep_job_resumes_from_its_checkpoint_to_the_same_output() {
     let c = parse("name = \"t\"\n[sweep]\nsensor_points = 3\nweight_points = 9\n[sim]\nsteps = 3000\n", "t").unwrap();
-    let job = c.jobs.iter().find(|j| matches!(j.spec, JobSpec::Sweep { design: 78, .. })).unwrap();
+    // The job of design 78's orbit (it delivers 78 and its symmetric designs).
+    let job = c.jobs.iter().find(|j| j.spec.sweep_partners().iter().any(|&(_, m)| m == 78)).unwrap();
     let mut a = JobState::start(&job.spec, c.seed, &job.identity).unwrap();
     while !a.step() {}
     let want = a.output().unwrap();
@@ -83,7 +88,7 @@ fn a_sweep_job_resumes_from_its_checkpoint_to_the_same_output() {
 }
 
 #[test]
-fn a_sweep_job_delivers_its_mirror_design_exactly() {
+fn a_sweep_job_delivers_its_symmetric_designs_exactly() {
     use goodbody_common::sim::SimParams;
     use goodbody_common::sweep::{self, sweep_design, Grid};
     let c = parse("name = \"t\"\n[sweep]\nsensor_points = 3\nweight_points = 7\n[sim]\nsteps = 2500\n", "t").unwrap();
@@ -108,5 +113,99 @@ fn a_sweep_job_delivers_its_mirror_design_exactly() {
         assert_eq!(sweep::unpack_overlap(&o.overlap_packed, 49).unwrap(), direct.overlap, "design {}", o.design);
         derived += o.derived_from.is_some() as usize;
     }
-    assert_eq!(derived, 36);
+    assert_eq!(derived, 81 - 27);
+}
+
+#[test]
+fn a_partial_design_list_delivers_each_listed_design_once_and_no_other() {
+    use goodbody_common::job::JobOutput;
+    // Designs 0..40 of the 3-point grid: some orbits lie wholly inside, some are cut.
+    let list: Vec<String> = (0..40).map(|d| d.to_string()).collect();
+    let src = format!("name = \"t\"\n[sim]\nsteps = 300\n[sweep]\nsensor_points = 3\nweight_points = 5\ndesigns = [{}]\n", list.join(", "));
+    let c = parse(&src, "t").unwrap();
+    // The same part as a half-open range.
+    let range = parse("name = \"t\"\n[sim]\nsteps = 300\n[sweep]\nsensor_points = 3\nweight_points = 5\ndesigns = { start = 0, end = 40 }\n", "t").unwrap();
+    assert_eq!(range.jobs, c.jobs);
+    let e = err("name = \"t\"\n[sweep]\nsensor_points = 3\nweight_points = 5\ndesigns = { start = 40, end = 82 }\n");
+    assert_eq!((e.key.as_deref(), e.line), (Some("sweep.designs"), Some(5)), "{e}");
+    let mut delivered = Vec::new();
+    for job in &c.jobs {
+        let mut s = JobState::start(&job.spec, c.seed, &job.identity).unwrap();
+        while !s.step() {}
+        let JobOutput::Sweep(out) = s.output().unwrap() else { panic!() };
+        delivered.extend(out.expand().into_iter().map(|o| o.design));
+    }
+    delivered.sort_unstable();
+    assert_eq!(delivered, (0..40).collect::<Vec<_>>());
+    // One job per orbit's part on the list: the part's smallest design.
+    let grid = goodbody_common::sweep::Grid::new(3, 5).unwrap();
+    let group = goodbody_common::sweep::Symmetry::group(true, true);
+    let parts = (0..40usize).filter(|&d| grid.orbit(d, &group).iter().all(|&(_, m)| m > d || m >= 40)).count();
+    assert_eq!(c.jobs.len(), parts);
+    assert!(parts < 30, "orbits on the list are swept once: {parts} jobs for 40 designs");
+}
+
+#[test]
+fn a_sweep_spec_listing_a_symmetry_that_fixes_its_design_is_refused() {
+    use goodbody_common::sim::SimParams;
+    use goodbody_common::sweep::{Grid, Symmetry};
+    let grid = Grid::new(3, 5).unwrap();
+    // Design 0 is ((-0.5, -0.5), (-0.5, -0.5)): its mirror is design 20, its negation 80.
+    // Design 2 is ((-0.5, -0.5), (-0.5, 0.5)), its own mirror image.
+    let self_mirror = 2;
+    assert_eq!(grid.mirror_index(self_mirror), Some(self_mirror));
+    let spec = JobSpec::Sweep { design: self_mirror, grid, params: SimParams::reference(), mirror: false, symmetric: vec![Symmetry::Mirror] };
+    assert!(spec.validate().is_err());
+    let twice = JobSpec::Sweep { design: 0, grid, params: SimParams::reference(), mirror: false, symmetric: vec![Symmetry::Mirror, Symmetry::Mirror] };
+    assert!(twice.validate().is_err());
+    let fine = JobSpec::Sweep { design: 0, grid, params: SimParams::reference(), mirror: false, symmetric: vec![Symmetry::Mirror, Symmetry::Negation] };
+    assert!(fine.validate().is_ok());
+}
+
+#[test]
+fn every_kind_of_malformed_campaign_names_key_line_and_column_and_shows_the_line() {
+    // (file, key, line, column, words the message must contain)
+    let table: &[(&str, Option<&str>, usize, usize, &str)] = &[
+        // wrong type
+        ("name = \"x\"\n[sim]\ndt = \"fast\"\n", Some("sim.dt"), 3, 6, "expected f64"),
+        ("name = \"x\"\n[training]\nmethods = [\"random_search\", 3]\nseeds = 1\n", Some("training.methods"), 3, 29, "expected a string"),
+        ("name = \"x\"\n[sweep]\nsensor_points = \"three\"\nweight_points = 5\n", Some("sweep.sensor_points"), 3, 17, "invalid type"),
+        // unknown key in a known section
+        ("name = \"x\"\n[sweep]\nsensor_points = 3\nweight_points = 5\ncolour = 1\n", Some("sweep.colour"), 5, 1, "unknown field `colour`"),
+        // unknown section
+        ("name = \"x\"\n[sweeps]\nsensor_points = 3\n", Some("sweeps"), 2, 2, "unknown field `sweeps`"),
+        // missing required key, in a section and at top level
+        ("name = \"x\"\n[sweep]\nsensor_points = 3\n", Some("sweep.weight_points"), 2, 1, "missing field"),
+        ("[noop]\ncount = 1\nmillis = 1\n", Some("name"), 1, 1, "missing field `name`"),
+        // out-of-range values
+        ("name = \"x\"\n[sweep]\nsensor_points = 3\nweight_points = 1\n", Some("sweep.weight_points"), 4, 17, "between 2 and"),
+        ("name = \"x\"\n[sim]\ndt = -0.1\n[noop]\ncount = 1\nmillis = 1\n", Some("sim.dt"), 3, 6, "> 0"),
+        ("name = \"x\"\n[coopt]\nvariants = [\"coopt\"]\nseeds = 2\ndtw_stride = 0\n", Some("coopt.dtw_stride"), 5, 14, "at least 1"),
+        ("name = \"x\"\n[sweep]\nsensor_points = 3\nweight_points = 5\ndesigns = [81]\n", Some("sweep.designs"), 5, 11, "beyond"),
+        ("name = \"x\"\n[training]\nmethods = [\"annealing\"]\nseeds = 1\n", Some("training.methods"), 3, 11, "annealing"),
+        // duplicate keys and tables
+        ("name = \"x\"\n[sim]\ndt = 0.1\ndt = 0.2\n", Some("sim.dt"), 4, 1, "duplicate key"),
+        ("name = \"x\"\nname = \"y\"\n", Some("name"), 2, 1, "duplicate key"),
+        ("name = \"x\"\n[sim]\n[sim]\n", Some("sim"), 3, 2, "duplicate key"),
+        // invalid syntax
+        ("name = \"x\"\n[sim]\ndt = 0.1.2\n", Some("sim.dt"), 3, 9, "invalid float"),
+        ("name = \"x\"\n[sim]\ndt = \"abc\n", Some("sim.dt"), 3, 10, "string"),
+        ("name = \"x\"\n[sweep]\nsensor_points = [1, 2\n", Some("sweep.sensor_points"), 3, 22, "unclosed array"),
+        ("name = \"x\"\n[sim\ndt = 0.1\n", None, 2, 5, "unclosed table"),
+    ];
+    for &(src, key, line, column, words) in table {
+        let e = err(src);
+        let text = e.to_string();
+        assert_eq!((e.key.as_deref(), e.line, e.column), (key, Some(line), Some(column)), "{src:?}\n{text}");
+        assert!(text.contains(words), "{src:?}\n{text}");
+        assert!(text.contains(&format!("line {line}, column {column}")), "{text}");
+        if let Some(k) = key {
+            assert!(text.contains(&format!("key '{k}'")), "{text}");
+        }
+        // The offending line is shown under the message, with a caret at the column.
+        let shown = src.lines().nth(line - 1).unwrap();
+        assert!(text.contains(&format!("{line} | {shown}")), "{text}");
+        let caret = text.lines().last().unwrap();
+        assert_eq!(caret.find('^').unwrap() - caret.find('|').unwrap() - 2, column - 1, "{text}");
+    }
 }

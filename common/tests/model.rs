@@ -1,7 +1,7 @@
 //! Properties that would catch a wrong model (model.md §1–2).
 
 use goodbody_common::sim::{self, mirror_environment, Design, Policy, SimParams, State, Stop, Vec2};
-use goodbody_common::sweep::{mirror_sweep, sweep_design, Grid};
+use goodbody_common::sweep::{mirror_sweep, sweep_design, sweep_design_with, Engine, Grid, Symmetry};
 
 fn v(x: f64, y: f64) -> Vec2 {
     Vec2::new(x, y)
@@ -48,6 +48,79 @@ fn mirror_symmetry_holds_for_single_trajectories_bit_for_bit() {
             assert_eq!(a.min_distance.to_bits(), b.min_distance.to_bits());
         }
     }
+}
+
+const ALL_SYMMETRIES: [Symmetry; 3] = [Symmetry::Mirror, Symmetry::Negation, Symmetry::MirrorNegation];
+
+#[test]
+fn every_symmetry_maps_whole_trajectories_bit_for_bit() {
+    // Every kept state and both sensor readings, not only the score: the image's state is
+    // the original's reflected (x-axis mirror: (x, -y, -a); half turn: (-x, -y, a)).
+    let params = SimParams { steps: 3000, ..SimParams::reference() };
+    let starts = params.start_states();
+    let designs = [Design::new(v(0.375, 0.25), v(-0.125, -0.5)), Design::new(v(-0.5, -0.5), v(0.5, 0.375)), Design::baseline()];
+    for d in designs {
+        for (w1, w2) in [(0.3, -0.7), (1.0, 0.25), (-0.45, -0.95), (0.6, 0.6)] {
+            let p = Policy::new(w1, w2);
+            for sym in ALL_SYMMETRIES {
+                for k in 0..4 {
+                    let (oa, a) = sim::trace(&d, &p, starts[k], &params, Stop::Never);
+                    let (ob, b) = sim::trace(&sym.design(&d), &sym.policy(&p), starts[sym.environment(k)], &params, Stop::Never);
+                    assert_eq!(a.len(), b.len());
+                    assert_eq!(oa.min_distance.to_bits(), ob.min_distance.to_bits(), "{sym:?} {d:?} {p:?} env {k}");
+                    for (pa, pb) in a.iter().zip(&b) {
+                        let (sa, sb) = (pa.state, pb.state);
+                        let expected = match sym {
+                            Symmetry::Mirror => [sa.x, -sa.y, -sa.a],
+                            Symmetry::Negation => [-sa.x, -sa.y, sa.a],
+                            Symmetry::MirrorNegation => [-sa.x, sa.y, -sa.a],
+                        };
+                        // Bit for bit, but for the sign of a zero heading (the start's 0 mirrors to -0).
+                        let same = |a: f64, b: f64| a.to_bits() == b.to_bits() || (a == 0.0 && b == 0.0);
+                        let got = [sb.x, sb.y, sb.a];
+                        assert!((0..3).all(|c| same(expected[c], got[c])), "{sym:?} {d:?} {p:?} env {k}: {expected:?} against {got:?}");
+                        // Mirror and negation swap the sensors; both together keep them.
+                        let sensors = if sym == Symmetry::MirrorNegation { pa.sensors } else { [pa.sensors[1], pa.sensors[0]] };
+                        assert_eq!(sensors.map(f64::to_bits), pb.sensors.map(f64::to_bits));
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn every_symmetry_is_exact_on_whole_sweeps_with_both_engines() {
+    let grid = Grid::new(9, 21).unwrap();
+    let params = SimParams { steps: 4000, ..SimParams::reference() };
+    let mut nontrivial = 0;
+    for index in [6552usize, 79, 3001, 1234, 2345, 702] {
+        let d = grid.design(index).unwrap();
+        let direct = sweep_design(&d, &grid, &params);
+        nontrivial += (direct.g[0] as usize != grid.policies()) as usize;
+        for sym in ALL_SYMMETRIES {
+            let m = grid.symmetric_index(index, sym).unwrap();
+            assert_eq!(grid.design(m).unwrap(), sym.design(&d));
+            for engine in [Engine::Fast, Engine::Reference] {
+                let image = sweep_design_with(engine, &sym.design(&d), &grid, &params);
+                assert_eq!(direct.g, image.g, "design {index} and its image {m} under {sym:?} ({engine:?})");
+                assert_eq!(sym.sweep(&direct).overlap, image.overlap, "design {index} and {m} under {sym:?} ({engine:?})");
+            }
+        }
+    }
+    assert!(nontrivial >= 3, "the symmetry test must cover designs that solve something");
+}
+
+#[test]
+fn the_issue_s_measured_partners_are_orbit_mates() {
+    // Design 3001 and (0.5, 0)/(0, 0.375); 1234 and (0.25, 0.375)/(0.375, -0.25); 79 and 161.
+    let grid = Grid::paper();
+    let mates = |i: usize| grid.orbit(i, &Symmetry::group(true, true)).into_iter().map(|(_, m)| m).collect::<Vec<_>>();
+    let find = |l1: Vec2, l2: Vec2| grid.design_index(&Design::new(l1, l2)).unwrap();
+    assert!(mates(3001).contains(&find(v(0.5, 0.0), v(0.0, 0.375))));
+    assert!(mates(1234).contains(&find(v(0.25, 0.375), v(0.375, -0.25))));
+    assert!(mates(79).contains(&161));
+    assert_eq!(mates(79).len(), 3);
 }
 
 #[test]

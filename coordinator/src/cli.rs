@@ -115,13 +115,20 @@ pub struct ReportArgs {
     /// Output folder.
     #[arg(long)]
     pub out: std::path::PathBuf,
+    /// Also read these campaign databases and merge their results into one report: a
+    /// campaign split into parts (each its own database), or the sweep, training and
+    /// co-optimization campaigns of one reproduction. Repeatable; a job (campaign and
+    /// identity) found twice counts once.
+    #[arg(long, value_name = "DB")]
+    pub merge: Vec<std::path::PathBuf>,
 }
 
 /// How to reach a coordinator.
 #[derive(Debug, Args, Clone)]
 pub struct ConnArgs {
-    /// Coordinator URL (or GOODBODY_COORDINATOR), e.g. http://127.0.0.1:50051.
-    #[arg(long, env = "GOODBODY_COORDINATOR")]
+    /// Coordinator URL, e.g. http://127.0.0.1:50051 [env: GOODBODY_COORDINATOR, used only
+    /// when neither --coordinator nor --db is given].
+    #[arg(long)]
     pub coordinator: Option<String>,
     /// File holding the shared token (else GOODBODY_TOKEN_FILE, else GOODBODY_TOKEN).
     #[arg(long)]
@@ -129,6 +136,16 @@ pub struct ConnArgs {
     /// PEM CA certificate to trust when the coordinator uses TLS.
     #[arg(long)]
     pub tls_ca: Option<std::path::PathBuf>,
+}
+
+impl ConnArgs {
+    /// The coordinator's URL: `--coordinator`, else `GOODBODY_COORDINATOR`.
+    ///
+    /// The environment is read here and not by clap, so that it is only a default: a
+    /// flag on the command line (`--coordinator`, or `--db` instead) always wins.
+    pub fn url(&self) -> Option<String> {
+        self.coordinator.clone().or_else(|| std::env::var("GOODBODY_COORDINATOR").ok().filter(|u| !u.is_empty()))
+    }
 }
 
 /// A coordinator, or a database file read directly.

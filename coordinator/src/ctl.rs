@@ -26,15 +26,14 @@ pub async fn open_with(args: &SourceArgs, create: bool) -> anyhow::Result<Source
     }
     let url = args
         .conn
-        .coordinator
-        .as_deref()
+        .url()
         .ok_or_else(|| anyhow::anyhow!("name a coordinator with --coordinator URL (or GOODBODY_COORDINATOR), or a database with --db PATH"))?;
     let token = goodbody_worker::flags::read_token(args.conn.token_file.as_deref())?;
     let ca = match &args.conn.tls_ca {
         Some(p) => Some(std::fs::read(p).with_context(|| format!("--tls-ca {}", p.display()))?),
         None => None,
     };
-    Source::remote(url, token.as_deref(), ca.as_deref())
+    Source::remote(&url, token.as_deref(), ca.as_deref())
 }
 
 /// `coordctl submit`.
@@ -214,8 +213,11 @@ pub async fn workers(args: &WorkersArgs, out: &mut dyn Write) -> anyhow::Result<
 
 /// `coordctl report`.
 pub async fn report(args: &ReportArgs, out: &mut dyn Write) -> anyhow::Result<()> {
-    let mut src = open(&args.source).await?;
-    let path = crate::report::write(&mut src, &args.out).await?;
+    let mut sources = vec![open(&args.source).await?];
+    for db in &args.merge {
+        sources.push(Source::local(db).await.map_err(|e| anyhow::anyhow!("--merge {}: {e}", db.display()))?);
+    }
+    let path = crate::report::write(&mut sources, &args.out).await?;
     writeln!(out, "report: {}", path.display())?;
     Ok(())
 }

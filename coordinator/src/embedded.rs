@@ -111,8 +111,7 @@ pub async fn run(args: &RunArgs, out: &mut dyn Write) -> anyhow::Result<RunOutco
         return Ok(RunOutcome::Interrupted);
     }
     writeln!(out, "finished: {} done, {} failed, {:.0} CPU-seconds", status.jobs.done, status.jobs.failed, status.cpu_seconds)?;
-    let mut src = Source::Local(store.clone());
-    let report = crate::report::write(&mut src, &out_dir).await?;
+    let report = crate::report::write(&mut [Source::Local(store.clone())], &out_dir).await?;
     writeln!(out, "report: {}", report.display())?;
     store.close().await;
     Ok(RunOutcome::Finished { out: out_dir, failed: status.jobs.failed })

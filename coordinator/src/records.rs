@@ -157,6 +157,38 @@ pub struct ResultRecord {
     pub provenance: Provenance,
 }
 
+impl StateCounts {
+    fn add(&mut self, o: &StateCounts) {
+        self.pending += o.pending;
+        self.leased += o.leased;
+        self.done += o.done;
+        self.failed += o.failed;
+    }
+}
+
+impl StatusSummary {
+    /// Adds another campaign database's status to this one (the report of merged
+    /// databases): counts of groups with the same name add up, rates and times too; the
+    /// ETA is left out (the campaigns run apart).
+    pub fn merge(&mut self, o: &StatusSummary) {
+        self.jobs.add(&o.jobs);
+        for g in &o.groups {
+            match self.groups.iter_mut().find(|m| m.group == g.group) {
+                Some(m) => m.add(g),
+                None => self.groups.push(g.clone()),
+            }
+        }
+        self.workers_alive += o.workers_alive;
+        self.completions_per_minute += o.completions_per_minute;
+        self.cpu_seconds += o.cpu_seconds;
+        self.wasted_cpu_seconds += o.wasted_cpu_seconds;
+        self.eta_seconds = None;
+        self.preemptions += o.preemptions;
+        self.expirations += o.expirations;
+        self.attempts += o.attempts;
+    }
+}
+
 /// A registered worker.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct WorkerRecord {

@@ -79,6 +79,10 @@ async fn serve(args: Args) -> anyhow::Result<()> {
         metrics: args.metrics_listen,
         ..ServerConfig::default()
     };
+    // A new database's folder is made, as `coordctl run` makes its output folder.
+    if let Some(dir) = args.db.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| anyhow::anyhow!("--db {}: cannot create {}: {e}", args.db.display(), dir.display()))?;
+    }
     let store = Store::open(&args.db).await.map_err(|e| anyhow::anyhow!("--db {}: {e}", args.db.display()))?;
     let listener = tokio::net::TcpListener::bind(args.listen).await.map_err(|e| anyhow::anyhow!("--listen {}: {e}", args.listen))?;
     let addr = listener.local_addr()?;

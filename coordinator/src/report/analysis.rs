@@ -41,9 +41,9 @@ pub struct DesignSummary {
 /// The sweep section.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct SweepReport {
-    /// Designs with results (swept or derived by mirror symmetry).
+    /// Designs with results (swept or derived by symmetry).
     pub designs: usize,
-    /// Of those, the designs derived from their mirror partner's sweep.
+    /// Of those, the designs derived from a symmetric design's sweep.
     pub derived_by_symmetry: usize,
     /// The baseline body (sensors at the two front corners), when swept.
     pub baseline: Option<DesignSummary>,
@@ -148,6 +148,8 @@ pub struct Report {
     pub training: BTreeMap<String, MethodReport>,
     /// Co-optimization, when any run is done.
     pub coopt: Option<CooptReport>,
+    /// The paper's claims, one by one, against these results.
+    pub reproduction: super::reproduction::Reproduction,
     /// Figure files written (filled in when rendering).
     pub figures: Vec<String>,
 }
@@ -268,7 +270,13 @@ pub fn analyze(records: &[ResultRecord], status: &StatusSummary) -> anyhow::Resu
     let mut sweeps: Vec<SweepOutput> = Vec::new();
     let mut trainings: Vec<TrainingOutput> = Vec::new();
     let mut coopts: Vec<CooptOutput> = Vec::new();
+    let mut campaigns: BTreeMap<String, Vec<String>> = BTreeMap::new();
     for r in records {
+        let campaign = r.job_key.split_once(':').map_or(r.job_key.as_str(), |(c, _)| c);
+        let names = campaigns.entry(r.phase.clone()).or_default();
+        if !names.iter().any(|n| n == campaign) {
+            names.push(campaign.to_string());
+        }
         match output_of(r)? {
             JobOutput::Sweep(mut s) => {
                 s.overlap_packed = r.blob.clone();
@@ -279,7 +287,9 @@ pub fn analyze(records: &[ResultRecord], status: &StatusSummary) -> anyhow::Resu
             JobOutput::Noop => {}
         }
     }
-    sweeps.sort_by_key(|s| s.design);
+    sweeps.sort_by_key(|s| (s.sensor_points, s.weight_points, s.design));
+    // Merged sources may deliver a design twice (overlapping parts of a split sweep).
+    sweeps.dedup_by_key(|s| (s.sensor_points, s.weight_points, s.design));
     let mut missing = Vec::new();
     for g in &status.groups {
         let open = g.pending + g.leased;
@@ -351,12 +361,22 @@ pub fn analyze(records: &[ResultRecord], status: &StatusSummary) -> anyhow::Resu
     } else {
         Some(coopt_report(&coopts))
     };
+    let reproduction = super::reproduction::build(&super::reproduction::Inputs {
+        sweeps: &sweeps,
+        trainings: &trainings,
+        coopts: &coopts,
+        sweep: sweep.as_ref(),
+        training: &training,
+        coopt: coopt.as_ref(),
+        campaigns: &campaigns,
+    });
     Ok(Report {
         completeness: Completeness { phases: status.groups.clone(), missing },
         run: status.clone(),
         sweep,
         training,
         coopt,
+        reproduction,
         figures: Vec::new(),
     })
 }

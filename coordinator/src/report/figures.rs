@@ -322,6 +322,7 @@ mod tests {
             sweep: Some(SweepReport { designs: 1, derived_by_symmetry: 0, baseline: None, best_ml: d.clone(), best_mci: d, corr_ml_mci: None, points: vec![(0.0, 0.0)] }),
             training: Default::default(),
             coopt: None,
+            reproduction: crate::report::reproduction::Reproduction { rules: vec![], claims: vec![] },
             figures: vec![],
         };
         let dir = std::env::temp_dir().join(format!("gb-fig-{}", std::process::id()));

@@ -27,6 +27,39 @@ fn figure(out: &mut String, r: &Report, name: &str, caption: &str) {
     }
 }
 
+fn cell(text: &str) -> String {
+    text.replace('|', "\\|").replace('\n', " ")
+}
+
+fn reproduction(s: &mut String, r: &super::reproduction::Reproduction) {
+    let _ = writeln!(s, "## Reproduction of the paper's claims\n");
+    let _ = writeln!(s, "| claim | paper | ours | campaign | sample | verdict |\n|---|---|---|---|---|---|");
+    for c in &r.claims {
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {} | {} | **{}** |",
+            cell(&c.claim),
+            cell(&c.paper),
+            cell(&c.ours),
+            cell(&c.campaign),
+            cell(&c.sample),
+            c.verdict.name()
+        );
+    }
+    let notes: Vec<_> = r.claims.iter().filter(|c| !c.note.is_empty()).collect();
+    if !notes.is_empty() {
+        let _ = writeln!(s, "\nNotes:\n");
+        for c in notes {
+            let _ = writeln!(s, "- *{}* ({}): {}", c.claim, c.verdict.name(), c.note);
+        }
+    }
+    let _ = writeln!(s, "\nVerdicts follow these rules, and nothing else:\n");
+    for rule in &r.rules {
+        let _ = writeln!(s, "- {rule}");
+    }
+    s.push('\n');
+}
+
 /// Renders the report.
 pub fn render(r: &Report) -> String {
     let mut s = String::new();
@@ -55,7 +88,7 @@ pub fn render(r: &Report) -> String {
         Some(sw) => {
             let _ = writeln!(
                 s,
-                "{} designs: {} swept, {} derived exactly from their mirror image's sweep (model.md §2).\n",
+                "{} designs: {} swept, {} derived exactly from a symmetric design's sweep (the mirror and half-turn symmetries of model.md §2).\n",
                 sw.designs,
                 sw.designs - sw.derived_by_symmetry,
                 sw.derived_by_symmetry
@@ -133,6 +166,8 @@ pub fn render(r: &Report) -> String {
             figure(&mut s, r, "coopt_dtw", "Mean DTW score against evaluations, 95% bands over seeds");
         }
     }
+
+    reproduction(&mut s, &r.reproduction);
 
     let _ = writeln!(s, "## Run statistics\n");
     let _ = writeln!(s, "- CPU time of stored results: {:.1} s", r.run.cpu_seconds);

@@ -4,18 +4,34 @@
 pub mod analysis;
 pub mod figures;
 pub mod markdown;
+pub mod reproduction;
 
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 
 use crate::client::Source;
-use crate::records::GroupBy;
+use crate::records::{GroupBy, StatusSummary};
 
-/// Writes the report of everything `src` holds into `out`; returns the `report.md` path.
-pub async fn write(src: &mut Source, out: &Path) -> anyhow::Result<PathBuf> {
-    let records = src.export(None).await?;
-    let status = src.status(GroupBy::Phase).await?;
+/// Writes the report of everything the sources hold, merged, into `out`; returns the
+/// `report.md` path.
+pub async fn write(sources: &mut [Source], out: &Path) -> anyhow::Result<PathBuf> {
+    let mut records = Vec::new();
+    let mut status: Option<StatusSummary> = None;
+    let mut seen = std::collections::BTreeSet::new();
+    for src in sources.iter_mut() {
+        // A job's key names its campaign and identity: the same job from two files counts once.
+        records.extend(src.export(None).await?.into_iter().filter(|r| seen.insert(r.job_key.clone())));
+        let s = src.status(GroupBy::Phase).await?;
+        status = Some(match status {
+            None => s,
+            Some(mut merged) => {
+                merged.merge(&s);
+                merged
+            }
+        });
+    }
+    let status = status.context("a report needs at least one source")?;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let out_owned = out.to_path_buf();
     // Figures redraw trajectories and encode images: CPU work, off the async runtime.

@@ -1,45 +1,23 @@
 //! Campaign files: parsing and validating the TOML, and enumerating its jobs.
 //!
 //! A campaign names its phases (`[sweep]`, `[training]`, `[coopt]`, `[noop]`); each
-//! phase expands into independent jobs with stable keys. Errors name the offending key
-//! and, where the source text shows it, its line.
+//! phase expands into independent jobs with stable keys. Errors name the offending
+//! dotted key, its line and column, and show the line ([`source`] finds them from the
+//! TOML parser's spans).
+
+mod source;
 
 use serde::Deserialize;
-use thiserror::Error;
+
+pub use source::CampaignError;
+use source::Spans;
 
 use crate::coopt::{self, CooptSpec, Variant};
 use crate::job::{JobSpec, Phase};
 use crate::optim::{Budget, Method};
 use crate::sim::SimParams;
-use crate::sweep::Grid;
+use crate::sweep::{Grid, Symmetry};
 use crate::training::{self, TrainingSpec};
-
-/// A campaign file that cannot be used, with the key and line at fault.
-#[derive(Debug, Clone, PartialEq, Eq, Error)]
-#[error("{source_name}: {location}{message}")]
-pub struct CampaignError {
-    /// File name (or "campaign") for the message.
-    pub source_name: String,
-    /// The dotted key at fault, when known.
-    pub key: Option<String>,
-    /// 1-based line, when known.
-    pub line: Option<usize>,
-    /// What is wrong.
-    pub message: String,
-    location: String,
-}
-
-impl CampaignError {
-    fn new(source_name: &str, key: Option<String>, line: Option<usize>, message: String) -> Self {
-        let location = match (&key, line) {
-            (Some(k), Some(l)) => format!("line {l}: key '{k}': "),
-            (Some(k), None) => format!("key '{k}': "),
-            (None, Some(l)) => format!("line {l}: "),
-            (None, None) => String::new(),
-        };
-        Self { source_name: source_name.to_string(), key, line, message, location }
-    }
-}
 
 /// A list of seeds, written as a count (`seeds = 5` means 1..=5) or explicitly.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -59,6 +37,21 @@ impl Seeds {
             Seeds::List(v) => v.clone(),
         }
     }
+}
+
+/// The designs of a phase: a list of indices, or a half-open range of them.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(untagged)]
+pub enum Designs {
+    /// These designs.
+    List(Vec<usize>),
+    /// Designs `start..end`.
+    Range {
+        /// First design.
+        start: usize,
+        /// One past the last design.
+        end: usize,
+    },
 }
 
 /// `[sim]`: simulation parameters shared by every phase.
@@ -81,11 +74,15 @@ pub struct SweepSection {
     pub sensor_points: usize,
     /// Values per weight (121 in the paper).
     pub weight_points: usize,
-    /// Only these design indices (default: all).
-    pub designs: Option<Vec<usize>>,
-    /// Sweep one design of each mirror pair and derive the other exactly (model.md §2;
-    /// default true).
+    /// Only these design indices (default: all): a list, or a half-open range
+    /// `{ start = 0, end = 3281 }` (so that a long sweep can run as parts).
+    pub designs: Option<Designs>,
+    /// Use the x-axis mirror symmetry: sweep one design of each mirror pair and derive
+    /// the other exactly (model.md §2; default true).
     pub mirror: Option<bool>,
+    /// Use the half-turn symmetry `(l1, l2) -> (-l2, -l1)` likewise (model.md §2; default
+    /// true). With `mirror` too, one design of each orbit of four is swept.
+    pub negation: Option<bool>,
 }
 
 /// `[training]`: every method × design × seed.
@@ -98,8 +95,9 @@ pub struct TrainingSection {
     pub seeds: Seeds,
     /// Sensor grid of the designs (default: the sweep's, else 9).
     pub sensor_points: Option<usize>,
-    /// Only these design indices (default: all).
-    pub designs: Option<Vec<usize>>,
+    /// Only these design indices (default: all): a list, or a half-open range
+    /// `{ start = 0, end = 3281 }` (so that a long sweep can run as parts).
+    pub designs: Option<Designs>,
     /// Step budget (default 10,000, the reference's MaxSteps).
     pub max_steps: Option<u64>,
     /// Evaluation budget (disables the step budget).
@@ -201,57 +199,47 @@ pub struct Campaign {
 /// Largest number of jobs a campaign may expand to.
 pub const MAX_JOBS: usize = 2_000_000;
 
-/// The 1-based line of `key` inside table `[table]` (or at top level), if it can be seen.
-fn locate(source: &str, table: Option<&str>, key: &str) -> Option<usize> {
-    let mut current: Option<String> = None;
-    for (i, line) in source.lines().enumerate() {
-        let t = line.trim();
-        if t.starts_with('[') {
-            current = Some(t.trim_matches(|c| c == '[' || c == ']').trim().to_string());
-            continue;
-        }
-        let in_table = match table {
-            None => current.is_none(),
-            Some(tb) => current.as_deref() == Some(tb),
-        };
-        if in_table {
-            if let Some(rest) = t.strip_prefix(key) {
-                if rest.trim_start().starts_with('=') {
-                    return Some(i + 1);
-                }
-            }
-        }
-    }
-    if let Some(tb) = table {
-        return source.lines().position(|l| l.trim() == format!("[{tb}]")).map(|i| i + 1);
-    }
-    None
-}
-
 struct Ctx<'a> {
     source: &'a str,
     name: &'a str,
+    spans: Spans<'a>,
 }
 
 impl Ctx<'_> {
+    /// An error at key `table.key` (or the nearest table present on its path).
     fn err(&self, table: Option<&str>, key: &str, message: impl Into<String>) -> CampaignError {
-        let dotted = match table {
-            Some(t) => format!("{t}.{key}"),
-            None => key.to_string(),
-        };
-        CampaignError::new(self.name, Some(dotted), locate(self.source, table, key), message.into())
+        let path: Vec<&str> = table.into_iter().chain([key]).collect();
+        CampaignError::new(self.name, self.source, Some(path.join(".")), self.spans.key(&path), message.into())
+    }
+
+    /// An error about the whole file.
+    fn whole(&self, message: impl Into<String>) -> CampaignError {
+        CampaignError::new(self.name, self.source, None, None, message.into())
+    }
+
+    /// A parse or type error of the TOML deserialiser, with the key its span falls in.
+    fn toml(&self, e: &toml::de::Error) -> CampaignError {
+        let msg = e.message().trim().to_string();
+        let span = e.span();
+        let mut key = span.as_ref().and_then(|s| self.spans.path_at(s));
+        // A missing key has no span of its own: the error points at the table that lacks it.
+        if let Some(field) = msg.strip_prefix("missing field `").and_then(|m| m.split('`').next()) {
+            let mut path = span.as_ref().and_then(|s| self.spans.table_with_span(s)).unwrap_or_default();
+            path.push(field.to_string());
+            key = Some(path.join("."));
+        }
+        // A duplicate key's span is the second occurrence: name it by its text within its table.
+        if msg.contains("duplicate key") {
+            key = span.as_ref().and_then(|s| self.spans.duplicate_key(self.source, s));
+        }
+        CampaignError::new(self.name, self.source, key, span, msg)
     }
 }
 
 /// Parses and validates a campaign file and enumerates its jobs.
 pub fn parse(source: &str, source_name: &str) -> Result<Campaign, CampaignError> {
-    let file: CampaignFile = toml::from_str(source).map_err(|e| {
-        let line = e.span().map(|s| source[..s.start.min(source.len())].matches('\n').count() + 1);
-        let msg = e.message().to_string();
-        let key = msg.split('`').nth(1).map(|k| k.to_string());
-        CampaignError::new(source_name, key, line, msg)
-    })?;
-    let cx = Ctx { source, name: source_name };
+    let cx = Ctx { source, name: source_name, spans: Spans::parse(source) };
+    let file: CampaignFile = toml::from_str(source).map_err(|e| cx.toml(&e))?;
     build(&file, &cx)
 }
 
@@ -284,10 +272,20 @@ fn grid(cx: &Ctx, table: &str, sensor_points: usize, weight_points: usize) -> Re
     Ok(g)
 }
 
-fn designs(cx: &Ctx, table: &str, grid: &Grid, only: &Option<Vec<usize>>) -> Result<Vec<usize>, CampaignError> {
+fn designs(cx: &Ctx, table: &str, grid: &Grid, only: &Option<Designs>) -> Result<Vec<usize>, CampaignError> {
     match only {
         None => Ok((0..grid.designs()).collect()),
-        Some(list) => {
+        Some(Designs::Range { start, end }) => {
+            if start >= end || *end > grid.designs() {
+                return Err(cx.err(
+                    Some(table),
+                    "designs",
+                    format!("the range {start}..{end} must be non-empty and within the grid's {} designs", grid.designs()),
+                ));
+            }
+            Ok((*start..*end).collect())
+        }
+        Some(Designs::List(list)) => {
             if list.is_empty() {
                 return Err(cx.err(Some(table), "designs", "is empty"));
             }
@@ -345,17 +343,25 @@ fn build(file: &CampaignFile, cx: &Ctx) -> Result<Campaign, CampaignError> {
         let g = grid(cx, "sweep", s.sensor_points, s.weight_points)?;
         sweep_points = Some(g.sensor_points);
         let list = designs(cx, "sweep", &g, &s.designs)?;
-        let use_mirror = s.mirror.unwrap_or(true);
+        let symmetries = Symmetry::group(s.mirror.unwrap_or(true), s.negation.unwrap_or(true));
         for &d in &list {
-            // The partner on the list (other than the design itself), if any.
-            let partner = g.mirror_index(d).filter(|m| *m != d && list.binary_search(m).is_ok());
-            if use_mirror && partner.is_some_and(|m| m < d) {
-                continue; // delivered by the partner's job
+            // The other designs of d's orbit that are on the list; the smallest design of
+            // the orbit on the list sweeps, and delivers the others.
+            let partners: Vec<(Symmetry, usize)> =
+                g.orbit(d, &symmetries).into_iter().filter(|(_, m)| list.binary_search(m).is_ok()).collect();
+            if partners.iter().any(|&(_, m)| m < d) {
+                continue; // delivered by the job of a smaller design of its orbit
             }
             jobs.push(JobDef {
                 identity: format!("sweep/s{}w{}/design={d}", g.sensor_points, g.weight_points),
                 phase: Phase::Sweep,
-                spec: JobSpec::Sweep { design: d, grid: g, params, mirror: use_mirror && partner.is_some() },
+                spec: JobSpec::Sweep {
+                    design: d,
+                    grid: g,
+                    params,
+                    mirror: false,
+                    symmetric: partners.into_iter().map(|(s, _)| s).collect(),
+                },
             });
         }
         // Jobs are leased in submission order: scramble the designs (a fixed hash of the
@@ -432,10 +438,10 @@ fn build(file: &CampaignFile, cx: &Ctx) -> Result<Campaign, CampaignError> {
         }
     }
     if jobs.is_empty() {
-        return Err(CampaignError::new(cx.name, None, None, "defines no jobs: add a [sweep], [training], [coopt] or [noop] table".into()));
+        return Err(cx.whole("defines no jobs: add a [sweep], [training], [coopt] or [noop] table"));
     }
     if jobs.len() > MAX_JOBS {
-        return Err(CampaignError::new(cx.name, None, None, format!("expands to more than {MAX_JOBS} jobs")));
+        return Err(cx.whole(format!("expands to more than {MAX_JOBS} jobs")));
     }
     let (max_attempts, retry_backoff_ms) = (file.jobs.max_attempts.unwrap_or(3), file.jobs.retry_backoff_ms.unwrap_or(1000));
     if max_attempts == 0 {

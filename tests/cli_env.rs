@@ -1,0 +1,128 @@
+//! The command line against the environment, as processes: flags win over environment
+//! defaults, logs redirected to files carry no terminal colour codes, and campaign errors
+//! read like cargo's.
+
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+use goodbody_tests::*;
+
+/// An environment a cluster user exports, pointing nowhere useful.
+const CLUSTER_ENV: [(&str, &str); 2] =
+    [("GOODBODY_COORDINATOR", "http://127.0.0.1:1"), ("GOODBODY_TOKEN_FILE", "/nonexistent/goodbody/token")];
+
+fn coordctl_env(args: &[&str]) -> std::process::Output {
+    Command::new(bin("coordctl")).args(args).envs(CLUSTER_ENV).env("GOODBODY_LOG", "warn").output().unwrap()
+}
+
+fn ok(args: &[&str]) -> String {
+    let out = coordctl_env(args);
+    assert!(
+        out.status.success(),
+        "coordctl {args:?} with GOODBODY_COORDINATOR exported failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout).unwrap()
+}
+
+#[test]
+fn every_db_subcommand_reads_the_file_whatever_goodbody_coordinator_says() {
+    let s = Scratch::new("db-env");
+    let campaign = s.write("c.toml", "name = \"e\"\n[noop]\ncount = 3\nmillis = 5\n");
+    let out = s.path("out");
+    let db = s.path("out/campaign.db");
+    let (c, o, d) = (campaign.to_str().unwrap(), out.to_str().unwrap(), db.to_str().unwrap());
+    ok(&["run", c, "--out", o, "--workers", "1", "--quiet"]);
+    let status = ok(&["status", "--db", d, "--json"]);
+    assert!(status.contains("\"done\": 3"), "{status}");
+    ok(&["status", "--db", d, "--by", "method"]);
+    assert!(ok(&["export", "--db", d, "--what", "sweep", "--out", "-"]).starts_with("design,"));
+    ok(&["report", "--db", d, "--out", s.path("report").to_str().unwrap()]);
+    assert!(s.path("report/report.md").exists());
+    ok(&["submit", c, "--db", d]);
+    ok(&["resubmit", "--db", d, "--failed", "--dry-run"]);
+    ok(&["cancel", "--db", d, "--phase", "noop"]);
+    ok(&["workers", "--db", d]);
+    ok(&["backup", "--db", d, "--out", s.path("copy.db").to_str().unwrap()]);
+    ok(&["run", c, "--db", d, "--out", o, "--quiet"]);
+
+    // Both as flags is still a contradiction, named as such.
+    let both = coordctl_env(&["status", "--db", d, "--coordinator", "http://127.0.0.1:1"]);
+    assert!(!both.status.success());
+    assert!(String::from_utf8_lossy(&both.stderr).contains("cannot be used with"), "{}", String::from_utf8_lossy(&both.stderr));
+}
+
+#[test]
+fn a_coordinator_flag_wins_over_the_environment_and_the_environment_is_the_default() {
+    let s = Scratch::new("flag-env");
+    let db = s.path("c.db");
+    let campaign = s.write("c.toml", "name = \"e\"\n[noop]\ncount = 2\nmillis = 5\n");
+    let coord = Coordinator::start(&db, &[]);
+    let url = coord.url();
+    // The flag wins over an exported URL that points nowhere.
+    let flag = Command::new(bin("coordctl"))
+        .args(["submit", campaign.to_str().unwrap(), "--coordinator", &url])
+        .env("GOODBODY_COORDINATOR", CLUSTER_ENV[0].1)
+        .output()
+        .unwrap();
+    assert!(flag.status.success(), "{}", String::from_utf8_lossy(&flag.stderr));
+    // With no flag, the environment is used.
+    let env = Command::new(bin("coordctl")).args(["status", "--json"]).env("GOODBODY_COORDINATOR", &url).output().unwrap();
+    assert!(env.status.success(), "{}", String::from_utf8_lossy(&env.stderr));
+    assert!(String::from_utf8_lossy(&env.stdout).contains("\"pending\": 2"));
+}
+
+fn assert_plain(log: &str, what: &str) {
+    assert!(!log.is_empty(), "{what} logged nothing");
+    assert!(!log.contains('\u{1b}'), "{what}'s log, redirected to a file, has escape codes: {log:?}");
+}
+
+#[test]
+fn logs_written_to_files_carry_no_colour_codes() {
+    let s = Scratch::new("log-colour");
+    // The coordinator's log to a file, as a SLURM job's output is.
+    let log = std::fs::File::create(s.path("coordinator.log")).unwrap();
+    let mut coord = Command::new(bin("coordinator"))
+        .args(["--db", s.path("c.db").to_str().unwrap(), "--listen", "127.0.0.1:0"])
+        .env("GOODBODY_LOG", "info")
+        .stdout(Stdio::null())
+        .stderr(log)
+        .spawn()
+        .unwrap();
+    wait_for("the coordinator's first log line", Duration::from_secs(10), || {
+        std::fs::read_to_string(s.path("coordinator.log")).ok().filter(|l| l.contains("INFO"))
+    });
+    signal(&coord, libc::SIGTERM);
+    wait_exit(&mut coord, Duration::from_secs(10));
+    assert_plain(&std::fs::read_to_string(s.path("coordinator.log")).unwrap(), "coordinator");
+
+    // A worker that cannot reach its coordinator warns (and retries) into its file.
+    let log = std::fs::File::create(s.path("worker.log")).unwrap();
+    let mut w = Command::new(bin("worker"))
+        .args(["--coordinator", "http://127.0.0.1:1", "--threads", "1"])
+        .env("GOODBODY_LOG", "info")
+        .env_remove("NO_COLOR")
+        .stdout(Stdio::null())
+        .stderr(log)
+        .spawn()
+        .unwrap();
+    wait_for("the worker's first log line", Duration::from_secs(10), || {
+        std::fs::read_to_string(s.path("worker.log")).ok().filter(|l| !l.is_empty())
+    });
+    let _ = w.kill();
+    let _ = w.wait();
+    assert_plain(&std::fs::read_to_string(s.path("worker.log")).unwrap(), "worker");
+}
+
+#[test]
+fn a_campaign_type_error_names_the_dotted_key_line_and_column_and_shows_the_line() {
+    let s = Scratch::new("campaign-error");
+    let bad = s.write("bad.toml", "name = \"x\"\n[sim]\ndt = \"fast\"\n");
+    let out = Command::new(bin("coordctl")).args(["run", bad.to_str().unwrap(), "--out", s.path("o").to_str().unwrap()]).output().unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("line 3, column 6: key 'sim.dt': invalid type: string \"fast\", expected f64"), "{err}");
+    assert!(err.contains("3 | dt = \"fast\"") && err.contains("^^^^^^"), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+    assert!(!s.path("o/campaign.db").exists(), "nothing was created for a bad campaign");
+}
