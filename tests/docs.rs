@@ -5,11 +5,12 @@
 //! Each document runs in its own scratch folder (with `campaigns/` and `deploy/` linked
 //! in, `HOME` pointing there, the workspace's binaries first on `PATH`). Only what cannot
 //! run on one machine is rewritten, and the rewrites are listed in [`rewrite`]: host names
-//! and fixed ports become a free loopback port, `/local/` becomes the scratch folder,
-//! `cargo run --release --bin coordctl --` becomes the binary it builds, and `sbatch
-//! SCRIPT` runs the script with bash (its `#SBATCH` lines are comments; `tests/slurm.rs`
-//! submits it to a real SLURM). Every line must match one rule of [`rule`]; a new kind of
-//! command in a document fails this test until it gets one.
+//! and fixed ports become a free loopback port (and `hostname` says `localhost`),
+//! `/local/` becomes the scratch folder, `cargo run --release --bin coordctl --` becomes
+//! the binary it builds, and `sbatch SCRIPT` runs the script with bash (its `#SBATCH`
+//! lines are comments; `tests/slurm.rs` submits it to a real SLURM). Every line must match
+//! one rule of [`rule`]; a new kind of command in a document fails this test until it
+//! gets one.
 
 use std::collections::BTreeMap;
 use std::io::{BufRead, BufReader};
@@ -50,9 +51,10 @@ fn rule(line: &str) -> Rule {
         ["bash", script, ..] if script.ends_with("workers.sbatch") => Rule::Briefly { secs: 3, signal: libc::SIGTERM, code: Some(0) },
         // Watches until the campaign is done; Ctrl-C ends it.
         ["coordctl", "status", rest @ ..] if rest.contains(&"--watch") => Rule::Briefly { secs: 2, signal: libc::SIGINT, code: None },
-        // The full sweep (hours) is interrupted with Ctrl-C, which `coordctl run` turns
-        // into a clean stop (exit 130) that a rerun resumes.
-        ["coordctl", "run", campaign, ..] if campaign.ends_with("sweep.toml") => Rule::Briefly { secs: 4, signal: libc::SIGINT, code: Some(130) },
+        // The quick campaign runs to the end; the paper-scale campaigns (the sweep, the
+        // reproduction's; minutes to hours) are interrupted with Ctrl-C, which `coordctl
+        // run` turns into a clean stop (exit 130) that a rerun resumes.
+        ["coordctl", "run", campaign, ..] if !campaign.ends_with("quick.toml") => Rule::Briefly { secs: 4, signal: libc::SIGINT, code: Some(130) },
         // 20 designs on the scalar reference take minutes: it must be working, not refused.
         ["coordctl", "verify-kernel", ..] => Rule::Briefly { secs: 4, signal: libc::SIGINT, code: None },
         ["coordctl", ..] | ["head", ..] => Rule::Run,
@@ -125,8 +127,14 @@ impl Session {
         let release = scratch.path("goodbody/target/release");
         std::fs::create_dir_all(&release).unwrap();
         std::os::unix::fs::symlink(bin("worker"), release.join("worker")).unwrap();
+        // The node's name is `localhost` (coordinator.sbatch publishes http://$(hostname):PORT,
+        // and a test machine's own name need not resolve).
+        let shims = scratch.path("shims");
+        std::fs::create_dir_all(&shims).unwrap();
+        std::fs::write(shims.join("hostname"), "#!/bin/sh\necho localhost\n").unwrap();
+        std::fs::set_permissions(shims.join("hostname"), std::os::unix::fs::PermissionsExt::from_mode(0o755)).unwrap();
         let mut env = BTreeMap::new();
-        env.insert("PATH".into(), format!("{}:{}", bins.display(), std::env::var("PATH").unwrap_or_default()));
+        env.insert("PATH".into(), format!("{}:{}:{}", shims.display(), bins.display(), std::env::var("PATH").unwrap_or_default()));
         env.insert("HOME".into(), scratch.0.display().to_string());
         env.insert("USER".into(), "goodbody".into());
         env.insert("GOODBODY_LOG".into(), "warn".into());

@@ -143,3 +143,60 @@ fn a_partial_campaign_reports_what_is_missing() {
     assert!(json["sweep"].is_null());
     assert!(!json["completeness"]["missing"].as_array().unwrap().is_empty());
 }
+
+/// A campaign split into two design ranges, each its own campaign and database, and
+/// reported with `--merge`, gives the report of the whole run at once.
+#[test]
+fn a_campaign_run_as_parts_and_merged_reports_like_the_whole() {
+    let s = Scratch::new("report-merge");
+    let part = |name: &str, designs: &str| {
+        format!("name = \"{name}\"\nseed = 3\n[sim]\nsteps = 2000\n[sweep]\nsensor_points = 3\nweight_points = 7\ndesigns = {designs}\n")
+    };
+    let mut dbs = Vec::new();
+    for (name, designs) in [("whole", "{ start = 0, end = 81 }"), ("part-a", "{ start = 0, end = 40 }"), ("part-b", "{ start = 40, end = 81 }")] {
+        let c = s.write(&format!("{name}.toml"), &part(name, designs));
+        let out = s.path(name);
+        coordctl_ok(&["run", c.to_str().unwrap(), "--out", out.to_str().unwrap(), "--workers", "2", "--quiet"]);
+        dbs.push(out.join("campaign.db").to_str().unwrap().to_string());
+    }
+    let merged = s.path("merged");
+    coordctl_ok(&["report", "--db", &dbs[1], "--merge", &dbs[2], "--out", merged.to_str().unwrap()]);
+    let read = |dir: &std::path::Path| -> serde_json::Value { serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap() };
+    let (whole, parts) = (read(&s.path("whole")), read(&merged));
+    assert_eq!(whole["sweep"]["designs"], 81);
+    assert_eq!(parts["sweep"]["designs"], 81, "every design once, none twice");
+    for key in ["best_ml", "best_mci", "corr_ml_mci", "baseline"] {
+        assert_eq!(whole["sweep"][key], parts["sweep"][key], "{key}");
+    }
+    // Merging a database with itself adds nothing.
+    let twice = s.path("twice");
+    coordctl_ok(&["report", "--db", &dbs[0], "--merge", &dbs[0], "--out", twice.to_str().unwrap()]);
+    assert_eq!(read(&twice)["sweep"], whole["sweep"]);
+    // A missing database is refused by name.
+    let out = coordctl(&["report", "--db", &dbs[0], "--merge", "/nonexistent/x.db", "--out", twice.to_str().unwrap()]);
+    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("--merge /nonexistent/x.db"));
+}
+
+/// The reproduction table of a reduced campaign judges nothing it has not run at the
+/// paper's settings.
+#[test]
+fn a_reduced_campaign_s_reproduction_table_claims_nothing_it_did_not_run() {
+    let s = Scratch::new("report-reproduction");
+    let campaign = s.write("report.toml", REPORT_CAMPAIGN);
+    let out = s.path("run");
+    coordctl_ok(&["run", campaign.to_str().unwrap(), "--out", out.to_str().unwrap(), "--workers", "2", "--quiet"]);
+    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let claims = report["reproduction"]["claims"].as_array().unwrap();
+    assert!(claims.len() >= 17, "every claim of the paper has a row: {}", claims.len());
+    for c in claims {
+        let v = c["verdict"].as_str().unwrap();
+        // A 3-point grid, 8-step budgets and 80-evaluation runs are not the paper's settings:
+        // no row may say reproduced. Its two baseline runs may contradict "never solves".
+        assert!(v == "not_run" || v == "underpowered" || (v == "differs" && c["id"] == "coopt.baseline_never_solves"), "{c}");
+        for k in ["claim", "paper", "ours", "campaign", "sample"] {
+            assert!(!c[k].as_str().unwrap().is_empty(), "{k} of {c}");
+        }
+    }
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(md.contains("## Reproduction of the paper's claims") && md.contains("Verdicts follow these rules"));
+}

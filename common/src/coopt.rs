@@ -183,6 +183,8 @@ pub const CHECKPOINT_KIND: &str = "coopt";
 ///
 /// A signal ends at its first non-finite reading (a sensor on the light).
 pub fn design_dtw(design: &Design, policy: &Policy, params: &SimParams, stride: usize) -> f64 {
+    #[cfg(test)]
+    tests::DTW_CALLS.with(|c| c.set(c.get() + 1));
     let starts = params.start_states();
     let signals: Vec<[Vec<f64>; 2]> = starts
         .par_iter()
@@ -313,4 +315,42 @@ impl CooptJob {
 /// The stable key of a co-optimization job: variant and seed.
 pub fn job_key(variant: Variant, seed: u64) -> String {
     format!("coopt/{variant}/seed={seed}")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    thread_local! {
+        /// How many homeostasis scores this thread computed.
+        pub(super) static DTW_CALLS: std::cell::Cell<usize> = const { std::cell::Cell::new(0) };
+    }
+
+    #[test]
+    fn a_best_candidate_that_returns_reuses_its_dtw_score() {
+        let mut spec = CooptSpec::new(Variant::Coopt);
+        spec.params.steps = 300;
+        spec.dtw_stride = 10;
+        spec.borg.budget = Budget::evals(120);
+        let mut job = CooptJob::new(spec, Rng::for_job(1, "coopt/coopt/seed=1")).unwrap();
+        while job.run.stopped().is_none() {
+            job.step();
+        }
+        assert!(!job.bests.is_empty());
+        // The first best candidate comes back as the last one (A, ..., A).
+        let (_, first) = job.bests[0].clone();
+        let evaluation = job.run.evaluations() + 1;
+        job.bests.push((evaluation, first));
+        let distinct = {
+            let mut g: Vec<Vec<u64>> = job.bests.iter().map(|(_, g)| g.iter().map(|v| v.to_bits()).collect()).collect();
+            g.sort();
+            g.dedup();
+            g.len()
+        };
+        DTW_CALLS.with(|c| c.set(0));
+        let result = job.run_to_end();
+        assert_eq!(DTW_CALLS.with(|c| c.get()), distinct, "one DTW per distinct best candidate");
+        assert_eq!(result.dtw.len(), job.bests.len());
+        assert_eq!(result.dtw.last().unwrap().score.to_bits(), result.dtw[0].score.to_bits());
+    }
 }

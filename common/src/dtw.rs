@@ -79,9 +79,10 @@ unsafe fn antidiagonal_avx2(x: &[f64], y: &[f64]) -> f64 {
 }
 
 /// Rows of `x` per band: the band's three anti-diagonal buffers and its slices of the
-/// signals stay in the L1 cache (5 × 8 KiB), so the loop is bound by arithmetic, not by
-/// memory (measured: 3.5× faster than whole-height anti-diagonals on 10,001 points).
-const BAND: usize = 1024;
+/// signals stay in the L1 cache (5 × 2 KiB). Measured on 10,001-point signals (AVX-512
+/// Xeon, `cargo bench --bench dtw`, other work on the machine): bands of 1,024 rows
+/// 0.63 ns per cell, of 256 rows 0.47 ns.
+const BAND: usize = 256;
 
 /// `a.min(b)` for operands that are never NaN and never `-0.0`: one compare-and-select
 /// (`minpd`) instead of `f64::min`'s NaN handling.

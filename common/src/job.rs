@@ -145,9 +145,7 @@ impl JobSpec {
             }
         }
     }
-}
 
-impl JobSpec {
     /// The symmetries whose images a sweep job delivers (empty for other jobs).
     fn sweep_symmetries(&self) -> Vec<Symmetry> {
         match self {
@@ -413,13 +411,6 @@ pub struct MirrorDesign {
     pub l1: [f64; 2],
     /// Sensor 2 offset.
     pub l2: [f64; 2],
-}
-
-impl MirrorDesign {
-    /// The mirror design `index` with its sensor offsets.
-    pub fn new(index: usize, d: &Design) -> Self {
-        Self { design: index, l1: [d.l1.x, d.l1.y], l2: [d.l2.x, d.l2.y] }
-    }
 }
 
 impl SweepOutput {

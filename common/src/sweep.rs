@@ -456,11 +456,3 @@ pub fn unpack_overlap(packed: &[u8], n: usize) -> Option<Vec<u8>> {
     let out: Vec<u8> = (0..n).map(|k| (packed[k / 2] >> (4 * (k % 2))) & 0x0f).collect();
     out.iter().all(|&v| v as usize <= ENVIRONMENTS).then_some(out)
 }
-
-/// The overlap matrix of a design's mirror image, derived exactly from the design's own.
-///
-/// Mirroring swaps `w1` and `w2` (a transpose) and permutes the environments, which
-/// leaves the count of solved environments unchanged.
-pub fn mirror_sweep(s: &DesignSweep) -> DesignSweep {
-    Symmetry::Mirror.sweep(s)
-}

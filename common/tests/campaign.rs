@@ -209,3 +209,19 @@ fn every_kind_of_malformed_campaign_names_key_line_and_column_and_shows_the_line
         assert_eq!(caret.find('^').unwrap() - caret.find('|').unwrap() - 2, column - 1, "{text}");
     }
 }
+
+#[test]
+fn results_stored_with_the_old_mirror_field_still_expand_to_both_designs() {
+    use goodbody_common::job::SweepOutput;
+    use goodbody_common::sweep;
+    // A result as stored before `symmetric`: design 1 of the 3-point grid with its mirror 9.
+    let json = r#"{"design":1,"l1":[-0.5,-0.5],"l2":[-0.5,0.0],"g":[3,1,0,0,0],"m_l":0.0,"m_ci":0.0,
+        "steps_executed":10,"weight_points":2,"sensor_points":3,"mirror":{"design":9,"l1":[-0.5,0.0],"l2":[-0.5,0.5]}}"#;
+    let mut out: SweepOutput = serde_json::from_str(json).unwrap();
+    out.overlap_packed = sweep::pack_overlap(&[0, 1, 0, 0]);
+    let both = out.expand();
+    assert_eq!(both.iter().map(|o| o.design).collect::<Vec<_>>(), vec![1, 9]);
+    assert_eq!(both[1].derived_from, Some(1));
+    // The mirror's overlap is the transpose: entry (0, 1) moves to (1, 0).
+    assert_eq!(sweep::unpack_overlap(&both[1].overlap_packed, 4).unwrap(), vec![0, 0, 1, 0]);
+}

@@ -1,7 +1,7 @@
 //! Properties that would catch a wrong model (model.md §1–2).
 
 use goodbody_common::sim::{self, mirror_environment, Design, Policy, SimParams, State, Stop, Vec2};
-use goodbody_common::sweep::{mirror_sweep, sweep_design, sweep_design_with, Engine, Grid, Symmetry};
+use goodbody_common::sweep::{sweep_design, sweep_design_with, Engine, Grid, Symmetry};
 
 fn v(x: f64, y: f64) -> Vec2 {
     Vec2::new(x, y)
@@ -30,7 +30,7 @@ fn mirror_symmetry_is_exact() {
         let direct = sweep_design(&d, &grid, &params);
         let mirrored = sweep_design(&d.mirror(), &grid, &params);
         assert_eq!(direct.g, mirrored.g, "design {index} and its mirror {m}");
-        assert_eq!(mirror_sweep(&direct).overlap, mirrored.overlap, "design {index} and its mirror {m}");
+        assert_eq!(Symmetry::Mirror.sweep(&direct).overlap, mirrored.overlap, "design {index} and its mirror {m}");
         nontrivial += (direct.g[0] as usize != grid.policies()) as usize;
     }
     assert!(nontrivial >= 3, "the symmetry test must cover designs that solve something");

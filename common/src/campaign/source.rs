@@ -126,7 +126,7 @@ impl<'a> Spans<'a> {
     /// header comes last before it.
     pub(crate) fn duplicate_key(&self, source: &str, span: &Range<usize>) -> Option<String> {
         let name = source.get(span.clone())?.trim().trim_matches(|c| c == '"' || c == '\'');
-        if source[..span.start].trim_end().ends_with('[') {
+        if source.get(..span.start)?.trim_end().ends_with('[') {
             return Some(name.to_string()); // a table header given twice
         }
         let mut path = Vec::new();

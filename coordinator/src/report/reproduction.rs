@@ -72,7 +72,7 @@ pub struct Reproduction {
 
 /// The rules, printed with the table.
 pub const RULES: &[&str] = &[
-    "A claim is judged only on data at the paper's settings: sweep claims on the 9-point sensor grid and 121-point weight grid with the reference preset (dt 0.05, 10,000 steps); training claims on runs with the default budget (MaxSteps 10,000: no run censored by a smaller step or evaluation limit); co-optimization claims on runs of 500 evaluations; DTW claims on full-resolution signals (dtw_stride 1). Without such data the verdict is `not run`, and our figures at other settings are shown for information.",
+    "A claim is judged only on data at the paper's settings: sweep claims on the 9-point sensor grid and 121-point weight grid with the reference preset (dt 0.05, 10,000 steps); training claims on runs with the default budget (MaxSteps 10,000: no run censored by a smaller step or evaluation limit); co-optimization claims on runs of 500 evaluations (no run of the variant censored earlier); DTW claims on full-resolution signals (dtw_stride 1). Without such data the verdict is `not run`, and our figures at other settings are shown for information.",
     "Numbers: `reproduced` when ours equals the paper's (exact counts for the baseline; within 0.005 for the best M_L and M_CI), `differs` otherwise. Best-design claims need the complete sweep (all 6561 designs): a partial sweep is `underpowered`.",
     "Significance claims (the paper: p < 0.001): `reproduced` when ours has the paper's sign with p < 0.001; `differs` when ours has the opposite sign with p < 0.05, or, on a sample at least as large as the paper's, misses p < 0.001; otherwise (a smaller sample that does not reach p < 0.001) `underpowered`. Claims the paper states without a p-value (the DTW trend) use p < 0.05.",
     "Evaluations to success: a run that never succeeds counts at the evaluations it made (censored at its budget), in training as in co-optimization, as the paper's analysis does.",
@@ -297,8 +297,18 @@ fn training_claims(i: &Inputs, claims: &mut Vec<Claim>) {
 
 fn coopt_claims(i: &Inputs, claims: &mut Vec<Claim>) {
     let campaign = names(i.campaigns, "coopt");
-    let full = |c: &&CooptOutput| c.result.evaluations >= 500 || !c.result.censored;
-    let runs = |variant: &str| -> Vec<&CooptOutput> { i.coopts.iter().filter(|c| c.variant.name() == variant).filter(full).collect() };
+    // A variant's runs are at the paper's budget when none was censored before 500
+    // evaluations (a run that succeeds early looks the same under any larger budget, so
+    // only the censored runs tell the budget; keeping only the successes of a smaller
+    // budget would bias the comparison).
+    let runs = |variant: &str| -> Vec<&CooptOutput> {
+        let all: Vec<&CooptOutput> = i.coopts.iter().filter(|c| c.variant.name() == variant).collect();
+        if all.iter().all(|c| !c.result.censored || c.result.evaluations >= 500) {
+            all
+        } else {
+            Vec::new()
+        }
+    };
     let (co, base) = (runs("coopt"), runs("baseline"));
     let n = co.len().min(base.len());
     let sample = format!("{} co-optimization and {} fixed-baseline runs of 500 evaluations (the paper: {PAPER_COOPT_RUNS} each)", co.len(), base.len());
@@ -360,6 +370,7 @@ fn coopt_claims(i: &Inputs, claims: &mut Vec<Claim>) {
         (d + (last < first) as u64, u + (last > first) as u64)
     });
     let trend = i.coopt.and_then(|c| c.dtw_trend.get("coopt"));
+    let mut dtw_note = "runs whose best design never changed have one score and are left out".to_string();
     let (verdict, ours) = if full_res.is_empty() {
         let at = co.iter().map(|c| c.result.dtw_stride).max();
         (Verdict::NotRun, match (trend, at) {
@@ -377,6 +388,12 @@ fn coopt_claims(i: &Inputs, claims: &mut Vec<Claim>) {
             Verdict::Underpowered
         };
         let mean = trend.map(|t| format!("; mean score {:.4} → {:.4}", t.first, t.last)).unwrap_or_default();
+        if v == Verdict::Differs && falls {
+            dtw_note = format!(
+                "the direction is the paper's (more runs fall than rise{}), but not consistently enough to tell from chance by the sign test over runs; the paper shows the mean curve and gives no test",
+                trend.map(|t| format!(", and the mean falls from {:.4} to {:.4}", t.first, t.last)).unwrap_or_default()
+            );
+        }
         (v, format!("last score below the first in {down} of {} runs (above in {up}); sign test p = {p:.2e}{mean}", full_res.len()))
     };
     claims.push(Claim {
@@ -387,6 +404,6 @@ fn coopt_claims(i: &Inputs, claims: &mut Vec<Claim>) {
         campaign,
         sample: format!("{} co-optimization runs at full DTW resolution", full_res.len()),
         verdict,
-        note: "runs whose best design never changed have one score and are left out".into(),
+        note: dtw_note,
     });
 }
