@@ -8,8 +8,18 @@ use super::analysis::{DesignSummary, Report};
 
 fn corr(c: &Option<Correlation>) -> String {
     match c {
-        Some(c) => format!("r = {:.4}, p = {:.3e} (n = {})", c.r, c.p, c.n),
+        Some(c) => format!("r = {:.4}, {} (n = {})", c.r, p_value(c.p), c.n),
         None => "undefined (too few designs, or constant values)".into(),
+    }
+}
+
+/// `p = 1.924e-5` as text; a p-value too small for a double (it underflows to 0) reads
+/// `p < 1e-300`.
+pub(crate) fn p_value(p: f64) -> String {
+    if p == 0.0 {
+        "p < 1e-300".into()
+    } else {
+        format!("p = {p:.3e}")
     }
 }
 
@@ -147,7 +157,7 @@ pub fn render(r: &Report) -> String {
             }
             match &c.mannwhitney {
                 Some(m) => {
-                    let _ = writeln!(s, "\nTwo-sided Mann–Whitney U test, coopt against baseline: U = {}, p = {:.3e} ({:?} method).\n", m.u, m.p, m.method);
+                    let _ = writeln!(s, "\nTwo-sided Mann–Whitney U test, coopt against baseline: U = {}, {} ({:?} method).\n", m.u, p_value(m.p), m.method);
                 }
                 None => {
                     let _ = writeln!(s, "\nThe Mann–Whitney test needs runs of both variants.\n");

@@ -122,17 +122,25 @@ fn at_paper_budget(t: &TrainingOutput) -> bool {
     }
 }
 
-fn significance(c: Option<&Correlation>, want_positive: bool, n: usize, paper_n: usize) -> (Verdict, String) {
-    let Some(c) = c else { return (Verdict::Underpowered, "no correlation (too few points or a constant sample)".into()) };
-    let same = (c.r > 0.0) == want_positive;
-    let v = if same && c.p < 0.001 {
+/// The rule for a claim of a direction at a significance level (`alpha`: 0.001 where the
+/// paper gives p < 0.001, 0.05 where it gives no test): reproduced with the paper's
+/// direction at `alpha`; differs with the opposite direction at 0.05, or when a sample as
+/// large as the paper's misses `alpha`; underpowered otherwise.
+fn directional(same_direction: bool, opposite: bool, p: f64, alpha: f64, n: usize, paper_n: usize) -> Verdict {
+    if same_direction && p < alpha {
         Verdict::Reproduced
-    } else if (!same && c.p < 0.05) || n >= paper_n {
+    } else if (opposite && p < 0.05) || n >= paper_n {
         Verdict::Differs
     } else {
         Verdict::Underpowered
-    };
-    (v, format!("r = {:.3}, p = {:.2e}, n = {}", c.r, c.p, c.n))
+    }
+}
+
+fn significance(c: Option<&Correlation>, want_positive: bool, n: usize, paper_n: usize) -> (Verdict, String) {
+    let Some(c) = c else { return (Verdict::Underpowered, "no correlation (too few points or a constant sample)".into()) };
+    let same = (c.r > 0.0) == want_positive;
+    let v = directional(same, !same, c.p, 0.001, n, paper_n);
+    (v, format!("r = {:.3}, {}, n = {}", c.r, super::markdown::p_value(c.p), c.n))
 }
 
 fn names(campaigns: &std::collections::BTreeMap<String, Vec<String>>, phase: &str) -> String {
@@ -320,15 +328,8 @@ fn coopt_claims(i: &Inputs, claims: &mut Vec<Claim>) {
         Some(m) => {
             let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
             let (a, b) = (mean(&evals(&co)), mean(&evals(&base)));
-            let better = a < b;
-            let v = if better && m.p < 0.001 {
-                Verdict::Reproduced
-            } else if (!better && m.p < 0.05) || n >= PAPER_COOPT_RUNS {
-                Verdict::Differs
-            } else {
-                Verdict::Underpowered
-            };
-            (v, format!("mean evaluations to success {a:.1} against {b:.1}; Mann–Whitney U = {}, p = {:.2e}", m.u, m.p))
+            let v = directional(a < b, a > b, m.p, 0.001, n, PAPER_COOPT_RUNS);
+            (v, format!("mean evaluations to success {a:.1} against {b:.1}; Mann–Whitney U = {}, {}", m.u, super::markdown::p_value(m.p)))
         }
     };
     claims.push(Claim {
@@ -380,13 +381,7 @@ fn coopt_claims(i: &Inputs, claims: &mut Vec<Claim>) {
     } else {
         let p = stats::sign_test(down, up).unwrap_or(1.0);
         let falls = down > up;
-        let v = if falls && p < 0.05 {
-            Verdict::Reproduced
-        } else if (!falls && down != up && p < 0.05) || full_res.len() >= PAPER_COOPT_RUNS {
-            Verdict::Differs
-        } else {
-            Verdict::Underpowered
-        };
+        let v = directional(falls, up > down, p, 0.05, full_res.len(), PAPER_COOPT_RUNS);
         let mean = trend.map(|t| format!("; mean score {:.4} → {:.4}", t.first, t.last)).unwrap_or_default();
         if v == Verdict::Differs && falls {
             dtw_note = format!(
