@@ -126,3 +126,33 @@ fn a_campaign_type_error_names_the_dotted_key_line_and_column_and_shows_the_line
     assert!(!err.contains("panicked"), "{err}");
     assert!(!s.path("o/campaign.db").exists(), "nothing was created for a bad campaign");
 }
+
+#[test]
+fn every_kind_of_malformed_campaign_is_refused_by_the_binary_with_key_line_and_column() {
+    let s = Scratch::new("campaign-kinds");
+    // (what is wrong, file, dotted key, "line L, column C")
+    let cases = [
+        ("wrong type", "name = \"x\"\n[sim]\ndt = \"fast\"\n", "sim.dt", "line 3, column 6"),
+        ("unknown key in a known section", "name = \"x\"\n[sweep]\nsensor_points = 3\nweight_points = 5\ncolour = 1\n", "sweep.colour", "line 5, column 1"),
+        ("unknown section", "name = \"x\"\n[sweeps]\nsensor_points = 3\n", "sweeps", "line 2, column 2"),
+        ("missing required key", "name = \"x\"\n[sweep]\nsensor_points = 3\n", "sweep.weight_points", "line 2, column 1"),
+        ("out-of-range value", "name = \"x\"\n[sweep]\nsensor_points = 3\nweight_points = 1\n", "sweep.weight_points", "line 4, column 17"),
+        ("duplicate key", "name = \"x\"\n[sim]\ndt = 0.1\ndt = 0.2\n", "sim.dt", "line 4, column 1"),
+        ("invalid syntax", "name = \"x\"\n[sim]\ndt = 0.1.2\n", "sim.dt", "line 3, column 9"),
+    ];
+    for (i, (what, text, key, at)) in cases.iter().enumerate() {
+        let file = s.write(&format!("bad{i}.toml"), text);
+        let db = s.path(&format!("bad{i}.db"));
+        for args in [
+            vec!["run", file.to_str().unwrap(), "--out", s.path(&format!("o{i}")).to_str().unwrap(), "--quiet"],
+            vec!["submit", file.to_str().unwrap(), "--db", db.to_str().unwrap()],
+        ] {
+            let out = Command::new(bin("coordctl")).args(&args).output().unwrap();
+            let err = String::from_utf8_lossy(&out.stderr);
+            assert_eq!(out.status.code(), Some(1), "{what}: {args:?}\n{err}");
+            assert!(err.contains(&format!("{at}: key '{key}'")), "{what}: {err}");
+            assert!(!err.contains("panicked"), "{what}: {err}");
+        }
+        assert!(!db.exists(), "{what}: a refused campaign creates no database");
+    }
+}
