@@ -122,6 +122,15 @@ fn at_paper_budget(t: &TrainingOutput) -> bool {
     }
 }
 
+/// The rule for a claim about the best designs: only the complete sweep can tell.
+fn on_the_whole_sweep(complete: bool, holds: bool) -> Verdict {
+    match (complete, holds) {
+        (false, _) => Verdict::Underpowered,
+        (true, true) => Verdict::Reproduced,
+        (true, false) => Verdict::Differs,
+    }
+}
+
 /// The rule for a claim of a direction at a significance level (`alpha`: 0.001 where the
 /// paper gives p < 0.001, 0.05 where it gives no test): reproduced with the paper's
 /// direction at `alpha`; differs with the opposite direction at 0.05, or when a sample as
@@ -203,13 +212,7 @@ fn sweep_claims(i: &Inputs, claims: &mut Vec<Claim>) {
         let (ours, verdict, note) = match best(f) {
             Some(b) => {
                 let delta = f(b) - paper_value;
-                let v = if !complete {
-                    Verdict::Underpowered
-                } else if delta.abs() <= NUMBER_TOLERANCE {
-                    Verdict::Reproduced
-                } else {
-                    Verdict::Differs
-                };
+                let v = on_the_whole_sweep(complete, delta.abs() <= NUMBER_TOLERANCE);
                 let note = match v {
                     Verdict::Differs => format!("ours is {delta:+.4} ({:+.1}%) from the paper's; {why}", 100.0 * delta / paper_value),
                     Verdict::Underpowered => "the sweep is not complete: the best design may be among those not swept".into(),
@@ -225,13 +228,7 @@ fn sweep_claims(i: &Inputs, claims: &mut Vec<Claim>) {
     let (ours, verdict, note) = match (best(|s| s.m_l), best(|s| s.m_ci)) {
         (Some(a), Some(b)) => {
             let asym = !symmetric(a.l1, a.l2) && !symmetric(b.l1, b.l2);
-            let v = if !complete {
-                Verdict::Underpowered
-            } else if asym {
-                Verdict::Reproduced
-            } else {
-                Verdict::Differs
-            };
+            let v = on_the_whole_sweep(complete, asym);
             (
                 format!("best M_L on design {}, best M_CI on design {}: {}", a.design, b.design, if asym { "both asymmetric" } else { "not both asymmetric" }),
                 v,
@@ -244,13 +241,7 @@ fn sweep_claims(i: &Inputs, claims: &mut Vec<Claim>) {
     let (ours, verdict, note) = match (best(|s| s.m_l), best(|s| s.m_ci)) {
         (Some(a), Some(b)) => {
             let same = a.design == b.design || a.g == b.g;
-            let v = if !complete {
-                Verdict::Underpowered
-            } else if same {
-                Verdict::Differs
-            } else {
-                Verdict::Reproduced
-            };
+            let v = on_the_whole_sweep(complete, !same);
             (
                 if same { format!("one design (or symmetric designs with the same g) holds both: {}", a.design) } else { format!("designs {} and {}", a.design, b.design) },
                 v,
