@@ -91,20 +91,20 @@ fn floor_char_boundary(s: &str, mut i: usize) -> usize {
 
 /// The parsed document with its spans, for finding keys.
 pub(crate) struct Spans<'a> {
-    root: Option<Spanned<DeTable<'a>>>,
+    root: Spanned<DeTable<'a>>,
 }
 
 impl<'a> Spans<'a> {
-    /// Parses `source` for its spans (none if it is not valid TOML).
+    /// Parses `source` for its spans, with recovery: a file with a syntax error still has
+    /// the spans of its valid keys.
     pub(crate) fn parse(source: &'a str) -> Self {
-        // With recovery, so that a file with a syntax error still shows its valid keys.
-        Self { root: Some(DeTable::parse_recoverable(source).0) }
+        Self { root: DeTable::parse_recoverable(source).0 }
     }
 
     /// The span of key `path`'s value (the header, for a table); for a key that is
     /// absent, the span of the nearest table on its path that is present.
     pub(crate) fn key(&self, path: &[&str]) -> Option<Range<usize>> {
-        let mut table = self.root.as_ref()?.get_ref();
+        let mut table = self.root.get_ref();
         let mut found = None;
         for name in path {
             let Some((k, v)) = table.iter().find(|(k, _)| k.get_ref() == name) else { break };
@@ -130,7 +130,7 @@ impl<'a> Spans<'a> {
             return Some(name.to_string()); // a table header given twice
         }
         let mut path = Vec::new();
-        let mut table = self.root.as_ref()?.get_ref();
+        let mut table = self.root.get_ref();
         while let Some((k, t)) = table
             .iter()
             .filter_map(|(k, v)| match v.get_ref() {
@@ -151,7 +151,7 @@ impl<'a> Spans<'a> {
     pub(crate) fn path_at(&self, span: &Range<usize>) -> Option<String> {
         let covers = |s: Range<usize>| s.start <= span.start && span.end <= s.end.max(s.start + 1);
         let mut path = Vec::new();
-        let mut table = self.root.as_ref()?.get_ref();
+        let mut table = self.root.get_ref();
         'descend: loop {
             for (k, v) in table.iter() {
                 if covers(k.span()) {
@@ -202,7 +202,7 @@ impl<'a> Spans<'a> {
             }
             false
         }
-        let root = self.root.as_ref()?;
+        let root = &self.root;
         let mut path = Vec::new();
         (root.span() == *span || walk(root.get_ref(), span, &mut path)).then_some(path)
     }
