@@ -2,20 +2,65 @@
 //! coordctl processes on 127.0.0.1, a real SQLite file, real signals.
 //!
 //! Binaries are the workspace's own, built by `cargo test --workspace` next to the
-//! test executables.
+//! test executables; [`bin`] refuses one older than its sources.
 
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-/// The path of a workspace binary (`coordinator`, `worker`, `coordctl`).
+/// The path of a workspace binary (`coordinator`, `worker`, `coordctl`), checked to be
+/// newer than every source it is built from.
+///
+/// `cargo test -p goodbody-tests` does not rebuild other packages' binaries, so a test
+/// could otherwise run yesterday's `coordctl` against today's code and pass or fail for
+/// the wrong reason.
 pub fn bin(name: &str) -> PathBuf {
     let exe = std::env::current_exe().expect("test executable path");
     let dir = exe.parent().and_then(|d| d.parent()).expect("target profile directory");
     let p = dir.join(name);
     assert!(p.exists(), "{} is missing: build the workspace binaries (cargo test --workspace does)", p.display());
+    let built = std::fs::metadata(&p).and_then(|m| m.modified()).expect("binary's modification time");
+    if let Some((newest, source)) = newest_source() {
+        assert!(
+            built >= *newest,
+            "{} is older than {}, which it is built from: run `cargo test --workspace` (or `cargo build --workspace`) so the tests do not run a stale binary",
+            p.display(),
+            source.display()
+        );
+    }
     p
+}
+
+/// The most recently modified source of the binaries (the `.rs` files of their crates'
+/// `src/` and `build.rs`, migrations and `.proto` files: what every change to them
+/// rebuilds), looked up once per test process. Manifests are left out: a change to a
+/// dev-dependency does not rebuild a binary.
+fn newest_source() -> Option<&'static (std::time::SystemTime, PathBuf)> {
+    static NEWEST: std::sync::OnceLock<Option<(std::time::SystemTime, PathBuf)>> = std::sync::OnceLock::new();
+    NEWEST
+        .get_or_init(|| {
+            let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent()?;
+            let mut newest: Option<(std::time::SystemTime, PathBuf)> = None;
+            let mut stack: Vec<PathBuf> = ["common", "coordinator", "worker", "proto"]
+                .iter()
+                .flat_map(|c| ["src", "migrations", "proto", "build.rs"].map(|e| root.join(c).join(e)))
+                .collect();
+            while let Some(path) = stack.pop() {
+                let Ok(meta) = std::fs::metadata(&path) else { continue };
+                if meta.is_dir() {
+                    stack.extend(std::fs::read_dir(&path).into_iter().flatten().flatten().map(|e| e.path()));
+                } else if !path.extension().is_some_and(|e| e == "rs" || e == "sql" || e == "proto") {
+                    continue;
+                } else if let Ok(m) = meta.modified() {
+                    if newest.as_ref().is_none_or(|(t, _)| m > *t) {
+                        newest = Some((m, path));
+                    }
+                }
+            }
+            newest
+        })
+        .as_ref()
 }
 
 /// A fresh scratch folder, removed on drop.
