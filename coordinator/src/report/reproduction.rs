@@ -8,7 +8,7 @@
 
 use goodbody_common::job::{CooptOutput, SweepOutput, TrainingOutput};
 use goodbody_common::optim::{Method, StopReason};
-use goodbody_common::sim::SimParams;
+use goodbody_common::sim::{Design, SimParams, Vec2};
 use goodbody_common::stats::{self, Correlation};
 use serde::Serialize;
 
@@ -160,9 +160,10 @@ fn design_text(d: &super::analysis::DesignSummary) -> String {
     format!("design {} ({:?}/{:?})", d.design, d.l1, d.l2)
 }
 
-/// A design is left-right symmetric when it is its own mirror image: `l1 = mirror(l2)`.
+/// A design is left-right symmetric when it is its own mirror image ([`Design::mirror`]).
 fn symmetric(l1: [f64; 2], l2: [f64; 2]) -> bool {
-    l1[0] == l2[0] && l1[1] == -l2[1]
+    let d = Design::new(Vec2::new(l1[0], l1[1]), Vec2::new(l2[0], l2[1]));
+    d.mirror() == d
 }
 
 /// Builds the table.
