@@ -21,9 +21,11 @@ pub fn bin(name: &str) -> PathBuf {
     let p = dir.join(name);
     assert!(p.exists(), "{} is missing: build the workspace binaries (cargo test --workspace does)", p.display());
     let built = std::fs::metadata(&p).and_then(|m| m.modified()).expect("binary's modification time");
-    if let Some((newest, source)) = newest_source() {
+    // The crates each binary is built from (`worker` does not depend on the coordinator).
+    let crates: &[&str] = if name == "worker" { &["common", "proto", "worker"] } else { &["common", "proto", "worker", "coordinator"] };
+    if let Some((newest, source)) = newest_source(crates) {
         assert!(
-            built >= *newest,
+            built >= newest,
             "{} is older than {}, which it is built from: run `cargo test --workspace` (or `cargo build --workspace`) so the tests do not run a stale binary",
             p.display(),
             source.display()
@@ -32,35 +34,35 @@ pub fn bin(name: &str) -> PathBuf {
     p
 }
 
-/// The most recently modified source of the binaries (the `.rs` files of their crates'
+/// The most recently modified source of the given crates (the `.rs` files of their
 /// `src/` and `build.rs`, migrations and `.proto` files: what every change to them
-/// rebuilds), looked up once per test process. Manifests are left out: a change to a
-/// dev-dependency does not rebuild a binary.
-fn newest_source() -> Option<&'static (std::time::SystemTime, PathBuf)> {
-    static NEWEST: std::sync::OnceLock<Option<(std::time::SystemTime, PathBuf)>> = std::sync::OnceLock::new();
-    NEWEST
-        .get_or_init(|| {
-            let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent()?;
-            let mut newest: Option<(std::time::SystemTime, PathBuf)> = None;
-            let mut stack: Vec<PathBuf> = ["common", "coordinator", "worker", "proto"]
-                .iter()
-                .flat_map(|c| ["src", "migrations", "proto", "build.rs"].map(|e| root.join(c).join(e)))
-                .collect();
-            while let Some(path) = stack.pop() {
-                let Ok(meta) = std::fs::metadata(&path) else { continue };
-                if meta.is_dir() {
-                    stack.extend(std::fs::read_dir(&path).into_iter().flatten().flatten().map(|e| e.path()));
-                } else if !path.extension().is_some_and(|e| e == "rs" || e == "sql" || e == "proto") {
-                    continue;
-                } else if let Ok(m) = meta.modified() {
-                    if newest.as_ref().is_none_or(|(t, _)| m > *t) {
-                        newest = Some((m, path));
-                    }
+/// rebuilds), looked up once per test process and set of crates. Manifests are left out:
+/// a change to a dev-dependency does not rebuild a binary.
+fn newest_source(crates: &'static [&'static str]) -> Option<(std::time::SystemTime, PathBuf)> {
+    type Newest = Option<(std::time::SystemTime, PathBuf)>;
+    static CACHE: std::sync::Mutex<Vec<(&'static [&'static str], Newest)>> = std::sync::Mutex::new(Vec::new());
+    let mut cache = CACHE.lock().unwrap_or_else(|e| e.into_inner());
+    if let Some((_, n)) = cache.iter().find(|(c, _)| *c == crates) {
+        return n.clone();
+    }
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent()?;
+    let mut newest: Newest = None;
+    let mut stack: Vec<PathBuf> =
+        crates.iter().flat_map(|c| ["src", "migrations", "proto", "build.rs"].map(|e| root.join(c).join(e))).collect();
+    while let Some(path) = stack.pop() {
+        let Ok(meta) = std::fs::metadata(&path) else { continue };
+        if meta.is_dir() {
+            stack.extend(std::fs::read_dir(&path).into_iter().flatten().flatten().map(|e| e.path()));
+        } else if path.extension().is_some_and(|e| e == "rs" || e == "sql" || e == "proto") {
+            if let Ok(m) = meta.modified() {
+                if newest.as_ref().is_none_or(|(t, _)| m > *t) {
+                    newest = Some((m, path));
                 }
             }
-            newest
-        })
-        .as_ref()
+        }
+    }
+    cache.push((crates, newest.clone()));
+    newest
 }
 
 /// A fresh scratch folder, removed on drop.
