@@ -46,7 +46,7 @@ fn main() {
         rowwise = Some((s, v));
     }
     for isa in [Isa::Avx512, Isa::Avx2, Isa::Baseline] {
-        if isa == Isa::Avx512 && Isa::detect() != Isa::Avx512 || isa == Isa::Avx2 && Isa::detect() == Isa::Baseline {
+        if !isa.available() {
             println!("antidiagonal {:<9} (not supported by this CPU)", isa.name());
             continue;
         }

@@ -38,7 +38,8 @@ pub fn dtw_distance(x: &[f64], y: &[f64]) -> f64 {
 }
 
 /// [`dtw_distance`] built for a chosen instruction set (for tests and measurements; all
-/// give the same bits). An instruction set the CPU lacks falls back to the baseline.
+/// give the same bits). An instruction set the CPU lacks falls back to the best it has,
+/// as in the kernel.
 pub fn dtw_distance_with(isa: Isa, x: &[f64], y: &[f64]) -> f64 {
     if x.is_empty() || y.is_empty() {
         return f64::INFINITY;
@@ -49,12 +50,7 @@ pub fn dtw_distance_with(isa: Isa, x: &[f64], y: &[f64]) -> f64 {
     }
     #[cfg(target_arch = "x86_64")]
     {
-        let usable = match (isa, Isa::detect()) {
-            (Isa::Avx512, Isa::Avx512) => Isa::Avx512,
-            (Isa::Avx512 | Isa::Avx2, Isa::Avx512 | Isa::Avx2) => Isa::Avx2,
-            _ => Isa::Baseline,
-        };
-        match usable {
+        match if isa.available() { isa } else { Isa::detect() } {
             // SAFETY: the CPU has the features these builds are compiled for.
             Isa::Avx512 => return unsafe { antidiagonal_avx512(x, y) },
             Isa::Avx2 => return unsafe { antidiagonal_avx2(x, y) },

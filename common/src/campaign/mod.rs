@@ -202,14 +202,19 @@ pub const MAX_JOBS: usize = 2_000_000;
 struct Ctx<'a> {
     source: &'a str,
     name: &'a str,
-    spans: Spans<'a>,
+    /// The document's spans, parsed only when an error needs them.
+    spans: std::cell::OnceCell<Spans<'a>>,
 }
 
 impl Ctx<'_> {
+    fn spans(&self) -> &Spans<'_> {
+        self.spans.get_or_init(|| Spans::parse(self.source))
+    }
+
     /// An error at key `table.key` (or the nearest table present on its path).
     fn err(&self, table: Option<&str>, key: &str, message: impl Into<String>) -> CampaignError {
         let path: Vec<&str> = table.into_iter().chain([key]).collect();
-        CampaignError::new(self.name, self.source, Some(path.join(".")), self.spans.key(&path), message.into())
+        CampaignError::new(self.name, self.source, Some(path.join(".")), self.spans().key(&path), message.into())
     }
 
     /// An error about the whole file.
@@ -221,16 +226,16 @@ impl Ctx<'_> {
     fn toml(&self, e: &toml::de::Error) -> CampaignError {
         let msg = e.message().trim().to_string();
         let span = e.span();
-        let mut key = span.as_ref().and_then(|s| self.spans.path_at(s));
+        let mut key = span.as_ref().and_then(|s| self.spans().path_at(s));
         // A missing key has no span of its own: the error points at the table that lacks it.
         if let Some(field) = msg.strip_prefix("missing field `").and_then(|m| m.split('`').next()) {
-            let mut path = span.as_ref().and_then(|s| self.spans.table_with_span(s)).unwrap_or_default();
+            let mut path = span.as_ref().and_then(|s| self.spans().table_with_span(s)).unwrap_or_default();
             path.push(field.to_string());
             key = Some(path.join("."));
         }
         // A duplicate key's span is the second occurrence: name it by its text within its table.
         if msg.contains("duplicate key") {
-            key = span.as_ref().and_then(|s| self.spans.duplicate_key(self.source, s));
+            key = span.as_ref().and_then(|s| self.spans().duplicate_key(self.source, s));
         }
         CampaignError::new(self.name, self.source, key, span, msg)
     }
@@ -238,7 +243,7 @@ impl Ctx<'_> {
 
 /// Parses and validates a campaign file and enumerates its jobs.
 pub fn parse(source: &str, source_name: &str) -> Result<Campaign, CampaignError> {
-    let cx = Ctx { source, name: source_name, spans: Spans::parse(source) };
+    let cx = Ctx { source, name: source_name, spans: std::cell::OnceCell::new() };
     let file: CampaignFile = toml::from_str(source).map_err(|e| cx.toml(&e))?;
     build(&file, &cx)
 }

@@ -172,11 +172,12 @@ fn summary(s: &SweepOutput) -> DesignSummary {
     }
 }
 
-fn best_by(sweeps: &[SweepOutput], f: impl Fn(&SweepOutput) -> f64) -> &SweepOutput {
-    let mut best = &sweeps[0];
+/// The design with the highest `f` (the lowest index on ties); `None` without designs.
+pub(super) fn best_by<'a>(sweeps: impl IntoIterator<Item = &'a SweepOutput>, f: impl Fn(&SweepOutput) -> f64) -> Option<&'a SweepOutput> {
+    let mut best: Option<&SweepOutput> = None;
     for s in sweeps {
-        if f(s) > f(best) || (f(s) == f(best) && s.design < best.design) {
-            best = s;
+        if best.is_none_or(|b| f(s) > f(b) || (f(s) == f(b) && s.design < b.design)) {
+            best = Some(s);
         }
     }
     best
@@ -314,8 +315,8 @@ pub fn analyze(records: &[ResultRecord], status: &StatusSummary) -> anyhow::Resu
             designs: sweeps.len(),
             derived_by_symmetry: sweeps.iter().filter(|s| s.derived_from.is_some()).count(),
             baseline,
-            best_ml: summary(best_by(&sweeps, |s| s.m_l)),
-            best_mci: summary(best_by(&sweeps, |s| s.m_ci)),
+            best_ml: summary(best_by(&sweeps, |s| s.m_l).expect("sweeps is not empty")),
+            best_mci: summary(best_by(&sweeps, |s| s.m_ci).expect("sweeps is not empty")),
             corr_ml_mci: stats::pearson(&x, &y),
             points: x.into_iter().zip(y).collect(),
         })

@@ -202,9 +202,7 @@ fn sweep_claims(i: &Inputs, claims: &mut Vec<Claim>) {
         };
         claims.push(Claim { id: id.into(), claim: what.into(), paper: paper_text.into(), ours, campaign: campaign.clone(), sample: "1 design".into(), verdict, note });
     }
-    let best = |f: fn(&SweepOutput) -> f64| -> Option<&SweepOutput> {
-        paper.iter().copied().max_by(|a, b| f(a).total_cmp(&f(b)).then(b.design.cmp(&a.design)))
-    };
+    let best = |f: fn(&SweepOutput) -> f64| super::analysis::best_by(paper.iter().copied(), f);
     let why = "model.md §1: the paper's prose and its code disagree on the integration (dt 0.1 × 100,000 steps against 0.05 × 10,000; only the code's reproduces the baseline); BENCHMARKS.md's 1-ulp table: a last-bit change of sin/cos moves individual designs' g counts, so the paper's Julia/libm build may rank designs differently; issue #19's ablation asks whether other settings give the paper's best designs";
     for (id, what, paper_value, f) in [
         ("sweep.best_ml", "highest learnability M_L over all designs", PAPER_BEST_ML, (|s: &SweepOutput| s.m_l) as fn(&SweepOutput) -> f64),
