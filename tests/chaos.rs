@@ -46,9 +46,6 @@ struct Figures {
     stale_refused: u32,
 }
 
-fn rt() -> tokio::runtime::Runtime {
-    tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap()
-}
 
 /// A fake worker speaking raw RPCs: takes noop leases and sits on them, or completes
 /// them twice.
@@ -66,7 +63,7 @@ impl Fake {
         let out = rt().block_on(async move {
             let mut c = WorkerClient::connect(url).await.ok()?;
             let w = c
-                .register(pb::RegisterRequest { protocol_version: goodbody_proto::PROTOCOL_VERSION, host: "fake".into(), pid: 1, slots: 1, ..Default::default() })
+                .register(pb::RegisterRequest { protocol_version: goodbody_proto::PROTOCOL_VERSION, host: "fake".into(), pid: 1, threads: 1, ..Default::default() })
                 .await
                 .ok()?
                 .into_inner()
@@ -77,7 +74,7 @@ impl Fake {
                 return Some((w, Some((lease.lease_id, false))));
             }
             if !lease.spec_json.contains("\"noop\"") {
-                c.release(pb::ReleaseRequest { worker_id: w, lease_ids: vec![lease.lease_id], reason: "shutdown".into() }).await.ok()?;
+                c.release(pb::ReleaseRequest { worker_id: w, lease_ids: vec![lease.lease_id], reason: pb::ReleaseReason::Shutdown as i32 }).await.ok()?;
                 return Some((w, None));
             }
             let req = pb::CompleteRequest {

@@ -6,13 +6,7 @@ use goodbody_proto::v1 as pb;
 use goodbody_proto::v1::worker_client::WorkerClient;
 use goodbody_tests::*;
 
-fn rt() -> tokio::runtime::Runtime {
-    tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap()
-}
 
-fn noop_output() -> String {
-    serde_json::to_string(&goodbody_common::job::JobOutput::Noop).unwrap()
-}
 
 #[test]
 fn completions_with_expired_or_replaced_leases_are_refused_and_not_stored() {
@@ -23,11 +17,11 @@ fn completions_with_expired_or_replaced_leases_are_refused_and_not_stored() {
     coordctl_ok(&["submit", campaign.to_str().unwrap(), "--coordinator", &coord.url()]);
     rt().block_on(async {
         let mut c = WorkerClient::connect(coord.url()).await.unwrap();
-        let e = c.register(pb::RegisterRequest { protocol_version: 99, slots: 1, ..Default::default() }).await.unwrap_err();
+        let e = c.register(pb::RegisterRequest { protocol_version: 99, threads: 1, ..Default::default() }).await.unwrap_err();
         assert_eq!(e.code(), tonic::Code::FailedPrecondition, "another protocol version is refused at registration");
         assert!(e.message().contains("protocol version 99"), "{e:?}");
         let reg = c
-            .register(pb::RegisterRequest { protocol_version: goodbody_proto::PROTOCOL_VERSION, host: "t".into(), pid: 1, slots: 1, ..Default::default() })
+            .register(pb::RegisterRequest { protocol_version: goodbody_proto::PROTOCOL_VERSION, host: "t".into(), pid: 1, threads: 1, ..Default::default() })
             .await
             .unwrap()
             .into_inner();
@@ -86,7 +80,7 @@ fn missing_or_wrong_tokens_are_unauthenticated() {
     coordctl_ok(&["status", "--coordinator", &url, "--token-file", token.to_str().unwrap()]);
     rt().block_on(async {
         let mut c = WorkerClient::connect(url.clone()).await.unwrap();
-        let e = c.register(pb::RegisterRequest { protocol_version: 1, slots: 1, ..Default::default() }).await.unwrap_err();
+        let e = c.register(pb::RegisterRequest { protocol_version: goodbody_proto::PROTOCOL_VERSION, threads: 1, ..Default::default() }).await.unwrap_err();
         assert_eq!(e.code(), tonic::Code::Unauthenticated);
     });
     let mut w = worker(&url, &["--token-file", wrong.to_str().unwrap()]);
@@ -212,7 +206,7 @@ fn prometheus_metrics_show_jobs_leases_and_rpc_latencies() {
     assert!(wait_exit(&mut w, Duration::from_secs(60)).success());
     rt().block_on(async {
         let mut c = WorkerClient::connect(url.clone()).await.unwrap();
-        let r = c.register(pb::RegisterRequest { protocol_version: 1, slots: 1, ..Default::default() }).await.unwrap().into_inner();
+        let r = c.register(pb::RegisterRequest { protocol_version: goodbody_proto::PROTOCOL_VERSION, threads: 1, ..Default::default() }).await.unwrap().into_inner();
         c.heartbeat(pb::HeartbeatRequest { worker_id: r.worker_id, lease_ids: vec![999] }).await.unwrap();
     });
     let mut sock = std::net::TcpStream::connect(&metrics_addr).unwrap();

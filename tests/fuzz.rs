@@ -80,12 +80,17 @@ enum Call {
     Complete(u64, u64, String, Vec<u8>, f64),
     CompleteMany(u64, Vec<(u64, String)>),
     Fail(u64, u64, String),
-    Release(u64, Vec<u64>, String),
+    Release(u64, Vec<u64>, i32),
     Submit(String),
-    Status(String),
-    Resubmit(bool, Vec<u64>, String, bool),
-    Export(String),
-    Cancel(Vec<u64>, String),
+    Status(i32),
+    Resubmit(bool, Vec<u64>, i32, bool),
+    Export(i32),
+    Cancel(Vec<u64>, i32),
+}
+
+/// An enum field's number: the defined values, a few past them, and anything.
+fn arb_enum() -> impl Strategy<Value = i32> {
+    prop_oneof![-1i32..7, any::<i32>()]
 }
 
 fn arb_call() -> impl Strategy<Value = Call> {
@@ -100,19 +105,18 @@ fn arb_call() -> impl Strategy<Value = Call> {
             .prop_map(|(w, l, j, b, c)| Call::Complete(w, l, j, b, c)),
         (id.clone(), proptest::collection::vec((0u64..20, arb_string()), 0..5)).prop_map(|(w, v)| Call::CompleteMany(w, v)),
         (id.clone(), 0u64..20, arb_string()).prop_map(|(w, l, e)| Call::Fail(w, l, e)),
-        (id.clone(), proptest::collection::vec(0u64..20, 0..4), arb_string()).prop_map(|(w, l, r)| Call::Release(w, l, r)),
+        (id.clone(), proptest::collection::vec(0u64..20, 0..4), arb_enum()).prop_map(|(w, l, r)| Call::Release(w, l, r)),
         prop_oneof![arb_string(), Just("name = \"z\"\n[noop]\ncount = 3\nmillis = 1\n".to_string())].prop_map(Call::Submit),
-        prop_oneof![arb_string(), Just("method".to_string()), Just("design".to_string())].prop_map(Call::Status),
-        (any::<bool>(), proptest::collection::vec(0u64..20, 0..3), prop_oneof![Just(String::new()), Just("noop".to_string()), arb_string()], any::<bool>())
-            .prop_map(|(f, j, p, d)| Call::Resubmit(f, j, p, d)),
-        arb_string().prop_map(Call::Export),
-        (proptest::collection::vec(0u64..20, 0..3), arb_string()).prop_map(|(j, p)| Call::Cancel(j, p)),
+        arb_enum().prop_map(Call::Status),
+        (any::<bool>(), proptest::collection::vec(0u64..20, 0..3), arb_enum(), any::<bool>()).prop_map(|(f, j, p, d)| Call::Resubmit(f, j, p, d)),
+        arb_enum().prop_map(Call::Export),
+        (proptest::collection::vec(0u64..20, 0..3), arb_enum()).prop_map(|(j, p)| Call::Cancel(j, p)),
     ]
 }
 
 async fn apply(c: &Service, call: Call) {
     match call {
-        Call::Register(v, slots, host) => drop(c.register(Request::new(pb::RegisterRequest { protocol_version: v, slots, host, ..Default::default() })).await),
+        Call::Register(v, slots, host) => drop(c.register(Request::new(pb::RegisterRequest { protocol_version: v, threads: slots, host, ..Default::default() })).await),
         Call::Acquire(w, n, r) => drop(c.acquire(Request::new(pb::AcquireRequest { worker_id: w, max_leases: n, remaining_seconds: r })).await),
         Call::Heartbeat(w, l) => drop(c.heartbeat(Request::new(pb::HeartbeatRequest { worker_id: w, lease_ids: l })).await),
         Call::Checkpoint(w, l, d, cpu) => drop(
@@ -184,7 +188,7 @@ fn oversized_messages_are_refused_with_a_clear_status() {
         assert!(matches!(e.code(), tonic::Code::OutOfRange | tonic::Code::ResourceExhausted), "{e:?}");
         assert!(e.message().to_lowercase().contains("message") || e.message().to_lowercase().contains("large"), "{e:?}");
         // The server is still fine afterwards.
-        let r = c.register(pb::RegisterRequest { protocol_version: 1, slots: 1, ..Default::default() }).await;
+        let r = c.register(pb::RegisterRequest { protocol_version: goodbody_proto::PROTOCOL_VERSION, threads: 1, ..Default::default() }).await;
         assert!(r.is_ok());
         let mut a = goodbody_proto::v1::admin_client::AdminClient::connect(url).await.unwrap();
         let big = "#".repeat(2 << 20);

@@ -9,6 +9,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
+pub use goodbody_test_support::{json, noop_campaign, noop_output, rt, Scratch};
+
 /// The path of a workspace binary (`coordinator`, `worker`, `coordctl`), checked to be
 /// newer than every source it is built from.
 ///
@@ -21,8 +23,12 @@ pub fn bin(name: &str) -> PathBuf {
     let p = dir.join(name);
     assert!(p.exists(), "{} is missing: build the workspace binaries (cargo test --workspace does)", p.display());
     let built = std::fs::metadata(&p).and_then(|m| m.modified()).expect("binary's modification time");
-    // The crates each binary is built from (`worker` does not depend on the coordinator).
-    let crates: &[&str] = if name == "worker" { &["common", "proto", "worker"] } else { &["common", "proto", "worker", "coordinator"] };
+    // The crates each binary is built from (folders under the workspace root).
+    let crates: &[&str] = match name {
+        "worker" => &["common", "proto", "worker"],
+        "coordinator" => &["common", "proto", "coordinator"],
+        _ => &["common", "proto", "worker", "coordinator", "coordinator/coordctl"],
+    };
     if let Some((newest, source)) = newest_source(crates) {
         assert!(
             built >= newest,
@@ -63,40 +69,6 @@ fn newest_source(crates: &'static [&'static str]) -> Option<(std::time::SystemTi
     }
     cache.push((crates, newest.clone()));
     newest
-}
-
-/// A fresh scratch folder, removed on drop.
-pub struct Scratch(pub PathBuf);
-
-impl Scratch {
-    /// A new folder named after the test.
-    pub fn new(name: &str) -> Self {
-        let p = std::env::temp_dir().join(format!("goodbody-{name}-{}-{}", std::process::id(), nanos()));
-        std::fs::create_dir_all(&p).expect("create scratch folder");
-        Self(p)
-    }
-
-    /// A path inside the folder.
-    pub fn path(&self, name: &str) -> PathBuf {
-        self.0.join(name)
-    }
-
-    /// Writes a file and returns its path.
-    pub fn write(&self, name: &str, text: &str) -> PathBuf {
-        let p = self.path(name);
-        std::fs::write(&p, text).expect("write scratch file");
-        p
-    }
-}
-
-impl Drop for Scratch {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
-
-fn nanos() -> u128 {
-    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().as_nanos()
 }
 
 /// Sends a signal to a child.

@@ -6,7 +6,7 @@
 
 use std::time::Instant;
 
-use goodbody_common::coopt::design_dtw;
+use goodbody_common::job::coopt::design_dtw;
 use goodbody_common::dtw::{dtw_distance_rowwise, dtw_distance_with};
 use goodbody_common::kernel::Isa;
 use goodbody_common::sim::{self, Design, Policy, SimParams, Stop};

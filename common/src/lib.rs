@@ -6,18 +6,17 @@
 
 pub mod campaign;
 pub mod checkpoint;
-pub mod coopt;
 pub mod dtw;
 pub mod error;
 pub mod job;
 pub mod kernel;
 pub mod math;
+pub mod names;
 pub mod sim;
 pub mod stats;
 pub mod optim;
 pub mod rng;
 pub mod sweep;
-pub mod training;
 pub mod trig;
 
 pub use error::SpecError;

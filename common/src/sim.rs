@@ -31,6 +31,26 @@ pub struct Vec2 {
     pub y: f64,
 }
 
+/// Serialises a [`Vec2`] as `[x, y]`, the form of every result document, export and
+/// report (`#[serde(with = "crate::sim::pair")]`); specs keep the `{x, y}` form they
+/// were stored with.
+pub mod pair {
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    use super::Vec2;
+
+    /// Writes `[x, y]`.
+    pub fn serialize<S: Serializer>(v: &Vec2, s: S) -> Result<S::Ok, S::Error> {
+        [v.x, v.y].serialize(s)
+    }
+
+    /// Reads `[x, y]`.
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec2, D::Error> {
+        let [x, y] = <[f64; 2]>::deserialize(d)?;
+        Ok(Vec2::new(x, y))
+    }
+}
+
 impl Vec2 {
     /// Builds a vector from its two coordinates.
     pub const fn new(x: f64, y: f64) -> Self {
@@ -193,6 +213,33 @@ impl State {
     }
 }
 
+/// A named set of simulation parameters (model.md §1: the reference code's and the
+/// paper prose's integration settings).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Preset {
+    /// dt 0.05 × 10,000 steps, as the reference code integrates.
+    #[default]
+    Reference,
+    /// dt 0.1 × 100,000 steps, as the paper's prose states.
+    Prose,
+}
+
+impl Preset {
+    /// Both presets.
+    pub const ALL: [Preset; 2] = [Preset::Reference, Preset::Prose];
+
+    /// The preset's name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Preset::Reference => "reference",
+            Preset::Prose => "prose",
+        }
+    }
+}
+
+crate::names::named!(Preset, "simulation preset");
+
+
 /// Integration and task parameters.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct SimParams {
@@ -225,16 +272,11 @@ impl SimParams {
         Self { dt: 0.1, steps: 100_000, ..Self::reference() }
     }
 
-    /// Looks a preset up by name (`reference` or `prose`).
-    pub fn preset(name: &str) -> Result<Self, SpecError> {
-        match name {
-            "reference" => Ok(Self::reference()),
-            "prose" => Ok(Self::paper_prose()),
-            other => Err(SpecError::UnknownName {
-                what: "simulation preset".into(),
-                name: other.into(),
-                expected: "reference, prose".into(),
-            }),
+    /// The parameters of a named preset.
+    pub fn preset(preset: Preset) -> Self {
+        match preset {
+            Preset::Reference => Self::reference(),
+            Preset::Prose => Self::paper_prose(),
         }
     }
 

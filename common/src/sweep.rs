@@ -313,7 +313,7 @@ impl DesignSweep {
 
 /// Which simulator computes a sweep.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
+#[serde(rename_all = "kebab-case")]
 pub enum Engine {
     /// The batched SIMD kernel of [`crate::kernel`] (the default).
     #[default]
@@ -329,6 +329,9 @@ pub enum Engine {
 }
 
 impl Engine {
+    /// Every engine.
+    pub const ALL: [Engine; 4] = [Engine::Fast, Engine::Reference, Engine::FastLibm, Engine::ReferenceLibm];
+
     /// The engine's name.
     pub fn name(self) -> &'static str {
         match self {
@@ -341,17 +344,7 @@ impl Engine {
 
     /// Parses an engine name (`fast`, `reference`, `fast-libm` or `reference-libm`).
     pub fn parse(name: &str) -> Result<Self, SpecError> {
-        match name {
-            "fast" => Ok(Engine::Fast),
-            "reference" => Ok(Engine::Reference),
-            "fast-libm" => Ok(Engine::FastLibm),
-            "reference-libm" => Ok(Engine::ReferenceLibm),
-            other => Err(SpecError::UnknownName {
-                what: "engine".into(),
-                name: other.into(),
-                expected: "fast, reference, fast-libm, reference-libm".into(),
-            }),
-        }
+        <Self as crate::names::Named>::parse(name)
     }
 
     /// The engine with the same sine/cosine and the other simulator (fast ↔ reference).
@@ -456,3 +449,5 @@ pub fn unpack_overlap(packed: &[u8], n: usize) -> Option<Vec<u8>> {
     let out: Vec<u8> = (0..n).map(|k| (packed[k / 2] >> (4 * (k % 2))) & 0x0f).collect();
     out.iter().all(|&v| v as usize <= ENVIRONMENTS).then_some(out)
 }
+
+crate::names::named!(Engine, "engine");

@@ -154,11 +154,11 @@ fn a_sweep_spec_listing_a_symmetry_that_fixes_its_design_is_refused() {
     // Design 2 is ((-0.5, -0.5), (-0.5, 0.5)), its own mirror image.
     let self_mirror = 2;
     assert_eq!(grid.mirror_index(self_mirror), Some(self_mirror));
-    let spec = JobSpec::Sweep { design: self_mirror, grid, params: SimParams::reference(), mirror: false, symmetric: vec![Symmetry::Mirror] };
+    let spec = JobSpec::Sweep { design: self_mirror, grid, params: SimParams::reference(), symmetric: vec![Symmetry::Mirror] };
     assert!(spec.validate().is_err());
-    let twice = JobSpec::Sweep { design: 0, grid, params: SimParams::reference(), mirror: false, symmetric: vec![Symmetry::Mirror, Symmetry::Mirror] };
+    let twice = JobSpec::Sweep { design: 0, grid, params: SimParams::reference(), symmetric: vec![Symmetry::Mirror, Symmetry::Mirror] };
     assert!(twice.validate().is_err());
-    let fine = JobSpec::Sweep { design: 0, grid, params: SimParams::reference(), mirror: false, symmetric: vec![Symmetry::Mirror, Symmetry::Negation] };
+    let fine = JobSpec::Sweep { design: 0, grid, params: SimParams::reference(), symmetric: vec![Symmetry::Mirror, Symmetry::Negation] };
     assert!(fine.validate().is_ok());
 }
 
@@ -224,4 +224,23 @@ fn results_stored_with_the_old_mirror_field_still_expand_to_both_designs() {
     assert_eq!(both[1].derived_from, Some(1));
     // The mirror's overlap is the transpose: entry (0, 1) moves to (1, 0).
     assert_eq!(sweep::unpack_overlap(&both[1].overlap_packed, 4).unwrap(), vec![0, 0, 1, 0]);
+}
+
+#[test]
+fn specs_stored_with_the_old_mirror_flag_read_as_the_mirror_symmetry() {
+    use goodbody_common::sim::SimParams;
+    use goodbody_common::sweep::{Grid, Symmetry};
+    let current = JobSpec::Sweep { design: 1, grid: Grid::new(3, 2).unwrap(), params: SimParams::reference(), symmetric: vec![Symmetry::Mirror] };
+    let mut old = serde_json::to_value(&current).unwrap();
+    let doc = old.as_object_mut().unwrap();
+    doc.remove("symmetric");
+    doc.insert("mirror".into(), true.into());
+    let read: JobSpec = serde_json::from_value(old.clone()).unwrap();
+    assert_eq!(read, current);
+    assert_eq!(read.sweep_partners(), current.sweep_partners());
+    old["mirror"] = false.into();
+    let none: JobSpec = serde_json::from_value(old).unwrap();
+    assert!(none.sweep_partners().is_empty());
+    // What is written is the current form only.
+    assert!(!serde_json::to_string(&read).unwrap().contains("mirror"));
 }

@@ -2,11 +2,11 @@
 //! checkpoint-resume bit identity of whole jobs.
 
 use goodbody_common::checkpoint;
-use goodbody_common::coopt::{self, CooptJob, CooptSpec, Variant};
+use goodbody_common::job::coopt::{self, CooptJob, CooptSpec, Variant};
 use goodbody_common::optim::{Budget, Method, StopReason};
 use goodbody_common::rng::Rng;
 use goodbody_common::sim::{Design, SimParams, Vec2};
-use goodbody_common::training::{self, TrainingJob, TrainingSpec, CHECKPOINT_KIND};
+use goodbody_common::job::training::{self, TrainingJob, TrainingSpec, CHECKPOINT_KIND};
 
 fn short_params() -> SimParams {
     SimParams { steps: 2000, ..SimParams::reference() }
@@ -14,7 +14,7 @@ fn short_params() -> SimParams {
 
 fn training_job(design: Design, method: Method, budget: Budget, params: SimParams, seed: u64) -> TrainingJob {
     let spec = TrainingSpec { budget, params, ..TrainingSpec::new(design, method) };
-    TrainingJob::new(spec, Rng::for_job(1, &training::job_key(&design, method, seed))).unwrap()
+    TrainingJob::new(spec, Rng::for_job(1, &training::identity(&design, method, seed))).unwrap()
 }
 
 #[test]
@@ -80,7 +80,7 @@ fn coopt_job(variant: Variant, seed: u64) -> CooptJob {
     spec.borg.budget = Budget::evals(150);
     spec.params = short_params();
     spec.dtw_stride = 20;
-    CooptJob::new(spec, Rng::for_job(1, &coopt::job_key(variant, seed))).unwrap()
+    CooptJob::new(spec, Rng::for_job(1, &coopt::identity(variant, seed))).unwrap()
 }
 
 #[test]

@@ -1,31 +1,89 @@
-//! The one conversion module between protobuf messages and the coordinator's records.
+//! The one conversion module between protobuf messages and the coordinator's records,
+//! for both ends: the services (records to the wire) and `coordctl`'s remote source
+//! (the wire to records). Provenance converts in the proto crate, next to its type.
 
+use goodbody_common::job::Phase;
 use goodbody_proto::v1 as pb;
 
+use crate::error::{CoordError, CoordResult};
 use crate::records::{
-    LeaseCheck, LeaseGrant, PhaseCount, Provenance, ResultRecord, SlurmIds, StateCounts, StatusSummary, SubmitSummary,
+    GroupBy, LeaseCheck, LeaseGrant, PhaseCount, ResultRecord, Selector, StateCounts, StatusSummary, SubmitSummary,
     WorkerRecord, WorkerRegistration,
 };
 
-/// SLURM ids from the wire.
-pub fn slurm_from(s: Option<pb::Slurm>) -> SlurmIds {
-    let s = s.unwrap_or_default();
-    SlurmIds { job_id: s.job_id, array_job_id: s.array_job_id, array_task_id: s.array_task_id, restart_count: s.restart_count }
+/// A phase to the wire.
+pub fn phase_to(p: Phase) -> i32 {
+    (match p {
+        Phase::Sweep => pb::Phase::Sweep,
+        Phase::Training => pb::Phase::Training,
+        Phase::Coopt => pb::Phase::Coopt,
+        Phase::Noop => pb::Phase::Noop,
+    }) as i32
 }
 
-/// SLURM ids to the wire.
-pub fn slurm_to(s: &SlurmIds) -> pb::Slurm {
-    pb::Slurm {
-        job_id: s.job_id.clone(),
-        array_job_id: s.array_job_id.clone(),
-        array_task_id: s.array_task_id.clone(),
-        restart_count: s.restart_count,
+/// An optional phase to the wire (`None`: unspecified, every phase).
+pub fn phase_option_to(p: Option<Phase>) -> i32 {
+    p.map(phase_to).unwrap_or(pb::Phase::Unspecified as i32)
+}
+
+/// A phase from the wire; `None` when unspecified.
+pub fn phase_from(v: i32) -> CoordResult<Option<Phase>> {
+    match pb::Phase::try_from(v) {
+        Ok(pb::Phase::Unspecified) => Ok(None),
+        Ok(pb::Phase::Sweep) => Ok(Some(Phase::Sweep)),
+        Ok(pb::Phase::Training) => Ok(Some(Phase::Training)),
+        Ok(pb::Phase::Coopt) => Ok(Some(Phase::Coopt)),
+        Ok(pb::Phase::Noop) => Ok(Some(Phase::Noop)),
+        Err(_) => Err(CoordError::InvalidArgument(format!("unknown phase number {v}"))),
+    }
+}
+
+/// A phase the wire must name.
+pub fn phase_required(v: i32) -> CoordResult<Phase> {
+    phase_from(v)?.ok_or_else(|| CoordError::InvalidArgument("the phase is missing".into()))
+}
+
+/// A grouping to the wire.
+pub fn group_by_to(g: GroupBy) -> i32 {
+    (match g {
+        GroupBy::Phase => pb::GroupBy::Phase,
+        GroupBy::Method => pb::GroupBy::Method,
+        GroupBy::Design => pb::GroupBy::Design,
+    }) as i32
+}
+
+/// A grouping from the wire.
+pub fn group_by_from(v: i32) -> CoordResult<GroupBy> {
+    match pb::GroupBy::try_from(v) {
+        Ok(pb::GroupBy::Phase) => Ok(GroupBy::Phase),
+        Ok(pb::GroupBy::Method) => Ok(GroupBy::Method),
+        Ok(pb::GroupBy::Design) => Ok(GroupBy::Design),
+        Err(_) => Err(CoordError::InvalidArgument(format!("unknown grouping number {v}"))),
+    }
+}
+
+/// A job selection to the wire: (failed, job ids, phase).
+pub fn selector_to(sel: &Selector) -> (bool, Vec<u64>, i32) {
+    match sel {
+        Selector::Failed => (true, vec![], phase_option_to(None)),
+        Selector::Jobs(ids) => (false, ids.clone(), phase_option_to(None)),
+        Selector::Phase(p) => (false, vec![], phase_to(*p)),
+    }
+}
+
+/// A job selection from the wire: exactly one of failed, job ids, a phase.
+pub fn selector_from(failed: bool, ids: Vec<u64>, phase: i32) -> CoordResult<Selector> {
+    match (failed, ids.is_empty(), phase_from(phase)?) {
+        (true, true, None) => Ok(Selector::Failed),
+        (false, false, None) => Ok(Selector::Jobs(ids)),
+        (false, true, Some(p)) => Ok(Selector::Phase(p)),
+        _ => Err(CoordError::InvalidArgument("choose exactly one of: failed jobs, job ids, a phase".into())),
     }
 }
 
 /// A registration from the wire.
 pub fn registration_from(r: pb::RegisterRequest) -> WorkerRegistration {
-    WorkerRegistration { host: r.host, pid: r.pid, slots: r.slots, slurm: slurm_from(r.slurm), build: r.build }
+    WorkerRegistration { host: r.host, pid: r.pid, threads: r.threads, slurm: r.slurm.into(), build: r.build }
 }
 
 /// A lease to the wire.
@@ -33,7 +91,7 @@ pub fn lease_to(g: LeaseGrant) -> pb::Lease {
     pb::Lease {
         lease_id: g.lease_id,
         job_id: g.job_id,
-        job_key: g.identity,
+        identity: g.identity,
         attempt: g.attempt,
         spec_json: g.spec_json,
         checkpoint: g.checkpoint,
@@ -45,23 +103,6 @@ pub fn lease_to(g: LeaseGrant) -> pb::Lease {
 /// A heartbeat answer to the wire.
 pub fn lease_check_to(c: LeaseCheck) -> pb::LeaseState {
     pb::LeaseState { lease_id: c.lease_id, valid: c.valid, reason: c.reason, expires_at_ms: c.expires_ms.max(0) as u64 }
-}
-
-/// Provenance from the wire.
-pub fn provenance_from(p: Option<pb::Provenance>) -> Provenance {
-    let p = p.unwrap_or_default();
-    Provenance { host: p.host, slurm: slurm_from(p.slurm), cpu_seconds: p.cpu_seconds, wall_seconds: p.wall_seconds, build: p.build }
-}
-
-/// Provenance to the wire.
-pub fn provenance_to(p: &Provenance) -> pb::Provenance {
-    pb::Provenance {
-        host: p.host.clone(),
-        slurm: Some(slurm_to(&p.slurm)),
-        cpu_seconds: p.cpu_seconds,
-        wall_seconds: p.wall_seconds,
-        build: p.build.clone(),
-    }
 }
 
 fn counts_to(c: &StateCounts) -> pb::StateCounts {
@@ -109,17 +150,21 @@ pub fn submit_to(s: &SubmitSummary) -> pb::SubmitReply {
     pb::SubmitReply {
         campaign_id: s.campaign_id,
         name: s.name.clone(),
-        phases: s.phases.iter().map(|p| pb::PhaseCount { phase: p.phase.clone(), total: p.total, added: p.added }).collect(),
+        phases: s.phases.iter().map(|p| pb::PhaseCount { phase: phase_to(p.phase), total: p.total, added: p.added }).collect(),
     }
 }
 
 /// A submission summary from the wire.
-pub fn submit_from(r: pb::SubmitReply) -> SubmitSummary {
-    SubmitSummary {
+pub fn submit_from(r: pb::SubmitReply) -> CoordResult<SubmitSummary> {
+    Ok(SubmitSummary {
         campaign_id: r.campaign_id,
         name: r.name,
-        phases: r.phases.into_iter().map(|p| PhaseCount { phase: p.phase, total: p.total, added: p.added }).collect(),
-    }
+        phases: r
+            .phases
+            .into_iter()
+            .map(|p| Ok(PhaseCount { phase: phase_required(p.phase)?, total: p.total, added: p.added }))
+            .collect::<CoordResult<_>>()?,
+    })
 }
 
 /// A result row to the wire.
@@ -127,27 +172,27 @@ pub fn result_to(r: ResultRecord) -> pb::ResultRow {
     pb::ResultRow {
         job_id: r.job_id,
         job_key: r.job_key,
-        phase: r.phase,
+        phase: phase_to(r.phase),
         result_json: r.result_json,
         blob: r.blob,
         attempt: r.attempt,
         worker_id: r.worker_id,
-        provenance: Some(provenance_to(&r.provenance)),
+        provenance: Some((&r.provenance).into()),
     }
 }
 
 /// A result row from the wire.
-pub fn result_from(r: pb::ResultRow) -> ResultRecord {
-    ResultRecord {
+pub fn result_from(r: pb::ResultRow) -> CoordResult<ResultRecord> {
+    Ok(ResultRecord {
         job_id: r.job_id,
         job_key: r.job_key,
-        phase: r.phase,
+        phase: phase_required(r.phase)?,
         result_json: r.result_json,
         blob: r.blob,
         attempt: r.attempt,
         worker_id: r.worker_id,
-        provenance: provenance_from(r.provenance),
-    }
+        provenance: r.provenance.into(),
+    })
 }
 
 /// A worker record to the wire.
@@ -156,8 +201,8 @@ pub fn worker_to(w: WorkerRecord) -> pb::WorkerInfo {
         worker_id: w.worker_id,
         host: w.registration.host,
         pid: w.registration.pid,
-        slots: w.registration.slots,
-        slurm: Some(slurm_to(&w.registration.slurm)),
+        threads: w.registration.threads,
+        slurm: Some((&w.registration.slurm).into()),
         last_seen_ms: w.last_seen_ms.max(0) as u64,
         alive: w.alive,
         leases: w.leases,
@@ -168,13 +213,7 @@ pub fn worker_to(w: WorkerRecord) -> pb::WorkerInfo {
 pub fn worker_from(w: pb::WorkerInfo) -> WorkerRecord {
     WorkerRecord {
         worker_id: w.worker_id,
-        registration: WorkerRegistration {
-            host: w.host,
-            pid: w.pid,
-            slots: w.slots,
-            slurm: slurm_from(w.slurm),
-            build: String::new(),
-        },
+        registration: WorkerRegistration { host: w.host, pid: w.pid, threads: w.threads, slurm: w.slurm.into(), build: String::new() },
         last_seen_ms: w.last_seen_ms as i64,
         alive: w.alive,
         leases: w.leases,

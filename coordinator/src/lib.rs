@@ -1,20 +1,13 @@
-//! The goodbody coordinator crate: the gRPC coordinator with its SQLite store, and
-//! the `coordctl` command line.
+//! The goodbody coordinator: the gRPC services over one SQLite store, the lease rules,
+//! and the server that runs them. It knows nothing of workers' insides, plotting or
+//! progress bars: `coordctl` (its own package, `coordinator/coordctl/`) and the worker
+//! build on it and on the wire crate (`goodbody-proto`).
 
-pub mod bench;
-pub mod cli;
-pub mod client;
 pub mod convert;
-pub mod ctl;
-pub mod embedded;
 pub mod error;
-pub mod export;
 pub mod lease;
-pub mod local;
 pub mod metrics;
 pub mod records;
-pub mod report;
 pub mod server;
 pub mod service;
 pub mod store;
-pub mod verify;

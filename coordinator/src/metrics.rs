@@ -111,10 +111,29 @@ impl Metrics {
     }
 }
 
-/// Serves `GET /metrics` on `listener` until the task is aborted.
-pub async fn serve(listener: TcpListener, metrics: Arc<Metrics>, store: Store, clock: Arc<dyn Clock>, alive_within_ms: i64) {
+/// Serves `GET /metrics` on `listener` until `stop` turns true. A failed accept (out of
+/// file descriptors, say) is logged and retried after a pause, never in a busy loop.
+pub async fn serve(
+    listener: TcpListener,
+    metrics: Arc<Metrics>,
+    store: Store,
+    clock: Arc<dyn Clock>,
+    alive_within_ms: i64,
+    mut stop: tokio::sync::watch::Receiver<bool>,
+) {
     loop {
-        let Ok((mut sock, _)) = listener.accept().await else { continue };
+        let accepted = tokio::select! {
+            a = listener.accept() => a,
+            _ = stop.wait_for(|s| *s) => return,
+        };
+        let mut sock = match accepted {
+            Ok((sock, _)) => sock,
+            Err(e) => {
+                tracing::warn!(error = %e, "metrics: accept failed; pausing");
+                tokio::time::sleep(std::time::Duration::from_millis(100)).await;
+                continue;
+            }
+        };
         let (metrics, store, clock) = (metrics.clone(), store.clone(), clock.clone());
         tokio::spawn(async move {
             let mut buf = [0u8; 2048];

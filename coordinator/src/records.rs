@@ -1,20 +1,10 @@
 //! The coordinator's own records: what the store returns and the services and
 //! `coordctl` exchange, free of protobuf and SQL types.
 
+use goodbody_common::job::Phase;
 use serde::Serialize;
 
-/// SLURM identity of a worker's allocation (empty strings outside SLURM).
-#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize)]
-pub struct SlurmIds {
-    /// `SLURM_JOB_ID`.
-    pub job_id: String,
-    /// `SLURM_ARRAY_JOB_ID`.
-    pub array_job_id: String,
-    /// `SLURM_ARRAY_TASK_ID`.
-    pub array_task_id: String,
-    /// `SLURM_RESTART_COUNT`.
-    pub restart_count: u32,
-}
+pub use goodbody_proto::provenance::{Provenance, SlurmIds};
 
 /// A worker announcing itself.
 #[derive(Debug, Clone, Default, PartialEq, Eq, Serialize)]
@@ -23,8 +13,8 @@ pub struct WorkerRegistration {
     pub host: String,
     /// Process id.
     pub pid: u32,
-    /// Concurrent job slots.
-    pub slots: u32,
+    /// Jobs it runs at once (its `--threads`).
+    pub threads: u32,
     /// SLURM identity.
     pub slurm: SlurmIds,
     /// Build version.
@@ -65,28 +55,13 @@ pub struct LeaseCheck {
     pub expires_ms: i64,
 }
 
-/// Provenance of a result.
-#[derive(Debug, Clone, Default, PartialEq, Serialize)]
-pub struct Provenance {
-    /// Host.
-    pub host: String,
-    /// SLURM identity.
-    pub slurm: SlurmIds,
-    /// CPU seconds the job took (summed over its attempts' checkpoints).
-    pub cpu_seconds: f64,
-    /// Wall seconds of the final attempt.
-    pub wall_seconds: f64,
-    /// Build version.
-    pub build: String,
-}
-
 /// One result a worker hands in.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Completion {
     /// The lease it was computed under.
     pub lease_id: u64,
     /// The phase of the output.
-    pub phase: String,
+    pub phase: Phase,
     /// The output, JSON.
     pub payload: String,
     /// Its binary side-car.
@@ -140,10 +115,10 @@ pub struct StatusSummary {
 pub struct ResultRecord {
     /// Job id.
     pub job_id: u64,
-    /// Job key (campaign/identity).
+    /// Job key: `campaign:identity`, unique over every campaign of a database.
     pub job_key: String,
     /// Phase.
-    pub phase: String,
+    pub phase: Phase,
     /// The output, JSON.
     pub result_json: String,
     /// The binary side-car (packed overlap matrix for sweeps).
@@ -208,7 +183,7 @@ pub struct WorkerRecord {
 #[derive(Debug, Clone, PartialEq, Eq, Serialize)]
 pub struct PhaseCount {
     /// Phase.
-    pub phase: String,
+    pub phase: Phase,
     /// Jobs of the campaign in this phase.
     pub total: u64,
     /// Jobs this submission added.
@@ -234,16 +209,18 @@ pub enum Selector {
     /// These jobs.
     Jobs(Vec<u64>),
     /// Every job of a phase.
-    Phase(String),
+    Phase(Phase),
 }
 
 /// How `status` groups jobs.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
 pub enum GroupBy {
     /// By phase.
+    #[default]
     Phase,
     /// By optimizer (training and co-optimization jobs).
     Method,
     /// By design index (sweep and training jobs).
     Design,
 }
+

@@ -1,5 +1,11 @@
 //! Running the coordinator: the gRPC server on a given listener, the bearer-token
-//! check, optional TLS, and the lease reaper, all stopped by one shutdown future.
+//! check, optional TLS, the lease reaper and the metrics endpoint.
+//!
+//! Shutdown has one owner: the future the caller passes to [`run`]. When it resolves,
+//! the gRPC server stops taking requests and finishes those in flight, then `run`
+//! tells its background tasks (reaper, metrics) through one `watch` channel, waits for
+//! them to end, and returns. The store belongs to the caller: `run` takes a handle and never closes it,
+//! so an embedding program (`coordctl run`) goes on using the same store afterwards.
 
 use std::future::Future;
 use std::sync::Arc;
@@ -8,6 +14,7 @@ use std::time::Duration;
 use goodbody_proto::v1::admin_server::AdminServer;
 use goodbody_proto::v1::worker_server::WorkerServer;
 use tokio::net::TcpListener;
+use tokio::sync::watch;
 use tonic::service::interceptor::InterceptedService;
 use tonic::transport::{Identity, Server, ServerTlsConfig};
 use tonic::{Request, Status};
@@ -87,32 +94,16 @@ pub async fn run(
     }
     let metrics = Arc::new(Metrics::default());
     let coordinator = Coordinator { store: store.clone(), clock: clock.clone(), policy: config.policy, metrics: metrics.clone() };
-    let metrics_task = match config.metrics {
-        Some(addr) => {
-            let l = TcpListener::bind(addr).await.map_err(|e| anyhow::anyhow!("metrics address {addr}: {e}"))?;
-            tracing::info!(addr = %l.local_addr()?, "metrics at /metrics");
-            println!("metrics on {}", l.local_addr()?);
-            Some(tokio::spawn(crate::metrics::serve(l, metrics.clone(), store.clone(), clock.clone(), 3 * config.policy.ttl_ms)))
-        }
-        None => None,
-    };
-    let reaper = {
-        let (store, policy, clock, every, metrics) = (store.clone(), config.policy, clock.clone(), config.reap_interval, metrics.clone());
-        tokio::spawn(async move {
-            let mut tick = tokio::time::interval(every);
-            loop {
-                tick.tick().await;
-                match store.reap(&policy, clock.now_ms()).await {
-                    Ok(0) => {}
-                    Ok(n) => {
-                        Metrics::add(&metrics.leases_expired, n);
-                        tracing::info!(leases = n, "expired leases returned their jobs to pending");
-                    }
-                    Err(e) => tracing::warn!(error = %e, "lease reaper failed"),
-                }
-            }
-        })
-    };
+    let (stop_tasks, stopping) = watch::channel(false);
+    let mut tasks = Vec::new();
+    if let Some(addr) = config.metrics {
+        let l = TcpListener::bind(addr).await.map_err(|e| anyhow::anyhow!("metrics address {addr}: {e}"))?;
+        tracing::info!(addr = %l.local_addr()?, "metrics at /metrics");
+        println!("metrics on {}", l.local_addr()?);
+        let serve = crate::metrics::serve(l, metrics.clone(), store.clone(), clock.clone(), 3 * config.policy.ttl_ms, stopping.clone());
+        tasks.push(tokio::spawn(serve));
+    }
+    tasks.push(tokio::spawn(reap(store.clone(), config.policy, clock.clone(), config.reap_interval, metrics.clone(), stopping)));
     let auth = Auth::new(config.token.as_deref());
     let worker = WorkerServer::new(coordinator.clone()).max_decoding_message_size(MAX_MESSAGE_BYTES);
     let admin = AdminServer::new(coordinator).max_decoding_message_size(MAX_MESSAGE_BYTES).max_encoding_message_size(1 << 30);
@@ -125,12 +116,32 @@ pub async fn run(
         .add_service(InterceptedService::new(admin, auth))
         .serve_with_incoming_shutdown(tonic::transport::server::TcpIncoming::from(listener).with_nodelay(Some(true)), shutdown)
         .await;
-    reaper.abort();
-    if let Some(m) = metrics_task {
-        m.abort();
+    let _ = stop_tasks.send(true);
+    for t in tasks {
+        if let Err(e) = t.await {
+            tracing::warn!(error = %e, "a coordinator task panicked");
+        }
     }
-    store.close().await;
     result.map_err(Into::into)
+}
+
+/// Returns the jobs of expired leases to pending every `every`, until told to stop.
+async fn reap(store: Store, policy: LeasePolicy, clock: Arc<dyn Clock>, every: Duration, metrics: Arc<Metrics>, mut stop: watch::Receiver<bool>) {
+    let mut tick = tokio::time::interval(every);
+    loop {
+        tokio::select! {
+            _ = tick.tick() => {}
+            _ = stop.wait_for(|s| *s) => return,
+        }
+        match store.reap(&policy, clock.now_ms()).await {
+            Ok(0) => {}
+            Ok(n) => {
+                Metrics::add(&metrics.leases_expired, n);
+                tracing::info!(leases = n, "expired leases returned their jobs to pending");
+            }
+            Err(e) => tracing::warn!(error = %e, "lease reaper failed"),
+        }
+    }
 }
 
 #[cfg(test)]

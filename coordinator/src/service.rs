@@ -13,7 +13,7 @@ use crate::convert;
 use crate::error::CoordError;
 use crate::lease::{Clock, LeasePolicy};
 use crate::metrics::Metrics;
-use crate::records::{Completion, GroupBy, Selector};
+use crate::records::{Completion, Selector};
 use crate::store::Store;
 
 /// Most leases one request may ask for or heartbeat.
@@ -57,7 +57,7 @@ fn completion(r: pb::CompleteRequest) -> Result<Completion, Status> {
     }
     let output: JobOutput = serde_json::from_str(&r.result_json).map_err(|e| invalid(format!("result is not a job output: {e}")))?;
     output.validate().map_err(|e| invalid(format!("result rejected: {e}")))?;
-    let provenance = convert::provenance_from(r.provenance);
+    let provenance: crate::records::Provenance = r.provenance.into();
     let times_ok = provenance.cpu_seconds.is_finite()
         && provenance.cpu_seconds >= 0.0
         && provenance.wall_seconds.is_finite()
@@ -65,7 +65,7 @@ fn completion(r: pb::CompleteRequest) -> Result<Completion, Status> {
     if !times_ok {
         return Err(invalid("provenance times must be finite numbers >= 0"));
     }
-    Ok(Completion { lease_id: r.lease_id, phase: output.phase().name().into(), payload: r.result_json, blob: r.blob, provenance })
+    Ok(Completion { lease_id: r.lease_id, phase: output.phase(), payload: r.result_json, blob: r.blob, provenance })
 }
 
 fn item_result(lease_id: u64, r: Result<bool, Status>) -> pb::ItemResult {
@@ -83,8 +83,8 @@ impl Worker for Coordinator {
         if r.protocol_version != PROTOCOL_VERSION {
             return Err(CoordError::Protocol { found: r.protocol_version, expected: PROTOCOL_VERSION }.into());
         }
-        if r.slots == 0 || r.slots > 4096 {
-            return Err(invalid(format!("slots must be 1..4096, got {}", r.slots)));
+        if r.threads == 0 || r.threads > 4096 {
+            return Err(invalid(format!("threads must be 1..4096, got {}", r.threads)));
         }
         let id = self.store.register_worker(&convert::registration_from(r), self.now()).await?;
         Ok(Response::new(pb::RegisterReply {
@@ -197,36 +197,12 @@ impl Worker for Coordinator {
         if r.lease_ids.len() > MAX_LEASES_PER_REQUEST {
             return Err(invalid(format!("at most {MAX_LEASES_PER_REQUEST} leases per release")));
         }
-        if r.reason != "preempted" && r.reason != "shutdown" {
-            return Err(invalid(format!("release reason must be 'preempted' or 'shutdown', got '{}'", r.reason)));
+        match pb::ReleaseReason::try_from(r.reason) {
+            Ok(pb::ReleaseReason::Preempted | pb::ReleaseReason::Shutdown) => {}
+            _ => return Err(invalid(format!("a release names its reason, preempted or shutdown (got number {})", r.reason))),
         }
         self.store.release(r.worker_id, &r.lease_ids, self.now()).await?;
         Ok(Response::new(pb::Ack { duplicate: false }))
-    }
-}
-
-fn group_by(s: &str) -> Result<GroupBy, Status> {
-    match s {
-        "" | "phase" => Ok(GroupBy::Phase),
-        "method" => Ok(GroupBy::Method),
-        "design" => Ok(GroupBy::Design),
-        other => Err(invalid(format!("status groups by phase, method or design, not '{other}'"))),
-    }
-}
-
-fn phase_name(s: &str) -> Result<Option<String>, Status> {
-    if s.is_empty() {
-        return Ok(None);
-    }
-    goodbody_common::job::Phase::parse(s).map(|p| Some(p.name().to_string())).map_err(|e| invalid(e.to_string()))
-}
-
-fn selector(failed: bool, ids: Vec<u64>, phase: &str) -> Result<Selector, Status> {
-    match (failed, ids.is_empty(), phase_name(phase)?) {
-        (true, true, None) => Ok(Selector::Failed),
-        (false, false, None) => Ok(Selector::Jobs(ids)),
-        (false, true, Some(p)) => Ok(Selector::Phase(p)),
-        _ => Err(invalid("choose exactly one of: failed jobs, job ids, a phase")),
     }
 }
 
@@ -246,7 +222,7 @@ impl Admin for Coordinator {
 
     async fn status(&self, req: Request<pb::StatusRequest>) -> Result<Response<pb::StatusReply>, Status> {
         let _timer = self.metrics.time("status");
-        let by = group_by(&req.into_inner().by)?;
+        let by = convert::group_by_from(req.into_inner().by)?;
         let s = self.store.status(by, self.alive_window(), self.now()).await?;
         Ok(Response::new(convert::status_to(&s)))
     }
@@ -254,15 +230,15 @@ impl Admin for Coordinator {
     async fn resubmit(&self, req: Request<pb::ResubmitRequest>) -> Result<Response<pb::ResubmitReply>, Status> {
         let _timer = self.metrics.time("resubmit");
         let r = req.into_inner();
-        let sel = selector(r.failed, r.job_ids, &r.phase)?;
+        let sel = convert::selector_from(r.failed, r.job_ids, r.phase)?;
         let ids = self.store.resubmit(&sel, r.dry_run, self.now()).await?;
         Ok(Response::new(pb::ResubmitReply { job_ids: ids }))
     }
 
     async fn export(&self, req: Request<pb::ExportRequest>) -> Result<Response<pb::ExportReply>, Status> {
         let _timer = self.metrics.time("export");
-        let phase = phase_name(&req.into_inner().phase)?;
-        let rows = self.store.export(phase.as_deref()).await?;
+        let phase = convert::phase_from(req.into_inner().phase)?;
+        let rows = self.store.export(phase).await?;
         Ok(Response::new(pb::ExportReply { rows: rows.into_iter().map(convert::result_to).collect() }))
     }
 
@@ -275,7 +251,10 @@ impl Admin for Coordinator {
     async fn cancel(&self, req: Request<pb::CancelRequest>) -> Result<Response<pb::CancelReply>, Status> {
         let _timer = self.metrics.time("cancel");
         let r = req.into_inner();
-        let sel = selector(false, r.job_ids, &r.phase)?;
+        let sel = convert::selector_from(false, r.job_ids, r.phase)?;
+        if sel == Selector::Failed {
+            return Err(invalid("cancel takes job ids or a phase"));
+        }
         let ids = self.store.cancel(&sel, self.now()).await?;
         Ok(Response::new(pb::CancelReply { job_ids: ids }))
     }

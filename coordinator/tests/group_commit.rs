@@ -10,36 +10,28 @@ use goodbody_coordinator::records::{Completion, GroupBy, Provenance, WorkerRegis
 use goodbody_coordinator::store::Store;
 use sqlx::Connection;
 
-fn db(name: &str) -> std::path::PathBuf {
-    let p = std::env::temp_dir().join(format!("gb-group-{name}-{}.db", std::process::id()));
-    for suffix in ["", "-wal", "-shm"] {
-        let _ = std::fs::remove_file(format!("{}{suffix}", p.display()));
-    }
-    p
-}
-
-fn noop_campaign(count: u32) -> goodbody_common::campaign::Campaign {
-    goodbody_common::campaign::parse(&format!("name = \"g\"\n[noop]\ncount = {count}\nmillis = 1\n"), "t").unwrap()
-}
+use goodbody_common::job::Phase;
+use goodbody_test_support::{noop_campaign, Scratch};
 
 fn result(lease_id: u64) -> Completion {
     let payload = serde_json::to_string(&goodbody_common::job::JobOutput::Noop).unwrap();
-    Completion { lease_id, phase: "noop".into(), payload, blob: Vec::new(), provenance: Provenance::default() }
+    Completion { lease_id, phase: Phase::Noop, payload, blob: Vec::new(), provenance: Provenance::default() }
 }
 
 #[test]
 fn concurrent_workers_get_disjoint_leases_and_every_job_is_done_once() {
     let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().unwrap();
     rt.block_on(async {
-        let path = db("concurrent");
+        let scratch = Scratch::new("group-concurrent");
+    let path = scratch.path("c.db");
         let store = Store::open(&path).await.unwrap();
-        store.submit(&noop_campaign(600), "", 0).await.unwrap();
+        store.submit(&noop_campaign("g", 600), "", 0).await.unwrap();
         let mut tasks = Vec::new();
         for w in 0..24u64 {
             let store = store.clone();
             tasks.push(tokio::spawn(async move {
                 let policy = LeasePolicy::default();
-                let id = store.register_worker(&WorkerRegistration { slots: 1, ..Default::default() }, 0).await.unwrap();
+                let id = store.register_worker(&WorkerRegistration { threads: 1, ..Default::default() }, 0).await.unwrap();
                 let (mut leases, mut jobs) = (Vec::new(), Vec::new());
                 loop {
                     let grants = store.acquire(id, 1 + (w % 7) as u32, 0, &policy, 1_000).await.unwrap();
@@ -99,11 +91,12 @@ fn a_request_that_breaks_its_group_fails_alone() {
     // runs, so they share one transaction.
     let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
     rt.block_on(async {
-        let path = db("alone");
+        let scratch = Scratch::new("group-alone");
+    let path = scratch.path("c.db");
         let store = Store::open(&path).await.unwrap();
-        store.submit(&noop_campaign(3), "", 0).await.unwrap();
+        store.submit(&noop_campaign("g", 3), "", 0).await.unwrap();
         let policy = LeasePolicy::default();
-        let w = store.register_worker(&WorkerRegistration { slots: 1, ..Default::default() }, 0).await.unwrap();
+        let w = store.register_worker(&WorkerRegistration { threads: 1, ..Default::default() }, 0).await.unwrap();
         let grants = store.acquire(w, 3, 0, &policy, 1_000).await.unwrap();
         assert_eq!(grants.len(), 3);
         // Sabotage: a result row already exists for the second job, so storing its result

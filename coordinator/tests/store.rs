@@ -4,32 +4,22 @@ use goodbody_coordinator::lease::LeasePolicy;
 use goodbody_coordinator::records::{Provenance, WorkerRegistration};
 use goodbody_coordinator::store::Store;
 
-fn rt() -> tokio::runtime::Runtime {
-    tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap()
-}
-
-fn db(name: &str) -> std::path::PathBuf {
-    let p = std::env::temp_dir().join(format!("gb-store-{name}-{}.db", std::process::id()));
-    let _ = std::fs::remove_file(&p);
-    p
-}
-
-fn noop_campaign(name: &str, count: u32) -> goodbody_common::campaign::Campaign {
-    goodbody_common::campaign::parse(&format!("name = \"{name}\"\n[noop]\ncount = {count}\nmillis = 1\n"), "t").unwrap()
-}
+use goodbody_common::job::Phase;
+use goodbody_test_support::{noop_campaign, rt, Scratch};
 
 #[test]
 fn no_lease_is_granted_for_jobs_longer_than_the_time_a_worker_has_left() {
     rt().block_on(async {
-        let path = db("remaining");
+        let scratch = Scratch::new("store-remaining");
+        let path = scratch.path("c.db");
         let store = Store::open(&path).await.unwrap();
         let policy = LeasePolicy::default();
         store.submit(&noop_campaign("r", 3), "", 0).await.unwrap();
-        let w = store.register_worker(&WorkerRegistration { slots: 1, ..Default::default() }, 0).await.unwrap();
+        let w = store.register_worker(&WorkerRegistration { threads: 1, ..Default::default() }, 0).await.unwrap();
         let output = serde_json::to_string(&goodbody_common::job::JobOutput::Noop).unwrap();
         let g = store.acquire(w, 1, 0, &policy, 1_000).await.unwrap();
         let prov = Provenance { wall_seconds: 100.0, ..Default::default() };
-        store.complete(w, g[0].lease_id, "noop", &output, &[], &prov, 2_000).await.unwrap();
+        store.complete(w, g[0].lease_id, Phase::Noop, &output, &[], &prov, 2_000).await.unwrap();
         // Noop jobs take 100 s on average: a worker with 50 s left gets none, with 500 s one.
         assert!(store.acquire(w, 1, 50, &policy, 3_000).await.unwrap().is_empty());
         assert_eq!(store.acquire(w, 1, 500, &policy, 3_000).await.unwrap().len(), 1);
@@ -42,11 +32,12 @@ fn no_lease_is_granted_for_jobs_longer_than_the_time_a_worker_has_left() {
 #[test]
 fn expiry_grace_release_and_fencing_through_the_store() {
     rt().block_on(async {
-        let path = db("leases");
+        let scratch = Scratch::new("store-leases");
+        let path = scratch.path("c.db");
         let store = Store::open(&path).await.unwrap();
         let policy = LeasePolicy { ttl_ms: 1_000, restart_grace_ms: 5_000, max_lost_leases: 2 };
         store.submit(&noop_campaign("l", 1), "", 0).await.unwrap();
-        let w = store.register_worker(&WorkerRegistration { slots: 1, ..Default::default() }, 0).await.unwrap();
+        let w = store.register_worker(&WorkerRegistration { threads: 1, ..Default::default() }, 0).await.unwrap();
         let a = store.acquire(w, 1, 0, &policy, 0).await.unwrap()[0].lease_id;
         // A heartbeat before expiry extends the lease; reaping before the new expiry does nothing.
         assert!(store.heartbeat(w, &[a], &policy, 900).await.unwrap()[0].valid);
@@ -69,4 +60,11 @@ fn expiry_grace_release_and_fencing_through_the_store() {
         store.close().await;
         let _ = std::fs::remove_file(&path);
     });
+}
+
+#[test]
+fn every_migration_file_is_applied() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("migrations");
+    let files = std::fs::read_dir(&dir).unwrap().filter(|e| e.as_ref().unwrap().path().extension().is_some_and(|x| x == "sql")).count();
+    assert_eq!(files, goodbody_coordinator::store::MIGRATION_COUNT, "a migration file in {} is not listed in the store", dir.display());
 }

@@ -1,9 +1,22 @@
-//! The `goodbody.v1` wire protocol. The gRPC services are compiled here (and only
-//! here) so that no other crate depends on generated protobuf types except through
-//! one conversion module.
+//! The wire between coordinator, workers and `coordctl`: the `goodbody.v1` protocol
+//! (compiled here, and only here), and the pieces both ends of a connection share —
+//! the channel with its TLS setup and bearer token (`channel`), the connection and
+//! process flags every binary takes (`flags`), and the provenance a worker announces
+//! and attaches to its results (`provenance`, with its protobuf conversion).
+//!
+//! Why one crate: these pieces were written twice, once for the worker and once for the
+//! coordinator's tools, and the copies drifted. Protobuf types appear outside this crate
+//! only in the coordinator's conversion module and request plumbing and in the worker's
+//! `rpc` client.
+
+pub mod channel;
+pub mod flags;
+pub mod provenance;
 
 /// Protocol version a worker announces at registration; the coordinator refuses others.
-pub const PROTOCOL_VERSION: u32 = 1;
+/// Version 2 made phases, grouping and release reasons enums and renamed `slots` to
+/// `threads` and the lease's `job_key` to `identity`.
+pub const PROTOCOL_VERSION: u32 = 2;
 
 /// Generated messages and services of package `goodbody.v1`.
 #[allow(missing_docs, clippy::all)]

@@ -1,8 +1,12 @@
 //! The goodbody worker: a stateless process that pulls leases from the coordinator,
 //! runs their jobs on threads of their own, and reports heartbeats, checkpoints and
 //! results back.
+//!
+//! `lifecycle` holds the worker's state and its events, free of I/O; `session` drives
+//! it over the network on Tokio's clock; `runner` runs one job on its own OS thread;
+//! `rpc` is the client of the `Worker` service.
 
-pub mod flags;
+pub mod lifecycle;
 pub mod rpc;
 pub mod runner;
 pub mod session;

@@ -1,56 +1,16 @@
-//! The worker's side of the wire: connecting (token, TLS) and every RPC, converting
+//! The worker's side of the wire: every RPC of the `Worker` service, converting
 //! protobuf messages to and from plain values. The only worker module that knows
-//! protobuf types.
+//! protobuf types; the channel, token and provenance come from the wire crate.
 
 use std::time::Duration;
 
+pub use goodbody_proto::channel::{channel, BearerToken};
+pub use goodbody_proto::provenance::{Provenance, SlurmIds};
 use goodbody_proto::v1 as pb;
 use goodbody_proto::v1::worker_client::WorkerClient;
 use tonic::service::interceptor::InterceptedService;
-use tonic::transport::{Certificate, Channel, ClientTlsConfig, Endpoint};
-use tonic::{Code, Request, Status};
-
-/// Adds `authorization: Bearer <token>` to every request.
-#[derive(Clone)]
-pub struct BearerToken(Option<tonic::metadata::MetadataValue<tonic::metadata::Ascii>>);
-
-impl BearerToken {
-    /// A token interceptor (no header when `None`).
-    pub fn new(token: Option<&str>) -> anyhow::Result<Self> {
-        match token {
-            None => Ok(Self(None)),
-            Some(t) => Ok(Self(Some(
-                format!("Bearer {t}").parse().map_err(|_| anyhow::anyhow!("the token contains characters not allowed in a header"))?,
-            ))),
-        }
-    }
-}
-
-impl tonic::service::Interceptor for BearerToken {
-    fn call(&mut self, mut req: Request<()>) -> Result<Request<()>, Status> {
-        if let Some(v) = &self.0 {
-            req.metadata_mut().insert("authorization", v.clone());
-        }
-        Ok(req)
-    }
-}
-
-/// A channel to the coordinator that connects lazily and reconnects by itself.
-pub fn channel(url: &str, tls_ca: Option<&[u8]>) -> anyhow::Result<Channel> {
-    let mut ep = Endpoint::from_shared(url.to_string())
-        .map_err(|e| anyhow::anyhow!("coordinator URL '{url}': {e}"))?
-        .connect_timeout(Duration::from_secs(5))
-        .timeout(Duration::from_secs(30))
-        .tcp_nodelay(true);
-    if url.starts_with("https://") || tls_ca.is_some() {
-        let mut tls = ClientTlsConfig::new();
-        if let Some(ca) = tls_ca {
-            tls = tls.ca_certificate(Certificate::from_pem(ca));
-        }
-        ep = ep.tls_config(tls)?;
-    }
-    Ok(ep.connect_lazy())
-}
+use tonic::transport::Channel;
+use tonic::{Code, Status};
 
 /// A lease as the worker sees it.
 #[derive(Debug, Clone)]
@@ -59,7 +19,7 @@ pub struct Lease {
     pub lease_id: u64,
     /// Job id.
     pub job_id: u64,
-    /// Job identity (random stream key).
+    /// The job's identity within its campaign (its random stream's key).
     pub identity: String,
     /// Attempt number.
     pub attempt: u32,
@@ -71,41 +31,6 @@ pub struct Lease {
     pub campaign_seed: u64,
 }
 
-/// SLURM identity (empty outside SLURM).
-#[derive(Debug, Clone, Default)]
-pub struct Slurm {
-    /// `SLURM_JOB_ID`.
-    pub job_id: String,
-    /// `SLURM_ARRAY_JOB_ID`.
-    pub array_job_id: String,
-    /// `SLURM_ARRAY_TASK_ID`.
-    pub array_task_id: String,
-    /// `SLURM_RESTART_COUNT`.
-    pub restart_count: u32,
-}
-
-impl Slurm {
-    /// Reads the SLURM environment variables.
-    pub fn from_env() -> Self {
-        let get = |k: &str| std::env::var(k).unwrap_or_default();
-        Self {
-            job_id: get("SLURM_JOB_ID"),
-            array_job_id: get("SLURM_ARRAY_JOB_ID"),
-            array_task_id: get("SLURM_ARRAY_TASK_ID"),
-            restart_count: get("SLURM_RESTART_COUNT").parse().unwrap_or(0),
-        }
-    }
-
-    fn to_pb(&self) -> pb::Slurm {
-        pb::Slurm {
-            job_id: self.job_id.clone(),
-            array_job_id: self.array_job_id.clone(),
-            array_task_id: self.array_task_id.clone(),
-            restart_count: self.restart_count,
-        }
-    }
-}
-
 /// What registration returned.
 #[derive(Debug, Clone, Copy)]
 pub struct Registered {
@@ -115,21 +40,6 @@ pub struct Registered {
     pub lease_ttl: Duration,
     /// Heartbeat interval.
     pub heartbeat_interval: Duration,
-}
-
-/// Result provenance sent with a completion.
-#[derive(Debug, Clone, Default)]
-pub struct Provenance {
-    /// Host name.
-    pub host: String,
-    /// SLURM ids.
-    pub slurm: Slurm,
-    /// CPU seconds of this attempt.
-    pub cpu_seconds: f64,
-    /// Wall seconds of this attempt.
-    pub wall_seconds: f64,
-    /// Build version.
-    pub build: String,
 }
 
 /// Whether an RPC error means the request can never succeed (as opposed to the
@@ -151,15 +61,15 @@ impl Client {
     }
 
     /// Registers this process.
-    pub async fn register(&mut self, host: &str, slots: u32, slurm: &Slurm, build: &str) -> Result<Registered, Status> {
+    pub async fn register(&mut self, host: &str, threads: u32, slurm: &SlurmIds, build: &str) -> Result<Registered, Status> {
         let r = self
             .inner
             .register(pb::RegisterRequest {
                 protocol_version: goodbody_proto::PROTOCOL_VERSION,
                 host: host.into(),
                 pid: std::process::id(),
-                slots,
-                slurm: Some(slurm.to_pb()),
+                threads,
+                slurm: Some(slurm.into()),
                 build: build.into(),
             })
             .await?
@@ -180,7 +90,7 @@ impl Client {
             .map(|l| Lease {
                 lease_id: l.lease_id,
                 job_id: l.job_id,
-                identity: l.job_key,
+                identity: l.identity,
                 attempt: l.attempt,
                 spec_json: l.spec_json,
                 checkpoint: l.checkpoint,
@@ -210,26 +120,6 @@ impl Client {
         Ok(())
     }
 
-    /// Sends a result.
-    pub async fn complete(&mut self, worker_id: u64, lease_id: u64, result_json: String, blob: Vec<u8>, p: &Provenance) -> Result<(), Status> {
-        self.inner
-            .complete(pb::CompleteRequest {
-                worker_id,
-                lease_id,
-                result_json,
-                blob,
-                provenance: Some(pb::Provenance {
-                    host: p.host.clone(),
-                    slurm: Some(p.slurm.to_pb()),
-                    cpu_seconds: p.cpu_seconds,
-                    wall_seconds: p.wall_seconds,
-                    build: p.build.clone(),
-                }),
-            })
-            .await?;
-        Ok(())
-    }
-
     /// Sends many results in one request; answers each (`Err` carries the refusal).
     pub async fn complete_many(
         &mut self,
@@ -244,13 +134,7 @@ impl Client {
                     lease_id,
                     result_json,
                     blob,
-                    provenance: Some(pb::Provenance {
-                        host: p.host,
-                        slurm: Some(p.slurm.to_pb()),
-                        cpu_seconds: p.cpu_seconds,
-                        wall_seconds: p.wall_seconds,
-                        build: p.build,
-                    }),
+                    provenance: Some((&p).into()),
                 })
                 .collect(),
         };
@@ -268,9 +152,10 @@ impl Client {
         Ok(())
     }
 
-    /// Gives leases back.
-    pub async fn release(&mut self, worker_id: u64, lease_ids: Vec<u64>, reason: &str) -> Result<(), Status> {
-        self.inner.release(pb::ReleaseRequest { worker_id, lease_ids, reason: reason.into() }).await?;
+    /// Gives leases back, preempted (a stop signal) or at shutdown (`--max-runtime`).
+    pub async fn release(&mut self, worker_id: u64, lease_ids: Vec<u64>, preempted: bool) -> Result<(), Status> {
+        let reason = if preempted { pb::ReleaseReason::Preempted } else { pb::ReleaseReason::Shutdown };
+        self.inner.release(pb::ReleaseRequest { worker_id, lease_ids, reason: reason as i32 }).await?;
         Ok(())
     }
 }

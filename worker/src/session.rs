@@ -1,16 +1,22 @@
-//! The worker's main loop: register, keep every slot busy with leases, heartbeat all
-//! leases in one RPC, checkpoint periodically, deliver results (retrying while the
-//! coordinator is unreachable), and on a stop signal checkpoint, release and exit.
+//! The worker's session: register, keep every thread busy with leases, heartbeat all
+//! leases in one RPC, checkpoint periodically, deliver results (kept and retried while
+//! the coordinator is unreachable), and on a stop signal checkpoint, release and exit.
+//!
+//! The state lives in [`Lifecycle`]; this module carries out its network side, each
+//! part on its own schedule of Tokio's clock (so tests run it on a paused clock):
+//! heartbeats in a task of their own, never waiting behind an upload or a stalled
+//! acquire; deliveries when there is something to deliver and again after a failure;
+//! acquires when a thread is free. Nothing polls.
 
-use std::collections::{HashMap, VecDeque};
 use std::future::Future;
-use std::sync::atomic::Ordering;
 use std::sync::Arc;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
-use tokio::sync::mpsc;
+use tokio::sync::{mpsc, watch};
+use tokio::time::{sleep_until, Instant};
 
-use crate::rpc::{self, BearerToken, Client, Provenance, Slurm};
+use crate::lifecycle::{Lifecycle, Outgoing};
+use crate::rpc::{self, BearerToken, Client, Provenance, SlurmIds};
 use crate::runner::{self, Control, Event};
 
 /// Everything a worker needs to know (built from flags, or directly by tests).
@@ -22,8 +28,8 @@ pub struct WorkerConfig {
     pub token: Option<String>,
     /// PEM CA certificate to trust for TLS.
     pub tls_ca: Option<Vec<u8>>,
-    /// Jobs run at once.
-    pub slots: usize,
+    /// Jobs run at once (the `--threads` flag).
+    pub threads: usize,
     /// Exit once the coordinator has no pending or leased jobs left.
     pub exit_when_idle: bool,
     /// Stop (checkpoint, release, exit) after this long.
@@ -32,12 +38,16 @@ pub struct WorkerConfig {
     pub checkpoint_every: Duration,
     /// How long a stop may take before the worker exits regardless.
     pub drain_timeout: Duration,
-    /// How often to ask for work when idle.
+    /// How often to ask for work when idle (and how long to wait before delivering
+    /// again after a failed delivery).
     pub poll_interval: Duration,
+    /// The deadline of each RPC of the worker: an unanswered request fails after it and
+    /// is retried on the next schedule.
+    pub rpc_timeout: Duration,
     /// Host name for provenance.
     pub host: String,
     /// SLURM identity for provenance.
-    pub slurm: Slurm,
+    pub slurm: SlurmIds,
     /// Build version for provenance.
     pub build: String,
 }
@@ -49,14 +59,15 @@ impl WorkerConfig {
             coordinator: coordinator.into(),
             token: None,
             tls_ca: None,
-            slots: std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
+            threads: std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
             exit_when_idle: false,
             max_runtime: None,
             checkpoint_every: Duration::from_secs(60),
             drain_timeout: Duration::from_secs(20),
             poll_interval: Duration::from_millis(250),
+            rpc_timeout: Duration::from_secs(5),
             host: hostname(),
-            slurm: Slurm::from_env(),
+            slurm: SlurmIds::from_env(),
             build: env!("CARGO_PKG_VERSION").to_string(),
         }
     }
@@ -78,250 +89,321 @@ pub enum ExitReason {
     MaxRuntime,
 }
 
-enum Outgoing {
-    Complete { lease_id: u64, result_json: String, blob: Vec<u8>, prov: Provenance },
-    Fail { lease_id: u64, error: String },
+/// Resolves once the watch holds true (the guard `wait_for` returns is not held).
+async fn until_set(rx: &mut watch::Receiver<bool>) {
+    let _ = rx.wait_for(|s| *s).await;
 }
 
-struct Running {
-    control: Arc<Control>,
-    revoked: bool,
+/// Most results delivered in one request.
+const MAX_RESULTS_PER_REQUEST: usize = 256;
+
+async fn timed<T>(limit: Duration, f: impl Future<Output = Result<T, tonic::Status>>) -> Result<T, tonic::Status> {
+    tokio::time::timeout(limit, f).await.unwrap_or_else(|_| Err(tonic::Status::deadline_exceeded("coordinator did not answer in time")))
 }
 
-const RPC_TIMEOUT: Duration = Duration::from_secs(5);
+/// Registers, retrying with jittered, bounded backoff until the coordinator answers;
+/// `None` when stopped first.
+async fn register(client: &mut Client, config: &WorkerConfig, stop: &mut watch::Receiver<bool>) -> anyhow::Result<Option<rpc::Registered>> {
+    let mut backoff = Duration::from_millis(200);
+    loop {
+        let r = tokio::select! {
+            r = timed(config.rpc_timeout, client.register(&config.host, config.threads as u32, &config.slurm, &config.build)) => r,
+            _ = until_set(stop) => return Ok(None),
+        };
+        match r {
+            Ok(r) => return Ok(Some(r)),
+            Err(e) if e.code() == tonic::Code::Unauthenticated || e.code() == tonic::Code::FailedPrecondition => {
+                anyhow::bail!("coordinator refused registration: {}", e.message());
+            }
+            Err(e) => {
+                tracing::warn!(error = %e.message(), "coordinator unreachable; retrying");
+                tokio::select! {
+                    _ = tokio::time::sleep(jitter(backoff)) => {}
+                    _ = until_set(stop) => return Ok(None),
+                }
+                backoff = (backoff * 2).min(Duration::from_secs(10));
+            }
+        }
+    }
+}
 
-async fn timed<T>(f: impl Future<Output = Result<T, tonic::Status>>) -> Result<T, tonic::Status> {
-    tokio::time::timeout(RPC_TIMEOUT, f).await.unwrap_or_else(|_| Err(tonic::Status::deadline_exceeded("coordinator did not answer in time")))
+/// Heartbeats the current leases every `every`, on its own: an upload or acquire in
+/// flight never delays it. Sends back the leases the coordinator no longer honours.
+async fn heartbeats(
+    mut client: Client,
+    worker: watch::Receiver<u64>,
+    leases: watch::Receiver<Vec<u64>>,
+    every: Duration,
+    limit: Duration,
+    revoked: mpsc::UnboundedSender<(u64, String)>,
+) {
+    let mut tick = tokio::time::interval_at(Instant::now() + every, every);
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    loop {
+        tick.tick().await;
+        let ids = leases.borrow().clone();
+        if ids.is_empty() {
+            continue;
+        }
+        let worker_id = *worker.borrow();
+        match timed(limit, client.heartbeat(worker_id, ids)).await {
+            Ok(invalid) => {
+                for r in invalid {
+                    if revoked.send(r).is_err() {
+                        return;
+                    }
+                }
+            }
+            Err(e) => tracing::debug!(error = %e.message(), "heartbeat failed; will retry"),
+        }
+    }
 }
 
 /// Runs the worker until it is idle, stopped by `stop`, or out of time.
 pub async fn run(config: WorkerConfig, stop: impl Future<Output = ()>) -> anyhow::Result<ExitReason> {
     let channel = rpc::channel(&config.coordinator, config.tls_ca.as_deref())?;
     let mut client = Client::new(channel, BearerToken::new(config.token.as_deref())?);
-    tokio::pin!(stop);
+    let threads = config.threads.max(1);
     let started = Instant::now();
-    let slots = config.slots.max(1);
-
-    // Register, retrying with jittered backoff until the coordinator answers.
-    let mut backoff = Duration::from_millis(200);
-    let mut reg = loop {
-        tokio::select! {
-            r = timed(client.register(&config.host, slots as u32, &config.slurm, &config.build)) => match r {
-                Ok(r) => break r,
-                Err(e) if e.code() == tonic::Code::Unauthenticated || e.code() == tonic::Code::FailedPrecondition => {
-                    anyhow::bail!("coordinator refused registration: {}", e.message());
-                }
-                Err(e) => {
-                    tracing::warn!(error = %e.message(), "coordinator unreachable; retrying");
-                    tokio::time::sleep(jitter(backoff)).await;
-                    backoff = (backoff * 2).min(Duration::from_secs(10));
-                }
-            },
-            _ = &mut stop => return Ok(ExitReason::Stopped),
-        }
+    let (stop_tx, mut stopped) = watch::channel(false);
+    let stop_watch = async move {
+        stop.await;
+        let _ = stop_tx.send(true);
     };
-    tracing::info!(worker = reg.worker_id, slots, "registered");
+    tokio::pin!(stop_watch);
+    let session = async {
+        let Some(reg) = register(&mut client, &config, &mut stopped).await? else { return Ok(ExitReason::Stopped) };
+        tracing::info!(worker = reg.worker_id, threads, "registered");
+        Session::new(&config, client, reg, started).run(&mut stopped).await
+    };
+    tokio::pin!(session);
+    // The stop future resolves once; the session sees it through the watch from then on.
+    tokio::select! {
+        r = &mut session => return r,
+        _ = &mut stop_watch => {}
+    }
+    session.await
+}
 
-    let (tx, mut rx) = mpsc::unbounded_channel::<Event>();
-    let mut running: HashMap<u64, Running> = HashMap::new();
-    let mut outbox: VecDeque<Outgoing> = VecDeque::new();
-    let mut checkpoints: HashMap<u64, (Vec<u8>, f64)> = HashMap::new();
-    let mut to_release: Vec<u64> = Vec::new();
-    let mut draining: Option<(Instant, ExitReason)> = None;
-    let mut last_heartbeat = Instant::now();
-    let mut last_checkpoint = Instant::now();
-    let mut next_acquire = Instant::now();
-    let mut idle_polls = 0u32;
-    let mut tick = tokio::time::interval(Duration::from_millis(50));
-    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+struct Session<'a> {
+    config: &'a WorkerConfig,
+    client: Client,
+    reg: rpc::Registered,
+    started: Instant,
+    state: Lifecycle,
+    events: (mpsc::UnboundedSender<Event>, mpsc::UnboundedReceiver<Event>),
+    worker_id: watch::Sender<u64>,
+    leases: watch::Sender<Vec<u64>>,
+    revoked: mpsc::UnboundedReceiver<(u64, String)>,
+    heartbeat: tokio::task::JoinHandle<()>,
+    prov: Provenance,
+    next_acquire: Instant,
+    next_delivery: Instant,
+    idle_polls: u32,
+}
 
-    loop {
-        tokio::select! {
-            _ = &mut stop, if draining.is_none() => {
-                tracing::info!(jobs = running.len(), "stop requested: checkpointing and releasing");
-                draining = Some((Instant::now(), ExitReason::Stopped));
-                for r in running.values() { r.control.stop.store(true, Ordering::Relaxed); }
-            }
-            Some(ev) = rx.recv() => match ev {
-                Event::Checkpoint { lease_id, data, cpu_seconds } => { checkpoints.insert(lease_id, (data, cpu_seconds)); }
-                Event::Stopped { lease_id, data, cpu_seconds } => {
-                    if let Some(r) = running.remove(&lease_id) {
-                        if !r.revoked {
-                            if !data.is_empty() { checkpoints.insert(lease_id, (data, cpu_seconds)); }
-                            to_release.push(lease_id);
-                        } else {
-                            checkpoints.remove(&lease_id);
-                        }
-                    }
-                }
-                Event::Finished { lease_id, result_json, blob, cpu_seconds, wall_seconds } => {
-                    running.remove(&lease_id);
-                    checkpoints.remove(&lease_id);
-                    let prov = Provenance { host: config.host.clone(), slurm: config.slurm.clone(), cpu_seconds, wall_seconds, build: config.build.clone() };
-                    outbox.push_back(Outgoing::Complete { lease_id, result_json, blob, prov });
-                    next_acquire = Instant::now();
-                }
-                Event::Failed { lease_id, error } => {
-                    running.remove(&lease_id);
-                    checkpoints.remove(&lease_id);
-                    tracing::warn!(lease = lease_id, %error, "job failed");
-                    outbox.push_back(Outgoing::Fail { lease_id, error });
-                    next_acquire = Instant::now();
-                }
-            },
-            _ = tick.tick() => {}
+impl Drop for Session<'_> {
+    fn drop(&mut self) {
+        // The heartbeat task lives exactly as long as the session.
+        self.heartbeat.abort();
+    }
+}
+
+impl<'a> Session<'a> {
+    fn new(config: &'a WorkerConfig, client: Client, reg: rpc::Registered, started: Instant) -> Self {
+        let (worker_id, worker_rx) = watch::channel(reg.worker_id);
+        let (leases, leases_rx) = watch::channel(Vec::new());
+        let (revoked_tx, revoked) = mpsc::unbounded_channel();
+        let heartbeat = tokio::spawn(heartbeats(client.clone(), worker_rx, leases_rx, reg.heartbeat_interval, config.rpc_timeout, revoked_tx));
+        let prov = Provenance { host: config.host.clone(), slurm: config.slurm.clone(), build: config.build.clone(), ..Default::default() };
+        let now = Instant::now();
+        Self {
+            config,
+            client,
+            reg,
+            started,
+            state: Lifecycle::default(),
+            events: mpsc::unbounded_channel(),
+            worker_id,
+            leases,
+            revoked,
+            heartbeat,
+            prov,
+            next_acquire: now,
+            next_delivery: now,
+            idle_polls: 0,
         }
+    }
 
-        if draining.is_none() {
-            if let Some(max) = config.max_runtime {
-                if started.elapsed() >= max {
+    fn publish_leases(&self) {
+        self.leases.send_replace(self.state.lease_ids());
+    }
+
+    async fn run(mut self, stopped: &mut watch::Receiver<bool>) -> anyhow::Result<ExitReason> {
+        let config = self.config;
+        let far = Instant::now() + Duration::from_secs(86_400 * 365);
+        let deadline = config.max_runtime.map(|m| self.started + m).unwrap_or(far);
+        let mut checkpoint = tokio::time::interval_at(Instant::now() + config.checkpoint_every, config.checkpoint_every);
+        checkpoint.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+        loop {
+            let draining = self.state.draining();
+            let deliver_at = if self.state.outbox.is_empty() && self.state.checkpoints.is_empty() { far } else { self.next_delivery };
+            let acquire_at = if draining.is_none() && self.state.running() < config.threads.max(1) { self.next_acquire } else { far };
+            let drain_ends = draining.map(|(since, _)| since + config.drain_timeout).unwrap_or(far);
+            tokio::select! {
+                _ = until_set(stopped), if draining.is_none() => {
+                    tracing::info!(jobs = self.state.running(), "stop requested: checkpointing and releasing");
+                    self.state.start_drain(Instant::now(), ExitReason::Stopped);
+                }
+                _ = sleep_until(deadline), if draining.is_none() => {
                     tracing::info!("maximum runtime reached: checkpointing and releasing");
-                    draining = Some((Instant::now(), ExitReason::MaxRuntime));
-                    for r in running.values() { r.control.stop.store(true, Ordering::Relaxed); }
+                    self.state.start_drain(Instant::now(), ExitReason::MaxRuntime);
                 }
-            }
-        }
-
-        // Deliver results (in one request, one transaction) and errors; keep them while
-        // the coordinator is away.
-        if outbox.iter().any(|m| matches!(m, Outgoing::Complete { .. })) {
-            let batch: Vec<(u64, String, Vec<u8>, Provenance)> = outbox
-                .iter()
-                .filter_map(|m| match m {
-                    Outgoing::Complete { lease_id, result_json, blob, prov } => Some((*lease_id, result_json.clone(), blob.clone(), prov.clone())),
-                    Outgoing::Fail { .. } => None,
-                })
-                .take(256)
-                .collect();
-            if let Ok(answers) = timed(client.complete_many(reg.worker_id, batch)).await {
-                for (lease_id, r) in answers {
-                    let settled = match r {
-                        Ok(()) => true,
-                        Err(e) if rpc::is_final(&e) => {
-                            tracing::warn!(lease = lease_id, error = %e.message(), "coordinator refused a result; dropping it");
-                            true
-                        }
-                        Err(_) => false,
-                    };
-                    if settled {
-                        outbox.retain(|m| !matches!(m, Outgoing::Complete { lease_id: l, .. } if *l == lease_id));
+                Some(ev) = self.events.1.recv() => {
+                    if self.state.on_job_event(ev, &self.prov) {
+                        self.next_acquire = Instant::now();
+                    }
+                    self.next_delivery = self.next_delivery.min(Instant::now());
+                    self.publish_leases();
+                }
+                Some((lease_id, reason)) = self.revoked.recv() => {
+                    self.state.revoke(lease_id, &reason);
+                    self.publish_leases();
+                }
+                _ = checkpoint.tick(), if draining.is_none() => self.state.request_checkpoints(),
+                _ = sleep_until(deliver_at) => {
+                    if !self.deliver().await {
+                        self.next_delivery = Instant::now() + config.poll_interval;
                     }
                 }
+                _ = sleep_until(acquire_at) => {
+                    if let Some(reason) = self.acquire().await {
+                        return Ok(reason);
+                    }
+                }
+                _ = sleep_until(drain_ends) => {
+                    tracing::warn!("stop took longer than the drain timeout; exiting anyway");
+                    return Ok(self.release().await);
+                }
+            }
+            if self.state.draining().is_some() && self.state.settled() {
+                return Ok(self.release().await);
             }
         }
-        while let Some(pos) = outbox.iter().position(|m| matches!(m, Outgoing::Fail { .. })) {
-            let Outgoing::Fail { lease_id, error } = &outbox[pos] else { unreachable!() };
-            match timed(client.fail(reg.worker_id, *lease_id, error.clone())).await {
-                Ok(()) => {
-                    outbox.remove(pos);
+    }
+
+    /// Hands back the leases of jobs stopped by the drain; returns the drain's reason.
+    async fn release(&mut self) -> ExitReason {
+        let reason = self.state.draining().map(|(_, r)| r).unwrap_or(ExitReason::Stopped);
+        if !self.state.to_release.is_empty() {
+            let ids = std::mem::take(&mut self.state.to_release);
+            if let Err(e) = timed(self.config.rpc_timeout, self.client.release(self.reg.worker_id, ids, reason == ExitReason::Stopped)).await {
+                tracing::warn!(error = %e.message(), "could not release leases; they will expire");
+            }
+        }
+        reason
+    }
+
+    /// Delivers results (in one request, one transaction), errors and checkpoints.
+    /// Returns false when the coordinator could not be reached (try again later).
+    async fn deliver(&mut self) -> bool {
+        let limit = self.config.rpc_timeout;
+        let worker_id = self.reg.worker_id;
+        let batch = self.state.completions(MAX_RESULTS_PER_REQUEST);
+        if !batch.is_empty() {
+            let Ok(answers) = timed(limit, self.client.complete_many(worker_id, batch)).await else { return false };
+            for (lease_id, r) in answers {
+                match r {
+                    Ok(()) => self.state.settle(lease_id),
+                    Err(e) if rpc::is_final(&e) => {
+                        tracing::warn!(lease = lease_id, error = %e.message(), "coordinator refused a result; dropping it");
+                        self.state.settle(lease_id);
+                    }
+                    Err(_) => {}
                 }
+            }
+        }
+        let fails: Vec<(u64, String)> = self
+            .state
+            .outbox
+            .iter()
+            .filter_map(|m| match m {
+                Outgoing::Fail { lease_id, error } => Some((*lease_id, error.clone())),
+                Outgoing::Complete { .. } => None,
+            })
+            .collect();
+        for (lease_id, error) in fails {
+            match timed(limit, self.client.fail(worker_id, lease_id, error)).await {
+                Ok(()) => self.state.settle(lease_id),
                 Err(e) if rpc::is_final(&e) => {
                     tracing::warn!(error = %e.message(), "coordinator refused an error report; dropping it");
-                    outbox.remove(pos);
+                    self.state.settle(lease_id);
                 }
-                Err(_) => break,
+                Err(_) => return false,
             }
         }
-
-        // Checkpoints: the latest per lease.
-        let pending: Vec<u64> = checkpoints.keys().copied().collect();
+        let pending: Vec<u64> = self.state.checkpoints.keys().copied().collect();
         for lease_id in pending {
-            let (data, cpu) = checkpoints[&lease_id].clone();
-            match timed(client.put_checkpoint(reg.worker_id, lease_id, data, cpu)).await {
-                Ok(()) => { checkpoints.remove(&lease_id); }
+            let Some((data, cpu)) = self.state.checkpoints.get(&lease_id).cloned() else { continue };
+            match timed(limit, self.client.put_checkpoint(worker_id, lease_id, data, cpu)).await {
+                Ok(()) => {
+                    self.state.checkpoints.remove(&lease_id);
+                }
                 Err(e) if rpc::is_final(&e) => {
-                    checkpoints.remove(&lease_id);
-                    if let Some(r) = running.get_mut(&lease_id) {
-                        tracing::warn!(lease = lease_id, error = %e.message(), "lease lost; stopping its job");
-                        r.revoked = true;
-                        r.control.stop.store(true, Ordering::Relaxed);
-                    }
-                    to_release.retain(|&l| l != lease_id);
+                    self.state.revoke(lease_id, e.message());
+                    self.publish_leases();
                 }
-                Err(_) => break,
+                Err(_) => return false,
             }
         }
+        // A result that is neither accepted nor refused for good waits for the next try.
+        self.state.completions(1).is_empty()
+    }
 
-        if let Some((since, reason)) = draining {
-            let timed_out = since.elapsed() > config.drain_timeout;
-            if running.is_empty() && checkpoints.is_empty() && outbox.is_empty() || timed_out {
-                if !to_release.is_empty() {
-                    let why = if reason == ExitReason::Stopped { "preempted" } else { "shutdown" };
-                    if let Err(e) = timed(client.release(reg.worker_id, to_release.clone(), why)).await {
-                        tracing::warn!(error = %e.message(), "could not release leases; they will expire");
+    /// Fills free threads with new leases. Returns an exit reason when the campaign has
+    /// nothing left and the worker was asked to exit when idle.
+    async fn acquire(&mut self) -> Option<ExitReason> {
+        let config = self.config;
+        let free = config.threads.max(1).saturating_sub(self.state.running());
+        let remaining = config.max_runtime.map(|m| m.saturating_sub(self.started.elapsed()).as_secs().max(1)).unwrap_or(0);
+        match timed(config.rpc_timeout, self.client.acquire(self.reg.worker_id, free as u32, remaining)).await {
+            Ok((leases, left)) => {
+                if leases.is_empty() {
+                    self.next_acquire = Instant::now() + config.poll_interval;
+                    self.idle_polls += 1;
+                    if config.exit_when_idle && self.state.running() == 0 && self.state.outbox.is_empty() && left == 0 && self.idle_polls >= 2 {
+                        tracing::info!("no work left; exiting");
+                        return Some(ExitReason::Idle);
+                    }
+                } else {
+                    self.idle_polls = 0;
+                    self.next_acquire = Instant::now();
+                }
+                for lease in leases {
+                    let control = Arc::new(Control::default());
+                    let lease_id = lease.lease_id;
+                    tracing::debug!(lease = lease_id, job = lease.job_id, attempt = lease.attempt, resumed = !lease.checkpoint.is_empty(), "starting job");
+                    match runner::spawn(lease, control.clone(), self.events.0.clone()) {
+                        Ok(()) => self.state.started(lease_id, control),
+                        Err(e) => self.state.outbox.push_back(Outgoing::Fail { lease_id, error: format!("cannot start a thread: {e}") }),
                     }
                 }
-                if timed_out {
-                    tracing::warn!("stop took longer than the drain timeout; exiting anyway");
-                }
-                return Ok(reason);
+                self.publish_leases();
             }
-            continue;
-        }
-
-        // Heartbeat every lease in one RPC.
-        if last_heartbeat.elapsed() >= reg.heartbeat_interval && !running.is_empty() {
-            let ids: Vec<u64> = running.keys().copied().collect();
-            match timed(client.heartbeat(reg.worker_id, ids)).await {
-                Ok(invalid) => {
-                    last_heartbeat = Instant::now();
-                    for (lease_id, reason) in invalid {
-                        if let Some(r) = running.get_mut(&lease_id) {
-                            tracing::warn!(lease = lease_id, %reason, "coordinator says stop this job");
-                            r.revoked = true;
-                            r.control.stop.store(true, Ordering::Relaxed);
-                        }
-                    }
+            Err(e) if e.code() == tonic::Code::NotFound => {
+                tracing::warn!("coordinator does not know this worker; registering again");
+                if let Ok(r) = timed(config.rpc_timeout, self.client.register(&config.host, config.threads as u32, &config.slurm, &config.build)).await {
+                    self.reg = r;
+                    self.worker_id.send_replace(r.worker_id);
                 }
-                Err(e) => tracing::debug!(error = %e.message(), "heartbeat failed; will retry"),
+                self.next_acquire = Instant::now() + config.poll_interval;
             }
-        }
-
-        if last_checkpoint.elapsed() >= config.checkpoint_every {
-            last_checkpoint = Instant::now();
-            for r in running.values() { r.control.checkpoint.store(true, Ordering::Relaxed); }
-        }
-
-        // Keep every slot busy.
-        let free = slots.saturating_sub(running.len());
-        if free > 0 && Instant::now() >= next_acquire {
-            let remaining = config.max_runtime.map(|m| m.saturating_sub(started.elapsed()).as_secs().max(1)).unwrap_or(0);
-            match timed(client.acquire(reg.worker_id, free as u32, remaining)).await {
-                Ok((leases, left)) => {
-                    if leases.is_empty() {
-                        next_acquire = Instant::now() + config.poll_interval;
-                        idle_polls += 1;
-                        if config.exit_when_idle && running.is_empty() && outbox.is_empty() && left == 0 && idle_polls >= 2 {
-                            tracing::info!("no work left; exiting");
-                            return Ok(ExitReason::Idle);
-                        }
-                    } else {
-                        idle_polls = 0;
-                    }
-                    for lease in leases {
-                        let control = Arc::new(Control::default());
-                        let lease_id = lease.lease_id;
-                        tracing::debug!(lease = lease_id, job = lease.job_id, attempt = lease.attempt, resumed = !lease.checkpoint.is_empty(), "starting job");
-                        if let Err(e) = runner::spawn(lease, control.clone(), tx.clone()) {
-                            outbox.push_back(Outgoing::Fail { lease_id, error: format!("cannot start a thread: {e}") });
-                            continue;
-                        }
-                        running.insert(lease_id, Running { control, revoked: false });
-                    }
-                }
-                Err(e) if e.code() == tonic::Code::NotFound => {
-                    tracing::warn!("coordinator does not know this worker; registering again");
-                    if let Ok(r) = timed(client.register(&config.host, slots as u32, &config.slurm, &config.build)).await {
-                        reg = r;
-                    }
-                    next_acquire = Instant::now() + config.poll_interval;
-                }
-                Err(e) => {
-                    tracing::debug!(error = %e.message(), "acquire failed; will retry");
-                    next_acquire = Instant::now() + jitter(config.poll_interval * 4);
-                }
+            Err(e) => {
+                tracing::debug!(error = %e.message(), "acquire failed; will retry");
+                self.next_acquire = Instant::now() + jitter(config.poll_interval * 4);
             }
         }
+        None
     }
 }
 

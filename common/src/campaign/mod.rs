@@ -12,12 +12,14 @@ use serde::Deserialize;
 pub use source::CampaignError;
 use source::Spans;
 
-use crate::coopt::{self, CooptSpec, Variant};
+use crate::job::coopt::{self, CooptSpec, Variant};
+use crate::error::SpecError;
 use crate::job::{JobSpec, Phase};
 use crate::optim::{Budget, Method};
-use crate::sim::SimParams;
+use crate::names::Named;
+use crate::sim::{Preset, SimParams};
 use crate::sweep::{Grid, Symmetry};
-use crate::training::{self, TrainingSpec};
+use crate::job::training::{self, TrainingSpec};
 
 /// A list of seeds, written as a count (`seeds = 5` means 1..=5) or explicitly.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -217,6 +219,15 @@ impl Ctx<'_> {
         CampaignError::new(self.name, self.source, Some(path.join(".")), self.spans().key(&path), message.into())
     }
 
+    /// A spec's own validation error, at the key of `table` it names.
+    fn spec_err(&self, table: &str, e: SpecError) -> CampaignError {
+        match e {
+            SpecError::Invalid { name, reason } => self.err(Some(table), &name, reason),
+            SpecError::OutOfRange { ref name, .. } => self.err(Some(table), &name.clone(), e.to_string()),
+            other => self.err(None, table, other.to_string()),
+        }
+    }
+
     /// An error about the whole file.
     fn whole(&self, message: impl Into<String>) -> CampaignError {
         CampaignError::new(self.name, self.source, None, None, message.into())
@@ -250,7 +261,7 @@ pub fn parse(source: &str, source_name: &str) -> Result<Campaign, CampaignError>
 
 fn sim_params(file: &CampaignFile, cx: &Ctx) -> Result<SimParams, CampaignError> {
     let mut p = match &file.sim.preset {
-        Some(name) => SimParams::preset(name).map_err(|e| cx.err(Some("sim"), "preset", e.to_string()))?,
+        Some(name) => SimParams::preset(Preset::parse(name).map_err(|e| cx.err(Some("sim"), "preset", e.to_string()))?),
         None => SimParams::reference(),
     };
     if let Some(dt) = file.sim.dt {
@@ -326,14 +337,7 @@ fn seeds(cx: &Ctx, table: &str, s: &Seeds) -> Result<Vec<u64>, CampaignError> {
 }
 
 fn budget(cx: &Ctx, table: &str, max_steps: Option<u64>, max_evals: Option<u64>, default: Budget) -> Result<Budget, CampaignError> {
-    match (max_steps, max_evals) {
-        (Some(_), Some(_)) => Err(cx.err(Some(table), "max_evals", "set max_steps or max_evals, not both")),
-        (Some(0), _) => Err(cx.err(Some(table), "max_steps", "must be at least 1")),
-        (_, Some(0)) => Err(cx.err(Some(table), "max_evals", "must be at least 1")),
-        (Some(n), None) => Ok(Budget::steps(n)),
-        (None, Some(n)) => Ok(Budget::evals(n)),
-        (None, None) => Ok(default),
-    }
+    Budget::from_limits(max_steps, max_evals, default).map_err(|e| cx.spec_err(table, e))
 }
 
 fn build(file: &CampaignFile, cx: &Ctx) -> Result<Campaign, CampaignError> {
@@ -343,104 +347,18 @@ fn build(file: &CampaignFile, cx: &Ctx) -> Result<Campaign, CampaignError> {
     }
     let params = sim_params(file, cx)?;
     let mut jobs = Vec::new();
-    let mut sweep_points = None;
-    if let Some(s) = &file.sweep {
-        let g = grid(cx, "sweep", s.sensor_points, s.weight_points)?;
-        sweep_points = Some(g.sensor_points);
-        let list = designs(cx, "sweep", &g, &s.designs)?;
-        let symmetries = Symmetry::group(s.mirror.unwrap_or(true), s.negation.unwrap_or(true));
-        for &d in &list {
-            // The other designs of d's orbit that are on the list; the smallest design of
-            // the orbit on the list sweeps, and delivers the others.
-            let partners: Vec<(Symmetry, usize)> =
-                g.orbit(d, &symmetries).into_iter().filter(|(_, m)| list.binary_search(m).is_ok()).collect();
-            if partners.iter().any(|&(_, m)| m < d) {
-                continue; // delivered by the job of a smaller design of its orbit
-            }
-            jobs.push(JobDef {
-                identity: format!("sweep/s{}w{}/design={d}", g.sensor_points, g.weight_points),
-                phase: Phase::Sweep,
-                spec: JobSpec::Sweep {
-                    design: d,
-                    grid: g,
-                    params,
-                    mirror: false,
-                    symmetric: partners.into_iter().map(|(s, _)| s).collect(),
-                },
-            });
-        }
-        // Jobs are leased in submission order: scramble the designs (a fixed hash of the
-        // identity) so that a partly finished sweep is an even sample of the design space.
-        jobs.sort_by_key(|j| crate::rng::stable_hash(j.identity.as_bytes()));
-    }
+    let sweep_points = match &file.sweep {
+        Some(s) => Some(sweep_jobs(s, params, cx, &mut jobs)?),
+        None => None,
+    };
     if let Some(t) = &file.training {
-        if t.methods.is_empty() {
-            return Err(cx.err(Some("training"), "methods", "needs at least one method"));
-        }
-        let mut methods = Vec::new();
-        for m in &t.methods {
-            let method = Method::parse(m).map_err(|e| cx.err(Some("training"), "methods", e.to_string()))?;
-            if !method.is_single_objective() {
-                return Err(cx.err(Some("training"), "methods", format!("{method} is multi-objective; use [coopt]")));
-            }
-            methods.push(method);
-        }
-        let points = t.sensor_points.or(sweep_points).unwrap_or(Grid::paper().sensor_points);
-        let g = grid(cx, "training", points, 2)?;
-        let b = budget(cx, "training", t.max_steps, t.max_evals, Budget::default())?;
-        let seed_list = seeds(cx, "training", &t.seeds)?;
-        for d in designs(cx, "training", &g, &t.designs)? {
-            let design = g.design(d).expect("validated index");
-            for &method in &methods {
-                for &seed in &seed_list {
-                    let spec = TrainingSpec {
-                        budget: b,
-                        params,
-                        stop_at_success: t.stop_at_success.unwrap_or(true),
-                        ..TrainingSpec::new(design, method)
-                    };
-                    jobs.push(JobDef {
-                        identity: training::job_key(&design, method, seed),
-                        phase: Phase::Training,
-                        spec: JobSpec::Training { design_index: d, sensor_points: points, seed, spec },
-                    });
-                }
-            }
-        }
+        training_jobs(t, params, sweep_points, cx, &mut jobs)?;
     }
     if let Some(c) = &file.coopt {
-        if c.variants.is_empty() {
-            return Err(cx.err(Some("coopt"), "variants", "needs at least one variant"));
-        }
-        let stride = c.dtw_stride.unwrap_or(1);
-        if stride == 0 {
-            return Err(cx.err(Some("coopt"), "dtw_stride", "must be at least 1"));
-        }
-        let b = budget(cx, "coopt", None, c.max_evals, Budget::evals(500))?;
-        let seed_list = seeds(cx, "coopt", &c.seeds)?;
-        for v in &c.variants {
-            let variant = Variant::parse(v).map_err(|e| cx.err(Some("coopt"), "variants", e.to_string()))?;
-            for &seed in &seed_list {
-                let mut spec = CooptSpec::new(variant);
-                spec.params = params;
-                spec.borg.budget = b;
-                spec.borg.fix_transient_slot = c.fix_transient_slot.unwrap_or(false);
-                spec.dtw = c.dtw.unwrap_or(true);
-                spec.dtw_stride = stride;
-                jobs.push(JobDef { identity: coopt::job_key(variant, seed), phase: Phase::Coopt, spec: JobSpec::Coopt { seed, spec } });
-            }
-        }
+        coopt_jobs(c, params, cx, &mut jobs)?;
     }
     if let Some(n) = &file.noop {
-        if n.millis > 3_600_000 {
-            return Err(cx.err(Some("noop"), "millis", "must be at most 3,600,000 (one hour)"));
-        }
-        for i in 0..n.count {
-            jobs.push(JobDef { identity: format!("noop/{i}"), phase: Phase::Noop, spec: JobSpec::Noop { millis: n.millis, fail: n.fail.unwrap_or(false) } });
-            if jobs.len() > MAX_JOBS {
-                break;
-            }
-        }
+        noop_jobs(n, cx, &mut jobs)?;
     }
     if jobs.is_empty() {
         return Err(cx.whole("defines no jobs: add a [sweep], [training], [coopt] or [noop] table"));
@@ -453,4 +371,97 @@ fn build(file: &CampaignFile, cx: &Ctx) -> Result<Campaign, CampaignError> {
         return Err(cx.err(Some("jobs"), "max_attempts", "must be at least 1"));
     }
     Ok(Campaign { name: name.to_string(), seed: file.seed.unwrap_or(1), max_attempts, retry_backoff_ms, jobs })
+}
+
+/// A job of `table` whose spec has checked itself (the one validation of every job
+/// kind, the same a worker runs on a spec it receives).
+fn job(cx: &Ctx, table: &str, identity: String, spec: JobSpec) -> Result<JobDef, CampaignError> {
+    spec.validate().map_err(|e| cx.spec_err(table, e))?;
+    Ok(JobDef { identity, phase: spec.phase(), spec })
+}
+
+/// The sweep's jobs: one per orbit of the symmetries on the design list. Returns the
+/// sensor grid's size (the training grid's default).
+fn sweep_jobs(s: &SweepSection, params: SimParams, cx: &Ctx, jobs: &mut Vec<JobDef>) -> Result<usize, CampaignError> {
+    let g = grid(cx, "sweep", s.sensor_points, s.weight_points)?;
+    let list = designs(cx, "sweep", &g, &s.designs)?;
+    let symmetries = Symmetry::group(s.mirror.unwrap_or(true), s.negation.unwrap_or(true));
+    let first = jobs.len();
+    for &d in &list {
+        // The other designs of d's orbit that are on the list; the smallest design of
+        // the orbit on the list sweeps, and delivers the others.
+        let partners: Vec<(Symmetry, usize)> = g.orbit(d, &symmetries).into_iter().filter(|(_, m)| list.binary_search(m).is_ok()).collect();
+        if partners.iter().any(|&(_, m)| m < d) {
+            continue; // delivered by the job of a smaller design of its orbit
+        }
+        let spec = JobSpec::Sweep { design: d, grid: g, params, symmetric: partners.into_iter().map(|(s, _)| s).collect() };
+        jobs.push(job(cx, "sweep", format!("sweep/s{}w{}/design={d}", g.sensor_points, g.weight_points), spec)?);
+    }
+    // Jobs are leased in submission order: scramble the designs (a fixed hash of the
+    // identity) so that a partly finished sweep is an even sample of the design space.
+    jobs[first..].sort_by_key(|j| crate::rng::stable_hash(j.identity.as_bytes()));
+    Ok(g.sensor_points)
+}
+
+/// The training jobs: design × method × seed.
+fn training_jobs(t: &TrainingSection, params: SimParams, sweep_points: Option<usize>, cx: &Ctx, jobs: &mut Vec<JobDef>) -> Result<(), CampaignError> {
+    if t.methods.is_empty() {
+        return Err(cx.err(Some("training"), "methods", "needs at least one method"));
+    }
+    let mut methods = Vec::new();
+    for m in &t.methods {
+        let method = Method::parse(m).map_err(|e| cx.err(Some("training"), "methods", e.to_string()))?;
+        if !method.is_single_objective() {
+            return Err(cx.err(Some("training"), "methods", format!("{method} is multi-objective; use [coopt]")));
+        }
+        methods.push(method);
+    }
+    let points = t.sensor_points.or(sweep_points).unwrap_or(Grid::paper().sensor_points);
+    let g = grid(cx, "training", points, 2)?;
+    let b = budget(cx, "training", t.max_steps, t.max_evals, Budget::default())?;
+    let seed_list = seeds(cx, "training", &t.seeds)?;
+    for d in designs(cx, "training", &g, &t.designs)? {
+        let design = g.design(d).expect("validated index");
+        for &method in &methods {
+            for &seed in &seed_list {
+                let spec = TrainingSpec { budget: b, params, stop_at_success: t.stop_at_success.unwrap_or(true), ..TrainingSpec::new(design, method) };
+                let identity = training::identity(&design, method, seed);
+                jobs.push(job(cx, "training", identity, JobSpec::Training { design_index: d, sensor_points: points, seed, spec })?);
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The co-optimization jobs: variant × seed.
+fn coopt_jobs(c: &CooptSection, params: SimParams, cx: &Ctx, jobs: &mut Vec<JobDef>) -> Result<(), CampaignError> {
+    if c.variants.is_empty() {
+        return Err(cx.err(Some("coopt"), "variants", "needs at least one variant"));
+    }
+    let b = budget(cx, "coopt", None, c.max_evals, Budget::evals(500))?;
+    let seed_list = seeds(cx, "coopt", &c.seeds)?;
+    for v in &c.variants {
+        let variant = Variant::parse(v).map_err(|e| cx.err(Some("coopt"), "variants", e.to_string()))?;
+        for &seed in &seed_list {
+            let mut spec = CooptSpec::new(variant);
+            spec.params = params;
+            spec.borg.budget = b;
+            spec.borg.fix_transient_slot = c.fix_transient_slot.unwrap_or(false);
+            spec.dtw = c.dtw.unwrap_or(true);
+            spec.dtw_stride = c.dtw_stride.unwrap_or(1);
+            jobs.push(job(cx, "coopt", coopt::identity(variant, seed), JobSpec::Coopt { seed, spec })?);
+        }
+    }
+    Ok(())
+}
+
+/// The noop jobs (load tests and fault fixtures).
+fn noop_jobs(n: &NoopSection, cx: &Ctx, jobs: &mut Vec<JobDef>) -> Result<(), CampaignError> {
+    for i in 0..n.count {
+        jobs.push(job(cx, "noop", format!("noop/{i}"), JobSpec::Noop { millis: n.millis, fail: n.fail.unwrap_or(false) })?);
+        if jobs.len() > MAX_JOBS {
+            break;
+        }
+    }
+    Ok(())
 }

@@ -3,7 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::single::Evaluator;
+use super::evaluator::Evaluator;
 use crate::rng::Rng;
 
 /// Fixed `F` of DE/rand/1/bin.

@@ -2,7 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::single::Evaluator;
+use super::evaluator::Evaluator;
 
 /// `InitialStepSizeFactor`.
 const INITIAL_STEP_FACTOR: f64 = 0.5;

@@ -11,6 +11,7 @@
 
 pub mod borg;
 mod de;
+mod evaluator;
 mod gss;
 pub mod single;
 mod snes;
@@ -87,11 +88,7 @@ impl Method {
 
     /// Parses a method name.
     pub fn parse(name: &str) -> Result<Self, SpecError> {
-        Self::ALL.into_iter().find(|m| m.name() == name).ok_or_else(|| SpecError::UnknownName {
-            what: "method".into(),
-            name: name.into(),
-            expected: Self::ALL.map(Method::name).join(", "),
-        })
+        <Self as crate::names::Named>::parse(name)
     }
 
     /// Whether the method optimises a single scalar objective.
@@ -130,6 +127,22 @@ impl Budget {
     /// An evaluation budget (`MaxFuncEvals = n`), which, as in `check_valid!`, disables the step limit.
     pub fn evals(n: u64) -> Self {
         Self { max_steps: 0, max_evals: n }
+    }
+
+    /// The budget a user's limits ask for: a step limit or an evaluation limit, each at
+    /// least 1, never both (the reference would silently let the evaluation limit win);
+    /// `default` when neither is given. The one check behind campaign files and flags;
+    /// its error names the limit (`max_steps` or `max_evals`).
+    pub fn from_limits(max_steps: Option<u64>, max_evals: Option<u64>, default: Budget) -> Result<Self, SpecError> {
+        let invalid = |name: &str, reason: &str| Err(SpecError::Invalid { name: name.into(), reason: reason.into() });
+        match (max_steps, max_evals) {
+            (Some(_), Some(_)) => invalid("max_evals", "set max_steps or max_evals, not both"),
+            (Some(0), _) => invalid("max_steps", "must be at least 1"),
+            (_, Some(0)) => invalid("max_evals", "must be at least 1"),
+            (Some(n), None) => Ok(Budget::steps(n)),
+            (None, Some(n)) => Ok(Budget::evals(n)),
+            (None, None) => Ok(default),
+        }
     }
 
     /// Applies `check_valid!`: a positive evaluation budget sets the step budget to 0.
@@ -195,3 +208,5 @@ pub(crate) fn sanitize(v: f64) -> f64 {
         v
     }
 }
+
+crate::names::named!(Method, "method");

@@ -7,7 +7,8 @@ use super::de::{De, DeVariant};
 use super::gss::Gss;
 use super::snes::Snes;
 use super::toplist::TopList;
-use super::{sanitize, Budget, Method, SearchSpace, StopReason, MAX_STEPS_WITHOUT_EVALS};
+use super::evaluator::Evaluator;
+use super::{Budget, Method, SearchSpace, StopReason, MAX_STEPS_WITHOUT_EVALS};
 use crate::error::SpecError;
 use crate::rng::Rng;
 
@@ -26,25 +27,6 @@ pub struct SingleOptions {
 impl Default for SingleOptions {
     fn default() -> Self {
         Self { budget: Budget::default(), population_size: 50 }
-    }
-}
-
-/// The counting evaluator handed to a method's step: every call is counted and archived.
-pub struct Evaluator<'a> {
-    pub(super) space: &'a SearchSpace,
-    pub(super) rng: &'a mut Rng,
-    archive: &'a mut TopList,
-    evaluations: &'a mut u64,
-    f: &'a mut dyn FnMut(&[f64]) -> f64,
-}
-
-impl Evaluator<'_> {
-    /// Evaluates a point: calls the objective, counts it, archives it.
-    pub(super) fn eval(&mut self, x: &[f64]) -> f64 {
-        let v = sanitize((self.f)(x));
-        *self.evaluations += 1;
-        self.archive.add(v, x, *self.evaluations);
-        v
     }
 }
 
@@ -95,7 +77,7 @@ impl SingleRun {
         let mut archive = TopList::default();
         let mut evaluations = 0;
         let state = {
-            let mut ev = Evaluator { space: &space, rng: &mut rng, archive: &mut archive, evaluations: &mut evaluations, f };
+            let mut ev = Evaluator::new(&space, &mut rng, &mut archive, &mut evaluations, f);
             match method {
                 Method::RandomSearch => State::RandomSearch,
                 Method::GeneratingSetSearch => State::Gss(Gss::new(&mut ev)),
@@ -123,13 +105,7 @@ impl SingleRun {
         }
         let before = self.evaluations;
         {
-            let mut ev = Evaluator {
-                space: &self.space,
-                rng: &mut self.rng,
-                archive: &mut self.archive,
-                evaluations: &mut self.evaluations,
-                f,
-            };
+            let mut ev = Evaluator::new(&self.space, &mut self.rng, &mut self.archive, &mut self.evaluations, f);
             match &mut self.state {
                 State::RandomSearch => {
                     let x = ev.space.uniform_point(ev.rng);

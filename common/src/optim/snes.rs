@@ -2,7 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::single::Evaluator;
+use super::evaluator::Evaluator;
 use crate::math;
 
 /// `max_sigma`.

@@ -10,7 +10,7 @@ use clap::Parser;
 use goodbody_coordinator::lease::{LeasePolicy, SystemClock};
 use goodbody_coordinator::server::{self, ServerConfig};
 use goodbody_coordinator::store::Store;
-use goodbody_worker::flags::{parse_duration, read_token};
+use goodbody_proto::flags::{init_logging, parse_duration, read_token};
 
 /// The goodbody coordinator.
 #[derive(Debug, Parser)]
@@ -46,13 +46,7 @@ struct Args {
 }
 
 async fn shutdown_signal() {
-    use tokio::signal::unix::{signal, SignalKind};
-    let mut term = signal(SignalKind::terminate()).expect("install SIGTERM handler");
-    let mut int = signal(SignalKind::interrupt()).expect("install SIGINT handler");
-    tokio::select! {
-        _ = term.recv() => {}
-        _ = int.recv() => {}
-    }
+    goodbody_proto::flags::stop_signal().await;
     tracing::info!("shutting down");
 }
 
@@ -91,12 +85,14 @@ async fn serve(args: Args) -> anyhow::Result<()> {
         std::fs::write(f, format!("{addr}\n")).map_err(|e| anyhow::anyhow!("--addr-file {}: {e}", f.display()))?;
     }
     tracing::info!(%addr, db = %args.db.display(), "coordinator ready");
-    server::run(listener, store, config, Arc::new(SystemClock), shutdown_signal()).await
+    let served = server::run(listener, store.clone(), config, Arc::new(SystemClock), shutdown_signal()).await;
+    store.close().await;
+    served
 }
 
 fn main() -> ExitCode {
     let args = Args::parse();
-    goodbody_worker::flags::init_logging("info");
+    init_logging("info");
     let rt = match tokio::runtime::Builder::new_multi_thread().enable_all().build() {
         Ok(rt) => rt,
         Err(e) => {

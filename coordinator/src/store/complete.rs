@@ -61,7 +61,7 @@ pub(super) async fn complete_group(tx: &mut Transaction<'_, Sqlite>, items: &[&C
             Ok(()) => {
                 let r = row.expect("fenced-in lease");
                 let phase: String = r.get("phase");
-                if phase != c.phase {
+                if phase != c.phase.name() {
                     answers.push(Some(Err(CoordError::InvalidArgument(format!("a {} result for a {phase} job", c.phase)))));
                     continue;
                 }
@@ -112,7 +112,7 @@ async fn store_chunk(tx: &mut Transaction<'_, Sqlite>, chunk: &[Accepted<'_>]) -
         let p = &c.provenance;
         b.push_bind(a.job)
             .push_bind(c.lease_id as i64)
-            .push_bind(&c.phase)
+            .push_bind(c.phase.name())
             .push_bind(&c.payload)
             .push_bind(&c.blob)
             .push_bind(a.item.worker_id as i64)

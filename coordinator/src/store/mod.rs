@@ -21,6 +21,7 @@ use std::str::FromStr;
 use std::time::Duration;
 
 use goodbody_common::campaign::Campaign;
+use goodbody_common::job::Phase;
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteSynchronous};
 use sqlx::Row;
 
@@ -36,7 +37,12 @@ use crate::records::{Completion, LeaseGrant, PhaseCount, Provenance, SubmitSumma
 const MIGRATIONS: &[(i64, &str)] = &[
     (1, include_str!("../../migrations/0001_init.sql")),
     (2, include_str!("../../migrations/0002_pending_order.sql")),
+    (3, include_str!("../../migrations/0003_drop_state_index.sql")),
+    (4, include_str!("../../migrations/0004_worker_threads.sql")),
 ];
+
+/// How many migrations this build applies (a test checks every file is listed).
+pub const MIGRATION_COUNT: usize = MIGRATIONS.len();
 
 /// The campaign database.
 #[derive(Debug, Clone)]
@@ -159,12 +165,12 @@ impl Store {
                     true
                 }
             };
-            match phases.iter_mut().find(|p| p.phase == job.phase.name()) {
+            match phases.iter_mut().find(|p| p.phase == job.phase) {
                 Some(p) => {
                     p.total += 1;
                     p.added += added as u64;
                 }
-                None => phases.push(PhaseCount { phase: job.phase.name().into(), total: 1, added: added as u64 }),
+                None => phases.push(PhaseCount { phase: job.phase, total: 1, added: added as u64 }),
             }
         }
         tx.commit().await?;
@@ -202,13 +208,13 @@ impl Store {
         &self,
         worker_id: u64,
         lease_id: u64,
-        phase: &str,
+        phase: Phase,
         payload: &str,
         blob: &[u8],
         prov: &Provenance,
         now: i64,
     ) -> CoordResult<bool> {
-        let c = Completion { lease_id, phase: phase.into(), payload: payload.into(), blob: blob.to_vec(), provenance: prov.clone() };
+        let c = Completion { lease_id, phase, payload: payload.into(), blob: blob.to_vec(), provenance: prov.clone() };
         self.complete_many(worker_id, vec![c], now).await?.pop().ok_or_else(|| CoordError::Internal("no answer".into()))?
     }
 
@@ -220,12 +226,12 @@ impl Store {
     /// Registers a worker and returns its id.
     pub async fn register_worker(&self, w: &WorkerRegistration, now: i64) -> CoordResult<u64> {
         let id = sqlx::query(
-            "INSERT INTO workers (host, pid, slots, slurm_job_id, slurm_array_job_id, slurm_array_task_id,
+            "INSERT INTO workers (host, pid, threads, slurm_job_id, slurm_array_job_id, slurm_array_task_id,
              slurm_restart_count, build, registered_ms, last_seen_ms) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
         )
         .bind(&w.host)
         .bind(w.pid as i64)
-        .bind(w.slots as i64)
+        .bind(w.threads as i64)
         .bind(&w.slurm.job_id)
         .bind(&w.slurm.array_job_id)
         .bind(&w.slurm.array_task_id)

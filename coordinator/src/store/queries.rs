@@ -1,5 +1,7 @@
 //! Read-side queries (status, export, workers) and the admin changes (resubmit, cancel).
 
+use goodbody_common::job::Phase;
+use sqlx::sqlite::SqliteRow;
 use sqlx::Row;
 
 use super::Store;
@@ -82,7 +84,8 @@ impl Store {
     }
 
     /// Every stored result of a phase (all phases with `None`), in job order.
-    pub async fn export(&self, phase: Option<&str>) -> CoordResult<Vec<ResultRecord>> {
+    pub async fn export(&self, phase: Option<Phase>) -> CoordResult<Vec<ResultRecord>> {
+        let phase = phase.map(Phase::name);
         let rows = sqlx::query(
             "SELECT j.id, j.key, r.phase, r.payload, r.blob, r.attempt, r.worker_id, r.host, r.slurm_job_id, r.slurm_array_job_id,
              r.slurm_array_task_id, r.slurm_restart_count, r.cpu_seconds, r.wall_seconds, r.build
@@ -92,30 +95,24 @@ impl Store {
         .bind(phase)
         .fetch_all(&self.pool)
         .await?;
-        Ok(rows
-            .into_iter()
-            .map(|r| ResultRecord {
+        rows.into_iter()
+            .map(|r| Ok(ResultRecord {
                 job_id: r.get::<i64, _>("id") as u64,
                 job_key: r.get("key"),
-                phase: r.get("phase"),
+                phase: phase_of(&r)?,
                 result_json: r.get("payload"),
                 blob: r.get("blob"),
                 attempt: r.get::<i64, _>("attempt") as u32,
                 worker_id: r.get::<i64, _>("worker_id") as u64,
                 provenance: Provenance {
                     host: r.get("host"),
-                    slurm: SlurmIds {
-                        job_id: r.get("slurm_job_id"),
-                        array_job_id: r.get("slurm_array_job_id"),
-                        array_task_id: r.get("slurm_array_task_id"),
-                        restart_count: r.get::<i64, _>("slurm_restart_count") as u32,
-                    },
+                    slurm: slurm_of(&r),
                     cpu_seconds: r.get("cpu_seconds"),
                     wall_seconds: r.get("wall_seconds"),
                     build: r.get("build"),
                 },
-            })
-            .collect())
+            }))
+            .collect()
     }
 
     /// Registered workers, most recent first.
@@ -135,13 +132,8 @@ impl Store {
                     registration: WorkerRegistration {
                         host: r.get("host"),
                         pid: r.get::<i64, _>("pid") as u32,
-                        slots: r.get::<i64, _>("slots") as u32,
-                        slurm: SlurmIds {
-                            job_id: r.get("slurm_job_id"),
-                            array_job_id: r.get("slurm_array_job_id"),
-                            array_task_id: r.get("slurm_array_task_id"),
-                            restart_count: r.get::<i64, _>("slurm_restart_count") as u32,
-                        },
+                        threads: r.get::<i64, _>("threads") as u32,
+                        slurm: slurm_of(&r),
                         build: r.get("build"),
                     },
                     last_seen_ms: last,
@@ -156,7 +148,7 @@ impl Store {
         Ok(match sel {
             Selector::Failed => sqlx::query_scalar("SELECT id FROM jobs WHERE state = 'failed' ORDER BY id").fetch_all(&self.pool).await?,
             Selector::Phase(p) => {
-                sqlx::query_scalar("SELECT id FROM jobs WHERE phase = ? ORDER BY id").bind(p).fetch_all(&self.pool).await?
+                sqlx::query_scalar("SELECT id FROM jobs WHERE phase = ? ORDER BY id").bind(p.name()).fetch_all(&self.pool).await?
             }
             Selector::Jobs(ids) => {
                 let mut out = Vec::new();
@@ -224,4 +216,20 @@ impl Store {
             .ok_or_else(|| CoordError::NotFound(format!("job {job_id}")))?;
         Ok((r.get("state"), r.get("attempts"), r.get("preemptions"), r.get("expirations"), r.get("last_error")))
     }
+}
+
+/// The SLURM ids of a `results` or `workers` row.
+fn slurm_of(r: &SqliteRow) -> SlurmIds {
+    SlurmIds {
+        job_id: r.get("slurm_job_id"),
+        array_job_id: r.get("slurm_array_job_id"),
+        array_task_id: r.get("slurm_array_task_id"),
+        restart_count: r.get::<i64, _>("slurm_restart_count") as u32,
+    }
+}
+
+/// The phase of a row, which the store itself wrote.
+fn phase_of(r: &SqliteRow) -> CoordResult<Phase> {
+    let name: String = r.get("phase");
+    Phase::parse(&name).map_err(|e| CoordError::Internal(format!("stored row: {e}")))
 }

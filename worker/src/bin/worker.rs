@@ -1,26 +1,19 @@
 //! `worker`: pulls leases from a goodbody coordinator and runs their jobs.
 
-use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
 
 use clap::Parser;
-use goodbody_worker::flags::{parse_duration, read_token};
+use goodbody_proto::flags::{init_logging, parse_duration, stop_signal, ConnArgs};
 use goodbody_worker::{ExitReason, WorkerConfig};
 
 /// A stateless goodbody worker.
 #[derive(Debug, Parser)]
 #[command(name = "worker", version, about)]
 struct Args {
-    /// Coordinator URL (or GOODBODY_COORDINATOR), e.g. http://127.0.0.1:50051.
-    #[arg(long, env = "GOODBODY_COORDINATOR")]
-    coordinator: String,
-    /// File holding the shared token (else GOODBODY_TOKEN_FILE, else GOODBODY_TOKEN).
-    #[arg(long)]
-    token_file: Option<PathBuf>,
-    /// PEM CA certificate to trust when the coordinator uses TLS.
-    #[arg(long)]
-    tls_ca: Option<PathBuf>,
+    /// How to reach the coordinator.
+    #[command(flatten)]
+    conn: ConnArgs,
     /// Jobs to run at once (default: the number of cores).
     #[arg(long)]
     threads: Option<usize>,
@@ -35,28 +28,17 @@ struct Args {
     checkpoint_every: Duration,
 }
 
-async fn stop_signal() {
-    use tokio::signal::unix::{signal, SignalKind};
-    let mut term = signal(SignalKind::terminate()).expect("install SIGTERM handler");
-    let mut int = signal(SignalKind::interrupt()).expect("install SIGINT handler");
-    tokio::select! {
-        _ = term.recv() => tracing::info!("SIGTERM"),
-        _ = int.recv() => tracing::info!("SIGINT"),
-    }
-}
-
 fn main() -> ExitCode {
     let args = Args::parse();
-    goodbody_worker::flags::init_logging("info");
+    init_logging("info");
     let result = (|| -> anyhow::Result<ExitReason> {
-        let mut config = WorkerConfig::new(args.coordinator.clone());
-        config.token = read_token(args.token_file.as_deref())?;
-        if let Some(ca) = &args.tls_ca {
-            config.tls_ca = Some(std::fs::read(ca).map_err(|e| anyhow::anyhow!("--tls-ca {}: {e}", ca.display()))?);
-        }
+        let url = args.conn.url().ok_or_else(|| anyhow::anyhow!("name the coordinator with --coordinator URL (or GOODBODY_COORDINATOR)"))?;
+        let mut config = WorkerConfig::new(url);
+        config.token = args.conn.token()?;
+        config.tls_ca = args.conn.tls_ca_pem()?;
         if let Some(t) = args.threads {
-            anyhow::ensure!(t >= 1 && t <= 4096, "--threads must be between 1 and 4096, got {t}");
-            config.slots = t;
+            anyhow::ensure!((1..=4096).contains(&t), "--threads must be between 1 and 4096, got {t}");
+            config.threads = t;
         }
         config.exit_when_idle = args.exit_when_idle;
         config.max_runtime = args.max_runtime;

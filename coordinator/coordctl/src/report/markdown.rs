@@ -26,7 +26,7 @@ pub(crate) fn p_value(p: f64) -> String {
 fn design_row(label: &str, d: &DesignSummary) -> String {
     format!(
         "| {label} | {} | ({}, {}) | ({}, {}) | {:?} | {:.4} | {:.4} |\n",
-        d.design, d.l1[0], d.l1[1], d.l2[0], d.l2[1], d.g, d.m_l, d.m_ci
+        d.design, d.l1.x, d.l1.y, d.l2.x, d.l2.y, d.g, d.m_l, d.m_ci
     )
 }
 

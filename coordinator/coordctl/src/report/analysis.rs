@@ -7,11 +7,12 @@ use std::collections::BTreeMap;
 
 use goodbody_common::job::{CooptOutput, JobOutput, SweepOutput, TrainingOutput};
 use goodbody_common::stats::{self, Correlation, MannWhitney, MeanCi};
+use goodbody_common::sim::Vec2;
 use goodbody_common::sweep;
 use serde::Serialize;
 
-use crate::export::output_of;
-use crate::records::{ResultRecord, StatusSummary};
+use crate::tables::output_of;
+use goodbody_coordinator::records::{ResultRecord, StatusSummary};
 
 /// One design of the sweep, as the report shows it.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -19,9 +20,11 @@ pub struct DesignSummary {
     /// Design index.
     pub design: usize,
     /// Sensor 1 offset.
-    pub l1: [f64; 2],
+    #[serde(with = "goodbody_common::sim::pair")]
+    pub l1: Vec2,
     /// Sensor 2 offset.
-    pub l2: [f64; 2],
+    #[serde(with = "goodbody_common::sim::pair")]
+    pub l2: Vec2,
     /// `g_0..g_4`.
     pub g: [u64; 5],
     /// Learnability.
@@ -130,7 +133,7 @@ pub struct CooptReport {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Completeness {
     /// Per-phase counts.
-    pub phases: Vec<crate::records::StateCounts>,
+    pub phases: Vec<goodbody_coordinator::records::StateCounts>,
     /// Plain statements of what is missing.
     pub missing: Vec<String>,
 }
@@ -154,8 +157,8 @@ pub struct Report {
     pub figures: Vec<String>,
 }
 
-fn key(l1: [f64; 2], l2: [f64; 2]) -> [u64; 4] {
-    [l1[0].to_bits(), l1[1].to_bits(), l2[0].to_bits(), l2[1].to_bits()]
+fn key(l1: Vec2, l2: Vec2) -> [u64; 4] {
+    [l1.x.to_bits(), l1.y.to_bits(), l2.x.to_bits(), l2.y.to_bits()]
 }
 
 fn summary(s: &SweepOutput) -> DesignSummary {
@@ -274,7 +277,7 @@ pub fn analyze(records: &[ResultRecord], status: &StatusSummary) -> anyhow::Resu
     let mut campaigns: BTreeMap<String, Vec<String>> = BTreeMap::new();
     for r in records {
         let campaign = r.job_key.split_once(':').map_or(r.job_key.as_str(), |(c, _)| c);
-        let names = campaigns.entry(r.phase.clone()).or_default();
+        let names = campaigns.entry(r.phase.name().to_string()).or_default();
         if !names.iter().any(|n| n == campaign) {
             names.push(campaign.to_string());
         }
@@ -307,7 +310,7 @@ pub fn analyze(records: &[ResultRecord], status: &StatusSummary) -> anyhow::Resu
     } else {
         let x: Vec<f64> = sweeps.iter().map(|s| s.m_l).collect();
         let y: Vec<f64> = sweeps.iter().map(|s| s.m_ci).collect();
-        let baseline = sweeps.iter().find(|s| s.l1 == [0.5, 0.5] && s.l2 == [0.5, -0.5]).map(summary);
+        let baseline = sweeps.iter().find(|s| s.l1 == Vec2::new(0.5, 0.5) && s.l2 == Vec2::new(0.5, -0.5)).map(summary);
         if baseline.is_none() {
             missing.push("the baseline body (0.5,0.5)/(0.5,-0.5) was not swept".into());
         }

@@ -1,13 +1,13 @@
 //! Turning stored results into tables (`coordctl export`): one row per job, the
 //! columns design.md fixes, then provenance columns.
 
-use goodbody_common::job::JobOutput;
+use goodbody_common::job::{JobOutput, Phase};
 use serde_json::{json, Value};
 
-use crate::records::ResultRecord;
+use goodbody_coordinator::records::ResultRecord;
 
 /// What to export.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum What {
     /// Per-design sweep metrics.
     Sweep,
@@ -20,23 +20,12 @@ pub enum What {
 }
 
 impl What {
-    /// Parses `sweep`, `training`, `coopt` or `dtw`.
-    pub fn parse(s: &str) -> anyhow::Result<Self> {
-        Ok(match s {
-            "sweep" => What::Sweep,
-            "training" => What::Training,
-            "coopt" => What::Coopt,
-            "dtw" => What::Dtw,
-            other => anyhow::bail!("--what must be sweep, training, coopt or dtw, not '{other}'"),
-        })
-    }
-
     /// The phase whose results feed this table.
-    pub fn phase(self) -> &'static str {
+    pub fn phase(self) -> Phase {
         match self {
-            What::Sweep => "sweep",
-            What::Training => "training",
-            What::Coopt | What::Dtw => "coopt",
+            What::Sweep => Phase::Sweep,
+            What::Training => Phase::Training,
+            What::Coopt | What::Dtw => Phase::Coopt,
         }
     }
 }
@@ -91,10 +80,10 @@ pub fn table(what: What, records: &[ResultRecord], with_provenance: bool) -> any
         What::Training => {
             ["design", "method", "seed", "evaluations", "evals_to_success", "censored", "best_loss", "w1", "w2"].map(String::from).to_vec()
         }
-        What::Coopt => ["variant", "seed", "evaluations", "evals_to_success", "censored", "g1", "g2", "g3", "g4", "g5", "g6"]
+        What::Coopt => ["variant", "seed", "evaluations", "evals_to_success", "censored", "l1x", "l1y", "l2x", "l2y", "w1", "w2"]
             .map(String::from)
             .to_vec(),
-        What::Dtw => ["variant", "seed", "evaluation", "score", "g1", "g2", "g3", "g4", "g5", "g6"].map(String::from).to_vec(),
+        What::Dtw => ["variant", "seed", "evaluation", "score", "l1x", "l1y", "l2x", "l2y", "w1", "w2"].map(String::from).to_vec(),
     };
     if with_provenance {
         header.extend(PROVENANCE.map(String::from));
@@ -102,14 +91,22 @@ pub fn table(what: What, records: &[ResultRecord], with_provenance: bool) -> any
     let mut rows = Vec::new();
     for r in records.iter().filter(|r| r.phase == what.phase()) {
         let out = output_of(r)?;
-        let genome = |g: &[f64]| -> Vec<Value> { (0..6).map(|i| g.get(i).map(|v| json!(v)).unwrap_or(Value::Null)).collect() };
+        // A genome in the columns of the body and the policy: six values for `coopt`;
+        // two (the weights) for `baseline`, whose body is fixed and left empty.
+        let genome = |g: &[f64]| -> Vec<Value> {
+            let mut cells = vec![Value::Null; 6];
+            for (cell, v) in cells[6 - g.len().min(6)..].iter_mut().zip(g) {
+                *cell = json!(v);
+            }
+            cells
+        };
         let mut new_rows: Vec<Vec<Value>> = match (what, &out) {
             (What::Sweep, JobOutput::Sweep(s)) => s
                 .clone()
                 .expand()
                 .into_iter()
                 .map(|s| {
-                    let mut v = vec![json!(s.design), json!(s.l1[0]), json!(s.l1[1]), json!(s.l2[0]), json!(s.l2[1])];
+                    let mut v = vec![json!(s.design), json!(s.l1.x), json!(s.l1.y), json!(s.l2.x), json!(s.l2.y)];
                     v.extend(s.g.iter().map(|g| json!(g)));
                     v.extend([json!(s.m_l), json!(s.m_ci)]);
                     v

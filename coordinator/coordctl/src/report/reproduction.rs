@@ -161,8 +161,8 @@ fn design_text(d: &super::analysis::DesignSummary) -> String {
 }
 
 /// A design is left-right symmetric when it is its own mirror image ([`Design::mirror`]).
-fn symmetric(l1: [f64; 2], l2: [f64; 2]) -> bool {
-    let d = Design::new(Vec2::new(l1[0], l1[1]), Vec2::new(l2[0], l2[1]));
+fn symmetric(l1: Vec2, l2: Vec2) -> bool {
+    let d = Design::new(l1, l2);
     d.mirror() == d
 }
 
@@ -187,7 +187,7 @@ fn sweep_claims(i: &Inputs, claims: &mut Vec<Claim>) {
             format!("{what} (other settings)")
         }
     };
-    let baseline = paper.iter().find(|s| s.l1 == [0.5, 0.5] && s.l2 == [0.5, -0.5]);
+    let baseline = paper.iter().find(|s| s.l1 == Vec2::new(0.5, 0.5) && s.l2 == Vec2::new(0.5, -0.5));
     let any_baseline = i.sweep.and_then(|s| s.baseline.as_ref());
     for (id, what, paper_text, value) in [
         ("sweep.baseline_ml", "baseline body's learnability M_L", "0.0018 (g4 = 26 of 14,641)", baseline.map(|b| b.m_l)),

@@ -38,11 +38,7 @@ impl Variant {
 
     /// Parses a variant name.
     pub fn parse(name: &str) -> Result<Self, SpecError> {
-        Self::ALL.into_iter().find(|v| v.name() == name).ok_or_else(|| SpecError::UnknownName {
-            what: "co-optimization variant".into(),
-            name: name.into(),
-            expected: "coopt, baseline".into(),
-        })
+        <Self as crate::names::Named>::parse(name)
     }
 
     /// The search space of the genome.
@@ -312,10 +308,24 @@ impl CooptJob {
     }
 }
 
-/// The stable key of a co-optimization job: variant and seed.
-pub fn job_key(variant: Variant, seed: u64) -> String {
+/// The identity of a co-optimization job within its campaign (its random stream's key): variant and seed.
+pub fn identity(variant: Variant, seed: u64) -> String {
     format!("coopt/{variant}/seed={seed}")
 }
+
+crate::names::named!(Variant, "co-optimization variant");
+
+/// The result of a co-optimization job.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CooptOutput {
+    /// The variant.
+    pub variant: Variant,
+    /// The run's seed.
+    pub seed: u64,
+    /// The run.
+    pub result: CooptResult,
+}
+
 
 #[cfg(test)]
 mod tests {

@@ -5,17 +5,40 @@
 //! a bug; `--against reference-libm` measures the model's sensitivity to the last bit of
 //! sin/cos instead.
 
-use std::io::Write;
 use std::time::Instant;
 
 use anyhow::{bail, Result};
+use clap::Args;
 use goodbody_common::kernel::Isa;
 use goodbody_common::rng::Rng;
-use goodbody_common::sim::Design;
+use goodbody_common::sim::{Design, Vec2};
 use goodbody_common::sweep::{sweep_design_with, Engine, GCounts, Grid};
 use serde::Serialize;
 
-use crate::cli::VerifyKernelArgs;
+use crate::args::SimArgs;
+use crate::output::Output;
+
+/// Arguments of `coordctl verify-kernel`.
+#[derive(Debug, Args)]
+pub struct VerifyKernelArgs {
+    /// Designs to compare: the baseline plus this many minus one drawn at random.
+    #[arg(long, default_value_t = 20)]
+    pub designs: usize,
+    /// Seed of the design sample.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Values per weight on the policy grid (121 in the paper).
+    #[arg(long, default_value_t = 121)]
+    pub weights: usize,
+    /// The engine the fast kernel is compared with: `reference` (the scalar oracle, same
+    /// sine/cosine: must agree exactly) or `reference-libm` (the scalar model on the
+    /// platform's libm: shows how much a last-bit change of sin/cos moves the results).
+    #[arg(long, value_enum, default_value = "reference")]
+    pub against: Engine,
+    /// Simulation parameters.
+    #[command(flatten)]
+    pub sim: SimArgs,
+}
 
 /// Smallest share of policies whose overlap value must agree.
 pub const MIN_AGREEMENT: f64 = 0.999;
@@ -28,9 +51,11 @@ pub struct DesignCheck {
     /// Design index on the grid.
     pub design: usize,
     /// Sensor 1 offset.
-    pub l1: [f64; 2],
+    #[serde(with = "goodbody_common::sim::pair")]
+    pub l1: Vec2,
     /// Sensor 2 offset.
-    pub l2: [f64; 2],
+    #[serde(with = "goodbody_common::sim::pair")]
+    pub l2: Vec2,
     /// Share of policies with the same overlap value.
     pub agreement: f64,
     /// Policies whose overlap value differs.
@@ -82,7 +107,7 @@ fn sample(grid: &Grid, n: usize, seed: u64) -> Vec<usize> {
 }
 
 /// Runs `coordctl verify-kernel`. Fails (non-zero exit) when a criterion does not hold.
-pub fn run(args: &VerifyKernelArgs, out: &mut dyn Write) -> Result<()> {
+pub fn run(args: &VerifyKernelArgs, out: &mut Output) -> Result<()> {
     if args.designs == 0 {
         bail!("--designs must be at least 1");
     }
@@ -93,10 +118,6 @@ pub fn run(args: &VerifyKernelArgs, out: &mut dyn Write) -> Result<()> {
     let grid = Grid::new(Grid::paper().sensor_points, args.weights).map_err(|e| anyhow::anyhow!("--weights: {e}"))?;
     let baseline = grid.design_index(&Design::baseline());
     let mut designs = Vec::new();
-    if !args.json {
-        writeln!(out, "fast kernel ({}) against {}, {}x{} policies", Isa::detect().name(), args.against.name(), grid.weight_points, grid.weight_points)?;
-        writeln!(out, "{:>6}  {:>16} {:>16}  {:>9} {:>5}  {:>32}  {:>32}  {:>4}  {:>7} {:>7}", "design", "l1", "l2", "agree", "diff", "g fast", "g reference", "|dg|", "fast s", "ref s")?;
-    }
     for d in sample(&grid, args.designs, args.seed) {
         let design = grid.design(d)?;
         let t = Instant::now();
@@ -109,8 +130,8 @@ pub fn run(args: &VerifyKernelArgs, out: &mut dyn Write) -> Result<()> {
         let max_g_difference = (0..5).map(|k| fast.g[k].abs_diff(slow.g[k])).max().unwrap_or(0);
         let c = DesignCheck {
             design: d,
-            l1: [design.l1.x, design.l1.y],
-            l2: [design.l2.x, design.l2.y],
+            l1: design.l1,
+            l2: design.l2,
             agreement: 1.0 - differing as f64 / grid.policies() as f64,
             differing,
             g_fast: fast.g,
@@ -119,13 +140,23 @@ pub fn run(args: &VerifyKernelArgs, out: &mut dyn Write) -> Result<()> {
             fast_seconds,
             reference_seconds,
         };
-        if !args.json {
+        designs.push(c);
+    }
+    let min_agreement = designs.iter().map(|c| c.agreement).fold(1.0, f64::min);
+    let max_g_difference = designs.iter().map(|c| c.max_g_difference).max().unwrap_or(0);
+    let baseline_exact = designs.iter().filter(|c| Some(c.design) == baseline).all(|c| c.g_fast == c.g_reference);
+    let passed = min_agreement >= MIN_AGREEMENT && max_g_difference <= MAX_G_DIFFERENCE && baseline_exact;
+    let v = Verification { isa: Isa::detect().name(), against: args.against.name(), designs, min_agreement, max_g_difference, baseline_exact, passed };
+    out.print(&v, |out, v| {
+        writeln!(out, "fast kernel ({}) against {}, {}x{} policies", v.isa, v.against, grid.weight_points, grid.weight_points)?;
+        writeln!(out, "{:>6}  {:>16} {:>16}  {:>9} {:>5}  {:>32}  {:>32}  {:>4}  {:>7} {:>7}", "design", "l1", "l2", "agree", "diff", "g fast", "g reference", "|dg|", "fast s", "ref s")?;
+        for c in &v.designs {
             writeln!(
                 out,
                 "{:>6}  {:>16} {:>16}  {:>8.4}% {:>5}  {:>32}  {:>32}  {:>4}  {:>7.2} {:>7.2}",
                 c.design,
-                format!("({}, {})", c.l1[0], c.l1[1]),
-                format!("({}, {})", c.l2[0], c.l2[1]),
+                format!("({}, {})", c.l1.x, c.l1.y),
+                format!("({}, {})", c.l2.x, c.l2.y),
                 100.0 * c.agreement,
                 c.differing,
                 format!("{:?}", c.g_fast),
@@ -135,16 +166,6 @@ pub fn run(args: &VerifyKernelArgs, out: &mut dyn Write) -> Result<()> {
                 c.reference_seconds
             )?;
         }
-        designs.push(c);
-    }
-    let min_agreement = designs.iter().map(|c| c.agreement).fold(1.0, f64::min);
-    let max_g_difference = designs.iter().map(|c| c.max_g_difference).max().unwrap_or(0);
-    let baseline_exact = designs.iter().filter(|c| Some(c.design) == baseline).all(|c| c.g_fast == c.g_reference);
-    let passed = min_agreement >= MIN_AGREEMENT && max_g_difference <= MAX_G_DIFFERENCE && baseline_exact;
-    let v = Verification { isa: Isa::detect().name(), against: args.against.name(), designs, min_agreement, max_g_difference, baseline_exact, passed };
-    if args.json {
-        writeln!(out, "{}", serde_json::to_string_pretty(&v)?)?;
-    } else {
         let speedup: f64 = v.designs.iter().map(|c| c.reference_seconds).sum::<f64>() / v.designs.iter().map(|c| c.fast_seconds).sum::<f64>();
         writeln!(
             out,
@@ -156,8 +177,8 @@ pub fn run(args: &VerifyKernelArgs, out: &mut dyn Write) -> Result<()> {
             v.baseline_exact,
             speedup,
             if v.passed { "PASS" } else { "FAIL" }
-        )?;
-    }
+        )
+    })?;
     if !v.passed {
         bail!("the fast kernel does not meet the fidelity criteria");
     }

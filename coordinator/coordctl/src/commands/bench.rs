@@ -6,18 +6,37 @@
 //! many completions per second, and the latencies are those of a coordinator under that
 //! load.
 
-use std::io::Write;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use goodbody_worker::rpc::{self, BearerToken, Client, Provenance, Slurm};
+use goodbody_worker::rpc::{self, BearerToken, Client, Provenance, SlurmIds};
+use clap::Args;
 use serde::Serialize;
 use tokio::sync::watch;
 
-use crate::cli::BenchArgs;
-use crate::lease::{Clock, LeasePolicy, SystemClock};
-use crate::server::{self, ServerConfig};
-use crate::store::Store;
+use crate::output::Output;
+use goodbody_coordinator::lease::{Clock, LeasePolicy, SystemClock};
+use goodbody_coordinator::server::{self, ServerConfig};
+use goodbody_coordinator::store::Store;
+
+/// Arguments of `coordctl bench`.
+#[derive(Debug, Args)]
+pub struct BenchArgs {
+    /// Noop jobs to push through.
+    #[arg(long, default_value_t = 20_000)]
+    pub jobs: u64,
+    /// Concurrent simulated workers (each with its own connection).
+    #[arg(long, default_value_t = 64)]
+    pub workers: usize,
+    /// Leases per acquire and results per completion request.
+    #[arg(long, default_value_t = 4)]
+    pub batch: u32,
+    /// Offered load in completions per second over all workers, each worker pacing its
+    /// acquire/complete cycles on a fixed schedule (open loop). 0: every worker runs
+    /// flat out (closed loop), which measures the most the coordinator can take.
+    #[arg(long, default_value_t = 0.0)]
+    pub rate: f64,
+}
 
 /// What `coordctl bench --json` prints.
 #[derive(Debug, Serialize)]
@@ -49,7 +68,7 @@ pub struct BenchReport {
 /// result was taken.
 async fn simulated_worker(url: String, batch: u32, schedule: Option<(tokio::time::Instant, Duration)>) -> anyhow::Result<(u64, Vec<f64>, Instant)> {
     let mut c = Client::new(rpc::channel(&url, None)?, BearerToken::new(None)?);
-    let reg = c.register("bench", 1, &Slurm::default(), "bench").await?;
+    let reg = c.register("bench", 1, &SlurmIds::default(), "bench").await?;
     let output = serde_json::to_string(&goodbody_common::job::JobOutput::Noop)?;
     let mut latencies = Vec::new();
     let mut done = 0;
@@ -89,7 +108,7 @@ fn percentile(sorted: &[f64], q: f64) -> f64 {
 }
 
 /// Runs the load test.
-pub async fn run(args: &BenchArgs, out: &mut dyn Write) -> anyhow::Result<()> {
+pub async fn run(args: &BenchArgs, out: &mut Output<'_>) -> anyhow::Result<()> {
     anyhow::ensure!(args.jobs >= 1 && args.jobs <= 10_000_000, "--jobs must be between 1 and 10,000,000");
     anyhow::ensure!(args.workers >= 1 && args.workers <= 4096, "--workers must be between 1 and 4096");
     anyhow::ensure!(args.batch >= 1 && args.batch <= 4096, "--batch must be between 1 and 4096");
@@ -108,7 +127,7 @@ pub async fn run(args: &BenchArgs, out: &mut dyn Write) -> anyhow::Result<()> {
         let config = ServerConfig { policy: LeasePolicy::default(), ..ServerConfig::default() };
         let server = {
             let mut rx = stopped.clone();
-            tokio::spawn(server::run(listener, store, config, clock, async move {
+            tokio::spawn(server::run(listener, store.clone(), config, clock, async move {
                 let _ = rx.wait_for(|s| *s).await;
             }))
         };
@@ -135,6 +154,7 @@ pub async fn run(args: &BenchArgs, out: &mut dyn Write) -> anyhow::Result<()> {
         let elapsed = end.saturating_duration_since(t0).as_secs_f64().max(1e-9);
         let _ = stop.send(true);
         server.await??;
+        store.close().await;
         anyhow::ensure!(completed == args.jobs, "completed {completed} of {} jobs", args.jobs);
         latencies.sort_by(f64::total_cmp);
         Ok::<_, anyhow::Error>(BenchReport {
@@ -153,15 +173,12 @@ pub async fn run(args: &BenchArgs, out: &mut dyn Write) -> anyhow::Result<()> {
     .await;
     let _ = std::fs::remove_dir_all(&dir);
     let r = result?;
-    if args.json {
-        writeln!(out, "{}", serde_json::to_string_pretty(&r)?)?;
-    } else {
+    out.print(&r, |out, r| {
         let mode = if r.offered_per_s > 0.0 { format!("offered {:.0}/s", r.offered_per_s) } else { "closed loop".into() };
         writeln!(
             out,
             "{} noop jobs, {} workers, batch {}, {mode}: {:.0} completions/s, RPC p50 {:.2} ms, p99 {:.2} ms ({} RPCs, {:.2} s)",
             r.jobs, r.workers, r.batch, r.completions_per_s, r.rpc_p50_ms, r.rpc_p99_ms, r.rpcs, r.elapsed_s
-        )?;
-    }
-    Ok(())
+        )
+    })
 }

@@ -10,8 +10,8 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 
-use crate::client::Source;
-use crate::records::{GroupBy, StatusSummary};
+use crate::source::Source;
+use goodbody_coordinator::records::{GroupBy, StatusSummary};
 
 /// Writes the report of everything the sources hold, merged, into `out`; returns the
 /// `report.md` path.

@@ -10,7 +10,7 @@ use crate::error::SpecError;
 use crate::kernel;
 use crate::optim::{Budget, Method, SearchSpace, SingleOptions, SingleRun, StopReason};
 use crate::rng::Rng;
-use crate::sim::{Design, Policy, SimParams, Stop, WEIGHT_LIMIT};
+use crate::sim::{Design, Policy, SimParams, Stop, Vec2, WEIGHT_LIMIT};
 
 /// What a training job computes.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -193,13 +193,34 @@ impl TrainingJob {
     }
 }
 
-/// The stable key of a training job: body coordinates, method and seed.
+/// The identity of a training job within its campaign: body coordinates, method and
+/// seed. (A job's key, `campaign:identity`, is unique over a database.)
 ///
-/// The job's random stream is `Rng::for_job(campaign_seed, key)`, so the same job gives
+/// The job's random stream is `Rng::for_job(campaign_seed, identity)`, so the same job gives
 /// the same result wherever and however often it runs.
-pub fn job_key(design: &Design, method: Method, seed: u64) -> String {
+pub fn identity(design: &Design, method: Method, seed: u64) -> String {
     format!(
         "training/l1={},{}/l2={},{}/{}/seed={}",
         design.l1.x, design.l1.y, design.l2.x, design.l2.y, method, seed
     )
 }
+
+/// The result of a training job.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrainingOutput {
+    /// Design index on the training grid.
+    pub design: usize,
+    /// Sensor 1 offset.
+    #[serde(with = "crate::sim::pair")]
+    pub l1: Vec2,
+    /// Sensor 2 offset.
+    #[serde(with = "crate::sim::pair")]
+    pub l2: Vec2,
+    /// The optimizer.
+    pub method: Method,
+    /// The run's seed.
+    pub seed: u64,
+    /// The run.
+    pub result: TrainingResult,
+}
+

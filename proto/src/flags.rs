@@ -1,8 +1,58 @@
-//! Command-line value helpers shared by `worker`, `coordinator` and `coordctl`:
-//! durations and the shared token.
+//! The flags and process setup every binary shares (`worker`, `coordinator`,
+//! `coordctl`): how to reach a coordinator, the shared token, durations, and logging.
+//!
+//! A flag on the command line always wins over an environment default; the
+//! environment is read here, not by clap, so that `--db` (which names no coordinator)
+//! wins over `GOODBODY_COORDINATOR` too.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::time::Duration;
+
+use clap::Args;
+use tonic::transport::Channel;
+
+use crate::channel::{self, BearerToken};
+
+/// How to reach a coordinator.
+#[derive(Debug, Args, Clone, Default)]
+pub struct ConnArgs {
+    /// Coordinator URL, e.g. http://127.0.0.1:50051 [env: GOODBODY_COORDINATOR, used only
+    /// when no flag names another source].
+    #[arg(long)]
+    pub coordinator: Option<String>,
+    /// File holding the shared token (else GOODBODY_TOKEN_FILE, else GOODBODY_TOKEN).
+    #[arg(long)]
+    pub token_file: Option<PathBuf>,
+    /// PEM CA certificate to trust when the coordinator uses TLS.
+    #[arg(long)]
+    pub tls_ca: Option<PathBuf>,
+}
+
+impl ConnArgs {
+    /// The coordinator's URL: `--coordinator`, else `GOODBODY_COORDINATOR`.
+    pub fn url(&self) -> Option<String> {
+        self.coordinator.clone().or_else(|| std::env::var("GOODBODY_COORDINATOR").ok().filter(|u| !u.is_empty()))
+    }
+
+    /// The token, from `--token-file` or the environment ([`read_token`]).
+    pub fn token(&self) -> anyhow::Result<Option<String>> {
+        read_token(self.token_file.as_deref())
+    }
+
+    /// The CA certificate of `--tls-ca`, read.
+    pub fn tls_ca_pem(&self) -> anyhow::Result<Option<Vec<u8>>> {
+        self.tls_ca
+            .as_ref()
+            .map(|p| std::fs::read(p).map_err(|e| anyhow::anyhow!("--tls-ca {}: {e}", p.display())))
+            .transpose()
+    }
+
+    /// A channel to the coordinator at `url` and the interceptor carrying the token.
+    pub fn connect(&self, url: &str) -> anyhow::Result<(Channel, BearerToken)> {
+        let channel = channel::channel(url, self.tls_ca_pem()?.as_deref())?;
+        Ok((channel, BearerToken::new(self.token()?.as_deref())?))
+    }
+}
 
 /// Parses `90`, `90s`, `500ms`, `45m`, `12h`, `1d`.
 pub fn parse_duration(s: &str) -> Result<Duration, String> {
@@ -56,6 +106,20 @@ pub fn init_logging(default_level: &str) {
         .with_ansi(colour)
         .with_writer(std::io::stderr)
         .init();
+}
+
+/// Resolves at the first SIGTERM or SIGINT (the one stop signal of every binary: SLURM
+/// preemption, `scancel`, Ctrl-C). Logs which arrived.
+pub async fn stop_signal() {
+    use tokio::signal::unix::{signal, SignalKind};
+    match (signal(SignalKind::terminate()), signal(SignalKind::interrupt())) {
+        (Ok(mut term), Ok(mut int)) => tokio::select! {
+            _ = term.recv() => tracing::info!("SIGTERM"),
+            _ = int.recv() => tracing::info!("SIGINT"),
+        },
+        // Without signal handlers the process cannot be stopped gracefully; run until killed.
+        _ => std::future::pending().await,
+    }
 }
 
 /// Whether a terminal may get colour, given `NO_COLOR`'s value.

@@ -2,36 +2,69 @@
 //! inside this process, local workers talking to it over the same gRPC path, one
 //! SQLite file. Running it again resumes; finished jobs are never redone.
 
-use std::io::Write;
+
+use clap::Args;
 use std::path::PathBuf;
 use std::sync::Arc;
 
 use anyhow::Context;
 use tokio::sync::watch;
 
-use crate::cli::RunArgs;
-use crate::client::Source;
-use crate::lease::{Clock, LeasePolicy, SystemClock};
-use crate::records::GroupBy;
-use crate::server::{self, ServerConfig};
-use crate::store::Store;
+use serde::Serialize;
 
-/// What `coordctl run` ended with.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub enum RunOutcome {
-    /// Every job is finished (done or failed).
-    Finished {
-        /// The output folder.
-        out: PathBuf,
-        /// Jobs that failed for good.
-        failed: u64,
-    },
-    /// Interrupted (Ctrl-C); running it again resumes.
-    Interrupted,
+use super::Exit;
+use crate::output::Output;
+use crate::source::Source;
+use goodbody_coordinator::lease::{Clock, LeasePolicy, SystemClock};
+use goodbody_coordinator::records::GroupBy;
+use goodbody_coordinator::server::{self, ServerConfig};
+use goodbody_coordinator::store::Store;
+
+/// Arguments of `coordctl run`.
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    /// The campaign file.
+    pub campaign: std::path::PathBuf,
+    /// The campaign database (default: OUT/campaign.db).
+    #[arg(long)]
+    pub db: Option<std::path::PathBuf>,
+    /// Local workers (default: the number of cores).
+    #[arg(long)]
+    pub workers: Option<usize>,
+    /// Output folder for the database and the report (default: out/NAME).
+    #[arg(long)]
+    pub out: Option<std::path::PathBuf>,
+    /// Checkpoint running jobs this often.
+    #[arg(long, value_parser = goodbody_proto::flags::parse_duration, default_value = "30s")]
+    pub checkpoint_every: std::time::Duration,
+    /// Do not show progress bars.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// What `coordctl run` prints at the end (`--json`).
+#[derive(Debug, Serialize)]
+pub struct RunSummary {
+    /// The campaign's name.
+    pub campaign: String,
+    /// The database.
+    pub db: PathBuf,
+    /// Jobs of the campaign.
+    pub jobs: u64,
+    /// Jobs done.
+    pub done: u64,
+    /// Jobs failed for good.
+    pub failed: u64,
+    /// CPU seconds of all stored results.
+    pub cpu_seconds: f64,
+    /// Interrupted before every job finished (run the same command again to resume).
+    pub interrupted: bool,
+    /// The report written, once every job is finished.
+    pub report: Option<PathBuf>,
 }
 
 /// Runs a campaign to the end (or until Ctrl-C).
-pub async fn run(args: &RunArgs, out: &mut dyn Write) -> anyhow::Result<RunOutcome> {
+pub async fn run(args: &RunArgs, out: &mut Output<'_>) -> anyhow::Result<Exit> {
     let text = std::fs::read_to_string(&args.campaign).with_context(|| format!("reading {}", args.campaign.display()))?;
     let campaign = goodbody_common::campaign::parse(&text, &args.campaign.display().to_string())?;
     let out_dir = args.out.clone().unwrap_or_else(|| PathBuf::from("out").join(&campaign.name));
@@ -45,9 +78,9 @@ pub async fn run(args: &RunArgs, out: &mut dyn Write) -> anyhow::Result<RunOutco
     let summary = store.submit(&campaign, &text, clock.now_ms()).await?;
     let total: u64 = summary.phases.iter().map(|p| p.total).sum();
     let added: u64 = summary.phases.iter().map(|p| p.added).sum();
-    writeln!(out, "campaign '{}': {total} jobs ({added} new), database {}", summary.name, db.display())?;
+    out.note(format_args!("campaign '{}': {total} jobs ({added} new), database {}", summary.name, db.display()))?;
     if orphans > 0 {
-        writeln!(out, "recovered {orphans} jobs interrupted by an earlier run")?;
+        out.note(format_args!("recovered {orphans} jobs interrupted by an earlier run"))?;
     }
 
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
@@ -70,7 +103,7 @@ pub async fn run(args: &RunArgs, out: &mut dyn Write) -> anyhow::Result<RunOutco
     let mut handles = Vec::new();
     for _ in 0..workers {
         let mut config = goodbody_worker::WorkerConfig::new(url.clone());
-        config.slots = 1;
+        config.threads = 1;
         config.exit_when_idle = true;
         config.checkpoint_every = args.checkpoint_every;
         let mut rx = interrupted.clone();
@@ -82,7 +115,7 @@ pub async fn run(args: &RunArgs, out: &mut dyn Write) -> anyhow::Result<RunOutco
         None
     } else {
         let mut src = Source::Local(store.clone());
-        Some(tokio::spawn(async move { crate::ctl::watch(&mut src, GroupBy::Phase).await }))
+        Some(tokio::spawn(async move { super::status::watch(&mut src, GroupBy::Phase).await }))
     };
     for h in handles {
         match h.await {
@@ -98,21 +131,33 @@ pub async fn run(args: &RunArgs, out: &mut dyn Write) -> anyhow::Result<RunOutco
     let was_interrupted = *interrupted.borrow();
     let _ = stop_server.send(true);
     server.await.context("coordinator task")??;
-    let store = Store::open(&db).await?;
     let status = store.status(GroupBy::Phase, 0, clock.now_ms()).await?;
-    if was_interrupted || status.jobs.pending + status.jobs.leased > 0 {
-        writeln!(
-            out,
+    let mut summary = RunSummary {
+        campaign: summary.name,
+        db: db.clone(),
+        jobs: total,
+        done: status.jobs.done,
+        failed: status.jobs.failed,
+        cpu_seconds: status.cpu_seconds,
+        interrupted: was_interrupted || status.jobs.pending + status.jobs.leased > 0,
+        report: None,
+    };
+    if summary.interrupted {
+        out.note(format_args!(
             "interrupted with {} of {} jobs finished; run the same command again to resume",
-            status.jobs.done + status.jobs.failed,
+            summary.done + summary.failed,
             total
-        )?;
-        store.close().await;
-        return Ok(RunOutcome::Interrupted);
+        ))?;
+    } else {
+        out.note(format_args!("finished: {} done, {} failed, {:.0} CPU-seconds", summary.done, summary.failed, summary.cpu_seconds))?;
+        let report = crate::report::write(&mut [Source::Local(store.clone())], &out_dir).await;
+        summary.report = Some(report?);
     }
-    writeln!(out, "finished: {} done, {} failed, {:.0} CPU-seconds", status.jobs.done, status.jobs.failed, status.cpu_seconds)?;
-    let report = crate::report::write(&mut [Source::Local(store.clone())], &out_dir).await?;
-    writeln!(out, "report: {}", report.display())?;
     store.close().await;
-    Ok(RunOutcome::Finished { out: out_dir, failed: status.jobs.failed })
+    let exit = if summary.interrupted { Exit::Interrupted } else { Exit::Success };
+    out.print(&summary, |w, s| match &s.report {
+        Some(r) => writeln!(w, "report: {}", r.display()),
+        None => Ok(()),
+    })?;
+    Ok(exit)
 }

@@ -2,7 +2,7 @@
 
 use std::path::Path;
 
-use goodbody_common::sim::{self, Design, Policy, Stop, Vec2};
+use goodbody_common::sim::{self, Design, Policy, Stop};
 use goodbody_common::sweep::Grid;
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -82,17 +82,17 @@ fn design_panels<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, label: &str,
         e(c.draw_series(std::iter::once(Rectangle::new([(-0.5, -0.5), (0.5, 0.5)], BLACK.stroke_width(2)))))?;
         e(c.draw_series(std::iter::once(PathElement::new(vec![(0.0, 0.0), (0.6, 0.0)], BLACK.stroke_width(1)))))?;
         for (k, (l, colour)) in [(d.l1, ENV_COLOURS[0]), (d.l2, ENV_COLOURS[1])].into_iter().enumerate() {
-            e(c.draw_series(std::iter::once(PathElement::new(vec![(0.0, 0.0), (l[0], l[1])], colour.stroke_width(3)))))?
-                .label(format!("sensor {} at ({}, {})", k + 1, l[0], l[1]))
+            e(c.draw_series(std::iter::once(PathElement::new(vec![(0.0, 0.0), (l.x, l.y)], colour.stroke_width(3)))))?
+                .label(format!("sensor {} at ({}, {})", k + 1, l.x, l.y))
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(3)));
-            e(c.draw_series(std::iter::once(Circle::new((l[0], l[1]), 6, colour.filled()))))?;
+            e(c.draw_series(std::iter::once(Circle::new((l.x, l.y), 6, colour.filled()))))?;
         }
         e(c.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).position(SeriesLabelPosition::LowerLeft).draw())?;
     }
     // Four trajectories of the best policy on the grid.
     {
         let (policy, solved) = pick_policy(d);
-        let design = Design::new(Vec2::new(d.l1[0], d.l1[1]), Vec2::new(d.l2[0], d.l2[1]));
+        let design = Design::new(d.l1, d.l2);
         let mut c = e(ChartBuilder::on(&panels[1])
             .caption(format!("w1 = {:.3}, w2 = {:.3}: solves {solved} of 4", policy.w1, policy.w2), ("sans-serif", 18))
             .margin(12)
@@ -307,8 +307,8 @@ mod tests {
     fn a_design_that_solves_nothing_still_renders_valid_png_and_svg() {
         let d = DesignSummary {
             design: 0,
-            l1: [0.0, 0.0],
-            l2: [0.0, 0.0],
+            l1: goodbody_common::sim::Vec2::new(0.0, 0.0),
+            l2: goodbody_common::sim::Vec2::new(0.0, 0.0),
             g: [25, 0, 0, 0, 0],
             m_l: 0.0,
             m_ci: 0.0,

@@ -3,16 +3,18 @@
 
 use std::path::Path;
 
+use goodbody_common::job::Phase;
+use goodbody_coordinator::convert;
+use goodbody_coordinator::lease::{Clock, SystemClock};
+use goodbody_coordinator::records::{GroupBy, ResultRecord, Selector, StatusSummary, SubmitSummary, WorkerRecord};
+use goodbody_coordinator::store::Store;
+use goodbody_proto::channel::BearerToken;
 use goodbody_proto::v1 as pb;
 use goodbody_proto::v1::admin_client::AdminClient;
-use goodbody_worker::rpc::{self, BearerToken};
 use tonic::service::interceptor::InterceptedService;
 use tonic::transport::Channel;
 
-use crate::convert;
-use crate::lease::{Clock, SystemClock};
-use crate::records::{GroupBy, ResultRecord, Selector, StatusSummary, SubmitSummary, WorkerRecord};
-use crate::store::Store;
+use crate::args::SourceArgs;
 
 /// Where campaign data comes from.
 pub enum Source {
@@ -30,12 +32,30 @@ fn status_err(s: tonic::Status) -> anyhow::Error {
 const OFFLINE_ALIVE_MS: i64 = 90_000;
 
 impl Source {
-    /// Connects to a coordinator.
-    pub fn remote(url: &str, token: Option<&str>, tls_ca: Option<&[u8]>) -> anyhow::Result<Self> {
-        let channel = rpc::channel(url, tls_ca)?;
-        Ok(Self::Remote(
-            AdminClient::with_interceptor(channel, BearerToken::new(token)?).max_decoding_message_size(1 << 30),
-        ))
+    /// The source the flags name: `--db`, else a coordinator (`--coordinator`, else
+    /// `GOODBODY_COORDINATOR`).
+    pub async fn open(args: &SourceArgs) -> anyhow::Result<Self> {
+        match &args.db {
+            Some(db) => Self::local(db).await,
+            None => Self::remote(args),
+        }
+    }
+
+    /// The same, but a database file that does not exist yet is created (`submit`).
+    pub async fn open_or_create(args: &SourceArgs) -> anyhow::Result<Self> {
+        match &args.db {
+            Some(db) => Ok(Self::Local(Store::open(db).await.map_err(|e| anyhow::anyhow!("--db {}: {e}", db.display()))?)),
+            None => Self::remote(args),
+        }
+    }
+
+    fn remote(args: &SourceArgs) -> anyhow::Result<Self> {
+        let url = args
+            .conn
+            .url()
+            .ok_or_else(|| anyhow::anyhow!("name a coordinator with --coordinator URL (or GOODBODY_COORDINATOR), or a database with --db PATH"))?;
+        let (channel, token) = args.conn.connect(&url)?;
+        Ok(Self::Remote(AdminClient::with_interceptor(channel, token).max_decoding_message_size(1 << 30)))
     }
 
     /// Opens a database file.
@@ -48,7 +68,7 @@ impl Source {
         match self {
             Source::Remote(c) => Ok(convert::submit_from(
                 c.submit(pb::SubmitRequest { campaign_toml: toml.into(), source: source.into() }).await.map_err(status_err)?.into_inner(),
-            )),
+            )?),
             Source::Local(s) => {
                 let campaign = goodbody_common::campaign::parse(toml, source)?;
                 Ok(s.submit(&campaign, toml, SystemClock.now_ms()).await?)
@@ -60,29 +80,25 @@ impl Source {
     pub async fn status(&mut self, by: GroupBy) -> anyhow::Result<StatusSummary> {
         match self {
             Source::Remote(c) => {
-                let by = match by {
-                    GroupBy::Phase => "phase",
-                    GroupBy::Method => "method",
-                    GroupBy::Design => "design",
-                };
-                Ok(convert::status_from(c.status(pb::StatusRequest { by: by.into() }).await.map_err(status_err)?.into_inner()))
+                let by = convert::group_by_to(by);
+                Ok(convert::status_from(c.status(pb::StatusRequest { by }).await.map_err(status_err)?.into_inner()))
             }
             Source::Local(s) => Ok(s.status(by, OFFLINE_ALIVE_MS, SystemClock.now_ms()).await?),
         }
     }
 
     /// Stored results of a phase (all with `None`).
-    pub async fn export(&mut self, phase: Option<&str>) -> anyhow::Result<Vec<ResultRecord>> {
+    pub async fn export(&mut self, phase: Option<Phase>) -> anyhow::Result<Vec<ResultRecord>> {
         match self {
             Source::Remote(c) => Ok(c
-                .export(pb::ExportRequest { phase: phase.unwrap_or_default().into() })
+                .export(pb::ExportRequest { phase: convert::phase_option_to(phase) })
                 .await
                 .map_err(status_err)?
                 .into_inner()
                 .rows
                 .into_iter()
                 .map(convert::result_from)
-                .collect()),
+                .collect::<Result<_, _>>()?),
             Source::Local(s) => Ok(s.export(phase).await?),
         }
     }
@@ -107,11 +123,7 @@ impl Source {
     pub async fn resubmit(&mut self, sel: Selector, dry_run: bool) -> anyhow::Result<Vec<u64>> {
         match self {
             Source::Remote(c) => {
-                let (failed, job_ids, phase) = match sel {
-                    Selector::Failed => (true, vec![], String::new()),
-                    Selector::Jobs(ids) => (false, ids, String::new()),
-                    Selector::Phase(p) => (false, vec![], p),
-                };
+                let (failed, job_ids, phase) = convert::selector_to(&sel);
                 Ok(c.resubmit(pb::ResubmitRequest { failed, job_ids, phase, dry_run }).await.map_err(status_err)?.into_inner().job_ids)
             }
             Source::Local(s) => Ok(s.resubmit(&sel, dry_run, SystemClock.now_ms()).await?),
@@ -122,11 +134,8 @@ impl Source {
     pub async fn cancel(&mut self, sel: Selector) -> anyhow::Result<Vec<u64>> {
         match self {
             Source::Remote(c) => {
-                let (job_ids, phase) = match sel {
-                    Selector::Jobs(ids) => (ids, String::new()),
-                    Selector::Phase(p) => (vec![], p),
-                    Selector::Failed => anyhow::bail!("cancel takes job ids or a phase"),
-                };
+                let (failed, job_ids, phase) = convert::selector_to(&sel);
+                anyhow::ensure!(!failed, "cancel takes job ids or a phase");
                 Ok(c.cancel(pb::CancelRequest { job_ids, phase }).await.map_err(status_err)?.into_inner().job_ids)
             }
             Source::Local(s) => Ok(s.cancel(&sel, SystemClock.now_ms()).await?),

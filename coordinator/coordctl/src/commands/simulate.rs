@@ -1,0 +1,84 @@
+//! `coordctl simulate`: one policy of one design in the four environments, with its
+//! trajectories on request.
+
+use std::io::Write;
+
+use anyhow::{Context, Result};
+use clap::Args;
+use goodbody_common::sim::{self, Policy, Stop};
+use serde::Serialize;
+
+use crate::args::{parse_finite, BodyArgs, SimArgs};
+use crate::output::Output;
+
+/// Arguments of `coordctl simulate`.
+#[derive(Debug, Args)]
+pub struct SimulateArgs {
+    /// The body.
+    #[command(flatten)]
+    pub body: BodyArgs,
+    /// Weight from sensor 2 to motor 1, in [-1, 1].
+    #[arg(long, value_parser = parse_finite, allow_hyphen_values = true)]
+    pub w1: f64,
+    /// Weight from sensor 1 to motor 2, in [-1, 1].
+    #[arg(long, value_parser = parse_finite, allow_hyphen_values = true)]
+    pub w2: f64,
+    /// Simulation parameters.
+    #[command(flatten)]
+    pub sim: SimArgs,
+    /// Write every kept state with its sensor readings to this CSV file.
+    #[arg(long)]
+    pub trace: Option<std::path::PathBuf>,
+}
+
+/// The JSON printed by `coordctl simulate --json`.
+#[derive(Debug, Serialize)]
+pub struct SimulateReport {
+    /// Minimum distance from the light per environment.
+    pub scores: [f64; 4],
+    /// Whether each environment was solved.
+    pub success: [bool; 4],
+    /// Euler steps executed per environment.
+    pub steps_executed: [u32; 4],
+}
+
+/// Runs `coordctl simulate`.
+pub fn run(args: &SimulateArgs, out: &mut Output) -> Result<()> {
+    let design = args.body.design()?;
+    let policy = Policy::new(args.w1, args.w2);
+    policy.validate().map_err(|e| anyhow::anyhow!("invalid policy (--w1/--w2): {e}"))?;
+    let params = args.sim.params()?;
+    let mut trace_file = match &args.trace {
+        Some(path) => {
+            let mut f = std::io::BufWriter::new(
+                std::fs::File::create(path).with_context(|| format!("creating --trace {}", path.display()))?,
+            );
+            writeln!(f, "env,step,t,x,y,a,s1,s2")?;
+            Some(f)
+        }
+        None => None,
+    };
+    let mut report = SimulateReport { scores: [0.0; 4], success: [false; 4], steps_executed: [0; 4] };
+    for (k, start) in params.start_states().into_iter().enumerate() {
+        let (o, points) = sim::trace(&design, &policy, start, &params, Stop::Exact);
+        report.scores[k] = o.min_distance;
+        report.success[k] = o.success;
+        report.steps_executed[k] = o.steps_executed;
+        if let Some(f) = trace_file.as_mut() {
+            for (n, p) in points.iter().enumerate() {
+                let s = p.state;
+                writeln!(f, "{k},{n},{},{},{},{},{},{}", n as f64 * params.dt, s.x, s.y, s.a, p.sensors[0], p.sensors[1])?;
+            }
+        }
+    }
+    if let Some(mut f) = trace_file {
+        f.flush().context("writing --trace")?;
+    }
+    out.print(&report, |w, r| {
+        for k in 0..4 {
+            writeln!(w, "environment {k}: min distance {:.6} {}", r.scores[k], if r.success[k] { "solved" } else { "not solved" })?;
+        }
+        Ok(())
+    })
+}
+

@@ -1,0 +1,70 @@
+//! `coordctl train`: one training job (model.md §4) on this machine.
+
+
+use anyhow::Result;
+use clap::Args;
+use goodbody_common::optim::{Budget, Method};
+use goodbody_common::rng::Rng;
+use goodbody_common::job::training::{self, TrainingJob, TrainingSpec};
+
+use crate::args::{BodyArgs, SimArgs};
+use crate::output::Output;
+
+/// Arguments of `coordctl train`.
+#[derive(Debug, Args)]
+pub struct TrainArgs {
+    /// The body.
+    #[command(flatten)]
+    pub body: BodyArgs,
+    /// Optimizer (a single-objective one).
+    #[arg(long, value_enum)]
+    pub method: Method,
+    /// The run's seed (the paper uses 1..5).
+    #[arg(long)]
+    pub seed: u64,
+    /// The campaign seed the job's random stream is derived from.
+    #[arg(long, default_value_t = 1)]
+    pub campaign_seed: u64,
+    /// Step budget (MaxSteps; the reference default is 10,000).
+    #[arg(long, conflicts_with = "max_evals")]
+    pub max_steps: Option<u64>,
+    /// Evaluation budget (MaxFuncEvals; disables the step budget).
+    #[arg(long)]
+    pub max_evals: Option<u64>,
+    /// Keep optimizing after the first candidate that solves all four environments.
+    #[arg(long)]
+    pub no_stop_at_success: bool,
+    /// Simulation parameters.
+    #[command(flatten)]
+    pub sim: SimArgs,
+}
+
+/// Runs `coordctl train`: one training job, locally.
+pub fn run(args: &TrainArgs, out: &mut Output) -> Result<()> {
+    let design = args.body.design()?;
+    let method = args.method;
+    if !method.is_single_objective() {
+        anyhow::bail!("--method: {method} is multi-objective; use `coordctl coopt`");
+    }
+    let mut spec = TrainingSpec::new(design, method);
+    spec.params = args.sim.params()?;
+    spec.stop_at_success = !args.no_stop_at_success;
+    spec.budget = Budget::from_limits(args.max_steps, args.max_evals, Budget::default()).map_err(|e| anyhow::anyhow!("--{}", e.to_string().replace('_', "-")))?;
+    let key = training::identity(&design, method, args.seed);
+    let mut job = TrainingJob::new(spec, Rng::for_job(args.campaign_seed, &key)).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let r = job.run_to_end();
+    let mut v = serde_json::to_value(&r)?;
+    v["method"] = method.name().into();
+    v["seed"] = args.seed.into();
+    v["identity"] = key.into();
+    out.print(&v, |w, _| {
+        writeln!(w, "{method} seed {} on l1=({}, {}) l2=({}, {})", args.seed, design.l1.x, design.l1.y, design.l2.x, design.l2.y)?;
+        writeln!(w, "evaluations       {} ({} steps, stopped: {:?})", r.evaluations, r.steps, r.stop_reason)?;
+        match r.evals_to_success {
+            Some(n) => writeln!(w, "evals to success  {n}")?,
+            None => writeln!(w, "evals to success  censored (no candidate solved all four)")?,
+        }
+        writeln!(w, "best loss         {:.6} at w1={:.6} w2={:.6}", r.best_loss, r.best_weights[0], r.best_weights[1])
+    })
+}
+

@@ -1,0 +1,22 @@
+//! `coordctl`: goodbody's control tool.
+
+use std::process::ExitCode;
+
+use clap::Parser;
+use goodbody_coordctl::commands::{self, Cli};
+use goodbody_coordctl::output::Output;
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    goodbody_proto::flags::init_logging("warn");
+    let mut stdout = std::io::stdout().lock();
+    let mut out = Output::new(cli.output_mode(), &mut stdout);
+    match commands::run(cli.command, &mut out) {
+        Ok(commands::Exit::Success) => ExitCode::SUCCESS,
+        Ok(commands::Exit::Interrupted) => ExitCode::from(130),
+        Err(e) => {
+            eprintln!("coordctl: error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,84 @@
+//! Who computed a result: the worker's host, its SLURM allocation, the time the job
+//! took and the build. One type for both ends, converted to and from protobuf here.
+
+use serde::Serialize;
+
+use crate::v1 as pb;
+
+/// SLURM identity of a worker's allocation (empty strings outside SLURM).
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize)]
+pub struct SlurmIds {
+    /// `SLURM_JOB_ID`.
+    pub job_id: String,
+    /// `SLURM_ARRAY_JOB_ID`.
+    pub array_job_id: String,
+    /// `SLURM_ARRAY_TASK_ID`.
+    pub array_task_id: String,
+    /// `SLURM_RESTART_COUNT`.
+    pub restart_count: u32,
+}
+
+impl SlurmIds {
+    /// Reads the SLURM environment variables of this process.
+    pub fn from_env() -> Self {
+        let get = |k: &str| std::env::var(k).unwrap_or_default();
+        Self {
+            job_id: get("SLURM_JOB_ID"),
+            array_job_id: get("SLURM_ARRAY_JOB_ID"),
+            array_task_id: get("SLURM_ARRAY_TASK_ID"),
+            restart_count: get("SLURM_RESTART_COUNT").parse().unwrap_or(0),
+        }
+    }
+}
+
+/// Provenance of a result.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct Provenance {
+    /// Host.
+    pub host: String,
+    /// SLURM identity.
+    pub slurm: SlurmIds,
+    /// CPU seconds the job took (summed over its attempts' checkpoints once stored).
+    pub cpu_seconds: f64,
+    /// Wall seconds of the final attempt.
+    pub wall_seconds: f64,
+    /// Build version.
+    pub build: String,
+}
+
+impl From<Option<pb::Slurm>> for SlurmIds {
+    fn from(s: Option<pb::Slurm>) -> Self {
+        let s = s.unwrap_or_default();
+        Self { job_id: s.job_id, array_job_id: s.array_job_id, array_task_id: s.array_task_id, restart_count: s.restart_count }
+    }
+}
+
+impl From<&SlurmIds> for pb::Slurm {
+    fn from(s: &SlurmIds) -> Self {
+        pb::Slurm {
+            job_id: s.job_id.clone(),
+            array_job_id: s.array_job_id.clone(),
+            array_task_id: s.array_task_id.clone(),
+            restart_count: s.restart_count,
+        }
+    }
+}
+
+impl From<Option<pb::Provenance>> for Provenance {
+    fn from(p: Option<pb::Provenance>) -> Self {
+        let p = p.unwrap_or_default();
+        Self { host: p.host, slurm: p.slurm.into(), cpu_seconds: p.cpu_seconds, wall_seconds: p.wall_seconds, build: p.build }
+    }
+}
+
+impl From<&Provenance> for pb::Provenance {
+    fn from(p: &Provenance) -> Self {
+        pb::Provenance {
+            host: p.host.clone(),
+            slurm: Some((&p.slurm).into()),
+            cpu_seconds: p.cpu_seconds,
+            wall_seconds: p.wall_seconds,
+            build: p.build.clone(),
+        }
+    }
+}

@@ -1,0 +1,58 @@
+//! The helpers every test crate of the workspace shares, written once: a runtime for
+//! tests that drive async code, scratch folders removed on drop, a noop campaign, and
+//! the JSON a successful command printed.
+
+use std::path::PathBuf;
+use std::process::Output;
+
+/// A current-thread runtime with time and I/O, for one test.
+pub fn rt() -> tokio::runtime::Runtime {
+    tokio::runtime::Builder::new_current_thread().enable_all().build().expect("test runtime")
+}
+
+/// A fresh scratch folder, removed on drop.
+pub struct Scratch(pub PathBuf);
+
+impl Scratch {
+    /// A new folder named after the test.
+    pub fn new(name: &str) -> Self {
+        let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos()).unwrap_or(0);
+        let p = std::env::temp_dir().join(format!("goodbody-{name}-{}-{nanos}", std::process::id()));
+        std::fs::create_dir_all(&p).expect("create scratch folder");
+        Self(p)
+    }
+
+    /// A path inside the folder.
+    pub fn path(&self, name: &str) -> PathBuf {
+        self.0.join(name)
+    }
+
+    /// Writes a file and returns its path.
+    pub fn write(&self, name: &str, text: &str) -> PathBuf {
+        let p = self.path(name);
+        std::fs::write(&p, text).expect("write scratch file");
+        p
+    }
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// A campaign of `count` noop jobs of one millisecond each.
+pub fn noop_campaign(name: &str, count: u32) -> goodbody_common::campaign::Campaign {
+    goodbody_common::campaign::parse(&format!("name = \"{name}\"\n[noop]\ncount = {count}\nmillis = 1\n"), "test").expect("noop campaign")
+}
+
+/// The result document of a noop job.
+pub fn noop_output() -> String {
+    serde_json::to_string(&goodbody_common::job::JobOutput::Noop).expect("noop output")
+}
+
+/// The JSON a command printed on standard output, asserting that it succeeded.
+pub fn json(out: &Output) -> serde_json::Value {
+    assert!(out.status.success(), "stderr: {}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout).expect("valid JSON on stdout")
+}
