@@ -2,14 +2,12 @@
 
 use std::process::{Command, Output};
 
+use goodbody_test_support::json;
+
 fn coordctl(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_coordctl")).args(args).output().expect("run coordctl")
 }
 
-fn json(out: &Output) -> serde_json::Value {
-    assert!(out.status.success(), "stderr: {}", String::from_utf8_lossy(&out.stderr));
-    serde_json::from_slice(&out.stdout).expect("valid JSON on stdout")
-}
 
 #[test]
 fn train_on_coincident_sensors_is_censored_after_10001_evaluations() {

@@ -3,14 +3,12 @@
 
 use std::process::{Command, Output};
 
+use goodbody_test_support::json;
+
 fn coordctl(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_coordctl")).args(args).output().expect("run coordctl")
 }
 
-fn json(out: &Output) -> serde_json::Value {
-    assert!(out.status.success(), "stderr: {}", String::from_utf8_lossy(&out.stderr));
-    serde_json::from_slice(&out.stdout).expect("valid JSON on stdout")
-}
 
 #[test]
 fn design_json_has_the_contract_fields_and_matches_the_library() {
