@@ -242,5 +242,7 @@ fn specs_stored_with_the_old_mirror_flag_read_as_the_mirror_symmetry() {
     let none: JobSpec = serde_json::from_value(old).unwrap();
     assert!(none.sweep_partners().is_empty());
     // What is written is the current form only.
-    assert!(!serde_json::to_string(&read).unwrap().contains("mirror"));
+    let written = serde_json::to_value(&read).unwrap();
+    assert!(written.get("mirror").is_none(), "{written}");
+    assert_eq!(written["symmetric"], serde_json::json!(["mirror"]));
 }
