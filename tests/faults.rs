@@ -131,7 +131,9 @@ fn a_job_that_always_fails_is_retried_to_its_cap_then_resubmitted() {
     assert_eq!(summary.0, "failed");
     assert!(summary.4.unwrap().contains("configured to fail"), "the error is kept");
     let dry = coordctl_ok(&["resubmit", "--failed", "--dry-run", "--coordinator", &coord.url(), "--json"]);
-    assert!(dry.contains("[1]"), "{dry}");
+    let dry: serde_json::Value = serde_json::from_str(&dry).expect("resubmit --json prints JSON");
+    assert_eq!(dry["job_ids"], serde_json::json!([1]), "{dry}");
+    assert_eq!(dry["dry_run"], true, "{dry}");
     assert_eq!(status(&coord.url())["jobs"]["failed"], 1, "a dry run changes nothing");
     coordctl_ok(&["resubmit", "--failed", "--coordinator", &coord.url()]);
     let st = status(&coord.url());

@@ -11,4 +11,4 @@ pub mod rpc;
 pub mod runner;
 pub mod session;
 
-pub use session::{run, ExitReason, WorkerConfig};
+pub use session::{run, run_on, ExitReason, WorkerConfig};

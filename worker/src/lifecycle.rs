@@ -108,15 +108,17 @@ impl Lifecycle {
     }
 
     /// The coordinator says the lease is no longer this worker's (expired, replaced,
-    /// cancelled): stop its job and deliver nothing of it.
+    /// cancelled, or already completed by an upload whose answer was lost): stop its
+    /// job and deliver nothing of it, since fencing would refuse it.
     pub fn revoke(&mut self, lease_id: u64, why: &str) {
         if let Some(r) = self.running.get_mut(&lease_id) {
             tracing::warn!(lease = lease_id, reason = why, "coordinator says stop this job");
             r.revoked = true;
-            r.control.stop.store(true, Ordering::Relaxed);
+            r.control.request_stop();
         }
         self.checkpoints.remove(&lease_id);
         self.to_release.retain(|&l| l != lease_id);
+        self.settle(lease_id);
     }
 
     /// Starts the drain: every job checkpoints and stops at its next step boundary.
@@ -124,7 +126,7 @@ impl Lifecycle {
         if self.draining.is_none() {
             self.draining = Some((now, reason));
             for r in self.running.values() {
-                r.control.stop.store(true, Ordering::Relaxed);
+                r.control.request_stop();
             }
         }
     }
@@ -146,10 +148,17 @@ impl Lifecycle {
         }
     }
 
-    /// The leases of running jobs (what heartbeats extend).
+    /// The leases heartbeats extend: those of running jobs and those whose result or
+    /// error waits to be delivered, so that an upload slower than the lease TTL does not
+    /// lose the work it carries.
     pub fn lease_ids(&self) -> Vec<u64> {
-        let mut ids: Vec<u64> = self.running.iter().filter(|(_, r)| !r.revoked).map(|(&l, _)| l).collect();
+        let running = self.running.iter().filter(|(_, r)| !r.revoked).map(|(&l, _)| l);
+        let waiting = self.outbox.iter().map(|m| match m {
+            Outgoing::Complete { lease_id, .. } | Outgoing::Fail { lease_id, .. } => *lease_id,
+        });
+        let mut ids: Vec<u64> = running.chain(waiting).collect();
         ids.sort_unstable();
+        ids.dedup();
         ids
     }
 
@@ -195,8 +204,19 @@ mod tests {
         assert_eq!(batch.len(), 1);
         assert_eq!((batch[0].3.host.as_str(), batch[0].3.cpu_seconds, batch[0].3.wall_seconds), ("h", 1.5, 2.0));
         assert!(!l.settled());
+        assert_eq!(l.lease_ids(), vec![7], "a waiting result's lease is still heartbeated");
         l.settle(7);
         assert!(l.settled());
+        assert!(l.lease_ids().is_empty());
+    }
+
+    #[test]
+    fn a_revoked_lease_drops_its_waiting_result() {
+        let mut l = Lifecycle::default();
+        l.started(4, Arc::default());
+        l.on_job_event(finished(4), &Provenance::default());
+        l.revoke(4, "expired");
+        assert!(l.completions(256).is_empty() && l.lease_ids().is_empty() && l.settled());
     }
 
     #[test]

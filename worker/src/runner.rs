@@ -1,9 +1,13 @@
-//! Running one leased job on its own thread, away from the async runtime.
+//! Running one leased job away from the async runtime.
 //!
-//! The job runs inside a one-thread rayon pool, so the science's internal parallelism
-//! stays on this thread (jobs run side by side, one per slot) and the thread's CPU
-//! clock measures exactly the job's CPU time. Between steps the job looks at its
-//! control flags: stop (checkpoint and hand back) or checkpoint now.
+//! A computing job runs on its own OS thread, inside a one-thread rayon pool, so the
+//! science's internal parallelism stays on this thread (jobs run side by side, one per
+//! thread) and the thread's CPU clock measures exactly the job's CPU time. Between steps
+//! the job looks at its control flags: stop (checkpoint and hand back) or checkpoint now.
+//!
+//! A noop job only waits, so it waits as a task on Tokio's clock instead of holding an OS
+//! thread: it costs nothing while it waits, answers a stop at once, and follows a paused
+//! clock in tests exactly.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -11,16 +15,40 @@ use std::time::{Duration, Instant};
 
 use goodbody_common::job::{JobOutput, JobSpec, JobState};
 use tokio::sync::mpsc::UnboundedSender;
+use tokio::sync::Notify;
 
 use crate::rpc::Lease;
 
 /// Flags the async side sets for a running job.
 #[derive(Debug, Default)]
 pub struct Control {
-    /// Stop at the next step boundary and hand the state back.
+    /// Stop at the next step boundary and hand the state back (set through
+    /// [`Control::request_stop`], which also wakes a waiting job).
     pub stop: AtomicBool,
     /// Send a checkpoint at the next step boundary.
     pub checkpoint: AtomicBool,
+    wake: Notify,
+}
+
+impl Control {
+    /// Asks the job to stop at its next step boundary.
+    pub fn request_stop(&self) {
+        self.stop.store(true, Ordering::Relaxed);
+        self.wake.notify_waiters();
+    }
+
+    /// Resolves once a stop was requested.
+    async fn stopped(&self) {
+        loop {
+            let notified = self.wake.notified();
+            tokio::pin!(notified);
+            notified.as_mut().enable();
+            if self.stop.load(Ordering::Relaxed) {
+                return;
+            }
+            notified.await;
+        }
+    }
 }
 
 /// What a job thread reports.
@@ -78,11 +106,23 @@ pub fn thread_cpu_seconds() -> f64 {
     }
 }
 
-/// Starts the job of `lease` on a new thread.
+/// Starts the job of `lease`: a noop job as a task on the current runtime, any other on
+/// a new thread.
 pub fn spawn(lease: Lease, control: Arc<Control>, events: UnboundedSender<Event>) -> std::io::Result<()> {
+    let spec: JobSpec = match serde_json::from_str(&lease.spec_json) {
+        Ok(s) => s,
+        Err(e) => {
+            let _ = events.send(Event::Failed { lease_id: lease.lease_id, error: format!("unreadable job spec: {e}") });
+            return Ok(());
+        }
+    };
+    if let JobSpec::Noop { millis, fail } = spec {
+        tokio::spawn(wait(lease.lease_id, Duration::from_millis(millis), fail, control, events));
+        return Ok(());
+    }
     std::thread::Builder::new().name(format!("job-{}", lease.job_id)).spawn(move || {
         let lease_id = lease.lease_id;
-        let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| run(&lease, &control, &events)));
+        let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| compute(&lease, spec, &control, &events)));
         if let Err(panic) = outcome {
             let msg = panic
                 .downcast_ref::<String>()
@@ -95,14 +135,35 @@ pub fn spawn(lease: Lease, control: Arc<Control>, events: UnboundedSender<Event>
     Ok(())
 }
 
-fn run(lease: &Lease, control: &Control, events: &UnboundedSender<Event>) {
+/// A noop job: waits `length` on Tokio's clock unless stopped first, then finishes (or
+/// fails, when configured to).
+async fn wait(lease_id: u64, length: Duration, fails: bool, control: Arc<Control>, events: UnboundedSender<Event>) {
+    let started = tokio::time::Instant::now();
+    tokio::select! {
+        _ = tokio::time::sleep(length) => {}
+        _ = control.stopped() => {
+            let _ = events.send(Event::Stopped { lease_id, data: Vec::new(), cpu_seconds: 0.0 });
+            return;
+        }
+    }
+    let _ = events.send(if fails {
+        Event::Failed { lease_id, error: "noop job configured to fail".into() }
+    } else {
+        Event::Finished {
+            lease_id,
+            result_json: serde_json::to_string(&JobOutput::Noop).expect("noop output"),
+            blob: Vec::new(),
+            cpu_seconds: 0.0,
+            wall_seconds: started.elapsed().as_secs_f64(),
+        }
+    });
+}
+
+/// A computing job, on its own thread, from its start or its checkpoint to its output.
+fn compute(lease: &Lease, spec: JobSpec, control: &Control, events: &UnboundedSender<Event>) {
     let lease_id = lease.lease_id;
     let fail = |error: String| {
         let _ = events.send(Event::Failed { lease_id, error });
-    };
-    let spec: JobSpec = match serde_json::from_str(&lease.spec_json) {
-        Ok(s) => s,
-        Err(e) => return fail(format!("unreadable job spec: {e}")),
     };
     let pool = match rayon::ThreadPoolBuilder::new().num_threads(1).thread_name(move |_| format!("job-{lease_id}-pool")).build() {
         Ok(p) => p,
@@ -112,28 +173,6 @@ fn run(lease: &Lease, control: &Control, events: &UnboundedSender<Event>) {
         let cpu0 = thread_cpu_seconds();
         let wall0 = Instant::now();
         let cpu = || thread_cpu_seconds() - cpu0;
-        if let JobSpec::Noop { millis, fail: fails } = spec {
-            let end = wall0 + Duration::from_millis(millis);
-            while Instant::now() < end {
-                if control.stop.load(Ordering::Relaxed) {
-                    let _ = events.send(Event::Stopped { lease_id, data: Vec::new(), cpu_seconds: cpu() });
-                    return;
-                }
-                std::thread::sleep((end - Instant::now()).min(Duration::from_millis(20)));
-            }
-            if fails {
-                return fail("noop job configured to fail".into());
-            }
-            let json = serde_json::to_string(&JobOutput::Noop).expect("noop output");
-            let _ = events.send(Event::Finished {
-                lease_id,
-                result_json: json,
-                blob: Vec::new(),
-                cpu_seconds: cpu(),
-                wall_seconds: wall0.elapsed().as_secs_f64(),
-            });
-            return;
-        }
         let mut state = if lease.checkpoint.is_empty() {
             JobState::start(&spec, lease.campaign_seed, &lease.identity)
         } else {

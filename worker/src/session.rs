@@ -159,9 +159,17 @@ async fn heartbeats(
     }
 }
 
-/// Runs the worker until it is idle, stopped by `stop`, or out of time.
+/// Runs the worker until it is idle, stopped by `stop`, or out of time, connecting to
+/// `config.coordinator`.
 pub async fn run(config: WorkerConfig, stop: impl Future<Output = ()>) -> anyhow::Result<ExitReason> {
     let channel = rpc::channel(&config.coordinator, config.tls_ca.as_deref())?;
+    run_on(config, channel, stop).await
+}
+
+/// Runs the worker over a channel made by the caller (`config.coordinator` and
+/// `config.tls_ca` are not used): the injected transport, as mini-redis injects its
+/// listener, lets tests drive a whole worker in-process on a paused clock.
+pub async fn run_on(config: WorkerConfig, channel: tonic::transport::Channel, stop: impl Future<Output = ()>) -> anyhow::Result<ExitReason> {
     let mut client = Client::new(channel, BearerToken::new(config.token.as_deref())?);
     let threads = config.threads.max(1);
     let started = Instant::now();
