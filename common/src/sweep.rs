@@ -9,6 +9,28 @@ use crate::error::SpecError;
 use crate::kernel::{self, Trajectory};
 use crate::sim::{self, Design, Policy, SimParams, Stop, Vec2, ENVIRONMENTS, SENSOR_LIMIT, WEIGHT_LIMIT};
 
+/// A design delivered with a sweep result, derived by one of the model's symmetries.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SymmetricDesign {
+    /// The symmetry that maps the swept design to this one.
+    pub symmetry: Symmetry,
+    /// Design index.
+    pub design: usize,
+    /// Sensor 1 offset.
+    #[serde(with = "sim::pair")]
+    pub l1: Vec2,
+    /// Sensor 2 offset.
+    #[serde(with = "sim::pair")]
+    pub l2: Vec2,
+}
+
+impl SymmetricDesign {
+    /// Design `index`, the image under `symmetry`, with its sensor offsets.
+    pub fn new(symmetry: Symmetry, index: usize, d: &Design) -> Self {
+        Self { symmetry, design: index, l1: d.l1, l2: d.l2 }
+    }
+}
+
 /// An exact symmetry of the model that maps every design of a grid to a design of the
 /// same grid with the same `g` counts (model.md §2).
 ///

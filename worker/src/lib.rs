@@ -11,4 +11,5 @@ pub mod rpc;
 pub mod runner;
 pub mod session;
 
-pub use session::{run, run_on, ExitReason, WorkerConfig};
+pub use lifecycle::ExitReason;
+pub use session::{run, run_on, WorkerConfig};

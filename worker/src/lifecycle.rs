@@ -13,7 +13,17 @@ use tokio::time::Instant;
 
 use crate::rpc::Provenance;
 use crate::runner::{Control, Event};
-use crate::session::ExitReason;
+
+/// Why the worker stopped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ExitReason {
+    /// Nothing left to do.
+    Idle,
+    /// A stop signal (SIGTERM/SIGINT or the embedding program).
+    Stopped,
+    /// `--max-runtime` elapsed.
+    MaxRuntime,
+}
 
 /// Something to deliver to the coordinator, kept until it is accepted or refused for
 /// good (so a result outlives a coordinator that is away).

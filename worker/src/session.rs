@@ -15,7 +15,7 @@ use std::time::Duration;
 use tokio::sync::{mpsc, watch};
 use tokio::time::{sleep_until, Instant};
 
-use crate::lifecycle::{Lifecycle, Outgoing};
+use crate::lifecycle::{ExitReason, Lifecycle, Outgoing};
 use crate::rpc::{self, BearerToken, Client, Provenance, SlurmIds};
 use crate::runner::{self, Control, Event};
 
@@ -76,17 +76,6 @@ impl WorkerConfig {
 /// The machine's host name.
 pub fn hostname() -> String {
     std::fs::read_to_string("/proc/sys/kernel/hostname").map(|s| s.trim().to_string()).unwrap_or_else(|_| "unknown".into())
-}
-
-/// Why the worker stopped.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum ExitReason {
-    /// Nothing left to do.
-    Idle,
-    /// A stop signal (SIGTERM/SIGINT or the embedding program).
-    Stopped,
-    /// `--max-runtime` elapsed.
-    MaxRuntime,
 }
 
 /// Resolves once the watch holds true (the guard `wait_for` returns is not held).

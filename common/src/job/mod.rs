@@ -11,7 +11,8 @@ pub mod sweep;
 pub mod training;
 
 pub use coopt::CooptOutput;
-pub use sweep::{SweepOutput, SweepState, SymmetricDesign, SWEEP_ROWS_PER_STEP};
+pub use crate::sweep::SymmetricDesign;
+pub use sweep::{SweepOutput, SweepState, SWEEP_ROWS_PER_STEP};
 pub use training::TrainingOutput;
 
 use serde::{Deserialize, Serialize};

@@ -4,9 +4,8 @@
 
 use serde::{Deserialize, Deserializer};
 
-use super::sweep::SymmetricDesign;
 use crate::sim::Vec2;
-use crate::sweep::Symmetry;
+use crate::sweep::{Symmetry, SymmetricDesign};
 
 /// A sweep spec's `symmetric` list, or — in specs stored before it — `mirror: true`
 /// (the mirror image only) or `mirror: false` (none).

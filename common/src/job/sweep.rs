@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 use super::{stored, JobSpec};
 use crate::error::SpecError;
 use crate::sim::{Design, SimParams, Vec2};
-use crate::sweep::{self, DesignSweep, GCounts, Grid, Symmetry};
+use crate::sweep::{self, DesignSweep, GCounts, Grid, Symmetry, SymmetricDesign};
 
 /// Sweep rows computed per step (the checkpoint granularity of a sweep job; one kernel
 /// batch of 8 × 121 × 4 trajectories on the paper grid).
@@ -121,28 +121,6 @@ pub struct SweepOutput {
     /// The packed overlap matrix (not serialised into the JSON document).
     #[serde(skip)]
     pub overlap_packed: Vec<u8>,
-}
-
-/// A design delivered with a sweep result, derived by one of the model's symmetries.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct SymmetricDesign {
-    /// The symmetry that maps the swept design to this one.
-    pub symmetry: Symmetry,
-    /// Design index.
-    pub design: usize,
-    /// Sensor 1 offset.
-    #[serde(with = "crate::sim::pair")]
-    pub l1: Vec2,
-    /// Sensor 2 offset.
-    #[serde(with = "crate::sim::pair")]
-    pub l2: Vec2,
-}
-
-impl SymmetricDesign {
-    /// Design `index`, the image under `symmetry`, with its sensor offsets.
-    pub fn new(symmetry: Symmetry, index: usize, d: &Design) -> Self {
-        Self { symmetry, design: index, l1: d.l1, l2: d.l2 }
-    }
 }
 
 impl SweepOutput {

@@ -5,14 +5,12 @@
 
 use std::collections::BTreeMap;
 
-use goodbody_common::job::{CooptOutput, JobOutput, SweepOutput, TrainingOutput};
+use goodbody_common::job::{CooptOutput, SweepOutput};
 use goodbody_common::stats::{self, Correlation, MannWhitney, MeanCi};
 use goodbody_common::sim::Vec2;
 use goodbody_common::sweep;
 use serde::Serialize;
 
-use crate::tables::output_of;
-use goodbody_coordinator::records::{ResultRecord, StatusSummary};
 
 /// One design of the sweep, as the report shows it.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -138,30 +136,11 @@ pub struct Completeness {
     pub missing: Vec<String>,
 }
 
-/// Everything `report.json` holds.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct Report {
-    /// Finished and missing work.
-    pub completeness: Completeness,
-    /// Run statistics.
-    pub run: StatusSummary,
-    /// The sweep, when any design is done.
-    pub sweep: Option<SweepReport>,
-    /// Training per method.
-    pub training: BTreeMap<String, MethodReport>,
-    /// Co-optimization, when any run is done.
-    pub coopt: Option<CooptReport>,
-    /// The paper's claims, one by one, against these results.
-    pub reproduction: super::reproduction::Reproduction,
-    /// Figure files written (filled in when rendering).
-    pub figures: Vec<String>,
-}
-
-fn key(l1: Vec2, l2: Vec2) -> [u64; 4] {
+pub(super) fn key(l1: Vec2, l2: Vec2) -> [u64; 4] {
     [l1.x.to_bits(), l1.y.to_bits(), l2.x.to_bits(), l2.y.to_bits()]
 }
 
-fn summary(s: &SweepOutput) -> DesignSummary {
+pub(super) fn summary(s: &SweepOutput) -> DesignSummary {
     DesignSummary {
         design: s.design,
         l1: s.l1,
@@ -191,11 +170,11 @@ pub fn evals_or_budget(evals_to_success: Option<u64>, evaluations: u64) -> f64 {
     evals_to_success.unwrap_or(evaluations) as f64
 }
 
-fn step_value(points: &[(u64, f64)], e: u64) -> Option<f64> {
+pub(super) fn step_value(points: &[(u64, f64)], e: u64) -> Option<f64> {
     points.iter().take_while(|(x, _)| *x <= e).last().map(|(_, v)| *v)
 }
 
-fn curve(runs: &[Vec<(u64, f64)>], step: u64) -> Curve {
+pub(super) fn curve(runs: &[Vec<(u64, f64)>], step: u64) -> Curve {
     let start = runs.iter().filter_map(|r| r.first().map(|p| p.0)).max().unwrap_or(0);
     let end = runs.iter().filter_map(|r| r.last().map(|p| p.0)).max().unwrap_or(0);
     let mut evaluations = Vec::new();
@@ -218,7 +197,7 @@ fn curve(runs: &[Vec<(u64, f64)>], step: u64) -> Curve {
     Curve { evaluations, values }
 }
 
-fn coopt_report(runs: &[CooptOutput]) -> CooptReport {
+pub(super) fn coopt_report(runs: &[CooptOutput]) -> CooptReport {
     let mut variants = BTreeMap::new();
     let mut dtw_trend = BTreeMap::new();
     let mut samples: BTreeMap<String, Vec<f64>> = BTreeMap::new();
@@ -269,118 +248,12 @@ fn coopt_report(runs: &[CooptOutput]) -> CooptReport {
     CooptReport { variants, mannwhitney, dtw_trend }
 }
 
-/// Computes the report from results and the campaign status.
-pub fn analyze(records: &[ResultRecord], status: &StatusSummary) -> anyhow::Result<Report> {
-    let mut sweeps: Vec<SweepOutput> = Vec::new();
-    let mut trainings: Vec<TrainingOutput> = Vec::new();
-    let mut coopts: Vec<CooptOutput> = Vec::new();
-    let mut campaigns: BTreeMap<String, Vec<String>> = BTreeMap::new();
-    for r in records {
-        let campaign = r.job_key.split_once(':').map_or(r.job_key.as_str(), |(c, _)| c);
-        let names = campaigns.entry(r.phase.name().to_string()).or_default();
-        if !names.iter().any(|n| n == campaign) {
-            names.push(campaign.to_string());
-        }
-        match output_of(r)? {
-            JobOutput::Sweep(mut s) => {
-                s.overlap_packed = r.blob.clone();
-                sweeps.extend(s.expand());
-            }
-            JobOutput::Training(t) => trainings.push(t),
-            JobOutput::Coopt(c) => coopts.push(c),
-            JobOutput::Noop => {}
-        }
-    }
-    sweeps.sort_by_key(|s| (s.sensor_points, s.weight_points, s.design));
-    // Merged sources may deliver a design twice (overlapping parts of a split sweep).
-    sweeps.dedup_by_key(|s| (s.sensor_points, s.weight_points, s.design));
-    let mut missing = Vec::new();
-    for g in &status.groups {
-        let open = g.pending + g.leased;
-        if open > 0 {
-            missing.push(format!("{}: {open} of {} jobs not finished", g.group, open + g.done + g.failed));
-        }
-        if g.failed > 0 {
-            missing.push(format!("{}: {} jobs failed", g.group, g.failed));
-        }
-    }
-    let sweep = if sweeps.is_empty() {
-        missing.push("no sweep results: the sweep section and its figures are left out".into());
-        None
+/// `p = 1.924e-5` as text; a p-value too small for a double (it underflows to 0) reads
+/// `p < 1e-300`.
+pub fn p_value(p: f64) -> String {
+    if p == 0.0 {
+        "p < 1e-300".into()
     } else {
-        let x: Vec<f64> = sweeps.iter().map(|s| s.m_l).collect();
-        let y: Vec<f64> = sweeps.iter().map(|s| s.m_ci).collect();
-        let baseline = sweeps.iter().find(|s| s.l1 == Vec2::new(0.5, 0.5) && s.l2 == Vec2::new(0.5, -0.5)).map(summary);
-        if baseline.is_none() {
-            missing.push("the baseline body (0.5,0.5)/(0.5,-0.5) was not swept".into());
-        }
-        Some(SweepReport {
-            designs: sweeps.len(),
-            derived_by_symmetry: sweeps.iter().filter(|s| s.derived_from.is_some()).count(),
-            baseline,
-            best_ml: summary(best_by(&sweeps, |s| s.m_l).expect("sweeps is not empty")),
-            best_mci: summary(best_by(&sweeps, |s| s.m_ci).expect("sweeps is not empty")),
-            corr_ml_mci: stats::pearson(&x, &y),
-            points: x.into_iter().zip(y).collect(),
-        })
-    };
-    let metrics: BTreeMap<[u64; 4], (f64, f64)> = sweeps.iter().map(|s| (key(s.l1, s.l2), (s.m_l, s.m_ci))).collect();
-    let mut training = BTreeMap::new();
-    let mut methods: Vec<_> = trainings.iter().map(|t| t.method).collect();
-    methods.sort();
-    methods.dedup();
-    for method in methods {
-        let runs: Vec<&TrainingOutput> = trainings.iter().filter(|t| t.method == method).collect();
-        let mut per_design: BTreeMap<[u64; 4], Vec<f64>> = BTreeMap::new();
-        for t in &runs {
-            per_design.entry(key(t.l1, t.l2)).or_default().push(evals_or_budget(t.result.evals_to_success, t.result.evaluations));
-        }
-        let points: Vec<(f64, f64, f64)> = per_design
-            .iter()
-            .filter_map(|(k, v)| metrics.get(k).map(|(ml, mci)| (*ml, *mci, v.iter().sum::<f64>() / v.len() as f64)))
-            .collect();
-        let all: Vec<f64> = runs.iter().map(|t| evals_or_budget(t.result.evals_to_success, t.result.evaluations)).collect();
-        let ml: Vec<f64> = points.iter().map(|p| p.0).collect();
-        let mci: Vec<f64> = points.iter().map(|p| p.1).collect();
-        let ev: Vec<f64> = points.iter().map(|p| p.2).collect();
-        training.insert(
-            method.name().to_string(),
-            MethodReport {
-                runs: runs.len(),
-                censored: runs.iter().filter(|t| t.result.censored).count(),
-                designs: points.len(),
-                mean_evals_to_success: all.iter().sum::<f64>() / all.len() as f64,
-                ml: stats::pearson(&ml, &ev),
-                mci: stats::pearson(&mci, &ev),
-                points,
-            },
-        );
+        format!("p = {p:.3e}")
     }
-    if trainings.is_empty() {
-        missing.push("no training results: the sample-efficiency section is left out".into());
-    }
-    let coopt = if coopts.is_empty() {
-        missing.push("no co-optimization results: that section is left out".into());
-        None
-    } else {
-        Some(coopt_report(&coopts))
-    };
-    let reproduction = super::reproduction::build(&super::reproduction::Inputs {
-        sweeps: &sweeps,
-        trainings: &trainings,
-        coopts: &coopts,
-        sweep: sweep.as_ref(),
-        training: &training,
-        coopt: coopt.as_ref(),
-        campaigns: &campaigns,
-    });
-    Ok(Report {
-        completeness: Completeness { phases: status.groups.clone(), missing },
-        run: status.clone(),
-        sweep,
-        training,
-        coopt,
-        reproduction,
-        figures: Vec::new(),
-    })
 }

@@ -7,7 +7,8 @@ use goodbody_common::sweep::Grid;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use super::analysis::{Curve, DesignSummary, Report};
+use super::analysis::{Curve, DesignSummary};
+use super::document::Report;
 
 /// Figure size in pixels.
 const SIZE: (u32, u32) = (1500, 520);
@@ -293,7 +294,8 @@ pub fn render_all(report: &Report, dir: &Path) -> anyhow::Result<Vec<String>> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::report::analysis::{Report, SweepReport};
+    use crate::report::analysis::SweepReport;
+    use crate::report::document::Report;
 
     fn png_size(bytes: &[u8]) -> (u32, u32) {
         assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "PNG signature");

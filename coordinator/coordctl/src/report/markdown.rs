@@ -4,22 +4,13 @@ use std::fmt::Write;
 
 use goodbody_common::stats::Correlation;
 
-use super::analysis::{DesignSummary, Report};
+use super::analysis::{p_value, DesignSummary};
+use super::document::Report;
 
 fn corr(c: &Option<Correlation>) -> String {
     match c {
         Some(c) => format!("r = {:.4}, {} (n = {})", c.r, p_value(c.p), c.n),
         None => "undefined (too few designs, or constant values)".into(),
-    }
-}
-
-/// `p = 1.924e-5` as text; a p-value too small for a double (it underflows to 0) reads
-/// `p < 1e-300`.
-pub(crate) fn p_value(p: f64) -> String {
-    if p == 0.0 {
-        "p < 1e-300".into()
-    } else {
-        format!("p = {p:.3e}")
     }
 }
 

@@ -2,6 +2,7 @@
 //! stored results — `report.md`, `report.json` (every number) and `figures/`.
 
 pub mod analysis;
+pub mod document;
 pub mod figures;
 pub mod markdown;
 pub mod reproduction;
@@ -35,8 +36,8 @@ pub async fn write(sources: &mut [Source], out: &Path) -> anyhow::Result<PathBuf
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let out_owned = out.to_path_buf();
     // Figures redraw trajectories and encode images: CPU work, off the async runtime.
-    let report = tokio::task::spawn_blocking(move || -> anyhow::Result<analysis::Report> {
-        let mut report = analysis::analyze(&records, &status)?;
+    let report = tokio::task::spawn_blocking(move || -> anyhow::Result<document::Report> {
+        let mut report = document::analyze(&records, &status)?;
         report.figures = figures::render_all(&report, &out_owned.join("figures"))?;
         Ok(report)
     })

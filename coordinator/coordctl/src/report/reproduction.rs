@@ -149,7 +149,7 @@ fn significance(c: Option<&Correlation>, want_positive: bool, n: usize, paper_n:
     let Some(c) = c else { return (Verdict::Underpowered, "no correlation (too few points or a constant sample)".into()) };
     let same = (c.r > 0.0) == want_positive;
     let v = directional(same, !same, c.p, 0.001, n, paper_n);
-    (v, format!("r = {:.3}, {}, n = {}", c.r, super::markdown::p_value(c.p), c.n))
+    (v, format!("r = {:.3}, {}, n = {}", c.r, super::analysis::p_value(c.p), c.n))
 }
 
 fn names(campaigns: &std::collections::BTreeMap<String, Vec<String>>, phase: &str) -> String {
@@ -319,7 +319,7 @@ fn coopt_claims(i: &Inputs, claims: &mut Vec<Claim>) {
             let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
             let (a, b) = (mean(&evals(&co)), mean(&evals(&base)));
             let v = directional(a < b, a > b, m.p, 0.001, n, PAPER_COOPT_RUNS);
-            (v, format!("mean evaluations to success {a:.1} against {b:.1}; Mann–Whitney U = {}, {}", m.u, super::markdown::p_value(m.p)))
+            (v, format!("mean evaluations to success {a:.1} against {b:.1}; Mann–Whitney U = {}, {}", m.u, super::analysis::p_value(m.p)))
         }
     };
     claims.push(Claim {

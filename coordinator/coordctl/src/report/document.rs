@@ -1,0 +1,151 @@
+//! The report as one document: every section computed from the stored results
+//! (`analysis`), the claim-by-claim reproduction table built on those sections
+//! (`reproduction`), and the figures written for it. What `report.json` holds and what
+//! `markdown` and `figures` render.
+
+use std::collections::BTreeMap;
+
+use goodbody_common::job::{CooptOutput, JobOutput, SweepOutput, TrainingOutput};
+use goodbody_common::sim::Vec2;
+use goodbody_common::stats;
+use serde::Serialize;
+
+use super::analysis::{best_by, coopt_report, evals_or_budget, key, summary, Completeness, CooptReport, MethodReport, SweepReport};
+use super::reproduction::{self, Reproduction};
+use crate::tables::output_of;
+use goodbody_coordinator::records::{ResultRecord, StatusSummary};
+
+/// Everything `report.json` holds.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Report {
+    /// Finished and missing work.
+    pub completeness: Completeness,
+    /// Run statistics.
+    pub run: StatusSummary,
+    /// The sweep, when any design is done.
+    pub sweep: Option<SweepReport>,
+    /// Training per method.
+    pub training: BTreeMap<String, MethodReport>,
+    /// Co-optimization, when any run is done.
+    pub coopt: Option<CooptReport>,
+    /// The paper's claims, one by one, against these results.
+    pub reproduction: Reproduction,
+    /// Figure files written (filled in when rendering).
+    pub figures: Vec<String>,
+}
+
+/// Computes the report from results and the campaign status.
+pub fn analyze(records: &[ResultRecord], status: &StatusSummary) -> anyhow::Result<Report> {
+    let mut sweeps: Vec<SweepOutput> = Vec::new();
+    let mut trainings: Vec<TrainingOutput> = Vec::new();
+    let mut coopts: Vec<CooptOutput> = Vec::new();
+    let mut campaigns: BTreeMap<String, Vec<String>> = BTreeMap::new();
+    for r in records {
+        let campaign = r.job_key.split_once(':').map_or(r.job_key.as_str(), |(c, _)| c);
+        let names = campaigns.entry(r.phase.name().to_string()).or_default();
+        if !names.iter().any(|n| n == campaign) {
+            names.push(campaign.to_string());
+        }
+        match output_of(r)? {
+            JobOutput::Sweep(mut s) => {
+                s.overlap_packed = r.blob.clone();
+                sweeps.extend(s.expand());
+            }
+            JobOutput::Training(t) => trainings.push(t),
+            JobOutput::Coopt(c) => coopts.push(c),
+            JobOutput::Noop => {}
+        }
+    }
+    sweeps.sort_by_key(|s| (s.sensor_points, s.weight_points, s.design));
+    // Merged sources may deliver a design twice (overlapping parts of a split sweep).
+    sweeps.dedup_by_key(|s| (s.sensor_points, s.weight_points, s.design));
+    let mut missing = Vec::new();
+    for g in &status.groups {
+        let open = g.pending + g.leased;
+        if open > 0 {
+            missing.push(format!("{}: {open} of {} jobs not finished", g.group, open + g.done + g.failed));
+        }
+        if g.failed > 0 {
+            missing.push(format!("{}: {} jobs failed", g.group, g.failed));
+        }
+    }
+    let sweep = if sweeps.is_empty() {
+        missing.push("no sweep results: the sweep section and its figures are left out".into());
+        None
+    } else {
+        let x: Vec<f64> = sweeps.iter().map(|s| s.m_l).collect();
+        let y: Vec<f64> = sweeps.iter().map(|s| s.m_ci).collect();
+        let baseline = sweeps.iter().find(|s| s.l1 == Vec2::new(0.5, 0.5) && s.l2 == Vec2::new(0.5, -0.5)).map(summary);
+        if baseline.is_none() {
+            missing.push("the baseline body (0.5,0.5)/(0.5,-0.5) was not swept".into());
+        }
+        Some(SweepReport {
+            designs: sweeps.len(),
+            derived_by_symmetry: sweeps.iter().filter(|s| s.derived_from.is_some()).count(),
+            baseline,
+            best_ml: summary(best_by(&sweeps, |s| s.m_l).expect("sweeps is not empty")),
+            best_mci: summary(best_by(&sweeps, |s| s.m_ci).expect("sweeps is not empty")),
+            corr_ml_mci: stats::pearson(&x, &y),
+            points: x.into_iter().zip(y).collect(),
+        })
+    };
+    let metrics: BTreeMap<[u64; 4], (f64, f64)> = sweeps.iter().map(|s| (key(s.l1, s.l2), (s.m_l, s.m_ci))).collect();
+    let mut training = BTreeMap::new();
+    let mut methods: Vec<_> = trainings.iter().map(|t| t.method).collect();
+    methods.sort();
+    methods.dedup();
+    for method in methods {
+        let runs: Vec<&TrainingOutput> = trainings.iter().filter(|t| t.method == method).collect();
+        let mut per_design: BTreeMap<[u64; 4], Vec<f64>> = BTreeMap::new();
+        for t in &runs {
+            per_design.entry(key(t.l1, t.l2)).or_default().push(evals_or_budget(t.result.evals_to_success, t.result.evaluations));
+        }
+        let points: Vec<(f64, f64, f64)> = per_design
+            .iter()
+            .filter_map(|(k, v)| metrics.get(k).map(|(ml, mci)| (*ml, *mci, v.iter().sum::<f64>() / v.len() as f64)))
+            .collect();
+        let all: Vec<f64> = runs.iter().map(|t| evals_or_budget(t.result.evals_to_success, t.result.evaluations)).collect();
+        let ml: Vec<f64> = points.iter().map(|p| p.0).collect();
+        let mci: Vec<f64> = points.iter().map(|p| p.1).collect();
+        let ev: Vec<f64> = points.iter().map(|p| p.2).collect();
+        training.insert(
+            method.name().to_string(),
+            MethodReport {
+                runs: runs.len(),
+                censored: runs.iter().filter(|t| t.result.censored).count(),
+                designs: points.len(),
+                mean_evals_to_success: all.iter().sum::<f64>() / all.len() as f64,
+                ml: stats::pearson(&ml, &ev),
+                mci: stats::pearson(&mci, &ev),
+                points,
+            },
+        );
+    }
+    if trainings.is_empty() {
+        missing.push("no training results: the sample-efficiency section is left out".into());
+    }
+    let coopt = if coopts.is_empty() {
+        missing.push("no co-optimization results: that section is left out".into());
+        None
+    } else {
+        Some(coopt_report(&coopts))
+    };
+    let reproduction = reproduction::build(&reproduction::Inputs {
+        sweeps: &sweeps,
+        trainings: &trainings,
+        coopts: &coopts,
+        sweep: sweep.as_ref(),
+        training: &training,
+        coopt: coopt.as_ref(),
+        campaigns: &campaigns,
+    });
+    Ok(Report {
+        completeness: Completeness { phases: status.groups.clone(), missing },
+        run: status.clone(),
+        sweep,
+        training,
+        coopt,
+        reproduction,
+        figures: Vec::new(),
+    })
+}
