@@ -74,7 +74,7 @@ impl Lifecycle {
     }
 
     /// A job thread's report. `prov` is the provenance a finished job's result carries
-    /// (its CPU and wall times are filled in here). Returns true when a slot came free.
+    /// (its CPU and wall times are filled in here). Returns true when a thread came free.
     pub fn on_job_event(&mut self, ev: Event, prov: &Provenance) -> bool {
         match ev {
             Event::Checkpoint { lease_id, data, cpu_seconds } => {

@@ -1,0 +1,164 @@
+//! ARCHITECTURE.md's code map against the tree: every source file of every crate is
+//! named in its crate's section, every file the document names exists, and the list of
+//! dependency arrows is the one the `Cargo.toml` files declare. A new file, a renamed
+//! one or a new dependency fails here until the document says so.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::{Path, PathBuf};
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("the tests crate sits in the repository").to_path_buf()
+}
+
+/// The document without its fenced blocks, and the fenced blocks.
+fn split_fences(doc: &str) -> (String, Vec<String>) {
+    let (mut prose, mut blocks, mut block) = (String::new(), Vec::new(), None::<String>);
+    for line in doc.lines() {
+        if line.trim_start().starts_with("```") {
+            match block.take() {
+                Some(b) => blocks.push(b),
+                None => block = Some(String::new()),
+            }
+        } else if let Some(b) = block.as_mut() {
+            b.push_str(line);
+            b.push('\n');
+        } else {
+            prose.push_str(line);
+            prose.push('\n');
+        }
+    }
+    (prose, blocks)
+}
+
+/// The contents of every `code span` of a text.
+fn spans(text: &str) -> Vec<String> {
+    text.split('`').skip(1).step_by(2).map(str::to_string).collect()
+}
+
+fn is_source(path: &str) -> bool {
+    path.ends_with(".rs") || path.ends_with(".proto")
+}
+
+/// Every source file under `root`, relative to it, skipping build output and `skip`.
+fn sources(root: &Path, skip: &[PathBuf]) -> Vec<String> {
+    fn walk(dir: &Path, root: &Path, skip: &[PathBuf], out: &mut Vec<String>) {
+        let mut entries: Vec<_> = std::fs::read_dir(dir).unwrap().map(|e| e.unwrap().path()).collect();
+        entries.sort();
+        for p in entries {
+            let name = p.file_name().unwrap().to_string_lossy().to_string();
+            if p.is_dir() {
+                if name != "target" && !name.starts_with('.') && !skip.contains(&p) {
+                    walk(&p, root, skip, out);
+                }
+            } else if is_source(&name) {
+                out.push(p.strip_prefix(root).unwrap().to_string_lossy().to_string());
+            }
+        }
+    }
+    let mut out = Vec::new();
+    walk(root, root, skip, &mut out);
+    out
+}
+
+/// Whether a span names a file: the file's path itself, or a unique tail of it.
+fn names(file: &str, span: &str, all: &[String]) -> bool {
+    let tail = |f: &str| f == span || f.ends_with(&format!("/{span}"));
+    tail(file) && (file == span || all.iter().filter(|f| tail(f)).count() == 1)
+}
+
+#[test]
+fn every_source_file_is_named_in_its_crates_section_and_every_named_file_exists() {
+    let repo = repo();
+    let doc = std::fs::read_to_string(repo.join("ARCHITECTURE.md")).unwrap();
+    let (prose, _) = split_fences(&doc);
+    let sections: Vec<(String, String)> = prose
+        .split("\n### ")
+        .skip(1)
+        .filter_map(|s| {
+            let (head, body) = s.split_once('\n')?;
+            let root = spans(head).into_iter().find(|t| t.ends_with('/'))?;
+            repo.join(&root).join("Cargo.toml").exists().then(|| (root, body.split("\n## ").next().unwrap().to_string()))
+        })
+        .collect();
+    assert!(sections.len() >= 5, "the code map has a section per crate: found {:?}", sections.iter().map(|s| &s.0).collect::<Vec<_>>());
+    let roots: Vec<PathBuf> = sections.iter().map(|(r, _)| repo.join(r.trim_end_matches('/'))).collect();
+    let mut unnamed = Vec::new();
+    for (root, body) in &sections {
+        let dir = repo.join(root.trim_end_matches('/'));
+        let skip: Vec<PathBuf> = roots.iter().filter(|r| **r != dir).cloned().collect();
+        let files = sources(&dir, &skip);
+        let named = spans(body);
+        for f in &files {
+            // Within a crate, `src/` is where sources live: the map names them from there.
+            let rel = f.strip_prefix("src/").unwrap_or(f);
+            let all: Vec<String> = files.iter().map(|f| f.strip_prefix("src/").unwrap_or(f).to_string()).collect();
+            if !named.iter().any(|s| names(rel, s, &all)) {
+                unnamed.push(format!("{root}{f}"));
+            }
+        }
+    }
+    assert!(unnamed.is_empty(), "ARCHITECTURE.md's code map does not name these files (a bare name must be unique in its crate): {unnamed:#?}");
+
+    let everything = sources(&repo, &[]);
+    let missing: BTreeSet<String> =
+        spans(&prose).into_iter().filter(|s| is_source(s) && !s.contains(' ') && !everything.iter().any(|f| f == s || f.ends_with(&format!("/{s}")))).collect();
+    assert!(missing.is_empty(), "ARCHITECTURE.md names files that do not exist: {missing:?}");
+}
+
+/// The workspace dependencies of one `Cargo.toml`: (normal, dev).
+fn workspace_deps(manifest: &Path) -> (BTreeSet<String>, BTreeSet<String>) {
+    let text = std::fs::read_to_string(manifest).unwrap();
+    let (mut deps, mut dev, mut section) = (BTreeSet::new(), BTreeSet::new(), String::new());
+    for line in text.lines().map(str::trim) {
+        if line.starts_with('[') {
+            section = line.to_string();
+        } else if let Some(rest) = line.strip_prefix("goodbody-") {
+            let name = rest.split(|c: char| c == '.' || c == ' ' || c == '=').next().unwrap().to_string();
+            match section.as_str() {
+                "[dependencies]" => deps.insert(name),
+                "[dev-dependencies]" => dev.insert(name),
+                other => panic!("{}: a workspace crate in {other}, which this test does not read", manifest.display()),
+            };
+        }
+    }
+    (deps, dev)
+}
+
+#[test]
+fn the_dependency_list_is_the_one_the_manifests_declare() {
+    let repo = repo();
+    let doc = std::fs::read_to_string(repo.join("ARCHITECTURE.md")).unwrap();
+    let (prose, blocks) = split_fences(&doc);
+    let manifests: BTreeMap<&str, &str> = [
+        ("coordctl", "coordinator/coordctl"),
+        ("coordinator", "coordinator"),
+        ("worker", "worker"),
+        ("proto", "proto"),
+        ("common", "common"),
+        ("tests", "tests"),
+        ("test-support", "tests/support"),
+    ]
+    .into_iter()
+    .collect();
+    let list = blocks.iter().find(|b| b.lines().any(|l| l.starts_with("coordctl ") && l.contains('→'))).expect("the dependency list");
+    let mut documented = BTreeMap::new();
+    for line in list.lines().filter(|l| !l.trim().is_empty()) {
+        let (from, to) = line.split_once('→').unwrap_or_else(|| panic!("not an arrow line: {line}"));
+        let to: BTreeSet<String> = to.split(',').map(|t| t.trim().to_string()).filter(|t| !t.is_empty()).collect();
+        documented.insert(from.trim().to_string(), to);
+    }
+    let mut declared = BTreeMap::new();
+    let mut dev_declared = BTreeSet::new();
+    for (name, dir) in &manifests {
+        let (deps, dev) = workspace_deps(&repo.join(dir).join("Cargo.toml"));
+        declared.insert(name.to_string(), deps);
+        dev_declared.extend(dev.into_iter().map(|d| (name.to_string(), d)));
+    }
+    assert_eq!(documented, declared, "ARCHITECTURE.md's dependency list against the manifests");
+
+    let line = prose.lines().find(|l| l.starts_with("Dev-dependencies:")).expect("the dev-dependencies line");
+    let (from, to) = line.split_once('→').unwrap();
+    let to = spans(to).into_iter().next().unwrap();
+    let documented_dev: BTreeSet<(String, String)> = spans(from).into_iter().map(|f| (f, to.clone())).collect();
+    assert_eq!(documented_dev, dev_declared, "ARCHITECTURE.md's dev-dependencies against the manifests");
+}
