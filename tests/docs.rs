@@ -145,8 +145,19 @@ impl Session {
     }
 
     fn command(&self, line: &str) -> Command {
+        use std::os::unix::process::CommandExt;
         let mut c = Command::new("bash");
         c.args(["-c", &format!("exec {line}")]).current_dir(&self.scratch.0).env_clear().envs(&self.env);
+        // A user's Ctrl-C reaches the command with its default action, even when this
+        // test runs in the background, whose shell ignores SIGINT for everything it
+        // starts (an ignored signal stays ignored across exec).
+        // SAFETY: signal(2) is async-signal-safe and touches only the child's own state.
+        unsafe {
+            c.pre_exec(|| {
+                libc::signal(libc::SIGINT, libc::SIG_DFL);
+                Ok(())
+            });
+        }
         c
     }
 
