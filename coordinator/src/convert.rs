@@ -7,7 +7,7 @@ use goodbody_proto::v1 as pb;
 
 use crate::error::{CoordError, CoordResult};
 use crate::records::{
-    GroupBy, LeaseCheck, LeaseGrant, PhaseCount, ResultRecord, Selector, StateCounts, StatusSummary, SubmitSummary,
+    GroupBy, LeaseCheck, PhaseCount, ResultRecord, Selector, StateCounts, StatusSummary, SubmitSummary,
     WorkerRecord, WorkerRegistration,
 };
 
@@ -84,20 +84,6 @@ pub fn selector_from(failed: bool, ids: Vec<u64>, phase: i32) -> CoordResult<Sel
 /// A registration from the wire.
 pub fn registration_from(r: pb::RegisterRequest) -> WorkerRegistration {
     WorkerRegistration { host: r.host, pid: r.pid, threads: r.threads, slurm: r.slurm.into(), build: r.build }
-}
-
-/// A lease to the wire.
-pub fn lease_to(g: LeaseGrant) -> pb::Lease {
-    pb::Lease {
-        lease_id: g.lease_id,
-        job_id: g.job_id,
-        identity: g.identity,
-        attempt: g.attempt,
-        spec_json: g.spec_json,
-        checkpoint: g.checkpoint,
-        expires_at_ms: g.expires_ms.max(0) as u64,
-        campaign_seed: g.campaign_seed,
-    }
 }
 
 /// A heartbeat answer to the wire.

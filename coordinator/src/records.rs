@@ -4,6 +4,7 @@
 use goodbody_common::job::Phase;
 use serde::Serialize;
 
+pub use goodbody_proto::lease::Lease;
 pub use goodbody_proto::provenance::{Provenance, SlurmIds};
 
 /// A worker announcing itself.
@@ -19,27 +20,6 @@ pub struct WorkerRegistration {
     pub slurm: SlurmIds,
     /// Build version.
     pub build: String,
-}
-
-/// A lease handed to a worker.
-#[derive(Debug, Clone, PartialEq)]
-pub struct LeaseGrant {
-    /// Lease id.
-    pub lease_id: u64,
-    /// Job id.
-    pub job_id: u64,
-    /// The job's identity (its random stream's key).
-    pub identity: String,
-    /// Attempt number (1 for the first lease of the job).
-    pub attempt: u32,
-    /// The job spec, JSON.
-    pub spec_json: String,
-    /// The latest checkpoint, if any.
-    pub checkpoint: Vec<u8>,
-    /// Expiry.
-    pub expires_ms: i64,
-    /// The campaign seed.
-    pub campaign_seed: u64,
 }
 
 /// The answer to one heartbeat of one lease.

@@ -103,7 +103,7 @@ impl Worker for Coordinator {
         let grants = self.store.acquire(r.worker_id, r.max_leases, r.remaining_seconds, &self.policy, self.now()).await?;
         Metrics::add(&self.metrics.leases_granted, grants.len() as u64);
         let remaining_jobs = if grants.is_empty() { self.store.remaining_jobs().await? } else { u64::MAX };
-        Ok(Response::new(pb::AcquireReply { leases: grants.into_iter().map(convert::lease_to).collect(), remaining_jobs }))
+        Ok(Response::new(pb::AcquireReply { leases: grants.into_iter().map(Into::into).collect(), remaining_jobs }))
     }
 
     async fn heartbeat(&self, req: Request<pb::HeartbeatRequest>) -> Result<Response<pb::HeartbeatReply>, Status> {

@@ -1,8 +1,9 @@
 //! The wire between coordinator, workers and `coordctl`: the `goodbody.v1` protocol
 //! (compiled here, and only here), and the pieces both ends of a connection share —
 //! the channel with its TLS setup and bearer token (`channel`), the connection and
-//! process flags every binary takes (`flags`), and the provenance a worker announces
-//! and attaches to its results (`provenance`, with its protobuf conversion).
+//! process flags every binary takes (`flags`), the provenance a worker announces and
+//! attaches to its results (`provenance`), and the lease one grants and the other runs
+//! (`lease`), each with its protobuf conversion.
 //!
 //! Why one crate: these pieces were written twice, once for the worker and once for the
 //! coordinator's tools, and the copies drifted. Protobuf types appear outside this crate
@@ -11,6 +12,7 @@
 
 pub mod channel;
 pub mod flags;
+pub mod lease;
 pub mod provenance;
 
 /// Protocol version a worker announces at registration; the coordinator refuses others.

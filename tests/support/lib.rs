@@ -51,6 +51,12 @@ pub fn noop_output() -> String {
     serde_json::to_string(&goodbody_common::job::JobOutput::Noop).expect("noop output")
 }
 
+/// Runs `program` with `args` to completion, capturing its output (for a crate's own
+/// binaries: `run(env!("CARGO_BIN_EXE_name"), ..)`, which cargo builds before the tests).
+pub fn run(program: &str, args: &[&str]) -> Output {
+    std::process::Command::new(program).args(args).output().unwrap_or_else(|e| panic!("cannot run {program}: {e}"))
+}
+
 /// The JSON a command printed on standard output, asserting that it succeeded.
 pub fn json(out: &Output) -> serde_json::Value {
     assert!(out.status.success(), "stderr: {}", String::from_utf8_lossy(&out.stderr));

@@ -5,31 +5,13 @@
 use std::time::Duration;
 
 pub use goodbody_proto::channel::{channel, BearerToken};
+pub use goodbody_proto::lease::Lease;
 pub use goodbody_proto::provenance::{Provenance, SlurmIds};
 use goodbody_proto::v1 as pb;
 use goodbody_proto::v1::worker_client::WorkerClient;
 use tonic::service::interceptor::InterceptedService;
 use tonic::transport::Channel;
 use tonic::{Code, Status};
-
-/// A lease as the worker sees it.
-#[derive(Debug, Clone)]
-pub struct Lease {
-    /// Lease id.
-    pub lease_id: u64,
-    /// Job id.
-    pub job_id: u64,
-    /// The job's identity within its campaign (its random stream's key).
-    pub identity: String,
-    /// Attempt number.
-    pub attempt: u32,
-    /// Job spec, JSON.
-    pub spec_json: String,
-    /// Checkpoint to resume from (empty: start).
-    pub checkpoint: Vec<u8>,
-    /// Campaign seed.
-    pub campaign_seed: u64,
-}
 
 /// What registration returned.
 #[derive(Debug, Clone, Copy)]
@@ -84,19 +66,7 @@ impl Client {
     /// Asks for up to `max` leases; also returns how many jobs remain in all.
     pub async fn acquire(&mut self, worker_id: u64, max: u32, remaining_seconds: u64) -> Result<(Vec<Lease>, u64), Status> {
         let r = self.inner.acquire(pb::AcquireRequest { worker_id, max_leases: max, remaining_seconds }).await?.into_inner();
-        let leases = r
-            .leases
-            .into_iter()
-            .map(|l| Lease {
-                lease_id: l.lease_id,
-                job_id: l.job_id,
-                identity: l.identity,
-                attempt: l.attempt,
-                spec_json: l.spec_json,
-                checkpoint: l.checkpoint,
-                campaign_seed: l.campaign_seed,
-            })
-            .collect();
+        let leases = r.leases.into_iter().map(Lease::from).collect();
         Ok((leases, r.remaining_jobs))
     }
 

@@ -1,17 +1,12 @@
 //! `coordctl train` and `coordctl coopt` run as processes, with the contract's JSON.
 
-use std::process::{Command, Output};
+use goodbody_test_support::{json, run};
 
-use goodbody_test_support::json;
-
-fn coordctl(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_coordctl")).args(args).output().expect("run coordctl")
-}
-
+const COORDCTL: &str = env!("CARGO_BIN_EXE_coordctl");
 
 #[test]
 fn train_on_coincident_sensors_is_censored_after_10001_evaluations() {
-    let v = json(&coordctl(&["train", "--l1", "0,0", "--l2", "0,0", "--method", "random_search", "--seed", "1", "--json"]));
+    let v = json(&run(COORDCTL, &["train", "--l1", "0,0", "--l2", "0,0", "--method", "random_search", "--seed", "1", "--json"]));
     assert_eq!(v["evaluations"], 10001);
     assert_eq!(v["censored"], true);
     assert!(v["evals_to_success"].is_null());
@@ -22,20 +17,20 @@ fn train_on_coincident_sensors_is_censored_after_10001_evaluations() {
 
 #[test]
 fn coopt_reports_501_or_502_evaluations_and_a_six_value_genome() {
-    let v = json(&coordctl(&["coopt", "--variant", "coopt", "--seed", "1", "--json", "--dtw-stride", "25"]));
+    let v = json(&run(COORDCTL, &["coopt", "--variant", "coopt", "--seed", "1", "--json", "--dtw-stride", "25"]));
     let evals = v["evaluations"].as_u64().unwrap();
     assert!((501..=502).contains(&evals), "{evals}");
     assert_eq!(v["best_genome"].as_array().unwrap().len(), 6);
     assert_eq!(v["censored"].as_bool().unwrap(), v["evals_to_success"].is_null());
     assert!(!v["trace"].as_array().unwrap().is_empty());
     assert!(!v["dtw"].as_array().unwrap().is_empty());
-    let again = json(&coordctl(&["coopt", "--variant", "coopt", "--seed", "1", "--json", "--dtw-stride", "25"]));
+    let again = json(&run(COORDCTL, &["coopt", "--variant", "coopt", "--seed", "1", "--json", "--dtw-stride", "25"]));
     assert_eq!(v, again, "the same seed gives the same run");
 }
 
 #[test]
 fn baseline_coopt_has_a_two_value_genome() {
-    let v = json(&coordctl(&["coopt", "--variant", "baseline", "--seed", "2", "--json", "--no-dtw"]));
+    let v = json(&run(COORDCTL, &["coopt", "--variant", "baseline", "--seed", "2", "--json", "--no-dtw"]));
     assert_eq!(v["best_genome"].as_array().unwrap().len(), 2);
     assert!(v["dtw"].as_array().unwrap().is_empty());
 }
@@ -50,7 +45,7 @@ fn unknown_methods_and_variants_are_refused_by_name() {
         (vec!["coopt", "--variant", "both", "--seed", "1"], "both"),
         (vec!["coopt", "--variant", "coopt", "--seed", "1", "--dtw-stride", "0"], "dtw-stride"),
     ] {
-        let out = coordctl(&args);
+        let out = run(COORDCTL, &args);
         assert!(!out.status.success(), "{args:?}");
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(err.contains(needle), "{args:?}: {err}");
@@ -60,14 +55,14 @@ fn unknown_methods_and_variants_are_refused_by_name() {
 
 #[test]
 fn bench_pushes_every_job_through_grpc_and_sqlite_closed_loop_and_paced() {
-    let v = json(&coordctl(&["bench", "--jobs", "300", "--workers", "8", "--json"]));
+    let v = json(&run(COORDCTL, &["bench", "--jobs", "300", "--workers", "8", "--json"]));
     assert_eq!(v["jobs"], 300);
     assert_eq!(v["workers"], 8);
     assert!(v["completions_per_s"].as_f64().unwrap() > 0.0);
     let (p50, p99) = (v["rpc_p50_ms"].as_f64().unwrap(), v["rpc_p99_ms"].as_f64().unwrap());
     assert!(p50 > 0.0 && p50 <= p99, "{p50} {p99}");
     // Paced: 300 jobs offered at 600/s take about half a second, never much less.
-    let v = json(&coordctl(&["bench", "--jobs", "300", "--workers", "4", "--batch", "2", "--rate", "600", "--json"]));
+    let v = json(&run(COORDCTL, &["bench", "--jobs", "300", "--workers", "4", "--batch", "2", "--rate", "600", "--json"]));
     assert_eq!(v["jobs"], 300);
     assert_eq!(v["offered_per_s"], 600.0);
     assert!(v["elapsed_s"].as_f64().unwrap() >= 0.45, "{v}");
@@ -76,7 +71,7 @@ fn bench_pushes_every_job_through_grpc_and_sqlite_closed_loop_and_paced() {
 #[test]
 fn bench_refuses_impossible_settings_by_name() {
     for (flag, value) in [("--rate", "NaN"), ("--rate", "-1"), ("--workers", "0"), ("--batch", "0"), ("--jobs", "0")] {
-        let out = coordctl(&["bench", &format!("{flag}={value}")]);
+        let out = run(COORDCTL, &["bench", &format!("{flag}={value}")]);
         assert!(!out.status.success(), "{flag} {value} accepted");
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(err.contains(flag), "{flag} {value}: {err}");

@@ -1,18 +1,13 @@
 //! `coordctl design` and `coordctl simulate` as a user runs them: a real process,
 //! real flags, real files.
 
-use std::process::{Command, Output};
+use goodbody_test_support::{json, run};
 
-use goodbody_test_support::json;
-
-fn coordctl(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_coordctl")).args(args).output().expect("run coordctl")
-}
-
+const COORDCTL: &str = env!("CARGO_BIN_EXE_coordctl");
 
 #[test]
 fn design_json_has_the_contract_fields_and_matches_the_library() {
-    let out = coordctl(&["design", "--l1", "0.5,0.5", "--l2", "0.5,-0.5", "--weights", "21", "--json"]);
+    let out = run(COORDCTL, &["design", "--l1", "0.5,0.5", "--l2", "0.5,-0.5", "--weights", "21", "--json"]);
     let v = json(&out);
     let grid = goodbody_common::sweep::Grid::new(9, 21).unwrap();
     let r = goodbody_common::sweep::sweep_design(
@@ -33,7 +28,7 @@ fn design_writes_its_overlap_matrix_as_csv() {
     let dir = std::env::temp_dir().join(format!("gb-matrix-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("m.csv");
-    let out = coordctl(&[
+    let out = run(COORDCTL, &[
         "design", "--l1", "0.5,0.5", "--l2", "0.5,-0.5", "--weights", "11", "--json", "--matrix", path.to_str().unwrap(),
     ]);
     let v = json(&out);
@@ -59,7 +54,7 @@ fn design_draws_its_overlap_matrix_as_png_and_svg() {
     std::fs::create_dir_all(&dir).unwrap();
     for ext in ["png", "svg"] {
         let path = dir.join(format!("m.{ext}"));
-        let out = coordctl(&["design", "--l1", "0.5,0.5", "--l2", "0.5,-0.5", "--weights", "7", "--steps", "2000", "--matrix", path.to_str().unwrap()]);
+        let out = run(COORDCTL, &["design", "--l1", "0.5,0.5", "--l2", "0.5,-0.5", "--weights", "7", "--steps", "2000", "--matrix", path.to_str().unwrap()]);
         assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
         let bytes = std::fs::read(&path).unwrap();
         if ext == "png" {
@@ -76,7 +71,7 @@ fn simulate_json_reports_scores_and_success_and_writes_a_trace() {
     let dir = std::env::temp_dir().join(format!("gb-trace-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("t.csv");
-    let out = coordctl(&[
+    let out = run(COORDCTL, &[
         "simulate", "--l1", "0.5,0.5", "--l2", "0.5,-0.5", "--w1", "1", "--w2", "1", "--json", "--trace",
         path.to_str().unwrap(),
     ]);
@@ -120,7 +115,7 @@ fn bad_flags_fail_with_a_message_naming_the_problem() {
         (&["simulate", "--l1", "0,0", "--l2", "0,0", "--w1", "0"], "--w2"),
     ];
     for (args, needle) in cases {
-        let out = coordctl(args);
+        let out = run(COORDCTL, args);
         assert!(!out.status.success(), "{args:?} should fail");
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(err.contains(needle), "{args:?}: stderr should name {needle}: {err}");
@@ -131,7 +126,7 @@ fn bad_flags_fail_with_a_message_naming_the_problem() {
 
 #[test]
 fn verify_kernel_finds_the_fast_engine_identical_to_the_reference() {
-    let v = json(&coordctl(&["verify-kernel", "--designs", "4", "--weights", "13", "--seed", "3", "--json"]));
+    let v = json(&run(COORDCTL, &["verify-kernel", "--designs", "4", "--weights", "13", "--seed", "3", "--json"]));
     assert_eq!(v["against"], "reference");
     assert_eq!(v["passed"], true);
     assert_eq!(v["baseline_exact"], true);
@@ -143,9 +138,9 @@ fn verify_kernel_finds_the_fast_engine_identical_to_the_reference() {
         assert_eq!(d["differing"], 0);
     }
     // The libm comparison runs and reports its own table; only the engine name is checked.
-    let v = json(&coordctl(&["verify-kernel", "--designs", "1", "--weights", "5", "--against", "reference-libm", "--json"]));
+    let v = json(&run(COORDCTL, &["verify-kernel", "--designs", "1", "--weights", "5", "--against", "reference-libm", "--json"]));
     assert_eq!(v["against"], "reference-libm");
-    let out = coordctl(&["verify-kernel", "--designs", "1", "--against", "fast"]);
+    let out = run(COORDCTL, &["verify-kernel", "--designs", "1", "--against", "fast"]);
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("--against"), "{}", String::from_utf8_lossy(&out.stderr));
 }

@@ -9,7 +9,7 @@ use sqlx::sqlite::SqliteRow;
 use sqlx::{Row, Sqlite, Transaction};
 
 use crate::error::{CoordError, CoordResult};
-use crate::records::LeaseGrant;
+use crate::records::Lease;
 
 /// One acquire request as the group writer holds it.
 #[derive(Debug, Clone)]
@@ -46,7 +46,7 @@ async fn too_long_phases(tx: &mut Transaction<'_, Sqlite>, limits: &[u64]) -> Co
 pub(super) async fn acquire_group(
     tx: &mut Transaction<'_, Sqlite>,
     reqs: &[AcquireRequest],
-) -> CoordResult<Vec<CoordResult<Vec<LeaseGrant>>>> {
+) -> CoordResult<Vec<CoordResult<Vec<Lease>>>> {
     let worker_ids: Vec<u64> = reqs.iter().map(|r| r.worker_id).collect();
     let known: HashSet<u64> = sqlx::query_scalar::<_, i64>("SELECT id FROM workers WHERE id IN (SELECT value FROM json_each(?))")
         .bind(json(&worker_ids))
@@ -169,7 +169,7 @@ pub(super) async fn acquire_group(
                 .map(|i| {
                     let row = &pending[i];
                     let job_id: i64 = row.get("id");
-                    LeaseGrant {
+                    Lease {
                         lease_id: lease_of[&job_id] as u64,
                         job_id: job_id as u64,
                         identity: row.get("identity"),

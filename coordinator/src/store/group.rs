@@ -17,7 +17,7 @@ use tokio::sync::{mpsc, oneshot};
 use super::acquire::{acquire_group, AcquireRequest};
 use super::complete::{complete_group, CompleteItem};
 use crate::error::{CoordError, CoordResult};
-use crate::records::LeaseGrant;
+use crate::records::Lease;
 
 /// Most leases plus results one group may carry.
 const MAX_GROUP_ITEMS: usize = 8192;
@@ -46,7 +46,7 @@ impl Request {
 #[derive(Debug)]
 pub(super) enum Answer {
     /// Leases granted.
-    Acquire(CoordResult<Vec<LeaseGrant>>),
+    Acquire(CoordResult<Vec<Lease>>),
     /// One answer per result.
     Complete(Vec<CoordResult<bool>>),
 }

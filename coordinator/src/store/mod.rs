@@ -31,7 +31,7 @@ pub use self::group::GroupStats;
 use self::group::{Answer, GroupWriter, Request};
 use crate::error::{CoordError, CoordResult};
 use crate::lease::LeasePolicy;
-use crate::records::{Completion, LeaseGrant, PhaseCount, Provenance, SubmitSummary, WorkerRegistration};
+use crate::records::{Completion, Lease, PhaseCount, Provenance, SubmitSummary, WorkerRegistration};
 
 /// Numbered migrations, applied in order once each.
 const MIGRATIONS: &[(i64, &str)] = &[
@@ -180,7 +180,7 @@ impl Store {
     /// Grants up to `max` leases on pending jobs, oldest first. With `remaining_s > 0`,
     /// phases whose finished jobs took longer on average than that are skipped.
     /// Group committed with the other acquire and complete requests waiting.
-    pub async fn acquire(&self, worker_id: u64, max: u32, remaining_s: u64, policy: &LeasePolicy, now: i64) -> CoordResult<Vec<LeaseGrant>> {
+    pub async fn acquire(&self, worker_id: u64, max: u32, remaining_s: u64, policy: &LeasePolicy, now: i64) -> CoordResult<Vec<Lease>> {
         let request = AcquireRequest { worker_id, max, remaining_s, now, expires_ms: policy.expiry(now) };
         match self.group.call(Request::Acquire(request)).await? {
             Answer::Acquire(grants) => grants,
