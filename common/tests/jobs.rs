@@ -6,6 +6,7 @@ use goodbody_common::job::coopt::{self, CooptJob, CooptSpec, Variant};
 use goodbody_common::optim::{Budget, Method, StopReason};
 use goodbody_common::rng::Rng;
 use goodbody_common::sim::{Design, SimParams, Vec2};
+use goodbody_common::sweep::Engine;
 use goodbody_common::job::training::{self, TrainingJob, TrainingSpec, CHECKPOINT_KIND};
 
 fn short_params() -> SimParams {
@@ -134,4 +135,31 @@ fn job_specs_with_bad_values_are_refused() {
     spec.dtw_stride = 0;
     assert!(CooptJob::new(spec, Rng::seed(1)).is_err());
     assert!(checkpoint::decode::<TrainingJob>(CHECKPOINT_KIND, b"GBCK\x01\x00garbage").is_err());
+}
+
+#[test]
+fn engines_with_the_same_sine_give_the_same_training_and_coopt_runs() {
+    let coincident = Design::new(Vec2::new(0.0, 0.0), Vec2::new(0.0, 0.0));
+    for method in Method::ALL.into_iter().filter(|m| m.is_single_objective()) {
+        for design in [Design::baseline(), coincident] {
+            let run = |engine: Engine| {
+                let spec = TrainingSpec { budget: Budget::steps(40), params: short_params(), ..TrainingSpec::new(design, method) };
+                let mut job = TrainingJob::on_engine(spec, Rng::for_job(1, &training::identity(&design, method, 3)), engine).unwrap();
+                serde_json::to_string(&job.run_to_end()).unwrap()
+            };
+            assert_eq!(run(Engine::Fast), run(Engine::Reference), "{method} on {design:?}: kernel against the scalar reference");
+            assert_eq!(run(Engine::FastLibm), run(Engine::ReferenceLibm), "{method} on {design:?}: the same on libm");
+        }
+    }
+    for variant in [Variant::Coopt, Variant::Baseline] {
+        let run = |engine: Engine| {
+            let mut spec = CooptSpec::new(variant);
+            spec.borg.budget = Budget::evals(60);
+            spec.params = short_params();
+            spec.dtw_stride = 20;
+            let mut job = CooptJob::on_engine(spec, Rng::for_job(1, &coopt::identity(variant, 2)), engine).unwrap();
+            serde_json::to_string(&job.run_to_end()).unwrap()
+        };
+        assert_eq!(run(Engine::Fast), run(Engine::Reference), "{variant}: kernel against the scalar reference");
+    }
 }

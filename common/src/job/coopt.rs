@@ -9,10 +9,10 @@ use serde::{Deserialize, Serialize};
 
 use crate::dtw;
 use crate::error::SpecError;
-use crate::kernel;
 use crate::optim::{BorgOptions, BorgRun, Budget, SearchSpace, StopReason};
 use crate::rng::Rng;
 use crate::sim::{self, Design, Policy, SimParams, Stop, Vec2, SENSOR_LIMIT, WEIGHT_LIMIT};
+use crate::sweep::Engine;
 
 /// Which co-optimization.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
@@ -169,6 +169,12 @@ pub struct CooptJob {
     bests: Vec<(u64, Vec<f64>)>,
     /// DTW scores computed so far, one per entry of `bests` (after the Borg run).
     dtw: Vec<DtwPoint>,
+    /// The simulator scoring candidates: a choice of the process running the job, not
+    /// part of the job (engines with one sine/cosine give the same run), so neither the
+    /// spec nor the checkpoint carries it; a resumed job scores on the fast kernel.
+    /// DTW signals always come from the scalar reference's traces.
+    #[serde(skip)]
+    engine: Engine,
 }
 
 /// The checkpoint kind of co-optimization jobs.
@@ -202,11 +208,16 @@ pub fn design_dtw(design: &Design, policy: &Policy, params: &SimParams, stride: 
 }
 
 impl CooptJob {
-    /// Sets the job up.
+    /// Sets the job up on the fast kernel.
     pub fn new(spec: CooptSpec, rng: Rng) -> Result<Self, SpecError> {
+        Self::on_engine(spec, rng, Engine::Fast)
+    }
+
+    /// Sets the job up to score its candidates with `engine`.
+    pub fn on_engine(spec: CooptSpec, rng: Rng, engine: Engine) -> Result<Self, SpecError> {
         spec.validate()?;
         let run = BorgRun::new(spec.variant.space(), 4, spec.borg.clone(), rng)?;
-        Ok(Self { spec, run, evaluations: 0, evals_to_success: None, trace: Vec::new(), bests: Vec::new(), dtw: Vec::new() })
+        Ok(Self { spec, run, evaluations: 0, evals_to_success: None, trace: Vec::new(), bests: Vec::new(), dtw: Vec::new(), engine })
     }
 
     /// Runs one step: a Borg step with its trace row while the run lasts, then one DTW
@@ -228,12 +239,12 @@ impl CooptJob {
             }
             return self.is_done();
         }
-        let (variant, params) = (self.spec.variant, self.spec.params);
+        let (variant, params, engine) = (self.spec.variant, self.spec.params, self.engine);
         let evaluations = &mut self.evaluations;
         let evals_to_success = &mut self.evals_to_success;
         let mut f = |g: &[f64]| {
             let (design, policy) = variant.decode(g);
-            let outcomes = kernel::score_policy(&design, &policy, &params, Stop::Exact);
+            let outcomes = engine.score_policy(&design, &policy, &params, Stop::Exact);
             *evaluations += 1;
             if outcomes.iter().all(|o| o.success) && evals_to_success.is_none() {
                 *evals_to_success = Some(*evaluations);

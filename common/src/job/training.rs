@@ -7,10 +7,10 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::SpecError;
-use crate::kernel;
 use crate::optim::{Budget, Method, SearchSpace, SingleOptions, SingleRun, StopReason};
 use crate::rng::Rng;
 use crate::sim::{Design, Policy, SimParams, Stop, Vec2, WEIGHT_LIMIT};
+use crate::sweep::Engine;
 
 /// What a training job computes.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -89,10 +89,10 @@ struct Progress {
 }
 
 impl Progress {
-    fn objective<'a>(&'a mut self, spec: &'a TrainingSpec) -> impl FnMut(&[f64]) -> f64 + 'a {
+    fn objective<'a>(&'a mut self, spec: &'a TrainingSpec, engine: Engine) -> impl FnMut(&[f64]) -> f64 + 'a {
         move |x: &[f64]| {
             let policy = Policy::new(x[0], x[1]);
-            let outcomes = kernel::score_policy(&spec.design, &policy, &spec.params, Stop::Exact);
+            let outcomes = engine.score_policy(&spec.design, &policy, &spec.params, Stop::Exact);
             let loss: f64 = outcomes.iter().map(|o| o.min_distance).sum();
             let solved = outcomes.iter().filter(|o| o.success).count() as u8;
             self.evaluations += 1;
@@ -114,20 +114,31 @@ pub struct TrainingJob {
     spec: TrainingSpec,
     run: SingleRun,
     progress: Progress,
+    /// The simulator scoring candidates: a choice of the process running the job, not
+    /// part of the job (engines with one sine/cosine give the same run), so neither the
+    /// spec nor the checkpoint carries it; a resumed job scores on the fast kernel.
+    #[serde(skip)]
+    engine: Engine,
 }
 
 /// The checkpoint kind of training jobs.
 pub const CHECKPOINT_KIND: &str = "training";
 
 impl TrainingJob {
-    /// Sets the job up (for generating set search this already evaluates one point).
+    /// Sets the job up on the fast kernel (for generating set search this already
+    /// evaluates one point).
     pub fn new(spec: TrainingSpec, rng: Rng) -> Result<Self, SpecError> {
+        Self::on_engine(spec, rng, Engine::Fast)
+    }
+
+    /// Sets the job up to score its candidates with `engine`.
+    pub fn on_engine(spec: TrainingSpec, rng: Rng, engine: Engine) -> Result<Self, SpecError> {
         spec.validate()?;
         let space = SearchSpace::uniform_box(2, -WEIGHT_LIMIT, WEIGHT_LIMIT)?;
         let mut progress = Progress { evaluations: 0, best_loss: f64::INFINITY, evals_to_success: None, trace: Vec::new() };
         let options = SingleOptions { budget: spec.budget, ..SingleOptions::default() };
-        let run = SingleRun::new(spec.method, space, options, rng, &mut progress.objective(&spec))?;
-        let mut job = Self { spec, run, progress };
+        let run = SingleRun::new(spec.method, space, options, rng, &mut progress.objective(&spec, engine))?;
+        let mut job = Self { spec, run, progress, engine };
         job.check_goal();
         Ok(job)
     }
@@ -142,7 +153,7 @@ impl TrainingJob {
     pub fn step(&mut self) -> bool {
         if self.run.stopped().is_none() {
             {
-                let mut f = self.progress.objective(&self.spec);
+                let mut f = self.progress.objective(&self.spec, self.engine);
                 self.run.step(&mut f);
             }
             self.check_goal();

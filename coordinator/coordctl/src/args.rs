@@ -6,6 +6,7 @@ use std::path::PathBuf;
 
 use clap::Args;
 use goodbody_common::sim::{Design, Preset, SimParams, Vec2};
+use goodbody_common::sweep::Engine;
 use goodbody_proto::flags::ConnArgs;
 
 /// A coordinator, or a database file read directly.
@@ -85,4 +86,13 @@ pub fn parse_point(s: &str) -> Result<Vec2, String> {
         return Err(format!("expected X,Y (two numbers separated by a comma), got '{s}'"));
     }
     Ok(Vec2::new(parse_finite(parts[0])?, parse_finite(parts[1])?))
+}
+
+/// The simulator a command runs on.
+#[derive(Debug, Args)]
+pub struct EngineArgs {
+    /// Simulator: `fast` (the SIMD kernel), `reference` (the scalar oracle), or
+    /// `fast-libm` / `reference-libm` (the same on the platform's libm sine/cosine).
+    #[arg(long, value_enum, default_value = "fast")]
+    pub engine: Engine,
 }

@@ -78,3 +78,26 @@ fn bench_refuses_impossible_settings_by_name() {
         assert!(!err.contains("panicked"), "{err}");
     }
 }
+
+#[test]
+fn train_and_coopt_give_the_same_run_on_the_kernel_and_the_reference_engine() {
+    let train = |engine: &str| {
+        let args = ["train", "--l1", "0.5,0.5", "--l2", "0.5,-0.5", "--method", "separable_nes", "--seed", "2", "--max-steps", "20", "--steps", "3000", "--json", "--engine", engine];
+        json(&run(COORDCTL, &args))
+    };
+    let (mut fast, mut reference) = (train("fast"), train("reference"));
+    assert_eq!((fast["engine"].as_str(), reference["engine"].as_str()), (Some("fast"), Some("reference")));
+    fast["engine"] = serde_json::Value::Null;
+    reference["engine"] = serde_json::Value::Null;
+    assert_eq!(fast, reference, "training: the kernel gives the scalar reference's bits");
+    let coopt = |engine: &str| {
+        let args = ["coopt", "--variant", "baseline", "--seed", "3", "--max-evals", "40", "--steps", "3000", "--dtw-stride", "25", "--json", "--engine", engine];
+        let mut v = json(&run(COORDCTL, &args));
+        v["engine"] = serde_json::Value::Null;
+        v
+    };
+    assert_eq!(coopt("fast"), coopt("reference"), "co-optimization: the same");
+    let bad = run(COORDCTL, &["train", "--l1", "0,0", "--l2", "0,0", "--method", "random_search", "--seed", "1", "--engine", "gpu"]);
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("--engine"), "{}", String::from_utf8_lossy(&bad.stderr));
+}

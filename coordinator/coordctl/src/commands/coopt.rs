@@ -9,7 +9,7 @@ use goodbody_common::job::coopt::{self, CooptJob, CooptSpec, Variant};
 use goodbody_common::optim::Budget;
 use goodbody_common::rng::Rng;
 
-use crate::args::SimArgs;
+use crate::args::{EngineArgs, SimArgs};
 use crate::output::Output;
 
 /// Arguments of `coordctl coopt`.
@@ -39,6 +39,10 @@ pub struct CooptArgs {
     /// Simulation parameters.
     #[command(flatten)]
     pub sim: SimArgs,
+    /// The simulator that scores candidates (every engine with the same sine/cosine gives
+    /// the same run; DTW signals always come from the scalar reference's traces).
+    #[command(flatten)]
+    pub engine: EngineArgs,
     /// Write the per-step trace to this CSV file.
     #[arg(long)]
     pub trace: Option<std::path::PathBuf>,
@@ -55,7 +59,7 @@ pub fn run(args: &CooptArgs, out: &mut Output) -> Result<()> {
     let key = coopt::identity(variant, args.seed);
     // The spec checks itself (dtw_stride and all), as a campaign's jobs do.
     spec.validate().map_err(|e| anyhow::anyhow!("--{}", e.to_string().replace('_', "-")))?;
-    let mut job = CooptJob::new(spec, Rng::for_job(args.campaign_seed, &key)).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let mut job = CooptJob::on_engine(spec, Rng::for_job(args.campaign_seed, &key), args.engine.engine).map_err(|e| anyhow::anyhow!("{e}"))?;
     let r = job.run_to_end();
     if let Some(path) = &args.trace {
         let mut f = std::io::BufWriter::new(
@@ -71,6 +75,7 @@ pub fn run(args: &CooptArgs, out: &mut Output) -> Result<()> {
     v["variant"] = variant.name().into();
     v["seed"] = args.seed.into();
     v["identity"] = key.into();
+    v["engine"] = args.engine.engine.name().into();
     out.print(&v, |w, _| {
         writeln!(w, "{variant} seed {}", args.seed)?;
         writeln!(w, "evaluations       {} ({} steps)", r.evaluations, r.steps)?;

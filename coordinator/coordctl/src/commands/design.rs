@@ -8,10 +8,10 @@ use anyhow::{Context, Result};
 use clap::Args;
 use goodbody_common::kernel::Isa;
 use goodbody_common::sim::Vec2;
-use goodbody_common::sweep::{sweep_design_with, DesignSweep, Engine, Grid};
+use goodbody_common::sweep::{sweep_design_with, DesignSweep, Grid};
 use serde::Serialize;
 
-use crate::args::{BodyArgs, SimArgs};
+use crate::args::{BodyArgs, EngineArgs, SimArgs};
 use crate::output::Output;
 
 /// Arguments of `coordctl design`.
@@ -30,10 +30,9 @@ pub struct DesignArgs {
     /// for .png or .svg, CSV otherwise.
     #[arg(long)]
     pub matrix: Option<std::path::PathBuf>,
-    /// Simulator: `fast` (the SIMD kernel), `reference` (the scalar oracle), or
-    /// `fast-libm` / `reference-libm` (the same on the platform's libm sine/cosine).
-    #[arg(long, value_enum, default_value = "fast")]
-    pub engine: Engine,
+    /// The simulator.
+    #[command(flatten)]
+    pub engine: EngineArgs,
 }
 
 /// The JSON printed by `coordctl design --json`.
@@ -72,7 +71,7 @@ pub fn run(args: &DesignArgs, out: &mut Output) -> Result<()> {
     let design = args.body.design()?;
     let params = args.sim.params()?;
     let grid = Grid::new(Grid::paper().sensor_points, args.weights).map_err(|e| anyhow::anyhow!("--weights: {e}"))?;
-    let r = sweep_design_with(args.engine, &design, &grid, &params);
+    let r = sweep_design_with(args.engine.engine, &design, &grid, &params);
     if let Some(path) = &args.matrix {
         match path.extension().and_then(|e| e.to_str()) {
             Some("png") | Some("svg") => {
@@ -94,7 +93,7 @@ pub fn run(args: &DesignArgs, out: &mut Output) -> Result<()> {
         weight_points: grid.weight_points,
         dt: params.dt,
         steps: params.steps,
-        engine: args.engine.name(),
+        engine: args.engine.engine.name(),
         isa: Isa::detect().name(),
     };
     out.print(&report, |w, r| {

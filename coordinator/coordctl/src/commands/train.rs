@@ -7,7 +7,7 @@ use goodbody_common::optim::{Budget, Method};
 use goodbody_common::rng::Rng;
 use goodbody_common::job::training::{self, TrainingJob, TrainingSpec};
 
-use crate::args::{BodyArgs, SimArgs};
+use crate::args::{BodyArgs, EngineArgs, SimArgs};
 use crate::output::Output;
 
 /// Arguments of `coordctl train`.
@@ -37,6 +37,10 @@ pub struct TrainArgs {
     /// Simulation parameters.
     #[command(flatten)]
     pub sim: SimArgs,
+    /// The simulator that scores candidates (every engine with the same sine/cosine gives
+    /// the same run).
+    #[command(flatten)]
+    pub engine: EngineArgs,
 }
 
 /// Runs `coordctl train`: one training job, locally.
@@ -51,12 +55,13 @@ pub fn run(args: &TrainArgs, out: &mut Output) -> Result<()> {
     spec.stop_at_success = !args.no_stop_at_success;
     spec.budget = Budget::from_limits(args.max_steps, args.max_evals, Budget::default()).map_err(|e| anyhow::anyhow!("--{}", e.to_string().replace('_', "-")))?;
     let key = training::identity(&design, method, args.seed);
-    let mut job = TrainingJob::new(spec, Rng::for_job(args.campaign_seed, &key)).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let mut job = TrainingJob::on_engine(spec, Rng::for_job(args.campaign_seed, &key), args.engine.engine).map_err(|e| anyhow::anyhow!("{e}"))?;
     let r = job.run_to_end();
     let mut v = serde_json::to_value(&r)?;
     v["method"] = method.name().into();
     v["seed"] = args.seed.into();
     v["identity"] = key.into();
+    v["engine"] = args.engine.engine.name().into();
     out.print(&v, |w, _| {
         writeln!(w, "{method} seed {} on l1=({}, {}) l2=({}, {})", args.seed, design.l1.x, design.l1.y, design.l2.x, design.l2.y)?;
         writeln!(w, "evaluations       {} ({} steps, stopped: {:?})", r.evaluations, r.steps, r.stop_reason)?;
