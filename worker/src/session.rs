@@ -128,9 +128,14 @@ async fn heartbeats(
 ) {
     let mut tick = tokio::time::interval_at(Instant::now() + every, every);
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    // Leases the coordinator has refused, left out until the session's list drops them
+    // (so a tick that comes before the session has seen the verdict does not ask again).
+    let mut refused = std::collections::HashSet::new();
     loop {
         tick.tick().await;
-        let ids = leases.borrow().clone();
+        let published = leases.borrow().clone();
+        refused.retain(|l| published.contains(l));
+        let ids: Vec<u64> = published.into_iter().filter(|l| !refused.contains(l)).collect();
         if ids.is_empty() {
             continue;
         }
@@ -138,6 +143,7 @@ async fn heartbeats(
         match timed(limit, client.heartbeat(worker_id, ids)).await {
             Ok(invalid) => {
                 for r in invalid {
+                    refused.insert(r.0);
                     if revoked.send(r).is_err() {
                         return;
                     }

@@ -426,7 +426,7 @@ async fn a_lease_the_coordinator_let_expire_stops_its_job_and_delivers_nothing_o
     let next = beats.iter().find(|t| **t > hung).copied().unwrap();
     let rpc_timeout = WorkerConfig::new("x").rpc_timeout;
     assert!(next <= hung + rpc_timeout + m.heartbeat_every, "a hung heartbeat has a deadline: {hung:?} then {next:?}");
-    assert!(beats.iter().all(|t| *t <= 10 * S), "no heartbeat for the expired lease once the worker was told: {beats:?}");
+    assert!(beats.iter().all(|t| *t < 10 * S), "no heartbeat for the expired lease once the worker was told (at 10 s): {beats:?}");
     assert_eq!(m.leases[&2].job, 1, "the expired job was leased again");
     let of_lease_1 = m.calls(|c| match c {
         Call::Complete { accepted } => accepted.contains(&1),
