@@ -383,15 +383,14 @@ impl Engine {
     /// with this engine. Engines that share a sine/cosine give the same bits.
     pub fn score_policy(self, design: &Design, policy: &Policy, params: &SimParams, stop: Stop) -> [sim::Outcome; ENVIRONMENTS] {
         match self {
-            Engine::Fast => kernel::score_policy(design, policy, params, stop),
             Engine::Reference | Engine::ReferenceLibm => {
                 let trig = if self == Engine::ReferenceLibm { Trig::Libm } else { Trig::Goodbody };
                 params.start_states().map(|start| sim::simulate_with(trig, design, policy, start, params, stop))
             }
-            Engine::FastLibm => {
+            Engine::Fast | Engine::FastLibm => {
                 let items = params.start_states().map(|start| Trajectory { policy: *policy, start });
                 let mut out = [sim::Outcome { min_distance: f64::INFINITY, success: false, steps_executed: 0 }; ENVIRONMENTS];
-                let opts = kernel::Options { libm_trig: true, ..kernel::Options::default() };
+                let opts = kernel::Options { libm_trig: self == Engine::FastLibm, ..kernel::Options::default() };
                 kernel::simulate_batch_opts(opts, design, params, stop, &items, &mut out);
                 out
             }

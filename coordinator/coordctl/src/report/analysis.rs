@@ -170,11 +170,11 @@ pub fn evals_or_budget(evals_to_success: Option<u64>, evaluations: u64) -> f64 {
     evals_to_success.unwrap_or(evaluations) as f64
 }
 
-pub(super) fn step_value(points: &[(u64, f64)], e: u64) -> Option<f64> {
+fn step_value(points: &[(u64, f64)], e: u64) -> Option<f64> {
     points.iter().take_while(|(x, _)| *x <= e).last().map(|(_, v)| *v)
 }
 
-pub(super) fn curve(runs: &[Vec<(u64, f64)>], step: u64) -> Curve {
+fn curve(runs: &[Vec<(u64, f64)>], step: u64) -> Curve {
     let start = runs.iter().filter_map(|r| r.first().map(|p| p.0)).max().unwrap_or(0);
     let end = runs.iter().filter_map(|r| r.last().map(|p| p.0)).max().unwrap_or(0);
     let mut evaluations = Vec::new();
