@@ -14,6 +14,7 @@ mod complete;
 mod group;
 mod leases;
 mod queries;
+mod submit;
 mod wal;
 
 use std::path::Path;
@@ -23,7 +24,6 @@ use std::time::Duration;
 use goodbody_common::campaign::Campaign;
 use goodbody_common::job::Phase;
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteSynchronous};
-use sqlx::Row;
 
 use self::acquire::AcquireRequest;
 use self::complete::CompleteItem;
@@ -31,7 +31,7 @@ pub use self::group::GroupStats;
 use self::group::{Answer, GroupWriter, Request};
 use crate::error::{CoordError, CoordResult};
 use crate::lease::LeasePolicy;
-use crate::records::{Completion, Lease, PhaseCount, Provenance, SubmitSummary, WorkerRegistration};
+use crate::records::{Completion, Lease, Provenance, SubmitSummary, WorkerRegistration};
 
 /// Numbered migrations, applied in order once each.
 const MIGRATIONS: &[(i64, &str)] = &[
@@ -110,71 +110,9 @@ impl Store {
     /// a different campaign under an existing name is refused.
     pub async fn submit(&self, c: &Campaign, source: &str, now: i64) -> CoordResult<SubmitSummary> {
         let mut tx = self.pool.begin().await?;
-        let existing = sqlx::query("SELECT id, seed FROM campaigns WHERE name = ?")
-            .bind(&c.name)
-            .fetch_optional(&mut *tx)
-            .await?;
-        let campaign_id: i64 = match existing {
-            Some(row) => {
-                let seed: i64 = row.get("seed");
-                if seed as u64 != c.seed {
-                    return Err(CoordError::FailedPrecondition(format!(
-                        "campaign '{}' already exists with seed {seed}; a changed seed would change every result",
-                        c.name
-                    )));
-                }
-                row.get("id")
-            }
-            None => sqlx::query("INSERT INTO campaigns (name, seed, source, created_ms) VALUES (?, ?, ?, ?)")
-                .bind(&c.name)
-                .bind(c.seed as i64)
-                .bind(source)
-                .bind(now)
-                .execute(&mut *tx)
-                .await?
-                .last_insert_rowid(),
-        };
-        let mut phases: Vec<PhaseCount> = Vec::new();
-        for job in &c.jobs {
-            let key = format!("{}:{}", c.name, job.identity);
-            let spec = serde_json::to_string(&job.spec).map_err(|e| CoordError::Internal(e.to_string()))?;
-            let prior: Option<String> =
-                sqlx::query_scalar("SELECT spec FROM jobs WHERE key = ?").bind(&key).fetch_optional(&mut *tx).await?;
-            let added = match prior {
-                Some(p) if p == spec => false,
-                Some(_) => {
-                    return Err(CoordError::FailedPrecondition(format!(
-                        "job {key} already exists with different settings; give the changed campaign a new name"
-                    )))
-                }
-                None => {
-                    sqlx::query(
-                        "INSERT INTO jobs (campaign_id, key, identity, phase, spec, state, max_attempts, backoff_ms, updated_ms)
-                         VALUES (?, ?, ?, ?, ?, 'pending', ?, ?, ?)",
-                    )
-                    .bind(campaign_id)
-                    .bind(&key)
-                    .bind(&job.identity)
-                    .bind(job.phase.name())
-                    .bind(&spec)
-                    .bind(c.max_attempts as i64)
-                    .bind(c.retry_backoff_ms as i64)
-                    .bind(now)
-                    .execute(&mut *tx)
-                    .await?;
-                    true
-                }
-            };
-            match phases.iter_mut().find(|p| p.phase == job.phase) {
-                Some(p) => {
-                    p.total += 1;
-                    p.added += added as u64;
-                }
-                None => phases.push(PhaseCount { phase: job.phase, total: 1, added: added as u64 }),
-            }
-        }
+        let summary = submit::submit(&mut tx, c, source, now).await?;
         tx.commit().await?;
-        Ok(SubmitSummary { campaign_id: campaign_id as u64, name: c.name.clone(), phases })
+        Ok(summary)
     }
 
     /// Grants up to `max` leases on pending jobs, oldest first. With `remaining_s > 0`,
