@@ -1,9 +1,9 @@
 //! Submitting a campaign: its row, then every job not stored yet, in the campaign's
 //! order (job ids are that order, which is the order jobs are leased in).
 //!
-//! Jobs go to SQLite in chunks: one query reads the chunk's jobs already stored, one
-//! statement inserts the new ones, both over the chunk as one JSON text (`json_each`,
-//! as the group-commit writer does). The paper's 134,601 jobs were two statements each
+//! Jobs go to SQLite in chunks: one query reads the chunk's jobs already stored (its keys
+//! as one JSON text through `json_each`, as the group-commit writer does), one multi-row
+//! statement inserts the new ones. The paper's 134,601 jobs were two statements each
 //! before, each a round trip to SQLite's thread. A job already stored with another spec
 //! refuses the whole submission, and the transaction rolls back.
 
@@ -16,7 +16,7 @@ use sqlx::{Row, Sqlite, Transaction};
 use crate::error::{CoordError, CoordResult};
 use crate::records::{PhaseCount, SubmitSummary};
 
-/// Jobs per statement.
+/// Jobs per statement (8 bound values each: well under SQLite's 32,766).
 const CHUNK: usize = 2_000;
 
 pub(super) async fn submit(tx: &mut Transaction<'_, Sqlite>, c: &Campaign, source: &str, now: i64) -> CoordResult<SubmitSummary> {
@@ -90,26 +90,33 @@ pub(super) async fn submit(tx: &mut Transaction<'_, Sqlite>, c: &Campaign, sourc
             }
             if added {
                 seen.insert(key.clone(), digest(&spec));
-                new.push(serde_json::json!([key, job.identity, job.phase.name(), spec]));
+                new.push((key, job, spec));
             }
         }
         if new.is_empty() {
             continue;
         }
-        let new = serde_json::to_string(&new).map_err(|e| CoordError::Internal(e.to_string()))?;
-        // Rows go in array order (`e.key` is the element's index), so ids follow the campaign.
-        sqlx::query(
-            "INSERT INTO jobs (campaign_id, key, identity, phase, spec, state, max_attempts, backoff_ms, updated_ms)
-             SELECT ?, json_extract(e.value, '$[0]'), json_extract(e.value, '$[1]'), json_extract(e.value, '$[2]'), json_extract(e.value, '$[3]'), 'pending', ?, ?, ?
-             FROM json_each(?) AS e ORDER BY e.key",
-        )
-        .bind(campaign_id)
-        .bind(c.max_attempts as i64)
-        .bind(c.retry_backoff_ms as i64)
-        .bind(now)
-        .bind(&new)
-        .execute(&mut **tx)
-        .await?;
+        // One multi-row INSERT with bound values (no JSON round trip for the specs); a full
+        // chunk's statement text is always the same, so it is prepared once.
+        let mut sql = String::from(
+            "INSERT INTO jobs (campaign_id, key, identity, phase, spec, state, max_attempts, backoff_ms, updated_ms) VALUES ",
+        );
+        for i in 0..new.len() {
+            sql.push_str(if i == 0 { "(?, ?, ?, ?, ?, 'pending', ?, ?, ?)" } else { ", (?, ?, ?, ?, ?, 'pending', ?, ?, ?)" });
+        }
+        let mut insert = sqlx::query(&sql);
+        for (key, job, spec) in new {
+            insert = insert
+                .bind(campaign_id)
+                .bind(key)
+                .bind(&job.identity)
+                .bind(job.phase.name())
+                .bind(spec)
+                .bind(c.max_attempts as i64)
+                .bind(c.retry_backoff_ms as i64)
+                .bind(now);
+        }
+        insert.execute(&mut **tx).await?;
     }
     Ok(SubmitSummary { campaign_id: campaign_id as u64, name: c.name.clone(), phases })
 }
