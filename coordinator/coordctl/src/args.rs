@@ -96,3 +96,8 @@ pub struct EngineArgs {
     #[arg(long, value_enum, default_value = "fast")]
     pub engine: Engine,
 }
+
+/// A spec's error as the flag that set the value: `max_evals` reads `--max-evals`.
+pub fn flag_error(e: impl std::fmt::Display) -> anyhow::Error {
+    anyhow::anyhow!("--{}", e.to_string().replace('_', "-"))
+}

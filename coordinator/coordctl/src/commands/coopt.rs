@@ -9,7 +9,7 @@ use goodbody_common::job::coopt::{self, CooptJob, CooptSpec, Variant};
 use goodbody_common::optim::Budget;
 use goodbody_common::rng::Rng;
 
-use crate::args::{EngineArgs, SimArgs};
+use crate::args::{flag_error, EngineArgs, SimArgs};
 use crate::output::Output;
 
 /// Arguments of `coordctl coopt`.
@@ -52,13 +52,13 @@ pub fn run(args: &CooptArgs, out: &mut Output) -> Result<()> {
     let variant = args.variant;
     let mut spec = CooptSpec::new(variant);
     spec.params = args.sim.params()?;
-    spec.borg.budget = Budget::from_limits(None, Some(args.max_evals), Budget::evals(500)).map_err(|e| anyhow::anyhow!("--{}", e.to_string().replace('_', "-")))?;
+    spec.borg.budget = Budget::from_limits(None, Some(args.max_evals), Budget::evals(500)).map_err(flag_error)?;
     spec.borg.fix_transient_slot = args.fix_transient_slot;
     spec.dtw = !args.no_dtw;
     spec.dtw_stride = args.dtw_stride;
     let key = coopt::identity(variant, args.seed);
     // The spec checks itself (dtw_stride and all), as a campaign's jobs do.
-    spec.validate().map_err(|e| anyhow::anyhow!("--{}", e.to_string().replace('_', "-")))?;
+    spec.validate().map_err(flag_error)?;
     let mut job = CooptJob::on_engine(spec, Rng::for_job(args.campaign_seed, &key), args.engine.engine).map_err(|e| anyhow::anyhow!("{e}"))?;
     let r = job.run_to_end();
     if let Some(path) = &args.trace {

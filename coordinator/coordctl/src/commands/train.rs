@@ -7,7 +7,7 @@ use goodbody_common::optim::{Budget, Method};
 use goodbody_common::rng::Rng;
 use goodbody_common::job::training::{self, TrainingJob, TrainingSpec};
 
-use crate::args::{BodyArgs, EngineArgs, SimArgs};
+use crate::args::{flag_error, BodyArgs, EngineArgs, SimArgs};
 use crate::output::Output;
 
 /// Arguments of `coordctl train`.
@@ -53,7 +53,7 @@ pub fn run(args: &TrainArgs, out: &mut Output) -> Result<()> {
     let mut spec = TrainingSpec::new(design, method);
     spec.params = args.sim.params()?;
     spec.stop_at_success = !args.no_stop_at_success;
-    spec.budget = Budget::from_limits(args.max_steps, args.max_evals, Budget::default()).map_err(|e| anyhow::anyhow!("--{}", e.to_string().replace('_', "-")))?;
+    spec.budget = Budget::from_limits(args.max_steps, args.max_evals, Budget::default()).map_err(flag_error)?;
     let key = training::identity(&design, method, args.seed);
     let mut job = TrainingJob::on_engine(spec, Rng::for_job(args.campaign_seed, &key), args.engine.engine).map_err(|e| anyhow::anyhow!("{e}"))?;
     let r = job.run_to_end();
