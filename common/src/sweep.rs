@@ -382,17 +382,42 @@ impl Engine {
     /// One candidate's four trajectories (one training or co-optimization evaluation)
     /// with this engine. Engines that share a sine/cosine give the same bits.
     pub fn score_policy(self, design: &Design, policy: &Policy, params: &SimParams, stop: Stop) -> [sim::Outcome; ENVIRONMENTS] {
+        let mut out = Vec::with_capacity(1);
+        self.score_policies(kernel::Isa::detect(), design, std::slice::from_ref(policy), params, stop, &mut out);
+        out[0]
+    }
+
+    /// Many candidates of one body, four trajectories each, appended to `out` in the
+    /// order of `policies`. The fast engines run all `4 × policies.len()` trajectories
+    /// as one batch of the kernel built for `isa` (lane groups sized to it, refilled as
+    /// trajectories end); the reference engines score them one by one. Every
+    /// candidate's outcomes are the bits [`Engine::score_policy`] gives it alone: a
+    /// kernel lane's outcome depends on its trajectory only.
+    pub fn score_policies(
+        self,
+        isa: kernel::Isa,
+        design: &Design,
+        policies: &[Policy],
+        params: &SimParams,
+        stop: Stop,
+        out: &mut Vec<[sim::Outcome; ENVIRONMENTS]>,
+    ) {
         match self {
             Engine::Reference | Engine::ReferenceLibm => {
                 let trig = if self == Engine::ReferenceLibm { Trig::Libm } else { Trig::Goodbody };
-                params.start_states().map(|start| sim::simulate_with(trig, design, policy, start, params, stop))
+                out.extend(policies.iter().map(|policy| {
+                    params.start_states().map(|start| sim::simulate_with(trig, design, policy, start, params, stop))
+                }));
             }
             Engine::Fast | Engine::FastLibm => {
-                let items = params.start_states().map(|start| Trajectory { policy: *policy, start });
-                let mut out = [sim::Outcome { min_distance: f64::INFINITY, success: false, steps_executed: 0 }; ENVIRONMENTS];
-                let opts = kernel::Options { libm_trig: self == Engine::FastLibm, ..kernel::Options::default() };
-                kernel::simulate_batch_opts(opts, design, params, stop, &items, &mut out);
-                out
+                let starts = params.start_states();
+                let items: Vec<Trajectory> =
+                    policies.iter().flat_map(|policy| starts.map(|start| Trajectory { policy: *policy, start })).collect();
+                let unset = sim::Outcome { min_distance: f64::INFINITY, success: false, steps_executed: 0 };
+                let mut outcomes = vec![unset; items.len()];
+                let opts = kernel::Options { isa, libm_trig: self == Engine::FastLibm, ..kernel::Options::default() };
+                kernel::simulate_batch_opts(opts, design, params, stop, &items, &mut outcomes);
+                out.extend(outcomes.chunks_exact(ENVIRONMENTS).map(|c| [c[0], c[1], c[2], c[3]]));
             }
         }
     }

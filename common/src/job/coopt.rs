@@ -13,6 +13,7 @@ use crate::optim::{BorgOptions, BorgRun, Budget, SearchSpace, StopReason};
 use crate::rng::Rng;
 use crate::sim::{self, Design, Policy, SimParams, Stop, Vec2, SENSOR_LIMIT, WEIGHT_LIMIT};
 use crate::sweep::Engine;
+use super::scoring::Scoring;
 
 /// Which co-optimization.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
@@ -169,12 +170,12 @@ pub struct CooptJob {
     bests: Vec<(u64, Vec<f64>)>,
     /// DTW scores computed so far, one per entry of `bests` (after the Borg run).
     dtw: Vec<DtwPoint>,
-    /// The simulator scoring candidates: a choice of the process running the job, not
-    /// part of the job (engines with one sine/cosine give the same run), so neither the
-    /// spec nor the checkpoint carries it; a resumed job scores on the fast kernel.
+    /// How candidates are scored: a choice of the process running the job, not part of
+    /// the job (engines with one sine/cosine give the same run), so neither the spec nor
+    /// the checkpoint carries it; a resumed job scores with the default [`Scoring`].
     /// DTW signals always come from the scalar reference's traces.
     #[serde(skip)]
-    engine: Engine,
+    scoring: Scoring,
 }
 
 /// The checkpoint kind of co-optimization jobs.
@@ -210,14 +211,22 @@ pub fn design_dtw(design: &Design, policy: &Policy, params: &SimParams, stride: 
 impl CooptJob {
     /// Sets the job up on the fast kernel.
     pub fn new(spec: CooptSpec, rng: Rng) -> Result<Self, SpecError> {
-        Self::on_engine(spec, rng, Engine::Fast)
+        Self::scored(spec, rng, Scoring::default())
     }
 
     /// Sets the job up to score its candidates with `engine`.
     pub fn on_engine(spec: CooptSpec, rng: Rng, engine: Engine) -> Result<Self, SpecError> {
+        Self::scored(spec, rng, Scoring::on(engine))
+    }
+
+    /// Sets the job up to score its candidates as `scoring` says. Each Borg candidate is
+    /// a body of its own and the kernel runs one body per batch, so co-optimization
+    /// scores its candidates one at a time whatever `scoring.batch` says (BENCHMARKS.md,
+    /// issue 20, says why and what batching it would gain).
+    pub fn scored(spec: CooptSpec, rng: Rng, scoring: Scoring) -> Result<Self, SpecError> {
         spec.validate()?;
         let run = BorgRun::new(spec.variant.space(), 4, spec.borg.clone(), rng)?;
-        Ok(Self { spec, run, evaluations: 0, evals_to_success: None, trace: Vec::new(), bests: Vec::new(), dtw: Vec::new(), engine })
+        Ok(Self { spec, run, evaluations: 0, evals_to_success: None, trace: Vec::new(), bests: Vec::new(), dtw: Vec::new(), scoring })
     }
 
     /// Runs one step: a Borg step with its trace row while the run lasts, then one DTW
@@ -239,12 +248,14 @@ impl CooptJob {
             }
             return self.is_done();
         }
-        let (variant, params, engine) = (self.spec.variant, self.spec.params, self.engine);
+        let (variant, params, scoring) = (self.spec.variant, self.spec.params, self.scoring);
         let evaluations = &mut self.evaluations;
         let evals_to_success = &mut self.evals_to_success;
         let mut f = |g: &[f64]| {
             let (design, policy) = variant.decode(g);
-            let outcomes = engine.score_policy(&design, &policy, &params, Stop::Exact);
+            let mut scored = Vec::with_capacity(1);
+            scoring.score(&design, &[policy], &params, &mut scored);
+            let outcomes = scored[0];
             *evaluations += 1;
             if outcomes.iter().all(|o| o.success) && evals_to_success.is_none() {
                 *evals_to_success = Some(*evaluations);

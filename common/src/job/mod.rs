@@ -6,6 +6,7 @@
 //! the same output however often the job is interrupted and resumed.
 
 pub mod coopt;
+pub mod scoring;
 mod stored;
 pub mod sweep;
 pub mod training;

@@ -9,8 +9,9 @@ use serde::{Deserialize, Serialize};
 use crate::error::SpecError;
 use crate::optim::{Budget, Method, SearchSpace, SingleOptions, SingleRun, StopReason};
 use crate::rng::Rng;
-use crate::sim::{Design, Policy, SimParams, Stop, Vec2, WEIGHT_LIMIT};
+use crate::sim::{Design, Policy, SimParams, Vec2, WEIGHT_LIMIT};
 use crate::sweep::Engine;
+use super::scoring::{Ahead, Scoring};
 
 /// What a training job computes.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -89,10 +90,14 @@ struct Progress {
 }
 
 impl Progress {
-    fn objective<'a>(&'a mut self, spec: &'a TrainingSpec, engine: Engine) -> impl FnMut(&[f64]) -> f64 + 'a {
+    /// The loss of a point: its scores computed ahead if there are, else scored now.
+    fn objective<'a>(&'a mut self, spec: &'a TrainingSpec, scoring: Scoring, ahead: &'a mut Ahead) -> impl FnMut(&[f64]) -> f64 + 'a {
         move |x: &[f64]| {
-            let policy = Policy::new(x[0], x[1]);
-            let outcomes = engine.score_policy(&spec.design, &policy, &spec.params, Stop::Exact);
+            let outcomes = ahead.take(x).unwrap_or_else(|| {
+                let mut out = Vec::with_capacity(1);
+                scoring.score(&spec.design, &[policy(x)], &spec.params, &mut out);
+                out[0]
+            });
             let loss: f64 = outcomes.iter().map(|o| o.min_distance).sum();
             let solved = outcomes.iter().filter(|o| o.success).count() as u8;
             self.evaluations += 1;
@@ -108,17 +113,33 @@ impl Progress {
     }
 }
 
+/// The policy a point of the search space stands for.
+fn policy(x: &[f64]) -> Policy {
+    Policy::new(x[0], x[1])
+}
+
 /// A training job in progress; serialisable after any step (its checkpoint).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct TrainingJob {
     spec: TrainingSpec,
     run: SingleRun,
     progress: Progress,
-    /// The simulator scoring candidates: a choice of the process running the job, not
-    /// part of the job (engines with one sine/cosine give the same run), so neither the
-    /// spec nor the checkpoint carries it; a resumed job scores on the fast kernel.
+    /// How candidates are scored: a choice of the process running the job, not part of
+    /// the job (engines with one sine/cosine give the same run), so neither the spec nor
+    /// the checkpoint carries it; a resumed job scores with the default [`Scoring`].
     #[serde(skip)]
-    engine: Engine,
+    scoring: Scoring,
+    /// Scores computed ahead of the run (never part of a checkpoint).
+    #[serde(skip)]
+    ahead: Ahead,
+}
+
+/// Two jobs are equal when their state is (what a checkpoint carries): how the process
+/// scores candidates is not part of it.
+impl PartialEq for TrainingJob {
+    fn eq(&self, other: &Self) -> bool {
+        self.spec == other.spec && self.run == other.run && self.progress == other.progress
+    }
 }
 
 /// The checkpoint kind of training jobs.
@@ -128,17 +149,23 @@ impl TrainingJob {
     /// Sets the job up on the fast kernel (for generating set search this already
     /// evaluates one point).
     pub fn new(spec: TrainingSpec, rng: Rng) -> Result<Self, SpecError> {
-        Self::on_engine(spec, rng, Engine::Fast)
+        Self::scored(spec, rng, Scoring::default())
     }
 
     /// Sets the job up to score its candidates with `engine`.
     pub fn on_engine(spec: TrainingSpec, rng: Rng, engine: Engine) -> Result<Self, SpecError> {
+        Self::scored(spec, rng, Scoring::on(engine))
+    }
+
+    /// Sets the job up to score its candidates as `scoring` says.
+    pub fn scored(spec: TrainingSpec, rng: Rng, scoring: Scoring) -> Result<Self, SpecError> {
         spec.validate()?;
         let space = SearchSpace::uniform_box(2, -WEIGHT_LIMIT, WEIGHT_LIMIT)?;
         let mut progress = Progress { evaluations: 0, best_loss: f64::INFINITY, evals_to_success: None, trace: Vec::new() };
         let options = SingleOptions { budget: spec.budget, ..SingleOptions::default() };
-        let run = SingleRun::new(spec.method, space, options, rng, &mut progress.objective(&spec, engine))?;
-        let mut job = Self { spec, run, progress, engine };
+        let mut ahead = Ahead::default();
+        let run = SingleRun::new(spec.method, space, options, rng, &mut progress.objective(&spec, scoring, &mut ahead))?;
+        let mut job = Self { spec, run, progress, scoring, ahead };
         job.check_goal();
         Ok(job)
     }
@@ -152,8 +179,9 @@ impl TrainingJob {
     /// Runs one optimizer step. Returns true once the job is finished.
     pub fn step(&mut self) -> bool {
         if self.run.stopped().is_none() {
+            self.ahead.prepare(&self.run, &self.scoring, &self.spec.design, &self.spec.params, policy);
             {
-                let mut f = self.progress.objective(&self.spec, self.engine);
+                let mut f = self.progress.objective(&self.spec, self.scoring, &mut self.ahead);
                 self.run.step(&mut f);
             }
             self.check_goal();
@@ -180,6 +208,17 @@ impl TrainingJob {
     /// Evaluations so far.
     pub fn evaluations(&self) -> u64 {
         self.run.evaluations()
+    }
+
+    /// Sets how the rest of the run scores its candidates (a resumed job's choice).
+    pub fn set_scoring(&mut self, scoring: Scoring) {
+        self.scoring = scoring;
+        self.ahead = Ahead::default();
+    }
+
+    /// Candidates scored ahead so far, and how many of them the run used.
+    pub fn lookahead_use(&self) -> (u64, u64) {
+        (self.ahead.predicted, self.ahead.used)
     }
 
     /// The spec.

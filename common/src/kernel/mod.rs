@@ -56,7 +56,12 @@ pub enum Isa {
     Baseline,
 }
 
+crate::names::named!(Isa, "instruction set");
+
 impl Isa {
+    /// Every instruction set the kernel is built for, widest first.
+    pub const ALL: [Isa; 3] = [Isa::Avx512, Isa::Avx2, Isa::Baseline];
+
     /// The best instruction set this CPU supports.
     pub fn detect() -> Self {
         #[cfg(target_arch = "x86_64")]

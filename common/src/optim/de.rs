@@ -76,6 +76,22 @@ impl De {
         [idx[0], idx[1], idx[2], idx[3]]
     }
 
+    /// How many steps a lookahead predicts. A trial depends on the population and the
+    /// random stream only, and the lookahead assumes every trial loses (its value is
+    /// `+∞`), which leaves the population as it is; it is right until a trial wins
+    /// (after the first pass over the population, when every fitness is known, wins are
+    /// rare). For the classic variant a win changes one individual, so later trials stay
+    /// right unless they draw it: many steps. The adaptive variant redraws F and CR
+    /// after a lost trial and not after a won one, so a win shifts the random stream and
+    /// every later prediction is wrong: four steps (measured best of 4, 8, 16, 32, 64 in
+    /// BENCHMARKS.md, issue 20).
+    pub(super) fn lookahead_steps(&self) -> usize {
+        match self.variant {
+            DeVariant::Classic => usize::MAX,
+            DeVariant::AdaptiveRadiusLimited => 4,
+        }
+    }
+
     pub(super) fn step(&mut self, ev: &mut Evaluator<'_>) {
         let n = self.population.len();
         if self.variant == DeVariant::AdaptiveRadiusLimited && self.fs.is_empty() {

@@ -39,6 +39,21 @@ enum State {
     De(De),
 }
 
+impl State {
+    /// How many steps [`SingleRun::lookahead`] may predict. Random search draws its
+    /// points from the random stream alone: any number. A generating set search's poll
+    /// is known before it starts, the next poll's centre and step only once it has
+    /// ended: one. Separable NES's next generation depends on this one's ranking: one.
+    /// DE: see [`De::lookahead_steps`].
+    fn lookahead_steps(&self) -> usize {
+        match self {
+            State::RandomSearch => usize::MAX,
+            State::Gss(_) | State::Snes(_) => 1,
+            State::De(d) => d.lookahead_steps(),
+        }
+    }
+}
+
 /// One single-objective optimisation run, serialisable after any step.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SingleRun {
@@ -124,6 +139,32 @@ impl SingleRun {
         }
         self.stopped = self.check_stop();
         self.stopped
+    }
+
+    /// The points the next steps will evaluate, in order, as far as they can be known
+    /// before any of them is scored: at least the whole next step's (unless the run has
+    /// stopped), then further steps' while fewer than `max` are listed and the method
+    /// allows (`State::lookahead_steps` says how far, per method).
+    ///
+    /// A prediction, never an evaluation: it steps a clone of the run whose objective
+    /// records each point and answers `+∞`, so nothing of this run changes (no count, no
+    /// archive entry, not one draw of its random stream). Beyond the first point whose
+    /// value matters, the list is what the run would ask if every value were hopeless
+    /// (no improvement, no replacement); the caller scores the list ahead, hands the
+    /// scores to the real steps by exact point, and scores on the spot whatever the run
+    /// asks that is not on it. That keeps every run bit for bit what it is unbatched.
+    pub fn lookahead(&self, max: usize) -> Vec<Vec<f64>> {
+        let mut probe = self.clone();
+        let mut points = Vec::new();
+        let mut steps = 0;
+        while probe.stopped.is_none() && steps < self.state.lookahead_steps() && (steps == 0 || points.len() < max) {
+            probe.step(&mut |x: &[f64]| {
+                points.push(x.to_vec());
+                f64::INFINITY
+            });
+            steps += 1;
+        }
+        points
     }
 
     fn check_stop(&self) -> Option<StopReason> {

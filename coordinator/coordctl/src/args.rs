@@ -5,6 +5,7 @@
 use std::path::PathBuf;
 
 use clap::Args;
+use goodbody_common::kernel::Isa;
 use goodbody_common::sim::{Design, Preset, SimParams, Vec2};
 use goodbody_common::sweep::Engine;
 use goodbody_proto::flags::ConnArgs;
@@ -95,6 +96,21 @@ pub struct EngineArgs {
     /// `fast-libm` / `reference-libm` (the same on the platform's libm sine/cosine).
     #[arg(long, value_enum, default_value = "fast")]
     pub engine: Engine,
+    /// The kernel's instruction set (`avx512`, `avx2`, `baseline`; default: the best this
+    /// CPU has). Every one gives the same bits; one the CPU lacks is refused.
+    #[arg(long, value_enum)]
+    pub isa: Option<Isa>,
+}
+
+impl EngineArgs {
+    /// The instruction set asked for, if this CPU has it, else the best it has.
+    pub fn isa(&self) -> anyhow::Result<Isa> {
+        match self.isa {
+            None => Ok(Isa::detect()),
+            Some(isa) if isa.available() => Ok(isa),
+            Some(isa) => anyhow::bail!("--isa: this CPU cannot run the {} build (it has {})", isa.name(), Isa::detect().name()),
+        }
+    }
 }
 
 /// A spec's error as the flag that set the value: `max_evals` reads `--max-evals`.

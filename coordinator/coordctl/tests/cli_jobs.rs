@@ -80,6 +80,30 @@ fn bench_refuses_impossible_settings_by_name() {
 }
 
 #[test]
+fn train_gives_the_same_run_batched_or_one_at_a_time_on_every_instruction_set() {
+    let train = |extra: &[&str]| {
+        let mut args = vec!["train", "--l1", "0.5,0.5", "--l2", "0.5,-0.5", "--method", "random_search", "--seed", "2", "--max-steps", "40", "--json"];
+        args.extend_from_slice(extra);
+        json(&run(COORDCTL, &args))
+    };
+    let mut one = train(&["--batch", "1"]);
+    assert_eq!(one["scoring"]["scored_ahead"], 0, "{one}");
+    one["scoring"] = serde_json::Value::Null;
+    for extra in [&[][..], &["--batch", "7"], &["--isa", "baseline"], &["--isa", "baseline", "--batch", "64"]] {
+        let mut v = train(extra);
+        let scoring = v["scoring"].take();
+        assert_eq!(scoring["used_ahead"], 41, "{extra:?}: every evaluation came from a batch: {scoring}");
+        assert_eq!(v, one, "{extra:?}: the batched run is the one-at-a-time run");
+    }
+    for (flag, value) in [("--batch", "0"), ("--batch", "many"), ("--isa", "sse9")] {
+        let out = run(COORDCTL, &["train", "--l1", "0,0", "--l2", "0,0", "--method", "random_search", "--seed", "1", flag, value]);
+        assert!(!out.status.success(), "{flag} {value} accepted");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(flag) && !err.contains("panicked"), "{flag} {value}: {err}");
+    }
+}
+
+#[test]
 fn train_and_coopt_give_the_same_run_on_the_kernel_and_the_reference_engine() {
     let train = |engine: &str| {
         let args = ["train", "--l1", "0.5,0.5", "--l2", "0.5,-0.5", "--method", "separable_nes", "--seed", "2", "--max-steps", "20", "--steps", "3000", "--json", "--engine", engine];
@@ -87,13 +111,16 @@ fn train_and_coopt_give_the_same_run_on_the_kernel_and_the_reference_engine() {
     };
     let (mut fast, mut reference) = (train("fast"), train("reference"));
     assert_eq!((fast["engine"].as_str(), reference["engine"].as_str()), (Some("fast"), Some("reference")));
-    fast["engine"] = serde_json::Value::Null;
-    reference["engine"] = serde_json::Value::Null;
+    for key in ["engine", "scoring"] {
+        fast[key] = serde_json::Value::Null;
+        reference[key] = serde_json::Value::Null;
+    }
     assert_eq!(fast, reference, "training: the kernel gives the scalar reference's bits");
     let coopt = |engine: &str| {
         let args = ["coopt", "--variant", "baseline", "--seed", "3", "--max-evals", "40", "--steps", "3000", "--dtw-stride", "25", "--json", "--engine", engine];
         let mut v = json(&run(COORDCTL, &args));
         v["engine"] = serde_json::Value::Null;
+        v["scoring"] = serde_json::Value::Null;
         v
     };
     assert_eq!(coopt("fast"), coopt("reference"), "co-optimization: the same");

@@ -6,6 +6,7 @@ use std::io::Write;
 use anyhow::{Context, Result};
 use clap::Args;
 use goodbody_common::job::coopt::{self, CooptJob, CooptSpec, Variant};
+use goodbody_common::job::scoring::Scoring;
 use goodbody_common::optim::Budget;
 use goodbody_common::rng::Rng;
 
@@ -59,7 +60,8 @@ pub fn run(args: &CooptArgs, out: &mut Output) -> Result<()> {
     let key = coopt::identity(variant, args.seed);
     // The spec checks itself (dtw_stride and all), as a campaign's jobs do.
     spec.validate().map_err(flag_error)?;
-    let mut job = CooptJob::on_engine(spec, Rng::for_job(args.campaign_seed, &key), args.engine.engine).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let scoring = Scoring { engine: args.engine.engine, isa: args.engine.isa()?, ..Scoring::default() };
+    let mut job = CooptJob::scored(spec, Rng::for_job(args.campaign_seed, &key), scoring).map_err(|e| anyhow::anyhow!("{e}"))?;
     let r = job.run_to_end();
     if let Some(path) = &args.trace {
         let mut f = std::io::BufWriter::new(
@@ -76,6 +78,7 @@ pub fn run(args: &CooptArgs, out: &mut Output) -> Result<()> {
     v["seed"] = args.seed.into();
     v["identity"] = key.into();
     v["engine"] = args.engine.engine.name().into();
+    v["scoring"] = serde_json::json!({ "isa": scoring.isa.name() });
     out.print(&v, |w, _| {
         writeln!(w, "{variant} seed {}", args.seed)?;
         writeln!(w, "evaluations       {} ({} steps)", r.evaluations, r.steps)?;

@@ -5,6 +5,7 @@ use anyhow::Result;
 use clap::Args;
 use goodbody_common::optim::{Budget, Method};
 use goodbody_common::rng::Rng;
+use goodbody_common::job::scoring::{self, Scoring};
 use goodbody_common::job::training::{self, TrainingJob, TrainingSpec};
 
 use crate::args::{flag_error, BodyArgs, EngineArgs, SimArgs};
@@ -41,6 +42,10 @@ pub struct TrainArgs {
     /// the same run).
     #[command(flatten)]
     pub engine: EngineArgs,
+    /// Candidates scored ahead per kernel batch (1: each candidate alone, as before
+    /// batching). Any value gives the same run.
+    #[arg(long, default_value_t = scoring::DEFAULT_BATCH as u64, value_parser = clap::value_parser!(u64).range(1..=4096))]
+    pub batch: u64,
 }
 
 /// Runs `coordctl train`: one training job, locally.
@@ -55,13 +60,16 @@ pub fn run(args: &TrainArgs, out: &mut Output) -> Result<()> {
     spec.stop_at_success = !args.no_stop_at_success;
     spec.budget = Budget::from_limits(args.max_steps, args.max_evals, Budget::default()).map_err(flag_error)?;
     let key = training::identity(&design, method, args.seed);
-    let mut job = TrainingJob::on_engine(spec, Rng::for_job(args.campaign_seed, &key), args.engine.engine).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let scoring = Scoring { engine: args.engine.engine, isa: args.engine.isa()?, batch: args.batch as usize };
+    let mut job = TrainingJob::scored(spec, Rng::for_job(args.campaign_seed, &key), scoring).map_err(|e| anyhow::anyhow!("{e}"))?;
     let r = job.run_to_end();
+    let (predicted, used) = job.lookahead_use();
     let mut v = serde_json::to_value(&r)?;
     v["method"] = method.name().into();
     v["seed"] = args.seed.into();
     v["identity"] = key.into();
     v["engine"] = args.engine.engine.name().into();
+    v["scoring"] = serde_json::json!({ "isa": scoring.isa.name(), "batch": scoring.batch, "scored_ahead": predicted, "used_ahead": used });
     out.print(&v, |w, _| {
         writeln!(w, "{method} seed {} on l1=({}, {}) l2=({}, {})", args.seed, design.l1.x, design.l1.y, design.l2.x, design.l2.y)?;
         writeln!(w, "evaluations       {} ({} steps, stopped: {:?})", r.evaluations, r.steps, r.stop_reason)?;
