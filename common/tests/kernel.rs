@@ -90,6 +90,20 @@ fn every_instruction_set_and_every_order_gives_the_same_bits() {
         kernel::simulate_batch_with(isa, &design, &p, Stop::Exact, &items, &mut out);
         assert_eq!(out, reference, "{isa:?} (or its fallback) differs from the baseline build");
     }
+    // Every lane-group width of every build this CPU runs, on a batch that leaves the
+    // last group part-filled for most widths.
+    for isa in Isa::ALL.into_iter().filter(|i| i.available()) {
+        for &(lanes, _) in isa.lane_widths() {
+            for stop in [Stop::Exact, Stop::Early] {
+                let mut want = empty(items.len());
+                kernel::simulate_batch_with(Isa::Baseline, &design, &p, stop, &items, &mut want);
+                let mut out = empty(items.len());
+                let opts = Options { isa, lanes, ..Options::default() };
+                kernel::simulate_batch_opts(opts, &design, &p, stop, &items, &mut out);
+                assert_eq!(out, want, "{} with {lanes} lanes, {stop:?}", isa.name());
+            }
+        }
+    }
     // Reversed order: each trajectory's outcome is its own business.
     let reversed: Vec<Trajectory> = items.iter().rev().copied().collect();
     let mut out = empty(items.len());

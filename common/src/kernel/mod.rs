@@ -120,12 +120,56 @@ pub struct Options {
     /// reference does, instead of [`trig`]: slow, but then every outcome is the
     /// reference's bit for bit, which isolates what the vector sine/cosine changes.
     pub libm_trig: bool,
+    /// Lanes per group: 0 lets [`lane_group`] choose for the batch; any width of
+    /// [`Isa::lane_widths`] may be forced (for measurements; every width gives the same
+    /// bits). Another value is treated as 0.
+    pub lanes: usize,
 }
 
 impl Default for Options {
     fn default() -> Self {
-        Self { isa: Isa::detect(), prune: true, libm_trig: false }
+        Self { isa: Isa::detect(), prune: true, libm_trig: false, lanes: 0 }
     }
+}
+
+impl Isa {
+    /// The lane-group widths the kernel is built with for this instruction set (whole
+    /// registers: 4 lanes are one AVX2 register or one 256-bit half of AVX-512), each with
+    /// its cost per lane-step relative to the cheapest, measured on full groups
+    /// (BENCHMARKS.md, issue 20: Intel Xeon with AVX-512 FP16, both builds).
+    pub fn lane_widths(self) -> &'static [(usize, f64)] {
+        match self {
+            Isa::Avx512 => &[(4, 2.51), (8, 1.36), (16, 1.27), (24, 1.31), (32, 1.0)],
+            Isa::Avx2 => &[(4, 1.59), (8, 1.23), (12, 1.13), (16, 1.0)],
+            Isa::Baseline => &[(4, 1.0)],
+        }
+    }
+}
+
+/// The lane-group width for a batch of `n` trajectories: the one whose full rounds cost
+/// least, `⌈n / N⌉ · N · cost(N)` — so a batch that fills its groups exactly (24
+/// trajectories: one 24-lane AVX-512 group, two 12-lane AVX2 groups) leaves no lane idle,
+/// and a large batch gets the cheapest width. Ties go to the wider group.
+///
+/// ```
+/// use goodbody_common::kernel::{lane_group, Isa};
+/// assert_eq!(lane_group(Isa::Avx512, 4), 4); // one training evaluation
+/// assert_eq!(lane_group(Isa::Avx512, 24), 24); // one separable NES generation
+/// assert_eq!(lane_group(Isa::Avx2, 24), 12);
+/// assert_eq!(lane_group(Isa::Avx512, 64), 32); // sixteen random search candidates
+/// assert_eq!(lane_group(Isa::Avx2, 64), 16);
+/// assert_eq!(lane_group(Isa::Avx2, 484), 16); // a row of the sweep
+/// ```
+pub fn lane_group(isa: Isa, n: usize) -> usize {
+    let n = n.max(1);
+    let mut best = (f64::INFINITY, 0);
+    for &(width, cost) in isa.lane_widths() {
+        let total = n.div_ceil(width) as f64 * width as f64 * cost;
+        if total <= best.0 {
+            best = (total, width);
+        }
+    }
+    best.1
 }
 
 /// [`simulate_batch`] with a chosen instruction set.
@@ -145,13 +189,14 @@ pub fn simulate_batch_opts(opts: Options, design: &Design, params: &SimParams, s
     }
     let isa = if isa.available() { isa } else { Isa::detect() };
     let job = Job { prune: opts.prune, libm_trig: opts.libm_trig, ..Job::new(design, params, stop) };
+    let lanes = if isa.lane_widths().iter().any(|&(w, _)| w == opts.lanes) { opts.lanes } else { lane_group(isa, items.len()) };
     match isa {
         #[cfg(target_arch = "x86_64")]
         // SAFETY: the CPU supports AVX-512F (checked by `available`/`detect`).
-        Isa::Avx512 => unsafe { run_avx512(&job, items, out) },
+        Isa::Avx512 => unsafe { run_avx512(&job, lanes, items, out) },
         #[cfg(target_arch = "x86_64")]
         // SAFETY: the CPU supports AVX2 (checked by `available`/`detect`).
-        Isa::Avx2 => unsafe { run_avx2(&job, items, out) },
+        Isa::Avx2 => unsafe { run_avx2(&job, lanes, items, out) },
         _ => run_lanes::<4>(&job, items, out),
     }
 }
@@ -165,26 +210,29 @@ pub fn score_policy(design: &Design, policy: &Policy, params: &SimParams, stop: 
     out
 }
 
-// Lane counts: a small batch (the four trajectories of one training evaluation) gets
-// a lane group of its own size, so no idle lanes are stepped; a large batch gets 16
-// lanes (four AVX2 or two AVX-512 registers per value), enough independent work to
-// hide the latency of the sine/cosine and the divisions (measured: 8 lanes are 20%
-// and 32 lanes 15% slower than 16 on AVX2).
+// Each build runs the widths of `Isa::lane_widths`. Wide groups (16 or more lanes: two
+// or more AVX-512 registers, four AVX2 registers per value) give enough independent work
+// to hide the latency of the sine/cosine and the divisions; narrow ones keep a small
+// batch (the four trajectories of one evaluation) from stepping idle lanes.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,fma")]
-unsafe fn run_avx512(job: &Job, items: &[Trajectory], out: &mut [Outcome]) {
-    match items.len() {
-        0..=8 => run_lanes::<8>(job, items, out),
-        _ => run_lanes::<16>(job, items, out),
+unsafe fn run_avx512(job: &Job, lanes: usize, items: &[Trajectory], out: &mut [Outcome]) {
+    match lanes {
+        4 => run_lanes::<4>(job, items, out),
+        8 => run_lanes::<8>(job, items, out),
+        16 => run_lanes::<16>(job, items, out),
+        24 => run_lanes::<24>(job, items, out),
+        _ => run_lanes::<32>(job, items, out),
     }
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn run_avx2(job: &Job, items: &[Trajectory], out: &mut [Outcome]) {
-    match items.len() {
-        0..=4 => run_lanes::<4>(job, items, out),
-        5..=8 => run_lanes::<8>(job, items, out),
+unsafe fn run_avx2(job: &Job, lanes: usize, items: &[Trajectory], out: &mut [Outcome]) {
+    match lanes {
+        4 => run_lanes::<4>(job, items, out),
+        8 => run_lanes::<8>(job, items, out),
+        12 => run_lanes::<12>(job, items, out),
         _ => run_lanes::<16>(job, items, out),
     }
 }
