@@ -12,7 +12,8 @@
 //!    scoring on every instruction set, and the campaign's CPU-hours projected from them.
 //!
 //! Run: `cargo bench -p goodbody-common --bench training -- [--steps N] [--designs K]
-//! [--projection J] [--skip-reference] [--kernel-only]`.
+//! [--projection J [--projection-batch B] [--projection-isa I]] [--skip-reference]
+//! [--kernel-only]`.
 
 use std::hint::black_box;
 use std::time::Instant;
@@ -95,6 +96,11 @@ fn main() {
     let projection = arg(&args, "--projection", 0);
     let skip_reference = args.iter().any(|a| a == "--skip-reference");
     let only_kernel = args.iter().any(|a| a == "--kernel-only");
+    let projection_batch = arg(&args, "--projection-batch", DEFAULT_BATCH);
+    let projection_isas: Vec<Isa> = match args.iter().position(|a| a == "--projection-isa").and_then(|i| args.get(i + 1)) {
+        Some(name) => vec![<Isa as goodbody_common::names::Named>::parse(name).expect("--projection-isa: an instruction set")],
+        None => Vec::new(),
+    };
     let isas: Vec<Isa> = Isa::ALL.into_iter().filter(|i| i.available() && *i != Isa::Baseline).collect();
     println!("best ISA: {}; measured: {}", Isa::detect().name(), isas.iter().map(|i| i.name()).collect::<Vec<_>>().join(", "));
 
@@ -152,7 +158,7 @@ fn main() {
     }
 
     if projection > 0 {
-        println!("\n## projection of campaigns/paper.toml: {projection} training jobs drawn at random, full budgets, default scoring");
+        println!("\n## projection of campaigns/paper.toml: {projection} training jobs drawn at random, full budgets, batch {projection_batch}");
         let mut rng = Rng::seed(20);
         // The campaign runs every method equally often: job i uses method i mod 4.
         let jobs: Vec<(Design, Method, u64)> = (0..projection)
@@ -161,11 +167,11 @@ fn main() {
                 (d, Method::TRAINING[i % 4], 1 + rng.below(5) as u64)
             })
             .collect();
-        for &isa in &isas {
+        for &isa in if projection_isas.is_empty() { &isas } else { &projection_isas } {
             let mut total = 0.0;
             for (design, method, seed) in &jobs {
                 let spec = TrainingSpec::new(*design, *method);
-                let (evals, secs) = run(&spec, *seed, Scoring { isa, ..Scoring::default() });
+                let (evals, secs) = run(&spec, *seed, Scoring { isa, batch: projection_batch, ..Scoring::default() });
                 total += secs;
                 println!(
                     "isa={:<7} l1=({},{}) l2=({},{}) method={method:<22} seed={seed} evaluations={evals:<6} seconds={secs:.2}",
