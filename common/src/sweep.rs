@@ -379,20 +379,13 @@ impl Engine {
         }
     }
 
-    /// One candidate's four trajectories (one training or co-optimization evaluation)
-    /// with this engine. Engines that share a sine/cosine give the same bits.
-    pub fn score_policy(self, design: &Design, policy: &Policy, params: &SimParams, stop: Stop) -> [sim::Outcome; ENVIRONMENTS] {
-        let mut out = Vec::with_capacity(1);
-        self.score_policies(kernel::Isa::detect(), design, std::slice::from_ref(policy), params, stop, &mut out);
-        out[0]
-    }
-
     /// Many candidates of one body, four trajectories each, appended to `out` in the
     /// order of `policies`. The fast engines run all `4 × policies.len()` trajectories
     /// as one batch of the kernel built for `isa` (lane groups sized to it, refilled as
     /// trajectories end); the reference engines score them one by one. Every
-    /// candidate's outcomes are the bits [`Engine::score_policy`] gives it alone: a
-    /// kernel lane's outcome depends on its trajectory only.
+    /// candidate's outcomes are the bits it gets when scored alone (a kernel lane's
+    /// outcome depends on its trajectory only), and engines that share a sine/cosine
+    /// give the same bits.
     pub fn score_policies(
         self,
         isa: kernel::Isa,
