@@ -11,10 +11,8 @@ use goodbody_common::dtw::{dtw_distance_rowwise, dtw_distance_with};
 use goodbody_common::kernel::Isa;
 use goodbody_common::sim::{self, Design, Policy, SimParams, Stop};
 
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
-}
+mod support;
+use support::median;
 
 fn time(runs: usize, mut f: impl FnMut() -> f64) -> (f64, f64) {
     let mut secs = Vec::new();

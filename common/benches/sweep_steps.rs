@@ -11,18 +11,8 @@ use goodbody_common::kernel::{self, Isa};
 use goodbody_common::sim::{self, Design, Policy, SimParams, Stop};
 use goodbody_common::sweep::{sweep_design_with, Engine, Grid};
 
-fn arg(args: &[String], name: &str, default: usize) -> usize {
-    args.iter()
-        .position(|a| a == name)
-        .and_then(|i| args.get(i + 1))
-        .map(|v| v.parse().unwrap_or_else(|_| panic!("{name} takes a whole number, got {v}")))
-        .unwrap_or(default)
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
-}
+mod support;
+use support::{arg, median};
 
 fn sweep(engine: Engine, threads: usize, grid: &Grid, runs: usize) -> (f64, u64, [u64; 5]) {
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("thread pool");

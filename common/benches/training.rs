@@ -26,16 +26,11 @@ use goodbody_common::rng::Rng;
 use goodbody_common::sim::{Design, Outcome, Policy, SimParams, Stop, WEIGHT_LIMIT};
 use goodbody_common::sweep::{Engine, Grid};
 
+mod support;
+use support::arg;
+
 /// Training jobs of `campaigns/paper.toml` (6561 designs × 4 methods × 5 seeds).
 const PAPER_TRAINING_JOBS: f64 = 131_220.0;
-
-fn arg(args: &[String], name: &str, default: usize) -> usize {
-    args.iter()
-        .position(|a| a == name)
-        .and_then(|i| args.get(i + 1))
-        .map(|v| v.parse().unwrap_or_else(|_| panic!("{name} takes a whole number, got {v}")))
-        .unwrap_or(default)
-}
 
 /// Designs of the paper's grid drawn with a fixed seed (the same every run).
 fn sample_designs(n: usize, rng: &mut Rng) -> Vec<Design> {
