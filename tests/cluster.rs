@@ -105,8 +105,9 @@ methods = ["random_search"]
 seeds = [1]
 sensor_points = 3
 designs = [40]
-# Long enough (about 10 s with the fast kernel) to be interrupted mid-run.
-max_steps = 40000
+# Long enough (about 12 s with the fast kernel, scoring 16 candidates per batch) to be
+# interrupted mid-run.
+max_steps = 120000
 "#;
 
 #[test]

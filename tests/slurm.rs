@@ -60,8 +60,9 @@ methods = ["random_search"]
 seeds = 8
 sensor_points = 3
 designs = [40]
-# Jobs of several seconds each with the fast kernel, so a preemption finds one running.
-max_steps = 30000
+# Jobs of several seconds each with the fast kernel (about 7 s, scoring 16 candidates per
+# batch), so a preemption finds one running.
+max_steps = 75000
 [sweep]
 sensor_points = 3
 weight_points = 5
