@@ -79,18 +79,18 @@ enum Call {
     Checkpoint(u64, u64, Vec<u8>, f64),
     Complete(u64, u64, String, Vec<u8>, f64),
     CompleteMany(u64, Vec<(u64, String)>),
-    Fail(u64, u64, String),
+    Fail(u64, u64, String, i32),
     Release(u64, Vec<u64>, i32),
     Submit(String),
     Status(i32),
-    Resubmit(bool, Vec<u64>, i32, bool),
+    Resubmit(bool, Vec<u64>, i32, bool, i32),
     Export(i32),
     Cancel(Vec<u64>, i32),
 }
 
 /// An enum field's number: the defined values, a few past them, and anything.
 fn arb_enum() -> impl Strategy<Value = i32> {
-    prop_oneof![-1i32..7, any::<i32>()]
+    prop_oneof![-1i32..9, any::<i32>()]
 }
 
 fn arb_call() -> impl Strategy<Value = Call> {
@@ -104,11 +104,12 @@ fn arb_call() -> impl Strategy<Value = Call> {
         (id.clone(), 0u64..20, arb_string(), proptest::collection::vec(any::<u8>(), 0..8), prop_oneof![Just(f64::INFINITY), Just(0.1)])
             .prop_map(|(w, l, j, b, c)| Call::Complete(w, l, j, b, c)),
         (id.clone(), proptest::collection::vec((0u64..20, arb_string()), 0..5)).prop_map(|(w, v)| Call::CompleteMany(w, v)),
-        (id.clone(), 0u64..20, arb_string()).prop_map(|(w, l, e)| Call::Fail(w, l, e)),
+        (id.clone(), 0u64..20, arb_string(), arb_enum()).prop_map(|(w, l, e, r)| Call::Fail(w, l, e, r)),
         (id.clone(), proptest::collection::vec(0u64..20, 0..4), arb_enum()).prop_map(|(w, l, r)| Call::Release(w, l, r)),
         prop_oneof![arb_string(), Just("name = \"z\"\n[noop]\ncount = 3\nmillis = 1\n".to_string())].prop_map(Call::Submit),
         arb_enum().prop_map(Call::Status),
-        (any::<bool>(), proptest::collection::vec(0u64..20, 0..3), arb_enum(), any::<bool>()).prop_map(|(f, j, p, d)| Call::Resubmit(f, j, p, d)),
+        (any::<bool>(), proptest::collection::vec(0u64..20, 0..3), arb_enum(), any::<bool>(), arb_enum())
+            .prop_map(|(f, j, p, d, r)| Call::Resubmit(f, j, p, d, r)),
         arb_enum().prop_map(Call::Export),
         (proptest::collection::vec(0u64..20, 0..3), arb_enum()).prop_map(|(j, p)| Call::Cancel(j, p)),
     ]
@@ -141,11 +142,13 @@ async fn apply(c: &Service, call: Call) {
             }))
             .await,
         ),
-        Call::Fail(w, l, e) => drop(c.fail(Request::new(pb::FailRequest { worker_id: w, lease_id: l, error: e })).await),
+        Call::Fail(w, l, e, r) => drop(c.fail(Request::new(pb::FailRequest { worker_id: w, lease_id: l, error: e, reason: r })).await),
         Call::Release(w, l, r) => drop(c.release(Request::new(pb::ReleaseRequest { worker_id: w, lease_ids: l, reason: r })).await),
         Call::Submit(t) => drop(c.submit(Request::new(pb::SubmitRequest { campaign_toml: t, source: String::new() })).await),
         Call::Status(by) => drop(c.status(Request::new(pb::StatusRequest { by })).await),
-        Call::Resubmit(f, j, p, d) => drop(c.resubmit(Request::new(pb::ResubmitRequest { failed: f, job_ids: j, phase: p, dry_run: d })).await),
+        Call::Resubmit(f, j, p, d, r) => {
+            drop(c.resubmit(Request::new(pb::ResubmitRequest { failed: f, job_ids: j, phase: p, dry_run: d, reason: r })).await)
+        }
         Call::Export(p) => drop(c.export(Request::new(pb::ExportRequest { phase: p })).await),
         Call::Cancel(j, p) => drop(c.cancel(Request::new(pb::CancelRequest { job_ids: j, phase: p })).await),
     }

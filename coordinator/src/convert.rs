@@ -2,14 +2,48 @@
 //! for both ends: the services (records to the wire) and `coordctl`'s remote source
 //! (the wire to records). Provenance converts in the proto crate, next to its type.
 
+use goodbody_common::attempt::Reason;
 use goodbody_common::job::Phase;
 use goodbody_proto::v1 as pb;
 
 use crate::error::{CoordError, CoordResult};
 use crate::records::{
-    GroupBy, LeaseCheck, PhaseCount, ResultRecord, Selector, StateCounts, StatusSummary, SubmitSummary,
-    WorkerRecord, WorkerRegistration,
+    AttemptRecord, GroupBy, JobHistory, LeaseCheck, PhaseCount, ReasonCount, ResultRecord, Selector, StateCounts,
+    StatusSummary, SubmitSummary, WorkerRecord, WorkerRegistration,
 };
+
+/// A reason to the wire.
+pub fn reason_to(r: Reason) -> i32 {
+    (match r {
+        Reason::Preempted => pb::Reason::Preempted,
+        Reason::Timeout => pb::Reason::Timeout,
+        Reason::Oom => pb::Reason::Oom,
+        Reason::NodeFail => pb::Reason::NodeFail,
+        Reason::Lost => pb::Reason::Lost,
+        Reason::AppError => pb::Reason::AppError,
+        Reason::Panic => pb::Reason::Panic,
+    }) as i32
+}
+
+/// An optional reason to the wire (`None`: unspecified).
+pub fn reason_option_to(r: Option<Reason>) -> i32 {
+    r.map(reason_to).unwrap_or(pb::Reason::Unspecified as i32)
+}
+
+/// A reason from the wire; `None` when unspecified.
+pub fn reason_from(v: i32) -> CoordResult<Option<Reason>> {
+    Ok(Some(match pb::Reason::try_from(v) {
+        Ok(pb::Reason::Unspecified) => return Ok(None),
+        Ok(pb::Reason::Preempted) => Reason::Preempted,
+        Ok(pb::Reason::Timeout) => Reason::Timeout,
+        Ok(pb::Reason::Oom) => Reason::Oom,
+        Ok(pb::Reason::NodeFail) => Reason::NodeFail,
+        Ok(pb::Reason::Lost) => Reason::Lost,
+        Ok(pb::Reason::AppError) => Reason::AppError,
+        Ok(pb::Reason::Panic) => Reason::Panic,
+        Err(_) => return Err(CoordError::InvalidArgument(format!("unknown reason number {v}"))),
+    }))
+}
 
 /// A phase to the wire.
 pub fn phase_to(p: Phase) -> i32 {
@@ -49,6 +83,7 @@ pub fn group_by_to(g: GroupBy) -> i32 {
         GroupBy::Phase => pb::GroupBy::Phase,
         GroupBy::Method => pb::GroupBy::Method,
         GroupBy::Design => pb::GroupBy::Design,
+        GroupBy::Reason => pb::GroupBy::Reason,
     }) as i32
 }
 
@@ -58,26 +93,30 @@ pub fn group_by_from(v: i32) -> CoordResult<GroupBy> {
         Ok(pb::GroupBy::Phase) => Ok(GroupBy::Phase),
         Ok(pb::GroupBy::Method) => Ok(GroupBy::Method),
         Ok(pb::GroupBy::Design) => Ok(GroupBy::Design),
+        Ok(pb::GroupBy::Reason) => Ok(GroupBy::Reason),
         Err(_) => Err(CoordError::InvalidArgument(format!("unknown grouping number {v}"))),
     }
 }
 
-/// A job selection to the wire: (failed, job ids, phase).
-pub fn selector_to(sel: &Selector) -> (bool, Vec<u64>, i32) {
+/// A job selection to the wire: (failed, job ids, phase, reason).
+pub fn selector_to(sel: &Selector) -> (bool, Vec<u64>, i32, i32) {
+    let none = (phase_option_to(None), reason_option_to(None));
     match sel {
-        Selector::Failed => (true, vec![], phase_option_to(None)),
-        Selector::Jobs(ids) => (false, ids.clone(), phase_option_to(None)),
-        Selector::Phase(p) => (false, vec![], phase_to(*p)),
+        Selector::Failed => (true, vec![], none.0, none.1),
+        Selector::Jobs(ids) => (false, ids.clone(), none.0, none.1),
+        Selector::Phase(p) => (false, vec![], phase_to(*p), none.1),
+        Selector::Reason(r) => (false, vec![], none.0, reason_to(*r)),
     }
 }
 
-/// A job selection from the wire: exactly one of failed, job ids, a phase.
-pub fn selector_from(failed: bool, ids: Vec<u64>, phase: i32) -> CoordResult<Selector> {
-    match (failed, ids.is_empty(), phase_from(phase)?) {
-        (true, true, None) => Ok(Selector::Failed),
-        (false, false, None) => Ok(Selector::Jobs(ids)),
-        (false, true, Some(p)) => Ok(Selector::Phase(p)),
-        _ => Err(CoordError::InvalidArgument("choose exactly one of: failed jobs, job ids, a phase".into())),
+/// A job selection from the wire: exactly one of failed, job ids, a phase, a reason.
+pub fn selector_from(failed: bool, ids: Vec<u64>, phase: i32, reason: i32) -> CoordResult<Selector> {
+    match (failed, ids.is_empty(), phase_from(phase)?, reason_from(reason)?) {
+        (true, true, None, None) => Ok(Selector::Failed),
+        (false, false, None, None) => Ok(Selector::Jobs(ids)),
+        (false, true, Some(p), None) => Ok(Selector::Phase(p)),
+        (false, true, None, Some(r)) => Ok(Selector::Reason(r)),
+        _ => Err(CoordError::InvalidArgument("choose exactly one of: failed jobs, job ids, a phase, a reason".into())),
     }
 }
 
@@ -112,6 +151,7 @@ pub fn status_to(s: &StatusSummary) -> pb::StatusReply {
         preemptions: s.preemptions,
         expirations: s.expirations,
         attempts: s.attempts,
+        reasons: s.reasons.iter().map(|c| pb::ReasonCount { reason: reason_to(c.reason), attempts: c.attempts }).collect(),
     }
 }
 
@@ -128,7 +168,76 @@ pub fn status_from(r: pb::StatusReply) -> StatusSummary {
         preemptions: r.preemptions,
         expirations: r.expirations,
         attempts: r.attempts,
+        reasons: r
+            .reasons
+            .into_iter()
+            .filter_map(|c| Some(ReasonCount { reason: reason_from(c.reason).ok()??, attempts: c.attempts }))
+            .collect(),
     }
+}
+
+/// A job's history to the wire.
+pub fn history_to(h: JobHistory) -> pb::JobHistoryReply {
+    pb::JobHistoryReply {
+        job_id: h.job_id,
+        key: h.key,
+        phase: phase_to(h.phase),
+        state: h.state,
+        attempts: h.attempts,
+        preemptions: h.preemptions,
+        expirations: h.expirations,
+        last_reason: reason_option_to(h.last_reason),
+        last_error: h.last_error.unwrap_or_default(),
+        history: h
+            .history
+            .into_iter()
+            .map(|a| pb::Attempt {
+                lease_id: a.lease_id,
+                attempt: a.attempt,
+                worker_id: a.worker_id,
+                host: a.host,
+                slurm: Some((&a.slurm).into()),
+                granted_ms: a.granted_ms,
+                ended_ms: a.ended_ms.unwrap_or(0),
+                state: a.state,
+                reason: reason_option_to(a.reason),
+                message: a.message.unwrap_or_default(),
+            })
+            .collect(),
+    }
+}
+
+/// A job's history from the wire.
+pub fn history_from(h: pb::JobHistoryReply) -> CoordResult<JobHistory> {
+    Ok(JobHistory {
+        job_id: h.job_id,
+        key: h.key,
+        phase: phase_required(h.phase)?,
+        state: h.state,
+        attempts: h.attempts,
+        preemptions: h.preemptions,
+        expirations: h.expirations,
+        last_reason: reason_from(h.last_reason)?,
+        last_error: (!h.last_error.is_empty()).then_some(h.last_error),
+        history: h
+            .history
+            .into_iter()
+            .map(|a| {
+                Ok(AttemptRecord {
+                    lease_id: a.lease_id,
+                    attempt: a.attempt,
+                    worker_id: a.worker_id,
+                    host: a.host,
+                    slurm: a.slurm.into(),
+                    granted_ms: a.granted_ms,
+                    ended_ms: (a.ended_ms != 0).then_some(a.ended_ms),
+                    state: a.state,
+                    reason: reason_from(a.reason)?,
+                    message: (!a.message.is_empty()).then_some(a.message),
+                })
+            })
+            .collect::<CoordResult<_>>()?,
+    })
 }
 
 /// A submission summary to the wire.

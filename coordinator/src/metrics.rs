@@ -1,6 +1,6 @@
 //! Prometheus metrics of the coordinator: RPC counts and latency histograms, leases
-//! granted, expired and fenced, and (read from the store at scrape time) jobs by state
-//! and workers alive. Served as text on `GET /metrics` by a tiny HTTP/1.1 responder.
+//! granted, expired and fenced, and (read from the store at scrape time) jobs by state,
+//! workers alive and attempts ended per reason. Served as text on `GET /metrics` by a tiny HTTP/1.1 responder.
 
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -81,6 +81,12 @@ impl Metrics {
             }
             s.push_str(&format!("# HELP goodbody_workers_alive Workers seen recently.\n# TYPE goodbody_workers_alive gauge\ngoodbody_workers_alive {}\n", st.workers_alive));
             s.push_str(&format!("# HELP goodbody_wasted_seconds Work lost to expired leases.\n# TYPE goodbody_wasted_seconds gauge\ngoodbody_wasted_seconds {}\n", st.wasted_cpu_seconds));
+            // From the database, so it counts every attempt of the campaign (and survives
+            // a restart of the coordinator); resubmission does not forget them either.
+            s.push_str("# HELP goodbody_attempts_ended_total Attempts that ended without a result, by reason.\n# TYPE goodbody_attempts_ended_total counter\n");
+            for c in &st.reasons {
+                s.push_str(&format!("goodbody_attempts_ended_total{{reason=\"{}\"}} {}\n", c.reason.name(), c.attempts));
+            }
         }
         for (name, help, v) in [
             ("goodbody_leases_granted_total", "Leases handed out.", &self.leases_granted),

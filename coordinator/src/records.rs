@@ -1,6 +1,7 @@
 //! The coordinator's own records: what the store returns and the services and
 //! `coordctl` exchange, free of protobuf and SQL types.
 
+use goodbody_common::attempt::Reason;
 use goodbody_common::job::Phase;
 use serde::Serialize;
 
@@ -88,6 +89,67 @@ pub struct StatusSummary {
     pub expirations: u64,
     /// Error attempts over all jobs.
     pub attempts: u64,
+    /// Attempts that ended without a result, per reason (every reason, zeros included).
+    pub reasons: Vec<ReasonCount>,
+}
+
+/// How many attempts ended for one reason.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct ReasonCount {
+    /// The reason.
+    pub reason: Reason,
+    /// Attempts.
+    pub attempts: u64,
+}
+
+/// One attempt at a job (one lease), as the job's history shows it.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct AttemptRecord {
+    /// Lease id.
+    pub lease_id: u64,
+    /// Which attempt of the job's error budget it ran under.
+    pub attempt: u64,
+    /// The worker.
+    pub worker_id: u64,
+    /// The worker's host.
+    pub host: String,
+    /// The worker's SLURM job.
+    pub slurm: SlurmIds,
+    /// When it was granted (ms since the epoch).
+    pub granted_ms: i64,
+    /// When it ended without a result, if it did.
+    pub ended_ms: Option<i64>,
+    /// `live`, `done`, `expired`, `released`, `failed` or `revoked`.
+    pub state: String,
+    /// Why it ended without a result, if it did.
+    pub reason: Option<Reason>,
+    /// The error or panic message.
+    pub message: Option<String>,
+}
+
+/// One job and every attempt at it (`coordctl jobs show`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct JobHistory {
+    /// Job id.
+    pub job_id: u64,
+    /// `campaign:identity`.
+    pub key: String,
+    /// Phase.
+    pub phase: Phase,
+    /// `pending`, `leased`, `done`, `failed` or `cancelled`.
+    pub state: String,
+    /// Error attempts charged.
+    pub attempts: u64,
+    /// Releases (preemptions and time limits).
+    pub preemptions: u64,
+    /// Lost leases.
+    pub expirations: u64,
+    /// The latest reason an attempt ended without a result.
+    pub last_reason: Option<Reason>,
+    /// The latest error message.
+    pub last_error: Option<String>,
+    /// Every attempt, oldest first.
+    pub history: Vec<AttemptRecord>,
 }
 
 /// One stored result.
@@ -190,6 +252,8 @@ pub enum Selector {
     Jobs(Vec<u64>),
     /// Every job of a phase.
     Phase(Phase),
+    /// Every failed job whose latest attempt ended for this reason.
+    Reason(Reason),
 }
 
 /// How `status` groups jobs.
@@ -202,5 +266,8 @@ pub enum GroupBy {
     Method,
     /// By design index (sweep and training jobs).
     Design,
+    /// By the latest reason an attempt of the job ended without a result (`none`: no
+    /// such attempt).
+    Reason,
 }
 

@@ -2,6 +2,7 @@
 
 use std::sync::Arc;
 
+use goodbody_common::attempt::Reason;
 use goodbody_common::job::JobOutput;
 use goodbody_proto::v1 as pb;
 use goodbody_proto::v1::admin_server::Admin;
@@ -187,7 +188,12 @@ impl Worker for Coordinator {
     async fn fail(&self, req: Request<pb::FailRequest>) -> Result<Response<pb::Ack>, Status> {
         let _timer = self.metrics.time("fail");
         let r = req.into_inner();
-        self.store.fail(r.worker_id, r.lease_id, &r.error, self.now()).await?;
+        let reason = match convert::reason_from(r.reason)? {
+            None | Some(Reason::AppError) => Reason::AppError,
+            Some(Reason::Panic) => Reason::Panic,
+            Some(other) => return Err(invalid(format!("a job fails with app_error or panic, not {other}"))),
+        };
+        self.store.fail(r.worker_id, r.lease_id, reason, &r.error, self.now()).await?;
         Ok(Response::new(pb::Ack { duplicate: false }))
     }
 
@@ -197,11 +203,13 @@ impl Worker for Coordinator {
         if r.lease_ids.len() > MAX_LEASES_PER_REQUEST {
             return Err(invalid(format!("at most {MAX_LEASES_PER_REQUEST} leases per release")));
         }
-        match pb::ReleaseReason::try_from(r.reason) {
-            Ok(pb::ReleaseReason::Preempted | pb::ReleaseReason::Shutdown) => {}
+        // A drain on SIGTERM is a preemption; the worker's own --max-runtime is its time limit.
+        let reason = match pb::ReleaseReason::try_from(r.reason) {
+            Ok(pb::ReleaseReason::Preempted) => Reason::Preempted,
+            Ok(pb::ReleaseReason::Shutdown) => Reason::Timeout,
             _ => return Err(invalid(format!("a release names its reason, preempted or shutdown (got number {})", r.reason))),
-        }
-        self.store.release(r.worker_id, &r.lease_ids, self.now()).await?;
+        };
+        self.store.release(r.worker_id, &r.lease_ids, reason, self.now()).await?;
         Ok(Response::new(pb::Ack { duplicate: false }))
     }
 }
@@ -230,7 +238,7 @@ impl Admin for Coordinator {
     async fn resubmit(&self, req: Request<pb::ResubmitRequest>) -> Result<Response<pb::ResubmitReply>, Status> {
         let _timer = self.metrics.time("resubmit");
         let r = req.into_inner();
-        let sel = convert::selector_from(r.failed, r.job_ids, r.phase)?;
+        let sel = convert::selector_from(r.failed, r.job_ids, r.phase, r.reason)?;
         let ids = self.store.resubmit(&sel, r.dry_run, self.now()).await?;
         Ok(Response::new(pb::ResubmitReply { job_ids: ids }))
     }
@@ -251,11 +259,17 @@ impl Admin for Coordinator {
     async fn cancel(&self, req: Request<pb::CancelRequest>) -> Result<Response<pb::CancelReply>, Status> {
         let _timer = self.metrics.time("cancel");
         let r = req.into_inner();
-        let sel = convert::selector_from(false, r.job_ids, r.phase)?;
+        let sel = convert::selector_from(false, r.job_ids, r.phase, pb::Reason::Unspecified as i32)?;
         if sel == Selector::Failed {
             return Err(invalid("cancel takes job ids or a phase"));
         }
         let ids = self.store.cancel(&sel, self.now()).await?;
         Ok(Response::new(pb::CancelReply { job_ids: ids }))
+    }
+
+    async fn job_history(&self, req: Request<pb::JobHistoryRequest>) -> Result<Response<pb::JobHistoryReply>, Status> {
+        let _timer = self.metrics.time("job_history");
+        let h = self.store.job_history(req.into_inner().job_id).await?;
+        Ok(Response::new(convert::history_to(h)))
     }
 }

@@ -1,5 +1,6 @@
 //! The store's lease rules against a real SQLite file, with time given explicitly.
 
+use goodbody_common::attempt::Reason;
 use goodbody_coordinator::lease::LeasePolicy;
 use goodbody_coordinator::records::{Provenance, WorkerRegistration};
 use goodbody_coordinator::store::Store;
@@ -56,7 +57,7 @@ fn expiry_grace_release_and_fencing_through_the_store() {
         let (state, attempts, _, expirations, error) = store.job_summary(1).await.unwrap();
         assert_eq!((state.as_str(), attempts, expirations), ("failed", 0, 2));
         assert!(error.unwrap().contains("lost its lease"));
-        assert!(store.release(w, &[b], 20_001).await.unwrap() == 0, "nothing to release on a fenced lease");
+        assert!(store.release(w, &[b], Reason::Preempted, 20_001).await.unwrap() == 0, "nothing to release on a fenced lease");
         store.close().await;
         let _ = std::fs::remove_file(&path);
     });
@@ -90,7 +91,7 @@ fn a_campaign_is_stored_once_in_its_order_and_a_changed_job_refuses_the_whole_su
         assert_eq!(counts(&store.submit(&twice, "", 0).await.unwrap()), vec![(Phase::Noop, 4, 3)]);
         let mut clash = noop_campaign("u", 3);
         let mut other = clash.jobs[1].clone();
-        other.spec = JobSpec::Noop { millis: 9, fail: false };
+        other.spec = JobSpec::Noop { millis: 9, fail: false, panic: false };
         clash.jobs.push(other);
         let err = store.submit(&clash, "", 0).await.unwrap_err().to_string();
         assert!(err.contains("u:") && err.contains("different settings"), "{err}");
@@ -102,7 +103,7 @@ fn a_campaign_is_stored_once_in_its_order_and_a_changed_job_refuses_the_whole_su
         last.jobs = vec![full.jobs[4_000].clone()];
         store.submit(&last, "", 0).await.unwrap();
         let mut changed = full.clone();
-        changed.jobs[4_000].spec = JobSpec::Noop { millis: 7, fail: false };
+        changed.jobs[4_000].spec = JobSpec::Noop { millis: 7, fail: false, panic: false };
         let err = store.submit(&changed, "", 0).await.unwrap_err().to_string();
         assert!(err.contains(&format!("v:{}", full.jobs[4_000].identity)) && err.contains("different settings"), "{err}");
         assert_eq!(counts(&store.submit(&full, "", 0).await.unwrap()), vec![(Phase::Noop, 4_001, 4_000)], "the refused submission added nothing");
@@ -113,5 +114,69 @@ fn a_campaign_is_stored_once_in_its_order_and_a_changed_job_refuses_the_whole_su
         let listed: Vec<String> = longer.jobs[..8].iter().map(|j| j.identity.clone()).collect();
         assert_eq!(leased, listed);
         store.close().await;
+    });
+}
+
+#[test]
+fn every_attempt_without_a_result_keeps_its_reason_in_history_status_and_resubmission() {
+    use goodbody_coordinator::records::{GroupBy, Selector, SlurmIds};
+    rt().block_on(async {
+        let scratch = Scratch::new("store-reasons");
+        let path = scratch.path("c.db");
+        let store = Store::open(&path).await.unwrap();
+        let policy = LeasePolicy { ttl_ms: 1_000, restart_grace_ms: 1_000, max_lost_leases: 5 };
+        let campaign = goodbody_common::campaign::parse(
+            "name = \"why\"\n[noop]\ncount = 4\nmillis = 1\n[jobs]\nmax_attempts = 2\nretry_backoff_ms = 10\n",
+            "test",
+        )
+        .unwrap();
+        store.submit(&campaign, "", 0).await.unwrap();
+        let slurm = SlurmIds { job_id: "42".into(), array_job_id: "40".into(), array_task_id: "2".into(), restart_count: 1 };
+        let reg = WorkerRegistration { host: "node7".into(), threads: 4, slurm, ..Default::default() };
+        let w = store.register_worker(&reg, 0).await.unwrap();
+        let g = store.acquire(w, 4, 0, &policy, 0).await.unwrap();
+        assert_eq!(g.len(), 4);
+        let job = |i: usize| g[i].job_id;
+        store.fail(w, g[0].lease_id, Reason::AppError, "bad input", 100).await.unwrap();
+        store.fail(w, g[1].lease_id, Reason::Panic, "job panicked: boom", 100).await.unwrap();
+        assert_eq!(store.release(w, &[g[2].lease_id], Reason::Preempted, 100).await.unwrap(), 1);
+        // The fourth goes silent: its lease expires.
+        assert_eq!(store.reap(&policy, 2_000).await.unwrap(), 1);
+
+        let st = store.status(GroupBy::Reason, 0, 2_000).await.unwrap();
+        let count = |r: Reason| st.reasons.iter().find(|c| c.reason == r).unwrap().attempts;
+        assert_eq!(st.reasons.len(), Reason::ALL.len(), "every reason is listed, zeros included");
+        for (r, n) in [(Reason::AppError, 1), (Reason::Panic, 1), (Reason::Preempted, 1), (Reason::Lost, 1), (Reason::Oom, 0), (Reason::Timeout, 0)] {
+            assert_eq!(count(r), n, "{r}");
+        }
+        let group = |name: &str| st.groups.iter().find(|c| c.group == name).map(|c| (c.pending, c.failed));
+        for name in ["app_error", "panic", "preempted", "lost"] {
+            assert_eq!(group(name), Some((1, 0)), "{name}: one pending job whose latest attempt ended so");
+        }
+        assert_eq!(st.attempts, 2, "only the app error and the panic charged an attempt");
+
+        let h = store.job_history(job(0)).await.unwrap();
+        assert_eq!((h.state.as_str(), h.attempts, h.last_reason), ("pending", 1, Some(Reason::AppError)));
+        assert_eq!(h.history.len(), 1);
+        let a = &h.history[0];
+        assert_eq!((a.lease_id, a.state.as_str(), a.reason, a.message.as_deref()), (g[0].lease_id, "failed", Some(Reason::AppError), Some("bad input")));
+        assert_eq!((a.host.as_str(), a.slurm.array_job_id.as_str(), a.slurm.array_task_id.as_str(), a.ended_ms), ("node7", "40", "2", Some(100)));
+        let lost = store.job_history(job(3)).await.unwrap();
+        assert_eq!((lost.history[0].state.as_str(), lost.history[0].reason, lost.expirations), ("expired", Some(Reason::Lost), 1));
+
+        // The app error's job fails again and is failed for good (max_attempts = 2); its
+        // history shows both attempts; resubmitting by reason picks it and only it.
+        let again = store.acquire(w, 4, 0, &policy, 3_000).await.unwrap();
+        let retry = again.iter().find(|l| l.job_id == job(0)).expect("the app error's job is retried after its backoff");
+        store.fail(w, retry.lease_id, Reason::AppError, "bad input again", 3_100).await.unwrap();
+        let h = store.job_history(job(0)).await.unwrap();
+        assert_eq!((h.state.as_str(), h.attempts, h.history.len()), ("failed", 2, 2));
+        assert_eq!(h.history[1].message.as_deref(), Some("bad input again"));
+        assert_eq!(store.resubmit(&Selector::Reason(Reason::Panic), true, 3_200).await.unwrap(), Vec::<u64>::new(), "the panicked job is pending, not failed");
+        assert_eq!(store.resubmit(&Selector::Reason(Reason::AppError), false, 3_200).await.unwrap(), vec![job(0)]);
+        assert_eq!(store.job_history(job(0)).await.unwrap().state, "pending");
+        assert!(store.job_history(999).await.is_err(), "an unknown job is an error, not an empty history");
+        store.close().await;
+        let _ = std::fs::remove_file(&path);
     });
 }

@@ -9,6 +9,7 @@ use std::collections::{HashMap, VecDeque};
 use std::sync::atomic::Ordering;
 use std::sync::Arc;
 
+use goodbody_common::attempt::Reason;
 use tokio::time::Instant;
 
 use crate::rpc::Provenance;
@@ -44,6 +45,8 @@ pub enum Outgoing {
     Fail {
         /// Its lease.
         lease_id: u64,
+        /// `app_error` or `panic`.
+        reason: Reason,
         /// What went wrong.
         error: String,
     },
@@ -105,12 +108,12 @@ impl Lifecycle {
                 }
                 true
             }
-            Event::Failed { lease_id, error } => {
+            Event::Failed { lease_id, reason, error } => {
                 let revoked = self.running.remove(&lease_id).is_some_and(|r| r.revoked);
                 self.checkpoints.remove(&lease_id);
                 if !revoked {
-                    tracing::warn!(lease = lease_id, %error, "job failed");
-                    self.outbox.push_back(Outgoing::Fail { lease_id, error });
+                    tracing::warn!(lease = lease_id, %reason, %error, "job failed");
+                    self.outbox.push_back(Outgoing::Fail { lease_id, reason, error });
                 }
                 true
             }

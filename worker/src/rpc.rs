@@ -7,6 +7,7 @@ use std::time::Duration;
 pub use goodbody_proto::channel::{channel, BearerToken};
 pub use goodbody_proto::lease::Lease;
 pub use goodbody_proto::provenance::{Provenance, SlurmIds};
+use goodbody_common::attempt::Reason;
 use goodbody_proto::v1 as pb;
 use goodbody_proto::v1::worker_client::WorkerClient;
 use tonic::service::interceptor::InterceptedService;
@@ -117,8 +118,9 @@ impl Client {
     }
 
     /// Reports a job error.
-    pub async fn fail(&mut self, worker_id: u64, lease_id: u64, error: String) -> Result<(), Status> {
-        self.inner.fail(pb::FailRequest { worker_id, lease_id, error }).await?;
+    pub async fn fail(&mut self, worker_id: u64, lease_id: u64, reason: Reason, error: String) -> Result<(), Status> {
+        let reason = if reason == Reason::Panic { pb::Reason::Panic } else { pb::Reason::AppError };
+        self.inner.fail(pb::FailRequest { worker_id, lease_id, error, reason: reason as i32 }).await?;
         Ok(())
     }
 

@@ -13,6 +13,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+use goodbody_common::attempt::Reason;
 use goodbody_common::job::{JobOutput, JobSpec, JobState};
 use tokio::sync::mpsc::UnboundedSender;
 use tokio::sync::Notify;
@@ -85,10 +86,12 @@ pub enum Event {
         /// Wall seconds of this attempt.
         wall_seconds: f64,
     },
-    /// Could not run.
+    /// Could not run: the job's error (`app_error`) or its panic (`panic`).
     Failed {
         /// Lease.
         lease_id: u64,
+        /// `app_error` or `panic`.
+        reason: Reason,
         /// Why.
         error: String,
     },
@@ -112,24 +115,43 @@ pub fn spawn(lease: Lease, control: Arc<Control>, events: UnboundedSender<Event>
     let spec: JobSpec = match serde_json::from_str(&lease.spec_json) {
         Ok(s) => s,
         Err(e) => {
-            let _ = events.send(Event::Failed { lease_id: lease.lease_id, error: format!("unreadable job spec: {e}") });
+            let _ = events.send(Event::Failed { lease_id: lease.lease_id, reason: Reason::AppError, error: format!("unreadable job spec: {e}") });
             return Ok(());
         }
     };
-    if let JobSpec::Noop { millis, fail } = spec {
-        tokio::spawn(wait(lease.lease_id, Duration::from_millis(millis), fail, control, events));
-        return Ok(());
+    match spec {
+        JobSpec::Noop { millis, panic: true, .. } => {
+            // The test fixture's panic takes the same road as a real job's.
+            let length = Duration::from_millis(millis);
+            on_thread(lease, events, move |_, _| {
+                std::thread::sleep(length);
+                panic!("noop job configured to panic");
+            })
+        }
+        JobSpec::Noop { millis, fail, .. } => {
+            tokio::spawn(wait(lease.lease_id, Duration::from_millis(millis), fail, control, events));
+            Ok(())
+        }
+        spec => on_thread(lease, events, move |lease, events| compute(lease, spec, &control, events)),
     }
+}
+
+/// Runs `job` on a thread of its own; a panic becomes a `panic` failure with its message.
+fn on_thread(
+    lease: Lease,
+    events: UnboundedSender<Event>,
+    job: impl FnOnce(&Lease, &UnboundedSender<Event>) + Send + 'static,
+) -> std::io::Result<()> {
     std::thread::Builder::new().name(format!("job-{}", lease.job_id)).spawn(move || {
         let lease_id = lease.lease_id;
-        let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| compute(&lease, spec, &control, &events)));
+        let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| job(&lease, &events)));
         if let Err(panic) = outcome {
             let msg = panic
                 .downcast_ref::<String>()
                 .cloned()
                 .or_else(|| panic.downcast_ref::<&str>().map(|s| s.to_string()))
                 .unwrap_or_else(|| "unknown panic".into());
-            let _ = events.send(Event::Failed { lease_id, error: format!("job panicked: {msg}") });
+            let _ = events.send(Event::Failed { lease_id, reason: Reason::Panic, error: format!("job panicked: {msg}") });
         }
     })?;
     Ok(())
@@ -147,7 +169,7 @@ async fn wait(lease_id: u64, length: Duration, fails: bool, control: Arc<Control
         }
     }
     let _ = events.send(if fails {
-        Event::Failed { lease_id, error: "noop job configured to fail".into() }
+        Event::Failed { lease_id, reason: Reason::AppError, error: "noop job configured to fail".into() }
     } else {
         Event::Finished {
             lease_id,
@@ -163,7 +185,7 @@ async fn wait(lease_id: u64, length: Duration, fails: bool, control: Arc<Control
 fn compute(lease: &Lease, spec: JobSpec, control: &Control, events: &UnboundedSender<Event>) {
     let lease_id = lease.lease_id;
     let fail = |error: String| {
-        let _ = events.send(Event::Failed { lease_id, error });
+        let _ = events.send(Event::Failed { lease_id, reason: Reason::AppError, error });
     };
     let pool = match rayon::ThreadPoolBuilder::new().num_threads(1).thread_name(move |_| format!("job-{lease_id}-pool")).build() {
         Ok(p) => p,

@@ -12,6 +12,7 @@ use std::future::Future;
 use std::sync::Arc;
 use std::time::Duration;
 
+use goodbody_common::attempt::Reason;
 use tokio::sync::{mpsc, watch};
 use tokio::time::{sleep_until, Instant};
 
@@ -326,17 +327,17 @@ impl<'a> Session<'a> {
                 }
             }
         }
-        let fails: Vec<(u64, String)> = self
+        let fails: Vec<(u64, Reason, String)> = self
             .state
             .outbox
             .iter()
             .filter_map(|m| match m {
-                Outgoing::Fail { lease_id, error } => Some((*lease_id, error.clone())),
+                Outgoing::Fail { lease_id, reason, error } => Some((*lease_id, *reason, error.clone())),
                 Outgoing::Complete { .. } => None,
             })
             .collect();
-        for (lease_id, error) in fails {
-            match timed(limit, self.client.fail(worker_id, lease_id, error)).await {
+        for (lease_id, reason, error) in fails {
+            match timed(limit, self.client.fail(worker_id, lease_id, reason, error)).await {
                 Ok(()) => self.state.settle(lease_id),
                 Err(e) if rpc::is_final(&e) => {
                     tracing::warn!(error = %e.message(), "coordinator refused an error report; dropping it");
@@ -388,7 +389,11 @@ impl<'a> Session<'a> {
                     tracing::debug!(lease = lease_id, job = lease.job_id, attempt = lease.attempt, resumed = !lease.checkpoint.is_empty(), "starting job");
                     match runner::spawn(lease, control.clone(), self.events.0.clone()) {
                         Ok(()) => self.state.started(lease_id, control),
-                        Err(e) => self.state.outbox.push_back(Outgoing::Fail { lease_id, error: format!("cannot start a thread: {e}") }),
+                        Err(e) => self.state.outbox.push_back(Outgoing::Fail {
+                            lease_id,
+                            reason: Reason::AppError,
+                            error: format!("cannot start a thread: {e}"),
+                        }),
                     }
                 }
                 self.publish_leases();

@@ -136,6 +136,9 @@ pub struct NoopSection {
     pub millis: u64,
     /// Make every noop job fail (a fixture for retry tests; default false).
     pub fail: Option<bool>,
+    /// Test-only: make every noop job panic (a fixture for failure-reason tests; default
+    /// false).
+    pub panic: Option<bool>,
 }
 
 /// `[jobs]`: retry policy.
@@ -458,7 +461,7 @@ fn coopt_jobs(c: &CooptSection, params: SimParams, cx: &Ctx, jobs: &mut Vec<JobD
 /// The noop jobs (load tests and fault fixtures).
 fn noop_jobs(n: &NoopSection, cx: &Ctx, jobs: &mut Vec<JobDef>) -> Result<(), CampaignError> {
     for i in 0..n.count {
-        jobs.push(job(cx, "noop", format!("noop/{i}"), JobSpec::Noop { millis: n.millis, fail: n.fail.unwrap_or(false) })?);
+        jobs.push(job(cx, "noop", format!("noop/{i}"), JobSpec::Noop { millis: n.millis, fail: n.fail.unwrap_or(false), panic: n.panic.unwrap_or(false) })?);
         if jobs.len() > MAX_JOBS {
             break;
         }

@@ -111,6 +111,9 @@ pub enum JobSpec {
         /// Fail instead of finishing.
         #[serde(default, skip_serializing_if = "std::ops::Not::not")]
         fail: bool,
+        /// Test-only: panic instead of finishing (a fixture for failure-reason tests).
+        #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+        panic: bool,
     },
 }
 

@@ -6,7 +6,7 @@ use std::path::Path;
 use goodbody_common::job::Phase;
 use goodbody_coordinator::convert;
 use goodbody_coordinator::lease::{Clock, SystemClock};
-use goodbody_coordinator::records::{GroupBy, ResultRecord, Selector, StatusSummary, SubmitSummary, WorkerRecord};
+use goodbody_coordinator::records::{GroupBy, JobHistory, ResultRecord, Selector, StatusSummary, SubmitSummary, WorkerRecord};
 use goodbody_coordinator::store::Store;
 use goodbody_proto::channel::BearerToken;
 use goodbody_proto::v1 as pb;
@@ -123,10 +123,21 @@ impl Source {
     pub async fn resubmit(&mut self, sel: Selector, dry_run: bool) -> anyhow::Result<Vec<u64>> {
         match self {
             Source::Remote(c) => {
-                let (failed, job_ids, phase) = convert::selector_to(&sel);
-                Ok(c.resubmit(pb::ResubmitRequest { failed, job_ids, phase, dry_run }).await.map_err(status_err)?.into_inner().job_ids)
+                let (failed, job_ids, phase, reason) = convert::selector_to(&sel);
+                let req = pb::ResubmitRequest { failed, job_ids, phase, dry_run, reason };
+                Ok(c.resubmit(req).await.map_err(status_err)?.into_inner().job_ids)
             }
             Source::Local(s) => Ok(s.resubmit(&sel, dry_run, SystemClock.now_ms()).await?),
+        }
+    }
+
+    /// One job and every attempt at it.
+    pub async fn job_history(&mut self, job_id: u64) -> anyhow::Result<JobHistory> {
+        match self {
+            Source::Remote(c) => {
+                Ok(convert::history_from(c.job_history(pb::JobHistoryRequest { job_id }).await.map_err(status_err)?.into_inner())?)
+            }
+            Source::Local(s) => Ok(s.job_history(job_id).await?),
         }
     }
 
@@ -134,8 +145,8 @@ impl Source {
     pub async fn cancel(&mut self, sel: Selector) -> anyhow::Result<Vec<u64>> {
         match self {
             Source::Remote(c) => {
-                let (failed, job_ids, phase) = convert::selector_to(&sel);
-                anyhow::ensure!(!failed, "cancel takes job ids or a phase");
+                let (failed, job_ids, phase, reason) = convert::selector_to(&sel);
+                anyhow::ensure!(!failed && reason == pb::Reason::Unspecified as i32, "cancel takes job ids or a phase");
                 Ok(c.cancel(pb::CancelRequest { job_ids, phase }).await.map_err(status_err)?.into_inner().job_ids)
             }
             Source::Local(s) => Ok(s.cancel(&sel, SystemClock.now_ms()).await?),

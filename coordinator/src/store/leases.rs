@@ -8,6 +8,7 @@ use super::Store;
 use crate::error::{CoordError, CoordResult};
 use crate::lease::{self, AfterError, LeasePolicy, LeaseView};
 use crate::records::LeaseCheck;
+use goodbody_common::attempt::Reason;
 
 async fn lease_view(tx: &mut Transaction<'_, Sqlite>, lease_id: i64) -> CoordResult<Option<LeaseView>> {
     let row = sqlx::query(
@@ -39,6 +40,26 @@ async fn fenced(tx: &mut Transaction<'_, Sqlite>, lease_id: u64, worker_id: u64,
 
 async fn job_of(tx: &mut Transaction<'_, Sqlite>, lease_id: u64) -> CoordResult<i64> {
     Ok(sqlx::query_scalar("SELECT job_id FROM leases WHERE id = ?").bind(lease_id as i64).fetch_one(&mut **tx).await?)
+}
+
+/// Ends a lease without a result: its final state, why, and the message if any.
+async fn end_lease(
+    tx: &mut Transaction<'_, Sqlite>,
+    lease_id: i64,
+    state: &str,
+    reason: Reason,
+    message: Option<&str>,
+    now: i64,
+) -> CoordResult<()> {
+    sqlx::query("UPDATE leases SET state = ?, reason = ?, message = ?, ended_ms = ? WHERE id = ?")
+        .bind(state)
+        .bind(reason.name())
+        .bind(message)
+        .bind(now)
+        .bind(lease_id)
+        .execute(&mut **tx)
+        .await?;
+    Ok(())
 }
 
 async fn touch_worker(tx: &mut Transaction<'_, Sqlite>, worker_id: u64, now: i64) -> CoordResult<()> {
@@ -129,8 +150,9 @@ impl Store {
         Ok(())
     }
 
-    /// Records a job error: charges an attempt, then retries after backoff or fails.
-    pub async fn fail(&self, worker_id: u64, lease_id: u64, error: &str, now: i64) -> CoordResult<()> {
+    /// Records a job error (`reason`: `app_error` or `panic`, with its message): charges an
+    /// attempt, then retries after backoff or fails.
+    pub async fn fail(&self, worker_id: u64, lease_id: u64, reason: Reason, error: &str, now: i64) -> CoordResult<()> {
         let mut tx = self.pool.begin().await?;
         fenced(&mut tx, lease_id, worker_id, now).await?;
         let job_id = job_of(&mut tx, lease_id).await?;
@@ -142,24 +164,27 @@ impl Store {
         };
         let error: String = error.chars().take(4000).collect();
         sqlx::query(
-            "UPDATE jobs SET state = ?, attempts = ?, last_error = ?, not_before_ms = ?, current_lease = NULL, updated_ms = ? WHERE id = ?",
+            "UPDATE jobs SET state = ?, attempts = ?, last_error = ?, last_reason = ?, not_before_ms = ?, current_lease = NULL,
+             updated_ms = ? WHERE id = ?",
         )
         .bind(state)
         .bind(attempts)
         .bind(&error)
+        .bind(reason.name())
         .bind(not_before)
         .bind(now)
         .bind(job_id)
         .execute(&mut *tx)
         .await?;
-        sqlx::query("UPDATE leases SET state = 'failed' WHERE id = ?").bind(lease_id as i64).execute(&mut *tx).await?;
+        end_lease(&mut tx, lease_id as i64, "failed", reason, Some(&error), now).await?;
         tx.commit().await?;
         Ok(())
     }
 
-    /// Gives leases back without charging an attempt (preemption, shutdown). Leases
-    /// that are no longer valid are skipped: there is nothing left to release.
-    pub async fn release(&self, worker_id: u64, lease_ids: &[u64], now: i64) -> CoordResult<u64> {
+    /// Gives leases back without charging an attempt (`preempted`: a drain on SIGTERM;
+    /// `timeout`: the worker's own time limit). Leases that are no longer valid are
+    /// skipped: there is nothing left to release.
+    pub async fn release(&self, worker_id: u64, lease_ids: &[u64], reason: Reason, now: i64) -> CoordResult<u64> {
         let mut tx = self.pool.begin().await?;
         let mut released = 0;
         for &id in lease_ids {
@@ -169,13 +194,14 @@ impl Store {
             let job_id = job_of(&mut tx, id).await?;
             sqlx::query(
                 "UPDATE jobs SET state = 'pending', preemptions = preemptions + 1, current_lease = NULL, not_before_ms = 0,
-                 updated_ms = ? WHERE id = ?",
+                 last_reason = ?, updated_ms = ? WHERE id = ?",
             )
+            .bind(reason.name())
             .bind(now)
             .bind(job_id)
             .execute(&mut *tx)
             .await?;
-            sqlx::query("UPDATE leases SET state = 'released' WHERE id = ?").bind(id as i64).execute(&mut *tx).await?;
+            end_lease(&mut tx, id as i64, "released", reason, None, now).await?;
             released += 1;
         }
         tx.commit().await?;
@@ -204,7 +230,7 @@ impl Store {
             };
             sqlx::query(
                 "UPDATE jobs SET state = ?, expirations = ?, wasted_seconds = wasted_seconds + ?, current_lease = NULL,
-                 last_error = COALESCE(?, last_error), updated_ms = ? WHERE id = ? AND current_lease = ?",
+                 last_error = COALESCE(?, last_error), last_reason = 'lost', updated_ms = ? WHERE id = ? AND current_lease = ?",
             )
             .bind(state)
             .bind(expirations)
@@ -215,7 +241,7 @@ impl Store {
             .bind(lease_id)
             .execute(&mut *tx)
             .await?;
-            sqlx::query("UPDATE leases SET state = 'expired' WHERE id = ?").bind(lease_id).execute(&mut *tx).await?;
+            end_lease(&mut tx, lease_id, "expired", Reason::Lost, None, now).await?;
         }
         tx.commit().await?;
         Ok(rows.len() as u64)

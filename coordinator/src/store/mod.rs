@@ -39,6 +39,7 @@ const MIGRATIONS: &[(i64, &str)] = &[
     (2, include_str!("../../migrations/0002_pending_order.sql")),
     (3, include_str!("../../migrations/0003_drop_state_index.sql")),
     (4, include_str!("../../migrations/0004_worker_threads.sql")),
+    (5, include_str!("../../migrations/0005_reasons.sql")),
 ];
 
 /// How many migrations this build applies (a test checks every file is listed).

@@ -1,5 +1,6 @@
 //! Read-side queries (status, export, workers) and the admin changes (resubmit, cancel).
 
+use goodbody_common::attempt::Reason;
 use goodbody_common::job::Phase;
 use sqlx::sqlite::SqliteRow;
 use sqlx::Row;
@@ -7,7 +8,8 @@ use sqlx::Row;
 use super::Store;
 use crate::error::{CoordError, CoordResult};
 use crate::records::{
-    GroupBy, Provenance, ResultRecord, Selector, SlurmIds, StateCounts, StatusSummary, WorkerRecord, WorkerRegistration,
+    AttemptRecord, GroupBy, JobHistory, Provenance, ReasonCount, ResultRecord, Selector, SlurmIds, StateCounts, StatusSummary,
+    WorkerRecord, WorkerRegistration,
 };
 
 fn add(c: &mut StateCounts, state: &str, n: u64) {
@@ -29,6 +31,7 @@ impl Store {
                 "COALESCE(json_extract(spec, '$.spec.method'), json_extract(spec, '$.spec.variant'), phase)"
             }
             GroupBy::Design => "COALESCE(CAST(json_extract(spec, '$.design') AS TEXT), CAST(json_extract(spec, '$.design_index') AS TEXT), phase)",
+            GroupBy::Reason => "COALESCE(last_reason, 'none')",
         };
         let sql = format!("SELECT {group} AS g, state, COUNT(*) AS n FROM jobs GROUP BY g, state ORDER BY g");
         let rows = sqlx::query(&sql).fetch_all(&self.pool).await?;
@@ -57,6 +60,15 @@ impl Store {
         s.expirations = t.get::<i64, _>("e") as u64;
         s.attempts = t.get::<i64, _>("a") as u64;
         s.wasted_cpu_seconds = t.get("w");
+        let ended: Vec<(String, i64)> =
+            sqlx::query_as("SELECT reason, COUNT(*) FROM leases WHERE reason IS NOT NULL GROUP BY reason").fetch_all(&self.pool).await?;
+        s.reasons = Reason::ALL
+            .into_iter()
+            .map(|reason| ReasonCount {
+                reason,
+                attempts: ended.iter().find(|(name, _)| name == reason.name()).map_or(0, |(_, n)| *n as u64),
+            })
+            .collect();
         s.cpu_seconds = sqlx::query_scalar("SELECT COALESCE(SUM(cpu_seconds), 0.0) FROM results").fetch_one(&self.pool).await?;
         let last_minute: i64 =
             sqlx::query_scalar("SELECT COUNT(*) FROM results WHERE created_ms > ?").bind(now - 60_000).fetch_one(&self.pool).await?;
@@ -147,6 +159,12 @@ impl Store {
     async fn select(&self, sel: &Selector) -> CoordResult<Vec<i64>> {
         Ok(match sel {
             Selector::Failed => sqlx::query_scalar("SELECT id FROM jobs WHERE state = 'failed' ORDER BY id").fetch_all(&self.pool).await?,
+            Selector::Reason(r) => {
+                sqlx::query_scalar("SELECT id FROM jobs WHERE state = 'failed' AND last_reason = ? ORDER BY id")
+                    .bind(r.name())
+                    .fetch_all(&self.pool)
+                    .await?
+            }
             Selector::Phase(p) => {
                 sqlx::query_scalar("SELECT id FROM jobs WHERE phase = ? ORDER BY id").bind(p.name()).fetch_all(&self.pool).await?
             }
@@ -207,6 +225,57 @@ impl Store {
         Ok(done)
     }
 
+    /// One job and every attempt at it, oldest first.
+    pub async fn job_history(&self, job_id: u64) -> CoordResult<JobHistory> {
+        let j = sqlx::query(
+            "SELECT id, key, phase, state, attempts, preemptions, expirations, last_reason, last_error FROM jobs WHERE id = ?",
+        )
+        .bind(job_id as i64)
+        .fetch_optional(&self.pool)
+        .await?
+        .ok_or_else(|| CoordError::NotFound(format!("job {job_id}")))?;
+        let rows = sqlx::query(
+            "SELECT l.id, l.attempt, l.worker_id, l.granted_ms, l.ended_ms, l.state, l.reason, l.message,
+                    COALESCE(w.host, '') AS host, COALESCE(w.slurm_job_id, '') AS slurm_job_id,
+                    COALESCE(w.slurm_array_job_id, '') AS slurm_array_job_id,
+                    COALESCE(w.slurm_array_task_id, '') AS slurm_array_task_id,
+                    COALESCE(w.slurm_restart_count, 0) AS slurm_restart_count
+             FROM leases l LEFT JOIN workers w ON w.id = l.worker_id WHERE l.job_id = ? ORDER BY l.id",
+        )
+        .bind(job_id as i64)
+        .fetch_all(&self.pool)
+        .await?;
+        let history = rows
+            .iter()
+            .map(|r| {
+                Ok(AttemptRecord {
+                    lease_id: r.get::<i64, _>("id") as u64,
+                    attempt: r.get::<i64, _>("attempt") as u64,
+                    worker_id: r.get::<i64, _>("worker_id") as u64,
+                    host: r.get("host"),
+                    slurm: slurm_of(r),
+                    granted_ms: r.get("granted_ms"),
+                    ended_ms: r.get("ended_ms"),
+                    state: r.get("state"),
+                    reason: reason_of(r.get("reason"))?,
+                    message: r.get("message"),
+                })
+            })
+            .collect::<CoordResult<Vec<_>>>()?;
+        Ok(JobHistory {
+            job_id,
+            key: j.get("key"),
+            phase: phase_of(&j)?,
+            state: j.get("state"),
+            attempts: j.get::<i64, _>("attempts") as u64,
+            preemptions: j.get::<i64, _>("preemptions") as u64,
+            expirations: j.get::<i64, _>("expirations") as u64,
+            last_reason: reason_of(j.get("last_reason"))?,
+            last_error: j.get("last_error"),
+            history,
+        })
+    }
+
     /// The state, attempts, preemptions and last error of one job (for tests and status).
     pub async fn job_summary(&self, job_id: u64) -> CoordResult<(String, i64, i64, i64, Option<String>)> {
         let r = sqlx::query("SELECT state, attempts, preemptions, expirations, last_error FROM jobs WHERE id = ?")
@@ -226,6 +295,11 @@ fn slurm_of(r: &SqliteRow) -> SlurmIds {
         array_task_id: r.get("slurm_array_task_id"),
         restart_count: r.get::<i64, _>("slurm_restart_count") as u32,
     }
+}
+
+/// A reason the store itself wrote.
+fn reason_of(name: Option<String>) -> CoordResult<Option<Reason>> {
+    name.map(|n| Reason::parse(&n).map_err(|e| CoordError::Internal(format!("stored row: {e}")))).transpose()
 }
 
 /// The phase of a row, which the store itself wrote.

@@ -32,7 +32,7 @@ pub struct Cancelled {
 
 /// Runs `coordctl cancel`.
 pub async fn run(args: &CancelArgs, out: &mut Output<'_>) -> anyhow::Result<()> {
-    let sel = super::resubmit::selector(false, &args.job, args.phase)?;
+    let sel = super::resubmit::selector(false, None, &args.job, args.phase)?;
     let mut src = Source::open(&args.source).await?;
     let job_ids = src.cancel(sel).await?;
     out.print(&Cancelled { job_ids }, |w, c| writeln!(w, "cancelled {} jobs", c.job_ids.len()))

@@ -12,6 +12,7 @@ pub mod cancel;
 pub mod coopt;
 pub mod design;
 pub mod export;
+pub mod jobs;
 pub mod report;
 pub mod resubmit;
 pub mod run;
@@ -63,8 +64,11 @@ pub enum Command {
     Submit(submit::SubmitArgs),
     /// Job counts per phase, workers, throughput, CPU time and ETA.
     Status(status::StatusArgs),
-    /// Return jobs to pending (failed ones, given ids, or a whole phase).
+    /// Return jobs to pending (failed ones, those failed for a reason, given ids, or a
+    /// whole phase).
     Resubmit(resubmit::ResubmitArgs),
+    /// One job's whole attempt history (`jobs show ID`).
+    Jobs(jobs::JobsArgs),
     /// Cancel jobs that have not finished.
     Cancel(cancel::CancelArgs),
     /// Write one phase's results as CSV or JSON.
@@ -110,6 +114,7 @@ pub fn run(command: Command, out: &mut Output) -> anyhow::Result<Exit> {
                 Command::Submit(a) => done(submit::run(&a, out).await),
                 Command::Status(a) => done(status::run(&a, out).await),
                 Command::Resubmit(a) => done(resubmit::run(&a, out).await),
+                Command::Jobs(a) => done(jobs::run(&a, out).await),
                 Command::Cancel(a) => done(cancel::run(&a, out).await),
                 Command::Export(a) => done(export::run(&a, out).await),
                 Command::Workers(a) => done(workers::run(&a, out).await),

@@ -1,8 +1,9 @@
-//! `coordctl resubmit`: return jobs to pending — every failed job, given ids, or a
-//! whole phase.
+//! `coordctl resubmit`: return jobs to pending — every failed job, the failed jobs whose
+//! latest attempt ended for one reason, given ids, or a whole phase.
 
 
 use clap::Args;
+use goodbody_common::attempt::Reason;
 use goodbody_common::job::Phase;
 use goodbody_coordinator::records::Selector;
 use serde::Serialize;
@@ -18,8 +19,12 @@ pub struct ResubmitArgs {
     #[command(flatten)]
     pub source: SourceArgs,
     /// Every failed job.
-    #[arg(long, conflicts_with_all = ["job", "phase"])]
+    #[arg(long, conflicts_with_all = ["job", "phase", "reason"])]
     pub failed: bool,
+    /// The failed jobs whose latest attempt ended for this reason (`oom` after raising
+    /// `--mem`, say).
+    #[arg(long, value_enum, conflicts_with_all = ["job", "phase"])]
+    pub reason: Option<Reason>,
     /// These job ids.
     #[arg(long, num_args = 1.., conflicts_with = "phase")]
     pub job: Vec<u64>,
@@ -31,13 +36,14 @@ pub struct ResubmitArgs {
     pub dry_run: bool,
 }
 
-/// Exactly one of `--failed`, `--job ID...`, `--phase P`.
-pub fn selector(failed: bool, jobs: &[u64], phase: Option<Phase>) -> anyhow::Result<Selector> {
-    match (failed, jobs.is_empty(), phase) {
-        (true, true, None) => Ok(Selector::Failed),
-        (false, false, None) => Ok(Selector::Jobs(jobs.to_vec())),
-        (false, true, Some(p)) => Ok(Selector::Phase(p)),
-        _ => anyhow::bail!("choose exactly one of --failed, --job ID..., --phase P"),
+/// Exactly one of `--failed`, `--reason R`, `--job ID...`, `--phase P`.
+pub fn selector(failed: bool, reason: Option<Reason>, jobs: &[u64], phase: Option<Phase>) -> anyhow::Result<Selector> {
+    match (failed, reason, jobs.is_empty(), phase) {
+        (true, None, true, None) => Ok(Selector::Failed),
+        (false, Some(r), true, None) => Ok(Selector::Reason(r)),
+        (false, None, false, None) => Ok(Selector::Jobs(jobs.to_vec())),
+        (false, None, true, Some(p)) => Ok(Selector::Phase(p)),
+        _ => anyhow::bail!("choose exactly one of --failed, --reason R, --job ID..., --phase P"),
     }
 }
 
@@ -52,7 +58,7 @@ pub struct Resubmitted {
 
 /// Runs `coordctl resubmit`.
 pub async fn run(args: &ResubmitArgs, out: &mut Output<'_>) -> anyhow::Result<()> {
-    let sel = selector(args.failed, &args.job, args.phase)?;
+    let sel = selector(args.failed, args.reason, &args.job, args.phase)?;
     let mut src = Source::open(&args.source).await?;
     let job_ids = src.resubmit(sel, args.dry_run).await?;
     out.print(&Resubmitted { job_ids, dry_run: args.dry_run }, |w, r| {

@@ -17,7 +17,8 @@ pub struct StatusArgs {
     /// Where to look.
     #[command(flatten)]
     pub source: SourceArgs,
-    /// Group by phase, method or design.
+    /// Group by phase, method, design, or the latest reason an attempt of the job ended
+    /// without a result (`reason`).
     #[arg(long, value_enum, default_value = "phase")]
     pub by: GroupBy,
     /// Keep showing live progress bars until every job is finished.
@@ -34,6 +35,8 @@ fn print_status(out: &mut dyn Write, s: &StatusSummary) -> std::io::Result<()> {
     writeln!(out, "throughput          {:.1} jobs/min", s.completions_per_minute)?;
     writeln!(out, "CPU time            {:.1} s (lost to expired leases: {:.1} s)", s.cpu_seconds, s.wasted_cpu_seconds)?;
     writeln!(out, "preemptions         {}   expired leases {}   error attempts {}", s.preemptions, s.expirations, s.attempts)?;
+    let ended: Vec<String> = s.reasons.iter().filter(|c| c.attempts > 0).map(|c| format!("{} {}", c.reason, c.attempts)).collect();
+    writeln!(out, "attempts ended      {}", if ended.is_empty() { "none without a result".to_string() } else { ended.join("   ") })?;
     match s.eta_seconds {
         Some(e) => writeln!(out, "ETA                 {:.0} s", e)?,
         None => writeln!(out, "ETA                 unknown (no recent completions)")?,
