@@ -77,6 +77,60 @@ impl Reason {
 
 crate::names::named!(Reason, "reason");
 
+/// How often a job may end an attempt for each reason before it is quarantined (failed,
+/// kept with its reason and message, retried only by `coordctl resubmit`): the campaign
+/// file's `[jobs]` table. Preemptions and node failures have no cap — they are the
+/// cluster's doing, and the job loses nothing by them (it resumes from its checkpoint).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RetryPolicy {
+    /// `max_attempts`: errors and panics (the only reasons that charge an attempt).
+    pub max_attempts: u32,
+    /// `retry_backoff_ms`: base of the exponential backoff after an error or a panic.
+    pub retry_backoff_ms: u64,
+    /// `max_oom`: attempts killed for running out of memory (retrying an OOM rarely
+    /// helps; raise `--mem` and `coordctl resubmit --reason oom`).
+    pub max_oom: u32,
+    /// `max_timeout`: attempts ended by a time limit (each resumes from its checkpoint, so
+    /// the cap only stops a job that cannot checkpoint within its allocation).
+    pub max_timeout: u32,
+    /// `max_lost`: leases lost with no word from the worker (a job that kills or hangs
+    /// every worker that runs it).
+    pub max_lost: u32,
+}
+
+impl Default for RetryPolicy {
+    /// The documented defaults: 3 attempts, 1 s backoff base, 2 OOMs, 10 time limits, 25
+    /// lost leases.
+    fn default() -> Self {
+        Self { max_attempts: 3, retry_backoff_ms: 1000, max_oom: 2, max_timeout: 10, max_lost: 25 }
+    }
+}
+
+impl RetryPolicy {
+    /// The cap on attempts ending for `reason`, if it has one (counted separately per
+    /// reason; `app_error` and `panic` share `max_attempts`).
+    pub fn cap(&self, reason: Reason) -> Option<u32> {
+        match reason {
+            Reason::AppError | Reason::Panic => Some(self.max_attempts),
+            Reason::Oom => Some(self.max_oom),
+            Reason::Timeout => Some(self.max_timeout),
+            Reason::Lost => Some(self.max_lost),
+            Reason::Preempted | Reason::NodeFail => None,
+        }
+    }
+
+    /// The `[jobs]` key that sets the cap for `reason`.
+    pub fn key(reason: Reason) -> Option<&'static str> {
+        match reason {
+            Reason::AppError | Reason::Panic => Some("max_attempts"),
+            Reason::Oom => Some("max_oom"),
+            Reason::Timeout => Some("max_timeout"),
+            Reason::Lost => Some("max_lost"),
+            Reason::Preempted | Reason::NodeFail => None,
+        }
+    }
+}
+
 impl std::fmt::Display for Reason {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(self.name())
@@ -95,6 +149,16 @@ mod tests {
         }
         let e = Reason::parse("evicted").unwrap_err().to_string();
         assert!(e.contains("evicted") && e.contains("node_fail") && e.contains("app_error"), "{e}");
+    }
+
+    #[test]
+    fn every_capped_reason_names_its_key_and_the_clusters_own_have_no_cap() {
+        let p = RetryPolicy::default();
+        for r in Reason::ALL {
+            assert_eq!(p.cap(r).is_some(), RetryPolicy::key(r).is_some(), "{r}");
+        }
+        assert_eq!((p.cap(Reason::Panic), p.cap(Reason::Oom), p.cap(Reason::Timeout), p.cap(Reason::Lost)), (Some(3), Some(2), Some(10), Some(25)));
+        assert_eq!((p.cap(Reason::Preempted), p.cap(Reason::NodeFail)), (None, None));
     }
 
     #[test]

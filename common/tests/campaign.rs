@@ -183,6 +183,8 @@ fn every_kind_of_malformed_campaign_names_key_line_and_column_and_shows_the_line
         ("name = \"x\"\n[coopt]\nvariants = [\"coopt\"]\nseeds = 2\ndtw_stride = 0\n", Some("coopt.dtw_stride"), 5, 14, "at least 1"),
         ("name = \"x\"\n[sweep]\nsensor_points = 3\nweight_points = 5\ndesigns = [81]\n", Some("sweep.designs"), 5, 11, "beyond"),
         ("name = \"x\"\n[training]\nmethods = [\"annealing\"]\nseeds = 1\n", Some("training.methods"), 3, 11, "annealing"),
+        ("name = \"x\"\n[noop]\ncount = 1\nmillis = 1\n[jobs]\nmax_oom = 0\n", Some("jobs.max_oom"), 6, 11, "at least 1"),
+        ("name = \"x\"\n[noop]\ncount = 1\nmillis = 1\n[jobs]\nmax_lost = -1\n", Some("jobs.max_lost"), 6, 12, "invalid value"),
         // duplicate keys and tables
         ("name = \"x\"\n[sim]\ndt = 0.1\ndt = 0.2\n", Some("sim.dt"), 4, 1, "duplicate key"),
         ("name = \"x\"\nname = \"y\"\n", Some("name"), 2, 1, "duplicate key"),

@@ -8,3 +8,10 @@ ALTER TABLE leases ADD COLUMN ended_ms INTEGER;
 ALTER TABLE jobs ADD COLUMN last_reason TEXT;
 CREATE INDEX leases_reason ON leases(reason) WHERE reason IS NOT NULL;
 CREATE INDEX leases_job ON leases(job_id);
+-- The retry policy per reason (the campaign's [jobs]: max_oom, max_timeout, max_lost;
+-- max_attempts was there before) and each job's counts against it.
+ALTER TABLE jobs ADD COLUMN ooms INTEGER NOT NULL DEFAULT 0;
+ALTER TABLE jobs ADD COLUMN timeouts INTEGER NOT NULL DEFAULT 0;
+ALTER TABLE jobs ADD COLUMN max_oom INTEGER NOT NULL DEFAULT 2;
+ALTER TABLE jobs ADD COLUMN max_timeout INTEGER NOT NULL DEFAULT 10;
+ALTER TABLE jobs ADD COLUMN max_lost INTEGER NOT NULL DEFAULT 25;

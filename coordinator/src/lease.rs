@@ -50,13 +50,11 @@ pub struct LeasePolicy {
     pub ttl_ms: i64,
     /// Extra life given to live leases when the coordinator starts.
     pub restart_grace_ms: i64,
-    /// Leases a job may lose (worker crashes) before it is failed.
-    pub max_lost_leases: i64,
 }
 
 impl Default for LeasePolicy {
     fn default() -> Self {
-        Self { ttl_ms: 30_000, restart_grace_ms: 30_000, max_lost_leases: 25 }
+        Self { ttl_ms: 30_000, restart_grace_ms: 30_000 }
     }
 }
 

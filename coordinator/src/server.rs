@@ -103,7 +103,7 @@ pub async fn run(
         let serve = crate::metrics::serve(l, metrics.clone(), store.clone(), clock.clone(), 3 * config.policy.ttl_ms, stopping.clone());
         tasks.push(tokio::spawn(serve));
     }
-    tasks.push(tokio::spawn(reap(store.clone(), config.policy, clock.clone(), config.reap_interval, metrics.clone(), stopping)));
+    tasks.push(tokio::spawn(reap(store.clone(), clock.clone(), config.reap_interval, metrics.clone(), stopping)));
     let auth = Auth::new(config.token.as_deref());
     let worker = WorkerServer::new(coordinator.clone()).max_decoding_message_size(MAX_MESSAGE_BYTES);
     let admin = AdminServer::new(coordinator).max_decoding_message_size(MAX_MESSAGE_BYTES).max_encoding_message_size(1 << 30);
@@ -126,14 +126,14 @@ pub async fn run(
 }
 
 /// Returns the jobs of expired leases to pending every `every`, until told to stop.
-async fn reap(store: Store, policy: LeasePolicy, clock: Arc<dyn Clock>, every: Duration, metrics: Arc<Metrics>, mut stop: watch::Receiver<bool>) {
+async fn reap(store: Store, clock: Arc<dyn Clock>, every: Duration, metrics: Arc<Metrics>, mut stop: watch::Receiver<bool>) {
     let mut tick = tokio::time::interval(every);
     loop {
         tokio::select! {
             _ = tick.tick() => {}
             _ = stop.wait_for(|s| *s) => return,
         }
-        match store.reap(&policy, clock.now_ms()).await {
+        match store.reap(clock.now_ms()).await {
             Ok(0) => {}
             Ok(n) => {
                 Metrics::add(&metrics.leases_expired, n);

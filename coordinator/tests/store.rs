@@ -36,24 +36,25 @@ fn expiry_grace_release_and_fencing_through_the_store() {
         let scratch = Scratch::new("store-leases");
         let path = scratch.path("c.db");
         let store = Store::open(&path).await.unwrap();
-        let policy = LeasePolicy { ttl_ms: 1_000, restart_grace_ms: 5_000, max_lost_leases: 2 };
-        store.submit(&noop_campaign("l", 1), "", 0).await.unwrap();
+        let policy = LeasePolicy { ttl_ms: 1_000, restart_grace_ms: 5_000 };
+        let campaign = goodbody_common::campaign::parse("name = \"l\"\n[noop]\ncount = 1\nmillis = 1\n[jobs]\nmax_lost = 2\n", "test").unwrap();
+        store.submit(&campaign, "", 0).await.unwrap();
         let w = store.register_worker(&WorkerRegistration { threads: 1, ..Default::default() }, 0).await.unwrap();
         let a = store.acquire(w, 1, 0, &policy, 0).await.unwrap()[0].lease_id;
         // A heartbeat before expiry extends the lease; reaping before the new expiry does nothing.
         assert!(store.heartbeat(w, &[a], &policy, 900).await.unwrap()[0].valid);
-        assert_eq!(store.reap(&policy, 1_500).await.unwrap(), 0);
+        assert_eq!(store.reap(1_500).await.unwrap(), 0);
         // A coordinator restart at 1,800 gives it until 6,800.
         store.grant_restart_grace(&policy, 1_800).await.unwrap();
-        assert_eq!(store.reap(&policy, 6_000).await.unwrap(), 0);
+        assert_eq!(store.reap(6_000).await.unwrap(), 0);
         assert!(store.heartbeat(w, &[a], &policy, 6_500).await.unwrap()[0].valid);
         // Expired: reaped, and the lease is fenced from then on.
-        assert_eq!(store.reap(&policy, 8_000).await.unwrap(), 1);
+        assert_eq!(store.reap(8_000).await.unwrap(), 1);
         assert!(!store.heartbeat(w, &[a], &policy, 8_001).await.unwrap()[0].valid);
         assert!(store.put_checkpoint(w, a, 1, b"x", 0.0, 8_001).await.is_err());
-        // A second lost lease fails the job (max_lost_leases = 2).
+        // A second lost lease fails the job (max_lost = 2).
         let b = store.acquire(w, 1, 0, &policy, 9_000).await.unwrap()[0].lease_id;
-        assert_eq!(store.reap(&policy, 20_000).await.unwrap(), 1);
+        assert_eq!(store.reap(20_000).await.unwrap(), 1);
         let (state, attempts, _, expirations, error) = store.job_summary(1).await.unwrap();
         assert_eq!((state.as_str(), attempts, expirations), ("failed", 0, 2));
         assert!(error.unwrap().contains("lost its lease"));
@@ -124,7 +125,7 @@ fn every_attempt_without_a_result_keeps_its_reason_in_history_status_and_resubmi
         let scratch = Scratch::new("store-reasons");
         let path = scratch.path("c.db");
         let store = Store::open(&path).await.unwrap();
-        let policy = LeasePolicy { ttl_ms: 1_000, restart_grace_ms: 1_000, max_lost_leases: 5 };
+        let policy = LeasePolicy { ttl_ms: 1_000, restart_grace_ms: 1_000 };
         let campaign = goodbody_common::campaign::parse(
             "name = \"why\"\n[noop]\ncount = 4\nmillis = 1\n[jobs]\nmax_attempts = 2\nretry_backoff_ms = 10\n",
             "test",
@@ -141,7 +142,7 @@ fn every_attempt_without_a_result_keeps_its_reason_in_history_status_and_resubmi
         store.fail(w, g[1].lease_id, Reason::Panic, "job panicked: boom", 100).await.unwrap();
         assert_eq!(store.release(w, &[g[2].lease_id], Reason::Preempted, 100).await.unwrap(), 1);
         // The fourth goes silent: its lease expires.
-        assert_eq!(store.reap(&policy, 2_000).await.unwrap(), 1);
+        assert_eq!(store.reap(2_000).await.unwrap(), 1);
 
         let st = store.status(GroupBy::Reason, 0, 2_000).await.unwrap();
         let count = |r: Reason| st.reasons.iter().find(|c| c.reason == r).unwrap().attempts;
@@ -176,6 +177,52 @@ fn every_attempt_without_a_result_keeps_its_reason_in_history_status_and_resubmi
         assert_eq!(store.resubmit(&Selector::Reason(Reason::AppError), false, 3_200).await.unwrap(), vec![job(0)]);
         assert_eq!(store.job_history(job(0)).await.unwrap().state, "pending");
         assert!(store.job_history(999).await.is_err(), "an unknown job is an error, not an empty history");
+        store.close().await;
+        let _ = std::fs::remove_file(&path);
+    });
+}
+
+#[test]
+fn time_limits_and_ooms_have_their_own_caps_and_a_lost_attempt_is_refined_from_slurm() {
+    use goodbody_coordinator::records::SlurmIds;
+    rt().block_on(async {
+        let scratch = Scratch::new("store-caps");
+        let path = scratch.path("c.db");
+        let store = Store::open(&path).await.unwrap();
+        let policy = LeasePolicy { ttl_ms: 1_000, restart_grace_ms: 1_000 };
+        let campaign = goodbody_common::campaign::parse(
+            "name = \"caps\"\n[noop]\ncount = 2\nmillis = 1\n[jobs]\nmax_timeout = 2\nmax_oom = 1\n",
+            "test",
+        )
+        .unwrap();
+        store.submit(&campaign, "", 0).await.unwrap();
+        let reg = WorkerRegistration { threads: 1, slurm: SlurmIds { job_id: "77".into(), ..Default::default() }, ..Default::default() };
+        let w = store.register_worker(&reg, 0).await.unwrap();
+        // Job A reaches its time limit twice (max_timeout = 2): quarantined, with why.
+        let a = store.acquire(w, 1, 0, &policy, 0).await.unwrap()[0].clone();
+        store.release(w, &[a.lease_id], Reason::Timeout, 10).await.unwrap();
+        assert_eq!(store.job_history(a.job_id).await.unwrap().state, "pending", "one time limit: retried");
+        let again = store.acquire(w, 1, 0, &policy, 20).await.unwrap()[0].clone();
+        assert_eq!(again.job_id, a.job_id);
+        store.release(w, &[again.lease_id], Reason::Timeout, 30).await.unwrap();
+        let h = store.job_history(a.job_id).await.unwrap();
+        assert_eq!((h.state.as_str(), h.attempts, h.last_reason), ("failed", 0, Some(Reason::Timeout)));
+        assert!(h.last_error.unwrap().contains("max_timeout"));
+        // Job B's worker goes silent; SLURM later says OUT_OF_MEMORY: the attempt becomes
+        // oom, and with max_oom = 1 the waiting job is quarantined.
+        let b = store.acquire(w, 1, 0, &policy, 40).await.unwrap()[0].clone();
+        assert_ne!(b.job_id, a.job_id);
+        assert_eq!(store.reap(5_000).await.unwrap(), 1);
+        assert!(!store.refine_lost(a.lease_id, Reason::Oom, 5_001).await.unwrap(), "a released attempt was not lost: nothing to refine");
+        let refined = Reason::from_slurm_state("OUT_OF_MEMORY").unwrap();
+        assert!(store.refine_lost(b.lease_id, refined, 5_001).await.unwrap());
+        assert!(!store.refine_lost(b.lease_id, Reason::Oom, 5_002).await.unwrap(), "refined once");
+        let h = store.job_history(b.job_id).await.unwrap();
+        assert_eq!((h.state.as_str(), h.last_reason, h.history[0].reason), ("failed", Some(Reason::Oom), Some(Reason::Oom)));
+        assert!(h.last_error.unwrap().contains("max_oom"));
+        let st = store.status(goodbody_coordinator::records::GroupBy::Reason, 0, 6_000).await.unwrap();
+        let n = |r: Reason| st.reasons.iter().find(|c| c.reason == r).unwrap().attempts;
+        assert_eq!((n(Reason::Timeout), n(Reason::Oom), n(Reason::Lost)), (2, 1, 0), "the lost attempt now counts as oom");
         store.close().await;
         let _ = std::fs::remove_file(&path);
     });

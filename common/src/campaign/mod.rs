@@ -13,6 +13,7 @@ pub use source::CampaignError;
 use source::Spans;
 
 use crate::job::coopt::{self, CooptSpec, Variant};
+use crate::attempt::RetryPolicy;
 use crate::error::SpecError;
 use crate::job::{JobSpec, Phase};
 use crate::optim::{Budget, Method};
@@ -149,6 +150,12 @@ pub struct JobsSection {
     pub max_attempts: Option<u32>,
     /// Base of the exponential retry backoff, in milliseconds (default 1000).
     pub retry_backoff_ms: Option<u64>,
+    /// Attempts killed for running out of memory before the job is failed (default 2).
+    pub max_oom: Option<u32>,
+    /// Attempts ended by a time limit before the job is failed (default 10).
+    pub max_timeout: Option<u32>,
+    /// Leases lost with no word from the worker before the job is failed (default 25).
+    pub max_lost: Option<u32>,
 }
 
 /// A campaign file as written.
@@ -193,10 +200,8 @@ pub struct Campaign {
     pub name: String,
     /// The campaign seed.
     pub seed: u64,
-    /// Errors allowed per job.
-    pub max_attempts: u32,
-    /// Retry backoff base, milliseconds.
-    pub retry_backoff_ms: u64,
+    /// How often a job may fail, and for which reasons, before it is quarantined.
+    pub retry: RetryPolicy,
     /// Every job.
     pub jobs: Vec<JobDef>,
 }
@@ -369,11 +374,21 @@ fn build(file: &CampaignFile, cx: &Ctx) -> Result<Campaign, CampaignError> {
     if jobs.len() > MAX_JOBS {
         return Err(cx.whole(format!("expands to more than {MAX_JOBS} jobs")));
     }
-    let (max_attempts, retry_backoff_ms) = (file.jobs.max_attempts.unwrap_or(3), file.jobs.retry_backoff_ms.unwrap_or(1000));
-    if max_attempts == 0 {
-        return Err(cx.err(Some("jobs"), "max_attempts", "must be at least 1"));
+    let d = RetryPolicy::default();
+    let j = &file.jobs;
+    let retry = RetryPolicy {
+        max_attempts: j.max_attempts.unwrap_or(d.max_attempts),
+        retry_backoff_ms: j.retry_backoff_ms.unwrap_or(d.retry_backoff_ms),
+        max_oom: j.max_oom.unwrap_or(d.max_oom),
+        max_timeout: j.max_timeout.unwrap_or(d.max_timeout),
+        max_lost: j.max_lost.unwrap_or(d.max_lost),
+    };
+    for (key, v) in [("max_attempts", retry.max_attempts), ("max_oom", retry.max_oom), ("max_timeout", retry.max_timeout), ("max_lost", retry.max_lost)] {
+        if v == 0 {
+            return Err(cx.err(Some("jobs"), key, "must be at least 1"));
+        }
     }
-    Ok(Campaign { name: name.to_string(), seed: file.seed.unwrap_or(1), max_attempts, retry_backoff_ms, jobs })
+    Ok(Campaign { name: name.to_string(), seed: file.seed.unwrap_or(1), retry, jobs })
 }
 
 /// A job of `table` whose spec has checked itself (the one validation of every job

@@ -192,12 +192,23 @@ impl Store {
                 continue;
             }
             let job_id = job_of(&mut tx, id).await?;
+            // A time limit counts against max_timeout; at the cap the job is quarantined.
+            let timeouts = i64::from(reason == Reason::Timeout);
             sqlx::query(
-                "UPDATE jobs SET state = 'pending', preemptions = preemptions + 1, current_lease = NULL, not_before_ms = 0,
-                 last_reason = ?, updated_ms = ? WHERE id = ?",
+                "UPDATE jobs SET preemptions = preemptions + 1, timeouts = timeouts + ?, current_lease = NULL, not_before_ms = 0,
+                 last_reason = ?, updated_ms = ?,
+                 state = CASE WHEN timeouts + ? >= max_timeout AND ? = 1 THEN 'failed' ELSE 'pending' END,
+                 last_error = CASE WHEN timeouts + ? >= max_timeout AND ? = 1
+                              THEN 'reached a time limit ' || (timeouts + 1) || ' times (max_timeout)' ELSE last_error END
+                 WHERE id = ?",
             )
+            .bind(timeouts)
             .bind(reason.name())
             .bind(now)
+            .bind(timeouts)
+            .bind(timeouts)
+            .bind(timeouts)
+            .bind(timeouts)
             .bind(job_id)
             .execute(&mut *tx)
             .await?;
@@ -208,11 +219,12 @@ impl Store {
         Ok(released)
     }
 
-    /// Returns the jobs of expired leases to pending (failing those that lost too many).
-    pub async fn reap(&self, policy: &LeasePolicy, now: i64) -> CoordResult<u64> {
+    /// Returns the jobs of expired leases to pending (failing those that lost more than
+    /// their `max_lost`); each such attempt ends `lost`.
+    pub async fn reap(&self, now: i64) -> CoordResult<u64> {
         let mut tx = self.pool.begin().await?;
         let rows = sqlx::query(
-            "SELECT l.id, l.job_id, l.granted_ms, l.last_checkpoint_ms, l.last_heartbeat_ms, j.expirations
+            "SELECT l.id, l.job_id, l.granted_ms, l.last_checkpoint_ms, l.last_heartbeat_ms, j.expirations, j.max_lost
              FROM leases l JOIN jobs j ON j.id = l.job_id WHERE l.state = 'live' AND l.expires_ms <= ?",
         )
         .bind(now)
@@ -223,8 +235,8 @@ impl Store {
             let job_id: i64 = r.get("job_id");
             let wasted = lease::wasted_seconds(r.get("granted_ms"), r.get("last_checkpoint_ms"), r.get("last_heartbeat_ms"));
             let expirations = r.get::<i64, _>("expirations") + 1;
-            let (state, error) = if expirations >= policy.max_lost_leases {
-                ("failed", Some(format!("lost its lease {expirations} times (workers crashed or hung)")))
+            let (state, error) = if expirations >= r.get::<i64, _>("max_lost") {
+                ("failed", Some(format!("lost its lease {expirations} times (max_lost: workers crashed or hung)")))
             } else {
                 ("pending", None)
             };
@@ -245,6 +257,46 @@ impl Store {
         }
         tx.commit().await?;
         Ok(rows.len() as u64)
+    }
+
+    /// Refines the reason of a `lost` attempt from what SLURM says of the worker's job
+    /// ([`Reason::from_slurm_state`]): `oom`, `timeout`, `node_fail` or `preempted`. An
+    /// OOM or a time limit counts against the job's `max_oom` or `max_timeout`; a job that
+    /// reaches its cap and is waiting to be retried is quarantined (a job already running
+    /// again or done keeps its state; the count stays for its next attempt). Returns false
+    /// when the lease did not end `lost` (nothing to refine).
+    pub async fn refine_lost(&self, lease_id: u64, reason: Reason, now: i64) -> CoordResult<bool> {
+        let mut tx = self.pool.begin().await?;
+        let r = sqlx::query("UPDATE leases SET reason = ? WHERE id = ? AND reason = 'lost' RETURNING job_id")
+            .bind(reason.name())
+            .bind(lease_id as i64)
+            .fetch_optional(&mut *tx)
+            .await?;
+        let Some(r) = r else { return Ok(false) };
+        let job_id: i64 = r.get("job_id");
+        let (ooms, timeouts) = (i64::from(reason == Reason::Oom), i64::from(reason == Reason::Timeout));
+        sqlx::query(
+            "UPDATE jobs SET ooms = ooms + ?, timeouts = timeouts + ?, updated_ms = ?,
+             last_reason = CASE WHEN last_reason = 'lost' THEN ? ELSE last_reason END WHERE id = ?",
+        )
+        .bind(ooms)
+        .bind(timeouts)
+        .bind(now)
+        .bind(reason.name())
+        .bind(job_id)
+        .execute(&mut *tx)
+        .await?;
+        sqlx::query(
+            "UPDATE jobs SET state = 'failed',
+             last_error = CASE WHEN ooms >= max_oom THEN 'ran out of memory ' || ooms || ' times (max_oom)'
+                          ELSE 'reached a time limit ' || timeouts || ' times (max_timeout)' END
+             WHERE id = ? AND state = 'pending' AND (ooms >= max_oom OR timeouts >= max_timeout)",
+        )
+        .bind(job_id)
+        .execute(&mut *tx)
+        .await?;
+        tx.commit().await?;
+        Ok(true)
     }
 
     /// On coordinator start: gives every live lease a grace window so that connected

@@ -99,10 +99,11 @@ pub(super) async fn submit(tx: &mut Transaction<'_, Sqlite>, c: &Campaign, sourc
         // One multi-row INSERT with bound values (no JSON round trip for the specs); a full
         // chunk's statement text is always the same, so it is prepared once.
         let mut sql = String::from(
-            "INSERT INTO jobs (campaign_id, key, identity, phase, spec, state, max_attempts, backoff_ms, updated_ms) VALUES ",
+            "INSERT INTO jobs (campaign_id, key, identity, phase, spec, state, max_attempts, backoff_ms, max_oom, max_timeout, max_lost,
+             updated_ms) VALUES ",
         );
         for i in 0..new.len() {
-            sql.push_str(if i == 0 { "(?, ?, ?, ?, ?, 'pending', ?, ?, ?)" } else { ", (?, ?, ?, ?, ?, 'pending', ?, ?, ?)" });
+            sql.push_str(if i == 0 { "(?, ?, ?, ?, ?, 'pending', ?, ?, ?, ?, ?, ?)" } else { ", (?, ?, ?, ?, ?, 'pending', ?, ?, ?, ?, ?, ?)" });
         }
         let mut insert = sqlx::query(&sql);
         for (key, job, spec) in new {
@@ -112,8 +113,11 @@ pub(super) async fn submit(tx: &mut Transaction<'_, Sqlite>, c: &Campaign, sourc
                 .bind(&job.identity)
                 .bind(job.phase.name())
                 .bind(spec)
-                .bind(c.max_attempts as i64)
-                .bind(c.retry_backoff_ms as i64)
+                .bind(c.retry.max_attempts as i64)
+                .bind(c.retry.retry_backoff_ms as i64)
+                .bind(c.retry.max_oom as i64)
+                .bind(c.retry.max_timeout as i64)
+                .bind(c.retry.max_lost as i64)
                 .bind(now);
         }
         insert.execute(&mut **tx).await?;

@@ -74,7 +74,7 @@ pub async fn run(args: &RunArgs, out: &mut Output<'_>) -> anyhow::Result<Exit> {
     let clock: Arc<dyn Clock> = Arc::new(SystemClock);
     // Leases left by an earlier run of this command belong to workers that are gone.
     let policy = LeasePolicy { restart_grace_ms: 0, ..LeasePolicy::default() };
-    let orphans = store.reap(&policy, i64::MAX).await?;
+    let orphans = store.reap(i64::MAX).await?;
     let summary = store.submit(&campaign, &text, clock.now_ms()).await?;
     let total: u64 = summary.phases.iter().map(|p| p.total).sum();
     let added: u64 = summary.phases.iter().map(|p| p.added).sum();
