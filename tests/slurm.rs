@@ -92,7 +92,13 @@ fn slurm_array_workers_survive_preemption_and_requeue() {
     std::fs::set_permissions(&s.0, std::os::unix::fs::PermissionsExt::from_mode(0o755)).unwrap();
     let token = s.write("token", "slurm-test-token\n");
     let db = s.path("c.db");
-    let coord = Coordinator::start(&db, &["--token-file", token.to_str().unwrap(), "--lease-ttl", "5s"]);
+    // A free port for the metrics (the poller's SLURM call counts are read there).
+    let metrics_addr = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().to_string();
+    let coord = Coordinator::start(
+        &db,
+        &["--token-file", token.to_str().unwrap(), "--lease-ttl", "5s", "--slurm-poll-interval", "2s", "--metrics-listen", &metrics_addr],
+    );
+    let started = std::time::Instant::now();
     let url = coord.url();
     let tok = token.to_str().unwrap();
     let campaign = s.write("slurm.toml", CAMPAIGN);
@@ -132,8 +138,14 @@ fn slurm_array_workers_survive_preemption_and_requeue() {
         let w = workers(0);
         (w.len() >= 2 && w.iter().all(|w| w["leases"].as_u64().unwrap_or(0) > 0)).then_some(())
     });
-    // Preempt task 1 the way SLURM does, then requeue it.
+    // Task 0's worker dies without a word (SIGKILL): its lease is lost, and the
+    // coordinator asks SLURM what became of the job.
     std::thread::sleep(Duration::from_secs(2));
+    let victim = workers(0).into_iter().find(|w| w["registration"]["slurm"]["array_task_id"] == "0").expect("task 0's worker");
+    let pid = victim["registration"]["pid"].as_i64().unwrap() as i32;
+    // SAFETY: kill has no memory-safety preconditions; pid is the worker's.
+    assert_eq!(unsafe { libc::kill(pid, libc::SIGKILL) }, 0, "kill -9 task 0's worker ({pid})");
+    // Preempt task 1 the way SLURM does, then requeue it.
     let task = format!("{array}_1");
     sh("scancel", &["--signal=TERM", "--full", &task]);
     let st = |k: &str| status_with(&url, tok)[k].as_u64().unwrap();
@@ -149,8 +161,33 @@ fn slurm_array_workers_survive_preemption_and_requeue() {
 
     let s2 = status_with(&url, tok);
     assert_eq!(s2["jobs"]["failed"], 0, "no job failed");
-    assert_eq!(s2["attempts"], 0, "preemption charged no attempt");
+    assert_eq!(s2["attempts"], 0, "neither preemption nor the lost lease charged an attempt");
     assert!(s2["preemptions"].as_u64().unwrap() >= 1);
+    let ended = |r: &str| s2["reasons"].as_array().unwrap().iter().find(|c| c["reason"] == r).unwrap()["attempts"].as_u64().unwrap();
+    assert!(ended("preempted") >= 1, "the scancel'd worker's drain is a preemption: {s2}");
+    // The killed worker's attempt ended lost; SLURM, asked, may say why (a SIGKILLed batch
+    // step is FAILED, which says nothing more, so it stays lost).
+    let refined = ended("lost") + ended("preempted") + ended("node_fail") + ended("oom") + ended("timeout");
+    assert!(refined >= 2, "the drain and the lost lease each ended an attempt: {s2}");
+    eprintln!("attempts ended: {}", s2["reasons"]);
+    // One rate-limited poller: sacct tried once (no accounting here), then scontrol at
+    // most once per interval — never once per job.
+    let metrics = {
+        use std::io::{Read, Write};
+        let mut sock = std::net::TcpStream::connect(&metrics_addr).unwrap();
+        sock.write_all(b"GET /metrics HTTP/1.1\r\nHost: x\r\n\r\n").unwrap();
+        let mut body = String::new();
+        sock.read_to_string(&mut body).unwrap();
+        body
+    };
+    let calls = |command: &str| {
+        let prefix = format!("goodbody_slurm_calls_total{{command=\"{command}\"}} ");
+        metrics.lines().find_map(|l| l.strip_prefix(prefix.as_str())).and_then(|v| v.parse::<u64>().ok()).unwrap()
+    };
+    let (sacct, scontrol) = (calls("sacct"), calls("scontrol"));
+    let allowed = started.elapsed().as_secs() / 2 + 1;
+    eprintln!("SLURM calls: sacct {sacct}, scontrol {scontrol} in {:?} (at most {allowed})", started.elapsed());
+    assert!(sacct <= 1 && scontrol >= 1 && sacct + scontrol <= allowed, "sacct {sacct}, scontrol {scontrol}, allowed {allowed}");
     let logs: String = std::fs::read_dir(&s.0)
         .unwrap()
         .filter_map(|e| e.ok())

@@ -15,3 +15,5 @@ ALTER TABLE jobs ADD COLUMN timeouts INTEGER NOT NULL DEFAULT 0;
 ALTER TABLE jobs ADD COLUMN max_oom INTEGER NOT NULL DEFAULT 2;
 ALTER TABLE jobs ADD COLUMN max_timeout INTEGER NOT NULL DEFAULT 10;
 ALTER TABLE jobs ADD COLUMN max_lost INTEGER NOT NULL DEFAULT 25;
+-- Whether SLURM was asked why a lost attempt's worker went silent (the poller asks once).
+ALTER TABLE leases ADD COLUMN slurm_checked INTEGER NOT NULL DEFAULT 0;

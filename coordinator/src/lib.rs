@@ -9,5 +9,6 @@ pub mod lease;
 pub mod metrics;
 pub mod records;
 pub mod server;
+pub mod slurm;
 pub mod service;
 pub mod store;

@@ -34,6 +34,8 @@ pub struct Metrics {
     pub leases_expired: AtomicU64,
     /// Requests (or items of a request) refused by fencing.
     pub fenced: AtomicU64,
+    /// SLURM commands the poller ran.
+    pub slurm_calls: crate::slurm::SlurmCalls,
 }
 
 /// Records one RPC's latency when dropped.
@@ -94,6 +96,10 @@ impl Metrics {
             ("goodbody_fenced_total", "Requests refused by lease fencing.", &self.fenced),
         ] {
             s.push_str(&format!("# HELP {name} {help}\n# TYPE {name} counter\n{name} {}\n", v.load(Ordering::Relaxed)));
+        }
+        s.push_str("# HELP goodbody_slurm_calls_total SLURM commands run by the lost-attempt poller.\n# TYPE goodbody_slurm_calls_total counter\n");
+        for (command, v) in [("sacct", &self.slurm_calls.sacct), ("scontrol", &self.slurm_calls.scontrol)] {
+            s.push_str(&format!("goodbody_slurm_calls_total{{command=\"{command}\"}} {}\n", v.load(Ordering::Relaxed)));
         }
         let g = store.group_stats();
         for (name, help, v) in [

@@ -41,11 +41,20 @@ pub struct ServerConfig {
     pub reap_interval: Duration,
     /// Where to serve Prometheus metrics (`GET /metrics`), if anywhere.
     pub metrics: Option<std::net::SocketAddr>,
+    /// How often to ask SLURM why lost attempts' workers went silent (`None`: never).
+    pub slurm_poll: Option<Duration>,
 }
 
 impl Default for ServerConfig {
     fn default() -> Self {
-        Self { policy: LeasePolicy::default(), token: None, tls: None, reap_interval: Duration::from_millis(500), metrics: None }
+        Self {
+            policy: LeasePolicy::default(),
+            token: None,
+            tls: None,
+            reap_interval: Duration::from_millis(500),
+            metrics: None,
+            slurm_poll: None,
+        }
     }
 }
 
@@ -102,6 +111,9 @@ pub async fn run(
         println!("metrics on {}", l.local_addr()?);
         let serve = crate::metrics::serve(l, metrics.clone(), store.clone(), clock.clone(), 3 * config.policy.ttl_ms, stopping.clone());
         tasks.push(tokio::spawn(serve));
+    }
+    if let Some(every) = config.slurm_poll {
+        tasks.push(tokio::spawn(crate::slurm::poll(store.clone(), clock.clone(), every, metrics.clone(), stopping.clone())));
     }
     tasks.push(tokio::spawn(reap(store.clone(), clock.clone(), config.reap_interval, metrics.clone(), stopping)));
     let auth = Auth::new(config.token.as_deref());

@@ -213,16 +213,42 @@ fn time_limits_and_ooms_have_their_own_caps_and_a_lost_attempt_is_refined_from_s
         let b = store.acquire(w, 1, 0, &policy, 40).await.unwrap()[0].clone();
         assert_ne!(b.job_id, a.job_id);
         assert_eq!(store.reap(5_000).await.unwrap(), 1);
+        assert_eq!(store.lost_slurm_attempts(10).await.unwrap(), vec![(b.lease_id, "77".to_string())], "what the SLURM poller asks about");
         assert!(!store.refine_lost(a.lease_id, Reason::Oom, 5_001).await.unwrap(), "a released attempt was not lost: nothing to refine");
         let refined = Reason::from_slurm_state("OUT_OF_MEMORY").unwrap();
         assert!(store.refine_lost(b.lease_id, refined, 5_001).await.unwrap());
         assert!(!store.refine_lost(b.lease_id, Reason::Oom, 5_002).await.unwrap(), "refined once");
+        assert!(store.lost_slurm_attempts(10).await.unwrap().is_empty(), "a refined attempt is not asked about again");
         let h = store.job_history(b.job_id).await.unwrap();
         assert_eq!((h.state.as_str(), h.last_reason, h.history[0].reason), ("failed", Some(Reason::Oom), Some(Reason::Oom)));
         assert!(h.last_error.unwrap().contains("max_oom"));
         let st = store.status(goodbody_coordinator::records::GroupBy::Reason, 0, 6_000).await.unwrap();
         let n = |r: Reason| st.reasons.iter().find(|c| c.reason == r).unwrap().attempts;
         assert_eq!((n(Reason::Timeout), n(Reason::Oom), n(Reason::Lost)), (2, 1, 0), "the lost attempt now counts as oom");
+        store.close().await;
+        let _ = std::fs::remove_file(&path);
+    });
+}
+
+#[test]
+fn a_lost_attempt_slurm_says_nothing_about_is_asked_about_once() {
+    use goodbody_coordinator::records::SlurmIds;
+    rt().block_on(async {
+        let scratch = Scratch::new("store-slurm-checked");
+        let path = scratch.path("c.db");
+        let store = Store::open(&path).await.unwrap();
+        let policy = LeasePolicy { ttl_ms: 1_000, restart_grace_ms: 1_000 };
+        store.submit(&noop_campaign("chk", 2), "", 0).await.unwrap();
+        let local = store.register_worker(&WorkerRegistration { threads: 1, ..Default::default() }, 0).await.unwrap();
+        let slurm = WorkerRegistration { threads: 1, slurm: SlurmIds { job_id: "5".into(), ..Default::default() }, ..Default::default() };
+        let in_slurm = store.register_worker(&slurm, 0).await.unwrap();
+        let a = store.acquire(local, 1, 0, &policy, 0).await.unwrap()[0].lease_id;
+        let b = store.acquire(in_slurm, 1, 0, &policy, 0).await.unwrap()[0].lease_id;
+        assert_eq!(store.reap(5_000).await.unwrap(), 2);
+        assert_eq!(store.lost_slurm_attempts(10).await.unwrap(), vec![(b, "5".to_string())], "a worker outside SLURM ({a}) is nobody's to ask");
+        store.mark_slurm_checked(&[b]).await.unwrap();
+        assert!(store.lost_slurm_attempts(10).await.unwrap().is_empty());
+        assert_eq!(store.job_history(1).await.unwrap().history[0].reason, Some(Reason::Lost), "still lost");
         store.close().await;
         let _ = std::fs::remove_file(&path);
     });

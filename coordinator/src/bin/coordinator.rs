@@ -40,6 +40,14 @@ struct Args {
     /// Serve Prometheus metrics on this address (GET /metrics), e.g. 127.0.0.1:9464.
     #[arg(long)]
     metrics_listen: Option<SocketAddr>,
+    /// How often to ask SLURM (`sacct`, else `scontrol show job`) why the workers of lost
+    /// leases went silent, one call for all of them: at most one call per interval, and
+    /// none while no lost attempt of a SLURM worker waits.
+    #[arg(long, value_parser = parse_duration, default_value = "30s")]
+    slurm_poll_interval: Duration,
+    /// Never ask SLURM about lost leases.
+    #[arg(long)]
+    no_slurm_poll: bool,
     /// Write the bound address to this file once listening (for scripts and SLURM).
     #[arg(long)]
     addr_file: Option<PathBuf>,
@@ -71,6 +79,7 @@ async fn serve(args: Args) -> anyhow::Result<()> {
         token,
         tls,
         metrics: args.metrics_listen,
+        slurm_poll: (!args.no_slurm_poll).then_some(args.slurm_poll_interval),
         ..ServerConfig::default()
     };
     // A new database's folder is made, as `coordctl run` makes its output folder.

@@ -299,6 +299,26 @@ impl Store {
         Ok(true)
     }
 
+    /// Lost attempts of SLURM workers that SLURM has not been asked about yet, oldest
+    /// first, at most `limit`: (lease id, the worker's SLURM job id).
+    pub async fn lost_slurm_attempts(&self, limit: u32) -> CoordResult<Vec<(u64, String)>> {
+        let rows: Vec<(i64, String)> = sqlx::query_as(
+            "SELECT l.id, w.slurm_job_id FROM leases l JOIN workers w ON w.id = l.worker_id
+             WHERE l.reason = 'lost' AND l.slurm_checked = 0 AND w.slurm_job_id != '' ORDER BY l.id LIMIT ?",
+        )
+        .bind(limit as i64)
+        .fetch_all(&self.pool)
+        .await?;
+        Ok(rows.into_iter().map(|(id, job)| (id as u64, job)).collect())
+    }
+
+    /// Records that SLURM was asked about these lost attempts (refined or not).
+    pub async fn mark_slurm_checked(&self, lease_ids: &[u64]) -> CoordResult<()> {
+        let ids = serde_json::to_string(lease_ids).map_err(|e| CoordError::Internal(e.to_string()))?;
+        sqlx::query("UPDATE leases SET slurm_checked = 1 WHERE id IN (SELECT value FROM json_each(?))").bind(ids).execute(&self.pool).await?;
+        Ok(())
+    }
+
     /// On coordinator start: gives every live lease a grace window so that connected
     /// workers re-attach instead of losing their work.
     pub async fn grant_restart_grace(&self, policy: &LeasePolicy, now: i64) -> CoordResult<u64> {
