@@ -138,8 +138,11 @@ impl Coordinator {
             .spawn()
             .expect("start coordinator");
         let mut line = String::new();
-        BufReader::new(child.stdout.take().unwrap()).read_line(&mut line).expect("coordinator prints its address");
+        let mut stdout = BufReader::new(child.stdout.take().unwrap());
+        stdout.read_line(&mut line).expect("coordinator prints its address");
         let addr = line.trim().strip_prefix("listening on ").unwrap_or_else(|| panic!("unexpected first line: {line}")).to_string();
+        // Whatever it prints later (`metrics on ADDR`) must not meet a closed pipe.
+        std::thread::spawn(move || std::io::copy(&mut stdout, &mut std::io::sink()));
         Self { child, addr }
     }
 
