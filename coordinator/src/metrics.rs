@@ -35,7 +35,17 @@ pub struct Metrics {
     /// Requests (or items of a request) refused by fencing.
     pub fenced: AtomicU64,
     /// SLURM commands the poller ran.
-    pub slurm_calls: crate::slurm::SlurmCalls,
+    pub slurm_calls: SlurmCalls,
+}
+
+/// SLURM commands the lost-attempt poller (`slurm.rs`) ran, by command (Prometheus:
+/// `goodbody_slurm_calls_total`).
+#[derive(Debug, Default)]
+pub struct SlurmCalls {
+    /// `sacct` calls.
+    pub sacct: AtomicU64,
+    /// `scontrol` calls.
+    pub scontrol: AtomicU64,
 }
 
 /// Records one RPC's latency when dropped.

@@ -18,7 +18,7 @@
 //! not asked about again.
 
 use std::collections::HashMap;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::Ordering;
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -34,15 +34,6 @@ pub const CALL_TIMEOUT: Duration = Duration::from_secs(20);
 
 /// Lost attempts asked about per call.
 const BATCH: u32 = 500;
-
-/// SLURM commands run, by command (Prometheus: `goodbody_slurm_calls_total`).
-#[derive(Debug, Default)]
-pub struct SlurmCalls {
-    /// `sacct` calls.
-    pub sacct: AtomicU64,
-    /// `scontrol` calls.
-    pub scontrol: AtomicU64,
-}
 
 /// Which command answers.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
