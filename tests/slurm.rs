@@ -37,6 +37,9 @@ impl Cluster {
             .env("SLURM_LOCAL_CPUS", "4")
             .env("SLURM_LOCAL_KILLWAIT", "10")
             .env("SLURM_LOCAL_CRED_EXPIRE", "5")
+            // `--mem` enforced by the memory cgroup (for the out-of-memory scenario).
+            .env("SLURM_LOCAL_TASK", "cgroup")
+            .env("SLURM_LOCAL_CONSTRAIN_RAM", "yes")
             .output()
             .expect("run slurm-up.sh");
         assert!(out.status.success(), "slurm-up.sh failed:\n{}", String::from_utf8_lossy(&out.stderr));
@@ -205,6 +208,32 @@ fn slurm_array_workers_survive_preemption_and_requeue() {
         prov.lines().skip(1).any(|l| l.split(',').nth(col) == Some("1")),
         "SLURM_RESTART_COUNT appears in provenance:\n{prov}"
     );
+    // A job that outgrows its worker's memory: the memory cgroup kills the worker, the
+    // lease is lost, SLURM says OUT_OF_MEMORY, and with max_oom = 1 the job is quarantined
+    // as oom (the campaign's other jobs are done and charged nothing).
+    let hog = s.write("oom.toml", "name = \"oom\"\n[noop]\ncount = 1\nmillis = 60000\nalloc_mb = 600\n[jobs]\nmax_oom = 1\n");
+    coordctl_ok(&["submit", hog.to_str().unwrap(), "--coordinator", &url, "--token-file", tok]);
+    let oom_job = sh(
+        "sbatch",
+        &["--parsable", "--array=0", "--mem=150M", "--cpus-per-task=1", "--time=5", "--output", s.path("oom-%j.out").to_str().unwrap(), "--chdir", s.0.to_str().unwrap(), "--export", &export, script.to_str().unwrap()],
+    )
+    .trim()
+    .to_string();
+    let history = || -> serde_json::Value {
+        let st = status_with(&url, tok);
+        let id = st["jobs"]["pending"].as_u64().unwrap() + st["jobs"]["leased"].as_u64().unwrap() + st["jobs"]["done"].as_u64().unwrap() + st["jobs"]["failed"].as_u64().unwrap();
+        serde_json::from_str(&coordctl_ok(&["jobs", "show", &id.to_string(), "--coordinator", &url, "--token-file", tok, "--json"])).unwrap()
+    };
+    let h = wait_for("the memory hog to be quarantined as oom", Duration::from_secs(120), || {
+        let h = history();
+        (h["state"] == "failed").then_some(h)
+    });
+    let state = sh("scontrol", &["show", "job", &oom_job]);
+    assert!(state.contains("JobState=OUT_OF_MEMORY"), "SLURM saw the OOM:\n{state}");
+    assert_eq!((h["last_reason"].as_str(), h["history"][0]["reason"].as_str()), (Some("oom"), Some("oom")), "{h}");
+    assert!(h["last_error"].as_str().unwrap().contains("max_oom"), "{h}");
+    let s3 = status_with(&url, tok);
+    assert_eq!((s3["jobs"]["failed"].as_u64(), s3["attempts"].as_u64()), (Some(1), Some(0)), "only the hog failed, and an OOM charges no attempt: {s3}");
     drop(coord);
     assert_eq!(export_all(&db), reference_export(&campaign, &s), "results equal a local coordctl run");
 }

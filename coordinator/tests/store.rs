@@ -92,7 +92,7 @@ fn a_campaign_is_stored_once_in_its_order_and_a_changed_job_refuses_the_whole_su
         assert_eq!(counts(&store.submit(&twice, "", 0).await.unwrap()), vec![(Phase::Noop, 4, 3)]);
         let mut clash = noop_campaign("u", 3);
         let mut other = clash.jobs[1].clone();
-        other.spec = JobSpec::Noop { millis: 9, fail: false, panic: false };
+        other.spec = JobSpec::Noop { millis: 9, fail: false, panic: false, alloc_mb: 0 };
         clash.jobs.push(other);
         let err = store.submit(&clash, "", 0).await.unwrap_err().to_string();
         assert!(err.contains("u:") && err.contains("different settings"), "{err}");
@@ -104,7 +104,7 @@ fn a_campaign_is_stored_once_in_its_order_and_a_changed_job_refuses_the_whole_su
         last.jobs = vec![full.jobs[4_000].clone()];
         store.submit(&last, "", 0).await.unwrap();
         let mut changed = full.clone();
-        changed.jobs[4_000].spec = JobSpec::Noop { millis: 7, fail: false, panic: false };
+        changed.jobs[4_000].spec = JobSpec::Noop { millis: 7, fail: false, panic: false, alloc_mb: 0 };
         let err = store.submit(&changed, "", 0).await.unwrap_err().to_string();
         assert!(err.contains(&format!("v:{}", full.jobs[4_000].identity)) && err.contains("different settings"), "{err}");
         assert_eq!(counts(&store.submit(&full, "", 0).await.unwrap()), vec![(Phase::Noop, 4_001, 4_000)], "the refused submission added nothing");

@@ -128,8 +128,13 @@ pub fn spawn(lease: Lease, control: Arc<Control>, events: UnboundedSender<Event>
                 panic!("noop job configured to panic");
             })
         }
-        JobSpec::Noop { millis, fail, .. } => {
-            tokio::spawn(wait(lease.lease_id, Duration::from_millis(millis), fail, control, events));
+        JobSpec::Noop { millis, fail, alloc_mb, .. } => {
+            // The test fixture's memory is touched (a non-zero fill), so it is really used.
+            let held = vec![1u8; (alloc_mb as usize) << 20];
+            tokio::spawn(async move {
+                wait(lease.lease_id, Duration::from_millis(millis), fail, control, events).await;
+                drop(held);
+            });
             Ok(())
         }
         spec => on_thread(lease, events, move |lease, events| compute(lease, spec, &control, events)),

@@ -322,7 +322,7 @@ fn config(threads: usize) -> WorkerConfig {
 }
 
 fn noop(millis: u64) -> JobSpec {
-    JobSpec::Noop { millis, fail: false, panic: false }
+    JobSpec::Noop { millis, fail: false, panic: false, alloc_mb: 0 }
 }
 
 /// The worker running as a task, with its stop switch.

@@ -140,6 +140,9 @@ pub struct NoopSection {
     /// Test-only: make every noop job panic (a fixture for failure-reason tests; default
     /// false).
     pub panic: Option<bool>,
+    /// Test-only: MiB of memory every noop job holds while it waits (a fixture for
+    /// out-of-memory tests; default 0).
+    pub alloc_mb: Option<u64>,
 }
 
 /// `[jobs]`: retry policy.
@@ -476,7 +479,12 @@ fn coopt_jobs(c: &CooptSection, params: SimParams, cx: &Ctx, jobs: &mut Vec<JobD
 /// The noop jobs (load tests and fault fixtures).
 fn noop_jobs(n: &NoopSection, cx: &Ctx, jobs: &mut Vec<JobDef>) -> Result<(), CampaignError> {
     for i in 0..n.count {
-        jobs.push(job(cx, "noop", format!("noop/{i}"), JobSpec::Noop { millis: n.millis, fail: n.fail.unwrap_or(false), panic: n.panic.unwrap_or(false) })?);
+        jobs.push(job(cx, "noop", format!("noop/{i}"), JobSpec::Noop {
+                millis: n.millis,
+                fail: n.fail.unwrap_or(false),
+                panic: n.panic.unwrap_or(false),
+                alloc_mb: n.alloc_mb.unwrap_or(0),
+            })?);
         if jobs.len() > MAX_JOBS {
             break;
         }

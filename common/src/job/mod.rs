@@ -114,6 +114,10 @@ pub enum JobSpec {
         /// Test-only: panic instead of finishing (a fixture for failure-reason tests).
         #[serde(default, skip_serializing_if = "std::ops::Not::not")]
         panic: bool,
+        /// Test-only: hold this many MiB of touched memory while waiting (a fixture for
+        /// out-of-memory tests under SLURM's memory cgroup).
+        #[serde(default, skip_serializing_if = "is_zero")]
+        alloc_mb: u64,
     },
 }
 
@@ -145,9 +149,12 @@ impl JobSpec {
             }
             JobSpec::Training { spec, .. } => spec.validate(),
             JobSpec::Coopt { spec, .. } => spec.validate(),
-            JobSpec::Noop { millis, .. } => {
+            JobSpec::Noop { millis, alloc_mb, .. } => {
                 if *millis > NOOP_MAX_MILLIS {
                     return Err(SpecError::Invalid { name: "millis".into(), reason: "must be at most 3,600,000 (one hour)".into() });
+                }
+                if *alloc_mb > NOOP_MAX_ALLOC_MB {
+                    return Err(SpecError::Invalid { name: "alloc_mb".into(), reason: format!("must be at most {NOOP_MAX_ALLOC_MB}") });
                 }
                 Ok(())
             }
@@ -164,6 +171,13 @@ impl JobSpec {
 
 /// The longest a noop job may wait, in milliseconds (one hour).
 pub const NOOP_MAX_MILLIS: u64 = 3_600_000;
+
+/// The most memory a (test-only) noop job may hold, MiB.
+pub const NOOP_MAX_ALLOC_MB: u64 = 16_384;
+
+fn is_zero(v: &u64) -> bool {
+    *v == 0
+}
 
 /// A job in progress, serialisable between steps. Noop jobs have no state here: they
 /// involve no computation, only waiting, which is the worker's business.
