@@ -1,6 +1,7 @@
 //! goodbody on a real single-node SLURM cluster: array-job workers, SIGTERM
-//! preemption with `scancel --signal=TERM --full`, `scontrol requeue`, and a result
-//! identical to a local `coordctl run`.
+//! preemption with `scancel --signal=TERM --full`, `scontrol requeue`, a SIGKILLed worker
+//! whose lost attempt the coordinator asks SLURM about, a worker killed by the memory
+//! cgroup (its job ends `oom`), and a result identical to a local `coordctl run`.
 //!
 //! It needs root and Debian's SLURM packages, which `../shared/tools/slurm-local/`
 //! installs and starts. It runs whenever those scripts are there and the tests run as
