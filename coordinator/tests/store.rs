@@ -184,7 +184,7 @@ fn every_attempt_without_a_result_keeps_its_reason_in_history_status_and_resubmi
 
 #[test]
 fn time_limits_and_ooms_have_their_own_caps_and_a_lost_attempt_is_refined_from_slurm() {
-    use goodbody_coordinator::records::SlurmIds;
+    use goodbody_coordinator::records::{Selector, SlurmIds};
     rt().block_on(async {
         let scratch = Scratch::new("store-caps");
         let path = scratch.path("c.db");
@@ -225,6 +225,12 @@ fn time_limits_and_ooms_have_their_own_caps_and_a_lost_attempt_is_refined_from_s
         let st = store.status(goodbody_coordinator::records::GroupBy::Reason, 0, 6_000).await.unwrap();
         let n = |r: Reason| st.reasons.iter().find(|c| c.reason == r).unwrap().attempts;
         assert_eq!((n(Reason::Timeout), n(Reason::Oom), n(Reason::Lost)), (2, 1, 0), "the lost attempt now counts as oom");
+        // Resubmission gives a fresh set of every count: one more time limit is one.
+        assert_eq!(store.resubmit(&Selector::Reason(Reason::Timeout), false, 7_000).await.unwrap(), vec![a.job_id]);
+        let third = store.acquire(w, 1, 0, &policy, 7_100).await.unwrap()[0].clone();
+        assert_eq!(third.job_id, a.job_id);
+        store.release(w, &[third.lease_id], Reason::Timeout, 7_200).await.unwrap();
+        assert_eq!(store.job_history(a.job_id).await.unwrap().state, "pending", "the count started again at the resubmission");
         store.close().await;
         let _ = std::fs::remove_file(&path);
     });

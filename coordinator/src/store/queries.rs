@@ -190,8 +190,8 @@ impl Store {
                 sqlx::query("UPDATE leases SET state = 'revoked' WHERE job_id = ? AND state = 'live'").bind(id).execute(&mut *tx).await?;
                 sqlx::query("DELETE FROM results WHERE job_id = ?").bind(id).execute(&mut *tx).await?;
                 sqlx::query(
-                    "UPDATE jobs SET state = 'pending', attempts = 0, expirations = 0, not_before_ms = 0, current_lease = NULL,
-                     updated_ms = ? WHERE id = ?",
+                    "UPDATE jobs SET state = 'pending', attempts = 0, expirations = 0, ooms = 0, timeouts = 0, not_before_ms = 0,
+                     current_lease = NULL, updated_ms = ? WHERE id = ?",
                 )
                 .bind(now)
                 .bind(id)
