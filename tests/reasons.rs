@@ -1,10 +1,11 @@
 //! Every attempt that ends without a result is labelled with its cause, end to end: real
 //! worker processes whose jobs panic or fail, a worker drained by SIGTERM and one
 //! SIGKILLed, against a real coordinator; `coordctl status --by reason`, `jobs show`,
-//! `resubmit --reason` and the Prometheus counters all say the same.
+//! `resubmit --reason` and the Prometheus counters all say the same; and a worker whose
+//! own time limit runs out hands its job back as `timeout`, which resumes from its
+//! checkpoint to the uninterrupted run's result.
 
-use std::io::{BufRead, Read, Write};
-use std::process::{Command, Stdio};
+use std::io::{Read, Write};
 use std::time::Duration;
 
 use goodbody_tests::*;
@@ -16,16 +17,10 @@ fn reasons(st: &serde_json::Value) -> Vec<(String, u64)> {
 #[test]
 fn panics_errors_preemptions_and_lost_workers_each_get_their_reason() {
     let s = Scratch::new("reasons");
-    let mut coord = Command::new(bin("coordinator"))
-        .args(["--db", s.path("c.db").to_str().unwrap(), "--listen", "127.0.0.1:0", "--metrics-listen", "127.0.0.1:0"])
-        .args(["--lease-ttl", "2s", "--restart-grace", "3s"])
-        .env("GOODBODY_LOG", "warn")
-        .stdout(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut lines = std::io::BufReader::new(coord.stdout.take().unwrap()).lines();
-    let url = format!("http://{}", lines.next().unwrap().unwrap().strip_prefix("listening on ").unwrap());
-    let metrics_addr = lines.next().unwrap().unwrap().strip_prefix("metrics on ").unwrap().to_string();
+    // A free port for the metrics; the coordinator is killed when dropped, whatever fails.
+    let metrics_addr = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().to_string();
+    let coord = Coordinator::start(&s.path("c.db"), &["--metrics-listen", &metrics_addr]);
+    let url = coord.url();
 
     // Jobs 1 and 2: one panics, one returns an error; one attempt each, so both fail.
     let panics = s.write("p.toml", "name = \"p\"\n[noop]\ncount = 1\nmillis = 50\npanic = true\n[jobs]\nmax_attempts = 1\n");
@@ -94,10 +89,50 @@ fn panics_errors_preemptions_and_lost_workers_each_get_their_reason() {
     sock.write_all(b"GET /metrics HTTP/1.1\r\nHost: x\r\n\r\n").unwrap();
     let mut body = String::new();
     sock.read_to_string(&mut body).unwrap();
-    let _ = coord.kill();
-    let _ = coord.wait();
+    drop(coord);
     for (name, n) in [("panic", 1), ("app_error", 1), ("preempted", 1), ("lost", 1), ("oom", 0)] {
         let line = format!("goodbody_attempts_ended_total{{reason=\"{name}\"}} {n}");
         assert!(body.lines().any(|l| l == line), "{line} in\n{body}");
     }
+}
+
+const LONG_TRAINING: &str = r#"
+name = "limit"
+seed = 3
+[sim]
+steps = 3000
+[training]
+methods = ["random_search"]
+seeds = [1]
+sensor_points = 3
+designs = [40]
+# About 12 s with the fast kernel: longer than the first worker's time.
+max_steps = 120000
+"#;
+
+#[test]
+fn a_worker_whose_time_runs_out_hands_its_job_back_as_timeout_and_the_job_resumes_bit_identically() {
+    let s = Scratch::new("reasons-timeout");
+    let campaign = s.write("limit.toml", LONG_TRAINING);
+    let db = s.path("c.db");
+    let coord = Coordinator::start(&db, &[]);
+    let url = coord.url();
+    coordctl_ok(&["submit", campaign.to_str().unwrap(), "--coordinator", &url]);
+    // The worker's own time limit (the SLURM script sets it from the allocation's).
+    let mut short = worker(&url, &["--max-runtime", "4s"]);
+    assert!(wait_exit(&mut short, Duration::from_secs(60)).success(), "a worker whose time is up exits 0");
+    let st = status(&url);
+    assert_eq!((st["jobs"]["pending"].as_u64(), st["attempts"].as_u64()), (Some(1), Some(0)), "handed back, no attempt charged: {st}");
+    assert!(reasons(&st).contains(&("timeout".to_string(), 1)), "{st}");
+    let mut rescuer = worker(&url, &["--exit-when-idle"]);
+    assert!(wait_exit(&mut rescuer, Duration::from_secs(120)).success());
+    let mut log = String::new();
+    rescuer.stderr.as_mut().unwrap().read_to_string(&mut log).unwrap();
+    assert!(log.contains("resuming job from checkpoint"), "the job resumed from the checkpoint the first worker left:\n{log}");
+    let h: serde_json::Value = serde_json::from_str(&coordctl_ok(&["jobs", "show", "1", "--coordinator", &url, "--json"])).unwrap();
+    let ends: Vec<(&str, Option<&str>)> =
+        h["history"].as_array().unwrap().iter().map(|a| (a["state"].as_str().unwrap(), a["reason"].as_str())).collect();
+    assert_eq!(ends, [("released", Some("timeout")), ("done", None)], "{h}");
+    drop(coord);
+    assert_eq!(export_all(&db), reference_export(&campaign, &s), "bit-identical to an uninterrupted run");
 }
