@@ -95,21 +95,6 @@ fn a_sigkilled_coordinator_restarts_on_its_database_and_loses_nothing() {
     assert_eq!(export_all(&db), reference_export(&campaign, &s), "no lost, duplicated or different results");
 }
 
-const LONG_TRAINING: &str = r#"
-name = "preempt"
-seed = 3
-[sim]
-steps = 3000
-[training]
-methods = ["random_search"]
-seeds = [1]
-sensor_points = 3
-designs = [40]
-# Long enough (about 12 s with the fast kernel, scoring 16 candidates per batch) to be
-# interrupted mid-run.
-max_steps = 120000
-"#;
-
 #[test]
 fn sigterm_checkpoints_releases_and_the_job_resumes_bit_identically() {
     let s = Scratch::new("sigterm");

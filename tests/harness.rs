@@ -210,6 +210,21 @@ pub fn reference_export(campaign: &Path, scratch: &Scratch) -> String {
     export_all(&out.join("campaign.db"))
 }
 
+/// One training job long enough to be interrupted mid-run (about 12 s with the fast
+/// kernel, scoring 16 candidates per batch): by SIGTERM, by a worker's own time limit.
+pub const LONG_TRAINING: &str = r#"
+name = "long"
+seed = 3
+[sim]
+steps = 3000
+[training]
+methods = ["random_search"]
+seeds = [1]
+sensor_points = 3
+designs = [40]
+max_steps = 120000
+"#;
+
 /// A small campaign with every phase, quick to run.
 pub const SMALL_CAMPAIGN: &str = r#"
 name = "small"

@@ -96,20 +96,6 @@ fn panics_errors_preemptions_and_lost_workers_each_get_their_reason() {
     }
 }
 
-const LONG_TRAINING: &str = r#"
-name = "limit"
-seed = 3
-[sim]
-steps = 3000
-[training]
-methods = ["random_search"]
-seeds = [1]
-sensor_points = 3
-designs = [40]
-# About 12 s with the fast kernel: longer than the first worker's time.
-max_steps = 120000
-"#;
-
 #[test]
 fn a_worker_whose_time_runs_out_hands_its_job_back_as_timeout_and_the_job_resumes_bit_identically() {
     let s = Scratch::new("reasons-timeout");
