@@ -253,9 +253,7 @@ impl CooptJob {
         let evals_to_success = &mut self.evals_to_success;
         let mut f = |g: &[f64]| {
             let (design, policy) = variant.decode(g);
-            let mut scored = Vec::with_capacity(1);
-            scoring.score(&design, &[policy], &params, &mut scored);
-            let outcomes = scored[0];
+            let outcomes = scoring.score_one(&design, policy, &params);
             *evaluations += 1;
             if outcomes.iter().all(|o| o.success) && evals_to_success.is_none() {
                 *evals_to_success = Some(*evaluations);

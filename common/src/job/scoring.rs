@@ -53,6 +53,13 @@ impl Scoring {
     pub fn score(&self, design: &Design, policies: &[Policy], params: &SimParams, out: &mut Vec<[Outcome; ENVIRONMENTS]>) {
         self.engine.score_policies(self.isa, design, policies, params, Stop::Exact, out);
     }
+
+    /// Scores one candidate (one training or co-optimization evaluation on its own).
+    pub fn score_one(&self, design: &Design, policy: Policy, params: &SimParams) -> [Outcome; ENVIRONMENTS] {
+        let mut out = Vec::with_capacity(1);
+        self.score(design, &[policy], params, &mut out);
+        out[0]
+    }
 }
 
 /// Scores computed ahead of the optimizer, oldest prediction first.

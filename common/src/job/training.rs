@@ -93,11 +93,7 @@ impl Progress {
     /// The loss of a point: its scores computed ahead if there are, else scored now.
     fn objective<'a>(&'a mut self, spec: &'a TrainingSpec, scoring: Scoring, ahead: &'a mut Ahead) -> impl FnMut(&[f64]) -> f64 + 'a {
         move |x: &[f64]| {
-            let outcomes = ahead.take(x).unwrap_or_else(|| {
-                let mut out = Vec::with_capacity(1);
-                scoring.score(&spec.design, &[policy(x)], &spec.params, &mut out);
-                out[0]
-            });
+            let outcomes = ahead.take(x).unwrap_or_else(|| scoring.score_one(&spec.design, policy(x), &spec.params));
             let loss: f64 = outcomes.iter().map(|o| o.min_distance).sum();
             let solved = outcomes.iter().filter(|o| o.success).count() as u8;
             self.evaluations += 1;
