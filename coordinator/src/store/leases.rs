@@ -193,22 +193,22 @@ impl Store {
             }
             let job_id = job_of(&mut tx, id).await?;
             // A time limit counts against max_timeout; at the cap the job is quarantined.
-            let timeouts = i64::from(reason == Reason::Timeout);
+            let r = sqlx::query("SELECT timeouts, max_timeout FROM jobs WHERE id = ?").bind(job_id).fetch_one(&mut *tx).await?;
+            let timeouts = r.get::<i64, _>("timeouts") + i64::from(reason == Reason::Timeout);
+            let (state, error) = if reason == Reason::Timeout && timeouts >= r.get::<i64, _>("max_timeout") {
+                ("failed", Some(format!("reached a time limit {timeouts} times (max_timeout)")))
+            } else {
+                ("pending", None)
+            };
             sqlx::query(
-                "UPDATE jobs SET preemptions = preemptions + 1, timeouts = timeouts + ?, current_lease = NULL, not_before_ms = 0,
-                 last_reason = ?, updated_ms = ?,
-                 state = CASE WHEN timeouts + ? >= max_timeout AND ? = 1 THEN 'failed' ELSE 'pending' END,
-                 last_error = CASE WHEN timeouts + ? >= max_timeout AND ? = 1
-                              THEN 'reached a time limit ' || (timeouts + 1) || ' times (max_timeout)' ELSE last_error END
-                 WHERE id = ?",
+                "UPDATE jobs SET state = ?, preemptions = preemptions + 1, timeouts = ?, current_lease = NULL, not_before_ms = 0,
+                 last_reason = ?, last_error = COALESCE(?, last_error), updated_ms = ? WHERE id = ?",
             )
+            .bind(state)
             .bind(timeouts)
             .bind(reason.name())
+            .bind(error)
             .bind(now)
-            .bind(timeouts)
-            .bind(timeouts)
-            .bind(timeouts)
-            .bind(timeouts)
             .bind(job_id)
             .execute(&mut *tx)
             .await?;
