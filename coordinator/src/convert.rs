@@ -8,7 +8,7 @@ use goodbody_proto::v1 as pb;
 
 use crate::error::{CoordError, CoordResult};
 use crate::records::{
-    AttemptRecord, GroupBy, JobHistory, LeaseCheck, PhaseCount, ReasonCount, ResultRecord, Selector, StateCounts,
+    Allocation, AllocationState, AllocatorView, AttemptRecord, GroupBy, JobHistory, LeaseCheck, PhaseCount, ReasonCount, ResultRecord, Selector, StateCounts,
     StatusSummary, SubmitSummary, WorkerRecord, WorkerRegistration,
 };
 
@@ -313,4 +313,97 @@ pub fn worker_from(w: pb::WorkerInfo) -> WorkerRecord {
         alive: w.alive,
         leases: w.leases,
     }
+}
+
+/// An allocation state to the wire.
+pub fn allocation_state_to(s: AllocationState) -> i32 {
+    (match s {
+        AllocationState::Submitting => pb::AllocationState::Submitting,
+        AllocationState::Queued => pb::AllocationState::Queued,
+        AllocationState::Running => pb::AllocationState::Running,
+        AllocationState::Ended => pb::AllocationState::Ended,
+        AllocationState::Cancelled => pb::AllocationState::Cancelled,
+        AllocationState::FailedToStart => pb::AllocationState::FailedToStart,
+        AllocationState::SubmitFailed => pb::AllocationState::SubmitFailed,
+    }) as i32
+}
+
+/// An allocation state from the wire.
+pub fn allocation_state_from(v: i32) -> CoordResult<AllocationState> {
+    Ok(match pb::AllocationState::try_from(v) {
+        Ok(pb::AllocationState::Submitting) => AllocationState::Submitting,
+        Ok(pb::AllocationState::Queued) => AllocationState::Queued,
+        Ok(pb::AllocationState::Running) => AllocationState::Running,
+        Ok(pb::AllocationState::Ended) => AllocationState::Ended,
+        Ok(pb::AllocationState::Cancelled) => AllocationState::Cancelled,
+        Ok(pb::AllocationState::FailedToStart) => AllocationState::FailedToStart,
+        Ok(pb::AllocationState::SubmitFailed) => AllocationState::SubmitFailed,
+        Ok(pb::AllocationState::Unspecified) | Err(_) => {
+            return Err(CoordError::InvalidArgument(format!("an allocation names its state (got number {v})")))
+        }
+    })
+}
+
+/// An allocation to the wire.
+pub fn allocation_to(a: Allocation) -> pb::Allocation {
+    pb::Allocation {
+        id: a.id,
+        name: a.name,
+        slurm_job_id: a.slurm_job_id,
+        tasks: a.tasks,
+        cpus_per_task: a.cpus_per_task,
+        state: allocation_state_to(a.state),
+        submitted_ms: a.submitted_ms,
+        ended_ms: a.ended_ms,
+        message: a.message,
+        workers: a.workers,
+        leases: a.leases,
+    }
+}
+
+/// An allocation from the wire.
+pub fn allocation_from(a: pb::Allocation) -> CoordResult<Allocation> {
+    Ok(Allocation {
+        id: a.id,
+        name: a.name,
+        slurm_job_id: a.slurm_job_id,
+        tasks: a.tasks,
+        cpus_per_task: a.cpus_per_task,
+        state: allocation_state_from(a.state)?,
+        submitted_ms: a.submitted_ms,
+        ended_ms: a.ended_ms,
+        message: a.message,
+        workers: a.workers,
+        leases: a.leases,
+    })
+}
+
+/// An allocator's view to the wire.
+pub fn allocator_view_to(v: AllocatorView) -> pb::AllocatorViewReply {
+    pb::AllocatorViewReply {
+        epoch: v.epoch,
+        tag: v.tag,
+        open: v.open.into_iter().map(allocation_to).collect(),
+        failures_in_a_row: v.failures_in_a_row,
+        last_failure_ms: v.last_failure_ms,
+        by_state: v.by_state.into_iter().map(|(s, count)| pb::AllocationCount { state: allocation_state_to(s), count }).collect(),
+        pending: v.pending,
+        leased: v.leased,
+        any_finished: v.any_finished,
+    }
+}
+
+/// An allocator's view from the wire.
+pub fn allocator_view_from(v: pb::AllocatorViewReply) -> CoordResult<AllocatorView> {
+    Ok(AllocatorView {
+        epoch: v.epoch,
+        tag: v.tag,
+        open: v.open.into_iter().map(allocation_from).collect::<CoordResult<_>>()?,
+        failures_in_a_row: v.failures_in_a_row,
+        last_failure_ms: v.last_failure_ms,
+        by_state: v.by_state.into_iter().map(|c| Ok((allocation_state_from(c.state)?, c.count))).collect::<CoordResult<_>>()?,
+        pending: v.pending,
+        leased: v.leased,
+        any_finished: v.any_finished,
+    })
 }

@@ -271,3 +271,121 @@ pub enum GroupBy {
     Reason,
 }
 
+
+/// Where a worker array submitted by `coordctl alloc` stands.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AllocationState {
+    /// Recorded; its `sbatch` call has not answered yet (or the allocator died meanwhile).
+    Submitting,
+    /// In SLURM's queue, no task running.
+    Queued,
+    /// At least one task running.
+    Running,
+    /// Gone from SLURM's queue after at least one of its workers registered.
+    Ended,
+    /// Its queued tasks were cancelled by the allocator (no longer needed).
+    Cancelled,
+    /// Gone from SLURM's queue without a single worker registering.
+    FailedToStart,
+    /// `sbatch` refused it, or it never reached SLURM's queue.
+    SubmitFailed,
+}
+
+impl AllocationState {
+    /// Every state, in the order of the lifecycle.
+    pub const ALL: [AllocationState; 7] = [
+        AllocationState::Submitting,
+        AllocationState::Queued,
+        AllocationState::Running,
+        AllocationState::Ended,
+        AllocationState::Cancelled,
+        AllocationState::FailedToStart,
+        AllocationState::SubmitFailed,
+    ];
+
+    /// The state's name, as the database and the JSON output spell it.
+    pub fn name(self) -> &'static str {
+        match self {
+            AllocationState::Submitting => "submitting",
+            AllocationState::Queued => "queued",
+            AllocationState::Running => "running",
+            AllocationState::Ended => "ended",
+            AllocationState::Cancelled => "cancelled",
+            AllocationState::FailedToStart => "failed_to_start",
+            AllocationState::SubmitFailed => "submit_failed",
+        }
+    }
+
+    /// The state named `s`.
+    pub fn parse(s: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|a| a.name() == s)
+    }
+
+    /// Still in (or on its way into) SLURM's queue.
+    pub fn is_open(self) -> bool {
+        matches!(self, AllocationState::Submitting | AllocationState::Queued | AllocationState::Running)
+    }
+
+    /// An allocation that produced no worker at all.
+    pub fn is_failure(self) -> bool {
+        matches!(self, AllocationState::FailedToStart | AllocationState::SubmitFailed)
+    }
+}
+
+impl std::fmt::Display for AllocationState {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// One worker array submitted by `coordctl alloc`.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct Allocation {
+    /// Its id in the database (0 before it is stored).
+    pub id: u64,
+    /// The SLURM job name it is submitted under (unique: the database's tag and the id).
+    pub name: String,
+    /// SLURM's array job id, once `sbatch` answered (empty before).
+    pub slurm_job_id: String,
+    /// Array tasks (workers) asked for.
+    pub tasks: u32,
+    /// CPUs per task, which is each worker's `--threads`.
+    pub cpus_per_task: u32,
+    /// Where it stands.
+    pub state: AllocationState,
+    /// When it was recorded.
+    pub submitted_ms: i64,
+    /// When it left SLURM's queue (0 while open).
+    pub ended_ms: i64,
+    /// What went wrong, or why its tasks wait (SLURM's pending reason).
+    pub message: String,
+    /// Workers that registered from this array (read side only).
+    pub workers: u64,
+    /// Live leases its workers hold (read side only).
+    pub leases: u64,
+}
+
+/// What an allocator sees at each tick: its right to submit, its open arrays and the
+/// backlog they serve.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct AllocatorView {
+    /// The allocator's epoch (every write carries it; a newer allocator fences it).
+    pub epoch: u64,
+    /// The database's tag, part of every SLURM job name.
+    pub tag: String,
+    /// Arrays still open (submitting, queued or running), oldest first.
+    pub open: Vec<Allocation>,
+    /// Allocations since the last one whose workers registered that produced none.
+    pub failures_in_a_row: u32,
+    /// When the latest of those was recorded (0 if none).
+    pub last_failure_ms: i64,
+    /// Every allocation ever recorded, by state.
+    pub by_state: Vec<(AllocationState, u64)>,
+    /// Jobs waiting for a lease.
+    pub pending: u64,
+    /// Jobs leased.
+    pub leased: u64,
+    /// Whether any job has finished (done, failed for good or cancelled).
+    pub any_finished: bool,
+}

@@ -272,4 +272,39 @@ impl Admin for Coordinator {
         let h = self.store.job_history(req.into_inner().job_id).await?;
         Ok(Response::new(convert::history_to(h)))
     }
+
+    async fn allocator_claim(&self, req: Request<pb::AllocatorClaimRequest>) -> Result<Response<pb::AllocatorClaimReply>, Status> {
+        let _timer = self.metrics.time("allocator_claim");
+        let r = req.into_inner();
+        if r.holder.is_empty() || r.holder.len() > 256 {
+            return Err(invalid("an allocator names itself (holder, 1 to 256 bytes)"));
+        }
+        let stale_ms = i64::try_from(r.stale_ms).ok().filter(|s| (1_000..=86_400_000).contains(s));
+        let stale_ms = stale_ms.ok_or_else(|| invalid(format!("stale_ms must be 1,000..86,400,000, got {}", r.stale_ms)))?;
+        let epoch = self.store.claim_allocator(&r.holder, stale_ms, r.take_over, self.now()).await?;
+        Ok(Response::new(pb::AllocatorClaimReply { epoch }))
+    }
+
+    async fn allocator_view(&self, req: Request<pb::AllocatorViewRequest>) -> Result<Response<pb::AllocatorViewReply>, Status> {
+        let _timer = self.metrics.time("allocator_view");
+        let v = self.store.allocator_view(req.into_inner().epoch, self.now()).await?;
+        Ok(Response::new(convert::allocator_view_to(v)))
+    }
+
+    async fn allocation_put(&self, req: Request<pb::AllocationPutRequest>) -> Result<Response<pb::Allocation>, Status> {
+        let _timer = self.metrics.time("allocation_put");
+        let r = req.into_inner();
+        let a = convert::allocation_from(r.allocation.ok_or_else(|| invalid("no allocation"))?)?;
+        if a.slurm_job_id.len() > 64 || a.message.len() > 4096 {
+            return Err(invalid("an allocation's SLURM job id is at most 64 bytes and its message at most 4096"));
+        }
+        let stored = self.store.put_allocation(r.epoch, &a, self.now()).await?;
+        Ok(Response::new(convert::allocation_to(stored)))
+    }
+
+    async fn allocator_release(&self, req: Request<pb::AllocatorReleaseRequest>) -> Result<Response<pb::Ack>, Status> {
+        let _timer = self.metrics.time("allocator_release");
+        self.store.release_allocator(req.into_inner().epoch).await?;
+        Ok(Response::new(pb::Ack { duplicate: false }))
+    }
 }

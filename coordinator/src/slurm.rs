@@ -72,7 +72,10 @@ pub fn parse_scontrol(out: &str) -> HashMap<String, String> {
         .collect()
 }
 
-async fn run(program: &str, args: &[&str]) -> Option<String> {
+/// Runs one SLURM command (no shell, no input) and returns its standard output, or why
+/// it failed: it could not start, exited non-zero (with its standard error), or ran past
+/// [`CALL_TIMEOUT`] and was killed. Every caller treats a failure as "try later".
+pub async fn call(program: &str, args: &[&str]) -> Result<String, String> {
     let child = tokio::process::Command::new(program)
         .args(args)
         .stdin(std::process::Stdio::null())
@@ -80,14 +83,16 @@ async fn run(program: &str, args: &[&str]) -> Option<String> {
         .stderr(std::process::Stdio::piped())
         .kill_on_drop(true)
         .spawn()
-        .ok()?;
+        .map_err(|e| format!("{program}: {e}"))?;
     match tokio::time::timeout(CALL_TIMEOUT, child.wait_with_output()).await {
-        Ok(Ok(out)) if out.status.success() => Some(String::from_utf8_lossy(&out.stdout).into_owned()),
+        Ok(Ok(out)) if out.status.success() => Ok(String::from_utf8_lossy(&out.stdout).into_owned()),
         Ok(Ok(out)) => {
-            tracing::debug!(program, stderr = %String::from_utf8_lossy(&out.stderr).trim(), "SLURM command failed");
-            None
+            let stderr = String::from_utf8_lossy(&out.stderr).trim().to_string();
+            tracing::debug!(program, %stderr, "SLURM command failed");
+            Err(format!("{program} exited with {}: {stderr}", out.status))
         }
-        _ => None,
+        Ok(Err(e)) => Err(format!("{program}: {e}")),
+        Err(_) => Err(format!("{program} ran past {} s and was killed", CALL_TIMEOUT.as_secs())),
     }
 }
 
@@ -117,9 +122,9 @@ pub async fn poll(store: Store, clock: Arc<dyn Clock>, interval: Duration, metri
             Backend::Sacct => {
                 calls.sacct.fetch_add(1, Ordering::Relaxed);
                 let list = ids.join(",");
-                match run("sacct", &["-n", "-P", "-X", "--format=JobIDRaw,State", "-j", &list]).await {
-                    Some(out) => parse_sacct(&out),
-                    None => {
+                match call("sacct", &["-n", "-P", "-X", "--format=JobIDRaw,State", "-j", &list]).await {
+                    Ok(out) => parse_sacct(&out),
+                    Err(_) => {
                         tracing::info!("SLURM poller: sacct unavailable (no accounting?); asking scontrol from now on");
                         backend = Backend::Scontrol;
                         continue;
@@ -128,10 +133,10 @@ pub async fn poll(store: Store, clock: Arc<dyn Clock>, interval: Duration, metri
             }
             Backend::Scontrol => {
                 calls.scontrol.fetch_add(1, Ordering::Relaxed);
-                match run("scontrol", &["show", "job", "-o"]).await {
-                    Some(out) => parse_scontrol(&out),
-                    None => {
-                        tracing::warn!("SLURM poller: scontrol failed; trying again later");
+                match call("scontrol", &["show", "job", "-o"]).await {
+                    Ok(out) => parse_scontrol(&out),
+                    Err(e) => {
+                        tracing::warn!(error = %e, "SLURM poller: scontrol failed; trying again later");
                         continue;
                     }
                 }

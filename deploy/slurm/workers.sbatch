@@ -7,6 +7,7 @@
 #   export GOODBODY_TOKEN_FILE=$HOME/.goodbody/token      # optional: the shared token
 #   export GOODBODY_WORKER=$HOME/goodbody/target/release/worker   # optional: the binary
 #   sbatch deploy/slurm/workers.sbatch                    # or --array=0-199%50 etc.
+# or let `coordctl alloc` submit and size the arrays (deploy/slurm/README.md).
 #
 # Preemption, scancel, the time limit and requeue all send SIGTERM first; the worker is
 # exec'd so it receives it directly, checkpoints its jobs, releases their leases (no
@@ -47,6 +48,9 @@ seconds_left() {
 args=(--coordinator "$GOODBODY_COORDINATOR" --threads "$THREADS" --exit-when-idle)
 if [ -n "${GOODBODY_TOKEN_FILE:-}" ]; then
   args+=(--token-file "$GOODBODY_TOKEN_FILE")
+fi
+if [ -n "${GOODBODY_TLS_CA:-}" ]; then
+  args+=(--tls-ca "$GOODBODY_TLS_CA")
 fi
 left=$(seconds_left)
 if [ "$left" -gt 0 ]; then

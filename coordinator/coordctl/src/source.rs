@@ -6,7 +6,7 @@ use std::path::Path;
 use goodbody_common::job::Phase;
 use goodbody_coordinator::convert;
 use goodbody_coordinator::lease::{Clock, SystemClock};
-use goodbody_coordinator::records::{GroupBy, JobHistory, ResultRecord, Selector, StatusSummary, SubmitSummary, WorkerRecord};
+use goodbody_coordinator::records::{Allocation, AllocatorView, GroupBy, JobHistory, ResultRecord, Selector, StatusSummary, SubmitSummary, WorkerRecord};
 use goodbody_coordinator::store::Store;
 use goodbody_proto::channel::BearerToken;
 use goodbody_proto::v1 as pb;
@@ -24,8 +24,19 @@ pub enum Source {
     Local(Store),
 }
 
+/// A coordinator's refusal or failure, kept with its gRPC code so that a caller can tell
+/// "try later" (unavailable, deadline) from "refused" (a precondition, bad input).
+#[derive(Debug, thiserror::Error)]
+#[error("coordinator: {message} ({code:?})")]
+pub struct RemoteError {
+    /// The gRPC code.
+    pub code: tonic::Code,
+    /// The coordinator's message.
+    pub message: String,
+}
+
 fn status_err(s: tonic::Status) -> anyhow::Error {
-    anyhow::anyhow!("coordinator: {} ({:?})", s.message(), s.code())
+    RemoteError { code: s.code(), message: s.message().to_string() }.into()
 }
 
 /// The liveness window for offline status (three default lease TTLs).
@@ -50,11 +61,15 @@ impl Source {
     }
 
     fn remote(args: &SourceArgs) -> anyhow::Result<Self> {
-        let url = args
-            .conn
+        Self::connect(&args.conn)
+    }
+
+    /// A running coordinator (`--coordinator`, else `GOODBODY_COORDINATOR`).
+    pub fn connect(conn: &goodbody_proto::flags::ConnArgs) -> anyhow::Result<Self> {
+        let url = conn
             .url()
             .ok_or_else(|| anyhow::anyhow!("name a coordinator with --coordinator URL (or GOODBODY_COORDINATOR), or a database with --db PATH"))?;
-        let (channel, token) = args.conn.connect(&url)?;
+        let (channel, token) = conn.connect(&url)?;
         Ok(Self::Remote(AdminClient::with_interceptor(channel, token).max_decoding_message_size(1 << 30)))
     }
 
@@ -150,6 +165,51 @@ impl Source {
                 Ok(c.cancel(pb::CancelRequest { job_ids, phase }).await.map_err(status_err)?.into_inner().job_ids)
             }
             Source::Local(s) => Ok(s.cancel(&sel, SystemClock.now_ms()).await?),
+        }
+    }
+
+    /// Becomes the one allocator (`coordctl alloc`); returns its epoch.
+    pub async fn claim_allocator(&mut self, holder: &str, stale_ms: u64, take_over: bool) -> anyhow::Result<u64> {
+        match self {
+            Source::Remote(c) => Ok(c
+                .allocator_claim(pb::AllocatorClaimRequest { holder: holder.into(), stale_ms, take_over })
+                .await
+                .map_err(status_err)?
+                .into_inner()
+                .epoch),
+            Source::Local(s) => Ok(s.claim_allocator(holder, stale_ms as i64, take_over, SystemClock.now_ms()).await?),
+        }
+    }
+
+    /// The allocator's open arrays and the backlog.
+    pub async fn allocator_view(&mut self, epoch: u64) -> anyhow::Result<AllocatorView> {
+        match self {
+            Source::Remote(c) => Ok(convert::allocator_view_from(
+                c.allocator_view(pb::AllocatorViewRequest { epoch }).await.map_err(status_err)?.into_inner(),
+            )?),
+            Source::Local(s) => Ok(s.allocator_view(epoch, SystemClock.now_ms()).await?),
+        }
+    }
+
+    /// Records a new allocation or a change to one.
+    pub async fn put_allocation(&mut self, epoch: u64, a: Allocation) -> anyhow::Result<Allocation> {
+        match self {
+            Source::Remote(c) => {
+                let req = pb::AllocationPutRequest { epoch, allocation: Some(convert::allocation_to(a)) };
+                Ok(convert::allocation_from(c.allocation_put(req).await.map_err(status_err)?.into_inner())?)
+            }
+            Source::Local(s) => Ok(s.put_allocation(epoch, &a, SystemClock.now_ms()).await?),
+        }
+    }
+
+    /// The allocator of `epoch` leaves.
+    pub async fn release_allocator(&mut self, epoch: u64) -> anyhow::Result<()> {
+        match self {
+            Source::Remote(c) => {
+                c.allocator_release(pb::AllocatorReleaseRequest { epoch }).await.map_err(status_err)?;
+                Ok(())
+            }
+            Source::Local(s) => Ok(s.release_allocator(epoch).await?),
         }
     }
 }

@@ -10,6 +10,7 @@
 //! be rolled back (never corrupted), which workers then redo.
 
 mod acquire;
+mod allocations;
 mod complete;
 mod group;
 mod leases;
@@ -40,6 +41,7 @@ const MIGRATIONS: &[(i64, &str)] = &[
     (3, include_str!("../../migrations/0003_drop_state_index.sql")),
     (4, include_str!("../../migrations/0004_worker_threads.sql")),
     (5, include_str!("../../migrations/0005_reasons.sql")),
+    (6, include_str!("../../migrations/0006_allocations.sql")),
 ];
 
 /// How many migrations this build applies (a test checks every file is listed).

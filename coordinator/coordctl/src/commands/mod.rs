@@ -6,6 +6,7 @@ use clap::{Parser, Subcommand};
 
 use crate::output::{Output, OutputMode};
 
+pub mod alloc;
 pub mod backup;
 pub mod bench;
 pub mod cancel;
@@ -75,6 +76,9 @@ pub enum Command {
     Export(export::ExportArgs),
     /// List registered workers.
     Workers(workers::WorkersArgs),
+    /// Submit and size SLURM worker arrays for a running coordinator until its campaign
+    /// is done (auto-allocation).
+    Alloc(alloc::AllocArgs),
     /// Run a whole campaign on this machine: embedded coordinator and local workers.
     Run(run::RunArgs),
     /// Write the report (report.md, report.json, figures) of a campaign's results.
@@ -122,6 +126,7 @@ pub fn run(command: Command, out: &mut Output) -> anyhow::Result<Exit> {
                 Command::Backup(a) => done(backup::run(&a, out).await),
                 Command::Bench(a) => done(bench::run(&a, out).await),
                 Command::Run(a) => run::run(&a, out).await,
+                Command::Alloc(a) => Ok(if alloc::run(&a, out).await? { Exit::Interrupted } else { Exit::Success }),
                 Command::Design(_) | Command::Simulate(_) | Command::Train(_) | Command::Coopt(_) | Command::VerifyKernel(_) => {
                     unreachable!("local commands are handled above")
                 }
