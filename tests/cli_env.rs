@@ -156,3 +156,46 @@ fn every_kind_of_malformed_campaign_is_refused_by_the_binary_with_key_line_and_c
         assert!(!db.exists(), "{what}: a refused campaign creates no database");
     }
 }
+
+#[test]
+fn coordctl_alloc_refuses_bad_flags_by_name_and_an_unreachable_coordinator_is_try_later() {
+    let s = Scratch::new("alloc-flags");
+    let script = s.write("w.sbatch", "#!/bin/bash\nexit 0\n");
+    let sc = script.to_str().unwrap();
+    let refused = |args: &[&str], names: &str| {
+        let mut all = vec!["alloc", "--coordinator", "http://127.0.0.1:1"];
+        all.extend_from_slice(args);
+        let out = Command::new(bin("coordctl")).args(&all).output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success() && err.contains(names), "coordctl {all:?} must be refused naming {names}: {err}");
+        assert!(!err.contains("panicked"), "{err}");
+    };
+    refused(&["--script", sc, "--poll-interval", "100ms"], "--poll-interval");
+    refused(&["--script", sc, "--time", "1h"], "--time");
+    refused(&["--script", sc, "--time", "0"], "0 minutes");
+    refused(&["--script", sc, "--max-workers", "0"], "--max-workers");
+    refused(&["--script", sc, "--array-size=-3"], "--array-size");
+    refused(&["--script", sc, "--cpus-per-task", "many"], "--cpus-per-task");
+    refused(&["--script", s.path("missing.sbatch").to_str().unwrap()], "--script");
+    refused(&["--script", sc, "--partition", "two words"], "--partition");
+    refused(&["--script", sc, "--token-file", s.path("no-token").to_str().unwrap()], "--token-file");
+    let out = Command::new(bin("coordctl")).args(["alloc", "--script", sc]).env_remove("GOODBODY_COORDINATOR").output().unwrap();
+    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("--coordinator"));
+    // A coordinator that is not there is "try later": still running after 2 s, and Ctrl-C
+    // ends it cleanly (130) with its summary.
+    let mut child = Command::new(bin("coordctl"))
+        .args(["alloc", "--coordinator", "http://127.0.0.1:1", "--script", sc, "--poll-interval", "1s", "--json"])
+        .env("GOODBODY_LOG", "warn")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_secs(2));
+    assert!(child.try_wait().unwrap().is_none(), "an unreachable coordinator does not end the allocator");
+    signal(&child, libc::SIGINT);
+    let out = child.wait_with_output().unwrap();
+    assert_eq!(out.status.code(), Some(130), "{}", String::from_utf8_lossy(&out.stderr));
+    let sum: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!((sum["ended"].as_str(), sum["submitted"].as_u64()), (Some("interrupted"), Some(0)), "{sum}");
+    assert!(sum["retries"].as_u64().unwrap() >= 1, "{sum}");
+}

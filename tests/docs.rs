@@ -55,6 +55,9 @@ fn rule(line: &str) -> Rule {
         // reproduction's; minutes to hours) are interrupted with Ctrl-C, which `coordctl
         // run` turns into a clean stop (exit 130) that a rerun resumes.
         ["coordctl", "run", campaign, ..] if !campaign.ends_with("quick.toml") => Rule::Briefly { secs: 4, signal: libc::SIGINT, code: Some(130) },
+        // Allocates until the campaign is done (here without SLURM: every sbatch fails and
+        // it backs off, which must not end it); Ctrl-C stops it cleanly.
+        ["coordctl", "alloc", ..] => Rule::Briefly { secs: 3, signal: libc::SIGINT, code: Some(130) },
         // 20 designs on the scalar reference take minutes: it must be working, not refused.
         ["coordctl", "verify-kernel", ..] => Rule::Briefly { secs: 4, signal: libc::SIGINT, code: None },
         ["coordctl", ..] | ["head", ..] => Rule::Run,

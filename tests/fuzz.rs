@@ -86,6 +86,10 @@ enum Call {
     Resubmit(bool, Vec<u64>, i32, bool, i32),
     Export(i32),
     Cancel(Vec<u64>, i32),
+    AllocatorClaim(String, u64, bool),
+    AllocatorView(u64),
+    AllocationPut(u64, u64, u32, u32, i32, String, String),
+    AllocatorRelease(u64),
 }
 
 /// An enum field's number: the defined values, a few past them, and anything.
@@ -112,6 +116,11 @@ fn arb_call() -> impl Strategy<Value = Call> {
             .prop_map(|(f, j, p, d, r)| Call::Resubmit(f, j, p, d, r)),
         arb_enum().prop_map(Call::Export),
         (proptest::collection::vec(0u64..20, 0..3), arb_enum()).prop_map(|(j, p)| Call::Cancel(j, p)),
+        (arb_string(), prop_oneof![Just(10_000u64), any::<u64>()], any::<bool>()).prop_map(|(h, s, t)| Call::AllocatorClaim(h, s, t)),
+        (0u64..4).prop_map(Call::AllocatorView),
+        (0u64..4, 0u64..4, 0u32..3, 0u32..3, arb_enum(), arb_string(), arb_string())
+            .prop_map(|(e, id, t, c, st, j, m)| Call::AllocationPut(e, id, t, c, st, j, m)),
+        (0u64..4).prop_map(Call::AllocatorRelease),
     ]
 }
 
@@ -151,6 +160,15 @@ async fn apply(c: &Service, call: Call) {
         }
         Call::Export(p) => drop(c.export(Request::new(pb::ExportRequest { phase: p })).await),
         Call::Cancel(j, p) => drop(c.cancel(Request::new(pb::CancelRequest { job_ids: j, phase: p })).await),
+        Call::AllocatorClaim(holder, stale_ms, take_over) => {
+            drop(c.allocator_claim(Request::new(pb::AllocatorClaimRequest { holder, stale_ms, take_over })).await)
+        }
+        Call::AllocatorView(epoch) => drop(c.allocator_view(Request::new(pb::AllocatorViewRequest { epoch })).await),
+        Call::AllocationPut(epoch, id, tasks, cpus_per_task, state, slurm_job_id, message) => {
+            let allocation = pb::Allocation { id, tasks, cpus_per_task, state, slurm_job_id, message, ..Default::default() };
+            drop(c.allocation_put(Request::new(pb::AllocationPutRequest { epoch, allocation: Some(allocation) })).await)
+        }
+        Call::AllocatorRelease(epoch) => drop(c.allocator_release(Request::new(pb::AllocatorReleaseRequest { epoch })).await),
     }
 }
 
@@ -237,6 +255,11 @@ fn every_rpc_without_a_valid_token_is_refused_and_tokens_stay_out_of_logs() {
         unauth(code(a.export(pb::ExportRequest::default()).await));
         unauth(code(a.workers(pb::WorkersRequest::default()).await));
         unauth(code(a.cancel(pb::CancelRequest::default()).await));
+        unauth(code(a.job_history(pb::JobHistoryRequest::default()).await));
+        unauth(code(a.allocator_claim(pb::AllocatorClaimRequest::default()).await));
+        unauth(code(a.allocator_view(pb::AllocatorViewRequest::default()).await));
+        unauth(code(a.allocation_put(pb::AllocationPutRequest::default()).await));
+        unauth(code(a.allocator_release(pb::AllocatorReleaseRequest::default()).await));
     });
     let campaign = s.write("c.toml", "name = \"t\"\n[noop]\ncount = 3\nmillis = 5\n");
     let tok = token.to_str().unwrap();

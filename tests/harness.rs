@@ -9,6 +9,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
+pub mod slurm_cluster;
+
 pub use goodbody_test_support::{json, noop_campaign, noop_output, rt, Scratch};
 
 /// The path of a workspace binary (`coordinator`, `worker`, `coordctl`), checked to be

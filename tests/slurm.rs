@@ -3,56 +3,12 @@
 //! whose lost attempt the coordinator asks SLURM about, a worker killed by the memory
 //! cgroup (its job ends `oom`), and a result identical to a local `coordctl run`.
 //!
-//! It needs root and Debian's SLURM packages, which `../shared/tools/slurm-local/`
-//! installs and starts. It runs whenever those scripts are there and the tests run as
-//! root (so `.ci/run`'s plain `cargo test --workspace` runs it); `GOODBODY_SLURM_TEST=0`
-//! skips it, `GOODBODY_SLURM_TEST=1` makes a missing prerequisite a failure.
+//! The cluster and when the test runs: `slurm_cluster.rs`.
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
 use std::time::Duration;
 
+use goodbody_tests::slurm_cluster::{counter, metrics, sh, workers_script, Cluster};
 use goodbody_tests::*;
-
-fn tools() -> PathBuf {
-    std::env::var_os("GOODBODY_SLURM_TOOLS")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/tools/slurm-local"))
-}
-
-fn sh(cmd: &str, args: &[&str]) -> String {
-    let out = Command::new(cmd).args(args).output().unwrap_or_else(|e| panic!("{cmd}: {e}"));
-    assert!(out.status.success(), "{cmd} {args:?}: {}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
-    String::from_utf8_lossy(&out.stdout).to_string()
-}
-
-/// Brings the cluster up; tears it down when dropped, also when the test fails.
-struct Cluster;
-
-impl Cluster {
-    fn up() -> Self {
-        let script = tools().join("slurm-up.sh");
-        assert!(script.exists(), "{} is missing (set GOODBODY_SLURM_TOOLS)", script.display());
-        let out = Command::new("bash")
-            .arg(&script)
-            .env("SLURM_LOCAL_CPUS", "4")
-            .env("SLURM_LOCAL_KILLWAIT", "10")
-            .env("SLURM_LOCAL_CRED_EXPIRE", "5")
-            // `--mem` enforced by the memory cgroup (for the out-of-memory scenario).
-            .env("SLURM_LOCAL_TASK", "cgroup")
-            .env("SLURM_LOCAL_CONSTRAIN_RAM", "yes")
-            .output()
-            .expect("run slurm-up.sh");
-        assert!(out.status.success(), "slurm-up.sh failed:\n{}", String::from_utf8_lossy(&out.stderr));
-        Cluster
-    }
-}
-
-impl Drop for Cluster {
-    fn drop(&mut self) {
-        let _ = Command::new("bash").arg(tools().join("slurm-down.sh")).output();
-    }
-}
 
 const CAMPAIGN: &str = r#"
 name = "slurm"
@@ -75,21 +31,8 @@ designs = [8, 78]
 
 #[test]
 fn slurm_array_workers_survive_preemption_and_requeue() {
-    let wanted = std::env::var("GOODBODY_SLURM_TEST").ok();
-    // SAFETY: geteuid has no preconditions.
-    let root = unsafe { libc::geteuid() } == 0;
-    let have_tools = tools().join("slurm-up.sh").exists();
-    match wanted.as_deref() {
-        Some("0") => {
-            eprintln!("SLURM test skipped: GOODBODY_SLURM_TEST=0");
-            return;
-        }
-        Some("1") => assert!(root && have_tools, "GOODBODY_SLURM_TEST=1 needs root and {}", tools().display()),
-        _ if !(root && have_tools) => {
-            eprintln!("SLURM test skipped: needs root and {} (set GOODBODY_SLURM_TEST=1 to insist)", tools().display());
-            return;
-        }
-        _ => {}
+    if !slurm_cluster::wanted("SLURM test") {
+        return;
     }
     let _cluster = Cluster::up();
     let s = Scratch::new("slurm");
@@ -108,7 +51,7 @@ fn slurm_array_workers_survive_preemption_and_requeue() {
     let campaign = s.write("slurm.toml", CAMPAIGN);
     coordctl_ok(&["submit", campaign.to_str().unwrap(), "--coordinator", &url, "--token-file", tok]);
 
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/slurm/workers.sbatch");
+    let script = workers_script();
     let export = format!("ALL,GOODBODY_COORDINATOR={url},GOODBODY_TOKEN_FILE={tok},GOODBODY_WORKER={}", bin("worker").display());
     let out_pattern = s.path("worker-%A_%a.out");
     let array = sh(
@@ -176,18 +119,8 @@ fn slurm_array_workers_survive_preemption_and_requeue() {
     eprintln!("attempts ended: {}", s2["reasons"]);
     // One rate-limited poller: sacct tried once (no accounting here), then scontrol at
     // most once per interval — never once per job.
-    let metrics = {
-        use std::io::{Read, Write};
-        let mut sock = std::net::TcpStream::connect(&metrics_addr).unwrap();
-        sock.write_all(b"GET /metrics HTTP/1.1\r\nHost: x\r\n\r\n").unwrap();
-        let mut body = String::new();
-        sock.read_to_string(&mut body).unwrap();
-        body
-    };
-    let calls = |command: &str| {
-        let prefix = format!("goodbody_slurm_calls_total{{command=\"{command}\"}} ");
-        metrics.lines().find_map(|l| l.strip_prefix(prefix.as_str())).and_then(|v| v.parse::<u64>().ok()).unwrap()
-    };
+    let metrics = metrics(&metrics_addr);
+    let calls = |command: &str| counter(&metrics, &format!("goodbody_slurm_calls_total{{command=\"{command}\"}}"));
     let (sacct, scontrol) = (calls("sacct"), calls("scontrol"));
     let allowed = started.elapsed().as_secs() / 2 + 1;
     eprintln!("SLURM calls: sacct {sacct}, scontrol {scontrol} in {:?} (at most {allowed})", started.elapsed());

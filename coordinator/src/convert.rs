@@ -8,7 +8,7 @@ use goodbody_proto::v1 as pb;
 
 use crate::error::{CoordError, CoordResult};
 use crate::records::{
-    Allocation, AllocationState, AllocatorView, AttemptRecord, GroupBy, JobHistory, LeaseCheck, PhaseCount, ReasonCount, ResultRecord, Selector, StateCounts,
+    Allocation, AllocationCount, AllocationState, AllocatorView, AttemptRecord, GroupBy, JobHistory, LeaseCheck, PhaseCount, ReasonCount, ResultRecord, Selector, StateCounts,
     StatusSummary, SubmitSummary, WorkerRecord, WorkerRegistration,
 };
 
@@ -152,6 +152,7 @@ pub fn status_to(s: &StatusSummary) -> pb::StatusReply {
         expirations: s.expirations,
         attempts: s.attempts,
         reasons: s.reasons.iter().map(|c| pb::ReasonCount { reason: reason_to(c.reason), attempts: c.attempts }).collect(),
+        allocations: s.allocations.iter().map(allocation_count_to).collect(),
     }
 }
 
@@ -173,6 +174,7 @@ pub fn status_from(r: pb::StatusReply) -> StatusSummary {
             .into_iter()
             .filter_map(|c| Some(ReasonCount { reason: reason_from(c.reason).ok()??, attempts: c.attempts }))
             .collect(),
+        allocations: r.allocations.into_iter().filter_map(|c| allocation_count_from(c).ok()).collect(),
     }
 }
 
@@ -344,6 +346,16 @@ pub fn allocation_state_from(v: i32) -> CoordResult<AllocationState> {
     })
 }
 
+/// An allocation count to the wire.
+pub fn allocation_count_to(c: &AllocationCount) -> pb::AllocationCount {
+    pb::AllocationCount { state: allocation_state_to(c.state), count: c.count }
+}
+
+/// An allocation count from the wire.
+pub fn allocation_count_from(c: pb::AllocationCount) -> CoordResult<AllocationCount> {
+    Ok(AllocationCount { state: allocation_state_from(c.state)?, count: c.count })
+}
+
 /// An allocation to the wire.
 pub fn allocation_to(a: Allocation) -> pb::Allocation {
     pb::Allocation {
@@ -386,7 +398,7 @@ pub fn allocator_view_to(v: AllocatorView) -> pb::AllocatorViewReply {
         open: v.open.into_iter().map(allocation_to).collect(),
         failures_in_a_row: v.failures_in_a_row,
         last_failure_ms: v.last_failure_ms,
-        by_state: v.by_state.into_iter().map(|(s, count)| pb::AllocationCount { state: allocation_state_to(s), count }).collect(),
+        by_state: v.by_state.iter().map(allocation_count_to).collect(),
         pending: v.pending,
         leased: v.leased,
         any_finished: v.any_finished,
@@ -401,7 +413,7 @@ pub fn allocator_view_from(v: pb::AllocatorViewReply) -> CoordResult<AllocatorVi
         open: v.open.into_iter().map(allocation_from).collect::<CoordResult<_>>()?,
         failures_in_a_row: v.failures_in_a_row,
         last_failure_ms: v.last_failure_ms,
-        by_state: v.by_state.into_iter().map(|c| Ok((allocation_state_from(c.state)?, c.count))).collect::<CoordResult<_>>()?,
+        by_state: v.by_state.into_iter().map(allocation_count_from).collect::<CoordResult<_>>()?,
         pending: v.pending,
         leased: v.leased,
         any_finished: v.any_finished,

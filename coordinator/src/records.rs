@@ -91,6 +91,8 @@ pub struct StatusSummary {
     pub attempts: u64,
     /// Attempts that ended without a result, per reason (every reason, zeros included).
     pub reasons: Vec<ReasonCount>,
+    /// Worker arrays `coordctl alloc` submitted, per state (states with none left out).
+    pub allocations: Vec<AllocationCount>,
 }
 
 /// How many attempts ended for one reason.
@@ -366,6 +368,15 @@ pub struct Allocation {
     pub leases: u64,
 }
 
+/// How many allocations are in one state.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct AllocationCount {
+    /// The state.
+    pub state: AllocationState,
+    /// Allocations in it.
+    pub count: u64,
+}
+
 /// What an allocator sees at each tick: its right to submit, its open arrays and the
 /// backlog they serve.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize)]
@@ -381,7 +392,7 @@ pub struct AllocatorView {
     /// When the latest of those was recorded (0 if none).
     pub last_failure_ms: i64,
     /// Every allocation ever recorded, by state.
-    pub by_state: Vec<(AllocationState, u64)>,
+    pub by_state: Vec<AllocationCount>,
     /// Jobs waiting for a lease.
     pub pending: u64,
     /// Jobs leased.

@@ -11,7 +11,7 @@ use sqlx::Row;
 
 use super::Store;
 use crate::error::{CoordError, CoordResult};
-use crate::records::{Allocation, AllocationState, AllocatorView};
+use crate::records::{Allocation, AllocationCount, AllocationState, AllocatorView};
 
 fn superseded(epoch: u64, current: i64) -> CoordError {
     CoordError::FailedPrecondition(format!(
@@ -34,6 +34,18 @@ fn allocation_of(r: &sqlx::sqlite::SqliteRow) -> CoordResult<Allocation> {
         workers: r.get::<i64, _>("workers") as u64,
         leases: r.get::<i64, _>("leases") as u64,
     })
+}
+
+/// Allocations per state, in the order of the lifecycle.
+pub(super) async fn allocation_counts(conn: &mut sqlx::SqliteConnection) -> CoordResult<Vec<AllocationCount>> {
+    let rows: Vec<(String, i64)> = sqlx::query_as("SELECT state, COUNT(*) FROM allocations GROUP BY state").fetch_all(&mut *conn).await?;
+    Ok(AllocationState::ALL
+        .into_iter()
+        .filter_map(|state| {
+            let count = rows.iter().find(|(s, _)| s == state.name())?.1 as u64;
+            Some(AllocationCount { state, count })
+        })
+        .collect())
 }
 
 /// The columns of an allocation with its workers and their live leases.
@@ -99,12 +111,7 @@ impl Store {
         )
         .fetch_one(&mut *tx)
         .await?;
-        let by_state = sqlx::query("SELECT state, COUNT(*) FROM allocations GROUP BY state")
-            .fetch_all(&mut *tx)
-            .await?
-            .iter()
-            .filter_map(|r| Some((AllocationState::parse(&r.get::<String, _>(0))?, r.get::<i64, _>(1) as u64)))
-            .collect();
+        let by_state = allocation_counts(&mut tx).await?;
         let jobs = sqlx::query(
             "SELECT COALESCE(SUM(state = 'pending'), 0), COALESCE(SUM(state = 'leased'), 0),
                     EXISTS (SELECT 1 FROM jobs WHERE state IN ('done', 'failed', 'cancelled'))

@@ -69,6 +69,7 @@ impl Store {
                 attempts: ended.iter().find(|(name, _)| name == reason.name()).map_or(0, |(_, n)| *n as u64),
             })
             .collect();
+        s.allocations = super::allocations::allocation_counts(&mut *self.pool.acquire().await?).await?;
         s.cpu_seconds = sqlx::query_scalar("SELECT COALESCE(SUM(cpu_seconds), 0.0) FROM results").fetch_one(&self.pool).await?;
         let last_minute: i64 =
             sqlx::query_scalar("SELECT COUNT(*) FROM results WHERE created_ms > ?").bind(now - 60_000).fetch_one(&self.pool).await?;

@@ -124,10 +124,16 @@ pub async fn run(source: &mut Source, cfg: &Config, stop: impl std::future::Futu
             first = false;
             sum.adopted = view.open.len() as u64;
             for a in &view.open {
-                out.note(format_args!("adopted {} (SLURM {}): {} tasks, {}", a.name, or_dash(&a.slurm_job_id), a.tasks, a.state))?;
+                event(out, format_args!("adopted {} (SLURM {}): {} tasks, {}", a.name, or_dash(&a.slurm_job_id), a.tasks, a.state))?;
             }
         }
-        match tick_once(source, cfg, epoch, view, &mut slurm, &mut sum, &mut backoff_said, out).await {
+        // A stop ends a tick mid-way too (a SLURM call in flight is killed): whatever it
+        // had recorded is adopted by the next allocator.
+        let outcome = tokio::select! {
+            r = tick_once(source, cfg, epoch, view, &mut slurm, &mut sum, &mut backoff_said, out) => r,
+            _ = &mut stop => break,
+        };
+        match outcome {
             Ok(Tick::Done) => {
                 sum.ended = "done".into();
                 break;
@@ -168,6 +174,13 @@ enum Tick {
     Done,
 }
 
+/// One thing the allocator did or saw: a line of the text output, and a log event (so a
+/// `--json` run's log says it too).
+fn event(out: &mut Output<'_>, line: std::fmt::Arguments<'_>) -> std::io::Result<()> {
+    tracing::info!("{line}");
+    out.note(line)
+}
+
 fn or_dash(s: &str) -> &str {
     if s.is_empty() {
         "-"
@@ -201,13 +214,13 @@ async fn tick_once(
                     sum.failed += 1;
                     let why = format!("{} (SLURM {}) {}: {}", stored.name, or_dash(&stored.slurm_job_id), stored.state, stored.message);
                     tracing::warn!("allocation produced no worker: {why}");
-                    out.note(format_args!("allocation produced no worker: {why}"))?;
+                    out.note( format_args!("allocation produced no worker: {why}"))?;
                     sum.last_failure = Some(why);
                 }
-                AllocationState::Ended => out.note(format_args!("{} (SLURM {}) ended; {} workers ran in it", stored.name, stored.slurm_job_id, stored.workers))?,
+                AllocationState::Ended => event(out, format_args!("{} (SLURM {}) ended; {} workers ran in it", stored.name, stored.slurm_job_id, stored.workers))?,
                 s if s != a.state || stored.message != a.message => {
                     let why = if stored.message.is_empty() { String::new() } else { format!(" ({})", stored.message) };
-                    out.note(format_args!("{} (SLURM {}) {}{why}", stored.name, or_dash(&stored.slurm_job_id), s))?;
+                    event(out, format_args!("{} (SLURM {}) {}{why}", stored.name, or_dash(&stored.slurm_job_id), s))?;
                 }
                 _ => {}
             }
@@ -240,7 +253,7 @@ async fn tick_once(
         let n: usize = plan.cancel.iter().map(|(_, t)| t.len()).sum();
         slurm.cancel(&specs).await.map_err(anyhow::Error::msg)?;
         sum.cancelled_tasks += n as u64;
-        out.note(format_args!("cancelled {n} queued tasks no longer needed ({}); want {}, had {}", specs.join(" "), plan.want, plan.have))?;
+        event(out, format_args!("cancelled {n} queued tasks no longer needed ({}); want {}, had {}", specs.join(" "), plan.want, plan.have))?;
         // An array left with nothing running or queued is over.
         for (job, tasks) in &plan.cancel {
             let all = seen.arrays.iter().find(|a| &a.slurm_job_id == job).is_some_and(|a| a.running == 0 && a.queued.len() == tasks.len());
@@ -263,7 +276,7 @@ async fn tick_once(
                 (until - now).max(0) / 1000
             );
             tracing::warn!("{msg}");
-            out.note(format_args!("{msg}"))?;
+            out.note( format_args!("{msg}"))?;
         }
         _ => {}
     }
@@ -338,14 +351,14 @@ async fn submit(
         Ok(id) => {
             sum.submitted += 1;
             sum.submitted_tasks += u64::from(tasks);
-            out.note(format_args!("submitted {} (SLURM {id}): {tasks} workers; want {}, had {}", row.name, plan.want, plan.have))?;
+            event(out, format_args!("submitted {} (SLURM {id}): {tasks} workers; want {}, had {}", row.name, plan.want, plan.have))?;
             source.put_allocation(epoch, Allocation { slurm_job_id: id, state: AllocationState::Queued, ..row }).await?;
         }
         Err(e) => {
             sum.failed += 1;
             let why = format!("{}: sbatch refused it: {e}", row.name);
             tracing::warn!("{why}");
-            out.note(format_args!("allocation produced no worker: {why}"))?;
+            out.note( format_args!("allocation produced no worker: {why}"))?;
             sum.last_failure = Some(why);
             let failed = Allocation { state: AllocationState::SubmitFailed, ended_ms: now_ms(), message: e.chars().take(4000).collect(), ..row };
             source.put_allocation(epoch, failed).await?;

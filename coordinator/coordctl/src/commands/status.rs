@@ -37,6 +37,10 @@ fn print_status(out: &mut dyn Write, s: &StatusSummary) -> std::io::Result<()> {
     writeln!(out, "preemptions         {}   expired leases {}   error attempts {}", s.preemptions, s.expirations, s.attempts)?;
     let ended: Vec<String> = s.reasons.iter().filter(|c| c.attempts > 0).map(|c| format!("{} {}", c.reason, c.attempts)).collect();
     writeln!(out, "attempts ended      {}", if ended.is_empty() { "none without a result".to_string() } else { ended.join("   ") })?;
+    if !s.allocations.is_empty() {
+        let a: Vec<String> = s.allocations.iter().map(|c| format!("{} {}", c.state, c.count)).collect();
+        writeln!(out, "worker arrays       {} (coordctl alloc)", a.join("   "))?;
+    }
     match s.eta_seconds {
         Some(e) => writeln!(out, "ETA                 {:.0} s", e)?,
         None => writeln!(out, "ETA                 unknown (no recent completions)")?,
