@@ -4,7 +4,7 @@
 //! `preempted`), a SIGKILLed allocator and a SIGKILLed coordinator restarted on the same
 //! database (the arrays already submitted are adopted, none is submitted twice, and the
 //! workers never outnumber `--max-workers`); then a job longer than its allocation's time
-//! limit ends `timeout` in the first array and resumes from its checkpoint in the next one;
+//! budget ends `timeout` in the first array and resumes from its checkpoint in the next one;
 //! and an array that cannot start is cancelled once a worker started by hand has done
 //! the work.
 //! Every `sbatch`, `squeue` and `scancel` is counted by a wrapper on the allocator's `PATH`
@@ -39,7 +39,7 @@ weight_points = 5
 designs = [8, 78]
 "#;
 
-/// One job of about 38 s: longer than the 30 s a worker gives itself in a one-minute
+/// One job of about 38 s: longer than the 30 s a worker gives itself in a two-minute
 /// allocation (the script's margin), so it times out once and finishes in the next.
 const LONG: &str = r#"
 name = "alloc-long"
@@ -222,9 +222,10 @@ fn auto_allocation_runs_a_campaign_through_kills_restarts_and_time_limits() {
     // (timeout), and the allocator's next array resumes it from its checkpoint.
     let long = s.write("long.toml", LONG);
     coordctl_ok(&["submit", long.to_str().unwrap(), "--coordinator", &url, "--token-file", tok]);
-    // SLURM's own warning 10 s before the end (the script asks 120 s, which in a
-    // one-minute allocation would come at once).
-    let third = start_alloc(&url, tok, &s.0, &path, &["--time", "1", "--exit-when-done", "--sbatch-arg=--signal=B:TERM@10"]);
+    // Two-minute allocations: the script gives the worker max(time left − 150 s, 30 s) =
+    // 30 s. SLURM's own warning is asked 10 s before the end (the script's 120 s would
+    // come at once), and SLURM may send it up to 60 s early: still after 30 s.
+    let third = start_alloc(&url, tok, &s.0, &path, &["--time", "2", "--exit-when-done", "--sbatch-arg=--signal=B:TERM@10"]);
     let (sum3, err3) = finish(third, Duration::from_secs(300));
     eprintln!("third allocator: {sum3}");
     assert!(sum3["submitted"].as_u64().unwrap() >= 2, "a second array for the timed-out job: {sum3}\n{err3}");

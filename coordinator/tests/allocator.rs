@@ -66,7 +66,7 @@ fn allocations_carry_their_workers_leases_and_failures_in_a_row() {
         let a = store.put_allocation(epoch, &intent(3), 100).await.unwrap();
         assert_eq!(a.name, format!("goodbody-{}-{}", view.tag, a.id));
         assert_eq!((a.state, a.submitted_ms), (AllocationState::Submitting, 100));
-        let a = store.put_allocation(epoch, &Allocation { slurm_job_id: "700".into(), state: AllocationState::Queued, ..a }, 200).await.unwrap();
+        store.put_allocation(epoch, &Allocation { slurm_job_id: "700".into(), state: AllocationState::Queued, ..a }, 200).await.unwrap();
         // Two of its workers register; one holds two leases.
         let slurm = SlurmIds { job_id: "701".into(), array_job_id: "700".into(), array_task_id: "0".into(), restart_count: 0 };
         let w = store.register_worker(&WorkerRegistration { threads: 2, slurm: slurm.clone(), ..Default::default() }, 300).await.unwrap();

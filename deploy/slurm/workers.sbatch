@@ -9,6 +9,8 @@
 #   sbatch deploy/slurm/workers.sbatch                    # or --array=0-199%50 etc.
 # or let `coordctl alloc` submit and size the arrays (deploy/slurm/README.md).
 #
+# The worker's own time budget (time left − GOODBODY_RUNTIME_MARGIN, 150 s) ends before
+# SLURM's warning below, which SLURM may send up to 60 s early: 120 s before the end.
 # Preemption, scancel, the time limit and requeue all send SIGTERM first; the worker is
 # exec'd so it receives it directly, checkpoints its jobs, releases their leases (no
 # attempt is charged) and exits 0 within seconds. A requeued task starts a new worker
@@ -17,7 +19,7 @@
 #SBATCH --array=0-15%8
 #SBATCH --cpus-per-task=1
 #SBATCH --time=04:00:00
-#SBATCH --signal=B:TERM@120
+#SBATCH --signal=B:TERM@60
 #SBATCH --requeue
 #SBATCH --open-mode=append
 #SBATCH --output=goodbody-worker-%A_%a.out

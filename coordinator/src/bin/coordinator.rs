@@ -87,6 +87,12 @@ async fn serve(args: Args) -> anyhow::Result<()> {
         std::fs::create_dir_all(dir).map_err(|e| anyhow::anyhow!("--db {}: cannot create {}: {e}", args.db.display(), dir.display()))?;
     }
     let store = Store::open(&args.db).await.map_err(|e| anyhow::anyhow!("--db {}: {e}", args.db.display()))?;
+    // A damaged file is refused before any worker is served from it.
+    let check = store.quick_check().await.map_err(|e| anyhow::anyhow!("--db {}: {e}", args.db.display()))?;
+    if check != "ok" {
+        store.close().await;
+        anyhow::bail!("--db {} is damaged (SQLite's quick check: {check}); restore a backup, and see coordctl doctor --db FILE", args.db.display());
+    }
     let listener = tokio::net::TcpListener::bind(args.listen).await.map_err(|e| anyhow::anyhow!("--listen {}: {e}", args.listen))?;
     let addr = listener.local_addr()?;
     println!("listening on {addr}");

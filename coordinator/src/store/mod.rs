@@ -12,6 +12,7 @@
 mod acquire;
 mod allocations;
 mod complete;
+pub mod doctor;
 mod group;
 mod leases;
 mod queries;
@@ -59,6 +60,9 @@ impl Store {
     /// group writer and the WAL checkpointer run as tasks of the calling Tokio runtime,
     /// so the store is used within the runtime that opened it.
     pub async fn open(path: &Path) -> CoordResult<Self> {
+        // Another program's database, a newer goodbody's or a file that is not SQLite is
+        // refused before anything writes to it (even switching it to WAL would).
+        doctor::recognise(path).await?;
         let opts = SqliteConnectOptions::from_str(&format!("sqlite://{}", path.display()))
             .map_err(|e| CoordError::InvalidArgument(format!("database path {}: {e}", path.display())))?
             .create_if_missing(true)
@@ -71,7 +75,8 @@ impl Store {
             .min_connections(1)
             .acquire_timeout(Duration::from_secs(60))
             .connect_with(opts.clone().pragma("wal_autocheckpoint", "0"))
-            .await?;
+            .await
+            .map_err(|e| doctor::open_error(path, e))?;
         wal::spawn(opts, pool.clone()).await?;
         let group = GroupWriter::spawn(pool.clone());
         let store = Self { pool, group };
@@ -193,6 +198,13 @@ impl Store {
         }
         sqlx::query("VACUUM INTO ?").bind(path.display().to_string()).execute(&self.pool).await?;
         Ok(())
+    }
+
+    /// Runs SQLite's quick check (page structure, not index contents); "ok" when sound.
+    /// The coordinator runs it at start-up and refuses a damaged file.
+    pub async fn quick_check(&self) -> CoordResult<String> {
+        let rows: Vec<String> = sqlx::query_scalar("PRAGMA quick_check").fetch_all(&self.pool).await?;
+        Ok(rows.join("; "))
     }
 
     /// Runs SQLite's integrity check; returns its report ("ok" when sound).

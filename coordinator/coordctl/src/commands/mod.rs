@@ -12,6 +12,7 @@ pub mod bench;
 pub mod cancel;
 pub mod coopt;
 pub mod design;
+pub mod doctor;
 pub mod export;
 pub mod jobs;
 pub mod report;
@@ -83,6 +84,8 @@ pub enum Command {
     Run(run::RunArgs),
     /// Write the report (report.md, report.json, figures) of a campaign's results.
     Report(report::ReportArgs),
+    /// Say what a database file is and whether it is sound (read-only).
+    Doctor(doctor::DoctorArgs),
     /// Write a consistent snapshot of a campaign database (safe while the coordinator runs).
     Backup(backup::BackupArgs),
     /// Load-test the coordinator with noop jobs through real gRPC and a real SQLite file.
@@ -124,6 +127,7 @@ pub fn run(command: Command, out: &mut Output) -> anyhow::Result<Exit> {
                 Command::Workers(a) => done(workers::run(&a, out).await),
                 Command::Report(a) => done(report::run(&a, out).await),
                 Command::Backup(a) => done(backup::run(&a, out).await),
+                Command::Doctor(a) => done(doctor::run(&a, out).await),
                 Command::Bench(a) => done(bench::run(&a, out).await),
                 Command::Run(a) => run::run(&a, out).await,
                 Command::Alloc(a) => Ok(if alloc::run(&a, out).await? { Exit::Interrupted } else { Exit::Success }),
