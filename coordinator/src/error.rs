@@ -35,6 +35,18 @@ pub enum CoordError {
         /// Ours.
         expected: u32,
     },
+    /// The disk under the database is nearly full: nothing that adds data is accepted.
+    #[error(
+        "the disk under the database has {} MiB free, below the coordinator's --min-free-mb {}: new work and results are refused until space is freed (nothing already acknowledged is lost; workers keep their results and retry)",
+        free >> 20,
+        min >> 20
+    )]
+    DiskFull {
+        /// Bytes free.
+        free: u64,
+        /// The floor.
+        min: u64,
+    },
     /// The database failed.
     #[error("store error: {0}")]
     Store(#[from] sqlx::Error),
@@ -52,6 +64,7 @@ impl From<CoordError> for tonic::Status {
                 tonic::Status::failed_precondition(msg)
             }
             CoordError::NotFound(_) => tonic::Status::not_found(msg),
+            CoordError::DiskFull { .. } => tonic::Status::resource_exhausted(msg),
             CoordError::Unauthenticated => tonic::Status::unauthenticated(msg),
             CoordError::Store(_) | CoordError::Internal(_) => tonic::Status::internal(msg),
         }

@@ -51,6 +51,11 @@ struct Args {
     /// Write the bound address to this file once listening (for scripts and SLURM).
     #[arg(long)]
     addr_file: Option<PathBuf>,
+    /// Refuse new work, results and checkpoints (RESOURCE_EXHAUSTED, which workers retry,
+    /// keeping their results) while the disk under the database has less free space than
+    /// this, in MiB; heartbeats, releases and reads go on. 0 turns it off.
+    #[arg(long, default_value_t = 64)]
+    min_free_mb: u64,
 }
 
 async fn shutdown_signal() {
@@ -87,6 +92,7 @@ async fn serve(args: Args) -> anyhow::Result<()> {
         std::fs::create_dir_all(dir).map_err(|e| anyhow::anyhow!("--db {}: cannot create {}: {e}", args.db.display(), dir.display()))?;
     }
     let store = Store::open(&args.db).await.map_err(|e| anyhow::anyhow!("--db {}: {e}", args.db.display()))?;
+    store.set_min_free(args.min_free_mb.saturating_mul(1 << 20));
     // A damaged file is refused before any worker is served from it.
     let check = store.quick_check().await.map_err(|e| anyhow::anyhow!("--db {}: {e}", args.db.display()))?;
     if check != "ok" {

@@ -111,6 +111,7 @@ impl Store {
         cpu_seconds: f64,
         now: i64,
     ) -> CoordResult<()> {
+        self.space.check()?;
         let mut tx = self.pool.begin().await?;
         fenced(&mut tx, lease_id, worker_id, now).await?;
         let job_id = job_of(&mut tx, lease_id).await?;

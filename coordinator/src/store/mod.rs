@@ -16,6 +16,7 @@ pub mod doctor;
 mod group;
 mod leases;
 mod queries;
+pub mod space;
 mod submit;
 mod wal;
 
@@ -53,6 +54,7 @@ pub const MIGRATION_COUNT: usize = MIGRATIONS.len();
 pub struct Store {
     pool: SqlitePool,
     group: GroupWriter,
+    space: std::sync::Arc<space::Space>,
 }
 
 impl Store {
@@ -77,9 +79,10 @@ impl Store {
             .connect_with(opts.clone().pragma("wal_autocheckpoint", "0"))
             .await
             .map_err(|e| doctor::open_error(path, e))?;
-        wal::spawn(opts, pool.clone()).await?;
+        let space = std::sync::Arc::new(space::Space::new(path));
+        wal::spawn(opts, pool.clone(), space.clone()).await?;
         let group = GroupWriter::spawn(pool.clone());
-        let store = Self { pool, group };
+        let store = Self { pool, group, space };
         store.migrate().await?;
         Ok(store)
     }
@@ -117,6 +120,7 @@ impl Store {
     /// Stores a campaign and its jobs. Re-submitting the same campaign adds nothing;
     /// a different campaign under an existing name is refused.
     pub async fn submit(&self, c: &Campaign, source: &str, now: i64) -> CoordResult<SubmitSummary> {
+        self.space.check()?;
         let mut tx = self.pool.begin().await?;
         let summary = submit::submit(&mut tx, c, source, now).await?;
         tx.commit().await?;
@@ -127,6 +131,7 @@ impl Store {
     /// phases whose finished jobs took longer on average than that are skipped.
     /// Group committed with the other acquire and complete requests waiting.
     pub async fn acquire(&self, worker_id: u64, max: u32, remaining_s: u64, policy: &LeasePolicy, now: i64) -> CoordResult<Vec<Lease>> {
+        self.space.check()?;
         let request = AcquireRequest { worker_id, max, remaining_s, now, expires_ms: policy.expiry(now) };
         match self.group.call(Request::Acquire(request)).await? {
             Answer::Acquire(grants) => grants,
@@ -141,6 +146,7 @@ impl Store {
         if items.is_empty() {
             return Ok(Vec::new());
         }
+        self.space.check()?;
         let items = items.into_iter().map(|completion| CompleteItem { worker_id, completion, now }).collect();
         match self.group.call(Request::Complete(items)).await? {
             Answer::Complete(answers) => Ok(answers),
@@ -162,6 +168,16 @@ impl Store {
     ) -> CoordResult<bool> {
         let c = Completion { lease_id, phase, payload: payload.into(), blob: blob.to_vec(), provenance: prov.clone() };
         self.complete_many(worker_id, vec![c], now).await?.pop().ok_or_else(|| CoordError::Internal("no answer".into()))?
+    }
+
+    /// Sets the free space below which writes that add data are refused (bytes; 0: never).
+    pub fn set_min_free(&self, bytes: u64) {
+        self.space.set_min_free(bytes);
+    }
+
+    /// Bytes free on the disk under the database, as last measured.
+    pub fn free_space(&self) -> u64 {
+        self.space.free()
     }
 
     /// What the group writer has done since the store was opened.

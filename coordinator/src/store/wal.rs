@@ -5,16 +5,20 @@
 //! on a connection of its own, runs a passive checkpoint (which never blocks the writer)
 //! a few times a second.
 
+use std::sync::Arc;
 use std::time::Duration;
 
 use sqlx::sqlite::{SqliteConnectOptions, SqlitePool};
 use sqlx::{ConnectOptions, Connection};
 
+use super::space::Space;
+
 /// How often the log is checkpointed.
 const EVERY: Duration = Duration::from_millis(250);
 
 /// Starts the checkpointer for the database of `pool`; it stops when the pool is closed.
-pub(super) async fn spawn(opts: SqliteConnectOptions, pool: SqlitePool) -> sqlx::Result<()> {
+/// It also measures the free space under the database at each tick ([`Space`]).
+pub(super) async fn spawn(opts: SqliteConnectOptions, pool: SqlitePool, space: Arc<Space>) -> sqlx::Result<()> {
     let mut conn = opts.connect().await?;
     tokio::spawn(async move {
         let mut tick = tokio::time::interval(EVERY);
@@ -24,6 +28,7 @@ pub(super) async fn spawn(opts: SqliteConnectOptions, pool: SqlitePool) -> sqlx:
             if pool.is_closed() {
                 break;
             }
+            space.refresh();
             if let Err(e) = sqlx::query("PRAGMA wal_checkpoint(PASSIVE)").execute(&mut conn).await {
                 tracing::warn!("WAL checkpoint failed (will retry): {e}");
             }

@@ -1,0 +1,110 @@
+//! A full disk under the database: below `--min-free-mb` the coordinator refuses new
+//! campaigns, new leases and results with a clear RESOURCE_EXHAUSTED error, keeps the
+//! campaign alive (heartbeats go on: no lease expires), loses nothing it acknowledged,
+//! and resumes by itself once space returns — on a real tmpfs the test mounts (root;
+//! skipped with a message otherwise). The results equal an undisturbed `coordctl run`.
+
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+use goodbody_tests::*;
+
+const CAMPAIGN: &str = "name = \"df\"\nseed = 4\n[sim]\nsteps = 1500\n[noop]\ncount = 200\nmillis = 150\n\
+                        [sweep]\nsensor_points = 3\nweight_points = 5\ndesigns = [0, 13, 40]\n";
+
+/// A small tmpfs, unmounted when dropped (after everything declared later is dropped).
+struct Tmpfs(std::path::PathBuf);
+
+impl Tmpfs {
+    fn mount(dir: &Path, mib: u32) -> Self {
+        std::fs::create_dir_all(dir).unwrap();
+        let st = Command::new("mount").args(["-t", "tmpfs", "-o", &format!("size={mib}m"), "tmpfs", dir.to_str().unwrap()]).status().unwrap();
+        assert!(st.success(), "mount tmpfs at {}", dir.display());
+        Tmpfs(dir.to_path_buf())
+    }
+
+    fn free(&self) -> u64 {
+        let out = Command::new("df").args(["-B1", "--output=avail", self.0.to_str().unwrap()]).output().unwrap();
+        String::from_utf8_lossy(&out.stdout).lines().nth(1).unwrap().trim().parse().unwrap()
+    }
+}
+
+impl Drop for Tmpfs {
+    fn drop(&mut self) {
+        let _ = Command::new("umount").arg("-l").arg(&self.0).status();
+    }
+}
+
+#[test]
+fn a_full_disk_refuses_new_work_loses_nothing_and_resumes_when_space_returns() {
+    // SAFETY: geteuid has no preconditions.
+    if unsafe { libc::geteuid() } != 0 {
+        eprintln!("disk-full test skipped: mounting a tmpfs needs root");
+        return;
+    }
+    let s = Scratch::new("disk-full");
+    let disk = Tmpfs::mount(&s.path("disk"), 48);
+    let db = disk.0.join("c.db");
+    let log = s.path("coordinator.log");
+    let mut child = Command::new(bin("coordinator"))
+        .args(["--db", db.to_str().unwrap(), "--listen", "127.0.0.1:0", "--lease-ttl", "3s", "--min-free-mb", "16"])
+        .env("GOODBODY_LOG", "info")
+        .stdout(Stdio::piped())
+        .stderr(std::fs::File::create(&log).unwrap())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    std::io::BufRead::read_line(&mut std::io::BufReader::new(child.stdout.take().unwrap()), &mut line).unwrap();
+    let url = format!("http://{}", line.trim().strip_prefix("listening on ").unwrap());
+    struct Kill(std::process::Child);
+    impl Drop for Kill {
+        fn drop(&mut self) {
+            let _ = self.0.kill();
+            let _ = self.0.wait();
+        }
+    }
+    let coord = Kill(child);
+    let campaign = s.write("df.toml", CAMPAIGN);
+    coordctl_ok(&["submit", campaign.to_str().unwrap(), "--coordinator", &url]);
+    let mut workers: Vec<_> = (0..3).map(|_| worker(&url, &["--exit-when-idle"])).collect();
+    let done = || status(&url)["jobs"]["done"].as_u64().unwrap();
+    wait_for("the first results", Duration::from_secs(60), || (done() >= 20).then_some(()));
+    // Fill the disk to 8 MiB free (the floor is 16 MiB).
+    let filler = disk.0.join("filler");
+    let fill = disk.free().saturating_sub(8 << 20);
+    std::fs::write(&filler, vec![0u8; fill as usize]).unwrap();
+    let other = s.write("other.toml", "name = \"other\"\n[noop]\ncount = 5\nmillis = 1\n");
+    wait_for("the coordinator to see the disk nearly full", Duration::from_secs(10), || {
+        std::fs::read_to_string(&log).unwrap_or_default().contains("nearly full").then_some(())
+    });
+    let out = coordctl(&["submit", other.to_str().unwrap(), "--coordinator", &url]);
+    assert!(!out.status.success(), "a new campaign is refused on a full disk");
+    let refused = String::from_utf8_lossy(&out.stderr).to_string();
+    assert!(refused.contains("MiB free") && refused.contains("ResourceExhausted"), "a clear refusal: {refused}");
+    // Nothing is stored while the disk is full, and no healthy lease expires (3 s TTL).
+    std::thread::sleep(Duration::from_millis(500));
+    let held = status(&url);
+    std::thread::sleep(Duration::from_secs(8));
+    let still = status(&url);
+    assert_eq!(still["jobs"]["done"], held["jobs"]["done"], "no result is stored on a full disk");
+    assert_eq!(still["expirations"], 0, "heartbeats went on: {still}");
+    assert!(still["jobs"]["pending"].as_u64().unwrap() > 0, "there was work left to refuse: {still}");
+    // Space returns: the campaign finishes by itself.
+    std::fs::remove_file(&filler).unwrap();
+    wait_for("the campaign to finish", Duration::from_secs(120), || {
+        let st = status(&url);
+        (st["jobs"]["pending"] == 0 && st["jobs"]["leased"] == 0).then_some(())
+    });
+    for w in &mut workers {
+        assert!(wait_exit(w, Duration::from_secs(30)).success(), "workers neither crash nor give up");
+    }
+    let st = status(&url);
+    assert_eq!((st["jobs"]["done"].as_u64(), st["jobs"]["failed"].as_u64(), st["attempts"].as_u64()), (Some(203), Some(0), Some(0)), "{st}");
+    drop(coord);
+    let text = std::fs::read_to_string(&log).unwrap();
+    assert!(text.contains("nearly full") && text.contains("back"), "the coordinator said so in its log:\n{text}");
+    let doctor: serde_json::Value = serde_json::from_str(&coordctl_ok(&["doctor", "--db", db.to_str().unwrap(), "--json"])).unwrap();
+    assert_eq!((doctor["healthy"].as_bool(), doctor["results"].as_u64()), (Some(true), Some(203)), "{doctor}");
+    assert_eq!(export_all(&db), reference_export(&campaign, &s), "results equal an undisturbed run");
+}
