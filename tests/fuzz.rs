@@ -181,7 +181,9 @@ proptest! {
         let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
         rt.block_on(async {
             let store = Store::open(&s.path("f.db")).await.unwrap();
-            let c = Service { store: store.clone(), clock: Arc::new(SystemClock), policy: LeasePolicy::default(), metrics: Default::default() };
+            let policy = LeasePolicy::default();
+            let stall = Arc::new(goodbody_coordinator::stall::StallGate::new(&policy));
+            let c = Service { store: store.clone(), clock: Arc::new(SystemClock), policy, metrics: Default::default(), stall };
             // A campaign and a registered worker, so that many calls reach real state.
             apply(&c, Call::Submit("name = \"seed\"\n[noop]\ncount = 5\nmillis = 1\n".into())).await;
             apply(&c, Call::Register(1, 1, "w".into())).await;

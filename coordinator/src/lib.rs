@@ -10,5 +10,6 @@ pub mod metrics;
 pub mod records;
 pub mod server;
 pub mod slurm;
+pub mod stall;
 pub mod service;
 pub mod store;

@@ -32,6 +32,8 @@ pub struct Metrics {
     pub leases_granted: AtomicU64,
     /// Leases the reaper expired.
     pub leases_expired: AtomicU64,
+    /// Pauses of the coordinator process noticed (each gave live leases a grace window).
+    pub stalls: AtomicU64,
     /// Requests (or items of a request) refused by fencing.
     pub fenced: AtomicU64,
     /// SLURM commands the poller ran.
@@ -103,6 +105,7 @@ impl Metrics {
         for (name, help, v) in [
             ("goodbody_leases_granted_total", "Leases handed out.", &self.leases_granted),
             ("goodbody_leases_expired_total", "Leases expired by the reaper.", &self.leases_expired),
+            ("goodbody_stalls_total", "Pauses of the coordinator noticed (each gave live leases a grace window).", &self.stalls),
             ("goodbody_fenced_total", "Requests refused by lease fencing.", &self.fenced),
         ] {
             s.push_str(&format!("# HELP {name} {help}\n# TYPE {name} counter\n{name} {}\n", v.load(Ordering::Relaxed)));

@@ -23,6 +23,7 @@ use crate::error::CoordError;
 use crate::lease::{Clock, LeasePolicy};
 use crate::metrics::Metrics;
 use crate::service::Coordinator;
+use crate::stall::StallGate;
 use crate::store::Store;
 
 /// Largest request message accepted (checkpoints, results, campaign files).
@@ -102,7 +103,9 @@ pub async fn run(
         tracing::info!(leases = graced, "gave live leases a restart grace window");
     }
     let metrics = Arc::new(Metrics::default());
-    let coordinator = Coordinator { store: store.clone(), clock: clock.clone(), policy: config.policy, metrics: metrics.clone() };
+    let stall = Arc::new(StallGate::new(&config.policy));
+    let coordinator =
+        Coordinator { store: store.clone(), clock: clock.clone(), policy: config.policy, metrics: metrics.clone(), stall: stall.clone() };
     let (stop_tasks, stopping) = watch::channel(false);
     let mut tasks = Vec::new();
     if let Some(addr) = config.metrics {
@@ -115,7 +118,8 @@ pub async fn run(
     if let Some(every) = config.slurm_poll {
         tasks.push(tokio::spawn(crate::slurm::poll(store.clone(), clock.clone(), every, metrics.clone(), stopping.clone())));
     }
-    tasks.push(tokio::spawn(reap(store.clone(), clock.clone(), config.reap_interval, metrics.clone(), stopping)));
+    tasks.push(tokio::spawn(crate::stall::tick(stall.clone(), store.clone(), clock.clone(), config.policy, metrics.clone(), stopping.clone())));
+    tasks.push(tokio::spawn(reap(coordinator.clone(), config.reap_interval, stopping)));
     let auth = Auth::new(config.token.as_deref());
     let worker = WorkerServer::new(coordinator.clone()).max_decoding_message_size(MAX_MESSAGE_BYTES);
     let admin = AdminServer::new(coordinator).max_decoding_message_size(MAX_MESSAGE_BYTES).max_encoding_message_size(1 << 30);
@@ -138,14 +142,24 @@ pub async fn run(
 }
 
 /// Returns the jobs of expired leases to pending every `every`, until told to stop.
-async fn reap(store: Store, clock: Arc<dyn Clock>, every: Duration, metrics: Arc<Metrics>, mut stop: watch::Receiver<bool>) {
+/// It takes the time through the stall gate, so that after a pause of the process the
+/// leases' grace is granted before anything is reaped.
+async fn reap(c: Coordinator, every: Duration, mut stop: watch::Receiver<bool>) {
+    let (store, metrics) = (c.store.clone(), c.metrics.clone());
     let mut tick = tokio::time::interval(every);
     loop {
         tokio::select! {
             _ = tick.tick() => {}
             _ = stop.wait_for(|s| *s) => return,
         }
-        match store.reap(clock.now_ms()).await {
+        let now = match c.stall.now(c.clock.as_ref(), &store, &c.policy, &metrics).await {
+            Ok(now) => now,
+            Err(e) => {
+                tracing::warn!(error = %e, "lease reaper cannot take the time");
+                continue;
+            }
+        };
+        match store.reap(now).await {
             Ok(0) => {}
             Ok(n) => {
                 Metrics::add(&metrics.leases_expired, n);

@@ -15,6 +15,7 @@ use crate::error::CoordError;
 use crate::lease::{Clock, LeasePolicy};
 use crate::metrics::Metrics;
 use crate::records::{Completion, Selector};
+use crate::stall::StallGate;
 use crate::store::Store;
 
 /// Most leases one request may ask for or heartbeat.
@@ -35,11 +36,14 @@ pub struct Coordinator {
     pub policy: LeasePolicy,
     /// Counters and latencies.
     pub metrics: Arc<Metrics>,
+    /// The time as requests see it, with pauses of the process noticed.
+    pub stall: Arc<StallGate>,
 }
 
 impl Coordinator {
-    fn now(&self) -> i64 {
-        self.clock.now_ms()
+    /// The time of a request; after a pause of the process, first the leases' grace.
+    async fn now(&self) -> Result<i64, Status> {
+        Ok(self.stall.now(self.clock.as_ref(), &self.store, &self.policy, &self.metrics).await?)
     }
 
     fn alive_window(&self) -> i64 {
@@ -87,7 +91,7 @@ impl Worker for Coordinator {
         if r.threads == 0 || r.threads > 4096 {
             return Err(invalid(format!("threads must be 1..4096, got {}", r.threads)));
         }
-        let id = self.store.register_worker(&convert::registration_from(r), self.now()).await?;
+        let id = self.store.register_worker(&convert::registration_from(r), self.now().await?).await?;
         Ok(Response::new(pb::RegisterReply {
             worker_id: id,
             lease_ttl_ms: self.policy.ttl_ms as u64,
@@ -101,7 +105,7 @@ impl Worker for Coordinator {
         if r.max_leases as usize > MAX_LEASES_PER_REQUEST {
             return Err(invalid(format!("max_leases must be at most {MAX_LEASES_PER_REQUEST}")));
         }
-        let grants = self.store.acquire(r.worker_id, r.max_leases, r.remaining_seconds, &self.policy, self.now()).await?;
+        let grants = self.store.acquire(r.worker_id, r.max_leases, r.remaining_seconds, &self.policy, self.now().await?).await?;
         Metrics::add(&self.metrics.leases_granted, grants.len() as u64);
         let remaining_jobs = if grants.is_empty() { self.store.remaining_jobs().await? } else { u64::MAX };
         Ok(Response::new(pb::AcquireReply { leases: grants.into_iter().map(Into::into).collect(), remaining_jobs }))
@@ -113,7 +117,7 @@ impl Worker for Coordinator {
         if r.lease_ids.len() > MAX_LEASES_PER_REQUEST {
             return Err(invalid(format!("at most {MAX_LEASES_PER_REQUEST} leases per heartbeat")));
         }
-        let checks = self.store.heartbeat(r.worker_id, &r.lease_ids, &self.policy, self.now()).await?;
+        let checks = self.store.heartbeat(r.worker_id, &r.lease_ids, &self.policy, self.now().await?).await?;
         Metrics::add(&self.metrics.fenced, checks.iter().filter(|c| !c.valid).count() as u64);
         Ok(Response::new(pb::HeartbeatReply { leases: checks.into_iter().map(convert::lease_check_to).collect() }))
     }
@@ -127,7 +131,7 @@ impl Worker for Coordinator {
         if !(r.cpu_seconds.is_finite() && r.cpu_seconds >= 0.0) {
             return Err(invalid("cpu_seconds must be a finite number >= 0"));
         }
-        self.store.put_checkpoint(r.worker_id, r.lease_id, r.version, &r.data, r.cpu_seconds, self.now()).await?;
+        self.store.put_checkpoint(r.worker_id, r.lease_id, r.version, &r.data, r.cpu_seconds, self.now().await?).await?;
         Ok(Response::new(pb::Ack { duplicate: false }))
     }
 
@@ -136,7 +140,7 @@ impl Worker for Coordinator {
         let r = req.into_inner();
         let worker_id = r.worker_id;
         let c = completion(r)?;
-        let mut answers = self.store.complete_many(worker_id, vec![c], self.now()).await?;
+        let mut answers = self.store.complete_many(worker_id, vec![c], self.now().await?).await?;
         if matches!(answers.first(), Some(Err(CoordError::Fenced { .. }))) {
             Metrics::add(&self.metrics.fenced, 1);
         }
@@ -170,7 +174,7 @@ impl Worker for Coordinator {
             }
         }
         let leases: Vec<u64> = valid.iter().map(|c| c.lease_id).collect();
-        let stored = self.store.complete_many(worker_id, valid, self.now()).await?;
+        let stored = self.store.complete_many(worker_id, valid, self.now().await?).await?;
         Metrics::add(&self.metrics.fenced, stored.iter().filter(|r| matches!(r, Err(CoordError::Fenced { .. }))).count() as u64);
         let mut stored = leases.into_iter().zip(stored);
         let items = answers
@@ -193,7 +197,7 @@ impl Worker for Coordinator {
             Some(Reason::Panic) => Reason::Panic,
             Some(other) => return Err(invalid(format!("a job fails with app_error or panic, not {other}"))),
         };
-        self.store.fail(r.worker_id, r.lease_id, reason, &r.error, self.now()).await?;
+        self.store.fail(r.worker_id, r.lease_id, reason, &r.error, self.now().await?).await?;
         Ok(Response::new(pb::Ack { duplicate: false }))
     }
 
@@ -209,7 +213,7 @@ impl Worker for Coordinator {
             Ok(pb::ReleaseReason::Shutdown) => Reason::Timeout,
             _ => return Err(invalid(format!("a release names its reason, preempted or shutdown (got number {})", r.reason))),
         };
-        self.store.release(r.worker_id, &r.lease_ids, reason, self.now()).await?;
+        self.store.release(r.worker_id, &r.lease_ids, reason, self.now().await?).await?;
         Ok(Response::new(pb::Ack { duplicate: false }))
     }
 }
@@ -224,14 +228,14 @@ impl Admin for Coordinator {
         }
         let source = if r.source.is_empty() { "campaign".to_string() } else { r.source };
         let campaign = goodbody_common::campaign::parse(&r.campaign_toml, &source).map_err(|e| invalid(e.to_string()))?;
-        let summary = self.store.submit(&campaign, &r.campaign_toml, self.now()).await?;
+        let summary = self.store.submit(&campaign, &r.campaign_toml, self.now().await?).await?;
         Ok(Response::new(convert::submit_to(&summary)))
     }
 
     async fn status(&self, req: Request<pb::StatusRequest>) -> Result<Response<pb::StatusReply>, Status> {
         let _timer = self.metrics.time("status");
         let by = convert::group_by_from(req.into_inner().by)?;
-        let s = self.store.status(by, self.alive_window(), self.now()).await?;
+        let s = self.store.status(by, self.alive_window(), self.now().await?).await?;
         Ok(Response::new(convert::status_to(&s)))
     }
 
@@ -239,7 +243,7 @@ impl Admin for Coordinator {
         let _timer = self.metrics.time("resubmit");
         let r = req.into_inner();
         let sel = convert::selector_from(r.failed, r.job_ids, r.phase, r.reason)?;
-        let ids = self.store.resubmit(&sel, r.dry_run, self.now()).await?;
+        let ids = self.store.resubmit(&sel, r.dry_run, self.now().await?).await?;
         Ok(Response::new(pb::ResubmitReply { job_ids: ids }))
     }
 
@@ -252,7 +256,7 @@ impl Admin for Coordinator {
 
     async fn workers(&self, _req: Request<pb::WorkersRequest>) -> Result<Response<pb::WorkersReply>, Status> {
         let _timer = self.metrics.time("workers");
-        let w = self.store.workers(self.alive_window(), self.now()).await?;
+        let w = self.store.workers(self.alive_window(), self.now().await?).await?;
         Ok(Response::new(pb::WorkersReply { workers: w.into_iter().map(convert::worker_to).collect() }))
     }
 
@@ -263,7 +267,7 @@ impl Admin for Coordinator {
         if sel == Selector::Failed {
             return Err(invalid("cancel takes job ids or a phase"));
         }
-        let ids = self.store.cancel(&sel, self.now()).await?;
+        let ids = self.store.cancel(&sel, self.now().await?).await?;
         Ok(Response::new(pb::CancelReply { job_ids: ids }))
     }
 
@@ -281,13 +285,13 @@ impl Admin for Coordinator {
         }
         let stale_ms = i64::try_from(r.stale_ms).ok().filter(|s| (1_000..=86_400_000).contains(s));
         let stale_ms = stale_ms.ok_or_else(|| invalid(format!("stale_ms must be 1,000..86,400,000, got {}", r.stale_ms)))?;
-        let epoch = self.store.claim_allocator(&r.holder, stale_ms, r.take_over, self.now()).await?;
+        let epoch = self.store.claim_allocator(&r.holder, stale_ms, r.take_over, self.now().await?).await?;
         Ok(Response::new(pb::AllocatorClaimReply { epoch }))
     }
 
     async fn allocator_view(&self, req: Request<pb::AllocatorViewRequest>) -> Result<Response<pb::AllocatorViewReply>, Status> {
         let _timer = self.metrics.time("allocator_view");
-        let v = self.store.allocator_view(req.into_inner().epoch, self.now()).await?;
+        let v = self.store.allocator_view(req.into_inner().epoch, self.now().await?).await?;
         Ok(Response::new(convert::allocator_view_to(v)))
     }
 
@@ -298,7 +302,7 @@ impl Admin for Coordinator {
         if a.slurm_job_id.len() > 64 || a.message.len() > 4096 {
             return Err(invalid("an allocation's SLURM job id is at most 64 bytes and its message at most 4096"));
         }
-        let stored = self.store.put_allocation(r.epoch, &a, self.now()).await?;
+        let stored = self.store.put_allocation(r.epoch, &a, self.now().await?).await?;
         Ok(Response::new(convert::allocation_to(stored)))
     }
 
