@@ -1,0 +1,119 @@
+//! Hosts for the fault tests between machines: network namespaces on this machine, one
+//! for the coordinator and one per group of workers, each group joined to the
+//! coordinator's namespace by its own veth pair (coordinator side `10.231.K.1`, group
+//! side `10.231.K.2`). No route leads out of them. A partition is a link taken down on
+//! the coordinator's side (the machines have neither netem nor iptables): packets are
+//! dropped, connections hang instead of being refused, as behind a failed switch.
+//!
+//! Everything is removed when the [`Hosts`] value is dropped, on every exit path
+//! including a failed assertion; it needs root (`Hosts::available` says why not).
+
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicU32, Ordering};
+
+fn ip(args: &[&str]) {
+    let out = Command::new("ip").args(args).output().unwrap_or_else(|e| panic!("ip: {e}"));
+    assert!(out.status.success(), "ip {args:?}: {}", String::from_utf8_lossy(&out.stderr));
+}
+
+/// The namespaces of one test.
+pub struct Hosts {
+    prefix: String,
+    groups: u32,
+}
+
+impl Hosts {
+    /// Whether the namespaces can be made here (root and `ip`); why not otherwise.
+    pub fn available() -> Result<(), String> {
+        // SAFETY: geteuid has no preconditions.
+        if unsafe { libc::geteuid() } != 0 {
+            return Err("needs root (network namespaces)".into());
+        }
+        match Command::new("ip").args(["netns", "list"]).output() {
+            Ok(o) if o.status.success() => Ok(()),
+            _ => Err("needs `ip netns` (iproute2)".into()),
+        }
+    }
+
+    /// A coordinator host and `groups` worker hosts.
+    pub fn up(groups: u32) -> Self {
+        static N: AtomicU32 = AtomicU32::new(0);
+        let prefix = format!("gb{}{}", std::process::id() % 100_000, N.fetch_add(1, Ordering::Relaxed));
+        let h = Hosts { prefix, groups };
+        let c = h.coordinator_ns();
+        ip(&["netns", "add", &c]);
+        ip(&["-n", &c, "link", "set", "lo", "up"]);
+        for k in 1..=groups {
+            let w = h.group_ns(k);
+            ip(&["netns", "add", &w]);
+            ip(&["-n", &w, "link", "set", "lo", "up"]);
+            let (a, b) = (format!("{}c{k}", h.prefix), format!("{}w{k}", h.prefix));
+            ip(&["link", "add", &a, "netns", &c, "type", "veth", "peer", "name", &b, "netns", &w]);
+            ip(&["-n", &c, "addr", "add", &format!("10.231.{k}.1/24"), "dev", &a]);
+            ip(&["-n", &w, "addr", "add", &format!("10.231.{k}.2/24"), "dev", &b]);
+            ip(&["-n", &c, "link", "set", &a, "up"]);
+            ip(&["-n", &w, "link", "set", &b, "up"]);
+        }
+        h
+    }
+
+    /// The coordinator's namespace.
+    pub fn coordinator_ns(&self) -> String {
+        format!("{}c", self.prefix)
+    }
+
+    /// Worker group `k`'s namespace (1-based).
+    pub fn group_ns(&self, k: u32) -> String {
+        format!("{}w{k}", self.prefix)
+    }
+
+    /// The coordinator's address as group `k` reaches it.
+    pub fn coordinator_ip(&self, k: u32) -> String {
+        format!("10.231.{k}.1")
+    }
+
+    /// Takes group `k`'s link down (a partition) or brings it up again (healing).
+    pub fn link(&self, k: u32, up: bool) {
+        ip(&["-n", &self.coordinator_ns(), "link", "set", &format!("{}c{k}", self.prefix), if up { "up" } else { "down" }]);
+    }
+
+    /// A command run inside namespace `ns`.
+    pub fn command(ns: &str, program: &Path) -> Command {
+        let mut c = Command::new("ip");
+        c.args(["netns", "exec", ns]).arg(program);
+        c
+    }
+
+    /// Starts a process inside `ns` (`ip netns exec` execs it: the child is the program).
+    pub fn spawn(ns: &str, program: &Path, args: &[&str], log: &Path) -> Child {
+        Self::command(ns, program)
+            .args(args)
+            .env("GOODBODY_LOG", "info")
+            .stdout(Stdio::piped())
+            .stderr(std::fs::File::create(log).unwrap())
+            .spawn()
+            .unwrap_or_else(|e| panic!("start {} in {ns}: {e}", program.display()))
+    }
+}
+
+impl Drop for Hosts {
+    fn drop(&mut self) {
+        // Deleting a namespace deletes its end of every veth pair, and so the pair.
+        for k in 1..=self.groups {
+            let _ = Command::new("ip").args(["netns", "del", &self.group_ns(k)]).output();
+        }
+        let _ = Command::new("ip").args(["netns", "del", &self.coordinator_ns()]).output();
+    }
+}
+
+/// CPU seconds (user + system) a process has used, from `/proc/PID/stat`.
+pub fn cpu_seconds(pid: u32) -> f64 {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
+    let after = stat.rsplit_once(')').map(|(_, r)| r).unwrap_or("");
+    let f: Vec<&str> = after.split_whitespace().collect();
+    // Fields 14 and 15 (utime, stime), counted from 1 with the command as field 2.
+    let ticks: f64 = [11, 12].iter().filter_map(|i| f.get(*i)?.parse::<f64>().ok()).sum();
+    // SAFETY: sysconf has no preconditions.
+    ticks / unsafe { libc::sysconf(libc::_SC_CLK_TCK) } as f64
+}

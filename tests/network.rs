@@ -1,0 +1,183 @@
+//! Faults between hosts, across real network namespaces (`hosts.rs`).
+//!
+//! A worker group cut off from the coordinator for four lease TTLs, then healed: the link is taken down, so its connections hang
+//! rather than fail. Its leases expire and are re-leased to the other group; its late
+//! results are refused by fencing (never stored twice); its worker neither crashes nor
+//! spins while cut off, and rejoins and takes new work once healed. Every job is done
+//! exactly once and the results equal an undisturbed `coordctl run`.
+//!
+//! The coordinator's host vanishing: every link down and the process SIGKILLed while
+//! workers hold jobs; it comes back on the same database after a while. The workers
+//! keep computing, reconnect with bounded backoff, deliver what they kept, and the
+//! campaign finishes with every job done exactly once and the same results.
+
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use goodbody_tests::hosts::{cpu_seconds, Hosts};
+use goodbody_tests::*;
+
+const CAMPAIGN: &str = "name = \"part\"\nseed = 9\n[sim]\nsteps = 1500\n[noop]\ncount = 36\nmillis = 2500\n\
+                        [sweep]\nsensor_points = 3\nweight_points = 5\ndesigns = [0, 13, 40]\n";
+
+struct Proc(std::process::Child);
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn in_ns(ns: &str, args: &[&str]) -> String {
+    let out = Hosts::command(ns, &bin("coordctl")).args(args).env("GOODBODY_LOG", "warn").output().unwrap();
+    assert!(out.status.success(), "coordctl {args:?} in {ns}: {}", String::from_utf8_lossy(&out.stderr));
+    String::from_utf8(out.stdout).unwrap()
+}
+
+#[test]
+fn a_partitioned_worker_group_is_fenced_neither_crashes_nor_spins_and_rejoins() {
+    if let Err(why) = Hosts::available() {
+        eprintln!("partition test skipped: {why}");
+        return;
+    }
+    let s = Scratch::new("partition");
+    let hosts = Hosts::up(2);
+    let token = s.write("token", "partition-token\n");
+    let tok = token.to_str().unwrap();
+    let db = s.path("c.db");
+    let c = hosts.coordinator_ns();
+    let mut coord = Proc(Hosts::spawn(
+        &c,
+        &bin("coordinator"),
+        &["--db", db.to_str().unwrap(), "--listen", "0.0.0.0:0", "--token-file", tok, "--lease-ttl", "2s", "--restart-grace", "3s"],
+        &s.path("coordinator.log"),
+    ));
+    let mut line = String::new();
+    std::io::BufRead::read_line(&mut std::io::BufReader::new(coord.0.stdout.take().unwrap()), &mut line).unwrap();
+    let port = line.trim().rsplit(':').next().unwrap().to_string();
+    let local = format!("http://127.0.0.1:{port}");
+    let campaign = s.write("part.toml", CAMPAIGN);
+    in_ns(&c, &["submit", campaign.to_str().unwrap(), "--coordinator", &local, "--token-file", tok]);
+    let start_worker = |k: u32| {
+        let url = format!("http://{}:{port}", hosts.coordinator_ip(k));
+        let args = ["--coordinator", url.as_str(), "--token-file", tok, "--threads", "3", "--exit-when-idle", "--checkpoint-every", "1s"];
+        Proc(Hosts::spawn(&hosts.group_ns(k), &bin("worker"), &args, &s.path(&format!("worker{k}.log"))))
+    };
+    let mut w1 = start_worker(1);
+    let mut w2 = start_worker(2);
+    let status = || -> serde_json::Value { serde_json::from_str(&in_ns(&c, &["status", "--coordinator", &local, "--token-file", tok, "--json"])).unwrap() };
+    let worker_of = |pid: u32| -> serde_json::Value {
+        let w: serde_json::Value = serde_json::from_str(&in_ns(&c, &["workers", "--coordinator", &local, "--token-file", tok, "--json"])).unwrap();
+        w.as_array().unwrap().iter().find(|w| w["registration"]["pid"] == pid).cloned().unwrap_or_default()
+    };
+    wait_for("group 1's worker to hold jobs", Duration::from_secs(60), || (worker_of(w1.0.id())["leases"].as_u64().unwrap_or(0) > 0).then_some(()));
+    let w1_id = worker_of(w1.0.id())["worker_id"].as_u64().unwrap();
+
+    // Cut group 1 off for four TTLs.
+    hosts.link(1, false);
+    let cpu_before = cpu_seconds(w1.0.id());
+    let cut = Instant::now();
+    std::thread::sleep(Duration::from_secs(8));
+    let during = status();
+    let cpu_cut = cpu_seconds(w1.0.id()) - cpu_before;
+    assert!(w1.0.try_wait().unwrap().is_none(), "the cut-off worker is still running");
+    assert!(during["expirations"].as_u64().unwrap() >= 1, "its leases expired: {during}");
+    assert!(cpu_cut < 1.0, "the cut-off worker does not spin: {cpu_cut:.2} CPU-s in {:?}", cut.elapsed());
+    let healed_ms = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().as_millis() as i64;
+    hosts.link(1, true);
+
+    wait_for("the campaign to finish", Duration::from_secs(180), || {
+        let st = status();
+        (st["jobs"]["pending"] == 0 && st["jobs"]["leased"] == 0).then_some(())
+    });
+    assert!(wait_exit(&mut w1.0, Duration::from_secs(60)).success(), "group 1's worker ends cleanly");
+    assert!(wait_exit(&mut w2.0, Duration::from_secs(60)).success());
+    let st = status();
+    assert_eq!((st["jobs"]["done"].as_u64(), st["jobs"]["failed"].as_u64(), st["attempts"].as_u64()), (Some(39), Some(0), Some(0)), "{st}");
+    // It rejoined: it was granted leases after the link came back.
+    let mut after_heal = 0;
+    for id in 1..=39 {
+        let h: serde_json::Value = serde_json::from_str(&in_ns(&c, &["jobs", "show", &id.to_string(), "--coordinator", &local, "--token-file", tok, "--json"])).unwrap();
+        after_heal += h["history"].as_array().unwrap().iter().filter(|a| a["worker_id"] == w1_id && a["granted_ms"].as_i64().unwrap() > healed_ms).count();
+    }
+    assert!(after_heal >= 1, "group 1's worker took new work after healing");
+    let log1 = std::fs::read_to_string(s.path("worker1.log")).unwrap();
+    drop(coord);
+    // Every job once, and nothing inconsistent in the file.
+    let doctor: serde_json::Value = serde_json::from_str(&coordctl_ok(&["doctor", "--db", db.to_str().unwrap(), "--json"])).unwrap();
+    assert_eq!((doctor["healthy"].as_bool(), doctor["results"].as_u64()), (Some(true), Some(39)), "{doctor}");
+    eprintln!(
+        "partition: {} leases expired, group 1's worker used {cpu_cut:.2} CPU-s while cut off, {after_heal} leases after healing, {} results refused by fencing",
+        during["expirations"],
+        log1.matches("refused a result").count()
+    );
+    // The undisturbed run: the same campaign, its noop jobs (not exported) without the wait.
+    let reference = s.write("reference.toml", &CAMPAIGN.replace("millis = 2500", "millis = 1"));
+    assert_eq!(export_all(&db), reference_export(Path::new(&reference), &s), "results equal an undisturbed run");
+    drop(hosts);
+}
+
+#[test]
+fn workers_outlive_a_vanished_coordinator_host_and_deliver_what_they_kept() {
+    if let Err(why) = Hosts::available() {
+        eprintln!("vanished-host test skipped: {why}");
+        return;
+    }
+    let s = Scratch::new("vanish");
+    let hosts = Hosts::up(2);
+    let token = s.write("token", "vanish-token\n");
+    let tok = token.to_str().unwrap();
+    let db = s.path("c.db");
+    let c = hosts.coordinator_ns();
+    let start = |port: &str| {
+        let listen = format!("0.0.0.0:{port}");
+        let args = ["--db", db.to_str().unwrap(), "--listen", listen.as_str(), "--token-file", tok, "--lease-ttl", "3s", "--restart-grace", "10s"];
+        let mut p = Proc(Hosts::spawn(&c, &bin("coordinator"), &args, &s.path(&format!("coordinator-{port}.log"))));
+        let mut line = String::new();
+        std::io::BufRead::read_line(&mut std::io::BufReader::new(p.0.stdout.take().unwrap()), &mut line).unwrap();
+        let port = line.trim().rsplit(':').next().unwrap().to_string();
+        (p, port)
+    };
+    let (mut coord, port) = start("0");
+    let local = format!("http://127.0.0.1:{port}");
+    let campaign = s.write("vanish.toml", &CAMPAIGN.replace("\"part\"", "\"vanish\""));
+    in_ns(&c, &["submit", campaign.to_str().unwrap(), "--coordinator", &local, "--token-file", tok]);
+    let workers: Vec<Proc> = (1..=2)
+        .map(|k| {
+            let url = format!("http://{}:{port}", hosts.coordinator_ip(k));
+            let args = ["--coordinator", url.as_str(), "--token-file", tok, "--threads", "3", "--exit-when-idle", "--checkpoint-every", "1s"];
+            Proc(Hosts::spawn(&hosts.group_ns(k), &bin("worker"), &args, &s.path(&format!("vworker{k}.log"))))
+        })
+        .collect();
+    let status = || -> Option<serde_json::Value> {
+        let out = Hosts::command(&c, &bin("coordctl")).args(["status", "--coordinator", &local, "--token-file", tok, "--json"]).output().ok()?;
+        serde_json::from_slice(&out.stdout).ok()
+    };
+    wait_for("jobs leased on both hosts", Duration::from_secs(60), || (status()?["jobs"]["leased"].as_u64()? >= 6).then_some(()));
+    // The host vanishes: links first (no FIN, no RST reaches the workers), then the process.
+    hosts.link(1, false);
+    hosts.link(2, false);
+    coord.0.kill().unwrap();
+    let _ = coord.0.wait();
+    std::thread::sleep(Duration::from_secs(6));
+    let (_coord2, _) = start(&port);
+    hosts.link(1, true);
+    hosts.link(2, true);
+    wait_for("the campaign to finish after the host came back", Duration::from_secs(180), || {
+        let st = status()?;
+        (st["jobs"]["pending"] == 0 && st["jobs"]["leased"] == 0).then_some(())
+    });
+    for mut w in workers {
+        assert!(wait_exit(&mut w.0, Duration::from_secs(60)).success(), "the workers end cleanly");
+    }
+    let st = status().unwrap();
+    assert_eq!((st["jobs"]["done"].as_u64(), st["jobs"]["failed"].as_u64(), st["attempts"].as_u64()), (Some(39), Some(0), Some(0)), "{st}");
+    drop(_coord2);
+    let doctor: serde_json::Value = serde_json::from_str(&coordctl_ok(&["doctor", "--db", db.to_str().unwrap(), "--json"])).unwrap();
+    assert_eq!((doctor["healthy"].as_bool(), doctor["results"].as_u64()), (Some(true), Some(39)), "{doctor}");
+    eprintln!("vanished host: {} leases expired, {} preemptions after the restart", st["expirations"], st["preemptions"]);
+    let reference = s.write("reference.toml", &CAMPAIGN.replace("\"part\"", "\"vanish\"").replace("millis = 2500", "millis = 1"));
+    assert_eq!(export_all(&db), reference_export(Path::new(&reference), &s), "results equal an undisturbed run");
+    drop(hosts);
+}
