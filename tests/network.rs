@@ -6,6 +6,10 @@
 //! spins while cut off, and rejoins and takes new work once healed. Every job is done
 //! exactly once and the results equal an undisturbed `coordctl run`.
 //!
+//! Flapping links: each group's link goes down and up every few seconds (asymmetric:
+//! the two groups out of step, one down longer than a TTL at times) for a minute while
+//! the campaign runs; it finishes with every job once and the same results.
+//!
 //! The coordinator's host vanishing: every link down and the process SIGKILLed while
 //! workers hold jobs; it comes back on the same database after a while. The workers
 //! keep computing, reconnect with bounded backoff, deliver what they kept, and the
@@ -178,6 +182,70 @@ fn workers_outlive_a_vanished_coordinator_host_and_deliver_what_they_kept() {
     assert_eq!((doctor["healthy"].as_bool(), doctor["results"].as_u64()), (Some(true), Some(39)), "{doctor}");
     eprintln!("vanished host: {} leases expired, {} preemptions after the restart", st["expirations"], st["preemptions"]);
     let reference = s.write("reference.toml", &CAMPAIGN.replace("\"part\"", "\"vanish\"").replace("millis = 2500", "millis = 1"));
+    assert_eq!(export_all(&db), reference_export(Path::new(&reference), &s), "results equal an undisturbed run");
+    drop(hosts);
+}
+
+#[test]
+fn a_campaign_finishes_exactly_once_through_a_minute_of_flapping_links() {
+    if let Err(why) = Hosts::available() {
+        eprintln!("flapping test skipped: {why}");
+        return;
+    }
+    let s = Scratch::new("flap");
+    let hosts = Hosts::up(2);
+    let token = s.write("token", "flap-token\n");
+    let tok = token.to_str().unwrap();
+    let db = s.path("c.db");
+    let c = hosts.coordinator_ns();
+    let mut coord = Proc(Hosts::spawn(
+        &c,
+        &bin("coordinator"),
+        &["--db", db.to_str().unwrap(), "--listen", "0.0.0.0:0", "--token-file", tok, "--lease-ttl", "2s", "--restart-grace", "3s"],
+        &s.path("coordinator.log"),
+    ));
+    let mut line = String::new();
+    std::io::BufRead::read_line(&mut std::io::BufReader::new(coord.0.stdout.take().unwrap()), &mut line).unwrap();
+    let port = line.trim().rsplit(':').next().unwrap().to_string();
+    let local = format!("http://127.0.0.1:{port}");
+    // Enough work for the minute: 60 noop jobs of 2.5 s on 6 slots, and the sweep.
+    let text = CAMPAIGN.replace("\"part\"", "\"flap\"").replace("count = 36", "count = 60");
+    let campaign = s.write("flap.toml", &text);
+    in_ns(&c, &["submit", campaign.to_str().unwrap(), "--coordinator", &local, "--token-file", tok]);
+    let workers: Vec<Proc> = (1..=2)
+        .map(|k| {
+            let url = format!("http://{}:{port}", hosts.coordinator_ip(k));
+            let args = ["--coordinator", url.as_str(), "--token-file", tok, "--threads", "3", "--exit-when-idle", "--checkpoint-every", "1s"];
+            Proc(Hosts::spawn(&hosts.group_ns(k), &bin("worker"), &args, &s.path(&format!("fworker{k}.log"))))
+        })
+        .collect();
+    // A minute of flapping, on a fixed schedule: group 1 down 3 s of every 5, group 2 down
+    // 1 s of every 2, and both down together at times.
+    let began = Instant::now();
+    let mut t = 0u64;
+    while began.elapsed() < Duration::from_secs(60) {
+        hosts.link(1, t % 5 >= 3);
+        hosts.link(2, t % 2 == 1);
+        std::thread::sleep(Duration::from_secs(1));
+        t += 1;
+    }
+    hosts.link(1, true);
+    hosts.link(2, true);
+    let status = || -> serde_json::Value { serde_json::from_str(&in_ns(&c, &["status", "--coordinator", &local, "--token-file", tok, "--json"])).unwrap() };
+    wait_for("the campaign to finish after the flapping", Duration::from_secs(180), || {
+        let st = status();
+        (st["jobs"]["pending"] == 0 && st["jobs"]["leased"] == 0).then_some(())
+    });
+    for mut w in workers {
+        assert!(wait_exit(&mut w.0, Duration::from_secs(60)).success(), "the workers end cleanly");
+    }
+    let st = status();
+    assert_eq!((st["jobs"]["done"].as_u64(), st["jobs"]["failed"].as_u64(), st["attempts"].as_u64()), (Some(63), Some(0), Some(0)), "{st}");
+    drop(coord);
+    let doctor: serde_json::Value = serde_json::from_str(&coordctl_ok(&["doctor", "--db", db.to_str().unwrap(), "--json"])).unwrap();
+    assert_eq!((doctor["healthy"].as_bool(), doctor["results"].as_u64()), (Some(true), Some(63)), "{doctor}");
+    eprintln!("flapping: {} leases expired, {} s of campaign", st["expirations"], began.elapsed().as_secs());
+    let reference = s.write("reference.toml", &text.replace("millis = 2500", "millis = 1"));
     assert_eq!(export_all(&db), reference_export(Path::new(&reference), &s), "results equal an undisturbed run");
     drop(hosts);
 }
