@@ -10,6 +10,7 @@ use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 pub mod hosts;
+pub mod proxy;
 pub mod slurm_cluster;
 
 pub use goodbody_test_support::{json, noop_campaign, noop_output, rt, Scratch};

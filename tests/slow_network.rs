@@ -1,0 +1,93 @@
+//! Latency, black holes and resets between a worker and the coordinator, through the
+//! harness's fault proxy (`proxy.rs`): 200 ms added to every chunk both ways; a proxy that
+//! accepts and never answers for five TTLs (every worker RPC has a deadline — 5 s per
+//! call, 5 s to connect — so none waits forever, and the worker neither spins nor dies);
+//! connections reset mid-stream every second for 15 s. Each campaign finishes with every
+//! job done once and results equal to an undisturbed run.
+
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use goodbody_tests::hosts::cpu_seconds;
+use goodbody_tests::proxy::{Mode, Proxy};
+use goodbody_tests::*;
+
+const CAMPAIGN: &str = "name = \"slow\"\nseed = 12\n[sim]\nsteps = 1500\n[noop]\ncount = 24\nmillis = 1500\n\
+                        [sweep]\nsensor_points = 3\nweight_points = 5\ndesigns = [0, 13, 40]\n";
+
+/// Runs the campaign with one worker through the proxy and one direct (if `direct`),
+/// applying `faults` once the proxied worker holds jobs; checks the outcome.
+fn run(name: &str, direct: bool, faults: impl FnOnce(&Proxy, &std::process::Child, &str)) {
+    let s = Scratch::new(name);
+    let db = s.path("c.db");
+    let coord = Coordinator::start(&db, &["--lease-ttl", "2s", "--restart-grace", "3s"]);
+    let url = coord.url();
+    let proxy = Proxy::start(coord.addr.parse().unwrap());
+    let text = CAMPAIGN.replace("\"slow\"", &format!("\"{name}\""));
+    let campaign = s.write("c.toml", &text);
+    coordctl_ok(&["submit", campaign.to_str().unwrap(), "--coordinator", &url]);
+    let via = format!("http://{}", proxy.addr);
+    let mut proxied = worker(&via, &["--exit-when-idle"]);
+    let mut others = Vec::new();
+    if direct {
+        others.push(worker(&url, &["--exit-when-idle"]));
+    }
+    wait_for("the proxied worker to hold a job", Duration::from_secs(60), || {
+        let w: serde_json::Value = serde_json::from_str(&coordctl_ok(&["workers", "--coordinator", &url, "--json"])).unwrap();
+        w.as_array().unwrap().iter().any(|w| w["registration"]["pid"] == proxied.id() && w["leases"].as_u64().unwrap_or(0) > 0).then_some(())
+    });
+    faults(&proxy, &proxied, &url);
+    proxy.set(Mode::Pass);
+    wait_for("the campaign to finish", Duration::from_secs(180), || {
+        let st = status(&url);
+        (st["jobs"]["pending"] == 0 && st["jobs"]["leased"] == 0).then_some(())
+    });
+    assert!(wait_exit(&mut proxied, Duration::from_secs(60)).success(), "the proxied worker ends cleanly");
+    for w in &mut others {
+        assert!(wait_exit(w, Duration::from_secs(60)).success());
+    }
+    let st = status(&url);
+    assert_eq!((st["jobs"]["done"].as_u64(), st["jobs"]["failed"].as_u64(), st["attempts"].as_u64()), (Some(27), Some(0), Some(0)), "{st}");
+    eprintln!("{name}: {} leases expired", st["expirations"]);
+    drop(coord);
+    let doctor: serde_json::Value = serde_json::from_str(&coordctl_ok(&["doctor", "--db", db.to_str().unwrap(), "--json"])).unwrap();
+    assert_eq!((doctor["healthy"].as_bool(), doctor["results"].as_u64()), (Some(true), Some(27)), "{doctor}");
+    let reference = s.write("reference.toml", &text.replace("millis = 1500", "millis = 1"));
+    assert_eq!(export_all(&db), reference_export(Path::new(&reference), &s), "results equal an undisturbed run");
+}
+
+#[test]
+fn a_campaign_finishes_through_200_ms_of_added_latency() {
+    run("latency", false, |proxy, _, _| proxy.set(Mode::Delay(Duration::from_millis(200))));
+}
+
+#[test]
+fn a_proxy_that_accepts_and_never_answers_stalls_no_rpc_forever() {
+    run("blackhole", true, |proxy, proxied, url| {
+        proxy.set(Mode::BlackHole);
+        let cpu = cpu_seconds(proxied.id());
+        let began = Instant::now();
+        std::thread::sleep(Duration::from_secs(10));
+        let used = cpu_seconds(proxied.id()) - cpu;
+        let st = status(url);
+        assert!(st["expirations"].as_u64().unwrap() >= 1, "the silent worker's leases expired: {st}");
+        assert!(used < 1.0, "the worker behind the black hole does not spin: {used:.2} CPU-s in {:?}", began.elapsed());
+        let log_alive = std::fs::read_to_string(format!("/proc/{}/stat", proxied.id())).is_ok();
+        assert!(log_alive, "it is still running");
+        assert!(Proxy::swallowed() > 0, "the black hole swallowed the worker's requests");
+    });
+}
+
+#[test]
+fn connections_reset_mid_stream_lose_and_duplicate_nothing() {
+    run("resets", true, |proxy, _, _| {
+        let began = Instant::now();
+        while began.elapsed() < Duration::from_secs(15) {
+            proxy.set(Mode::Reset);
+            std::thread::sleep(Duration::from_millis(300));
+            proxy.set(Mode::Pass);
+            std::thread::sleep(Duration::from_millis(700));
+        }
+        assert!(Proxy::resets() > 0, "connections were reset");
+    });
+}
