@@ -92,6 +92,7 @@ fn a_full_disk_refuses_new_work_loses_nothing_and_resumes_when_space_returns() {
     assert!(still["jobs"]["pending"].as_u64().unwrap() > 0, "there was work left to refuse: {still}");
     // Space returns: the campaign finishes by itself.
     std::fs::remove_file(&filler).unwrap();
+    let freed_ms = unix_ms();
     wait_for("the campaign to finish", Duration::from_secs(120), || {
         let st = status(&url);
         (st["jobs"]["pending"] == 0 && st["jobs"]["leased"] == 0).then_some(())
@@ -104,6 +105,8 @@ fn a_full_disk_refuses_new_work_loses_nothing_and_resumes_when_space_returns() {
     drop(coord);
     let text = std::fs::read_to_string(&log).unwrap();
     assert!(text.contains("nearly full") && text.contains("back"), "the coordinator said so in its log:\n{text}");
+    let (reruns, wasted, first) = fault_figures(&db, freed_ms);
+    eprintln!("FIGURES disk full: jobs re-run {reruns}, CPU-s lost {wasted:.1}, first result {} ms after space returned", first.map_or(-1, |t| t - freed_ms));
     let doctor: serde_json::Value = serde_json::from_str(&coordctl_ok(&["doctor", "--db", db.to_str().unwrap(), "--json"])).unwrap();
     assert_eq!((doctor["healthy"].as_bool(), doctor["results"].as_u64()), (Some(true), Some(203)), "{doctor}");
     assert_eq!(export_all(&db), reference_export(&campaign, &s), "results equal an undisturbed run");

@@ -263,3 +263,26 @@ millis = 100
 max_attempts = 3
 retry_backoff_ms = 100
 "#;
+
+/// What a fault cost a campaign, from its database once the coordinator is gone: leases
+/// granted beyond one per job (jobs re-run or resumed), CPU-seconds lost to expired
+/// leases, and the first result stored after `since_ms` (Unix ms), if any.
+pub fn fault_figures(db: &Path, since_ms: i64) -> (u64, f64, Option<i64>) {
+    use sqlx::Connection;
+    rt().block_on(async {
+        let opts = sqlx::sqlite::SqliteConnectOptions::new().filename(db).read_only(true);
+        let mut c = sqlx::sqlite::SqliteConnection::connect_with(&opts).await.unwrap();
+        let leases: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM leases").fetch_one(&mut c).await.unwrap();
+        let jobs: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM jobs").fetch_one(&mut c).await.unwrap();
+        let wasted: f64 = sqlx::query_scalar("SELECT COALESCE(SUM(wasted_seconds), 0.0) FROM jobs").fetch_one(&mut c).await.unwrap();
+        let first: Option<i64> =
+            sqlx::query_scalar("SELECT MIN(created_ms) FROM results WHERE created_ms > ?").bind(since_ms).fetch_one(&mut c).await.unwrap();
+        c.close().await.unwrap();
+        ((leases - jobs).max(0) as u64, wasted, first)
+    })
+}
+
+/// Now, in Unix milliseconds (the coordinator's clock).
+pub fn unix_ms() -> i64 {
+    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_millis() as i64).unwrap_or(0)
+}

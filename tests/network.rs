@@ -118,6 +118,12 @@ fn a_partitioned_worker_group_is_fenced_neither_crashes_nor_spins_and_rejoins() 
     );
     // The undisturbed run: the same campaign, its noop jobs (not exported) without the wait.
     let reference = s.write("reference.toml", &CAMPAIGN.replace("millis = 2500", "millis = 1"));
+    let (reruns, wasted, first) = fault_figures(&db, healed_ms);
+    eprintln!(
+        "FIGURES partition: jobs re-run {reruns}, CPU-s lost {wasted:.1}, results refused by fencing {}, first result {} ms after healing",
+        log1.matches("refused a result").count(),
+        first.map_or(-1, |t| t - healed_ms)
+    );
     assert_eq!(export_all(&db), reference_export(Path::new(&reference), &s), "results equal an undisturbed run");
     drop(hosts);
 }
@@ -165,6 +171,7 @@ fn workers_outlive_a_vanished_coordinator_host_and_deliver_what_they_kept() {
     coord.0.kill().unwrap();
     let _ = coord.0.wait();
     std::thread::sleep(Duration::from_secs(6));
+    let restarted_ms = unix_ms();
     let (_coord2, _) = start(&port);
     hosts.link(1, true);
     hosts.link(2, true);
@@ -180,7 +187,12 @@ fn workers_outlive_a_vanished_coordinator_host_and_deliver_what_they_kept() {
     drop(_coord2);
     let doctor: serde_json::Value = serde_json::from_str(&coordctl_ok(&["doctor", "--db", db.to_str().unwrap(), "--json"])).unwrap();
     assert_eq!((doctor["healthy"].as_bool(), doctor["results"].as_u64()), (Some(true), Some(39)), "{doctor}");
-    eprintln!("vanished host: {} leases expired, {} preemptions after the restart", st["expirations"], st["preemptions"]);
+    let (reruns, wasted, first) = fault_figures(&db, restarted_ms);
+    let refused: usize = (1..=2).map(|k| std::fs::read_to_string(s.path(&format!("vworker{k}.log"))).unwrap_or_default().matches("refused a result").count()).sum();
+    eprintln!(
+        "FIGURES vanished host: jobs re-run {reruns}, CPU-s lost {wasted:.1}, results refused by fencing {refused}, first result {} ms after the restart",
+        first.map_or(-1, |t| t - restarted_ms)
+    );
     let reference = s.write("reference.toml", &CAMPAIGN.replace("\"part\"", "\"vanish\"").replace("millis = 2500", "millis = 1"));
     assert_eq!(export_all(&db), reference_export(Path::new(&reference), &s), "results equal an undisturbed run");
     drop(hosts);
@@ -244,7 +256,9 @@ fn a_campaign_finishes_exactly_once_through_a_minute_of_flapping_links() {
     drop(coord);
     let doctor: serde_json::Value = serde_json::from_str(&coordctl_ok(&["doctor", "--db", db.to_str().unwrap(), "--json"])).unwrap();
     assert_eq!((doctor["healthy"].as_bool(), doctor["results"].as_u64()), (Some(true), Some(63)), "{doctor}");
-    eprintln!("flapping: {} leases expired, {} s of campaign", st["expirations"], began.elapsed().as_secs());
+    let (reruns, wasted, _) = fault_figures(&db, 0);
+    let refused: usize = (1..=2).map(|k| std::fs::read_to_string(s.path(&format!("fworker{k}.log"))).unwrap_or_default().matches("refused a result").count()).sum();
+    eprintln!("FIGURES flapping: jobs re-run {reruns}, CPU-s lost {wasted:.1}, results refused by fencing {refused}, leases expired {}", st["expirations"]);
     let reference = s.write("reference.toml", &text.replace("millis = 2500", "millis = 1"));
     assert_eq!(export_all(&db), reference_export(Path::new(&reference), &s), "results equal an undisturbed run");
     drop(hosts);

@@ -23,6 +23,7 @@ fn a_coordinator_paused_longer_than_the_ttl_expires_no_healthy_lease() {
     signal(&coord.child, libc::SIGSTOP);
     std::thread::sleep(Duration::from_secs(5));
     signal(&coord.child, libc::SIGCONT);
+    let resumed_ms = unix_ms();
     wait_for("the campaign to finish", Duration::from_secs(90), || {
         let st = status(&url);
         (st["jobs"]["done"] == 6).then_some(())
@@ -39,4 +40,7 @@ fn a_coordinator_paused_longer_than_the_ttl_expires_no_healthy_lease() {
     let m = metrics(&metrics_addr);
     assert!(counter(&m, "goodbody_stalls_total") >= 1, "the pause was noticed:\n{m}");
     assert_eq!(counter(&m, "goodbody_leases_expired_total"), 0);
+    drop(coord);
+    let (reruns, wasted, first) = fault_figures(&db, resumed_ms);
+    eprintln!("FIGURES pause: jobs re-run {reruns}, CPU-s lost {wasted:.1}, first result {} ms after SIGCONT", first.map_or(-1, |t| t - resumed_ms));
 }

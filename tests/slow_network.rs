@@ -48,8 +48,9 @@ fn run(name: &str, direct: bool, faults: impl FnOnce(&Proxy, &std::process::Chil
     }
     let st = status(&url);
     assert_eq!((st["jobs"]["done"].as_u64(), st["jobs"]["failed"].as_u64(), st["attempts"].as_u64()), (Some(27), Some(0), Some(0)), "{st}");
-    eprintln!("{name}: {} leases expired", st["expirations"]);
     drop(coord);
+    let (reruns, wasted, _) = fault_figures(&db, 0);
+    eprintln!("FIGURES {name}: jobs re-run {reruns}, CPU-s lost {wasted:.1}, leases expired {}", st["expirations"]);
     let doctor: serde_json::Value = serde_json::from_str(&coordctl_ok(&["doctor", "--db", db.to_str().unwrap(), "--json"])).unwrap();
     assert_eq!((doctor["healthy"].as_bool(), doctor["results"].as_u64()), (Some(true), Some(27)), "{doctor}");
     let reference = s.write("reference.toml", &text.replace("millis = 1500", "millis = 1"));
