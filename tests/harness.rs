@@ -9,6 +9,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
+pub mod history;
 pub mod hosts;
 pub mod proxy;
 pub mod slurm_cluster;

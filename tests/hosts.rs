@@ -89,7 +89,7 @@ impl Hosts {
     pub fn spawn(ns: &str, program: &Path, args: &[&str], log: &Path) -> Child {
         Self::command(ns, program)
             .args(args)
-            .env("GOODBODY_LOG", "info")
+            .env("GOODBODY_LOG", "info,goodbody::history=debug")
             .stdout(Stdio::piped())
             .stderr(std::fs::File::create(log).unwrap())
             .spawn()

@@ -1,4 +1,6 @@
-//! Faults between hosts, across real network namespaces (`hosts.rs`).
+//! Faults between hosts, across real network namespaces (`hosts.rs`). Every scenario's
+//! record — both sides' history events and the database — goes through the one checker
+//! (`history.rs`).
 //!
 //! A worker group cut off from the coordinator for four lease TTLs, then healed: the link is taken down, so its connections hang
 //! rather than fail. Its leases expire and are re-leased to the other group; its late
@@ -118,6 +120,9 @@ fn a_partitioned_worker_group_is_fenced_neither_crashes_nor_spins_and_rejoins() 
     );
     // The undisturbed run: the same campaign, its noop jobs (not exported) without the wait.
     let reference = s.write("reference.toml", &CAMPAIGN.replace("millis = 2500", "millis = 1"));
+    let checked = history::check(&db, &[s.path("coordinator.log")], &[s.path("worker1.log"), s.path("worker2.log")]);
+    eprintln!("history checked: {checked:?}");
+    assert!(checked.fenced >= 1 || log1.matches("refused a result").count() == 0, "fencing is in the history");
     let (reruns, wasted, first) = fault_figures(&db, healed_ms);
     eprintln!(
         "FIGURES partition: jobs re-run {reruns}, CPU-s lost {wasted:.1}, results refused by fencing {}, first result {} ms after healing",
@@ -187,6 +192,12 @@ fn workers_outlive_a_vanished_coordinator_host_and_deliver_what_they_kept() {
     drop(_coord2);
     let doctor: serde_json::Value = serde_json::from_str(&coordctl_ok(&["doctor", "--db", db.to_str().unwrap(), "--json"])).unwrap();
     assert_eq!((doctor["healthy"].as_bool(), doctor["results"].as_u64()), (Some(true), Some(39)), "{doctor}");
+    let checked = history::check(
+        &db,
+        &[s.path("coordinator-0.log"), s.path(&format!("coordinator-{port}.log"))],
+        &[s.path("vworker1.log"), s.path("vworker2.log")],
+    );
+    eprintln!("history checked: {checked:?}");
     let (reruns, wasted, first) = fault_figures(&db, restarted_ms);
     let refused: usize = (1..=2).map(|k| std::fs::read_to_string(s.path(&format!("vworker{k}.log"))).unwrap_or_default().matches("refused a result").count()).sum();
     eprintln!(
@@ -256,6 +267,8 @@ fn a_campaign_finishes_exactly_once_through_a_minute_of_flapping_links() {
     drop(coord);
     let doctor: serde_json::Value = serde_json::from_str(&coordctl_ok(&["doctor", "--db", db.to_str().unwrap(), "--json"])).unwrap();
     assert_eq!((doctor["healthy"].as_bool(), doctor["results"].as_u64()), (Some(true), Some(63)), "{doctor}");
+    let checked = history::check(&db, &[s.path("coordinator.log")], &[s.path("fworker1.log"), s.path("fworker2.log")]);
+    eprintln!("history checked: {checked:?}");
     let (reruns, wasted, _) = fault_figures(&db, 0);
     let refused: usize = (1..=2).map(|k| std::fs::read_to_string(s.path(&format!("fworker{k}.log"))).unwrap_or_default().matches("refused a result").count()).sum();
     eprintln!("FIGURES flapping: jobs re-run {reruns}, CPU-s lost {wasted:.1}, results refused by fencing {refused}, leases expired {}", st["expirations"]);

@@ -73,6 +73,31 @@ fn completion(r: pb::CompleteRequest) -> Result<Completion, Status> {
     Ok(Completion { lease_id: r.lease_id, phase: output.phase(), payload: r.result_json, blob: r.blob, provenance })
 }
 
+/// The log target of the coordinator's side of the fault tests' history (debug level):
+/// each lease granted with the checkpoint it carries, each result stored, repeated or
+/// fenced, each checkpoint stored — logged before the request is answered, so the log's
+/// order respects what the workers saw.
+pub const HISTORY: &str = "goodbody::history";
+
+/// A checkpoint's hash as the store keeps it (`none` for no checkpoint).
+fn checkpoint_hash(data: &[u8]) -> String {
+    if data.is_empty() {
+        "none".into()
+    } else {
+        format!("{:016x}", goodbody_common::rng::stable_hash(data))
+    }
+}
+
+fn history_result(lease_id: u64, answer: &Result<bool, CoordError>) {
+    let what = match answer {
+        Ok(false) => "stored",
+        Ok(true) => "duplicate",
+        Err(CoordError::Fenced { .. }) => "fenced",
+        Err(_) => "failed",
+    };
+    tracing::debug!(target: HISTORY, lease = lease_id, "{what}");
+}
+
 fn item_result(lease_id: u64, r: Result<bool, Status>) -> pb::ItemResult {
     match r {
         Ok(duplicate) => pb::ItemResult { lease_id, ok: true, duplicate, code: 0, message: String::new() },
@@ -106,6 +131,11 @@ impl Worker for Coordinator {
             return Err(invalid(format!("max_leases must be at most {MAX_LEASES_PER_REQUEST}")));
         }
         let grants = self.store.acquire(r.worker_id, r.max_leases, r.remaining_seconds, &self.policy, self.now().await?).await?;
+        if tracing::enabled!(target: HISTORY, tracing::Level::DEBUG) {
+            for g in &grants {
+                tracing::debug!(target: HISTORY, lease = g.lease_id, job = g.job_id, worker = r.worker_id, resumed_from = %checkpoint_hash(&g.checkpoint), "granted");
+            }
+        }
         Metrics::add(&self.metrics.leases_granted, grants.len() as u64);
         let remaining_jobs = if grants.is_empty() { self.store.remaining_jobs().await? } else { u64::MAX };
         Ok(Response::new(pb::AcquireReply { leases: grants.into_iter().map(Into::into).collect(), remaining_jobs }))
@@ -132,6 +162,7 @@ impl Worker for Coordinator {
             return Err(invalid("cpu_seconds must be a finite number >= 0"));
         }
         self.store.put_checkpoint(r.worker_id, r.lease_id, r.version, &r.data, r.cpu_seconds, self.now().await?).await?;
+        tracing::debug!(target: HISTORY, lease = r.lease_id, hash = %checkpoint_hash(&r.data), "checkpoint");
         Ok(Response::new(pb::Ack { duplicate: false }))
     }
 
@@ -140,7 +171,11 @@ impl Worker for Coordinator {
         let r = req.into_inner();
         let worker_id = r.worker_id;
         let c = completion(r)?;
+        let lease_id = c.lease_id;
         let mut answers = self.store.complete_many(worker_id, vec![c], self.now().await?).await?;
+        if let Some(a) = answers.first() {
+            history_result(lease_id, a);
+        }
         if matches!(answers.first(), Some(Err(CoordError::Fenced { .. }))) {
             Metrics::add(&self.metrics.fenced, 1);
         }
@@ -175,6 +210,9 @@ impl Worker for Coordinator {
         }
         let leases: Vec<u64> = valid.iter().map(|c| c.lease_id).collect();
         let stored = self.store.complete_many(worker_id, valid, self.now().await?).await?;
+        for (lease_id, a) in leases.iter().zip(&stored) {
+            history_result(*lease_id, a);
+        }
         Metrics::add(&self.metrics.fenced, stored.iter().filter(|r| matches!(r, Err(CoordError::Fenced { .. }))).count() as u64);
         let mut stored = leases.into_iter().zip(stored);
         let items = answers
