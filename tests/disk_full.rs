@@ -49,7 +49,7 @@ fn a_full_disk_refuses_new_work_loses_nothing_and_resumes_when_space_returns() {
     let log = s.path("coordinator.log");
     let mut child = Command::new(bin("coordinator"))
         .args(["--db", db.to_str().unwrap(), "--listen", "127.0.0.1:0", "--lease-ttl", "3s", "--min-free-mb", "16"])
-        .env("GOODBODY_LOG", "info")
+        .env("GOODBODY_LOG", "info,goodbody::history=debug")
         .stdout(Stdio::piped())
         .stderr(std::fs::File::create(&log).unwrap())
         .spawn()
@@ -67,7 +67,8 @@ fn a_full_disk_refuses_new_work_loses_nothing_and_resumes_when_space_returns() {
     let coord = Kill(child);
     let campaign = s.write("df.toml", CAMPAIGN);
     coordctl_ok(&["submit", campaign.to_str().unwrap(), "--coordinator", &url]);
-    let mut workers: Vec<_> = (0..3).map(|_| worker(&url, &["--exit-when-idle"])).collect();
+    let logs: Vec<_> = (0..3).map(|k| s.path(&format!("worker{k}.log"))).collect();
+    let mut workers: Vec<_> = logs.iter().map(|log| worker_logged(&url, &["--exit-when-idle"], log)).collect();
     let done = || status(&url)["jobs"]["done"].as_u64().unwrap();
     wait_for("the first results", Duration::from_secs(60), || (done() >= 20).then_some(()));
     // Fill the disk to 8 MiB free (the floor is 16 MiB).
@@ -105,6 +106,8 @@ fn a_full_disk_refuses_new_work_loses_nothing_and_resumes_when_space_returns() {
     drop(coord);
     let text = std::fs::read_to_string(&log).unwrap();
     assert!(text.contains("nearly full") && text.contains("back"), "the coordinator said so in its log:\n{text}");
+    let checked = history::check(&db, &[log.clone()], &logs);
+    eprintln!("history checked: {checked:?}");
     let (reruns, wasted, first) = fault_figures(&db, freed_ms);
     eprintln!("FIGURES disk full: jobs re-run {reruns}, CPU-s lost {wasted:.1}, first result {} ms after space returned", first.map_or(-1, |t| t - freed_ms));
     let doctor: serde_json::Value = serde_json::from_str(&coordctl_ok(&["doctor", "--db", db.to_str().unwrap(), "--json"])).unwrap();

@@ -127,6 +127,16 @@ impl Coordinator {
 
     /// Starts a coordinator on a given address.
     pub fn start_on(db: &Path, listen: &str, extra: &[&str]) -> Self {
+        Self::spawn(db, listen, extra, None)
+    }
+
+    /// Starts a coordinator whose log, with its history events (`history.rs`), goes to
+    /// `log`.
+    pub fn start_logged(db: &Path, extra: &[&str], log: &Path) -> Self {
+        Self::spawn(db, "127.0.0.1:0", extra, Some(log))
+    }
+
+    fn spawn(db: &Path, listen: &str, extra: &[&str], log: Option<&Path>) -> Self {
         let mut args = vec!["--db", db.to_str().unwrap(), "--listen", listen];
         if !extra.contains(&"--lease-ttl") {
             args.extend(["--lease-ttl", "2s"]);
@@ -134,14 +144,13 @@ impl Coordinator {
         if !extra.contains(&"--restart-grace") {
             args.extend(["--restart-grace", "3s"]);
         }
-        let mut child = Command::new(bin("coordinator"))
-            .args(&args)
-            .args(extra)
-            .env("GOODBODY_LOG", "warn")
-            .stdout(Stdio::piped())
-            .stderr(Stdio::inherit())
-            .spawn()
-            .expect("start coordinator");
+        let mut cmd = Command::new(bin("coordinator"));
+        cmd.args(&args).args(extra).stdout(Stdio::piped());
+        match log {
+            Some(path) => cmd.env("GOODBODY_LOG", "warn,goodbody::history=debug").stderr(std::fs::File::create(path).expect("coordinator log")),
+            None => cmd.env("GOODBODY_LOG", "warn").stderr(Stdio::inherit()),
+        };
+        let mut child = cmd.spawn().expect("start coordinator");
         let mut line = String::new();
         let mut stdout = BufReader::new(child.stdout.take().unwrap());
         stdout.read_line(&mut line).expect("coordinator prints its address");
@@ -178,6 +187,18 @@ pub fn worker(url: &str, extra: &[&str]) -> Child {
         .env("GOODBODY_LOG", "info")
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
+        .spawn()
+        .expect("start worker")
+}
+
+/// Starts a worker process whose log, with its history events, goes to `log`.
+pub fn worker_logged(url: &str, extra: &[&str], log: &Path) -> Child {
+    Command::new(bin("worker"))
+        .args(["--coordinator", url, "--threads", "1", "--checkpoint-every", "1s"])
+        .args(extra)
+        .env("GOODBODY_LOG", "info,goodbody::history=debug")
+        .stdout(Stdio::null())
+        .stderr(std::fs::File::create(log).expect("worker log"))
         .spawn()
         .expect("start worker")
 }

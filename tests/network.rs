@@ -26,6 +26,9 @@ use goodbody_tests::*;
 const CAMPAIGN: &str = "name = \"part\"\nseed = 9\n[sim]\nsteps = 1500\n[noop]\ncount = 36\nmillis = 2500\n\
                         [sweep]\nsensor_points = 3\nweight_points = 5\ndesigns = [0, 13, 40]\n";
 
+/// One training job of about five seconds (it never succeeds early).
+const TRAINING: &str = "[training]\nmethods = [\"random_search\"]\nseeds = [1]\nsensor_points = 3\ndesigns = [40]\nmax_steps = 100000\n";
+
 struct Proc(std::process::Child);
 
 impl Drop for Proc {
@@ -63,7 +66,10 @@ fn a_partitioned_worker_group_is_fenced_neither_crashes_nor_spins_and_rejoins() 
     std::io::BufRead::read_line(&mut std::io::BufReader::new(coord.0.stdout.take().unwrap()), &mut line).unwrap();
     let port = line.trim().rsplit(':').next().unwrap().to_string();
     let local = format!("http://127.0.0.1:{port}");
-    let campaign = s.write("part.toml", CAMPAIGN);
+    // With one training job of ~5 s that checkpoints every second: cut off with group 1,
+    // it must resume elsewhere from its newest acknowledged checkpoint.
+    let text = format!("{CAMPAIGN}{TRAINING}");
+    let campaign = s.write("part.toml", &text);
     in_ns(&c, &["submit", campaign.to_str().unwrap(), "--coordinator", &local, "--token-file", tok]);
     let start_worker = |k: u32| {
         let url = format!("http://{}:{port}", hosts.coordinator_ip(k));
@@ -71,20 +77,33 @@ fn a_partitioned_worker_group_is_fenced_neither_crashes_nor_spins_and_rejoins() 
         Proc(Hosts::spawn(&hosts.group_ns(k), &bin("worker"), &args, &s.path(&format!("worker{k}.log"))))
     };
     let mut w1 = start_worker(1);
-    let mut w2 = start_worker(2);
     let status = || -> serde_json::Value { serde_json::from_str(&in_ns(&c, &["status", "--coordinator", &local, "--token-file", tok, "--json"])).unwrap() };
     let worker_of = |pid: u32| -> serde_json::Value {
         let w: serde_json::Value = serde_json::from_str(&in_ns(&c, &["workers", "--coordinator", &local, "--token-file", tok, "--json"])).unwrap();
         w.as_array().unwrap().iter().find(|w| w["registration"]["pid"] == pid).cloned().unwrap_or_default()
     };
-    wait_for("group 1's worker to hold jobs", Duration::from_secs(60), || (worker_of(w1.0.id())["leases"].as_u64().unwrap_or(0) > 0).then_some(()));
+    // Group 1 alone first, until it runs the training job (job 4, after the 3 sweep jobs)
+    // and has checkpointed it; then group 2 joins.
+    let job4 = || -> serde_json::Value {
+        serde_json::from_str(&in_ns(&c, &["jobs", "show", "4", "--coordinator", &local, "--token-file", tok, "--json"])).unwrap()
+    };
+    wait_for("group 1 to run the training job", Duration::from_secs(60), || (job4()["state"] == "leased").then_some(()));
     let w1_id = worker_of(w1.0.id())["worker_id"].as_u64().unwrap();
+    assert_eq!(job4()["history"][0]["worker_id"].as_u64(), Some(w1_id), "group 1 holds the training job");
+    let lease4 = job4()["history"][0]["lease_id"].as_u64().unwrap();
+    wait_for("group 1 to checkpoint the training job", Duration::from_secs(30), || {
+        std::fs::read_to_string(s.path("worker1.log")).unwrap_or_default().contains(&format!("checkpointed lease={lease4} ")).then_some(())
+    });
+    let mut w2 = start_worker(2);
+    wait_for("group 2 to work", Duration::from_secs(60), || (worker_of(w2.0.id())["leases"].as_u64().unwrap_or(0) > 0).then_some(()));
 
-    // Cut group 1 off for four TTLs.
+    // Cut group 1 off for four TTLs. It finishes the training job it holds (it cannot know
+    // the lease is gone), so "not spinning" is measured over the cut's last 3 s.
     hosts.link(1, false);
+    std::thread::sleep(Duration::from_secs(5));
     let cpu_before = cpu_seconds(w1.0.id());
     let cut = Instant::now();
-    std::thread::sleep(Duration::from_secs(8));
+    std::thread::sleep(Duration::from_secs(3));
     let during = status();
     let cpu_cut = cpu_seconds(w1.0.id()) - cpu_before;
     assert!(w1.0.try_wait().unwrap().is_none(), "the cut-off worker is still running");
@@ -100,10 +119,10 @@ fn a_partitioned_worker_group_is_fenced_neither_crashes_nor_spins_and_rejoins() 
     assert!(wait_exit(&mut w1.0, Duration::from_secs(60)).success(), "group 1's worker ends cleanly");
     assert!(wait_exit(&mut w2.0, Duration::from_secs(60)).success());
     let st = status();
-    assert_eq!((st["jobs"]["done"].as_u64(), st["jobs"]["failed"].as_u64(), st["attempts"].as_u64()), (Some(39), Some(0), Some(0)), "{st}");
+    assert_eq!((st["jobs"]["done"].as_u64(), st["jobs"]["failed"].as_u64(), st["attempts"].as_u64()), (Some(40), Some(0), Some(0)), "{st}");
     // It rejoined: it was granted leases after the link came back.
     let mut after_heal = 0;
-    for id in 1..=39 {
+    for id in 1..=40 {
         let h: serde_json::Value = serde_json::from_str(&in_ns(&c, &["jobs", "show", &id.to_string(), "--coordinator", &local, "--token-file", tok, "--json"])).unwrap();
         after_heal += h["history"].as_array().unwrap().iter().filter(|a| a["worker_id"] == w1_id && a["granted_ms"].as_i64().unwrap() > healed_ms).count();
     }
@@ -112,17 +131,18 @@ fn a_partitioned_worker_group_is_fenced_neither_crashes_nor_spins_and_rejoins() 
     drop(coord);
     // Every job once, and nothing inconsistent in the file.
     let doctor: serde_json::Value = serde_json::from_str(&coordctl_ok(&["doctor", "--db", db.to_str().unwrap(), "--json"])).unwrap();
-    assert_eq!((doctor["healthy"].as_bool(), doctor["results"].as_u64()), (Some(true), Some(39)), "{doctor}");
+    assert_eq!((doctor["healthy"].as_bool(), doctor["results"].as_u64()), (Some(true), Some(40)), "{doctor}");
     eprintln!(
         "partition: {} leases expired, group 1's worker used {cpu_cut:.2} CPU-s while cut off, {after_heal} leases after healing, {} results refused by fencing",
         during["expirations"],
         log1.matches("refused a result").count()
     );
-    // The undisturbed run: the same campaign, its noop jobs (not exported) without the wait.
-    let reference = s.write("reference.toml", &CAMPAIGN.replace("millis = 2500", "millis = 1"));
     let checked = history::check(&db, &[s.path("coordinator.log")], &[s.path("worker1.log"), s.path("worker2.log")]);
     eprintln!("history checked: {checked:?}");
     assert!(checked.fenced >= 1 || log1.matches("refused a result").count() == 0, "fencing is in the history");
+    assert!(checked.resumed >= 1 && checked.checkpoints >= 1, "the training job resumed from a checkpoint: {checked:?}");
+    // The undisturbed run: the same campaign, its noop jobs (not exported) without the wait.
+    let reference = s.write("reference.toml", &text.replace("millis = 2500", "millis = 1"));
     let (reruns, wasted, first) = fault_figures(&db, healed_ms);
     eprintln!(
         "FIGURES partition: jobs re-run {reruns}, CPU-s lost {wasted:.1}, results refused by fencing {}, first result {} ms after healing",

@@ -13,11 +13,12 @@ fn a_coordinator_paused_longer_than_the_ttl_expires_no_healthy_lease() {
     let s = Scratch::new("pause");
     let db = s.path("c.db");
     let metrics_addr = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().to_string();
-    let coord = Coordinator::start(&db, &["--lease-ttl", "2s", "--restart-grace", "4s", "--metrics-listen", &metrics_addr]);
+    let coord = Coordinator::start_logged(&db, &["--lease-ttl", "2s", "--restart-grace", "4s", "--metrics-listen", &metrics_addr], &s.path("coordinator.log"));
     let url = coord.url();
     let campaign = s.write("p.toml", "name = \"pause\"\n[noop]\ncount = 6\nmillis = 9000\n");
     coordctl_ok(&["submit", campaign.to_str().unwrap(), "--coordinator", &url]);
-    let mut workers: Vec<_> = (0..3).map(|_| worker(&url, &["--exit-when-idle"])).collect();
+    let logs: Vec<_> = (0..3).map(|k| s.path(&format!("worker{k}.log"))).collect();
+    let mut workers: Vec<_> = logs.iter().map(|log| worker_logged(&url, &["--exit-when-idle"], log)).collect();
     wait_for("three jobs leased", Duration::from_secs(30), || (status(&url)["jobs"]["leased"] == 3).then_some(()));
     // Paused for 5 s: two and a half TTLs without a single heartbeat handled.
     signal(&coord.child, libc::SIGSTOP);
@@ -41,6 +42,8 @@ fn a_coordinator_paused_longer_than_the_ttl_expires_no_healthy_lease() {
     assert!(counter(&m, "goodbody_stalls_total") >= 1, "the pause was noticed:\n{m}");
     assert_eq!(counter(&m, "goodbody_leases_expired_total"), 0);
     drop(coord);
+    let checked = history::check(&db, &[s.path("coordinator.log")], &logs);
+    eprintln!("history checked: {checked:?}");
     let (reruns, wasted, first) = fault_figures(&db, resumed_ms);
     eprintln!("FIGURES pause: jobs re-run {reruns}, CPU-s lost {wasted:.1}, first result {} ms after SIGCONT", first.map_or(-1, |t| t - resumed_ms));
 }

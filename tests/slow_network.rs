@@ -20,17 +20,19 @@ const CAMPAIGN: &str = "name = \"slow\"\nseed = 12\n[sim]\nsteps = 1500\n[noop]\
 fn run(name: &str, direct: bool, faults: impl FnOnce(&Proxy, &std::process::Child, &str)) {
     let s = Scratch::new(name);
     let db = s.path("c.db");
-    let coord = Coordinator::start(&db, &["--lease-ttl", "2s", "--restart-grace", "3s"]);
+    let coord = Coordinator::start_logged(&db, &["--lease-ttl", "2s", "--restart-grace", "3s"], &s.path("coordinator.log"));
     let url = coord.url();
     let proxy = Proxy::start(coord.addr.parse().unwrap());
     let text = CAMPAIGN.replace("\"slow\"", &format!("\"{name}\""));
     let campaign = s.write("c.toml", &text);
     coordctl_ok(&["submit", campaign.to_str().unwrap(), "--coordinator", &url]);
     let via = format!("http://{}", proxy.addr);
-    let mut proxied = worker(&via, &["--exit-when-idle"]);
+    let mut logs = vec![s.path("proxied.log")];
+    let mut proxied = worker_logged(&via, &["--exit-when-idle"], &logs[0]);
     let mut others = Vec::new();
     if direct {
-        others.push(worker(&url, &["--exit-when-idle"]));
+        logs.push(s.path("direct.log"));
+        others.push(worker_logged(&url, &["--exit-when-idle"], &logs[1]));
     }
     wait_for("the proxied worker to hold a job", Duration::from_secs(60), || {
         let w: serde_json::Value = serde_json::from_str(&coordctl_ok(&["workers", "--coordinator", &url, "--json"])).unwrap();
@@ -49,6 +51,8 @@ fn run(name: &str, direct: bool, faults: impl FnOnce(&Proxy, &std::process::Chil
     let st = status(&url);
     assert_eq!((st["jobs"]["done"].as_u64(), st["jobs"]["failed"].as_u64(), st["attempts"].as_u64()), (Some(27), Some(0), Some(0)), "{st}");
     drop(coord);
+    let checked = history::check(&db, &[s.path("coordinator.log")], &logs);
+    eprintln!("history checked: {checked:?}");
     let (reruns, wasted, _) = fault_figures(&db, 0);
     eprintln!("FIGURES {name}: jobs re-run {reruns}, CPU-s lost {wasted:.1}, leases expired {}", st["expirations"]);
     let doctor: serde_json::Value = serde_json::from_str(&coordctl_ok(&["doctor", "--db", db.to_str().unwrap(), "--json"])).unwrap();
