@@ -38,6 +38,19 @@ impl Drop for Proc {
     }
 }
 
+/// Starts the coordinator in its namespace on `port` ("0": any), with the token; returns
+/// it and the port it listens on.
+fn coordinator_in(hosts: &Hosts, db: &Path, token: &str, port: &str, extra: &[&str], log: &Path) -> (Proc, String) {
+    let listen = format!("0.0.0.0:{port}");
+    let mut args = vec!["--db", db.to_str().unwrap(), "--listen", listen.as_str(), "--token-file", token];
+    args.extend_from_slice(extra);
+    let mut p = Proc(Hosts::spawn(&hosts.coordinator_ns(), &bin("coordinator"), &args, log));
+    let mut line = String::new();
+    std::io::BufRead::read_line(&mut std::io::BufReader::new(p.0.stdout.take().unwrap()), &mut line).unwrap();
+    let port = line.trim().rsplit(':').next().unwrap().to_string();
+    (p, port)
+}
+
 fn in_ns(ns: &str, args: &[&str]) -> String {
     let out = Hosts::command(ns, &bin("coordctl")).args(args).env("GOODBODY_LOG", "warn").output().unwrap();
     assert!(out.status.success(), "coordctl {args:?} in {ns}: {}", String::from_utf8_lossy(&out.stderr));
@@ -56,15 +69,7 @@ fn a_partitioned_worker_group_is_fenced_neither_crashes_nor_spins_and_rejoins() 
     let tok = token.to_str().unwrap();
     let db = s.path("c.db");
     let c = hosts.coordinator_ns();
-    let mut coord = Proc(Hosts::spawn(
-        &c,
-        &bin("coordinator"),
-        &["--db", db.to_str().unwrap(), "--listen", "0.0.0.0:0", "--token-file", tok, "--lease-ttl", "2s", "--restart-grace", "3s"],
-        &s.path("coordinator.log"),
-    ));
-    let mut line = String::new();
-    std::io::BufRead::read_line(&mut std::io::BufReader::new(coord.0.stdout.take().unwrap()), &mut line).unwrap();
-    let port = line.trim().rsplit(':').next().unwrap().to_string();
+    let (coord, port) = coordinator_in(&hosts, &db, tok, "0", &["--lease-ttl", "2s", "--restart-grace", "3s"], &s.path("coordinator.log"));
     let local = format!("http://127.0.0.1:{port}");
     // With one training job of ~5 s that checkpoints every second: cut off with group 1,
     // it must resume elsewhere from its newest acknowledged checkpoint.
@@ -165,15 +170,7 @@ fn workers_outlive_a_vanished_coordinator_host_and_deliver_what_they_kept() {
     let tok = token.to_str().unwrap();
     let db = s.path("c.db");
     let c = hosts.coordinator_ns();
-    let start = |port: &str| {
-        let listen = format!("0.0.0.0:{port}");
-        let args = ["--db", db.to_str().unwrap(), "--listen", listen.as_str(), "--token-file", tok, "--lease-ttl", "3s", "--restart-grace", "10s"];
-        let mut p = Proc(Hosts::spawn(&c, &bin("coordinator"), &args, &s.path(&format!("coordinator-{port}.log"))));
-        let mut line = String::new();
-        std::io::BufRead::read_line(&mut std::io::BufReader::new(p.0.stdout.take().unwrap()), &mut line).unwrap();
-        let port = line.trim().rsplit(':').next().unwrap().to_string();
-        (p, port)
-    };
+    let start = |port: &str| coordinator_in(&hosts, &db, tok, port, &["--lease-ttl", "3s", "--restart-grace", "10s"], &s.path(&format!("coordinator-{port}.log")));
     let (mut coord, port) = start("0");
     let local = format!("http://127.0.0.1:{port}");
     let campaign = s.write("vanish.toml", &CAMPAIGN.replace("\"part\"", "\"vanish\""));
@@ -241,15 +238,7 @@ fn a_campaign_finishes_exactly_once_through_a_minute_of_flapping_links() {
     let tok = token.to_str().unwrap();
     let db = s.path("c.db");
     let c = hosts.coordinator_ns();
-    let mut coord = Proc(Hosts::spawn(
-        &c,
-        &bin("coordinator"),
-        &["--db", db.to_str().unwrap(), "--listen", "0.0.0.0:0", "--token-file", tok, "--lease-ttl", "2s", "--restart-grace", "3s"],
-        &s.path("coordinator.log"),
-    ));
-    let mut line = String::new();
-    std::io::BufRead::read_line(&mut std::io::BufReader::new(coord.0.stdout.take().unwrap()), &mut line).unwrap();
-    let port = line.trim().rsplit(':').next().unwrap().to_string();
+    let (coord, port) = coordinator_in(&hosts, &db, tok, "0", &["--lease-ttl", "2s", "--restart-grace", "3s"], &s.path("coordinator.log"));
     let local = format!("http://127.0.0.1:{port}");
     // Enough work for the minute: 60 noop jobs of 2.5 s on 6 slots, and the sweep.
     let text = CAMPAIGN.replace("\"part\"", "\"flap\"").replace("count = 36", "count = 60");

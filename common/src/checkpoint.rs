@@ -12,6 +12,16 @@ pub const VERSION: u16 = 1;
 /// Largest checkpoint accepted, in bytes.
 pub const MAX_BYTES: usize = 64 << 20;
 
+/// A checkpoint's digest as the store keeps it and the fault tests' history records it:
+/// 16 hex digits of its stable hash, or `none` for no checkpoint (a fresh start).
+pub fn digest(data: &[u8]) -> String {
+    if data.is_empty() {
+        "none".into()
+    } else {
+        format!("{:016x}", crate::rng::stable_hash(data))
+    }
+}
+
 /// Why checkpoint bytes could not be decoded.
 #[derive(Debug, Clone, PartialEq, Eq, Error)]
 pub enum CheckpointError {

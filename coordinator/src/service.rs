@@ -73,21 +73,6 @@ fn completion(r: pb::CompleteRequest) -> Result<Completion, Status> {
     Ok(Completion { lease_id: r.lease_id, phase: output.phase(), payload: r.result_json, blob: r.blob, provenance })
 }
 
-/// The log target of the coordinator's side of the fault tests' history (debug level):
-/// each lease granted with the checkpoint it carries, each result stored, repeated or
-/// fenced, each checkpoint stored — logged before the request is answered, so the log's
-/// order respects what the workers saw.
-pub const HISTORY: &str = "goodbody::history";
-
-/// A checkpoint's hash as the store keeps it (`none` for no checkpoint).
-fn checkpoint_hash(data: &[u8]) -> String {
-    if data.is_empty() {
-        "none".into()
-    } else {
-        format!("{:016x}", goodbody_common::rng::stable_hash(data))
-    }
-}
-
 fn history_result(lease_id: u64, answer: &Result<bool, CoordError>) {
     let what = match answer {
         Ok(false) => "stored",
@@ -95,7 +80,7 @@ fn history_result(lease_id: u64, answer: &Result<bool, CoordError>) {
         Err(CoordError::Fenced { .. }) => "fenced",
         Err(_) => "failed",
     };
-    tracing::debug!(target: HISTORY, lease = lease_id, "{what}");
+    tracing::debug!(target: goodbody_proto::flags::HISTORY, lease = lease_id, "{what}");
 }
 
 fn item_result(lease_id: u64, r: Result<bool, Status>) -> pb::ItemResult {
@@ -131,9 +116,9 @@ impl Worker for Coordinator {
             return Err(invalid(format!("max_leases must be at most {MAX_LEASES_PER_REQUEST}")));
         }
         let grants = self.store.acquire(r.worker_id, r.max_leases, r.remaining_seconds, &self.policy, self.now().await?).await?;
-        if tracing::enabled!(target: HISTORY, tracing::Level::DEBUG) {
+        if tracing::enabled!(target: goodbody_proto::flags::HISTORY, tracing::Level::DEBUG) {
             for g in &grants {
-                tracing::debug!(target: HISTORY, lease = g.lease_id, job = g.job_id, worker = r.worker_id, resumed_from = %checkpoint_hash(&g.checkpoint), "granted");
+                tracing::debug!(target: goodbody_proto::flags::HISTORY, lease = g.lease_id, job = g.job_id, worker = r.worker_id, resumed_from = %goodbody_common::checkpoint::digest(&g.checkpoint), "granted");
             }
         }
         Metrics::add(&self.metrics.leases_granted, grants.len() as u64);
@@ -162,7 +147,7 @@ impl Worker for Coordinator {
             return Err(invalid("cpu_seconds must be a finite number >= 0"));
         }
         self.store.put_checkpoint(r.worker_id, r.lease_id, r.version, &r.data, r.cpu_seconds, self.now().await?).await?;
-        tracing::debug!(target: HISTORY, lease = r.lease_id, hash = %checkpoint_hash(&r.data), "checkpoint");
+        tracing::debug!(target: goodbody_proto::flags::HISTORY, lease = r.lease_id, hash = %goodbody_common::checkpoint::digest(&r.data), "checkpoint");
         Ok(Response::new(pb::Ack { duplicate: false }))
     }
 

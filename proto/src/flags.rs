@@ -95,6 +95,14 @@ pub fn read_token(token_file: Option<&Path>) -> anyhow::Result<Option<String>> {
     Ok(std::env::var("GOODBODY_TOKEN").ok().filter(|t| !t.is_empty()))
 }
 
+/// The log target of the fault tests' history, on both ends of a connection (debug
+/// level: free unless asked for, e.g. `GOODBODY_LOG=info,goodbody::history=debug`). The
+/// coordinator logs each lease granted with the checkpoint it carries, each result
+/// stored, repeated or fenced and each checkpoint stored, before answering; a worker each
+/// lease taken with the checkpoint it resumes from, each result accepted or refused, each
+/// checkpoint acknowledged. `tests/history.rs` proves its invariants over them.
+pub const HISTORY: &str = "goodbody::history";
+
 /// Logs to standard error, filtered by `GOODBODY_LOG` (default `default_level`), in
 /// colour only when standard error is a terminal and `NO_COLOR` is unset or empty
 /// (<https://no-color.org>): logs redirected to files (SLURM's `%A_%a.out`) stay plain text.

@@ -20,21 +20,6 @@ use crate::lifecycle::{ExitReason, Lifecycle, Outgoing};
 use crate::rpc::{self, BearerToken, Client, Provenance, SlurmIds};
 use crate::runner::{self, Control, Event};
 
-/// The log target of the worker's side of the fault tests' history (at debug level:
-/// free unless asked for, e.g. `GOODBODY_LOG=info,goodbody::history=debug`): each lease
-/// taken with the checkpoint it resumes from, each result accepted or refused, each
-/// checkpoint acknowledged.
-pub const HISTORY: &str = "goodbody::history";
-
-/// A checkpoint's hash as the coordinator stores it (`none` for no checkpoint).
-fn checkpoint_hash(data: &[u8]) -> String {
-    if data.is_empty() {
-        "none".into()
-    } else {
-        format!("{:016x}", goodbody_common::rng::stable_hash(data))
-    }
-}
-
 /// Everything a worker needs to know (built from flags, or directly by tests).
 #[derive(Debug, Clone)]
 pub struct WorkerConfig {
@@ -334,11 +319,11 @@ impl<'a> Session<'a> {
             for (lease_id, r) in answers {
                 match r {
                     Ok(()) => {
-                        tracing::debug!(target: HISTORY, lease = lease_id, "accepted");
+                        tracing::debug!(target: goodbody_proto::flags::HISTORY, lease = lease_id, "accepted");
                         self.state.settle(lease_id)
                     }
                     Err(e) if rpc::is_final(&e) => {
-                        tracing::debug!(target: HISTORY, lease = lease_id, "refused");
+                        tracing::debug!(target: goodbody_proto::flags::HISTORY, lease = lease_id, "refused");
                         tracing::warn!(lease = lease_id, error = %e.message(), "coordinator refused a result; dropping it");
                         self.state.settle(lease_id);
                     }
@@ -368,10 +353,10 @@ impl<'a> Session<'a> {
         let pending: Vec<u64> = self.state.checkpoints.keys().copied().collect();
         for lease_id in pending {
             let Some((data, cpu)) = self.state.checkpoints.get(&lease_id).cloned() else { continue };
-            let hash = checkpoint_hash(&data);
+            let hash = goodbody_common::checkpoint::digest(&data);
             match timed(limit, self.client.put_checkpoint(worker_id, lease_id, data, cpu)).await {
                 Ok(()) => {
-                    tracing::debug!(target: HISTORY, lease = lease_id, hash = %hash, "checkpointed");
+                    tracing::debug!(target: goodbody_proto::flags::HISTORY, lease = lease_id, hash = %hash, "checkpointed");
                     self.state.checkpoints.remove(&lease_id);
                 }
                 Err(e) if rpc::is_final(&e) => {
@@ -408,7 +393,7 @@ impl<'a> Session<'a> {
                     let control = Arc::new(Control::default());
                     let lease_id = lease.lease_id;
                     tracing::debug!(lease = lease_id, job = lease.job_id, attempt = lease.attempt, resumed = !lease.checkpoint.is_empty(), "starting job");
-                    tracing::debug!(target: HISTORY, lease = lease_id, job = lease.job_id, resumed_from = %checkpoint_hash(&lease.checkpoint), "leased");
+                    tracing::debug!(target: goodbody_proto::flags::HISTORY, lease = lease_id, job = lease.job_id, resumed_from = %goodbody_common::checkpoint::digest(&lease.checkpoint), "leased");
                     match runner::spawn(lease, control.clone(), self.events.0.clone()) {
                         Ok(()) => self.state.started(lease_id, control),
                         Err(e) => self.state.outbox.push_back(Outgoing::Fail {

@@ -115,7 +115,7 @@ impl Store {
         let mut tx = self.pool.begin().await?;
         fenced(&mut tx, lease_id, worker_id, now).await?;
         let job_id = job_of(&mut tx, lease_id).await?;
-        let hash = format!("{:016x}", goodbody_common::rng::stable_hash(data));
+        let hash = goodbody_common::checkpoint::digest(data);
         // CPU time of earlier attempts carries over: when a new lease first checkpoints,
         // the previous lease's total becomes the base.
         let prior = sqlx::query("SELECT lease_id, cpu_seconds, base_cpu_seconds FROM checkpoints WHERE job_id = ?")
