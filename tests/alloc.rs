@@ -39,20 +39,12 @@ weight_points = 5
 designs = [8, 78]
 "#;
 
-/// One job of about 38 s: longer than the 30 s a worker gives itself in a two-minute
-/// allocation (the script's margin), so it times out once and finishes in the next.
-const LONG: &str = r#"
-name = "alloc-long"
-seed = 3
-[sim]
-steps = 3000
-[training]
-methods = ["random_search"]
-seeds = [1]
-sensor_points = 3
-designs = [40]
-max_steps = 700000
-"#;
+/// One job of about 38 s (`LONG_TRAINING` with a longer budget): longer than the 30 s a
+/// worker gives itself in a two-minute allocation (the script's margin), so it times out
+/// once and finishes in the next.
+fn long_campaign() -> String {
+    LONG_TRAINING.replace("name = \"long\"", "name = \"alloc-long\"").replace("max_steps = 120000", "max_steps = 700000")
+}
 
 const POLL: &str = "2s";
 const MAX_WORKERS: usize = 3;
@@ -220,7 +212,7 @@ fn auto_allocation_runs_a_campaign_through_kills_restarts_and_time_limits() {
 
     // A job longer than its allocation: the worker stops itself before SLURM's limit
     // (timeout), and the allocator's next array resumes it from its checkpoint.
-    let long = s.write("long.toml", LONG);
+    let long = s.write("long.toml", &long_campaign());
     coordctl_ok(&["submit", long.to_str().unwrap(), "--coordinator", &url, "--token-file", tok]);
     // Two-minute allocations: the script gives the worker max(time left − 150 s, 30 s) =
     // 30 s. SLURM's own warning is asked 10 s before the end (the script's 120 s would

@@ -179,28 +179,21 @@ impl Drop for Coordinator {
     }
 }
 
+/// A worker command: one thread, checkpoints every second, standard output discarded.
+fn worker_command(url: &str, extra: &[&str], log_filter: &str) -> Command {
+    let mut c = Command::new(bin("worker"));
+    c.args(["--coordinator", url, "--threads", "1", "--checkpoint-every", "1s"]).args(extra).env("GOODBODY_LOG", log_filter).stdout(Stdio::null());
+    c
+}
+
 /// Starts a worker process.
 pub fn worker(url: &str, extra: &[&str]) -> Child {
-    Command::new(bin("worker"))
-        .args(["--coordinator", url, "--threads", "1", "--checkpoint-every", "1s"])
-        .args(extra)
-        .env("GOODBODY_LOG", "info")
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("start worker")
+    worker_command(url, extra, "info").stderr(Stdio::piped()).spawn().expect("start worker")
 }
 
 /// Starts a worker process whose log, with its history events, goes to `log`.
 pub fn worker_logged(url: &str, extra: &[&str], log: &Path) -> Child {
-    Command::new(bin("worker"))
-        .args(["--coordinator", url, "--threads", "1", "--checkpoint-every", "1s"])
-        .args(extra)
-        .env("GOODBODY_LOG", "info,goodbody::history=debug")
-        .stdout(Stdio::null())
-        .stderr(std::fs::File::create(log).expect("worker log"))
-        .spawn()
-        .expect("start worker")
+    worker_command(url, extra, "info,goodbody::history=debug").stderr(std::fs::File::create(log).expect("worker log")).spawn().expect("start worker")
 }
 
 /// Runs coordctl to completion.
