@@ -104,8 +104,7 @@ pub async fn run(
     }
     let metrics = Arc::new(Metrics::default());
     let stall = Arc::new(StallGate::new(&config.policy));
-    let coordinator =
-        Coordinator { store: store.clone(), clock: clock.clone(), policy: config.policy, metrics: metrics.clone(), stall: stall.clone() };
+    let coordinator = Coordinator { store: store.clone(), clock: clock.clone(), policy: config.policy, metrics: metrics.clone(), stall };
     let (stop_tasks, stopping) = watch::channel(false);
     let mut tasks = Vec::new();
     if let Some(addr) = config.metrics {
@@ -118,7 +117,7 @@ pub async fn run(
     if let Some(every) = config.slurm_poll {
         tasks.push(tokio::spawn(crate::slurm::poll(store.clone(), clock.clone(), every, metrics.clone(), stopping.clone())));
     }
-    tasks.push(tokio::spawn(crate::stall::tick(stall.clone(), store.clone(), clock.clone(), config.policy, metrics.clone(), stopping.clone())));
+    tasks.push(tokio::spawn(crate::stall::tick(coordinator.clone(), stopping.clone())));
     tasks.push(tokio::spawn(reap(coordinator.clone(), config.reap_interval, stopping)));
     let auth = Auth::new(config.token.as_deref());
     let worker = WorkerServer::new(coordinator.clone()).max_decoding_message_size(MAX_MESSAGE_BYTES);
@@ -145,24 +144,23 @@ pub async fn run(
 /// It takes the time through the stall gate, so that after a pause of the process the
 /// leases' grace is granted before anything is reaped.
 async fn reap(c: Coordinator, every: Duration, mut stop: watch::Receiver<bool>) {
-    let (store, metrics) = (c.store.clone(), c.metrics.clone());
     let mut tick = tokio::time::interval(every);
     loop {
         tokio::select! {
             _ = tick.tick() => {}
             _ = stop.wait_for(|s| *s) => return,
         }
-        let now = match c.stall.now(c.clock.as_ref(), &store, &c.policy, &metrics).await {
+        let now = match c.time().await {
             Ok(now) => now,
             Err(e) => {
                 tracing::warn!(error = %e, "lease reaper cannot take the time");
                 continue;
             }
         };
-        match store.reap(now).await {
+        match c.store.reap(now).await {
             Ok(0) => {}
             Ok(n) => {
-                Metrics::add(&metrics.leases_expired, n);
+                Metrics::add(&c.metrics.leases_expired, n);
                 tracing::info!(leases = n, "expired leases returned their jobs to pending");
             }
             Err(e) => tracing::warn!(error = %e, "lease reaper failed"),

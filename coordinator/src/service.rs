@@ -41,9 +41,15 @@ pub struct Coordinator {
 }
 
 impl Coordinator {
-    /// The time of a request; after a pause of the process, first the leases' grace.
+    /// The time as the coordinator judges leases by it — requests, the reaper, the stall
+    /// ticker: after a pause of the process, first the leases' grace ([`StallGate`]).
+    pub async fn time(&self) -> crate::error::CoordResult<i64> {
+        self.stall.now(self.clock.as_ref(), &self.store, &self.policy, &self.metrics).await
+    }
+
+    /// The time of a request.
     async fn now(&self) -> Result<i64, Status> {
-        Ok(self.stall.now(self.clock.as_ref(), &self.store, &self.policy, &self.metrics).await?)
+        Ok(self.time().await?)
     }
 
     fn alive_window(&self) -> i64 {

@@ -12,7 +12,6 @@
 //! to `now + restart_grace` — as a restart does — while it holds the gate, so no
 //! request after the pause is judged before the grace is in place.
 
-use std::sync::Arc;
 use std::time::Duration;
 
 use tokio::sync::{watch, Mutex};
@@ -20,6 +19,7 @@ use tokio::sync::{watch, Mutex};
 use crate::error::CoordResult;
 use crate::lease::{Clock, LeasePolicy};
 use crate::metrics::Metrics;
+use crate::service::Coordinator;
 use crate::store::Store;
 
 /// How often the time is taken when no request comes.
@@ -58,7 +58,7 @@ impl StallGate {
 
 /// Takes the time every [`TICK`] until told to stop, so a pause is noticed even when no
 /// request comes.
-pub async fn tick(gate: Arc<StallGate>, store: Store, clock: Arc<dyn Clock>, policy: LeasePolicy, metrics: Arc<Metrics>, mut stop: watch::Receiver<bool>) {
+pub async fn tick(c: Coordinator, mut stop: watch::Receiver<bool>) {
     let mut t = tokio::time::interval(TICK);
     t.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     loop {
@@ -66,7 +66,7 @@ pub async fn tick(gate: Arc<StallGate>, store: Store, clock: Arc<dyn Clock>, pol
             _ = t.tick() => {}
             _ = stop.wait_for(|s| *s) => return,
         }
-        if let Err(e) = gate.now(clock.as_ref(), &store, &policy, &metrics).await {
+        if let Err(e) = c.time().await {
             tracing::warn!(error = %e, "could not grant the grace after a pause");
         }
     }

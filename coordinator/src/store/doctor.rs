@@ -40,6 +40,47 @@ async fn schema_version(pool: &SqlitePool) -> Result<i64, sqlx::Error> {
     sqlx::query_scalar("SELECT COALESCE(MAX(version), 0) FROM schema_migrations").fetch_one(pool).await
 }
 
+/// What a database file is, from its tables and schema version.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Kind {
+    /// No tables: a new campaign database.
+    Empty,
+    /// Tables, none of them goodbody's `schema_migrations`.
+    Foreign,
+    /// goodbody's, of a schema version this build knows.
+    Goodbody(i64),
+    /// goodbody's, of a later schema version.
+    Newer(i64),
+}
+
+impl Kind {
+    fn name(self) -> &'static str {
+        match self {
+            Kind::Empty => "empty",
+            Kind::Foreign => "foreign",
+            Kind::Goodbody(_) => "goodbody",
+            Kind::Newer(_) => "newer",
+        }
+    }
+}
+
+async fn kind(pool: &SqlitePool, tables: &[String]) -> Result<Kind, sqlx::Error> {
+    if tables.is_empty() {
+        return Ok(Kind::Empty);
+    }
+    if !tables.iter().any(|t| t == "schema_migrations") {
+        return Ok(Kind::Foreign);
+    }
+    let version = schema_version(pool).await?;
+    Ok(if version > MIGRATION_COUNT as i64 { Kind::Newer(version) } else { Kind::Goodbody(version) })
+}
+
+/// A read-only connection to an existing file: whatever is refused stays as it was.
+async fn read_only(path: &Path) -> CoordResult<SqlitePool> {
+    let opts = SqliteConnectOptions::new().filename(path).read_only(true).create_if_missing(false);
+    SqlitePoolOptions::new().max_connections(1).connect_with(opts).await.map_err(|e| open_error(path, e))
+}
+
 /// Refuses a file that is not an empty or a goodbody database this build can use. A
 /// missing or empty file is a new database. The file is looked at through a read-only
 /// connection, so a refused file stays byte for byte as it was.
@@ -47,35 +88,29 @@ pub(super) async fn recognise(path: &Path) -> CoordResult<()> {
     if std::fs::metadata(path).map(|m| m.len() == 0).unwrap_or(true) {
         return Ok(());
     }
-    let opts = SqliteConnectOptions::new().filename(path).read_only(true).create_if_missing(false);
-    let pool = SqlitePoolOptions::new().max_connections(1).connect_with(opts).await.map_err(|e| open_error(path, e))?;
-    let verdict = recognise_on(&pool, path).await;
+    let pool = read_only(path).await?;
+    let found = async {
+        let tables = tables(&pool).await?;
+        Ok::<_, sqlx::Error>((kind(&pool, &tables).await?, tables))
+    }
+    .await;
     pool.close().await;
-    verdict
-}
-
-async fn recognise_on(pool: &SqlitePool, path: &Path) -> CoordResult<()> {
-    let tables = tables(pool).await.map_err(|e| open_error(path, e))?;
-    if tables.is_empty() {
-        return Ok(());
-    }
-    if !tables.iter().any(|t| t == "schema_migrations") {
-        let shown: Vec<&str> = tables.iter().take(8).map(String::as_str).collect();
-        return Err(CoordError::FailedPrecondition(format!(
-            "{} is an SQLite database of another program (tables: {}{}); goodbody leaves it alone: name a new file or a goodbody database",
-            path.display(),
-            shown.join(", "),
-            if tables.len() > shown.len() { ", ..." } else { "" }
-        )));
-    }
-    let version = schema_version(pool).await.map_err(|e| open_error(path, e))?;
-    if version > MIGRATION_COUNT as i64 {
-        return Err(CoordError::FailedPrecondition(format!(
+    match found.map_err(|e| open_error(path, e))? {
+        (Kind::Empty | Kind::Goodbody(_), _) => Ok(()),
+        (Kind::Foreign, tables) => {
+            let shown: Vec<&str> = tables.iter().take(8).map(String::as_str).collect();
+            Err(CoordError::FailedPrecondition(format!(
+                "{} is an SQLite database of another program (tables: {}{}); goodbody leaves it alone: name a new file or a goodbody database",
+                path.display(),
+                shown.join(", "),
+                if tables.len() > shown.len() { ", ..." } else { "" }
+            )))
+        }
+        (Kind::Newer(version), _) => Err(CoordError::FailedPrecondition(format!(
             "{} was written by a newer goodbody (schema version {version}; this build knows up to {MIGRATION_COUNT}): use that build",
             path.display()
-        )));
+        ))),
     }
-    Ok(())
 }
 
 /// One finding of the diagnosis: a count that must agree with another, and whether it does.
@@ -133,8 +168,7 @@ const CHECKS: &[(&str, &str)] = &[
 /// Diagnoses the database at `path` without changing it.
 pub async fn diagnose(path: &Path) -> CoordResult<Diagnosis> {
     let meta = std::fs::metadata(path).map_err(|e| CoordError::NotFound(format!("{}: {e}", path.display())))?;
-    let opts = SqliteConnectOptions::new().filename(path).read_only(true).create_if_missing(false);
-    let pool = SqlitePoolOptions::new().max_connections(1).connect_with(opts).await.map_err(|e| open_error(path, e))?;
+    let pool = read_only(path).await?;
     let mut d = Diagnosis {
         path: path.display().to_string(),
         bytes: meta.len(),
@@ -150,17 +184,11 @@ pub async fn diagnose(path: &Path) -> CoordResult<Diagnosis> {
     };
     let rows: Vec<String> = sqlx::query_scalar("PRAGMA integrity_check").fetch_all(&pool).await.map_err(|e| open_error(path, e))?;
     d.integrity = rows.join("; ");
-    let goodbody = d.tables.iter().any(|t| t == "schema_migrations");
-    if goodbody {
-        d.schema_version = schema_version(&pool).await?;
+    let kind = kind(&pool, &d.tables).await.map_err(|e| open_error(path, e))?;
+    if let Kind::Goodbody(v) | Kind::Newer(v) = kind {
+        d.schema_version = v;
     }
-    d.kind = match (d.tables.is_empty(), goodbody) {
-        (true, _) => "empty",
-        (false, false) => "foreign",
-        (false, true) if d.schema_version > d.known_version => "newer",
-        (false, true) => "goodbody",
-    }
-    .into();
+    d.kind = kind.name().into();
     if d.kind == "goodbody" && d.integrity == "ok" {
         for r in sqlx::query("SELECT state, COUNT(*) FROM jobs GROUP BY state ORDER BY state").fetch_all(&pool).await? {
             d.jobs.push((r.get(0), r.get::<i64, _>(1) as u64));

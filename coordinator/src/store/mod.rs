@@ -175,11 +175,6 @@ impl Store {
         self.space.set_min_free(bytes);
     }
 
-    /// Bytes free on the disk under the database, as last measured.
-    pub fn free_space(&self) -> u64 {
-        self.space.free()
-    }
-
     /// What the group writer has done since the store was opened.
     pub fn group_stats(&self) -> GroupStats {
         self.group.stats()

@@ -73,11 +73,6 @@ impl Space {
         self.measure(false);
     }
 
-    /// Bytes free when last measured.
-    pub fn free(&self) -> u64 {
-        self.free.load(Ordering::Relaxed)
-    }
-
     /// Refuses a write that adds data while free space is below the floor.
     pub fn check(&self) -> CoordResult<()> {
         let (free, min) = (self.free.load(Ordering::Relaxed), self.min_free.load(Ordering::Relaxed));
