@@ -51,6 +51,13 @@ fn coordinator_in(hosts: &Hosts, db: &Path, token: &str, port: &str, extra: &[&s
     (p, port)
 }
 
+/// Starts a worker (3 threads, checkpoints every second) in group `k`'s namespace.
+fn worker_in(hosts: &Hosts, k: u32, port: &str, token: &str, log: &Path) -> Proc {
+    let url = format!("http://{}:{port}", hosts.coordinator_ip(k));
+    let args = ["--coordinator", url.as_str(), "--token-file", token, "--threads", "3", "--exit-when-idle", "--checkpoint-every", "1s"];
+    Proc(Hosts::spawn(&hosts.group_ns(k), &bin("worker"), &args, log))
+}
+
 fn in_ns(ns: &str, args: &[&str]) -> String {
     let out = Hosts::command(ns, &bin("coordctl")).args(args).env("GOODBODY_LOG", "warn").output().unwrap();
     assert!(out.status.success(), "coordctl {args:?} in {ns}: {}", String::from_utf8_lossy(&out.stderr));
@@ -76,11 +83,7 @@ fn a_partitioned_worker_group_is_fenced_neither_crashes_nor_spins_and_rejoins() 
     let text = format!("{CAMPAIGN}{TRAINING}");
     let campaign = s.write("part.toml", &text);
     in_ns(&c, &["submit", campaign.to_str().unwrap(), "--coordinator", &local, "--token-file", tok]);
-    let start_worker = |k: u32| {
-        let url = format!("http://{}:{port}", hosts.coordinator_ip(k));
-        let args = ["--coordinator", url.as_str(), "--token-file", tok, "--threads", "3", "--exit-when-idle", "--checkpoint-every", "1s"];
-        Proc(Hosts::spawn(&hosts.group_ns(k), &bin("worker"), &args, &s.path(&format!("worker{k}.log"))))
-    };
+    let start_worker = |k: u32| worker_in(&hosts, k, &port, tok, &s.path(&format!("worker{k}.log")));
     let mut w1 = start_worker(1);
     let status = || -> serde_json::Value { serde_json::from_str(&in_ns(&c, &["status", "--coordinator", &local, "--token-file", tok, "--json"])).unwrap() };
     let worker_of = |pid: u32| -> serde_json::Value {
@@ -175,13 +178,7 @@ fn workers_outlive_a_vanished_coordinator_host_and_deliver_what_they_kept() {
     let local = format!("http://127.0.0.1:{port}");
     let campaign = s.write("vanish.toml", &CAMPAIGN.replace("\"part\"", "\"vanish\""));
     in_ns(&c, &["submit", campaign.to_str().unwrap(), "--coordinator", &local, "--token-file", tok]);
-    let workers: Vec<Proc> = (1..=2)
-        .map(|k| {
-            let url = format!("http://{}:{port}", hosts.coordinator_ip(k));
-            let args = ["--coordinator", url.as_str(), "--token-file", tok, "--threads", "3", "--exit-when-idle", "--checkpoint-every", "1s"];
-            Proc(Hosts::spawn(&hosts.group_ns(k), &bin("worker"), &args, &s.path(&format!("vworker{k}.log"))))
-        })
-        .collect();
+    let workers: Vec<Proc> = (1..=2).map(|k| worker_in(&hosts, k, &port, tok, &s.path(&format!("vworker{k}.log")))).collect();
     let status = || -> Option<serde_json::Value> {
         let out = Hosts::command(&c, &bin("coordctl")).args(["status", "--coordinator", &local, "--token-file", tok, "--json"]).output().ok()?;
         serde_json::from_slice(&out.stdout).ok()
@@ -244,13 +241,7 @@ fn a_campaign_finishes_exactly_once_through_a_minute_of_flapping_links() {
     let text = CAMPAIGN.replace("\"part\"", "\"flap\"").replace("count = 36", "count = 60");
     let campaign = s.write("flap.toml", &text);
     in_ns(&c, &["submit", campaign.to_str().unwrap(), "--coordinator", &local, "--token-file", tok]);
-    let workers: Vec<Proc> = (1..=2)
-        .map(|k| {
-            let url = format!("http://{}:{port}", hosts.coordinator_ip(k));
-            let args = ["--coordinator", url.as_str(), "--token-file", tok, "--threads", "3", "--exit-when-idle", "--checkpoint-every", "1s"];
-            Proc(Hosts::spawn(&hosts.group_ns(k), &bin("worker"), &args, &s.path(&format!("fworker{k}.log"))))
-        })
-        .collect();
+    let workers: Vec<Proc> = (1..=2).map(|k| worker_in(&hosts, k, &port, tok, &s.path(&format!("fworker{k}.log")))).collect();
     // A minute of flapping, on a fixed schedule: group 1 down 3 s of every 5, group 2 down
     // 1 s of every 2, and both down together at times.
     let began = Instant::now();
