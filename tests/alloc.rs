@@ -116,6 +116,11 @@ fn status_with(url: &str, token: &str) -> serde_json::Value {
     serde_json::from_str(&coordctl_ok(&["status", "--coordinator", url, "--token-file", token, "--json"])).unwrap()
 }
 
+/// Waits until the workers of earlier arrays have left (idle workers exit by themselves).
+fn wait_for_no_tasks() {
+    wait_for("the earlier arrays' workers to leave", Duration::from_secs(90), || our_tasks().is_empty().then_some(()));
+}
+
 /// Our array tasks (job names `goodbody-*`) queued or running now, by `JOB_TASK`.
 fn our_tasks() -> BTreeSet<String> {
     let out = Command::new("squeue").args(["-h", "-r", "-o", "%F_%K|%j|%T"]).output().expect("squeue");
@@ -211,7 +216,10 @@ fn auto_allocation_runs_a_campaign_through_kills_restarts_and_time_limits() {
     assert!(ended(&st, "preempted") >= 1, "scancel of the array is a preemption: {st}");
 
     // A job longer than its allocation: the worker stops itself before SLURM's limit
-    // (timeout), and the allocator's next array resumes it from its checkpoint.
+    // (timeout), and the allocator's next array resumes it from its checkpoint. The
+    // ten-minute arrays' workers leave once idle; until they have, one of them could take
+    // the long job and finish it within its own time.
+    wait_for_no_tasks();
     let long = s.write("long.toml", &long_campaign());
     coordctl_ok(&["submit", long.to_str().unwrap(), "--coordinator", &url, "--token-file", tok]);
     // Two-minute allocations: the script gives the worker max(time left − 150 s, 30 s) =
@@ -235,6 +243,7 @@ fn auto_allocation_runs_a_campaign_through_kills_restarts_and_time_limits() {
     // Queued tasks no longer needed are cancelled: an array that cannot start for an
     // hour (`--begin`) waits while a worker started by hand does the work; once the
     // backlog is gone the allocator cancels the array's queued tasks and leaves.
+    wait_for_no_tasks();
     let quick = s.write("quick.toml", "name = \"alloc-noop\"\n[noop]\ncount = 6\nmillis = 500\n");
     coordctl_ok(&["submit", quick.to_str().unwrap(), "--coordinator", &url, "--token-file", tok]);
     let fourth = start_alloc(&url, tok, &s.0, &path, &["--exit-when-done", "--sbatch-arg=--begin=now+3600"]);
