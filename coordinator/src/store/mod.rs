@@ -36,6 +36,26 @@ use crate::error::{CoordError, CoordResult};
 use crate::lease::LeasePolicy;
 use crate::records::{Completion, Lease, Provenance, SubmitSummary, WorkerRegistration};
 
+/// Whether a connection handed back to the pool may be used again: only if no transaction
+/// is left on it. When SQLite rolls a transaction back by itself — "database or disk is
+/// full" — sqlx's own count of the connection's transactions stays one too high (its
+/// ROLLBACK then fails, there being nothing to roll back). The next `begin` would become
+/// a SAVEPOINT, the next rollback a `ROLLBACK TO` that leaves the transaction open, and
+/// every later commit would only release a nested savepoint: acknowledged results that no
+/// other connection saw and a restart lost (issue 18, `tests/disk_full.rs`). Such a
+/// connection is closed instead — SQLite rolls back whatever it still held, which nobody
+/// was told was stored — and the pool opens a fresh one. The ping first lets the rollback
+/// of a dropped transaction, queued on the connection, run.
+async fn released_idle(conn: &mut sqlx::SqliteConnection) -> sqlx::Result<bool> {
+    use sqlx::Connection;
+    conn.ping().await?;
+    let idle = !conn.is_in_transaction();
+    if !idle {
+        tracing::warn!("a database connection came back inside a failed transaction; replacing it");
+    }
+    Ok(idle)
+}
+
 /// Numbered migrations, applied in order once each.
 const MIGRATIONS: &[(i64, &str)] = &[
     (1, include_str!("../../migrations/0001_init.sql")),
@@ -76,6 +96,7 @@ impl Store {
             .max_connections(1)
             .min_connections(1)
             .acquire_timeout(Duration::from_secs(60))
+            .after_release(|conn, _| Box::pin(released_idle(conn)))
             .connect_with(opts.clone().pragma("wal_autocheckpoint", "0"))
             .await
             .map_err(|e| doctor::open_error(path, e))?;
