@@ -3,7 +3,8 @@
 //! coordinator's namespace by its own veth pair (coordinator side `10.231.K.1`, group
 //! side `10.231.K.2`). No route leads out of them. A partition is a link taken down on
 //! the coordinator's side (the machines have neither netem nor iptables): packets are
-//! dropped, connections hang instead of being refused, as behind a failed switch.
+//! dropped, connections hang instead of being refused, as behind a failed switch. One
+//! direction alone is cut by a blackhole route on the coordinator's side.
 //!
 //! Everything is removed when the [`Hosts`] value is dropped, on every exit path
 //! including a failed assertion; it needs root (`Hosts::available` says why not).
@@ -76,6 +77,24 @@ impl Hosts {
     /// Takes group `k`'s link down (a partition) or brings it up again (healing).
     pub fn link(&self, k: u32, up: bool) {
         ip(&["-n", &self.coordinator_ns(), "link", "set", &format!("{}c{k}", self.prefix), if up { "up" } else { "down" }]);
+    }
+
+    /// Cuts one direction of group `k`'s link (or mends it): packets from the
+    /// coordinator's host to the group's are dropped — a blackhole route for the group's
+    /// address, more specific than the link's own — while the group's packets still
+    /// arrive. Requests get through and their answers are lost.
+    pub fn one_way(&self, k: u32, cut: bool) {
+        let host = format!("10.231.{k}.2/32");
+        ip(&["-n", &self.coordinator_ns(), "route", if cut { "add" } else { "del" }, "blackhole", &host]);
+    }
+
+    /// Packets received and sent by the coordinator's end of group `k`'s link.
+    pub fn packets(&self, k: u32) -> (u64, u64) {
+        let dev = format!("{}c{k}", self.prefix);
+        let out = Command::new("ip").args(["-n", &self.coordinator_ns(), "-j", "-s", "link", "show", "dev", &dev]).output().unwrap();
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap_or_else(|e| panic!("ip -j link show {dev}: {e}"));
+        let stats = &v[0]["stats64"];
+        (stats["rx"]["packets"].as_u64().unwrap(), stats["tx"]["packets"].as_u64().unwrap())
     }
 
     /// A command run inside namespace `ns`.

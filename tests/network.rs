@@ -8,9 +8,15 @@
 //! spins while cut off, and rejoins and takes new work once healed. Every job is done
 //! exactly once and the results equal an undisturbed `coordctl run`.
 //!
-//! Flapping links: each group's link goes down and up every few seconds (asymmetric:
-//! the two groups out of step, one down longer than a TTL at times) for a minute while
-//! the campaign runs; it finishes with every job once and the same results.
+//! Flapping links: for a minute while the campaign runs, one group's link goes down and
+//! up every few seconds (down longer than a TTL at times) and the other's is cut one way
+//! every other second, out of step; it finishes with every job once and the same results.
+//!
+//! A one-way link: for four TTLs the coordinator's packets to one group are dropped while
+//! the group's still arrive — requests get through, their answers do not. Whatever the
+//! coordinator stored from that group is stored once (a repeat is a duplicate, never a
+//! second result), the group's worker rejoins once the link is mended, and the campaign
+//! ends with every job once and the same results.
 //!
 //! The coordinator's host vanishing: every link down and the process SIGKILLed while
 //! workers hold jobs; it comes back on the same database after a while. The workers
@@ -242,18 +248,21 @@ fn a_campaign_finishes_exactly_once_through_a_minute_of_flapping_links() {
     let campaign = s.write("flap.toml", &text);
     in_ns(&c, &["submit", campaign.to_str().unwrap(), "--coordinator", &local, "--token-file", tok]);
     let workers: Vec<Proc> = (1..=2).map(|k| worker_in(&hosts, k, &port, tok, &s.path(&format!("fworker{k}.log")))).collect();
-    // A minute of flapping, on a fixed schedule: group 1 down 3 s of every 5, group 2 down
-    // 1 s of every 2, and both down together at times.
+    // A minute of flapping, on a fixed schedule: group 1's link down 3 s of every 5 (both
+    // directions); group 2's one way (the coordinator's packets to it dropped) 1 s of
+    // every 2; both at once at times.
     let began = Instant::now();
     let mut t = 0u64;
     while began.elapsed() < Duration::from_secs(60) {
         hosts.link(1, t % 5 >= 3);
-        hosts.link(2, t % 2 == 1);
+        hosts.one_way(2, t % 2 == 0);
         std::thread::sleep(Duration::from_secs(1));
         t += 1;
     }
     hosts.link(1, true);
-    hosts.link(2, true);
+    if t % 2 == 1 {
+        hosts.one_way(2, false);
+    }
     let status = || -> serde_json::Value { serde_json::from_str(&in_ns(&c, &["status", "--coordinator", &local, "--token-file", tok, "--json"])).unwrap() };
     wait_for("the campaign to finish after the flapping", Duration::from_secs(180), || {
         let st = status();
@@ -272,6 +281,91 @@ fn a_campaign_finishes_exactly_once_through_a_minute_of_flapping_links() {
     let (reruns, wasted, _) = fault_figures(&db, 0);
     let refused: usize = (1..=2).map(|k| std::fs::read_to_string(s.path(&format!("fworker{k}.log"))).unwrap_or_default().matches("refused a result").count()).sum();
     eprintln!("FIGURES flapping: jobs re-run {reruns}, CPU-s lost {wasted:.1}, results refused by fencing {refused}, leases expired {}", st["expirations"]);
+    let reference = s.write("reference.toml", &text.replace("millis = 2500", "millis = 1"));
+    assert_eq!(export_all(&db), reference_export(Path::new(&reference), &s), "results equal an undisturbed run");
+    drop(hosts);
+}
+
+#[test]
+fn a_one_way_link_stores_what_arrives_once_and_the_group_rejoins() {
+    if let Err(why) = Hosts::available() {
+        eprintln!("one-way link test skipped: {why}");
+        return;
+    }
+    let s = Scratch::new("one-way");
+    let hosts = Hosts::up(2);
+    let token = s.write("token", "one-way-token\n");
+    let tok = token.to_str().unwrap();
+    let db = s.path("c.db");
+    let c = hosts.coordinator_ns();
+    let coordinator_log = s.path("coordinator.log");
+    let (coord, port) = coordinator_in(&hosts, &db, tok, "0", &["--lease-ttl", "2s", "--restart-grace", "3s"], &coordinator_log);
+    let local = format!("http://127.0.0.1:{port}");
+    let text = CAMPAIGN.replace("\"part\"", "\"one-way\"");
+    let campaign = s.write("one-way.toml", &text);
+    in_ns(&c, &["submit", campaign.to_str().unwrap(), "--coordinator", &local, "--token-file", tok]);
+    let logs: Vec<_> = (1..=2).map(|k| s.path(&format!("worker{k}.log"))).collect();
+    let mut workers: Vec<Proc> = (1..=2).map(|k| worker_in(&hosts, k, &port, tok, &logs[k as usize - 1])).collect();
+    let status = || -> serde_json::Value { serde_json::from_str(&in_ns(&c, &["status", "--coordinator", &local, "--token-file", tok, "--json"])).unwrap() };
+    let accepted = |log: &Path| std::fs::read_to_string(log).unwrap_or_default().matches(" accepted").count();
+    wait_for("both groups to deliver results", Duration::from_secs(60), || (accepted(&logs[0]) >= 2 && accepted(&logs[1]) >= 2).then_some(()));
+
+    // Four TTLs of a one-way link for group 1.
+    let log_len = |p: &Path| std::fs::metadata(p).map(|m| m.len() as usize).unwrap_or(0);
+    let (coord_at_cut, w1_at_cut) = (log_len(&coordinator_log), log_len(&logs[0]));
+    let (rx0, tx0) = hosts.packets(1);
+    hosts.one_way(1, true);
+    std::thread::sleep(Duration::from_secs(8));
+    let (rx1, tx1) = hosts.packets(1);
+    let (coord_at_heal, w1_at_heal) = (log_len(&coordinator_log), log_len(&logs[0]));
+    let healed_ms = unix_ms();
+    hosts.one_way(1, false);
+    assert!(workers[0].0.try_wait().unwrap().is_none(), "the half-cut worker is still running");
+    // The fault was one way: group 1's packets kept arriving, nothing went back (the
+    // neighbour protocol's own few answers are not routed, so they may still leave).
+    eprintln!("one-way cut: the coordinator's end received {} packets and sent {}", rx1 - rx0, tx1 - tx0);
+    assert!(rx1 - rx0 >= 5 && tx1 - tx0 <= 3, "received {} packets, sent {}", rx1 - rx0, tx1 - tx0);
+
+    wait_for("the campaign to finish", Duration::from_secs(180), || {
+        let st = status();
+        (st["jobs"]["pending"] == 0 && st["jobs"]["leased"] == 0).then_some(())
+    });
+    for w in &mut workers {
+        assert!(wait_exit(&mut w.0, Duration::from_secs(60)).success(), "the workers end cleanly");
+    }
+    let st = status();
+    assert_eq!((st["jobs"]["done"].as_u64(), st["jobs"]["failed"].as_u64(), st["attempts"].as_u64()), (Some(39), Some(0), Some(0)), "{st}");
+    drop(coord);
+    // What happened during the cut, from both logs' records of it: the coordinator stored
+    // results of group 1's leases (their requests arrived) while group 1's worker saw
+    // none of its results accepted (the answers were lost).
+    let events = |p: &Path, from: usize, to: usize| -> Vec<history::Event> {
+        let text = std::fs::read_to_string(p).unwrap();
+        let part = s.write(&format!("{}.part", p.file_name().unwrap().to_string_lossy()), &text[from..to]);
+        history::read(&[part])
+    };
+    let group1_leases: std::collections::BTreeSet<String> =
+        history::read(&[logs[0].clone()]).iter().filter(|e| e.name == "leased").map(|e| e.fields["lease"].clone()).collect();
+    let stored_one_way = events(&coordinator_log, coord_at_cut, coord_at_heal)
+        .iter()
+        .filter(|e| e.name == "stored" && group1_leases.contains(&e.fields["lease"]))
+        .count();
+    let answered = events(&logs[0], w1_at_cut, w1_at_heal).iter().filter(|e| e.name == "accepted").count();
+    assert_eq!(answered, 0, "no answer reached the half-cut group");
+    let doctor: serde_json::Value = serde_json::from_str(&coordctl_ok(&["doctor", "--db", db.to_str().unwrap(), "--json"])).unwrap();
+    assert_eq!((doctor["healthy"].as_bool(), doctor["results"].as_u64()), (Some(true), Some(39)), "{doctor}");
+    let checked = history::check(&db, &[coordinator_log.clone()], &logs);
+    eprintln!("history checked: {checked:?}");
+    // It rejoined: leases granted to group 1 after the link was mended.
+    let after_mending = events(&logs[0], w1_at_heal, log_len(&logs[0]));
+    assert!(after_mending.iter().any(|e| e.name == "leased"), "group 1's worker took new work after the link was mended");
+    let (reruns, wasted, first) = fault_figures(&db, healed_ms);
+    let refused = std::fs::read_to_string(&logs[0]).unwrap().matches("refused a result").count();
+    eprintln!(
+        "FIGURES one-way link: jobs re-run {reruns}, CPU-s lost {wasted:.1}, results refused by fencing {refused}, results stored from requests whose answers were lost {stored_one_way}, repeats answered as duplicates {}, first result {} ms after mending",
+        checked.duplicates,
+        first.map_or(-1, |t| t - healed_ms)
+    );
     let reference = s.write("reference.toml", &text.replace("millis = 2500", "millis = 1"));
     assert_eq!(export_all(&db), reference_export(Path::new(&reference), &s), "results equal an undisturbed run");
     drop(hosts);

@@ -1,6 +1,7 @@
 //! A small fault-injecting TCP proxy for the fault tests: it forwards to one upstream
 //! address and, switched at any moment, adds a delay to every chunk, swallows everything
-//! (connections accepted and never answered: a black hole), or resets every connection
+//! (connections accepted and never answered: a black hole), swallows the answers only
+//! (requests arrive, answers are lost: a one-way link), or resets every connection
 //! (RST, mid-stream). Threads, plain sockets; it stops when dropped.
 
 use std::io::{Read, Write};
@@ -19,6 +20,9 @@ pub enum Mode {
     Delay(Duration),
     /// Accept, read and drop everything; answer nothing.
     BlackHole,
+    /// Forward what clients send, swallow what the upstream answers; a connection that
+    /// lost an answer is reset once the mode ends (its stream has a hole).
+    AnswersLost,
     /// Reset every connection, new and old.
     Reset,
 }
@@ -46,12 +50,14 @@ fn reset(s: &TcpStream) {
     RESETS.fetch_add(1, Ordering::Relaxed);
 }
 
-fn pump(mut from: TcpStream, mut to: TcpStream, mode: Arc<Mutex<Mode>>, stop: Arc<AtomicBool>) {
+/// Copies `from` to `to` under the mode; `answers` says the direction is upstream to client.
+fn pump(mut from: TcpStream, mut to: TcpStream, answers: bool, mode: Arc<Mutex<Mode>>, stop: Arc<AtomicBool>) {
     let _ = from.set_read_timeout(Some(Duration::from_millis(50)));
     let mut buf = vec![0u8; 64 << 10];
+    let mut holed = false;
     while !stop.load(Ordering::Relaxed) {
         let m = *mode.lock().unwrap();
-        if m == Mode::Reset {
+        if m == Mode::Reset || (holed && m != Mode::AnswersLost) {
             reset(&from);
             reset(&to);
             return;
@@ -67,13 +73,18 @@ fn pump(mut from: TcpStream, mut to: TcpStream, mode: Arc<Mutex<Mode>>, stop: Ar
                 SWALLOWED.fetch_add(n as u64, Ordering::Relaxed);
                 continue;
             }
+            Mode::AnswersLost if answers => {
+                SWALLOWED.fetch_add(n as u64, Ordering::Relaxed);
+                holed = true;
+                continue;
+            }
             Mode::Delay(d) => std::thread::sleep(d),
             Mode::Reset => {
                 reset(&from);
                 reset(&to);
                 return;
             }
-            Mode::Pass => {}
+            Mode::Pass | Mode::AnswersLost => {}
         }
         if to.write_all(&buf[..n]).is_err() {
             break;
@@ -112,7 +123,7 @@ impl Proxy {
                         std::thread::spawn(move || {
                             let sink = TcpStream::connect(upstream).ok();
                             if let Some(up) = sink {
-                                pump(client, up, m2, st2);
+                                pump(client, up, false, m2, st2);
                             }
                         });
                         continue;
@@ -127,8 +138,8 @@ impl Proxy {
                 let _ = client.set_nodelay(true);
                 let (c2, u2) = (client.try_clone().unwrap(), up.try_clone().unwrap());
                 let (m1, s1, m2, s2) = (m.clone(), st.clone(), m.clone(), st.clone());
-                std::thread::spawn(move || pump(client, up, m1, s1));
-                std::thread::spawn(move || pump(u2, c2, m2, s2));
+                std::thread::spawn(move || pump(client, up, false, m1, s1));
+                std::thread::spawn(move || pump(u2, c2, true, m2, s2));
             }
         });
         Proxy { addr, mode, stop }
@@ -139,7 +150,7 @@ impl Proxy {
         RESETS.load(Ordering::Relaxed)
     }
 
-    /// Bytes swallowed by black holes so far (by every proxy of this process).
+    /// Bytes swallowed by black holes and lost answers so far (by every proxy of this process).
     pub fn swallowed() -> u64 {
         SWALLOWED.load(Ordering::Relaxed)
     }

@@ -2,8 +2,10 @@
 //! harness's fault proxy (`proxy.rs`): 200 ms added to every chunk both ways; a proxy that
 //! accepts and never answers for five TTLs (every worker RPC has a deadline — 5 s per
 //! call, 5 s to connect — so none waits forever, and the worker neither spins nor dies);
-//! connections reset mid-stream every second for 15 s. Each campaign finishes with every
-//! job done once and results equal to an undisturbed run.
+//! connections reset mid-stream every second for 15 s; answers lost for three TTLs while
+//! requests still arrive (a one-way link: results stored whose senders never heard so,
+//! sent again and answered as duplicates, never stored twice). Each campaign finishes
+//! with every job done once and results equal to an undisturbed run.
 
 use std::path::Path;
 use std::time::{Duration, Instant};
@@ -16,8 +18,9 @@ const CAMPAIGN: &str = "name = \"slow\"\nseed = 12\n[sim]\nsteps = 1500\n[noop]\
                         [sweep]\nsensor_points = 3\nweight_points = 5\ndesigns = [0, 13, 40]\n";
 
 /// Runs the campaign with one worker through the proxy and one direct (if `direct`),
-/// applying `faults` once the proxied worker holds jobs; checks the outcome.
-fn run(name: &str, direct: bool, faults: impl FnOnce(&Proxy, &std::process::Child, &str)) {
+/// applying `faults` once the proxied worker holds jobs; checks the outcome and returns
+/// what the history checker saw.
+fn run(name: &str, direct: bool, faults: impl FnOnce(&Proxy, &std::process::Child, &str)) -> history::Checked {
     let s = Scratch::new(name);
     let db = s.path("c.db");
     let coord = Coordinator::start_logged(&db, &["--lease-ttl", "2s", "--restart-grace", "3s"], &s.path("coordinator.log"));
@@ -54,21 +57,22 @@ fn run(name: &str, direct: bool, faults: impl FnOnce(&Proxy, &std::process::Chil
     let checked = history::check(&db, &[s.path("coordinator.log")], &logs);
     eprintln!("history checked: {checked:?}");
     let (reruns, wasted, _) = fault_figures(&db, 0);
-    eprintln!("FIGURES {name}: jobs re-run {reruns}, CPU-s lost {wasted:.1}, leases expired {}", st["expirations"]);
+    eprintln!("FIGURES {name}: jobs re-run {reruns}, CPU-s lost {wasted:.1}, leases expired {}, repeats answered as duplicates {}", st["expirations"], checked.duplicates);
     let doctor: serde_json::Value = serde_json::from_str(&coordctl_ok(&["doctor", "--db", db.to_str().unwrap(), "--json"])).unwrap();
     assert_eq!((doctor["healthy"].as_bool(), doctor["results"].as_u64()), (Some(true), Some(27)), "{doctor}");
     let reference = s.write("reference.toml", &text.replace("millis = 1500", "millis = 1"));
     assert_eq!(export_all(&db), reference_export(Path::new(&reference), &s), "results equal an undisturbed run");
+    checked
 }
 
 #[test]
 fn a_campaign_finishes_through_200_ms_of_added_latency() {
-    run("latency", false, |proxy, _, _| proxy.set(Mode::Delay(Duration::from_millis(200))));
+    let _ = run("latency", false, |proxy, _, _| proxy.set(Mode::Delay(Duration::from_millis(200))));
 }
 
 #[test]
 fn a_proxy_that_accepts_and_never_answers_stalls_no_rpc_forever() {
-    run("blackhole", true, |proxy, proxied, url| {
+    let _ = run("blackhole", true, |proxy, proxied, url| {
         proxy.set(Mode::BlackHole);
         let cpu = cpu_seconds(proxied.id());
         let began = Instant::now();
@@ -85,7 +89,7 @@ fn a_proxy_that_accepts_and_never_answers_stalls_no_rpc_forever() {
 
 #[test]
 fn connections_reset_mid_stream_lose_and_duplicate_nothing() {
-    run("resets", true, |proxy, _, _| {
+    let _ = run("resets", true, |proxy, _, _| {
         let began = Instant::now();
         while began.elapsed() < Duration::from_secs(15) {
             proxy.set(Mode::Reset);
@@ -95,4 +99,15 @@ fn connections_reset_mid_stream_lose_and_duplicate_nothing() {
         }
         assert!(Proxy::resets() > 0, "connections were reset");
     });
+}
+
+#[test]
+fn results_whose_answers_are_lost_are_stored_once() {
+    let checked = run("answers-lost", true, |proxy, _, _| {
+        let before = Proxy::swallowed();
+        proxy.set(Mode::AnswersLost);
+        std::thread::sleep(Duration::from_secs(6));
+        assert!(Proxy::swallowed() > before, "answers were lost");
+    });
+    assert!(checked.duplicates >= 1, "a result whose answer was lost was sent again and answered as a duplicate: {checked:?}");
 }
