@@ -11,6 +11,7 @@ use std::time::{Duration, Instant};
 
 pub mod history;
 pub mod hosts;
+pub mod http;
 pub mod proxy;
 pub mod slurm_cluster;
 

@@ -1,9 +1,10 @@
 //! The goodbody coordinator: the gRPC services over one SQLite store, the lease rules,
-//! and the server that runs them. It knows nothing of workers' insides, plotting or
-//! progress bars: `coordctl` (its own package, `coordinator/coordctl/`) and the worker
+//! the server that runs them, and the web dashboard over the same store. It knows
+//! nothing of workers' insides, plotting or progress bars: `coordctl` (its own package, `coordinator/coordctl/`) and the worker
 //! build on it and on the wire crate (`goodbody-proto`).
 
 pub mod convert;
+pub mod dashboard;
 pub mod error;
 pub mod lease;
 pub mod metrics;

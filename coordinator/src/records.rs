@@ -400,3 +400,49 @@ pub struct AllocatorView {
     /// Whether any job has finished (done, failed for good or cancelled).
     pub any_finished: bool,
 }
+
+/// Results stored in one minute (the dashboard's throughput over time).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct MinuteCount {
+    /// The minute's start (ms since the epoch).
+    pub minute_ms: i64,
+    /// Results stored in it.
+    pub results: u64,
+}
+
+/// A worker with the jobs it holds now (the dashboard's workers page).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct WorkerView {
+    /// The worker.
+    pub worker: WorkerRecord,
+    /// Jobs of its live leases, lowest first (at most twenty).
+    pub jobs: Vec<u64>,
+}
+
+/// Jobs whose latest error is the same message.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct ErrorGroup {
+    /// The message.
+    pub error: String,
+    /// Jobs whose latest error it is.
+    pub jobs: u64,
+    /// The lowest of them.
+    pub first_job: u64,
+}
+
+/// One job in a list (the dashboard's failures page).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct JobLine {
+    /// Job id.
+    pub job_id: u64,
+    /// `campaign:identity`.
+    pub key: String,
+    /// `pending`, `leased`, `done`, `failed` or `cancelled`.
+    pub state: String,
+    /// Error attempts charged.
+    pub attempts: u64,
+    /// The latest reason an attempt ended without a result.
+    pub last_reason: Option<Reason>,
+    /// The latest error message.
+    pub last_error: Option<String>,
+}

@@ -42,6 +42,8 @@ pub struct ServerConfig {
     pub reap_interval: Duration,
     /// Where to serve Prometheus metrics (`GET /metrics`), if anywhere.
     pub metrics: Option<std::net::SocketAddr>,
+    /// Where to serve the web dashboard, if anywhere (`crate::dashboard`).
+    pub dashboard: Option<std::net::SocketAddr>,
     /// How often to ask SLURM why lost attempts' workers went silent (`None`: never).
     pub slurm_poll: Option<Duration>,
 }
@@ -54,6 +56,7 @@ impl Default for ServerConfig {
             tls: None,
             reap_interval: Duration::from_millis(500),
             metrics: None,
+            dashboard: None,
             slurm_poll: None,
         }
     }
@@ -113,6 +116,23 @@ pub async fn run(
         println!("metrics on {}", l.local_addr()?);
         let serve = crate::metrics::serve(l, metrics.clone(), store.clone(), clock.clone(), 3 * config.policy.ttl_ms, stopping.clone());
         tasks.push(tokio::spawn(serve));
+    }
+    if let Some(addr) = config.dashboard {
+        crate::dashboard::may_serve(addr, config.token.as_deref()).map_err(|e| anyhow::anyhow!(e))?;
+        let l = TcpListener::bind(addr).await.map_err(|e| anyhow::anyhow!("dashboard address {addr}: {e}"))?;
+        let reader = store.reader().await?;
+        let dashboard = crate::dashboard::Dashboard::new(reader, config.token.clone(), clock.clone(), 3 * config.policy.ttl_ms);
+        tracing::info!(addr = %l.local_addr()?, "dashboard at /");
+        println!("dashboard on http://{}", l.local_addr()?);
+        let mut stop = stopping.clone();
+        tasks.push(tokio::spawn(async move {
+            let until = async move {
+                let _ = stop.wait_for(|s| *s).await;
+            };
+            if let Err(e) = crate::dashboard::serve(l, dashboard, until).await {
+                tracing::warn!(error = %e, "the dashboard stopped");
+            }
+        }));
     }
     if let Some(every) = config.slurm_poll {
         tasks.push(tokio::spawn(crate::slurm::poll(store.clone(), clock.clone(), every, metrics.clone(), stopping.clone())));

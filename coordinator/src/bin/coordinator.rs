@@ -40,6 +40,10 @@ struct Args {
     /// Serve Prometheus metrics on this address (GET /metrics), e.g. 127.0.0.1:9464.
     #[arg(long)]
     metrics_listen: Option<SocketAddr>,
+    /// Serve the web dashboard on this address, e.g. 127.0.0.1:8080 (it needs the token
+    /// whenever there is one, and a token off a loopback address).
+    #[arg(long)]
+    http_listen: Option<SocketAddr>,
     /// How often to ask SLURM (`sacct`, else `scontrol show job`) why the workers of lost
     /// leases went silent, one call for all of them: at most one call per interval, and
     /// none while no lost attempt of a SLURM worker waits.
@@ -84,6 +88,7 @@ async fn serve(args: Args) -> anyhow::Result<()> {
         token,
         tls,
         metrics: args.metrics_listen,
+        dashboard: args.http_listen,
         slurm_poll: (!args.no_slurm_poll).then_some(args.slurm_poll_interval),
         ..ServerConfig::default()
     };

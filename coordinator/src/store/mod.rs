@@ -18,6 +18,7 @@ mod leases;
 mod queries;
 pub mod space;
 mod submit;
+mod views;
 mod wal;
 
 use std::path::Path;
@@ -31,6 +32,7 @@ use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePo
 use self::acquire::AcquireRequest;
 use self::complete::CompleteItem;
 pub use self::group::GroupStats;
+pub use self::views::MAX_PAGE;
 use self::group::{Answer, GroupWriter, Request};
 use crate::error::{CoordError, CoordResult};
 use crate::lease::LeasePolicy;
@@ -64,6 +66,7 @@ const MIGRATIONS: &[(i64, &str)] = &[
     (4, include_str!("../../migrations/0004_worker_threads.sql")),
     (5, include_str!("../../migrations/0005_reasons.sql")),
     (6, include_str!("../../migrations/0006_allocations.sql")),
+    (7, include_str!("../../migrations/0007_dashboard.sql")),
 ];
 
 /// How many migrations this build applies (a test checks every file is listed).
@@ -75,6 +78,7 @@ pub struct Store {
     pool: SqlitePool,
     group: GroupWriter,
     space: std::sync::Arc<space::Space>,
+    path: std::sync::Arc<std::path::PathBuf>,
 }
 
 impl Store {
@@ -103,9 +107,38 @@ impl Store {
         let space = std::sync::Arc::new(space::Space::new(path));
         wal::spawn(opts, pool.clone(), space.clone()).await?;
         let group = GroupWriter::spawn(pool.clone());
-        let store = Self { pool, group, space };
+        let store = Self { pool, group, space, path: std::sync::Arc::new(path.to_path_buf()) };
         store.migrate().await?;
         Ok(store)
+    }
+
+    /// A second view of the database at `path` for readers that must never hold up the
+    /// campaign (the dashboard): connections of its own, opened read-only — SQLite
+    /// refuses any write through them — and no writer, checkpointer or migration. In WAL
+    /// mode its reads neither wait for the campaign's writer nor make it wait.
+    pub async fn open_reader(path: &Path) -> CoordResult<Self> {
+        if !path.exists() {
+            return Err(CoordError::NotFound(format!("database {}", path.display())));
+        }
+        doctor::recognise(path).await?;
+        let opts = SqliteConnectOptions::from_str(&format!("sqlite://{}", path.display()))
+            .map_err(|e| CoordError::InvalidArgument(format!("database path {}: {e}", path.display())))?
+            .read_only(true)
+            .busy_timeout(Duration::from_secs(5));
+        let pool = SqlitePoolOptions::new()
+            .max_connections(2)
+            .acquire_timeout(Duration::from_secs(10))
+            .connect_with(opts)
+            .await
+            .map_err(|e| doctor::open_error(path, e))?;
+        let space = std::sync::Arc::new(space::Space::new(path));
+        let group = GroupWriter::spawn(pool.clone());
+        Ok(Self { pool, group, space, path: std::sync::Arc::new(path.to_path_buf()) })
+    }
+
+    /// A reader of this store's database ([`Store::open_reader`]).
+    pub async fn reader(&self) -> CoordResult<Self> {
+        Self::open_reader(&self.path).await
     }
 
     /// Opens an existing database for reading (offline `status`, `export`, `report`).

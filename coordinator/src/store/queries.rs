@@ -289,7 +289,7 @@ impl Store {
 }
 
 /// The SLURM ids of a `results` or `workers` row.
-fn slurm_of(r: &SqliteRow) -> SlurmIds {
+pub(super) fn slurm_of(r: &SqliteRow) -> SlurmIds {
     SlurmIds {
         job_id: r.get("slurm_job_id"),
         array_job_id: r.get("slurm_array_job_id"),
@@ -299,7 +299,7 @@ fn slurm_of(r: &SqliteRow) -> SlurmIds {
 }
 
 /// A reason the store itself wrote.
-fn reason_of(name: Option<String>) -> CoordResult<Option<Reason>> {
+pub(super) fn reason_of(name: Option<String>) -> CoordResult<Option<Reason>> {
     name.map(|n| Reason::parse(&n).map_err(|e| CoordError::Internal(format!("stored row: {e}")))).transpose()
 }
 

@@ -11,6 +11,7 @@ pub mod backup;
 pub mod bench;
 pub mod cancel;
 pub mod coopt;
+pub mod dashboard;
 pub mod design;
 pub mod doctor;
 pub mod export;
@@ -86,6 +87,8 @@ pub enum Command {
     Report(report::ReportArgs),
     /// Say what a database file is and whether it is sound (read-only).
     Doctor(doctor::DoctorArgs),
+    /// Serve the web dashboard of a campaign database (read-only, until Ctrl-C).
+    Dashboard(dashboard::DashboardArgs),
     /// Write a consistent snapshot of a campaign database (safe while the coordinator runs).
     Backup(backup::BackupArgs),
     /// Load-test the coordinator with noop jobs through real gRPC and a real SQLite file.
@@ -128,6 +131,7 @@ pub fn run(command: Command, out: &mut Output) -> anyhow::Result<Exit> {
                 Command::Report(a) => done(report::run(&a, out).await),
                 Command::Backup(a) => done(backup::run(&a, out).await),
                 Command::Doctor(a) => done(doctor::run(&a, out).await),
+                Command::Dashboard(a) => done(dashboard::run(&a, out).await),
                 Command::Bench(a) => done(bench::run(&a, out).await),
                 Command::Run(a) => run::run(&a, out).await,
                 Command::Alloc(a) => Ok(if alloc::run(&a, out).await? { Exit::Interrupted } else { Exit::Success }),

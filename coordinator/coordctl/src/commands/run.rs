@@ -40,6 +40,14 @@ pub struct RunArgs {
     /// Do not show progress bars.
     #[arg(long)]
     pub quiet: bool,
+    /// Serve the web dashboard on this address while the campaign runs, and after it
+    /// until Ctrl-C (e.g. 127.0.0.1:8080).
+    #[arg(long)]
+    pub http_listen: Option<std::net::SocketAddr>,
+    /// File holding a token for the dashboard (else GOODBODY_TOKEN_FILE, else
+    /// GOODBODY_TOKEN); needed to serve it off a loopback address.
+    #[arg(long)]
+    pub token_file: Option<PathBuf>,
 }
 
 /// What `coordctl run` prints at the end (`--json`).
@@ -99,6 +107,10 @@ pub async fn run(args: &RunArgs, out: &mut Output<'_>) -> anyhow::Result<Exit> {
             let _ = interrupt.send(true);
         }
     });
+    let dashboard = match args.http_listen {
+        Some(addr) => Some(serve_dashboard(addr, args.token_file.as_deref(), &store, clock.clone(), interrupted.clone()).await?),
+        None => None,
+    };
     let workers = args.workers.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)).max(1);
     let mut handles = Vec::new();
     for _ in 0..workers {
@@ -153,6 +165,14 @@ pub async fn run(args: &RunArgs, out: &mut Output<'_>) -> anyhow::Result<Exit> {
         let report = crate::report::write(&mut [Source::Local(store.clone())], &out_dir).await;
         summary.report = Some(report?);
     }
+    if let Some((url, served)) = dashboard {
+        if !was_interrupted {
+            eprintln!("the dashboard keeps serving at {url}; Ctrl-C to stop");
+            let _ = tokio::signal::ctrl_c().await;
+        }
+        served.abort();
+        let _ = served.await;
+    }
     store.close().await;
     let exit = if summary.interrupted { Exit::Interrupted } else { Exit::Success };
     out.print(&summary, |w, s| match &s.report {
@@ -160,4 +180,36 @@ pub async fn run(args: &RunArgs, out: &mut Output<'_>) -> anyhow::Result<Exit> {
         None => Ok(()),
     })?;
     Ok(exit)
+}
+
+/// Starts the dashboard over the campaign's database on `addr` (its own read-only
+/// connections); it stops at Ctrl-C during the run, or when its task is aborted.
+async fn serve_dashboard(
+    addr: std::net::SocketAddr,
+    token_file: Option<&std::path::Path>,
+    store: &Store,
+    clock: Arc<dyn Clock>,
+    mut interrupted: watch::Receiver<bool>,
+) -> anyhow::Result<(String, tokio::task::JoinHandle<()>)> {
+    use goodbody_coordinator::dashboard::{self, Dashboard};
+    let token = goodbody_proto::flags::read_token(token_file)?;
+    dashboard::may_serve(addr, token.as_deref()).map_err(|e| anyhow::anyhow!("--http-listen: {e}"))?;
+    let reader = store.reader().await?;
+    let listener = tokio::net::TcpListener::bind(addr).await.map_err(|e| anyhow::anyhow!("--http-listen {addr}: {e}"))?;
+    let url = format!("http://{}", listener.local_addr()?);
+    eprintln!("dashboard on {url}");
+    let d = Dashboard::new(reader, token, clock, 3 * LeasePolicy::default().ttl_ms);
+    let served = tokio::spawn(async move {
+        // Ctrl-C during the run stops it; once the run's own Ctrl-C watch is gone (the
+        // campaign over), only the abort after the second Ctrl-C does.
+        let until = async move {
+            if interrupted.wait_for(|s| *s).await.is_err() {
+                std::future::pending::<()>().await;
+            }
+        };
+        if let Err(e) = dashboard::serve(listener, d, until).await {
+            tracing::warn!(error = %e, "the dashboard stopped");
+        }
+    });
+    Ok((url, served))
 }

@@ -1,0 +1,74 @@
+//! The web dashboard: a campaign's progress, its workers and its failures in a browser.
+//! The coordinator serves it (`--http-listen`), so do `coordctl run --http-listen` and,
+//! offline from a database file, `coordctl dashboard`; all three assemble it here.
+//!
+//! Why it is built this way:
+//! - **It never slows the campaign.** It reads through a store of its own
+//!   ([`Store::open_reader`]: read-only connections, never the writer's), and every page
+//!   is a bounded query — lists are pages, aggregates are counts over an index
+//!   (`store/views.rs`) — so a page costs the same at the paper's size as at a hundred
+//!   jobs, and a dashboard left open for days cannot lock the database.
+//! - **Nothing from the internet, no build step.** Server-rendered HTML; the one style
+//!   sheet and the few lines of plain JavaScript that refresh a page are compiled into the
+//!   binary (`assets/`). Cluster networks are often offline.
+//! - **Read-only.** Only `GET` reaches the campaign's pages; the one `POST` is the login.
+//! - **The token guards it** whenever the campaign has one (`auth.rs`): a login form that
+//!   sets an HttpOnly, SameSite=Strict session cookie, or a bearer header for scripts;
+//!   the token is never put in a URL and never logged.
+
+mod auth;
+mod html;
+mod pages;
+
+use std::future::Future;
+use std::sync::Arc;
+
+use axum::routing::{get, post};
+use axum::Router;
+use tokio::net::TcpListener;
+
+use crate::lease::Clock;
+use crate::store::Store;
+
+pub use self::auth::may_serve;
+
+/// What the dashboard serves from.
+pub struct Dashboard {
+    store: Store,
+    clock: Arc<dyn Clock>,
+    alive_within_ms: i64,
+    gate: auth::Gate,
+}
+
+impl Dashboard {
+    /// A dashboard over `store` (open it with [`Store::open_reader`]); `token` guards
+    /// every page when set; workers count as alive when seen within `alive_within_ms`.
+    pub fn new(store: Store, token: Option<String>, clock: Arc<dyn Clock>, alive_within_ms: i64) -> Self {
+        Self { store, clock, alive_within_ms, gate: auth::Gate::new(token) }
+    }
+}
+
+/// Every route: the pages and the API behind the gate, the login in front of it.
+fn router(d: Arc<Dashboard>) -> Router {
+    let guarded = Router::new()
+        .route("/", get(pages::overview))
+        .route("/workers", get(pages::workers))
+        .route("/failures", get(pages::failures))
+        .route("/jobs/{id}", get(pages::job))
+        .route("/api/status", get(pages::api_status))
+        .route_layer(axum::middleware::from_fn_with_state(d.clone(), auth::require));
+    Router::new()
+        .merge(guarded)
+        .route("/login", get(auth::form).post(auth::login))
+        .route("/logout", post(auth::logout))
+        .route("/assets/dashboard.css", get(html::css))
+        .route("/assets/dashboard.js", get(html::js))
+        .fallback(html::not_found)
+        .with_state(d)
+}
+
+/// Serves the dashboard on `listener` until `shutdown` resolves.
+pub async fn serve(listener: TcpListener, dashboard: Dashboard, shutdown: impl Future<Output = ()> + Send + 'static) -> anyhow::Result<()> {
+    axum::serve(listener, router(Arc::new(dashboard))).with_graceful_shutdown(shutdown).await?;
+    Ok(())
+}
