@@ -5,7 +5,8 @@
 //! Each document runs in its own scratch folder (with `campaigns/` and `deploy/` linked
 //! in, `HOME` pointing there, the workspace's binaries first on `PATH`). Only what cannot
 //! run on one machine is rewritten, and the rewrites are listed in [`rewrite`]: host names
-//! and fixed ports become a free loopback port (and `hostname` says `localhost`),
+//! and fixed ports become a free loopback port (and `hostname` says `localhost`; the
+//! dashboards' ports become port 0),
 //! `/local/` becomes the scratch folder, `cargo run --release --bin coordctl --` becomes
 //! the binary it builds, and `sbatch SCRIPT` runs the script with bash (its `#SBATCH`
 //! lines are comments; `tests/slurm.rs` submits it to a real SLURM). Every line must match
@@ -58,6 +59,8 @@ fn rule(line: &str) -> Rule {
         // Allocates until the campaign is done (here without SLURM: every sbatch fails and
         // it backs off, which must not end it); Ctrl-C stops it cleanly.
         ["coordctl", "alloc", ..] => Rule::Briefly { secs: 3, signal: libc::SIGINT, code: Some(130) },
+        // Serves until Ctrl-C, then exits cleanly.
+        ["coordctl", "dashboard", ..] => Rule::Briefly { secs: 2, signal: libc::SIGINT, code: Some(0) },
         // 20 designs on the scalar reference take minutes: it must be working, not refused.
         ["coordctl", "verify-kernel", ..] => Rule::Briefly { secs: 4, signal: libc::SIGINT, code: None },
         ["coordctl", ..] | ["head", ..] => Rule::Run,
@@ -72,6 +75,9 @@ fn rewrite(line: &str, scratch: &Path, port: u16) -> String {
         .replace("cargo run --release --bin coordctl -- ", "coordctl ")
         .replace("service-node:50051", &format!("127.0.0.1:{port}"))
         .replace("0.0.0.0:50051", &format!("127.0.0.1:{port}"))
+        // Dashboards: any free port.
+        .replace("0.0.0.0:8080", "127.0.0.1:0")
+        .replace("127.0.0.1:8081", "127.0.0.1:0")
         .replace("/local/", &local);
     match line.strip_prefix("sbatch ") {
         // The script is the last word; the options before it are SLURM's.

@@ -19,6 +19,50 @@ fn close(a: f64, b: f64) -> bool {
     (a - b).abs() <= 1e-9 * b.abs().max(1e-12)
 }
 
+/// `coordctl export --format parquet` of a table (provenance included) against its CSV:
+/// the same columns, rows and cells — whole numbers as INT64, floats as DOUBLE equal to
+/// the CSV's text parsed, booleans, strings, empty cells null.
+fn parquet_reads_back_as_csv(db: &std::path::Path, what: &str, s: &Scratch) {
+    use parquet::basic::Type as Physical;
+    use parquet::file::reader::{FileReader, SerializedFileReader};
+    use parquet::record::Field;
+    let file = s.path(&format!("{what}.parquet"));
+    let (db, out) = (db.to_str().unwrap(), file.to_str().unwrap());
+    coordctl_ok(&["export", "--db", db, "--what", what, "--format", "parquet", "--out", out]);
+    let text = coordctl_ok(&["export", "--db", db, "--what", what, "--out", "-"]);
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    let reader = SerializedFileReader::new(std::fs::File::open(&file).unwrap()).unwrap();
+    let schema = reader.metadata().file_metadata().schema_descr_ptr();
+    let names: Vec<String> = (0..schema.num_columns()).map(|i| schema.column(i).name().to_string()).collect();
+    assert_eq!(names, header, "{what}: the CSV's columns, in order");
+    let physical = |name: &str| schema.column(names.iter().position(|n| *n == name).unwrap()).physical_type();
+    for (name, want) in [("seed", Physical::INT64), ("design", Physical::INT64), ("m_l", Physical::DOUBLE), ("censored", Physical::BOOLEAN), ("host", Physical::BYTE_ARRAY)] {
+        if names.iter().any(|n| n == name) {
+            assert_eq!(physical(name), want, "{what}.{name}");
+        }
+    }
+    let mut n = 0;
+    for (row, want) in reader.get_row_iter(None).unwrap().zip(&rows) {
+        let row = row.unwrap();
+        for ((name, field), cell) in row.get_column_iter().zip(want) {
+            let same = match field {
+                Field::Null => cell.is_empty(),
+                Field::Long(v) => cell.parse::<i64>() == Ok(*v),
+                Field::Double(v) => cell.parse::<f64>().map(|c| c.to_bits()) == Ok(v.to_bits()),
+                Field::Bool(v) => cell.parse::<bool>() == Ok(*v),
+                Field::Str(v) => v == cell,
+                other => panic!("{what}.{name}: unexpected {other:?}"),
+            };
+            assert!(same, "{what} row {n}, {name}: parquet {field:?}, CSV {cell:?}");
+        }
+        n += 1;
+    }
+    assert_eq!(n, rows.len(), "{what}: every row");
+    assert!(n > 0, "{what}: a table to compare");
+}
+
 /// Full-length trajectories on designs that include the best of the 3-point grid, so
 /// every statistic has variation to work with.
 const REPORT_CAMPAIGN: &str = r#"
@@ -126,6 +170,11 @@ fn report_numbers_match_a_recomputation_from_the_export() {
         assert!(md.contains(&format!("figures/{name}.png")), "report.md links {name}");
     }
     assert!(md.contains("The campaign is complete."));
+
+    // Each table as Parquet reads back as its CSV, cell for cell, in typed columns.
+    for what in ["sweep", "training", "coopt", "dtw"] {
+        parquet_reads_back_as_csv(&db, what, &s);
+    }
 }
 
 #[test]

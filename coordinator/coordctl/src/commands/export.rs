@@ -1,4 +1,5 @@
-//! `coordctl export`: one table of results as CSV or JSON, to a file or standard output.
+//! `coordctl export`: one table of results as CSV, JSON or Parquet, to a file or standard
+//! output.
 
 
 use anyhow::Context;
@@ -16,6 +17,9 @@ pub enum Format {
     Csv,
     /// A JSON array of objects keyed by column.
     Json,
+    /// A Parquet file with typed columns (integers, doubles, booleans, strings; empty
+    /// cells null).
+    Parquet,
 }
 
 /// Arguments of `coordctl export`.
@@ -43,14 +47,15 @@ pub async fn run(args: &ExportArgs, out: &mut Output<'_>) -> anyhow::Result<()> 
     let mut src = Source::open(&args.source).await?;
     let records = src.export(Some(args.what.phase())).await?;
     let table = tables::table(args.what, &records, !args.no_provenance)?;
-    let text = match args.format {
-        Format::Csv => table.to_csv(),
-        Format::Json => serde_json::to_string_pretty(&table.to_json())? + "\n",
+    let bytes = match args.format {
+        Format::Csv => table.to_csv().into_bytes(),
+        Format::Json => (serde_json::to_string_pretty(&table.to_json())? + "\n").into_bytes(),
+        Format::Parquet => tables::parquet::to_parquet(&table)?,
     };
     if args.out.as_os_str() == "-" {
-        out.raw().write_all(text.as_bytes())?;
+        out.raw().write_all(&bytes)?;
     } else {
-        std::fs::write(&args.out, text).with_context(|| format!("writing --out {}", args.out.display()))?;
+        std::fs::write(&args.out, bytes).with_context(|| format!("writing --out {}", args.out.display()))?;
         eprintln!("wrote {} rows to {}", table.rows.len(), args.out.display());
     }
     Ok(())

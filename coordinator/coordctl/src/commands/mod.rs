@@ -74,7 +74,7 @@ pub enum Command {
     Jobs(jobs::JobsArgs),
     /// Cancel jobs that have not finished.
     Cancel(cancel::CancelArgs),
-    /// Write one phase's results as CSV or JSON.
+    /// Write one phase's results as CSV, JSON or Parquet.
     Export(export::ExportArgs),
     /// List registered workers.
     Workers(workers::WorkersArgs),

@@ -1,5 +1,8 @@
 //! Turning stored results into tables (`coordctl export`): one row per job, the
-//! columns design.md fixes, then provenance columns.
+//! columns design.md fixes, then provenance columns; each column with its type, which
+//! the Parquet file (`parquet.rs`) keeps and CSV and JSON show as text.
+
+pub mod parquet;
 
 use goodbody_common::job::{JobOutput, Phase};
 use serde_json::{json, Value};
@@ -30,27 +33,80 @@ impl What {
     }
 }
 
-/// A table: column names and rows of JSON values (null = empty cell).
+/// What a column holds (every column may also hold nothing: an empty cell, a null).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ColumnType {
+    /// A whole number.
+    Int,
+    /// A floating-point number.
+    Float,
+    /// True or false.
+    Bool,
+    /// Text.
+    Text,
+}
+
+use ColumnType::{Bool, Float, Int, Text};
+
+/// A table: column names and types, and rows of JSON values (null = empty cell).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Table {
     /// Column names.
     pub header: Vec<String>,
+    /// Column types, one per name.
+    pub types: Vec<ColumnType>,
     /// Rows.
     pub rows: Vec<Vec<Value>>,
 }
 
-const PROVENANCE: [&str; 10] = [
-    "job_id",
-    "worker",
-    "host",
-    "attempt",
-    "cpu_seconds",
-    "wall_seconds",
-    "slurm_job_id",
-    "slurm_array_job_id",
-    "slurm_array_task_id",
-    "slurm_restart_count",
+const PROVENANCE: [(&str, ColumnType); 11] = [
+    ("job_id", Int),
+    ("worker", Int),
+    ("host", Text),
+    ("attempt", Int),
+    ("cpu_seconds", Float),
+    ("wall_seconds", Float),
+    ("slurm_job_id", Text),
+    ("slurm_array_job_id", Text),
+    ("slurm_array_task_id", Text),
+    ("slurm_restart_count", Int),
+    ("build", Text),
 ];
+
+const SWEEP: [(&str, ColumnType); 12] = [
+    ("design", Int),
+    ("l1x", Float),
+    ("l1y", Float),
+    ("l2x", Float),
+    ("l2y", Float),
+    ("g0", Int),
+    ("g1", Int),
+    ("g2", Int),
+    ("g3", Int),
+    ("g4", Int),
+    ("m_l", Float),
+    ("m_ci", Float),
+];
+
+const TRAINING: [(&str, ColumnType); 9] = [
+    ("design", Int),
+    ("method", Text),
+    ("seed", Int),
+    ("evaluations", Int),
+    ("evals_to_success", Int),
+    ("censored", Bool),
+    ("best_loss", Float),
+    ("w1", Float),
+    ("w2", Float),
+];
+
+/// The body and the policy of a genome: six values for `coopt`, the two weights only for
+/// `baseline` (its body is fixed, left empty).
+const GENOME: [(&str, ColumnType); 6] = [("l1x", Float), ("l1y", Float), ("l2x", Float), ("l2y", Float), ("w1", Float), ("w2", Float)];
+
+const COOPT: [(&str, ColumnType); 5] = [("variant", Text), ("seed", Int), ("evaluations", Int), ("evals_to_success", Int), ("censored", Bool)];
+
+const DTW: [(&str, ColumnType); 4] = [("variant", Text), ("seed", Int), ("evaluation", Int), ("score", Float)];
 
 fn provenance(r: &ResultRecord) -> Vec<Value> {
     let p = &r.provenance;
@@ -65,6 +121,7 @@ fn provenance(r: &ResultRecord) -> Vec<Value> {
         json!(p.slurm.array_job_id),
         json!(p.slurm.array_task_id),
         json!(p.slurm.restart_count),
+        json!(p.build),
     ]
 }
 
@@ -75,19 +132,17 @@ pub fn output_of(r: &ResultRecord) -> anyhow::Result<JobOutput> {
 
 /// Builds the table of `what` from results (other phases are skipped).
 pub fn table(what: What, records: &[ResultRecord], with_provenance: bool) -> anyhow::Result<Table> {
-    let mut header: Vec<String> = match what {
-        What::Sweep => ["design", "l1x", "l1y", "l2x", "l2y", "g0", "g1", "g2", "g3", "g4", "m_l", "m_ci"].map(String::from).to_vec(),
-        What::Training => {
-            ["design", "method", "seed", "evaluations", "evals_to_success", "censored", "best_loss", "w1", "w2"].map(String::from).to_vec()
-        }
-        What::Coopt => ["variant", "seed", "evaluations", "evals_to_success", "censored", "l1x", "l1y", "l2x", "l2y", "w1", "w2"]
-            .map(String::from)
-            .to_vec(),
-        What::Dtw => ["variant", "seed", "evaluation", "score", "l1x", "l1y", "l2x", "l2y", "w1", "w2"].map(String::from).to_vec(),
+    let mut columns: Vec<(&str, ColumnType)> = match what {
+        What::Sweep => SWEEP.to_vec(),
+        What::Training => TRAINING.to_vec(),
+        What::Coopt => [COOPT.as_slice(), GENOME.as_slice()].concat(),
+        What::Dtw => [DTW.as_slice(), GENOME.as_slice()].concat(),
     };
     if with_provenance {
-        header.extend(PROVENANCE.map(String::from));
+        columns.extend(PROVENANCE);
     }
+    let header = columns.iter().map(|(name, _)| name.to_string()).collect();
+    let types = columns.iter().map(|(_, t)| *t).collect();
     let mut rows = Vec::new();
     for r in records.iter().filter(|r| r.phase == what.phase()) {
         let out = output_of(r)?;
@@ -157,7 +212,7 @@ pub fn table(what: What, records: &[ResultRecord], with_provenance: bool) -> any
         // Mirror designs arrive with their partners; list designs in index order.
         rows.sort_by_key(|r| r.first().and_then(Value::as_u64));
     }
-    Ok(Table { header, rows })
+    Ok(Table { header, types, rows })
 }
 
 fn cell(v: &Value) -> String {
