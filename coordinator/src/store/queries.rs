@@ -27,9 +27,7 @@ impl Store {
     pub async fn status(&self, by: GroupBy, alive_within_ms: i64, now: i64) -> CoordResult<StatusSummary> {
         let group = match by {
             GroupBy::Phase => "phase",
-            GroupBy::Method => {
-                "COALESCE(json_extract(spec, '$.spec.method'), json_extract(spec, '$.spec.variant'), phase)"
-            }
+            GroupBy::Method => "method",
             GroupBy::Design => "COALESCE(CAST(json_extract(spec, '$.design') AS TEXT), CAST(json_extract(spec, '$.design_index') AS TEXT), phase)",
             GroupBy::Reason => "COALESCE(last_reason, 'none')",
         };
@@ -52,7 +50,8 @@ impl Store {
         }
         let t = sqlx::query(
             "SELECT COALESCE(SUM(preemptions), 0) AS p, COALESCE(SUM(expirations), 0) AS e, COALESCE(SUM(attempts), 0) AS a,
-             COALESCE(SUM(wasted_seconds), 0.0) AS w FROM jobs",
+             COALESCE(SUM(wasted_seconds), 0.0) AS w FROM jobs INDEXED BY jobs_with_trouble_counts
+             WHERE preemptions > 0 OR expirations > 0 OR attempts > 0 OR wasted_seconds > 0",
         )
         .fetch_one(&self.pool)
         .await?;
@@ -70,7 +69,9 @@ impl Store {
             })
             .collect();
         s.allocations = super::allocations::allocation_counts(&mut *self.pool.acquire().await?).await?;
-        s.cpu_seconds = sqlx::query_scalar("SELECT COALESCE(SUM(cpu_seconds), 0.0) FROM results").fetch_one(&self.pool).await?;
+        s.cpu_seconds = sqlx::query_scalar("SELECT COALESCE(SUM(cpu_seconds), 0.0) FROM results INDEXED BY results_by_time")
+            .fetch_one(&self.pool)
+            .await?;
         let last_minute: i64 =
             sqlx::query_scalar("SELECT COUNT(*) FROM results WHERE created_ms > ?").bind(now - 60_000).fetch_one(&self.pool).await?;
         s.completions_per_minute = last_minute as f64;

@@ -11,13 +11,28 @@ use std::collections::HashMap;
 use std::hash::{DefaultHasher, Hash, Hasher};
 
 use goodbody_common::campaign::Campaign;
+use goodbody_common::job::JobSpec;
 use sqlx::{Row, Sqlite, Transaction};
 
 use crate::error::{CoordError, CoordResult};
 use crate::records::{PhaseCount, SubmitSummary};
 
-/// Jobs per statement (8 bound values each: well under SQLite's 32,766).
+/// Jobs per statement (12 bound values each: well under SQLite's 32,766).
 const CHUNK: usize = 2_000;
+
+/// The job's method or variant, its phase for the others: the `method` column, as
+/// migration 0007 fills it from the stored spec (`$.spec.method`, `$.spec.variant`).
+fn method_of(spec: &JobSpec) -> CoordResult<String> {
+    let named = match spec {
+        JobSpec::Training { spec, .. } => serde_json::to_value(spec.method),
+        JobSpec::Coopt { spec, .. } => serde_json::to_value(spec.variant),
+        _ => return Ok(spec.phase().name().to_string()),
+    };
+    match named.map_err(|e| CoordError::Internal(e.to_string()))? {
+        serde_json::Value::String(name) => Ok(name),
+        other => Err(CoordError::Internal(format!("a method that is not a name: {other}"))),
+    }
+}
 
 pub(super) async fn submit(tx: &mut Transaction<'_, Sqlite>, c: &Campaign, source: &str, now: i64) -> CoordResult<SubmitSummary> {
     let existing = sqlx::query("SELECT id, seed FROM campaigns WHERE name = ?").bind(&c.name).fetch_optional(&mut **tx).await?;
@@ -55,7 +70,8 @@ pub(super) async fn submit(tx: &mut Transaction<'_, Sqlite>, c: &Campaign, sourc
         for job in chunk {
             let key = format!("{}:{}", c.name, job.identity);
             let spec = serde_json::to_string(&job.spec).map_err(|e| CoordError::Internal(e.to_string()))?;
-            rows.push((key, job, spec));
+            let method = method_of(&job.spec)?;
+            rows.push((key, job, spec, method));
         }
         let keys = serde_json::to_string(&rows.iter().map(|r| r.0.as_str()).collect::<Vec<_>>()).map_err(|e| CoordError::Internal(e.to_string()))?;
         let stored: HashMap<String, String> = sqlx::query("SELECT jobs.key, jobs.spec FROM json_each(?) AS e JOIN jobs ON jobs.key = e.value")
@@ -66,7 +82,7 @@ pub(super) async fn submit(tx: &mut Transaction<'_, Sqlite>, c: &Campaign, sourc
             .map(|r| (r.get("key"), r.get("spec")))
             .collect();
         let mut new = Vec::new();
-        for (key, job, spec) in rows {
+        for (key, job, spec, method) in rows {
             let same = match (stored.get(&key), seen.get(&key)) {
                 (Some(p), _) => Some(*p == spec),
                 (None, Some(h)) => Some(*h == digest(&spec)),
@@ -90,7 +106,7 @@ pub(super) async fn submit(tx: &mut Transaction<'_, Sqlite>, c: &Campaign, sourc
             }
             if added {
                 seen.insert(key.clone(), digest(&spec));
-                new.push((key, job, spec));
+                new.push((key, job, spec, method));
             }
         }
         if new.is_empty() {
@@ -100,13 +116,13 @@ pub(super) async fn submit(tx: &mut Transaction<'_, Sqlite>, c: &Campaign, sourc
         // chunk's statement text is always the same, so it is prepared once.
         let mut sql = String::from(
             "INSERT INTO jobs (campaign_id, key, identity, phase, spec, state, max_attempts, backoff_ms, max_oom, max_timeout, max_lost,
-             updated_ms) VALUES ",
+             updated_ms, method) VALUES ",
         );
         for i in 0..new.len() {
-            sql.push_str(if i == 0 { "(?, ?, ?, ?, ?, 'pending', ?, ?, ?, ?, ?, ?)" } else { ", (?, ?, ?, ?, ?, 'pending', ?, ?, ?, ?, ?, ?)" });
+            sql.push_str(if i == 0 { "(?, ?, ?, ?, ?, 'pending', ?, ?, ?, ?, ?, ?, ?)" } else { ", (?, ?, ?, ?, ?, 'pending', ?, ?, ?, ?, ?, ?, ?)" });
         }
         let mut insert = sqlx::query(&sql);
-        for (key, job, spec) in new {
+        for (key, job, spec, method) in new {
             insert = insert
                 .bind(campaign_id)
                 .bind(key)
@@ -118,7 +134,8 @@ pub(super) async fn submit(tx: &mut Transaction<'_, Sqlite>, c: &Campaign, sourc
                 .bind(c.retry.max_oom as i64)
                 .bind(c.retry.max_timeout as i64)
                 .bind(c.retry.max_lost as i64)
-                .bind(now);
+                .bind(now)
+                .bind(method);
         }
         insert.execute(&mut **tx).await?;
     }

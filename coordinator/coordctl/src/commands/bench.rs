@@ -36,6 +36,11 @@ pub struct BenchArgs {
     /// flat out (closed loop), which measures the most the coordinator can take.
     #[arg(long, default_value_t = 0.0)]
     pub rate: f64,
+    /// Also serve the web dashboard (its own read-only connections, as the coordinator
+    /// does) and fetch its overview and `/api/status` this many times a second each for
+    /// the whole run, to measure what a dashboard costs the campaign. 0: no dashboard.
+    #[arg(long, default_value_t = 0.0)]
+    pub dashboard_poll: f64,
 }
 
 /// What `coordctl bench --json` prints.
@@ -61,6 +66,44 @@ pub struct BenchReport {
     pub rpcs: usize,
     /// SQLite durability setting of the store.
     pub sqlite_synchronous: &'static str,
+    /// Dashboard fetches asked per second, of the overview and of the API each.
+    pub dashboard_poll_per_s: f64,
+    /// Dashboard pages fetched during the run.
+    pub dashboard_fetches: usize,
+    /// Median time to fetch a dashboard page (request to last byte).
+    pub dashboard_p50_ms: f64,
+    /// 99th-percentile time to fetch a dashboard page.
+    pub dashboard_p99_ms: f64,
+}
+
+/// Fetches `path` from `addr` over HTTP/1.1 and checks it is answered 200.
+async fn fetch(addr: std::net::SocketAddr, path: &str) -> anyhow::Result<()> {
+    use tokio::io::{AsyncReadExt, AsyncWriteExt};
+    let mut s = tokio::net::TcpStream::connect(addr).await?;
+    s.write_all(format!("GET {path} HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\n\r\n").as_bytes()).await?;
+    let mut answer = Vec::new();
+    s.read_to_end(&mut answer).await?;
+    anyhow::ensure!(answer.starts_with(b"HTTP/1.1 200"), "dashboard {path}: {}", String::from_utf8_lossy(&answer[..answer.len().min(80)]));
+    Ok(())
+}
+
+/// Fetches the overview and `/api/status`, `hz` times a second each, until `stop`; the
+/// time each fetch took, in ms.
+async fn poll_dashboard(addr: std::net::SocketAddr, hz: f64, mut stop: watch::Receiver<bool>) -> anyhow::Result<Vec<f64>> {
+    let mut tick = tokio::time::interval(Duration::from_secs_f64(1.0 / hz));
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    let mut took = Vec::new();
+    loop {
+        tokio::select! {
+            _ = tick.tick() => {}
+            _ = stop.wait_for(|s| *s) => return Ok(took),
+        }
+        for path in ["/", "/api/status"] {
+            let t = Instant::now();
+            fetch(addr, path).await?;
+            took.push(t.elapsed().as_secs_f64() * 1e3);
+        }
+    }
 }
 
 /// One simulated worker; with a schedule `(start, period)` its k-th cycle starts at
@@ -113,6 +156,10 @@ pub async fn run(args: &BenchArgs, out: &mut Output<'_>) -> anyhow::Result<()> {
     anyhow::ensure!(args.workers >= 1 && args.workers <= 4096, "--workers must be between 1 and 4096");
     anyhow::ensure!(args.batch >= 1 && args.batch <= 4096, "--batch must be between 1 and 4096");
     anyhow::ensure!(args.rate.is_finite() && (0.0..=1e7).contains(&args.rate), "--rate must be between 0 and 10,000,000 completions per second");
+    anyhow::ensure!(
+        args.dashboard_poll.is_finite() && (0.0..=1000.0).contains(&args.dashboard_poll),
+        "--dashboard-poll must be between 0 and 1000 fetches per second"
+    );
     let dir = std::env::temp_dir().join(format!("goodbody-bench-{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
     let db = dir.join("bench.db");
@@ -130,6 +177,21 @@ pub async fn run(args: &BenchArgs, out: &mut Output<'_>) -> anyhow::Result<()> {
             tokio::spawn(server::run(listener, store.clone(), config, clock, async move {
                 let _ = rx.wait_for(|s| *s).await;
             }))
+        };
+        // The dashboard, as the coordinator serves it, and its poller.
+        let (stop_polling, polling_stopped) = watch::channel(false);
+        let (stop_dashboard, dashboard_stopped) = watch::channel(false);
+        let poller = if args.dashboard_poll > 0.0 {
+            let web = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
+            let addr = web.local_addr()?;
+            let d = goodbody_coordinator::dashboard::Dashboard::new(store.reader().await?, None, Arc::new(SystemClock), 90_000);
+            let mut rx = dashboard_stopped.clone();
+            tokio::spawn(goodbody_coordinator::dashboard::serve(web, d, async move {
+                let _ = rx.wait_for(|s| *s).await;
+            }));
+            Some(tokio::spawn(poll_dashboard(addr, args.dashboard_poll, polling_stopped.clone())))
+        } else {
+            None
         };
         // Paced workers share the offered load evenly, their schedules staggered.
         let period = (args.rate > 0.0).then(|| Duration::from_secs_f64(args.workers as f64 * args.batch as f64 / args.rate));
@@ -152,6 +214,13 @@ pub async fn run(args: &BenchArgs, out: &mut Output<'_>) -> anyhow::Result<()> {
         }
         // From the first scheduled request to the last result taken.
         let elapsed = end.saturating_duration_since(t0).as_secs_f64().max(1e-9);
+        let _ = stop_polling.send(true);
+        let mut fetches = match poller {
+            Some(p) => p.await??,
+            None => Vec::new(),
+        };
+        fetches.sort_by(f64::total_cmp);
+        let _ = stop_dashboard.send(true);
         let _ = stop.send(true);
         server.await??;
         store.close().await;
@@ -168,6 +237,10 @@ pub async fn run(args: &BenchArgs, out: &mut Output<'_>) -> anyhow::Result<()> {
             rpc_p99_ms: percentile(&latencies, 0.99),
             rpcs: latencies.len(),
             sqlite_synchronous: "NORMAL (WAL)",
+            dashboard_poll_per_s: args.dashboard_poll,
+            dashboard_fetches: fetches.len(),
+            dashboard_p50_ms: percentile(&fetches, 0.5),
+            dashboard_p99_ms: percentile(&fetches, 0.99),
         })
     }
     .await;
@@ -179,6 +252,14 @@ pub async fn run(args: &BenchArgs, out: &mut Output<'_>) -> anyhow::Result<()> {
             out,
             "{} noop jobs, {} workers, batch {}, {mode}: {:.0} completions/s, RPC p50 {:.2} ms, p99 {:.2} ms ({} RPCs, {:.2} s)",
             r.jobs, r.workers, r.batch, r.completions_per_s, r.rpc_p50_ms, r.rpc_p99_ms, r.rpcs, r.elapsed_s
-        )
+        )?;
+        if r.dashboard_poll_per_s > 0.0 {
+            writeln!(
+                out,
+                "dashboard polled {}/s (overview and API each): {} fetches, p50 {:.2} ms, p99 {:.2} ms",
+                r.dashboard_poll_per_s, r.dashboard_fetches, r.dashboard_p50_ms, r.dashboard_p99_ms
+            )?;
+        }
+        Ok(())
     })
 }
