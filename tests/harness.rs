@@ -14,6 +14,7 @@ pub mod hosts;
 pub mod http;
 pub mod proxy;
 pub mod slurm_cluster;
+pub mod webdriver;
 
 pub use goodbody_test_support::{json, noop_campaign, noop_output, rt, Scratch};
 

@@ -32,20 +32,25 @@ impl Answer {
 /// Sends `method path` to `addr` (host:port) with extra `headers` and an optional
 /// form body, and reads the answer.
 pub fn request(addr: &str, method: &str, path: &str, headers: &[(&str, &str)], form: Option<&str>) -> Answer {
+    send(addr, method, path, headers, form.map(|f| ("application/x-www-form-urlencoded", f)))
+}
+
+/// Sends `method path` to `addr` with extra `headers` and an optional body of the
+/// given content type, and reads the answer.
+pub fn send(addr: &str, method: &str, path: &str, headers: &[(&str, &str)], body: Option<(&str, &str)>) -> Answer {
     let mut s = TcpStream::connect(addr).unwrap_or_else(|e| panic!("connect {addr}: {e}"));
-    s.set_read_timeout(Some(Duration::from_secs(30))).unwrap();
+    s.set_read_timeout(Some(Duration::from_secs(60))).unwrap();
     let mut req = format!("{method} {path} HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\n");
     for (k, v) in headers {
         req.push_str(&format!("{k}: {v}\r\n"));
     }
-    if let Some(body) = form {
-        req.push_str(&format!("Content-Type: application/x-www-form-urlencoded\r\nContent-Length: {}\r\n\r\n{body}", body.len()));
+    if let Some((kind, body)) = body {
+        req.push_str(&format!("Content-Type: {kind}\r\nContent-Length: {}\r\n\r\n{body}", body.len()));
     } else {
         req.push_str("\r\n");
     }
     s.write_all(req.as_bytes()).unwrap();
-    let mut raw = Vec::new();
-    s.read_to_end(&mut raw).unwrap();
+    let raw = read_answer(&mut s);
     let split = raw.windows(4).position(|w| w == b"\r\n\r\n").unwrap_or(raw.len());
     let head = String::from_utf8_lossy(&raw[..split]).to_string();
     let body = raw.get(split + 4..).unwrap_or_default();
@@ -56,6 +61,28 @@ pub fn request(addr: &str, method: &str, path: &str, headers: &[(&str, &str)], f
     let chunked = headers.iter().any(|(k, v)| k == "transfer-encoding" && v.contains("chunked"));
     let body = if chunked { unchunk(body) } else { body.to_vec() };
     Answer { status, headers, body: String::from_utf8_lossy(&body).to_string() }
+}
+
+/// The bytes of one answer: up to the end of its `Content-Length` body when it has one
+/// (a server may keep the connection open regardless of `Connection: close`), else up to
+/// the end of the connection.
+fn read_answer(s: &mut TcpStream) -> Vec<u8> {
+    let mut raw = Vec::new();
+    let mut buf = [0u8; 16 * 1024];
+    loop {
+        if let Some(split) = raw.windows(4).position(|w| w == b"\r\n\r\n") {
+            let head = String::from_utf8_lossy(&raw[..split]).to_ascii_lowercase();
+            let length = head.lines().find_map(|l| l.strip_prefix("content-length:")).and_then(|v| v.trim().parse::<usize>().ok());
+            if length.is_some_and(|n| raw.len() >= split + 4 + n) {
+                return raw;
+            }
+        }
+        match s.read(&mut buf) {
+            Ok(0) => return raw,
+            Ok(n) => raw.extend_from_slice(&buf[..n]),
+            Err(e) => panic!("reading an answer: {e}"),
+        }
+    }
 }
 
 /// `GET path`.
