@@ -249,3 +249,35 @@ fn a_reduced_campaign_s_reproduction_table_claims_nothing_it_did_not_run() {
     let md = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(md.contains("## Reproduction of the paper's claims") && md.contains("Verdicts follow these rules"));
 }
+
+#[test]
+fn bench_pushes_a_real_campaign_through_a_coordinator_process_with_made_up_results_the_export_reads() {
+    let s = Scratch::new("bench-campaign");
+    let db = s.path("quick.db");
+    let quick = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../campaigns/quick.toml");
+    let out = coordctl(&["bench", "--campaign", quick.to_str().unwrap(), "--keep-db", db.to_str().unwrap(), "--workers", "6", "--coordinator-process", "--heartbeats", "--json"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v = json(&out);
+    let st: serde_json::Value = serde_json::from_str(&coordctl_ok(&["status", "--db", db.to_str().unwrap(), "--json"])).unwrap();
+    assert_eq!(v["jobs"], st["jobs"]["done"], "every job of the campaign completed: {v}");
+    assert_eq!(st["jobs"]["pending"], 0);
+    assert_eq!(v["campaign"], "quick");
+    assert_eq!(v["measured"], "coordinator");
+    assert!(v["peak_fds"].as_u64().unwrap() >= 6, "a connection per worker at least: {v}");
+    assert!(v["peak_rss_mb"].as_f64().unwrap() > 1.0, "{v}");
+    assert!(!s.path("quick.addr").exists(), "no address file left beside the database");
+    // The made-up results have the shapes the export and the report read.
+    for (what, phase) in [("training", "training"), ("sweep", "sweep"), ("coopt", "coopt")] {
+        let text = coordctl_ok(&["export", "--db", db.to_str().unwrap(), "--what", what, "--out", "-"]);
+        let rows = csv(&text);
+        let jobs = st["groups"].as_array().unwrap().iter().find(|g| g["group"] == phase).unwrap()["done"].as_u64().unwrap();
+        // A sweep job delivers its symmetric designs as rows of their own.
+        assert!(rows.len() as u64 >= jobs && !rows.is_empty(), "{what}: {} rows for {jobs} jobs", rows.len());
+    }
+    // The database was closed with its log folded in.
+    let wal = s.path("quick.db-wal");
+    assert!(!wal.exists() || std::fs::metadata(&wal).unwrap().len() == 0, "the write-ahead log is left empty at close");
+    // A kept database is never overwritten.
+    let again = coordctl(&["bench", "--campaign", quick.to_str().unwrap(), "--keep-db", db.to_str().unwrap()]);
+    assert!(!again.status.success() && String::from_utf8_lossy(&again.stderr).contains("--keep-db"));
+}

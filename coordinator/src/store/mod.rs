@@ -79,6 +79,8 @@ pub struct Store {
     group: GroupWriter,
     space: std::sync::Arc<space::Space>,
     path: std::sync::Arc<std::path::PathBuf>,
+    /// Opened by [`Store::open_reader`]: nothing to write or fold in at close.
+    read_only: bool,
 }
 
 impl Store {
@@ -107,7 +109,7 @@ impl Store {
         let space = std::sync::Arc::new(space::Space::new(path));
         wal::spawn(opts, pool.clone(), space.clone()).await?;
         let group = GroupWriter::spawn(pool.clone());
-        let store = Self { pool, group, space, path: std::sync::Arc::new(path.to_path_buf()) };
+        let store = Self { pool, group, space, path: std::sync::Arc::new(path.to_path_buf()), read_only: false };
         store.migrate().await?;
         Ok(store)
     }
@@ -133,7 +135,7 @@ impl Store {
             .map_err(|e| doctor::open_error(path, e))?;
         let space = std::sync::Arc::new(space::Space::new(path));
         let group = GroupWriter::spawn(pool.clone());
-        Ok(Self { pool, group, space, path: std::sync::Arc::new(path.to_path_buf()) })
+        Ok(Self { pool, group, space, path: std::sync::Arc::new(path.to_path_buf()), read_only: true })
     }
 
     /// A reader of this store's database ([`Store::open_reader`]).
@@ -280,6 +282,19 @@ impl Store {
 
     /// Closes the pool, checkpointing the WAL.
     pub async fn close(&self) {
+        // The log folded into the file and truncated first: the checkpointer's connection
+        // outlives the pool by up to a tick, so SQLite's own cleanup at the last close
+        // does not run, and a log left behind (757 MB after the paper's campaign in
+        // `coordctl bench`) is read whole by the next process to open the file (0.6 s
+        // for a `coordctl status`). A failure (a full disk) leaves the log as it is,
+        // still correct.
+        if self.read_only || self.pool.is_closed() {
+            self.pool.close().await;
+            return;
+        }
+        if let Err(e) = sqlx::query("PRAGMA wal_checkpoint(TRUNCATE)").execute(&self.pool).await {
+            tracing::warn!("closing the database: the write-ahead log was not folded in: {e}");
+        }
         self.pool.close().await;
     }
 }

@@ -5,8 +5,19 @@
 //! requests; with `--rate` the workers follow a fixed schedule that together offers that
 //! many completions per second, and the latencies are those of a coordinator under that
 //! load.
+//!
+//! `--campaign FILE` pushes a real campaign's jobs through instead (the paper's 134,601),
+//! each completed with a test-only made-up result of its kind (`synthetic`);
+//! `--keep-db` keeps the database for measuring what comes after (status, dashboard,
+//! export); `--heartbeats` makes every simulated worker heartbeat at the coordinator's
+//! interval as real workers do; `--coordinator-process` runs the coordinator as its own
+//! process and reports its peak memory and open descriptors (`process`).
 
-use std::sync::Arc;
+mod process;
+mod synthetic;
+
+use std::path::PathBuf;
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use goodbody_worker::rpc::{self, BearerToken, Client, Provenance, SlurmIds};
@@ -41,6 +52,21 @@ pub struct BenchArgs {
     /// the whole run, to measure what a dashboard costs the campaign. 0: no dashboard.
     #[arg(long, default_value_t = 0.0)]
     pub dashboard_poll: f64,
+    /// Push this campaign's jobs through instead of `--jobs` noop jobs, each completed
+    /// with a test-only made-up result of its kind (never science).
+    #[arg(long, value_name = "FILE")]
+    pub campaign: Option<PathBuf>,
+    /// Keep the database at this path (which must not exist) instead of deleting it.
+    #[arg(long, value_name = "FILE")]
+    pub keep_db: Option<PathBuf>,
+    /// Every simulated worker also heartbeats the leases it holds at the coordinator's
+    /// interval (10 s), as real workers do.
+    #[arg(long)]
+    pub heartbeats: bool,
+    /// Run the coordinator as its own process (the `coordinator` binary beside this one)
+    /// and report its peak memory and open file descriptors.
+    #[arg(long)]
+    pub coordinator_process: bool,
 }
 
 /// What `coordctl bench --json` prints.
@@ -74,6 +100,19 @@ pub struct BenchReport {
     pub dashboard_p50_ms: f64,
     /// 99th-percentile time to fetch a dashboard page.
     pub dashboard_p99_ms: f64,
+    /// The campaign pushed through (`bench`: the noop jobs of `--jobs`).
+    pub campaign: String,
+    /// Seconds the store took to take the campaign (`submit`, one transaction).
+    pub submit_s: f64,
+    /// Heartbeats sent (0 without `--heartbeats`).
+    pub heartbeats: u64,
+    /// Whose memory and descriptors were measured: `coordinator` (its own process) or
+    /// `bench` (one process with the simulated workers).
+    pub measured: &'static str,
+    /// Peak resident memory of that process, MiB.
+    pub peak_rss_mb: f64,
+    /// Peak open file descriptors of that process.
+    pub peak_fds: usize,
 }
 
 /// Fetches `path` from `addr` over HTTP/1.1 and checks it is answered 200.
@@ -106,13 +145,43 @@ async fn poll_dashboard(addr: std::net::SocketAddr, hz: f64, mut stop: watch::Re
     }
 }
 
+/// What a simulated worker does besides leasing and completing.
+#[derive(Clone)]
+struct Plan {
+    url: String,
+    batch: u32,
+    /// Made-up results of the leased job's kind (`--campaign`), else noop results.
+    synthetic: bool,
+    heartbeats: bool,
+}
+
+/// The leases a worker holds, heartbeated at the interval the coordinator gave it until
+/// `stop`; the heartbeats sent.
+async fn heartbeat(mut c: Client, worker_id: u64, every: Duration, held: Arc<Mutex<Vec<u64>>>, mut stop: watch::Receiver<bool>) -> u64 {
+    let mut tick = tokio::time::interval_at(tokio::time::Instant::now() + every, every);
+    let mut sent = 0;
+    loop {
+        tokio::select! {
+            _ = tick.tick() => {}
+            _ = stop.wait_for(|s| *s) => return sent,
+        }
+        let leases = held.lock().map(|h| h.clone()).unwrap_or_default();
+        if c.heartbeat(worker_id, leases).await.is_ok() {
+            sent += 1;
+        }
+    }
+}
+
 /// One simulated worker; with a schedule `(start, period)` its k-th cycle starts at
-/// `start + k * period`. Returns the jobs it completed, its RPC latencies and when its last
-/// result was taken.
-async fn simulated_worker(url: String, batch: u32, schedule: Option<(tokio::time::Instant, Duration)>) -> anyhow::Result<(u64, Vec<f64>, Instant)> {
-    let mut c = Client::new(rpc::channel(&url, None)?, BearerToken::new(None)?);
+/// `start + k * period`. Returns the jobs it completed, its RPC latencies, when its last
+/// result was taken and the heartbeats it sent.
+async fn simulated_worker(plan: Plan, schedule: Option<(tokio::time::Instant, Duration)>) -> anyhow::Result<(u64, Vec<f64>, Instant, u64)> {
+    let mut c = Client::new(rpc::channel(&plan.url, None)?, BearerToken::new(None)?);
     let reg = c.register("bench", 1, &SlurmIds::default(), "bench").await?;
-    let output = serde_json::to_string(&goodbody_common::job::JobOutput::Noop)?;
+    let held = Arc::new(Mutex::new(Vec::new()));
+    let (stop, stopped) = watch::channel(false);
+    let beats = plan.heartbeats.then(|| tokio::spawn(heartbeat(c.clone(), reg.worker_id, reg.heartbeat_interval, held.clone(), stopped)));
+    let noop = serde_json::to_string(&goodbody_common::job::JobOutput::Noop)?;
     let mut latencies = Vec::new();
     let mut done = 0;
     let mut last = Instant::now();
@@ -121,16 +190,23 @@ async fn simulated_worker(url: String, batch: u32, schedule: Option<(tokio::time
             tokio::time::sleep_until(start + period * cycle).await;
         }
         let t = Instant::now();
-        let (leases, left) = c.acquire(reg.worker_id, batch, 0).await?;
+        let (leases, left) = c.acquire(reg.worker_id, plan.batch, 0).await?;
         latencies.push(t.elapsed().as_secs_f64() * 1e3);
         if leases.is_empty() {
             if left == 0 {
-                return Ok((done, latencies, last));
+                break;
             }
             tokio::time::sleep(Duration::from_millis(5)).await;
             continue;
         }
-        let items = leases.iter().map(|l| (l.lease_id, output.clone(), Vec::new(), Provenance::default())).collect();
+        if let Ok(mut h) = held.lock() {
+            *h = leases.iter().map(|l| l.lease_id).collect();
+        }
+        let mut items = Vec::with_capacity(leases.len());
+        for l in &leases {
+            let (output, blob) = if plan.synthetic { synthetic::result(&l.identity, &l.spec_json)? } else { (noop.clone(), Vec::new()) };
+            items.push((l.lease_id, output, blob, Provenance::default()));
+        }
         let t = Instant::now();
         let answers = c.complete_many(reg.worker_id, items).await?;
         latencies.push(t.elapsed().as_secs_f64() * 1e3);
@@ -138,9 +214,17 @@ async fn simulated_worker(url: String, batch: u32, schedule: Option<(tokio::time
             r.map_err(|e| anyhow::anyhow!("lease {lease} refused: {}", e.message()))?;
             done += 1;
         }
+        if let Ok(mut h) = held.lock() {
+            h.clear();
+        }
         last = Instant::now();
     }
-    Ok((done, latencies, last))
+    let _ = stop.send(true);
+    let sent = match beats {
+        Some(b) => b.await?,
+        None => 0,
+    };
+    Ok((done, latencies, last, sent))
 }
 
 fn percentile(sorted: &[f64], q: f64) -> f64 {
@@ -153,64 +237,89 @@ fn percentile(sorted: &[f64], q: f64) -> f64 {
 /// Runs the load test.
 pub async fn run(args: &BenchArgs, out: &mut Output<'_>) -> anyhow::Result<()> {
     anyhow::ensure!(args.jobs >= 1 && args.jobs <= 10_000_000, "--jobs must be between 1 and 10,000,000");
-    anyhow::ensure!(args.workers >= 1 && args.workers <= 4096, "--workers must be between 1 and 4096");
+    anyhow::ensure!(args.workers >= 1 && args.workers <= 100_000, "--workers must be between 1 and 100,000");
     anyhow::ensure!(args.batch >= 1 && args.batch <= 4096, "--batch must be between 1 and 4096");
     anyhow::ensure!(args.rate.is_finite() && (0.0..=1e7).contains(&args.rate), "--rate must be between 0 and 10,000,000 completions per second");
     anyhow::ensure!(
         args.dashboard_poll.is_finite() && (0.0..=1000.0).contains(&args.dashboard_poll),
         "--dashboard-poll must be between 0 and 1000 fetches per second"
     );
+    let campaign = match &args.campaign {
+        Some(path) => {
+            let text = std::fs::read_to_string(path).map_err(|e| anyhow::anyhow!("--campaign {}: {e}", path.display()))?;
+            goodbody_common::campaign::parse(&text, &path.display().to_string())?
+        }
+        None => goodbody_common::campaign::parse(&format!("name = \"bench\"\n[noop]\ncount = {}\nmillis = 0\n", args.jobs), "bench")?,
+    };
+    if let Some(keep) = &args.keep_db {
+        anyhow::ensure!(!keep.exists(), "--keep-db {}: the file exists (the bench needs a fresh database)", keep.display());
+    }
     let dir = std::env::temp_dir().join(format!("goodbody-bench-{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
-    let db = dir.join("bench.db");
+    let db = args.keep_db.clone().unwrap_or_else(|| dir.join("bench.db"));
     let result = async {
-        let store = Store::open(&db).await?;
-        let campaign = goodbody_common::campaign::parse(&format!("name = \"bench\"\n[noop]\ncount = {}\nmillis = 0\n", args.jobs), "bench")?;
         let clock: Arc<dyn Clock> = Arc::new(SystemClock);
-        store.submit(&campaign, "", clock.now_ms()).await?;
-        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
-        let url = format!("http://{}", listener.local_addr()?);
+        let store = Store::open(&db).await?;
+        let t = Instant::now();
+        let submitted = store.submit(&campaign, "", clock.now_ms()).await?;
+        let submit_s = t.elapsed().as_secs_f64();
+        let jobs: u64 = submitted.phases.iter().map(|p| p.added).sum();
+        // The coordinator: in this process, or its own (the store handed over to it).
         let (stop, stopped) = watch::channel(false);
-        let config = ServerConfig { policy: LeasePolicy::default(), ..ServerConfig::default() };
-        let server = {
-            let mut rx = stopped.clone();
-            tokio::spawn(server::run(listener, store.clone(), config, clock, async move {
-                let _ = rx.wait_for(|s| *s).await;
-            }))
-        };
-        // The dashboard, as the coordinator serves it, and its poller.
-        let (stop_polling, polling_stopped) = watch::channel(false);
         let (stop_dashboard, dashboard_stopped) = watch::channel(false);
-        let poller = if args.dashboard_poll > 0.0 {
-            let web = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
-            let addr = web.local_addr()?;
-            let d = goodbody_coordinator::dashboard::Dashboard::new(store.reader().await?, None, Arc::new(SystemClock), 90_000);
-            let mut rx = dashboard_stopped.clone();
-            tokio::spawn(goodbody_coordinator::dashboard::serve(web, d, async move {
+        let (url, web, server, external) = if args.coordinator_process {
+            store.close().await;
+            let p = process::CoordinatorProcess::start(&db, args.dashboard_poll > 0.0).await?;
+            (p.url.clone(), p.dashboard, None, Some(p))
+        } else {
+            let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
+            let url = format!("http://{}", listener.local_addr()?);
+            let config = ServerConfig { policy: LeasePolicy::default(), ..ServerConfig::default() };
+            let mut rx = stopped.clone();
+            let server = tokio::spawn(server::run(listener, store.clone(), config, clock.clone(), async move {
                 let _ = rx.wait_for(|s| *s).await;
             }));
-            Some(tokio::spawn(poll_dashboard(addr, args.dashboard_poll, polling_stopped.clone())))
-        } else {
-            None
+            // The dashboard, as the coordinator serves it.
+            let web = if args.dashboard_poll > 0.0 {
+                let web = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
+                let addr = web.local_addr()?;
+                let d = goodbody_coordinator::dashboard::Dashboard::new(store.reader().await?, None, Arc::new(SystemClock), 90_000);
+                let mut rx = dashboard_stopped.clone();
+                tokio::spawn(goodbody_coordinator::dashboard::serve(web, d, async move {
+                    let _ = rx.wait_for(|s| *s).await;
+                }));
+                Some(addr)
+            } else {
+                None
+            };
+            (url, web, Some(server), None)
         };
+        let measured_pid = external.as_ref().map_or(std::process::id(), |p| p.pid());
+        let (stop_sampling, sampling_stopped) = watch::channel(false);
+        let sampler = tokio::spawn(process::sample(measured_pid, sampling_stopped));
+        let (stop_polling, polling_stopped) = watch::channel(false);
+        let poller = web.map(|addr| tokio::spawn(poll_dashboard(addr, args.dashboard_poll, polling_stopped.clone())));
         // Paced workers share the offered load evenly, their schedules staggered.
         let period = (args.rate > 0.0).then(|| Duration::from_secs_f64(args.workers as f64 * args.batch as f64 / args.rate));
         let start = tokio::time::Instant::now() + Duration::from_millis(50);
         let t0 = start.into_std();
+        let plan = Plan { url: url.clone(), batch: args.batch, synthetic: args.campaign.is_some(), heartbeats: args.heartbeats };
         let tasks: Vec<_> = (0..args.workers)
             .map(|w| {
                 let schedule = period.map(|p| (start + p.mul_f64(w as f64 / args.workers as f64), p));
-                tokio::spawn(simulated_worker(url.clone(), args.batch, schedule))
+                tokio::spawn(simulated_worker(plan.clone(), schedule))
             })
             .collect();
         let mut completed = 0;
         let mut latencies = Vec::new();
         let mut end = t0;
+        let mut heartbeats = 0;
         for t in tasks {
-            let (n, l, last) = t.await??;
+            let (n, l, last, beats) = t.await??;
             completed += n;
             latencies.extend(l);
             end = end.max(last);
+            heartbeats += beats;
         }
         // From the first scheduled request to the last result taken.
         let elapsed = end.saturating_duration_since(t0).as_secs_f64().max(1e-9);
@@ -220,11 +329,18 @@ pub async fn run(args: &BenchArgs, out: &mut Output<'_>) -> anyhow::Result<()> {
             None => Vec::new(),
         };
         fetches.sort_by(f64::total_cmp);
+        let _ = stop_sampling.send(true);
+        let peaks = sampler.await?;
         let _ = stop_dashboard.send(true);
         let _ = stop.send(true);
-        server.await??;
-        store.close().await;
-        anyhow::ensure!(completed == args.jobs, "completed {completed} of {} jobs", args.jobs);
+        if let Some(server) = server {
+            server.await??;
+            store.close().await;
+        }
+        if let Some(p) = external {
+            p.stop().await?;
+        }
+        anyhow::ensure!(completed == jobs, "completed {completed} of {jobs} jobs");
         latencies.sort_by(f64::total_cmp);
         Ok::<_, anyhow::Error>(BenchReport {
             jobs: completed,
@@ -241,6 +357,12 @@ pub async fn run(args: &BenchArgs, out: &mut Output<'_>) -> anyhow::Result<()> {
             dashboard_fetches: fetches.len(),
             dashboard_p50_ms: percentile(&fetches, 0.5),
             dashboard_p99_ms: percentile(&fetches, 0.99),
+            campaign: campaign.name.clone(),
+            submit_s,
+            heartbeats,
+            measured: if args.coordinator_process { "coordinator" } else { "bench" },
+            peak_rss_mb: peaks.rss_mb,
+            peak_fds: peaks.fds,
         })
     }
     .await;
@@ -250,9 +372,10 @@ pub async fn run(args: &BenchArgs, out: &mut Output<'_>) -> anyhow::Result<()> {
         let mode = if r.offered_per_s > 0.0 { format!("offered {:.0}/s", r.offered_per_s) } else { "closed loop".into() };
         writeln!(
             out,
-            "{} noop jobs, {} workers, batch {}, {mode}: {:.0} completions/s, RPC p50 {:.2} ms, p99 {:.2} ms ({} RPCs, {:.2} s)",
-            r.jobs, r.workers, r.batch, r.completions_per_s, r.rpc_p50_ms, r.rpc_p99_ms, r.rpcs, r.elapsed_s
+            "{} jobs of {} (submitted in {:.2} s), {} workers, batch {}, {mode}: {:.0} completions/s, RPC p50 {:.2} ms, p99 {:.2} ms ({} RPCs, {:.2} s)",
+            r.jobs, r.campaign, r.submit_s, r.workers, r.batch, r.completions_per_s, r.rpc_p50_ms, r.rpc_p99_ms, r.rpcs, r.elapsed_s
         )?;
+        writeln!(out, "{}: peak memory {:.1} MiB, peak open descriptors {}; {} heartbeats", r.measured, r.peak_rss_mb, r.peak_fds, r.heartbeats)?;
         if r.dashboard_poll_per_s > 0.0 {
             writeln!(
                 out,
