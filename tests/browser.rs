@@ -4,6 +4,7 @@
 //! logging in through the form, every page loads, and the numbers the browser shows —
 //! after the page's own script has refreshed them — equal `coordctl status --json` read
 //! from the database at that moment; the overview changes by itself as jobs complete.
+//! The results page draws the report's figures of every result once it has caught up.
 //! A screenshot of each page is kept under `target/screenshots/browser/`.
 //!
 //! Skipped with a message where Chromium is not installed, unless
@@ -138,7 +139,7 @@ fn every_page_in_a_real_browser_shows_what_status_shows_and_needs_the_token() {
     // The right one, through the form.
     b.type_into("input[type=password]", TOKEN);
     b.click("button[type=submit]");
-    assert_eq!(b.url(), format!("{base}/"), "logged in, on the overview");
+    wait_for("the login to land on the overview", Duration::from_secs(20), || (b.url() == format!("{base}/")).then_some(()));
     let cookie = b.run("return document.cookie;");
     assert_eq!(cookie.as_str(), Some(""), "the session cookie is HttpOnly: no script sees it");
 
@@ -152,7 +153,7 @@ fn every_page_in_a_real_browser_shows_what_status_shows_and_needs_the_token() {
     assert_eq!(b.url(), format!("{base}/"), "the page refreshed itself in place");
 
     // Every page loads, shows no error, and agrees with the status of the moment.
-    for (path, name) in [("/workers", "workers"), ("/failures", "failures")] {
+    for (path, name) in [("/workers", "workers"), ("/failures", "failures"), ("/results", "results-running")] {
         b.goto(&format!("{base}{path}"));
         assert_eq!(b.run("return document.querySelectorAll('.error').length;").as_u64(), Some(0), "{path}: {}", b.text());
         agrees(&b, &db, path);
@@ -177,6 +178,17 @@ fn every_page_in_a_real_browser_shows_what_status_shows_and_needs_the_token() {
     let last = agrees(&b, &db, "the overview after the campaign");
     assert_eq!(done(&last), total, "all done");
     b.screenshot(&shots.join("overview-done.png"));
+    // The results page: the report's figures of every result, once caught up.
+    b.goto(&format!("{base}/results"));
+    wait_for("the results page to draw every result", Duration::from_secs(30), || {
+        let drawn = b.fields().into_iter().find(|(k, _)| k == "results.drawn")?.1;
+        (drawn == total.to_string()).then_some(())
+    });
+    let svgs = b.run("return document.querySelectorAll('figure svg').length;").as_u64().unwrap_or(0);
+    assert!(svgs >= 2, "the sweep's map and its scatter are drawn: {}", b.text());
+    let text = b.text();
+    assert!(text.contains("M_L and M_CI over the sensor positions") && text.contains("designs swept"), "{text}");
+    b.screenshot(&shots.join("results.png"));
     b.goto(&format!("{base}/api/status"));
     let api: Value = serde_json::from_str(&b.text()).unwrap_or_else(|e| panic!("/api/status in the browser ({e}): {}", b.text()));
     let st = status(&db);
@@ -186,6 +198,7 @@ fn every_page_in_a_real_browser_shows_what_status_shows_and_needs_the_token() {
     // Logging out through the page's button ends the session.
     b.goto(&format!("{base}/"));
     b.click("header form button[type=submit]");
+    wait_for("the logout to land on the login form", Duration::from_secs(20), || b.url().ends_with("/login").then_some(()));
     b.goto(&format!("{base}/"));
     assert!(b.url().ends_with("/login"), "after logging out: {}", b.url());
     drop(b);

@@ -33,7 +33,7 @@ pub fn bin(name: &str) -> PathBuf {
     // The crates each binary is built from (folders under the workspace root).
     let crates: &[&str] = match name {
         "worker" => &["common", "proto", "worker"],
-        "coordinator" => &["common", "proto", "coordinator"],
+        // `coordinator` is built in coordctl's package (with the report's figures).
         _ => &["common", "proto", "worker", "coordinator", "coordinator/coordctl"],
     };
     if let Some((newest, source)) = newest_source(crates) {

@@ -89,13 +89,34 @@ impl Browser {
 
     /// One WebDriver command; its `value`, or a panic naming the driver's error.
     fn call(&self, method: &str, path: &str, body: Option<Value>) -> Value {
+        self.try_call(method, path, body).unwrap_or_else(|e| panic!("chromedriver {method} {path}: {e}"))
+    }
+
+    /// One WebDriver command; its `value`, or the driver's error.
+    fn try_call(&self, method: &str, path: &str, body: Option<Value>) -> Result<Value, String> {
         let text = body.map(|b| b.to_string());
         let a = send(&self.addr, method, path, &[], text.as_deref().map(|t| ("application/json", t)));
-        let v: Value = serde_json::from_str(&a.body).unwrap_or_else(|e| panic!("chromedriver said {} ({e}): {}", a.status, a.body));
+        let v: Value = serde_json::from_str(&a.body).map_err(|e| format!("{} ({e}): {}", a.status, a.body))?;
         if a.status != 200 {
-            panic!("chromedriver {method} {path}: {} {}", a.status, v["value"]);
+            return Err(format!("{} {}: {}", a.status, v["value"]["error"], v["value"]["message"]));
         }
-        v["value"].clone()
+        Ok(v["value"].clone())
+    }
+
+    /// Does `act` to the element matching `selector`, looked up again while the page is
+    /// being replaced (a form just submitted: the element found may belong to the page
+    /// that is going away).
+    fn on_element(&self, selector: &str, act: impl Fn(&str) -> Result<Value, String>) -> Value {
+        let started = Instant::now();
+        loop {
+            let found = self.try_call("POST", &self.at("/element"), Some(json!({"using": "css selector", "value": selector})));
+            let done = found.and_then(|v| v[ELEMENT].as_str().map(str::to_string).ok_or_else(|| format!("no element in {v}"))).and_then(|e| act(&e));
+            match done {
+                Ok(v) => return v,
+                Err(e) if started.elapsed() > Duration::from_secs(20) => panic!("{selector}: {e}"),
+                Err(_) => std::thread::sleep(Duration::from_millis(100)),
+            }
+        }
     }
 
     fn at(&self, rest: &str) -> String {
@@ -130,22 +151,14 @@ impl Browser {
             .unwrap_or_default()
     }
 
-    /// The first element matching the CSS `selector`.
-    fn element(&self, selector: &str) -> String {
-        let v = self.call("POST", &self.at("/element"), Some(json!({"using": "css selector", "value": selector})));
-        v[ELEMENT].as_str().unwrap_or_else(|| panic!("no element {selector}: {v}")).to_string()
-    }
-
     /// Types `text` into the element matching `selector`.
     pub fn type_into(&self, selector: &str, text: &str) {
-        let e = self.element(selector);
-        self.call("POST", &self.at(&format!("/element/{e}/value")), Some(json!({ "text": text })));
+        self.on_element(selector, |e| self.try_call("POST", &self.at(&format!("/element/{e}/value")), Some(json!({ "text": text }))));
     }
 
     /// Clicks the element matching `selector`.
     pub fn click(&self, selector: &str) {
-        let e = self.element(selector);
-        self.call("POST", &self.at(&format!("/element/{e}/click")), Some(json!({})));
+        self.on_element(selector, |e| self.try_call("POST", &self.at(&format!("/element/{e}/click")), Some(json!({}))));
     }
 
     /// Writes a PNG of the window to `path`.

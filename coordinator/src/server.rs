@@ -46,6 +46,8 @@ pub struct ServerConfig {
     pub dashboard: Option<std::net::SocketAddr>,
     /// How often to ask SLURM why lost attempts' workers went silent (`None`: never).
     pub slurm_poll: Option<Duration>,
+    /// The dashboard's results figures (the report's, handed in by the binary).
+    pub figures: Option<Arc<dyn crate::dashboard::Figures>>,
 }
 
 impl Default for ServerConfig {
@@ -58,6 +60,7 @@ impl Default for ServerConfig {
             metrics: None,
             dashboard: None,
             slurm_poll: None,
+            figures: None,
         }
     }
 }
@@ -121,7 +124,8 @@ pub async fn run(
         crate::dashboard::may_serve(addr, config.token.as_deref()).map_err(|e| anyhow::anyhow!(e))?;
         let l = TcpListener::bind(addr).await.map_err(|e| anyhow::anyhow!("dashboard address {addr}: {e}"))?;
         let reader = store.reader().await?;
-        let dashboard = crate::dashboard::Dashboard::new(reader, config.token.clone(), clock.clone(), 3 * config.policy.ttl_ms);
+        let dashboard = crate::dashboard::Dashboard::new(reader, config.token.clone(), clock.clone(), 3 * config.policy.ttl_ms)
+            .with_figures(config.figures.clone());
         tracing::info!(addr = %l.local_addr()?, "dashboard at /");
         println!("dashboard on http://{}", l.local_addr()?);
         let mut stop = stopping.clone();

@@ -24,7 +24,7 @@ pub(super) fn escape(s: &str) -> String {
 }
 
 /// The pages of the navigation bar: path and title.
-const NAV: [(&str, &str); 3] = [("/", "Overview"), ("/workers", "Workers"), ("/failures", "Failures")];
+const NAV: [(&str, &str); 4] = [("/", "Overview"), ("/workers", "Workers"), ("/failures", "Failures"), ("/results", "Results")];
 
 /// A whole page: `body` inside the frame, `current` marking its navigation entry. The
 /// script refreshes `<main>` every few seconds.

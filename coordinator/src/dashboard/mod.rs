@@ -7,7 +7,9 @@
 //!   ([`Store::open_reader`]: read-only connections, never the writer's), and every page
 //!   is a bounded query — lists are pages, aggregates are counts over an index
 //!   (`store/views.rs`) — so a page costs the same at the paper's size as at a hundred
-//!   jobs, and a dashboard left open for days cannot lock the database.
+//!   jobs, and a dashboard left open for days cannot lock the database. What pages count
+//!   is computed at most once a second however often they are fetched (`fresh.rs`), and
+//!   the results page reads each result once (`results.rs`).
 //! - **Nothing from the internet, no build step.** Server-rendered HTML; the one style
 //!   sheet and the few lines of plain JavaScript that refresh a page are compiled into the
 //!   binary (`assets/`). Cluster networks are often offline.
@@ -17,8 +19,10 @@
 //!   the token is never put in a URL and never logged.
 
 mod auth;
+mod fresh;
 mod html;
 mod pages;
+mod results;
 
 use std::future::Future;
 use std::sync::Arc;
@@ -31,6 +35,8 @@ use crate::lease::Clock;
 use crate::store::Store;
 
 pub use self::auth::may_serve;
+pub use self::fresh::FRESH_MS;
+pub use self::results::{Figure, Figures};
 
 /// What the dashboard serves from.
 pub struct Dashboard {
@@ -38,13 +44,21 @@ pub struct Dashboard {
     clock: Arc<dyn Clock>,
     alive_within_ms: i64,
     gate: auth::Gate,
+    fresh: fresh::Fresh,
+    live: Option<results::Live>,
 }
 
 impl Dashboard {
     /// A dashboard over `store` (open it with [`Store::open_reader`]); `token` guards
     /// every page when set; workers count as alive when seen within `alive_within_ms`.
     pub fn new(store: Store, token: Option<String>, clock: Arc<dyn Clock>, alive_within_ms: i64) -> Self {
-        Self { store, clock, alive_within_ms, gate: auth::Gate::new(token) }
+        Self { store, clock, alive_within_ms, gate: auth::Gate::new(token), fresh: fresh::Fresh::new(), live: None }
+    }
+
+    /// The results page drawn by `figures` (the report's figure code).
+    pub fn with_figures(mut self, figures: Option<Arc<dyn Figures>>) -> Self {
+        self.live = figures.map(results::Live::new);
+        self
     }
 }
 
@@ -54,6 +68,7 @@ fn router(d: Arc<Dashboard>) -> Router {
         .route("/", get(pages::overview))
         .route("/workers", get(pages::workers))
         .route("/failures", get(pages::failures))
+        .route("/results", get(results::results))
         .route("/jobs/{id}", get(pages::job))
         .route("/api/status", get(pages::api_status))
         .route_layer(axum::middleware::from_fn_with_state(d.clone(), auth::require));

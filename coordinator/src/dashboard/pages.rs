@@ -21,7 +21,7 @@ const PAGE_ROWS: u32 = 100;
 const THROUGHPUT_MINUTES: u32 = 60;
 
 /// A store failure as an HTTP answer: a missing job is 404, anything else 500.
-fn failure(e: CoordError) -> Response {
+pub(super) fn failure(e: CoordError) -> Response {
     let status = match e {
         CoordError::NotFound(_) => StatusCode::NOT_FOUND,
         _ => StatusCode::INTERNAL_SERVER_ERROR,
@@ -106,9 +106,9 @@ fn ago(now: i64, then_ms: i64) -> String {
 pub(super) async fn overview(State(d): State<Arc<Dashboard>>) -> Response {
     let now = d.clock.now_ms();
     let (by_phase, by_method, minutes) = match tokio::try_join!(
-        d.store.status(GroupBy::Phase, d.alive_within_ms, now),
-        d.store.status(GroupBy::Method, d.alive_within_ms, now),
-        d.store.results_per_minute(THROUGHPUT_MINUTES, now),
+        d.fresh.status(&d.store, GroupBy::Phase, d.alive_within_ms, now),
+        d.fresh.status(&d.store, GroupBy::Method, d.alive_within_ms, now),
+        d.fresh.results_per_minute(&d.store, THROUGHPUT_MINUTES, now),
     ) {
         Ok(v) => v,
         Err(e) => return failure(e),
@@ -198,7 +198,7 @@ pub(super) async fn workers(State(d): State<Arc<Dashboard>>, Query(q): Query<Pag
 pub(super) async fn failures(State(d): State<Arc<Dashboard>>, Query(q): Query<PageQuery>) -> Response {
     let now = d.clock.now_ms();
     let (by_reason, errors, (jobs, total)) = match tokio::try_join!(
-        d.store.status(GroupBy::Reason, d.alive_within_ms, now),
+        d.fresh.status(&d.store, GroupBy::Reason, d.alive_within_ms, now),
         d.store.error_groups(),
         d.store.troubled_jobs(q.offset(), PAGE_ROWS),
     ) {
@@ -294,9 +294,9 @@ pub(super) async fn job(State(d): State<Arc<Dashboard>>, Path(id): Path<u64>) ->
     page(&format!("Job {id}"), "", &body).into_response()
 }
 
-/// `GET /api/status`: the JSON of `coordctl status --json`.
+/// `GET /api/status`: the JSON of `coordctl status --json` (as of at most a second ago).
 pub(super) async fn api_status(State(d): State<Arc<Dashboard>>) -> Response {
-    match d.store.status(GroupBy::Phase, d.alive_within_ms, d.clock.now_ms()).await {
+    match d.fresh.status(&d.store, GroupBy::Phase, d.alive_within_ms, d.clock.now_ms()).await {
         Ok(s) => match serde_json::to_string_pretty(&s) {
             Ok(text) => ([(header::CONTENT_TYPE, "application/json")], text + "\n").into_response(),
             Err(e) => (StatusCode::INTERNAL_SERVER_ERROR, e.to_string()).into_response(),

@@ -18,7 +18,7 @@ mod leases;
 mod queries;
 pub mod space;
 mod submit;
-mod views;
+pub mod views;
 mod wal;
 
 use std::path::Path;

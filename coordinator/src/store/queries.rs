@@ -116,24 +116,7 @@ impl Store {
         .bind(phase)
         .fetch_all(&self.pool)
         .await?;
-        rows.into_iter()
-            .map(|r| Ok(ResultRecord {
-                job_id: r.get::<i64, _>("id") as u64,
-                job_key: r.get("key"),
-                phase: phase_of(&r)?,
-                result_json: r.get("payload"),
-                blob: r.get("blob"),
-                attempt: r.get::<i64, _>("attempt") as u32,
-                worker_id: r.get::<i64, _>("worker_id") as u64,
-                provenance: Provenance {
-                    host: r.get("host"),
-                    slurm: slurm_of(&r),
-                    cpu_seconds: r.get("cpu_seconds"),
-                    wall_seconds: r.get("wall_seconds"),
-                    build: r.get("build"),
-                },
-            }))
-            .collect()
+        rows.iter().map(record_of).collect()
     }
 
     /// Registered workers, most recent first.
@@ -312,6 +295,26 @@ pub(super) fn reason_of(name: Option<String>) -> CoordResult<Option<Reason>> {
 }
 
 /// The phase of a row, which the store itself wrote.
+/// A stored result as export reads it: `j.id`, `j.key` and the result's columns.
+pub(super) fn record_of(r: &SqliteRow) -> CoordResult<ResultRecord> {
+    Ok(ResultRecord {
+        job_id: r.get::<i64, _>("id") as u64,
+        job_key: r.get("key"),
+        phase: phase_of(r)?,
+        result_json: r.get("payload"),
+        blob: r.get("blob"),
+        attempt: r.get::<i64, _>("attempt") as u32,
+        worker_id: r.get::<i64, _>("worker_id") as u64,
+        provenance: Provenance {
+            host: r.get("host"),
+            slurm: slurm_of(r),
+            cpu_seconds: r.get("cpu_seconds"),
+            wall_seconds: r.get("wall_seconds"),
+            build: r.get("build"),
+        },
+    })
+}
+
 fn phase_of(r: &SqliteRow) -> CoordResult<Phase> {
     let name: String = r.get("phase");
     Phase::parse(&name).map_err(|e| CoordError::Internal(format!("stored row: {e}")))

@@ -5,19 +5,42 @@
 
 use sqlx::Row;
 
-use super::queries::{reason_of, slurm_of};
+use super::queries::{reason_of, record_of, slurm_of};
 use super::Store;
 use crate::error::CoordResult;
-use crate::records::{ErrorGroup, JobLine, MinuteCount, WorkerRecord, WorkerRegistration, WorkerView};
+use crate::records::{ErrorGroup, JobLine, MinuteCount, ResultRecord, WorkerRecord, WorkerRegistration, WorkerView};
 
 /// The most rows one page may ask for.
 pub const MAX_PAGE: u32 = 500;
+/// The most results one call of [`Store::results_since`] reads.
+pub const MAX_RESULTS: u32 = 5_000;
 /// The most distinct error messages shown.
 const MAX_ERROR_GROUPS: i64 = 50;
 /// The most jobs listed per worker.
 const MAX_JOBS_PER_WORKER: usize = 20;
 
 impl Store {
+    /// Up to `limit` results in the order they were stored, after `cursor` (the storing
+    /// time and job id of the last one read; `(0, 0)` from the start), each with its
+    /// storing time: one range of the results' time index per call. A job whose result is
+    /// stored again (after a resubmission) comes again, later.
+    pub async fn results_since(&self, cursor: (i64, u64), limit: u32) -> CoordResult<Vec<(i64, ResultRecord)>> {
+        let (ms, job) = cursor;
+        let rows = sqlx::query(
+            "SELECT j.id, j.key, r.created_ms, r.phase, r.payload, r.blob, r.attempt, r.worker_id, r.host, r.slurm_job_id,
+             r.slurm_array_job_id, r.slurm_array_task_id, r.slurm_restart_count, r.cpu_seconds, r.wall_seconds, r.build
+             FROM results r INDEXED BY results_by_time JOIN jobs j ON j.id = r.job_id
+             WHERE r.created_ms >= ? AND NOT (r.created_ms = ? AND r.job_id <= ?) ORDER BY r.created_ms, r.job_id LIMIT ?",
+        )
+        .bind(ms)
+        .bind(ms)
+        .bind(job as i64)
+        .bind(i64::from(limit.min(MAX_RESULTS)))
+        .fetch_all(&self.pool)
+        .await?;
+        rows.iter().map(|r| Ok((r.get::<i64, _>("created_ms"), record_of(r)?))).collect()
+    }
+
     /// Results stored per minute over the `minutes` minutes before `now`, oldest first;
     /// minutes without results are left out.
     pub async fn results_per_minute(&self, minutes: u32, now: i64) -> CoordResult<Vec<MinuteCount>> {

@@ -283,7 +283,8 @@ pub async fn run(args: &BenchArgs, out: &mut Output<'_>) -> anyhow::Result<()> {
             let web = if args.dashboard_poll > 0.0 {
                 let web = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
                 let addr = web.local_addr()?;
-                let d = goodbody_coordinator::dashboard::Dashboard::new(store.reader().await?, None, Arc::new(SystemClock), 90_000);
+                let d = goodbody_coordinator::dashboard::Dashboard::new(store.reader().await?, None, Arc::new(SystemClock), 90_000)
+                    .with_figures(Some(crate::report::live::LiveFigures::shared()));
                 let mut rx = dashboard_stopped.clone();
                 tokio::spawn(goodbody_coordinator::dashboard::serve(web, d, async move {
                     let _ = rx.wait_for(|s| *s).await;

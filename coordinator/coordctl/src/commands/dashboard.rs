@@ -42,7 +42,7 @@ pub async fn run(args: &DashboardArgs, _out: &mut Output<'_>) -> anyhow::Result<
     let addr = listener.local_addr()?;
     // Not the command's result: on standard error in either output mode.
     eprintln!("dashboard on http://{addr} (Ctrl-C to stop)");
-    let d = Dashboard::new(store.clone(), token, Arc::new(SystemClock), ALIVE_WITHIN_MS);
+    let d = Dashboard::new(store.clone(), token, Arc::new(SystemClock), ALIVE_WITHIN_MS).with_figures(Some(crate::report::live::LiveFigures::shared()));
     dashboard::serve(listener, d, goodbody_proto::flags::stop_signal()).await?;
     store.close().await;
     Ok(())

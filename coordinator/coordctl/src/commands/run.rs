@@ -198,7 +198,7 @@ async fn serve_dashboard(
     let listener = tokio::net::TcpListener::bind(addr).await.map_err(|e| anyhow::anyhow!("--http-listen {addr}: {e}"))?;
     let url = format!("http://{}", listener.local_addr()?);
     eprintln!("dashboard on {url}");
-    let d = Dashboard::new(reader, token, clock, 3 * LeasePolicy::default().ttl_ms);
+    let d = Dashboard::new(reader, token, clock, 3 * LeasePolicy::default().ttl_ms).with_figures(Some(crate::report::live::LiveFigures::shared()));
     let served = tokio::spawn(async move {
         // Ctrl-C during the run stops it; once the run's own Ctrl-C watch is gone (the
         // campaign over), only the abort after the second Ctrl-C does.

@@ -136,7 +136,7 @@ pub struct Completeness {
     pub missing: Vec<String>,
 }
 
-pub(super) fn key(l1: Vec2, l2: Vec2) -> [u64; 4] {
+pub(crate) fn key(l1: Vec2, l2: Vec2) -> [u64; 4] {
     [l1.x.to_bits(), l1.y.to_bits(), l2.x.to_bits(), l2.y.to_bits()]
 }
 
@@ -197,7 +197,7 @@ fn curve(runs: &[Vec<(u64, f64)>], step: u64) -> Curve {
     Curve { evaluations, values }
 }
 
-pub(super) fn coopt_report(runs: &[CooptOutput]) -> CooptReport {
+pub(crate) fn coopt_report(runs: &[CooptOutput]) -> CooptReport {
     let mut variants = BTreeMap::new();
     let mut dtw_trend = BTreeMap::new();
     let mut samples: BTreeMap<String, Vec<f64>> = BTreeMap::new();

@@ -4,6 +4,7 @@
 pub mod analysis;
 pub mod document;
 pub mod figures;
+pub mod live;
 pub mod markdown;
 pub mod reproduction;
 

@@ -1,4 +1,7 @@
 //! `coordinator`: the goodbody gRPC coordinator over one SQLite file.
+//!
+//! The server is the coordinator crate's; it is assembled here, in coordctl's package,
+//! so that its dashboard's results page can draw with the report's figure code.
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
@@ -90,6 +93,7 @@ async fn serve(args: Args) -> anyhow::Result<()> {
         metrics: args.metrics_listen,
         dashboard: args.http_listen,
         slurm_poll: (!args.no_slurm_poll).then_some(args.slurm_poll_interval),
+        figures: args.http_listen.map(|_| goodbody_coordctl::report::live::LiveFigures::shared()),
         ..ServerConfig::default()
     };
     // A new database's folder is made, as `coordctl run` makes its output folder.

@@ -1,0 +1,198 @@
+//! The report's figures for the dashboard's results page, drawn from results as they
+//! arrive ([`goodbody_coordinator::dashboard::Figures`]): the sweep's `M_L` and `M_CI`
+//! over the sensor positions as it fills, `M_L` against `M_CI`, mean evaluations to
+//! success against `M_L` per method, and the co-optimization curves — with the report's
+//! own drawing functions (`figures.rs`) and its own reductions (`analysis.rs`).
+//!
+//! What each result gives is kept per job (a few numbers; a co-optimization run whole,
+//! there are 60 at the paper's size), so a result stored again replaces its earlier one
+//! and nothing is read twice.
+
+use std::collections::{BTreeMap, HashMap};
+use std::sync::Mutex;
+
+use goodbody_common::job::{CooptOutput, JobOutput};
+use goodbody_common::sim::Vec2;
+use goodbody_common::stats;
+use goodbody_common::sweep::Grid;
+use goodbody_coordinator::dashboard::{Figure, Figures};
+use goodbody_coordinator::records::ResultRecord;
+
+use super::analysis::{coopt_report, evals_or_budget, key, Curve};
+use super::figures::{band, corr_text, scatter, sensor_map, svg};
+use crate::tables::output_of;
+
+/// One design's sweep numbers.
+#[derive(Debug, Clone, Copy)]
+struct Swept {
+    l1: Vec2,
+    l2: Vec2,
+    m_l: f64,
+    m_ci: f64,
+    sensor_points: usize,
+}
+
+/// What the results taken so far give, per job.
+#[derive(Debug, Default)]
+struct Taken {
+    /// A sweep job's design and the symmetric designs it delivers (same `M_L`, `M_CI`).
+    sweep: HashMap<u64, Vec<Swept>>,
+    /// A training run: method, design and evaluations to success (censored runs at their
+    /// evaluations, as the report counts them).
+    training: HashMap<u64, (String, [u64; 4], f64)>,
+    coopt: HashMap<u64, CooptOutput>,
+    unreadable: u64,
+}
+
+/// The results page's figures.
+#[derive(Debug, Default)]
+pub struct LiveFigures {
+    taken: Mutex<Taken>,
+}
+
+impl LiveFigures {
+    /// Figures of nothing yet.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Figures of nothing yet, ready to hand to a dashboard.
+    pub fn shared() -> std::sync::Arc<dyn Figures> {
+        std::sync::Arc::new(Self::new())
+    }
+}
+
+fn failed(title: &str, e: anyhow::Error) -> Figure {
+    Figure { title: format!("{title}: not drawn ({e})"), svg: String::new() }
+}
+
+fn note(title: &str, why: &str) -> Figure {
+    Figure { title: format!("{title}: {why}"), svg: String::new() }
+}
+
+impl Figures for LiveFigures {
+    fn add(&self, results: &[ResultRecord]) {
+        let Ok(mut t) = self.taken.lock() else { return };
+        for r in results {
+            match output_of(r) {
+                Ok(JobOutput::Sweep(s)) => {
+                    let own = Swept { l1: s.l1, l2: s.l2, m_l: s.m_l, m_ci: s.m_ci, sensor_points: s.sensor_points };
+                    let mut designs = vec![own];
+                    designs.extend(s.symmetric.iter().map(|p| Swept { l1: p.l1, l2: p.l2, ..own }));
+                    t.sweep.insert(r.job_id, designs);
+                }
+                Ok(JobOutput::Training(o)) => {
+                    let evals = evals_or_budget(o.result.evals_to_success, o.result.evaluations);
+                    t.training.insert(r.job_id, (o.method.name().to_string(), key(o.l1, o.l2), evals));
+                }
+                Ok(JobOutput::Coopt(c)) => {
+                    t.coopt.insert(r.job_id, c);
+                }
+                Ok(JobOutput::Noop) => {}
+                Err(_) => t.unreadable += 1,
+            }
+        }
+    }
+
+    fn draw(&self) -> Vec<Figure> {
+        let Ok(t) = self.taken.lock() else { return Vec::new() };
+        let mut out = Vec::new();
+        // Every design swept so far, once.
+        let mut designs: BTreeMap<[u64; 4], Swept> = BTreeMap::new();
+        for d in t.sweep.values().flatten() {
+            designs.insert(key(d.l1, d.l2), *d);
+        }
+        match sweep_figures(&designs) {
+            Ok(mut f) => out.append(&mut f),
+            Err(e) => out.push(failed("the sweep", e)),
+        }
+        // Mean evaluations to success per method and design, against the design's M_L.
+        let mut runs: BTreeMap<&str, BTreeMap<[u64; 4], Vec<f64>>> = BTreeMap::new();
+        for (method, k, evals) in t.training.values() {
+            runs.entry(method.as_str()).or_default().entry(*k).or_default().push(*evals);
+        }
+        if runs.is_empty() {
+            out.push(note("evaluations to success against M_L", "no training result yet"));
+        }
+        for (method, per_design) in &runs {
+            let pts: Vec<(f64, f64)> = per_design
+                .iter()
+                .filter_map(|(k, e)| Some((designs.get(k)?.m_l, e.iter().sum::<f64>() / e.len() as f64)))
+                .collect();
+            let (x, y): (Vec<f64>, Vec<f64>) = pts.iter().copied().unzip();
+            let title = format!("{method}: {} designs trained, {} with M_L known; {}", per_design.len(), pts.len(), corr_text(&stats::pearson(&x, &y)));
+            out.push(match svg((700, 480), |root| scatter(root, &title, "M_L", "mean evaluations to success", &pts)) {
+                Ok(s) => Figure { title: format!("{method}: mean evaluations to success against M_L"), svg: s },
+                Err(e) => failed(method, e),
+            });
+        }
+        // Co-optimization, as the report draws it.
+        let coopt: Vec<CooptOutput> = t.coopt.values().cloned().collect();
+        if coopt.is_empty() {
+            out.push(note("co-optimization", "no run finished yet"));
+        } else {
+            let c = coopt_report(&coopt);
+            let solved: Vec<(&str, &Curve)> = c.variants.iter().map(|(k, v)| (k.as_str(), &v.solved)).collect();
+            let title = format!("co-optimization against the fixed baseline body ({} runs)", coopt.len());
+            out.push(
+                match svg((900, 560), |root| band(root, &title, "environments solved by the best candidate", &solved, (0.0, 4.0))) {
+                    Ok(s) => Figure { title, svg: s },
+                    Err(e) => failed("co-optimization", e),
+                },
+            );
+            let dtw: Vec<(&str, &Curve)> = c.variants.iter().filter(|(_, v)| !v.dtw.values.is_empty()).map(|(k, v)| (k.as_str(), &v.dtw)).collect();
+            if !dtw.is_empty() {
+                let title = "sensor homeostasis: DTW between environments".to_string();
+                out.push(
+                    match svg((900, 560), |root| band(root, &title, "mean normalised DTW distance (sensor units)", &dtw, (0.0, f64::INFINITY))) {
+                        Ok(s) => Figure { title, svg: s },
+                        Err(e) => failed("homeostasis", e),
+                    },
+                );
+            }
+        }
+        if t.unreadable > 0 {
+            out.push(note("unreadable results", &format!("{} stored results could not be read and are left out", t.unreadable)));
+        }
+        out
+    }
+}
+
+/// The maps over the sensor positions and `M_L` against `M_CI`.
+fn sweep_figures(designs: &BTreeMap<[u64; 4], Swept>) -> anyhow::Result<Vec<Figure>> {
+    let Some(first) = designs.values().next() else {
+        return Ok(vec![note("the sweep", "no design swept yet")]);
+    };
+    let grid = Grid { sensor_points: first.sensor_points.max(1), weight_points: 2 };
+    let on_grid: Vec<&Swept> = designs.values().filter(|d| d.sensor_points == grid.sensor_points).collect();
+    // Per position of one sensor, the best value over the other sensor's positions.
+    let best = |sensor: fn(&Swept) -> Vec2, value: fn(&Swept) -> f64| {
+        let mut v: Vec<Option<f64>> = vec![None; grid.positions()];
+        for d in &on_grid {
+            if let Some(i) = grid.position_index(sensor(d)) {
+                v[i] = Some(v[i].map_or(value(d), |b: f64| b.max(value(d))));
+            }
+        }
+        v
+    };
+    let maps = [
+        ("M_L, best over sensor 2, at sensor 1's position", best(|d| d.l1, |d| d.m_l)),
+        ("M_L, best over sensor 1, at sensor 2's position", best(|d| d.l2, |d| d.m_l)),
+        ("M_CI, best over sensor 2, at sensor 1's position", best(|d| d.l1, |d| d.m_ci)),
+        ("M_CI, best over sensor 1, at sensor 2's position", best(|d| d.l2, |d| d.m_ci)),
+    ];
+    let title = format!("M_L and M_CI over the sensor positions: {} of {} designs swept (grey: none yet)", on_grid.len(), grid.designs());
+    let map_svg = svg((1000, 900), |root| {
+        let panels = root.split_evenly((2, 2));
+        for ((name, values), area) in maps.iter().zip(panels.iter()) {
+            let max = values.iter().flatten().fold(0.0_f64, |a, &b| a.max(b));
+            sensor_map(area, &format!("{name} (darkest {max:.3})"), &grid, values, max)?;
+        }
+        Ok(())
+    })?;
+    let pts: Vec<(f64, f64)> = on_grid.iter().map(|d| (d.m_l, d.m_ci)).collect();
+    let (x, y): (Vec<f64>, Vec<f64>) = pts.iter().copied().unzip();
+    let scatter_title = format!("M_L against M_CI over {} designs: {}", pts.len(), corr_text(&stats::pearson(&x, &y)));
+    let scatter_svg = svg((800, 650), |root| scatter(root, &scatter_title, "M_L (fraction of policies solving all 4)", "M_CI (g4 / (g1+g2+g3+g4))", &pts))?;
+    Ok(vec![Figure { title, svg: map_svg }, Figure { title: "M_L against M_CI".into(), svg: scatter_svg }])
+}

@@ -1,0 +1,115 @@
+//! The results page: figures of the results as they arrive — the sweep's `M_L` and
+//! `M_CI` over the sensor positions as it fills, `M_L` against `M_CI`, evaluations to
+//! success against `M_L` per method, the co-optimization curves.
+//!
+//! The figures are the report's own (they live with the report, in coordctl, and are
+//! handed in as a [`Figures`]); this module feeds them. Each request reads at most
+//! [`MAX_RESULTS`](crate::store::views::MAX_RESULTS) results stored since the last one
+//! read (one range of the results' time index), so the page costs the same at any
+//! campaign size and catches up over a few refreshes; the figures keep what they need of
+//! every result (a few numbers per job), so nothing is read twice. Parsing and drawing
+//! run on the blocking pool, never on the runtime's threads, and are redone only when
+//! new results came.
+
+use std::fmt::Write;
+use std::sync::Arc;
+
+use axum::extract::State;
+use axum::response::{IntoResponse, Response};
+
+use super::html::{escape, page};
+use super::Dashboard;
+use crate::records::ResultRecord;
+
+/// Results read per request.
+const BATCH: u32 = 5_000;
+
+/// One drawn figure.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Figure {
+    /// What it shows.
+    pub title: String,
+    /// The figure as an SVG document.
+    pub svg: String,
+}
+
+/// Figures drawn from results as they arrive (the report's, from coordctl).
+pub trait Figures: Send + Sync + std::fmt::Debug {
+    /// Takes results stored since the last call, in the order stored; a job that comes
+    /// again (its result stored anew) replaces what it gave before.
+    fn add(&self, results: &[ResultRecord]);
+    /// The figures of everything taken so far, with a line for each that has no data yet.
+    fn draw(&self) -> Vec<Figure>;
+}
+
+/// Where the page is in the results, and the figures last drawn.
+struct Feed {
+    cursor: (i64, u64),
+    taken: u64,
+    drawn: Option<Arc<Vec<Figure>>>,
+}
+
+/// The results page's state.
+pub(super) struct Live {
+    figures: Arc<dyn Figures>,
+    feed: tokio::sync::Mutex<Feed>,
+}
+
+impl Live {
+    pub(super) fn new(figures: Arc<dyn Figures>) -> Self {
+        Self { figures, feed: tokio::sync::Mutex::new(Feed { cursor: (0, 0), taken: 0, drawn: None }) }
+    }
+}
+
+/// `GET /results`.
+pub(super) async fn results(State(d): State<Arc<Dashboard>>) -> Response {
+    let Some(live) = &d.live else {
+        return page("Results", "/results", "<p class=\"muted\">This dashboard was started without the report's figures.</p>").into_response();
+    };
+    let mut feed = live.feed.lock().await;
+    let batch = match d.store.results_since(feed.cursor, BATCH).await {
+        Ok(b) => b,
+        Err(e) => return super::pages::failure(e),
+    };
+    let behind = batch.len() as u32 == BATCH;
+    if let Some((ms, r)) = batch.last() {
+        feed.cursor = (*ms, r.job_id);
+        feed.taken += batch.len() as u64;
+        let figures = live.figures.clone();
+        let records: Vec<ResultRecord> = batch.into_iter().map(|(_, r)| r).collect();
+        let drawn = tokio::task::spawn_blocking(move || {
+            figures.add(&records);
+            figures.draw()
+        })
+        .await;
+        match drawn {
+            Ok(f) => feed.drawn = Some(Arc::new(f)),
+            Err(e) => return (axum::http::StatusCode::INTERNAL_SERVER_ERROR, format!("drawing failed: {e}")).into_response(),
+        }
+    } else if feed.drawn.is_none() {
+        let figures = live.figures.clone();
+        match tokio::task::spawn_blocking(move || figures.draw()).await {
+            Ok(f) => feed.drawn = Some(Arc::new(f)),
+            Err(e) => return (axum::http::StatusCode::INTERNAL_SERVER_ERROR, format!("drawing failed: {e}")).into_response(),
+        }
+    }
+    let drawn = feed.drawn.clone().unwrap_or_default();
+    let taken = feed.taken;
+    drop(feed);
+    let mut body = format!(
+        "<p>Drawn from <span data-field=\"results.drawn\">{taken}</span> results{}.</p>",
+        if behind { " so far (catching up: more at the next refresh)" } else { "" }
+    );
+    for f in drawn.iter() {
+        let _ = write!(body, "<figure class=\"figure\"><figcaption>{}</figcaption>{}</figure>", escape(&f.title), strip_prolog(&f.svg));
+    }
+    page("Results", "/results", &body).into_response()
+}
+
+/// An SVG document as an element to put inside HTML (without its XML declaration).
+fn strip_prolog(svg: &str) -> &str {
+    match svg.find("<svg") {
+        Some(i) => &svg[i..],
+        None => svg,
+    }
+}
