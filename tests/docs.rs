@@ -35,6 +35,9 @@ enum Rule {
     /// exit with the given code (a clean drain or interruption), or, for `None`, be ended
     /// by that signal (a command with no Ctrl-C handler of its own).
     Briefly { secs: u64, signal: i32, code: Option<i32> },
+    /// Runs until it says `said` on its standard error (within two minutes), then gets
+    /// the signal and must exit with the code: a campaign that keeps its dashboard up.
+    UntilSaid { said: &'static str, signal: i32, code: i32 },
     /// Not run here, for the reason given.
     Skip(&'static str),
 }
@@ -56,6 +59,11 @@ fn rule(line: &str) -> Rule {
         // reproduction's; minutes to hours) are interrupted with Ctrl-C, which `coordctl
         // run` turns into a clean stop (exit 130) that a rerun resumes.
         ["coordctl", "run", campaign, ..] if !campaign.ends_with("quick.toml") => Rule::Briefly { secs: 4, signal: libc::SIGINT, code: Some(130) },
+        // With its dashboard, the quick campaign runs to the end and then keeps serving
+        // until Ctrl-C, which ends it cleanly.
+        ["coordctl", "run", _, rest @ ..] if rest.contains(&"--http-listen") => {
+            Rule::UntilSaid { said: "keeps serving", signal: libc::SIGINT, code: 0 }
+        }
         // Allocates until the campaign is done (here without SLURM: every sbatch fails and
         // it backs off, which must not end it); Ctrl-C stops it cleanly.
         ["coordctl", "alloc", ..] => Rule::Briefly { secs: 3, signal: libc::SIGINT, code: Some(130) },
@@ -78,6 +86,7 @@ fn rewrite(line: &str, scratch: &Path, port: u16) -> String {
         // Dashboards: any free port.
         .replace("0.0.0.0:8080", "127.0.0.1:0")
         .replace("127.0.0.1:8081", "127.0.0.1:0")
+        .replace("127.0.0.1:8080", "127.0.0.1:0")
         .replace("/local/", &local);
     match line.strip_prefix("sbatch ") {
         // The script is the last word; the options before it are SLURM's.
@@ -223,6 +232,24 @@ impl Session {
                 // Keep draining its output so it never blocks on a full pipe.
                 std::thread::spawn(move || for _ in reader.lines() {});
                 self.servers.push(child);
+            }
+            Rule::UntilSaid { said, signal: sig, code } => {
+                let mut child = self.command(line).stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap();
+                let mut err = BufReader::new(child.stderr.take().unwrap());
+                let mut seen = Vec::new();
+                wait_for(&format!("`{line}` to say {said:?}"), Duration::from_secs(120), || {
+                    let mut l = String::new();
+                    if err.read_line(&mut l).unwrap_or(0) == 0 {
+                        panic!("`{line}` ended before saying {said:?}: {seen:?} ({:?})", child.try_wait());
+                    }
+                    seen.push(l.clone());
+                    l.contains(said).then_some(())
+                });
+                assert!(seen.iter().any(|l| l.contains("dashboard on http://127.0.0.1:")), "`{line}` printed its dashboard's URL: {seen:?}");
+                std::thread::spawn(move || for _ in err.lines() {});
+                signal(&child, sig);
+                let s = wait_exit(&mut child, Duration::from_secs(60));
+                assert_eq!(s.code(), Some(code), "`{line}` after signal {sig}: {s}");
             }
             Rule::Briefly { secs, signal: sig, code } => {
                 let mut child = self.command(line).stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap();

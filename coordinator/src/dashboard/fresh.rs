@@ -74,3 +74,21 @@ impl Fresh {
         Ok(m)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_value_is_served_for_a_second_then_recomputed() {
+        let slot: Slot<u32> = Slot::new();
+        assert_eq!(slot.get(1_000), None, "nothing before the first computation");
+        slot.put(1_000, &7);
+        assert_eq!(slot.get(1_000), Some(7));
+        assert_eq!(slot.get(1_999), Some(7), "still fresh just under a second later");
+        assert_eq!(slot.get(2_000), None, "a second old: recomputed");
+        assert_eq!(slot.get(999), None, "a clock that went back does not serve a value from its future");
+        slot.put(2_000, &8);
+        assert_eq!(slot.get(2_500), Some(8));
+    }
+}

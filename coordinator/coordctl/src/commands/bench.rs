@@ -14,7 +14,7 @@
 //! process and reports its peak memory and open descriptors (`process`).
 
 mod process;
-mod synthetic;
+pub(crate) mod synthetic;
 
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
@@ -106,6 +106,8 @@ pub struct BenchReport {
     pub submit_s: f64,
     /// Heartbeats sent (0 without `--heartbeats`).
     pub heartbeats: u64,
+    /// RPCs that failed and were retried (a real worker retries them too).
+    pub rpc_failures: u64,
     /// Whose memory and descriptors were measured: `coordinator` (its own process) or
     /// `bench` (one process with the simulated workers).
     pub measured: &'static str,
@@ -172,12 +174,41 @@ async fn heartbeat(mut c: Client, worker_id: u64, every: Duration, held: Arc<Mut
     }
 }
 
+/// Consecutive failed RPCs after which a simulated worker gives up.
+const MAX_FAILURES: u32 = 50;
+
+/// What one simulated worker did.
+struct WorkerRun {
+    completed: u64,
+    latencies: Vec<f64>,
+    last: Instant,
+    heartbeats: u64,
+    failures: u64,
+}
+
+/// Counts a failed RPC and waits before the retry, as a real worker does (a transport
+/// error or an overloaded coordinator is "try again"); an error after
+/// [`MAX_FAILURES`] in a row ends the run.
+async fn failed(e: tonic::Status, failures: &mut u64, in_a_row: &mut u32) -> anyhow::Result<()> {
+    *failures += 1;
+    *in_a_row += 1;
+    anyhow::ensure!(*in_a_row < MAX_FAILURES, "{MAX_FAILURES} RPCs in a row failed, the last: {e}");
+    tokio::time::sleep(Duration::from_millis(50 * u64::from((*in_a_row).min(10)))).await;
+    Ok(())
+}
+
 /// One simulated worker; with a schedule `(start, period)` its k-th cycle starts at
-/// `start + k * period`. Returns the jobs it completed, its RPC latencies, when its last
-/// result was taken and the heartbeats it sent.
-async fn simulated_worker(plan: Plan, schedule: Option<(tokio::time::Instant, Duration)>) -> anyhow::Result<(u64, Vec<f64>, Instant, u64)> {
+/// `start + k * period`. Failed RPCs are retried (the results of a completion that
+/// failed are sent again: a repeat is answered as a duplicate).
+async fn simulated_worker(plan: Plan, schedule: Option<(tokio::time::Instant, Duration)>) -> anyhow::Result<WorkerRun> {
     let mut c = Client::new(rpc::channel(&plan.url, None)?, BearerToken::new(None)?);
-    let reg = c.register("bench", 1, &SlurmIds::default(), "bench").await?;
+    let (mut failures, mut in_a_row) = (0u64, 0u32);
+    let reg = loop {
+        match c.register("bench", 1, &SlurmIds::default(), "bench").await {
+            Ok(r) => break r,
+            Err(e) => failed(e, &mut failures, &mut in_a_row).await?,
+        }
+    };
     let held = Arc::new(Mutex::new(Vec::new()));
     let (stop, stopped) = watch::channel(false);
     let beats = plan.heartbeats.then(|| tokio::spawn(heartbeat(c.clone(), reg.worker_id, reg.heartbeat_interval, held.clone(), stopped)));
@@ -190,7 +221,14 @@ async fn simulated_worker(plan: Plan, schedule: Option<(tokio::time::Instant, Du
             tokio::time::sleep_until(start + period * cycle).await;
         }
         let t = Instant::now();
-        let (leases, left) = c.acquire(reg.worker_id, plan.batch, 0).await?;
+        let (leases, left) = match c.acquire(reg.worker_id, plan.batch, 0).await {
+            Ok(v) => v,
+            Err(e) => {
+                failed(e, &mut failures, &mut in_a_row).await?;
+                continue;
+            }
+        };
+        in_a_row = 0;
         latencies.push(t.elapsed().as_secs_f64() * 1e3);
         if leases.is_empty() {
             if left == 0 {
@@ -207,9 +245,17 @@ async fn simulated_worker(plan: Plan, schedule: Option<(tokio::time::Instant, Du
             let (output, blob) = if plan.synthetic { synthetic::result(&l.identity, &l.spec_json)? } else { (noop.clone(), Vec::new()) };
             items.push((l.lease_id, output, blob, Provenance::default()));
         }
-        let t = Instant::now();
-        let answers = c.complete_many(reg.worker_id, items).await?;
-        latencies.push(t.elapsed().as_secs_f64() * 1e3);
+        let answers = loop {
+            let t = Instant::now();
+            match c.complete_many(reg.worker_id, items.clone()).await {
+                Ok(a) => {
+                    latencies.push(t.elapsed().as_secs_f64() * 1e3);
+                    in_a_row = 0;
+                    break a;
+                }
+                Err(e) => failed(e, &mut failures, &mut in_a_row).await?,
+            }
+        };
         for (lease, r) in answers {
             r.map_err(|e| anyhow::anyhow!("lease {lease} refused: {}", e.message()))?;
             done += 1;
@@ -224,7 +270,7 @@ async fn simulated_worker(plan: Plan, schedule: Option<(tokio::time::Instant, Du
         Some(b) => b.await?,
         None => 0,
     };
-    Ok((done, latencies, last, sent))
+    Ok(WorkerRun { completed: done, latencies, last, heartbeats: sent, failures })
 }
 
 fn percentile(sorted: &[f64], q: f64) -> f64 {
@@ -315,12 +361,14 @@ pub async fn run(args: &BenchArgs, out: &mut Output<'_>) -> anyhow::Result<()> {
         let mut latencies = Vec::new();
         let mut end = t0;
         let mut heartbeats = 0;
+        let mut failures = 0;
         for t in tasks {
-            let (n, l, last, beats) = t.await??;
-            completed += n;
-            latencies.extend(l);
-            end = end.max(last);
-            heartbeats += beats;
+            let w = t.await??;
+            completed += w.completed;
+            latencies.extend(w.latencies);
+            end = end.max(w.last);
+            heartbeats += w.heartbeats;
+            failures += w.failures;
         }
         // From the first scheduled request to the last result taken.
         let elapsed = end.saturating_duration_since(t0).as_secs_f64().max(1e-9);
@@ -361,6 +409,7 @@ pub async fn run(args: &BenchArgs, out: &mut Output<'_>) -> anyhow::Result<()> {
             campaign: campaign.name.clone(),
             submit_s,
             heartbeats,
+            rpc_failures: failures,
             measured: if args.coordinator_process { "coordinator" } else { "bench" },
             peak_rss_mb: peaks.rss_mb,
             peak_fds: peaks.fds,
@@ -376,7 +425,11 @@ pub async fn run(args: &BenchArgs, out: &mut Output<'_>) -> anyhow::Result<()> {
             "{} jobs of {} (submitted in {:.2} s), {} workers, batch {}, {mode}: {:.0} completions/s, RPC p50 {:.2} ms, p99 {:.2} ms ({} RPCs, {:.2} s)",
             r.jobs, r.campaign, r.submit_s, r.workers, r.batch, r.completions_per_s, r.rpc_p50_ms, r.rpc_p99_ms, r.rpcs, r.elapsed_s
         )?;
-        writeln!(out, "{}: peak memory {:.1} MiB, peak open descriptors {}; {} heartbeats", r.measured, r.peak_rss_mb, r.peak_fds, r.heartbeats)?;
+        writeln!(
+            out,
+            "{}: peak memory {:.1} MiB, peak open descriptors {}; {} heartbeats; {} RPCs failed and retried",
+            r.measured, r.peak_rss_mb, r.peak_fds, r.heartbeats, r.rpc_failures
+        )?;
         if r.dashboard_poll_per_s > 0.0 {
             writeln!(
                 out,

@@ -196,3 +196,79 @@ fn sweep_figures(designs: &BTreeMap<[u64; 4], Swept>) -> anyhow::Result<Vec<Figu
     let scatter_svg = svg((800, 650), |root| scatter(root, &scatter_title, "M_L (fraction of policies solving all 4)", "M_CI (g4 / (g1+g2+g3+g4))", &pts))?;
     Ok(vec![Figure { title, svg: map_svg }, Figure { title: "M_L against M_CI".into(), svg: scatter_svg }])
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::commands::bench::synthetic;
+
+    const CAMPAIGN: &str = "name = \"live\"\nseed = 2\n[sweep]\nsensor_points = 3\nweight_points = 5\ndesigns = [8, 13, 40]\n\
+        [training]\nmethods = [\"random_search\", \"separable_nes\"]\nseeds = 2\ndesigns = [8, 13, 40]\nmax_steps = 8\n\
+        [coopt]\nvariants = [\"coopt\", \"baseline\"]\nseeds = 2\nmax_evals = 80\ndtw_stride = 20\n";
+
+    /// Every job of the campaign with a made-up result of its kind, as stored.
+    fn records() -> Vec<ResultRecord> {
+        let c = goodbody_common::campaign::parse(CAMPAIGN, "live.toml").unwrap();
+        c.jobs
+            .iter()
+            .enumerate()
+            .map(|(i, j)| {
+                let spec = serde_json::to_string(&j.spec).unwrap();
+                let (result_json, blob) = synthetic::result(&j.identity, &spec).unwrap();
+                ResultRecord {
+                    job_id: i as u64 + 1,
+                    job_key: format!("live:{}", j.identity),
+                    phase: j.phase,
+                    result_json,
+                    blob,
+                    attempt: 1,
+                    worker_id: 1,
+                    provenance: Default::default(),
+                }
+            })
+            .collect()
+    }
+
+    fn titles(f: &[Figure]) -> Vec<&str> {
+        f.iter().map(|f| f.title.as_str()).collect()
+    }
+
+    #[test]
+    fn figures_grow_with_the_results_and_a_result_stored_again_replaces_its_first() {
+        let figures = LiveFigures::new();
+        let empty = figures.draw();
+        assert!(empty.iter().all(|f| f.svg.is_empty()), "nothing drawn without results: {:?}", titles(&empty));
+        assert!(titles(&empty).iter().any(|t| t.contains("no design swept yet")));
+
+        let all = records();
+        let sweeps: Vec<ResultRecord> = all.iter().filter(|r| r.phase.name() == "sweep").cloned().collect();
+        figures.add(&sweeps[..1]);
+        let one = figures.draw();
+        let map = one.iter().find(|f| f.title.contains("over the sensor positions")).expect("the map");
+        let partners = 1 + synthetic_partners(&sweeps[0]);
+        assert!(map.title.contains(&format!("{partners} of 81 designs swept")), "{}", map.title);
+        assert!(map.svg.starts_with("<svg") || map.svg.contains("<svg"), "an SVG document");
+
+        figures.add(&all);
+        figures.add(&all[..5]);
+        let f = figures.draw();
+        let t = titles(&f);
+        for want in ["M_L against M_CI", "random_search: mean evaluations to success against M_L", "separable_nes: mean evaluations to success against M_L"] {
+            assert!(t.contains(&want), "{want} in {t:?}");
+        }
+        assert!(t.iter().any(|t| t.starts_with("co-optimization against the fixed baseline body (4 runs)")), "{t:?}");
+        assert!(t.iter().any(|t| t.starts_with("sensor homeostasis")), "{t:?}");
+        assert!(f.iter().filter(|f| !f.title.contains(':') || f.title.contains("mean evaluations")).all(|f| f.svg.contains("<svg")));
+        // Results taken twice count once.
+        let taken = figures.taken.lock().unwrap();
+        assert_eq!(taken.training.len() + taken.sweep.len() + taken.coopt.len(), all.len());
+        assert_eq!(taken.unreadable, 0);
+    }
+
+    fn synthetic_partners(r: &ResultRecord) -> usize {
+        match output_of(r).unwrap() {
+            JobOutput::Sweep(s) => s.symmetric.len(),
+            _ => 0,
+        }
+    }
+}
