@@ -28,6 +28,9 @@ chmod 700 "$SHARED"
 if [ ! -s "$SHARED/token" ]; then
   (umask 077; head -c 32 /dev/urandom | base64 | tr -d '/+=\n' > "$SHARED/token")
 fi
+# One open file per connected worker: raise the soft limit to the hard one (a default of
+# 1,024 stops at about a thousand workers; see BENCHMARKS.md, "A cluster far bigger").
+ulimit -n "$(ulimit -Hn)" 2>/dev/null || true
 echo "http://$(hostname):$PORT" > "$SHARED/coordinator.url"
 echo "goodbody coordinator on $(hostname):$PORT, database $DB"
 exec "$COORDINATOR" --db "$DB" --listen "0.0.0.0:$PORT" --token-file "$SHARED/token" --addr-file "$SHARED/coordinator.addr"

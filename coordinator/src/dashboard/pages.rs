@@ -78,8 +78,14 @@ fn counts_table(title: &str, field: &str, groups: &[StateCounts], total: &StateC
     s
 }
 
+/// CPU-hours, with digits enough to show a small campaign's minutes.
 fn hours(seconds: f64) -> String {
-    format!("{:.2}", seconds / 3600.0)
+    let h = seconds / 3600.0;
+    if h >= 1.0 || h == 0.0 {
+        format!("{h:.2}")
+    } else {
+        format!("{h:.4}")
+    }
 }
 
 fn eta(s: &StatusSummary) -> String {

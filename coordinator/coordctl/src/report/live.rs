@@ -120,9 +120,12 @@ impl Figures for LiveFigures {
                 .filter_map(|(k, e)| Some((designs.get(k)?.m_l, e.iter().sum::<f64>() / e.len() as f64)))
                 .collect();
             let (x, y): (Vec<f64>, Vec<f64>) = pts.iter().copied().unzip();
-            let title = format!("{method}: {} designs trained, {} with M_L known; {}", per_design.len(), pts.len(), corr_text(&stats::pearson(&x, &y)));
+            let title = format!("{method}: {}", corr_text(&stats::pearson(&x, &y)));
             out.push(match svg((700, 480), |root| scatter(root, &title, "M_L", "mean evaluations to success", &pts)) {
-                Ok(s) => Figure { title: format!("{method}: mean evaluations to success against M_L"), svg: s },
+                Ok(s) => Figure {
+                    title: format!("{method}: mean evaluations to success against M_L ({} designs trained, {} with M_L known)", per_design.len(), pts.len()),
+                    svg: s,
+                },
                 Err(e) => failed(method, e),
             });
         }
@@ -253,8 +256,8 @@ mod tests {
         figures.add(&all[..5]);
         let f = figures.draw();
         let t = titles(&f);
-        for want in ["M_L against M_CI", "random_search: mean evaluations to success against M_L", "separable_nes: mean evaluations to success against M_L"] {
-            assert!(t.contains(&want), "{want} in {t:?}");
+        for want in ["M_L against M_CI", "random_search: mean evaluations to success against M_L (3 designs", "separable_nes: mean evaluations to success against M_L (3 designs"] {
+            assert!(t.iter().any(|t| t.starts_with(want)), "{want} in {t:?}");
         }
         assert!(t.iter().any(|t| t.starts_with("co-optimization against the fixed baseline body (4 runs)")), "{t:?}");
         assert!(t.iter().any(|t| t.starts_with("sensor homeostasis")), "{t:?}");
