@@ -10,9 +10,9 @@
 //! Skipped with a message where Chromium is not installed, unless
 //! `GOODBODY_REQUIRE_BROWSER=1` (which `.ci/run` sets, after installing it).
 
-use std::io::{BufRead, BufReader};
+use std::io::BufRead;
 use std::path::Path;
-use std::process::{Child, Command, Stdio};
+use std::process::Child;
 use std::time::{Duration, Instant};
 
 use goodbody_tests::webdriver::{screenshot_dir, unavailable, Browser};
@@ -98,24 +98,12 @@ fn every_page_in_a_real_browser_shows_what_status_shows_and_needs_the_token() {
     let token = s.write("token", &format!("{TOKEN}\n"));
     let campaign = s.write("browse.toml", CAMPAIGN);
     let web = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().to_string();
-    let mut run = Kill(
-        Command::new(bin("coordctl"))
-            .args(["run", campaign.to_str().unwrap(), "--out", s.path("out").to_str().unwrap(), "--workers", "1", "--quiet"])
-            .args(["--http-listen", &web, "--token-file", token.to_str().unwrap()])
-            .env("GOODBODY_LOG", "warn")
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap(),
+    let (child, said, err) = coordctl_until(
+        &["run", campaign.to_str().unwrap(), "--out", s.path("out").to_str().unwrap(), "--workers", "1", "--quiet", "--http-listen", &web, "--token-file", token.to_str().unwrap()],
+        "dashboard on http://",
+        Duration::from_secs(60),
     );
-    let mut err = BufReader::new(run.0.stderr.take().unwrap());
-    let mut said = Vec::new();
-    wait_for("coordctl run to print the dashboard's URL", Duration::from_secs(60), || {
-        let mut line = String::new();
-        err.read_line(&mut line).ok()?;
-        said.push(line.clone());
-        line.contains("dashboard on http://").then_some(())
-    });
+    let mut run = Kill(child);
     let lines = std::thread::spawn(move || err.lines().map_while(Result::ok).collect::<Vec<_>>());
     let db = s.path("out/campaign.db");
     let base = format!("http://{web}");

@@ -8,7 +8,6 @@
 //! non-loopback address; `coordctl run --http-listen` keeps serving after the campaign
 //! until Ctrl-C.
 
-use std::io::{BufRead, BufReader};
 use std::process::{Child, Command, Stdio};
 use std::time::Duration;
 
@@ -184,23 +183,12 @@ fn coordctl_dashboard_serves_a_database_file_and_coordctl_run_keeps_serving_unti
     let campaign = s.write("dash.toml", CAMPAIGN);
     let web = free_port();
     // `coordctl run --http-listen`: the dashboard while it runs and after, until Ctrl-C.
-    let mut run = Kill(
-        Command::new(bin("coordctl"))
-            .args(["run", campaign.to_str().unwrap(), "--out", s.path("out").to_str().unwrap(), "--workers", "2", "--quiet", "--http-listen", &web])
-            .env("GOODBODY_LOG", "warn")
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap(),
+    let (child, lines, _err) = coordctl_until(
+        &["run", campaign.to_str().unwrap(), "--out", s.path("out").to_str().unwrap(), "--workers", "2", "--quiet", "--http-listen", &web],
+        "keeps serving",
+        Duration::from_secs(120),
     );
-    let mut err = BufReader::new(run.0.stderr.take().unwrap());
-    let mut lines = Vec::new();
-    wait_for("coordctl run to say the dashboard keeps serving", Duration::from_secs(120), || {
-        let mut line = String::new();
-        err.read_line(&mut line).ok()?;
-        lines.push(line.clone());
-        line.contains("keeps serving").then_some(())
-    });
+    let mut run = Kill(child);
     assert!(lines.iter().any(|l| l.contains(&format!("dashboard on http://{web}"))), "it printed the URL: {lines:?}");
     let page = get(&web, "/", &[]);
     assert_eq!(page.status, 200, "a token-less local run serves without a login");

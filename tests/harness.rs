@@ -6,7 +6,7 @@
 
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Output, Stdio};
+use std::process::{Child, ChildStderr, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 pub mod history;
@@ -201,6 +201,28 @@ pub fn worker_logged(url: &str, extra: &[&str], log: &Path) -> Child {
 /// Runs coordctl to completion.
 pub fn coordctl(args: &[&str]) -> Output {
     Command::new(bin("coordctl")).args(args).env("GOODBODY_LOG", "warn").output().expect("run coordctl")
+}
+
+/// A long-running coordctl (`run --http-listen`, `dashboard`): started with its standard
+/// error piped and read until a line containing `said` (within `within`). Returns the
+/// process, the lines read so far and the rest of its standard error.
+pub fn coordctl_until(args: &[&str], said: &str, within: Duration) -> (Child, Vec<String>, BufReader<ChildStderr>) {
+    let mut child = Command::new(bin("coordctl"))
+        .args(args)
+        .env("GOODBODY_LOG", "warn")
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("run coordctl");
+    let mut err = BufReader::new(child.stderr.take().expect("piped stderr"));
+    let mut lines = Vec::new();
+    wait_for(&format!("coordctl {} to say {said:?}", args.first().unwrap_or(&"")), within, || {
+        let mut line = String::new();
+        err.read_line(&mut line).ok()?;
+        lines.push(line.clone());
+        line.contains(said).then_some(())
+    });
+    (child, lines, err)
 }
 
 /// Runs coordctl and returns its stdout, asserting success.

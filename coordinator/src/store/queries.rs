@@ -127,25 +127,7 @@ impl Store {
         )
         .fetch_all(&self.pool)
         .await?;
-        Ok(rows
-            .into_iter()
-            .map(|r| {
-                let last: i64 = r.get("last_seen_ms");
-                WorkerRecord {
-                    worker_id: r.get::<i64, _>("id") as u64,
-                    registration: WorkerRegistration {
-                        host: r.get("host"),
-                        pid: r.get::<i64, _>("pid") as u32,
-                        threads: r.get::<i64, _>("threads") as u32,
-                        slurm: slurm_of(&r),
-                        build: r.get("build"),
-                    },
-                    last_seen_ms: last,
-                    alive: last > now - alive_within_ms,
-                    leases: r.get::<i64, _>("live") as u64,
-                }
-            })
-            .collect())
+        Ok(rows.iter().map(|r| worker_of(r, r.get::<i64, _>("live") as u64, alive_within_ms, now)).collect())
     }
 
     async fn select(&self, sel: &Selector) -> CoordResult<Vec<i64>> {
@@ -295,6 +277,24 @@ pub(super) fn reason_of(name: Option<String>) -> CoordResult<Option<Reason>> {
 }
 
 /// The phase of a row, which the store itself wrote.
+/// A row of `workers` as a record: alive when seen within `alive_within_ms` of `now`.
+pub(super) fn worker_of(r: &SqliteRow, leases: u64, alive_within_ms: i64, now: i64) -> WorkerRecord {
+    let last: i64 = r.get("last_seen_ms");
+    WorkerRecord {
+        worker_id: r.get::<i64, _>("id") as u64,
+        registration: WorkerRegistration {
+            host: r.get("host"),
+            pid: r.get::<i64, _>("pid") as u32,
+            threads: r.get::<i64, _>("threads") as u32,
+            slurm: slurm_of(r),
+            build: r.get("build"),
+        },
+        last_seen_ms: last,
+        alive: last > now - alive_within_ms,
+        leases,
+    }
+}
+
 /// A stored result as export reads it: `j.id`, `j.key` and the result's columns.
 pub(super) fn record_of(r: &SqliteRow) -> CoordResult<ResultRecord> {
     Ok(ResultRecord {

@@ -5,10 +5,10 @@
 
 use sqlx::Row;
 
-use super::queries::{reason_of, record_of, slurm_of};
+use super::queries::{reason_of, record_of, worker_of};
 use super::Store;
 use crate::error::CoordResult;
-use crate::records::{ErrorGroup, JobLine, MinuteCount, ResultRecord, WorkerRecord, WorkerRegistration, WorkerView};
+use crate::records::{ErrorGroup, JobLine, MinuteCount, ResultRecord, WorkerView};
 
 /// The most rows one page may ask for.
 pub const MAX_PAGE: u32 = 500;
@@ -66,23 +66,7 @@ impl Store {
         let mut page: Vec<WorkerView> = rows
             .into_iter()
             .map(|r| {
-                let last: i64 = r.get("last_seen_ms");
-                WorkerView {
-                    worker: WorkerRecord {
-                        worker_id: r.get::<i64, _>("id") as u64,
-                        registration: WorkerRegistration {
-                            host: r.get("host"),
-                            pid: r.get::<i64, _>("pid") as u32,
-                            threads: r.get::<i64, _>("threads") as u32,
-                            slurm: slurm_of(&r),
-                            build: r.get("build"),
-                        },
-                        last_seen_ms: last,
-                        alive: last > now - alive_within_ms,
-                        leases: 0,
-                    },
-                    jobs: Vec::new(),
-                }
+                WorkerView { worker: worker_of(&r, 0, alive_within_ms, now), jobs: Vec::new() }
             })
             .collect();
         if let (Some(hi), Some(lo)) = (page.first().map(|w| w.worker.worker_id), page.last().map(|w| w.worker.worker_id)) {
