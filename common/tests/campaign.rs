@@ -31,6 +31,14 @@ fn shipped_campaigns_expand_to_the_documented_jobs() {
     assert_eq!(with("negation = false").jobs.len(), 3321);
     assert_eq!(with("mirror = false").jobs.len(), 3321);
     assert_eq!(with("mirror = false\nnegation = false").jobs.len(), 6561);
+    // The homeostasis example: three variants of 30 seeds, DTW at stride 10.
+    let h = parse(&read("homeostasis.toml"), "homeostasis.toml").unwrap();
+    assert_eq!(count(&h, Phase::Coopt), 90);
+    for j in &h.jobs {
+        let goodbody_common::job::JobSpec::Coopt { spec, .. } = &j.spec else { panic!("{j:?}") };
+        assert_eq!(spec.dtw_stride, 10, "{}", j.identity);
+    }
+    assert!(h.jobs.iter().any(|j| j.identity.starts_with("coopt/coopt_homeostasis/")));
     let mut ids: Vec<&str> = paper.jobs.iter().map(|j| j.identity.as_str()).collect();
     ids.sort();
     ids.dedup();

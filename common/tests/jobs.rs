@@ -90,7 +90,8 @@ fn a_whole_coopt_job_resumes_bit_identically() {
         let mut reference = coopt_job(variant, 4);
         let want = reference.run_to_end();
         assert!((151..=152).contains(&want.evaluations));
-        assert_eq!(want.best_genome.len(), if variant == Variant::Coopt { 6 } else { 2 });
+        assert_eq!(want.best_genome.len(), if variant == Variant::Baseline { 2 } else { 6 });
+        assert_eq!(want.best_objectives.len(), variant.objectives());
         assert_eq!(want.trace.len() as u64, want.steps);
         assert!(!want.dtw.is_empty());
         for cut in [0usize, 1, 2, 40] {

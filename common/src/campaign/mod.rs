@@ -113,7 +113,7 @@ pub struct TrainingSection {
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CooptSection {
-    /// Variants (`coopt`, `baseline`).
+    /// Variants (`coopt`, `baseline`, `coopt_homeostasis`).
     pub variants: Vec<String>,
     /// Seeds per variant (the paper: 30).
     pub seeds: Seeds,
@@ -121,7 +121,8 @@ pub struct CooptSection {
     pub max_evals: Option<u64>,
     /// Compute the DTW progression (default true).
     pub dtw: Option<bool>,
-    /// DTW signal stride (default 1: every kept state).
+    /// DTW signal stride (default 1: every kept state), also of `coopt_homeostasis`'s
+    /// fifth objective, scored on every evaluation.
     pub dtw_stride: Option<usize>,
     /// Fix Borg's population-slot defect (default false: faithful).
     pub fix_transient_slot: Option<bool>,

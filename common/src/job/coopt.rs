@@ -3,6 +3,14 @@
 //! Borg MOEA minimises the four per-environment scores. Variant `coopt` searches body
 //! and policy (`l1x, l1y, l2x, l2y` in `[-0.5, 0.5]`, `w1, w2` in `[-1, 1]`); variant
 //! `baseline` searches the policy only, on the fixed baseline body.
+//!
+//! Variant `coopt_homeostasis` (beyond the paper, which ends suggesting it: "including
+//! homeostasis in future loss functions may further improve sample efficiency") searches
+//! as `coopt` does, with the design's DTW homeostasis score (§6) as a fifth objective of
+//! the same Borg run: every evaluation also traces the four trajectories and scores their
+//! sensor signals, at the resolution `dtw_stride` names (recorded with the result; the
+//! same stride as the progression of best candidates). Everything else — the evaluation count, success, the trace (over the four
+//! environments only), the DTW progression of the best candidates — is as in `coopt`.
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -23,17 +31,20 @@ pub enum Variant {
     Coopt,
     /// Policy only, on the baseline body (2 parameters).
     Baseline,
+    /// Body and policy, with the homeostasis score as a fifth objective (6 parameters).
+    CooptHomeostasis,
 }
 
 impl Variant {
-    /// Both variants.
-    pub const ALL: [Variant; 2] = [Variant::Coopt, Variant::Baseline];
+    /// Every variant.
+    pub const ALL: [Variant; 3] = [Variant::Coopt, Variant::Baseline, Variant::CooptHomeostasis];
 
     /// The variant's name.
     pub fn name(self) -> &'static str {
         match self {
             Variant::Coopt => "coopt",
             Variant::Baseline => "baseline",
+            Variant::CooptHomeostasis => "coopt_homeostasis",
         }
     }
 
@@ -47,7 +58,7 @@ impl Variant {
         let s = (-SENSOR_LIMIT, SENSOR_LIMIT);
         let w = (-WEIGHT_LIMIT, WEIGHT_LIMIT);
         match self {
-            Variant::Coopt => SearchSpace::new(&[s, s, s, s, w, w]),
+            Variant::Coopt | Variant::CooptHomeostasis => SearchSpace::new(&[s, s, s, s, w, w]),
             Variant::Baseline => SearchSpace::new(&[w, w]),
         }
         .expect("fixed, valid ranges")
@@ -56,8 +67,17 @@ impl Variant {
     /// The body and policy a genome stands for.
     pub fn decode(self, g: &[f64]) -> (Design, Policy) {
         match self {
-            Variant::Coopt => (Design::new(Vec2::new(g[0], g[1]), Vec2::new(g[2], g[3])), Policy::new(g[4], g[5])),
+            Variant::Coopt | Variant::CooptHomeostasis => (Design::new(Vec2::new(g[0], g[1]), Vec2::new(g[2], g[3])), Policy::new(g[4], g[5])),
             Variant::Baseline => (Design::baseline(), Policy::new(g[0], g[1])),
+        }
+    }
+
+    /// Borg's objectives: the four environments' scores, and the homeostasis score for
+    /// `coopt_homeostasis`.
+    pub fn objectives(self) -> usize {
+        match self {
+            Variant::CooptHomeostasis => 5,
+            Variant::Coopt | Variant::Baseline => 4,
         }
     }
 }
@@ -81,6 +101,7 @@ pub struct CooptSpec {
     pub dtw: bool,
     /// Use every `dtw_stride`-th kept state in the DTW signals (1: every state, as the
     /// reference; larger values trade fidelity for speed and are recorded with the result).
+    /// `coopt_homeostasis` scores its fifth objective on signals of this stride too.
     pub dtw_stride: usize,
 }
 
@@ -144,13 +165,14 @@ pub struct CooptResult {
     pub censored: bool,
     /// The best candidate's genome (6 values, or 2 for the baseline variant).
     pub best_genome: Vec<f64>,
-    /// The best candidate's four objectives.
+    /// The best candidate's objectives: its four environments' scores (and, for
+    /// `coopt_homeostasis`, its homeostasis score fifth).
     pub best_objectives: Vec<f64>,
     /// One row per step.
     pub trace: Vec<CooptTracePoint>,
     /// The DTW score each time the best candidate changed (empty when disabled).
     pub dtw: Vec<DtwPoint>,
-    /// The stride used for the DTW signals.
+    /// The stride used for the DTW signals (of `coopt_homeostasis`'s fifth objective too).
     pub dtw_stride: usize,
     /// Borg steps run.
     pub steps: u64,
@@ -225,7 +247,7 @@ impl CooptJob {
     /// issue 20, says why and what batching it would gain).
     pub fn scored(spec: CooptSpec, rng: Rng, scoring: Scoring) -> Result<Self, SpecError> {
         spec.validate()?;
-        let run = BorgRun::new(spec.variant.space(), 4, spec.borg.clone(), rng)?;
+        let run = BorgRun::new(spec.variant.space(), spec.variant.objectives(), spec.borg.clone(), rng)?;
         Ok(Self { spec, run, evaluations: 0, evals_to_success: None, trace: Vec::new(), bests: Vec::new(), dtw: Vec::new(), scoring })
     }
 
@@ -249,6 +271,7 @@ impl CooptJob {
             return self.is_done();
         }
         let (variant, params, scoring) = (self.spec.variant, self.spec.params, self.scoring);
+        let homeostasis = (variant == Variant::CooptHomeostasis).then_some(self.spec.dtw_stride);
         let evaluations = &mut self.evaluations;
         let evals_to_success = &mut self.evals_to_success;
         let mut f = |g: &[f64]| {
@@ -258,17 +281,22 @@ impl CooptJob {
             if outcomes.iter().all(|o| o.success) && evals_to_success.is_none() {
                 *evals_to_success = Some(*evaluations);
             }
-            outcomes.iter().map(|o| o.min_distance).collect()
+            let mut objectives: Vec<f64> = outcomes.iter().map(|o| o.min_distance).collect();
+            if let Some(stride) = homeostasis {
+                objectives.push(design_dtw(&design, &policy, &params, stride));
+            }
+            objectives
         };
         self.run.step(&mut f);
         if let Some((genome, fit)) = self.run.best() {
-            let o = &fit.orig;
+            // The four environments' scores (a fifth objective is the homeostasis score).
+            let o = &fit.orig[..fit.orig.len().min(4)];
             self.trace.push(CooptTracePoint {
                 evaluation: self.run.evaluations(),
                 mean: o.iter().sum::<f64>() / o.len() as f64,
                 best: o.iter().copied().fold(f64::INFINITY, f64::min),
                 worst: o.iter().copied().fold(f64::NEG_INFINITY, f64::max),
-                solved: fit.count_below(params.success_radius) as u8,
+                solved: o.iter().filter(|&&d| d < params.success_radius).count() as u8,
             });
             if self.bests.last().is_none_or(|(_, g)| g.as_slice() != genome) {
                 self.bests.push((self.run.evaluations(), genome.to_vec()));
@@ -382,5 +410,68 @@ mod tests {
         assert_eq!(DTW_CALLS.with(|c| c.get()), distinct, "one DTW per distinct best candidate");
         assert_eq!(result.dtw.len(), job.bests.len());
         assert_eq!(result.dtw.last().unwrap().score.to_bits(), result.dtw[0].score.to_bits());
+    }
+
+    fn homeostasis_spec() -> CooptSpec {
+        let mut spec = CooptSpec::new(Variant::CooptHomeostasis);
+        spec.params.steps = 400;
+        spec.dtw_stride = 8;
+        spec.borg.budget = Budget::evals(90);
+        spec
+    }
+
+    #[test]
+    fn the_homeostasis_variant_minimises_the_dtw_score_as_a_fifth_objective() {
+        let spec = homeostasis_spec();
+        let key = identity(Variant::CooptHomeostasis, 2);
+        DTW_CALLS.with(|c| c.set(0));
+        let r = CooptJob::new(spec.clone(), Rng::for_job(1, &key)).unwrap().run_to_end();
+        // Every evaluation scored homeostasis, and each best candidate once more.
+        assert_eq!(DTW_CALLS.with(|c| c.get()) as u64, r.evaluations + r.dtw.len() as u64 - repeats(&r), "{r:?}");
+        assert_eq!(r.best_objectives.len(), 5);
+        let (d, p) = Variant::CooptHomeostasis.decode(&r.best_genome);
+        assert_eq!(r.best_objectives[4].to_bits(), design_dtw(&d, &p, &spec.params, 8).to_bits(), "the fifth objective is the best genome's score");
+        let distances: Vec<f64> = Scoring::default().score_one(&d, p, &spec.params).iter().map(|o| o.min_distance).collect();
+        assert_eq!(r.best_objectives[..4].iter().map(|v| v.to_bits()).collect::<Vec<_>>(), distances.iter().map(|v| v.to_bits()).collect::<Vec<_>>());
+        assert!(r.trace.iter().all(|t| t.solved <= 4));
+        assert_eq!(r.dtw_stride, 8, "the objective's resolution is recorded");
+        assert!((91..=92).contains(&r.evaluations), "evaluations counted as in coopt: {}", r.evaluations);
+        // The same seed gives the same run, and a resumed job the same result.
+        let again = CooptJob::new(spec.clone(), Rng::for_job(1, &key)).unwrap().run_to_end();
+        assert_eq!(serde_json::to_string(&again).unwrap(), serde_json::to_string(&r).unwrap());
+        let mut job = CooptJob::new(spec, Rng::for_job(1, &key)).unwrap();
+        for _ in 0..7 {
+            job.step();
+        }
+        let bytes = crate::checkpoint::encode(CHECKPOINT_KIND, &job);
+        let mut resumed: CooptJob = crate::checkpoint::decode(CHECKPOINT_KIND, &bytes).unwrap();
+        assert_eq!(serde_json::to_string(&resumed.run_to_end()).unwrap(), serde_json::to_string(&r).unwrap(), "resumed from a checkpoint");
+    }
+
+    /// DTW progression entries that reused an earlier best candidate's score.
+    fn repeats(r: &CooptResult) -> u64 {
+        let mut seen: Vec<Vec<u64>> = Vec::new();
+        let mut n = 0;
+        for p in &r.dtw {
+            let g: Vec<u64> = p.genome.iter().map(|v| v.to_bits()).collect();
+            if seen.contains(&g) {
+                n += 1;
+            } else {
+                seen.push(g);
+            }
+        }
+        n
+    }
+
+    #[test]
+    fn the_plain_variants_are_as_they_were() {
+        for v in [Variant::Coopt, Variant::Baseline] {
+            assert!(!serde_json::to_string(&CooptSpec::new(v)).unwrap().contains("homeostasis"), "stored specs of {v} are unchanged (resubmission is a no-op)");
+            assert_eq!(v.objectives(), 4);
+        }
+        // The new variant comes last, so checkpoints of the others decode as before.
+        assert_eq!(Variant::ALL.last(), Some(&Variant::CooptHomeostasis));
+        assert_eq!(Variant::CooptHomeostasis.objectives(), 5);
+        assert_eq!(Variant::parse("coopt_homeostasis").unwrap(), Variant::CooptHomeostasis);
     }
 }

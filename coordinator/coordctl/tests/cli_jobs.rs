@@ -29,6 +29,18 @@ fn coopt_reports_501_or_502_evaluations_and_a_six_value_genome() {
 }
 
 #[test]
+fn the_homeostasis_variant_has_a_fifth_objective_and_records_its_stride() {
+    let v = json(&run(COORDCTL, &["coopt", "--variant", "coopt_homeostasis", "--seed", "1", "--json", "--dtw-stride", "25"]));
+    assert_eq!(v["best_objectives"].as_array().unwrap().len(), 5, "{v}");
+    assert_eq!(v["best_genome"].as_array().unwrap().len(), 6);
+    assert_eq!(v["dtw_stride"], 25);
+    let evals = v["evaluations"].as_u64().unwrap();
+    assert!((501..=502).contains(&evals), "{evals}");
+    let plain = json(&run(COORDCTL, &["coopt", "--variant", "coopt", "--seed", "1", "--json", "--dtw-stride", "25"]));
+    assert_eq!(plain["best_objectives"].as_array().unwrap().len(), 4, "{plain}");
+}
+
+#[test]
 fn baseline_coopt_has_a_two_value_genome() {
     let v = json(&run(COORDCTL, &["coopt", "--variant", "baseline", "--seed", "2", "--json", "--no-dtw"]));
     assert_eq!(v["best_genome"].as_array().unwrap().len(), 2);

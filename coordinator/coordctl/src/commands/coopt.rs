@@ -16,7 +16,8 @@ use crate::output::Output;
 /// Arguments of `coordctl coopt`.
 #[derive(Debug, Args)]
 pub struct CooptArgs {
-    /// `coopt` (body and policy, 6 parameters) or `baseline` (policy on the baseline body).
+    /// `coopt` (body and policy, 6 parameters), `baseline` (policy on the baseline body) or
+    /// `coopt_homeostasis` (as `coopt`, with the homeostasis score a fifth objective).
     #[arg(long, value_enum)]
     pub variant: Variant,
     /// The run's seed (the paper uses 1..30).
@@ -28,7 +29,8 @@ pub struct CooptArgs {
     /// Evaluation budget (MaxFuncEvals; the paper uses 500).
     #[arg(long, default_value_t = 500)]
     pub max_evals: u64,
-    /// Use every N-th kept state in the DTW signals (1 = every state, as the reference).
+    /// Use every N-th kept state in the DTW signals (1 = every state, as the reference),
+    /// those of `coopt_homeostasis`'s fifth objective too.
     #[arg(long, default_value_t = 1)]
     pub dtw_stride: usize,
     /// Skip the DTW homeostasis progression.

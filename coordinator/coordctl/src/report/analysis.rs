@@ -123,6 +123,11 @@ pub struct CooptReport {
     pub variants: BTreeMap<String, VariantReport>,
     /// Two-sided Mann–Whitney U test of evaluations to success, coopt against baseline.
     pub mannwhitney: Option<MannWhitney>,
+    /// The same test for `coopt_homeostasis` against each of the others, keyed
+    /// `"coopt_homeostasis vs coopt"` and `"coopt_homeostasis vs baseline"` (when both
+    /// sides have runs).
+    #[serde(skip_serializing_if = "BTreeMap::is_empty")]
+    pub homeostasis_tests: BTreeMap<String, MannWhitney>,
     /// The DTW trend of each variant.
     pub dtw_trend: BTreeMap<String, DtwTrend>,
 }
@@ -201,7 +206,7 @@ pub(crate) fn coopt_report(runs: &[CooptOutput]) -> CooptReport {
     let mut variants = BTreeMap::new();
     let mut dtw_trend = BTreeMap::new();
     let mut samples: BTreeMap<String, Vec<f64>> = BTreeMap::new();
-    for variant in ["coopt", "baseline"] {
+    for variant in goodbody_common::job::coopt::Variant::ALL.map(|v| v.name()) {
         let mine: Vec<&CooptOutput> = runs.iter().filter(|c| c.variant.name() == variant).collect();
         if mine.is_empty() {
             continue;
@@ -241,11 +246,16 @@ pub(crate) fn coopt_report(runs: &[CooptOutput]) -> CooptReport {
         );
         samples.insert(variant.to_string(), evals);
     }
-    let mannwhitney = match (samples.get("coopt"), samples.get("baseline")) {
+    let test = |a: &str, b: &str| match (samples.get(a), samples.get(b)) {
         (Some(a), Some(b)) => stats::mann_whitney(a, b),
         _ => None,
     };
-    CooptReport { variants, mannwhitney, dtw_trend }
+    let mannwhitney = test("coopt", "baseline");
+    let homeostasis_tests = ["coopt", "baseline"]
+        .iter()
+        .filter_map(|other| Some((format!("coopt_homeostasis vs {other}"), test("coopt_homeostasis", other)?)))
+        .collect();
+    CooptReport { variants, mannwhitney, homeostasis_tests, dtw_trend }
 }
 
 /// `p = 1.924e-5` as text; a p-value too small for a double (it underflows to 0) reads

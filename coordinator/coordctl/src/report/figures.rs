@@ -17,7 +17,8 @@ const SIZE: (u32, u32) = (1500, 520);
 pub const SOLVED_COLOURS: [RGBColor; 5] =
     [RGBColor(215, 48, 39), RGBColor(252, 141, 89), RGBColor(254, 224, 144), RGBColor(145, 191, 219), RGBColor(69, 117, 180)];
 const ENV_COLOURS: [RGBColor; 4] = [RGBColor(228, 26, 28), RGBColor(55, 126, 184), RGBColor(77, 175, 74), RGBColor(152, 78, 163)];
-const VARIANT_COLOURS: [(&str, RGBColor); 2] = [("coopt", RGBColor(31, 119, 180)), ("baseline", RGBColor(255, 127, 14))];
+const VARIANT_COLOURS: [(&str, RGBColor); 3] =
+    [("coopt", RGBColor(31, 119, 180)), ("baseline", RGBColor(255, 127, 14)), ("coopt_homeostasis", RGBColor(44, 160, 44))];
 
 fn fonts() {
     static ONCE: std::sync::Once = std::sync::Once::new();

@@ -154,6 +154,9 @@ pub fn render(r: &Report) -> String {
                     let _ = writeln!(s, "\nThe Mann–Whitney test needs runs of both variants.\n");
                 }
             }
+            for (k, m) in &c.homeostasis_tests {
+                let _ = writeln!(s, "Two-sided Mann–Whitney U test, {k}: U = {}, {} ({:?} method).\n", m.u, p_value(m.p), m.method);
+            }
             for (k, t) in &c.dtw_trend {
                 let _ = writeln!(
                     s,
