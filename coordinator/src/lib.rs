@@ -14,3 +14,4 @@ pub mod slurm;
 pub mod stall;
 pub mod service;
 pub mod store;
+pub mod token;

@@ -65,14 +65,6 @@ impl Default for ServerConfig {
     }
 }
 
-/// Compares two byte strings in time that depends only on their lengths.
-pub fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
-    if a.len() != b.len() {
-        return false;
-    }
-    a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
-}
-
 /// The bearer-token interceptor (a no-op when no token is configured).
 #[derive(Clone)]
 pub struct Auth {
@@ -90,7 +82,7 @@ impl tonic::service::Interceptor for Auth {
     fn call(&mut self, req: Request<()>) -> Result<Request<()>, Status> {
         let Some(expected) = &self.expected else { return Ok(req) };
         match req.metadata().get("authorization") {
-            Some(v) if constant_time_eq(v.as_bytes(), expected) => Ok(req),
+            Some(v) if crate::token::constant_time_eq(v.as_bytes(), expected) => Ok(req),
             _ => Err(CoordError::Unauthenticated.into()),
         }
     }
@@ -189,17 +181,5 @@ async fn reap(c: Coordinator, every: Duration, mut stop: watch::Receiver<bool>) 
             }
             Err(e) => tracing::warn!(error = %e, "lease reaper failed"),
         }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn constant_time_comparison_is_equality() {
-        assert!(constant_time_eq(b"Bearer abc", b"Bearer abc"));
-        assert!(!constant_time_eq(b"Bearer abc", b"Bearer abd"));
-        assert!(!constant_time_eq(b"Bearer abc", b"Bearer ab"));
     }
 }

@@ -19,7 +19,7 @@ use axum::response::{Html, IntoResponse, Redirect, Response};
 use axum::Form;
 
 use super::{html, Dashboard};
-use crate::server::constant_time_eq;
+use crate::token::constant_time_eq;
 
 /// The session cookie's name.
 const COOKIE: &str = "goodbody_session";
