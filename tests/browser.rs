@@ -12,7 +12,6 @@
 
 use std::io::BufRead;
 use std::path::Path;
-use std::process::Child;
 use std::time::{Duration, Instant};
 
 use goodbody_tests::webdriver::{screenshot_dir, unavailable, Browser};
@@ -25,15 +24,6 @@ const TOKEN: &str = "browser-secret-51c9";
 /// overview to be seen changing.
 const CAMPAIGN: &str = "name = \"browse\"\nseed = 3\n[sim]\nsteps = 1500\n[noop]\ncount = 40\nmillis = 600\n\
                         [sweep]\nsensor_points = 3\nweight_points = 5\ndesigns = [0, 13]\n";
-
-struct Kill(Child);
-
-impl Drop for Kill {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
 
 /// `coordctl status --json` of the run's database file.
 fn status(db: &Path) -> Value {
@@ -103,7 +93,7 @@ fn every_page_in_a_real_browser_shows_what_status_shows_and_needs_the_token() {
         "dashboard on http://",
         Duration::from_secs(60),
     );
-    let mut run = Kill(child);
+    let mut run = KillOnDrop(child);
     let lines = std::thread::spawn(move || err.lines().map_while(Result::ok).collect::<Vec<_>>());
     let db = s.path("out/campaign.db");
     let base = format!("http://{web}");

@@ -26,15 +26,6 @@ fn free_port() -> String {
     std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().to_string()
 }
 
-struct Kill(Child);
-
-impl Drop for Kill {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
 /// Text as the dashboard writes it into HTML.
 fn html_escape(s: &str) -> String {
     s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;").replace('\'', "&#39;")
@@ -188,7 +179,7 @@ fn coordctl_dashboard_serves_a_database_file_and_coordctl_run_keeps_serving_unti
         "keeps serving",
         Duration::from_secs(120),
     );
-    let mut run = Kill(child);
+    let mut run = KillOnDrop(child);
     assert!(lines.iter().any(|l| l.contains(&format!("dashboard on http://{web}"))), "it printed the URL: {lines:?}");
     let page = get(&web, "/", &[]);
     assert_eq!(page.status, 200, "a token-less local run serves without a login");
@@ -201,7 +192,7 @@ fn coordctl_dashboard_serves_a_database_file_and_coordctl_run_keeps_serving_unti
     // `coordctl dashboard --db`: the same numbers from the file alone.
     let db = s.path("out/campaign.db");
     let offline = free_port();
-    let mut dash = Kill(
+    let mut dash = KillOnDrop(
         Command::new(bin("coordctl"))
             .args(["dashboard", "--db", db.to_str().unwrap(), "--http-listen", &offline])
             .env("GOODBODY_LOG", "warn")

@@ -203,6 +203,16 @@ pub fn coordctl(args: &[&str]) -> Output {
     Command::new(bin("coordctl")).args(args).env("GOODBODY_LOG", "warn").output().expect("run coordctl")
 }
 
+/// A process killed (and reaped) when the test lets go of it, however the test ends.
+pub struct KillOnDrop(pub Child);
+
+impl Drop for KillOnDrop {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
 /// A long-running coordctl (`run --http-listen`, `dashboard`): started with its standard
 /// error piped and read until a line containing `said` (within `within`). Returns the
 /// process, the lines read so far and the rest of its standard error.

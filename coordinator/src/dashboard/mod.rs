@@ -35,7 +35,6 @@ use crate::lease::Clock;
 use crate::store::Store;
 
 pub use self::auth::may_serve;
-pub use self::fresh::FRESH_MS;
 pub use self::results::{Figure, Figures};
 
 /// What the dashboard serves from.

@@ -75,20 +75,19 @@ pub(super) async fn results(State(d): State<Arc<Dashboard>>) -> Response {
     if let Some((ms, r)) = batch.last() {
         feed.cursor = (*ms, r.job_id);
         feed.taken += batch.len() as u64;
+    }
+    // Drawn again only when results came (or the first time).
+    if !batch.is_empty() || feed.drawn.is_none() {
         let figures = live.figures.clone();
         let records: Vec<ResultRecord> = batch.into_iter().map(|(_, r)| r).collect();
         let drawn = tokio::task::spawn_blocking(move || {
-            figures.add(&records);
+            if !records.is_empty() {
+                figures.add(&records);
+            }
             figures.draw()
         })
         .await;
         match drawn {
-            Ok(f) => feed.drawn = Some(Arc::new(f)),
-            Err(e) => return (axum::http::StatusCode::INTERNAL_SERVER_ERROR, format!("drawing failed: {e}")).into_response(),
-        }
-    } else if feed.drawn.is_none() {
-        let figures = live.figures.clone();
-        match tokio::task::spawn_blocking(move || figures.draw()).await {
             Ok(f) => feed.drawn = Some(Arc::new(f)),
             Err(e) => return (axum::http::StatusCode::INTERNAL_SERVER_ERROR, format!("drawing failed: {e}")).into_response(),
         }
