@@ -45,6 +45,52 @@ fn shipped_campaigns_expand_to_the_documented_jobs() {
     assert_eq!(ids.len(), paper.jobs.len(), "job identities are unique");
 }
 
+#[test]
+fn the_ablation_sweeps_one_sample_under_each_setting_naming_it_in_the_identity() {
+    use goodbody_common::sim::SimParams;
+    let a = parse(&read("ablation-prose.toml"), "ablation-prose.toml").unwrap();
+    // 144 designs in 37 orbits of the two symmetries, under four settings.
+    assert_eq!(count(&a, Phase::Sweep), 4 * 37);
+    let mut per_setting: Vec<(SimParams, usize, usize)> = Vec::new();
+    for j in &a.jobs {
+        let JobSpec::Sweep { params, symmetric, .. } = &j.spec else { panic!("{j:?}") };
+        assert!(j.identity.starts_with(&format!("sweep/s9w121/dt{}n{}/design=", params.dt, params.steps)), "{}", j.identity);
+        match per_setting.iter_mut().find(|(p, _, _)| p == params) {
+            Some((_, jobs, designs)) => {
+                *jobs += 1;
+                *designs += 1 + symmetric.len();
+            }
+            None => per_setting.push((*params, 1, 1 + symmetric.len())),
+        }
+    }
+    per_setting.sort_by(|a, b| a.0.dt.total_cmp(&b.0.dt).then(a.0.steps.cmp(&b.0.steps)));
+    let settings: Vec<(f64, u32, usize, usize)> = per_setting.iter().map(|(p, j, d)| (p.dt, p.steps, *j, *d)).collect();
+    assert_eq!(settings, vec![(0.05, 10_000, 37, 144), (0.1, 5_000, 37, 144), (0.1, 10_000, 37, 144), (0.1, 100_000, 37, 144)]);
+    // The baseline and the code's best-M_L orbit are in the sample.
+    let delivered = |j: &goodbody_common::campaign::JobDef| -> Vec<usize> {
+        let JobSpec::Sweep { design, .. } = &j.spec else { return Vec::new() };
+        std::iter::once(*design).chain(j.spec.sweep_partners().into_iter().map(|(_, m)| m)).collect()
+    };
+    for d in [6552, 648, 79, 161, 5839, 5921, 702] {
+        assert_eq!(a.jobs.iter().filter(|j| delivered(j).contains(&d)).count(), 4, "design {d}: once per setting");
+    }
+    // Without the key, identities are as they always were.
+    let plain = parse(&read("sweep.toml"), "sweep.toml").unwrap();
+    assert!(plain.jobs.iter().all(|j| j.identity.starts_with("sweep/s9w121/design=")));
+    let bad = |settings: &str| err(&format!("name = \"x\"\n[sweep]\nsensor_points = 3\nweight_points = 5\nsettings = {settings}\n"));
+    let e = bad("[{ dt = -1.0 }]");
+    assert_eq!((e.key.as_deref(), e.line), (Some("sweep.settings"), Some(5)), "{e}");
+    assert!(e.to_string().contains("entry 1: dt must be a finite number > 0"), "{e}");
+    let e = bad("[{ preset = \"reference\" }, { preset = \"fast\" }]");
+    assert!(e.to_string().contains("entry 2: preset") && e.to_string().contains("fast"), "{e}");
+    let e = bad("[{ preset = \"reference\" }, { dt = 0.05 }]");
+    assert!(e.to_string().contains("entry 2: dt 0.05 with 10000 steps is listed twice"), "{e}");
+    let e = bad("[]");
+    assert!(e.to_string().contains("is empty"), "{e}");
+    let e = bad("[{ dt = 0.1, colour = 1 }]");
+    assert!(e.to_string().contains("unknown field `colour`") && e.line == Some(5), "{e}");
+}
+
 fn err(src: &str) -> CampaignError {
     parse(src, "bad.toml").unwrap_err()
 }

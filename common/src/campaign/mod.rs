@@ -86,6 +86,11 @@ pub struct SweepSection {
     /// Use the half-turn symmetry `(l1, l2) -> (-l2, -l1)` likewise (model.md §2; default
     /// true). With `mirror` too, one design of each orbit of four is swept.
     pub negation: Option<bool>,
+    /// Sweep the designs under each of these simulation settings instead of `[sim]`'s
+    /// (each entry as `[sim]` is written: a `preset`, `dt`, `steps`): the prose-versus-code
+    /// ablation of model.md §1. Each setting's jobs name it in their identity
+    /// (`sweep/s9w121/dt0.1n100000/design=79`); without this key identities name none.
+    pub settings: Option<Vec<SimSection>>,
 }
 
 /// `[training]`: every method × design × seed.
@@ -271,20 +276,23 @@ pub fn parse(source: &str, source_name: &str) -> Result<Campaign, CampaignError>
     build(&file, &cx)
 }
 
-fn sim_params(file: &CampaignFile, cx: &Ctx) -> Result<SimParams, CampaignError> {
-    let mut p = match &file.sim.preset {
-        Some(name) => SimParams::preset(Preset::parse(name).map_err(|e| cx.err(Some("sim"), "preset", e.to_string()))?),
+/// The parameters a `[sim]`-shaped table sets; problems are reported at `key` of
+/// `table`, prefixed with `what` (empty for `[sim]` itself).
+fn sim_params(sim: &SimSection, cx: &Ctx, table: &str, key: Option<&str>, what: &str) -> Result<SimParams, CampaignError> {
+    let err = |own: &str, msg: String| cx.err(Some(table), key.unwrap_or(own), format!("{what}{}", if key.is_some() { format!("{own} {msg}") } else { msg }));
+    let mut p = match &sim.preset {
+        Some(name) => SimParams::preset(Preset::parse(name).map_err(|e| err("preset", e.to_string()))?),
         None => SimParams::reference(),
     };
-    if let Some(dt) = file.sim.dt {
+    if let Some(dt) = sim.dt {
         if !(dt.is_finite() && dt > 0.0) {
-            return Err(cx.err(Some("sim"), "dt", format!("must be a finite number > 0, got {dt}")));
+            return Err(err("dt", format!("must be a finite number > 0, got {dt}")));
         }
         p.dt = dt;
     }
-    if let Some(steps) = file.sim.steps {
+    if let Some(steps) = sim.steps {
         if steps == 0 {
-            return Err(cx.err(Some("sim"), "steps", "must be at least 1"));
+            return Err(err("steps", "must be at least 1".into()));
         }
         p.steps = steps;
     }
@@ -357,7 +365,7 @@ fn build(file: &CampaignFile, cx: &Ctx) -> Result<Campaign, CampaignError> {
     if name.is_empty() || name.len() > 100 || !name.chars().all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c)) {
         return Err(cx.err(None, "name", "must be 1-100 characters of letters, digits, '-', '_' or '.'"));
     }
-    let params = sim_params(file, cx)?;
+    let params = sim_params(&file.sim, cx, "sim", None, "")?;
     let mut jobs = Vec::new();
     let sweep_points = match &file.sweep {
         Some(s) => Some(sweep_jobs(s, params, cx, &mut jobs)?),
@@ -409,20 +417,45 @@ fn sweep_jobs(s: &SweepSection, params: SimParams, cx: &Ctx, jobs: &mut Vec<JobD
     let list = designs(cx, "sweep", &g, &s.designs)?;
     let symmetries = Symmetry::group(s.mirror.unwrap_or(true), s.negation.unwrap_or(true));
     let first = jobs.len();
-    for &d in &list {
-        // The other designs of d's orbit that are on the list; the smallest design of
-        // the orbit on the list sweeps, and delivers the others.
-        let partners: Vec<(Symmetry, usize)> = g.orbit(d, &symmetries).into_iter().filter(|(_, m)| list.binary_search(m).is_ok()).collect();
-        if partners.iter().any(|&(_, m)| m < d) {
-            continue; // delivered by the job of a smaller design of its orbit
+    // The settings to sweep under, each with the part of the identity that names it.
+    let settings: Vec<(SimParams, String)> = match &s.settings {
+        None => vec![(params, String::new())],
+        Some(list) if list.is_empty() => return Err(cx.err(Some("sweep"), "settings", "is empty: leave it out to sweep under [sim]")),
+        Some(list) => {
+            let mut v: Vec<(SimParams, String)> = Vec::new();
+            for (i, entry) in list.iter().enumerate() {
+                let p = sim_params(entry, cx, "sweep", Some("settings"), &format!("entry {}: ", i + 1))?;
+                if v.iter().any(|(q, _)| *q == p) {
+                    return Err(cx.err(Some("sweep"), "settings", format!("entry {}: dt {} with {} steps is listed twice", i + 1, p.dt, p.steps)));
+                }
+                v.push((p, format!("dt{}n{}/", p.dt, p.steps)));
+            }
+            v
         }
-        let spec = JobSpec::Sweep { design: d, grid: g, params, symmetric: partners.into_iter().map(|(s, _)| s).collect() };
-        jobs.push(job(cx, "sweep", format!("sweep/s{}w{}/design={d}", g.sensor_points, g.weight_points), spec)?);
+    };
+    for (params, label) in &settings {
+        sweep_setting(&g, &list, &symmetries, *params, label, cx, jobs)?;
     }
     // Jobs are leased in submission order: scramble the designs (a fixed hash of the
     // identity) so that a partly finished sweep is an even sample of the design space.
     jobs[first..].sort_by_key(|j| crate::rng::stable_hash(j.identity.as_bytes()));
     Ok(g.sensor_points)
+}
+
+/// The sweep's jobs under one setting of the simulation.
+fn sweep_setting(g: &Grid, list: &[usize], symmetries: &[Symmetry], params: SimParams, label: &str, cx: &Ctx, jobs: &mut Vec<JobDef>) -> Result<(), CampaignError> {
+    let g = *g;
+    for &d in list {
+        // The other designs of d's orbit that are on the list; the smallest design of
+        // the orbit on the list sweeps, and delivers the others.
+        let partners: Vec<(Symmetry, usize)> = g.orbit(d, symmetries).into_iter().filter(|(_, m)| list.binary_search(m).is_ok()).collect();
+        if partners.iter().any(|&(_, m)| m < d) {
+            continue; // delivered by the job of a smaller design of its orbit
+        }
+        let spec = JobSpec::Sweep { design: d, grid: g, params, symmetric: partners.into_iter().map(|(s, _)| s).collect() };
+        jobs.push(job(cx, "sweep", format!("sweep/s{}w{}/{label}design={d}", g.sensor_points, g.weight_points), spec)?);
+    }
+    Ok(())
 }
 
 /// The training jobs: design × method × seed.

@@ -11,6 +11,7 @@ use goodbody_common::stats;
 use serde::Serialize;
 
 use super::analysis::{best_by, coopt_report, evals_or_budget, key, summary, Completeness, CooptReport, MethodReport, SweepReport};
+use super::ablation::{self, AblationReport};
 use super::reproduction::{self, Reproduction};
 use crate::tables::output_of;
 use goodbody_coordinator::records::{ResultRecord, StatusSummary};
@@ -28,6 +29,9 @@ pub struct Report {
     pub training: BTreeMap<String, MethodReport>,
     /// Co-optimization, when any run is done.
     pub coopt: Option<CooptReport>,
+    /// The same designs swept under several simulation settings, side by side.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ablation: Option<AblationReport>,
     /// The paper's claims, one by one, against these results.
     pub reproduction: Reproduction,
     /// Figure files written (filled in when rendering).
@@ -56,9 +60,17 @@ pub fn analyze(records: &[ResultRecord], status: &StatusSummary) -> anyhow::Resu
             JobOutput::Noop => {}
         }
     }
-    sweeps.sort_by_key(|s| (s.sensor_points, s.weight_points, s.design));
-    // Merged sources may deliver a design twice (overlapping parts of a split sweep).
-    sweeps.dedup_by_key(|s| (s.sensor_points, s.weight_points, s.design));
+    // Sweeps under several simulation settings (the prose-versus-code ablation) are
+    // compared side by side; the first setting (the reference code's when present) is the
+    // sweep every other section uses.
+    let mut groups = ablation::by_setting(sweeps);
+    for (_, g) in &mut groups {
+        g.sort_by_key(|s| (s.sensor_points, s.weight_points, s.design));
+        // Merged sources may deliver a design twice (overlapping parts of a split sweep).
+        g.dedup_by_key(|s| (s.sensor_points, s.weight_points, s.design));
+    }
+    let ablation = ablation::ablation(&groups);
+    let sweeps: Vec<SweepOutput> = if groups.is_empty() { Vec::new() } else { groups.swap_remove(0).1 };
     let mut missing = Vec::new();
     for g in &status.groups {
         let open = g.pending + g.leased;
@@ -145,6 +157,7 @@ pub fn analyze(records: &[ResultRecord], status: &StatusSummary) -> anyhow::Resu
         sweep,
         training,
         coopt,
+        ablation,
         reproduction,
         figures: Vec::new(),
     })

@@ -194,6 +194,11 @@ pub(crate) fn scatter<DB: DrawingBackend>(
     Ok(())
 }
 
+/// A simulation setting as figures and the report name it: `dt 0.05 × 10000 steps`.
+pub(crate) fn setting_label(dt: f64, steps: u32) -> String {
+    format!("dt {dt} × {steps} steps")
+}
+
 pub(crate) fn corr_text(c: &Option<goodbody_common::stats::Correlation>) -> String {
     match c {
         Some(c) => format!("r = {:.3}, p = {:.2e}, n = {}", c.r, c.p, c.n),
@@ -311,6 +316,20 @@ pub fn render_all(report: &Report, dir: &Path) -> anyhow::Result<Vec<String>> {
             scatter(&root, &title, "M_L (fraction of policies solving all 4)", "M_CI (g4 / (g1+g2+g3+g4))", &s.points)?;
         }));
     }
+    if let Some(a) = &report.ablation {
+        // Each other setting's metric against the first setting's, design by design.
+        let first = setting_label(a.settings[0].dt, a.settings[0].steps);
+        for (i, st) in a.settings.iter().enumerate().skip(1) {
+            let label = setting_label(st.dt, st.steps);
+            let ml: Vec<(f64, f64)> = a.rows.iter().map(|r| (r.m_l[0], r.m_l[i])).collect();
+            let mci: Vec<(f64, f64)> = a.rows.iter().map(|r| (r.m_ci[0], r.m_ci[i])).collect();
+            files.extend(render!(dir, &format!("ablation_{i}"), (1300, 560), |root| {
+                let halves = root.split_evenly((1, 2));
+                scatter(&halves[0], &format!("M_L: {}", corr_text(&st.ml_vs_first)), &format!("M_L, {first}"), &format!("M_L, {label}"), &ml)?;
+                scatter(&halves[1], &format!("M_CI: {}", corr_text(&st.mci_vs_first)), &format!("M_CI, {first}"), &format!("M_CI, {label}"), &mci)?;
+            }));
+        }
+    }
     for (method, m) in &report.training {
         let name = format!("training_{method}");
         let a: Vec<(f64, f64)> = m.points.iter().map(|p| (p.0, p.2)).collect();
@@ -371,6 +390,7 @@ mod tests {
             sweep: Some(SweepReport { designs: 1, derived_by_symmetry: 0, baseline: None, best_ml: d.clone(), best_mci: d, corr_ml_mci: None, points: vec![(0.0, 0.0)] }),
             training: Default::default(),
             coopt: None,
+            ablation: None,
             reproduction: crate::report::reproduction::Reproduction { rules: vec![], claims: vec![] },
             figures: vec![],
         };

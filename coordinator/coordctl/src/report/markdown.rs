@@ -28,6 +28,57 @@ fn figure(out: &mut String, r: &Report, name: &str, caption: &str) {
     }
 }
 
+/// The same designs under several simulation settings, side by side.
+fn ablation(s: &mut String, r: &Report, a: &super::ablation::AblationReport) {
+    use super::figures::setting_label;
+    let _ = writeln!(s, "## Simulation settings side by side (model.md §1)\n");
+    let _ = writeln!(
+        s,
+        "The same designs swept under {} settings; the sections above and below use the first. {} designs have results under every setting.\n",
+        a.settings.len(),
+        a.rows.len()
+    );
+    let _ = writeln!(
+        s,
+        "| setting | horizon | designs | Euler steps | baseline g | = paper's | best M_L (design) | best M_CI (design) | same design | M_L vs M_CI | M_L vs first | M_CI vs first |\n|---|---|---|---|---|---|---|---|---|---|---|---|"
+    );
+    for st in &a.settings {
+        let yes_no = |b: Option<bool>| b.map_or("–", |b| if b { "yes" } else { "no" });
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {:.3e} | {} | {} | {:.4} ({}) | {:.4} ({}) | {} | {} | {} | {} |",
+            setting_label(st.dt, st.steps),
+            st.horizon,
+            st.designs,
+            st.euler_steps as f64,
+            st.baseline.as_ref().map_or("not in the sample".to_string(), |b| format!("{:?}", b.g)),
+            yes_no(st.baseline_is_paper),
+            st.best_ml.m_l,
+            st.best_ml.design,
+            st.best_mci.m_ci,
+            st.best_mci.design,
+            if st.same_best { "yes" } else { "no" },
+            corr(&st.corr_ml_mci),
+            corr(&st.ml_vs_first),
+            corr(&st.mci_vs_first),
+        );
+    }
+    let _ = writeln!(s, "\nThe paper's best M_L, {}, against each setting's sample:\n", super::reproduction::PAPER_BEST_ML);
+    for st in &a.settings {
+        let _ = writeln!(s, "- {}: {}.", setting_label(st.dt, st.steps), st.verdict);
+    }
+    let _ = writeln!(s, "\n| design | l1 | l2 | {} | {} |", a.settings.iter().map(|st| format!("M_L {}", setting_label(st.dt, st.steps))).collect::<Vec<_>>().join(" | "), a.settings.iter().map(|st| format!("M_CI {}", setting_label(st.dt, st.steps))).collect::<Vec<_>>().join(" | "));
+    let _ = writeln!(s, "|---|---|---|{}", "---|".repeat(2 * a.settings.len()));
+    for row in &a.rows {
+        let f = |v: &[f64]| v.iter().map(|x| format!("{x:.4}")).collect::<Vec<_>>().join(" | ");
+        let _ = writeln!(s, "| {} | ({}, {}) | ({}, {}) | {} | {} |", row.design, row.l1.x, row.l1.y, row.l2.x, row.l2.y, f(&row.m_l), f(&row.m_ci));
+    }
+    s.push('\n');
+    for (i, st) in a.settings.iter().enumerate().skip(1) {
+        figure(s, r, &format!("ablation_{i}"), &format!("M_L and M_CI under {} against {}, design by design", setting_label(st.dt, st.steps), setting_label(a.settings[0].dt, a.settings[0].steps)));
+    }
+}
+
 fn cell(text: &str) -> String {
     text.replace('|', "\\|").replace('\n', " ")
 }
@@ -106,6 +157,10 @@ pub fn render(r: &Report) -> String {
             figure(&mut s, r, "design_best_mci", "Best-M_CI body");
             figure(&mut s, r, "ml_vs_mci", "M_L against M_CI over all designs");
         }
+    }
+
+    if let Some(a) = &r.ablation {
+        ablation(&mut s, r, a);
     }
 
     let _ = writeln!(s, "## Sample efficiency of training (model.md §4)\n");

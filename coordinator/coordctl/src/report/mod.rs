@@ -1,6 +1,7 @@
 //! `coordctl report`: the paper's statistics and figures, recomputed from a campaign's
 //! stored results — `report.md`, `report.json` (every number) and `figures/`.
 
+pub mod ablation;
 pub mod analysis;
 pub mod document;
 pub mod figures;
