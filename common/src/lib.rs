@@ -9,6 +9,7 @@ pub mod campaign;
 pub mod checkpoint;
 pub mod dtw;
 pub mod error;
+pub mod general;
 pub mod job;
 pub mod kernel;
 pub mod math;

@@ -6,12 +6,14 @@
 //! the same output however often the job is interrupted and resumed.
 
 pub mod coopt;
+pub mod general;
 pub mod scoring;
 mod stored;
 pub mod sweep;
 pub mod training;
 
 pub use coopt::CooptOutput;
+pub use general::{GeneralSweepOutput, GeneralSweepSpec, GeneralSweepState};
 pub use crate::sweep::SymmetricDesign;
 pub use sweep::{SweepOutput, SweepState, SWEEP_ROWS_PER_STEP};
 pub use training::TrainingOutput;
@@ -85,6 +87,9 @@ pub enum JobSpec {
         #[serde(default, skip_serializing_if = "Vec::is_empty", alias = "mirror", deserialize_with = "stored::symmetries")]
         symmetric: Vec<Symmetry>,
     },
+    /// Sweep every policy of one design under the general model (`K` environments,
+    /// `N` sensors; issue 19).
+    GeneralSweep(GeneralSweepSpec),
     /// Train one policy.
     Training {
         /// Design index on the training grid.
@@ -125,7 +130,7 @@ impl JobSpec {
     /// The job's phase.
     pub fn phase(&self) -> Phase {
         match self {
-            JobSpec::Sweep { .. } => Phase::Sweep,
+            JobSpec::Sweep { .. } | JobSpec::GeneralSweep(_) => Phase::Sweep,
             JobSpec::Training { .. } => Phase::Training,
             JobSpec::Coopt { .. } => Phase::Coopt,
             JobSpec::Noop { .. } => Phase::Noop,
@@ -147,6 +152,7 @@ impl JobSpec {
                 }
                 Ok(())
             }
+            JobSpec::GeneralSweep(spec) => spec.validate(),
             JobSpec::Training { spec, .. } => spec.validate(),
             JobSpec::Coopt { spec, .. } => spec.validate(),
             JobSpec::Noop { millis, alloc_mb, .. } => {
@@ -201,6 +207,8 @@ pub enum JobState {
         /// The Borg run.
         job: Box<CooptJob>,
     },
+    /// A sweep under the general model (appended: checkpoints of the others keep their tags).
+    GeneralSweep(Box<GeneralSweepState>),
 }
 
 /// The checkpoint kind of job states.
@@ -227,6 +235,7 @@ impl JobState {
         let rng = Rng::for_job(campaign_seed, identity);
         Ok(match spec {
             JobSpec::Sweep { .. } => JobState::Sweep(SweepState::start(spec)?),
+            JobSpec::GeneralSweep(spec) => JobState::GeneralSweep(Box::new(GeneralSweepState::start(spec)?)),
             JobSpec::Training { design_index, seed, spec, .. } => JobState::Training {
                 design_index: *design_index,
                 seed: *seed,
@@ -250,6 +259,7 @@ impl JobState {
     fn matches(&self, spec: &JobSpec) -> bool {
         match (self, spec) {
             (JobState::Sweep(s), _) => s.matches(spec),
+            (JobState::GeneralSweep(s), JobSpec::GeneralSweep(spec)) => s.matches(spec),
             (JobState::Training { seed: a, job, .. }, JobSpec::Training { seed: b, spec, .. }) => a == b && job.spec() == spec,
             (JobState::Coopt { seed: a, job }, JobSpec::Coopt { seed: b, spec }) => a == b && job.spec() == spec,
             _ => false,
@@ -265,6 +275,7 @@ impl JobState {
     pub fn step(&mut self) -> bool {
         match self {
             JobState::Sweep(s) => s.step(),
+            JobState::GeneralSweep(s) => s.step(),
             JobState::Training { job, .. } => job.step(),
             JobState::Coopt { job, .. } => job.step(),
         }
@@ -274,6 +285,7 @@ impl JobState {
     pub fn is_done(&self) -> bool {
         match self {
             JobState::Sweep(s) => s.is_done(),
+            JobState::GeneralSweep(s) => s.is_done(),
             JobState::Training { job, .. } => job.is_done(),
             JobState::Coopt { job, .. } => job.is_done(),
         }
@@ -286,6 +298,7 @@ impl JobState {
         }
         Some(match self {
             JobState::Sweep(s) => JobOutput::Sweep(s.output()),
+            JobState::GeneralSweep(s) => JobOutput::GeneralSweep(s.output()),
             JobState::Training { design_index, seed, job } => JobOutput::Training(TrainingOutput {
                 design: *design_index,
                 l1: job.spec().design.l1,
@@ -313,13 +326,15 @@ pub enum JobOutput {
     Coopt(CooptOutput),
     /// A noop job.
     Noop,
+    /// A design's sweep under the general model.
+    GeneralSweep(GeneralSweepOutput),
 }
 
 impl JobOutput {
     /// The phase that produces this output.
     pub fn phase(&self) -> Phase {
         match self {
-            JobOutput::Sweep(_) => Phase::Sweep,
+            JobOutput::Sweep(_) | JobOutput::GeneralSweep(_) => Phase::Sweep,
             JobOutput::Training(_) => Phase::Training,
             JobOutput::Coopt(_) => Phase::Coopt,
             JobOutput::Noop => Phase::Noop,
@@ -330,6 +345,7 @@ impl JobOutput {
     pub fn blob(&self) -> Vec<u8> {
         match self {
             JobOutput::Sweep(s) => s.overlap_packed.clone(),
+            JobOutput::GeneralSweep(s) => s.overlap_packed.clone(),
             _ => Vec::new(),
         }
     }
@@ -339,6 +355,11 @@ impl JobOutput {
         let bad = |name: &str| Err(SpecError::Invalid { name: name.into(), reason: "must be finite".into() });
         match self {
             JobOutput::Sweep(s) => {
+                if !(s.m_l.is_finite() && s.m_ci.is_finite()) {
+                    return bad("m_l/m_ci");
+                }
+            }
+            JobOutput::GeneralSweep(s) => {
                 if !(s.m_l.is_finite() && s.m_ci.is_finite()) {
                     return bad("m_l/m_ci");
                 }

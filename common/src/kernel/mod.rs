@@ -266,7 +266,7 @@ impl Job {
 }
 
 /// The smallest `q` with `sqrt(q) ≥ r`, so that `q < result` ⇔ `sqrt(q) < r`.
-fn squared_threshold(r: f64) -> f64 {
+pub(crate) fn squared_threshold(r: f64) -> f64 {
     let mut q = r * r;
     while q > 0.0 && f64::from_bits(q.to_bits() - 1).sqrt() >= r {
         q = f64::from_bits(q.to_bits() - 1);
