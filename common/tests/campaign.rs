@@ -91,6 +91,59 @@ fn the_ablation_sweeps_one_sample_under_each_setting_naming_it_in_the_identity()
     assert!(e.to_string().contains("unknown field `colour`") && e.line == Some(5), "{e}");
 }
 
+#[test]
+fn other_bodies_and_worlds_expand_to_general_sweeps_and_refuse_what_is_not_proved() {
+    use goodbody_common::general::{full_wiring, CONTRALATERAL};
+    let e = parse(&read("eight-environments.toml"), "eight-environments.toml").unwrap();
+    assert_eq!(count(&e, Phase::Sweep), 625, "no symmetry: every design is its own job");
+    for j in &e.jobs {
+        let JobSpec::GeneralSweep(spec) = &j.spec else { panic!("{j:?}") };
+        assert_eq!((spec.model.environments(), spec.model.sensors, spec.policies), (8, 2, 41 * 41));
+        assert_eq!(spec.model.wiring, CONTRALATERAL);
+        assert!(j.identity.starts_with("sweep/s5w41/n2k8w2/design="), "{}", j.identity);
+        // The ring passes through the paper's diagonal starts, to rounding.
+        let paper = spec.params.start_states()[0];
+        assert!((spec.model.starts[0].x - paper.x).abs() < 1e-12 && (spec.model.starts[0].y - paper.y).abs() < 1e-12);
+    }
+    let t = parse(&read("three-sensors.toml"), "three-sensors.toml").unwrap();
+    assert_eq!(count(&t, Phase::Sweep), 729);
+    let JobSpec::GeneralSweep(spec) = &t.jobs[0].spec else { panic!() };
+    assert_eq!((spec.model.sensors, spec.model.weights(), spec.policies), (3, 6, 2000));
+    assert_eq!(spec.model.wiring, full_wiring(3));
+    // The paper's model written out in full is the paper's sweep, symmetries and all.
+    let same = parse("name = \"x\"\n[body]\nsensors = 2\nwiring = \"contralateral\"\n[sweep]\nsensor_points = 3\nweight_points = 5\n", "x").unwrap();
+    assert!(same.jobs.iter().all(|j| matches!(j.spec, JobSpec::Sweep { .. })));
+    assert_eq!(same.jobs.len(), (81 + 9 + 9 + 9) / 4);
+    let e = err("name = \"x\"\n[world]\nring = { count = 8, radius = 4.0 }\n[sweep]\nsensor_points = 3\nweight_points = 5\nmirror = true\n");
+    assert_eq!((e.key.as_deref(), e.line), (Some("sweep.mirror"), Some(7)), "{e}");
+    assert!(e.to_string().contains("proved only for the paper's model"), "{e}");
+    let e = err("name = \"x\"\n[world]\nring = { count = 16, radius = 4.0 }\n[sweep]\nsensor_points = 3\nweight_points = 5\n");
+    assert_eq!((e.key.as_deref(), e.line), (Some("world.ring"), Some(3)), "{e}");
+    let e = err("name = \"x\"\n[world]\nring = { count = 8, radius = -4.0 }\n[sweep]\nsensor_points = 3\nweight_points = 5\n");
+    assert!(e.to_string().contains("radius must be"), "{e}");
+    let e = err("name = \"x\"\n[world]\nstarts = [{ x = 0.0, y = 0.0 }]\n[sweep]\nsensor_points = 3\nweight_points = 5\n");
+    assert!(e.to_string().contains("off the light") && e.key.as_deref() == Some("world"), "{e}");
+    let e = err("name = \"x\"\n[body]\nsensors = 5\n[sweep]\nsensor_points = 3\nweight_points = 5\n");
+    assert_eq!((e.key.as_deref(), e.line), (Some("body.sensors"), Some(3)), "{e}");
+    let e = err("name = \"x\"\n[body]\nsensors = 3\n[sweep]\nsensor_points = 3\nweight_points = 5\n");
+    assert!(e.to_string().contains("needs a wiring"), "{e}");
+    let e = err("name = \"x\"\n[body]\nsensors = 3\nwiring = \"contralateral\"\n[sweep]\nsensor_points = 3\nweight_points = 5\n");
+    assert_eq!((e.key.as_deref(), e.line), (Some("body.wiring"), Some(4)), "{e}");
+    let e = err("name = \"x\"\n[body]\nsensors = 3\nwiring = [{ sensor = 4, motor = 1 }]\n[sweep]\nsensor_points = 3\nweight_points = 5\n");
+    assert!(e.to_string().contains("synapse 1 joins sensor 4"), "{e}");
+    let e = err("name = \"x\"\n[body]\nsensors = 3\nwiring = [{ sensor = 1, motor = 1 }, { sensor = 1, motor = 1 }]\n[sweep]\nsensor_points = 3\nweight_points = 5\n");
+    assert!(e.to_string().contains("twice"), "{e}");
+    let e = err("name = \"x\"\n[body]\nsensors = 3\nwiring = \"full\"\n[sweep]\nsensor_points = 3\nweight_points = 5\npolicies = 0\n");
+    assert_eq!(e.key.as_deref(), Some("sweep.policies"), "{e}");
+    let e = err("name = \"x\"\n[sweep]\nsensor_points = 3\nweight_points = 5\npolicies = 10\n");
+    assert!(e.to_string().contains("whole grid"), "{e}");
+    let e = err("name = \"x\"\n[body]\nsensors = 4\nwiring = \"full\"\n[sweep]\nsensor_points = 9\nweight_points = 5\n");
+    assert!(e.to_string().contains("43046721 designs"), "{e}");
+    let e = err("name = \"x\"\n[body]\nsensors = 3\nwiring = \"full\"\n[training]\nmethods = [\"random_search\"]\nseeds = 1\n");
+    assert_eq!(e.key.as_deref(), Some("body"), "{e}");
+    assert!(e.to_string().contains("paper's model only"), "{e}");
+}
+
 fn err(src: &str) -> CampaignError {
     parse(src, "bad.toml").unwrap_err()
 }

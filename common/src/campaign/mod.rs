@@ -18,7 +18,10 @@ use crate::error::SpecError;
 use crate::job::{JobSpec, Phase};
 use crate::optim::{Budget, Method};
 use crate::names::Named;
-use crate::sim::{Preset, SimParams};
+use crate::general::sweep as gsweep;
+use crate::general::{self, Model, Synapse, MAX_ENVIRONMENTS, MAX_SENSORS, MIN_SENSORS};
+use crate::job::GeneralSweepSpec;
+use crate::sim::{Preset, SimParams, State};
 use crate::sweep::{Grid, Symmetry};
 use crate::job::training::{self, TrainingSpec};
 
@@ -69,6 +72,77 @@ pub struct SimSection {
     pub steps: Option<u32>,
 }
 
+/// `[world]`: the environments (default: the paper's four, model.md §1). Either a
+/// `ring` or a list of `starts`.
+#[derive(Debug, Clone, PartialEq, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WorldSection {
+    /// `K` start positions on a ring about the light.
+    pub ring: Option<RingSection>,
+    /// Start states, one per environment.
+    pub starts: Option<Vec<StartSection>>,
+}
+
+/// `[world] ring = { count, radius, first_angle, heading }`: environment `k` (0-based)
+/// at angle `first_angle + 2πk/count` radians from +x, `radius` from the light.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RingSection {
+    /// Environments `K` (1..=15).
+    pub count: usize,
+    /// Distance from the light (the paper's: 4).
+    pub radius: f64,
+    /// Angle of the first start, radians (default 0).
+    pub first_angle: Option<f64>,
+    /// Every start's heading, radians (default 0: facing +x, as the paper's).
+    pub heading: Option<f64>,
+}
+
+/// One start state of `[world] starts`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StartSection {
+    /// Position, x.
+    pub x: f64,
+    /// Position, y.
+    pub y: f64,
+    /// Heading, radians (default 0).
+    pub heading: Option<f64>,
+}
+
+/// `[body]`: the robot's sensors and their wiring (default: the paper's two,
+/// contralateral).
+#[derive(Debug, Clone, PartialEq, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BodySection {
+    /// Sensors per body, 2 to 4 (default 2).
+    pub sensors: Option<usize>,
+    /// `"contralateral"` (two sensors: the paper's), `"full"` (every sensor to both
+    /// motors, motor 1's synapses first), or a list of `{ sensor, motor }` (1-based), the
+    /// order of a policy's weights.
+    pub wiring: Option<WiringSection>,
+}
+
+/// How `[body] wiring` is written.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(untagged)]
+pub enum WiringSection {
+    /// A named wiring.
+    Named(String),
+    /// The synapses, in order.
+    List(Vec<SynapseSection>),
+}
+
+/// One synapse of `[body] wiring`, 1-based.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SynapseSection {
+    /// The sensor, 1..=sensors.
+    pub sensor: usize,
+    /// The motor, 1 or 2.
+    pub motor: usize,
+}
+
 /// `[sweep]`: the exhaustive policy sweep, one job per design.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -91,6 +165,9 @@ pub struct SweepSection {
     /// ablation of model.md §1. Each setting's jobs name it in their identity
     /// (`sweep/s9w121/dt0.1n100000/design=79`); without this key identities name none.
     pub settings: Option<Vec<SimSection>>,
+    /// Policies per design when a policy has more than two weights (`[body]`): a sample
+    /// of the weight grid ([`crate::general::sweep`]); default `weight_points²`.
+    pub policies: Option<usize>,
 }
 
 /// `[training]`: every method × design × seed.
@@ -178,6 +255,10 @@ pub struct CampaignFile {
     /// Simulation parameters.
     #[serde(default)]
     pub sim: SimSection,
+    /// The environments.
+    pub world: Option<WorldSection>,
+    /// The robot's sensors and wiring.
+    pub body: Option<BodySection>,
     /// The sweep phase.
     pub sweep: Option<SweepSection>,
     /// The training phase.
@@ -299,6 +380,65 @@ fn sim_params(sim: &SimSection, cx: &Ctx, table: &str, key: Option<&str>, what: 
     Ok(p)
 }
 
+/// The model of `[world]` and `[body]` (the paper's where they are left out).
+fn model(file: &CampaignFile, params: &SimParams, cx: &Ctx) -> Result<Model, CampaignError> {
+    let mut m = Model::paper(params);
+    if let Some(w) = &file.world {
+        m.starts = match (&w.ring, &w.starts) {
+            (Some(_), Some(_)) => return Err(cx.err(Some("world"), "starts", "give either a ring or a list of starts, not both")),
+            (None, None) => return Err(cx.err(None, "world", "needs a ring or a list of starts")),
+            (Some(r), None) => {
+                let finite = |v: f64| v.is_finite();
+                if r.count == 0 || r.count > MAX_ENVIRONMENTS {
+                    return Err(cx.err(Some("world"), "ring", format!("count must be between 1 and {MAX_ENVIRONMENTS}, got {}", r.count)));
+                }
+                if !(finite(r.radius) && r.radius > 0.0) {
+                    return Err(cx.err(Some("world"), "ring", format!("radius must be a finite number > 0, got {}", r.radius)));
+                }
+                let (first, heading) = (r.first_angle.unwrap_or(0.0), r.heading.unwrap_or(0.0));
+                if !(finite(first) && finite(heading)) {
+                    return Err(cx.err(Some("world"), "ring", "first_angle and heading must be finite numbers (radians)"));
+                }
+                general::ring(r.count, r.radius, first, heading)
+            }
+            (None, Some(list)) => list.iter().map(|st| State { x: st.x, y: st.y, a: st.heading.unwrap_or(0.0) }).collect(),
+        };
+    }
+    if let Some(b) = &file.body {
+        m.sensors = b.sensors.unwrap_or(2);
+        if !(MIN_SENSORS..=MAX_SENSORS).contains(&m.sensors) {
+            return Err(cx.err(Some("body"), "sensors", format!("must be between {MIN_SENSORS} and {MAX_SENSORS}, got {}", m.sensors)));
+        }
+        m.wiring = match &b.wiring {
+            None if m.sensors == 2 => general::CONTRALATERAL.to_vec(),
+            None => return Err(cx.err(None, "body", format!("needs a wiring for {} sensors: \"full\" or a list of {{ sensor, motor }}", m.sensors))),
+            Some(WiringSection::Named(n)) if n == "contralateral" => {
+                if m.sensors != 2 {
+                    return Err(cx.err(Some("body"), "wiring", "\"contralateral\" wires two sensors; use \"full\" or a list of { sensor, motor }"));
+                }
+                general::CONTRALATERAL.to_vec()
+            }
+            Some(WiringSection::Named(n)) if n == "full" => general::full_wiring(m.sensors),
+            Some(WiringSection::Named(n)) => return Err(cx.err(Some("body"), "wiring", format!("unknown wiring '{n}': \"contralateral\", \"full\" or a list of {{ sensor, motor }}"))),
+            Some(WiringSection::List(list)) => {
+                let mut w = Vec::new();
+                for (i, syn) in list.iter().enumerate() {
+                    if syn.sensor == 0 || syn.sensor > m.sensors || !(1..=2).contains(&syn.motor) {
+                        return Err(cx.err(Some("body"), "wiring", format!("synapse {} joins sensor {} to motor {}: sensors are 1..={}, motors 1 and 2", i + 1, syn.sensor, syn.motor, m.sensors)));
+                    }
+                    w.push(Synapse { sensor: (syn.sensor - 1) as u8, motor: (syn.motor - 1) as u8 });
+                }
+                w
+            }
+        };
+    }
+    m.validate().map_err(|e| match e {
+        SpecError::Invalid { name, reason } if name == "environments" => cx.err(None, "world", reason),
+        other => cx.err(None, "body", other.to_string()),
+    })?;
+    Ok(m)
+}
+
 fn grid(cx: &Ctx, table: &str, sensor_points: usize, weight_points: usize) -> Result<Grid, CampaignError> {
     let g = Grid { sensor_points, weight_points };
     g.validate().map_err(|e| {
@@ -308,15 +448,16 @@ fn grid(cx: &Ctx, table: &str, sensor_points: usize, weight_points: usize) -> Re
     Ok(g)
 }
 
-fn designs(cx: &Ctx, table: &str, grid: &Grid, only: &Option<Designs>) -> Result<Vec<usize>, CampaignError> {
+fn designs(cx: &Ctx, table: &str, count: usize, only: &Option<Designs>) -> Result<Vec<usize>, CampaignError> {
     match only {
-        None => Ok((0..grid.designs()).collect()),
+        None if count > MAX_JOBS => Err(cx.err(Some(table), "designs", format!("the grid has {count} designs, more than a campaign's {MAX_JOBS} jobs: list some, or give a range"))),
+        None => Ok((0..count).collect()),
         Some(Designs::Range { start, end }) => {
-            if start >= end || *end > grid.designs() {
+            if start >= end || *end > count {
                 return Err(cx.err(
                     Some(table),
                     "designs",
-                    format!("the range {start}..{end} must be non-empty and within the grid's {} designs", grid.designs()),
+                    format!("the range {start}..{end} must be non-empty and within the grid's {count} designs"),
                 ));
             }
             Ok((*start..*end).collect())
@@ -326,11 +467,11 @@ fn designs(cx: &Ctx, table: &str, grid: &Grid, only: &Option<Designs>) -> Result
                 return Err(cx.err(Some(table), "designs", "is empty"));
             }
             for &d in list {
-                if d >= grid.designs() {
+                if d >= count {
                     return Err(cx.err(
                         Some(table),
                         "designs",
-                        format!("design {d} is beyond the grid's {} designs", grid.designs()),
+                        format!("design {d} is beyond the grid's {count} designs"),
                     ));
                 }
             }
@@ -366,9 +507,14 @@ fn build(file: &CampaignFile, cx: &Ctx) -> Result<Campaign, CampaignError> {
         return Err(cx.err(None, "name", "must be 1-100 characters of letters, digits, '-', '_' or '.'"));
     }
     let params = sim_params(&file.sim, cx, "sim", None, "")?;
+    let model = model(file, &params, cx)?;
+    if !model.is_paper(&params) && (file.training.is_some() || file.coopt.is_some()) {
+        let key = if file.body.is_some() && (model.sensors != 2 || model.wiring != general::CONTRALATERAL) { "body" } else { "world" };
+        return Err(cx.err(None, key, "training and co-optimization run the paper's model only (two contralateral sensors, its four environments); a model of other bodies or worlds runs in [sweep]"));
+    }
     let mut jobs = Vec::new();
     let sweep_points = match &file.sweep {
-        Some(s) => Some(sweep_jobs(s, params, cx, &mut jobs)?),
+        Some(s) => Some(sweep_jobs(s, params, &model, cx, &mut jobs)?),
         None => None,
     };
     if let Some(t) = &file.training {
@@ -412,10 +558,24 @@ fn job(cx: &Ctx, table: &str, identity: String, spec: JobSpec) -> Result<JobDef,
 
 /// The sweep's jobs: one per orbit of the symmetries on the design list. Returns the
 /// sensor grid's size (the training grid's default).
-fn sweep_jobs(s: &SweepSection, params: SimParams, cx: &Ctx, jobs: &mut Vec<JobDef>) -> Result<usize, CampaignError> {
+fn sweep_jobs(s: &SweepSection, params: SimParams, model: &Model, cx: &Ctx, jobs: &mut Vec<JobDef>) -> Result<usize, CampaignError> {
     let g = grid(cx, "sweep", s.sensor_points, s.weight_points)?;
-    let list = designs(cx, "sweep", &g, &s.designs)?;
-    let symmetries = Symmetry::group(s.mirror.unwrap_or(true), s.negation.unwrap_or(true));
+    let paper = model.is_paper(&params);
+    let list = designs(cx, "sweep", gsweep::designs(&g, model.sensors), &s.designs)?;
+    if !paper {
+        // The symmetries are proved for the paper's model alone (sim.rs, on
+        // `Design::mirror` and `Design::negate`): refused, not assumed, elsewhere.
+        for (key, asked) in [("mirror", s.mirror), ("negation", s.negation)] {
+            if asked == Some(true) {
+                return Err(cx.err(Some("sweep"), key, format!("the {key} symmetry is proved only for the paper's model (two contralateral sensors, its four environments); set {key} = false or leave it out")));
+            }
+        }
+        let count = s.policies.unwrap_or(gsweep::default_policies(&g));
+        gsweep::check_policies(&g, model.weights(), count).map_err(|e| cx.spec_err("sweep", e))?;
+    } else if s.policies.is_some_and(|p| p != g.policies()) {
+        return Err(cx.err(Some("sweep"), "policies", format!("two weights sweep the whole grid: {} policies", g.policies())));
+    }
+    let symmetries = if paper { Symmetry::group(s.mirror.unwrap_or(true), s.negation.unwrap_or(true)) } else { Vec::new() };
     let first = jobs.len();
     // The settings to sweep under, each with the part of the identity that names it.
     let settings: Vec<(SimParams, String)> = match &s.settings {
@@ -434,7 +594,19 @@ fn sweep_jobs(s: &SweepSection, params: SimParams, cx: &Ctx, jobs: &mut Vec<JobD
         }
     };
     for (params, label) in &settings {
-        sweep_setting(&g, &list, &symmetries, *params, label, cx, jobs)?;
+        if paper {
+            sweep_setting(&g, &list, &symmetries, *params, label, cx, jobs)?;
+        } else {
+            let policies = s.policies.unwrap_or(gsweep::default_policies(&g));
+            let label = format!("{label}n{}k{}w{}/", model.sensors, model.environments(), model.weights());
+            for &d in &list {
+                let spec = JobSpec::GeneralSweep(GeneralSweepSpec { design: d, grid: g, params: *params, model: model.clone(), policies });
+                jobs.push(job(cx, "sweep", format!("sweep/s{}w{}/{label}design={d}", g.sensor_points, g.weight_points), spec)?);
+                if jobs.len() > MAX_JOBS {
+                    return Err(cx.whole(format!("expands to more than {MAX_JOBS} jobs")));
+                }
+            }
+        }
     }
     // Jobs are leased in submission order: scramble the designs (a fixed hash of the
     // identity) so that a partly finished sweep is an even sample of the design space.
@@ -475,7 +647,7 @@ fn training_jobs(t: &TrainingSection, params: SimParams, sweep_points: Option<us
     let g = grid(cx, "training", points, 2)?;
     let b = budget(cx, "training", t.max_steps, t.max_evals, Budget::default())?;
     let seed_list = seeds(cx, "training", &t.seeds)?;
-    for d in designs(cx, "training", &g, &t.designs)? {
+    for d in designs(cx, "training", g.designs(), &t.designs)? {
         let design = g.design(d).expect("validated index");
         for &method in &methods {
             for &seed in &seed_list {

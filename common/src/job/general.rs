@@ -91,6 +91,14 @@ impl GeneralSweepState {
         self.is_done()
     }
 
+    /// Test-only: takes `overlap` as if every policy were swept (made-up results for the
+    /// bookkeeping benchmarks of `coordctl bench --campaign`; no science).
+    #[doc(hidden)]
+    pub fn set_overlap_for_tests(&mut self, overlap: Vec<u8>) {
+        self.next = overlap.len();
+        self.overlap = overlap;
+    }
+
     /// The output, once every policy is swept.
     pub fn output(&self) -> GeneralSweepOutput {
         let g = gsweep::g_counts(&self.overlap, self.spec.model.environments());

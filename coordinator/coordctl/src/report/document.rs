@@ -5,13 +5,14 @@
 
 use std::collections::BTreeMap;
 
-use goodbody_common::job::{CooptOutput, JobOutput, SweepOutput, TrainingOutput};
+use goodbody_common::job::{CooptOutput, GeneralSweepOutput, JobOutput, SweepOutput, TrainingOutput};
 use goodbody_common::sim::Vec2;
 use goodbody_common::stats;
 use serde::Serialize;
 
 use super::analysis::{best_by, coopt_report, evals_or_budget, key, summary, Completeness, CooptReport, MethodReport, SweepReport};
 use super::ablation::{self, AblationReport};
+use super::general::{self, GeneralSweepReport};
 use super::reproduction::{self, Reproduction};
 use crate::tables::output_of;
 use goodbody_coordinator::records::{ResultRecord, StatusSummary};
@@ -29,6 +30,9 @@ pub struct Report {
     pub training: BTreeMap<String, MethodReport>,
     /// Co-optimization, when any run is done.
     pub coopt: Option<CooptReport>,
+    /// Sweeps of other bodies and worlds, one per model.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub general: Vec<GeneralSweepReport>,
     /// The same designs swept under several simulation settings, side by side.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub ablation: Option<AblationReport>,
@@ -43,6 +47,7 @@ pub fn analyze(records: &[ResultRecord], status: &StatusSummary) -> anyhow::Resu
     let mut sweeps: Vec<SweepOutput> = Vec::new();
     let mut trainings: Vec<TrainingOutput> = Vec::new();
     let mut coopts: Vec<CooptOutput> = Vec::new();
+    let mut generals: Vec<(GeneralSweepOutput, f64)> = Vec::new();
     let mut campaigns: BTreeMap<String, Vec<String>> = BTreeMap::new();
     for r in records {
         let campaign = r.job_key.split_once(':').map_or(r.job_key.as_str(), |(c, _)| c);
@@ -57,6 +62,7 @@ pub fn analyze(records: &[ResultRecord], status: &StatusSummary) -> anyhow::Resu
             }
             JobOutput::Training(t) => trainings.push(t),
             JobOutput::Coopt(c) => coopts.push(c),
+            JobOutput::GeneralSweep(g) => generals.push((g, r.provenance.cpu_seconds)),
             JobOutput::Noop => {}
         }
     }
@@ -81,8 +87,11 @@ pub fn analyze(records: &[ResultRecord], status: &StatusSummary) -> anyhow::Resu
             missing.push(format!("{}: {} jobs failed", g.group, g.failed));
         }
     }
+    let general = general::reports(generals);
     let sweep = if sweeps.is_empty() {
-        missing.push("no sweep results: the sweep section and its figures are left out".into());
+        if general.is_empty() {
+            missing.push("no sweep results: the sweep section and its figures are left out".into());
+        }
         None
     } else {
         let x: Vec<f64> = sweeps.iter().map(|s| s.m_l).collect();
@@ -157,6 +166,7 @@ pub fn analyze(records: &[ResultRecord], status: &StatusSummary) -> anyhow::Resu
         sweep,
         training,
         coopt,
+        general,
         ablation,
         reproduction,
         figures: Vec::new(),

@@ -316,6 +316,12 @@ pub fn render_all(report: &Report, dir: &Path) -> anyhow::Result<Vec<String>> {
             scatter(&root, &title, "M_L (fraction of policies solving all 4)", "M_CI (g4 / (g1+g2+g3+g4))", &s.points)?;
         }));
     }
+    for (i, g) in report.general.iter().enumerate() {
+        let title = format!("{} sensors, {} environments: M_L against M_CI over {} designs, {}", g.sensors, g.environments, g.designs, corr_text(&g.corr_ml_mci));
+        files.extend(render!(dir, &format!("general_{}", i + 1), (900, 650), |root| {
+            scatter(&root, &title, &format!("M_L (fraction of policies solving all {})", g.environments), "M_CI (g_K / (g_1+…+g_K))", &g.points)?;
+        }));
+    }
     if let Some(a) = &report.ablation {
         // Each other setting's metric against the first setting's, design by design.
         let first = setting_label(a.settings[0].dt, a.settings[0].steps);
@@ -390,6 +396,7 @@ mod tests {
             sweep: Some(SweepReport { designs: 1, derived_by_symmetry: 0, baseline: None, best_ml: d.clone(), best_mci: d, corr_ml_mci: None, points: vec![(0.0, 0.0)] }),
             training: Default::default(),
             coopt: None,
+            general: vec![],
             ablation: None,
             reproduction: crate::report::reproduction::Reproduction { rules: vec![], claims: vec![] },
             figures: vec![],

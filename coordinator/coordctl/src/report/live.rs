@@ -88,7 +88,8 @@ impl Figures for LiveFigures {
                 Ok(JobOutput::Coopt(c)) => {
                     t.coopt.insert(r.job_id, c);
                 }
-                Ok(JobOutput::Noop) => {}
+                // The live maps are over the paper's two-sensor grid.
+                Ok(JobOutput::Noop) | Ok(JobOutput::GeneralSweep(_)) => {}
                 Err(_) => t.unreadable += 1,
             }
         }

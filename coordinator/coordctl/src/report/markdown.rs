@@ -28,6 +28,51 @@ fn figure(out: &mut String, r: &Report, name: &str, caption: &str) {
     }
 }
 
+/// One model's sweep of other bodies and worlds.
+fn general(s: &mut String, r: &Report, n: usize, g: &super::general::GeneralSweepReport) {
+    let _ = writeln!(s, "## Sweep of other bodies and worlds {n}: {} sensors, {} environments\n", g.sensors, g.environments);
+    let starts: Vec<String> = g.starts.iter().map(|[x, y, a]| format!("({x:.4}, {y:.4}) heading {a}")).collect();
+    let _ = writeln!(
+        s,
+        "Wiring (sensor→motor, the order of a policy's weights): {}. Environments: {}. dt {} × {} steps; sensor grid {} points per coordinate, weight grid {} points; {} policies per design{}.\n",
+        g.wiring.join(", "),
+        starts.join("; "),
+        g.dt,
+        g.steps,
+        g.sensor_points,
+        g.weight_points,
+        g.policies,
+        if g.sampled { " (a sample of the weight grid: more than two weights)" } else { " (every pair of the weight grid)" }
+    );
+    let _ = writeln!(
+        s,
+        "{} of the grid's {} designs swept; {} of them have a policy solving all {} environments (mean M_L {:.4}). Correlation of M_L and M_CI over them: {}.\n",
+        g.designs,
+        g.grid_designs,
+        g.designs_solving_all,
+        g.environments,
+        g.mean_ml,
+        corr(&g.corr_ml_mci)
+    );
+    let _ = writeln!(s, "| | design | sensors | g_0..g_K | M_L | M_CI |\n|---|---|---|---|---|---|");
+    for (label, d) in [("best M_L", &g.best_ml), ("best M_CI", &g.best_mci)] {
+        let sensors: Vec<String> = d.sensors.iter().map(|[x, y]| format!("({x}, {y})")).collect();
+        let _ = writeln!(s, "| {label} | {} | {} | {:?} | {:.4} | {:.4} |", d.design, sensors.join(" "), d.g, d.m_l, d.m_ci);
+    }
+    let total: u64 = g.g_total.iter().sum();
+    let shares: Vec<String> = g.g_total.iter().enumerate().map(|(k, &c)| format!("{k}: {:.2} %", 100.0 * c as f64 / total.max(1) as f64)).collect();
+    let _ = writeln!(s, "\nPolicy–design pairs by environments solved: {}.\n", shares.join(", "));
+    let _ = writeln!(
+        s,
+        "Cost: {:.3e} Euler steps, {:.1} CPU-seconds ({:.2} per design); every design of the grid at that rate: {:.1} CPU-hours.\n",
+        g.euler_steps as f64,
+        g.cpu_seconds,
+        g.cpu_seconds / g.designs as f64,
+        g.projected_cpu_hours
+    );
+    figure(s, r, &format!("general_{n}"), &format!("M_L against M_CI, {} sensors and {} environments", g.sensors, g.environments));
+}
+
 /// The same designs under several simulation settings, side by side.
 fn ablation(s: &mut String, r: &Report, a: &super::ablation::AblationReport) {
     use super::figures::setting_label;
@@ -159,6 +204,9 @@ pub fn render(r: &Report) -> String {
         }
     }
 
+    for (i, g) in r.general.iter().enumerate() {
+        general(&mut s, r, i + 1, g);
+    }
     if let Some(a) = &r.ablation {
         ablation(&mut s, r, a);
     }

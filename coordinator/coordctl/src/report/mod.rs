@@ -5,6 +5,7 @@ pub mod ablation;
 pub mod analysis;
 pub mod document;
 pub mod figures;
+pub mod general;
 pub mod live;
 pub mod markdown;
 pub mod reproduction;

@@ -20,13 +20,15 @@ pub enum What {
     Coopt,
     /// The DTW progression of every co-optimization run.
     Dtw,
+    /// Per-design sweep metrics under the general model (other bodies and worlds).
+    GeneralSweep,
 }
 
 impl What {
     /// The phase whose results feed this table.
     pub fn phase(self) -> Phase {
         match self {
-            What::Sweep => Phase::Sweep,
+            What::Sweep | What::GeneralSweep => Phase::Sweep,
             What::Training => Phase::Training,
             What::Coopt | What::Dtw => Phase::Coopt,
         }
@@ -106,6 +108,20 @@ const GENOME: [(&str, ColumnType); 6] = [("l1x", Float), ("l1y", Float), ("l2x",
 
 const COOPT: [(&str, ColumnType); 5] = [("variant", Text), ("seed", Int), ("evaluations", Int), ("evals_to_success", Int), ("censored", Bool)];
 
+/// A general sweep's design: its sensors as `x,y` pairs joined by `;`, sensor 1 first;
+/// `g` as `g_0..g_K` joined by `,`.
+const GENERAL_SWEEP: [(&str, ColumnType); 9] = [
+    ("design", Int),
+    ("sensors", Text),
+    ("environments", Int),
+    ("weights", Int),
+    ("policies", Int),
+    ("g", Text),
+    ("m_l", Float),
+    ("m_ci", Float),
+    ("dt", Float),
+];
+
 const DTW: [(&str, ColumnType); 4] = [("variant", Text), ("seed", Int), ("evaluation", Int), ("score", Float)];
 
 fn provenance(r: &ResultRecord) -> Vec<Value> {
@@ -137,6 +153,7 @@ pub fn table(what: What, records: &[ResultRecord], with_provenance: bool) -> any
         What::Training => TRAINING.to_vec(),
         What::Coopt => [COOPT.as_slice(), GENOME.as_slice()].concat(),
         What::Dtw => [DTW.as_slice(), GENOME.as_slice()].concat(),
+        What::GeneralSweep => GENERAL_SWEEP.to_vec(),
     };
     if with_provenance {
         columns.extend(PROVENANCE);
@@ -199,6 +216,23 @@ pub fn table(what: What, records: &[ResultRecord], with_provenance: bool) -> any
                     v
                 })
                 .collect(),
+            (What::GeneralSweep, JobOutput::GeneralSweep(s)) => {
+                let sensors: Vec<String> = s.sensors.iter().map(|[x, y]| format!("{x},{y}")).collect();
+                let g: Vec<String> = s.g.iter().map(|g| g.to_string()).collect();
+                vec![vec![
+                    json!(s.design),
+                    json!(sensors.join(";")),
+                    json!(s.model.environments()),
+                    json!(s.model.weights()),
+                    json!(s.policies),
+                    json!(g.join(",")),
+                    json!(s.m_l),
+                    json!(s.m_ci),
+                    json!(s.params.dt),
+                ]]
+            }
+            // The two kinds of sweep have their own tables.
+            (What::Sweep, JobOutput::GeneralSweep(_)) | (What::GeneralSweep, JobOutput::Sweep(_)) => Vec::new(),
             _ => anyhow::bail!("job {} of phase {} holds a {:?} result", r.job_id, r.phase, out.phase()),
         };
         if with_provenance {
@@ -208,7 +242,7 @@ pub fn table(what: What, records: &[ResultRecord], with_provenance: bool) -> any
         }
         rows.extend(new_rows);
     }
-    if matches!(what, What::Sweep) {
+    if matches!(what, What::Sweep | What::GeneralSweep) {
         // Mirror designs arrive with their partners; list designs in index order.
         rows.sort_by_key(|r| r.first().and_then(Value::as_u64));
     }

@@ -90,6 +90,14 @@ pub fn result(identity: &str, spec_json: &str) -> anyhow::Result<(String, Vec<u8
             out.symmetric = partners.iter().filter_map(|&(symmetry, d)| Some(SymmetricDesign::new(symmetry, d, &grid.design(d).ok()?))).collect();
             JobOutput::Sweep(out)
         }
+        JobSpec::GeneralSweep(spec) => {
+            // Made-up overlap entries 0..K, through the job's own output.
+            let k = spec.model.environments() as u64 + 1;
+            let mut state = goodbody_common::job::GeneralSweepState::start(&spec)?;
+            let overlap: Vec<u8> = (0..spec.policies).map(|_| (m.next() % k) as u8).collect();
+            state.set_overlap_for_tests(overlap);
+            JobOutput::GeneralSweep(state.output())
+        }
         JobSpec::Coopt { seed, spec } => {
             let evaluations = spec.borg.budget.max_evals.max(1);
             let stride = spec.dtw_stride.max(1);

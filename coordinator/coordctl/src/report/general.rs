@@ -1,0 +1,146 @@
+//! Sweeps of other bodies and worlds (issue 19): per model, the designs swept, the best
+//! designs by `M_L` and `M_CI`, their correlation, how many policy–design pairs solve
+//! each number of environments, and the cost measured and projected to the whole grid.
+
+use goodbody_common::general::Model;
+use goodbody_common::job::GeneralSweepOutput;
+use goodbody_common::stats::{self, Correlation};
+use serde::Serialize;
+
+/// One design of a general sweep, as the report shows it.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct GeneralDesign {
+    /// Design index.
+    pub design: usize,
+    /// Sensor offsets `[x, y]`.
+    pub sensors: Vec<[f64; 2]>,
+    /// `g_0..g_K`.
+    pub g: Vec<u64>,
+    /// Learnability.
+    pub m_l: f64,
+    /// Resistance to catastrophic interference.
+    pub m_ci: f64,
+}
+
+/// One model's sweep.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct GeneralSweepReport {
+    /// Sensors per body.
+    pub sensors: usize,
+    /// Environments `K`.
+    pub environments: usize,
+    /// The synapses, `sensor→motor`, 1-based.
+    pub wiring: Vec<String>,
+    /// The start states `[x, y, heading]`.
+    pub starts: Vec<[f64; 3]>,
+    /// Euler time step.
+    pub dt: f64,
+    /// Euler steps.
+    pub steps: u32,
+    /// Sensor grid size.
+    pub sensor_points: usize,
+    /// Weight grid size.
+    pub weight_points: usize,
+    /// Policies per design.
+    pub policies: usize,
+    /// Whether the policies are a sample of the weight grid (more than two weights).
+    pub sampled: bool,
+    /// Designs swept.
+    pub designs: usize,
+    /// Designs of the whole grid for this sensor count.
+    pub grid_designs: usize,
+    /// Designs with some policy solving every environment (`M_L > 0`).
+    pub designs_solving_all: usize,
+    /// Mean `M_L` over the designs swept.
+    pub mean_ml: f64,
+    /// The design with the highest `M_L` (lowest index on ties).
+    pub best_ml: GeneralDesign,
+    /// The design with the highest `M_CI`.
+    pub best_mci: GeneralDesign,
+    /// `M_L` against `M_CI` over the designs swept.
+    pub corr_ml_mci: Option<Correlation>,
+    /// `g_0..g_K` summed over the designs swept.
+    pub g_total: Vec<u64>,
+    /// Euler steps executed.
+    pub euler_steps: u64,
+    /// CPU-seconds the designs took (the workers' own measure).
+    pub cpu_seconds: f64,
+    /// CPU-hours for every design of the grid at the measured mean per design.
+    pub projected_cpu_hours: f64,
+    /// `(M_L, M_CI)` of every design, for the scatter.
+    #[serde(skip)]
+    pub points: Vec<(f64, f64)>,
+}
+
+fn summary(s: &GeneralSweepOutput) -> GeneralDesign {
+    GeneralDesign { design: s.design, sensors: s.sensors.clone(), g: s.g.clone(), m_l: s.m_l, m_ci: s.m_ci }
+}
+
+fn best_by(v: &[(GeneralSweepOutput, f64)], f: impl Fn(&GeneralSweepOutput) -> f64) -> &GeneralSweepOutput {
+    let mut best = &v[0].0;
+    for (s, _) in v {
+        if f(s) > f(best) || (f(s) == f(best) && s.design < best.design) {
+            best = s;
+        }
+    }
+    best
+}
+
+/// The sections of general sweeps (with each result's CPU-seconds), one per model,
+/// simulation setting, grid and policy count, in the order first seen.
+pub fn reports(results: Vec<(GeneralSweepOutput, f64)>) -> Vec<GeneralSweepReport> {
+    type Key = (Model, u64, u32, usize, usize, usize);
+    let mut groups: Vec<(Key, Vec<(GeneralSweepOutput, f64)>)> = Vec::new();
+    for (s, cpu) in results {
+        let key = (s.model.clone(), s.params.dt.to_bits(), s.params.steps, s.sensor_points, s.weight_points, s.policies);
+        match groups.iter_mut().find(|(k, _)| *k == key) {
+            Some((_, v)) => v.push((s, cpu)),
+            None => groups.push((key, vec![(s, cpu)])),
+        }
+    }
+    groups
+        .into_iter()
+        .map(|(_, mut v)| {
+            v.sort_by_key(|(s, _)| s.design);
+            // Merged sources may deliver a design twice.
+            v.dedup_by_key(|(s, _)| s.design);
+            let first = &v[0].0;
+            let model = &first.model;
+            let k = model.environments();
+            let mut g_total = vec![0u64; k + 1];
+            for (s, _) in &v {
+                for (t, g) in g_total.iter_mut().zip(&s.g) {
+                    *t += g;
+                }
+            }
+            let x: Vec<f64> = v.iter().map(|(s, _)| s.m_l).collect();
+            let y: Vec<f64> = v.iter().map(|(s, _)| s.m_ci).collect();
+            let cpu_seconds: f64 = v.iter().map(|(_, c)| c).sum();
+            let grid_designs = (first.sensor_points * first.sensor_points).pow(model.sensors as u32);
+            GeneralSweepReport {
+                sensors: model.sensors,
+                environments: k,
+                wiring: model.wiring.iter().map(|s| format!("{}→{}", s.sensor + 1, s.motor + 1)).collect(),
+                starts: model.starts.iter().map(|s| [s.x, s.y, s.a]).collect(),
+                dt: first.params.dt,
+                steps: first.params.steps,
+                sensor_points: first.sensor_points,
+                weight_points: first.weight_points,
+                policies: first.policies,
+                sampled: model.weights() != 2,
+                designs: v.len(),
+                grid_designs,
+                designs_solving_all: v.iter().filter(|(s, _)| s.m_l > 0.0).count(),
+                mean_ml: x.iter().sum::<f64>() / x.len() as f64,
+                best_ml: summary(best_by(&v, |s| s.m_l)),
+                best_mci: summary(best_by(&v, |s| s.m_ci)),
+                corr_ml_mci: stats::pearson(&x, &y),
+                g_total,
+                euler_steps: v.iter().map(|(s, _)| s.steps_executed).sum(),
+                cpu_seconds,
+                projected_cpu_hours: cpu_seconds / v.len() as f64 * grid_designs as f64 / 3600.0,
+                points: x.into_iter().zip(y).collect(),
+            }
+        })
+        .collect()
+}
