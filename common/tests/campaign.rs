@@ -139,9 +139,16 @@ fn other_bodies_and_worlds_expand_to_general_sweeps_and_refuse_what_is_not_prove
     assert!(e.to_string().contains("whole grid"), "{e}");
     let e = err("name = \"x\"\n[body]\nsensors = 4\nwiring = \"full\"\n[sweep]\nsensor_points = 9\nweight_points = 5\n");
     assert!(e.to_string().contains("43046721 designs"), "{e}");
-    let e = err("name = \"x\"\n[body]\nsensors = 3\nwiring = \"full\"\n[training]\nmethods = [\"random_search\"]\nseeds = 1\n");
+    let e = err("name = \"x\"\n[body]\nsensors = 3\nwiring = \"full\"\n[coopt]\nvariants = [\"coopt\"]\nseeds = 1\n");
     assert_eq!(e.key.as_deref(), Some("body"), "{e}");
     assert!(e.to_string().contains("paper's model only"), "{e}");
+    // Training of other bodies: general training jobs, one per design × method × seed.
+    let t = parse("name = \"x\"\n[body]\nsensors = 3\nwiring = \"full\"\n[training]\nmethods = [\"random_search\", \"de_rand_1_bin\"]\nseeds = 2\nsensor_points = 3\ndesigns = [5, 700]\n", "x").unwrap();
+    assert_eq!(t.jobs.len(), 2 * 2 * 2);
+    assert!(t.jobs.iter().all(|j| matches!(&j.spec, JobSpec::GeneralTraining { spec, .. } if spec.model.weights() == 6)));
+    assert!(t.jobs.iter().any(|j| j.identity == "training/n3k4w6/s3/design=700/de_rand_1_bin/seed=2"), "{:?}", t.jobs[0].identity);
+    let e = err("name = \"x\"\n[body]\nsensors = 3\nwiring = \"full\"\n[training]\nmethods = [\"random_search\"]\nseeds = 1\nsensor_points = 3\ndesigns = [729]\n");
+    assert_eq!(e.key.as_deref(), Some("training.designs"), "{e}");
 }
 
 fn err(src: &str) -> CampaignError {

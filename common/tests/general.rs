@@ -247,3 +247,69 @@ fn a_general_sweep_job_resumes_from_its_checkpoint_to_the_same_output() {
     assert!(bad(Model { starts: ring(16, 4.0, 0.0, 0.0), ..spec.model.clone() }).contains("between 1 and 15"));
     assert!(bad(Model { starts: vec![State { x: f64::NAN, y: 1.0, a: 0.0 }], ..spec.model.clone() }).contains("finite"));
 }
+
+#[test]
+fn training_the_paper_model_is_the_paper_training_run_bit_for_bit() {
+    use goodbody_common::job::training::{TrainingJob, TrainingSpec};
+    use goodbody_common::job::{GeneralTrainingJob, GeneralTrainingSpec};
+    use goodbody_common::optim::{Budget, Method};
+    let p = SimParams::reference();
+    let grid = Grid::paper();
+    // A good design (79) and the baseline, every training method, a short budget.
+    for (d, seed) in [(79usize, 3u64), (6552, 1)] {
+        for method in [Method::RandomSearch, Method::GeneratingSetSearch, Method::SeparableNes, Method::DeRand1Bin, Method::AdaptiveDeRand1BinRadiuslimited] {
+            let budget = Budget::evals(300);
+            let paper = TrainingJob::new(TrainingSpec { budget, ..TrainingSpec::new(grid.design(d).unwrap(), method) }, Rng::seed(seed)).unwrap();
+            let general = GeneralTrainingJob::new(
+                GeneralTrainingSpec { model: Model::paper(&p), design: d, sensor_points: 9, method, budget, params: p, stop_at_success: true },
+                Rng::seed(seed),
+            )
+            .unwrap();
+            let (mut a, mut b) = (paper, general);
+            while !a.step() {}
+            while !b.step() {}
+            let (ra, rb) = (a.result().unwrap(), b.result().unwrap());
+            assert_eq!(
+                (ra.evaluations, ra.evals_to_success, ra.best_loss.to_bits(), ra.best_weights.to_vec(), &ra.trace, ra.steps, ra.stop_reason),
+                (rb.evaluations, rb.evals_to_success, rb.best_loss.to_bits(), rb.best_weights.clone(), &rb.trace, rb.steps, rb.stop_reason),
+                "design {d} {method}"
+            );
+        }
+    }
+}
+
+#[test]
+fn training_other_models_is_deterministic_resumable_and_its_success_is_real() {
+    use goodbody_common::job::GeneralTrainingSpec;
+    use goodbody_common::optim::{Budget, Method};
+    let p = SimParams { steps: 4000, ..SimParams::reference() };
+    let mut solved_some = false;
+    for (name, model) in models().into_iter().take(3) {
+        for method in [Method::RandomSearch, Method::DeRand1Bin] {
+            let spec = GeneralTrainingSpec { model: model.clone(), design: 4, sensor_points: 3, method, budget: Budget::evals(400), params: p, stop_at_success: true };
+            let job = JobSpec::GeneralTraining { seed: 1, spec: spec.clone() };
+            job.validate().unwrap();
+            let mut whole = JobState::start(&job, 5, "t").unwrap();
+            while !whole.step() {}
+            let mut part = JobState::start(&job, 5, "t").unwrap();
+            for _ in 0..3 {
+                part.step();
+            }
+            let mut resumed = JobState::resume(&job, &part.checkpoint()).unwrap();
+            while !resumed.step() {}
+            let (Some(JobOutput::GeneralTraining(a)), Some(JobOutput::GeneralTraining(b))) = (whole.output(), resumed.output()) else { panic!() };
+            assert_eq!(a, b, "{name} {method}");
+            assert_eq!(a.result.best_weights.len(), model.weights());
+            // The best weights' loss is what the scalar reference gives them; a success is
+            // a candidate the reference says solves every environment.
+            let outcomes = general::simulate_all(&model, &spec.sensors().unwrap(), &a.result.best_weights, &p, Stop::Exact);
+            let loss: f64 = outcomes.iter().map(|o| o.min_distance).sum();
+            assert_eq!(loss.to_bits(), a.result.best_loss.to_bits(), "{name} {method}");
+            if a.result.evals_to_success.is_some() {
+                solved_some = true;
+                assert!(outcomes.iter().all(|o| o.success), "{name} {method}: the stopping candidate is the best one");
+            }
+        }
+    }
+    assert!(solved_some, "no run succeeded: the success path went untested");
+}

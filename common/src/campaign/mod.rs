@@ -20,7 +20,7 @@ use crate::optim::{Budget, Method};
 use crate::names::Named;
 use crate::general::sweep as gsweep;
 use crate::general::{self, Model, Synapse, MAX_ENVIRONMENTS, MAX_SENSORS, MIN_SENSORS};
-use crate::job::GeneralSweepSpec;
+use crate::job::{GeneralSweepSpec, GeneralTrainingSpec};
 use crate::sim::{Preset, SimParams, State};
 use crate::sweep::{Grid, Symmetry};
 use crate::job::training::{self, TrainingSpec};
@@ -508,9 +508,9 @@ fn build(file: &CampaignFile, cx: &Ctx) -> Result<Campaign, CampaignError> {
     }
     let params = sim_params(&file.sim, cx, "sim", None, "")?;
     let model = model(file, &params, cx)?;
-    if !model.is_paper(&params) && (file.training.is_some() || file.coopt.is_some()) {
+    if !model.is_paper(&params) && file.coopt.is_some() {
         let key = if file.body.is_some() && (model.sensors != 2 || model.wiring != general::CONTRALATERAL) { "body" } else { "world" };
-        return Err(cx.err(None, key, "training and co-optimization run the paper's model only (two contralateral sensors, its four environments); a model of other bodies or worlds runs in [sweep]"));
+        return Err(cx.err(None, key, "co-optimization runs the paper's model only (two contralateral sensors, its four environments); a model of other bodies or worlds runs in [sweep] and [training]"));
     }
     let mut jobs = Vec::new();
     let sweep_points = match &file.sweep {
@@ -518,7 +518,7 @@ fn build(file: &CampaignFile, cx: &Ctx) -> Result<Campaign, CampaignError> {
         None => None,
     };
     if let Some(t) = &file.training {
-        training_jobs(t, params, sweep_points, cx, &mut jobs)?;
+        training_jobs(t, params, &model, sweep_points, cx, &mut jobs)?;
     }
     if let Some(c) = &file.coopt {
         coopt_jobs(c, params, cx, &mut jobs)?;
@@ -631,7 +631,7 @@ fn sweep_setting(g: &Grid, list: &[usize], symmetries: &[Symmetry], params: SimP
 }
 
 /// The training jobs: design × method × seed.
-fn training_jobs(t: &TrainingSection, params: SimParams, sweep_points: Option<usize>, cx: &Ctx, jobs: &mut Vec<JobDef>) -> Result<(), CampaignError> {
+fn training_jobs(t: &TrainingSection, params: SimParams, model: &Model, sweep_points: Option<usize>, cx: &Ctx, jobs: &mut Vec<JobDef>) -> Result<(), CampaignError> {
     if t.methods.is_empty() {
         return Err(cx.err(Some("training"), "methods", "needs at least one method"));
     }
@@ -647,6 +647,29 @@ fn training_jobs(t: &TrainingSection, params: SimParams, sweep_points: Option<us
     let g = grid(cx, "training", points, 2)?;
     let b = budget(cx, "training", t.max_steps, t.max_evals, Budget::default())?;
     let seed_list = seeds(cx, "training", &t.seeds)?;
+    if !model.is_paper(&params) {
+        let label = format!("n{}k{}w{}/s{points}", model.sensors, model.environments(), model.weights());
+        for d in designs(cx, "training", gsweep::designs(&g, model.sensors), &t.designs)? {
+            for &method in &methods {
+                for &seed in &seed_list {
+                    let spec = GeneralTrainingSpec {
+                        model: model.clone(),
+                        design: d,
+                        sensor_points: points,
+                        method,
+                        budget: b,
+                        params,
+                        stop_at_success: t.stop_at_success.unwrap_or(true),
+                    };
+                    jobs.push(job(cx, "training", format!("training/{label}/design={d}/{method}/seed={seed}"), JobSpec::GeneralTraining { seed, spec })?);
+                    if jobs.len() > MAX_JOBS {
+                        return Err(cx.whole(format!("expands to more than {MAX_JOBS} jobs")));
+                    }
+                }
+            }
+        }
+        return Ok(());
+    }
     for d in designs(cx, "training", g.designs(), &t.designs)? {
         let design = g.design(d).expect("validated index");
         for &method in &methods {

@@ -13,7 +13,7 @@ pub mod sweep;
 pub mod training;
 
 pub use coopt::CooptOutput;
-pub use general::{GeneralSweepOutput, GeneralSweepSpec, GeneralSweepState};
+pub use general::{GeneralSweepOutput, GeneralSweepSpec, GeneralSweepState, GeneralTrainingJob, GeneralTrainingOutput, GeneralTrainingSpec};
 pub use crate::sweep::SymmetricDesign;
 pub use sweep::{SweepOutput, SweepState, SWEEP_ROWS_PER_STEP};
 pub use training::TrainingOutput;
@@ -90,6 +90,13 @@ pub enum JobSpec {
     /// Sweep every policy of one design under the general model (`K` environments,
     /// `N` sensors; issue 19).
     GeneralSweep(GeneralSweepSpec),
+    /// Train one policy under the general model.
+    GeneralTraining {
+        /// The run's seed.
+        seed: u64,
+        /// The job.
+        spec: GeneralTrainingSpec,
+    },
     /// Train one policy.
     Training {
         /// Design index on the training grid.
@@ -131,7 +138,7 @@ impl JobSpec {
     pub fn phase(&self) -> Phase {
         match self {
             JobSpec::Sweep { .. } | JobSpec::GeneralSweep(_) => Phase::Sweep,
-            JobSpec::Training { .. } => Phase::Training,
+            JobSpec::Training { .. } | JobSpec::GeneralTraining { .. } => Phase::Training,
             JobSpec::Coopt { .. } => Phase::Coopt,
             JobSpec::Noop { .. } => Phase::Noop,
         }
@@ -153,6 +160,7 @@ impl JobSpec {
                 Ok(())
             }
             JobSpec::GeneralSweep(spec) => spec.validate(),
+            JobSpec::GeneralTraining { spec, .. } => spec.validate(),
             JobSpec::Training { spec, .. } => spec.validate(),
             JobSpec::Coopt { spec, .. } => spec.validate(),
             JobSpec::Noop { millis, alloc_mb, .. } => {
@@ -209,6 +217,13 @@ pub enum JobState {
     },
     /// A sweep under the general model (appended: checkpoints of the others keep their tags).
     GeneralSweep(Box<GeneralSweepState>),
+    /// A training job under the general model.
+    GeneralTraining {
+        /// The run's seed.
+        seed: u64,
+        /// The optimizer run.
+        job: Box<GeneralTrainingJob>,
+    },
 }
 
 /// The checkpoint kind of job states.
@@ -236,6 +251,7 @@ impl JobState {
         Ok(match spec {
             JobSpec::Sweep { .. } => JobState::Sweep(SweepState::start(spec)?),
             JobSpec::GeneralSweep(spec) => JobState::GeneralSweep(Box::new(GeneralSweepState::start(spec)?)),
+            JobSpec::GeneralTraining { seed, spec } => JobState::GeneralTraining { seed: *seed, job: Box::new(GeneralTrainingJob::new(spec.clone(), rng)?) },
             JobSpec::Training { design_index, seed, spec, .. } => JobState::Training {
                 design_index: *design_index,
                 seed: *seed,
@@ -260,6 +276,7 @@ impl JobState {
         match (self, spec) {
             (JobState::Sweep(s), _) => s.matches(spec),
             (JobState::GeneralSweep(s), JobSpec::GeneralSweep(spec)) => s.matches(spec),
+            (JobState::GeneralTraining { seed: a, job }, JobSpec::GeneralTraining { seed: b, spec }) => a == b && job.spec() == spec,
             (JobState::Training { seed: a, job, .. }, JobSpec::Training { seed: b, spec, .. }) => a == b && job.spec() == spec,
             (JobState::Coopt { seed: a, job }, JobSpec::Coopt { seed: b, spec }) => a == b && job.spec() == spec,
             _ => false,
@@ -276,6 +293,7 @@ impl JobState {
         match self {
             JobState::Sweep(s) => s.step(),
             JobState::GeneralSweep(s) => s.step(),
+            JobState::GeneralTraining { job, .. } => job.step(),
             JobState::Training { job, .. } => job.step(),
             JobState::Coopt { job, .. } => job.step(),
         }
@@ -286,6 +304,7 @@ impl JobState {
         match self {
             JobState::Sweep(s) => s.is_done(),
             JobState::GeneralSweep(s) => s.is_done(),
+            JobState::GeneralTraining { job, .. } => job.is_done(),
             JobState::Training { job, .. } => job.is_done(),
             JobState::Coopt { job, .. } => job.is_done(),
         }
@@ -299,6 +318,14 @@ impl JobState {
         Some(match self {
             JobState::Sweep(s) => JobOutput::Sweep(s.output()),
             JobState::GeneralSweep(s) => JobOutput::GeneralSweep(s.output()),
+            JobState::GeneralTraining { seed, job } => JobOutput::GeneralTraining(GeneralTrainingOutput {
+                design: job.spec().design,
+                sensors: job.sensors().iter().map(|l| [l.x, l.y]).collect(),
+                method: job.spec().method,
+                seed: *seed,
+                model: job.spec().model.clone(),
+                result: job.result()?,
+            }),
             JobState::Training { design_index, seed, job } => JobOutput::Training(TrainingOutput {
                 design: *design_index,
                 l1: job.spec().design.l1,
@@ -328,6 +355,8 @@ pub enum JobOutput {
     Noop,
     /// A design's sweep under the general model.
     GeneralSweep(GeneralSweepOutput),
+    /// A training run under the general model.
+    GeneralTraining(GeneralTrainingOutput),
 }
 
 impl JobOutput {
@@ -335,7 +364,7 @@ impl JobOutput {
     pub fn phase(&self) -> Phase {
         match self {
             JobOutput::Sweep(_) | JobOutput::GeneralSweep(_) => Phase::Sweep,
-            JobOutput::Training(_) => Phase::Training,
+            JobOutput::Training(_) | JobOutput::GeneralTraining(_) => Phase::Training,
             JobOutput::Coopt(_) => Phase::Coopt,
             JobOutput::Noop => Phase::Noop,
         }
@@ -362,6 +391,11 @@ impl JobOutput {
             JobOutput::GeneralSweep(s) => {
                 if !(s.m_l.is_finite() && s.m_ci.is_finite()) {
                     return bad("m_l/m_ci");
+                }
+            }
+            JobOutput::GeneralTraining(t) => {
+                if !t.result.best_loss.is_finite() || t.result.best_weights.iter().any(|w| !w.is_finite()) {
+                    return bad("best_loss/best_weights");
                 }
             }
             JobOutput::Training(t) => {
