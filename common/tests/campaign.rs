@@ -139,9 +139,23 @@ fn other_bodies_and_worlds_expand_to_general_sweeps_and_refuse_what_is_not_prove
     assert!(e.to_string().contains("whole grid"), "{e}");
     let e = err("name = \"x\"\n[body]\nsensors = 4\nwiring = \"full\"\n[sweep]\nsensor_points = 9\nweight_points = 5\n");
     assert!(e.to_string().contains("43046721 designs"), "{e}");
-    let e = err("name = \"x\"\n[body]\nsensors = 3\nwiring = \"full\"\n[coopt]\nvariants = [\"coopt\"]\nseeds = 1\n");
-    assert_eq!(e.key.as_deref(), Some("body"), "{e}");
-    assert!(e.to_string().contains("paper's model only"), "{e}");
+    // Co-optimization of other bodies: general co-optimization jobs; the baseline
+    // variant needs a body of the model's sensor count.
+    let c = parse("name = \"x\"\n[body]\nsensors = 3\nwiring = \"full\"\n[coopt]\nvariants = [\"coopt\", \"coopt_homeostasis\"]\nseeds = 2\n", "x").unwrap();
+    assert_eq!(c.jobs.len(), 4);
+    assert!(c.jobs.iter().any(|j| j.identity == "coopt/n3k4w6/coopt_homeostasis/seed=2"));
+    let e = err("name = \"x\"\n[body]\nsensors = 3\nwiring = \"full\"\n[coopt]\nvariants = [\"baseline\"]\nseeds = 1\n");
+    assert_eq!((e.key.as_deref(), e.line), (Some("coopt.variants"), Some(6)), "{e}");
+    assert!(e.to_string().contains("fixed body of 3 sensors"), "{e}");
+    let e = err("name = \"x\"\n[body]\nsensors = 3\nwiring = \"full\"\n[coopt]\nvariants = [\"baseline\"]\nseeds = 1\nbaseline = [[0.5, 0.5], [0.5, 0.7], [0.5, -0.5]]\n");
+    assert_eq!(e.key.as_deref(), Some("coopt.baseline"), "{e}");
+    assert!(e.to_string().contains("l2.y"), "{e}");
+    let ok = parse("name = \"x\"\n[body]\nsensors = 3\nwiring = \"full\"\n[coopt]\nvariants = [\"baseline\"]\nseeds = 1\nbaseline = [[0.5, 0.5], [0.5, 0.0], [0.5, -0.5]]\n", "x").unwrap();
+    assert!(matches!(&ok.jobs[0].spec, JobSpec::GeneralCoopt { spec, .. } if spec.baseline.len() == 3));
+    let e = err("name = \"x\"\n[world]\nstarts = [{ x = 3.0, y = 0.0 }]\n[coopt]\nvariants = [\"coopt\"]\nseeds = 1\n");
+    assert_eq!(e.key.as_deref(), Some("coopt.dtw"), "{e}");
+    let e = err("name = \"x\"\n[coopt]\nvariants = [\"coopt\"]\nseeds = 1\nbaseline = [[0.5, 0.5], [0.5, -0.5]]\n");
+    assert_eq!(e.key.as_deref(), Some("coopt.baseline"), "{e}");
     // Training of other bodies: general training jobs, one per design × method × seed.
     let t = parse("name = \"x\"\n[body]\nsensors = 3\nwiring = \"full\"\n[training]\nmethods = [\"random_search\", \"de_rand_1_bin\"]\nseeds = 2\nsensor_points = 3\ndesigns = [5, 700]\n", "x").unwrap();
     assert_eq!(t.jobs.len(), 2 * 2 * 2);

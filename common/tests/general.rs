@@ -313,3 +313,101 @@ fn training_other_models_is_deterministic_resumable_and_its_success_is_real() {
     }
     assert!(solved_some, "no run succeeded: the success path went untested");
 }
+
+#[test]
+fn co_optimizing_the_paper_model_is_the_paper_run_bit_for_bit() {
+    use goodbody_common::job::coopt::{CooptJob, CooptSpec, Variant};
+    use goodbody_common::job::{GeneralCooptJob, GeneralCooptSpec};
+    use goodbody_common::optim::Budget;
+    let p = SimParams::reference();
+    for variant in Variant::ALL {
+        let mut paper = CooptSpec::new(variant);
+        paper.borg.budget = Budget::evals(if variant == Variant::CooptHomeostasis { 40 } else { 120 });
+        paper.dtw_stride = 25;
+        let mut ours = GeneralCooptSpec::new(Model::paper(&p), variant);
+        ours.borg = paper.borg.clone();
+        ours.dtw_stride = 25;
+        let a = CooptJob::new(paper, Rng::seed(4)).unwrap().run_to_end();
+        let mut b = GeneralCooptJob::new(ours, Rng::seed(4)).unwrap();
+        while !b.step() {}
+        let b = b.result().unwrap();
+        assert_eq!(a, b, "{variant}");
+        assert!(!a.dtw.is_empty(), "{variant}: the DTW progression was compared");
+    }
+}
+
+#[test]
+fn the_homeostasis_score_of_k_environments_and_n_sensors_generalises_the_papers() {
+    let p = SimParams { steps: 1500, ..SimParams::reference() };
+    let design = Design::new(Vec2::new(0.5, 0.25), Vec2::new(-0.25, -0.5));
+    let policy = Policy::new(0.7, -0.4);
+    let paper = goodbody_common::job::coopt::design_dtw(&design, &policy, &p, 3);
+    let ours = general::design_dtw(&Model::paper(&p), &[design.l1, design.l2], &[policy.w1, policy.w2], &p, 3);
+    assert_eq!(paper.to_bits(), ours.to_bits());
+    // Three sensors, eight environments: the mean over sensors of the mean over 28 pairs,
+    // from the reference's own traces.
+    let model = Model { sensors: 3, wiring: full_wiring(3), starts: ring(8, 4.0, 0.0, 0.0) };
+    let body = [Vec2::new(0.5, 0.5), Vec2::new(0.5, 0.0), Vec2::new(0.5, -0.5)];
+    let w = [0.3, -0.2, 0.9, 0.8, 0.1, -0.6];
+    let signals: Vec<Vec<Vec<f64>>> = model.starts.iter().map(|&s| general::trace_sensors(&model, &body, &w, s, &p, Stop::Exact).1).collect();
+    let mut total = 0.0;
+    for s in 0..3 {
+        let mut sum = 0.0;
+        for a in 0..8 {
+            for b in a + 1..8 {
+                sum += goodbody_common::dtw::dtw_normalized(&signals[a][s], &signals[b][s]);
+            }
+        }
+        total += sum / 28.0;
+    }
+    assert_eq!((total / 3.0).to_bits(), general::design_dtw(&model, &body, &w, &p, 1).to_bits());
+    // The traces are the reference's trajectories: their last state's readings match a
+    // trajectory's end.
+    let (o, r) = general::trace_sensors(&model, &body, &w, model.starts[2], &p, Stop::Exact);
+    assert_eq!(o, general::simulate(&model, &body, &w, model.starts[2], &p, Stop::Exact));
+    assert_eq!(r.len(), 3);
+    assert!(r.iter().all(|s| s.len() == o.steps_executed as usize + 1));
+}
+
+#[test]
+fn co_optimizing_other_models_is_deterministic_resumable_and_counts_k_objectives() {
+    use goodbody_common::job::coopt::Variant;
+    use goodbody_common::job::GeneralCooptSpec;
+    use goodbody_common::optim::Budget;
+    let p = SimParams { steps: 3000, ..SimParams::reference() };
+    let model = Model { sensors: 3, wiring: full_wiring(3), starts: ring(6, 4.0, 0.2, 0.0) };
+    for variant in Variant::ALL {
+        let mut spec = GeneralCooptSpec::new(model.clone(), variant);
+        spec.baseline = vec![[0.5, 0.5], [0.5, 0.0], [0.5, -0.5]];
+        spec.borg.budget = Budget::evals(if variant == Variant::CooptHomeostasis { 30 } else { 80 });
+        spec.params = p;
+        spec.dtw_stride = 20;
+        let job = JobSpec::GeneralCoopt { seed: 2, spec: spec.clone() };
+        job.validate().unwrap();
+        let mut whole = JobState::start(&job, 1, "c").unwrap();
+        while !whole.step() {}
+        let mut part = JobState::start(&job, 1, "c").unwrap();
+        for _ in 0..4 {
+            part.step();
+        }
+        let mut resumed = JobState::resume(&job, &part.checkpoint()).unwrap();
+        while !resumed.step() {}
+        let (Some(JobOutput::GeneralCoopt(a)), Some(JobOutput::GeneralCoopt(b))) = (whole.output(), resumed.output()) else { panic!() };
+        assert_eq!(a, b, "{variant}");
+        let r = &a.result;
+        let genome = if variant == Variant::Baseline { 6 } else { 12 };
+        assert_eq!(r.best_genome.len(), genome, "{variant}");
+        assert_eq!(r.best_objectives.len(), 6 + usize::from(variant == Variant::CooptHomeostasis), "{variant}");
+        // The best candidate's objectives are the reference's scores of its decoded genome.
+        let (body, w) = spec.decode(&r.best_genome);
+        let outcomes = general::simulate_all(&model, &body, &w, &p, Stop::Exact);
+        for (o, &v) in outcomes.iter().zip(&r.best_objectives) {
+            assert_eq!(o.min_distance.to_bits(), v.to_bits(), "{variant}");
+        }
+        if variant == Variant::CooptHomeostasis {
+            assert_eq!(r.best_objectives[6].to_bits(), general::design_dtw(&model, &body, &w, &p, 20).to_bits());
+        }
+        assert!(r.trace.iter().all(|t| t.solved <= 6));
+        assert!(!r.dtw.is_empty());
+    }
+}

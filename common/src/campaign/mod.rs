@@ -20,7 +20,7 @@ use crate::optim::{Budget, Method};
 use crate::names::Named;
 use crate::general::sweep as gsweep;
 use crate::general::{self, Model, Synapse, MAX_ENVIRONMENTS, MAX_SENSORS, MIN_SENSORS};
-use crate::job::{GeneralSweepSpec, GeneralTrainingSpec};
+use crate::job::{GeneralCooptSpec, GeneralSweepSpec, GeneralTrainingSpec};
 use crate::sim::{Preset, SimParams, State};
 use crate::sweep::{Grid, Symmetry};
 use crate::job::training::{self, TrainingSpec};
@@ -208,6 +208,9 @@ pub struct CooptSection {
     pub dtw_stride: Option<usize>,
     /// Fix Borg's population-slot defect (default false: faithful).
     pub fix_transient_slot: Option<bool>,
+    /// The fixed body of the `baseline` variant under `[body]`: one `[x, y]` per sensor
+    /// (default for two sensors: the paper's front corners).
+    pub baseline: Option<Vec<[f64; 2]>>,
 }
 
 /// `[noop]`: jobs that only wait, for load tests.
@@ -508,10 +511,6 @@ fn build(file: &CampaignFile, cx: &Ctx) -> Result<Campaign, CampaignError> {
     }
     let params = sim_params(&file.sim, cx, "sim", None, "")?;
     let model = model(file, &params, cx)?;
-    if !model.is_paper(&params) && file.coopt.is_some() {
-        let key = if file.body.is_some() && (model.sensors != 2 || model.wiring != general::CONTRALATERAL) { "body" } else { "world" };
-        return Err(cx.err(None, key, "co-optimization runs the paper's model only (two contralateral sensors, its four environments); a model of other bodies or worlds runs in [sweep] and [training]"));
-    }
     let mut jobs = Vec::new();
     let sweep_points = match &file.sweep {
         Some(s) => Some(sweep_jobs(s, params, &model, cx, &mut jobs)?),
@@ -521,7 +520,7 @@ fn build(file: &CampaignFile, cx: &Ctx) -> Result<Campaign, CampaignError> {
         training_jobs(t, params, &model, sweep_points, cx, &mut jobs)?;
     }
     if let Some(c) = &file.coopt {
-        coopt_jobs(c, params, cx, &mut jobs)?;
+        coopt_jobs(c, params, &model, cx, &mut jobs)?;
     }
     if let Some(n) = &file.noop {
         noop_jobs(n, cx, &mut jobs)?;
@@ -684,14 +683,40 @@ fn training_jobs(t: &TrainingSection, params: SimParams, model: &Model, sweep_po
 }
 
 /// The co-optimization jobs: variant × seed.
-fn coopt_jobs(c: &CooptSection, params: SimParams, cx: &Ctx, jobs: &mut Vec<JobDef>) -> Result<(), CampaignError> {
+fn coopt_jobs(c: &CooptSection, params: SimParams, model: &Model, cx: &Ctx, jobs: &mut Vec<JobDef>) -> Result<(), CampaignError> {
     if c.variants.is_empty() {
         return Err(cx.err(Some("coopt"), "variants", "needs at least one variant"));
     }
     let b = budget(cx, "coopt", None, c.max_evals, Budget::evals(500))?;
     let seed_list = seeds(cx, "coopt", &c.seeds)?;
+    let paper = model.is_paper(&params);
+    if paper && c.baseline.is_some() {
+        return Err(cx.err(Some("coopt"), "baseline", "the paper's model co-optimizes against the paper's baseline body; a baseline is set only with [body] or [world]"));
+    }
     for v in &c.variants {
         let variant = Variant::parse(v).map_err(|e| cx.err(Some("coopt"), "variants", e.to_string()))?;
+        if !paper {
+            let label = format!("n{}k{}w{}", model.sensors, model.environments(), model.weights());
+            for &seed in &seed_list {
+                let mut spec = GeneralCooptSpec::new(model.clone(), variant);
+                if let Some(body) = &c.baseline {
+                    spec.baseline = body.clone();
+                } else if variant == Variant::Baseline && model.sensors != 2 {
+                    return Err(cx.err(Some("coopt"), "variants", format!("the baseline variant needs a fixed body of {} sensors: set [coopt] baseline = [[x, y], ...]", model.sensors)));
+                }
+                spec.params = params;
+                spec.borg.budget = b;
+                spec.borg.fix_transient_slot = c.fix_transient_slot.unwrap_or(false);
+                spec.dtw = c.dtw.unwrap_or(true);
+                spec.dtw_stride = c.dtw_stride.unwrap_or(1);
+                spec.validate().map_err(|e| match e {
+                    SpecError::Invalid { name, reason } if name == "baseline" || name == "dtw" => cx.err(Some("coopt"), &name, reason),
+                    other => cx.spec_err("coopt", other),
+                })?;
+                jobs.push(job(cx, "coopt", format!("coopt/{label}/{variant}/seed={seed}"), JobSpec::GeneralCoopt { seed, spec })?);
+            }
+            continue;
+        }
         for &seed in &seed_list {
             let mut spec = CooptSpec::new(variant);
             spec.params = params;

@@ -209,3 +209,74 @@ pub fn simulate(model: &Model, design: &[Vec2], weights: &[f64], start: State, p
 pub fn simulate_all(model: &Model, design: &[Vec2], weights: &[f64], params: &SimParams, stop: Stop) -> Vec<Outcome> {
     model.starts.iter().map(|&start| simulate(model, design, weights, start, params, stop)).collect()
 }
+
+/// Runs one trajectory and records every sensor's reading at every kept state (the
+/// initial one included), as [`crate::sim::trace`] does for the paper's model: the
+/// readings `[sensor][state]`, and the outcome.
+pub fn trace_sensors(model: &Model, design: &[Vec2], weights: &[f64], start: State, params: &SimParams, stop: Stop) -> (Outcome, Vec<Vec<f64>>) {
+    let mut readings = vec![Vec::with_capacity(params.steps as usize + 1); design.len()];
+    let mut s = start;
+    let mut best = f64::INFINITY;
+    let mut executed = 0;
+    loop {
+        let (sin, cos) = trig::sin_cos(s.a);
+        for (r, l) in readings.iter_mut().zip(design) {
+            let px = s.x + cos * l.x - sin * l.y;
+            let py = s.y + sin * l.x + cos * l.y;
+            r.push(1.0 / (px * px + py * py));
+        }
+        let d = s.distance();
+        if d < best {
+            best = d;
+        }
+        if executed == params.steps || (stop == Stop::Early && best < params.success_radius) || (stop != Stop::Never && !s.is_finite()) {
+            break;
+        }
+        let f = derivative(model, design, weights, &s);
+        s = State { x: s.x + params.dt * f.x, y: s.y + params.dt * f.y, a: s.a + params.dt * f.a };
+        executed += 1;
+    }
+    (Outcome { min_distance: best, success: best < params.success_radius, steps_executed: executed }, readings)
+}
+
+/// The homeostasis score of model.md §6 for `N` sensors and `K ≥ 2` environments: for
+/// each sensor, the mean normalised DTW distance over the `K(K−1)/2` pairs of
+/// environments (in the order `(1,2), (1,3), …`); then the mean over sensors. For two
+/// sensors and four environments these are [`crate::dtw::homeostasis_score`]'s operations.
+///
+/// `signals[k][s]` is sensor `s`'s reading over time in environment `k`; each signal ends
+/// at its first non-finite reading (a sensor on the light).
+pub fn homeostasis_score(signals: &[Vec<Vec<f64>>]) -> f64 {
+    let k = signals.len();
+    let sensors = signals.first().map_or(0, Vec::len);
+    let pairs = (k * (k - 1) / 2) as f64;
+    let mut total = 0.0;
+    for s in 0..sensors {
+        let mut sum = 0.0;
+        for a in 0..k {
+            for b in a + 1..k {
+                sum += crate::dtw::dtw_normalized(&signals[a][s], &signals[b][s]);
+            }
+        }
+        total += sum / pairs;
+    }
+    total / sensors as f64
+}
+
+/// The homeostasis score of one body and policy under `model`, on every `stride`-th kept
+/// state of each environment's whole trajectory.
+pub fn design_dtw(model: &Model, design: &[Vec2], weights: &[f64], params: &SimParams, stride: usize) -> f64 {
+    use rayon::prelude::*;
+    let signals: Vec<Vec<Vec<f64>>> = model
+        .starts
+        .par_iter()
+        .map(|&start| {
+            let (_, readings) = trace_sensors(model, design, weights, start, params, Stop::Exact);
+            let states = readings.first().map_or(0, Vec::len);
+            // Every sensor's signal ends at the first state where any reading is not finite.
+            let end = (0..states).step_by(stride).take_while(|&i| readings.iter().all(|r| r[i].is_finite())).count();
+            readings.iter().map(|r| r.iter().step_by(stride).take(end).copied().collect()).collect()
+        })
+        .collect();
+    homeostasis_score(&signals)
+}

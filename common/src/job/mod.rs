@@ -13,7 +13,7 @@ pub mod sweep;
 pub mod training;
 
 pub use coopt::CooptOutput;
-pub use general::{GeneralSweepOutput, GeneralSweepSpec, GeneralSweepState, GeneralTrainingJob, GeneralTrainingOutput, GeneralTrainingSpec};
+pub use general::{GeneralCooptJob, GeneralCooptOutput, GeneralCooptSpec, GeneralSweepOutput, GeneralSweepSpec, GeneralSweepState, GeneralTrainingJob, GeneralTrainingOutput, GeneralTrainingSpec};
 pub use crate::sweep::SymmetricDesign;
 pub use sweep::{SweepOutput, SweepState, SWEEP_ROWS_PER_STEP};
 pub use training::TrainingOutput;
@@ -108,6 +108,13 @@ pub enum JobSpec {
         /// The job.
         spec: TrainingSpec,
     },
+    /// Co-optimize body and policy (or policy only) under the general model.
+    GeneralCoopt {
+        /// The run's seed.
+        seed: u64,
+        /// The job.
+        spec: GeneralCooptSpec,
+    },
     /// Co-optimize body and policy (or policy only).
     Coopt {
         /// The run's seed.
@@ -139,7 +146,7 @@ impl JobSpec {
         match self {
             JobSpec::Sweep { .. } | JobSpec::GeneralSweep(_) => Phase::Sweep,
             JobSpec::Training { .. } | JobSpec::GeneralTraining { .. } => Phase::Training,
-            JobSpec::Coopt { .. } => Phase::Coopt,
+            JobSpec::Coopt { .. } | JobSpec::GeneralCoopt { .. } => Phase::Coopt,
             JobSpec::Noop { .. } => Phase::Noop,
         }
     }
@@ -161,6 +168,7 @@ impl JobSpec {
             }
             JobSpec::GeneralSweep(spec) => spec.validate(),
             JobSpec::GeneralTraining { spec, .. } => spec.validate(),
+            JobSpec::GeneralCoopt { spec, .. } => spec.validate(),
             JobSpec::Training { spec, .. } => spec.validate(),
             JobSpec::Coopt { spec, .. } => spec.validate(),
             JobSpec::Noop { millis, alloc_mb, .. } => {
@@ -224,6 +232,13 @@ pub enum JobState {
         /// The optimizer run.
         job: Box<GeneralTrainingJob>,
     },
+    /// A co-optimization job under the general model.
+    GeneralCoopt {
+        /// The run's seed.
+        seed: u64,
+        /// The Borg run.
+        job: Box<GeneralCooptJob>,
+    },
 }
 
 /// The checkpoint kind of job states.
@@ -252,6 +267,7 @@ impl JobState {
             JobSpec::Sweep { .. } => JobState::Sweep(SweepState::start(spec)?),
             JobSpec::GeneralSweep(spec) => JobState::GeneralSweep(Box::new(GeneralSweepState::start(spec)?)),
             JobSpec::GeneralTraining { seed, spec } => JobState::GeneralTraining { seed: *seed, job: Box::new(GeneralTrainingJob::new(spec.clone(), rng)?) },
+            JobSpec::GeneralCoopt { seed, spec } => JobState::GeneralCoopt { seed: *seed, job: Box::new(GeneralCooptJob::new(spec.clone(), rng)?) },
             JobSpec::Training { design_index, seed, spec, .. } => JobState::Training {
                 design_index: *design_index,
                 seed: *seed,
@@ -277,6 +293,7 @@ impl JobState {
             (JobState::Sweep(s), _) => s.matches(spec),
             (JobState::GeneralSweep(s), JobSpec::GeneralSweep(spec)) => s.matches(spec),
             (JobState::GeneralTraining { seed: a, job }, JobSpec::GeneralTraining { seed: b, spec }) => a == b && job.spec() == spec,
+            (JobState::GeneralCoopt { seed: a, job }, JobSpec::GeneralCoopt { seed: b, spec }) => a == b && job.spec() == spec,
             (JobState::Training { seed: a, job, .. }, JobSpec::Training { seed: b, spec, .. }) => a == b && job.spec() == spec,
             (JobState::Coopt { seed: a, job }, JobSpec::Coopt { seed: b, spec }) => a == b && job.spec() == spec,
             _ => false,
@@ -294,6 +311,7 @@ impl JobState {
             JobState::Sweep(s) => s.step(),
             JobState::GeneralSweep(s) => s.step(),
             JobState::GeneralTraining { job, .. } => job.step(),
+            JobState::GeneralCoopt { job, .. } => job.step(),
             JobState::Training { job, .. } => job.step(),
             JobState::Coopt { job, .. } => job.step(),
         }
@@ -305,6 +323,7 @@ impl JobState {
             JobState::Sweep(s) => s.is_done(),
             JobState::GeneralSweep(s) => s.is_done(),
             JobState::GeneralTraining { job, .. } => job.is_done(),
+            JobState::GeneralCoopt { job, .. } => job.is_done(),
             JobState::Training { job, .. } => job.is_done(),
             JobState::Coopt { job, .. } => job.is_done(),
         }
@@ -322,6 +341,12 @@ impl JobState {
                 design: job.spec().design,
                 sensors: job.sensors().iter().map(|l| [l.x, l.y]).collect(),
                 method: job.spec().method,
+                seed: *seed,
+                model: job.spec().model.clone(),
+                result: job.result()?,
+            }),
+            JobState::GeneralCoopt { seed, job } => JobOutput::GeneralCoopt(GeneralCooptOutput {
+                variant: job.spec().variant,
                 seed: *seed,
                 model: job.spec().model.clone(),
                 result: job.result()?,
@@ -357,6 +382,8 @@ pub enum JobOutput {
     GeneralSweep(GeneralSweepOutput),
     /// A training run under the general model.
     GeneralTraining(GeneralTrainingOutput),
+    /// A co-optimization run under the general model.
+    GeneralCoopt(GeneralCooptOutput),
 }
 
 impl JobOutput {
@@ -365,7 +392,7 @@ impl JobOutput {
         match self {
             JobOutput::Sweep(_) | JobOutput::GeneralSweep(_) => Phase::Sweep,
             JobOutput::Training(_) | JobOutput::GeneralTraining(_) => Phase::Training,
-            JobOutput::Coopt(_) => Phase::Coopt,
+            JobOutput::Coopt(_) | JobOutput::GeneralCoopt(_) => Phase::Coopt,
             JobOutput::Noop => Phase::Noop,
         }
     }
@@ -403,9 +430,9 @@ impl JobOutput {
                     return bad("best_loss/best_weights");
                 }
             }
-            JobOutput::Coopt(c) => {
-                if c.result.best_genome.iter().chain(&c.result.best_objectives).any(|v| !v.is_finite())
-                    || c.result.dtw.iter().any(|d| !d.score.is_finite())
+            JobOutput::Coopt(CooptOutput { result, .. }) | JobOutput::GeneralCoopt(GeneralCooptOutput { result, .. }) => {
+                if result.best_genome.iter().chain(&result.best_objectives).any(|v| !v.is_finite())
+                    || result.dtw.iter().any(|d| !d.score.is_finite())
                 {
                     return bad("best_genome/best_objectives/dtw");
                 }

@@ -5,14 +5,14 @@
 
 use std::collections::BTreeMap;
 
-use goodbody_common::job::{CooptOutput, GeneralSweepOutput, JobOutput, SweepOutput, TrainingOutput};
+use goodbody_common::job::{CooptOutput, GeneralSweepOutput, GeneralTrainingOutput, JobOutput, SweepOutput, TrainingOutput};
 use goodbody_common::sim::Vec2;
 use goodbody_common::stats;
 use serde::Serialize;
 
 use super::analysis::{best_by, coopt_report, evals_or_budget, key, summary, Completeness, CooptReport, MethodReport, SweepReport};
 use super::ablation::{self, AblationReport};
-use super::general::{self, GeneralSweepReport};
+use super::general::{self, GeneralSweepReport, GeneralTrainingReport};
 use super::reproduction::{self, Reproduction};
 use crate::tables::output_of;
 use goodbody_coordinator::records::{ResultRecord, StatusSummary};
@@ -33,6 +33,9 @@ pub struct Report {
     /// Sweeps of other bodies and worlds, one per model.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub general: Vec<GeneralSweepReport>,
+    /// Training of other bodies and worlds, one per model.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub general_training: Vec<GeneralTrainingReport>,
     /// The same designs swept under several simulation settings, side by side.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub ablation: Option<AblationReport>,
@@ -48,6 +51,7 @@ pub fn analyze(records: &[ResultRecord], status: &StatusSummary) -> anyhow::Resu
     let mut trainings: Vec<TrainingOutput> = Vec::new();
     let mut coopts: Vec<CooptOutput> = Vec::new();
     let mut generals: Vec<(GeneralSweepOutput, f64)> = Vec::new();
+    let mut general_trainings: Vec<GeneralTrainingOutput> = Vec::new();
     let mut campaigns: BTreeMap<String, Vec<String>> = BTreeMap::new();
     for r in records {
         let campaign = r.job_key.split_once(':').map_or(r.job_key.as_str(), |(c, _)| c);
@@ -63,6 +67,7 @@ pub fn analyze(records: &[ResultRecord], status: &StatusSummary) -> anyhow::Resu
             JobOutput::Training(t) => trainings.push(t),
             JobOutput::Coopt(c) => coopts.push(c),
             JobOutput::GeneralSweep(g) => generals.push((g, r.provenance.cpu_seconds)),
+            JobOutput::GeneralTraining(t) => general_trainings.push(t),
             JobOutput::Noop => {}
         }
     }
@@ -87,6 +92,7 @@ pub fn analyze(records: &[ResultRecord], status: &StatusSummary) -> anyhow::Resu
             missing.push(format!("{}: {} jobs failed", g.group, g.failed));
         }
     }
+    let general_training = general::training_reports(&general_trainings, &generals);
     let general = general::reports(generals);
     let sweep = if sweeps.is_empty() {
         if general.is_empty() {
@@ -142,7 +148,7 @@ pub fn analyze(records: &[ResultRecord], status: &StatusSummary) -> anyhow::Resu
             },
         );
     }
-    if trainings.is_empty() {
+    if trainings.is_empty() && general_training.is_empty() {
         missing.push("no training results: the sample-efficiency section is left out".into());
     }
     let coopt = if coopts.is_empty() {
@@ -167,6 +173,7 @@ pub fn analyze(records: &[ResultRecord], status: &StatusSummary) -> anyhow::Resu
         training,
         coopt,
         general,
+        general_training,
         ablation,
         reproduction,
         figures: Vec::new(),

@@ -322,6 +322,17 @@ pub fn render_all(report: &Report, dir: &Path) -> anyhow::Result<Vec<String>> {
             scatter(&root, &title, &format!("M_L (fraction of policies solving all {})", g.environments), "M_CI (g_K / (g_1+…+g_K))", &g.points)?;
         }));
     }
+    for (i, g) in report.general_training.iter().enumerate() {
+        for (method, m) in &g.methods {
+            let a: Vec<(f64, f64)> = m.points.iter().map(|p| (p.0, p.2)).collect();
+            let b: Vec<(f64, f64)> = m.points.iter().map(|p| (p.1, p.2)).collect();
+            files.extend(render!(dir, &format!("general_training_{}_{method}", i + 1), (1300, 560), |root| {
+                let halves = root.split_evenly((1, 2));
+                scatter(&halves[0], &format!("{method}: M_L, {}", corr_text(&m.ml)), "M_L", "mean evaluations to success", &a)?;
+                scatter(&halves[1], &format!("{method}: M_CI, {}", corr_text(&m.mci)), "M_CI", "mean evaluations to success", &b)?;
+            }));
+        }
+    }
     if let Some(a) = &report.ablation {
         // Each other setting's metric against the first setting's, design by design.
         let first = setting_label(a.settings[0].dt, a.settings[0].steps);
@@ -397,6 +408,7 @@ mod tests {
             training: Default::default(),
             coopt: None,
             general: vec![],
+            general_training: vec![],
             ablation: None,
             reproduction: crate::report::reproduction::Reproduction { rules: vec![], claims: vec![] },
             figures: vec![],

@@ -2,10 +2,14 @@
 //! designs by `M_L` and `M_CI`, their correlation, how many policy–design pairs solve
 //! each number of environments, and the cost measured and projected to the whole grid.
 
+use std::collections::BTreeMap;
+
 use goodbody_common::general::Model;
-use goodbody_common::job::GeneralSweepOutput;
+use goodbody_common::job::{GeneralSweepOutput, GeneralTrainingOutput};
 use goodbody_common::stats::{self, Correlation};
 use serde::Serialize;
+
+use super::analysis::{evals_or_budget, MethodReport};
 
 /// One design of a general sweep, as the report shows it.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -140,6 +144,88 @@ pub fn reports(results: Vec<(GeneralSweepOutput, f64)>) -> Vec<GeneralSweepRepor
                 cpu_seconds,
                 projected_cpu_hours: cpu_seconds / v.len() as f64 * grid_designs as f64 / 3600.0,
                 points: x.into_iter().zip(y).collect(),
+            }
+        })
+        .collect()
+}
+
+/// Training of other bodies and worlds: one section per model and sensor grid.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct GeneralTrainingReport {
+    /// Sensors per body.
+    pub sensors: usize,
+    /// Environments `K`.
+    pub environments: usize,
+    /// The synapses, `sensor→motor`, 1-based.
+    pub wiring: Vec<String>,
+    /// Sensor grid size of the designs.
+    pub sensor_points: usize,
+    /// Per method: runs, censored runs, and the correlation of the per-design mean
+    /// evaluations to success with the same model's sweep metrics.
+    pub methods: BTreeMap<String, MethodReport>,
+}
+
+/// The training sections, each joined to the sweep results of the same model and grid.
+pub fn training_reports(runs: &[GeneralTrainingOutput], sweeps: &[(GeneralSweepOutput, f64)]) -> Vec<GeneralTrainingReport> {
+    let mut groups: Vec<((Model, usize), Vec<&GeneralTrainingOutput>)> = Vec::new();
+    for t in runs {
+        // The sensor grid is not in the output; the sensors' values identify the design.
+        let key = (t.model.clone(), t.sensors.len());
+        match groups.iter_mut().find(|(k, _)| *k == key) {
+            Some((_, v)) => v.push(t),
+            None => groups.push((key, vec![t])),
+        }
+    }
+    groups
+        .into_iter()
+        .map(|((model, _), runs)| {
+            let metrics: BTreeMap<Vec<u64>, (f64, f64, usize)> = sweeps
+                .iter()
+                .filter(|(s, _)| s.model == model)
+                .map(|(s, _)| (s.sensors.iter().flat_map(|[x, y]| [x.to_bits(), y.to_bits()]).collect(), (s.m_l, s.m_ci, s.sensor_points)))
+                .collect();
+            let mut methods = BTreeMap::new();
+            let mut names: Vec<_> = runs.iter().map(|t| t.method).collect();
+            names.sort();
+            names.dedup();
+            let mut sensor_points = 0;
+            for method in names {
+                let of: Vec<&&GeneralTrainingOutput> = runs.iter().filter(|t| t.method == method).collect();
+                let mut per_design: BTreeMap<Vec<u64>, Vec<f64>> = BTreeMap::new();
+                for t in &of {
+                    let key: Vec<u64> = t.sensors.iter().flat_map(|[x, y]| [x.to_bits(), y.to_bits()]).collect();
+                    per_design.entry(key).or_default().push(evals_or_budget(t.result.evals_to_success, t.result.evaluations));
+                }
+                let points: Vec<(f64, f64, f64)> = per_design
+                    .iter()
+                    .filter_map(|(k, v)| metrics.get(k).map(|&(ml, mci, sp)| {
+                        sensor_points = sp;
+                        (ml, mci, v.iter().sum::<f64>() / v.len() as f64)
+                    }))
+                    .collect();
+                let all: Vec<f64> = of.iter().map(|t| evals_or_budget(t.result.evals_to_success, t.result.evaluations)).collect();
+                let ml: Vec<f64> = points.iter().map(|p| p.0).collect();
+                let mci: Vec<f64> = points.iter().map(|p| p.1).collect();
+                let ev: Vec<f64> = points.iter().map(|p| p.2).collect();
+                methods.insert(
+                    method.name().to_string(),
+                    MethodReport {
+                        runs: of.len(),
+                        censored: of.iter().filter(|t| t.result.censored).count(),
+                        designs: points.len(),
+                        mean_evals_to_success: all.iter().sum::<f64>() / all.len() as f64,
+                        ml: stats::pearson(&ml, &ev),
+                        mci: stats::pearson(&mci, &ev),
+                        points,
+                    },
+                );
+            }
+            GeneralTrainingReport {
+                sensors: model.sensors,
+                environments: model.environments(),
+                wiring: model.wiring.iter().map(|s| format!("{}→{}", s.sensor + 1, s.motor + 1)).collect(),
+                sensor_points,
+                methods,
             }
         })
         .collect()

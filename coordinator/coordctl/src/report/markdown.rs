@@ -207,6 +207,22 @@ pub fn render(r: &Report) -> String {
     for (i, g) in r.general.iter().enumerate() {
         general(&mut s, r, i + 1, g);
     }
+    for (i, g) in r.general_training.iter().enumerate() {
+        let _ = writeln!(s, "## Training of other bodies and worlds {}: {} sensors, {} environments\n", i + 1, g.sensors, g.environments);
+        let _ = writeln!(
+            s,
+            "Wiring {}. Mean evaluations to success over seeds (censored runs at their evaluations), correlated over designs with the same model's sweep metrics.\n",
+            g.wiring.join(", ")
+        );
+        let _ = writeln!(s, "| method | runs | censored | designs | mean evals | vs M_L | vs M_CI |\n|---|---|---|---|---|---|---|");
+        for (m, t) in &g.methods {
+            let _ = writeln!(s, "| {m} | {} | {} | {} | {:.1} | {} | {} |", t.runs, t.censored, t.designs, t.mean_evals_to_success, corr(&t.ml), corr(&t.mci));
+        }
+        s.push('\n');
+        for m in g.methods.keys() {
+            figure(&mut s, r, &format!("general_training_{}_{m}", i + 1), &format!("{m}: evaluations to success against M_L and M_CI"));
+        }
+    }
     if let Some(a) = &r.ablation {
         ablation(&mut s, r, a);
     }

@@ -22,6 +22,8 @@ pub enum What {
     Dtw,
     /// Per-design sweep metrics under the general model (other bodies and worlds).
     GeneralSweep,
+    /// Per-run training results under the general model.
+    GeneralTraining,
 }
 
 impl What {
@@ -29,7 +31,7 @@ impl What {
     pub fn phase(self) -> Phase {
         match self {
             What::Sweep | What::GeneralSweep => Phase::Sweep,
-            What::Training => Phase::Training,
+            What::Training | What::GeneralTraining => Phase::Training,
             What::Coopt | What::Dtw => Phase::Coopt,
         }
     }
@@ -122,6 +124,20 @@ const GENERAL_SWEEP: [(&str, ColumnType); 9] = [
     ("dt", Float),
 ];
 
+/// A general training run; `best_weights` joined by `,`, one per synapse.
+const GENERAL_TRAINING: [(&str, ColumnType); 10] = [
+    ("design", Int),
+    ("sensors", Text),
+    ("environments", Int),
+    ("method", Text),
+    ("seed", Int),
+    ("evaluations", Int),
+    ("evals_to_success", Int),
+    ("censored", Bool),
+    ("best_loss", Float),
+    ("best_weights", Text),
+];
+
 const DTW: [(&str, ColumnType); 4] = [("variant", Text), ("seed", Int), ("evaluation", Int), ("score", Float)];
 
 fn provenance(r: &ResultRecord) -> Vec<Value> {
@@ -154,6 +170,7 @@ pub fn table(what: What, records: &[ResultRecord], with_provenance: bool) -> any
         What::Coopt => [COOPT.as_slice(), GENOME.as_slice()].concat(),
         What::Dtw => [DTW.as_slice(), GENOME.as_slice()].concat(),
         What::GeneralSweep => GENERAL_SWEEP.to_vec(),
+        What::GeneralTraining => GENERAL_TRAINING.to_vec(),
     };
     if with_provenance {
         columns.extend(PROVENANCE);
@@ -231,8 +248,27 @@ pub fn table(what: What, records: &[ResultRecord], with_provenance: bool) -> any
                     json!(s.params.dt),
                 ]]
             }
-            // The two kinds of sweep have their own tables.
-            (What::Sweep, JobOutput::GeneralSweep(_)) | (What::GeneralSweep, JobOutput::Sweep(_)) => Vec::new(),
+            (What::GeneralTraining, JobOutput::GeneralTraining(t)) => {
+                let sensors: Vec<String> = t.sensors.iter().map(|[x, y]| format!("{x},{y}")).collect();
+                let w: Vec<String> = t.result.best_weights.iter().map(|w| w.to_string()).collect();
+                vec![vec![
+                    json!(t.design),
+                    json!(sensors.join(";")),
+                    json!(t.model.environments()),
+                    json!(t.method.name()),
+                    json!(t.seed),
+                    json!(t.result.evaluations),
+                    json!(t.result.evals_to_success),
+                    json!(t.result.censored),
+                    json!(t.result.best_loss),
+                    json!(w.join(",")),
+                ]]
+            }
+            // The paper's and the general model's results have their own tables.
+            (What::Sweep, JobOutput::GeneralSweep(_))
+            | (What::GeneralSweep, JobOutput::Sweep(_))
+            | (What::Training, JobOutput::GeneralTraining(_))
+            | (What::GeneralTraining, JobOutput::Training(_)) => Vec::new(),
             _ => anyhow::bail!("job {} of phase {} holds a {:?} result", r.job_id, r.phase, out.phase()),
         };
         if with_provenance {
