@@ -5,14 +5,14 @@
 
 use std::collections::BTreeMap;
 
-use goodbody_common::job::{CooptOutput, GeneralSweepOutput, GeneralTrainingOutput, JobOutput, SweepOutput, TrainingOutput};
+use goodbody_common::job::{CooptOutput, GeneralCooptOutput, GeneralSweepOutput, GeneralTrainingOutput, JobOutput, SweepOutput, TrainingOutput};
 use goodbody_common::sim::Vec2;
 use goodbody_common::stats;
 use serde::Serialize;
 
 use super::analysis::{best_by, coopt_report, evals_or_budget, key, summary, Completeness, CooptReport, MethodReport, SweepReport};
 use super::ablation::{self, AblationReport};
-use super::general::{self, GeneralSweepReport, GeneralTrainingReport};
+use super::general::{self, GeneralCooptReport, GeneralSweepReport, GeneralTrainingReport};
 use super::reproduction::{self, Reproduction};
 use crate::tables::output_of;
 use goodbody_coordinator::records::{ResultRecord, StatusSummary};
@@ -36,6 +36,9 @@ pub struct Report {
     /// Training of other bodies and worlds, one per model.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub general_training: Vec<GeneralTrainingReport>,
+    /// Co-optimization of other bodies and worlds, one per model.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub general_coopt: Vec<GeneralCooptReport>,
     /// The same designs swept under several simulation settings, side by side.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub ablation: Option<AblationReport>,
@@ -52,6 +55,7 @@ pub fn analyze(records: &[ResultRecord], status: &StatusSummary) -> anyhow::Resu
     let mut coopts: Vec<CooptOutput> = Vec::new();
     let mut generals: Vec<(GeneralSweepOutput, f64)> = Vec::new();
     let mut general_trainings: Vec<GeneralTrainingOutput> = Vec::new();
+    let mut general_coopts: Vec<GeneralCooptOutput> = Vec::new();
     let mut campaigns: BTreeMap<String, Vec<String>> = BTreeMap::new();
     for r in records {
         let campaign = r.job_key.split_once(':').map_or(r.job_key.as_str(), |(c, _)| c);
@@ -68,6 +72,7 @@ pub fn analyze(records: &[ResultRecord], status: &StatusSummary) -> anyhow::Resu
             JobOutput::Coopt(c) => coopts.push(c),
             JobOutput::GeneralSweep(g) => generals.push((g, r.provenance.cpu_seconds)),
             JobOutput::GeneralTraining(t) => general_trainings.push(t),
+            JobOutput::GeneralCoopt(c) => general_coopts.push(c),
             JobOutput::Noop => {}
         }
     }
@@ -151,6 +156,7 @@ pub fn analyze(records: &[ResultRecord], status: &StatusSummary) -> anyhow::Resu
     if trainings.is_empty() && general_training.is_empty() {
         missing.push("no training results: the sample-efficiency section is left out".into());
     }
+    let general_coopt = general::coopt_reports(general_coopts);
     let coopt = if coopts.is_empty() {
         missing.push("no co-optimization results: that section is left out".into());
         None
@@ -174,6 +180,7 @@ pub fn analyze(records: &[ResultRecord], status: &StatusSummary) -> anyhow::Resu
         coopt,
         general,
         general_training,
+        general_coopt,
         ablation,
         reproduction,
         figures: Vec::new(),

@@ -298,6 +298,22 @@ pub(crate) fn sensor_map<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, titl
 }
 
 /// Draws every figure the report has data for into `dir`; returns their relative paths.
+/// A co-optimization section's two figures: environments solved and the DTW trend.
+fn coopt_figures(dir: &Path, c: &crate::report::analysis::CooptReport, k: usize, prefix: &str, title: &str) -> anyhow::Result<Vec<String>> {
+    let mut files = Vec::new();
+    let solved: Vec<(&str, &Curve)> = c.variants.iter().map(|(k, v)| (k.as_str(), &v.solved)).collect();
+    files.extend(render!(dir, &format!("{prefix}_solved"), (900, 600), |root| {
+        band(&root, title, "environments solved by the best candidate", &solved, (0.0, k as f64))?;
+    }));
+    let dtw: Vec<(&str, &Curve)> = c.variants.iter().filter(|(_, v)| !v.dtw.values.is_empty()).map(|(k, v)| (k.as_str(), &v.dtw)).collect();
+    if !dtw.is_empty() {
+        files.extend(render!(dir, &format!("{prefix}_dtw"), (900, 600), |root| {
+            band(&root, "sensor homeostasis: DTW between environments", "mean normalised DTW distance (sensor units)", &dtw, (0.0, f64::INFINITY))?;
+        }));
+    }
+    Ok(files)
+}
+
 pub fn render_all(report: &Report, dir: &Path) -> anyhow::Result<Vec<String>> {
     std::fs::create_dir_all(dir)?;
     let mut files = Vec::new();
@@ -360,16 +376,11 @@ pub fn render_all(report: &Report, dir: &Path) -> anyhow::Result<Vec<String>> {
         }));
     }
     if let Some(c) = &report.coopt {
-        let solved: Vec<(&str, &Curve)> = c.variants.iter().map(|(k, v)| (k.as_str(), &v.solved)).collect();
-        files.extend(render!(dir, "coopt_solved", (900, 600), |root| {
-            band(&root, "co-optimization against the fixed baseline body", "environments solved by the best candidate", &solved, (0.0, 4.0))?;
-        }));
-        let dtw: Vec<(&str, &Curve)> = c.variants.iter().filter(|(_, v)| !v.dtw.values.is_empty()).map(|(k, v)| (k.as_str(), &v.dtw)).collect();
-        if !dtw.is_empty() {
-            files.extend(render!(dir, "coopt_dtw", (900, 600), |root| {
-                band(&root, "sensor homeostasis: DTW between environments", "mean normalised DTW distance (sensor units)", &dtw, (0.0, f64::INFINITY))?;
-            }));
-        }
+        files.extend(coopt_figures(dir, c, 4, "coopt", "co-optimization against the fixed baseline body")?);
+    }
+    for (i, g) in report.general_coopt.iter().enumerate() {
+        let title = format!("{} sensors, {} environments: co-optimization against a fixed body", g.sensors, g.environments);
+        files.extend(coopt_figures(dir, &g.report, g.environments, &format!("general_coopt_{}", i + 1), &title)?);
     }
     Ok(files)
 }
@@ -409,6 +420,7 @@ mod tests {
             coopt: None,
             general: vec![],
             general_training: vec![],
+            general_coopt: vec![],
             ablation: None,
             reproduction: crate::report::reproduction::Reproduction { rules: vec![], claims: vec![] },
             figures: vec![],

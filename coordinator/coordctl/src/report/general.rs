@@ -5,11 +5,11 @@
 use std::collections::BTreeMap;
 
 use goodbody_common::general::Model;
-use goodbody_common::job::{GeneralSweepOutput, GeneralTrainingOutput};
+use goodbody_common::job::{CooptOutput, GeneralCooptOutput, GeneralSweepOutput, GeneralTrainingOutput};
 use goodbody_common::stats::{self, Correlation};
 use serde::Serialize;
 
-use super::analysis::{evals_or_budget, MethodReport};
+use super::analysis::{coopt_report, evals_or_budget, CooptReport, MethodReport};
 
 /// One design of a general sweep, as the report shows it.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -227,6 +227,40 @@ pub fn training_reports(runs: &[GeneralTrainingOutput], sweeps: &[(GeneralSweepO
                 sensor_points,
                 methods,
             }
+        })
+        .collect()
+}
+
+/// Co-optimization of other bodies and worlds: one section per model.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct GeneralCooptReport {
+    /// Sensors per body.
+    pub sensors: usize,
+    /// Environments `K`.
+    pub environments: usize,
+    /// The synapses, `sensor→motor`, 1-based.
+    pub wiring: Vec<String>,
+    /// The paper's co-optimization section, computed for this model.
+    pub report: CooptReport,
+}
+
+/// The co-optimization sections, one per model, in the order first seen.
+pub fn coopt_reports(runs: Vec<GeneralCooptOutput>) -> Vec<GeneralCooptReport> {
+    let mut groups: Vec<(Model, Vec<CooptOutput>)> = Vec::new();
+    for c in runs {
+        let out = CooptOutput { variant: c.variant, seed: c.seed, result: c.result };
+        match groups.iter_mut().find(|(m, _)| *m == c.model) {
+            Some((_, v)) => v.push(out),
+            None => groups.push((c.model, vec![out])),
+        }
+    }
+    groups
+        .into_iter()
+        .map(|(model, runs)| GeneralCooptReport {
+            sensors: model.sensors,
+            environments: model.environments(),
+            wiring: model.wiring.iter().map(|s| format!("{}→{}", s.sensor + 1, s.motor + 1)).collect(),
+            report: coopt_report(&runs),
         })
         .collect()
 }

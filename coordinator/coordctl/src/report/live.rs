@@ -89,7 +89,7 @@ impl Figures for LiveFigures {
                     t.coopt.insert(r.job_id, c);
                 }
                 // The live maps are over the paper's two-sensor grid.
-                Ok(JobOutput::Noop) | Ok(JobOutput::GeneralSweep(_)) | Ok(JobOutput::GeneralTraining(_)) => {}
+                Ok(JobOutput::Noop) | Ok(JobOutput::GeneralSweep(_)) | Ok(JobOutput::GeneralTraining(_)) | Ok(JobOutput::GeneralCoopt(_)) => {}
                 Err(_) => t.unreadable += 1,
             }
         }

@@ -124,6 +124,39 @@ fn ablation(s: &mut String, r: &Report, a: &super::ablation::AblationReport) {
     }
 }
 
+/// A co-optimization section: variants, tests, DTW trends and figures (`{prefix}_solved`,
+/// `{prefix}_dtw`) for `k` environments.
+fn coopt(s: &mut String, r: &Report, c: &super::analysis::CooptReport, k: usize, prefix: &str) {
+    let all = if k == 4 { "all four".to_string() } else { format!("all {k}") };
+    let _ = writeln!(s, "| variant | runs | solved {all} | evaluations to success (mean, 95% CI) |\n|---|---|---|---|");
+    for (name, v) in &c.variants {
+        let ci = v.evals_to_success.map(|m| format!("{:.1} [{:.1}, {:.1}]", m.mean, m.lo, m.hi)).unwrap_or_default();
+        let _ = writeln!(s, "| {name} | {} | {} | {ci} |", v.runs, v.successes);
+    }
+    match &c.mannwhitney {
+        Some(m) => {
+            let _ = writeln!(s, "\nTwo-sided Mann–Whitney U test, coopt against baseline: U = {}, {} ({:?} method).\n", m.u, p_value(m.p), m.method);
+        }
+        None => {
+            let _ = writeln!(s, "\nThe Mann–Whitney test needs runs of both variants.\n");
+        }
+    }
+    for (name, m) in &c.homeostasis_tests {
+        let _ = writeln!(s, "Two-sided Mann–Whitney U test, {name}: U = {}, {} ({:?} method).\n", m.u, p_value(m.p), m.method);
+    }
+    for (name, t) in &c.dtw_trend {
+        let _ = writeln!(
+            s,
+            "DTW homeostasis score, {name}: {:.5} at the first best candidate, {:.5} at the end; against evaluations {}.\n",
+            t.first,
+            t.last,
+            corr(&t.r_vs_evaluations)
+        );
+    }
+    figure(s, r, &format!("{prefix}_solved"), "Mean environments solved against evaluations, 95% bands over seeds");
+    figure(s, r, &format!("{prefix}_dtw"), "Mean DTW score against evaluations, 95% bands over seeds");
+}
+
 fn cell(text: &str) -> String {
     text.replace('|', "\\|").replace('\n', " ")
 }
@@ -259,35 +292,12 @@ pub fn render(r: &Report) -> String {
         None => {
             let _ = writeln!(s, "No co-optimization results yet.\n");
         }
-        Some(c) => {
-            let _ = writeln!(s, "| variant | runs | solved all four | evaluations to success (mean, 95% CI) |\n|---|---|---|---|");
-            for (k, v) in &c.variants {
-                let ci = v.evals_to_success.map(|m| format!("{:.1} [{:.1}, {:.1}]", m.mean, m.lo, m.hi)).unwrap_or_default();
-                let _ = writeln!(s, "| {k} | {} | {} | {ci} |", v.runs, v.successes);
-            }
-            match &c.mannwhitney {
-                Some(m) => {
-                    let _ = writeln!(s, "\nTwo-sided Mann–Whitney U test, coopt against baseline: U = {}, {} ({:?} method).\n", m.u, p_value(m.p), m.method);
-                }
-                None => {
-                    let _ = writeln!(s, "\nThe Mann–Whitney test needs runs of both variants.\n");
-                }
-            }
-            for (k, m) in &c.homeostasis_tests {
-                let _ = writeln!(s, "Two-sided Mann–Whitney U test, {k}: U = {}, {} ({:?} method).\n", m.u, p_value(m.p), m.method);
-            }
-            for (k, t) in &c.dtw_trend {
-                let _ = writeln!(
-                    s,
-                    "DTW homeostasis score, {k}: {:.5} at the first best candidate, {:.5} at the end; against evaluations {}.\n",
-                    t.first,
-                    t.last,
-                    corr(&t.r_vs_evaluations)
-                );
-            }
-            figure(&mut s, r, "coopt_solved", "Mean environments solved against evaluations, 95% bands over seeds");
-            figure(&mut s, r, "coopt_dtw", "Mean DTW score against evaluations, 95% bands over seeds");
-        }
+        Some(c) => coopt(&mut s, r, c, 4, "coopt"),
+    }
+    for (i, g) in r.general_coopt.iter().enumerate() {
+        let _ = writeln!(s, "## Co-optimization of other bodies and worlds {}: {} sensors, {} environments\n", i + 1, g.sensors, g.environments);
+        let _ = writeln!(s, "Wiring {}; genomes are the body's {} coordinates and the {} weights (the weights only for the baseline).\n", g.wiring.join(", "), 2 * g.sensors, g.wiring.len());
+        coopt(&mut s, r, &g.report, g.environments, &format!("general_coopt_{}", i + 1));
     }
 
     reproduction(&mut s, &r.reproduction);

@@ -24,6 +24,8 @@ pub enum What {
     GeneralSweep,
     /// Per-run training results under the general model.
     GeneralTraining,
+    /// Per-run co-optimization results under the general model.
+    GeneralCoopt,
 }
 
 impl What {
@@ -32,7 +34,7 @@ impl What {
         match self {
             What::Sweep | What::GeneralSweep => Phase::Sweep,
             What::Training | What::GeneralTraining => Phase::Training,
-            What::Coopt | What::Dtw => Phase::Coopt,
+            What::Coopt | What::Dtw | What::GeneralCoopt => Phase::Coopt,
         }
     }
 }
@@ -138,6 +140,18 @@ const GENERAL_TRAINING: [(&str, ColumnType); 10] = [
     ("best_weights", Text),
 ];
 
+/// A general co-optimization run; `best_genome` joined by `,` (the body's `2N`
+/// coordinates, then the weights; the weights only for `baseline`).
+const GENERAL_COOPT: [(&str, ColumnType); 7] = [
+    ("variant", Text),
+    ("seed", Int),
+    ("environments", Int),
+    ("evaluations", Int),
+    ("evals_to_success", Int),
+    ("censored", Bool),
+    ("best_genome", Text),
+];
+
 const DTW: [(&str, ColumnType); 4] = [("variant", Text), ("seed", Int), ("evaluation", Int), ("score", Float)];
 
 fn provenance(r: &ResultRecord) -> Vec<Value> {
@@ -171,6 +185,7 @@ pub fn table(what: What, records: &[ResultRecord], with_provenance: bool) -> any
         What::Dtw => [DTW.as_slice(), GENOME.as_slice()].concat(),
         What::GeneralSweep => GENERAL_SWEEP.to_vec(),
         What::GeneralTraining => GENERAL_TRAINING.to_vec(),
+        What::GeneralCoopt => GENERAL_COOPT.to_vec(),
     };
     if with_provenance {
         columns.extend(PROVENANCE);
@@ -264,7 +279,21 @@ pub fn table(what: What, records: &[ResultRecord], with_provenance: bool) -> any
                     json!(w.join(",")),
                 ]]
             }
-            // The paper's and the general model's results have their own tables.
+            (What::GeneralCoopt, JobOutput::GeneralCoopt(c)) => {
+                let g: Vec<String> = c.result.best_genome.iter().map(|v| v.to_string()).collect();
+                vec![vec![
+                    json!(c.variant.name()),
+                    json!(c.seed),
+                    json!(c.model.environments()),
+                    json!(c.result.evaluations),
+                    json!(c.result.evals_to_success),
+                    json!(c.result.censored),
+                    json!(g.join(",")),
+                ]]
+            }
+            // The paper's and the general model's results have their own tables (the DTW
+            // progression of general runs is in their stored results only).
+            (What::Coopt | What::Dtw, JobOutput::GeneralCoopt(_)) | (What::GeneralCoopt, JobOutput::Coopt(_)) => Vec::new(),
             (What::Sweep, JobOutput::GeneralSweep(_))
             | (What::GeneralSweep, JobOutput::Sweep(_))
             | (What::Training, JobOutput::GeneralTraining(_))

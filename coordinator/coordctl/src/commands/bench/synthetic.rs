@@ -90,7 +90,9 @@ pub fn result(identity: &str, spec_json: &str) -> anyhow::Result<(String, Vec<u8
             out.symmetric = partners.iter().filter_map(|&(symmetry, d)| Some(SymmetricDesign::new(symmetry, d, &grid.design(d).ok()?))).collect();
             JobOutput::Sweep(out)
         }
-        JobSpec::GeneralTraining { .. } => anyhow::bail!("the bookkeeping bench makes up training results for the paper's model only"),
+        JobSpec::GeneralTraining { .. } | JobSpec::GeneralCoopt { .. } => {
+            anyhow::bail!("the bookkeeping bench makes up training and co-optimization results for the paper's model only")
+        }
         JobSpec::GeneralSweep(spec) => {
             // Made-up overlap entries 0..K, through the job's own output.
             let k = spec.model.environments() as u64 + 1;
