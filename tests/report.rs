@@ -281,3 +281,130 @@ fn bench_pushes_a_real_campaign_through_a_coordinator_process_with_made_up_resul
     let again = coordctl(&["bench", "--campaign", quick.to_str().unwrap(), "--keep-db", db.to_str().unwrap()]);
     assert!(!again.status.success() && String::from_utf8_lossy(&again.stderr).contains("--keep-db"));
 }
+
+/// A campaign of another body and world, every phase: three sensors wired fully, three
+/// environments on a ring.
+const GENERAL_CAMPAIGN: &str = r#"
+name = "general"
+seed = 3
+[sim]
+steps = 1500
+[world]
+ring = { count = 3, radius = 3.0, first_angle = 0.5 }
+[body]
+sensors = 3
+wiring = "full"
+[sweep]
+sensor_points = 2
+weight_points = 5
+policies = 300
+designs = { start = 0, end = 16 }
+[training]
+methods = ["random_search", "de_rand_1_bin"]
+seeds = 2
+designs = [1, 6, 11]
+max_evals = 150
+[coopt]
+variants = ["coopt", "baseline"]
+seeds = 3
+max_evals = 60
+dtw_stride = 20
+baseline = [[0.5, 0.5], [0.5, 0.0], [0.5, -0.5]]
+"#;
+
+#[test]
+fn a_campaign_of_other_bodies_and_worlds_runs_every_phase_and_its_report_matches_the_export() {
+    let s = Scratch::new("general");
+    let campaign = s.write("general.toml", GENERAL_CAMPAIGN);
+    let out = s.path("run");
+    coordctl_ok(&["run", campaign.to_str().unwrap(), "--out", out.to_str().unwrap(), "--workers", "2", "--quiet"]);
+    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    let db = out.join("campaign.db");
+    let export = |what: &str| csv(&coordctl_ok(&["export", "--db", db.to_str().unwrap(), "--what", what, "--out", "-"]));
+
+    // The sweep: 16 designs of 3 sensors, g over 0..3, metrics and their correlation.
+    let sweep = export("general-sweep");
+    assert_eq!(sweep.len(), 16);
+    let g = &report["general"][0];
+    assert_eq!((g["sensors"].as_u64(), g["environments"].as_u64(), g["designs"].as_u64()), (Some(3), Some(3), Some(16)));
+    for r in &sweep {
+        let counts: Vec<u64> = r["g"].split(' ').map(|c| c.parse().unwrap()).collect();
+        assert_eq!(counts.len(), 4);
+        assert_eq!(counts.iter().sum::<u64>(), 300);
+        assert!(close(f(r, "m_l"), counts[3] as f64 / 300.0) || counts[3] == 0);
+        assert_eq!(r["sensors"].split(';').count(), 3);
+    }
+    let ml: Vec<f64> = sweep.iter().map(|r| f(r, "m_l")).collect();
+    let mci: Vec<f64> = sweep.iter().map(|r| f(r, "m_ci")).collect();
+    match stats::pearson(&ml, &mci) {
+        Some(c) => assert!(close(g["corr_ml_mci"]["r"].as_f64().unwrap(), c.r)),
+        None => assert!(g["corr_ml_mci"].is_null()),
+    }
+    let best = ml.iter().copied().fold(0.0, f64::max);
+    assert!(close(g["best_ml"]["m_l"].as_f64().unwrap(), best) || best == 0.0);
+
+    // Training: six weights per run, its runs counted per method.
+    let training = export("general-training");
+    assert_eq!(training.len(), 3 * 2 * 2);
+    assert!(training.iter().all(|r| r["best_weights"].split(' ').count() == 6 && r["environments"] == "3"));
+    let t = &report["general_training"][0]["methods"];
+    assert_eq!((t["random_search"]["runs"].as_u64(), t["de_rand_1_bin"]["runs"].as_u64()), (Some(6), Some(6)));
+    assert_eq!(t["random_search"]["designs"].as_u64(), Some(3), "joined to the same model's sweep");
+
+    // Co-optimization: the Mann-Whitney test recomputed from the export.
+    let coopt = export("general-coopt");
+    assert_eq!(coopt.len(), 6);
+    let sample = |v: &str| -> Vec<f64> {
+        coopt.iter().filter(|r| r["variant"] == v).map(|r| if r["evals_to_success"].is_empty() { f(r, "evaluations") } else { f(r, "evals_to_success") }).collect()
+    };
+    assert!(coopt.iter().all(|r| r["best_genome"].split(' ').count() == if r["variant"] == "baseline" { 6 } else { 12 }));
+    let c = &report["general_coopt"][0]["report"];
+    match stats::mann_whitney(&sample("coopt"), &sample("baseline")) {
+        Some(mw) => assert_eq!(c["mannwhitney"]["u"].as_f64().unwrap(), mw.u),
+        None => assert!(c["mannwhitney"].is_null()),
+    }
+    assert_eq!(c["variants"]["coopt"]["runs"].as_u64(), Some(3));
+    // The paper's tables hold none of it; every section and figure is in the report.
+    assert_eq!(export("sweep").len(), 0);
+    for section in ["Sweep of other bodies and worlds 1", "Training of other bodies and worlds 1", "Co-optimization of other bodies and worlds 1", "solved all 3"] {
+        assert!(md.contains(section), "{section}");
+    }
+    for name in ["general_1", "general_training_1_random_search", "general_coopt_1_solved", "general_coopt_1_dtw"] {
+        assert!(std::fs::metadata(out.join("figures").join(format!("{name}.png"))).map(|m| m.len() > 1000).unwrap_or(false), "{name}");
+        assert!(md.contains(&format!("figures/{name}.png")), "{name}");
+    }
+    for what in ["general-sweep", "general-training", "general-coopt"] {
+        parquet_reads_back_as_csv(&db, what, &s);
+    }
+}
+
+#[test]
+fn a_sweep_under_two_settings_reports_them_side_by_side() {
+    let s = Scratch::new("ablation");
+    let campaign = s.write(
+        "ablation.toml",
+        "name = \"ablation\"\n[sweep]\nsensor_points = 3\nweight_points = 7\ndesigns = [5, 75, 32, 48]\nsettings = [{ steps = 2000 }, { dt = 0.1, steps = 1000 }]\n",
+    );
+    let out = s.path("run");
+    coordctl_ok(&["run", campaign.to_str().unwrap(), "--out", out.to_str().unwrap(), "--workers", "2", "--quiet"]);
+    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    let a = &report["ablation"];
+    let settings = a["settings"].as_array().unwrap();
+    assert_eq!(settings.len(), 2);
+    assert_eq!((settings[0]["dt"].as_f64(), settings[0]["steps"].as_u64()), (Some(0.05), Some(2000)));
+    assert_eq!((settings[1]["dt"].as_f64(), settings[1]["steps"].as_u64()), (Some(0.1), Some(1000)));
+    assert!(settings.iter().all(|st| st["designs"].as_u64() == Some(4) && st["verdict"].as_str().unwrap().starts_with("not the paper's grids")));
+    assert_eq!(a["rows"].as_array().unwrap().len(), 4);
+    // The other sections use the first setting's sweep, and the export holds both.
+    assert_eq!(report["sweep"]["designs"].as_u64(), Some(4));
+    let db = out.join("campaign.db");
+    let rows = csv(&coordctl_ok(&["export", "--db", db.to_str().unwrap(), "--what", "sweep", "--out", "-"]));
+    assert_eq!(rows.len(), 8);
+    let mut settings: Vec<(String, String)> = rows.iter().map(|r| (r["dt"].clone(), r["steps"].clone())).collect();
+    settings.sort();
+    settings.dedup();
+    assert_eq!(settings, vec![("0.05".to_string(), "2000".to_string()), ("0.1".to_string(), "1000".to_string())]);
+    assert!(md.contains("Simulation settings side by side") && md.contains("figures/ablation_1.png"));
+}

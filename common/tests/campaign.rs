@@ -49,8 +49,8 @@ fn shipped_campaigns_expand_to_the_documented_jobs() {
 fn the_ablation_sweeps_one_sample_under_each_setting_naming_it_in_the_identity() {
     use goodbody_common::sim::SimParams;
     let a = parse(&read("ablation-prose.toml"), "ablation-prose.toml").unwrap();
-    // 144 designs in 37 orbits of the two symmetries, under four settings.
-    assert_eq!(count(&a, Phase::Sweep), 4 * 37);
+    // 144 designs in 37 orbits of the two symmetries, under seven settings.
+    assert_eq!(count(&a, Phase::Sweep), 7 * 37);
     let mut per_setting: Vec<(SimParams, usize, usize)> = Vec::new();
     for j in &a.jobs {
         let JobSpec::Sweep { params, symmetric, .. } = &j.spec else { panic!("{j:?}") };
@@ -65,14 +65,25 @@ fn the_ablation_sweeps_one_sample_under_each_setting_naming_it_in_the_identity()
     }
     per_setting.sort_by(|a, b| a.0.dt.total_cmp(&b.0.dt).then(a.0.steps.cmp(&b.0.steps)));
     let settings: Vec<(f64, u32, usize, usize)> = per_setting.iter().map(|(p, j, d)| (p.dt, p.steps, *j, *d)).collect();
-    assert_eq!(settings, vec![(0.05, 10_000, 37, 144), (0.1, 5_000, 37, 144), (0.1, 10_000, 37, 144), (0.1, 100_000, 37, 144)]);
+    assert_eq!(
+        settings,
+        vec![
+            (0.05, 10_000, 37, 144),
+            (0.05, 20_000, 37, 144),
+            (0.05, 40_000, 37, 144),
+            (0.05, 100_000, 37, 144),
+            (0.1, 5_000, 37, 144),
+            (0.1, 10_000, 37, 144),
+            (0.1, 100_000, 37, 144)
+        ]
+    );
     // The baseline and the code's best-M_L orbit are in the sample.
     let delivered = |j: &goodbody_common::campaign::JobDef| -> Vec<usize> {
         let JobSpec::Sweep { design, .. } = &j.spec else { return Vec::new() };
         std::iter::once(*design).chain(j.spec.sweep_partners().into_iter().map(|(_, m)| m)).collect()
     };
     for d in [6552, 648, 79, 161, 5839, 5921, 702] {
-        assert_eq!(a.jobs.iter().filter(|j| delivered(j).contains(&d)).count(), 4, "design {d}: once per setting");
+        assert_eq!(a.jobs.iter().filter(|j| delivered(j).contains(&d)).count(), 7, "design {d}: once per setting");
     }
     // Without the key, identities are as they always were.
     let plain = parse(&read("sweep.toml"), "sweep.toml").unwrap();
@@ -96,7 +107,8 @@ fn other_bodies_and_worlds_expand_to_general_sweeps_and_refuse_what_is_not_prove
     use goodbody_common::general::{full_wiring, CONTRALATERAL};
     let e = parse(&read("eight-environments.toml"), "eight-environments.toml").unwrap();
     assert_eq!(count(&e, Phase::Sweep), 625, "no symmetry: every design is its own job");
-    for j in &e.jobs {
+    assert_eq!((count(&e, Phase::Training), count(&e, Phase::Coopt)), (21 * 2 * 3, 20));
+    for j in e.jobs.iter().filter(|j| j.phase == Phase::Sweep) {
         let JobSpec::GeneralSweep(spec) = &j.spec else { panic!("{j:?}") };
         assert_eq!((spec.model.environments(), spec.model.sensors, spec.policies), (8, 2, 41 * 41));
         assert_eq!(spec.model.wiring, CONTRALATERAL);
@@ -107,7 +119,8 @@ fn other_bodies_and_worlds_expand_to_general_sweeps_and_refuse_what_is_not_prove
     }
     let t = parse(&read("three-sensors.toml"), "three-sensors.toml").unwrap();
     assert_eq!(count(&t, Phase::Sweep), 729);
-    let JobSpec::GeneralSweep(spec) = &t.jobs[0].spec else { panic!() };
+    assert_eq!((count(&t, Phase::Training), count(&t, Phase::Coopt)), (21 * 2 * 3, 20));
+    let Some(JobSpec::GeneralSweep(spec)) = t.jobs.iter().map(|j| &j.spec).find(|s| s.phase() == Phase::Sweep) else { panic!() };
     assert_eq!((spec.model.sensors, spec.model.weights(), spec.policies), (3, 6, 2000));
     assert_eq!(spec.model.wiring, full_wiring(3));
     // The paper's model written out in full is the paper's sweep, symmetries and all.

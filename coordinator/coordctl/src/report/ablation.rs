@@ -14,7 +14,7 @@ use goodbody_common::stats::{self, Correlation};
 use serde::Serialize;
 
 use super::analysis::{best_by, key, summary, DesignSummary};
-use super::reproduction::{PAPER_BASELINE_G, PAPER_BEST_ML};
+use super::reproduction::{PAPER_BASELINE_G, PAPER_BEST_MCI, PAPER_BEST_ML};
 
 /// One simulation setting's sweep.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -100,7 +100,7 @@ pub fn ablation(groups: &[(SimParams, Vec<SweepOutput>)]) -> Option<AblationRepo
     }
     let maps: Vec<BTreeMap<[u64; 4], &SweepOutput>> = groups.iter().map(|(_, v)| v.iter().map(|s| (key(s.l1, s.l2), s)).collect()).collect();
     let shared: Vec<&SweepOutput> = groups[0].1.iter().filter(|s| maps.iter().all(|m| m.contains_key(&key(s.l1, s.l2)))).collect();
-    let rows: Vec<AblationRow> = shared
+    let mut rows: Vec<AblationRow> = shared
         .iter()
         .map(|s| {
             let k = key(s.l1, s.l2);
@@ -113,6 +113,7 @@ pub fn ablation(groups: &[(SimParams, Vec<SweepOutput>)]) -> Option<AblationRepo
             }
         })
         .collect();
+    rows.sort_by_key(|r| r.design);
     let column = |i: usize, f: fn(&AblationRow) -> &Vec<f64>| -> Vec<f64> { rows.iter().map(|r| f(r)[i]).collect() };
     let settings = groups
         .iter()
@@ -138,7 +139,7 @@ pub fn ablation(groups: &[(SimParams, Vec<SweepOutput>)]) -> Option<AblationRepo
                 corr_ml_mci: stats::pearson(&x, &y),
                 ml_vs_first: stats::pearson(&column(0, |r| &r.m_l), &column(i, |r| &r.m_l)),
                 mci_vs_first: stats::pearson(&column(0, |r| &r.m_ci), &column(i, |r| &r.m_ci)),
-                verdict: verdict(best_ml.m_l, paper_grid),
+                verdict: verdict(best_ml.m_l, best_mci.m_ci, best_ml.m_l == best_mci.m_l && best_ml.m_ci == best_mci.m_ci, paper_grid),
             }
         })
         .collect();
@@ -146,11 +147,20 @@ pub fn ablation(groups: &[(SimParams, Vec<SweepOutput>)]) -> Option<AblationRepo
 }
 
 /// What a sample's best `M_L` says of the paper's: a best above it rules the setting out
-/// (a full sweep's best can only be higher); anything else leaves the question open.
-fn verdict(best_ml: f64, paper_grid: bool) -> String {
+/// (a full sweep's best can only be higher); anything else leaves the question open. The
+/// best `M_CI` and whether one design holds both bests (the paper's are two) follow.
+fn verdict(best_ml: f64, best_mci: f64, same_best: bool, paper_grid: bool) -> String {
     if !paper_grid {
         return "not the paper's grids: not compared".into();
     }
+    let rest = format!(
+        "; best M_CI {best_mci:.4} against the paper's {PAPER_BEST_MCI}, held by {} (the paper's: two different designs)",
+        if same_best { "the best-M_L design too" } else { "another design than the best M_L" }
+    );
+    format!("{}{rest}", ml_verdict(best_ml))
+}
+
+fn ml_verdict(best_ml: f64) -> String {
     if best_ml > PAPER_BEST_ML + 0.0005 {
         format!("ruled out: the sample's best M_L {best_ml:.4} already exceeds the paper's {PAPER_BEST_ML} (a full sweep can only find more)")
     } else if (best_ml - PAPER_BEST_ML).abs() <= 0.0005 {

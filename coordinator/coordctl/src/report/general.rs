@@ -71,6 +71,9 @@ pub struct GeneralSweepReport {
     pub cpu_seconds: f64,
     /// CPU-hours for every design of the grid at the measured mean per design.
     pub projected_cpu_hours: f64,
+    /// CPU-hours at the paper's grids (9 points per sensor coordinate, so `81^N` designs,
+    /// and 14,641 policies each), the measured cost per policy scaled linearly.
+    pub paper_scale_cpu_hours: f64,
     /// `(M_L, M_CI)` of every design, for the scatter.
     #[serde(skip)]
     pub points: Vec<(f64, f64)>,
@@ -143,6 +146,7 @@ pub fn reports(results: Vec<(GeneralSweepOutput, f64)>) -> Vec<GeneralSweepRepor
                 euler_steps: v.iter().map(|(s, _)| s.steps_executed).sum(),
                 cpu_seconds,
                 projected_cpu_hours: cpu_seconds / v.len() as f64 * grid_designs as f64 / 3600.0,
+                paper_scale_cpu_hours: cpu_seconds / (v.len() * first.policies) as f64 * 14_641.0 * 81f64.powi(model.sensors as i32) / 3600.0,
                 points: x.into_iter().zip(y).collect(),
             }
         })

@@ -46,7 +46,7 @@ fn general(s: &mut String, r: &Report, n: usize, g: &super::general::GeneralSwee
     );
     let _ = writeln!(
         s,
-        "{} of the grid's {} designs swept; {} of them have a policy solving all {} environments (mean M_L {:.4}). Correlation of M_L and M_CI over them: {}.\n",
+        "{} of the grid's {} designs swept; {} of them with a policy solving all {} environments (mean M_L {:.4}). Correlation of M_L and M_CI over them: {}.\n",
         g.designs,
         g.grid_designs,
         g.designs_solving_all,
@@ -64,11 +64,13 @@ fn general(s: &mut String, r: &Report, n: usize, g: &super::general::GeneralSwee
     let _ = writeln!(s, "\nPolicy–design pairs by environments solved: {}.\n", shares.join(", "));
     let _ = writeln!(
         s,
-        "Cost: {:.3e} Euler steps, {:.1} CPU-seconds ({:.2} per design); every design of the grid at that rate: {:.1} CPU-hours.\n",
+        "Cost: {:.3e} Euler steps, {:.1} CPU-seconds ({:.3} per design); every design of this grid at that rate: {:.3} CPU-hours; at the paper's grids ({} designs of 9 points per coordinate, 14,641 policies each, the cost per policy scaled linearly): {:.1} CPU-hours.\n",
         g.euler_steps as f64,
         g.cpu_seconds,
         g.cpu_seconds / g.designs as f64,
-        g.projected_cpu_hours
+        g.projected_cpu_hours,
+        81u64.pow(g.sensors as u32),
+        g.paper_scale_cpu_hours
     );
     figure(s, r, &format!("general_{n}"), &format!("M_L against M_CI, {} sensors and {} environments", g.sensors, g.environments));
 }

@@ -84,7 +84,7 @@ const PAPER_DESIGNS: usize = 6561;
 const PAPER_SEEDS: usize = 5;
 const PAPER_COOPT_RUNS: usize = 30;
 pub(crate) const PAPER_BEST_ML: f64 = 0.1206;
-const PAPER_BEST_MCI: f64 = 0.6479;
+pub(crate) const PAPER_BEST_MCI: f64 = 0.6479;
 pub(crate) const PAPER_BASELINE_G: [u64; 5] = [12811, 146, 336, 1322, 26];
 const NUMBER_TOLERANCE: f64 = 0.005;
 /// The four optimizers of the paper's training study.

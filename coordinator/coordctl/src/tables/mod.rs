@@ -79,7 +79,9 @@ const PROVENANCE: [(&str, ColumnType); 11] = [
     ("build", Text),
 ];
 
-const SWEEP: [(&str, ColumnType); 12] = [
+/// The sweep table: design.md's columns, then the simulation setting (`dt`, `steps`), which
+/// tells apart the rows of one design swept under several settings (`[sweep] settings`).
+const SWEEP: [(&str, ColumnType); 14] = [
     ("design", Int),
     ("l1x", Float),
     ("l1y", Float),
@@ -92,6 +94,8 @@ const SWEEP: [(&str, ColumnType); 12] = [
     ("g4", Int),
     ("m_l", Float),
     ("m_ci", Float),
+    ("dt", Float),
+    ("steps", Int),
 ];
 
 const TRAINING: [(&str, ColumnType); 9] = [
@@ -112,9 +116,9 @@ const GENOME: [(&str, ColumnType); 6] = [("l1x", Float), ("l1y", Float), ("l2x",
 
 const COOPT: [(&str, ColumnType); 5] = [("variant", Text), ("seed", Int), ("evaluations", Int), ("evals_to_success", Int), ("censored", Bool)];
 
-/// A general sweep's design: its sensors as `x,y` pairs joined by `;`, sensor 1 first;
-/// `g` as `g_0..g_K` joined by `,`.
-const GENERAL_SWEEP: [(&str, ColumnType); 9] = [
+/// A general sweep's design: its sensors as `x y` pairs joined by `;`, sensor 1 first;
+/// `g` as `g_0..g_K` joined by spaces (no commas: CSV cells stay unquoted).
+const GENERAL_SWEEP: [(&str, ColumnType); 10] = [
     ("design", Int),
     ("sensors", Text),
     ("environments", Int),
@@ -124,9 +128,10 @@ const GENERAL_SWEEP: [(&str, ColumnType); 9] = [
     ("m_l", Float),
     ("m_ci", Float),
     ("dt", Float),
+    ("steps", Int),
 ];
 
-/// A general training run; `best_weights` joined by `,`, one per synapse.
+/// A general training run; `best_weights` joined by spaces, one per synapse.
 const GENERAL_TRAINING: [(&str, ColumnType); 10] = [
     ("design", Int),
     ("sensors", Text),
@@ -140,7 +145,7 @@ const GENERAL_TRAINING: [(&str, ColumnType); 10] = [
     ("best_weights", Text),
 ];
 
-/// A general co-optimization run; `best_genome` joined by `,` (the body's `2N`
+/// A general co-optimization run; `best_genome` joined by spaces (the body's `2N`
 /// coordinates, then the weights; the weights only for `baseline`).
 const GENERAL_COOPT: [(&str, ColumnType); 7] = [
     ("variant", Text),
@@ -212,7 +217,7 @@ pub fn table(what: What, records: &[ResultRecord], with_provenance: bool) -> any
                 .map(|s| {
                     let mut v = vec![json!(s.design), json!(s.l1.x), json!(s.l1.y), json!(s.l2.x), json!(s.l2.y)];
                     v.extend(s.g.iter().map(|g| json!(g)));
-                    v.extend([json!(s.m_l), json!(s.m_ci)]);
+                    v.extend([json!(s.m_l), json!(s.m_ci), json!(s.params.dt), json!(s.params.steps)]);
                     v
                 })
                 .collect(),
@@ -249,7 +254,7 @@ pub fn table(what: What, records: &[ResultRecord], with_provenance: bool) -> any
                 })
                 .collect(),
             (What::GeneralSweep, JobOutput::GeneralSweep(s)) => {
-                let sensors: Vec<String> = s.sensors.iter().map(|[x, y]| format!("{x},{y}")).collect();
+                let sensors: Vec<String> = s.sensors.iter().map(|[x, y]| format!("{x} {y}")).collect();
                 let g: Vec<String> = s.g.iter().map(|g| g.to_string()).collect();
                 vec![vec![
                     json!(s.design),
@@ -257,14 +262,15 @@ pub fn table(what: What, records: &[ResultRecord], with_provenance: bool) -> any
                     json!(s.model.environments()),
                     json!(s.model.weights()),
                     json!(s.policies),
-                    json!(g.join(",")),
+                    json!(g.join(" ")),
                     json!(s.m_l),
                     json!(s.m_ci),
                     json!(s.params.dt),
+                    json!(s.params.steps),
                 ]]
             }
             (What::GeneralTraining, JobOutput::GeneralTraining(t)) => {
-                let sensors: Vec<String> = t.sensors.iter().map(|[x, y]| format!("{x},{y}")).collect();
+                let sensors: Vec<String> = t.sensors.iter().map(|[x, y]| format!("{x} {y}")).collect();
                 let w: Vec<String> = t.result.best_weights.iter().map(|w| w.to_string()).collect();
                 vec![vec![
                     json!(t.design),
@@ -276,7 +282,7 @@ pub fn table(what: What, records: &[ResultRecord], with_provenance: bool) -> any
                     json!(t.result.evals_to_success),
                     json!(t.result.censored),
                     json!(t.result.best_loss),
-                    json!(w.join(",")),
+                    json!(w.join(" ")),
                 ]]
             }
             (What::GeneralCoopt, JobOutput::GeneralCoopt(c)) => {
@@ -288,7 +294,7 @@ pub fn table(what: What, records: &[ResultRecord], with_provenance: bool) -> any
                     json!(c.result.evaluations),
                     json!(c.result.evals_to_success),
                     json!(c.result.censored),
-                    json!(g.join(",")),
+                    json!(g.join(" ")),
                 ]]
             }
             // The paper's and the general model's results have their own tables (the DTW
