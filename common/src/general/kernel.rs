@@ -57,28 +57,7 @@ pub fn simulate_batch(isa: Isa, model: &Model, design: &[Vec2], params: &SimPara
     }
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,fma")]
-unsafe fn run_avx512(job: &Job, lanes: usize, items: &[Trajectory], out: &mut [Outcome]) {
-    match lanes {
-        4 => run_lanes::<4>(job, items, out),
-        8 => run_lanes::<8>(job, items, out),
-        16 => run_lanes::<16>(job, items, out),
-        24 => run_lanes::<24>(job, items, out),
-        _ => run_lanes::<32>(job, items, out),
-    }
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-unsafe fn run_avx2(job: &Job, lanes: usize, items: &[Trajectory], out: &mut [Outcome]) {
-    match lanes {
-        4 => run_lanes::<4>(job, items, out),
-        8 => run_lanes::<8>(job, items, out),
-        12 => run_lanes::<12>(job, items, out),
-        _ => run_lanes::<16>(job, items, out),
-    }
-}
+crate::kernel::isa_builds!(Job, Trajectory, run_lanes, run_avx512, run_avx2);
 
 /// What every trajectory of a batch shares.
 struct Job {

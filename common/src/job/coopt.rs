@@ -143,6 +143,27 @@ pub struct CooptTracePoint {
     pub solved: u8,
 }
 
+impl CooptTracePoint {
+    /// The row of a best candidate at `evaluation` from its first `k` objectives (its
+    /// environments' scores; an objective after them is the homeostasis score).
+    pub(crate) fn of(evaluation: u64, objectives: &[f64], k: usize, success_radius: f64) -> Self {
+        let o = &objectives[..objectives.len().min(k)];
+        Self {
+            evaluation,
+            mean: o.iter().sum::<f64>() / o.len() as f64,
+            best: o.iter().copied().fold(f64::INFINITY, f64::min),
+            worst: o.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+            solved: o.iter().filter(|&&d| d < success_radius).count() as u8,
+        }
+    }
+}
+
+/// The DTW score of a genome scored before (a best candidate displaced and best again):
+/// DTW is a pure function of the genome, never run twice for one.
+pub(crate) fn known_dtw(scored: &[DtwPoint], genome: &[f64]) -> Option<f64> {
+    scored.iter().find(|p| p.genome.iter().map(|v| v.to_bits()).eq(genome.iter().map(|v| v.to_bits()))).map(|p| p.score)
+}
+
 /// The homeostasis score of one best candidate.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct DtwPoint {
@@ -258,14 +279,10 @@ impl CooptJob {
             if let Some((evaluation, g)) = self.pending_dtw() {
                 // A best candidate that was best before (and was displaced in between) has
                 // its score already: DTW is a pure function of the genome, never run twice.
-                let known = self.dtw.iter().find(|p| p.genome.iter().map(|v| v.to_bits()).eq(g.iter().map(|v| v.to_bits())));
-                let score = match known {
-                    Some(p) => p.score,
-                    None => {
-                        let (d, p) = self.spec.variant.decode(&g);
-                        design_dtw(&d, &p, &self.spec.params, self.spec.dtw_stride)
-                    }
-                };
+                let score = known_dtw(&self.dtw, &g).unwrap_or_else(|| {
+                    let (d, p) = self.spec.variant.decode(&g);
+                    design_dtw(&d, &p, &self.spec.params, self.spec.dtw_stride)
+                });
                 self.dtw.push(DtwPoint { evaluation, genome: g, score });
             }
             return self.is_done();
@@ -290,14 +307,7 @@ impl CooptJob {
         self.run.step(&mut f);
         if let Some((genome, fit)) = self.run.best() {
             // The four environments' scores (a fifth objective is the homeostasis score).
-            let o = &fit.orig[..fit.orig.len().min(4)];
-            self.trace.push(CooptTracePoint {
-                evaluation: self.run.evaluations(),
-                mean: o.iter().sum::<f64>() / o.len() as f64,
-                best: o.iter().copied().fold(f64::INFINITY, f64::min),
-                worst: o.iter().copied().fold(f64::NEG_INFINITY, f64::max),
-                solved: o.iter().filter(|&&d| d < params.success_radius).count() as u8,
-            });
+            self.trace.push(CooptTracePoint::of(self.run.evaluations(), &fit.orig, 4, params.success_radius));
             if self.bests.last().is_none_or(|(_, g)| g.as_slice() != genome) {
                 self.bests.push((self.run.evaluations(), genome.to_vec()));
             }

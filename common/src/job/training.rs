@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::SpecError;
 use crate::optim::{Budget, Method, SearchSpace, SingleOptions, SingleRun, StopReason};
 use crate::rng::Rng;
-use crate::sim::{Design, Policy, SimParams, Vec2, WEIGHT_LIMIT};
+use crate::sim::{Design, Outcome, Policy, SimParams, Vec2, WEIGHT_LIMIT};
 use crate::sweep::Engine;
 use super::scoring::{Ahead, Scoring};
 
@@ -81,30 +81,44 @@ pub struct TrainingResult {
     pub stop_reason: StopReason,
 }
 
+/// What a training run has recorded of its evaluations (shared with the general model's
+/// training, `job/general/training.rs`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-struct Progress {
-    evaluations: u64,
-    best_loss: f64,
-    evals_to_success: Option<u64>,
-    trace: Vec<TrainingTracePoint>,
+pub(crate) struct Progress {
+    pub(crate) evaluations: u64,
+    pub(crate) best_loss: f64,
+    pub(crate) evals_to_success: Option<u64>,
+    pub(crate) trace: Vec<TrainingTracePoint>,
 }
 
 impl Progress {
+    /// Nothing evaluated yet.
+    pub(crate) fn new() -> Self {
+        Self { evaluations: 0, best_loss: f64::INFINITY, evals_to_success: None, trace: Vec::new() }
+    }
+
+    /// Counts one evaluation of `outcomes` (one per environment) and returns its loss,
+    /// the sum of the scores: a new best loss joins the trace, the first candidate to
+    /// solve every environment is the success.
+    pub(crate) fn record(&mut self, outcomes: &[Outcome]) -> f64 {
+        let loss: f64 = outcomes.iter().map(|o| o.min_distance).sum();
+        let solved = outcomes.iter().filter(|o| o.success).count();
+        self.evaluations += 1;
+        if loss < self.best_loss {
+            self.best_loss = loss;
+            self.trace.push(TrainingTracePoint { evaluation: self.evaluations, best_loss: loss, solved: solved as u8 });
+        }
+        if solved == outcomes.len() && self.evals_to_success.is_none() {
+            self.evals_to_success = Some(self.evaluations);
+        }
+        loss
+    }
+
     /// The loss of a point: its scores computed ahead if there are, else scored now.
     fn objective<'a>(&'a mut self, spec: &'a TrainingSpec, scoring: Scoring, ahead: &'a mut Ahead) -> impl FnMut(&[f64]) -> f64 + 'a {
         move |x: &[f64]| {
             let outcomes = ahead.take(x).unwrap_or_else(|| scoring.score_one(&spec.design, policy(x), &spec.params));
-            let loss: f64 = outcomes.iter().map(|o| o.min_distance).sum();
-            let solved = outcomes.iter().filter(|o| o.success).count() as u8;
-            self.evaluations += 1;
-            if loss < self.best_loss {
-                self.best_loss = loss;
-                self.trace.push(TrainingTracePoint { evaluation: self.evaluations, best_loss: loss, solved });
-            }
-            if solved == 4 && self.evals_to_success.is_none() {
-                self.evals_to_success = Some(self.evaluations);
-            }
-            loss
+            self.record(&outcomes)
         }
     }
 }
@@ -157,7 +171,7 @@ impl TrainingJob {
     pub fn scored(spec: TrainingSpec, rng: Rng, scoring: Scoring) -> Result<Self, SpecError> {
         spec.validate()?;
         let space = SearchSpace::uniform_box(2, -WEIGHT_LIMIT, WEIGHT_LIMIT)?;
-        let mut progress = Progress { evaluations: 0, best_loss: f64::INFINITY, evals_to_success: None, trace: Vec::new() };
+        let mut progress = Progress::new();
         let options = SingleOptions { budget: spec.budget, ..SingleOptions::default() };
         let mut ahead = Ahead::default();
         let run = SingleRun::new(spec.method, space, options, rng, &mut progress.objective(&spec, scoring, &mut ahead))?;

@@ -210,32 +210,45 @@ pub fn score_policy(design: &Design, policy: &Policy, params: &SimParams, stop: 
     out
 }
 
+/// Defines a lane kernel's instruction-set builds: `$avx512` and `$avx2` run the generic
+/// `$run::<N>` at each lane width of [`Isa::lane_widths`], compiled for that instruction
+/// set (the paper kernel's and the general model's, `general/kernel.rs`, share it).
+///
+/// # Safety of the defined functions
+/// Callable only on a CPU with the instruction set (checked by `Isa::available`).
+macro_rules! isa_builds {
+    ($job:ty, $item:ty, $run:ident, $avx512:ident, $avx2:ident) => {
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx512f,fma")]
+        unsafe fn $avx512(job: &$job, lanes: usize, items: &[$item], out: &mut [Outcome]) {
+            match lanes {
+                4 => $run::<4>(job, items, out),
+                8 => $run::<8>(job, items, out),
+                16 => $run::<16>(job, items, out),
+                24 => $run::<24>(job, items, out),
+                _ => $run::<32>(job, items, out),
+            }
+        }
+
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx2,fma")]
+        unsafe fn $avx2(job: &$job, lanes: usize, items: &[$item], out: &mut [Outcome]) {
+            match lanes {
+                4 => $run::<4>(job, items, out),
+                8 => $run::<8>(job, items, out),
+                12 => $run::<12>(job, items, out),
+                _ => $run::<16>(job, items, out),
+            }
+        }
+    };
+}
+pub(crate) use isa_builds;
+
 // Each build runs the widths of `Isa::lane_widths`. Wide groups (16 or more lanes: two
 // or more AVX-512 registers, four AVX2 registers per value) give enough independent work
 // to hide the latency of the sine/cosine and the divisions; narrow ones keep a small
 // batch (the four trajectories of one evaluation) from stepping idle lanes.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,fma")]
-unsafe fn run_avx512(job: &Job, lanes: usize, items: &[Trajectory], out: &mut [Outcome]) {
-    match lanes {
-        4 => run_lanes::<4>(job, items, out),
-        8 => run_lanes::<8>(job, items, out),
-        16 => run_lanes::<16>(job, items, out),
-        24 => run_lanes::<24>(job, items, out),
-        _ => run_lanes::<32>(job, items, out),
-    }
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-unsafe fn run_avx2(job: &Job, lanes: usize, items: &[Trajectory], out: &mut [Outcome]) {
-    match lanes {
-        4 => run_lanes::<4>(job, items, out),
-        8 => run_lanes::<8>(job, items, out),
-        12 => run_lanes::<12>(job, items, out),
-        _ => run_lanes::<16>(job, items, out),
-    }
-}
+isa_builds!(Job, Trajectory, run_lanes, run_avx512, run_avx2);
 
 /// What every trajectory of a batch shares.
 struct Job {

@@ -13,7 +13,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::SpecError;
 use crate::general::kernel::{self as gkernel, Trajectory};
 use crate::general::{self, Model, MAX_SYNAPSES};
-use crate::job::coopt::{CooptResult, CooptTracePoint, DtwPoint, Variant};
+use crate::job::coopt::{known_dtw, CooptResult, CooptTracePoint, DtwPoint, Variant};
 use crate::kernel::Isa;
 use crate::optim::{BorgOptions, BorgRun, Budget, SearchSpace};
 use crate::rng::Rng;
@@ -126,14 +126,10 @@ impl GeneralCooptJob {
         let spec = &self.spec;
         if self.run.stopped().is_some() {
             if let Some((evaluation, g)) = self.pending_dtw() {
-                let known = self.dtw.iter().find(|p| p.genome.iter().map(|v| v.to_bits()).eq(g.iter().map(|v| v.to_bits())));
-                let score = match known {
-                    Some(p) => p.score,
-                    None => {
-                        let (body, w) = spec.decode(&g);
-                        general::design_dtw(&spec.model, &body, &w, &spec.params, spec.dtw_stride)
-                    }
-                };
+                let score = known_dtw(&self.dtw, &g).unwrap_or_else(|| {
+                    let (body, w) = spec.decode(&g);
+                    general::design_dtw(&spec.model, &body, &w, &spec.params, spec.dtw_stride)
+                });
                 self.dtw.push(DtwPoint { evaluation, genome: g, score });
             }
             return self.is_done();
@@ -157,14 +153,7 @@ impl GeneralCooptJob {
         };
         self.run.step(&mut f);
         if let Some((genome, fit)) = self.run.best() {
-            let o = &fit.orig[..fit.orig.len().min(k)];
-            self.trace.push(CooptTracePoint {
-                evaluation: self.run.evaluations(),
-                mean: o.iter().sum::<f64>() / o.len() as f64,
-                best: o.iter().copied().fold(f64::INFINITY, f64::min),
-                worst: o.iter().copied().fold(f64::NEG_INFINITY, f64::max),
-                solved: o.iter().filter(|&&d| d < spec.params.success_radius).count() as u8,
-            });
+            self.trace.push(CooptTracePoint::of(self.run.evaluations(), &fit.orig, k, spec.params.success_radius));
             if self.bests.last().is_none_or(|(_, g)| g.as_slice() != genome) {
                 self.bests.push((self.run.evaluations(), genome.to_vec()));
             }

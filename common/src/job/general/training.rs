@@ -14,7 +14,7 @@ use crate::error::SpecError;
 use crate::general::kernel::{self as gkernel, Trajectory};
 use crate::general::sweep as gsweep;
 use crate::general::{Model, MAX_SYNAPSES};
-use crate::job::training::TrainingTracePoint;
+use crate::job::training::{Progress, TrainingTracePoint};
 use crate::kernel::Isa;
 use crate::optim::{Budget, Method, SearchSpace, SingleOptions, SingleRun, StopReason};
 use crate::rng::Rng;
@@ -81,14 +81,6 @@ pub struct GeneralTrainingResult {
     pub stop_reason: StopReason,
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-struct Progress {
-    evaluations: u64,
-    best_loss: f64,
-    evals_to_success: Option<u64>,
-    trace: Vec<TrainingTracePoint>,
-}
-
 /// Scores one candidate in every environment (one kernel batch of `K` lanes).
 fn score(model: &Model, sensors: &[Vec2], params: &SimParams, x: &[f64]) -> Vec<Outcome> {
     let mut weights = [0.0; MAX_SYNAPSES];
@@ -99,24 +91,9 @@ fn score(model: &Model, sensors: &[Vec2], params: &SimParams, x: &[f64]) -> Vec<
     out
 }
 
-impl Progress {
-    fn objective<'a>(&'a mut self, spec: &'a GeneralTrainingSpec, sensors: &'a [Vec2]) -> impl FnMut(&[f64]) -> f64 + 'a {
-        let k = spec.model.environments();
-        move |x: &[f64]| {
-            let outcomes = score(&spec.model, sensors, &spec.params, x);
-            let loss: f64 = outcomes.iter().map(|o| o.min_distance).sum();
-            let solved = outcomes.iter().filter(|o| o.success).count() as u8;
-            self.evaluations += 1;
-            if loss < self.best_loss {
-                self.best_loss = loss;
-                self.trace.push(TrainingTracePoint { evaluation: self.evaluations, best_loss: loss, solved });
-            }
-            if solved as usize == k && self.evals_to_success.is_none() {
-                self.evals_to_success = Some(self.evaluations);
-            }
-            loss
-        }
-    }
+/// The objective of a run: one evaluation's `K` scores, recorded.
+fn objective<'a>(progress: &'a mut Progress, spec: &'a GeneralTrainingSpec, sensors: &'a [Vec2]) -> impl FnMut(&[f64]) -> f64 + 'a {
+    move |x: &[f64]| progress.record(&score(&spec.model, sensors, &spec.params, x))
 }
 
 /// A general training job in progress; serialisable after any step (its checkpoint).
@@ -134,9 +111,9 @@ impl GeneralTrainingJob {
         spec.validate()?;
         let sensors = spec.sensors()?;
         let space = SearchSpace::uniform_box(spec.model.weights(), -WEIGHT_LIMIT, WEIGHT_LIMIT)?;
-        let mut progress = Progress { evaluations: 0, best_loss: f64::INFINITY, evals_to_success: None, trace: Vec::new() };
+        let mut progress = Progress::new();
         let options = SingleOptions { budget: spec.budget, ..SingleOptions::default() };
-        let run = SingleRun::new(spec.method, space, options, rng, &mut progress.objective(&spec, &sensors))?;
+        let run = SingleRun::new(spec.method, space, options, rng, &mut objective(&mut progress, &spec, &sensors))?;
         let mut job = Self { spec, sensors, run, progress };
         job.check_goal();
         Ok(job)
@@ -152,7 +129,7 @@ impl GeneralTrainingJob {
     pub fn step(&mut self) -> bool {
         if self.run.stopped().is_none() {
             {
-                let mut f = self.progress.objective(&self.spec, &self.sensors);
+                let mut f = objective(&mut self.progress, &self.spec, &self.sensors);
                 self.run.step(&mut f);
             }
             self.check_goal();

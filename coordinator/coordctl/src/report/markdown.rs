@@ -215,7 +215,7 @@ pub fn render(r: &Report) -> String {
     let _ = writeln!(s, "## Exhaustive sweep (model.md §2)\n");
     match &r.sweep {
         None => {
-            let _ = writeln!(s, "No sweep results yet.\n");
+            let _ = writeln!(s, "{}", if r.general.is_empty() { "No sweep results yet.\n" } else { "No sweep of the paper's model: this campaign's sweep is in the sections of other bodies and worlds.\n" });
         }
         Some(sw) => {
             let _ = writeln!(
@@ -264,7 +264,7 @@ pub fn render(r: &Report) -> String {
 
     let _ = writeln!(s, "## Sample efficiency of training (model.md §4)\n");
     if r.training.is_empty() {
-        let _ = writeln!(s, "No training results yet.\n");
+        let _ = writeln!(s, "{}", if r.general_training.is_empty() { "No training results yet.\n" } else { "No training of the paper's model: this campaign's training is in the sections of other bodies and worlds.\n" });
     } else {
         let _ = writeln!(
             s,
@@ -292,7 +292,7 @@ pub fn render(r: &Report) -> String {
     let _ = writeln!(s, "## Co-optimization against the fixed baseline (model.md §5–6)\n");
     match &r.coopt {
         None => {
-            let _ = writeln!(s, "No co-optimization results yet.\n");
+            let _ = writeln!(s, "{}", if r.general_coopt.is_empty() { "No co-optimization results yet.\n" } else { "No co-optimization of the paper's model: this campaign's is in the sections of other bodies and worlds.\n" });
         }
         Some(c) => coopt(&mut s, r, c, 4, "coopt"),
     }
