@@ -62,6 +62,14 @@ fn main() {
             out.iter().map(|o| o.steps_executed as u64).sum()
         });
         assert_eq!(ps, gs, "the same trajectories take the same steps");
+        for &(width, _) in isa.lane_widths() {
+            let (w, s) = time(runs, || {
+                let mut out = unset(items.len());
+                gkernel::simulate_batch_lanes(isa, width, &paper, &[design.l1, design.l2], &p, Stop::Early, &items, &mut out);
+                out.iter().map(|o| o.steps_executed as u64).sum()
+            });
+            println!("isa={:<8} general kernel at {width} lanes: {:.2} ns/step", isa.name(), w * 1e9 / s as f64);
+        }
         println!(
             "isa={:<8} paper kernel {:.2} ns/step, general kernel {:.2} ns/step, ratio general/paper {:.3} ({} steps)",
             isa.name(),

@@ -35,6 +35,25 @@ pub struct Trajectory {
 /// If `out` is shorter than `items` or the design has more sensors than
 /// [`MAX_SENSORS`] (programming errors: specs are validated before they run).
 pub fn simulate_batch(isa: Isa, model: &Model, design: &[Vec2], params: &SimParams, stop: Stop, items: &[Trajectory], out: &mut [Outcome]) {
+    simulate_batch_lanes(isa, 0, model, design, params, stop, items, out)
+}
+
+/// The instruction set the general model's jobs run this kernel on: its AVX2 build where
+/// the CPU has AVX2, even on an AVX-512 CPU, where the AVX2 build measured 1.6–1.8× faster
+/// than the AVX-512 build (BENCHMARKS.md, issue 19; unlike the paper kernel, whose
+/// AVX-512 build is the fastest); else the best the CPU has. Every build gives the same bits.
+pub fn default_isa() -> Isa {
+    if Isa::Avx2.available() {
+        Isa::Avx2
+    } else {
+        Isa::detect()
+    }
+}
+
+/// [`simulate_batch`] with lane groups of `lanes` (0: chosen for the batch; a width the
+/// instruction set lacks is treated as 0). For measurements: every width gives the same bits.
+#[allow(clippy::too_many_arguments)]
+pub fn simulate_batch_lanes(isa: Isa, lanes: usize, model: &Model, design: &[Vec2], params: &SimParams, stop: Stop, items: &[Trajectory], out: &mut [Outcome]) {
     assert!(out.len() >= items.len(), "one outcome slot per trajectory");
     assert!(design.len() <= MAX_SENSORS && model.wiring.len() <= MAX_SYNAPSES);
     if stop == Stop::Never {
@@ -45,7 +64,7 @@ pub fn simulate_batch(isa: Isa, model: &Model, design: &[Vec2], params: &SimPara
     }
     let isa = if isa.available() { isa } else { Isa::detect() };
     let job = Job::new(model, design, params, stop);
-    let lanes = lane_group(isa, items.len());
+    let lanes = if isa.lane_widths().iter().any(|&(w, _)| w == lanes) { lanes } else { lane_group(isa, items.len()) };
     match isa {
         #[cfg(target_arch = "x86_64")]
         // SAFETY: the CPU supports AVX-512F (checked by `available`/`detect`).

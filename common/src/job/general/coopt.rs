@@ -14,7 +14,6 @@ use crate::error::SpecError;
 use crate::general::kernel::{self as gkernel, Trajectory};
 use crate::general::{self, Model, MAX_SYNAPSES};
 use crate::job::coopt::{known_dtw, CooptResult, CooptTracePoint, DtwPoint, Variant};
-use crate::kernel::Isa;
 use crate::optim::{BorgOptions, BorgRun, Budget, SearchSpace};
 use crate::rng::Rng;
 use crate::sim::{Design, Outcome, SimParams, Stop, Vec2, SENSOR_LIMIT, WEIGHT_LIMIT};
@@ -96,7 +95,7 @@ fn score(model: &Model, sensors: &[Vec2], w: &[f64], params: &SimParams) -> Vec<
     weights[..w.len()].copy_from_slice(w);
     let items: Vec<Trajectory> = model.starts.iter().map(|&start| Trajectory { weights, start }).collect();
     let mut out = vec![Outcome { min_distance: f64::INFINITY, success: false, steps_executed: 0 }; items.len()];
-    gkernel::simulate_batch(Isa::detect(), model, sensors, params, Stop::Exact, &items, &mut out);
+    gkernel::simulate_batch(gkernel::default_isa(), model, sensors, params, Stop::Exact, &items, &mut out);
     out
 }
 

@@ -6,9 +6,9 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::SpecError;
+use crate::general::kernel as gkernel;
 use crate::general::sweep as gsweep;
 use crate::general::{Model, MAX_SYNAPSES};
-use crate::kernel::Isa;
 use crate::sim::{SimParams, Vec2};
 use crate::sweep::{self, Grid};
 
@@ -84,7 +84,7 @@ impl GeneralSweepState {
             self.policies = gsweep::policies(&self.spec.grid, self.spec.model.weights(), self.spec.policies);
         }
         let end = (self.next + POLICIES_PER_STEP).min(self.spec.policies);
-        let (o, steps) = gsweep::overlap(Isa::detect(), &self.spec.model, &self.design, &self.spec.params, &self.policies[self.next..end]);
+        let (o, steps) = gsweep::overlap(gkernel::default_isa(), &self.spec.model, &self.design, &self.spec.params, &self.policies[self.next..end]);
         self.overlap.extend(o);
         self.steps_executed += steps;
         self.next = end;

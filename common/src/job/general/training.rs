@@ -15,7 +15,6 @@ use crate::general::kernel::{self as gkernel, Trajectory};
 use crate::general::sweep as gsweep;
 use crate::general::{Model, MAX_SYNAPSES};
 use crate::job::training::{Progress, TrainingTracePoint};
-use crate::kernel::Isa;
 use crate::optim::{Budget, Method, SearchSpace, SingleOptions, SingleRun, StopReason};
 use crate::rng::Rng;
 use crate::sim::{Outcome, SimParams, Stop, Vec2, WEIGHT_LIMIT};
@@ -87,7 +86,7 @@ fn score(model: &Model, sensors: &[Vec2], params: &SimParams, x: &[f64]) -> Vec<
     weights[..x.len()].copy_from_slice(x);
     let items: Vec<Trajectory> = model.starts.iter().map(|&start| Trajectory { weights, start }).collect();
     let mut out = vec![Outcome { min_distance: f64::INFINITY, success: false, steps_executed: 0 }; items.len()];
-    gkernel::simulate_batch(Isa::detect(), model, sensors, params, Stop::Exact, &items, &mut out);
+    gkernel::simulate_batch(gkernel::default_isa(), model, sensors, params, Stop::Exact, &items, &mut out);
     out
 }
 
