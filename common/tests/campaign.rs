@@ -49,8 +49,8 @@ fn shipped_campaigns_expand_to_the_documented_jobs() {
 fn the_ablation_sweeps_one_sample_under_each_setting_naming_it_in_the_identity() {
     use goodbody_common::sim::SimParams;
     let a = parse(&read("ablation-prose.toml"), "ablation-prose.toml").unwrap();
-    // 144 designs in 37 orbits of the two symmetries, under seven settings.
-    assert_eq!(count(&a, Phase::Sweep), 7 * 37);
+    // 144 designs in 37 orbits of the two symmetries, under ten settings.
+    assert_eq!(count(&a, Phase::Sweep), 10 * 37);
     let mut per_setting: Vec<(SimParams, usize, usize)> = Vec::new();
     for j in &a.jobs {
         let JobSpec::Sweep { params, symmetric, .. } = &j.spec else { panic!("{j:?}") };
@@ -69,6 +69,9 @@ fn the_ablation_sweeps_one_sample_under_each_setting_naming_it_in_the_identity()
         settings,
         vec![
             (0.05, 10_000, 37, 144),
+            (0.05, 12_000, 37, 144),
+            (0.05, 14_000, 37, 144),
+            (0.05, 16_000, 37, 144),
             (0.05, 20_000, 37, 144),
             (0.05, 40_000, 37, 144),
             (0.05, 100_000, 37, 144),
@@ -83,7 +86,7 @@ fn the_ablation_sweeps_one_sample_under_each_setting_naming_it_in_the_identity()
         std::iter::once(*design).chain(j.spec.sweep_partners().into_iter().map(|(_, m)| m)).collect()
     };
     for d in [6552, 648, 79, 161, 5839, 5921, 702] {
-        assert_eq!(a.jobs.iter().filter(|j| delivered(j).contains(&d)).count(), 7, "design {d}: once per setting");
+        assert_eq!(a.jobs.iter().filter(|j| delivered(j).contains(&d)).count(), 10, "design {d}: once per setting");
     }
     // Without the key, identities are as they always were.
     let plain = parse(&read("sweep.toml"), "sweep.toml").unwrap();

@@ -5,25 +5,25 @@
 //! dotted key, its line and column, and show the line ([`source`] finds them from the
 //! TOML parser's spans).
 
+mod model;
+mod phases;
 mod source;
+
+use phases::{coopt_jobs, sweep_jobs, training_jobs};
 
 use serde::Deserialize;
 
+pub use model::{BodySection, RingSection, StartSection, SynapseSection, WiringSection, WorldSection};
 pub use source::CampaignError;
 use source::Spans;
 
-use crate::job::coopt::{self, CooptSpec, Variant};
 use crate::attempt::RetryPolicy;
 use crate::error::SpecError;
 use crate::job::{JobSpec, Phase};
-use crate::optim::{Budget, Method};
+use crate::optim::Budget;
 use crate::names::Named;
-use crate::general::sweep as gsweep;
-use crate::general::{self, Model, Synapse, MAX_ENVIRONMENTS, MAX_SENSORS, MIN_SENSORS};
-use crate::job::{GeneralCooptSpec, GeneralSweepSpec, GeneralTrainingSpec};
-use crate::sim::{Preset, SimParams, State};
-use crate::sweep::{Grid, Symmetry};
-use crate::job::training::{self, TrainingSpec};
+use crate::sim::{Preset, SimParams};
+use crate::sweep::Grid;
 
 /// A list of seeds, written as a count (`seeds = 5` means 1..=5) or explicitly.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -70,77 +70,6 @@ pub struct SimSection {
     pub dt: Option<f64>,
     /// Euler steps (overrides the preset).
     pub steps: Option<u32>,
-}
-
-/// `[world]`: the environments (default: the paper's four, model.md §1). Either a
-/// `ring` or a list of `starts`.
-#[derive(Debug, Clone, PartialEq, Default, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct WorldSection {
-    /// `K` start positions on a ring about the light.
-    pub ring: Option<RingSection>,
-    /// Start states, one per environment.
-    pub starts: Option<Vec<StartSection>>,
-}
-
-/// `[world] ring = { count, radius, first_angle, heading }`: environment `k` (0-based)
-/// at angle `first_angle + 2πk/count` radians from +x, `radius` from the light.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct RingSection {
-    /// Environments `K` (1..=15).
-    pub count: usize,
-    /// Distance from the light (the paper's: 4).
-    pub radius: f64,
-    /// Angle of the first start, radians (default 0).
-    pub first_angle: Option<f64>,
-    /// Every start's heading, radians (default 0: facing +x, as the paper's).
-    pub heading: Option<f64>,
-}
-
-/// One start state of `[world] starts`.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct StartSection {
-    /// Position, x.
-    pub x: f64,
-    /// Position, y.
-    pub y: f64,
-    /// Heading, radians (default 0).
-    pub heading: Option<f64>,
-}
-
-/// `[body]`: the robot's sensors and their wiring (default: the paper's two,
-/// contralateral).
-#[derive(Debug, Clone, PartialEq, Default, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct BodySection {
-    /// Sensors per body, 2 to 4 (default 2).
-    pub sensors: Option<usize>,
-    /// `"contralateral"` (two sensors: the paper's), `"full"` (every sensor to both
-    /// motors, motor 1's synapses first), or a list of `{ sensor, motor }` (1-based), the
-    /// order of a policy's weights.
-    pub wiring: Option<WiringSection>,
-}
-
-/// How `[body] wiring` is written.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(untagged)]
-pub enum WiringSection {
-    /// A named wiring.
-    Named(String),
-    /// The synapses, in order.
-    List(Vec<SynapseSection>),
-}
-
-/// One synapse of `[body] wiring`, 1-based.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct SynapseSection {
-    /// The sensor, 1..=sensors.
-    pub sensor: usize,
-    /// The motor, 1 or 2.
-    pub motor: usize,
 }
 
 /// `[sweep]`: the exhaustive policy sweep, one job per design.
@@ -383,65 +312,6 @@ fn sim_params(sim: &SimSection, cx: &Ctx, table: &str, key: Option<&str>, what: 
     Ok(p)
 }
 
-/// The model of `[world]` and `[body]` (the paper's where they are left out).
-fn model(file: &CampaignFile, params: &SimParams, cx: &Ctx) -> Result<Model, CampaignError> {
-    let mut m = Model::paper(params);
-    if let Some(w) = &file.world {
-        m.starts = match (&w.ring, &w.starts) {
-            (Some(_), Some(_)) => return Err(cx.err(Some("world"), "starts", "give either a ring or a list of starts, not both")),
-            (None, None) => return Err(cx.err(None, "world", "needs a ring or a list of starts")),
-            (Some(r), None) => {
-                let finite = |v: f64| v.is_finite();
-                if r.count == 0 || r.count > MAX_ENVIRONMENTS {
-                    return Err(cx.err(Some("world"), "ring", format!("count must be between 1 and {MAX_ENVIRONMENTS}, got {}", r.count)));
-                }
-                if !(finite(r.radius) && r.radius > 0.0) {
-                    return Err(cx.err(Some("world"), "ring", format!("radius must be a finite number > 0, got {}", r.radius)));
-                }
-                let (first, heading) = (r.first_angle.unwrap_or(0.0), r.heading.unwrap_or(0.0));
-                if !(finite(first) && finite(heading)) {
-                    return Err(cx.err(Some("world"), "ring", "first_angle and heading must be finite numbers (radians)"));
-                }
-                general::ring(r.count, r.radius, first, heading)
-            }
-            (None, Some(list)) => list.iter().map(|st| State { x: st.x, y: st.y, a: st.heading.unwrap_or(0.0) }).collect(),
-        };
-    }
-    if let Some(b) = &file.body {
-        m.sensors = b.sensors.unwrap_or(2);
-        if !(MIN_SENSORS..=MAX_SENSORS).contains(&m.sensors) {
-            return Err(cx.err(Some("body"), "sensors", format!("must be between {MIN_SENSORS} and {MAX_SENSORS}, got {}", m.sensors)));
-        }
-        m.wiring = match &b.wiring {
-            None if m.sensors == 2 => general::CONTRALATERAL.to_vec(),
-            None => return Err(cx.err(None, "body", format!("needs a wiring for {} sensors: \"full\" or a list of {{ sensor, motor }}", m.sensors))),
-            Some(WiringSection::Named(n)) if n == "contralateral" => {
-                if m.sensors != 2 {
-                    return Err(cx.err(Some("body"), "wiring", "\"contralateral\" wires two sensors; use \"full\" or a list of { sensor, motor }"));
-                }
-                general::CONTRALATERAL.to_vec()
-            }
-            Some(WiringSection::Named(n)) if n == "full" => general::full_wiring(m.sensors),
-            Some(WiringSection::Named(n)) => return Err(cx.err(Some("body"), "wiring", format!("unknown wiring '{n}': \"contralateral\", \"full\" or a list of {{ sensor, motor }}"))),
-            Some(WiringSection::List(list)) => {
-                let mut w = Vec::new();
-                for (i, syn) in list.iter().enumerate() {
-                    if syn.sensor == 0 || syn.sensor > m.sensors || !(1..=2).contains(&syn.motor) {
-                        return Err(cx.err(Some("body"), "wiring", format!("synapse {} joins sensor {} to motor {}: sensors are 1..={}, motors 1 and 2", i + 1, syn.sensor, syn.motor, m.sensors)));
-                    }
-                    w.push(Synapse { sensor: (syn.sensor - 1) as u8, motor: (syn.motor - 1) as u8 });
-                }
-                w
-            }
-        };
-    }
-    m.validate().map_err(|e| match e {
-        SpecError::Invalid { name, reason } if name == "environments" => cx.err(None, "world", reason),
-        other => cx.err(None, "body", other.to_string()),
-    })?;
-    Ok(m)
-}
-
 fn grid(cx: &Ctx, table: &str, sensor_points: usize, weight_points: usize) -> Result<Grid, CampaignError> {
     let g = Grid { sensor_points, weight_points };
     g.validate().map_err(|e| {
@@ -510,7 +380,7 @@ fn build(file: &CampaignFile, cx: &Ctx) -> Result<Campaign, CampaignError> {
         return Err(cx.err(None, "name", "must be 1-100 characters of letters, digits, '-', '_' or '.'"));
     }
     let params = sim_params(&file.sim, cx, "sim", None, "")?;
-    let model = model(file, &params, cx)?;
+    let model = model::model(file, &params, cx)?;
     let mut jobs = Vec::new();
     let sweep_points = match &file.sweep {
         Some(s) => Some(sweep_jobs(s, params, &model, cx, &mut jobs)?),
@@ -553,181 +423,6 @@ fn build(file: &CampaignFile, cx: &Ctx) -> Result<Campaign, CampaignError> {
 fn job(cx: &Ctx, table: &str, identity: String, spec: JobSpec) -> Result<JobDef, CampaignError> {
     spec.validate().map_err(|e| cx.spec_err(table, e))?;
     Ok(JobDef { identity, phase: spec.phase(), spec })
-}
-
-/// The sweep's jobs: one per orbit of the symmetries on the design list. Returns the
-/// sensor grid's size (the training grid's default).
-fn sweep_jobs(s: &SweepSection, params: SimParams, model: &Model, cx: &Ctx, jobs: &mut Vec<JobDef>) -> Result<usize, CampaignError> {
-    let g = grid(cx, "sweep", s.sensor_points, s.weight_points)?;
-    let paper = model.is_paper(&params);
-    let list = designs(cx, "sweep", gsweep::designs(&g, model.sensors), &s.designs)?;
-    if !paper {
-        // The symmetries are proved for the paper's model alone (sim.rs, on
-        // `Design::mirror` and `Design::negate`): refused, not assumed, elsewhere.
-        for (key, asked) in [("mirror", s.mirror), ("negation", s.negation)] {
-            if asked == Some(true) {
-                return Err(cx.err(Some("sweep"), key, format!("the {key} symmetry is proved only for the paper's model (two contralateral sensors, its four environments); set {key} = false or leave it out")));
-            }
-        }
-        let count = s.policies.unwrap_or(gsweep::default_policies(&g));
-        gsweep::check_policies(&g, model.weights(), count).map_err(|e| cx.spec_err("sweep", e))?;
-    } else if s.policies.is_some_and(|p| p != g.policies()) {
-        return Err(cx.err(Some("sweep"), "policies", format!("two weights sweep the whole grid: {} policies", g.policies())));
-    }
-    let symmetries = if paper { Symmetry::group(s.mirror.unwrap_or(true), s.negation.unwrap_or(true)) } else { Vec::new() };
-    let first = jobs.len();
-    // The settings to sweep under, each with the part of the identity that names it.
-    let settings: Vec<(SimParams, String)> = match &s.settings {
-        None => vec![(params, String::new())],
-        Some(list) if list.is_empty() => return Err(cx.err(Some("sweep"), "settings", "is empty: leave it out to sweep under [sim]")),
-        Some(list) => {
-            let mut v: Vec<(SimParams, String)> = Vec::new();
-            for (i, entry) in list.iter().enumerate() {
-                let p = sim_params(entry, cx, "sweep", Some("settings"), &format!("entry {}: ", i + 1))?;
-                if v.iter().any(|(q, _)| *q == p) {
-                    return Err(cx.err(Some("sweep"), "settings", format!("entry {}: dt {} with {} steps is listed twice", i + 1, p.dt, p.steps)));
-                }
-                v.push((p, format!("dt{}n{}/", p.dt, p.steps)));
-            }
-            v
-        }
-    };
-    for (params, label) in &settings {
-        if paper {
-            sweep_setting(&g, &list, &symmetries, *params, label, cx, jobs)?;
-        } else {
-            let policies = s.policies.unwrap_or(gsweep::default_policies(&g));
-            let label = format!("{label}n{}k{}w{}/", model.sensors, model.environments(), model.weights());
-            for &d in &list {
-                let spec = JobSpec::GeneralSweep(GeneralSweepSpec { design: d, grid: g, params: *params, model: model.clone(), policies });
-                jobs.push(job(cx, "sweep", format!("sweep/s{}w{}/{label}design={d}", g.sensor_points, g.weight_points), spec)?);
-                if jobs.len() > MAX_JOBS {
-                    return Err(cx.whole(format!("expands to more than {MAX_JOBS} jobs")));
-                }
-            }
-        }
-    }
-    // Jobs are leased in submission order: scramble the designs (a fixed hash of the
-    // identity) so that a partly finished sweep is an even sample of the design space.
-    jobs[first..].sort_by_key(|j| crate::rng::stable_hash(j.identity.as_bytes()));
-    Ok(g.sensor_points)
-}
-
-/// The sweep's jobs under one setting of the simulation.
-fn sweep_setting(g: &Grid, list: &[usize], symmetries: &[Symmetry], params: SimParams, label: &str, cx: &Ctx, jobs: &mut Vec<JobDef>) -> Result<(), CampaignError> {
-    let g = *g;
-    for &d in list {
-        // The other designs of d's orbit that are on the list; the smallest design of
-        // the orbit on the list sweeps, and delivers the others.
-        let partners: Vec<(Symmetry, usize)> = g.orbit(d, symmetries).into_iter().filter(|(_, m)| list.binary_search(m).is_ok()).collect();
-        if partners.iter().any(|&(_, m)| m < d) {
-            continue; // delivered by the job of a smaller design of its orbit
-        }
-        let spec = JobSpec::Sweep { design: d, grid: g, params, symmetric: partners.into_iter().map(|(s, _)| s).collect() };
-        jobs.push(job(cx, "sweep", format!("sweep/s{}w{}/{label}design={d}", g.sensor_points, g.weight_points), spec)?);
-    }
-    Ok(())
-}
-
-/// The training jobs: design × method × seed.
-fn training_jobs(t: &TrainingSection, params: SimParams, model: &Model, sweep_points: Option<usize>, cx: &Ctx, jobs: &mut Vec<JobDef>) -> Result<(), CampaignError> {
-    if t.methods.is_empty() {
-        return Err(cx.err(Some("training"), "methods", "needs at least one method"));
-    }
-    let mut methods = Vec::new();
-    for m in &t.methods {
-        let method = Method::parse(m).map_err(|e| cx.err(Some("training"), "methods", e.to_string()))?;
-        if !method.is_single_objective() {
-            return Err(cx.err(Some("training"), "methods", format!("{method} is multi-objective; use [coopt]")));
-        }
-        methods.push(method);
-    }
-    let points = t.sensor_points.or(sweep_points).unwrap_or(Grid::paper().sensor_points);
-    let g = grid(cx, "training", points, 2)?;
-    let b = budget(cx, "training", t.max_steps, t.max_evals, Budget::default())?;
-    let seed_list = seeds(cx, "training", &t.seeds)?;
-    if !model.is_paper(&params) {
-        let label = format!("n{}k{}w{}/s{points}", model.sensors, model.environments(), model.weights());
-        for d in designs(cx, "training", gsweep::designs(&g, model.sensors), &t.designs)? {
-            for &method in &methods {
-                for &seed in &seed_list {
-                    let spec = GeneralTrainingSpec {
-                        model: model.clone(),
-                        design: d,
-                        sensor_points: points,
-                        method,
-                        budget: b,
-                        params,
-                        stop_at_success: t.stop_at_success.unwrap_or(true),
-                    };
-                    jobs.push(job(cx, "training", format!("training/{label}/design={d}/{method}/seed={seed}"), JobSpec::GeneralTraining { seed, spec })?);
-                    if jobs.len() > MAX_JOBS {
-                        return Err(cx.whole(format!("expands to more than {MAX_JOBS} jobs")));
-                    }
-                }
-            }
-        }
-        return Ok(());
-    }
-    for d in designs(cx, "training", g.designs(), &t.designs)? {
-        let design = g.design(d).expect("validated index");
-        for &method in &methods {
-            for &seed in &seed_list {
-                let spec = TrainingSpec { budget: b, params, stop_at_success: t.stop_at_success.unwrap_or(true), ..TrainingSpec::new(design, method) };
-                let identity = training::identity(&design, method, seed);
-                jobs.push(job(cx, "training", identity, JobSpec::Training { design_index: d, sensor_points: points, seed, spec })?);
-            }
-        }
-    }
-    Ok(())
-}
-
-/// The co-optimization jobs: variant × seed.
-fn coopt_jobs(c: &CooptSection, params: SimParams, model: &Model, cx: &Ctx, jobs: &mut Vec<JobDef>) -> Result<(), CampaignError> {
-    if c.variants.is_empty() {
-        return Err(cx.err(Some("coopt"), "variants", "needs at least one variant"));
-    }
-    let b = budget(cx, "coopt", None, c.max_evals, Budget::evals(500))?;
-    let seed_list = seeds(cx, "coopt", &c.seeds)?;
-    let paper = model.is_paper(&params);
-    if paper && c.baseline.is_some() {
-        return Err(cx.err(Some("coopt"), "baseline", "the paper's model co-optimizes against the paper's baseline body; a baseline is set only with [body] or [world]"));
-    }
-    for v in &c.variants {
-        let variant = Variant::parse(v).map_err(|e| cx.err(Some("coopt"), "variants", e.to_string()))?;
-        if !paper {
-            let label = format!("n{}k{}w{}", model.sensors, model.environments(), model.weights());
-            for &seed in &seed_list {
-                let mut spec = GeneralCooptSpec::new(model.clone(), variant);
-                if let Some(body) = &c.baseline {
-                    spec.baseline = body.clone();
-                } else if variant == Variant::Baseline && model.sensors != 2 {
-                    return Err(cx.err(Some("coopt"), "variants", format!("the baseline variant needs a fixed body of {} sensors: set [coopt] baseline = [[x, y], ...]", model.sensors)));
-                }
-                spec.params = params;
-                spec.borg.budget = b;
-                spec.borg.fix_transient_slot = c.fix_transient_slot.unwrap_or(false);
-                spec.dtw = c.dtw.unwrap_or(true);
-                spec.dtw_stride = c.dtw_stride.unwrap_or(1);
-                spec.validate().map_err(|e| match e {
-                    SpecError::Invalid { name, reason } if name == "baseline" || name == "dtw" => cx.err(Some("coopt"), &name, reason),
-                    other => cx.spec_err("coopt", other),
-                })?;
-                jobs.push(job(cx, "coopt", format!("coopt/{label}/{variant}/seed={seed}"), JobSpec::GeneralCoopt { seed, spec })?);
-            }
-            continue;
-        }
-        for &seed in &seed_list {
-            let mut spec = CooptSpec::new(variant);
-            spec.params = params;
-            spec.borg.budget = b;
-            spec.borg.fix_transient_slot = c.fix_transient_slot.unwrap_or(false);
-            spec.dtw = c.dtw.unwrap_or(true);
-            spec.dtw_stride = c.dtw_stride.unwrap_or(1);
-            jobs.push(job(cx, "coopt", coopt::identity(variant, seed), JobSpec::Coopt { seed, spec })?);
-        }
-    }
-    Ok(())
 }
 
 /// The noop jobs (load tests and fault fixtures).
