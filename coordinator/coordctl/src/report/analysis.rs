@@ -170,6 +170,32 @@ pub(super) fn best_by<'a>(sweeps: impl IntoIterator<Item = &'a SweepOutput>, f: 
     best
 }
 
+/// One method's training section from its runs — each `(design, evaluations to success
+/// or at the budget, censored)` — and the sweep's `(M_L, M_CI)` by design: the per-design
+/// mean over seeds correlated with each metric over the designs that have both.
+pub(crate) fn method_report<K: Ord + Clone>(runs: &[(K, f64, bool)], metrics: &BTreeMap<K, (f64, f64)>) -> MethodReport {
+    let mut per_design: BTreeMap<K, Vec<f64>> = BTreeMap::new();
+    for (k, evals, _) in runs {
+        per_design.entry(k.clone()).or_default().push(*evals);
+    }
+    let points: Vec<(f64, f64, f64)> = per_design
+        .iter()
+        .filter_map(|(k, v)| metrics.get(k).map(|(ml, mci)| (*ml, *mci, v.iter().sum::<f64>() / v.len() as f64)))
+        .collect();
+    let ml: Vec<f64> = points.iter().map(|p| p.0).collect();
+    let mci: Vec<f64> = points.iter().map(|p| p.1).collect();
+    let ev: Vec<f64> = points.iter().map(|p| p.2).collect();
+    MethodReport {
+        runs: runs.len(),
+        censored: runs.iter().filter(|r| r.2).count(),
+        designs: points.len(),
+        mean_evals_to_success: runs.iter().map(|r| r.1).sum::<f64>() / runs.len() as f64,
+        ml: stats::pearson(&ml, &ev),
+        mci: stats::pearson(&mci, &ev),
+        points,
+    }
+}
+
 /// Evaluations to success of a run, censored runs counted at their evaluations.
 pub fn evals_or_budget(evals_to_success: Option<u64>, evaluations: u64) -> f64 {
     evals_to_success.unwrap_or(evaluations) as f64

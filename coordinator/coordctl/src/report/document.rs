@@ -10,7 +10,7 @@ use goodbody_common::sim::Vec2;
 use goodbody_common::stats;
 use serde::Serialize;
 
-use super::analysis::{best_by, coopt_report, evals_or_budget, key, summary, Completeness, CooptReport, MethodReport, SweepReport};
+use super::analysis::{best_by, coopt_report, evals_or_budget, key, method_report, summary, Completeness, CooptReport, MethodReport, SweepReport};
 use super::ablation::{self, AblationReport};
 use super::general::{self, GeneralCooptReport, GeneralSweepReport, GeneralTrainingReport};
 use super::reproduction::{self, Reproduction};
@@ -127,31 +127,12 @@ pub fn analyze(records: &[ResultRecord], status: &StatusSummary) -> anyhow::Resu
     methods.sort();
     methods.dedup();
     for method in methods {
-        let runs: Vec<&TrainingOutput> = trainings.iter().filter(|t| t.method == method).collect();
-        let mut per_design: BTreeMap<[u64; 4], Vec<f64>> = BTreeMap::new();
-        for t in &runs {
-            per_design.entry(key(t.l1, t.l2)).or_default().push(evals_or_budget(t.result.evals_to_success, t.result.evaluations));
-        }
-        let points: Vec<(f64, f64, f64)> = per_design
+        let runs: Vec<([u64; 4], f64, bool)> = trainings
             .iter()
-            .filter_map(|(k, v)| metrics.get(k).map(|(ml, mci)| (*ml, *mci, v.iter().sum::<f64>() / v.len() as f64)))
+            .filter(|t| t.method == method)
+            .map(|t| (key(t.l1, t.l2), evals_or_budget(t.result.evals_to_success, t.result.evaluations), t.result.censored))
             .collect();
-        let all: Vec<f64> = runs.iter().map(|t| evals_or_budget(t.result.evals_to_success, t.result.evaluations)).collect();
-        let ml: Vec<f64> = points.iter().map(|p| p.0).collect();
-        let mci: Vec<f64> = points.iter().map(|p| p.1).collect();
-        let ev: Vec<f64> = points.iter().map(|p| p.2).collect();
-        training.insert(
-            method.name().to_string(),
-            MethodReport {
-                runs: runs.len(),
-                censored: runs.iter().filter(|t| t.result.censored).count(),
-                designs: points.len(),
-                mean_evals_to_success: all.iter().sum::<f64>() / all.len() as f64,
-                ml: stats::pearson(&ml, &ev),
-                mci: stats::pearson(&mci, &ev),
-                points,
-            },
-        );
+        training.insert(method.name().to_string(), method_report(&runs, &metrics));
     }
     if trainings.is_empty() && general_training.is_empty() {
         missing.push("no training results: the sample-efficiency section is left out".into());

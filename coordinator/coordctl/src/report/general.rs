@@ -9,7 +9,7 @@ use goodbody_common::job::{CooptOutput, GeneralCooptOutput, GeneralSweepOutput, 
 use goodbody_common::stats::{self, Correlation};
 use serde::Serialize;
 
-use super::analysis::{coopt_report, evals_or_budget, CooptReport, MethodReport};
+use super::analysis::{coopt_report, evals_or_budget, method_report, CooptReport, MethodReport};
 
 /// One design of a general sweep, as the report shows it.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -169,6 +169,11 @@ pub struct GeneralTrainingReport {
     pub methods: BTreeMap<String, MethodReport>,
 }
 
+/// A design's key: its sensors' coordinates, bit for bit.
+fn sensor_key(sensors: &[[f64; 2]]) -> Vec<u64> {
+    sensors.iter().flat_map(|[x, y]| [x.to_bits(), y.to_bits()]).collect()
+}
+
 /// The training sections, each joined to the sweep results of the same model and grid.
 pub fn training_reports(runs: &[GeneralTrainingOutput], sweeps: &[(GeneralSweepOutput, f64)]) -> Vec<GeneralTrainingReport> {
     let mut groups: Vec<((Model, usize), Vec<&GeneralTrainingOutput>)> = Vec::new();
@@ -183,46 +188,20 @@ pub fn training_reports(runs: &[GeneralTrainingOutput], sweeps: &[(GeneralSweepO
     groups
         .into_iter()
         .map(|((model, _), runs)| {
-            let metrics: BTreeMap<Vec<u64>, (f64, f64, usize)> = sweeps
-                .iter()
-                .filter(|(s, _)| s.model == model)
-                .map(|(s, _)| (s.sensors.iter().flat_map(|[x, y]| [x.to_bits(), y.to_bits()]).collect(), (s.m_l, s.m_ci, s.sensor_points)))
-                .collect();
+            let of_model = || sweeps.iter().filter(|(s, _)| s.model == model);
+            let metrics: BTreeMap<Vec<u64>, (f64, f64)> = of_model().map(|(s, _)| (sensor_key(&s.sensors), (s.m_l, s.m_ci))).collect();
+            let sensor_points = of_model().next().map_or(0, |(s, _)| s.sensor_points);
             let mut methods = BTreeMap::new();
             let mut names: Vec<_> = runs.iter().map(|t| t.method).collect();
             names.sort();
             names.dedup();
-            let mut sensor_points = 0;
             for method in names {
-                let of: Vec<&&GeneralTrainingOutput> = runs.iter().filter(|t| t.method == method).collect();
-                let mut per_design: BTreeMap<Vec<u64>, Vec<f64>> = BTreeMap::new();
-                for t in &of {
-                    let key: Vec<u64> = t.sensors.iter().flat_map(|[x, y]| [x.to_bits(), y.to_bits()]).collect();
-                    per_design.entry(key).or_default().push(evals_or_budget(t.result.evals_to_success, t.result.evaluations));
-                }
-                let points: Vec<(f64, f64, f64)> = per_design
+                let of: Vec<(Vec<u64>, f64, bool)> = runs
                     .iter()
-                    .filter_map(|(k, v)| metrics.get(k).map(|&(ml, mci, sp)| {
-                        sensor_points = sp;
-                        (ml, mci, v.iter().sum::<f64>() / v.len() as f64)
-                    }))
+                    .filter(|t| t.method == method)
+                    .map(|t| (sensor_key(&t.sensors), evals_or_budget(t.result.evals_to_success, t.result.evaluations), t.result.censored))
                     .collect();
-                let all: Vec<f64> = of.iter().map(|t| evals_or_budget(t.result.evals_to_success, t.result.evaluations)).collect();
-                let ml: Vec<f64> = points.iter().map(|p| p.0).collect();
-                let mci: Vec<f64> = points.iter().map(|p| p.1).collect();
-                let ev: Vec<f64> = points.iter().map(|p| p.2).collect();
-                methods.insert(
-                    method.name().to_string(),
-                    MethodReport {
-                        runs: of.len(),
-                        censored: of.iter().filter(|t| t.result.censored).count(),
-                        designs: points.len(),
-                        mean_evals_to_success: all.iter().sum::<f64>() / all.len() as f64,
-                        ml: stats::pearson(&ml, &ev),
-                        mci: stats::pearson(&mci, &ev),
-                        points,
-                    },
-                );
+                methods.insert(method.name().to_string(), method_report(&of, &metrics));
             }
             GeneralTrainingReport {
                 sensors: model.sensors,
