@@ -19,6 +19,8 @@ pub(super) fn sweep_jobs(s: &SweepSection, params: SimParams, model: &Model, cx:
     let g = grid(cx, "sweep", s.sensor_points, s.weight_points)?;
     let paper = model.is_paper(&params);
     let list = designs(cx, "sweep", gsweep::designs(&g, model.sensors), &s.designs)?;
+    // Policies per design of a general sweep (the paper's sweep takes the whole grid).
+    let policies = s.policies.unwrap_or(gsweep::default_policies(&g));
     if !paper {
         // The symmetries are proved for the paper's model alone (sim.rs, on
         // `Design::mirror` and `Design::negate`): refused, not assumed, elsewhere.
@@ -27,8 +29,7 @@ pub(super) fn sweep_jobs(s: &SweepSection, params: SimParams, model: &Model, cx:
                 return Err(cx.err(Some("sweep"), key, format!("the {key} symmetry is proved only for the paper's model (two contralateral sensors, its four environments); set {key} = false or leave it out")));
             }
         }
-        let count = s.policies.unwrap_or(gsweep::default_policies(&g));
-        gsweep::check_policies(&g, model.weights(), count).map_err(|e| cx.spec_err("sweep", e))?;
+        gsweep::check_policies(&g, model.weights(), policies).map_err(|e| cx.spec_err("sweep", e))?;
     } else if s.policies.is_some_and(|p| p != g.policies()) {
         return Err(cx.err(Some("sweep"), "policies", format!("two weights sweep the whole grid: {} policies", g.policies())));
     }
@@ -54,7 +55,6 @@ pub(super) fn sweep_jobs(s: &SweepSection, params: SimParams, model: &Model, cx:
         if paper {
             sweep_setting(&g, &list, &symmetries, *params, label, cx, jobs)?;
         } else {
-            let policies = s.policies.unwrap_or(gsweep::default_policies(&g));
             let label = format!("{label}n{}k{}w{}/", model.sensors, model.environments(), model.weights());
             for &d in &list {
                 let spec = JobSpec::GeneralSweep(GeneralSweepSpec { design: d, grid: g, params: *params, model: model.clone(), policies });

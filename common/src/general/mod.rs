@@ -18,7 +18,7 @@ pub mod sweep;
 use serde::{Deserialize, Serialize};
 
 use crate::error::SpecError;
-use crate::sim::{Outcome, SimParams, State, Stop, Vec2, SENSOR_LIMIT, WEIGHT_LIMIT};
+use crate::sim::{Outcome, SimParams, State, Stop, Vec2, SENSOR_LIMIT};
 use crate::trig;
 
 /// Fewest sensors a body has.
@@ -113,9 +113,9 @@ impl Model {
         Ok(())
     }
 
-    /// Checks a design (one offset per sensor, each coordinate in `[-0.5, 0.5]`) and a
-    /// policy (one weight per synapse, each in `[-1, 1]`) against the model.
-    pub fn check(&self, design: &[Vec2], weights: &[f64]) -> Result<(), SpecError> {
+    /// Checks a design against the model: one offset per sensor, each coordinate in
+    /// `[-0.5, 0.5]`.
+    pub fn check_design(&self, design: &[Vec2]) -> Result<(), SpecError> {
         if design.len() != self.sensors {
             return Err(SpecError::Invalid { name: "design".into(), reason: format!("has {} sensors, the model {}", design.len(), self.sensors) });
         }
@@ -124,14 +124,6 @@ impl Model {
                 if !(v.is_finite() && v.abs() <= SENSOR_LIMIT) {
                     return Err(SpecError::OutOfRange { name: format!("l{}.{axis}", i + 1), value: v, lo: -SENSOR_LIMIT, hi: SENSOR_LIMIT });
                 }
-            }
-        }
-        if weights.len() != self.weights() {
-            return Err(SpecError::Invalid { name: "weights".into(), reason: format!("has {} weights, the wiring {} synapses", weights.len(), self.weights()) });
-        }
-        for (i, &w) in weights.iter().enumerate() {
-            if !(w.is_finite() && w.abs() <= WEIGHT_LIMIT) {
-                return Err(SpecError::OutOfRange { name: format!("w{}", i + 1), value: w, lo: -WEIGHT_LIMIT, hi: WEIGHT_LIMIT });
             }
         }
         Ok(())

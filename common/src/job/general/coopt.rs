@@ -59,7 +59,7 @@ impl GeneralCooptSpec {
         }
         if self.variant == Variant::Baseline {
             let body: Vec<Vec2> = self.baseline.iter().map(|&[x, y]| Vec2::new(x, y)).collect();
-            self.model.check(&body, &vec![0.0; self.model.weights()]).map_err(|e| SpecError::Invalid { name: "baseline".into(), reason: format!("the baseline body: {e}") })?;
+            self.model.check_design(&body).map_err(|e| SpecError::Invalid { name: "baseline".into(), reason: format!("the baseline body: {e}") })?;
         }
         Ok(())
     }
