@@ -46,7 +46,6 @@ struct Figures {
     stale_refused: u32,
 }
 
-
 /// A fake worker speaking raw RPCs: takes noop leases and sits on them, or completes
 /// them twice.
 struct Fake {
@@ -63,18 +62,39 @@ impl Fake {
         let out = rt().block_on(async move {
             let mut c = WorkerClient::connect(url).await.ok()?;
             let w = c
-                .register(pb::RegisterRequest { protocol_version: goodbody_proto::PROTOCOL_VERSION, host: "fake".into(), pid: 1, threads: 1, ..Default::default() })
+                .register(pb::RegisterRequest {
+                    protocol_version: goodbody_proto::PROTOCOL_VERSION,
+                    host: "fake".into(),
+                    pid: 1,
+                    threads: 1,
+                    ..Default::default()
+                })
                 .await
                 .ok()?
                 .into_inner()
                 .worker_id;
-            let leases = c.acquire(pb::AcquireRequest { worker_id: w, max_leases: 1, remaining_seconds: 0 }).await.ok()?.into_inner().leases;
+            let leases = c
+                .acquire(pb::AcquireRequest {
+                    worker_id: w,
+                    max_leases: 1,
+                    remaining_seconds: 0,
+                })
+                .await
+                .ok()?
+                .into_inner()
+                .leases;
             let lease = leases.first()?.clone();
             if withhold {
                 return Some((w, Some((lease.lease_id, false))));
             }
             if !lease.spec_json.contains("\"noop\"") {
-                c.release(pb::ReleaseRequest { worker_id: w, lease_ids: vec![lease.lease_id], reason: pb::ReleaseReason::Shutdown as i32 }).await.ok()?;
+                c.release(pb::ReleaseRequest {
+                    worker_id: w,
+                    lease_ids: vec![lease.lease_id],
+                    reason: pb::ReleaseReason::Shutdown as i32,
+                })
+                .await
+                .ok()?;
                 return Some((w, None));
             }
             let req = pb::CompleteRequest {
@@ -86,7 +106,10 @@ impl Fake {
             };
             let first = c.complete(req.clone()).await.ok()?.into_inner();
             let second = c.complete(req).await.ok()?.into_inner();
-            assert!(!first.duplicate && second.duplicate, "the repeated completion is a harmless duplicate");
+            assert!(
+                !first.duplicate && second.duplicate,
+                "the repeated completion is a harmless duplicate"
+            );
             Some((w, Some((lease.lease_id, true))))
         });
         match out {
@@ -110,13 +133,18 @@ impl Fake {
                 let req = pb::CompleteRequest {
                     worker_id,
                     lease_id,
-                    result_json: serde_json::to_string(&goodbody_common::job::JobOutput::Noop).unwrap(),
+                    result_json: serde_json::to_string(&goodbody_common::job::JobOutput::Noop)
+                        .unwrap(),
                     blob: vec![],
                     provenance: None,
                 };
                 c.complete(req).await.err().map(|e| e.code())
             });
-            assert_eq!(code, Some(tonic::Code::FailedPrecondition), "a stale completion (lease {lease_id}) is refused");
+            assert_eq!(
+                code,
+                Some(tonic::Code::FailedPrecondition),
+                "a stale completion (lease {lease_id}) is refused"
+            );
             figures.stale_refused += 1;
         }
     }
@@ -134,11 +162,21 @@ fn chaos_loses_nothing_and_duplicates_nothing() {
     let mut workers: Vec<Child> = (0..4).map(|_| worker(&url, &[])).collect();
     let mut rng = Rng::seed(2026);
     let mut f = Figures::default();
-    let mut fake = Fake { url: url.clone(), withheld: Vec::new() };
+    let mut fake = Fake {
+        url: url.clone(),
+        withheld: Vec::new(),
+    };
     let start = Instant::now();
     let mut last_restart = Instant::now();
-    while f.worker_kills < 20 || f.coordinator_restarts < 3 || f.worker_terms < 3 || fake.withheld.len() < 4 {
-        assert!(start.elapsed() < Duration::from_secs(120), "the schedule took too long: {f:?}");
+    while f.worker_kills < 20
+        || f.coordinator_restarts < 3
+        || f.worker_terms < 3
+        || fake.withheld.len() < 4
+    {
+        assert!(
+            start.elapsed() < Duration::from_secs(120),
+            "the schedule took too long: {f:?}"
+        );
         std::thread::sleep(Duration::from_millis(150 + rng.below(350) as u64));
         if last_restart.elapsed() > Duration::from_secs(4) && f.coordinator_restarts < 3 {
             coord.kill9();
@@ -176,24 +214,50 @@ fn chaos_loses_nothing_and_duplicates_nothing() {
         assert!(wait_exit(w, Duration::from_secs(25)).success());
     }
     let st = status(&url);
-    println!("chaos figures: {f:?}; preemptions {}, expired leases {}, error attempts {}", st["preemptions"], st["expirations"], st["attempts"]);
+    println!(
+        "chaos figures: {f:?}; preemptions {}, expired leases {}, error attempts {}",
+        st["preemptions"], st["expirations"], st["attempts"]
+    );
     assert_eq!(st["jobs"]["done"].as_u64(), Some(JOBS), "every job done");
     assert_eq!(st["jobs"]["failed"], 0);
-    assert_eq!(st["attempts"], 0, "crashes and preemptions charge no error attempt");
-    assert!(f.stale_refused >= 4, "stale completions were injected and refused");
-    assert!(st["preemptions"].as_u64().unwrap() >= 1, "SIGTERMed workers' releases are counted as preemptions");
+    assert_eq!(
+        st["attempts"], 0,
+        "crashes and preemptions charge no error attempt"
+    );
+    assert!(
+        f.stale_refused >= 4,
+        "stale completions were injected and refused"
+    );
+    assert!(
+        st["preemptions"].as_u64().unwrap() >= 1,
+        "SIGTERMed workers' releases are counted as preemptions"
+    );
     drop(coord);
     let rows = rt().block_on(async {
-        let store = goodbody_coordinator::store::Store::open_existing(&db).await.unwrap();
+        let store = goodbody_coordinator::store::Store::open_existing(&db)
+            .await
+            .unwrap();
         let rows = store.export(None).await.unwrap();
-        assert_eq!(store.integrity_check().await.unwrap(), "ok", "SQLite integrity_check");
+        assert_eq!(
+            store.integrity_check().await.unwrap(),
+            "ok",
+            "SQLite integrity_check"
+        );
         rows
     });
     let mut ids: Vec<u64> = rows.iter().map(|r| r.job_id).collect();
     ids.sort();
     ids.dedup();
-    assert_eq!((rows.len() as u64, ids.len() as u64), (JOBS, JOBS), "exactly one result per job: none lost, none duplicated");
-    assert_eq!(export_all(&db), reference_export(&campaign, &s), "results identical to an undisturbed run");
+    assert_eq!(
+        (rows.len() as u64, ids.len() as u64),
+        (JOBS, JOBS),
+        "exactly one result per job: none lost, none duplicated"
+    );
+    assert_eq!(
+        export_all(&db),
+        reference_export(&campaign, &s),
+        "results identical to an undisturbed run"
+    );
     println!(
         "chaos: {} worker SIGKILLs, {} worker SIGTERMs, {} coordinator restarts, {} stale results refused, {} duplicates harmless, 0 lost, 0 duplicated",
         f.worker_kills, f.worker_terms, f.coordinator_restarts, f.stale_refused, f.duplicates_harmless

@@ -8,11 +8,18 @@ use std::time::Duration;
 use goodbody_tests::*;
 
 /// An environment a cluster user exports, pointing nowhere useful.
-const CLUSTER_ENV: [(&str, &str); 2] =
-    [("GOODBODY_COORDINATOR", "http://127.0.0.1:1"), ("GOODBODY_TOKEN_FILE", "/nonexistent/goodbody/token")];
+const CLUSTER_ENV: [(&str, &str); 2] = [
+    ("GOODBODY_COORDINATOR", "http://127.0.0.1:1"),
+    ("GOODBODY_TOKEN_FILE", "/nonexistent/goodbody/token"),
+];
 
 fn coordctl_env(args: &[&str]) -> std::process::Output {
-    Command::new(bin("coordctl")).args(args).envs(CLUSTER_ENV).env("GOODBODY_LOG", "warn").output().unwrap()
+    Command::new(bin("coordctl"))
+        .args(args)
+        .envs(CLUSTER_ENV)
+        .env("GOODBODY_LOG", "warn")
+        .output()
+        .unwrap()
 }
 
 fn ok(args: &[&str]) -> String {
@@ -31,25 +38,45 @@ fn every_db_subcommand_reads_the_file_whatever_goodbody_coordinator_says() {
     let campaign = s.write("c.toml", "name = \"e\"\n[noop]\ncount = 3\nmillis = 5\n");
     let out = s.path("out");
     let db = s.path("out/campaign.db");
-    let (c, o, d) = (campaign.to_str().unwrap(), out.to_str().unwrap(), db.to_str().unwrap());
+    let (c, o, d) = (
+        campaign.to_str().unwrap(),
+        out.to_str().unwrap(),
+        db.to_str().unwrap(),
+    );
     ok(&["run", c, "--out", o, "--workers", "1", "--quiet"]);
     let status = ok(&["status", "--db", d, "--json"]);
     assert!(status.contains("\"done\": 3"), "{status}");
     ok(&["status", "--db", d, "--by", "method"]);
     assert!(ok(&["export", "--db", d, "--what", "sweep", "--out", "-"]).starts_with("design,"));
-    ok(&["report", "--db", d, "--out", s.path("report").to_str().unwrap()]);
+    ok(&[
+        "report",
+        "--db",
+        d,
+        "--out",
+        s.path("report").to_str().unwrap(),
+    ]);
     assert!(s.path("report/report.md").exists());
     ok(&["submit", c, "--db", d]);
     ok(&["resubmit", "--db", d, "--failed", "--dry-run"]);
     ok(&["cancel", "--db", d, "--phase", "noop"]);
     ok(&["workers", "--db", d]);
-    ok(&["backup", "--db", d, "--out", s.path("copy.db").to_str().unwrap()]);
+    ok(&[
+        "backup",
+        "--db",
+        d,
+        "--out",
+        s.path("copy.db").to_str().unwrap(),
+    ]);
     ok(&["run", c, "--db", d, "--out", o, "--quiet"]);
 
     // Both as flags is still a contradiction, named as such.
     let both = coordctl_env(&["status", "--db", d, "--coordinator", "http://127.0.0.1:1"]);
     assert!(!both.status.success());
-    assert!(String::from_utf8_lossy(&both.stderr).contains("cannot be used with"), "{}", String::from_utf8_lossy(&both.stderr));
+    assert!(
+        String::from_utf8_lossy(&both.stderr).contains("cannot be used with"),
+        "{}",
+        String::from_utf8_lossy(&both.stderr)
+    );
 }
 
 #[test]
@@ -65,16 +92,31 @@ fn a_coordinator_flag_wins_over_the_environment_and_the_environment_is_the_defau
         .env("GOODBODY_COORDINATOR", CLUSTER_ENV[0].1)
         .output()
         .unwrap();
-    assert!(flag.status.success(), "{}", String::from_utf8_lossy(&flag.stderr));
+    assert!(
+        flag.status.success(),
+        "{}",
+        String::from_utf8_lossy(&flag.stderr)
+    );
     // With no flag, the environment is used.
-    let env = Command::new(bin("coordctl")).args(["status", "--json"]).env("GOODBODY_COORDINATOR", &url).output().unwrap();
-    assert!(env.status.success(), "{}", String::from_utf8_lossy(&env.stderr));
+    let env = Command::new(bin("coordctl"))
+        .args(["status", "--json"])
+        .env("GOODBODY_COORDINATOR", &url)
+        .output()
+        .unwrap();
+    assert!(
+        env.status.success(),
+        "{}",
+        String::from_utf8_lossy(&env.stderr)
+    );
     assert!(String::from_utf8_lossy(&env.stdout).contains("\"pending\": 2"));
 }
 
 fn assert_plain(log: &str, what: &str) {
     assert!(!log.is_empty(), "{what} logged nothing");
-    assert!(!log.contains('\u{1b}'), "{what}'s log, redirected to a file, has escape codes: {log:?}");
+    assert!(
+        !log.contains('\u{1b}'),
+        "{what}'s log, redirected to a file, has escape codes: {log:?}"
+    );
 }
 
 #[test]
@@ -83,18 +125,32 @@ fn logs_written_to_files_carry_no_colour_codes() {
     // The coordinator's log to a file, as a SLURM job's output is.
     let log = std::fs::File::create(s.path("coordinator.log")).unwrap();
     let mut coord = Command::new(bin("coordinator"))
-        .args(["--db", s.path("c.db").to_str().unwrap(), "--listen", "127.0.0.1:0"])
+        .args([
+            "--db",
+            s.path("c.db").to_str().unwrap(),
+            "--listen",
+            "127.0.0.1:0",
+        ])
         .env("GOODBODY_LOG", "info")
         .stdout(Stdio::null())
         .stderr(log)
         .spawn()
         .unwrap();
-    wait_for("the coordinator's first log line", Duration::from_secs(10), || {
-        std::fs::read_to_string(s.path("coordinator.log")).ok().filter(|l| l.contains("INFO"))
-    });
+    wait_for(
+        "the coordinator's first log line",
+        Duration::from_secs(10),
+        || {
+            std::fs::read_to_string(s.path("coordinator.log"))
+                .ok()
+                .filter(|l| l.contains("INFO"))
+        },
+    );
     signal(&coord, libc::SIGTERM);
     wait_exit(&mut coord, Duration::from_secs(10));
-    assert_plain(&std::fs::read_to_string(s.path("coordinator.log")).unwrap(), "coordinator");
+    assert_plain(
+        &std::fs::read_to_string(s.path("coordinator.log")).unwrap(),
+        "coordinator",
+    );
 
     // A worker that cannot reach its coordinator warns (and retries) into its file.
     let log = std::fs::File::create(s.path("worker.log")).unwrap();
@@ -106,25 +162,51 @@ fn logs_written_to_files_carry_no_colour_codes() {
         .stderr(log)
         .spawn()
         .unwrap();
-    wait_for("the worker's first log line", Duration::from_secs(10), || {
-        std::fs::read_to_string(s.path("worker.log")).ok().filter(|l| !l.is_empty())
-    });
+    wait_for(
+        "the worker's first log line",
+        Duration::from_secs(10),
+        || {
+            std::fs::read_to_string(s.path("worker.log"))
+                .ok()
+                .filter(|l| !l.is_empty())
+        },
+    );
     let _ = w.kill();
     let _ = w.wait();
-    assert_plain(&std::fs::read_to_string(s.path("worker.log")).unwrap(), "worker");
+    assert_plain(
+        &std::fs::read_to_string(s.path("worker.log")).unwrap(),
+        "worker",
+    );
 }
 
 #[test]
 fn a_campaign_type_error_names_the_dotted_key_line_and_column_and_shows_the_line() {
     let s = Scratch::new("campaign-error");
     let bad = s.write("bad.toml", "name = \"x\"\n[sim]\ndt = \"fast\"\n");
-    let out = Command::new(bin("coordctl")).args(["run", bad.to_str().unwrap(), "--out", s.path("o").to_str().unwrap()]).output().unwrap();
+    let out = Command::new(bin("coordctl"))
+        .args([
+            "run",
+            bad.to_str().unwrap(),
+            "--out",
+            s.path("o").to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("line 3, column 6: key 'sim.dt': invalid type: string \"fast\", expected f64"), "{err}");
-    assert!(err.contains("3 | dt = \"fast\"") && err.contains("^^^^^^"), "{err}");
+    assert!(
+        err.contains("line 3, column 6: key 'sim.dt': invalid type: string \"fast\", expected f64"),
+        "{err}"
+    );
+    assert!(
+        err.contains("3 | dt = \"fast\"") && err.contains("^^^^^^"),
+        "{err}"
+    );
     assert!(!err.contains("panicked"), "{err}");
-    assert!(!s.path("o/campaign.db").exists(), "nothing was created for a bad campaign");
+    assert!(
+        !s.path("o/campaign.db").exists(),
+        "nothing was created for a bad campaign"
+    );
 }
 
 #[test]
@@ -132,20 +214,66 @@ fn every_kind_of_malformed_campaign_is_refused_by_the_binary_with_key_line_and_c
     let s = Scratch::new("campaign-kinds");
     // (what is wrong, file, dotted key, "line L, column C")
     let cases = [
-        ("wrong type", "name = \"x\"\n[sim]\ndt = \"fast\"\n", "sim.dt", "line 3, column 6"),
-        ("unknown key in a known section", "name = \"x\"\n[sweep]\nsensor_points = 3\nweight_points = 5\ncolour = 1\n", "sweep.colour", "line 5, column 1"),
-        ("unknown section", "name = \"x\"\n[sweeps]\nsensor_points = 3\n", "sweeps", "line 2, column 2"),
-        ("missing required key", "name = \"x\"\n[sweep]\nsensor_points = 3\n", "sweep.weight_points", "line 2, column 1"),
-        ("out-of-range value", "name = \"x\"\n[sweep]\nsensor_points = 3\nweight_points = 1\n", "sweep.weight_points", "line 4, column 17"),
-        ("duplicate key", "name = \"x\"\n[sim]\ndt = 0.1\ndt = 0.2\n", "sim.dt", "line 4, column 1"),
-        ("invalid syntax", "name = \"x\"\n[sim]\ndt = 0.1.2\n", "sim.dt", "line 3, column 9"),
+        (
+            "wrong type",
+            "name = \"x\"\n[sim]\ndt = \"fast\"\n",
+            "sim.dt",
+            "line 3, column 6",
+        ),
+        (
+            "unknown key in a known section",
+            "name = \"x\"\n[sweep]\nsensor_points = 3\nweight_points = 5\ncolour = 1\n",
+            "sweep.colour",
+            "line 5, column 1",
+        ),
+        (
+            "unknown section",
+            "name = \"x\"\n[sweeps]\nsensor_points = 3\n",
+            "sweeps",
+            "line 2, column 2",
+        ),
+        (
+            "missing required key",
+            "name = \"x\"\n[sweep]\nsensor_points = 3\n",
+            "sweep.weight_points",
+            "line 2, column 1",
+        ),
+        (
+            "out-of-range value",
+            "name = \"x\"\n[sweep]\nsensor_points = 3\nweight_points = 1\n",
+            "sweep.weight_points",
+            "line 4, column 17",
+        ),
+        (
+            "duplicate key",
+            "name = \"x\"\n[sim]\ndt = 0.1\ndt = 0.2\n",
+            "sim.dt",
+            "line 4, column 1",
+        ),
+        (
+            "invalid syntax",
+            "name = \"x\"\n[sim]\ndt = 0.1.2\n",
+            "sim.dt",
+            "line 3, column 9",
+        ),
     ];
     for (i, (what, text, key, at)) in cases.iter().enumerate() {
         let file = s.write(&format!("bad{i}.toml"), text);
         let db = s.path(&format!("bad{i}.db"));
         for args in [
-            vec!["run", file.to_str().unwrap(), "--out", s.path(&format!("o{i}")).to_str().unwrap(), "--quiet"],
-            vec!["submit", file.to_str().unwrap(), "--db", db.to_str().unwrap()],
+            vec![
+                "run",
+                file.to_str().unwrap(),
+                "--out",
+                s.path(&format!("o{i}")).to_str().unwrap(),
+                "--quiet",
+            ],
+            vec![
+                "submit",
+                file.to_str().unwrap(),
+                "--db",
+                db.to_str().unwrap(),
+            ],
         ] {
             let out = Command::new(bin("coordctl")).args(&args).output().unwrap();
             let err = String::from_utf8_lossy(&out.stderr);
@@ -153,7 +281,10 @@ fn every_kind_of_malformed_campaign_is_refused_by_the_binary_with_key_line_and_c
             assert!(err.contains(&format!("{at}: key '{key}'")), "{what}: {err}");
             assert!(!err.contains("panicked"), "{what}: {err}");
         }
-        assert!(!db.exists(), "{what}: a refused campaign creates no database");
+        assert!(
+            !db.exists(),
+            "{what}: a refused campaign creates no database"
+        );
     }
 }
 
@@ -167,35 +298,82 @@ fn coordctl_alloc_refuses_bad_flags_by_name_and_an_unreachable_coordinator_is_tr
         all.extend_from_slice(args);
         let out = Command::new(bin("coordctl")).args(&all).output().unwrap();
         let err = String::from_utf8_lossy(&out.stderr);
-        assert!(!out.status.success() && err.contains(names), "coordctl {all:?} must be refused naming {names}: {err}");
+        assert!(
+            !out.status.success() && err.contains(names),
+            "coordctl {all:?} must be refused naming {names}: {err}"
+        );
         assert!(!err.contains("panicked"), "{err}");
     };
-    refused(&["--script", sc, "--poll-interval", "100ms"], "--poll-interval");
+    refused(
+        &["--script", sc, "--poll-interval", "100ms"],
+        "--poll-interval",
+    );
     refused(&["--script", sc, "--time", "1h"], "--time");
     refused(&["--script", sc, "--time", "0"], "0 minutes");
     refused(&["--script", sc, "--max-workers", "0"], "--max-workers");
     refused(&["--script", sc, "--array-size=-3"], "--array-size");
-    refused(&["--script", sc, "--cpus-per-task", "many"], "--cpus-per-task");
-    refused(&["--script", s.path("missing.sbatch").to_str().unwrap()], "--script");
+    refused(
+        &["--script", sc, "--cpus-per-task", "many"],
+        "--cpus-per-task",
+    );
+    refused(
+        &["--script", s.path("missing.sbatch").to_str().unwrap()],
+        "--script",
+    );
     refused(&["--script", sc, "--partition", "two words"], "--partition");
-    refused(&["--script", sc, "--token-file", s.path("no-token").to_str().unwrap()], "--token-file");
-    let out = Command::new(bin("coordctl")).args(["alloc", "--script", sc]).env_remove("GOODBODY_COORDINATOR").output().unwrap();
-    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("--coordinator"));
+    refused(
+        &[
+            "--script",
+            sc,
+            "--token-file",
+            s.path("no-token").to_str().unwrap(),
+        ],
+        "--token-file",
+    );
+    let out = Command::new(bin("coordctl"))
+        .args(["alloc", "--script", sc])
+        .env_remove("GOODBODY_COORDINATOR")
+        .output()
+        .unwrap();
+    assert!(
+        !out.status.success() && String::from_utf8_lossy(&out.stderr).contains("--coordinator")
+    );
     // A coordinator that is not there is "try later": still running after 2 s, and Ctrl-C
     // ends it cleanly (130) with its summary.
     let mut child = Command::new(bin("coordctl"))
-        .args(["alloc", "--coordinator", "http://127.0.0.1:1", "--script", sc, "--poll-interval", "1s", "--json"])
+        .args([
+            "alloc",
+            "--coordinator",
+            "http://127.0.0.1:1",
+            "--script",
+            sc,
+            "--poll-interval",
+            "1s",
+            "--json",
+        ])
         .env("GOODBODY_LOG", "warn")
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
     std::thread::sleep(Duration::from_secs(2));
-    assert!(child.try_wait().unwrap().is_none(), "an unreachable coordinator does not end the allocator");
+    assert!(
+        child.try_wait().unwrap().is_none(),
+        "an unreachable coordinator does not end the allocator"
+    );
     signal(&child, libc::SIGINT);
     let out = child.wait_with_output().unwrap();
-    assert_eq!(out.status.code(), Some(130), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(
+        out.status.code(),
+        Some(130),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let sum: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    assert_eq!((sum["ended"].as_str(), sum["submitted"].as_u64()), (Some("interrupted"), Some(0)), "{sum}");
+    assert_eq!(
+        (sum["ended"].as_str(), sum["submitted"].as_u64()),
+        (Some("interrupted"), Some(0)),
+        "{sum}"
+    );
     assert!(sum["retries"].as_u64().unwrap() >= 1, "{sum}");
 }

@@ -18,33 +18,75 @@ fn three_workers_complete_a_campaign_and_match_coordctl_run() {
     let campaign = s.write("small.toml", SMALL_CAMPAIGN);
     let db = s.path("c.db");
     let coord = Coordinator::start(&db, &[]);
-    let out = coordctl_ok(&["submit", campaign.to_str().unwrap(), "--coordinator", &coord.url(), "--json"]);
+    let out = coordctl_ok(&[
+        "submit",
+        campaign.to_str().unwrap(),
+        "--coordinator",
+        &coord.url(),
+        "--json",
+    ]);
     let sub: serde_json::Value = serde_json::from_str(&out).unwrap();
-    let total: u64 = sub["phases"].as_array().unwrap().iter().map(|p| p["total"].as_u64().unwrap()).sum();
+    let total: u64 = sub["phases"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["total"].as_u64().unwrap())
+        .sum();
     // Submitting again is a no-op.
-    let again: serde_json::Value =
-        serde_json::from_str(&coordctl_ok(&["submit", campaign.to_str().unwrap(), "--coordinator", &coord.url(), "--json"])).unwrap();
-    assert!(again["phases"].as_array().unwrap().iter().all(|p| p["added"] == 0));
-    let mut workers: Vec<_> = (0..3).map(|_| worker(&coord.url(), &["--exit-when-idle"])).collect();
+    let again: serde_json::Value = serde_json::from_str(&coordctl_ok(&[
+        "submit",
+        campaign.to_str().unwrap(),
+        "--coordinator",
+        &coord.url(),
+        "--json",
+    ]))
+    .unwrap();
+    assert!(again["phases"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .all(|p| p["added"] == 0));
+    let mut workers: Vec<_> = (0..3)
+        .map(|_| worker(&coord.url(), &["--exit-when-idle"]))
+        .collect();
     for w in workers.iter_mut() {
-        assert!(wait_exit(w, Duration::from_secs(120)).success(), "workers exit 0 when idle");
+        assert!(
+            wait_exit(w, Duration::from_secs(120)).success(),
+            "workers exit 0 when idle"
+        );
     }
     let st = done(&coord.url()).expect("all jobs finished");
     assert_eq!(st["jobs"]["done"].as_u64().unwrap(), total);
     assert_eq!(st["jobs"]["failed"], 0);
     let export = export_all(&db);
-    assert_eq!(export, reference_export(&campaign, &s), "three workers and coordctl run export the same results");
+    assert_eq!(
+        export,
+        reference_export(&campaign, &s),
+        "three workers and coordctl run export the same results"
+    );
 }
 
 #[test]
 fn a_sigkilled_worker_loses_its_lease_and_the_job_reruns_once() {
     let s = Scratch::new("kill-worker");
-    let campaign = s.write("c.toml", "name = \"kw\"\n[noop]\ncount = 3\nmillis = 2500\n[jobs]\nmax_attempts = 3\n");
+    let campaign = s.write(
+        "c.toml",
+        "name = \"kw\"\n[noop]\ncount = 3\nmillis = 2500\n[jobs]\nmax_attempts = 3\n",
+    );
     let db = s.path("c.db");
     let coord = Coordinator::start(&db, &[]);
-    coordctl_ok(&["submit", campaign.to_str().unwrap(), "--coordinator", &coord.url()]);
+    coordctl_ok(&[
+        "submit",
+        campaign.to_str().unwrap(),
+        "--coordinator",
+        &coord.url(),
+    ]);
     let mut victim = worker(&coord.url(), &[]);
-    wait_for("the victim to hold a lease", Duration::from_secs(20), || (status(&coord.url())["jobs"]["leased"] == 1).then_some(()));
+    wait_for(
+        "the victim to hold a lease",
+        Duration::from_secs(20),
+        || (status(&coord.url())["jobs"]["leased"] == 1).then_some(()),
+    );
     // Long enough for a heartbeat or two: that work is lost with the worker.
     std::thread::sleep(Duration::from_millis(1500));
     let _ = victim.kill(); // SIGKILL mid-job
@@ -53,16 +95,35 @@ fn a_sigkilled_worker_loses_its_lease_and_the_job_reruns_once() {
     assert!(wait_exit(&mut rescuer, Duration::from_secs(60)).success());
     let st = done(&coord.url()).expect("finished");
     assert_eq!(st["jobs"]["done"], 3);
-    assert_eq!(st["expirations"], 1, "exactly one lease expired: the killed worker's");
+    assert_eq!(
+        st["expirations"], 1,
+        "exactly one lease expired: the killed worker's"
+    );
     assert_eq!(st["attempts"], 0, "a lost lease is not an error attempt");
     let wasted = st["wasted_cpu_seconds"].as_f64().unwrap();
-    assert!(wasted > 0.3 && wasted < 3.0, "the work lost with the lease is accounted: {wasted} s");
-    let csv = coordctl_ok(&["export", "--db", db.to_str().unwrap(), "--what", "sweep", "--out", "-"]);
+    assert!(
+        wasted > 0.3 && wasted < 3.0,
+        "the work lost with the lease is accounted: {wasted} s"
+    );
+    let csv = coordctl_ok(&[
+        "export",
+        "--db",
+        db.to_str().unwrap(),
+        "--what",
+        "sweep",
+        "--out",
+        "-",
+    ]);
     assert_eq!(csv.lines().count(), 1, "noop jobs export no sweep rows");
     let store_rows = wait_for("export", Duration::from_secs(5), || {
-        let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
+        let rt = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+            .unwrap();
         rt.block_on(async {
-            let st = goodbody_coordinator::store::Store::open_existing(&db).await.ok()?;
+            let st = goodbody_coordinator::store::Store::open_existing(&db)
+                .await
+                .ok()?;
             st.export(None).await.ok()
         })
     });
@@ -78,10 +139,19 @@ fn a_sigkilled_coordinator_restarts_on_its_database_and_loses_nothing() {
     let db = s.path("c.db");
     let mut coord = Coordinator::start(&db, &[]);
     let addr = coord.addr.clone();
-    coordctl_ok(&["submit", campaign.to_str().unwrap(), "--coordinator", &coord.url()]);
+    coordctl_ok(&[
+        "submit",
+        campaign.to_str().unwrap(),
+        "--coordinator",
+        &coord.url(),
+    ]);
     let url = coord.url();
-    let mut workers: Vec<_> = (0..2).map(|_| worker(&url, &["--exit-when-idle"])).collect();
-    wait_for("some results", Duration::from_secs(60), || (status(&url)["jobs"]["done"].as_u64().unwrap() >= 3).then_some(()));
+    let mut workers: Vec<_> = (0..2)
+        .map(|_| worker(&url, &["--exit-when-idle"]))
+        .collect();
+    wait_for("some results", Duration::from_secs(60), || {
+        (status(&url)["jobs"]["done"].as_u64().unwrap() >= 3).then_some(())
+    });
     coord.kill9();
     std::thread::sleep(Duration::from_millis(1500));
     // Same address, so the workers re-attach by themselves.
@@ -92,7 +162,11 @@ fn a_sigkilled_coordinator_restarts_on_its_database_and_loses_nothing() {
     let st = done(&coord.url()).expect("finished after the restart");
     assert_eq!(st["jobs"]["failed"], 0);
     drop(coord);
-    assert_eq!(export_all(&db), reference_export(&campaign, &s), "no lost, duplicated or different results");
+    assert_eq!(
+        export_all(&db),
+        reference_export(&campaign, &s),
+        "no lost, duplicated or different results"
+    );
 }
 
 #[test]
@@ -101,15 +175,26 @@ fn sigterm_checkpoints_releases_and_the_job_resumes_bit_identically() {
     let campaign = s.write("long.toml", LONG_TRAINING);
     let db = s.path("c.db");
     let coord = Coordinator::start(&db, &[]);
-    coordctl_ok(&["submit", campaign.to_str().unwrap(), "--coordinator", &coord.url()]);
+    coordctl_ok(&[
+        "submit",
+        campaign.to_str().unwrap(),
+        "--coordinator",
+        &coord.url(),
+    ]);
     let mut first = worker(&coord.url(), &[]);
-    wait_for("the job to be leased", Duration::from_secs(20), || (status(&coord.url())["jobs"]["leased"] == 1).then_some(()));
+    wait_for("the job to be leased", Duration::from_secs(20), || {
+        (status(&coord.url())["jobs"]["leased"] == 1).then_some(())
+    });
     std::thread::sleep(Duration::from_millis(2500));
     let t = std::time::Instant::now();
     signal(&first, libc::SIGTERM);
     let code = wait_exit(&mut first, Duration::from_secs(30));
     assert!(code.success(), "SIGTERM: exit 0, got {code:?}");
-    assert!(t.elapsed() < Duration::from_secs(10), "prompt exit after SIGTERM: {:?}", t.elapsed());
+    assert!(
+        t.elapsed() < Duration::from_secs(10),
+        "prompt exit after SIGTERM: {:?}",
+        t.elapsed()
+    );
     let st = status(&coord.url());
     assert_eq!(st["jobs"]["pending"], 1, "the job went back to pending");
     assert_eq!(st["preemptions"], 1);
@@ -118,10 +203,17 @@ fn sigterm_checkpoints_releases_and_the_job_resumes_bit_identically() {
     assert!(wait_exit(&mut second, Duration::from_secs(120)).success());
     let mut log = String::new();
     std::io::Read::read_to_string(second.stderr.as_mut().unwrap(), &mut log).unwrap();
-    assert!(log.contains("resuming job from checkpoint"), "the second worker resumed from the checkpoint:\n{log}");
+    assert!(
+        log.contains("resuming job from checkpoint"),
+        "the second worker resumed from the checkpoint:\n{log}"
+    );
     assert_eq!(done(&coord.url()).unwrap()["jobs"]["done"], 1);
     drop(coord);
-    assert_eq!(export_all(&db), reference_export(&campaign, &s), "bit-identical to an uninterrupted run");
+    assert_eq!(
+        export_all(&db),
+        reference_export(&campaign, &s),
+        "bit-identical to an uninterrupted run"
+    );
 }
 
 #[test]
@@ -131,16 +223,31 @@ fn coordctl_run_is_interrupted_by_ctrl_c_and_resumes_without_redoing_finished_jo
     let out = s.path("run");
     let db = out.join("campaign.db");
     let mut run = std::process::Command::new(bin("coordctl"))
-        .args(["run", campaign.to_str().unwrap(), "--out", out.to_str().unwrap(), "--workers", "2", "--quiet"])
+        .args([
+            "run",
+            campaign.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--workers",
+            "2",
+            "--quiet",
+        ])
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::inherit())
         .spawn()
         .unwrap();
     let results = |db: &std::path::Path| -> Vec<(u64, String)> {
-        let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
+        let rt = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+            .unwrap();
         rt.block_on(async {
             match goodbody_coordinator::store::Store::open_existing(db).await {
-                Ok(st) => st.export(None).await.map(|v| v.into_iter().map(|r| (r.job_id, r.result_json)).collect()).unwrap_or_default(),
+                Ok(st) => st
+                    .export(None)
+                    .await
+                    .map(|v| v.into_iter().map(|r| (r.job_id, r.result_json)).collect())
+                    .unwrap_or_default(),
                 Err(_) => Vec::new(),
             }
         })
@@ -159,13 +266,30 @@ fn coordctl_run_is_interrupted_by_ctrl_c_and_resumes_without_redoing_finished_jo
     assert!(finished.len() < total_jobs, "interrupted before the end");
     let mut text = String::new();
     std::io::Read::read_to_string(run.stdout.as_mut().unwrap(), &mut text).unwrap();
-    assert!(text.contains("run the same command again to resume"), "{text}");
-    let again = coordctl_ok(&["run", campaign.to_str().unwrap(), "--out", out.to_str().unwrap(), "--workers", "2", "--quiet"]);
-    assert!(again.contains("(0 new)") && again.contains("finished"), "{again}");
+    assert!(
+        text.contains("run the same command again to resume"),
+        "{text}"
+    );
+    let again = coordctl_ok(&[
+        "run",
+        campaign.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--workers",
+        "2",
+        "--quiet",
+    ]);
+    assert!(
+        again.contains("(0 new)") && again.contains("finished"),
+        "{again}"
+    );
     let after = results(&db);
     assert_eq!(after.len(), total_jobs);
     for (id, json) in &finished {
-        let kept = after.iter().find(|(j, _)| j == id).expect("finished job still there");
+        let kept = after
+            .iter()
+            .find(|(j, _)| j == id)
+            .expect("finished job still there");
         assert_eq!(&kept.1, json, "job {id} was not redone");
     }
     assert_eq!(export_all(&db), reference_export(&campaign, &s));

@@ -7,7 +7,10 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
 fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("the tests crate sits in the repository").to_path_buf()
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("the tests crate sits in the repository")
+        .to_path_buf()
 }
 
 /// The document without its fenced blocks, and the fenced blocks.
@@ -32,7 +35,11 @@ fn split_fences(doc: &str) -> (String, Vec<String>) {
 
 /// The contents of every `code span` of a text.
 fn spans(text: &str) -> Vec<String> {
-    text.split('`').skip(1).step_by(2).map(str::to_string).collect()
+    text.split('`')
+        .skip(1)
+        .step_by(2)
+        .map(str::to_string)
+        .collect()
 }
 
 fn is_source(path: &str) -> bool {
@@ -42,7 +49,10 @@ fn is_source(path: &str) -> bool {
 /// Every source file under `root`, relative to it, skipping build output and `skip`.
 fn sources(root: &Path, skip: &[PathBuf]) -> Vec<String> {
     fn walk(dir: &Path, root: &Path, skip: &[PathBuf], out: &mut Vec<String>) {
-        let mut entries: Vec<_> = std::fs::read_dir(dir).unwrap().map(|e| e.unwrap().path()).collect();
+        let mut entries: Vec<_> = std::fs::read_dir(dir)
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .collect();
         entries.sort();
         for p in entries {
             let name = p.file_name().unwrap().to_string_lossy().to_string();
@@ -77,11 +87,21 @@ fn every_source_file_is_named_in_its_crates_section_and_every_named_file_exists(
         .filter_map(|s| {
             let (head, body) = s.split_once('\n')?;
             let root = spans(head).into_iter().find(|t| t.ends_with('/'))?;
-            repo.join(&root).join("Cargo.toml").exists().then(|| (root, body.split("\n## ").next().unwrap().to_string()))
+            repo.join(&root)
+                .join("Cargo.toml")
+                .exists()
+                .then(|| (root, body.split("\n## ").next().unwrap().to_string()))
         })
         .collect();
-    assert!(sections.len() >= 5, "the code map has a section per crate: found {:?}", sections.iter().map(|s| &s.0).collect::<Vec<_>>());
-    let roots: Vec<PathBuf> = sections.iter().map(|(r, _)| repo.join(r.trim_end_matches('/'))).collect();
+    assert!(
+        sections.len() >= 5,
+        "the code map has a section per crate: found {:?}",
+        sections.iter().map(|s| &s.0).collect::<Vec<_>>()
+    );
+    let roots: Vec<PathBuf> = sections
+        .iter()
+        .map(|(r, _)| repo.join(r.trim_end_matches('/')))
+        .collect();
     let mut unnamed = Vec::new();
     for (root, body) in &sections {
         let dir = repo.join(root.trim_end_matches('/'));
@@ -91,7 +111,10 @@ fn every_source_file_is_named_in_its_crates_section_and_every_named_file_exists(
         for f in &files {
             // Within a crate, `src/` is where sources live: the map names them from there.
             let rel = f.strip_prefix("src/").unwrap_or(f);
-            let all: Vec<String> = files.iter().map(|f| f.strip_prefix("src/").unwrap_or(f).to_string()).collect();
+            let all: Vec<String> = files
+                .iter()
+                .map(|f| f.strip_prefix("src/").unwrap_or(f).to_string())
+                .collect();
             if !named.iter().any(|s| names(rel, s, &all)) {
                 unnamed.push(format!("{root}{f}"));
             }
@@ -100,9 +123,20 @@ fn every_source_file_is_named_in_its_crates_section_and_every_named_file_exists(
     assert!(unnamed.is_empty(), "ARCHITECTURE.md's code map does not name these files (a bare name must be unique in its crate): {unnamed:#?}");
 
     let everything = sources(&repo, &[]);
-    let missing: BTreeSet<String> =
-        spans(&prose).into_iter().filter(|s| is_source(s) && !s.contains(' ') && !everything.iter().any(|f| f == s || f.ends_with(&format!("/{s}")))).collect();
-    assert!(missing.is_empty(), "ARCHITECTURE.md names files that do not exist: {missing:?}");
+    let missing: BTreeSet<String> = spans(&prose)
+        .into_iter()
+        .filter(|s| {
+            is_source(s)
+                && !s.contains(' ')
+                && !everything
+                    .iter()
+                    .any(|f| f == s || f.ends_with(&format!("/{s}")))
+        })
+        .collect();
+    assert!(
+        missing.is_empty(),
+        "ARCHITECTURE.md names files that do not exist: {missing:?}"
+    );
 }
 
 /// The workspace dependencies of one `Cargo.toml`: (normal, dev).
@@ -113,11 +147,18 @@ fn workspace_deps(manifest: &Path) -> (BTreeSet<String>, BTreeSet<String>) {
         if line.starts_with('[') {
             section = line.to_string();
         } else if let Some(rest) = line.strip_prefix("goodbody-") {
-            let name = rest.split(|c: char| c == '.' || c == ' ' || c == '=').next().unwrap().to_string();
+            let name = rest
+                .split(|c: char| c == '.' || c == ' ' || c == '=')
+                .next()
+                .unwrap()
+                .to_string();
             match section.as_str() {
                 "[dependencies]" => deps.insert(name),
                 "[dev-dependencies]" => dev.insert(name),
-                other => panic!("{}: a workspace crate in {other}, which this test does not read", manifest.display()),
+                other => panic!(
+                    "{}: a workspace crate in {other}, which this test does not read",
+                    manifest.display()
+                ),
             };
         }
     }
@@ -140,11 +181,23 @@ fn the_dependency_list_is_the_one_the_manifests_declare() {
     ]
     .into_iter()
     .collect();
-    let list = blocks.iter().find(|b| b.lines().any(|l| l.starts_with("coordctl ") && l.contains('→'))).expect("the dependency list");
+    let list = blocks
+        .iter()
+        .find(|b| {
+            b.lines()
+                .any(|l| l.starts_with("coordctl ") && l.contains('→'))
+        })
+        .expect("the dependency list");
     let mut documented = BTreeMap::new();
     for line in list.lines().filter(|l| !l.trim().is_empty()) {
-        let (from, to) = line.split_once('→').unwrap_or_else(|| panic!("not an arrow line: {line}"));
-        let to: BTreeSet<String> = to.split(',').map(|t| t.trim().to_string()).filter(|t| !t.is_empty()).collect();
+        let (from, to) = line
+            .split_once('→')
+            .unwrap_or_else(|| panic!("not an arrow line: {line}"));
+        let to: BTreeSet<String> = to
+            .split(',')
+            .map(|t| t.trim().to_string())
+            .filter(|t| !t.is_empty())
+            .collect();
         documented.insert(from.trim().to_string(), to);
     }
     let mut declared = BTreeMap::new();
@@ -154,11 +207,21 @@ fn the_dependency_list_is_the_one_the_manifests_declare() {
         declared.insert(name.to_string(), deps);
         dev_declared.extend(dev.into_iter().map(|d| (name.to_string(), d)));
     }
-    assert_eq!(documented, declared, "ARCHITECTURE.md's dependency list against the manifests");
+    assert_eq!(
+        documented, declared,
+        "ARCHITECTURE.md's dependency list against the manifests"
+    );
 
-    let line = prose.lines().find(|l| l.starts_with("Dev-dependencies:")).expect("the dev-dependencies line");
+    let line = prose
+        .lines()
+        .find(|l| l.starts_with("Dev-dependencies:"))
+        .expect("the dev-dependencies line");
     let (from, to) = line.split_once('→').unwrap();
     let to = spans(to).into_iter().next().unwrap();
-    let documented_dev: BTreeSet<(String, String)> = spans(from).into_iter().map(|f| (f, to.clone())).collect();
-    assert_eq!(documented_dev, dev_declared, "ARCHITECTURE.md's dev-dependencies against the manifests");
+    let documented_dev: BTreeSet<(String, String)> =
+        spans(from).into_iter().map(|f| (f, to.clone())).collect();
+    assert_eq!(
+        documented_dev, dev_declared,
+        "ARCHITECTURE.md's dev-dependencies against the manifests"
+    );
 }

@@ -18,22 +18,34 @@ const TOKEN: &str = "dash-secret-7f3a";
 
 /// A campaign with a job that fails (its error shown on the failures page) and work
 /// enough to watch the overview change.
-const CAMPAIGN: &str = "name = \"dash\"\nseed = 5\n[sim]\nsteps = 1500\n[noop]\ncount = 24\nmillis = 150\n\
+const CAMPAIGN: &str =
+    "name = \"dash\"\nseed = 5\n[sim]\nsteps = 1500\n[noop]\ncount = 24\nmillis = 150\n\
                         [sweep]\nsensor_points = 3\nweight_points = 5\ndesigns = [0, 13]\n";
-const FAILING: &str = "name = \"dash-fail\"\n[noop]\ncount = 1\nmillis = 10\nfail = true\n[jobs]\nmax_attempts = 1\n";
+const FAILING: &str =
+    "name = \"dash-fail\"\n[noop]\ncount = 1\nmillis = 10\nfail = true\n[jobs]\nmax_attempts = 1\n";
 
 fn free_port() -> String {
-    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().to_string()
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .to_string()
 }
 
 /// Text as the dashboard writes it into HTML.
 fn html_escape(s: &str) -> String {
-    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;").replace('\'', "&#39;")
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+        .replace('\'', "&#39;")
 }
 
 /// Waits until something answers HTTP on `addr`.
 fn wait_http(addr: &str) {
-    wait_for("the dashboard to answer", Duration::from_secs(30), || std::net::TcpStream::connect(addr).ok().map(|_| ()));
+    wait_for("the dashboard to answer", Duration::from_secs(30), || {
+        std::net::TcpStream::connect(addr).ok().map(|_| ())
+    });
 }
 
 #[test]
@@ -48,37 +60,94 @@ fn the_dashboard_needs_the_token_changes_nothing_and_shows_what_status_shows() {
     let url = coord.url();
     wait_http(&web);
     let campaign = s.write("dash.toml", CAMPAIGN);
-    let submitted: serde_json::Value =
-        serde_json::from_str(&coordctl_ok(&["submit", campaign.to_str().unwrap(), "--coordinator", &url, "--token-file", tok, "--json"])).unwrap();
-    let first: u64 = submitted["phases"].as_array().unwrap().iter().map(|p| p["total"].as_u64().unwrap()).sum();
+    let submitted: serde_json::Value = serde_json::from_str(&coordctl_ok(&[
+        "submit",
+        campaign.to_str().unwrap(),
+        "--coordinator",
+        &url,
+        "--token-file",
+        tok,
+        "--json",
+    ]))
+    .unwrap();
+    let first: u64 = submitted["phases"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["total"].as_u64().unwrap())
+        .sum();
     let failing = s.write("fail.toml", FAILING);
-    coordctl_ok(&["submit", failing.to_str().unwrap(), "--coordinator", &url, "--token-file", tok]);
+    coordctl_ok(&[
+        "submit",
+        failing.to_str().unwrap(),
+        "--coordinator",
+        &url,
+        "--token-file",
+        tok,
+    ]);
     // The failing campaign's one job comes after the first campaign's.
     let failed_job = (first + 1).to_string();
 
     // Without the token: pages send the browser to the login form, the API says 401.
     for path in ["/", "/workers", "/failures", "/jobs/1", "/workers?page=1"] {
         let a = get(&web, path, &[]);
-        assert_eq!((a.status, a.header("location")), (303, Some("/login")), "{path} without the token: {a:?}");
+        assert_eq!(
+            (a.status, a.header("location")),
+            (303, Some("/login")),
+            "{path} without the token: {a:?}"
+        );
     }
     let a = get(&web, "/api/status", &[]);
     assert_eq!(a.status, 401, "the API without the token");
-    assert!(!a.body.contains("\"jobs\""), "no data without the token: {}", a.body);
-    for bad in ["Bearer wrong-token", "Bearer ", "Basic ZGFzaDpzZWNyZXQ=", TOKEN] {
-        assert_eq!(get(&web, "/api/status", &[("Authorization", bad)]).status, 401, "authorization {bad:?} is refused");
+    assert!(
+        !a.body.contains("\"jobs\""),
+        "no data without the token: {}",
+        a.body
+    );
+    for bad in [
+        "Bearer wrong-token",
+        "Bearer ",
+        "Basic ZGFzaDpzZWNyZXQ=",
+        TOKEN,
+    ] {
+        assert_eq!(
+            get(&web, "/api/status", &[("Authorization", bad)]).status,
+            401,
+            "authorization {bad:?} is refused"
+        );
     }
-    assert_eq!(get(&web, "/", &[("Cookie", "goodbody_session=0123abcd")]).status, 303, "a made-up session is refused");
+    assert_eq!(
+        get(&web, "/", &[("Cookie", "goodbody_session=0123abcd")]).status,
+        303,
+        "a made-up session is refused"
+    );
     // The login form: a wrong token is refused and gets no cookie.
     let login = get(&web, "/login", &[]);
-    assert!(login.status == 200 && login.body.contains("type=\"password\""), "{login:?}");
+    assert!(
+        login.status == 200 && login.body.contains("type=\"password\""),
+        "{login:?}"
+    );
     let wrong = request(&web, "POST", "/login", &[], Some("token=not-it"));
     assert_eq!(wrong.status, 401);
-    assert!(wrong.header("set-cookie").is_none(), "no session for a wrong token");
+    assert!(
+        wrong.header("set-cookie").is_none(),
+        "no session for a wrong token"
+    );
     // The right token sets a session cookie: HttpOnly, SameSite=Strict, not the token.
     let ok = request(&web, "POST", "/login", &[], Some(&format!("token={TOKEN}")));
-    assert_eq!((ok.status, ok.header("location")), (303, Some("/")), "{ok:?}");
-    let set = ok.header("set-cookie").expect("a session cookie").to_string();
-    assert!(set.contains("HttpOnly") && set.contains("SameSite=Strict") && set.contains("Path=/"), "{set}");
+    assert_eq!(
+        (ok.status, ok.header("location")),
+        (303, Some("/")),
+        "{ok:?}"
+    );
+    let set = ok
+        .header("set-cookie")
+        .expect("a session cookie")
+        .to_string();
+    assert!(
+        set.contains("HttpOnly") && set.contains("SameSite=Strict") && set.contains("Path=/"),
+        "{set}"
+    );
     assert!(!set.contains(TOKEN), "the cookie is not the token: {set}");
     let session = set.split(';').next().unwrap().to_string();
     let browser = [("Cookie", session.as_str())];
@@ -89,29 +158,51 @@ fn the_dashboard_needs_the_token_changes_nothing_and_shows_what_status_shows() {
     let before = get(&web, "/", &browser);
     assert_eq!(before.status, 200, "{before:?}");
     assert_eq!(field(&before.body, "jobs.done").as_deref(), Some("0"));
-    assert_eq!(field(&before.body, "jobs.pending"), Some((first + 1).to_string()), "{:?}", fields(&before.body));
+    assert_eq!(
+        field(&before.body, "jobs.pending"),
+        Some((first + 1).to_string()),
+        "{:?}",
+        fields(&before.body)
+    );
 
     // Read-only: no method but GET reaches a page, with or without the token.
     for path in ["/", "/workers", "/failures", "/jobs/1", "/api/status"] {
         for method in ["POST", "PUT", "DELETE", "PATCH"] {
             let a = request(&web, method, path, &script, Some("state=cancelled"));
-            assert!(a.status == 405 || a.status == 404, "{method} {path} is refused: {a:?}");
+            assert!(
+                a.status == 405 || a.status == 404,
+                "{method} {path} is refused: {a:?}"
+            );
         }
     }
 
-    let mut workers: Vec<Child> = (0..2).map(|_| worker(&url, &["--token-file", tok, "--exit-when-idle"])).collect();
+    let mut workers: Vec<Child> = (0..2)
+        .map(|_| worker(&url, &["--token-file", tok, "--exit-when-idle"]))
+        .collect();
     // While it runs, the overview follows.
-    wait_for("the overview to show results", Duration::from_secs(60), || {
-        let page = get(&web, "/", &browser);
-        let done: u64 = field(&page.body, "jobs.done")?.parse().ok()?;
-        (done > 0).then_some(())
-    });
+    wait_for(
+        "the overview to show results",
+        Duration::from_secs(60),
+        || {
+            let page = get(&web, "/", &browser);
+            let done: u64 = field(&page.body, "jobs.done")?.parse().ok()?;
+            (done > 0).then_some(())
+        },
+    );
     for w in &mut workers {
         assert!(wait_exit(w, Duration::from_secs(60)).success());
     }
 
     // Once finished, the page and the API say what `coordctl status --json` says.
-    let st: serde_json::Value = serde_json::from_str(&coordctl_ok(&["status", "--coordinator", &url, "--token-file", tok, "--json"])).unwrap();
+    let st: serde_json::Value = serde_json::from_str(&coordctl_ok(&[
+        "status",
+        "--coordinator",
+        &url,
+        "--token-file",
+        tok,
+        "--json",
+    ]))
+    .unwrap();
     let api = get(&web, "/api/status", &script);
     assert_eq!(api.status, 200);
     assert_eq!(api.header("content-type"), Some("application/json"));
@@ -125,15 +216,38 @@ fn the_dashboard_needs_the_token_changes_nothing_and_shows_what_status_shows() {
         }
         v.to_string()
     };
-    for key in ["jobs.pending", "jobs.leased", "jobs.done", "jobs.failed", "workers_alive", "preemptions", "expirations", "attempts"] {
+    for key in [
+        "jobs.pending",
+        "jobs.leased",
+        "jobs.done",
+        "jobs.failed",
+        "workers_alive",
+        "preemptions",
+        "expirations",
+        "attempts",
+    ] {
         let on_page = shown.iter().find(|(k, _)| k == key).map(|(_, v)| v.clone());
         assert_eq!(on_page, Some(number(key)), "the overview's {key}");
     }
-    assert_eq!(field(&page.body, "jobs.done"), Some(first.to_string()), "all done but the failing job");
-    let reason = st["reasons"].as_array().unwrap().iter().find(|r| r["reason"] == "app_error").unwrap()["attempts"].to_string();
+    assert_eq!(
+        field(&page.body, "jobs.done"),
+        Some(first.to_string()),
+        "all done but the failing job"
+    );
+    let reason = st["reasons"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|r| r["reason"] == "app_error")
+        .unwrap()["attempts"]
+        .to_string();
     assert_eq!(field(&page.body, "reasons.app_error"), Some(reason));
     // By phase and by method.
-    assert!(page.body.contains("data-group=\"sweep\"") && page.body.contains("data-group=\"noop\""), "{}", page.body);
+    assert!(
+        page.body.contains("data-group=\"sweep\"") && page.body.contains("data-group=\"noop\""),
+        "{}",
+        page.body
+    );
 
     // Workers: both, with their host; failures: the failed job and its error; its history.
     let w = get(&web, "/workers", &browser);
@@ -141,16 +255,36 @@ fn the_dashboard_needs_the_token_changes_nothing_and_shows_what_status_shows() {
     assert_eq!(w.body.matches("data-worker=").count(), 2, "{}", w.body);
     let f = get(&web, "/failures", &browser);
     assert_eq!(f.status, 200);
-    let failed: serde_json::Value =
-        serde_json::from_str(&coordctl_ok(&["jobs", "show", &failed_job, "--coordinator", &url, "--token-file", tok, "--json"])).unwrap();
+    let failed: serde_json::Value = serde_json::from_str(&coordctl_ok(&[
+        "jobs",
+        "show",
+        &failed_job,
+        "--coordinator",
+        &url,
+        "--token-file",
+        tok,
+        "--json",
+    ]))
+    .unwrap();
     assert_eq!(failed["state"], "failed", "{failed}");
     let error = failed["last_error"].as_str().unwrap();
-    assert!(f.body.contains(&html_escape(error)), "the failures page shows the error {error:?}:\n{}", f.body);
-    assert!(f.body.contains(&format!("href=\"/jobs/{failed_job}\"")), "and links the job");
+    assert!(
+        f.body.contains(&html_escape(error)),
+        "the failures page shows the error {error:?}:\n{}",
+        f.body
+    );
+    assert!(
+        f.body.contains(&format!("href=\"/jobs/{failed_job}\"")),
+        "and links the job"
+    );
     let j = get(&web, &format!("/jobs/{failed_job}"), &browser);
     assert_eq!(j.status, 200);
     assert_eq!(field(&j.body, "state").as_deref(), Some("failed"));
-    assert_eq!(j.body.matches("<tr><td>").count(), failed["history"].as_array().unwrap().len(), "one row per attempt");
+    assert_eq!(
+        j.body.matches("<tr><td>").count(),
+        failed["history"].as_array().unwrap().len(),
+        "one row per attempt"
+    );
     assert_eq!(get(&web, "/jobs/999999", &browser).status, 404);
     assert_eq!(get(&web, "/jobs/not-a-number", &browser).status, 400);
     assert_eq!(get(&web, "/workers?page=-3", &browser).status, 400);
@@ -159,13 +293,28 @@ fn the_dashboard_needs_the_token_changes_nothing_and_shows_what_status_shows() {
     // Logging out ends the session.
     let out = request(&web, "POST", "/logout", &browser, Some(""));
     assert_eq!(out.status, 303);
-    assert_eq!(get(&web, "/", &browser).status, 303, "the old session no longer opens pages");
+    assert_eq!(
+        get(&web, "/", &browser).status,
+        303,
+        "the old session no longer opens pages"
+    );
     // Nothing changed through the dashboard, and the token never reached the log.
-    let after: serde_json::Value = serde_json::from_str(&coordctl_ok(&["status", "--coordinator", &url, "--token-file", tok, "--json"])).unwrap();
+    let after: serde_json::Value = serde_json::from_str(&coordctl_ok(&[
+        "status",
+        "--coordinator",
+        &url,
+        "--token-file",
+        tok,
+        "--json",
+    ]))
+    .unwrap();
     assert_eq!(after["jobs"], st["jobs"]);
     drop(coord);
     let text = std::fs::read_to_string(&log).unwrap();
-    assert!(!text.contains(TOKEN), "the token is not in the coordinator's log");
+    assert!(
+        !text.contains(TOKEN),
+        "the token is not in the coordinator's log"
+    );
 }
 
 #[test]
@@ -175,26 +324,64 @@ fn coordctl_dashboard_serves_a_database_file_and_coordctl_run_keeps_serving_unti
     let web = free_port();
     // `coordctl run --http-listen`: the dashboard while it runs and after, until Ctrl-C.
     let (child, lines, _err) = coordctl_until(
-        &["run", campaign.to_str().unwrap(), "--out", s.path("out").to_str().unwrap(), "--workers", "2", "--quiet", "--http-listen", &web],
+        &[
+            "run",
+            campaign.to_str().unwrap(),
+            "--out",
+            s.path("out").to_str().unwrap(),
+            "--workers",
+            "2",
+            "--quiet",
+            "--http-listen",
+            &web,
+        ],
         "keeps serving",
         Duration::from_secs(120),
     );
     let mut run = KillOnDrop(child);
-    assert!(lines.iter().any(|l| l.contains(&format!("dashboard on http://{web}"))), "it printed the URL: {lines:?}");
+    assert!(
+        lines
+            .iter()
+            .any(|l| l.contains(&format!("dashboard on http://{web}"))),
+        "it printed the URL: {lines:?}"
+    );
     let page = get(&web, "/", &[]);
-    assert_eq!(page.status, 200, "a token-less local run serves without a login");
-    let st: serde_json::Value = serde_json::from_str(&coordctl_ok(&["status", "--db", s.path("out/campaign.db").to_str().unwrap(), "--json"])).unwrap();
-    assert_eq!(field(&page.body, "jobs.done"), Some(st["jobs"]["done"].to_string()), "the finished campaign: {:?}", fields(&page.body));
+    assert_eq!(
+        page.status, 200,
+        "a token-less local run serves without a login"
+    );
+    let st: serde_json::Value = serde_json::from_str(&coordctl_ok(&[
+        "status",
+        "--db",
+        s.path("out/campaign.db").to_str().unwrap(),
+        "--json",
+    ]))
+    .unwrap();
+    assert_eq!(
+        field(&page.body, "jobs.done"),
+        Some(st["jobs"]["done"].to_string()),
+        "the finished campaign: {:?}",
+        fields(&page.body)
+    );
     assert_eq!(st["jobs"]["pending"], 0);
     signal(&run.0, libc::SIGINT);
-    assert!(wait_exit(&mut run.0, Duration::from_secs(30)).success(), "Ctrl-C ends it cleanly");
+    assert!(
+        wait_exit(&mut run.0, Duration::from_secs(30)).success(),
+        "Ctrl-C ends it cleanly"
+    );
 
     // `coordctl dashboard --db`: the same numbers from the file alone.
     let db = s.path("out/campaign.db");
     let offline = free_port();
     let mut dash = KillOnDrop(
         Command::new(bin("coordctl"))
-            .args(["dashboard", "--db", db.to_str().unwrap(), "--http-listen", &offline])
+            .args([
+                "dashboard",
+                "--db",
+                db.to_str().unwrap(),
+                "--http-listen",
+                &offline,
+            ])
             .env("GOODBODY_LOG", "warn")
             .env_remove("GOODBODY_TOKEN")
             .env_remove("GOODBODY_TOKEN_FILE")
@@ -203,24 +390,51 @@ fn coordctl_dashboard_serves_a_database_file_and_coordctl_run_keeps_serving_unti
             .unwrap(),
     );
     wait_http(&offline);
-    let st: serde_json::Value = serde_json::from_str(&coordctl_ok(&["status", "--db", db.to_str().unwrap(), "--json"])).unwrap();
+    let st: serde_json::Value = serde_json::from_str(&coordctl_ok(&[
+        "status",
+        "--db",
+        db.to_str().unwrap(),
+        "--json",
+    ]))
+    .unwrap();
     let api = get(&offline, "/api/status", &[]);
     assert_eq!(api.json()["jobs"], st["jobs"], "offline /api/status");
-    assert_eq!(field(&get(&offline, "/", &[]).body, "jobs.done"), Some(st["jobs"]["done"].to_string()));
+    assert_eq!(
+        field(&get(&offline, "/", &[]).body, "jobs.done"),
+        Some(st["jobs"]["done"].to_string())
+    );
     signal(&dash.0, libc::SIGTERM);
-    assert!(wait_exit(&mut dash.0, Duration::from_secs(30)).success(), "SIGTERM ends it cleanly");
+    assert!(
+        wait_exit(&mut dash.0, Duration::from_secs(30)).success(),
+        "SIGTERM ends it cleanly"
+    );
 
     // Off loopback without a token: refused, by name.
     let out = Command::new(bin("coordctl"))
-        .args(["dashboard", "--db", db.to_str().unwrap(), "--http-listen", "0.0.0.0:0"])
+        .args([
+            "dashboard",
+            "--db",
+            db.to_str().unwrap(),
+            "--http-listen",
+            "0.0.0.0:0",
+        ])
         .env("GOODBODY_LOG", "warn")
         .env_remove("GOODBODY_TOKEN")
         .env_remove("GOODBODY_TOKEN_FILE")
         .output()
         .unwrap();
     let why = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success() && why.contains("non-loopback") && why.contains("token"), "{why}");
+    assert!(
+        !out.status.success() && why.contains("non-loopback") && why.contains("token"),
+        "{why}"
+    );
     // A file that is not there.
-    let out = coordctl(&["dashboard", "--db", s.path("missing.db").to_str().unwrap(), "--http-listen", "127.0.0.1:0"]);
+    let out = coordctl(&[
+        "dashboard",
+        "--db",
+        s.path("missing.db").to_str().unwrap(),
+        "--http-listen",
+        "127.0.0.1:0",
+    ]);
     assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("missing.db"));
 }

@@ -11,8 +11,12 @@ use sqlx::Connection;
 
 fn sql(path: &Path, statements: &str) {
     rt().block_on(async {
-        let opts = sqlx::sqlite::SqliteConnectOptions::new().filename(path).create_if_missing(true);
-        let mut c = sqlx::sqlite::SqliteConnection::connect_with(&opts).await.unwrap();
+        let opts = sqlx::sqlite::SqliteConnectOptions::new()
+            .filename(path)
+            .create_if_missing(true);
+        let mut c = sqlx::sqlite::SqliteConnection::connect_with(&opts)
+            .await
+            .unwrap();
         sqlx::raw_sql(statements).execute(&mut c).await.unwrap();
         c.close().await.unwrap();
     });
@@ -20,9 +24,16 @@ fn sql(path: &Path, statements: &str) {
 
 /// Starts a coordinator on `db`, which must refuse it; its standard error.
 fn coordinator_refuses(db: &Path) -> String {
-    let out = Command::new(bin("coordinator")).args(["--db", db.to_str().unwrap(), "--listen", "127.0.0.1:0"]).output().unwrap();
+    let out = Command::new(bin("coordinator"))
+        .args(["--db", db.to_str().unwrap(), "--listen", "127.0.0.1:0"])
+        .output()
+        .unwrap();
     let err = String::from_utf8_lossy(&out.stderr).to_string();
-    assert!(!out.status.success(), "the coordinator started on {}: {err}", db.display());
+    assert!(
+        !out.status.success(),
+        "the coordinator started on {}: {err}",
+        db.display()
+    );
     assert!(!err.contains("panicked"), "{err}");
     err
 }
@@ -30,7 +41,10 @@ fn coordinator_refuses(db: &Path) -> String {
 fn coordctl_refuses(args: &[&str]) -> String {
     let out = coordctl(args);
     let err = String::from_utf8_lossy(&out.stderr).to_string();
-    assert!(!out.status.success(), "coordctl {args:?} accepted it: {err}");
+    assert!(
+        !out.status.success(),
+        "coordctl {args:?} accepted it: {err}"
+    );
     assert!(!err.contains("panicked"), "{err}");
     err
 }
@@ -45,39 +59,87 @@ fn another_programs_database_is_refused_by_every_command_and_left_unchanged() {
     let d = db.to_str().unwrap();
     for err in [
         coordinator_refuses(&db),
-        coordctl_refuses(&["run", campaign.to_str().unwrap(), "--db", d, "--workers", "1", "--quiet", "--out", s.path("o").to_str().unwrap()]),
+        coordctl_refuses(&[
+            "run",
+            campaign.to_str().unwrap(),
+            "--db",
+            d,
+            "--workers",
+            "1",
+            "--quiet",
+            "--out",
+            s.path("o").to_str().unwrap(),
+        ]),
         coordctl_refuses(&["submit", campaign.to_str().unwrap(), "--db", d]),
         coordctl_refuses(&["status", "--db", d]),
     ] {
-        assert!(err.contains("another program") && err.contains("customers"), "{err}");
+        assert!(
+            err.contains("another program") && err.contains("customers"),
+            "{err}"
+        );
     }
-    assert_eq!(std::fs::read(&db).unwrap(), before, "the file is left byte for byte as it was");
-    assert!(!s.path("customers.db-wal").exists() || std::fs::metadata(s.path("customers.db-wal")).unwrap().len() == 0);
+    assert_eq!(
+        std::fs::read(&db).unwrap(),
+        before,
+        "the file is left byte for byte as it was"
+    );
+    assert!(
+        !s.path("customers.db-wal").exists()
+            || std::fs::metadata(s.path("customers.db-wal")).unwrap().len() == 0
+    );
     let out = coordctl(&["doctor", "--db", d]);
     let text = String::from_utf8_lossy(&out.stdout);
-    assert!(!out.status.success() && text.contains("another program's SQLite database (tables: customers)"), "{text}");
-    assert_eq!(std::fs::read(&db).unwrap(), before, "doctor changes nothing");
+    assert!(
+        !out.status.success()
+            && text.contains("another program's SQLite database (tables: customers)"),
+        "{text}"
+    );
+    assert_eq!(
+        std::fs::read(&db).unwrap(),
+        before,
+        "doctor changes nothing"
+    );
 }
 
 #[test]
 fn a_newer_goodbody_a_non_sqlite_file_and_a_damaged_file_are_refused_and_an_empty_one_is_used() {
     let s = Scratch::new("db-kinds");
     // Not SQLite at all.
-    let text = s.write("notes.db", &"these are my notes, not a database\n".repeat(200));
+    let text = s.write(
+        "notes.db",
+        &"these are my notes, not a database\n".repeat(200),
+    );
     let before = std::fs::read(&text).unwrap();
     assert!(coordinator_refuses(&text).contains("not an SQLite database"));
     assert_eq!(std::fs::read(&text).unwrap(), before);
     // A newer goodbody's file.
     let campaign = s.write("c.toml", "name = \"k\"\n[noop]\ncount = 300\nmillis = 1\n");
     let newer = s.path("newer.db");
-    coordctl_ok(&["submit", campaign.to_str().unwrap(), "--db", newer.to_str().unwrap()]);
-    sql(&newer, "INSERT INTO schema_migrations (version, applied_ms) VALUES (99, 0);");
+    coordctl_ok(&[
+        "submit",
+        campaign.to_str().unwrap(),
+        "--db",
+        newer.to_str().unwrap(),
+    ]);
+    sql(
+        &newer,
+        "INSERT INTO schema_migrations (version, applied_ms) VALUES (99, 0);",
+    );
     let err = coordinator_refuses(&newer);
-    assert!(err.contains("newer goodbody") && err.contains("schema version 99"), "{err}");
+    assert!(
+        err.contains("newer goodbody") && err.contains("schema version 99"),
+        "{err}"
+    );
     // A damaged file: pages in the middle overwritten (of a backup, which is one
     // self-contained file, no write-ahead log beside it).
     let damaged = s.path("damaged.db");
-    coordctl_ok(&["backup", "--db", campaign_db(&s, &campaign).to_str().unwrap(), "--out", damaged.to_str().unwrap()]);
+    coordctl_ok(&[
+        "backup",
+        "--db",
+        campaign_db(&s, &campaign).to_str().unwrap(),
+        "--out",
+        damaged.to_str().unwrap(),
+    ]);
     let mut bytes = std::fs::read(&damaged).unwrap();
     let page = 4096;
     assert!(bytes.len() > 6 * page, "{} bytes", bytes.len());
@@ -86,9 +148,16 @@ fn a_newer_goodbody_a_non_sqlite_file_and_a_damaged_file_are_refused_and_an_empt
     }
     std::fs::write(&damaged, &bytes).unwrap();
     let err = coordinator_refuses(&damaged);
-    assert!(err.contains("damaged") || err.contains("malformed"), "{err}");
+    assert!(
+        err.contains("damaged") || err.contains("malformed"),
+        "{err}"
+    );
     let out = coordctl(&["doctor", "--db", damaged.to_str().unwrap()]);
-    assert!(!out.status.success(), "doctor finds the damage: {}", String::from_utf8_lossy(&out.stdout));
+    assert!(
+        !out.status.success(),
+        "doctor finds the damage: {}",
+        String::from_utf8_lossy(&out.stdout)
+    );
     // An empty file becomes a campaign database.
     let empty = s.write("empty.db", "");
     let mut c = Coordinator::start(&empty, &[]);
@@ -101,23 +170,73 @@ fn doctor_checks_that_the_counts_of_a_campaign_database_agree() {
     let s = Scratch::new("db-doctor");
     let campaign = s.write("c.toml", "name = \"d\"\n[noop]\ncount = 5\nmillis = 1\n");
     let out_dir = s.path("out");
-    coordctl_ok(&["run", campaign.to_str().unwrap(), "--out", out_dir.to_str().unwrap(), "--workers", "1", "--quiet"]);
+    coordctl_ok(&[
+        "run",
+        campaign.to_str().unwrap(),
+        "--out",
+        out_dir.to_str().unwrap(),
+        "--workers",
+        "1",
+        "--quiet",
+    ]);
     let db = out_dir.join("campaign.db");
-    let d: serde_json::Value = serde_json::from_str(&coordctl_ok(&["doctor", "--db", db.to_str().unwrap(), "--json"])).unwrap();
-    assert_eq!((d["kind"].as_str(), d["integrity"].as_str(), d["healthy"].as_bool(), d["results"].as_u64()), (Some("goodbody"), Some("ok"), Some(true), Some(5)), "{d}");
-    assert!(d["checks"].as_array().unwrap().len() >= 5 && d["checks"].as_array().unwrap().iter().all(|c| c["violations"] == 0), "{d}");
+    let d: serde_json::Value = serde_json::from_str(&coordctl_ok(&[
+        "doctor",
+        "--db",
+        db.to_str().unwrap(),
+        "--json",
+    ]))
+    .unwrap();
+    assert_eq!(
+        (
+            d["kind"].as_str(),
+            d["integrity"].as_str(),
+            d["healthy"].as_bool(),
+            d["results"].as_u64()
+        ),
+        (Some("goodbody"), Some("ok"), Some(true), Some(5)),
+        "{d}"
+    );
+    assert!(
+        d["checks"].as_array().unwrap().len() >= 5
+            && d["checks"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .all(|c| c["violations"] == 0),
+        "{d}"
+    );
     // A result lost and a lease left live on a finished job: both found.
-    sql(&db, "DELETE FROM results WHERE job_id = 2; UPDATE leases SET state = 'live' WHERE job_id = 3;");
+    sql(
+        &db,
+        "DELETE FROM results WHERE job_id = 2; UPDATE leases SET state = 'live' WHERE job_id = 3;",
+    );
     let out = coordctl(&["doctor", "--db", db.to_str().unwrap()]);
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(!out.status.success(), "{text}");
-    assert!(text.contains("done jobs without a result") && text.contains("1 (WRONG)") && text.contains("NOT healthy"), "{text}");
-    assert!(text.lines().any(|l| l.starts_with("live leases that are not their job's current lease") && l.contains("1 (WRONG)")), "{text}");
+    assert!(
+        text.contains("done jobs without a result")
+            && text.contains("1 (WRONG)")
+            && text.contains("NOT healthy"),
+        "{text}"
+    );
+    assert!(
+        text.lines().any(
+            |l| l.starts_with("live leases that are not their job's current lease")
+                && l.contains("1 (WRONG)")
+        ),
+        "{text}"
+    );
 }
 
 /// A goodbody database with the campaign's jobs.
 fn campaign_db(s: &Scratch, campaign: &Path) -> std::path::PathBuf {
     let db = s.path("source.db");
-    coordctl_ok(&["submit", campaign.to_str().unwrap(), "--db", db.to_str().unwrap()]);
+    coordctl_ok(&[
+        "submit",
+        campaign.to_str().unwrap(),
+        "--db",
+        db.to_str().unwrap(),
+    ]);
     db
 }

@@ -34,10 +34,18 @@ enum Rule {
     /// running, or have exited 0, after the given time; then it gets the signal and must
     /// exit with the given code (a clean drain or interruption), or, for `None`, be ended
     /// by that signal (a command with no Ctrl-C handler of its own).
-    Briefly { secs: u64, signal: i32, code: Option<i32> },
+    Briefly {
+        secs: u64,
+        signal: i32,
+        code: Option<i32>,
+    },
     /// Runs until it says `said` on its standard error (within two minutes), then gets
     /// the signal and must exit with the code: a campaign that keeps its dashboard up.
-    UntilSaid { said: &'static str, signal: i32, code: i32 },
+    UntilSaid {
+        said: &'static str,
+        signal: i32,
+        code: i32,
+    },
     /// Not run here, for the reason given.
     Skip(&'static str),
 }
@@ -51,26 +59,56 @@ fn rule(line: &str) -> Rule {
         ["coordinator", ..] => Rule::Server,
         ["bash", script, ..] if script.ends_with("coordinator.sbatch") => Rule::Server,
         // Workers drain on SIGTERM: checkpoint, release, exit 0.
-        ["worker", ..] => Rule::Briefly { secs: 3, signal: libc::SIGTERM, code: Some(0) },
-        ["bash", script, ..] if script.ends_with("workers.sbatch") => Rule::Briefly { secs: 3, signal: libc::SIGTERM, code: Some(0) },
+        ["worker", ..] => Rule::Briefly {
+            secs: 3,
+            signal: libc::SIGTERM,
+            code: Some(0),
+        },
+        ["bash", script, ..] if script.ends_with("workers.sbatch") => Rule::Briefly {
+            secs: 3,
+            signal: libc::SIGTERM,
+            code: Some(0),
+        },
         // Watches until the campaign is done; Ctrl-C ends it.
-        ["coordctl", "status", rest @ ..] if rest.contains(&"--watch") => Rule::Briefly { secs: 2, signal: libc::SIGINT, code: None },
+        ["coordctl", "status", rest @ ..] if rest.contains(&"--watch") => Rule::Briefly {
+            secs: 2,
+            signal: libc::SIGINT,
+            code: None,
+        },
         // The quick campaign runs to the end; the paper-scale campaigns (the sweep, the
         // reproduction's; minutes to hours) are interrupted with Ctrl-C, which `coordctl
         // run` turns into a clean stop (exit 130) that a rerun resumes.
-        ["coordctl", "run", campaign, ..] if !campaign.ends_with("quick.toml") => Rule::Briefly { secs: 4, signal: libc::SIGINT, code: Some(130) },
+        ["coordctl", "run", campaign, ..] if !campaign.ends_with("quick.toml") => Rule::Briefly {
+            secs: 4,
+            signal: libc::SIGINT,
+            code: Some(130),
+        },
         // With its dashboard, the quick campaign runs to the end and then keeps serving
         // until Ctrl-C, which ends it cleanly.
-        ["coordctl", "run", _, rest @ ..] if rest.contains(&"--http-listen") => {
-            Rule::UntilSaid { said: "keeps serving", signal: libc::SIGINT, code: 0 }
-        }
+        ["coordctl", "run", _, rest @ ..] if rest.contains(&"--http-listen") => Rule::UntilSaid {
+            said: "keeps serving",
+            signal: libc::SIGINT,
+            code: 0,
+        },
         // Allocates until the campaign is done (here without SLURM: every sbatch fails and
         // it backs off, which must not end it); Ctrl-C stops it cleanly.
-        ["coordctl", "alloc", ..] => Rule::Briefly { secs: 3, signal: libc::SIGINT, code: Some(130) },
+        ["coordctl", "alloc", ..] => Rule::Briefly {
+            secs: 3,
+            signal: libc::SIGINT,
+            code: Some(130),
+        },
         // Serves until Ctrl-C, then exits cleanly.
-        ["coordctl", "dashboard", ..] => Rule::Briefly { secs: 2, signal: libc::SIGINT, code: Some(0) },
+        ["coordctl", "dashboard", ..] => Rule::Briefly {
+            secs: 2,
+            signal: libc::SIGINT,
+            code: Some(0),
+        },
         // 20 designs on the scalar reference take minutes: it must be working, not refused.
-        ["coordctl", "verify-kernel", ..] => Rule::Briefly { secs: 4, signal: libc::SIGINT, code: None },
+        ["coordctl", "verify-kernel", ..] => Rule::Briefly {
+            secs: 4,
+            signal: libc::SIGINT,
+            code: None,
+        },
         ["coordctl", ..] | ["head", ..] => Rule::Run,
         _ => panic!("no rule for the documented command line `{line}`: add one to tests/docs.rs"),
     }
@@ -90,7 +128,10 @@ fn rewrite(line: &str, scratch: &Path, port: u16) -> String {
         .replace("/local/", &local);
     match line.strip_prefix("sbatch ") {
         // The script is the last word; the options before it are SLURM's.
-        Some(rest) => format!("bash {}", rest.split_whitespace().last().unwrap_or_default()),
+        Some(rest) => format!(
+            "bash {}",
+            rest.split_whitespace().last().unwrap_or_default()
+        ),
         None => line,
     }
 }
@@ -109,7 +150,10 @@ fn command_lines(markdown: &str) -> Vec<String> {
             continue;
         }
         // A comment starts at a '#' that follows whitespace (or starts the line).
-        let code = match t.char_indices().find(|&(i, c)| c == '#' && (i == 0 || t[..i].ends_with(char::is_whitespace))) {
+        let code = match t
+            .char_indices()
+            .find(|&(i, c)| c == '#' && (i == 0 || t[..i].ends_with(char::is_whitespace)))
+        {
             Some((i, _)) => t[..i].trim_end(),
             None => t,
         };
@@ -121,7 +165,11 @@ fn command_lines(markdown: &str) -> Vec<String> {
 }
 
 fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
 }
 
 /// One document's run: its scratch folder, environment and servers.
@@ -136,7 +184,10 @@ struct Session {
 impl Session {
     fn new(name: &str) -> Self {
         let scratch = Scratch::new(name);
-        let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf();
+        let root = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .parent()
+            .unwrap()
+            .to_path_buf();
         for dir in ["campaigns", "deploy"] {
             std::os::unix::fs::symlink(root.join(dir), scratch.path(dir)).unwrap();
         }
@@ -150,22 +201,43 @@ impl Session {
         let shims = scratch.path("shims");
         std::fs::create_dir_all(&shims).unwrap();
         std::fs::write(shims.join("hostname"), "#!/bin/sh\necho localhost\n").unwrap();
-        std::fs::set_permissions(shims.join("hostname"), std::os::unix::fs::PermissionsExt::from_mode(0o755)).unwrap();
+        std::fs::set_permissions(
+            shims.join("hostname"),
+            std::os::unix::fs::PermissionsExt::from_mode(0o755),
+        )
+        .unwrap();
         let mut env = BTreeMap::new();
-        env.insert("PATH".into(), format!("{}:{}:{}", shims.display(), bins.display(), std::env::var("PATH").unwrap_or_default()));
+        env.insert(
+            "PATH".into(),
+            format!(
+                "{}:{}:{}",
+                shims.display(),
+                bins.display(),
+                std::env::var("PATH").unwrap_or_default()
+            ),
+        );
         env.insert("HOME".into(), scratch.0.display().to_string());
         env.insert("USER".into(), "goodbody".into());
         env.insert("GOODBODY_LOG".into(), "warn".into());
         let port = free_port();
         // coordinator.sbatch listens on GOODBODY_PORT (50051 by default).
         env.insert("GOODBODY_PORT".into(), port.to_string());
-        Self { scratch, env, servers: Vec::new(), port, log: Vec::new() }
+        Self {
+            scratch,
+            env,
+            servers: Vec::new(),
+            port,
+            log: Vec::new(),
+        }
     }
 
     fn command(&self, line: &str) -> Command {
         use std::os::unix::process::CommandExt;
         let mut c = Command::new("bash");
-        c.args(["-c", &format!("exec {line}")]).current_dir(&self.scratch.0).env_clear().envs(&self.env);
+        c.args(["-c", &format!("exec {line}")])
+            .current_dir(&self.scratch.0)
+            .env_clear()
+            .envs(&self.env);
         // A user's Ctrl-C reaches the command with its default action, even when this
         // test runs in the background, whose shell ignores SIGINT for everything it
         // starts (an ignored signal stays ignored across exec).
@@ -180,8 +252,15 @@ impl Session {
     }
 
     fn export(&mut self, line: &str) {
-        let out = self.command(&format!("bash -c '{line} && env -0'")).output().unwrap();
-        assert!(out.status.success(), "`{line}` failed: {}", String::from_utf8_lossy(&out.stderr));
+        let out = self
+            .command(&format!("bash -c '{line} && env -0'"))
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "`{line}` failed: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
         for pair in out.stdout.split(|&b| b == 0) {
             let pair = String::from_utf8_lossy(pair);
             if let Some((k, v)) = pair.split_once('=') {
@@ -216,13 +295,21 @@ impl Session {
                 );
             }
             Rule::Server => {
-                let mut child = self.command(line).stdout(Stdio::piped()).stderr(Stdio::inherit()).spawn().unwrap();
+                let mut child = self
+                    .command(line)
+                    .stdout(Stdio::piped())
+                    .stderr(Stdio::inherit())
+                    .spawn()
+                    .unwrap();
                 let mut reader = BufReader::new(child.stdout.take().unwrap());
                 let mut seen = Vec::new();
                 loop {
                     let mut l = String::new();
                     if reader.read_line(&mut l).unwrap() == 0 {
-                        panic!("`{line}` ended before listening: {seen:?} ({:?})", child.wait());
+                        panic!(
+                            "`{line}` ended before listening: {seen:?} ({:?})",
+                            child.wait()
+                        );
                     }
                     if l.starts_with("listening on ") {
                         break;
@@ -233,31 +320,63 @@ impl Session {
                 std::thread::spawn(move || for _ in reader.lines() {});
                 self.servers.push(child);
             }
-            Rule::UntilSaid { said, signal: sig, code } => {
-                let mut child = self.command(line).stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap();
+            Rule::UntilSaid {
+                said,
+                signal: sig,
+                code,
+            } => {
+                let mut child = self
+                    .command(line)
+                    .stdout(Stdio::null())
+                    .stderr(Stdio::piped())
+                    .spawn()
+                    .unwrap();
                 let mut err = BufReader::new(child.stderr.take().unwrap());
                 let mut seen = Vec::new();
-                wait_for(&format!("`{line}` to say {said:?}"), Duration::from_secs(120), || {
-                    let mut l = String::new();
-                    if err.read_line(&mut l).unwrap_or(0) == 0 {
-                        panic!("`{line}` ended before saying {said:?}: {seen:?} ({:?})", child.try_wait());
-                    }
-                    seen.push(l.clone());
-                    l.contains(said).then_some(())
-                });
-                assert!(seen.iter().any(|l| l.contains("dashboard on http://127.0.0.1:")), "`{line}` printed its dashboard's URL: {seen:?}");
+                wait_for(
+                    &format!("`{line}` to say {said:?}"),
+                    Duration::from_secs(120),
+                    || {
+                        let mut l = String::new();
+                        if err.read_line(&mut l).unwrap_or(0) == 0 {
+                            panic!(
+                                "`{line}` ended before saying {said:?}: {seen:?} ({:?})",
+                                child.try_wait()
+                            );
+                        }
+                        seen.push(l.clone());
+                        l.contains(said).then_some(())
+                    },
+                );
+                assert!(
+                    seen.iter()
+                        .any(|l| l.contains("dashboard on http://127.0.0.1:")),
+                    "`{line}` printed its dashboard's URL: {seen:?}"
+                );
                 std::thread::spawn(move || for _ in err.lines() {});
                 signal(&child, sig);
                 let s = wait_exit(&mut child, Duration::from_secs(60));
                 assert_eq!(s.code(), Some(code), "`{line}` after signal {sig}: {s}");
             }
-            Rule::Briefly { secs, signal: sig, code } => {
-                let mut child = self.command(line).stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap();
+            Rule::Briefly {
+                secs,
+                signal: sig,
+                code,
+            } => {
+                let mut child = self
+                    .command(line)
+                    .stdout(Stdio::null())
+                    .stderr(Stdio::piped())
+                    .spawn()
+                    .unwrap();
                 std::thread::sleep(Duration::from_secs(secs));
                 if let Some(s) = child.try_wait().unwrap() {
                     let mut err = String::new();
                     let _ = std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut err);
-                    assert!(s.success(), "documented command `{doc_line}` (run as `{line}`) failed with {s}: {err}");
+                    assert!(
+                        s.success(),
+                        "documented command `{doc_line}` (run as `{line}`) failed with {s}: {err}"
+                    );
                     return;
                 }
                 signal(&child, sig);
@@ -266,8 +385,14 @@ impl Session {
                 let _ = std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut err);
                 use std::os::unix::process::ExitStatusExt;
                 match code {
-                    Some(c) => assert_eq!(s.code(), Some(c), "`{line}` after signal {sig}: {s}\n{err}"),
-                    None => assert_eq!(s.signal(), Some(sig), "`{line}` after signal {sig}: {s}\n{err}"),
+                    Some(c) => {
+                        assert_eq!(s.code(), Some(c), "`{line}` after signal {sig}: {s}\n{err}")
+                    }
+                    None => assert_eq!(
+                        s.signal(),
+                        Some(sig),
+                        "`{line}` after signal {sig}: {s}\n{err}"
+                    ),
                 }
             }
         }
@@ -300,23 +425,46 @@ fn every_command_line_of_the_readme_runs() {
     let log = run_document("README.md", "docs-readme");
     // The quick campaign, the offline `--db` status with GOODBODY_COORDINATOR exported, and
     // the cluster walk-through all ran.
-    for want in ["Run: coordctl run campaigns/quick.toml", "status --db", "Server: coordinator --db", "Export: export GOODBODY_COORDINATOR"] {
-        assert!(log.iter().any(|l| l.contains(want)), "{want} missing from {log:#?}");
+    for want in [
+        "Run: coordctl run campaigns/quick.toml",
+        "status --db",
+        "Server: coordinator --db",
+        "Export: export GOODBODY_COORDINATOR",
+    ] {
+        assert!(
+            log.iter().any(|l| l.contains(want)),
+            "{want} missing from {log:#?}"
+        );
     }
     let skipped: Vec<&String> = log.iter().filter(|l| l.starts_with("Skip")).collect();
-    assert_eq!(skipped.len(), 1, "only the test command itself is skipped: {skipped:?}");
+    assert_eq!(
+        skipped.len(),
+        1,
+        "only the test command itself is skipped: {skipped:?}"
+    );
 }
 
 #[test]
 fn every_command_line_of_the_slurm_guide_runs() {
     let log = run_document("deploy/slurm/README.md", "docs-slurm");
-    for want in ["Server: bash deploy/slurm/coordinator.sbatch", "bash deploy/slurm/workers.sbatch", "status --db", "report --out"] {
-        assert!(log.iter().any(|l| l.contains(want)), "{want} missing from {log:#?}");
+    for want in [
+        "Server: bash deploy/slurm/coordinator.sbatch",
+        "bash deploy/slurm/workers.sbatch",
+        "status --db",
+        "report --out",
+    ] {
+        assert!(
+            log.iter().any(|l| l.contains(want)),
+            "{want} missing from {log:#?}"
+        );
     }
 }
 
 #[test]
 fn command_lines_are_read_from_sh_blocks_without_comments() {
     let md = "text\n```sh\n# a comment\ncoordctl status --watch   # live\nexport A=$(cat f)\n```\n```toml\nname = 1\n```\n";
-    assert_eq!(command_lines(md), vec!["coordctl status --watch", "export A=$(cat f)"]);
+    assert_eq!(
+        command_lines(md),
+        vec!["coordctl status --watch", "export A=$(cat f)"]
+    );
 }

@@ -22,7 +22,11 @@ fn code<T>(r: Result<tonic::Response<T>, tonic::Status>) -> Result<tonic::Code, 
 }
 
 fn quick() -> String {
-    std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../campaigns/quick.toml")).unwrap()
+    std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../campaigns/quick.toml"
+    ))
+    .unwrap()
 }
 
 proptest! {
@@ -68,7 +72,12 @@ proptest! {
 }
 
 fn arb_string() -> impl Strategy<Value = String> {
-    prop_oneof![Just(String::new()), "\\PC{0,40}", Just("{\"kind\":\"noop\"}".to_string()), Just("preempted".to_string())]
+    prop_oneof![
+        Just(String::new()),
+        "\\PC{0,40}",
+        Just("{\"kind\":\"noop\"}".to_string()),
+        Just("preempted".to_string())
+    ]
 }
 
 #[derive(Debug, Clone)]
@@ -102,23 +111,69 @@ fn arb_call() -> impl Strategy<Value = Call> {
     prop_oneof![
         (0u32..3, 0u32..5000, arb_string()).prop_map(|(v, s, h)| Call::Register(v, s, h)),
         (id.clone(), 0u32..6000, any::<u64>()).prop_map(|(w, n, r)| Call::Acquire(w, n, r)),
-        (id.clone(), proptest::collection::vec(0u64..20, 0..6)).prop_map(|(w, l)| Call::Heartbeat(w, l)),
-        (id.clone(), 0u64..20, proptest::collection::vec(any::<u8>(), 0..20), prop_oneof![Just(f64::NAN), Just(-1.0), Just(0.5)])
+        (id.clone(), proptest::collection::vec(0u64..20, 0..6))
+            .prop_map(|(w, l)| Call::Heartbeat(w, l)),
+        (
+            id.clone(),
+            0u64..20,
+            proptest::collection::vec(any::<u8>(), 0..20),
+            prop_oneof![Just(f64::NAN), Just(-1.0), Just(0.5)]
+        )
             .prop_map(|(w, l, d, c)| Call::Checkpoint(w, l, d, c)),
-        (id.clone(), 0u64..20, arb_string(), proptest::collection::vec(any::<u8>(), 0..8), prop_oneof![Just(f64::INFINITY), Just(0.1)])
+        (
+            id.clone(),
+            0u64..20,
+            arb_string(),
+            proptest::collection::vec(any::<u8>(), 0..8),
+            prop_oneof![Just(f64::INFINITY), Just(0.1)]
+        )
             .prop_map(|(w, l, j, b, c)| Call::Complete(w, l, j, b, c)),
-        (id.clone(), proptest::collection::vec((0u64..20, arb_string()), 0..5)).prop_map(|(w, v)| Call::CompleteMany(w, v)),
-        (id.clone(), 0u64..20, arb_string(), arb_enum()).prop_map(|(w, l, e, r)| Call::Fail(w, l, e, r)),
-        (id.clone(), proptest::collection::vec(0u64..20, 0..4), arb_enum()).prop_map(|(w, l, r)| Call::Release(w, l, r)),
-        prop_oneof![arb_string(), Just("name = \"z\"\n[noop]\ncount = 3\nmillis = 1\n".to_string())].prop_map(Call::Submit),
+        (
+            id.clone(),
+            proptest::collection::vec((0u64..20, arb_string()), 0..5)
+        )
+            .prop_map(|(w, v)| Call::CompleteMany(w, v)),
+        (id.clone(), 0u64..20, arb_string(), arb_enum())
+            .prop_map(|(w, l, e, r)| Call::Fail(w, l, e, r)),
+        (
+            id.clone(),
+            proptest::collection::vec(0u64..20, 0..4),
+            arb_enum()
+        )
+            .prop_map(|(w, l, r)| Call::Release(w, l, r)),
+        prop_oneof![
+            arb_string(),
+            Just("name = \"z\"\n[noop]\ncount = 3\nmillis = 1\n".to_string())
+        ]
+        .prop_map(Call::Submit),
         arb_enum().prop_map(Call::Status),
-        (any::<bool>(), proptest::collection::vec(0u64..20, 0..3), arb_enum(), any::<bool>(), arb_enum())
+        (
+            any::<bool>(),
+            proptest::collection::vec(0u64..20, 0..3),
+            arb_enum(),
+            any::<bool>(),
+            arb_enum()
+        )
             .prop_map(|(f, j, p, d, r)| Call::Resubmit(f, j, p, d, r)),
         arb_enum().prop_map(Call::Export),
-        (proptest::collection::vec(0u64..20, 0..3), arb_enum()).prop_map(|(j, p)| Call::Cancel(j, p)),
-        (arb_string(), prop_oneof![Just(10_000u64), any::<u64>()], any::<bool>()).prop_map(|(h, s, t)| Call::AllocatorClaim(h, s, t)),
+        (proptest::collection::vec(0u64..20, 0..3), arb_enum())
+            .prop_map(|(j, p)| Call::Cancel(j, p)),
+        (
+            arb_string(),
+            prop_oneof![Just(10_000u64), any::<u64>()],
+            any::<bool>()
+        )
+            .prop_map(|(h, s, t)| Call::AllocatorClaim(h, s, t)),
         (0u64..4).prop_map(Call::AllocatorView),
-        (0u64..4, 0u64..4, 0u32..3, 0u32..3, arb_enum(), arb_string(), arb_string())
+        (
+            0u64..4,
+            0u64..4,
+            0u32..3,
+            0u32..3,
+            arb_enum(),
+            arb_string(),
+            arb_string()
+        )
             .prop_map(|(e, id, t, c, st, j, m)| Call::AllocationPut(e, id, t, c, st, j, m)),
         (0u64..4).prop_map(Call::AllocatorRelease),
     ]
@@ -126,11 +181,39 @@ fn arb_call() -> impl Strategy<Value = Call> {
 
 async fn apply(c: &Service, call: Call) {
     match call {
-        Call::Register(v, slots, host) => drop(c.register(Request::new(pb::RegisterRequest { protocol_version: v, threads: slots, host, ..Default::default() })).await),
-        Call::Acquire(w, n, r) => drop(c.acquire(Request::new(pb::AcquireRequest { worker_id: w, max_leases: n, remaining_seconds: r })).await),
-        Call::Heartbeat(w, l) => drop(c.heartbeat(Request::new(pb::HeartbeatRequest { worker_id: w, lease_ids: l })).await),
+        Call::Register(v, slots, host) => drop(
+            c.register(Request::new(pb::RegisterRequest {
+                protocol_version: v,
+                threads: slots,
+                host,
+                ..Default::default()
+            }))
+            .await,
+        ),
+        Call::Acquire(w, n, r) => drop(
+            c.acquire(Request::new(pb::AcquireRequest {
+                worker_id: w,
+                max_leases: n,
+                remaining_seconds: r,
+            }))
+            .await,
+        ),
+        Call::Heartbeat(w, l) => drop(
+            c.heartbeat(Request::new(pb::HeartbeatRequest {
+                worker_id: w,
+                lease_ids: l,
+            }))
+            .await,
+        ),
         Call::Checkpoint(w, l, d, cpu) => drop(
-            c.put_checkpoint(Request::new(pb::PutCheckpointRequest { worker_id: w, lease_id: l, version: 1, data: d, cpu_seconds: cpu })).await,
+            c.put_checkpoint(Request::new(pb::PutCheckpointRequest {
+                worker_id: w,
+                lease_id: l,
+                version: 1,
+                data: d,
+                cpu_seconds: cpu,
+            }))
+            .await,
         ),
         Call::Complete(w, l, j, b, cpu) => drop(
             c.complete(Request::new(pb::CompleteRequest {
@@ -138,7 +221,10 @@ async fn apply(c: &Service, call: Call) {
                 lease_id: l,
                 result_json: j,
                 blob: b,
-                provenance: Some(pb::Provenance { cpu_seconds: cpu, ..Default::default() }),
+                provenance: Some(pb::Provenance {
+                    cpu_seconds: cpu,
+                    ..Default::default()
+                }),
             }))
             .await,
         ),
@@ -146,29 +232,93 @@ async fn apply(c: &Service, call: Call) {
             c.complete_many(Request::new(pb::CompleteManyRequest {
                 items: v
                     .into_iter()
-                    .map(|(l, j)| pb::CompleteRequest { worker_id: w, lease_id: l, result_json: j, ..Default::default() })
+                    .map(|(l, j)| pb::CompleteRequest {
+                        worker_id: w,
+                        lease_id: l,
+                        result_json: j,
+                        ..Default::default()
+                    })
                     .collect(),
             }))
             .await,
         ),
-        Call::Fail(w, l, e, r) => drop(c.fail(Request::new(pb::FailRequest { worker_id: w, lease_id: l, error: e, reason: r })).await),
-        Call::Release(w, l, r) => drop(c.release(Request::new(pb::ReleaseRequest { worker_id: w, lease_ids: l, reason: r })).await),
-        Call::Submit(t) => drop(c.submit(Request::new(pb::SubmitRequest { campaign_toml: t, source: String::new() })).await),
+        Call::Fail(w, l, e, r) => drop(
+            c.fail(Request::new(pb::FailRequest {
+                worker_id: w,
+                lease_id: l,
+                error: e,
+                reason: r,
+            }))
+            .await,
+        ),
+        Call::Release(w, l, r) => drop(
+            c.release(Request::new(pb::ReleaseRequest {
+                worker_id: w,
+                lease_ids: l,
+                reason: r,
+            }))
+            .await,
+        ),
+        Call::Submit(t) => drop(
+            c.submit(Request::new(pb::SubmitRequest {
+                campaign_toml: t,
+                source: String::new(),
+            }))
+            .await,
+        ),
         Call::Status(by) => drop(c.status(Request::new(pb::StatusRequest { by })).await),
-        Call::Resubmit(f, j, p, d, r) => {
-            drop(c.resubmit(Request::new(pb::ResubmitRequest { failed: f, job_ids: j, phase: p, dry_run: d, reason: r })).await)
-        }
+        Call::Resubmit(f, j, p, d, r) => drop(
+            c.resubmit(Request::new(pb::ResubmitRequest {
+                failed: f,
+                job_ids: j,
+                phase: p,
+                dry_run: d,
+                reason: r,
+            }))
+            .await,
+        ),
         Call::Export(p) => drop(c.export(Request::new(pb::ExportRequest { phase: p })).await),
-        Call::Cancel(j, p) => drop(c.cancel(Request::new(pb::CancelRequest { job_ids: j, phase: p })).await),
-        Call::AllocatorClaim(holder, stale_ms, take_over) => {
-            drop(c.allocator_claim(Request::new(pb::AllocatorClaimRequest { holder, stale_ms, take_over })).await)
-        }
-        Call::AllocatorView(epoch) => drop(c.allocator_view(Request::new(pb::AllocatorViewRequest { epoch })).await),
+        Call::Cancel(j, p) => drop(
+            c.cancel(Request::new(pb::CancelRequest {
+                job_ids: j,
+                phase: p,
+            }))
+            .await,
+        ),
+        Call::AllocatorClaim(holder, stale_ms, take_over) => drop(
+            c.allocator_claim(Request::new(pb::AllocatorClaimRequest {
+                holder,
+                stale_ms,
+                take_over,
+            }))
+            .await,
+        ),
+        Call::AllocatorView(epoch) => drop(
+            c.allocator_view(Request::new(pb::AllocatorViewRequest { epoch }))
+                .await,
+        ),
         Call::AllocationPut(epoch, id, tasks, cpus_per_task, state, slurm_job_id, message) => {
-            let allocation = pb::Allocation { id, tasks, cpus_per_task, state, slurm_job_id, message, ..Default::default() };
-            drop(c.allocation_put(Request::new(pb::AllocationPutRequest { epoch, allocation: Some(allocation) })).await)
+            let allocation = pb::Allocation {
+                id,
+                tasks,
+                cpus_per_task,
+                state,
+                slurm_job_id,
+                message,
+                ..Default::default()
+            };
+            drop(
+                c.allocation_put(Request::new(pb::AllocationPutRequest {
+                    epoch,
+                    allocation: Some(allocation),
+                }))
+                .await,
+            )
         }
-        Call::AllocatorRelease(epoch) => drop(c.allocator_release(Request::new(pb::AllocatorReleaseRequest { epoch })).await),
+        Call::AllocatorRelease(epoch) => drop(
+            c.allocator_release(Request::new(pb::AllocatorReleaseRequest { epoch }))
+                .await,
+        ),
     }
 }
 
@@ -204,20 +354,61 @@ fn oversized_messages_are_refused_with_a_clear_status() {
     let s = Scratch::new("oversize");
     let coord = Coordinator::start(&s.path("c.db"), &[]);
     let url = coord.url();
-    tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap().block_on(async {
-        let mut c = goodbody_proto::v1::worker_client::WorkerClient::connect(url.clone()).await.unwrap().max_encoding_message_size(64 << 20);
-        let huge = pb::PutCheckpointRequest { worker_id: 1, lease_id: 1, version: 1, data: vec![7u8; 40 << 20], cpu_seconds: 0.0 };
-        let e = c.put_checkpoint(huge).await.unwrap_err();
-        assert!(matches!(e.code(), tonic::Code::OutOfRange | tonic::Code::ResourceExhausted), "{e:?}");
-        assert!(e.message().to_lowercase().contains("message") || e.message().to_lowercase().contains("large"), "{e:?}");
-        // The server is still fine afterwards.
-        let r = c.register(pb::RegisterRequest { protocol_version: goodbody_proto::PROTOCOL_VERSION, threads: 1, ..Default::default() }).await;
-        assert!(r.is_ok());
-        let mut a = goodbody_proto::v1::admin_client::AdminClient::connect(url).await.unwrap();
-        let big = "#".repeat(2 << 20);
-        let e = a.submit(pb::SubmitRequest { campaign_toml: big, source: String::new() }).await.unwrap_err();
-        assert_eq!(e.code(), tonic::Code::InvalidArgument, "an oversized campaign file is refused by name: {e:?}");
-    });
+    tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap()
+        .block_on(async {
+            let mut c = goodbody_proto::v1::worker_client::WorkerClient::connect(url.clone())
+                .await
+                .unwrap()
+                .max_encoding_message_size(64 << 20);
+            let huge = pb::PutCheckpointRequest {
+                worker_id: 1,
+                lease_id: 1,
+                version: 1,
+                data: vec![7u8; 40 << 20],
+                cpu_seconds: 0.0,
+            };
+            let e = c.put_checkpoint(huge).await.unwrap_err();
+            assert!(
+                matches!(
+                    e.code(),
+                    tonic::Code::OutOfRange | tonic::Code::ResourceExhausted
+                ),
+                "{e:?}"
+            );
+            assert!(
+                e.message().to_lowercase().contains("message")
+                    || e.message().to_lowercase().contains("large"),
+                "{e:?}"
+            );
+            // The server is still fine afterwards.
+            let r = c
+                .register(pb::RegisterRequest {
+                    protocol_version: goodbody_proto::PROTOCOL_VERSION,
+                    threads: 1,
+                    ..Default::default()
+                })
+                .await;
+            assert!(r.is_ok());
+            let mut a = goodbody_proto::v1::admin_client::AdminClient::connect(url)
+                .await
+                .unwrap();
+            let big = "#".repeat(2 << 20);
+            let e = a
+                .submit(pb::SubmitRequest {
+                    campaign_toml: big,
+                    source: String::new(),
+                })
+                .await
+                .unwrap_err();
+            assert_eq!(
+                e.code(),
+                tonic::Code::InvalidArgument,
+                "an oversized campaign file is refused by name: {e:?}"
+            );
+        });
 }
 
 #[test]
@@ -228,47 +419,96 @@ fn every_rpc_without_a_valid_token_is_refused_and_tokens_stay_out_of_logs() {
     // The log goes to a file: a pipe nobody reads would fill up and stall the coordinator.
     let log_path = s.path("coordinator.log");
     let mut child = std::process::Command::new(bin("coordinator"))
-        .args(["--db", s.path("c.db").to_str().unwrap(), "--listen", "127.0.0.1:0", "--token-file", token.to_str().unwrap()])
+        .args([
+            "--db",
+            s.path("c.db").to_str().unwrap(),
+            "--listen",
+            "127.0.0.1:0",
+            "--token-file",
+            token.to_str().unwrap(),
+        ])
         .env("GOODBODY_LOG", "debug")
         .stdout(std::process::Stdio::piped())
         .stderr(std::fs::File::create(&log_path).unwrap())
         .spawn()
         .unwrap();
     let mut line = String::new();
-    std::io::BufRead::read_line(&mut std::io::BufReader::new(child.stdout.take().unwrap()), &mut line).unwrap();
-    let url = format!("http://{}", line.trim().strip_prefix("listening on ").unwrap());
-    tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap().block_on(async {
-        use goodbody_proto::v1::admin_client::AdminClient;
-        use goodbody_proto::v1::worker_client::WorkerClient;
-        let mut w = WorkerClient::connect(url.clone()).await.unwrap();
-        let mut a = AdminClient::connect(url.clone()).await.unwrap();
-        let unauth = |r: Result<tonic::Code, tonic::Code>| assert_eq!(r, Err(tonic::Code::Unauthenticated));
-        unauth(code(w.register(pb::RegisterRequest::default()).await));
-        unauth(code(w.acquire(pb::AcquireRequest::default()).await));
-        unauth(code(w.heartbeat(pb::HeartbeatRequest::default()).await));
-        unauth(code(w.put_checkpoint(pb::PutCheckpointRequest::default()).await));
-        unauth(code(w.complete(pb::CompleteRequest::default()).await));
-        unauth(code(w.complete_many(pb::CompleteManyRequest::default()).await));
-        unauth(code(w.fail(pb::FailRequest::default()).await));
-        unauth(code(w.release(pb::ReleaseRequest::default()).await));
-        unauth(code(a.submit(pb::SubmitRequest::default()).await));
-        unauth(code(a.status(pb::StatusRequest::default()).await));
-        unauth(code(a.resubmit(pb::ResubmitRequest::default()).await));
-        unauth(code(a.export(pb::ExportRequest::default()).await));
-        unauth(code(a.workers(pb::WorkersRequest::default()).await));
-        unauth(code(a.cancel(pb::CancelRequest::default()).await));
-        unauth(code(a.job_history(pb::JobHistoryRequest::default()).await));
-        unauth(code(a.allocator_claim(pb::AllocatorClaimRequest::default()).await));
-        unauth(code(a.allocator_view(pb::AllocatorViewRequest::default()).await));
-        unauth(code(a.allocation_put(pb::AllocationPutRequest::default()).await));
-        unauth(code(a.allocator_release(pb::AllocatorReleaseRequest::default()).await));
-    });
+    std::io::BufRead::read_line(
+        &mut std::io::BufReader::new(child.stdout.take().unwrap()),
+        &mut line,
+    )
+    .unwrap();
+    let url = format!(
+        "http://{}",
+        line.trim().strip_prefix("listening on ").unwrap()
+    );
+    tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap()
+        .block_on(async {
+            use goodbody_proto::v1::admin_client::AdminClient;
+            use goodbody_proto::v1::worker_client::WorkerClient;
+            let mut w = WorkerClient::connect(url.clone()).await.unwrap();
+            let mut a = AdminClient::connect(url.clone()).await.unwrap();
+            let unauth = |r: Result<tonic::Code, tonic::Code>| {
+                assert_eq!(r, Err(tonic::Code::Unauthenticated))
+            };
+            unauth(code(w.register(pb::RegisterRequest::default()).await));
+            unauth(code(w.acquire(pb::AcquireRequest::default()).await));
+            unauth(code(w.heartbeat(pb::HeartbeatRequest::default()).await));
+            unauth(code(
+                w.put_checkpoint(pb::PutCheckpointRequest::default()).await,
+            ));
+            unauth(code(w.complete(pb::CompleteRequest::default()).await));
+            unauth(code(
+                w.complete_many(pb::CompleteManyRequest::default()).await,
+            ));
+            unauth(code(w.fail(pb::FailRequest::default()).await));
+            unauth(code(w.release(pb::ReleaseRequest::default()).await));
+            unauth(code(a.submit(pb::SubmitRequest::default()).await));
+            unauth(code(a.status(pb::StatusRequest::default()).await));
+            unauth(code(a.resubmit(pb::ResubmitRequest::default()).await));
+            unauth(code(a.export(pb::ExportRequest::default()).await));
+            unauth(code(a.workers(pb::WorkersRequest::default()).await));
+            unauth(code(a.cancel(pb::CancelRequest::default()).await));
+            unauth(code(a.job_history(pb::JobHistoryRequest::default()).await));
+            unauth(code(
+                a.allocator_claim(pb::AllocatorClaimRequest::default())
+                    .await,
+            ));
+            unauth(code(
+                a.allocator_view(pb::AllocatorViewRequest::default()).await,
+            ));
+            unauth(code(
+                a.allocation_put(pb::AllocationPutRequest::default()).await,
+            ));
+            unauth(code(
+                a.allocator_release(pb::AllocatorReleaseRequest::default())
+                    .await,
+            ));
+        });
     let campaign = s.write("c.toml", "name = \"t\"\n[noop]\ncount = 3\nmillis = 5\n");
     let tok = token.to_str().unwrap();
-    let out = coordctl(&["submit", campaign.to_str().unwrap(), "--coordinator", &url, "--token-file", tok]);
+    let out = coordctl(&[
+        "submit",
+        campaign.to_str().unwrap(),
+        "--coordinator",
+        &url,
+        "--token-file",
+        tok,
+    ]);
     assert!(out.status.success());
     let w = std::process::Command::new(bin("worker"))
-        .args(["--coordinator", &url, "--token-file", tok, "--exit-when-idle", "--threads", "1"])
+        .args([
+            "--coordinator",
+            &url,
+            "--token-file",
+            tok,
+            "--exit-when-idle",
+            "--threads",
+            "1",
+        ])
         .env("GOODBODY_LOG", "debug")
         .output()
         .unwrap();
@@ -277,11 +517,17 @@ fn every_rpc_without_a_valid_token_is_refused_and_tokens_stay_out_of_logs() {
     let _ = child.kill();
     let _ = child.wait();
     let coord_log = std::fs::read_to_string(&log_path).unwrap();
-    assert!(coord_log.contains("coordinator ready"), "the debug log was captured");
+    assert!(
+        coord_log.contains("coordinator ready"),
+        "the debug log was captured"
+    );
     for (what, text) in [
         ("coordinator log", coord_log),
         ("worker log", String::from_utf8_lossy(&w.stderr).to_string()),
-        ("coordctl output", String::from_utf8_lossy(&out.stdout).to_string() + &String::from_utf8_lossy(&st.stdout)),
+        (
+            "coordctl output",
+            String::from_utf8_lossy(&out.stdout).to_string() + &String::from_utf8_lossy(&st.stdout),
+        ),
     ] {
         assert!(!text.contains(secret), "the token appears in the {what}");
     }

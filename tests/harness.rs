@@ -26,15 +26,30 @@ pub use goodbody_test_support::{json, noop_campaign, noop_output, rt, Scratch};
 /// the wrong reason.
 pub fn bin(name: &str) -> PathBuf {
     let exe = std::env::current_exe().expect("test executable path");
-    let dir = exe.parent().and_then(|d| d.parent()).expect("target profile directory");
+    let dir = exe
+        .parent()
+        .and_then(|d| d.parent())
+        .expect("target profile directory");
     let p = dir.join(name);
-    assert!(p.exists(), "{} is missing: build the workspace binaries (cargo test --workspace does)", p.display());
-    let built = std::fs::metadata(&p).and_then(|m| m.modified()).expect("binary's modification time");
+    assert!(
+        p.exists(),
+        "{} is missing: build the workspace binaries (cargo test --workspace does)",
+        p.display()
+    );
+    let built = std::fs::metadata(&p)
+        .and_then(|m| m.modified())
+        .expect("binary's modification time");
     // The crates each binary is built from (folders under the workspace root).
     let crates: &[&str] = match name {
         "worker" => &["common", "proto", "worker"],
         // `coordinator` is built in coordctl's package (with the report's figures).
-        _ => &["common", "proto", "worker", "coordinator", "coordinator/coordctl"],
+        _ => &[
+            "common",
+            "proto",
+            "worker",
+            "coordinator",
+            "coordinator/coordctl",
+        ],
     };
     if let Some((newest, source)) = newest_source(crates) {
         assert!(
@@ -53,20 +68,34 @@ pub fn bin(name: &str) -> PathBuf {
 /// a change to a dev-dependency does not rebuild a binary.
 fn newest_source(crates: &'static [&'static str]) -> Option<(std::time::SystemTime, PathBuf)> {
     type Newest = Option<(std::time::SystemTime, PathBuf)>;
-    static CACHE: std::sync::Mutex<Vec<(&'static [&'static str], Newest)>> = std::sync::Mutex::new(Vec::new());
+    static CACHE: std::sync::Mutex<Vec<(&'static [&'static str], Newest)>> =
+        std::sync::Mutex::new(Vec::new());
     let mut cache = CACHE.lock().unwrap_or_else(|e| e.into_inner());
     if let Some((_, n)) = cache.iter().find(|(c, _)| *c == crates) {
         return n.clone();
     }
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent()?;
     let mut newest: Newest = None;
-    let mut stack: Vec<PathBuf> =
-        crates.iter().flat_map(|c| ["src", "migrations", "proto", "build.rs"].map(|e| root.join(c).join(e))).collect();
+    let mut stack: Vec<PathBuf> = crates
+        .iter()
+        .flat_map(|c| ["src", "migrations", "proto", "build.rs"].map(|e| root.join(c).join(e)))
+        .collect();
     while let Some(path) = stack.pop() {
-        let Ok(meta) = std::fs::metadata(&path) else { continue };
+        let Ok(meta) = std::fs::metadata(&path) else {
+            continue;
+        };
         if meta.is_dir() {
-            stack.extend(std::fs::read_dir(&path).into_iter().flatten().flatten().map(|e| e.path()));
-        } else if path.extension().is_some_and(|e| e == "rs" || e == "sql" || e == "proto") {
+            stack.extend(
+                std::fs::read_dir(&path)
+                    .into_iter()
+                    .flatten()
+                    .flatten()
+                    .map(|e| e.path()),
+            );
+        } else if path
+            .extension()
+            .is_some_and(|e| e == "rs" || e == "sql" || e == "proto")
+        {
             if let Ok(m) = meta.modified() {
                 if newest.as_ref().is_none_or(|(t, _)| m > *t) {
                     newest = Some((m, path));
@@ -108,7 +137,10 @@ pub fn wait_for<T>(what: &str, limit: Duration, mut f: impl FnMut() -> Option<T>
         if let Some(v) = f() {
             return v;
         }
-        assert!(start.elapsed() < limit, "timed out after {limit:?} waiting for {what}");
+        assert!(
+            start.elapsed() < limit,
+            "timed out after {limit:?} waiting for {what}"
+        );
         std::thread::sleep(Duration::from_millis(50));
     }
 }
@@ -149,14 +181,22 @@ impl Coordinator {
         let mut cmd = Command::new(bin("coordinator"));
         cmd.args(&args).args(extra).stdout(Stdio::piped());
         match log {
-            Some(path) => cmd.env("GOODBODY_LOG", "warn,goodbody::history=debug").stderr(std::fs::File::create(path).expect("coordinator log")),
+            Some(path) => cmd
+                .env("GOODBODY_LOG", "warn,goodbody::history=debug")
+                .stderr(std::fs::File::create(path).expect("coordinator log")),
             None => cmd.env("GOODBODY_LOG", "warn").stderr(Stdio::inherit()),
         };
         let mut child = cmd.spawn().expect("start coordinator");
         let mut line = String::new();
         let mut stdout = BufReader::new(child.stdout.take().unwrap());
-        stdout.read_line(&mut line).expect("coordinator prints its address");
-        let addr = line.trim().strip_prefix("listening on ").unwrap_or_else(|| panic!("unexpected first line: {line}")).to_string();
+        stdout
+            .read_line(&mut line)
+            .expect("coordinator prints its address");
+        let addr = line
+            .trim()
+            .strip_prefix("listening on ")
+            .unwrap_or_else(|| panic!("unexpected first line: {line}"))
+            .to_string();
         // Whatever it prints later (`metrics on ADDR`) must not meet a closed pipe.
         std::thread::spawn(move || std::io::copy(&mut stdout, &mut std::io::sink()));
         Self { child, addr }
@@ -184,23 +224,43 @@ impl Drop for Coordinator {
 /// A worker command: one thread, checkpoints every second, standard output discarded.
 fn worker_command(url: &str, extra: &[&str], log_filter: &str) -> Command {
     let mut c = Command::new(bin("worker"));
-    c.args(["--coordinator", url, "--threads", "1", "--checkpoint-every", "1s"]).args(extra).env("GOODBODY_LOG", log_filter).stdout(Stdio::null());
+    c.args([
+        "--coordinator",
+        url,
+        "--threads",
+        "1",
+        "--checkpoint-every",
+        "1s",
+    ])
+    .args(extra)
+    .env("GOODBODY_LOG", log_filter)
+    .stdout(Stdio::null());
     c
 }
 
 /// Starts a worker process.
 pub fn worker(url: &str, extra: &[&str]) -> Child {
-    worker_command(url, extra, "info").stderr(Stdio::piped()).spawn().expect("start worker")
+    worker_command(url, extra, "info")
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start worker")
 }
 
 /// Starts a worker process whose log, with its history events, goes to `log`.
 pub fn worker_logged(url: &str, extra: &[&str], log: &Path) -> Child {
-    worker_command(url, extra, "info,goodbody::history=debug").stderr(std::fs::File::create(log).expect("worker log")).spawn().expect("start worker")
+    worker_command(url, extra, "info,goodbody::history=debug")
+        .stderr(std::fs::File::create(log).expect("worker log"))
+        .spawn()
+        .expect("start worker")
 }
 
 /// Runs coordctl to completion.
 pub fn coordctl(args: &[&str]) -> Output {
-    Command::new(bin("coordctl")).args(args).env("GOODBODY_LOG", "warn").output().expect("run coordctl")
+    Command::new(bin("coordctl"))
+        .args(args)
+        .env("GOODBODY_LOG", "warn")
+        .output()
+        .expect("run coordctl")
 }
 
 /// A process killed (and reaped) when the test lets go of it, however the test ends.
@@ -216,7 +276,11 @@ impl Drop for KillOnDrop {
 /// A long-running coordctl (`run --http-listen`, `dashboard`): started with its standard
 /// error piped and read until a line containing `said` (within `within`). Returns the
 /// process, the lines read so far and the rest of its standard error.
-pub fn coordctl_until(args: &[&str], said: &str, within: Duration) -> (Child, Vec<String>, BufReader<ChildStderr>) {
+pub fn coordctl_until(
+    args: &[&str],
+    said: &str,
+    within: Duration,
+) -> (Child, Vec<String>, BufReader<ChildStderr>) {
     let mut child = Command::new(bin("coordctl"))
         .args(args)
         .env("GOODBODY_LOG", "warn")
@@ -226,32 +290,50 @@ pub fn coordctl_until(args: &[&str], said: &str, within: Duration) -> (Child, Ve
         .expect("run coordctl");
     let mut err = BufReader::new(child.stderr.take().expect("piped stderr"));
     let mut lines = Vec::new();
-    wait_for(&format!("coordctl {} to say {said:?}", args.first().unwrap_or(&"")), within, || {
-        let mut line = String::new();
-        err.read_line(&mut line).ok()?;
-        lines.push(line.clone());
-        line.contains(said).then_some(())
-    });
+    wait_for(
+        &format!("coordctl {} to say {said:?}", args.first().unwrap_or(&"")),
+        within,
+        || {
+            let mut line = String::new();
+            err.read_line(&mut line).ok()?;
+            lines.push(line.clone());
+            line.contains(said).then_some(())
+        },
+    );
     (child, lines, err)
 }
 
 /// Runs coordctl and returns its stdout, asserting success.
 pub fn coordctl_ok(args: &[&str]) -> String {
     let out = coordctl(args);
-    assert!(out.status.success(), "coordctl {args:?} failed: {}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "coordctl {args:?} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     String::from_utf8(out.stdout).unwrap()
 }
 
 /// `coordctl status --json` of a coordinator.
 pub fn status(url: &str) -> serde_json::Value {
-    serde_json::from_str(&coordctl_ok(&["status", "--coordinator", url, "--json"])).expect("status JSON")
+    serde_json::from_str(&coordctl_ok(&["status", "--coordinator", url, "--json"]))
+        .expect("status JSON")
 }
 
 /// Exports every science table (no provenance) of a database as one string.
 pub fn export_all(db: &Path) -> String {
     let mut all = String::new();
     for what in ["sweep", "training", "coopt", "dtw"] {
-        all.push_str(&coordctl_ok(&["export", "--db", db.to_str().unwrap(), "--what", what, "--out", "-", "--no-provenance"]));
+        all.push_str(&coordctl_ok(&[
+            "export",
+            "--db",
+            db.to_str().unwrap(),
+            "--what",
+            what,
+            "--out",
+            "-",
+            "--no-provenance",
+        ]));
     }
     all
 }
@@ -259,7 +341,15 @@ pub fn export_all(db: &Path) -> String {
 /// Runs a campaign with `coordctl run` in a scratch folder and returns its export.
 pub fn reference_export(campaign: &Path, scratch: &Scratch) -> String {
     let out = scratch.path("reference");
-    coordctl_ok(&["run", campaign.to_str().unwrap(), "--out", out.to_str().unwrap(), "--workers", "2", "--quiet"]);
+    coordctl_ok(&[
+        "run",
+        campaign.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--workers",
+        "2",
+        "--quiet",
+    ]);
     export_all(&out.join("campaign.db"))
 }
 
@@ -319,13 +409,30 @@ retry_backoff_ms = 100
 pub fn fault_figures(db: &Path, since_ms: i64) -> (u64, f64, Option<i64>) {
     use sqlx::Connection;
     rt().block_on(async {
-        let opts = sqlx::sqlite::SqliteConnectOptions::new().filename(db).read_only(true);
-        let mut c = sqlx::sqlite::SqliteConnection::connect_with(&opts).await.unwrap();
-        let leases: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM leases").fetch_one(&mut c).await.unwrap();
-        let jobs: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM jobs").fetch_one(&mut c).await.unwrap();
-        let wasted: f64 = sqlx::query_scalar("SELECT COALESCE(SUM(wasted_seconds), 0.0) FROM jobs").fetch_one(&mut c).await.unwrap();
+        let opts = sqlx::sqlite::SqliteConnectOptions::new()
+            .filename(db)
+            .read_only(true);
+        let mut c = sqlx::sqlite::SqliteConnection::connect_with(&opts)
+            .await
+            .unwrap();
+        let leases: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM leases")
+            .fetch_one(&mut c)
+            .await
+            .unwrap();
+        let jobs: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM jobs")
+            .fetch_one(&mut c)
+            .await
+            .unwrap();
+        let wasted: f64 = sqlx::query_scalar("SELECT COALESCE(SUM(wasted_seconds), 0.0) FROM jobs")
+            .fetch_one(&mut c)
+            .await
+            .unwrap();
         let first: Option<i64> =
-            sqlx::query_scalar("SELECT MIN(created_ms) FROM results WHERE created_ms > ?").bind(since_ms).fetch_one(&mut c).await.unwrap();
+            sqlx::query_scalar("SELECT MIN(created_ms) FROM results WHERE created_ms > ?")
+                .bind(since_ms)
+                .fetch_one(&mut c)
+                .await
+                .unwrap();
         c.close().await.unwrap();
         ((leases - jobs).max(0) as u64, wasted, first)
     })
@@ -333,5 +440,8 @@ pub fn fault_figures(db: &Path, since_ms: i64) -> (u64, f64, Option<i64>) {
 
 /// Now, in Unix milliseconds (the coordinator's clock).
 pub fn unix_ms() -> i64 {
-    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_millis() as i64).unwrap_or(0)
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_millis() as i64)
+        .unwrap_or(0)
 }

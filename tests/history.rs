@@ -32,7 +32,10 @@ pub struct Event {
 
 impl Event {
     fn u64(&self, k: &str) -> u64 {
-        self.fields.get(k).and_then(|v| v.parse().ok()).unwrap_or_else(|| panic!("history event {self:?} has no {k}"))
+        self.fields
+            .get(k)
+            .and_then(|v| v.parse().ok())
+            .unwrap_or_else(|| panic!("history event {self:?} has no {k}"))
     }
 }
 
@@ -40,13 +43,22 @@ impl Event {
 pub fn read(logs: &[PathBuf]) -> Vec<Event> {
     let mut out = Vec::new();
     for log in logs {
-        let text = std::fs::read_to_string(log).unwrap_or_else(|e| panic!("{}: {e}", log.display()));
+        let text =
+            std::fs::read_to_string(log).unwrap_or_else(|e| panic!("{}: {e}", log.display()));
         for line in text.lines() {
-            let Some((_, rest)) = line.split_once("goodbody::history: ") else { continue };
+            let Some((_, rest)) = line.split_once("goodbody::history: ") else {
+                continue;
+            };
             let mut words = rest.split_whitespace();
             let Some(name) = words.next() else { continue };
-            let fields = words.filter_map(|w| w.split_once('=')).map(|(k, v)| (k.to_string(), v.trim_matches('"').to_string())).collect();
-            out.push(Event { name: name.to_string(), fields });
+            let fields = words
+                .filter_map(|w| w.split_once('='))
+                .map(|(k, v)| (k.to_string(), v.trim_matches('"').to_string()))
+                .collect();
+            out.push(Event {
+                name: name.to_string(),
+                fields,
+            });
         }
     }
     out
@@ -72,37 +84,82 @@ pub fn check(db: &Path, coordinator_logs: &[PathBuf], worker_logs: &[PathBuf]) -
     use sqlx::Connection;
     // The database: jobs, their leases (id order is grant order), their results.
     let (jobs, lease_job, results) = crate::rt().block_on(async {
-        let opts = sqlx::sqlite::SqliteConnectOptions::new().filename(db).read_only(true);
-        let mut c = sqlx::sqlite::SqliteConnection::connect_with(&opts).await.unwrap();
-        let jobs: Vec<(i64, String)> = sqlx::query_as("SELECT id, state FROM jobs").fetch_all(&mut c).await.unwrap();
-        let leases: Vec<(i64, i64)> = sqlx::query_as("SELECT id, job_id FROM leases ORDER BY id").fetch_all(&mut c).await.unwrap();
-        let results: Vec<(i64, i64)> = sqlx::query_as("SELECT job_id, lease_id FROM results").fetch_all(&mut c).await.unwrap();
+        let opts = sqlx::sqlite::SqliteConnectOptions::new()
+            .filename(db)
+            .read_only(true);
+        let mut c = sqlx::sqlite::SqliteConnection::connect_with(&opts)
+            .await
+            .unwrap();
+        let jobs: Vec<(i64, String)> = sqlx::query_as("SELECT id, state FROM jobs")
+            .fetch_all(&mut c)
+            .await
+            .unwrap();
+        let leases: Vec<(i64, i64)> = sqlx::query_as("SELECT id, job_id FROM leases ORDER BY id")
+            .fetch_all(&mut c)
+            .await
+            .unwrap();
+        let results: Vec<(i64, i64)> = sqlx::query_as("SELECT job_id, lease_id FROM results")
+            .fetch_all(&mut c)
+            .await
+            .unwrap();
         c.close().await.unwrap();
-        (jobs, leases.into_iter().map(|(l, j)| (l as u64, j as u64)).collect::<BTreeMap<_, _>>(), results)
+        (
+            jobs,
+            leases
+                .into_iter()
+                .map(|(l, j)| (l as u64, j as u64))
+                .collect::<BTreeMap<_, _>>(),
+            results,
+        )
     });
-    let result_of: HashMap<u64, u64> = results.iter().map(|(j, l)| (*j as u64, *l as u64)).collect();
+    let result_of: HashMap<u64, u64> = results
+        .iter()
+        .map(|(j, l)| (*j as u64, *l as u64))
+        .collect();
     // 1. Every job done, exactly one result each.
     for (id, state) in &jobs {
         assert_eq!(state, "done", "invariant 1: job {id} is {state}, not done");
-        assert!(result_of.contains_key(&(*id as u64)), "invariant 1: job {id} has no result");
+        assert!(
+            result_of.contains_key(&(*id as u64)),
+            "invariant 1: job {id} has no result"
+        );
     }
     assert_eq!(results.len(), jobs.len(), "invariant 1: one result per job");
     let c = read(coordinator_logs);
     let w = read(worker_logs);
-    assert!(c.iter().any(|e| e.name == "granted"), "the coordinator's history was recorded (GOODBODY_LOG with goodbody::history=debug)");
-    assert!(w.iter().any(|e| e.name == "leased"), "the workers' history was recorded");
+    assert!(
+        c.iter().any(|e| e.name == "granted"),
+        "the coordinator's history was recorded (GOODBODY_LOG with goodbody::history=debug)"
+    );
+    assert!(
+        w.iter().any(|e| e.name == "leased"),
+        "the workers' history was recorded"
+    );
     let mut stored_per_job: HashMap<u64, usize> = HashMap::new();
     for e in c.iter().filter(|e| e.name == "stored") {
         let lease = e.u64("lease");
         let job = lease_job[&lease];
         *stored_per_job.entry(job).or_default() += 1;
         // 2. Stored only from the lease that is the job's result, and its newest.
-        assert_eq!(result_of.get(&job), Some(&lease), "invariant 2: lease {lease} of job {job} was stored but is not its result");
-        let newest = lease_job.iter().filter(|(_, j)| **j == job).map(|(l, _)| *l).max().unwrap();
+        assert_eq!(
+            result_of.get(&job),
+            Some(&lease),
+            "invariant 2: lease {lease} of job {job} was stored but is not its result"
+        );
+        let newest = lease_job
+            .iter()
+            .filter(|(_, j)| **j == job)
+            .map(|(l, _)| *l)
+            .max()
+            .unwrap();
         assert_eq!(lease, newest, "invariant 2: job {job}'s result came from lease {lease}, not its newest lease {newest}");
     }
     for (id, _) in &jobs {
-        assert_eq!(stored_per_job.get(&(*id as u64)).copied().unwrap_or(0), 1, "invariant 1: job {id} stored once");
+        assert_eq!(
+            stored_per_job.get(&(*id as u64)).copied().unwrap_or(0),
+            1,
+            "invariant 1: job {id} stored once"
+        );
     }
     // 3. Every accepted result is the stored one.
     for e in w.iter().filter(|e| e.name == "accepted") {

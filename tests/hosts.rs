@@ -14,8 +14,15 @@ use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicU32, Ordering};
 
 fn ip(args: &[&str]) {
-    let out = Command::new("ip").args(args).output().unwrap_or_else(|e| panic!("ip: {e}"));
-    assert!(out.status.success(), "ip {args:?}: {}", String::from_utf8_lossy(&out.stderr));
+    let out = Command::new("ip")
+        .args(args)
+        .output()
+        .unwrap_or_else(|e| panic!("ip: {e}"));
+    assert!(
+        out.status.success(),
+        "ip {args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
 }
 
 /// The namespaces of one test.
@@ -40,7 +47,11 @@ impl Hosts {
     /// A coordinator host and `groups` worker hosts.
     pub fn up(groups: u32) -> Self {
         static N: AtomicU32 = AtomicU32::new(0);
-        let prefix = format!("gb{}{}", std::process::id() % 100_000, N.fetch_add(1, Ordering::Relaxed));
+        let prefix = format!(
+            "gb{}{}",
+            std::process::id() % 100_000,
+            N.fetch_add(1, Ordering::Relaxed)
+        );
         let h = Hosts { prefix, groups };
         let c = h.coordinator_ns();
         ip(&["netns", "add", &c]);
@@ -50,9 +61,27 @@ impl Hosts {
             ip(&["netns", "add", &w]);
             ip(&["-n", &w, "link", "set", "lo", "up"]);
             let (a, b) = (format!("{}c{k}", h.prefix), format!("{}w{k}", h.prefix));
-            ip(&["link", "add", &a, "netns", &c, "type", "veth", "peer", "name", &b, "netns", &w]);
-            ip(&["-n", &c, "addr", "add", &format!("10.231.{k}.1/24"), "dev", &a]);
-            ip(&["-n", &w, "addr", "add", &format!("10.231.{k}.2/24"), "dev", &b]);
+            ip(&[
+                "link", "add", &a, "netns", &c, "type", "veth", "peer", "name", &b, "netns", &w,
+            ]);
+            ip(&[
+                "-n",
+                &c,
+                "addr",
+                "add",
+                &format!("10.231.{k}.1/24"),
+                "dev",
+                &a,
+            ]);
+            ip(&[
+                "-n",
+                &w,
+                "addr",
+                "add",
+                &format!("10.231.{k}.2/24"),
+                "dev",
+                &b,
+            ]);
             ip(&["-n", &c, "link", "set", &a, "up"]);
             ip(&["-n", &w, "link", "set", &b, "up"]);
         }
@@ -76,7 +105,14 @@ impl Hosts {
 
     /// Takes group `k`'s link down (a partition) or brings it up again (healing).
     pub fn link(&self, k: u32, up: bool) {
-        ip(&["-n", &self.coordinator_ns(), "link", "set", &format!("{}c{k}", self.prefix), if up { "up" } else { "down" }]);
+        ip(&[
+            "-n",
+            &self.coordinator_ns(),
+            "link",
+            "set",
+            &format!("{}c{k}", self.prefix),
+            if up { "up" } else { "down" },
+        ]);
     }
 
     /// Cuts one direction of group `k`'s link (or mends it): packets from the
@@ -85,16 +121,39 @@ impl Hosts {
     /// arrive. Requests get through and their answers are lost.
     pub fn one_way(&self, k: u32, cut: bool) {
         let host = format!("10.231.{k}.2/32");
-        ip(&["-n", &self.coordinator_ns(), "route", if cut { "add" } else { "del" }, "blackhole", &host]);
+        ip(&[
+            "-n",
+            &self.coordinator_ns(),
+            "route",
+            if cut { "add" } else { "del" },
+            "blackhole",
+            &host,
+        ]);
     }
 
     /// Packets received and sent by the coordinator's end of group `k`'s link.
     pub fn packets(&self, k: u32) -> (u64, u64) {
         let dev = format!("{}c{k}", self.prefix);
-        let out = Command::new("ip").args(["-n", &self.coordinator_ns(), "-j", "-s", "link", "show", "dev", &dev]).output().unwrap();
-        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap_or_else(|e| panic!("ip -j link show {dev}: {e}"));
+        let out = Command::new("ip")
+            .args([
+                "-n",
+                &self.coordinator_ns(),
+                "-j",
+                "-s",
+                "link",
+                "show",
+                "dev",
+                &dev,
+            ])
+            .output()
+            .unwrap();
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout)
+            .unwrap_or_else(|e| panic!("ip -j link show {dev}: {e}"));
         let stats = &v[0]["stats64"];
-        (stats["rx"]["packets"].as_u64().unwrap(), stats["tx"]["packets"].as_u64().unwrap())
+        (
+            stats["rx"]["packets"].as_u64().unwrap(),
+            stats["tx"]["packets"].as_u64().unwrap(),
+        )
     }
 
     /// A command run inside namespace `ns`.
@@ -120,9 +179,13 @@ impl Drop for Hosts {
     fn drop(&mut self) {
         // Deleting a namespace deletes its end of every veth pair, and so the pair.
         for k in 1..=self.groups {
-            let _ = Command::new("ip").args(["netns", "del", &self.group_ns(k)]).output();
+            let _ = Command::new("ip")
+                .args(["netns", "del", &self.group_ns(k)])
+                .output();
         }
-        let _ = Command::new("ip").args(["netns", "del", &self.coordinator_ns()]).output();
+        let _ = Command::new("ip")
+            .args(["netns", "del", &self.coordinator_ns()])
+            .output();
     }
 }
 
@@ -132,7 +195,10 @@ pub fn cpu_seconds(pid: u32) -> f64 {
     let after = stat.rsplit_once(')').map(|(_, r)| r).unwrap_or("");
     let f: Vec<&str> = after.split_whitespace().collect();
     // Fields 14 and 15 (utime, stime), counted from 1 with the command as field 2.
-    let ticks: f64 = [11, 12].iter().filter_map(|i| f.get(*i)?.parse::<f64>().ok()).sum();
+    let ticks: f64 = [11, 12]
+        .iter()
+        .filter_map(|i| f.get(*i)?.parse::<f64>().ok())
+        .sum();
     // SAFETY: sysconf has no preconditions.
     ticks / unsafe { libc::sysconf(libc::_SC_CLK_TCK) } as f64
 }

@@ -20,7 +20,10 @@ pub struct Answer {
 impl Answer {
     /// The first header of that (lower-case) name.
     pub fn header(&self, name: &str) -> Option<&str> {
-        self.headers.iter().find(|(n, _)| n == name).map(|(_, v)| v.as_str())
+        self.headers
+            .iter()
+            .find(|(n, _)| n == name)
+            .map(|(_, v)| v.as_str())
     }
 
     /// The body as JSON.
@@ -31,13 +34,31 @@ impl Answer {
 
 /// Sends `method path` to `addr` (host:port) with extra `headers` and an optional
 /// form body, and reads the answer.
-pub fn request(addr: &str, method: &str, path: &str, headers: &[(&str, &str)], form: Option<&str>) -> Answer {
-    send(addr, method, path, headers, form.map(|f| ("application/x-www-form-urlencoded", f)))
+pub fn request(
+    addr: &str,
+    method: &str,
+    path: &str,
+    headers: &[(&str, &str)],
+    form: Option<&str>,
+) -> Answer {
+    send(
+        addr,
+        method,
+        path,
+        headers,
+        form.map(|f| ("application/x-www-form-urlencoded", f)),
+    )
 }
 
 /// Sends `method path` to `addr` with extra `headers` and an optional body of the
 /// given content type, and reads the answer.
-pub fn send(addr: &str, method: &str, path: &str, headers: &[(&str, &str)], body: Option<(&str, &str)>) -> Answer {
+pub fn send(
+    addr: &str,
+    method: &str,
+    path: &str,
+    headers: &[(&str, &str)],
+    body: Option<(&str, &str)>,
+) -> Answer {
     let mut s = TcpStream::connect(addr).unwrap_or_else(|e| panic!("connect {addr}: {e}"));
     s.set_read_timeout(Some(Duration::from_secs(60))).unwrap();
     let mut req = format!("{method} {path} HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\n");
@@ -45,22 +66,44 @@ pub fn send(addr: &str, method: &str, path: &str, headers: &[(&str, &str)], body
         req.push_str(&format!("{k}: {v}\r\n"));
     }
     if let Some((kind, body)) = body {
-        req.push_str(&format!("Content-Type: {kind}\r\nContent-Length: {}\r\n\r\n{body}", body.len()));
+        req.push_str(&format!(
+            "Content-Type: {kind}\r\nContent-Length: {}\r\n\r\n{body}",
+            body.len()
+        ));
     } else {
         req.push_str("\r\n");
     }
     s.write_all(req.as_bytes()).unwrap();
     let raw = read_answer(&mut s);
-    let split = raw.windows(4).position(|w| w == b"\r\n\r\n").unwrap_or(raw.len());
+    let split = raw
+        .windows(4)
+        .position(|w| w == b"\r\n\r\n")
+        .unwrap_or(raw.len());
     let head = String::from_utf8_lossy(&raw[..split]).to_string();
     let body = raw.get(split + 4..).unwrap_or_default();
     let mut lines = head.lines();
-    let status = lines.next().and_then(|l| l.split_whitespace().nth(1)).and_then(|c| c.parse().ok()).unwrap_or_else(|| panic!("no status line: {head}"));
-    let headers: Vec<(String, String)> =
-        lines.filter_map(|l| l.split_once(':')).map(|(k, v)| (k.trim().to_ascii_lowercase(), v.trim().to_string())).collect();
-    let chunked = headers.iter().any(|(k, v)| k == "transfer-encoding" && v.contains("chunked"));
-    let body = if chunked { unchunk(body) } else { body.to_vec() };
-    Answer { status, headers, body: String::from_utf8_lossy(&body).to_string() }
+    let status = lines
+        .next()
+        .and_then(|l| l.split_whitespace().nth(1))
+        .and_then(|c| c.parse().ok())
+        .unwrap_or_else(|| panic!("no status line: {head}"));
+    let headers: Vec<(String, String)> = lines
+        .filter_map(|l| l.split_once(':'))
+        .map(|(k, v)| (k.trim().to_ascii_lowercase(), v.trim().to_string()))
+        .collect();
+    let chunked = headers
+        .iter()
+        .any(|(k, v)| k == "transfer-encoding" && v.contains("chunked"));
+    let body = if chunked {
+        unchunk(body)
+    } else {
+        body.to_vec()
+    };
+    Answer {
+        status,
+        headers,
+        body: String::from_utf8_lossy(&body).to_string(),
+    }
 }
 
 /// The bytes of one answer: up to the end of its `Content-Length` body when it has one
@@ -72,7 +115,10 @@ fn read_answer(s: &mut TcpStream) -> Vec<u8> {
     loop {
         if let Some(split) = raw.windows(4).position(|w| w == b"\r\n\r\n") {
             let head = String::from_utf8_lossy(&raw[..split]).to_ascii_lowercase();
-            let length = head.lines().find_map(|l| l.strip_prefix("content-length:")).and_then(|v| v.trim().parse::<usize>().ok());
+            let length = head
+                .lines()
+                .find_map(|l| l.strip_prefix("content-length:"))
+                .and_then(|v| v.trim().parse::<usize>().ok());
             if length.is_some_and(|n| raw.len() >= split + 4 + n) {
                 return raw;
             }
@@ -94,7 +140,8 @@ pub fn get(addr: &str, path: &str, headers: &[(&str, &str)]) -> Answer {
 fn unchunk(mut rest: &[u8]) -> Vec<u8> {
     let mut out = Vec::new();
     while let Some(eol) = rest.windows(2).position(|w| w == b"\r\n") {
-        let n = usize::from_str_radix(String::from_utf8_lossy(&rest[..eol]).trim(), 16).unwrap_or(0);
+        let n =
+            usize::from_str_radix(String::from_utf8_lossy(&rest[..eol]).trim(), 16).unwrap_or(0);
         let after = &rest[eol + 2..];
         if n == 0 || after.len() < n {
             break;
@@ -114,7 +161,9 @@ pub fn fields(html: &str) -> Vec<(String, String)> {
         let Some(end) = rest.find('"') else { break };
         let name = rest[..end].to_string();
         let Some(open) = rest.find('>') else { break };
-        let Some(close) = rest[open..].find('<') else { break };
+        let Some(close) = rest[open..].find('<') else {
+            break;
+        };
         out.push((name, rest[open + 1..open + close].to_string()));
         rest = &rest[open + close..];
     }
@@ -123,5 +172,8 @@ pub fn fields(html: &str) -> Vec<(String, String)> {
 
 /// The value of the first `data-field="name"` of a page.
 pub fn field(html: &str, name: &str) -> Option<String> {
-    fields(html).into_iter().find(|(n, _)| n == name).map(|(_, v)| v)
+    fields(html)
+        .into_iter()
+        .find(|(n, _)| n == name)
+        .map(|(_, v)| v)
 }

@@ -12,14 +12,37 @@ use goodbody_tests::*;
 fn a_coordinator_paused_longer_than_the_ttl_expires_no_healthy_lease() {
     let s = Scratch::new("pause");
     let db = s.path("c.db");
-    let metrics_addr = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().to_string();
-    let coord = Coordinator::start_logged(&db, &["--lease-ttl", "2s", "--restart-grace", "4s", "--metrics-listen", &metrics_addr], &s.path("coordinator.log"));
+    let metrics_addr = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .to_string();
+    let coord = Coordinator::start_logged(
+        &db,
+        &[
+            "--lease-ttl",
+            "2s",
+            "--restart-grace",
+            "4s",
+            "--metrics-listen",
+            &metrics_addr,
+        ],
+        &s.path("coordinator.log"),
+    );
     let url = coord.url();
-    let campaign = s.write("p.toml", "name = \"pause\"\n[noop]\ncount = 6\nmillis = 9000\n");
+    let campaign = s.write(
+        "p.toml",
+        "name = \"pause\"\n[noop]\ncount = 6\nmillis = 9000\n",
+    );
     coordctl_ok(&["submit", campaign.to_str().unwrap(), "--coordinator", &url]);
     let logs: Vec<_> = (0..3).map(|k| s.path(&format!("worker{k}.log"))).collect();
-    let mut workers: Vec<_> = logs.iter().map(|log| worker_logged(&url, &["--exit-when-idle"], log)).collect();
-    wait_for("three jobs leased", Duration::from_secs(30), || (status(&url)["jobs"]["leased"] == 3).then_some(()));
+    let mut workers: Vec<_> = logs
+        .iter()
+        .map(|log| worker_logged(&url, &["--exit-when-idle"], log))
+        .collect();
+    wait_for("three jobs leased", Duration::from_secs(30), || {
+        (status(&url)["jobs"]["leased"] == 3).then_some(())
+    });
     // Paused for 5 s: two and a half TTLs without a single heartbeat handled.
     signal(&coord.child, libc::SIGSTOP);
     std::thread::sleep(Duration::from_secs(5));
@@ -35,11 +58,26 @@ fn a_coordinator_paused_longer_than_the_ttl_expires_no_healthy_lease() {
     let st = status(&url);
     assert_eq!(st["expirations"], 0, "no healthy lease expired: {st}");
     for id in 1..=6 {
-        let h: serde_json::Value = serde_json::from_str(&coordctl_ok(&["jobs", "show", &id.to_string(), "--coordinator", &url, "--json"])).unwrap();
-        assert_eq!(h["history"].as_array().unwrap().len(), 1, "job {id} was leased once: {h}");
+        let h: serde_json::Value = serde_json::from_str(&coordctl_ok(&[
+            "jobs",
+            "show",
+            &id.to_string(),
+            "--coordinator",
+            &url,
+            "--json",
+        ]))
+        .unwrap();
+        assert_eq!(
+            h["history"].as_array().unwrap().len(),
+            1,
+            "job {id} was leased once: {h}"
+        );
     }
     let m = metrics(&metrics_addr);
-    assert!(counter(&m, "goodbody_stalls_total") >= 1, "the pause was noticed:\n{m}");
+    assert!(
+        counter(&m, "goodbody_stalls_total") >= 1,
+        "the pause was noticed:\n{m}"
+    );
     assert_eq!(counter(&m, "goodbody_leases_expired_total"), 0);
     drop(coord);
     let checked = history::check(&db, &[s.path("coordinator.log")], &logs);

@@ -41,17 +41,32 @@ static SWALLOWED: AtomicU64 = AtomicU64::new(0);
 
 /// Closes a socket with RST instead of FIN (linger 0).
 fn reset(s: &TcpStream) {
-    let l = libc::linger { l_onoff: 1, l_linger: 0 };
+    let l = libc::linger {
+        l_onoff: 1,
+        l_linger: 0,
+    };
     // SAFETY: setsockopt on a socket we own, with a correctly sized linger value.
     unsafe {
-        libc::setsockopt(s.as_raw_fd(), libc::SOL_SOCKET, libc::SO_LINGER, &l as *const _ as *const libc::c_void, std::mem::size_of::<libc::linger>() as u32);
+        libc::setsockopt(
+            s.as_raw_fd(),
+            libc::SOL_SOCKET,
+            libc::SO_LINGER,
+            &l as *const _ as *const libc::c_void,
+            std::mem::size_of::<libc::linger>() as u32,
+        );
     }
     let _ = s.shutdown(std::net::Shutdown::Both);
     RESETS.fetch_add(1, Ordering::Relaxed);
 }
 
 /// Copies `from` to `to` under the mode; `answers` says the direction is upstream to client.
-fn pump(mut from: TcpStream, mut to: TcpStream, answers: bool, mode: Arc<Mutex<Mode>>, stop: Arc<AtomicBool>) {
+fn pump(
+    mut from: TcpStream,
+    mut to: TcpStream,
+    answers: bool,
+    mode: Arc<Mutex<Mode>>,
+    stop: Arc<AtomicBool>,
+) {
     let _ = from.set_read_timeout(Some(Duration::from_millis(50)));
     let mut buf = vec![0u8; 64 << 10];
     let mut holed = false;
@@ -65,7 +80,14 @@ fn pump(mut from: TcpStream, mut to: TcpStream, answers: bool, mode: Arc<Mutex<M
         let n = match from.read(&mut buf) {
             Ok(0) => break,
             Ok(n) => n,
-            Err(e) if matches!(e.kind(), std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut) => continue,
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                ) =>
+            {
+                continue
+            }
             Err(_) => break,
         };
         match *mode.lock().unwrap() {

@@ -8,11 +8,21 @@ use goodbody_tests::*;
 fn csv(text: &str) -> Vec<BTreeMap<String, String>> {
     let mut lines = text.lines();
     let header: Vec<String> = lines.next().unwrap().split(',').map(String::from).collect();
-    lines.map(|l| header.iter().cloned().zip(l.split(',').map(String::from)).collect()).collect()
+    lines
+        .map(|l| {
+            header
+                .iter()
+                .cloned()
+                .zip(l.split(',').map(String::from))
+                .collect()
+        })
+        .collect()
 }
 
 fn f(row: &BTreeMap<String, String>, k: &str) -> f64 {
-    row[k].parse().unwrap_or_else(|_| panic!("{k} = {:?}", row[k]))
+    row[k]
+        .parse()
+        .unwrap_or_else(|_| panic!("{k} = {:?}", row[k]))
 }
 
 fn close(a: f64, b: f64) -> bool {
@@ -28,17 +38,31 @@ fn parquet_reads_back_as_csv(db: &std::path::Path, what: &str, s: &Scratch) {
     use parquet::record::Field;
     let file = s.path(&format!("{what}.parquet"));
     let (db, out) = (db.to_str().unwrap(), file.to_str().unwrap());
-    coordctl_ok(&["export", "--db", db, "--what", what, "--format", "parquet", "--out", out]);
+    coordctl_ok(&[
+        "export", "--db", db, "--what", what, "--format", "parquet", "--out", out,
+    ]);
     let text = coordctl_ok(&["export", "--db", db, "--what", what, "--out", "-"]);
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
     let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
     let reader = SerializedFileReader::new(std::fs::File::open(&file).unwrap()).unwrap();
     let schema = reader.metadata().file_metadata().schema_descr_ptr();
-    let names: Vec<String> = (0..schema.num_columns()).map(|i| schema.column(i).name().to_string()).collect();
+    let names: Vec<String> = (0..schema.num_columns())
+        .map(|i| schema.column(i).name().to_string())
+        .collect();
     assert_eq!(names, header, "{what}: the CSV's columns, in order");
-    let physical = |name: &str| schema.column(names.iter().position(|n| *n == name).unwrap()).physical_type();
-    for (name, want) in [("seed", Physical::INT64), ("design", Physical::INT64), ("m_l", Physical::DOUBLE), ("censored", Physical::BOOLEAN), ("host", Physical::BYTE_ARRAY)] {
+    let physical = |name: &str| {
+        schema
+            .column(names.iter().position(|n| *n == name).unwrap())
+            .physical_type()
+    };
+    for (name, want) in [
+        ("seed", Physical::INT64),
+        ("design", Physical::INT64),
+        ("m_l", Physical::DOUBLE),
+        ("censored", Physical::BOOLEAN),
+        ("host", Physical::BYTE_ARRAY),
+    ] {
         if names.iter().any(|n| n == name) {
             assert_eq!(physical(name), want, "{what}.{name}");
         }
@@ -55,7 +79,10 @@ fn parquet_reads_back_as_csv(db: &std::path::Path, what: &str, s: &Scratch) {
                 Field::Str(v) => v == cell,
                 other => panic!("{what}.{name}: unexpected {other:?}"),
             };
-            assert!(same, "{what} row {n}, {name}: parquet {field:?}, CSV {cell:?}");
+            assert!(
+                same,
+                "{what} row {n}, {name}: parquet {field:?}, CSV {cell:?}"
+            );
         }
         n += 1;
     }
@@ -89,30 +116,68 @@ fn report_numbers_match_a_recomputation_from_the_export() {
     let s = Scratch::new("report");
     let campaign = s.write("report.toml", REPORT_CAMPAIGN);
     let out = s.path("run");
-    let text = coordctl_ok(&["run", campaign.to_str().unwrap(), "--out", out.to_str().unwrap(), "--workers", "2", "--quiet"]);
-    assert!(text.contains("report: "), "coordctl run ends by printing the report path: {text}");
-    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let text = coordctl_ok(&[
+        "run",
+        campaign.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--workers",
+        "2",
+        "--quiet",
+    ]);
+    assert!(
+        text.contains("report: "),
+        "coordctl run ends by printing the report path: {text}"
+    );
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
     let md = std::fs::read_to_string(out.join("report.md")).unwrap();
     let db = out.join("campaign.db");
-    let export = |what: &str| csv(&coordctl_ok(&["export", "--db", db.to_str().unwrap(), "--what", what, "--out", "-"]));
+    let export = |what: &str| {
+        csv(&coordctl_ok(&[
+            "export",
+            "--db",
+            db.to_str().unwrap(),
+            "--what",
+            what,
+            "--out",
+            "-",
+        ]))
+    };
 
     // Sweep: M_L against M_CI.
     let sweep = export("sweep");
     let ml: Vec<f64> = sweep.iter().map(|r| f(r, "m_l")).collect();
     let mci: Vec<f64> = sweep.iter().map(|r| f(r, "m_ci")).collect();
     let c = stats::pearson(&ml, &mci).unwrap();
-    assert!(close(report["sweep"]["corr_ml_mci"]["r"].as_f64().unwrap(), c.r));
-    assert!(close(report["sweep"]["corr_ml_mci"]["p"].as_f64().unwrap(), c.p));
+    assert!(close(
+        report["sweep"]["corr_ml_mci"]["r"].as_f64().unwrap(),
+        c.r
+    ));
+    assert!(close(
+        report["sweep"]["corr_ml_mci"]["p"].as_f64().unwrap(),
+        c.p
+    ));
     let metrics: BTreeMap<String, (f64, f64)> = sweep
         .iter()
-        .map(|r| (format!("{},{},{},{}", r["l1x"], r["l1y"], r["l2x"], r["l2y"]), (f(r, "m_l"), f(r, "m_ci"))))
+        .map(|r| {
+            (
+                format!("{},{},{},{}", r["l1x"], r["l1y"], r["l2x"], r["l2y"]),
+                (f(r, "m_l"), f(r, "m_ci")),
+            )
+        })
         .collect();
 
     // Training: per method, metric against the per-design mean evaluations to success.
     let training = export("training");
     let sweep_by_design: BTreeMap<String, String> = sweep
         .iter()
-        .map(|r| (r["design"].clone(), format!("{},{},{},{}", r["l1x"], r["l1y"], r["l2x"], r["l2y"])))
+        .map(|r| {
+            (
+                r["design"].clone(),
+                format!("{},{},{},{}", r["l1x"], r["l1y"], r["l2x"], r["l2y"]),
+            )
+        })
         .collect();
     let mut methods: Vec<String> = training.iter().map(|r| r["method"].clone()).collect();
     methods.sort();
@@ -121,7 +186,11 @@ fn report_numbers_match_a_recomputation_from_the_export() {
     for m in &methods {
         let mut per: BTreeMap<String, Vec<f64>> = BTreeMap::new();
         for r in training.iter().filter(|r| &r["method"] == m) {
-            let e = if r["evals_to_success"].is_empty() { f(r, "evaluations") } else { f(r, "evals_to_success") };
+            let e = if r["evals_to_success"].is_empty() {
+                f(r, "evaluations")
+            } else {
+                f(r, "evals_to_success")
+            };
             per.entry(r["design"].clone()).or_default().push(e);
         }
         let (mut x1, mut x2, mut y) = (vec![], vec![], vec![]);
@@ -149,25 +218,53 @@ fn report_numbers_match_a_recomputation_from_the_export() {
         coopt
             .iter()
             .filter(|r| r["variant"] == v)
-            .map(|r| if r["evals_to_success"].is_empty() { f(r, "evaluations") } else { f(r, "evals_to_success") })
+            .map(|r| {
+                if r["evals_to_success"].is_empty() {
+                    f(r, "evaluations")
+                } else {
+                    f(r, "evals_to_success")
+                }
+            })
             .collect()
     };
     let mw = stats::mann_whitney(&sample("coopt"), &sample("baseline")).unwrap();
     assert_eq!(report["coopt"]["mannwhitney"]["u"].as_f64().unwrap(), mw.u);
-    assert!(close(report["coopt"]["mannwhitney"]["p"].as_f64().unwrap(), mw.p));
-    assert_eq!(report["coopt"]["mannwhitney"]["method"], serde_json::to_value(mw.method).unwrap());
+    assert!(close(
+        report["coopt"]["mannwhitney"]["p"].as_f64().unwrap(),
+        mw.p
+    ));
+    assert_eq!(
+        report["coopt"]["mannwhitney"]["method"],
+        serde_json::to_value(mw.method).unwrap()
+    );
 
     // Every figure of model.md §7 is there, as PNG and SVG, and linked from report.md.
-    for name in ["design_baseline", "design_best_ml", "design_best_mci", "ml_vs_mci", "coopt_solved", "coopt_dtw"]
-        .into_iter()
-        .map(String::from)
-        .chain(methods.iter().map(|m| format!("training_{m}")))
+    for name in [
+        "design_baseline",
+        "design_best_ml",
+        "design_best_mci",
+        "ml_vs_mci",
+        "coopt_solved",
+        "coopt_dtw",
+    ]
+    .into_iter()
+    .map(String::from)
+    .chain(methods.iter().map(|m| format!("training_{m}")))
     {
         for ext in ["png", "svg"] {
             let p = out.join("figures").join(format!("{name}.{ext}"));
-            assert!(std::fs::metadata(&p).map(|m| m.len() > 1000).unwrap_or(false), "{} missing or empty", p.display());
+            assert!(
+                std::fs::metadata(&p)
+                    .map(|m| m.len() > 1000)
+                    .unwrap_or(false),
+                "{} missing or empty",
+                p.display()
+            );
         }
-        assert!(md.contains(&format!("figures/{name}.png")), "report.md links {name}");
+        assert!(
+            md.contains(&format!("figures/{name}.png")),
+            "report.md links {name}"
+        );
     }
     assert!(md.contains("The campaign is complete."));
 
@@ -182,15 +279,30 @@ fn a_partial_campaign_reports_what_is_missing() {
     let s = Scratch::new("partial");
     let campaign = s.write("c.toml", "name = \"p\"\n[sim]\nsteps = 500\n[sweep]\nsensor_points = 3\nweight_points = 3\ndesigns = [0, 78]\n[noop]\ncount = 2\nmillis = 10\n");
     let db = s.path("c.db");
-    coordctl_ok(&["submit", campaign.to_str().unwrap(), "--db", db.to_str().unwrap()]);
+    coordctl_ok(&[
+        "submit",
+        campaign.to_str().unwrap(),
+        "--db",
+        db.to_str().unwrap(),
+    ]);
     let out = s.path("rep");
-    coordctl_ok(&["report", "--db", db.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    coordctl_ok(&[
+        "report",
+        "--db",
+        db.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
     let md = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(md.contains("sweep: 2 of 2 jobs not finished"), "{md}");
     assert!(md.contains("No sweep results yet."));
-    let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
     assert!(json["sweep"].is_null());
-    assert!(!json["completeness"]["missing"].as_array().unwrap().is_empty());
+    assert!(!json["completeness"]["missing"]
+        .as_array()
+        .unwrap()
+        .is_empty());
 }
 
 /// A campaign split into two design ranges, each its own campaign and database, and
@@ -202,28 +314,72 @@ fn a_campaign_run_as_parts_and_merged_reports_like_the_whole() {
         format!("name = \"{name}\"\nseed = 3\n[sim]\nsteps = 2000\n[sweep]\nsensor_points = 3\nweight_points = 7\ndesigns = {designs}\n")
     };
     let mut dbs = Vec::new();
-    for (name, designs) in [("whole", "{ start = 0, end = 81 }"), ("part-a", "{ start = 0, end = 40 }"), ("part-b", "{ start = 40, end = 81 }")] {
+    for (name, designs) in [
+        ("whole", "{ start = 0, end = 81 }"),
+        ("part-a", "{ start = 0, end = 40 }"),
+        ("part-b", "{ start = 40, end = 81 }"),
+    ] {
         let c = s.write(&format!("{name}.toml"), &part(name, designs));
         let out = s.path(name);
-        coordctl_ok(&["run", c.to_str().unwrap(), "--out", out.to_str().unwrap(), "--workers", "2", "--quiet"]);
+        coordctl_ok(&[
+            "run",
+            c.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--workers",
+            "2",
+            "--quiet",
+        ]);
         dbs.push(out.join("campaign.db").to_str().unwrap().to_string());
     }
     let merged = s.path("merged");
-    coordctl_ok(&["report", "--db", &dbs[1], "--merge", &dbs[2], "--out", merged.to_str().unwrap()]);
-    let read = |dir: &std::path::Path| -> serde_json::Value { serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap() };
+    coordctl_ok(&[
+        "report",
+        "--db",
+        &dbs[1],
+        "--merge",
+        &dbs[2],
+        "--out",
+        merged.to_str().unwrap(),
+    ]);
+    let read = |dir: &std::path::Path| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap()
+    };
     let (whole, parts) = (read(&s.path("whole")), read(&merged));
     assert_eq!(whole["sweep"]["designs"], 81);
-    assert_eq!(parts["sweep"]["designs"], 81, "every design once, none twice");
+    assert_eq!(
+        parts["sweep"]["designs"], 81,
+        "every design once, none twice"
+    );
     for key in ["best_ml", "best_mci", "corr_ml_mci", "baseline"] {
         assert_eq!(whole["sweep"][key], parts["sweep"][key], "{key}");
     }
     // Merging a database with itself adds nothing.
     let twice = s.path("twice");
-    coordctl_ok(&["report", "--db", &dbs[0], "--merge", &dbs[0], "--out", twice.to_str().unwrap()]);
+    coordctl_ok(&[
+        "report",
+        "--db",
+        &dbs[0],
+        "--merge",
+        &dbs[0],
+        "--out",
+        twice.to_str().unwrap(),
+    ]);
     assert_eq!(read(&twice)["sweep"], whole["sweep"]);
     // A missing database is refused by name.
-    let out = coordctl(&["report", "--db", &dbs[0], "--merge", "/nonexistent/x.db", "--out", twice.to_str().unwrap()]);
-    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("--merge /nonexistent/x.db"));
+    let out = coordctl(&[
+        "report",
+        "--db",
+        &dbs[0],
+        "--merge",
+        "/nonexistent/x.db",
+        "--out",
+        twice.to_str().unwrap(),
+    ]);
+    assert!(
+        !out.status.success()
+            && String::from_utf8_lossy(&out.stderr).contains("--merge /nonexistent/x.db")
+    );
 }
 
 /// The reproduction table of a reduced campaign judges nothing it has not run at the
@@ -233,53 +389,139 @@ fn a_reduced_campaign_s_reproduction_table_claims_nothing_it_did_not_run() {
     let s = Scratch::new("report-reproduction");
     let campaign = s.write("report.toml", REPORT_CAMPAIGN);
     let out = s.path("run");
-    coordctl_ok(&["run", campaign.to_str().unwrap(), "--out", out.to_str().unwrap(), "--workers", "2", "--quiet"]);
-    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    coordctl_ok(&[
+        "run",
+        campaign.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--workers",
+        "2",
+        "--quiet",
+    ]);
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
     let claims = report["reproduction"]["claims"].as_array().unwrap();
-    assert!(claims.len() >= 17, "every claim of the paper has a row: {}", claims.len());
+    assert!(
+        claims.len() >= 17,
+        "every claim of the paper has a row: {}",
+        claims.len()
+    );
     for c in claims {
         let v = c["verdict"].as_str().unwrap();
         // A 3-point grid, 8-step budgets and 80-evaluation runs are not the paper's settings:
         // no row may say reproduced. Its two baseline runs may contradict "never solves".
-        assert!(v == "not_run" || v == "underpowered" || (v == "differs" && c["id"] == "coopt.baseline_never_solves"), "{c}");
+        assert!(
+            v == "not_run"
+                || v == "underpowered"
+                || (v == "differs" && c["id"] == "coopt.baseline_never_solves"),
+            "{c}"
+        );
         for k in ["claim", "paper", "ours", "campaign", "sample"] {
             assert!(!c[k].as_str().unwrap().is_empty(), "{k} of {c}");
         }
     }
     let md = std::fs::read_to_string(out.join("report.md")).unwrap();
-    assert!(md.contains("## Reproduction of the paper's claims") && md.contains("Verdicts follow these rules"));
+    assert!(
+        md.contains("## Reproduction of the paper's claims")
+            && md.contains("Verdicts follow these rules")
+    );
 }
 
 #[test]
-fn bench_pushes_a_real_campaign_through_a_coordinator_process_with_made_up_results_the_export_reads() {
+fn bench_pushes_a_real_campaign_through_a_coordinator_process_with_made_up_results_the_export_reads(
+) {
     let s = Scratch::new("bench-campaign");
     let db = s.path("quick.db");
     let quick = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../campaigns/quick.toml");
-    let out = coordctl(&["bench", "--campaign", quick.to_str().unwrap(), "--keep-db", db.to_str().unwrap(), "--workers", "6", "--coordinator-process", "--heartbeats", "--json"]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = coordctl(&[
+        "bench",
+        "--campaign",
+        quick.to_str().unwrap(),
+        "--keep-db",
+        db.to_str().unwrap(),
+        "--workers",
+        "6",
+        "--coordinator-process",
+        "--heartbeats",
+        "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let v = json(&out);
-    let st: serde_json::Value = serde_json::from_str(&coordctl_ok(&["status", "--db", db.to_str().unwrap(), "--json"])).unwrap();
-    assert_eq!(v["jobs"], st["jobs"]["done"], "every job of the campaign completed: {v}");
+    let st: serde_json::Value = serde_json::from_str(&coordctl_ok(&[
+        "status",
+        "--db",
+        db.to_str().unwrap(),
+        "--json",
+    ]))
+    .unwrap();
+    assert_eq!(
+        v["jobs"], st["jobs"]["done"],
+        "every job of the campaign completed: {v}"
+    );
     assert_eq!(st["jobs"]["pending"], 0);
     assert_eq!(v["campaign"], "quick");
     assert_eq!(v["measured"], "coordinator");
-    assert!(v["peak_fds"].as_u64().unwrap() >= 6, "a connection per worker at least: {v}");
+    assert!(
+        v["peak_fds"].as_u64().unwrap() >= 6,
+        "a connection per worker at least: {v}"
+    );
     assert!(v["peak_rss_mb"].as_f64().unwrap() > 1.0, "{v}");
-    assert!(!s.path("quick.addr").exists(), "no address file left beside the database");
+    assert!(
+        !s.path("quick.addr").exists(),
+        "no address file left beside the database"
+    );
     // The made-up results have the shapes the export and the report read.
-    for (what, phase) in [("training", "training"), ("sweep", "sweep"), ("coopt", "coopt")] {
-        let text = coordctl_ok(&["export", "--db", db.to_str().unwrap(), "--what", what, "--out", "-"]);
+    for (what, phase) in [
+        ("training", "training"),
+        ("sweep", "sweep"),
+        ("coopt", "coopt"),
+    ] {
+        let text = coordctl_ok(&[
+            "export",
+            "--db",
+            db.to_str().unwrap(),
+            "--what",
+            what,
+            "--out",
+            "-",
+        ]);
         let rows = csv(&text);
-        let jobs = st["groups"].as_array().unwrap().iter().find(|g| g["group"] == phase).unwrap()["done"].as_u64().unwrap();
+        let jobs = st["groups"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|g| g["group"] == phase)
+            .unwrap()["done"]
+            .as_u64()
+            .unwrap();
         // A sweep job delivers its symmetric designs as rows of their own.
-        assert!(rows.len() as u64 >= jobs && !rows.is_empty(), "{what}: {} rows for {jobs} jobs", rows.len());
+        assert!(
+            rows.len() as u64 >= jobs && !rows.is_empty(),
+            "{what}: {} rows for {jobs} jobs",
+            rows.len()
+        );
     }
     // The database was closed with its log folded in.
     let wal = s.path("quick.db-wal");
-    assert!(!wal.exists() || std::fs::metadata(&wal).unwrap().len() == 0, "the write-ahead log is left empty at close");
+    assert!(
+        !wal.exists() || std::fs::metadata(&wal).unwrap().len() == 0,
+        "the write-ahead log is left empty at close"
+    );
     // A kept database is never overwritten.
-    let again = coordctl(&["bench", "--campaign", quick.to_str().unwrap(), "--keep-db", db.to_str().unwrap()]);
-    assert!(!again.status.success() && String::from_utf8_lossy(&again.stderr).contains("--keep-db"));
+    let again = coordctl(&[
+        "bench",
+        "--campaign",
+        quick.to_str().unwrap(),
+        "--keep-db",
+        db.to_str().unwrap(),
+    ]);
+    assert!(
+        !again.status.success() && String::from_utf8_lossy(&again.stderr).contains("--keep-db")
+    );
 }
 
 /// A campaign of another body and world, every phase: three sensors wired fully, three
@@ -317,17 +559,43 @@ fn a_campaign_of_other_bodies_and_worlds_runs_every_phase_and_its_report_matches
     let s = Scratch::new("general");
     let campaign = s.write("general.toml", GENERAL_CAMPAIGN);
     let out = s.path("run");
-    coordctl_ok(&["run", campaign.to_str().unwrap(), "--out", out.to_str().unwrap(), "--workers", "2", "--quiet"]);
-    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    coordctl_ok(&[
+        "run",
+        campaign.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--workers",
+        "2",
+        "--quiet",
+    ]);
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
     let md = std::fs::read_to_string(out.join("report.md")).unwrap();
     let db = out.join("campaign.db");
-    let export = |what: &str| csv(&coordctl_ok(&["export", "--db", db.to_str().unwrap(), "--what", what, "--out", "-"]));
+    let export = |what: &str| {
+        csv(&coordctl_ok(&[
+            "export",
+            "--db",
+            db.to_str().unwrap(),
+            "--what",
+            what,
+            "--out",
+            "-",
+        ]))
+    };
 
     // The sweep: 16 designs of 3 sensors, g over 0..3, metrics and their correlation.
     let sweep = export("general-sweep");
     assert_eq!(sweep.len(), 16);
     let g = &report["general"][0];
-    assert_eq!((g["sensors"].as_u64(), g["environments"].as_u64(), g["designs"].as_u64()), (Some(3), Some(3), Some(16)));
+    assert_eq!(
+        (
+            g["sensors"].as_u64(),
+            g["environments"].as_u64(),
+            g["designs"].as_u64()
+        ),
+        (Some(3), Some(3), Some(16))
+    );
     for r in &sweep {
         let counts: Vec<u64> = r["g"].split(' ').map(|c| c.parse().unwrap()).collect();
         assert_eq!(counts.len(), 4);
@@ -347,18 +615,43 @@ fn a_campaign_of_other_bodies_and_worlds_runs_every_phase_and_its_report_matches
     // Training: six weights per run, its runs counted per method.
     let training = export("general-training");
     assert_eq!(training.len(), 3 * 2 * 2);
-    assert!(training.iter().all(|r| r["best_weights"].split(' ').count() == 6 && r["environments"] == "3"));
+    assert!(training
+        .iter()
+        .all(|r| r["best_weights"].split(' ').count() == 6 && r["environments"] == "3"));
     let t = &report["general_training"][0]["methods"];
-    assert_eq!((t["random_search"]["runs"].as_u64(), t["de_rand_1_bin"]["runs"].as_u64()), (Some(6), Some(6)));
-    assert_eq!(t["random_search"]["designs"].as_u64(), Some(3), "joined to the same model's sweep");
+    assert_eq!(
+        (
+            t["random_search"]["runs"].as_u64(),
+            t["de_rand_1_bin"]["runs"].as_u64()
+        ),
+        (Some(6), Some(6))
+    );
+    assert_eq!(
+        t["random_search"]["designs"].as_u64(),
+        Some(3),
+        "joined to the same model's sweep"
+    );
 
     // Co-optimization: the Mann-Whitney test recomputed from the export.
     let coopt = export("general-coopt");
     assert_eq!(coopt.len(), 6);
     let sample = |v: &str| -> Vec<f64> {
-        coopt.iter().filter(|r| r["variant"] == v).map(|r| if r["evals_to_success"].is_empty() { f(r, "evaluations") } else { f(r, "evals_to_success") }).collect()
+        coopt
+            .iter()
+            .filter(|r| r["variant"] == v)
+            .map(|r| {
+                if r["evals_to_success"].is_empty() {
+                    f(r, "evaluations")
+                } else {
+                    f(r, "evals_to_success")
+                }
+            })
+            .collect()
     };
-    assert!(coopt.iter().all(|r| r["best_genome"].split(' ').count() == if r["variant"] == "baseline" { 6 } else { 12 }));
+    assert!(coopt
+        .iter()
+        .all(|r| r["best_genome"].split(' ').count()
+            == if r["variant"] == "baseline" { 6 } else { 12 }));
     let c = &report["general_coopt"][0]["report"];
     match stats::mann_whitney(&sample("coopt"), &sample("baseline")) {
         Some(mw) => assert_eq!(c["mannwhitney"]["u"].as_f64().unwrap(), mw.u),
@@ -367,11 +660,26 @@ fn a_campaign_of_other_bodies_and_worlds_runs_every_phase_and_its_report_matches
     assert_eq!(c["variants"]["coopt"]["runs"].as_u64(), Some(3));
     // The paper's tables hold none of it; every section and figure is in the report.
     assert_eq!(export("sweep").len(), 0);
-    for section in ["Sweep of other bodies and worlds 1", "Training of other bodies and worlds 1", "Co-optimization of other bodies and worlds 1", "solved all 3"] {
+    for section in [
+        "Sweep of other bodies and worlds 1",
+        "Training of other bodies and worlds 1",
+        "Co-optimization of other bodies and worlds 1",
+        "solved all 3",
+    ] {
         assert!(md.contains(section), "{section}");
     }
-    for name in ["general_1", "general_training_1_random_search", "general_coopt_1_solved", "general_coopt_1_dtw"] {
-        assert!(std::fs::metadata(out.join("figures").join(format!("{name}.png"))).map(|m| m.len() > 1000).unwrap_or(false), "{name}");
+    for name in [
+        "general_1",
+        "general_training_1_random_search",
+        "general_coopt_1_solved",
+        "general_coopt_1_dtw",
+    ] {
+        assert!(
+            std::fs::metadata(out.join("figures").join(format!("{name}.png")))
+                .map(|m| m.len() > 1000)
+                .unwrap_or(false),
+            "{name}"
+        );
         assert!(md.contains(&format!("figures/{name}.png")), "{name}");
     }
     for what in ["general-sweep", "general-training", "general-coopt"] {
@@ -387,24 +695,62 @@ fn a_sweep_under_two_settings_reports_them_side_by_side() {
         "name = \"ablation\"\n[sweep]\nsensor_points = 3\nweight_points = 7\ndesigns = [5, 75, 32, 48]\nsettings = [{ steps = 2000 }, { dt = 0.1, steps = 1000 }]\n",
     );
     let out = s.path("run");
-    coordctl_ok(&["run", campaign.to_str().unwrap(), "--out", out.to_str().unwrap(), "--workers", "2", "--quiet"]);
-    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    coordctl_ok(&[
+        "run",
+        campaign.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--workers",
+        "2",
+        "--quiet",
+    ]);
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
     let md = std::fs::read_to_string(out.join("report.md")).unwrap();
     let a = &report["ablation"];
     let settings = a["settings"].as_array().unwrap();
     assert_eq!(settings.len(), 2);
-    assert_eq!((settings[0]["dt"].as_f64(), settings[0]["steps"].as_u64()), (Some(0.05), Some(2000)));
-    assert_eq!((settings[1]["dt"].as_f64(), settings[1]["steps"].as_u64()), (Some(0.1), Some(1000)));
-    assert!(settings.iter().all(|st| st["designs"].as_u64() == Some(4) && st["verdict"].as_str().unwrap().starts_with("not the paper's grids")));
+    assert_eq!(
+        (settings[0]["dt"].as_f64(), settings[0]["steps"].as_u64()),
+        (Some(0.05), Some(2000))
+    );
+    assert_eq!(
+        (settings[1]["dt"].as_f64(), settings[1]["steps"].as_u64()),
+        (Some(0.1), Some(1000))
+    );
+    assert!(settings.iter().all(|st| st["designs"].as_u64() == Some(4)
+        && st["verdict"]
+            .as_str()
+            .unwrap()
+            .starts_with("not the paper's grids")));
     assert_eq!(a["rows"].as_array().unwrap().len(), 4);
     // The other sections use the first setting's sweep, and the export holds both.
     assert_eq!(report["sweep"]["designs"].as_u64(), Some(4));
     let db = out.join("campaign.db");
-    let rows = csv(&coordctl_ok(&["export", "--db", db.to_str().unwrap(), "--what", "sweep", "--out", "-"]));
+    let rows = csv(&coordctl_ok(&[
+        "export",
+        "--db",
+        db.to_str().unwrap(),
+        "--what",
+        "sweep",
+        "--out",
+        "-",
+    ]));
     assert_eq!(rows.len(), 8);
-    let mut settings: Vec<(String, String)> = rows.iter().map(|r| (r["dt"].clone(), r["steps"].clone())).collect();
+    let mut settings: Vec<(String, String)> = rows
+        .iter()
+        .map(|r| (r["dt"].clone(), r["steps"].clone()))
+        .collect();
     settings.sort();
     settings.dedup();
-    assert_eq!(settings, vec![("0.05".to_string(), "2000".to_string()), ("0.1".to_string(), "1000".to_string())]);
-    assert!(md.contains("Simulation settings side by side") && md.contains("figures/ablation_1.png"));
+    assert_eq!(
+        settings,
+        vec![
+            ("0.05".to_string(), "2000".to_string()),
+            ("0.1".to_string(), "1000".to_string())
+        ]
+    );
+    assert!(
+        md.contains("Simulation settings side by side") && md.contains("figures/ablation_1.png")
+    );
 }

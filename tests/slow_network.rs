@@ -14,16 +14,25 @@ use goodbody_tests::hosts::cpu_seconds;
 use goodbody_tests::proxy::{Mode, Proxy};
 use goodbody_tests::*;
 
-const CAMPAIGN: &str = "name = \"slow\"\nseed = 12\n[sim]\nsteps = 1500\n[noop]\ncount = 24\nmillis = 1500\n\
+const CAMPAIGN: &str =
+    "name = \"slow\"\nseed = 12\n[sim]\nsteps = 1500\n[noop]\ncount = 24\nmillis = 1500\n\
                         [sweep]\nsensor_points = 3\nweight_points = 5\ndesigns = [0, 13, 40]\n";
 
 /// Runs the campaign with one worker through the proxy and one direct (if `direct`),
 /// applying `faults` once the proxied worker holds jobs; checks the outcome and returns
 /// what the history checker saw.
-fn run(name: &str, direct: bool, faults: impl FnOnce(&Proxy, &std::process::Child, &str)) -> history::Checked {
+fn run(
+    name: &str,
+    direct: bool,
+    faults: impl FnOnce(&Proxy, &std::process::Child, &str),
+) -> history::Checked {
     let s = Scratch::new(name);
     let db = s.path("c.db");
-    let coord = Coordinator::start_logged(&db, &["--lease-ttl", "2s", "--restart-grace", "3s"], &s.path("coordinator.log"));
+    let coord = Coordinator::start_logged(
+        &db,
+        &["--lease-ttl", "2s", "--restart-grace", "3s"],
+        &s.path("coordinator.log"),
+    );
     let url = coord.url();
     let proxy = Proxy::start(coord.addr.parse().unwrap());
     let text = CAMPAIGN.replace("\"slow\"", &format!("\"{name}\""));
@@ -37,37 +46,80 @@ fn run(name: &str, direct: bool, faults: impl FnOnce(&Proxy, &std::process::Chil
         logs.push(s.path("direct.log"));
         others.push(worker_logged(&url, &["--exit-when-idle"], &logs[1]));
     }
-    wait_for("the proxied worker to hold a job", Duration::from_secs(60), || {
-        let w: serde_json::Value = serde_json::from_str(&coordctl_ok(&["workers", "--coordinator", &url, "--json"])).unwrap();
-        w.as_array().unwrap().iter().any(|w| w["registration"]["pid"] == proxied.id() && w["leases"].as_u64().unwrap_or(0) > 0).then_some(())
-    });
+    wait_for(
+        "the proxied worker to hold a job",
+        Duration::from_secs(60),
+        || {
+            let w: serde_json::Value =
+                serde_json::from_str(&coordctl_ok(&["workers", "--coordinator", &url, "--json"]))
+                    .unwrap();
+            w.as_array()
+                .unwrap()
+                .iter()
+                .any(|w| {
+                    w["registration"]["pid"] == proxied.id()
+                        && w["leases"].as_u64().unwrap_or(0) > 0
+                })
+                .then_some(())
+        },
+    );
     faults(&proxy, &proxied, &url);
     proxy.set(Mode::Pass);
     wait_for("the campaign to finish", Duration::from_secs(180), || {
         let st = status(&url);
         (st["jobs"]["pending"] == 0 && st["jobs"]["leased"] == 0).then_some(())
     });
-    assert!(wait_exit(&mut proxied, Duration::from_secs(60)).success(), "the proxied worker ends cleanly");
+    assert!(
+        wait_exit(&mut proxied, Duration::from_secs(60)).success(),
+        "the proxied worker ends cleanly"
+    );
     for w in &mut others {
         assert!(wait_exit(w, Duration::from_secs(60)).success());
     }
     let st = status(&url);
-    assert_eq!((st["jobs"]["done"].as_u64(), st["jobs"]["failed"].as_u64(), st["attempts"].as_u64()), (Some(27), Some(0), Some(0)), "{st}");
+    assert_eq!(
+        (
+            st["jobs"]["done"].as_u64(),
+            st["jobs"]["failed"].as_u64(),
+            st["attempts"].as_u64()
+        ),
+        (Some(27), Some(0), Some(0)),
+        "{st}"
+    );
     drop(coord);
     let checked = history::check(&db, &[s.path("coordinator.log")], &logs);
     eprintln!("history checked: {checked:?}");
     let (reruns, wasted, _) = fault_figures(&db, 0);
     eprintln!("FIGURES {name}: jobs re-run {reruns}, CPU-s lost {wasted:.1}, leases expired {}, repeats answered as duplicates {}", st["expirations"], checked.duplicates);
-    let doctor: serde_json::Value = serde_json::from_str(&coordctl_ok(&["doctor", "--db", db.to_str().unwrap(), "--json"])).unwrap();
-    assert_eq!((doctor["healthy"].as_bool(), doctor["results"].as_u64()), (Some(true), Some(27)), "{doctor}");
-    let reference = s.write("reference.toml", &text.replace("millis = 1500", "millis = 1"));
-    assert_eq!(export_all(&db), reference_export(Path::new(&reference), &s), "results equal an undisturbed run");
+    let doctor: serde_json::Value = serde_json::from_str(&coordctl_ok(&[
+        "doctor",
+        "--db",
+        db.to_str().unwrap(),
+        "--json",
+    ]))
+    .unwrap();
+    assert_eq!(
+        (doctor["healthy"].as_bool(), doctor["results"].as_u64()),
+        (Some(true), Some(27)),
+        "{doctor}"
+    );
+    let reference = s.write(
+        "reference.toml",
+        &text.replace("millis = 1500", "millis = 1"),
+    );
+    assert_eq!(
+        export_all(&db),
+        reference_export(Path::new(&reference), &s),
+        "results equal an undisturbed run"
+    );
     checked
 }
 
 #[test]
 fn a_campaign_finishes_through_200_ms_of_added_latency() {
-    let _ = run("latency", false, |proxy, _, _| proxy.set(Mode::Delay(Duration::from_millis(200))));
+    let _ = run("latency", false, |proxy, _, _| {
+        proxy.set(Mode::Delay(Duration::from_millis(200)))
+    });
 }
 
 #[test]
@@ -79,11 +131,21 @@ fn a_proxy_that_accepts_and_never_answers_stalls_no_rpc_forever() {
         std::thread::sleep(Duration::from_secs(10));
         let used = cpu_seconds(proxied.id()) - cpu;
         let st = status(url);
-        assert!(st["expirations"].as_u64().unwrap() >= 1, "the silent worker's leases expired: {st}");
-        assert!(used < 1.0, "the worker behind the black hole does not spin: {used:.2} CPU-s in {:?}", began.elapsed());
+        assert!(
+            st["expirations"].as_u64().unwrap() >= 1,
+            "the silent worker's leases expired: {st}"
+        );
+        assert!(
+            used < 1.0,
+            "the worker behind the black hole does not spin: {used:.2} CPU-s in {:?}",
+            began.elapsed()
+        );
         let log_alive = std::fs::read_to_string(format!("/proc/{}/stat", proxied.id())).is_ok();
         assert!(log_alive, "it is still running");
-        assert!(Proxy::swallowed() > 0, "the black hole swallowed the worker's requests");
+        assert!(
+            Proxy::swallowed() > 0,
+            "the black hole swallowed the worker's requests"
+        );
     });
 }
 
@@ -109,5 +171,8 @@ fn results_whose_answers_are_lost_are_stored_once() {
         std::thread::sleep(Duration::from_secs(6));
         assert!(Proxy::swallowed() > before, "answers were lost");
     });
-    assert!(checked.duplicates >= 1, "a result whose answer was lost was sent again and answered as a duplicate: {checked:?}");
+    assert!(
+        checked.duplicates >= 1,
+        "a result whose answer was lost was sent again and answered as a duplicate: {checked:?}"
+    );
 }

@@ -14,13 +14,23 @@ use std::process::Command;
 pub fn tools() -> PathBuf {
     std::env::var_os("GOODBODY_SLURM_TOOLS")
         .map(PathBuf::from)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/tools/slurm-local"))
+        .unwrap_or_else(|| {
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/tools/slurm-local")
+        })
 }
 
 /// Runs a command that must succeed; its standard output.
 pub fn sh(cmd: &str, args: &[&str]) -> String {
-    let out = Command::new(cmd).args(args).output().unwrap_or_else(|e| panic!("{cmd}: {e}"));
-    assert!(out.status.success(), "{cmd} {args:?}: {}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    let out = Command::new(cmd)
+        .args(args)
+        .output()
+        .unwrap_or_else(|e| panic!("{cmd}: {e}"));
+    assert!(
+        out.status.success(),
+        "{cmd} {args:?}: {}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
     String::from_utf8_lossy(&out.stdout).to_string()
 }
 
@@ -36,11 +46,18 @@ pub fn wanted(test: &str) -> bool {
             false
         }
         Some("1") => {
-            assert!(root && have_tools, "GOODBODY_SLURM_TEST=1 needs root and {}", tools().display());
+            assert!(
+                root && have_tools,
+                "GOODBODY_SLURM_TEST=1 needs root and {}",
+                tools().display()
+            );
             true
         }
         _ if !(root && have_tools) => {
-            eprintln!("{test} skipped: needs root and {} (set GOODBODY_SLURM_TEST=1 to insist)", tools().display());
+            eprintln!(
+                "{test} skipped: needs root and {} (set GOODBODY_SLURM_TEST=1 to insist)",
+                tools().display()
+            );
             false
         }
         _ => true,
@@ -57,7 +74,11 @@ impl Cluster {
     /// Brings it up.
     pub fn up() -> Self {
         let script = tools().join("slurm-up.sh");
-        assert!(script.exists(), "{} is missing (set GOODBODY_SLURM_TOOLS)", script.display());
+        assert!(
+            script.exists(),
+            "{} is missing (set GOODBODY_SLURM_TOOLS)",
+            script.display()
+        );
         let out = Command::new("bash")
             .arg(&script)
             .env("SLURM_LOCAL_CPUS", "4")
@@ -67,14 +88,20 @@ impl Cluster {
             .env("SLURM_LOCAL_CONSTRAIN_RAM", "yes")
             .output()
             .expect("run slurm-up.sh");
-        assert!(out.status.success(), "slurm-up.sh failed:\n{}", String::from_utf8_lossy(&out.stderr));
+        assert!(
+            out.status.success(),
+            "slurm-up.sh failed:\n{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
         Cluster
     }
 }
 
 impl Drop for Cluster {
     fn drop(&mut self) {
-        let _ = Command::new("bash").arg(tools().join("slurm-down.sh")).output();
+        let _ = Command::new("bash")
+            .arg(tools().join("slurm-down.sh"))
+            .output();
     }
 }
 
@@ -87,7 +114,8 @@ pub fn workers_script() -> PathBuf {
 pub fn metrics(addr: &str) -> String {
     use std::io::{Read, Write};
     let mut sock = std::net::TcpStream::connect(addr).unwrap();
-    sock.write_all(b"GET /metrics HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n").unwrap();
+    sock.write_all(b"GET /metrics HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n")
+        .unwrap();
     let mut body = String::new();
     sock.read_to_string(&mut body).unwrap();
     body
@@ -96,5 +124,9 @@ pub fn metrics(addr: &str) -> String {
 /// One counter of that text (`name{labels}`).
 pub fn counter(metrics: &str, series: &str) -> u64 {
     let prefix = format!("{series} ");
-    metrics.lines().find_map(|l| l.strip_prefix(prefix.as_str())).and_then(|v| v.parse::<u64>().ok()).unwrap_or(0)
+    metrics
+        .lines()
+        .find_map(|l| l.strip_prefix(prefix.as_str()))
+        .and_then(|v| v.parse::<u64>().ok())
+        .unwrap_or(0)
 }

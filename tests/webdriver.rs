@@ -43,7 +43,11 @@ impl Browser {
     /// Starts ChromeDriver on a free port and opens a session of a `width`×`height`
     /// window, the profile in `profile` (a fresh folder).
     pub fn start(profile: &Path, width: u32, height: u32) -> Browser {
-        let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+        let port = std::net::TcpListener::bind("127.0.0.1:0")
+            .unwrap()
+            .local_addr()
+            .unwrap()
+            .port();
         let mut driver = Command::new(CHROMEDRIVER)
             .args([format!("--port={port}"), "--allowed-ips=127.0.0.1".into()])
             .stdout(Stdio::piped())
@@ -55,7 +59,9 @@ impl Browser {
         let started = Instant::now();
         while !line.contains("started successfully") {
             line.clear();
-            if out.read_line(&mut line).unwrap_or(0) == 0 || started.elapsed() > Duration::from_secs(30) {
+            if out.read_line(&mut line).unwrap_or(0) == 0
+                || started.elapsed() > Duration::from_secs(30)
+            {
                 let _ = driver.kill();
                 panic!("chromedriver did not start: {line}");
             }
@@ -78,27 +84,49 @@ impl Browser {
         ]
         .iter()
         .map(|a| a.to_string())
-        .chain([format!("--window-size={width},{height}"), format!("--user-data-dir={}", profile.display())])
+        .chain([
+            format!("--window-size={width},{height}"),
+            format!("--user-data-dir={}", profile.display()),
+        ])
         .collect::<Vec<_>>();
         let caps = json!({"capabilities": {"alwaysMatch": {"browserName": "chrome", "goog:chromeOptions": {"binary": CHROMIUM, "args": args}}}});
-        let mut b = Browser { driver, addr, session: String::new(), _profile: profile.to_path_buf() };
+        let mut b = Browser {
+            driver,
+            addr,
+            session: String::new(),
+            _profile: profile.to_path_buf(),
+        };
         let v = b.call("POST", "/session", Some(caps));
-        b.session = v["sessionId"].as_str().unwrap_or_else(|| panic!("no session: {v}")).to_string();
+        b.session = v["sessionId"]
+            .as_str()
+            .unwrap_or_else(|| panic!("no session: {v}"))
+            .to_string();
         b
     }
 
     /// One WebDriver command; its `value`, or a panic naming the driver's error.
     fn call(&self, method: &str, path: &str, body: Option<Value>) -> Value {
-        self.try_call(method, path, body).unwrap_or_else(|e| panic!("chromedriver {method} {path}: {e}"))
+        self.try_call(method, path, body)
+            .unwrap_or_else(|e| panic!("chromedriver {method} {path}: {e}"))
     }
 
     /// One WebDriver command; its `value`, or the driver's error.
     fn try_call(&self, method: &str, path: &str, body: Option<Value>) -> Result<Value, String> {
         let text = body.map(|b| b.to_string());
-        let a = send(&self.addr, method, path, &[], text.as_deref().map(|t| ("application/json", t)));
-        let v: Value = serde_json::from_str(&a.body).map_err(|e| format!("{} ({e}): {}", a.status, a.body))?;
+        let a = send(
+            &self.addr,
+            method,
+            path,
+            &[],
+            text.as_deref().map(|t| ("application/json", t)),
+        );
+        let v: Value =
+            serde_json::from_str(&a.body).map_err(|e| format!("{} ({e}): {}", a.status, a.body))?;
         if a.status != 200 {
-            return Err(format!("{} {}: {}", a.status, v["value"]["error"], v["value"]["message"]));
+            return Err(format!(
+                "{} {}: {}",
+                a.status, v["value"]["error"], v["value"]["message"]
+            ));
         }
         Ok(v["value"].clone())
     }
@@ -109,8 +137,19 @@ impl Browser {
     fn on_element(&self, selector: &str, act: impl Fn(&str) -> Result<Value, String>) -> Value {
         let started = Instant::now();
         loop {
-            let found = self.try_call("POST", &self.at("/element"), Some(json!({"using": "css selector", "value": selector})));
-            let done = found.and_then(|v| v[ELEMENT].as_str().map(str::to_string).ok_or_else(|| format!("no element in {v}"))).and_then(|e| act(&e));
+            let found = self.try_call(
+                "POST",
+                &self.at("/element"),
+                Some(json!({"using": "css selector", "value": selector})),
+            );
+            let done = found
+                .and_then(|v| {
+                    v[ELEMENT]
+                        .as_str()
+                        .map(str::to_string)
+                        .ok_or_else(|| format!("no element in {v}"))
+                })
+                .and_then(|e| act(&e));
             match done {
                 Ok(v) => return v,
                 Err(e) if started.elapsed() > Duration::from_secs(20) => panic!("{selector}: {e}"),
@@ -130,35 +169,66 @@ impl Browser {
 
     /// The address the browser is on (after redirects).
     pub fn url(&self) -> String {
-        self.call("GET", &self.at("/url"), None).as_str().unwrap_or_default().to_string()
+        self.call("GET", &self.at("/url"), None)
+            .as_str()
+            .unwrap_or_default()
+            .to_string()
     }
 
     /// Runs `script` (a function body; `return` gives the value) in the page.
     pub fn run(&self, script: &str) -> Value {
-        self.call("POST", &self.at("/execute/sync"), Some(json!({ "script": script, "args": [] })))
+        self.call(
+            "POST",
+            &self.at("/execute/sync"),
+            Some(json!({ "script": script, "args": [] })),
+        )
     }
 
     /// The page's text as the browser renders it.
     pub fn text(&self) -> String {
-        self.run("return document.body ? document.body.innerText : '';").as_str().unwrap_or_default().to_string()
+        self.run("return document.body ? document.body.innerText : '';")
+            .as_str()
+            .unwrap_or_default()
+            .to_string()
     }
 
     /// Every `data-field` element of the page as rendered now: (name, text).
     pub fn fields(&self) -> Vec<(String, String)> {
         let v = self.run("return Array.from(document.querySelectorAll('[data-field]')).map(e => [e.getAttribute('data-field'), e.textContent]);");
         v.as_array()
-            .map(|a| a.iter().map(|p| (p[0].as_str().unwrap_or_default().to_string(), p[1].as_str().unwrap_or_default().to_string())).collect())
+            .map(|a| {
+                a.iter()
+                    .map(|p| {
+                        (
+                            p[0].as_str().unwrap_or_default().to_string(),
+                            p[1].as_str().unwrap_or_default().to_string(),
+                        )
+                    })
+                    .collect()
+            })
             .unwrap_or_default()
     }
 
     /// Types `text` into the element matching `selector`.
     pub fn type_into(&self, selector: &str, text: &str) {
-        self.on_element(selector, |e| self.try_call("POST", &self.at(&format!("/element/{e}/value")), Some(json!({ "text": text }))));
+        self.on_element(selector, |e| {
+            self.try_call(
+                "POST",
+                &self.at(&format!("/element/{e}/value")),
+                Some(json!({ "text": text })),
+            )
+        });
     }
 
     /// Clicks the element matching `selector`.
     pub fn click(&self, selector: &str) {
-        self.on_element(selector, |e| self.try_call("POST", &self.at(&format!("/element/{e}/click")), Some(json!({}))));
+        self.on_element(selector, |e| {
+            self.try_call(
+                "POST",
+                &self.at(&format!("/element/{e}/click")),
+                Some(json!({})),
+            )
+        });
     }
 
     /// Writes a PNG of the window to `path`.
@@ -173,7 +243,9 @@ impl Browser {
 impl Drop for Browser {
     fn drop(&mut self) {
         if !self.session.is_empty() && TcpStream::connect(&self.addr).is_ok() {
-            let _ = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| send(&self.addr, "DELETE", &self.at(""), &[], None)));
+            let _ = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                send(&self.addr, "DELETE", &self.at(""), &[], None)
+            }));
         }
         let _ = self.driver.kill();
         let _ = self.driver.wait();
@@ -210,8 +282,14 @@ fn base64(text: &str) -> Vec<u8> {
 /// executables (build output, never committed), emptied first.
 pub fn screenshot_dir(name: &str) -> PathBuf {
     let exe = std::env::current_exe().expect("test executable path");
-    let target = exe.ancestors().find(|d| d.file_name().is_some_and(|n| n == "target")).map(Path::to_path_buf);
-    let dir = target.unwrap_or_else(std::env::temp_dir).join("screenshots").join(name);
+    let target = exe
+        .ancestors()
+        .find(|d| d.file_name().is_some_and(|n| n == "target"))
+        .map(Path::to_path_buf);
+    let dir = target
+        .unwrap_or_else(std::env::temp_dir)
+        .join("screenshots")
+        .join(name);
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     dir

@@ -15,12 +15,17 @@ mod support;
 use support::{arg, median};
 
 fn sweep(engine: Engine, threads: usize, grid: &Grid, runs: usize) -> (f64, u64, [u64; 5]) {
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("thread pool");
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .expect("thread pool");
     let mut secs = Vec::new();
     let (mut steps, mut g) = (0, [0; 5]);
     for _ in 0..runs {
         let t = Instant::now();
-        let r = pool.install(|| sweep_design_with(engine, &Design::baseline(), grid, &SimParams::reference()));
+        let r = pool.install(|| {
+            sweep_design_with(engine, &Design::baseline(), grid, &SimParams::reference())
+        });
         secs.push(t.elapsed().as_secs_f64());
         steps = r.steps_executed;
         g = r.g;
@@ -34,7 +39,11 @@ fn evals_per_second(policy: Policy, fast: bool, seconds: f64) -> (f64, u64) {
     let (mut n, mut steps) = (0u64, 0u64);
     let t = Instant::now();
     while t.elapsed().as_secs_f64() < seconds {
-        let o = if fast { kernel::score_policy(&d, &policy, &p, Stop::Exact) } else { sim::simulate_all(&d, &policy, &p, Stop::Exact) };
+        let o = if fast {
+            kernel::score_policy(&d, &policy, &p, Stop::Exact)
+        } else {
+            sim::simulate_all(&d, &policy, &p, Stop::Exact)
+        };
         steps = o.iter().map(|o| o.steps_executed as u64).sum();
         n += 1;
     }
@@ -46,7 +55,9 @@ fn main() {
     let grid = Grid::new(9, arg(&args, "--weights", 121)).expect("grid");
     let runs = arg(&args, "--runs", 3);
     let skip_reference = args.iter().any(|a| a == "--skip-reference");
-    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+    let cores = std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1);
     println!(
         "baseline design sweep, {}x{} policies, median of {runs}; fast kernel ISA: {}",
         grid.weight_points,
@@ -54,7 +65,11 @@ fn main() {
         Isa::detect().name()
     );
     let mut reference_steps = None;
-    let engines: &[Engine] = if skip_reference { &[Engine::Fast] } else { &[Engine::Reference, Engine::Fast] };
+    let engines: &[Engine] = if skip_reference {
+        &[Engine::Fast]
+    } else {
+        &[Engine::Reference, Engine::Fast]
+    };
     for &engine in engines {
         for threads in [1, cores] {
             let (wall, steps, g) = sweep(engine, threads, &grid, runs);
@@ -62,7 +77,14 @@ fn main() {
                 reference_steps = Some(steps);
             }
             let rate = steps as f64 / wall / threads as f64;
-            let effective = reference_steps.map(|r| format!(" reference-equivalent steps/s/core={:.3e}", r as f64 / wall / threads as f64)).unwrap_or_default();
+            let effective = reference_steps
+                .map(|r| {
+                    format!(
+                        " reference-equivalent steps/s/core={:.3e}",
+                        r as f64 / wall / threads as f64
+                    )
+                })
+                .unwrap_or_default();
             println!(
                 "engine={:<9} threads={threads} wall={wall:.3}s steps={steps} steps/s/core={rate:.3e} ns/step/core={:.2}{effective} g={g:?}",
                 engine.name(),

@@ -35,14 +35,21 @@ const PAPER_TRAINING_JOBS: f64 = 131_220.0;
 /// Designs of the paper's grid drawn with a fixed seed (the same every run).
 fn sample_designs(n: usize, rng: &mut Rng) -> Vec<Design> {
     let grid = Grid::paper();
-    (0..n).map(|_| grid.design(rng.below(grid.designs())).expect("an index on the grid")).collect()
+    (0..n)
+        .map(|_| {
+            grid.design(rng.below(grid.designs()))
+                .expect("an index on the grid")
+        })
+        .collect()
 }
 
 /// One whole training run; returns (evaluations, seconds).
 fn run(spec: &TrainingSpec, seed: u64, scoring: Scoring) -> (u64, f64) {
     let rng = Rng::for_job(1, &training::identity(&spec.design, spec.method, seed));
     let t = Instant::now();
-    let r = TrainingJob::scored(spec.clone(), rng, scoring).expect("a valid spec").run_to_end();
+    let r = TrainingJob::scored(spec.clone(), rng, scoring)
+        .expect("a valid spec")
+        .run_to_end();
     (r.evaluations, t.elapsed().as_secs_f64())
 }
 
@@ -55,11 +62,25 @@ fn ns_per_lane_step(isa: Isa, lanes: usize, design: &Design, candidates: usize) 
         .flat_map(|_| {
             let w1 = (rng.uniform() * 2.0 - 1.0) * WEIGHT_LIMIT;
             let w2 = (rng.uniform() * 2.0 - 1.0) * WEIGHT_LIMIT;
-            params.start_states().map(move |start| Trajectory { policy: Policy::new(w1, w2), start })
+            params.start_states().map(move |start| Trajectory {
+                policy: Policy::new(w1, w2),
+                start,
+            })
         })
         .collect();
-    let mut out = vec![Outcome { min_distance: 0.0, success: false, steps_executed: 0 }; items.len()];
-    let opts = kernel::Options { isa, lanes, ..kernel::Options::default() };
+    let mut out = vec![
+        Outcome {
+            min_distance: 0.0,
+            success: false,
+            steps_executed: 0
+        };
+        items.len()
+    ];
+    let opts = kernel::Options {
+        isa,
+        lanes,
+        ..kernel::Options::default()
+    };
     let (mut steps, t) = (0u64, Instant::now());
     while t.elapsed().as_secs_f64() < 1.0 {
         kernel::simulate_batch_opts(opts, design, &params, Stop::Exact, &items, &mut out);
@@ -92,23 +113,57 @@ fn main() {
     let skip_reference = args.iter().any(|a| a == "--skip-reference");
     let only_kernel = args.iter().any(|a| a == "--kernel-only");
     let projection_batch = arg(&args, "--projection-batch", DEFAULT_BATCH);
-    let projection_isas: Vec<Isa> = match args.iter().position(|a| a == "--projection-isa").and_then(|i| args.get(i + 1)) {
-        Some(name) => vec![<Isa as goodbody_common::names::Named>::parse(name).expect("--projection-isa: an instruction set")],
+    let projection_isas: Vec<Isa> = match args
+        .iter()
+        .position(|a| a == "--projection-isa")
+        .and_then(|i| args.get(i + 1))
+    {
+        Some(name) => vec![<Isa as goodbody_common::names::Named>::parse(name)
+            .expect("--projection-isa: an instruction set")],
         None => Vec::new(),
     };
-    let isas: Vec<Isa> = Isa::ALL.into_iter().filter(|i| i.available() && *i != Isa::Baseline).collect();
-    println!("best ISA: {}; measured: {}", Isa::detect().name(), isas.iter().map(|i| i.name()).collect::<Vec<_>>().join(", "));
+    let isas: Vec<Isa> = Isa::ALL
+        .into_iter()
+        .filter(|i| i.available() && *i != Isa::Baseline)
+        .collect();
+    println!(
+        "best ISA: {}; measured: {}",
+        Isa::detect().name(),
+        isas.iter().map(|i| i.name()).collect::<Vec<_>>().join(", ")
+    );
 
     let mut configs: Vec<(String, Scoring)> = Vec::new();
     if !skip_reference {
-        configs.push(("reference".into(), Scoring { engine: Engine::Reference, batch: 1, ..Scoring::default() }));
+        configs.push((
+            "reference".into(),
+            Scoring {
+                engine: Engine::Reference,
+                batch: 1,
+                ..Scoring::default()
+            },
+        ));
     }
     for &isa in &isas {
-        configs.push((format!("fast {} one at a time", isa.name()), Scoring { isa, batch: 1, ..Scoring::default() }));
-        configs.push((format!("fast {} batch {DEFAULT_BATCH}", isa.name()), Scoring { isa, ..Scoring::default() }));
+        configs.push((
+            format!("fast {} one at a time", isa.name()),
+            Scoring {
+                isa,
+                batch: 1,
+                ..Scoring::default()
+            },
+        ));
+        configs.push((
+            format!("fast {} batch {DEFAULT_BATCH}", isa.name()),
+            Scoring {
+                isa,
+                ..Scoring::default()
+            },
+        ));
     }
     let designs = sample_designs(n_designs, &mut Rng::seed(2026));
-    let methods = Method::TRAINING.into_iter().chain([Method::AdaptiveDeRand1BinRadiuslimited]);
+    let methods = Method::TRAINING
+        .into_iter()
+        .chain([Method::AdaptiveDeRand1BinRadiuslimited]);
     if only_kernel {
         configs.clear();
     }
@@ -118,19 +173,26 @@ fn main() {
         for (name, scoring) in &configs {
             let (mut evals, mut secs) = (0u64, 0.0);
             for design in &designs {
-                let spec = TrainingSpec { budget: Budget::steps(steps), ..TrainingSpec::new(*design, method) };
+                let spec = TrainingSpec {
+                    budget: Budget::steps(steps),
+                    ..TrainingSpec::new(*design, method)
+                };
                 let (e, s) = run(&spec, 1, *scoring);
                 evals += e;
                 secs += s;
             }
             let rate = evals as f64 / secs;
-            let vs = first.map(|f: f64| format!(" ({:.2}x the first line)", rate / f)).unwrap_or_default();
+            let vs = first
+                .map(|f: f64| format!(" ({:.2}x the first line)", rate / f))
+                .unwrap_or_default();
             first.get_or_insert(rate);
             println!("method={method:<38} scoring={name:<28} evaluations={evals:<7} seconds={secs:.2} evals/s/core={rate:.0}{vs}");
         }
     }
 
-    println!("\n## kernel ns per lane-step (random candidates of the first sampled design, Stop::Exact)");
+    println!(
+        "\n## kernel ns per lane-step (random candidates of the first sampled design, Stop::Exact)"
+    );
     let ghz = clock_ghz();
     println!("clock estimate: {ghz:.2} GHz (dependent double multiplications, 4 cycles each)");
     for &isa in &isas {
@@ -162,11 +224,23 @@ fn main() {
                 (d, Method::TRAINING[i % 4], 1 + rng.below(5) as u64)
             })
             .collect();
-        for &isa in if projection_isas.is_empty() { &isas } else { &projection_isas } {
+        for &isa in if projection_isas.is_empty() {
+            &isas
+        } else {
+            &projection_isas
+        } {
             let mut total = 0.0;
             for (design, method, seed) in &jobs {
                 let spec = TrainingSpec::new(*design, *method);
-                let (evals, secs) = run(&spec, *seed, Scoring { isa, batch: projection_batch, ..Scoring::default() });
+                let (evals, secs) = run(
+                    &spec,
+                    *seed,
+                    Scoring {
+                        isa,
+                        batch: projection_batch,
+                        ..Scoring::default()
+                    },
+                );
                 total += secs;
                 println!(
                     "isa={:<7} l1=({},{}) l2=({},{}) method={method:<22} seed={seed} evaluations={evals:<6} seconds={secs:.2}",

@@ -11,7 +11,9 @@
 use crate::error::SpecError;
 
 /// Why an attempt ended without a result.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize, serde::Deserialize,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum Reason {
     /// Drained on SIGTERM: SLURM preemption, `scancel`, requeue, Ctrl-C.
@@ -32,8 +34,15 @@ pub enum Reason {
 
 impl Reason {
     /// Every reason, in a fixed order.
-    pub const ALL: [Reason; 7] =
-        [Reason::Preempted, Reason::Timeout, Reason::Oom, Reason::NodeFail, Reason::Lost, Reason::AppError, Reason::Panic];
+    pub const ALL: [Reason; 7] = [
+        Reason::Preempted,
+        Reason::Timeout,
+        Reason::Oom,
+        Reason::NodeFail,
+        Reason::Lost,
+        Reason::AppError,
+        Reason::Panic,
+    ];
 
     /// The reason's name, the same in flags, exports, the database and metrics.
     pub fn name(self) -> &'static str {
@@ -64,12 +73,18 @@ impl Reason {
     /// (`CANCELLED by 0` and `CANCELLED+` forms included). States that say nothing about
     /// why the worker went silent (`RUNNING`, `COMPLETED`, `FAILED`, ...) give `None`.
     pub fn from_slurm_state(state: &str) -> Option<Reason> {
-        let word = state.trim().split(|c: char| c == ' ' || c == '+').next().unwrap_or("");
+        let word = state
+            .trim()
+            .split(|c: char| c == ' ' || c == '+')
+            .next()
+            .unwrap_or("");
         match word {
             "OUT_OF_MEMORY" => Some(Reason::Oom),
             "TIMEOUT" | "DEADLINE" => Some(Reason::Timeout),
             "NODE_FAIL" | "BOOT_FAIL" => Some(Reason::NodeFail),
-            "PREEMPTED" | "CANCELLED" | "REQUEUED" | "REQUEUE_FED" | "REQUEUE_HOLD" => Some(Reason::Preempted),
+            "PREEMPTED" | "CANCELLED" | "REQUEUED" | "REQUEUE_FED" | "REQUEUE_HOLD" => {
+                Some(Reason::Preempted)
+            }
             _ => None,
         }
     }
@@ -102,7 +117,13 @@ impl Default for RetryPolicy {
     /// The documented defaults: 3 attempts, 1 s backoff base, 2 OOMs, 10 time limits, 25
     /// lost leases.
     fn default() -> Self {
-        Self { max_attempts: 3, retry_backoff_ms: 1000, max_oom: 2, max_timeout: 10, max_lost: 25 }
+        Self {
+            max_attempts: 3,
+            retry_backoff_ms: 1000,
+            max_oom: 2,
+            max_timeout: 10,
+            max_lost: 25,
+        }
     }
 }
 
@@ -145,10 +166,16 @@ mod tests {
     fn names_round_trip_and_unknown_names_list_the_known_ones() {
         for r in Reason::ALL {
             assert_eq!(Reason::parse(r.name()).unwrap(), r);
-            assert_eq!(serde_json::to_string(&r).unwrap(), format!("\"{}\"", r.name()));
+            assert_eq!(
+                serde_json::to_string(&r).unwrap(),
+                format!("\"{}\"", r.name())
+            );
         }
         let e = Reason::parse("evicted").unwrap_err().to_string();
-        assert!(e.contains("evicted") && e.contains("node_fail") && e.contains("app_error"), "{e}");
+        assert!(
+            e.contains("evicted") && e.contains("node_fail") && e.contains("app_error"),
+            "{e}"
+        );
     }
 
     #[test]
@@ -157,13 +184,27 @@ mod tests {
         for r in Reason::ALL {
             assert_eq!(p.cap(r).is_some(), RetryPolicy::key(r).is_some(), "{r}");
         }
-        assert_eq!((p.cap(Reason::Panic), p.cap(Reason::Oom), p.cap(Reason::Timeout), p.cap(Reason::Lost)), (Some(3), Some(2), Some(10), Some(25)));
-        assert_eq!((p.cap(Reason::Preempted), p.cap(Reason::NodeFail)), (None, None));
+        assert_eq!(
+            (
+                p.cap(Reason::Panic),
+                p.cap(Reason::Oom),
+                p.cap(Reason::Timeout),
+                p.cap(Reason::Lost)
+            ),
+            (Some(3), Some(2), Some(10), Some(25))
+        );
+        assert_eq!(
+            (p.cap(Reason::Preempted), p.cap(Reason::NodeFail)),
+            (None, None)
+        );
     }
 
     #[test]
     fn only_the_jobs_own_failures_charge_an_attempt() {
-        let charged: Vec<Reason> = Reason::ALL.into_iter().filter(|r| r.charges_attempt()).collect();
+        let charged: Vec<Reason> = Reason::ALL
+            .into_iter()
+            .filter(|r| r.charges_attempt())
+            .collect();
         assert_eq!(charged, [Reason::AppError, Reason::Panic]);
     }
 
@@ -171,12 +212,34 @@ mod tests {
     fn slurm_states_refine_a_lost_attempt() {
         assert_eq!(Reason::from_slurm_state("OUT_OF_MEMORY"), Some(Reason::Oom));
         assert_eq!(Reason::from_slurm_state("TIMEOUT"), Some(Reason::Timeout));
-        assert_eq!(Reason::from_slurm_state("NODE_FAIL"), Some(Reason::NodeFail));
-        assert_eq!(Reason::from_slurm_state("PREEMPTED"), Some(Reason::Preempted));
-        assert_eq!(Reason::from_slurm_state("CANCELLED by 0"), Some(Reason::Preempted));
-        assert_eq!(Reason::from_slurm_state("CANCELLED+"), Some(Reason::Preempted));
-        assert_eq!(Reason::from_slurm_state(" OUT_OF_MEMORY "), Some(Reason::Oom));
-        for quiet in ["RUNNING", "COMPLETED", "FAILED", "PENDING", "", "out_of_memory"] {
+        assert_eq!(
+            Reason::from_slurm_state("NODE_FAIL"),
+            Some(Reason::NodeFail)
+        );
+        assert_eq!(
+            Reason::from_slurm_state("PREEMPTED"),
+            Some(Reason::Preempted)
+        );
+        assert_eq!(
+            Reason::from_slurm_state("CANCELLED by 0"),
+            Some(Reason::Preempted)
+        );
+        assert_eq!(
+            Reason::from_slurm_state("CANCELLED+"),
+            Some(Reason::Preempted)
+        );
+        assert_eq!(
+            Reason::from_slurm_state(" OUT_OF_MEMORY "),
+            Some(Reason::Oom)
+        );
+        for quiet in [
+            "RUNNING",
+            "COMPLETED",
+            "FAILED",
+            "PENDING",
+            "",
+            "out_of_memory",
+        ] {
             assert_eq!(Reason::from_slurm_state(quiet), None, "{quiet}");
         }
     }

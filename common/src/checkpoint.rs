@@ -29,7 +29,9 @@ pub enum CheckpointError {
     #[error("not a goodbody checkpoint (bad magic)")]
     BadMagic,
     /// The format version is not this build's.
-    #[error("checkpoint format version {found} is not supported (this build reads version {VERSION})")]
+    #[error(
+        "checkpoint format version {found} is not supported (this build reads version {VERSION})"
+    )]
     Version {
         /// The version found.
         found: u16,
@@ -59,11 +61,18 @@ struct Envelope<'a> {
 
 /// Encodes a job state as a checkpoint of the given kind.
 pub fn encode<T: Serialize>(kind: &str, state: &T) -> Vec<u8> {
-    let payload = postcard::to_allocvec(state).expect("serialising an in-memory job state cannot fail");
+    let payload =
+        postcard::to_allocvec(state).expect("serialising an in-memory job state cannot fail");
     let mut out = Vec::with_capacity(payload.len() + 16);
     out.extend_from_slice(MAGIC);
     out.extend_from_slice(&VERSION.to_le_bytes());
-    out.extend(postcard::to_allocvec(&Envelope { kind, payload: &payload }).expect("envelope"));
+    out.extend(
+        postcard::to_allocvec(&Envelope {
+            kind,
+            payload: &payload,
+        })
+        .expect("envelope"),
+    );
     out
 }
 
@@ -79,9 +88,13 @@ pub fn decode<T: DeserializeOwned>(kind: &str, bytes: &[u8]) -> Result<T, Checkp
     if version != VERSION {
         return Err(CheckpointError::Version { found: version });
     }
-    let env: Envelope = postcard::from_bytes(&bytes[6..]).map_err(|e| CheckpointError::Corrupt(e.to_string()))?;
+    let env: Envelope =
+        postcard::from_bytes(&bytes[6..]).map_err(|e| CheckpointError::Corrupt(e.to_string()))?;
     if env.kind != kind {
-        return Err(CheckpointError::Kind { found: env.kind.to_string(), expected: kind.to_string() });
+        return Err(CheckpointError::Kind {
+            found: env.kind.to_string(),
+            expected: kind.to_string(),
+        });
     }
     postcard::from_bytes(env.payload).map_err(|e| CheckpointError::Corrupt(e.to_string()))
 }
@@ -92,17 +105,30 @@ mod tests {
 
     #[test]
     fn round_trips_and_rejects_garbage_without_panicking() {
-        let state = (vec![1.5f64, f64::NAN, f64::INFINITY], 7u64, Some("x".to_string()));
+        let state = (
+            vec![1.5f64, f64::NAN, f64::INFINITY],
+            7u64,
+            Some("x".to_string()),
+        );
         let bytes = encode("test", &state);
         let back: (Vec<f64>, u64, Option<String>) = decode("test", &bytes).unwrap();
         assert_eq!(back.0[0], 1.5);
         assert!(back.0[1].is_nan());
         assert_eq!(back.0[2], f64::INFINITY);
-        assert!(matches!(decode::<u64>("other", &bytes), Err(CheckpointError::Kind { .. })));
-        assert_eq!(decode::<u64>("test", b"nope"), Err(CheckpointError::BadMagic));
+        assert!(matches!(
+            decode::<u64>("other", &bytes),
+            Err(CheckpointError::Kind { .. })
+        ));
+        assert_eq!(
+            decode::<u64>("test", b"nope"),
+            Err(CheckpointError::BadMagic)
+        );
         let mut v = bytes.clone();
         v[4] = 9;
-        assert!(matches!(decode::<u64>("test", &v), Err(CheckpointError::Version { found: 9 })));
+        assert!(matches!(
+            decode::<u64>("test", &v),
+            Err(CheckpointError::Version { found: 9 })
+        ));
         for cut in 0..bytes.len() {
             let _ = decode::<(Vec<f64>, u64, Option<String>)>("test", &bytes[..cut]);
         }

@@ -114,7 +114,11 @@ fn antidiagonal(x: &[f64], y: &[f64]) -> f64 {
     let mut above = vec![f64::INFINITY; m];
     let mut below = vec![f64::INFINITY; m];
     let width = BAND.min(n);
-    let (mut before, mut last, mut cur) = (vec![0.0; width + 1], vec![0.0; width + 1], vec![0.0; width + 1]);
+    let (mut before, mut last, mut cur) = (
+        vec![0.0; width + 1],
+        vec![0.0; width + 1],
+        vec![0.0; width + 1],
+    );
     for i0 in (0..n).step_by(BAND) {
         let b = BAND.min(n - i0);
         let xb = &x[i0..i0 + b];
@@ -171,7 +175,11 @@ pub fn dtw_distance_rowwise(x: &[f64], y: &[f64]) -> f64 {
             } else {
                 let up = if i > 0 { prev[j] + d } else { f64::INFINITY };
                 let left = if j > 0 { cur[j - 1] + d } else { f64::INFINITY };
-                let diag = if i > 0 && j > 0 { prev[j - 1] + 2.0 * d } else { f64::INFINITY };
+                let diag = if i > 0 && j > 0 {
+                    prev[j - 1] + 2.0 * d
+                } else {
+                    f64::INFINITY
+                };
                 up.min(left).min(diag)
             };
         }
@@ -269,19 +277,37 @@ mod tests {
             cases.push((x, y));
         }
         // Ties everywhere (small integers), wildly different magnitudes, overflow to inf.
-        cases.push(((0..40).map(|i| (i % 3) as f64).collect(), (0..55).map(|i| (i % 2) as f64).collect()));
+        cases.push((
+            (0..40).map(|i| (i % 3) as f64).collect(),
+            (0..55).map(|i| (i % 2) as f64).collect(),
+        ));
         cases.push((vec![1e300, -1e300, 3.0, 1e-300], vec![-1e308, 1e308, 0.0]));
         cases.push((vec![0.0; 17], vec![0.0; 9]));
         cases.push((vec![5.0], (0..33).map(f64::from).collect()));
         // Non-finite readings (the oracle's order decides where NaN costs meet `min`).
         cases.push((vec![1.0, f64::NAN, 2.0], vec![0.5, 1.5]));
-        cases.push((vec![1.0, f64::INFINITY, 2.0], vec![f64::INFINITY, 1.5, -0.0]));
+        cases.push((
+            vec![1.0, f64::INFINITY, 2.0],
+            vec![f64::INFINITY, 1.5, -0.0],
+        ));
         // Longer than one band, and one band plus a row.
-        cases.push(((0..1500).map(|i| (i as f64 * 0.37).sin()).collect(), (0..700).map(|i| (i as f64 * 0.11).cos()).collect()));
-        cases.push(((0..BAND + 1).map(|i| (i % 7) as f64).collect(), (0..BAND + 3).map(|i| (i % 5) as f64).collect()));
+        cases.push((
+            (0..1500).map(|i| (i as f64 * 0.37).sin()).collect(),
+            (0..700).map(|i| (i as f64 * 0.11).cos()).collect(),
+        ));
+        cases.push((
+            (0..BAND + 1).map(|i| (i % 7) as f64).collect(),
+            (0..BAND + 3).map(|i| (i % 5) as f64).collect(),
+        ));
         for (x, y) in &cases {
             for (a, b) in [(x, y), (y, x)] {
-                assert_eq!(dtw_distance(a, b).to_bits(), dtw_distance_rowwise(a, b).to_bits(), "{} x {}", a.len(), b.len());
+                assert_eq!(
+                    dtw_distance(a, b).to_bits(),
+                    dtw_distance_rowwise(a, b).to_bits(),
+                    "{} x {}",
+                    a.len(),
+                    b.len()
+                );
             }
         }
     }
@@ -289,8 +315,14 @@ mod tests {
     #[test]
     fn every_instruction_set_gives_the_same_bits_on_long_signals() {
         // Sensor-like signals: smooth, positive, with a spike, of unequal lengths.
-        let x: Vec<f64> = (0..3001).map(|i| 1.0 / (1.0 + (i as f64 * 0.01).sin().powi(2)) + if i == 1200 { 40.0 } else { 0.0 }).collect();
-        let y: Vec<f64> = (0..2500).map(|i| 0.8 / (1.0 + (i as f64 * 0.013).cos().powi(2))).collect();
+        let x: Vec<f64> = (0..3001)
+            .map(|i| {
+                1.0 / (1.0 + (i as f64 * 0.01).sin().powi(2)) + if i == 1200 { 40.0 } else { 0.0 }
+            })
+            .collect();
+        let y: Vec<f64> = (0..2500)
+            .map(|i| 0.8 / (1.0 + (i as f64 * 0.013).cos().powi(2)))
+            .collect();
         let want = dtw_distance_rowwise(&x, &y).to_bits();
         assert_eq!(antidiagonal(&x, &y).to_bits(), want);
         #[cfg(target_arch = "x86_64")]
@@ -307,7 +339,12 @@ mod tests {
     #[test]
     fn homeostasis_of_identical_signals_is_zero() {
         let s = vec![1.0, 2.0, 3.0];
-        let signals = [[s.clone(), s.clone()], [s.clone(), s.clone()], [s.clone(), s.clone()], [s.clone(), s.clone()]];
+        let signals = [
+            [s.clone(), s.clone()],
+            [s.clone(), s.clone()],
+            [s.clone(), s.clone()],
+            [s.clone(), s.clone()],
+        ];
         assert_eq!(homeostasis_score(&signals), 0.0);
     }
 }

@@ -14,10 +14,10 @@ pub mod job;
 pub mod kernel;
 pub mod math;
 pub mod names;
-pub mod sim;
-pub mod stats;
 pub mod optim;
 pub mod rng;
+pub mod sim;
+pub mod stats;
 pub mod sweep;
 pub mod trig;
 

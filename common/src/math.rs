@@ -60,10 +60,18 @@ pub fn ln(x: f64) -> f64 {
     if (0x000f_ffff & (2 + hx)) < 3 {
         // |f| < 2^-20.
         if f == 0.0 {
-            return if k == 0 { 0.0 } else { dk * LN2_HI + dk * LN2_LO };
+            return if k == 0 {
+                0.0
+            } else {
+                dk * LN2_HI + dk * LN2_LO
+            };
         }
         let r = f * f * (0.5 - 0.333_333_333_333_333_33 * f);
-        return if k == 0 { f - r } else { dk * LN2_HI - ((r - dk * LN2_LO) - f) };
+        return if k == 0 {
+            f - r
+        } else {
+            dk * LN2_HI - ((r - dk * LN2_LO) - f)
+        };
     }
     let s = f / (2.0 + f);
     let z = s * s;
@@ -223,7 +231,10 @@ mod tests {
             let x = 2.0 * rng.uniform();
             let y = 1.0 / (1.0 + 30.0 * rng.uniform());
             let (a, b) = (powf(x, y), x.powf(y));
-            assert!((a - b).abs() <= 1e-14 * b.max(1e-300), "{x}^{y}: {a} vs {b}");
+            assert!(
+                (a - b).abs() <= 1e-14 * b.max(1e-300),
+                "{x}^{y}: {a} vs {b}"
+            );
         }
     }
 }

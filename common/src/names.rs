@@ -19,11 +19,19 @@ pub trait Named: Sized + Copy + PartialEq + 'static {
 
     /// The value called `name`, or an error that lists every name.
     fn parse(name: &str) -> Result<Self, SpecError> {
-        Self::all().iter().copied().find(|v| v.name() == name).ok_or_else(|| SpecError::UnknownName {
-            what: Self::WHAT.into(),
-            name: name.into(),
-            expected: Self::all().iter().map(|v| v.name()).collect::<Vec<_>>().join(", "),
-        })
+        Self::all()
+            .iter()
+            .copied()
+            .find(|v| v.name() == name)
+            .ok_or_else(|| SpecError::UnknownName {
+                what: Self::WHAT.into(),
+                name: name.into(),
+                expected: Self::all()
+                    .iter()
+                    .map(|v| v.name())
+                    .collect::<Vec<_>>()
+                    .join(", "),
+            })
     }
 }
 

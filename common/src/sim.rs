@@ -239,7 +239,6 @@ impl Preset {
 
 crate::names::named!(Preset, "simulation preset");
 
-
 /// Integration and task parameters.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct SimParams {
@@ -264,12 +263,21 @@ impl SimParams {
     ///
     /// Only these reproduce the paper's reported numbers.
     pub const fn reference() -> Self {
-        Self { dt: 0.05, steps: 10_000, success_radius: 0.075, start_distance: 4.0 }
+        Self {
+            dt: 0.05,
+            steps: 10_000,
+            success_radius: 0.075,
+            start_distance: 4.0,
+        }
     }
 
     /// The paper's prose values: `dt = 0.1`, 100,000 steps.
     pub const fn paper_prose() -> Self {
-        Self { dt: 0.1, steps: 100_000, ..Self::reference() }
+        Self {
+            dt: 0.1,
+            steps: 100_000,
+            ..Self::reference()
+        }
     }
 
     /// The parameters of a named preset.
@@ -283,10 +291,16 @@ impl SimParams {
     /// Checks that every parameter is usable.
     pub fn validate(&self) -> Result<(), SpecError> {
         if !(self.dt.is_finite() && self.dt > 0.0) {
-            return Err(SpecError::Invalid { name: "dt".into(), reason: format!("must be a finite number > 0, got {}", self.dt) });
+            return Err(SpecError::Invalid {
+                name: "dt".into(),
+                reason: format!("must be a finite number > 0, got {}", self.dt),
+            });
         }
         if self.steps == 0 {
-            return Err(SpecError::Invalid { name: "steps".into(), reason: "must be at least 1".into() });
+            return Err(SpecError::Invalid {
+                name: "steps".into(),
+                reason: "must be at least 1".into(),
+            });
         }
         if !(self.success_radius.is_finite() && self.success_radius > 0.0) {
             return Err(SpecError::Invalid {
@@ -317,7 +331,8 @@ pub fn sensor_positions(design: &Design, s: &State) -> [Vec2; 2] {
 }
 
 fn sensor_positions_rotated(design: &Design, s: &State, sin: f64, cos: f64) -> [Vec2; 2] {
-    [design.l1, design.l2].map(|l| Vec2::new(s.x + cos * l.x - sin * l.y, s.y + sin * l.x + cos * l.y))
+    [design.l1, design.l2]
+        .map(|l| Vec2::new(s.x + cos * l.x - sin * l.y, s.y + sin * l.x + cos * l.y))
 }
 
 /// Inverse-square light intensity at a world position (infinite on the light itself).
@@ -342,7 +357,11 @@ pub fn derivative_with(trig: Trig, design: &Design, policy: &Policy, s: &State) 
     let m1 = policy.w1 * s2;
     let m2 = policy.w2 * s1;
     let v = (m1 + m2) / 2.0;
-    State { x: v * cos, y: v * sin, a: m2 - m1 }
+    State {
+        x: v * cos,
+        y: v * sin,
+        a: m2 - m1,
+    }
 }
 
 /// One forward Euler step: `u + dt * f(u)`.
@@ -353,7 +372,11 @@ pub fn euler_step(design: &Design, policy: &Policy, s: &State, dt: f64) -> State
 /// [`euler_step`] with a chosen sine/cosine.
 pub fn euler_step_with(trig: Trig, design: &Design, policy: &Policy, s: &State, dt: f64) -> State {
     let d = derivative_with(trig, design, policy, s);
-    State { x: s.x + dt * d.x, y: s.y + dt * d.y, a: s.a + dt * d.a }
+    State {
+        x: s.x + dt * d.x,
+        y: s.y + dt * d.y,
+        a: s.a + dt * d.a,
+    }
 }
 
 /// The outcome of one trajectory.
@@ -382,12 +405,25 @@ pub enum Stop {
 /// Runs one trajectory from `start` and returns its score.
 ///
 /// The minimum is updated only on `d < best`, so a `NaN` distance never counts.
-pub fn simulate(design: &Design, policy: &Policy, start: State, params: &SimParams, stop: Stop) -> Outcome {
+pub fn simulate(
+    design: &Design,
+    policy: &Policy,
+    start: State,
+    params: &SimParams,
+    stop: Stop,
+) -> Outcome {
     simulate_with(Trig::Goodbody, design, policy, start, params, stop)
 }
 
 /// [`simulate`] with a chosen sine/cosine ([`Trig::Libm`] for the platform's libm).
-pub fn simulate_with(trig: Trig, design: &Design, policy: &Policy, start: State, params: &SimParams, stop: Stop) -> Outcome {
+pub fn simulate_with(
+    trig: Trig,
+    design: &Design,
+    policy: &Policy,
+    start: State,
+    params: &SimParams,
+    stop: Stop,
+) -> Outcome {
     let mut s = start;
     let mut best = f64::INFINITY;
     let d = s.distance();
@@ -409,12 +445,23 @@ pub fn simulate_with(trig: Trig, design: &Design, policy: &Policy, start: State,
             best = d;
         }
     }
-    Outcome { min_distance: best, success: best < params.success_radius, steps_executed: executed }
+    Outcome {
+        min_distance: best,
+        success: best < params.success_radius,
+        steps_executed: executed,
+    }
 }
 
 /// Scores a policy in all four environments.
-pub fn simulate_all(design: &Design, policy: &Policy, params: &SimParams, stop: Stop) -> [Outcome; ENVIRONMENTS] {
-    params.start_states().map(|start| simulate(design, policy, start, params, stop))
+pub fn simulate_all(
+    design: &Design,
+    policy: &Policy,
+    params: &SimParams,
+    stop: Stop,
+) -> [Outcome; ENVIRONMENTS] {
+    params
+        .start_states()
+        .map(|start| simulate(design, policy, start, params, stop))
 }
 
 /// One kept state of a recorded trajectory, with the sensor readings at that state.
@@ -429,13 +476,22 @@ pub struct TracePoint {
 /// Runs one trajectory and records every kept state (the initial one included).
 ///
 /// With [`Stop::Early`] the record ends at the first successful or non-finite state.
-pub fn trace(design: &Design, policy: &Policy, start: State, params: &SimParams, stop: Stop) -> (Outcome, Vec<TracePoint>) {
+pub fn trace(
+    design: &Design,
+    policy: &Policy,
+    start: State,
+    params: &SimParams,
+    stop: Stop,
+) -> (Outcome, Vec<TracePoint>) {
     let mut points = Vec::with_capacity(params.steps as usize + 1);
     let mut s = start;
     let mut best = f64::INFINITY;
     let mut executed = 0;
     loop {
-        points.push(TracePoint { state: s, sensors: sensor_values(design, &s) });
+        points.push(TracePoint {
+            state: s,
+            sensors: sensor_values(design, &s),
+        });
         let d = s.distance();
         if d < best {
             best = d;
@@ -449,15 +505,33 @@ pub fn trace(design: &Design, policy: &Policy, start: State, params: &SimParams,
         s = euler_step(design, policy, &s, params.dt);
         executed += 1;
     }
-    (Outcome { min_distance: best, success: best < params.success_radius, steps_executed: executed }, points)
+    (
+        Outcome {
+            min_distance: best,
+            success: best < params.success_radius,
+            steps_executed: executed,
+        },
+        points,
+    )
 }
 
 /// Scores a policy in all four environments at once, the environments in parallel on
 /// the current rayon pool. The result is independent of the thread count.
-pub fn score_policy(design: &Design, policy: &Policy, params: &SimParams, stop: Stop) -> [Outcome; ENVIRONMENTS] {
+pub fn score_policy(
+    design: &Design,
+    policy: &Policy,
+    params: &SimParams,
+    stop: Stop,
+) -> [Outcome; ENVIRONMENTS] {
     use rayon::prelude::*;
     let starts = params.start_states();
-    let mut out = [Outcome { min_distance: f64::INFINITY, success: false, steps_executed: 0 }; ENVIRONMENTS];
-    out.par_iter_mut().zip(starts.par_iter()).for_each(|(o, &s)| *o = simulate(design, policy, s, params, stop));
+    let mut out = [Outcome {
+        min_distance: f64::INFINITY,
+        success: false,
+        steps_executed: 0,
+    }; ENVIRONMENTS];
+    out.par_iter_mut()
+        .zip(starts.par_iter())
+        .for_each(|(o, &s)| *o = simulate(design, policy, s, params, stop));
     out
 }

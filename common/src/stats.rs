@@ -102,7 +102,11 @@ fn u_counts(n1: usize, n2: usize) -> Vec<f64> {
                 f[0] = 1.0;
             } else {
                 for (u, fu) in f.iter_mut().enumerate() {
-                    let from_a = if u >= b { table[a - 1][b].get(u - b).copied().unwrap_or(0.0) } else { 0.0 };
+                    let from_a = if u >= b {
+                        table[a - 1][b].get(u - b).copied().unwrap_or(0.0)
+                    } else {
+                        0.0
+                    };
                     let from_b = table[a][b - 1].get(u).copied().unwrap_or(0.0);
                     *fu = from_a + from_b;
                 }
@@ -135,7 +139,11 @@ pub fn mann_whitney(x: &[f64], y: &[f64]) -> Option<MannWhitney> {
         let total: f64 = counts.iter().sum();
         let k = big.round() as usize;
         let sf: f64 = counts[k.min(counts.len())..].iter().sum::<f64>() / total;
-        return Some(MannWhitney { u: u1, p: (2.0 * sf).min(1.0), method: MannWhitneyMethod::Exact });
+        return Some(MannWhitney {
+            u: u1,
+            p: (2.0 * sf).min(1.0),
+            method: MannWhitneyMethod::Exact,
+        });
     }
     let n = (n1 + n2) as f64;
     let mu = (n1 * n2) as f64 / 2.0;
@@ -146,7 +154,11 @@ pub fn mann_whitney(x: &[f64], y: &[f64]) -> Option<MannWhitney> {
         let z = (big - mu - 0.5) / var.sqrt();
         (2.0 * Normal::new(0.0, 1.0).ok()?.sf(z)).min(1.0)
     };
-    Some(MannWhitney { u: u1, p, method: MannWhitneyMethod::Asymptotic })
+    Some(MannWhitney {
+        u: u1,
+        p,
+        method: MannWhitneyMethod::Asymptotic,
+    })
 }
 
 /// A mean with its 95% Student-t confidence interval.
@@ -170,12 +182,24 @@ pub fn mean_ci95(v: &[f64]) -> Option<MeanCi> {
     }
     let mean = v.iter().sum::<f64>() / n as f64;
     if n == 1 {
-        return Some(MeanCi { mean, lo: mean, hi: mean, n });
+        return Some(MeanCi {
+            mean,
+            lo: mean,
+            hi: mean,
+            n,
+        });
     }
     let var = v.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / (n - 1) as f64;
-    let t = StudentsT::new(0.0, 1.0, (n - 1) as f64).ok()?.inverse_cdf(0.975);
+    let t = StudentsT::new(0.0, 1.0, (n - 1) as f64)
+        .ok()?
+        .inverse_cdf(0.975);
     let half = t * (var / n as f64).sqrt();
-    Some(MeanCi { mean, lo: mean - half, hi: mean + half, n })
+    Some(MeanCi {
+        mean,
+        lo: mean - half,
+        hi: mean + half,
+        n,
+    })
 }
 
 /// The exact two-sided sign test: the probability, under a fair coin, of a split of
@@ -212,16 +236,29 @@ mod tests {
     fn pearson_matches_published_examples() {
         // Age against glucose level, the worked example of "Statistics How To: Correlation
         // Coefficient": r = 0.5298; p from SciPy 1.17 `pearsonr`: 0.27964465700487195.
-        let c = pearson(&[43.0, 21.0, 25.0, 42.0, 57.0, 59.0], &[99.0, 65.0, 79.0, 75.0, 87.0, 81.0]).unwrap();
+        let c = pearson(
+            &[43.0, 21.0, 25.0, 42.0, 57.0, 59.0],
+            &[99.0, 65.0, 79.0, 75.0, 87.0, 81.0],
+        )
+        .unwrap();
         assert!(close(c.r, 0.5298089018901743, 1e-12), "{c:?}");
         assert!(close(c.p, 0.27964465700487195, 1e-9), "{c:?}");
         // A strong correlation: SciPy 1.17 gives r = 0.9719076165935987, p = 2.6340020202633555e-06.
         let x: Vec<f64> = (1..=10).map(f64::from).collect();
         let c = pearson(&x, &[2.0, 4.0, 5.0, 4.0, 5.0, 7.0, 8.0, 9.0, 10.0, 12.0]).unwrap();
-        assert!(close(c.r, 0.9719076165935987, 1e-12) && close(c.p, 2.6340020202633555e-06, 1e-7), "{c:?}");
+        assert!(
+            close(c.r, 0.9719076165935987, 1e-12) && close(c.p, 2.6340020202633555e-06, 1e-7),
+            "{c:?}"
+        );
         let perfect = pearson(&[1.0, 2.0, 3.0], &[2.0, 4.0, 6.0]).unwrap();
-        assert!((perfect.r - 1.0).abs() < 1e-12 && perfect.p < 1e-6, "{perfect:?}");
-        assert!(pearson(&[1.0, 1.0, 1.0], &[1.0, 2.0, 3.0]).is_none(), "a constant sample has no correlation");
+        assert!(
+            (perfect.r - 1.0).abs() < 1e-12 && perfect.p < 1e-6,
+            "{perfect:?}"
+        );
+        assert!(
+            pearson(&[1.0, 1.0, 1.0], &[1.0, 2.0, 3.0]).is_none(),
+            "a constant sample has no correlation"
+        );
         assert!(pearson(&[1.0, 2.0], &[1.0, 2.0]).is_none());
         assert!(pearson(&[1.0, f64::NAN, 3.0], &[1.0, 2.0, 3.0]).is_none());
     }
@@ -272,7 +309,11 @@ mod tests {
         assert!(close(sign_test(7, 3).unwrap(), 0.34375, 1e-12));
         assert_eq!(sign_test(5, 5).unwrap(), 1.0);
         // 25 of 30: 2 · (C(30,0) + .. + C(30,5)) / 2^30 = 0.00032491423189640045 (exact sum).
-        assert!(close(sign_test(25, 5).unwrap(), 0.00032491423189640045, 1e-9));
+        assert!(close(
+            sign_test(25, 5).unwrap(),
+            0.00032491423189640045,
+            1e-9
+        ));
         assert!(sign_test(0, 0).is_none());
     }
 
@@ -282,7 +323,10 @@ mod tests {
         // 2.138; 95% t interval from SciPy 1.17: (3.21251208176379, 6.787487918236209).
         let m = mean_ci95(&[2.0, 4.0, 4.0, 4.0, 5.0, 5.0, 7.0, 9.0]).unwrap();
         assert_eq!(m.mean, 5.0);
-        assert!(close(m.lo, 3.21251208176379, 1e-9) && close(m.hi, 6.787487918236209, 1e-9), "{m:?}");
+        assert!(
+            close(m.lo, 3.21251208176379, 1e-9) && close(m.hi, 6.787487918236209, 1e-9),
+            "{m:?}"
+        );
         assert_eq!(mean_ci95(&[3.0]).unwrap().lo, 3.0);
         assert!(mean_ci95(&[]).is_none());
     }

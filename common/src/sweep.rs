@@ -7,7 +7,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::SpecError;
 use crate::kernel::{self, Trajectory};
-use crate::sim::{self, Design, Policy, SimParams, Stop, Vec2, ENVIRONMENTS, SENSOR_LIMIT, WEIGHT_LIMIT};
+use crate::sim::{
+    self, Design, Policy, SimParams, Stop, Vec2, ENVIRONMENTS, SENSOR_LIMIT, WEIGHT_LIMIT,
+};
 
 /// A design delivered with a sweep result, derived by one of the model's symmetries.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -27,7 +29,12 @@ pub struct SymmetricDesign {
 impl SymmetricDesign {
     /// Design `index`, the image under `symmetry`, with its sensor offsets.
     pub fn new(symmetry: Symmetry, index: usize, d: &Design) -> Self {
-        Self { symmetry, design: index, l1: d.l1, l2: d.l2 }
+        Self {
+            symmetry,
+            design: index,
+            l1: d.l1,
+            l2: d.l2,
+        }
     }
 }
 
@@ -58,7 +65,11 @@ impl Symmetry {
     /// (identity left out) is closed, so orbits are well defined.
     pub fn group(mirror: bool, negation: bool) -> Vec<Symmetry> {
         match (mirror, negation) {
-            (true, true) => vec![Symmetry::Mirror, Symmetry::Negation, Symmetry::MirrorNegation],
+            (true, true) => vec![
+                Symmetry::Mirror,
+                Symmetry::Negation,
+                Symmetry::MirrorNegation,
+            ],
             (true, false) => vec![Symmetry::Mirror],
             (false, true) => vec![Symmetry::Negation],
             (false, false) => Vec::new(),
@@ -156,12 +167,18 @@ fn grid_value(i: usize, n: usize, limit: f64) -> f64 {
 impl Grid {
     /// The paper's grids: 9 sensor values per coordinate, 121 weight values.
     pub const fn paper() -> Self {
-        Self { sensor_points: 9, weight_points: 121 }
+        Self {
+            sensor_points: 9,
+            weight_points: 121,
+        }
     }
 
     /// Builds a grid, rejecting sizes below 1 (sensor) or 2 (weights) or absurdly large.
     pub fn new(sensor_points: usize, weight_points: usize) -> Result<Self, SpecError> {
-        let g = Self { sensor_points, weight_points };
+        let g = Self {
+            sensor_points,
+            weight_points,
+        };
         g.validate()?;
         Ok(g)
     }
@@ -177,7 +194,10 @@ impl Grid {
         if self.weight_points < 2 || self.weight_points > MAX_GRID_POINTS {
             return Err(SpecError::Invalid {
                 name: "weight_points".into(),
-                reason: format!("must be between 2 and {MAX_GRID_POINTS}, got {}", self.weight_points),
+                reason: format!(
+                    "must be between 2 and {MAX_GRID_POINTS}, got {}",
+                    self.weight_points
+                ),
             });
         }
         Ok(())
@@ -226,11 +246,17 @@ impl Grid {
         if index >= self.designs() {
             return Err(SpecError::Invalid {
                 name: "design".into(),
-                reason: format!("index {index} is beyond the grid's {} designs", self.designs()),
+                reason: format!(
+                    "index {index} is beyond the grid's {} designs",
+                    self.designs()
+                ),
             });
         }
         let p = self.positions();
-        Ok(Design::new(self.position(index / p), self.position(index % p)))
+        Ok(Design::new(
+            self.position(index / p),
+            self.position(index % p),
+        ))
     }
 
     /// The design index of a design whose sensors both lie on the grid.
@@ -324,7 +350,14 @@ impl DesignSweep {
     /// Builds the result from an overlap matrix.
     pub fn from_overlap(weight_points: usize, overlap: Vec<u8>, steps_executed: u64) -> Self {
         let g = g_counts(&overlap);
-        Self { g, m_l: learnability(&g), m_ci: interference_resistance(&g), steps_executed, weight_points, overlap }
+        Self {
+            g,
+            m_l: learnability(&g),
+            m_ci: interference_resistance(&g),
+            steps_executed,
+            weight_points,
+            overlap,
+        }
     }
 
     /// Number of environments policy `(i, j)` solves.
@@ -352,7 +385,12 @@ pub enum Engine {
 
 impl Engine {
     /// Every engine.
-    pub const ALL: [Engine; 4] = [Engine::Fast, Engine::Reference, Engine::FastLibm, Engine::ReferenceLibm];
+    pub const ALL: [Engine; 4] = [
+        Engine::Fast,
+        Engine::Reference,
+        Engine::FastLibm,
+        Engine::ReferenceLibm,
+    ];
 
     /// The engine's name.
     pub fn name(self) -> &'static str {
@@ -397,20 +435,45 @@ impl Engine {
     ) {
         match self {
             Engine::Reference | Engine::ReferenceLibm => {
-                let trig = if self == Engine::ReferenceLibm { Trig::Libm } else { Trig::Goodbody };
+                let trig = if self == Engine::ReferenceLibm {
+                    Trig::Libm
+                } else {
+                    Trig::Goodbody
+                };
                 out.extend(policies.iter().map(|policy| {
-                    params.start_states().map(|start| sim::simulate_with(trig, design, policy, start, params, stop))
+                    params
+                        .start_states()
+                        .map(|start| sim::simulate_with(trig, design, policy, start, params, stop))
                 }));
             }
             Engine::Fast | Engine::FastLibm => {
                 let starts = params.start_states();
-                let items: Vec<Trajectory> =
-                    policies.iter().flat_map(|policy| starts.map(|start| Trajectory { policy: *policy, start })).collect();
-                let unset = sim::Outcome { min_distance: f64::INFINITY, success: false, steps_executed: 0 };
+                let items: Vec<Trajectory> = policies
+                    .iter()
+                    .flat_map(|policy| {
+                        starts.map(|start| Trajectory {
+                            policy: *policy,
+                            start,
+                        })
+                    })
+                    .collect();
+                let unset = sim::Outcome {
+                    min_distance: f64::INFINITY,
+                    success: false,
+                    steps_executed: 0,
+                };
                 let mut outcomes = vec![unset; items.len()];
-                let opts = kernel::Options { isa, libm_trig: self == Engine::FastLibm, ..kernel::Options::default() };
+                let opts = kernel::Options {
+                    isa,
+                    libm_trig: self == Engine::FastLibm,
+                    ..kernel::Options::default()
+                };
                 kernel::simulate_batch_opts(opts, design, params, stop, &items, &mut outcomes);
-                out.extend(outcomes.chunks_exact(ENVIRONMENTS).map(|c| [c[0], c[1], c[2], c[3]]));
+                out.extend(
+                    outcomes
+                        .chunks_exact(ENVIRONMENTS)
+                        .map(|c| [c[0], c[1], c[2], c[3]]),
+                );
             }
         }
     }
@@ -446,10 +509,17 @@ pub fn sweep_rows_with(
     rows: std::ops::Range<usize>,
 ) -> (Vec<u8>, u64) {
     let n = grid.weight_points;
-    let policies = || rows.clone().flat_map(|i| (0..n).map(move |j| grid.policy(i, j)));
+    let policies = || {
+        rows.clone()
+            .flat_map(|i| (0..n).map(move |j| grid.policy(i, j)))
+    };
     match engine {
         Engine::Reference | Engine::ReferenceLibm => {
-            let trig = if engine == Engine::ReferenceLibm { Trig::Libm } else { Trig::Goodbody };
+            let trig = if engine == Engine::ReferenceLibm {
+                Trig::Libm
+            } else {
+                Trig::Goodbody
+            };
             let mut overlap = Vec::with_capacity(rows.len() * n);
             let mut steps = 0;
             for policy in policies() {
@@ -461,12 +531,27 @@ pub fn sweep_rows_with(
         }
         Engine::Fast | Engine::FastLibm => {
             let starts = params.start_states();
-            let items: Vec<Trajectory> = policies().flat_map(|policy| starts.map(|start| Trajectory { policy, start })).collect();
-            let mut out = vec![sim::Outcome { min_distance: f64::INFINITY, success: false, steps_executed: 0 }; items.len()];
-            let opts = kernel::Options { libm_trig: engine == Engine::FastLibm, ..kernel::Options::default() };
+            let items: Vec<Trajectory> = policies()
+                .flat_map(|policy| starts.map(|start| Trajectory { policy, start }))
+                .collect();
+            let mut out = vec![
+                sim::Outcome {
+                    min_distance: f64::INFINITY,
+                    success: false,
+                    steps_executed: 0
+                };
+                items.len()
+            ];
+            let opts = kernel::Options {
+                libm_trig: engine == Engine::FastLibm,
+                ..kernel::Options::default()
+            };
             kernel::simulate_batch_opts(opts, design, params, Stop::Early, &items, &mut out);
             let steps = out.iter().map(|o| o.steps_executed as u64).sum();
-            let overlap = out.chunks(ENVIRONMENTS).map(|c| c.iter().filter(|o| o.success).count() as u8).collect();
+            let overlap = out
+                .chunks(ENVIRONMENTS)
+                .map(|c| c.iter().filter(|o| o.success).count() as u8)
+                .collect();
             (overlap, steps)
         }
     }
@@ -483,11 +568,24 @@ pub fn sweep_design(design: &Design, grid: &Grid, params: &SimParams) -> DesignS
 }
 
 /// [`sweep_design`] with the chosen engine.
-pub fn sweep_design_with(engine: Engine, design: &Design, grid: &Grid, params: &SimParams) -> DesignSweep {
+pub fn sweep_design_with(
+    engine: Engine,
+    design: &Design,
+    grid: &Grid,
+    params: &SimParams,
+) -> DesignSweep {
     let n = grid.weight_points;
     let parts: Vec<(Vec<u8>, u64)> = (0..n.div_ceil(ROWS_PER_TASK))
         .into_par_iter()
-        .map(|t| sweep_rows_with(engine, design, grid, params, t * ROWS_PER_TASK..((t + 1) * ROWS_PER_TASK).min(n)))
+        .map(|t| {
+            sweep_rows_with(
+                engine,
+                design,
+                grid,
+                params,
+                t * ROWS_PER_TASK..((t + 1) * ROWS_PER_TASK).min(n),
+            )
+        })
         .collect();
     let steps = parts.iter().map(|r| r.1).sum();
     let overlap = parts.into_iter().flat_map(|r| r.0).collect();
@@ -496,7 +594,10 @@ pub fn sweep_design_with(engine: Engine, design: &Design, grid: &Grid, params: &
 
 /// Packs an overlap matrix (entries 0..4) two entries per byte, low nibble first.
 pub fn pack_overlap(overlap: &[u8]) -> Vec<u8> {
-    overlap.chunks(2).map(|c| c[0] | (c.get(1).copied().unwrap_or(0) << 4)).collect()
+    overlap
+        .chunks(2)
+        .map(|c| c[0] | (c.get(1).copied().unwrap_or(0) << 4))
+        .collect()
 }
 
 /// Unpacks `n` entries packed by [`pack_overlap`]; `None` if the bytes do not fit.
@@ -504,8 +605,12 @@ pub fn unpack_overlap(packed: &[u8], n: usize) -> Option<Vec<u8>> {
     if packed.len() != n.div_ceil(2) {
         return None;
     }
-    let out: Vec<u8> = (0..n).map(|k| (packed[k / 2] >> (4 * (k % 2))) & 0x0f).collect();
-    out.iter().all(|&v| v as usize <= ENVIRONMENTS).then_some(out)
+    let out: Vec<u8> = (0..n)
+        .map(|k| (packed[k / 2] >> (4 * (k % 2))) & 0x0f)
+        .collect();
+    out.iter()
+        .all(|&v| v as usize <= ENVIRONMENTS)
+        .then_some(out)
 }
 
 crate::names::named!(Engine, "engine");

@@ -24,18 +24,34 @@ const CASES: [(Method, [u64; 3]); 5] = [
 ];
 
 fn spec(method: Method, budget: Budget) -> TrainingSpec {
-    TrainingSpec { budget, params: SimParams::reference(), ..TrainingSpec::new(Design::baseline(), method) }
+    TrainingSpec {
+        budget,
+        params: SimParams::reference(),
+        ..TrainingSpec::new(Design::baseline(), method)
+    }
 }
 
 fn job(spec: &TrainingSpec, seed: u64, batch: usize) -> TrainingJob {
     let rng = Rng::for_job(1, &training::identity(&spec.design, spec.method, seed));
-    TrainingJob::scored(spec.clone(), rng, Scoring { batch, ..Scoring::default() }).unwrap()
+    TrainingJob::scored(
+        spec.clone(),
+        rng,
+        Scoring {
+            batch,
+            ..Scoring::default()
+        },
+    )
+    .unwrap()
 }
 
 /// Steps the two jobs side by side and checks their states (what a checkpoint
 /// carries) after every step; returns the number of steps.
 fn lockstep(one: &mut TrainingJob, batched: &mut TrainingJob, what: &str) -> u64 {
-    assert_eq!(checkpoint::encode(CHECKPOINT_KIND, one), checkpoint::encode(CHECKPOINT_KIND, batched), "{what}: set-up");
+    assert_eq!(
+        checkpoint::encode(CHECKPOINT_KIND, one),
+        checkpoint::encode(CHECKPOINT_KIND, batched),
+        "{what}: set-up"
+    );
     let mut steps = 0;
     loop {
         let (a, b) = (one.step(), batched.step());
@@ -43,7 +59,11 @@ fn lockstep(one: &mut TrainingJob, batched: &mut TrainingJob, what: &str) -> u64
         assert_eq!(a, b, "{what}: finished at different steps");
         assert!(one == batched, "{what}: state differs after step {steps}");
         if steps % 16 == 7 || a {
-            assert_eq!(checkpoint::encode(CHECKPOINT_KIND, one), checkpoint::encode(CHECKPOINT_KIND, batched), "{what}: checkpoint after step {steps}");
+            assert_eq!(
+                checkpoint::encode(CHECKPOINT_KIND, one),
+                checkpoint::encode(CHECKPOINT_KIND, batched),
+                "{what}: checkpoint after step {steps}"
+            );
         }
         if a {
             return steps;
@@ -63,9 +83,18 @@ fn batched_runs_are_the_one_at_a_time_runs_for_every_method_early_late_and_never
             };
             // The case is what its name says, so that each is really exercised.
             match case {
-                "early" => assert!(want.evals_to_success.is_some_and(|n| n <= 16), "{method} seed {seed}: {want:?}"),
-                "late" => assert!(want.evals_to_success.is_some_and(|n| n > 100), "{method} seed {seed}: {want:?}"),
-                _ => assert!(want.censored && want.stop_reason == StopReason::MaxSteps, "{method} seed {seed}: {want:?}"),
+                "early" => assert!(
+                    want.evals_to_success.is_some_and(|n| n <= 16),
+                    "{method} seed {seed}: {want:?}"
+                ),
+                "late" => assert!(
+                    want.evals_to_success.is_some_and(|n| n > 100),
+                    "{method} seed {seed}: {want:?}"
+                ),
+                _ => assert!(
+                    want.censored && want.stop_reason == StopReason::MaxSteps,
+                    "{method} seed {seed}: {want:?}"
+                ),
             }
             for batch in [16, 5] {
                 let mut batched = job(&spec, seed, batch);
@@ -73,9 +102,16 @@ fn batched_runs_are_the_one_at_a_time_runs_for_every_method_early_late_and_never
                 lockstep(&mut one.clone(), &mut batched, &what);
                 let got = batched.result().unwrap();
                 assert_eq!(got, want, "{what}");
-                assert_eq!(serde_json::to_string(&got).unwrap(), serde_json::to_string(&want).unwrap(), "{what}");
+                assert_eq!(
+                    serde_json::to_string(&got).unwrap(),
+                    serde_json::to_string(&want).unwrap(),
+                    "{what}"
+                );
                 let (predicted, used) = batched.lookahead_use();
-                assert!(used > 0 && predicted >= used, "{what}: the batches were used ({predicted} scored ahead, {used} used)");
+                assert!(
+                    used > 0 && predicted >= used,
+                    "{what}: the batches were used ({predicted} scored ahead, {used} used)"
+                );
             }
             one.run_to_end();
         }
@@ -92,7 +128,11 @@ fn evaluation_budgets_and_runs_past_the_first_success_count_as_one_at_a_time() {
         let seed = seeds[0];
         let want = job(&spec, seed, 1).run_to_end();
         assert!(want.evals_to_success.is_some(), "{method}: {want:?}");
-        assert_eq!(want.stop_reason, StopReason::MaxEvaluations, "{method}: {want:?}");
+        assert_eq!(
+            want.stop_reason,
+            StopReason::MaxEvaluations,
+            "{method}: {want:?}"
+        );
         let got = job(&spec, seed, 16).run_to_end();
         assert_eq!(got, want, "{method} seed {seed}");
     }
@@ -114,10 +154,20 @@ fn a_job_resumed_from_a_checkpoint_cut_inside_a_batch_finishes_as_the_unbatched_
             let bytes = checkpoint::encode(CHECKPOINT_KIND, &batched);
             let mut resumed: TrainingJob = checkpoint::decode(CHECKPOINT_KIND, &bytes).unwrap();
             let got = resumed.run_to_end();
-            assert_eq!(got, want, "{method} seed {seed}: resumed after step {cut} on the default scoring");
+            assert_eq!(
+                got, want,
+                "{method} seed {seed}: resumed after step {cut} on the default scoring"
+            );
             let mut resumed: TrainingJob = checkpoint::decode(CHECKPOINT_KIND, &bytes).unwrap();
-            resumed.set_scoring(Scoring { batch: 1, ..Scoring::default() });
-            assert_eq!(resumed.run_to_end(), want, "{method} seed {seed}: resumed after step {cut}, one at a time");
+            resumed.set_scoring(Scoring {
+                batch: 1,
+                ..Scoring::default()
+            });
+            assert_eq!(
+                resumed.run_to_end(),
+                want,
+                "{method} seed {seed}: resumed after step {cut}, one at a time"
+            );
         }
     }
 }
@@ -127,16 +177,40 @@ fn every_instruction_set_and_the_reference_engine_give_the_same_batched_run() {
     let coincident = Design::new(Vec2::new(0.0, 0.0), Vec2::new(0.0, 0.0));
     for (method, seeds) in CASES {
         for design in [Design::baseline(), coincident] {
-            let spec = TrainingSpec { budget: Budget::steps(40), params: SimParams::reference(), ..TrainingSpec::new(design, method) };
+            let spec = TrainingSpec {
+                budget: Budget::steps(40),
+                params: SimParams::reference(),
+                ..TrainingSpec::new(design, method)
+            };
             let run = |scoring: Scoring| {
                 let rng = Rng::for_job(1, &training::identity(&design, method, seeds[1]));
-                TrainingJob::scored(spec.clone(), rng, scoring).unwrap().run_to_end()
+                TrainingJob::scored(spec.clone(), rng, scoring)
+                    .unwrap()
+                    .run_to_end()
             };
-            let want = run(Scoring { batch: 1, ..Scoring::default() });
+            let want = run(Scoring {
+                batch: 1,
+                ..Scoring::default()
+            });
             for isa in Isa::ALL.into_iter().filter(|i| i.available()) {
-                assert_eq!(run(Scoring { isa, ..Scoring::default() }), want, "{method} on {design:?}, {}", isa.name());
+                assert_eq!(
+                    run(Scoring {
+                        isa,
+                        ..Scoring::default()
+                    }),
+                    want,
+                    "{method} on {design:?}, {}",
+                    isa.name()
+                );
             }
-            assert_eq!(run(Scoring { engine: Engine::Reference, ..Scoring::default() }), want, "{method}: reference engine");
+            assert_eq!(
+                run(Scoring {
+                    engine: Engine::Reference,
+                    ..Scoring::default()
+                }),
+                want,
+                "{method}: reference engine"
+            );
         }
     }
 }

@@ -5,7 +5,11 @@ use goodbody_common::campaign::{parse, CampaignError};
 use goodbody_common::job::{JobSpec, JobState, Phase};
 
 fn read(name: &str) -> String {
-    std::fs::read_to_string(format!("{}/../campaigns/{name}", env!("CARGO_MANIFEST_DIR"))).unwrap()
+    std::fs::read_to_string(format!(
+        "{}/../campaigns/{name}",
+        env!("CARGO_MANIFEST_DIR")
+    ))
+    .unwrap()
 }
 
 fn count(c: &goodbody_common::campaign::Campaign, p: Phase) -> usize {
@@ -26,7 +30,16 @@ fn shipped_campaigns_expand_to_the_documented_jobs() {
     assert_eq!(count(&quick, Phase::Coopt), 6);
     let sweep = parse(&read("sweep.toml"), "sweep.toml").unwrap();
     assert_eq!(sweep.jobs.len(), 1701);
-    let with = |keys: &str| parse(&read("sweep.toml").replace("weight_points = 121", &format!("weight_points = 121\n{keys}")), "s").unwrap();
+    let with = |keys: &str| {
+        parse(
+            &read("sweep.toml").replace(
+                "weight_points = 121",
+                &format!("weight_points = 121\n{keys}"),
+            ),
+            "s",
+        )
+        .unwrap()
+    };
     // One job per mirror pair: (6561 - 81) / 2 pairs + 81 self-mirror designs.
     assert_eq!(with("negation = false").jobs.len(), 3321);
     assert_eq!(with("mirror = false").jobs.len(), 3321);
@@ -35,10 +48,15 @@ fn shipped_campaigns_expand_to_the_documented_jobs() {
     let h = parse(&read("homeostasis.toml"), "homeostasis.toml").unwrap();
     assert_eq!(count(&h, Phase::Coopt), 90);
     for j in &h.jobs {
-        let goodbody_common::job::JobSpec::Coopt { spec, .. } = &j.spec else { panic!("{j:?}") };
+        let goodbody_common::job::JobSpec::Coopt { spec, .. } = &j.spec else {
+            panic!("{j:?}")
+        };
         assert_eq!(spec.dtw_stride, 10, "{}", j.identity);
     }
-    assert!(h.jobs.iter().any(|j| j.identity.starts_with("coopt/coopt_homeostasis/")));
+    assert!(h
+        .jobs
+        .iter()
+        .any(|j| j.identity.starts_with("coopt/coopt_homeostasis/")));
     let mut ids: Vec<&str> = paper.jobs.iter().map(|j| j.identity.as_str()).collect();
     ids.sort();
     ids.dedup();
@@ -53,8 +71,20 @@ fn the_ablation_sweeps_one_sample_under_each_setting_naming_it_in_the_identity()
     assert_eq!(count(&a, Phase::Sweep), 10 * 37);
     let mut per_setting: Vec<(SimParams, usize, usize)> = Vec::new();
     for j in &a.jobs {
-        let JobSpec::Sweep { params, symmetric, .. } = &j.spec else { panic!("{j:?}") };
-        assert!(j.identity.starts_with(&format!("sweep/s9w121/dt{}n{}/design=", params.dt, params.steps)), "{}", j.identity);
+        let JobSpec::Sweep {
+            params, symmetric, ..
+        } = &j.spec
+        else {
+            panic!("{j:?}")
+        };
+        assert!(
+            j.identity.starts_with(&format!(
+                "sweep/s9w121/dt{}n{}/design=",
+                params.dt, params.steps
+            )),
+            "{}",
+            j.identity
+        );
         match per_setting.iter_mut().find(|(p, _, _)| p == params) {
             Some((_, jobs, designs)) => {
                 *jobs += 1;
@@ -64,7 +94,10 @@ fn the_ablation_sweeps_one_sample_under_each_setting_naming_it_in_the_identity()
         }
     }
     per_setting.sort_by(|a, b| a.0.dt.total_cmp(&b.0.dt).then(a.0.steps.cmp(&b.0.steps)));
-    let settings: Vec<(f64, u32, usize, usize)> = per_setting.iter().map(|(p, j, d)| (p.dt, p.steps, *j, *d)).collect();
+    let settings: Vec<(f64, u32, usize, usize)> = per_setting
+        .iter()
+        .map(|(p, j, d)| (p.dt, p.steps, *j, *d))
+        .collect();
     assert_eq!(
         settings,
         vec![
@@ -82,69 +115,161 @@ fn the_ablation_sweeps_one_sample_under_each_setting_naming_it_in_the_identity()
     );
     // The baseline and the code's best-M_L orbit are in the sample.
     let delivered = |j: &goodbody_common::campaign::JobDef| -> Vec<usize> {
-        let JobSpec::Sweep { design, .. } = &j.spec else { return Vec::new() };
-        std::iter::once(*design).chain(j.spec.sweep_partners().into_iter().map(|(_, m)| m)).collect()
+        let JobSpec::Sweep { design, .. } = &j.spec else {
+            return Vec::new();
+        };
+        std::iter::once(*design)
+            .chain(j.spec.sweep_partners().into_iter().map(|(_, m)| m))
+            .collect()
     };
     for d in [6552, 648, 79, 161, 5839, 5921, 702] {
-        assert_eq!(a.jobs.iter().filter(|j| delivered(j).contains(&d)).count(), 10, "design {d}: once per setting");
+        assert_eq!(
+            a.jobs.iter().filter(|j| delivered(j).contains(&d)).count(),
+            10,
+            "design {d}: once per setting"
+        );
     }
     // Without the key, identities are as they always were.
     let plain = parse(&read("sweep.toml"), "sweep.toml").unwrap();
-    assert!(plain.jobs.iter().all(|j| j.identity.starts_with("sweep/s9w121/design=")));
-    let bad = |settings: &str| err(&format!("name = \"x\"\n[sweep]\nsensor_points = 3\nweight_points = 5\nsettings = {settings}\n"));
+    assert!(plain
+        .jobs
+        .iter()
+        .all(|j| j.identity.starts_with("sweep/s9w121/design=")));
+    let bad = |settings: &str| {
+        err(&format!(
+            "name = \"x\"\n[sweep]\nsensor_points = 3\nweight_points = 5\nsettings = {settings}\n"
+        ))
+    };
     let e = bad("[{ dt = -1.0 }]");
-    assert_eq!((e.key.as_deref(), e.line), (Some("sweep.settings"), Some(5)), "{e}");
-    assert!(e.to_string().contains("entry 1: dt must be a finite number > 0"), "{e}");
+    assert_eq!(
+        (e.key.as_deref(), e.line),
+        (Some("sweep.settings"), Some(5)),
+        "{e}"
+    );
+    assert!(
+        e.to_string()
+            .contains("entry 1: dt must be a finite number > 0"),
+        "{e}"
+    );
     let e = bad("[{ preset = \"reference\" }, { preset = \"fast\" }]");
-    assert!(e.to_string().contains("entry 2: preset") && e.to_string().contains("fast"), "{e}");
+    assert!(
+        e.to_string().contains("entry 2: preset") && e.to_string().contains("fast"),
+        "{e}"
+    );
     let e = bad("[{ preset = \"reference\" }, { dt = 0.05 }]");
-    assert!(e.to_string().contains("entry 2: dt 0.05 with 10000 steps is listed twice"), "{e}");
+    assert!(
+        e.to_string()
+            .contains("entry 2: dt 0.05 with 10000 steps is listed twice"),
+        "{e}"
+    );
     let e = bad("[]");
     assert!(e.to_string().contains("is empty"), "{e}");
     let e = bad("[{ dt = 0.1, colour = 1 }]");
-    assert!(e.to_string().contains("unknown field `colour`") && e.line == Some(5), "{e}");
+    assert!(
+        e.to_string().contains("unknown field `colour`") && e.line == Some(5),
+        "{e}"
+    );
 }
 
 #[test]
 fn other_bodies_and_worlds_expand_to_general_sweeps_and_refuse_what_is_not_proved() {
     use goodbody_common::general::{full_wiring, CONTRALATERAL};
     let e = parse(&read("eight-environments.toml"), "eight-environments.toml").unwrap();
-    assert_eq!(count(&e, Phase::Sweep), 625, "no symmetry: every design is its own job");
-    assert_eq!((count(&e, Phase::Training), count(&e, Phase::Coopt)), (21 * 2 * 3, 20));
+    assert_eq!(
+        count(&e, Phase::Sweep),
+        625,
+        "no symmetry: every design is its own job"
+    );
+    assert_eq!(
+        (count(&e, Phase::Training), count(&e, Phase::Coopt)),
+        (21 * 2 * 3, 20)
+    );
     for j in e.jobs.iter().filter(|j| j.phase == Phase::Sweep) {
-        let JobSpec::GeneralSweep(spec) = &j.spec else { panic!("{j:?}") };
-        assert_eq!((spec.model.environments(), spec.model.sensors, spec.policies), (8, 2, 41 * 41));
+        let JobSpec::GeneralSweep(spec) = &j.spec else {
+            panic!("{j:?}")
+        };
+        assert_eq!(
+            (spec.model.environments(), spec.model.sensors, spec.policies),
+            (8, 2, 41 * 41)
+        );
         assert_eq!(spec.model.wiring, CONTRALATERAL);
-        assert!(j.identity.starts_with("sweep/s5w41/n2k8w2/design="), "{}", j.identity);
+        assert!(
+            j.identity.starts_with("sweep/s5w41/n2k8w2/design="),
+            "{}",
+            j.identity
+        );
         // The ring passes through the paper's diagonal starts, to rounding.
         let paper = spec.params.start_states()[0];
-        assert!((spec.model.starts[0].x - paper.x).abs() < 1e-12 && (spec.model.starts[0].y - paper.y).abs() < 1e-12);
+        assert!(
+            (spec.model.starts[0].x - paper.x).abs() < 1e-12
+                && (spec.model.starts[0].y - paper.y).abs() < 1e-12
+        );
     }
     let t = parse(&read("three-sensors.toml"), "three-sensors.toml").unwrap();
     assert_eq!(count(&t, Phase::Sweep), 729);
-    assert_eq!((count(&t, Phase::Training), count(&t, Phase::Coopt)), (21 * 2 * 3, 20));
-    let Some(JobSpec::GeneralSweep(spec)) = t.jobs.iter().map(|j| &j.spec).find(|s| s.phase() == Phase::Sweep) else { panic!() };
-    assert_eq!((spec.model.sensors, spec.model.weights(), spec.policies), (3, 6, 2000));
+    assert_eq!(
+        (count(&t, Phase::Training), count(&t, Phase::Coopt)),
+        (21 * 2 * 3, 20)
+    );
+    let Some(JobSpec::GeneralSweep(spec)) = t
+        .jobs
+        .iter()
+        .map(|j| &j.spec)
+        .find(|s| s.phase() == Phase::Sweep)
+    else {
+        panic!()
+    };
+    assert_eq!(
+        (spec.model.sensors, spec.model.weights(), spec.policies),
+        (3, 6, 2000)
+    );
     assert_eq!(spec.model.wiring, full_wiring(3));
     // The paper's model written out in full is the paper's sweep, symmetries and all.
     let same = parse("name = \"x\"\n[body]\nsensors = 2\nwiring = \"contralateral\"\n[sweep]\nsensor_points = 3\nweight_points = 5\n", "x").unwrap();
-    assert!(same.jobs.iter().all(|j| matches!(j.spec, JobSpec::Sweep { .. })));
+    assert!(same
+        .jobs
+        .iter()
+        .all(|j| matches!(j.spec, JobSpec::Sweep { .. })));
     assert_eq!(same.jobs.len(), (81 + 9 + 9 + 9) / 4);
     let e = err("name = \"x\"\n[world]\nring = { count = 8, radius = 4.0 }\n[sweep]\nsensor_points = 3\nweight_points = 5\nmirror = true\n");
-    assert_eq!((e.key.as_deref(), e.line), (Some("sweep.mirror"), Some(7)), "{e}");
-    assert!(e.to_string().contains("proved only for the paper's model"), "{e}");
+    assert_eq!(
+        (e.key.as_deref(), e.line),
+        (Some("sweep.mirror"), Some(7)),
+        "{e}"
+    );
+    assert!(
+        e.to_string().contains("proved only for the paper's model"),
+        "{e}"
+    );
     let e = err("name = \"x\"\n[world]\nring = { count = 16, radius = 4.0 }\n[sweep]\nsensor_points = 3\nweight_points = 5\n");
-    assert_eq!((e.key.as_deref(), e.line), (Some("world.ring"), Some(3)), "{e}");
+    assert_eq!(
+        (e.key.as_deref(), e.line),
+        (Some("world.ring"), Some(3)),
+        "{e}"
+    );
     let e = err("name = \"x\"\n[world]\nring = { count = 8, radius = -4.0 }\n[sweep]\nsensor_points = 3\nweight_points = 5\n");
     assert!(e.to_string().contains("radius must be"), "{e}");
     let e = err("name = \"x\"\n[world]\nstarts = [{ x = 0.0, y = 0.0 }]\n[sweep]\nsensor_points = 3\nweight_points = 5\n");
-    assert!(e.to_string().contains("off the light") && e.key.as_deref() == Some("world"), "{e}");
-    let e = err("name = \"x\"\n[body]\nsensors = 5\n[sweep]\nsensor_points = 3\nweight_points = 5\n");
-    assert_eq!((e.key.as_deref(), e.line), (Some("body.sensors"), Some(3)), "{e}");
-    let e = err("name = \"x\"\n[body]\nsensors = 3\n[sweep]\nsensor_points = 3\nweight_points = 5\n");
+    assert!(
+        e.to_string().contains("off the light") && e.key.as_deref() == Some("world"),
+        "{e}"
+    );
+    let e =
+        err("name = \"x\"\n[body]\nsensors = 5\n[sweep]\nsensor_points = 3\nweight_points = 5\n");
+    assert_eq!(
+        (e.key.as_deref(), e.line),
+        (Some("body.sensors"), Some(3)),
+        "{e}"
+    );
+    let e =
+        err("name = \"x\"\n[body]\nsensors = 3\n[sweep]\nsensor_points = 3\nweight_points = 5\n");
     assert!(e.to_string().contains("needs a wiring"), "{e}");
     let e = err("name = \"x\"\n[body]\nsensors = 3\nwiring = \"contralateral\"\n[sweep]\nsensor_points = 3\nweight_points = 5\n");
-    assert_eq!((e.key.as_deref(), e.line), (Some("body.wiring"), Some(4)), "{e}");
+    assert_eq!(
+        (e.key.as_deref(), e.line),
+        (Some("body.wiring"), Some(4)),
+        "{e}"
+    );
     let e = err("name = \"x\"\n[body]\nsensors = 3\nwiring = [{ sensor = 4, motor = 1 }]\n[sweep]\nsensor_points = 3\nweight_points = 5\n");
     assert!(e.to_string().contains("synapse 1 joins sensor 4"), "{e}");
     let e = err("name = \"x\"\n[body]\nsensors = 3\nwiring = [{ sensor = 1, motor = 1 }, { sensor = 1, motor = 1 }]\n[sweep]\nsensor_points = 3\nweight_points = 5\n");
@@ -159,15 +284,24 @@ fn other_bodies_and_worlds_expand_to_general_sweeps_and_refuse_what_is_not_prove
     // variant needs a body of the model's sensor count.
     let c = parse("name = \"x\"\n[body]\nsensors = 3\nwiring = \"full\"\n[coopt]\nvariants = [\"coopt\", \"coopt_homeostasis\"]\nseeds = 2\n", "x").unwrap();
     assert_eq!(c.jobs.len(), 4);
-    assert!(c.jobs.iter().any(|j| j.identity == "coopt/n3k4w6/coopt_homeostasis/seed=2"));
+    assert!(c
+        .jobs
+        .iter()
+        .any(|j| j.identity == "coopt/n3k4w6/coopt_homeostasis/seed=2"));
     let e = err("name = \"x\"\n[body]\nsensors = 3\nwiring = \"full\"\n[coopt]\nvariants = [\"baseline\"]\nseeds = 1\n");
-    assert_eq!((e.key.as_deref(), e.line), (Some("coopt.variants"), Some(6)), "{e}");
+    assert_eq!(
+        (e.key.as_deref(), e.line),
+        (Some("coopt.variants"), Some(6)),
+        "{e}"
+    );
     assert!(e.to_string().contains("fixed body of 3 sensors"), "{e}");
     let e = err("name = \"x\"\n[body]\nsensors = 3\nwiring = \"full\"\n[coopt]\nvariants = [\"baseline\"]\nseeds = 1\nbaseline = [[0.5, 0.5], [0.5, 0.7], [0.5, -0.5]]\n");
     assert_eq!(e.key.as_deref(), Some("coopt.baseline"), "{e}");
     assert!(e.to_string().contains("l2.y"), "{e}");
     let ok = parse("name = \"x\"\n[body]\nsensors = 3\nwiring = \"full\"\n[coopt]\nvariants = [\"baseline\"]\nseeds = 1\nbaseline = [[0.5, 0.5], [0.5, 0.0], [0.5, -0.5]]\n", "x").unwrap();
-    assert!(matches!(&ok.jobs[0].spec, JobSpec::GeneralCoopt { spec, .. } if spec.baseline.len() == 3));
+    assert!(
+        matches!(&ok.jobs[0].spec, JobSpec::GeneralCoopt { spec, .. } if spec.baseline.len() == 3)
+    );
     let e = err("name = \"x\"\n[world]\nstarts = [{ x = 3.0, y = 0.0 }]\n[coopt]\nvariants = [\"coopt\"]\nseeds = 1\n");
     assert_eq!(e.key.as_deref(), Some("coopt.dtw"), "{e}");
     let e = err("name = \"x\"\n[coopt]\nvariants = [\"coopt\"]\nseeds = 1\nbaseline = [[0.5, 0.5], [0.5, -0.5]]\n");
@@ -175,8 +309,16 @@ fn other_bodies_and_worlds_expand_to_general_sweeps_and_refuse_what_is_not_prove
     // Training of other bodies: general training jobs, one per design × method × seed.
     let t = parse("name = \"x\"\n[body]\nsensors = 3\nwiring = \"full\"\n[training]\nmethods = [\"random_search\", \"de_rand_1_bin\"]\nseeds = 2\nsensor_points = 3\ndesigns = [5, 700]\n", "x").unwrap();
     assert_eq!(t.jobs.len(), 2 * 2 * 2);
-    assert!(t.jobs.iter().all(|j| matches!(&j.spec, JobSpec::GeneralTraining { spec, .. } if spec.model.weights() == 6)));
-    assert!(t.jobs.iter().any(|j| j.identity == "training/n3k4w6/s3/design=700/de_rand_1_bin/seed=2"), "{:?}", t.jobs[0].identity);
+    assert!(t.jobs.iter().all(
+        |j| matches!(&j.spec, JobSpec::GeneralTraining { spec, .. } if spec.model.weights() == 6)
+    ));
+    assert!(
+        t.jobs
+            .iter()
+            .any(|j| j.identity == "training/n3k4w6/s3/design=700/de_rand_1_bin/seed=2"),
+        "{:?}",
+        t.jobs[0].identity
+    );
     let e = err("name = \"x\"\n[body]\nsensors = 3\nwiring = \"full\"\n[training]\nmethods = [\"random_search\"]\nseeds = 1\nsensor_points = 3\ndesigns = [729]\n");
     assert_eq!(e.key.as_deref(), Some("training.designs"), "{e}");
 }
@@ -188,17 +330,32 @@ fn err(src: &str) -> CampaignError {
 #[test]
 fn bad_campaigns_name_the_key_and_line() {
     let e = err("name = \"x\"\n[sweep]\nsensor_points = 3\nweight_points = 1\n");
-    assert_eq!((e.key.as_deref(), e.line), (Some("sweep.weight_points"), Some(4)), "{e}");
+    assert_eq!(
+        (e.key.as_deref(), e.line),
+        (Some("sweep.weight_points"), Some(4)),
+        "{e}"
+    );
     let e = err("name = \"x\"\n[training]\nmethods = [\"annealing\"]\nseeds = 1\n");
-    assert_eq!((e.key.as_deref(), e.line), (Some("training.methods"), Some(3)), "{e}");
-    assert!(e.to_string().contains("annealing") && e.to_string().contains("line 3"), "{e}");
+    assert_eq!(
+        (e.key.as_deref(), e.line),
+        (Some("training.methods"), Some(3)),
+        "{e}"
+    );
+    assert!(
+        e.to_string().contains("annealing") && e.to_string().contains("line 3"),
+        "{e}"
+    );
     let e = err("name = \"x\"\n[sweep]\nsensor_points = 3\nweight_points = 5\ncolour = 1\n");
     assert_eq!(e.line, Some(5), "{e}");
     assert!(e.to_string().contains("colour"), "{e}");
     let e = err("name = \"x\"\n[sweep]\nsensor_points = \"three\"\nweight_points = 5\n");
     assert_eq!(e.line, Some(3), "{e}");
     let e = err("name = \"x\"\n[coopt]\nvariants = [\"coopt\"]\nseeds = 2\ndtw_stride = 0\n");
-    assert_eq!((e.key.as_deref(), e.line), (Some("coopt.dtw_stride"), Some(5)), "{e}");
+    assert_eq!(
+        (e.key.as_deref(), e.line),
+        (Some("coopt.dtw_stride"), Some(5)),
+        "{e}"
+    );
     let e = err("name = \"x\"\n[sim]\ndt = -0.1\n[noop]\ncount = 1\nmillis = 1\n");
     assert_eq!((e.key.as_deref(), e.line), (Some("sim.dt"), Some(3)), "{e}");
     let e = err("name = \"x y\"\n[noop]\ncount = 1\nmillis = 1\n");
@@ -206,7 +363,11 @@ fn bad_campaigns_name_the_key_and_line() {
     let e = err("name = \"x\"\n");
     assert!(e.to_string().contains("no jobs"), "{e}");
     let e = err("name = \"x\"\n[sweep]\nsensor_points = 3\nweight_points = 5\ndesigns = [81]\n");
-    assert_eq!((e.key.as_deref(), e.line), (Some("sweep.designs"), Some(5)), "{e}");
+    assert_eq!(
+        (e.key.as_deref(), e.line),
+        (Some("sweep.designs"), Some(5)),
+        "{e}"
+    );
     let e = err("this is not toml");
     assert_eq!(e.line, Some(1), "{e}");
     let e = err("name = \"x\"\n[training]\nmethods = [\"borg_moea\"]\nseeds = 1\n");
@@ -215,9 +376,17 @@ fn bad_campaigns_name_the_key_and_line() {
 
 #[test]
 fn a_sweep_job_resumes_from_its_checkpoint_to_the_same_output() {
-    let c = parse("name = \"t\"\n[sweep]\nsensor_points = 3\nweight_points = 9\n[sim]\nsteps = 3000\n", "t").unwrap();
+    let c = parse(
+        "name = \"t\"\n[sweep]\nsensor_points = 3\nweight_points = 9\n[sim]\nsteps = 3000\n",
+        "t",
+    )
+    .unwrap();
     // The job of design 78's orbit (it delivers 78 and its symmetric designs).
-    let job = c.jobs.iter().find(|j| j.spec.sweep_partners().iter().any(|&(_, m)| m == 78)).unwrap();
+    let job = c
+        .jobs
+        .iter()
+        .find(|j| j.spec.sweep_partners().iter().any(|&(_, m)| m == 78))
+        .unwrap();
     let mut a = JobState::start(&job.spec, c.seed, &job.identity).unwrap();
     while !a.step() {}
     let want = a.output().unwrap();
@@ -235,9 +404,16 @@ fn a_sweep_job_resumes_from_its_checkpoint_to_the_same_output() {
 fn a_sweep_job_delivers_its_symmetric_designs_exactly() {
     use goodbody_common::sim::SimParams;
     use goodbody_common::sweep::{self, sweep_design, Grid};
-    let c = parse("name = \"t\"\n[sweep]\nsensor_points = 3\nweight_points = 7\n[sim]\nsteps = 2500\n", "t").unwrap();
+    let c = parse(
+        "name = \"t\"\n[sweep]\nsensor_points = 3\nweight_points = 7\n[sim]\nsteps = 2500\n",
+        "t",
+    )
+    .unwrap();
     let grid = Grid::new(3, 7).unwrap();
-    let params = SimParams { steps: 2500, ..SimParams::reference() };
+    let params = SimParams {
+        steps: 2500,
+        ..SimParams::reference()
+    };
     let mut delivered = Vec::new();
     for job in c.jobs.iter().filter(|j| j.phase == Phase::Sweep) {
         let mut s = JobState::start(&job.spec, c.seed, &job.identity).unwrap();
@@ -249,12 +425,21 @@ fn a_sweep_job_delivers_its_symmetric_designs_exactly() {
         delivered.extend(out.expand());
     }
     delivered.sort_by_key(|o| o.design);
-    assert_eq!(delivered.iter().map(|o| o.design).collect::<Vec<_>>(), (0..81).collect::<Vec<_>>(), "every design once");
+    assert_eq!(
+        delivered.iter().map(|o| o.design).collect::<Vec<_>>(),
+        (0..81).collect::<Vec<_>>(),
+        "every design once"
+    );
     let mut derived = 0;
     for o in &delivered {
         let direct = sweep_design(&grid.design(o.design).unwrap(), &grid, &params);
         assert_eq!(o.g, direct.g, "design {}", o.design);
-        assert_eq!(sweep::unpack_overlap(&o.overlap_packed, 49).unwrap(), direct.overlap, "design {}", o.design);
+        assert_eq!(
+            sweep::unpack_overlap(&o.overlap_packed, 49).unwrap(),
+            direct.overlap,
+            "design {}",
+            o.design
+        );
         derived += o.derived_from.is_some() as usize;
     }
     assert_eq!(derived, 81 - 27);
@@ -271,12 +456,18 @@ fn a_partial_design_list_delivers_each_listed_design_once_and_no_other() {
     let range = parse("name = \"t\"\n[sim]\nsteps = 300\n[sweep]\nsensor_points = 3\nweight_points = 5\ndesigns = { start = 0, end = 40 }\n", "t").unwrap();
     assert_eq!(range.jobs, c.jobs);
     let e = err("name = \"t\"\n[sweep]\nsensor_points = 3\nweight_points = 5\ndesigns = { start = 40, end = 82 }\n");
-    assert_eq!((e.key.as_deref(), e.line), (Some("sweep.designs"), Some(5)), "{e}");
+    assert_eq!(
+        (e.key.as_deref(), e.line),
+        (Some("sweep.designs"), Some(5)),
+        "{e}"
+    );
     let mut delivered = Vec::new();
     for job in &c.jobs {
         let mut s = JobState::start(&job.spec, c.seed, &job.identity).unwrap();
         while !s.step() {}
-        let JobOutput::Sweep(out) = s.output().unwrap() else { panic!() };
+        let JobOutput::Sweep(out) = s.output().unwrap() else {
+            panic!()
+        };
         delivered.extend(out.expand().into_iter().map(|o| o.design));
     }
     delivered.sort_unstable();
@@ -284,9 +475,14 @@ fn a_partial_design_list_delivers_each_listed_design_once_and_no_other() {
     // One job per orbit's part on the list: the part's smallest design.
     let grid = goodbody_common::sweep::Grid::new(3, 5).unwrap();
     let group = goodbody_common::sweep::Symmetry::group(true, true);
-    let parts = (0..40usize).filter(|&d| grid.orbit(d, &group).iter().all(|&(_, m)| m > d || m >= 40)).count();
+    let parts = (0..40usize)
+        .filter(|&d| grid.orbit(d, &group).iter().all(|&(_, m)| m > d || m >= 40))
+        .count();
     assert_eq!(c.jobs.len(), parts);
-    assert!(parts < 30, "orbits on the list are swept once: {parts} jobs for 40 designs");
+    assert!(
+        parts < 30,
+        "orbits on the list are swept once: {parts} jobs for 40 designs"
+    );
 }
 
 #[test]
@@ -298,11 +494,26 @@ fn a_sweep_spec_listing_a_symmetry_that_fixes_its_design_is_refused() {
     // Design 2 is ((-0.5, -0.5), (-0.5, 0.5)), its own mirror image.
     let self_mirror = 2;
     assert_eq!(grid.mirror_index(self_mirror), Some(self_mirror));
-    let spec = JobSpec::Sweep { design: self_mirror, grid, params: SimParams::reference(), symmetric: vec![Symmetry::Mirror] };
+    let spec = JobSpec::Sweep {
+        design: self_mirror,
+        grid,
+        params: SimParams::reference(),
+        symmetric: vec![Symmetry::Mirror],
+    };
     assert!(spec.validate().is_err());
-    let twice = JobSpec::Sweep { design: 0, grid, params: SimParams::reference(), symmetric: vec![Symmetry::Mirror, Symmetry::Mirror] };
+    let twice = JobSpec::Sweep {
+        design: 0,
+        grid,
+        params: SimParams::reference(),
+        symmetric: vec![Symmetry::Mirror, Symmetry::Mirror],
+    };
     assert!(twice.validate().is_err());
-    let fine = JobSpec::Sweep { design: 0, grid, params: SimParams::reference(), symmetric: vec![Symmetry::Mirror, Symmetry::Negation] };
+    let fine = JobSpec::Sweep {
+        design: 0,
+        grid,
+        params: SimParams::reference(),
+        symmetric: vec![Symmetry::Mirror, Symmetry::Negation],
+    };
     assert!(fine.validate().is_ok());
 }
 
@@ -311,40 +522,173 @@ fn every_kind_of_malformed_campaign_names_key_line_and_column_and_shows_the_line
     // (file, key, line, column, words the message must contain)
     let table: &[(&str, Option<&str>, usize, usize, &str)] = &[
         // wrong type
-        ("name = \"x\"\n[sim]\ndt = \"fast\"\n", Some("sim.dt"), 3, 6, "expected f64"),
-        ("name = \"x\"\n[training]\nmethods = [\"random_search\", 3]\nseeds = 1\n", Some("training.methods"), 3, 29, "expected a string"),
-        ("name = \"x\"\n[sweep]\nsensor_points = \"three\"\nweight_points = 5\n", Some("sweep.sensor_points"), 3, 17, "invalid type"),
+        (
+            "name = \"x\"\n[sim]\ndt = \"fast\"\n",
+            Some("sim.dt"),
+            3,
+            6,
+            "expected f64",
+        ),
+        (
+            "name = \"x\"\n[training]\nmethods = [\"random_search\", 3]\nseeds = 1\n",
+            Some("training.methods"),
+            3,
+            29,
+            "expected a string",
+        ),
+        (
+            "name = \"x\"\n[sweep]\nsensor_points = \"three\"\nweight_points = 5\n",
+            Some("sweep.sensor_points"),
+            3,
+            17,
+            "invalid type",
+        ),
         // unknown key in a known section
-        ("name = \"x\"\n[sweep]\nsensor_points = 3\nweight_points = 5\ncolour = 1\n", Some("sweep.colour"), 5, 1, "unknown field `colour`"),
+        (
+            "name = \"x\"\n[sweep]\nsensor_points = 3\nweight_points = 5\ncolour = 1\n",
+            Some("sweep.colour"),
+            5,
+            1,
+            "unknown field `colour`",
+        ),
         // unknown section
-        ("name = \"x\"\n[sweeps]\nsensor_points = 3\n", Some("sweeps"), 2, 2, "unknown field `sweeps`"),
+        (
+            "name = \"x\"\n[sweeps]\nsensor_points = 3\n",
+            Some("sweeps"),
+            2,
+            2,
+            "unknown field `sweeps`",
+        ),
         // missing required key, in a section and at top level
-        ("name = \"x\"\n[sweep]\nsensor_points = 3\n", Some("sweep.weight_points"), 2, 1, "missing field"),
-        ("[noop]\ncount = 1\nmillis = 1\n", Some("name"), 1, 1, "missing field `name`"),
+        (
+            "name = \"x\"\n[sweep]\nsensor_points = 3\n",
+            Some("sweep.weight_points"),
+            2,
+            1,
+            "missing field",
+        ),
+        (
+            "[noop]\ncount = 1\nmillis = 1\n",
+            Some("name"),
+            1,
+            1,
+            "missing field `name`",
+        ),
         // out-of-range values
-        ("name = \"x\"\n[sweep]\nsensor_points = 3\nweight_points = 1\n", Some("sweep.weight_points"), 4, 17, "between 2 and"),
-        ("name = \"x\"\n[sim]\ndt = -0.1\n[noop]\ncount = 1\nmillis = 1\n", Some("sim.dt"), 3, 6, "> 0"),
-        ("name = \"x\"\n[coopt]\nvariants = [\"coopt\"]\nseeds = 2\ndtw_stride = 0\n", Some("coopt.dtw_stride"), 5, 14, "at least 1"),
-        ("name = \"x\"\n[sweep]\nsensor_points = 3\nweight_points = 5\ndesigns = [81]\n", Some("sweep.designs"), 5, 11, "beyond"),
-        ("name = \"x\"\n[training]\nmethods = [\"annealing\"]\nseeds = 1\n", Some("training.methods"), 3, 11, "annealing"),
-        ("name = \"x\"\n[noop]\ncount = 1\nmillis = 1\n[jobs]\nmax_oom = 0\n", Some("jobs.max_oom"), 6, 11, "at least 1"),
-        ("name = \"x\"\n[noop]\ncount = 1\nmillis = 1\n[jobs]\nmax_lost = -1\n", Some("jobs.max_lost"), 6, 12, "invalid value"),
+        (
+            "name = \"x\"\n[sweep]\nsensor_points = 3\nweight_points = 1\n",
+            Some("sweep.weight_points"),
+            4,
+            17,
+            "between 2 and",
+        ),
+        (
+            "name = \"x\"\n[sim]\ndt = -0.1\n[noop]\ncount = 1\nmillis = 1\n",
+            Some("sim.dt"),
+            3,
+            6,
+            "> 0",
+        ),
+        (
+            "name = \"x\"\n[coopt]\nvariants = [\"coopt\"]\nseeds = 2\ndtw_stride = 0\n",
+            Some("coopt.dtw_stride"),
+            5,
+            14,
+            "at least 1",
+        ),
+        (
+            "name = \"x\"\n[sweep]\nsensor_points = 3\nweight_points = 5\ndesigns = [81]\n",
+            Some("sweep.designs"),
+            5,
+            11,
+            "beyond",
+        ),
+        (
+            "name = \"x\"\n[training]\nmethods = [\"annealing\"]\nseeds = 1\n",
+            Some("training.methods"),
+            3,
+            11,
+            "annealing",
+        ),
+        (
+            "name = \"x\"\n[noop]\ncount = 1\nmillis = 1\n[jobs]\nmax_oom = 0\n",
+            Some("jobs.max_oom"),
+            6,
+            11,
+            "at least 1",
+        ),
+        (
+            "name = \"x\"\n[noop]\ncount = 1\nmillis = 1\n[jobs]\nmax_lost = -1\n",
+            Some("jobs.max_lost"),
+            6,
+            12,
+            "invalid value",
+        ),
         // duplicate keys and tables
-        ("name = \"x\"\n[sim]\ndt = 0.1\ndt = 0.2\n", Some("sim.dt"), 4, 1, "duplicate key"),
-        ("name = \"x\"\nname = \"y\"\n", Some("name"), 2, 1, "duplicate key"),
-        ("name = \"x\"\n[sim]\n[sim]\n", Some("sim"), 3, 2, "duplicate key"),
+        (
+            "name = \"x\"\n[sim]\ndt = 0.1\ndt = 0.2\n",
+            Some("sim.dt"),
+            4,
+            1,
+            "duplicate key",
+        ),
+        (
+            "name = \"x\"\nname = \"y\"\n",
+            Some("name"),
+            2,
+            1,
+            "duplicate key",
+        ),
+        (
+            "name = \"x\"\n[sim]\n[sim]\n",
+            Some("sim"),
+            3,
+            2,
+            "duplicate key",
+        ),
         // invalid syntax
-        ("name = \"x\"\n[sim]\ndt = 0.1.2\n", Some("sim.dt"), 3, 9, "invalid float"),
-        ("name = \"x\"\n[sim]\ndt = \"abc\n", Some("sim.dt"), 3, 10, "string"),
-        ("name = \"x\"\n[sweep]\nsensor_points = [1, 2\n", Some("sweep.sensor_points"), 3, 22, "unclosed array"),
-        ("name = \"x\"\n[sim\ndt = 0.1\n", None, 2, 5, "unclosed table"),
+        (
+            "name = \"x\"\n[sim]\ndt = 0.1.2\n",
+            Some("sim.dt"),
+            3,
+            9,
+            "invalid float",
+        ),
+        (
+            "name = \"x\"\n[sim]\ndt = \"abc\n",
+            Some("sim.dt"),
+            3,
+            10,
+            "string",
+        ),
+        (
+            "name = \"x\"\n[sweep]\nsensor_points = [1, 2\n",
+            Some("sweep.sensor_points"),
+            3,
+            22,
+            "unclosed array",
+        ),
+        (
+            "name = \"x\"\n[sim\ndt = 0.1\n",
+            None,
+            2,
+            5,
+            "unclosed table",
+        ),
     ];
     for &(src, key, line, column, words) in table {
         let e = err(src);
         let text = e.to_string();
-        assert_eq!((e.key.as_deref(), e.line, e.column), (key, Some(line), Some(column)), "{src:?}\n{text}");
+        assert_eq!(
+            (e.key.as_deref(), e.line, e.column),
+            (key, Some(line), Some(column)),
+            "{src:?}\n{text}"
+        );
         assert!(text.contains(words), "{src:?}\n{text}");
-        assert!(text.contains(&format!("line {line}, column {column}")), "{text}");
+        assert!(
+            text.contains(&format!("line {line}, column {column}")),
+            "{text}"
+        );
         if let Some(k) = key {
             assert!(text.contains(&format!("key '{k}'")), "{text}");
         }
@@ -352,7 +696,11 @@ fn every_kind_of_malformed_campaign_names_key_line_and_column_and_shows_the_line
         let shown = src.lines().nth(line - 1).unwrap();
         assert!(text.contains(&format!("{line} | {shown}")), "{text}");
         let caret = text.lines().last().unwrap();
-        assert_eq!(caret.find('^').unwrap() - caret.find('|').unwrap() - 2, column - 1, "{text}");
+        assert_eq!(
+            caret.find('^').unwrap() - caret.find('|').unwrap() - 2,
+            column - 1,
+            "{text}"
+        );
     }
 }
 
@@ -366,17 +714,28 @@ fn results_stored_with_the_old_mirror_field_still_expand_to_both_designs() {
     let mut out: SweepOutput = serde_json::from_str(json).unwrap();
     out.overlap_packed = sweep::pack_overlap(&[0, 1, 0, 0]);
     let both = out.expand();
-    assert_eq!(both.iter().map(|o| o.design).collect::<Vec<_>>(), vec![1, 9]);
+    assert_eq!(
+        both.iter().map(|o| o.design).collect::<Vec<_>>(),
+        vec![1, 9]
+    );
     assert_eq!(both[1].derived_from, Some(1));
     // The mirror's overlap is the transpose: entry (0, 1) moves to (1, 0).
-    assert_eq!(sweep::unpack_overlap(&both[1].overlap_packed, 4).unwrap(), vec![0, 0, 1, 0]);
+    assert_eq!(
+        sweep::unpack_overlap(&both[1].overlap_packed, 4).unwrap(),
+        vec![0, 0, 1, 0]
+    );
 }
 
 #[test]
 fn specs_stored_with_the_old_mirror_flag_read_as_the_mirror_symmetry() {
     use goodbody_common::sim::SimParams;
     use goodbody_common::sweep::{Grid, Symmetry};
-    let current = JobSpec::Sweep { design: 1, grid: Grid::new(3, 2).unwrap(), params: SimParams::reference(), symmetric: vec![Symmetry::Mirror] };
+    let current = JobSpec::Sweep {
+        design: 1,
+        grid: Grid::new(3, 2).unwrap(),
+        params: SimParams::reference(),
+        symmetric: vec![Symmetry::Mirror],
+    };
     let mut old = serde_json::to_value(&current).unwrap();
     let doc = old.as_object_mut().unwrap();
     doc.remove("symmetric");

@@ -27,7 +27,10 @@ fn indexing_is_x_major_and_zero_based() {
     assert_eq!(quick.designs(), 81);
     assert_eq!(quick.design_index(&Design::baseline()), Some(78));
     for index in 0..quick.designs() {
-        assert_eq!(quick.design_index(&quick.design(index).unwrap()), Some(index));
+        assert_eq!(
+            quick.design_index(&quick.design(index).unwrap()),
+            Some(index)
+        );
     }
 }
 
@@ -41,7 +44,10 @@ fn grids_are_evenly_spaced_symmetric_and_exact_at_the_ends() {
         assert!((w[i] - (-1.0 + i as f64 / 60.0)).abs() < 1e-15);
     }
     let s: Vec<f64> = (0..9).map(|i| g.sensor_value(i)).collect();
-    assert_eq!(s, vec![-0.5, -0.375, -0.25, -0.125, 0.0, 0.125, 0.25, 0.375, 0.5]);
+    assert_eq!(
+        s,
+        vec![-0.5, -0.375, -0.25, -0.125, 0.0, 0.125, 0.25, 0.375, 0.5]
+    );
 }
 
 #[test]
@@ -51,7 +57,10 @@ fn metrics_follow_their_definitions() {
     assert_eq!(learnability(&g), 2.0 / 8.0);
     assert_eq!(interference_resistance(&g), 2.0 / 5.0);
     let none = g_counts(&[0; 9]);
-    assert_eq!((learnability(&none), interference_resistance(&none)), (0.0, 0.0));
+    assert_eq!(
+        (learnability(&none), interference_resistance(&none)),
+        (0.0, 0.0)
+    );
 }
 
 #[test]

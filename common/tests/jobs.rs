@@ -3,43 +3,94 @@
 
 use goodbody_common::checkpoint;
 use goodbody_common::job::coopt::{self, CooptJob, CooptSpec, Variant};
+use goodbody_common::job::training::{self, TrainingJob, TrainingSpec, CHECKPOINT_KIND};
 use goodbody_common::optim::{Budget, Method, StopReason};
 use goodbody_common::rng::Rng;
 use goodbody_common::sim::{Design, SimParams, Vec2};
 use goodbody_common::sweep::Engine;
-use goodbody_common::job::training::{self, TrainingJob, TrainingSpec, CHECKPOINT_KIND};
 
 fn short_params() -> SimParams {
-    SimParams { steps: 2000, ..SimParams::reference() }
+    SimParams {
+        steps: 2000,
+        ..SimParams::reference()
+    }
 }
 
-fn training_job(design: Design, method: Method, budget: Budget, params: SimParams, seed: u64) -> TrainingJob {
-    let spec = TrainingSpec { budget, params, ..TrainingSpec::new(design, method) };
-    TrainingJob::new(spec, Rng::for_job(1, &training::identity(&design, method, seed))).unwrap()
+fn training_job(
+    design: Design,
+    method: Method,
+    budget: Budget,
+    params: SimParams,
+    seed: u64,
+) -> TrainingJob {
+    let spec = TrainingSpec {
+        budget,
+        params,
+        ..TrainingSpec::new(design, method)
+    };
+    TrainingJob::new(
+        spec,
+        Rng::for_job(1, &training::identity(&design, method, seed)),
+    )
+    .unwrap()
 }
 
 #[test]
 fn coincident_sensors_are_censored_at_the_budget_and_the_same_seed_gives_identical_json() {
     let p = Vec2::new(0.0, 0.0);
     let design = Design::new(p, p);
-    let run = || training_job(design, Method::RandomSearch, Budget::steps(300), SimParams::reference(), 1).run_to_end();
+    let run = || {
+        training_job(
+            design,
+            Method::RandomSearch,
+            Budget::steps(300),
+            SimParams::reference(),
+            1,
+        )
+        .run_to_end()
+    };
     let a = run();
     assert!(a.censored && a.evals_to_success.is_none());
     assert_eq!(a.evaluations, 301);
     assert_eq!(a.stop_reason, StopReason::MaxSteps);
     let b = run();
-    assert_eq!(serde_json::to_string(&a).unwrap(), serde_json::to_string(&b).unwrap());
-    let other = training_job(design, Method::RandomSearch, Budget::steps(300), SimParams::reference(), 2).run_to_end();
-    assert_ne!(a.best_weights, other.best_weights, "another seed is another run");
+    assert_eq!(
+        serde_json::to_string(&a).unwrap(),
+        serde_json::to_string(&b).unwrap()
+    );
+    let other = training_job(
+        design,
+        Method::RandomSearch,
+        Budget::steps(300),
+        SimParams::reference(),
+        2,
+    )
+    .run_to_end();
+    assert_ne!(
+        a.best_weights, other.best_weights,
+        "another seed is another run"
+    );
 }
 
 #[test]
 fn training_on_the_baseline_body_finds_a_full_solution_and_stops_there() {
-    let r = training_job(Design::baseline(), Method::DeRand1Bin, Budget::default(), SimParams::reference(), 1).run_to_end();
-    let at = r.evals_to_success.expect("DE solves the baseline body within its default budget");
+    let r = training_job(
+        Design::baseline(),
+        Method::DeRand1Bin,
+        Budget::default(),
+        SimParams::reference(),
+        1,
+    )
+    .run_to_end();
+    let at = r
+        .evals_to_success
+        .expect("DE solves the baseline body within its default budget");
     assert!(!r.censored);
     assert_eq!(r.stop_reason, StopReason::GoalReached);
-    assert!(r.evaluations >= at && r.evaluations <= at + 1, "stops in the step of the first success");
+    assert!(
+        r.evaluations >= at && r.evaluations <= at + 1,
+        "stops in the step of the first success"
+    );
     // The trace is a strictly improving sequence of best losses.
     for w in r.trace.windows(2) {
         assert!(w[1].evaluation > w[0].evaluation && w[1].best_loss < w[0].best_loss);
@@ -49,17 +100,45 @@ fn training_on_the_baseline_body_finds_a_full_solution_and_stops_there() {
     // the scalar reference agrees up to the kernel's last-ulp sine/cosine differences).
     let policy = goodbody_common::sim::Policy::new(r.best_weights[0], r.best_weights[1]);
     let stop = goodbody_common::sim::Stop::Exact;
-    let fast = goodbody_common::kernel::score_policy(&Design::baseline(), &policy, &SimParams::reference(), stop);
-    assert_eq!(fast.iter().map(|o| o.min_distance).sum::<f64>(), r.best_loss);
-    let scalar = goodbody_common::sim::simulate_all(&Design::baseline(), &policy, &SimParams::reference(), stop);
+    let fast = goodbody_common::kernel::score_policy(
+        &Design::baseline(),
+        &policy,
+        &SimParams::reference(),
+        stop,
+    );
+    assert_eq!(
+        fast.iter().map(|o| o.min_distance).sum::<f64>(),
+        r.best_loss
+    );
+    let scalar = goodbody_common::sim::simulate_all(
+        &Design::baseline(),
+        &policy,
+        &SimParams::reference(),
+        stop,
+    );
     let scalar_loss: f64 = scalar.iter().map(|o| o.min_distance).sum();
-    assert!((scalar_loss - r.best_loss).abs() <= 1e-9 * r.best_loss, "{scalar_loss} vs {}", r.best_loss);
+    assert!(
+        (scalar_loss - r.best_loss).abs() <= 1e-9 * r.best_loss,
+        "{scalar_loss} vs {}",
+        r.best_loss
+    );
 }
 
 #[test]
 fn a_whole_training_job_resumes_bit_identically_for_every_method() {
-    for method in Method::TRAINING.into_iter().chain([Method::AdaptiveDeRand1BinRadiuslimited]) {
-        let fresh = || training_job(Design::baseline(), method, Budget::steps(40), short_params(), 3);
+    for method in Method::TRAINING
+        .into_iter()
+        .chain([Method::AdaptiveDeRand1BinRadiuslimited])
+    {
+        let fresh = || {
+            training_job(
+                Design::baseline(),
+                method,
+                Budget::steps(40),
+                short_params(),
+                3,
+            )
+        };
         let mut reference = fresh();
         let want = reference.run_to_end();
         for cut in [0usize, 1, 2, 17, 39] {
@@ -71,7 +150,10 @@ fn a_whole_training_job_resumes_bit_identically_for_every_method() {
             let mut resumed: TrainingJob = checkpoint::decode(CHECKPOINT_KIND, &bytes).unwrap();
             let got = resumed.run_to_end();
             assert_eq!(got, want, "{method} resumed after step {cut}");
-            assert_eq!(serde_json::to_string(&got).unwrap(), serde_json::to_string(&want).unwrap());
+            assert_eq!(
+                serde_json::to_string(&got).unwrap(),
+                serde_json::to_string(&want).unwrap()
+            );
         }
     }
 }
@@ -90,7 +172,10 @@ fn a_whole_coopt_job_resumes_bit_identically() {
         let mut reference = coopt_job(variant, 4);
         let want = reference.run_to_end();
         assert!((151..=152).contains(&want.evaluations));
-        assert_eq!(want.best_genome.len(), if variant == Variant::Baseline { 2 } else { 6 });
+        assert_eq!(
+            want.best_genome.len(),
+            if variant == Variant::Baseline { 2 } else { 6 }
+        );
         assert_eq!(want.best_objectives.len(), variant.objectives());
         assert_eq!(want.trace.len() as u64, want.steps);
         assert!(!want.dtw.is_empty());
@@ -101,7 +186,11 @@ fn a_whole_coopt_job_resumes_bit_identically() {
             }
             let bytes = checkpoint::encode(coopt::CHECKPOINT_KIND, &job);
             let mut resumed: CooptJob = checkpoint::decode(coopt::CHECKPOINT_KIND, &bytes).unwrap();
-            assert_eq!(resumed.run_to_end(), want, "{variant} resumed after step {cut}");
+            assert_eq!(
+                resumed.run_to_end(),
+                want,
+                "{variant} resumed after step {cut}"
+            );
         }
     }
 }
@@ -144,12 +233,29 @@ fn engines_with_the_same_sine_give_the_same_training_and_coopt_runs() {
     for method in Method::ALL.into_iter().filter(|m| m.is_single_objective()) {
         for design in [Design::baseline(), coincident] {
             let run = |engine: Engine| {
-                let spec = TrainingSpec { budget: Budget::steps(40), params: short_params(), ..TrainingSpec::new(design, method) };
-                let mut job = TrainingJob::on_engine(spec, Rng::for_job(1, &training::identity(&design, method, 3)), engine).unwrap();
+                let spec = TrainingSpec {
+                    budget: Budget::steps(40),
+                    params: short_params(),
+                    ..TrainingSpec::new(design, method)
+                };
+                let mut job = TrainingJob::on_engine(
+                    spec,
+                    Rng::for_job(1, &training::identity(&design, method, 3)),
+                    engine,
+                )
+                .unwrap();
                 serde_json::to_string(&job.run_to_end()).unwrap()
             };
-            assert_eq!(run(Engine::Fast), run(Engine::Reference), "{method} on {design:?}: kernel against the scalar reference");
-            assert_eq!(run(Engine::FastLibm), run(Engine::ReferenceLibm), "{method} on {design:?}: the same on libm");
+            assert_eq!(
+                run(Engine::Fast),
+                run(Engine::Reference),
+                "{method} on {design:?}: kernel against the scalar reference"
+            );
+            assert_eq!(
+                run(Engine::FastLibm),
+                run(Engine::ReferenceLibm),
+                "{method} on {design:?}: the same on libm"
+            );
         }
     }
     for variant in [Variant::Coopt, Variant::Baseline] {
@@ -158,9 +264,15 @@ fn engines_with_the_same_sine_give_the_same_training_and_coopt_runs() {
             spec.borg.budget = Budget::evals(60);
             spec.params = short_params();
             spec.dtw_stride = 20;
-            let mut job = CooptJob::on_engine(spec, Rng::for_job(1, &coopt::identity(variant, 2)), engine).unwrap();
+            let mut job =
+                CooptJob::on_engine(spec, Rng::for_job(1, &coopt::identity(variant, 2)), engine)
+                    .unwrap();
             serde_json::to_string(&job.run_to_end()).unwrap()
         };
-        assert_eq!(run(Engine::Fast), run(Engine::Reference), "{variant}: kernel against the scalar reference");
+        assert_eq!(
+            run(Engine::Fast),
+            run(Engine::Reference),
+            "{variant}: kernel against the scalar reference"
+        );
     }
 }

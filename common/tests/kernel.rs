@@ -8,7 +8,14 @@ use goodbody_common::sweep::{sweep_design_with, Engine, Grid};
 use goodbody_common::trig::Trig;
 
 fn empty(n: usize) -> Vec<Outcome> {
-    vec![Outcome { min_distance: f64::NAN, success: false, steps_executed: 0 }; n]
+    vec![
+        Outcome {
+            min_distance: f64::NAN,
+            success: false,
+            steps_executed: 0
+        };
+        n
+    ]
 }
 
 /// Random trajectories of a random design (coarse-grid values and arbitrary reals).
@@ -28,20 +35,33 @@ fn sample(rng: &mut Rng, n: usize) -> (Design, Vec<Trajectory>) {
 #[test]
 fn outcomes_match_the_reference_trajectory_by_trajectory() {
     // Bit for bit, with goodbody's sine/cosine and with libm's, early and exact stops.
-    let p = SimParams { steps: 3000, ..SimParams::reference() };
+    let p = SimParams {
+        steps: 3000,
+        ..SimParams::reference()
+    };
     let mut rng = Rng::seed(11);
     for _ in 0..6 {
         let (design, items) = sample(&mut rng, 200);
         for (libm_trig, trig) in [(false, Trig::Goodbody), (true, Trig::Libm)] {
-            let opts = Options { libm_trig, ..Options::default() };
+            let opts = Options {
+                libm_trig,
+                ..Options::default()
+            };
             for stop in [Stop::Early, Stop::Exact] {
                 let mut out = empty(items.len());
                 kernel::simulate_batch_opts(opts, &design, &p, stop, &items, &mut out);
                 for (t, o) in items.iter().zip(&out) {
                     let r = sim::simulate_with(trig, &design, &t.policy, t.start, &p, stop);
-                    assert_eq!((r.success, r.min_distance.to_bits()), (o.success, o.min_distance.to_bits()), "{t:?} {stop:?} {trig:?}");
+                    assert_eq!(
+                        (r.success, r.min_distance.to_bits()),
+                        (o.success, o.min_distance.to_bits()),
+                        "{t:?} {stop:?} {trig:?}"
+                    );
                     if stop == Stop::Early && r.success {
-                        assert_eq!(r.steps_executed, o.steps_executed, "a success stops at the same step");
+                        assert_eq!(
+                            r.steps_executed, o.steps_executed,
+                            "a success stops at the same step"
+                        );
                     }
                 }
             }
@@ -60,35 +80,64 @@ fn pruning_never_changes_an_outcome_of_the_baseline_rows() {
     for i in [0, 17, 40, 60, 83, 120] {
         let items: Vec<Trajectory> = (0..grid.weight_points)
             .step_by(3)
-            .flat_map(|j| p.start_states().map(|start| Trajectory { policy: grid.policy(i, j), start }))
+            .flat_map(|j| {
+                p.start_states().map(|start| Trajectory {
+                    policy: grid.policy(i, j),
+                    start,
+                })
+            })
             .collect();
         for stop in [Stop::Early, Stop::Exact] {
             let mut out = empty(items.len());
             kernel::simulate_batch(&design, &p, stop, &items, &mut out);
             let mut full = empty(items.len());
-            let opts = Options { prune: false, ..Options::default() };
+            let opts = Options {
+                prune: false,
+                ..Options::default()
+            };
             kernel::simulate_batch_opts(opts, &design, &p, stop, &items, &mut full);
             for ((t, o), r) in items.iter().zip(&out).zip(&full) {
                 assert_eq!(r.success, o.success, "{:?} {stop:?}", t.policy);
-                assert_eq!(r.min_distance.to_bits(), o.min_distance.to_bits(), "{:?} {stop:?}", t.policy);
+                assert_eq!(
+                    r.min_distance.to_bits(),
+                    o.min_distance.to_bits(),
+                    "{:?} {stop:?}",
+                    t.policy
+                );
                 pruned += (o.steps_executed < r.steps_executed) as usize;
             }
         }
     }
-    assert!(pruned > 0, "the bound should stop some hopeless trajectories early");
+    assert!(
+        pruned > 0,
+        "the bound should stop some hopeless trajectories early"
+    );
 }
 
 #[test]
 fn every_instruction_set_and_every_order_gives_the_same_bits() {
-    let p = SimParams { steps: 2000, ..SimParams::reference() };
+    let p = SimParams {
+        steps: 2000,
+        ..SimParams::reference()
+    };
     let mut rng = Rng::seed(5);
     let (design, items) = sample(&mut rng, 333);
     let mut reference = empty(items.len());
-    kernel::simulate_batch_with(Isa::Baseline, &design, &p, Stop::Exact, &items, &mut reference);
+    kernel::simulate_batch_with(
+        Isa::Baseline,
+        &design,
+        &p,
+        Stop::Exact,
+        &items,
+        &mut reference,
+    );
     for isa in [Isa::Avx2, Isa::Avx512, Isa::detect()] {
         let mut out = empty(items.len());
         kernel::simulate_batch_with(isa, &design, &p, Stop::Exact, &items, &mut out);
-        assert_eq!(out, reference, "{isa:?} (or its fallback) differs from the baseline build");
+        assert_eq!(
+            out, reference,
+            "{isa:?} (or its fallback) differs from the baseline build"
+        );
     }
     // Every lane-group width of every build this CPU runs, on a batch that leaves the
     // last group part-filled for most widths.
@@ -98,7 +147,11 @@ fn every_instruction_set_and_every_order_gives_the_same_bits() {
                 let mut want = empty(items.len());
                 kernel::simulate_batch_with(Isa::Baseline, &design, &p, stop, &items, &mut want);
                 let mut out = empty(items.len());
-                let opts = Options { isa, lanes, ..Options::default() };
+                let opts = Options {
+                    isa,
+                    lanes,
+                    ..Options::default()
+                };
                 kernel::simulate_batch_opts(opts, &design, &p, stop, &items, &mut out);
                 assert_eq!(out, want, "{} with {lanes} lanes, {stop:?}", isa.name());
             }
@@ -120,22 +173,57 @@ fn every_instruction_set_and_every_order_gives_the_same_bits() {
 
 #[test]
 fn degenerate_starts_and_sensors_on_the_light() {
-    let p = SimParams { steps: 500, ..SimParams::reference() };
+    let p = SimParams {
+        steps: 500,
+        ..SimParams::reference()
+    };
     let design = Design::baseline();
     let items = [
         // Starts on the light: success before any step.
-        Trajectory { policy: Policy::new(0.5, 0.5), start: State { x: 0.0, y: 0.0, a: 0.0 } },
+        Trajectory {
+            policy: Policy::new(0.5, 0.5),
+            start: State {
+                x: 0.0,
+                y: 0.0,
+                a: 0.0,
+            },
+        },
         // A sensor exactly on the light: infinite reading, then NaN.
-        Trajectory { policy: Policy::new(1.0, -1.0), start: State { x: -0.5, y: -0.5, a: 0.0 } },
-        Trajectory { policy: Policy::new(0.3, 0.2), start: State { x: f64::NAN, y: 0.0, a: 0.0 } },
-        Trajectory { policy: Policy::new(0.3, 0.2), start: State { x: 1.0, y: 1.0, a: 1e9 } },
+        Trajectory {
+            policy: Policy::new(1.0, -1.0),
+            start: State {
+                x: -0.5,
+                y: -0.5,
+                a: 0.0,
+            },
+        },
+        Trajectory {
+            policy: Policy::new(0.3, 0.2),
+            start: State {
+                x: f64::NAN,
+                y: 0.0,
+                a: 0.0,
+            },
+        },
+        Trajectory {
+            policy: Policy::new(0.3, 0.2),
+            start: State {
+                x: 1.0,
+                y: 1.0,
+                a: 1e9,
+            },
+        },
     ];
     for stop in [Stop::Early, Stop::Exact] {
         let mut out = empty(items.len());
         kernel::simulate_batch(&design, &p, stop, &items, &mut out);
         for (t, o) in items.iter().zip(&out) {
             let r = sim::simulate(&design, &t.policy, t.start, &p, stop);
-            assert_eq!((r.success, r.min_distance.to_bits()), (o.success, o.min_distance.to_bits()), "{t:?} {stop:?}");
+            assert_eq!(
+                (r.success, r.min_distance.to_bits()),
+                (o.success, o.min_distance.to_bits()),
+                "{t:?} {stop:?}"
+            );
         }
     }
 }
@@ -160,10 +248,24 @@ fn sampled_full_grid_designs_agree_with_the_reference() {
         // bit of ~1% of calls) a few chaotic policies end differently (measured on 20
         // designs with `coordctl verify-kernel --against reference-libm`).
         let libm = sweep_design_with(Engine::FastLibm, &design, &grid, &p);
-        let agree = fast.overlap.iter().zip(&libm.overlap).filter(|(a, b)| a == b).count();
-        assert!(agree * 1000 >= grid.policies() * 998, "design {d}: {agree} of {} agree", grid.policies());
+        let agree = fast
+            .overlap
+            .iter()
+            .zip(&libm.overlap)
+            .filter(|(a, b)| a == b)
+            .count();
+        assert!(
+            agree * 1000 >= grid.policies() * 998,
+            "design {d}: {agree} of {} agree",
+            grid.policies()
+        );
         for k in 0..5 {
-            assert!(fast.g[k].abs_diff(libm.g[k]) <= 3, "design {d}: g = {:?} vs {:?}", fast.g, libm.g);
+            assert!(
+                fast.g[k].abs_diff(libm.g[k]) <= 3,
+                "design {d}: g = {:?} vs {:?}",
+                fast.g,
+                libm.g
+            );
         }
     }
 }

@@ -8,7 +8,8 @@ use goodbody_proto::v1 as pb;
 
 use crate::error::{CoordError, CoordResult};
 use crate::records::{
-    Allocation, AllocationCount, AllocationState, AllocatorView, AttemptRecord, GroupBy, JobHistory, LeaseCheck, PhaseCount, ReasonCount, ResultRecord, Selector, StateCounts,
+    Allocation, AllocationCount, AllocationState, AllocatorView, AttemptRecord, GroupBy,
+    JobHistory, LeaseCheck, PhaseCount, ReasonCount, ResultRecord, Selector, StateCounts,
     StatusSummary, SubmitSummary, WorkerRecord, WorkerRegistration,
 };
 
@@ -41,7 +42,11 @@ pub fn reason_from(v: i32) -> CoordResult<Option<Reason>> {
         Ok(pb::Reason::Lost) => Reason::Lost,
         Ok(pb::Reason::AppError) => Reason::AppError,
         Ok(pb::Reason::Panic) => Reason::Panic,
-        Err(_) => return Err(CoordError::InvalidArgument(format!("unknown reason number {v}"))),
+        Err(_) => {
+            return Err(CoordError::InvalidArgument(format!(
+                "unknown reason number {v}"
+            )))
+        }
     }))
 }
 
@@ -68,7 +73,9 @@ pub fn phase_from(v: i32) -> CoordResult<Option<Phase>> {
         Ok(pb::Phase::Training) => Ok(Some(Phase::Training)),
         Ok(pb::Phase::Coopt) => Ok(Some(Phase::Coopt)),
         Ok(pb::Phase::Noop) => Ok(Some(Phase::Noop)),
-        Err(_) => Err(CoordError::InvalidArgument(format!("unknown phase number {v}"))),
+        Err(_) => Err(CoordError::InvalidArgument(format!(
+            "unknown phase number {v}"
+        ))),
     }
 }
 
@@ -94,7 +101,9 @@ pub fn group_by_from(v: i32) -> CoordResult<GroupBy> {
         Ok(pb::GroupBy::Method) => Ok(GroupBy::Method),
         Ok(pb::GroupBy::Design) => Ok(GroupBy::Design),
         Ok(pb::GroupBy::Reason) => Ok(GroupBy::Reason),
-        Err(_) => Err(CoordError::InvalidArgument(format!("unknown grouping number {v}"))),
+        Err(_) => Err(CoordError::InvalidArgument(format!(
+            "unknown grouping number {v}"
+        ))),
     }
 }
 
@@ -110,32 +119,67 @@ pub fn selector_to(sel: &Selector) -> (bool, Vec<u64>, i32, i32) {
 }
 
 /// A job selection from the wire: exactly one of failed, job ids, a phase, a reason.
-pub fn selector_from(failed: bool, ids: Vec<u64>, phase: i32, reason: i32) -> CoordResult<Selector> {
-    match (failed, ids.is_empty(), phase_from(phase)?, reason_from(reason)?) {
+pub fn selector_from(
+    failed: bool,
+    ids: Vec<u64>,
+    phase: i32,
+    reason: i32,
+) -> CoordResult<Selector> {
+    match (
+        failed,
+        ids.is_empty(),
+        phase_from(phase)?,
+        reason_from(reason)?,
+    ) {
         (true, true, None, None) => Ok(Selector::Failed),
         (false, false, None, None) => Ok(Selector::Jobs(ids)),
         (false, true, Some(p), None) => Ok(Selector::Phase(p)),
         (false, true, None, Some(r)) => Ok(Selector::Reason(r)),
-        _ => Err(CoordError::InvalidArgument("choose exactly one of: failed jobs, job ids, a phase, a reason".into())),
+        _ => Err(CoordError::InvalidArgument(
+            "choose exactly one of: failed jobs, job ids, a phase, a reason".into(),
+        )),
     }
 }
 
 /// A registration from the wire.
 pub fn registration_from(r: pb::RegisterRequest) -> WorkerRegistration {
-    WorkerRegistration { host: r.host, pid: r.pid, threads: r.threads, slurm: r.slurm.into(), build: r.build }
+    WorkerRegistration {
+        host: r.host,
+        pid: r.pid,
+        threads: r.threads,
+        slurm: r.slurm.into(),
+        build: r.build,
+    }
 }
 
 /// A heartbeat answer to the wire.
 pub fn lease_check_to(c: LeaseCheck) -> pb::LeaseState {
-    pb::LeaseState { lease_id: c.lease_id, valid: c.valid, reason: c.reason, expires_at_ms: c.expires_ms.max(0) as u64 }
+    pb::LeaseState {
+        lease_id: c.lease_id,
+        valid: c.valid,
+        reason: c.reason,
+        expires_at_ms: c.expires_ms.max(0) as u64,
+    }
 }
 
 fn counts_to(c: &StateCounts) -> pb::StateCounts {
-    pb::StateCounts { group: c.group.clone(), pending: c.pending, leased: c.leased, done: c.done, failed: c.failed }
+    pb::StateCounts {
+        group: c.group.clone(),
+        pending: c.pending,
+        leased: c.leased,
+        done: c.done,
+        failed: c.failed,
+    }
 }
 
 fn counts_from(c: pb::StateCounts) -> StateCounts {
-    StateCounts { group: c.group, pending: c.pending, leased: c.leased, done: c.done, failed: c.failed }
+    StateCounts {
+        group: c.group,
+        pending: c.pending,
+        leased: c.leased,
+        done: c.done,
+        failed: c.failed,
+    }
 }
 
 /// A status summary to the wire.
@@ -151,7 +195,14 @@ pub fn status_to(s: &StatusSummary) -> pb::StatusReply {
         preemptions: s.preemptions,
         expirations: s.expirations,
         attempts: s.attempts,
-        reasons: s.reasons.iter().map(|c| pb::ReasonCount { reason: reason_to(c.reason), attempts: c.attempts }).collect(),
+        reasons: s
+            .reasons
+            .iter()
+            .map(|c| pb::ReasonCount {
+                reason: reason_to(c.reason),
+                attempts: c.attempts,
+            })
+            .collect(),
         allocations: s.allocations.iter().map(allocation_count_to).collect(),
     }
 }
@@ -172,9 +223,18 @@ pub fn status_from(r: pb::StatusReply) -> StatusSummary {
         reasons: r
             .reasons
             .into_iter()
-            .filter_map(|c| Some(ReasonCount { reason: reason_from(c.reason).ok()??, attempts: c.attempts }))
+            .filter_map(|c| {
+                Some(ReasonCount {
+                    reason: reason_from(c.reason).ok()??,
+                    attempts: c.attempts,
+                })
+            })
             .collect(),
-        allocations: r.allocations.into_iter().filter_map(|c| allocation_count_from(c).ok()).collect(),
+        allocations: r
+            .allocations
+            .into_iter()
+            .filter_map(|c| allocation_count_from(c).ok())
+            .collect(),
     }
 }
 
@@ -247,7 +307,15 @@ pub fn submit_to(s: &SubmitSummary) -> pb::SubmitReply {
     pb::SubmitReply {
         campaign_id: s.campaign_id,
         name: s.name.clone(),
-        phases: s.phases.iter().map(|p| pb::PhaseCount { phase: phase_to(p.phase), total: p.total, added: p.added }).collect(),
+        phases: s
+            .phases
+            .iter()
+            .map(|p| pb::PhaseCount {
+                phase: phase_to(p.phase),
+                total: p.total,
+                added: p.added,
+            })
+            .collect(),
     }
 }
 
@@ -259,7 +327,13 @@ pub fn submit_from(r: pb::SubmitReply) -> CoordResult<SubmitSummary> {
         phases: r
             .phases
             .into_iter()
-            .map(|p| Ok(PhaseCount { phase: phase_required(p.phase)?, total: p.total, added: p.added }))
+            .map(|p| {
+                Ok(PhaseCount {
+                    phase: phase_required(p.phase)?,
+                    total: p.total,
+                    added: p.added,
+                })
+            })
             .collect::<CoordResult<_>>()?,
     })
 }
@@ -310,7 +384,13 @@ pub fn worker_to(w: WorkerRecord) -> pb::WorkerInfo {
 pub fn worker_from(w: pb::WorkerInfo) -> WorkerRecord {
     WorkerRecord {
         worker_id: w.worker_id,
-        registration: WorkerRegistration { host: w.host, pid: w.pid, threads: w.threads, slurm: w.slurm.into(), build: String::new() },
+        registration: WorkerRegistration {
+            host: w.host,
+            pid: w.pid,
+            threads: w.threads,
+            slurm: w.slurm.into(),
+            build: String::new(),
+        },
         last_seen_ms: w.last_seen_ms as i64,
         alive: w.alive,
         leases: w.leases,
@@ -341,19 +421,27 @@ pub fn allocation_state_from(v: i32) -> CoordResult<AllocationState> {
         Ok(pb::AllocationState::FailedToStart) => AllocationState::FailedToStart,
         Ok(pb::AllocationState::SubmitFailed) => AllocationState::SubmitFailed,
         Ok(pb::AllocationState::Unspecified) | Err(_) => {
-            return Err(CoordError::InvalidArgument(format!("an allocation names its state (got number {v})")))
+            return Err(CoordError::InvalidArgument(format!(
+                "an allocation names its state (got number {v})"
+            )))
         }
     })
 }
 
 /// An allocation count to the wire.
 pub fn allocation_count_to(c: &AllocationCount) -> pb::AllocationCount {
-    pb::AllocationCount { state: allocation_state_to(c.state), count: c.count }
+    pb::AllocationCount {
+        state: allocation_state_to(c.state),
+        count: c.count,
+    }
 }
 
 /// An allocation count from the wire.
 pub fn allocation_count_from(c: pb::AllocationCount) -> CoordResult<AllocationCount> {
-    Ok(AllocationCount { state: allocation_state_from(c.state)?, count: c.count })
+    Ok(AllocationCount {
+        state: allocation_state_from(c.state)?,
+        count: c.count,
+    })
 }
 
 /// An allocation to the wire.
@@ -410,10 +498,18 @@ pub fn allocator_view_from(v: pb::AllocatorViewReply) -> CoordResult<AllocatorVi
     Ok(AllocatorView {
         epoch: v.epoch,
         tag: v.tag,
-        open: v.open.into_iter().map(allocation_from).collect::<CoordResult<_>>()?,
+        open: v
+            .open
+            .into_iter()
+            .map(allocation_from)
+            .collect::<CoordResult<_>>()?,
         failures_in_a_row: v.failures_in_a_row,
         last_failure_ms: v.last_failure_ms,
-        by_state: v.by_state.into_iter().map(allocation_count_from).collect::<CoordResult<_>>()?,
+        by_state: v
+            .by_state
+            .into_iter()
+            .map(allocation_count_from)
+            .collect::<CoordResult<_>>()?,
         pending: v.pending,
         leased: v.leased,
         any_finished: v.any_finished,

@@ -60,9 +60,9 @@ impl From<CoordError> for tonic::Status {
         let msg = e.to_string();
         match e {
             CoordError::InvalidArgument(_) => tonic::Status::invalid_argument(msg),
-            CoordError::Fenced { .. } | CoordError::FailedPrecondition(_) | CoordError::Protocol { .. } => {
-                tonic::Status::failed_precondition(msg)
-            }
+            CoordError::Fenced { .. }
+            | CoordError::FailedPrecondition(_)
+            | CoordError::Protocol { .. } => tonic::Status::failed_precondition(msg),
             CoordError::NotFound(_) => tonic::Status::not_found(msg),
             CoordError::DiskFull { .. } => tonic::Status::resource_exhausted(msg),
             CoordError::Unauthenticated => tonic::Status::unauthenticated(msg),

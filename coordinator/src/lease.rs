@@ -17,7 +17,10 @@ pub struct SystemClock;
 
 impl Clock for SystemClock {
     fn now_ms(&self) -> i64 {
-        std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_millis() as i64).unwrap_or(0)
+        std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.as_millis() as i64)
+            .unwrap_or(0)
     }
 }
 
@@ -54,7 +57,10 @@ pub struct LeasePolicy {
 
 impl Default for LeasePolicy {
     fn default() -> Self {
-        Self { ttl_ms: 30_000, restart_grace_ms: 30_000 }
+        Self {
+            ttl_ms: 30_000,
+            restart_grace_ms: 30_000,
+        }
     }
 }
 
@@ -124,7 +130,8 @@ pub fn fence(view: Option<&LeaseView>, worker_id: i64, now: i64) -> Result<(), F
     if v.worker_id != worker_id {
         return Err(Fenced::WrongWorker);
     }
-    if v.job_current_lease != Some(v.lease_id) || v.job_state != "leased" || v.lease_state != "live" {
+    if v.job_current_lease != Some(v.lease_id) || v.job_state != "leased" || v.lease_state != "live"
+    {
         return Err(Fenced::NotCurrent);
     }
     if v.expires_ms <= now {
@@ -152,17 +159,28 @@ pub fn backoff_ms(base_ms: i64, attempts: i64) -> i64 {
 }
 
 /// The error rule: charge an attempt; fail at `max_attempts`, else retry after backoff.
-pub fn after_error(attempts_after: i64, max_attempts: i64, base_backoff_ms: i64, now: i64) -> AfterError {
+pub fn after_error(
+    attempts_after: i64,
+    max_attempts: i64,
+    base_backoff_ms: i64,
+    now: i64,
+) -> AfterError {
     if attempts_after >= max_attempts {
         AfterError::Fail
     } else {
-        AfterError::Retry { not_before_ms: now + backoff_ms(base_backoff_ms, attempts_after) }
+        AfterError::Retry {
+            not_before_ms: now + backoff_ms(base_backoff_ms, attempts_after),
+        }
     }
 }
 
 /// Seconds of work lost when a lease expires: from the later of its grant and its last
 /// checkpoint to its last heartbeat.
-pub fn wasted_seconds(granted_ms: i64, last_checkpoint_ms: Option<i64>, last_heartbeat_ms: i64) -> f64 {
+pub fn wasted_seconds(
+    granted_ms: i64,
+    last_checkpoint_ms: Option<i64>,
+    last_heartbeat_ms: i64,
+) -> f64 {
     let from = last_checkpoint_ms.unwrap_or(granted_ms).max(granted_ms);
     (last_heartbeat_ms - from).max(0) as f64 / 1000.0
 }
@@ -185,19 +203,40 @@ mod tests {
     #[test]
     fn fencing_accepts_only_the_current_unexpired_lease_of_the_worker() {
         let clock = ManualClock::new(1_000);
-        let policy = LeasePolicy { ttl_ms: 100, ..Default::default() };
+        let policy = LeasePolicy {
+            ttl_ms: 100,
+            ..Default::default()
+        };
         let v = view(policy.expiry(clock.now_ms()));
         assert_eq!(fence(Some(&v), 1, clock.now_ms()), Ok(()));
         assert_eq!(fence(Some(&v), 2, clock.now_ms()), Err(Fenced::WrongWorker));
         assert_eq!(fence(None, 1, clock.now_ms()), Err(Fenced::Unknown));
         clock.advance(100);
         assert_eq!(fence(Some(&v), 1, clock.now_ms()), Err(Fenced::Expired));
-        let replaced = LeaseView { job_current_lease: Some(8), ..view(5_000) };
-        assert_eq!(fence(Some(&replaced), 1, clock.now_ms()), Err(Fenced::NotCurrent));
-        let done = LeaseView { job_state: "done".into(), ..view(5_000) };
-        assert_eq!(fence(Some(&done), 1, clock.now_ms()), Err(Fenced::NotCurrent));
-        let released = LeaseView { lease_state: "released".into(), ..view(5_000) };
-        assert_eq!(fence(Some(&released), 1, clock.now_ms()), Err(Fenced::NotCurrent));
+        let replaced = LeaseView {
+            job_current_lease: Some(8),
+            ..view(5_000)
+        };
+        assert_eq!(
+            fence(Some(&replaced), 1, clock.now_ms()),
+            Err(Fenced::NotCurrent)
+        );
+        let done = LeaseView {
+            job_state: "done".into(),
+            ..view(5_000)
+        };
+        assert_eq!(
+            fence(Some(&done), 1, clock.now_ms()),
+            Err(Fenced::NotCurrent)
+        );
+        let released = LeaseView {
+            lease_state: "released".into(),
+            ..view(5_000)
+        };
+        assert_eq!(
+            fence(Some(&released), 1, clock.now_ms()),
+            Err(Fenced::NotCurrent)
+        );
     }
 
     #[test]
@@ -205,14 +244,26 @@ mod tests {
         assert_eq!(backoff_ms(1000, 1), 1000);
         assert_eq!(backoff_ms(1000, 3), 4000);
         assert_eq!(backoff_ms(1000, 60), 600_000);
-        assert_eq!(after_error(1, 3, 500, 10), AfterError::Retry { not_before_ms: 510 });
-        assert_eq!(after_error(2, 3, 500, 10), AfterError::Retry { not_before_ms: 1010 });
+        assert_eq!(
+            after_error(1, 3, 500, 10),
+            AfterError::Retry { not_before_ms: 510 }
+        );
+        assert_eq!(
+            after_error(2, 3, 500, 10),
+            AfterError::Retry {
+                not_before_ms: 1010
+            }
+        );
         assert_eq!(after_error(3, 3, 500, 10), AfterError::Fail);
     }
 
     #[test]
     fn restart_grace_extends_but_never_shortens() {
-        let p = LeasePolicy { ttl_ms: 30_000, restart_grace_ms: 10_000, ..Default::default() };
+        let p = LeasePolicy {
+            ttl_ms: 30_000,
+            restart_grace_ms: 10_000,
+            ..Default::default()
+        };
         assert_eq!(p.after_restart(5_000, 1_000), 11_000);
         assert_eq!(p.after_restart(50_000, 1_000), 50_000);
         assert_eq!(p.heartbeat_interval_ms(), 10_000);

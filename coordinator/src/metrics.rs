@@ -75,7 +75,11 @@ impl Drop for Timer<'_> {
 impl Metrics {
     /// Starts timing one RPC.
     pub fn time(&self, method: &'static str) -> Timer<'_> {
-        Timer { metrics: self, method, start: Instant::now() }
+        Timer {
+            metrics: self,
+            method,
+            start: Instant::now(),
+        }
     }
 
     /// Adds to a counter.
@@ -86,11 +90,24 @@ impl Metrics {
     /// The metrics in Prometheus text format.
     pub async fn render(&self, store: &Store, clock: &dyn Clock, alive_within_ms: i64) -> String {
         let mut s = String::new();
-        if let Ok(st) = store.status(GroupBy::Phase, alive_within_ms, clock.now_ms()).await {
-            s.push_str("# HELP goodbody_jobs Jobs by phase and state.\n# TYPE goodbody_jobs gauge\n");
+        if let Ok(st) = store
+            .status(GroupBy::Phase, alive_within_ms, clock.now_ms())
+            .await
+        {
+            s.push_str(
+                "# HELP goodbody_jobs Jobs by phase and state.\n# TYPE goodbody_jobs gauge\n",
+            );
             for g in &st.groups {
-                for (state, n) in [("pending", g.pending), ("leased", g.leased), ("done", g.done), ("failed", g.failed)] {
-                    s.push_str(&format!("goodbody_jobs{{phase=\"{}\",state=\"{state}\"}} {n}\n", g.group));
+                for (state, n) in [
+                    ("pending", g.pending),
+                    ("leased", g.leased),
+                    ("done", g.done),
+                    ("failed", g.failed),
+                ] {
+                    s.push_str(&format!(
+                        "goodbody_jobs{{phase=\"{}\",state=\"{state}\"}} {n}\n",
+                        g.group
+                    ));
                 }
             }
             s.push_str(&format!("# HELP goodbody_workers_alive Workers seen recently.\n# TYPE goodbody_workers_alive gauge\ngoodbody_workers_alive {}\n", st.workers_alive));
@@ -99,38 +116,93 @@ impl Metrics {
             // a restart of the coordinator); resubmission does not forget them either.
             s.push_str("# HELP goodbody_attempts_ended_total Attempts that ended without a result, by reason.\n# TYPE goodbody_attempts_ended_total counter\n");
             for c in &st.reasons {
-                s.push_str(&format!("goodbody_attempts_ended_total{{reason=\"{}\"}} {}\n", c.reason.name(), c.attempts));
+                s.push_str(&format!(
+                    "goodbody_attempts_ended_total{{reason=\"{}\"}} {}\n",
+                    c.reason.name(),
+                    c.attempts
+                ));
             }
         }
         for (name, help, v) in [
-            ("goodbody_leases_granted_total", "Leases handed out.", &self.leases_granted),
-            ("goodbody_leases_expired_total", "Leases expired by the reaper.", &self.leases_expired),
-            ("goodbody_stalls_total", "Pauses of the coordinator noticed (each gave live leases a grace window).", &self.stalls),
-            ("goodbody_fenced_total", "Requests refused by lease fencing.", &self.fenced),
+            (
+                "goodbody_leases_granted_total",
+                "Leases handed out.",
+                &self.leases_granted,
+            ),
+            (
+                "goodbody_leases_expired_total",
+                "Leases expired by the reaper.",
+                &self.leases_expired,
+            ),
+            (
+                "goodbody_stalls_total",
+                "Pauses of the coordinator noticed (each gave live leases a grace window).",
+                &self.stalls,
+            ),
+            (
+                "goodbody_fenced_total",
+                "Requests refused by lease fencing.",
+                &self.fenced,
+            ),
         ] {
-            s.push_str(&format!("# HELP {name} {help}\n# TYPE {name} counter\n{name} {}\n", v.load(Ordering::Relaxed)));
+            s.push_str(&format!(
+                "# HELP {name} {help}\n# TYPE {name} counter\n{name} {}\n",
+                v.load(Ordering::Relaxed)
+            ));
         }
         s.push_str("# HELP goodbody_slurm_calls_total SLURM commands run by the lost-attempt poller.\n# TYPE goodbody_slurm_calls_total counter\n");
-        for (command, v) in [("sacct", &self.slurm_calls.sacct), ("scontrol", &self.slurm_calls.scontrol)] {
-            s.push_str(&format!("goodbody_slurm_calls_total{{command=\"{command}\"}} {}\n", v.load(Ordering::Relaxed)));
+        for (command, v) in [
+            ("sacct", &self.slurm_calls.sacct),
+            ("scontrol", &self.slurm_calls.scontrol),
+        ] {
+            s.push_str(&format!(
+                "goodbody_slurm_calls_total{{command=\"{command}\"}} {}\n",
+                v.load(Ordering::Relaxed)
+            ));
         }
         let g = store.group_stats();
         for (name, help, v) in [
-            ("goodbody_store_groups_total", "Group-commit transactions of acquire and complete requests.", g.groups),
-            ("goodbody_store_grouped_requests_total", "Requests carried by those transactions.", g.requests),
-            ("goodbody_store_groups_retried_alone_total", "Groups that failed whole and were retried request by request.", g.retried_alone),
+            (
+                "goodbody_store_groups_total",
+                "Group-commit transactions of acquire and complete requests.",
+                g.groups,
+            ),
+            (
+                "goodbody_store_grouped_requests_total",
+                "Requests carried by those transactions.",
+                g.requests,
+            ),
+            (
+                "goodbody_store_groups_retried_alone_total",
+                "Groups that failed whole and were retried request by request.",
+                g.retried_alone,
+            ),
         ] {
-            s.push_str(&format!("# HELP {name} {help}\n# TYPE {name} counter\n{name} {v}\n"));
+            s.push_str(&format!(
+                "# HELP {name} {help}\n# TYPE {name} counter\n{name} {v}\n"
+            ));
         }
         s.push_str("# HELP goodbody_rpc_duration_seconds RPC latency.\n# TYPE goodbody_rpc_duration_seconds histogram\n");
         let rpcs = self.rpcs.lock().unwrap_or_else(|p| p.into_inner()).clone();
         for (method, h) in rpcs {
             for (i, b) in BUCKETS.iter().enumerate() {
-                s.push_str(&format!("goodbody_rpc_duration_seconds_bucket{{method=\"{method}\",le=\"{b}\"}} {}\n", h.counts[i]));
+                s.push_str(&format!(
+                    "goodbody_rpc_duration_seconds_bucket{{method=\"{method}\",le=\"{b}\"}} {}\n",
+                    h.counts[i]
+                ));
             }
-            s.push_str(&format!("goodbody_rpc_duration_seconds_bucket{{method=\"{method}\",le=\"+Inf\"}} {}\n", h.count));
-            s.push_str(&format!("goodbody_rpc_duration_seconds_sum{{method=\"{method}\"}} {}\n", h.sum));
-            s.push_str(&format!("goodbody_rpc_duration_seconds_count{{method=\"{method}\"}} {}\n", h.count));
+            s.push_str(&format!(
+                "goodbody_rpc_duration_seconds_bucket{{method=\"{method}\",le=\"+Inf\"}} {}\n",
+                h.count
+            ));
+            s.push_str(&format!(
+                "goodbody_rpc_duration_seconds_sum{{method=\"{method}\"}} {}\n",
+                h.sum
+            ));
+            s.push_str(&format!(
+                "goodbody_rpc_duration_seconds_count{{method=\"{method}\"}} {}\n",
+                h.count
+            ));
         }
         s
     }
@@ -162,13 +234,21 @@ pub async fn serve(
         let (metrics, store, clock) = (metrics.clone(), store.clone(), clock.clone());
         tokio::spawn(async move {
             let mut buf = [0u8; 2048];
-            let n = match tokio::time::timeout(std::time::Duration::from_secs(5), sock.read(&mut buf)).await {
-                Ok(Ok(n)) => n,
-                _ => return,
-            };
+            let n =
+                match tokio::time::timeout(std::time::Duration::from_secs(5), sock.read(&mut buf))
+                    .await
+                {
+                    Ok(Ok(n)) => n,
+                    _ => return,
+                };
             let req = String::from_utf8_lossy(&buf[..n]);
             let (status, body) = if req.starts_with("GET /metrics") {
-                ("200 OK", metrics.render(&store, clock.as_ref(), alive_within_ms).await)
+                (
+                    "200 OK",
+                    metrics
+                        .render(&store, clock.as_ref(), alive_within_ms)
+                        .await,
+                )
             } else {
                 ("404 Not Found", "try /metrics\n".to_string())
             };

@@ -273,7 +273,6 @@ pub enum GroupBy {
     Reason,
 }
 
-
 /// Where a worker array submitted by `coordctl alloc` stands.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
@@ -326,12 +325,18 @@ impl AllocationState {
 
     /// Still in (or on its way into) SLURM's queue.
     pub fn is_open(self) -> bool {
-        matches!(self, AllocationState::Submitting | AllocationState::Queued | AllocationState::Running)
+        matches!(
+            self,
+            AllocationState::Submitting | AllocationState::Queued | AllocationState::Running
+        )
     }
 
     /// An allocation that produced no worker at all.
     pub fn is_failure(self) -> bool {
-        matches!(self, AllocationState::FailedToStart | AllocationState::SubmitFailed)
+        matches!(
+            self,
+            AllocationState::FailedToStart | AllocationState::SubmitFailed
+        )
     }
 }
 

@@ -74,13 +74,17 @@ pub struct Auth {
 impl Auth {
     /// Checks `authorization: Bearer <token>` against `token`.
     pub fn new(token: Option<&str>) -> Self {
-        Self { expected: token.map(|t| Arc::new(format!("Bearer {t}").into_bytes())) }
+        Self {
+            expected: token.map(|t| Arc::new(format!("Bearer {t}").into_bytes())),
+        }
     }
 }
 
 impl tonic::service::Interceptor for Auth {
     fn call(&mut self, req: Request<()>) -> Result<Request<()>, Status> {
-        let Some(expected) = &self.expected else { return Ok(req) };
+        let Some(expected) = &self.expected else {
+            return Ok(req);
+        };
         match req.metadata().get("authorization") {
             Some(v) if crate::token::constant_time_eq(v.as_bytes(), expected) => Ok(req),
             _ => Err(CoordError::Unauthenticated.into()),
@@ -96,28 +100,53 @@ pub async fn run(
     clock: Arc<dyn Clock>,
     shutdown: impl Future<Output = ()> + Send,
 ) -> anyhow::Result<()> {
-    let graced = store.grant_restart_grace(&config.policy, clock.now_ms()).await?;
+    let graced = store
+        .grant_restart_grace(&config.policy, clock.now_ms())
+        .await?;
     if graced > 0 {
         tracing::info!(leases = graced, "gave live leases a restart grace window");
     }
     let metrics = Arc::new(Metrics::default());
     let stall = Arc::new(StallGate::new(&config.policy));
-    let coordinator = Coordinator { store: store.clone(), clock: clock.clone(), policy: config.policy, metrics: metrics.clone(), stall };
+    let coordinator = Coordinator {
+        store: store.clone(),
+        clock: clock.clone(),
+        policy: config.policy,
+        metrics: metrics.clone(),
+        stall,
+    };
     let (stop_tasks, stopping) = watch::channel(false);
     let mut tasks = Vec::new();
     if let Some(addr) = config.metrics {
-        let l = TcpListener::bind(addr).await.map_err(|e| anyhow::anyhow!("metrics address {addr}: {e}"))?;
+        let l = TcpListener::bind(addr)
+            .await
+            .map_err(|e| anyhow::anyhow!("metrics address {addr}: {e}"))?;
         tracing::info!(addr = %l.local_addr()?, "metrics at /metrics");
         println!("metrics on {}", l.local_addr()?);
-        let serve = crate::metrics::serve(l, metrics.clone(), store.clone(), clock.clone(), 3 * config.policy.ttl_ms, stopping.clone());
+        let serve = crate::metrics::serve(
+            l,
+            metrics.clone(),
+            store.clone(),
+            clock.clone(),
+            3 * config.policy.ttl_ms,
+            stopping.clone(),
+        );
         tasks.push(tokio::spawn(serve));
     }
     if let Some(addr) = config.dashboard {
-        crate::dashboard::may_serve(addr, config.token.as_deref()).map_err(|e| anyhow::anyhow!(e))?;
-        let l = TcpListener::bind(addr).await.map_err(|e| anyhow::anyhow!("dashboard address {addr}: {e}"))?;
+        crate::dashboard::may_serve(addr, config.token.as_deref())
+            .map_err(|e| anyhow::anyhow!(e))?;
+        let l = TcpListener::bind(addr)
+            .await
+            .map_err(|e| anyhow::anyhow!("dashboard address {addr}: {e}"))?;
         let reader = store.reader().await?;
-        let dashboard = crate::dashboard::Dashboard::new(reader, config.token.clone(), clock.clone(), 3 * config.policy.ttl_ms)
-            .with_figures(config.figures.clone());
+        let dashboard = crate::dashboard::Dashboard::new(
+            reader,
+            config.token.clone(),
+            clock.clone(),
+            3 * config.policy.ttl_ms,
+        )
+        .with_figures(config.figures.clone());
         tracing::info!(addr = %l.local_addr()?, "dashboard at /");
         println!("dashboard on http://{}", l.local_addr()?);
         let mut stop = stopping.clone();
@@ -131,21 +160,41 @@ pub async fn run(
         }));
     }
     if let Some(every) = config.slurm_poll {
-        tasks.push(tokio::spawn(crate::slurm::poll(store.clone(), clock.clone(), every, metrics.clone(), stopping.clone())));
+        tasks.push(tokio::spawn(crate::slurm::poll(
+            store.clone(),
+            clock.clone(),
+            every,
+            metrics.clone(),
+            stopping.clone(),
+        )));
     }
-    tasks.push(tokio::spawn(crate::stall::tick(coordinator.clone(), stopping.clone())));
-    tasks.push(tokio::spawn(reap(coordinator.clone(), config.reap_interval, stopping)));
+    tasks.push(tokio::spawn(crate::stall::tick(
+        coordinator.clone(),
+        stopping.clone(),
+    )));
+    tasks.push(tokio::spawn(reap(
+        coordinator.clone(),
+        config.reap_interval,
+        stopping,
+    )));
     let auth = Auth::new(config.token.as_deref());
-    let worker = WorkerServer::new(coordinator.clone()).max_decoding_message_size(MAX_MESSAGE_BYTES);
-    let admin = AdminServer::new(coordinator).max_decoding_message_size(MAX_MESSAGE_BYTES).max_encoding_message_size(1 << 30);
+    let worker =
+        WorkerServer::new(coordinator.clone()).max_decoding_message_size(MAX_MESSAGE_BYTES);
+    let admin = AdminServer::new(coordinator)
+        .max_decoding_message_size(MAX_MESSAGE_BYTES)
+        .max_encoding_message_size(1 << 30);
     let mut builder = Server::builder();
     if let Some((cert, key)) = &config.tls {
-        builder = builder.tls_config(ServerTlsConfig::new().identity(Identity::from_pem(cert, key)))?;
+        builder =
+            builder.tls_config(ServerTlsConfig::new().identity(Identity::from_pem(cert, key)))?;
     }
     let result = builder
         .add_service(InterceptedService::new(worker, auth.clone()))
         .add_service(InterceptedService::new(admin, auth))
-        .serve_with_incoming_shutdown(tonic::transport::server::TcpIncoming::from(listener).with_nodelay(Some(true)), shutdown)
+        .serve_with_incoming_shutdown(
+            tonic::transport::server::TcpIncoming::from(listener).with_nodelay(Some(true)),
+            shutdown,
+        )
         .await;
     let _ = stop_tasks.send(true);
     for t in tasks {

@@ -44,7 +44,14 @@ impl Coordinator {
     /// The time as the coordinator judges leases by it — requests, the reaper, the stall
     /// ticker: after a pause of the process, first the leases' grace ([`StallGate`]).
     pub async fn time(&self) -> crate::error::CoordResult<i64> {
-        self.stall.now(self.clock.as_ref(), &self.store, &self.policy, &self.metrics).await
+        self.stall
+            .now(
+                self.clock.as_ref(),
+                &self.store,
+                &self.policy,
+                &self.metrics,
+            )
+            .await
     }
 
     /// The time of a request.
@@ -64,10 +71,15 @@ fn invalid(msg: impl Into<String>) -> Status {
 /// Validates one result: a job output without NaN, sane provenance times.
 fn completion(r: pb::CompleteRequest) -> Result<Completion, Status> {
     if r.result_json.len() > MAX_RESULT_BYTES {
-        return Err(invalid(format!("result larger than {MAX_RESULT_BYTES} bytes")));
+        return Err(invalid(format!(
+            "result larger than {MAX_RESULT_BYTES} bytes"
+        )));
     }
-    let output: JobOutput = serde_json::from_str(&r.result_json).map_err(|e| invalid(format!("result is not a job output: {e}")))?;
-    output.validate().map_err(|e| invalid(format!("result rejected: {e}")))?;
+    let output: JobOutput = serde_json::from_str(&r.result_json)
+        .map_err(|e| invalid(format!("result is not a job output: {e}")))?;
+    output
+        .validate()
+        .map_err(|e| invalid(format!("result rejected: {e}")))?;
     let provenance: crate::records::Provenance = r.provenance.into();
     let times_ok = provenance.cpu_seconds.is_finite()
         && provenance.cpu_seconds >= 0.0
@@ -76,7 +88,13 @@ fn completion(r: pb::CompleteRequest) -> Result<Completion, Status> {
     if !times_ok {
         return Err(invalid("provenance times must be finite numbers >= 0"));
     }
-    Ok(Completion { lease_id: r.lease_id, phase: output.phase(), payload: r.result_json, blob: r.blob, provenance })
+    Ok(Completion {
+        lease_id: r.lease_id,
+        phase: output.phase(),
+        payload: r.result_json,
+        blob: r.blob,
+        provenance,
+    })
 }
 
 fn history_result(lease_id: u64, answer: &Result<bool, CoordError>) {
@@ -91,23 +109,48 @@ fn history_result(lease_id: u64, answer: &Result<bool, CoordError>) {
 
 fn item_result(lease_id: u64, r: Result<bool, Status>) -> pb::ItemResult {
     match r {
-        Ok(duplicate) => pb::ItemResult { lease_id, ok: true, duplicate, code: 0, message: String::new() },
-        Err(s) => pb::ItemResult { lease_id, ok: false, duplicate: false, code: s.code() as i32, message: s.message().into() },
+        Ok(duplicate) => pb::ItemResult {
+            lease_id,
+            ok: true,
+            duplicate,
+            code: 0,
+            message: String::new(),
+        },
+        Err(s) => pb::ItemResult {
+            lease_id,
+            ok: false,
+            duplicate: false,
+            code: s.code() as i32,
+            message: s.message().into(),
+        },
     }
 }
 
 #[tonic::async_trait]
 impl Worker for Coordinator {
-    async fn register(&self, req: Request<pb::RegisterRequest>) -> Result<Response<pb::RegisterReply>, Status> {
+    async fn register(
+        &self,
+        req: Request<pb::RegisterRequest>,
+    ) -> Result<Response<pb::RegisterReply>, Status> {
         let _timer = self.metrics.time("register");
         let r = req.into_inner();
         if r.protocol_version != PROTOCOL_VERSION {
-            return Err(CoordError::Protocol { found: r.protocol_version, expected: PROTOCOL_VERSION }.into());
+            return Err(CoordError::Protocol {
+                found: r.protocol_version,
+                expected: PROTOCOL_VERSION,
+            }
+            .into());
         }
         if r.threads == 0 || r.threads > 4096 {
-            return Err(invalid(format!("threads must be 1..4096, got {}", r.threads)));
+            return Err(invalid(format!(
+                "threads must be 1..4096, got {}",
+                r.threads
+            )));
         }
-        let id = self.store.register_worker(&convert::registration_from(r), self.now().await?).await?;
+        let id = self
+            .store
+            .register_worker(&convert::registration_from(r), self.now().await?)
+            .await?;
         Ok(Response::new(pb::RegisterReply {
             worker_id: id,
             lease_ttl_ms: self.policy.ttl_ms as u64,
@@ -115,35 +158,72 @@ impl Worker for Coordinator {
         }))
     }
 
-    async fn acquire(&self, req: Request<pb::AcquireRequest>) -> Result<Response<pb::AcquireReply>, Status> {
+    async fn acquire(
+        &self,
+        req: Request<pb::AcquireRequest>,
+    ) -> Result<Response<pb::AcquireReply>, Status> {
         let _timer = self.metrics.time("acquire");
         let r = req.into_inner();
         if r.max_leases as usize > MAX_LEASES_PER_REQUEST {
-            return Err(invalid(format!("max_leases must be at most {MAX_LEASES_PER_REQUEST}")));
+            return Err(invalid(format!(
+                "max_leases must be at most {MAX_LEASES_PER_REQUEST}"
+            )));
         }
-        let grants = self.store.acquire(r.worker_id, r.max_leases, r.remaining_seconds, &self.policy, self.now().await?).await?;
+        let grants = self
+            .store
+            .acquire(
+                r.worker_id,
+                r.max_leases,
+                r.remaining_seconds,
+                &self.policy,
+                self.now().await?,
+            )
+            .await?;
         if tracing::enabled!(target: goodbody_proto::flags::HISTORY, tracing::Level::DEBUG) {
             for g in &grants {
                 tracing::debug!(target: goodbody_proto::flags::HISTORY, lease = g.lease_id, job = g.job_id, worker = r.worker_id, resumed_from = %goodbody_common::checkpoint::digest(&g.checkpoint), "granted");
             }
         }
         Metrics::add(&self.metrics.leases_granted, grants.len() as u64);
-        let remaining_jobs = if grants.is_empty() { self.store.remaining_jobs().await? } else { u64::MAX };
-        Ok(Response::new(pb::AcquireReply { leases: grants.into_iter().map(Into::into).collect(), remaining_jobs }))
+        let remaining_jobs = if grants.is_empty() {
+            self.store.remaining_jobs().await?
+        } else {
+            u64::MAX
+        };
+        Ok(Response::new(pb::AcquireReply {
+            leases: grants.into_iter().map(Into::into).collect(),
+            remaining_jobs,
+        }))
     }
 
-    async fn heartbeat(&self, req: Request<pb::HeartbeatRequest>) -> Result<Response<pb::HeartbeatReply>, Status> {
+    async fn heartbeat(
+        &self,
+        req: Request<pb::HeartbeatRequest>,
+    ) -> Result<Response<pb::HeartbeatReply>, Status> {
         let _timer = self.metrics.time("heartbeat");
         let r = req.into_inner();
         if r.lease_ids.len() > MAX_LEASES_PER_REQUEST {
-            return Err(invalid(format!("at most {MAX_LEASES_PER_REQUEST} leases per heartbeat")));
+            return Err(invalid(format!(
+                "at most {MAX_LEASES_PER_REQUEST} leases per heartbeat"
+            )));
         }
-        let checks = self.store.heartbeat(r.worker_id, &r.lease_ids, &self.policy, self.now().await?).await?;
-        Metrics::add(&self.metrics.fenced, checks.iter().filter(|c| !c.valid).count() as u64);
-        Ok(Response::new(pb::HeartbeatReply { leases: checks.into_iter().map(convert::lease_check_to).collect() }))
+        let checks = self
+            .store
+            .heartbeat(r.worker_id, &r.lease_ids, &self.policy, self.now().await?)
+            .await?;
+        Metrics::add(
+            &self.metrics.fenced,
+            checks.iter().filter(|c| !c.valid).count() as u64,
+        );
+        Ok(Response::new(pb::HeartbeatReply {
+            leases: checks.into_iter().map(convert::lease_check_to).collect(),
+        }))
     }
 
-    async fn put_checkpoint(&self, req: Request<pb::PutCheckpointRequest>) -> Result<Response<pb::Ack>, Status> {
+    async fn put_checkpoint(
+        &self,
+        req: Request<pb::PutCheckpointRequest>,
+    ) -> Result<Response<pb::Ack>, Status> {
         let _timer = self.metrics.time("put_checkpoint");
         let r = req.into_inner();
         if r.data.is_empty() {
@@ -152,18 +232,33 @@ impl Worker for Coordinator {
         if !(r.cpu_seconds.is_finite() && r.cpu_seconds >= 0.0) {
             return Err(invalid("cpu_seconds must be a finite number >= 0"));
         }
-        self.store.put_checkpoint(r.worker_id, r.lease_id, r.version, &r.data, r.cpu_seconds, self.now().await?).await?;
+        self.store
+            .put_checkpoint(
+                r.worker_id,
+                r.lease_id,
+                r.version,
+                &r.data,
+                r.cpu_seconds,
+                self.now().await?,
+            )
+            .await?;
         tracing::debug!(target: goodbody_proto::flags::HISTORY, lease = r.lease_id, hash = %goodbody_common::checkpoint::digest(&r.data), "checkpoint");
         Ok(Response::new(pb::Ack { duplicate: false }))
     }
 
-    async fn complete(&self, req: Request<pb::CompleteRequest>) -> Result<Response<pb::Ack>, Status> {
+    async fn complete(
+        &self,
+        req: Request<pb::CompleteRequest>,
+    ) -> Result<Response<pb::Ack>, Status> {
         let _timer = self.metrics.time("complete");
         let r = req.into_inner();
         let worker_id = r.worker_id;
         let c = completion(r)?;
         let lease_id = c.lease_id;
-        let mut answers = self.store.complete_many(worker_id, vec![c], self.now().await?).await?;
+        let mut answers = self
+            .store
+            .complete_many(worker_id, vec![c], self.now().await?)
+            .await?;
         if let Some(a) = answers.first() {
             history_result(lease_id, a);
         }
@@ -174,17 +269,24 @@ impl Worker for Coordinator {
         Ok(Response::new(pb::Ack { duplicate }))
     }
 
-    async fn complete_many(&self, req: Request<pb::CompleteManyRequest>) -> Result<Response<pb::CompleteManyReply>, Status> {
+    async fn complete_many(
+        &self,
+        req: Request<pb::CompleteManyRequest>,
+    ) -> Result<Response<pb::CompleteManyReply>, Status> {
         let _timer = self.metrics.time("complete_many");
         let items = req.into_inner().items;
         if items.len() > MAX_LEASES_PER_REQUEST {
-            return Err(invalid(format!("at most {MAX_LEASES_PER_REQUEST} results per request")));
+            return Err(invalid(format!(
+                "at most {MAX_LEASES_PER_REQUEST} results per request"
+            )));
         }
         let Some(worker_id) = items.first().map(|i| i.worker_id) else {
             return Ok(Response::new(pb::CompleteManyReply { items: vec![] }));
         };
         if items.iter().any(|i| i.worker_id != worker_id) {
-            return Err(invalid("every result of one request must come from the same worker"));
+            return Err(invalid(
+                "every result of one request must come from the same worker",
+            ));
         }
         // Malformed items are answered on their own; the valid ones are committed together.
         let mut answers: Vec<Option<pb::ItemResult>> = Vec::with_capacity(items.len());
@@ -200,11 +302,20 @@ impl Worker for Coordinator {
             }
         }
         let leases: Vec<u64> = valid.iter().map(|c| c.lease_id).collect();
-        let stored = self.store.complete_many(worker_id, valid, self.now().await?).await?;
+        let stored = self
+            .store
+            .complete_many(worker_id, valid, self.now().await?)
+            .await?;
         for (lease_id, a) in leases.iter().zip(&stored) {
             history_result(*lease_id, a);
         }
-        Metrics::add(&self.metrics.fenced, stored.iter().filter(|r| matches!(r, Err(CoordError::Fenced { .. }))).count() as u64);
+        Metrics::add(
+            &self.metrics.fenced,
+            stored
+                .iter()
+                .filter(|r| matches!(r, Err(CoordError::Fenced { .. })))
+                .count() as u64,
+        );
         let mut stored = leases.into_iter().zip(stored);
         let items = answers
             .into_iter()
@@ -224,9 +335,15 @@ impl Worker for Coordinator {
         let reason = match convert::reason_from(r.reason)? {
             None | Some(Reason::AppError) => Reason::AppError,
             Some(Reason::Panic) => Reason::Panic,
-            Some(other) => return Err(invalid(format!("a job fails with app_error or panic, not {other}"))),
+            Some(other) => {
+                return Err(invalid(format!(
+                    "a job fails with app_error or panic, not {other}"
+                )))
+            }
         };
-        self.store.fail(r.worker_id, r.lease_id, reason, &r.error, self.now().await?).await?;
+        self.store
+            .fail(r.worker_id, r.lease_id, reason, &r.error, self.now().await?)
+            .await?;
         Ok(Response::new(pb::Ack { duplicate: false }))
     }
 
@@ -234,65 +351,116 @@ impl Worker for Coordinator {
         let _timer = self.metrics.time("release");
         let r = req.into_inner();
         if r.lease_ids.len() > MAX_LEASES_PER_REQUEST {
-            return Err(invalid(format!("at most {MAX_LEASES_PER_REQUEST} leases per release")));
+            return Err(invalid(format!(
+                "at most {MAX_LEASES_PER_REQUEST} leases per release"
+            )));
         }
         // A drain on SIGTERM is a preemption; the worker's own --max-runtime is its time limit.
         let reason = match pb::ReleaseReason::try_from(r.reason) {
             Ok(pb::ReleaseReason::Preempted) => Reason::Preempted,
             Ok(pb::ReleaseReason::Shutdown) => Reason::Timeout,
-            _ => return Err(invalid(format!("a release names its reason, preempted or shutdown (got number {})", r.reason))),
+            _ => {
+                return Err(invalid(format!(
+                    "a release names its reason, preempted or shutdown (got number {})",
+                    r.reason
+                )))
+            }
         };
-        self.store.release(r.worker_id, &r.lease_ids, reason, self.now().await?).await?;
+        self.store
+            .release(r.worker_id, &r.lease_ids, reason, self.now().await?)
+            .await?;
         Ok(Response::new(pb::Ack { duplicate: false }))
     }
 }
 
 #[tonic::async_trait]
 impl Admin for Coordinator {
-    async fn submit(&self, req: Request<pb::SubmitRequest>) -> Result<Response<pb::SubmitReply>, Status> {
+    async fn submit(
+        &self,
+        req: Request<pb::SubmitRequest>,
+    ) -> Result<Response<pb::SubmitReply>, Status> {
         let _timer = self.metrics.time("submit");
         let r = req.into_inner();
         if r.campaign_toml.len() > MAX_CAMPAIGN_BYTES {
-            return Err(invalid(format!("campaign file larger than {MAX_CAMPAIGN_BYTES} bytes")));
+            return Err(invalid(format!(
+                "campaign file larger than {MAX_CAMPAIGN_BYTES} bytes"
+            )));
         }
-        let source = if r.source.is_empty() { "campaign".to_string() } else { r.source };
-        let campaign = goodbody_common::campaign::parse(&r.campaign_toml, &source).map_err(|e| invalid(e.to_string()))?;
-        let summary = self.store.submit(&campaign, &r.campaign_toml, self.now().await?).await?;
+        let source = if r.source.is_empty() {
+            "campaign".to_string()
+        } else {
+            r.source
+        };
+        let campaign = goodbody_common::campaign::parse(&r.campaign_toml, &source)
+            .map_err(|e| invalid(e.to_string()))?;
+        let summary = self
+            .store
+            .submit(&campaign, &r.campaign_toml, self.now().await?)
+            .await?;
         Ok(Response::new(convert::submit_to(&summary)))
     }
 
-    async fn status(&self, req: Request<pb::StatusRequest>) -> Result<Response<pb::StatusReply>, Status> {
+    async fn status(
+        &self,
+        req: Request<pb::StatusRequest>,
+    ) -> Result<Response<pb::StatusReply>, Status> {
         let _timer = self.metrics.time("status");
         let by = convert::group_by_from(req.into_inner().by)?;
-        let s = self.store.status(by, self.alive_window(), self.now().await?).await?;
+        let s = self
+            .store
+            .status(by, self.alive_window(), self.now().await?)
+            .await?;
         Ok(Response::new(convert::status_to(&s)))
     }
 
-    async fn resubmit(&self, req: Request<pb::ResubmitRequest>) -> Result<Response<pb::ResubmitReply>, Status> {
+    async fn resubmit(
+        &self,
+        req: Request<pb::ResubmitRequest>,
+    ) -> Result<Response<pb::ResubmitReply>, Status> {
         let _timer = self.metrics.time("resubmit");
         let r = req.into_inner();
         let sel = convert::selector_from(r.failed, r.job_ids, r.phase, r.reason)?;
-        let ids = self.store.resubmit(&sel, r.dry_run, self.now().await?).await?;
+        let ids = self
+            .store
+            .resubmit(&sel, r.dry_run, self.now().await?)
+            .await?;
         Ok(Response::new(pb::ResubmitReply { job_ids: ids }))
     }
 
-    async fn export(&self, req: Request<pb::ExportRequest>) -> Result<Response<pb::ExportReply>, Status> {
+    async fn export(
+        &self,
+        req: Request<pb::ExportRequest>,
+    ) -> Result<Response<pb::ExportReply>, Status> {
         let _timer = self.metrics.time("export");
         let phase = convert::phase_from(req.into_inner().phase)?;
         let rows = self.store.export(phase).await?;
-        Ok(Response::new(pb::ExportReply { rows: rows.into_iter().map(convert::result_to).collect() }))
+        Ok(Response::new(pb::ExportReply {
+            rows: rows.into_iter().map(convert::result_to).collect(),
+        }))
     }
 
-    async fn workers(&self, _req: Request<pb::WorkersRequest>) -> Result<Response<pb::WorkersReply>, Status> {
+    async fn workers(
+        &self,
+        _req: Request<pb::WorkersRequest>,
+    ) -> Result<Response<pb::WorkersReply>, Status> {
         let _timer = self.metrics.time("workers");
-        let w = self.store.workers(self.alive_window(), self.now().await?).await?;
-        Ok(Response::new(pb::WorkersReply { workers: w.into_iter().map(convert::worker_to).collect() }))
+        let w = self
+            .store
+            .workers(self.alive_window(), self.now().await?)
+            .await?;
+        Ok(Response::new(pb::WorkersReply {
+            workers: w.into_iter().map(convert::worker_to).collect(),
+        }))
     }
 
-    async fn cancel(&self, req: Request<pb::CancelRequest>) -> Result<Response<pb::CancelReply>, Status> {
+    async fn cancel(
+        &self,
+        req: Request<pb::CancelRequest>,
+    ) -> Result<Response<pb::CancelReply>, Status> {
         let _timer = self.metrics.time("cancel");
         let r = req.into_inner();
-        let sel = convert::selector_from(false, r.job_ids, r.phase, pb::Reason::Unspecified as i32)?;
+        let sel =
+            convert::selector_from(false, r.job_ids, r.phase, pb::Reason::Unspecified as i32)?;
         if sel == Selector::Failed {
             return Err(invalid("cancel takes job ids or a phase"));
         }
@@ -300,42 +468,77 @@ impl Admin for Coordinator {
         Ok(Response::new(pb::CancelReply { job_ids: ids }))
     }
 
-    async fn job_history(&self, req: Request<pb::JobHistoryRequest>) -> Result<Response<pb::JobHistoryReply>, Status> {
+    async fn job_history(
+        &self,
+        req: Request<pb::JobHistoryRequest>,
+    ) -> Result<Response<pb::JobHistoryReply>, Status> {
         let _timer = self.metrics.time("job_history");
         let h = self.store.job_history(req.into_inner().job_id).await?;
         Ok(Response::new(convert::history_to(h)))
     }
 
-    async fn allocator_claim(&self, req: Request<pb::AllocatorClaimRequest>) -> Result<Response<pb::AllocatorClaimReply>, Status> {
+    async fn allocator_claim(
+        &self,
+        req: Request<pb::AllocatorClaimRequest>,
+    ) -> Result<Response<pb::AllocatorClaimReply>, Status> {
         let _timer = self.metrics.time("allocator_claim");
         let r = req.into_inner();
         if r.holder.is_empty() || r.holder.len() > 256 {
-            return Err(invalid("an allocator names itself (holder, 1 to 256 bytes)"));
+            return Err(invalid(
+                "an allocator names itself (holder, 1 to 256 bytes)",
+            ));
         }
-        let stale_ms = i64::try_from(r.stale_ms).ok().filter(|s| (1_000..=86_400_000).contains(s));
-        let stale_ms = stale_ms.ok_or_else(|| invalid(format!("stale_ms must be 1,000..86,400,000, got {}", r.stale_ms)))?;
-        let epoch = self.store.claim_allocator(&r.holder, stale_ms, r.take_over, self.now().await?).await?;
+        let stale_ms = i64::try_from(r.stale_ms)
+            .ok()
+            .filter(|s| (1_000..=86_400_000).contains(s));
+        let stale_ms = stale_ms.ok_or_else(|| {
+            invalid(format!(
+                "stale_ms must be 1,000..86,400,000, got {}",
+                r.stale_ms
+            ))
+        })?;
+        let epoch = self
+            .store
+            .claim_allocator(&r.holder, stale_ms, r.take_over, self.now().await?)
+            .await?;
         Ok(Response::new(pb::AllocatorClaimReply { epoch }))
     }
 
-    async fn allocator_view(&self, req: Request<pb::AllocatorViewRequest>) -> Result<Response<pb::AllocatorViewReply>, Status> {
+    async fn allocator_view(
+        &self,
+        req: Request<pb::AllocatorViewRequest>,
+    ) -> Result<Response<pb::AllocatorViewReply>, Status> {
         let _timer = self.metrics.time("allocator_view");
-        let v = self.store.allocator_view(req.into_inner().epoch, self.now().await?).await?;
+        let v = self
+            .store
+            .allocator_view(req.into_inner().epoch, self.now().await?)
+            .await?;
         Ok(Response::new(convert::allocator_view_to(v)))
     }
 
-    async fn allocation_put(&self, req: Request<pb::AllocationPutRequest>) -> Result<Response<pb::Allocation>, Status> {
+    async fn allocation_put(
+        &self,
+        req: Request<pb::AllocationPutRequest>,
+    ) -> Result<Response<pb::Allocation>, Status> {
         let _timer = self.metrics.time("allocation_put");
         let r = req.into_inner();
         let a = convert::allocation_from(r.allocation.ok_or_else(|| invalid("no allocation"))?)?;
         if a.slurm_job_id.len() > 64 || a.message.len() > 4096 {
-            return Err(invalid("an allocation's SLURM job id is at most 64 bytes and its message at most 4096"));
+            return Err(invalid(
+                "an allocation's SLURM job id is at most 64 bytes and its message at most 4096",
+            ));
         }
-        let stored = self.store.put_allocation(r.epoch, &a, self.now().await?).await?;
+        let stored = self
+            .store
+            .put_allocation(r.epoch, &a, self.now().await?)
+            .await?;
         Ok(Response::new(convert::allocation_to(stored)))
     }
 
-    async fn allocator_release(&self, req: Request<pb::AllocatorReleaseRequest>) -> Result<Response<pb::Ack>, Status> {
+    async fn allocator_release(
+        &self,
+        req: Request<pb::AllocatorReleaseRequest>,
+    ) -> Result<Response<pb::Ack>, Status> {
         let _timer = self.metrics.time("allocator_release");
         self.store.release_allocator(req.into_inner().epoch).await?;
         Ok(Response::new(pb::Ack { duplicate: false }))

@@ -85,19 +85,30 @@ pub async fn call(program: &str, args: &[&str]) -> Result<String, String> {
         .spawn()
         .map_err(|e| format!("{program}: {e}"))?;
     match tokio::time::timeout(CALL_TIMEOUT, child.wait_with_output()).await {
-        Ok(Ok(out)) if out.status.success() => Ok(String::from_utf8_lossy(&out.stdout).into_owned()),
+        Ok(Ok(out)) if out.status.success() => {
+            Ok(String::from_utf8_lossy(&out.stdout).into_owned())
+        }
         Ok(Ok(out)) => {
             let stderr = String::from_utf8_lossy(&out.stderr).trim().to_string();
             tracing::debug!(program, %stderr, "SLURM command failed");
             Err(format!("{program} exited with {}: {stderr}", out.status))
         }
         Ok(Err(e)) => Err(format!("{program}: {e}")),
-        Err(_) => Err(format!("{program} ran past {} s and was killed", CALL_TIMEOUT.as_secs())),
+        Err(_) => Err(format!(
+            "{program} ran past {} s and was killed",
+            CALL_TIMEOUT.as_secs()
+        )),
     }
 }
 
 /// Asks SLURM about the lost attempts every `interval` until told to stop.
-pub async fn poll(store: Store, clock: Arc<dyn Clock>, interval: Duration, metrics: Arc<Metrics>, mut stop: watch::Receiver<bool>) {
+pub async fn poll(
+    store: Store,
+    clock: Arc<dyn Clock>,
+    interval: Duration,
+    metrics: Arc<Metrics>,
+    mut stop: watch::Receiver<bool>,
+) {
     let calls = &metrics.slurm_calls;
     let mut backend = Backend::Sacct;
     let mut tick = tokio::time::interval(interval);
@@ -122,7 +133,12 @@ pub async fn poll(store: Store, clock: Arc<dyn Clock>, interval: Duration, metri
             Backend::Sacct => {
                 calls.sacct.fetch_add(1, Ordering::Relaxed);
                 let list = ids.join(",");
-                match call("sacct", &["-n", "-P", "-X", "--format=JobIDRaw,State", "-j", &list]).await {
+                match call(
+                    "sacct",
+                    &["-n", "-P", "-X", "--format=JobIDRaw,State", "-j", &list],
+                )
+                .await
+                {
                     Ok(out) => parse_sacct(&out),
                     Err(_) => {
                         tracing::info!("SLURM poller: sacct unavailable (no accounting?); asking scontrol from now on");
@@ -147,7 +163,10 @@ pub async fn poll(store: Store, clock: Arc<dyn Clock>, interval: Duration, metri
         for (lease, job) in &lost {
             match states.get(job) {
                 // Still running (a hung worker) or waiting: ask again later.
-                Some(s) if s.starts_with("RUNNING") || s.starts_with("PENDING") || s.starts_with("COMPLETING") => {}
+                Some(s)
+                    if s.starts_with("RUNNING")
+                        || s.starts_with("PENDING")
+                        || s.starts_with("COMPLETING") => {}
                 Some(s) => {
                     if let Some(reason) = Reason::from_slurm_state(s) {
                         if let Err(e) = store.refine_lost(*lease, reason, now).await {
@@ -177,14 +196,23 @@ mod tests {
         let sacct = "1203|OUT_OF_MEMORY\n1204|CANCELLED by 0\n1205|COMPLETED\n\n";
         let s = parse_sacct(sacct);
         assert_eq!(s.get("1203").map(String::as_str), Some("OUT_OF_MEMORY"));
-        assert_eq!(s.get("1204").and_then(|v| Reason::from_slurm_state(v)), Some(Reason::Preempted));
+        assert_eq!(
+            s.get("1204").and_then(|v| Reason::from_slurm_state(v)),
+            Some(Reason::Preempted)
+        );
         assert_eq!(s.len(), 3);
         let scontrol = "JobId=17 ArrayJobId=16 ArrayTaskId=1 JobName=w UserId=root(0) JobState=OUT_OF_MEMORY Reason=OutOfMemory ExitCode=0:125\n\
                         JobId=18 JobName=w JobState=TIMEOUT Reason=TimeLimit\n\
                         garbage line without fields\n";
         let s = parse_scontrol(scontrol);
-        assert_eq!(s.get("17").and_then(|v| Reason::from_slurm_state(v)), Some(Reason::Oom));
-        assert_eq!(s.get("18").and_then(|v| Reason::from_slurm_state(v)), Some(Reason::Timeout));
+        assert_eq!(
+            s.get("17").and_then(|v| Reason::from_slurm_state(v)),
+            Some(Reason::Oom)
+        );
+        assert_eq!(
+            s.get("18").and_then(|v| Reason::from_slurm_state(v)),
+            Some(Reason::Timeout)
+        );
         assert_eq!(s.len(), 2);
     }
 }

@@ -35,11 +35,20 @@ pub struct StallGate {
 impl StallGate {
     /// A gate for leases of `policy` (threshold: half the TTL, between 0.5 s and 3 s).
     pub fn new(policy: &LeasePolicy) -> Self {
-        Self { last: Mutex::new(i64::MIN), threshold_ms: (policy.ttl_ms / 2).clamp(500, 3_000) }
+        Self {
+            last: Mutex::new(i64::MIN),
+            threshold_ms: (policy.ttl_ms / 2).clamp(500, 3_000),
+        }
     }
 
     /// The current time; after a pause, first the grace for every live lease.
-    pub async fn now(&self, clock: &dyn Clock, store: &Store, policy: &LeasePolicy, metrics: &Metrics) -> CoordResult<i64> {
+    pub async fn now(
+        &self,
+        clock: &dyn Clock,
+        store: &Store,
+        policy: &LeasePolicy,
+        metrics: &Metrics,
+    ) -> CoordResult<i64> {
         let mut last = self.last.lock().await;
         let now = clock.now_ms();
         if *last != i64::MIN && now - *last > self.threshold_ms {

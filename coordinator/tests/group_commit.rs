@@ -15,15 +15,25 @@ use goodbody_test_support::{noop_campaign, Scratch};
 
 fn result(lease_id: u64) -> Completion {
     let payload = serde_json::to_string(&goodbody_common::job::JobOutput::Noop).unwrap();
-    Completion { lease_id, phase: Phase::Noop, payload, blob: Vec::new(), provenance: Provenance::default() }
+    Completion {
+        lease_id,
+        phase: Phase::Noop,
+        payload,
+        blob: Vec::new(),
+        provenance: Provenance::default(),
+    }
 }
 
 #[test]
 fn concurrent_workers_get_disjoint_leases_and_every_job_is_done_once() {
-    let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().unwrap();
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .unwrap();
     rt.block_on(async {
         let scratch = Scratch::new("group-concurrent");
-    let path = scratch.path("c.db");
+        let path = scratch.path("c.db");
         let store = Store::open(&path).await.unwrap();
         store.submit(&noop_campaign("g", 600), "", 0).await.unwrap();
         let mut tasks = Vec::new();
@@ -31,19 +41,40 @@ fn concurrent_workers_get_disjoint_leases_and_every_job_is_done_once() {
             let store = store.clone();
             tasks.push(tokio::spawn(async move {
                 let policy = LeasePolicy::default();
-                let id = store.register_worker(&WorkerRegistration { threads: 1, ..Default::default() }, 0).await.unwrap();
+                let id = store
+                    .register_worker(
+                        &WorkerRegistration {
+                            threads: 1,
+                            ..Default::default()
+                        },
+                        0,
+                    )
+                    .await
+                    .unwrap();
                 let (mut leases, mut jobs) = (Vec::new(), Vec::new());
                 loop {
-                    let grants = store.acquire(id, 1 + (w % 7) as u32, 0, &policy, 1_000).await.unwrap();
+                    let grants = store
+                        .acquire(id, 1 + (w % 7) as u32, 0, &policy, 1_000)
+                        .await
+                        .unwrap();
                     if grants.is_empty() {
                         return (id, leases, jobs);
                     }
-                    let mut items: Vec<Completion> = grants.iter().map(|g| result(g.lease_id)).collect();
+                    let mut items: Vec<Completion> =
+                        grants.iter().map(|g| result(g.lease_id)).collect();
                     // The first result twice in one request: the repeat is a harmless duplicate.
                     items.push(result(grants[0].lease_id));
                     let answers = store.complete_many(id, items, 2_000).await.unwrap();
-                    assert!(answers[..grants.len()].iter().all(|a| matches!(a, Ok(false))), "{answers:?}");
-                    assert!(matches!(answers[grants.len()], Ok(true)), "repeat within a request");
+                    assert!(
+                        answers[..grants.len()]
+                            .iter()
+                            .all(|a| matches!(a, Ok(false))),
+                        "{answers:?}"
+                    );
+                    assert!(
+                        matches!(answers[grants.len()], Ok(true)),
+                        "repeat within a request"
+                    );
                     leases.extend(grants.iter().map(|g| g.lease_id));
                     jobs.extend(grants.iter().map(|g| g.job_id));
                 }
@@ -66,19 +97,44 @@ fn concurrent_workers_get_disjoint_leases_and_every_job_is_done_once() {
         // duplicate, from whichever worker, and changes nothing.
         let (a, a_leases) = &workers[0];
         let (b, _) = &workers[1];
-        let unknown = store.complete_many(*b, vec![result(1_000_000)], 3_000).await.unwrap();
-        assert!(matches!(unknown[0], Err(CoordError::Fenced { .. })), "{unknown:?}");
+        let unknown = store
+            .complete_many(*b, vec![result(1_000_000)], 3_000)
+            .await
+            .unwrap();
+        assert!(
+            matches!(unknown[0], Err(CoordError::Fenced { .. })),
+            "{unknown:?}"
+        );
         for w in [a, b] {
-            let again = store.complete_many(*w, vec![result(a_leases[0])], 3_000).await.unwrap();
+            let again = store
+                .complete_many(*w, vec![result(a_leases[0])], 3_000)
+                .await
+                .unwrap();
             assert!(matches!(again[0], Ok(true)), "{again:?}");
         }
-        let by_a = store.export(None).await.unwrap().into_iter().filter(|r| r.worker_id == *a).count();
-        assert_eq!(by_a, a_leases.len(), "results stay with the worker that computed them");
+        let by_a = store
+            .export(None)
+            .await
+            .unwrap()
+            .into_iter()
+            .filter(|r| r.worker_id == *a)
+            .count();
+        assert_eq!(
+            by_a,
+            a_leases.len(),
+            "results stay with the worker that computed them"
+        );
         let status = store.status(GroupBy::Phase, 60_000, 3_000).await.unwrap();
-        assert_eq!((status.jobs.done, status.jobs.pending, status.jobs.leased), (600, 0, 0));
+        assert_eq!(
+            (status.jobs.done, status.jobs.pending, status.jobs.leased),
+            (600, 0, 0)
+        );
         assert_eq!(store.export(None).await.unwrap().len(), 600);
         let stats = store.group_stats();
-        assert!(stats.requests > stats.groups, "24 concurrent workers shared transactions: {stats:?}");
+        assert!(
+            stats.requests > stats.groups,
+            "24 concurrent workers shared transactions: {stats:?}"
+        );
         assert_eq!(stats.retried_alone, 0);
         assert_eq!(store.integrity_check().await.unwrap(), "ok");
         store.close().await;
@@ -89,7 +145,10 @@ fn concurrent_workers_get_disjoint_leases_and_every_job_is_done_once() {
 fn a_request_that_breaks_its_group_fails_alone() {
     // A current-thread runtime: the three completions below are queued before the writer
     // runs, so they share one transaction.
-    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
     rt.block_on(async {
         let scratch = Scratch::new("group-alone");
     let path = scratch.path("c.db");

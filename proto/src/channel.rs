@@ -21,9 +21,9 @@ impl BearerToken {
     pub fn new(token: Option<&str>) -> anyhow::Result<Self> {
         match token {
             None => Ok(Self(None)),
-            Some(t) => Ok(Self(Some(
-                format!("Bearer {t}").parse().map_err(|_| anyhow::anyhow!("the token contains characters not allowed in a header"))?,
-            ))),
+            Some(t) => Ok(Self(Some(format!("Bearer {t}").parse().map_err(|_| {
+                anyhow::anyhow!("the token contains characters not allowed in a header")
+            })?))),
         }
     }
 }

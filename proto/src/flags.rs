@@ -31,7 +31,11 @@ pub struct ConnArgs {
 impl ConnArgs {
     /// The coordinator's URL: `--coordinator`, else `GOODBODY_COORDINATOR`.
     pub fn url(&self) -> Option<String> {
-        self.coordinator.clone().or_else(|| std::env::var("GOODBODY_COORDINATOR").ok().filter(|u| !u.is_empty()))
+        self.coordinator.clone().or_else(|| {
+            std::env::var("GOODBODY_COORDINATOR")
+                .ok()
+                .filter(|u| !u.is_empty())
+        })
     }
 
     /// The token, from `--token-file` or the environment ([`read_token`]).
@@ -57,16 +61,24 @@ impl ConnArgs {
 /// Parses `90`, `90s`, `500ms`, `45m`, `12h`, `1d`.
 pub fn parse_duration(s: &str) -> Result<Duration, String> {
     let s = s.trim();
-    let split = s.find(|c: char| !c.is_ascii_digit() && c != '.').unwrap_or(s.len());
+    let split = s
+        .find(|c: char| !c.is_ascii_digit() && c != '.')
+        .unwrap_or(s.len());
     let (num, unit) = s.split_at(split);
-    let v: f64 = num.parse().map_err(|_| format!("'{s}' is not a duration (e.g. 90s, 45m, 12h)"))?;
+    let v: f64 = num
+        .parse()
+        .map_err(|_| format!("'{s}' is not a duration (e.g. 90s, 45m, 12h)"))?;
     let secs = match unit {
         "" | "s" => v,
         "ms" => v / 1000.0,
         "m" => v * 60.0,
         "h" => v * 3600.0,
         "d" => v * 86400.0,
-        _ => return Err(format!("unknown duration unit '{unit}' in '{s}' (use ms, s, m, h or d)")),
+        _ => {
+            return Err(format!(
+                "unknown duration unit '{unit}' in '{s}' (use ms, s, m, h or d)"
+            ))
+        }
     };
     if !(secs.is_finite() && secs > 0.0 && secs < 1e9) {
         return Err(format!("'{s}' must be a positive duration"));
@@ -78,10 +90,15 @@ pub fn parse_duration(s: &str) -> Result<Duration, String> {
 /// else `GOODBODY_TOKEN`; `None` when none is set.
 pub fn read_token(token_file: Option<&Path>) -> anyhow::Result<Option<String>> {
     let from_file = |path: &Path, what: &str| -> anyhow::Result<Option<String>> {
-        let t = std::fs::read_to_string(path).map_err(|e| anyhow::anyhow!("{what} {}: {e}", path.display()))?;
+        let t = std::fs::read_to_string(path)
+            .map_err(|e| anyhow::anyhow!("{what} {}: {e}", path.display()))?;
         let t = t.trim().to_string();
         anyhow::ensure!(!t.is_empty(), "{what} {} is empty", path.display());
-        anyhow::ensure!(t.chars().all(|c| c.is_ascii_graphic()), "{what} {}: the token must be printable ASCII without spaces", path.display());
+        anyhow::ensure!(
+            t.chars().all(|c| c.is_ascii_graphic()),
+            "{what} {}: the token must be printable ASCII without spaces",
+            path.display()
+        );
         Ok(Some(t))
     };
     if let Some(path) = token_file {
@@ -92,7 +109,9 @@ pub fn read_token(token_file: Option<&Path>) -> anyhow::Result<Option<String>> {
             return from_file(Path::new(&path), "GOODBODY_TOKEN_FILE");
         }
     }
-    Ok(std::env::var("GOODBODY_TOKEN").ok().filter(|t| !t.is_empty()))
+    Ok(std::env::var("GOODBODY_TOKEN")
+        .ok()
+        .filter(|t| !t.is_empty()))
 }
 
 /// The log target of the fault tests' history, on both ends of a connection (debug
@@ -108,9 +127,13 @@ pub const HISTORY: &str = "goodbody::history";
 /// (<https://no-color.org>): logs redirected to files (SLURM's `%A_%a.out`) stay plain text.
 pub fn init_logging(default_level: &str) {
     use std::io::IsTerminal;
-    let colour = std::io::stderr().is_terminal() && wants_colour(std::env::var_os("NO_COLOR").as_deref());
+    let colour =
+        std::io::stderr().is_terminal() && wants_colour(std::env::var_os("NO_COLOR").as_deref());
     tracing_subscriber::fmt()
-        .with_env_filter(tracing_subscriber::EnvFilter::try_from_env("GOODBODY_LOG").unwrap_or_else(|_| default_level.into()))
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_env("GOODBODY_LOG")
+                .unwrap_or_else(|_| default_level.into()),
+        )
         .with_ansi(colour)
         .with_writer(std::io::stderr)
         .init();
@@ -120,7 +143,10 @@ pub fn init_logging(default_level: &str) {
 /// preemption, `scancel`, Ctrl-C). Logs which arrived.
 pub async fn stop_signal() {
     use tokio::signal::unix::{signal, SignalKind};
-    match (signal(SignalKind::terminate()), signal(SignalKind::interrupt())) {
+    match (
+        signal(SignalKind::terminate()),
+        signal(SignalKind::interrupt()),
+    ) {
         (Ok(mut term), Ok(mut int)) => tokio::select! {
             _ = term.recv() => tracing::info!("SIGTERM"),
             _ = int.recv() => tracing::info!("SIGINT"),

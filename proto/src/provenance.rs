@@ -49,7 +49,12 @@ pub struct Provenance {
 impl From<Option<pb::Slurm>> for SlurmIds {
     fn from(s: Option<pb::Slurm>) -> Self {
         let s = s.unwrap_or_default();
-        Self { job_id: s.job_id, array_job_id: s.array_job_id, array_task_id: s.array_task_id, restart_count: s.restart_count }
+        Self {
+            job_id: s.job_id,
+            array_job_id: s.array_job_id,
+            array_task_id: s.array_task_id,
+            restart_count: s.restart_count,
+        }
     }
 }
 
@@ -67,7 +72,13 @@ impl From<&SlurmIds> for pb::Slurm {
 impl From<Option<pb::Provenance>> for Provenance {
     fn from(p: Option<pb::Provenance>) -> Self {
         let p = p.unwrap_or_default();
-        Self { host: p.host, slurm: p.slurm.into(), cpu_seconds: p.cpu_seconds, wall_seconds: p.wall_seconds, build: p.build }
+        Self {
+            host: p.host,
+            slurm: p.slurm.into(),
+            cpu_seconds: p.cpu_seconds,
+            wall_seconds: p.wall_seconds,
+            build: p.build,
+        }
     }
 }
 

@@ -7,7 +7,10 @@ use std::process::Output;
 
 /// A current-thread runtime with time and I/O, for one test.
 pub fn rt() -> tokio::runtime::Runtime {
-    tokio::runtime::Builder::new_current_thread().enable_all().build().expect("test runtime")
+    tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .expect("test runtime")
 }
 
 /// A fresh scratch folder, removed on drop.
@@ -16,8 +19,12 @@ pub struct Scratch(pub PathBuf);
 impl Scratch {
     /// A new folder named after the test.
     pub fn new(name: &str) -> Self {
-        let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos()).unwrap_or(0);
-        let p = std::env::temp_dir().join(format!("goodbody-{name}-{}-{nanos}", std::process::id()));
+        let nanos = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.as_nanos())
+            .unwrap_or(0);
+        let p =
+            std::env::temp_dir().join(format!("goodbody-{name}-{}-{nanos}", std::process::id()));
         std::fs::create_dir_all(&p).expect("create scratch folder");
         Self(p)
     }
@@ -43,7 +50,11 @@ impl Drop for Scratch {
 
 /// A campaign of `count` noop jobs of one millisecond each.
 pub fn noop_campaign(name: &str, count: u32) -> goodbody_common::campaign::Campaign {
-    goodbody_common::campaign::parse(&format!("name = \"{name}\"\n[noop]\ncount = {count}\nmillis = 1\n"), "test").expect("noop campaign")
+    goodbody_common::campaign::parse(
+        &format!("name = \"{name}\"\n[noop]\ncount = {count}\nmillis = 1\n"),
+        "test",
+    )
+    .expect("noop campaign")
 }
 
 /// The result document of a noop job.
@@ -54,11 +65,18 @@ pub fn noop_output() -> String {
 /// Runs `program` with `args` to completion, capturing its output (for a crate's own
 /// binaries: `run(env!("CARGO_BIN_EXE_name"), ..)`, which cargo builds before the tests).
 pub fn run(program: &str, args: &[&str]) -> Output {
-    std::process::Command::new(program).args(args).output().unwrap_or_else(|e| panic!("cannot run {program}: {e}"))
+    std::process::Command::new(program)
+        .args(args)
+        .output()
+        .unwrap_or_else(|e| panic!("cannot run {program}: {e}"))
 }
 
 /// The JSON a command printed on standard output, asserting that it succeeded.
 pub fn json(out: &Output) -> serde_json::Value {
-    assert!(out.status.success(), "stderr: {}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "stderr: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     serde_json::from_slice(&out.stdout).expect("valid JSON on stdout")
 }

@@ -73,20 +73,34 @@ pub struct Lifecycle {
 impl Lifecycle {
     /// A job started under `lease_id`.
     pub fn started(&mut self, lease_id: u64, control: Arc<Control>) {
-        self.running.insert(lease_id, Running { control, revoked: false });
+        self.running.insert(
+            lease_id,
+            Running {
+                control,
+                revoked: false,
+            },
+        );
     }
 
     /// A job thread's report. `prov` is the provenance a finished job's result carries
     /// (its CPU and wall times are filled in here). Returns true when a thread came free.
     pub fn on_job_event(&mut self, ev: Event, prov: &Provenance) -> bool {
         match ev {
-            Event::Checkpoint { lease_id, data, cpu_seconds } => {
+            Event::Checkpoint {
+                lease_id,
+                data,
+                cpu_seconds,
+            } => {
                 if self.running.get(&lease_id).is_some_and(|r| !r.revoked) {
                     self.checkpoints.insert(lease_id, (data, cpu_seconds));
                 }
                 false
             }
-            Event::Stopped { lease_id, data, cpu_seconds } => {
+            Event::Stopped {
+                lease_id,
+                data,
+                cpu_seconds,
+            } => {
                 if let Some(r) = self.running.remove(&lease_id) {
                     if r.revoked {
                         self.checkpoints.remove(&lease_id);
@@ -99,21 +113,44 @@ impl Lifecycle {
                 }
                 true
             }
-            Event::Finished { lease_id, result_json, blob, cpu_seconds, wall_seconds } => {
+            Event::Finished {
+                lease_id,
+                result_json,
+                blob,
+                cpu_seconds,
+                wall_seconds,
+            } => {
                 let revoked = self.running.remove(&lease_id).is_some_and(|r| r.revoked);
                 self.checkpoints.remove(&lease_id);
                 if !revoked {
-                    let prov = Provenance { cpu_seconds, wall_seconds, ..prov.clone() };
-                    self.outbox.push_back(Outgoing::Complete { lease_id, result_json, blob, prov });
+                    let prov = Provenance {
+                        cpu_seconds,
+                        wall_seconds,
+                        ..prov.clone()
+                    };
+                    self.outbox.push_back(Outgoing::Complete {
+                        lease_id,
+                        result_json,
+                        blob,
+                        prov,
+                    });
                 }
                 true
             }
-            Event::Failed { lease_id, reason, error } => {
+            Event::Failed {
+                lease_id,
+                reason,
+                error,
+            } => {
                 let revoked = self.running.remove(&lease_id).is_some_and(|r| r.revoked);
                 self.checkpoints.remove(&lease_id);
                 if !revoked {
                     tracing::warn!(lease = lease_id, %reason, %error, "job failed");
-                    self.outbox.push_back(Outgoing::Fail { lease_id, reason, error });
+                    self.outbox.push_back(Outgoing::Fail {
+                        lease_id,
+                        reason,
+                        error,
+                    });
                 }
                 true
             }
@@ -125,7 +162,11 @@ impl Lifecycle {
     /// job and deliver nothing of it, since fencing would refuse it.
     pub fn revoke(&mut self, lease_id: u64, why: &str) {
         if let Some(r) = self.running.get_mut(&lease_id) {
-            tracing::warn!(lease = lease_id, reason = why, "coordinator says stop this job");
+            tracing::warn!(
+                lease = lease_id,
+                reason = why,
+                "coordinator says stop this job"
+            );
             r.revoked = true;
             r.control.request_stop();
         }
@@ -165,7 +206,11 @@ impl Lifecycle {
     /// error waits to be delivered, so that an upload slower than the lease TTL does not
     /// lose the work it carries.
     pub fn lease_ids(&self) -> Vec<u64> {
-        let running = self.running.iter().filter(|(_, r)| !r.revoked).map(|(&l, _)| l);
+        let running = self
+            .running
+            .iter()
+            .filter(|(_, r)| !r.revoked)
+            .map(|(&l, _)| l);
         let waiting = self.outbox.iter().map(|m| match m {
             Outgoing::Complete { lease_id, .. } | Outgoing::Fail { lease_id, .. } => *lease_id,
         });
@@ -185,7 +230,12 @@ impl Lifecycle {
         self.outbox
             .iter()
             .filter_map(|m| match m {
-                Outgoing::Complete { lease_id, result_json, blob, prov } => Some((*lease_id, result_json.clone(), blob.clone(), prov.clone())),
+                Outgoing::Complete {
+                    lease_id,
+                    result_json,
+                    blob,
+                    prov,
+                } => Some((*lease_id, result_json.clone(), blob.clone(), prov.clone())),
                 Outgoing::Fail { .. } => None,
             })
             .take(max)
@@ -203,7 +253,13 @@ mod tests {
     use super::*;
 
     fn finished(lease_id: u64) -> Event {
-        Event::Finished { lease_id, result_json: "{}".into(), blob: vec![], cpu_seconds: 1.5, wall_seconds: 2.0 }
+        Event::Finished {
+            lease_id,
+            result_json: "{}".into(),
+            blob: vec![],
+            cpu_seconds: 1.5,
+            wall_seconds: 2.0,
+        }
     }
 
     #[test]
@@ -211,13 +267,27 @@ mod tests {
         let mut l = Lifecycle::default();
         l.started(7, Arc::default());
         assert_eq!(l.lease_ids(), vec![7]);
-        let prov = Provenance { host: "h".into(), ..Default::default() };
+        let prov = Provenance {
+            host: "h".into(),
+            ..Default::default()
+        };
         assert!(l.on_job_event(finished(7), &prov));
         let batch = l.completions(256);
         assert_eq!(batch.len(), 1);
-        assert_eq!((batch[0].3.host.as_str(), batch[0].3.cpu_seconds, batch[0].3.wall_seconds), ("h", 1.5, 2.0));
+        assert_eq!(
+            (
+                batch[0].3.host.as_str(),
+                batch[0].3.cpu_seconds,
+                batch[0].3.wall_seconds
+            ),
+            ("h", 1.5, 2.0)
+        );
         assert!(!l.settled());
-        assert_eq!(l.lease_ids(), vec![7], "a waiting result's lease is still heartbeated");
+        assert_eq!(
+            l.lease_ids(),
+            vec![7],
+            "a waiting result's lease is still heartbeated"
+        );
         l.settle(7);
         assert!(l.settled());
         assert!(l.lease_ids().is_empty());
@@ -237,12 +307,29 @@ mod tests {
         let mut l = Lifecycle::default();
         let control = Arc::new(Control::default());
         l.started(3, control.clone());
-        l.on_job_event(Event::Checkpoint { lease_id: 3, data: vec![1], cpu_seconds: 0.1 }, &Provenance::default());
+        l.on_job_event(
+            Event::Checkpoint {
+                lease_id: 3,
+                data: vec![1],
+                cpu_seconds: 0.1,
+            },
+            &Provenance::default(),
+        );
         l.revoke(3, "expired");
-        assert!(control.stop.load(Ordering::Relaxed), "the job is told to stop");
+        assert!(
+            control.stop.load(Ordering::Relaxed),
+            "the job is told to stop"
+        );
         assert!(l.lease_ids().is_empty(), "no more heartbeats for it");
         assert!(l.checkpoints.is_empty());
-        l.on_job_event(Event::Stopped { lease_id: 3, data: vec![2], cpu_seconds: 0.2 }, &Provenance::default());
+        l.on_job_event(
+            Event::Stopped {
+                lease_id: 3,
+                data: vec![2],
+                cpu_seconds: 0.2,
+            },
+            &Provenance::default(),
+        );
         assert!(l.to_release.is_empty() && l.checkpoints.is_empty() && l.settled());
     }
 
@@ -254,11 +341,21 @@ mod tests {
         l.started(2, b.clone());
         l.start_drain(Instant::now(), ExitReason::Stopped);
         assert!(a.stop.load(Ordering::Relaxed) && b.stop.load(Ordering::Relaxed));
-        l.on_job_event(Event::Stopped { lease_id: 1, data: vec![9], cpu_seconds: 0.5 }, &Provenance::default());
+        l.on_job_event(
+            Event::Stopped {
+                lease_id: 1,
+                data: vec![9],
+                cpu_seconds: 0.5,
+            },
+            &Provenance::default(),
+        );
         l.on_job_event(finished(2), &Provenance::default());
         assert_eq!(l.to_release, vec![1]);
         assert_eq!(l.checkpoints.get(&1).map(|c| c.0.clone()), Some(vec![9]));
         assert_eq!(l.running(), 0);
-        assert!(!l.settled(), "the checkpoint and the result still wait to be delivered");
+        assert!(
+            !l.settled(),
+            "the checkpoint and the result still wait to be delivered"
+        );
     }
 }

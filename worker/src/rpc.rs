@@ -4,10 +4,10 @@
 
 use std::time::Duration;
 
+use goodbody_common::attempt::Reason;
 pub use goodbody_proto::channel::{channel, BearerToken};
 pub use goodbody_proto::lease::Lease;
 pub use goodbody_proto::provenance::{Provenance, SlurmIds};
-use goodbody_common::attempt::Reason;
 use goodbody_proto::v1 as pb;
 use goodbody_proto::v1::worker_client::WorkerClient;
 use tonic::service::interceptor::InterceptedService;
@@ -28,7 +28,14 @@ pub struct Registered {
 /// Whether an RPC error means the request can never succeed (as opposed to the
 /// coordinator being unreachable or restarting, which is worth retrying).
 pub fn is_final(s: &Status) -> bool {
-    matches!(s.code(), Code::FailedPrecondition | Code::InvalidArgument | Code::NotFound | Code::Unauthenticated | Code::PermissionDenied)
+    matches!(
+        s.code(),
+        Code::FailedPrecondition
+            | Code::InvalidArgument
+            | Code::NotFound
+            | Code::Unauthenticated
+            | Code::PermissionDenied
+    )
 }
 
 /// The worker's client.
@@ -40,11 +47,20 @@ pub struct Client {
 impl Client {
     /// A client over `channel` sending `token`.
     pub fn new(channel: Channel, token: BearerToken) -> Self {
-        Self { inner: WorkerClient::with_interceptor(channel, token).max_decoding_message_size(64 << 20) }
+        Self {
+            inner: WorkerClient::with_interceptor(channel, token)
+                .max_decoding_message_size(64 << 20),
+        }
     }
 
     /// Registers this process.
-    pub async fn register(&mut self, host: &str, threads: u32, slurm: &SlurmIds, build: &str) -> Result<Registered, Status> {
+    pub async fn register(
+        &mut self,
+        host: &str,
+        threads: u32,
+        slurm: &SlurmIds,
+        build: &str,
+    ) -> Result<Registered, Status> {
         let r = self
             .inner
             .register(pb::RegisterRequest {
@@ -65,20 +81,54 @@ impl Client {
     }
 
     /// Asks for up to `max` leases; also returns how many jobs remain in all.
-    pub async fn acquire(&mut self, worker_id: u64, max: u32, remaining_seconds: u64) -> Result<(Vec<Lease>, u64), Status> {
-        let r = self.inner.acquire(pb::AcquireRequest { worker_id, max_leases: max, remaining_seconds }).await?.into_inner();
+    pub async fn acquire(
+        &mut self,
+        worker_id: u64,
+        max: u32,
+        remaining_seconds: u64,
+    ) -> Result<(Vec<Lease>, u64), Status> {
+        let r = self
+            .inner
+            .acquire(pb::AcquireRequest {
+                worker_id,
+                max_leases: max,
+                remaining_seconds,
+            })
+            .await?
+            .into_inner();
         let leases = r.leases.into_iter().map(Lease::from).collect();
         Ok((leases, r.remaining_jobs))
     }
 
     /// Heartbeats every lease; returns the ones that are no longer valid, with reasons.
-    pub async fn heartbeat(&mut self, worker_id: u64, lease_ids: Vec<u64>) -> Result<Vec<(u64, String)>, Status> {
-        let r = self.inner.heartbeat(pb::HeartbeatRequest { worker_id, lease_ids }).await?.into_inner();
-        Ok(r.leases.into_iter().filter(|l| !l.valid).map(|l| (l.lease_id, l.reason)).collect())
+    pub async fn heartbeat(
+        &mut self,
+        worker_id: u64,
+        lease_ids: Vec<u64>,
+    ) -> Result<Vec<(u64, String)>, Status> {
+        let r = self
+            .inner
+            .heartbeat(pb::HeartbeatRequest {
+                worker_id,
+                lease_ids,
+            })
+            .await?
+            .into_inner();
+        Ok(r.leases
+            .into_iter()
+            .filter(|l| !l.valid)
+            .map(|l| (l.lease_id, l.reason))
+            .collect())
     }
 
     /// Stores a checkpoint.
-    pub async fn put_checkpoint(&mut self, worker_id: u64, lease_id: u64, data: Vec<u8>, cpu_seconds: f64) -> Result<(), Status> {
+    pub async fn put_checkpoint(
+        &mut self,
+        worker_id: u64,
+        lease_id: u64,
+        data: Vec<u8>,
+        cpu_seconds: f64,
+    ) -> Result<(), Status> {
         self.inner
             .put_checkpoint(pb::PutCheckpointRequest {
                 worker_id,
@@ -110,24 +160,64 @@ impl Client {
                 .collect(),
         };
         let r = self.inner.complete_many(req).await?.into_inner();
-        Ok(r
-            .items
+        Ok(r.items
             .into_iter()
-            .map(|i| (i.lease_id, if i.ok { Ok(()) } else { Err(Status::new(Code::from_i32(i.code), i.message)) }))
+            .map(|i| {
+                (
+                    i.lease_id,
+                    if i.ok {
+                        Ok(())
+                    } else {
+                        Err(Status::new(Code::from_i32(i.code), i.message))
+                    },
+                )
+            })
             .collect())
     }
 
     /// Reports a job error.
-    pub async fn fail(&mut self, worker_id: u64, lease_id: u64, reason: Reason, error: String) -> Result<(), Status> {
-        let reason = if reason == Reason::Panic { pb::Reason::Panic } else { pb::Reason::AppError };
-        self.inner.fail(pb::FailRequest { worker_id, lease_id, error, reason: reason as i32 }).await?;
+    pub async fn fail(
+        &mut self,
+        worker_id: u64,
+        lease_id: u64,
+        reason: Reason,
+        error: String,
+    ) -> Result<(), Status> {
+        let reason = if reason == Reason::Panic {
+            pb::Reason::Panic
+        } else {
+            pb::Reason::AppError
+        };
+        self.inner
+            .fail(pb::FailRequest {
+                worker_id,
+                lease_id,
+                error,
+                reason: reason as i32,
+            })
+            .await?;
         Ok(())
     }
 
     /// Gives leases back, preempted (a stop signal) or at shutdown (`--max-runtime`).
-    pub async fn release(&mut self, worker_id: u64, lease_ids: Vec<u64>, preempted: bool) -> Result<(), Status> {
-        let reason = if preempted { pb::ReleaseReason::Preempted } else { pb::ReleaseReason::Shutdown };
-        self.inner.release(pb::ReleaseRequest { worker_id, lease_ids, reason: reason as i32 }).await?;
+    pub async fn release(
+        &mut self,
+        worker_id: u64,
+        lease_ids: Vec<u64>,
+        preempted: bool,
+    ) -> Result<(), Status> {
+        let reason = if preempted {
+            pb::ReleaseReason::Preempted
+        } else {
+            pb::ReleaseReason::Shutdown
+        };
+        self.inner
+            .release(pb::ReleaseRequest {
+                worker_id,
+                lease_ids,
+                reason: reason as i32,
+            })
+            .await?;
         Ok(())
     }
 }

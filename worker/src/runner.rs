@@ -99,7 +99,10 @@ pub enum Event {
 
 /// CPU time of the calling thread, in seconds.
 pub fn thread_cpu_seconds() -> f64 {
-    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
     // SAFETY: clock_gettime writes into the timespec we own; CLOCK_THREAD_CPUTIME_ID is valid on Linux.
     let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
     if rc == 0 {
@@ -111,16 +114,28 @@ pub fn thread_cpu_seconds() -> f64 {
 
 /// Starts the job of `lease`: a noop job as a task on the current runtime, any other on
 /// a new thread.
-pub fn spawn(lease: Lease, control: Arc<Control>, events: UnboundedSender<Event>) -> std::io::Result<()> {
+pub fn spawn(
+    lease: Lease,
+    control: Arc<Control>,
+    events: UnboundedSender<Event>,
+) -> std::io::Result<()> {
     let spec: JobSpec = match serde_json::from_str(&lease.spec_json) {
         Ok(s) => s,
         Err(e) => {
-            let _ = events.send(Event::Failed { lease_id: lease.lease_id, reason: Reason::AppError, error: format!("unreadable job spec: {e}") });
+            let _ = events.send(Event::Failed {
+                lease_id: lease.lease_id,
+                reason: Reason::AppError,
+                error: format!("unreadable job spec: {e}"),
+            });
             return Ok(());
         }
     };
     match spec {
-        JobSpec::Noop { millis, panic: true, .. } => {
+        JobSpec::Noop {
+            millis,
+            panic: true,
+            ..
+        } => {
             // The test fixture's panic takes the same road as a real job's.
             let length = Duration::from_millis(millis);
             on_thread(lease, events, move |_, _| {
@@ -128,16 +143,30 @@ pub fn spawn(lease: Lease, control: Arc<Control>, events: UnboundedSender<Event>
                 panic!("noop job configured to panic");
             })
         }
-        JobSpec::Noop { millis, fail, alloc_mb, .. } => {
+        JobSpec::Noop {
+            millis,
+            fail,
+            alloc_mb,
+            ..
+        } => {
             // The test fixture's memory is touched (a non-zero fill), so it is really used.
             let held = vec![1u8; (alloc_mb as usize) << 20];
             tokio::spawn(async move {
-                wait(lease.lease_id, Duration::from_millis(millis), fail, control, events).await;
+                wait(
+                    lease.lease_id,
+                    Duration::from_millis(millis),
+                    fail,
+                    control,
+                    events,
+                )
+                .await;
                 drop(held);
             });
             Ok(())
         }
-        spec => on_thread(lease, events, move |lease, events| compute(lease, spec, &control, events)),
+        spec => on_thread(lease, events, move |lease, events| {
+            compute(lease, spec, &control, events)
+        }),
     }
 }
 
@@ -147,24 +176,37 @@ fn on_thread(
     events: UnboundedSender<Event>,
     job: impl FnOnce(&Lease, &UnboundedSender<Event>) + Send + 'static,
 ) -> std::io::Result<()> {
-    std::thread::Builder::new().name(format!("job-{}", lease.job_id)).spawn(move || {
-        let lease_id = lease.lease_id;
-        let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| job(&lease, &events)));
-        if let Err(panic) = outcome {
-            let msg = panic
-                .downcast_ref::<String>()
-                .cloned()
-                .or_else(|| panic.downcast_ref::<&str>().map(|s| s.to_string()))
-                .unwrap_or_else(|| "unknown panic".into());
-            let _ = events.send(Event::Failed { lease_id, reason: Reason::Panic, error: format!("job panicked: {msg}") });
-        }
-    })?;
+    std::thread::Builder::new()
+        .name(format!("job-{}", lease.job_id))
+        .spawn(move || {
+            let lease_id = lease.lease_id;
+            let outcome =
+                std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| job(&lease, &events)));
+            if let Err(panic) = outcome {
+                let msg = panic
+                    .downcast_ref::<String>()
+                    .cloned()
+                    .or_else(|| panic.downcast_ref::<&str>().map(|s| s.to_string()))
+                    .unwrap_or_else(|| "unknown panic".into());
+                let _ = events.send(Event::Failed {
+                    lease_id,
+                    reason: Reason::Panic,
+                    error: format!("job panicked: {msg}"),
+                });
+            }
+        })?;
     Ok(())
 }
 
 /// A noop job: waits `length` on Tokio's clock unless stopped first, then finishes (or
 /// fails, when configured to).
-async fn wait(lease_id: u64, length: Duration, fails: bool, control: Arc<Control>, events: UnboundedSender<Event>) {
+async fn wait(
+    lease_id: u64,
+    length: Duration,
+    fails: bool,
+    control: Arc<Control>,
+    events: UnboundedSender<Event>,
+) {
     let started = tokio::time::Instant::now();
     tokio::select! {
         _ = tokio::time::sleep(length) => {}
@@ -174,7 +216,11 @@ async fn wait(lease_id: u64, length: Duration, fails: bool, control: Arc<Control
         }
     }
     let _ = events.send(if fails {
-        Event::Failed { lease_id, reason: Reason::AppError, error: "noop job configured to fail".into() }
+        Event::Failed {
+            lease_id,
+            reason: Reason::AppError,
+            error: "noop job configured to fail".into(),
+        }
     } else {
         Event::Finished {
             lease_id,
@@ -190,9 +236,17 @@ async fn wait(lease_id: u64, length: Duration, fails: bool, control: Arc<Control
 fn compute(lease: &Lease, spec: JobSpec, control: &Control, events: &UnboundedSender<Event>) {
     let lease_id = lease.lease_id;
     let fail = |error: String| {
-        let _ = events.send(Event::Failed { lease_id, reason: Reason::AppError, error });
+        let _ = events.send(Event::Failed {
+            lease_id,
+            reason: Reason::AppError,
+            error,
+        });
     };
-    let pool = match rayon::ThreadPoolBuilder::new().num_threads(1).thread_name(move |_| format!("job-{lease_id}-pool")).build() {
+    let pool = match rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .thread_name(move |_| format!("job-{lease_id}-pool"))
+        .build()
+    {
         Ok(p) => p,
         Err(e) => return fail(format!("cannot start a thread pool: {e}")),
     };

@@ -60,7 +60,9 @@ impl WorkerConfig {
             coordinator: coordinator.into(),
             token: None,
             tls_ca: None,
-            threads: std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
+            threads: std::thread::available_parallelism()
+                .map(|n| n.get())
+                .unwrap_or(1),
             exit_when_idle: false,
             max_runtime: None,
             checkpoint_every: Duration::from_secs(60),
@@ -76,7 +78,9 @@ impl WorkerConfig {
 
 /// The machine's host name.
 pub fn hostname() -> String {
-    std::fs::read_to_string("/proc/sys/kernel/hostname").map(|s| s.trim().to_string()).unwrap_or_else(|_| "unknown".into())
+    std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .map(|s| s.trim().to_string())
+        .unwrap_or_else(|_| "unknown".into())
 }
 
 /// Resolves once the watch holds true (the guard `wait_for` returns is not held).
@@ -87,13 +91,24 @@ async fn until_set(rx: &mut watch::Receiver<bool>) {
 /// Most results delivered in one request.
 const MAX_RESULTS_PER_REQUEST: usize = 256;
 
-async fn timed<T>(limit: Duration, f: impl Future<Output = Result<T, tonic::Status>>) -> Result<T, tonic::Status> {
-    tokio::time::timeout(limit, f).await.unwrap_or_else(|_| Err(tonic::Status::deadline_exceeded("coordinator did not answer in time")))
+async fn timed<T>(
+    limit: Duration,
+    f: impl Future<Output = Result<T, tonic::Status>>,
+) -> Result<T, tonic::Status> {
+    tokio::time::timeout(limit, f).await.unwrap_or_else(|_| {
+        Err(tonic::Status::deadline_exceeded(
+            "coordinator did not answer in time",
+        ))
+    })
 }
 
 /// Registers, retrying with jittered, bounded backoff until the coordinator answers;
 /// `None` when stopped first.
-async fn register(client: &mut Client, config: &WorkerConfig, stop: &mut watch::Receiver<bool>) -> anyhow::Result<Option<rpc::Registered>> {
+async fn register(
+    client: &mut Client,
+    config: &WorkerConfig,
+    stop: &mut watch::Receiver<bool>,
+) -> anyhow::Result<Option<rpc::Registered>> {
     let mut backoff = Duration::from_millis(200);
     loop {
         let r = tokio::select! {
@@ -102,7 +117,10 @@ async fn register(client: &mut Client, config: &WorkerConfig, stop: &mut watch::
         };
         match r {
             Ok(r) => return Ok(Some(r)),
-            Err(e) if e.code() == tonic::Code::Unauthenticated || e.code() == tonic::Code::FailedPrecondition => {
+            Err(e)
+                if e.code() == tonic::Code::Unauthenticated
+                    || e.code() == tonic::Code::FailedPrecondition =>
+            {
                 anyhow::bail!("coordinator refused registration: {}", e.message());
             }
             Err(e) => {
@@ -136,7 +154,10 @@ async fn heartbeats(
         tick.tick().await;
         let published = leases.borrow().clone();
         refused.retain(|l| published.contains(l));
-        let ids: Vec<u64> = published.into_iter().filter(|l| !refused.contains(l)).collect();
+        let ids: Vec<u64> = published
+            .into_iter()
+            .filter(|l| !refused.contains(l))
+            .collect();
         if ids.is_empty() {
             continue;
         }
@@ -157,7 +178,10 @@ async fn heartbeats(
 
 /// Runs the worker until it is idle, stopped by `stop`, or out of time, connecting to
 /// `config.coordinator`.
-pub async fn run(config: WorkerConfig, stop: impl Future<Output = ()>) -> anyhow::Result<ExitReason> {
+pub async fn run(
+    config: WorkerConfig,
+    stop: impl Future<Output = ()>,
+) -> anyhow::Result<ExitReason> {
     let channel = rpc::channel(&config.coordinator, config.tls_ca.as_deref())?;
     run_on(config, channel, stop).await
 }
@@ -165,7 +189,11 @@ pub async fn run(config: WorkerConfig, stop: impl Future<Output = ()>) -> anyhow
 /// Runs the worker over a channel made by the caller (`config.coordinator` and
 /// `config.tls_ca` are not used): the injected transport, as mini-redis injects its
 /// listener, lets tests drive a whole worker in-process on a paused clock.
-pub async fn run_on(config: WorkerConfig, channel: tonic::transport::Channel, stop: impl Future<Output = ()>) -> anyhow::Result<ExitReason> {
+pub async fn run_on(
+    config: WorkerConfig,
+    channel: tonic::transport::Channel,
+    stop: impl Future<Output = ()>,
+) -> anyhow::Result<ExitReason> {
     let mut client = Client::new(channel, BearerToken::new(config.token.as_deref())?);
     let threads = config.threads.max(1);
     let started = Instant::now();
@@ -176,9 +204,13 @@ pub async fn run_on(config: WorkerConfig, channel: tonic::transport::Channel, st
     };
     tokio::pin!(stop_watch);
     let session = async {
-        let Some(reg) = register(&mut client, &config, &mut stopped).await? else { return Ok(ExitReason::Stopped) };
+        let Some(reg) = register(&mut client, &config, &mut stopped).await? else {
+            return Ok(ExitReason::Stopped);
+        };
         tracing::info!(worker = reg.worker_id, threads, "registered");
-        Session::new(&config, client, reg, started).run(&mut stopped).await
+        Session::new(&config, client, reg, started)
+            .run(&mut stopped)
+            .await
     };
     tokio::pin!(session);
     // The stop future resolves once; the session sees it through the watch from then on.
@@ -214,12 +246,29 @@ impl Drop for Session<'_> {
 }
 
 impl<'a> Session<'a> {
-    fn new(config: &'a WorkerConfig, client: Client, reg: rpc::Registered, started: Instant) -> Self {
+    fn new(
+        config: &'a WorkerConfig,
+        client: Client,
+        reg: rpc::Registered,
+        started: Instant,
+    ) -> Self {
         let (worker_id, worker_rx) = watch::channel(reg.worker_id);
         let (leases, leases_rx) = watch::channel(Vec::new());
         let (revoked_tx, revoked) = mpsc::unbounded_channel();
-        let heartbeat = tokio::spawn(heartbeats(client.clone(), worker_rx, leases_rx, reg.heartbeat_interval, config.rpc_timeout, revoked_tx));
-        let prov = Provenance { host: config.host.clone(), slurm: config.slurm.clone(), build: config.build.clone(), ..Default::default() };
+        let heartbeat = tokio::spawn(heartbeats(
+            client.clone(),
+            worker_rx,
+            leases_rx,
+            reg.heartbeat_interval,
+            config.rpc_timeout,
+            revoked_tx,
+        ));
+        let prov = Provenance {
+            host: config.host.clone(),
+            slurm: config.slurm.clone(),
+            build: config.build.clone(),
+            ..Default::default()
+        };
         let now = Instant::now();
         Self {
             config,
@@ -247,13 +296,26 @@ impl<'a> Session<'a> {
         let config = self.config;
         let far = Instant::now() + Duration::from_secs(86_400 * 365);
         let deadline = config.max_runtime.map(|m| self.started + m).unwrap_or(far);
-        let mut checkpoint = tokio::time::interval_at(Instant::now() + config.checkpoint_every, config.checkpoint_every);
+        let mut checkpoint = tokio::time::interval_at(
+            Instant::now() + config.checkpoint_every,
+            config.checkpoint_every,
+        );
         checkpoint.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
         loop {
             let draining = self.state.draining();
-            let deliver_at = if self.state.outbox.is_empty() && self.state.checkpoints.is_empty() { far } else { self.next_delivery };
-            let acquire_at = if draining.is_none() && self.state.running() < config.threads.max(1) { self.next_acquire } else { far };
-            let drain_ends = draining.map(|(since, _)| since + config.drain_timeout).unwrap_or(far);
+            let deliver_at = if self.state.outbox.is_empty() && self.state.checkpoints.is_empty() {
+                far
+            } else {
+                self.next_delivery
+            };
+            let acquire_at = if draining.is_none() && self.state.running() < config.threads.max(1) {
+                self.next_acquire
+            } else {
+                far
+            };
+            let drain_ends = draining
+                .map(|(since, _)| since + config.drain_timeout)
+                .unwrap_or(far);
             tokio::select! {
                 _ = until_set(stopped), if draining.is_none() => {
                     tracing::info!(jobs = self.state.running(), "stop requested: checkpointing and releasing");
@@ -298,10 +360,20 @@ impl<'a> Session<'a> {
 
     /// Hands back the leases of jobs stopped by the drain; returns the drain's reason.
     async fn release(&mut self) -> ExitReason {
-        let reason = self.state.draining().map(|(_, r)| r).unwrap_or(ExitReason::Stopped);
+        let reason = self
+            .state
+            .draining()
+            .map(|(_, r)| r)
+            .unwrap_or(ExitReason::Stopped);
         if !self.state.to_release.is_empty() {
             let ids = std::mem::take(&mut self.state.to_release);
-            if let Err(e) = timed(self.config.rpc_timeout, self.client.release(self.reg.worker_id, ids, reason == ExitReason::Stopped)).await {
+            if let Err(e) = timed(
+                self.config.rpc_timeout,
+                self.client
+                    .release(self.reg.worker_id, ids, reason == ExitReason::Stopped),
+            )
+            .await
+            {
                 tracing::warn!(error = %e.message(), "could not release leases; they will expire");
             }
         }
@@ -315,7 +387,10 @@ impl<'a> Session<'a> {
         let worker_id = self.reg.worker_id;
         let batch = self.state.completions(MAX_RESULTS_PER_REQUEST);
         if !batch.is_empty() {
-            let Ok(answers) = timed(limit, self.client.complete_many(worker_id, batch)).await else { return false };
+            let Ok(answers) = timed(limit, self.client.complete_many(worker_id, batch)).await
+            else {
+                return false;
+            };
             for (lease_id, r) in answers {
                 match r {
                     Ok(()) => {
@@ -336,7 +411,11 @@ impl<'a> Session<'a> {
             .outbox
             .iter()
             .filter_map(|m| match m {
-                Outgoing::Fail { lease_id, reason, error } => Some((*lease_id, *reason, error.clone())),
+                Outgoing::Fail {
+                    lease_id,
+                    reason,
+                    error,
+                } => Some((*lease_id, *reason, error.clone())),
                 Outgoing::Complete { .. } => None,
             })
             .collect();
@@ -352,9 +431,16 @@ impl<'a> Session<'a> {
         }
         let pending: Vec<u64> = self.state.checkpoints.keys().copied().collect();
         for lease_id in pending {
-            let Some((data, cpu)) = self.state.checkpoints.get(&lease_id).cloned() else { continue };
+            let Some((data, cpu)) = self.state.checkpoints.get(&lease_id).cloned() else {
+                continue;
+            };
             let hash = goodbody_common::checkpoint::digest(&data);
-            match timed(limit, self.client.put_checkpoint(worker_id, lease_id, data, cpu)).await {
+            match timed(
+                limit,
+                self.client.put_checkpoint(worker_id, lease_id, data, cpu),
+            )
+            .await
+            {
                 Ok(()) => {
                     tracing::debug!(target: goodbody_proto::flags::HISTORY, lease = lease_id, hash = %hash, "checkpointed");
                     self.state.checkpoints.remove(&lease_id);
@@ -375,13 +461,27 @@ impl<'a> Session<'a> {
     async fn acquire(&mut self) -> Option<ExitReason> {
         let config = self.config;
         let free = config.threads.max(1).saturating_sub(self.state.running());
-        let remaining = config.max_runtime.map(|m| m.saturating_sub(self.started.elapsed()).as_secs().max(1)).unwrap_or(0);
-        match timed(config.rpc_timeout, self.client.acquire(self.reg.worker_id, free as u32, remaining)).await {
+        let remaining = config
+            .max_runtime
+            .map(|m| m.saturating_sub(self.started.elapsed()).as_secs().max(1))
+            .unwrap_or(0);
+        match timed(
+            config.rpc_timeout,
+            self.client
+                .acquire(self.reg.worker_id, free as u32, remaining),
+        )
+        .await
+        {
             Ok((leases, left)) => {
                 if leases.is_empty() {
                     self.next_acquire = Instant::now() + config.poll_interval;
                     self.idle_polls += 1;
-                    if config.exit_when_idle && self.state.running() == 0 && self.state.outbox.is_empty() && left == 0 && self.idle_polls >= 2 {
+                    if config.exit_when_idle
+                        && self.state.running() == 0
+                        && self.state.outbox.is_empty()
+                        && left == 0
+                        && self.idle_polls >= 2
+                    {
                         tracing::info!("no work left; exiting");
                         return Some(ExitReason::Idle);
                     }
@@ -392,7 +492,13 @@ impl<'a> Session<'a> {
                 for lease in leases {
                     let control = Arc::new(Control::default());
                     let lease_id = lease.lease_id;
-                    tracing::debug!(lease = lease_id, job = lease.job_id, attempt = lease.attempt, resumed = !lease.checkpoint.is_empty(), "starting job");
+                    tracing::debug!(
+                        lease = lease_id,
+                        job = lease.job_id,
+                        attempt = lease.attempt,
+                        resumed = !lease.checkpoint.is_empty(),
+                        "starting job"
+                    );
                     tracing::debug!(target: goodbody_proto::flags::HISTORY, lease = lease_id, job = lease.job_id, resumed_from = %goodbody_common::checkpoint::digest(&lease.checkpoint), "leased");
                     match runner::spawn(lease, control.clone(), self.events.0.clone()) {
                         Ok(()) => self.state.started(lease_id, control),
@@ -407,7 +513,17 @@ impl<'a> Session<'a> {
             }
             Err(e) if e.code() == tonic::Code::NotFound => {
                 tracing::warn!("coordinator does not know this worker; registering again");
-                if let Ok(r) = timed(config.rpc_timeout, self.client.register(&config.host, config.threads as u32, &config.slurm, &config.build)).await {
+                if let Ok(r) = timed(
+                    config.rpc_timeout,
+                    self.client.register(
+                        &config.host,
+                        config.threads as u32,
+                        &config.slurm,
+                        &config.build,
+                    ),
+                )
+                .await
+                {
                     self.reg = r;
                     self.worker_id.send_replace(r.worker_id);
                 }
@@ -424,7 +540,10 @@ impl<'a> Session<'a> {
 
 /// A duration scaled by a pseudo-random factor in [0.5, 1.5).
 fn jitter(d: Duration) -> Duration {
-    let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|t| t.subsec_nanos()).unwrap_or(0);
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|t| t.subsec_nanos())
+        .unwrap_or(0);
     let f = 0.5 + (nanos % 1000) as f64 / 1000.0;
     d.mul_f64(f)
 }

@@ -13,15 +13,17 @@ use phases::{coopt_jobs, sweep_jobs, training_jobs};
 
 use serde::Deserialize;
 
-pub use model::{BodySection, RingSection, StartSection, SynapseSection, WiringSection, WorldSection};
+pub use model::{
+    BodySection, RingSection, StartSection, SynapseSection, WiringSection, WorldSection,
+};
 pub use source::CampaignError;
 use source::Spans;
 
 use crate::attempt::RetryPolicy;
 use crate::error::SpecError;
 use crate::job::{JobSpec, Phase};
-use crate::optim::Budget;
 use crate::names::Named;
+use crate::optim::Budget;
 use crate::sim::{Preset, SimParams};
 use crate::sweep::Grid;
 
@@ -246,14 +248,22 @@ impl Ctx<'_> {
     /// An error at key `table.key` (or the nearest table present on its path).
     fn err(&self, table: Option<&str>, key: &str, message: impl Into<String>) -> CampaignError {
         let path: Vec<&str> = table.into_iter().chain([key]).collect();
-        CampaignError::new(self.name, self.source, Some(path.join(".")), self.spans().key(&path), message.into())
+        CampaignError::new(
+            self.name,
+            self.source,
+            Some(path.join(".")),
+            self.spans().key(&path),
+            message.into(),
+        )
     }
 
     /// A spec's own validation error, at the key of `table` it names.
     fn spec_err(&self, table: &str, e: SpecError) -> CampaignError {
         match e {
             SpecError::Invalid { name, reason } => self.err(Some(table), &name, reason),
-            SpecError::OutOfRange { ref name, .. } => self.err(Some(table), &name.clone(), e.to_string()),
+            SpecError::OutOfRange { ref name, .. } => {
+                self.err(Some(table), &name.clone(), e.to_string())
+            }
             other => self.err(None, table, other.to_string()),
         }
     }
@@ -269,14 +279,22 @@ impl Ctx<'_> {
         let span = e.span();
         let mut key = span.as_ref().and_then(|s| self.spans().path_at(s));
         // A missing key has no span of its own: the error points at the table that lacks it.
-        if let Some(field) = msg.strip_prefix("missing field `").and_then(|m| m.split('`').next()) {
-            let mut path = span.as_ref().and_then(|s| self.spans().table_with_span(s)).unwrap_or_default();
+        if let Some(field) = msg
+            .strip_prefix("missing field `")
+            .and_then(|m| m.split('`').next())
+        {
+            let mut path = span
+                .as_ref()
+                .and_then(|s| self.spans().table_with_span(s))
+                .unwrap_or_default();
             path.push(field.to_string());
             key = Some(path.join("."));
         }
         // A duplicate key's span is the second occurrence: name it by its text within its table.
         if msg.contains("duplicate key") {
-            key = span.as_ref().and_then(|s| self.spans().duplicate_key(self.source, s));
+            key = span
+                .as_ref()
+                .and_then(|s| self.spans().duplicate_key(self.source, s));
         }
         CampaignError::new(self.name, self.source, key, span, msg)
     }
@@ -284,17 +302,42 @@ impl Ctx<'_> {
 
 /// Parses and validates a campaign file and enumerates its jobs.
 pub fn parse(source: &str, source_name: &str) -> Result<Campaign, CampaignError> {
-    let cx = Ctx { source, name: source_name, spans: std::cell::OnceCell::new() };
+    let cx = Ctx {
+        source,
+        name: source_name,
+        spans: std::cell::OnceCell::new(),
+    };
     let file: CampaignFile = toml::from_str(source).map_err(|e| cx.toml(&e))?;
     build(&file, &cx)
 }
 
 /// The parameters a `[sim]`-shaped table sets; problems are reported at `key` of
 /// `table`, prefixed with `what` (empty for `[sim]` itself).
-fn sim_params(sim: &SimSection, cx: &Ctx, table: &str, key: Option<&str>, what: &str) -> Result<SimParams, CampaignError> {
-    let err = |own: &str, msg: String| cx.err(Some(table), key.unwrap_or(own), format!("{what}{}", if key.is_some() { format!("{own} {msg}") } else { msg }));
+fn sim_params(
+    sim: &SimSection,
+    cx: &Ctx,
+    table: &str,
+    key: Option<&str>,
+    what: &str,
+) -> Result<SimParams, CampaignError> {
+    let err = |own: &str, msg: String| {
+        cx.err(
+            Some(table),
+            key.unwrap_or(own),
+            format!(
+                "{what}{}",
+                if key.is_some() {
+                    format!("{own} {msg}")
+                } else {
+                    msg
+                }
+            ),
+        )
+    };
     let mut p = match &sim.preset {
-        Some(name) => SimParams::preset(Preset::parse(name).map_err(|e| err("preset", e.to_string()))?),
+        Some(name) => {
+            SimParams::preset(Preset::parse(name).map_err(|e| err("preset", e.to_string()))?)
+        }
         None => SimParams::reference(),
     };
     if let Some(dt) = sim.dt {
@@ -312,16 +355,33 @@ fn sim_params(sim: &SimSection, cx: &Ctx, table: &str, key: Option<&str>, what: 
     Ok(p)
 }
 
-fn grid(cx: &Ctx, table: &str, sensor_points: usize, weight_points: usize) -> Result<Grid, CampaignError> {
-    let g = Grid { sensor_points, weight_points };
+fn grid(
+    cx: &Ctx,
+    table: &str,
+    sensor_points: usize,
+    weight_points: usize,
+) -> Result<Grid, CampaignError> {
+    let g = Grid {
+        sensor_points,
+        weight_points,
+    };
     g.validate().map_err(|e| {
-        let key = if e.to_string().starts_with("sensor") { "sensor_points" } else { "weight_points" };
+        let key = if e.to_string().starts_with("sensor") {
+            "sensor_points"
+        } else {
+            "weight_points"
+        };
         cx.err(Some(table), key, e.to_string())
     })?;
     Ok(g)
 }
 
-fn designs(cx: &Ctx, table: &str, count: usize, only: &Option<Designs>) -> Result<Vec<usize>, CampaignError> {
+fn designs(
+    cx: &Ctx,
+    table: &str,
+    count: usize,
+    only: &Option<Designs>,
+) -> Result<Vec<usize>, CampaignError> {
     match only {
         None if count > MAX_JOBS => Err(cx.err(Some(table), "designs", format!("the grid has {count} designs, more than a campaign's {MAX_JOBS} jobs: list some, or give a range"))),
         None => Ok((0..count).collect()),
@@ -370,14 +430,29 @@ fn seeds(cx: &Ctx, table: &str, s: &Seeds) -> Result<Vec<u64>, CampaignError> {
     Ok(v)
 }
 
-fn budget(cx: &Ctx, table: &str, max_steps: Option<u64>, max_evals: Option<u64>, default: Budget) -> Result<Budget, CampaignError> {
+fn budget(
+    cx: &Ctx,
+    table: &str,
+    max_steps: Option<u64>,
+    max_evals: Option<u64>,
+    default: Budget,
+) -> Result<Budget, CampaignError> {
     Budget::from_limits(max_steps, max_evals, default).map_err(|e| cx.spec_err(table, e))
 }
 
 fn build(file: &CampaignFile, cx: &Ctx) -> Result<Campaign, CampaignError> {
     let name = file.name.trim();
-    if name.is_empty() || name.len() > 100 || !name.chars().all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c)) {
-        return Err(cx.err(None, "name", "must be 1-100 characters of letters, digits, '-', '_' or '.'"));
+    if name.is_empty()
+        || name.len() > 100
+        || !name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c))
+    {
+        return Err(cx.err(
+            None,
+            "name",
+            "must be 1-100 characters of letters, digits, '-', '_' or '.'",
+        ));
     }
     let params = sim_params(&file.sim, cx, "sim", None, "")?;
     let model = model::model(file, &params, cx)?;
@@ -410,30 +485,49 @@ fn build(file: &CampaignFile, cx: &Ctx) -> Result<Campaign, CampaignError> {
         max_timeout: j.max_timeout.unwrap_or(d.max_timeout),
         max_lost: j.max_lost.unwrap_or(d.max_lost),
     };
-    for (key, v) in [("max_attempts", retry.max_attempts), ("max_oom", retry.max_oom), ("max_timeout", retry.max_timeout), ("max_lost", retry.max_lost)] {
+    for (key, v) in [
+        ("max_attempts", retry.max_attempts),
+        ("max_oom", retry.max_oom),
+        ("max_timeout", retry.max_timeout),
+        ("max_lost", retry.max_lost),
+    ] {
         if v == 0 {
             return Err(cx.err(Some("jobs"), key, "must be at least 1"));
         }
     }
-    Ok(Campaign { name: name.to_string(), seed: file.seed.unwrap_or(1), retry, jobs })
+    Ok(Campaign {
+        name: name.to_string(),
+        seed: file.seed.unwrap_or(1),
+        retry,
+        jobs,
+    })
 }
 
 /// A job of `table` whose spec has checked itself (the one validation of every job
 /// kind, the same a worker runs on a spec it receives).
 fn job(cx: &Ctx, table: &str, identity: String, spec: JobSpec) -> Result<JobDef, CampaignError> {
     spec.validate().map_err(|e| cx.spec_err(table, e))?;
-    Ok(JobDef { identity, phase: spec.phase(), spec })
+    Ok(JobDef {
+        identity,
+        phase: spec.phase(),
+        spec,
+    })
 }
 
 /// The noop jobs (load tests and fault fixtures).
 fn noop_jobs(n: &NoopSection, cx: &Ctx, jobs: &mut Vec<JobDef>) -> Result<(), CampaignError> {
     for i in 0..n.count {
-        jobs.push(job(cx, "noop", format!("noop/{i}"), JobSpec::Noop {
+        jobs.push(job(
+            cx,
+            "noop",
+            format!("noop/{i}"),
+            JobSpec::Noop {
                 millis: n.millis,
                 fail: n.fail.unwrap_or(false),
                 panic: n.panic.unwrap_or(false),
                 alloc_mb: n.alloc_mb.unwrap_or(0),
-            })?);
+            },
+        )?);
         if jobs.len() > MAX_JOBS {
             break;
         }

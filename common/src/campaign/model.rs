@@ -81,33 +81,72 @@ pub struct SynapseSection {
 }
 
 /// The model of `[world]` and `[body]` (the paper's where they are left out).
-pub(super) fn model(file: &CampaignFile, params: &SimParams, cx: &Ctx) -> Result<Model, CampaignError> {
+pub(super) fn model(
+    file: &CampaignFile,
+    params: &SimParams,
+    cx: &Ctx,
+) -> Result<Model, CampaignError> {
     let mut m = Model::paper(params);
     if let Some(w) = &file.world {
         m.starts = match (&w.ring, &w.starts) {
-            (Some(_), Some(_)) => return Err(cx.err(Some("world"), "starts", "give either a ring or a list of starts, not both")),
+            (Some(_), Some(_)) => {
+                return Err(cx.err(
+                    Some("world"),
+                    "starts",
+                    "give either a ring or a list of starts, not both",
+                ))
+            }
             (None, None) => return Err(cx.err(None, "world", "needs a ring or a list of starts")),
             (Some(r), None) => {
                 let finite = |v: f64| v.is_finite();
                 if r.count == 0 || r.count > MAX_ENVIRONMENTS {
-                    return Err(cx.err(Some("world"), "ring", format!("count must be between 1 and {MAX_ENVIRONMENTS}, got {}", r.count)));
+                    return Err(cx.err(
+                        Some("world"),
+                        "ring",
+                        format!(
+                            "count must be between 1 and {MAX_ENVIRONMENTS}, got {}",
+                            r.count
+                        ),
+                    ));
                 }
                 if !(finite(r.radius) && r.radius > 0.0) {
-                    return Err(cx.err(Some("world"), "ring", format!("radius must be a finite number > 0, got {}", r.radius)));
+                    return Err(cx.err(
+                        Some("world"),
+                        "ring",
+                        format!("radius must be a finite number > 0, got {}", r.radius),
+                    ));
                 }
                 let (first, heading) = (r.first_angle.unwrap_or(0.0), r.heading.unwrap_or(0.0));
                 if !(finite(first) && finite(heading)) {
-                    return Err(cx.err(Some("world"), "ring", "first_angle and heading must be finite numbers (radians)"));
+                    return Err(cx.err(
+                        Some("world"),
+                        "ring",
+                        "first_angle and heading must be finite numbers (radians)",
+                    ));
                 }
                 general::ring(r.count, r.radius, first, heading)
             }
-            (None, Some(list)) => list.iter().map(|st| State { x: st.x, y: st.y, a: st.heading.unwrap_or(0.0) }).collect(),
+            (None, Some(list)) => list
+                .iter()
+                .map(|st| State {
+                    x: st.x,
+                    y: st.y,
+                    a: st.heading.unwrap_or(0.0),
+                })
+                .collect(),
         };
     }
     if let Some(b) = &file.body {
         m.sensors = b.sensors.unwrap_or(2);
         if !(MIN_SENSORS..=MAX_SENSORS).contains(&m.sensors) {
-            return Err(cx.err(Some("body"), "sensors", format!("must be between {MIN_SENSORS} and {MAX_SENSORS}, got {}", m.sensors)));
+            return Err(cx.err(
+                Some("body"),
+                "sensors",
+                format!(
+                    "must be between {MIN_SENSORS} and {MAX_SENSORS}, got {}",
+                    m.sensors
+                ),
+            ));
         }
         m.wiring = match &b.wiring {
             None if m.sensors == 2 => general::CONTRALATERAL.to_vec(),
@@ -133,9 +172,10 @@ pub(super) fn model(file: &CampaignFile, params: &SimParams, cx: &Ctx) -> Result
         };
     }
     m.validate().map_err(|e| match e {
-        SpecError::Invalid { name, reason } if name == "environments" => cx.err(None, "world", reason),
+        SpecError::Invalid { name, reason } if name == "environments" => {
+            cx.err(None, "world", reason)
+        }
         other => cx.err(None, "body", other.to_string()),
     })?;
     Ok(m)
 }
-

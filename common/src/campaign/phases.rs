@@ -2,7 +2,10 @@
 //! each expanding its table into jobs whose specs validate themselves (the paper's model
 //! to the paper's jobs, any other to the general model's).
 
-use super::{budget, designs, grid, job, seeds, sim_params, CampaignError, CooptSection, Ctx, JobDef, SweepSection, TrainingSection, MAX_JOBS};
+use super::{
+    budget, designs, grid, job, seeds, sim_params, CampaignError, CooptSection, Ctx, JobDef,
+    SweepSection, TrainingSection, MAX_JOBS,
+};
 use crate::error::SpecError;
 use crate::general::sweep as gsweep;
 use crate::general::Model;
@@ -15,7 +18,13 @@ use crate::sweep::{Grid, Symmetry};
 
 /// The sweep's jobs: one per orbit of the symmetries on the design list. Returns the
 /// sensor grid's size (the training grid's default).
-pub(super) fn sweep_jobs(s: &SweepSection, params: SimParams, model: &Model, cx: &Ctx, jobs: &mut Vec<JobDef>) -> Result<usize, CampaignError> {
+pub(super) fn sweep_jobs(
+    s: &SweepSection,
+    params: SimParams,
+    model: &Model,
+    cx: &Ctx,
+    jobs: &mut Vec<JobDef>,
+) -> Result<usize, CampaignError> {
     let g = grid(cx, "sweep", s.sensor_points, s.weight_points)?;
     let paper = model.is_paper(&params);
     let list = designs(cx, "sweep", gsweep::designs(&g, model.sensors), &s.designs)?;
@@ -29,22 +38,55 @@ pub(super) fn sweep_jobs(s: &SweepSection, params: SimParams, model: &Model, cx:
                 return Err(cx.err(Some("sweep"), key, format!("the {key} symmetry is proved only for the paper's model (two contralateral sensors, its four environments); set {key} = false or leave it out")));
             }
         }
-        gsweep::check_policies(&g, model.weights(), policies).map_err(|e| cx.spec_err("sweep", e))?;
+        gsweep::check_policies(&g, model.weights(), policies)
+            .map_err(|e| cx.spec_err("sweep", e))?;
     } else if s.policies.is_some_and(|p| p != g.policies()) {
-        return Err(cx.err(Some("sweep"), "policies", format!("two weights sweep the whole grid: {} policies", g.policies())));
+        return Err(cx.err(
+            Some("sweep"),
+            "policies",
+            format!(
+                "two weights sweep the whole grid: {} policies",
+                g.policies()
+            ),
+        ));
     }
-    let symmetries = if paper { Symmetry::group(s.mirror.unwrap_or(true), s.negation.unwrap_or(true)) } else { Vec::new() };
+    let symmetries = if paper {
+        Symmetry::group(s.mirror.unwrap_or(true), s.negation.unwrap_or(true))
+    } else {
+        Vec::new()
+    };
     let first = jobs.len();
     // The settings to sweep under, each with the part of the identity that names it.
     let settings: Vec<(SimParams, String)> = match &s.settings {
         None => vec![(params, String::new())],
-        Some(list) if list.is_empty() => return Err(cx.err(Some("sweep"), "settings", "is empty: leave it out to sweep under [sim]")),
+        Some(list) if list.is_empty() => {
+            return Err(cx.err(
+                Some("sweep"),
+                "settings",
+                "is empty: leave it out to sweep under [sim]",
+            ))
+        }
         Some(list) => {
             let mut v: Vec<(SimParams, String)> = Vec::new();
             for (i, entry) in list.iter().enumerate() {
-                let p = sim_params(entry, cx, "sweep", Some("settings"), &format!("entry {}: ", i + 1))?;
+                let p = sim_params(
+                    entry,
+                    cx,
+                    "sweep",
+                    Some("settings"),
+                    &format!("entry {}: ", i + 1),
+                )?;
                 if v.iter().any(|(q, _)| *q == p) {
-                    return Err(cx.err(Some("sweep"), "settings", format!("entry {}: dt {} with {} steps is listed twice", i + 1, p.dt, p.steps)));
+                    return Err(cx.err(
+                        Some("sweep"),
+                        "settings",
+                        format!(
+                            "entry {}: dt {} with {} steps is listed twice",
+                            i + 1,
+                            p.dt,
+                            p.steps
+                        ),
+                    ));
                 }
                 v.push((p, format!("dt{}n{}/", p.dt, p.steps)));
             }
@@ -55,10 +97,29 @@ pub(super) fn sweep_jobs(s: &SweepSection, params: SimParams, model: &Model, cx:
         if paper {
             sweep_setting(&g, &list, &symmetries, *params, label, cx, jobs)?;
         } else {
-            let label = format!("{label}n{}k{}w{}/", model.sensors, model.environments(), model.weights());
+            let label = format!(
+                "{label}n{}k{}w{}/",
+                model.sensors,
+                model.environments(),
+                model.weights()
+            );
             for &d in &list {
-                let spec = JobSpec::GeneralSweep(GeneralSweepSpec { design: d, grid: g, params: *params, model: model.clone(), policies });
-                jobs.push(job(cx, "sweep", format!("sweep/s{}w{}/{label}design={d}", g.sensor_points, g.weight_points), spec)?);
+                let spec = JobSpec::GeneralSweep(GeneralSweepSpec {
+                    design: d,
+                    grid: g,
+                    params: *params,
+                    model: model.clone(),
+                    policies,
+                });
+                jobs.push(job(
+                    cx,
+                    "sweep",
+                    format!(
+                        "sweep/s{}w{}/{label}design={d}",
+                        g.sensor_points, g.weight_points
+                    ),
+                    spec,
+                )?);
                 if jobs.len() > MAX_JOBS {
                     return Err(cx.whole(format!("expands to more than {MAX_JOBS} jobs")));
                 }
@@ -72,41 +133,91 @@ pub(super) fn sweep_jobs(s: &SweepSection, params: SimParams, model: &Model, cx:
 }
 
 /// The sweep's jobs under one setting of the simulation.
-fn sweep_setting(g: &Grid, list: &[usize], symmetries: &[Symmetry], params: SimParams, label: &str, cx: &Ctx, jobs: &mut Vec<JobDef>) -> Result<(), CampaignError> {
+fn sweep_setting(
+    g: &Grid,
+    list: &[usize],
+    symmetries: &[Symmetry],
+    params: SimParams,
+    label: &str,
+    cx: &Ctx,
+    jobs: &mut Vec<JobDef>,
+) -> Result<(), CampaignError> {
     let g = *g;
     for &d in list {
         // The other designs of d's orbit that are on the list; the smallest design of
         // the orbit on the list sweeps, and delivers the others.
-        let partners: Vec<(Symmetry, usize)> = g.orbit(d, symmetries).into_iter().filter(|(_, m)| list.binary_search(m).is_ok()).collect();
+        let partners: Vec<(Symmetry, usize)> = g
+            .orbit(d, symmetries)
+            .into_iter()
+            .filter(|(_, m)| list.binary_search(m).is_ok())
+            .collect();
         if partners.iter().any(|&(_, m)| m < d) {
             continue; // delivered by the job of a smaller design of its orbit
         }
-        let spec = JobSpec::Sweep { design: d, grid: g, params, symmetric: partners.into_iter().map(|(s, _)| s).collect() };
-        jobs.push(job(cx, "sweep", format!("sweep/s{}w{}/{label}design={d}", g.sensor_points, g.weight_points), spec)?);
+        let spec = JobSpec::Sweep {
+            design: d,
+            grid: g,
+            params,
+            symmetric: partners.into_iter().map(|(s, _)| s).collect(),
+        };
+        jobs.push(job(
+            cx,
+            "sweep",
+            format!(
+                "sweep/s{}w{}/{label}design={d}",
+                g.sensor_points, g.weight_points
+            ),
+            spec,
+        )?);
     }
     Ok(())
 }
 
 /// The training jobs: design × method × seed.
-pub(super) fn training_jobs(t: &TrainingSection, params: SimParams, model: &Model, sweep_points: Option<usize>, cx: &Ctx, jobs: &mut Vec<JobDef>) -> Result<(), CampaignError> {
+pub(super) fn training_jobs(
+    t: &TrainingSection,
+    params: SimParams,
+    model: &Model,
+    sweep_points: Option<usize>,
+    cx: &Ctx,
+    jobs: &mut Vec<JobDef>,
+) -> Result<(), CampaignError> {
     if t.methods.is_empty() {
         return Err(cx.err(Some("training"), "methods", "needs at least one method"));
     }
     let mut methods = Vec::new();
     for m in &t.methods {
-        let method = Method::parse(m).map_err(|e| cx.err(Some("training"), "methods", e.to_string()))?;
+        let method =
+            Method::parse(m).map_err(|e| cx.err(Some("training"), "methods", e.to_string()))?;
         if !method.is_single_objective() {
-            return Err(cx.err(Some("training"), "methods", format!("{method} is multi-objective; use [coopt]")));
+            return Err(cx.err(
+                Some("training"),
+                "methods",
+                format!("{method} is multi-objective; use [coopt]"),
+            ));
         }
         methods.push(method);
     }
-    let points = t.sensor_points.or(sweep_points).unwrap_or(Grid::paper().sensor_points);
+    let points = t
+        .sensor_points
+        .or(sweep_points)
+        .unwrap_or(Grid::paper().sensor_points);
     let g = grid(cx, "training", points, 2)?;
     let b = budget(cx, "training", t.max_steps, t.max_evals, Budget::default())?;
     let seed_list = seeds(cx, "training", &t.seeds)?;
     if !model.is_paper(&params) {
-        let label = format!("n{}k{}w{}/s{points}", model.sensors, model.environments(), model.weights());
-        for d in designs(cx, "training", gsweep::designs(&g, model.sensors), &t.designs)? {
+        let label = format!(
+            "n{}k{}w{}/s{points}",
+            model.sensors,
+            model.environments(),
+            model.weights()
+        );
+        for d in designs(
+            cx,
+            "training",
+            gsweep::designs(&g, model.sensors),
+            &t.designs,
+        )? {
             for &method in &methods {
                 for &seed in &seed_list {
                     let spec = GeneralTrainingSpec {
@@ -118,7 +229,12 @@ pub(super) fn training_jobs(t: &TrainingSection, params: SimParams, model: &Mode
                         params,
                         stop_at_success: t.stop_at_success.unwrap_or(true),
                     };
-                    jobs.push(job(cx, "training", format!("training/{label}/design={d}/{method}/seed={seed}"), JobSpec::GeneralTraining { seed, spec })?);
+                    jobs.push(job(
+                        cx,
+                        "training",
+                        format!("training/{label}/design={d}/{method}/seed={seed}"),
+                        JobSpec::GeneralTraining { seed, spec },
+                    )?);
                     if jobs.len() > MAX_JOBS {
                         return Err(cx.whole(format!("expands to more than {MAX_JOBS} jobs")));
                     }
@@ -131,9 +247,24 @@ pub(super) fn training_jobs(t: &TrainingSection, params: SimParams, model: &Mode
         let design = g.design(d).expect("validated index");
         for &method in &methods {
             for &seed in &seed_list {
-                let spec = TrainingSpec { budget: b, params, stop_at_success: t.stop_at_success.unwrap_or(true), ..TrainingSpec::new(design, method) };
+                let spec = TrainingSpec {
+                    budget: b,
+                    params,
+                    stop_at_success: t.stop_at_success.unwrap_or(true),
+                    ..TrainingSpec::new(design, method)
+                };
                 let identity = training::identity(&design, method, seed);
-                jobs.push(job(cx, "training", identity, JobSpec::Training { design_index: d, sensor_points: points, seed, spec })?);
+                jobs.push(job(
+                    cx,
+                    "training",
+                    identity,
+                    JobSpec::Training {
+                        design_index: d,
+                        sensor_points: points,
+                        seed,
+                        spec,
+                    },
+                )?);
             }
         }
     }
@@ -141,7 +272,13 @@ pub(super) fn training_jobs(t: &TrainingSection, params: SimParams, model: &Mode
 }
 
 /// The co-optimization jobs: variant × seed.
-pub(super) fn coopt_jobs(c: &CooptSection, params: SimParams, model: &Model, cx: &Ctx, jobs: &mut Vec<JobDef>) -> Result<(), CampaignError> {
+pub(super) fn coopt_jobs(
+    c: &CooptSection,
+    params: SimParams,
+    model: &Model,
+    cx: &Ctx,
+    jobs: &mut Vec<JobDef>,
+) -> Result<(), CampaignError> {
     if c.variants.is_empty() {
         return Err(cx.err(Some("coopt"), "variants", "needs at least one variant"));
     }
@@ -152,9 +289,15 @@ pub(super) fn coopt_jobs(c: &CooptSection, params: SimParams, model: &Model, cx:
         return Err(cx.err(Some("coopt"), "baseline", "the paper's model co-optimizes against the paper's baseline body; a baseline is set only with [body] or [world]"));
     }
     for v in &c.variants {
-        let variant = Variant::parse(v).map_err(|e| cx.err(Some("coopt"), "variants", e.to_string()))?;
+        let variant =
+            Variant::parse(v).map_err(|e| cx.err(Some("coopt"), "variants", e.to_string()))?;
         if !paper {
-            let label = format!("n{}k{}w{}", model.sensors, model.environments(), model.weights());
+            let label = format!(
+                "n{}k{}w{}",
+                model.sensors,
+                model.environments(),
+                model.weights()
+            );
             for &seed in &seed_list {
                 let mut spec = GeneralCooptSpec::new(model.clone(), variant);
                 if let Some(body) = &c.baseline {
@@ -168,10 +311,17 @@ pub(super) fn coopt_jobs(c: &CooptSection, params: SimParams, model: &Model, cx:
                 spec.dtw = c.dtw.unwrap_or(true);
                 spec.dtw_stride = c.dtw_stride.unwrap_or(1);
                 spec.validate().map_err(|e| match e {
-                    SpecError::Invalid { name, reason } if name == "baseline" || name == "dtw" => cx.err(Some("coopt"), &name, reason),
+                    SpecError::Invalid { name, reason } if name == "baseline" || name == "dtw" => {
+                        cx.err(Some("coopt"), &name, reason)
+                    }
                     other => cx.spec_err("coopt", other),
                 })?;
-                jobs.push(job(cx, "coopt", format!("coopt/{label}/{variant}/seed={seed}"), JobSpec::GeneralCoopt { seed, spec })?);
+                jobs.push(job(
+                    cx,
+                    "coopt",
+                    format!("coopt/{label}/{variant}/seed={seed}"),
+                    JobSpec::GeneralCoopt { seed, spec },
+                )?);
             }
             continue;
         }
@@ -182,9 +332,13 @@ pub(super) fn coopt_jobs(c: &CooptSection, params: SimParams, model: &Model, cx:
             spec.borg.fix_transient_slot = c.fix_transient_slot.unwrap_or(false);
             spec.dtw = c.dtw.unwrap_or(true);
             spec.dtw_stride = c.dtw_stride.unwrap_or(1);
-            jobs.push(job(cx, "coopt", coopt::identity(variant, seed), JobSpec::Coopt { seed, spec })?);
+            jobs.push(job(
+                cx,
+                "coopt",
+                coopt::identity(variant, seed),
+                JobSpec::Coopt { seed, spec },
+            )?);
         }
     }
     Ok(())
 }
-

@@ -4,9 +4,9 @@
 
 use std::ops::Range;
 
-use toml::Spanned;
 use thiserror::Error;
 use toml::de::{DeTable, DeValue};
+use toml::Spanned;
 
 /// A campaign file that cannot be used, with the key, line and column at fault.
 #[derive(Debug, Clone, PartialEq, Eq, Error)]
@@ -28,7 +28,13 @@ pub struct CampaignError {
 
 impl CampaignError {
     /// An error at `span` of `source` (if any), naming `key` (if known).
-    pub(crate) fn new(source_name: &str, source: &str, key: Option<String>, span: Option<Range<usize>>, message: String) -> Self {
+    pub(crate) fn new(
+        source_name: &str,
+        source: &str,
+        key: Option<String>,
+        span: Option<Range<usize>>,
+        message: String,
+    ) -> Self {
         let at = span.map(|s| Position::of(source, s));
         let location = match (&key, &at) {
             (Some(k), Some(p)) => format!("line {}, column {}: key '{k}': ", p.line, p.column),
@@ -61,12 +67,21 @@ impl Position {
     fn of(source: &str, span: Range<usize>) -> Self {
         let start = floor_char_boundary(source, span.start.min(source.len()));
         let line_start = source[..start].rfind('\n').map_or(0, |i| i + 1);
-        let line_end = source[start..].find('\n').map_or(source.len(), |i| start + i);
-        let text = source[line_start..line_end].trim_end_matches('\r').to_string();
+        let line_end = source[start..]
+            .find('\n')
+            .map_or(source.len(), |i| start + i);
+        let text = source[line_start..line_end]
+            .trim_end_matches('\r')
+            .to_string();
         let column = source[line_start..start].chars().count() + 1;
         let end = floor_char_boundary(source, span.end.clamp(start, line_end));
         let width = source[start..end].chars().count().max(1);
-        Self { line: source[..line_start].matches('\n').count() + 1, column, text, width }
+        Self {
+            line: source[..line_start].matches('\n').count() + 1,
+            column,
+            text,
+            width,
+        }
     }
 
     /// The offending line with the span underlined, as cargo and rustc show it.
@@ -98,7 +113,9 @@ impl<'a> Spans<'a> {
     /// Parses `source` for its spans, with recovery: a file with a syntax error still has
     /// the spans of its valid keys.
     pub(crate) fn parse(source: &'a str) -> Self {
-        Self { root: DeTable::parse_recoverable(source).0 }
+        Self {
+            root: DeTable::parse_recoverable(source).0,
+        }
     }
 
     /// The span of key `path`'s value (the header, for a table); for a key that is
@@ -107,7 +124,9 @@ impl<'a> Spans<'a> {
         let mut table = self.root.get_ref();
         let mut found = None;
         for name in path {
-            let Some((k, v)) = table.iter().find(|(k, _)| k.get_ref() == name) else { break };
+            let Some((k, v)) = table.iter().find(|(k, _)| k.get_ref() == name) else {
+                break;
+            };
             match v.get_ref() {
                 DeValue::Table(t) => {
                     found = Some(k.span());
@@ -125,7 +144,10 @@ impl<'a> Spans<'a> {
     /// The dotted key of a duplicate key at `span`: its own text, inside the table whose
     /// header comes last before it.
     pub(crate) fn duplicate_key(&self, source: &str, span: &Range<usize>) -> Option<String> {
-        let name = source.get(span.clone())?.trim().trim_matches(|c| c == '"' || c == '\'');
+        let name = source
+            .get(span.clone())?
+            .trim()
+            .trim_matches(|c| c == '"' || c == '\'');
         if source.get(..span.start)?.trim_end().ends_with('[') {
             return Some(name.to_string()); // a table header given twice
         }

@@ -34,7 +34,15 @@ pub struct Trajectory {
 /// # Panics
 /// If `out` is shorter than `items` or the design has more sensors than
 /// [`MAX_SENSORS`] (programming errors: specs are validated before they run).
-pub fn simulate_batch(isa: Isa, model: &Model, design: &[Vec2], params: &SimParams, stop: Stop, items: &[Trajectory], out: &mut [Outcome]) {
+pub fn simulate_batch(
+    isa: Isa,
+    model: &Model,
+    design: &[Vec2],
+    params: &SimParams,
+    stop: Stop,
+    items: &[Trajectory],
+    out: &mut [Outcome],
+) {
     simulate_batch_lanes(isa, 0, model, design, params, stop, items, out)
 }
 
@@ -53,18 +61,38 @@ pub fn default_isa() -> Isa {
 /// [`simulate_batch`] with lane groups of `lanes` (0: chosen for the batch; a width the
 /// instruction set lacks is treated as 0). For measurements: every width gives the same bits.
 #[allow(clippy::too_many_arguments)]
-pub fn simulate_batch_lanes(isa: Isa, lanes: usize, model: &Model, design: &[Vec2], params: &SimParams, stop: Stop, items: &[Trajectory], out: &mut [Outcome]) {
+pub fn simulate_batch_lanes(
+    isa: Isa,
+    lanes: usize,
+    model: &Model,
+    design: &[Vec2],
+    params: &SimParams,
+    stop: Stop,
+    items: &[Trajectory],
+    out: &mut [Outcome],
+) {
     assert!(out.len() >= items.len(), "one outcome slot per trajectory");
     assert!(design.len() <= MAX_SENSORS && model.wiring.len() <= MAX_SYNAPSES);
     if stop == Stop::Never {
         for (o, t) in out.iter_mut().zip(items) {
-            *o = super::simulate(model, design, &t.weights[..model.weights()], t.start, params, stop);
+            *o = super::simulate(
+                model,
+                design,
+                &t.weights[..model.weights()],
+                t.start,
+                params,
+                stop,
+            );
         }
         return;
     }
     let isa = if isa.available() { isa } else { Isa::detect() };
     let job = Job::new(model, design, params, stop);
-    let lanes = if isa.lane_widths().iter().any(|&(w, _)| w == lanes) { lanes } else { lane_group(isa, items.len()) };
+    let lanes = if isa.lane_widths().iter().any(|&(w, _)| w == lanes) {
+        lanes
+    } else {
+        lane_group(isa, items.len())
+    };
     match isa {
         #[cfg(target_arch = "x86_64")]
         // SAFETY: the CPU supports AVX-512F (checked by `available`/`detect`).
@@ -118,8 +146,15 @@ impl Job {
     /// The bound of one trajectory's weights.
     fn reach(&self, weights: &[f64; MAX_SYNAPSES]) -> Reach {
         // Summed in order; for two weights this is `Reach::new`'s `|w1| + |w2|`.
-        let c = weights[..self.n_synapses].iter().map(|w| w.abs()).fold(None, |acc: Option<f64>, w| Some(acc.map_or(w, |a| a + w))).unwrap_or(0.0);
-        Reach { l: self.reach_l, h: self.params.dt * c * 0.5 * (1.0 + 1e-6) }
+        let c = weights[..self.n_synapses]
+            .iter()
+            .map(|w| w.abs())
+            .fold(None, |acc: Option<f64>, w| Some(acc.map_or(w, |a| a + w)))
+            .unwrap_or(0.0);
+        Reach {
+            l: self.reach_l,
+            h: self.params.dt * c * 0.5 * (1.0 + 1e-6),
+        }
     }
 }
 
@@ -137,7 +172,11 @@ struct Lanes<const N: usize> {
 }
 
 /// An idle lane's harmless state: far from the light, not moving.
-const IDLE: State = State { x: 3.0, y: 3.0, a: 0.0 };
+const IDLE: State = State {
+    x: 3.0,
+    y: 3.0,
+    a: 0.0,
+};
 
 #[inline(always)]
 fn run_lanes<const N: usize>(job: &Job, items: &[Trajectory], out: &mut [Outcome]) {
@@ -259,7 +298,11 @@ fn retire_lane<const N: usize>(job: &Job, lanes: &mut Lanes<N>, i: usize, out: &
         || !(x.is_finite() && y.is_finite() && a.is_finite())
         || lanes.reach[i].unreachable((x * x + y * y).sqrt(), left as u64, qmin.sqrt());
     if finished {
-        out[lanes.item[i]] = Outcome { min_distance: qmin.sqrt(), success, steps_executed: lanes.done[i] };
+        out[lanes.item[i]] = Outcome {
+            min_distance: qmin.sqrt(),
+            success,
+            steps_executed: lanes.done[i],
+        };
         lanes.item[i] = usize::MAX;
         lanes.x.0[i] = IDLE.x;
         lanes.y.0[i] = IDLE.y;

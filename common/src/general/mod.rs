@@ -41,11 +41,22 @@ pub struct Synapse {
 
 /// The paper's wiring of two sensors: `w1` from sensor 2 to motor 1, `w2` from sensor 1
 /// to motor 2.
-pub const CONTRALATERAL: [Synapse; 2] = [Synapse { sensor: 1, motor: 0 }, Synapse { sensor: 0, motor: 1 }];
+pub const CONTRALATERAL: [Synapse; 2] = [
+    Synapse {
+        sensor: 1,
+        motor: 0,
+    },
+    Synapse {
+        sensor: 0,
+        motor: 1,
+    },
+];
 
 /// Every sensor to both motors: motor 1's `N` synapses (sensors in order), then motor 2's.
 pub fn full_wiring(sensors: usize) -> Vec<Synapse> {
-    (0..2u8).flat_map(|motor| (0..sensors as u8).map(move |sensor| Synapse { sensor, motor })).collect()
+    (0..2u8)
+        .flat_map(|motor| (0..sensors as u8).map(move |sensor| Synapse { sensor, motor }))
+        .collect()
 }
 
 /// A body plan and a world: what every design and policy of a generalised campaign shares.
@@ -62,16 +73,28 @@ pub struct Model {
 impl Model {
     /// The paper's model: two contralateral sensors, the four start states of `params`.
     pub fn paper(params: &SimParams) -> Self {
-        Self { sensors: 2, wiring: CONTRALATERAL.to_vec(), starts: params.start_states().to_vec() }
+        Self {
+            sensors: 2,
+            wiring: CONTRALATERAL.to_vec(),
+            starts: params.start_states().to_vec(),
+        }
     }
 
     /// Whether this is the paper's model under `params` (the same bits).
     pub fn is_paper(&self, params: &SimParams) -> bool {
-        let same = |a: &State, b: &State| a.x.to_bits() == b.x.to_bits() && a.y.to_bits() == b.y.to_bits() && a.a.to_bits() == b.a.to_bits();
+        let same = |a: &State, b: &State| {
+            a.x.to_bits() == b.x.to_bits()
+                && a.y.to_bits() == b.y.to_bits()
+                && a.a.to_bits() == b.a.to_bits()
+        };
         self.sensors == 2
             && self.wiring == CONTRALATERAL
             && self.starts.len() == 4
-            && self.starts.iter().zip(params.start_states().iter()).all(|(a, b)| same(a, b))
+            && self
+                .starts
+                .iter()
+                .zip(params.start_states().iter())
+                .all(|(a, b)| same(a, b))
     }
 
     /// Weights per policy (one per synapse).
@@ -87,9 +110,20 @@ impl Model {
     /// Checks the model: sensor count, wiring (each synapse once, on a sensor of the body
     /// and a motor), environments (1..=15, finite, not on the light).
     pub fn validate(&self) -> Result<(), SpecError> {
-        let bad = |name: &str, reason: String| Err(SpecError::Invalid { name: name.into(), reason });
+        let bad = |name: &str, reason: String| {
+            Err(SpecError::Invalid {
+                name: name.into(),
+                reason,
+            })
+        };
         if !(MIN_SENSORS..=MAX_SENSORS).contains(&self.sensors) {
-            return bad("sensors", format!("must be between {MIN_SENSORS} and {MAX_SENSORS}, got {}", self.sensors));
+            return bad(
+                "sensors",
+                format!(
+                    "must be between {MIN_SENSORS} and {MAX_SENSORS}, got {}",
+                    self.sensors
+                ),
+            );
         }
         if self.wiring.is_empty() {
             return bad("wiring", "needs at least one synapse".into());
@@ -99,11 +133,25 @@ impl Model {
                 return bad("wiring", format!("synapse {} joins sensor {} to motor {}: the body has sensors 1..={} and motors 1 and 2", i + 1, s.sensor as usize + 1, s.motor as usize + 1, self.sensors));
             }
             if self.wiring[..i].contains(s) {
-                return bad("wiring", format!("synapse {} (sensor {} to motor {}) is listed twice", i + 1, s.sensor as usize + 1, s.motor as usize + 1));
+                return bad(
+                    "wiring",
+                    format!(
+                        "synapse {} (sensor {} to motor {}) is listed twice",
+                        i + 1,
+                        s.sensor as usize + 1,
+                        s.motor as usize + 1
+                    ),
+                );
             }
         }
         if self.starts.is_empty() || self.starts.len() > MAX_ENVIRONMENTS {
-            return bad("environments", format!("must number between 1 and {MAX_ENVIRONMENTS}, got {}", self.starts.len()));
+            return bad(
+                "environments",
+                format!(
+                    "must number between 1 and {MAX_ENVIRONMENTS}, got {}",
+                    self.starts.len()
+                ),
+            );
         }
         for (k, s) in self.starts.iter().enumerate() {
             if !s.is_finite() || s.distance() == 0.0 {
@@ -117,12 +165,20 @@ impl Model {
     /// `[-0.5, 0.5]`.
     pub fn check_design(&self, design: &[Vec2]) -> Result<(), SpecError> {
         if design.len() != self.sensors {
-            return Err(SpecError::Invalid { name: "design".into(), reason: format!("has {} sensors, the model {}", design.len(), self.sensors) });
+            return Err(SpecError::Invalid {
+                name: "design".into(),
+                reason: format!("has {} sensors, the model {}", design.len(), self.sensors),
+            });
         }
         for (i, l) in design.iter().enumerate() {
             for (axis, v) in [("x", l.x), ("y", l.y)] {
                 if !(v.is_finite() && v.abs() <= SENSOR_LIMIT) {
-                    return Err(SpecError::OutOfRange { name: format!("l{}.{axis}", i + 1), value: v, lo: -SENSOR_LIMIT, hi: SENSOR_LIMIT });
+                    return Err(SpecError::OutOfRange {
+                        name: format!("l{}.{axis}", i + 1),
+                        value: v,
+                        lo: -SENSOR_LIMIT,
+                        hi: SENSOR_LIMIT,
+                    });
                 }
             }
         }
@@ -141,7 +197,11 @@ pub fn ring(count: usize, radius: f64, first_angle: f64, heading: f64) -> Vec<St
                 t -= std::f64::consts::TAU;
             }
             let (sin, cos) = trig::sin_cos(t);
-            State { x: radius * cos, y: radius * sin, a: heading }
+            State {
+                x: radius * cos,
+                y: radius * sin,
+                a: heading,
+            }
         })
         .collect()
 }
@@ -166,12 +226,23 @@ pub fn derivative(model: &Model, design: &[Vec2], weights: &[f64], s: &State) ->
     }
     let (m1, m2) = (motors[0].unwrap_or(0.0), motors[1].unwrap_or(0.0));
     let v = (m1 + m2) / 2.0;
-    State { x: v * cos, y: v * sin, a: m2 - m1 }
+    State {
+        x: v * cos,
+        y: v * sin,
+        a: m2 - m1,
+    }
 }
 
 /// Runs one trajectory from `start` and returns its score, exactly as
 /// [`crate::sim::simulate`] does for the paper's model.
-pub fn simulate(model: &Model, design: &[Vec2], weights: &[f64], start: State, params: &SimParams, stop: Stop) -> Outcome {
+pub fn simulate(
+    model: &Model,
+    design: &[Vec2],
+    weights: &[f64],
+    start: State,
+    params: &SimParams,
+    stop: Stop,
+) -> Outcome {
     let mut s = start;
     let mut best = f64::INFINITY;
     let d = s.distance();
@@ -187,25 +258,50 @@ pub fn simulate(model: &Model, design: &[Vec2], weights: &[f64], start: State, p
             break;
         }
         let f = derivative(model, design, weights, &s);
-        s = State { x: s.x + params.dt * f.x, y: s.y + params.dt * f.y, a: s.a + params.dt * f.a };
+        s = State {
+            x: s.x + params.dt * f.x,
+            y: s.y + params.dt * f.y,
+            a: s.a + params.dt * f.a,
+        };
         executed += 1;
         let d = s.distance();
         if d < best {
             best = d;
         }
     }
-    Outcome { min_distance: best, success: best < params.success_radius, steps_executed: executed }
+    Outcome {
+        min_distance: best,
+        success: best < params.success_radius,
+        steps_executed: executed,
+    }
 }
 
 /// Scores a policy in every environment of the model, one after the other.
-pub fn simulate_all(model: &Model, design: &[Vec2], weights: &[f64], params: &SimParams, stop: Stop) -> Vec<Outcome> {
-    model.starts.iter().map(|&start| simulate(model, design, weights, start, params, stop)).collect()
+pub fn simulate_all(
+    model: &Model,
+    design: &[Vec2],
+    weights: &[f64],
+    params: &SimParams,
+    stop: Stop,
+) -> Vec<Outcome> {
+    model
+        .starts
+        .iter()
+        .map(|&start| simulate(model, design, weights, start, params, stop))
+        .collect()
 }
 
 /// Runs one trajectory and records every sensor's reading at every kept state (the
 /// initial one included), as [`crate::sim::trace`] does for the paper's model: the
 /// readings `[sensor][state]`, and the outcome.
-pub fn trace_sensors(model: &Model, design: &[Vec2], weights: &[f64], start: State, params: &SimParams, stop: Stop) -> (Outcome, Vec<Vec<f64>>) {
+pub fn trace_sensors(
+    model: &Model,
+    design: &[Vec2],
+    weights: &[f64],
+    start: State,
+    params: &SimParams,
+    stop: Stop,
+) -> (Outcome, Vec<Vec<f64>>) {
     let mut readings = vec![Vec::with_capacity(params.steps as usize + 1); design.len()];
     let mut s = start;
     let mut best = f64::INFINITY;
@@ -221,14 +317,28 @@ pub fn trace_sensors(model: &Model, design: &[Vec2], weights: &[f64], start: Sta
         if d < best {
             best = d;
         }
-        if executed == params.steps || (stop == Stop::Early && best < params.success_radius) || (stop != Stop::Never && !s.is_finite()) {
+        if executed == params.steps
+            || (stop == Stop::Early && best < params.success_radius)
+            || (stop != Stop::Never && !s.is_finite())
+        {
             break;
         }
         let f = derivative(model, design, weights, &s);
-        s = State { x: s.x + params.dt * f.x, y: s.y + params.dt * f.y, a: s.a + params.dt * f.a };
+        s = State {
+            x: s.x + params.dt * f.x,
+            y: s.y + params.dt * f.y,
+            a: s.a + params.dt * f.a,
+        };
         executed += 1;
     }
-    (Outcome { min_distance: best, success: best < params.success_radius, steps_executed: executed }, readings)
+    (
+        Outcome {
+            min_distance: best,
+            success: best < params.success_radius,
+            steps_executed: executed,
+        },
+        readings,
+    )
 }
 
 /// The homeostasis score of model.md §6 for `N` sensors and `K ≥ 2` environments: for
@@ -257,7 +367,13 @@ pub fn homeostasis_score(signals: &[Vec<Vec<f64>>]) -> f64 {
 
 /// The homeostasis score of one body and policy under `model`, on every `stride`-th kept
 /// state of each environment's whole trajectory.
-pub fn design_dtw(model: &Model, design: &[Vec2], weights: &[f64], params: &SimParams, stride: usize) -> f64 {
+pub fn design_dtw(
+    model: &Model,
+    design: &[Vec2],
+    weights: &[f64],
+    params: &SimParams,
+    stride: usize,
+) -> f64 {
     use rayon::prelude::*;
     let signals: Vec<Vec<Vec<f64>>> = model
         .starts
@@ -266,8 +382,14 @@ pub fn design_dtw(model: &Model, design: &[Vec2], weights: &[f64], params: &SimP
             let (_, readings) = trace_sensors(model, design, weights, start, params, Stop::Exact);
             let states = readings.first().map_or(0, Vec::len);
             // Every sensor's signal ends at the first state where any reading is not finite.
-            let end = (0..states).step_by(stride).take_while(|&i| readings.iter().all(|r| r[i].is_finite())).count();
-            readings.iter().map(|r| r.iter().step_by(stride).take(end).copied().collect()).collect()
+            let end = (0..states)
+                .step_by(stride)
+                .take_while(|&i| readings.iter().all(|r| r[i].is_finite()))
+                .count();
+            readings
+                .iter()
+                .map(|r| r.iter().step_by(stride).take(end).copied().collect())
+                .collect()
         })
         .collect();
     homeostasis_score(&signals)

@@ -37,7 +37,12 @@ pub fn designs(grid: &Grid, sensors: usize) -> usize {
 pub fn design(grid: &Grid, sensors: usize, index: usize) -> Result<Vec<Vec2>, SpecError> {
     let total = designs(grid, sensors);
     if index >= total {
-        return Err(SpecError::Invalid { name: "design".into(), reason: format!("index {index} is beyond the grid's {total} designs of {sensors} sensors") });
+        return Err(SpecError::Invalid {
+            name: "design".into(),
+            reason: format!(
+                "index {index} is beyond the grid's {total} designs of {sensors} sensors"
+            ),
+        });
     }
     let p = grid.positions();
     let mut rest = index;
@@ -87,34 +92,75 @@ pub fn check_policies(grid: &Grid, weights: usize, count: usize) -> Result<(), S
     if weights == 2 && count != grid.policies() {
         return Err(SpecError::Invalid {
             name: "policies".into(),
-            reason: format!("two weights sweep the whole grid: {} policies, not {count}", grid.policies()),
+            reason: format!(
+                "two weights sweep the whole grid: {} policies, not {count}",
+                grid.policies()
+            ),
         });
     }
     if count == 0 || count > MAX_POLICIES {
-        return Err(SpecError::Invalid { name: "policies".into(), reason: format!("must be between 1 and {MAX_POLICIES}, got {count}") });
+        return Err(SpecError::Invalid {
+            name: "policies".into(),
+            reason: format!("must be between 1 and {MAX_POLICIES}, got {count}"),
+        });
     }
     Ok(())
 }
 
 /// How many environments each of `policies` solves, and the Euler steps it took: every
 /// trajectory (policy × environment) one kernel batch on `isa`.
-pub fn overlap(isa: Isa, model: &Model, design: &[Vec2], params: &SimParams, policies: &[[f64; MAX_SYNAPSES]]) -> (Vec<u8>, u64) {
+pub fn overlap(
+    isa: Isa,
+    model: &Model,
+    design: &[Vec2],
+    params: &SimParams,
+    policies: &[[f64; MAX_SYNAPSES]],
+) -> (Vec<u8>, u64) {
     let k = model.environments();
-    let items: Vec<Trajectory> = policies.iter().flat_map(|w| model.starts.iter().map(|&start| Trajectory { weights: *w, start })).collect();
-    let mut out = vec![Outcome { min_distance: f64::INFINITY, success: false, steps_executed: 0 }; items.len()];
+    let items: Vec<Trajectory> = policies
+        .iter()
+        .flat_map(|w| {
+            model
+                .starts
+                .iter()
+                .map(|&start| Trajectory { weights: *w, start })
+        })
+        .collect();
+    let mut out = vec![
+        Outcome {
+            min_distance: f64::INFINITY,
+            success: false,
+            steps_executed: 0
+        };
+        items.len()
+    ];
     kernel::simulate_batch(isa, model, design, params, Stop::Early, &items, &mut out);
     let steps = out.iter().map(|o| o.steps_executed as u64).sum();
-    (out.chunks(k).map(|c| c.iter().filter(|o| o.success).count() as u8).collect(), steps)
+    (
+        out.chunks(k)
+            .map(|c| c.iter().filter(|o| o.success).count() as u8)
+            .collect(),
+        steps,
+    )
 }
 
 /// [`overlap`] with the scalar reference, trajectory by trajectory.
-pub fn overlap_reference(model: &Model, design: &[Vec2], params: &SimParams, policies: &[[f64; MAX_SYNAPSES]]) -> (Vec<u8>, u64) {
+pub fn overlap_reference(
+    model: &Model,
+    design: &[Vec2],
+    params: &SimParams,
+    policies: &[[f64; MAX_SYNAPSES]],
+) -> (Vec<u8>, u64) {
     let mut steps = 0;
     let o = policies
         .iter()
         .map(|w| {
-            let outcomes = super::simulate_all(model, design, &w[..model.weights()], params, Stop::Early);
-            steps += outcomes.iter().map(|o| o.steps_executed as u64).sum::<u64>();
+            let outcomes =
+                super::simulate_all(model, design, &w[..model.weights()], params, Stop::Early);
+            steps += outcomes
+                .iter()
+                .map(|o| o.steps_executed as u64)
+                .sum::<u64>();
             outcomes.iter().filter(|o| o.success).count() as u8
         })
         .collect();

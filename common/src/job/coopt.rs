@@ -15,13 +15,13 @@
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use super::scoring::Scoring;
 use crate::dtw;
 use crate::error::SpecError;
 use crate::optim::{BorgOptions, BorgRun, Budget, SearchSpace, StopReason};
 use crate::rng::Rng;
 use crate::sim::{self, Design, Policy, SimParams, Stop, Vec2, SENSOR_LIMIT, WEIGHT_LIMIT};
 use crate::sweep::Engine;
-use super::scoring::Scoring;
 
 /// Which co-optimization.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
@@ -67,7 +67,10 @@ impl Variant {
     /// The body and policy a genome stands for.
     pub fn decode(self, g: &[f64]) -> (Design, Policy) {
         match self {
-            Variant::Coopt | Variant::CooptHomeostasis => (Design::new(Vec2::new(g[0], g[1]), Vec2::new(g[2], g[3])), Policy::new(g[4], g[5])),
+            Variant::Coopt | Variant::CooptHomeostasis => (
+                Design::new(Vec2::new(g[0], g[1]), Vec2::new(g[2], g[3])),
+                Policy::new(g[4], g[5]),
+            ),
             Variant::Baseline => (Design::baseline(), Policy::new(g[0], g[1])),
         }
     }
@@ -110,7 +113,10 @@ impl CooptSpec {
     pub fn new(variant: Variant) -> Self {
         Self {
             variant,
-            borg: BorgOptions { budget: Budget::evals(500), ..BorgOptions::default() },
+            borg: BorgOptions {
+                budget: Budget::evals(500),
+                ..BorgOptions::default()
+            },
             params: SimParams::reference(),
             dtw: true,
             dtw_stride: 1,
@@ -122,7 +128,10 @@ impl CooptSpec {
         self.params.validate()?;
         self.borg.budget.normalised().validate()?;
         if self.dtw_stride == 0 {
-            return Err(SpecError::Invalid { name: "dtw_stride".into(), reason: "must be at least 1".into() });
+            return Err(SpecError::Invalid {
+                name: "dtw_stride".into(),
+                reason: "must be at least 1".into(),
+            });
         }
         Ok(())
     }
@@ -161,7 +170,15 @@ impl CooptTracePoint {
 /// The DTW score of a genome scored before (a best candidate displaced and best again):
 /// DTW is a pure function of the genome, never run twice for one.
 pub(crate) fn known_dtw(scored: &[DtwPoint], genome: &[f64]) -> Option<f64> {
-    scored.iter().find(|p| p.genome.iter().map(|v| v.to_bits()).eq(genome.iter().map(|v| v.to_bits()))).map(|p| p.score)
+    scored
+        .iter()
+        .find(|p| {
+            p.genome
+                .iter()
+                .map(|v| v.to_bits())
+                .eq(genome.iter().map(|v| v.to_bits()))
+        })
+        .map(|p| p.score)
 }
 
 /// The homeostasis score of one best candidate.
@@ -268,8 +285,22 @@ impl CooptJob {
     /// issue 20, says why and what batching it would gain).
     pub fn scored(spec: CooptSpec, rng: Rng, scoring: Scoring) -> Result<Self, SpecError> {
         spec.validate()?;
-        let run = BorgRun::new(spec.variant.space(), spec.variant.objectives(), spec.borg.clone(), rng)?;
-        Ok(Self { spec, run, evaluations: 0, evals_to_success: None, trace: Vec::new(), bests: Vec::new(), dtw: Vec::new(), scoring })
+        let run = BorgRun::new(
+            spec.variant.space(),
+            spec.variant.objectives(),
+            spec.borg.clone(),
+            rng,
+        )?;
+        Ok(Self {
+            spec,
+            run,
+            evaluations: 0,
+            evals_to_success: None,
+            trace: Vec::new(),
+            bests: Vec::new(),
+            dtw: Vec::new(),
+            scoring,
+        })
     }
 
     /// Runs one step: a Borg step with its trace row while the run lasts, then one DTW
@@ -283,7 +314,11 @@ impl CooptJob {
                     let (d, p) = self.spec.variant.decode(&g);
                     design_dtw(&d, &p, &self.spec.params, self.spec.dtw_stride)
                 });
-                self.dtw.push(DtwPoint { evaluation, genome: g, score });
+                self.dtw.push(DtwPoint {
+                    evaluation,
+                    genome: g,
+                    score,
+                });
             }
             return self.is_done();
         }
@@ -307,8 +342,17 @@ impl CooptJob {
         self.run.step(&mut f);
         if let Some((genome, fit)) = self.run.best() {
             // The four environments' scores (a fifth objective is the homeostasis score).
-            self.trace.push(CooptTracePoint::of(self.run.evaluations(), &fit.orig, 4, params.success_radius));
-            if self.bests.last().is_none_or(|(_, g)| g.as_slice() != genome) {
+            self.trace.push(CooptTracePoint::of(
+                self.run.evaluations(),
+                &fit.orig,
+                4,
+                params.success_radius,
+            ));
+            if self
+                .bests
+                .last()
+                .is_none_or(|(_, g)| g.as_slice() != genome)
+            {
                 self.bests.push((self.run.evaluations(), genome.to_vec()));
             }
         }
@@ -384,7 +428,6 @@ pub struct CooptOutput {
     pub result: CooptResult,
 }
 
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -410,16 +453,27 @@ mod tests {
         let evaluation = job.run.evaluations() + 1;
         job.bests.push((evaluation, first));
         let distinct = {
-            let mut g: Vec<Vec<u64>> = job.bests.iter().map(|(_, g)| g.iter().map(|v| v.to_bits()).collect()).collect();
+            let mut g: Vec<Vec<u64>> = job
+                .bests
+                .iter()
+                .map(|(_, g)| g.iter().map(|v| v.to_bits()).collect())
+                .collect();
             g.sort();
             g.dedup();
             g.len()
         };
         DTW_CALLS.with(|c| c.set(0));
         let result = job.run_to_end();
-        assert_eq!(DTW_CALLS.with(|c| c.get()), distinct, "one DTW per distinct best candidate");
+        assert_eq!(
+            DTW_CALLS.with(|c| c.get()),
+            distinct,
+            "one DTW per distinct best candidate"
+        );
         assert_eq!(result.dtw.len(), job.bests.len());
-        assert_eq!(result.dtw.last().unwrap().score.to_bits(), result.dtw[0].score.to_bits());
+        assert_eq!(
+            result.dtw.last().unwrap().score.to_bits(),
+            result.dtw[0].score.to_bits()
+        );
     }
 
     fn homeostasis_spec() -> CooptSpec {
@@ -435,27 +489,60 @@ mod tests {
         let spec = homeostasis_spec();
         let key = identity(Variant::CooptHomeostasis, 2);
         DTW_CALLS.with(|c| c.set(0));
-        let r = CooptJob::new(spec.clone(), Rng::for_job(1, &key)).unwrap().run_to_end();
+        let r = CooptJob::new(spec.clone(), Rng::for_job(1, &key))
+            .unwrap()
+            .run_to_end();
         // Every evaluation scored homeostasis, and each best candidate once more.
-        assert_eq!(DTW_CALLS.with(|c| c.get()) as u64, r.evaluations + r.dtw.len() as u64 - repeats(&r), "{r:?}");
+        assert_eq!(
+            DTW_CALLS.with(|c| c.get()) as u64,
+            r.evaluations + r.dtw.len() as u64 - repeats(&r),
+            "{r:?}"
+        );
         assert_eq!(r.best_objectives.len(), 5);
         let (d, p) = Variant::CooptHomeostasis.decode(&r.best_genome);
-        assert_eq!(r.best_objectives[4].to_bits(), design_dtw(&d, &p, &spec.params, 8).to_bits(), "the fifth objective is the best genome's score");
-        let distances: Vec<f64> = Scoring::default().score_one(&d, p, &spec.params).iter().map(|o| o.min_distance).collect();
-        assert_eq!(r.best_objectives[..4].iter().map(|v| v.to_bits()).collect::<Vec<_>>(), distances.iter().map(|v| v.to_bits()).collect::<Vec<_>>());
+        assert_eq!(
+            r.best_objectives[4].to_bits(),
+            design_dtw(&d, &p, &spec.params, 8).to_bits(),
+            "the fifth objective is the best genome's score"
+        );
+        let distances: Vec<f64> = Scoring::default()
+            .score_one(&d, p, &spec.params)
+            .iter()
+            .map(|o| o.min_distance)
+            .collect();
+        assert_eq!(
+            r.best_objectives[..4]
+                .iter()
+                .map(|v| v.to_bits())
+                .collect::<Vec<_>>(),
+            distances.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+        );
         assert!(r.trace.iter().all(|t| t.solved <= 4));
         assert_eq!(r.dtw_stride, 8, "the objective's resolution is recorded");
-        assert!((91..=92).contains(&r.evaluations), "evaluations counted as in coopt: {}", r.evaluations);
+        assert!(
+            (91..=92).contains(&r.evaluations),
+            "evaluations counted as in coopt: {}",
+            r.evaluations
+        );
         // The same seed gives the same run, and a resumed job the same result.
-        let again = CooptJob::new(spec.clone(), Rng::for_job(1, &key)).unwrap().run_to_end();
-        assert_eq!(serde_json::to_string(&again).unwrap(), serde_json::to_string(&r).unwrap());
+        let again = CooptJob::new(spec.clone(), Rng::for_job(1, &key))
+            .unwrap()
+            .run_to_end();
+        assert_eq!(
+            serde_json::to_string(&again).unwrap(),
+            serde_json::to_string(&r).unwrap()
+        );
         let mut job = CooptJob::new(spec, Rng::for_job(1, &key)).unwrap();
         for _ in 0..7 {
             job.step();
         }
         let bytes = crate::checkpoint::encode(CHECKPOINT_KIND, &job);
         let mut resumed: CooptJob = crate::checkpoint::decode(CHECKPOINT_KIND, &bytes).unwrap();
-        assert_eq!(serde_json::to_string(&resumed.run_to_end()).unwrap(), serde_json::to_string(&r).unwrap(), "resumed from a checkpoint");
+        assert_eq!(
+            serde_json::to_string(&resumed.run_to_end()).unwrap(),
+            serde_json::to_string(&r).unwrap(),
+            "resumed from a checkpoint"
+        );
     }
 
     /// DTW progression entries that reused an earlier best candidate's score.
@@ -476,12 +563,20 @@ mod tests {
     #[test]
     fn the_plain_variants_are_as_they_were() {
         for v in [Variant::Coopt, Variant::Baseline] {
-            assert!(!serde_json::to_string(&CooptSpec::new(v)).unwrap().contains("homeostasis"), "stored specs of {v} are unchanged (resubmission is a no-op)");
+            assert!(
+                !serde_json::to_string(&CooptSpec::new(v))
+                    .unwrap()
+                    .contains("homeostasis"),
+                "stored specs of {v} are unchanged (resubmission is a no-op)"
+            );
             assert_eq!(v.objectives(), 4);
         }
         // The new variant comes last, so checkpoints of the others decode as before.
         assert_eq!(Variant::ALL.last(), Some(&Variant::CooptHomeostasis));
         assert_eq!(Variant::CooptHomeostasis.objectives(), 5);
-        assert_eq!(Variant::parse("coopt_homeostasis").unwrap(), Variant::CooptHomeostasis);
+        assert_eq!(
+            Variant::parse("coopt_homeostasis").unwrap(),
+            Variant::CooptHomeostasis
+        );
     }
 }

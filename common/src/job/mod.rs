@@ -12,21 +12,24 @@ mod stored;
 pub mod sweep;
 pub mod training;
 
-pub use coopt::CooptOutput;
-pub use general::{GeneralCooptJob, GeneralCooptOutput, GeneralCooptSpec, GeneralSweepOutput, GeneralSweepSpec, GeneralSweepState, GeneralTrainingJob, GeneralTrainingOutput, GeneralTrainingSpec};
 pub use crate::sweep::SymmetricDesign;
+pub use coopt::CooptOutput;
+pub use general::{
+    GeneralCooptJob, GeneralCooptOutput, GeneralCooptSpec, GeneralSweepOutput, GeneralSweepSpec,
+    GeneralSweepState, GeneralTrainingJob, GeneralTrainingOutput, GeneralTrainingSpec,
+};
 pub use sweep::{SweepOutput, SweepState, SWEEP_ROWS_PER_STEP};
 pub use training::TrainingOutput;
 
 use serde::{Deserialize, Serialize};
 
 use crate::checkpoint::{self, CheckpointError};
-use crate::job::coopt::{CooptJob, CooptSpec};
 use crate::error::SpecError;
+use crate::job::coopt::{CooptJob, CooptSpec};
+use crate::job::training::{TrainingJob, TrainingSpec};
 use crate::rng::Rng;
 use crate::sim::SimParams;
 use crate::sweep::{Grid, Symmetry};
-use crate::job::training::{TrainingJob, TrainingSpec};
 
 /// A campaign phase.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
@@ -84,7 +87,12 @@ pub enum JobSpec {
         /// different design of the grid), derived exactly from its overlap matrix
         /// instead of being swept again. Specs stored before this field say
         /// `mirror: true` instead, read as `[mirror]`.
-        #[serde(default, skip_serializing_if = "Vec::is_empty", alias = "mirror", deserialize_with = "stored::symmetries")]
+        #[serde(
+            default,
+            skip_serializing_if = "Vec::is_empty",
+            alias = "mirror",
+            deserialize_with = "stored::symmetries"
+        )]
         symmetric: Vec<Symmetry>,
     },
     /// Sweep every policy of one design under the general model (`K` environments,
@@ -154,7 +162,13 @@ impl JobSpec {
     /// Checks every value of the spec (specs also arrive over the network).
     pub fn validate(&self) -> Result<(), SpecError> {
         match self {
-            JobSpec::Sweep { design, grid, params, symmetric, .. } => {
+            JobSpec::Sweep {
+                design,
+                grid,
+                params,
+                symmetric,
+                ..
+            } => {
                 grid.validate()?;
                 params.validate()?;
                 grid.design(*design)?;
@@ -171,12 +185,20 @@ impl JobSpec {
             JobSpec::GeneralCoopt { spec, .. } => spec.validate(),
             JobSpec::Training { spec, .. } => spec.validate(),
             JobSpec::Coopt { spec, .. } => spec.validate(),
-            JobSpec::Noop { millis, alloc_mb, .. } => {
+            JobSpec::Noop {
+                millis, alloc_mb, ..
+            } => {
                 if *millis > NOOP_MAX_MILLIS {
-                    return Err(SpecError::Invalid { name: "millis".into(), reason: "must be at most 3,600,000 (one hour)".into() });
+                    return Err(SpecError::Invalid {
+                        name: "millis".into(),
+                        reason: "must be at most 3,600,000 (one hour)".into(),
+                    });
                 }
                 if *alloc_mb > NOOP_MAX_ALLOC_MB {
-                    return Err(SpecError::Invalid { name: "alloc_mb".into(), reason: format!("must be at most {NOOP_MAX_ALLOC_MB}") });
+                    return Err(SpecError::Invalid {
+                        name: "alloc_mb".into(),
+                        reason: format!("must be at most {NOOP_MAX_ALLOC_MB}"),
+                    });
                 }
                 Ok(())
             }
@@ -186,7 +208,15 @@ impl JobSpec {
     /// The designs a sweep job delivers besides its own, with the symmetry of each:
     /// distinct images, none equal to the design itself (empty for other jobs).
     pub fn sweep_partners(&self) -> Vec<(Symmetry, usize)> {
-        let JobSpec::Sweep { design, grid, symmetric, .. } = self else { return Vec::new() };
+        let JobSpec::Sweep {
+            design,
+            grid,
+            symmetric,
+            ..
+        } = self
+        else {
+            return Vec::new();
+        };
         grid.orbit(*design, symmetric)
     }
 }
@@ -265,15 +295,31 @@ impl JobState {
         let rng = Rng::for_job(campaign_seed, identity);
         Ok(match spec {
             JobSpec::Sweep { .. } => JobState::Sweep(SweepState::start(spec)?),
-            JobSpec::GeneralSweep(spec) => JobState::GeneralSweep(Box::new(GeneralSweepState::start(spec)?)),
-            JobSpec::GeneralTraining { seed, spec } => JobState::GeneralTraining { seed: *seed, job: Box::new(GeneralTrainingJob::new(spec.clone(), rng)?) },
-            JobSpec::GeneralCoopt { seed, spec } => JobState::GeneralCoopt { seed: *seed, job: Box::new(GeneralCooptJob::new(spec.clone(), rng)?) },
-            JobSpec::Training { design_index, seed, spec, .. } => JobState::Training {
+            JobSpec::GeneralSweep(spec) => {
+                JobState::GeneralSweep(Box::new(GeneralSweepState::start(spec)?))
+            }
+            JobSpec::GeneralTraining { seed, spec } => JobState::GeneralTraining {
+                seed: *seed,
+                job: Box::new(GeneralTrainingJob::new(spec.clone(), rng)?),
+            },
+            JobSpec::GeneralCoopt { seed, spec } => JobState::GeneralCoopt {
+                seed: *seed,
+                job: Box::new(GeneralCooptJob::new(spec.clone(), rng)?),
+            },
+            JobSpec::Training {
+                design_index,
+                seed,
+                spec,
+                ..
+            } => JobState::Training {
                 design_index: *design_index,
                 seed: *seed,
                 job: Box::new(TrainingJob::new(spec.clone(), rng)?),
             },
-            JobSpec::Coopt { seed, spec } => JobState::Coopt { seed: *seed, job: Box::new(CooptJob::new(spec.clone(), rng)?) },
+            JobSpec::Coopt { seed, spec } => JobState::Coopt {
+                seed: *seed,
+                job: Box::new(CooptJob::new(spec.clone(), rng)?),
+            },
             JobSpec::Noop { .. } => return Err(JobError::Noop),
         })
     }
@@ -283,7 +329,9 @@ impl JobState {
         spec.validate()?;
         let state: JobState = checkpoint::decode(CHECKPOINT_KIND, bytes)?;
         if !state.matches(spec) {
-            return Err(CheckpointError::Corrupt("the checkpoint belongs to another job".into()).into());
+            return Err(
+                CheckpointError::Corrupt("the checkpoint belongs to another job".into()).into(),
+            );
         }
         Ok(state)
     }
@@ -292,10 +340,19 @@ impl JobState {
         match (self, spec) {
             (JobState::Sweep(s), _) => s.matches(spec),
             (JobState::GeneralSweep(s), JobSpec::GeneralSweep(spec)) => s.matches(spec),
-            (JobState::GeneralTraining { seed: a, job }, JobSpec::GeneralTraining { seed: b, spec }) => a == b && job.spec() == spec,
-            (JobState::GeneralCoopt { seed: a, job }, JobSpec::GeneralCoopt { seed: b, spec }) => a == b && job.spec() == spec,
-            (JobState::Training { seed: a, job, .. }, JobSpec::Training { seed: b, spec, .. }) => a == b && job.spec() == spec,
-            (JobState::Coopt { seed: a, job }, JobSpec::Coopt { seed: b, spec }) => a == b && job.spec() == spec,
+            (
+                JobState::GeneralTraining { seed: a, job },
+                JobSpec::GeneralTraining { seed: b, spec },
+            ) => a == b && job.spec() == spec,
+            (JobState::GeneralCoopt { seed: a, job }, JobSpec::GeneralCoopt { seed: b, spec }) => {
+                a == b && job.spec() == spec
+            }
+            (JobState::Training { seed: a, job, .. }, JobSpec::Training { seed: b, spec, .. }) => {
+                a == b && job.spec() == spec
+            }
+            (JobState::Coopt { seed: a, job }, JobSpec::Coopt { seed: b, spec }) => {
+                a == b && job.spec() == spec
+            }
             _ => false,
         }
     }
@@ -337,21 +394,27 @@ impl JobState {
         Some(match self {
             JobState::Sweep(s) => JobOutput::Sweep(s.output()),
             JobState::GeneralSweep(s) => JobOutput::GeneralSweep(s.output()),
-            JobState::GeneralTraining { seed, job } => JobOutput::GeneralTraining(GeneralTrainingOutput {
-                design: job.spec().design,
-                sensors: job.sensors().iter().map(|l| [l.x, l.y]).collect(),
-                method: job.spec().method,
-                seed: *seed,
-                model: job.spec().model.clone(),
-                result: job.result()?,
-            }),
+            JobState::GeneralTraining { seed, job } => {
+                JobOutput::GeneralTraining(GeneralTrainingOutput {
+                    design: job.spec().design,
+                    sensors: job.sensors().iter().map(|l| [l.x, l.y]).collect(),
+                    method: job.spec().method,
+                    seed: *seed,
+                    model: job.spec().model.clone(),
+                    result: job.result()?,
+                })
+            }
             JobState::GeneralCoopt { seed, job } => JobOutput::GeneralCoopt(GeneralCooptOutput {
                 variant: job.spec().variant,
                 seed: *seed,
                 model: job.spec().model.clone(),
                 result: job.result()?,
             }),
-            JobState::Training { design_index, seed, job } => JobOutput::Training(TrainingOutput {
+            JobState::Training {
+                design_index,
+                seed,
+                job,
+            } => JobOutput::Training(TrainingOutput {
                 design: *design_index,
                 l1: job.spec().design.l1,
                 l2: job.spec().design.l2,
@@ -359,9 +422,11 @@ impl JobState {
                 seed: *seed,
                 result: job.result()?,
             }),
-            JobState::Coopt { seed, job } => {
-                JobOutput::Coopt(CooptOutput { variant: job.spec().variant, seed: *seed, result: job.result()? })
-            }
+            JobState::Coopt { seed, job } => JobOutput::Coopt(CooptOutput {
+                variant: job.spec().variant,
+                seed: *seed,
+                result: job.result()?,
+            }),
         })
     }
 }
@@ -408,7 +473,12 @@ impl JobOutput {
 
     /// Checks that every number is finite (results must not carry NaN).
     pub fn validate(&self) -> Result<(), SpecError> {
-        let bad = |name: &str| Err(SpecError::Invalid { name: name.into(), reason: "must be finite".into() });
+        let bad = |name: &str| {
+            Err(SpecError::Invalid {
+                name: name.into(),
+                reason: "must be finite".into(),
+            })
+        };
         match self {
             JobOutput::Sweep(s) => {
                 if !(s.m_l.is_finite() && s.m_ci.is_finite()) {
@@ -421,17 +491,26 @@ impl JobOutput {
                 }
             }
             JobOutput::GeneralTraining(t) => {
-                if !t.result.best_loss.is_finite() || t.result.best_weights.iter().any(|w| !w.is_finite()) {
+                if !t.result.best_loss.is_finite()
+                    || t.result.best_weights.iter().any(|w| !w.is_finite())
+                {
                     return bad("best_loss/best_weights");
                 }
             }
             JobOutput::Training(t) => {
-                if !t.result.best_loss.is_finite() || t.result.best_weights.iter().any(|w| !w.is_finite()) {
+                if !t.result.best_loss.is_finite()
+                    || t.result.best_weights.iter().any(|w| !w.is_finite())
+                {
                     return bad("best_loss/best_weights");
                 }
             }
-            JobOutput::Coopt(CooptOutput { result, .. }) | JobOutput::GeneralCoopt(GeneralCooptOutput { result, .. }) => {
-                if result.best_genome.iter().chain(&result.best_objectives).any(|v| !v.is_finite())
+            JobOutput::Coopt(CooptOutput { result, .. })
+            | JobOutput::GeneralCoopt(GeneralCooptOutput { result, .. }) => {
+                if result
+                    .best_genome
+                    .iter()
+                    .chain(&result.best_objectives)
+                    .any(|v| !v.is_finite())
                     || result.dtw.iter().any(|d| !d.score.is_finite())
                 {
                     return bad("best_genome/best_objectives/dtw");

@@ -38,24 +38,43 @@ pub const DEFAULT_BATCH: usize = 16;
 
 impl Default for Scoring {
     fn default() -> Self {
-        Self { engine: Engine::Fast, isa: Isa::detect(), batch: DEFAULT_BATCH }
+        Self {
+            engine: Engine::Fast,
+            isa: Isa::detect(),
+            batch: DEFAULT_BATCH,
+        }
     }
 }
 
 impl Scoring {
     /// The default scoring on another engine.
     pub fn on(engine: Engine) -> Self {
-        Self { engine, ..Self::default() }
+        Self {
+            engine,
+            ..Self::default()
+        }
     }
 
     /// Scores candidates of one body (`Stop::Exact`, as training and co-optimization
     /// score), appending each candidate's four outcomes to `out`.
-    pub fn score(&self, design: &Design, policies: &[Policy], params: &SimParams, out: &mut Vec<[Outcome; ENVIRONMENTS]>) {
-        self.engine.score_policies(self.isa, design, policies, params, Stop::Exact, out);
+    pub fn score(
+        &self,
+        design: &Design,
+        policies: &[Policy],
+        params: &SimParams,
+        out: &mut Vec<[Outcome; ENVIRONMENTS]>,
+    ) {
+        self.engine
+            .score_policies(self.isa, design, policies, params, Stop::Exact, out);
     }
 
     /// Scores one candidate (one training or co-optimization evaluation on its own).
-    pub fn score_one(&self, design: &Design, policy: Policy, params: &SimParams) -> [Outcome; ENVIRONMENTS] {
+    pub fn score_one(
+        &self,
+        design: &Design,
+        policy: Policy,
+        params: &SimParams,
+    ) -> [Outcome; ENVIRONMENTS] {
         let mut out = Vec::with_capacity(1);
         self.score(design, &[policy], params, &mut out);
         out[0]
@@ -92,7 +111,11 @@ impl Ahead {
         if scoring.batch <= 1 {
             return;
         }
-        if run.lookahead(1).iter().all(|x| self.position(&bits(x)).is_some()) {
+        if run
+            .lookahead(1)
+            .iter()
+            .all(|x| self.position(&bits(x)).is_some())
+        {
             return;
         }
         let mut kept = Vec::new();
@@ -108,7 +131,10 @@ impl Ahead {
         let mut outcomes = Vec::with_capacity(policies.len());
         scoring.score(design, &policies, params, &mut outcomes);
         self.predicted += policies.len() as u64;
-        self.scored = kept.into_iter().chain(missing.into_iter().map(|(k, _)| k).zip(outcomes)).collect();
+        self.scored = kept
+            .into_iter()
+            .chain(missing.into_iter().map(|(k, _)| k).zip(outcomes))
+            .collect();
     }
 
     fn position(&self, key: &[u64]) -> Option<usize> {

@@ -5,7 +5,7 @@
 use serde::{Deserialize, Deserializer};
 
 use crate::sim::Vec2;
-use crate::sweep::{Symmetry, SymmetricDesign};
+use crate::sweep::{SymmetricDesign, Symmetry};
 
 /// A sweep spec's `symmetric` list, or — in specs stored before it — `mirror: true`
 /// (the mirror image only) or `mirror: false` (none).
@@ -25,7 +25,9 @@ pub(super) fn symmetries<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<Symmetry
 
 /// A sweep result's `symmetric` list, or — in results stored before it — one `mirror`
 /// design object.
-pub(super) fn symmetric_designs<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<SymmetricDesign>, D::Error> {
+pub(super) fn symmetric_designs<'de, D: Deserializer<'de>>(
+    d: D,
+) -> Result<Vec<SymmetricDesign>, D::Error> {
     #[derive(Deserialize)]
     struct MirrorDesign {
         design: usize,
@@ -42,6 +44,11 @@ pub(super) fn symmetric_designs<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<S
     }
     Ok(match Stored::deserialize(d)? {
         Stored::List(l) => l,
-        Stored::Mirror(m) => vec![SymmetricDesign { symmetry: Symmetry::Mirror, design: m.design, l1: m.l1, l2: m.l2 }],
+        Stored::Mirror(m) => vec![SymmetricDesign {
+            symmetry: Symmetry::Mirror,
+            design: m.design,
+            l1: m.l1,
+            l2: m.l2,
+        }],
     })
 }

@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 use super::{stored, JobSpec};
 use crate::error::SpecError;
 use crate::sim::{Design, SimParams, Vec2};
-use crate::sweep::{self, DesignSweep, GCounts, Grid, Symmetry, SymmetricDesign};
+use crate::sweep::{self, DesignSweep, GCounts, Grid, SymmetricDesign, Symmetry};
 
 /// Sweep rows computed per step (the checkpoint granularity of a sweep job; one kernel
 /// batch of 8 × 121 × 4 trajectories on the paper grid).
@@ -30,7 +30,15 @@ pub struct SweepState {
 impl SweepState {
     /// A sweep of `spec`'s design from its first row.
     pub(super) fn start(spec: &JobSpec) -> Result<Self, SpecError> {
-        let JobSpec::Sweep { design, grid, params, .. } = spec else { unreachable!("a sweep state is made from a sweep spec") };
+        let JobSpec::Sweep {
+            design,
+            grid,
+            params,
+            ..
+        } = spec
+        else {
+            unreachable!("a sweep state is made from a sweep spec")
+        };
         Ok(Self {
             design_index: *design,
             design: grid.design(*design)?,
@@ -45,7 +53,15 @@ impl SweepState {
 
     /// Whether this state is a sweep of `spec` (a checkpoint handed to the right job).
     pub(super) fn matches(&self, spec: &JobSpec) -> bool {
-        let JobSpec::Sweep { design, grid, params, .. } = spec else { return false };
+        let JobSpec::Sweep {
+            design,
+            grid,
+            params,
+            ..
+        } = spec
+        else {
+            return false;
+        };
         self.design_index == *design
             && self.symmetric == spec.sweep_partners()
             && self.grid == *grid
@@ -60,12 +76,28 @@ impl SweepState {
 
     /// The output, once every row is swept.
     pub(super) fn output(&self) -> SweepOutput {
-        let r = DesignSweep::from_overlap(self.grid.weight_points, self.overlap.clone(), self.steps_executed);
-        let mut out = SweepOutput::new(self.design_index, &self.design, &self.grid, &self.params, &r);
+        let r = DesignSweep::from_overlap(
+            self.grid.weight_points,
+            self.overlap.clone(),
+            self.steps_executed,
+        );
+        let mut out = SweepOutput::new(
+            self.design_index,
+            &self.design,
+            &self.grid,
+            &self.params,
+            &r,
+        );
         out.symmetric = self
             .symmetric
             .iter()
-            .filter_map(|&(symmetry, m)| Some(SymmetricDesign::new(symmetry, m, &self.grid.design(m).ok()?)))
+            .filter_map(|&(symmetry, m)| {
+                Some(SymmetricDesign::new(
+                    symmetry,
+                    m,
+                    &self.grid.design(m).ok()?,
+                ))
+            })
             .collect();
         out
     }
@@ -73,7 +105,13 @@ impl SweepState {
     /// Sweeps the next rows; true once every row is swept.
     pub(super) fn step(&mut self) -> bool {
         let end = (self.next_row + SWEEP_ROWS_PER_STEP).min(self.grid.weight_points);
-        let (rows, steps) = sweep::sweep_rows_with(sweep::Engine::Fast, &self.design, &self.grid, &self.params, self.next_row..end);
+        let (rows, steps) = sweep::sweep_rows_with(
+            sweep::Engine::Fast,
+            &self.design,
+            &self.grid,
+            &self.params,
+            self.next_row..end,
+        );
         self.overlap.extend(rows);
         self.steps_executed += steps;
         self.next_row = end;
@@ -113,7 +151,12 @@ pub struct SweepOutput {
     /// The design's images under the model's symmetries, delivered with it (their
     /// results follow exactly from this design's; [`SweepOutput::expand`] writes them out).
     /// Results stored before this field hold a `mirror` object instead, read here.
-    #[serde(default, skip_serializing_if = "Vec::is_empty", alias = "mirror", deserialize_with = "stored::symmetric_designs")]
+    #[serde(
+        default,
+        skip_serializing_if = "Vec::is_empty",
+        alias = "mirror",
+        deserialize_with = "stored::symmetric_designs"
+    )]
     pub symmetric: Vec<SymmetricDesign>,
     /// Set on a result derived by symmetry: the design it was derived from.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -125,7 +168,13 @@ pub struct SweepOutput {
 
 impl SweepOutput {
     /// Builds the output of a finished sweep.
-    pub fn new(design_index: usize, design: &Design, grid: &Grid, params: &SimParams, r: &DesignSweep) -> Self {
+    pub fn new(
+        design_index: usize,
+        design: &Design,
+        grid: &Grid,
+        params: &SimParams,
+        r: &DesignSweep,
+    ) -> Self {
         Self {
             design: design_index,
             l1: design.l1,
@@ -152,10 +201,14 @@ impl SweepOutput {
             return vec![self];
         }
         let n = self.weight_points;
-        let own = sweep::unpack_overlap(&self.overlap_packed, n * n).map(|o| DesignSweep::from_overlap(n, o, 0));
+        let own = sweep::unpack_overlap(&self.overlap_packed, n * n)
+            .map(|o| DesignSweep::from_overlap(n, o, 0));
         let mut out = Vec::with_capacity(partners.len() + 1);
         for p in partners {
-            let overlap_packed = own.as_ref().map(|o| sweep::pack_overlap(&p.symmetry.sweep(o).overlap)).unwrap_or_default();
+            let overlap_packed = own
+                .as_ref()
+                .map(|o| sweep::pack_overlap(&p.symmetry.sweep(o).overlap))
+                .unwrap_or_default();
             out.push(SweepOutput {
                 design: p.design,
                 l1: p.l1,
@@ -170,4 +223,3 @@ impl SweepOutput {
         out
     }
 }
-

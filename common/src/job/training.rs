@@ -6,12 +6,12 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::scoring::{Ahead, Scoring};
 use crate::error::SpecError;
 use crate::optim::{Budget, Method, SearchSpace, SingleOptions, SingleRun, StopReason};
 use crate::rng::Rng;
 use crate::sim::{Design, Outcome, Policy, SimParams, Vec2, WEIGHT_LIMIT};
 use crate::sweep::Engine;
-use super::scoring::{Ahead, Scoring};
 
 /// What a training job computes.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -31,7 +31,13 @@ pub struct TrainingSpec {
 impl TrainingSpec {
     /// A spec with the reference defaults for everything but body and method.
     pub fn new(design: Design, method: Method) -> Self {
-        Self { design, method, budget: Budget::default(), params: SimParams::reference(), stop_at_success: true }
+        Self {
+            design,
+            method,
+            budget: Budget::default(),
+            params: SimParams::reference(),
+            stop_at_success: true,
+        }
     }
 
     /// Checks the spec.
@@ -94,7 +100,12 @@ pub(crate) struct Progress {
 impl Progress {
     /// Nothing evaluated yet.
     pub(crate) fn new() -> Self {
-        Self { evaluations: 0, best_loss: f64::INFINITY, evals_to_success: None, trace: Vec::new() }
+        Self {
+            evaluations: 0,
+            best_loss: f64::INFINITY,
+            evals_to_success: None,
+            trace: Vec::new(),
+        }
     }
 
     /// Counts one evaluation of `outcomes` (one per environment) and returns its loss,
@@ -106,7 +117,11 @@ impl Progress {
         self.evaluations += 1;
         if loss < self.best_loss {
             self.best_loss = loss;
-            self.trace.push(TrainingTracePoint { evaluation: self.evaluations, best_loss: loss, solved: solved as u8 });
+            self.trace.push(TrainingTracePoint {
+                evaluation: self.evaluations,
+                best_loss: loss,
+                solved: solved as u8,
+            });
         }
         if solved == outcomes.len() && self.evals_to_success.is_none() {
             self.evals_to_success = Some(self.evaluations);
@@ -115,9 +130,16 @@ impl Progress {
     }
 
     /// The loss of a point: its scores computed ahead if there are, else scored now.
-    fn objective<'a>(&'a mut self, spec: &'a TrainingSpec, scoring: Scoring, ahead: &'a mut Ahead) -> impl FnMut(&[f64]) -> f64 + 'a {
+    fn objective<'a>(
+        &'a mut self,
+        spec: &'a TrainingSpec,
+        scoring: Scoring,
+        ahead: &'a mut Ahead,
+    ) -> impl FnMut(&[f64]) -> f64 + 'a {
         move |x: &[f64]| {
-            let outcomes = ahead.take(x).unwrap_or_else(|| scoring.score_one(&spec.design, policy(x), &spec.params));
+            let outcomes = ahead
+                .take(x)
+                .unwrap_or_else(|| scoring.score_one(&spec.design, policy(x), &spec.params));
             self.record(&outcomes)
         }
     }
@@ -172,10 +194,25 @@ impl TrainingJob {
         spec.validate()?;
         let space = SearchSpace::uniform_box(2, -WEIGHT_LIMIT, WEIGHT_LIMIT)?;
         let mut progress = Progress::new();
-        let options = SingleOptions { budget: spec.budget, ..SingleOptions::default() };
+        let options = SingleOptions {
+            budget: spec.budget,
+            ..SingleOptions::default()
+        };
         let mut ahead = Ahead::default();
-        let run = SingleRun::new(spec.method, space, options, rng, &mut progress.objective(&spec, scoring, &mut ahead))?;
-        let mut job = Self { spec, run, progress, scoring, ahead };
+        let run = SingleRun::new(
+            spec.method,
+            space,
+            options,
+            rng,
+            &mut progress.objective(&spec, scoring, &mut ahead),
+        )?;
+        let mut job = Self {
+            spec,
+            run,
+            progress,
+            scoring,
+            ahead,
+        };
         job.check_goal();
         Ok(job)
     }
@@ -189,9 +226,17 @@ impl TrainingJob {
     /// Runs one optimizer step. Returns true once the job is finished.
     pub fn step(&mut self) -> bool {
         if self.run.stopped().is_none() {
-            self.ahead.prepare(&self.run, &self.scoring, &self.spec.design, &self.spec.params, policy);
+            self.ahead.prepare(
+                &self.run,
+                &self.scoring,
+                &self.spec.design,
+                &self.spec.params,
+                policy,
+            );
             {
-                let mut f = self.progress.objective(&self.spec, self.scoring, &mut self.ahead);
+                let mut f = self
+                    .progress
+                    .objective(&self.spec, self.scoring, &mut self.ahead);
                 self.run.step(&mut f);
             }
             self.check_goal();
@@ -283,4 +328,3 @@ pub struct TrainingOutput {
     /// The run.
     pub result: TrainingResult,
 }
-

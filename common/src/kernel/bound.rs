@@ -44,7 +44,10 @@ pub struct Reach {
 impl Reach {
     /// The bound for a body with sensor offset norms `l1`, `l2`, policy `(w1, w2)` and step `dt`.
     pub fn new(l1: f64, l2: f64, w1: f64, w2: f64, dt: f64) -> Self {
-        Self { l: l1.max(l2), h: dt * (w1.abs() + w2.abs()) * 0.5 * (1.0 + 1e-6) }
+        Self {
+            l: l1.max(l2),
+            h: dt * (w1.abs() + w2.abs()) * 0.5 * (1.0 + 1e-6),
+        }
     }
 
     /// True when a trajectory at centre distance `r` with `m` steps left provably
@@ -71,11 +74,20 @@ mod tests {
         assert!(b.unreachable(50.0, 10_000, 0.075));
         assert!(!b.unreachable(4.0, 10_000, 0.075));
         assert!(b.unreachable(4.0, 10, 0.075));
-        assert!(!b.unreachable(0.6, 1, 0.075), "inside the sensor radius nothing is provable");
+        assert!(
+            !b.unreachable(0.6, 1, 0.075),
+            "inside the sensor radius nothing is provable"
+        );
         assert!(!b.unreachable(f64::NAN, 1, 0.075));
         assert!(b.unreachable(f64::INFINITY, 1, 0.075));
         let still = Reach::new(0.5, 0.5, 0.0, 0.0, 0.05);
-        assert!(still.unreachable(4.0, u32::MAX as u64, 0.075), "a robot without weights never moves");
-        assert!(!still.unreachable(4.0, 1, 4.5), "it can stay where it is, closer than 4.5");
+        assert!(
+            still.unreachable(4.0, u32::MAX as u64, 0.075),
+            "a robot without weights never moves"
+        );
+        assert!(
+            !still.unreachable(4.0, 1, 4.5),
+            "it can stay where it is, closer than 4.5"
+        );
     }
 }

@@ -69,7 +69,9 @@ impl Isa {
             if std::arch::is_x86_feature_detected!("avx512f") {
                 return Isa::Avx512;
             }
-            if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+            if std::arch::is_x86_feature_detected!("avx2")
+                && std::arch::is_x86_feature_detected!("fma")
+            {
                 return Isa::Avx2;
             }
         }
@@ -90,7 +92,10 @@ impl Isa {
         match self {
             Isa::Baseline => true,
             #[cfg(target_arch = "x86_64")]
-            Isa::Avx2 => std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma"),
+            Isa::Avx2 => {
+                std::arch::is_x86_feature_detected!("avx2")
+                    && std::arch::is_x86_feature_detected!("fma")
+            }
             #[cfg(target_arch = "x86_64")]
             Isa::Avx512 => std::arch::is_x86_feature_detected!("avx512f"),
             #[cfg(not(target_arch = "x86_64"))]
@@ -104,7 +109,13 @@ impl Isa {
 ///
 /// # Panics
 /// If `out` is shorter than `items` (a programming error, not an input error).
-pub fn simulate_batch(design: &Design, params: &SimParams, stop: Stop, items: &[Trajectory], out: &mut [Outcome]) {
+pub fn simulate_batch(
+    design: &Design,
+    params: &SimParams,
+    stop: Stop,
+    items: &[Trajectory],
+    out: &mut [Outcome],
+) {
     simulate_batch_with(Isa::detect(), design, params, stop, items, out)
 }
 
@@ -128,7 +139,12 @@ pub struct Options {
 
 impl Default for Options {
     fn default() -> Self {
-        Self { isa: Isa::detect(), prune: true, libm_trig: false, lanes: 0 }
+        Self {
+            isa: Isa::detect(),
+            prune: true,
+            libm_trig: false,
+            lanes: 0,
+        }
     }
 }
 
@@ -173,12 +189,36 @@ pub fn lane_group(isa: Isa, n: usize) -> usize {
 }
 
 /// [`simulate_batch`] with a chosen instruction set.
-pub fn simulate_batch_with(isa: Isa, design: &Design, params: &SimParams, stop: Stop, items: &[Trajectory], out: &mut [Outcome]) {
-    simulate_batch_opts(Options { isa, ..Options::default() }, design, params, stop, items, out)
+pub fn simulate_batch_with(
+    isa: Isa,
+    design: &Design,
+    params: &SimParams,
+    stop: Stop,
+    items: &[Trajectory],
+    out: &mut [Outcome],
+) {
+    simulate_batch_opts(
+        Options {
+            isa,
+            ..Options::default()
+        },
+        design,
+        params,
+        stop,
+        items,
+        out,
+    )
 }
 
 /// [`simulate_batch`] with explicit [`Options`].
-pub fn simulate_batch_opts(opts: Options, design: &Design, params: &SimParams, stop: Stop, items: &[Trajectory], out: &mut [Outcome]) {
+pub fn simulate_batch_opts(
+    opts: Options,
+    design: &Design,
+    params: &SimParams,
+    stop: Stop,
+    items: &[Trajectory],
+    out: &mut [Outcome],
+) {
     let isa = opts.isa;
     assert!(out.len() >= items.len(), "one outcome slot per trajectory");
     if stop == Stop::Never {
@@ -188,8 +228,16 @@ pub fn simulate_batch_opts(opts: Options, design: &Design, params: &SimParams, s
         return;
     }
     let isa = if isa.available() { isa } else { Isa::detect() };
-    let job = Job { prune: opts.prune, libm_trig: opts.libm_trig, ..Job::new(design, params, stop) };
-    let lanes = if isa.lane_widths().iter().any(|&(w, _)| w == opts.lanes) { opts.lanes } else { lane_group(isa, items.len()) };
+    let job = Job {
+        prune: opts.prune,
+        libm_trig: opts.libm_trig,
+        ..Job::new(design, params, stop)
+    };
+    let lanes = if isa.lane_widths().iter().any(|&(w, _)| w == opts.lanes) {
+        opts.lanes
+    } else {
+        lane_group(isa, items.len())
+    };
     match isa {
         #[cfg(target_arch = "x86_64")]
         // SAFETY: the CPU supports AVX-512F (checked by `available`/`detect`).
@@ -203,9 +251,21 @@ pub fn simulate_batch_opts(opts: Options, design: &Design, params: &SimParams, s
 
 /// Scores one policy in all four environments with the kernel (the four
 /// trajectories share one lane group).
-pub fn score_policy(design: &Design, policy: &Policy, params: &SimParams, stop: Stop) -> [Outcome; sim::ENVIRONMENTS] {
-    let items = params.start_states().map(|start| Trajectory { policy: *policy, start });
-    let mut out = [Outcome { min_distance: f64::INFINITY, success: false, steps_executed: 0 }; sim::ENVIRONMENTS];
+pub fn score_policy(
+    design: &Design,
+    policy: &Policy,
+    params: &SimParams,
+    stop: Stop,
+) -> [Outcome; sim::ENVIRONMENTS] {
+    let items = params.start_states().map(|start| Trajectory {
+        policy: *policy,
+        start,
+    });
+    let mut out = [Outcome {
+        min_distance: f64::INFINITY,
+        success: false,
+        steps_executed: 0,
+    }; sim::ENVIRONMENTS];
     simulate_batch(design, params, stop, &items, &mut out);
     out
 }
@@ -309,7 +369,11 @@ struct Lanes<const N: usize> {
 }
 
 /// An idle lane's harmless state: far from the light, not moving.
-const IDLE: State = State { x: 3.0, y: 3.0, a: 0.0 };
+const IDLE: State = State {
+    x: 3.0,
+    y: 3.0,
+    a: 0.0,
+};
 
 #[inline(always)]
 fn run_lanes<const N: usize>(job: &Job, items: &[Trajectory], out: &mut [Outcome]) {
@@ -387,7 +451,11 @@ fn advance<const N: usize>(job: &Job, lanes: &mut Lanes<N>) {
     let mut k = 0.0;
     let mut live = F::<N>::splat(0.0).lt(budget);
     while k < CHECK_INTERVAL as f64 && live.any() {
-        let (sin, cos) = if job.libm_trig { libm_sin_cos(a) } else { trig::sin_cos_any(a) };
+        let (sin, cos) = if job.libm_trig {
+            libm_sin_cos(a)
+        } else {
+            trig::sin_cos_any(a)
+        };
         let p1x = x + cos * d.l1.x - sin * d.l1.y;
         let p1y = y + sin * d.l1.x + cos * d.l1.y;
         let p2x = x + cos * d.l2.x - sin * d.l2.y;
@@ -450,7 +518,11 @@ fn retire_lane<const N: usize>(job: &Job, lanes: &mut Lanes<N>, i: usize, out: &
             lanes.reach[i].unreachable((x * x + y * y).sqrt(), left as u64, qmin.sqrt())
         };
     if finished {
-        out[lanes.item[i]] = Outcome { min_distance: qmin.sqrt(), success, steps_executed: lanes.done[i] };
+        out[lanes.item[i]] = Outcome {
+            min_distance: qmin.sqrt(),
+            success,
+            steps_executed: lanes.done[i],
+        };
         lanes.item[i] = usize::MAX;
         lanes.x.0[i] = IDLE.x;
         lanes.y.0[i] = IDLE.y;

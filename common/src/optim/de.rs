@@ -35,7 +35,11 @@ pub(super) struct De {
 
 /// BimodalCauchy(l1, s1; l2, s2) with mixing 0.5, clamped above at 1 and redrawn at ≤ 0.
 fn bimodal_cauchy(rng: &mut Rng, l1: f64, s1: f64, l2: f64, s2: f64) -> f64 {
-    let (l, s) = if rng.uniform() < 0.5 { (l1, s1) } else { (l2, s2) };
+    let (l, s) = if rng.uniform() < 0.5 {
+        (l1, s1)
+    } else {
+        (l2, s2)
+    };
     loop {
         let v = rng.cauchy(l, s);
         if v >= 1.0 {
@@ -59,7 +63,13 @@ impl De {
     /// A Latin hypercube population with every fitness NA; nothing is evaluated.
     pub(super) fn new(variant: DeVariant, size: usize, ev: &mut Evaluator<'_>) -> Self {
         let population = ev.space.latin_hypercube(size, ev.rng);
-        Self { variant, fitness: vec![None; size], population, fs: Vec::new(), crs: Vec::new() }
+        Self {
+            variant,
+            fitness: vec![None; size],
+            population,
+            fs: Vec::new(),
+            crs: Vec::new(),
+        }
     }
 
     /// Picks (p1, p2, p3, target).
@@ -70,7 +80,10 @@ impl De {
             DeVariant::AdaptiveRadiusLimited => {
                 let radius = SAMPLER_RADIUS.max(4 + 2).min(n);
                 let start = rng.below(n);
-                rng.sample_distinct(radius, 4).into_iter().map(|o| (start + o) % n).collect()
+                rng.sample_distinct(radius, 4)
+                    .into_iter()
+                    .map(|o| (start + o) % n)
+                    .collect()
             }
         };
         [idx[0], idx[1], idx[2], idx[3]]
@@ -110,7 +123,8 @@ impl De {
         for i in 0..d {
             // Short-circuit: no uniform is drawn for the forced coordinate.
             if i == jstar || ev.rng.uniform() <= cr {
-                y[i] = self.population[p3][i] + f * (self.population[p1][i] - self.population[p2][i]);
+                y[i] =
+                    self.population[p3][i] + f * (self.population[p1][i] - self.population[p2][i]);
             }
         }
         let target = self.population[t].clone();

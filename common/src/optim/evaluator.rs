@@ -27,7 +27,13 @@ impl<'a> Evaluator<'a> {
         evaluations: &'a mut u64,
         f: &'a mut dyn FnMut(&[f64]) -> f64,
     ) -> Self {
-        Self { space, rng, archive, evaluations, f }
+        Self {
+            space,
+            rng,
+            archive,
+            evaluations,
+            f,
+        }
     }
 
     /// Evaluates a point: calls the objective, counts it, archives it.

@@ -34,7 +34,14 @@ impl Gss {
         let x = ev.space.uniform_point(ev.rng);
         let fx = ev.eval(&x);
         let initial_step = INITIAL_STEP_FACTOR * ev.space.min_width();
-        Self { x, fx, step: initial_step, initial_step, k: 0, restarts: 0 }
+        Self {
+            x,
+            fx,
+            step: initial_step,
+            initial_step,
+            k: 0,
+            restarts: 0,
+        }
     }
 
     pub(super) fn step(&mut self, ev: &mut Evaluator<'_>) {

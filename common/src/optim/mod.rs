@@ -71,8 +71,12 @@ impl Method {
     ];
 
     /// The four single-objective methods the paper trains every body with.
-    pub const TRAINING: [Method; 4] =
-        [Method::RandomSearch, Method::GeneratingSetSearch, Method::SeparableNes, Method::DeRand1Bin];
+    pub const TRAINING: [Method; 4] = [
+        Method::RandomSearch,
+        Method::GeneratingSetSearch,
+        Method::SeparableNes,
+        Method::DeRand1Bin,
+    ];
 
     /// The method's name.
     pub fn name(self) -> &'static str {
@@ -114,27 +118,45 @@ pub struct Budget {
 
 impl Default for Budget {
     fn default() -> Self {
-        Self { max_steps: 10_000, max_evals: 0 }
+        Self {
+            max_steps: 10_000,
+            max_evals: 0,
+        }
     }
 }
 
 impl Budget {
     /// A step budget (`MaxSteps = n`), the reference default being 10,000.
     pub fn steps(n: u64) -> Self {
-        Self { max_steps: n, max_evals: 0 }
+        Self {
+            max_steps: n,
+            max_evals: 0,
+        }
     }
 
     /// An evaluation budget (`MaxFuncEvals = n`), which, as in `check_valid!`, disables the step limit.
     pub fn evals(n: u64) -> Self {
-        Self { max_steps: 0, max_evals: n }
+        Self {
+            max_steps: 0,
+            max_evals: n,
+        }
     }
 
     /// The budget a user's limits ask for: a step limit or an evaluation limit, each at
     /// least 1, never both (the reference would silently let the evaluation limit win);
     /// `default` when neither is given. The one check behind campaign files and flags;
     /// its error names the limit (`max_steps` or `max_evals`).
-    pub fn from_limits(max_steps: Option<u64>, max_evals: Option<u64>, default: Budget) -> Result<Self, SpecError> {
-        let invalid = |name: &str, reason: &str| Err(SpecError::Invalid { name: name.into(), reason: reason.into() });
+    pub fn from_limits(
+        max_steps: Option<u64>,
+        max_evals: Option<u64>,
+        default: Budget,
+    ) -> Result<Self, SpecError> {
+        let invalid = |name: &str, reason: &str| {
+            Err(SpecError::Invalid {
+                name: name.into(),
+                reason: reason.into(),
+            })
+        };
         match (max_steps, max_evals) {
             (Some(_), Some(_)) => invalid("max_evals", "set max_steps or max_evals, not both"),
             (Some(0), _) => invalid("max_steps", "must be at least 1"),
@@ -148,7 +170,10 @@ impl Budget {
     /// Applies `check_valid!`: a positive evaluation budget sets the step budget to 0.
     pub fn normalised(self) -> Self {
         if self.max_evals > 0 {
-            Self { max_steps: 0, ..self }
+            Self {
+                max_steps: 0,
+                ..self
+            }
         } else {
             self
         }

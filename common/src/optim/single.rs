@@ -4,10 +4,10 @@
 use serde::{Deserialize, Serialize};
 
 use super::de::{De, DeVariant};
+use super::evaluator::Evaluator;
 use super::gss::Gss;
 use super::snes::Snes;
 use super::toplist::TopList;
-use super::evaluator::Evaluator;
 use super::{Budget, Method, SearchSpace, StopReason, MAX_STEPS_WITHOUT_EVALS};
 use crate::error::SpecError;
 use crate::rng::Rng;
@@ -26,7 +26,10 @@ pub struct SingleOptions {
 
 impl Default for SingleOptions {
     fn default() -> Self {
-        Self { budget: Budget::default(), population_size: 50 }
+        Self {
+            budget: Budget::default(),
+            population_size: 50,
+        }
     }
 }
 
@@ -84,7 +87,10 @@ impl SingleRun {
         if options.population_size < 4 {
             return Err(SpecError::Invalid {
                 name: "population_size".into(),
-                reason: format!("DE needs at least 4 individuals, got {}", options.population_size),
+                reason: format!(
+                    "DE needs at least 4 individuals, got {}",
+                    options.population_size
+                ),
             });
         }
         // setup_problem's type check: D uniform draws on a point whose value is never used.
@@ -97,10 +103,16 @@ impl SingleRun {
                 Method::RandomSearch => State::RandomSearch,
                 Method::GeneratingSetSearch => State::Gss(Gss::new(&mut ev)),
                 Method::SeparableNes => State::Snes(Snes::new(&mut ev)),
-                Method::DeRand1Bin => State::De(De::new(DeVariant::Classic, options.population_size, &mut ev)),
-                Method::AdaptiveDeRand1BinRadiuslimited => {
-                    State::De(De::new(DeVariant::AdaptiveRadiusLimited, options.population_size, &mut ev))
-                }
+                Method::DeRand1Bin => State::De(De::new(
+                    DeVariant::Classic,
+                    options.population_size,
+                    &mut ev,
+                )),
+                Method::AdaptiveDeRand1BinRadiuslimited => State::De(De::new(
+                    DeVariant::AdaptiveRadiusLimited,
+                    options.population_size,
+                    &mut ev,
+                )),
                 Method::BorgMoea => {
                     return Err(SpecError::Invalid {
                         name: "method".into(),
@@ -109,7 +121,18 @@ impl SingleRun {
                 }
             }
         };
-        Ok(Self { method, space, budget, rng, archive, evaluations, steps: 0, steps_without_evals: 0, state, stopped: None })
+        Ok(Self {
+            method,
+            space,
+            budget,
+            rng,
+            archive,
+            evaluations,
+            steps: 0,
+            steps_without_evals: 0,
+            state,
+            stopped: None,
+        })
     }
 
     /// Runs one step, then the stop test (which always follows a step). Returns the
@@ -120,7 +143,13 @@ impl SingleRun {
         }
         let before = self.evaluations;
         {
-            let mut ev = Evaluator::new(&self.space, &mut self.rng, &mut self.archive, &mut self.evaluations, f);
+            let mut ev = Evaluator::new(
+                &self.space,
+                &mut self.rng,
+                &mut self.archive,
+                &mut self.evaluations,
+                f,
+            );
             match &mut self.state {
                 State::RandomSearch => {
                     let x = ev.space.uniform_point(ev.rng);
@@ -157,7 +186,10 @@ impl SingleRun {
         let mut probe = self.clone();
         let mut points = Vec::new();
         let mut steps = 0;
-        while probe.stopped.is_none() && steps < self.state.lookahead_steps() && (steps == 0 || points.len() < max) {
+        while probe.stopped.is_none()
+            && steps < self.state.lookahead_steps()
+            && (steps == 0 || points.len() < max)
+        {
             probe.step(&mut |x: &[f64]| {
                 points.push(x.to_vec());
                 f64::INFINITY

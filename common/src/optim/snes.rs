@@ -27,7 +27,9 @@ pub(super) fn lambda(d: usize) -> usize {
 
 /// Log-shaped fitness utilities: `max(0, ln(λ/2 + 1) − ln k)`, normalised to sum 1, minus 1/λ.
 pub(super) fn utilities(lambda: usize) -> Vec<f64> {
-    let raw: Vec<f64> = (1..=lambda).map(|k| (math::ln(lambda as f64 / 2.0 + 1.0) - math::ln(k as f64)).max(0.0)).collect();
+    let raw: Vec<f64> = (1..=lambda)
+        .map(|k| (math::ln(lambda as f64 / 2.0 + 1.0) - math::ln(k as f64)).max(0.0))
+        .collect();
     let sum: f64 = raw.iter().sum();
     raw.iter().map(|u| u / sum - 1.0 / lambda as f64).collect()
 }
@@ -50,7 +52,9 @@ impl Snes {
     pub(super) fn step(&mut self, ev: &mut Evaluator<'_>) {
         let d = self.mu.len();
         // S is d × λ, filled column by column (Julia's column-major randn).
-        let s: Vec<Vec<f64>> = (0..self.lambda).map(|_| (0..d).map(|_| ev.rng.normal()).collect()).collect();
+        let s: Vec<Vec<f64>> = (0..self.lambda)
+            .map(|_| (0..d).map(|_| ev.rng.normal()).collect())
+            .collect();
         let candidates: Vec<Vec<f64>> = s
             .iter()
             .map(|sk| {
@@ -67,13 +71,23 @@ impl Snes {
             w[k] = self.utilities[r];
         }
         // The gradients use the unclipped S (a reference quirk).
-        let g_mu: Vec<f64> = (0..d).map(|i| (0..self.lambda).map(|k| s[k][i] * w[k]).sum()).collect();
-        let g_sigma: Vec<f64> =
-            (0..d).map(|i| (0..self.lambda).map(|k| (s[k][i] * s[k][i] - 1.0) * w[k]).sum()).collect();
+        let g_mu: Vec<f64> = (0..d)
+            .map(|i| (0..self.lambda).map(|k| s[k][i] * w[k]).sum())
+            .collect();
+        let g_sigma: Vec<f64> = (0..d)
+            .map(|i| {
+                (0..self.lambda)
+                    .map(|k| (s[k][i] * s[k][i] - 1.0) * w[k])
+                    .sum()
+            })
+            .collect();
         let old_mu = self.mu.clone();
-        let mut mu: Vec<f64> = (0..d).map(|i| self.mu[i] + ETA_MU * (self.sigma[i] * g_mu[i])).collect();
+        let mut mu: Vec<f64> = (0..d)
+            .map(|i| self.mu[i] + ETA_MU * (self.sigma[i] * g_mu[i]))
+            .collect();
         for i in 0..d {
-            self.sigma[i] = (self.sigma[i] * math::exp(0.5 * self.eta_sigma * g_sigma[i])).clamp(0.0, MAX_SIGMA);
+            self.sigma[i] = (self.sigma[i] * math::exp(0.5 * self.eta_sigma * g_sigma[i]))
+                .clamp(0.0, MAX_SIGMA);
         }
         ev.space.random_bound(&mut mu, &old_mu, ev.rng);
         self.mu = mu;
@@ -88,7 +102,9 @@ mod tests {
     fn defaults_at_two_dimensions_match_the_reference() {
         assert_eq!(lambda(2), 6);
         let u = utilities(6);
-        let expected = [0.418978, 0.126156, -0.045134, -0.166667, -0.166667, -0.166667];
+        let expected = [
+            0.418978, 0.126156, -0.045134, -0.166667, -0.166667, -0.166667,
+        ];
         for (a, b) in u.iter().zip(expected) {
             assert!((a - b).abs() < 1e-6, "{u:?}");
         }

@@ -16,7 +16,10 @@ impl SearchSpace {
     /// A box with one `(lo, hi)` range per dimension.
     pub fn new(ranges: &[(f64, f64)]) -> Result<Self, SpecError> {
         if ranges.is_empty() {
-            return Err(SpecError::Invalid { name: "search space".into(), reason: "needs at least one dimension".into() });
+            return Err(SpecError::Invalid {
+                name: "search space".into(),
+                reason: "needs at least one dimension".into(),
+            });
         }
         for (i, &(lo, hi)) in ranges.iter().enumerate() {
             if !(lo.is_finite() && hi.is_finite() && lo < hi) {
@@ -26,7 +29,10 @@ impl SearchSpace {
                 });
             }
         }
-        Ok(Self { lo: ranges.iter().map(|r| r.0).collect(), hi: ranges.iter().map(|r| r.1).collect() })
+        Ok(Self {
+            lo: ranges.iter().map(|r| r.0).collect(),
+            hi: ranges.iter().map(|r| r.1).collect(),
+        })
     }
 
     /// The same range in every one of `d` dimensions.
@@ -51,17 +57,24 @@ impl SearchSpace {
 
     /// Width of the narrowest dimension.
     pub fn min_width(&self) -> f64 {
-        (0..self.dims()).map(|i| self.hi[i] - self.lo[i]).fold(f64::INFINITY, f64::min)
+        (0..self.dims())
+            .map(|i| self.hi[i] - self.lo[i])
+            .fold(f64::INFINITY, f64::min)
     }
 
     /// Whether a point lies inside the box.
     pub fn contains(&self, x: &[f64]) -> bool {
-        x.len() == self.dims() && x.iter().enumerate().all(|(i, &v)| v >= self.lo[i] && v <= self.hi[i])
+        x.len() == self.dims()
+            && x.iter()
+                .enumerate()
+                .all(|(i, &v)| v >= self.lo[i] && v <= self.hi[i])
     }
 
     /// A uniform point: `x_i = lo_i + U·(hi_i − lo_i)`, dimension by dimension.
     pub fn uniform_point(&self, rng: &mut Rng) -> Vec<f64> {
-        (0..self.dims()).map(|i| self.lo[i] + rng.uniform() * (self.hi[i] - self.lo[i])).collect()
+        (0..self.dims())
+            .map(|i| self.lo[i] + rng.uniform() * (self.hi[i] - self.lo[i]))
+            .collect()
     }
 
     /// A Latin hypercube sample of `n` points, returned as `n` individuals.
@@ -71,7 +84,9 @@ impl SearchSpace {
         let mut pop = vec![vec![0.0; self.dims()]; n];
         for i in 0..self.dims() {
             let w = (self.hi[i] - self.lo[i]) / n as f64;
-            let mut v: Vec<f64> = (0..n).map(|j| self.lo[i] + w * (j as f64 + rng.uniform())).collect();
+            let mut v: Vec<f64> = (0..n)
+                .map(|j| self.lo[i] + w * (j as f64 + rng.uniform()))
+                .collect();
             rng.shuffle(&mut v);
             for (ind, vj) in pop.iter_mut().zip(v) {
                 ind[i] = vj;
@@ -103,7 +118,10 @@ mod tests {
         let mut rng = Rng::seed(1);
         let pop = s.latin_hypercube(50, &mut rng);
         for i in 0..3 {
-            let mut strata: Vec<usize> = pop.iter().map(|x| ((x[i] + 1.0) / 2.0 * 50.0).floor() as usize).collect();
+            let mut strata: Vec<usize> = pop
+                .iter()
+                .map(|x| ((x[i] + 1.0) / 2.0 * 50.0).floor() as usize)
+                .collect();
             strata.sort();
             assert_eq!(strata, (0..50).collect::<Vec<_>>());
         }
@@ -117,7 +135,10 @@ mod tests {
             let mut x = vec![-3.0, 5.0];
             let r = [0.25, 0.5];
             s.random_bound(&mut x, &r, &mut rng);
-            assert!(x[0] >= -1.0 && x[0] <= 0.25 && x[1] >= 0.5 && x[1] <= 2.0, "{x:?}");
+            assert!(
+                x[0] >= -1.0 && x[0] <= 0.25 && x[1] >= 0.5 && x[1] <= 2.0,
+                "{x:?}"
+            );
         }
         let mut inside = vec![0.5, 1.0];
         s.random_bound(&mut inside, &[0.0, 0.0], &mut rng);

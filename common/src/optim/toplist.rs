@@ -35,7 +35,14 @@ impl TopList {
             self.history.push(fitness);
         }
         let at = self.entries.partition_point(|e| e.fitness < fitness);
-        self.entries.insert(at, Entry { x: x.to_vec(), fitness, evaluation });
+        self.entries.insert(
+            at,
+            Entry {
+                x: x.to_vec(),
+                fitness,
+                evaluation,
+            },
+        );
         self.entries.truncate(CAPACITY);
     }
 
@@ -65,15 +72,25 @@ mod tests {
     #[test]
     fn keeps_the_ten_best_sorted_and_ties_go_in_front() {
         let mut t = TopList::default();
-        for (i, f) in [5.0, 3.0, 9.0, 1.0, 7.0, 2.0, 8.0, 6.0, 4.0, 10.0, 11.0, 0.5].iter().enumerate() {
+        for (i, f) in [5.0, 3.0, 9.0, 1.0, 7.0, 2.0, 8.0, 6.0, 4.0, 10.0, 11.0, 0.5]
+            .iter()
+            .enumerate()
+        {
             t.add(*f, &[i as f64], i as u64 + 1);
         }
         let fs: Vec<f64> = t.entries().iter().map(|e| e.fitness).collect();
         assert_eq!(fs, vec![0.5, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0]);
         t.add(0.5, &[99.0], 13);
-        assert_eq!(t.best().unwrap().x, vec![99.0], "a tie with the best becomes the best");
+        assert_eq!(
+            t.best().unwrap().x,
+            vec![99.0],
+            "a tie with the best becomes the best"
+        );
         t.add(9.0, &[100.0], 14);
-        assert!(t.entries().iter().all(|e| e.x != vec![100.0]), "a tie with the worst of a full list stays out");
+        assert!(
+            t.entries().iter().all(|e| e.x != vec![100.0]),
+            "a tie with the worst of a full list stays out"
+        );
         assert_eq!(t.delta_fitness(), 0.5);
     }
 }

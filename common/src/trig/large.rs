@@ -77,10 +77,14 @@ pub(super) fn reduce(a: f64) -> (f64, f64, u64) {
     }
     let m = (bits & ((1u64 << 52) - 1)) | (1u64 << 52);
     let e = exponent - 1075; // |a| = m · 2^e
-    // Bits of 2/π before `start` only add multiples of 4 to a·(2/π).
+                             // Bits of 2/π before `start` only add multiples of 4 to a·(2/π).
     let start = (e - 2).max(0);
     let shift = e - start; // ≤ 2
-    let w = [window(start as usize), window(start as usize + 64), window(start as usize + 128)];
+    let w = [
+        window(start as usize),
+        window(start as usize + 64),
+        window(start as usize + 128),
+    ];
     // P = m · W, W the 192-bit window (w[0] most significant).
     let mut p = [0u64; 4];
     let mut carry: u128 = 0;
@@ -123,13 +127,23 @@ mod tests {
     fn agrees_with_the_cody_waite_reduction_where_both_apply() {
         // In the range of the fast reduction both must give the same quadrant and, to
         // double-double accuracy, the same remainder.
-        for &a in &[1.0e3, 12345.678, 4.0e5, -3.3e5, 1.0e-3 + 2.0e5, 7.0 * std::f64::consts::FRAC_PI_2 + 1e-9] {
+        for &a in &[
+            1.0e3,
+            12345.678,
+            4.0e5,
+            -3.3e5,
+            1.0e-3 + 2.0e5,
+            7.0 * std::f64::consts::FRAC_PI_2 + 1e-9,
+        ] {
             let (r, lo, q) = reduce(a);
             let k = (a * std::f64::consts::FRAC_2_PI).round();
             assert_eq!(q & 3, (k as i64).rem_euclid(4) as u64, "{a}");
             // a − k·π/2 to ~1e-20 with two-part π/2 (k·PIO2 rounding is far below this).
             let approx = a - k * PIO2_HI - k * PIO2_LO;
-            assert!(((r + lo) - approx).abs() < 1e-9, "{a}: {r} + {lo} vs {approx}");
+            assert!(
+                ((r + lo) - approx).abs() < 1e-9,
+                "{a}: {r} + {lo} vs {approx}"
+            );
         }
     }
 

@@ -109,7 +109,9 @@ fn evaluate<const N: usize>(r: F<N>, lo: F<N>, quadrant: [u64; N]) -> (F<N>, F<N
     let head = r + t;
     let head_err = (r - head) + t;
     // sin r has the sign of r on [-π/4, π/4] (this also keeps sin(−0) = −0).
-    let sin_r = (head + (head_err + (tl + (c3 * z * sp + (lo - lo * hz))))).abs().flip_sign(r.to_bits());
+    let sin_r = (head + (head_err + (tl + (c3 * z * sp + (lo - lo * hz)))))
+        .abs()
+        .flip_sign(r.to_bits());
 
     // cos(r + lo) = 1 − z/2 + z²·C(z) − r·lo, with the rounding error of z/2 folded in.
     let cp = z * ((f(C2) + z * C3) * z + C1) + z2 * z2 * ((f(C5) + z * C6) * z + C4);
@@ -185,7 +187,11 @@ pub fn sin_cos_any<const N: usize>(a: F<N>) -> (F<N>, F<N>) {
         for i in 0..N {
             let x = a.0[i];
             if !(x.abs() <= REDUCTION_LIMIT) {
-                (r.0[i], lo.0[i], quadrant[i]) = if x.is_finite() { large::reduce(x) } else { (f64::NAN, f64::NAN, 0) };
+                (r.0[i], lo.0[i], quadrant[i]) = if x.is_finite() {
+                    large::reduce(x)
+                } else {
+                    (f64::NAN, f64::NAN, 0)
+                };
             }
         }
     }
@@ -228,12 +234,22 @@ mod tests {
 
     #[test]
     fn within_one_ulp_of_libm_over_the_heading_range() {
-        for (lo, hi, seed) in [(-1.0, 1.0, 1), (-10.0, 10.0, 2), (-1e3, 1e3, 3), (-REDUCTION_LIMIT, REDUCTION_LIMIT, 4)] {
+        for (lo, hi, seed) in [
+            (-1.0, 1.0, 1),
+            (-10.0, 10.0, 2),
+            (-1e3, 1e3, 3),
+            (-REDUCTION_LIMIT, REDUCTION_LIMIT, 4),
+        ] {
             let (worst, differ) = check_range(lo, hi, 400_000, seed);
             assert!(worst <= 1, "[{lo}, {hi}]: worst {worst} ulp");
             // Both are within an ulp; they disagree only near rounding midpoints.
-            eprintln!("[{lo}, {hi}]: worst {worst} ulp, {differ} of 800000 values differ from libm");
-            assert!(differ < 800_000 * 5 / 100, "[{lo}, {hi}]: {differ} of 800000 values differ");
+            eprintln!(
+                "[{lo}, {hi}]: worst {worst} ulp, {differ} of 800000 values differ from libm"
+            );
+            assert!(
+                differ < 800_000 * 5 / 100,
+                "[{lo}, {hi}]: {differ} of 800000 values differ"
+            );
         }
     }
 
@@ -244,7 +260,9 @@ mod tests {
         let mut rng = Rng::seed(9);
         let (mut worst, mut differ, n) = (0, 0, 100_000);
         for _ in 0..n {
-            let mag = (REDUCTION_LIMIT.ln() + (f64::MAX.ln() - REDUCTION_LIMIT.ln()) * rng.uniform()).exp();
+            let mag = (REDUCTION_LIMIT.ln()
+                + (f64::MAX.ln() - REDUCTION_LIMIT.ln()) * rng.uniform())
+            .exp();
             let a = if rng.uniform() < 0.5 { -mag } else { mag };
             let (s, c) = sin_cos_any(F::<1>([a]));
             let (rs, rc) = a.sin_cos();
@@ -253,14 +271,20 @@ mod tests {
                 differ += (u != 0) as usize;
             }
         }
-        eprintln!("large arguments: worst {worst} ulp, {differ} of {} values differ from libm", 2 * n);
+        eprintln!(
+            "large arguments: worst {worst} ulp, {differ} of {} values differ from libm",
+            2 * n
+        );
         assert!(worst <= 1, "worst {worst} ulp");
         assert!(differ < 2 * n * 5 / 100, "{differ} differ");
         // The largest finite values and the powers of two are exact cases worth pinning.
         for a in [f64::MAX, -f64::MAX, 2f64.powi(1000), 2f64.powi(60), 1e22] {
             let (s, c) = sin_cos(a);
             let (rs, rc) = a.sin_cos();
-            assert!(ulps(s, rs) <= 1 && ulps(c, rc) <= 1, "{a}: {s} {c} vs {rs} {rc}");
+            assert!(
+                ulps(s, rs) <= 1 && ulps(c, rc) <= 1,
+                "{a}: {s} {c} vs {rs} {rc}"
+            );
         }
     }
 
@@ -271,7 +295,11 @@ mod tests {
             let a = (rng.uniform() - 0.5) * 2e6;
             let (s, c) = one_lane(a);
             let (fs, fc) = sin_cos(a);
-            assert_eq!((s.to_bits(), c.to_bits()), (fs.to_bits(), fc.to_bits()), "{a}");
+            assert_eq!(
+                (s.to_bits(), c.to_bits()),
+                (fs.to_bits(), fc.to_bits()),
+                "{a}"
+            );
         }
     }
 
@@ -283,7 +311,10 @@ mod tests {
             let (s, c) = sin_cos_any(a);
             for i in 0..8 {
                 let (si, ci) = sin_cos(a.0[i]);
-                assert_eq!((si.to_bits(), ci.to_bits()), (s.0[i].to_bits(), c.0[i].to_bits()));
+                assert_eq!(
+                    (si.to_bits(), ci.to_bits()),
+                    (s.0[i].to_bits(), c.0[i].to_bits())
+                );
             }
         }
     }
@@ -300,7 +331,11 @@ mod tests {
         let (s, c) = sin_cos_any(big);
         for i in 0..3 {
             let (rs, rc) = big.0[i].sin_cos();
-            assert!(ulps(s.0[i], rs) <= 1 && ulps(c.0[i], rc) <= 1, "{}", big.0[i]);
+            assert!(
+                ulps(s.0[i], rs) <= 1 && ulps(c.0[i], rc) <= 1,
+                "{}",
+                big.0[i]
+            );
         }
         let (rs, rc) = REDUCTION_LIMIT.sin_cos();
         assert!(ulps(s.0[3], rs) <= 1 && ulps(c.0[3], rc) <= 1);

@@ -65,14 +65,18 @@ impl BodyArgs {
     /// The validated design.
     pub fn design(&self) -> anyhow::Result<Design> {
         let d = Design::new(self.l1, self.l2);
-        d.validate().map_err(|e| anyhow::anyhow!("invalid design (--l1/--l2): {e}"))?;
+        d.validate()
+            .map_err(|e| anyhow::anyhow!("invalid design (--l1/--l2): {e}"))?;
         Ok(d)
     }
 }
 
 /// Parses a finite number.
 pub fn parse_finite(s: &str) -> Result<f64, String> {
-    let v: f64 = s.trim().parse().map_err(|_| format!("'{s}' is not a number"))?;
+    let v: f64 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("'{s}' is not a number"))?;
     if v.is_finite() {
         Ok(v)
     } else {
@@ -84,7 +88,9 @@ pub fn parse_finite(s: &str) -> Result<f64, String> {
 pub fn parse_point(s: &str) -> Result<Vec2, String> {
     let parts: Vec<&str> = s.split(',').collect();
     if parts.len() != 2 {
-        return Err(format!("expected X,Y (two numbers separated by a comma), got '{s}'"));
+        return Err(format!(
+            "expected X,Y (two numbers separated by a comma), got '{s}'"
+        ));
     }
     Ok(Vec2::new(parse_finite(parts[0])?, parse_finite(parts[1])?))
 }
@@ -108,7 +114,11 @@ impl EngineArgs {
         match self.isa {
             None => Ok(Isa::detect()),
             Some(isa) if isa.available() => Ok(isa),
-            Some(isa) => anyhow::bail!("--isa: this CPU cannot run the {} build (it has {})", isa.name(), Isa::detect().name()),
+            Some(isa) => anyhow::bail!(
+                "--isa: this CPU cannot run the {} build (it has {})",
+                isa.name(),
+                Isa::detect().name()
+            ),
         }
     }
 }

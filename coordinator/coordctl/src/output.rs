@@ -72,10 +72,17 @@ mod tests {
     fn one_value_prints_as_json_or_as_text() {
         let value = serde_json::json!({ "done": 3 });
         let mut buf = Vec::new();
-        Output::new(OutputMode::Json, &mut buf).print(&value, |w, v| writeln!(w, "done {}", v["done"])).unwrap();
-        assert_eq!(serde_json::from_slice::<serde_json::Value>(&buf).unwrap(), value);
+        Output::new(OutputMode::Json, &mut buf)
+            .print(&value, |w, v| writeln!(w, "done {}", v["done"]))
+            .unwrap();
+        assert_eq!(
+            serde_json::from_slice::<serde_json::Value>(&buf).unwrap(),
+            value
+        );
         let mut buf = Vec::new();
-        Output::new(OutputMode::Text, &mut buf).print(&value, |w, v| writeln!(w, "done {}", v["done"])).unwrap();
+        Output::new(OutputMode::Text, &mut buf)
+            .print(&value, |w, v| writeln!(w, "done {}", v["done"]))
+            .unwrap();
         assert_eq!(String::from_utf8(buf).unwrap(), "done 3\n");
     }
 }

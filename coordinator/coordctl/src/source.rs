@@ -6,7 +6,10 @@ use std::path::Path;
 use goodbody_common::job::Phase;
 use goodbody_coordinator::convert;
 use goodbody_coordinator::lease::{Clock, SystemClock};
-use goodbody_coordinator::records::{Allocation, AllocatorView, GroupBy, JobHistory, ResultRecord, Selector, StatusSummary, SubmitSummary, WorkerRecord};
+use goodbody_coordinator::records::{
+    Allocation, AllocatorView, GroupBy, JobHistory, ResultRecord, Selector, StatusSummary,
+    SubmitSummary, WorkerRecord,
+};
 use goodbody_coordinator::store::Store;
 use goodbody_proto::channel::BearerToken;
 use goodbody_proto::v1 as pb;
@@ -36,7 +39,11 @@ pub struct RemoteError {
 }
 
 fn status_err(s: tonic::Status) -> anyhow::Error {
-    RemoteError { code: s.code(), message: s.message().to_string() }.into()
+    RemoteError {
+        code: s.code(),
+        message: s.message().to_string(),
+    }
+    .into()
 }
 
 /// The liveness window for offline status (three default lease TTLs).
@@ -55,7 +62,11 @@ impl Source {
     /// The same, but a database file that does not exist yet is created (`submit`).
     pub async fn open_or_create(args: &SourceArgs) -> anyhow::Result<Self> {
         match &args.db {
-            Some(db) => Ok(Self::Local(Store::open(db).await.map_err(|e| anyhow::anyhow!("--db {}: {e}", db.display()))?)),
+            Some(db) => {
+                Ok(Self::Local(Store::open(db).await.map_err(|e| {
+                    anyhow::anyhow!("--db {}: {e}", db.display())
+                })?))
+            }
             None => Self::remote(args),
         }
     }
@@ -70,19 +81,29 @@ impl Source {
             .url()
             .ok_or_else(|| anyhow::anyhow!("name a coordinator with --coordinator URL (or GOODBODY_COORDINATOR), or a database with --db PATH"))?;
         let (channel, token) = conn.connect(&url)?;
-        Ok(Self::Remote(AdminClient::with_interceptor(channel, token).max_decoding_message_size(1 << 30)))
+        Ok(Self::Remote(
+            AdminClient::with_interceptor(channel, token).max_decoding_message_size(1 << 30),
+        ))
     }
 
     /// Opens a database file.
     pub async fn local(db: &Path) -> anyhow::Result<Self> {
-        Ok(Self::Local(Store::open_existing(db).await.map_err(|e| anyhow::anyhow!("--db {}: {e}", db.display()))?))
+        Ok(Self::Local(Store::open_existing(db).await.map_err(
+            |e| anyhow::anyhow!("--db {}: {e}", db.display()),
+        )?))
     }
 
     /// Submits a campaign file.
     pub async fn submit(&mut self, toml: &str, source: &str) -> anyhow::Result<SubmitSummary> {
         match self {
             Source::Remote(c) => Ok(convert::submit_from(
-                c.submit(pb::SubmitRequest { campaign_toml: toml.into(), source: source.into() }).await.map_err(status_err)?.into_inner(),
+                c.submit(pb::SubmitRequest {
+                    campaign_toml: toml.into(),
+                    source: source.into(),
+                })
+                .await
+                .map_err(status_err)?
+                .into_inner(),
             )?),
             Source::Local(s) => {
                 let campaign = goodbody_common::campaign::parse(toml, source)?;
@@ -96,7 +117,12 @@ impl Source {
         match self {
             Source::Remote(c) => {
                 let by = convert::group_by_to(by);
-                Ok(convert::status_from(c.status(pb::StatusRequest { by }).await.map_err(status_err)?.into_inner()))
+                Ok(convert::status_from(
+                    c.status(pb::StatusRequest { by })
+                        .await
+                        .map_err(status_err)?
+                        .into_inner(),
+                ))
             }
             Source::Local(s) => Ok(s.status(by, OFFLINE_ALIVE_MS, SystemClock.now_ms()).await?),
         }
@@ -106,7 +132,9 @@ impl Source {
     pub async fn export(&mut self, phase: Option<Phase>) -> anyhow::Result<Vec<ResultRecord>> {
         match self {
             Source::Remote(c) => Ok(c
-                .export(pb::ExportRequest { phase: convert::phase_option_to(phase) })
+                .export(pb::ExportRequest {
+                    phase: convert::phase_option_to(phase),
+                })
                 .await
                 .map_err(status_err)?
                 .into_inner()
@@ -139,8 +167,18 @@ impl Source {
         match self {
             Source::Remote(c) => {
                 let (failed, job_ids, phase, reason) = convert::selector_to(&sel);
-                let req = pb::ResubmitRequest { failed, job_ids, phase, dry_run, reason };
-                Ok(c.resubmit(req).await.map_err(status_err)?.into_inner().job_ids)
+                let req = pb::ResubmitRequest {
+                    failed,
+                    job_ids,
+                    phase,
+                    dry_run,
+                    reason,
+                };
+                Ok(c.resubmit(req)
+                    .await
+                    .map_err(status_err)?
+                    .into_inner()
+                    .job_ids)
             }
             Source::Local(s) => Ok(s.resubmit(&sel, dry_run, SystemClock.now_ms()).await?),
         }
@@ -149,9 +187,12 @@ impl Source {
     /// One job and every attempt at it.
     pub async fn job_history(&mut self, job_id: u64) -> anyhow::Result<JobHistory> {
         match self {
-            Source::Remote(c) => {
-                Ok(convert::history_from(c.job_history(pb::JobHistoryRequest { job_id }).await.map_err(status_err)?.into_inner())?)
-            }
+            Source::Remote(c) => Ok(convert::history_from(
+                c.job_history(pb::JobHistoryRequest { job_id })
+                    .await
+                    .map_err(status_err)?
+                    .into_inner(),
+            )?),
             Source::Local(s) => Ok(s.job_history(job_id).await?),
         }
     }
@@ -161,23 +202,41 @@ impl Source {
         match self {
             Source::Remote(c) => {
                 let (failed, job_ids, phase, reason) = convert::selector_to(&sel);
-                anyhow::ensure!(!failed && reason == pb::Reason::Unspecified as i32, "cancel takes job ids or a phase");
-                Ok(c.cancel(pb::CancelRequest { job_ids, phase }).await.map_err(status_err)?.into_inner().job_ids)
+                anyhow::ensure!(
+                    !failed && reason == pb::Reason::Unspecified as i32,
+                    "cancel takes job ids or a phase"
+                );
+                Ok(c.cancel(pb::CancelRequest { job_ids, phase })
+                    .await
+                    .map_err(status_err)?
+                    .into_inner()
+                    .job_ids)
             }
             Source::Local(s) => Ok(s.cancel(&sel, SystemClock.now_ms()).await?),
         }
     }
 
     /// Becomes the one allocator (`coordctl alloc`); returns its epoch.
-    pub async fn claim_allocator(&mut self, holder: &str, stale_ms: u64, take_over: bool) -> anyhow::Result<u64> {
+    pub async fn claim_allocator(
+        &mut self,
+        holder: &str,
+        stale_ms: u64,
+        take_over: bool,
+    ) -> anyhow::Result<u64> {
         match self {
             Source::Remote(c) => Ok(c
-                .allocator_claim(pb::AllocatorClaimRequest { holder: holder.into(), stale_ms, take_over })
+                .allocator_claim(pb::AllocatorClaimRequest {
+                    holder: holder.into(),
+                    stale_ms,
+                    take_over,
+                })
                 .await
                 .map_err(status_err)?
                 .into_inner()
                 .epoch),
-            Source::Local(s) => Ok(s.claim_allocator(holder, stale_ms as i64, take_over, SystemClock.now_ms()).await?),
+            Source::Local(s) => Ok(s
+                .claim_allocator(holder, stale_ms as i64, take_over, SystemClock.now_ms())
+                .await?),
         }
     }
 
@@ -185,18 +244,33 @@ impl Source {
     pub async fn allocator_view(&mut self, epoch: u64) -> anyhow::Result<AllocatorView> {
         match self {
             Source::Remote(c) => Ok(convert::allocator_view_from(
-                c.allocator_view(pb::AllocatorViewRequest { epoch }).await.map_err(status_err)?.into_inner(),
+                c.allocator_view(pb::AllocatorViewRequest { epoch })
+                    .await
+                    .map_err(status_err)?
+                    .into_inner(),
             )?),
             Source::Local(s) => Ok(s.allocator_view(epoch, SystemClock.now_ms()).await?),
         }
     }
 
     /// Records a new allocation or a change to one.
-    pub async fn put_allocation(&mut self, epoch: u64, a: Allocation) -> anyhow::Result<Allocation> {
+    pub async fn put_allocation(
+        &mut self,
+        epoch: u64,
+        a: Allocation,
+    ) -> anyhow::Result<Allocation> {
         match self {
             Source::Remote(c) => {
-                let req = pb::AllocationPutRequest { epoch, allocation: Some(convert::allocation_to(a)) };
-                Ok(convert::allocation_from(c.allocation_put(req).await.map_err(status_err)?.into_inner())?)
+                let req = pb::AllocationPutRequest {
+                    epoch,
+                    allocation: Some(convert::allocation_to(a)),
+                };
+                Ok(convert::allocation_from(
+                    c.allocation_put(req)
+                        .await
+                        .map_err(status_err)?
+                        .into_inner(),
+                )?)
             }
             Source::Local(s) => Ok(s.put_allocation(epoch, &a, SystemClock.now_ms()).await?),
         }
@@ -206,7 +280,9 @@ impl Source {
     pub async fn release_allocator(&mut self, epoch: u64) -> anyhow::Result<()> {
         match self {
             Source::Remote(c) => {
-                c.allocator_release(pb::AllocatorReleaseRequest { epoch }).await.map_err(status_err)?;
+                c.allocator_release(pb::AllocatorReleaseRequest { epoch })
+                    .await
+                    .map_err(status_err)?;
                 Ok(())
             }
             Source::Local(s) => Ok(s.release_allocator(epoch).await?),

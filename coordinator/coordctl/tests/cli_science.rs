@@ -7,7 +7,19 @@ const COORDCTL: &str = env!("CARGO_BIN_EXE_coordctl");
 
 #[test]
 fn design_json_has_the_contract_fields_and_matches_the_library() {
-    let out = run(COORDCTL, &["design", "--l1", "0.5,0.5", "--l2", "0.5,-0.5", "--weights", "21", "--json"]);
+    let out = run(
+        COORDCTL,
+        &[
+            "design",
+            "--l1",
+            "0.5,0.5",
+            "--l2",
+            "0.5,-0.5",
+            "--weights",
+            "21",
+            "--json",
+        ],
+    );
     let v = json(&out);
     let grid = goodbody_common::sweep::Grid::new(9, 21).unwrap();
     let r = goodbody_common::sweep::sweep_design(
@@ -15,7 +27,12 @@ fn design_json_has_the_contract_fields_and_matches_the_library() {
         &grid,
         &goodbody_common::sim::SimParams::reference(),
     );
-    let g: Vec<u64> = v["g"].as_array().unwrap().iter().map(|x| x.as_u64().unwrap()).collect();
+    let g: Vec<u64> = v["g"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_u64().unwrap())
+        .collect();
     assert_eq!(g, r.g.to_vec());
     assert_eq!(v["m_l"].as_f64().unwrap(), r.m_l);
     assert_eq!(v["m_ci"].as_f64().unwrap(), r.m_ci);
@@ -28,9 +45,21 @@ fn design_writes_its_overlap_matrix_as_csv() {
     let dir = std::env::temp_dir().join(format!("gb-matrix-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("m.csv");
-    let out = run(COORDCTL, &[
-        "design", "--l1", "0.5,0.5", "--l2", "0.5,-0.5", "--weights", "11", "--json", "--matrix", path.to_str().unwrap(),
-    ]);
+    let out = run(
+        COORDCTL,
+        &[
+            "design",
+            "--l1",
+            "0.5,0.5",
+            "--l2",
+            "0.5,-0.5",
+            "--weights",
+            "11",
+            "--json",
+            "--matrix",
+            path.to_str().unwrap(),
+        ],
+    );
     let v = json(&out);
     let text = std::fs::read_to_string(&path).unwrap();
     let rows: Vec<&str> = text.lines().collect();
@@ -43,7 +72,12 @@ fn design_writes_its_overlap_matrix_as_csv() {
             g[c.parse::<usize>().unwrap()] += 1;
         }
     }
-    let expected: Vec<u64> = v["g"].as_array().unwrap().iter().map(|x| x.as_u64().unwrap()).collect();
+    let expected: Vec<u64> = v["g"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_u64().unwrap())
+        .collect();
     assert_eq!(g.to_vec(), expected);
     std::fs::remove_dir_all(&dir).ok();
 }
@@ -54,8 +88,27 @@ fn design_draws_its_overlap_matrix_as_png_and_svg() {
     std::fs::create_dir_all(&dir).unwrap();
     for ext in ["png", "svg"] {
         let path = dir.join(format!("m.{ext}"));
-        let out = run(COORDCTL, &["design", "--l1", "0.5,0.5", "--l2", "0.5,-0.5", "--weights", "7", "--steps", "2000", "--matrix", path.to_str().unwrap()]);
-        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let out = run(
+            COORDCTL,
+            &[
+                "design",
+                "--l1",
+                "0.5,0.5",
+                "--l2",
+                "0.5,-0.5",
+                "--weights",
+                "7",
+                "--steps",
+                "2000",
+                "--matrix",
+                path.to_str().unwrap(),
+            ],
+        );
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
         let bytes = std::fs::read(&path).unwrap();
         if ext == "png" {
             assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
@@ -71,10 +124,23 @@ fn simulate_json_reports_scores_and_success_and_writes_a_trace() {
     let dir = std::env::temp_dir().join(format!("gb-trace-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("t.csv");
-    let out = run(COORDCTL, &[
-        "simulate", "--l1", "0.5,0.5", "--l2", "0.5,-0.5", "--w1", "1", "--w2", "1", "--json", "--trace",
-        path.to_str().unwrap(),
-    ]);
+    let out = run(
+        COORDCTL,
+        &[
+            "simulate",
+            "--l1",
+            "0.5,0.5",
+            "--l2",
+            "0.5,-0.5",
+            "--w1",
+            "1",
+            "--w2",
+            "1",
+            "--json",
+            "--trace",
+            path.to_str().unwrap(),
+        ],
+    );
     let v = json(&out);
     let scores = v["scores"].as_array().unwrap();
     let success = v["success"].as_array().unwrap();
@@ -104,33 +170,86 @@ fn bad_flags_fail_with_a_message_naming_the_problem() {
         (&["design", "--l1", "abc,0", "--l2", "0,0"], "--l1"),
         (&["design", "--l1", "0.1", "--l2", "0,0"], "X,Y"),
         (&["design", "--l1", "0,0", "--l2", "0,0", "--dt", "0"], "dt"),
-        (&["design", "--l1", "0,0", "--l2", "0,0", "--dt", "-0.05"], "dt"),
-        (&["design", "--l1", "0,0", "--l2", "0,0", "--dt", "NaN"], "--dt"),
-        (&["design", "--l1", "0,0", "--l2", "0,0", "--steps", "0"], "steps"),
-        (&["design", "--l1", "0,0", "--l2", "0,0", "--steps", "ten"], "--steps"),
-        (&["design", "--l1", "0,0", "--l2", "0,0", "--weights", "1"], "weights"),
-        (&["design", "--l1", "0,0", "--l2", "0,0", "--preset", "fast"], "preset"),
-        (&["simulate", "--l1", "0,0", "--l2", "0,0", "--w1", "1.5", "--w2", "0"], "w1"),
-        (&["simulate", "--l1", "0,0", "--l2", "0,0", "--w1", "0", "--w2", "inf"], "--w2"),
-        (&["simulate", "--l1", "0,0", "--l2", "0,0", "--w1", "0"], "--w2"),
+        (
+            &["design", "--l1", "0,0", "--l2", "0,0", "--dt", "-0.05"],
+            "dt",
+        ),
+        (
+            &["design", "--l1", "0,0", "--l2", "0,0", "--dt", "NaN"],
+            "--dt",
+        ),
+        (
+            &["design", "--l1", "0,0", "--l2", "0,0", "--steps", "0"],
+            "steps",
+        ),
+        (
+            &["design", "--l1", "0,0", "--l2", "0,0", "--steps", "ten"],
+            "--steps",
+        ),
+        (
+            &["design", "--l1", "0,0", "--l2", "0,0", "--weights", "1"],
+            "weights",
+        ),
+        (
+            &["design", "--l1", "0,0", "--l2", "0,0", "--preset", "fast"],
+            "preset",
+        ),
+        (
+            &[
+                "simulate", "--l1", "0,0", "--l2", "0,0", "--w1", "1.5", "--w2", "0",
+            ],
+            "w1",
+        ),
+        (
+            &[
+                "simulate", "--l1", "0,0", "--l2", "0,0", "--w1", "0", "--w2", "inf",
+            ],
+            "--w2",
+        ),
+        (
+            &["simulate", "--l1", "0,0", "--l2", "0,0", "--w1", "0"],
+            "--w2",
+        ),
     ];
     for (args, needle) in cases {
         let out = run(COORDCTL, args);
         assert!(!out.status.success(), "{args:?} should fail");
         let err = String::from_utf8_lossy(&out.stderr);
-        assert!(err.contains(needle), "{args:?}: stderr should name {needle}: {err}");
+        assert!(
+            err.contains(needle),
+            "{args:?}: stderr should name {needle}: {err}"
+        );
         assert!(!err.contains("panicked"), "{args:?} panicked: {err}");
-        assert!(out.stdout.is_empty(), "{args:?} printed a result despite the error");
+        assert!(
+            out.stdout.is_empty(),
+            "{args:?} printed a result despite the error"
+        );
     }
 }
 
 #[test]
 fn verify_kernel_finds_the_fast_engine_identical_to_the_reference() {
-    let v = json(&run(COORDCTL, &["verify-kernel", "--designs", "4", "--weights", "13", "--seed", "3", "--json"]));
+    let v = json(&run(
+        COORDCTL,
+        &[
+            "verify-kernel",
+            "--designs",
+            "4",
+            "--weights",
+            "13",
+            "--seed",
+            "3",
+            "--json",
+        ],
+    ));
     assert_eq!(v["against"], "reference");
     assert_eq!(v["passed"], true);
     assert_eq!(v["baseline_exact"], true);
-    assert_eq!(v["min_agreement"].as_f64(), Some(1.0), "same sine/cosine: every policy agrees");
+    assert_eq!(
+        v["min_agreement"].as_f64(),
+        Some(1.0),
+        "same sine/cosine: every policy agrees"
+    );
     let designs = v["designs"].as_array().unwrap();
     assert_eq!(designs.len(), 4);
     for d in designs {
@@ -138,9 +257,28 @@ fn verify_kernel_finds_the_fast_engine_identical_to_the_reference() {
         assert_eq!(d["differing"], 0);
     }
     // The libm comparison runs and reports its own table; only the engine name is checked.
-    let v = json(&run(COORDCTL, &["verify-kernel", "--designs", "1", "--weights", "5", "--against", "reference-libm", "--json"]));
+    let v = json(&run(
+        COORDCTL,
+        &[
+            "verify-kernel",
+            "--designs",
+            "1",
+            "--weights",
+            "5",
+            "--against",
+            "reference-libm",
+            "--json",
+        ],
+    ));
     assert_eq!(v["against"], "reference-libm");
-    let out = run(COORDCTL, &["verify-kernel", "--designs", "1", "--against", "fast"]);
+    let out = run(
+        COORDCTL,
+        &["verify-kernel", "--designs", "1", "--against", "fast"],
+    );
     assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("--against"), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("--against"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
 }

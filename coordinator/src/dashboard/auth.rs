@@ -46,7 +46,10 @@ pub(super) struct Gate {
 
 impl Gate {
     pub(super) fn new(token: Option<String>) -> Self {
-        Self { token: token.map(String::into_bytes), sessions: Mutex::new(VecDeque::new()) }
+        Self {
+            token: token.map(String::into_bytes),
+            sessions: Mutex::new(VecDeque::new()),
+        }
     }
 
     fn open(&self) -> bool {
@@ -54,14 +57,21 @@ impl Gate {
     }
 
     fn token_is(&self, given: &[u8]) -> bool {
-        self.token.as_deref().is_some_and(|t| constant_time_eq(t, given))
+        self.token
+            .as_deref()
+            .is_some_and(|t| constant_time_eq(t, given))
     }
 
     fn session_of(headers: &HeaderMap) -> Option<String> {
-        headers.get_all(header::COOKIE).iter().filter_map(|v| v.to_str().ok()).flat_map(|v| v.split(';')).find_map(|c| {
-            let (name, value) = c.trim().split_once('=')?;
-            (name == COOKIE).then(|| value.to_string())
-        })
+        headers
+            .get_all(header::COOKIE)
+            .iter()
+            .filter_map(|v| v.to_str().ok())
+            .flat_map(|v| v.split(';'))
+            .find_map(|c| {
+                let (name, value) = c.trim().split_once('=')?;
+                (name == COOKIE).then(|| value.to_string())
+            })
     }
 
     /// Whether a request carries the token (bearer) or a live session.
@@ -69,11 +79,20 @@ impl Gate {
         if self.open() {
             return true;
         }
-        if let Some(bearer) = headers.get(header::AUTHORIZATION).and_then(|v| v.to_str().ok()).and_then(|v| v.strip_prefix("Bearer ")) {
+        if let Some(bearer) = headers
+            .get(header::AUTHORIZATION)
+            .and_then(|v| v.to_str().ok())
+            .and_then(|v| v.strip_prefix("Bearer "))
+        {
             return self.token_is(bearer.as_bytes());
         }
         match Self::session_of(headers) {
-            Some(id) => self.sessions.lock().expect("sessions lock").iter().any(|s| constant_time_eq(s.as_bytes(), id.as_bytes())),
+            Some(id) => self
+                .sessions
+                .lock()
+                .expect("sessions lock")
+                .iter()
+                .any(|s| constant_time_eq(s.as_bytes(), id.as_bytes())),
             None => false,
         }
     }
@@ -92,7 +111,10 @@ impl Gate {
 
     fn end_session(&self, headers: &HeaderMap) {
         if let Some(id) = Self::session_of(headers) {
-            self.sessions.lock().expect("sessions lock").retain(|s| *s != id);
+            self.sessions
+                .lock()
+                .expect("sessions lock")
+                .retain(|s| *s != id);
         }
     }
 }
@@ -105,7 +127,12 @@ pub(super) async fn require(State(d): State<Arc<Dashboard>>, req: Request, next:
     }
     if req.uri().path().starts_with("/api/") {
         let body = serde_json::json!({ "error": "the dashboard needs the campaign's token (Authorization: Bearer ...)" });
-        return (StatusCode::UNAUTHORIZED, [(header::WWW_AUTHENTICATE, "Bearer")], axum::Json(body)).into_response();
+        return (
+            StatusCode::UNAUTHORIZED,
+            [(header::WWW_AUTHENTICATE, "Bearer")],
+            axum::Json(body),
+        )
+            .into_response();
     }
     Redirect::to("/login").into_response()
 }
@@ -131,14 +158,22 @@ pub(super) async fn login(State(d): State<Arc<Dashboard>>, Form(login): Form<Log
     }
     if !d.gate.token_is(login.token.trim().as_bytes()) {
         tokio::time::sleep(WRONG_TOKEN_DELAY).await;
-        return (StatusCode::UNAUTHORIZED, Html(html::login_page(Some("That is not the campaign's token.")))).into_response();
+        return (
+            StatusCode::UNAUTHORIZED,
+            Html(html::login_page(Some("That is not the campaign's token."))),
+        )
+            .into_response();
     }
     match d.gate.new_session() {
         Ok(id) => {
             let cookie = format!("{COOKIE}={id}; HttpOnly; SameSite=Strict; Path=/");
             ([(header::SET_COOKIE, cookie)], Redirect::to("/")).into_response()
         }
-        Err(e) => (StatusCode::INTERNAL_SERVER_ERROR, format!("no session could be made: {e}")).into_response(),
+        Err(e) => (
+            StatusCode::INTERNAL_SERVER_ERROR,
+            format!("no session could be made: {e}"),
+        )
+            .into_response(),
     }
 }
 

@@ -24,7 +24,9 @@ impl<T: Clone> Slot<T> {
 
     fn get(&self, now: i64) -> Option<T> {
         let slot = self.0.lock().ok()?;
-        slot.as_ref().filter(|(at, _)| (0..FRESH_MS).contains(&(now - at))).map(|(_, v)| v.clone())
+        slot.as_ref()
+            .filter(|(at, _)| (0..FRESH_MS).contains(&(now - at)))
+            .map(|(_, v)| v.clone())
     }
 
     fn put(&self, now: i64, v: &T) {
@@ -45,11 +47,23 @@ pub(super) struct Fresh {
 
 impl Fresh {
     pub(super) fn new() -> Self {
-        Self { by_phase: Slot::new(), by_method: Slot::new(), by_reason: Slot::new(), by_design: Slot::new(), minutes: Slot::new() }
+        Self {
+            by_phase: Slot::new(),
+            by_method: Slot::new(),
+            by_reason: Slot::new(),
+            by_design: Slot::new(),
+            minutes: Slot::new(),
+        }
     }
 
     /// `coordctl status --by BY` as of at most a second ago.
-    pub(super) async fn status(&self, store: &Store, by: GroupBy, alive_within_ms: i64, now: i64) -> CoordResult<StatusSummary> {
+    pub(super) async fn status(
+        &self,
+        store: &Store,
+        by: GroupBy,
+        alive_within_ms: i64,
+        now: i64,
+    ) -> CoordResult<StatusSummary> {
         let slot = match by {
             GroupBy::Phase => &self.by_phase,
             GroupBy::Method => &self.by_method,
@@ -65,7 +79,12 @@ impl Fresh {
     }
 
     /// Results per minute over the last `minutes` minutes, as of at most a second ago.
-    pub(super) async fn results_per_minute(&self, store: &Store, minutes: u32, now: i64) -> CoordResult<Vec<MinuteCount>> {
+    pub(super) async fn results_per_minute(
+        &self,
+        store: &Store,
+        minutes: u32,
+        now: i64,
+    ) -> CoordResult<Vec<MinuteCount>> {
         if let Some(m) = self.minutes.get(now) {
             return Ok(m);
         }
@@ -82,12 +101,24 @@ mod tests {
     #[test]
     fn a_value_is_served_for_a_second_then_recomputed() {
         let slot: Slot<u32> = Slot::new();
-        assert_eq!(slot.get(1_000), None, "nothing before the first computation");
+        assert_eq!(
+            slot.get(1_000),
+            None,
+            "nothing before the first computation"
+        );
         slot.put(1_000, &7);
         assert_eq!(slot.get(1_000), Some(7));
-        assert_eq!(slot.get(1_999), Some(7), "still fresh just under a second later");
+        assert_eq!(
+            slot.get(1_999),
+            Some(7),
+            "still fresh just under a second later"
+        );
         assert_eq!(slot.get(2_000), None, "a second old: recomputed");
-        assert_eq!(slot.get(999), None, "a clock that went back does not serve a value from its future");
+        assert_eq!(
+            slot.get(999),
+            None,
+            "a clock that went back does not serve a value from its future"
+        );
         slot.put(2_000, &8);
         assert_eq!(slot.get(2_500), Some(8));
     }

@@ -24,7 +24,12 @@ pub(super) fn escape(s: &str) -> String {
 }
 
 /// The pages of the navigation bar: path and title.
-const NAV: [(&str, &str); 4] = [("/", "Overview"), ("/workers", "Workers"), ("/failures", "Failures"), ("/results", "Results")];
+const NAV: [(&str, &str); 4] = [
+    ("/", "Overview"),
+    ("/workers", "Workers"),
+    ("/failures", "Failures"),
+    ("/results", "Results"),
+];
 
 /// A whole page: `body` inside the frame, `current` marking its navigation entry. The
 /// script refreshes `<main>` every few seconds.
@@ -32,7 +37,11 @@ pub(super) fn page(title: &str, current: &str, body: &str) -> Html<String> {
     let nav: String = NAV
         .iter()
         .map(|(path, name)| {
-            let here = if *path == current { " aria-current=\"page\"" } else { "" };
+            let here = if *path == current {
+                " aria-current=\"page\""
+            } else {
+                ""
+            };
             format!("<a href=\"{path}\"{here}>{name}</a>")
         })
         .collect();
@@ -49,7 +58,9 @@ pub(super) fn page(title: &str, current: &str, body: &str) -> Html<String> {
 
 /// The login page, with an error line when a token was refused.
 pub(super) fn login_page(error: Option<&str>) -> String {
-    let error = error.map(|e| format!("<p class=\"error\" role=\"alert\">{}</p>", escape(e))).unwrap_or_default();
+    let error = error
+        .map(|e| format!("<p class=\"error\" role=\"alert\">{}</p>", escape(e)))
+        .unwrap_or_default();
     format!(
         "<!doctype html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>Log in · goodbody</title>\
          <link rel=\"stylesheet\" href=\"/assets/dashboard.css\"></head><body><main class=\"login\"><h1>goodbody</h1>\
@@ -83,12 +94,26 @@ pub(super) fn bars(points: &[(String, f64)], width: u32, height: u32) -> String 
 
 /// `GET /assets/dashboard.css`.
 pub(super) async fn css() -> Response {
-    ([(header::CONTENT_TYPE, "text/css; charset=utf-8"), (header::CACHE_CONTROL, "max-age=300")], CSS).into_response()
+    (
+        [
+            (header::CONTENT_TYPE, "text/css; charset=utf-8"),
+            (header::CACHE_CONTROL, "max-age=300"),
+        ],
+        CSS,
+    )
+        .into_response()
 }
 
 /// `GET /assets/dashboard.js`.
 pub(super) async fn js() -> Response {
-    ([(header::CONTENT_TYPE, "text/javascript; charset=utf-8"), (header::CACHE_CONTROL, "max-age=300")], JS).into_response()
+    (
+        [
+            (header::CONTENT_TYPE, "text/javascript; charset=utf-8"),
+            (header::CACHE_CONTROL, "max-age=300"),
+        ],
+        JS,
+    )
+        .into_response()
 }
 
 /// Anything else.

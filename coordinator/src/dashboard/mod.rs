@@ -50,8 +50,20 @@ pub struct Dashboard {
 impl Dashboard {
     /// A dashboard over `store` (open it with [`Store::open_reader`]); `token` guards
     /// every page when set; workers count as alive when seen within `alive_within_ms`.
-    pub fn new(store: Store, token: Option<String>, clock: Arc<dyn Clock>, alive_within_ms: i64) -> Self {
-        Self { store, clock, alive_within_ms, gate: auth::Gate::new(token), fresh: fresh::Fresh::new(), live: None }
+    pub fn new(
+        store: Store,
+        token: Option<String>,
+        clock: Arc<dyn Clock>,
+        alive_within_ms: i64,
+    ) -> Self {
+        Self {
+            store,
+            clock,
+            alive_within_ms,
+            gate: auth::Gate::new(token),
+            fresh: fresh::Fresh::new(),
+            live: None,
+        }
     }
 
     /// The results page drawn by `figures` (the report's figure code).
@@ -70,7 +82,10 @@ fn router(d: Arc<Dashboard>) -> Router {
         .route("/results", get(results::results))
         .route("/jobs/{id}", get(pages::job))
         .route("/api/status", get(pages::api_status))
-        .route_layer(axum::middleware::from_fn_with_state(d.clone(), auth::require));
+        .route_layer(axum::middleware::from_fn_with_state(
+            d.clone(),
+            auth::require,
+        ));
     Router::new()
         .merge(guarded)
         .route("/login", get(auth::form).post(auth::login))
@@ -82,7 +97,13 @@ fn router(d: Arc<Dashboard>) -> Router {
 }
 
 /// Serves the dashboard on `listener` until `shutdown` resolves.
-pub async fn serve(listener: TcpListener, dashboard: Dashboard, shutdown: impl Future<Output = ()> + Send + 'static) -> anyhow::Result<()> {
-    axum::serve(listener, router(Arc::new(dashboard))).with_graceful_shutdown(shutdown).await?;
+pub async fn serve(
+    listener: TcpListener,
+    dashboard: Dashboard,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> anyhow::Result<()> {
+    axum::serve(listener, router(Arc::new(dashboard)))
+        .with_graceful_shutdown(shutdown)
+        .await?;
     Ok(())
 }

@@ -26,7 +26,14 @@ pub(super) fn failure(e: CoordError) -> Response {
         CoordError::NotFound(_) => StatusCode::NOT_FOUND,
         _ => StatusCode::INTERNAL_SERVER_ERROR,
     };
-    (status, Html(format!("<!doctype html><title>goodbody</title><p class=\"error\">{}</p>\n", escape(&e.to_string())))).into_response()
+    (
+        status,
+        Html(format!(
+            "<!doctype html><title>goodbody</title><p class=\"error\">{}</p>\n",
+            escape(&e.to_string())
+        )),
+    )
+        .into_response()
 }
 
 /// A page of a list (`?page=N`, from 0).
@@ -44,7 +51,11 @@ impl PageQuery {
 fn pager(path: &str, q: &PageQuery, shown: usize, total: u64) -> String {
     let page = q.page.unwrap_or(0);
     let first = u64::from(q.offset());
-    let mut s = format!("<div class=\"pager\"><span>{}–{} of {total}</span>", if shown == 0 { 0 } else { first + 1 }, first + shown as u64);
+    let mut s = format!(
+        "<div class=\"pager\"><span>{}–{} of {total}</span>",
+        if shown == 0 { 0 } else { first + 1 },
+        first + shown as u64
+    );
     if page > 0 {
         let _ = write!(s, "<a href=\"{path}?page={}\">newer</a>", page - 1);
     }
@@ -112,9 +123,12 @@ fn ago(now: i64, then_ms: i64) -> String {
 pub(super) async fn overview(State(d): State<Arc<Dashboard>>) -> Response {
     let now = d.clock.now_ms();
     let (by_phase, by_method, minutes) = match tokio::try_join!(
-        d.fresh.status(&d.store, GroupBy::Phase, d.alive_within_ms, now),
-        d.fresh.status(&d.store, GroupBy::Method, d.alive_within_ms, now),
-        d.fresh.results_per_minute(&d.store, THROUGHPUT_MINUTES, now),
+        d.fresh
+            .status(&d.store, GroupBy::Phase, d.alive_within_ms, now),
+        d.fresh
+            .status(&d.store, GroupBy::Method, d.alive_within_ms, now),
+        d.fresh
+            .results_per_minute(&d.store, THROUGHPUT_MINUTES, now),
     ) {
         Ok(v) => v,
         Err(e) => return failure(e),
@@ -126,11 +140,23 @@ pub(super) async fn overview(State(d): State<Arc<Dashboard>>) -> Response {
         ("leased", "jobs.leased", s.jobs.leased.to_string()),
         ("done", "jobs.done", s.jobs.done.to_string()),
         ("failed", "jobs.failed", s.jobs.failed.to_string()),
-        ("workers alive", "workers_alive", s.workers_alive.to_string()),
-        ("results in the last minute", "completions_per_minute", format!("{:.0}", s.completions_per_minute)),
+        (
+            "workers alive",
+            "workers_alive",
+            s.workers_alive.to_string(),
+        ),
+        (
+            "results in the last minute",
+            "completions_per_minute",
+            format!("{:.0}", s.completions_per_minute),
+        ),
         ("ETA", "eta_seconds", eta(s)),
         ("CPU-hours spent", "cpu_seconds", hours(s.cpu_seconds)),
-        ("CPU-hours lost to expired leases", "wasted_cpu_seconds", hours(s.wasted_cpu_seconds)),
+        (
+            "CPU-hours lost to expired leases",
+            "wasted_cpu_seconds",
+            hours(s.wasted_cpu_seconds),
+        ),
         ("preemptions", "preemptions", s.preemptions.to_string()),
         ("expired leases", "expirations", s.expirations.to_string()),
         ("error attempts", "attempts", s.attempts.to_string()),
@@ -140,20 +166,34 @@ pub(super) async fn overview(State(d): State<Arc<Dashboard>>) -> Response {
     body.push_str("</div><h2>By phase</h2>");
     body.push_str(&counts_table("phase", "phase", &s.groups, &s.jobs));
     body.push_str("<h2>By method or variant</h2>");
-    body.push_str(&counts_table("method", "method", &by_method.groups, &by_method.jobs));
+    body.push_str(&counts_table(
+        "method",
+        "method",
+        &by_method.groups,
+        &by_method.jobs,
+    ));
     body.push_str("<h2>Results per minute, last hour</h2>");
     let first_minute = (now / 60_000 - i64::from(THROUGHPUT_MINUTES) + 1) * 60_000;
     let points: Vec<(String, f64)> = (0..THROUGHPUT_MINUTES)
         .map(|i| {
             let m = first_minute + i64::from(i) * 60_000;
-            let n = minutes.iter().find(|c| c.minute_ms == m).map_or(0, |c| c.results);
+            let n = minutes
+                .iter()
+                .find(|c| c.minute_ms == m)
+                .map_or(0, |c| c.results);
             (format!("{} min ago", THROUGHPUT_MINUTES - 1 - i), n as f64)
         })
         .collect();
     body.push_str(&bars(&points, 720, 120));
-    body.push_str("<h2>Attempts that ended without a result</h2><table data-table=\"reasons\"><tbody>");
+    body.push_str(
+        "<h2>Attempts that ended without a result</h2><table data-table=\"reasons\"><tbody>",
+    );
     for r in &s.reasons {
-        let _ = write!(body, "<tr><td class=\"text\">{}</td><td data-field=\"reasons.{0}\">{}</td></tr>", r.reason, r.attempts);
+        let _ = write!(
+            body,
+            "<tr><td class=\"text\">{}</td><td data-field=\"reasons.{0}\">{}</td></tr>",
+            r.reason, r.attempts
+        );
     }
     body.push_str("</tbody></table>");
     page("Overview", "/", &body).into_response()
@@ -161,9 +201,16 @@ pub(super) async fn overview(State(d): State<Arc<Dashboard>>) -> Response {
 
 /// `GET /workers?page=N`: host, SLURM job and array task, restart count, threads, last
 /// heartbeat and the jobs each worker holds, newest workers first.
-pub(super) async fn workers(State(d): State<Arc<Dashboard>>, Query(q): Query<PageQuery>) -> Response {
+pub(super) async fn workers(
+    State(d): State<Arc<Dashboard>>,
+    Query(q): Query<PageQuery>,
+) -> Response {
     let now = d.clock.now_ms();
-    let (list, total) = match d.store.workers_page(q.offset(), PAGE_ROWS, d.alive_within_ms, now).await {
+    let (list, total) = match d
+        .store
+        .workers_page(q.offset(), PAGE_ROWS, d.alive_within_ms, now)
+        .await
+    {
         Ok(v) => v,
         Err(e) => return failure(e),
     };
@@ -176,9 +223,27 @@ pub(super) async fn workers(State(d): State<Arc<Dashboard>>, Query(q): Query<Pag
     for v in &list {
         let w = &v.worker;
         let r = &w.registration;
-        let slurm = |s: &str| if s.is_empty() { "—".to_string() } else { escape(s) };
-        let task = if r.slurm.array_job_id.is_empty() { "—".to_string() } else { format!("{}_{}", escape(&r.slurm.array_job_id), escape(&r.slurm.array_task_id)) };
-        let jobs: Vec<String> = v.jobs.iter().map(|j| format!("<a href=\"/jobs/{j}\">{j}</a>")).collect();
+        let slurm = |s: &str| {
+            if s.is_empty() {
+                "—".to_string()
+            } else {
+                escape(s)
+            }
+        };
+        let task = if r.slurm.array_job_id.is_empty() {
+            "—".to_string()
+        } else {
+            format!(
+                "{}_{}",
+                escape(&r.slurm.array_job_id),
+                escape(&r.slurm.array_task_id)
+            )
+        };
+        let jobs: Vec<String> = v
+            .jobs
+            .iter()
+            .map(|j| format!("<a href=\"/jobs/{j}\">{j}</a>"))
+            .collect();
         let _ = write!(
             body,
             "<tr data-worker=\"{}\" class=\"{}\"><td>{}</td><td class=\"text\">{}</td><td class=\"text\">{}</td><td class=\"text\">{task}</td>\
@@ -201,22 +266,36 @@ pub(super) async fn workers(State(d): State<Arc<Dashboard>>, Query(q): Query<Pag
 
 /// `GET /failures?page=N`: attempts per reason, jobs by their latest reason and by their
 /// latest error, and the jobs that had trouble, each linked to its whole history.
-pub(super) async fn failures(State(d): State<Arc<Dashboard>>, Query(q): Query<PageQuery>) -> Response {
+pub(super) async fn failures(
+    State(d): State<Arc<Dashboard>>,
+    Query(q): Query<PageQuery>,
+) -> Response {
     let now = d.clock.now_ms();
     let (by_reason, errors, (jobs, total)) = match tokio::try_join!(
-        d.fresh.status(&d.store, GroupBy::Reason, d.alive_within_ms, now),
+        d.fresh
+            .status(&d.store, GroupBy::Reason, d.alive_within_ms, now),
         d.store.error_groups(),
         d.store.troubled_jobs(q.offset(), PAGE_ROWS),
     ) {
         Ok(v) => v,
         Err(e) => return failure(e),
     };
-    let mut body = String::from("<h2>Attempts ended, by reason</h2><table data-table=\"reasons\"><tbody>");
+    let mut body =
+        String::from("<h2>Attempts ended, by reason</h2><table data-table=\"reasons\"><tbody>");
     for r in &by_reason.reasons {
-        let _ = write!(body, "<tr><td class=\"text\">{}</td><td data-field=\"reasons.{0}\">{}</td></tr>", r.reason, r.attempts);
+        let _ = write!(
+            body,
+            "<tr><td class=\"text\">{}</td><td data-field=\"reasons.{0}\">{}</td></tr>",
+            r.reason, r.attempts
+        );
     }
     body.push_str("</tbody></table><h2>Jobs by their latest reason</h2>");
-    body.push_str(&counts_table("latest reason", "reason", &by_reason.groups, &by_reason.jobs));
+    body.push_str(&counts_table(
+        "latest reason",
+        "reason",
+        &by_reason.groups,
+        &by_reason.jobs,
+    ));
     body.push_str("<h2>Jobs by their latest error</h2>");
     if errors.is_empty() {
         body.push_str("<p class=\"muted\">No job has reported an error.</p>");
@@ -269,7 +348,11 @@ pub(super) async fn job(State(d): State<Arc<Dashboard>>, Path(id): Path<u64>) ->
         card("preemptions", "preemptions", &h.preemptions.to_string()),
         card("lost leases", "expirations", &h.expirations.to_string()),
     );
-    let _ = write!(body, "<p class=\"text\"><code>{}</code></p>", escape(&h.key));
+    let _ = write!(
+        body,
+        "<p class=\"text\"><code>{}</code></p>",
+        escape(&h.key)
+    );
     if let Some(e) = &h.last_error {
         let _ = write!(body, "<p class=\"error\">Latest error: {}</p>", escape(e));
     }
@@ -302,7 +385,16 @@ pub(super) async fn job(State(d): State<Arc<Dashboard>>, Path(id): Path<u64>) ->
 
 /// `GET /api/status`: the JSON of `coordctl status --json` (as of at most a second ago).
 pub(super) async fn api_status(State(d): State<Arc<Dashboard>>) -> Response {
-    match d.fresh.status(&d.store, GroupBy::Phase, d.alive_within_ms, d.clock.now_ms()).await {
+    match d
+        .fresh
+        .status(
+            &d.store,
+            GroupBy::Phase,
+            d.alive_within_ms,
+            d.clock.now_ms(),
+        )
+        .await
+    {
         Ok(s) => match serde_json::to_string_pretty(&s) {
             Ok(text) => ([(header::CONTENT_TYPE, "application/json")], text + "\n").into_response(),
             Err(e) => (StatusCode::INTERNAL_SERVER_ERROR, e.to_string()).into_response(),

@@ -57,14 +57,26 @@ pub(super) struct Live {
 
 impl Live {
     pub(super) fn new(figures: Arc<dyn Figures>) -> Self {
-        Self { figures, feed: tokio::sync::Mutex::new(Feed { cursor: (0, 0), taken: 0, drawn: None }) }
+        Self {
+            figures,
+            feed: tokio::sync::Mutex::new(Feed {
+                cursor: (0, 0),
+                taken: 0,
+                drawn: None,
+            }),
+        }
     }
 }
 
 /// `GET /results`.
 pub(super) async fn results(State(d): State<Arc<Dashboard>>) -> Response {
     let Some(live) = &d.live else {
-        return page("Results", "/results", "<p class=\"muted\">This dashboard was started without the report's figures.</p>").into_response();
+        return page(
+            "Results",
+            "/results",
+            "<p class=\"muted\">This dashboard was started without the report's figures.</p>",
+        )
+        .into_response();
     };
     let mut feed = live.feed.lock().await;
     let batch = match d.store.results_since(feed.cursor, BATCH).await {
@@ -89,7 +101,13 @@ pub(super) async fn results(State(d): State<Arc<Dashboard>>) -> Response {
         .await;
         match drawn {
             Ok(f) => feed.drawn = Some(Arc::new(f)),
-            Err(e) => return (axum::http::StatusCode::INTERNAL_SERVER_ERROR, format!("drawing failed: {e}")).into_response(),
+            Err(e) => {
+                return (
+                    axum::http::StatusCode::INTERNAL_SERVER_ERROR,
+                    format!("drawing failed: {e}"),
+                )
+                    .into_response()
+            }
         }
     }
     let drawn = feed.drawn.clone().unwrap_or_default();
@@ -97,10 +115,19 @@ pub(super) async fn results(State(d): State<Arc<Dashboard>>) -> Response {
     drop(feed);
     let mut body = format!(
         "<p>Drawn from <span data-field=\"results.drawn\">{taken}</span> results{}.</p>",
-        if behind { " so far (catching up: more at the next refresh)" } else { "" }
+        if behind {
+            " so far (catching up: more at the next refresh)"
+        } else {
+            ""
+        }
     );
     for f in drawn.iter() {
-        let _ = write!(body, "<figure class=\"figure\"><figcaption>{}</figcaption>{}</figure>", escape(&f.title), strip_prolog(&f.svg));
+        let _ = write!(
+            body,
+            "<figure class=\"figure\"><figcaption>{}</figcaption>{}</figure>",
+            escape(&f.title),
+            strip_prolog(&f.svg)
+        );
     }
     page("Results", "/results", &body).into_response()
 }

@@ -34,11 +34,16 @@ pub(super) fn json<T: serde::Serialize + ?Sized>(values: &T) -> String {
 }
 
 /// Phases whose finished jobs took longer on average than `remaining_s` seconds.
-async fn too_long_phases(tx: &mut Transaction<'_, Sqlite>, limits: &[u64]) -> CoordResult<Vec<(String, f64)>> {
+async fn too_long_phases(
+    tx: &mut Transaction<'_, Sqlite>,
+    limits: &[u64],
+) -> CoordResult<Vec<(String, f64)>> {
     if limits.iter().all(|&s| s == 0) {
         return Ok(Vec::new());
     }
-    let rows = sqlx::query("SELECT phase, AVG(wall_seconds) AS w FROM results GROUP BY phase").fetch_all(&mut **tx).await?;
+    let rows = sqlx::query("SELECT phase, AVG(wall_seconds) AS w FROM results GROUP BY phase")
+        .fetch_all(&mut **tx)
+        .await?;
     Ok(rows.iter().map(|r| (r.get("phase"), r.get("w"))).collect())
 }
 
@@ -48,13 +53,15 @@ pub(super) async fn acquire_group(
     reqs: &[AcquireRequest],
 ) -> CoordResult<Vec<CoordResult<Vec<Lease>>>> {
     let worker_ids: Vec<u64> = reqs.iter().map(|r| r.worker_id).collect();
-    let known: HashSet<u64> = sqlx::query_scalar::<_, i64>("SELECT id FROM workers WHERE id IN (SELECT value FROM json_each(?))")
-        .bind(json(&worker_ids))
-        .fetch_all(&mut **tx)
-        .await?
-        .into_iter()
-        .map(|id| id as u64)
-        .collect();
+    let known: HashSet<u64> = sqlx::query_scalar::<_, i64>(
+        "SELECT id FROM workers WHERE id IN (SELECT value FROM json_each(?))",
+    )
+    .bind(json(&worker_ids))
+    .fetch_all(&mut **tx)
+    .await?
+    .into_iter()
+    .map(|id| id as u64)
+    .collect();
     let mut last_seen: HashMap<u64, i64> = HashMap::new();
     for r in reqs.iter().filter(|r| known.contains(&r.worker_id)) {
         let t = last_seen.entry(r.worker_id).or_insert(r.now);
@@ -66,10 +73,19 @@ pub(super) async fn acquire_group(
             .execute(&mut **tx)
             .await?;
     }
-    let averages = too_long_phases(tx, &reqs.iter().map(|r| r.remaining_s).collect::<Vec<_>>()).await?;
-    let wanted: i64 = reqs.iter().filter(|r| known.contains(&r.worker_id)).map(|r| r.max as i64).sum();
+    let averages =
+        too_long_phases(tx, &reqs.iter().map(|r| r.remaining_s).collect::<Vec<_>>()).await?;
+    let wanted: i64 = reqs
+        .iter()
+        .filter(|r| known.contains(&r.worker_id))
+        .map(|r| r.max as i64)
+        .sum();
     // Requests that skip phases may pass over some rows; read a margin beyond what is wanted.
-    let margin = if averages.is_empty() { 0 } else { 64 * averages.len() as i64 * reqs.len() as i64 };
+    let margin = if averages.is_empty() {
+        0
+    } else {
+        64 * averages.len() as i64 * reqs.len() as i64
+    };
     let since = reqs.iter().map(|r| r.now).min().unwrap_or(0);
     let pending: Vec<SqliteRow> = if wanted == 0 {
         Vec::new()
@@ -90,8 +106,11 @@ pub(super) async fn acquire_group(
     for r in reqs {
         let mut mine = Vec::new();
         if known.contains(&r.worker_id) {
-            let skip: Vec<&str> =
-                averages.iter().filter(|(_, w)| r.remaining_s > 0 && *w > r.remaining_s as f64).map(|(p, _)| p.as_str()).collect();
+            let skip: Vec<&str> = averages
+                .iter()
+                .filter(|(_, w)| r.remaining_s > 0 && *w > r.remaining_s as f64)
+                .map(|(p, _)| p.as_str())
+                .collect();
             while first_free < taken.len() && taken[first_free] {
                 first_free += 1;
             }
@@ -107,13 +126,23 @@ pub(super) async fn acquire_group(
         }
         dealt.push(mine);
     }
-    let chosen: Vec<(usize, usize)> = dealt.iter().enumerate().flat_map(|(q, rows)| rows.iter().map(move |&i| (q, i))).collect();
+    let chosen: Vec<(usize, usize)> = dealt
+        .iter()
+        .enumerate()
+        .flat_map(|(q, rows)| rows.iter().map(move |&i| (q, i)))
+        .collect();
     // (job, attempt, worker, granted, expires) per lease, in dealing order.
     let rows: Vec<(i64, i64, u64, i64, i64)> = chosen
         .iter()
         .map(|&(q, i)| {
             let (r, row) = (&reqs[q], &pending[i]);
-            (row.get("id"), row.get::<i64, _>("leases") + 1, r.worker_id, r.now, r.expires_ms)
+            (
+                row.get("id"),
+                row.get::<i64, _>("leases") + 1,
+                r.worker_id,
+                r.now,
+                r.expires_ms,
+            )
         })
         .collect();
     let mut lease_of: HashMap<i64, i64> = HashMap::new();
@@ -132,7 +161,11 @@ pub(super) async fn acquire_group(
             lease_of.insert(row.get("job_id"), row.get("id"));
         }
         if lease_of.len() != chosen.len() {
-            return Err(CoordError::Internal(format!("{} leases inserted for {} jobs", lease_of.len(), chosen.len())));
+            return Err(CoordError::Internal(format!(
+                "{} leases inserted for {} jobs",
+                lease_of.len(),
+                chosen.len()
+            )));
         }
         let granted: Vec<(i64, i64, i64)> = chosen
             .iter()
@@ -149,10 +182,12 @@ pub(super) async fn acquire_group(
         .execute(&mut **tx)
         .await?;
         let jobs: Vec<i64> = lease_of.keys().copied().collect();
-        for r in sqlx::query("SELECT job_id, data FROM checkpoints WHERE job_id IN (SELECT value FROM json_each(?))")
-            .bind(json(&jobs))
-            .fetch_all(&mut **tx)
-            .await?
+        for r in sqlx::query(
+            "SELECT job_id, data FROM checkpoints WHERE job_id IN (SELECT value FROM json_each(?))",
+        )
+        .bind(json(&jobs))
+        .fetch_all(&mut **tx)
+        .await?
         {
             checkpoints.insert(r.get("job_id"), r.get("data"));
         }
@@ -162,7 +197,10 @@ pub(super) async fn acquire_group(
         .zip(dealt)
         .map(|(r, rows)| {
             if !known.contains(&r.worker_id) {
-                return Err(CoordError::NotFound(format!("worker {} (register first)", r.worker_id)));
+                return Err(CoordError::NotFound(format!(
+                    "worker {} (register first)",
+                    r.worker_id
+                )));
             }
             Ok(rows
                 .into_iter()

@@ -27,7 +27,8 @@ fn allocation_of(r: &sqlx::sqlite::SqliteRow) -> CoordResult<Allocation> {
         slurm_job_id: r.get("slurm_job_id"),
         tasks: r.get::<i64, _>("tasks") as u32,
         cpus_per_task: r.get::<i64, _>("cpus_per_task") as u32,
-        state: AllocationState::parse(&state).ok_or_else(|| CoordError::Internal(format!("allocation state {state:?}")))?,
+        state: AllocationState::parse(&state)
+            .ok_or_else(|| CoordError::Internal(format!("allocation state {state:?}")))?,
         submitted_ms: r.get("submitted_ms"),
         ended_ms: r.get("ended_ms"),
         message: r.get("message"),
@@ -37,8 +38,13 @@ fn allocation_of(r: &sqlx::sqlite::SqliteRow) -> CoordResult<Allocation> {
 }
 
 /// Allocations per state, in the order of the lifecycle.
-pub(super) async fn allocation_counts(conn: &mut sqlx::SqliteConnection) -> CoordResult<Vec<AllocationCount>> {
-    let rows: Vec<(String, i64)> = sqlx::query_as("SELECT state, COUNT(*) FROM allocations GROUP BY state").fetch_all(&mut *conn).await?;
+pub(super) async fn allocation_counts(
+    conn: &mut sqlx::SqliteConnection,
+) -> CoordResult<Vec<AllocationCount>> {
+    let rows: Vec<(String, i64)> =
+        sqlx::query_as("SELECT state, COUNT(*) FROM allocations GROUP BY state")
+            .fetch_all(&mut *conn)
+            .await?;
     Ok(AllocationState::ALL
         .into_iter()
         .filter_map(|state| {
@@ -59,10 +65,19 @@ impl Store {
     /// Makes `holder` the allocator and returns its epoch. Refused while another
     /// allocator was seen within its own staleness window (`stale_ms`, which it named
     /// when it claimed), unless `take_over`.
-    pub async fn claim_allocator(&self, holder: &str, stale_ms: i64, take_over: bool, now: i64) -> CoordResult<u64> {
+    pub async fn claim_allocator(
+        &self,
+        holder: &str,
+        stale_ms: i64,
+        take_over: bool,
+        now: i64,
+    ) -> CoordResult<u64> {
         let mut tx = self.pool.begin().await?;
-        let r = sqlx::query("SELECT epoch, holder, seen_ms, stale_ms FROM allocator WHERE id = 1").fetch_one(&mut *tx).await?;
-        let (epoch, old, seen, old_stale): (i64, String, i64, i64) = (r.get(0), r.get(1), r.get(2), r.get(3));
+        let r = sqlx::query("SELECT epoch, holder, seen_ms, stale_ms FROM allocator WHERE id = 1")
+            .fetch_one(&mut *tx)
+            .await?;
+        let (epoch, old, seen, old_stale): (i64, String, i64, i64) =
+            (r.get(0), r.get(1), r.get(2), r.get(3));
         let ago = now - seen;
         if epoch > 0 && !old.is_empty() && ago < old_stale && !take_over {
             return Err(CoordError::FailedPrecondition(format!(
@@ -72,13 +87,15 @@ impl Store {
             )));
         }
         let next = epoch + 1;
-        sqlx::query("UPDATE allocator SET epoch = ?, holder = ?, seen_ms = ?, stale_ms = ? WHERE id = 1")
-            .bind(next)
-            .bind(holder)
-            .bind(now)
-            .bind(stale_ms)
-            .execute(&mut *tx)
-            .await?;
+        sqlx::query(
+            "UPDATE allocator SET epoch = ?, holder = ?, seen_ms = ?, stale_ms = ? WHERE id = 1",
+        )
+        .bind(next)
+        .bind(holder)
+        .bind(now)
+        .bind(stale_ms)
+        .execute(&mut *tx)
+        .await?;
         tx.commit().await?;
         Ok(next as u64)
     }
@@ -87,18 +104,25 @@ impl Store {
     /// that it was seen; refused to a superseded allocator.
     pub async fn allocator_view(&self, epoch: u64, now: i64) -> CoordResult<AllocatorView> {
         let mut tx = self.pool.begin().await?;
-        let r = sqlx::query("SELECT epoch, tag FROM allocator WHERE id = 1").fetch_one(&mut *tx).await?;
+        let r = sqlx::query("SELECT epoch, tag FROM allocator WHERE id = 1")
+            .fetch_one(&mut *tx)
+            .await?;
         let (current, tag): (i64, String) = (r.get(0), r.get(1));
         if current != epoch as i64 {
             return Err(superseded(epoch, current));
         }
-        sqlx::query("UPDATE allocator SET seen_ms = ? WHERE id = 1").bind(now).execute(&mut *tx).await?;
-        let open = sqlx::query(&format!("{ALLOCATION} WHERE a.state IN ('submitting', 'queued', 'running') ORDER BY a.id"))
-            .fetch_all(&mut *tx)
-            .await?
-            .iter()
-            .map(allocation_of)
-            .collect::<CoordResult<Vec<_>>>()?;
+        sqlx::query("UPDATE allocator SET seen_ms = ? WHERE id = 1")
+            .bind(now)
+            .execute(&mut *tx)
+            .await?;
+        let open = sqlx::query(&format!(
+            "{ALLOCATION} WHERE a.state IN ('submitting', 'queued', 'running') ORDER BY a.id"
+        ))
+        .fetch_all(&mut *tx)
+        .await?
+        .iter()
+        .map(allocation_of)
+        .collect::<CoordResult<Vec<_>>>()?;
         // Failures since the last allocation from which a worker registered (every ended
         // one; an open one once its first worker registered). A task that runs but whose
         // worker never reaches the coordinator does not count as a start.
@@ -136,12 +160,21 @@ impl Store {
     /// Records a new allocation (`a.id == 0`: its name is assigned here, from the
     /// database's tag and its id) or a change to one; returns it as stored. Fenced on the
     /// allocator's epoch in the same transaction.
-    pub async fn put_allocation(&self, epoch: u64, a: &Allocation, now: i64) -> CoordResult<Allocation> {
+    pub async fn put_allocation(
+        &self,
+        epoch: u64,
+        a: &Allocation,
+        now: i64,
+    ) -> CoordResult<Allocation> {
         if a.tasks == 0 || a.cpus_per_task == 0 {
-            return Err(CoordError::InvalidArgument("an allocation has at least one task and one CPU per task".into()));
+            return Err(CoordError::InvalidArgument(
+                "an allocation has at least one task and one CPU per task".into(),
+            ));
         }
         let mut tx = self.pool.begin().await?;
-        let r = sqlx::query("SELECT epoch, tag FROM allocator WHERE id = 1").fetch_one(&mut *tx).await?;
+        let r = sqlx::query("SELECT epoch, tag FROM allocator WHERE id = 1")
+            .fetch_one(&mut *tx)
+            .await?;
         let (current, tag): (i64, String) = (r.get(0), r.get(1));
         if current != epoch as i64 {
             return Err(superseded(epoch, current));
@@ -161,7 +194,11 @@ impl Store {
             .execute(&mut *tx)
             .await?
             .last_insert_rowid();
-            sqlx::query("UPDATE allocations SET name = ? WHERE id = ?").bind(format!("goodbody-{tag}-{id}")).bind(id).execute(&mut *tx).await?;
+            sqlx::query("UPDATE allocations SET name = ? WHERE id = ?")
+                .bind(format!("goodbody-{tag}-{id}"))
+                .bind(id)
+                .execute(&mut *tx)
+                .await?;
             id
         } else {
             let changed = sqlx::query("UPDATE allocations SET slurm_job_id = ?, tasks = ?, state = ?, ended_ms = ?, message = ? WHERE id = ?")
@@ -179,8 +216,16 @@ impl Store {
             }
             a.id as i64
         };
-        sqlx::query("UPDATE allocator SET seen_ms = ? WHERE id = 1").bind(now).execute(&mut *tx).await?;
-        let stored = allocation_of(&sqlx::query(&format!("{ALLOCATION} WHERE a.id = ?")).bind(id).fetch_one(&mut *tx).await?)?;
+        sqlx::query("UPDATE allocator SET seen_ms = ? WHERE id = 1")
+            .bind(now)
+            .execute(&mut *tx)
+            .await?;
+        let stored = allocation_of(
+            &sqlx::query(&format!("{ALLOCATION} WHERE a.id = ?"))
+                .bind(id)
+                .fetch_one(&mut *tx)
+                .await?,
+        )?;
         tx.commit().await?;
         Ok(stored)
     }
@@ -188,7 +233,10 @@ impl Store {
     /// The allocator of `epoch` leaves (the next one may claim at once); a superseded
     /// allocator's leaving changes nothing.
     pub async fn release_allocator(&self, epoch: u64) -> CoordResult<()> {
-        sqlx::query("UPDATE allocator SET holder = '', seen_ms = 0 WHERE id = 1 AND epoch = ?").bind(epoch as i64).execute(&self.pool).await?;
+        sqlx::query("UPDATE allocator SET holder = '', seen_ms = 0 WHERE id = 1 AND epoch = ?")
+            .bind(epoch as i64)
+            .execute(&self.pool)
+            .await?;
         Ok(())
     }
 

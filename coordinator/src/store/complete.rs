@@ -37,7 +37,10 @@ struct Accepted<'a> {
 
 /// Stores every result of `items`; answers `Ok(true)` for a harmless duplicate (the same
 /// lease's result again), `Ok(false)` for a newly stored result, or why it was refused.
-pub(super) async fn complete_group(tx: &mut Transaction<'_, Sqlite>, items: &[&CompleteItem]) -> CoordResult<Vec<CoordResult<bool>>> {
+pub(super) async fn complete_group(
+    tx: &mut Transaction<'_, Sqlite>,
+    items: &[&CompleteItem],
+) -> CoordResult<Vec<CoordResult<bool>>> {
     let leases: Vec<u64> = items.iter().map(|i| i.completion.lease_id).collect();
     let rows: HashMap<i64, SqliteRow> = sqlx::query(
         "SELECT l.id, l.worker_id, l.expires_ms, l.state AS lstate, l.attempt, l.job_id, j.current_lease, j.state AS jstate,
@@ -62,31 +65,52 @@ pub(super) async fn complete_group(tx: &mut Transaction<'_, Sqlite>, items: &[&C
                 let r = row.expect("fenced-in lease");
                 let phase: String = r.get("phase");
                 if phase != c.phase.name() {
-                    answers.push(Some(Err(CoordError::InvalidArgument(format!("a {} result for a {phase} job", c.phase)))));
+                    answers.push(Some(Err(CoordError::InvalidArgument(format!(
+                        "a {} result for a {phase} job",
+                        c.phase
+                    )))));
                     continue;
                 }
-                accepted.push(Accepted { item, job: r.get("job_id"), attempt: r.get("attempt") });
+                accepted.push(Accepted {
+                    item,
+                    job: r.get("job_id"),
+                    attempt: r.get("attempt"),
+                });
                 answers.push(None);
             }
             Err(reason) => {
-                let same: Option<i64> = sqlx::query_scalar("SELECT job_id FROM results WHERE lease_id = ?")
-                    .bind(c.lease_id as i64)
-                    .fetch_optional(&mut **tx)
-                    .await?;
-                answers.push(Some(if same.is_some() { Ok(true) } else { Err(CoordError::Fenced { lease: c.lease_id, reason }) }));
+                let same: Option<i64> =
+                    sqlx::query_scalar("SELECT job_id FROM results WHERE lease_id = ?")
+                        .bind(c.lease_id as i64)
+                        .fetch_optional(&mut **tx)
+                        .await?;
+                answers.push(Some(if same.is_some() {
+                    Ok(true)
+                } else {
+                    Err(CoordError::Fenced {
+                        lease: c.lease_id,
+                        reason,
+                    })
+                }));
             }
         }
     }
     for chunk in accepted.chunks(CHUNK) {
         store_chunk(tx, chunk).await?;
     }
-    Ok(answers.into_iter().map(|a| a.unwrap_or(Ok(false))).collect())
+    Ok(answers
+        .into_iter()
+        .map(|a| a.unwrap_or(Ok(false)))
+        .collect())
 }
 
 /// Writes accepted results: CPU time of earlier attempts carried over from the job's
 /// checkpoint, the result rows, the jobs done, the leases done, the checkpoints gone.
 async fn store_chunk(tx: &mut Transaction<'_, Sqlite>, chunk: &[Accepted<'_>]) -> CoordResult<()> {
-    let lease_of: HashMap<i64, i64> = chunk.iter().map(|a| (a.job, a.item.completion.lease_id as i64)).collect();
+    let lease_of: HashMap<i64, i64> = chunk
+        .iter()
+        .map(|a| (a.job, a.item.completion.lease_id as i64))
+        .collect();
     let jobs: Vec<i64> = chunk.iter().map(|a| a.job).collect();
     let mut prior: HashMap<i64, f64> = HashMap::new();
     for r in sqlx::query(

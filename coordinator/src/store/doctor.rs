@@ -21,7 +21,10 @@ use crate::error::{CoordError, CoordResult};
 pub(super) fn open_error(path: &Path, e: sqlx::Error) -> CoordError {
     let msg = e.to_string();
     if msg.contains("not a database") {
-        CoordError::FailedPrecondition(format!("{} is not an SQLite database ({msg}); goodbody leaves it alone", path.display()))
+        CoordError::FailedPrecondition(format!(
+            "{} is not an SQLite database ({msg}); goodbody leaves it alone",
+            path.display()
+        ))
     } else if msg.contains("malformed") || msg.contains("corrupt") {
         CoordError::FailedPrecondition(format!(
             "{} is damaged ({msg}); restore it from a backup (coordctl backup), and see coordctl doctor --db FILE",
@@ -37,7 +40,9 @@ async fn tables(pool: &SqlitePool) -> Result<Vec<String>, sqlx::Error> {
 }
 
 async fn schema_version(pool: &SqlitePool) -> Result<i64, sqlx::Error> {
-    sqlx::query_scalar("SELECT COALESCE(MAX(version), 0) FROM schema_migrations").fetch_one(pool).await
+    sqlx::query_scalar("SELECT COALESCE(MAX(version), 0) FROM schema_migrations")
+        .fetch_one(pool)
+        .await
 }
 
 /// What a database file is, from its tables and schema version.
@@ -72,20 +77,34 @@ async fn kind(pool: &SqlitePool, tables: &[String]) -> Result<Kind, sqlx::Error>
         return Ok(Kind::Foreign);
     }
     let version = schema_version(pool).await?;
-    Ok(if version > MIGRATION_COUNT as i64 { Kind::Newer(version) } else { Kind::Goodbody(version) })
+    Ok(if version > MIGRATION_COUNT as i64 {
+        Kind::Newer(version)
+    } else {
+        Kind::Goodbody(version)
+    })
 }
 
 /// A read-only connection to an existing file: whatever is refused stays as it was.
 async fn read_only(path: &Path) -> CoordResult<SqlitePool> {
-    let opts = SqliteConnectOptions::new().filename(path).read_only(true).create_if_missing(false);
-    SqlitePoolOptions::new().max_connections(1).connect_with(opts).await.map_err(|e| open_error(path, e))
+    let opts = SqliteConnectOptions::new()
+        .filename(path)
+        .read_only(true)
+        .create_if_missing(false);
+    SqlitePoolOptions::new()
+        .max_connections(1)
+        .connect_with(opts)
+        .await
+        .map_err(|e| open_error(path, e))
 }
 
 /// Refuses a file that is not an empty or a goodbody database this build can use. A
 /// missing or empty file is a new database. The file is looked at through a read-only
 /// connection, so a refused file stays byte for byte as it was.
 pub(super) async fn recognise(path: &Path) -> CoordResult<()> {
-    if std::fs::metadata(path).map(|m| m.len() == 0).unwrap_or(true) {
+    if std::fs::metadata(path)
+        .map(|m| m.len() == 0)
+        .unwrap_or(true)
+    {
         return Ok(());
     }
     let pool = read_only(path).await?;
@@ -167,7 +186,8 @@ const CHECKS: &[(&str, &str)] = &[
 
 /// Diagnoses the database at `path` without changing it.
 pub async fn diagnose(path: &Path) -> CoordResult<Diagnosis> {
-    let meta = std::fs::metadata(path).map_err(|e| CoordError::NotFound(format!("{}: {e}", path.display())))?;
+    let meta = std::fs::metadata(path)
+        .map_err(|e| CoordError::NotFound(format!("{}: {e}", path.display())))?;
     let pool = read_only(path).await?;
     let mut d = Diagnosis {
         path: path.display().to_string(),
@@ -182,24 +202,39 @@ pub async fn diagnose(path: &Path) -> CoordResult<Diagnosis> {
         checks: Vec::new(),
         healthy: false,
     };
-    let rows: Vec<String> = sqlx::query_scalar("PRAGMA integrity_check").fetch_all(&pool).await.map_err(|e| open_error(path, e))?;
+    let rows: Vec<String> = sqlx::query_scalar("PRAGMA integrity_check")
+        .fetch_all(&pool)
+        .await
+        .map_err(|e| open_error(path, e))?;
     d.integrity = rows.join("; ");
-    let kind = kind(&pool, &d.tables).await.map_err(|e| open_error(path, e))?;
+    let kind = kind(&pool, &d.tables)
+        .await
+        .map_err(|e| open_error(path, e))?;
     if let Kind::Goodbody(v) | Kind::Newer(v) = kind {
         d.schema_version = v;
     }
     d.kind = kind.name().into();
     if d.kind == "goodbody" && d.integrity == "ok" {
-        for r in sqlx::query("SELECT state, COUNT(*) FROM jobs GROUP BY state ORDER BY state").fetch_all(&pool).await? {
+        for r in sqlx::query("SELECT state, COUNT(*) FROM jobs GROUP BY state ORDER BY state")
+            .fetch_all(&pool)
+            .await?
+        {
             d.jobs.push((r.get(0), r.get::<i64, _>(1) as u64));
         }
-        d.results = sqlx::query_scalar::<_, i64>("SELECT COUNT(*) FROM results").fetch_one(&pool).await? as u64;
+        d.results = sqlx::query_scalar::<_, i64>("SELECT COUNT(*) FROM results")
+            .fetch_one(&pool)
+            .await? as u64;
         for (what, sql) in CHECKS {
             let n: i64 = sqlx::query_scalar(sql).fetch_one(&pool).await?;
-            d.checks.push(Check { what: (*what).into(), violations: n as u64 });
+            d.checks.push(Check {
+                what: (*what).into(),
+                violations: n as u64,
+            });
         }
     }
-    d.healthy = matches!(d.kind.as_str(), "goodbody" | "empty") && d.integrity == "ok" && d.checks.iter().all(|c| c.violations == 0);
+    d.healthy = matches!(d.kind.as_str(), "goodbody" | "empty")
+        && d.integrity == "ok"
+        && d.checks.iter().all(|c| c.violations == 0);
     pool.close().await;
     Ok(d)
 }

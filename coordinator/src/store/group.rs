@@ -104,8 +104,13 @@ impl GroupWriter {
     /// Queues a request and waits for its answer.
     pub(super) async fn call(&self, request: Request) -> CoordResult<Answer> {
         let (reply, answer) = oneshot::channel();
-        self.tx.send(Op { request, reply }).await.map_err(|_| CoordError::Internal("the store's writer has stopped".into()))?;
-        answer.await.map_err(|_| CoordError::Internal("the store's writer dropped a request".into()))?
+        self.tx
+            .send(Op { request, reply })
+            .await
+            .map_err(|_| CoordError::Internal("the store's writer has stopped".into()))?;
+        answer
+            .await
+            .map_err(|_| CoordError::Internal("the store's writer dropped a request".into()))?
     }
 }
 
@@ -123,7 +128,9 @@ async fn run(pool: SqlitePool, mut rx: mpsc::Receiver<Op>, counters: Arc<Counter
             }
         }
         counters.groups.fetch_add(1, Ordering::Relaxed);
-        counters.requests.fetch_add(ops.len() as u64, Ordering::Relaxed);
+        counters
+            .requests
+            .fetch_add(ops.len() as u64, Ordering::Relaxed);
         let requests: Vec<&Request> = ops.iter().map(|o| &o.request).collect();
         match execute(&pool, &requests).await {
             Ok(answers) => {
@@ -135,10 +142,15 @@ async fn run(pool: SqlitePool, mut rx: mpsc::Receiver<Op>, counters: Arc<Counter
                 let _ = ops.pop().expect("one op").reply.send(Err(e));
             }
             Err(e) => {
-                tracing::warn!("a group of {} requests failed ({e}); retrying them one by one", ops.len());
+                tracing::warn!(
+                    "a group of {} requests failed ({e}); retrying them one by one",
+                    ops.len()
+                );
                 counters.retried_alone.fetch_add(1, Ordering::Relaxed);
                 for op in ops {
-                    let answer = execute(&pool, &[&op.request]).await.map(|mut a| a.pop().expect("one answer"));
+                    let answer = execute(&pool, &[&op.request])
+                        .await
+                        .map(|mut a| a.pop().expect("one answer"));
                     let _ = op.reply.send(answer);
                 }
             }
@@ -149,10 +161,27 @@ async fn run(pool: SqlitePool, mut rx: mpsc::Receiver<Op>, counters: Arc<Counter
 /// Executes `requests` in one transaction and returns their answers in order.
 async fn execute(pool: &SqlitePool, requests: &[&Request]) -> CoordResult<Vec<Answer>> {
     let mut tx = pool.begin().await?;
-    let items: Vec<&CompleteItem> =
-        requests.iter().filter_map(|r| if let Request::Complete(i) = r { Some(i.iter()) } else { None }).flatten().collect();
-    let acquires: Vec<AcquireRequest> =
-        requests.iter().filter_map(|r| if let Request::Acquire(a) = r { Some(a.clone()) } else { None }).collect();
+    let items: Vec<&CompleteItem> = requests
+        .iter()
+        .filter_map(|r| {
+            if let Request::Complete(i) = r {
+                Some(i.iter())
+            } else {
+                None
+            }
+        })
+        .flatten()
+        .collect();
+    let acquires: Vec<AcquireRequest> = requests
+        .iter()
+        .filter_map(|r| {
+            if let Request::Acquire(a) = r {
+                Some(a.clone())
+            } else {
+                None
+            }
+        })
+        .collect();
     // Results first, so that a group's results are stored even before its new leases.
     let mut stored = complete_group(&mut tx, &items).await?.into_iter();
     let mut granted = acquire_group(&mut tx, &acquires).await?.into_iter();

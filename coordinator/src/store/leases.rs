@@ -10,7 +10,10 @@ use crate::lease::{self, AfterError, LeasePolicy, LeaseView};
 use crate::records::LeaseCheck;
 use goodbody_common::attempt::Reason;
 
-async fn lease_view(tx: &mut Transaction<'_, Sqlite>, lease_id: i64) -> CoordResult<Option<LeaseView>> {
+async fn lease_view(
+    tx: &mut Transaction<'_, Sqlite>,
+    lease_id: i64,
+) -> CoordResult<Option<LeaseView>> {
     let row = sqlx::query(
         "SELECT l.id, l.worker_id, l.expires_ms, l.state AS lstate, j.current_lease, j.state AS jstate
          FROM leases l JOIN jobs j ON j.id = l.job_id WHERE l.id = ?",
@@ -33,13 +36,24 @@ pub(super) fn view_of(r: &sqlx::sqlite::SqliteRow) -> LeaseView {
     }
 }
 
-async fn fenced(tx: &mut Transaction<'_, Sqlite>, lease_id: u64, worker_id: u64, now: i64) -> CoordResult<()> {
+async fn fenced(
+    tx: &mut Transaction<'_, Sqlite>,
+    lease_id: u64,
+    worker_id: u64,
+    now: i64,
+) -> CoordResult<()> {
     let view = lease_view(tx, lease_id as i64).await?;
-    lease::fence(view.as_ref(), worker_id as i64, now).map_err(|reason| CoordError::Fenced { lease: lease_id, reason })
+    lease::fence(view.as_ref(), worker_id as i64, now).map_err(|reason| CoordError::Fenced {
+        lease: lease_id,
+        reason,
+    })
 }
 
 async fn job_of(tx: &mut Transaction<'_, Sqlite>, lease_id: u64) -> CoordResult<i64> {
-    Ok(sqlx::query_scalar("SELECT job_id FROM leases WHERE id = ?").bind(lease_id as i64).fetch_one(&mut **tx).await?)
+    Ok(sqlx::query_scalar("SELECT job_id FROM leases WHERE id = ?")
+        .bind(lease_id as i64)
+        .fetch_one(&mut **tx)
+        .await?)
 }
 
 /// Ends a lease without a result: its final state, why, and the message if any.
@@ -62,20 +76,37 @@ async fn end_lease(
     Ok(())
 }
 
-async fn touch_worker(tx: &mut Transaction<'_, Sqlite>, worker_id: u64, now: i64) -> CoordResult<()> {
-    sqlx::query("UPDATE workers SET last_seen_ms = ? WHERE id = ?").bind(now).bind(worker_id as i64).execute(&mut **tx).await?;
+async fn touch_worker(
+    tx: &mut Transaction<'_, Sqlite>,
+    worker_id: u64,
+    now: i64,
+) -> CoordResult<()> {
+    sqlx::query("UPDATE workers SET last_seen_ms = ? WHERE id = ?")
+        .bind(now)
+        .bind(worker_id as i64)
+        .execute(&mut **tx)
+        .await?;
     Ok(())
 }
 
 impl Store {
     /// Jobs still pending or leased, over all campaigns.
     pub async fn remaining_jobs(&self) -> CoordResult<u64> {
-        let n: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM jobs WHERE state IN ('pending', 'leased')").fetch_one(&self.pool).await?;
+        let n: i64 =
+            sqlx::query_scalar("SELECT COUNT(*) FROM jobs WHERE state IN ('pending', 'leased')")
+                .fetch_one(&self.pool)
+                .await?;
         Ok(n as u64)
     }
 
     /// Extends every listed lease that is still valid; reports the others.
-    pub async fn heartbeat(&self, worker_id: u64, lease_ids: &[u64], policy: &LeasePolicy, now: i64) -> CoordResult<Vec<LeaseCheck>> {
+    pub async fn heartbeat(
+        &self,
+        worker_id: u64,
+        lease_ids: &[u64],
+        policy: &LeasePolicy,
+        now: i64,
+    ) -> CoordResult<Vec<LeaseCheck>> {
         let mut tx = self.pool.begin().await?;
         touch_worker(&mut tx, worker_id, now).await?;
         let mut out = Vec::with_capacity(lease_ids.len());
@@ -83,17 +114,27 @@ impl Store {
             match fenced(&mut tx, id, worker_id, now).await {
                 Ok(()) => {
                     let expires = policy.expiry(now);
-                    sqlx::query("UPDATE leases SET expires_ms = ?, last_heartbeat_ms = ? WHERE id = ?")
-                        .bind(expires)
-                        .bind(now)
-                        .bind(id as i64)
-                        .execute(&mut *tx)
-                        .await?;
-                    out.push(LeaseCheck { lease_id: id, valid: true, reason: String::new(), expires_ms: expires });
+                    sqlx::query(
+                        "UPDATE leases SET expires_ms = ?, last_heartbeat_ms = ? WHERE id = ?",
+                    )
+                    .bind(expires)
+                    .bind(now)
+                    .bind(id as i64)
+                    .execute(&mut *tx)
+                    .await?;
+                    out.push(LeaseCheck {
+                        lease_id: id,
+                        valid: true,
+                        reason: String::new(),
+                        expires_ms: expires,
+                    });
                 }
-                Err(CoordError::Fenced { reason, .. }) => {
-                    out.push(LeaseCheck { lease_id: id, valid: false, reason: reason.to_string(), expires_ms: 0 })
-                }
+                Err(CoordError::Fenced { reason, .. }) => out.push(LeaseCheck {
+                    lease_id: id,
+                    valid: false,
+                    reason: reason.to_string(),
+                    expires_ms: 0,
+                }),
                 Err(e) => return Err(e),
             }
         }
@@ -118,10 +159,12 @@ impl Store {
         let hash = goodbody_common::checkpoint::digest(data);
         // CPU time of earlier attempts carries over: when a new lease first checkpoints,
         // the previous lease's total becomes the base.
-        let prior = sqlx::query("SELECT lease_id, cpu_seconds, base_cpu_seconds FROM checkpoints WHERE job_id = ?")
-            .bind(job_id)
-            .fetch_optional(&mut *tx)
-            .await?;
+        let prior = sqlx::query(
+            "SELECT lease_id, cpu_seconds, base_cpu_seconds FROM checkpoints WHERE job_id = ?",
+        )
+        .bind(job_id)
+        .fetch_optional(&mut *tx)
+        .await?;
         let base: f64 = match prior {
             Some(r) if r.get::<i64, _>("lease_id") != lease_id as i64 => {
                 r.get::<f64, _>("base_cpu_seconds") + r.get::<f64, _>("cpu_seconds")
@@ -146,23 +189,38 @@ impl Store {
         .bind(now)
         .execute(&mut *tx)
         .await?;
-        sqlx::query("UPDATE leases SET last_checkpoint_ms = ? WHERE id = ?").bind(now).bind(lease_id as i64).execute(&mut *tx).await?;
+        sqlx::query("UPDATE leases SET last_checkpoint_ms = ? WHERE id = ?")
+            .bind(now)
+            .bind(lease_id as i64)
+            .execute(&mut *tx)
+            .await?;
         tx.commit().await?;
         Ok(())
     }
 
     /// Records a job error (`reason`: `app_error` or `panic`, with its message): charges an
     /// attempt, then retries after backoff or fails.
-    pub async fn fail(&self, worker_id: u64, lease_id: u64, reason: Reason, error: &str, now: i64) -> CoordResult<()> {
+    pub async fn fail(
+        &self,
+        worker_id: u64,
+        lease_id: u64,
+        reason: Reason,
+        error: &str,
+        now: i64,
+    ) -> CoordResult<()> {
         let mut tx = self.pool.begin().await?;
         fenced(&mut tx, lease_id, worker_id, now).await?;
         let job_id = job_of(&mut tx, lease_id).await?;
-        let r = sqlx::query("SELECT attempts, max_attempts, backoff_ms FROM jobs WHERE id = ?").bind(job_id).fetch_one(&mut *tx).await?;
+        let r = sqlx::query("SELECT attempts, max_attempts, backoff_ms FROM jobs WHERE id = ?")
+            .bind(job_id)
+            .fetch_one(&mut *tx)
+            .await?;
         let attempts = r.get::<i64, _>("attempts") + 1;
-        let (state, not_before) = match lease::after_error(attempts, r.get("max_attempts"), r.get("backoff_ms"), now) {
-            AfterError::Fail => ("failed", 0),
-            AfterError::Retry { not_before_ms } => ("pending", not_before_ms),
-        };
+        let (state, not_before) =
+            match lease::after_error(attempts, r.get("max_attempts"), r.get("backoff_ms"), now) {
+                AfterError::Fail => ("failed", 0),
+                AfterError::Retry { not_before_ms } => ("pending", not_before_ms),
+            };
         let error: String = error.chars().take(4000).collect();
         sqlx::query(
             "UPDATE jobs SET state = ?, attempts = ?, last_error = ?, last_reason = ?, not_before_ms = ?, current_lease = NULL,
@@ -177,7 +235,15 @@ impl Store {
         .bind(job_id)
         .execute(&mut *tx)
         .await?;
-        end_lease(&mut tx, lease_id as i64, "failed", reason, Some(&error), now).await?;
+        end_lease(
+            &mut tx,
+            lease_id as i64,
+            "failed",
+            reason,
+            Some(&error),
+            now,
+        )
+        .await?;
         tx.commit().await?;
         Ok(())
     }
@@ -185,7 +251,13 @@ impl Store {
     /// Gives leases back without charging an attempt (`preempted`: a drain on SIGTERM;
     /// `timeout`: the worker's own time limit). Leases that are no longer valid are
     /// skipped: there is nothing left to release.
-    pub async fn release(&self, worker_id: u64, lease_ids: &[u64], reason: Reason, now: i64) -> CoordResult<u64> {
+    pub async fn release(
+        &self,
+        worker_id: u64,
+        lease_ids: &[u64],
+        reason: Reason,
+        now: i64,
+    ) -> CoordResult<u64> {
         let mut tx = self.pool.begin().await?;
         let mut released = 0;
         for &id in lease_ids {
@@ -194,13 +266,22 @@ impl Store {
             }
             let job_id = job_of(&mut tx, id).await?;
             // A time limit counts against max_timeout; at the cap the job is quarantined.
-            let r = sqlx::query("SELECT timeouts, max_timeout FROM jobs WHERE id = ?").bind(job_id).fetch_one(&mut *tx).await?;
+            let r = sqlx::query("SELECT timeouts, max_timeout FROM jobs WHERE id = ?")
+                .bind(job_id)
+                .fetch_one(&mut *tx)
+                .await?;
             let timeouts = r.get::<i64, _>("timeouts") + i64::from(reason == Reason::Timeout);
-            let (state, error) = if reason == Reason::Timeout && timeouts >= r.get::<i64, _>("max_timeout") {
-                ("failed", Some(format!("reached a time limit {timeouts} times (max_timeout)")))
-            } else {
-                ("pending", None)
-            };
+            let (state, error) =
+                if reason == Reason::Timeout && timeouts >= r.get::<i64, _>("max_timeout") {
+                    (
+                        "failed",
+                        Some(format!(
+                            "reached a time limit {timeouts} times (max_timeout)"
+                        )),
+                    )
+                } else {
+                    ("pending", None)
+                };
             sqlx::query(
                 "UPDATE jobs SET state = ?, preemptions = preemptions + 1, timeouts = ?, current_lease = NULL, not_before_ms = 0,
                  last_reason = ?, last_error = COALESCE(?, last_error), updated_ms = ? WHERE id = ?",
@@ -234,10 +315,19 @@ impl Store {
         for r in &rows {
             let lease_id: i64 = r.get("id");
             let job_id: i64 = r.get("job_id");
-            let wasted = lease::wasted_seconds(r.get("granted_ms"), r.get("last_checkpoint_ms"), r.get("last_heartbeat_ms"));
+            let wasted = lease::wasted_seconds(
+                r.get("granted_ms"),
+                r.get("last_checkpoint_ms"),
+                r.get("last_heartbeat_ms"),
+            );
             let expirations = r.get::<i64, _>("expirations") + 1;
             let (state, error) = if expirations >= r.get::<i64, _>("max_lost") {
-                ("failed", Some(format!("lost its lease {expirations} times (max_lost: workers crashed or hung)")))
+                (
+                    "failed",
+                    Some(format!(
+                        "lost its lease {expirations} times (max_lost: workers crashed or hung)"
+                    )),
+                )
             } else {
                 ("pending", None)
             };
@@ -268,14 +358,19 @@ impl Store {
     /// when the lease did not end `lost` (nothing to refine).
     pub async fn refine_lost(&self, lease_id: u64, reason: Reason, now: i64) -> CoordResult<bool> {
         let mut tx = self.pool.begin().await?;
-        let r = sqlx::query("UPDATE leases SET reason = ? WHERE id = ? AND reason = 'lost' RETURNING job_id")
-            .bind(reason.name())
-            .bind(lease_id as i64)
-            .fetch_optional(&mut *tx)
-            .await?;
+        let r = sqlx::query(
+            "UPDATE leases SET reason = ? WHERE id = ? AND reason = 'lost' RETURNING job_id",
+        )
+        .bind(reason.name())
+        .bind(lease_id as i64)
+        .fetch_optional(&mut *tx)
+        .await?;
         let Some(r) = r else { return Ok(false) };
         let job_id: i64 = r.get("job_id");
-        let (ooms, timeouts) = (i64::from(reason == Reason::Oom), i64::from(reason == Reason::Timeout));
+        let (ooms, timeouts) = (
+            i64::from(reason == Reason::Oom),
+            i64::from(reason == Reason::Timeout),
+        );
         sqlx::query(
             "UPDATE jobs SET ooms = ooms + ?, timeouts = timeouts + ?, updated_ms = ?,
              last_reason = CASE WHEN last_reason = 'lost' THEN ? ELSE last_reason END WHERE id = ?",
@@ -315,18 +410,25 @@ impl Store {
 
     /// Records that SLURM was asked about these lost attempts (refined or not).
     pub async fn mark_slurm_checked(&self, lease_ids: &[u64]) -> CoordResult<()> {
-        let ids = serde_json::to_string(lease_ids).map_err(|e| CoordError::Internal(e.to_string()))?;
-        sqlx::query("UPDATE leases SET slurm_checked = 1 WHERE id IN (SELECT value FROM json_each(?))").bind(ids).execute(&self.pool).await?;
+        let ids =
+            serde_json::to_string(lease_ids).map_err(|e| CoordError::Internal(e.to_string()))?;
+        sqlx::query(
+            "UPDATE leases SET slurm_checked = 1 WHERE id IN (SELECT value FROM json_each(?))",
+        )
+        .bind(ids)
+        .execute(&self.pool)
+        .await?;
         Ok(())
     }
 
     /// On coordinator start: gives every live lease a grace window so that connected
     /// workers re-attach instead of losing their work.
     pub async fn grant_restart_grace(&self, policy: &LeasePolicy, now: i64) -> CoordResult<u64> {
-        let r = sqlx::query("UPDATE leases SET expires_ms = MAX(expires_ms, ?) WHERE state = 'live'")
-            .bind(policy.after_restart(0, now))
-            .execute(&self.pool)
-            .await?;
+        let r =
+            sqlx::query("UPDATE leases SET expires_ms = MAX(expires_ms, ?) WHERE state = 'live'")
+                .bind(policy.after_restart(0, now))
+                .execute(&self.pool)
+                .await?;
         Ok(r.rows_affected())
     }
 }

@@ -27,13 +27,15 @@ use std::time::Duration;
 
 use goodbody_common::campaign::Campaign;
 use goodbody_common::job::Phase;
-use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteSynchronous};
+use sqlx::sqlite::{
+    SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteSynchronous,
+};
 
 use self::acquire::AcquireRequest;
 use self::complete::CompleteItem;
 pub use self::group::GroupStats;
-pub use self::views::MAX_PAGE;
 use self::group::{Answer, GroupWriter, Request};
+pub use self::views::MAX_PAGE;
 use crate::error::{CoordError, CoordResult};
 use crate::lease::LeasePolicy;
 use crate::records::{Completion, Lease, Provenance, SubmitSummary, WorkerRegistration};
@@ -62,7 +64,10 @@ async fn released_idle(conn: &mut sqlx::SqliteConnection) -> sqlx::Result<bool> 
 const MIGRATIONS: &[(i64, &str)] = &[
     (1, include_str!("../../migrations/0001_init.sql")),
     (2, include_str!("../../migrations/0002_pending_order.sql")),
-    (3, include_str!("../../migrations/0003_drop_state_index.sql")),
+    (
+        3,
+        include_str!("../../migrations/0003_drop_state_index.sql"),
+    ),
     (4, include_str!("../../migrations/0004_worker_threads.sql")),
     (5, include_str!("../../migrations/0005_reasons.sql")),
     (6, include_str!("../../migrations/0006_allocations.sql")),
@@ -92,7 +97,9 @@ impl Store {
         // refused before anything writes to it (even switching it to WAL would).
         doctor::recognise(path).await?;
         let opts = SqliteConnectOptions::from_str(&format!("sqlite://{}", path.display()))
-            .map_err(|e| CoordError::InvalidArgument(format!("database path {}: {e}", path.display())))?
+            .map_err(|e| {
+                CoordError::InvalidArgument(format!("database path {}: {e}", path.display()))
+            })?
             .create_if_missing(true)
             .journal_mode(SqliteJournalMode::Wal)
             .synchronous(SqliteSynchronous::Normal)
@@ -109,7 +116,13 @@ impl Store {
         let space = std::sync::Arc::new(space::Space::new(path));
         wal::spawn(opts, pool.clone(), space.clone()).await?;
         let group = GroupWriter::spawn(pool.clone());
-        let store = Self { pool, group, space, path: std::sync::Arc::new(path.to_path_buf()), read_only: false };
+        let store = Self {
+            pool,
+            group,
+            space,
+            path: std::sync::Arc::new(path.to_path_buf()),
+            read_only: false,
+        };
         store.migrate().await?;
         Ok(store)
     }
@@ -124,7 +137,9 @@ impl Store {
         }
         doctor::recognise(path).await?;
         let opts = SqliteConnectOptions::from_str(&format!("sqlite://{}", path.display()))
-            .map_err(|e| CoordError::InvalidArgument(format!("database path {}: {e}", path.display())))?
+            .map_err(|e| {
+                CoordError::InvalidArgument(format!("database path {}: {e}", path.display()))
+            })?
             .read_only(true)
             .busy_timeout(Duration::from_secs(5));
         let pool = SqlitePoolOptions::new()
@@ -135,7 +150,13 @@ impl Store {
             .map_err(|e| doctor::open_error(path, e))?;
         let space = std::sync::Arc::new(space::Space::new(path));
         let group = GroupWriter::spawn(pool.clone());
-        Ok(Self { pool, group, space, path: std::sync::Arc::new(path.to_path_buf()), read_only: true })
+        Ok(Self {
+            pool,
+            group,
+            space,
+            path: std::sync::Arc::new(path.to_path_buf()),
+            read_only: true,
+        })
     }
 
     /// A reader of this store's database ([`Store::open_reader`]).
@@ -157,10 +178,11 @@ impl Store {
             .execute(&mut *tx)
             .await?;
         for (version, sql) in MIGRATIONS {
-            let done: Option<i64> = sqlx::query_scalar("SELECT version FROM schema_migrations WHERE version = ?")
-                .bind(version)
-                .fetch_optional(&mut *tx)
-                .await?;
+            let done: Option<i64> =
+                sqlx::query_scalar("SELECT version FROM schema_migrations WHERE version = ?")
+                    .bind(version)
+                    .fetch_optional(&mut *tx)
+                    .await?;
             if done.is_none() {
                 sqlx::raw_sql(sql).execute(&mut *tx).await?;
                 sqlx::query("INSERT INTO schema_migrations (version, applied_ms) VALUES (?, 0)")
@@ -186,27 +208,56 @@ impl Store {
     /// Grants up to `max` leases on pending jobs, oldest first. With `remaining_s > 0`,
     /// phases whose finished jobs took longer on average than that are skipped.
     /// Group committed with the other acquire and complete requests waiting.
-    pub async fn acquire(&self, worker_id: u64, max: u32, remaining_s: u64, policy: &LeasePolicy, now: i64) -> CoordResult<Vec<Lease>> {
+    pub async fn acquire(
+        &self,
+        worker_id: u64,
+        max: u32,
+        remaining_s: u64,
+        policy: &LeasePolicy,
+        now: i64,
+    ) -> CoordResult<Vec<Lease>> {
         self.space.check()?;
-        let request = AcquireRequest { worker_id, max, remaining_s, now, expires_ms: policy.expiry(now) };
+        let request = AcquireRequest {
+            worker_id,
+            max,
+            remaining_s,
+            now,
+            expires_ms: policy.expiry(now),
+        };
         match self.group.call(Request::Acquire(request)).await? {
             Answer::Acquire(grants) => grants,
-            Answer::Complete(_) => Err(CoordError::Internal("the writer answered an acquire with completions".into())),
+            Answer::Complete(_) => Err(CoordError::Internal(
+                "the writer answered an acquire with completions".into(),
+            )),
         }
     }
 
     /// Stores results and marks their jobs done; each result is fenced on its own and
     /// gets its own answer: `Ok(true)` for a harmless duplicate (the same lease's result
     /// again), `Ok(false)` when newly stored. Group committed.
-    pub async fn complete_many(&self, worker_id: u64, items: Vec<Completion>, now: i64) -> CoordResult<Vec<CoordResult<bool>>> {
+    pub async fn complete_many(
+        &self,
+        worker_id: u64,
+        items: Vec<Completion>,
+        now: i64,
+    ) -> CoordResult<Vec<CoordResult<bool>>> {
         if items.is_empty() {
             return Ok(Vec::new());
         }
         self.space.check()?;
-        let items = items.into_iter().map(|completion| CompleteItem { worker_id, completion, now }).collect();
+        let items = items
+            .into_iter()
+            .map(|completion| CompleteItem {
+                worker_id,
+                completion,
+                now,
+            })
+            .collect();
         match self.group.call(Request::Complete(items)).await? {
             Answer::Complete(answers) => Ok(answers),
-            Answer::Acquire(_) => Err(CoordError::Internal("the writer answered completions with leases".into())),
+            Answer::Acquire(_) => Err(CoordError::Internal(
+                "the writer answered completions with leases".into(),
+            )),
         }
     }
 
@@ -222,8 +273,17 @@ impl Store {
         prov: &Provenance,
         now: i64,
     ) -> CoordResult<bool> {
-        let c = Completion { lease_id, phase, payload: payload.into(), blob: blob.to_vec(), provenance: prov.clone() };
-        self.complete_many(worker_id, vec![c], now).await?.pop().ok_or_else(|| CoordError::Internal("no answer".into()))?
+        let c = Completion {
+            lease_id,
+            phase,
+            payload: payload.into(),
+            blob: blob.to_vec(),
+            provenance: prov.clone(),
+        };
+        self.complete_many(worker_id, vec![c], now)
+            .await?
+            .pop()
+            .ok_or_else(|| CoordError::Internal("no answer".into()))?
     }
 
     /// Sets the free space below which writes that add data are refused (bytes; 0: never).
@@ -261,22 +321,32 @@ impl Store {
     /// Writes a consistent snapshot of the database to `path` (`VACUUM INTO`).
     pub async fn backup(&self, path: &Path) -> CoordResult<()> {
         if path.exists() {
-            return Err(CoordError::FailedPrecondition(format!("{} already exists", path.display())));
+            return Err(CoordError::FailedPrecondition(format!(
+                "{} already exists",
+                path.display()
+            )));
         }
-        sqlx::query("VACUUM INTO ?").bind(path.display().to_string()).execute(&self.pool).await?;
+        sqlx::query("VACUUM INTO ?")
+            .bind(path.display().to_string())
+            .execute(&self.pool)
+            .await?;
         Ok(())
     }
 
     /// Runs SQLite's quick check (page structure, not index contents); "ok" when sound.
     /// The coordinator runs it at start-up and refuses a damaged file.
     pub async fn quick_check(&self) -> CoordResult<String> {
-        let rows: Vec<String> = sqlx::query_scalar("PRAGMA quick_check").fetch_all(&self.pool).await?;
+        let rows: Vec<String> = sqlx::query_scalar("PRAGMA quick_check")
+            .fetch_all(&self.pool)
+            .await?;
         Ok(rows.join("; "))
     }
 
     /// Runs SQLite's integrity check; returns its report ("ok" when sound).
     pub async fn integrity_check(&self) -> CoordResult<String> {
-        let rows: Vec<String> = sqlx::query_scalar("PRAGMA integrity_check").fetch_all(&self.pool).await?;
+        let rows: Vec<String> = sqlx::query_scalar("PRAGMA integrity_check")
+            .fetch_all(&self.pool)
+            .await?;
         Ok(rows.join("; "))
     }
 
@@ -292,7 +362,10 @@ impl Store {
             self.pool.close().await;
             return;
         }
-        if let Err(e) = sqlx::query("PRAGMA wal_checkpoint(TRUNCATE)").execute(&self.pool).await {
+        if let Err(e) = sqlx::query("PRAGMA wal_checkpoint(TRUNCATE)")
+            .execute(&self.pool)
+            .await
+        {
             tracing::warn!("closing the database: the write-ahead log was not folded in: {e}");
         }
         self.pool.close().await;

@@ -8,8 +8,8 @@ use sqlx::Row;
 use super::Store;
 use crate::error::{CoordError, CoordResult};
 use crate::records::{
-    AttemptRecord, GroupBy, JobHistory, Provenance, ReasonCount, ResultRecord, Selector, SlurmIds, StateCounts, StatusSummary,
-    WorkerRecord, WorkerRegistration,
+    AttemptRecord, GroupBy, JobHistory, Provenance, ReasonCount, ResultRecord, Selector, SlurmIds,
+    StateCounts, StatusSummary, WorkerRecord, WorkerRegistration,
 };
 
 fn add(c: &mut StateCounts, state: &str, n: u64) {
@@ -24,7 +24,12 @@ fn add(c: &mut StateCounts, state: &str, n: u64) {
 
 impl Store {
     /// Job counts, workers, throughput, CPU time and ETA.
-    pub async fn status(&self, by: GroupBy, alive_within_ms: i64, now: i64) -> CoordResult<StatusSummary> {
+    pub async fn status(
+        &self,
+        by: GroupBy,
+        alive_within_ms: i64,
+        now: i64,
+    ) -> CoordResult<StatusSummary> {
         // Per phase and per method: one walk of the `jobs(phase, method, state)` index in
         // its own order, counting as it goes (12 ms for the paper's 132,981 jobs, where
         // grouping by phase and state alone sorted every entry first: 45–60 ms).
@@ -40,7 +45,13 @@ impl Store {
             GroupBy::Reason => "SELECT COALESCE(last_reason, 'none') AS g, state, COUNT(*) AS n FROM jobs GROUP BY g, state ORDER BY g".to_string(),
         };
         let rows = sqlx::query(&sql).fetch_all(&self.pool).await?;
-        let mut s = StatusSummary { jobs: StateCounts { group: "total".into(), ..Default::default() }, ..Default::default() };
+        let mut s = StatusSummary {
+            jobs: StateCounts {
+                group: "total".into(),
+                ..Default::default()
+            },
+            ..Default::default()
+        };
         for r in rows {
             let g: String = r.try_get("g").unwrap_or_else(|_| "?".into());
             let state: String = r.get("state");
@@ -49,7 +60,10 @@ impl Store {
             match s.groups.iter_mut().find(|c| c.group == g) {
                 Some(c) => add(c, &state, n),
                 None => {
-                    let mut c = StateCounts { group: g, ..Default::default() };
+                    let mut c = StateCounts {
+                        group: g,
+                        ..Default::default()
+                    };
                     add(&mut c, &state, n);
                     s.groups.push(c);
                 }
@@ -66,41 +80,57 @@ impl Store {
         s.expirations = t.get::<i64, _>("e") as u64;
         s.attempts = t.get::<i64, _>("a") as u64;
         s.wasted_cpu_seconds = t.get("w");
-        let ended: Vec<(String, i64)> =
-            sqlx::query_as("SELECT reason, COUNT(*) FROM leases WHERE reason IS NOT NULL GROUP BY reason").fetch_all(&self.pool).await?;
+        let ended: Vec<(String, i64)> = sqlx::query_as(
+            "SELECT reason, COUNT(*) FROM leases WHERE reason IS NOT NULL GROUP BY reason",
+        )
+        .fetch_all(&self.pool)
+        .await?;
         s.reasons = Reason::ALL
             .into_iter()
             .map(|reason| ReasonCount {
                 reason,
-                attempts: ended.iter().find(|(name, _)| name == reason.name()).map_or(0, |(_, n)| *n as u64),
+                attempts: ended
+                    .iter()
+                    .find(|(name, _)| name == reason.name())
+                    .map_or(0, |(_, n)| *n as u64),
             })
             .collect();
-        s.allocations = super::allocations::allocation_counts(&mut *self.pool.acquire().await?).await?;
-        s.cpu_seconds = sqlx::query_scalar("SELECT COALESCE(SUM(cpu_seconds), 0.0) FROM results INDEXED BY results_by_time")
+        s.allocations =
+            super::allocations::allocation_counts(&mut *self.pool.acquire().await?).await?;
+        s.cpu_seconds = sqlx::query_scalar(
+            "SELECT COALESCE(SUM(cpu_seconds), 0.0) FROM results INDEXED BY results_by_time",
+        )
+        .fetch_one(&self.pool)
+        .await?;
+        let last_minute: i64 =
+            sqlx::query_scalar("SELECT COUNT(*) FROM results WHERE created_ms > ?")
+                .bind(now - 60_000)
+                .fetch_one(&self.pool)
+                .await?;
+        s.completions_per_minute = last_minute as f64;
+        let last5: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM results WHERE created_ms > ?")
+            .bind(now - 300_000)
             .fetch_one(&self.pool)
             .await?;
-        let last_minute: i64 =
-            sqlx::query_scalar("SELECT COUNT(*) FROM results WHERE created_ms > ?").bind(now - 60_000).fetch_one(&self.pool).await?;
-        s.completions_per_minute = last_minute as f64;
-        let last5: i64 =
-            sqlx::query_scalar("SELECT COUNT(*) FROM results WHERE created_ms > ?").bind(now - 300_000).fetch_one(&self.pool).await?;
         let remaining = s.jobs.pending + s.jobs.leased;
         s.eta_seconds = if remaining == 0 {
             Some(0.0)
         } else if last5 > 0 {
-            let first: i64 = sqlx::query_scalar("SELECT MIN(created_ms) FROM results WHERE created_ms > ?")
-                .bind(now - 300_000)
-                .fetch_one(&self.pool)
-                .await?;
+            let first: i64 =
+                sqlx::query_scalar("SELECT MIN(created_ms) FROM results WHERE created_ms > ?")
+                    .bind(now - 300_000)
+                    .fetch_one(&self.pool)
+                    .await?;
             let span = ((now - first).max(1_000)) as f64 / 1000.0;
             Some(remaining as f64 / (last5 as f64 / span))
         } else {
             None
         };
-        s.workers_alive = sqlx::query_scalar::<_, i64>("SELECT COUNT(*) FROM workers WHERE last_seen_ms > ?")
-            .bind(now - alive_within_ms)
-            .fetch_one(&self.pool)
-            .await? as u64;
+        s.workers_alive =
+            sqlx::query_scalar::<_, i64>("SELECT COUNT(*) FROM workers WHERE last_seen_ms > ?")
+                .bind(now - alive_within_ms)
+                .fetch_one(&self.pool)
+                .await? as u64;
         Ok(s)
     }
 
@@ -127,26 +157,40 @@ impl Store {
         )
         .fetch_all(&self.pool)
         .await?;
-        Ok(rows.iter().map(|r| worker_of(r, r.get::<i64, _>("live") as u64, alive_within_ms, now)).collect())
+        Ok(rows
+            .iter()
+            .map(|r| worker_of(r, r.get::<i64, _>("live") as u64, alive_within_ms, now))
+            .collect())
     }
 
     async fn select(&self, sel: &Selector) -> CoordResult<Vec<i64>> {
         Ok(match sel {
-            Selector::Failed => sqlx::query_scalar("SELECT id FROM jobs WHERE state = 'failed' ORDER BY id").fetch_all(&self.pool).await?,
-            Selector::Reason(r) => {
-                sqlx::query_scalar("SELECT id FROM jobs WHERE state = 'failed' AND last_reason = ? ORDER BY id")
-                    .bind(r.name())
+            Selector::Failed => {
+                sqlx::query_scalar("SELECT id FROM jobs WHERE state = 'failed' ORDER BY id")
                     .fetch_all(&self.pool)
                     .await?
             }
+            Selector::Reason(r) => {
+                sqlx::query_scalar(
+                    "SELECT id FROM jobs WHERE state = 'failed' AND last_reason = ? ORDER BY id",
+                )
+                .bind(r.name())
+                .fetch_all(&self.pool)
+                .await?
+            }
             Selector::Phase(p) => {
-                sqlx::query_scalar("SELECT id FROM jobs WHERE phase = ? ORDER BY id").bind(p.name()).fetch_all(&self.pool).await?
+                sqlx::query_scalar("SELECT id FROM jobs WHERE phase = ? ORDER BY id")
+                    .bind(p.name())
+                    .fetch_all(&self.pool)
+                    .await?
             }
             Selector::Jobs(ids) => {
                 let mut out = Vec::new();
                 for &id in ids {
-                    let found: Option<i64> =
-                        sqlx::query_scalar("SELECT id FROM jobs WHERE id = ?").bind(id as i64).fetch_optional(&self.pool).await?;
+                    let found: Option<i64> = sqlx::query_scalar("SELECT id FROM jobs WHERE id = ?")
+                        .bind(id as i64)
+                        .fetch_optional(&self.pool)
+                        .await?;
                     out.push(found.ok_or_else(|| CoordError::NotFound(format!("job {id}")))?);
                 }
                 out
@@ -161,8 +205,16 @@ impl Store {
         if !dry_run {
             let mut tx = self.pool.begin().await?;
             for &id in &ids {
-                sqlx::query("UPDATE leases SET state = 'revoked' WHERE job_id = ? AND state = 'live'").bind(id).execute(&mut *tx).await?;
-                sqlx::query("DELETE FROM results WHERE job_id = ?").bind(id).execute(&mut *tx).await?;
+                sqlx::query(
+                    "UPDATE leases SET state = 'revoked' WHERE job_id = ? AND state = 'live'",
+                )
+                .bind(id)
+                .execute(&mut *tx)
+                .await?;
+                sqlx::query("DELETE FROM results WHERE job_id = ?")
+                    .bind(id)
+                    .execute(&mut *tx)
+                    .await?;
                 sqlx::query(
                     "UPDATE jobs SET state = 'pending', attempts = 0, expirations = 0, ooms = 0, timeouts = 0, not_before_ms = 0,
                      current_lease = NULL, updated_ms = ? WHERE id = ?",
@@ -191,7 +243,12 @@ impl Store {
             .execute(&mut *tx)
             .await?;
             if r.rows_affected() > 0 {
-                sqlx::query("UPDATE leases SET state = 'revoked' WHERE job_id = ? AND state = 'live'").bind(id).execute(&mut *tx).await?;
+                sqlx::query(
+                    "UPDATE leases SET state = 'revoked' WHERE job_id = ? AND state = 'live'",
+                )
+                .bind(id)
+                .execute(&mut *tx)
+                .await?;
                 done.push(id as u64);
             }
         }
@@ -251,13 +308,24 @@ impl Store {
     }
 
     /// The state, attempts, preemptions and last error of one job (for tests and status).
-    pub async fn job_summary(&self, job_id: u64) -> CoordResult<(String, i64, i64, i64, Option<String>)> {
-        let r = sqlx::query("SELECT state, attempts, preemptions, expirations, last_error FROM jobs WHERE id = ?")
-            .bind(job_id as i64)
-            .fetch_optional(&self.pool)
-            .await?
-            .ok_or_else(|| CoordError::NotFound(format!("job {job_id}")))?;
-        Ok((r.get("state"), r.get("attempts"), r.get("preemptions"), r.get("expirations"), r.get("last_error")))
+    pub async fn job_summary(
+        &self,
+        job_id: u64,
+    ) -> CoordResult<(String, i64, i64, i64, Option<String>)> {
+        let r = sqlx::query(
+            "SELECT state, attempts, preemptions, expirations, last_error FROM jobs WHERE id = ?",
+        )
+        .bind(job_id as i64)
+        .fetch_optional(&self.pool)
+        .await?
+        .ok_or_else(|| CoordError::NotFound(format!("job {job_id}")))?;
+        Ok((
+            r.get("state"),
+            r.get("attempts"),
+            r.get("preemptions"),
+            r.get("expirations"),
+            r.get("last_error"),
+        ))
     }
 }
 
@@ -273,12 +341,18 @@ pub(super) fn slurm_of(r: &SqliteRow) -> SlurmIds {
 
 /// A reason the store itself wrote.
 pub(super) fn reason_of(name: Option<String>) -> CoordResult<Option<Reason>> {
-    name.map(|n| Reason::parse(&n).map_err(|e| CoordError::Internal(format!("stored row: {e}")))).transpose()
+    name.map(|n| Reason::parse(&n).map_err(|e| CoordError::Internal(format!("stored row: {e}"))))
+        .transpose()
 }
 
 /// The phase of a row, which the store itself wrote.
 /// A row of `workers` as a record: alive when seen within `alive_within_ms` of `now`.
-pub(super) fn worker_of(r: &SqliteRow, leases: u64, alive_within_ms: i64, now: i64) -> WorkerRecord {
+pub(super) fn worker_of(
+    r: &SqliteRow,
+    leases: u64,
+    alive_within_ms: i64,
+    now: i64,
+) -> WorkerRecord {
     let last: i64 = r.get("last_seen_ms");
     WorkerRecord {
         worker_id: r.get::<i64, _>("id") as u64,

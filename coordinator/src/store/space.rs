@@ -42,8 +42,17 @@ fn free_bytes(dir: &Path) -> Option<u64> {
 impl Space {
     /// Watches the filesystem of the database at `db`.
     pub fn new(db: &Path) -> Self {
-        let dir = db.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new(".")).to_path_buf();
-        let s = Self { free: AtomicU64::new(u64::MAX), min_free: AtomicU64::new(DEFAULT_MIN_FREE), low: AtomicBool::new(false), dir };
+        let dir = db
+            .parent()
+            .filter(|d| !d.as_os_str().is_empty())
+            .unwrap_or(Path::new("."))
+            .to_path_buf();
+        let s = Self {
+            free: AtomicU64::new(u64::MAX),
+            min_free: AtomicU64::new(DEFAULT_MIN_FREE),
+            low: AtomicBool::new(false),
+            dir,
+        };
         s.measure(false);
         s
     }
@@ -54,7 +63,9 @@ impl Space {
     }
 
     fn measure(&self, log: bool) {
-        let Some(free) = free_bytes(&self.dir) else { return };
+        let Some(free) = free_bytes(&self.dir) else {
+            return;
+        };
         self.free.store(free, Ordering::Relaxed);
         let min = self.min_free.load(Ordering::Relaxed);
         let low = free < min;
@@ -62,7 +73,10 @@ impl Space {
             if low {
                 tracing::error!(free_mib = free >> 20, min_free_mib = min >> 20, dir = %self.dir.display(), "disk under the database nearly full: refusing new work and results until space is freed");
             } else {
-                tracing::warn!(free_mib = free >> 20, "disk space under the database is back: accepting work again");
+                tracing::warn!(
+                    free_mib = free >> 20,
+                    "disk space under the database is back: accepting work again"
+                );
             }
         }
     }
@@ -75,7 +89,10 @@ impl Space {
 
     /// Refuses a write that adds data while free space is below the floor.
     pub fn check(&self) -> CoordResult<()> {
-        let (free, min) = (self.free.load(Ordering::Relaxed), self.min_free.load(Ordering::Relaxed));
+        let (free, min) = (
+            self.free.load(Ordering::Relaxed),
+            self.min_free.load(Ordering::Relaxed),
+        );
         if free < min {
             return Err(CoordError::DiskFull { free, min });
         }

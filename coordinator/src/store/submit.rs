@@ -30,12 +30,22 @@ fn method_of(spec: &JobSpec) -> CoordResult<String> {
     };
     match named.map_err(|e| CoordError::Internal(e.to_string()))? {
         serde_json::Value::String(name) => Ok(name),
-        other => Err(CoordError::Internal(format!("a method that is not a name: {other}"))),
+        other => Err(CoordError::Internal(format!(
+            "a method that is not a name: {other}"
+        ))),
     }
 }
 
-pub(super) async fn submit(tx: &mut Transaction<'_, Sqlite>, c: &Campaign, source: &str, now: i64) -> CoordResult<SubmitSummary> {
-    let existing = sqlx::query("SELECT id, seed FROM campaigns WHERE name = ?").bind(&c.name).fetch_optional(&mut **tx).await?;
+pub(super) async fn submit(
+    tx: &mut Transaction<'_, Sqlite>,
+    c: &Campaign,
+    source: &str,
+    now: i64,
+) -> CoordResult<SubmitSummary> {
+    let existing = sqlx::query("SELECT id, seed FROM campaigns WHERE name = ?")
+        .bind(&c.name)
+        .fetch_optional(&mut **tx)
+        .await?;
     let campaign_id: i64 = match existing {
         Some(row) => {
             let seed: i64 = row.get("seed");
@@ -47,14 +57,16 @@ pub(super) async fn submit(tx: &mut Transaction<'_, Sqlite>, c: &Campaign, sourc
             }
             row.get("id")
         }
-        None => sqlx::query("INSERT INTO campaigns (name, seed, source, created_ms) VALUES (?, ?, ?, ?)")
-            .bind(&c.name)
-            .bind(c.seed as i64)
-            .bind(source)
-            .bind(now)
-            .execute(&mut **tx)
-            .await?
-            .last_insert_rowid(),
+        None => sqlx::query(
+            "INSERT INTO campaigns (name, seed, source, created_ms) VALUES (?, ?, ?, ?)",
+        )
+        .bind(&c.name)
+        .bind(c.seed as i64)
+        .bind(source)
+        .bind(now)
+        .execute(&mut **tx)
+        .await?
+        .last_insert_rowid(),
     };
     let mut phases: Vec<PhaseCount> = Vec::new();
     // The jobs this submission adds, by key with their spec's hash: a key listed twice
@@ -69,18 +81,22 @@ pub(super) async fn submit(tx: &mut Transaction<'_, Sqlite>, c: &Campaign, sourc
         let mut rows = Vec::with_capacity(chunk.len());
         for job in chunk {
             let key = format!("{}:{}", c.name, job.identity);
-            let spec = serde_json::to_string(&job.spec).map_err(|e| CoordError::Internal(e.to_string()))?;
+            let spec = serde_json::to_string(&job.spec)
+                .map_err(|e| CoordError::Internal(e.to_string()))?;
             let method = method_of(&job.spec)?;
             rows.push((key, job, spec, method));
         }
-        let keys = serde_json::to_string(&rows.iter().map(|r| r.0.as_str()).collect::<Vec<_>>()).map_err(|e| CoordError::Internal(e.to_string()))?;
-        let stored: HashMap<String, String> = sqlx::query("SELECT jobs.key, jobs.spec FROM json_each(?) AS e JOIN jobs ON jobs.key = e.value")
-            .bind(&keys)
-            .fetch_all(&mut **tx)
-            .await?
-            .into_iter()
-            .map(|r| (r.get("key"), r.get("spec")))
-            .collect();
+        let keys = serde_json::to_string(&rows.iter().map(|r| r.0.as_str()).collect::<Vec<_>>())
+            .map_err(|e| CoordError::Internal(e.to_string()))?;
+        let stored: HashMap<String, String> = sqlx::query(
+            "SELECT jobs.key, jobs.spec FROM json_each(?) AS e JOIN jobs ON jobs.key = e.value",
+        )
+        .bind(&keys)
+        .fetch_all(&mut **tx)
+        .await?
+        .into_iter()
+        .map(|r| (r.get("key"), r.get("spec")))
+        .collect();
         let mut new = Vec::new();
         for (key, job, spec, method) in rows {
             let same = match (stored.get(&key), seen.get(&key)) {
@@ -102,7 +118,11 @@ pub(super) async fn submit(tx: &mut Transaction<'_, Sqlite>, c: &Campaign, sourc
                     p.total += 1;
                     p.added += added as u64;
                 }
-                None => phases.push(PhaseCount { phase: job.phase, total: 1, added: added as u64 }),
+                None => phases.push(PhaseCount {
+                    phase: job.phase,
+                    total: 1,
+                    added: added as u64,
+                }),
             }
             if added {
                 seen.insert(key.clone(), digest(&spec));
@@ -119,7 +139,11 @@ pub(super) async fn submit(tx: &mut Transaction<'_, Sqlite>, c: &Campaign, sourc
              updated_ms, method) VALUES ",
         );
         for i in 0..new.len() {
-            sql.push_str(if i == 0 { "(?, ?, ?, ?, ?, 'pending', ?, ?, ?, ?, ?, ?, ?)" } else { ", (?, ?, ?, ?, ?, 'pending', ?, ?, ?, ?, ?, ?, ?)" });
+            sql.push_str(if i == 0 {
+                "(?, ?, ?, ?, ?, 'pending', ?, ?, ?, ?, ?, ?, ?)"
+            } else {
+                ", (?, ?, ?, ?, ?, 'pending', ?, ?, ?, ?, ?, ?, ?)"
+            });
         }
         let mut insert = sqlx::query(&sql);
         for (key, job, spec, method) in new {
@@ -139,5 +163,9 @@ pub(super) async fn submit(tx: &mut Transaction<'_, Sqlite>, c: &Campaign, sourc
         }
         insert.execute(&mut **tx).await?;
     }
-    Ok(SubmitSummary { campaign_id: campaign_id as u64, name: c.name.clone(), phases })
+    Ok(SubmitSummary {
+        campaign_id: campaign_id as u64,
+        name: c.name.clone(),
+        phases,
+    })
 }

@@ -24,7 +24,11 @@ impl Store {
     /// time and job id of the last one read; `(0, 0)` from the start), each with its
     /// storing time: one range of the results' time index per call. A job whose result is
     /// stored again (after a resubmission) comes again, later.
-    pub async fn results_since(&self, cursor: (i64, u64), limit: u32) -> CoordResult<Vec<(i64, ResultRecord)>> {
+    pub async fn results_since(
+        &self,
+        cursor: (i64, u64),
+        limit: u32,
+    ) -> CoordResult<Vec<(i64, ResultRecord)>> {
         let (ms, job) = cursor;
         let rows = sqlx::query(
             "SELECT j.id, j.key, r.created_ms, r.phase, r.payload, r.blob, r.attempt, r.worker_id, r.host, r.slurm_job_id,
@@ -38,12 +42,18 @@ impl Store {
         .bind(i64::from(limit.min(MAX_RESULTS)))
         .fetch_all(&self.pool)
         .await?;
-        rows.iter().map(|r| Ok((r.get::<i64, _>("created_ms"), record_of(r)?))).collect()
+        rows.iter()
+            .map(|r| Ok((r.get::<i64, _>("created_ms"), record_of(r)?)))
+            .collect()
     }
 
     /// Results stored per minute over the `minutes` minutes before `now`, oldest first;
     /// minutes without results are left out.
-    pub async fn results_per_minute(&self, minutes: u32, now: i64) -> CoordResult<Vec<MinuteCount>> {
+    pub async fn results_per_minute(
+        &self,
+        minutes: u32,
+        now: i64,
+    ) -> CoordResult<Vec<MinuteCount>> {
         let since = now - i64::from(minutes.min(24 * 60)) * 60_000;
         let rows: Vec<(i64, i64)> = sqlx::query_as(
             "SELECT created_ms / 60000 AS m, COUNT(*) FROM results WHERE created_ms > ? GROUP BY m ORDER BY m",
@@ -51,13 +61,27 @@ impl Store {
         .bind(since)
         .fetch_all(&self.pool)
         .await?;
-        Ok(rows.into_iter().map(|(m, n)| MinuteCount { minute_ms: m * 60_000, results: n as u64 }).collect())
+        Ok(rows
+            .into_iter()
+            .map(|(m, n)| MinuteCount {
+                minute_ms: m * 60_000,
+                results: n as u64,
+            })
+            .collect())
     }
 
     /// One page of workers, newest first, with the jobs each holds now; and how many
     /// workers there are.
-    pub async fn workers_page(&self, offset: u32, limit: u32, alive_within_ms: i64, now: i64) -> CoordResult<(Vec<WorkerView>, u64)> {
-        let total: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM workers").fetch_one(&self.pool).await?;
+    pub async fn workers_page(
+        &self,
+        offset: u32,
+        limit: u32,
+        alive_within_ms: i64,
+        now: i64,
+    ) -> CoordResult<(Vec<WorkerView>, u64)> {
+        let total: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM workers")
+            .fetch_one(&self.pool)
+            .await?;
         let rows = sqlx::query("SELECT * FROM workers ORDER BY id DESC LIMIT ? OFFSET ?")
             .bind(i64::from(limit.min(MAX_PAGE)))
             .bind(i64::from(offset))
@@ -65,11 +89,15 @@ impl Store {
             .await?;
         let mut page: Vec<WorkerView> = rows
             .into_iter()
-            .map(|r| {
-                WorkerView { worker: worker_of(&r, 0, alive_within_ms, now), jobs: Vec::new() }
+            .map(|r| WorkerView {
+                worker: worker_of(&r, 0, alive_within_ms, now),
+                jobs: Vec::new(),
             })
             .collect();
-        if let (Some(hi), Some(lo)) = (page.first().map(|w| w.worker.worker_id), page.last().map(|w| w.worker.worker_id)) {
+        if let (Some(hi), Some(lo)) = (
+            page.first().map(|w| w.worker.worker_id),
+            page.last().map(|w| w.worker.worker_id),
+        ) {
             // The live leases of the page's workers: one walk of the live-lease index.
             let held: Vec<(i64, i64)> = sqlx::query_as(
                 "SELECT worker_id, job_id FROM leases WHERE state = 'live' AND worker_id BETWEEN ? AND ? ORDER BY job_id",
@@ -79,7 +107,10 @@ impl Store {
             .fetch_all(&self.pool)
             .await?;
             for (worker, job) in held {
-                if let Some(w) = page.iter_mut().find(|w| w.worker.worker_id == worker as u64) {
+                if let Some(w) = page
+                    .iter_mut()
+                    .find(|w| w.worker.worker_id == worker as u64)
+                {
                     w.worker.leases += 1;
                     if w.jobs.len() < MAX_JOBS_PER_WORKER {
                         w.jobs.push(job as u64);
@@ -99,15 +130,24 @@ impl Store {
         .bind(MAX_ERROR_GROUPS)
         .fetch_all(&self.pool)
         .await?;
-        Ok(rows.into_iter().map(|(error, n, first)| ErrorGroup { error, jobs: n as u64, first_job: first as u64 }).collect())
+        Ok(rows
+            .into_iter()
+            .map(|(error, n, first)| ErrorGroup {
+                error,
+                jobs: n as u64,
+                first_job: first as u64,
+            })
+            .collect())
     }
 
     /// One page of the jobs that have an error or ended without a result at least once,
     /// by id; and how many there are.
     pub async fn troubled_jobs(&self, offset: u32, limit: u32) -> CoordResult<(Vec<JobLine>, u64)> {
-        let total: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM jobs WHERE last_error IS NOT NULL OR last_reason IS NOT NULL")
-            .fetch_one(&self.pool)
-            .await?;
+        let total: i64 = sqlx::query_scalar(
+            "SELECT COUNT(*) FROM jobs WHERE last_error IS NOT NULL OR last_reason IS NOT NULL",
+        )
+        .fetch_one(&self.pool)
+        .await?;
         let rows = sqlx::query(
             "SELECT id, key, state, attempts, last_reason, last_error FROM jobs
              WHERE last_error IS NOT NULL OR last_reason IS NOT NULL ORDER BY id LIMIT ? OFFSET ?",

@@ -18,7 +18,11 @@ const EVERY: Duration = Duration::from_millis(250);
 
 /// Starts the checkpointer for the database of `pool`; it stops when the pool is closed.
 /// It also measures the free space under the database at each tick ([`Space`]).
-pub(super) async fn spawn(opts: SqliteConnectOptions, pool: SqlitePool, space: Arc<Space>) -> sqlx::Result<()> {
+pub(super) async fn spawn(
+    opts: SqliteConnectOptions,
+    pool: SqlitePool,
+    space: Arc<Space>,
+) -> sqlx::Result<()> {
     let mut conn = opts.connect().await?;
     tokio::spawn(async move {
         let mut tick = tokio::time::interval(EVERY);
@@ -29,7 +33,10 @@ pub(super) async fn spawn(opts: SqliteConnectOptions, pool: SqlitePool, space: A
                 break;
             }
             space.refresh();
-            if let Err(e) = sqlx::query("PRAGMA wal_checkpoint(PASSIVE)").execute(&mut conn).await {
+            if let Err(e) = sqlx::query("PRAGMA wal_checkpoint(PASSIVE)")
+                .execute(&mut conn)
+                .await
+            {
                 tracing::warn!("WAL checkpoint failed (will retry): {e}");
             }
         }

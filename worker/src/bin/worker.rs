@@ -32,18 +32,26 @@ fn main() -> ExitCode {
     let args = Args::parse();
     init_logging("info");
     let result = (|| -> anyhow::Result<ExitReason> {
-        let url = args.conn.url().ok_or_else(|| anyhow::anyhow!("name the coordinator with --coordinator URL (or GOODBODY_COORDINATOR)"))?;
+        let url = args.conn.url().ok_or_else(|| {
+            anyhow::anyhow!("name the coordinator with --coordinator URL (or GOODBODY_COORDINATOR)")
+        })?;
         let mut config = WorkerConfig::new(url);
         config.token = args.conn.token()?;
         config.tls_ca = args.conn.tls_ca_pem()?;
         if let Some(t) = args.threads {
-            anyhow::ensure!((1..=4096).contains(&t), "--threads must be between 1 and 4096, got {t}");
+            anyhow::ensure!(
+                (1..=4096).contains(&t),
+                "--threads must be between 1 and 4096, got {t}"
+            );
             config.threads = t;
         }
         config.exit_when_idle = args.exit_when_idle;
         config.max_runtime = args.max_runtime;
         config.checkpoint_every = args.checkpoint_every;
-        let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build()?;
+        let rt = tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(2)
+            .enable_all()
+            .build()?;
         rt.block_on(goodbody_worker::run(config, stop_signal()))
     })();
     match result {

@@ -42,8 +42,23 @@ impl GeneralCooptSpec {
     /// kept state; the baseline body the paper's for two sensors (else it must be set).
     pub fn new(model: Model, variant: Variant) -> Self {
         let b = Design::baseline();
-        let baseline = if model.sensors == 2 { vec![[b.l1.x, b.l1.y], [b.l2.x, b.l2.y]] } else { Vec::new() };
-        Self { model, variant, baseline, borg: BorgOptions { budget: Budget::evals(500), ..BorgOptions::default() }, params: SimParams::reference(), dtw: true, dtw_stride: 1 }
+        let baseline = if model.sensors == 2 {
+            vec![[b.l1.x, b.l1.y], [b.l2.x, b.l2.y]]
+        } else {
+            Vec::new()
+        };
+        Self {
+            model,
+            variant,
+            baseline,
+            borg: BorgOptions {
+                budget: Budget::evals(500),
+                ..BorgOptions::default()
+            },
+            params: SimParams::reference(),
+            dtw: true,
+            dtw_stride: 1,
+        }
     }
 
     /// Checks the spec.
@@ -52,14 +67,32 @@ impl GeneralCooptSpec {
         self.params.validate()?;
         self.borg.budget.normalised().validate()?;
         if self.dtw_stride == 0 {
-            return Err(SpecError::Invalid { name: "dtw_stride".into(), reason: "must be at least 1".into() });
+            return Err(SpecError::Invalid {
+                name: "dtw_stride".into(),
+                reason: "must be at least 1".into(),
+            });
         }
-        if (self.dtw || self.variant == Variant::CooptHomeostasis) && self.model.environments() < 2 {
-            return Err(SpecError::Invalid { name: "dtw".into(), reason: "the homeostasis score compares pairs of environments: it needs at least two".into() });
+        if (self.dtw || self.variant == Variant::CooptHomeostasis) && self.model.environments() < 2
+        {
+            return Err(SpecError::Invalid {
+                name: "dtw".into(),
+                reason:
+                    "the homeostasis score compares pairs of environments: it needs at least two"
+                        .into(),
+            });
         }
         if self.variant == Variant::Baseline {
-            let body: Vec<Vec2> = self.baseline.iter().map(|&[x, y]| Vec2::new(x, y)).collect();
-            self.model.check_design(&body).map_err(|e| SpecError::Invalid { name: "baseline".into(), reason: format!("the baseline body: {e}") })?;
+            let body: Vec<Vec2> = self
+                .baseline
+                .iter()
+                .map(|&[x, y]| Vec2::new(x, y))
+                .collect();
+            self.model
+                .check_design(&body)
+                .map_err(|e| SpecError::Invalid {
+                    name: "baseline".into(),
+                    reason: format!("the baseline body: {e}"),
+                })?;
         }
         Ok(())
     }
@@ -68,18 +101,33 @@ impl GeneralCooptSpec {
     pub fn space(&self) -> Result<SearchSpace, SpecError> {
         let s = (-SENSOR_LIMIT, SENSOR_LIMIT);
         let w = (-WEIGHT_LIMIT, WEIGHT_LIMIT);
-        let body = if self.variant == Variant::Baseline { 0 } else { 2 * self.model.sensors };
-        let ranges: Vec<(f64, f64)> = std::iter::repeat_n(s, body).chain(std::iter::repeat_n(w, self.model.weights())).collect();
+        let body = if self.variant == Variant::Baseline {
+            0
+        } else {
+            2 * self.model.sensors
+        };
+        let ranges: Vec<(f64, f64)> = std::iter::repeat_n(s, body)
+            .chain(std::iter::repeat_n(w, self.model.weights()))
+            .collect();
         SearchSpace::new(&ranges)
     }
 
     /// The body and weights a genome stands for.
     pub fn decode(&self, g: &[f64]) -> (Vec<Vec2>, Vec<f64>) {
         if self.variant == Variant::Baseline {
-            (self.baseline.iter().map(|&[x, y]| Vec2::new(x, y)).collect(), g.to_vec())
+            (
+                self.baseline
+                    .iter()
+                    .map(|&[x, y]| Vec2::new(x, y))
+                    .collect(),
+                g.to_vec(),
+            )
         } else {
             let n = self.model.sensors;
-            ((0..n).map(|i| Vec2::new(g[2 * i], g[2 * i + 1])).collect(), g[2 * n..].to_vec())
+            (
+                (0..n).map(|i| Vec2::new(g[2 * i], g[2 * i + 1])).collect(),
+                g[2 * n..].to_vec(),
+            )
         }
     }
 
@@ -93,9 +141,28 @@ impl GeneralCooptSpec {
 fn score(model: &Model, sensors: &[Vec2], w: &[f64], params: &SimParams) -> Vec<Outcome> {
     let mut weights = [0.0; MAX_SYNAPSES];
     weights[..w.len()].copy_from_slice(w);
-    let items: Vec<Trajectory> = model.starts.iter().map(|&start| Trajectory { weights, start }).collect();
-    let mut out = vec![Outcome { min_distance: f64::INFINITY, success: false, steps_executed: 0 }; items.len()];
-    gkernel::simulate_batch(gkernel::default_isa(), model, sensors, params, Stop::Exact, &items, &mut out);
+    let items: Vec<Trajectory> = model
+        .starts
+        .iter()
+        .map(|&start| Trajectory { weights, start })
+        .collect();
+    let mut out = vec![
+        Outcome {
+            min_distance: f64::INFINITY,
+            success: false,
+            steps_executed: 0
+        };
+        items.len()
+    ];
+    gkernel::simulate_batch(
+        gkernel::default_isa(),
+        model,
+        sensors,
+        params,
+        Stop::Exact,
+        &items,
+        &mut out,
+    );
     out
 }
 
@@ -116,7 +183,15 @@ impl GeneralCooptJob {
     pub fn new(spec: GeneralCooptSpec, rng: Rng) -> Result<Self, SpecError> {
         spec.validate()?;
         let run = BorgRun::new(spec.space()?, spec.objectives(), spec.borg.clone(), rng)?;
-        Ok(Self { spec, run, evaluations: 0, evals_to_success: None, trace: Vec::new(), bests: Vec::new(), dtw: Vec::new() })
+        Ok(Self {
+            spec,
+            run,
+            evaluations: 0,
+            evals_to_success: None,
+            trace: Vec::new(),
+            bests: Vec::new(),
+            dtw: Vec::new(),
+        })
     }
 
     /// Runs one step: a Borg step with its trace row while the run lasts, then one DTW
@@ -129,7 +204,11 @@ impl GeneralCooptJob {
                     let (body, w) = spec.decode(&g);
                     general::design_dtw(&spec.model, &body, &w, &spec.params, spec.dtw_stride)
                 });
-                self.dtw.push(DtwPoint { evaluation, genome: g, score });
+                self.dtw.push(DtwPoint {
+                    evaluation,
+                    genome: g,
+                    score,
+                });
             }
             return self.is_done();
         }
@@ -146,14 +225,29 @@ impl GeneralCooptJob {
             }
             let mut objectives: Vec<f64> = outcomes.iter().map(|o| o.min_distance).collect();
             if homeostasis {
-                objectives.push(general::design_dtw(&spec.model, &body, &w, &spec.params, spec.dtw_stride));
+                objectives.push(general::design_dtw(
+                    &spec.model,
+                    &body,
+                    &w,
+                    &spec.params,
+                    spec.dtw_stride,
+                ));
             }
             objectives
         };
         self.run.step(&mut f);
         if let Some((genome, fit)) = self.run.best() {
-            self.trace.push(CooptTracePoint::of(self.run.evaluations(), &fit.orig, k, spec.params.success_radius));
-            if self.bests.last().is_none_or(|(_, g)| g.as_slice() != genome) {
+            self.trace.push(CooptTracePoint::of(
+                self.run.evaluations(),
+                &fit.orig,
+                k,
+                spec.params.success_radius,
+            ));
+            if self
+                .bests
+                .last()
+                .is_none_or(|(_, g)| g.as_slice() != genome)
+            {
                 self.bests.push((self.run.evaluations(), genome.to_vec()));
             }
         }

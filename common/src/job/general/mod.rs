@@ -9,4 +9,6 @@ pub mod training;
 
 pub use coopt::{GeneralCooptJob, GeneralCooptOutput, GeneralCooptSpec};
 pub use sweep::{GeneralSweepOutput, GeneralSweepSpec, GeneralSweepState};
-pub use training::{GeneralTrainingJob, GeneralTrainingOutput, GeneralTrainingResult, GeneralTrainingSpec};
+pub use training::{
+    GeneralTrainingJob, GeneralTrainingOutput, GeneralTrainingResult, GeneralTrainingSpec,
+};

@@ -81,10 +81,20 @@ impl GeneralSweepState {
     /// Sweeps the next policies; true once every policy is swept.
     pub fn step(&mut self) -> bool {
         if self.policies.is_empty() {
-            self.policies = gsweep::policies(&self.spec.grid, self.spec.model.weights(), self.spec.policies);
+            self.policies = gsweep::policies(
+                &self.spec.grid,
+                self.spec.model.weights(),
+                self.spec.policies,
+            );
         }
         let end = (self.next + POLICIES_PER_STEP).min(self.spec.policies);
-        let (o, steps) = gsweep::overlap(gkernel::default_isa(), &self.spec.model, &self.design, &self.spec.params, &self.policies[self.next..end]);
+        let (o, steps) = gsweep::overlap(
+            gkernel::default_isa(),
+            &self.spec.model,
+            &self.design,
+            &self.spec.params,
+            &self.policies[self.next..end],
+        );
         self.overlap.extend(o);
         self.steps_executed += steps;
         self.next = end;

@@ -42,18 +42,32 @@ pub struct GeneralTrainingSpec {
 impl GeneralTrainingSpec {
     /// The design's sensor offsets.
     pub fn sensors(&self) -> Result<Vec<Vec2>, SpecError> {
-        gsweep::design(&Grid { sensor_points: self.sensor_points, weight_points: 2 }, self.model.sensors, self.design)
+        gsweep::design(
+            &Grid {
+                sensor_points: self.sensor_points,
+                weight_points: 2,
+            },
+            self.model.sensors,
+            self.design,
+        )
     }
 
     /// Checks the spec.
     pub fn validate(&self) -> Result<(), SpecError> {
         self.model.validate()?;
-        Grid { sensor_points: self.sensor_points, weight_points: 2 }.validate()?;
+        Grid {
+            sensor_points: self.sensor_points,
+            weight_points: 2,
+        }
+        .validate()?;
         self.sensors()?;
         self.params.validate()?;
         self.budget.normalised().validate()?;
         if !self.method.is_single_objective() {
-            return Err(SpecError::Invalid { name: "method".into(), reason: format!("{} is not a single-objective training method", self.method) });
+            return Err(SpecError::Invalid {
+                name: "method".into(),
+                reason: format!("{} is not a single-objective training method", self.method),
+            });
         }
         Ok(())
     }
@@ -84,14 +98,37 @@ pub struct GeneralTrainingResult {
 fn score(model: &Model, sensors: &[Vec2], params: &SimParams, x: &[f64]) -> Vec<Outcome> {
     let mut weights = [0.0; MAX_SYNAPSES];
     weights[..x.len()].copy_from_slice(x);
-    let items: Vec<Trajectory> = model.starts.iter().map(|&start| Trajectory { weights, start }).collect();
-    let mut out = vec![Outcome { min_distance: f64::INFINITY, success: false, steps_executed: 0 }; items.len()];
-    gkernel::simulate_batch(gkernel::default_isa(), model, sensors, params, Stop::Exact, &items, &mut out);
+    let items: Vec<Trajectory> = model
+        .starts
+        .iter()
+        .map(|&start| Trajectory { weights, start })
+        .collect();
+    let mut out = vec![
+        Outcome {
+            min_distance: f64::INFINITY,
+            success: false,
+            steps_executed: 0
+        };
+        items.len()
+    ];
+    gkernel::simulate_batch(
+        gkernel::default_isa(),
+        model,
+        sensors,
+        params,
+        Stop::Exact,
+        &items,
+        &mut out,
+    );
     out
 }
 
 /// The objective of a run: one evaluation's `K` scores, recorded.
-fn objective<'a>(progress: &'a mut Progress, spec: &'a GeneralTrainingSpec, sensors: &'a [Vec2]) -> impl FnMut(&[f64]) -> f64 + 'a {
+fn objective<'a>(
+    progress: &'a mut Progress,
+    spec: &'a GeneralTrainingSpec,
+    sensors: &'a [Vec2],
+) -> impl FnMut(&[f64]) -> f64 + 'a {
     move |x: &[f64]| progress.record(&score(&spec.model, sensors, &spec.params, x))
 }
 
@@ -111,9 +148,23 @@ impl GeneralTrainingJob {
         let sensors = spec.sensors()?;
         let space = SearchSpace::uniform_box(spec.model.weights(), -WEIGHT_LIMIT, WEIGHT_LIMIT)?;
         let mut progress = Progress::new();
-        let options = SingleOptions { budget: spec.budget, ..SingleOptions::default() };
-        let run = SingleRun::new(spec.method, space, options, rng, &mut objective(&mut progress, &spec, &sensors))?;
-        let mut job = Self { spec, sensors, run, progress };
+        let options = SingleOptions {
+            budget: spec.budget,
+            ..SingleOptions::default()
+        };
+        let run = SingleRun::new(
+            spec.method,
+            space,
+            options,
+            rng,
+            &mut objective(&mut progress, &spec, &sensors),
+        )?;
+        let mut job = Self {
+            spec,
+            sensors,
+            run,
+            progress,
+        };
         job.check_goal();
         Ok(job)
     }

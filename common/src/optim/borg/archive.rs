@@ -54,13 +54,33 @@ pub struct EpsBoxArchive {
 
 impl EpsBoxArchive {
     /// Offers an evaluated candidate.
-    pub fn add(&mut self, x: &[f64], fitness: IndexedFitness, tag: usize, evaluation: u64) -> Added {
+    pub fn add(
+        &mut self,
+        x: &[f64],
+        fitness: IndexedFitness,
+        tag: usize,
+        evaluation: u64,
+    ) -> Added {
         self.num_candidates += 1;
-        if self.frontier.iter().any(|e| pareto_compare(&e.fitness.index, &fitness.index) < 0) {
+        if self
+            .frontier
+            .iter()
+            .any(|e| pareto_compare(&e.fitness.index, &fitness.index) < 0)
+        {
             return Added::Rejected;
         }
-        let elem = Element { x: x.to_vec(), fitness, tag, evaluation, restarts: self.restarts };
-        let outcome = if let Some(pos) = self.frontier.iter().position(|e| e.fitness.index == elem.fitness.index) {
+        let elem = Element {
+            x: x.to_vec(),
+            fitness,
+            tag,
+            evaluation,
+            restarts: self.restarts,
+        };
+        let outcome = if let Some(pos) = self
+            .frontier
+            .iter()
+            .position(|e| e.fitness.index == elem.fitness.index)
+        {
             if hat_compare(&elem.fitness, &self.frontier[pos].fitness) < 0 {
                 self.frontier[pos] = elem.clone();
                 Added::Replaced
@@ -69,7 +89,8 @@ impl EpsBoxArchive {
             }
         } else {
             self.last_progress = self.num_candidates;
-            self.frontier.retain(|e| pareto_compare(&elem.fitness.index, &e.fitness.index) >= 0);
+            self.frontier
+                .retain(|e| pareto_compare(&elem.fitness.index, &e.fitness.index) >= 0);
             self.frontier.push(elem.clone());
             if self.frontier.len() > MAX_ARCHIVE_SIZE {
                 self.overfull_inserts += 1;
@@ -171,10 +192,14 @@ mod tests {
     fn best_can_outlive_its_frontier_membership() {
         let mut a = EpsBoxArchive::default();
         a.add(&[0.0], fit(&[0.10, 0.10]), 1, 1); // box (1, 1), sum 0.2
-        // Box (0, 1) dominates box (1, 1), but its sum 0.28 is not smaller: the best stays.
+                                                 // Box (0, 1) dominates box (1, 1), but its sum 0.28 is not smaller: the best stays.
         assert_eq!(a.add(&[1.0], fit(&[0.09, 0.19]), 1, 2), Added::Inserted);
         assert_eq!(a.len(), 1);
         assert_eq!(a.frontier()[0].x, vec![1.0]);
-        assert_eq!(a.best().unwrap().x, vec![0.0], "pitfall 9: best is off the frontier");
+        assert_eq!(
+            a.best().unwrap().x,
+            vec![0.0],
+            "pitfall 9: best is off the frontier"
+        );
     }
 }

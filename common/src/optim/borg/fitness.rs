@@ -44,7 +44,12 @@ impl IndexedFitness {
             })
             .sum::<f64>()
             .sqrt();
-        Self { orig, agg, index, dist }
+        Self {
+            orig,
+            agg,
+            index,
+            dist,
+        }
     }
 
     /// Whether every component is below `threshold`.

@@ -95,14 +95,25 @@ pub struct BorgRun {
 impl BorgRun {
     /// Sets a run up: the uncounted validation draw, then a Latin hypercube of
     /// `popsize + 1` members with no fitness.
-    pub fn new(space: SearchSpace, objectives: usize, options: BorgOptions, mut rng: Rng) -> Result<Self, SpecError> {
+    pub fn new(
+        space: SearchSpace,
+        objectives: usize,
+        options: BorgOptions,
+        mut rng: Rng,
+    ) -> Result<Self, SpecError> {
         let budget = options.budget.normalised();
         budget.validate()?;
         if objectives == 0 {
-            return Err(SpecError::Invalid { name: "objectives".into(), reason: "need at least one".into() });
+            return Err(SpecError::Invalid {
+                name: "objectives".into(),
+                reason: "need at least one".into(),
+            });
         }
         if options.population_size < 2 {
-            return Err(SpecError::Invalid { name: "population_size".into(), reason: "must be at least 2".into() });
+            return Err(SpecError::Invalid {
+                name: "population_size".into(),
+                reason: "must be at least 2".into(),
+            });
         }
         let eps = match options.epsilon.len() {
             1 => vec![options.epsilon[0]; objectives],
@@ -115,7 +126,10 @@ impl BorgRun {
             }
         };
         if eps.iter().any(|e| !(e.is_finite() && *e > 0.0)) {
-            return Err(SpecError::Invalid { name: "epsilon".into(), reason: "every value must be > 0".into() });
+            return Err(SpecError::Invalid {
+                name: "epsilon".into(),
+                reason: "every value must be > 0".into(),
+            });
         }
         let _ = space.uniform_point(&mut rng);
         let popsize = options.population_size;
@@ -147,9 +161,19 @@ impl BorgRun {
         })
     }
 
-    fn evaluate(&mut self, x: &[f64], tag: usize, f: &mut dyn FnMut(&[f64]) -> Vec<f64>) -> IndexedFitness {
+    fn evaluate(
+        &mut self,
+        x: &[f64],
+        tag: usize,
+        f: &mut dyn FnMut(&[f64]) -> Vec<f64>,
+    ) -> IndexedFitness {
         let v = f(x);
-        assert_eq!(v.len(), self.objectives, "the objective must return {} values", self.objectives);
+        assert_eq!(
+            v.len(),
+            self.objectives,
+            "the objective must return {} values",
+            self.objectives
+        );
         self.evaluations += 1;
         let fit = IndexedFitness::new(v, &self.eps);
         self.archive.add(x, fit.clone(), tag, self.evaluations);
@@ -219,15 +243,25 @@ impl BorgRun {
         let c = self.archive.tag_counts(self.options.theta, OPERATORS.len());
         let total: f64 = c.iter().sum();
         let z = self.options.zeta;
-        self.probabilities = c.iter().map(|ck| (ck + z) / (total + OPERATORS.len() as f64 * z)).collect();
+        self.probabilities = c
+            .iter()
+            .map(|ck| (ck + z) / (total + OPERATORS.len() as f64 * z))
+            .collect();
     }
 
     fn restart(&mut self, f: &mut dyn FnMut(&[f64]) -> Vec<f64>) {
         self.archive.note_restart();
         let a = self.archive.len();
-        let new_size = self.options.population_size.max((self.options.gamma * a as f64).ceil() as usize);
-        let delegates: Vec<(Vec<f64>, IndexedFitness)> =
-            self.archive.frontier().iter().map(|e| (e.x.clone(), e.fitness.clone())).collect();
+        let new_size = self
+            .options
+            .population_size
+            .max((self.options.gamma * a as f64).ceil() as usize);
+        let delegates: Vec<(Vec<f64>, IndexedFitness)> = self
+            .archive
+            .frontier()
+            .iter()
+            .map(|e| (e.x.clone(), e.fitness.clone()))
+            .collect();
         self.population = vec![vec![0.0; self.space.dims()]; new_size + 1];
         self.fitness = vec![None; new_size + 1];
         for (i, (x, fit)) in delegates.iter().enumerate() {
@@ -267,8 +301,10 @@ impl BorgRun {
             self.last_restart_check = self.steps;
             let a = self.archive.len() as f64;
             let ratio_off = !self.archive.is_empty()
-                && (self.popsize as f64 - self.options.gamma * a).abs() >= self.options.gamma_delta * a;
-            let stalled = self.archive.num_candidates - self.archive.last_progress.max(self.archive.last_restart)
+                && (self.popsize as f64 - self.options.gamma * a).abs()
+                    >= self.options.gamma_delta * a;
+            let stalled = self.archive.num_candidates
+                - self.archive.last_progress.max(self.archive.last_restart)
                 >= self.options.max_steps_without_eps_progress;
             if !self.archive.is_empty() && (ratio_off || stalled) {
                 self.restart(f);
@@ -298,13 +334,19 @@ impl BorgRun {
         } else {
             parents.extend(self.tournament(1));
         }
-        let vectors: Vec<Vec<f64>> = parents.iter().map(|&i| self.population[i].clone()).collect();
+        let vectors: Vec<Vec<f64>> = parents
+            .iter()
+            .map(|&i| self.population[i].clone())
+            .collect();
         let refs: Vec<&[f64]> = vectors.iter().map(|v| v.as_slice()).collect();
         let mut children = op.apply(&refs, &mut self.rng);
         for c in children.iter_mut() {
             self.space.random_bound(c, &vectors[0], &mut self.rng);
         }
-        let fits: Vec<IndexedFitness> = children.iter().map(|c| self.evaluate(c, op.tag(), f)).collect();
+        let fits: Vec<IndexedFitness> = children
+            .iter()
+            .map(|c| self.evaluate(c, op.tag(), f))
+            .collect();
         for (c, fit) in children.into_iter().zip(fits) {
             self.process_candidate(c, fit);
         }
@@ -324,7 +366,9 @@ impl BorgRun {
         if self.steps_without_evals > MAX_STEPS_WITHOUT_EVALS {
             return Some(StopReason::NoEvaluations);
         }
-        if self.archive.num_candidates - self.archive.last_progress > self.options.max_evals_without_progress {
+        if self.archive.num_candidates - self.archive.last_progress
+            > self.options.max_evals_without_progress
+        {
             return Some(StopReason::NoProgress);
         }
         if self.archive.overfull_inserts >= 10 && self.archive.len() > MAX_ARCHIVE_SIZE {

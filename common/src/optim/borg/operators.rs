@@ -30,8 +30,15 @@ pub enum Operator {
 }
 
 /// The operators in tag order.
-pub const OPERATORS: [Operator; 7] =
-    [Operator::De, Operator::Sbx, Operator::Spx3, Operator::Pcx2, Operator::Pcx3, Operator::Undx2, Operator::Undx3];
+pub const OPERATORS: [Operator; 7] = [
+    Operator::De,
+    Operator::Sbx,
+    Operator::Spx3,
+    Operator::Pcx2,
+    Operator::Pcx3,
+    Operator::Undx2,
+    Operator::Undx3,
+];
 
 const DE_CR: f64 = 0.7;
 const DE_F: f64 = 0.6;
@@ -74,7 +81,15 @@ fn de(p: &[&[f64]], rng: &mut Rng) -> Vec<f64> {
     let (x1, x2, xa) = (p[0], p[1], p[2]);
     let d = xa.len();
     let jstar = rng.below(d);
-    (0..d).map(|i| if i == jstar || rng.uniform() <= DE_CR { xa[i] + DE_F * (x1[i] - x2[i]) } else { xa[i] }).collect()
+    (0..d)
+        .map(|i| {
+            if i == jstar || rng.uniform() <= DE_CR {
+                xa[i] + DE_F * (x1[i] - x2[i])
+            } else {
+                xa[i]
+            }
+        })
+        .collect()
 }
 
 fn sbx(x1: &[f64], xa: &[f64], rng: &mut Rng) -> Vec<Vec<f64>> {
@@ -102,7 +117,9 @@ fn sbx(x1: &[f64], xa: &[f64], rng: &mut Rng) -> Vec<Vec<f64>> {
 
 fn mean_of(p: &[&[f64]]) -> Vec<f64> {
     let d = p[0].len();
-    (0..d).map(|i| p.iter().map(|x| x[i]).sum::<f64>() / p.len() as f64).collect()
+    (0..d)
+        .map(|i| p.iter().map(|x| x[i]).sum::<f64>() / p.len() as f64)
+        .collect()
 }
 
 fn spx(p: &[&[f64]], rng: &mut Rng) -> Vec<f64> {
@@ -116,7 +133,9 @@ fn spx(p: &[&[f64]], rng: &mut Rng) -> Vec<f64> {
             c[k] = r * (SPX_EPS * (p[i - 1][k] - p[i][k]) + c[k]);
         }
     }
-    (0..d).map(|k| (1.0 - SPX_EPS) * center[k] + SPX_EPS * p[n - 1][k] + c[k]).collect()
+    (0..d)
+        .map(|k| (1.0 - SPX_EPS) * center[k] + SPX_EPS * p[n - 1][k] + c[k])
+        .collect()
 }
 
 /// Mean over coordinates of the row norms of `q` (the spread `sd`).
@@ -146,7 +165,10 @@ fn pcx(p: &[&[f64]], rng: &mut Rng) -> Vec<f64> {
         let u = svd.u.expect("SVD with U requested");
         let s = &svd.singular_values;
         let snorm = s.norm();
-        let scaled: Vec<f64> = s.iter().map(|&sk| sk * sd * PCX_ZETA / snorm * rng.normal()).collect();
+        let scaled: Vec<f64> = s
+            .iter()
+            .map(|&sk| sk * sd * PCX_ZETA / snorm * rng.normal())
+            .collect();
         for (k, sk) in scaled.iter().enumerate() {
             for i in 0..d {
                 child[i] += u[(i, k)] * sk;
@@ -172,7 +194,11 @@ fn undx(p: &[&[f64]], rng: &mut Rng) -> Vec<f64> {
     let mut child = center.clone();
     for k in 0..s.len().min(d).min(p.len()) {
         let shat = s[k] / snorm;
-        let scale = if shat.abs() > 1e-8 { shat * UNDX_ZETA } else { UNDX_ETA };
+        let scale = if shat.abs() > 1e-8 {
+            shat * UNDX_ZETA
+        } else {
+            UNDX_ETA
+        };
         let sk = sd * rng.normal() * scale;
         for i in 0..d {
             child[i] += u[(i, k)] * sk;
@@ -203,7 +229,12 @@ impl MutationClock {
     }
 
     /// Mutates `x` in place, coordinate by coordinate, with `mutate(i, value)`.
-    pub fn apply(&mut self, x: &mut [f64], rng: &mut Rng, mut mutate: impl FnMut(usize, f64, &mut Rng) -> f64) {
+    pub fn apply(
+        &mut self,
+        x: &mut [f64],
+        rng: &mut Rng,
+        mut mutate: impl FnMut(usize, f64, &mut Rng) -> f64,
+    ) {
         let d = x.len() as u64;
         while self.next <= d {
             let i = (self.next - 1) as usize;
@@ -238,15 +269,22 @@ impl RestartMutation {
     /// Builds both clocks with rate `1 / D`.
     pub fn new(dims: usize, rng: &mut Rng) -> Self {
         let rate = 1.0 / dims as f64;
-        Self { polynomial: MutationClock::new(rate, rng), uniform: MutationClock::new(rate, rng) }
+        Self {
+            polynomial: MutationClock::new(rate, rng),
+            uniform: MutationClock::new(rate, rng),
+        }
     }
 
     /// Mutates a vector.
     pub fn apply(&mut self, x: &mut [f64], space: &SearchSpace, rng: &mut Rng) {
         if rng.uniform() < 0.75 {
-            self.polynomial.apply(x, rng, |i, v, r| polynomial_mutation(v, space.lo(i), space.hi(i), PM_ETA, r));
+            self.polynomial.apply(x, rng, |i, v, r| {
+                polynomial_mutation(v, space.lo(i), space.hi(i), PM_ETA, r)
+            });
         } else {
-            self.uniform.apply(x, rng, |i, _, r| space.lo(i) + r.uniform() * (space.hi(i) - space.lo(i)));
+            self.uniform.apply(x, rng, |i, _, r| {
+                space.lo(i) + r.uniform() * (space.hi(i) - space.lo(i))
+            });
         }
     }
 }
@@ -261,7 +299,9 @@ mod tests {
         let space = SearchSpace::uniform_box(6, -0.5, 0.5).unwrap();
         for op in OPERATORS {
             for _ in 0..200 {
-                let parents: Vec<Vec<f64>> = (0..op.parents()).map(|_| space.uniform_point(&mut rng)).collect();
+                let parents: Vec<Vec<f64>> = (0..op.parents())
+                    .map(|_| space.uniform_point(&mut rng))
+                    .collect();
                 let refs: Vec<&[f64]> = parents.iter().map(|p| p.as_slice()).collect();
                 let children = op.apply(&refs, &mut rng);
                 assert_eq!(children.len(), if op == Operator::Sbx { 2 } else { 1 });
@@ -269,7 +309,10 @@ mod tests {
                     assert_eq!(c.len(), 6);
                     assert!(c.iter().all(|v| v.is_finite()), "{op:?} {c:?}");
                     space.random_bound(&mut c, &parents[0], &mut rng);
-                    assert!(space.contains(&c), "{op:?} child out of bounds after RandomBound: {c:?}");
+                    assert!(
+                        space.contains(&c),
+                        "{op:?} child out of bounds after RandomBound: {c:?}"
+                    );
                 }
             }
         }
@@ -283,7 +326,10 @@ mod tests {
         for i in 0..2 {
             assert!(c[i] == 0.0 || c[i] == DE_F * (x1[i] - x2[i]));
         }
-        assert!(c.iter().any(|&v| v != 0.0), "the forced coordinate always changes");
+        assert!(
+            c.iter().any(|&v| v != 0.0),
+            "the forced coordinate always changes"
+        );
         // Identical parents: SPX returns the parent itself.
         let p = [0.25, -0.5];
         let s = spx(&[&p, &p, &p], &mut rng);
@@ -315,7 +361,10 @@ mod tests {
             v + 1.0
         });
         assert_eq!(hits, 0);
-        assert_eq!(c.next, 1, "index 3 of a 2-vector carries over as index 1 of the next");
+        assert_eq!(
+            c.next, 1,
+            "index 3 of a 2-vector carries over as index 1 of the next"
+        );
         let mut y = [0.0; 2];
         c.apply(&mut y, &mut rng, |_, v, _| v + 1.0);
         assert_eq!(y[0], 1.0);

@@ -74,16 +74,30 @@ pub struct Summary {
 
 fn refused(e: &anyhow::Error) -> bool {
     e.downcast_ref::<RemoteError>().is_some_and(|r| {
-        matches!(r.code, tonic::Code::FailedPrecondition | tonic::Code::InvalidArgument | tonic::Code::Unauthenticated | tonic::Code::Unimplemented)
+        matches!(
+            r.code,
+            tonic::Code::FailedPrecondition
+                | tonic::Code::InvalidArgument
+                | tonic::Code::Unauthenticated
+                | tonic::Code::Unimplemented
+        )
     })
 }
 
 fn now_ms() -> i64 {
-    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_millis() as i64).unwrap_or(0)
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_millis() as i64)
+        .unwrap_or(0)
 }
 
 /// Runs the allocator until the campaign is done (with `exit_when_done`) or `stop`.
-pub async fn run(source: &mut Source, cfg: &Config, stop: impl std::future::Future<Output = ()>, out: &mut Output<'_>) -> anyhow::Result<Summary> {
+pub async fn run(
+    source: &mut Source,
+    cfg: &Config,
+    stop: impl std::future::Future<Output = ()>,
+    out: &mut Output<'_>,
+) -> anyhow::Result<Summary> {
     tokio::pin!(stop);
     let mut sum = Summary::default();
     let mut slurm = Slurm::default();
@@ -96,7 +110,10 @@ pub async fn run(source: &mut Source, cfg: &Config, stop: impl std::future::Futu
             _ = tick.tick() => {}
             _ = &mut stop => { sum.ended = "interrupted".into(); return Ok(sum) }
         }
-        match source.claim_allocator(&cfg.holder, stale_ms, cfg.take_over).await {
+        match source
+            .claim_allocator(&cfg.holder, stale_ms, cfg.take_over)
+            .await
+        {
             Ok(e) => break e,
             Err(e) if refused(&e) => return Err(e),
             Err(e) => {
@@ -124,7 +141,16 @@ pub async fn run(source: &mut Source, cfg: &Config, stop: impl std::future::Futu
             first = false;
             sum.adopted = view.open.len() as u64;
             for a in &view.open {
-                event(out, format_args!("adopted {} (SLURM {}): {} tasks, {}", a.name, or_dash(&a.slurm_job_id), a.tasks, a.state))?;
+                event(
+                    out,
+                    format_args!(
+                        "adopted {} (SLURM {}): {} tasks, {}",
+                        a.name,
+                        or_dash(&a.slurm_job_id),
+                        a.tasks,
+                        a.state
+                    ),
+                )?;
             }
         }
         // A stop ends a tick mid-way too (a SLURM call in flight is killed): whatever it
@@ -162,7 +188,10 @@ pub async fn run(source: &mut Source, cfg: &Config, stop: impl std::future::Futu
 }
 
 /// Waits for the next tick; true when stopped instead.
-async fn wait(tick: &mut tokio::time::Interval, stop: &mut std::pin::Pin<&mut impl std::future::Future<Output = ()>>) -> bool {
+async fn wait(
+    tick: &mut tokio::time::Interval,
+    stop: &mut std::pin::Pin<&mut impl std::future::Future<Output = ()>>,
+) -> bool {
     tokio::select! {
         _ = tick.tick() => false,
         _ = stop.as_mut() => true,
@@ -202,7 +231,11 @@ async fn tick_once(
 ) -> anyhow::Result<Tick> {
     // What SLURM's queue holds of our open arrays: one squeue for all.
     let names: Vec<&str> = view.open.iter().map(|a| a.name.as_str()).collect();
-    let queue = if names.is_empty() { Default::default() } else { slurm.queue(&names).await.map_err(anyhow::Error::msg)? };
+    let queue = if names.is_empty() {
+        Default::default()
+    } else {
+        slurm.queue(&names).await.map_err(anyhow::Error::msg)?
+    };
     let mut changed = false;
     for a in &view.open {
         let next = reconcile(a, queue.get(&a.name), now_ms());
@@ -212,15 +245,39 @@ async fn tick_once(
             match stored.state {
                 AllocationState::FailedToStart | AllocationState::SubmitFailed => {
                     sum.failed += 1;
-                    let why = format!("{} (SLURM {}) {}: {}", stored.name, or_dash(&stored.slurm_job_id), stored.state, stored.message);
+                    let why = format!(
+                        "{} (SLURM {}) {}: {}",
+                        stored.name,
+                        or_dash(&stored.slurm_job_id),
+                        stored.state,
+                        stored.message
+                    );
                     tracing::warn!("allocation produced no worker: {why}");
-                    out.note( format_args!("allocation produced no worker: {why}"))?;
+                    out.note(format_args!("allocation produced no worker: {why}"))?;
                     sum.last_failure = Some(why);
                 }
-                AllocationState::Ended => event(out, format_args!("{} (SLURM {}) ended; {} workers ran in it", stored.name, stored.slurm_job_id, stored.workers))?,
+                AllocationState::Ended => event(
+                    out,
+                    format_args!(
+                        "{} (SLURM {}) ended; {} workers ran in it",
+                        stored.name, stored.slurm_job_id, stored.workers
+                    ),
+                )?,
                 s if s != a.state || stored.message != a.message => {
-                    let why = if stored.message.is_empty() { String::new() } else { format!(" ({})", stored.message) };
-                    event(out, format_args!("{} (SLURM {}) {}{why}", stored.name, or_dash(&stored.slurm_job_id), s))?;
+                    let why = if stored.message.is_empty() {
+                        String::new()
+                    } else {
+                        format!(" ({})", stored.message)
+                    };
+                    event(
+                        out,
+                        format_args!(
+                            "{} (SLURM {}) {}{why}",
+                            stored.name,
+                            or_dash(&stored.slurm_job_id),
+                            s
+                        ),
+                    )?;
                 }
                 _ => {}
             }
@@ -237,9 +294,19 @@ async fn tick_once(
             .open
             .iter()
             .map(|a| match queue.get(&a.name) {
-                Some(q) => ArrayNow { slurm_job_id: q.slurm_job_id.clone(), running: q.running, queued: q.queued.clone(), workers: a.workers },
+                Some(q) => ArrayNow {
+                    slurm_job_id: q.slurm_job_id.clone(),
+                    running: q.running,
+                    queued: q.queued.clone(),
+                    workers: a.workers,
+                },
                 // Recorded, its sbatch not answered: count what it asked for.
-                None => ArrayNow { slurm_job_id: a.slurm_job_id.clone(), running: 0, queued: (0..a.tasks).collect(), workers: a.workers },
+                None => ArrayNow {
+                    slurm_job_id: a.slurm_job_id.clone(),
+                    running: 0,
+                    queued: (0..a.tasks).collect(),
+                    workers: a.workers,
+                },
             })
             .collect(),
         failures_in_a_row: view.failures_in_a_row,
@@ -249,16 +316,37 @@ async fn tick_once(
     };
     let plan = plan::plan(&seen, &cfg.limits);
     if !plan.cancel.is_empty() {
-        let specs: Vec<String> = plan.cancel.iter().map(|(job, tasks)| plan::task_spec(job, tasks)).collect();
+        let specs: Vec<String> = plan
+            .cancel
+            .iter()
+            .map(|(job, tasks)| plan::task_spec(job, tasks))
+            .collect();
         let n: usize = plan.cancel.iter().map(|(_, t)| t.len()).sum();
         slurm.cancel(&specs).await.map_err(anyhow::Error::msg)?;
         sum.cancelled_tasks += n as u64;
-        event(out, format_args!("cancelled {n} queued tasks no longer needed ({}); want {}, had {}", specs.join(" "), plan.want, plan.have))?;
+        event(
+            out,
+            format_args!(
+                "cancelled {n} queued tasks no longer needed ({}); want {}, had {}",
+                specs.join(" "),
+                plan.want,
+                plan.have
+            ),
+        )?;
         // An array left with nothing running or queued is over.
         for (job, tasks) in &plan.cancel {
-            let all = seen.arrays.iter().find(|a| &a.slurm_job_id == job).is_some_and(|a| a.running == 0 && a.queued.len() == tasks.len());
+            let all = seen
+                .arrays
+                .iter()
+                .find(|a| &a.slurm_job_id == job)
+                .is_some_and(|a| a.running == 0 && a.queued.len() == tasks.len());
             if let (true, Some(a)) = (all, view.open.iter().find(|a| &a.slurm_job_id == job)) {
-                let done = Allocation { state: AllocationState::Cancelled, ended_ms: now, message: "no longer needed".into(), ..a.clone() };
+                let done = Allocation {
+                    state: AllocationState::Cancelled,
+                    ended_ms: now,
+                    message: "no longer needed".into(),
+                    ..a.clone()
+                };
                 source.put_allocation(epoch, done).await?;
             }
         }
@@ -276,7 +364,7 @@ async fn tick_once(
                 (until - now).max(0) / 1000
             );
             tracing::warn!("{msg}");
-            out.note( format_args!("{msg}"))?;
+            out.note(format_args!("{msg}"))?;
         }
         _ => {}
     }
@@ -296,10 +384,16 @@ fn reconcile(a: &Allocation, q: Option<&Queued>, now: i64) -> Allocation {
             next.slurm_job_id = q.slurm_job_id.clone();
             if q.running > 0 {
                 next.state = AllocationState::Running;
-            } else if a.state == AllocationState::Submitting || !q.queued.is_empty() && a.state != AllocationState::Running {
+            } else if a.state == AllocationState::Submitting
+                || !q.queued.is_empty() && a.state != AllocationState::Running
+            {
                 next.state = AllocationState::Queued;
             }
-            next.message = q.reason.clone().map(|r| format!("waiting: {r}")).unwrap_or_default();
+            next.message = q
+                .reason
+                .clone()
+                .map(|r| format!("waiting: {r}"))
+                .unwrap_or_default();
         }
         None if a.state == AllocationState::Submitting && a.slurm_job_id.is_empty() => {
             next.state = AllocationState::SubmitFailed;
@@ -313,7 +407,8 @@ fn reconcile(a: &Allocation, q: Option<&Queued>, now: i64) -> Allocation {
                 next.message.clear();
             } else {
                 next.state = AllocationState::FailedToStart;
-                next.message = "left SLURM's queue before any worker registered (see its output files)".into();
+                next.message =
+                    "left SLURM's queue before any worker registered (see its output files)".into();
             }
         }
     }
@@ -351,16 +446,36 @@ async fn submit(
         Ok(id) => {
             sum.submitted += 1;
             sum.submitted_tasks += u64::from(tasks);
-            event(out, format_args!("submitted {} (SLURM {id}): {tasks} workers; want {}, had {}", row.name, plan.want, plan.have))?;
-            source.put_allocation(epoch, Allocation { slurm_job_id: id, state: AllocationState::Queued, ..row }).await?;
+            event(
+                out,
+                format_args!(
+                    "submitted {} (SLURM {id}): {tasks} workers; want {}, had {}",
+                    row.name, plan.want, plan.have
+                ),
+            )?;
+            source
+                .put_allocation(
+                    epoch,
+                    Allocation {
+                        slurm_job_id: id,
+                        state: AllocationState::Queued,
+                        ..row
+                    },
+                )
+                .await?;
         }
         Err(e) => {
             sum.failed += 1;
             let why = format!("{}: sbatch refused it: {e}", row.name);
             tracing::warn!("{why}");
-            out.note( format_args!("allocation produced no worker: {why}"))?;
+            out.note(format_args!("allocation produced no worker: {why}"))?;
             sum.last_failure = Some(why);
-            let failed = Allocation { state: AllocationState::SubmitFailed, ended_ms: now_ms(), message: e.chars().take(4000).collect(), ..row };
+            let failed = Allocation {
+                state: AllocationState::SubmitFailed,
+                ended_ms: now_ms(),
+                message: e.chars().take(4000).collect(),
+                ..row
+            };
             source.put_allocation(epoch, failed).await?;
         }
     }
@@ -389,17 +504,36 @@ mod tests {
 
     #[test]
     fn an_array_is_adopted_by_name_and_ends_as_what_its_workers_did() {
-        let q = Queued { slurm_job_id: "41".into(), running: 0, queued: vec![0, 1], reason: Some("Priority".into()) };
+        let q = Queued {
+            slurm_job_id: "41".into(),
+            running: 0,
+            queued: vec![0, 1],
+            reason: Some("Priority".into()),
+        };
         // A row whose sbatch answered but whose id was never recorded: found by name.
         let a = reconcile(&row(AllocationState::Submitting, "", 0), Some(&q), 9);
-        assert_eq!((a.state, a.slurm_job_id.as_str(), a.message.as_str()), (AllocationState::Queued, "41", "waiting: Priority"));
-        let r = Queued { running: 1, queued: vec![1], reason: None, ..q.clone() };
+        assert_eq!(
+            (a.state, a.slurm_job_id.as_str(), a.message.as_str()),
+            (AllocationState::Queued, "41", "waiting: Priority")
+        );
+        let r = Queued {
+            running: 1,
+            queued: vec![1],
+            reason: None,
+            ..q.clone()
+        };
         assert_eq!(reconcile(&a, Some(&r), 9).state, AllocationState::Running);
         // Gone from the queue: ended if a worker registered, else it failed to start.
-        assert_eq!(reconcile(&row(AllocationState::Running, "41", 2), None, 9).state, AllocationState::Ended);
+        assert_eq!(
+            reconcile(&row(AllocationState::Running, "41", 2), None, 9).state,
+            AllocationState::Ended
+        );
         let f = reconcile(&row(AllocationState::Queued, "41", 0), None, 9);
         assert_eq!((f.state, f.ended_ms), (AllocationState::FailedToStart, 9));
         // Never reached the queue at all.
-        assert_eq!(reconcile(&row(AllocationState::Submitting, "", 0), None, 9).state, AllocationState::SubmitFailed);
+        assert_eq!(
+            reconcile(&row(AllocationState::Submitting, "", 0), None, 9).state,
+            AllocationState::SubmitFailed
+        );
     }
 }

@@ -91,20 +91,38 @@ pub fn backoff_until(failures: u32, last_ms: i64, interval_ms: i64) -> Option<i6
     if failures == 0 {
         return None;
     }
-    let wait = interval_ms.saturating_mul(1i64 << failures.min(20)).min(MAX_BACKOFF_MS);
+    let wait = interval_ms
+        .saturating_mul(1i64 << failures.min(20))
+        .min(MAX_BACKOFF_MS);
     Some(last_ms.saturating_add(wait))
 }
 
 /// Decides one tick.
 pub fn plan(seen: &Seen, limits: &Limits) -> Plan {
     let cpus = u64::from(limits.cpus_per_task.max(1));
-    let want = (seen.pending + seen.held).div_ceil(cpus).min(u64::from(limits.max_workers)) as u32;
-    let have: u32 = seen.arrays.iter().map(|a| a.running + a.queued.len() as u32).sum();
-    let mut plan = Plan { want, have, ..Plan::default() };
-    let backoff = backoff_until(seen.failures_in_a_row, seen.last_failure_ms, seen.interval_ms).filter(|t| *t > seen.now_ms);
+    let want = (seen.pending + seen.held)
+        .div_ceil(cpus)
+        .min(u64::from(limits.max_workers)) as u32;
+    let have: u32 = seen
+        .arrays
+        .iter()
+        .map(|a| a.running + a.queued.len() as u32)
+        .sum();
+    let mut plan = Plan {
+        want,
+        have,
+        ..Plan::default()
+    };
+    let backoff = backoff_until(
+        seen.failures_in_a_row,
+        seen.last_failure_ms,
+        seen.interval_ms,
+    )
+    .filter(|t| *t > seen.now_ms);
     // After failures, one array at a time proves that workers start again.
     let probing = seen.failures_in_a_row > 0 && seen.arrays.iter().any(|a| a.workers == 0);
-    if seen.pending > 0 && want > have && (seen.arrays.len() as u32) < limits.max_arrays && !probing {
+    if seen.pending > 0 && want > have && (seen.arrays.len() as u32) < limits.max_arrays && !probing
+    {
         match backoff {
             Some(t) => plan.backoff_until_ms = Some(t),
             None => plan.submit = Some((want - have).min(limits.array_size)),
@@ -140,7 +158,11 @@ pub fn task_spec(job: &str, tasks: &[u32]) -> String {
         while j + 1 < t.len() && t[j + 1] == t[j] + 1 {
             j += 1;
         }
-        parts.push(if i == j { t[i].to_string() } else { format!("{}-{}", t[i], t[j]) });
+        parts.push(if i == j {
+            t[i].to_string()
+        } else {
+            format!("{}-{}", t[i], t[j])
+        });
         i = j + 1;
     }
     format!("{job}_[{}]", parts.join(","))
@@ -150,14 +172,31 @@ pub fn task_spec(job: &str, tasks: &[u32]) -> String {
 mod tests {
     use super::*;
 
-    const LIMITS: Limits = Limits { max_workers: 10, max_arrays: 3, array_size: 4, cpus_per_task: 2 };
+    const LIMITS: Limits = Limits {
+        max_workers: 10,
+        max_arrays: 3,
+        array_size: 4,
+        cpus_per_task: 2,
+    };
 
     fn seen(pending: u64, held: u64, arrays: Vec<ArrayNow>) -> Seen {
-        Seen { pending, held, arrays, now_ms: 100_000, interval_ms: 10_000, ..Seen::default() }
+        Seen {
+            pending,
+            held,
+            arrays,
+            now_ms: 100_000,
+            interval_ms: 10_000,
+            ..Seen::default()
+        }
     }
 
     fn array(id: &str, running: u32, queued: &[u32]) -> ArrayNow {
-        ArrayNow { slurm_job_id: id.into(), running, queued: queued.to_vec(), workers: 1 }
+        ArrayNow {
+            slurm_job_id: id.into(),
+            running,
+            queued: queued.to_vec(),
+            workers: 1,
+        }
     }
 
     #[test]
@@ -168,7 +207,10 @@ mod tests {
         // 100 jobs: capped at max_workers 10, one array of array_size 4 at a time.
         let p = plan(&seen(100, 0, vec![array("5", 0, &[0, 1, 2, 3])]), &LIMITS);
         assert_eq!((p.want, p.have, p.submit), (10, 4, Some(4)));
-        let p = plan(&seen(100, 0, vec![array("5", 4, &[]), array("6", 2, &[2, 3])]), &LIMITS);
+        let p = plan(
+            &seen(100, 0, vec![array("5", 4, &[]), array("6", 2, &[2, 3])]),
+            &LIMITS,
+        );
         assert_eq!(p.submit, Some(2), "the last 2 of max_workers 10");
         assert!(p.cancel.is_empty());
     }
@@ -186,22 +228,62 @@ mod tests {
     #[test]
     fn no_more_than_max_arrays_open_and_no_more_than_max_workers() {
         let arrays = vec![array("5", 1, &[]), array("6", 1, &[]), array("7", 1, &[])];
-        assert_eq!(plan(&seen(100, 2, arrays), &LIMITS).submit, None, "max_arrays 3 reached");
+        assert_eq!(
+            plan(&seen(100, 2, arrays), &LIMITS).submit,
+            None,
+            "max_arrays 3 reached"
+        );
         let full = vec![array("5", 4, &[]), array("6", 4, &[]), array("7", 2, &[])];
-        assert_eq!(plan(&seen(1000, 0, full), &LIMITS).submit, None, "max_workers 10 reached");
+        assert_eq!(
+            plan(&seen(1000, 0, full), &LIMITS).submit,
+            None,
+            "max_workers 10 reached"
+        );
         // A recorded array whose sbatch has not answered counts with its tasks.
-        let p = plan(&seen(8, 0, vec![ArrayNow { slurm_job_id: String::new(), running: 0, queued: vec![0, 1, 2, 3], workers: 0 }]), &LIMITS);
+        let p = plan(
+            &seen(
+                8,
+                0,
+                vec![ArrayNow {
+                    slurm_job_id: String::new(),
+                    running: 0,
+                    queued: vec![0, 1, 2, 3],
+                    workers: 0,
+                }],
+            ),
+            &LIMITS,
+        );
         assert_eq!(p.submit, None);
     }
 
     #[test]
     fn queued_tasks_no_longer_needed_are_cancelled_newest_first_running_ones_never() {
         // The backlog is gone: every queued task goes, running tasks stay.
-        let p = plan(&seen(0, 2, vec![array("5", 1, &[1, 2]), array("6", 0, &[0, 1, 2, 3])]), &LIMITS);
+        let p = plan(
+            &seen(
+                0,
+                2,
+                vec![array("5", 1, &[1, 2]), array("6", 0, &[0, 1, 2, 3])],
+            ),
+            &LIMITS,
+        );
         assert_eq!((p.want, p.have), (1, 7));
-        assert_eq!(p.cancel, vec![("6".to_string(), vec![0, 1, 2, 3]), ("5".to_string(), vec![1, 2])]);
+        assert_eq!(
+            p.cancel,
+            vec![
+                ("6".to_string(), vec![0, 1, 2, 3]),
+                ("5".to_string(), vec![1, 2])
+            ]
+        );
         // Some are still needed: only the surplus, from the newest array's highest tasks.
-        let p = plan(&seen(6, 0, vec![array("5", 0, &[0, 1]), array("6", 0, &[0, 1, 2])]), &LIMITS);
+        let p = plan(
+            &seen(
+                6,
+                0,
+                vec![array("5", 0, &[0, 1]), array("6", 0, &[0, 1, 2])],
+            ),
+            &LIMITS,
+        );
         assert_eq!((p.want, p.have), (3, 5));
         assert_eq!(p.cancel, vec![("6".to_string(), vec![1, 2])]);
         assert_eq!(p.submit, None);
@@ -213,20 +295,43 @@ mod tests {
         s.failures_in_a_row = 1;
         s.last_failure_ms = 95_000;
         let p = plan(&s, &LIMITS);
-        assert_eq!((p.submit, p.backoff_until_ms), (None, Some(115_000)), "2 intervals after the first failure");
+        assert_eq!(
+            (p.submit, p.backoff_until_ms),
+            (None, Some(115_000)),
+            "2 intervals after the first failure"
+        );
         s.failures_in_a_row = 3;
-        assert_eq!(plan(&s, &LIMITS).backoff_until_ms, Some(175_000), "8 intervals after the third");
+        assert_eq!(
+            plan(&s, &LIMITS).backoff_until_ms,
+            Some(175_000),
+            "8 intervals after the third"
+        );
         s.now_ms = 175_000;
         assert_eq!(plan(&s, &LIMITS).submit, Some(4), "and then it tries again");
         // One array only, until a worker of it registers.
-        s.arrays = vec![ArrayNow { workers: 0, ..array("9", 1, &[1, 2, 3]) }];
+        s.arrays = vec![ArrayNow {
+            workers: 0,
+            ..array("9", 1, &[1, 2, 3])
+        }];
         s.pending = 100;
-        assert_eq!(plan(&s, &LIMITS).submit, None, "no second array while the probe has no worker");
+        assert_eq!(
+            plan(&s, &LIMITS).submit,
+            None,
+            "no second array while the probe has no worker"
+        );
         s.arrays[0].workers = 1;
-        assert_eq!(plan(&s, &LIMITS).submit, Some(4), "the probe started a worker");
+        assert_eq!(
+            plan(&s, &LIMITS).submit,
+            Some(4),
+            "the probe started a worker"
+        );
         s.failures_in_a_row = 0;
         s.arrays[0].workers = 0;
-        assert_eq!(plan(&s, &LIMITS).submit, Some(4), "without failures, queued arrays need no worker yet");
+        assert_eq!(
+            plan(&s, &LIMITS).submit,
+            Some(4),
+            "without failures, queued arrays need no worker yet"
+        );
         assert_eq!(backoff_until(40, 0, 10_000), Some(MAX_BACKOFF_MS));
         assert_eq!(backoff_until(0, 5, 10_000), None);
     }

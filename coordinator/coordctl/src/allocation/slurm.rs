@@ -38,7 +38,9 @@ pub fn parse_squeue(out: &str) -> BTreeMap<String, Queued> {
     let mut by_name: BTreeMap<String, Queued> = BTreeMap::new();
     for line in out.lines() {
         let f: Vec<&str> = line.trim().split('|').collect();
-        let [job, task, name, state, reason] = f[..] else { continue };
+        let [job, task, name, state, reason] = f[..] else {
+            continue;
+        };
         let q = by_name.entry(name.to_string()).or_default();
         q.slurm_job_id = job.to_string();
         match state {
@@ -50,7 +52,9 @@ pub fn parse_squeue(out: &str) -> BTreeMap<String, Queued> {
                     q.reason = Some(reason.to_string());
                 }
             }
-            "RUNNING" | "CONFIGURING" | "SUSPENDED" | "RESIZING" | "SIGNALING" | "STAGE_OUT" => q.running += 1,
+            "RUNNING" | "CONFIGURING" | "SUSPENDED" | "RESIZING" | "SIGNALING" | "STAGE_OUT" => {
+                q.running += 1
+            }
             _ => {}
         }
     }
@@ -95,8 +99,15 @@ impl Submission {
         if let Some(t) = &self.time {
             a.push(format!("--time={t}"));
         }
-        let vars: Vec<String> = self.export.iter().map(|(k, v)| format!("{k}={v}")).collect();
-        a.push(format!("--export=ALL{}", vars.iter().map(|v| format!(",{v}")).collect::<String>()));
+        let vars: Vec<String> = self
+            .export
+            .iter()
+            .map(|(k, v)| format!("{k}={v}"))
+            .collect();
+        a.push(format!(
+            "--export=ALL{}",
+            vars.iter().map(|v| format!(",{v}")).collect::<String>()
+        ));
         a.extend(self.extra.iter().cloned());
         a.push(self.script.display().to_string());
         a
@@ -115,11 +126,18 @@ impl Slurm {
     pub async fn queue(&mut self, names: &[&str]) -> Result<BTreeMap<String, Queued>, String> {
         self.calls.squeue += 1;
         let names = format!("--name={}", names.join(","));
-        call("squeue", &["-h", "-r", &names, "-o", "%F|%K|%j|%T|%r"]).await.map(|out| parse_squeue(&out))
+        call("squeue", &["-h", "-r", &names, "-o", "%F|%K|%j|%T|%r"])
+            .await
+            .map(|out| parse_squeue(&out))
     }
 
     /// Submits one array; returns SLURM's job id.
-    pub async fn submit(&mut self, s: &Submission, name: &str, tasks: u32) -> Result<String, String> {
+    pub async fn submit(
+        &mut self,
+        s: &Submission,
+        name: &str,
+        tasks: u32,
+    ) -> Result<String, String> {
         self.calls.sbatch += 1;
         let args = s.args(name, tasks);
         let args: Vec<&str> = args.iter().map(String::as_str).collect();
@@ -146,13 +164,25 @@ mod tests {
 
     #[test]
     fn squeue_lines_give_running_and_queued_tasks_per_array() {
-        let out = "47|4|goodbody-ab12-3|PENDING|Resources\n47|5|goodbody-ab12-3|PENDING|Resources\n\
+        let out =
+            "47|4|goodbody-ab12-3|PENDING|Resources\n47|5|goodbody-ab12-3|PENDING|Resources\n\
                    47|0|goodbody-ab12-3|RUNNING|None\n47|1|goodbody-ab12-3|COMPLETING|None\n\
                    52|0|goodbody-ab12-4|PENDING|PartitionDown\nnot a line\n";
         let q = parse_squeue(out);
         let a = &q["goodbody-ab12-3"];
-        assert_eq!((a.slurm_job_id.as_str(), a.running, a.queued.as_slice(), a.reason.as_deref()), ("47", 1, &[4, 5][..], Some("Resources")));
-        assert_eq!(q["goodbody-ab12-4"].reason.as_deref(), Some("PartitionDown"));
+        assert_eq!(
+            (
+                a.slurm_job_id.as_str(),
+                a.running,
+                a.queued.as_slice(),
+                a.reason.as_deref()
+            ),
+            ("47", 1, &[4, 5][..], Some("Resources"))
+        );
+        assert_eq!(
+            q["goodbody-ab12-4"].reason.as_deref(),
+            Some("PartitionDown")
+        );
         assert_eq!(q.len(), 2);
     }
 

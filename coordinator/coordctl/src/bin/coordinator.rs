@@ -93,29 +93,52 @@ async fn serve(args: Args) -> anyhow::Result<()> {
         metrics: args.metrics_listen,
         dashboard: args.http_listen,
         slurm_poll: (!args.no_slurm_poll).then_some(args.slurm_poll_interval),
-        figures: args.http_listen.map(|_| goodbody_coordctl::report::live::LiveFigures::shared()),
+        figures: args
+            .http_listen
+            .map(|_| goodbody_coordctl::report::live::LiveFigures::shared()),
         ..ServerConfig::default()
     };
     // A new database's folder is made, as `coordctl run` makes its output folder.
     if let Some(dir) = args.db.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|e| anyhow::anyhow!("--db {}: cannot create {}: {e}", args.db.display(), dir.display()))?;
+        std::fs::create_dir_all(dir).map_err(|e| {
+            anyhow::anyhow!(
+                "--db {}: cannot create {}: {e}",
+                args.db.display(),
+                dir.display()
+            )
+        })?;
     }
-    let store = Store::open(&args.db).await.map_err(|e| anyhow::anyhow!("--db {}: {e}", args.db.display()))?;
+    let store = Store::open(&args.db)
+        .await
+        .map_err(|e| anyhow::anyhow!("--db {}: {e}", args.db.display()))?;
     store.set_min_free(args.min_free_mb.saturating_mul(1 << 20));
     // A damaged file is refused before any worker is served from it.
-    let check = store.quick_check().await.map_err(|e| anyhow::anyhow!("--db {}: {e}", args.db.display()))?;
+    let check = store
+        .quick_check()
+        .await
+        .map_err(|e| anyhow::anyhow!("--db {}: {e}", args.db.display()))?;
     if check != "ok" {
         store.close().await;
         anyhow::bail!("--db {} is damaged (SQLite's quick check: {check}); restore a backup, and see coordctl doctor --db FILE", args.db.display());
     }
-    let listener = tokio::net::TcpListener::bind(args.listen).await.map_err(|e| anyhow::anyhow!("--listen {}: {e}", args.listen))?;
+    let listener = tokio::net::TcpListener::bind(args.listen)
+        .await
+        .map_err(|e| anyhow::anyhow!("--listen {}: {e}", args.listen))?;
     let addr = listener.local_addr()?;
     println!("listening on {addr}");
     if let Some(f) = &args.addr_file {
-        std::fs::write(f, format!("{addr}\n")).map_err(|e| anyhow::anyhow!("--addr-file {}: {e}", f.display()))?;
+        std::fs::write(f, format!("{addr}\n"))
+            .map_err(|e| anyhow::anyhow!("--addr-file {}: {e}", f.display()))?;
     }
     tracing::info!(%addr, db = %args.db.display(), "coordinator ready");
-    let served = server::run(listener, store.clone(), config, Arc::new(SystemClock), shutdown_signal()).await;
+    let served = server::run(
+        listener,
+        store.clone(),
+        config,
+        Arc::new(SystemClock),
+        shutdown_signal(),
+    )
+    .await;
     store.close().await;
     served
 }
@@ -123,7 +146,10 @@ async fn serve(args: Args) -> anyhow::Result<()> {
 fn main() -> ExitCode {
     let args = Args::parse();
     init_logging("info");
-    let rt = match tokio::runtime::Builder::new_multi_thread().enable_all().build() {
+    let rt = match tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+    {
         Ok(rt) => rt,
         Err(e) => {
             eprintln!("coordinator: error: {e}");

@@ -72,7 +72,8 @@ pub struct AllocArgs {
 
 /// SLURM's time-limit forms: `M`, `M:S`, `H:M:S`, `D-H`, `D-H:M`, `D-H:M:S`.
 fn parse_slurm_time(s: &str) -> Result<String, String> {
-    let bad = || format!("{s:?} is not a SLURM time limit (minutes, MM:SS, HH:MM:SS or D-HH[:MM[:SS]])");
+    let bad =
+        || format!("{s:?} is not a SLURM time limit (minutes, MM:SS, HH:MM:SS or D-HH[:MM[:SS]])");
     let (days, rest) = match s.split_once('-') {
         Some((d, r)) => (Some(d), r),
         None => (None, s),
@@ -89,7 +90,10 @@ fn parse_slurm_time(s: &str) -> Result<String, String> {
 }
 
 fn no_comma(what: &str, v: &str) -> anyhow::Result<()> {
-    anyhow::ensure!(!v.contains(','), "{what} {v:?} contains a comma, which sbatch's --export cannot pass");
+    anyhow::ensure!(
+        !v.contains(','),
+        "{what} {v:?} contains a comma, which sbatch's --export cannot pass"
+    );
     Ok(())
 }
 
@@ -100,16 +104,21 @@ impl AllocArgs {
             "--poll-interval must be at least {} s (SLURM's controller is shared)",
             MIN_INTERVAL.as_secs()
         );
-        anyhow::ensure!(self.script.is_file(), "--script {}: no such file", self.script.display());
-        let script = std::fs::canonicalize(&self.script).map_err(|e| anyhow::anyhow!("--script {}: {e}", self.script.display()))?;
-        let url = self
-            .conn
-            .url()
-            .ok_or_else(|| anyhow::anyhow!("name the coordinator with --coordinator URL (or GOODBODY_COORDINATOR)"))?;
+        anyhow::ensure!(
+            self.script.is_file(),
+            "--script {}: no such file",
+            self.script.display()
+        );
+        let script = std::fs::canonicalize(&self.script)
+            .map_err(|e| anyhow::anyhow!("--script {}: {e}", self.script.display()))?;
+        let url = self.conn.url().ok_or_else(|| {
+            anyhow::anyhow!("name the coordinator with --coordinator URL (or GOODBODY_COORDINATOR)")
+        })?;
         no_comma("the coordinator URL", &url)?;
         let mut export = vec![("GOODBODY_COORDINATOR".to_string(), url)];
         let absolute = |p: &std::path::Path, flag: &str| -> anyhow::Result<String> {
-            let p = std::fs::canonicalize(p).map_err(|e| anyhow::anyhow!("{flag} {}: {e}", p.display()))?;
+            let p = std::fs::canonicalize(p)
+                .map_err(|e| anyhow::anyhow!("{flag} {}: {e}", p.display()))?;
             let s = p.display().to_string();
             no_comma(flag, &s)?;
             Ok(s)
@@ -120,12 +129,20 @@ impl AllocArgs {
         if let Some(ca) = &self.conn.tls_ca {
             export.push(("GOODBODY_TLS_CA".into(), absolute(ca, "--tls-ca")?));
         }
-        for (flag, v) in [("--partition", &self.partition), ("--account", &self.account)] {
+        for (flag, v) in [
+            ("--partition", &self.partition),
+            ("--account", &self.account),
+        ] {
             if let Some(v) = v {
-                anyhow::ensure!(!v.is_empty() && !v.contains(char::is_whitespace), "{flag} {v:?} is not a SLURM name");
+                anyhow::ensure!(
+                    !v.is_empty() && !v.contains(char::is_whitespace),
+                    "{flag} {v:?} is not a SLURM name"
+                );
             }
         }
-        let host = std::fs::read_to_string("/proc/sys/kernel/hostname").map(|s| s.trim().to_string()).unwrap_or_else(|_| "unknown".into());
+        let host = std::fs::read_to_string("/proc/sys/kernel/hostname")
+            .map(|s| s.trim().to_string())
+            .unwrap_or_else(|_| "unknown".into());
         Ok(Config {
             limits: Limits {
                 max_workers: self.max_workers,
@@ -151,19 +168,28 @@ impl AllocArgs {
 }
 
 fn print_summary(out: &mut dyn Write, s: &Summary) -> std::io::Result<()> {
-    writeln!(out, "allocator {}: adopted {} arrays, submitted {} ({} workers), cancelled {} queued tasks", s.ended, s.adopted, s.submitted, s.submitted_tasks, s.cancelled_tasks)?;
+    writeln!(
+        out,
+        "allocator {}: adopted {} arrays, submitted {} ({} workers), cancelled {} queued tasks",
+        s.ended, s.adopted, s.submitted, s.submitted_tasks, s.cancelled_tasks
+    )?;
     writeln!(out, "allocations that produced no worker: {}", s.failed)?;
     if let Some(f) = &s.last_failure {
         writeln!(out, "  latest: {f}")?;
     }
-    writeln!(out, "SLURM calls: sbatch {}   squeue {}   scancel {}   (ticks retried: {})", s.calls.sbatch, s.calls.squeue, s.calls.scancel, s.retries)
+    writeln!(
+        out,
+        "SLURM calls: sbatch {}   squeue {}   scancel {}   (ticks retried: {})",
+        s.calls.sbatch, s.calls.squeue, s.calls.scancel, s.retries
+    )
 }
 
 /// Runs `coordctl alloc`; `Ok(true)` when interrupted.
 pub async fn run(args: &AllocArgs, out: &mut Output<'_>) -> anyhow::Result<bool> {
     let cfg = args.config()?;
     let mut source = Source::connect(&args.conn)?;
-    let summary = allocation::run(&mut source, &cfg, goodbody_proto::flags::stop_signal(), out).await?;
+    let summary =
+        allocation::run(&mut source, &cfg, goodbody_proto::flags::stop_signal(), out).await?;
     out.print(&summary, print_summary)?;
     Ok(summary.ended == "interrupted")
 }

@@ -20,8 +20,8 @@ use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use goodbody_worker::rpc::{self, BearerToken, Client, Provenance, SlurmIds};
 use clap::Args;
+use goodbody_worker::rpc::{self, BearerToken, Client, Provenance, SlurmIds};
 use serde::Serialize;
 use tokio::sync::watch;
 
@@ -121,16 +121,27 @@ pub struct BenchReport {
 async fn fetch(addr: std::net::SocketAddr, path: &str) -> anyhow::Result<()> {
     use tokio::io::{AsyncReadExt, AsyncWriteExt};
     let mut s = tokio::net::TcpStream::connect(addr).await?;
-    s.write_all(format!("GET {path} HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\n\r\n").as_bytes()).await?;
+    s.write_all(
+        format!("GET {path} HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\n\r\n").as_bytes(),
+    )
+    .await?;
     let mut answer = Vec::new();
     s.read_to_end(&mut answer).await?;
-    anyhow::ensure!(answer.starts_with(b"HTTP/1.1 200"), "dashboard {path}: {}", String::from_utf8_lossy(&answer[..answer.len().min(80)]));
+    anyhow::ensure!(
+        answer.starts_with(b"HTTP/1.1 200"),
+        "dashboard {path}: {}",
+        String::from_utf8_lossy(&answer[..answer.len().min(80)])
+    );
     Ok(())
 }
 
 /// Fetches the overview and `/api/status`, `hz` times a second each, until `stop`; the
 /// time each fetch took, in ms.
-async fn poll_dashboard(addr: std::net::SocketAddr, hz: f64, mut stop: watch::Receiver<bool>) -> anyhow::Result<Vec<f64>> {
+async fn poll_dashboard(
+    addr: std::net::SocketAddr,
+    hz: f64,
+    mut stop: watch::Receiver<bool>,
+) -> anyhow::Result<Vec<f64>> {
     let mut tick = tokio::time::interval(Duration::from_secs_f64(1.0 / hz));
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     let mut took = Vec::new();
@@ -159,7 +170,13 @@ struct Plan {
 
 /// The leases a worker holds, heartbeated at the interval the coordinator gave it until
 /// `stop`; the heartbeats sent.
-async fn heartbeat(mut c: Client, worker_id: u64, every: Duration, held: Arc<Mutex<Vec<u64>>>, mut stop: watch::Receiver<bool>) -> u64 {
+async fn heartbeat(
+    mut c: Client,
+    worker_id: u64,
+    every: Duration,
+    held: Arc<Mutex<Vec<u64>>>,
+    mut stop: watch::Receiver<bool>,
+) -> u64 {
     let mut tick = tokio::time::interval_at(tokio::time::Instant::now() + every, every);
     let mut sent = 0;
     loop {
@@ -192,7 +209,10 @@ struct WorkerRun {
 async fn failed(e: tonic::Status, failures: &mut u64, in_a_row: &mut u32) -> anyhow::Result<()> {
     *failures += 1;
     *in_a_row += 1;
-    anyhow::ensure!(*in_a_row < MAX_FAILURES, "{MAX_FAILURES} RPCs in a row failed, the last: {e}");
+    anyhow::ensure!(
+        *in_a_row < MAX_FAILURES,
+        "{MAX_FAILURES} RPCs in a row failed, the last: {e}"
+    );
     tokio::time::sleep(Duration::from_millis(50 * u64::from((*in_a_row).min(10)))).await;
     Ok(())
 }
@@ -200,7 +220,10 @@ async fn failed(e: tonic::Status, failures: &mut u64, in_a_row: &mut u32) -> any
 /// One simulated worker; with a schedule `(start, period)` its k-th cycle starts at
 /// `start + k * period`. Failed RPCs are retried (the results of a completion that
 /// failed are sent again: a repeat is answered as a duplicate).
-async fn simulated_worker(plan: Plan, schedule: Option<(tokio::time::Instant, Duration)>) -> anyhow::Result<WorkerRun> {
+async fn simulated_worker(
+    plan: Plan,
+    schedule: Option<(tokio::time::Instant, Duration)>,
+) -> anyhow::Result<WorkerRun> {
     let mut c = Client::new(rpc::channel(&plan.url, None)?, BearerToken::new(None)?);
     let (mut failures, mut in_a_row) = (0u64, 0u32);
     let reg = loop {
@@ -211,7 +234,15 @@ async fn simulated_worker(plan: Plan, schedule: Option<(tokio::time::Instant, Du
     };
     let held = Arc::new(Mutex::new(Vec::new()));
     let (stop, stopped) = watch::channel(false);
-    let beats = plan.heartbeats.then(|| tokio::spawn(heartbeat(c.clone(), reg.worker_id, reg.heartbeat_interval, held.clone(), stopped)));
+    let beats = plan.heartbeats.then(|| {
+        tokio::spawn(heartbeat(
+            c.clone(),
+            reg.worker_id,
+            reg.heartbeat_interval,
+            held.clone(),
+            stopped,
+        ))
+    });
     let noop = serde_json::to_string(&goodbody_common::job::JobOutput::Noop)?;
     let mut latencies = Vec::new();
     let mut done = 0;
@@ -242,7 +273,11 @@ async fn simulated_worker(plan: Plan, schedule: Option<(tokio::time::Instant, Du
         }
         let mut items = Vec::with_capacity(leases.len());
         for l in &leases {
-            let (output, blob) = if plan.synthetic { synthetic::result(&l.identity, &l.spec_json)? } else { (noop.clone(), Vec::new()) };
+            let (output, blob) = if plan.synthetic {
+                synthetic::result(&l.identity, &l.spec_json)?
+            } else {
+                (noop.clone(), Vec::new())
+            };
             items.push((l.lease_id, output, blob, Provenance::default()));
         }
         let answers = loop {
@@ -270,7 +305,13 @@ async fn simulated_worker(plan: Plan, schedule: Option<(tokio::time::Instant, Du
         Some(b) => b.await?,
         None => 0,
     };
-    Ok(WorkerRun { completed: done, latencies, last, heartbeats: sent, failures })
+    Ok(WorkerRun {
+        completed: done,
+        latencies,
+        last,
+        heartbeats: sent,
+        failures,
+    })
 }
 
 fn percentile(sorted: &[f64], q: f64) -> f64 {
@@ -282,23 +323,46 @@ fn percentile(sorted: &[f64], q: f64) -> f64 {
 
 /// Runs the load test.
 pub async fn run(args: &BenchArgs, out: &mut Output<'_>) -> anyhow::Result<()> {
-    anyhow::ensure!(args.jobs >= 1 && args.jobs <= 10_000_000, "--jobs must be between 1 and 10,000,000");
-    anyhow::ensure!(args.workers >= 1 && args.workers <= 100_000, "--workers must be between 1 and 100,000");
-    anyhow::ensure!(args.batch >= 1 && args.batch <= 4096, "--batch must be between 1 and 4096");
-    anyhow::ensure!(args.rate.is_finite() && (0.0..=1e7).contains(&args.rate), "--rate must be between 0 and 10,000,000 completions per second");
+    anyhow::ensure!(
+        args.jobs >= 1 && args.jobs <= 10_000_000,
+        "--jobs must be between 1 and 10,000,000"
+    );
+    anyhow::ensure!(
+        args.workers >= 1 && args.workers <= 100_000,
+        "--workers must be between 1 and 100,000"
+    );
+    anyhow::ensure!(
+        args.batch >= 1 && args.batch <= 4096,
+        "--batch must be between 1 and 4096"
+    );
+    anyhow::ensure!(
+        args.rate.is_finite() && (0.0..=1e7).contains(&args.rate),
+        "--rate must be between 0 and 10,000,000 completions per second"
+    );
     anyhow::ensure!(
         args.dashboard_poll.is_finite() && (0.0..=1000.0).contains(&args.dashboard_poll),
         "--dashboard-poll must be between 0 and 1000 fetches per second"
     );
     let campaign = match &args.campaign {
         Some(path) => {
-            let text = std::fs::read_to_string(path).map_err(|e| anyhow::anyhow!("--campaign {}: {e}", path.display()))?;
+            let text = std::fs::read_to_string(path)
+                .map_err(|e| anyhow::anyhow!("--campaign {}: {e}", path.display()))?;
             goodbody_common::campaign::parse(&text, &path.display().to_string())?
         }
-        None => goodbody_common::campaign::parse(&format!("name = \"bench\"\n[noop]\ncount = {}\nmillis = 0\n", args.jobs), "bench")?,
+        None => goodbody_common::campaign::parse(
+            &format!(
+                "name = \"bench\"\n[noop]\ncount = {}\nmillis = 0\n",
+                args.jobs
+            ),
+            "bench",
+        )?,
     };
     if let Some(keep) = &args.keep_db {
-        anyhow::ensure!(!keep.exists(), "--keep-db {}: the file exists (the bench needs a fresh database)", keep.display());
+        anyhow::ensure!(
+            !keep.exists(),
+            "--keep-db {}: the file exists (the bench needs a fresh database)",
+            keep.display()
+        );
     }
     let dir = std::env::temp_dir().join(format!("goodbody-bench-{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
@@ -320,17 +384,31 @@ pub async fn run(args: &BenchArgs, out: &mut Output<'_>) -> anyhow::Result<()> {
         } else {
             let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
             let url = format!("http://{}", listener.local_addr()?);
-            let config = ServerConfig { policy: LeasePolicy::default(), ..ServerConfig::default() };
+            let config = ServerConfig {
+                policy: LeasePolicy::default(),
+                ..ServerConfig::default()
+            };
             let mut rx = stopped.clone();
-            let server = tokio::spawn(server::run(listener, store.clone(), config, clock.clone(), async move {
-                let _ = rx.wait_for(|s| *s).await;
-            }));
+            let server = tokio::spawn(server::run(
+                listener,
+                store.clone(),
+                config,
+                clock.clone(),
+                async move {
+                    let _ = rx.wait_for(|s| *s).await;
+                },
+            ));
             // The dashboard, as the coordinator serves it.
             let web = if args.dashboard_poll > 0.0 {
                 let web = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
                 let addr = web.local_addr()?;
-                let d = goodbody_coordinator::dashboard::Dashboard::new(store.reader().await?, None, Arc::new(SystemClock), 90_000)
-                    .with_figures(Some(crate::report::live::LiveFigures::shared()));
+                let d = goodbody_coordinator::dashboard::Dashboard::new(
+                    store.reader().await?,
+                    None,
+                    Arc::new(SystemClock),
+                    90_000,
+                )
+                .with_figures(Some(crate::report::live::LiveFigures::shared()));
                 let mut rx = dashboard_stopped.clone();
                 tokio::spawn(goodbody_coordinator::dashboard::serve(web, d, async move {
                     let _ = rx.wait_for(|s| *s).await;
@@ -345,15 +423,28 @@ pub async fn run(args: &BenchArgs, out: &mut Output<'_>) -> anyhow::Result<()> {
         let (stop_sampling, sampling_stopped) = watch::channel(false);
         let sampler = tokio::spawn(process::sample(measured_pid, sampling_stopped));
         let (stop_polling, polling_stopped) = watch::channel(false);
-        let poller = web.map(|addr| tokio::spawn(poll_dashboard(addr, args.dashboard_poll, polling_stopped.clone())));
+        let poller = web.map(|addr| {
+            tokio::spawn(poll_dashboard(
+                addr,
+                args.dashboard_poll,
+                polling_stopped.clone(),
+            ))
+        });
         // Paced workers share the offered load evenly, their schedules staggered.
-        let period = (args.rate > 0.0).then(|| Duration::from_secs_f64(args.workers as f64 * args.batch as f64 / args.rate));
+        let period = (args.rate > 0.0)
+            .then(|| Duration::from_secs_f64(args.workers as f64 * args.batch as f64 / args.rate));
         let start = tokio::time::Instant::now() + Duration::from_millis(50);
         let t0 = start.into_std();
-        let plan = Plan { url: url.clone(), batch: args.batch, synthetic: args.campaign.is_some(), heartbeats: args.heartbeats };
+        let plan = Plan {
+            url: url.clone(),
+            batch: args.batch,
+            synthetic: args.campaign.is_some(),
+            heartbeats: args.heartbeats,
+        };
         let tasks: Vec<_> = (0..args.workers)
             .map(|w| {
-                let schedule = period.map(|p| (start + p.mul_f64(w as f64 / args.workers as f64), p));
+                let schedule =
+                    period.map(|p| (start + p.mul_f64(w as f64 / args.workers as f64), p));
                 tokio::spawn(simulated_worker(plan.clone(), schedule))
             })
             .collect();
@@ -410,7 +501,11 @@ pub async fn run(args: &BenchArgs, out: &mut Output<'_>) -> anyhow::Result<()> {
             submit_s,
             heartbeats,
             rpc_failures: failures,
-            measured: if args.coordinator_process { "coordinator" } else { "bench" },
+            measured: if args.coordinator_process {
+                "coordinator"
+            } else {
+                "bench"
+            },
             peak_rss_mb: peaks.rss_mb,
             peak_fds: peaks.fds,
         })

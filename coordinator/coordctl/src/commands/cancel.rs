@@ -1,6 +1,5 @@
 //! `coordctl cancel`: cancel jobs that have not finished.
 
-
 use clap::Args;
 use goodbody_common::job::Phase;
 use serde::Serialize;
@@ -35,5 +34,7 @@ pub async fn run(args: &CancelArgs, out: &mut Output<'_>) -> anyhow::Result<()> 
     let sel = super::resubmit::selector(false, None, &args.job, args.phase)?;
     let mut src = Source::open(&args.source).await?;
     let job_ids = src.cancel(sel).await?;
-    out.print(&Cancelled { job_ids }, |w, c| writeln!(w, "cancelled {} jobs", c.job_ids.len()))
+    out.print(&Cancelled { job_ids }, |w, c| {
+        writeln!(w, "cancelled {} jobs", c.job_ids.len())
+    })
 }

@@ -55,23 +55,34 @@ pub fn run(args: &CooptArgs, out: &mut Output) -> Result<()> {
     let variant = args.variant;
     let mut spec = CooptSpec::new(variant);
     spec.params = args.sim.params()?;
-    spec.borg.budget = Budget::from_limits(None, Some(args.max_evals), Budget::evals(500)).map_err(flag_error)?;
+    spec.borg.budget =
+        Budget::from_limits(None, Some(args.max_evals), Budget::evals(500)).map_err(flag_error)?;
     spec.borg.fix_transient_slot = args.fix_transient_slot;
     spec.dtw = !args.no_dtw;
     spec.dtw_stride = args.dtw_stride;
     let key = coopt::identity(variant, args.seed);
     // The spec checks itself (dtw_stride and all), as a campaign's jobs do.
     spec.validate().map_err(flag_error)?;
-    let scoring = Scoring { engine: args.engine.engine, isa: args.engine.isa()?, ..Scoring::default() };
-    let mut job = CooptJob::scored(spec, Rng::for_job(args.campaign_seed, &key), scoring).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let scoring = Scoring {
+        engine: args.engine.engine,
+        isa: args.engine.isa()?,
+        ..Scoring::default()
+    };
+    let mut job = CooptJob::scored(spec, Rng::for_job(args.campaign_seed, &key), scoring)
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
     let r = job.run_to_end();
     if let Some(path) = &args.trace {
         let mut f = std::io::BufWriter::new(
-            std::fs::File::create(path).with_context(|| format!("creating --trace {}", path.display()))?,
+            std::fs::File::create(path)
+                .with_context(|| format!("creating --trace {}", path.display()))?,
         );
         writeln!(f, "evaluation,mean,best,worst,solved")?;
         for t in &r.trace {
-            writeln!(f, "{},{},{},{},{}", t.evaluation, t.mean, t.best, t.worst, t.solved)?;
+            writeln!(
+                f,
+                "{},{},{},{},{}",
+                t.evaluation, t.mean, t.best, t.worst, t.solved
+            )?;
         }
         f.flush().context("writing --trace")?;
     }
@@ -91,7 +102,13 @@ pub fn run(args: &CooptArgs, out: &mut Output) -> Result<()> {
         writeln!(w, "best genome       {:?}", r.best_genome)?;
         writeln!(w, "best objectives   {:?}", r.best_objectives)?;
         if let (Some(first), Some(last)) = (r.dtw.first(), r.dtw.last()) {
-            writeln!(w, "DTW score         {:.6} -> {:.6} over {} best changes", first.score, last.score, r.dtw.len())?;
+            writeln!(
+                w,
+                "DTW score         {:.6} -> {:.6} over {} best changes",
+                first.score,
+                last.score,
+                r.dtw.len()
+            )?;
         }
         Ok(())
     })

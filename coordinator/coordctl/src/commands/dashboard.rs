@@ -36,13 +36,19 @@ pub struct DashboardArgs {
 /// Runs `coordctl dashboard`.
 pub async fn run(args: &DashboardArgs, _out: &mut Output<'_>) -> anyhow::Result<()> {
     let token = read_token(args.token_file.as_deref())?;
-    dashboard::may_serve(args.http_listen, token.as_deref()).map_err(|e| anyhow::anyhow!("--http-listen: {e}"))?;
-    let store = Store::open_reader(&args.db).await.map_err(|e| anyhow::anyhow!("--db {}: {e}", args.db.display()))?;
-    let listener = tokio::net::TcpListener::bind(args.http_listen).await.map_err(|e| anyhow::anyhow!("--http-listen {}: {e}", args.http_listen))?;
+    dashboard::may_serve(args.http_listen, token.as_deref())
+        .map_err(|e| anyhow::anyhow!("--http-listen: {e}"))?;
+    let store = Store::open_reader(&args.db)
+        .await
+        .map_err(|e| anyhow::anyhow!("--db {}: {e}", args.db.display()))?;
+    let listener = tokio::net::TcpListener::bind(args.http_listen)
+        .await
+        .map_err(|e| anyhow::anyhow!("--http-listen {}: {e}", args.http_listen))?;
     let addr = listener.local_addr()?;
     // Not the command's result: on standard error in either output mode.
     eprintln!("dashboard on http://{addr} (Ctrl-C to stop)");
-    let d = Dashboard::new(store.clone(), token, Arc::new(SystemClock), ALIVE_WITHIN_MS).with_figures(Some(crate::report::live::LiveFigures::shared()));
+    let d = Dashboard::new(store.clone(), token, Arc::new(SystemClock), ALIVE_WITHIN_MS)
+        .with_figures(Some(crate::report::live::LiveFigures::shared()));
     dashboard::serve(listener, d, goodbody_proto::flags::stop_signal()).await?;
     store.close().await;
     Ok(())

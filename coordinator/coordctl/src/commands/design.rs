@@ -70,12 +70,16 @@ pub struct DesignReport {
 pub fn run(args: &DesignArgs, out: &mut Output) -> Result<()> {
     let design = args.body.design()?;
     let params = args.sim.params()?;
-    let grid = Grid::new(Grid::paper().sensor_points, args.weights).map_err(|e| anyhow::anyhow!("--weights: {e}"))?;
+    let grid = Grid::new(Grid::paper().sensor_points, args.weights)
+        .map_err(|e| anyhow::anyhow!("--weights: {e}"))?;
     let r = sweep_design_with(args.engine.engine, &design, &grid, &params);
     if let Some(path) = &args.matrix {
         match path.extension().and_then(|e| e.to_str()) {
             Some("png") | Some("svg") => {
-                let title = format!("l1=({}, {}) l2=({}, {}): environments solved (red 0 .. blue 4)", design.l1.x, design.l1.y, design.l2.x, design.l2.y);
+                let title = format!(
+                    "l1=({}, {}) l2=({}, {}): environments solved (red 0 .. blue 4)",
+                    design.l1.x, design.l1.y, design.l2.x, design.l2.y
+                );
                 crate::report::figures::overlap_figure(path, &title, grid.weight_points, &r.overlap)
             }
             _ => write_matrix(path, &grid, &r),
@@ -97,8 +101,15 @@ pub fn run(args: &DesignArgs, out: &mut Output) -> Result<()> {
         isa: Isa::detect().name(),
     };
     out.print(&report, |w, r| {
-        let index = r.design.map(|i| format!(" (design {i})")).unwrap_or_default();
-        writeln!(w, "design l1=({}, {}) l2=({}, {}){index}", r.l1.x, r.l1.y, r.l2.x, r.l2.y)?;
+        let index = r
+            .design
+            .map(|i| format!(" (design {i})"))
+            .unwrap_or_default();
+        writeln!(
+            w,
+            "design l1=({}, {}) l2=({}, {}){index}",
+            r.l1.x, r.l1.y, r.l2.x, r.l2.y
+        )?;
         writeln!(w, "policies     {} x {}", r.weight_points, r.weight_points)?;
         writeln!(w, "g0..g4       {:?}", r.g)?;
         writeln!(w, "M_L          {:.6}", r.m_l)?;
@@ -124,4 +135,3 @@ fn write_matrix(path: &Path, grid: &Grid, r: &DesignSweep) -> Result<()> {
     f.flush()?;
     Ok(())
 }
-

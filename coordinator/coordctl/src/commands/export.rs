@@ -1,7 +1,6 @@
 //! `coordctl export`: one table of results as CSV, JSON or Parquet, to a file or standard
 //! output.
 
-
 use anyhow::Context;
 use clap::Args;
 
@@ -55,7 +54,8 @@ pub async fn run(args: &ExportArgs, out: &mut Output<'_>) -> anyhow::Result<()> 
     if args.out.as_os_str() == "-" {
         out.raw().write_all(&bytes)?;
     } else {
-        std::fs::write(&args.out, bytes).with_context(|| format!("writing --out {}", args.out.display()))?;
+        std::fs::write(&args.out, bytes)
+            .with_context(|| format!("writing --out {}", args.out.display()))?;
         eprintln!("wrote {} rows to {}", table.rows.len(), args.out.display());
     }
     Ok(())

@@ -34,14 +34,22 @@ pub enum JobsCommand {
 
 fn print_history(out: &mut dyn Write, h: &JobHistory) -> std::io::Result<()> {
     writeln!(out, "job {} {} ({}): {}", h.job_id, h.key, h.phase, h.state)?;
-    writeln!(out, "error attempts {}   preemptions {}   expired leases {}", h.attempts, h.preemptions, h.expirations)?;
+    writeln!(
+        out,
+        "error attempts {}   preemptions {}   expired leases {}",
+        h.attempts, h.preemptions, h.expirations
+    )?;
     if let Some(r) = h.last_reason {
         writeln!(out, "last reason    {r}")?;
     }
     if let Some(e) = &h.last_error {
         writeln!(out, "last error     {e}")?;
     }
-    writeln!(out, "{:>8} {:>7} {:>6} {:<16} {:<14} {:<9} {:<10} message", "lease", "attempt", "worker", "host", "slurm", "state", "reason")?;
+    writeln!(
+        out,
+        "{:>8} {:>7} {:>6} {:<16} {:<14} {:<9} {:<10} message",
+        "lease", "attempt", "worker", "host", "slurm", "state", "reason"
+    )?;
     for a in &h.history {
         let s = &a.slurm;
         let slurm = if s.job_id.is_empty() {
@@ -53,7 +61,11 @@ fn print_history(out: &mut dyn Write, h: &JobHistory) -> std::io::Result<()> {
         };
         let reason = a.reason.map(|r| r.name()).unwrap_or("-");
         let message = a.message.as_deref().unwrap_or("");
-        writeln!(out, "{:>8} {:>7} {:>6} {:<16} {:<14} {:<9} {:<10} {message}", a.lease_id, a.attempt, a.worker_id, a.host, slurm, a.state, reason)?;
+        writeln!(
+            out,
+            "{:>8} {:>7} {:>6} {:<16} {:<14} {:<9} {:<10} {message}",
+            a.lease_id, a.attempt, a.worker_id, a.host, slurm, a.state, reason
+        )?;
     }
     Ok(())
 }

@@ -107,7 +107,10 @@ pub enum Exit {
 }
 
 fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
-    Ok(tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build()?)
+    Ok(tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()?)
 }
 
 /// Runs one subcommand.
@@ -134,8 +137,16 @@ pub fn run(command: Command, out: &mut Output) -> anyhow::Result<Exit> {
                 Command::Dashboard(a) => done(dashboard::run(&a, out).await),
                 Command::Bench(a) => done(bench::run(&a, out).await),
                 Command::Run(a) => run::run(&a, out).await,
-                Command::Alloc(a) => Ok(if alloc::run(&a, out).await? { Exit::Interrupted } else { Exit::Success }),
-                Command::Design(_) | Command::Simulate(_) | Command::Train(_) | Command::Coopt(_) | Command::VerifyKernel(_) => {
+                Command::Alloc(a) => Ok(if alloc::run(&a, out).await? {
+                    Exit::Interrupted
+                } else {
+                    Exit::Success
+                }),
+                Command::Design(_)
+                | Command::Simulate(_)
+                | Command::Train(_)
+                | Command::Coopt(_)
+                | Command::VerifyKernel(_) => {
                     unreachable!("local commands are handled above")
                 }
             }

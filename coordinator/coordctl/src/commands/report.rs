@@ -1,7 +1,6 @@
 //! `coordctl report`: the report of a campaign's results (or of several databases
 //! merged): `report.md`, `report.json`, figures.
 
-
 use clap::Args;
 use serde::Serialize;
 
@@ -37,8 +36,14 @@ pub struct Written {
 pub async fn run(args: &ReportArgs, out: &mut Output<'_>) -> anyhow::Result<()> {
     let mut sources = vec![Source::open(&args.source).await?];
     for db in &args.merge {
-        sources.push(Source::local(db).await.map_err(|e| anyhow::anyhow!("--merge {}: {e}", db.display()))?);
+        sources.push(
+            Source::local(db)
+                .await
+                .map_err(|e| anyhow::anyhow!("--merge {}: {e}", db.display()))?,
+        );
     }
     let report = crate::report::write(&mut sources, &args.out).await?;
-    out.print(&Written { report }, |w, r| writeln!(w, "report: {}", r.report.display()))
+    out.print(&Written { report }, |w, r| {
+        writeln!(w, "report: {}", r.report.display())
+    })
 }

@@ -1,7 +1,6 @@
 //! `coordctl resubmit`: return jobs to pending — every failed job, the failed jobs whose
 //! latest attempt ended for one reason, given ids, or a whole phase.
 
-
 use clap::Args;
 use goodbody_common::attempt::Reason;
 use goodbody_common::job::Phase;
@@ -37,7 +36,12 @@ pub struct ResubmitArgs {
 }
 
 /// Exactly one of `--failed`, `--reason R`, `--job ID...`, `--phase P`.
-pub fn selector(failed: bool, reason: Option<Reason>, jobs: &[u64], phase: Option<Phase>) -> anyhow::Result<Selector> {
+pub fn selector(
+    failed: bool,
+    reason: Option<Reason>,
+    jobs: &[u64],
+    phase: Option<Phase>,
+) -> anyhow::Result<Selector> {
     match (failed, reason, jobs.is_empty(), phase) {
         (true, None, true, None) => Ok(Selector::Failed),
         (false, Some(r), true, None) => Ok(Selector::Reason(r)),
@@ -61,9 +65,23 @@ pub async fn run(args: &ResubmitArgs, out: &mut Output<'_>) -> anyhow::Result<()
     let sel = selector(args.failed, args.reason, &args.job, args.phase)?;
     let mut src = Source::open(&args.source).await?;
     let job_ids = src.resubmit(sel, args.dry_run).await?;
-    out.print(&Resubmitted { job_ids, dry_run: args.dry_run }, |w, r| {
-        let verb = if r.dry_run { "would resubmit" } else { "resubmitted" };
-        let ids = if r.job_ids.is_empty() { String::new() } else { format!(": {:?}", r.job_ids) };
-        writeln!(w, "{verb} {} jobs{ids}", r.job_ids.len())
-    })
+    out.print(
+        &Resubmitted {
+            job_ids,
+            dry_run: args.dry_run,
+        },
+        |w, r| {
+            let verb = if r.dry_run {
+                "would resubmit"
+            } else {
+                "resubmitted"
+            };
+            let ids = if r.job_ids.is_empty() {
+                String::new()
+            } else {
+                format!(": {:?}", r.job_ids)
+            };
+            writeln!(w, "{verb} {} jobs{ids}", r.job_ids.len())
+        },
+    )
 }

@@ -2,7 +2,6 @@
 //! inside this process, local workers talking to it over the same gRPC path, one
 //! SQLite file. Running it again resumes; finished jobs are never redone.
 
-
 use clap::Args;
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -73,22 +72,40 @@ pub struct RunSummary {
 
 /// Runs a campaign to the end (or until Ctrl-C).
 pub async fn run(args: &RunArgs, out: &mut Output<'_>) -> anyhow::Result<Exit> {
-    let text = std::fs::read_to_string(&args.campaign).with_context(|| format!("reading {}", args.campaign.display()))?;
+    let text = std::fs::read_to_string(&args.campaign)
+        .with_context(|| format!("reading {}", args.campaign.display()))?;
     let campaign = goodbody_common::campaign::parse(&text, &args.campaign.display().to_string())?;
-    let out_dir = args.out.clone().unwrap_or_else(|| PathBuf::from("out").join(&campaign.name));
+    let out_dir = args
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("out").join(&campaign.name));
     std::fs::create_dir_all(&out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
-    let db = args.db.clone().unwrap_or_else(|| out_dir.join("campaign.db"));
-    let store = Store::open(&db).await.map_err(|e| anyhow::anyhow!("--db {}: {e}", db.display()))?;
+    let db = args
+        .db
+        .clone()
+        .unwrap_or_else(|| out_dir.join("campaign.db"));
+    let store = Store::open(&db)
+        .await
+        .map_err(|e| anyhow::anyhow!("--db {}: {e}", db.display()))?;
     let clock: Arc<dyn Clock> = Arc::new(SystemClock);
     // Leases left by an earlier run of this command belong to workers that are gone.
-    let policy = LeasePolicy { restart_grace_ms: 0, ..LeasePolicy::default() };
+    let policy = LeasePolicy {
+        restart_grace_ms: 0,
+        ..LeasePolicy::default()
+    };
     let orphans = store.reap(i64::MAX).await?;
     let summary = store.submit(&campaign, &text, clock.now_ms()).await?;
     let total: u64 = summary.phases.iter().map(|p| p.total).sum();
     let added: u64 = summary.phases.iter().map(|p| p.added).sum();
-    out.note(format_args!("campaign '{}': {total} jobs ({added} new), database {}", summary.name, db.display()))?;
+    out.note(format_args!(
+        "campaign '{}': {total} jobs ({added} new), database {}",
+        summary.name,
+        db.display()
+    ))?;
     if orphans > 0 {
-        out.note(format_args!("recovered {orphans} jobs interrupted by an earlier run"))?;
+        out.note(format_args!(
+            "recovered {orphans} jobs interrupted by an earlier run"
+        ))?;
     }
 
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
@@ -96,9 +113,17 @@ pub async fn run(args: &RunArgs, out: &mut Output<'_>) -> anyhow::Result<Exit> {
     let (stop_server, server_stopped) = watch::channel(false);
     let server = {
         let (store, clock) = (store.clone(), clock.clone());
-        let config = ServerConfig { policy, ..ServerConfig::default() };
+        let config = ServerConfig {
+            policy,
+            ..ServerConfig::default()
+        };
         let mut rx = server_stopped.clone();
-        tokio::spawn(async move { server::run(listener, store, config, clock, async move { let _ = rx.wait_for(|s| *s).await; }).await })
+        tokio::spawn(async move {
+            server::run(listener, store, config, clock, async move {
+                let _ = rx.wait_for(|s| *s).await;
+            })
+            .await
+        })
     };
 
     let (interrupt, interrupted) = watch::channel(false);
@@ -108,10 +133,26 @@ pub async fn run(args: &RunArgs, out: &mut Output<'_>) -> anyhow::Result<Exit> {
         }
     });
     let dashboard = match args.http_listen {
-        Some(addr) => Some(serve_dashboard(addr, args.token_file.as_deref(), &store, clock.clone(), interrupted.clone()).await?),
+        Some(addr) => Some(
+            serve_dashboard(
+                addr,
+                args.token_file.as_deref(),
+                &store,
+                clock.clone(),
+                interrupted.clone(),
+            )
+            .await?,
+        ),
         None => None,
     };
-    let workers = args.workers.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)).max(1);
+    let workers = args
+        .workers
+        .unwrap_or_else(|| {
+            std::thread::available_parallelism()
+                .map(|n| n.get())
+                .unwrap_or(1)
+        })
+        .max(1);
     let mut handles = Vec::new();
     for _ in 0..workers {
         let mut config = goodbody_worker::WorkerConfig::new(url.clone());
@@ -127,7 +168,9 @@ pub async fn run(args: &RunArgs, out: &mut Output<'_>) -> anyhow::Result<Exit> {
         None
     } else {
         let mut src = Source::Local(store.clone());
-        Some(tokio::spawn(async move { super::status::watch(&mut src, GroupBy::Phase).await }))
+        Some(tokio::spawn(async move {
+            super::status::watch(&mut src, GroupBy::Phase).await
+        }))
     };
     for h in handles {
         match h.await {
@@ -161,7 +204,10 @@ pub async fn run(args: &RunArgs, out: &mut Output<'_>) -> anyhow::Result<Exit> {
             total
         ))?;
     } else {
-        out.note(format_args!("finished: {} done, {} failed, {:.0} CPU-seconds", summary.done, summary.failed, summary.cpu_seconds))?;
+        out.note(format_args!(
+            "finished: {} done, {} failed, {:.0} CPU-seconds",
+            summary.done, summary.failed, summary.cpu_seconds
+        ))?;
         let report = crate::report::write(&mut [Source::Local(store.clone())], &out_dir).await;
         summary.report = Some(report?);
     }
@@ -174,7 +220,11 @@ pub async fn run(args: &RunArgs, out: &mut Output<'_>) -> anyhow::Result<Exit> {
         let _ = served.await;
     }
     store.close().await;
-    let exit = if summary.interrupted { Exit::Interrupted } else { Exit::Success };
+    let exit = if summary.interrupted {
+        Exit::Interrupted
+    } else {
+        Exit::Success
+    };
     out.print(&summary, |w, s| match &s.report {
         Some(r) => writeln!(w, "report: {}", r.display()),
         None => Ok(()),
@@ -193,12 +243,16 @@ async fn serve_dashboard(
 ) -> anyhow::Result<(String, tokio::task::JoinHandle<()>)> {
     use goodbody_coordinator::dashboard::{self, Dashboard};
     let token = goodbody_proto::flags::read_token(token_file)?;
-    dashboard::may_serve(addr, token.as_deref()).map_err(|e| anyhow::anyhow!("--http-listen: {e}"))?;
+    dashboard::may_serve(addr, token.as_deref())
+        .map_err(|e| anyhow::anyhow!("--http-listen: {e}"))?;
     let reader = store.reader().await?;
-    let listener = tokio::net::TcpListener::bind(addr).await.map_err(|e| anyhow::anyhow!("--http-listen {addr}: {e}"))?;
+    let listener = tokio::net::TcpListener::bind(addr)
+        .await
+        .map_err(|e| anyhow::anyhow!("--http-listen {addr}: {e}"))?;
     let url = format!("http://{}", listener.local_addr()?);
     eprintln!("dashboard on {url}");
-    let d = Dashboard::new(reader, token, clock, 3 * LeasePolicy::default().ttl_ms).with_figures(Some(crate::report::live::LiveFigures::shared()));
+    let d = Dashboard::new(reader, token, clock, 3 * LeasePolicy::default().ttl_ms)
+        .with_figures(Some(crate::report::live::LiveFigures::shared()));
     let served = tokio::spawn(async move {
         // Ctrl-C during the run stops it; once the run's own Ctrl-C watch is gone (the
         // campaign over), only the abort after the second Ctrl-C does.

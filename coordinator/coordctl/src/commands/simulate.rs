@@ -46,19 +46,26 @@ pub struct SimulateReport {
 pub fn run(args: &SimulateArgs, out: &mut Output) -> Result<()> {
     let design = args.body.design()?;
     let policy = Policy::new(args.w1, args.w2);
-    policy.validate().map_err(|e| anyhow::anyhow!("invalid policy (--w1/--w2): {e}"))?;
+    policy
+        .validate()
+        .map_err(|e| anyhow::anyhow!("invalid policy (--w1/--w2): {e}"))?;
     let params = args.sim.params()?;
     let mut trace_file = match &args.trace {
         Some(path) => {
             let mut f = std::io::BufWriter::new(
-                std::fs::File::create(path).with_context(|| format!("creating --trace {}", path.display()))?,
+                std::fs::File::create(path)
+                    .with_context(|| format!("creating --trace {}", path.display()))?,
             );
             writeln!(f, "env,step,t,x,y,a,s1,s2")?;
             Some(f)
         }
         None => None,
     };
-    let mut report = SimulateReport { scores: [0.0; 4], success: [false; 4], steps_executed: [0; 4] };
+    let mut report = SimulateReport {
+        scores: [0.0; 4],
+        success: [false; 4],
+        steps_executed: [0; 4],
+    };
     for (k, start) in params.start_states().into_iter().enumerate() {
         let (o, points) = sim::trace(&design, &policy, start, &params, Stop::Exact);
         report.scores[k] = o.min_distance;
@@ -67,7 +74,16 @@ pub fn run(args: &SimulateArgs, out: &mut Output) -> Result<()> {
         if let Some(f) = trace_file.as_mut() {
             for (n, p) in points.iter().enumerate() {
                 let s = p.state;
-                writeln!(f, "{k},{n},{},{},{},{},{},{}", n as f64 * params.dt, s.x, s.y, s.a, p.sensors[0], p.sensors[1])?;
+                writeln!(
+                    f,
+                    "{k},{n},{},{},{},{},{},{}",
+                    n as f64 * params.dt,
+                    s.x,
+                    s.y,
+                    s.a,
+                    p.sensors[0],
+                    p.sensors[1]
+                )?;
             }
         }
     }
@@ -76,9 +92,13 @@ pub fn run(args: &SimulateArgs, out: &mut Output) -> Result<()> {
     }
     out.print(&report, |w, r| {
         for k in 0..4 {
-            writeln!(w, "environment {k}: min distance {:.6} {}", r.scores[k], if r.success[k] { "solved" } else { "not solved" })?;
+            writeln!(
+                w,
+                "environment {k}: min distance {:.6} {}",
+                r.scores[k],
+                if r.success[k] { "solved" } else { "not solved" }
+            )?;
         }
         Ok(())
     })
 }
-

@@ -27,19 +27,60 @@ pub struct StatusArgs {
 }
 
 fn print_status(out: &mut dyn Write, s: &StatusSummary) -> std::io::Result<()> {
-    writeln!(out, "{:<38} {:>9} {:>9} {:>9} {:>9}", "group", "pending", "leased", "done", "failed")?;
+    writeln!(
+        out,
+        "{:<38} {:>9} {:>9} {:>9} {:>9}",
+        "group", "pending", "leased", "done", "failed"
+    )?;
     for g in s.groups.iter().chain(std::iter::once(&s.jobs)) {
-        writeln!(out, "{:<38} {:>9} {:>9} {:>9} {:>9}", g.group, g.pending, g.leased, g.done, g.failed)?;
+        writeln!(
+            out,
+            "{:<38} {:>9} {:>9} {:>9} {:>9}",
+            g.group, g.pending, g.leased, g.done, g.failed
+        )?;
     }
     writeln!(out, "workers alive       {}", s.workers_alive)?;
-    writeln!(out, "throughput          {:.1} jobs/min", s.completions_per_minute)?;
-    writeln!(out, "CPU time            {:.1} s (lost to expired leases: {:.1} s)", s.cpu_seconds, s.wasted_cpu_seconds)?;
-    writeln!(out, "preemptions         {}   expired leases {}   error attempts {}", s.preemptions, s.expirations, s.attempts)?;
-    let ended: Vec<String> = s.reasons.iter().filter(|c| c.attempts > 0).map(|c| format!("{} {}", c.reason, c.attempts)).collect();
-    writeln!(out, "attempts ended      {}", if ended.is_empty() { "none without a result".to_string() } else { ended.join("   ") })?;
+    writeln!(
+        out,
+        "throughput          {:.1} jobs/min",
+        s.completions_per_minute
+    )?;
+    writeln!(
+        out,
+        "CPU time            {:.1} s (lost to expired leases: {:.1} s)",
+        s.cpu_seconds, s.wasted_cpu_seconds
+    )?;
+    writeln!(
+        out,
+        "preemptions         {}   expired leases {}   error attempts {}",
+        s.preemptions, s.expirations, s.attempts
+    )?;
+    let ended: Vec<String> = s
+        .reasons
+        .iter()
+        .filter(|c| c.attempts > 0)
+        .map(|c| format!("{} {}", c.reason, c.attempts))
+        .collect();
+    writeln!(
+        out,
+        "attempts ended      {}",
+        if ended.is_empty() {
+            "none without a result".to_string()
+        } else {
+            ended.join("   ")
+        }
+    )?;
     if !s.allocations.is_empty() {
-        let a: Vec<String> = s.allocations.iter().map(|c| format!("{} {}", c.state, c.count)).collect();
-        writeln!(out, "worker arrays       {} (coordctl alloc)", a.join("   "))?;
+        let a: Vec<String> = s
+            .allocations
+            .iter()
+            .map(|c| format!("{} {}", c.state, c.count))
+            .collect();
+        writeln!(
+            out,
+            "worker arrays       {} (coordctl alloc)",
+            a.join("   ")
+        )?;
     }
     match s.eta_seconds {
         Some(e) => writeln!(out, "ETA                 {:.0} s", e)?,
@@ -84,7 +125,10 @@ pub async fn watch(src: &mut Source, by: GroupBy) -> anyhow::Result<()> {
             bar.set_position(g.done + g.failed);
             bar.set_message(format!("{} running, {} failed", g.leased, g.failed));
         }
-        let eta = s.eta_seconds.map(|e| format!("{e:.0} s")).unwrap_or_else(|| "?".into());
+        let eta = s
+            .eta_seconds
+            .map(|e| format!("{e:.0} s"))
+            .unwrap_or_else(|| "?".into());
         summary.set_message(format!(
             "{} workers, {:.1} jobs/min, CPU {:.0} s, ETA {eta}",
             s.workers_alive, s.completions_per_minute, s.cpu_seconds
@@ -100,4 +144,3 @@ pub async fn watch(src: &mut Source, by: GroupBy) -> anyhow::Result<()> {
         tokio::time::sleep(Duration::from_secs(1)).await;
     }
 }
-

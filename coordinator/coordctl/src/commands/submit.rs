@@ -1,7 +1,6 @@
 //! `coordctl submit`: validate a campaign file here (so errors name the file, key and
 //! line even offline), then submit its jobs; submitting twice adds nothing.
 
-
 use anyhow::Context;
 use clap::Args;
 
@@ -21,7 +20,8 @@ pub struct SubmitArgs {
 
 /// Runs `coordctl submit`.
 pub async fn run(args: &SubmitArgs, out: &mut Output<'_>) -> anyhow::Result<()> {
-    let text = std::fs::read_to_string(&args.campaign).with_context(|| format!("reading {}", args.campaign.display()))?;
+    let text = std::fs::read_to_string(&args.campaign)
+        .with_context(|| format!("reading {}", args.campaign.display()))?;
     let name = args.campaign.display().to_string();
     goodbody_common::campaign::parse(&text, &name)?;
     let mut src = Source::open_or_create(&args.source).await?;
@@ -29,7 +29,13 @@ pub async fn run(args: &SubmitArgs, out: &mut Output<'_>) -> anyhow::Result<()> 
     out.print(&s, |w, s| {
         writeln!(w, "campaign '{}' (id {})", s.name, s.campaign_id)?;
         for p in &s.phases {
-            writeln!(w, "  {:<9} {:>8} jobs ({} new)", p.phase.name(), p.total, p.added)?;
+            writeln!(
+                w,
+                "  {:<9} {:>8} jobs ({} new)",
+                p.phase.name(),
+                p.total,
+                p.added
+            )?;
         }
         Ok(())
     })

@@ -1,12 +1,11 @@
 //! `coordctl train`: one training job (model.md §4) on this machine.
 
-
 use anyhow::Result;
 use clap::Args;
-use goodbody_common::optim::{Budget, Method};
-use goodbody_common::rng::Rng;
 use goodbody_common::job::scoring::{self, Scoring};
 use goodbody_common::job::training::{self, TrainingJob, TrainingSpec};
+use goodbody_common::optim::{Budget, Method};
+use goodbody_common::rng::Rng;
 
 use crate::args::{flag_error, BodyArgs, EngineArgs, SimArgs};
 use crate::output::Output;
@@ -58,10 +57,16 @@ pub fn run(args: &TrainArgs, out: &mut Output) -> Result<()> {
     let mut spec = TrainingSpec::new(design, method);
     spec.params = args.sim.params()?;
     spec.stop_at_success = !args.no_stop_at_success;
-    spec.budget = Budget::from_limits(args.max_steps, args.max_evals, Budget::default()).map_err(flag_error)?;
+    spec.budget = Budget::from_limits(args.max_steps, args.max_evals, Budget::default())
+        .map_err(flag_error)?;
     let key = training::identity(&design, method, args.seed);
-    let scoring = Scoring { engine: args.engine.engine, isa: args.engine.isa()?, batch: args.batch as usize };
-    let mut job = TrainingJob::scored(spec, Rng::for_job(args.campaign_seed, &key), scoring).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let scoring = Scoring {
+        engine: args.engine.engine,
+        isa: args.engine.isa()?,
+        batch: args.batch as usize,
+    };
+    let mut job = TrainingJob::scored(spec, Rng::for_job(args.campaign_seed, &key), scoring)
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
     let r = job.run_to_end();
     let (predicted, used) = job.lookahead_use();
     let mut v = serde_json::to_value(&r)?;
@@ -71,13 +76,27 @@ pub fn run(args: &TrainArgs, out: &mut Output) -> Result<()> {
     v["engine"] = args.engine.engine.name().into();
     v["scoring"] = serde_json::json!({ "isa": scoring.isa.name(), "batch": scoring.batch, "scored_ahead": predicted, "used_ahead": used });
     out.print(&v, |w, _| {
-        writeln!(w, "{method} seed {} on l1=({}, {}) l2=({}, {})", args.seed, design.l1.x, design.l1.y, design.l2.x, design.l2.y)?;
-        writeln!(w, "evaluations       {} ({} steps, stopped: {:?})", r.evaluations, r.steps, r.stop_reason)?;
+        writeln!(
+            w,
+            "{method} seed {} on l1=({}, {}) l2=({}, {})",
+            args.seed, design.l1.x, design.l1.y, design.l2.x, design.l2.y
+        )?;
+        writeln!(
+            w,
+            "evaluations       {} ({} steps, stopped: {:?})",
+            r.evaluations, r.steps, r.stop_reason
+        )?;
         match r.evals_to_success {
             Some(n) => writeln!(w, "evals to success  {n}")?,
-            None => writeln!(w, "evals to success  censored (no candidate solved all four)")?,
+            None => writeln!(
+                w,
+                "evals to success  censored (no candidate solved all four)"
+            )?,
         }
-        writeln!(w, "best loss         {:.6} at w1={:.6} w2={:.6}", r.best_loss, r.best_weights[0], r.best_weights[1])
+        writeln!(
+            w,
+            "best loss         {:.6} at w1={:.6} w2={:.6}",
+            r.best_loss, r.best_weights[0], r.best_weights[1]
+        )
     })
 }
-

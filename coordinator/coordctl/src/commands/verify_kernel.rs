@@ -112,10 +112,14 @@ pub fn run(args: &VerifyKernelArgs, out: &mut Output) -> Result<()> {
         bail!("--designs must be at least 1");
     }
     if !matches!(args.against, Engine::Reference | Engine::ReferenceLibm) {
-        bail!("--against must be reference or reference-libm, not {}", args.against.name());
+        bail!(
+            "--against must be reference or reference-libm, not {}",
+            args.against.name()
+        );
     }
     let params = args.sim.params()?;
-    let grid = Grid::new(Grid::paper().sensor_points, args.weights).map_err(|e| anyhow::anyhow!("--weights: {e}"))?;
+    let grid = Grid::new(Grid::paper().sensor_points, args.weights)
+        .map_err(|e| anyhow::anyhow!("--weights: {e}"))?;
     let baseline = grid.design_index(&Design::baseline());
     let mut designs = Vec::new();
     for d in sample(&grid, args.designs, args.seed) {
@@ -126,8 +130,16 @@ pub fn run(args: &VerifyKernelArgs, out: &mut Output) -> Result<()> {
         let t = Instant::now();
         let slow = sweep_design_with(args.against, &design, &grid, &params);
         let reference_seconds = t.elapsed().as_secs_f64();
-        let differing = fast.overlap.iter().zip(&slow.overlap).filter(|(a, b)| a != b).count();
-        let max_g_difference = (0..5).map(|k| fast.g[k].abs_diff(slow.g[k])).max().unwrap_or(0);
+        let differing = fast
+            .overlap
+            .iter()
+            .zip(&slow.overlap)
+            .filter(|(a, b)| a != b)
+            .count();
+        let max_g_difference = (0..5)
+            .map(|k| fast.g[k].abs_diff(slow.g[k]))
+            .max()
+            .unwrap_or(0);
         let c = DesignCheck {
             design: d,
             l1: design.l1,
@@ -143,10 +155,26 @@ pub fn run(args: &VerifyKernelArgs, out: &mut Output) -> Result<()> {
         designs.push(c);
     }
     let min_agreement = designs.iter().map(|c| c.agreement).fold(1.0, f64::min);
-    let max_g_difference = designs.iter().map(|c| c.max_g_difference).max().unwrap_or(0);
-    let baseline_exact = designs.iter().filter(|c| Some(c.design) == baseline).all(|c| c.g_fast == c.g_reference);
-    let passed = min_agreement >= MIN_AGREEMENT && max_g_difference <= MAX_G_DIFFERENCE && baseline_exact;
-    let v = Verification { isa: Isa::detect().name(), against: args.against.name(), designs, min_agreement, max_g_difference, baseline_exact, passed };
+    let max_g_difference = designs
+        .iter()
+        .map(|c| c.max_g_difference)
+        .max()
+        .unwrap_or(0);
+    let baseline_exact = designs
+        .iter()
+        .filter(|c| Some(c.design) == baseline)
+        .all(|c| c.g_fast == c.g_reference);
+    let passed =
+        min_agreement >= MIN_AGREEMENT && max_g_difference <= MAX_G_DIFFERENCE && baseline_exact;
+    let v = Verification {
+        isa: Isa::detect().name(),
+        against: args.against.name(),
+        designs,
+        min_agreement,
+        max_g_difference,
+        baseline_exact,
+        passed,
+    };
     out.print(&v, |out, v| {
         writeln!(out, "fast kernel ({}) against {}, {}x{} policies", v.isa, v.against, grid.weight_points, grid.weight_points)?;
         writeln!(out, "{:>6}  {:>16} {:>16}  {:>9} {:>5}  {:>32}  {:>32}  {:>4}  {:>7} {:>7}", "design", "l1", "l2", "agree", "diff", "g fast", "g reference", "|dg|", "fast s", "ref s")?;

@@ -18,14 +18,31 @@ pub struct WorkersArgs {
 }
 
 fn print_workers(out: &mut dyn Write, w: &Vec<WorkerRecord>) -> std::io::Result<()> {
-    writeln!(out, "{:>6} {:<20} {:>8} {:>7} {:>6} {:<6} {}", "id", "host", "pid", "threads", "leases", "alive", "slurm")?;
+    writeln!(
+        out,
+        "{:>6} {:<20} {:>8} {:>7} {:>6} {:<6} {}",
+        "id", "host", "pid", "threads", "leases", "alive", "slurm"
+    )?;
     for r in w {
         let s = &r.registration.slurm;
-        let slurm = if s.job_id.is_empty() { String::new() } else { format!("{}_{} (restart {})", s.array_job_id, s.array_task_id, s.restart_count) };
+        let slurm = if s.job_id.is_empty() {
+            String::new()
+        } else {
+            format!(
+                "{}_{} (restart {})",
+                s.array_job_id, s.array_task_id, s.restart_count
+            )
+        };
         writeln!(
             out,
             "{:>6} {:<20} {:>8} {:>7} {:>6} {:<6} {}",
-            r.worker_id, r.registration.host, r.registration.pid, r.registration.threads, r.leases, r.alive, slurm
+            r.worker_id,
+            r.registration.host,
+            r.registration.pid,
+            r.registration.threads,
+            r.leases,
+            r.alive,
+            slurm
         )?;
     }
     Ok(())

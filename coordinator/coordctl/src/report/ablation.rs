@@ -88,7 +88,10 @@ pub fn by_setting(sweeps: Vec<SweepOutput>) -> Vec<(SimParams, Vec<SweepOutput>)
     }
     groups.sort_by(|(a, _), (b, _)| {
         let r = SimParams::reference();
-        (*b == r).cmp(&(*a == r)).then(a.dt.total_cmp(&b.dt)).then(a.steps.cmp(&b.steps))
+        (*b == r)
+            .cmp(&(*a == r))
+            .then(a.dt.total_cmp(&b.dt))
+            .then(a.steps.cmp(&b.steps))
     });
     groups
 }
@@ -98,8 +101,15 @@ pub fn ablation(groups: &[(SimParams, Vec<SweepOutput>)]) -> Option<AblationRepo
     if groups.len() < 2 {
         return None;
     }
-    let maps: Vec<BTreeMap<[u64; 4], &SweepOutput>> = groups.iter().map(|(_, v)| v.iter().map(|s| (key(s.l1, s.l2), s)).collect()).collect();
-    let shared: Vec<&SweepOutput> = groups[0].1.iter().filter(|s| maps.iter().all(|m| m.contains_key(&key(s.l1, s.l2)))).collect();
+    let maps: Vec<BTreeMap<[u64; 4], &SweepOutput>> = groups
+        .iter()
+        .map(|(_, v)| v.iter().map(|s| (key(s.l1, s.l2), s)).collect())
+        .collect();
+    let shared: Vec<&SweepOutput> = groups[0]
+        .1
+        .iter()
+        .filter(|s| maps.iter().all(|m| m.contains_key(&key(s.l1, s.l2))))
+        .collect();
     let mut rows: Vec<AblationRow> = shared
         .iter()
         .map(|s| {
@@ -114,12 +124,17 @@ pub fn ablation(groups: &[(SimParams, Vec<SweepOutput>)]) -> Option<AblationRepo
         })
         .collect();
     rows.sort_by_key(|r| r.design);
-    let column = |i: usize, f: fn(&AblationRow) -> &Vec<f64>| -> Vec<f64> { rows.iter().map(|r| f(r)[i]).collect() };
+    let column = |i: usize, f: fn(&AblationRow) -> &Vec<f64>| -> Vec<f64> {
+        rows.iter().map(|r| f(r)[i]).collect()
+    };
     let settings = groups
         .iter()
         .enumerate()
         .map(|(i, (p, v))| {
-            let baseline = v.iter().find(|s| s.l1 == Vec2::new(0.5, 0.5) && s.l2 == Vec2::new(0.5, -0.5)).map(summary);
+            let baseline = v
+                .iter()
+                .find(|s| s.l1 == Vec2::new(0.5, 0.5) && s.l2 == Vec2::new(0.5, -0.5))
+                .map(summary);
             let best_ml = best_by(v, |s| s.m_l).expect("a group has results");
             let best_mci = best_by(v, |s| s.m_ci).expect("a group has results");
             let x: Vec<f64> = v.iter().map(|s| s.m_l).collect();
@@ -131,7 +146,10 @@ pub fn ablation(groups: &[(SimParams, Vec<SweepOutput>)]) -> Option<AblationRepo
                 horizon: p.dt * f64::from(p.steps),
                 designs: v.len(),
                 euler_steps: v.iter().map(|s| s.steps_executed).sum(),
-                baseline_is_paper: baseline.as_ref().filter(|_| paper_grid).map(|b| b.g == PAPER_BASELINE_G),
+                baseline_is_paper: baseline
+                    .as_ref()
+                    .filter(|_| paper_grid)
+                    .map(|b| b.g == PAPER_BASELINE_G),
                 baseline,
                 same_best: best_ml.m_l == best_mci.m_l && best_ml.m_ci == best_mci.m_ci,
                 best_ml: summary(best_ml),
@@ -139,7 +157,12 @@ pub fn ablation(groups: &[(SimParams, Vec<SweepOutput>)]) -> Option<AblationRepo
                 corr_ml_mci: stats::pearson(&x, &y),
                 ml_vs_first: stats::pearson(&column(0, |r| &r.m_l), &column(i, |r| &r.m_l)),
                 mci_vs_first: stats::pearson(&column(0, |r| &r.m_ci), &column(i, |r| &r.m_ci)),
-                verdict: verdict(best_ml.m_l, best_mci.m_ci, best_ml.m_l == best_mci.m_l && best_ml.m_ci == best_mci.m_ci, paper_grid),
+                verdict: verdict(
+                    best_ml.m_l,
+                    best_mci.m_ci,
+                    best_ml.m_l == best_mci.m_l && best_ml.m_ci == best_mci.m_ci,
+                    paper_grid,
+                ),
             }
         })
         .collect();
@@ -206,10 +229,24 @@ mod tests {
         assert_eq!(a.settings[1].baseline_is_paper, Some(false));
         assert_eq!(a.settings[1].designs, 3);
         assert_eq!(a.settings[1].euler_steps, 3000);
-        assert!(a.settings[0].verdict.starts_with("open"), "{}", a.settings[0].verdict);
-        assert!(a.settings[1].verdict.starts_with("ruled out"), "{}", a.settings[1].verdict);
-        assert_eq!(a.settings[1].best_ml.design, 79, "the lowest index on a tie");
-        assert_eq!((a.settings[1].horizon, a.settings[0].horizon), (10_000.0, 500.0));
+        assert!(
+            a.settings[0].verdict.starts_with("open"),
+            "{}",
+            a.settings[0].verdict
+        );
+        assert!(
+            a.settings[1].verdict.starts_with("ruled out"),
+            "{}",
+            a.settings[1].verdict
+        );
+        assert_eq!(
+            a.settings[1].best_ml.design, 79,
+            "the lowest index on a tie"
+        );
+        assert_eq!(
+            (a.settings[1].horizon, a.settings[0].horizon),
+            (10_000.0, 500.0)
+        );
         assert!(ablation(&groups[..1]).is_none());
     }
 }

@@ -6,11 +6,10 @@
 use std::collections::BTreeMap;
 
 use goodbody_common::job::{CooptOutput, SweepOutput};
-use goodbody_common::stats::{self, Correlation, MannWhitney, MeanCi};
 use goodbody_common::sim::Vec2;
+use goodbody_common::stats::{self, Correlation, MannWhitney, MeanCi};
 use goodbody_common::sweep;
 use serde::Serialize;
-
 
 /// One design of the sweep, as the report shows it.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -142,7 +141,12 @@ pub struct Completeness {
 }
 
 pub(crate) fn key(l1: Vec2, l2: Vec2) -> [u64; 4] {
-    [l1.x.to_bits(), l1.y.to_bits(), l2.x.to_bits(), l2.y.to_bits()]
+    [
+        l1.x.to_bits(),
+        l1.y.to_bits(),
+        l2.x.to_bits(),
+        l2.y.to_bits(),
+    ]
 }
 
 pub(super) fn summary(s: &SweepOutput) -> DesignSummary {
@@ -154,13 +158,17 @@ pub(super) fn summary(s: &SweepOutput) -> DesignSummary {
         m_l: s.m_l,
         m_ci: s.m_ci,
         weight_points: s.weight_points,
-        overlap: sweep::unpack_overlap(&s.overlap_packed, s.weight_points * s.weight_points).unwrap_or_default(),
+        overlap: sweep::unpack_overlap(&s.overlap_packed, s.weight_points * s.weight_points)
+            .unwrap_or_default(),
         params: s.params,
     }
 }
 
 /// The design with the highest `f` (the lowest index on ties); `None` without designs.
-pub(super) fn best_by<'a>(sweeps: impl IntoIterator<Item = &'a SweepOutput>, f: impl Fn(&SweepOutput) -> f64) -> Option<&'a SweepOutput> {
+pub(super) fn best_by<'a>(
+    sweeps: impl IntoIterator<Item = &'a SweepOutput>,
+    f: impl Fn(&SweepOutput) -> f64,
+) -> Option<&'a SweepOutput> {
     let mut best: Option<&SweepOutput> = None;
     for s in sweeps {
         if best.is_none_or(|b| f(s) > f(b) || (f(s) == f(b) && s.design < b.design)) {
@@ -173,14 +181,21 @@ pub(super) fn best_by<'a>(sweeps: impl IntoIterator<Item = &'a SweepOutput>, f: 
 /// One method's training section from its runs — each `(design, evaluations to success
 /// or at the budget, censored)` — and the sweep's `(M_L, M_CI)` by design: the per-design
 /// mean over seeds correlated with each metric over the designs that have both.
-pub(crate) fn method_report<K: Ord + Clone>(runs: &[(K, f64, bool)], metrics: &BTreeMap<K, (f64, f64)>) -> MethodReport {
+pub(crate) fn method_report<K: Ord + Clone>(
+    runs: &[(K, f64, bool)],
+    metrics: &BTreeMap<K, (f64, f64)>,
+) -> MethodReport {
     let mut per_design: BTreeMap<K, Vec<f64>> = BTreeMap::new();
     for (k, evals, _) in runs {
         per_design.entry(k.clone()).or_default().push(*evals);
     }
     let points: Vec<(f64, f64, f64)> = per_design
         .iter()
-        .filter_map(|(k, v)| metrics.get(k).map(|(ml, mci)| (*ml, *mci, v.iter().sum::<f64>() / v.len() as f64)))
+        .filter_map(|(k, v)| {
+            metrics
+                .get(k)
+                .map(|(ml, mci)| (*ml, *mci, v.iter().sum::<f64>() / v.len() as f64))
+        })
         .collect();
     let ml: Vec<f64> = points.iter().map(|p| p.0).collect();
     let mci: Vec<f64> = points.iter().map(|p| p.1).collect();
@@ -202,16 +217,31 @@ pub fn evals_or_budget(evals_to_success: Option<u64>, evaluations: u64) -> f64 {
 }
 
 fn step_value(points: &[(u64, f64)], e: u64) -> Option<f64> {
-    points.iter().take_while(|(x, _)| *x <= e).last().map(|(_, v)| *v)
+    points
+        .iter()
+        .take_while(|(x, _)| *x <= e)
+        .last()
+        .map(|(_, v)| *v)
 }
 
 fn curve(runs: &[Vec<(u64, f64)>], step: u64) -> Curve {
-    let start = runs.iter().filter_map(|r| r.first().map(|p| p.0)).max().unwrap_or(0);
-    let end = runs.iter().filter_map(|r| r.last().map(|p| p.0)).max().unwrap_or(0);
+    let start = runs
+        .iter()
+        .filter_map(|r| r.first().map(|p| p.0))
+        .max()
+        .unwrap_or(0);
+    let end = runs
+        .iter()
+        .filter_map(|r| r.last().map(|p| p.0))
+        .max()
+        .unwrap_or(0);
     let mut evaluations = Vec::new();
     let mut values = Vec::new();
     if runs.is_empty() || start > end {
-        return Curve { evaluations, values };
+        return Curve {
+            evaluations,
+            values,
+        };
     }
     let mut e = start;
     loop {
@@ -225,7 +255,10 @@ fn curve(runs: &[Vec<(u64, f64)>], step: u64) -> Curve {
         }
         e = (e + step).min(end);
     }
-    Curve { evaluations, values }
+    Curve {
+        evaluations,
+        values,
+    }
 }
 
 pub(crate) fn coopt_report(runs: &[CooptOutput]) -> CooptReport {
@@ -233,18 +266,37 @@ pub(crate) fn coopt_report(runs: &[CooptOutput]) -> CooptReport {
     let mut dtw_trend = BTreeMap::new();
     let mut samples: BTreeMap<String, Vec<f64>> = BTreeMap::new();
     for variant in goodbody_common::job::coopt::Variant::ALL.map(|v| v.name()) {
-        let mine: Vec<&CooptOutput> = runs.iter().filter(|c| c.variant.name() == variant).collect();
+        let mine: Vec<&CooptOutput> = runs
+            .iter()
+            .filter(|c| c.variant.name() == variant)
+            .collect();
         if mine.is_empty() {
             continue;
         }
-        let evals: Vec<f64> = mine.iter().map(|c| evals_or_budget(c.result.evals_to_success, c.result.evaluations)).collect();
-        let solved: Vec<Vec<(u64, f64)>> =
-            mine.iter().map(|c| c.result.trace.iter().map(|t| (t.evaluation, t.solved as f64)).collect()).collect();
+        let evals: Vec<f64> = mine
+            .iter()
+            .map(|c| evals_or_budget(c.result.evals_to_success, c.result.evaluations))
+            .collect();
+        let solved: Vec<Vec<(u64, f64)>> = mine
+            .iter()
+            .map(|c| {
+                c.result
+                    .trace
+                    .iter()
+                    .map(|t| (t.evaluation, t.solved as f64))
+                    .collect()
+            })
+            .collect();
         // Each run's DTW score holds from one best candidate to the next, up to its last evaluation.
         let dtw: Vec<Vec<(u64, f64)>> = mine
             .iter()
             .map(|c| {
-                let mut v: Vec<(u64, f64)> = c.result.dtw.iter().map(|d| (d.evaluation, d.score)).collect();
+                let mut v: Vec<(u64, f64)> = c
+                    .result
+                    .dtw
+                    .iter()
+                    .map(|d| (d.evaluation, d.score))
+                    .collect();
                 if let Some(&(e, score)) = v.last() {
                     if e < c.result.evaluations {
                         v.push((c.result.evaluations, score));
@@ -258,7 +310,14 @@ pub(crate) fn coopt_report(runs: &[CooptOutput]) -> CooptReport {
         if let (Some(first), Some(last)) = (dtw_curve.values.first(), dtw_curve.values.last()) {
             let x: Vec<f64> = dtw_curve.evaluations.iter().map(|&e| e as f64).collect();
             let y: Vec<f64> = dtw_curve.values.iter().map(|m| m.mean).collect();
-            dtw_trend.insert(variant.to_string(), DtwTrend { first: first.mean, last: last.mean, r_vs_evaluations: stats::pearson(&x, &y) });
+            dtw_trend.insert(
+                variant.to_string(),
+                DtwTrend {
+                    first: first.mean,
+                    last: last.mean,
+                    r_vs_evaluations: stats::pearson(&x, &y),
+                },
+            );
         }
         variants.insert(
             variant.to_string(),
@@ -279,9 +338,19 @@ pub(crate) fn coopt_report(runs: &[CooptOutput]) -> CooptReport {
     let mannwhitney = test("coopt", "baseline");
     let homeostasis_tests = ["coopt", "baseline"]
         .iter()
-        .filter_map(|other| Some((format!("coopt_homeostasis vs {other}"), test("coopt_homeostasis", other)?)))
+        .filter_map(|other| {
+            Some((
+                format!("coopt_homeostasis vs {other}"),
+                test("coopt_homeostasis", other)?,
+            ))
+        })
         .collect();
-    CooptReport { variants, mannwhitney, homeostasis_tests, dtw_trend }
+    CooptReport {
+        variants,
+        mannwhitney,
+        homeostasis_tests,
+        dtw_trend,
+    }
 }
 
 /// `p = 1.924e-5` as text; a p-value too small for a double (it underflows to 0) reads

@@ -5,13 +5,19 @@
 
 use std::collections::BTreeMap;
 
-use goodbody_common::job::{CooptOutput, GeneralCooptOutput, GeneralSweepOutput, GeneralTrainingOutput, JobOutput, SweepOutput, TrainingOutput};
+use goodbody_common::job::{
+    CooptOutput, GeneralCooptOutput, GeneralSweepOutput, GeneralTrainingOutput, JobOutput,
+    SweepOutput, TrainingOutput,
+};
 use goodbody_common::sim::Vec2;
 use goodbody_common::stats;
 use serde::Serialize;
 
-use super::analysis::{best_by, coopt_report, evals_or_budget, key, method_report, summary, Completeness, CooptReport, MethodReport, SweepReport};
 use super::ablation::{self, AblationReport};
+use super::analysis::{
+    best_by, coopt_report, evals_or_budget, key, method_report, summary, Completeness, CooptReport,
+    MethodReport, SweepReport,
+};
 use super::general::{self, GeneralCooptReport, GeneralSweepReport, GeneralTrainingReport};
 use super::reproduction::{self, Reproduction};
 use crate::tables::output_of;
@@ -58,7 +64,10 @@ pub fn analyze(records: &[ResultRecord], status: &StatusSummary) -> anyhow::Resu
     let mut general_coopts: Vec<GeneralCooptOutput> = Vec::new();
     let mut campaigns: BTreeMap<String, Vec<String>> = BTreeMap::new();
     for r in records {
-        let campaign = r.job_key.split_once(':').map_or(r.job_key.as_str(), |(c, _)| c);
+        let campaign = r
+            .job_key
+            .split_once(':')
+            .map_or(r.job_key.as_str(), |(c, _)| c);
         let names = campaigns.entry(r.phase.name().to_string()).or_default();
         if !names.iter().any(|n| n == campaign) {
             names.push(campaign.to_string());
@@ -86,12 +95,20 @@ pub fn analyze(records: &[ResultRecord], status: &StatusSummary) -> anyhow::Resu
         g.dedup_by_key(|s| (s.sensor_points, s.weight_points, s.design));
     }
     let ablation = ablation::ablation(&groups);
-    let sweeps: Vec<SweepOutput> = if groups.is_empty() { Vec::new() } else { groups.swap_remove(0).1 };
+    let sweeps: Vec<SweepOutput> = if groups.is_empty() {
+        Vec::new()
+    } else {
+        groups.swap_remove(0).1
+    };
     let mut missing = Vec::new();
     for g in &status.groups {
         let open = g.pending + g.leased;
         if open > 0 {
-            missing.push(format!("{}: {open} of {} jobs not finished", g.group, open + g.done + g.failed));
+            missing.push(format!(
+                "{}: {open} of {} jobs not finished",
+                g.group,
+                open + g.done + g.failed
+            ));
         }
         if g.failed > 0 {
             missing.push(format!("{}: {} jobs failed", g.group, g.failed));
@@ -107,7 +124,10 @@ pub fn analyze(records: &[ResultRecord], status: &StatusSummary) -> anyhow::Resu
     } else {
         let x: Vec<f64> = sweeps.iter().map(|s| s.m_l).collect();
         let y: Vec<f64> = sweeps.iter().map(|s| s.m_ci).collect();
-        let baseline = sweeps.iter().find(|s| s.l1 == Vec2::new(0.5, 0.5) && s.l2 == Vec2::new(0.5, -0.5)).map(summary);
+        let baseline = sweeps
+            .iter()
+            .find(|s| s.l1 == Vec2::new(0.5, 0.5) && s.l2 == Vec2::new(0.5, -0.5))
+            .map(summary);
         if baseline.is_none() {
             missing.push("the baseline body (0.5,0.5)/(0.5,-0.5) was not swept".into());
         }
@@ -121,7 +141,10 @@ pub fn analyze(records: &[ResultRecord], status: &StatusSummary) -> anyhow::Resu
             points: x.into_iter().zip(y).collect(),
         })
     };
-    let metrics: BTreeMap<[u64; 4], (f64, f64)> = sweeps.iter().map(|s| (key(s.l1, s.l2), (s.m_l, s.m_ci))).collect();
+    let metrics: BTreeMap<[u64; 4], (f64, f64)> = sweeps
+        .iter()
+        .map(|s| (key(s.l1, s.l2), (s.m_l, s.m_ci)))
+        .collect();
     let mut training = BTreeMap::new();
     let mut methods: Vec<_> = trainings.iter().map(|t| t.method).collect();
     methods.sort();
@@ -130,7 +153,13 @@ pub fn analyze(records: &[ResultRecord], status: &StatusSummary) -> anyhow::Resu
         let runs: Vec<([u64; 4], f64, bool)> = trainings
             .iter()
             .filter(|t| t.method == method)
-            .map(|t| (key(t.l1, t.l2), evals_or_budget(t.result.evals_to_success, t.result.evaluations), t.result.censored))
+            .map(|t| {
+                (
+                    key(t.l1, t.l2),
+                    evals_or_budget(t.result.evals_to_success, t.result.evaluations),
+                    t.result.censored,
+                )
+            })
             .collect();
         training.insert(method.name().to_string(), method_report(&runs, &metrics));
     }
@@ -154,7 +183,10 @@ pub fn analyze(records: &[ResultRecord], status: &StatusSummary) -> anyhow::Resu
         campaigns: &campaigns,
     });
     Ok(Report {
-        completeness: Completeness { phases: status.groups.clone(), missing },
+        completeness: Completeness {
+            phases: status.groups.clone(),
+            missing,
+        },
         run: status.clone(),
         sweep,
         training,

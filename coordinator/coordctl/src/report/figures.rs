@@ -14,16 +14,33 @@ use super::document::Report;
 const SIZE: (u32, u32) = (1500, 520);
 
 /// Colours of 0..4 environments solved: red to blue.
-pub const SOLVED_COLOURS: [RGBColor; 5] =
-    [RGBColor(215, 48, 39), RGBColor(252, 141, 89), RGBColor(254, 224, 144), RGBColor(145, 191, 219), RGBColor(69, 117, 180)];
-const ENV_COLOURS: [RGBColor; 4] = [RGBColor(228, 26, 28), RGBColor(55, 126, 184), RGBColor(77, 175, 74), RGBColor(152, 78, 163)];
-const VARIANT_COLOURS: [(&str, RGBColor); 3] =
-    [("coopt", RGBColor(31, 119, 180)), ("baseline", RGBColor(255, 127, 14)), ("coopt_homeostasis", RGBColor(44, 160, 44))];
+pub const SOLVED_COLOURS: [RGBColor; 5] = [
+    RGBColor(215, 48, 39),
+    RGBColor(252, 141, 89),
+    RGBColor(254, 224, 144),
+    RGBColor(145, 191, 219),
+    RGBColor(69, 117, 180),
+];
+const ENV_COLOURS: [RGBColor; 4] = [
+    RGBColor(228, 26, 28),
+    RGBColor(55, 126, 184),
+    RGBColor(77, 175, 74),
+    RGBColor(152, 78, 163),
+];
+const VARIANT_COLOURS: [(&str, RGBColor); 3] = [
+    ("coopt", RGBColor(31, 119, 180)),
+    ("baseline", RGBColor(255, 127, 14)),
+    ("coopt_homeostasis", RGBColor(44, 160, 44)),
+];
 
 fn fonts() {
     static ONCE: std::sync::Once = std::sync::Once::new();
     ONCE.call_once(|| {
-        let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, epaint_default_fonts::UBUNTU_LIGHT);
+        let _ = plotters::style::register_font(
+            "sans-serif",
+            FontStyle::Normal,
+            epaint_default_fonts::UBUNTU_LIGHT,
+        );
     });
 }
 
@@ -55,7 +72,10 @@ macro_rules! render {
 }
 
 fn pick_policy(d: &DesignSummary) -> (Policy, u8) {
-    let grid = Grid { sensor_points: 1, weight_points: d.weight_points };
+    let grid = Grid {
+        sensor_points: 1,
+        weight_points: d.weight_points,
+    };
     let (mut best, mut at) = (0u8, (0, 0));
     for i in 0..d.weight_points {
         for j in 0..d.weight_points {
@@ -69,9 +89,16 @@ fn pick_policy(d: &DesignSummary) -> (Policy, u8) {
     (grid.policy(at.0, at.1), best)
 }
 
-fn design_panels<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, label: &str, d: &DesignSummary) -> anyhow::Result<()> {
+fn design_panels<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    label: &str,
+    d: &DesignSummary,
+) -> anyhow::Result<()> {
     let panels = root.split_evenly((1, 3));
-    let title = format!("{label}: design {} (M_L = {:.4}, M_CI = {:.4})", d.design, d.m_l, d.m_ci);
+    let title = format!(
+        "{label}: design {} (M_L = {:.4}, M_CI = {:.4})",
+        d.design, d.m_l, d.m_ci
+    );
     // Body with its sensor vectors.
     {
         let mut c = e(ChartBuilder::on(&panels[0])
@@ -80,28 +107,60 @@ fn design_panels<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, label: &str,
             .x_label_area_size(40)
             .y_label_area_size(50)
             .build_cartesian_2d(-0.7f64..0.7f64, -0.7f64..0.7f64))?;
-        e(c.configure_mesh().light_line_style(RGBColor(238, 238, 238)).x_desc("body x (m, forward)").y_desc("body y (m)").draw())?;
-        e(c.draw_series(std::iter::once(Rectangle::new([(-0.5, -0.5), (0.5, 0.5)], BLACK.stroke_width(2)))))?;
-        e(c.draw_series(std::iter::once(PathElement::new(vec![(0.0, 0.0), (0.6, 0.0)], BLACK.stroke_width(1)))))?;
-        for (k, (l, colour)) in [(d.l1, ENV_COLOURS[0]), (d.l2, ENV_COLOURS[1])].into_iter().enumerate() {
-            e(c.draw_series(std::iter::once(PathElement::new(vec![(0.0, 0.0), (l.x, l.y)], colour.stroke_width(3)))))?
-                .label(format!("sensor {} at ({}, {})", k + 1, l.x, l.y))
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(3)));
+        e(c.configure_mesh()
+            .light_line_style(RGBColor(238, 238, 238))
+            .x_desc("body x (m, forward)")
+            .y_desc("body y (m)")
+            .draw())?;
+        e(c.draw_series(std::iter::once(Rectangle::new(
+            [(-0.5, -0.5), (0.5, 0.5)],
+            BLACK.stroke_width(2),
+        ))))?;
+        e(c.draw_series(std::iter::once(PathElement::new(
+            vec![(0.0, 0.0), (0.6, 0.0)],
+            BLACK.stroke_width(1),
+        ))))?;
+        for (k, (l, colour)) in [(d.l1, ENV_COLOURS[0]), (d.l2, ENV_COLOURS[1])]
+            .into_iter()
+            .enumerate()
+        {
+            e(c.draw_series(std::iter::once(PathElement::new(
+                vec![(0.0, 0.0), (l.x, l.y)],
+                colour.stroke_width(3),
+            ))))?
+            .label(format!("sensor {} at ({}, {})", k + 1, l.x, l.y))
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(3))
+            });
             e(c.draw_series(std::iter::once(Circle::new((l.x, l.y), 6, colour.filled()))))?;
         }
-        e(c.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).position(SeriesLabelPosition::LowerLeft).draw())?;
+        e(c.configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .position(SeriesLabelPosition::LowerLeft)
+            .draw())?;
     }
     // Four trajectories of the best policy on the grid.
     {
         let (policy, solved) = pick_policy(d);
         let design = Design::new(d.l1, d.l2);
         let mut c = e(ChartBuilder::on(&panels[1])
-            .caption(format!("w1 = {:.3}, w2 = {:.3}: solves {solved} of 4", policy.w1, policy.w2), ("sans-serif", 18))
+            .caption(
+                format!(
+                    "w1 = {:.3}, w2 = {:.3}: solves {solved} of 4",
+                    policy.w1, policy.w2
+                ),
+                ("sans-serif", 18),
+            )
             .margin(12)
             .x_label_area_size(40)
             .y_label_area_size(50)
             .build_cartesian_2d(-5.0f64..5.0f64, -5.0f64..5.0f64))?;
-        e(c.configure_mesh().light_line_style(RGBColor(238, 238, 238)).x_desc("x (m)").y_desc("y (m)").draw())?;
+        e(c.configure_mesh()
+            .light_line_style(RGBColor(238, 238, 238))
+            .x_desc("x (m)")
+            .y_desc("y (m)")
+            .draw())?;
         for (k, start) in d.params.start_states().into_iter().enumerate() {
             let (_, pts) = sim::trace(&design, &policy, start, &d.params, Stop::Exact);
             let line: Vec<(f64, f64)> = pts
@@ -113,16 +172,31 @@ fn design_panels<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, label: &str,
             let colour = ENV_COLOURS[k];
             e(c.draw_series(LineSeries::new(line, colour.stroke_width(2))))?
                 .label(format!("environment {}", k + 1))
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2)));
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2))
+                });
         }
         e(c.draw_series(std::iter::once(Circle::new((0.0, 0.0), 5, YELLOW.filled()))))?;
-        e(c.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw())?;
+        e(c.configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw())?;
     }
-    overlap_panel(&panels[2], "environments solved per policy (red 0 .. blue 4)", d.weight_points, &d.overlap)?;
+    overlap_panel(
+        &panels[2],
+        "environments solved per policy (red 0 .. blue 4)",
+        d.weight_points,
+        &d.overlap,
+    )?;
     Ok(())
 }
 
-fn overlap_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, title: &str, weight_points: usize, overlap: &[u8]) -> anyhow::Result<()> {
+fn overlap_panel<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    title: &str,
+    weight_points: usize,
+    overlap: &[u8],
+) -> anyhow::Result<()> {
     let n = weight_points as f64;
     let mut c = e(ChartBuilder::on(area)
         .caption(title, ("sans-serif", 18))
@@ -130,21 +204,36 @@ fn overlap_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, title: &str,
         .x_label_area_size(40)
         .y_label_area_size(50)
         .build_cartesian_2d(-1.0f64..1.0f64, -1.0f64..1.0f64))?;
-    e(c.configure_mesh().disable_mesh().x_desc("w2").y_desc("w1").draw())?;
-    let grid = Grid { sensor_points: 1, weight_points };
+    e(c.configure_mesh()
+        .disable_mesh()
+        .x_desc("w2")
+        .y_desc("w1")
+        .draw())?;
+    let grid = Grid {
+        sensor_points: 1,
+        weight_points,
+    };
     let half = 1.0 / (n - 1.0).max(1.0);
     e(c.draw_series((0..weight_points).flat_map(|i| {
         (0..weight_points).map(move |j| {
             let (w1, w2) = (grid.weight_value(i), grid.weight_value(j));
             let o = overlap.get(i * weight_points + j).copied().unwrap_or(0) as usize;
-            Rectangle::new([(w2 - half, w1 - half), (w2 + half, w1 + half)], SOLVED_COLOURS[o.min(4)].filled())
+            Rectangle::new(
+                [(w2 - half, w1 - half), (w2 + half, w1 + half)],
+                SOLVED_COLOURS[o.min(4)].filled(),
+            )
         })
     })))?;
     Ok(())
 }
 
 /// Draws one overlap matrix alone, as PNG or SVG by the file's extension.
-pub fn overlap_figure(path: &Path, title: &str, weight_points: usize, overlap: &[u8]) -> anyhow::Result<()> {
+pub fn overlap_figure(
+    path: &Path,
+    title: &str,
+    weight_points: usize,
+    overlap: &[u8],
+) -> anyhow::Result<()> {
     fonts();
     let size = (700, 650);
     match path.extension().and_then(|e| e.to_str()) {
@@ -171,7 +260,12 @@ pub(crate) fn scatter<DB: DrawingBackend>(
     ydesc: &str,
     pts: &[(f64, f64)],
 ) -> anyhow::Result<()> {
-    let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+    let (mut x0, mut x1, mut y0, mut y1) = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
     for &(x, y) in pts {
         x0 = x0.min(x);
         x1 = x1.max(x);
@@ -181,7 +275,13 @@ pub(crate) fn scatter<DB: DrawingBackend>(
     if !x0.is_finite() {
         (x0, x1, y0, y1) = (0.0, 1.0, 0.0, 1.0);
     }
-    let pad = |a: f64, b: f64| if b > a { (b - a) * 0.05 } else { 0.5f64.max(a.abs() * 0.1) };
+    let pad = |a: f64, b: f64| {
+        if b > a {
+            (b - a) * 0.05
+        } else {
+            0.5f64.max(a.abs() * 0.1)
+        }
+    };
     let (px, py) = (pad(x0, x1), pad(y0, y1));
     let mut c = e(ChartBuilder::on(area)
         .caption(title, ("sans-serif", 18))
@@ -189,8 +289,15 @@ pub(crate) fn scatter<DB: DrawingBackend>(
         .x_label_area_size(45)
         .y_label_area_size(60)
         .build_cartesian_2d((x0 - px)..(x1 + px), (y0 - py)..(y1 + py)))?;
-    e(c.configure_mesh().light_line_style(RGBColor(238, 238, 238)).x_desc(xdesc).y_desc(ydesc).draw())?;
-    e(c.draw_series(pts.iter().map(|&(x, y)| Circle::new((x, y), 3, RGBColor(31, 119, 180).mix(0.6).filled()))))?;
+    e(c.configure_mesh()
+        .light_line_style(RGBColor(238, 238, 238))
+        .x_desc(xdesc)
+        .y_desc(ydesc)
+        .draw())?;
+    e(c.draw_series(
+        pts.iter()
+            .map(|&(x, y)| Circle::new((x, y), 3, RGBColor(31, 119, 180).mix(0.6).filled())),
+    ))?;
     Ok(())
 }
 
@@ -215,7 +322,12 @@ pub(crate) fn band<DB: DrawingBackend>(
     limits: (f64, f64),
 ) -> anyhow::Result<()> {
     let clip = |v: f64| v.clamp(limits.0, limits.1);
-    let xmax = curves.iter().filter_map(|(_, c)| c.evaluations.last()).max().copied().unwrap_or(1) as f64;
+    let xmax = curves
+        .iter()
+        .filter_map(|(_, c)| c.evaluations.last())
+        .max()
+        .copied()
+        .unwrap_or(1) as f64;
     let mut ylo = f64::INFINITY;
     let mut yhi = f64::NEG_INFINITY;
     for (_, c) in curves {
@@ -234,25 +346,61 @@ pub(crate) fn band<DB: DrawingBackend>(
         .x_label_area_size(45)
         .y_label_area_size(60)
         .build_cartesian_2d(0f64..xmax.max(1.0), (ylo - pad)..(yhi + pad)))?;
-    e(c.configure_mesh().light_line_style(RGBColor(238, 238, 238)).x_desc("evaluations").y_desc(ydesc).draw())?;
+    e(c.configure_mesh()
+        .light_line_style(RGBColor(238, 238, 238))
+        .x_desc("evaluations")
+        .y_desc(ydesc)
+        .draw())?;
     for (name, curve) in curves {
-        let colour = VARIANT_COLOURS.iter().find(|(n, _)| n == name).map(|v| v.1).unwrap_or(BLACK);
-        let mut poly: Vec<(f64, f64)> = curve.evaluations.iter().zip(&curve.values).map(|(&x, v)| (x as f64, clip(v.hi))).collect();
-        poly.extend(curve.evaluations.iter().zip(&curve.values).rev().map(|(&x, v)| (x as f64, clip(v.lo))));
+        let colour = VARIANT_COLOURS
+            .iter()
+            .find(|(n, _)| n == name)
+            .map(|v| v.1)
+            .unwrap_or(BLACK);
+        let mut poly: Vec<(f64, f64)> = curve
+            .evaluations
+            .iter()
+            .zip(&curve.values)
+            .map(|(&x, v)| (x as f64, clip(v.hi)))
+            .collect();
+        poly.extend(
+            curve
+                .evaluations
+                .iter()
+                .zip(&curve.values)
+                .rev()
+                .map(|(&x, v)| (x as f64, clip(v.lo))),
+        );
         if poly.len() >= 3 {
-            e(c.draw_series(std::iter::once(Polygon::new(poly, colour.mix(0.2).filled()))))?;
+            e(c.draw_series(std::iter::once(Polygon::new(
+                poly,
+                colour.mix(0.2).filled(),
+            ))))?;
         }
-        let line: Vec<(f64, f64)> = curve.evaluations.iter().zip(&curve.values).map(|(&x, v)| (x as f64, v.mean)).collect();
+        let line: Vec<(f64, f64)> = curve
+            .evaluations
+            .iter()
+            .zip(&curve.values)
+            .map(|(&x, v)| (x as f64, v.mean))
+            .collect();
         e(c.draw_series(LineSeries::new(line, colour.stroke_width(2))))?
             .label(format!("{name} (mean, 95% band over runs)"))
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2)));
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2))
+            });
     }
-    e(c.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw())?;
+    e(c.configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw())?;
     Ok(())
 }
 
 /// One figure drawn into an SVG document in memory (the dashboard's results page).
-pub(crate) fn svg(size: (u32, u32), draw: impl FnOnce(&DrawingArea<SVGBackend<'_>, Shift>) -> anyhow::Result<()>) -> anyhow::Result<String> {
+pub(crate) fn svg(
+    size: (u32, u32),
+    draw: impl FnOnce(&DrawingArea<SVGBackend<'_>, Shift>) -> anyhow::Result<()>,
+) -> anyhow::Result<String> {
     fonts();
     let mut out = String::new();
     {
@@ -266,16 +414,30 @@ pub(crate) fn svg(size: (u32, u32), draw: impl FnOnce(&DrawingArea<SVGBackend<'_
 
 /// A value on a light-to-dark blue scale (`t` in 0..=1).
 fn blues(t: f64) -> RGBColor {
-    let t = if t.is_finite() { t.clamp(0.0, 1.0) } else { 0.0 };
+    let t = if t.is_finite() {
+        t.clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
     let mix = |a: u8, b: u8| (f64::from(a) + (f64::from(b) - f64::from(a)) * t).round() as u8;
     RGBColor(mix(239, 8), mix(243, 48), mix(255, 107))
 }
 
 /// A map over the sensor positions of `grid`: one square per position, shaded by its
 /// value (0 to `max`), grey where there is none yet.
-pub(crate) fn sensor_map<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, title: &str, grid: &Grid, values: &[Option<f64>], max: f64) -> anyhow::Result<()> {
+pub(crate) fn sensor_map<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    title: &str,
+    grid: &Grid,
+    values: &[Option<f64>],
+    max: f64,
+) -> anyhow::Result<()> {
     let n = grid.sensor_points.max(1);
-    let step = if n > 1 { grid.sensor_value(1) - grid.sensor_value(0) } else { 1.0 };
+    let step = if n > 1 {
+        grid.sensor_value(1) - grid.sensor_value(0)
+    } else {
+        1.0
+    };
     let lo = grid.sensor_value(0) - step / 2.0;
     let hi = grid.sensor_value(n - 1) + step / 2.0;
     let mut c = e(ChartBuilder::on(area)
@@ -284,14 +446,24 @@ pub(crate) fn sensor_map<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, titl
         .x_label_area_size(35)
         .y_label_area_size(45)
         .build_cartesian_2d(lo..hi, lo..hi))?;
-    e(c.configure_mesh().disable_mesh().x_desc("x").y_desc("y").draw())?;
+    e(c.configure_mesh()
+        .disable_mesh()
+        .x_desc("x")
+        .y_desc("y")
+        .draw())?;
     let cells = (0..grid.positions()).map(|i| {
         let p = grid.position(i);
         let colour = match values.get(i).copied().flatten() {
             Some(v) => blues(if max > 0.0 { v / max } else { 0.0 }).filled(),
             None => RGBColor(225, 225, 225).filled(),
         };
-        Rectangle::new([(p.x - step / 2.0, p.y - step / 2.0), (p.x + step / 2.0, p.y + step / 2.0)], colour)
+        Rectangle::new(
+            [
+                (p.x - step / 2.0, p.y - step / 2.0),
+                (p.x + step / 2.0, p.y + step / 2.0),
+            ],
+            colour,
+        )
     });
     e(c.draw_series(cells))?;
     Ok(())
@@ -299,16 +471,48 @@ pub(crate) fn sensor_map<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, titl
 
 /// Draws every figure the report has data for into `dir`; returns their relative paths.
 /// A co-optimization section's two figures: environments solved and the DTW trend.
-fn coopt_figures(dir: &Path, c: &crate::report::analysis::CooptReport, k: usize, prefix: &str, title: &str) -> anyhow::Result<Vec<String>> {
+fn coopt_figures(
+    dir: &Path,
+    c: &crate::report::analysis::CooptReport,
+    k: usize,
+    prefix: &str,
+    title: &str,
+) -> anyhow::Result<Vec<String>> {
     let mut files = Vec::new();
-    let solved: Vec<(&str, &Curve)> = c.variants.iter().map(|(k, v)| (k.as_str(), &v.solved)).collect();
-    files.extend(render!(dir, &format!("{prefix}_solved"), (900, 600), |root| {
-        band(&root, title, "environments solved by the best candidate", &solved, (0.0, k as f64))?;
-    }));
-    let dtw: Vec<(&str, &Curve)> = c.variants.iter().filter(|(_, v)| !v.dtw.values.is_empty()).map(|(k, v)| (k.as_str(), &v.dtw)).collect();
+    let solved: Vec<(&str, &Curve)> = c
+        .variants
+        .iter()
+        .map(|(k, v)| (k.as_str(), &v.solved))
+        .collect();
+    files.extend(render!(
+        dir,
+        &format!("{prefix}_solved"),
+        (900, 600),
+        |root| {
+            band(
+                &root,
+                title,
+                "environments solved by the best candidate",
+                &solved,
+                (0.0, k as f64),
+            )?;
+        }
+    ));
+    let dtw: Vec<(&str, &Curve)> = c
+        .variants
+        .iter()
+        .filter(|(_, v)| !v.dtw.values.is_empty())
+        .map(|(k, v)| (k.as_str(), &v.dtw))
+        .collect();
     if !dtw.is_empty() {
         files.extend(render!(dir, &format!("{prefix}_dtw"), (900, 600), |root| {
-            band(&root, "sensor homeostasis: DTW between environments", "mean normalised DTW distance (sensor units)", &dtw, (0.0, f64::INFINITY))?;
+            band(
+                &root,
+                "sensor homeostasis: DTW between environments",
+                "mean normalised DTW distance (sensor units)",
+                &dtw,
+                (0.0, f64::INFINITY),
+            )?;
         }));
     }
     Ok(files)
@@ -325,28 +529,74 @@ pub fn render_all(report: &Report, dir: &Path) -> anyhow::Result<Vec<String>> {
         designs.push(("design_best_ml", "best M_L", &s.best_ml));
         designs.push(("design_best_mci", "best M_CI", &s.best_mci));
         for (name, label, d) in designs {
-            files.extend(render!(dir, name, SIZE, |root| { design_panels(&root, label, d)?; }));
+            files.extend(render!(dir, name, SIZE, |root| {
+                design_panels(&root, label, d)?;
+            }));
         }
-        let title = format!("M_L against M_CI over {} designs: {}", s.designs, corr_text(&s.corr_ml_mci));
+        let title = format!(
+            "M_L against M_CI over {} designs: {}",
+            s.designs,
+            corr_text(&s.corr_ml_mci)
+        );
         files.extend(render!(dir, "ml_vs_mci", (800, 650), |root| {
-            scatter(&root, &title, "M_L (fraction of policies solving all 4)", "M_CI (g4 / (g1+g2+g3+g4))", &s.points)?;
+            scatter(
+                &root,
+                &title,
+                "M_L (fraction of policies solving all 4)",
+                "M_CI (g4 / (g1+g2+g3+g4))",
+                &s.points,
+            )?;
         }));
     }
     for (i, g) in report.general.iter().enumerate() {
-        let title = format!("{} sensors, {} environments: M_L against M_CI over {} designs, {}", g.sensors, g.environments, g.designs, corr_text(&g.corr_ml_mci));
-        files.extend(render!(dir, &format!("general_{}", i + 1), (900, 650), |root| {
-            scatter(&root, &title, &format!("M_L (fraction of policies solving all {})", g.environments), "M_CI (g_K / (g_1+…+g_K))", &g.points)?;
-        }));
+        let title = format!(
+            "{} sensors, {} environments: M_L against M_CI over {} designs, {}",
+            g.sensors,
+            g.environments,
+            g.designs,
+            corr_text(&g.corr_ml_mci)
+        );
+        files.extend(render!(
+            dir,
+            &format!("general_{}", i + 1),
+            (900, 650),
+            |root| {
+                scatter(
+                    &root,
+                    &title,
+                    &format!("M_L (fraction of policies solving all {})", g.environments),
+                    "M_CI (g_K / (g_1+…+g_K))",
+                    &g.points,
+                )?;
+            }
+        ));
     }
     for (i, g) in report.general_training.iter().enumerate() {
         for (method, m) in &g.methods {
             let a: Vec<(f64, f64)> = m.points.iter().map(|p| (p.0, p.2)).collect();
             let b: Vec<(f64, f64)> = m.points.iter().map(|p| (p.1, p.2)).collect();
-            files.extend(render!(dir, &format!("general_training_{}_{method}", i + 1), (1300, 560), |root| {
-                let halves = root.split_evenly((1, 2));
-                scatter(&halves[0], &format!("{method}: M_L, {}", corr_text(&m.ml)), "M_L", "mean evaluations to success", &a)?;
-                scatter(&halves[1], &format!("{method}: M_CI, {}", corr_text(&m.mci)), "M_CI", "mean evaluations to success", &b)?;
-            }));
+            files.extend(render!(
+                dir,
+                &format!("general_training_{}_{method}", i + 1),
+                (1300, 560),
+                |root| {
+                    let halves = root.split_evenly((1, 2));
+                    scatter(
+                        &halves[0],
+                        &format!("{method}: M_L, {}", corr_text(&m.ml)),
+                        "M_L",
+                        "mean evaluations to success",
+                        &a,
+                    )?;
+                    scatter(
+                        &halves[1],
+                        &format!("{method}: M_CI, {}", corr_text(&m.mci)),
+                        "M_CI",
+                        "mean evaluations to success",
+                        &b,
+                    )?;
+                }
+            ));
         }
     }
     if let Some(a) = &report.ablation {
@@ -356,11 +606,28 @@ pub fn render_all(report: &Report, dir: &Path) -> anyhow::Result<Vec<String>> {
             let label = setting_label(st.dt, st.steps);
             let ml: Vec<(f64, f64)> = a.rows.iter().map(|r| (r.m_l[0], r.m_l[i])).collect();
             let mci: Vec<(f64, f64)> = a.rows.iter().map(|r| (r.m_ci[0], r.m_ci[i])).collect();
-            files.extend(render!(dir, &format!("ablation_{i}"), (1300, 560), |root| {
-                let halves = root.split_evenly((1, 2));
-                scatter(&halves[0], &format!("M_L: {}", corr_text(&st.ml_vs_first)), &format!("M_L, {first}"), &format!("M_L, {label}"), &ml)?;
-                scatter(&halves[1], &format!("M_CI: {}", corr_text(&st.mci_vs_first)), &format!("M_CI, {first}"), &format!("M_CI, {label}"), &mci)?;
-            }));
+            files.extend(render!(
+                dir,
+                &format!("ablation_{i}"),
+                (1300, 560),
+                |root| {
+                    let halves = root.split_evenly((1, 2));
+                    scatter(
+                        &halves[0],
+                        &format!("M_L: {}", corr_text(&st.ml_vs_first)),
+                        &format!("M_L, {first}"),
+                        &format!("M_L, {label}"),
+                        &ml,
+                    )?;
+                    scatter(
+                        &halves[1],
+                        &format!("M_CI: {}", corr_text(&st.mci_vs_first)),
+                        &format!("M_CI, {first}"),
+                        &format!("M_CI, {label}"),
+                        &mci,
+                    )?;
+                }
+            ));
         }
     }
     for (method, m) in &report.training {
@@ -376,11 +643,26 @@ pub fn render_all(report: &Report, dir: &Path) -> anyhow::Result<Vec<String>> {
         }));
     }
     if let Some(c) = &report.coopt {
-        files.extend(coopt_figures(dir, c, 4, "coopt", "co-optimization against the fixed baseline body")?);
+        files.extend(coopt_figures(
+            dir,
+            c,
+            4,
+            "coopt",
+            "co-optimization against the fixed baseline body",
+        )?);
     }
     for (i, g) in report.general_coopt.iter().enumerate() {
-        let title = format!("{} sensors, {} environments: co-optimization against a fixed body", g.sensors, g.environments);
-        files.extend(coopt_figures(dir, &g.report, g.environments, &format!("general_coopt_{}", i + 1), &title)?);
+        let title = format!(
+            "{} sensors, {} environments: co-optimization against a fixed body",
+            g.sensors, g.environments
+        );
+        files.extend(coopt_figures(
+            dir,
+            &g.report,
+            g.environments,
+            &format!("general_coopt_{}", i + 1),
+            &title,
+        )?);
     }
     Ok(files)
 }
@@ -410,29 +692,56 @@ mod tests {
             m_ci: 0.0,
             weight_points: 5,
             overlap: vec![0; 25],
-            params: goodbody_common::sim::SimParams { steps: 200, ..Default::default() },
+            params: goodbody_common::sim::SimParams {
+                steps: 200,
+                ..Default::default()
+            },
         };
         let report = Report {
-            completeness: crate::report::analysis::Completeness { phases: vec![], missing: vec![] },
+            completeness: crate::report::analysis::Completeness {
+                phases: vec![],
+                missing: vec![],
+            },
             run: Default::default(),
-            sweep: Some(SweepReport { designs: 1, derived_by_symmetry: 0, baseline: None, best_ml: d.clone(), best_mci: d, corr_ml_mci: None, points: vec![(0.0, 0.0)] }),
+            sweep: Some(SweepReport {
+                designs: 1,
+                derived_by_symmetry: 0,
+                baseline: None,
+                best_ml: d.clone(),
+                best_mci: d,
+                corr_ml_mci: None,
+                points: vec![(0.0, 0.0)],
+            }),
             training: Default::default(),
             coopt: None,
             general: vec![],
             general_training: vec![],
             general_coopt: vec![],
             ablation: None,
-            reproduction: crate::report::reproduction::Reproduction { rules: vec![], claims: vec![] },
+            reproduction: crate::report::reproduction::Reproduction {
+                rules: vec![],
+                claims: vec![],
+            },
             figures: vec![],
         };
         let dir = std::env::temp_dir().join(format!("gb-fig-{}", std::process::id()));
         let files = render_all(&report, &dir).unwrap();
         assert!(files.contains(&"figures/design_best_ml.png".to_string()));
         assert!(files.contains(&"figures/ml_vs_mci.svg".to_string()));
-        assert_eq!(png_size(&std::fs::read(dir.join("design_best_ml.png")).unwrap()), SIZE);
-        assert_eq!(png_size(&std::fs::read(dir.join("ml_vs_mci.png")).unwrap()), (800, 650));
+        assert_eq!(
+            png_size(&std::fs::read(dir.join("design_best_ml.png")).unwrap()),
+            SIZE
+        );
+        assert_eq!(
+            png_size(&std::fs::read(dir.join("ml_vs_mci.png")).unwrap()),
+            (800, 650)
+        );
         let svg = std::fs::read_to_string(dir.join("design_best_ml.svg")).unwrap();
-        assert!(svg.contains("<svg") && svg.contains(&format!("width=\"{}\"", SIZE.0)) && svg.trim_end().ends_with("</svg>"));
+        assert!(
+            svg.contains("<svg")
+                && svg.contains(&format!("width=\"{}\"", SIZE.0))
+                && svg.trim_end().ends_with("</svg>")
+        );
         std::fs::remove_dir_all(&dir).ok();
     }
 }

@@ -5,7 +5,9 @@
 use std::collections::BTreeMap;
 
 use goodbody_common::general::Model;
-use goodbody_common::job::{CooptOutput, GeneralCooptOutput, GeneralSweepOutput, GeneralTrainingOutput};
+use goodbody_common::job::{
+    CooptOutput, GeneralCooptOutput, GeneralSweepOutput, GeneralTrainingOutput,
+};
 use goodbody_common::stats::{self, Correlation};
 use serde::Serialize;
 
@@ -80,10 +82,19 @@ pub struct GeneralSweepReport {
 }
 
 fn summary(s: &GeneralSweepOutput) -> GeneralDesign {
-    GeneralDesign { design: s.design, sensors: s.sensors.clone(), g: s.g.clone(), m_l: s.m_l, m_ci: s.m_ci }
+    GeneralDesign {
+        design: s.design,
+        sensors: s.sensors.clone(),
+        g: s.g.clone(),
+        m_l: s.m_l,
+        m_ci: s.m_ci,
+    }
 }
 
-fn best_by(v: &[(GeneralSweepOutput, f64)], f: impl Fn(&GeneralSweepOutput) -> f64) -> &GeneralSweepOutput {
+fn best_by(
+    v: &[(GeneralSweepOutput, f64)],
+    f: impl Fn(&GeneralSweepOutput) -> f64,
+) -> &GeneralSweepOutput {
     let mut best = &v[0].0;
     for (s, _) in v {
         if f(s) > f(best) || (f(s) == f(best) && s.design < best.design) {
@@ -99,7 +110,14 @@ pub fn reports(results: Vec<(GeneralSweepOutput, f64)>) -> Vec<GeneralSweepRepor
     type Key = (Model, u64, u32, usize, usize, usize);
     let mut groups: Vec<(Key, Vec<(GeneralSweepOutput, f64)>)> = Vec::new();
     for (s, cpu) in results {
-        let key = (s.model.clone(), s.params.dt.to_bits(), s.params.steps, s.sensor_points, s.weight_points, s.policies);
+        let key = (
+            s.model.clone(),
+            s.params.dt.to_bits(),
+            s.params.steps,
+            s.sensor_points,
+            s.weight_points,
+            s.policies,
+        );
         match groups.iter_mut().find(|(k, _)| *k == key) {
             Some((_, v)) => v.push((s, cpu)),
             None => groups.push((key, vec![(s, cpu)])),
@@ -123,11 +141,16 @@ pub fn reports(results: Vec<(GeneralSweepOutput, f64)>) -> Vec<GeneralSweepRepor
             let x: Vec<f64> = v.iter().map(|(s, _)| s.m_l).collect();
             let y: Vec<f64> = v.iter().map(|(s, _)| s.m_ci).collect();
             let cpu_seconds: f64 = v.iter().map(|(_, c)| c).sum();
-            let grid_designs = (first.sensor_points * first.sensor_points).pow(model.sensors as u32);
+            let grid_designs =
+                (first.sensor_points * first.sensor_points).pow(model.sensors as u32);
             GeneralSweepReport {
                 sensors: model.sensors,
                 environments: k,
-                wiring: model.wiring.iter().map(|s| format!("{}→{}", s.sensor + 1, s.motor + 1)).collect(),
+                wiring: model
+                    .wiring
+                    .iter()
+                    .map(|s| format!("{}→{}", s.sensor + 1, s.motor + 1))
+                    .collect(),
                 starts: model.starts.iter().map(|s| [s.x, s.y, s.a]).collect(),
                 dt: first.params.dt,
                 steps: first.params.steps,
@@ -146,7 +169,10 @@ pub fn reports(results: Vec<(GeneralSweepOutput, f64)>) -> Vec<GeneralSweepRepor
                 euler_steps: v.iter().map(|(s, _)| s.steps_executed).sum(),
                 cpu_seconds,
                 projected_cpu_hours: cpu_seconds / v.len() as f64 * grid_designs as f64 / 3600.0,
-                paper_scale_cpu_hours: cpu_seconds / (v.len() * first.policies) as f64 * 14_641.0 * 81f64.powi(model.sensors as i32) / 3600.0,
+                paper_scale_cpu_hours: cpu_seconds / (v.len() * first.policies) as f64
+                    * 14_641.0
+                    * 81f64.powi(model.sensors as i32)
+                    / 3600.0,
                 points: x.into_iter().zip(y).collect(),
             }
         })
@@ -171,11 +197,17 @@ pub struct GeneralTrainingReport {
 
 /// A design's key: its sensors' coordinates, bit for bit.
 fn sensor_key(sensors: &[[f64; 2]]) -> Vec<u64> {
-    sensors.iter().flat_map(|[x, y]| [x.to_bits(), y.to_bits()]).collect()
+    sensors
+        .iter()
+        .flat_map(|[x, y]| [x.to_bits(), y.to_bits()])
+        .collect()
 }
 
 /// The training sections, each joined to the sweep results of the same model and grid.
-pub fn training_reports(runs: &[GeneralTrainingOutput], sweeps: &[(GeneralSweepOutput, f64)]) -> Vec<GeneralTrainingReport> {
+pub fn training_reports(
+    runs: &[GeneralTrainingOutput],
+    sweeps: &[(GeneralSweepOutput, f64)],
+) -> Vec<GeneralTrainingReport> {
     let mut groups: Vec<((Model, usize), Vec<&GeneralTrainingOutput>)> = Vec::new();
     for t in runs {
         // The sensor grid is not in the output; the sensors' values identify the design.
@@ -189,7 +221,9 @@ pub fn training_reports(runs: &[GeneralTrainingOutput], sweeps: &[(GeneralSweepO
         .into_iter()
         .map(|((model, _), runs)| {
             let of_model = || sweeps.iter().filter(|(s, _)| s.model == model);
-            let metrics: BTreeMap<Vec<u64>, (f64, f64)> = of_model().map(|(s, _)| (sensor_key(&s.sensors), (s.m_l, s.m_ci))).collect();
+            let metrics: BTreeMap<Vec<u64>, (f64, f64)> = of_model()
+                .map(|(s, _)| (sensor_key(&s.sensors), (s.m_l, s.m_ci)))
+                .collect();
             let sensor_points = of_model().next().map_or(0, |(s, _)| s.sensor_points);
             let mut methods = BTreeMap::new();
             let mut names: Vec<_> = runs.iter().map(|t| t.method).collect();
@@ -199,14 +233,24 @@ pub fn training_reports(runs: &[GeneralTrainingOutput], sweeps: &[(GeneralSweepO
                 let of: Vec<(Vec<u64>, f64, bool)> = runs
                     .iter()
                     .filter(|t| t.method == method)
-                    .map(|t| (sensor_key(&t.sensors), evals_or_budget(t.result.evals_to_success, t.result.evaluations), t.result.censored))
+                    .map(|t| {
+                        (
+                            sensor_key(&t.sensors),
+                            evals_or_budget(t.result.evals_to_success, t.result.evaluations),
+                            t.result.censored,
+                        )
+                    })
                     .collect();
                 methods.insert(method.name().to_string(), method_report(&of, &metrics));
             }
             GeneralTrainingReport {
                 sensors: model.sensors,
                 environments: model.environments(),
-                wiring: model.wiring.iter().map(|s| format!("{}→{}", s.sensor + 1, s.motor + 1)).collect(),
+                wiring: model
+                    .wiring
+                    .iter()
+                    .map(|s| format!("{}→{}", s.sensor + 1, s.motor + 1))
+                    .collect(),
                 sensor_points,
                 methods,
             }
@@ -231,7 +275,11 @@ pub struct GeneralCooptReport {
 pub fn coopt_reports(runs: Vec<GeneralCooptOutput>) -> Vec<GeneralCooptReport> {
     let mut groups: Vec<(Model, Vec<CooptOutput>)> = Vec::new();
     for c in runs {
-        let out = CooptOutput { variant: c.variant, seed: c.seed, result: c.result };
+        let out = CooptOutput {
+            variant: c.variant,
+            seed: c.seed,
+            result: c.result,
+        };
         match groups.iter_mut().find(|(m, _)| *m == c.model) {
             Some((_, v)) => v.push(out),
             None => groups.push((c.model, vec![out])),
@@ -242,7 +290,11 @@ pub fn coopt_reports(runs: Vec<GeneralCooptOutput>) -> Vec<GeneralCooptReport> {
         .map(|(model, runs)| GeneralCooptReport {
             sensors: model.sensors,
             environments: model.environments(),
-            wiring: model.wiring.iter().map(|s| format!("{}→{}", s.sensor + 1, s.motor + 1)).collect(),
+            wiring: model
+                .wiring
+                .iter()
+                .map(|s| format!("{}→{}", s.sensor + 1, s.motor + 1))
+                .collect(),
             report: coopt_report(&runs),
         })
         .collect()

@@ -63,11 +63,17 @@ impl LiveFigures {
 }
 
 fn failed(title: &str, e: anyhow::Error) -> Figure {
-    Figure { title: format!("{title}: not drawn ({e})"), svg: String::new() }
+    Figure {
+        title: format!("{title}: not drawn ({e})"),
+        svg: String::new(),
+    }
 }
 
 fn note(title: &str, why: &str) -> Figure {
-    Figure { title: format!("{title}: {why}"), svg: String::new() }
+    Figure {
+        title: format!("{title}: {why}"),
+        svg: String::new(),
+    }
 }
 
 impl Figures for LiveFigures {
@@ -76,27 +82,45 @@ impl Figures for LiveFigures {
         for r in results {
             match output_of(r) {
                 Ok(JobOutput::Sweep(s)) => {
-                    let own = Swept { l1: s.l1, l2: s.l2, m_l: s.m_l, m_ci: s.m_ci, sensor_points: s.sensor_points };
+                    let own = Swept {
+                        l1: s.l1,
+                        l2: s.l2,
+                        m_l: s.m_l,
+                        m_ci: s.m_ci,
+                        sensor_points: s.sensor_points,
+                    };
                     let mut designs = vec![own];
-                    designs.extend(s.symmetric.iter().map(|p| Swept { l1: p.l1, l2: p.l2, ..own }));
+                    designs.extend(s.symmetric.iter().map(|p| Swept {
+                        l1: p.l1,
+                        l2: p.l2,
+                        ..own
+                    }));
                     t.sweep.insert(r.job_id, designs);
                 }
                 Ok(JobOutput::Training(o)) => {
                     let evals = evals_or_budget(o.result.evals_to_success, o.result.evaluations);
-                    t.training.insert(r.job_id, (o.method.name().to_string(), key(o.l1, o.l2), evals));
+                    t.training.insert(
+                        r.job_id,
+                        (o.method.name().to_string(), key(o.l1, o.l2), evals),
+                    );
                 }
                 Ok(JobOutput::Coopt(c)) => {
                     t.coopt.insert(r.job_id, c);
                 }
                 // The live maps are over the paper's two-sensor grid.
-                Ok(JobOutput::Noop) | Ok(JobOutput::GeneralSweep(_)) | Ok(JobOutput::GeneralTraining(_)) | Ok(JobOutput::GeneralCoopt(_)) => {}
+                Ok(JobOutput::Noop)
+                | Ok(JobOutput::GeneralSweep(_))
+                | Ok(JobOutput::GeneralTraining(_))
+                | Ok(JobOutput::GeneralCoopt(_)) => {}
                 Err(_) => t.unreadable += 1,
             }
         }
     }
 
     fn draw(&self) -> Vec<Figure> {
-        let Ok(t) = self.taken.lock() else { return Vec::new() };
+        let Ok(t) = self.taken.lock() else {
+            return Vec::new();
+        };
         let mut out = Vec::new();
         // Every design swept so far, once.
         let mut designs: BTreeMap<[u64; 4], Swept> = BTreeMap::new();
@@ -110,15 +134,24 @@ impl Figures for LiveFigures {
         // Mean evaluations to success per method and design, against the design's M_L.
         let mut runs: BTreeMap<&str, BTreeMap<[u64; 4], Vec<f64>>> = BTreeMap::new();
         for (method, k, evals) in t.training.values() {
-            runs.entry(method.as_str()).or_default().entry(*k).or_default().push(*evals);
+            runs.entry(method.as_str())
+                .or_default()
+                .entry(*k)
+                .or_default()
+                .push(*evals);
         }
         if runs.is_empty() {
-            out.push(note("evaluations to success against M_L", "no training result yet"));
+            out.push(note(
+                "evaluations to success against M_L",
+                "no training result yet",
+            ));
         }
         for (method, per_design) in &runs {
             let pts: Vec<(f64, f64)> = per_design
                 .iter()
-                .filter_map(|(k, e)| Some((designs.get(k)?.m_l, e.iter().sum::<f64>() / e.len() as f64)))
+                .filter_map(|(k, e)| {
+                    Some((designs.get(k)?.m_l, e.iter().sum::<f64>() / e.len() as f64))
+                })
                 .collect();
             let (x, y): (Vec<f64>, Vec<f64>) = pts.iter().copied().unzip();
             let title = format!("{method}: {}", corr_text(&stats::pearson(&x, &y)));
@@ -136,19 +169,47 @@ impl Figures for LiveFigures {
             out.push(note("co-optimization", "no run finished yet"));
         } else {
             let c = coopt_report(&coopt);
-            let solved: Vec<(&str, &Curve)> = c.variants.iter().map(|(k, v)| (k.as_str(), &v.solved)).collect();
-            let title = format!("co-optimization against the fixed baseline body ({} runs)", coopt.len());
+            let solved: Vec<(&str, &Curve)> = c
+                .variants
+                .iter()
+                .map(|(k, v)| (k.as_str(), &v.solved))
+                .collect();
+            let title = format!(
+                "co-optimization against the fixed baseline body ({} runs)",
+                coopt.len()
+            );
             out.push(
-                match svg((900, 560), |root| band(root, &title, "environments solved by the best candidate", &solved, (0.0, 4.0))) {
+                match svg((900, 560), |root| {
+                    band(
+                        root,
+                        &title,
+                        "environments solved by the best candidate",
+                        &solved,
+                        (0.0, 4.0),
+                    )
+                }) {
                     Ok(s) => Figure { title, svg: s },
                     Err(e) => failed("co-optimization", e),
                 },
             );
-            let dtw: Vec<(&str, &Curve)> = c.variants.iter().filter(|(_, v)| !v.dtw.values.is_empty()).map(|(k, v)| (k.as_str(), &v.dtw)).collect();
+            let dtw: Vec<(&str, &Curve)> = c
+                .variants
+                .iter()
+                .filter(|(_, v)| !v.dtw.values.is_empty())
+                .map(|(k, v)| (k.as_str(), &v.dtw))
+                .collect();
             if !dtw.is_empty() {
                 let title = "sensor homeostasis: DTW between environments".to_string();
                 out.push(
-                    match svg((900, 560), |root| band(root, &title, "mean normalised DTW distance (sensor units)", &dtw, (0.0, f64::INFINITY))) {
+                    match svg((900, 560), |root| {
+                        band(
+                            root,
+                            &title,
+                            "mean normalised DTW distance (sensor units)",
+                            &dtw,
+                            (0.0, f64::INFINITY),
+                        )
+                    }) {
                         Ok(s) => Figure { title, svg: s },
                         Err(e) => failed("homeostasis", e),
                     },
@@ -156,7 +217,13 @@ impl Figures for LiveFigures {
             }
         }
         if t.unreadable > 0 {
-            out.push(note("unreadable results", &format!("{} stored results could not be read and are left out", t.unreadable)));
+            out.push(note(
+                "unreadable results",
+                &format!(
+                    "{} stored results could not be read and are left out",
+                    t.unreadable
+                ),
+            ));
         }
         out
     }
@@ -167,8 +234,14 @@ fn sweep_figures(designs: &BTreeMap<[u64; 4], Swept>) -> anyhow::Result<Vec<Figu
     let Some(first) = designs.values().next() else {
         return Ok(vec![note("the sweep", "no design swept yet")]);
     };
-    let grid = Grid { sensor_points: first.sensor_points.max(1), weight_points: 2 };
-    let on_grid: Vec<&Swept> = designs.values().filter(|d| d.sensor_points == grid.sensor_points).collect();
+    let grid = Grid {
+        sensor_points: first.sensor_points.max(1),
+        weight_points: 2,
+    };
+    let on_grid: Vec<&Swept> = designs
+        .values()
+        .filter(|d| d.sensor_points == grid.sensor_points)
+        .collect();
     // Per position of one sensor, the best value over the other sensor's positions.
     let best = |sensor: fn(&Swept) -> Vec2, value: fn(&Swept) -> f64| {
         let mut v: Vec<Option<f64>> = vec![None; grid.positions()];
@@ -180,25 +253,68 @@ fn sweep_figures(designs: &BTreeMap<[u64; 4], Swept>) -> anyhow::Result<Vec<Figu
         v
     };
     let maps = [
-        ("M_L, best over sensor 2, at sensor 1's position", best(|d| d.l1, |d| d.m_l)),
-        ("M_L, best over sensor 1, at sensor 2's position", best(|d| d.l2, |d| d.m_l)),
-        ("M_CI, best over sensor 2, at sensor 1's position", best(|d| d.l1, |d| d.m_ci)),
-        ("M_CI, best over sensor 1, at sensor 2's position", best(|d| d.l2, |d| d.m_ci)),
+        (
+            "M_L, best over sensor 2, at sensor 1's position",
+            best(|d| d.l1, |d| d.m_l),
+        ),
+        (
+            "M_L, best over sensor 1, at sensor 2's position",
+            best(|d| d.l2, |d| d.m_l),
+        ),
+        (
+            "M_CI, best over sensor 2, at sensor 1's position",
+            best(|d| d.l1, |d| d.m_ci),
+        ),
+        (
+            "M_CI, best over sensor 1, at sensor 2's position",
+            best(|d| d.l2, |d| d.m_ci),
+        ),
     ];
-    let title = format!("M_L and M_CI over the sensor positions: {} of {} designs swept (grey: none yet)", on_grid.len(), grid.designs());
+    let title = format!(
+        "M_L and M_CI over the sensor positions: {} of {} designs swept (grey: none yet)",
+        on_grid.len(),
+        grid.designs()
+    );
     let map_svg = svg((1000, 900), |root| {
         let panels = root.split_evenly((2, 2));
         for ((name, values), area) in maps.iter().zip(panels.iter()) {
             let max = values.iter().flatten().fold(0.0_f64, |a, &b| a.max(b));
-            sensor_map(area, &format!("{name} (darkest {max:.3})"), &grid, values, max)?;
+            sensor_map(
+                area,
+                &format!("{name} (darkest {max:.3})"),
+                &grid,
+                values,
+                max,
+            )?;
         }
         Ok(())
     })?;
     let pts: Vec<(f64, f64)> = on_grid.iter().map(|d| (d.m_l, d.m_ci)).collect();
     let (x, y): (Vec<f64>, Vec<f64>) = pts.iter().copied().unzip();
-    let scatter_title = format!("M_L against M_CI over {} designs: {}", pts.len(), corr_text(&stats::pearson(&x, &y)));
-    let scatter_svg = svg((800, 650), |root| scatter(root, &scatter_title, "M_L (fraction of policies solving all 4)", "M_CI (g4 / (g1+g2+g3+g4))", &pts))?;
-    Ok(vec![Figure { title, svg: map_svg }, Figure { title: "M_L against M_CI".into(), svg: scatter_svg }])
+    let scatter_title = format!(
+        "M_L against M_CI over {} designs: {}",
+        pts.len(),
+        corr_text(&stats::pearson(&x, &y))
+    );
+    let scatter_svg = svg((800, 650), |root| {
+        scatter(
+            root,
+            &scatter_title,
+            "M_L (fraction of policies solving all 4)",
+            "M_CI (g4 / (g1+g2+g3+g4))",
+            &pts,
+        )
+    })?;
+    Ok(vec![
+        Figure {
+            title,
+            svg: map_svg,
+        },
+        Figure {
+            title: "M_L against M_CI".into(),
+            svg: scatter_svg,
+        },
+    ])
 }
 
 #[cfg(test)]
@@ -241,31 +357,69 @@ mod tests {
     fn figures_grow_with_the_results_and_a_result_stored_again_replaces_its_first() {
         let figures = LiveFigures::new();
         let empty = figures.draw();
-        assert!(empty.iter().all(|f| f.svg.is_empty()), "nothing drawn without results: {:?}", titles(&empty));
-        assert!(titles(&empty).iter().any(|t| t.contains("no design swept yet")));
+        assert!(
+            empty.iter().all(|f| f.svg.is_empty()),
+            "nothing drawn without results: {:?}",
+            titles(&empty)
+        );
+        assert!(titles(&empty)
+            .iter()
+            .any(|t| t.contains("no design swept yet")));
 
         let all = records();
-        let sweeps: Vec<ResultRecord> = all.iter().filter(|r| r.phase.name() == "sweep").cloned().collect();
+        let sweeps: Vec<ResultRecord> = all
+            .iter()
+            .filter(|r| r.phase.name() == "sweep")
+            .cloned()
+            .collect();
         figures.add(&sweeps[..1]);
         let one = figures.draw();
-        let map = one.iter().find(|f| f.title.contains("over the sensor positions")).expect("the map");
+        let map = one
+            .iter()
+            .find(|f| f.title.contains("over the sensor positions"))
+            .expect("the map");
         let partners = 1 + synthetic_partners(&sweeps[0]);
-        assert!(map.title.contains(&format!("{partners} of 81 designs swept")), "{}", map.title);
-        assert!(map.svg.starts_with("<svg") || map.svg.contains("<svg"), "an SVG document");
+        assert!(
+            map.title
+                .contains(&format!("{partners} of 81 designs swept")),
+            "{}",
+            map.title
+        );
+        assert!(
+            map.svg.starts_with("<svg") || map.svg.contains("<svg"),
+            "an SVG document"
+        );
 
         figures.add(&all);
         figures.add(&all[..5]);
         let f = figures.draw();
         let t = titles(&f);
-        for want in ["M_L against M_CI", "random_search: mean evaluations to success against M_L (3 designs", "separable_nes: mean evaluations to success against M_L (3 designs"] {
+        for want in [
+            "M_L against M_CI",
+            "random_search: mean evaluations to success against M_L (3 designs",
+            "separable_nes: mean evaluations to success against M_L (3 designs",
+        ] {
             assert!(t.iter().any(|t| t.starts_with(want)), "{want} in {t:?}");
         }
-        assert!(t.iter().any(|t| t.starts_with("co-optimization against the fixed baseline body (4 runs)")), "{t:?}");
-        assert!(t.iter().any(|t| t.starts_with("sensor homeostasis")), "{t:?}");
-        assert!(f.iter().filter(|f| !f.title.contains(':') || f.title.contains("mean evaluations")).all(|f| f.svg.contains("<svg")));
+        assert!(
+            t.iter()
+                .any(|t| t.starts_with("co-optimization against the fixed baseline body (4 runs)")),
+            "{t:?}"
+        );
+        assert!(
+            t.iter().any(|t| t.starts_with("sensor homeostasis")),
+            "{t:?}"
+        );
+        assert!(f
+            .iter()
+            .filter(|f| !f.title.contains(':') || f.title.contains("mean evaluations"))
+            .all(|f| f.svg.contains("<svg")));
         // Results taken twice count once.
         let taken = figures.taken.lock().unwrap();
-        assert_eq!(taken.training.len() + taken.sweep.len() + taken.coopt.len(), all.len());
+        assert_eq!(
+            taken.training.len() + taken.sweep.len() + taken.coopt.len(),
+            all.len()
+        );
         assert_eq!(taken.unreadable, 0);
     }
 

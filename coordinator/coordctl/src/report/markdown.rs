@@ -24,14 +24,25 @@ fn design_row(label: &str, d: &DesignSummary) -> String {
 fn figure(out: &mut String, r: &Report, name: &str, caption: &str) {
     let png = format!("figures/{name}.png");
     if r.figures.contains(&png) {
-        let _ = writeln!(out, "![{caption}]({png})\n\n*{caption}* ([SVG](figures/{name}.svg))\n");
+        let _ = writeln!(
+            out,
+            "![{caption}]({png})\n\n*{caption}* ([SVG](figures/{name}.svg))\n"
+        );
     }
 }
 
 /// One model's sweep of other bodies and worlds.
 fn general(s: &mut String, r: &Report, n: usize, g: &super::general::GeneralSweepReport) {
-    let _ = writeln!(s, "## Sweep of other bodies and worlds {n}: {} sensors, {} environments\n", g.sensors, g.environments);
-    let starts: Vec<String> = g.starts.iter().map(|[x, y, a]| format!("({x:.4}, {y:.4}) heading {a}")).collect();
+    let _ = writeln!(
+        s,
+        "## Sweep of other bodies and worlds {n}: {} sensors, {} environments\n",
+        g.sensors, g.environments
+    );
+    let starts: Vec<String> = g
+        .starts
+        .iter()
+        .map(|[x, y, a]| format!("({x:.4}, {y:.4}) heading {a}"))
+        .collect();
     let _ = writeln!(
         s,
         "Wiring (sensor→motor, the order of a policy's weights): {}. Environments: {}. dt {} × {} steps; sensor grid {} points per coordinate, weight grid {} points; {} policies per design{}.\n",
@@ -54,14 +65,38 @@ fn general(s: &mut String, r: &Report, n: usize, g: &super::general::GeneralSwee
         g.mean_ml,
         corr(&g.corr_ml_mci)
     );
-    let _ = writeln!(s, "| | design | sensors | g_0..g_K | M_L | M_CI |\n|---|---|---|---|---|---|");
+    let _ = writeln!(
+        s,
+        "| | design | sensors | g_0..g_K | M_L | M_CI |\n|---|---|---|---|---|---|"
+    );
     for (label, d) in [("best M_L", &g.best_ml), ("best M_CI", &g.best_mci)] {
-        let sensors: Vec<String> = d.sensors.iter().map(|[x, y]| format!("({x}, {y})")).collect();
-        let _ = writeln!(s, "| {label} | {} | {} | {:?} | {:.4} | {:.4} |", d.design, sensors.join(" "), d.g, d.m_l, d.m_ci);
+        let sensors: Vec<String> = d
+            .sensors
+            .iter()
+            .map(|[x, y]| format!("({x}, {y})"))
+            .collect();
+        let _ = writeln!(
+            s,
+            "| {label} | {} | {} | {:?} | {:.4} | {:.4} |",
+            d.design,
+            sensors.join(" "),
+            d.g,
+            d.m_l,
+            d.m_ci
+        );
     }
     let total: u64 = g.g_total.iter().sum();
-    let shares: Vec<String> = g.g_total.iter().enumerate().map(|(k, &c)| format!("{k}: {:.2} %", 100.0 * c as f64 / total.max(1) as f64)).collect();
-    let _ = writeln!(s, "\nPolicy–design pairs by environments solved: {}.\n", shares.join(", "));
+    let shares: Vec<String> = g
+        .g_total
+        .iter()
+        .enumerate()
+        .map(|(k, &c)| format!("{k}: {:.2} %", 100.0 * c as f64 / total.max(1) as f64))
+        .collect();
+    let _ = writeln!(
+        s,
+        "\nPolicy–design pairs by environments solved: {}.\n",
+        shares.join(", ")
+    );
     let _ = writeln!(
         s,
         "Cost: {:.3e} Euler steps, {:.1} CPU-seconds ({:.3} per design); every design of this grid at that rate: {:.3} CPU-hours; at the paper's grids ({} designs of 9 points per coordinate, 14,641 policies each, the cost per policy scaled linearly): {:.1} CPU-hours.\n",
@@ -72,7 +107,15 @@ fn general(s: &mut String, r: &Report, n: usize, g: &super::general::GeneralSwee
         81u64.pow(g.sensors as u32),
         g.paper_scale_cpu_hours
     );
-    figure(s, r, &format!("general_{n}"), &format!("M_L against M_CI, {} sensors and {} environments", g.sensors, g.environments));
+    figure(
+        s,
+        r,
+        &format!("general_{n}"),
+        &format!(
+            "M_L against M_CI, {} sensors and {} environments",
+            g.sensors, g.environments
+        ),
+    );
 }
 
 /// The same designs under several simulation settings, side by side.
@@ -98,7 +141,9 @@ fn ablation(s: &mut String, r: &Report, a: &super::ablation::AblationReport) {
             st.horizon,
             st.designs,
             st.euler_steps as f64,
-            st.baseline.as_ref().map_or("not in the sample".to_string(), |b| format!("{:?}", b.g)),
+            st.baseline
+                .as_ref()
+                .map_or("not in the sample".to_string(), |b| format!("{:?}", b.g)),
             yes_no(st.baseline_is_paper),
             st.best_ml.m_l,
             st.best_ml.design,
@@ -110,29 +155,77 @@ fn ablation(s: &mut String, r: &Report, a: &super::ablation::AblationReport) {
             corr(&st.mci_vs_first),
         );
     }
-    let _ = writeln!(s, "\nThe paper's best M_L, {}, against each setting's sample:\n", super::reproduction::PAPER_BEST_ML);
+    let _ = writeln!(
+        s,
+        "\nThe paper's best M_L, {}, against each setting's sample:\n",
+        super::reproduction::PAPER_BEST_ML
+    );
     for st in &a.settings {
         let _ = writeln!(s, "- {}: {}.", setting_label(st.dt, st.steps), st.verdict);
     }
-    let _ = writeln!(s, "\n| design | l1 | l2 | {} | {} |", a.settings.iter().map(|st| format!("M_L {}", setting_label(st.dt, st.steps))).collect::<Vec<_>>().join(" | "), a.settings.iter().map(|st| format!("M_CI {}", setting_label(st.dt, st.steps))).collect::<Vec<_>>().join(" | "));
+    let _ = writeln!(
+        s,
+        "\n| design | l1 | l2 | {} | {} |",
+        a.settings
+            .iter()
+            .map(|st| format!("M_L {}", setting_label(st.dt, st.steps)))
+            .collect::<Vec<_>>()
+            .join(" | "),
+        a.settings
+            .iter()
+            .map(|st| format!("M_CI {}", setting_label(st.dt, st.steps)))
+            .collect::<Vec<_>>()
+            .join(" | ")
+    );
     let _ = writeln!(s, "|---|---|---|{}", "---|".repeat(2 * a.settings.len()));
     for row in &a.rows {
-        let f = |v: &[f64]| v.iter().map(|x| format!("{x:.4}")).collect::<Vec<_>>().join(" | ");
-        let _ = writeln!(s, "| {} | ({}, {}) | ({}, {}) | {} | {} |", row.design, row.l1.x, row.l1.y, row.l2.x, row.l2.y, f(&row.m_l), f(&row.m_ci));
+        let f = |v: &[f64]| {
+            v.iter()
+                .map(|x| format!("{x:.4}"))
+                .collect::<Vec<_>>()
+                .join(" | ")
+        };
+        let _ = writeln!(
+            s,
+            "| {} | ({}, {}) | ({}, {}) | {} | {} |",
+            row.design,
+            row.l1.x,
+            row.l1.y,
+            row.l2.x,
+            row.l2.y,
+            f(&row.m_l),
+            f(&row.m_ci)
+        );
     }
     s.push('\n');
     for (i, st) in a.settings.iter().enumerate().skip(1) {
-        figure(s, r, &format!("ablation_{i}"), &format!("M_L and M_CI under {} against {}, design by design", setting_label(st.dt, st.steps), setting_label(a.settings[0].dt, a.settings[0].steps)));
+        figure(
+            s,
+            r,
+            &format!("ablation_{i}"),
+            &format!(
+                "M_L and M_CI under {} against {}, design by design",
+                setting_label(st.dt, st.steps),
+                setting_label(a.settings[0].dt, a.settings[0].steps)
+            ),
+        );
     }
 }
 
 /// A co-optimization section: variants, tests, DTW trends and figures (`{prefix}_solved`,
 /// `{prefix}_dtw`) for `k` environments.
 fn coopt(s: &mut String, r: &Report, c: &super::analysis::CooptReport, k: usize, prefix: &str) {
-    let all = if k == 4 { "all four".to_string() } else { format!("all {k}") };
+    let all = if k == 4 {
+        "all four".to_string()
+    } else {
+        format!("all {k}")
+    };
     let _ = writeln!(s, "| variant | runs | solved {all} | evaluations to success (mean, 95% CI) |\n|---|---|---|---|");
     for (name, v) in &c.variants {
-        let ci = v.evals_to_success.map(|m| format!("{:.1} [{:.1}, {:.1}]", m.mean, m.lo, m.hi)).unwrap_or_default();
+        let ci = v
+            .evals_to_success
+            .map(|m| format!("{:.1} [{:.1}, {:.1}]", m.mean, m.lo, m.hi))
+            .unwrap_or_default();
         let _ = writeln!(s, "| {name} | {} | {} | {ci} |", v.runs, v.successes);
     }
     match &c.mannwhitney {
@@ -144,7 +237,13 @@ fn coopt(s: &mut String, r: &Report, c: &super::analysis::CooptReport, k: usize,
         }
     }
     for (name, m) in &c.homeostasis_tests {
-        let _ = writeln!(s, "Two-sided Mann–Whitney U test, {name}: U = {}, {} ({:?} method).\n", m.u, p_value(m.p), m.method);
+        let _ = writeln!(
+            s,
+            "Two-sided Mann–Whitney U test, {name}: U = {}, {} ({:?} method).\n",
+            m.u,
+            p_value(m.p),
+            m.method
+        );
     }
     for (name, t) in &c.dtw_trend {
         let _ = writeln!(
@@ -155,8 +254,18 @@ fn coopt(s: &mut String, r: &Report, c: &super::analysis::CooptReport, k: usize,
             corr(&t.r_vs_evaluations)
         );
     }
-    figure(s, r, &format!("{prefix}_solved"), "Mean environments solved against evaluations, 95% bands over seeds");
-    figure(s, r, &format!("{prefix}_dtw"), "Mean DTW score against evaluations, 95% bands over seeds");
+    figure(
+        s,
+        r,
+        &format!("{prefix}_solved"),
+        "Mean environments solved against evaluations, 95% bands over seeds",
+    );
+    figure(
+        s,
+        r,
+        &format!("{prefix}_dtw"),
+        "Mean DTW score against evaluations, 95% bands over seeds",
+    );
 }
 
 fn cell(text: &str) -> String {
@@ -165,7 +274,10 @@ fn cell(text: &str) -> String {
 
 fn reproduction(s: &mut String, r: &super::reproduction::Reproduction) {
     let _ = writeln!(s, "## Reproduction of the paper's claims\n");
-    let _ = writeln!(s, "| claim | paper | ours | campaign | sample | verdict |\n|---|---|---|---|---|---|");
+    let _ = writeln!(
+        s,
+        "| claim | paper | ours | campaign | sample | verdict |\n|---|---|---|---|---|---|"
+    );
     for c in &r.claims {
         let _ = writeln!(
             s,
@@ -196,11 +308,21 @@ fn reproduction(s: &mut String, r: &super::reproduction::Reproduction) {
 pub fn render(r: &Report) -> String {
     let mut s = String::new();
     let _ = writeln!(s, "# goodbody campaign report\n");
-    let _ = writeln!(s, "Every number here is in `report.json`, computed from the stored results alone.\n");
+    let _ = writeln!(
+        s,
+        "Every number here is in `report.json`, computed from the stored results alone.\n"
+    );
     let _ = writeln!(s, "## Completeness\n");
-    let _ = writeln!(s, "| phase | done | failed | pending | running |\n|---|---|---|---|---|");
+    let _ = writeln!(
+        s,
+        "| phase | done | failed | pending | running |\n|---|---|---|---|---|"
+    );
     for p in &r.completeness.phases {
-        let _ = writeln!(s, "| {} | {} | {} | {} | {} |", p.group, p.done, p.failed, p.pending, p.leased);
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {} | {} |",
+            p.group, p.done, p.failed, p.pending, p.leased
+        );
     }
     if r.completeness.missing.is_empty() {
         let _ = writeln!(s, "\nThe campaign is complete.\n");
@@ -215,7 +337,15 @@ pub fn render(r: &Report) -> String {
     let _ = writeln!(s, "## Exhaustive sweep (model.md §2)\n");
     match &r.sweep {
         None => {
-            let _ = writeln!(s, "{}", if r.general.is_empty() { "No sweep results yet.\n" } else { "No sweep of the paper's model: this campaign's sweep is in the sections of other bodies and worlds.\n" });
+            let _ = writeln!(
+                s,
+                "{}",
+                if r.general.is_empty() {
+                    "No sweep results yet.\n"
+                } else {
+                    "No sweep of the paper's model: this campaign's sweep is in the sections of other bodies and worlds.\n"
+                }
+            );
         }
         Some(sw) => {
             let _ = writeln!(
@@ -225,14 +355,26 @@ pub fn render(r: &Report) -> String {
                 sw.designs - sw.derived_by_symmetry,
                 sw.derived_by_symmetry
             );
-            let _ = writeln!(s, "| | design | l1 | l2 | g0..g4 | M_L | M_CI |\n|---|---|---|---|---|---|---|");
+            let _ = writeln!(
+                s,
+                "| | design | l1 | l2 | g0..g4 | M_L | M_CI |\n|---|---|---|---|---|---|---|"
+            );
             if let Some(b) = &sw.baseline {
                 s.push_str(&design_row("baseline", b));
             }
             s.push_str(&design_row("best M_L", &sw.best_ml));
             s.push_str(&design_row("best M_CI", &sw.best_mci));
-            let _ = writeln!(s, "\nCorrelation of M_L and M_CI over all designs: {}.\n", corr(&sw.corr_ml_mci));
-            figure(&mut s, r, "design_baseline", "Baseline body: sensors, four trajectories of its best grid policy, overlap matrix");
+            let _ = writeln!(
+                s,
+                "\nCorrelation of M_L and M_CI over all designs: {}.\n",
+                corr(&sw.corr_ml_mci)
+            );
+            figure(
+                &mut s,
+                r,
+                "design_baseline",
+                "Baseline body: sensors, four trajectories of its best grid policy, overlap matrix",
+            );
             figure(&mut s, r, "design_best_ml", "Best-M_L body");
             figure(&mut s, r, "design_best_mci", "Best-M_CI body");
             figure(&mut s, r, "ml_vs_mci", "M_L against M_CI over all designs");
@@ -243,7 +385,13 @@ pub fn render(r: &Report) -> String {
         general(&mut s, r, i + 1, g);
     }
     for (i, g) in r.general_training.iter().enumerate() {
-        let _ = writeln!(s, "## Training of other bodies and worlds {}: {} sensors, {} environments\n", i + 1, g.sensors, g.environments);
+        let _ = writeln!(
+            s,
+            "## Training of other bodies and worlds {}: {} sensors, {} environments\n",
+            i + 1,
+            g.sensors,
+            g.environments
+        );
         let _ = writeln!(
             s,
             "Wiring {}. Mean evaluations to success over seeds (censored runs at their evaluations), correlated over designs with the same model's sweep metrics.\n",
@@ -251,11 +399,25 @@ pub fn render(r: &Report) -> String {
         );
         let _ = writeln!(s, "| method | runs | censored | designs | mean evals | vs M_L | vs M_CI |\n|---|---|---|---|---|---|---|");
         for (m, t) in &g.methods {
-            let _ = writeln!(s, "| {m} | {} | {} | {} | {:.1} | {} | {} |", t.runs, t.censored, t.designs, t.mean_evals_to_success, corr(&t.ml), corr(&t.mci));
+            let _ = writeln!(
+                s,
+                "| {m} | {} | {} | {} | {:.1} | {} | {} |",
+                t.runs,
+                t.censored,
+                t.designs,
+                t.mean_evals_to_success,
+                corr(&t.ml),
+                corr(&t.mci)
+            );
         }
         s.push('\n');
         for m in g.methods.keys() {
-            figure(&mut s, r, &format!("general_training_{}_{m}", i + 1), &format!("{m}: evaluations to success against M_L and M_CI"));
+            figure(
+                &mut s,
+                r,
+                &format!("general_training_{}_{m}", i + 1),
+                &format!("{m}: evaluations to success against M_L and M_CI"),
+            );
         }
     }
     if let Some(a) = &r.ablation {
@@ -264,7 +426,15 @@ pub fn render(r: &Report) -> String {
 
     let _ = writeln!(s, "## Sample efficiency of training (model.md §4)\n");
     if r.training.is_empty() {
-        let _ = writeln!(s, "{}", if r.general_training.is_empty() { "No training results yet.\n" } else { "No training of the paper's model: this campaign's training is in the sections of other bodies and worlds.\n" });
+        let _ = writeln!(
+            s,
+            "{}",
+            if r.general_training.is_empty() {
+                "No training results yet.\n"
+            } else {
+                "No training of the paper's model: this campaign's training is in the sections of other bodies and worlds.\n"
+            }
+        );
     } else {
         let _ = writeln!(
             s,
@@ -285,28 +455,68 @@ pub fn render(r: &Report) -> String {
         }
         s.push('\n');
         for m in r.training.keys() {
-            figure(&mut s, r, &format!("training_{m}"), &format!("{m}: evaluations to success against M_L and M_CI"));
+            figure(
+                &mut s,
+                r,
+                &format!("training_{m}"),
+                &format!("{m}: evaluations to success against M_L and M_CI"),
+            );
         }
     }
 
-    let _ = writeln!(s, "## Co-optimization against the fixed baseline (model.md §5–6)\n");
+    let _ = writeln!(
+        s,
+        "## Co-optimization against the fixed baseline (model.md §5–6)\n"
+    );
     match &r.coopt {
         None => {
-            let _ = writeln!(s, "{}", if r.general_coopt.is_empty() { "No co-optimization results yet.\n" } else { "No co-optimization of the paper's model: this campaign's is in the sections of other bodies and worlds.\n" });
+            let _ = writeln!(
+                s,
+                "{}",
+                if r.general_coopt.is_empty() {
+                    "No co-optimization results yet.\n"
+                } else {
+                    "No co-optimization of the paper's model: this campaign's is in the sections of other bodies and worlds.\n"
+                }
+            );
         }
         Some(c) => coopt(&mut s, r, c, 4, "coopt"),
     }
     for (i, g) in r.general_coopt.iter().enumerate() {
-        let _ = writeln!(s, "## Co-optimization of other bodies and worlds {}: {} sensors, {} environments\n", i + 1, g.sensors, g.environments);
+        let _ = writeln!(
+            s,
+            "## Co-optimization of other bodies and worlds {}: {} sensors, {} environments\n",
+            i + 1,
+            g.sensors,
+            g.environments
+        );
         let _ = writeln!(s, "Wiring {}; genomes are the body's {} coordinates and the {} weights (the weights only for the baseline).\n", g.wiring.join(", "), 2 * g.sensors, g.wiring.len());
-        coopt(&mut s, r, &g.report, g.environments, &format!("general_coopt_{}", i + 1));
+        coopt(
+            &mut s,
+            r,
+            &g.report,
+            g.environments,
+            &format!("general_coopt_{}", i + 1),
+        );
     }
 
     reproduction(&mut s, &r.reproduction);
 
     let _ = writeln!(s, "## Run statistics\n");
-    let _ = writeln!(s, "- CPU time of stored results: {:.1} s", r.run.cpu_seconds);
-    let _ = writeln!(s, "- work lost to expired leases: {:.1} s", r.run.wasted_cpu_seconds);
-    let _ = writeln!(s, "- preemptions: {}, expired leases: {}, error attempts: {}", r.run.preemptions, r.run.expirations, r.run.attempts);
+    let _ = writeln!(
+        s,
+        "- CPU time of stored results: {:.1} s",
+        r.run.cpu_seconds
+    );
+    let _ = writeln!(
+        s,
+        "- work lost to expired leases: {:.1} s",
+        r.run.wasted_cpu_seconds
+    );
+    let _ = writeln!(
+        s,
+        "- preemptions: {}, expired leases: {}, error attempts: {}",
+        r.run.preemptions, r.run.expirations, r.run.attempts
+    );
     s
 }

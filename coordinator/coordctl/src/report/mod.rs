@@ -25,7 +25,12 @@ pub async fn write(sources: &mut [Source], out: &Path) -> anyhow::Result<PathBuf
     let mut seen = std::collections::BTreeSet::new();
     for src in sources.iter_mut() {
         // A job's key names its campaign and identity: the same job from two files counts once.
-        records.extend(src.export(None).await?.into_iter().filter(|r| seen.insert(r.job_key.clone())));
+        records.extend(
+            src.export(None)
+                .await?
+                .into_iter()
+                .filter(|r| seen.insert(r.job_key.clone())),
+        );
         let s = src.status(GroupBy::Phase).await?;
         status = Some(match status {
             None => s,
@@ -45,7 +50,10 @@ pub async fn write(sources: &mut [Source], out: &Path) -> anyhow::Result<PathBuf
         Ok(report)
     })
     .await??;
-    std::fs::write(out.join("report.json"), serde_json::to_string_pretty(&report)? + "\n")?;
+    std::fs::write(
+        out.join("report.json"),
+        serde_json::to_string_pretty(&report)? + "\n",
+    )?;
     let md = out.join("report.md");
     std::fs::write(&md, markdown::render(&report))?;
     Ok(md)

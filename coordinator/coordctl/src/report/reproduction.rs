@@ -88,7 +88,12 @@ pub(crate) const PAPER_BEST_MCI: f64 = 0.6479;
 pub(crate) const PAPER_BASELINE_G: [u64; 5] = [12811, 146, 336, 1322, 26];
 const NUMBER_TOLERANCE: f64 = 0.005;
 /// The four optimizers of the paper's training study.
-const PAPER_METHODS: [Method; 4] = [Method::RandomSearch, Method::GeneratingSetSearch, Method::SeparableNes, Method::DeRand1Bin];
+const PAPER_METHODS: [Method; 4] = [
+    Method::RandomSearch,
+    Method::GeneratingSetSearch,
+    Method::SeparableNes,
+    Method::DeRand1Bin,
+];
 
 /// What the table is built from.
 pub struct Inputs<'a> {
@@ -115,11 +120,12 @@ fn at_paper_grid(s: &SweepOutput) -> bool {
 /// A training run is at the paper's budget unless it was censored by a smaller limit.
 fn at_paper_budget(t: &TrainingOutput) -> bool {
     let r = &t.result;
-    !r.censored || match r.stop_reason {
-        StopReason::MaxSteps => r.steps >= 10_000,
-        StopReason::MaxEvaluations => false,
-        _ => true,
-    }
+    !r.censored
+        || match r.stop_reason {
+            StopReason::MaxSteps => r.steps >= 10_000,
+            StopReason::MaxEvaluations => false,
+            _ => true,
+        }
 }
 
 /// The rule for a claim about the best designs: only the complete sweep can tell.
@@ -135,7 +141,14 @@ fn on_the_whole_sweep(complete: bool, holds: bool) -> Verdict {
 /// paper gives p < 0.001, 0.05 where it gives no test): reproduced with the paper's
 /// direction at `alpha`; differs with the opposite direction at 0.05, or when a sample as
 /// large as the paper's misses `alpha`; underpowered otherwise.
-fn directional(same_direction: bool, opposite: bool, p: f64, alpha: f64, n: usize, paper_n: usize) -> Verdict {
+fn directional(
+    same_direction: bool,
+    opposite: bool,
+    p: f64,
+    alpha: f64,
+    n: usize,
+    paper_n: usize,
+) -> Verdict {
     if same_direction && p < alpha {
         Verdict::Reproduced
     } else if (opposite && p < 0.05) || n >= paper_n {
@@ -145,15 +158,36 @@ fn directional(same_direction: bool, opposite: bool, p: f64, alpha: f64, n: usiz
     }
 }
 
-fn significance(c: Option<&Correlation>, want_positive: bool, n: usize, paper_n: usize) -> (Verdict, String) {
-    let Some(c) = c else { return (Verdict::Underpowered, "no correlation (too few points or a constant sample)".into()) };
+fn significance(
+    c: Option<&Correlation>,
+    want_positive: bool,
+    n: usize,
+    paper_n: usize,
+) -> (Verdict, String) {
+    let Some(c) = c else {
+        return (
+            Verdict::Underpowered,
+            "no correlation (too few points or a constant sample)".into(),
+        );
+    };
     let same = (c.r > 0.0) == want_positive;
     let v = directional(same, !same, c.p, 0.001, n, paper_n);
-    (v, format!("r = {:.3}, {}, n = {}", c.r, super::analysis::p_value(c.p), c.n))
+    (
+        v,
+        format!(
+            "r = {:.3}, {}, n = {}",
+            c.r,
+            super::analysis::p_value(c.p),
+            c.n
+        ),
+    )
 }
 
 fn names(campaigns: &std::collections::BTreeMap<String, Vec<String>>, phase: &str) -> String {
-    campaigns.get(phase).map(|v| v.join(", ")).unwrap_or_else(|| "—".into())
+    campaigns
+        .get(phase)
+        .map(|v| v.join(", "))
+        .unwrap_or_else(|| "—".into())
 }
 
 fn design_text(d: &super::analysis::DesignSummary) -> String {
@@ -172,14 +206,21 @@ pub fn build(i: &Inputs) -> Reproduction {
     sweep_claims(i, &mut claims);
     training_claims(i, &mut claims);
     coopt_claims(i, &mut claims);
-    Reproduction { rules: RULES.iter().map(|r| r.to_string()).collect(), claims }
+    Reproduction {
+        rules: RULES.iter().map(|r| r.to_string()).collect(),
+        claims,
+    }
 }
 
 fn sweep_claims(i: &Inputs, claims: &mut Vec<Claim>) {
     let campaign = names(i.campaigns, "sweep");
     let paper: Vec<&SweepOutput> = i.sweeps.iter().filter(|s| at_paper_grid(s)).collect();
     let complete = paper.len() >= PAPER_DESIGNS;
-    let sample = format!("{} of {PAPER_DESIGNS} designs at the paper's grid ({} designs in all)", paper.len(), i.sweeps.len());
+    let sample = format!(
+        "{} of {PAPER_DESIGNS} designs at the paper's grid ({} designs in all)",
+        paper.len(),
+        i.sweeps.len()
+    );
     let other = |what: String| {
         if i.sweeps.is_empty() {
             "no sweep results".to_string()
@@ -187,41 +228,135 @@ fn sweep_claims(i: &Inputs, claims: &mut Vec<Claim>) {
             format!("{what} (other settings)")
         }
     };
-    let baseline = paper.iter().find(|s| s.l1 == Vec2::new(0.5, 0.5) && s.l2 == Vec2::new(0.5, -0.5));
+    let baseline = paper
+        .iter()
+        .find(|s| s.l1 == Vec2::new(0.5, 0.5) && s.l2 == Vec2::new(0.5, -0.5));
     let any_baseline = i.sweep.and_then(|s| s.baseline.as_ref());
     for (id, what, paper_text, value) in [
-        ("sweep.baseline_ml", "baseline body's learnability M_L", "0.0018 (g4 = 26 of 14,641)", baseline.map(|b| b.m_l)),
-        ("sweep.baseline_mci", "baseline body's resistance to interference M_CI", "0.0142 (26 of 1830)", baseline.map(|b| b.m_ci)),
+        (
+            "sweep.baseline_ml",
+            "baseline body's learnability M_L",
+            "0.0018 (g4 = 26 of 14,641)",
+            baseline.map(|b| b.m_l),
+        ),
+        (
+            "sweep.baseline_mci",
+            "baseline body's resistance to interference M_CI",
+            "0.0142 (26 of 1830)",
+            baseline.map(|b| b.m_ci),
+        ),
     ] {
         let (ours, verdict, note) = match baseline {
             Some(b) => {
-                let v = if b.g == PAPER_BASELINE_G { Verdict::Reproduced } else { Verdict::Differs };
-                (format!("{:.4} (g = {:?})", value.unwrap_or_default(), b.g), v, if v == Verdict::Differs { format!("g differs from the paper's {PAPER_BASELINE_G:?}") } else { "exact counts".into() })
+                let v = if b.g == PAPER_BASELINE_G {
+                    Verdict::Reproduced
+                } else {
+                    Verdict::Differs
+                };
+                (
+                    format!("{:.4} (g = {:?})", value.unwrap_or_default(), b.g),
+                    v,
+                    if v == Verdict::Differs {
+                        format!("g differs from the paper's {PAPER_BASELINE_G:?}")
+                    } else {
+                        "exact counts".into()
+                    },
+                )
             }
-            None => (other(any_baseline.map(|b| format!("{:.4}", if id.ends_with("ml") { b.m_l } else { b.m_ci })).unwrap_or_else(|| "baseline not swept".into())), Verdict::NotRun, String::new()),
+            None => (
+                other(
+                    any_baseline
+                        .map(|b| format!("{:.4}", if id.ends_with("ml") { b.m_l } else { b.m_ci }))
+                        .unwrap_or_else(|| "baseline not swept".into()),
+                ),
+                Verdict::NotRun,
+                String::new(),
+            ),
         };
-        claims.push(Claim { id: id.into(), claim: what.into(), paper: paper_text.into(), ours, campaign: campaign.clone(), sample: "1 design".into(), verdict, note });
+        claims.push(Claim {
+            id: id.into(),
+            claim: what.into(),
+            paper: paper_text.into(),
+            ours,
+            campaign: campaign.clone(),
+            sample: "1 design".into(),
+            verdict,
+            note,
+        });
     }
     let best = |f: fn(&SweepOutput) -> f64| super::analysis::best_by(paper.iter().copied(), f);
     let why = "model.md §1: the paper's prose and its code disagree on the integration (dt 0.1 × 100,000 steps against 0.05 × 10,000; only the code's reproduces the baseline); BENCHMARKS.md's 1-ulp table: a last-bit change of sin/cos moves individual designs' g counts, so the paper's Julia/libm build may rank designs differently; issue #19's ablation asks whether other settings give the paper's best designs";
     for (id, what, paper_value, f) in [
-        ("sweep.best_ml", "highest learnability M_L over all designs", PAPER_BEST_ML, (|s: &SweepOutput| s.m_l) as fn(&SweepOutput) -> f64),
-        ("sweep.best_mci", "highest resistance to interference M_CI over all designs", PAPER_BEST_MCI, |s: &SweepOutput| s.m_ci),
+        (
+            "sweep.best_ml",
+            "highest learnability M_L over all designs",
+            PAPER_BEST_ML,
+            (|s: &SweepOutput| s.m_l) as fn(&SweepOutput) -> f64,
+        ),
+        (
+            "sweep.best_mci",
+            "highest resistance to interference M_CI over all designs",
+            PAPER_BEST_MCI,
+            |s: &SweepOutput| s.m_ci,
+        ),
     ] {
         let (ours, verdict, note) = match best(f) {
             Some(b) => {
                 let delta = f(b) - paper_value;
                 let v = on_the_whole_sweep(complete, delta.abs() <= NUMBER_TOLERANCE);
                 let note = match v {
-                    Verdict::Differs => format!("ours is {delta:+.4} ({:+.1}%) from the paper's; {why}", 100.0 * delta / paper_value),
-                    Verdict::Underpowered => "the sweep is not complete: the best design may be among those not swept".into(),
+                    Verdict::Differs => format!(
+                        "ours is {delta:+.4} ({:+.1}%) from the paper's; {why}",
+                        100.0 * delta / paper_value
+                    ),
+                    Verdict::Underpowered => {
+                        "the sweep is not complete: the best design may be among those not swept"
+                            .into()
+                    }
                     _ => format!("within {NUMBER_TOLERANCE} ({delta:+.4})"),
                 };
-                (format!("{:.4}, design {} ({:?}/{:?}), g = {:?}", f(b), b.design, b.l1, b.l2, b.g), v, note)
+                (
+                    format!(
+                        "{:.4}, design {} ({:?}/{:?}), g = {:?}",
+                        f(b),
+                        b.design,
+                        b.l1,
+                        b.l2,
+                        b.g
+                    ),
+                    v,
+                    note,
+                )
             }
-            None => (other(i.sweep.map(|s| format!("{:.4}", if id.ends_with("ml") { s.best_ml.m_l } else { s.best_mci.m_ci })).unwrap_or_default()), Verdict::NotRun, String::new()),
+            None => (
+                other(
+                    i.sweep
+                        .map(|s| {
+                            format!(
+                                "{:.4}",
+                                if id.ends_with("ml") {
+                                    s.best_ml.m_l
+                                } else {
+                                    s.best_mci.m_ci
+                                }
+                            )
+                        })
+                        .unwrap_or_default(),
+                ),
+                Verdict::NotRun,
+                String::new(),
+            ),
         };
-        claims.push(Claim { id: id.into(), claim: what.into(), paper: format!("{paper_value}"), ours, campaign: campaign.clone(), sample: sample.clone(), verdict, note });
+        claims.push(Claim {
+            id: id.into(),
+            claim: what.into(),
+            paper: format!("{paper_value}"),
+            ours,
+            campaign: campaign.clone(),
+            sample: sample.clone(),
+            verdict,
+            note,
+        });
     }
     // The best designs are asymmetric, and two different (similar) designs.
     let (ours, verdict, note) = match (best(|s| s.m_l), best(|s| s.m_ci)) {
@@ -229,59 +364,152 @@ fn sweep_claims(i: &Inputs, claims: &mut Vec<Claim>) {
             let asym = !symmetric(a.l1, a.l2) && !symmetric(b.l1, b.l2);
             let v = on_the_whole_sweep(complete, asym);
             (
-                format!("best M_L on design {}, best M_CI on design {}: {}", a.design, b.design, if asym { "both asymmetric" } else { "not both asymmetric" }),
+                format!(
+                    "best M_L on design {}, best M_CI on design {}: {}",
+                    a.design,
+                    b.design,
+                    if asym {
+                        "both asymmetric"
+                    } else {
+                        "not both asymmetric"
+                    }
+                ),
                 v,
                 "asymmetric: not its own mirror image (l1 ≠ mirror(l2))".to_string(),
             )
         }
-        _ => (other(i.sweep.map(|s| format!("{} / {}", design_text(&s.best_ml), design_text(&s.best_mci))).unwrap_or_default()), Verdict::NotRun, String::new()),
+        _ => (
+            other(
+                i.sweep
+                    .map(|s| format!("{} / {}", design_text(&s.best_ml), design_text(&s.best_mci)))
+                    .unwrap_or_default(),
+            ),
+            Verdict::NotRun,
+            String::new(),
+        ),
     };
-    claims.push(Claim { id: "sweep.best_asymmetric".into(), claim: "the best designs are asymmetric".into(), paper: "asymmetric".into(), ours, campaign: campaign.clone(), sample: sample.clone(), verdict, note });
+    claims.push(Claim {
+        id: "sweep.best_asymmetric".into(),
+        claim: "the best designs are asymmetric".into(),
+        paper: "asymmetric".into(),
+        ours,
+        campaign: campaign.clone(),
+        sample: sample.clone(),
+        verdict,
+        note,
+    });
     let (ours, verdict, note) = match (best(|s| s.m_l), best(|s| s.m_ci)) {
         (Some(a), Some(b)) => {
             let same = a.design == b.design || a.g == b.g;
             let v = on_the_whole_sweep(complete, !same);
             (
-                if same { format!("one design (or symmetric designs with the same g) holds both: {}", a.design) } else { format!("designs {} and {}", a.design, b.design) },
+                if same {
+                    format!(
+                        "one design (or symmetric designs with the same g) holds both: {}",
+                        a.design
+                    )
+                } else {
+                    format!("designs {} and {}", a.design, b.design)
+                },
                 v,
-                if same { format!("designs related by the model's symmetries share g and rank together; {why}") } else { String::new() },
+                if same {
+                    format!("designs related by the model's symmetries share g and rank together; {why}")
+                } else {
+                    String::new()
+                },
             )
         }
-        _ => ("no sweep at the paper's grid".into(), Verdict::NotRun, String::new()),
+        _ => (
+            "no sweep at the paper's grid".into(),
+            Verdict::NotRun,
+            String::new(),
+        ),
     };
-    claims.push(Claim { id: "sweep.best_two_designs".into(), claim: "best M_L and best M_CI come from two different (similar) designs".into(), paper: "two similar designs".into(), ours, campaign: campaign.clone(), sample: sample.clone(), verdict, note });
+    claims.push(Claim {
+        id: "sweep.best_two_designs".into(),
+        claim: "best M_L and best M_CI come from two different (similar) designs".into(),
+        paper: "two similar designs".into(),
+        ours,
+        campaign: campaign.clone(),
+        sample: sample.clone(),
+        verdict,
+        note,
+    });
     // The correlation of the two metrics.
     let x: Vec<f64> = paper.iter().map(|s| s.m_l).collect();
     let y: Vec<f64> = paper.iter().map(|s| s.m_ci).collect();
     let c = stats::pearson(&x, &y);
     let (verdict, ours) = if paper.is_empty() {
-        (Verdict::NotRun, other(i.sweep.and_then(|s| s.corr_ml_mci.as_ref()).map(|c| format!("r = {:.3}, p = {:.2e}", c.r, c.p)).unwrap_or_default()))
+        (
+            Verdict::NotRun,
+            other(
+                i.sweep
+                    .and_then(|s| s.corr_ml_mci.as_ref())
+                    .map(|c| format!("r = {:.3}, p = {:.2e}", c.r, c.p))
+                    .unwrap_or_default(),
+            ),
+        )
     } else {
         significance(c.as_ref(), true, paper.len(), PAPER_DESIGNS)
     };
-    claims.push(Claim { id: "sweep.corr_ml_mci".into(), claim: "M_L and M_CI are positively correlated over designs".into(), paper: "positive, p < 0.001".into(), ours, campaign, sample, verdict, note: String::new() });
+    claims.push(Claim {
+        id: "sweep.corr_ml_mci".into(),
+        claim: "M_L and M_CI are positively correlated over designs".into(),
+        paper: "positive, p < 0.001".into(),
+        ours,
+        campaign,
+        sample,
+        verdict,
+        note: String::new(),
+    });
 }
 
 fn training_claims(i: &Inputs, claims: &mut Vec<Claim>) {
-    let campaign = format!("{} (metrics from {})", names(i.campaigns, "training"), names(i.campaigns, "sweep"));
+    let campaign = format!(
+        "{} (metrics from {})",
+        names(i.campaigns, "training"),
+        names(i.campaigns, "sweep")
+    );
     for method in PAPER_METHODS {
-        let runs: Vec<&TrainingOutput> = i.trainings.iter().filter(|t| t.method == method).collect();
+        let runs: Vec<&TrainingOutput> =
+            i.trainings.iter().filter(|t| t.method == method).collect();
         let at_budget = !runs.is_empty() && runs.iter().all(|t| at_paper_budget(t));
         let report = i.training.get(method.name());
-        for (metric, corr) in [("M_L", report.and_then(|r| r.ml.as_ref())), ("M_CI", report.and_then(|r| r.mci.as_ref()))] {
+        for (metric, corr) in [
+            ("M_L", report.and_then(|r| r.ml.as_ref())),
+            ("M_CI", report.and_then(|r| r.mci.as_ref())),
+        ] {
             let designs = report.map_or(0, |r| r.designs);
-            let seeds = if designs == 0 { 0 } else { runs.len() / designs.max(1) };
+            let seeds = if designs == 0 {
+                0
+            } else {
+                runs.len() / designs.max(1)
+            };
             let sample = format!("{} runs on {designs} designs with sweep metrics (≈{seeds} seeds each; the paper: {PAPER_DESIGNS} designs × {PAPER_SEEDS} seeds)", runs.len());
             let (verdict, ours) = if runs.is_empty() {
                 (Verdict::NotRun, "no training runs".to_string())
             } else if !at_budget {
-                (Verdict::NotRun, format!("{} (reduced budget)", corr.map(|c| format!("r = {:.3}, p = {:.2e}", c.r, c.p)).unwrap_or_else(|| "no correlation".into())))
+                (
+                    Verdict::NotRun,
+                    format!(
+                        "{} (reduced budget)",
+                        corr.map(|c| format!("r = {:.3}, p = {:.2e}", c.r, c.p))
+                            .unwrap_or_else(|| "no correlation".into())
+                    ),
+                )
             } else {
                 significance(corr, false, designs, PAPER_DESIGNS)
             };
             claims.push(Claim {
-                id: format!("training.{}.{}", method.name(), metric.to_lowercase().replace('_', "")),
-                claim: format!("{}: evaluations to success fall as {metric} rises", method.name()),
+                id: format!(
+                    "training.{}.{}",
+                    method.name(),
+                    metric.to_lowercase().replace('_', "")
+                ),
+                claim: format!(
+                    "{}: evaluations to success fall as {metric} rises",
+                    method.name()
+                ),
                 paper: "negative, p < 0.001".into(),
                 ours,
                 campaign: campaign.clone(),
@@ -300,8 +528,15 @@ fn coopt_claims(i: &Inputs, claims: &mut Vec<Claim>) {
     // only the censored runs tell the budget; keeping only the successes of a smaller
     // budget would bias the comparison).
     let runs = |variant: &str| -> Vec<&CooptOutput> {
-        let all: Vec<&CooptOutput> = i.coopts.iter().filter(|c| c.variant.name() == variant).collect();
-        if all.iter().all(|c| !c.result.censored || c.result.evaluations >= 500) {
+        let all: Vec<&CooptOutput> = i
+            .coopts
+            .iter()
+            .filter(|c| c.variant.name() == variant)
+            .collect();
+        if all
+            .iter()
+            .all(|c| !c.result.censored || c.result.evaluations >= 500)
+        {
             all
         } else {
             Vec::new()
@@ -311,15 +546,30 @@ fn coopt_claims(i: &Inputs, claims: &mut Vec<Claim>) {
     let n = co.len().min(base.len());
     let sample = format!("{} co-optimization and {} fixed-baseline runs of 500 evaluations (the paper: {PAPER_COOPT_RUNS} each)", co.len(), base.len());
     // Co-optimization needs fewer evaluations than the fixed baseline.
-    let evals = |v: &[&CooptOutput]| -> Vec<f64> { v.iter().map(|c| super::analysis::evals_or_budget(c.result.evals_to_success, c.result.evaluations)).collect() };
+    let evals = |v: &[&CooptOutput]| -> Vec<f64> {
+        v.iter()
+            .map(|c| {
+                super::analysis::evals_or_budget(c.result.evals_to_success, c.result.evaluations)
+            })
+            .collect()
+    };
     let (verdict, ours) = match stats::mann_whitney(&evals(&co), &evals(&base)) {
-        _ if co.is_empty() || base.is_empty() => (Verdict::NotRun, "needs runs of both variants".to_string()),
+        _ if co.is_empty() || base.is_empty() => {
+            (Verdict::NotRun, "needs runs of both variants".to_string())
+        }
         None => (Verdict::Underpowered, "no test".into()),
         Some(m) => {
             let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
             let (a, b) = (mean(&evals(&co)), mean(&evals(&base)));
             let v = directional(a < b, a > b, m.p, 0.001, n, PAPER_COOPT_RUNS);
-            (v, format!("mean evaluations to success {a:.1} against {b:.1}; Mann–Whitney U = {}, {}", m.u, super::analysis::p_value(m.p)))
+            (
+                v,
+                format!(
+                    "mean evaluations to success {a:.1} against {b:.1}; Mann–Whitney U = {}, {}",
+                    m.u,
+                    super::analysis::p_value(m.p)
+                ),
+            )
         }
     };
     claims.push(Claim {
@@ -355,24 +605,39 @@ fn coopt_claims(i: &Inputs, claims: &mut Vec<Claim>) {
     });
     // The homeostasis (DTW) score falls as co-optimization progresses: per run, its last
     // score against its first (a sign test over runs).
-    let full_res: Vec<&&CooptOutput> = co.iter().filter(|c| c.result.dtw_stride == 1 && c.result.dtw.len() >= 2).collect();
+    let full_res: Vec<&&CooptOutput> = co
+        .iter()
+        .filter(|c| c.result.dtw_stride == 1 && c.result.dtw.len() >= 2)
+        .collect();
     let (down, up) = full_res.iter().fold((0u64, 0u64), |(d, u), c| {
-        let (first, last) = (c.result.dtw[0].score, c.result.dtw[c.result.dtw.len() - 1].score);
+        let (first, last) = (
+            c.result.dtw[0].score,
+            c.result.dtw[c.result.dtw.len() - 1].score,
+        );
         (d + (last < first) as u64, u + (last > first) as u64)
     });
     let trend = i.coopt.and_then(|c| c.dtw_trend.get("coopt"));
-    let mut dtw_note = "runs whose best design never changed have one score and are left out".to_string();
+    let mut dtw_note =
+        "runs whose best design never changed have one score and are left out".to_string();
     let (verdict, ours) = if full_res.is_empty() {
         let at = co.iter().map(|c| c.result.dtw_stride).max();
-        (Verdict::NotRun, match (trend, at) {
-            (Some(t), Some(s)) => format!("mean score {:.4} → {:.4} (other settings: dtw_stride {s})", t.first, t.last),
-            _ => "no co-optimization runs with a DTW progression".into(),
-        })
+        (
+            Verdict::NotRun,
+            match (trend, at) {
+                (Some(t), Some(s)) => format!(
+                    "mean score {:.4} → {:.4} (other settings: dtw_stride {s})",
+                    t.first, t.last
+                ),
+                _ => "no co-optimization runs with a DTW progression".into(),
+            },
+        )
     } else {
         let p = stats::sign_test(down, up).unwrap_or(1.0);
         let falls = down > up;
         let v = directional(falls, up > down, p, 0.05, full_res.len(), PAPER_COOPT_RUNS);
-        let mean = trend.map(|t| format!("; mean score {:.4} → {:.4}", t.first, t.last)).unwrap_or_default();
+        let mean = trend
+            .map(|t| format!("; mean score {:.4} → {:.4}", t.first, t.last))
+            .unwrap_or_default();
         if v == Verdict::Differs && falls {
             dtw_note = format!(
                 "the direction is the paper's (more runs fall than rise{}), but not consistently enough to tell from chance by the sign test over runs; the paper shows the mean curve and gives no test",
@@ -383,11 +648,15 @@ fn coopt_claims(i: &Inputs, claims: &mut Vec<Claim>) {
     };
     claims.push(Claim {
         id: "coopt.dtw_falls".into(),
-        claim: "the DTW homeostasis score of the best design falls as co-optimization progresses".into(),
+        claim: "the DTW homeostasis score of the best design falls as co-optimization progresses"
+            .into(),
         paper: "falls".into(),
         ours,
         campaign,
-        sample: format!("{} co-optimization runs at full DTW resolution", full_res.len()),
+        sample: format!(
+            "{} co-optimization runs at full DTW resolution",
+            full_res.len()
+        ),
         verdict,
         note: dtw_note,
     });

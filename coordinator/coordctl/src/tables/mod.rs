@@ -112,9 +112,22 @@ const TRAINING: [(&str, ColumnType); 9] = [
 
 /// The body and the policy of a genome: six values for `coopt`, the two weights only for
 /// `baseline` (its body is fixed, left empty).
-const GENOME: [(&str, ColumnType); 6] = [("l1x", Float), ("l1y", Float), ("l2x", Float), ("l2y", Float), ("w1", Float), ("w2", Float)];
+const GENOME: [(&str, ColumnType); 6] = [
+    ("l1x", Float),
+    ("l1y", Float),
+    ("l2x", Float),
+    ("l2y", Float),
+    ("w1", Float),
+    ("w2", Float),
+];
 
-const COOPT: [(&str, ColumnType); 5] = [("variant", Text), ("seed", Int), ("evaluations", Int), ("evals_to_success", Int), ("censored", Bool)];
+const COOPT: [(&str, ColumnType); 5] = [
+    ("variant", Text),
+    ("seed", Int),
+    ("evaluations", Int),
+    ("evals_to_success", Int),
+    ("censored", Bool),
+];
 
 /// A general sweep's design: its sensors as `x y` pairs joined by `;`, sensor 1 first;
 /// `g` as `g_0..g_K` joined by spaces (no commas: CSV cells stay unquoted).
@@ -157,7 +170,12 @@ const GENERAL_COOPT: [(&str, ColumnType); 7] = [
     ("best_genome", Text),
 ];
 
-const DTW: [(&str, ColumnType); 4] = [("variant", Text), ("seed", Int), ("evaluation", Int), ("score", Float)];
+const DTW: [(&str, ColumnType); 4] = [
+    ("variant", Text),
+    ("seed", Int),
+    ("evaluation", Int),
+    ("score", Float),
+];
 
 fn provenance(r: &ResultRecord) -> Vec<Value> {
     let p = &r.provenance;
@@ -178,7 +196,8 @@ fn provenance(r: &ResultRecord) -> Vec<Value> {
 
 /// Decodes a stored result.
 pub fn output_of(r: &ResultRecord) -> anyhow::Result<JobOutput> {
-    serde_json::from_str(&r.result_json).map_err(|e| anyhow::anyhow!("stored result of job {} is unreadable: {e}", r.job_id))
+    serde_json::from_str(&r.result_json)
+        .map_err(|e| anyhow::anyhow!("stored result of job {} is unreadable: {e}", r.job_id))
 }
 
 /// Builds the table of `what` from results (other phases are skipped).
@@ -215,9 +234,20 @@ pub fn table(what: What, records: &[ResultRecord], with_provenance: bool) -> any
                 .expand()
                 .into_iter()
                 .map(|s| {
-                    let mut v = vec![json!(s.design), json!(s.l1.x), json!(s.l1.y), json!(s.l2.x), json!(s.l2.y)];
+                    let mut v = vec![
+                        json!(s.design),
+                        json!(s.l1.x),
+                        json!(s.l1.y),
+                        json!(s.l2.x),
+                        json!(s.l2.y),
+                    ];
                     v.extend(s.g.iter().map(|g| json!(g)));
-                    v.extend([json!(s.m_l), json!(s.m_ci), json!(s.params.dt), json!(s.params.steps)]);
+                    v.extend([
+                        json!(s.m_l),
+                        json!(s.m_ci),
+                        json!(s.params.dt),
+                        json!(s.params.steps),
+                    ]);
                     v
                 })
                 .collect(),
@@ -248,13 +278,19 @@ pub fn table(what: What, records: &[ResultRecord], with_provenance: bool) -> any
                 .dtw
                 .iter()
                 .map(|d| {
-                    let mut v = vec![json!(c.variant.name()), json!(c.seed), json!(d.evaluation), json!(d.score)];
+                    let mut v = vec![
+                        json!(c.variant.name()),
+                        json!(c.seed),
+                        json!(d.evaluation),
+                        json!(d.score),
+                    ];
                     v.extend(genome(&d.genome));
                     v
                 })
                 .collect(),
             (What::GeneralSweep, JobOutput::GeneralSweep(s)) => {
-                let sensors: Vec<String> = s.sensors.iter().map(|[x, y]| format!("{x} {y}")).collect();
+                let sensors: Vec<String> =
+                    s.sensors.iter().map(|[x, y]| format!("{x} {y}")).collect();
                 let g: Vec<String> = s.g.iter().map(|g| g.to_string()).collect();
                 vec![vec![
                     json!(s.design),
@@ -270,8 +306,14 @@ pub fn table(what: What, records: &[ResultRecord], with_provenance: bool) -> any
                 ]]
             }
             (What::GeneralTraining, JobOutput::GeneralTraining(t)) => {
-                let sensors: Vec<String> = t.sensors.iter().map(|[x, y]| format!("{x} {y}")).collect();
-                let w: Vec<String> = t.result.best_weights.iter().map(|w| w.to_string()).collect();
+                let sensors: Vec<String> =
+                    t.sensors.iter().map(|[x, y]| format!("{x} {y}")).collect();
+                let w: Vec<String> = t
+                    .result
+                    .best_weights
+                    .iter()
+                    .map(|w| w.to_string())
+                    .collect();
                 vec![vec![
                     json!(t.design),
                     json!(sensors.join(";")),
@@ -299,12 +341,18 @@ pub fn table(what: What, records: &[ResultRecord], with_provenance: bool) -> any
             }
             // The paper's and the general model's results have their own tables (the DTW
             // progression of general runs is in their stored results only).
-            (What::Coopt | What::Dtw, JobOutput::GeneralCoopt(_)) | (What::GeneralCoopt, JobOutput::Coopt(_)) => Vec::new(),
+            (What::Coopt | What::Dtw, JobOutput::GeneralCoopt(_))
+            | (What::GeneralCoopt, JobOutput::Coopt(_)) => Vec::new(),
             (What::Sweep, JobOutput::GeneralSweep(_))
             | (What::GeneralSweep, JobOutput::Sweep(_))
             | (What::Training, JobOutput::GeneralTraining(_))
             | (What::GeneralTraining, JobOutput::Training(_)) => Vec::new(),
-            _ => anyhow::bail!("job {} of phase {} holds a {:?} result", r.job_id, r.phase, out.phase()),
+            _ => anyhow::bail!(
+                "job {} of phase {} holds a {:?} result",
+                r.job_id,
+                r.phase,
+                out.phase()
+            ),
         };
         if with_provenance {
             for row in new_rows.iter_mut() {
@@ -317,13 +365,19 @@ pub fn table(what: What, records: &[ResultRecord], with_provenance: bool) -> any
         // Mirror designs arrive with their partners; list designs in index order.
         rows.sort_by_key(|r| r.first().and_then(Value::as_u64));
     }
-    Ok(Table { header, types, rows })
+    Ok(Table {
+        header,
+        types,
+        rows,
+    })
 }
 
 fn cell(v: &Value) -> String {
     match v {
         Value::Null => String::new(),
-        Value::String(s) if s.contains([',', '"', '\n']) => format!("\"{}\"", s.replace('"', "\"\"")),
+        Value::String(s) if s.contains([',', '"', '\n']) => {
+            format!("\"{}\"", s.replace('"', "\"\""))
+        }
         Value::String(s) => s.clone(),
         other => other.to_string(),
     }
@@ -346,7 +400,15 @@ impl Table {
         Value::Array(
             self.rows
                 .iter()
-                .map(|row| Value::Object(self.header.iter().cloned().zip(row.iter().cloned()).collect()))
+                .map(|row| {
+                    Value::Object(
+                        self.header
+                            .iter()
+                            .cloned()
+                            .zip(row.iter().cloned())
+                            .collect(),
+                    )
+                })
                 .collect(),
         )
     }

@@ -30,23 +30,33 @@ fn schema(table: &Table) -> anyhow::Result<Type> {
                 ColumnType::Int => Type::primitive_type_builder(name, Physical::INT64),
                 ColumnType::Float => Type::primitive_type_builder(name, Physical::DOUBLE),
                 ColumnType::Bool => Type::primitive_type_builder(name, Physical::BOOLEAN),
-                ColumnType::Text => Type::primitive_type_builder(name, Physical::BYTE_ARRAY).with_logical_type(Some(LogicalType::String)),
+                ColumnType::Text => Type::primitive_type_builder(name, Physical::BYTE_ARRAY)
+                    .with_logical_type(Some(LogicalType::String)),
             };
             Ok(Arc::new(b.with_repetition(Repetition::OPTIONAL).build()?))
         })
         .collect::<anyhow::Result<Vec<_>>>()?;
-    Ok(Type::group_type_builder("goodbody").with_fields(fields).build()?)
+    Ok(Type::group_type_builder("goodbody")
+        .with_fields(fields)
+        .build()?)
 }
 
 /// The values of one column over some rows, and their definition levels (0: null).
-fn column<T>(rows: &[Vec<Value>], col: usize, name: &str, get: impl Fn(&Value) -> Option<T>) -> anyhow::Result<(Vec<T>, Vec<i16>)> {
+fn column<T>(
+    rows: &[Vec<Value>],
+    col: usize,
+    name: &str,
+    get: impl Fn(&Value) -> Option<T>,
+) -> anyhow::Result<(Vec<T>, Vec<i16>)> {
     let mut values = Vec::with_capacity(rows.len());
     let mut defined = Vec::with_capacity(rows.len());
     for row in rows {
         match row.get(col) {
             None | Some(Value::Null) => defined.push(0),
             Some(v) => {
-                values.push(get(v).ok_or_else(|| anyhow::anyhow!("column {name}: {v} is not of the column's type"))?);
+                values.push(get(v).ok_or_else(|| {
+                    anyhow::anyhow!("column {name}: {v} is not of the column's type")
+                })?);
                 defined.push(1);
             }
         }
@@ -56,7 +66,11 @@ fn column<T>(rows: &[Vec<Value>], col: usize, name: &str, get: impl Fn(&Value) -
 
 /// The Parquet file of `table`.
 pub fn to_parquet(table: &Table) -> anyhow::Result<Vec<u8>> {
-    let props = Arc::new(WriterProperties::builder().set_created_by(format!("goodbody {}", env!("CARGO_PKG_VERSION"))).build());
+    let props = Arc::new(
+        WriterProperties::builder()
+            .set_created_by(format!("goodbody {}", env!("CARGO_PKG_VERSION")))
+            .build(),
+    );
     let mut out = Vec::new();
     let mut writer = SerializedFileWriter::new(&mut out, Arc::new(schema(table)?), props)?;
     for rows in table.rows.chunks(ROW_GROUP) {
@@ -66,7 +80,10 @@ pub fn to_parquet(table: &Table) -> anyhow::Result<Vec<u8>> {
             let name = &table.header[col];
             match table.types[col] {
                 ColumnType::Int => {
-                    let (v, d) = column(rows, col, name, |v| v.as_i64().or_else(|| v.as_u64().and_then(|u| i64::try_from(u).ok())))?;
+                    let (v, d) = column(rows, col, name, |v| {
+                        v.as_i64()
+                            .or_else(|| v.as_u64().and_then(|u| i64::try_from(u).ok()))
+                    })?;
                     w.typed::<Int64Type>().write_batch(&v, Some(&d), None)?;
                 }
                 ColumnType::Float => {
@@ -78,7 +95,13 @@ pub fn to_parquet(table: &Table) -> anyhow::Result<Vec<u8>> {
                     w.typed::<BoolType>().write_batch(&v, Some(&d), None)?;
                 }
                 ColumnType::Text => {
-                    let text = |v: &Value| Some(ByteArray::from(v.as_str().map_or_else(|| v.to_string(), str::to_string).into_bytes()));
+                    let text = |v: &Value| {
+                        Some(ByteArray::from(
+                            v.as_str()
+                                .map_or_else(|| v.to_string(), str::to_string)
+                                .into_bytes(),
+                        ))
+                    };
                     let (v, d) = column(rows, col, name, text)?;
                     w.typed::<ByteArrayType>().write_batch(&v, Some(&d), None)?;
                 }

@@ -22,13 +22,19 @@ pub struct Peaks {
 fn memory(pid: u32) -> Option<(f64, f64)> {
     let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
     let field = |name: &str| {
-        status.lines().find_map(|l| l.strip_prefix(name)).and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<f64>().ok()).map(|kb| kb / 1024.0)
+        status
+            .lines()
+            .find_map(|l| l.strip_prefix(name))
+            .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<f64>().ok())
+            .map(|kb| kb / 1024.0)
     };
     Some((field("VmRSS:")?, field("VmHWM:")?))
 }
 
 fn fds(pid: u32) -> usize {
-    std::fs::read_dir(format!("/proc/{pid}/fd")).map(|d| d.count()).unwrap_or(0)
+    std::fs::read_dir(format!("/proc/{pid}/fd"))
+        .map(|d| d.count())
+        .unwrap_or(0)
 }
 
 /// Samples `pid` every 100 ms until `stop`, then once more.
@@ -62,16 +68,32 @@ impl CoordinatorProcess {
     pub async fn start(db: &Path, dashboard: bool) -> anyhow::Result<CoordinatorProcess> {
         let exe = std::env::current_exe()?;
         let bin: PathBuf = exe.with_file_name("coordinator");
-        anyhow::ensure!(bin.exists(), "--coordinator-process: {} is missing (build the workspace's binaries)", bin.display());
+        anyhow::ensure!(
+            bin.exists(),
+            "--coordinator-process: {} is missing (build the workspace's binaries)",
+            bin.display()
+        );
         let addr_file = db.with_extension("addr");
-        let web = if dashboard { Some(std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?) } else { None };
+        let web = if dashboard {
+            Some(std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?)
+        } else {
+            None
+        };
         let mut cmd = tokio::process::Command::new(&bin);
-        cmd.arg("--db").arg(db).args(["--listen", "127.0.0.1:0", "--no-slurm-poll"]).arg("--addr-file").arg(&addr_file);
+        cmd.arg("--db")
+            .arg(db)
+            .args(["--listen", "127.0.0.1:0", "--no-slurm-poll"])
+            .arg("--addr-file")
+            .arg(&addr_file);
         if let Some(w) = web {
             cmd.args(["--http-listen", &w.to_string()]);
         }
-        cmd.env("GOODBODY_LOG", "warn").stdout(std::process::Stdio::null()).kill_on_drop(true);
-        let child = cmd.spawn().map_err(|e| anyhow::anyhow!("{}: {e}", bin.display()))?;
+        cmd.env("GOODBODY_LOG", "warn")
+            .stdout(std::process::Stdio::null())
+            .kill_on_drop(true);
+        let child = cmd
+            .spawn()
+            .map_err(|e| anyhow::anyhow!("{}: {e}", bin.display()))?;
         let mut waited = 0;
         let addr = loop {
             if let Ok(text) = std::fs::read_to_string(&addr_file) {
@@ -89,7 +111,11 @@ impl CoordinatorProcess {
                 tokio::time::sleep(Duration::from_millis(50)).await;
             }
         }
-        Ok(CoordinatorProcess { child, url: format!("http://{addr}"), dashboard: web })
+        Ok(CoordinatorProcess {
+            child,
+            url: format!("http://{addr}"),
+            dashboard: web,
+        })
     }
 
     /// Its process id.
@@ -100,7 +126,9 @@ impl CoordinatorProcess {
     /// Stops it with SIGTERM (its clean shutdown) and waits for it.
     pub async fn stop(mut self) -> anyhow::Result<()> {
         let pid = self.pid();
-        std::process::Command::new("kill").args(["-TERM", &pid.to_string()]).status()?;
+        std::process::Command::new("kill")
+            .args(["-TERM", &pid.to_string()])
+            .status()?;
         let status = tokio::time::timeout(Duration::from_secs(60), self.child.wait()).await??;
         anyhow::ensure!(status.success(), "the coordinator ended with {status}");
         Ok(())

@@ -15,9 +15,11 @@ use std::hash::{DefaultHasher, Hash, Hasher};
 
 use goodbody_common::job::coopt::{CooptResult, CooptTracePoint, DtwPoint};
 use goodbody_common::job::training::{TrainingResult, TrainingTracePoint};
-use goodbody_common::job::{CooptOutput, JobOutput, JobSpec, SweepOutput, SymmetricDesign, TrainingOutput};
-use goodbody_common::sweep::DesignSweep;
+use goodbody_common::job::{
+    CooptOutput, JobOutput, JobSpec, SweepOutput, SymmetricDesign, TrainingOutput,
+};
 use goodbody_common::optim::StopReason;
+use goodbody_common::sweep::DesignSweep;
 
 /// Improvements in a made-up trace (real runs of the quick campaign record 5–30).
 const TRACE_POINTS: u64 = 12;
@@ -53,7 +55,12 @@ pub fn result(identity: &str, spec_json: &str) -> anyhow::Result<(String, Vec<u8
     let partners = spec.sweep_partners();
     let mut m = Made::of(identity);
     let output = match spec {
-        JobSpec::Training { design_index, seed, spec, .. } => {
+        JobSpec::Training {
+            design_index,
+            seed,
+            spec,
+            ..
+        } => {
             let evaluations = 200 + m.next() % 9_800;
             let success = m.next() % 4 != 0;
             let best_loss = m.unit() * 2.0;
@@ -82,12 +89,22 @@ pub fn result(identity: &str, spec_json: &str) -> anyhow::Result<(String, Vec<u8
                 },
             })
         }
-        JobSpec::Sweep { design, grid, params, .. } => {
+        JobSpec::Sweep {
+            design,
+            grid,
+            params,
+            ..
+        } => {
             let n = grid.weight_points;
             let overlap: Vec<u8> = (0..n * n).map(|_| (m.next() % 5) as u8).collect();
             let swept = DesignSweep::from_overlap(n, overlap, 0);
             let mut out = SweepOutput::new(design, &grid.design(design)?, &grid, &params, &swept);
-            out.symmetric = partners.iter().filter_map(|&(symmetry, d)| Some(SymmetricDesign::new(symmetry, d, &grid.design(d).ok()?))).collect();
+            out.symmetric = partners
+                .iter()
+                .filter_map(|&(symmetry, d)| {
+                    Some(SymmetricDesign::new(symmetry, d, &grid.design(d).ok()?))
+                })
+                .collect();
             JobOutput::Sweep(out)
         }
         JobSpec::GeneralTraining { .. } | JobSpec::GeneralCoopt { .. } => {
@@ -108,10 +125,22 @@ pub fn result(identity: &str, spec_json: &str) -> anyhow::Result<(String, Vec<u8
             let trace = (1..=TRACE_POINTS)
                 .map(|k| {
                     let best = m.unit();
-                    CooptTracePoint { evaluation: evaluations * k / TRACE_POINTS, mean: best + 0.5, best, worst: best + 1.0, solved: (k * 4 / TRACE_POINTS) as u8 }
+                    CooptTracePoint {
+                        evaluation: evaluations * k / TRACE_POINTS,
+                        mean: best + 0.5,
+                        best,
+                        worst: best + 1.0,
+                        solved: (k * 4 / TRACE_POINTS) as u8,
+                    }
                 })
                 .collect();
-            let dtw = (1..=evaluations / stride as u64).map(|k| DtwPoint { evaluation: k * stride as u64, genome: genome(&mut m), score: m.unit() }).collect();
+            let dtw = (1..=evaluations / stride as u64)
+                .map(|k| DtwPoint {
+                    evaluation: k * stride as u64,
+                    genome: genome(&mut m),
+                    score: m.unit(),
+                })
+                .collect();
             JobOutput::Coopt(CooptOutput {
                 variant: spec.variant,
                 seed,
