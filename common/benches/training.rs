@@ -45,7 +45,10 @@ fn sample_designs(n: usize, rng: &mut Rng) -> Vec<Design> {
 
 /// One whole training run; returns (evaluations, seconds).
 fn run(spec: &TrainingSpec, seed: u64, scoring: Scoring) -> (u64, f64) {
-    let rng = Rng::for_job(1, &training::identity(&spec.design, spec.method, seed));
+    let rng = Rng::for_job(
+        1,
+        &training::identity(&spec.design, spec.method, seed, spec.protocol),
+    );
     let t = Instant::now();
     let r = TrainingJob::scored(spec.clone(), rng, scoring)
         .expect("a valid spec")

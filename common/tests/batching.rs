@@ -6,7 +6,7 @@
 
 use goodbody_common::checkpoint;
 use goodbody_common::job::scoring::Scoring;
-use goodbody_common::job::training::{self, TrainingJob, TrainingSpec, CHECKPOINT_KIND};
+use goodbody_common::job::training::{self, Protocol, TrainingJob, TrainingSpec, CHECKPOINT_KIND};
 use goodbody_common::kernel::Isa;
 use goodbody_common::optim::{Budget, Method, StopReason};
 use goodbody_common::rng::Rng;
@@ -32,7 +32,10 @@ fn spec(method: Method, budget: Budget) -> TrainingSpec {
 }
 
 fn job(spec: &TrainingSpec, seed: u64, batch: usize) -> TrainingJob {
-    let rng = Rng::for_job(1, &training::identity(&spec.design, spec.method, seed));
+    let rng = Rng::for_job(
+        1,
+        &training::identity(&spec.design, spec.method, seed, spec.protocol),
+    );
     TrainingJob::scored(
         spec.clone(),
         rng,
@@ -183,7 +186,10 @@ fn every_instruction_set_and_the_reference_engine_give_the_same_batched_run() {
                 ..TrainingSpec::new(design, method)
             };
             let run = |scoring: Scoring| {
-                let rng = Rng::for_job(1, &training::identity(&design, method, seeds[1]));
+                let rng = Rng::for_job(
+                    1,
+                    &training::identity(&design, method, seeds[1], Protocol::Prose),
+                );
                 TrainingJob::scored(spec.clone(), rng, scoring)
                     .unwrap()
                     .run_to_end()

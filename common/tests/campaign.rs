@@ -2,7 +2,9 @@
 //! refused with the key and line at fault.
 
 use goodbody_common::campaign::{parse, CampaignError};
+use goodbody_common::job::training::Protocol;
 use goodbody_common::job::{JobSpec, JobState, Phase};
+use goodbody_common::optim::Budget;
 
 fn read(name: &str) -> String {
     std::fs::read_to_string(format!(
@@ -22,11 +24,30 @@ fn shipped_campaigns_expand_to_the_documented_jobs() {
     // One sweep job per orbit of the group of four (identity, mirror, negation, both);
     // by Burnside's lemma (6561 + 81 + 81 + 81) / 4, each symmetry fixing 81 designs.
     assert_eq!(count(&paper, Phase::Sweep), 1701);
-    assert_eq!(count(&paper, Phase::Training), 4 * 6561 * 5);
+    // The reference protocol: four methods (DE/rand/2/bin among them), ten seeds, every
+    // design, 500 evaluations.
+    assert_eq!(count(&paper, Phase::Training), 4 * 6561 * 10);
+    for j in paper.jobs.iter().filter(|j| j.phase == Phase::Training) {
+        let JobSpec::Training { spec, seed, .. } = &j.spec else {
+            panic!("{j:?}")
+        };
+        assert_eq!(spec.protocol, Protocol::Reference, "{}", j.identity);
+        assert_eq!(spec.budget, Budget::evals(500), "{}", j.identity);
+        assert!((1..=10).contains(seed), "{}", j.identity);
+        assert!(j.identity.ends_with("/reference"), "{}", j.identity);
+    }
+    assert!(paper
+        .jobs
+        .iter()
+        .any(|j| j.identity.contains("/de_rand_2_bin/")));
+    assert!(!paper
+        .jobs
+        .iter()
+        .any(|j| j.identity.contains("/de_rand_1_bin/")));
     assert_eq!(count(&paper, Phase::Coopt), 60);
     let quick = parse(&read("quick.toml"), "quick.toml").unwrap();
     assert_eq!(count(&quick, Phase::Sweep), (81 + 9 + 9 + 9) / 4);
-    assert_eq!(count(&quick, Phase::Training), 81 * 5 * 2);
+    assert_eq!(count(&quick, Phase::Training), 81 * 4 * 2);
     assert_eq!(count(&quick, Phase::Coopt), 6);
     let sweep = parse(&read("sweep.toml"), "sweep.toml").unwrap();
     assert_eq!(sweep.jobs.len(), 1701);
@@ -61,6 +82,39 @@ fn shipped_campaigns_expand_to_the_documented_jobs() {
     ids.sort();
     ids.dedup();
     assert_eq!(ids.len(), paper.jobs.len(), "job identities are unique");
+}
+
+/// The parts in `campaigns/paper-parts/` are `paper.toml`, job for job: the same
+/// identities with the same specs, each job in exactly one part.
+#[test]
+fn the_paper_parts_are_the_paper_campaign_job_for_job() {
+    let paper = parse(&read("paper.toml"), "paper.toml").unwrap();
+    let dir = format!("{}/../campaigns/paper-parts", env!("CARGO_MANIFEST_DIR"));
+    let mut parts: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    parts.sort();
+    assert_eq!(parts.len(), 9, "sweep-coopt and eight training parts");
+    let mut jobs = Vec::new();
+    for p in &parts {
+        let c = parse(&std::fs::read_to_string(p).unwrap(), "part").unwrap();
+        assert_eq!((c.name.as_str(), c.seed), (paper.name.as_str(), paper.seed));
+        jobs.extend(
+            c.jobs
+                .into_iter()
+                .map(|j| (j.identity, serde_json::to_string(&j.spec).unwrap())),
+        );
+    }
+    let mut want: Vec<_> = paper
+        .jobs
+        .iter()
+        .map(|j| (j.identity.clone(), serde_json::to_string(&j.spec).unwrap()))
+        .collect();
+    jobs.sort();
+    want.sort();
+    assert_eq!(jobs.len(), want.len());
+    assert!(jobs == want, "the parts' jobs are the paper campaign's");
 }
 
 #[test]

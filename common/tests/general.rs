@@ -470,24 +470,32 @@ fn a_general_sweep_job_resumes_from_its_checkpoint_to_the_same_output() {
 
 #[test]
 fn training_the_paper_model_is_the_paper_training_run_bit_for_bit() {
-    use goodbody_common::job::training::{TrainingJob, TrainingSpec};
+    use goodbody_common::job::training::{Protocol, TrainingJob, TrainingSpec};
     use goodbody_common::job::{GeneralTrainingJob, GeneralTrainingSpec};
     use goodbody_common::optim::{Budget, Method};
     let p = SimParams::reference();
     let grid = Grid::paper();
-    // A good design (79) and the baseline, every training method, a short budget.
-    for (d, seed) in [(79usize, 3u64), (6552, 1)] {
+    // A good design (79) and the baseline, every training method, a short budget, both
+    // protocols.
+    for (d, seed, protocol) in [
+        (79usize, 3u64, Protocol::Prose),
+        (6552, 1, Protocol::Prose),
+        (79, 3, Protocol::Reference),
+        (6552, 2, Protocol::Reference),
+    ] {
         for method in [
             Method::RandomSearch,
             Method::GeneratingSetSearch,
             Method::SeparableNes,
             Method::DeRand1Bin,
             Method::AdaptiveDeRand1BinRadiuslimited,
+            Method::DeRand2Bin,
         ] {
             let budget = Budget::evals(300);
             let paper = TrainingJob::new(
                 TrainingSpec {
                     budget,
+                    protocol,
                     ..TrainingSpec::new(grid.design(d).unwrap(), method)
                 },
                 Rng::seed(seed),
@@ -502,6 +510,7 @@ fn training_the_paper_model_is_the_paper_training_run_bit_for_bit() {
                     budget,
                     params: p,
                     stop_at_success: true,
+                    protocol,
                 },
                 Rng::seed(seed),
             )
@@ -518,7 +527,8 @@ fn training_the_paper_model_is_the_paper_training_run_bit_for_bit() {
                     ra.best_weights.to_vec(),
                     &ra.trace,
                     ra.steps,
-                    ra.stop_reason
+                    ra.stop_reason,
+                    (ra.first_candidate_success, ra.censored_as, &ra.best_log)
                 ),
                 (
                     rb.evaluations,
@@ -527,9 +537,10 @@ fn training_the_paper_model_is_the_paper_training_run_bit_for_bit() {
                     rb.best_weights.clone(),
                     &rb.trace,
                     rb.steps,
-                    rb.stop_reason
+                    rb.stop_reason,
+                    (rb.first_candidate_success, rb.censored_as, &rb.best_log)
                 ),
-                "design {d} {method}"
+                "design {d} {method} {protocol:?}"
             );
         }
     }
@@ -537,6 +548,7 @@ fn training_the_paper_model_is_the_paper_training_run_bit_for_bit() {
 
 #[test]
 fn training_other_models_is_deterministic_resumable_and_its_success_is_real() {
+    use goodbody_common::job::training::Protocol;
     use goodbody_common::job::GeneralTrainingSpec;
     use goodbody_common::optim::{Budget, Method};
     let p = SimParams {
@@ -545,7 +557,11 @@ fn training_other_models_is_deterministic_resumable_and_its_success_is_real() {
     };
     let mut solved_some = false;
     for (name, model) in models().into_iter().take(3) {
-        for method in [Method::RandomSearch, Method::DeRand1Bin] {
+        for (method, protocol) in [
+            (Method::RandomSearch, Protocol::Prose),
+            (Method::DeRand1Bin, Protocol::Prose),
+            (Method::DeRand2Bin, Protocol::Reference),
+        ] {
             let spec = GeneralTrainingSpec {
                 model: model.clone(),
                 design: 4,
@@ -554,6 +570,7 @@ fn training_other_models_is_deterministic_resumable_and_its_success_is_real() {
                 budget: Budget::evals(400),
                 params: p,
                 stop_at_success: true,
+                protocol,
             };
             let job = JobSpec::GeneralTraining {
                 seed: 1,

@@ -3,7 +3,7 @@
 
 use goodbody_common::checkpoint;
 use goodbody_common::job::coopt::{self, CooptJob, CooptSpec, Variant};
-use goodbody_common::job::training::{self, TrainingJob, TrainingSpec, CHECKPOINT_KIND};
+use goodbody_common::job::training::{self, Protocol, TrainingJob, TrainingSpec, CHECKPOINT_KIND};
 use goodbody_common::optim::{Budget, Method, StopReason};
 use goodbody_common::rng::Rng;
 use goodbody_common::sim::{Design, SimParams, Vec2};
@@ -30,7 +30,10 @@ fn training_job(
     };
     TrainingJob::new(
         spec,
-        Rng::for_job(1, &training::identity(&design, method, seed)),
+        Rng::for_job(
+            1,
+            &training::identity(&design, method, seed, Protocol::Prose),
+        ),
     )
     .unwrap()
 }
@@ -240,7 +243,7 @@ fn engines_with_the_same_sine_give_the_same_training_and_coopt_runs() {
                 };
                 let mut job = TrainingJob::on_engine(
                     spec,
-                    Rng::for_job(1, &training::identity(&design, method, 3)),
+                    Rng::for_job(1, &training::identity(&design, method, 3, Protocol::Prose)),
                     engine,
                 )
                 .unwrap();

@@ -107,14 +107,18 @@ pub struct SweepSection {
 pub struct TrainingSection {
     /// Methods (single-objective).
     pub methods: Vec<String>,
-    /// Seeds per (design, method).
-    pub seeds: Seeds,
+    /// Seeds per (design, method) (default: the protocol's, 10 or 5).
+    pub seeds: Option<Seeds>,
     /// Sensor grid of the designs (default: the sweep's, else 9).
     pub sensor_points: Option<usize>,
     /// Only these design indices (default: all): a list, or a half-open range
     /// `{ start = 0, end = 3281 }` (so that a long sweep can run as parts).
     pub designs: Option<Designs>,
-    /// Step budget (default 10,000, the reference's MaxSteps).
+    /// The experiment: `reference` (the default: the paper's reference code's 500
+    /// evaluations and best-candidate success) or `prose` (the library's 10,000 steps and
+    /// first-candidate success).
+    pub protocol: Option<String>,
+    /// Step budget (default: the protocol's).
     pub max_steps: Option<u64>,
     /// Evaluation budget (disables the step budget).
     pub max_evals: Option<u64>,

@@ -10,7 +10,7 @@ use crate::error::SpecError;
 use crate::general::sweep as gsweep;
 use crate::general::Model;
 use crate::job::coopt::{self, CooptSpec, Variant};
-use crate::job::training::{self, TrainingSpec};
+use crate::job::training::{self, Protocol, TrainingSpec};
 use crate::job::{GeneralCooptSpec, GeneralSweepSpec, GeneralTrainingSpec, JobSpec};
 use crate::optim::{Budget, Method};
 use crate::sim::SimParams;
@@ -203,8 +203,16 @@ pub(super) fn training_jobs(
         .or(sweep_points)
         .unwrap_or(Grid::paper().sensor_points);
     let g = grid(cx, "training", points, 2)?;
-    let b = budget(cx, "training", t.max_steps, t.max_evals, Budget::default())?;
-    let seed_list = seeds(cx, "training", &t.seeds)?;
+    let protocol = match &t.protocol {
+        None => Protocol::Reference,
+        Some(p) => <Protocol as crate::names::Named>::parse(p)
+            .map_err(|e| cx.err(Some("training"), "protocol", e.to_string()))?,
+    };
+    let b = budget(cx, "training", t.max_steps, t.max_evals, protocol.budget())?;
+    let seed_list = match &t.seeds {
+        Some(s) => seeds(cx, "training", s)?,
+        None => (1..=protocol.seeds()).collect(),
+    };
     if !model.is_paper(&params) {
         let label = format!(
             "n{}k{}w{}/s{points}",
@@ -228,6 +236,7 @@ pub(super) fn training_jobs(
                         budget: b,
                         params,
                         stop_at_success: t.stop_at_success.unwrap_or(true),
+                        protocol,
                     };
                     jobs.push(job(
                         cx,
@@ -251,9 +260,10 @@ pub(super) fn training_jobs(
                     budget: b,
                     params,
                     stop_at_success: t.stop_at_success.unwrap_or(true),
+                    protocol,
                     ..TrainingSpec::new(design, method)
                 };
-                let identity = training::identity(&design, method, seed);
+                let identity = training::identity(&design, method, seed, protocol);
                 jobs.push(job(
                     cx,
                     "training",

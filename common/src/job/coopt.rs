@@ -197,7 +197,8 @@ pub struct DtwPoint {
 pub struct CooptResult {
     /// Counted evaluations.
     pub evaluations: u64,
-    /// First evaluation whose candidate solved all four environments (`None`: censored).
+    /// First evaluation whose candidate solved all four environments (`None`: censored):
+    /// the first-candidate statistic. The reference's is [`CooptResult::best_candidate_success`].
     pub evals_to_success: Option<u64>,
     /// True when no candidate solved all four.
     pub censored: bool,
@@ -216,6 +217,29 @@ pub struct CooptResult {
     pub steps: u64,
     /// Why the run stopped.
     pub stop_reason: StopReason,
+    /// What a run whose best candidate never solves every environment counts as: the
+    /// evaluation budget (500), not the 501 or 502 evaluations run (absent in results
+    /// stored before it; they count as their evaluations).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub censored_as: Option<u64>,
+}
+
+impl CooptResult {
+    /// Evaluations to success as the reference defines it (model.md §5): the evaluation
+    /// count of the first step whose best candidate solves all `k` environments (never
+    /// below the initial population's evaluations).
+    pub fn best_candidate_success(&self, k: usize) -> Option<u64> {
+        self.trace
+            .iter()
+            .find(|p| usize::from(p.solved) == k)
+            .map(|p| p.evaluation)
+    }
+
+    /// [`Self::best_candidate_success`], or what a run without it counts as.
+    pub fn evals_or_cap(&self, k: usize) -> f64 {
+        self.best_candidate_success(k)
+            .unwrap_or(self.censored_as.unwrap_or(self.evaluations)) as f64
+    }
 }
 
 /// A co-optimization job in progress; serialisable after any step.
@@ -406,6 +430,7 @@ impl CooptJob {
             dtw_stride: self.spec.dtw_stride,
             steps: self.run.steps(),
             stop_reason,
+            censored_as: self.spec.borg.budget.cap(),
         })
     }
 }

@@ -26,7 +26,7 @@ use serde::{Deserialize, Serialize};
 use crate::checkpoint::{self, CheckpointError};
 use crate::error::SpecError;
 use crate::job::coopt::{CooptJob, CooptSpec};
-use crate::job::training::{TrainingJob, TrainingSpec};
+use crate::job::training::{Protocol, TrainingJob, TrainingSpec};
 use crate::rng::Rng;
 use crate::sim::SimParams;
 use crate::sweep::{Grid, Symmetry};
@@ -237,13 +237,15 @@ fn is_zero(v: &u64) -> bool {
 pub enum JobState {
     /// A sweep job.
     Sweep(SweepState),
-    /// A training job.
+    /// A training job of the prose protocol, in the checkpoint form it had before
+    /// protocols existed.
     Training {
         /// Design index on the training grid.
         design_index: usize,
         /// The run's seed.
         seed: u64,
         /// The optimizer run.
+        #[serde(with = "training::prose_form")]
         job: Box<TrainingJob>,
     },
     /// A co-optimization job.
@@ -255,11 +257,12 @@ pub enum JobState {
     },
     /// A sweep under the general model (appended: checkpoints of the others keep their tags).
     GeneralSweep(Box<GeneralSweepState>),
-    /// A training job under the general model.
+    /// A training job of the prose protocol under the general model.
     GeneralTraining {
         /// The run's seed.
         seed: u64,
         /// The optimizer run.
+        #[serde(with = "general::training::prose_form")]
         job: Box<GeneralTrainingJob>,
     },
     /// A co-optimization job under the general model.
@@ -268,6 +271,22 @@ pub enum JobState {
         seed: u64,
         /// The Borg run.
         job: Box<GeneralCooptJob>,
+    },
+    /// A training job of the reference protocol (appended, as every later variant).
+    ReferenceTraining {
+        /// Design index on the training grid.
+        design_index: usize,
+        /// The run's seed.
+        seed: u64,
+        /// The optimizer run.
+        job: Box<TrainingJob>,
+    },
+    /// A training job of the reference protocol under the general model.
+    GeneralReferenceTraining {
+        /// The run's seed.
+        seed: u64,
+        /// The optimizer run.
+        job: Box<GeneralTrainingJob>,
     },
 }
 
@@ -298,10 +317,13 @@ impl JobState {
             JobSpec::GeneralSweep(spec) => {
                 JobState::GeneralSweep(Box::new(GeneralSweepState::start(spec)?))
             }
-            JobSpec::GeneralTraining { seed, spec } => JobState::GeneralTraining {
-                seed: *seed,
-                job: Box::new(GeneralTrainingJob::new(spec.clone(), rng)?),
-            },
+            JobSpec::GeneralTraining { seed, spec } => {
+                let job = Box::new(GeneralTrainingJob::new(spec.clone(), rng)?);
+                match spec.protocol {
+                    Protocol::Prose => JobState::GeneralTraining { seed: *seed, job },
+                    Protocol::Reference => JobState::GeneralReferenceTraining { seed: *seed, job },
+                }
+            }
             JobSpec::GeneralCoopt { seed, spec } => JobState::GeneralCoopt {
                 seed: *seed,
                 job: Box::new(GeneralCooptJob::new(spec.clone(), rng)?),
@@ -311,11 +333,22 @@ impl JobState {
                 seed,
                 spec,
                 ..
-            } => JobState::Training {
-                design_index: *design_index,
-                seed: *seed,
-                job: Box::new(TrainingJob::new(spec.clone(), rng)?),
-            },
+            } => {
+                let (design_index, seed) = (*design_index, *seed);
+                let job = Box::new(TrainingJob::new(spec.clone(), rng)?);
+                match spec.protocol {
+                    Protocol::Prose => JobState::Training {
+                        design_index,
+                        seed,
+                        job,
+                    },
+                    Protocol::Reference => JobState::ReferenceTraining {
+                        design_index,
+                        seed,
+                        job,
+                    },
+                }
+            }
             JobSpec::Coopt { seed, spec } => JobState::Coopt {
                 seed: *seed,
                 job: Box::new(CooptJob::new(spec.clone(), rng)?),
@@ -341,15 +374,18 @@ impl JobState {
             (JobState::Sweep(s), _) => s.matches(spec),
             (JobState::GeneralSweep(s), JobSpec::GeneralSweep(spec)) => s.matches(spec),
             (
-                JobState::GeneralTraining { seed: a, job },
+                JobState::GeneralTraining { seed: a, job }
+                | JobState::GeneralReferenceTraining { seed: a, job },
                 JobSpec::GeneralTraining { seed: b, spec },
             ) => a == b && job.spec() == spec,
             (JobState::GeneralCoopt { seed: a, job }, JobSpec::GeneralCoopt { seed: b, spec }) => {
                 a == b && job.spec() == spec
             }
-            (JobState::Training { seed: a, job, .. }, JobSpec::Training { seed: b, spec, .. }) => {
-                a == b && job.spec() == spec
-            }
+            (
+                JobState::Training { seed: a, job, .. }
+                | JobState::ReferenceTraining { seed: a, job, .. },
+                JobSpec::Training { seed: b, spec, .. },
+            ) => a == b && job.spec() == spec,
             (JobState::Coopt { seed: a, job }, JobSpec::Coopt { seed: b, spec }) => {
                 a == b && job.spec() == spec
             }
@@ -367,9 +403,10 @@ impl JobState {
         match self {
             JobState::Sweep(s) => s.step(),
             JobState::GeneralSweep(s) => s.step(),
-            JobState::GeneralTraining { job, .. } => job.step(),
+            JobState::GeneralTraining { job, .. }
+            | JobState::GeneralReferenceTraining { job, .. } => job.step(),
             JobState::GeneralCoopt { job, .. } => job.step(),
-            JobState::Training { job, .. } => job.step(),
+            JobState::Training { job, .. } | JobState::ReferenceTraining { job, .. } => job.step(),
             JobState::Coopt { job, .. } => job.step(),
         }
     }
@@ -379,9 +416,12 @@ impl JobState {
         match self {
             JobState::Sweep(s) => s.is_done(),
             JobState::GeneralSweep(s) => s.is_done(),
-            JobState::GeneralTraining { job, .. } => job.is_done(),
+            JobState::GeneralTraining { job, .. }
+            | JobState::GeneralReferenceTraining { job, .. } => job.is_done(),
             JobState::GeneralCoopt { job, .. } => job.is_done(),
-            JobState::Training { job, .. } => job.is_done(),
+            JobState::Training { job, .. } | JobState::ReferenceTraining { job, .. } => {
+                job.is_done()
+            }
             JobState::Coopt { job, .. } => job.is_done(),
         }
     }
@@ -394,7 +434,8 @@ impl JobState {
         Some(match self {
             JobState::Sweep(s) => JobOutput::Sweep(s.output()),
             JobState::GeneralSweep(s) => JobOutput::GeneralSweep(s.output()),
-            JobState::GeneralTraining { seed, job } => {
+            JobState::GeneralTraining { seed, job }
+            | JobState::GeneralReferenceTraining { seed, job } => {
                 JobOutput::GeneralTraining(GeneralTrainingOutput {
                     design: job.spec().design,
                     sensors: job.sensors().iter().map(|l| [l.x, l.y]).collect(),
@@ -411,6 +452,11 @@ impl JobState {
                 result: job.result()?,
             }),
             JobState::Training {
+                design_index,
+                seed,
+                job,
+            }
+            | JobState::ReferenceTraining {
                 design_index,
                 seed,
                 job,

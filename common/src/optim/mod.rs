@@ -57,20 +57,35 @@ pub enum Method {
     /// Borg MOEA (multi-objective).
     #[serde(rename = "borg_moea")]
     BorgMoea,
+    /// Differential evolution DE/rand/2/bin with fixed F and CR: the paper's reference
+    /// code's DE (`optimizers.md` §3).
+    #[serde(rename = "de_rand_2_bin")]
+    DeRand2Bin,
 }
 
 impl Method {
     /// Every method, in a fixed order.
-    pub const ALL: [Method; 6] = [
+    pub const ALL: [Method; 7] = [
         Method::RandomSearch,
         Method::GeneratingSetSearch,
         Method::SeparableNes,
         Method::DeRand1Bin,
         Method::AdaptiveDeRand1BinRadiuslimited,
         Method::BorgMoea,
+        Method::DeRand2Bin,
     ];
 
-    /// The four single-objective methods the paper trains every body with.
+    /// The four single-objective methods the paper's reference code trained every body
+    /// with (model.md §4: its DE is DE/rand/2/bin).
+    pub const REFERENCE_TRAINING: [Method; 4] = [
+        Method::RandomSearch,
+        Method::GeneratingSetSearch,
+        Method::SeparableNes,
+        Method::DeRand2Bin,
+    ];
+
+    /// The four single-objective methods the paper's prose names (its DE read as
+    /// DE/rand/1/bin): the prose protocol's.
     pub const TRAINING: [Method; 4] = [
         Method::RandomSearch,
         Method::GeneratingSetSearch,
@@ -87,6 +102,7 @@ impl Method {
             Method::DeRand1Bin => "de_rand_1_bin",
             Method::AdaptiveDeRand1BinRadiuslimited => "adaptive_de_rand_1_bin_radiuslimited",
             Method::BorgMoea => "borg_moea",
+            Method::DeRand2Bin => "de_rand_2_bin",
         }
     }
 
@@ -165,6 +181,11 @@ impl Budget {
             (None, Some(n)) => Ok(Budget::evals(n)),
             (None, None) => Ok(default),
         }
+    }
+
+    /// The evaluation budget a run without success counts as, if there is one.
+    pub fn cap(&self) -> Option<u64> {
+        (self.max_evals > 0).then_some(self.max_evals)
     }
 
     /// Applies `check_valid!`: a positive evaluation budget sets the step budget to 0.

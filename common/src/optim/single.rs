@@ -84,11 +84,13 @@ impl SingleRun {
     ) -> Result<Self, SpecError> {
         let budget = options.budget.normalised();
         budget.validate()?;
-        if options.population_size < 4 {
+        // DE draws its parents and its target as distinct individuals.
+        let needed = if method == Method::DeRand2Bin { 6 } else { 4 };
+        if options.population_size < needed {
             return Err(SpecError::Invalid {
                 name: "population_size".into(),
                 reason: format!(
-                    "DE needs at least 4 individuals, got {}",
+                    "{method} needs at least {needed} individuals, got {}",
                     options.population_size
                 ),
             });
@@ -108,6 +110,9 @@ impl SingleRun {
                     options.population_size,
                     &mut ev,
                 )),
+                Method::DeRand2Bin => {
+                    State::De(De::new(DeVariant::Rand2, options.population_size, &mut ev))
+                }
                 Method::AdaptiveDeRand1BinRadiuslimited => State::De(De::new(
                     DeVariant::AdaptiveRadiusLimited,
                     options.population_size,

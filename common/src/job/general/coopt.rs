@@ -289,6 +289,7 @@ impl GeneralCooptJob {
             dtw_stride: self.spec.dtw_stride,
             steps: self.run.steps(),
             stop_reason,
+            censored_as: self.spec.borg.budget.cap(),
         })
     }
 }

@@ -14,14 +14,16 @@ use crate::error::SpecError;
 use crate::general::kernel::{self as gkernel, Trajectory};
 use crate::general::sweep as gsweep;
 use crate::general::{Model, MAX_SYNAPSES};
-use crate::job::training::{Progress, TrainingTracePoint};
+use crate::job::coopt::CooptTracePoint;
+use crate::job::training::{Progress, Protocol, TrainingTracePoint};
 use crate::optim::{Budget, Method, SearchSpace, SingleOptions, SingleRun, StopReason};
 use crate::rng::Rng;
 use crate::sim::{Outcome, SimParams, Stop, Vec2, WEIGHT_LIMIT};
 use crate::sweep::Grid;
 
-/// What a general training job computes.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// What a general training job computes (stored as the paper's `TrainingSpec` is: JSON
+/// without a `prose` protocol, checkpoints always with it).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
 pub struct GeneralTrainingSpec {
     /// Body plan and world.
     pub model: Model,
@@ -35,8 +37,32 @@ pub struct GeneralTrainingSpec {
     pub budget: Budget,
     /// Simulation parameters.
     pub params: SimParams,
-    /// Stop at the step in which a candidate first solves every environment.
+    /// Stop at the step in which the run first succeeds (as its protocol defines success).
     pub stop_at_success: bool,
+    /// The experiment, as for the paper's training (not written in JSON for `prose`).
+    #[serde(default = "Protocol::stored_default")]
+    pub protocol: Protocol,
+}
+
+impl Serialize for GeneralTrainingSpec {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeStruct;
+        let with_protocol = !s.is_human_readable() || self.protocol != Protocol::Prose;
+        let mut st = s.serialize_struct("GeneralTrainingSpec", 7 + usize::from(with_protocol))?;
+        st.serialize_field("model", &self.model)?;
+        st.serialize_field("design", &self.design)?;
+        st.serialize_field("sensor_points", &self.sensor_points)?;
+        st.serialize_field("method", &self.method)?;
+        st.serialize_field("budget", &self.budget)?;
+        st.serialize_field("params", &self.params)?;
+        st.serialize_field("stop_at_success", &self.stop_at_success)?;
+        if with_protocol {
+            st.serialize_field("protocol", &self.protocol)?;
+        } else {
+            st.skip_field("protocol")?;
+        }
+        st.end()
+    }
 }
 
 impl GeneralTrainingSpec {
@@ -92,6 +118,23 @@ pub struct GeneralTrainingResult {
     pub steps: u64,
     /// Why the run stopped.
     pub stop_reason: StopReason,
+    /// Reference protocol: the first evaluated candidate that solved every environment.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub first_candidate_success: Option<u64>,
+    /// Reference protocol: what a run without success counts as.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub censored_as: Option<u64>,
+    /// Reference protocol: the best candidate after every step, a row per change.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub best_log: Vec<CooptTracePoint>,
+}
+
+impl GeneralTrainingResult {
+    /// Evaluations to success, or what a run without success counts as.
+    pub fn evals_or_cap(&self) -> f64 {
+        self.evals_to_success
+            .unwrap_or(self.censored_as.unwrap_or(self.evaluations)) as f64
+    }
 }
 
 /// Scores one candidate in every environment (one kernel batch of `K` lanes).
@@ -129,7 +172,7 @@ fn objective<'a>(
     spec: &'a GeneralTrainingSpec,
     sensors: &'a [Vec2],
 ) -> impl FnMut(&[f64]) -> f64 + 'a {
-    move |x: &[f64]| progress.record(&score(&spec.model, sensors, &spec.params, x))
+    move |x: &[f64]| progress.record(x, &score(&spec.model, sensors, &spec.params, x))
 }
 
 /// A general training job in progress; serialisable after any step (its checkpoint).
@@ -141,13 +184,100 @@ pub struct GeneralTrainingJob {
     progress: Progress,
 }
 
+/// The checkpoint form of a prose general training job, what it was before protocols
+/// existed (as `training::prose_form` is for the paper's).
+pub(crate) mod prose_form {
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    use super::{GeneralTrainingJob, GeneralTrainingSpec};
+    use crate::general::Model;
+    use crate::job::training::{Progress, Protocol};
+    use crate::optim::{Budget, Method, SingleRun};
+    use crate::sim::{SimParams, Vec2};
+
+    #[derive(Serialize, Deserialize)]
+    struct Spec {
+        model: Model,
+        design: usize,
+        sensor_points: usize,
+        method: Method,
+        budget: Budget,
+        params: SimParams,
+        stop_at_success: bool,
+    }
+
+    #[derive(Serialize, Deserialize)]
+    struct Job {
+        spec: Spec,
+        sensors: Vec<Vec2>,
+        run: SingleRun,
+        progress: crate::job::training::ProseProgress,
+    }
+
+    /// Writes a prose job (a reference one cannot be written in this form).
+    #[allow(clippy::borrowed_box)]
+    pub(crate) fn serialize<S: Serializer>(
+        job: &Box<GeneralTrainingJob>,
+        s: S,
+    ) -> Result<S::Ok, S::Error> {
+        let Some(progress) = job.progress.prose_form() else {
+            return Err(serde::ser::Error::custom(
+                "a reference-protocol training job has its own checkpoint form",
+            ));
+        };
+        let t = &job.spec;
+        if t.protocol != Protocol::Prose {
+            return Err(serde::ser::Error::custom(
+                "a reference-protocol training job has its own checkpoint form",
+            ));
+        }
+        Job {
+            spec: Spec {
+                model: t.model.clone(),
+                design: t.design,
+                sensor_points: t.sensor_points,
+                method: t.method,
+                budget: t.budget,
+                params: t.params,
+                stop_at_success: t.stop_at_success,
+            },
+            sensors: job.sensors.clone(),
+            run: job.run.clone(),
+            progress,
+        }
+        .serialize(s)
+    }
+
+    /// Reads a prose job.
+    pub(crate) fn deserialize<'de, D: Deserializer<'de>>(
+        d: D,
+    ) -> Result<Box<GeneralTrainingJob>, D::Error> {
+        let j = Job::deserialize(d)?;
+        Ok(Box::new(GeneralTrainingJob {
+            spec: GeneralTrainingSpec {
+                model: j.spec.model,
+                design: j.spec.design,
+                sensor_points: j.spec.sensor_points,
+                method: j.spec.method,
+                budget: j.spec.budget,
+                params: j.spec.params,
+                stop_at_success: j.spec.stop_at_success,
+                protocol: Protocol::Prose,
+            },
+            sensors: j.sensors,
+            run: j.run,
+            progress: Progress::from_prose_form(j.progress),
+        }))
+    }
+}
+
 impl GeneralTrainingJob {
     /// Sets the job up (for generating set search this already evaluates one point).
     pub fn new(spec: GeneralTrainingSpec, rng: Rng) -> Result<Self, SpecError> {
         spec.validate()?;
         let sensors = spec.sensors()?;
         let space = SearchSpace::uniform_box(spec.model.weights(), -WEIGHT_LIMIT, WEIGHT_LIMIT)?;
-        let mut progress = Progress::new();
+        let mut progress = Progress::new(spec.protocol);
         let options = SingleOptions {
             budget: spec.budget,
             ..SingleOptions::default()
@@ -170,7 +300,7 @@ impl GeneralTrainingJob {
     }
 
     fn check_goal(&mut self) {
-        if self.spec.stop_at_success && self.progress.evals_to_success.is_some() {
+        if self.spec.stop_at_success && self.progress.success().is_some() {
             self.run.stop(StopReason::GoalReached);
         }
     }
@@ -182,6 +312,8 @@ impl GeneralTrainingJob {
                 let mut f = objective(&mut self.progress, &self.spec, &self.sensors);
                 self.run.step(&mut f);
             }
+            let k = self.spec.model.environments();
+            self.progress.log_step(self.run.best().map(|(x, _)| x), k);
             self.check_goal();
         }
         self.is_done()
@@ -206,10 +338,15 @@ impl GeneralTrainingJob {
     pub fn result(&self) -> Option<GeneralTrainingResult> {
         let stop_reason = self.run.stopped()?;
         let (best, best_loss) = self.run.best()?;
+        let cap = self.spec.budget.cap().unwrap_or(self.run.evaluations());
+        let (first_candidate_success, censored_as, best_log) = self.progress.reference_fields(cap);
         Some(GeneralTrainingResult {
+            first_candidate_success,
+            censored_as,
+            best_log,
             evaluations: self.run.evaluations(),
-            evals_to_success: self.progress.evals_to_success,
-            censored: self.progress.evals_to_success.is_none(),
+            evals_to_success: self.progress.success(),
+            censored: self.progress.success().is_none(),
             best_loss,
             best_weights: best.to_vec(),
             trace: self.progress.trace.clone(),

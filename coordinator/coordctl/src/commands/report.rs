@@ -20,7 +20,9 @@ pub struct ReportArgs {
     /// Also read these campaign databases and merge their results into one report: a
     /// campaign split into parts (each its own database), or the sweep, training and
     /// co-optimization campaigns of one reproduction. Repeatable; a job (campaign and
-    /// identity) found twice counts once.
+    /// identity) found twice counts once. A file ending in `.parquet` is a training
+    /// table of `coordctl export --what training --format parquet` (with provenance): a
+    /// part's committed per-job results, read instead of its database.
     #[arg(long, value_name = "DB")]
     pub merge: Vec<std::path::PathBuf>,
 }
@@ -35,14 +37,24 @@ pub struct Written {
 /// Runs `coordctl report`.
 pub async fn run(args: &ReportArgs, out: &mut Output<'_>) -> anyhow::Result<()> {
     let mut sources = vec![Source::open(&args.source).await?];
+    let mut tables = Vec::new();
     for db in &args.merge {
+        if db.extension().is_some_and(|e| e == "parquet") {
+            let table = crate::tables::read::from_parquet(db)
+                .map_err(|e| anyhow::anyhow!("--merge {}: {e:#}", db.display()))?;
+            tables.push(
+                crate::tables::read::training_records(&table)
+                    .map_err(|e| anyhow::anyhow!("--merge {}: {e:#}", db.display()))?,
+            );
+            continue;
+        }
         sources.push(
             Source::local(db)
                 .await
                 .map_err(|e| anyhow::anyhow!("--merge {}: {e}", db.display()))?,
         );
     }
-    let report = crate::report::write(&mut sources, &args.out).await?;
+    let report = crate::report::write(&mut sources, tables, &args.out).await?;
     out.print(&Written { report }, |w, r| {
         writeln!(w, "report: {}", r.report.display())
     })

@@ -208,7 +208,8 @@ pub async fn run(args: &RunArgs, out: &mut Output<'_>) -> anyhow::Result<Exit> {
             "finished: {} done, {} failed, {:.0} CPU-seconds",
             summary.done, summary.failed, summary.cpu_seconds
         ))?;
-        let report = crate::report::write(&mut [Source::Local(store.clone())], &out_dir).await;
+        let report =
+            crate::report::write(&mut [Source::Local(store.clone())], Vec::new(), &out_dir).await;
         summary.report = Some(report?);
     }
     if let Some((url, served)) = dashboard {

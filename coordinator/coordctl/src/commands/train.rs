@@ -3,7 +3,7 @@
 use anyhow::Result;
 use clap::Args;
 use goodbody_common::job::scoring::{self, Scoring};
-use goodbody_common::job::training::{self, TrainingJob, TrainingSpec};
+use goodbody_common::job::training::{self, Protocol, TrainingJob, TrainingSpec};
 use goodbody_common::optim::{Budget, Method};
 use goodbody_common::rng::Rng;
 
@@ -25,10 +25,15 @@ pub struct TrainArgs {
     /// The campaign seed the job's random stream is derived from.
     #[arg(long, default_value_t = 1)]
     pub campaign_seed: u64,
-    /// Step budget (MaxSteps; the reference default is 10,000).
+    /// The experiment: `reference` (the paper's code: 500 evaluations, success when a
+    /// step's best candidate solves all four) or `prose` (10,000 steps, the first
+    /// candidate that solves all four).
+    #[arg(long, value_enum, default_value = "reference")]
+    pub protocol: Protocol,
+    /// Step budget (MaxSteps; default: the protocol's).
     #[arg(long, conflicts_with = "max_evals")]
     pub max_steps: Option<u64>,
-    /// Evaluation budget (MaxFuncEvals; disables the step budget).
+    /// Evaluation budget (MaxFuncEvals; disables the step budget; default: the protocol's).
     #[arg(long)]
     pub max_evals: Option<u64>,
     /// Keep optimizing after the first candidate that solves all four environments.
@@ -54,12 +59,12 @@ pub fn run(args: &TrainArgs, out: &mut Output) -> Result<()> {
     if !method.is_single_objective() {
         anyhow::bail!("--method: {method} is multi-objective; use `coordctl coopt`");
     }
-    let mut spec = TrainingSpec::new(design, method);
+    let mut spec = TrainingSpec::of_protocol(design, method, args.protocol);
     spec.params = args.sim.params()?;
     spec.stop_at_success = !args.no_stop_at_success;
-    spec.budget = Budget::from_limits(args.max_steps, args.max_evals, Budget::default())
+    spec.budget = Budget::from_limits(args.max_steps, args.max_evals, args.protocol.budget())
         .map_err(flag_error)?;
-    let key = training::identity(&design, method, args.seed);
+    let key = training::identity(&design, method, args.seed, args.protocol);
     let scoring = Scoring {
         engine: args.engine.engine,
         isa: args.engine.isa()?,
@@ -86,12 +91,20 @@ pub fn run(args: &TrainArgs, out: &mut Output) -> Result<()> {
             "evaluations       {} ({} steps, stopped: {:?})",
             r.evaluations, r.steps, r.stop_reason
         )?;
-        match r.evals_to_success {
-            Some(n) => writeln!(w, "evals to success  {n}")?,
-            None => writeln!(
+        match (r.evals_to_success, r.censored_as) {
+            (Some(n), Some(_)) => writeln!(w, "evals to success  {n} (a step's best candidate)")?,
+            (Some(n), None) => writeln!(w, "evals to success  {n} (the first candidate)")?,
+            (None, Some(cap)) => writeln!(
+                w,
+                "evals to success  censored: counts as {cap} (no step's best candidate solved all four)"
+            )?,
+            (None, None) => writeln!(
                 w,
                 "evals to success  censored (no candidate solved all four)"
             )?,
+        }
+        if let Some(n) = r.first_candidate_success {
+            writeln!(w, "first solver      evaluation {n}")?;
         }
         writeln!(
             w,

@@ -211,11 +211,6 @@ pub(crate) fn method_report<K: Ord + Clone>(
     }
 }
 
-/// Evaluations to success of a run, censored runs counted at their evaluations.
-pub fn evals_or_budget(evals_to_success: Option<u64>, evaluations: u64) -> f64 {
-    evals_to_success.unwrap_or(evaluations) as f64
-}
-
 fn step_value(points: &[(u64, f64)], e: u64) -> Option<f64> {
     points
         .iter()
@@ -261,7 +256,10 @@ fn curve(runs: &[Vec<(u64, f64)>], step: u64) -> Curve {
     }
 }
 
-pub(crate) fn coopt_report(runs: &[CooptOutput]) -> CooptReport {
+/// The co-optimization section of runs in `k` environments. Evaluations to success are
+/// the reference's (model.md §5): the first step whose best candidate solves all `k`,
+/// else the budget.
+pub(crate) fn coopt_report(runs: &[CooptOutput], k: usize) -> CooptReport {
     let mut variants = BTreeMap::new();
     let mut dtw_trend = BTreeMap::new();
     let mut samples: BTreeMap<String, Vec<f64>> = BTreeMap::new();
@@ -273,10 +271,7 @@ pub(crate) fn coopt_report(runs: &[CooptOutput]) -> CooptReport {
         if mine.is_empty() {
             continue;
         }
-        let evals: Vec<f64> = mine
-            .iter()
-            .map(|c| evals_or_budget(c.result.evals_to_success, c.result.evaluations))
-            .collect();
+        let evals: Vec<f64> = mine.iter().map(|c| c.result.evals_or_cap(k)).collect();
         let solved: Vec<Vec<(u64, f64)>> = mine
             .iter()
             .map(|c| {

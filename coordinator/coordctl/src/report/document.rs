@@ -15,8 +15,8 @@ use serde::Serialize;
 
 use super::ablation::{self, AblationReport};
 use super::analysis::{
-    best_by, coopt_report, evals_or_budget, key, method_report, summary, Completeness, CooptReport,
-    MethodReport, SweepReport,
+    best_by, coopt_report, key, method_report, summary, Completeness, CooptReport, MethodReport,
+    SweepReport,
 };
 use super::general::{self, GeneralCooptReport, GeneralSweepReport, GeneralTrainingReport};
 use super::reproduction::{self, Reproduction};
@@ -153,13 +153,7 @@ pub fn analyze(records: &[ResultRecord], status: &StatusSummary) -> anyhow::Resu
         let runs: Vec<([u64; 4], f64, bool)> = trainings
             .iter()
             .filter(|t| t.method == method)
-            .map(|t| {
-                (
-                    key(t.l1, t.l2),
-                    evals_or_budget(t.result.evals_to_success, t.result.evaluations),
-                    t.result.censored,
-                )
-            })
+            .map(|t| (key(t.l1, t.l2), t.result.evals_or_cap(), t.result.censored))
             .collect();
         training.insert(method.name().to_string(), method_report(&runs, &metrics));
     }
@@ -171,7 +165,7 @@ pub fn analyze(records: &[ResultRecord], status: &StatusSummary) -> anyhow::Resu
         missing.push("no co-optimization results: that section is left out".into());
         None
     } else {
-        Some(coopt_report(&coopts))
+        Some(coopt_report(&coopts, 4))
     };
     let reproduction = reproduction::build(&reproduction::Inputs {
         sweeps: &sweeps,

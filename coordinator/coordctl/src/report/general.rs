@@ -11,7 +11,7 @@ use goodbody_common::job::{
 use goodbody_common::stats::{self, Correlation};
 use serde::Serialize;
 
-use super::analysis::{coopt_report, evals_or_budget, method_report, CooptReport, MethodReport};
+use super::analysis::{coopt_report, method_report, CooptReport, MethodReport};
 
 /// One design of a general sweep, as the report shows it.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -236,7 +236,7 @@ pub fn training_reports(
                     .map(|t| {
                         (
                             sensor_key(&t.sensors),
-                            evals_or_budget(t.result.evals_to_success, t.result.evaluations),
+                            t.result.evals_or_cap(),
                             t.result.censored,
                         )
                     })
@@ -295,7 +295,7 @@ pub fn coopt_reports(runs: Vec<GeneralCooptOutput>) -> Vec<GeneralCooptReport> {
                 .iter()
                 .map(|s| format!("{}→{}", s.sensor + 1, s.motor + 1))
                 .collect(),
-            report: coopt_report(&runs),
+            report: coopt_report(&runs, model.environments()),
         })
         .collect()
 }

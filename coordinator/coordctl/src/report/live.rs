@@ -18,7 +18,7 @@ use goodbody_common::sweep::Grid;
 use goodbody_coordinator::dashboard::{Figure, Figures};
 use goodbody_coordinator::records::ResultRecord;
 
-use super::analysis::{coopt_report, evals_or_budget, key, Curve};
+use super::analysis::{coopt_report, key, Curve};
 use super::figures::{band, corr_text, scatter, sensor_map, svg};
 use crate::tables::output_of;
 
@@ -98,7 +98,7 @@ impl Figures for LiveFigures {
                     t.sweep.insert(r.job_id, designs);
                 }
                 Ok(JobOutput::Training(o)) => {
-                    let evals = evals_or_budget(o.result.evals_to_success, o.result.evaluations);
+                    let evals = o.result.evals_or_cap();
                     t.training.insert(
                         r.job_id,
                         (o.method.name().to_string(), key(o.l1, o.l2), evals),
@@ -168,7 +168,7 @@ impl Figures for LiveFigures {
         if coopt.is_empty() {
             out.push(note("co-optimization", "no run finished yet"));
         } else {
-            let c = coopt_report(&coopt);
+            let c = coopt_report(&coopt, 4);
             let solved: Vec<(&str, &Curve)> = c
                 .variants
                 .iter()

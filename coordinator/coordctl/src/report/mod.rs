@@ -15,14 +15,29 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 
 use crate::source::Source;
-use goodbody_coordinator::records::{GroupBy, StatusSummary};
+use goodbody_coordinator::records::{GroupBy, ResultRecord, StatusSummary};
 
-/// Writes the report of everything the sources hold, merged, into `out`; returns the
-/// `report.md` path.
-pub async fn write(sources: &mut [Source], out: &Path) -> anyhow::Result<PathBuf> {
+/// Writes the report of everything the sources and the result tables hold, merged, into
+/// `out`; returns the `report.md` path. A table is a Parquet training table's results and
+/// status (`tables::read`).
+pub async fn write(
+    sources: &mut [Source],
+    tables: Vec<(Vec<ResultRecord>, StatusSummary)>,
+    out: &Path,
+) -> anyhow::Result<PathBuf> {
     let mut records = Vec::new();
     let mut status: Option<StatusSummary> = None;
     let mut seen = std::collections::BTreeSet::new();
+    for (rows, s) in tables {
+        records.extend(rows.into_iter().filter(|r| seen.insert(r.job_key.clone())));
+        status = Some(match status {
+            None => s,
+            Some(mut merged) => {
+                merged.merge(&s);
+                merged
+            }
+        });
+    }
     for src in sources.iter_mut() {
         // A job's key names its campaign and identity: the same job from two files counts once.
         records.extend(

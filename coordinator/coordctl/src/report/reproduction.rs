@@ -546,13 +546,8 @@ fn coopt_claims(i: &Inputs, claims: &mut Vec<Claim>) {
     let n = co.len().min(base.len());
     let sample = format!("{} co-optimization and {} fixed-baseline runs of 500 evaluations (the paper: {PAPER_COOPT_RUNS} each)", co.len(), base.len());
     // Co-optimization needs fewer evaluations than the fixed baseline.
-    let evals = |v: &[&CooptOutput]| -> Vec<f64> {
-        v.iter()
-            .map(|c| {
-                super::analysis::evals_or_budget(c.result.evals_to_success, c.result.evaluations)
-            })
-            .collect()
-    };
+    let evals =
+        |v: &[&CooptOutput]| -> Vec<f64> { v.iter().map(|c| c.result.evals_or_cap(4)).collect() };
     let (verdict, ours) = match stats::mann_whitney(&evals(&co), &evals(&base)) {
         _ if co.is_empty() || base.is_empty() => {
             (Verdict::NotRun, "needs runs of both variants".to_string())

@@ -3,6 +3,7 @@
 //! the Parquet file (`parquet.rs`) keeps and CSV and JSON show as text.
 
 pub mod parquet;
+pub mod read;
 
 use goodbody_common::job::{JobOutput, Phase};
 use serde_json::{json, Value};
@@ -65,7 +66,7 @@ pub struct Table {
     pub rows: Vec<Vec<Value>>,
 }
 
-const PROVENANCE: [(&str, ColumnType); 11] = [
+const PROVENANCE: [(&str, ColumnType); 12] = [
     ("job_id", Int),
     ("worker", Int),
     ("host", Text),
@@ -77,6 +78,7 @@ const PROVENANCE: [(&str, ColumnType); 11] = [
     ("slurm_array_task_id", Text),
     ("slurm_restart_count", Int),
     ("build", Text),
+    ("job_key", Text),
 ];
 
 /// The sweep table: design.md's columns, then the simulation setting (`dt`, `steps`), which
@@ -98,7 +100,11 @@ const SWEEP: [(&str, ColumnType); 14] = [
     ("steps", Int),
 ];
 
-const TRAINING: [(&str, ColumnType); 9] = [
+/// A training run. `evals_to_success` is the run's protocol's statistic (the reference's:
+/// the first step whose best candidate solves all four); under the reference protocol
+/// `first_candidate_success` is the prose's statistic beside it and `censored_as` what a
+/// run without success counts as (500); both are empty for prose runs.
+const TRAINING: [(&str, ColumnType); 13] = [
     ("design", Int),
     ("method", Text),
     ("seed", Int),
@@ -108,6 +114,10 @@ const TRAINING: [(&str, ColumnType); 9] = [
     ("best_loss", Float),
     ("w1", Float),
     ("w2", Float),
+    ("first_candidate_success", Int),
+    ("censored_as", Int),
+    ("steps", Int),
+    ("stop_reason", Text),
 ];
 
 /// The body and the policy of a genome: six values for `coopt`, the two weights only for
@@ -121,12 +131,17 @@ const GENOME: [(&str, ColumnType); 6] = [
     ("w2", Float),
 ];
 
-const COOPT: [(&str, ColumnType); 5] = [
+/// A co-optimization run: `evals_to_success` the first candidate to solve all four,
+/// `best_candidate_success` the reference's statistic (the first step whose best
+/// candidate does), `censored_as` what a run without it counts as.
+const COOPT: [(&str, ColumnType); 7] = [
     ("variant", Text),
     ("seed", Int),
     ("evaluations", Int),
     ("evals_to_success", Int),
     ("censored", Bool),
+    ("best_candidate_success", Int),
+    ("censored_as", Int),
 ];
 
 /// A general sweep's design: its sensors as `x y` pairs joined by `;`, sensor 1 first;
@@ -191,6 +206,7 @@ fn provenance(r: &ResultRecord) -> Vec<Value> {
         json!(p.slurm.array_task_id),
         json!(p.slurm.restart_count),
         json!(p.build),
+        json!(r.job_key),
     ]
 }
 
@@ -261,6 +277,10 @@ pub fn table(what: What, records: &[ResultRecord], with_provenance: bool) -> any
                 json!(t.result.best_loss),
                 json!(t.result.best_weights[0]),
                 json!(t.result.best_weights[1]),
+                json!(t.result.first_candidate_success),
+                json!(t.result.censored_as),
+                json!(t.result.steps),
+                serde_json::to_value(t.result.stop_reason)?,
             ]],
             (What::Coopt, JobOutput::Coopt(c)) => vec![{
                 let mut v = vec![
@@ -269,6 +289,8 @@ pub fn table(what: What, records: &[ResultRecord], with_provenance: bool) -> any
                     json!(c.result.evaluations),
                     json!(c.result.evals_to_success),
                     json!(c.result.censored),
+                    json!(c.result.best_candidate_success(4)),
+                    json!(c.result.censored_as),
                 ];
                 v.extend(genome(&c.result.best_genome));
                 v

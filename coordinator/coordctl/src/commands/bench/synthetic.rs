@@ -86,6 +86,9 @@ pub fn result(identity: &str, spec_json: &str) -> anyhow::Result<(String, Vec<u8
                     trace,
                     steps: evaluations / 4,
                     stop_reason: StopReason::MaxSteps,
+                    first_candidate_success: None,
+                    censored_as: None,
+                    best_log: Vec::new(),
                 },
             })
         }
@@ -155,6 +158,7 @@ pub fn result(identity: &str, spec_json: &str) -> anyhow::Result<(String, Vec<u8
                     dtw_stride: stride,
                     steps: evaluations,
                     stop_reason: StopReason::MaxEvaluations,
+                    censored_as: None,
                 },
             })
         }
