@@ -252,11 +252,10 @@ fn coordctl_run_is_interrupted_by_ctrl_c_and_resumes_without_redoing_finished_jo
             }
         })
     };
-    let before = wait_for("some finished jobs", Duration::from_secs(60), || {
+    wait_for("some finished jobs", Duration::from_secs(60), || {
         let r = results(&db);
         (r.len() >= 4).then_some(())
     });
-    let _ = before;
     signal(&run, libc::SIGINT);
     let code = wait_exit(&mut run, Duration::from_secs(30));
     assert_eq!(code.code(), Some(130), "Ctrl-C ends coordctl run with 130");

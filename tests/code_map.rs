@@ -148,7 +148,7 @@ fn workspace_deps(manifest: &Path) -> (BTreeSet<String>, BTreeSet<String>) {
             section = line.to_string();
         } else if let Some(rest) = line.strip_prefix("goodbody-") {
             let name = rest
-                .split(|c: char| c == '.' || c == ' ' || c == '=')
+                .split(['.', ' ', '='])
                 .next()
                 .unwrap()
                 .to_string();

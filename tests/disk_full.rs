@@ -200,7 +200,7 @@ fn a_full_disk_refuses_new_work_loses_nothing_and_resumes_when_space_returns() {
         text.contains("nearly full") && text.contains("back"),
         "the coordinator said so in its log:\n{text}"
     );
-    let checked = history::check(&db, &[log.clone()], &logs);
+    let checked = history::check(&db, std::slice::from_ref(&log), &logs);
     eprintln!("history checked: {checked:?}");
     let (reruns, wasted, first) = fault_figures(&db, freed_ms);
     eprintln!("FIGURES disk full: jobs re-run {reruns}, CPU-s lost {wasted:.1}, first result {} ms after space returned", first.map_or(-1, |t| t - freed_ms));
@@ -309,7 +309,7 @@ fn a_disk_full_to_the_last_byte_loses_nothing_acknowledged() {
         (Some(true), Some(203)),
         "every acknowledged result is in the file: {doctor}"
     );
-    let checked = history::check(&db, &[log.clone()], &logs);
+    let checked = history::check(&db, std::slice::from_ref(&log), &logs);
     eprintln!("history checked: {checked:?}");
     let (reruns, wasted, _) = fault_figures(&db, full_ms);
     eprintln!("FIGURES disk full to the last byte: jobs re-run {reruns}, CPU-s lost {wasted:.1}");

@@ -109,7 +109,7 @@ fn rule(line: &str) -> Rule {
             signal: libc::SIGINT,
             code: None,
         },
-        ["coordctl", ..] | ["head", ..] => Rule::Run,
+        ["coordctl" | "head", ..] => Rule::Run,
         _ => panic!("no rule for the documented command line `{line}`: add one to tests/docs.rs"),
     }
 }
@@ -305,12 +305,10 @@ impl Session {
                 let mut seen = Vec::new();
                 loop {
                     let mut l = String::new();
-                    if reader.read_line(&mut l).unwrap() == 0 {
-                        panic!(
-                            "`{line}` ended before listening: {seen:?} ({:?})",
-                            child.wait()
-                        );
-                    }
+                    assert!(reader.read_line(&mut l).unwrap() != 0, 
+                        "`{line}` ended before listening: {seen:?} ({:?})",
+                        child.wait()
+                    );
                     if l.starts_with("listening on ") {
                         break;
                     }
@@ -338,12 +336,10 @@ impl Session {
                     Duration::from_secs(120),
                     || {
                         let mut l = String::new();
-                        if err.read_line(&mut l).unwrap_or(0) == 0 {
-                            panic!(
-                                "`{line}` ended before saying {said:?}: {seen:?} ({:?})",
-                                child.try_wait()
-                            );
-                        }
+                        assert!(err.read_line(&mut l).unwrap_or(0) != 0, 
+                            "`{line}` ended before saying {said:?}: {seen:?} ({:?})",
+                            child.try_wait()
+                        );
                         seen.push(l.clone());
                         l.contains(said).then_some(())
                     },
@@ -386,7 +382,7 @@ impl Session {
                 use std::os::unix::process::ExitStatusExt;
                 match code {
                     Some(c) => {
-                        assert_eq!(s.code(), Some(c), "`{line}` after signal {sig}: {s}\n{err}")
+                        assert_eq!(s.code(), Some(c), "`{line}` after signal {sig}: {s}\n{err}");
                     }
                     None => assert_eq!(
                         s.signal(),

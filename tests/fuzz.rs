@@ -313,7 +313,7 @@ async fn apply(c: &Service, call: Call) {
                     allocation: Some(allocation),
                 }))
                 .await,
-            )
+            );
         }
         Call::AllocatorRelease(epoch) => drop(
             c.allocator_release(Request::new(pb::AllocatorReleaseRequest { epoch }))
@@ -452,7 +452,7 @@ fn every_rpc_without_a_valid_token_is_refused_and_tokens_stay_out_of_logs() {
             let mut w = WorkerClient::connect(url.clone()).await.unwrap();
             let mut a = AdminClient::connect(url.clone()).await.unwrap();
             let unauth = |r: Result<tonic::Code, tonic::Code>| {
-                assert_eq!(r, Err(tonic::Code::Unauthenticated))
+                assert_eq!(r, Err(tonic::Code::Unauthenticated));
             };
             unauth(code(w.register(pb::RegisterRequest::default()).await));
             unauth(code(w.acquire(pb::AcquireRequest::default()).await));

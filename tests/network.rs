@@ -544,7 +544,7 @@ fn a_campaign_finishes_exactly_once_through_a_minute_of_flapping_links() {
     let mut t = 0u64;
     while began.elapsed() < Duration::from_secs(60) {
         hosts.link(1, t % 5 >= 3);
-        hosts.one_way(2, t % 2 == 0);
+        hosts.one_way(2, t.is_multiple_of(2));
         std::thread::sleep(Duration::from_secs(1));
         t += 1;
     }
@@ -782,7 +782,7 @@ fn a_one_way_link_stores_what_arrives_once_and_the_group_rejoins() {
         (Some(true), Some(39)),
         "{doctor}"
     );
-    let checked = history::check(&db, &[coordinator_log.clone()], &logs);
+    let checked = history::check(&db, std::slice::from_ref(&coordinator_log), &logs);
     eprintln!("history checked: {checked:?}");
     // It rejoined: leases granted to group 1 after the link was mended.
     let after_mending = events(&logs[0], w1_at_heal, log_len(&logs[0]));

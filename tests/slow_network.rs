@@ -118,7 +118,7 @@ fn run(
 #[test]
 fn a_campaign_finishes_through_200_ms_of_added_latency() {
     let _ = run("latency", false, |proxy, _, _| {
-        proxy.set(Mode::Delay(Duration::from_millis(200)))
+        proxy.set(Mode::Delay(Duration::from_millis(200)));
     });
 }
 

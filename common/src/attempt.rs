@@ -75,7 +75,7 @@ impl Reason {
     pub fn from_slurm_state(state: &str) -> Option<Reason> {
         let word = state
             .trim()
-            .split(|c: char| c == ' ' || c == '+')
+            .split([' ', '+'])
             .next()
             .unwrap_or("");
         match word {

@@ -276,6 +276,7 @@ mod tests {
         assert!(close(m.p, 0.1111111111111111, 1e-12), "{m:?}");
         // SciPy's documentation example (n = 9 each, ties): U = 58, p = 0.13291945818531892.
         let x = [1.83, 0.50, 1.62, 2.48, 1.68, 1.88, 1.55, 3.06, 1.30];
+        #[allow(clippy::approx_constant)] // SciPy's data, not π
         let y = [0.878, 0.647, 0.598, 2.05, 1.06, 1.29, 1.06, 3.14, 1.29];
         let m = mann_whitney(&x, &y).unwrap();
         assert_eq!((m.u, m.method), (58.0, MannWhitneyMethod::Asymptotic));

@@ -262,7 +262,6 @@ mod tests {
         let p = LeasePolicy {
             ttl_ms: 30_000,
             restart_grace_ms: 10_000,
-            ..Default::default()
         };
         assert_eq!(p.after_restart(5_000, 1_000), 11_000);
         assert_eq!(p.after_restart(50_000, 1_000), 50_000);

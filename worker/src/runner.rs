@@ -165,7 +165,7 @@ pub fn spawn(
             Ok(())
         }
         spec => on_thread(lease, events, move |lease, events| {
-            compute(lease, spec, &control, events)
+            compute(lease, spec, &control, events);
         }),
     }
 }

@@ -395,7 +395,7 @@ impl<'a> Session<'a> {
                 match r {
                     Ok(()) => {
                         tracing::debug!(target: goodbody_proto::flags::HISTORY, lease = lease_id, "accepted");
-                        self.state.settle(lease_id)
+                        self.state.settle(lease_id);
                     }
                     Err(e) if rpc::is_final(&e) => {
                         tracing::debug!(target: goodbody_proto::flags::HISTORY, lease = lease_id, "refused");

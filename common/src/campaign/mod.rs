@@ -5,6 +5,10 @@
 //! dotted key, its line and column, and show the line ([`source`] finds them from the
 //! TOML parser's spans).
 
+// A campaign file is read once, and its error carries the file, key, line, column
+// and offending line for the message: worth its size, never on a hot path.
+#![allow(clippy::result_large_err)]
+
 mod model;
 mod phases;
 mod source;

@@ -43,7 +43,7 @@ pub fn simulate_batch(
     items: &[Trajectory],
     out: &mut [Outcome],
 ) {
-    simulate_batch_lanes(isa, 0, model, design, params, stop, items, out)
+    simulate_batch_lanes(isa, 0, model, design, params, stop, items, out);
 }
 
 /// The instruction set the general model's jobs run this kernel on: its AVX2 build where

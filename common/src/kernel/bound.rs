@@ -55,6 +55,8 @@ impl Reach {
     pub fn unreachable(&self, r: f64, m: u64, target: f64) -> bool {
         let slack = 1e-12 + m as f64 * f64::EPSILON * 0.5;
         let u = r * (1.0 - slack) - self.l;
+        // Written negated so that a NaN is "not reachable-proof" as well.
+        #[allow(clippy::neg_cmp_op_on_partial_ord)]
         if !(u > 0.0) {
             return false;
         }

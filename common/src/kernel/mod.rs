@@ -116,7 +116,7 @@ pub fn simulate_batch(
     items: &[Trajectory],
     out: &mut [Outcome],
 ) {
-    simulate_batch_with(Isa::detect(), design, params, stop, items, out)
+    simulate_batch_with(Isa::detect(), design, params, stop, items, out);
 }
 
 /// How the kernel runs (for tests and measurements; the defaults are what the
@@ -207,7 +207,7 @@ pub fn simulate_batch_with(
         stop,
         items,
         out,
-    )
+    );
 }
 
 /// [`simulate_batch`] with explicit [`Options`].

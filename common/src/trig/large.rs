@@ -39,7 +39,7 @@ const TWO_OVER_PI: [u64; 20] = [
 ];
 
 /// π/2 as a double-double.
-const PIO2_HI: f64 = 1.570_796_326_794_896_6;
+const PIO2_HI: f64 = std::f64::consts::FRAC_PI_2;
 const PIO2_LO: f64 = 6.123_233_995_736_766e-17;
 
 /// The 64 bits of `2/π`'s fraction starting `start` bits after the binary point.

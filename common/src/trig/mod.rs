@@ -46,23 +46,23 @@ pub const REDUCTION_LIMIT: f64 = 5.0e5;
 
 const MAGIC: f64 = 6_755_399_441_055_744.0; // 1.5 * 2^52
 const FRAC_2_PI: f64 = std::f64::consts::FRAC_2_PI;
-const P1: f64 = 1.570_796_326_734_125_614_17e+00; // first 33 bits of pi/2
-const P2: f64 = 6.077_100_506_303_965_976_60e-11; // next 33 bits
-const P2T: f64 = 2.022_266_248_795_950_631_54e-21; // pi/2 - P1 - P2
+const P1: f64 = 1.570_796_326_734_125_6; // first 33 bits of pi/2
+const P2: f64 = 6.077_100_506_303_966e-11; // next 33 bits
+const P2T: f64 = 2.022_266_248_795_950_6e-21; // pi/2 - P1 - P2
 
-const S1: f64 = -1.666_666_666_666_663_243_48e-01;
-const S2: f64 = 8.333_333_333_322_489_461_24e-03;
-const S3: f64 = -1.984_126_982_985_794_931_34e-04;
-const S4: f64 = 2.755_731_370_707_006_767_89e-06;
-const S5: f64 = -2.505_076_025_340_686_341_95e-08;
-const S6: f64 = 1.589_690_995_211_550_102_21e-10;
+const S1: f64 = -1.666_666_666_666_663_2e-1;
+const S2: f64 = 8.333_333_333_322_49e-3;
+const S3: f64 = -1.984_126_982_985_795e-4;
+const S4: f64 = 2.755_731_370_707_006_8e-6;
+const S5: f64 = -2.505_076_025_340_686_3e-8;
+const S6: f64 = 1.589_690_995_211_55e-10;
 
-const C1: f64 = 4.166_666_666_666_660_190_37e-02;
-const C2: f64 = -1.388_888_888_887_410_957_49e-03;
-const C3: f64 = 2.480_158_728_947_672_941_78e-05;
-const C4: f64 = -2.755_731_435_139_066_330_35e-07;
-const C5: f64 = 2.087_572_321_298_174_827_90e-09;
-const C6: f64 = -1.135_964_755_778_819_482_65e-11;
+const C1: f64 = 4.166_666_666_666_66e-2;
+const C2: f64 = -1.388_888_888_887_411e-3;
+const C3: f64 = 2.480_158_728_947_673e-5;
+const C4: f64 = -2.755_731_435_139_066_3e-7;
+const C5: f64 = 2.087_572_321_298_175e-9;
+const C6: f64 = -1.135_964_755_778_819_5e-11;
 
 /// Whether any lane needs the scalar fallback (`|a| > REDUCTION_LIMIT`, NaN or ±∞).
 #[inline(always)]
@@ -186,6 +186,8 @@ pub fn sin_cos_any<const N: usize>(a: F<N>) -> (F<N>, F<N>) {
     if needs_fallback(a) {
         for i in 0..N {
             let x = a.0[i];
+            // Negated so that NaN and ±∞ take the fallback too.
+            #[allow(clippy::neg_cmp_op_on_partial_ord)]
             if !(x.abs() <= REDUCTION_LIMIT) {
                 (r.0[i], lo.0[i], quadrant[i]) = if x.is_finite() {
                     large::reduce(x)

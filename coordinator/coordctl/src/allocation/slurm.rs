@@ -53,7 +53,7 @@ pub fn parse_squeue(out: &str) -> BTreeMap<String, Queued> {
                 }
             }
             "RUNNING" | "CONFIGURING" | "SUSPENDED" | "RESIZING" | "SIGNALING" | "STAGE_OUT" => {
-                q.running += 1
+                q.running += 1;
             }
             _ => {}
         }

@@ -86,7 +86,6 @@ async fn serve(args: Args) -> anyhow::Result<()> {
         policy: LeasePolicy {
             ttl_ms: args.lease_ttl.as_millis() as i64,
             restart_grace_ms: args.restart_grace.as_millis() as i64,
-            ..LeasePolicy::default()
         },
         token,
         tls,

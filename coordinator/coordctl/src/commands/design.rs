@@ -75,7 +75,7 @@ pub fn run(args: &DesignArgs, out: &mut Output) -> Result<()> {
     let r = sweep_design_with(args.engine.engine, &design, &grid, &params);
     if let Some(path) = &args.matrix {
         match path.extension().and_then(|e| e.to_str()) {
-            Some("png") | Some("svg") => {
+            Some("png" | "svg") => {
                 let title = format!(
                     "l1=({}, {}) l2=({}, {}): environments solved (red 0 .. blue 4)",
                     design.l1.x, design.l1.y, design.l2.x, design.l2.y

@@ -20,8 +20,8 @@ pub struct WorkersArgs {
 fn print_workers(out: &mut dyn Write, w: &Vec<WorkerRecord>) -> std::io::Result<()> {
     writeln!(
         out,
-        "{:>6} {:<20} {:>8} {:>7} {:>6} {:<6} {}",
-        "id", "host", "pid", "threads", "leases", "alive", "slurm"
+        "{:>6} {:<20} {:>8} {:>7} {:>6} {:<6} slurm",
+        "id", "host", "pid", "threads", "leases", "alive"
     )?;
     for r in w {
         let s = &r.registration.slurm;

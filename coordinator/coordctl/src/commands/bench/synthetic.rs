@@ -62,7 +62,7 @@ pub fn result(identity: &str, spec_json: &str) -> anyhow::Result<(String, Vec<u8
             ..
         } => {
             let evaluations = 200 + m.next() % 9_800;
-            let success = m.next() % 4 != 0;
+            let success = !m.next().is_multiple_of(4);
             let best_loss = m.unit() * 2.0;
             let trace = (1..=TRACE_POINTS)
                 .map(|k| TrainingTracePoint {
