@@ -147,11 +147,7 @@ fn workspace_deps(manifest: &Path) -> (BTreeSet<String>, BTreeSet<String>) {
         if line.starts_with('[') {
             section = line.to_string();
         } else if let Some(rest) = line.strip_prefix("goodbody-") {
-            let name = rest
-                .split(['.', ' ', '='])
-                .next()
-                .unwrap()
-                .to_string();
+            let name = rest.split(['.', ' ', '=']).next().unwrap().to_string();
             match section.as_str() {
                 "[dependencies]" => deps.insert(name),
                 "[dev-dependencies]" => dev.insert(name),

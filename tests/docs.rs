@@ -305,7 +305,8 @@ impl Session {
                 let mut seen = Vec::new();
                 loop {
                     let mut l = String::new();
-                    assert!(reader.read_line(&mut l).unwrap() != 0, 
+                    assert!(
+                        reader.read_line(&mut l).unwrap() != 0,
                         "`{line}` ended before listening: {seen:?} ({:?})",
                         child.wait()
                     );
@@ -336,7 +337,8 @@ impl Session {
                     Duration::from_secs(120),
                     || {
                         let mut l = String::new();
-                        assert!(err.read_line(&mut l).unwrap_or(0) != 0, 
+                        assert!(
+                            err.read_line(&mut l).unwrap_or(0) != 0,
                             "`{line}` ended before saying {said:?}: {seen:?} ({:?})",
                             child.try_wait()
                         );

@@ -73,11 +73,7 @@ impl Reason {
     /// (`CANCELLED by 0` and `CANCELLED+` forms included). States that say nothing about
     /// why the worker went silent (`RUNNING`, `COMPLETED`, `FAILED`, ...) give `None`.
     pub fn from_slurm_state(state: &str) -> Option<Reason> {
-        let word = state
-            .trim()
-            .split([' ', '+'])
-            .next()
-            .unwrap_or("");
+        let word = state.trim().split([' ', '+']).next().unwrap_or("");
         match word {
             "OUT_OF_MEMORY" => Some(Reason::Oom),
             "TIMEOUT" | "DEADLINE" => Some(Reason::Timeout),

@@ -108,8 +108,12 @@ impl Figures for LiveFigures {
                     t.coopt.insert(r.job_id, c);
                 }
                 // The live maps are over the paper's two-sensor grid.
-                Ok(JobOutput::Noop | JobOutput::GeneralSweep(_) |
-JobOutput::GeneralTraining(_) | JobOutput::GeneralCoopt(_)) => {}
+                Ok(
+                    JobOutput::Noop
+                    | JobOutput::GeneralSweep(_)
+                    | JobOutput::GeneralTraining(_)
+                    | JobOutput::GeneralCoopt(_),
+                ) => {}
                 Err(_) => t.unreadable += 1,
             }
         }
