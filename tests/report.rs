@@ -382,6 +382,88 @@ fn a_campaign_run_as_parts_and_merged_reports_like_the_whole() {
     );
 }
 
+/// A part's training results read back from their Parquet table (`report --merge
+/// FILE.parquet`, the form a part is committed in) report as they do from its database:
+/// the table's rows come first, so the training sections are computed from them alone.
+#[test]
+fn a_training_table_in_parquet_reports_like_the_database_it_came_from() {
+    let s = Scratch::new("report-parquet");
+    let campaign = s.write(
+        "report.toml",
+        &REPORT_CAMPAIGN
+            .replace("max_steps = 8", "max_evals = 40")
+            .replace("\"de_rand_1_bin\"]", "\"de_rand_2_bin\"]"),
+    );
+    let out = s.path("run");
+    coordctl_ok(&[
+        "run",
+        campaign.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--workers",
+        "2",
+        "--quiet",
+    ]);
+    let db = out.join("campaign.db");
+    let table = s.path("training.parquet");
+    coordctl_ok(&[
+        "export",
+        "--db",
+        db.to_str().unwrap(),
+        "--what",
+        "training",
+        "--format",
+        "parquet",
+        "--out",
+        table.to_str().unwrap(),
+    ]);
+    let merged = s.path("merged");
+    coordctl_ok(&[
+        "report",
+        "--db",
+        db.to_str().unwrap(),
+        "--merge",
+        table.to_str().unwrap(),
+        "--out",
+        merged.to_str().unwrap(),
+    ]);
+    let read = |dir: &std::path::Path| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap()
+    };
+    let (want, got) = (read(&out), read(&merged));
+    assert!(want["training"].as_object().is_some_and(|m| m.len() == 3));
+    assert_eq!(got["training"], want["training"]);
+    let claims = |v: &serde_json::Value| v["reproduction"]["claims"].clone();
+    assert_eq!(claims(&got), claims(&want));
+    // A table that is not a training table is refused by name.
+    let sweep = s.path("sweep.parquet");
+    coordctl_ok(&[
+        "export",
+        "--db",
+        db.to_str().unwrap(),
+        "--what",
+        "sweep",
+        "--format",
+        "parquet",
+        "--out",
+        sweep.to_str().unwrap(),
+    ]);
+    let bad = coordctl(&[
+        "report",
+        "--db",
+        db.to_str().unwrap(),
+        "--merge",
+        sweep.to_str().unwrap(),
+        "--out",
+        merged.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert!(
+        !bad.status.success() && err.contains("sweep.parquet"),
+        "{err}"
+    );
+}
+
 /// The reproduction table of a reduced campaign judges nothing it has not run at the
 /// paper's settings.
 #[test]

@@ -46,6 +46,76 @@ pub fn pearson(x: &[f64], y: &[f64]) -> Option<Correlation> {
     Some(Correlation { r, p, n })
 }
 
+/// The p-value the paper's analysis gave a correlation: a two-sided Fisher z test,
+/// `z = atanh(r)·√(n − 3)` against the standard normal, with `n` fixed (the reference
+/// passes 6561 whatever the number of designs kept). `None` unless `n > 3` and |r| < 1.
+pub fn fisher_p(r: f64, n: usize) -> Option<f64> {
+    if n <= 3 || !r.is_finite() || r.abs() >= 1.0 {
+        return None;
+    }
+    let z = r.atanh() * ((n - 3) as f64).sqrt();
+    let normal = Normal::new(0.0, 1.0).ok()?;
+    Some((2.0 * normal.sf(z.abs())).min(1.0))
+}
+
+/// The 95% confidence interval of a correlation `r` of `n` pairs, by Fisher's z:
+/// `tanh(atanh(r) ± 1.96/√(n − 3))`. `None` unless `n > 3` and |r| < 1.
+pub fn correlation_ci95(r: f64, n: usize) -> Option<(f64, f64)> {
+    if n <= 3 || !r.is_finite() || r.abs() >= 1.0 {
+        return None;
+    }
+    let normal = Normal::new(0.0, 1.0).ok()?;
+    let half = normal.inverse_cdf(0.975) / ((n - 3) as f64).sqrt();
+    let z = r.atanh();
+    Some(((z - half).tanh(), (z + half).tanh()))
+}
+
+/// Spearman's rank correlation (Pearson's r of the ranks, ties at their mean rank) with
+/// the t-distribution p-value of that r, as SciPy's `spearmanr` gives it.
+pub fn spearman(x: &[f64], y: &[f64]) -> Option<Correlation> {
+    if x.len() != y.len() || x.iter().chain(y).any(|v| !v.is_finite()) {
+        return None;
+    }
+    pearson(&ranks(x).0, &ranks(y).0)
+}
+
+/// The difference of two means `mean(x) − mean(y)` with its 95% Welch interval.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct MeanDifference {
+    /// mean(x) − mean(y).
+    pub difference: f64,
+    /// Lower end of the 95% interval.
+    pub lo: f64,
+    /// Upper end.
+    pub hi: f64,
+}
+
+/// `mean(x) − mean(y)` with a 95% Welch t interval; `None` with fewer than two values in
+/// either sample or no spread in both.
+pub fn mean_difference_ci95(x: &[f64], y: &[f64]) -> Option<MeanDifference> {
+    let (nx, ny) = (x.len() as f64, y.len() as f64);
+    if x.len() < 2 || y.len() < 2 {
+        return None;
+    }
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    let var =
+        |v: &[f64], m: f64| v.iter().map(|a| (a - m) * (a - m)).sum::<f64>() / (v.len() - 1) as f64;
+    let (mx, my) = (mean(x), mean(y));
+    let (vx, vy) = (var(x, mx) / nx, var(y, my) / ny);
+    let se = (vx + vy).sqrt();
+    if se == 0.0 {
+        return None;
+    }
+    let df = (vx + vy).powi(2) / (vx * vx / (nx - 1.0) + vy * vy / (ny - 1.0));
+    let t = StudentsT::new(0.0, 1.0, df).ok()?.inverse_cdf(0.975);
+    let d = mx - my;
+    Some(MeanDifference {
+        difference: d,
+        lo: d - t * se,
+        hi: d + t * se,
+    })
+}
+
 /// Which p-value computation a Mann–Whitney test used.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -230,6 +300,28 @@ mod tests {
 
     fn close(a: f64, b: f64, tol: f64) -> bool {
         (a - b).abs() <= tol * b.abs().max(1e-300)
+    }
+
+    #[test]
+    fn fisher_p_interval_and_spearman_match_hand_values() {
+        // r = 0.5, n = 6561: z = atanh(0.5)·√6558 = 0.549306·80.9815 = 44.48, p ≈ 0.
+        assert!(fisher_p(0.5, 6561).unwrap() < 1e-300);
+        // r = 0.1, n = 103: z = 0.100335·10 = 1.00335, p = 2·(1 − Φ(1.00335)) = 0.31570.
+        assert!(close(fisher_p(0.1, 103).unwrap(), 0.315_70, 1e-4));
+        // The interval of r = 0.1, n = 103: tanh(0.100335 ± 0.195996).
+        let (lo, hi) = correlation_ci95(0.1, 103).unwrap();
+        assert!(close(lo, (0.100_335f64 - 0.195_996).tanh(), 1e-5));
+        assert!(close(hi, (0.100_335f64 + 0.195_996).tanh(), 1e-5));
+        assert_eq!(ranks(&[3.0, 1.0, 3.0, 2.0]).0, vec![3.5, 1.0, 3.5, 2.0]);
+        // A monotone but non-linear relation has Spearman 1.
+        let x = [1.0, 2.0, 3.0, 4.0, 5.0];
+        let y = [1.0, 8.0, 27.0, 64.0, 125.0];
+        assert_eq!(spearman(&x, &y).unwrap().r, 1.0);
+        // Welch: x = 1..5 (mean 3, var 2.5), y = 2,4,6,8,10 (mean 6, var 10):
+        // se = √(0.5 + 2) = 1.5811, df = 2.5²/(0.25/4 + 4/4) = 5.882, t = 2.4552.
+        let d = mean_difference_ci95(&x, &[2.0, 4.0, 6.0, 8.0, 10.0]).unwrap();
+        assert_eq!(d.difference, -3.0);
+        assert!(close(d.hi - d.difference, 2.4552 * 1.5811, 1e-3));
     }
 
     #[test]

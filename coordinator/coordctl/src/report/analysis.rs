@@ -111,8 +111,13 @@ pub struct DtwTrend {
     pub first: f64,
     /// Mean score at the last.
     pub last: f64,
-    /// Correlation of the mean score with the evaluation count.
-    pub r_vs_evaluations: Option<Correlation>,
+    /// Runs whose last score is below their first (a paired comparison per run; no
+    /// test is made over the points of the averaged curve, which are not independent).
+    pub runs_falling: u64,
+    /// Runs whose last score is above their first.
+    pub runs_rising: u64,
+    /// The exact two-sided sign test of falls against rises over runs.
+    pub sign_test_p: Option<f64>,
 }
 
 /// The co-optimization section.
@@ -303,14 +308,26 @@ pub(crate) fn coopt_report(runs: &[CooptOutput], k: usize) -> CooptReport {
             .collect();
         let dtw_curve = curve(&dtw, 5);
         if let (Some(first), Some(last)) = (dtw_curve.values.first(), dtw_curve.values.last()) {
-            let x: Vec<f64> = dtw_curve.evaluations.iter().map(|&e| e as f64).collect();
-            let y: Vec<f64> = dtw_curve.values.iter().map(|m| m.mean).collect();
+            let ends: Vec<(f64, f64)> = mine
+                .iter()
+                .filter(|c| c.result.dtw.len() >= 2)
+                .map(|c| {
+                    (
+                        c.result.dtw[0].score,
+                        c.result.dtw[c.result.dtw.len() - 1].score,
+                    )
+                })
+                .collect();
+            let down = ends.iter().filter(|(a, b)| b < a).count() as u64;
+            let up = ends.iter().filter(|(a, b)| b > a).count() as u64;
             dtw_trend.insert(
                 variant.to_string(),
                 DtwTrend {
                     first: first.mean,
                     last: last.mean,
-                    r_vs_evaluations: stats::pearson(&x, &y),
+                    runs_falling: down,
+                    runs_rising: up,
+                    sign_test_p: stats::sign_test(down, up),
                 },
             );
         }
@@ -318,7 +335,10 @@ pub(crate) fn coopt_report(runs: &[CooptOutput], k: usize) -> CooptReport {
             variant.to_string(),
             VariantReport {
                 runs: mine.len(),
-                successes: mine.iter().filter(|c| !c.result.censored).count(),
+                successes: mine
+                    .iter()
+                    .filter(|c| c.result.best_candidate_success(k).is_some())
+                    .count(),
                 evals_to_success: stats::mean_ci95(&evals),
                 solved: curve(&solved, 5),
                 dtw: dtw_curve,

@@ -248,17 +248,19 @@ fn coopt(s: &mut String, r: &Report, c: &super::analysis::CooptReport, k: usize,
     for (name, t) in &c.dtw_trend {
         let _ = writeln!(
             s,
-            "DTW homeostasis score, {name}: {:.5} at the first best candidate, {:.5} at the end; against evaluations {}.\n",
+            "DTW homeostasis score, {name}: mean {:.5} at the first best candidate, {:.5} at the end; per run, the last score is below the first in {} runs and above in {} (exact sign test {}).\n",
             t.first,
             t.last,
-            corr(&t.r_vs_evaluations)
+            t.runs_falling,
+            t.runs_rising,
+            t.sign_test_p.map_or_else(|| "not defined".to_string(), p_value)
         );
     }
     figure(
         s,
         r,
         &format!("{prefix}_solved"),
-        "Mean environments solved against evaluations, 95% bands over seeds",
+        "Mean environments solved against evaluations, 95% bands over seeds (the paper's bands divide by the square root of the number of evaluation points instead, about four times too narrow)",
     );
     figure(
         s,

@@ -2,8 +2,9 @@
 //! per table column with its type — whole numbers as INT64, floating-point numbers as
 //! DOUBLE (the stored bits, nothing rounded), booleans as BOOLEAN, text as UTF-8 strings —
 //! so that pandas, polars or DuckDB read typed columns without guessing. An empty cell is
-//! a null. Uncompressed, in row groups of [`ROW_GROUP`] rows: a campaign's table is a
-//! few megabytes, and no codec is worth its build time here.
+//! a null. GZIP-compressed (pure Rust, the codec the PNG encoder already builds; pandas,
+//! polars and DuckDB read it), in row groups of [`ROW_GROUP`] rows: the paper's 262,440
+//! training runs are committed as such tables.
 
 use std::sync::Arc;
 
@@ -69,6 +70,7 @@ pub fn to_parquet(table: &Table) -> anyhow::Result<Vec<u8>> {
     let props = Arc::new(
         WriterProperties::builder()
             .set_created_by(format!("goodbody {}", env!("CARGO_PKG_VERSION")))
+            .set_compression(::parquet::basic::Compression::GZIP(Default::default()))
             .build(),
     );
     let mut out = Vec::new();
