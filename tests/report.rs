@@ -836,3 +836,147 @@ fn a_sweep_under_two_settings_reports_them_side_by_side() {
         md.contains("Simulation settings side by side") && md.contains("figures/ablation_1.png")
     );
 }
+
+/// `coordctl compare-reference` on files written in the reference repository's formats
+/// (none of its files are in this project): per-design metrics compared design by
+/// design, training and Borg logs by their evaluations to success.
+#[test]
+fn compare_reference_reads_the_reference_formats_and_compares() {
+    let s = Scratch::new("compare-reference");
+    let campaign = s.write(
+        "c.toml",
+        r#"
+name = "c"
+seed = 1
+[sweep]
+sensor_points = 9
+weight_points = 121
+designs = [79, 6552]
+[training]
+methods = ["de_rand_2_bin"]
+seeds = 2
+designs = [79]
+[coopt]
+variants = ["coopt", "baseline"]
+seeds = 2
+dtw = false
+"#,
+    );
+    let out = s.path("run");
+    coordctl_ok(&[
+        "run",
+        campaign.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--workers",
+        "2",
+        "--quiet",
+    ]);
+    let db = out.join("campaign.db");
+    let sweep = csv(&coordctl_ok(&[
+        "export",
+        "--db",
+        db.to_str().unwrap(),
+        "--what",
+        "sweep",
+        "--out",
+        "-",
+    ]));
+    let row = |d: &str| sweep.iter().find(|r| r["design"] == d).unwrap().clone();
+    let (d79, d6552) = (row("79"), row("6552"));
+    let refdir = s.path("ARXIV2021");
+    let write = |rel: &str, text: &str| {
+        let p = refdir.join(rel);
+        std::fs::create_dir_all(p.parent().unwrap()).unwrap();
+        std::fs::write(p, text).unwrap();
+    };
+    // Design 79 exactly ours; the baseline three policies more; a design we lack.
+    write(
+        "metrics/80.csv",
+        &format!("-0.5\t-0.5\n0.5\t0.375\n{}\t{}\n", d79["m_l"], d79["m_ci"]),
+    );
+    let g4: f64 = d6552["g4"].parse().unwrap();
+    write(
+        "metrics/6553.csv",
+        &format!("0.5\t0.5\n0.5\t-0.5\n{}\t0.5\n", (g4 + 3.0) / 14641.0),
+    );
+    write("metrics/5.csv", "-0.5\t-0.5\n-0.5\t0\n0\t0\n");
+    let log = |rows: &[(u32, u32)]| {
+        let mut t = "evals, mean, best, worst, success num\n".to_string();
+        for (e, k) in rows {
+            t.push_str(&format!("{e}, 0.5, 0.1, 1.0, {k}\n"));
+        }
+        t
+    };
+    write(
+        "de_rand_2_bin/design-80_seed-1.csv",
+        &log(&[(2, 0), (16, 4), (18, 4)]),
+    );
+    write(
+        "de_rand_2_bin/design-80_seed-2.csv",
+        &log(&[(2, 1), (501, 3)]),
+    );
+    write("borg_moea/seed-1.csv", &log(&[(51, 2), (85, 4)]));
+    write("borg_moea_fixed/seed-1.csv", &log(&[(51, 0), (502, 3)]));
+    let v: serde_json::Value = serde_json::from_str(&coordctl_ok(&[
+        "compare-reference",
+        refdir.to_str().unwrap(),
+        "--db",
+        db.to_str().unwrap(),
+        "--json",
+    ]))
+    .unwrap();
+    let m = &v["metrics"];
+    assert_eq!(
+        (
+            m["designs"].as_u64(),
+            m["identical"].as_u64(),
+            m["unmatched"].as_u64()
+        ),
+        (Some(2), Some(1), Some(1)),
+        "{v}"
+    );
+    assert_eq!(m["g4_difference"][2], 3, "{v}");
+    assert_eq!(m["largest"][0], 6552, "{v}");
+    let t = &v["training"][0];
+    assert_eq!(t["name"], "de_rand_2_bin");
+    assert_eq!(
+        (t["theirs"][0].as_u64(), t["theirs"][1].as_f64()),
+        (Some(2), Some(258.0)),
+        "{v}"
+    );
+    assert_eq!(
+        (t["ours"][0].as_u64(), t["successes"][1].as_u64()),
+        (Some(2), Some(1)),
+        "{v}"
+    );
+    assert_eq!(t["designs"][0], 1, "{v}");
+    let c: Vec<&serde_json::Value> = v["coopt"].as_array().unwrap().iter().collect();
+    assert_eq!(
+        (c[0]["name"].as_str(), c[0]["theirs"][1].as_f64()),
+        (Some("coopt"), Some(85.0)),
+        "{v}"
+    );
+    assert_eq!(
+        (c[1]["name"].as_str(), c[1]["theirs"][1].as_f64()),
+        (Some("baseline"), Some(500.0)),
+        "{v}"
+    );
+    assert_eq!(c[0]["ours"][0], 2, "{v}");
+    // A malformed log is refused with its file and line.
+    write(
+        "borg_moea/seed-2.csv",
+        "evals, mean, best, worst, success num\n51, 0.5, 0.1\n",
+    );
+    let bad = coordctl(&[
+        "compare-reference",
+        refdir.to_str().unwrap(),
+        "--db",
+        db.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert!(
+        !bad.status.success() && err.contains("seed-2.csv line 2"),
+        "{err}"
+    );
+}

@@ -18,15 +18,49 @@ fn train_on_coincident_sensors_is_censored_after_10001_evaluations() {
             "random_search",
             "--seed",
             "1",
+            "--protocol",
+            "prose",
             "--json",
         ],
     ));
     assert_eq!(v["evaluations"], 10001);
     assert_eq!(v["censored"], true);
     assert!(v["evals_to_success"].is_null());
+    assert!(
+        v.get("censored_as").is_none(),
+        "the prose result has its old form: {v}"
+    );
     assert!(v["best_loss"].as_f64().unwrap() > 0.0);
     assert_eq!(v["best_weights"].as_array().unwrap().len(), 2);
     assert!(v["trace"].is_array());
+}
+
+/// The default protocol is the reference code's: 501 evaluations, counted as 500.
+#[test]
+fn train_defaults_to_the_reference_protocol() {
+    let v = json(&run(
+        COORDCTL,
+        &[
+            "train",
+            "--l1",
+            "0,0",
+            "--l2",
+            "0,0",
+            "--method",
+            "de_rand_2_bin",
+            "--seed",
+            "1",
+            "--json",
+        ],
+    ));
+    let evals = v["evaluations"].as_u64().unwrap();
+    assert!((501..=502).contains(&evals), "{v}");
+    assert_eq!(v["censored_as"], 500);
+    assert!(v["identity"]
+        .as_str()
+        .unwrap()
+        .ends_with("/de_rand_2_bin/seed=1/reference"));
+    assert!(!v["best_log"].as_array().unwrap().is_empty());
 }
 
 #[test]

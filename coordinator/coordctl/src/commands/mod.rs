@@ -10,6 +10,7 @@ pub mod alloc;
 pub mod backup;
 pub mod bench;
 pub mod cancel;
+pub mod compare_reference;
 pub mod coopt;
 pub mod dashboard;
 pub mod design;
@@ -95,6 +96,8 @@ pub enum Command {
     Bench(bench::BenchArgs),
     /// Compare the fast kernel's sweeps with the scalar reference's on sampled designs.
     VerifyKernel(verify_kernel::VerifyKernelArgs),
+    /// Compare a campaign's results with the reference repository's published outputs.
+    CompareReference(compare_reference::CompareReferenceArgs),
 }
 
 /// How a command ended when it did not fail.
@@ -132,6 +135,7 @@ pub fn run(command: Command, out: &mut Output) -> anyhow::Result<Exit> {
                 Command::Export(a) => done(export::run(&a, out).await),
                 Command::Workers(a) => done(workers::run(&a, out).await),
                 Command::Report(a) => done(report::run(&a, out).await),
+                Command::CompareReference(a) => done(compare_reference::run(&a, out).await),
                 Command::Backup(a) => done(backup::run(&a, out).await),
                 Command::Doctor(a) => done(doctor::run(&a, out).await),
                 Command::Dashboard(a) => done(dashboard::run(&a, out).await),
