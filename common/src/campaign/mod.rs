@@ -425,6 +425,19 @@ fn designs(
 }
 
 fn seeds(cx: &Ctx, table: &str, s: &Seeds) -> Result<Vec<u64>, CampaignError> {
+    // Counted before anything is built: `seeds = 4000000000` must be refused, not
+    // allocated (32 GB, an abort).
+    let n = match s {
+        Seeds::Count(n) => *n,
+        Seeds::List(v) => v.len() as u64,
+    };
+    if n > MAX_JOBS as u64 {
+        return Err(cx.err(
+            Some(table),
+            "seeds",
+            format!("{n} seeds: more than a campaign's {MAX_JOBS} jobs"),
+        ));
+    }
     let v = s.values();
     if v.is_empty() {
         return Err(cx.err(Some(table), "seeds", "needs at least one seed"));
@@ -524,6 +537,13 @@ fn job(cx: &Ctx, table: &str, identity: String, spec: JobSpec) -> Result<JobDef,
 
 /// The noop jobs (load tests and fault fixtures).
 fn noop_jobs(n: &NoopSection, cx: &Ctx, jobs: &mut Vec<JobDef>) -> Result<(), CampaignError> {
+    if n.count > MAX_JOBS as u64 {
+        return Err(cx.err(
+            Some("noop"),
+            "count",
+            format!("{} jobs: more than a campaign's {MAX_JOBS}", n.count),
+        ));
+    }
     for i in 0..n.count {
         jobs.push(job(
             cx,

@@ -213,6 +213,20 @@ pub(super) fn training_jobs(
         Some(s) => seeds(cx, "training", s)?,
         None => (1..=protocol.seeds()).collect(),
     };
+    // The phase's size, counted before a job is built.
+    let design_count = match &t.designs {
+        Some(super::Designs::List(l)) => l.len(),
+        Some(super::Designs::Range { start, end }) => end.saturating_sub(*start),
+        None => gsweep::designs(&g, model.sensors),
+    };
+    let total = (design_count as u128) * (methods.len() as u128) * (seed_list.len() as u128);
+    if total > MAX_JOBS as u128 {
+        return Err(cx.err(
+            Some("training"),
+            "seeds",
+            format!("{design_count} designs × {} methods × {} seeds = {total} jobs: more than a campaign's {MAX_JOBS}", methods.len(), seed_list.len()),
+        ));
+    }
     if !model.is_paper(&params) {
         let label = format!(
             "n{}k{}w{}/s{points}",

@@ -146,6 +146,21 @@ fn numbers(file: &str) -> Option<(Option<usize>, u64)> {
     }
 }
 
+/// The logs of a folder, `design-N_seed-S.csv` (with N) or `seed-S.csv` (without), in
+/// file-name order; other files are passed over.
+fn logs(dir: &Path) -> anyhow::Result<Vec<(Option<usize>, PathBuf)>> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(dir).with_context(|| format!("reading {}", dir.display()))? {
+        let p = e?.path();
+        let name = p.file_name().and_then(|n| n.to_str()).unwrap_or_default();
+        if let Some((n, _seed)) = numbers(name) {
+            out.push((n, p));
+        }
+    }
+    out.sort();
+    Ok(out)
+}
+
 fn mean(v: &[f64]) -> f64 {
     if v.is_empty() {
         f64::NAN
@@ -272,17 +287,9 @@ pub async fn run(args: &CompareReferenceArgs, out: &mut Output<'_>) -> anyhow::R
             continue;
         }
         let mut theirs: BTreeMap<usize, Vec<f64>> = BTreeMap::new();
-        for e in std::fs::read_dir(&dir)? {
-            let p = e?.path();
-            let name = p
-                .file_name()
-                .and_then(|n| n.to_str())
-                .unwrap_or_default()
-                .to_string();
-            if let Some((Some(n), _seed)) = numbers(&name) {
-                if n >= 1 {
-                    theirs.entry(n - 1).or_default().push(log_success(&p)?);
-                }
+        for (n, p) in logs(&dir)? {
+            if let Some(n) = n.filter(|&n| n >= 1) {
+                theirs.entry(n - 1).or_default().push(log_success(&p)?);
             }
         }
         let ours = training.get(&method).cloned().unwrap_or_default();
@@ -318,14 +325,8 @@ pub async fn run(args: &CompareReferenceArgs, out: &mut Output<'_>) -> anyhow::R
             continue;
         }
         let mut theirs = Vec::new();
-        for e in std::fs::read_dir(&dir)? {
-            let p = e?.path();
-            let name = p
-                .file_name()
-                .and_then(|n| n.to_str())
-                .unwrap_or_default()
-                .to_string();
-            if let Some((None, _seed)) = numbers(&name) {
+        for (n, p) in logs(&dir)? {
+            if n.is_none() {
                 theirs.push(log_success(&p)?);
             }
         }
