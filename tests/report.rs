@@ -654,6 +654,31 @@ fn a_campaign_of_other_bodies_and_worlds_runs_every_phase_and_its_report_matches
         serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
     let md = std::fs::read_to_string(out.join("report.md")).unwrap();
     let db = out.join("campaign.db");
+    // The general model's jobs count under their method and variant (issue 31, point 3).
+    let by: serde_json::Value = serde_json::from_str(&coordctl_ok(&[
+        "status",
+        "--db",
+        db.to_str().unwrap(),
+        "--by",
+        "method",
+        "--json",
+    ]))
+    .unwrap();
+    let groups: std::collections::BTreeMap<String, u64> = by["groups"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|g| {
+            (
+                g["group"].as_str().unwrap().to_string(),
+                g["done"].as_u64().unwrap(),
+            )
+        })
+        .collect();
+    assert_eq!(groups.get("random_search"), Some(&6), "{by}");
+    assert_eq!(groups.get("de_rand_1_bin"), Some(&6), "{by}");
+    assert_eq!(groups.get("coopt"), Some(&3), "{by}");
+    assert_eq!(groups.get("baseline"), Some(&3), "{by}");
     let export = |what: &str| {
         csv(&coordctl_ok(&[
             "export",

@@ -387,11 +387,19 @@ fn err(src: &str) -> CampaignError {
 #[test]
 fn oversized_phases_are_refused_before_anything_is_built() {
     let e = err("name = \"x\"\n[coopt]\nvariants = [\"coopt\"]\nseeds = 4000000000\n");
-    assert_eq!((e.key.as_deref(), e.line), (Some("coopt.seeds"), Some(4)), "{e}");
+    assert_eq!(
+        (e.key.as_deref(), e.line),
+        (Some("coopt.seeds"), Some(4)),
+        "{e}"
+    );
     let e = err("name = \"x\"\n[training]\nmethods = [\"random_search\"]\nseeds = 4000000000\n");
     assert_eq!(e.key.as_deref(), Some("training.seeds"), "{e}");
     let e = err("name = \"x\"\n[noop]\ncount = 1000000000\nmillis = 1\n");
-    assert_eq!((e.key.as_deref(), e.line), (Some("noop.count"), Some(3)), "{e}");
+    assert_eq!(
+        (e.key.as_deref(), e.line),
+        (Some("noop.count"), Some(3)),
+        "{e}"
+    );
     // 6561 designs × 4 methods × 100 seeds: each factor fine, the product not.
     let e = err("name = \"x\"\n[training]\nmethods = [\"random_search\", \"separable_nes\", \"generating_set_search\", \"de_rand_2_bin\"]\nseeds = 100\n");
     assert!(e.to_string().contains("2624400 jobs"), "{e}");

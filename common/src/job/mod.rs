@@ -159,6 +159,19 @@ impl JobSpec {
         }
     }
 
+    /// The job's method label, as the store keeps it for `status --by method`: the
+    /// optimizer of a training job, the variant of a co-optimization job (of the paper's
+    /// model or a general one), else the phase's name.
+    pub fn method_label(&self) -> &'static str {
+        match self {
+            JobSpec::Training { spec, .. } => spec.method.name(),
+            JobSpec::GeneralTraining { spec, .. } => spec.method.name(),
+            JobSpec::Coopt { spec, .. } => spec.variant.name(),
+            JobSpec::GeneralCoopt { spec, .. } => spec.variant.name(),
+            _ => self.phase().name(),
+        }
+    }
+
     /// Checks every value of the spec (specs also arrive over the network).
     pub fn validate(&self) -> Result<(), SpecError> {
         match self {

@@ -11,7 +11,6 @@ use std::collections::HashMap;
 use std::hash::{DefaultHasher, Hash, Hasher};
 
 use goodbody_common::campaign::Campaign;
-use goodbody_common::job::JobSpec;
 use sqlx::{Row, Sqlite, Transaction};
 
 use crate::error::{CoordError, CoordResult};
@@ -22,20 +21,6 @@ const CHUNK: usize = 2_000;
 
 /// The job's method or variant, its phase for the others: the `method` column, as
 /// migration 0007 fills it from the stored spec (`$.spec.method`, `$.spec.variant`).
-fn method_of(spec: &JobSpec) -> CoordResult<String> {
-    let named = match spec {
-        JobSpec::Training { spec, .. } => serde_json::to_value(spec.method),
-        JobSpec::Coopt { spec, .. } => serde_json::to_value(spec.variant),
-        _ => return Ok(spec.phase().name().to_string()),
-    };
-    match named.map_err(|e| CoordError::Internal(e.to_string()))? {
-        serde_json::Value::String(name) => Ok(name),
-        other => Err(CoordError::Internal(format!(
-            "a method that is not a name: {other}"
-        ))),
-    }
-}
-
 pub(super) async fn submit(
     tx: &mut Transaction<'_, Sqlite>,
     c: &Campaign,
@@ -83,7 +68,7 @@ pub(super) async fn submit(
             let key = format!("{}:{}", c.name, job.identity);
             let spec = serde_json::to_string(&job.spec)
                 .map_err(|e| CoordError::Internal(e.to_string()))?;
-            let method = method_of(&job.spec)?;
+            let method = job.spec.method_label().to_string();
             rows.push((key, job, spec, method));
         }
         let keys = serde_json::to_string(&rows.iter().map(|r| r.0.as_str()).collect::<Vec<_>>())
