@@ -5,17 +5,31 @@ use std::collections::BTreeMap;
 use goodbody_common::stats;
 use goodbody_tests::*;
 
+/// The cells of one CSV line: a quoted cell (the job key's commas) is one cell, `""`
+/// inside it a quote.
+fn cells(line: &str) -> Vec<String> {
+    let (mut out, mut cell, mut quoted) = (Vec::new(), String::new(), false);
+    let mut chars = line.chars().peekable();
+    while let Some(c) = chars.next() {
+        match c {
+            '"' if quoted && chars.peek() == Some(&'"') => {
+                cell.push('"');
+                chars.next();
+            }
+            '"' => quoted = !quoted,
+            ',' if !quoted => out.push(std::mem::take(&mut cell)),
+            c => cell.push(c),
+        }
+    }
+    out.push(cell);
+    out
+}
+
 fn csv(text: &str) -> Vec<BTreeMap<String, String>> {
     let mut lines = text.lines();
-    let header: Vec<String> = lines.next().unwrap().split(',').map(String::from).collect();
+    let header: Vec<String> = cells(lines.next().unwrap());
     lines
-        .map(|l| {
-            header
-                .iter()
-                .cloned()
-                .zip(l.split(',').map(String::from))
-                .collect()
-        })
+        .map(|l| header.iter().cloned().zip(cells(l)).collect())
         .collect()
 }
 
@@ -43,8 +57,8 @@ fn parquet_reads_back_as_csv(db: &std::path::Path, what: &str, s: &Scratch) {
     ]);
     let text = coordctl_ok(&["export", "--db", db, "--what", what, "--out", "-"]);
     let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    let header: Vec<String> = cells(lines.next().unwrap());
+    let rows: Vec<Vec<String>> = lines.map(cells).collect();
     let reader = SerializedFileReader::new(std::fs::File::open(&file).unwrap()).unwrap();
     let schema = reader.metadata().file_metadata().schema_descr_ptr();
     let names: Vec<String> = (0..schema.num_columns())
