@@ -381,7 +381,6 @@ fn err(src: &str) -> CampaignError {
     parse(src, "bad.toml").unwrap_err()
 }
 
-#[test]
 /// Phases too large are refused by their size, counted before any job is built (issue
 /// 28's first finding: `seeds = 4000000000` aborted the process allocating 32 GB).
 #[test]
