@@ -316,12 +316,13 @@ mod tests {
         // A monotone but non-linear relation has Spearman 1.
         let x = [1.0, 2.0, 3.0, 4.0, 5.0];
         let y = [1.0, 8.0, 27.0, 64.0, 125.0];
-        assert_eq!(spearman(&x, &y).unwrap().r, 1.0);
+        assert!(close(spearman(&x, &y).unwrap().r, 1.0, 1e-12));
         // Welch: x = 1..5 (mean 3, var 2.5), y = 2,4,6,8,10 (mean 6, var 10):
-        // se = √(0.5 + 2) = 1.5811, df = 2.5²/(0.25/4 + 4/4) = 5.882, t = 2.4552.
+        // se = √(0.5 + 2) = 1.5811, df = 2.5²/(0.25/4 + 4/4) = 5.882, t(0.975, 5.882) =
+        // 2.45882 (the t density integrated numerically), half-width 3.88774.
         let d = mean_difference_ci95(&x, &[2.0, 4.0, 6.0, 8.0, 10.0]).unwrap();
         assert_eq!(d.difference, -3.0);
-        assert!(close(d.hi - d.difference, 2.4552 * 1.5811, 1e-3));
+        assert!(close(d.hi - d.difference, 3.887_74, 1e-5), "{d:?}");
     }
 
     #[test]
