@@ -93,6 +93,15 @@ pub async fn run(args: &RunArgs, out: &mut Output<'_>) -> anyhow::Result<Exit> {
         restart_grace_ms: 0,
         ..LeasePolicy::default()
     };
+    // Ctrl-C is heard from here on, so that one during a long submission (the paper's
+    // 264,201 jobs take seconds) ends the command cleanly once the submission's
+    // transaction is in, as at any later moment.
+    let (interrupt, interrupted) = watch::channel(false);
+    let ctrl_c = tokio::spawn(async move {
+        if tokio::signal::ctrl_c().await.is_ok() {
+            let _ = interrupt.send(true);
+        }
+    });
     let orphans = store.reap(i64::MAX).await?;
     let summary = store.submit(&campaign, &text, clock.now_ms()).await?;
     let total: u64 = summary.phases.iter().map(|p| p.total).sum();
@@ -126,12 +135,6 @@ pub async fn run(args: &RunArgs, out: &mut Output<'_>) -> anyhow::Result<Exit> {
         })
     };
 
-    let (interrupt, interrupted) = watch::channel(false);
-    let ctrl_c = tokio::spawn(async move {
-        if tokio::signal::ctrl_c().await.is_ok() {
-            let _ = interrupt.send(true);
-        }
-    });
     let dashboard = match args.http_listen {
         Some(addr) => Some(
             serve_dashboard(
