@@ -368,14 +368,21 @@ impl Progress {
         }
     }
 
-    /// The result fields the reference protocol adds, given its budget's cap:
-    /// (first-candidate success, censored-as, best log); all empty under the prose one.
+    /// The result fields the reference protocol adds, for a run of `budget` that made
+    /// `evaluations`: (first-candidate success, what a run without success counts as —
+    /// the evaluation budget, else the evaluations made —, best log); all empty under the
+    /// prose protocol.
     pub(crate) fn reference_fields(
         &self,
-        cap: u64,
+        budget: Budget,
+        evaluations: u64,
     ) -> (Option<u64>, Option<u64>, Vec<CooptTracePoint>) {
         match &self.best_log {
-            Some(log) => (self.evals_to_success, Some(cap), log.rows.clone()),
+            Some(log) => (
+                self.evals_to_success,
+                Some(budget.cap().unwrap_or(evaluations)),
+                log.rows.clone(),
+            ),
             None => (None, None, Vec::new()),
         }
     }
@@ -542,8 +549,9 @@ impl TrainingJob {
     pub fn result(&self) -> Option<TrainingResult> {
         let stop_reason = self.run.stopped()?;
         let (best, best_loss) = self.run.best()?;
-        let cap = self.spec.budget.cap().unwrap_or(self.run.evaluations());
-        let (first_candidate_success, censored_as, best_log) = self.progress.reference_fields(cap);
+        let (first_candidate_success, censored_as, best_log) = self
+            .progress
+            .reference_fields(self.spec.budget, self.run.evaluations());
         Some(TrainingResult {
             evaluations: self.run.evaluations(),
             evals_to_success: self.progress.success(),
@@ -715,7 +723,7 @@ mod tests {
         p.record(&[0.8, 0.9], &outcomes([2.0, 2.0, 2.0, 2.0]));
         p.log_step(Some(&c), 4);
         assert_eq!(p.success(), Some(5));
-        let (first, cap, rows) = p.reference_fields(500);
+        let (first, cap, rows) = p.reference_fields(Budget::evals(500), 5);
         assert_eq!((first, cap), (Some(2), Some(500)));
         assert_eq!(rows.len(), 2, "a row per change of the best candidate");
         assert_eq!((rows[0].evaluation, rows[0].solved), (2, 3));
@@ -733,7 +741,7 @@ mod tests {
         p.record(&[0.1, 0.1], &outcomes([0.1, 0.1, 0.1, 0.1]));
         p.record(&[0.2, 0.2], &outcomes([0.05, 0.05, 0.05, 0.25]));
         p.log_step(Some(&[0.2, 0.2]), 4);
-        let (_, _, rows) = p.reference_fields(500);
+        let (_, _, rows) = p.reference_fields(Budget::evals(500), 2);
         assert_eq!(rows[0].solved, 3);
         assert_eq!(rows[0].worst, 0.25);
     }
@@ -746,7 +754,10 @@ mod tests {
         p.record(&[0.2, 0.2], &outcomes([0.074, 0.074, 0.074, 0.074]));
         p.log_step(Some(&[0.1, 0.1]), 4);
         assert_eq!(p.success(), Some(2));
-        assert_eq!(p.reference_fields(500), (None, None, Vec::new()));
+        assert_eq!(
+            p.reference_fields(Budget::evals(500), 2),
+            (None, None, Vec::new())
+        );
         assert!(p.prose_form().is_some(), "it has the prose checkpoint form");
     }
 

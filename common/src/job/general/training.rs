@@ -338,8 +338,9 @@ impl GeneralTrainingJob {
     pub fn result(&self) -> Option<GeneralTrainingResult> {
         let stop_reason = self.run.stopped()?;
         let (best, best_loss) = self.run.best()?;
-        let cap = self.spec.budget.cap().unwrap_or(self.run.evaluations());
-        let (first_candidate_success, censored_as, best_log) = self.progress.reference_fields(cap);
+        let (first_candidate_success, censored_as, best_log) = self
+            .progress
+            .reference_fields(self.spec.budget, self.run.evaluations());
         Some(GeneralTrainingResult {
             first_candidate_success,
             censored_as,

@@ -27,7 +27,6 @@ use serde::Serialize;
 
 use crate::args::SourceArgs;
 use crate::output::Output;
-use crate::source::Source;
 
 /// Policies per design on the paper's grid.
 const POLICIES: f64 = 14_641.0;
@@ -198,28 +197,10 @@ pub async fn run(args: &CompareReferenceArgs, out: &mut Output<'_>) -> anyhow::R
         );
     }
     // Our results, as `report` gathers them.
-    let mut records = Vec::new();
-    let mut src = Source::open(&args.source).await?;
-    records.extend(src.export(None).await?);
-    for m in &args.merge {
-        if m.extension().is_some_and(|e| e == "parquet") {
-            let t = crate::tables::read::from_parquet(m)
-                .map_err(|e| anyhow!("--merge {}: {e:#}", m.display()))?;
-            records.extend(
-                crate::tables::read::training_records(&t)
-                    .map_err(|e| anyhow!("--merge {}: {e:#}", m.display()))?
-                    .0,
-            );
-        } else {
-            let mut s = Source::local(m)
-                .await
-                .map_err(|e| anyhow!("--merge {}: {e}", m.display()))?;
-            records.extend(s.export(None).await?);
-        }
-    }
-    let mut seen = std::collections::BTreeSet::new();
+    let (mut sources, tables) = crate::report::open_merged(&args.source, &args.merge).await?;
+    let (records, _) = crate::report::gather(&mut sources, tables).await?;
     let (mut sweep, mut training, mut coopt) = (BTreeMap::new(), BTreeMap::new(), BTreeMap::new());
-    for r in records.iter().filter(|r| seen.insert(r.job_key.clone())) {
+    for r in &records {
         match crate::tables::output_of(r)? {
             JobOutput::Sweep(s) => {
                 for d in s.expand() {

@@ -6,7 +6,6 @@ use serde::Serialize;
 
 use crate::args::SourceArgs;
 use crate::output::Output;
-use crate::source::Source;
 
 /// Arguments of `coordctl report`.
 #[derive(Debug, Args)]
@@ -36,24 +35,7 @@ pub struct Written {
 
 /// Runs `coordctl report`.
 pub async fn run(args: &ReportArgs, out: &mut Output<'_>) -> anyhow::Result<()> {
-    let mut sources = vec![Source::open(&args.source).await?];
-    let mut tables = Vec::new();
-    for db in &args.merge {
-        if db.extension().is_some_and(|e| e == "parquet") {
-            let table = crate::tables::read::from_parquet(db)
-                .map_err(|e| anyhow::anyhow!("--merge {}: {e:#}", db.display()))?;
-            tables.push(
-                crate::tables::read::training_records(&table)
-                    .map_err(|e| anyhow::anyhow!("--merge {}: {e:#}", db.display()))?,
-            );
-            continue;
-        }
-        sources.push(
-            Source::local(db)
-                .await
-                .map_err(|e| anyhow::anyhow!("--merge {}: {e}", db.display()))?,
-        );
-    }
+    let (mut sources, tables) = crate::report::open_merged(&args.source, &args.merge).await?;
     let report = crate::report::write(&mut sources, tables, &args.out).await?;
     out.print(&Written { report }, |w, r| {
         writeln!(w, "report: {}", r.report.display())
