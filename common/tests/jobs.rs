@@ -279,3 +279,81 @@ fn engines_with_the_same_sine_give_the_same_training_and_coopt_runs() {
         );
     }
 }
+
+/// A co-optimization job that sweeps its final body: the sweep is the sweep phase's of
+/// the final genome's body, the job resumes bit-identically from any step (the sweep
+/// runs after the last Borg step's checkpoint), and a checkpoint of a job without the
+/// sweep is not taken for one with it.
+#[test]
+fn a_coopt_job_sweeps_its_final_body_and_resumes_bit_identically() {
+    use goodbody_common::job::{JobOutput, JobSpec, JobState};
+    use goodbody_common::sweep::{self, Grid};
+    let grid = Grid::new(9, 11).unwrap();
+    let mut spec = CooptSpec::new(Variant::Coopt);
+    spec.borg.budget = Budget::evals(120);
+    spec.params = short_params();
+    spec.dtw_stride = 50;
+    let with = JobSpec::Coopt {
+        seed: 3,
+        spec: spec.clone(),
+        sweep_final_body: Some(grid),
+    };
+    let identity = coopt::identity(Variant::Coopt, 3);
+    let run = |state: &mut JobState| -> JobOutput {
+        while !state.step() {}
+        state.output().unwrap()
+    };
+    let mut first = JobState::start(&with, 1, &identity).unwrap();
+    let JobOutput::Coopt(out) = run(&mut first) else {
+        panic!("not a coopt output")
+    };
+    let body = out.final_body.clone().expect("the final body was swept");
+    let (design, _) = Variant::Coopt.decode(&out.result.best_genome);
+    let direct = sweep::sweep_design(&design, &grid, &spec.params);
+    assert_eq!((body.l1, body.l2), (design.l1, design.l2));
+    assert_eq!(body.g, direct.g);
+    assert_eq!(body.g.iter().sum::<u64>(), 121);
+    assert_eq!(body.m_l.to_bits(), direct.m_l.to_bits());
+    assert_eq!(body.m_ci.to_bits(), direct.m_ci.to_bits());
+    // The same run as the job without the sweep.
+    let without = JobSpec::Coopt {
+        seed: 3,
+        spec,
+        sweep_final_body: None,
+    };
+    let mut plain = JobState::start(&without, 1, &identity).unwrap();
+    let JobOutput::Coopt(plain_out) = run(&mut plain) else {
+        panic!("not a coopt output")
+    };
+    assert_eq!(plain_out.result, out.result);
+    assert_eq!(plain_out.final_body, None);
+    // Resume from the start, mid-run, and around the end of the Borg run and the sweep.
+    let mut steps = 0;
+    let mut s = JobState::start(&with, 1, &identity).unwrap();
+    while !s.step() {
+        steps += 1;
+    }
+    for cut in [0, 1, steps / 2, steps - 2, steps - 1, steps] {
+        let mut job = JobState::start(&with, 1, &identity).unwrap();
+        for _ in 0..cut {
+            job.step();
+        }
+        let mut resumed = JobState::resume(&with, &job.checkpoint()).unwrap();
+        assert_eq!(
+            run(&mut resumed),
+            JobOutput::Coopt(out.clone()),
+            "resumed after step {cut}"
+        );
+        if cut == 0 {
+            assert!(JobState::resume(&without, &job.checkpoint()).is_err());
+            let other = JobState::start(&without, 1, &identity).unwrap();
+            assert!(JobState::resume(&with, &other.checkpoint()).is_err());
+        }
+    }
+    // The spec's JSON names the grid only when the sweep is asked for.
+    let json = serde_json::to_string(&without).unwrap();
+    assert!(!json.contains("sweep_final_body"), "{json}");
+    assert!(serde_json::to_string(&with)
+        .unwrap()
+        .contains("sweep_final_body"));
+}

@@ -147,6 +147,9 @@ pub struct CooptSection {
     pub dtw_stride: Option<usize>,
     /// Fix Borg's population-slot defect (default false: faithful).
     pub fix_transient_slot: Option<bool>,
+    /// Sweep each run's final body over the weight grid when it ends (default false;
+    /// the paper's model only; the grid is `[sweep]`'s).
+    pub sweep_final_body: Option<bool>,
     /// The fixed body of the `baseline` variant under `[body]`: one `[x, y]` per sensor
     /// (default for two sensors: the paper's front corners).
     pub baseline: Option<Vec<[f64; 2]>>,
@@ -486,7 +489,12 @@ fn build(file: &CampaignFile, cx: &Ctx) -> Result<Campaign, CampaignError> {
         training_jobs(t, params, &model, sweep_points, cx, &mut jobs)?;
     }
     if let Some(c) = &file.coopt {
-        coopt_jobs(c, params, &model, cx, &mut jobs)?;
+        // A final body is swept on the sweep's weights (the paper's grid without a sweep).
+        let final_grid = match &file.sweep {
+            Some(s) => grid(cx, "sweep", s.sensor_points, s.weight_points)?,
+            None => Grid::paper(),
+        };
+        coopt_jobs(c, params, &model, final_grid, cx, &mut jobs)?;
     }
     if let Some(n) = &file.noop {
         noop_jobs(n, cx, &mut jobs)?;

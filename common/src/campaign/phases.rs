@@ -300,6 +300,7 @@ pub(super) fn coopt_jobs(
     c: &CooptSection,
     params: SimParams,
     model: &Model,
+    final_grid: Grid,
     cx: &Ctx,
     jobs: &mut Vec<JobDef>,
 ) -> Result<(), CampaignError> {
@@ -309,6 +310,14 @@ pub(super) fn coopt_jobs(
     let b = budget(cx, "coopt", None, c.max_evals, Budget::evals(500))?;
     let seed_list = seeds(cx, "coopt", &c.seeds)?;
     let paper = model.is_paper(&params);
+    let sweep_final_body = c.sweep_final_body.unwrap_or(false);
+    if !paper && sweep_final_body {
+        return Err(cx.err(
+            Some("coopt"),
+            "sweep_final_body",
+            "is for the paper's model only (a general model's final body is not swept)",
+        ));
+    }
     if paper && c.baseline.is_some() {
         return Err(cx.err(Some("coopt"), "baseline", "the paper's model co-optimizes against the paper's baseline body; a baseline is set only with [body] or [world]"));
     }
@@ -360,7 +369,11 @@ pub(super) fn coopt_jobs(
                 cx,
                 "coopt",
                 coopt::identity(variant, seed),
-                JobSpec::Coopt { seed, spec },
+                JobSpec::Coopt {
+                    seed,
+                    spec,
+                    sweep_final_body: sweep_final_body.then_some(final_grid),
+                },
             )?);
         }
     }

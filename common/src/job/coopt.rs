@@ -21,7 +21,7 @@ use crate::error::SpecError;
 use crate::optim::{BorgOptions, BorgRun, Budget, SearchSpace, StopReason};
 use crate::rng::Rng;
 use crate::sim::{self, Design, Policy, SimParams, Stop, Vec2, SENSOR_LIMIT, WEIGHT_LIMIT};
-use crate::sweep::Engine;
+use crate::sweep::{self as design_sweep, Engine, GCounts, Grid};
 
 /// Which co-optimization.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
@@ -383,6 +383,23 @@ impl CooptJob {
         self.is_done()
     }
 
+    /// Sweeps the final best candidate's body over every policy of `grid`'s weights
+    /// (model.md §5), with the job's engine; `None` before the run has a best candidate.
+    pub fn sweep_final_body(&self, grid: &Grid) -> Option<FinalBody> {
+        let (genome, _) = self.run.best()?;
+        let (design, _) = self.spec.variant.decode(genome);
+        let s =
+            design_sweep::sweep_design_with(self.scoring.engine, &design, grid, &self.spec.params);
+        Some(FinalBody {
+            l1: design.l1,
+            l2: design.l2,
+            weight_points: grid.weight_points,
+            g: s.g,
+            m_l: s.m_l,
+            m_ci: s.m_ci,
+        })
+    }
+
     fn pending_dtw(&self) -> Option<(u64, Vec<f64>)> {
         if !self.spec.dtw {
             return None;
@@ -442,6 +459,24 @@ pub fn identity(variant: Variant, seed: u64) -> String {
 
 crate::names::named!(Variant, "co-optimization variant");
 
+/// The learnability of a run's final body: its sweep over every policy of the weight
+/// grid, as the sweep phase computes it for grid designs (model.md §5).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FinalBody {
+    /// First sensor.
+    pub l1: Vec2,
+    /// Second sensor.
+    pub l2: Vec2,
+    /// Weight points per axis of the grid swept.
+    pub weight_points: usize,
+    /// `g_0..g_4`.
+    pub g: GCounts,
+    /// Learnability.
+    pub m_l: f64,
+    /// Resistance to catastrophic interference.
+    pub m_ci: f64,
+}
+
 /// The result of a co-optimization job.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CooptOutput {
@@ -451,6 +486,9 @@ pub struct CooptOutput {
     pub seed: u64,
     /// The run.
     pub result: CooptResult,
+    /// Its final body's sweep, when the job asked for it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub final_body: Option<FinalBody>,
 }
 
 #[cfg(test)]

@@ -25,7 +25,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::checkpoint::{self, CheckpointError};
 use crate::error::SpecError;
-use crate::job::coopt::{CooptJob, CooptSpec};
+use crate::job::coopt::{CooptJob, CooptSpec, FinalBody};
 use crate::job::training::{Protocol, TrainingJob, TrainingSpec};
 use crate::rng::Rng;
 use crate::sim::SimParams;
@@ -129,6 +129,10 @@ pub enum JobSpec {
         seed: u64,
         /// The job.
         spec: CooptSpec,
+        /// Sweep the run's final body on this grid's weights when the run ends (model.md
+        /// §5: the reference swept every best genome it saved); absent in jobs without it.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        sweep_final_body: Option<Grid>,
     },
     /// Wait `millis` milliseconds and finish (or, with `fail`, report an error: a
     /// fixture for retry and fault-injection tests).
@@ -197,7 +201,14 @@ impl JobSpec {
             JobSpec::GeneralTraining { spec, .. } => spec.validate(),
             JobSpec::GeneralCoopt { spec, .. } => spec.validate(),
             JobSpec::Training { spec, .. } => spec.validate(),
-            JobSpec::Coopt { spec, .. } => spec.validate(),
+            JobSpec::Coopt {
+                spec,
+                sweep_final_body,
+                ..
+            } => {
+                spec.validate()?;
+                sweep_final_body.as_ref().map_or(Ok(()), Grid::validate)
+            }
             JobSpec::Noop {
                 millis, alloc_mb, ..
             } => {
@@ -301,6 +312,18 @@ pub enum JobState {
         /// The optimizer run.
         job: Box<GeneralTrainingJob>,
     },
+    /// A co-optimization job that ends by sweeping its final body's weight grid
+    /// (model.md §5; appended).
+    CooptFinalBody {
+        /// The run's seed.
+        seed: u64,
+        /// The grid whose weights the final body is swept on.
+        grid: Grid,
+        /// The Borg run.
+        job: Box<CooptJob>,
+        /// The final body's sweep, once done.
+        body: Option<FinalBody>,
+    },
 }
 
 /// The checkpoint kind of job states.
@@ -362,10 +385,22 @@ impl JobState {
                     },
                 }
             }
-            JobSpec::Coopt { seed, spec } => JobState::Coopt {
-                seed: *seed,
-                job: Box::new(CooptJob::new(spec.clone(), rng)?),
-            },
+            JobSpec::Coopt {
+                seed,
+                spec,
+                sweep_final_body,
+            } => {
+                let job = Box::new(CooptJob::new(spec.clone(), rng)?);
+                match sweep_final_body {
+                    None => JobState::Coopt { seed: *seed, job },
+                    Some(grid) => JobState::CooptFinalBody {
+                        seed: *seed,
+                        grid: *grid,
+                        job,
+                        body: None,
+                    },
+                }
+            }
             JobSpec::Noop { .. } => return Err(JobError::Noop),
         })
     }
@@ -399,9 +434,24 @@ impl JobState {
                 | JobState::ReferenceTraining { seed: a, job, .. },
                 JobSpec::Training { seed: b, spec, .. },
             ) => a == b && job.spec() == spec,
-            (JobState::Coopt { seed: a, job }, JobSpec::Coopt { seed: b, spec }) => {
-                a == b && job.spec() == spec
-            }
+            (
+                JobState::Coopt { seed: a, job },
+                JobSpec::Coopt {
+                    seed: b,
+                    spec,
+                    sweep_final_body: None,
+                },
+            ) => a == b && job.spec() == spec,
+            (
+                JobState::CooptFinalBody {
+                    seed: a, job, grid, ..
+                },
+                JobSpec::Coopt {
+                    seed: b,
+                    spec,
+                    sweep_final_body: Some(g),
+                },
+            ) => a == b && job.spec() == spec && grid == g,
             _ => false,
         }
     }
@@ -421,6 +471,19 @@ impl JobState {
             JobState::GeneralCoopt { job, .. } => job.step(),
             JobState::Training { job, .. } | JobState::ReferenceTraining { job, .. } => job.step(),
             JobState::Coopt { job, .. } => job.step(),
+            JobState::CooptFinalBody {
+                job, grid, body, ..
+            } => {
+                if !job.is_done() {
+                    // The Borg run's last step is checkpointed before the sweep starts.
+                    job.step();
+                    return false;
+                }
+                if body.is_none() {
+                    *body = job.sweep_final_body(grid);
+                }
+                body.is_some()
+            }
         }
     }
 
@@ -436,6 +499,7 @@ impl JobState {
                 job.is_done()
             }
             JobState::Coopt { job, .. } => job.is_done(),
+            JobState::CooptFinalBody { job, body, .. } => job.is_done() && body.is_some(),
         }
     }
 
@@ -485,6 +549,15 @@ impl JobState {
                 variant: job.spec().variant,
                 seed: *seed,
                 result: job.result()?,
+                final_body: None,
+            }),
+            JobState::CooptFinalBody {
+                seed, job, body, ..
+            } => JobOutput::Coopt(CooptOutput {
+                variant: job.spec().variant,
+                seed: *seed,
+                result: job.result()?,
+                final_body: body.clone(),
             }),
         })
     }

@@ -9,6 +9,7 @@ use goodbody_common::job::coopt::{self, CooptJob, CooptSpec, Variant};
 use goodbody_common::job::scoring::Scoring;
 use goodbody_common::optim::Budget;
 use goodbody_common::rng::Rng;
+use goodbody_common::sweep::Grid;
 
 use crate::args::{flag_error, EngineArgs, SimArgs};
 use crate::output::Output;
@@ -46,6 +47,10 @@ pub struct CooptArgs {
     /// the same run; DTW signals always come from the scalar reference's traces).
     #[command(flatten)]
     pub engine: EngineArgs,
+    /// Sweep the final body over the paper's weight grid (14,641 policies) when the run
+    /// ends, as `[coopt] sweep_final_body` does: its `M_L`, `M_CI` and `g`.
+    #[arg(long)]
+    pub sweep_final_body: bool,
     /// Write the per-step trace to this CSV file.
     #[arg(long)]
     pub trace: Option<std::path::PathBuf>,
@@ -71,6 +76,11 @@ pub fn run(args: &CooptArgs, out: &mut Output) -> Result<()> {
     let mut job = CooptJob::scored(spec, Rng::for_job(args.campaign_seed, &key), scoring)
         .map_err(|e| anyhow::anyhow!("{e}"))?;
     let r = job.run_to_end();
+    let final_body = if args.sweep_final_body {
+        job.sweep_final_body(&Grid::paper())
+    } else {
+        None
+    };
     if let Some(path) = &args.trace {
         let mut f = std::io::BufWriter::new(
             std::fs::File::create(path)
@@ -90,14 +100,24 @@ pub fn run(args: &CooptArgs, out: &mut Output) -> Result<()> {
     v["variant"] = variant.name().into();
     v["seed"] = args.seed.into();
     v["identity"] = key.into();
+    if let Some(b) = &final_body {
+        v["final_body"] = serde_json::to_value(b)?;
+    }
     v["engine"] = args.engine.engine.name().into();
     v["scoring"] = serde_json::json!({ "isa": scoring.isa.name() });
     out.print(&v, |w, _| {
         writeln!(w, "{variant} seed {}", args.seed)?;
         writeln!(w, "evaluations       {} ({} steps)", r.evaluations, r.steps)?;
-        match r.evals_to_success {
-            Some(n) => writeln!(w, "evals to success  {n}")?,
-            None => writeln!(w, "evals to success  censored")?,
+        match (r.best_candidate_success(4), r.evals_to_success) {
+            (Some(n), Some(f)) => writeln!(
+                w,
+                "evals to success  {n} (best candidate; first candidate {f})"
+            )?,
+            (None, Some(f)) => writeln!(
+                w,
+                "evals to success  censored (best candidate; first candidate {f})"
+            )?,
+            (_, None) => writeln!(w, "evals to success  censored")?,
         }
         writeln!(w, "best genome       {:?}", r.best_genome)?;
         writeln!(w, "best objectives   {:?}", r.best_objectives)?;
@@ -108,6 +128,13 @@ pub fn run(args: &CooptArgs, out: &mut Output) -> Result<()> {
                 first.score,
                 last.score,
                 r.dtw.len()
+            )?;
+        }
+        if let Some(b) = &final_body {
+            writeln!(
+                w,
+                "final body        M_L {:.6}, M_CI {:.6}, g {:?}",
+                b.m_l, b.m_ci, b.g
             )?;
         }
         Ok(())

@@ -279,6 +279,7 @@ pub fn coopt_reports(runs: Vec<GeneralCooptOutput>) -> Vec<GeneralCooptReport> {
             variant: c.variant,
             seed: c.seed,
             result: c.result,
+            final_body: None,
         };
         match groups.iter_mut().find(|(m, _)| *m == c.model) {
             Some((_, v)) => v.push(out),

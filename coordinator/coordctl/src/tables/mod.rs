@@ -131,6 +131,18 @@ const GENOME: [(&str, ColumnType); 6] = [
     ("w2", Float),
 ];
 
+/// A co-optimization run's final body swept over the weight grid (empty when the job did
+/// not ask for it): its `M_L`, `M_CI` and `g_0..g_4`.
+const FINAL_BODY: [(&str, ColumnType); 7] = [
+    ("final_m_l", Float),
+    ("final_m_ci", Float),
+    ("final_g0", Int),
+    ("final_g1", Int),
+    ("final_g2", Int),
+    ("final_g3", Int),
+    ("final_g4", Int),
+];
+
 /// A co-optimization run: `evals_to_success` the first candidate to solve all four,
 /// `best_candidate_success` the reference's statistic (the first step whose best
 /// candidate does), `censored_as` what a run without it counts as.
@@ -221,7 +233,7 @@ pub fn table(what: What, records: &[ResultRecord], with_provenance: bool) -> any
     let mut columns: Vec<(&str, ColumnType)> = match what {
         What::Sweep => SWEEP.to_vec(),
         What::Training => TRAINING.to_vec(),
-        What::Coopt => [COOPT.as_slice(), GENOME.as_slice()].concat(),
+        What::Coopt => [COOPT.as_slice(), GENOME.as_slice(), FINAL_BODY.as_slice()].concat(),
         What::Dtw => [DTW.as_slice(), GENOME.as_slice()].concat(),
         What::GeneralSweep => GENERAL_SWEEP.to_vec(),
         What::GeneralTraining => GENERAL_TRAINING.to_vec(),
@@ -293,6 +305,13 @@ pub fn table(what: What, records: &[ResultRecord], with_provenance: bool) -> any
                     json!(c.result.censored_as),
                 ];
                 v.extend(genome(&c.result.best_genome));
+                match &c.final_body {
+                    Some(b) => {
+                        v.extend([json!(b.m_l), json!(b.m_ci)]);
+                        v.extend(b.g.iter().map(|g| json!(g)));
+                    }
+                    None => v.extend(vec![Value::Null; FINAL_BODY.len()]),
+                }
                 v
             }],
             (What::Dtw, JobOutput::Coopt(c)) => c

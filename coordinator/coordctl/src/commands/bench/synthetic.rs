@@ -121,7 +121,7 @@ pub fn result(identity: &str, spec_json: &str) -> anyhow::Result<(String, Vec<u8
             state.set_overlap_for_tests(overlap);
             JobOutput::GeneralSweep(state.output())
         }
-        JobSpec::Coopt { seed, spec } => {
+        JobSpec::Coopt { seed, spec, .. } => {
             let evaluations = spec.borg.budget.max_evals.max(1);
             let stride = spec.dtw_stride.max(1);
             let genome = |m: &mut Made| (0..6).map(|_| m.unit() * 2.0 - 1.0).collect::<Vec<f64>>();
@@ -160,6 +160,7 @@ pub fn result(identity: &str, spec_json: &str) -> anyhow::Result<(String, Vec<u8
                     stop_reason: StopReason::MaxEvaluations,
                     censored_as: None,
                 },
+                final_body: None,
             })
         }
         JobSpec::Noop { .. } => JobOutput::Noop,

@@ -167,7 +167,7 @@ pub(super) fn claims(i: &Inputs, claims: &mut Vec<Claim>) {
             .into(),
         paper: "falls".into(),
         ours,
-        campaign: campaign.clone(),
+        campaign,
         sample: format!(
             "{} co-optimization and {} control runs at full DTW resolution",
             ends_co.len(),
@@ -175,17 +175,5 @@ pub(super) fn claims(i: &Inputs, claims: &mut Vec<Claim>) {
         ),
         verdict,
         note,
-    });
-
-    // The abstract's "CI-resistant structures": the final bodies' own sweep.
-    claims.push(Claim {
-        id: "coopt.ci_resistant_bodies".into(),
-        claim: "co-optimization yields CI-resistant bodies (the final bodies' M_L and M_CI against the sweep's distribution)".into(),
-        paper: "CI-resistant structures (abstract)".into(),
-        ours: "the final bodies have not been swept".into(),
-        campaign,
-        sample: "—".into(),
-        verdict: Verdict::NotRun,
-        note: "needs a sweep of each run's final body over the full weight grid, as the reference did for every best genome; not built yet".into(),
     });
 }

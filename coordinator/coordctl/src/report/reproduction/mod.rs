@@ -6,8 +6,10 @@
 //! paper's reference code ran (model.md §2–§6: its grid and integration, its training
 //! protocol, its budgets and DTW resolution) or not at all, and a sample smaller than
 //! the paper's can reproduce a claim but never refute one. One file per phase:
-//! `sweep.rs`, `training.rs`, `coopt.rs`.
+//! `sweep.rs`, `training.rs`, `coopt.rs`, and `bodies.rs` for the co-optimized bodies'
+//! own sweeps.
 
+mod bodies;
 mod coopt;
 mod sweep;
 mod training;
@@ -147,6 +149,7 @@ pub fn build(i: &Inputs) -> Reproduction {
     sweep::claims(i, &mut claims);
     training::claims(i, &mut claims);
     coopt::claims(i, &mut claims);
+    bodies::claims(i, &mut claims);
     Reproduction {
         rules: RULES.iter().map(|r| r.to_string()).collect(),
         claims,
