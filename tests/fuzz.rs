@@ -532,3 +532,54 @@ fn every_rpc_without_a_valid_token_is_refused_and_tokens_stay_out_of_logs() {
         assert!(!text.contains(secret), "the token appears in the {what}");
     }
 }
+
+/// The campaigns issue 28's review sent to a live coordinator, over real gRPC: each one
+/// used to abort the process (`seeds = 4000000000`: a 32 GB allocation), run for ever
+/// (`max_evals = u64::MAX`, `steps = 4294967295`) or abort every worker that leased it
+/// (`weight_points = 100001`). Each is now refused by its key, and the coordinator
+/// goes on serving.
+#[test]
+fn campaigns_that_used_to_kill_the_coordinator_are_refused_by_their_key() {
+    let s = Scratch::new("killers");
+    let coord = Coordinator::start(&s.path("c.db"), &[]);
+    let url = coord.url();
+    let attacks = [
+        ("[coopt]\nvariants = [\"coopt\"]\nseeds = 4000000000\n", "coopt.seeds"),
+        ("[noop]\ncount = 1000000000\nmillis = 1\n", "noop.count"),
+        ("[training]\nmethods = [\"random_search\"]\nseeds = 1\nmax_evals = 18446744073709551615\n", "training.max_evals"),
+        ("[sim]\nsteps = 4294967295\n[sweep]\nsensor_points = 9\nweight_points = 121\n", "sweep.weight_points"),
+        ("[sweep]\nsensor_points = 9\nweight_points = 100001\n", "sweep.weight_points"),
+    ];
+    tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap()
+        .block_on(async {
+            let mut a = goodbody_proto::v1::admin_client::AdminClient::connect(url.clone())
+                .await
+                .unwrap();
+            for (body, key) in attacks {
+                let e = a
+                    .submit(pb::SubmitRequest {
+                        campaign_toml: format!("name = \"attack\"\n{body}"),
+                        source: "attack.toml".into(),
+                    })
+                    .await
+                    .unwrap_err();
+                assert_eq!(e.code(), tonic::Code::InvalidArgument, "{key}: {e:?}");
+                assert!(e.message().contains(key), "{key}: {e:?}");
+            }
+            // Still alive, and nothing was stored.
+            let st = a
+                .status(pb::StatusRequest::default())
+                .await
+                .expect("the coordinator still answers")
+                .into_inner();
+            let total = st.total.clone().unwrap_or_default();
+            assert_eq!(
+                total.pending + total.leased + total.done + total.failed,
+                0,
+                "{st:?}"
+            );
+        });
+}

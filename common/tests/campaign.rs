@@ -404,6 +404,48 @@ fn oversized_phases_are_refused_before_anything_is_built() {
     assert!(e.to_string().contains("2624400 jobs"), "{e}");
 }
 
+/// A job that would run for ever, or hold more than a design's bounded overlap matrix,
+/// is refused at its key (issue 28, findings 1 and 4: `steps = 4294967295` and
+/// `max_evals = 18446744073709551615` were accepted; `weight_points = 100001` made
+/// every worker that leased it allocate 10 GB and abort).
+#[test]
+fn jobs_that_would_run_for_ever_or_exhaust_memory_are_refused_at_their_key() {
+    let e = err("name = \"x\"\n[training]\nmethods = [\"random_search\"]\nseeds = 1\nmax_evals = 18446744073709551615\n");
+    assert_eq!(
+        (e.key.as_deref(), e.line),
+        (Some("training.max_evals"), Some(5)),
+        "{e}"
+    );
+    assert!(e.to_string().contains("robot-steps"), "{e}");
+    let e = err("name = \"x\"\n[training]\nmethods = [\"separable_nes\"]\nseeds = 1\nprotocol = \"prose\"\nmax_steps = 4000000000\n");
+    assert_eq!(e.key.as_deref(), Some("training.max_steps"), "{e}");
+    let e = err("name = \"x\"\n[sim]\nsteps = 4294967295\n[sweep]\nsensor_points = 9\nweight_points = 121\n");
+    assert_eq!(e.key.as_deref(), Some("sweep.weight_points"), "{e}");
+    assert!(e.to_string().contains("4294967295 steps"), "{e}");
+    let e = err("name = \"x\"\n[sweep]\nsensor_points = 9\nweight_points = 100001\n");
+    assert_eq!(
+        (e.key.as_deref(), e.line),
+        (Some("sweep.weight_points"), Some(4)),
+        "{e}"
+    );
+    assert!(e.to_string().contains("policies per design"), "{e}");
+    let e = err(
+        "name = \"x\"\n[coopt]\nvariants = [\"coopt\"]\nseeds = 1\nmax_evals = 1000000000000\n",
+    );
+    assert_eq!(e.key.as_deref(), Some("coopt.max_evals"), "{e}");
+    // The same final-body sweep bound holds for the co-optimization phase's grid.
+    let e = err("name = \"x\"\n[sweep]\nsensor_points = 9\nweight_points = 4000\ndesigns = [0]\n[coopt]\nvariants = [\"coopt\"]\nseeds = 1\nsweep_final_body = true\n");
+    assert_eq!(e.key.as_deref(), Some("sweep.weight_points"), "{e}");
+    // The paper's own settings stay well inside: the prose protocol's 10,000 steps, the
+    // homeostasis variant's per-evaluation DTW at full resolution.
+    parse("name = \"x\"\n[training]\nmethods = [\"generating_set_search\"]\nseeds = 1\nprotocol = \"prose\"\ndesigns = [79]\n", "ok.toml").unwrap();
+    parse(
+        "name = \"x\"\n[coopt]\nvariants = [\"coopt_homeostasis\"]\nseeds = 1\ndtw_stride = 1\n",
+        "ok.toml",
+    )
+    .unwrap();
+}
+
 #[test]
 fn bad_campaigns_name_the_key_and_line() {
     let e = err("name = \"x\"\n[sweep]\nsensor_points = 3\nweight_points = 1\n");

@@ -127,13 +127,22 @@ impl CooptSpec {
     pub fn validate(&self) -> Result<(), SpecError> {
         self.params.validate()?;
         self.borg.budget.normalised().validate()?;
+        self.borg.validate()?;
         if self.dtw_stride == 0 {
             return Err(SpecError::Invalid {
                 name: "dtw_stride".into(),
                 reason: "must be at least 1".into(),
             });
         }
-        Ok(())
+        super::work::check_borg(
+            &self.borg,
+            crate::sim::ENVIRONMENTS,
+            2,
+            &self.params,
+            self.dtw_stride,
+            self.variant == Variant::CooptHomeostasis,
+            self.dtw,
+        )
     }
 }
 

@@ -11,6 +11,7 @@ pub mod scoring;
 mod stored;
 pub mod sweep;
 pub mod training;
+pub mod work;
 
 pub use crate::sweep::SymmetricDesign;
 pub use coopt::CooptOutput;
@@ -189,6 +190,12 @@ impl JobSpec {
                 grid.validate()?;
                 params.validate()?;
                 grid.design(*design)?;
+                work::check_sweep(
+                    grid.policies(),
+                    crate::sim::ENVIRONMENTS,
+                    params,
+                    "weight_points",
+                )?;
                 if !symmetric.is_empty() && self.sweep_partners().len() != symmetric.len() {
                     return Err(SpecError::Invalid {
                         name: "symmetric".into(),
@@ -207,7 +214,16 @@ impl JobSpec {
                 ..
             } => {
                 spec.validate()?;
-                sweep_final_body.as_ref().map_or(Ok(()), Grid::validate)
+                if let Some(grid) = sweep_final_body {
+                    grid.validate()?;
+                    work::check_sweep(
+                        grid.policies(),
+                        crate::sim::ENVIRONMENTS,
+                        &spec.params,
+                        "weight_points",
+                    )?;
+                }
+                Ok(())
             }
             JobSpec::Noop {
                 millis, alloc_mb, ..

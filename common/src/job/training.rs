@@ -156,7 +156,7 @@ impl TrainingSpec {
                 reason: format!("{} is not a single-objective training method", self.method),
             });
         }
-        Ok(())
+        super::work::check_training(2, crate::sim::ENVIRONMENTS, &self.budget, &self.params)
     }
 }
 

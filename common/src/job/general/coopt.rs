@@ -94,7 +94,16 @@ impl GeneralCooptSpec {
                     reason: format!("the baseline body: {e}"),
                 })?;
         }
-        Ok(())
+        self.borg.validate()?;
+        crate::job::work::check_borg(
+            &self.borg,
+            self.model.environments(),
+            self.model.sensors,
+            &self.params,
+            self.dtw_stride,
+            self.variant == Variant::CooptHomeostasis,
+            self.dtw,
+        )
     }
 
     /// The search space of the genome.

@@ -34,7 +34,13 @@ impl GeneralSweepSpec {
         self.params.validate()?;
         self.model.validate()?;
         gsweep::design(&self.grid, self.model.sensors, self.design)?;
-        gsweep::check_policies(&self.grid, self.model.weights(), self.policies)
+        gsweep::check_policies(&self.grid, self.model.weights(), self.policies)?;
+        crate::job::work::check_sweep(
+            self.policies,
+            self.model.environments(),
+            &self.params,
+            "policies",
+        )
     }
 }
 

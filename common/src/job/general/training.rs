@@ -95,7 +95,12 @@ impl GeneralTrainingSpec {
                 reason: format!("{} is not a single-objective training method", self.method),
             });
         }
-        Ok(())
+        crate::job::work::check_training(
+            self.model.weights(),
+            self.model.environments(),
+            &self.budget,
+            &self.params,
+        )
     }
 }
 

@@ -45,6 +45,61 @@ pub struct BorgOptions {
     pub fix_transient_slot: bool,
 }
 
+/// The largest minimum population accepted (the reference's is 50).
+pub const MAX_POPULATION: usize = 100_000;
+/// The largest population-to-archive ratio γ accepted (the reference's is 4).
+pub const MAX_GAMMA: f64 = 100.0;
+
+impl BorgOptions {
+    /// Checks the options a spec may carry (from a campaign or an RPC payload), so that
+    /// none can make a run allocate without bound or compare NaN.
+    pub fn validate(&self) -> Result<(), SpecError> {
+        let invalid = |name: &str, reason: String| {
+            Err(SpecError::Invalid {
+                name: name.into(),
+                reason,
+            })
+        };
+        if !(2..=MAX_POPULATION).contains(&self.population_size) {
+            return invalid(
+                "population_size",
+                format!(
+                    "must be between 2 and {MAX_POPULATION}, got {}",
+                    self.population_size
+                ),
+            );
+        }
+        if !(self.gamma.is_finite() && self.gamma > 0.0 && self.gamma <= MAX_GAMMA) {
+            return invalid(
+                "gamma",
+                format!("must be in (0, {MAX_GAMMA}], got {}", self.gamma),
+            );
+        }
+        for (name, v) in [
+            ("tau", self.tau),
+            ("gamma_delta", self.gamma_delta),
+            ("theta", self.theta),
+            ("zeta", self.zeta),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return invalid(name, format!("must be finite and at least 0, got {v}"));
+            }
+        }
+        if self.tau > 1.0 {
+            return invalid("tau", format!("must be at most 1, got {}", self.tau));
+        }
+        for (name, v) in [
+            ("restart_check_period", self.restart_check_period),
+            ("operators_update_period", self.operators_update_period),
+        ] {
+            if v == 0 {
+                return invalid(name, "must be at least 1".into());
+            }
+        }
+        Ok(())
+    }
+}
+
 impl Default for BorgOptions {
     fn default() -> Self {
         Self {
