@@ -240,3 +240,112 @@ fn campaign_db(s: &Scratch, campaign: &Path) -> std::path::PathBuf {
     ]);
     db
 }
+
+/// Issue 28, findings 11-14 as they were found: offline commands that only look
+/// (`status`, `export`, `report`) turned a zero-byte file into a goodbody database and
+/// would migrate an older schema silently; a `--db` with `?mode=memory` ran in memory
+/// and lost everything; a campaign named `..` wrote into the current directory; a
+/// directory as `--db` gave a vague SQLite error. Now each is refused by name and the
+/// file stays byte for byte as it was.
+#[test]
+fn offline_commands_only_look_and_odd_paths_and_names_are_refused_by_name() {
+    let s = Scratch::new("db-offline");
+    let refused = |args: &[&str], words: &str| {
+        let out = coordctl(args);
+        let err = String::from_utf8_lossy(&out.stderr).to_string();
+        assert!(!out.status.success(), "{args:?} succeeded: {err}");
+        assert!(err.contains(words), "{args:?}: {err}");
+        assert!(!err.contains("panicked"), "{err}");
+    };
+    // A zero-byte file is not a campaign for a command that looks, and stays empty.
+    let empty = s.write("empty.db", "");
+    let e = empty.to_str().unwrap();
+    refused(&["status", "--db", e], "is empty");
+    let out = s.path("out.csv");
+    let o = out.to_str().unwrap();
+    refused(
+        &["export", "--db", e, "--what", "sweep", "--out", o],
+        "is empty",
+    );
+    refused(
+        &["report", "--db", e, "--out", s.path("r").to_str().unwrap()],
+        "is empty",
+    );
+    assert_eq!(std::fs::metadata(&empty).unwrap().len(), 0);
+    // An older schema is refused, not migrated, by the commands that look.
+    let campaign = s.write("c.toml", "name = \"old\"\n[noop]\ncount = 5\nmillis = 1\n");
+    let old = s.path("old.db");
+    coordctl_ok(&[
+        "submit",
+        campaign.to_str().unwrap(),
+        "--db",
+        old.to_str().unwrap(),
+    ]);
+    sql(
+        &old,
+        "DELETE FROM schema_migrations WHERE version = (SELECT MAX(version) FROM schema_migrations); PRAGMA wal_checkpoint(TRUNCATE);",
+    );
+    let before = std::fs::read(&old).unwrap();
+    refused(
+        &["status", "--db", old.to_str().unwrap()],
+        "older than this build",
+    );
+    refused(
+        &[
+            "export",
+            "--db",
+            old.to_str().unwrap(),
+            "--what",
+            "sweep",
+            "--out",
+            o,
+        ],
+        "older than this build",
+    );
+    assert_eq!(std::fs::read(&old).unwrap(), before, "nothing migrated it");
+    // A directory is named as one.
+    let dir = s.path("a-directory");
+    std::fs::create_dir_all(&dir).unwrap();
+    refused(&["status", "--db", dir.to_str().unwrap()], "is a directory");
+    // `?mode=memory` is part of a file name, not an instruction: the jobs are on disk.
+    let odd = s.path("x.db?mode=memory");
+    coordctl_ok(&[
+        "submit",
+        campaign.to_str().unwrap(),
+        "--db",
+        odd.to_str().unwrap(),
+    ]);
+    assert!(
+        odd.is_file(),
+        "the database is the file named {}",
+        odd.display()
+    );
+    let st: serde_json::Value = serde_json::from_str(&coordctl_ok(&[
+        "status",
+        "--db",
+        odd.to_str().unwrap(),
+        "--json",
+    ]))
+    .unwrap();
+    assert_eq!(st["jobs"]["pending"], 5, "{st}");
+    // A campaign named `..` is refused before anything is written.
+    let dots = s.write(
+        "dots.toml",
+        "name = \"..\"\n[noop]\ncount = 1\nmillis = 1\n",
+    );
+    let work = s.path("cwd");
+    std::fs::create_dir_all(&work).unwrap();
+    let out = Command::new(bin("coordctl"))
+        .current_dir(&work)
+        .args(["run", dots.to_str().unwrap(), "--quiet"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("name"), "{err}");
+    assert_eq!(
+        std::fs::read_dir(&work).unwrap().count(),
+        0,
+        "nothing written"
+    );
+    assert!(!s.path("campaign.db").exists() && !s.path("report.md").exists());
+}

@@ -471,11 +471,14 @@ fn build(file: &CampaignFile, cx: &Ctx) -> Result<Campaign, CampaignError> {
         || !name
             .chars()
             .all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c))
+        // A name is also a directory name (`coordctl run`'s default `--out`): `.`, `..`
+        // or a hidden name would write into the current directory or its parent.
+        || !name.starts_with(|c: char| c.is_ascii_alphanumeric())
     {
         return Err(cx.err(
             None,
             "name",
-            "must be 1-100 characters of letters, digits, '-', '_' or '.'",
+            "must be 1-100 characters of letters, digits, '-', '_' or '.', beginning with a letter or digit",
         ));
     }
     let params = sim_params(&file.sim, cx, "sim", None, "")?;

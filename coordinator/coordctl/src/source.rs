@@ -59,6 +59,23 @@ impl Source {
         }
     }
 
+    /// The source the flags name, for a command that only looks (`status`, `export`,
+    /// `report`, `workers`, `jobs`): a database file is opened read-only, never created,
+    /// migrated or written.
+    pub async fn open_to_read(args: &SourceArgs) -> anyhow::Result<Self> {
+        match &args.db {
+            Some(db) => Self::read_only(db).await,
+            None => Self::remote(args),
+        }
+    }
+
+    /// A database file, read-only.
+    pub async fn read_only(db: &Path) -> anyhow::Result<Self> {
+        Ok(Self::Local(Store::open_offline(db).await.map_err(|e| {
+            anyhow::anyhow!("--db {}: {e}", db.display())
+        })?))
+    }
+
     /// The same, but a database file that does not exist yet is created (`submit`).
     pub async fn open_or_create(args: &SourceArgs) -> anyhow::Result<Self> {
         match &args.db {

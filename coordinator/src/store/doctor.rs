@@ -132,6 +132,59 @@ pub(super) async fn recognise(path: &Path) -> CoordResult<()> {
     }
 }
 
+/// Refuses, for commands that read or change an existing campaign (offline `status`,
+/// `export`, `report`, `resubmit`), anything but a goodbody database of this build's
+/// schema: a missing file, a directory, an empty file or one without goodbody's
+/// tables, another program's database, and an older schema, which only the
+/// coordinator (or `coordctl run`) migrates — never a command meant to look.
+pub(super) async fn recognise_existing(path: &Path) -> CoordResult<()> {
+    let meta = std::fs::metadata(path).map_err(|e| match e.kind() {
+        std::io::ErrorKind::NotFound => {
+            CoordError::NotFound(format!("database {}", path.display()))
+        }
+        _ => CoordError::FailedPrecondition(format!("{} cannot be read: {e}", path.display())),
+    })?;
+    if meta.is_dir() {
+        return Err(CoordError::InvalidArgument(format!(
+            "{} is a directory, not a database file",
+            path.display()
+        )));
+    }
+    if let Err(e) = std::fs::File::open(path) {
+        return Err(CoordError::FailedPrecondition(format!(
+            "{} cannot be read: {e}",
+            path.display()
+        )));
+    }
+    if meta.len() == 0 {
+        return Err(CoordError::FailedPrecondition(format!(
+            "{} is empty: it holds no campaign (a campaign database is made by `coordctl submit`, `coordctl run` or the coordinator)",
+            path.display()
+        )));
+    }
+    recognise(path).await?;
+    let pool = read_only(path).await?;
+    let found = async {
+        let tables = tables(&pool).await?;
+        kind(&pool, &tables).await
+    }
+    .await;
+    pool.close().await;
+    match found.map_err(|e| open_error(path, e))? {
+        Kind::Goodbody(v) if v == MIGRATION_COUNT as i64 => Ok(()),
+        Kind::Goodbody(v) => Err(CoordError::FailedPrecondition(format!(
+            "{} has goodbody's schema version {v}, older than this build's {MIGRATION_COUNT}: open it once with the coordinator (`coordinator --db FILE`) or `coordctl run`, which migrate it, after a backup (`coordctl backup`)",
+            path.display()
+        ))),
+        Kind::Empty => Err(CoordError::FailedPrecondition(format!(
+            "{} holds no goodbody tables: it is not a campaign database",
+            path.display()
+        ))),
+        // Refused by `recognise` above.
+        Kind::Foreign | Kind::Newer(_) => unreachable!("refused by recognise"),
+    }
+}
+
 /// One finding of the diagnosis: a count that must agree with another, and whether it does.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize)]
 pub struct Check {

@@ -22,7 +22,6 @@ pub mod views;
 mod wal;
 
 use std::path::Path;
-use std::str::FromStr;
 use std::time::Duration;
 
 use goodbody_common::campaign::Campaign;
@@ -96,10 +95,8 @@ impl Store {
         // Another program's database, a newer goodbody's or a file that is not SQLite is
         // refused before anything writes to it (even switching it to WAL would).
         doctor::recognise(path).await?;
-        let opts = SqliteConnectOptions::from_str(&format!("sqlite://{}", path.display()))
-            .map_err(|e| {
-                CoordError::InvalidArgument(format!("database path {}: {e}", path.display()))
-            })?
+        let opts = SqliteConnectOptions::new()
+            .filename(path)
             .create_if_missing(true)
             .journal_mode(SqliteJournalMode::Wal)
             .synchronous(SqliteSynchronous::Normal)
@@ -136,10 +133,8 @@ impl Store {
             return Err(CoordError::NotFound(format!("database {}", path.display())));
         }
         doctor::recognise(path).await?;
-        let opts = SqliteConnectOptions::from_str(&format!("sqlite://{}", path.display()))
-            .map_err(|e| {
-                CoordError::InvalidArgument(format!("database path {}: {e}", path.display()))
-            })?
+        let opts = SqliteConnectOptions::new()
+            .filename(path)
             .read_only(true)
             .busy_timeout(Duration::from_secs(5));
         let pool = SqlitePoolOptions::new()
@@ -164,12 +159,19 @@ impl Store {
         Self::open_reader(&self.path).await
     }
 
-    /// Opens an existing database for reading (offline `status`, `export`, `report`).
+    /// Opens an existing goodbody database of this build's schema to read and change it
+    /// offline (`resubmit --db`, `cancel --db`, `backup`): anything else is refused by
+    /// name, and nothing migrates it.
     pub async fn open_existing(path: &Path) -> CoordResult<Self> {
-        if !path.exists() {
-            return Err(CoordError::NotFound(format!("database {}", path.display())));
-        }
+        doctor::recognise_existing(path).await?;
         Self::open(path).await
+    }
+
+    /// Opens an existing goodbody database of this build's schema read-only (offline
+    /// `status`, `export`, `report`, `workers`, `jobs`): the file is never written.
+    pub async fn open_offline(path: &Path) -> CoordResult<Self> {
+        doctor::recognise_existing(path).await?;
+        Self::open_reader(path).await
     }
 
     async fn migrate(&self) -> CoordResult<()> {

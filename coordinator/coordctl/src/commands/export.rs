@@ -43,7 +43,7 @@ pub struct ExportArgs {
 
 /// Runs `coordctl export`.
 pub async fn run(args: &ExportArgs, out: &mut Output<'_>) -> anyhow::Result<()> {
-    let mut src = Source::open(&args.source).await?;
+    let mut src = Source::open_to_read(&args.source).await?;
     let records = src.export(Some(args.what.phase())).await?;
     let table = tables::table(args.what, &records, !args.no_provenance)?;
     let bytes = match args.format {

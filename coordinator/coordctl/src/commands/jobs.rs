@@ -74,7 +74,7 @@ fn print_history(out: &mut dyn Write, h: &JobHistory) -> std::io::Result<()> {
 pub async fn run(args: &JobsArgs, out: &mut Output<'_>) -> anyhow::Result<()> {
     match &args.command {
         JobsCommand::Show { source, id } => {
-            let mut src = Source::open(source).await?;
+            let mut src = Source::open_to_read(source).await?;
             let h = src.job_history(*id).await?;
             out.print(&h, print_history)
         }

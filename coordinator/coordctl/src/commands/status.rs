@@ -91,7 +91,7 @@ fn print_status(out: &mut dyn Write, s: &StatusSummary) -> std::io::Result<()> {
 
 /// Runs `coordctl status`.
 pub async fn run(args: &StatusArgs, out: &mut Output<'_>) -> anyhow::Result<()> {
-    let mut src = Source::open(&args.source).await?;
+    let mut src = Source::open_to_read(&args.source).await?;
     if args.watch {
         return watch(&mut src, args.by).await;
     }

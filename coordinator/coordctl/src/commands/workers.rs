@@ -50,7 +50,7 @@ fn print_workers(out: &mut dyn Write, w: &Vec<WorkerRecord>) -> std::io::Result<
 
 /// Runs `coordctl workers`.
 pub async fn run(args: &WorkersArgs, out: &mut Output<'_>) -> anyhow::Result<()> {
-    let mut src = Source::open(&args.source).await?;
+    let mut src = Source::open_to_read(&args.source).await?;
     let w = src.workers().await?;
     out.print(&w, print_workers)
 }

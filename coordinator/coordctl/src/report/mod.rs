@@ -26,7 +26,7 @@ pub async fn open_merged(
     source: &SourceArgs,
     merge: &[PathBuf],
 ) -> anyhow::Result<(Vec<Source>, Vec<(Vec<ResultRecord>, StatusSummary)>)> {
-    let mut sources = vec![Source::open(source).await?];
+    let mut sources = vec![Source::open_to_read(source).await?];
     let mut tables = Vec::new();
     for path in merge {
         let named = |e: anyhow::Error| anyhow::anyhow!("--merge {}: {e:#}", path.display());
@@ -34,7 +34,7 @@ pub async fn open_merged(
             let table = crate::tables::read::from_parquet(path).map_err(named)?;
             tables.push(crate::tables::read::training_records(&table).map_err(named)?);
         } else {
-            sources.push(Source::local(path).await.map_err(named)?);
+            sources.push(Source::read_only(path).await.map_err(named)?);
         }
     }
     Ok((sources, tables))
