@@ -583,3 +583,108 @@ fn campaigns_that_used_to_kill_the_coordinator_are_refused_by_their_key() {
             );
         });
 }
+
+/// The loopback ports a process listens on, from its socket inodes in /proc.
+fn listening_ports(pid: u32) -> Vec<u16> {
+    let inodes: Vec<String> = std::fs::read_dir(format!("/proc/{pid}/fd"))
+        .map(|d| {
+            d.filter_map(|e| std::fs::read_link(e.ok()?.path()).ok())
+                .filter_map(|l| {
+                    let l = l.to_string_lossy().to_string();
+                    Some(l.strip_prefix("socket:[")?.strip_suffix(']')?.to_string())
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+    std::fs::read_to_string("/proc/net/tcp")
+        .unwrap_or_default()
+        .lines()
+        .skip(1)
+        .filter_map(|line| {
+            let f: Vec<&str> = line.split_whitespace().collect();
+            let (local, state, inode) = (f.get(1)?, f.get(3)?, f.get(9)?);
+            if *state != "0A" || !inodes.iter().any(|i| i == inode) {
+                return None;
+            }
+            u16::from_str_radix(local.split(':').nth(1)?, 16).ok()
+        })
+        .collect()
+}
+
+/// Issue 28, finding 2, as it was found: `coordctl run` served its embedded coordinator
+/// on a loopback port without a token, and another local user cancelled its jobs. The
+/// port is found the way that user found it (the process's listening sockets); every
+/// admin and worker call without the run's own token is now refused.
+#[test]
+fn coordctl_runs_embedded_coordinator_refuses_callers_without_the_runs_token() {
+    let s = Scratch::new("run-token");
+    let campaign = s.write(
+        "c.toml",
+        "name = \"victim\"\n[noop]\ncount = 4\nmillis = 60000\n",
+    );
+    let mut run = std::process::Command::new(bin("coordctl"))
+        .args(["run", campaign.to_str().unwrap(), "--out"])
+        .arg(s.path("out"))
+        .args(["--workers", "1", "--quiet"])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let ports = wait_for(
+        "the run's listening port",
+        std::time::Duration::from_secs(30),
+        || {
+            let p = listening_ports(run.id());
+            (!p.is_empty()).then_some(p)
+        },
+    );
+    tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap()
+        .block_on(async {
+            let mut checked = 0;
+            for port in ports {
+                let url = format!("http://127.0.0.1:{port}");
+                let Ok(mut a) =
+                    goodbody_proto::v1::admin_client::AdminClient::connect(url.clone()).await
+                else {
+                    continue;
+                };
+                let e = a
+                    .cancel(pb::CancelRequest {
+                        job_ids: vec![1, 2, 3, 4],
+                        ..Default::default()
+                    })
+                    .await
+                    .unwrap_err();
+                assert_eq!(e.code(), tonic::Code::Unauthenticated, "{e:?}");
+                let e = a.status(pb::StatusRequest::default()).await.unwrap_err();
+                assert_eq!(e.code(), tonic::Code::Unauthenticated, "{e:?}");
+                let mut w = goodbody_proto::v1::worker_client::WorkerClient::connect(url)
+                    .await
+                    .unwrap();
+                let e = w
+                    .register(pb::RegisterRequest {
+                        protocol_version: goodbody_proto::PROTOCOL_VERSION,
+                        threads: 1,
+                        ..Default::default()
+                    })
+                    .await
+                    .unwrap_err();
+                assert_eq!(e.code(), tonic::Code::Unauthenticated, "{e:?}");
+                checked += 1;
+            }
+            assert_eq!(checked, 1, "one gRPC port, and it was tried");
+        });
+    // The run's own worker still works: its first job is leased, none cancelled.
+    let db = s.path("out/campaign.db");
+    let leased = wait_for("a leased job", std::time::Duration::from_secs(30), || {
+        let out = coordctl(&["status", "--db", db.to_str().unwrap(), "--json"]);
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).ok()?;
+        (v["jobs"]["leased"].as_u64()? >= 1).then_some(v)
+    });
+    assert_eq!(leased["jobs"]["failed"], 0, "{leased}");
+    signal(&run, libc::SIGINT);
+    wait_exit(&mut run, std::time::Duration::from_secs(30));
+}

@@ -7,7 +7,6 @@
 //! open.
 
 use std::collections::VecDeque;
-use std::io::Read;
 use std::net::SocketAddr;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
@@ -98,9 +97,7 @@ impl Gate {
     }
 
     fn new_session(&self) -> std::io::Result<String> {
-        let mut bytes = [0u8; 32];
-        std::fs::File::open("/dev/urandom")?.read_exact(&mut bytes)?;
-        let id: String = bytes.iter().map(|b| format!("{b:02x}")).collect();
+        let id = crate::token::random_secret()?;
         let mut sessions = self.sessions.lock().expect("sessions lock");
         if sessions.len() >= MAX_SESSIONS {
             sessions.pop_front();

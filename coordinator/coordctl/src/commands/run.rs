@@ -117,6 +117,11 @@ pub async fn run(args: &RunArgs, out: &mut Output<'_>) -> anyhow::Result<Exit> {
         ))?;
     }
 
+    // The embedded coordinator listens on loopback, where every local user can reach
+    // it: a random token of this run, known only to its own workers, keeps them out
+    // (issue 28, finding 2: without it anyone could cancel, submit or complete leases).
+    let run_token = goodbody_coordinator::token::random_secret()
+        .context("drawing the run's token from /dev/urandom")?;
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
     let url = format!("http://{}", listener.local_addr()?);
     let (stop_server, server_stopped) = watch::channel(false);
@@ -124,6 +129,7 @@ pub async fn run(args: &RunArgs, out: &mut Output<'_>) -> anyhow::Result<Exit> {
         let (store, clock) = (store.clone(), clock.clone());
         let config = ServerConfig {
             policy,
+            token: Some(run_token.clone()),
             ..ServerConfig::default()
         };
         let mut rx = server_stopped.clone();
@@ -160,6 +166,7 @@ pub async fn run(args: &RunArgs, out: &mut Output<'_>) -> anyhow::Result<Exit> {
     for _ in 0..workers {
         let mut config = goodbody_worker::WorkerConfig::new(url.clone());
         config.threads = 1;
+        config.token = Some(run_token.clone());
         config.exit_when_idle = true;
         config.checkpoint_every = args.checkpoint_every;
         let mut rx = interrupted.clone();
