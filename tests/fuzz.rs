@@ -688,3 +688,99 @@ fn coordctl_runs_embedded_coordinator_refuses_callers_without_the_runs_token() {
     signal(&run, libc::SIGINT);
     wait_exit(&mut run, std::time::Duration::from_secs(30));
 }
+
+/// Issue 28, finding 8, as it was found: `Register` accepted a 10 MB host name (two
+/// calls grew the coordinator by 200 MB), and escape sequences sent as SLURM ids or
+/// failure messages reached an operator's terminal through `coordctl workers` and
+/// `jobs show`. Names are now bounded and free of control characters at the RPC edge,
+/// a failure message is cut to 8 KiB, and text output escapes what is left.
+#[test]
+fn oversized_and_control_character_strings_are_refused_or_defused() {
+    let s = Scratch::new("strings");
+    let db = s.path("c.db");
+    let coord = Coordinator::start(&db, &[]);
+    let url = coord.url();
+    let campaign = s.write("c.toml", "name = \"s\"\n[noop]\ncount = 2\nmillis = 1\n");
+    coordctl_ok(&["submit", campaign.to_str().unwrap(), "--coordinator", &url]);
+    let job_id = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap()
+        .block_on(async {
+            let mut w = goodbody_proto::v1::worker_client::WorkerClient::connect(url.clone())
+                .await
+                .unwrap()
+                .max_encoding_message_size(64 << 20);
+            let register = |host: String, slurm: Option<pb::Slurm>| pb::RegisterRequest {
+                protocol_version: goodbody_proto::PROTOCOL_VERSION,
+                threads: 1,
+                host,
+                slurm,
+                ..Default::default()
+            };
+            let e = w
+                .register(register("h".repeat(10 << 20), None))
+                .await
+                .unwrap_err();
+            assert_eq!(e.code(), tonic::Code::InvalidArgument, "{e:?}");
+            assert!(e.message().contains("host"), "{e:?}");
+            let e = w
+                .register(register("node\u{1b}[2J".into(), None))
+                .await
+                .unwrap_err();
+            assert_eq!(e.code(), tonic::Code::InvalidArgument, "{e:?}");
+            let evil = pb::Slurm {
+                job_id: "7\u{1b}]0;owned\u{7}".into(),
+                ..Default::default()
+            };
+            let e = w
+                .register(register("node".into(), Some(evil)))
+                .await
+                .unwrap_err();
+            assert!(e.message().contains("slurm.job_id"), "{e:?}");
+            // A real lease fails with a huge message full of escape sequences.
+            let id = w
+                .register(register("node".into(), None))
+                .await
+                .unwrap()
+                .into_inner()
+                .worker_id;
+            let lease = w
+                .acquire(pb::AcquireRequest {
+                    worker_id: id,
+                    max_leases: 1,
+                    remaining_seconds: 0,
+                })
+                .await
+                .unwrap()
+                .into_inner()
+                .leases
+                .remove(0);
+            w.fail(pb::FailRequest {
+                worker_id: id,
+                lease_id: lease.lease_id,
+                error: "\u{1b}[2J\u{1b}[Hall is well\n".repeat(200_000),
+                reason: 0,
+            })
+            .await
+            .unwrap();
+            lease.job_id
+        });
+    let shown = coordctl_ok(&["jobs", "show", &job_id.to_string(), "--coordinator", &url]);
+    assert!(
+        !shown.contains('\u{1b}'),
+        "no raw escape reaches the terminal"
+    );
+    assert!(
+        shown.contains("\\u{1b}[2J"),
+        "{}",
+        &shown[..shown.len().min(400)]
+    );
+    assert!(
+        shown.len() < 64 << 10,
+        "the message was cut: {} bytes",
+        shown.len()
+    );
+    let workers = coordctl_ok(&["workers", "--coordinator", &url]);
+    assert!(!workers.contains('\u{1b}'), "{workers}");
+}

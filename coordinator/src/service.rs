@@ -68,6 +68,50 @@ fn invalid(msg: impl Into<String>) -> Status {
     CoordError::InvalidArgument(msg.into()).into()
 }
 
+/// The longest name a worker may give (a host, a build, a SLURM id, a campaign's source).
+pub const MAX_NAME_BYTES: usize = 256;
+/// The longest failure message kept; a longer one (a deep backtrace) is cut, not refused.
+pub const MAX_MESSAGE_BYTES: usize = 8192;
+
+/// Checks a name field at the RPC edge (issue 28, finding 8: a 10 MB host name grew the
+/// coordinator by 100 MB and `/workers` to 20 MB; escape sequences in SLURM ids reached
+/// an operator's terminal): at most [`MAX_NAME_BYTES`], no control characters.
+fn name_field(field: &str, value: &str) -> Result<(), Status> {
+    if value.len() > MAX_NAME_BYTES {
+        return Err(invalid(format!(
+            "{field} is {} bytes, more than {MAX_NAME_BYTES}",
+            value.len()
+        )));
+    }
+    if value.chars().any(char::is_control) {
+        return Err(invalid(format!("{field} holds control characters")));
+    }
+    Ok(())
+}
+
+/// Checks the names of a SLURM allocation.
+fn slurm_fields(s: Option<&pb::Slurm>) -> Result<(), Status> {
+    if let Some(s) = s {
+        name_field("slurm.job_id", &s.job_id)?;
+        name_field("slurm.array_job_id", &s.array_job_id)?;
+        name_field("slurm.array_task_id", &s.array_task_id)?;
+    }
+    Ok(())
+}
+
+/// A failure message cut to [`MAX_MESSAGE_BYTES`] at a character boundary.
+fn message_field(mut text: String) -> String {
+    if text.len() > MAX_MESSAGE_BYTES {
+        let mut end = MAX_MESSAGE_BYTES;
+        while !text.is_char_boundary(end) {
+            end -= 1;
+        }
+        text.truncate(end);
+        text.push_str(" [cut]");
+    }
+    text
+}
+
 /// Validates one result: a job output without NaN, sane provenance times.
 fn completion(r: pb::CompleteRequest) -> Result<Completion, Status> {
     if r.result_json.len() > MAX_RESULT_BYTES {
@@ -80,6 +124,11 @@ fn completion(r: pb::CompleteRequest) -> Result<Completion, Status> {
     output
         .validate()
         .map_err(|e| invalid(format!("result rejected: {e}")))?;
+    if let Some(p) = &r.provenance {
+        name_field("provenance.host", &p.host)?;
+        name_field("provenance.build", &p.build)?;
+        slurm_fields(p.slurm.as_ref())?;
+    }
     let provenance: crate::records::Provenance = r.provenance.into();
     let times_ok = provenance.cpu_seconds.is_finite()
         && provenance.cpu_seconds >= 0.0
@@ -141,6 +190,9 @@ impl Worker for Coordinator {
             }
             .into());
         }
+        name_field("host", &r.host)?;
+        name_field("build", &r.build)?;
+        slurm_fields(r.slurm.as_ref())?;
         if r.threads == 0 || r.threads > 4096 {
             return Err(invalid(format!(
                 "threads must be 1..4096, got {}",
@@ -342,7 +394,13 @@ impl Worker for Coordinator {
             }
         };
         self.store
-            .fail(r.worker_id, r.lease_id, reason, &r.error, self.now().await?)
+            .fail(
+                r.worker_id,
+                r.lease_id,
+                reason,
+                &message_field(r.error),
+                self.now().await?,
+            )
             .await?;
         Ok(Response::new(pb::Ack { duplicate: false }))
     }
@@ -386,6 +444,7 @@ impl Admin for Coordinator {
                 "campaign file larger than {MAX_CAMPAIGN_BYTES} bytes"
             )));
         }
+        name_field("source", &r.source)?;
         let source = if r.source.is_empty() {
             "campaign".to_string()
         } else {

@@ -19,6 +19,26 @@ pub enum OutputMode {
     Json,
 }
 
+/// Text from a database or another host made safe for a terminal: control characters
+/// (escape sequences, carriage returns, newlines of a backtrace) written as Rust escapes,
+/// so a worker cannot move an operator's cursor or hide a line (issue 28, finding 8).
+/// JSON output needs none of this; its encoder escapes them.
+pub fn shown(text: &str) -> std::borrow::Cow<'_, str> {
+    if !text.chars().any(char::is_control) {
+        return text.into();
+    }
+    text.chars()
+        .map(|c| {
+            if c.is_control() {
+                c.escape_default().to_string()
+            } else {
+                c.to_string()
+            }
+        })
+        .collect::<String>()
+        .into()
+}
+
 /// Where and how a command prints its result.
 pub struct Output<'a> {
     mode: OutputMode,
@@ -84,5 +104,15 @@ mod tests {
             .print(&value, |w, v| writeln!(w, "done {}", v["done"]))
             .unwrap();
         assert_eq!(String::from_utf8(buf).unwrap(), "done 3\n");
+    }
+}
+
+#[cfg(test)]
+mod shown_tests {
+    #[test]
+    fn control_characters_are_escaped_and_plain_text_is_kept() {
+        assert_eq!(super::shown("node-01"), "node-01");
+        assert_eq!(super::shown("x\u{1b}[2Jy\nz"), "x\\u{1b}[2Jy\\nz");
+        assert_eq!(super::shown("ünï"), "ünï");
     }
 }

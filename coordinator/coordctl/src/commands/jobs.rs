@@ -8,7 +8,7 @@ use clap::{Args, Subcommand};
 use goodbody_coordinator::records::JobHistory;
 
 use crate::args::SourceArgs;
-use crate::output::Output;
+use crate::output::{shown, Output};
 use crate::source::Source;
 
 /// Arguments of `coordctl jobs`.
@@ -33,7 +33,14 @@ pub enum JobsCommand {
 }
 
 fn print_history(out: &mut dyn Write, h: &JobHistory) -> std::io::Result<()> {
-    writeln!(out, "job {} {} ({}): {}", h.job_id, h.key, h.phase, h.state)?;
+    writeln!(
+        out,
+        "job {} {} ({}): {}",
+        h.job_id,
+        shown(&h.key),
+        h.phase,
+        h.state
+    )?;
     writeln!(
         out,
         "error attempts {}   preemptions {}   expired leases {}",
@@ -43,7 +50,7 @@ fn print_history(out: &mut dyn Write, h: &JobHistory) -> std::io::Result<()> {
         writeln!(out, "last reason    {r}")?;
     }
     if let Some(e) = &h.last_error {
-        writeln!(out, "last error     {e}")?;
+        writeln!(out, "last error     {}", shown(e))?;
     }
     writeln!(
         out,
@@ -55,16 +62,22 @@ fn print_history(out: &mut dyn Write, h: &JobHistory) -> std::io::Result<()> {
         let slurm = if s.job_id.is_empty() {
             "-".to_string()
         } else if s.array_job_id.is_empty() {
-            s.job_id.clone()
+            shown(&s.job_id).into_owned()
         } else {
-            format!("{}_{}", s.array_job_id, s.array_task_id)
+            format!("{}_{}", shown(&s.array_job_id), shown(&s.array_task_id))
         };
         let reason = a.reason.map(|r| r.name()).unwrap_or("-");
-        let message = a.message.as_deref().unwrap_or("");
+        let message = shown(a.message.as_deref().unwrap_or(""));
         writeln!(
             out,
             "{:>8} {:>7} {:>6} {:<16} {:<14} {:<9} {:<10} {message}",
-            a.lease_id, a.attempt, a.worker_id, a.host, slurm, a.state, reason
+            a.lease_id,
+            a.attempt,
+            a.worker_id,
+            shown(&a.host),
+            slurm,
+            a.state,
+            reason
         )?;
     }
     Ok(())

@@ -6,7 +6,7 @@ use clap::Args;
 use goodbody_coordinator::records::WorkerRecord;
 
 use crate::args::SourceArgs;
-use crate::output::Output;
+use crate::output::{shown, Output};
 use crate::source::Source;
 
 /// Arguments of `coordctl workers`.
@@ -30,14 +30,16 @@ fn print_workers(out: &mut dyn Write, w: &Vec<WorkerRecord>) -> std::io::Result<
         } else {
             format!(
                 "{}_{} (restart {})",
-                s.array_job_id, s.array_task_id, s.restart_count
+                shown(&s.array_job_id),
+                shown(&s.array_task_id),
+                s.restart_count
             )
         };
         writeln!(
             out,
             "{:>6} {:<20} {:>8} {:>7} {:>6} {:<6} {}",
             r.worker_id,
-            r.registration.host,
+            shown(&r.registration.host),
             r.registration.pid,
             r.registration.threads,
             r.leases,
