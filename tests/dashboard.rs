@@ -350,6 +350,39 @@ fn coordctl_dashboard_serves_a_database_file_and_coordctl_run_keeps_serving_unti
         page.status, 200,
         "a token-less local run serves without a login"
     );
+    // Issue 28, finding 10: the security headers on every page, and DNS rebinding
+    // (a foreign Host on loopback) refused by a token-less dashboard.
+    for (name, want) in [
+        ("x-content-type-options", "nosniff"),
+        ("cache-control", "no-store"),
+        ("x-frame-options", "DENY"),
+    ] {
+        assert_eq!(page.header(name), Some(want), "{name}: {:?}", page.headers);
+    }
+    let csp = page.header("content-security-policy").unwrap_or_default();
+    assert!(
+        csp.contains("frame-ancestors 'none'") && csp.contains("script-src 'self'"),
+        "{csp}"
+    );
+    let rebound = |host: &str| -> String {
+        use std::io::{Read, Write};
+        let mut c = std::net::TcpStream::connect(&web).unwrap();
+        write!(
+            c,
+            "GET /api/status HTTP/1.1\r\nHost: {host}\r\nConnection: close\r\n\r\n"
+        )
+        .unwrap();
+        let mut answer = String::new();
+        c.read_to_string(&mut answer).unwrap();
+        answer
+    };
+    let answer = rebound("attacker.example");
+    assert!(answer.starts_with("HTTP/1.1 421"), "{answer}");
+    assert!(
+        !answer.contains("\"jobs\""),
+        "no campaign data for a foreign host: {answer}"
+    );
+    assert!(rebound("localhost").starts_with("HTTP/1.1 200"));
     let st: serde_json::Value = serde_json::from_str(&coordctl_ok(&[
         "status",
         "--db",

@@ -51,7 +51,7 @@ impl Gate {
         }
     }
 
-    fn open(&self) -> bool {
+    pub(super) fn is_open(&self) -> bool {
         self.token.is_none()
     }
 
@@ -75,7 +75,7 @@ impl Gate {
 
     /// Whether a request carries the token (bearer) or a live session.
     fn admits(&self, headers: &HeaderMap) -> bool {
-        if self.open() {
+        if self.is_open() {
             return true;
         }
         if let Some(bearer) = headers
@@ -142,7 +142,7 @@ pub(super) struct Login {
 
 /// `GET /login`.
 pub(super) async fn form(State(d): State<Arc<Dashboard>>) -> Response {
-    if d.gate.open() {
+    if d.gate.is_open() {
         return Redirect::to("/").into_response();
     }
     Html(html::login_page(None)).into_response()
@@ -150,7 +150,7 @@ pub(super) async fn form(State(d): State<Arc<Dashboard>>) -> Response {
 
 /// `POST /login`: the token from the form's body; a session cookie if it is right.
 pub(super) async fn login(State(d): State<Arc<Dashboard>>, Form(login): Form<Login>) -> Response {
-    if d.gate.open() {
+    if d.gate.is_open() {
         return Redirect::to("/").into_response();
     }
     if !d.gate.token_is(login.token.trim().as_bytes()) {

@@ -14,12 +14,16 @@
 //!   sheet and the few lines of plain JavaScript that refresh a page are compiled into the
 //!   binary (`assets/`). Cluster networks are often offline.
 //! - **Read-only.** Only `GET` reaches the campaign's pages; the one `POST` is the login.
+//! - **Browsers are told how to treat it** (`headers.rs`): a content security policy,
+//!   no framing, no caching; a token-less dashboard answers only for loopback names, so
+//!   DNS rebinding cannot read it.
 //! - **The token guards it** whenever the campaign has one (`auth.rs`): a login form that
 //!   sets an HttpOnly, SameSite=Strict session cookie, or a bearer header for scripts;
 //!   the token is never put in a URL and never logged.
 
 mod auth;
 mod fresh;
+mod headers;
 mod html;
 mod pages;
 mod results;
@@ -93,6 +97,10 @@ fn router(d: Arc<Dashboard>) -> Router {
         .route("/assets/dashboard.css", get(html::css))
         .route("/assets/dashboard.js", get(html::js))
         .fallback(html::not_found)
+        .layer(axum::middleware::from_fn_with_state(
+            d.clone(),
+            headers::protect,
+        ))
         .with_state(d)
 }
 
