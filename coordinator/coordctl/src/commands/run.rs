@@ -192,7 +192,6 @@ pub async fn run(args: &RunArgs, out: &mut Output<'_>) -> anyhow::Result<Exit> {
     if let Some(p) = progress {
         p.abort();
     }
-    ctrl_c.abort();
     let was_interrupted = *interrupted.borrow();
     let _ = stop_server.send(true);
     server.await.context("coordinator task")??;
@@ -224,12 +223,17 @@ pub async fn run(args: &RunArgs, out: &mut Output<'_>) -> anyhow::Result<Exit> {
     }
     if let Some((url, served)) = dashboard {
         if !was_interrupted {
+            // The listener installed at the start hears this Ctrl-C too: a new
+            // `ctrl_c()` would register only when first polled, after the line below,
+            // and a Ctrl-C sent as soon as the line is read would be lost.
             eprintln!("the dashboard keeps serving at {url}; Ctrl-C to stop");
-            let _ = tokio::signal::ctrl_c().await;
+            let mut rx = interrupted.clone();
+            let _ = rx.wait_for(|s| *s).await;
         }
         served.abort();
         let _ = served.await;
     }
+    ctrl_c.abort();
     store.close().await;
     let exit = if summary.interrupted {
         Exit::Interrupted

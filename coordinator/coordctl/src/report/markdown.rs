@@ -440,7 +440,7 @@ pub fn render(r: &Report) -> String {
     } else {
         let _ = writeln!(
             s,
-            "Mean evaluations to success over seeds (censored runs counted at their evaluations), correlated over designs with each metric.\n"
+            "Mean evaluations to success over seeds (a run without success counted at its protocol's cap: 500 evaluations under the reference protocol, its evaluations under the prose protocol), correlated over designs with each metric.\n"
         );
         let _ = writeln!(s, "| method | runs | censored | designs | mean evals | vs M_L | vs M_CI |\n|---|---|---|---|---|---|---|");
         for (m, t) in &r.training {
