@@ -784,3 +784,37 @@ fn oversized_and_control_character_strings_are_refused_or_defused() {
     let workers = coordctl_ok(&["workers", "--coordinator", &url]);
     assert!(!workers.contains('\u{1b}'), "{workers}");
 }
+
+/// Issue 28, finding 3 (in part): under `ulimit -Sn 256`, 300 idle connections made
+/// `coordctl status` time out. The coordinator raises its soft open-files limit to the
+/// hard limit at start.
+#[test]
+fn the_coordinator_raises_its_open_files_limit_to_the_hard_limit() {
+    let s = Scratch::new("nofile");
+    let mut child = std::process::Command::new("sh")
+        .arg("-c")
+        .arg("ulimit -Sn 256 && exec \"$0\" \"$@\"")
+        .arg(bin("coordinator"))
+        .args([
+            "--db",
+            s.path("c.db").to_str().unwrap(),
+            "--listen",
+            "127.0.0.1:0",
+        ])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let limits = |pid: u32| -> Option<(String, String)> {
+        let text = std::fs::read_to_string(format!("/proc/{pid}/limits")).ok()?;
+        let line = text.lines().find(|l| l.starts_with("Max open files"))?;
+        let f: Vec<&str> = line.split_whitespace().collect();
+        Some((f.get(3)?.to_string(), f.get(4)?.to_string()))
+    };
+    let (soft, hard) = wait_for("a raised limit", std::time::Duration::from_secs(20), || {
+        limits(child.id()).filter(|(soft, _)| soft != "256")
+    });
+    assert_eq!(soft, hard, "soft limit raised to the hard one");
+    signal(&child, libc::SIGTERM);
+    wait_exit(&mut child, std::time::Duration::from_secs(30));
+}

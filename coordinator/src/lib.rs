@@ -7,6 +7,7 @@ pub mod convert;
 pub mod dashboard;
 pub mod error;
 pub mod lease;
+pub mod limits;
 pub mod metrics;
 pub mod records;
 pub mod server;

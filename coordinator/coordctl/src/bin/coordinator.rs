@@ -145,6 +145,9 @@ async fn serve(args: Args) -> anyhow::Result<()> {
 fn main() -> ExitCode {
     let args = Args::parse();
     init_logging("info");
+    if let Err(e) = goodbody_coordinator::limits::raise_open_files() {
+        tracing::warn!(error = %e, "cannot raise the open-files limit");
+    }
     let rt = match tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()
