@@ -550,38 +550,34 @@ fn campaigns_that_used_to_kill_the_coordinator_are_refused_by_their_key() {
         ("[sim]\nsteps = 4294967295\n[sweep]\nsensor_points = 9\nweight_points = 121\n", "sweep.weight_points"),
         ("[sweep]\nsensor_points = 9\nweight_points = 100001\n", "sweep.weight_points"),
     ];
-    tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()
-        .unwrap()
-        .block_on(async {
-            let mut a = goodbody_proto::v1::admin_client::AdminClient::connect(url.clone())
+    rt().block_on(async {
+        let mut a = goodbody_proto::v1::admin_client::AdminClient::connect(url.clone())
+            .await
+            .unwrap();
+        for (body, key) in attacks {
+            let e = a
+                .submit(pb::SubmitRequest {
+                    campaign_toml: format!("name = \"attack\"\n{body}"),
+                    source: "attack.toml".into(),
+                })
                 .await
-                .unwrap();
-            for (body, key) in attacks {
-                let e = a
-                    .submit(pb::SubmitRequest {
-                        campaign_toml: format!("name = \"attack\"\n{body}"),
-                        source: "attack.toml".into(),
-                    })
-                    .await
-                    .unwrap_err();
-                assert_eq!(e.code(), tonic::Code::InvalidArgument, "{key}: {e:?}");
-                assert!(e.message().contains(key), "{key}: {e:?}");
-            }
-            // Still alive, and nothing was stored.
-            let st = a
-                .status(pb::StatusRequest::default())
-                .await
-                .expect("the coordinator still answers")
-                .into_inner();
-            let total = st.total.clone().unwrap_or_default();
-            assert_eq!(
-                total.pending + total.leased + total.done + total.failed,
-                0,
-                "{st:?}"
-            );
-        });
+                .unwrap_err();
+            assert_eq!(e.code(), tonic::Code::InvalidArgument, "{key}: {e:?}");
+            assert!(e.message().contains(key), "{key}: {e:?}");
+        }
+        // Still alive, and nothing was stored.
+        let st = a
+            .status(pb::StatusRequest::default())
+            .await
+            .expect("the coordinator still answers")
+            .into_inner();
+        let total = st.total.clone().unwrap_or_default();
+        assert_eq!(
+            total.pending + total.leased + total.done + total.failed,
+            0,
+            "{st:?}"
+        );
+    });
 }
 
 /// The loopback ports a process listens on, from its socket inodes in /proc.
@@ -638,45 +634,41 @@ fn coordctl_runs_embedded_coordinator_refuses_callers_without_the_runs_token() {
             (!p.is_empty()).then_some(p)
         },
     );
-    tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()
-        .unwrap()
-        .block_on(async {
-            let mut checked = 0;
-            for port in ports {
-                let url = format!("http://127.0.0.1:{port}");
-                let Ok(mut a) =
-                    goodbody_proto::v1::admin_client::AdminClient::connect(url.clone()).await
-                else {
-                    continue;
-                };
-                let e = a
-                    .cancel(pb::CancelRequest {
-                        job_ids: vec![1, 2, 3, 4],
-                        ..Default::default()
-                    })
-                    .await
-                    .unwrap_err();
-                assert_eq!(e.code(), tonic::Code::Unauthenticated, "{e:?}");
-                let e = a.status(pb::StatusRequest::default()).await.unwrap_err();
-                assert_eq!(e.code(), tonic::Code::Unauthenticated, "{e:?}");
-                let mut w = goodbody_proto::v1::worker_client::WorkerClient::connect(url)
-                    .await
-                    .unwrap();
-                let e = w
-                    .register(pb::RegisterRequest {
-                        protocol_version: goodbody_proto::PROTOCOL_VERSION,
-                        threads: 1,
-                        ..Default::default()
-                    })
-                    .await
-                    .unwrap_err();
-                assert_eq!(e.code(), tonic::Code::Unauthenticated, "{e:?}");
-                checked += 1;
-            }
-            assert_eq!(checked, 1, "one gRPC port, and it was tried");
-        });
+    rt().block_on(async {
+        let mut checked = 0;
+        for port in ports {
+            let url = format!("http://127.0.0.1:{port}");
+            let Ok(mut a) =
+                goodbody_proto::v1::admin_client::AdminClient::connect(url.clone()).await
+            else {
+                continue;
+            };
+            let e = a
+                .cancel(pb::CancelRequest {
+                    job_ids: vec![1, 2, 3, 4],
+                    ..Default::default()
+                })
+                .await
+                .unwrap_err();
+            assert_eq!(e.code(), tonic::Code::Unauthenticated, "{e:?}");
+            let e = a.status(pb::StatusRequest::default()).await.unwrap_err();
+            assert_eq!(e.code(), tonic::Code::Unauthenticated, "{e:?}");
+            let mut w = goodbody_proto::v1::worker_client::WorkerClient::connect(url)
+                .await
+                .unwrap();
+            let e = w
+                .register(pb::RegisterRequest {
+                    protocol_version: goodbody_proto::PROTOCOL_VERSION,
+                    threads: 1,
+                    ..Default::default()
+                })
+                .await
+                .unwrap_err();
+            assert_eq!(e.code(), tonic::Code::Unauthenticated, "{e:?}");
+            checked += 1;
+        }
+        assert_eq!(checked, 1, "one gRPC port, and it was tried");
+    });
     // The run's own worker still works: its first job is leased, none cancelled.
     let db = s.path("out/campaign.db");
     let leased = wait_for("a leased job", std::time::Duration::from_secs(30), || {
@@ -702,70 +694,66 @@ fn oversized_and_control_character_strings_are_refused_or_defused() {
     let url = coord.url();
     let campaign = s.write("c.toml", "name = \"s\"\n[noop]\ncount = 2\nmillis = 1\n");
     coordctl_ok(&["submit", campaign.to_str().unwrap(), "--coordinator", &url]);
-    let job_id = tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()
-        .unwrap()
-        .block_on(async {
-            let mut w = goodbody_proto::v1::worker_client::WorkerClient::connect(url.clone())
-                .await
-                .unwrap()
-                .max_encoding_message_size(64 << 20);
-            let register = |host: String, slurm: Option<pb::Slurm>| pb::RegisterRequest {
-                protocol_version: goodbody_proto::PROTOCOL_VERSION,
-                threads: 1,
-                host,
-                slurm,
-                ..Default::default()
-            };
-            let e = w
-                .register(register("h".repeat(10 << 20), None))
-                .await
-                .unwrap_err();
-            assert_eq!(e.code(), tonic::Code::InvalidArgument, "{e:?}");
-            assert!(e.message().contains("host"), "{e:?}");
-            let e = w
-                .register(register("node\u{1b}[2J".into(), None))
-                .await
-                .unwrap_err();
-            assert_eq!(e.code(), tonic::Code::InvalidArgument, "{e:?}");
-            let evil = pb::Slurm {
-                job_id: "7\u{1b}]0;owned\u{7}".into(),
-                ..Default::default()
-            };
-            let e = w
-                .register(register("node".into(), Some(evil)))
-                .await
-                .unwrap_err();
-            assert!(e.message().contains("slurm.job_id"), "{e:?}");
-            // A real lease fails with a huge message full of escape sequences.
-            let id = w
-                .register(register("node".into(), None))
-                .await
-                .unwrap()
-                .into_inner()
-                .worker_id;
-            let lease = w
-                .acquire(pb::AcquireRequest {
-                    worker_id: id,
-                    max_leases: 1,
-                    remaining_seconds: 0,
-                })
-                .await
-                .unwrap()
-                .into_inner()
-                .leases
-                .remove(0);
-            w.fail(pb::FailRequest {
+    let job_id = rt().block_on(async {
+        let mut w = goodbody_proto::v1::worker_client::WorkerClient::connect(url.clone())
+            .await
+            .unwrap()
+            .max_encoding_message_size(64 << 20);
+        let register = |host: String, slurm: Option<pb::Slurm>| pb::RegisterRequest {
+            protocol_version: goodbody_proto::PROTOCOL_VERSION,
+            threads: 1,
+            host,
+            slurm,
+            ..Default::default()
+        };
+        let e = w
+            .register(register("h".repeat(10 << 20), None))
+            .await
+            .unwrap_err();
+        assert_eq!(e.code(), tonic::Code::InvalidArgument, "{e:?}");
+        assert!(e.message().contains("host"), "{e:?}");
+        let e = w
+            .register(register("node\u{1b}[2J".into(), None))
+            .await
+            .unwrap_err();
+        assert_eq!(e.code(), tonic::Code::InvalidArgument, "{e:?}");
+        let evil = pb::Slurm {
+            job_id: "7\u{1b}]0;owned\u{7}".into(),
+            ..Default::default()
+        };
+        let e = w
+            .register(register("node".into(), Some(evil)))
+            .await
+            .unwrap_err();
+        assert!(e.message().contains("slurm.job_id"), "{e:?}");
+        // A real lease fails with a huge message full of escape sequences.
+        let id = w
+            .register(register("node".into(), None))
+            .await
+            .unwrap()
+            .into_inner()
+            .worker_id;
+        let lease = w
+            .acquire(pb::AcquireRequest {
                 worker_id: id,
-                lease_id: lease.lease_id,
-                error: "\u{1b}[2J\u{1b}[Hall is well\n".repeat(200_000),
-                reason: 0,
+                max_leases: 1,
+                remaining_seconds: 0,
             })
             .await
-            .unwrap();
-            lease.job_id
-        });
+            .unwrap()
+            .into_inner()
+            .leases
+            .remove(0);
+        w.fail(pb::FailRequest {
+            worker_id: id,
+            lease_id: lease.lease_id,
+            error: "\u{1b}[2J\u{1b}[Hall is well\n".repeat(200_000),
+            reason: 0,
+        })
+        .await
+        .unwrap();
+        lease.job_id
+    });
     let shown = coordctl_ok(&["jobs", "show", &job_id.to_string(), "--coordinator", &url]);
     assert!(
         !shown.contains('\u{1b}'),
