@@ -3,9 +3,11 @@
 //! nothing of workers' insides, plotting or progress bars: `coordctl` (its own package, `coordinator/coordctl/`) and the worker
 //! build on it and on the wire crate (`goodbody-proto`).
 
+pub mod connections;
 pub mod convert;
 pub mod dashboard;
 pub mod error;
+pub mod http;
 pub mod lease;
 pub mod limits;
 pub mod metrics;

@@ -1,18 +1,26 @@
 //! Prometheus metrics of the coordinator: RPC counts and latency histograms, leases
 //! granted, expired and fenced, and (read from the store at scrape time) jobs by state,
-//! workers alive and attempts ended per reason. Served as text on `GET /metrics` by a tiny HTTP/1.1 responder.
+//! workers alive and attempts ended per reason. Served as text on `GET /metrics`
+//! over the HTTP layer the dashboard uses (`http.rs`), behind the campaign's token.
 
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
-use tokio::io::{AsyncReadExt, AsyncWriteExt};
+use axum::extract::State;
+use axum::http::{header, HeaderMap, StatusCode};
+use axum::response::{IntoResponse, Response};
+use axum::routing::get;
+use axum::Router;
+use std::net::SocketAddr;
 use tokio::net::TcpListener;
 
+use crate::connections::{Capped, Limits};
+use crate::dashboard::FRESH_MS;
 use crate::lease::Clock;
-use crate::records::GroupBy;
-use crate::store::Store;
+use crate::records::{GroupBy, StatusSummary};
+use crate::store::{GroupStats, Store};
 
 /// Upper bounds of the latency histogram buckets, in seconds.
 const BUCKETS: [f64; 9] = [0.0005, 0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 1.0];
@@ -88,12 +96,9 @@ impl Metrics {
     }
 
     /// The metrics in Prometheus text format.
-    pub async fn render(&self, store: &Store, clock: &dyn Clock, alive_within_ms: i64) -> String {
+    pub fn render(&self, status: Option<&StatusSummary>, g: GroupStats) -> String {
         let mut s = String::new();
-        if let Ok(st) = store
-            .status(GroupBy::Phase, alive_within_ms, clock.now_ms())
-            .await
-        {
+        if let Some(st) = status {
             s.push_str(
                 "# HELP goodbody_jobs Jobs by phase and state.\n# TYPE goodbody_jobs gauge\n",
             );
@@ -160,7 +165,6 @@ impl Metrics {
                 v.load(Ordering::Relaxed)
             ));
         }
-        let g = store.group_stats();
         for (name, help, v) in [
             (
                 "goodbody_store_groups_total",
@@ -208,56 +212,106 @@ impl Metrics {
     }
 }
 
-/// Serves `GET /metrics` on `listener` until `stop` turns true. A failed accept (out of
-/// file descriptors, say) is logged and retried after a pause, never in a busy loop.
-pub async fn serve(
-    listener: TcpListener,
+/// What a scrape reads: the counters, the writer's group statistics (kept in memory),
+/// and the job counts from a read-only store, computed at most once a second.
+pub struct Scrape {
     metrics: Arc<Metrics>,
-    store: Store,
+    writer: Store,
+    reader: Store,
     clock: Arc<dyn Clock>,
     alive_within_ms: i64,
+    token: Option<Vec<u8>>,
+    counted: Mutex<Option<(i64, StatusSummary)>>,
+}
+
+impl Scrape {
+    /// The sources of a scrape; `token`, when set, guards it.
+    pub fn new(
+        metrics: Arc<Metrics>,
+        writer: Store,
+        reader: Store,
+        token: Option<String>,
+        clock: Arc<dyn Clock>,
+        alive_within_ms: i64,
+    ) -> Self {
+        Self {
+            metrics,
+            writer,
+            reader,
+            clock,
+            alive_within_ms,
+            token: token.map(|t| format!("Bearer {t}").into_bytes()),
+            counted: Mutex::new(None),
+        }
+    }
+
+    async fn status(&self) -> Option<StatusSummary> {
+        let now = self.clock.now_ms();
+        if let Some((at, s)) = &*self.counted.lock().unwrap_or_else(|p| p.into_inner()) {
+            if (0..FRESH_MS).contains(&(now - at)) {
+                return Some(s.clone());
+            }
+        }
+        let s = self
+            .reader
+            .status(GroupBy::Phase, self.alive_within_ms, now)
+            .await
+            .ok()?;
+        *self.counted.lock().unwrap_or_else(|p| p.into_inner()) = Some((now, s.clone()));
+        Some(s)
+    }
+}
+
+/// Where metrics may be served: as the dashboard, off a loopback address only with a
+/// token.
+pub fn may_serve(addr: SocketAddr, token: Option<&str>) -> Result<(), String> {
+    if token.is_none() && !addr.ip().is_loopback() {
+        return Err(format!(
+            "refusing to serve metrics on non-loopback address {addr} without a token (--token-file or GOODBODY_TOKEN)"
+        ));
+    }
+    Ok(())
+}
+
+/// Serves `GET /metrics` on `listener` until `stop` turns true. With a token, a scrape
+/// must carry it as `Authorization: Bearer` (Prometheus's `authorization` setting);
+/// the job counts come from `reader`, never the writer's connection, and are computed
+/// at most once a second however often the endpoint is scraped. The listener has the
+/// HTTP bounds of `connections.rs`.
+pub async fn serve(
+    listener: TcpListener,
+    scrape: Scrape,
     mut stop: tokio::sync::watch::Receiver<bool>,
 ) {
-    loop {
-        let accepted = tokio::select! {
-            a = listener.accept() => a,
-            _ = stop.wait_for(|s| *s) => return,
-        };
-        let mut sock = match accepted {
-            Ok((sock, _)) => sock,
-            Err(e) => {
-                tracing::warn!(error = %e, "metrics: accept failed; pausing");
-                tokio::time::sleep(std::time::Duration::from_millis(100)).await;
-                continue;
-            }
-        };
-        let (metrics, store, clock) = (metrics.clone(), store.clone(), clock.clone());
-        tokio::spawn(async move {
-            let mut buf = [0u8; 2048];
-            let n =
-                match tokio::time::timeout(std::time::Duration::from_secs(5), sock.read(&mut buf))
-                    .await
-                {
-                    Ok(Ok(n)) => n,
-                    _ => return,
-                };
-            let req = String::from_utf8_lossy(&buf[..n]);
-            let (status, body) = if req.starts_with("GET /metrics") {
-                (
-                    "200 OK",
-                    metrics
-                        .render(&store, clock.as_ref(), alive_within_ms)
-                        .await,
-                )
-            } else {
-                ("404 Not Found", "try /metrics\n".to_string())
-            };
-            let resp = format!(
-                "HTTP/1.1 {status}\r\nContent-Type: text/plain; version=0.0.4\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{body}",
-                body.len()
-            );
-            let _ = sock.write_all(resp.as_bytes()).await;
-            let _ = sock.shutdown().await;
-        });
+    let scrape = Arc::new(scrape);
+    let router = Router::new()
+        .route("/metrics", get(scrape_metrics))
+        .fallback(|| async { (StatusCode::NOT_FOUND, "try /metrics\n") })
+        .with_state(scrape);
+    let listener = Capped::new(listener, Limits::metrics(crate::connections::open_files()));
+    crate::http::serve(listener, router, async move {
+        let _ = stop.wait_for(|s| *s).await;
+    })
+    .await;
+}
+
+async fn scrape_metrics(State(scrape): State<Arc<Scrape>>, headers: HeaderMap) -> Response {
+    if let Some(expected) = &scrape.token {
+        let given = headers
+            .get(header::AUTHORIZATION)
+            .map_or(&[][..], |v| v.as_bytes());
+        if !crate::token::constant_time_eq(given, expected) {
+            return (
+                StatusCode::UNAUTHORIZED,
+                [(header::WWW_AUTHENTICATE, "Bearer")],
+                "the metrics need the campaign's token as Authorization: Bearer\n",
+            )
+                .into_response();
+        }
     }
+    let status = scrape.status().await;
+    let body = scrape
+        .metrics
+        .render(status.as_ref(), scrape.writer.group_stats());
+    ([(header::CONTENT_TYPE, "text/plain; version=0.0.4")], body).into_response()
 }

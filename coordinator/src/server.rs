@@ -8,6 +8,7 @@
 //! so an embedding program (`coordctl run`) goes on using the same store afterwards.
 
 use std::future::Future;
+use std::net::SocketAddr;
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -19,6 +20,7 @@ use tonic::service::interceptor::InterceptedService;
 use tonic::transport::{Identity, Server, ServerTlsConfig};
 use tonic::{Request, Status};
 
+use crate::connections::{Capped, Limits};
 use crate::error::CoordError;
 use crate::lease::{Clock, LeasePolicy};
 use crate::metrics::Metrics;
@@ -28,6 +30,11 @@ use crate::store::Store;
 
 /// Largest request message accepted (checkpoints, results, campaign files).
 pub const MAX_MESSAGE_BYTES: usize = 32 << 20;
+
+/// How long a gRPC connection may be quiet before the server pings it.
+pub const KEEPALIVE_INTERVAL: Duration = Duration::from_secs(20);
+/// How long the server waits for a ping's answer before closing the connection.
+pub const KEEPALIVE_TIMEOUT: Duration = Duration::from_secs(20);
 
 /// A validated coordinator configuration (built from flags, or directly by tests).
 #[derive(Debug, Clone)]
@@ -41,13 +48,30 @@ pub struct ServerConfig {
     /// How often expired leases are reaped.
     pub reap_interval: Duration,
     /// Where to serve Prometheus metrics (`GET /metrics`), if anywhere.
-    pub metrics: Option<std::net::SocketAddr>,
+    pub metrics: Option<SocketAddr>,
     /// Where to serve the web dashboard, if anywhere (`crate::dashboard`).
-    pub dashboard: Option<std::net::SocketAddr>,
+    pub dashboard: Option<SocketAddr>,
     /// How often to ask SLURM why lost attempts' workers went silent (`None`: never).
     pub slurm_poll: Option<Duration>,
     /// The dashboard's results figures (the report's, handed in by the binary).
     pub figures: Option<Arc<dyn crate::dashboard::Figures>>,
+}
+
+impl ServerConfig {
+    /// Refuses, before anything is opened or created, to serve gRPC on `listen`, the
+    /// dashboard or the metrics off a loopback address without a token.
+    pub fn check(&self, listen: SocketAddr) -> Result<(), String> {
+        if self.token.is_none() && !listen.ip().is_loopback() {
+            return Err(format!("refusing to listen on non-loopback address {listen} without a token (--token-file or GOODBODY_TOKEN)"));
+        }
+        if let Some(addr) = self.dashboard {
+            crate::dashboard::may_serve(addr, self.token.as_deref())?;
+        }
+        if let Some(addr) = self.metrics {
+            crate::metrics::may_serve(addr, self.token.as_deref())?;
+        }
+        Ok(())
+    }
 }
 
 impl Default for ServerConfig {
@@ -100,6 +124,9 @@ pub async fn run(
     clock: Arc<dyn Clock>,
     shutdown: impl Future<Output = ()> + Send,
 ) -> anyhow::Result<()> {
+    config
+        .check(listener.local_addr()?)
+        .map_err(|e| anyhow::anyhow!(e))?;
     let graced = store
         .grant_restart_grace(&config.policy, clock.now_ms())
         .await?;
@@ -123,19 +150,18 @@ pub async fn run(
             .map_err(|e| anyhow::anyhow!("metrics address {addr}: {e}"))?;
         tracing::info!(addr = %l.local_addr()?, "metrics at /metrics");
         println!("metrics on {}", l.local_addr()?);
-        let serve = crate::metrics::serve(
-            l,
+        let scrape = crate::metrics::Scrape::new(
             metrics.clone(),
             store.clone(),
+            store.reader().await?,
+            config.token.clone(),
             clock.clone(),
             3 * config.policy.ttl_ms,
-            stopping.clone(),
         );
+        let serve = crate::metrics::serve(l, scrape, stopping.clone());
         tasks.push(tokio::spawn(serve));
     }
     if let Some(addr) = config.dashboard {
-        crate::dashboard::may_serve(addr, config.token.as_deref())
-            .map_err(|e| anyhow::anyhow!(e))?;
         let l = TcpListener::bind(addr)
             .await
             .map_err(|e| anyhow::anyhow!("dashboard address {addr}: {e}"))?;
@@ -183,7 +209,11 @@ pub async fn run(
     let admin = AdminServer::new(coordinator)
         .max_decoding_message_size(MAX_MESSAGE_BYTES)
         .max_encoding_message_size(1 << 30);
-    let mut builder = Server::builder();
+    // Keepalive pings make a live but quiet connection (a worker between heartbeats)
+    // answer within the capped listener's silence bound, and end one whose peer is gone.
+    let mut builder = Server::builder()
+        .http2_keepalive_interval(Some(KEEPALIVE_INTERVAL))
+        .http2_keepalive_timeout(Some(KEEPALIVE_TIMEOUT));
     if let Some((cert, key)) = &config.tls {
         builder =
             builder.tls_config(ServerTlsConfig::new().identity(Identity::from_pem(cert, key)))?;
@@ -192,7 +222,7 @@ pub async fn run(
         .add_service(InterceptedService::new(worker, auth.clone()))
         .add_service(InterceptedService::new(admin, auth))
         .serve_with_incoming_shutdown(
-            tonic::transport::server::TcpIncoming::from(listener).with_nodelay(Some(true)),
+            Capped::new(listener, Limits::grpc(crate::connections::open_files())).into_stream(),
             shutdown,
         )
         .await;

@@ -35,10 +35,12 @@ use axum::routing::{get, post};
 use axum::Router;
 use tokio::net::TcpListener;
 
+use crate::connections::{Capped, Limits};
 use crate::lease::Clock;
 use crate::store::Store;
 
 pub use self::auth::may_serve;
+pub use self::fresh::FRESH_MS;
 pub use self::results::{Figure, Figures};
 
 /// What the dashboard serves from.
@@ -104,14 +106,14 @@ fn router(d: Arc<Dashboard>) -> Router {
         .with_state(d)
 }
 
-/// Serves the dashboard on `listener` until `shutdown` resolves.
+/// Serves the dashboard on `listener` until `shutdown` resolves, with the HTTP
+/// listener's connection cap and timeouts (`connections.rs`, `http.rs`).
 pub async fn serve(
     listener: TcpListener,
     dashboard: Dashboard,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> anyhow::Result<()> {
-    axum::serve(listener, router(Arc::new(dashboard)))
-        .with_graceful_shutdown(shutdown)
-        .await?;
+    let listener = Capped::new(listener, Limits::http(crate::connections::open_files()));
+    crate::http::serve(listener, router(Arc::new(dashboard)), shutdown).await;
     Ok(())
 }

@@ -72,9 +72,6 @@ async fn shutdown_signal() {
 
 async fn serve(args: Args) -> anyhow::Result<()> {
     let token = read_token(args.token_file.as_deref())?;
-    if token.is_none() && !args.listen.ip().is_loopback() {
-        anyhow::bail!("refusing to listen on non-loopback address {} without a token (--token-file or GOODBODY_TOKEN)", args.listen);
-    }
     let tls = match (&args.tls_cert, &args.tls_key) {
         (Some(c), Some(k)) => Some((
             std::fs::read(c).map_err(|e| anyhow::anyhow!("--tls-cert {}: {e}", c.display()))?,
@@ -97,6 +94,8 @@ async fn serve(args: Args) -> anyhow::Result<()> {
             .map(|_| goodbody_coordctl::report::live::LiveFigures::shared()),
         ..ServerConfig::default()
     };
+    // Every refusal to listen comes before the database is opened or created.
+    config.check(args.listen).map_err(|e| anyhow::anyhow!(e))?;
     // A new database's folder is made, as `coordctl run` makes its output folder.
     if let Some(dir) = args.db.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(|e| {

@@ -75,6 +75,12 @@ pub async fn run(args: &RunArgs, out: &mut Output<'_>) -> anyhow::Result<Exit> {
     let text = std::fs::read_to_string(&args.campaign)
         .with_context(|| format!("reading {}", args.campaign.display()))?;
     let campaign = goodbody_common::campaign::parse(&text, &args.campaign.display().to_string())?;
+    // Refused before anything is created (the dashboard checks again when it starts).
+    if let Some(addr) = args.http_listen {
+        let token = goodbody_proto::flags::read_token(args.token_file.as_deref())?;
+        goodbody_coordinator::dashboard::may_serve(addr, token.as_deref())
+            .map_err(|e| anyhow::anyhow!("--http-listen: {e}"))?;
+    }
     let out_dir = args
         .out
         .clone()

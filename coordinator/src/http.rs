@@ -1,0 +1,62 @@
+//! Serving an axum router over HTTP/1.1 on a capped listener, for the dashboard and
+//! the metrics endpoint. `axum::serve` sets no timer, so hyper's header-read timeout
+//! never ran and a client that trickled its request one byte at a time held its
+//! connection for as long as it liked (issue 28, finding 3). Here every connection gets
+//! hyper's timer: the request head must arrive within [`HEAD_TIMEOUT`], which also
+//! bounds how long a kept-alive connection waits for its next request, and the capped
+//! listener (`connections.rs`) bounds how many there are and how long one may be
+//! silent.
+//!
+//! Shutdown: when `shutdown` resolves, accepting stops and every open connection is
+//! asked to finish its request in flight and close; `serve` returns when all have.
+
+use std::future::Future;
+use std::time::Duration;
+
+use axum::Router;
+use hyper::server::conn::http1;
+use hyper_util::rt::{TokioIo, TokioTimer};
+use hyper_util::service::TowerToHyperService;
+use tokio::sync::watch;
+use tokio::task::JoinSet;
+
+use crate::connections::Capped;
+
+/// How long a request's head (request line and headers) may take to arrive.
+pub const HEAD_TIMEOUT: Duration = Duration::from_secs(10);
+
+/// Serves `router` on `listener` until `shutdown` resolves.
+pub async fn serve(listener: Capped, router: Router, shutdown: impl Future<Output = ()>) {
+    let (stop, stopping) = watch::channel(false);
+    let mut open = JoinSet::new();
+    tokio::pin!(shutdown);
+    loop {
+        let conn = tokio::select! {
+            conn = listener.accept() => conn,
+            () = &mut shutdown => break,
+        };
+        let service = TowerToHyperService::new(router.clone());
+        let mut stopping = stopping.clone();
+        open.spawn(async move {
+            let mut builder = http1::Builder::new();
+            builder
+                .timer(TokioTimer::new())
+                .header_read_timeout(HEAD_TIMEOUT)
+                .keep_alive(true);
+            let served = builder.serve_connection(TokioIo::new(conn), service);
+            tokio::pin!(served);
+            let stopped = tokio::select! {
+                _ = served.as_mut() => false,
+                _ = stopping.wait_for(|s| *s) => true,
+            };
+            if stopped {
+                served.as_mut().graceful_shutdown();
+                let _ = served.await;
+            }
+        });
+        // Forget the connections that have ended, so the set holds only open ones.
+        while open.try_join_next().is_some() {}
+    }
+    let _ = stop.send(true);
+    while open.join_next().await.is_some() {}
+}
