@@ -196,7 +196,7 @@ fn auto_allocation_runs_a_campaign_through_kills_restarts_and_time_limits() {
     let _cluster = Cluster::up();
     let s = Scratch::new("alloc");
     std::fs::set_permissions(&s.0, std::os::unix::fs::PermissionsExt::from_mode(0o755)).unwrap();
-    let token = s.write("token", "alloc-test-token\n");
+    let token = s.write_secret("token", "alloc-test-token-0a1b2c3d4e5f\n");
     let tok = token.to_str().unwrap();
     let db = s.path("c.db");
     let metrics_addr = std::net::TcpListener::bind("127.0.0.1:0")

@@ -18,7 +18,7 @@ use goodbody_tests::webdriver::{screenshot_dir, unavailable, Browser};
 use goodbody_tests::*;
 use serde_json::Value;
 
-const TOKEN: &str = "browser-secret-51c9";
+const TOKEN: &str = "browser-secret-51c9-0a1b2c3d4e5f";
 
 /// A sweep of two designs and noop jobs slow enough (one worker, 40 × 0.6 s) for the
 /// overview to be seen changing.
@@ -108,7 +108,7 @@ fn every_page_in_a_real_browser_shows_what_status_shows_and_needs_the_token() {
     }
     let s = Scratch::new("browser");
     let shots = screenshot_dir("browser");
-    let token = s.write("token", &format!("{TOKEN}\n"));
+    let token = s.write_secret("token", &format!("{TOKEN}\n"));
     let campaign = s.write("browse.toml", CAMPAIGN);
     let web = std::net::TcpListener::bind("127.0.0.1:0")
         .unwrap()

@@ -204,7 +204,7 @@ fn pending_jobs(text: &str) -> u64 {
 #[test]
 fn metrics_need_the_token_and_count_at_most_once_a_second() {
     let s = Scratch::new("metrics-token");
-    let token = s.write("token", &format!("{TOKEN}\n"));
+    let token = s.write_secret("token", &format!("{TOKEN}\n"));
     let metrics_addr = free_port();
     let coord = Coordinator::start(
         &s.path("c.db"),

@@ -14,7 +14,7 @@ use std::time::Duration;
 use goodbody_tests::http::{field, fields, get, request};
 use goodbody_tests::*;
 
-const TOKEN: &str = "dash-secret-7f3a";
+const TOKEN: &str = "dash-secret-7f3a-0a1b2c3d4e5f";
 
 /// A campaign with a job that fails (its error shown on the failures page) and work
 /// enough to watch the overview change.
@@ -51,7 +51,7 @@ fn wait_http(addr: &str) {
 #[test]
 fn the_dashboard_needs_the_token_changes_nothing_and_shows_what_status_shows() {
     let s = Scratch::new("dashboard");
-    let token = s.write("token", &format!("{TOKEN}\n"));
+    let token = s.write_secret("token", &format!("{TOKEN}\n"));
     let tok = token.to_str().unwrap();
     let db = s.path("c.db");
     let log = s.path("coordinator.log");

@@ -151,8 +151,8 @@ fn completions_with_expired_or_replaced_leases_are_refused_and_not_stored() {
 #[test]
 fn missing_or_wrong_tokens_are_unauthenticated() {
     let s = Scratch::new("auth");
-    let token = s.write("token", "s3cret-token\n");
-    let wrong = s.write("wrong", "not-the-token\n");
+    let token = s.write_secret("token", "s3cret-token-0a1b2c3d4e5f\n");
+    let wrong = s.write_secret("wrong", "not-the-token\n");
     let db = s.path("c.db");
     let coord = Coordinator::start(&db, &["--token-file", token.to_str().unwrap()]);
     let url = coord.url();
@@ -317,7 +317,7 @@ fn tls_round_trip_with_a_certificate_made_here() {
         rcgen::generate_simple_self_signed(vec!["localhost".into()]).unwrap();
     let cert_path = s.write("cert.pem", &cert.pem());
     let key_path = s.write("key.pem", &key_pair.serialize_pem());
-    let token = s.write("token", "tls-token\n");
+    let token = s.write_secret("token", "tls-token-0a1b2c3d4e5f6a7b8c\n");
     let db = s.path("c.db");
     let coord = Coordinator::start(
         &db,

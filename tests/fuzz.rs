@@ -415,7 +415,7 @@ fn oversized_messages_are_refused_with_a_clear_status() {
 fn every_rpc_without_a_valid_token_is_refused_and_tokens_stay_out_of_logs() {
     let s = Scratch::new("token-all");
     let secret = "tok-7f3a9c1e-never-printed";
-    let token = s.write("token", secret);
+    let token = s.write_secret("token", secret);
     // The log goes to a file: a pipe nobody reads would fill up and stall the coordinator.
     let log_path = s.path("coordinator.log");
     let mut child = std::process::Command::new(bin("coordinator"))

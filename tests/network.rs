@@ -120,7 +120,7 @@ fn a_partitioned_worker_group_is_fenced_neither_crashes_nor_spins_and_rejoins() 
     }
     let s = Scratch::new("partition");
     let hosts = Hosts::up(2);
-    let token = s.write("token", "partition-token\n");
+    let token = s.write_secret("token", "partition-token-0a1b2c3d4e5f\n");
     let tok = token.to_str().unwrap();
     let db = s.path("c.db");
     let c = hosts.coordinator_ns();
@@ -366,7 +366,7 @@ fn workers_outlive_a_vanished_coordinator_host_and_deliver_what_they_kept() {
     }
     let s = Scratch::new("vanish");
     let hosts = Hosts::up(2);
-    let token = s.write("token", "vanish-token\n");
+    let token = s.write_secret("token", "vanish-token-0a1b2c3d4e5f6a\n");
     let tok = token.to_str().unwrap();
     let db = s.path("c.db");
     let c = hosts.coordinator_ns();
@@ -505,7 +505,7 @@ fn a_campaign_finishes_exactly_once_through_a_minute_of_flapping_links() {
     }
     let s = Scratch::new("flap");
     let hosts = Hosts::up(2);
-    let token = s.write("token", "flap-token\n");
+    let token = s.write_secret("token", "flap-token-0a1b2c3d4e5f6a7b\n");
     let tok = token.to_str().unwrap();
     let db = s.path("c.db");
     let c = hosts.coordinator_ns();
@@ -639,7 +639,7 @@ fn a_one_way_link_stores_what_arrives_once_and_the_group_rejoins() {
     }
     let s = Scratch::new("one-way");
     let hosts = Hosts::up(2);
-    let token = s.write("token", "one-way-token\n");
+    let token = s.write_secret("token", "one-way-token-0a1b2c3d4e5f6\n");
     let tok = token.to_str().unwrap();
     let db = s.path("c.db");
     let c = hosts.coordinator_ns();

@@ -37,7 +37,7 @@ fn slurm_array_workers_survive_preemption_and_requeue() {
     let _cluster = Cluster::up();
     let s = Scratch::new("slurm");
     std::fs::set_permissions(&s.0, std::os::unix::fs::PermissionsExt::from_mode(0o755)).unwrap();
-    let token = s.write("token", "slurm-test-token\n");
+    let token = s.write_secret("token", "slurm-test-token-0a1b2c3d4e5f\n");
     let db = s.path("c.db");
     // A free port for the metrics (the poller's SLURM call counts are read there).
     let metrics_addr = std::net::TcpListener::bind("127.0.0.1:0")

@@ -153,6 +153,11 @@ pub struct Guarded {
 }
 
 impl Guarded {
+    /// The address of the connection's other end.
+    pub fn peer_addr(&self) -> Option<std::net::SocketAddr> {
+        self.io.peer_addr().ok()
+    }
+
     fn new(io: TcpStream, place: OwnedSemaphorePermit, limits: Limits) -> Self {
         Self {
             io,

@@ -27,6 +27,9 @@ pub enum CoordError {
     /// Missing or wrong credentials.
     #[error("missing or invalid token")]
     Unauthenticated,
+    /// Too many wrong tokens came from the caller's address lately (`token::Guesses`).
+    #[error("too many wrong tokens from this address; try again in a second")]
+    TooManyGuesses,
     /// The worker speaks another protocol version.
     #[error("protocol version {found} is not supported (coordinator speaks {expected})")]
     Protocol {
@@ -64,7 +67,9 @@ impl From<CoordError> for tonic::Status {
             | CoordError::FailedPrecondition(_)
             | CoordError::Protocol { .. } => tonic::Status::failed_precondition(msg),
             CoordError::NotFound(_) => tonic::Status::not_found(msg),
-            CoordError::DiskFull { .. } => tonic::Status::resource_exhausted(msg),
+            CoordError::DiskFull { .. } | CoordError::TooManyGuesses => {
+                tonic::Status::resource_exhausted(msg)
+            }
             CoordError::Unauthenticated => tonic::Status::unauthenticated(msg),
             CoordError::Store(_) | CoordError::Internal(_) => tonic::Status::internal(msg),
         }

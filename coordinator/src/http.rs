@@ -13,10 +13,12 @@
 use std::future::Future;
 use std::time::Duration;
 
+use axum::extract::ConnectInfo;
 use axum::Router;
 use hyper::server::conn::http1;
 use hyper_util::rt::{TokioIo, TokioTimer};
 use hyper_util::service::TowerToHyperService;
+use std::net::SocketAddr;
 use tokio::sync::watch;
 use tokio::task::JoinSet;
 
@@ -24,6 +26,37 @@ use crate::connections::Capped;
 
 /// How long a request's head (request line and headers) may take to arrive.
 pub const HEAD_TIMEOUT: Duration = Duration::from_secs(10);
+
+/// The router, with each request told its connection's peer address (axum's
+/// `ConnectInfo`, which the token checks' guess brake keys on).
+#[derive(Clone)]
+struct WithPeer {
+    router: Router,
+    peer: Option<SocketAddr>,
+}
+
+impl<B> tower_service::Service<axum::http::Request<B>> for WithPeer
+where
+    Router: tower_service::Service<axum::http::Request<B>>,
+{
+    type Response = <Router as tower_service::Service<axum::http::Request<B>>>::Response;
+    type Error = <Router as tower_service::Service<axum::http::Request<B>>>::Error;
+    type Future = <Router as tower_service::Service<axum::http::Request<B>>>::Future;
+
+    fn poll_ready(
+        &mut self,
+        cx: &mut std::task::Context<'_>,
+    ) -> std::task::Poll<Result<(), Self::Error>> {
+        tower_service::Service::<axum::http::Request<B>>::poll_ready(&mut self.router, cx)
+    }
+
+    fn call(&mut self, mut req: axum::http::Request<B>) -> Self::Future {
+        if let Some(peer) = self.peer {
+            req.extensions_mut().insert(ConnectInfo(peer));
+        }
+        self.router.call(req)
+    }
+}
 
 /// Serves `router` on `listener` until `shutdown` resolves.
 pub async fn serve(listener: Capped, router: Router, shutdown: impl Future<Output = ()>) {
@@ -35,7 +68,10 @@ pub async fn serve(listener: Capped, router: Router, shutdown: impl Future<Outpu
             conn = listener.accept() => conn,
             () = &mut shutdown => break,
         };
-        let service = TowerToHyperService::new(router.clone());
+        let service = TowerToHyperService::new(WithPeer {
+            router: router.clone(),
+            peer: conn.peer_addr(),
+        });
         let mut stopping = stopping.clone();
         open.spawn(async move {
             let mut builder = http1::Builder::new();

@@ -8,7 +8,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
-use axum::extract::State;
+use axum::extract::{ConnectInfo, State};
 use axum::http::{header, HeaderMap, StatusCode};
 use axum::response::{IntoResponse, Response};
 use axum::routing::get;
@@ -21,6 +21,7 @@ use crate::dashboard::FRESH_MS;
 use crate::lease::Clock;
 use crate::records::{GroupBy, StatusSummary};
 use crate::store::{GroupStats, Store};
+use crate::token::{Check, Guesses};
 
 /// Upper bounds of the latency histogram buckets, in seconds.
 const BUCKETS: [f64; 9] = [0.0005, 0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 1.0];
@@ -221,6 +222,7 @@ pub struct Scrape {
     clock: Arc<dyn Clock>,
     alive_within_ms: i64,
     token: Option<Vec<u8>>,
+    guesses: Arc<Guesses>,
     counted: Mutex<Option<(i64, StatusSummary)>>,
 }
 
@@ -231,6 +233,7 @@ impl Scrape {
         writer: Store,
         reader: Store,
         token: Option<String>,
+        guesses: Arc<Guesses>,
         clock: Arc<dyn Clock>,
         alive_within_ms: i64,
     ) -> Self {
@@ -241,6 +244,7 @@ impl Scrape {
             clock,
             alive_within_ms,
             token: token.map(|t| format!("Bearer {t}").into_bytes()),
+            guesses,
             counted: Mutex::new(None),
         }
     }
@@ -295,12 +299,28 @@ pub async fn serve(
     .await;
 }
 
-async fn scrape_metrics(State(scrape): State<Arc<Scrape>>, headers: HeaderMap) -> Response {
+async fn scrape_metrics(
+    State(scrape): State<Arc<Scrape>>,
+    ConnectInfo(peer): ConnectInfo<SocketAddr>,
+    headers: HeaderMap,
+) -> Response {
     if let Some(expected) = &scrape.token {
         let given = headers
             .get(header::AUTHORIZATION)
             .map_or(&[][..], |v| v.as_bytes());
-        if !crate::token::constant_time_eq(given, expected) {
+        let check =
+            scrape
+                .guesses
+                .check(Some(peer.ip()), given, expected, std::time::Instant::now());
+        if check == Check::TooMany {
+            return (
+                StatusCode::TOO_MANY_REQUESTS,
+                [(header::RETRY_AFTER, "1")],
+                "too many wrong tokens from this address; try again in a second\n",
+            )
+                .into_response();
+        }
+        if check == Check::Wrong {
             return (
                 StatusCode::UNAUTHORIZED,
                 [(header::WWW_AUTHENTICATE, "Bearer")],

@@ -27,6 +27,7 @@ use crate::metrics::Metrics;
 use crate::service::Coordinator;
 use crate::stall::StallGate;
 use crate::store::Store;
+use crate::token::{Check, Guesses};
 
 /// Largest request message accepted (checkpoints, results, campaign files).
 pub const MAX_MESSAGE_BYTES: usize = 32 << 20;
@@ -89,17 +90,21 @@ impl Default for ServerConfig {
     }
 }
 
-/// The bearer-token interceptor (a no-op when no token is configured).
+/// The bearer-token interceptor (a no-op when no token is configured). Wrong tokens
+/// count against the caller's address in the coordinator's one [`Guesses`].
 #[derive(Clone)]
 pub struct Auth {
     expected: Option<Arc<Vec<u8>>>,
+    guesses: Arc<Guesses>,
 }
 
 impl Auth {
-    /// Checks `authorization: Bearer <token>` against `token`.
-    pub fn new(token: Option<&str>) -> Self {
+    /// Checks `authorization: Bearer <token>` against `token`, braking guesses with
+    /// `guesses`.
+    pub fn new(token: Option<&str>, guesses: Arc<Guesses>) -> Self {
         Self {
             expected: token.map(|t| Arc::new(format!("Bearer {t}").into_bytes())),
+            guesses,
         }
     }
 }
@@ -109,9 +114,18 @@ impl tonic::service::Interceptor for Auth {
         let Some(expected) = &self.expected else {
             return Ok(req);
         };
-        match req.metadata().get("authorization") {
-            Some(v) if crate::token::constant_time_eq(v.as_bytes(), expected) => Ok(req),
-            _ => Err(CoordError::Unauthenticated.into()),
+        let given = req
+            .metadata()
+            .get("authorization")
+            .map_or(&[][..], |v| v.as_bytes());
+        let peer = req.remote_addr().map(|a| a.ip());
+        match self
+            .guesses
+            .check(peer, given, expected, std::time::Instant::now())
+        {
+            Check::Right => Ok(req),
+            Check::Wrong => Err(CoordError::Unauthenticated.into()),
+            Check::TooMany => Err(CoordError::TooManyGuesses.into()),
         }
     }
 }
@@ -134,6 +148,7 @@ pub async fn run(
         tracing::info!(leases = graced, "gave live leases a restart grace window");
     }
     let metrics = Arc::new(Metrics::default());
+    let guesses = Arc::new(Guesses::default());
     let stall = Arc::new(StallGate::new(&config.policy));
     let coordinator = Coordinator {
         store: store.clone(),
@@ -155,6 +170,7 @@ pub async fn run(
             store.clone(),
             store.reader().await?,
             config.token.clone(),
+            guesses.clone(),
             clock.clone(),
             3 * config.policy.ttl_ms,
         );
@@ -172,7 +188,8 @@ pub async fn run(
             clock.clone(),
             3 * config.policy.ttl_ms,
         )
-        .with_figures(config.figures.clone());
+        .with_figures(config.figures.clone())
+        .with_guesses(guesses.clone());
         tracing::info!(addr = %l.local_addr()?, "dashboard at /");
         println!("dashboard on http://{}", l.local_addr()?);
         let mut stop = stopping.clone();
@@ -203,7 +220,7 @@ pub async fn run(
         config.reap_interval,
         stopping,
     )));
-    let auth = Auth::new(config.token.as_deref());
+    let auth = Auth::new(config.token.as_deref(), guesses);
     let worker =
         WorkerServer::new(coordinator.clone()).max_decoding_message_size(MAX_MESSAGE_BYTES);
     let admin = AdminServer::new(coordinator)

@@ -40,6 +40,15 @@ impl Scratch {
         std::fs::write(&p, text).expect("write scratch file");
         p
     }
+
+    /// Writes a file only its owner may read (a token file) and returns its path.
+    pub fn write_secret(&self, name: &str, text: &str) -> PathBuf {
+        use std::os::unix::fs::PermissionsExt;
+        let p = self.write(name, text);
+        std::fs::set_permissions(&p, std::fs::Permissions::from_mode(0o600))
+            .expect("chmod 600 scratch file");
+        p
+    }
 }
 
 impl Drop for Scratch {

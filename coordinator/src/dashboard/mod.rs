@@ -72,6 +72,13 @@ impl Dashboard {
         }
     }
 
+    /// Wrong tokens counted in `guesses`, shared with the rest of a coordinator
+    /// (`token::Guesses`); a dashboard on its own has its own.
+    pub fn with_guesses(mut self, guesses: Arc<crate::token::Guesses>) -> Self {
+        self.gate.set_guesses(guesses);
+        self
+    }
+
     /// The results page drawn by `figures` (the report's figure code).
     pub fn with_figures(mut self, figures: Option<Arc<dyn Figures>>) -> Self {
         self.live = figures.map(results::Live::new);

@@ -13,7 +13,7 @@ use clap::Parser;
 use goodbody_coordinator::lease::{LeasePolicy, SystemClock};
 use goodbody_coordinator::server::{self, ServerConfig};
 use goodbody_coordinator::store::Store;
-use goodbody_proto::flags::{init_logging, parse_duration, read_token};
+use goodbody_proto::flags::{init_logging, parse_duration, read_serving_token};
 
 /// The goodbody coordinator.
 #[derive(Debug, Parser)]
@@ -71,7 +71,7 @@ async fn shutdown_signal() {
 }
 
 async fn serve(args: Args) -> anyhow::Result<()> {
-    let token = read_token(args.token_file.as_deref())?;
+    let token = read_serving_token(args.token_file.as_deref())?;
     let tls = match (&args.tls_cert, &args.tls_key) {
         (Some(c), Some(k)) => Some((
             std::fs::read(c).map_err(|e| anyhow::anyhow!("--tls-cert {}: {e}", c.display()))?,

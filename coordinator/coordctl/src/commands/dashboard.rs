@@ -11,7 +11,7 @@ use clap::Args;
 use goodbody_coordinator::dashboard::{self, Dashboard};
 use goodbody_coordinator::lease::SystemClock;
 use goodbody_coordinator::store::Store;
-use goodbody_proto::flags::read_token;
+use goodbody_proto::flags::read_serving_token;
 
 use crate::output::Output;
 
@@ -35,7 +35,7 @@ pub struct DashboardArgs {
 
 /// Runs `coordctl dashboard`.
 pub async fn run(args: &DashboardArgs, _out: &mut Output<'_>) -> anyhow::Result<()> {
-    let token = read_token(args.token_file.as_deref())?;
+    let token = read_serving_token(args.token_file.as_deref())?;
     dashboard::may_serve(args.http_listen, token.as_deref())
         .map_err(|e| anyhow::anyhow!("--http-listen: {e}"))?;
     let store = Store::open_reader(&args.db)

@@ -77,7 +77,7 @@ pub async fn run(args: &RunArgs, out: &mut Output<'_>) -> anyhow::Result<Exit> {
     let campaign = goodbody_common::campaign::parse(&text, &args.campaign.display().to_string())?;
     // Refused before anything is created (the dashboard checks again when it starts).
     if let Some(addr) = args.http_listen {
-        let token = goodbody_proto::flags::read_token(args.token_file.as_deref())?;
+        let token = goodbody_proto::flags::read_serving_token(args.token_file.as_deref())?;
         goodbody_coordinator::dashboard::may_serve(addr, token.as_deref())
             .map_err(|e| anyhow::anyhow!("--http-listen: {e}"))?;
     }
@@ -263,7 +263,7 @@ async fn serve_dashboard(
     mut interrupted: watch::Receiver<bool>,
 ) -> anyhow::Result<(String, tokio::task::JoinHandle<()>)> {
     use goodbody_coordinator::dashboard::{self, Dashboard};
-    let token = goodbody_proto::flags::read_token(token_file)?;
+    let token = goodbody_proto::flags::read_serving_token(token_file)?;
     dashboard::may_serve(addr, token.as_deref())
         .map_err(|e| anyhow::anyhow!("--http-listen: {e}"))?;
     let reader = store.reader().await?;
