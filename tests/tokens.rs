@@ -158,3 +158,140 @@ fn weak_tokens_and_token_files_others_can_read_are_refused() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("chmod 600"));
 }
+
+fn curl(args: &[&str]) -> (bool, String) {
+    let out = Command::new("curl")
+        .args(["-s", "-i", "--max-time", "10"])
+        .args(args)
+        .output()
+        .expect("curl");
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+    )
+}
+
+/// As found (finding 5): the login sent the token in clear text, the cookie had no
+/// `Secure`, and viewers needed the admin token. Now the dashboard serves over the
+/// coordinator's TLS with a `Secure` cookie, plain HTTP off loopback needs
+/// `--insecure-http`, and the dashboard's own token opens the dashboard and no RPC.
+#[test]
+fn the_dashboard_speaks_tls_and_its_own_token_opens_no_rpc() {
+    let s = Scratch::new("dashboard-tls");
+    let rcgen::CertifiedKey { cert, key_pair } =
+        rcgen::generate_simple_self_signed(vec!["localhost".into()]).unwrap();
+    let cert_path = s.write("cert.pem", &cert.pem());
+    let key_path = s.write("key.pem", &key_pair.serialize_pem());
+    let token = s.write_secret("token", &format!("{TOKEN}\n"));
+    let viewer = "viewer-token-0a1b2c3d4e5f6a7b8c9d";
+    let viewer_file = s.write_secret("viewer", &format!("{viewer}\n"));
+    let web = free_port();
+    let port = web.rsplit(':').next().unwrap().to_string();
+    let coord = Coordinator::start(
+        &s.path("c.db"),
+        &[
+            "--tls-cert",
+            cert_path.to_str().unwrap(),
+            "--tls-key",
+            key_path.to_str().unwrap(),
+            "--token-file",
+            token.to_str().unwrap(),
+            "--dashboard-token-file",
+            viewer_file.to_str().unwrap(),
+            "--http-listen",
+            &web,
+        ],
+    );
+    wait_for("the dashboard", Duration::from_secs(30), || {
+        std::net::TcpStream::connect(&web).ok()
+    });
+    let https = format!("https://localhost:{port}");
+    let ca = cert_path.to_str().unwrap();
+    // Plain HTTP gets no page from a TLS dashboard.
+    let (_, plain) = curl(&[&format!("http://localhost:{port}/login")]);
+    assert!(!plain.contains("<form"), "{plain}");
+    // Over TLS: the viewer's token logs in, and the cookie is Secure.
+    let (ok, answer) = curl(&[
+        "--cacert",
+        ca,
+        "--data-urlencode",
+        &format!("token={viewer}"),
+        &format!("{https}/login"),
+    ]);
+    assert!(ok, "{answer}");
+    let cookie = answer
+        .lines()
+        .find(|l| l.to_ascii_lowercase().starts_with("set-cookie:"))
+        .unwrap_or_else(|| panic!("no cookie: {answer}"));
+    assert!(cookie.contains("; Secure"), "{cookie}");
+    assert!(cookie.contains("HttpOnly"), "{cookie}");
+    let (ok, api) = curl(&[
+        "--cacert",
+        ca,
+        "-H",
+        &format!("Authorization: Bearer {viewer}"),
+        &format!("{https}/api/status"),
+    ]);
+    assert!(ok && api.starts_with("HTTP/1.1 200"), "{api}");
+    // The viewer's token opens no RPC; the campaign's does.
+    let grpc = format!(
+        "https://localhost:{}",
+        coord.addr.rsplit(':').next().unwrap()
+    );
+    let out = Command::new(bin("coordctl"))
+        .args(["status", "--coordinator", &grpc, "--tls-ca", ca])
+        .env("GOODBODY_TOKEN", viewer)
+        .env_remove("GOODBODY_TOKEN_FILE")
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("token"), "{err}");
+    coordctl_ok(&[
+        "status",
+        "--coordinator",
+        &grpc,
+        "--tls-ca",
+        ca,
+        "--token-file",
+        token.to_str().unwrap(),
+    ]);
+
+    // Off loopback over plain HTTP: refused unless --insecure-http, before any file.
+    let db = s.path("plain.db");
+    let args = |extra: &[&'static str]| {
+        let mut a = vec![
+            "--db".to_string(),
+            db.display().to_string(),
+            "--listen".into(),
+            "127.0.0.1:0".into(),
+            "--token-file".into(),
+            token.display().to_string(),
+            "--http-listen".into(),
+            "0.0.0.0:0".into(),
+        ];
+        a.extend(extra.iter().map(|s| s.to_string()));
+        a
+    };
+    let out = Command::new(bin("coordinator"))
+        .args(args(&[]))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && err.contains("--insecure-http"),
+        "{err}"
+    );
+    assert!(!db.exists());
+    let insecure = Coordinator::start(
+        &db,
+        &[
+            "--token-file",
+            token.to_str().unwrap(),
+            "--http-listen",
+            "0.0.0.0:0",
+            "--insecure-http",
+        ],
+    );
+    drop(insecure);
+}

@@ -11,6 +11,7 @@
 //! asked to finish its request in flight and close; `serve` returns when all have.
 
 use std::future::Future;
+use std::sync::Arc;
 use std::time::Duration;
 
 use axum::extract::ConnectInfo;
@@ -26,6 +27,31 @@ use crate::connections::Capped;
 
 /// How long a request's head (request line and headers) may take to arrive.
 pub const HEAD_TIMEOUT: Duration = Duration::from_secs(10);
+
+/// Serves one connection with hyper's timer until it ends or the server stops.
+async fn serve_one<I>(
+    io: I,
+    service: TowerToHyperService<WithPeer>,
+    mut stopping: watch::Receiver<bool>,
+) where
+    I: tokio::io::AsyncRead + tokio::io::AsyncWrite + Unpin + Send + 'static,
+{
+    let mut builder = http1::Builder::new();
+    builder
+        .timer(TokioTimer::new())
+        .header_read_timeout(HEAD_TIMEOUT)
+        .keep_alive(true);
+    let served = builder.serve_connection(TokioIo::new(io), service);
+    tokio::pin!(served);
+    let stopped = tokio::select! {
+        _ = served.as_mut() => false,
+        _ = stopping.wait_for(|s| *s) => true,
+    };
+    if stopped {
+        served.as_mut().graceful_shutdown();
+        let _ = served.await;
+    }
+}
 
 /// The router, with each request told its connection's peer address (axum's
 /// `ConnectInfo`, which the token checks' guess brake keys on).
@@ -58,8 +84,15 @@ where
     }
 }
 
-/// Serves `router` on `listener` until `shutdown` resolves.
-pub async fn serve(listener: Capped, router: Router, shutdown: impl Future<Output = ()>) {
+/// Serves `router` on `listener`, over TLS when `tls` is given, until `shutdown`
+/// resolves. A TLS handshake must finish within [`HEAD_TIMEOUT`].
+pub async fn serve(
+    listener: Capped,
+    router: Router,
+    tls: Option<Arc<rustls::ServerConfig>>,
+    shutdown: impl Future<Output = ()>,
+) {
+    let tls = tls.map(tokio_rustls::TlsAcceptor::from);
     let (stop, stopping) = watch::channel(false);
     let mut open = JoinSet::new();
     tokio::pin!(shutdown);
@@ -72,22 +105,18 @@ pub async fn serve(listener: Capped, router: Router, shutdown: impl Future<Outpu
             router: router.clone(),
             peer: conn.peer_addr(),
         });
-        let mut stopping = stopping.clone();
+        let stopping = stopping.clone();
+        let tls = tls.clone();
         open.spawn(async move {
-            let mut builder = http1::Builder::new();
-            builder
-                .timer(TokioTimer::new())
-                .header_read_timeout(HEAD_TIMEOUT)
-                .keep_alive(true);
-            let served = builder.serve_connection(TokioIo::new(conn), service);
-            tokio::pin!(served);
-            let stopped = tokio::select! {
-                _ = served.as_mut() => false,
-                _ = stopping.wait_for(|s| *s) => true,
-            };
-            if stopped {
-                served.as_mut().graceful_shutdown();
-                let _ = served.await;
+            match tls {
+                None => serve_one(conn, service, stopping).await,
+                Some(acceptor) => {
+                    match tokio::time::timeout(HEAD_TIMEOUT, acceptor.accept(conn)).await {
+                        Ok(Ok(conn)) => serve_one(conn, service, stopping).await,
+                        Ok(Err(e)) => tracing::debug!(error = %e, "TLS handshake failed"),
+                        Err(_) => tracing::debug!("TLS handshake too slow"),
+                    }
+                }
             }
         });
         // Forget the connections that have ended, so the set holds only open ones.

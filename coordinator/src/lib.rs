@@ -17,4 +17,5 @@ pub mod service;
 pub mod slurm;
 pub mod stall;
 pub mod store;
+pub mod tls;
 pub mod token;

@@ -221,18 +221,20 @@ pub struct Scrape {
     reader: Store,
     clock: Arc<dyn Clock>,
     alive_within_ms: i64,
-    token: Option<Vec<u8>>,
+    /// `Bearer` and each token that may scrape (the admin's, the dashboard's).
+    tokens: Vec<Vec<u8>>,
     guesses: Arc<Guesses>,
     counted: Mutex<Option<(i64, StatusSummary)>>,
 }
 
 impl Scrape {
-    /// The sources of a scrape; `token`, when set, guards it.
+    /// The sources of a scrape; `tokens` (the campaign's and the dashboard's), when set,
+    /// guard it.
     pub fn new(
         metrics: Arc<Metrics>,
         writer: Store,
         reader: Store,
-        token: Option<String>,
+        tokens: [Option<String>; 2],
         guesses: Arc<Guesses>,
         clock: Arc<dyn Clock>,
         alive_within_ms: i64,
@@ -243,7 +245,11 @@ impl Scrape {
             reader,
             clock,
             alive_within_ms,
-            token: token.map(|t| format!("Bearer {t}").into_bytes()),
+            tokens: tokens
+                .into_iter()
+                .flatten()
+                .map(|t| format!("Bearer {t}").into_bytes())
+                .collect(),
             guesses,
             counted: Mutex::new(None),
         }
@@ -293,7 +299,7 @@ pub async fn serve(
         .fallback(|| async { (StatusCode::NOT_FOUND, "try /metrics\n") })
         .with_state(scrape);
     let listener = Capped::new(listener, Limits::metrics(crate::connections::open_files()));
-    crate::http::serve(listener, router, async move {
+    crate::http::serve(listener, router, None, async move {
         let _ = stop.wait_for(|s| *s).await;
     })
     .await;
@@ -304,14 +310,15 @@ async fn scrape_metrics(
     ConnectInfo(peer): ConnectInfo<SocketAddr>,
     headers: HeaderMap,
 ) -> Response {
-    if let Some(expected) = &scrape.token {
+    if !scrape.tokens.is_empty() {
+        let expected: Vec<&[u8]> = scrape.tokens.iter().map(Vec::as_slice).collect();
         let given = headers
             .get(header::AUTHORIZATION)
             .map_or(&[][..], |v| v.as_bytes());
         let check =
             scrape
                 .guesses
-                .check(Some(peer.ip()), given, expected, std::time::Instant::now());
+                .check_any(Some(peer.ip()), given, &expected, std::time::Instant::now());
         if check == Check::TooMany {
             return (
                 StatusCode::TOO_MANY_REQUESTS,

@@ -56,6 +56,11 @@ pub struct ServerConfig {
     pub slurm_poll: Option<Duration>,
     /// The dashboard's results figures (the report's, handed in by the binary).
     pub figures: Option<Arc<dyn crate::dashboard::Figures>>,
+    /// The dashboard's own token, which opens the dashboard and the metrics but no RPC.
+    pub dashboard_token: Option<String>,
+    /// Serve the dashboard off loopback over plain HTTP (the login then sends the token
+    /// in clear text).
+    pub insecure_http: bool,
 }
 
 impl ServerConfig {
@@ -66,7 +71,15 @@ impl ServerConfig {
             return Err(format!("refusing to listen on non-loopback address {listen} without a token (--token-file or GOODBODY_TOKEN)"));
         }
         if let Some(addr) = self.dashboard {
-            crate::dashboard::may_serve(addr, self.token.as_deref())?;
+            crate::dashboard::may_serve(
+                addr,
+                self.token.as_deref(),
+                self.tls.is_some(),
+                self.insecure_http,
+            )?;
+        }
+        if let Some((cert, key)) = &self.tls {
+            crate::tls::server_config(cert, key)?;
         }
         if let Some(addr) = self.metrics {
             crate::metrics::may_serve(addr, self.token.as_deref())?;
@@ -86,6 +99,8 @@ impl Default for ServerConfig {
             dashboard: None,
             slurm_poll: None,
             figures: None,
+            dashboard_token: None,
+            insecure_http: false,
         }
     }
 }
@@ -169,7 +184,7 @@ pub async fn run(
             metrics.clone(),
             store.clone(),
             store.reader().await?,
-            config.token.clone(),
+            [config.token.clone(), config.dashboard_token.clone()],
             guesses.clone(),
             clock.clone(),
             3 * config.policy.ttl_ms,
@@ -189,9 +204,21 @@ pub async fn run(
             3 * config.policy.ttl_ms,
         )
         .with_figures(config.figures.clone())
-        .with_guesses(guesses.clone());
+        .with_guesses(guesses.clone())
+        .with_dashboard_token(config.dashboard_token.clone())
+        .with_tls(match &config.tls {
+            Some((cert, key)) => {
+                Some(crate::tls::server_config(cert, key).map_err(|e| anyhow::anyhow!(e))?)
+            }
+            None => None,
+        });
         tracing::info!(addr = %l.local_addr()?, "dashboard at /");
-        println!("dashboard on http://{}", l.local_addr()?);
+        let scheme = if config.tls.is_some() {
+            "https"
+        } else {
+            "http"
+        };
+        println!("dashboard on {scheme}://{}", l.local_addr()?);
         let mut stop = stopping.clone();
         tasks.push(tokio::spawn(async move {
             let until = async move {

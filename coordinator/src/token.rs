@@ -52,6 +52,18 @@ impl Guesses {
         expected: &[u8],
         now: Instant,
     ) -> Check {
+        self.check_any(peer, given, &[expected], now)
+    }
+
+    /// As [`Guesses::check`], right when `given` is any one of `expected` (the admin
+    /// and the dashboard's token); a wrong one counts once.
+    pub fn check_any(
+        &self,
+        peer: Option<IpAddr>,
+        given: &[u8],
+        expected: &[&[u8]],
+        now: Instant,
+    ) -> Check {
         if given.is_empty() {
             return Check::Wrong;
         }
@@ -63,7 +75,11 @@ impl Guesses {
         if allowance < 1.0 {
             return Check::TooMany;
         }
-        if constant_time_eq(given, expected) {
+        // Every candidate is compared, so the time does not say which one matched.
+        let right = expected
+            .iter()
+            .fold(false, |any, e| constant_time_eq(given, e) | any);
+        if right {
             return Check::Right;
         }
         if by_peer.len() >= MAX_PEERS {

@@ -27,11 +27,25 @@ const MAX_SESSIONS: usize = 1024;
 /// How long a wrong token is answered after (a brake on guessing).
 const WRONG_TOKEN_DELAY: Duration = Duration::from_millis(250);
 
-/// Whether a dashboard may listen on `addr`: off a loopback address only with a token.
-pub fn may_serve(addr: SocketAddr, token: Option<&str>) -> Result<(), String> {
-    if token.is_none() && !addr.ip().is_loopback() {
+/// Whether a dashboard may listen on `addr`: off a loopback address only with a token,
+/// and only over TLS unless `insecure_http` (the login sends the token in its body).
+pub fn may_serve(
+    addr: SocketAddr,
+    token: Option<&str>,
+    tls: bool,
+    insecure_http: bool,
+) -> Result<(), String> {
+    if addr.ip().is_loopback() {
+        return Ok(());
+    }
+    if token.is_none() {
         return Err(format!(
             "refusing to serve the dashboard on non-loopback address {addr} without a token (--token-file or GOODBODY_TOKEN)"
+        ));
+    }
+    if !tls && !insecure_http {
+        return Err(format!(
+            "refusing to serve the dashboard on non-loopback address {addr} over plain HTTP: its login would send the token in clear text; give --tls-cert and --tls-key, or --insecure-http on a network you trust"
         ));
     }
     Ok(())
@@ -53,6 +67,11 @@ struct Session {
 /// coordinator.
 pub(super) struct Gate {
     token: Option<Vec<u8>>,
+    /// The dashboard's own token (`--dashboard-token-file`): opens the dashboard, which
+    /// only reads, and nothing else.
+    viewer: Option<Vec<u8>>,
+    /// Whether the dashboard is served over TLS (its cookie is then `Secure`).
+    pub(super) secure: bool,
     sessions: Mutex<VecDeque<Session>>,
     guesses: Arc<Guesses>,
 }
@@ -72,6 +91,8 @@ impl Gate {
     pub(super) fn new(token: Option<String>) -> Self {
         Self {
             token: token.map(String::into_bytes),
+            viewer: None,
+            secure: false,
             sessions: Mutex::new(VecDeque::new()),
             guesses: Arc::new(Guesses::default()),
         }
@@ -79,6 +100,10 @@ impl Gate {
 
     pub(super) fn set_guesses(&mut self, guesses: Arc<Guesses>) {
         self.guesses = guesses;
+    }
+
+    pub(super) fn set_viewer(&mut self, viewer: Option<String>) {
+        self.viewer = viewer.map(String::into_bytes);
     }
 
     pub(super) fn is_open(&self) -> bool {
@@ -89,7 +114,10 @@ impl Gate {
         let Some(token) = self.token.as_deref() else {
             return Verdict::Admitted;
         };
-        match self.guesses.check(peer, given, token, now) {
+        let candidates: Vec<&[u8]> = std::iter::once(token)
+            .chain(self.viewer.as_deref())
+            .collect();
+        match self.guesses.check_any(peer, given, &candidates, now) {
             Check::Right => Verdict::Admitted,
             Check::Wrong => Verdict::Refused,
             Check::TooMany => Verdict::TooMany,
@@ -249,8 +277,9 @@ pub(super) async fn login(
     match d.gate.new_session(now) {
         Ok(id) => {
             let cookie = format!(
-                "{COOKIE}={id}; HttpOnly; SameSite=Strict; Path=/; Max-Age={}",
-                SESSION_LIFETIME.as_secs()
+                "{COOKIE}={id}; HttpOnly; SameSite=Strict; Path=/; Max-Age={}{}",
+                SESSION_LIFETIME.as_secs(),
+                if d.gate.secure { "; Secure" } else { "" }
             );
             ([(header::SET_COOKIE, cookie)], Redirect::to("/")).into_response()
         }

@@ -51,6 +51,7 @@ pub struct Dashboard {
     gate: auth::Gate,
     fresh: fresh::Fresh,
     live: Option<results::Live>,
+    tls: Option<Arc<rustls::ServerConfig>>,
 }
 
 impl Dashboard {
@@ -69,6 +70,7 @@ impl Dashboard {
             gate: auth::Gate::new(token),
             fresh: fresh::Fresh::new(),
             live: None,
+            tls: None,
         }
     }
 
@@ -76,6 +78,21 @@ impl Dashboard {
     /// (`token::Guesses`); a dashboard on its own has its own.
     pub fn with_guesses(mut self, guesses: Arc<crate::token::Guesses>) -> Self {
         self.gate.set_guesses(guesses);
+        self
+    }
+
+    /// Serves over TLS with `tls` (`crate::tls::server_config`); the session cookie is
+    /// then `Secure`.
+    pub fn with_tls(mut self, tls: Option<Arc<rustls::ServerConfig>>) -> Self {
+        self.gate.secure = tls.is_some();
+        self.tls = tls;
+        self
+    }
+
+    /// Also admits `token`, the dashboard's own (`--dashboard-token-file`): viewers
+    /// who hold it see every page and act on nothing, since nothing here acts.
+    pub fn with_dashboard_token(mut self, token: Option<String>) -> Self {
+        self.gate.set_viewer(token);
         self
     }
 
@@ -121,6 +138,7 @@ pub async fn serve(
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> anyhow::Result<()> {
     let listener = Capped::new(listener, Limits::http(crate::connections::open_files()));
-    crate::http::serve(listener, router(Arc::new(dashboard)), shutdown).await;
+    let tls = dashboard.tls.clone();
+    crate::http::serve(listener, router(Arc::new(dashboard)), tls, shutdown).await;
     Ok(())
 }

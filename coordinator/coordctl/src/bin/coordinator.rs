@@ -47,6 +47,15 @@ struct Args {
     /// whenever there is one, and a token off a loopback address).
     #[arg(long)]
     http_listen: Option<SocketAddr>,
+    /// File holding the dashboard's own token (at least 22 characters, mode 0600): it
+    /// opens the dashboard and the metrics, which only read, and no RPC. Give it to
+    /// viewers instead of the campaign's token.
+    #[arg(long)]
+    dashboard_token_file: Option<PathBuf>,
+    /// Serve the dashboard off a loopback address over plain HTTP, without TLS. Its
+    /// login then sends the token in clear text: only on a network you trust.
+    #[arg(long)]
+    insecure_http: bool,
     /// How often to ask SLURM (`sacct`, else `scontrol show job`) why the workers of lost
     /// leases went silent, one call for all of them: at most one call per interval, and
     /// none while no lost attempt of a SLURM worker waits.
@@ -89,6 +98,13 @@ async fn serve(args: Args) -> anyhow::Result<()> {
         metrics: args.metrics_listen,
         dashboard: args.http_listen,
         slurm_poll: (!args.no_slurm_poll).then_some(args.slurm_poll_interval),
+        dashboard_token: args
+            .dashboard_token_file
+            .as_deref()
+            .map(|f| read_serving_token(Some(f)))
+            .transpose()?
+            .flatten(),
+        insecure_http: args.insecure_http,
         figures: args
             .http_listen
             .map(|_| goodbody_coordctl::report::live::LiveFigures::shared()),

@@ -31,13 +31,56 @@ pub struct DashboardArgs {
     /// GOODBODY_TOKEN); needed off a loopback address.
     #[arg(long)]
     pub token_file: Option<PathBuf>,
+    /// How the dashboard may be reached off loopback.
+    #[command(flatten)]
+    pub exposure: Exposure,
+}
+
+/// How a dashboard served by coordctl may be reached off a loopback address: over TLS,
+/// or, when the operator says so, over plain HTTP.
+#[derive(Debug, Args)]
+pub struct Exposure {
+    /// PEM certificate to serve the dashboard over HTTPS (with --tls-key).
+    #[arg(long, requires = "tls_key")]
+    pub tls_cert: Option<PathBuf>,
+    /// PEM private key for --tls-cert.
+    #[arg(long, requires = "tls_cert")]
+    pub tls_key: Option<PathBuf>,
+    /// Serve the dashboard off a loopback address over plain HTTP, without TLS. Its
+    /// login then sends the token in clear text: only on a network you trust.
+    #[arg(long)]
+    pub insecure_http: bool,
+}
+
+impl Exposure {
+    /// The TLS configuration, when --tls-cert and --tls-key are given.
+    pub fn tls(&self) -> anyhow::Result<Option<Arc<goodbody_coordinator::tls::TlsConfig>>> {
+        let (Some(cert), Some(key)) = (&self.tls_cert, &self.tls_key) else {
+            return Ok(None);
+        };
+        let read = |p: &PathBuf, flag: &str| {
+            std::fs::read(p).map_err(|e| anyhow::anyhow!("{flag} {}: {e}", p.display()))
+        };
+        let config = goodbody_coordinator::tls::server_config(
+            &read(cert, "--tls-cert")?,
+            &read(key, "--tls-key")?,
+        )
+        .map_err(|e| anyhow::anyhow!(e))?;
+        Ok(Some(config))
+    }
+
+    /// Refuses `addr` as `dashboard::may_serve` does.
+    pub fn check(&self, addr: SocketAddr, token: Option<&str>) -> anyhow::Result<()> {
+        dashboard::may_serve(addr, token, self.tls_cert.is_some(), self.insecure_http)
+            .map_err(|e| anyhow::anyhow!("--http-listen: {e}"))
+    }
 }
 
 /// Runs `coordctl dashboard`.
 pub async fn run(args: &DashboardArgs, _out: &mut Output<'_>) -> anyhow::Result<()> {
     let token = read_serving_token(args.token_file.as_deref())?;
-    dashboard::may_serve(args.http_listen, token.as_deref())
-        .map_err(|e| anyhow::anyhow!("--http-listen: {e}"))?;
+    args.exposure.check(args.http_listen, token.as_deref())?;
+    let tls = args.exposure.tls()?;
     let store = Store::open_reader(&args.db)
         .await
         .map_err(|e| anyhow::anyhow!("--db {}: {e}", args.db.display()))?;
@@ -46,9 +89,13 @@ pub async fn run(args: &DashboardArgs, _out: &mut Output<'_>) -> anyhow::Result<
         .map_err(|e| anyhow::anyhow!("--http-listen {}: {e}", args.http_listen))?;
     let addr = listener.local_addr()?;
     // Not the command's result: on standard error in either output mode.
-    eprintln!("dashboard on http://{addr} (Ctrl-C to stop)");
+    eprintln!(
+        "dashboard on {}://{addr} (Ctrl-C to stop)",
+        if tls.is_some() { "https" } else { "http" }
+    );
     let d = Dashboard::new(store.clone(), token, Arc::new(SystemClock), ALIVE_WITHIN_MS)
-        .with_figures(Some(crate::report::live::LiveFigures::shared()));
+        .with_figures(Some(crate::report::live::LiveFigures::shared()))
+        .with_tls(tls);
     dashboard::serve(listener, d, goodbody_proto::flags::stop_signal()).await?;
     store.close().await;
     Ok(())

@@ -47,6 +47,9 @@ pub struct RunArgs {
     /// GOODBODY_TOKEN); needed to serve it off a loopback address.
     #[arg(long)]
     pub token_file: Option<PathBuf>,
+    /// How the dashboard may be reached off loopback.
+    #[command(flatten)]
+    pub exposure: super::dashboard::Exposure,
 }
 
 /// What `coordctl run` prints at the end (`--json`).
@@ -78,8 +81,8 @@ pub async fn run(args: &RunArgs, out: &mut Output<'_>) -> anyhow::Result<Exit> {
     // Refused before anything is created (the dashboard checks again when it starts).
     if let Some(addr) = args.http_listen {
         let token = goodbody_proto::flags::read_serving_token(args.token_file.as_deref())?;
-        goodbody_coordinator::dashboard::may_serve(addr, token.as_deref())
-            .map_err(|e| anyhow::anyhow!("--http-listen: {e}"))?;
+        args.exposure.check(addr, token.as_deref())?;
+        args.exposure.tls()?;
     }
     let out_dir = args
         .out
@@ -152,6 +155,7 @@ pub async fn run(args: &RunArgs, out: &mut Output<'_>) -> anyhow::Result<Exit> {
             serve_dashboard(
                 addr,
                 args.token_file.as_deref(),
+                &args.exposure,
                 &store,
                 clock.clone(),
                 interrupted.clone(),
@@ -258,22 +262,25 @@ pub async fn run(args: &RunArgs, out: &mut Output<'_>) -> anyhow::Result<Exit> {
 async fn serve_dashboard(
     addr: std::net::SocketAddr,
     token_file: Option<&std::path::Path>,
+    exposure: &super::dashboard::Exposure,
     store: &Store,
     clock: Arc<dyn Clock>,
     mut interrupted: watch::Receiver<bool>,
 ) -> anyhow::Result<(String, tokio::task::JoinHandle<()>)> {
     use goodbody_coordinator::dashboard::{self, Dashboard};
     let token = goodbody_proto::flags::read_serving_token(token_file)?;
-    dashboard::may_serve(addr, token.as_deref())
-        .map_err(|e| anyhow::anyhow!("--http-listen: {e}"))?;
+    exposure.check(addr, token.as_deref())?;
+    let tls = exposure.tls()?;
+    let scheme = if tls.is_some() { "https" } else { "http" };
     let reader = store.reader().await?;
     let listener = tokio::net::TcpListener::bind(addr)
         .await
         .map_err(|e| anyhow::anyhow!("--http-listen {addr}: {e}"))?;
-    let url = format!("http://{}", listener.local_addr()?);
+    let url = format!("{scheme}://{}", listener.local_addr()?);
     eprintln!("dashboard on {url}");
     let d = Dashboard::new(reader, token, clock, 3 * LeasePolicy::default().ttl_ms)
-        .with_figures(Some(crate::report::live::LiveFigures::shared()));
+        .with_figures(Some(crate::report::live::LiveFigures::shared()))
+        .with_tls(tls);
     let served = tokio::spawn(async move {
         // Ctrl-C during the run stops it; once the run's own Ctrl-C watch is gone (the
         // campaign over), only the abort after the second Ctrl-C does.
