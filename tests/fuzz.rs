@@ -411,6 +411,92 @@ fn oversized_messages_are_refused_with_a_clear_status() {
         });
 }
 
+/// Issue 28, finding 14: acquire replies had no byte budget against the worker's 64 MB
+/// receive limit, so three resumed jobs with 30 MB checkpoints dealt to one reply made
+/// it undecodable. Now a reply stops before its specs and checkpoints pass 16 MiB
+/// (always carrying one lease), and a worker's client decodes every reply.
+#[test]
+fn acquire_replies_stay_within_a_byte_budget_whatever_the_checkpoints() {
+    let s = Scratch::new("acquire-budget");
+    let coord = Coordinator::start(&s.path("c.db"), &[]);
+    let url = coord.url();
+    let campaign = s.write("c.toml", "name = \"big\"\n[noop]\ncount = 3\nmillis = 10\n");
+    coordctl_ok(&["submit", campaign.to_str().unwrap(), "--coordinator", &url]);
+    rt().block_on(async {
+        let mut w = goodbody_proto::v1::worker_client::WorkerClient::connect(url.clone())
+            .await
+            .unwrap()
+            .max_encoding_message_size(64 << 20)
+            // What the worker accepts (worker/src/rpc.rs).
+            .max_decoding_message_size(64 << 20);
+        let worker_id = w
+            .register(pb::RegisterRequest {
+                protocol_version: goodbody_proto::PROTOCOL_VERSION,
+                threads: 3,
+                ..Default::default()
+            })
+            .await
+            .unwrap()
+            .into_inner()
+            .worker_id;
+        let acquire = |max: u32| pb::AcquireRequest {
+            worker_id,
+            max_leases: max,
+            remaining_seconds: 0,
+        };
+        let leases = w.acquire(acquire(3)).await.unwrap().into_inner().leases;
+        assert_eq!(leases.len(), 3);
+        // Each job gets a 30 MB checkpoint, then is handed back.
+        for l in &leases {
+            w.put_checkpoint(pb::PutCheckpointRequest {
+                worker_id,
+                lease_id: l.lease_id,
+                version: goodbody_common::checkpoint::VERSION as u32,
+                data: vec![l.job_id as u8; 30 << 20],
+                cpu_seconds: 1.0,
+            })
+            .await
+            .unwrap();
+        }
+        w.release(pb::ReleaseRequest {
+            worker_id,
+            lease_ids: leases.iter().map(|l| l.lease_id).collect(),
+            reason: pb::ReleaseReason::Preempted as i32,
+        })
+        .await
+        .unwrap();
+        // Three wanted, 90 MB of checkpoints pending: one lease per reply, each decoded.
+        // (Handed-back jobs may wait out a backoff before they are dealt again.)
+        let mut resumed = Vec::new();
+        let start = std::time::Instant::now();
+        while resumed.len() < 3 {
+            assert!(
+                start.elapsed() < std::time::Duration::from_secs(60),
+                "{resumed:?}"
+            );
+            let got = w.acquire(acquire(3)).await.unwrap().into_inner().leases;
+            assert!(
+                got.len() <= 1,
+                "one 30 MB checkpoint per reply, not {}",
+                got.len()
+            );
+            for l in got {
+                assert_eq!(l.checkpoint.len(), 30 << 20);
+                assert!(l.checkpoint.iter().all(|&b| b == l.job_id as u8));
+                resumed.push(l.job_id);
+            }
+            tokio::time::sleep(std::time::Duration::from_millis(200)).await;
+        }
+        resumed.sort_unstable();
+        let mut first: Vec<u64> = leases.iter().map(|l| l.job_id).collect();
+        first.sort_unstable();
+        assert_eq!(
+            resumed, first,
+            "every job came back with its own checkpoint"
+        );
+    });
+}
+
 #[test]
 fn every_rpc_without_a_valid_token_is_refused_and_tokens_stay_out_of_logs() {
     let s = Scratch::new("token-all");

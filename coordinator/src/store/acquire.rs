@@ -11,6 +11,13 @@ use sqlx::{Row, Sqlite, Transaction};
 use crate::error::{CoordError, CoordResult};
 use crate::records::Lease;
 
+/// The most bytes of specs and checkpoints one acquire reply carries, a quarter of what a
+/// worker accepts in one message (64 MiB). A checkpoint may be up to 32 MiB (the
+/// coordinator's request limit), so a few resumed jobs dealt to one reply could have
+/// made it undecodable and lost every lease in it until they expired (issue 28, finding
+/// 14); a request gets jobs until the next would pass this budget, and always one.
+pub const REPLY_BYTES_BUDGET: i64 = 16 << 20;
+
 /// One acquire request as the group writer holds it.
 #[derive(Debug, Clone)]
 pub(super) struct AcquireRequest {
@@ -91,7 +98,9 @@ pub(super) async fn acquire_group(
         Vec::new()
     } else {
         sqlx::query(
-            "SELECT j.id, j.identity, j.phase, j.spec, j.leases, c.seed FROM jobs j JOIN campaigns c ON c.id = j.campaign_id
+            "SELECT j.id, j.identity, j.phase, j.spec, j.leases, c.seed,
+                    length(j.spec) + length(j.identity) + COALESCE((SELECT length(k.data) FROM checkpoints k WHERE k.job_id = j.id), 0) AS bytes
+             FROM jobs j JOIN campaigns c ON c.id = j.campaign_id
              WHERE j.state = 'pending' AND j.not_before_ms <= ? ORDER BY j.id LIMIT ?",
         )
         .bind(since)
@@ -105,6 +114,7 @@ pub(super) async fn acquire_group(
     let mut dealt: Vec<Vec<usize>> = Vec::with_capacity(reqs.len());
     for r in reqs {
         let mut mine = Vec::new();
+        let mut bytes = 0i64;
         if known.contains(&r.worker_id) {
             let skip: Vec<&str> = averages
                 .iter()
@@ -119,6 +129,11 @@ pub(super) async fn acquire_group(
                     break;
                 }
                 if !taken[i] && !skip.contains(&row.get::<&str, _>("phase")) {
+                    let size: i64 = row.get("bytes");
+                    if !mine.is_empty() && bytes + size > REPLY_BYTES_BUDGET {
+                        break;
+                    }
+                    bytes += size;
                     taken[i] = true;
                     mine.push(i);
                 }
