@@ -71,12 +71,17 @@ proptest! {
     }
 }
 
+/// Strings of every field: empty, short text, the few meaningful ones, and (issue 28)
+/// oversized ones and terminal escape sequences.
 fn arb_string() -> impl Strategy<Value = String> {
     prop_oneof![
         Just(String::new()),
         "\\PC{0,40}",
         Just("{\"kind\":\"noop\"}".to_string()),
-        Just("preempted".to_string())
+        Just("preempted".to_string()),
+        (1usize..4).prop_map(|mb| "h".repeat(mb << 20)),
+        Just("\u{1b}]0;owned\u{7}\u{1b}[2J\r\nfake line".to_string()),
+        Just("\0".repeat(300)),
     ]
 }
 
@@ -409,6 +414,105 @@ fn oversized_messages_are_refused_with_a_clear_status() {
                 "an oversized campaign file is refused by name: {e:?}"
             );
         });
+}
+
+/// Campaign texts built from the campaign's own sections and keys with extreme values:
+/// the shapes that once made an expansion allocate without bound.
+fn arb_campaign() -> impl Strategy<Value = String> {
+    let keys: &[(&str, &[&str])] = &[
+        ("sim", &["steps", "preset"]),
+        ("sweep", &["sensor_points", "weight_points", "designs"]),
+        (
+            "training",
+            &[
+                "protocol",
+                "methods",
+                "seeds",
+                "max_evals",
+                "max_steps",
+                "sensor_points",
+                "designs",
+            ],
+        ),
+        (
+            "coopt",
+            &[
+                "variants",
+                "seeds",
+                "max_evals",
+                "dtw_stride",
+                "sweep_final_body",
+            ],
+        ),
+        ("noop", &["count", "millis"]),
+        ("jobs", &["max_attempts", "retry_backoff_ms"]),
+    ];
+    let values = [
+        "0",
+        "1",
+        "3",
+        "9",
+        "121",
+        "1000",
+        "100001",
+        "2000001",
+        "4294967295",
+        "18446744073709551615",
+        "-1",
+        "1e300",
+        "\"x\"",
+        "\"reference\"",
+        "true",
+        "[]",
+        "[0, 13]",
+        "{ start = 0, end = 4000000000 }",
+        "[\"random_search\", \"de_rand_2_bin\"]",
+        "[\"coopt\", \"baseline\"]",
+    ];
+    let entry = (0..keys.len(), 0usize..8, 0..values.len());
+    proptest::collection::vec(entry, 1..12).prop_map(move |entries| {
+        let mut by_section: std::collections::BTreeMap<&str, Vec<String>> = Default::default();
+        for (section, key, value) in entries {
+            let (name, names) = keys[section];
+            let key = names[key % names.len()];
+            let lines = by_section.entry(name).or_default();
+            if !lines.iter().any(|l| l.starts_with(&format!("{key} ="))) {
+                lines.push(format!("{key} = {}", values[value]));
+            }
+        }
+        let mut text = String::from("name = \"fuzz\"\nseed = 1\n");
+        for (section, lines) in by_section {
+            text.push_str(&format!("[{section}]\n{}\n", lines.join("\n")));
+        }
+        text
+    })
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
+
+    /// Issue 28, "fuzzing": campaign parsing and expansion under a memory limit. Each
+    /// generated campaign goes through `coordctl submit` (which parses and expands it
+    /// before it connects) in a process limited to 1.5 GB of address space: every one
+    /// ends with a clear error — refused by its key, or accepted and then unable to
+    /// reach the (absent) coordinator — and none aborts, panics or is killed.
+    #[test]
+    fn campaigns_never_abort_under_a_memory_limit(text in arb_campaign()) {
+        let s = Scratch::new("fuzz-memory");
+        let file = s.write("c.toml", &text);
+        let out = std::process::Command::new("sh")
+            .arg("-c")
+            .arg("ulimit -v 1500000 && exec \"$0\" \"$@\"")
+            .arg(bin("coordctl"))
+            .args(["submit", file.to_str().unwrap(), "--coordinator", "http://127.0.0.1:9"])
+            .env("GOODBODY_LOG", "warn")
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        prop_assert_eq!(out.status.code(), Some(1), "{}\n{}", text, err);
+        prop_assert!(err.contains("error:"), "{}\n{}", text, err);
+        prop_assert!(!err.contains("memory allocation") && !err.contains("panicked"), "{}\n{}", text, err);
+    }
 }
 
 /// Issue 28, finding 14: acquire replies had no byte budget against the worker's 64 MB
