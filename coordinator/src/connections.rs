@@ -53,13 +53,15 @@ impl Limits {
         }
     }
 
-    /// The dashboard's bounds: an eighth of the descriptors, at most 128; ten seconds
-    /// of silence (a browser opens a new connection when it needs one).
+    /// The dashboard's bounds: an eighth of the descriptors, at most 128. Between
+    /// requests hyper's 10 s head timeout (`http.rs`) closes a kept-alive connection;
+    /// the minute of silence here is only the backstop, longer than any page takes to
+    /// draw (the client sends nothing while it waits for its answer).
     pub fn http(open_files: u64) -> Self {
         Self {
             max: share(open_files, 1, 8).min(128),
             first_byte: Duration::from_secs(10),
-            idle: Duration::from_secs(10),
+            idle: Duration::from_secs(60),
         }
     }
 
