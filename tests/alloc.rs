@@ -462,7 +462,7 @@ fn auto_allocation_runs_a_campaign_through_kills_restarts_and_time_limits() {
     stop.store(true, Ordering::Relaxed);
     let tasks_seen = sampler.join().unwrap();
     let elapsed = started.elapsed();
-    let metrics = metrics(&metrics_addr);
+    let metrics = metrics(&metrics_addr, Some("alloc-test-token-0a1b2c3d4e5f"));
     drop(coord);
 
     // No array was submitted twice, and every one was recorded: the sbatch calls are the

@@ -73,7 +73,7 @@ fn a_coordinator_paused_longer_than_the_ttl_expires_no_healthy_lease() {
             "job {id} was leased once: {h}"
         );
     }
-    let m = metrics(&metrics_addr);
+    let m = metrics(&metrics_addr, None);
     assert!(
         counter(&m, "goodbody_stalls_total") >= 1,
         "the pause was noticed:\n{m}"

@@ -199,7 +199,7 @@ fn slurm_array_workers_survive_preemption_and_requeue() {
     eprintln!("attempts ended: {}", s2["reasons"]);
     // One rate-limited poller: sacct tried once (no accounting here), then scontrol at
     // most once per interval — never once per job.
-    let metrics = metrics(&metrics_addr);
+    let metrics = metrics(&metrics_addr, Some("slurm-test-token-0a1b2c3d4e5f"));
     let calls = |command: &str| {
         counter(
             &metrics,

@@ -110,14 +110,23 @@ pub fn workers_script() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/slurm/workers.sbatch")
 }
 
-/// The Prometheus text of a coordinator's metrics endpoint.
-pub fn metrics(addr: &str) -> String {
+/// The Prometheus text of a coordinator's metrics endpoint, scraped with the campaign's
+/// `token` when it has one (the endpoint then needs it); anything but a 200 fails the
+/// test, so a refused scrape never reads as counters of zero.
+pub fn metrics(addr: &str, token: Option<&str>) -> String {
     use std::io::{Read, Write};
     let mut sock = std::net::TcpStream::connect(addr).unwrap();
-    sock.write_all(b"GET /metrics HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n")
-        .unwrap();
+    let auth = token.map_or(String::new(), |t| format!("Authorization: Bearer {t}\r\n"));
+    sock.write_all(
+        format!("GET /metrics HTTP/1.1\r\nHost: x\r\n{auth}Connection: close\r\n\r\n").as_bytes(),
+    )
+    .unwrap();
     let mut body = String::new();
     sock.read_to_string(&mut body).unwrap();
+    assert!(
+        body.starts_with("HTTP/1.1 200"),
+        "metrics scrape refused: {body}"
+    );
     body
 }
 
