@@ -14,14 +14,6 @@ use goodbody_tests::*;
 
 const TOKEN: &str = "connections-test-token-0123456789abcdef";
 
-fn free_port() -> String {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .to_string()
-}
-
 /// A coordinator started through `sh -c 'ulimit -n LIMIT; exec coordinator ...'`, so
 /// that both its soft and hard open-files limits are `limit`. Returns it and its gRPC
 /// address.

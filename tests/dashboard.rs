@@ -24,14 +24,6 @@ const CAMPAIGN: &str =
 const FAILING: &str =
     "name = \"dash-fail\"\n[noop]\ncount = 1\nmillis = 10\nfail = true\n[jobs]\nmax_attempts = 1\n";
 
-fn free_port() -> String {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .to_string()
-}
-
 /// Text as the dashboard writes it into HTML.
 fn html_escape(s: &str) -> String {
     s.replace('&', "&amp;")

@@ -145,6 +145,15 @@ pub fn wait_for<T>(what: &str, limit: Duration, mut f: impl FnMut() -> Option<T>
     }
 }
 
+/// A free loopback address, `127.0.0.1:PORT`, for a listener a test starts.
+pub fn free_port() -> String {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .to_string()
+}
+
 /// A coordinator process.
 pub struct Coordinator {
     /// The process.

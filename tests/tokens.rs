@@ -12,14 +12,6 @@ use goodbody_tests::*;
 
 const TOKEN: &str = "tokens-test-token-0a1b2c3d4e5f6a7b";
 
-fn free_port() -> String {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .to_string()
-}
-
 #[test]
 fn wrong_tokens_are_braked_per_address_across_the_form_the_bearer_and_grpc() {
     let s = Scratch::new("guesses");

@@ -81,19 +81,6 @@ fn share(open_files: u64, num: usize, den: usize) -> usize {
     (usable / den * num).max(4)
 }
 
-/// The soft open-files limit now in force (after `limits::raise_open_files`).
-pub fn open_files() -> u64 {
-    let mut r = libc::rlimit {
-        rlim_cur: 0,
-        rlim_max: 0,
-    };
-    // SAFETY: getrlimit writes the one struct passed, which lives on this frame.
-    if unsafe { libc::getrlimit(libc::RLIMIT_NOFILE, &mut r) } != 0 {
-        return 1024;
-    }
-    r.rlim_cur
-}
-
 /// A listener that accepts at most [`Limits::max`] connections at once.
 pub struct Capped {
     listener: TcpListener,

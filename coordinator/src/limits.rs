@@ -26,3 +26,17 @@ pub fn raise_open_files() -> std::io::Result<(libc::rlim_t, libc::rlim_t)> {
         Ok((before, r.rlim_cur))
     }
 }
+
+/// The soft open-files limit now in force (after [`raise_open_files`]); 1024, the usual
+/// default, when it cannot be read.
+pub fn open_files() -> u64 {
+    let mut r = libc::rlimit {
+        rlim_cur: 0,
+        rlim_max: 0,
+    };
+    // SAFETY: getrlimit writes the one struct passed, which lives on this frame.
+    if unsafe { libc::getrlimit(libc::RLIMIT_NOFILE, &mut r) } != 0 {
+        return 1024;
+    }
+    r.rlim_cur
+}

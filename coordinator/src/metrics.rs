@@ -17,7 +17,7 @@ use std::net::SocketAddr;
 use tokio::net::TcpListener;
 
 use crate::connections::{Capped, Limits};
-use crate::dashboard::FRESH_MS;
+use crate::dashboard::Slot;
 use crate::lease::Clock;
 use crate::records::{GroupBy, StatusSummary};
 use crate::store::{GroupStats, Store};
@@ -224,7 +224,7 @@ pub struct Scrape {
     /// `Bearer` and each token that may scrape (the admin's, the dashboard's).
     tokens: Vec<Vec<u8>>,
     guesses: Arc<Guesses>,
-    counted: Mutex<Option<(i64, StatusSummary)>>,
+    counted: Slot<StatusSummary>,
 }
 
 impl Scrape {
@@ -251,23 +251,21 @@ impl Scrape {
                 .map(|t| format!("Bearer {t}").into_bytes())
                 .collect(),
             guesses,
-            counted: Mutex::new(None),
+            counted: Slot::new(),
         }
     }
 
     async fn status(&self) -> Option<StatusSummary> {
         let now = self.clock.now_ms();
-        if let Some((at, s)) = &*self.counted.lock().unwrap_or_else(|p| p.into_inner()) {
-            if (0..FRESH_MS).contains(&(now - at)) {
-                return Some(s.clone());
-            }
+        if let Some(s) = self.counted.get(now) {
+            return Some(s);
         }
         let s = self
             .reader
             .status(GroupBy::Phase, self.alive_within_ms, now)
             .await
             .ok()?;
-        *self.counted.lock().unwrap_or_else(|p| p.into_inner()) = Some((now, s.clone()));
+        self.counted.put(now, &s);
         Some(s)
     }
 }
@@ -298,7 +296,7 @@ pub async fn serve(
         .route("/metrics", get(scrape_metrics))
         .fallback(|| async { (StatusCode::NOT_FOUND, "try /metrics\n") })
         .with_state(scrape);
-    let listener = Capped::new(listener, Limits::metrics(crate::connections::open_files()));
+    let listener = Capped::new(listener, Limits::metrics(crate::limits::open_files()));
     crate::http::serve(listener, router, None, async move {
         let _ = stop.wait_for(|s| *s).await;
     })

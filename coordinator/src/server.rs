@@ -266,7 +266,7 @@ pub async fn run(
         .add_service(InterceptedService::new(worker, auth.clone()))
         .add_service(InterceptedService::new(admin, auth))
         .serve_with_incoming_shutdown(
-            Capped::new(listener, Limits::grpc(crate::connections::open_files())).into_stream(),
+            Capped::new(listener, Limits::grpc(crate::limits::open_files())).into_stream(),
             shutdown,
         )
         .await;

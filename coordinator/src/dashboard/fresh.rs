@@ -14,22 +14,22 @@ use crate::store::Store;
 /// How old a count may be when it is shown, in milliseconds.
 pub const FRESH_MS: i64 = 1_000;
 
-/// One value and when it was computed.
-struct Slot<T>(Mutex<Option<(i64, T)>>);
+/// One value and when it was computed (also the metrics endpoint's job counts).
+pub(crate) struct Slot<T>(Mutex<Option<(i64, T)>>);
 
 impl<T: Clone> Slot<T> {
-    fn new() -> Self {
+    pub(crate) fn new() -> Self {
         Slot(Mutex::new(None))
     }
 
-    fn get(&self, now: i64) -> Option<T> {
+    pub(crate) fn get(&self, now: i64) -> Option<T> {
         let slot = self.0.lock().ok()?;
         slot.as_ref()
             .filter(|(at, _)| (0..FRESH_MS).contains(&(now - at)))
             .map(|(_, v)| v.clone())
     }
 
-    fn put(&self, now: i64, v: &T) {
+    pub(crate) fn put(&self, now: i64, v: &T) {
         if let Ok(mut slot) = self.0.lock() {
             *slot = Some((now, v.clone()));
         }

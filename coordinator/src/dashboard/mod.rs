@@ -40,7 +40,7 @@ use crate::lease::Clock;
 use crate::store::Store;
 
 pub use self::auth::may_serve;
-pub use self::fresh::FRESH_MS;
+pub(crate) use self::fresh::Slot;
 pub use self::results::{Figure, Figures};
 
 /// What the dashboard serves from.
@@ -137,7 +137,7 @@ pub async fn serve(
     dashboard: Dashboard,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> anyhow::Result<()> {
-    let listener = Capped::new(listener, Limits::http(crate::connections::open_files()));
+    let listener = Capped::new(listener, Limits::http(crate::limits::open_files()));
     let tls = dashboard.tls.clone();
     crate::http::serve(listener, router(Arc::new(dashboard)), tls, shutdown).await;
     Ok(())
