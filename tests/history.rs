@@ -5,8 +5,9 @@
 //! level, asked for with `GOODBODY_LOG=info,goodbody::history=debug`) — leases granted
 //! with the checkpoint they carry, results stored, repeated or fenced, checkpoints stored
 //! (coordinator, each logged before its request is answered); leases taken with the
-//! checkpoint they resume from, results accepted or refused, checkpoints acknowledged
-//! (workers) — and the campaign database. The invariants:
+//! checkpoint they resume from, results accepted or refused, checkpoints acknowledged,
+//! leases the coordinator said were no longer theirs (workers) — and the campaign
+//! database. The invariants:
 //! 1. every job is done exactly once: one result per job, one `stored` per job;
 //! 2. no result is accepted from a lease that was not current: each job's result is from
 //!    its newest lease, and nothing was stored from any other;
@@ -24,7 +25,7 @@ use std::path::{Path, PathBuf};
 #[derive(Debug, Clone)]
 pub struct Event {
     /// `granted`, `stored`, `duplicate`, `fenced`, `checkpoint` (coordinator);
-    /// `leased`, `accepted`, `refused`, `checkpointed` (workers).
+    /// `leased`, `accepted`, `refused`, `checkpointed`, `revoked` (workers).
     pub name: String,
     /// Its fields (`lease`, `job`, `resumed_from`, `hash`, ...).
     pub fields: HashMap<String, String>,
@@ -77,6 +78,13 @@ pub struct Checked {
     pub resumed: usize,
     /// Checkpoints acknowledged.
     pub checkpoints: usize,
+    /// Results stored whose worker never saw them accepted (their answer was lost, or
+    /// the worker died first).
+    pub answers_lost: usize,
+    /// Of those, the ones whose worker later learned the result was settled: it sent
+    /// the result again (answered as a duplicate) or a heartbeat told it the lease was
+    /// no longer its.
+    pub answers_lost_then_learned: usize,
 }
 
 /// Proves the four invariants over a campaign's record; panics naming the first broken.
@@ -194,7 +202,26 @@ pub fn check(db: &Path, coordinator_logs: &[PathBuf], worker_logs: &[PathBuf]) -
             resumed.insert(lease);
         }
     }
+    let accepted: BTreeSet<u64> = w
+        .iter()
+        .filter(|e| e.name == "accepted")
+        .map(|e| e.u64("lease"))
+        .collect();
+    let learned: BTreeSet<u64> = c
+        .iter()
+        .filter(|e| e.name == "duplicate")
+        .chain(w.iter().filter(|e| e.name == "revoked"))
+        .map(|e| e.u64("lease"))
+        .collect();
+    let lost: Vec<u64> = c
+        .iter()
+        .filter(|e| e.name == "stored")
+        .map(|e| e.u64("lease"))
+        .filter(|l| !accepted.contains(l))
+        .collect();
     Checked {
+        answers_lost: lost.len(),
+        answers_lost_then_learned: lost.iter().filter(|l| learned.contains(l)).count(),
         granted: c.iter().filter(|e| e.name == "granted").count(),
         fenced: c.iter().filter(|e| e.name == "fenced").count(),
         duplicates: c.iter().filter(|e| e.name == "duplicate").count(),

@@ -4,10 +4,12 @@
 //! call, 5 s to connect — so none waits forever, and the worker neither spins nor dies);
 //! connections reset mid-stream every second for 15 s; answers lost for three TTLs while
 //! requests still arrive (a one-way link: results stored whose senders never heard so,
-//! sent again and answered as duplicates, never stored twice). Each campaign finishes
+//! then sent again and answered as duplicates or learned settled from a heartbeat, never
+//! stored twice). Each campaign finishes
 //! with every job done once and results equal to an undisturbed run.
 
-use std::path::Path;
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use goodbody_tests::hosts::cpu_seconds;
@@ -18,13 +20,19 @@ const CAMPAIGN: &str =
     "name = \"slow\"\nseed = 12\n[sim]\nsteps = 1500\n[noop]\ncount = 24\nmillis = 1500\n\
                         [sweep]\nsensor_points = 3\nweight_points = 5\ndesigns = [0, 13, 40]\n";
 
+/// The history logs a fault can watch while it acts.
+struct Logs {
+    coordinator: PathBuf,
+    proxied: PathBuf,
+}
+
 /// Runs the campaign with one worker through the proxy and one direct (if `direct`),
 /// applying `faults` once the proxied worker holds jobs; checks the outcome and returns
 /// what the history checker saw.
 fn run(
     name: &str,
     direct: bool,
-    faults: impl FnOnce(&Proxy, &std::process::Child, &str),
+    faults: impl FnOnce(&Proxy, &std::process::Child, &str, &Logs),
 ) -> history::Checked {
     let s = Scratch::new(name);
     let db = s.path("c.db");
@@ -63,7 +71,11 @@ fn run(
                 .then_some(())
         },
     );
-    faults(&proxy, &proxied, &url);
+    let paths = Logs {
+        coordinator: s.path("coordinator.log"),
+        proxied: logs[0].clone(),
+    };
+    faults(&proxy, &proxied, &url, &paths);
     proxy.set(Mode::Pass);
     wait_for("the campaign to finish", Duration::from_secs(180), || {
         let st = status(&url);
@@ -117,14 +129,14 @@ fn run(
 
 #[test]
 fn a_campaign_finishes_through_200_ms_of_added_latency() {
-    let _ = run("latency", false, |proxy, _, _| {
+    let _ = run("latency", false, |proxy, _, _, _| {
         proxy.set(Mode::Delay(Duration::from_millis(200)));
     });
 }
 
 #[test]
 fn a_proxy_that_accepts_and_never_answers_stalls_no_rpc_forever() {
-    let _ = run("blackhole", true, |proxy, proxied, url| {
+    let _ = run("blackhole", true, |proxy, proxied, url, _| {
         proxy.set(Mode::BlackHole);
         let cpu = cpu_seconds(proxied.id());
         let began = Instant::now();
@@ -151,7 +163,7 @@ fn a_proxy_that_accepts_and_never_answers_stalls_no_rpc_forever() {
 
 #[test]
 fn connections_reset_mid_stream_lose_and_duplicate_nothing() {
-    let _ = run("resets", true, |proxy, _, _| {
+    let _ = run("resets", true, |proxy, _, _, _| {
         let began = Instant::now();
         while began.elapsed() < Duration::from_secs(15) {
             proxy.set(Mode::Reset);
@@ -165,14 +177,49 @@ fn connections_reset_mid_stream_lose_and_duplicate_nothing() {
 
 #[test]
 fn results_whose_answers_are_lost_are_stored_once() {
-    let checked = run("answers-lost", true, |proxy, _, _| {
+    let checked = run("answers-lost", true, |proxy, _, _, logs| {
         let before = Proxy::swallowed();
+        let stored_before = lease_ids(&logs.coordinator, "stored");
         proxy.set(Mode::AnswersLost);
-        std::thread::sleep(Duration::from_secs(6));
+        // Answers stay lost until the coordinator has stored a result of the proxied
+        // worker that the worker has not seen accepted, and still has not a second
+        // later (a fixed window can pass without one on a loaded machine, and an answer
+        // already past the proxy when the mode changed is seen accepted at once).
+        let unheard = || {
+            let mine = lease_ids(&logs.proxied, "leased");
+            let accepted = lease_ids(&logs.proxied, "accepted");
+            lease_ids(&logs.coordinator, "stored")
+                .iter()
+                .any(|l| mine.contains(l) && !accepted.contains(l) && !stored_before.contains(l))
+                .then_some(())
+        };
+        for _ in 0..2 {
+            wait_for(
+                "a result of the proxied worker stored and not heard of",
+                Duration::from_secs(60),
+                unheard,
+            );
+            std::thread::sleep(Duration::from_secs(1));
+        }
         assert!(Proxy::swallowed() > before, "answers were lost");
     });
     assert!(
-        checked.duplicates >= 1,
-        "a result whose answer was lost was sent again and answered as a duplicate: {checked:?}"
+        checked.answers_lost >= 1,
+        "a result was stored whose worker never heard so: {checked:?}"
     );
+    // Either the worker sent it again (answered as a duplicate) or a heartbeat told it
+    // the lease was settled; which one comes first is a race, and both are correct.
+    assert_eq!(
+        checked.answers_lost_then_learned, checked.answers_lost,
+        "every result whose answer was lost was learned settled by its worker: {checked:?}"
+    );
+}
+
+/// The leases named by a log's history events called `name`.
+fn lease_ids(log: &Path, name: &str) -> BTreeSet<u64> {
+    history::read(&[log.to_path_buf()])
+        .into_iter()
+        .filter(|e| e.name == name)
+        .filter_map(|e| e.fields.get("lease").and_then(|l| l.parse().ok()))
+        .collect()
 }
