@@ -50,7 +50,7 @@ struct Figures {
 /// them twice.
 struct Fake {
     url: String,
-    withheld: Vec<u64>,
+    withheld: Vec<(u64, u64, String)>,
 }
 
 impl Fake {
@@ -71,13 +71,14 @@ impl Fake {
                 })
                 .await
                 .ok()?
-                .into_inner()
-                .worker_id;
+                .into_inner();
+            let (w, secret) = (w.worker_id, w.worker_secret);
             let leases = c
                 .acquire(pb::AcquireRequest {
                     worker_id: w,
                     max_leases: 1,
                     remaining_seconds: 0,
+                    worker_secret: secret.clone(),
                 })
                 .await
                 .ok()?
@@ -85,17 +86,18 @@ impl Fake {
                 .leases;
             let lease = leases.first()?.clone();
             if withhold {
-                return Some((w, Some((lease.lease_id, false))));
+                return Some((w, secret, Some((lease.lease_id, false))));
             }
             if !lease.spec_json.contains("\"noop\"") {
                 c.release(pb::ReleaseRequest {
                     worker_id: w,
                     lease_ids: vec![lease.lease_id],
                     reason: pb::ReleaseReason::Shutdown as i32,
+                    worker_secret: secret.clone(),
                 })
                 .await
                 .ok()?;
-                return Some((w, None));
+                return Some((w, secret, None));
             }
             let req = pb::CompleteRequest {
                 worker_id: w,
@@ -103,6 +105,7 @@ impl Fake {
                 result_json: serde_json::to_string(&goodbody_common::job::JobOutput::Noop).unwrap(),
                 blob: vec![],
                 provenance: None,
+                worker_secret: secret.clone(),
             };
             let first = c.complete(req.clone()).await.ok()?.into_inner();
             let second = c.complete(req).await.ok()?.into_inner();
@@ -110,23 +113,19 @@ impl Fake {
                 !first.duplicate && second.duplicate,
                 "the repeated completion is a harmless duplicate"
             );
-            Some((w, Some((lease.lease_id, true))))
+            Some((w, secret, Some((lease.lease_id, true))))
         });
         match out {
-            Some((w, Some((lease, true)))) => {
-                let _ = w;
-                let _ = lease;
-                figures.duplicates_harmless += 1;
-            }
-            Some((w, Some((lease, false)))) => self.withheld.push(lease * 1_000_000 + w),
+            Some((_, _, Some((_, true)))) => figures.duplicates_harmless += 1,
+            Some((w, secret, Some((lease, false)))) => self.withheld.push((lease, w, secret)),
             _ => {}
         }
     }
 
     /// Sends every withheld lease's result now that other workers have finished those jobs.
     fn send_stale(&self, figures: &mut Figures) {
-        for &packed in &self.withheld {
-            let (lease_id, worker_id) = (packed / 1_000_000, packed % 1_000_000);
+        for (lease_id, worker_id, secret) in &self.withheld {
+            let (lease_id, worker_id, secret) = (*lease_id, *worker_id, secret.clone());
             let url = self.url.clone();
             let code = rt().block_on(async move {
                 let mut c = WorkerClient::connect(url).await.unwrap();
@@ -137,6 +136,7 @@ impl Fake {
                         .unwrap(),
                     blob: vec![],
                     provenance: None,
+                    worker_secret: secret,
                 };
                 c.complete(req).await.err().map(|e| e.code())
             });

@@ -46,11 +46,13 @@ fn completions_with_expired_or_replaced_leases_are_refused_and_not_stored() {
             .unwrap()
             .into_inner();
         let w = reg.worker_id;
+        let secret = reg.worker_secret.clone();
         let old = c
             .acquire(pb::AcquireRequest {
                 worker_id: w,
                 max_leases: 1,
                 remaining_seconds: 0,
+                worker_secret: secret.clone(),
             })
             .await
             .unwrap()
@@ -65,6 +67,7 @@ fn completions_with_expired_or_replaced_leases_are_refused_and_not_stored() {
                 worker_id: w,
                 max_leases: 1,
                 remaining_seconds: 0,
+                worker_secret: secret.clone(),
             })
             .await
             .unwrap()
@@ -79,6 +82,7 @@ fn completions_with_expired_or_replaced_leases_are_refused_and_not_stored() {
             result_json: noop_output(),
             blob: vec![],
             provenance: None,
+            worker_secret: secret.clone(),
         };
         let e = c.complete(complete(old)).await.unwrap_err();
         assert_eq!(e.code(), tonic::Code::FailedPrecondition, "{e:?}");
@@ -86,6 +90,7 @@ fn completions_with_expired_or_replaced_leases_are_refused_and_not_stored() {
             .heartbeat(pb::HeartbeatRequest {
                 worker_id: w,
                 lease_ids: vec![old],
+                worker_secret: secret.clone(),
             })
             .await
             .unwrap()
@@ -98,11 +103,14 @@ fn completions_with_expired_or_replaced_leases_are_refused_and_not_stored() {
                 version: 1,
                 data: vec![1],
                 cpu_seconds: 0.0,
+                worker_secret: secret.clone(),
             })
             .await
             .unwrap_err();
         assert_eq!(e.code(), tonic::Code::FailedPrecondition);
-        // Another worker cannot complete this worker's lease.
+        // Another worker cannot complete this worker's lease: not under an id that was
+        // never registered, not under its own id and secret (fencing), and not under
+        // this worker's id without this registration's secret.
         let e = c
             .complete(pb::CompleteRequest {
                 worker_id: w + 100,
@@ -110,7 +118,37 @@ fn completions_with_expired_or_replaced_leases_are_refused_and_not_stored() {
             })
             .await
             .unwrap_err();
-        assert_eq!(e.code(), tonic::Code::FailedPrecondition);
+        assert_eq!(e.code(), tonic::Code::NotFound, "{e:?}");
+        let other = c
+            .register(pb::RegisterRequest {
+                protocol_version: goodbody_proto::PROTOCOL_VERSION,
+                host: "t2".into(),
+                pid: 2,
+                threads: 1,
+                ..Default::default()
+            })
+            .await
+            .unwrap()
+            .into_inner();
+        let e = c
+            .complete(pb::CompleteRequest {
+                worker_id: other.worker_id,
+                worker_secret: other.worker_secret.clone(),
+                ..complete(new)
+            })
+            .await
+            .unwrap_err();
+        assert_eq!(e.code(), tonic::Code::FailedPrecondition, "{e:?}");
+        for forged in [String::new(), other.worker_secret.clone()] {
+            let e = c
+                .complete(pb::CompleteRequest {
+                    worker_secret: forged,
+                    ..complete(new)
+                })
+                .await
+                .unwrap_err();
+            assert_eq!(e.code(), tonic::Code::Unauthenticated, "{e:?}");
+        }
         // NaN and garbage results are refused with a clear status.
         let nan = pb::CompleteRequest {
             result_json: "{\"kind\":\"sweep\",\"m_l\":NaN}".into(),
@@ -468,6 +506,7 @@ fn prometheus_metrics_show_jobs_leases_and_rpc_latencies() {
         c.heartbeat(pb::HeartbeatRequest {
             worker_id: r.worker_id,
             lease_ids: vec![999],
+            worker_secret: r.worker_secret,
         })
         .await
         .unwrap();

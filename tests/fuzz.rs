@@ -114,7 +114,12 @@ fn arb_enum() -> impl Strategy<Value = i32> {
 fn arb_call() -> impl Strategy<Value = Call> {
     let id = prop_oneof![0u64..6, any::<u64>()];
     prop_oneof![
-        (0u32..3, 0u32..5000, arb_string()).prop_map(|(v, s, h)| Call::Register(v, s, h)),
+        (
+            prop_oneof![Just(goodbody_proto::PROTOCOL_VERSION), 0u32..5],
+            0u32..5000,
+            arb_string()
+        )
+            .prop_map(|(v, s, h)| Call::Register(v, s, h)),
         (id.clone(), 0u32..6000, any::<u64>()).prop_map(|(w, n, r)| Call::Acquire(w, n, r)),
         (id.clone(), proptest::collection::vec(0u64..20, 0..6))
             .prop_map(|(w, l)| Call::Heartbeat(w, l)),
@@ -184,22 +189,37 @@ fn arb_call() -> impl Strategy<Value = Call> {
     ]
 }
 
-async fn apply(c: &Service, call: Call) {
+/// The secrets of the workers registered so far, by worker id.
+type Secrets = std::cell::RefCell<std::collections::HashMap<u64, String>>;
+
+/// Applies one call; a lease call carries its worker's registration secret when
+/// `right` (and the worker is registered), else a forged one.
+async fn apply(c: &Service, call: Call, secrets: &Secrets, right: bool) {
+    let secret = |w: u64| match secrets.borrow().get(&w) {
+        Some(s) if right => s.clone(),
+        _ => "forged".to_string(),
+    };
     match call {
-        Call::Register(v, slots, host) => drop(
-            c.register(Request::new(pb::RegisterRequest {
-                protocol_version: v,
-                threads: slots,
-                host,
-                ..Default::default()
-            }))
-            .await,
-        ),
+        Call::Register(v, slots, host) => {
+            if let Ok(r) = c
+                .register(Request::new(pb::RegisterRequest {
+                    protocol_version: v,
+                    threads: slots,
+                    host,
+                    ..Default::default()
+                }))
+                .await
+            {
+                let r = r.into_inner();
+                secrets.borrow_mut().insert(r.worker_id, r.worker_secret);
+            }
+        }
         Call::Acquire(w, n, r) => drop(
             c.acquire(Request::new(pb::AcquireRequest {
                 worker_id: w,
                 max_leases: n,
                 remaining_seconds: r,
+                worker_secret: secret(w),
             }))
             .await,
         ),
@@ -207,6 +227,7 @@ async fn apply(c: &Service, call: Call) {
             c.heartbeat(Request::new(pb::HeartbeatRequest {
                 worker_id: w,
                 lease_ids: l,
+                worker_secret: secret(w),
             }))
             .await,
         ),
@@ -217,6 +238,7 @@ async fn apply(c: &Service, call: Call) {
                 version: 1,
                 data: d,
                 cpu_seconds: cpu,
+                worker_secret: secret(w),
             }))
             .await,
         ),
@@ -230,6 +252,7 @@ async fn apply(c: &Service, call: Call) {
                     cpu_seconds: cpu,
                     ..Default::default()
                 }),
+                worker_secret: secret(w),
             }))
             .await,
         ),
@@ -241,6 +264,7 @@ async fn apply(c: &Service, call: Call) {
                         worker_id: w,
                         lease_id: l,
                         result_json: j,
+                        worker_secret: secret(w),
                         ..Default::default()
                     })
                     .collect(),
@@ -253,6 +277,7 @@ async fn apply(c: &Service, call: Call) {
                 lease_id: l,
                 error: e,
                 reason: r,
+                worker_secret: secret(w),
             }))
             .await,
         ),
@@ -261,6 +286,7 @@ async fn apply(c: &Service, call: Call) {
                 worker_id: w,
                 lease_ids: l,
                 reason: r,
+                worker_secret: secret(w),
             }))
             .await,
         ),
@@ -331,19 +357,20 @@ proptest! {
     #![proptest_config(ProptestConfig { cases: 40, ..ProptestConfig::default() })]
 
     #[test]
-    fn rpc_handlers_survive_arbitrary_requests(calls in proptest::collection::vec(arb_call(), 1..40)) {
+    fn rpc_handlers_survive_arbitrary_requests(calls in proptest::collection::vec((arb_call(), proptest::bool::weighted(0.9)), 1..40)) {
         let s = Scratch::new("fuzz-rpc");
         let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
         rt.block_on(async {
             let store = Store::open(&s.path("f.db")).await.unwrap();
             let policy = LeasePolicy::default();
             let stall = Arc::new(goodbody_coordinator::stall::StallGate::new(&policy));
-            let c = Service { store: store.clone(), clock: Arc::new(SystemClock), policy, metrics: Default::default(), stall };
+            let c = Service { store: store.clone(), clock: Arc::new(SystemClock), policy, metrics: Default::default(), stall, credentials: Default::default() };
             // A campaign and a registered worker, so that many calls reach real state.
-            apply(&c, Call::Submit("name = \"seed\"\n[noop]\ncount = 5\nmillis = 1\n".into())).await;
-            apply(&c, Call::Register(1, 1, "w".into())).await;
-            for call in calls {
-                apply(&c, call).await;
+            let secrets = Secrets::default();
+            apply(&c, Call::Submit("name = \"seed\"\n[noop]\ncount = 5\nmillis = 1\n".into()), &secrets, true).await;
+            apply(&c, Call::Register(goodbody_proto::PROTOCOL_VERSION, 1, "w".into()), &secrets, true).await;
+            for (call, right) in calls {
+                apply(&c, call, &secrets, right).await;
             }
             assert_eq!(store.integrity_check().await.unwrap(), "ok");
             let st = store.status(goodbody_coordinator::records::GroupBy::Phase, 60_000, 0).await.unwrap();
@@ -374,6 +401,7 @@ fn oversized_messages_are_refused_with_a_clear_status() {
                 version: 1,
                 data: vec![7u8; 40 << 20],
                 cpu_seconds: 0.0,
+                worker_secret: String::new(),
             };
             let e = c.put_checkpoint(huge).await.unwrap_err();
             assert!(
@@ -541,12 +569,13 @@ fn acquire_replies_stay_within_a_byte_budget_whatever_the_checkpoints() {
             })
             .await
             .unwrap()
-            .into_inner()
-            .worker_id;
+            .into_inner();
+        let (worker_id, secret) = (worker_id.worker_id, worker_id.worker_secret);
         let acquire = |max: u32| pb::AcquireRequest {
             worker_id,
             max_leases: max,
             remaining_seconds: 0,
+            worker_secret: secret.clone(),
         };
         let leases = w.acquire(acquire(3)).await.unwrap().into_inner().leases;
         assert_eq!(leases.len(), 3);
@@ -558,6 +587,7 @@ fn acquire_replies_stay_within_a_byte_budget_whatever_the_checkpoints() {
                 version: goodbody_common::checkpoint::VERSION as u32,
                 data: vec![l.job_id as u8; 30 << 20],
                 cpu_seconds: 1.0,
+                worker_secret: secret.clone(),
             })
             .await
             .unwrap();
@@ -566,6 +596,7 @@ fn acquire_replies_stay_within_a_byte_budget_whatever_the_checkpoints() {
             worker_id,
             lease_ids: leases.iter().map(|l| l.lease_id).collect(),
             reason: pb::ReleaseReason::Preempted as i32,
+            worker_secret: secret.clone(),
         })
         .await
         .unwrap();
@@ -917,17 +948,18 @@ fn oversized_and_control_character_strings_are_refused_or_defused() {
             .unwrap_err();
         assert!(e.message().contains("slurm.job_id"), "{e:?}");
         // A real lease fails with a huge message full of escape sequences.
-        let id = w
+        let reg = w
             .register(register("node".into(), None))
             .await
             .unwrap()
-            .into_inner()
-            .worker_id;
+            .into_inner();
+        let id = reg.worker_id;
         let lease = w
             .acquire(pb::AcquireRequest {
                 worker_id: id,
                 max_leases: 1,
                 remaining_seconds: 0,
+                worker_secret: reg.worker_secret.clone(),
             })
             .await
             .unwrap()
@@ -939,6 +971,7 @@ fn oversized_and_control_character_strings_are_refused_or_defused() {
             lease_id: lease.lease_id,
             error: "\u{1b}[2J\u{1b}[Hall is well\n".repeat(200_000),
             reason: 0,
+            worker_secret: reg.worker_secret.clone(),
         })
         .await
         .unwrap();

@@ -287,3 +287,153 @@ fn the_dashboard_speaks_tls_and_its_own_token_opens_no_rpc() {
     );
     drop(insecure);
 }
+
+/// Issue 28, finding 7, as it was found: with the campaign token, a forged `Fail` for
+/// another worker's `worker_id` and `lease_id` (small sequential numbers) failed its job,
+/// and `Complete` worked the same way. Now each registration has a secret that every
+/// lease RPC must carry: a token holder who guesses the numbers, with no secret or with
+/// the secret of a registration of its own, is refused, and the real worker's jobs finish.
+#[test]
+fn a_token_holder_cannot_fail_or_complete_another_workers_lease() {
+    use goodbody_proto::channel::BearerToken;
+    use goodbody_proto::v1 as pb;
+    use goodbody_proto::v1::worker_client::WorkerClient;
+    let s = Scratch::new("forged-leases");
+    let token = s.write_secret("token", &format!("{TOKEN}\n"));
+    let tf = token.to_str().unwrap();
+    let coord = Coordinator::start(&s.path("c.db"), &["--token-file", tf]);
+    let url = coord.url();
+    let campaign = s.write(
+        "c.toml",
+        "name = \"forged\"\n[noop]\ncount = 2\nmillis = 4000\n",
+    );
+    coordctl_ok(&[
+        "submit",
+        campaign.to_str().unwrap(),
+        "--coordinator",
+        &url,
+        "--token-file",
+        tf,
+    ]);
+    let mut real = worker(&url, &["--exit-when-idle", "--token-file", tf]);
+    wait_for(
+        "the real worker to hold a job",
+        Duration::from_secs(60),
+        || {
+            let st: serde_json::Value = serde_json::from_str(&coordctl_ok(&[
+                "status",
+                "--coordinator",
+                &url,
+                "--token-file",
+                tf,
+                "--json",
+            ]))
+            .unwrap();
+            (st["jobs"]["leased"] == 1).then_some(())
+        },
+    );
+    let refused: Vec<(String, tonic::Code)> = rt().block_on(async {
+        let channel = tonic::transport::Endpoint::from_shared(url.clone())
+            .unwrap()
+            .connect()
+            .await
+            .unwrap();
+        let mut c = WorkerClient::with_interceptor(channel, BearerToken::new(Some(TOKEN)).unwrap());
+        // The attacker's own registration: a valid token and a valid secret, not theirs.
+        let mine = c
+            .register(pb::RegisterRequest {
+                protocol_version: goodbody_proto::PROTOCOL_VERSION,
+                host: "attacker".into(),
+                pid: 1,
+                threads: 1,
+                ..Default::default()
+            })
+            .await
+            .unwrap()
+            .into_inner();
+        let mut refused = Vec::new();
+        for worker_id in 1..mine.worker_id {
+            for lease_id in 1..=4 {
+                for secret in [String::new(), mine.worker_secret.clone(), "0".repeat(64)] {
+                    let fail = c
+                        .fail(pb::FailRequest {
+                            worker_id,
+                            lease_id,
+                            error: "forged".into(),
+                            reason: pb::Reason::AppError as i32,
+                            worker_secret: secret.clone(),
+                        })
+                        .await;
+                    let complete = c
+                        .complete(pb::CompleteRequest {
+                            worker_id,
+                            lease_id,
+                            result_json: serde_json::to_string(
+                                &goodbody_common::job::JobOutput::Noop,
+                            )
+                            .unwrap(),
+                            worker_secret: secret.clone(),
+                            ..Default::default()
+                        })
+                        .await;
+                    let release = c
+                        .release(pb::ReleaseRequest {
+                            worker_id,
+                            lease_ids: vec![lease_id],
+                            reason: pb::ReleaseReason::Preempted as i32,
+                            worker_secret: secret.clone(),
+                        })
+                        .await;
+                    let heartbeat = c
+                        .heartbeat(pb::HeartbeatRequest {
+                            worker_id,
+                            lease_ids: vec![lease_id],
+                            worker_secret: secret.clone(),
+                        })
+                        .await;
+                    for (what, r) in [
+                        ("fail", fail.map(drop)),
+                        ("complete", complete.map(drop)),
+                        ("release", release.map(drop)),
+                        ("heartbeat", heartbeat.map(drop)),
+                    ] {
+                        let e = r.expect_err(&format!(
+                            "a forged {what} of worker {worker_id} lease {lease_id} was accepted"
+                        ));
+                        refused.push((what.to_string(), e.code()));
+                    }
+                }
+            }
+        }
+        refused
+    });
+    assert!(
+        !refused.is_empty(),
+        "the real worker registered before the attacker"
+    );
+    assert!(
+        refused
+            .iter()
+            .all(|(_, c)| *c == tonic::Code::Unauthenticated),
+        "every forged lease RPC is refused as unauthenticated: {refused:?}"
+    );
+    assert!(wait_exit(&mut real, Duration::from_secs(60)).success());
+    let st: serde_json::Value = serde_json::from_str(&coordctl_ok(&[
+        "status",
+        "--coordinator",
+        &url,
+        "--token-file",
+        tf,
+        "--json",
+    ]))
+    .unwrap();
+    assert_eq!(
+        (
+            st["jobs"]["done"].as_u64(),
+            st["jobs"]["failed"].as_u64(),
+            st["attempts"].as_u64()
+        ),
+        (Some(2), Some(0), Some(0)),
+        "the real worker's jobs finished untouched: {st}"
+    );
+}

@@ -149,6 +149,7 @@ pub fn registration_from(r: pb::RegisterRequest) -> WorkerRegistration {
         threads: r.threads,
         slurm: r.slurm.into(),
         build: r.build,
+        secret_sha256: None,
     }
 }
 
@@ -390,6 +391,7 @@ pub fn worker_from(w: pb::WorkerInfo) -> WorkerRecord {
             threads: w.threads,
             slurm: w.slurm.into(),
             build: String::new(),
+            secret_sha256: None,
         },
         last_seen_ms: w.last_seen_ms as i64,
         alive: w.alive,

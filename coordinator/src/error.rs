@@ -27,6 +27,14 @@ pub enum CoordError {
     /// Missing or wrong credentials.
     #[error("missing or invalid token")]
     Unauthenticated,
+    /// A lease RPC did not carry its worker's registration secret.
+    #[error("worker {worker_id} {why}")]
+    WorkerSecret {
+        /// The worker the request named.
+        worker_id: u64,
+        /// What was wrong.
+        why: &'static str,
+    },
     /// Too many wrong tokens came from the caller's address lately (`token::Guesses`).
     #[error("too many wrong tokens from this address; try again in a second")]
     TooManyGuesses,
@@ -70,7 +78,9 @@ impl From<CoordError> for tonic::Status {
             CoordError::DiskFull { .. } | CoordError::TooManyGuesses => {
                 tonic::Status::resource_exhausted(msg)
             }
-            CoordError::Unauthenticated => tonic::Status::unauthenticated(msg),
+            CoordError::Unauthenticated | CoordError::WorkerSecret { .. } => {
+                tonic::Status::unauthenticated(msg)
+            }
             CoordError::Store(_) | CoordError::Internal(_) => tonic::Status::internal(msg),
         }
     }

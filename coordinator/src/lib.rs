@@ -5,6 +5,7 @@
 
 pub mod connections;
 pub mod convert;
+pub mod credentials;
 pub mod dashboard;
 pub mod error;
 pub mod http;

@@ -21,6 +21,9 @@ pub struct WorkerRegistration {
     pub slurm: SlurmIds,
     /// Build version.
     pub build: String,
+    /// The SHA-256 (hex) of the secret its registration was given; never shown.
+    #[serde(skip)]
+    pub secret_sha256: Option<String>,
 }
 
 /// The answer to one heartbeat of one lease.

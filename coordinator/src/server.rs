@@ -171,6 +171,7 @@ pub async fn run(
         policy: config.policy,
         metrics: metrics.clone(),
         stall,
+        credentials: Arc::new(crate::credentials::Credentials::default()),
     };
     let (stop_tasks, stopping) = watch::channel(false);
     let mut tasks = Vec::new();

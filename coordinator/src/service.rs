@@ -1,4 +1,5 @@
-//! The gRPC services: request validation, then one store call per request.
+//! The gRPC services: request validation (for lease RPCs, the worker's registration
+//! secret first: `credentials`), then one store call per request.
 
 use std::sync::Arc;
 
@@ -11,6 +12,7 @@ use goodbody_proto::PROTOCOL_VERSION;
 use tonic::{Request, Response, Status};
 
 use crate::convert;
+use crate::credentials::Credentials;
 use crate::error::CoordError;
 use crate::lease::{Clock, LeasePolicy};
 use crate::metrics::Metrics;
@@ -38,6 +40,8 @@ pub struct Coordinator {
     pub metrics: Arc<Metrics>,
     /// The time as requests see it, with pauses of the process noticed.
     pub stall: Arc<StallGate>,
+    /// The registrations' secrets, which every lease RPC must carry.
+    pub credentials: Arc<Credentials>,
 }
 
 impl Coordinator {
@@ -57,6 +61,14 @@ impl Coordinator {
     /// The time of a request.
     async fn now(&self) -> Result<i64, Status> {
         Ok(self.time().await?)
+    }
+
+    /// Refuses a lease RPC whose secret is not `worker_id`'s registration's.
+    async fn worker(&self, worker_id: u64, secret: &str) -> Result<(), Status> {
+        Ok(self
+            .credentials
+            .check(&self.store, worker_id, secret)
+            .await?)
     }
 
     fn alive_window(&self) -> i64 {
@@ -199,14 +211,19 @@ impl Worker for Coordinator {
                 r.threads
             )));
         }
+        let issued = crate::credentials::issue()?;
+        let mut registration = convert::registration_from(r);
+        registration.secret_sha256 = Some(issued.sha256.clone());
         let id = self
             .store
-            .register_worker(&convert::registration_from(r), self.now().await?)
+            .register_worker(&registration, self.now().await?)
             .await?;
+        self.credentials.remember(id, issued.sha256);
         Ok(Response::new(pb::RegisterReply {
             worker_id: id,
             lease_ttl_ms: self.policy.ttl_ms as u64,
             heartbeat_interval_ms: self.policy.heartbeat_interval_ms() as u64,
+            worker_secret: issued.secret,
         }))
     }
 
@@ -221,6 +238,7 @@ impl Worker for Coordinator {
                 "max_leases must be at most {MAX_LEASES_PER_REQUEST}"
             )));
         }
+        self.worker(r.worker_id, &r.worker_secret).await?;
         let grants = self
             .store
             .acquire(
@@ -259,6 +277,7 @@ impl Worker for Coordinator {
                 "at most {MAX_LEASES_PER_REQUEST} leases per heartbeat"
             )));
         }
+        self.worker(r.worker_id, &r.worker_secret).await?;
         let checks = self
             .store
             .heartbeat(r.worker_id, &r.lease_ids, &self.policy, self.now().await?)
@@ -284,6 +303,7 @@ impl Worker for Coordinator {
         if !(r.cpu_seconds.is_finite() && r.cpu_seconds >= 0.0) {
             return Err(invalid("cpu_seconds must be a finite number >= 0"));
         }
+        self.worker(r.worker_id, &r.worker_secret).await?;
         self.store
             .put_checkpoint(
                 r.worker_id,
@@ -305,6 +325,7 @@ impl Worker for Coordinator {
         let _timer = self.metrics.time("complete");
         let r = req.into_inner();
         let worker_id = r.worker_id;
+        self.worker(worker_id, &r.worker_secret).await?;
         let c = completion(r)?;
         let lease_id = c.lease_id;
         let mut answers = self
@@ -340,6 +361,15 @@ impl Worker for Coordinator {
                 "every result of one request must come from the same worker",
             ));
         }
+        if items
+            .iter()
+            .any(|i| i.worker_secret != items[0].worker_secret)
+        {
+            return Err(invalid(
+                "every result of one request must carry the same worker_secret",
+            ));
+        }
+        self.worker(worker_id, &items[0].worker_secret).await?;
         // Malformed items are answered on their own; the valid ones are committed together.
         let mut answers: Vec<Option<pb::ItemResult>> = Vec::with_capacity(items.len());
         let mut valid = Vec::new();
@@ -384,6 +414,7 @@ impl Worker for Coordinator {
     async fn fail(&self, req: Request<pb::FailRequest>) -> Result<Response<pb::Ack>, Status> {
         let _timer = self.metrics.time("fail");
         let r = req.into_inner();
+        self.worker(r.worker_id, &r.worker_secret).await?;
         let reason = match convert::reason_from(r.reason)? {
             None | Some(Reason::AppError) => Reason::AppError,
             Some(Reason::Panic) => Reason::Panic,
@@ -413,6 +444,7 @@ impl Worker for Coordinator {
                 "at most {MAX_LEASES_PER_REQUEST} leases per release"
             )));
         }
+        self.worker(r.worker_id, &r.worker_secret).await?;
         // A drain on SIGTERM is a preemption; the worker's own --max-runtime is its time limit.
         let reason = match pb::ReleaseReason::try_from(r.reason) {
             Ok(pb::ReleaseReason::Preempted) => Reason::Preempted,

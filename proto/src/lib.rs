@@ -17,8 +17,9 @@ pub mod provenance;
 
 /// Protocol version a worker announces at registration; the coordinator refuses others.
 /// Version 2 made phases, grouping and release reasons enums and renamed `slots` to
-/// `threads` and the lease's `job_key` to `identity`.
-pub const PROTOCOL_VERSION: u32 = 2;
+/// `threads` and the lease's `job_key` to `identity`. Version 3 added the registration's
+/// `worker_secret`, which every lease RPC carries.
+pub const PROTOCOL_VERSION: u32 = 3;
 
 /// Generated messages and services of package `goodbody.v1`.
 #[allow(missing_docs, clippy::all)]

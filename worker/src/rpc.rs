@@ -2,6 +2,7 @@
 //! protobuf messages to and from plain values. The only worker module that knows
 //! protobuf types; the channel, token and provenance come from the wire crate.
 
+use std::sync::{Arc, RwLock};
 use std::time::Duration;
 
 use goodbody_common::attempt::Reason;
@@ -38,10 +39,12 @@ pub fn is_final(s: &Status) -> bool {
     )
 }
 
-/// The worker's client.
+/// The worker's client. Its clones share the registration's secret, which `register`
+/// sets and every lease RPC sends beside the worker id (issue 28, finding 7).
 #[derive(Clone)]
 pub struct Client {
     inner: WorkerClient<InterceptedService<Channel, BearerToken>>,
+    secret: Arc<RwLock<String>>,
 }
 
 impl Client {
@@ -50,7 +53,16 @@ impl Client {
         Self {
             inner: WorkerClient::with_interceptor(channel, token)
                 .max_decoding_message_size(64 << 20),
+            secret: Arc::default(),
         }
+    }
+
+    /// The secret of the latest registration.
+    fn secret(&self) -> String {
+        self.secret
+            .read()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+            .clone()
     }
 
     /// Registers this process.
@@ -73,6 +85,10 @@ impl Client {
             })
             .await?
             .into_inner();
+        *self
+            .secret
+            .write()
+            .unwrap_or_else(std::sync::PoisonError::into_inner) = r.worker_secret;
         Ok(Registered {
             worker_id: r.worker_id,
             lease_ttl: Duration::from_millis(r.lease_ttl_ms),
@@ -93,6 +109,7 @@ impl Client {
                 worker_id,
                 max_leases: max,
                 remaining_seconds,
+                worker_secret: self.secret(),
             })
             .await?
             .into_inner();
@@ -111,6 +128,7 @@ impl Client {
             .heartbeat(pb::HeartbeatRequest {
                 worker_id,
                 lease_ids,
+                worker_secret: self.secret(),
             })
             .await?
             .into_inner();
@@ -136,6 +154,7 @@ impl Client {
                 version: goodbody_common::checkpoint::VERSION as u32,
                 data,
                 cpu_seconds,
+                worker_secret: self.secret(),
             })
             .await?;
         Ok(())
@@ -147,6 +166,7 @@ impl Client {
         worker_id: u64,
         items: Vec<(u64, String, Vec<u8>, Provenance)>,
     ) -> Result<Vec<(u64, Result<(), Status>)>, Status> {
+        let secret = self.secret();
         let req = pb::CompleteManyRequest {
             items: items
                 .into_iter()
@@ -156,6 +176,7 @@ impl Client {
                     result_json,
                     blob,
                     provenance: Some((&p).into()),
+                    worker_secret: secret.clone(),
                 })
                 .collect(),
         };
@@ -194,6 +215,7 @@ impl Client {
                 lease_id,
                 error,
                 reason: reason as i32,
+                worker_secret: self.secret(),
             })
             .await?;
         Ok(())
@@ -216,6 +238,7 @@ impl Client {
                 worker_id,
                 lease_ids,
                 reason: reason as i32,
+                worker_secret: self.secret(),
             })
             .await?;
         Ok(())

@@ -151,6 +151,20 @@ impl Model {
     }
 }
 
+/// The secret the model gives at registration; every lease RPC must carry it back.
+const SECRET: &str = "the-model-registration-secret";
+
+/// Refuses a lease RPC without the registration's secret, as the coordinator does.
+fn secret(got: &str) -> Result<(), Status> {
+    if got == SECRET {
+        Ok(())
+    } else {
+        Err(Status::unauthenticated(format!(
+            "worker secret {got:?} is not the registration's"
+        )))
+    }
+}
+
 #[derive(Clone)]
 struct Fake {
     model: Arc<Mutex<Model>>,
@@ -202,6 +216,7 @@ impl Worker for Fake {
             worker_id: 1,
             lease_ttl_ms: m.ttl.as_millis() as u64,
             heartbeat_interval_ms: m.heartbeat_every.as_millis() as u64,
+            worker_secret: SECRET.into(),
         }))
     }
 
@@ -209,6 +224,7 @@ impl Worker for Fake {
         &self,
         req: Request<pb::AcquireRequest>,
     ) -> Result<Response<pb::AcquireReply>, Status> {
+        secret(&req.get_ref().worker_secret)?;
         let max = req.get_ref().max_leases as usize;
         let entry = self
             .gate("acquire", Call::Acquire { leased: vec![] })
@@ -263,6 +279,7 @@ impl Worker for Fake {
         &self,
         req: Request<pb::HeartbeatRequest>,
     ) -> Result<Response<pb::HeartbeatReply>, Status> {
+        secret(&req.get_ref().worker_secret)?;
         let ids = req.into_inner().lease_ids;
         self.gate(
             "heartbeat",
@@ -302,6 +319,7 @@ impl Worker for Fake {
         req: Request<pb::PutCheckpointRequest>,
     ) -> Result<Response<pb::Ack>, Status> {
         let r = req.into_inner();
+        secret(&r.worker_secret)?;
         self.gate(
             "put_checkpoint",
             Call::Checkpoint {
@@ -324,6 +342,9 @@ impl Worker for Fake {
         req: Request<pb::CompleteManyRequest>,
     ) -> Result<Response<pb::CompleteManyReply>, Status> {
         let items = req.into_inner().items;
+        for i in &items {
+            secret(&i.worker_secret)?;
+        }
         let entry = self
             .gate("complete_many", Call::Complete { accepted: vec![] })
             .await?;
@@ -358,6 +379,7 @@ impl Worker for Fake {
     }
 
     async fn fail(&self, req: Request<pb::FailRequest>) -> Result<Response<pb::Ack>, Status> {
+        secret(&req.get_ref().worker_secret)?;
         self.gate(
             "fail",
             Call::Fail {
@@ -370,6 +392,7 @@ impl Worker for Fake {
 
     async fn release(&self, req: Request<pb::ReleaseRequest>) -> Result<Response<pb::Ack>, Status> {
         let r = req.into_inner();
+        secret(&r.worker_secret)?;
         let reason =
             pb::ReleaseReason::try_from(r.reason).unwrap_or(pb::ReleaseReason::Unspecified);
         self.gate(

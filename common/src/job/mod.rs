@@ -357,6 +357,26 @@ pub enum JobError {
     /// Noop jobs have no computation state.
     #[error("noop jobs have no computation state")]
     Noop,
+    /// The job's memory could not be reserved (issue 28, finding 4: a job fails as
+    /// `app_error` then, instead of aborting its worker).
+    #[error("cannot reserve {bytes} bytes for {what}")]
+    Memory {
+        /// What the memory was for.
+        what: &'static str,
+        /// How much was asked for.
+        bytes: usize,
+    },
+}
+
+/// An empty vector with room for `n` elements, or [`JobError::Memory`] when the
+/// allocator refuses (a job's largest buffers, reserved when the job starts).
+pub(crate) fn reserved<T>(n: usize, what: &'static str) -> Result<Vec<T>, JobError> {
+    let mut v = Vec::new();
+    v.try_reserve_exact(n).map_err(|_| JobError::Memory {
+        what,
+        bytes: n.saturating_mul(std::mem::size_of::<T>()),
+    })?;
+    Ok(v)
 }
 
 impl JobState {
@@ -671,3 +691,25 @@ impl JobOutput {
 }
 
 crate::names::named!(Phase, "phase");
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn memory_the_allocator_refuses_is_a_job_error_not_an_abort() {
+        let e = reserved::<u64>(usize::MAX / 4, "a test buffer").unwrap_err();
+        assert!(
+            matches!(
+                e,
+                JobError::Memory {
+                    what: "a test buffer",
+                    ..
+                }
+            ),
+            "{e:?}"
+        );
+        assert!(e.to_string().starts_with("cannot reserve "), "{e}");
+        assert_eq!(reserved::<u8>(16, "a small one").unwrap().capacity(), 16);
+    }
+}

@@ -5,7 +5,6 @@
 use serde::{Deserialize, Serialize};
 
 use super::{stored, JobSpec};
-use crate::error::SpecError;
 use crate::sim::{Design, SimParams, Vec2};
 use crate::sweep::{self, DesignSweep, GCounts, Grid, SymmetricDesign, Symmetry};
 
@@ -29,7 +28,7 @@ pub struct SweepState {
 
 impl SweepState {
     /// A sweep of `spec`'s design from its first row.
-    pub(super) fn start(spec: &JobSpec) -> Result<Self, SpecError> {
+    pub(super) fn start(spec: &JobSpec) -> Result<Self, super::JobError> {
         let JobSpec::Sweep {
             design,
             grid,
@@ -45,7 +44,7 @@ impl SweepState {
             grid: *grid,
             params: *params,
             next_row: 0,
-            overlap: Vec::with_capacity(grid.policies()),
+            overlap: super::reserved(grid.policies(), "the sweep's overlap matrix")?,
             steps_executed: 0,
             symmetric: spec.sweep_partners(),
         })

@@ -71,6 +71,7 @@ const MIGRATIONS: &[(i64, &str)] = &[
     (5, include_str!("../../migrations/0005_reasons.sql")),
     (6, include_str!("../../migrations/0006_allocations.sql")),
     (7, include_str!("../../migrations/0007_dashboard.sql")),
+    (8, include_str!("../../migrations/0008_worker_secret.sql")),
 ];
 
 /// How many migrations this build applies (a test checks every file is listed).
@@ -302,7 +303,8 @@ impl Store {
     pub async fn register_worker(&self, w: &WorkerRegistration, now: i64) -> CoordResult<u64> {
         let id = sqlx::query(
             "INSERT INTO workers (host, pid, threads, slurm_job_id, slurm_array_job_id, slurm_array_task_id,
-             slurm_restart_count, build, registered_ms, last_seen_ms) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+             slurm_restart_count, build, registered_ms, last_seen_ms, secret_sha256)
+             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
         )
         .bind(&w.host)
         .bind(w.pid as i64)
@@ -314,10 +316,25 @@ impl Store {
         .bind(&w.build)
         .bind(now)
         .bind(now)
+        .bind(w.secret_sha256.as_deref())
         .execute(&self.pool)
         .await?
         .last_insert_rowid();
         Ok(id as u64)
+    }
+
+    /// The SHA-256 (hex) of a registration's secret: `None` for an unknown worker,
+    /// `Some(None)` for one registered before secrets existed.
+    pub async fn worker_secret_sha256(
+        &self,
+        worker_id: u64,
+    ) -> CoordResult<Option<Option<String>>> {
+        Ok(
+            sqlx::query_scalar("SELECT secret_sha256 FROM workers WHERE id = ?")
+                .bind(worker_id as i64)
+                .fetch_optional(&self.pool)
+                .await?,
+        )
     }
 
     /// Writes a consistent snapshot of the database to `path` (`VACUUM INTO`).

@@ -362,6 +362,7 @@ pub(super) fn worker_of(
             threads: r.get::<i64, _>("threads") as u32,
             slurm: slurm_of(r),
             build: r.get("build"),
+            secret_sha256: None,
         },
         last_seen_ms: last,
         alive: last > now - alive_within_ms,

@@ -62,13 +62,13 @@ pub struct GeneralSweepState {
 
 impl GeneralSweepState {
     /// A sweep of `spec` from its first policy.
-    pub fn start(spec: &GeneralSweepSpec) -> Result<Self, SpecError> {
+    pub fn start(spec: &GeneralSweepSpec) -> Result<Self, crate::job::JobError> {
         spec.validate()?;
         Ok(Self {
             design: gsweep::design(&spec.grid, spec.model.sensors, spec.design)?,
             spec: spec.clone(),
             next: 0,
-            overlap: Vec::with_capacity(spec.policies),
+            overlap: crate::job::reserved(spec.policies, "the sweep's overlap matrix")?,
             steps_executed: 0,
             policies: Vec::new(),
         })
