@@ -78,8 +78,8 @@ pub struct Checked {
     pub resumed: usize,
     /// Checkpoints acknowledged.
     pub checkpoints: usize,
-    /// Results stored whose worker never saw them accepted (their answer was lost, or
-    /// the worker died first).
+    /// Results stored whose first answer their worker never heard (it never saw them
+    /// accepted, or sent them again; or it died first).
     pub answers_lost: usize,
     /// Of those, the ones whose worker later learned the result was settled: it sent
     /// the result again (answered as a duplicate) or a heartbeat told it the lease was
@@ -213,11 +213,13 @@ pub fn check(db: &Path, coordinator_logs: &[PathBuf], worker_logs: &[PathBuf]) -
         .chain(w.iter().filter(|e| e.name == "revoked"))
         .map(|e| e.u64("lease"))
         .collect();
+    // A stored result's answer was lost when its worker never saw it accepted, or sent
+    // it again (the repeat is answered as a duplicate, and that answer is "accepted").
     let lost: Vec<u64> = c
         .iter()
         .filter(|e| e.name == "stored")
         .map(|e| e.u64("lease"))
-        .filter(|l| !accepted.contains(l))
+        .filter(|l| !accepted.contains(l) || learned.contains(l))
         .collect();
     Checked {
         answers_lost: lost.len(),
