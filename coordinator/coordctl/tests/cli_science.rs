@@ -210,6 +210,22 @@ fn bad_flags_fail_with_a_message_naming_the_problem() {
             &["simulate", "--l1", "0,0", "--l2", "0,0", "--w1", "0"],
             "--w2",
         ),
+        (
+            &[
+                "train",
+                "--l1",
+                "0,0",
+                "--l2",
+                "0.5,0.5",
+                "--method",
+                "random_search",
+                "--seed",
+                "1",
+                "--max-evals",
+                "18446744073709551615",
+            ],
+            "--max-evals is invalid",
+        ),
     ];
     for (args, needle) in cases {
         let out = run(COORDCTL, args);

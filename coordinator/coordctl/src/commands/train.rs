@@ -2,6 +2,7 @@
 
 use anyhow::Result;
 use clap::Args;
+use goodbody_common::error::SpecError;
 use goodbody_common::job::scoring::{self, Scoring};
 use goodbody_common::job::training::{self, Protocol, TrainingJob, TrainingSpec};
 use goodbody_common::optim::{Budget, Method};
@@ -52,6 +53,17 @@ pub struct TrainArgs {
     pub batch: u64,
 }
 
+/// A refused spec, named by the flag that set the refused key (`--max-evals`, not the
+/// campaign file's `max_evals`).
+fn budget_flag(e: SpecError) -> anyhow::Error {
+    match e {
+        SpecError::Invalid { name, reason } if name == "max_evals" || name == "max_steps" => {
+            anyhow::anyhow!("--{} is invalid: {reason}", name.replace('_', "-"))
+        }
+        e => anyhow::anyhow!("{e}"),
+    }
+}
+
 /// Runs `coordctl train`: one training job, locally.
 pub fn run(args: &TrainArgs, out: &mut Output) -> Result<()> {
     let design = args.body.design()?;
@@ -71,7 +83,7 @@ pub fn run(args: &TrainArgs, out: &mut Output) -> Result<()> {
         batch: args.batch as usize,
     };
     let mut job = TrainingJob::scored(spec, Rng::for_job(args.campaign_seed, &key), scoring)
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
+        .map_err(budget_flag)?;
     let r = job.run_to_end();
     let (predicted, used) = job.lookahead_use();
     let mut v = serde_json::to_value(&r)?;
