@@ -449,6 +449,20 @@ fn a_training_table_in_parquet_reports_like_the_database_it_came_from() {
     assert_eq!(got["training"], want["training"]);
     let claims = |v: &serde_json::Value| v["reproduction"]["claims"].clone();
     assert_eq!(claims(&got), claims(&want));
+    // A table holds finished runs only, so the merged report does not call the campaign
+    // complete on its counts alone; the database's own report does.
+    let md = |dir: &std::path::Path| std::fs::read_to_string(dir.join("report.md")).unwrap();
+    assert!(md(&out).contains("The campaign is complete."));
+    assert!(!md(&merged).contains("The campaign is complete."));
+    assert!(
+        md(&merged).contains("hold finished runs only"),
+        "{}",
+        md(&merged)
+    );
+    assert_eq!(
+        got["completeness"]["caveats"].as_array().map(Vec::len),
+        Some(1)
+    );
     // A table that is not a training table is refused by name.
     let sweep = s.path("sweep.parquet");
     coordctl_ok(&[

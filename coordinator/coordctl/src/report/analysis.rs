@@ -143,6 +143,9 @@ pub struct Completeness {
     pub phases: Vec<goodbody_coordinator::records::StateCounts>,
     /// Plain statements of what is missing.
     pub missing: Vec<String>,
+    /// What the counts cannot show (a Parquet table holds finished runs only).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub caveats: Vec<String>,
 }
 
 pub(crate) fn key(l1: Vec2, l2: Vec2) -> [u64; 4] {

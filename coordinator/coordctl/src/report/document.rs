@@ -180,6 +180,7 @@ pub fn analyze(records: &[ResultRecord], status: &StatusSummary) -> anyhow::Resu
         completeness: Completeness {
             phases: status.groups.clone(),
             missing,
+            caveats: Vec::new(),
         },
         run: status.clone(),
         sweep,

@@ -701,6 +701,7 @@ mod tests {
             completeness: crate::report::analysis::Completeness {
                 phases: vec![],
                 missing: vec![],
+                caveats: vec![],
             },
             run: Default::default(),
             sweep: Some(SweepReport {

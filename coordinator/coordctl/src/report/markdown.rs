@@ -326,8 +326,10 @@ pub fn render(r: &Report) -> String {
             p.group, p.done, p.failed, p.pending, p.leased
         );
     }
-    if r.completeness.missing.is_empty() {
+    if r.completeness.missing.is_empty() && r.completeness.caveats.is_empty() {
         let _ = writeln!(s, "\nThe campaign is complete.\n");
+    } else if r.completeness.missing.is_empty() {
+        let _ = writeln!(s, "\nNothing is missing from what was read.\n");
     } else {
         let _ = writeln!(s, "\n**Missing:**\n");
         for m in &r.completeness.missing {
@@ -336,6 +338,9 @@ pub fn render(r: &Report) -> String {
         s.push('\n');
     }
 
+    for c in &r.completeness.caveats {
+        let _ = writeln!(s, "*{c}.*\n");
+    }
     let _ = writeln!(s, "## Exhaustive sweep (model.md §2)\n");
     match &r.sweep {
         None => {

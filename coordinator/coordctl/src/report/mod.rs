@@ -78,12 +78,19 @@ pub async fn write(
     tables: Vec<(Vec<ResultRecord>, StatusSummary)>,
     out: &Path,
 ) -> anyhow::Result<PathBuf> {
+    let caveat = (!tables.is_empty()).then(|| {
+        format!(
+            "{} of the merged sources are Parquet tables, which hold finished runs only: jobs of those parts that never finished are not counted above (check each part's status before exporting it)",
+            tables.len()
+        )
+    });
     let (records, status) = gather(sources, tables).await?;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let out_owned = out.to_path_buf();
     // Figures redraw trajectories and encode images: CPU work, off the async runtime.
     let report = tokio::task::spawn_blocking(move || -> anyhow::Result<document::Report> {
         let mut report = document::analyze(&records, &status)?;
+        report.completeness.caveats.extend(caveat);
         report.figures = figures::render_all(&report, &out_owned.join("figures"))?;
         Ok(report)
     })
