@@ -137,15 +137,37 @@ fn a_campaign_finishes_through_200_ms_of_added_latency() {
 #[test]
 fn a_proxy_that_accepts_and_never_answers_stalls_no_rpc_forever() {
     let _ = run("blackhole", true, |proxy, proxied, url, _| {
-        proxy.set(Mode::BlackHole);
+        // The black hole must swallow a worker that still holds a lease: one that
+        // finished its job just before (a loaded machine) holds none, and then nothing
+        // can expire. Once the hole is in place nothing of the worker's arrives, so a
+        // lease the coordinator still shows is one that will expire.
+        let mut tries = 0;
+        loop {
+            proxy.set(Mode::BlackHole);
+            std::thread::sleep(Duration::from_millis(300));
+            if leases_of(url, proxied.id()) > 0 {
+                break;
+            }
+            proxy.set(Mode::Pass);
+            tries += 1;
+            assert!(
+                tries < 20,
+                "the proxied worker never held a lease when the hole opened"
+            );
+            wait_for(
+                "the proxied worker to hold a job again",
+                Duration::from_secs(60),
+                || (leases_of(url, proxied.id()) > 0).then_some(()),
+            );
+        }
         let cpu = cpu_seconds(proxied.id());
         let began = Instant::now();
         std::thread::sleep(Duration::from_secs(10));
         let used = cpu_seconds(proxied.id()) - cpu;
-        let st = status(url);
-        assert!(
-            st["expirations"].as_u64().unwrap() >= 1,
-            "the silent worker's leases expired: {st}"
+        wait_for(
+            "the silent worker's lease to expire",
+            Duration::from_secs(30),
+            || (status(url)["expirations"].as_u64().unwrap() >= 1).then_some(()),
         );
         assert!(
             used < 1.0,
@@ -213,6 +235,18 @@ fn results_whose_answers_are_lost_are_stored_once() {
         checked.answers_lost_then_learned, checked.answers_lost,
         "every result whose answer was lost was learned settled by its worker: {checked:?}"
     );
+}
+
+/// The leases the coordinator shows for the worker process `pid`.
+fn leases_of(url: &str, pid: u32) -> u64 {
+    let w: serde_json::Value =
+        serde_json::from_str(&coordctl_ok(&["workers", "--coordinator", url, "--json"])).unwrap();
+    w.as_array()
+        .unwrap()
+        .iter()
+        .filter(|w| w["registration"]["pid"] == pid)
+        .map(|w| w["leases"].as_u64().unwrap_or(0))
+        .sum()
 }
 
 /// The leases named by a log's history events called `name`.
