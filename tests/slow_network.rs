@@ -57,19 +57,7 @@ fn run(
     wait_for(
         "the proxied worker to hold a job",
         Duration::from_secs(60),
-        || {
-            let w: serde_json::Value =
-                serde_json::from_str(&coordctl_ok(&["workers", "--coordinator", &url, "--json"]))
-                    .unwrap();
-            w.as_array()
-                .unwrap()
-                .iter()
-                .any(|w| {
-                    w["registration"]["pid"] == proxied.id()
-                        && w["leases"].as_u64().unwrap_or(0) > 0
-                })
-                .then_some(())
-        },
+        || (leases_of(&url, proxied.id()) > 0).then_some(()),
     );
     let paths = Logs {
         coordinator: s.path("coordinator.log"),

@@ -315,22 +315,22 @@ fn a_token_holder_cannot_fail_or_complete_another_workers_lease() {
         "--token-file",
         tf,
     ]);
+    let status = || -> serde_json::Value {
+        serde_json::from_str(&coordctl_ok(&[
+            "status",
+            "--coordinator",
+            &url,
+            "--token-file",
+            tf,
+            "--json",
+        ]))
+        .unwrap()
+    };
     let mut real = worker(&url, &["--exit-when-idle", "--token-file", tf]);
     wait_for(
         "the real worker to hold a job",
         Duration::from_secs(60),
-        || {
-            let st: serde_json::Value = serde_json::from_str(&coordctl_ok(&[
-                "status",
-                "--coordinator",
-                &url,
-                "--token-file",
-                tf,
-                "--json",
-            ]))
-            .unwrap();
-            (st["jobs"]["leased"] == 1).then_some(())
-        },
+        || (status()["jobs"]["leased"] == 1).then_some(()),
     );
     let refused: Vec<(String, tonic::Code)> = rt().block_on(async {
         let channel = tonic::transport::Endpoint::from_shared(url.clone())
@@ -418,15 +418,7 @@ fn a_token_holder_cannot_fail_or_complete_another_workers_lease() {
         "every forged lease RPC is refused as unauthenticated: {refused:?}"
     );
     assert!(wait_exit(&mut real, Duration::from_secs(60)).success());
-    let st: serde_json::Value = serde_json::from_str(&coordctl_ok(&[
-        "status",
-        "--coordinator",
-        &url,
-        "--token-file",
-        tf,
-        "--json",
-    ]))
-    .unwrap();
+    let st = status();
     assert_eq!(
         (
             st["jobs"]["done"].as_u64(),
