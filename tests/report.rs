@@ -979,14 +979,16 @@ dtw = false
         "--json",
     ]))
     .unwrap();
-    let m = &v["metrics"];
+    let m = &v["metrics"][0];
+    assert_eq!(m["ours"], "campaign", "{v}");
     assert_eq!(
         (
             m["designs"].as_u64(),
             m["identical"].as_u64(),
+            m["g4_identical"].as_u64(),
             m["unmatched"].as_u64()
         ),
-        (Some(2), Some(1), Some(1)),
+        (Some(2), Some(1), Some(1), Some(1)),
         "{v}"
     );
     assert_eq!(m["g4_difference"][2], 3, "{v}");
@@ -1016,6 +1018,94 @@ dtw = false
         "{v}"
     );
     assert_eq!(c[0]["ours"][0], 2, "{v}");
+    // Recomputed here instead of read from the campaign: the fast engine's sweep is the
+    // campaign's, and the reference order's sweep of design 79 is `coordctl design`'s.
+    let only = |name: &str, files: &[&str]| {
+        let dir = s.path(name);
+        std::fs::create_dir_all(dir.join("metrics")).unwrap();
+        for f in files {
+            let from = refdir.join("metrics").join(f);
+            std::fs::copy(from, dir.join("metrics").join(f)).unwrap();
+        }
+        dir
+    };
+    let two = only("two", &["80.csv", "6553.csv"]);
+    let recomputed = |dir: &std::path::Path, extra: &[&str]| -> serde_json::Value {
+        let mut a = vec!["compare-reference", dir.to_str().unwrap(), "--json"];
+        a.extend_from_slice(extra);
+        serde_json::from_str(&coordctl_ok(&a)).unwrap()
+    };
+    let r = recomputed(&two, &["--recompute", "fast"]);
+    let f = &r["metrics"][0];
+    assert_eq!(f["ours"], "fast", "{r}");
+    for k in [
+        "designs",
+        "identical",
+        "g4_identical",
+        "unmatched",
+        "g4_difference",
+        "largest",
+    ] {
+        assert_eq!(f[k], m[k], "{k}: {r} against {v}");
+    }
+    assert!(
+        r["training"].as_array().unwrap().is_empty(),
+        "no campaign is read: {r}"
+    );
+    let one = only("one", &["80.csv"]);
+    let r = recomputed(
+        &one,
+        &[
+            "--recompute",
+            "julia-order",
+            "--fusion",
+            "r0-b0-e1",
+            "--fusion",
+            "r1-b1-e1",
+        ],
+    );
+    let rows = r["metrics"].as_array().unwrap();
+    assert_eq!(
+        rows.iter()
+            .map(|m| m["ours"].as_str().unwrap())
+            .collect::<Vec<_>>(),
+        ["julia-order r0-b0-e1", "julia-order r1-b1-e1"],
+        "{r}"
+    );
+    let design: serde_json::Value = serde_json::from_str(&coordctl_ok(&[
+        "design",
+        "--l1=-0.5,-0.5",
+        "--l2=0.5,0.375",
+        "--engine",
+        "julia-order",
+        "--json",
+    ]))
+    .unwrap();
+    assert_eq!(design["engine"], "julia-order");
+    assert_eq!(
+        rows[0]["largest"][1], design["g"][4],
+        "{r} against {design}"
+    );
+    // Fusion choices are the reference order's only, and are named.
+    for (extra, says) in [
+        (
+            &["--recompute", "fast", "--fusion", "all"][..],
+            "only the julia-order engines",
+        ),
+        (
+            &["--recompute", "julia-order", "--fusion", "r2-b0-e1"][..],
+            "--fusion r2-b0-e1",
+        ),
+    ] {
+        let mut a = vec!["compare-reference", one.to_str().unwrap()];
+        a.extend_from_slice(extra);
+        let bad = coordctl(&a);
+        let err = String::from_utf8_lossy(&bad.stderr);
+        assert!(
+            !bad.status.success() && err.contains(says),
+            "{extra:?}: {err}"
+        );
+    }
     // A malformed log is refused with its file and line.
     write(
         "borg_moea/seed-2.csv",

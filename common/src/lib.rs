@@ -11,6 +11,7 @@ pub mod dtw;
 pub mod error;
 pub mod general;
 pub mod job;
+pub mod julia_order;
 pub mod kernel;
 pub mod math;
 pub mod names;

@@ -415,6 +415,42 @@ pub fn simulate(
     simulate_with(Trig::Goodbody, design, policy, start, params, stop)
 }
 
+/// The arithmetic of an Euler step: goodbody's order of operations with its own or the
+/// platform's sine/cosine, or the reference code's order with Julia's
+/// ([`crate::julia_order`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Arithmetic {
+    /// goodbody's model with goodbody's sine/cosine (the default).
+    #[default]
+    Goodbody,
+    /// goodbody's model with the platform's libm.
+    Libm,
+    /// The reference code's operations, with these fusions.
+    Julia(crate::julia_order::Fusion),
+}
+
+impl Arithmetic {
+    /// Runs one trajectory with the scalar engine of this arithmetic.
+    pub fn simulate(
+        self,
+        design: &Design,
+        policy: &Policy,
+        start: State,
+        params: &SimParams,
+        stop: Stop,
+    ) -> Outcome {
+        match self {
+            Arithmetic::Goodbody => {
+                simulate_with(Trig::Goodbody, design, policy, start, params, stop)
+            }
+            Arithmetic::Libm => simulate_with(Trig::Libm, design, policy, start, params, stop),
+            Arithmetic::Julia(f) => {
+                crate::julia_order::simulate(f, design, policy, start, params, stop)
+            }
+        }
+    }
+}
+
 /// [`simulate`] with a chosen sine/cosine ([`Trig::Libm`] for the platform's libm).
 pub fn simulate_with(
     trig: Trig,
@@ -423,6 +459,21 @@ pub fn simulate_with(
     start: State,
     params: &SimParams,
     stop: Stop,
+) -> Outcome {
+    run_steps(start, params, stop, |s| {
+        euler_step_with(trig, design, policy, s, params.dt)
+    })
+}
+
+/// The trajectory loop of every scalar engine: `step` advances the state by one Euler
+/// step; the score is the minimum distance over the kept states, updated only on
+/// `d < best` (so a `NaN` distance never counts), with [`Stop`]'s early ends.
+#[inline(always)]
+pub fn run_steps(
+    start: State,
+    params: &SimParams,
+    stop: Stop,
+    mut step: impl FnMut(&State) -> State,
 ) -> Outcome {
     let mut s = start;
     let mut best = f64::INFINITY;
@@ -438,7 +489,7 @@ pub fn simulate_with(
         if stop != Stop::Never && !s.is_finite() {
             break;
         }
-        s = euler_step_with(trig, design, policy, &s, params.dt);
+        s = step(&s);
         executed += 1;
         let d = s.distance();
         if d < best {

@@ -8,7 +8,8 @@ use serde::{Deserialize, Serialize};
 use crate::error::SpecError;
 use crate::kernel::{self, Trajectory};
 use crate::sim::{
-    self, Design, Policy, SimParams, Stop, Vec2, ENVIRONMENTS, SENSOR_LIMIT, WEIGHT_LIMIT,
+    self, Arithmetic, Design, Policy, SimParams, Stop, Vec2, ENVIRONMENTS, SENSOR_LIMIT,
+    WEIGHT_LIMIT,
 };
 
 /// A design delivered with a sweep result, derived by one of the model's symmetries.
@@ -125,7 +126,6 @@ impl Symmetry {
         DesignSweep::from_overlap(n, overlap, s.steps_executed)
     }
 }
-use crate::trig::Trig;
 
 /// The sensor and weight grids of a sweep.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -381,15 +381,22 @@ pub enum Engine {
     /// The scalar reference with the platform libm's sine/cosine: what the model gives
     /// with another (equally accurate) sine; `fast-libm` reproduces it bit for bit.
     ReferenceLibm,
+    /// The kernel's lanes in the paper's reference code's order of operations, with
+    /// Julia's sine/cosine ([`crate::julia_order`]): an attempt at the reference's bits.
+    JuliaOrder,
+    /// The scalar form of `julia-order`, one trajectory at a time; the same bits.
+    ReferenceJuliaOrder,
 }
 
 impl Engine {
     /// Every engine.
-    pub const ALL: [Engine; 4] = [
+    pub const ALL: [Engine; 6] = [
         Engine::Fast,
         Engine::Reference,
         Engine::FastLibm,
         Engine::ReferenceLibm,
+        Engine::JuliaOrder,
+        Engine::ReferenceJuliaOrder,
     ];
 
     /// The engine's name.
@@ -399,31 +406,53 @@ impl Engine {
             Engine::Reference => "reference",
             Engine::FastLibm => "fast-libm",
             Engine::ReferenceLibm => "reference-libm",
+            Engine::JuliaOrder => "julia-order",
+            Engine::ReferenceJuliaOrder => "reference-julia-order",
         }
     }
 
-    /// Parses an engine name (`fast`, `reference`, `fast-libm` or `reference-libm`).
+    /// Parses an engine name (one of [`Engine::ALL`]'s names).
     pub fn parse(name: &str) -> Result<Self, SpecError> {
         <Self as crate::names::Named>::parse(name)
     }
 
-    /// The engine with the same sine/cosine and the other simulator (fast ↔ reference).
+    /// The engine with the same arithmetic and the other simulator (kernel ↔ scalar).
     pub fn counterpart(self) -> Self {
         match self {
             Engine::Fast => Engine::Reference,
             Engine::Reference => Engine::Fast,
             Engine::FastLibm => Engine::ReferenceLibm,
             Engine::ReferenceLibm => Engine::FastLibm,
+            Engine::JuliaOrder => Engine::ReferenceJuliaOrder,
+            Engine::ReferenceJuliaOrder => Engine::JuliaOrder,
+        }
+    }
+
+    /// Whether the engine is a scalar one (one trajectory at a time) rather than the kernel.
+    pub fn is_scalar(self) -> bool {
+        matches!(
+            self,
+            Engine::Reference | Engine::ReferenceLibm | Engine::ReferenceJuliaOrder
+        )
+    }
+
+    /// The arithmetic of the engine's Euler step.
+    pub fn arithmetic(self) -> Arithmetic {
+        match self {
+            Engine::Fast | Engine::Reference => Arithmetic::Goodbody,
+            Engine::FastLibm | Engine::ReferenceLibm => Arithmetic::Libm,
+            Engine::JuliaOrder | Engine::ReferenceJuliaOrder => {
+                Arithmetic::Julia(crate::julia_order::Fusion::REFERENCE)
+            }
         }
     }
 
     /// Many candidates of one body, four trajectories each, appended to `out` in the
-    /// order of `policies`. The fast engines run all `4 × policies.len()` trajectories
+    /// order of `policies`. The kernel engines run all `4 × policies.len()` trajectories
     /// as one batch of the kernel built for `isa` (lane groups sized to it, refilled as
-    /// trajectories end); the reference engines score them one by one. Every
-    /// candidate's outcomes are the bits it gets when scored alone (a kernel lane's
-    /// outcome depends on its trajectory only), and engines that share a sine/cosine
-    /// give the same bits.
+    /// trajectories end); the scalar engines score them one by one. Every candidate's
+    /// outcomes are the bits it gets when scored alone (a kernel lane's outcome depends
+    /// on its trajectory only), and engines that share an arithmetic give the same bits.
     pub fn score_policies(
         self,
         isa: kernel::Isa,
@@ -433,63 +462,44 @@ impl Engine {
         stop: Stop,
         out: &mut Vec<[sim::Outcome; ENVIRONMENTS]>,
     ) {
-        match self {
-            Engine::Reference | Engine::ReferenceLibm => {
-                let trig = if self == Engine::ReferenceLibm {
-                    Trig::Libm
-                } else {
-                    Trig::Goodbody
-                };
-                out.extend(policies.iter().map(|policy| {
-                    params
-                        .start_states()
-                        .map(|start| sim::simulate_with(trig, design, policy, start, params, stop))
-                }));
-            }
-            Engine::Fast | Engine::FastLibm => {
-                let starts = params.start_states();
-                let items: Vec<Trajectory> = policies
-                    .iter()
-                    .flat_map(|policy| {
-                        starts.map(|start| Trajectory {
-                            policy: *policy,
-                            start,
-                        })
-                    })
-                    .collect();
-                let unset = sim::Outcome {
-                    min_distance: f64::INFINITY,
-                    success: false,
-                    steps_executed: 0,
-                };
-                let mut outcomes = vec![unset; items.len()];
-                let opts = kernel::Options {
-                    isa,
-                    libm_trig: self == Engine::FastLibm,
-                    ..kernel::Options::default()
-                };
-                kernel::simulate_batch_opts(opts, design, params, stop, &items, &mut outcomes);
-                out.extend(
-                    outcomes
-                        .chunks_exact(ENVIRONMENTS)
-                        .map(|c| [c[0], c[1], c[2], c[3]]),
-                );
-            }
+        let starts = params.start_states();
+        if self.is_scalar() {
+            let arithmetic = self.arithmetic();
+            out.extend(policies.iter().map(|policy| {
+                starts.map(|start| arithmetic.simulate(design, policy, start, params, stop))
+            }));
+            return;
         }
+        let items: Vec<Trajectory> = policies
+            .iter()
+            .flat_map(|policy| {
+                starts.map(|start| Trajectory {
+                    policy: *policy,
+                    start,
+                })
+            })
+            .collect();
+        let mut outcomes = vec![UNSET; items.len()];
+        let opts = kernel::Options {
+            isa,
+            arithmetic: self.arithmetic(),
+            ..kernel::Options::default()
+        };
+        kernel::simulate_batch_opts(opts, design, params, stop, &items, &mut outcomes);
+        out.extend(
+            outcomes
+                .chunks_exact(ENVIRONMENTS)
+                .map(|c| [c[0], c[1], c[2], c[3]]),
+        );
     }
 }
 
-/// Overlap value and steps of one policy with the scalar reference.
-fn policy_overlap(trig: Trig, design: &Design, policy: &Policy, params: &SimParams) -> (u8, u64) {
-    let mut solved = 0u8;
-    let mut steps = 0u64;
-    for start in params.start_states() {
-        let o = sim::simulate_with(trig, design, policy, start, params, Stop::Early);
-        solved += o.success as u8;
-        steps += o.steps_executed as u64;
-    }
-    (solved, steps)
-}
+/// An outcome slot before the kernel fills it.
+const UNSET: sim::Outcome = sim::Outcome {
+    min_distance: f64::INFINITY,
+    success: false,
+    steps_executed: 0,
+};
 
 /// One row of the overlap matrix (all `w2` for `w1 = w1_i`) and the steps it took,
 /// with the fast kernel.
@@ -498,11 +508,30 @@ pub fn sweep_row(design: &Design, grid: &Grid, params: &SimParams, i: usize) -> 
 }
 
 /// Consecutive rows of the overlap matrix, concatenated, and the steps they took, with
-/// the chosen engine. The fast kernel runs all their trajectories as one batch (fewer
+/// the chosen engine. The kernel runs all their trajectories as one batch (fewer
 /// half-empty lane groups at the end of a batch); the values are the same however the
 /// rows are grouped.
 pub fn sweep_rows_with(
     engine: Engine,
+    design: &Design,
+    grid: &Grid,
+    params: &SimParams,
+    rows: std::ops::Range<usize>,
+) -> (Vec<u8>, u64) {
+    sweep_rows_in(
+        engine.arithmetic(),
+        engine.is_scalar(),
+        design,
+        grid,
+        params,
+        rows,
+    )
+}
+
+/// [`sweep_rows_with`] in any arithmetic, on the scalar engine or the kernel.
+fn sweep_rows_in(
+    arithmetic: Arithmetic,
+    scalar: bool,
     design: &Design,
     grid: &Grid,
     params: &SimParams,
@@ -513,48 +542,31 @@ pub fn sweep_rows_with(
         rows.clone()
             .flat_map(|i| (0..n).map(move |j| grid.policy(i, j)))
     };
-    match engine {
-        Engine::Reference | Engine::ReferenceLibm => {
-            let trig = if engine == Engine::ReferenceLibm {
-                Trig::Libm
-            } else {
-                Trig::Goodbody
-            };
-            let mut overlap = Vec::with_capacity(rows.len() * n);
-            let mut steps = 0;
-            for policy in policies() {
-                let (o, s) = policy_overlap(trig, design, &policy, params);
-                overlap.push(o);
-                steps += s;
-            }
-            (overlap, steps)
-        }
-        Engine::Fast | Engine::FastLibm => {
-            let starts = params.start_states();
-            let items: Vec<Trajectory> = policies()
-                .flat_map(|policy| starts.map(|start| Trajectory { policy, start }))
-                .collect();
-            let mut out = vec![
-                sim::Outcome {
-                    min_distance: f64::INFINITY,
-                    success: false,
-                    steps_executed: 0
-                };
-                items.len()
-            ];
-            let opts = kernel::Options {
-                libm_trig: engine == Engine::FastLibm,
-                ..kernel::Options::default()
-            };
-            kernel::simulate_batch_opts(opts, design, params, Stop::Early, &items, &mut out);
-            let steps = out.iter().map(|o| o.steps_executed as u64).sum();
-            let overlap = out
-                .chunks(ENVIRONMENTS)
-                .map(|c| c.iter().filter(|o| o.success).count() as u8)
-                .collect();
-            (overlap, steps)
-        }
-    }
+    let starts = params.start_states();
+    let out: Vec<sim::Outcome> = if scalar {
+        policies()
+            .flat_map(|policy| {
+                starts.map(|start| arithmetic.simulate(design, &policy, start, params, Stop::Early))
+            })
+            .collect()
+    } else {
+        let items: Vec<Trajectory> = policies()
+            .flat_map(|policy| starts.map(|start| Trajectory { policy, start }))
+            .collect();
+        let mut out = vec![UNSET; items.len()];
+        let opts = kernel::Options {
+            arithmetic,
+            ..kernel::Options::default()
+        };
+        kernel::simulate_batch_opts(opts, design, params, Stop::Early, &items, &mut out);
+        out
+    };
+    let steps = out.iter().map(|o| o.steps_executed as u64).sum();
+    let overlap = out
+        .chunks(ENVIRONMENTS)
+        .map(|c| c.iter().filter(|o| o.success).count() as u8)
+        .collect();
+    (overlap, steps)
 }
 
 /// Rows per parallel task of a whole-design sweep.
@@ -574,12 +586,31 @@ pub fn sweep_design_with(
     grid: &Grid,
     params: &SimParams,
 ) -> DesignSweep {
+    sweep_design_in(
+        engine.arithmetic(),
+        engine.is_scalar(),
+        design,
+        grid,
+        params,
+    )
+}
+
+/// [`sweep_design`] in any arithmetic (for measurements such as the reference order's
+/// fusion choices), on the scalar engine or the kernel.
+pub fn sweep_design_in(
+    arithmetic: Arithmetic,
+    scalar: bool,
+    design: &Design,
+    grid: &Grid,
+    params: &SimParams,
+) -> DesignSweep {
     let n = grid.weight_points;
     let parts: Vec<(Vec<u8>, u64)> = (0..n.div_ceil(ROWS_PER_TASK))
         .into_par_iter()
         .map(|t| {
-            sweep_rows_with(
-                engine,
+            sweep_rows_in(
+                arithmetic,
+                scalar,
                 design,
                 grid,
                 params,

@@ -1,11 +1,11 @@
 //! The fast kernel against the scalar reference: outcomes, pruning, instruction sets,
 //! trajectory order, and sweep fidelity on sampled designs.
 
+use goodbody_common::julia_order::Fusion;
 use goodbody_common::kernel::{self, Isa, Options, Trajectory};
 use goodbody_common::rng::Rng;
-use goodbody_common::sim::{self, Design, Outcome, Policy, SimParams, State, Stop, Vec2};
+use goodbody_common::sim::{Arithmetic, Design, Outcome, Policy, SimParams, State, Stop, Vec2};
 use goodbody_common::sweep::{sweep_design_with, Engine, Grid};
-use goodbody_common::trig::Trig;
 
 fn empty(n: usize) -> Vec<Outcome> {
     vec![
@@ -32,9 +32,18 @@ fn sample(rng: &mut Rng, n: usize) -> (Design, Vec<Trajectory>) {
     (design, items)
 }
 
+/// goodbody's arithmetic, with libm's sine/cosine, and the reference code's order of
+/// operations with each of its eight fusion choices.
+fn arithmetics() -> Vec<Arithmetic> {
+    let mut all = vec![Arithmetic::Goodbody, Arithmetic::Libm];
+    all.extend(Fusion::ALL.map(Arithmetic::Julia));
+    all
+}
+
 #[test]
 fn outcomes_match_the_reference_trajectory_by_trajectory() {
-    // Bit for bit, with goodbody's sine/cosine and with libm's, early and exact stops.
+    // Bit for bit, in every arithmetic (goodbody's, libm's sine/cosine, the reference
+    // code's order), early and exact stops.
     let p = SimParams {
         steps: 3000,
         ..SimParams::reference()
@@ -42,20 +51,20 @@ fn outcomes_match_the_reference_trajectory_by_trajectory() {
     let mut rng = Rng::seed(11);
     for _ in 0..6 {
         let (design, items) = sample(&mut rng, 200);
-        for (libm_trig, trig) in [(false, Trig::Goodbody), (true, Trig::Libm)] {
+        for arithmetic in arithmetics() {
             let opts = Options {
-                libm_trig,
+                arithmetic,
                 ..Options::default()
             };
             for stop in [Stop::Early, Stop::Exact] {
                 let mut out = empty(items.len());
                 kernel::simulate_batch_opts(opts, &design, &p, stop, &items, &mut out);
                 for (t, o) in items.iter().zip(&out) {
-                    let r = sim::simulate_with(trig, &design, &t.policy, t.start, &p, stop);
+                    let r = arithmetic.simulate(&design, &t.policy, t.start, &p, stop);
                     assert_eq!(
                         (r.success, r.min_distance.to_bits()),
                         (o.success, o.min_distance.to_bits()),
-                        "{t:?} {stop:?} {trig:?}"
+                        "{t:?} {stop:?} {arithmetic:?}"
                     );
                     if stop == Stop::Early && r.success {
                         assert_eq!(
@@ -141,19 +150,38 @@ fn every_instruction_set_and_every_order_gives_the_same_bits() {
     }
     // Every lane-group width of every build this CPU runs, on a batch that leaves the
     // last group part-filled for most widths.
-    for isa in Isa::ALL.into_iter().filter(|i| i.available()) {
-        for &(lanes, _) in isa.lane_widths() {
-            for stop in [Stop::Exact, Stop::Early] {
-                let mut want = empty(items.len());
-                kernel::simulate_batch_with(Isa::Baseline, &design, &p, stop, &items, &mut want);
-                let mut out = empty(items.len());
-                let opts = Options {
-                    isa,
-                    lanes,
-                    ..Options::default()
-                };
-                kernel::simulate_batch_opts(opts, &design, &p, stop, &items, &mut out);
-                assert_eq!(out, want, "{} with {lanes} lanes, {stop:?}", isa.name());
+    // In goodbody's arithmetic and in the reference code's order (whose fused
+    // multiply-adds are instructions on AVX2 and AVX-512 and libm's `fma` on the baseline).
+    for arithmetic in [
+        Arithmetic::Goodbody,
+        Arithmetic::Julia(Fusion::REFERENCE),
+        Arithmetic::Julia(Fusion::ALL[7]),
+    ] {
+        for isa in Isa::ALL.into_iter().filter(|i| i.available()) {
+            for &(lanes, _) in isa.lane_widths() {
+                for stop in [Stop::Exact, Stop::Early] {
+                    let mut want = empty(items.len());
+                    let base = Options {
+                        isa: Isa::Baseline,
+                        arithmetic,
+                        ..Options::default()
+                    };
+                    kernel::simulate_batch_opts(base, &design, &p, stop, &items, &mut want);
+                    let mut out = empty(items.len());
+                    let opts = Options {
+                        isa,
+                        lanes,
+                        arithmetic,
+                        ..Options::default()
+                    };
+                    kernel::simulate_batch_opts(opts, &design, &p, stop, &items, &mut out);
+                    assert_eq!(
+                        out,
+                        want,
+                        "{} with {lanes} lanes, {stop:?}, {arithmetic:?}",
+                        isa.name()
+                    );
+                }
             }
         }
     }
@@ -214,16 +242,22 @@ fn degenerate_starts_and_sensors_on_the_light() {
             },
         },
     ];
-    for stop in [Stop::Early, Stop::Exact] {
-        let mut out = empty(items.len());
-        kernel::simulate_batch(&design, &p, stop, &items, &mut out);
-        for (t, o) in items.iter().zip(&out) {
-            let r = sim::simulate(&design, &t.policy, t.start, &p, stop);
-            assert_eq!(
-                (r.success, r.min_distance.to_bits()),
-                (o.success, o.min_distance.to_bits()),
-                "{t:?} {stop:?}"
-            );
+    for arithmetic in arithmetics() {
+        for stop in [Stop::Early, Stop::Exact] {
+            let mut out = empty(items.len());
+            let opts = Options {
+                arithmetic,
+                ..Options::default()
+            };
+            kernel::simulate_batch_opts(opts, &design, &p, stop, &items, &mut out);
+            for (t, o) in items.iter().zip(&out) {
+                let r = arithmetic.simulate(&design, &t.policy, t.start, &p, stop);
+                assert_eq!(
+                    (r.success, r.min_distance.to_bits()),
+                    (o.success, o.min_distance.to_bits()),
+                    "{t:?} {stop:?} {arithmetic:?}"
+                );
+            }
         }
     }
 }

@@ -28,8 +28,10 @@
 pub mod bound;
 pub mod lanes;
 
-use crate::sim::{self, Design, Outcome, Policy, SimParams, State, Stop};
+use crate::julia_order::{self, Fusion};
+use crate::sim::{self, Arithmetic, Design, Outcome, Policy, SimParams, State, Stop, Vec2};
 use crate::trig;
+use crate::trig::julia;
 use bound::Reach;
 use lanes::F;
 
@@ -127,10 +129,10 @@ pub struct Options {
     pub isa: Isa,
     /// Stop provably hopeless trajectories early ([`bound`]); never changes an outcome.
     pub prune: bool,
-    /// Take each lane's sine and cosine from the platform's libm, as the scalar
-    /// reference does, instead of [`trig`]: slow, but then every outcome is the
-    /// reference's bit for bit, which isolates what the vector sine/cosine changes.
-    pub libm_trig: bool,
+    /// The arithmetic of a step: goodbody's (the default); goodbody's with each lane's
+    /// sine and cosine from the platform's libm, slow but the `reference-libm` engine's
+    /// bits; or the reference code's order of operations ([`crate::julia_order`]).
+    pub arithmetic: Arithmetic,
     /// Lanes per group: 0 lets [`lane_group`] choose for the batch; any width of
     /// [`Isa::lane_widths`] may be forced (for measurements; every width gives the same
     /// bits). Another value is treated as 0.
@@ -142,7 +144,7 @@ impl Default for Options {
         Self {
             isa: Isa::detect(),
             prune: true,
-            libm_trig: false,
+            arithmetic: Arithmetic::Goodbody,
             lanes: 0,
         }
     }
@@ -223,14 +225,16 @@ pub fn simulate_batch_opts(
     assert!(out.len() >= items.len(), "one outcome slot per trajectory");
     if stop == Stop::Never {
         for (o, t) in out.iter_mut().zip(items) {
-            *o = sim::simulate(design, &t.policy, t.start, params, stop);
+            *o = opts
+                .arithmetic
+                .simulate(design, &t.policy, t.start, params, stop);
         }
         return;
     }
     let isa = if isa.available() { isa } else { Isa::detect() };
     let job = Job {
         prune: opts.prune,
-        libm_trig: opts.libm_trig,
+        arithmetic: opts.arithmetic,
         ..Job::new(design, params, stop)
     };
     let lanes = if isa.lane_widths().iter().any(|&(w, _)| w == opts.lanes) {
@@ -320,7 +324,7 @@ struct Job {
     l1: f64,
     l2: f64,
     prune: bool,
-    libm_trig: bool,
+    arithmetic: Arithmetic,
 }
 
 impl Job {
@@ -333,7 +337,7 @@ impl Job {
             l1: design.l1.x.hypot(design.l1.y),
             l2: design.l2.x.hypot(design.l2.y),
             prune: true,
-            libm_trig: false,
+            arithmetic: Arithmetic::Goodbody,
         }
     }
 }
@@ -433,8 +437,27 @@ fn run_lanes<const N: usize>(job: &Job, items: &[Trajectory], out: &mut [Outcome
 #[inline(always)]
 fn advance<const N: usize>(job: &Job, lanes: &mut Lanes<N>) {
     let d = &job.design;
+    let dt = job.params.dt;
+    match job.arithmetic {
+        Arithmetic::Goodbody => advance_with(job, lanes, |u, w| {
+            goodbody_step(d, dt, trig::sin_cos_any(u.2), u, w)
+        }),
+        Arithmetic::Libm => advance_with(job, lanes, |u, w| {
+            goodbody_step(d, dt, libm_sin_cos(u.2), u, w)
+        }),
+        Arithmetic::Julia(f) => advance_with(job, lanes, |u, w| julia_step(f, d, dt, u, w)),
+    }
+}
+
+/// [`advance`] with one step's arithmetic: `step((x, y, a), (w1, w2))` is the next
+/// `(x, y, a)` of every lane.
+#[inline(always)]
+fn advance_with<const N: usize>(
+    job: &Job,
+    lanes: &mut Lanes<N>,
+    step: impl Fn(Xya<N>, (F<N>, F<N>)) -> Xya<N>,
+) {
     let p = &job.params;
-    let dt = p.dt;
     let early = job.stop == Stop::Early;
     let thr = F::<N>::splat(job.success_q);
     let (mut x, mut y, mut a, mut qmin) = (lanes.x, lanes.y, lanes.a, lanes.qmin);
@@ -451,23 +474,7 @@ fn advance<const N: usize>(job: &Job, lanes: &mut Lanes<N>) {
     let mut k = 0.0;
     let mut live = F::<N>::splat(0.0).lt(budget);
     while k < CHECK_INTERVAL as f64 && live.any() {
-        let (sin, cos) = if job.libm_trig {
-            libm_sin_cos(a)
-        } else {
-            trig::sin_cos_any(a)
-        };
-        let p1x = x + cos * d.l1.x - sin * d.l1.y;
-        let p1y = y + sin * d.l1.x + cos * d.l1.y;
-        let p2x = x + cos * d.l2.x - sin * d.l2.y;
-        let p2y = y + sin * d.l2.x + cos * d.l2.y;
-        let s1 = F::splat(1.0) / (p1x * p1x + p1y * p1y);
-        let s2 = F::splat(1.0) / (p2x * p2x + p2y * p2y);
-        let m1 = w1 * s2;
-        let m2 = w2 * s1;
-        let v = (m1 + m2) * 0.5;
-        x = x + (v * cos) * dt;
-        y = y + (v * sin) * dt;
-        a = a + (m2 - m1) * dt;
+        (x, y, a) = step((x, y, a), (w1, w2));
         let q = x * x + y * y;
         qmin = q.lt(qmin).and(live).select(q, qmin);
         k += 1.0;
@@ -488,6 +495,84 @@ fn advance<const N: usize>(job: &Job, lanes: &mut Lanes<N>) {
     lanes.y = y;
     lanes.a = a;
     lanes.qmin = qmin;
+}
+
+/// Every lane's `(x, y, a)`.
+type Xya<const N: usize> = (F<N>, F<N>, F<N>);
+
+/// goodbody's Euler step on every lane, given each lane's `(sin a, cos a)`.
+#[inline(always)]
+fn goodbody_step<const N: usize>(
+    d: &Design,
+    dt: f64,
+    (sin, cos): (F<N>, F<N>),
+    (x, y, a): Xya<N>,
+    (w1, w2): (F<N>, F<N>),
+) -> Xya<N> {
+    let p1x = x + cos * d.l1.x - sin * d.l1.y;
+    let p1y = y + sin * d.l1.x + cos * d.l1.y;
+    let p2x = x + cos * d.l2.x - sin * d.l2.y;
+    let p2y = y + sin * d.l2.x + cos * d.l2.y;
+    let s1 = F::splat(1.0) / (p1x * p1x + p1y * p1y);
+    let s2 = F::splat(1.0) / (p2x * p2x + p2y * p2y);
+    let m1 = w1 * s2;
+    let m2 = w2 * s1;
+    let v = (m1 + m2) * 0.5;
+    (x + (v * cos) * dt, y + (v * sin) * dt, a + (m2 - m1) * dt)
+}
+
+/// The reference code's Euler step on every lane ([`julia_order::euler_step`], lane by
+/// lane the same operations, Julia's sine and cosine included).
+#[inline(always)]
+fn julia_step<const N: usize>(
+    f: Fusion,
+    d: &Design,
+    dt: f64,
+    (x, y, a): Xya<N>,
+    (w1, w2): (F<N>, F<N>),
+) -> Xya<N> {
+    // Julia's sine and cosine lane by lane: measured faster here than computing every
+    // branch of its reduction in vectors and selecting (BENCHMARKS.md, "julia-order").
+    let (mut sin, mut cos) = (a, a);
+    for i in 0..N {
+        (sin.0[i], cos.0[i]) = julia::sin_cos(a.0[i], f.reduction);
+    }
+    let nsin = -sin;
+    let reading = |l: Vec2| {
+        let (lx, ly) = (F::<N>::splat(l.x), F::<N>::splat(l.y));
+        let (rx, ry) = if f.rotation {
+            (nsin.mul_add(ly, cos * lx), cos.mul_add(ly, sin * lx))
+        } else {
+            (cos * lx + nsin * ly, sin * lx + cos * ly)
+        };
+        let (px, py) = (x + rx, y + ry);
+        let n = (px * px + py * py).map(f64::sqrt);
+        let mut s = F::splat(1.0) / (n * n);
+        // Lanes where Julia's norm returns early or scales: exactly, one by one.
+        let (ax, ay) = (px.abs(), py.abs());
+        let m = ax.lt(ay).select(ay, ax);
+        let plain = F::splat(0.0)
+            .lt(m * m)
+            .and(((m * 2.0) * m).lt(F::splat(f64::INFINITY)));
+        for i in 0..N {
+            if !plain.get(i) {
+                s.0[i] = julia_order::reading(px.0[i], py.0[i]);
+            }
+        }
+        s
+    };
+    let (s1, s2) = (reading(d.l1), reading(d.l2));
+    let zero = F::<N>::splat(0.0);
+    let m1 = zero * s1 + w1 * s2;
+    let m2 = w2 * s1 + zero * s2;
+    let v = (m1 + m2) * 0.5;
+    let dtv = F::<N>::splat(dt);
+    let (dx, dy, da) = (v * cos, v * sin, m2 - m1);
+    if f.euler {
+        (dtv.mul_add(dx, x), dtv.mul_add(dy, y), dtv.mul_add(da, a))
+    } else {
+        (x + dtv * dx, y + dtv * dy, a + dtv * da)
+    }
 }
 
 /// Each lane's `(sin, cos)` from the platform's libm.

@@ -37,6 +37,7 @@
 //! Only IEEE additions, multiplications and correctly rounded fused multiply-adds are
 //! used, so the result is bit-identical on every instruction set.
 
+pub mod julia;
 mod large;
 
 use crate::kernel::lanes::{F, M};

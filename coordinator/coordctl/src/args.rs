@@ -99,7 +99,9 @@ pub fn parse_point(s: &str) -> Result<Vec2, String> {
 #[derive(Debug, Args)]
 pub struct EngineArgs {
     /// Simulator: `fast` (the SIMD kernel), `reference` (the scalar oracle), or
-    /// `fast-libm` / `reference-libm` (the same on the platform's libm sine/cosine).
+    /// `fast-libm` / `reference-libm` (the same on the platform's libm sine/cosine), or
+    /// `julia-order` / `reference-julia-order` (the paper's reference code's order of
+    /// operations with Julia's sine/cosine, an attempt at the reference's own bits).
     #[arg(long, value_enum, default_value = "fast")]
     pub engine: Engine,
     /// The kernel's instruction set (`avx512`, `avx2`, `baseline`; default: the best this

@@ -287,6 +287,31 @@ fn verify_kernel_finds_the_fast_engine_identical_to_the_reference() {
         ],
     ));
     assert_eq!(v["against"], "reference-libm");
+    assert_eq!(v["kernel"], "fast");
+    // The reference code's order of operations: the kernel and the scalar loop agree exactly.
+    let v = json(&run(
+        COORDCTL,
+        &[
+            "verify-kernel",
+            "--designs",
+            "2",
+            "--weights",
+            "9",
+            "--seed",
+            "5",
+            "--against",
+            "reference-julia-order",
+            "--json",
+        ],
+    ));
+    assert_eq!(
+        (v["kernel"].as_str(), v["against"].as_str()),
+        (Some("julia-order"), Some("reference-julia-order"))
+    );
+    assert_eq!(v["min_agreement"].as_f64(), Some(1.0), "{v}");
+    for d in v["designs"].as_array().unwrap() {
+        assert_eq!(d["g_fast"], d["g_reference"], "{d}");
+    }
     let out = run(
         COORDCTL,
         &["verify-kernel", "--designs", "1", "--against", "fast"],

@@ -3,7 +3,8 @@
 //! (≥ 99.9% of policies agree, every `g_k` within 2, the baseline exact). Against
 //! `reference` (same sine/cosine) agreement is exact by construction and anything less is
 //! a bug; `--against reference-libm` measures the model's sensitivity to the last bit of
-//! sin/cos instead.
+//! sin/cos instead; `--against reference-julia-order` checks the kernel in the reference
+//! code's order of operations (`julia-order`) against its scalar form, exact too.
 
 use std::time::Instant;
 
@@ -32,7 +33,9 @@ pub struct VerifyKernelArgs {
     pub weights: usize,
     /// The engine the fast kernel is compared with: `reference` (the scalar oracle, same
     /// sine/cosine: must agree exactly) or `reference-libm` (the scalar model on the
-    /// platform's libm: shows how much a last-bit change of sin/cos moves the results).
+    /// platform's libm: shows how much a last-bit change of sin/cos moves the results), or
+    /// `reference-julia-order` (then the kernel runs in the reference code's order of
+    /// operations, `julia-order`, and must agree exactly).
     #[arg(long, value_enum, default_value = "reference")]
     pub against: Engine,
     /// Simulation parameters.
@@ -77,6 +80,8 @@ pub struct DesignCheck {
 pub struct Verification {
     /// Instruction set of the fast kernel.
     pub isa: &'static str,
+    /// The kernel engine (`fast`, or `julia-order` against its scalar form).
+    pub kernel: &'static str,
     /// The engine compared with.
     pub against: &'static str,
     /// Every compared design.
@@ -111,12 +116,14 @@ pub fn run(args: &VerifyKernelArgs, out: &mut Output) -> Result<()> {
     if args.designs == 0 {
         bail!("--designs must be at least 1");
     }
-    if !matches!(args.against, Engine::Reference | Engine::ReferenceLibm) {
-        bail!(
-            "--against must be reference or reference-libm, not {}",
-            args.against.name()
-        );
-    }
+    let kernel = match args.against {
+        Engine::Reference | Engine::ReferenceLibm => Engine::Fast,
+        Engine::ReferenceJuliaOrder => Engine::JuliaOrder,
+        other => bail!(
+            "--against must be reference, reference-libm or reference-julia-order, not {}",
+            other.name()
+        ),
+    };
     let params = args.sim.params()?;
     let grid = Grid::new(Grid::paper().sensor_points, args.weights)
         .map_err(|e| anyhow::anyhow!("--weights: {e}"))?;
@@ -125,7 +132,7 @@ pub fn run(args: &VerifyKernelArgs, out: &mut Output) -> Result<()> {
     for d in sample(&grid, args.designs, args.seed) {
         let design = grid.design(d)?;
         let t = Instant::now();
-        let fast = sweep_design_with(Engine::Fast, &design, &grid, &params);
+        let fast = sweep_design_with(kernel, &design, &grid, &params);
         let fast_seconds = t.elapsed().as_secs_f64();
         let t = Instant::now();
         let slow = sweep_design_with(args.against, &design, &grid, &params);
@@ -168,6 +175,7 @@ pub fn run(args: &VerifyKernelArgs, out: &mut Output) -> Result<()> {
         min_agreement >= MIN_AGREEMENT && max_g_difference <= MAX_G_DIFFERENCE && baseline_exact;
     let v = Verification {
         isa: Isa::detect().name(),
+        kernel: kernel.name(),
         against: args.against.name(),
         designs,
         min_agreement,
@@ -176,7 +184,7 @@ pub fn run(args: &VerifyKernelArgs, out: &mut Output) -> Result<()> {
         passed,
     };
     out.print(&v, |out, v| {
-        writeln!(out, "fast kernel ({}) against {}, {}x{} policies", v.isa, v.against, grid.weight_points, grid.weight_points)?;
+        writeln!(out, "{} kernel ({}) against {}, {}x{} policies", v.kernel, v.isa, v.against, grid.weight_points, grid.weight_points)?;
         writeln!(out, "{:>6}  {:>16} {:>16}  {:>9} {:>5}  {:>32}  {:>32}  {:>4}  {:>7} {:>7}", "design", "l1", "l2", "agree", "diff", "g fast", "g reference", "|dg|", "fast s", "ref s")?;
         for c in &v.designs {
             writeln!(

@@ -23,13 +23,14 @@ use goodbody_common::job::JobOutput;
 use goodbody_common::optim::Method;
 use goodbody_common::sim::SimParams;
 use goodbody_common::stats;
+use goodbody_common::sweep::Engine;
 use serde::Serialize;
 
 use crate::args::SourceArgs;
-use crate::output::Output;
 
-/// Policies per design on the paper's grid.
-const POLICIES: f64 = 14_641.0;
+mod metrics;
+use crate::output::Output;
+pub use metrics::MetricsComparison;
 
 /// Arguments of `coordctl compare-reference`.
 #[derive(Debug, Args)]
@@ -42,21 +43,16 @@ pub struct CompareReferenceArgs {
     /// More of our results: databases, or training tables in Parquet (as `report --merge`).
     #[arg(long, value_name = "DB")]
     pub merge: Vec<PathBuf>,
-}
-
-/// The metrics comparison.
-#[derive(Debug, Default, Serialize)]
-pub struct MetricsComparison {
-    /// Reference designs read that we have swept.
-    pub designs: usize,
-    /// Of those, designs whose M_L and M_CI are ours exactly.
-    pub identical: usize,
-    /// |g_4 ours − g_4 theirs| in policies: median, 90th percentile, largest.
-    pub g4_difference: Option<[u64; 3]>,
-    /// The design with the largest difference, with ours and theirs.
-    pub largest: Option<(usize, u64, u64)>,
-    /// Reference files without a design of ours.
-    pub unmatched: usize,
+    /// Instead of reading our sweep, sweep every design of the reference's `metrics/` on
+    /// this machine with this engine (for example `julia-order`) and compare only those
+    /// metrics; no campaign is read.
+    #[arg(long, value_enum, value_name = "ENGINE")]
+    pub recompute: Option<Engine>,
+    /// With `--recompute julia-order`: the fusion choices of the reference's order of
+    /// operations to measure instead of the engine's own, one row each — names such as
+    /// `r0-b0-e1` (reduction, BLAS rotation, Euler: unfused 0 or fused 1), or `all`.
+    #[arg(long, requires = "recompute", value_name = "FUSION")]
+    pub fusion: Vec<String>,
 }
 
 /// One method's or variant's distributions of evaluations to success.
@@ -79,8 +75,8 @@ pub struct RunsComparison {
 /// What `coordctl compare-reference` prints.
 #[derive(Debug, Serialize)]
 pub struct Comparison {
-    /// The sweep's metrics, design by design.
-    pub metrics: MetricsComparison,
+    /// The sweep's metrics, design by design (one row per arithmetic with `--fusions`).
+    pub metrics: Vec<MetricsComparison>,
     /// Training, per method.
     pub training: Vec<RunsComparison>,
     /// Borg, per variant.
@@ -110,27 +106,6 @@ fn log_success(path: &Path) -> anyhow::Result<f64> {
         }
     }
     Ok(REFERENCE_EVALS as f64)
-}
-
-/// The reference's `metrics/N.csv`: (design, M_L, M_CI).
-fn read_metrics(path: &Path) -> anyhow::Result<(usize, f64, f64)> {
-    let n: usize = path
-        .file_stem()
-        .and_then(|s| s.to_str())
-        .and_then(|s| s.parse().ok())
-        .filter(|&n| n >= 1)
-        .ok_or_else(|| anyhow!("{}: not metrics/N.csv with N ≥ 1", path.display()))?;
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    let line = text
-        .lines()
-        .nth(2)
-        .ok_or_else(|| anyhow!("{}: no third line (M_L, M_CI)", path.display()))?;
-    let mut cells = line.split_whitespace().map(str::parse::<f64>);
-    match (cells.next(), cells.next()) {
-        (Some(Ok(ml)), Some(Ok(mci))) => Ok((n - 1, ml, mci)),
-        _ => Err(anyhow!("{} line 3: expected M_L and M_CI", path.display())),
-    }
 }
 
 /// `name-N_seed-S.csv` or `seed-S.csv`: (N, S).
@@ -196,6 +171,15 @@ pub async fn run(args: &CompareReferenceArgs, out: &mut Output<'_>) -> anyhow::R
             args.dir.display()
         );
     }
+    let references = metrics::read_all(&args.dir)?;
+    if let Some(engine) = args.recompute {
+        let c = Comparison {
+            metrics: metrics::recompute(engine, &args.fusion, references).await?,
+            training: Vec::new(),
+            coopt: Vec::new(),
+        };
+        return print(out, &c);
+    }
     // Our results, as `report` gathers them.
     let (mut sources, tables) = crate::report::open_merged(&args.source, &args.merge).await?;
     let (records, _) = crate::report::gather(&mut sources, tables).await?;
@@ -227,38 +211,9 @@ pub async fn run(args: &CompareReferenceArgs, out: &mut Output<'_>) -> anyhow::R
     }
 
     // The metrics, design by design.
-    let mut metrics = MetricsComparison::default();
-    let mut diffs = Vec::new();
-    let metrics_dir = args.dir.join("metrics");
-    if metrics_dir.is_dir() {
-        let mut files: Vec<PathBuf> = std::fs::read_dir(&metrics_dir)?
-            .filter_map(|e| e.ok().map(|e| e.path()))
-            .filter(|p| p.extension().is_some_and(|e| e == "csv"))
-            .collect();
-        files.sort();
-        for f in files {
-            let (design, ml, mci) = read_metrics(&f)?;
-            let Some(&(our_ml, our_mci, our_g4)) = sweep.get(&design) else {
-                metrics.unmatched += 1;
-                continue;
-            };
-            metrics.designs += 1;
-            if our_ml == ml && our_mci == mci {
-                metrics.identical += 1;
-            }
-            let their_g4 = (ml * POLICIES).round() as u64;
-            let d = our_g4.abs_diff(their_g4);
-            if metrics.largest.is_none_or(|(_, a, b)| d > a.abs_diff(b)) {
-                metrics.largest = Some((design, our_g4, their_g4));
-            }
-            diffs.push(d);
-        }
-    }
-    diffs.sort_unstable();
-    if !diffs.is_empty() {
-        let at = |q: f64| diffs[((diffs.len() - 1) as f64 * q).round() as usize];
-        metrics.g4_difference = Some([at(0.5), at(0.9), diffs[diffs.len() - 1]]);
-    }
+    let metrics = vec![metrics::compare("campaign", &references, |d| {
+        sweep.get(&d).copied()
+    })];
 
     // Training, per method.
     let mut training_rows = Vec::new();
@@ -320,14 +275,14 @@ pub async fn run(args: &CompareReferenceArgs, out: &mut Output<'_>) -> anyhow::R
         training: training_rows,
         coopt: coopt_rows,
     };
-    out.print(&c, |w, c| {
-        let m = &c.metrics;
-        writeln!(w, "per-design metrics: {} designs compared, {} identical (M_L and M_CI), {} reference files without a design of ours", m.designs, m.identical, m.unmatched)?;
-        if let Some([med, p90, max]) = m.g4_difference {
-            writeln!(w, "  |g_4 ours - theirs|: median {med}, 90th percentile {p90}, largest {max} policies of 14,641")?;
-        }
-        if let Some((d, a, b)) = m.largest {
-            writeln!(w, "  largest on design {d}: ours {a}, theirs {b}")?;
+    print(out, &c)
+}
+
+/// Prints a comparison: one line per metrics row, then the runs.
+fn print(out: &mut Output<'_>, c: &Comparison) -> anyhow::Result<()> {
+    out.print(c, |w, c| {
+        for m in &c.metrics {
+            metrics::print_row(w, m)?;
         }
         for (title, rows) in [("training (evaluations to success)", &c.training), ("co-optimization (evaluations to success)", &c.coopt)] {
             if rows.is_empty() {
