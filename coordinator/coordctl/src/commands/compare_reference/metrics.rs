@@ -44,6 +44,8 @@ pub struct MetricsComparison {
     pub largest: Option<(usize, u64, u64)>,
     /// Reference files without a design of ours.
     pub unmatched: usize,
+    /// Every design whose `g_4` differs: (design, ours, theirs).
+    pub g4_differing: Vec<(usize, u64, u64)>,
 }
 
 /// The reference's `metrics/N.csv`: (design, M_L, M_CI).
@@ -108,6 +110,9 @@ pub fn compare(
         let their_g4 = (r.m_l * POLICIES).round() as u64;
         let d = our_g4.abs_diff(their_g4);
         m.g4_identical += (d == 0) as usize;
+        if d != 0 {
+            m.g4_differing.push((r.design, our_g4, their_g4));
+        }
         if m.largest.is_none_or(|(_, a, b)| d > a.abs_diff(b)) {
             m.largest = Some((r.design, our_g4, their_g4));
         }
