@@ -7,7 +7,8 @@
 //!   to SIMD registers; each lane performs exactly the scalar reference's IEEE
 //!   operations in the same order (no fused multiply-add in the model), with the same
 //!   sine/cosine ([`trig`]), so every outcome is the reference's, bit for bit
-//!   (`Options::libm_trig` swaps in the platform's libm on both sides).
+//!   (`Options::arithmetic` swaps in the platform's libm, or the paper's reference code's
+//!   order of operations with its fused multiply-adds, on both sides).
 //! - **Refill**: a lane whose trajectory ends takes the next one from the list, so
 //!   finished trajectories do not burn cycles.
 //! - **Early stops**: success (with [`Stop::Early`]), a non-finite state, and the
@@ -436,27 +437,55 @@ fn run_lanes<const N: usize>(job: &Job, items: &[Trajectory], out: &mut [Outcome
 /// fall on multiples of `CHECK_INTERVAL` of its own steps whatever its neighbours do.
 #[inline(always)]
 fn advance<const N: usize>(job: &Job, lanes: &mut Lanes<N>) {
-    let d = &job.design;
-    let dt = job.params.dt;
     match job.arithmetic {
-        Arithmetic::Goodbody => advance_with(job, lanes, |u, w| {
-            goodbody_step(d, dt, trig::sin_cos_any(u.2), u, w)
-        }),
-        Arithmetic::Libm => advance_with(job, lanes, |u, w| {
-            goodbody_step(d, dt, libm_sin_cos(u.2), u, w)
-        }),
-        Arithmetic::Julia(f) => advance_with(job, lanes, |u, w| julia_step(f, d, dt, u, w)),
+        Arithmetic::Goodbody => advance_with(job, lanes, GoodbodyRule),
+        Arithmetic::Libm => advance_with(job, lanes, LibmRule),
+        Arithmetic::Julia(f) => advance_with(job, lanes, JuliaRule(f)),
     }
 }
 
-/// [`advance`] with one step's arithmetic: `step((x, y, a), (w1, w2))` is the next
-/// `(x, y, a)` of every lane.
+/// One step's arithmetic on every lane. A trait with always-inlined methods rather than
+/// a closure: a closure is compiled as a function of its own, without the instruction
+/// set of the `#[target_feature]` build that calls it, which made every step run on the
+/// baseline x86-64 instructions (measured: the fast sweep 2.7 times slower).
+trait StepRule {
+    /// The next `(x, y, a)` of every lane.
+    fn step<const N: usize>(&self, d: &Design, dt: f64, u: Xya<N>, w: (F<N>, F<N>)) -> Xya<N>;
+}
+
+/// goodbody's step with goodbody's sine/cosine.
+struct GoodbodyRule;
+/// goodbody's step with the platform's libm.
+struct LibmRule;
+/// The reference code's step.
+struct JuliaRule(Fusion);
+
+impl StepRule for GoodbodyRule {
+    #[inline(always)]
+    fn step<const N: usize>(&self, d: &Design, dt: f64, u: Xya<N>, w: (F<N>, F<N>)) -> Xya<N> {
+        goodbody_step(d, dt, trig::sin_cos_any(u.2), u, w)
+    }
+}
+
+impl StepRule for LibmRule {
+    #[inline(always)]
+    fn step<const N: usize>(&self, d: &Design, dt: f64, u: Xya<N>, w: (F<N>, F<N>)) -> Xya<N> {
+        goodbody_step(d, dt, libm_sin_cos(u.2), u, w)
+    }
+}
+
+impl StepRule for JuliaRule {
+    #[inline(always)]
+    fn step<const N: usize>(&self, d: &Design, dt: f64, u: Xya<N>, w: (F<N>, F<N>)) -> Xya<N> {
+        julia_step(self.0, d, dt, u, w)
+    }
+}
+
+/// [`advance`] with one step's arithmetic.
 #[inline(always)]
-fn advance_with<const N: usize>(
-    job: &Job,
-    lanes: &mut Lanes<N>,
-    step: impl Fn(Xya<N>, (F<N>, F<N>)) -> Xya<N>,
-) {
+fn advance_with<const N: usize>(job: &Job, lanes: &mut Lanes<N>, rule: impl StepRule) {
+    let d = &job.design;
+    let dt = job.params.dt;
     let p = &job.params;
     let early = job.stop == Stop::Early;
     let thr = F::<N>::splat(job.success_q);
@@ -474,7 +503,7 @@ fn advance_with<const N: usize>(
     let mut k = 0.0;
     let mut live = F::<N>::splat(0.0).lt(budget);
     while k < CHECK_INTERVAL as f64 && live.any() {
-        (x, y, a) = step((x, y, a), (w1, w2));
+        (x, y, a) = rule.step(d, dt, (x, y, a), (w1, w2));
         let q = x * x + y * y;
         qmin = q.lt(qmin).and(live).select(q, qmin);
         k += 1.0;
