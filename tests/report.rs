@@ -1042,12 +1042,14 @@ dtw = false
         "designs",
         "identical",
         "g4_identical",
-        "unmatched",
         "g4_difference",
         "largest",
+        "g4_differing",
     ] {
         assert_eq!(f[k], m[k], "{k}: {r} against {v}");
     }
+    // Every design of metrics/ is recomputed, so none is unmatched (the campaign lacked one).
+    assert_eq!(f["unmatched"], 0, "{r}");
     assert!(
         r["training"].as_array().unwrap().is_empty(),
         "no campaign is read: {r}"
