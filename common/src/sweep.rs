@@ -436,6 +436,12 @@ impl Engine {
         )
     }
 
+    /// The instruction set a kernel engine runs with here (the best this CPU has), or
+    /// None for a scalar engine.
+    pub fn kernel_isa(self) -> Option<kernel::Isa> {
+        (!self.is_scalar()).then(kernel::Isa::detect)
+    }
+
     /// The arithmetic of the engine's Euler step.
     pub fn arithmetic(self) -> Arithmetic {
         match self {
@@ -520,7 +526,7 @@ pub fn sweep_rows_with(
 ) -> (Vec<u8>, u64) {
     sweep_rows_in(
         engine.arithmetic(),
-        engine.is_scalar(),
+        engine.kernel_isa(),
         design,
         grid,
         params,
@@ -528,10 +534,11 @@ pub fn sweep_rows_with(
     )
 }
 
-/// [`sweep_rows_with`] in any arithmetic, on the scalar engine or the kernel.
+/// [`sweep_rows_with`] in any arithmetic, on the scalar loop (`build` None) or the
+/// kernel built for an instruction set.
 fn sweep_rows_in(
     arithmetic: Arithmetic,
-    scalar: bool,
+    build: Option<kernel::Isa>,
     design: &Design,
     grid: &Grid,
     params: &SimParams,
@@ -543,23 +550,24 @@ fn sweep_rows_in(
             .flat_map(|i| (0..n).map(move |j| grid.policy(i, j)))
     };
     let starts = params.start_states();
-    let out: Vec<sim::Outcome> = if scalar {
-        policies()
-            .flat_map(|policy| {
-                starts.map(|start| arithmetic.simulate(design, &policy, start, params, Stop::Early))
-            })
-            .collect()
-    } else {
+    let out: Vec<sim::Outcome> = if let Some(isa) = build {
         let items: Vec<Trajectory> = policies()
             .flat_map(|policy| starts.map(|start| Trajectory { policy, start }))
             .collect();
         let mut out = vec![UNSET; items.len()];
         let opts = kernel::Options {
+            isa,
             arithmetic,
             ..kernel::Options::default()
         };
         kernel::simulate_batch_opts(opts, design, params, Stop::Early, &items, &mut out);
         out
+    } else {
+        policies()
+            .flat_map(|policy| {
+                starts.map(|start| arithmetic.simulate(design, &policy, start, params, Stop::Early))
+            })
+            .collect()
     };
     let steps = out.iter().map(|o| o.steps_executed as u64).sum();
     let overlap = out
@@ -588,7 +596,7 @@ pub fn sweep_design_with(
 ) -> DesignSweep {
     sweep_design_in(
         engine.arithmetic(),
-        engine.is_scalar(),
+        engine.kernel_isa(),
         design,
         grid,
         params,
@@ -596,10 +604,11 @@ pub fn sweep_design_with(
 }
 
 /// [`sweep_design`] in any arithmetic (for measurements such as the reference order's
-/// fusion choices), on the scalar engine or the kernel.
+/// fusion choices), on the scalar loop (`build` None) or the kernel built for an
+/// instruction set (one the CPU lacks falls back to the best it has).
 pub fn sweep_design_in(
     arithmetic: Arithmetic,
-    scalar: bool,
+    build: Option<kernel::Isa>,
     design: &Design,
     grid: &Grid,
     params: &SimParams,
@@ -610,7 +619,7 @@ pub fn sweep_design_in(
         .map(|t| {
             sweep_rows_in(
                 arithmetic,
-                scalar,
+                build,
                 design,
                 grid,
                 params,

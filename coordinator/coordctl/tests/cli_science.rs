@@ -83,6 +83,39 @@ fn design_writes_its_overlap_matrix_as_csv() {
 }
 
 #[test]
+fn design_runs_the_instruction_set_it_is_asked_for_with_the_same_bits() {
+    // `--isa` reaches the sweep (it used to be reported as the CPU's best and ignored).
+    let sweep = |isa: &str| {
+        json(&run(
+            COORDCTL,
+            &[
+                "design",
+                "--l1",
+                "0.5,0.5",
+                "--l2",
+                "0.5,-0.5",
+                "--weights",
+                "15",
+                "--isa",
+                isa,
+                "--json",
+            ],
+        ))
+    };
+    let base = sweep("baseline");
+    assert_eq!(base["isa"], "baseline", "{base}");
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+        let avx2 = sweep("avx2");
+        assert_eq!(avx2["isa"], "avx2", "{avx2}");
+        assert_eq!(
+            (&avx2["g"], &avx2["steps_executed"]),
+            (&base["g"], &base["steps_executed"])
+        );
+    }
+}
+
+#[test]
 fn design_draws_its_overlap_matrix_as_png_and_svg() {
     let dir = std::env::temp_dir().join(format!("gb-matrix-fig-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();

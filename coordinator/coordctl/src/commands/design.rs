@@ -6,9 +6,8 @@ use std::path::Path;
 
 use anyhow::{Context, Result};
 use clap::Args;
-use goodbody_common::kernel::Isa;
 use goodbody_common::sim::Vec2;
-use goodbody_common::sweep::{sweep_design_with, DesignSweep, Grid};
+use goodbody_common::sweep::{sweep_design_in, DesignSweep, Grid};
 use serde::Serialize;
 
 use crate::args::{BodyArgs, EngineArgs, SimArgs};
@@ -72,7 +71,10 @@ pub fn run(args: &DesignArgs, out: &mut Output) -> Result<()> {
     let params = args.sim.params()?;
     let grid = Grid::new(Grid::paper().sensor_points, args.weights)
         .map_err(|e| anyhow::anyhow!("--weights: {e}"))?;
-    let r = sweep_design_with(args.engine.engine, &design, &grid, &params);
+    let engine = args.engine.engine;
+    let isa = args.engine.isa()?;
+    let build = (!engine.is_scalar()).then_some(isa);
+    let r = sweep_design_in(engine.arithmetic(), build, &design, &grid, &params);
     if let Some(path) = &args.matrix {
         match path.extension().and_then(|e| e.to_str()) {
             Some("png" | "svg") => {
@@ -98,7 +100,7 @@ pub fn run(args: &DesignArgs, out: &mut Output) -> Result<()> {
         dt: params.dt,
         steps: params.steps,
         engine: args.engine.engine.name(),
-        isa: Isa::detect().name(),
+        isa: isa.name(),
     };
     out.print(&report, |w, r| {
         let index = r

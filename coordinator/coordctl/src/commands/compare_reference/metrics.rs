@@ -160,7 +160,7 @@ pub async fn recompute(
     if arithmetics.is_empty() {
         arithmetics.push((engine.name().to_string(), engine.arithmetic()));
     }
-    let scalar = engine.is_scalar();
+    let kernel = engine.kernel_isa();
     tokio::task::spawn_blocking(move || {
         let grid = Grid::paper();
         let params = SimParams::reference();
@@ -171,7 +171,7 @@ pub async fn recompute(
                 let Ok(design) = grid.design(r.design) else {
                     continue;
                 };
-                let s = sweep_design_in(arithmetic, scalar, &design, &grid, &params);
+                let s = sweep_design_in(arithmetic, kernel, &design, &grid, &params);
                 swept.insert(r.design, (s.m_l, s.m_ci, s.g[4]));
             }
             rows.push(compare(&label, &references, |d| swept.get(&d).copied()));
