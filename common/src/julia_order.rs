@@ -115,7 +115,7 @@ pub fn norm2(x: f64, y: f64) -> f64 {
     if maxabs == 0.0 || maxabs.is_infinite() {
         return maxabs;
     }
-    if (2.0 * maxabs * maxabs).is_finite() && maxabs * maxabs != 0.0 {
+    if norm2_is_plain(maxabs) {
         (x * x + y * y).sqrt()
     } else {
         let (sx, sy) = (ax / maxabs, ay / maxabs);
@@ -124,7 +124,7 @@ pub fn norm2(x: f64, y: f64) -> f64 {
 }
 
 /// Whether [`norm2`] of a point with largest coordinate `maxabs` takes its plain path
-/// (the SIMD kernel computes only that one and repairs the other lanes).
+/// (the SIMD kernel computes only that one and repairs the other lanes one by one).
 #[inline(always)]
 pub fn norm2_is_plain(maxabs: f64) -> bool {
     maxabs != 0.0 && (2.0 * maxabs * maxabs).is_finite() && maxabs * maxabs != 0.0

@@ -40,6 +40,36 @@ fn arithmetics() -> Vec<Arithmetic> {
     all
 }
 
+/// Runs `items` through the kernel in `arithmetic` and asserts that every trajectory's
+/// success and score are the scalar loop's, bit for bit; (scalar, kernel) per trajectory.
+fn kernel_against_scalar(
+    arithmetic: Arithmetic,
+    design: &Design,
+    p: &SimParams,
+    stop: Stop,
+    items: &[Trajectory],
+) -> Vec<(Outcome, Outcome)> {
+    let mut out = empty(items.len());
+    let opts = Options {
+        arithmetic,
+        ..Options::default()
+    };
+    kernel::simulate_batch_opts(opts, design, p, stop, items, &mut out);
+    items
+        .iter()
+        .zip(out)
+        .map(|(t, o)| {
+            let r = arithmetic.simulate(design, &t.policy, t.start, p, stop);
+            assert_eq!(
+                (r.success, r.min_distance.to_bits()),
+                (o.success, o.min_distance.to_bits()),
+                "{t:?} {stop:?} {arithmetic:?}"
+            );
+            (r, o)
+        })
+        .collect()
+}
+
 #[test]
 fn outcomes_match_the_reference_trajectory_by_trajectory() {
     // Bit for bit, in every arithmetic (goodbody's, libm's sine/cosine, the reference
@@ -52,20 +82,8 @@ fn outcomes_match_the_reference_trajectory_by_trajectory() {
     for _ in 0..6 {
         let (design, items) = sample(&mut rng, 200);
         for arithmetic in arithmetics() {
-            let opts = Options {
-                arithmetic,
-                ..Options::default()
-            };
             for stop in [Stop::Early, Stop::Exact] {
-                let mut out = empty(items.len());
-                kernel::simulate_batch_opts(opts, &design, &p, stop, &items, &mut out);
-                for (t, o) in items.iter().zip(&out) {
-                    let r = arithmetic.simulate(&design, &t.policy, t.start, &p, stop);
-                    assert_eq!(
-                        (r.success, r.min_distance.to_bits()),
-                        (o.success, o.min_distance.to_bits()),
-                        "{t:?} {stop:?} {arithmetic:?}"
-                    );
+                for (r, o) in kernel_against_scalar(arithmetic, &design, &p, stop, &items) {
                     if stop == Stop::Early && r.success {
                         assert_eq!(
                             r.steps_executed, o.steps_executed,
@@ -244,20 +262,7 @@ fn degenerate_starts_and_sensors_on_the_light() {
     ];
     for arithmetic in arithmetics() {
         for stop in [Stop::Early, Stop::Exact] {
-            let mut out = empty(items.len());
-            let opts = Options {
-                arithmetic,
-                ..Options::default()
-            };
-            kernel::simulate_batch_opts(opts, &design, &p, stop, &items, &mut out);
-            for (t, o) in items.iter().zip(&out) {
-                let r = arithmetic.simulate(&design, &t.policy, t.start, &p, stop);
-                assert_eq!(
-                    (r.success, r.min_distance.to_bits()),
-                    (o.success, o.min_distance.to_bits()),
-                    "{t:?} {stop:?} {arithmetic:?}"
-                );
-            }
+            kernel_against_scalar(arithmetic, &design, &p, stop, &items);
         }
     }
 }

@@ -580,11 +580,8 @@ fn julia_step<const N: usize>(
         // Lanes where Julia's norm returns early or scales: exactly, one by one.
         let (ax, ay) = (px.abs(), py.abs());
         let m = ax.lt(ay).select(ay, ax);
-        let plain = F::splat(0.0)
-            .lt(m * m)
-            .and(((m * 2.0) * m).lt(F::splat(f64::INFINITY)));
         for i in 0..N {
-            if !plain.get(i) {
+            if !julia_order::norm2_is_plain(m.0[i]) {
                 s.0[i] = julia_order::reading(px.0[i], py.0[i]);
             }
         }

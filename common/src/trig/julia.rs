@@ -417,17 +417,7 @@ pub fn sin_cos(x: f64, fused_reduction: bool) -> (f64, f64) {
 mod tests {
     use super::*;
     use crate::rng::Rng;
-
-    fn ulps(a: f64, b: f64) -> u64 {
-        if a == b {
-            return 0;
-        }
-        let (x, y) = (a.to_bits() as i64, b.to_bits() as i64);
-        if (x < 0) != (y < 0) {
-            return u64::MAX;
-        }
-        x.abs_diff(y)
-    }
+    use crate::trig::tests::ulps;
 
     #[test]
     fn the_constants_are_julias() {

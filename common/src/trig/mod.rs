@@ -206,7 +206,9 @@ mod tests {
     use super::*;
     use crate::rng::Rng;
 
-    fn ulps(a: f64, b: f64) -> u64 {
+    /// Units in the last place between two doubles (`u64::MAX` across a sign change);
+    /// shared with `julia.rs`'s tests.
+    pub(super) fn ulps(a: f64, b: f64) -> u64 {
         if a == b {
             return 0;
         }
