@@ -414,3 +414,40 @@ fn a_lost_attempt_slurm_says_nothing_about_is_asked_about_once() {
         let _ = std::fs::remove_file(&path);
     });
 }
+
+/// A close folds the log in and removes it, however it falls against the checkpointer's
+/// ticks: the checkpointer's own connection is closed first, so the store's is the last
+/// one and SQLite deletes the log. (A passive checkpoint still running at close made the
+/// final one "busy", and a process that exited before the checkpointer's connection
+/// closed left that log behind, seen once in CI.)
+#[test]
+fn closing_folds_in_and_removes_the_write_ahead_log_whenever_it_comes() {
+    rt().block_on(async {
+        let scratch = Scratch::new("store-close-wal");
+        for round in 0..5u64 {
+            let path = scratch.path(&format!("c{round}.db"));
+            let store = Store::open(&path).await.unwrap();
+            store
+                .submit(&noop_campaign(&format!("r{round}"), 5_000), "", 0)
+                .await
+                .unwrap();
+            // Across one 250 ms tick of the checkpointer.
+            tokio::time::sleep(std::time::Duration::from_millis(60 * round)).await;
+            store.close().await;
+            let wal = scratch.path(&format!("c{round}.db-wal"));
+            assert!(
+                !wal.exists(),
+                "round {round}: {:?} bytes of log left at close",
+                std::fs::metadata(&wal).map(|m| m.len())
+            );
+            // And everything written is in the file itself.
+            let again = Store::open_offline(&path).await.unwrap();
+            let status = again
+                .status(goodbody_coordinator::records::GroupBy::Phase, 60_000, 0)
+                .await
+                .unwrap();
+            assert_eq!(status.jobs.pending, 5_000, "round {round}");
+            again.close().await;
+        }
+    });
+}

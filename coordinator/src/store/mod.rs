@@ -86,6 +86,8 @@ pub struct Store {
     path: std::sync::Arc<std::path::PathBuf>,
     /// Opened by [`Store::open_reader`]: nothing to write or fold in at close.
     read_only: bool,
+    /// The WAL checkpointer (none for a reader), stopped before the last checkpoint.
+    checkpointer: Option<std::sync::Arc<wal::Checkpointer>>,
 }
 
 impl Store {
@@ -112,7 +114,7 @@ impl Store {
             .await
             .map_err(|e| doctor::open_error(path, e))?;
         let space = std::sync::Arc::new(space::Space::new(path));
-        wal::spawn(opts, pool.clone(), space.clone()).await?;
+        let checkpointer = wal::spawn(opts, pool.clone(), space.clone()).await?;
         let group = GroupWriter::spawn(pool.clone());
         let store = Self {
             pool,
@@ -120,6 +122,7 @@ impl Store {
             space,
             path: std::sync::Arc::new(path.to_path_buf()),
             read_only: false,
+            checkpointer: Some(std::sync::Arc::new(checkpointer)),
         };
         store.migrate().await?;
         Ok(store)
@@ -152,6 +155,7 @@ impl Store {
             space,
             path: std::sync::Arc::new(path.to_path_buf()),
             read_only: true,
+            checkpointer: None,
         })
     }
 
@@ -371,21 +375,32 @@ impl Store {
 
     /// Closes the pool, checkpointing the WAL.
     pub async fn close(&self) {
-        // The log folded into the file and truncated first: the checkpointer's connection
-        // outlives the pool by up to a tick, so SQLite's own cleanup at the last close
-        // does not run, and a log left behind (757 MB after the paper's campaign in
-        // `coordctl bench`) is read whole by the next process to open the file (0.6 s
-        // for a `coordctl status`). A failure (a full disk) leaves the log as it is,
-        // still correct.
+        // The log folded into the file and truncated first: a log left behind (757 MB
+        // after the paper's campaign in `coordctl bench`) is read whole by the next
+        // process to open the file (0.6 s for a `coordctl status`). The checkpointer is
+        // stopped first, since SQLite answers a checkpoint begun while another runs with
+        // "busy" at once. A failure (a full disk) leaves the log as it is, still correct.
+        if let Some(c) = &self.checkpointer {
+            c.stop().await;
+        }
         if self.read_only || self.pool.is_closed() {
             self.pool.close().await;
             return;
         }
-        if let Err(e) = sqlx::query("PRAGMA wal_checkpoint(TRUNCATE)")
-            .execute(&self.pool)
+        // The pragma reports a checkpoint it could not finish (a reader of another
+        // process inside a transaction beyond the busy timeout) in its first column.
+        match sqlx::query_as::<_, (i64, i64, i64)>("PRAGMA wal_checkpoint(TRUNCATE)")
+            .fetch_one(&self.pool)
             .await
         {
-            tracing::warn!("closing the database: the write-ahead log was not folded in: {e}");
+            Ok((0, _, _)) => {}
+            Ok((_, log, done)) => tracing::warn!(
+                "closing the database: the write-ahead log was folded in only in part \
+                 ({done} of {log} pages; another process is reading it)"
+            ),
+            Err(e) => {
+                tracing::warn!("closing the database: the write-ahead log was not folded in: {e}")
+            }
         }
         self.pool.close().await;
     }
