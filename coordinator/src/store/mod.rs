@@ -399,7 +399,7 @@ impl Store {
                  ({done} of {log} pages; another process is reading it)"
             ),
             Err(e) => {
-                tracing::warn!("closing the database: the write-ahead log was not folded in: {e}")
+                tracing::warn!("closing the database: the write-ahead log was not folded in: {e}");
             }
         }
         self.pool.close().await;
