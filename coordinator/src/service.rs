@@ -139,6 +139,8 @@ fn completion(r: pb::CompleteRequest) -> Result<Completion, Status> {
     if let Some(p) = &r.provenance {
         name_field("provenance.host", &p.host)?;
         name_field("provenance.build", &p.build)?;
+        name_field("provenance.cpu", &p.cpu)?;
+        name_field("provenance.isa", &p.isa)?;
         slurm_fields(p.slurm.as_ref())?;
     }
     let provenance: crate::records::Provenance = r.provenance.into();

@@ -42,8 +42,13 @@ pub struct Provenance {
     pub cpu_seconds: f64,
     /// Wall seconds of the final attempt.
     pub wall_seconds: f64,
-    /// Build version.
+    /// The build that computed it (`goodbody VERSION COMMIT`, see the worker's
+    /// `build_info`).
     pub build: String,
+    /// The CPU's model name, as `/proc/cpuinfo` gives it (empty when unknown).
+    pub cpu: String,
+    /// The kernel's instruction-set build the worker ran (`avx512`, `avx2`, `baseline`).
+    pub isa: String,
 }
 
 impl From<Option<pb::Slurm>> for SlurmIds {
@@ -78,6 +83,8 @@ impl From<Option<pb::Provenance>> for Provenance {
             cpu_seconds: p.cpu_seconds,
             wall_seconds: p.wall_seconds,
             build: p.build,
+            cpu: p.cpu,
+            isa: p.isa,
         }
     }
 }
@@ -90,6 +97,8 @@ impl From<&Provenance> for pb::Provenance {
             cpu_seconds: p.cpu_seconds,
             wall_seconds: p.wall_seconds,
             build: p.build.clone(),
+            cpu: p.cpu.clone(),
+            isa: p.isa.clone(),
         }
     }
 }

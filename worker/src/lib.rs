@@ -4,8 +4,9 @@
 //!
 //! `lifecycle` holds the worker's state and its events, free of I/O; `session` drives
 //! it over the network on Tokio's clock; `runner` runs one job on its own OS thread;
-//! `rpc` is the client of the `Worker` service.
+//! `rpc` is the client of the `Worker` service; `build_info` names the build.
 
+pub mod build_info;
 pub mod lifecycle;
 pub mod rpc;
 pub mod runner;

@@ -38,8 +38,8 @@ pub enum Outgoing {
         result_json: String,
         /// Its binary side-car.
         blob: Vec<u8>,
-        /// Who computed it.
-        prov: Provenance,
+        /// Who computed it (boxed: most of the variant's size).
+        prov: Box<Provenance>,
     },
     /// A job's error.
     Fail {
@@ -123,11 +123,11 @@ impl Lifecycle {
                 let revoked = self.running.remove(&lease_id).is_some_and(|r| r.revoked);
                 self.checkpoints.remove(&lease_id);
                 if !revoked {
-                    let prov = Provenance {
+                    let prov = Box::new(Provenance {
                         cpu_seconds,
                         wall_seconds,
                         ..prov.clone()
-                    };
+                    });
                     self.outbox.push_back(Outgoing::Complete {
                         lease_id,
                         result_json,
@@ -236,7 +236,7 @@ impl Lifecycle {
                     result_json,
                     blob,
                     prov,
-                } => Some((*lease_id, result_json.clone(), blob.clone(), prov.clone())),
+                } => Some((*lease_id, result_json.clone(), blob.clone(), (**prov).clone())),
                 Outgoing::Fail { .. } => None,
             })
             .take(max)

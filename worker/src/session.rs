@@ -49,8 +49,13 @@ pub struct WorkerConfig {
     pub host: String,
     /// SLURM identity for provenance.
     pub slurm: SlurmIds,
-    /// Build version for provenance.
+    /// Build for provenance ([`crate::build_info::BuildInfo::id`]).
     pub build: String,
+    /// CPU model name for provenance.
+    pub cpu: String,
+    /// The kernel's instruction-set build, for provenance (the best this CPU runs: the
+    /// one every job's kernel picks).
+    pub isa: String,
 }
 
 impl WorkerConfig {
@@ -71,7 +76,9 @@ impl WorkerConfig {
             rpc_timeout: Duration::from_secs(5),
             host: hostname(),
             slurm: SlurmIds::from_env(),
-            build: env!("CARGO_PKG_VERSION").to_string(),
+            build: crate::build_info::BUILD.id(),
+            cpu: cpu_model(),
+            isa: goodbody_common::kernel::Isa::detect().name().to_string(),
         }
     }
 }
@@ -81,6 +88,19 @@ pub fn hostname() -> String {
     std::fs::read_to_string("/proc/sys/kernel/hostname")
         .map(|s| s.trim().to_string())
         .unwrap_or_else(|_| "unknown".into())
+}
+
+/// The CPU's model name from `/proc/cpuinfo` (the first "model name" line), or "".
+pub fn cpu_model() -> String {
+    std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|text| {
+            text.lines()
+                .find_map(|l| l.strip_prefix("model name"))
+                .and_then(|rest| rest.split_once(':'))
+                .map(|(_, name)| name.trim().to_string())
+        })
+        .unwrap_or_default()
 }
 
 /// Resolves once the watch holds true (the guard `wait_for` returns is not held).
@@ -267,6 +287,8 @@ impl<'a> Session<'a> {
             host: config.host.clone(),
             slurm: config.slurm.clone(),
             build: config.build.clone(),
+            cpu: config.cpu.clone(),
+            isa: config.isa.clone(),
             ..Default::default()
         };
         let now = Instant::now();

@@ -128,7 +128,7 @@ async fn store_chunk(tx: &mut Transaction<'_, Sqlite>, chunk: &[Accepted<'_>]) -
     }
     let mut insert = QueryBuilder::<Sqlite>::new(
         "INSERT INTO results (job_id, lease_id, phase, payload, blob, worker_id, host, slurm_job_id, slurm_array_job_id,
-         slurm_array_task_id, slurm_restart_count, attempt, cpu_seconds, wall_seconds, build, created_ms) ",
+         slurm_array_task_id, slurm_restart_count, attempt, cpu_seconds, wall_seconds, build, cpu, isa, created_ms) ",
     );
     insert.push_values(chunk, |mut b, a| {
         let item: &CompleteItem = a.item;
@@ -149,6 +149,8 @@ async fn store_chunk(tx: &mut Transaction<'_, Sqlite>, chunk: &[Accepted<'_>]) -
             .push_bind(p.cpu_seconds + prior.get(&a.job).copied().unwrap_or(0.0))
             .push_bind(p.wall_seconds)
             .push_bind(&p.build)
+            .push_bind(&p.cpu)
+            .push_bind(&p.isa)
             .push_bind(a.item.now);
     });
     insert.build().persistent(false).execute(&mut **tx).await?;

@@ -72,6 +72,7 @@ const MIGRATIONS: &[(i64, &str)] = &[
     (6, include_str!("../../migrations/0006_allocations.sql")),
     (7, include_str!("../../migrations/0007_dashboard.sql")),
     (8, include_str!("../../migrations/0008_worker_secret.sql")),
+    (9, include_str!("../../migrations/0009_result_machine.sql")),
 ];
 
 /// How many migrations this build applies (a test checks every file is listed).

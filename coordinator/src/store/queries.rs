@@ -139,7 +139,7 @@ impl Store {
         let phase = phase.map(Phase::name);
         let rows = sqlx::query(
             "SELECT j.id, j.key, r.phase, r.payload, r.blob, r.attempt, r.worker_id, r.host, r.slurm_job_id, r.slurm_array_job_id,
-             r.slurm_array_task_id, r.slurm_restart_count, r.cpu_seconds, r.wall_seconds, r.build
+             r.slurm_array_task_id, r.slurm_restart_count, r.cpu_seconds, r.wall_seconds, r.build, r.cpu, r.isa
              FROM results r JOIN jobs j ON j.id = r.job_id WHERE (? IS NULL OR r.phase = ?) ORDER BY j.id",
         )
         .bind(phase)
@@ -386,6 +386,8 @@ pub(super) fn record_of(r: &SqliteRow) -> CoordResult<ResultRecord> {
             cpu_seconds: r.get("cpu_seconds"),
             wall_seconds: r.get("wall_seconds"),
             build: r.get("build"),
+            cpu: r.get("cpu"),
+            isa: r.get("isa"),
         },
     })
 }

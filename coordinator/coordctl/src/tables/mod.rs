@@ -66,7 +66,7 @@ pub struct Table {
     pub rows: Vec<Vec<Value>>,
 }
 
-const PROVENANCE: [(&str, ColumnType); 12] = [
+const PROVENANCE: [(&str, ColumnType); 14] = [
     ("job_id", Int),
     ("worker", Int),
     ("host", Text),
@@ -78,6 +78,8 @@ const PROVENANCE: [(&str, ColumnType); 12] = [
     ("slurm_array_task_id", Text),
     ("slurm_restart_count", Int),
     ("build", Text),
+    ("cpu", Text),
+    ("isa", Text),
     ("job_key", Text),
 ];
 
@@ -218,6 +220,8 @@ fn provenance(r: &ResultRecord) -> Vec<Value> {
         json!(p.slurm.array_task_id),
         json!(p.slurm.restart_count),
         json!(p.build),
+        json!(p.cpu),
+        json!(p.isa),
         json!(r.job_key),
     ]
 }

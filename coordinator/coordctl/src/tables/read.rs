@@ -100,6 +100,17 @@ impl Row<'_> {
             .ok_or_else(|| anyhow!("row {}: {name} is not a number", self.line))
     }
 
+    /// A text column that older tables lack: empty when absent or null.
+    fn optional_text(&self, name: &str) -> anyhow::Result<&str> {
+        if !self.table.header.iter().any(|h| h == name) {
+            return Ok("");
+        }
+        match self.cell(name)? {
+            Value::Null => Ok(""),
+            _ => self.text(name),
+        }
+    }
+
     fn text(&self, name: &str) -> anyhow::Result<&str> {
         self.cell(name)?
             .as_str()
@@ -177,6 +188,9 @@ pub fn training_records(table: &Table) -> anyhow::Result<(Vec<ResultRecord>, Sta
                 cpu_seconds: seconds,
                 wall_seconds: r.float("wall_seconds")?,
                 build: r.text("build")?.to_string(),
+                // Tables exported before these columns existed have neither.
+                cpu: r.optional_text("cpu")?.to_string(),
+                isa: r.optional_text("isa")?.to_string(),
             },
         });
     }
