@@ -33,11 +33,7 @@ pub fn issue() -> CoordResult<Issued> {
 
 /// The SHA-256 of `secret`, hex.
 fn sha256_hex(secret: &str) -> String {
-    ring::digest::digest(&ring::digest::SHA256, secret.as_bytes())
-        .as_ref()
-        .iter()
-        .map(|b| format!("{b:02x}"))
-        .collect()
+    crate::digest::sha256_hex(secret.as_bytes())
 }
 
 /// The digests of the registrations seen, by worker id.

@@ -7,6 +7,7 @@ pub mod connections;
 pub mod convert;
 pub mod credentials;
 pub mod dashboard;
+pub mod digest;
 pub mod error;
 pub mod http;
 pub mod lease;

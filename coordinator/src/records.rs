@@ -454,3 +454,16 @@ pub struct JobLine {
     /// The latest error message.
     pub last_error: Option<String>,
 }
+
+/// A campaign as submitted to a database.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct CampaignRecord {
+    /// Its name.
+    pub name: String,
+    /// Its seed.
+    pub seed: u64,
+    /// The campaign file's text as submitted.
+    pub source: String,
+    /// When it was first submitted (ms since the epoch).
+    pub created_ms: i64,
+}

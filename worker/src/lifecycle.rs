@@ -236,7 +236,12 @@ impl Lifecycle {
                     result_json,
                     blob,
                     prov,
-                } => Some((*lease_id, result_json.clone(), blob.clone(), (**prov).clone())),
+                } => Some((
+                    *lease_id,
+                    result_json.clone(),
+                    blob.clone(),
+                    (**prov).clone(),
+                )),
                 Outgoing::Fail { .. } => None,
             })
             .take(max)

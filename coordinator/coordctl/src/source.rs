@@ -110,6 +110,26 @@ impl Source {
         )?))
     }
 
+    /// How a report names this source: a database's file name, or `coordinator`.
+    pub fn name(&self) -> String {
+        match self {
+            Source::Remote(_) => "coordinator".into(),
+            Source::Local(s) => crate::report::file_name(s.path()),
+        }
+    }
+
+    /// A database's campaigns and the span of its results' storing times; `None` for a
+    /// coordinator, which does not serve them.
+    pub async fn stored(&mut self) -> anyhow::Result<Option<crate::report::provenance::Stored>> {
+        match self {
+            Source::Remote(_) => Ok(None),
+            Source::Local(s) => Ok(Some(crate::report::provenance::Stored {
+                campaigns: s.campaigns().await?,
+                span: s.result_span().await?,
+            })),
+        }
+    }
+
     /// Submits a campaign file.
     pub async fn submit(&mut self, toml: &str, source: &str) -> anyhow::Result<SubmitSummary> {
         match self {

@@ -11,6 +11,7 @@
 
 mod acquire;
 mod allocations;
+mod campaigns;
 mod complete;
 pub mod doctor;
 mod group;
@@ -158,6 +159,11 @@ impl Store {
             read_only: true,
             checkpointer: None,
         })
+    }
+
+    /// The database file.
+    pub fn path(&self) -> &Path {
+        &self.path
     }
 
     /// A reader of this store's database ([`Store::open_reader`]).

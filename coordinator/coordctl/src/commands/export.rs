@@ -36,7 +36,8 @@ pub struct ExportArgs {
     /// Output file ("-" for standard output).
     #[arg(long)]
     pub out: std::path::PathBuf,
-    /// Leave out the provenance columns (worker, host, attempt, timings, SLURM ids).
+    /// Leave out the provenance columns (worker, host, attempt, timings, SLURM ids; the
+    /// results archive keeps them).
     #[arg(long)]
     pub no_provenance: bool,
 }
@@ -44,7 +45,7 @@ pub struct ExportArgs {
 /// Runs `coordctl export`.
 pub async fn run(args: &ExportArgs, out: &mut Output<'_>) -> anyhow::Result<()> {
     let mut src = Source::open_to_read(&args.source).await?;
-    let records = src.export(Some(args.what.phase())).await?;
+    let records = src.export(args.what.phase()).await?;
     let table = tables::table(args.what, &records, !args.no_provenance)?;
     let bytes = match args.format {
         Format::Csv => table.to_csv().into_bytes(),

@@ -52,6 +52,9 @@ pub struct Report {
     pub reproduction: Reproduction,
     /// Figure files written (filled in when rendering).
     pub figures: Vec<String>,
+    /// Where the numbers came from (filled in when writing the report's files).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub provenance: Option<super::provenance::ReportProvenance>,
 }
 
 /// Computes the report from results and the campaign status.
@@ -192,5 +195,6 @@ pub fn analyze(records: &[ResultRecord], status: &StatusSummary) -> anyhow::Resu
         ablation,
         reproduction,
         figures: Vec::new(),
+        provenance: None,
     })
 }

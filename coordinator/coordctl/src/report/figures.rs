@@ -724,6 +724,7 @@ mod tests {
                 claims: vec![],
             },
             figures: vec![],
+            provenance: None,
         };
         let dir = std::env::temp_dir().join(format!("gb-fig-{}", std::process::id()));
         let files = render_all(&report, &dir).unwrap();

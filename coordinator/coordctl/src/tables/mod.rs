@@ -27,15 +27,21 @@ pub enum What {
     GeneralTraining,
     /// Per-run co-optimization results under the general model.
     GeneralCoopt,
+    /// Every stored result of every phase as it is stored (the job's key, its phase, its
+    /// output's JSON and binary side-car in hex), with provenance: the archive a report
+    /// is rebuilt from (`coordctl report --merge`, `coordctl verify`), where the other
+    /// tables keep only the columns people read.
+    Results,
 }
 
 impl What {
-    /// The phase whose results feed this table.
-    pub fn phase(self) -> Phase {
+    /// The phase whose results feed this table; `None` for every phase.
+    pub fn phase(self) -> Option<Phase> {
         match self {
-            What::Sweep | What::GeneralSweep => Phase::Sweep,
-            What::Training | What::GeneralTraining => Phase::Training,
-            What::Coopt | What::Dtw | What::GeneralCoopt => Phase::Coopt,
+            What::Sweep | What::GeneralSweep => Some(Phase::Sweep),
+            What::Training | What::GeneralTraining => Some(Phase::Training),
+            What::Coopt | What::Dtw | What::GeneralCoopt => Some(Phase::Coopt),
+            What::Results => None,
         }
     }
 }
@@ -232,9 +238,45 @@ pub fn output_of(r: &ResultRecord) -> anyhow::Result<JobOutput> {
         .map_err(|e| anyhow::anyhow!("stored result of job {} is unreadable: {e}", r.job_id))
 }
 
+/// The results archive: the stored forms, before the provenance columns.
+const RESULTS: [(&str, ColumnType); 3] = [("phase", Text), ("payload", Text), ("blob", Text)];
+
+/// Bytes as lower-case hex.
+pub fn hex(bytes: &[u8]) -> String {
+    use std::fmt::Write;
+    bytes
+        .iter()
+        .fold(String::with_capacity(2 * bytes.len()), |mut s, b| {
+            let _ = write!(s, "{b:02x}");
+            s
+        })
+}
+
+/// The archive of `records` ([`What::Results`]), in job order, provenance always.
+fn archive(records: &[ResultRecord]) -> Table {
+    let columns = [RESULTS.as_slice(), PROVENANCE.as_slice()].concat();
+    Table {
+        header: columns.iter().map(|(n, _)| n.to_string()).collect(),
+        types: columns.iter().map(|(_, t)| *t).collect(),
+        rows: records
+            .iter()
+            .map(|r| {
+                let mut row = vec![
+                    json!(r.phase.name()),
+                    json!(r.result_json),
+                    json!(hex(&r.blob)),
+                ];
+                row.extend(provenance(r));
+                row
+            })
+            .collect(),
+    }
+}
+
 /// Builds the table of `what` from results (other phases are skipped).
 pub fn table(what: What, records: &[ResultRecord], with_provenance: bool) -> anyhow::Result<Table> {
     let mut columns: Vec<(&str, ColumnType)> = match what {
+        What::Results => return Ok(archive(records)),
         What::Sweep => SWEEP.to_vec(),
         What::Training => TRAINING.to_vec(),
         What::Coopt => [COOPT.as_slice(), GENOME.as_slice(), FINAL_BODY.as_slice()].concat(),
@@ -249,7 +291,7 @@ pub fn table(what: What, records: &[ResultRecord], with_provenance: bool) -> any
     let header = columns.iter().map(|(name, _)| name.to_string()).collect();
     let types = columns.iter().map(|(_, t)| *t).collect();
     let mut rows = Vec::new();
-    for r in records.iter().filter(|r| r.phase == what.phase()) {
+    for r in records.iter().filter(|r| Some(r.phase) == what.phase()) {
         let out = output_of(r)?;
         // A genome in the columns of the body and the policy: six values for `coopt`;
         // two (the weights) for `baseline`, whose body is fixed and left empty.

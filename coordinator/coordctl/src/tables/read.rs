@@ -130,11 +130,113 @@ fn offset(identity: &str, name: &str) -> anyhow::Result<Vec2> {
     Ok(Vec2::new(x.parse()?, y.parse()?))
 }
 
+/// The results a table read back holds, and their status: a results archive's
+/// (`--what results`, any phase, exactly as stored) or a training table's (with
+/// provenance).
+pub fn records(table: &Table) -> anyhow::Result<(Vec<ResultRecord>, StatusSummary)> {
+    if table.header.iter().any(|h| h == "payload") {
+        archive_records(table)
+    } else {
+        training_records(table)
+    }
+}
+
+/// A row's provenance columns.
+fn provenance_of(r: &Row) -> anyhow::Result<Provenance> {
+    Ok(Provenance {
+        host: r.text("host")?.to_string(),
+        slurm: SlurmIds {
+            job_id: r.optional_text("slurm_job_id")?.to_string(),
+            array_job_id: r.optional_text("slurm_array_job_id")?.to_string(),
+            array_task_id: r.optional_text("slurm_array_task_id")?.to_string(),
+            restart_count: match r.table.header.iter().any(|h| h == "slurm_restart_count") {
+                true => r.int("slurm_restart_count")?.unwrap_or(0) as u32,
+                false => 0,
+            },
+        },
+        cpu_seconds: r.float("cpu_seconds")?,
+        wall_seconds: r.float("wall_seconds")?,
+        build: r.text("build")?.to_string(),
+        // Tables exported before these columns existed have neither.
+        cpu: r.optional_text("cpu")?.to_string(),
+        isa: r.optional_text("isa")?.to_string(),
+    })
+}
+
+/// Lower-case or upper-case hex as bytes.
+fn unhex(text: &str) -> anyhow::Result<Vec<u8>> {
+    if !text.len().is_multiple_of(2) {
+        bail!("odd number of hex digits");
+    }
+    (0..text.len())
+        .step_by(2)
+        .map(|i| {
+            text.get(i..i + 2)
+                .and_then(|d| u8::from_str_radix(d, 16).ok())
+                .ok_or_else(|| anyhow!("not hex at digit {}", i + 1))
+        })
+        .collect()
+}
+
+/// The status of `records`, every one a finished job.
+fn finished(records: &[ResultRecord]) -> StatusSummary {
+    let mut by: std::collections::BTreeMap<&str, u64> = std::collections::BTreeMap::new();
+    for r in records {
+        *by.entry(r.phase.name()).or_default() += 1;
+    }
+    let counts = |group: &str, done: u64| StateCounts {
+        group: group.into(),
+        done,
+        ..StateCounts::default()
+    };
+    StatusSummary {
+        jobs: counts("total", records.len() as u64),
+        groups: by.into_iter().map(|(g, n)| counts(g, n)).collect(),
+        cpu_seconds: records.iter().map(|r| r.provenance.cpu_seconds).sum(),
+        ..StatusSummary::default()
+    }
+}
+
+/// The results a results archive holds, exactly as they were stored.
+fn archive_records(table: &Table) -> anyhow::Result<(Vec<ResultRecord>, StatusSummary)> {
+    let mut records = Vec::with_capacity(table.rows.len());
+    for (i, row) in table.rows.iter().enumerate() {
+        let r = Row {
+            table,
+            row,
+            line: i + 1,
+        };
+        let phase = Phase::parse(r.text("phase")?).map_err(|e| anyhow!("row {}: {e}", i + 1))?;
+        let result_json = r.text("payload")?.to_string();
+        // Checked here, so that a damaged archive is named by row, not by a later reader.
+        let output: JobOutput = serde_json::from_str(&result_json)
+            .map_err(|e| anyhow!("row {}: payload is not a job output: {e}", i + 1))?;
+        if output.phase() != phase {
+            bail!(
+                "row {}: a {} result under phase {phase}",
+                i + 1,
+                output.phase()
+            );
+        }
+        records.push(ResultRecord {
+            job_id: r.int("job_id")?.unwrap_or(0),
+            job_key: r.text("job_key")?.to_string(),
+            phase,
+            result_json,
+            blob: unhex(r.text("blob")?).map_err(|e| anyhow!("row {}: blob: {e}", i + 1))?,
+            attempt: r.int("attempt")?.unwrap_or(1) as u32,
+            worker_id: r.int("worker")?.unwrap_or(0),
+            provenance: provenance_of(&r)?,
+        });
+    }
+    let status = finished(&records);
+    Ok((records, status))
+}
+
 /// The training results a training table (with provenance) holds, and their status
 /// (every row a finished job, with its CPU seconds).
 pub fn training_records(table: &Table) -> anyhow::Result<(Vec<ResultRecord>, StatusSummary)> {
     let mut records = Vec::with_capacity(table.rows.len());
-    let mut cpu = 0.0;
     for (i, row) in table.rows.iter().enumerate() {
         let r = Row {
             table,
@@ -172,8 +274,6 @@ pub fn training_records(table: &Table) -> anyhow::Result<(Vec<ResultRecord>, Sta
                 best_log: Vec::new(),
             },
         });
-        let seconds = r.float("cpu_seconds")?;
-        cpu += seconds;
         records.push(ResultRecord {
             job_id: r.int("job_id")?.unwrap_or(0),
             job_key: key,
@@ -182,29 +282,9 @@ pub fn training_records(table: &Table) -> anyhow::Result<(Vec<ResultRecord>, Sta
             blob: Vec::new(),
             attempt: r.int("attempt")?.unwrap_or(1) as u32,
             worker_id: r.int("worker")?.unwrap_or(0),
-            provenance: Provenance {
-                host: r.text("host")?.to_string(),
-                slurm: SlurmIds::default(),
-                cpu_seconds: seconds,
-                wall_seconds: r.float("wall_seconds")?,
-                build: r.text("build")?.to_string(),
-                // Tables exported before these columns existed have neither.
-                cpu: r.optional_text("cpu")?.to_string(),
-                isa: r.optional_text("isa")?.to_string(),
-            },
+            provenance: provenance_of(&r)?,
         });
     }
-    let done = records.len() as u64;
-    let counts = |group: &str| StateCounts {
-        group: group.into(),
-        done,
-        ..StateCounts::default()
-    };
-    let status = StatusSummary {
-        jobs: counts("total"),
-        groups: vec![counts(Phase::Training.name())],
-        cpu_seconds: cpu,
-        ..StatusSummary::default()
-    };
+    let status = finished(&records);
     Ok((records, status))
 }

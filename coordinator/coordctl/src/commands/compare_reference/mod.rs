@@ -182,7 +182,7 @@ pub async fn run(args: &CompareReferenceArgs, out: &mut Output<'_>) -> anyhow::R
     }
     // Our results, as `report` gathers them.
     let (mut sources, tables) = crate::report::open_merged(&args.source, &args.merge).await?;
-    let (records, _) = crate::report::gather(&mut sources, tables).await?;
+    let records = crate::report::gather(&mut sources, tables).await?.records;
     let (mut sweep, mut training, mut coopt) = (BTreeMap::new(), BTreeMap::new(), BTreeMap::new());
     for r in &records {
         match crate::tables::output_of(r)? {
