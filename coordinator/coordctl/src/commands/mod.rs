@@ -17,6 +17,7 @@ pub mod design;
 pub mod doctor;
 pub mod export;
 pub mod jobs;
+pub mod manifest;
 pub mod report;
 pub mod resubmit;
 pub mod run;
@@ -24,6 +25,7 @@ pub mod simulate;
 pub mod status;
 pub mod submit;
 pub mod train;
+pub mod verify;
 pub mod verify_kernel;
 pub mod workers;
 
@@ -98,6 +100,11 @@ pub enum Command {
     VerifyKernel(verify_kernel::VerifyKernelArgs),
     /// Compare a campaign's results with the reference repository's published outputs.
     CompareReference(compare_reference::CompareReferenceArgs),
+    /// Write a results folder's MANIFEST (the SHA-256 of every file in it).
+    Manifest(manifest::ManifestArgs),
+    /// Check a results folder: its manifest, its report rebuilt from its tables number
+    /// for number, and a sample of its jobs recomputed bit for bit.
+    Verify(verify::VerifyArgs),
 }
 
 /// How a command ended when it did not fail.
@@ -125,6 +132,7 @@ pub fn run(command: Command, out: &mut Output) -> anyhow::Result<Exit> {
         Command::Train(a) => done(train::run(&a, out)),
         Command::Coopt(a) => done(coopt::run(&a, out)),
         Command::VerifyKernel(a) => done(verify_kernel::run(&a, out)),
+        Command::Manifest(a) => done(manifest::run(&a, out)),
         command => runtime()?.block_on(async {
             match command {
                 Command::Submit(a) => done(submit::run(&a, out).await),
@@ -140,6 +148,7 @@ pub fn run(command: Command, out: &mut Output) -> anyhow::Result<Exit> {
                 Command::Doctor(a) => done(doctor::run(&a, out).await),
                 Command::Dashboard(a) => done(dashboard::run(&a, out).await),
                 Command::Bench(a) => done(bench::run(&a, out).await),
+                Command::Verify(a) => done(verify::run(&a, out).await),
                 Command::Run(a) => run::run(&a, out).await,
                 Command::Alloc(a) => Ok(if alloc::run(&a, out).await? {
                     Exit::Interrupted
@@ -150,7 +159,8 @@ pub fn run(command: Command, out: &mut Output) -> anyhow::Result<Exit> {
                 | Command::Simulate(_)
                 | Command::Train(_)
                 | Command::Coopt(_)
-                | Command::VerifyKernel(_) => {
+                | Command::VerifyKernel(_)
+                | Command::Manifest(_) => {
                     unreachable!("local commands are handled above")
                 }
             }

@@ -525,5 +525,80 @@ pub fn render(r: &Report) -> String {
         "- preemptions: {}, expired leases: {}, error attempts: {}",
         r.run.preemptions, r.run.expirations, r.run.attempts
     );
+    if let Some(p) = &r.provenance {
+        provenance(&mut s, p);
+    }
     s
+}
+
+/// The start of the one line a rebuilt report cannot repeat (the writer and the date):
+/// `coordctl verify` compares every other line.
+pub const WRITTEN_BY: &str = "- written by ";
+
+fn provenance(s: &mut String, p: &super::provenance::ReportProvenance) {
+    let b = &p.written.build;
+    let _ = writeln!(s, "\n## Provenance\n");
+    let _ = writeln!(
+        s,
+        "{WRITTEN_BY}goodbody {} at commit {}{} (Cargo.lock SHA-256 {}, {}) on {}",
+        b.version,
+        b.commit,
+        if b.dirty {
+            " with uncommitted changes"
+        } else {
+            ""
+        },
+        b.cargo_lock_sha256,
+        b.rustc,
+        p.written.date
+    );
+    let _ = writeln!(s, "- engine of every job's kernel: {}\n", p.engine);
+    let _ = writeln!(
+        s,
+        "| source | kind | campaigns | jobs | CPU s | stored | builds | kernel builds | CPUs | hosts |\n|---|---|---|---|---|---|---|---|---|---|"
+    );
+    let list = |c: &[super::provenance::Count]| {
+        c.iter()
+            .map(|c| {
+                let name = if c.name.is_empty() {
+                    "(not recorded)"
+                } else {
+                    &c.name
+                };
+                format!("{name}: {}", c.jobs)
+            })
+            .collect::<Vec<_>>()
+            .join("; ")
+    };
+    for src in &p.sources {
+        let campaigns = src
+            .campaigns
+            .iter()
+            .map(|c| match (&c.file_sha256, c.seed) {
+                (Some(h), Some(seed)) => format!(
+                    "{} (seed {seed}, file SHA-256 {})",
+                    c.name,
+                    &h[..h.len().min(16)]
+                ),
+                _ => c.name.clone(),
+            })
+            .collect::<Vec<_>>()
+            .join("; ");
+        let stored = match (&src.first_result, &src.last_result) {
+            (Some(a), Some(b)) => format!("{a} to {b}"),
+            _ => "not recorded".into(),
+        };
+        let _ = writeln!(
+            s,
+            "| {} | {} | {campaigns} | {} | {:.1} | {stored} | {} | {} | {} | {} |",
+            src.source,
+            src.kind,
+            src.jobs,
+            src.cpu_seconds,
+            list(&src.builds),
+            list(&src.isa),
+            list(&src.cpus),
+            src.hosts
+        );
+    }
 }

@@ -134,17 +134,27 @@ pub async fn write(
     tables: Vec<MergedTable>,
     out: &Path,
 ) -> anyhow::Result<PathBuf> {
-    let caveat = (!tables.is_empty()).then(|| {
+    let tables_read = tables.len();
+    let gathered = gather(sources, tables).await?;
+    write_gathered(gathered, tables_read, out).await
+}
+
+/// Writes the report of what [`gather`] merged from `tables_read` tables and sources.
+pub async fn write_gathered(
+    gathered: Gathered,
+    tables_read: usize,
+    out: &Path,
+) -> anyhow::Result<PathBuf> {
+    let caveat = (tables_read > 0).then(|| {
         format!(
-            "{} of the merged sources are Parquet tables, which hold finished runs only: jobs of those parts that never finished are not counted above (check each part's status before exporting it)",
-            tables.len()
+            "{tables_read} of the merged sources are Parquet tables, which hold finished runs only: jobs of those parts that never finished are not counted above (check each part's status before exporting it)"
         )
     });
     let Gathered {
         records,
         status,
         provenance: origins,
-    } = gather(sources, tables).await?;
+    } = gathered;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let out_owned = out.to_path_buf();
     // Figures redraw trajectories and encode images: CPU work, off the async runtime.
