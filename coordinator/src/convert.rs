@@ -350,6 +350,7 @@ pub fn result_to(r: ResultRecord) -> pb::ResultRow {
         attempt: r.attempt,
         worker_id: r.worker_id,
         provenance: Some((&r.provenance).into()),
+        stored_ms: r.stored_ms,
     }
 }
 
@@ -364,6 +365,7 @@ pub fn result_from(r: pb::ResultRow) -> CoordResult<ResultRecord> {
         attempt: r.attempt,
         worker_id: r.worker_id,
         provenance: r.provenance.into(),
+        stored_ms: r.stored_ms,
     })
 }
 

@@ -177,6 +177,8 @@ pub struct ResultRecord {
     pub worker_id: u64,
     /// Provenance.
     pub provenance: Provenance,
+    /// When it was stored, ms since the epoch (0 where a table did not keep it).
+    pub stored_ms: i64,
 }
 
 impl StateCounts {

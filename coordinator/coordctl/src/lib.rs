@@ -2,7 +2,7 @@
 //! command line (`commands/`, one file per subcommand with its arguments next to its
 //! handler), the one output abstraction (`output`), the campaign data source — a
 //! coordinator over gRPC or a database file (`source`), the result tables (`tables`),
-//! the report (`report/`), a results folder's `manifest`, auto-allocation of SLURM workers (`allocation/`), and the one-process campaign run (`commands/run.rs`), which
+//! the report (`report/`), a results folder's `manifest` and its RO-Crate (`ro_crate`), auto-allocation of SLURM workers (`allocation/`), and the one-process campaign run (`commands/run.rs`), which
 //! assembles an in-process coordinator and local workers at this edge (Ballista's
 //! standalone mode) so neither service crate knows of the other.
 
@@ -12,5 +12,6 @@ pub mod commands;
 pub mod manifest;
 pub mod output;
 pub mod report;
+pub mod ro_crate;
 pub mod source;
 pub mod tables;

@@ -1,5 +1,6 @@
-//! `coordctl manifest DIR`: writes the folder's `MANIFEST` (the SHA-256 of every file in
-//! it) for `coordctl verify` and `sha256sum -c` to check.
+//! `coordctl manifest DIR`: writes the folder's RO-Crate (`ro-crate-metadata.json`) and
+//! its `MANIFEST` (the SHA-256 of every file in it) for `coordctl verify` and
+//! `sha256sum -c` to check.
 
 use clap::Args;
 use serde::Serialize;
@@ -24,6 +25,8 @@ pub struct Written {
 
 /// Runs `coordctl manifest`.
 pub fn run(args: &ManifestArgs, out: &mut Output<'_>) -> anyhow::Result<()> {
+    // The crate first: the manifest lists it, and it lists every other file.
+    crate::ro_crate::write(&args.dir)?;
     let files = crate::manifest::write(&args.dir)?;
     let w = Written {
         manifest: args.dir.join(crate::manifest::NAME),

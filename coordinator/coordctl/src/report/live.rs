@@ -346,6 +346,7 @@ mod tests {
                     attempt: 1,
                     worker_id: 1,
                     provenance: Default::default(),
+                    stored_ms: 0,
                 }
             })
             .collect()

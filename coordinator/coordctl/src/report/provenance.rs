@@ -69,9 +69,10 @@ pub struct SourceProvenance {
     pub jobs: u64,
     /// Their CPU seconds.
     pub cpu_seconds: f64,
-    /// When its first result was stored (a database's only).
+    /// When its first result was stored (unknown for a table exported before its rows
+    /// carried the time).
     pub first_result: Option<String>,
-    /// When its last result was stored (a database's only).
+    /// When its last result was stored (unknown likewise).
     pub last_result: Option<String>,
     /// Seconds from the first result stored to the last.
     pub wall_seconds: Option<f64>,
@@ -144,7 +145,12 @@ pub fn source(
                 .collect()
         }
     };
-    let span = stored.and_then(|s| s.span);
+    // A database's own index gives the span; a table's rows carry their storing times
+    // (0 in tables exported before they did).
+    let span = stored.and_then(|s| s.span).or_else(|| {
+        let times = records.iter().map(|r| r.stored_ms).filter(|&t| t > 0);
+        times.clone().min().zip(times.max())
+    });
     let mut hosts: Vec<&str> = records.iter().map(|r| r.provenance.host.as_str()).collect();
     hosts.sort_unstable();
     hosts.dedup();

@@ -72,7 +72,7 @@ pub struct Table {
     pub rows: Vec<Vec<Value>>,
 }
 
-const PROVENANCE: [(&str, ColumnType); 14] = [
+const PROVENANCE: [(&str, ColumnType); 15] = [
     ("job_id", Int),
     ("worker", Int),
     ("host", Text),
@@ -86,6 +86,7 @@ const PROVENANCE: [(&str, ColumnType); 14] = [
     ("build", Text),
     ("cpu", Text),
     ("isa", Text),
+    ("stored_ms", Int),
     ("job_key", Text),
 ];
 
@@ -228,6 +229,7 @@ fn provenance(r: &ResultRecord) -> Vec<Value> {
         json!(p.build),
         json!(p.cpu),
         json!(p.isa),
+        json!(r.stored_ms),
         json!(r.job_key),
     ]
 }

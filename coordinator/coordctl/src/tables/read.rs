@@ -100,6 +100,14 @@ impl Row<'_> {
             .ok_or_else(|| anyhow!("row {}: {name} is not a number", self.line))
     }
 
+    /// A count column that older tables lack: `None` when absent or null.
+    fn optional_int(&self, name: &str) -> anyhow::Result<Option<u64>> {
+        if !self.table.header.iter().any(|h| h == name) {
+            return Ok(None);
+        }
+        self.int(name)
+    }
+
     /// A text column that older tables lack: empty when absent or null.
     fn optional_text(&self, name: &str) -> anyhow::Result<&str> {
         if !self.table.header.iter().any(|h| h == name) {
@@ -227,6 +235,7 @@ fn archive_records(table: &Table) -> anyhow::Result<(Vec<ResultRecord>, StatusSu
             attempt: r.int("attempt")?.unwrap_or(1) as u32,
             worker_id: r.int("worker")?.unwrap_or(0),
             provenance: provenance_of(&r)?,
+            stored_ms: r.optional_int("stored_ms")?.unwrap_or(0) as i64,
         });
     }
     let status = finished(&records);
@@ -283,6 +292,7 @@ pub fn training_records(table: &Table) -> anyhow::Result<(Vec<ResultRecord>, Sta
             attempt: r.int("attempt")?.unwrap_or(1) as u32,
             worker_id: r.int("worker")?.unwrap_or(0),
             provenance: provenance_of(&r)?,
+            stored_ms: r.optional_int("stored_ms")?.unwrap_or(0) as i64,
         });
     }
     let status = finished(&records);
