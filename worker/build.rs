@@ -30,7 +30,17 @@ fn main() {
     ] {
         println!("cargo:rerun-if-changed={}", root.join(watched).display());
     }
-    let git = |args: &[&str]| output(Command::new("git").arg("-C").arg(&root).args(args));
+    // No optional locks: `git status` would otherwise refresh the index, which this
+    // script watches.
+    let git = |args: &[&str]| {
+        output(
+            Command::new("git")
+                .env("GIT_OPTIONAL_LOCKS", "0")
+                .arg("-C")
+                .arg(&root)
+                .args(args),
+        )
+    };
     let commit = git(&["rev-parse", "HEAD"]).unwrap_or_else(|| "unknown".into());
     // Changes to tracked files only: the build's own output and scratch files are not
     // part of what was built.

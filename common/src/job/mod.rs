@@ -5,6 +5,7 @@
 //! step by step, checkpointing it between steps; the same spec, seed and identity give
 //! the same output however often the job is interrupted and resumed.
 
+pub mod content;
 pub mod coopt;
 pub mod general;
 pub mod scoring;
