@@ -351,6 +351,7 @@ pub fn result_to(r: ResultRecord) -> pb::ResultRow {
         worker_id: r.worker_id,
         provenance: Some((&r.provenance).into()),
         stored_ms: r.stored_ms,
+        origin: r.origin.clone(),
     }
 }
 
@@ -366,6 +367,7 @@ pub fn result_from(r: pb::ResultRow) -> CoordResult<ResultRecord> {
         worker_id: r.worker_id,
         provenance: r.provenance.into(),
         stored_ms: r.stored_ms,
+        origin: r.origin,
     })
 }
 

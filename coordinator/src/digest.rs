@@ -14,6 +14,16 @@ pub fn sha256_hex(bytes: &[u8]) -> String {
         })
 }
 
+/// A job's content key: the SHA-256 of its content (`JobSpec::content`), so that the
+/// same key means the same result bits in any campaign or database.
+pub fn content_key(
+    spec: &goodbody_common::job::JobSpec,
+    campaign_seed: u64,
+    identity: &str,
+) -> String {
+    sha256_hex(spec.content(campaign_seed, identity).as_bytes())
+}
+
 #[cfg(test)]
 mod tests {
     #[test]

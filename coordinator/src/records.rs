@@ -179,6 +179,8 @@ pub struct ResultRecord {
     pub provenance: Provenance,
     /// When it was stored, ms since the epoch (0 where a table did not keep it).
     pub stored_ms: i64,
+    /// Where a reused result was taken from ("" for one computed for this database).
+    pub origin: String,
 }
 
 impl StateCounts {

@@ -215,6 +215,19 @@ pub struct CampaignFile {
     /// Retry policy.
     #[serde(default)]
     pub jobs: JobsSection,
+    /// Exact reuse of other databases' results.
+    #[serde(default)]
+    pub reuse: ReuseSection,
+}
+
+/// `[reuse]`: databases whose results are taken for every job of this campaign with the
+/// same content key (`job::content`), instead of computing them.
+#[derive(Debug, Clone, PartialEq, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReuseSection {
+    /// Database files, relative to the campaign file's folder unless absolute.
+    #[serde(default)]
+    pub databases: Vec<String>,
 }
 
 /// One job of a campaign.
@@ -239,6 +252,8 @@ pub struct Campaign {
     pub retry: RetryPolicy,
     /// Every job.
     pub jobs: Vec<JobDef>,
+    /// `[reuse] databases`, as written.
+    pub reuse: Vec<String>,
 }
 
 /// Largest number of jobs a campaign may expand to.
@@ -532,6 +547,7 @@ fn build(file: &CampaignFile, cx: &Ctx) -> Result<Campaign, CampaignError> {
         seed: file.seed.unwrap_or(1),
         retry,
         jobs,
+        reuse: file.reuse.databases.clone(),
     })
 }
 

@@ -12,6 +12,7 @@ pub mod commands;
 pub mod manifest;
 pub mod output;
 pub mod report;
+pub mod reuse;
 pub mod ro_crate;
 pub mod source;
 pub mod tables;

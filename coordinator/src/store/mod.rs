@@ -12,6 +12,8 @@
 mod acquire;
 mod allocations;
 mod campaigns;
+mod reuse;
+pub use reuse::JobContent;
 mod complete;
 pub mod doctor;
 mod group;
@@ -74,6 +76,7 @@ const MIGRATIONS: &[(i64, &str)] = &[
     (7, include_str!("../../migrations/0007_dashboard.sql")),
     (8, include_str!("../../migrations/0008_worker_secret.sql")),
     (9, include_str!("../../migrations/0009_result_machine.sql")),
+    (10, include_str!("../../migrations/0010_result_origin.sql")),
 ];
 
 /// How many migrations this build applies (a test checks every file is listed).

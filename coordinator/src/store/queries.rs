@@ -139,7 +139,7 @@ impl Store {
         let phase = phase.map(Phase::name);
         let rows = sqlx::query(
             "SELECT j.id, j.key, r.phase, r.payload, r.blob, r.attempt, r.worker_id, r.host, r.slurm_job_id, r.slurm_array_job_id,
-             r.slurm_array_task_id, r.slurm_restart_count, r.cpu_seconds, r.wall_seconds, r.build, r.cpu, r.isa, r.created_ms
+             r.slurm_array_task_id, r.slurm_restart_count, r.cpu_seconds, r.wall_seconds, r.build, r.cpu, r.isa, r.created_ms, r.origin
              FROM results r JOIN jobs j ON j.id = r.job_id WHERE (? IS NULL OR r.phase = ?) ORDER BY j.id",
         )
         .bind(phase)
@@ -390,6 +390,7 @@ pub(super) fn record_of(r: &SqliteRow) -> CoordResult<ResultRecord> {
             isa: r.get("isa"),
         },
         stored_ms: r.get("created_ms"),
+        origin: r.get("origin"),
     })
 }
 

@@ -32,7 +32,7 @@ impl Store {
         let (ms, job) = cursor;
         let rows = sqlx::query(
             "SELECT j.id, j.key, r.created_ms, r.phase, r.payload, r.blob, r.attempt, r.worker_id, r.host, r.slurm_job_id,
-             r.slurm_array_job_id, r.slurm_array_task_id, r.slurm_restart_count, r.cpu_seconds, r.wall_seconds, r.build, r.cpu, r.isa
+             r.slurm_array_job_id, r.slurm_array_task_id, r.slurm_restart_count, r.cpu_seconds, r.wall_seconds, r.build, r.cpu, r.isa, r.origin
              FROM results r INDEXED BY results_by_time JOIN jobs j ON j.id = r.job_id
              WHERE r.created_ms >= ? AND NOT (r.created_ms = ? AND r.job_id <= ?) ORDER BY r.created_ms, r.job_id LIMIT ?",
         )

@@ -27,6 +27,7 @@ pub mod submit;
 pub mod train;
 pub mod verify;
 pub mod verify_kernel;
+pub mod why;
 pub mod workers;
 
 /// goodbody's control tool: run science locally, drive and inspect campaigns.
@@ -105,6 +106,8 @@ pub enum Command {
     /// Check a results folder: its manifest, its report rebuilt from its tables number
     /// for number, and a sample of its jobs recomputed bit for bit.
     Verify(verify::VerifyArgs),
+    /// Why a job's result would or would not be reused from another database.
+    Why(why::WhyArgs),
 }
 
 /// How a command ended when it did not fail.
@@ -149,6 +152,7 @@ pub fn run(command: Command, out: &mut Output) -> anyhow::Result<Exit> {
                 Command::Dashboard(a) => done(dashboard::run(&a, out).await),
                 Command::Bench(a) => done(bench::run(&a, out).await),
                 Command::Verify(a) => done(verify::run(&a, out).await),
+                Command::Why(a) => done(why::run(&a, out).await),
                 Command::Run(a) => run::run(&a, out).await,
                 Command::Alloc(a) => Ok(if alloc::run(&a, out).await? {
                     Exit::Interrupted

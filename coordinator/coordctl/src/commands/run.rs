@@ -50,6 +50,10 @@ pub struct RunArgs {
     /// How the dashboard may be reached off loopback.
     #[command(flatten)]
     pub exposure: super::dashboard::Exposure,
+    /// Take the result of every job whose content key matches a result in this
+    /// database instead of computing it (repeatable; also `[reuse] databases`).
+    #[arg(long, value_name = "DB")]
+    pub reuse: Vec<PathBuf>,
 }
 
 /// What `coordctl run` prints at the end (`--json`).
@@ -123,6 +127,13 @@ pub async fn run(args: &RunArgs, out: &mut Output<'_>) -> anyhow::Result<Exit> {
     if orphans > 0 {
         out.note(format_args!(
             "recovered {orphans} jobs interrupted by an earlier run"
+        ))?;
+    }
+    let reuse = crate::reuse::databases(&args.reuse, &args.campaign, &campaign.reuse);
+    for r in crate::reuse::reuse(&store, &reuse, clock.now_ms()).await? {
+        out.note(format_args!(
+            "reused {} results ({:.0} CPU-seconds) from {}",
+            r.jobs, r.cpu_seconds, r.origin
         ))?;
     }
 

@@ -16,6 +16,11 @@ pub struct SubmitArgs {
     /// Where to submit.
     #[command(flatten)]
     pub source: SourceArgs,
+    /// Take the result of every job whose content key matches a result in this
+    /// database instead of computing it (repeatable; also `[reuse] databases`; with
+    /// `--db` only, before a coordinator serves the file).
+    #[arg(long, value_name = "DB")]
+    pub reuse: Vec<std::path::PathBuf>,
 }
 
 /// Runs `coordctl submit`.
@@ -23,9 +28,24 @@ pub async fn run(args: &SubmitArgs, out: &mut Output<'_>) -> anyhow::Result<()> 
     let text = std::fs::read_to_string(&args.campaign)
         .with_context(|| format!("reading {}", args.campaign.display()))?;
     let name = args.campaign.display().to_string();
-    goodbody_common::campaign::parse(&text, &name)?;
+    let campaign = goodbody_common::campaign::parse(&text, &name)?;
+    let reuse = crate::reuse::databases(&args.reuse, &args.campaign, &campaign.reuse);
+    if !reuse.is_empty() && args.source.db.is_none() {
+        anyhow::bail!("--reuse (or [reuse] databases) needs --db: results are taken into the database file before a coordinator serves it");
+    }
     let mut src = Source::open_or_create(&args.source).await?;
     let s = src.submit(&text, &name).await?;
+    if let Source::Local(store) = &src {
+        let now = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_millis() as i64);
+        for r in crate::reuse::reuse(store, &reuse, now).await? {
+            out.note(format_args!(
+                "reused {} results ({:.0} CPU-seconds) from {}",
+                r.jobs, r.cpu_seconds, r.origin
+            ))?;
+        }
+    }
     out.print(&s, |w, s| {
         writeln!(w, "campaign '{}' (id {})", s.name, s.campaign_id)?;
         for p in &s.phases {

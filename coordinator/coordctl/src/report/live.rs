@@ -347,6 +347,7 @@ mod tests {
                     worker_id: 1,
                     provenance: Default::default(),
                     stored_ms: 0,
+                    origin: String::new(),
                 }
             })
             .collect()

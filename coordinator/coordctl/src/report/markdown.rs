@@ -601,4 +601,13 @@ fn provenance(s: &mut String, p: &super::provenance::ReportProvenance) {
             src.hosts
         );
     }
+    for src in &p.sources {
+        for r in &src.reused {
+            let _ = writeln!(
+                s,
+                "\n{} of {}'s results ({:.1} CPU-seconds when computed) were reused from {} by their jobs' content keys, not computed again.",
+                r.jobs, src.source, r.cpu_seconds, r.origin
+            );
+        }
+    }
 }

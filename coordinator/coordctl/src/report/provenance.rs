@@ -84,6 +84,21 @@ pub struct SourceProvenance {
     pub cpus: Vec<Count>,
     /// Distinct hosts.
     pub hosts: u64,
+    /// Results taken from other databases by their content keys, per database (empty
+    /// when every result was computed for this one).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub reused: Vec<ReusedFrom>,
+}
+
+/// Results a source took from another database instead of computing them.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ReusedFrom {
+    /// The database they were taken from.
+    pub origin: String,
+    /// How many.
+    pub jobs: u64,
+    /// The CPU seconds they cost when computed.
+    pub cpu_seconds: f64,
 }
 
 /// What a database adds to its results' provenance.
@@ -167,7 +182,24 @@ pub fn source(
         isa: counts(records.iter().map(|r| r.provenance.isa.as_str())),
         cpus: counts(records.iter().map(|r| r.provenance.cpu.as_str())),
         hosts: hosts.len() as u64,
+        reused: reused(records),
     }
+}
+
+fn reused(records: &[ResultRecord]) -> Vec<ReusedFrom> {
+    let mut by: BTreeMap<&str, (u64, f64)> = BTreeMap::new();
+    for r in records.iter().filter(|r| !r.origin.is_empty()) {
+        let e = by.entry(r.origin.as_str()).or_default();
+        e.0 += 1;
+        e.1 += r.provenance.cpu_seconds;
+    }
+    by.into_iter()
+        .map(|(origin, (jobs, cpu_seconds))| ReusedFrom {
+            origin: origin.to_string(),
+            jobs,
+            cpu_seconds,
+        })
+        .collect()
 }
 
 /// The provenance of a report of `sources`, written now by this program.

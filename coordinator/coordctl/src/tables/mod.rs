@@ -72,7 +72,7 @@ pub struct Table {
     pub rows: Vec<Vec<Value>>,
 }
 
-const PROVENANCE: [(&str, ColumnType); 15] = [
+const PROVENANCE: [(&str, ColumnType); 16] = [
     ("job_id", Int),
     ("worker", Int),
     ("host", Text),
@@ -87,6 +87,7 @@ const PROVENANCE: [(&str, ColumnType); 15] = [
     ("cpu", Text),
     ("isa", Text),
     ("stored_ms", Int),
+    ("origin", Text),
     ("job_key", Text),
 ];
 
@@ -230,6 +231,7 @@ fn provenance(r: &ResultRecord) -> Vec<Value> {
         json!(p.cpu),
         json!(p.isa),
         json!(r.stored_ms),
+        json!(r.origin),
         json!(r.job_key),
     ]
 }

@@ -236,6 +236,7 @@ fn archive_records(table: &Table) -> anyhow::Result<(Vec<ResultRecord>, StatusSu
             worker_id: r.int("worker")?.unwrap_or(0),
             provenance: provenance_of(&r)?,
             stored_ms: r.optional_int("stored_ms")?.unwrap_or(0) as i64,
+            origin: r.optional_text("origin")?.to_string(),
         });
     }
     let status = finished(&records);
@@ -293,6 +294,7 @@ pub fn training_records(table: &Table) -> anyhow::Result<(Vec<ResultRecord>, Sta
             worker_id: r.int("worker")?.unwrap_or(0),
             provenance: provenance_of(&r)?,
             stored_ms: r.optional_int("stored_ms")?.unwrap_or(0) as i64,
+            origin: r.optional_text("origin")?.to_string(),
         });
     }
     let status = finished(&records);
