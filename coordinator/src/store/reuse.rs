@@ -3,6 +3,7 @@
 //! marked with its origin. A content key (`digest::content_key`) names what a job
 //! computes, so an adopted result is the result this job would have computed.
 
+use sqlx::sqlite::SqliteRow;
 use sqlx::Row;
 
 use super::queries::record_of;
@@ -29,6 +30,23 @@ pub struct JobContent {
     pub content_key: String,
 }
 
+/// A row's job (`id`, `key`, `identity`, `spec`, and its campaign's `seed`) with its
+/// content key: the one reading both queries share.
+fn job_content(r: &SqliteRow) -> CoordResult<JobContent> {
+    let key: String = r.get("key");
+    let spec = spec_of(r.get("spec"), &key)?;
+    let seed = r.get::<i64, _>("seed") as u64;
+    let identity: String = r.get("identity");
+    Ok(JobContent {
+        id: r.get::<i64, _>("id") as u64,
+        content_key: content_key(&spec, seed, &identity),
+        key,
+        identity,
+        spec,
+        seed,
+    })
+}
+
 fn spec_of(text: &str, key: &str) -> CoordResult<JobSpec> {
     serde_json::from_str(text)
         .map_err(|e| CoordError::Internal(format!("stored spec of job {key} is unreadable: {e}")))
@@ -46,13 +64,7 @@ impl Store {
         .fetch_all(&self.pool)
         .await?;
         rows.iter()
-            .map(|r| {
-                let key: String = r.get("key");
-                let spec = spec_of(r.get("spec"), &key)?;
-                let seed = r.get::<i64, _>("seed") as u64;
-                let identity: String = r.get("identity");
-                Ok((content_key(&spec, seed, &identity), record_of(r)?))
-            })
+            .map(|r| Ok((job_content(r)?.content_key, record_of(r)?)))
             .collect()
     }
 
@@ -66,22 +78,7 @@ impl Store {
         .bind(i64::from(pending_only))
         .fetch_all(&self.pool)
         .await?;
-        rows.iter()
-            .map(|r| {
-                let key: String = r.get("key");
-                let spec = spec_of(r.get("spec"), &key)?;
-                let seed = r.get::<i64, _>("seed") as u64;
-                let identity: String = r.get("identity");
-                Ok(JobContent {
-                    id: r.get::<i64, _>("id") as u64,
-                    content_key: content_key(&spec, seed, &identity),
-                    key,
-                    identity,
-                    spec,
-                    seed,
-                })
-            })
-            .collect()
+        rows.iter().map(job_content).collect()
     }
 
     /// Stores each `(job id, result)` as that pending job's result, taken from `origin`,
