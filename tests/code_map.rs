@@ -167,6 +167,7 @@ fn the_dependency_list_is_the_one_the_manifests_declare() {
     let doc = std::fs::read_to_string(repo.join("ARCHITECTURE.md")).unwrap();
     let (prose, blocks) = split_fences(&doc);
     let manifests: BTreeMap<&str, &str> = [
+        ("python", "python"),
         ("coordctl", "coordinator/coordctl"),
         ("coordinator", "coordinator"),
         ("worker", "worker"),

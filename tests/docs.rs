@@ -56,6 +56,12 @@ fn rule(line: &str) -> Rule {
         ["export", ..] => Rule::Export,
         ["cargo", "build", ..] => Rule::Skip("builds the workspace, whose binaries this test runs"),
         ["cargo", "test", ..] => Rule::Skip("the test suite this test is part of"),
+        ["pip", "install", ..] => {
+            Rule::Skip("builds the Python package: tests/python.rs installs it in a virtualenv")
+        }
+        ["python", ..] => {
+            Rule::Skip("the installed package: tests/python.rs runs this line after pip install")
+        }
         ["coordinator", ..] => Rule::Server,
         ["bash", script, ..] if script.ends_with("coordinator.sbatch") => Rule::Server,
         // Workers drain on SIGTERM: checkpoint, release, exit 0.
@@ -434,11 +440,17 @@ fn every_command_line_of_the_readme_runs() {
             "{want} missing from {log:#?}"
         );
     }
+    // Only the test command itself and the Python package's two lines (which
+    // tests/python.rs runs in a virtualenv) are skipped.
     let skipped: Vec<&String> = log.iter().filter(|l| l.starts_with("Skip")).collect();
     assert_eq!(
         skipped.len(),
-        1,
-        "only the test command itself is skipped: {skipped:?}"
+        3,
+        "only the test command and the Python lines are skipped: {skipped:?}"
+    );
+    assert!(
+        skipped.iter().any(|l| l.contains("pip install ./python")),
+        "{skipped:?}"
     );
 }
 

@@ -97,6 +97,7 @@ enum Call {
     Release(u64, Vec<u64>, i32),
     Submit(String),
     Status(i32),
+    ResultsSince(i64, u64, u32),
     Resubmit(bool, Vec<u64>, i32, bool, i32),
     Export(i32),
     Cancel(Vec<u64>, i32),
@@ -166,6 +167,8 @@ fn arb_call() -> impl Strategy<Value = Call> {
         )
             .prop_map(|(f, j, p, d, r)| Call::Resubmit(f, j, p, d, r)),
         arb_enum().prop_map(Call::Export),
+        (any::<i64>(), any::<u64>(), any::<u32>())
+            .prop_map(|(ms, job, limit)| Call::ResultsSince(ms, job, limit)),
         (proptest::collection::vec(0u64..20, 0..3), arb_enum())
             .prop_map(|(j, p)| Call::Cancel(j, p)),
         (
@@ -309,6 +312,14 @@ async fn apply(c: &Service, call: Call, secrets: &Secrets, right: bool) {
             .await,
         ),
         Call::Export(p) => drop(c.export(Request::new(pb::ExportRequest { phase: p })).await),
+        Call::ResultsSince(ms, job, limit) => drop(
+            c.results_since(Request::new(pb::ResultsSinceRequest {
+                after_stored_ms: ms,
+                after_job_id: job,
+                limit,
+            }))
+            .await,
+        ),
         Call::Cancel(j, p) => drop(
             c.cancel(Request::new(pb::CancelRequest {
                 job_ids: j,
@@ -691,6 +702,9 @@ fn every_rpc_without_a_valid_token_is_refused_and_tokens_stay_out_of_logs() {
             unauth(code(a.status(pb::StatusRequest::default()).await));
             unauth(code(a.resubmit(pb::ResubmitRequest::default()).await));
             unauth(code(a.export(pb::ExportRequest::default()).await));
+            unauth(code(
+                a.results_since(pb::ResultsSinceRequest::default()).await,
+            ));
             unauth(code(a.workers(pb::WorkersRequest::default()).await));
             unauth(code(a.cancel(pb::CancelRequest::default()).await));
             unauth(code(a.job_history(pb::JobHistoryRequest::default()).await));

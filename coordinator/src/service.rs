@@ -532,6 +532,28 @@ impl Admin for Coordinator {
         }))
     }
 
+    async fn results_since(
+        &self,
+        req: Request<pb::ResultsSinceRequest>,
+    ) -> Result<Response<pb::ExportReply>, Status> {
+        let _timer = self.metrics.time("results_since");
+        let r = req.into_inner();
+        let limit = match r.limit {
+            0 => crate::store::views::MAX_RESULTS,
+            n => n,
+        };
+        let rows = self
+            .store
+            .results_since((r.after_stored_ms, r.after_job_id), limit)
+            .await?;
+        Ok(Response::new(pb::ExportReply {
+            rows: rows
+                .into_iter()
+                .map(|(_, r)| convert::result_to(r))
+                .collect(),
+        }))
+    }
+
     async fn workers(
         &self,
         _req: Request<pb::WorkersRequest>,

@@ -97,7 +97,22 @@ impl Source {
         let url = conn
             .url()
             .ok_or_else(|| anyhow::anyhow!("name a coordinator with --coordinator URL (or GOODBODY_COORDINATOR), or a database with --db PATH"))?;
-        let (channel, token) = conn.connect(&url)?;
+        Self::connect_to(
+            &url,
+            conn.token()?.as_deref(),
+            conn.tls_ca_pem()?.as_deref(),
+        )
+    }
+
+    /// The coordinator at `url`, with a token and a CA certificate (PEM) to trust given
+    /// as values rather than flags (`goodbody.open` in Python).
+    pub fn connect_to(
+        url: &str,
+        token: Option<&str>,
+        tls_ca_pem: Option<&[u8]>,
+    ) -> anyhow::Result<Self> {
+        let channel = goodbody_proto::channel::channel(url, tls_ca_pem)?;
+        let token = BearerToken::new(token)?;
         Ok(Self::Remote(
             AdminClient::with_interceptor(channel, token).max_decoding_message_size(1 << 30),
         ))
@@ -180,6 +195,37 @@ impl Source {
                 .map(convert::result_from)
                 .collect::<Result<_, _>>()?),
             Source::Local(s) => Ok(s.export(phase).await?),
+        }
+    }
+
+    /// Up to `limit` results in the order they were stored, after `cursor` (the storing
+    /// time and job id of the last one read; `(0, 0)` from the start): one bounded read
+    /// of the results' time index, the dashboard's cost, for following a running campaign.
+    pub async fn results_since(
+        &mut self,
+        cursor: (i64, u64),
+        limit: u32,
+    ) -> anyhow::Result<Vec<ResultRecord>> {
+        match self {
+            Source::Remote(c) => Ok(c
+                .results_since(pb::ResultsSinceRequest {
+                    after_stored_ms: cursor.0,
+                    after_job_id: cursor.1,
+                    limit,
+                })
+                .await
+                .map_err(status_err)?
+                .into_inner()
+                .rows
+                .into_iter()
+                .map(convert::result_from)
+                .collect::<Result<_, _>>()?),
+            Source::Local(s) => Ok(s
+                .results_since(cursor, limit)
+                .await?
+                .into_iter()
+                .map(|(_, r)| r)
+                .collect()),
         }
     }
 

@@ -11,8 +11,11 @@
 //! `--keep-db` keeps the database for measuring what comes after (status, dashboard,
 //! export); `--heartbeats` makes every simulated worker heartbeat at the coordinator's
 //! interval as real workers do; `--coordinator-process` runs the coordinator as its own
-//! process and reports its peak memory and open descriptors (`process`).
+//! process and reports its peak memory and open descriptors (`process`);
+//! `--follow-poll HZ` follows the results as Python's `Campaign.stream` does (`follow`),
+//! to measure what that costs the campaign and how soon a result is seen.
 
+mod follow;
 mod process;
 pub(crate) mod synthetic;
 
@@ -67,6 +70,11 @@ pub struct BenchArgs {
     /// and report its peak memory and open file descriptors.
     #[arg(long)]
     pub coordinator_process: bool,
+    /// Also follow the results as Python's `Campaign.stream` does (a status and the
+    /// results stored since the last read), this many times a second for the whole run.
+    /// 0: no follower.
+    #[arg(long, default_value_t = 0.0)]
+    pub follow_poll: f64,
 }
 
 /// What `coordctl bench --json` prints.
@@ -100,6 +108,20 @@ pub struct BenchReport {
     pub dashboard_p50_ms: f64,
     /// 99th-percentile time to fetch a dashboard page.
     pub dashboard_p99_ms: f64,
+    /// Follower ticks asked per second (`--follow-poll`; 0: none).
+    pub follow_poll_per_s: f64,
+    /// Follower ticks made.
+    pub follow_polls: usize,
+    /// Statuses the follower asked.
+    pub follow_statuses: usize,
+    /// Results the follower read (every one stored, once).
+    pub follow_rows: usize,
+    /// Median ms from a result's storing to the follower's reading it.
+    pub follow_lag_p50_ms: f64,
+    /// 99th percentile of that lag.
+    pub follow_lag_p99_ms: f64,
+    /// Its maximum.
+    pub follow_lag_max_ms: f64,
     /// The campaign pushed through (`bench`: the noop jobs of `--jobs`).
     pub campaign: String,
     /// Seconds the store took to take the campaign (`submit`, one transaction).
@@ -343,6 +365,10 @@ pub async fn run(args: &BenchArgs, out: &mut Output<'_>) -> anyhow::Result<()> {
         args.dashboard_poll.is_finite() && (0.0..=1000.0).contains(&args.dashboard_poll),
         "--dashboard-poll must be between 0 and 1000 fetches per second"
     );
+    anyhow::ensure!(
+        args.follow_poll.is_finite() && (0.0..=1000.0).contains(&args.follow_poll),
+        "--follow-poll must be between 0 and 1000 ticks per second"
+    );
     let campaign = match &args.campaign {
         Some(path) => {
             let text = std::fs::read_to_string(path)
@@ -430,6 +456,13 @@ pub async fn run(args: &BenchArgs, out: &mut Output<'_>) -> anyhow::Result<()> {
                 polling_stopped.clone(),
             ))
         });
+        let follower = (args.follow_poll > 0.0).then(|| {
+            tokio::spawn(follow::follow(
+                url.clone(),
+                args.follow_poll,
+                polling_stopped.clone(),
+            ))
+        });
         // Paced workers share the offered load evenly, their schedules staggered.
         let period = (args.rate > 0.0)
             .then(|| Duration::from_secs_f64(args.workers as f64 * args.batch as f64 / args.rate));
@@ -469,6 +502,15 @@ pub async fn run(args: &BenchArgs, out: &mut Output<'_>) -> anyhow::Result<()> {
             None => Vec::new(),
         };
         fetches.sort_by(f64::total_cmp);
+        let followed = match follower {
+            Some(f) => f.await??,
+            None => follow::Followed::default(),
+        };
+        anyhow::ensure!(
+            follower_ok(args.follow_poll, followed.rows, jobs),
+            "the follower read {} results of {jobs}",
+            followed.rows
+        );
         let _ = stop_sampling.send(true);
         let peaks = sampler.await?;
         let _ = stop_dashboard.send(true);
@@ -497,6 +539,13 @@ pub async fn run(args: &BenchArgs, out: &mut Output<'_>) -> anyhow::Result<()> {
             dashboard_fetches: fetches.len(),
             dashboard_p50_ms: percentile(&fetches, 0.5),
             dashboard_p99_ms: percentile(&fetches, 0.99),
+            follow_poll_per_s: args.follow_poll,
+            follow_polls: followed.polls,
+            follow_statuses: followed.statuses,
+            follow_rows: followed.rows,
+            follow_lag_p50_ms: percentile(&followed.lag_ms, 0.5),
+            follow_lag_p99_ms: percentile(&followed.lag_ms, 0.99),
+            follow_lag_max_ms: followed.lag_ms.last().copied().unwrap_or(0.0),
             campaign: campaign.name.clone(),
             submit_s,
             heartbeats,
@@ -532,6 +581,18 @@ pub async fn run(args: &BenchArgs, out: &mut Output<'_>) -> anyhow::Result<()> {
                 r.dashboard_poll_per_s, r.dashboard_fetches, r.dashboard_p50_ms, r.dashboard_p99_ms
             )?;
         }
+        if r.follow_poll_per_s > 0.0 {
+            writeln!(
+                out,
+                "results followed {}/s: {} ticks, {} statuses, {} results, lag p50 {:.0} ms, p99 {:.0} ms, max {:.0} ms",
+                r.follow_poll_per_s, r.follow_polls, r.follow_statuses, r.follow_rows, r.follow_lag_p50_ms, r.follow_lag_p99_ms, r.follow_lag_max_ms
+            )?;
+        }
         Ok(())
     })
+}
+
+/// Whether the follower, when there was one, read every result stored.
+fn follower_ok(hz: f64, rows: usize, jobs: u64) -> bool {
+    hz == 0.0 || rows as u64 == jobs
 }

@@ -119,7 +119,9 @@ pub enum Exit {
     Interrupted,
 }
 
-fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
+/// The small runtime campaign commands run on (two threads: the work is the
+/// coordinator's or the workers', not this client's).
+pub fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
     Ok(tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()

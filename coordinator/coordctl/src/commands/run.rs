@@ -77,8 +77,39 @@ pub struct RunSummary {
     pub report: Option<PathBuf>,
 }
 
+/// Where a run of the campaign named `name` writes: its output folder (`--out`, else
+/// `out/NAME`) and its database (`--db`, else `OUT/campaign.db`).
+pub fn places(args: &RunArgs, name: &str) -> (PathBuf, PathBuf) {
+    let out_dir = args
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("out").join(name));
+    let db = args
+        .db
+        .clone()
+        .unwrap_or_else(|| out_dir.join("campaign.db"));
+    (out_dir, db)
+}
+
 /// Runs a campaign to the end (or until Ctrl-C).
 pub async fn run(args: &RunArgs, out: &mut Output<'_>) -> anyhow::Result<Exit> {
+    run_until(args, out, async {
+        // An error setting up the handler means Ctrl-C is never heard, not that it came.
+        if tokio::signal::ctrl_c().await.is_err() {
+            std::future::pending::<()>().await;
+        }
+    })
+    .await
+}
+
+/// Runs a campaign to the end, or until `interrupt` completes, which ends it as Ctrl-C
+/// does: workers stop, their jobs go back to pending, and running it again resumes
+/// (Python's `goodbody.run` hands its `KeyboardInterrupt` in here).
+pub async fn run_until(
+    args: &RunArgs,
+    out: &mut Output<'_>,
+    interrupt: impl std::future::Future<Output = ()> + Send + 'static,
+) -> anyhow::Result<Exit> {
     let text = std::fs::read_to_string(&args.campaign)
         .with_context(|| format!("reading {}", args.campaign.display()))?;
     let campaign = goodbody_common::campaign::parse(&text, &args.campaign.display().to_string())?;
@@ -88,15 +119,8 @@ pub async fn run(args: &RunArgs, out: &mut Output<'_>) -> anyhow::Result<Exit> {
         args.exposure.check(addr, token.as_deref())?;
         args.exposure.tls()?;
     }
-    let out_dir = args
-        .out
-        .clone()
-        .unwrap_or_else(|| PathBuf::from("out").join(&campaign.name));
+    let (out_dir, db) = places(args, &campaign.name);
     std::fs::create_dir_all(&out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
-    let db = args
-        .db
-        .clone()
-        .unwrap_or_else(|| out_dir.join("campaign.db"));
     let store = Store::open(&db)
         .await
         .map_err(|e| anyhow::anyhow!("--db {}: {e}", db.display()))?;
@@ -109,11 +133,10 @@ pub async fn run(args: &RunArgs, out: &mut Output<'_>) -> anyhow::Result<Exit> {
     // Ctrl-C is heard from here on, so that one during a long submission (the paper's
     // 264,201 jobs take seconds) ends the command cleanly once the submission's
     // transaction is in, as at any later moment.
-    let (interrupt, interrupted) = watch::channel(false);
+    let (interrupt_tx, interrupted) = watch::channel(false);
     let ctrl_c = tokio::spawn(async move {
-        if tokio::signal::ctrl_c().await.is_ok() {
-            let _ = interrupt.send(true);
-        }
+        interrupt.await;
+        let _ = interrupt_tx.send(true);
     });
     let orphans = store.reap(i64::MAX).await?;
     let summary = store.submit(&campaign, &text, clock.now_ms()).await?;
