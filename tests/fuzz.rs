@@ -97,7 +97,7 @@ enum Call {
     Release(u64, Vec<u64>, i32),
     Submit(String),
     Status(i32),
-    ResultsSince(i64, u64, u32),
+    ResultsSince(u64, u32),
     Resubmit(bool, Vec<u64>, i32, bool, i32),
     Export(i32),
     Cancel(Vec<u64>, i32),
@@ -167,8 +167,7 @@ fn arb_call() -> impl Strategy<Value = Call> {
         )
             .prop_map(|(f, j, p, d, r)| Call::Resubmit(f, j, p, d, r)),
         arb_enum().prop_map(Call::Export),
-        (any::<i64>(), any::<u64>(), any::<u32>())
-            .prop_map(|(ms, job, limit)| Call::ResultsSince(ms, job, limit)),
+        (any::<u64>(), any::<u32>()).prop_map(|(after, limit)| Call::ResultsSince(after, limit)),
         (proptest::collection::vec(0u64..20, 0..3), arb_enum())
             .prop_map(|(j, p)| Call::Cancel(j, p)),
         (
@@ -312,13 +311,9 @@ async fn apply(c: &Service, call: Call, secrets: &Secrets, right: bool) {
             .await,
         ),
         Call::Export(p) => drop(c.export(Request::new(pb::ExportRequest { phase: p })).await),
-        Call::ResultsSince(ms, job, limit) => drop(
-            c.results_since(Request::new(pb::ResultsSinceRequest {
-                after_stored_ms: ms,
-                after_job_id: job,
-                limit,
-            }))
-            .await,
+        Call::ResultsSince(after, limit) => drop(
+            c.results_since(Request::new(pb::ResultsSinceRequest { after, limit }))
+                .await,
         ),
         Call::Cancel(j, p) => drop(
             c.cancel(Request::new(pb::CancelRequest {
@@ -375,7 +370,7 @@ proptest! {
             let store = Store::open(&s.path("f.db")).await.unwrap();
             let policy = LeasePolicy::default();
             let stall = Arc::new(goodbody_coordinator::stall::StallGate::new(&policy));
-            let c = Service { store: store.clone(), clock: Arc::new(SystemClock), policy, metrics: Default::default(), stall, credentials: Default::default() };
+            let c = Service { store: store.clone(), reader: store.reader().await.unwrap(), clock: Arc::new(SystemClock), policy, metrics: Default::default(), stall, credentials: Default::default() };
             // A campaign and a registered worker, so that many calls reach real state.
             let secrets = Secrets::default();
             apply(&c, Call::Submit("name = \"seed\"\n[noop]\ncount = 5\nmillis = 1\n".into()), &secrets, true).await;

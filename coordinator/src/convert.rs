@@ -352,6 +352,16 @@ pub fn result_to(r: ResultRecord) -> pb::ResultRow {
         provenance: Some((&r.provenance).into()),
         stored_ms: r.stored_ms,
         origin: r.origin.clone(),
+        stored_order: 0,
+    }
+}
+
+/// A result row to the wire with its place in the order results were stored
+/// (`ResultsSince`).
+pub fn numbered_result_to(order: u64, r: ResultRecord) -> pb::ResultRow {
+    pb::ResultRow {
+        stored_order: order,
+        ..result_to(r)
     }
 }
 

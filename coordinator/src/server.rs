@@ -167,6 +167,7 @@ pub async fn run(
     let stall = Arc::new(StallGate::new(&config.policy));
     let coordinator = Coordinator {
         store: store.clone(),
+        reader: store.reader().await?,
         clock: clock.clone(),
         policy: config.policy,
         metrics: metrics.clone(),

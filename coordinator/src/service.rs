@@ -32,6 +32,11 @@ pub const MAX_CAMPAIGN_BYTES: usize = 1 << 20;
 pub struct Coordinator {
     /// The store.
     pub store: Store,
+    /// Read-only connections of the same file for the reads that follow a campaign
+    /// (`ResultsSince`): in WAL mode they neither wait for the writer nor hold it up, as
+    /// a read on the writer's one connection would (a follower of 15,000 results a
+    /// second took 15 % of the campaign's throughput that way).
+    pub reader: Store,
     /// Time.
     pub clock: Arc<dyn Clock>,
     /// Lease timing.
@@ -542,14 +547,11 @@ impl Admin for Coordinator {
             0 => crate::store::views::MAX_RESULTS,
             n => n,
         };
-        let rows = self
-            .store
-            .results_since((r.after_stored_ms, r.after_job_id), limit)
-            .await?;
+        let rows = self.reader.results_since(r.after, limit).await?;
         Ok(Response::new(pb::ExportReply {
             rows: rows
                 .into_iter()
-                .map(|(_, r)| convert::result_to(r))
+                .map(|(order, r)| convert::numbered_result_to(order, r))
                 .collect(),
         }))
     }

@@ -451,3 +451,68 @@ fn closing_folds_in_and_removes_the_write_ahead_log_whenever_it_comes() {
         }
     });
 }
+
+#[test]
+fn a_follower_of_the_results_misses_none_stored_out_of_time_and_id_order() {
+    rt().block_on(async {
+        let scratch = Scratch::new("store-order");
+        let store = Store::open(&scratch.path("c.db")).await.unwrap();
+        let policy = LeasePolicy::default();
+        store.submit(&noop_campaign("o", 3), "", 0).await.unwrap();
+        let w = store
+            .register_worker(
+                &WorkerRegistration {
+                    threads: 3,
+                    ..Default::default()
+                },
+                0,
+            )
+            .await
+            .unwrap();
+        let mut leases = store.acquire(w, 3, 0, &policy, 1_000).await.unwrap();
+        leases.sort_by_key(|l| l.job_id);
+        let output = serde_json::to_string(&goodbody_common::job::JobOutput::Noop).unwrap();
+        let prov = Provenance::default();
+        let complete = |i: usize, now: i64| {
+            let (store, lease, output, prov) = (&store, leases[i].lease_id, &output, &prov);
+            async move {
+                store
+                    .complete(w, lease, Phase::Noop, output, &[], prov, now)
+                    .await
+                    .unwrap();
+            }
+        };
+        // The last job's result first; the follower reads it.
+        complete(2, 5_000).await;
+        let first = store.results_since(0, 100).await.unwrap();
+        assert_eq!(first.len(), 1);
+        assert_eq!(first[0].1.job_id, leases[2].job_id);
+        let after = first[0].0;
+        // Then one with an earlier request time and one in the same millisecond with a
+        // smaller job id: a storing-time cursor had passed both.
+        complete(0, 4_000).await;
+        complete(1, 5_000).await;
+        let next = store.results_since(after, 100).await.unwrap();
+        let jobs: Vec<u64> = next.iter().map(|(_, r)| r.job_id).collect();
+        assert_eq!(jobs, vec![leases[0].job_id, leases[1].job_id]);
+        assert!(next.iter().all(|(order, _)| *order > after));
+        assert!(store
+            .results_since(next[1].0, 100)
+            .await
+            .unwrap()
+            .is_empty());
+        // Read from the start, all three in the order stored.
+        let all: Vec<u64> = store
+            .results_since(0, 100)
+            .await
+            .unwrap()
+            .iter()
+            .map(|(_, r)| r.job_id)
+            .collect();
+        assert_eq!(
+            all,
+            vec![leases[2].job_id, leases[0].job_id, leases[1].job_id]
+        );
+        store.close().await;
+    });
+}

@@ -20,7 +20,7 @@ import json
 import os
 import sys
 import time
-from typing import Any, Iterator, Optional, Sequence, Tuple, Union
+from typing import Any, Optional, Sequence, Union
 
 from . import _native
 from ._native import Error
@@ -44,7 +44,7 @@ BUILD: str = _native.BUILD
 #: The kinds of frame :meth:`Campaign.results` and :meth:`Campaign.stream` return.
 KINDS = ("pandas", "polars", "arrow")
 
-Position = Tuple[int, int]
+Position = int
 Point = Union[Sequence[float], str]
 
 
@@ -294,8 +294,9 @@ class Stream:
         self._until_done = until_done
         self._deadline = None if timeout is None else time.monotonic() + timeout
         self._provenance = provenance
-        #: Where the stream is: the storing time (ms) and job id of the last result read.
-        self.position: Position = tuple(since) if since is not None else (0, 0)
+        #: Where the stream is: the place of the last result read in the order results
+        #: were stored (0 before the first).
+        self.position: Position = int(since) if since is not None else 0
         #: Rows yielded so far.
         self.rows = 0
         self._asked = float("-inf")
@@ -309,7 +310,7 @@ class Stream:
 
     def _read(self):
         data, rows, self.position, full = self._campaign._native.since(
-            self._table, tuple(self.position), 5000, self._provenance
+            self._table, self.position, 5000, self._provenance
         )
         return data, rows, full
 

@@ -150,7 +150,8 @@ impl Campaign {
     }
 
     /// The table `what` (`training`, `sweep`, ..., as `coordctl export --what`) as the
-    /// bytes of the Parquet file `coordctl export --format parquet` writes, and its rows.
+    /// bytes of the Parquet file `coordctl export --format parquet` writes (uncompressed:
+    /// the same columns and values), and its rows.
     #[pyo3(signature = (what, provenance = true))]
     fn table<'py>(
         &self,
@@ -163,7 +164,10 @@ impl Campaign {
             Box::pin(async move {
                 let records = s.export(what.phase()).await?;
                 let table = tables::table(what, &records, provenance)?;
-                Ok((tables::parquet::to_parquet(&table)?, table.rows.len()))
+                Ok((
+                    tables::parquet::to_parquet_uncompressed(&table)?,
+                    table.rows.len(),
+                ))
             })
         })?;
         Ok((PyBytes::new(py, &bytes), rows))
@@ -179,22 +183,23 @@ impl Campaign {
         &self,
         py: Python<'py>,
         what: String,
-        cursor: (i64, u64),
+        cursor: u64,
         limit: u32,
         provenance: bool,
-    ) -> PyResult<(Option<Bound<'py, PyBytes>>, usize, (i64, u64), bool)> {
+    ) -> PyResult<(Option<Bound<'py, PyBytes>>, usize, u64, bool)> {
         let what: What = named("table", &what)?;
         let limit = limit.clamp(1, goodbody_coordinator::store::views::MAX_RESULTS);
         let (bytes, rows, next, full) = self.with_source(py, move |s| {
             Box::pin(async move {
-                let records = s.results_since(cursor, limit).await?;
-                let next = records.last().map_or(cursor, |r| (r.stored_ms, r.job_id));
-                let full = records.len() as u32 == limit;
+                let numbered = s.results_since(cursor, limit).await?;
+                let next = numbered.last().map_or(cursor, |(order, _)| *order);
+                let full = numbered.len() as u32 == limit;
+                let records: Vec<_> = numbered.into_iter().map(|(_, r)| r).collect();
                 let table = tables::table(what, &records, provenance)?;
                 let bytes = if table.rows.is_empty() {
                     None
                 } else {
-                    Some(tables::parquet::to_parquet(&table)?)
+                    Some(tables::parquet::to_parquet_uncompressed(&table)?)
                 };
                 Ok((bytes, table.rows.len(), next, full))
             })

@@ -198,34 +198,26 @@ impl Source {
         }
     }
 
-    /// Up to `limit` results in the order they were stored, after `cursor` (the storing
-    /// time and job id of the last one read; `(0, 0)` from the start): one bounded read
-    /// of the results' time index, the dashboard's cost, for following a running campaign.
+    /// Up to `limit` results in the order they were stored, after the one numbered
+    /// `after` in that order (0 from the start), each with its number: one bounded read
+    /// of the results' storing order, the dashboard's cost, for following a running
+    /// campaign.
     pub async fn results_since(
         &mut self,
-        cursor: (i64, u64),
+        after: u64,
         limit: u32,
-    ) -> anyhow::Result<Vec<ResultRecord>> {
+    ) -> anyhow::Result<Vec<(u64, ResultRecord)>> {
         match self {
-            Source::Remote(c) => Ok(c
-                .results_since(pb::ResultsSinceRequest {
-                    after_stored_ms: cursor.0,
-                    after_job_id: cursor.1,
-                    limit,
-                })
+            Source::Remote(c) => c
+                .results_since(pb::ResultsSinceRequest { after, limit })
                 .await
                 .map_err(status_err)?
                 .into_inner()
                 .rows
                 .into_iter()
-                .map(convert::result_from)
-                .collect::<Result<_, _>>()?),
-            Source::Local(s) => Ok(s
-                .results_since(cursor, limit)
-                .await?
-                .into_iter()
-                .map(|(_, r)| r)
-                .collect()),
+                .map(|row| Ok((row.stored_order, convert::result_from(row)?)))
+                .collect(),
+            Source::Local(s) => Ok(s.results_since(after, limit).await?),
         }
     }
 

@@ -5,7 +5,7 @@
 //! The figures are the report's own (they live with the report, in coordctl, and are
 //! handed in as a [`Figures`]); this module feeds them. Each request reads at most
 //! [`MAX_RESULTS`](crate::store::views::MAX_RESULTS) results stored since the last one
-//! read (one range of the results' time index), so the page costs the same at any
+//! read (one range of the results' storing order), so the page costs the same at any
 //! campaign size and catches up over a few refreshes; the figures keep what they need of
 //! every result (a few numbers per job), so nothing is read twice. Parsing and drawing
 //! run on the blocking pool, never on the runtime's threads, and are redone only when
@@ -44,7 +44,7 @@ pub trait Figures: Send + Sync + std::fmt::Debug {
 
 /// Where the page is in the results, and the figures last drawn.
 struct Feed {
-    cursor: (i64, u64),
+    cursor: u64,
     taken: u64,
     drawn: Option<Arc<Vec<Figure>>>,
 }
@@ -60,7 +60,7 @@ impl Live {
         Self {
             figures,
             feed: tokio::sync::Mutex::new(Feed {
-                cursor: (0, 0),
+                cursor: 0,
                 taken: 0,
                 drawn: None,
             }),
@@ -84,8 +84,8 @@ pub(super) async fn results(State(d): State<Arc<Dashboard>>) -> Response {
         Err(e) => return super::pages::failure(e),
     };
     let behind = batch.len() as u32 == BATCH;
-    if let Some((ms, r)) = batch.last() {
-        feed.cursor = (*ms, r.job_id);
+    if let Some((order, _)) = batch.last() {
+        feed.cursor = *order;
         feed.taken += batch.len() as u64;
     }
     // Drawn again only when results came (or the first time).

@@ -104,6 +104,15 @@ pub(super) async fn complete_group(
         .collect())
 }
 
+/// The number the next stored result takes (migration 0011): one more than the largest
+/// stored, read inside the writer's transaction, so numbers follow the commits.
+pub(super) async fn next_stored_order(tx: &mut Transaction<'_, Sqlite>) -> CoordResult<i64> {
+    let last: i64 = sqlx::query_scalar("SELECT COALESCE(MAX(stored_order), 0) FROM results")
+        .fetch_one(&mut **tx)
+        .await?;
+    Ok(last + 1)
+}
+
 /// Writes accepted results: CPU time of earlier attempts carried over from the job's
 /// checkpoint, the result rows, the jobs done, the leases done, the checkpoints gone.
 async fn store_chunk(tx: &mut Transaction<'_, Sqlite>, chunk: &[Accepted<'_>]) -> CoordResult<()> {
@@ -126,11 +135,13 @@ async fn store_chunk(tx: &mut Transaction<'_, Sqlite>, chunk: &[Accepted<'_>]) -
         let carried = if Some(&r.get::<i64, _>("lease_id")) == lease_of.get(&job) { base } else { base + r.get::<f64, _>("cpu_seconds") };
         prior.insert(job, carried);
     }
+    let first = next_stored_order(tx).await?;
     let mut insert = QueryBuilder::<Sqlite>::new(
         "INSERT INTO results (job_id, lease_id, phase, payload, blob, worker_id, host, slurm_job_id, slurm_array_job_id,
-         slurm_array_task_id, slurm_restart_count, attempt, cpu_seconds, wall_seconds, build, cpu, isa, created_ms) ",
+         slurm_array_task_id, slurm_restart_count, attempt, cpu_seconds, wall_seconds, build, cpu, isa, created_ms, stored_order) ",
     );
-    insert.push_values(chunk, |mut b, a| {
+    let numbered = chunk.iter().zip(first..);
+    insert.push_values(numbered, |mut b, (a, order)| {
         let item: &CompleteItem = a.item;
         let c = &item.completion;
         let p = &c.provenance;
@@ -151,7 +162,8 @@ async fn store_chunk(tx: &mut Transaction<'_, Sqlite>, chunk: &[Accepted<'_>]) -
             .push_bind(&p.build)
             .push_bind(&p.cpu)
             .push_bind(&p.isa)
-            .push_bind(a.item.now);
+            .push_bind(a.item.now)
+            .push_bind(order);
     });
     insert.build().persistent(false).execute(&mut **tx).await?;
     let done: Vec<(i64, i64)> = chunk.iter().map(|a| (a.job, a.item.now)).collect();

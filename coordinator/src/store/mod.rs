@@ -77,6 +77,7 @@ const MIGRATIONS: &[(i64, &str)] = &[
     (8, include_str!("../../migrations/0008_worker_secret.sql")),
     (9, include_str!("../../migrations/0009_result_machine.sql")),
     (10, include_str!("../../migrations/0010_result_origin.sql")),
+    (11, include_str!("../../migrations/0011_result_order.sql")),
 ];
 
 /// How many migrations this build applies (a test checks every file is listed).
@@ -95,6 +96,11 @@ pub struct Store {
     checkpointer: Option<std::sync::Arc<wal::Checkpointer>>,
 }
 
+/// Rows a connection's worker thread may run ahead of the query's reader (sqlx's
+/// default is 50). A whole-table read (an export of the paper's 262,440 training
+/// results) otherwise hands each row across threads with a wake-up of its own.
+const ROW_BUFFER: usize = 4096;
+
 impl Store {
     /// Opens (creating if needed) the database at `path` and applies migrations. The
     /// group writer and the WAL checkpointer run as tasks of the calling Tokio runtime,
@@ -109,7 +115,8 @@ impl Store {
             .journal_mode(SqliteJournalMode::Wal)
             .synchronous(SqliteSynchronous::Normal)
             .foreign_keys(true)
-            .busy_timeout(Duration::from_secs(30));
+            .busy_timeout(Duration::from_secs(30))
+            .row_buffer_size(ROW_BUFFER);
         let pool = SqlitePoolOptions::new()
             .max_connections(1)
             .min_connections(1)
@@ -145,7 +152,8 @@ impl Store {
         let opts = SqliteConnectOptions::new()
             .filename(path)
             .read_only(true)
-            .busy_timeout(Duration::from_secs(5));
+            .busy_timeout(Duration::from_secs(5))
+            .row_buffer_size(ROW_BUFFER);
         let pool = SqlitePoolOptions::new()
             .max_connections(2)
             .acquire_timeout(Duration::from_secs(10))

@@ -93,6 +93,7 @@ impl Store {
         self.space.check()?;
         let mut tx = self.pool.begin().await?;
         let mut adopted = 0;
+        let mut order = super::complete::next_stored_order(&mut tx).await?;
         for (job, r) in found {
             let p = &r.provenance;
             let changed = sqlx::query(
@@ -108,8 +109,8 @@ impl Store {
             }
             sqlx::query(
                 "INSERT INTO results (job_id, lease_id, phase, payload, blob, worker_id, host, slurm_job_id, slurm_array_job_id,
-                 slurm_array_task_id, slurm_restart_count, attempt, cpu_seconds, wall_seconds, build, cpu, isa, created_ms, origin)
-                 VALUES (?, 0, ?, ?, ?, 0, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                 slurm_array_task_id, slurm_restart_count, attempt, cpu_seconds, wall_seconds, build, cpu, isa, created_ms, origin, stored_order)
+                 VALUES (?, 0, ?, ?, ?, 0, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
             )
             .bind(*job as i64)
             .bind(r.phase.name())
@@ -128,8 +129,10 @@ impl Store {
             .bind(&p.isa)
             .bind(now)
             .bind(origin)
+            .bind(order)
             .execute(&mut *tx)
             .await?;
+            order += 1;
             adopted += 1;
         }
         tx.commit().await?;

@@ -20,30 +20,29 @@ const MAX_ERROR_GROUPS: i64 = 50;
 const MAX_JOBS_PER_WORKER: usize = 20;
 
 impl Store {
-    /// Up to `limit` results in the order they were stored, after `cursor` (the storing
-    /// time and job id of the last one read; `(0, 0)` from the start), each with its
-    /// storing time: one range of the results' time index per call. A job whose result is
-    /// stored again (after a resubmission) comes again, later.
+    /// Up to `limit` results in the order they were stored, after the one numbered
+    /// `after` in that order (0 from the start), each with its number: one range of the
+    /// `results_in_order` index per call (migration 0011: the order of the writer's
+    /// commits, so a reader that has passed a number never misses a result stored
+    /// later). A job whose result is stored again (after a resubmission) comes again,
+    /// later.
     pub async fn results_since(
         &self,
-        cursor: (i64, u64),
+        after: u64,
         limit: u32,
-    ) -> CoordResult<Vec<(i64, ResultRecord)>> {
-        let (ms, job) = cursor;
+    ) -> CoordResult<Vec<(u64, ResultRecord)>> {
         let rows = sqlx::query(
-            "SELECT j.id, j.key, r.created_ms, r.phase, r.payload, r.blob, r.attempt, r.worker_id, r.host, r.slurm_job_id,
+            "SELECT j.id, j.key, r.created_ms, r.stored_order, r.phase, r.payload, r.blob, r.attempt, r.worker_id, r.host, r.slurm_job_id,
              r.slurm_array_job_id, r.slurm_array_task_id, r.slurm_restart_count, r.cpu_seconds, r.wall_seconds, r.build, r.cpu, r.isa, r.origin
-             FROM results r INDEXED BY results_by_time JOIN jobs j ON j.id = r.job_id
-             WHERE r.created_ms >= ? AND NOT (r.created_ms = ? AND r.job_id <= ?) ORDER BY r.created_ms, r.job_id LIMIT ?",
+             FROM results r INDEXED BY results_in_order JOIN jobs j ON j.id = r.job_id
+             WHERE r.stored_order > ? ORDER BY r.stored_order LIMIT ?",
         )
-        .bind(ms)
-        .bind(ms)
-        .bind(job as i64)
+        .bind(i64::try_from(after).unwrap_or(i64::MAX))
         .bind(i64::from(limit.min(MAX_RESULTS)))
         .fetch_all(&self.pool)
         .await?;
         rows.iter()
-            .map(|r| Ok((r.get::<i64, _>("created_ms"), record_of(r)?)))
+            .map(|r| Ok((r.get::<i64, _>("stored_order") as u64, record_of(r)?)))
             .collect()
     }
 

@@ -295,8 +295,20 @@ pub fn table(what: What, records: &[ResultRecord], with_provenance: bool) -> any
     let header = columns.iter().map(|(name, _)| name.to_string()).collect();
     let types = columns.iter().map(|(_, t)| *t).collect();
     let mut rows = Vec::new();
-    for r in records.iter().filter(|r| Some(r.phase) == what.phase()) {
-        let out = output_of(r)?;
+    // Parsing the stored outputs is most of the work (the paper's 262,440 training
+    // results are 270 MB of JSON): done on every core, in order.
+    let records: Vec<&ResultRecord> = records
+        .iter()
+        .filter(|r| Some(r.phase) == what.phase())
+        .collect();
+    let outputs: Vec<JobOutput> = {
+        use rayon::prelude::*;
+        records
+            .par_iter()
+            .map(|r| output_of(r))
+            .collect::<anyhow::Result<_>>()?
+    };
+    for (r, out) in records.into_iter().zip(outputs) {
         // A genome in the columns of the body and the policy: six values for `coopt`;
         // two (the weights) for `baseline`, whose body is fixed and left empty.
         let genome = |g: &[f64]| -> Vec<Value> {

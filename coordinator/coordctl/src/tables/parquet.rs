@@ -8,6 +8,8 @@
 
 use std::sync::Arc;
 
+use ::parquet::basic::Compression;
+
 use ::parquet::basic::{LogicalType, Repetition, Type as Physical};
 use ::parquet::data_type::{BoolType, ByteArray, ByteArrayType, DoubleType, Int64Type};
 use ::parquet::file::properties::WriterProperties;
@@ -65,12 +67,23 @@ fn column<T>(
     Ok((values, defined))
 }
 
-/// The Parquet file of `table`.
+/// The Parquet file of `table`, compressed with GZIP (files that are kept and shared).
 pub fn to_parquet(table: &Table) -> anyhow::Result<Vec<u8>> {
+    write_parquet(table, Compression::GZIP(Default::default()))
+}
+
+/// The Parquet file of `table` uncompressed: the same columns and values, for bytes
+/// that are read at once in memory (Python's frames) and never stored, where
+/// compressing would only cost time.
+pub fn to_parquet_uncompressed(table: &Table) -> anyhow::Result<Vec<u8>> {
+    write_parquet(table, Compression::UNCOMPRESSED)
+}
+
+fn write_parquet(table: &Table, compression: Compression) -> anyhow::Result<Vec<u8>> {
     let props = Arc::new(
         WriterProperties::builder()
             .set_created_by(format!("goodbody {}", env!("CARGO_PKG_VERSION")))
-            .set_compression(::parquet::basic::Compression::GZIP(Default::default()))
+            .set_compression(compression)
             .build(),
     );
     let mut out = Vec::new();

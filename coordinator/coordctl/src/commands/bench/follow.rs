@@ -38,7 +38,7 @@ pub async fn follow(
     let mut tick = tokio::time::interval(Duration::from_secs_f64(1.0 / hz));
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     let mut seen = Followed::default();
-    let mut cursor = (0, 0);
+    let mut cursor = 0;
     let mut asked = None;
     loop {
         let stopping = tokio::select! {
@@ -52,12 +52,12 @@ pub async fn follow(
             // Lag counts only what arrived while the run went on.
             if !stopping {
                 seen.lag_ms
-                    .extend(batch.iter().map(|r| (now - r.stored_ms).max(0) as f64));
+                    .extend(batch.iter().map(|(_, r)| (now - r.stored_ms).max(0) as f64));
             }
             seen.rows += batch.len();
             new += batch.len();
-            if let Some(last) = batch.last() {
-                cursor = (last.stored_ms, last.job_id);
+            if let Some((order, _)) = batch.last() {
+                cursor = *order;
             }
             if batch.len() < MAX_RESULTS as usize {
                 break;
