@@ -108,10 +108,14 @@ fn the_package_installs_equals_the_cli_and_runs_its_notebook() {
     assert_eq!(printed.trim(), "[12811, 146, 336, 1322, 26]");
 
     let started = Instant::now();
+    // From the scratch folder, not python/: there `import goodbody` would find the
+    // sources (and any extension a `maturin develop` left beside them) before the wheel.
     let pytest = run(Command::new(venv.join("python"))
-        .current_dir(&python)
-        .args(["-m", "pytest", "-q", "-p", "no:cacheprovider", "tests"])
+        .current_dir(s.path(""))
+        .args(["-m", "pytest", "-q", "-p", "no:cacheprovider"])
+        .arg(python.join("tests"))
         .env("GOODBODY_BIN_DIR", &bin_dir)
+        .env("GOODBODY_EXPECT_WHEEL", "1")
         .env("TMPDIR", s.path("")));
     let text = pytest.unwrap_or_else(|e| panic!("{e}"));
     eprintln!(

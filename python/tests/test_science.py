@@ -2,6 +2,7 @@
 
 import csv
 import math
+import os
 
 import numpy as np
 import pytest
@@ -76,3 +77,14 @@ def test_numpy_floats_are_passed_exactly(cli):
     py = goodbody.design((0.5, x), (0.5, -0.5), weights=3)
     assert py["l1"] == [0.5, float(x)]
     assert py == cli.json("design", "--l1", f"0.5,{float(x)!r}", "--l2", "0.5,-0.5", "--weights", "3")
+
+
+def test_the_package_under_test_is_the_installed_one():
+    # tests/python.rs runs this suite against the wheel `pip install ./python` built;
+    # an editable install (maturin develop) says so in its path.
+    import pathlib
+
+    native = pathlib.Path(goodbody._native.__file__)
+    assert native.name.startswith("_native") and native.exists()
+    if os.environ.get("GOODBODY_EXPECT_WHEEL") == "1":
+        assert "site-packages" in native.parts, native
