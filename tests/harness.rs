@@ -454,3 +454,31 @@ pub fn unix_ms() -> i64 {
         .map(|d| d.as_millis() as i64)
         .unwrap_or(0)
 }
+
+/// A fresh virtualenv at `dir` (`python3 -m venv`): its `bin/` folder, or why there is
+/// none.
+pub fn venv(dir: &Path) -> Result<PathBuf, String> {
+    let made = Command::new("python3")
+        .args(["-m", "venv"])
+        .arg(dir)
+        .output()
+        .map_err(|e| format!("python3: {e}"))?;
+    if !made.status.success() {
+        return Err(format!(
+            "python3 -m venv: {}",
+            String::from_utf8_lossy(&made.stderr)
+        ));
+    }
+    Ok(dir.join("bin"))
+}
+
+/// A test that needs Python's venv or the package index, which are missing (`why`):
+/// a failure under `GOODBODY_REQUIRE_PYTHON=1`, which `.ci/run` sets after installing
+/// Python; else a line saying the test skipped.
+pub fn python_missing(test: &str, why: &str) {
+    assert!(
+        std::env::var("GOODBODY_REQUIRE_PYTHON").as_deref() != Ok("1"),
+        "GOODBODY_REQUIRE_PYTHON=1 but {why}"
+    );
+    eprintln!("{test} test skipped: {why}");
+}

@@ -14,19 +14,8 @@ use goodbody_tests::*;
 
 /// A virtualenv with the validators, or why there is none.
 fn venv(s: &Scratch) -> Result<PathBuf, String> {
-    let dir = s.path("venv");
-    let made = Command::new("python3")
-        .args(["-m", "venv"])
-        .arg(&dir)
-        .output()
-        .map_err(|e| format!("python3: {e}"))?;
-    if !made.status.success() {
-        return Err(format!(
-            "python3 -m venv: {}",
-            String::from_utf8_lossy(&made.stderr)
-        ));
-    }
-    let pip = Command::new(dir.join("bin/pip"))
+    let bin = goodbody_tests::venv(&s.path("venv"))?;
+    let pip = Command::new(bin.join("pip"))
         .args(["install", "-q", "rocrate", "roc-validator", "cffconvert"])
         .output()
         .map_err(|e| format!("pip: {e}"))?;
@@ -36,7 +25,7 @@ fn venv(s: &Scratch) -> Result<PathBuf, String> {
             String::from_utf8_lossy(&pip.stderr)
         ));
     }
-    Ok(dir.join("bin/python"))
+    Ok(bin.join("python"))
 }
 
 fn root() -> PathBuf {
@@ -48,14 +37,7 @@ fn citation_cff_and_every_results_crate_validate() {
     let s = Scratch::new("metadata");
     let python = match venv(&s) {
         Ok(p) => p,
-        Err(why) => {
-            assert!(
-                std::env::var("GOODBODY_REQUIRE_PYTHON").as_deref() != Ok("1"),
-                "GOODBODY_REQUIRE_PYTHON=1 but {why}"
-            );
-            eprintln!("metadata test skipped: {why}");
-            return;
-        }
+        Err(why) => return python_missing("metadata", &why),
     };
     let cff = Command::new(python.with_file_name("cffconvert"))
         .args(["--validate", "-i"])

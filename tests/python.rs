@@ -43,26 +43,12 @@ fn run(cmd: &mut Command) -> Result<String, String> {
     }
 }
 
-/// A virtualenv, or why there is none.
-fn venv(s: &Scratch) -> Result<PathBuf, String> {
-    let dir = s.path("venv");
-    run(Command::new("python3").args(["-m", "venv"]).arg(&dir))?;
-    Ok(dir.join("bin"))
-}
-
 #[test]
 fn the_package_installs_equals_the_cli_and_runs_its_notebook() {
     let s = Scratch::new("python");
-    let venv = match venv(&s) {
+    let venv = match venv(&s.path("venv")) {
         Ok(v) => v,
-        Err(why) => {
-            assert!(
-                std::env::var("GOODBODY_REQUIRE_PYTHON").as_deref() != Ok("1"),
-                "GOODBODY_REQUIRE_PYTHON=1 but {why}"
-            );
-            eprintln!("python test skipped: {why}");
-            return;
-        }
+        Err(why) => return python_missing("python", &why),
     };
     // The binaries pytest compares the package with, checked to be this build's.
     let bin_dir = bin("coordctl").parent().unwrap().to_path_buf();
@@ -84,12 +70,7 @@ fn the_package_installs_equals_the_cli_and_runs_its_notebook() {
         .env("CARGO_TARGET_DIR", root().join("target"))
         .env("MATURIN_PEP517_ARGS", format!("--profile {profile}")));
     if let Err(why) = &installed {
-        assert!(
-            std::env::var("GOODBODY_REQUIRE_PYTHON").as_deref() != Ok("1"),
-            "GOODBODY_REQUIRE_PYTHON=1 but {why}"
-        );
-        eprintln!("python test skipped: {why}");
-        return;
+        return python_missing("python", why);
     }
     eprintln!(
         "pip install ./python[test,notebook]: {:.0} s (profile {profile})",

@@ -73,6 +73,11 @@ def _point(name: str, p: Point) -> str:
     return f"{_value(x)},{_value(y)}"
 
 
+def _body(l1: Point, l2: Point) -> list:
+    """A body's two sensor offsets as coordctl's ``--l1``/``--l2`` flags."""
+    return ["--l1", _point("l1", l1), "--l2", _point("l2", l2)]
+
+
 def _flags(**kw: Any) -> list:
     """Keyword arguments as coordctl flags; ``None`` and ``False`` leave a flag out."""
     argv = []
@@ -111,7 +116,7 @@ def design(
     ``threads`` sizes the pool the sweep runs on (default: one thread per core); other
     keywords are the command's flags (``weights=21``, ``dt=0.1``).
     """
-    argv = ["design", "--l1", _point("l1", l1), "--l2", _point("l2", l2)]
+    argv = ["design", *_body(l1, l2)]
     argv += _flags(engine=engine, preset=preset, isa=isa, **flags)
     return _command(argv, threads)
 
@@ -134,8 +139,7 @@ def simulate(
     """
     import numpy as np
 
-    argv = ["--l1", _point("l1", l1), "--l2", _point("l2", l2)]
-    argv += ["--w1", _value(w1), "--w2", _value(w2)]
+    argv = [*_body(l1, l2), "--w1", _value(w1), "--w2", _value(w2)]
     argv += _flags(preset=preset, **flags)
     report, columns = _native.simulate(argv)
     report = json.loads(report)
@@ -174,7 +178,7 @@ def train(
     ``de_rand_2_bin`` (the command's names); other keywords are its flags
     (``max_evals=1000``, ``no_stop_at_success=True``, ``campaign_seed=1``).
     """
-    argv = ["train", "--l1", _point("l1", l1), "--l2", _point("l2", l2)]
+    argv = ["train", *_body(l1, l2)]
     argv += _flags(method=method, seed=seed, protocol=protocol, **flags)
     return _command(argv, threads)
 
@@ -300,6 +304,7 @@ class Stream:
         #: Rows yielded so far.
         self.rows = 0
         self._asked = float("-inf")
+        self._everything_stored = False
 
     def __iter__(self) -> "Stream":
         return self
@@ -322,20 +327,18 @@ class Stream:
                 return _frame(data, self._kind)
             if full:
                 continue  # a full read of other tables' results: more are waiting
+            if self._everything_stored:
+                raise StopIteration
             # Nothing new: whether the campaign is done is asked at most once a second
             # (a status walks the jobs' index; results flowing never ask it). Once it
-            # says done, every result is stored, so one more read finds the rest.
+            # says done, every result is stored, so reading on until a read finds
+            # nothing gets the rest.
             now = time.monotonic()
             if self._until_done and now - self._asked >= 1.0:
                 self._asked = now
                 if self._finished():
-                    while True:
-                        data, rows, full = self._read()
-                        if data is not None:
-                            self.rows += rows
-                            return _frame(data, self._kind)
-                        if not full:
-                            raise StopIteration
+                    self._everything_stored = True
+                    continue
             if self._deadline is not None and now >= self._deadline:
                 raise StopIteration
             time.sleep(self._poll)

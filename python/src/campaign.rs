@@ -46,20 +46,15 @@ impl Campaign {
         f: impl for<'s> FnOnce(&'s mut Source) -> futures_like::Boxed<'s, T> + Send + 'static,
     ) -> PyResult<T> {
         let (runtime, source) = (self.runtime.clone(), self.source.clone());
-        off_the_lock(
-            py,
-            None,
-            move || {
-                let mut guard = source.lock().map_err(|_| {
-                    anyhow::anyhow!("the campaign's connection was poisoned by a panic")
-                })?;
-                let src = guard
-                    .as_mut()
-                    .ok_or_else(|| anyhow::anyhow!("the campaign is closed"))?;
-                runtime.block_on(f(src))
-            },
-            || {},
-        )
+        off_the_lock(py, None, move || {
+            let mut guard = source.lock().map_err(|_| {
+                anyhow::anyhow!("the campaign's connection was poisoned by a panic")
+            })?;
+            let src = guard
+                .as_mut()
+                .ok_or_else(|| anyhow::anyhow!("the campaign is closed"))?;
+            runtime.block_on(f(src))
+        })
     }
 }
 
@@ -79,12 +74,7 @@ impl Campaign {
             Arc::new(goodbody_coordctl::commands::runtime().map_err(|e| crate::error(&e))?);
         let rt = runtime.clone();
         let name = path.display().to_string();
-        let source = off_the_lock(
-            py,
-            None,
-            move || rt.block_on(Source::read_only(&path)),
-            || {},
-        )?;
+        let source = off_the_lock(py, None, move || rt.block_on(Source::read_only(&path)))?;
         Ok(Self {
             runtime,
             source: Arc::new(Mutex::new(Some(source))),
@@ -103,22 +93,20 @@ impl Campaign {
         token_file: Option<PathBuf>,
         tls_ca: Option<PathBuf>,
     ) -> PyResult<Self> {
-        let token = match (token, token_file) {
-            (Some(_), Some(_)) => {
-                return Err(crate::Error::new_err("give token or token_file, not both"))
-            }
-            (Some(t), None) => Some(t),
-            (None, file) => {
-                goodbody_proto::flags::read_token(file.as_deref()).map_err(|e| crate::error(&e))?
-            }
+        if token.is_some() && token_file.is_some() {
+            return Err(crate::Error::new_err("give token or token_file, not both"));
+        }
+        // The flags coordctl reads a token file and a CA file from, read as it reads them.
+        let conn = goodbody_proto::flags::ConnArgs {
+            coordinator: Some(url.clone()),
+            token_file,
+            tls_ca,
         };
-        let ca = match &tls_ca {
-            Some(p) => Some(
-                std::fs::read(p)
-                    .map_err(|e| crate::Error::new_err(format!("--tls-ca {}: {e}", p.display())))?,
-            ),
-            None => None,
+        let token = match token {
+            Some(t) => Some(t),
+            None => conn.token().map_err(|e| crate::error(&e))?,
         };
+        let ca = conn.tls_ca_pem().map_err(|e| crate::error(&e))?;
         let runtime =
             Arc::new(goodbody_coordctl::commands::runtime().map_err(|e| crate::error(&e))?);
         // The channel connects lazily, on the runtime that will drive it.
@@ -210,17 +198,12 @@ impl Campaign {
     /// Closes the database or the connection (reads after it are refused).
     fn close(&self, py: Python<'_>) -> PyResult<()> {
         let (runtime, source) = (self.runtime.clone(), self.source.clone());
-        off_the_lock(
-            py,
-            None,
-            move || {
-                let taken = source.lock().ok().and_then(|mut g| g.take());
-                if let Some(Source::Local(store)) = taken {
-                    runtime.block_on(store.close());
-                }
-                Ok(())
-            },
-            || {},
-        )
+        off_the_lock(py, None, move || {
+            let taken = source.lock().ok().and_then(|mut g| g.take());
+            if let Some(Source::Local(store)) = taken {
+                runtime.block_on(store.close());
+            }
+            Ok(())
+        })
     }
 }

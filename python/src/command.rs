@@ -37,17 +37,12 @@ pub fn command(py: Python<'_>, argv: Vec<String>, threads: Option<usize>) -> PyR
             "a campaign run is goodbody.run (it can be interrupted and shows progress)",
         ));
     }
-    off_the_lock(
-        py,
-        threads,
-        move || {
-            let mut buf = Vec::new();
-            let mut out = Output::new(OutputMode::Json, &mut buf);
-            commands::run(cli.command, &mut out)?;
-            Ok(String::from_utf8(buf)?)
-        },
-        || {},
-    )
+    off_the_lock(py, threads, move || {
+        let mut buf = Vec::new();
+        let mut out = Output::new(OutputMode::Json, &mut buf);
+        commands::run(cli.command, &mut out)?;
+        Ok(String::from_utf8(buf)?)
+    })
 }
 
 /// `coordctl simulate` (`argv` without the subcommand): its JSON report, and per
@@ -63,8 +58,7 @@ pub fn simulate<'py>(
     let Command::Simulate(args) = parse(&full)?.command else {
         return Err(crate::Error::new_err("not a simulate command line"));
     };
-    let (report, traces) =
-        off_the_lock(py, None, move || commands::simulate::simulate(&args), || {})?;
+    let (report, traces) = off_the_lock(py, None, move || commands::simulate::simulate(&args))?;
     let json = serde_json::to_string(&report).map_err(|e| crate::error(&e.into()))?;
     let bytes = |v: &[f64]| {
         let raw: Vec<u8> = v.iter().flat_map(|x| x.to_le_bytes()).collect();

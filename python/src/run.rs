@@ -6,7 +6,8 @@ use std::path::PathBuf;
 use std::sync::{mpsc, Mutex};
 use std::time::Duration;
 
-use goodbody_coordctl::commands::{run::run_until, Command};
+use goodbody_coordctl::commands::run::{self, run_until};
+use goodbody_coordctl::commands::Command;
 use goodbody_coordctl::output::{Output, OutputMode};
 use pyo3::prelude::*;
 use tokio::sync::watch;
@@ -34,13 +35,8 @@ impl Run {
         let Command::Run(args) = crate::command::parse(&full)?.command else {
             return Err(crate::Error::new_err("not a run command line"));
         };
-        let text = std::fs::read_to_string(&args.campaign).map_err(|e| {
-            crate::Error::new_err(format!("reading {}: {e}", args.campaign.display()))
-        })?;
-        let campaign =
-            goodbody_common::campaign::parse(&text, &args.campaign.display().to_string())
-                .map_err(|e| crate::error(&e.into()))?;
-        let (out, db) = goodbody_coordctl::commands::run::places(&args, &campaign.name);
+        let (_, campaign) = run::read_campaign(&args).map_err(|e| crate::error(&e))?;
+        let (out, db) = run::places(&args, &campaign.name);
         let (interrupt, mut heard) = watch::channel(false);
         let (tx, done) = mpsc::channel();
         std::thread::Builder::new()

@@ -18,13 +18,11 @@ use pyo3::prelude::*;
 const SLICE: Duration = Duration::from_millis(50);
 
 /// Runs `work` on its own thread (inside a rayon pool of `threads` threads when given)
-/// and returns its result, or raises `KeyboardInterrupt` as soon as Ctrl-C comes, after
-/// calling `cancel`.
+/// and returns its result, or raises `KeyboardInterrupt` as soon as Ctrl-C comes.
 pub fn off_the_lock<T: Send + 'static>(
     py: Python<'_>,
     threads: Option<usize>,
     work: impl FnOnce() -> anyhow::Result<T> + Send + 'static,
-    cancel: impl FnOnce(),
 ) -> PyResult<T> {
     let pool = match threads {
         Some(0) => return Err(crate::Error::new_err("threads must be at least 1")),
@@ -48,7 +46,7 @@ pub fn off_the_lock<T: Send + 'static>(
             let _ = tx.send(r);
         })
         .map_err(|e| crate::Error::new_err(format!("starting the call's thread: {e}")))?;
-    wait_for(py, &rx, None, cancel)?
+    wait_for(py, &rx, None, || {})?
         .ok_or_else(|| crate::Error::new_err("the call ended without a result"))?
         .map_err(|e| crate::error(&e))
 }

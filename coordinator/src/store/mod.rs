@@ -96,11 +96,6 @@ pub struct Store {
     checkpointer: Option<std::sync::Arc<wal::Checkpointer>>,
 }
 
-/// Rows a connection's worker thread may run ahead of the query's reader (sqlx's
-/// default is 50). A whole-table read (an export of the paper's 262,440 training
-/// results) otherwise hands each row across threads with a wake-up of its own.
-const ROW_BUFFER: usize = 4096;
-
 impl Store {
     /// Opens (creating if needed) the database at `path` and applies migrations. The
     /// group writer and the WAL checkpointer run as tasks of the calling Tokio runtime,
@@ -115,8 +110,7 @@ impl Store {
             .journal_mode(SqliteJournalMode::Wal)
             .synchronous(SqliteSynchronous::Normal)
             .foreign_keys(true)
-            .busy_timeout(Duration::from_secs(30))
-            .row_buffer_size(ROW_BUFFER);
+            .busy_timeout(Duration::from_secs(30));
         let pool = SqlitePoolOptions::new()
             .max_connections(1)
             .min_connections(1)
@@ -152,8 +146,7 @@ impl Store {
         let opts = SqliteConnectOptions::new()
             .filename(path)
             .read_only(true)
-            .busy_timeout(Duration::from_secs(5))
-            .row_buffer_size(ROW_BUFFER);
+            .busy_timeout(Duration::from_secs(5));
         let pool = SqlitePoolOptions::new()
             .max_connections(2)
             .acquire_timeout(Duration::from_secs(10))

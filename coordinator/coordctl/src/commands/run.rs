@@ -9,6 +9,7 @@ use std::sync::Arc;
 use anyhow::Context;
 use tokio::sync::watch;
 
+use goodbody_common::campaign::Campaign;
 use serde::Serialize;
 
 use super::Exit;
@@ -77,6 +78,15 @@ pub struct RunSummary {
     pub report: Option<PathBuf>,
 }
 
+/// The campaign file's text and the campaign it describes (refused with its key, line and
+/// column when it is not one).
+pub fn read_campaign(args: &RunArgs) -> anyhow::Result<(String, Campaign)> {
+    let text = std::fs::read_to_string(&args.campaign)
+        .with_context(|| format!("reading {}", args.campaign.display()))?;
+    let campaign = goodbody_common::campaign::parse(&text, &args.campaign.display().to_string())?;
+    Ok((text, campaign))
+}
+
 /// Where a run of the campaign named `name` writes: its output folder (`--out`, else
 /// `out/NAME`) and its database (`--db`, else `OUT/campaign.db`).
 pub fn places(args: &RunArgs, name: &str) -> (PathBuf, PathBuf) {
@@ -110,9 +120,7 @@ pub async fn run_until(
     out: &mut Output<'_>,
     interrupt: impl std::future::Future<Output = ()> + Send + 'static,
 ) -> anyhow::Result<Exit> {
-    let text = std::fs::read_to_string(&args.campaign)
-        .with_context(|| format!("reading {}", args.campaign.display()))?;
-    let campaign = goodbody_common::campaign::parse(&text, &args.campaign.display().to_string())?;
+    let (text, campaign) = read_campaign(args)?;
     // Refused before anything is created (the dashboard checks again when it starts).
     if let Some(addr) = args.http_listen {
         let token = goodbody_proto::flags::read_serving_token(args.token_file.as_deref())?;
