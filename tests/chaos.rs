@@ -245,7 +245,7 @@ fn chaos_loses_nothing_and_duplicates_nothing() {
         );
         rows
     });
-    let mut ids: Vec<u64> = rows.iter().map(|r| r.job_id).collect();
+    let mut ids: Vec<u64> = rows.iter().map(|r| r.job_id.get()).collect();
     ids.sort();
     ids.dedup();
     assert_eq!(

@@ -127,7 +127,7 @@ fn a_sigkilled_worker_loses_its_lease_and_the_job_reruns_once() {
             st.export(None).await.ok()
         })
     });
-    let mut ids: Vec<u64> = store_rows.iter().map(|r| r.job_id).collect();
+    let mut ids: Vec<u64> = store_rows.iter().map(|r| r.job_id.get()).collect();
     ids.dedup();
     assert_eq!(ids.len(), 3, "one result per job, none duplicated");
 }
@@ -246,7 +246,11 @@ fn coordctl_run_is_interrupted_by_ctrl_c_and_resumes_without_redoing_finished_jo
                 Ok(st) => st
                     .export(None)
                     .await
-                    .map(|v| v.into_iter().map(|r| (r.job_id, r.result_json)).collect())
+                    .map(|v| {
+                        v.into_iter()
+                            .map(|r| (r.job_id.get(), r.result_json))
+                            .collect()
+                    })
                     .unwrap_or_default(),
                 Err(_) => Vec::new(),
             }

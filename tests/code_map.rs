@@ -222,3 +222,40 @@ fn the_dependency_list_is_the_one_the_manifests_declare() {
         "ARCHITECTURE.md's dev-dependencies against the manifests"
     );
 }
+
+/// The house's two SQL rules, checked on the sources: only the store module writes SQL
+/// (no other non-test source names sqlx's queries), and no query reads a spec's JSON —
+/// what jobs are counted under is common's (`JobSpec::labels`), kept as columns.
+#[test]
+fn only_the_store_writes_sql_and_no_query_reads_a_specs_json() {
+    let root = repo();
+    let skip: Vec<PathBuf> = [
+        "tests",
+        "coordinator/tests",
+        "coordinator/coordctl/tests",
+        "common/tests",
+        "worker/tests",
+    ]
+    .iter()
+    .map(|d| root.join(d))
+    .collect();
+    let files = sources(&root, &skip);
+    assert!(files
+        .iter()
+        .any(|f| f.starts_with("coordinator/src/store/")));
+    for f in &files {
+        let text = std::fs::read_to_string(root.join(f)).unwrap();
+        if !f.starts_with("coordinator/src/store/") {
+            for call in ["sqlx::query", "sqlx::raw_sql", "query_scalar(", "query_as("] {
+                assert!(
+                    !text.contains(call),
+                    "{f} runs SQL ({call}) outside the store"
+                );
+            }
+        }
+        assert!(
+            !text.contains("json_extract"),
+            "{f} reads a JSON column in SQL; keep what a query needs as a column"
+        );
+    }
+}

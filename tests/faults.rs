@@ -314,9 +314,9 @@ fn a_job_that_always_fails_is_retried_to_its_cap_then_resubmitted() {
         let store = goodbody_coordinator::store::Store::open_existing(&db)
             .await
             .unwrap();
-        store.job_summary(1).await.unwrap()
+        store.job_summary(1.try_into().unwrap()).await.unwrap()
     });
-    assert_eq!(summary.0, "failed");
+    assert_eq!(summary.0.name(), "failed");
     assert!(
         summary.4.unwrap().contains("configured to fail"),
         "the error is kept"

@@ -112,6 +112,12 @@ fn arb_enum() -> impl Strategy<Value = i32> {
     prop_oneof![-1i32..9, any::<i32>()]
 }
 
+/// Lease and job ids: mostly ones the store may hold, sometimes any `u64` (past
+/// `i64::MAX` no row can have one, and the id types refuse it by name).
+fn ids() -> impl Strategy<Value = u64> {
+    prop_oneof![4 => 0u64..20, 1 => any::<u64>()]
+}
+
 fn arb_call() -> impl Strategy<Value = Call> {
     let id = prop_oneof![0u64..6, any::<u64>()];
     prop_oneof![
@@ -122,18 +128,18 @@ fn arb_call() -> impl Strategy<Value = Call> {
         )
             .prop_map(|(v, s, h)| Call::Register(v, s, h)),
         (id.clone(), 0u32..6000, any::<u64>()).prop_map(|(w, n, r)| Call::Acquire(w, n, r)),
-        (id.clone(), proptest::collection::vec(0u64..20, 0..6))
+        (id.clone(), proptest::collection::vec(ids(), 0..6))
             .prop_map(|(w, l)| Call::Heartbeat(w, l)),
         (
             id.clone(),
-            0u64..20,
+            ids(),
             proptest::collection::vec(any::<u8>(), 0..20),
             prop_oneof![Just(f64::NAN), Just(-1.0), Just(0.5)]
         )
             .prop_map(|(w, l, d, c)| Call::Checkpoint(w, l, d, c)),
         (
             id.clone(),
-            0u64..20,
+            ids(),
             arb_string(),
             proptest::collection::vec(any::<u8>(), 0..8),
             prop_oneof![Just(f64::INFINITY), Just(0.1)]
@@ -141,14 +147,14 @@ fn arb_call() -> impl Strategy<Value = Call> {
             .prop_map(|(w, l, j, b, c)| Call::Complete(w, l, j, b, c)),
         (
             id.clone(),
-            proptest::collection::vec((0u64..20, arb_string()), 0..5)
+            proptest::collection::vec((ids(), arb_string()), 0..5)
         )
             .prop_map(|(w, v)| Call::CompleteMany(w, v)),
-        (id.clone(), 0u64..20, arb_string(), arb_enum())
+        (id.clone(), ids(), arb_string(), arb_enum())
             .prop_map(|(w, l, e, r)| Call::Fail(w, l, e, r)),
         (
             id.clone(),
-            proptest::collection::vec(0u64..20, 0..4),
+            proptest::collection::vec(ids(), 0..4),
             arb_enum()
         )
             .prop_map(|(w, l, r)| Call::Release(w, l, r)),
@@ -160,7 +166,7 @@ fn arb_call() -> impl Strategy<Value = Call> {
         arb_enum().prop_map(Call::Status),
         (
             any::<bool>(),
-            proptest::collection::vec(0u64..20, 0..3),
+            proptest::collection::vec(ids(), 0..3),
             arb_enum(),
             any::<bool>(),
             arb_enum()
@@ -168,8 +174,7 @@ fn arb_call() -> impl Strategy<Value = Call> {
             .prop_map(|(f, j, p, d, r)| Call::Resubmit(f, j, p, d, r)),
         arb_enum().prop_map(Call::Export),
         (any::<u64>(), any::<u32>()).prop_map(|(after, limit)| Call::ResultsSince(after, limit)),
-        (proptest::collection::vec(0u64..20, 0..3), arb_enum())
-            .prop_map(|(j, p)| Call::Cancel(j, p)),
+        (proptest::collection::vec(ids(), 0..3), arb_enum()).prop_map(|(j, p)| Call::Cancel(j, p)),
         (
             arb_string(),
             prop_oneof![Just(10_000u64), any::<u64>()],

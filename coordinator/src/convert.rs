@@ -7,11 +7,23 @@ use goodbody_common::job::Phase;
 use goodbody_proto::v1 as pb;
 
 use crate::error::{CoordError, CoordResult};
+use crate::ids::IdOutOfRange;
 use crate::records::{
     Allocation, AllocationCount, AllocationState, AllocatorView, AttemptRecord, GroupBy,
     JobHistory, LeaseCheck, PhaseCount, ReasonCount, ResultRecord, Selector, StateCounts,
     StatusSummary, SubmitSummary, WorkerRecord, WorkerRegistration,
 };
+use crate::states::{JobStatus, LeaseStatus};
+
+/// An id from the wire: one no row can have is refused by name, not wrapped negative.
+pub fn id<T: TryFrom<u64, Error = IdOutOfRange>>(value: u64) -> CoordResult<T> {
+    T::try_from(value).map_err(|e| CoordError::InvalidArgument(e.to_string()))
+}
+
+/// A job's or lease's state from the wire, by its name.
+fn state_from<T>(name: &str, parse: fn(&str) -> Option<T>) -> CoordResult<T> {
+    parse(name).ok_or_else(|| CoordError::InvalidArgument(format!("unknown state '{name}'")))
+}
 
 /// A reason to the wire.
 pub fn reason_to(r: Reason) -> i32 {
@@ -112,7 +124,7 @@ pub fn selector_to(sel: &Selector) -> (bool, Vec<u64>, i32, i32) {
     let none = (phase_option_to(None), reason_option_to(None));
     match sel {
         Selector::Failed => (true, vec![], none.0, none.1),
-        Selector::Jobs(ids) => (false, ids.clone(), none.0, none.1),
+        Selector::Jobs(ids) => (false, ids.iter().map(|j| j.get()).collect(), none.0, none.1),
         Selector::Phase(p) => (false, vec![], phase_to(*p), none.1),
         Selector::Reason(r) => (false, vec![], none.0, reason_to(*r)),
     }
@@ -132,7 +144,9 @@ pub fn selector_from(
         reason_from(reason)?,
     ) {
         (true, true, None, None) => Ok(Selector::Failed),
-        (false, false, None, None) => Ok(Selector::Jobs(ids)),
+        (false, false, None, None) => Ok(Selector::Jobs(
+            ids.into_iter().map(id).collect::<CoordResult<_>>()?,
+        )),
         (false, true, Some(p), None) => Ok(Selector::Phase(p)),
         (false, true, None, Some(r)) => Ok(Selector::Reason(r)),
         _ => Err(CoordError::InvalidArgument(
@@ -156,7 +170,7 @@ pub fn registration_from(r: pb::RegisterRequest) -> WorkerRegistration {
 /// A heartbeat answer to the wire.
 pub fn lease_check_to(c: LeaseCheck) -> pb::LeaseState {
     pb::LeaseState {
-        lease_id: c.lease_id,
+        lease_id: c.lease_id.get(),
         valid: c.valid,
         reason: c.reason,
         expires_at_ms: c.expires_ms.max(0) as u64,
@@ -242,10 +256,10 @@ pub fn status_from(r: pb::StatusReply) -> StatusSummary {
 /// A job's history to the wire.
 pub fn history_to(h: JobHistory) -> pb::JobHistoryReply {
     pb::JobHistoryReply {
-        job_id: h.job_id,
+        job_id: h.job_id.get(),
         key: h.key,
         phase: phase_to(h.phase),
-        state: h.state,
+        state: h.state.name().to_string(),
         attempts: h.attempts,
         preemptions: h.preemptions,
         expirations: h.expirations,
@@ -255,14 +269,14 @@ pub fn history_to(h: JobHistory) -> pb::JobHistoryReply {
             .history
             .into_iter()
             .map(|a| pb::Attempt {
-                lease_id: a.lease_id,
+                lease_id: a.lease_id.get(),
                 attempt: a.attempt,
-                worker_id: a.worker_id,
+                worker_id: a.worker_id.get(),
                 host: a.host,
                 slurm: Some((&a.slurm).into()),
                 granted_ms: a.granted_ms,
                 ended_ms: a.ended_ms.unwrap_or(0),
-                state: a.state,
+                state: a.state.name().to_string(),
                 reason: reason_option_to(a.reason),
                 message: a.message.unwrap_or_default(),
             })
@@ -273,10 +287,10 @@ pub fn history_to(h: JobHistory) -> pb::JobHistoryReply {
 /// A job's history from the wire.
 pub fn history_from(h: pb::JobHistoryReply) -> CoordResult<JobHistory> {
     Ok(JobHistory {
-        job_id: h.job_id,
+        job_id: id(h.job_id)?,
         key: h.key,
         phase: phase_required(h.phase)?,
-        state: h.state,
+        state: state_from(&h.state, JobStatus::parse)?,
         attempts: h.attempts,
         preemptions: h.preemptions,
         expirations: h.expirations,
@@ -287,14 +301,14 @@ pub fn history_from(h: pb::JobHistoryReply) -> CoordResult<JobHistory> {
             .into_iter()
             .map(|a| {
                 Ok(AttemptRecord {
-                    lease_id: a.lease_id,
+                    lease_id: id(a.lease_id)?,
                     attempt: a.attempt,
-                    worker_id: a.worker_id,
+                    worker_id: id(a.worker_id)?,
                     host: a.host,
                     slurm: a.slurm.into(),
                     granted_ms: a.granted_ms,
                     ended_ms: (a.ended_ms != 0).then_some(a.ended_ms),
-                    state: a.state,
+                    state: state_from(&a.state, LeaseStatus::parse)?,
                     reason: reason_from(a.reason)?,
                     message: (!a.message.is_empty()).then_some(a.message),
                 })
@@ -342,13 +356,13 @@ pub fn submit_from(r: pb::SubmitReply) -> CoordResult<SubmitSummary> {
 /// A result row to the wire.
 pub fn result_to(r: ResultRecord) -> pb::ResultRow {
     pb::ResultRow {
-        job_id: r.job_id,
+        job_id: r.job_id.get(),
         job_key: r.job_key,
         phase: phase_to(r.phase),
         result_json: r.result_json,
         blob: r.blob,
         attempt: r.attempt,
-        worker_id: r.worker_id,
+        worker_id: r.worker_id.get(),
         provenance: Some((&r.provenance).into()),
         stored_ms: r.stored_ms,
         origin: r.origin.clone(),
@@ -368,13 +382,13 @@ pub fn numbered_result_to(order: u64, r: ResultRecord) -> pb::ResultRow {
 /// A result row from the wire.
 pub fn result_from(r: pb::ResultRow) -> CoordResult<ResultRecord> {
     Ok(ResultRecord {
-        job_id: r.job_id,
+        job_id: id(r.job_id)?,
         job_key: r.job_key,
         phase: phase_required(r.phase)?,
         result_json: r.result_json,
         blob: r.blob,
         attempt: r.attempt,
-        worker_id: r.worker_id,
+        worker_id: id(r.worker_id)?,
         provenance: r.provenance.into(),
         stored_ms: r.stored_ms,
         origin: r.origin,
@@ -384,7 +398,7 @@ pub fn result_from(r: pb::ResultRow) -> CoordResult<ResultRecord> {
 /// A worker record to the wire.
 pub fn worker_to(w: WorkerRecord) -> pb::WorkerInfo {
     pb::WorkerInfo {
-        worker_id: w.worker_id,
+        worker_id: w.worker_id.get(),
         host: w.registration.host,
         pid: w.registration.pid,
         threads: w.registration.threads,
@@ -396,9 +410,9 @@ pub fn worker_to(w: WorkerRecord) -> pb::WorkerInfo {
 }
 
 /// A worker record from the wire.
-pub fn worker_from(w: pb::WorkerInfo) -> WorkerRecord {
-    WorkerRecord {
-        worker_id: w.worker_id,
+pub fn worker_from(w: pb::WorkerInfo) -> CoordResult<WorkerRecord> {
+    Ok(WorkerRecord {
+        worker_id: id(w.worker_id)?,
         registration: WorkerRegistration {
             host: w.host,
             pid: w.pid,
@@ -410,7 +424,7 @@ pub fn worker_from(w: pb::WorkerInfo) -> WorkerRecord {
         last_seen_ms: w.last_seen_ms as i64,
         alive: w.alive,
         leases: w.leases,
-    }
+    })
 }
 
 /// An allocation state to the wire.

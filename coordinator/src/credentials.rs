@@ -13,6 +13,7 @@ use std::collections::HashMap;
 use std::sync::Mutex;
 
 use crate::error::{CoordError, CoordResult};
+use crate::ids::WorkerId;
 use crate::store::Store;
 
 /// A new registration's secret and the digest the store keeps of it.
@@ -39,19 +40,19 @@ fn sha256_hex(secret: &str) -> String {
 /// The digests of the registrations seen, by worker id.
 #[derive(Debug, Default)]
 pub struct Credentials {
-    known: Mutex<HashMap<u64, String>>,
+    known: Mutex<HashMap<WorkerId, String>>,
 }
 
 impl Credentials {
     /// Remembers a registration just stored.
-    pub fn remember(&self, worker_id: u64, sha256: String) {
+    pub fn remember(&self, worker_id: WorkerId, sha256: String) {
         self.lock().insert(worker_id, sha256);
     }
 
     /// Checks that `secret` is `worker_id`'s: an unknown worker is `NotFound` (so a
     /// worker whose registration is gone registers again), a wrong or missing secret
     /// is `Unauthenticated`.
-    pub async fn check(&self, store: &Store, worker_id: u64, secret: &str) -> CoordResult<()> {
+    pub async fn check(&self, store: &Store, worker_id: WorkerId, secret: &str) -> CoordResult<()> {
         let known = self.lock().get(&worker_id).cloned();
         let expected = match known {
             Some(d) => d,
@@ -82,7 +83,7 @@ impl Credentials {
         Ok(())
     }
 
-    fn lock(&self) -> std::sync::MutexGuard<'_, HashMap<u64, String>> {
+    fn lock(&self) -> std::sync::MutexGuard<'_, HashMap<WorkerId, String>> {
         self.known
             .lock()
             .unwrap_or_else(std::sync::PoisonError::into_inner)

@@ -14,7 +14,7 @@ pub enum CoordError {
     #[error("lease {lease}: {reason}")]
     Fenced {
         /// The lease.
-        lease: u64,
+        lease: crate::ids::LeaseId,
         /// Why.
         reason: Fenced,
     },
@@ -31,7 +31,7 @@ pub enum CoordError {
     #[error("worker {worker_id} {why}")]
     WorkerSecret {
         /// The worker the request named.
-        worker_id: u64,
+        worker_id: crate::ids::WorkerId,
         /// What was wrong.
         why: &'static str,
     },

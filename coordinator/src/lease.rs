@@ -5,6 +5,9 @@
 use std::sync::atomic::{AtomicI64, Ordering};
 use std::sync::Arc;
 
+use crate::ids::{LeaseId, WorkerId};
+use crate::states::{JobStatus, LeaseStatus};
+
 /// A source of "now" in milliseconds since the Unix epoch.
 pub trait Clock: Send + Sync {
     /// The current time.
@@ -110,27 +113,29 @@ impl std::fmt::Display for Fenced {
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct LeaseView {
     /// The lease.
-    pub lease_id: i64,
+    pub lease_id: LeaseId,
     /// Its worker.
-    pub worker_id: i64,
+    pub worker_id: WorkerId,
     /// Its expiry.
     pub expires_ms: i64,
-    /// The lease's own state (`live`, ...).
-    pub lease_state: String,
+    /// The lease's own state.
+    pub lease_state: LeaseStatus,
     /// The job's current lease.
-    pub job_current_lease: Option<i64>,
+    pub job_current_lease: Option<LeaseId>,
     /// The job's state.
-    pub job_state: String,
+    pub job_state: JobStatus,
 }
 
 /// The fencing rule: a request may act only through the job's current, unexpired,
 /// live lease, held by the requesting worker.
-pub fn fence(view: Option<&LeaseView>, worker_id: i64, now: i64) -> Result<(), Fenced> {
+pub fn fence(view: Option<&LeaseView>, worker_id: WorkerId, now: i64) -> Result<(), Fenced> {
     let v = view.ok_or(Fenced::Unknown)?;
     if v.worker_id != worker_id {
         return Err(Fenced::WrongWorker);
     }
-    if v.job_current_lease != Some(v.lease_id) || v.job_state != "leased" || v.lease_state != "live"
+    if v.job_current_lease != Some(v.lease_id)
+        || v.job_state != JobStatus::Leased
+        || v.lease_state != LeaseStatus::Live
     {
         return Err(Fenced::NotCurrent);
     }
@@ -189,14 +194,21 @@ pub fn wasted_seconds(
 mod tests {
     use super::*;
 
+    fn id<T: TryFrom<u64>>(n: u64) -> T
+    where
+        T::Error: std::fmt::Debug,
+    {
+        T::try_from(n).unwrap()
+    }
+
     fn view(expires: i64) -> LeaseView {
         LeaseView {
-            lease_id: 7,
-            worker_id: 1,
+            lease_id: id(7),
+            worker_id: id(1),
             expires_ms: expires,
-            lease_state: "live".into(),
-            job_current_lease: Some(7),
-            job_state: "leased".into(),
+            lease_state: LeaseStatus::Live,
+            job_current_lease: Some(id(7)),
+            job_state: JobStatus::Leased,
         }
     }
 
@@ -208,33 +220,36 @@ mod tests {
             ..Default::default()
         };
         let v = view(policy.expiry(clock.now_ms()));
-        assert_eq!(fence(Some(&v), 1, clock.now_ms()), Ok(()));
-        assert_eq!(fence(Some(&v), 2, clock.now_ms()), Err(Fenced::WrongWorker));
-        assert_eq!(fence(None, 1, clock.now_ms()), Err(Fenced::Unknown));
+        assert_eq!(fence(Some(&v), id(1), clock.now_ms()), Ok(()));
+        assert_eq!(
+            fence(Some(&v), id(2), clock.now_ms()),
+            Err(Fenced::WrongWorker)
+        );
+        assert_eq!(fence(None, id(1), clock.now_ms()), Err(Fenced::Unknown));
         clock.advance(100);
-        assert_eq!(fence(Some(&v), 1, clock.now_ms()), Err(Fenced::Expired));
+        assert_eq!(fence(Some(&v), id(1), clock.now_ms()), Err(Fenced::Expired));
         let replaced = LeaseView {
-            job_current_lease: Some(8),
+            job_current_lease: Some(id(8)),
             ..view(5_000)
         };
         assert_eq!(
-            fence(Some(&replaced), 1, clock.now_ms()),
+            fence(Some(&replaced), id(1), clock.now_ms()),
             Err(Fenced::NotCurrent)
         );
         let done = LeaseView {
-            job_state: "done".into(),
+            job_state: JobStatus::Done,
             ..view(5_000)
         };
         assert_eq!(
-            fence(Some(&done), 1, clock.now_ms()),
+            fence(Some(&done), id(1), clock.now_ms()),
             Err(Fenced::NotCurrent)
         );
         let released = LeaseView {
-            lease_state: "released".into(),
+            lease_state: LeaseStatus::Released,
             ..view(5_000)
         };
         assert_eq!(
-            fence(Some(&released), 1, clock.now_ms()),
+            fence(Some(&released), id(1), clock.now_ms()),
             Err(Fenced::NotCurrent)
         );
     }

@@ -5,6 +5,9 @@ use goodbody_common::attempt::Reason;
 use goodbody_common::job::Phase;
 use serde::Serialize;
 
+use crate::ids::{JobId, LeaseId, WorkerId};
+use crate::states::{JobStatus, LeaseStatus};
+
 pub use goodbody_proto::lease::Lease;
 pub use goodbody_proto::provenance::{Provenance, SlurmIds};
 
@@ -30,7 +33,7 @@ pub struct WorkerRegistration {
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct LeaseCheck {
     /// Lease id.
-    pub lease_id: u64,
+    pub lease_id: LeaseId,
     /// Still valid (and extended).
     pub valid: bool,
     /// Why not.
@@ -43,7 +46,7 @@ pub struct LeaseCheck {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Completion {
     /// The lease it was computed under.
-    pub lease_id: u64,
+    pub lease_id: LeaseId,
     /// The phase of the output.
     pub phase: Phase,
     /// The output, JSON.
@@ -111,11 +114,11 @@ pub struct ReasonCount {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct AttemptRecord {
     /// Lease id.
-    pub lease_id: u64,
+    pub lease_id: LeaseId,
     /// Which attempt of the job's error budget it ran under.
     pub attempt: u64,
     /// The worker.
-    pub worker_id: u64,
+    pub worker_id: WorkerId,
     /// The worker's host.
     pub host: String,
     /// The worker's SLURM job.
@@ -124,8 +127,8 @@ pub struct AttemptRecord {
     pub granted_ms: i64,
     /// When it ended without a result, if it did.
     pub ended_ms: Option<i64>,
-    /// `live`, `done`, `expired`, `released`, `failed` or `revoked`.
-    pub state: String,
+    /// How it stands or how it ended.
+    pub state: LeaseStatus,
     /// Why it ended without a result, if it did.
     pub reason: Option<Reason>,
     /// The error or panic message.
@@ -136,13 +139,13 @@ pub struct AttemptRecord {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct JobHistory {
     /// Job id.
-    pub job_id: u64,
+    pub job_id: JobId,
     /// `campaign:identity`.
     pub key: String,
     /// Phase.
     pub phase: Phase,
-    /// `pending`, `leased`, `done`, `failed` or `cancelled`.
-    pub state: String,
+    /// Where it is in its life.
+    pub state: JobStatus,
     /// Error attempts charged.
     pub attempts: u64,
     /// Releases (preemptions and time limits).
@@ -161,7 +164,7 @@ pub struct JobHistory {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ResultRecord {
     /// Job id.
-    pub job_id: u64,
+    pub job_id: JobId,
     /// Job key: `campaign:identity`, unique over every campaign of a database.
     pub job_key: String,
     /// Phase.
@@ -174,7 +177,7 @@ pub struct ResultRecord {
     /// Attempt that produced it.
     pub attempt: u32,
     /// Worker that produced it.
-    pub worker_id: u64,
+    pub worker_id: WorkerId,
     /// Provenance.
     pub provenance: Provenance,
     /// When it was stored, ms since the epoch (0 where a table did not keep it).
@@ -219,7 +222,7 @@ impl StatusSummary {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct WorkerRecord {
     /// Worker id.
-    pub worker_id: u64,
+    pub worker_id: WorkerId,
     /// Registration.
     pub registration: WorkerRegistration,
     /// Last contact.
@@ -258,7 +261,7 @@ pub enum Selector {
     /// Every failed job.
     Failed,
     /// These jobs.
-    Jobs(Vec<u64>),
+    Jobs(Vec<JobId>),
     /// Every job of a phase.
     Phase(Phase),
     /// Every failed job whose latest attempt ended for this reason.
@@ -428,7 +431,7 @@ pub struct WorkerView {
     /// The worker.
     pub worker: WorkerRecord,
     /// Jobs of its live leases, lowest first (at most twenty).
-    pub jobs: Vec<u64>,
+    pub jobs: Vec<JobId>,
 }
 
 /// Jobs whose latest error is the same message.
@@ -439,18 +442,18 @@ pub struct ErrorGroup {
     /// Jobs whose latest error it is.
     pub jobs: u64,
     /// The lowest of them.
-    pub first_job: u64,
+    pub first_job: JobId,
 }
 
 /// One job in a list (the dashboard's failures page).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct JobLine {
     /// Job id.
-    pub job_id: u64,
+    pub job_id: JobId,
     /// `campaign:identity`.
     pub key: String,
-    /// `pending`, `leased`, `done`, `failed` or `cancelled`.
-    pub state: String,
+    /// Where it is in its life.
+    pub state: JobStatus,
     /// Error attempts charged.
     pub attempts: u64,
     /// The latest reason an attempt ended without a result.

@@ -13,7 +13,8 @@ use tonic::{Request, Response, Status};
 
 use crate::convert;
 use crate::credentials::Credentials;
-use crate::error::CoordError;
+use crate::error::{CoordError, CoordResult};
+use crate::ids::{JobId, LeaseId, WorkerId};
 use crate::lease::{Clock, LeasePolicy};
 use crate::metrics::Metrics;
 use crate::records::{Completion, Selector};
@@ -69,16 +70,24 @@ impl Coordinator {
     }
 
     /// Refuses a lease RPC whose secret is not `worker_id`'s registration's.
-    async fn worker(&self, worker_id: u64, secret: &str) -> Result<(), Status> {
-        Ok(self
-            .credentials
-            .check(&self.store, worker_id, secret)
-            .await?)
+    /// The worker a lease request names, once its id and secret are checked.
+    async fn worker(&self, worker_id: u64, secret: &str) -> Result<WorkerId, Status> {
+        let worker = convert::id(worker_id)?;
+        self.credentials.check(&self.store, worker, secret).await?;
+        Ok(worker)
     }
 
     fn alive_window(&self) -> i64 {
         3 * self.policy.ttl_ms
     }
+}
+
+/// The lease ids of a request, each checked.
+fn lease_ids(ids: &[u64]) -> Result<Vec<LeaseId>, Status> {
+    Ok(ids
+        .iter()
+        .map(|&l| convert::id(l))
+        .collect::<CoordResult<_>>()?)
 }
 
 fn invalid(msg: impl Into<String>) -> Status {
@@ -157,7 +166,7 @@ fn completion(r: pb::CompleteRequest) -> Result<Completion, Status> {
         return Err(invalid("provenance times must be finite numbers >= 0"));
     }
     Ok(Completion {
-        lease_id: r.lease_id,
+        lease_id: convert::id(r.lease_id)?,
         phase: output.phase(),
         payload: r.result_json,
         blob: r.blob,
@@ -165,14 +174,14 @@ fn completion(r: pb::CompleteRequest) -> Result<Completion, Status> {
     })
 }
 
-fn history_result(lease_id: u64, answer: &Result<bool, CoordError>) {
+fn history_result(lease_id: LeaseId, answer: &Result<bool, CoordError>) {
     let what = match answer {
         Ok(false) => "stored",
         Ok(true) => "duplicate",
         Err(CoordError::Fenced { .. }) => "fenced",
         Err(_) => "failed",
     };
-    tracing::debug!(target: goodbody_proto::flags::HISTORY, lease = lease_id, "{what}");
+    tracing::debug!(target: goodbody_proto::flags::HISTORY, lease = lease_id.get(), "{what}");
 }
 
 fn item_result(lease_id: u64, r: Result<bool, Status>) -> pb::ItemResult {
@@ -227,7 +236,7 @@ impl Worker for Coordinator {
             .await?;
         self.credentials.remember(id, issued.sha256);
         Ok(Response::new(pb::RegisterReply {
-            worker_id: id,
+            worker_id: id.get(),
             lease_ttl_ms: self.policy.ttl_ms as u64,
             heartbeat_interval_ms: self.policy.heartbeat_interval_ms() as u64,
             worker_secret: issued.secret,
@@ -245,11 +254,11 @@ impl Worker for Coordinator {
                 "max_leases must be at most {MAX_LEASES_PER_REQUEST}"
             )));
         }
-        self.worker(r.worker_id, &r.worker_secret).await?;
+        let worker = self.worker(r.worker_id, &r.worker_secret).await?;
         let grants = self
             .store
             .acquire(
-                r.worker_id,
+                worker,
                 r.max_leases,
                 r.remaining_seconds,
                 &self.policy,
@@ -284,10 +293,11 @@ impl Worker for Coordinator {
                 "at most {MAX_LEASES_PER_REQUEST} leases per heartbeat"
             )));
         }
-        self.worker(r.worker_id, &r.worker_secret).await?;
+        let worker = self.worker(r.worker_id, &r.worker_secret).await?;
+        let leases = lease_ids(&r.lease_ids)?;
         let checks = self
             .store
-            .heartbeat(r.worker_id, &r.lease_ids, &self.policy, self.now().await?)
+            .heartbeat(worker, &leases, &self.policy, self.now().await?)
             .await?;
         Metrics::add(
             &self.metrics.fenced,
@@ -310,11 +320,11 @@ impl Worker for Coordinator {
         if !(r.cpu_seconds.is_finite() && r.cpu_seconds >= 0.0) {
             return Err(invalid("cpu_seconds must be a finite number >= 0"));
         }
-        self.worker(r.worker_id, &r.worker_secret).await?;
+        let worker = self.worker(r.worker_id, &r.worker_secret).await?;
         self.store
             .put_checkpoint(
-                r.worker_id,
-                r.lease_id,
+                worker,
+                convert::id(r.lease_id)?,
                 r.version,
                 &r.data,
                 r.cpu_seconds,
@@ -331,8 +341,7 @@ impl Worker for Coordinator {
     ) -> Result<Response<pb::Ack>, Status> {
         let _timer = self.metrics.time("complete");
         let r = req.into_inner();
-        let worker_id = r.worker_id;
-        self.worker(worker_id, &r.worker_secret).await?;
+        let worker_id = self.worker(r.worker_id, &r.worker_secret).await?;
         let c = completion(r)?;
         let lease_id = c.lease_id;
         let mut answers = self
@@ -376,7 +385,7 @@ impl Worker for Coordinator {
                 "every result of one request must carry the same worker_secret",
             ));
         }
-        self.worker(worker_id, &items[0].worker_secret).await?;
+        let worker_id = self.worker(worker_id, &items[0].worker_secret).await?;
         // Malformed items are answered on their own; the valid ones are committed together.
         let mut answers: Vec<Option<pb::ItemResult>> = Vec::with_capacity(items.len());
         let mut valid = Vec::new();
@@ -390,7 +399,7 @@ impl Worker for Coordinator {
                 Err(s) => answers.push(Some(item_result(lease_id, Err(s)))),
             }
         }
-        let leases: Vec<u64> = valid.iter().map(|c| c.lease_id).collect();
+        let leases: Vec<LeaseId> = valid.iter().map(|c| c.lease_id).collect();
         let stored = self
             .store
             .complete_many(worker_id, valid, self.now().await?)
@@ -411,7 +420,7 @@ impl Worker for Coordinator {
             .map(|a| {
                 a.unwrap_or_else(|| {
                     let (lease_id, r) = stored.next().expect("one answer per valid item");
-                    item_result(lease_id, r.map_err(Status::from))
+                    item_result(lease_id.get(), r.map_err(Status::from))
                 })
             })
             .collect();
@@ -421,7 +430,7 @@ impl Worker for Coordinator {
     async fn fail(&self, req: Request<pb::FailRequest>) -> Result<Response<pb::Ack>, Status> {
         let _timer = self.metrics.time("fail");
         let r = req.into_inner();
-        self.worker(r.worker_id, &r.worker_secret).await?;
+        let worker = self.worker(r.worker_id, &r.worker_secret).await?;
         let reason = match convert::reason_from(r.reason)? {
             None | Some(Reason::AppError) => Reason::AppError,
             Some(Reason::Panic) => Reason::Panic,
@@ -433,8 +442,8 @@ impl Worker for Coordinator {
         };
         self.store
             .fail(
-                r.worker_id,
-                r.lease_id,
+                worker,
+                convert::id(r.lease_id)?,
                 reason,
                 &message_field(r.error),
                 self.now().await?,
@@ -451,7 +460,8 @@ impl Worker for Coordinator {
                 "at most {MAX_LEASES_PER_REQUEST} leases per release"
             )));
         }
-        self.worker(r.worker_id, &r.worker_secret).await?;
+        let worker = self.worker(r.worker_id, &r.worker_secret).await?;
+        let leases = lease_ids(&r.lease_ids)?;
         // A drain on SIGTERM is a preemption; the worker's own --max-runtime is its time limit.
         let reason = match pb::ReleaseReason::try_from(r.reason) {
             Ok(pb::ReleaseReason::Preempted) => Reason::Preempted,
@@ -464,7 +474,7 @@ impl Worker for Coordinator {
             }
         };
         self.store
-            .release(r.worker_id, &r.lease_ids, reason, self.now().await?)
+            .release(worker, &leases, reason, self.now().await?)
             .await?;
         Ok(Response::new(pb::Ack { duplicate: false }))
     }
@@ -522,7 +532,9 @@ impl Admin for Coordinator {
             .store
             .resubmit(&sel, r.dry_run, self.now().await?)
             .await?;
-        Ok(Response::new(pb::ResubmitReply { job_ids: ids }))
+        Ok(Response::new(pb::ResubmitReply {
+            job_ids: ids.into_iter().map(JobId::get).collect(),
+        }))
     }
 
     async fn export(
@@ -582,7 +594,9 @@ impl Admin for Coordinator {
             return Err(invalid("cancel takes job ids or a phase"));
         }
         let ids = self.store.cancel(&sel, self.now().await?).await?;
-        Ok(Response::new(pb::CancelReply { job_ids: ids }))
+        Ok(Response::new(pb::CancelReply {
+            job_ids: ids.into_iter().map(JobId::get).collect(),
+        }))
     }
 
     async fn job_history(
@@ -590,7 +604,10 @@ impl Admin for Coordinator {
         req: Request<pb::JobHistoryRequest>,
     ) -> Result<Response<pb::JobHistoryReply>, Status> {
         let _timer = self.metrics.time("job_history");
-        let h = self.store.job_history(req.into_inner().job_id).await?;
+        let h = self
+            .store
+            .job_history(convert::id(req.into_inner().job_id)?)
+            .await?;
         Ok(Response::new(convert::history_to(h)))
     }
 

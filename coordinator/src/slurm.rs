@@ -170,10 +170,10 @@ pub async fn poll(
                 Some(s) => {
                     if let Some(reason) = Reason::from_slurm_state(s) {
                         if let Err(e) = store.refine_lost(*lease, reason, now).await {
-                            tracing::warn!(error = %e, lease, "SLURM poller: cannot refine");
+                            tracing::warn!(error = %e, %lease, "SLURM poller: cannot refine");
                             continue;
                         }
-                        tracing::info!(lease, slurm_job = %job, state = %s, %reason, "lost attempt refined from SLURM");
+                        tracing::info!(%lease, slurm_job = %job, state = %s, %reason, "lost attempt refined from SLURM");
                     }
                     checked.push(*lease);
                 }

@@ -16,7 +16,7 @@ use goodbody_test_support::{noop_campaign, Scratch};
 fn result(lease_id: u64) -> Completion {
     let payload = serde_json::to_string(&goodbody_common::job::JobOutput::Noop).unwrap();
     Completion {
-        lease_id,
+        lease_id: lease_id.try_into().unwrap(),
         phase: Phase::Noop,
         payload,
         blob: Vec::new(),

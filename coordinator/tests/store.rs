@@ -6,7 +6,31 @@ use goodbody_coordinator::records::{Provenance, WorkerRegistration};
 use goodbody_coordinator::store::Store;
 
 use goodbody_common::job::Phase;
+use goodbody_coordinator::ids::{JobId, LeaseId};
+use goodbody_coordinator::records::Lease;
 use goodbody_test_support::{noop_campaign, rt, Scratch};
+
+/// A grant's ids as the store takes them (the wire's `Lease` carries them as `u64`).
+trait Grant {
+    fn lease(&self) -> LeaseId;
+    fn job(&self) -> JobId;
+}
+
+impl Grant for Lease {
+    fn lease(&self) -> LeaseId {
+        id(self.lease_id)
+    }
+    fn job(&self) -> JobId {
+        id(self.job_id)
+    }
+}
+
+fn id<T: TryFrom<u64>>(n: u64) -> T
+where
+    T::Error: std::fmt::Debug,
+{
+    T::try_from(n).unwrap()
+}
 
 #[test]
 fn no_lease_is_granted_for_jobs_longer_than_the_time_a_worker_has_left() {
@@ -33,7 +57,7 @@ fn no_lease_is_granted_for_jobs_longer_than_the_time_a_worker_has_left() {
             ..Default::default()
         };
         store
-            .complete(w, g[0].lease_id, Phase::Noop, &output, &[], &prov, 2_000)
+            .complete(w, g[0].lease(), Phase::Noop, &output, &[], &prov, 2_000)
             .await
             .unwrap();
         // Noop jobs take 100 s on average: a worker with 50 s left gets none, with 500 s one.
@@ -86,7 +110,7 @@ fn expiry_grace_release_and_fencing_through_the_store() {
             )
             .await
             .unwrap();
-        let a = store.acquire(w, 1, 0, &policy, 0).await.unwrap()[0].lease_id;
+        let a = store.acquire(w, 1, 0, &policy, 0).await.unwrap()[0].lease();
         // A heartbeat before expiry extends the lease; reaping before the new expiry does nothing.
         assert!(store.heartbeat(w, &[a], &policy, 900).await.unwrap()[0].valid);
         assert_eq!(store.reap(1_500).await.unwrap(), 0);
@@ -102,10 +126,10 @@ fn expiry_grace_release_and_fencing_through_the_store() {
             .await
             .is_err());
         // A second lost lease fails the job (max_lost = 2).
-        let b = store.acquire(w, 1, 0, &policy, 9_000).await.unwrap()[0].lease_id;
+        let b = store.acquire(w, 1, 0, &policy, 9_000).await.unwrap()[0].lease();
         assert_eq!(store.reap(20_000).await.unwrap(), 1);
-        let (state, attempts, _, expirations, error) = store.job_summary(1).await.unwrap();
-        assert_eq!((state.as_str(), attempts, expirations), ("failed", 0, 2));
+        let (state, attempts, _, expirations, error) = store.job_summary(id(1)).await.unwrap();
+        assert_eq!((state.name(), attempts, expirations), ("failed", 0, 2));
         assert!(error.unwrap().contains("lost its lease"));
         assert!(
             store
@@ -265,10 +289,10 @@ fn every_attempt_without_a_result_keeps_its_reason_in_history_status_and_resubmi
         let w = store.register_worker(&reg, 0).await.unwrap();
         let g = store.acquire(w, 4, 0, &policy, 0).await.unwrap();
         assert_eq!(g.len(), 4);
-        let job = |i: usize| g[i].job_id;
-        store.fail(w, g[0].lease_id, Reason::AppError, "bad input", 100).await.unwrap();
-        store.fail(w, g[1].lease_id, Reason::Panic, "job panicked: boom", 100).await.unwrap();
-        assert_eq!(store.release(w, &[g[2].lease_id], Reason::Preempted, 100).await.unwrap(), 1);
+        let job = |i: usize| g[i].job();
+        store.fail(w, g[0].lease(), Reason::AppError, "bad input", 100).await.unwrap();
+        store.fail(w, g[1].lease(), Reason::Panic, "job panicked: boom", 100).await.unwrap();
+        assert_eq!(store.release(w, &[g[2].lease()], Reason::Preempted, 100).await.unwrap(), 1);
         // The fourth goes silent: its lease expires.
         assert_eq!(store.reap(2_000).await.unwrap(), 1);
 
@@ -285,26 +309,26 @@ fn every_attempt_without_a_result_keeps_its_reason_in_history_status_and_resubmi
         assert_eq!(st.attempts, 2, "only the app error and the panic charged an attempt");
 
         let h = store.job_history(job(0)).await.unwrap();
-        assert_eq!((h.state.as_str(), h.attempts, h.last_reason), ("pending", 1, Some(Reason::AppError)));
+        assert_eq!((h.state.name(), h.attempts, h.last_reason), ("pending", 1, Some(Reason::AppError)));
         assert_eq!(h.history.len(), 1);
         let a = &h.history[0];
-        assert_eq!((a.lease_id, a.state.as_str(), a.reason, a.message.as_deref()), (g[0].lease_id, "failed", Some(Reason::AppError), Some("bad input")));
+        assert_eq!((a.lease_id, a.state.name(), a.reason, a.message.as_deref()), (g[0].lease(), "failed", Some(Reason::AppError), Some("bad input")));
         assert_eq!((a.host.as_str(), a.slurm.array_job_id.as_str(), a.slurm.array_task_id.as_str(), a.ended_ms), ("node7", "40", "2", Some(100)));
         let lost = store.job_history(job(3)).await.unwrap();
-        assert_eq!((lost.history[0].state.as_str(), lost.history[0].reason, lost.expirations), ("expired", Some(Reason::Lost), 1));
+        assert_eq!((lost.history[0].state.name(), lost.history[0].reason, lost.expirations), ("expired", Some(Reason::Lost), 1));
 
         // The app error's job fails again and is failed for good (max_attempts = 2); its
         // history shows both attempts; resubmitting by reason picks it and only it.
         let again = store.acquire(w, 4, 0, &policy, 3_000).await.unwrap();
-        let retry = again.iter().find(|l| l.job_id == job(0)).expect("the app error's job is retried after its backoff");
-        store.fail(w, retry.lease_id, Reason::AppError, "bad input again", 3_100).await.unwrap();
+        let retry = again.iter().find(|l| l.job() == job(0)).expect("the app error's job is retried after its backoff");
+        store.fail(w, retry.lease(), Reason::AppError, "bad input again", 3_100).await.unwrap();
         let h = store.job_history(job(0)).await.unwrap();
-        assert_eq!((h.state.as_str(), h.attempts, h.history.len()), ("failed", 2, 2));
+        assert_eq!((h.state.name(), h.attempts, h.history.len()), ("failed", 2, 2));
         assert_eq!(h.history[1].message.as_deref(), Some("bad input again"));
-        assert_eq!(store.resubmit(&Selector::Reason(Reason::Panic), true, 3_200).await.unwrap(), Vec::<u64>::new(), "the panicked job is pending, not failed");
+        assert_eq!(store.resubmit(&Selector::Reason(Reason::Panic), true, 3_200).await.unwrap(), Vec::<JobId>::new(), "the panicked job is pending, not failed");
         assert_eq!(store.resubmit(&Selector::Reason(Reason::AppError), false, 3_200).await.unwrap(), vec![job(0)]);
-        assert_eq!(store.job_history(job(0)).await.unwrap().state, "pending");
-        assert!(store.job_history(999).await.is_err(), "an unknown job is an error, not an empty history");
+        assert_eq!(store.job_history(job(0)).await.unwrap().state.name(), "pending");
+        assert!(store.job_history(id(999)).await.is_err(), "an unknown job is an error, not an empty history");
         store.close().await;
         let _ = std::fs::remove_file(&path);
     });
@@ -328,37 +352,37 @@ fn time_limits_and_ooms_have_their_own_caps_and_a_lost_attempt_is_refined_from_s
         let w = store.register_worker(&reg, 0).await.unwrap();
         // Job A reaches its time limit twice (max_timeout = 2): quarantined, with why.
         let a = store.acquire(w, 1, 0, &policy, 0).await.unwrap()[0].clone();
-        store.release(w, &[a.lease_id], Reason::Timeout, 10).await.unwrap();
-        assert_eq!(store.job_history(a.job_id).await.unwrap().state, "pending", "one time limit: retried");
+        store.release(w, &[a.lease()], Reason::Timeout, 10).await.unwrap();
+        assert_eq!(store.job_history(a.job()).await.unwrap().state.name(), "pending", "one time limit: retried");
         let again = store.acquire(w, 1, 0, &policy, 20).await.unwrap()[0].clone();
         assert_eq!(again.job_id, a.job_id);
-        store.release(w, &[again.lease_id], Reason::Timeout, 30).await.unwrap();
-        let h = store.job_history(a.job_id).await.unwrap();
-        assert_eq!((h.state.as_str(), h.attempts, h.last_reason), ("failed", 0, Some(Reason::Timeout)));
+        store.release(w, &[again.lease()], Reason::Timeout, 30).await.unwrap();
+        let h = store.job_history(a.job()).await.unwrap();
+        assert_eq!((h.state.name(), h.attempts, h.last_reason), ("failed", 0, Some(Reason::Timeout)));
         assert!(h.last_error.unwrap().contains("max_timeout"));
         // Job B's worker goes silent; SLURM later says OUT_OF_MEMORY: the attempt becomes
         // oom, and with max_oom = 1 the waiting job is quarantined.
         let b = store.acquire(w, 1, 0, &policy, 40).await.unwrap()[0].clone();
         assert_ne!(b.job_id, a.job_id);
         assert_eq!(store.reap(5_000).await.unwrap(), 1);
-        assert_eq!(store.lost_slurm_attempts(10).await.unwrap(), vec![(b.lease_id, "77".to_string())], "what the SLURM poller asks about");
-        assert!(!store.refine_lost(a.lease_id, Reason::Oom, 5_001).await.unwrap(), "a released attempt was not lost: nothing to refine");
+        assert_eq!(store.lost_slurm_attempts(10).await.unwrap(), vec![(b.lease(), "77".to_string())], "what the SLURM poller asks about");
+        assert!(!store.refine_lost(a.lease(), Reason::Oom, 5_001).await.unwrap(), "a released attempt was not lost: nothing to refine");
         let refined = Reason::from_slurm_state("OUT_OF_MEMORY").unwrap();
-        assert!(store.refine_lost(b.lease_id, refined, 5_001).await.unwrap());
-        assert!(!store.refine_lost(b.lease_id, Reason::Oom, 5_002).await.unwrap(), "refined once");
+        assert!(store.refine_lost(b.lease(), refined, 5_001).await.unwrap());
+        assert!(!store.refine_lost(b.lease(), Reason::Oom, 5_002).await.unwrap(), "refined once");
         assert!(store.lost_slurm_attempts(10).await.unwrap().is_empty(), "a refined attempt is not asked about again");
-        let h = store.job_history(b.job_id).await.unwrap();
-        assert_eq!((h.state.as_str(), h.last_reason, h.history[0].reason), ("failed", Some(Reason::Oom), Some(Reason::Oom)));
+        let h = store.job_history(b.job()).await.unwrap();
+        assert_eq!((h.state.name(), h.last_reason, h.history[0].reason), ("failed", Some(Reason::Oom), Some(Reason::Oom)));
         assert!(h.last_error.unwrap().contains("max_oom"));
         let st = store.status(goodbody_coordinator::records::GroupBy::Reason, 0, 6_000).await.unwrap();
         let n = |r: Reason| st.reasons.iter().find(|c| c.reason == r).unwrap().attempts;
         assert_eq!((n(Reason::Timeout), n(Reason::Oom), n(Reason::Lost)), (2, 1, 0), "the lost attempt now counts as oom");
         // Resubmission gives a fresh set of every count: one more time limit is one.
-        assert_eq!(store.resubmit(&Selector::Reason(Reason::Timeout), false, 7_000).await.unwrap(), vec![a.job_id]);
+        assert_eq!(store.resubmit(&Selector::Reason(Reason::Timeout), false, 7_000).await.unwrap(), vec![a.job()]);
         let third = store.acquire(w, 1, 0, &policy, 7_100).await.unwrap()[0].clone();
         assert_eq!(third.job_id, a.job_id);
-        store.release(w, &[third.lease_id], Reason::Timeout, 7_200).await.unwrap();
-        assert_eq!(store.job_history(a.job_id).await.unwrap().state, "pending", "the count started again at the resubmission");
+        store.release(w, &[third.lease()], Reason::Timeout, 7_200).await.unwrap();
+        assert_eq!(store.job_history(a.job()).await.unwrap().state.name(), "pending", "the count started again at the resubmission");
         store.close().await;
         let _ = std::fs::remove_file(&path);
     });
@@ -395,8 +419,8 @@ fn a_lost_attempt_slurm_says_nothing_about_is_asked_about_once() {
             ..Default::default()
         };
         let in_slurm = store.register_worker(&slurm, 0).await.unwrap();
-        let a = store.acquire(local, 1, 0, &policy, 0).await.unwrap()[0].lease_id;
-        let b = store.acquire(in_slurm, 1, 0, &policy, 0).await.unwrap()[0].lease_id;
+        let a = store.acquire(local, 1, 0, &policy, 0).await.unwrap()[0].lease();
+        let b = store.acquire(in_slurm, 1, 0, &policy, 0).await.unwrap()[0].lease();
         assert_eq!(store.reap(5_000).await.unwrap(), 2);
         assert_eq!(
             store.lost_slurm_attempts(10).await.unwrap(),
@@ -406,7 +430,7 @@ fn a_lost_attempt_slurm_says_nothing_about_is_asked_about_once() {
         store.mark_slurm_checked(&[b]).await.unwrap();
         assert!(store.lost_slurm_attempts(10).await.unwrap().is_empty());
         assert_eq!(
-            store.job_history(1).await.unwrap().history[0].reason,
+            store.job_history(id(1)).await.unwrap().history[0].reason,
             Some(Reason::Lost),
             "still lost"
         );
@@ -474,7 +498,7 @@ fn a_follower_of_the_results_misses_none_stored_out_of_time_and_id_order() {
         let output = serde_json::to_string(&goodbody_common::job::JobOutput::Noop).unwrap();
         let prov = Provenance::default();
         let complete = |i: usize, now: i64| {
-            let (store, lease, output, prov) = (&store, leases[i].lease_id, &output, &prov);
+            let (store, lease, output, prov) = (&store, leases[i].lease(), &output, &prov);
             async move {
                 store
                     .complete(w, lease, Phase::Noop, output, &[], prov, now)
@@ -486,15 +510,15 @@ fn a_follower_of_the_results_misses_none_stored_out_of_time_and_id_order() {
         complete(2, 5_000).await;
         let first = store.results_since(0, 100).await.unwrap();
         assert_eq!(first.len(), 1);
-        assert_eq!(first[0].1.job_id, leases[2].job_id);
+        assert_eq!(first[0].1.job_id, leases[2].job());
         let after = first[0].0;
         // Then one with an earlier request time and one in the same millisecond with a
         // smaller job id: a storing-time cursor had passed both.
         complete(0, 4_000).await;
         complete(1, 5_000).await;
         let next = store.results_since(after, 100).await.unwrap();
-        let jobs: Vec<u64> = next.iter().map(|(_, r)| r.job_id).collect();
-        assert_eq!(jobs, vec![leases[0].job_id, leases[1].job_id]);
+        let jobs: Vec<JobId> = next.iter().map(|(_, r)| r.job_id).collect();
+        assert_eq!(jobs, vec![leases[0].job(), leases[1].job()]);
         assert!(next.iter().all(|(order, _)| *order > after));
         assert!(store
             .results_since(next[1].0, 100)
@@ -502,17 +526,14 @@ fn a_follower_of_the_results_misses_none_stored_out_of_time_and_id_order() {
             .unwrap()
             .is_empty());
         // Read from the start, all three in the order stored.
-        let all: Vec<u64> = store
+        let all: Vec<JobId> = store
             .results_since(0, 100)
             .await
             .unwrap()
             .iter()
             .map(|(_, r)| r.job_id)
             .collect();
-        assert_eq!(
-            all,
-            vec![leases[2].job_id, leases[0].job_id, leases[1].job_id]
-        );
+        assert_eq!(all, vec![leases[2].job(), leases[0].job(), leases[1].job()]);
         store.close().await;
     });
 }

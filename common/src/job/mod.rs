@@ -73,6 +73,20 @@ impl std::fmt::Display for Phase {
     }
 }
 
+/// The labels a job is counted under ([`JobSpec::labels`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct JobLabels {
+    /// The job's phase.
+    pub phase: Phase,
+    /// The optimizer of a training job, the variant of a co-optimization job (of the
+    /// paper's model or a general one), else the phase's name.
+    pub method: &'static str,
+    /// The design index of a job with a fixed body on a grid (a sweep's design, a
+    /// training run's design on its sensor grid); none for co-optimization, which moves
+    /// the body, and for noop jobs.
+    pub design: Option<usize>,
+}
+
 /// What one job computes.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]
@@ -165,16 +179,25 @@ impl JobSpec {
         }
     }
 
-    /// The job's method label, as the store keeps it for `status --by method`: the
-    /// optimizer of a training job, the variant of a co-optimization job (of the paper's
-    /// model or a general one), else the phase's name.
-    pub fn method_label(&self) -> &'static str {
-        match self {
-            JobSpec::Training { spec, .. } => spec.method.name(),
-            JobSpec::GeneralTraining { spec, .. } => spec.method.name(),
-            JobSpec::Coopt { spec, .. } => spec.variant.name(),
-            JobSpec::GeneralCoopt { spec, .. } => spec.variant.name(),
-            _ => self.phase().name(),
+    /// What the store counts the job under (`status --by phase|method|design`): common
+    /// owns these, so the coordinator never reads a spec's JSON to find them.
+    pub fn labels(&self) -> JobLabels {
+        let (method, design) = match self {
+            JobSpec::Sweep { design, .. } => (None, Some(*design)),
+            JobSpec::GeneralSweep(spec) => (None, Some(spec.design)),
+            JobSpec::Training {
+                design_index, spec, ..
+            } => (Some(spec.method.name()), Some(*design_index)),
+            JobSpec::GeneralTraining { spec, .. } => (Some(spec.method.name()), Some(spec.design)),
+            JobSpec::Coopt { spec, .. } => (Some(spec.variant.name()), None),
+            JobSpec::GeneralCoopt { spec, .. } => (Some(spec.variant.name()), None),
+            JobSpec::Noop { .. } => (None, None),
+        };
+        let phase = self.phase();
+        JobLabels {
+            phase,
+            method: method.unwrap_or(phase.name()),
+            design,
         }
     }
 

@@ -8,6 +8,7 @@
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
+use goodbody_coordinator::ids::JobId;
 use goodbody_coordinator::records::ResultRecord;
 use goodbody_coordinator::store::Store;
 use serde::Serialize;
@@ -42,7 +43,7 @@ pub fn databases(flags: &[PathBuf], campaign: &Path, listed: &[String]) -> Vec<P
 /// Takes, for every pending job of `store`, the result of the first of `databases`
 /// holding its content key.
 pub async fn reuse(store: &Store, databases: &[PathBuf], now: i64) -> anyhow::Result<Vec<Reused>> {
-    let mut pending: HashMap<String, u64> = store
+    let mut pending: HashMap<String, JobId> = store
         .job_contents(true)
         .await?
         .into_iter()
@@ -62,7 +63,7 @@ pub async fn reuse(store: &Store, databases: &[PathBuf], now: i64) -> anyhow::Re
         let found: Vec<(String, ResultRecord)> =
             other.results_by_content().await.map_err(|e| named(&e))?;
         other.close().await;
-        let take: Vec<(u64, &ResultRecord)> = found
+        let take: Vec<(JobId, &ResultRecord)> = found
             .iter()
             .filter_map(|(key, r)| pending.remove(key).map(|job| (job, r)))
             .collect();

@@ -5,6 +5,7 @@ use std::path::Path;
 
 use goodbody_common::job::Phase;
 use goodbody_coordinator::convert;
+use goodbody_coordinator::ids::JobId;
 use goodbody_coordinator::lease::{Clock, SystemClock};
 use goodbody_coordinator::records::{
     Allocation, AllocatorView, GroupBy, JobHistory, ResultRecord, Selector, StatusSummary,
@@ -232,13 +233,13 @@ impl Source {
                 .workers
                 .into_iter()
                 .map(convert::worker_from)
-                .collect()),
+                .collect::<Result<_, _>>()?),
             Source::Local(s) => Ok(s.workers(OFFLINE_ALIVE_MS, SystemClock.now_ms()).await?),
         }
     }
 
     /// Resubmits jobs.
-    pub async fn resubmit(&mut self, sel: Selector, dry_run: bool) -> anyhow::Result<Vec<u64>> {
+    pub async fn resubmit(&mut self, sel: Selector, dry_run: bool) -> anyhow::Result<Vec<JobId>> {
         match self {
             Source::Remote(c) => {
                 let (failed, job_ids, phase, reason) = convert::selector_to(&sel);
@@ -249,31 +250,35 @@ impl Source {
                     dry_run,
                     reason,
                 };
-                Ok(c.resubmit(req)
+                let ids = c
+                    .resubmit(req)
                     .await
                     .map_err(status_err)?
                     .into_inner()
-                    .job_ids)
+                    .job_ids;
+                Ok(ids.into_iter().map(convert::id).collect::<Result<_, _>>()?)
             }
             Source::Local(s) => Ok(s.resubmit(&sel, dry_run, SystemClock.now_ms()).await?),
         }
     }
 
     /// One job and every attempt at it.
-    pub async fn job_history(&mut self, job_id: u64) -> anyhow::Result<JobHistory> {
+    pub async fn job_history(&mut self, job_id: JobId) -> anyhow::Result<JobHistory> {
         match self {
             Source::Remote(c) => Ok(convert::history_from(
-                c.job_history(pb::JobHistoryRequest { job_id })
-                    .await
-                    .map_err(status_err)?
-                    .into_inner(),
+                c.job_history(pb::JobHistoryRequest {
+                    job_id: job_id.get(),
+                })
+                .await
+                .map_err(status_err)?
+                .into_inner(),
             )?),
             Source::Local(s) => Ok(s.job_history(job_id).await?),
         }
     }
 
     /// Cancels jobs.
-    pub async fn cancel(&mut self, sel: Selector) -> anyhow::Result<Vec<u64>> {
+    pub async fn cancel(&mut self, sel: Selector) -> anyhow::Result<Vec<JobId>> {
         match self {
             Source::Remote(c) => {
                 let (failed, job_ids, phase, reason) = convert::selector_to(&sel);
@@ -281,11 +286,13 @@ impl Source {
                     !failed && reason == pb::Reason::Unspecified as i32,
                     "cancel takes job ids or a phase"
                 );
-                Ok(c.cancel(pb::CancelRequest { job_ids, phase })
+                let ids = c
+                    .cancel(pb::CancelRequest { job_ids, phase })
                     .await
                     .map_err(status_err)?
                     .into_inner()
-                    .job_ids)
+                    .job_ids;
+                Ok(ids.into_iter().map(convert::id).collect::<Result<_, _>>()?)
             }
             Source::Local(s) => Ok(s.cancel(&sel, SystemClock.now_ms()).await?),
         }

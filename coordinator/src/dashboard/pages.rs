@@ -324,7 +324,7 @@ pub(super) async fn failures(
             "<tr><td><a href=\"/jobs/{0}\">{0}</a></td><td class=\"text\">{1}</td><td class=\"text\">{2}</td><td>{3}</td><td class=\"text\">{4}</td><td class=\"text\">{5}</td></tr>",
             j.job_id,
             escape(&j.key),
-            escape(&j.state),
+            escape(j.state.name()),
             j.attempts,
             j.last_reason.map(|r| r.to_string()).unwrap_or_default(),
             escape(j.last_error.as_deref().unwrap_or(""))
@@ -336,13 +336,17 @@ pub(super) async fn failures(
 
 /// `GET /jobs/ID`: one job's every attempt — leases, workers, hosts, how each ended.
 pub(super) async fn job(State(d): State<Arc<Dashboard>>, Path(id): Path<u64>) -> Response {
-    let h = match d.store.job_history(id).await {
+    let h = match crate::convert::id(id) {
+        Ok(id) => d.store.job_history(id).await,
+        Err(e) => Err(e),
+    };
+    let h = match h {
         Ok(h) => h,
         Err(e) => return failure(e),
     };
     let mut body = format!(
         "<div class=\"cards\">{}{}{}{}{}</div>",
-        card("state", "state", &h.state),
+        card("state", "state", h.state.name()),
         card("phase", "phase", h.phase.name()),
         card("error attempts", "attempts", &h.attempts.to_string()),
         card("preemptions", "preemptions", &h.preemptions.to_string()),
@@ -372,7 +376,7 @@ pub(super) async fn job(State(d): State<Arc<Dashboard>>, Path(id): Path<u64>) ->
             a.worker_id,
             escape(&a.host),
             escape(&a.slurm.job_id),
-            escape(&a.state),
+            escape(a.state.name()),
             a.reason.map(|r| r.to_string()).unwrap_or_default(),
             escape(a.message.as_deref().unwrap_or("")),
             ago(now, a.granted_ms),

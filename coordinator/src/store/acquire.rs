@@ -9,6 +9,7 @@ use sqlx::sqlite::SqliteRow;
 use sqlx::{Row, Sqlite, Transaction};
 
 use crate::error::{CoordError, CoordResult};
+use crate::ids::{JobId, LeaseId, WorkerId};
 use crate::records::Lease;
 
 /// The most bytes of specs and checkpoints one acquire reply carries, a quarter of what a
@@ -22,7 +23,7 @@ pub const REPLY_BYTES_BUDGET: i64 = 16 << 20;
 #[derive(Debug, Clone)]
 pub(super) struct AcquireRequest {
     /// The asking worker.
-    pub worker_id: u64,
+    pub worker_id: WorkerId,
     /// Most leases wanted.
     pub max: u32,
     /// Seconds the worker has left (0: no limit).
@@ -59,17 +60,16 @@ pub(super) async fn acquire_group(
     tx: &mut Transaction<'_, Sqlite>,
     reqs: &[AcquireRequest],
 ) -> CoordResult<Vec<CoordResult<Vec<Lease>>>> {
-    let worker_ids: Vec<u64> = reqs.iter().map(|r| r.worker_id).collect();
-    let known: HashSet<u64> = sqlx::query_scalar::<_, i64>(
+    let worker_ids: Vec<WorkerId> = reqs.iter().map(|r| r.worker_id).collect();
+    let known: HashSet<WorkerId> = sqlx::query_scalar::<_, WorkerId>(
         "SELECT id FROM workers WHERE id IN (SELECT value FROM json_each(?))",
     )
     .bind(json(&worker_ids))
     .fetch_all(&mut **tx)
     .await?
     .into_iter()
-    .map(|id| id as u64)
     .collect();
-    let mut last_seen: HashMap<u64, i64> = HashMap::new();
+    let mut last_seen: HashMap<WorkerId, i64> = HashMap::new();
     for r in reqs.iter().filter(|r| known.contains(&r.worker_id)) {
         let t = last_seen.entry(r.worker_id).or_insert(r.now);
         *t = (*t).max(r.now);
@@ -147,7 +147,7 @@ pub(super) async fn acquire_group(
         .flat_map(|(q, rows)| rows.iter().map(move |&i| (q, i)))
         .collect();
     // (job, attempt, worker, granted, expires) per lease, in dealing order.
-    let rows: Vec<(i64, i64, u64, i64, i64)> = chosen
+    let rows: Vec<(JobId, i64, WorkerId, i64, i64)> = chosen
         .iter()
         .map(|&(q, i)| {
             let (r, row) = (&reqs[q], &pending[i]);
@@ -160,8 +160,8 @@ pub(super) async fn acquire_group(
             )
         })
         .collect();
-    let mut lease_of: HashMap<i64, i64> = HashMap::new();
-    let mut checkpoints: HashMap<i64, Vec<u8>> = HashMap::new();
+    let mut lease_of: HashMap<JobId, LeaseId> = HashMap::new();
+    let mut checkpoints: HashMap<JobId, Vec<u8>> = HashMap::new();
     if !rows.is_empty() {
         let rows = json(&rows);
         let inserted = sqlx::query(
@@ -173,7 +173,7 @@ pub(super) async fn acquire_group(
         .fetch_all(&mut **tx)
         .await?;
         for row in inserted {
-            lease_of.insert(row.get("job_id"), row.get("id"));
+            lease_of.insert(row.try_get("job_id")?, row.try_get("id")?);
         }
         if lease_of.len() != chosen.len() {
             return Err(CoordError::Internal(format!(
@@ -182,11 +182,11 @@ pub(super) async fn acquire_group(
                 chosen.len()
             )));
         }
-        let granted: Vec<(i64, i64, i64)> = chosen
+        let granted: Vec<(JobId, Option<LeaseId>, i64)> = chosen
             .iter()
             .map(|&(q, i)| {
-                let job: i64 = pending[i].get("id");
-                (job, lease_of.get(&job).copied().unwrap_or(0), reqs[q].now)
+                let job: JobId = pending[i].get("id");
+                (job, lease_of.get(&job).copied(), reqs[q].now)
             })
             .collect();
         sqlx::query(
@@ -196,7 +196,7 @@ pub(super) async fn acquire_group(
         .bind(json(&granted))
         .execute(&mut **tx)
         .await?;
-        let jobs: Vec<i64> = lease_of.keys().copied().collect();
+        let jobs: Vec<JobId> = lease_of.keys().copied().collect();
         for r in sqlx::query(
             "SELECT job_id, data FROM checkpoints WHERE job_id IN (SELECT value FROM json_each(?))",
         )
@@ -204,7 +204,7 @@ pub(super) async fn acquire_group(
         .fetch_all(&mut **tx)
         .await?
         {
-            checkpoints.insert(r.get("job_id"), r.get("data"));
+            checkpoints.insert(r.try_get("job_id")?, r.try_get("data")?);
         }
     }
     Ok(reqs
@@ -221,10 +221,10 @@ pub(super) async fn acquire_group(
                 .into_iter()
                 .map(|i| {
                     let row = &pending[i];
-                    let job_id: i64 = row.get("id");
+                    let job_id: JobId = row.get("id");
                     Lease {
-                        lease_id: lease_of[&job_id] as u64,
-                        job_id: job_id as u64,
+                        lease_id: lease_of[&job_id].get(),
+                        job_id: job_id.get(),
                         identity: row.get("identity"),
                         attempt: (row.get::<i64, _>("leases") + 1) as u32,
                         spec_json: row.get("spec"),

@@ -11,6 +11,7 @@ use sqlx::{QueryBuilder, Row, Sqlite, Transaction};
 use super::acquire::json;
 use super::leases::view_of;
 use crate::error::{CoordError, CoordResult};
+use crate::ids::{JobId, LeaseId, WorkerId};
 use crate::lease;
 use crate::records::Completion;
 
@@ -21,7 +22,7 @@ const CHUNK: usize = 500;
 #[derive(Debug, Clone)]
 pub(super) struct CompleteItem {
     /// The sending worker.
-    pub worker_id: u64,
+    pub worker_id: WorkerId,
     /// The result.
     pub completion: Completion,
     /// When the request arrived.
@@ -31,7 +32,7 @@ pub(super) struct CompleteItem {
 /// A result that passed fencing: the item, its job and the lease's attempt number.
 struct Accepted<'a> {
     item: &'a CompleteItem,
-    job: i64,
+    job: JobId,
     attempt: i64,
 }
 
@@ -41,8 +42,8 @@ pub(super) async fn complete_group(
     tx: &mut Transaction<'_, Sqlite>,
     items: &[&CompleteItem],
 ) -> CoordResult<Vec<CoordResult<bool>>> {
-    let leases: Vec<u64> = items.iter().map(|i| i.completion.lease_id).collect();
-    let rows: HashMap<i64, SqliteRow> = sqlx::query(
+    let leases: Vec<LeaseId> = items.iter().map(|i| i.completion.lease_id).collect();
+    let rows: HashMap<LeaseId, SqliteRow> = sqlx::query(
         "SELECT l.id, l.worker_id, l.expires_ms, l.state AS lstate, l.attempt, l.job_id, j.current_lease, j.state AS jstate,
          j.phase FROM leases l JOIN jobs j ON j.id = l.job_id WHERE l.id IN (SELECT value FROM json_each(?))",
     )
@@ -50,16 +51,16 @@ pub(super) async fn complete_group(
     .fetch_all(&mut **tx)
     .await?
     .into_iter()
-    .map(|r| (r.get("id"), r))
-    .collect();
+    .map(|r| Ok((r.try_get("id")?, r)))
+    .collect::<CoordResult<_>>()?;
     let mut answers: Vec<Option<CoordResult<bool>>> = Vec::with_capacity(items.len());
     let mut accepted: Vec<Accepted> = Vec::new();
     let mut seen = HashSet::new();
     for &item in items {
         let c = &item.completion;
-        let row = rows.get(&(c.lease_id as i64));
-        let view = row.map(view_of);
-        match lease::fence(view.as_ref(), item.worker_id as i64, item.now) {
+        let row = rows.get(&c.lease_id);
+        let view = row.map(view_of).transpose()?;
+        match lease::fence(view.as_ref(), item.worker_id, item.now) {
             Ok(()) if !seen.insert(c.lease_id) => answers.push(Some(Ok(true))),
             Ok(()) => {
                 let r = row.expect("fenced-in lease");
@@ -73,15 +74,15 @@ pub(super) async fn complete_group(
                 }
                 accepted.push(Accepted {
                     item,
-                    job: r.get("job_id"),
-                    attempt: r.get("attempt"),
+                    job: r.try_get("job_id")?,
+                    attempt: r.try_get("attempt")?,
                 });
                 answers.push(None);
             }
             Err(reason) => {
-                let same: Option<i64> =
+                let same: Option<JobId> =
                     sqlx::query_scalar("SELECT job_id FROM results WHERE lease_id = ?")
-                        .bind(c.lease_id as i64)
+                        .bind(c.lease_id)
                         .fetch_optional(&mut **tx)
                         .await?;
                 answers.push(Some(if same.is_some() {
@@ -116,12 +117,12 @@ pub(super) async fn next_stored_order(tx: &mut Transaction<'_, Sqlite>) -> Coord
 /// Writes accepted results: CPU time of earlier attempts carried over from the job's
 /// checkpoint, the result rows, the jobs done, the leases done, the checkpoints gone.
 async fn store_chunk(tx: &mut Transaction<'_, Sqlite>, chunk: &[Accepted<'_>]) -> CoordResult<()> {
-    let lease_of: HashMap<i64, i64> = chunk
+    let lease_of: HashMap<JobId, LeaseId> = chunk
         .iter()
-        .map(|a| (a.job, a.item.completion.lease_id as i64))
+        .map(|a| (a.job, a.item.completion.lease_id))
         .collect();
-    let jobs: Vec<i64> = chunk.iter().map(|a| a.job).collect();
-    let mut prior: HashMap<i64, f64> = HashMap::new();
+    let jobs: Vec<JobId> = chunk.iter().map(|a| a.job).collect();
+    let mut prior: HashMap<JobId, f64> = HashMap::new();
     for r in sqlx::query(
         "SELECT job_id, lease_id, cpu_seconds, base_cpu_seconds FROM checkpoints WHERE job_id IN (SELECT value FROM json_each(?))",
     )
@@ -129,10 +130,10 @@ async fn store_chunk(tx: &mut Transaction<'_, Sqlite>, chunk: &[Accepted<'_>]) -
     .fetch_all(&mut **tx)
     .await?
     {
-        let job: i64 = r.get("job_id");
-        let base: f64 = r.get("base_cpu_seconds");
+        let job: JobId = r.try_get("job_id")?;
+        let base: f64 = r.try_get("base_cpu_seconds")?;
         // A checkpoint of this very lease holds only the earlier attempts' time as its base.
-        let carried = if Some(&r.get::<i64, _>("lease_id")) == lease_of.get(&job) { base } else { base + r.get::<f64, _>("cpu_seconds") };
+        let carried = if Some(&r.try_get::<LeaseId, _>("lease_id")?) == lease_of.get(&job) { base } else { base + r.get::<f64, _>("cpu_seconds") };
         prior.insert(job, carried);
     }
     let first = next_stored_order(tx).await?;
@@ -146,11 +147,11 @@ async fn store_chunk(tx: &mut Transaction<'_, Sqlite>, chunk: &[Accepted<'_>]) -
         let c = &item.completion;
         let p = &c.provenance;
         b.push_bind(a.job)
-            .push_bind(c.lease_id as i64)
+            .push_bind(c.lease_id)
             .push_bind(c.phase.name())
             .push_bind(&c.payload)
             .push_bind(&c.blob)
-            .push_bind(a.item.worker_id as i64)
+            .push_bind(a.item.worker_id)
             .push_bind(&p.host)
             .push_bind(&p.slurm.job_id)
             .push_bind(&p.slurm.array_job_id)
@@ -166,20 +167,20 @@ async fn store_chunk(tx: &mut Transaction<'_, Sqlite>, chunk: &[Accepted<'_>]) -
             .push_bind(order);
     });
     insert.build().persistent(false).execute(&mut **tx).await?;
-    let done: Vec<(i64, i64)> = chunk.iter().map(|a| (a.job, a.item.now)).collect();
+    let done: Vec<(JobId, i64)> = chunk.iter().map(|a| (a.job, a.item.now)).collect();
     sqlx::query(
         "UPDATE jobs SET state = 'done', current_lease = NULL, updated_ms = v.value->>1 FROM json_each(?) v WHERE jobs.id = v.value->>0",
     )
     .bind(json(&done))
     .execute(&mut **tx)
     .await?;
-    let leases: Vec<u64> = chunk.iter().map(|a| a.item.completion.lease_id).collect();
+    let leases: Vec<LeaseId> = chunk.iter().map(|a| a.item.completion.lease_id).collect();
     sqlx::query("UPDATE leases SET state = 'done' WHERE id IN (SELECT value FROM json_each(?))")
         .bind(json(&leases))
         .execute(&mut **tx)
         .await?;
     if !prior.is_empty() {
-        let gone: Vec<i64> = prior.keys().copied().collect();
+        let gone: Vec<JobId> = prior.keys().copied().collect();
         sqlx::query("DELETE FROM checkpoints WHERE job_id IN (SELECT value FROM json_each(?))")
             .bind(json(&gone))
             .execute(&mut **tx)

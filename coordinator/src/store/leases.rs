@@ -6,13 +6,15 @@ use sqlx::{Row, Sqlite, Transaction};
 
 use super::Store;
 use crate::error::{CoordError, CoordResult};
+use crate::ids::{JobId, LeaseId, WorkerId};
 use crate::lease::{self, AfterError, LeasePolicy, LeaseView};
 use crate::records::LeaseCheck;
+use crate::states::{JobStatus, LeaseStatus};
 use goodbody_common::attempt::Reason;
 
 async fn lease_view(
     tx: &mut Transaction<'_, Sqlite>,
-    lease_id: i64,
+    lease_id: LeaseId,
 ) -> CoordResult<Option<LeaseView>> {
     let row = sqlx::query(
         "SELECT l.id, l.worker_id, l.expires_ms, l.state AS lstate, j.current_lease, j.state AS jstate
@@ -21,37 +23,37 @@ async fn lease_view(
     .bind(lease_id)
     .fetch_optional(&mut **tx)
     .await?;
-    Ok(row.as_ref().map(view_of))
+    row.as_ref().map(view_of).transpose()
 }
 
 /// The fencing view of a row with columns id, worker_id, expires_ms, lstate, current_lease, jstate.
-pub(super) fn view_of(r: &sqlx::sqlite::SqliteRow) -> LeaseView {
-    LeaseView {
-        lease_id: r.get("id"),
-        worker_id: r.get("worker_id"),
-        expires_ms: r.get("expires_ms"),
-        lease_state: r.get("lstate"),
-        job_current_lease: r.get("current_lease"),
-        job_state: r.get("jstate"),
-    }
+pub(super) fn view_of(r: &sqlx::sqlite::SqliteRow) -> CoordResult<LeaseView> {
+    Ok(LeaseView {
+        lease_id: r.try_get("id")?,
+        worker_id: r.try_get("worker_id")?,
+        expires_ms: r.try_get("expires_ms")?,
+        lease_state: r.try_get("lstate")?,
+        job_current_lease: r.try_get("current_lease")?,
+        job_state: r.try_get("jstate")?,
+    })
 }
 
 async fn fenced(
     tx: &mut Transaction<'_, Sqlite>,
-    lease_id: u64,
-    worker_id: u64,
+    lease_id: LeaseId,
+    worker_id: WorkerId,
     now: i64,
 ) -> CoordResult<()> {
-    let view = lease_view(tx, lease_id as i64).await?;
-    lease::fence(view.as_ref(), worker_id as i64, now).map_err(|reason| CoordError::Fenced {
+    let view = lease_view(tx, lease_id).await?;
+    lease::fence(view.as_ref(), worker_id, now).map_err(|reason| CoordError::Fenced {
         lease: lease_id,
         reason,
     })
 }
 
-async fn job_of(tx: &mut Transaction<'_, Sqlite>, lease_id: u64) -> CoordResult<i64> {
+async fn job_of(tx: &mut Transaction<'_, Sqlite>, lease_id: LeaseId) -> CoordResult<JobId> {
     Ok(sqlx::query_scalar("SELECT job_id FROM leases WHERE id = ?")
-        .bind(lease_id as i64)
+        .bind(lease_id)
         .fetch_one(&mut **tx)
         .await?)
 }
@@ -59,8 +61,8 @@ async fn job_of(tx: &mut Transaction<'_, Sqlite>, lease_id: u64) -> CoordResult<
 /// Ends a lease without a result: its final state, why, and the message if any.
 async fn end_lease(
     tx: &mut Transaction<'_, Sqlite>,
-    lease_id: i64,
-    state: &str,
+    lease_id: LeaseId,
+    state: LeaseStatus,
     reason: Reason,
     message: Option<&str>,
     now: i64,
@@ -78,12 +80,12 @@ async fn end_lease(
 
 async fn touch_worker(
     tx: &mut Transaction<'_, Sqlite>,
-    worker_id: u64,
+    worker_id: WorkerId,
     now: i64,
 ) -> CoordResult<()> {
     sqlx::query("UPDATE workers SET last_seen_ms = ? WHERE id = ?")
         .bind(now)
-        .bind(worker_id as i64)
+        .bind(worker_id)
         .execute(&mut **tx)
         .await?;
     Ok(())
@@ -102,8 +104,8 @@ impl Store {
     /// Extends every listed lease that is still valid; reports the others.
     pub async fn heartbeat(
         &self,
-        worker_id: u64,
-        lease_ids: &[u64],
+        worker_id: WorkerId,
+        lease_ids: &[LeaseId],
         policy: &LeasePolicy,
         now: i64,
     ) -> CoordResult<Vec<LeaseCheck>> {
@@ -119,7 +121,7 @@ impl Store {
                     )
                     .bind(expires)
                     .bind(now)
-                    .bind(id as i64)
+                    .bind(id)
                     .execute(&mut *tx)
                     .await?;
                     out.push(LeaseCheck {
@@ -145,8 +147,8 @@ impl Store {
     /// Stores the latest checkpoint of a leased job.
     pub async fn put_checkpoint(
         &self,
-        worker_id: u64,
-        lease_id: u64,
+        worker_id: WorkerId,
+        lease_id: LeaseId,
         version: u32,
         data: &[u8],
         cpu_seconds: f64,
@@ -166,7 +168,7 @@ impl Store {
         .fetch_optional(&mut *tx)
         .await?;
         let base: f64 = match prior {
-            Some(r) if r.get::<i64, _>("lease_id") != lease_id as i64 => {
+            Some(r) if r.try_get::<LeaseId, _>("lease_id")? != lease_id => {
                 r.get::<f64, _>("base_cpu_seconds") + r.get::<f64, _>("cpu_seconds")
             }
             Some(r) => r.get("base_cpu_seconds"),
@@ -180,8 +182,8 @@ impl Store {
              created_ms = excluded.created_ms",
         )
         .bind(job_id)
-        .bind(lease_id as i64)
-        .bind(version as i64)
+        .bind(lease_id)
+        .bind(version)
         .bind(data)
         .bind(&hash)
         .bind(cpu_seconds)
@@ -191,7 +193,7 @@ impl Store {
         .await?;
         sqlx::query("UPDATE leases SET last_checkpoint_ms = ? WHERE id = ?")
             .bind(now)
-            .bind(lease_id as i64)
+            .bind(lease_id)
             .execute(&mut *tx)
             .await?;
         tx.commit().await?;
@@ -202,8 +204,8 @@ impl Store {
     /// attempt, then retries after backoff or fails.
     pub async fn fail(
         &self,
-        worker_id: u64,
-        lease_id: u64,
+        worker_id: WorkerId,
+        lease_id: LeaseId,
         reason: Reason,
         error: &str,
         now: i64,
@@ -218,8 +220,8 @@ impl Store {
         let attempts = r.get::<i64, _>("attempts") + 1;
         let (state, not_before) =
             match lease::after_error(attempts, r.get("max_attempts"), r.get("backoff_ms"), now) {
-                AfterError::Fail => ("failed", 0),
-                AfterError::Retry { not_before_ms } => ("pending", not_before_ms),
+                AfterError::Fail => (JobStatus::Failed, 0),
+                AfterError::Retry { not_before_ms } => (JobStatus::Pending, not_before_ms),
             };
         let error: String = error.chars().take(4000).collect();
         sqlx::query(
@@ -237,8 +239,8 @@ impl Store {
         .await?;
         end_lease(
             &mut tx,
-            lease_id as i64,
-            "failed",
+            lease_id,
+            LeaseStatus::Failed,
             reason,
             Some(&error),
             now,
@@ -253,8 +255,8 @@ impl Store {
     /// skipped: there is nothing left to release.
     pub async fn release(
         &self,
-        worker_id: u64,
-        lease_ids: &[u64],
+        worker_id: WorkerId,
+        lease_ids: &[LeaseId],
         reason: Reason,
         now: i64,
     ) -> CoordResult<u64> {
@@ -274,13 +276,13 @@ impl Store {
             let (state, error) =
                 if reason == Reason::Timeout && timeouts >= r.get::<i64, _>("max_timeout") {
                     (
-                        "failed",
+                        JobStatus::Failed,
                         Some(format!(
                             "reached a time limit {timeouts} times (max_timeout)"
                         )),
                     )
                 } else {
-                    ("pending", None)
+                    (JobStatus::Pending, None)
                 };
             sqlx::query(
                 "UPDATE jobs SET state = ?, preemptions = preemptions + 1, timeouts = ?, current_lease = NULL, not_before_ms = 0,
@@ -294,7 +296,7 @@ impl Store {
             .bind(job_id)
             .execute(&mut *tx)
             .await?;
-            end_lease(&mut tx, id as i64, "released", reason, None, now).await?;
+            end_lease(&mut tx, id, LeaseStatus::Released, reason, None, now).await?;
             released += 1;
         }
         tx.commit().await?;
@@ -313,8 +315,8 @@ impl Store {
         .fetch_all(&mut *tx)
         .await?;
         for r in &rows {
-            let lease_id: i64 = r.get("id");
-            let job_id: i64 = r.get("job_id");
+            let lease_id: LeaseId = r.try_get("id")?;
+            let job_id: JobId = r.try_get("job_id")?;
             let wasted = lease::wasted_seconds(
                 r.get("granted_ms"),
                 r.get("last_checkpoint_ms"),
@@ -323,13 +325,13 @@ impl Store {
             let expirations = r.get::<i64, _>("expirations") + 1;
             let (state, error) = if expirations >= r.get::<i64, _>("max_lost") {
                 (
-                    "failed",
+                    JobStatus::Failed,
                     Some(format!(
                         "lost its lease {expirations} times (max_lost: workers crashed or hung)"
                     )),
                 )
             } else {
-                ("pending", None)
+                (JobStatus::Pending, None)
             };
             sqlx::query(
                 "UPDATE jobs SET state = ?, expirations = ?, wasted_seconds = wasted_seconds + ?, current_lease = NULL,
@@ -344,7 +346,15 @@ impl Store {
             .bind(lease_id)
             .execute(&mut *tx)
             .await?;
-            end_lease(&mut tx, lease_id, "expired", Reason::Lost, None, now).await?;
+            end_lease(
+                &mut tx,
+                lease_id,
+                LeaseStatus::Expired,
+                Reason::Lost,
+                None,
+                now,
+            )
+            .await?;
         }
         tx.commit().await?;
         Ok(rows.len() as u64)
@@ -356,17 +366,22 @@ impl Store {
     /// reaches its cap and is waiting to be retried is quarantined (a job already running
     /// again or done keeps its state; the count stays for its next attempt). Returns false
     /// when the lease did not end `lost` (nothing to refine).
-    pub async fn refine_lost(&self, lease_id: u64, reason: Reason, now: i64) -> CoordResult<bool> {
+    pub async fn refine_lost(
+        &self,
+        lease_id: LeaseId,
+        reason: Reason,
+        now: i64,
+    ) -> CoordResult<bool> {
         let mut tx = self.pool.begin().await?;
         let r = sqlx::query(
             "UPDATE leases SET reason = ? WHERE id = ? AND reason = 'lost' RETURNING job_id",
         )
         .bind(reason.name())
-        .bind(lease_id as i64)
+        .bind(lease_id)
         .fetch_optional(&mut *tx)
         .await?;
         let Some(r) = r else { return Ok(false) };
-        let job_id: i64 = r.get("job_id");
+        let job_id: JobId = r.try_get("job_id")?;
         let (ooms, timeouts) = (
             i64::from(reason == Reason::Oom),
             i64::from(reason == Reason::Timeout),
@@ -397,19 +412,18 @@ impl Store {
 
     /// Lost attempts of SLURM workers that SLURM has not been asked about yet, oldest
     /// first, at most `limit`: (lease id, the worker's SLURM job id).
-    pub async fn lost_slurm_attempts(&self, limit: u32) -> CoordResult<Vec<(u64, String)>> {
-        let rows: Vec<(i64, String)> = sqlx::query_as(
+    pub async fn lost_slurm_attempts(&self, limit: u32) -> CoordResult<Vec<(LeaseId, String)>> {
+        Ok(sqlx::query_as(
             "SELECT l.id, w.slurm_job_id FROM leases l JOIN workers w ON w.id = l.worker_id
              WHERE l.reason = 'lost' AND l.slurm_checked = 0 AND w.slurm_job_id != '' ORDER BY l.id LIMIT ?",
         )
-        .bind(limit as i64)
+        .bind(limit)
         .fetch_all(&self.pool)
-        .await?;
-        Ok(rows.into_iter().map(|(id, job)| (id as u64, job)).collect())
+        .await?)
     }
 
     /// Records that SLURM was asked about these lost attempts (refined or not).
-    pub async fn mark_slurm_checked(&self, lease_ids: &[u64]) -> CoordResult<()> {
+    pub async fn mark_slurm_checked(&self, lease_ids: &[LeaseId]) -> CoordResult<()> {
         let ids =
             serde_json::to_string(lease_ids).map_err(|e| CoordError::Internal(e.to_string()))?;
         sqlx::query(

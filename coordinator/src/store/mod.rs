@@ -17,6 +17,7 @@ pub use reuse::JobContent;
 mod complete;
 pub mod doctor;
 mod group;
+mod labels;
 mod leases;
 mod queries;
 pub mod space;
@@ -39,6 +40,7 @@ pub use self::group::GroupStats;
 use self::group::{Answer, GroupWriter, Request};
 pub use self::views::MAX_PAGE;
 use crate::error::{CoordError, CoordResult};
+use crate::ids::{LeaseId, WorkerId};
 use crate::lease::LeasePolicy;
 use crate::records::{Completion, Lease, Provenance, SubmitSummary, WorkerRegistration};
 
@@ -78,7 +80,12 @@ const MIGRATIONS: &[(i64, &str)] = &[
     (9, include_str!("../../migrations/0009_result_machine.sql")),
     (10, include_str!("../../migrations/0010_result_origin.sql")),
     (11, include_str!("../../migrations/0011_result_order.sql")),
+    (12, include_str!("../../migrations/0012_job_labels.sql")),
 ];
+
+/// The migration after whose SQL the jobs already stored are labelled from their specs
+/// (`labels::backfill`): labels are common's, computed in Rust, not in SQL.
+const LABELS_MIGRATION: i64 = 12;
 
 /// How many migrations this build applies (a test checks every file is listed).
 pub const MIGRATION_COUNT: usize = MIGRATIONS.len();
@@ -203,6 +210,9 @@ impl Store {
                     .await?;
             if done.is_none() {
                 sqlx::raw_sql(sql).execute(&mut *tx).await?;
+                if *version == LABELS_MIGRATION {
+                    labels::backfill(&mut tx).await?;
+                }
                 sqlx::query("INSERT INTO schema_migrations (version, applied_ms) VALUES (?, 0)")
                     .bind(version)
                     .execute(&mut *tx)
@@ -228,7 +238,7 @@ impl Store {
     /// Group committed with the other acquire and complete requests waiting.
     pub async fn acquire(
         &self,
-        worker_id: u64,
+        worker_id: WorkerId,
         max: u32,
         remaining_s: u64,
         policy: &LeasePolicy,
@@ -255,7 +265,7 @@ impl Store {
     /// again), `Ok(false)` when newly stored. Group committed.
     pub async fn complete_many(
         &self,
-        worker_id: u64,
+        worker_id: WorkerId,
         items: Vec<Completion>,
         now: i64,
     ) -> CoordResult<Vec<CoordResult<bool>>> {
@@ -283,8 +293,8 @@ impl Store {
     #[allow(clippy::too_many_arguments)]
     pub async fn complete(
         &self,
-        worker_id: u64,
-        lease_id: u64,
+        worker_id: WorkerId,
+        lease_id: LeaseId,
         phase: Phase,
         payload: &str,
         blob: &[u8],
@@ -315,11 +325,11 @@ impl Store {
     }
 
     /// Registers a worker and returns its id.
-    pub async fn register_worker(&self, w: &WorkerRegistration, now: i64) -> CoordResult<u64> {
-        let id = sqlx::query(
+    pub async fn register_worker(&self, w: &WorkerRegistration, now: i64) -> CoordResult<WorkerId> {
+        Ok(sqlx::query_scalar(
             "INSERT INTO workers (host, pid, threads, slurm_job_id, slurm_array_job_id, slurm_array_task_id,
              slurm_restart_count, build, registered_ms, last_seen_ms, secret_sha256)
-             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?) RETURNING id",
         )
         .bind(&w.host)
         .bind(w.pid as i64)
@@ -332,21 +342,19 @@ impl Store {
         .bind(now)
         .bind(now)
         .bind(w.secret_sha256.as_deref())
-        .execute(&self.pool)
-        .await?
-        .last_insert_rowid();
-        Ok(id as u64)
+        .fetch_one(&self.pool)
+        .await?)
     }
 
     /// The SHA-256 (hex) of a registration's secret: `None` for an unknown worker,
     /// `Some(None)` for one registered before secrets existed.
     pub async fn worker_secret_sha256(
         &self,
-        worker_id: u64,
+        worker_id: WorkerId,
     ) -> CoordResult<Option<Option<String>>> {
         Ok(
             sqlx::query_scalar("SELECT secret_sha256 FROM workers WHERE id = ?")
-                .bind(worker_id as i64)
+                .bind(worker_id)
                 .fetch_optional(&self.pool)
                 .await?,
         )

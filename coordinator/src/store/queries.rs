@@ -7,18 +7,20 @@ use sqlx::Row;
 
 use super::Store;
 use crate::error::{CoordError, CoordResult};
+use crate::ids::JobId;
 use crate::records::{
     AttemptRecord, GroupBy, JobHistory, Provenance, ReasonCount, ResultRecord, Selector, SlurmIds,
     StateCounts, StatusSummary, WorkerRecord, WorkerRegistration,
 };
+use crate::states::JobStatus;
 
-fn add(c: &mut StateCounts, state: &str, n: u64) {
+fn add(c: &mut StateCounts, state: JobStatus, n: u64) {
     match state {
-        "pending" => c.pending += n,
-        "leased" => c.leased += n,
-        "done" => c.done += n,
-        "failed" => c.failed += n,
-        _ => {}
+        JobStatus::Pending => c.pending += n,
+        JobStatus::Leased => c.leased += n,
+        JobStatus::Done => c.done += n,
+        JobStatus::Failed => c.failed += n,
+        JobStatus::Cancelled => {}
     }
 }
 
@@ -39,8 +41,9 @@ impl Store {
         let sql = match by {
             GroupBy::Phase => by_index("phase"),
             GroupBy::Method => by_index("method"),
-            GroupBy::Design => "SELECT COALESCE(CAST(json_extract(spec, '$.design') AS TEXT), CAST(json_extract(spec, '$.design_index') AS TEXT), phase) AS g, \
-                                state, COUNT(*) AS n FROM jobs GROUP BY g, state ORDER BY g"
+            // Designs in numeric order, then the jobs without one under their phase.
+            GroupBy::Design => "SELECT COALESCE(CAST(design AS TEXT), phase) AS g, state, COUNT(*) AS n FROM jobs \
+                                GROUP BY design, phase, state ORDER BY design IS NULL, design, phase"
                 .to_string(),
             GroupBy::Reason => "SELECT COALESCE(last_reason, 'none') AS g, state, COUNT(*) AS n FROM jobs GROUP BY g, state ORDER BY g".to_string(),
         };
@@ -54,17 +57,17 @@ impl Store {
         };
         for r in rows {
             let g: String = r.try_get("g").unwrap_or_else(|_| "?".into());
-            let state: String = r.get("state");
+            let state: JobStatus = r.try_get("state")?;
             let n = r.get::<i64, _>("n") as u64;
-            add(&mut s.jobs, &state, n);
+            add(&mut s.jobs, state, n);
             match s.groups.iter_mut().find(|c| c.group == g) {
-                Some(c) => add(c, &state, n),
+                Some(c) => add(c, state, n),
                 None => {
                     let mut c = StateCounts {
                         group: g,
                         ..Default::default()
                     };
-                    add(&mut c, &state, n);
+                    add(&mut c, state, n);
                     s.groups.push(c);
                 }
             }
@@ -163,7 +166,7 @@ impl Store {
             .collect())
     }
 
-    async fn select(&self, sel: &Selector) -> CoordResult<Vec<i64>> {
+    async fn select(&self, sel: &Selector) -> CoordResult<Vec<JobId>> {
         Ok(match sel {
             Selector::Failed => {
                 sqlx::query_scalar("SELECT id FROM jobs WHERE state = 'failed' ORDER BY id")
@@ -187,10 +190,11 @@ impl Store {
             Selector::Jobs(ids) => {
                 let mut out = Vec::new();
                 for &id in ids {
-                    let found: Option<i64> = sqlx::query_scalar("SELECT id FROM jobs WHERE id = ?")
-                        .bind(id as i64)
-                        .fetch_optional(&self.pool)
-                        .await?;
+                    let found: Option<JobId> =
+                        sqlx::query_scalar("SELECT id FROM jobs WHERE id = ?")
+                            .bind(id)
+                            .fetch_optional(&self.pool)
+                            .await?;
                     out.push(found.ok_or_else(|| CoordError::NotFound(format!("job {id}")))?);
                 }
                 out
@@ -200,7 +204,12 @@ impl Store {
 
     /// Returns jobs to pending with fresh attempt counts, dropping their results and
     /// revoking their leases (the worker is told to stop at its next heartbeat).
-    pub async fn resubmit(&self, sel: &Selector, dry_run: bool, now: i64) -> CoordResult<Vec<u64>> {
+    pub async fn resubmit(
+        &self,
+        sel: &Selector,
+        dry_run: bool,
+        now: i64,
+    ) -> CoordResult<Vec<JobId>> {
         let ids = self.select(sel).await?;
         if !dry_run {
             let mut tx = self.pool.begin().await?;
@@ -226,11 +235,11 @@ impl Store {
             }
             tx.commit().await?;
         }
-        Ok(ids.into_iter().map(|i| i as u64).collect())
+        Ok(ids)
     }
 
     /// Cancels jobs that are not finished (their leases are revoked).
-    pub async fn cancel(&self, sel: &Selector, now: i64) -> CoordResult<Vec<u64>> {
+    pub async fn cancel(&self, sel: &Selector, now: i64) -> CoordResult<Vec<JobId>> {
         let ids = self.select(sel).await?;
         let mut tx = self.pool.begin().await?;
         let mut done = Vec::new();
@@ -249,7 +258,7 @@ impl Store {
                 .bind(id)
                 .execute(&mut *tx)
                 .await?;
-                done.push(id as u64);
+                done.push(id);
             }
         }
         tx.commit().await?;
@@ -257,11 +266,11 @@ impl Store {
     }
 
     /// One job and every attempt at it, oldest first.
-    pub async fn job_history(&self, job_id: u64) -> CoordResult<JobHistory> {
+    pub async fn job_history(&self, job_id: JobId) -> CoordResult<JobHistory> {
         let j = sqlx::query(
             "SELECT id, key, phase, state, attempts, preemptions, expirations, last_reason, last_error FROM jobs WHERE id = ?",
         )
-        .bind(job_id as i64)
+        .bind(job_id)
         .fetch_optional(&self.pool)
         .await?
         .ok_or_else(|| CoordError::NotFound(format!("job {job_id}")))?;
@@ -273,21 +282,21 @@ impl Store {
                     COALESCE(w.slurm_restart_count, 0) AS slurm_restart_count
              FROM leases l LEFT JOIN workers w ON w.id = l.worker_id WHERE l.job_id = ? ORDER BY l.id",
         )
-        .bind(job_id as i64)
+        .bind(job_id)
         .fetch_all(&self.pool)
         .await?;
         let history = rows
             .iter()
             .map(|r| {
                 Ok(AttemptRecord {
-                    lease_id: r.get::<i64, _>("id") as u64,
+                    lease_id: r.try_get("id")?,
                     attempt: r.get::<i64, _>("attempt") as u64,
-                    worker_id: r.get::<i64, _>("worker_id") as u64,
+                    worker_id: r.try_get("worker_id")?,
                     host: r.get("host"),
                     slurm: slurm_of(r),
                     granted_ms: r.get("granted_ms"),
                     ended_ms: r.get("ended_ms"),
-                    state: r.get("state"),
+                    state: r.try_get("state")?,
                     reason: reason_of(r.get("reason"))?,
                     message: r.get("message"),
                 })
@@ -297,7 +306,7 @@ impl Store {
             job_id,
             key: j.get("key"),
             phase: phase_of(&j)?,
-            state: j.get("state"),
+            state: j.try_get("state")?,
             attempts: j.get::<i64, _>("attempts") as u64,
             preemptions: j.get::<i64, _>("preemptions") as u64,
             expirations: j.get::<i64, _>("expirations") as u64,
@@ -310,17 +319,17 @@ impl Store {
     /// The state, attempts, preemptions and last error of one job (for tests and status).
     pub async fn job_summary(
         &self,
-        job_id: u64,
-    ) -> CoordResult<(String, i64, i64, i64, Option<String>)> {
+        job_id: JobId,
+    ) -> CoordResult<(JobStatus, i64, i64, i64, Option<String>)> {
         let r = sqlx::query(
             "SELECT state, attempts, preemptions, expirations, last_error FROM jobs WHERE id = ?",
         )
-        .bind(job_id as i64)
+        .bind(job_id)
         .fetch_optional(&self.pool)
         .await?
         .ok_or_else(|| CoordError::NotFound(format!("job {job_id}")))?;
         Ok((
-            r.get("state"),
+            r.try_get("state")?,
             r.get("attempts"),
             r.get("preemptions"),
             r.get("expirations"),
@@ -355,7 +364,7 @@ pub(super) fn worker_of(
 ) -> WorkerRecord {
     let last: i64 = r.get("last_seen_ms");
     WorkerRecord {
-        worker_id: r.get::<i64, _>("id") as u64,
+        worker_id: r.get("id"),
         registration: WorkerRegistration {
             host: r.get("host"),
             pid: r.get::<i64, _>("pid") as u32,
@@ -373,13 +382,13 @@ pub(super) fn worker_of(
 /// A stored result as export reads it: `j.id`, `j.key` and the result's columns.
 pub(super) fn record_of(r: &SqliteRow) -> CoordResult<ResultRecord> {
     Ok(ResultRecord {
-        job_id: r.get::<i64, _>("id") as u64,
+        job_id: r.try_get("id")?,
         job_key: r.get("key"),
         phase: phase_of(r)?,
         result_json: r.get("payload"),
         blob: r.get("blob"),
         attempt: r.get::<i64, _>("attempt") as u32,
-        worker_id: r.get::<i64, _>("worker_id") as u64,
+        worker_id: r.try_get("worker_id")?,
         provenance: Provenance {
             host: r.get("host"),
             slurm: slurm_of(r),

@@ -10,6 +10,7 @@ use super::queries::record_of;
 use super::Store;
 use crate::digest::content_key;
 use crate::error::{CoordError, CoordResult};
+use crate::ids::JobId;
 use crate::records::ResultRecord;
 use goodbody_common::job::JobSpec;
 
@@ -17,7 +18,7 @@ use goodbody_common::job::JobSpec;
 #[derive(Debug, Clone)]
 pub struct JobContent {
     /// Its id.
-    pub id: u64,
+    pub id: JobId,
     /// Its key (`campaign:identity`).
     pub key: String,
     /// Its identity.
@@ -38,7 +39,7 @@ fn job_content(r: &SqliteRow) -> CoordResult<JobContent> {
     let seed = r.get::<i64, _>("seed") as u64;
     let identity: String = r.get("identity");
     Ok(JobContent {
-        id: r.get::<i64, _>("id") as u64,
+        id: r.try_get("id")?,
         content_key: content_key(&spec, seed, &identity),
         key,
         identity,
@@ -86,7 +87,7 @@ impl Store {
     /// adopted.
     pub async fn adopt(
         &self,
-        found: &[(u64, &ResultRecord)],
+        found: &[(JobId, &ResultRecord)],
         origin: &str,
         now: i64,
     ) -> CoordResult<u64> {
@@ -100,7 +101,7 @@ impl Store {
                 "UPDATE jobs SET state = 'done', current_lease = NULL, updated_ms = ? WHERE id = ? AND state = 'pending'",
             )
             .bind(now)
-            .bind(*job as i64)
+            .bind(*job)
             .execute(&mut *tx)
             .await?
             .rows_affected();
@@ -112,7 +113,7 @@ impl Store {
                  slurm_array_task_id, slurm_restart_count, attempt, cpu_seconds, wall_seconds, build, cpu, isa, created_ms, origin, stored_order)
                  VALUES (?, 0, ?, ?, ?, 0, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
             )
-            .bind(*job as i64)
+            .bind(*job)
             .bind(r.phase.name())
             .bind(&r.result_json)
             .bind(&r.blob)

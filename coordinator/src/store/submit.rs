@@ -16,11 +16,10 @@ use sqlx::{Row, Sqlite, Transaction};
 use crate::error::{CoordError, CoordResult};
 use crate::records::{PhaseCount, SubmitSummary};
 
-/// Jobs per statement (12 bound values each: well under SQLite's 32,766).
+/// Jobs per statement (13 bound values each: well under SQLite's 32,766).
 const CHUNK: usize = 2_000;
 
-/// The job's method or variant, its phase for the others: the `method` column, as
-/// migration 0007 fills it from the stored spec (`$.spec.method`, `$.spec.variant`).
+/// Stores the campaign `c` and its jobs not stored yet, each with its labels (`labels`).
 pub(super) async fn submit(
     tx: &mut Transaction<'_, Sqlite>,
     c: &Campaign,
@@ -68,8 +67,8 @@ pub(super) async fn submit(
             let key = format!("{}:{}", c.name, job.identity);
             let spec = serde_json::to_string(&job.spec)
                 .map_err(|e| CoordError::Internal(e.to_string()))?;
-            let method = job.spec.method_label().to_string();
-            rows.push((key, job, spec, method));
+            let labels = job.spec.labels();
+            rows.push((key, job, spec, labels));
         }
         let keys = serde_json::to_string(&rows.iter().map(|r| r.0.as_str()).collect::<Vec<_>>())
             .map_err(|e| CoordError::Internal(e.to_string()))?;
@@ -83,7 +82,7 @@ pub(super) async fn submit(
         .map(|r| (r.get("key"), r.get("spec")))
         .collect();
         let mut new = Vec::new();
-        for (key, job, spec, method) in rows {
+        for (key, job, spec, labels) in rows {
             let same = match (stored.get(&key), seen.get(&key)) {
                 (Some(p), _) => Some(*p == spec),
                 (None, Some(h)) => Some(*h == digest(&spec)),
@@ -111,7 +110,7 @@ pub(super) async fn submit(
             }
             if added {
                 seen.insert(key.clone(), digest(&spec));
-                new.push((key, job, spec, method));
+                new.push((key, job, spec, labels));
             }
         }
         if new.is_empty() {
@@ -121,17 +120,17 @@ pub(super) async fn submit(
         // chunk's statement text is always the same, so it is prepared once.
         let mut sql = String::from(
             "INSERT INTO jobs (campaign_id, key, identity, phase, spec, state, max_attempts, backoff_ms, max_oom, max_timeout, max_lost,
-             updated_ms, method) VALUES ",
+             updated_ms, method, design) VALUES ",
         );
         for i in 0..new.len() {
             sql.push_str(if i == 0 {
-                "(?, ?, ?, ?, ?, 'pending', ?, ?, ?, ?, ?, ?, ?)"
+                "(?, ?, ?, ?, ?, 'pending', ?, ?, ?, ?, ?, ?, ?, ?)"
             } else {
-                ", (?, ?, ?, ?, ?, 'pending', ?, ?, ?, ?, ?, ?, ?)"
+                ", (?, ?, ?, ?, ?, 'pending', ?, ?, ?, ?, ?, ?, ?, ?)"
             });
         }
         let mut insert = sqlx::query(&sql);
-        for (key, job, spec, method) in new {
+        for (key, job, spec, labels) in new {
             insert = insert
                 .bind(campaign_id)
                 .bind(key)
@@ -144,7 +143,8 @@ pub(super) async fn submit(
                 .bind(c.retry.max_timeout as i64)
                 .bind(c.retry.max_lost as i64)
                 .bind(now)
-                .bind(method);
+                .bind(labels.method)
+                .bind(super::labels::design_column(&labels));
         }
         insert.execute(&mut **tx).await?;
     }

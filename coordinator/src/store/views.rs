@@ -8,6 +8,7 @@ use sqlx::Row;
 use super::queries::{reason_of, record_of, worker_of};
 use super::Store;
 use crate::error::CoordResult;
+use crate::ids::{JobId, WorkerId};
 use crate::records::{ErrorGroup, JobLine, MinuteCount, ResultRecord, WorkerView};
 
 /// The most rows one page may ask for.
@@ -98,21 +99,18 @@ impl Store {
             page.last().map(|w| w.worker.worker_id),
         ) {
             // The live leases of the page's workers: one walk of the live-lease index.
-            let held: Vec<(i64, i64)> = sqlx::query_as(
+            let held: Vec<(WorkerId, JobId)> = sqlx::query_as(
                 "SELECT worker_id, job_id FROM leases WHERE state = 'live' AND worker_id BETWEEN ? AND ? ORDER BY job_id",
             )
-            .bind(lo as i64)
-            .bind(hi as i64)
+            .bind(lo)
+            .bind(hi)
             .fetch_all(&self.pool)
             .await?;
             for (worker, job) in held {
-                if let Some(w) = page
-                    .iter_mut()
-                    .find(|w| w.worker.worker_id == worker as u64)
-                {
+                if let Some(w) = page.iter_mut().find(|w| w.worker.worker_id == worker) {
                     w.worker.leases += 1;
                     if w.jobs.len() < MAX_JOBS_PER_WORKER {
-                        w.jobs.push(job as u64);
+                        w.jobs.push(job);
                     }
                 }
             }
@@ -122,7 +120,7 @@ impl Store {
 
     /// Jobs grouped by their latest error message, most jobs first (at most fifty groups).
     pub async fn error_groups(&self) -> CoordResult<Vec<ErrorGroup>> {
-        let rows: Vec<(String, i64, i64)> = sqlx::query_as(
+        let rows: Vec<(String, i64, JobId)> = sqlx::query_as(
             "SELECT last_error, COUNT(*) AS n, MIN(id) FROM jobs WHERE last_error IS NOT NULL
              GROUP BY last_error ORDER BY n DESC, MIN(id) LIMIT ?",
         )
@@ -134,7 +132,7 @@ impl Store {
             .map(|(error, n, first)| ErrorGroup {
                 error,
                 jobs: n as u64,
-                first_job: first as u64,
+                first_job: first,
             })
             .collect())
     }
@@ -159,9 +157,9 @@ impl Store {
             .into_iter()
             .map(|r| {
                 Ok(JobLine {
-                    job_id: r.get::<i64, _>("id") as u64,
+                    job_id: r.try_get("id")?,
                     key: r.get("key"),
-                    state: r.get("state"),
+                    state: r.try_get("state")?,
                     attempts: r.get::<i64, _>("attempts") as u64,
                     last_reason: reason_of(r.get("last_reason"))?,
                     last_error: r.get("last_error"),

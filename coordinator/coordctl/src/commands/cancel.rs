@@ -26,7 +26,7 @@ pub struct CancelArgs {
 #[derive(Debug, Serialize)]
 pub struct Cancelled {
     /// The jobs cancelled.
-    pub job_ids: Vec<u64>,
+    pub job_ids: Vec<goodbody_coordinator::ids::JobId>,
 }
 
 /// Runs `coordctl cancel`.

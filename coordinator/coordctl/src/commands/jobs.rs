@@ -88,7 +88,9 @@ pub async fn run(args: &JobsArgs, out: &mut Output<'_>) -> anyhow::Result<()> {
     match &args.command {
         JobsCommand::Show { source, id } => {
             let mut src = Source::open_to_read(source).await?;
-            let h = src.job_history(*id).await?;
+            let h = src
+                .job_history(goodbody_coordinator::convert::id(*id)?)
+                .await?;
             out.print(&h, print_history)
         }
     }

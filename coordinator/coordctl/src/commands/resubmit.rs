@@ -4,6 +4,7 @@
 use clap::Args;
 use goodbody_common::attempt::Reason;
 use goodbody_common::job::Phase;
+use goodbody_coordinator::convert;
 use goodbody_coordinator::records::Selector;
 use serde::Serialize;
 
@@ -45,7 +46,11 @@ pub fn selector(
     match (failed, reason, jobs.is_empty(), phase) {
         (true, None, true, None) => Ok(Selector::Failed),
         (false, Some(r), true, None) => Ok(Selector::Reason(r)),
-        (false, None, false, None) => Ok(Selector::Jobs(jobs.to_vec())),
+        (false, None, false, None) => Ok(Selector::Jobs(
+            jobs.iter()
+                .map(|&j| convert::id(j))
+                .collect::<Result<_, _>>()?,
+        )),
         (false, None, true, Some(p)) => Ok(Selector::Phase(p)),
         _ => anyhow::bail!("choose exactly one of --failed, --reason R, --job ID..., --phase P"),
     }
@@ -55,7 +60,7 @@ pub fn selector(
 #[derive(Debug, Serialize)]
 pub struct Resubmitted {
     /// The jobs returned to pending (or that would be).
-    pub job_ids: Vec<u64>,
+    pub job_ids: Vec<goodbody_coordinator::ids::JobId>,
     /// Whether nothing was changed.
     pub dry_run: bool,
 }

@@ -95,17 +95,17 @@ impl Figures for LiveFigures {
                         l2: p.l2,
                         ..own
                     }));
-                    t.sweep.insert(r.job_id, designs);
+                    t.sweep.insert(r.job_id.get(), designs);
                 }
                 Ok(JobOutput::Training(o)) => {
                     let evals = o.result.evals_or_cap();
                     t.training.insert(
-                        r.job_id,
+                        r.job_id.get(),
                         (o.method.name().to_string(), key(o.l1, o.l2), evals),
                     );
                 }
                 Ok(JobOutput::Coopt(c)) => {
-                    t.coopt.insert(r.job_id, c);
+                    t.coopt.insert(r.job_id.get(), c);
                 }
                 // The live maps are over the paper's two-sensor grid.
                 Ok(
@@ -338,13 +338,13 @@ mod tests {
                 let spec = serde_json::to_string(&j.spec).unwrap();
                 let (result_json, blob) = synthetic::result(&j.identity, &spec).unwrap();
                 ResultRecord {
-                    job_id: i as u64 + 1,
+                    job_id: (i as u64 + 1).try_into().unwrap(),
                     job_key: format!("live:{}", j.identity),
                     phase: j.phase,
                     result_json,
                     blob,
                     attempt: 1,
-                    worker_id: 1,
+                    worker_id: 1.try_into().unwrap(),
                     provenance: Default::default(),
                     stored_ms: 0,
                     origin: String::new(),

@@ -19,6 +19,7 @@ use goodbody_common::job::training::{TrainingOutput, TrainingResult};
 use goodbody_common::job::{JobOutput, Phase};
 use goodbody_common::optim::{Method, StopReason};
 use goodbody_common::sim::Vec2;
+use goodbody_coordinator::ids::{JobId, WorkerId};
 use goodbody_coordinator::records::{ResultRecord, StateCounts, StatusSummary};
 use goodbody_proto::provenance::{Provenance, SlurmIds};
 use serde_json::Value;
@@ -227,13 +228,13 @@ fn archive_records(table: &Table) -> anyhow::Result<(Vec<ResultRecord>, StatusSu
             );
         }
         records.push(ResultRecord {
-            job_id: r.int("job_id")?.unwrap_or(0),
+            job_id: JobId::try_from(r.int("job_id")?.unwrap_or(0))?,
             job_key: r.text("job_key")?.to_string(),
             phase,
             result_json,
             blob: unhex(r.text("blob")?).map_err(|e| anyhow!("row {}: blob: {e}", i + 1))?,
             attempt: r.int("attempt")?.unwrap_or(1) as u32,
-            worker_id: r.int("worker")?.unwrap_or(0),
+            worker_id: WorkerId::try_from(r.int("worker")?.unwrap_or(0))?,
             provenance: provenance_of(&r)?,
             stored_ms: r.optional_int("stored_ms")?.unwrap_or(0) as i64,
             origin: r.optional_text("origin")?.to_string(),
@@ -285,13 +286,13 @@ pub fn training_records(table: &Table) -> anyhow::Result<(Vec<ResultRecord>, Sta
             },
         });
         records.push(ResultRecord {
-            job_id: r.int("job_id")?.unwrap_or(0),
+            job_id: JobId::try_from(r.int("job_id")?.unwrap_or(0))?,
             job_key: key,
             phase: Phase::Training,
             result_json: serde_json::to_string(&output)?,
             blob: Vec::new(),
             attempt: r.int("attempt")?.unwrap_or(1) as u32,
-            worker_id: r.int("worker")?.unwrap_or(0),
+            worker_id: WorkerId::try_from(r.int("worker")?.unwrap_or(0))?,
             provenance: provenance_of(&r)?,
             stored_ms: r.optional_int("stored_ms")?.unwrap_or(0) as i64,
             origin: r.optional_text("origin")?.to_string(),

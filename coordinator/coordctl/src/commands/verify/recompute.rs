@@ -198,7 +198,7 @@ pub async fn recompute(
                 )
             })?;
             groups
-                .entry((r.phase, job.def.spec.method_label()))
+                .entry((r.phase, job.def.spec.labels().method))
                 .or_default()
                 .push(i);
         }
@@ -253,7 +253,7 @@ pub async fn recompute(
             *per.entry(format!(
                 "{} {}",
                 r.phase,
-                jobs[&r.job_key].def.spec.method_label()
+                jobs[&r.job_key].def.spec.labels().method
             ))
             .or_default() += 1;
         }
