@@ -259,3 +259,162 @@ fn only_the_store_writes_sql_and_no_query_reads_a_specs_json() {
         );
     }
 }
+
+/// A crate's modules by path (`store::leases`), each with its file.
+fn modules(src: &Path) -> BTreeMap<String, PathBuf> {
+    let mut out = BTreeMap::new();
+    for file in sources(src, &[]) {
+        let Some(stem) = file.strip_suffix(".rs") else {
+            continue;
+        };
+        let mut parts: Vec<&str> = stem.split('/').collect();
+        if parts.last() == Some(&"mod") {
+            parts.pop();
+        }
+        if parts.is_empty() || ["lib", "main", "bin"].contains(&parts[0]) {
+            continue;
+        }
+        out.insert(parts.join("::"), src.join(&file));
+    }
+    out
+}
+
+/// The paths a module's code names (`crate::a::b`, `super::c`, and each item of a
+/// `use super::{…}` group), comments and its `tests` module left out.
+fn named_paths(text: &str) -> Vec<(bool, String)> {
+    let code: String = text
+        .split("#[cfg(test)]\nmod tests {")
+        .next()
+        .unwrap_or("")
+        .lines()
+        .filter(|l| !l.trim_start().starts_with("//"))
+        .collect::<Vec<_>>()
+        .join("\n");
+    let mut out = Vec::new();
+    for (prefix, from_crate) in [("crate::", true), ("super::", false)] {
+        for (i, _) in code.match_indices(prefix) {
+            let before = code[..i].chars().last();
+            if before.is_some_and(|c| c.is_alphanumeric() || c == '_' || c == ':') {
+                continue;
+            }
+            let rest = &code[i + prefix.len()..];
+            if let Some(group) = rest.strip_prefix('{') {
+                let end = group.find('}').unwrap_or(group.len());
+                for item in group[..end].split(',') {
+                    let item = item.trim();
+                    if !item.is_empty() {
+                        out.push((from_crate, item.to_string()));
+                    }
+                }
+                continue;
+            }
+            let path: String = rest
+                .chars()
+                .take_while(|c| c.is_alphanumeric() || *c == '_' || *c == ':')
+                .collect();
+            out.push((from_crate, path.trim_end_matches(':').to_string()));
+        }
+    }
+    out
+}
+
+/// The import graph of a crate's modules: an edge for every module another's code names
+/// (the longest module path a named path starts with), leaving out a module's own
+/// ancestors and descendants (`mod` declarations and `super::` to a parent).
+fn import_graph(src: &Path) -> BTreeMap<String, BTreeSet<String>> {
+    let mods = modules(src);
+    let resolve = |path: &str| {
+        let parts: Vec<&str> = path.split("::").collect();
+        (1..=parts.len())
+            .rev()
+            .map(|n| parts[..n].join("::"))
+            .find(|k| mods.contains_key(k))
+    };
+    let related = |a: &str, b: &str| {
+        a == b || a.starts_with(&format!("{b}::")) || b.starts_with(&format!("{a}::"))
+    };
+    let mut graph = BTreeMap::new();
+    for (name, file) in &mods {
+        let text = std::fs::read_to_string(file).unwrap();
+        let parent = name.rsplit_once("::").map_or("", |(p, _)| p);
+        let mut edges = BTreeSet::new();
+        for (from_crate, path) in named_paths(&text) {
+            let full = if from_crate || parent.is_empty() {
+                path
+            } else {
+                format!("{parent}::{path}")
+            };
+            if let Some(target) = resolve(&full) {
+                if !related(name, &target) {
+                    edges.insert(target);
+                }
+            }
+        }
+        graph.insert(name.clone(), edges);
+    }
+    graph
+}
+
+/// The imports of the crate at `src` that lie on a circle: `(a, b)` where `a` names `b`
+/// and `b` reaches back to `a`.
+fn circles(src: &Path) -> Vec<(String, String)> {
+    let graph = import_graph(src);
+    let reaches = |from: &str, to: &str| {
+        let mut seen = BTreeSet::new();
+        let mut stack = vec![from.to_string()];
+        while let Some(m) = stack.pop() {
+            for next in graph.get(&m).into_iter().flatten() {
+                if next == to {
+                    return true;
+                }
+                if seen.insert(next.clone()) {
+                    stack.push(next.clone());
+                }
+            }
+        }
+        false
+    };
+    graph
+        .iter()
+        .flat_map(|(a, to)| to.iter().map(move |b| (a.clone(), b.clone())))
+        .filter(|(a, b)| reaches(b, a))
+        .collect()
+}
+
+/// No crate has an import circle between its modules (checked here by the tree's own
+/// graph of `crate::`/`super::` paths; `cargo modules` is not installed on these
+/// machines): each layer of a crate stands on the ones below it. The check itself finds
+/// a circle through three modules, one of them named in a `use super::{…}` group.
+#[test]
+fn no_crate_has_an_import_circle_between_its_modules() {
+    let scratch = std::env::temp_dir().join(format!("code-map-circle-{}", std::process::id()));
+    std::fs::create_dir_all(scratch.join("c")).unwrap();
+    std::fs::write(scratch.join("a.rs"), "use crate::c::d::Thing;\n").unwrap();
+    std::fs::write(scratch.join("b.rs"), "// use crate::a;\nfn f() {}\n").unwrap();
+    std::fs::write(scratch.join("c/mod.rs"), "pub mod d;\npub mod e;\n").unwrap();
+    std::fs::write(scratch.join("c/d.rs"), "use super::{e, X};\n").unwrap();
+    std::fs::write(scratch.join("c/e.rs"), "fn g() { crate::a::h() }\n").unwrap();
+    let found = circles(&scratch);
+    std::fs::remove_dir_all(&scratch).unwrap();
+    assert_eq!(
+        found,
+        [("a", "c::d"), ("c::d", "c::e"), ("c::e", "a")]
+            .map(|(x, y)| (x.to_string(), y.to_string()))
+    );
+    let root = repo();
+    for src in [
+        "common/src",
+        "proto/src",
+        "coordinator/src",
+        "coordinator/coordctl/src",
+        "worker/src",
+        "python/src",
+    ] {
+        assert!(
+            import_graph(&root.join(src)).len() > 3,
+            "{src}: found its modules"
+        );
+        let found = circles(&root.join(src));
+        assert!(found.is_empty(), "{src}: import circles between {found:?}");
+    }
+}

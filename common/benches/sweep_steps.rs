@@ -7,9 +7,10 @@
 
 use std::time::Instant;
 
+use goodbody_common::engine::Engine;
 use goodbody_common::kernel::{self, Isa};
 use goodbody_common::sim::{self, Design, Policy, SimParams, Stop};
-use goodbody_common::sweep::{sweep_design_with, Engine, Grid};
+use goodbody_common::sweep::{sweep_design_with, Grid};
 
 mod support;
 use support::{arg, median};

@@ -18,13 +18,14 @@
 use std::hint::black_box;
 use std::time::Instant;
 
+use goodbody_common::engine::Engine;
 use goodbody_common::job::scoring::{Scoring, DEFAULT_BATCH};
 use goodbody_common::job::training::{self, TrainingJob, TrainingSpec};
 use goodbody_common::kernel::{self, Isa, Trajectory};
 use goodbody_common::optim::{Budget, Method};
 use goodbody_common::rng::Rng;
 use goodbody_common::sim::{Design, Outcome, Policy, SimParams, Stop, WEIGHT_LIMIT};
-use goodbody_common::sweep::{Engine, Grid};
+use goodbody_common::sweep::Grid;
 
 mod support;
 use support::arg;

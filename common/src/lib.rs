@@ -4,15 +4,18 @@
 //! Everything here is pure computation: no I/O, no async, no clocks. Every result is
 //! a deterministic function of its inputs, whatever the thread count.
 
+pub mod arithmetic;
 pub mod attempt;
 pub mod campaign;
 pub mod checkpoint;
 pub mod dtw;
+pub mod engine;
 pub mod error;
 pub mod general;
 pub mod job;
 pub mod julia_order;
 pub mod kernel;
+pub mod lanes;
 pub mod math;
 pub mod names;
 pub mod optim;

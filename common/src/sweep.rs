@@ -5,11 +5,12 @@
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use crate::arithmetic::Arithmetic;
+use crate::engine::{Engine, UNSET};
 use crate::error::SpecError;
 use crate::kernel::{self, Trajectory};
 use crate::sim::{
-    self, Arithmetic, Design, Policy, SimParams, Stop, Vec2, ENVIRONMENTS, SENSOR_LIMIT,
-    WEIGHT_LIMIT,
+    self, Design, Policy, SimParams, Stop, Vec2, ENVIRONMENTS, SENSOR_LIMIT, WEIGHT_LIMIT,
 };
 
 /// A design delivered with a sweep result, derived by one of the model's symmetries.
@@ -366,147 +367,6 @@ impl DesignSweep {
     }
 }
 
-/// Which simulator computes a sweep.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Engine {
-    /// The batched SIMD kernel of [`crate::kernel`] (the default).
-    #[default]
-    Fast,
-    /// The scalar reference of [`crate::sim`], one trajectory at a time. Same sine and
-    /// cosine as the kernel ([`crate::trig`]), so it gives the fast engine's bits.
-    Reference,
-    /// The kernel's lanes with the platform libm's sine/cosine.
-    FastLibm,
-    /// The scalar reference with the platform libm's sine/cosine: what the model gives
-    /// with another (equally accurate) sine; `fast-libm` reproduces it bit for bit.
-    ReferenceLibm,
-    /// The kernel's lanes in the paper's reference code's order of operations, with
-    /// Julia's sine/cosine ([`crate::julia_order`]): an attempt at the reference's bits.
-    JuliaOrder,
-    /// The scalar form of `julia-order`, one trajectory at a time; the same bits.
-    ReferenceJuliaOrder,
-}
-
-impl Engine {
-    /// Every engine.
-    pub const ALL: [Engine; 6] = [
-        Engine::Fast,
-        Engine::Reference,
-        Engine::FastLibm,
-        Engine::ReferenceLibm,
-        Engine::JuliaOrder,
-        Engine::ReferenceJuliaOrder,
-    ];
-
-    /// The engine's name.
-    pub fn name(self) -> &'static str {
-        match self {
-            Engine::Fast => "fast",
-            Engine::Reference => "reference",
-            Engine::FastLibm => "fast-libm",
-            Engine::ReferenceLibm => "reference-libm",
-            Engine::JuliaOrder => "julia-order",
-            Engine::ReferenceJuliaOrder => "reference-julia-order",
-        }
-    }
-
-    /// Parses an engine name (one of [`Engine::ALL`]'s names).
-    pub fn parse(name: &str) -> Result<Self, SpecError> {
-        <Self as crate::names::Named>::parse(name)
-    }
-
-    /// The engine with the same arithmetic and the other simulator (kernel ↔ scalar).
-    pub fn counterpart(self) -> Self {
-        match self {
-            Engine::Fast => Engine::Reference,
-            Engine::Reference => Engine::Fast,
-            Engine::FastLibm => Engine::ReferenceLibm,
-            Engine::ReferenceLibm => Engine::FastLibm,
-            Engine::JuliaOrder => Engine::ReferenceJuliaOrder,
-            Engine::ReferenceJuliaOrder => Engine::JuliaOrder,
-        }
-    }
-
-    /// Whether the engine is a scalar one (one trajectory at a time) rather than the kernel.
-    pub fn is_scalar(self) -> bool {
-        matches!(
-            self,
-            Engine::Reference | Engine::ReferenceLibm | Engine::ReferenceJuliaOrder
-        )
-    }
-
-    /// The instruction set a kernel engine runs with here (the best this CPU has), or
-    /// None for a scalar engine.
-    pub fn kernel_isa(self) -> Option<kernel::Isa> {
-        (!self.is_scalar()).then(kernel::Isa::detect)
-    }
-
-    /// The arithmetic of the engine's Euler step.
-    pub fn arithmetic(self) -> Arithmetic {
-        match self {
-            Engine::Fast | Engine::Reference => Arithmetic::Goodbody,
-            Engine::FastLibm | Engine::ReferenceLibm => Arithmetic::Libm,
-            Engine::JuliaOrder | Engine::ReferenceJuliaOrder => {
-                Arithmetic::Julia(crate::julia_order::Fusion::REFERENCE)
-            }
-        }
-    }
-
-    /// Many candidates of one body, four trajectories each, appended to `out` in the
-    /// order of `policies`. The kernel engines run all `4 × policies.len()` trajectories
-    /// as one batch of the kernel built for `isa` (lane groups sized to it, refilled as
-    /// trajectories end); the scalar engines score them one by one. Every candidate's
-    /// outcomes are the bits it gets when scored alone (a kernel lane's outcome depends
-    /// on its trajectory only), and engines that share an arithmetic give the same bits.
-    pub fn score_policies(
-        self,
-        isa: kernel::Isa,
-        design: &Design,
-        policies: &[Policy],
-        params: &SimParams,
-        stop: Stop,
-        out: &mut Vec<[sim::Outcome; ENVIRONMENTS]>,
-    ) {
-        let starts = params.start_states();
-        if self.is_scalar() {
-            let arithmetic = self.arithmetic();
-            out.extend(policies.iter().map(|policy| {
-                starts.map(|start| arithmetic.simulate(design, policy, start, params, stop))
-            }));
-            return;
-        }
-        let items: Vec<Trajectory> = policies
-            .iter()
-            .flat_map(|policy| {
-                starts.map(|start| Trajectory {
-                    policy: *policy,
-                    start,
-                })
-            })
-            .collect();
-        let mut outcomes = vec![UNSET; items.len()];
-        let opts = kernel::Options {
-            isa,
-            arithmetic: self.arithmetic(),
-            ..kernel::Options::default()
-        };
-        kernel::simulate_batch_opts(opts, design, params, stop, &items, &mut outcomes);
-        out.extend(
-            outcomes
-                .chunks_exact(ENVIRONMENTS)
-                .map(|c| [c[0], c[1], c[2], c[3]]),
-        );
-    }
-}
-
-/// An outcome slot before the kernel fills it.
-const UNSET: sim::Outcome = sim::Outcome {
-    min_distance: f64::INFINITY,
-    success: false,
-    steps_executed: 0,
-};
-
 /// One row of the overlap matrix (all `w2` for `w1 = w1_i`) and the steps it took,
 /// with the fast kernel.
 pub fn sweep_row(design: &Design, grid: &Grid, params: &SimParams, i: usize) -> (Vec<u8>, u64) {
@@ -652,5 +512,3 @@ pub fn unpack_overlap(packed: &[u8], n: usize) -> Option<Vec<u8>> {
         .all(|&v| v as usize <= ENVIRONMENTS)
         .then_some(out)
 }
-
-crate::names::named!(Engine, "engine");

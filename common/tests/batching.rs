@@ -5,13 +5,13 @@
 //! resumed from a checkpoint cut in the middle of a batch finishes as the unbatched run.
 
 use goodbody_common::checkpoint;
+use goodbody_common::engine::Engine;
 use goodbody_common::job::scoring::Scoring;
 use goodbody_common::job::training::{self, Protocol, TrainingJob, TrainingSpec, CHECKPOINT_KIND};
 use goodbody_common::kernel::Isa;
 use goodbody_common::optim::{Budget, Method, StopReason};
 use goodbody_common::rng::Rng;
 use goodbody_common::sim::{Design, SimParams, Vec2};
-use goodbody_common::sweep::Engine;
 
 /// The five training methods with a seed each (baseline body, 150 steps, the paper's
 /// simulation) whose run succeeds early, late and never (found by running them).

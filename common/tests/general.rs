@@ -3,6 +3,7 @@
 //! N ≠ 2 on every instruction set, the policy sample, the generalised metrics, and its
 //! sweep job resumed from a checkpoint.
 
+use goodbody_common::engine::Engine;
 use goodbody_common::general::kernel::{self as gkernel, Trajectory};
 use goodbody_common::general::sweep as gsweep;
 use goodbody_common::general::{
@@ -12,7 +13,7 @@ use goodbody_common::job::{GeneralSweepSpec, JobOutput, JobSpec, JobState};
 use goodbody_common::kernel::{self, Isa};
 use goodbody_common::rng::Rng;
 use goodbody_common::sim::{self, Design, Outcome, Policy, SimParams, State, Stop, Vec2};
-use goodbody_common::sweep::{sweep_rows_with, Engine, Grid};
+use goodbody_common::sweep::{sweep_rows_with, Grid};
 
 fn weights(w: &[f64]) -> [f64; MAX_SYNAPSES] {
     let mut out = [0.0; MAX_SYNAPSES];

@@ -2,12 +2,12 @@
 //! checkpoint-resume bit identity of whole jobs.
 
 use goodbody_common::checkpoint;
+use goodbody_common::engine::Engine;
 use goodbody_common::job::coopt::{self, CooptJob, CooptSpec, Variant};
 use goodbody_common::job::training::{self, Protocol, TrainingJob, TrainingSpec, CHECKPOINT_KIND};
 use goodbody_common::optim::{Budget, Method, StopReason};
 use goodbody_common::rng::Rng;
 use goodbody_common::sim::{Design, SimParams, Vec2};
-use goodbody_common::sweep::Engine;
 
 fn short_params() -> SimParams {
     SimParams {

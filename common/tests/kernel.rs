@@ -1,11 +1,13 @@
 //! The fast kernel against the scalar reference: outcomes, pruning, instruction sets,
 //! trajectory order, and sweep fidelity on sampled designs.
 
+use goodbody_common::arithmetic::Arithmetic;
+use goodbody_common::engine::Engine;
 use goodbody_common::julia_order::Fusion;
 use goodbody_common::kernel::{self, Isa, Options, Trajectory};
 use goodbody_common::rng::Rng;
-use goodbody_common::sim::{Arithmetic, Design, Outcome, Policy, SimParams, State, Stop, Vec2};
-use goodbody_common::sweep::{sweep_design_with, Engine, Grid};
+use goodbody_common::sim::{Design, Outcome, Policy, SimParams, State, Stop, Vec2};
+use goodbody_common::sweep::{sweep_design_with, Grid};
 
 fn empty(n: usize) -> Vec<Outcome> {
     vec![

@@ -1,9 +1,10 @@
 //! Properties that would catch a wrong model (model.md §1–2).
 
+use goodbody_common::engine::Engine;
 use goodbody_common::sim::{
     self, mirror_environment, Design, Policy, SimParams, State, Stop, Vec2,
 };
-use goodbody_common::sweep::{sweep_design, sweep_design_with, Engine, Grid, Symmetry};
+use goodbody_common::sweep::{sweep_design, sweep_design_with, Grid, Symmetry};
 
 fn v(x: f64, y: f64) -> Vec2 {
     Vec2::new(x, y)

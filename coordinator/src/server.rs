@@ -240,10 +240,7 @@ pub async fn run(
             stopping.clone(),
         )));
     }
-    tasks.push(tokio::spawn(crate::stall::tick(
-        coordinator.clone(),
-        stopping.clone(),
-    )));
+    tasks.push(tokio::spawn(tick(coordinator.clone(), stopping.clone())));
     tasks.push(tokio::spawn(reap(
         coordinator.clone(),
         config.reap_interval,
@@ -279,6 +276,22 @@ pub async fn run(
         }
     }
     result.map_err(Into::into)
+}
+
+/// Takes the time every [`crate::stall::TICK`] until told to stop, so that a pause of the
+/// process is noticed (and the leases' grace granted) even when no request comes.
+async fn tick(c: Coordinator, mut stop: watch::Receiver<bool>) {
+    let mut t = tokio::time::interval(crate::stall::TICK);
+    t.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    loop {
+        tokio::select! {
+            _ = t.tick() => {}
+            _ = stop.wait_for(|s| *s) => return,
+        }
+        if let Err(e) = c.time().await {
+            tracing::warn!(error = %e, "could not grant the grace after a pause");
+        }
+    }
 }
 
 /// Returns the jobs of expired leases to pending every `every`, until told to stop.

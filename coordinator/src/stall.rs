@@ -10,16 +10,17 @@
 //! most 3 s; a ticker takes the time every 250 ms, so an idle coordinator is not
 //! "stalled") means the process was paused, and the gate first extends every live lease
 //! to `now + restart_grace` — as a restart does — while it holds the gate, so no
-//! request after the pause is judged before the grace is in place.
+//! request after the pause is judged before the grace is in place. The ticker is the
+//! server's (`server::tick`): the service uses this gate, so the gate uses nothing of
+//! the service.
 
 use std::time::Duration;
 
-use tokio::sync::{watch, Mutex};
+use tokio::sync::Mutex;
 
 use crate::error::CoordResult;
 use crate::lease::{Clock, LeasePolicy};
 use crate::metrics::Metrics;
-use crate::service::Coordinator;
 use crate::store::Store;
 
 /// How often the time is taken when no request comes.
@@ -62,21 +63,5 @@ impl StallGate {
         }
         *last = (*last).max(now);
         Ok(now)
-    }
-}
-
-/// Takes the time every [`TICK`] until told to stop, so a pause is noticed even when no
-/// request comes.
-pub async fn tick(c: Coordinator, mut stop: watch::Receiver<bool>) {
-    let mut t = tokio::time::interval(TICK);
-    t.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
-    loop {
-        tokio::select! {
-            _ = t.tick() => {}
-            _ = stop.wait_for(|s| *s) => return,
-        }
-        if let Err(e) = c.time().await {
-            tracing::warn!(error = %e, "could not grant the grace after a pause");
-        }
     }
 }

@@ -11,8 +11,8 @@
 
 use super::{Model, MAX_SENSORS, MAX_SYNAPSES};
 use crate::kernel::bound::Reach;
-use crate::kernel::lanes::F;
 use crate::kernel::{lane_group, Isa};
+use crate::lanes::F;
 use crate::sim::{Outcome, SimParams, State, Stop, Vec2};
 use crate::trig;
 

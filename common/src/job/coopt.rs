@@ -17,11 +17,12 @@ use serde::{Deserialize, Serialize};
 
 use super::scoring::Scoring;
 use crate::dtw;
+use crate::engine::Engine;
 use crate::error::SpecError;
 use crate::optim::{BorgOptions, BorgRun, Budget, SearchSpace, StopReason};
 use crate::rng::Rng;
 use crate::sim::{self, Design, Policy, SimParams, Stop, Vec2, SENSOR_LIMIT, WEIGHT_LIMIT};
-use crate::sweep::{self as design_sweep, Engine, GCounts, Grid};
+use crate::sweep::{self as design_sweep, GCounts, Grid};
 
 /// Which co-optimization.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]

@@ -15,10 +15,10 @@
 
 use std::collections::VecDeque;
 
+use crate::engine::Engine;
 use crate::kernel::Isa;
 use crate::optim::SingleRun;
 use crate::sim::{Design, Outcome, Policy, SimParams, Stop, ENVIRONMENTS};
-use crate::sweep::Engine;
 
 /// How candidates are scored: a choice of the process running a job.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

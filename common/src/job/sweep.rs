@@ -105,7 +105,7 @@ impl SweepState {
     pub(super) fn step(&mut self) -> bool {
         let end = (self.next_row + SWEEP_ROWS_PER_STEP).min(self.grid.weight_points);
         let (rows, steps) = sweep::sweep_rows_with(
-            sweep::Engine::Fast,
+            crate::engine::Engine::Fast,
             &self.design,
             &self.grid,
             &self.params,

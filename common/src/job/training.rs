@@ -19,11 +19,11 @@ use serde::{Deserialize, Serialize};
 
 use super::coopt::CooptTracePoint;
 use super::scoring::{Ahead, Scoring};
+use crate::engine::Engine;
 use crate::error::SpecError;
 use crate::optim::{Budget, Method, SearchSpace, SingleOptions, SingleRun, StopReason};
 use crate::rng::Rng;
 use crate::sim::{Design, Outcome, Policy, SimParams, Vec2, WEIGHT_LIMIT};
-use crate::sweep::Engine;
 
 /// Which experiment a training run is (model.md §4).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]

@@ -27,14 +27,14 @@
 //! own count, so the figure is still a function of the trajectory alone). [`Stop::Never`] is served by the scalar reference itself.
 
 pub mod bound;
-pub mod lanes;
 
+use crate::arithmetic::Arithmetic;
 use crate::julia_order::{self, Fusion};
-use crate::sim::{self, Arithmetic, Design, Outcome, Policy, SimParams, State, Stop, Vec2};
+use crate::lanes::F;
+use crate::sim::{self, Design, Outcome, Policy, SimParams, State, Stop, Vec2};
 use crate::trig;
 use crate::trig::julia;
 use bound::Reach;
-use lanes::F;
 
 /// Steps between checks for finished, non-finite and hopeless lanes.
 const CHECK_INTERVAL: u32 = 64;

@@ -488,7 +488,7 @@ mod tests {
                 let a = f64::from_bits((x.to_bits() as i64 + d) as u64);
                 let (n, y) = reduce(a, true);
                 // goodbody's own reduction is accurate far below an ulp of the remainder.
-                let (r, lo, quadrant) = crate::trig::reduce(crate::kernel::lanes::F::<1>([a]));
+                let (r, lo, quadrant) = crate::trig::reduce(crate::lanes::F::<1>([a]));
                 assert_eq!(n & 3, (quadrant[0] & 3) as i64, "{a}");
                 let err = ((y.hi - r.0[0]) + (y.lo - lo.0[0])).abs();
                 assert!(

@@ -40,7 +40,7 @@
 pub mod julia;
 mod large;
 
-use crate::kernel::lanes::{F, M};
+use crate::lanes::{F, M};
 
 /// Largest `|a|` the vector reduction handles (well inside `|k| < 2²⁰`).
 pub const REDUCTION_LIMIT: f64 = 5.0e5;

@@ -5,9 +5,9 @@
 use std::path::PathBuf;
 
 use clap::Args;
+use goodbody_common::engine::Engine;
 use goodbody_common::kernel::Isa;
 use goodbody_common::sim::{Design, Preset, SimParams, Vec2};
-use goodbody_common::sweep::Engine;
 use goodbody_proto::flags::ConnArgs;
 
 /// A coordinator, or a database file read directly.

@@ -8,8 +8,8 @@ use goodbody_coordinator::convert;
 use goodbody_coordinator::ids::JobId;
 use goodbody_coordinator::lease::{Clock, SystemClock};
 use goodbody_coordinator::records::{
-    Allocation, AllocatorView, GroupBy, JobHistory, ResultRecord, Selector, StatusSummary,
-    SubmitSummary, WorkerRecord,
+    Allocation, AllocatorView, CampaignRecord, GroupBy, JobHistory, ResultRecord, Selector,
+    StatusSummary, SubmitSummary, WorkerRecord,
 };
 use goodbody_coordinator::store::Store;
 use goodbody_proto::channel::BearerToken;
@@ -130,16 +130,16 @@ impl Source {
     pub fn name(&self) -> String {
         match self {
             Source::Remote(_) => "coordinator".into(),
-            Source::Local(s) => crate::report::file_name(s.path()),
+            Source::Local(s) => file_name(s.path()),
         }
     }
 
     /// A database's campaigns and the span of its results' storing times; `None` for a
     /// coordinator, which does not serve them.
-    pub async fn stored(&mut self) -> anyhow::Result<Option<crate::report::provenance::Stored>> {
+    pub async fn stored(&mut self) -> anyhow::Result<Option<Stored>> {
         match self {
             Source::Remote(_) => Ok(None),
-            Source::Local(s) => Ok(Some(crate::report::provenance::Stored {
+            Source::Local(s) => Ok(Some(Stored {
                 campaigns: s.campaigns().await?,
                 span: s.result_span().await?,
             })),
@@ -370,4 +370,21 @@ impl Source {
             Source::Local(s) => Ok(s.release_allocator(epoch).await?),
         }
     }
+}
+
+/// What a database adds to its results' provenance.
+#[derive(Debug, Clone, Default)]
+pub struct Stored {
+    /// Its campaigns.
+    pub campaigns: Vec<CampaignRecord>,
+    /// When its first and last result were stored, ms since the epoch.
+    pub span: Option<(i64, i64)>,
+}
+
+/// A path's last component, as a report names its sources.
+pub fn file_name(path: &Path) -> String {
+    path.file_name().map_or_else(
+        || path.display().to_string(),
+        |n| n.to_string_lossy().into_owned(),
+    )
 }

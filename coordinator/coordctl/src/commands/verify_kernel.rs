@@ -10,10 +10,11 @@ use std::time::Instant;
 
 use anyhow::{bail, Result};
 use clap::Args;
+use goodbody_common::engine::Engine;
 use goodbody_common::kernel::Isa;
 use goodbody_common::rng::Rng;
 use goodbody_common::sim::{Design, Vec2};
-use goodbody_common::sweep::{sweep_design_with, Engine, GCounts, Grid};
+use goodbody_common::sweep::{sweep_design_with, GCounts, Grid};
 use serde::Serialize;
 
 use crate::args::SimArgs;

@@ -16,7 +16,7 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 
 use crate::args::SourceArgs;
-use crate::source::Source;
+use crate::source::{file_name, Source};
 use goodbody_coordinator::records::{GroupBy, ResultRecord, StatusSummary};
 
 /// A Parquet table read back for `--merge`: its file name, the results it holds and
@@ -60,14 +60,6 @@ pub async fn open_merged(
         }
     }
     Ok((sources, tables))
-}
-
-/// A path's last component, as a report names its sources.
-pub fn file_name(path: &Path) -> String {
-    path.file_name().map_or_else(
-        || path.display().to_string(),
-        |n| n.to_string_lossy().into_owned(),
-    )
 }
 
 /// Everything the sources and the tables hold, merged.

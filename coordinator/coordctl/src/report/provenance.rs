@@ -10,7 +10,9 @@
 use std::collections::BTreeMap;
 
 use goodbody_coordinator::digest::sha256_hex;
-use goodbody_coordinator::records::{CampaignRecord, ResultRecord};
+use goodbody_coordinator::records::ResultRecord;
+
+use crate::source::Stored;
 use goodbody_worker::build_info::{BuildInfo, BUILD};
 use serde::Serialize;
 
@@ -99,15 +101,6 @@ pub struct ReusedFrom {
     pub jobs: u64,
     /// The CPU seconds they cost when computed.
     pub cpu_seconds: f64,
-}
-
-/// What a database adds to its results' provenance.
-#[derive(Debug, Clone, Default)]
-pub struct Stored {
-    /// Its campaigns.
-    pub campaigns: Vec<CampaignRecord>,
-    /// When its first and last result were stored, ms since the epoch.
-    pub span: Option<(i64, i64)>,
 }
 
 fn counts<'a>(values: impl Iterator<Item = &'a str>) -> Vec<Count> {

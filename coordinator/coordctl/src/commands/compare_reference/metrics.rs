@@ -7,9 +7,11 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use anyhow::{anyhow, Context};
+use goodbody_common::arithmetic::Arithmetic;
+use goodbody_common::engine::Engine;
 use goodbody_common::julia_order::Fusion;
-use goodbody_common::sim::{Arithmetic, SimParams};
-use goodbody_common::sweep::{sweep_design_in, Engine, Grid};
+use goodbody_common::sim::SimParams;
+use goodbody_common::sweep::{sweep_design_in, Grid};
 use serde::Serialize;
 
 /// Policies per design on the paper's grid.

@@ -18,12 +18,12 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{anyhow, Context};
 use clap::Args;
+use goodbody_common::engine::Engine;
 use goodbody_common::job::training::REFERENCE_EVALS;
 use goodbody_common::job::JobOutput;
 use goodbody_common::optim::Method;
 use goodbody_common::sim::SimParams;
 use goodbody_common::stats;
-use goodbody_common::sweep::Engine;
 use serde::Serialize;
 
 use crate::args::SourceArgs;
