@@ -20,7 +20,7 @@ use crate::connections::{Capped, Limits};
 use crate::dashboard::Slot;
 use crate::lease::Clock;
 use crate::records::{GroupBy, StatusSummary};
-use crate::store::{GroupStats, Store};
+use crate::store::{GroupStats, Reader, Store};
 use crate::token::{Check, Guesses};
 
 /// Upper bounds of the latency histogram buckets, in seconds.
@@ -218,7 +218,7 @@ impl Metrics {
 pub struct Scrape {
     metrics: Arc<Metrics>,
     writer: Store,
-    reader: Store,
+    reader: Reader,
     clock: Arc<dyn Clock>,
     alive_within_ms: i64,
     /// `Bearer` and each token that may scrape (the admin's, the dashboard's).
@@ -233,7 +233,7 @@ impl Scrape {
     pub fn new(
         metrics: Arc<Metrics>,
         writer: Store,
-        reader: Store,
+        reader: Reader,
         tokens: [Option<String>; 2],
         guesses: Arc<Guesses>,
         clock: Arc<dyn Clock>,

@@ -19,7 +19,7 @@ use crate::lease::{Clock, LeasePolicy};
 use crate::metrics::Metrics;
 use crate::records::{Completion, Selector};
 use crate::stall::StallGate;
-use crate::store::Store;
+use crate::store::{Reader, Store};
 
 /// Most leases one request may ask for or heartbeat.
 pub const MAX_LEASES_PER_REQUEST: usize = 4096;
@@ -37,7 +37,7 @@ pub struct Coordinator {
     /// (`ResultsSince`): in WAL mode they neither wait for the writer nor hold it up, as
     /// a read on the writer's one connection would (a follower of 15,000 results a
     /// second took 15 % of the campaign's throughput that way).
-    pub reader: Store,
+    pub reader: Reader,
     /// Time.
     pub clock: Arc<dyn Clock>,
     /// Lease timing.

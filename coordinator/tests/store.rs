@@ -465,7 +465,9 @@ fn closing_folds_in_and_removes_the_write_ahead_log_whenever_it_comes() {
                 std::fs::metadata(&wal).map(|m| m.len())
             );
             // And everything written is in the file itself.
-            let again = Store::open_offline(&path).await.unwrap();
+            let again = goodbody_coordinator::store::Reader::open_offline(&path)
+                .await
+                .unwrap();
             let status = again
                 .status(goodbody_coordinator::records::GroupBy::Phase, 60_000, 0)
                 .await

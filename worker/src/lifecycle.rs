@@ -62,11 +62,11 @@ struct Running {
 pub struct Lifecycle {
     running: HashMap<u64, Running>,
     /// Results and errors to deliver, oldest first.
-    pub outbox: VecDeque<Outgoing>,
+    outbox: VecDeque<Outgoing>,
     /// The latest checkpoint of each lease not yet stored, with its CPU seconds.
-    pub checkpoints: HashMap<u64, (Vec<u8>, f64)>,
+    checkpoints: HashMap<u64, (Vec<u8>, f64)>,
     /// Leases stopped on request, to hand back when the drain ends.
-    pub to_release: Vec<u64>,
+    to_release: Vec<u64>,
     draining: Option<(Instant, ExitReason)>,
 }
 
@@ -246,6 +246,58 @@ impl Lifecycle {
             })
             .take(max)
             .collect()
+    }
+
+    /// Whether a result, an error or a checkpoint waits to be delivered.
+    pub fn has_undelivered(&self) -> bool {
+        !self.outbox.is_empty() || !self.checkpoints.is_empty()
+    }
+
+    /// Whether a result or an error waits to be delivered.
+    pub fn has_outgoing(&self) -> bool {
+        !self.outbox.is_empty()
+    }
+
+    /// A job that could not even start: its error, to deliver.
+    pub fn failed_to_start(&mut self, lease_id: u64, error: String) {
+        self.outbox.push_back(Outgoing::Fail {
+            lease_id,
+            reason: Reason::AppError,
+            error,
+        });
+    }
+
+    /// The errors waiting to be delivered, oldest first.
+    pub fn failures(&self) -> Vec<(u64, Reason, String)> {
+        self.outbox
+            .iter()
+            .filter_map(|m| match m {
+                Outgoing::Fail {
+                    lease_id,
+                    reason,
+                    error,
+                } => Some((*lease_id, *reason, error.clone())),
+                Outgoing::Complete { .. } => None,
+            })
+            .collect()
+    }
+
+    /// The checkpoints waiting to be stored: lease, data and CPU seconds.
+    pub fn unstored_checkpoints(&self) -> Vec<(u64, Vec<u8>, f64)> {
+        self.checkpoints
+            .iter()
+            .map(|(&l, (data, cpu))| (l, data.clone(), *cpu))
+            .collect()
+    }
+
+    /// A checkpoint the coordinator stored.
+    pub fn checkpoint_stored(&mut self, lease_id: u64) {
+        self.checkpoints.remove(&lease_id);
+    }
+
+    /// The leases stopped on request, taken to be handed back.
+    pub fn take_to_release(&mut self) -> Vec<u64> {
+        std::mem::take(&mut self.to_release)
     }
 
     /// A delivered (or finally refused) result or error leaves the outbox.

@@ -12,11 +12,10 @@ use std::future::Future;
 use std::sync::Arc;
 use std::time::Duration;
 
-use goodbody_common::attempt::Reason;
 use tokio::sync::{mpsc, watch};
 use tokio::time::{sleep_until, Instant};
 
-use crate::lifecycle::{ExitReason, Lifecycle, Outgoing};
+use crate::lifecycle::{ExitReason, Lifecycle};
 use crate::rpc::{self, BearerToken, Client, Provenance, SlurmIds};
 use crate::runner::{self, Control, Event};
 
@@ -325,10 +324,10 @@ impl<'a> Session<'a> {
         checkpoint.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
         loop {
             let draining = self.state.draining();
-            let deliver_at = if self.state.outbox.is_empty() && self.state.checkpoints.is_empty() {
-                far
-            } else {
+            let deliver_at = if self.state.has_undelivered() {
                 self.next_delivery
+            } else {
+                far
             };
             let acquire_at = if draining.is_none() && self.state.running() < config.threads.max(1) {
                 self.next_acquire
@@ -387,8 +386,8 @@ impl<'a> Session<'a> {
             .draining()
             .map(|(_, r)| r)
             .unwrap_or(ExitReason::Stopped);
-        if !self.state.to_release.is_empty() {
-            let ids = std::mem::take(&mut self.state.to_release);
+        let ids = self.state.take_to_release();
+        if !ids.is_empty() {
             if let Err(e) = timed(
                 self.config.rpc_timeout,
                 self.client
@@ -428,20 +427,7 @@ impl<'a> Session<'a> {
                 }
             }
         }
-        let fails: Vec<(u64, Reason, String)> = self
-            .state
-            .outbox
-            .iter()
-            .filter_map(|m| match m {
-                Outgoing::Fail {
-                    lease_id,
-                    reason,
-                    error,
-                } => Some((*lease_id, *reason, error.clone())),
-                Outgoing::Complete { .. } => None,
-            })
-            .collect();
-        for (lease_id, reason, error) in fails {
+        for (lease_id, reason, error) in self.state.failures() {
             match timed(limit, self.client.fail(worker_id, lease_id, reason, error)).await {
                 Ok(()) => self.state.settle(lease_id),
                 Err(e) if rpc::is_final(&e) => {
@@ -451,11 +437,7 @@ impl<'a> Session<'a> {
                 Err(_) => return false,
             }
         }
-        let pending: Vec<u64> = self.state.checkpoints.keys().copied().collect();
-        for lease_id in pending {
-            let Some((data, cpu)) = self.state.checkpoints.get(&lease_id).cloned() else {
-                continue;
-            };
+        for (lease_id, data, cpu) in self.state.unstored_checkpoints() {
             let hash = goodbody_common::checkpoint::digest(&data);
             match timed(
                 limit,
@@ -465,7 +447,7 @@ impl<'a> Session<'a> {
             {
                 Ok(()) => {
                     tracing::debug!(target: goodbody_proto::flags::HISTORY, lease = lease_id, hash = %hash, "checkpointed");
-                    self.state.checkpoints.remove(&lease_id);
+                    self.state.checkpoint_stored(lease_id);
                 }
                 Err(e) if rpc::is_final(&e) => {
                     self.state.revoke(lease_id, e.message());
@@ -500,7 +482,7 @@ impl<'a> Session<'a> {
                     self.idle_polls += 1;
                     if config.exit_when_idle
                         && self.state.running() == 0
-                        && self.state.outbox.is_empty()
+                        && !self.state.has_outgoing()
                         && left == 0
                         && self.idle_polls >= 2
                     {
@@ -524,11 +506,9 @@ impl<'a> Session<'a> {
                     tracing::debug!(target: goodbody_proto::flags::HISTORY, lease = lease_id, job = lease.job_id, resumed_from = %goodbody_common::checkpoint::digest(&lease.checkpoint), "leased");
                     match runner::spawn(lease, control.clone(), self.events.0.clone()) {
                         Ok(()) => self.state.started(lease_id, control),
-                        Err(e) => self.state.outbox.push_back(Outgoing::Fail {
-                            lease_id,
-                            reason: Reason::AppError,
-                            error: format!("cannot start a thread: {e}"),
-                        }),
+                        Err(e) => self
+                            .state
+                            .failed_to_start(lease_id, format!("cannot start a thread: {e}")),
                     }
                 }
                 self.publish_leases();

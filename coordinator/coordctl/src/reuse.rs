@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 
 use goodbody_coordinator::ids::JobId;
 use goodbody_coordinator::records::ResultRecord;
-use goodbody_coordinator::store::Store;
+use goodbody_coordinator::store::{Reader, Store};
 use serde::Serialize;
 
 /// What was taken from one database.
@@ -59,7 +59,7 @@ pub async fn reuse(store: &Store, databases: &[PathBuf], now: i64) -> anyhow::Re
                 db.display()
             );
         }
-        let other = Store::open_offline(db).await.map_err(|e| named(&e))?;
+        let other = Reader::open_offline(db).await.map_err(|e| named(&e))?;
         let found: Vec<(String, ResultRecord)> =
             other.results_by_content().await.map_err(|e| named(&e))?;
         other.close().await;

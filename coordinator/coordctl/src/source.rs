@@ -11,7 +11,7 @@ use goodbody_coordinator::records::{
     Allocation, AllocatorView, CampaignRecord, GroupBy, JobHistory, ResultRecord, Selector,
     StatusSummary, SubmitSummary, WorkerRecord,
 };
-use goodbody_coordinator::store::Store;
+use goodbody_coordinator::store::{Reader, Store};
 use goodbody_proto::channel::BearerToken;
 use goodbody_proto::v1 as pb;
 use goodbody_proto::v1::admin_client::AdminClient;
@@ -25,7 +25,47 @@ pub enum Source {
     /// A running coordinator.
     Remote(AdminClient<InterceptedService<Channel, BearerToken>>),
     /// A database file.
-    Local(Store),
+    Local(Database),
+}
+
+/// A database file, opened to change it (`submit`, `resubmit`, `cancel`, `alloc` with
+/// `--db`, `coordctl run`) or only to read it: a command that only looks holds a
+/// [`Reader`], which cannot write.
+#[derive(Debug, Clone)]
+pub enum Database {
+    /// Opened to change it.
+    Writable(Store),
+    /// Opened read-only.
+    ReadOnly(Reader),
+}
+
+impl Database {
+    /// The database, to read.
+    pub fn read(&self) -> &Reader {
+        match self {
+            Database::Writable(s) => s,
+            Database::ReadOnly(r) => r,
+        }
+    }
+
+    /// The database, to change; refused for one opened to read.
+    pub fn write(&self) -> anyhow::Result<&Store> {
+        match self {
+            Database::Writable(s) => Ok(s),
+            Database::ReadOnly(r) => anyhow::bail!(
+                "{} was opened read-only, for a command that only looks",
+                r.path().display()
+            ),
+        }
+    }
+
+    /// Closes it (a writable one folding its log in first).
+    pub async fn close(&self) {
+        match self {
+            Database::Writable(s) => s.close().await,
+            Database::ReadOnly(r) => r.close().await,
+        }
+    }
 }
 
 /// A coordinator's refusal or failure, kept with its gRPC code so that a caller can tell
@@ -72,19 +112,20 @@ impl Source {
 
     /// A database file, read-only.
     pub async fn read_only(db: &Path) -> anyhow::Result<Self> {
-        Ok(Self::Local(Store::open_offline(db).await.map_err(|e| {
-            anyhow::anyhow!("--db {}: {e}", db.display())
-        })?))
+        let reader = Reader::open_offline(db)
+            .await
+            .map_err(|e| anyhow::anyhow!("--db {}: {e}", db.display()))?;
+        Ok(Self::Local(Database::ReadOnly(reader)))
     }
 
     /// The same, but a database file that does not exist yet is created (`submit`).
     pub async fn open_or_create(args: &SourceArgs) -> anyhow::Result<Self> {
         match &args.db {
-            Some(db) => {
-                Ok(Self::Local(Store::open(db).await.map_err(|e| {
-                    anyhow::anyhow!("--db {}: {e}", db.display())
-                })?))
-            }
+            Some(db) => Ok(Self::Local(Database::Writable(
+                Store::open(db)
+                    .await
+                    .map_err(|e| anyhow::anyhow!("--db {}: {e}", db.display()))?,
+            ))),
             None => Self::remote(args),
         }
     }
@@ -121,16 +162,17 @@ impl Source {
 
     /// Opens a database file.
     pub async fn local(db: &Path) -> anyhow::Result<Self> {
-        Ok(Self::Local(Store::open_existing(db).await.map_err(
-            |e| anyhow::anyhow!("--db {}: {e}", db.display()),
-        )?))
+        let store = Store::open_existing(db)
+            .await
+            .map_err(|e| anyhow::anyhow!("--db {}: {e}", db.display()))?;
+        Ok(Self::Local(Database::Writable(store)))
     }
 
     /// How a report names this source: a database's file name, or `coordinator`.
     pub fn name(&self) -> String {
         match self {
             Source::Remote(_) => "coordinator".into(),
-            Source::Local(s) => file_name(s.path()),
+            Source::Local(db) => file_name(db.read().path()),
         }
     }
 
@@ -139,9 +181,9 @@ impl Source {
     pub async fn stored(&mut self) -> anyhow::Result<Option<Stored>> {
         match self {
             Source::Remote(_) => Ok(None),
-            Source::Local(s) => Ok(Some(Stored {
-                campaigns: s.campaigns().await?,
-                span: s.result_span().await?,
+            Source::Local(db) => Ok(Some(Stored {
+                campaigns: db.read().campaigns().await?,
+                span: db.read().result_span().await?,
             })),
         }
     }
@@ -158,9 +200,12 @@ impl Source {
                 .map_err(status_err)?
                 .into_inner(),
             )?),
-            Source::Local(s) => {
+            Source::Local(db) => {
                 let campaign = goodbody_common::campaign::parse(toml, source)?;
-                Ok(s.submit(&campaign, toml, SystemClock.now_ms()).await?)
+                Ok(db
+                    .write()?
+                    .submit(&campaign, toml, SystemClock.now_ms())
+                    .await?)
             }
         }
     }
@@ -177,7 +222,10 @@ impl Source {
                         .into_inner(),
                 ))
             }
-            Source::Local(s) => Ok(s.status(by, OFFLINE_ALIVE_MS, SystemClock.now_ms()).await?),
+            Source::Local(db) => Ok(db
+                .read()
+                .status(by, OFFLINE_ALIVE_MS, SystemClock.now_ms())
+                .await?),
         }
     }
 
@@ -195,7 +243,7 @@ impl Source {
                 .into_iter()
                 .map(convert::result_from)
                 .collect::<Result<_, _>>()?),
-            Source::Local(s) => Ok(s.export(phase).await?),
+            Source::Local(db) => Ok(db.read().export(phase).await?),
         }
     }
 
@@ -218,7 +266,7 @@ impl Source {
                 .into_iter()
                 .map(|row| Ok((row.stored_order, convert::result_from(row)?)))
                 .collect(),
-            Source::Local(s) => Ok(s.results_since(after, limit).await?),
+            Source::Local(db) => Ok(db.read().results_since(after, limit).await?),
         }
     }
 
@@ -234,7 +282,10 @@ impl Source {
                 .into_iter()
                 .map(convert::worker_from)
                 .collect::<Result<_, _>>()?),
-            Source::Local(s) => Ok(s.workers(OFFLINE_ALIVE_MS, SystemClock.now_ms()).await?),
+            Source::Local(db) => Ok(db
+                .read()
+                .workers(OFFLINE_ALIVE_MS, SystemClock.now_ms())
+                .await?),
         }
     }
 
@@ -258,7 +309,10 @@ impl Source {
                     .job_ids;
                 Ok(ids.into_iter().map(convert::id).collect::<Result<_, _>>()?)
             }
-            Source::Local(s) => Ok(s.resubmit(&sel, dry_run, SystemClock.now_ms()).await?),
+            Source::Local(db) => Ok(db
+                .write()?
+                .resubmit(&sel, dry_run, SystemClock.now_ms())
+                .await?),
         }
     }
 
@@ -273,7 +327,7 @@ impl Source {
                 .map_err(status_err)?
                 .into_inner(),
             )?),
-            Source::Local(s) => Ok(s.job_history(job_id).await?),
+            Source::Local(db) => Ok(db.read().job_history(job_id).await?),
         }
     }
 
@@ -294,7 +348,7 @@ impl Source {
                     .job_ids;
                 Ok(ids.into_iter().map(convert::id).collect::<Result<_, _>>()?)
             }
-            Source::Local(s) => Ok(s.cancel(&sel, SystemClock.now_ms()).await?),
+            Source::Local(db) => Ok(db.write()?.cancel(&sel, SystemClock.now_ms()).await?),
         }
     }
 
@@ -316,7 +370,8 @@ impl Source {
                 .map_err(status_err)?
                 .into_inner()
                 .epoch),
-            Source::Local(s) => Ok(s
+            Source::Local(db) => Ok(db
+                .write()?
                 .claim_allocator(holder, stale_ms as i64, take_over, SystemClock.now_ms())
                 .await?),
         }
@@ -331,7 +386,10 @@ impl Source {
                     .map_err(status_err)?
                     .into_inner(),
             )?),
-            Source::Local(s) => Ok(s.allocator_view(epoch, SystemClock.now_ms()).await?),
+            Source::Local(db) => Ok(db
+                .write()?
+                .allocator_view(epoch, SystemClock.now_ms())
+                .await?),
         }
     }
 
@@ -354,7 +412,10 @@ impl Source {
                         .into_inner(),
                 )?)
             }
-            Source::Local(s) => Ok(s.put_allocation(epoch, &a, SystemClock.now_ms()).await?),
+            Source::Local(db) => Ok(db
+                .write()?
+                .put_allocation(epoch, &a, SystemClock.now_ms())
+                .await?),
         }
     }
 
@@ -367,7 +428,7 @@ impl Source {
                     .map_err(status_err)?;
                 Ok(())
             }
-            Source::Local(s) => Ok(s.release_allocator(epoch).await?),
+            Source::Local(db) => Ok(db.write()?.release_allocator(epoch).await?),
         }
     }
 }

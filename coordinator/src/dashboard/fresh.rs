@@ -9,7 +9,7 @@ use std::sync::Mutex;
 
 use crate::error::CoordResult;
 use crate::records::{GroupBy, MinuteCount, StatusSummary};
-use crate::store::Store;
+use crate::store::Reader;
 
 /// How old a count may be when it is shown, in milliseconds.
 pub const FRESH_MS: i64 = 1_000;
@@ -59,7 +59,7 @@ impl Fresh {
     /// `coordctl status --by BY` as of at most a second ago.
     pub(super) async fn status(
         &self,
-        store: &Store,
+        store: &Reader,
         by: GroupBy,
         alive_within_ms: i64,
         now: i64,
@@ -81,7 +81,7 @@ impl Fresh {
     /// Results per minute over the last `minutes` minutes, as of at most a second ago.
     pub(super) async fn results_per_minute(
         &self,
-        store: &Store,
+        store: &Reader,
         minutes: u32,
         now: i64,
     ) -> CoordResult<Vec<MinuteCount>> {

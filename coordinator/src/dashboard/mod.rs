@@ -4,7 +4,7 @@
 //!
 //! Why it is built this way:
 //! - **It never slows the campaign.** It reads through a store of its own
-//!   ([`Store::open_reader`]: read-only connections, never the writer's), and every page
+//!   ([`Reader::open`]: read-only connections, never the writer's), and every page
 //!   is a bounded query — lists are pages, aggregates are counts over an index
 //!   (`store/views.rs`) — so a page costs the same at the paper's size as at a hundred
 //!   jobs, and a dashboard left open for days cannot lock the database. What pages count
@@ -37,7 +37,7 @@ use tokio::net::TcpListener;
 
 use crate::connections::{Capped, Limits};
 use crate::lease::Clock;
-use crate::store::Store;
+use crate::store::Reader;
 
 pub use self::auth::may_serve;
 pub(crate) use self::fresh::Slot;
@@ -45,7 +45,7 @@ pub use self::results::{Figure, Figures};
 
 /// What the dashboard serves from.
 pub struct Dashboard {
-    store: Store,
+    store: Reader,
     clock: Arc<dyn Clock>,
     alive_within_ms: i64,
     gate: auth::Gate,
@@ -55,10 +55,10 @@ pub struct Dashboard {
 }
 
 impl Dashboard {
-    /// A dashboard over `store` (open it with [`Store::open_reader`]); `token` guards
+    /// A dashboard over `store` (open it with [`Reader::open`]); `token` guards
     /// every page when set; workers count as alive when seen within `alive_within_ms`.
     pub fn new(
-        store: Store,
+        store: Reader,
         token: Option<String>,
         clock: Arc<dyn Clock>,
         alive_within_ms: i64,

@@ -9,7 +9,7 @@
 
 use sqlx::Row;
 
-use super::Store;
+use super::{Reader, Store};
 use crate::error::{CoordError, CoordResult};
 use crate::records::{Allocation, AllocationCount, AllocationState, AllocatorView};
 
@@ -239,7 +239,9 @@ impl Store {
             .await?;
         Ok(())
     }
+}
 
+impl Reader {
     /// Every allocation, newest first (at most `limit`).
     pub async fn allocations(&self, limit: u32) -> CoordResult<Vec<Allocation>> {
         sqlx::query(&format!("{ALLOCATION} ORDER BY a.id DESC LIMIT ?"))

@@ -2,11 +2,11 @@
 //! (with the file each was submitted from) and when its results were stored, for the
 //! provenance a report records.
 
-use super::Store;
+use super::Reader;
 use crate::error::CoordResult;
 use crate::records::CampaignRecord;
 
-impl Store {
+impl Reader {
     /// Every campaign submitted to this database, in submission order.
     pub async fn campaigns(&self) -> CoordResult<Vec<CampaignRecord>> {
         let rows: Vec<(String, i64, String, i64)> =

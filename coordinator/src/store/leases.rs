@@ -4,7 +4,7 @@
 
 use sqlx::{Row, Sqlite, Transaction};
 
-use super::Store;
+use super::{Reader, Store};
 use crate::error::{CoordError, CoordResult};
 use crate::ids::{JobId, LeaseId, WorkerId};
 use crate::lease::{self, AfterError, LeasePolicy, LeaseView};
@@ -91,7 +91,7 @@ async fn touch_worker(
     Ok(())
 }
 
-impl Store {
+impl Reader {
     /// Jobs still pending or leased, over all campaigns.
     pub async fn remaining_jobs(&self) -> CoordResult<u64> {
         let n: i64 =
@@ -100,7 +100,9 @@ impl Store {
                 .await?;
         Ok(n as u64)
     }
+}
 
+impl Store {
     /// Extends every listed lease that is still valid; reports the others.
     pub async fn heartbeat(
         &self,
@@ -409,7 +411,9 @@ impl Store {
         tx.commit().await?;
         Ok(true)
     }
+}
 
+impl Reader {
     /// Lost attempts of SLURM workers that SLURM has not been asked about yet, oldest
     /// first, at most `limit`: (lease id, the worker's SLURM job id).
     pub async fn lost_slurm_attempts(&self, limit: u32) -> CoordResult<Vec<(LeaseId, String)>> {
@@ -421,7 +425,9 @@ impl Store {
         .fetch_all(&self.pool)
         .await?)
     }
+}
 
+impl Store {
     /// Records that SLURM was asked about these lost attempts (refined or not).
     pub async fn mark_slurm_checked(&self, lease_ids: &[LeaseId]) -> CoordResult<()> {
         let ids =

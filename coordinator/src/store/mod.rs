@@ -90,17 +90,92 @@ const LABELS_MIGRATION: i64 = 12;
 /// How many migrations this build applies (a test checks every file is listed).
 pub const MIGRATION_COUNT: usize = MIGRATIONS.len();
 
-/// The campaign database.
+/// A campaign database opened to read: the only view that readers which must never hold
+/// up the campaign (the dashboard, metrics, `ResultsSince`, offline `status`, `export`,
+/// `report`) get. Its connections are opened read-only — SQLite refuses any write
+/// through them — and it has no writer, no checkpointer and no migration, so it cannot
+/// write by type as well: every method that writes is [`Store`]'s. In WAL mode its reads
+/// neither wait for the campaign's writer nor make it wait.
+///
+/// A write through a reader does not compile:
+///
+/// ```compile_fail
+/// async fn reap(reader: &goodbody_coordinator::store::Reader) {
+///     let _ = reader.reap(0).await;
+/// }
+/// ```
+///
+/// while the same call on a [`Store`] does:
+///
+/// ```
+/// async fn reap(store: &goodbody_coordinator::store::Store) {
+///     let _ = store.reap(0).await;
+/// }
+/// ```
+#[derive(Debug, Clone)]
+pub struct Reader {
+    pool: SqlitePool,
+    path: std::sync::Arc<std::path::PathBuf>,
+}
+
+impl Reader {
+    /// Opens the goodbody database at `path` (of a known schema) to read.
+    pub async fn open(path: &Path) -> CoordResult<Self> {
+        if !path.exists() {
+            return Err(CoordError::NotFound(format!("database {}", path.display())));
+        }
+        doctor::recognise(path).await?;
+        let opts = SqliteConnectOptions::new()
+            .filename(path)
+            .read_only(true)
+            .busy_timeout(Duration::from_secs(5));
+        let pool = SqlitePoolOptions::new()
+            .max_connections(2)
+            .acquire_timeout(Duration::from_secs(10))
+            .connect_with(opts)
+            .await
+            .map_err(|e| doctor::open_error(path, e))?;
+        Ok(Self {
+            pool,
+            path: std::sync::Arc::new(path.to_path_buf()),
+        })
+    }
+
+    /// Opens an existing goodbody database of this build's schema read-only (offline
+    /// `status`, `export`, `report`, `workers`, `jobs`): the file is never written.
+    pub async fn open_offline(path: &Path) -> CoordResult<Self> {
+        doctor::recognise_existing(path).await?;
+        Self::open(path).await
+    }
+
+    /// The database file.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Closes its connections.
+    pub async fn close(&self) {
+        self.pool.close().await;
+    }
+}
+
+/// The campaign database opened to change it: everything a [`Reader`] reads (through
+/// `Deref`, on the writer's one connection), and every write.
 #[derive(Debug, Clone)]
 pub struct Store {
-    pool: SqlitePool,
+    read: Reader,
     group: GroupWriter,
     space: std::sync::Arc<space::Space>,
-    path: std::sync::Arc<std::path::PathBuf>,
-    /// Opened by [`Store::open_reader`]: nothing to write or fold in at close.
-    read_only: bool,
-    /// The WAL checkpointer (none for a reader), stopped before the last checkpoint.
-    checkpointer: Option<std::sync::Arc<wal::Checkpointer>>,
+    /// The WAL checkpointer, stopped before the last checkpoint.
+    checkpointer: std::sync::Arc<wal::Checkpointer>,
+}
+
+impl std::ops::Deref for Store {
+    type Target = Reader;
+
+    fn deref(&self) -> &Reader {
+        &self.read
+    }
 }
 
 impl Store {
@@ -130,56 +205,21 @@ impl Store {
         let checkpointer = wal::spawn(opts, pool.clone(), space.clone()).await?;
         let group = GroupWriter::spawn(pool.clone());
         let store = Self {
-            pool,
+            read: Reader {
+                pool,
+                path: std::sync::Arc::new(path.to_path_buf()),
+            },
             group,
             space,
-            path: std::sync::Arc::new(path.to_path_buf()),
-            read_only: false,
-            checkpointer: Some(std::sync::Arc::new(checkpointer)),
+            checkpointer: std::sync::Arc::new(checkpointer),
         };
         store.migrate().await?;
         Ok(store)
     }
 
-    /// A second view of the database at `path` for readers that must never hold up the
-    /// campaign (the dashboard): connections of its own, opened read-only — SQLite
-    /// refuses any write through them — and no writer, checkpointer or migration. In WAL
-    /// mode its reads neither wait for the campaign's writer nor make it wait.
-    pub async fn open_reader(path: &Path) -> CoordResult<Self> {
-        if !path.exists() {
-            return Err(CoordError::NotFound(format!("database {}", path.display())));
-        }
-        doctor::recognise(path).await?;
-        let opts = SqliteConnectOptions::new()
-            .filename(path)
-            .read_only(true)
-            .busy_timeout(Duration::from_secs(5));
-        let pool = SqlitePoolOptions::new()
-            .max_connections(2)
-            .acquire_timeout(Duration::from_secs(10))
-            .connect_with(opts)
-            .await
-            .map_err(|e| doctor::open_error(path, e))?;
-        let space = std::sync::Arc::new(space::Space::new(path));
-        let group = GroupWriter::spawn(pool.clone());
-        Ok(Self {
-            pool,
-            group,
-            space,
-            path: std::sync::Arc::new(path.to_path_buf()),
-            read_only: true,
-            checkpointer: None,
-        })
-    }
-
-    /// The database file.
-    pub fn path(&self) -> &Path {
-        &self.path
-    }
-
-    /// A reader of this store's database ([`Store::open_reader`]).
-    pub async fn reader(&self) -> CoordResult<Self> {
-        Self::open_reader(&self.path).await
+    /// A reader of this store's database, with connections of its own ([`Reader::open`]).
+    pub async fn reader(&self) -> CoordResult<Reader> {
+        Reader::open(&self.path).await
     }
 
     /// Opens an existing goodbody database of this build's schema to read and change it
@@ -188,13 +228,6 @@ impl Store {
     pub async fn open_existing(path: &Path) -> CoordResult<Self> {
         doctor::recognise_existing(path).await?;
         Self::open(path).await
-    }
-
-    /// Opens an existing goodbody database of this build's schema read-only (offline
-    /// `status`, `export`, `report`, `workers`, `jobs`): the file is never written.
-    pub async fn open_offline(path: &Path) -> CoordResult<Self> {
-        doctor::recognise_existing(path).await?;
-        Self::open_reader(path).await
     }
 
     async fn migrate(&self) -> CoordResult<()> {
@@ -345,7 +378,9 @@ impl Store {
         .fetch_one(&self.pool)
         .await?)
     }
+}
 
+impl Reader {
     /// The SHA-256 (hex) of a registration's secret: `None` for an unknown worker,
     /// `Some(None)` for one registered before secrets existed.
     pub async fn worker_secret_sha256(
@@ -359,7 +394,9 @@ impl Store {
                 .await?,
         )
     }
+}
 
+impl Store {
     /// Writes a consistent snapshot of the database to `path` (`VACUUM INTO`).
     pub async fn backup(&self, path: &Path) -> CoordResult<()> {
         if path.exists() {
@@ -374,7 +411,9 @@ impl Store {
             .await?;
         Ok(())
     }
+}
 
+impl Reader {
     /// Runs SQLite's quick check (page structure, not index contents); "ok" when sound.
     /// The coordinator runs it at start-up and refuses a damaged file.
     pub async fn quick_check(&self) -> CoordResult<String> {
@@ -391,7 +430,9 @@ impl Store {
             .await?;
         Ok(rows.join("; "))
     }
+}
 
+impl Store {
     /// Closes the pool, checkpointing the WAL.
     pub async fn close(&self) {
         // The log folded into the file and truncated first: a log left behind (757 MB
@@ -399,10 +440,8 @@ impl Store {
         // process to open the file (0.6 s for a `coordctl status`). The checkpointer is
         // stopped first, since SQLite answers a checkpoint begun while another runs with
         // "busy" at once. A failure (a full disk) leaves the log as it is, still correct.
-        if let Some(c) = &self.checkpointer {
-            c.stop().await;
-        }
-        if self.read_only || self.pool.is_closed() {
+        self.checkpointer.stop().await;
+        if self.pool.is_closed() {
             self.pool.close().await;
             return;
         }

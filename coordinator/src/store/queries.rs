@@ -5,7 +5,7 @@ use goodbody_common::job::Phase;
 use sqlx::sqlite::SqliteRow;
 use sqlx::Row;
 
-use super::Store;
+use super::{Reader, Store};
 use crate::error::{CoordError, CoordResult};
 use crate::ids::JobId;
 use crate::records::{
@@ -24,7 +24,7 @@ fn add(c: &mut StateCounts, state: JobStatus, n: u64) {
     }
 }
 
-impl Store {
+impl Reader {
     /// Job counts, workers, throughput, CPU time and ETA.
     pub async fn status(
         &self,
@@ -60,7 +60,14 @@ impl Store {
             let state: JobStatus = r.try_get("state")?;
             let n = r.get::<i64, _>("n") as u64;
             add(&mut s.jobs, state, n);
-            match s.groups.iter_mut().find(|c| c.group == g) {
+            // Rows come ordered by group, so a group's rows follow one another: the last
+            // group is the one to try first (6,561 designs made a search of all of them
+            // for every row quadratic).
+            let known = match s.groups.last() {
+                Some(c) if c.group == g => s.groups.len().checked_sub(1),
+                _ => s.groups.iter().position(|c| c.group == g),
+            };
+            match known.map(|i| &mut s.groups[i]) {
                 Some(c) => add(c, state, n),
                 None => {
                     let mut c = StateCounts {
@@ -166,7 +173,7 @@ impl Store {
             .collect())
     }
 
-    async fn select(&self, sel: &Selector) -> CoordResult<Vec<JobId>> {
+    pub(super) async fn select(&self, sel: &Selector) -> CoordResult<Vec<JobId>> {
         Ok(match sel {
             Selector::Failed => {
                 sqlx::query_scalar("SELECT id FROM jobs WHERE state = 'failed' ORDER BY id")
@@ -201,7 +208,9 @@ impl Store {
             }
         })
     }
+}
 
+impl Store {
     /// Returns jobs to pending with fresh attempt counts, dropping their results and
     /// revoking their leases (the worker is told to stop at its next heartbeat).
     pub async fn resubmit(
@@ -264,7 +273,9 @@ impl Store {
         tx.commit().await?;
         Ok(done)
     }
+}
 
+impl Reader {
     /// One job and every attempt at it, oldest first.
     pub async fn job_history(&self, job_id: JobId) -> CoordResult<JobHistory> {
         let j = sqlx::query(

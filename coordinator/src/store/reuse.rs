@@ -7,7 +7,7 @@ use sqlx::sqlite::SqliteRow;
 use sqlx::Row;
 
 use super::queries::record_of;
-use super::Store;
+use super::{Reader, Store};
 use crate::digest::content_key;
 use crate::error::{CoordError, CoordResult};
 use crate::ids::JobId;
@@ -53,7 +53,7 @@ fn spec_of(text: &str, key: &str) -> CoordResult<JobSpec> {
         .map_err(|e| CoordError::Internal(format!("stored spec of job {key} is unreadable: {e}")))
 }
 
-impl Store {
+impl Reader {
     /// Every stored result with its job's content key, in job order.
     pub async fn results_by_content(&self) -> CoordResult<Vec<(String, ResultRecord)>> {
         let rows = sqlx::query(
@@ -81,7 +81,9 @@ impl Store {
         .await?;
         rows.iter().map(job_content).collect()
     }
+}
 
+impl Store {
     /// Stores each `(job id, result)` as that pending job's result, taken from `origin`,
     /// in one transaction; a job no longer pending is left alone. Returns how many were
     /// adopted.

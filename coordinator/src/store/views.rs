@@ -6,7 +6,7 @@
 use sqlx::Row;
 
 use super::queries::{reason_of, record_of, worker_of};
-use super::Store;
+use super::Reader;
 use crate::error::CoordResult;
 use crate::ids::{JobId, WorkerId};
 use crate::records::{ErrorGroup, JobLine, MinuteCount, ResultRecord, WorkerView};
@@ -20,7 +20,7 @@ const MAX_ERROR_GROUPS: i64 = 50;
 /// The most jobs listed per worker.
 const MAX_JOBS_PER_WORKER: usize = 20;
 
-impl Store {
+impl Reader {
     /// Up to `limit` results in the order they were stored, after the one numbered
     /// `after` in that order (0 from the start), each with its number: one range of the
     /// `results_in_order` index per call (migration 0011: the order of the writer's

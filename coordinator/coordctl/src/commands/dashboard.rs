@@ -10,7 +10,7 @@ use std::sync::Arc;
 use clap::Args;
 use goodbody_coordinator::dashboard::{self, Dashboard};
 use goodbody_coordinator::lease::SystemClock;
-use goodbody_coordinator::store::Store;
+use goodbody_coordinator::store::Reader;
 use goodbody_proto::flags::read_serving_token;
 
 use crate::output::Output;
@@ -81,7 +81,7 @@ pub async fn run(args: &DashboardArgs, _out: &mut Output<'_>) -> anyhow::Result<
     let token = read_serving_token(args.token_file.as_deref())?;
     args.exposure.check(args.http_listen, token.as_deref())?;
     let tls = args.exposure.tls()?;
-    let store = Store::open_reader(&args.db)
+    let store = Reader::open(&args.db)
         .await
         .map_err(|e| anyhow::anyhow!("--db {}: {e}", args.db.display()))?;
     let listener = tokio::net::TcpListener::bind(args.http_listen)

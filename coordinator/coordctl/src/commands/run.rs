@@ -14,7 +14,7 @@ use serde::Serialize;
 
 use super::Exit;
 use crate::output::Output;
-use crate::source::Source;
+use crate::source::{Database, Source};
 use goodbody_coordinator::lease::{Clock, LeasePolicy, SystemClock};
 use goodbody_coordinator::records::GroupBy;
 use goodbody_coordinator::server::{self, ServerConfig};
@@ -229,7 +229,7 @@ pub async fn run_until(
     let progress = if args.quiet {
         None
     } else {
-        let mut src = Source::Local(store.clone());
+        let mut src = Source::Local(Database::Writable(store.clone()));
         Some(tokio::spawn(async move {
             super::status::watch(&mut src, GroupBy::Phase).await
         }))
@@ -269,8 +269,12 @@ pub async fn run_until(
             "finished: {} done, {} failed, {:.0} CPU-seconds",
             summary.done, summary.failed, summary.cpu_seconds
         ))?;
-        let report =
-            crate::report::write(&mut [Source::Local(store.clone())], Vec::new(), &out_dir).await;
+        let report = crate::report::write(
+            &mut [Source::Local(Database::Writable(store.clone()))],
+            Vec::new(),
+            &out_dir,
+        )
+        .await;
         summary.report = Some(report?);
     }
     if let Some((url, served)) = dashboard {

@@ -39,7 +39,7 @@ pub async fn run(args: &SubmitArgs, out: &mut Output<'_>) -> anyhow::Result<()> 
         let now = std::time::SystemTime::now()
             .duration_since(std::time::UNIX_EPOCH)
             .map_or(0, |d| d.as_millis() as i64);
-        for r in crate::reuse::reuse(store, &reuse, now).await? {
+        for r in crate::reuse::reuse(store.write()?, &reuse, now).await? {
             out.note(format_args!(
                 "reused {} results ({:.0} CPU-seconds) from {}",
                 r.jobs, r.cpu_seconds, r.origin

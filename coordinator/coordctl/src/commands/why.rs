@@ -8,7 +8,7 @@ use std::path::PathBuf;
 
 use anyhow::{anyhow, Context};
 use clap::Args;
-use goodbody_coordinator::store::{JobContent, Store};
+use goodbody_coordinator::store::{JobContent, Reader};
 use serde::Serialize;
 use serde_json::Value;
 
@@ -106,7 +106,7 @@ pub async fn run(args: &WhyArgs, out: &mut Output<'_>) -> anyhow::Result<()> {
         let p = p.clone();
         let flag = flag.to_string();
         async move {
-            Store::open_offline(&p)
+            Reader::open_offline(&p)
                 .await
                 .map_err(|e| anyhow!("--{flag} {}: {e}", p.display()))
         }
