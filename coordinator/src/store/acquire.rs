@@ -55,11 +55,70 @@ async fn too_long_phases(
     Ok(rows.iter().map(|r| (r.get("phase"), r.get("w"))).collect())
 }
 
-/// Grants leases to every request of `reqs`; each gets its own answer.
-pub(super) async fn acquire_group(
+/// A pending job as the dealing sees it: its phase and its size in a reply.
+#[derive(Debug, Clone)]
+struct Candidate<'a> {
+    phase: &'a str,
+    bytes: i64,
+}
+
+/// One acquire request as the dealing sees it.
+#[derive(Debug, Clone, Copy)]
+struct Ask {
+    /// Its worker is registered (an unknown worker is dealt nothing).
+    known: bool,
+    /// Most leases wanted.
+    max: usize,
+    /// Seconds its worker has left (0: no limit).
+    remaining_s: u64,
+}
+
+/// Deals the pending jobs (`pending`, oldest first) to the requests in their arrival
+/// order: each takes, from the oldest job still free, up to its `max`, skipping jobs of
+/// phases whose finished jobs took longer on average (`averages`) than its worker has
+/// left, and stops before a job that would pass [`REPLY_BYTES_BUDGET`] (it always gets
+/// one). Returns the rows dealt to each request, in order; no row is dealt twice. Pure:
+/// the transaction around it reads the rows and writes the leases.
+fn deal(pending: &[Candidate], asks: &[Ask], averages: &[(String, f64)]) -> Vec<Vec<usize>> {
+    let mut taken = vec![false; pending.len()];
+    let mut first_free = 0; // every row before it is taken
+    let mut dealt: Vec<Vec<usize>> = Vec::with_capacity(asks.len());
+    for r in asks {
+        let mut mine = Vec::new();
+        let mut bytes = 0i64;
+        if r.known {
+            let skip: Vec<&str> = averages
+                .iter()
+                .filter(|(_, w)| r.remaining_s > 0 && *w > r.remaining_s as f64)
+                .map(|(p, _)| p.as_str())
+                .collect();
+            while first_free < taken.len() && taken[first_free] {
+                first_free += 1;
+            }
+            for (i, job) in pending.iter().enumerate().skip(first_free) {
+                if mine.len() == r.max {
+                    break;
+                }
+                if !taken[i] && !skip.contains(&job.phase) {
+                    if !mine.is_empty() && bytes + job.bytes > REPLY_BYTES_BUDGET {
+                        break;
+                    }
+                    bytes += job.bytes;
+                    taken[i] = true;
+                    mine.push(i);
+                }
+            }
+        }
+        dealt.push(mine);
+    }
+    dealt
+}
+
+/// The registered workers among the requests', each marked seen at its latest request.
+async fn known_workers(
     tx: &mut Transaction<'_, Sqlite>,
     reqs: &[AcquireRequest],
-) -> CoordResult<Vec<CoordResult<Vec<Lease>>>> {
+) -> CoordResult<HashSet<WorkerId>> {
     let worker_ids: Vec<WorkerId> = reqs.iter().map(|r| r.worker_id).collect();
     let known: HashSet<WorkerId> = sqlx::query_scalar::<_, WorkerId>(
         "SELECT id FROM workers WHERE id IN (SELECT value FROM json_each(?))",
@@ -80,6 +139,15 @@ pub(super) async fn acquire_group(
             .execute(&mut **tx)
             .await?;
     }
+    Ok(known)
+}
+
+/// Grants leases to every request of `reqs`; each gets its own answer.
+pub(super) async fn acquire_group(
+    tx: &mut Transaction<'_, Sqlite>,
+    reqs: &[AcquireRequest],
+) -> CoordResult<Vec<CoordResult<Vec<Lease>>>> {
+    let known = known_workers(tx, reqs).await?;
     let averages =
         too_long_phases(tx, &reqs.iter().map(|r| r.remaining_s).collect::<Vec<_>>()).await?;
     let wanted: i64 = reqs
@@ -108,39 +176,24 @@ pub(super) async fn acquire_group(
         .fetch_all(&mut **tx)
         .await?
     };
-    // Deal the pending jobs out in arrival order.
-    let mut taken = vec![false; pending.len()];
-    let mut first_free = 0; // every row before it is taken
-    let mut dealt: Vec<Vec<usize>> = Vec::with_capacity(reqs.len());
-    for r in reqs {
-        let mut mine = Vec::new();
-        let mut bytes = 0i64;
-        if known.contains(&r.worker_id) {
-            let skip: Vec<&str> = averages
-                .iter()
-                .filter(|(_, w)| r.remaining_s > 0 && *w > r.remaining_s as f64)
-                .map(|(p, _)| p.as_str())
-                .collect();
-            while first_free < taken.len() && taken[first_free] {
-                first_free += 1;
-            }
-            for (i, row) in pending.iter().enumerate().skip(first_free) {
-                if mine.len() == r.max as usize {
-                    break;
-                }
-                if !taken[i] && !skip.contains(&row.get::<&str, _>("phase")) {
-                    let size: i64 = row.get("bytes");
-                    if !mine.is_empty() && bytes + size > REPLY_BYTES_BUDGET {
-                        break;
-                    }
-                    bytes += size;
-                    taken[i] = true;
-                    mine.push(i);
-                }
-            }
-        }
-        dealt.push(mine);
-    }
+    let candidates: Vec<Candidate> = pending
+        .iter()
+        .map(|row| {
+            Ok(Candidate {
+                phase: row.try_get("phase")?,
+                bytes: row.try_get("bytes")?,
+            })
+        })
+        .collect::<CoordResult<_>>()?;
+    let asks: Vec<Ask> = reqs
+        .iter()
+        .map(|r| Ask {
+            known: known.contains(&r.worker_id),
+            max: r.max as usize,
+            remaining_s: r.remaining_s,
+        })
+        .collect();
+    let dealt = deal(&candidates, &asks, &averages);
     let chosen: Vec<(usize, usize)> = dealt
         .iter()
         .enumerate()
@@ -236,4 +289,54 @@ pub(super) async fn acquire_group(
                 .collect())
         })
         .collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn jobs(phases: &[&'static str], bytes: i64) -> Vec<Candidate<'static>> {
+        phases
+            .iter()
+            .map(|&phase| Candidate { phase, bytes })
+            .collect()
+    }
+
+    fn ask(max: usize, remaining_s: u64) -> Ask {
+        Ask {
+            known: true,
+            max,
+            remaining_s,
+        }
+    }
+
+    #[test]
+    fn jobs_are_dealt_oldest_first_in_arrival_order_and_never_twice() {
+        let pending = jobs(&["sweep"; 6], 10);
+        let unknown = Ask {
+            known: false,
+            ..ask(5, 0)
+        };
+        let dealt = deal(&pending, &[ask(2, 0), unknown, ask(3, 0), ask(4, 0)], &[]);
+        assert_eq!(dealt, vec![vec![0, 1], vec![], vec![2, 3, 4], vec![5]]);
+    }
+
+    #[test]
+    fn a_worker_short_of_time_skips_the_long_phases_and_the_rest_take_them() {
+        let pending = jobs(&["training", "sweep", "training", "sweep"], 10);
+        let averages = vec![("sweep".to_string(), 100.0)];
+        // 50 s left: no sweep (100 s on average); no limit: the oldest left.
+        let dealt = deal(&pending, &[ask(4, 50), ask(1, 0), ask(1, 500)], &averages);
+        assert_eq!(dealt, vec![vec![0, 2], vec![1], vec![3]]);
+    }
+
+    #[test]
+    fn a_reply_stops_before_the_byte_budget_but_always_carries_one_job() {
+        let big = REPLY_BYTES_BUDGET / 2 + 1;
+        let pending = jobs(&["training"; 3], big);
+        let dealt = deal(&pending, &[ask(3, 0), ask(3, 0)], &[]);
+        assert_eq!(dealt, vec![vec![0], vec![1]]);
+        let huge = jobs(&["training"; 2], REPLY_BYTES_BUDGET * 2);
+        assert_eq!(deal(&huge, &[ask(2, 0)], &[]), vec![vec![0]]);
+    }
 }
