@@ -2,7 +2,7 @@
 
 use goodbody_common::attempt::Reason;
 use goodbody_coordinator::lease::LeasePolicy;
-use goodbody_coordinator::records::{Provenance, WorkerRegistration};
+use goodbody_coordinator::records::{Completion, Provenance, WorkerRegistration};
 use goodbody_coordinator::store::Store;
 
 use goodbody_common::job::Phase;
@@ -22,6 +22,17 @@ impl Grant for Lease {
     }
     fn job(&self) -> JobId {
         id(self.job_id)
+    }
+}
+
+/// A noop job's result under `lease`.
+fn noop(lease: LeaseId, output: &str, prov: &Provenance) -> Completion {
+    Completion {
+        lease_id: lease,
+        phase: Phase::Noop,
+        payload: output.to_string(),
+        blob: Vec::new(),
+        provenance: prov.clone(),
     }
 }
 
@@ -57,7 +68,7 @@ fn no_lease_is_granted_for_jobs_longer_than_the_time_a_worker_has_left() {
             ..Default::default()
         };
         store
-            .complete(w, g[0].lease(), Phase::Noop, &output, &[], &prov, 2_000)
+            .complete(w, noop(g[0].lease(), &output, &prov), 2_000)
             .await
             .unwrap();
         // Noop jobs take 100 s on average: a worker with 50 s left gets none, with 500 s one.
@@ -503,7 +514,7 @@ fn a_follower_of_the_results_misses_none_stored_out_of_time_and_id_order() {
             let (store, lease, output, prov) = (&store, leases[i].lease(), &output, &prov);
             async move {
                 store
-                    .complete(w, lease, Phase::Noop, output, &[], prov, now)
+                    .complete(w, noop(lease, output, prov), now)
                     .await
                     .unwrap();
             }

@@ -29,7 +29,6 @@ use std::path::Path;
 use std::time::Duration;
 
 use goodbody_common::campaign::Campaign;
-use goodbody_common::job::Phase;
 use sqlx::sqlite::{
     SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteSynchronous,
 };
@@ -40,9 +39,9 @@ pub use self::group::GroupStats;
 use self::group::{Answer, GroupWriter, Request};
 pub use self::views::MAX_PAGE;
 use crate::error::{CoordError, CoordResult};
-use crate::ids::{LeaseId, WorkerId};
+use crate::ids::WorkerId;
 use crate::lease::LeasePolicy;
-use crate::records::{Completion, Lease, Provenance, SubmitSummary, WorkerRegistration};
+use crate::records::{Completion, Lease, SubmitSummary, WorkerRegistration};
 
 /// Whether a connection handed back to the pool may be used again: only if no transaction
 /// is left on it. When SQLite rolls a transaction back by itself — "database or disk is
@@ -323,24 +322,12 @@ impl Store {
     }
 
     /// Stores one result (see [`Store::complete_many`]).
-    #[allow(clippy::too_many_arguments)]
     pub async fn complete(
         &self,
         worker_id: WorkerId,
-        lease_id: LeaseId,
-        phase: Phase,
-        payload: &str,
-        blob: &[u8],
-        prov: &Provenance,
+        c: Completion,
         now: i64,
     ) -> CoordResult<bool> {
-        let c = Completion {
-            lease_id,
-            phase,
-            payload: payload.into(),
-            blob: blob.to_vec(),
-            provenance: prov.clone(),
-        };
         self.complete_many(worker_id, vec![c], now)
             .await?
             .pop()

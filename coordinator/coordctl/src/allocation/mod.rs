@@ -155,8 +155,16 @@ pub async fn run(
         }
         // A stop ends a tick mid-way too (a SLURM call in flight is killed): whatever it
         // had recorded is adopted by the next allocator.
+        let mut a = Allocator {
+            source: &mut *source,
+            cfg,
+            epoch,
+            slurm: &mut slurm,
+            sum: &mut sum,
+            out: &mut *out,
+        };
         let outcome = tokio::select! {
-            r = tick_once(source, cfg, epoch, view, &mut slurm, &mut sum, &mut backoff_said, out) => r,
+            r = tick_once(&mut a, view, &mut backoff_said) => r,
             _ = &mut stop => break,
         };
         match outcome {
@@ -218,17 +226,31 @@ fn or_dash(s: &str) -> &str {
     }
 }
 
-#[allow(clippy::too_many_arguments)]
-async fn tick_once(
-    source: &mut Source,
-    cfg: &Config,
+/// What one allocator's ticks act through and add to: its source and settings, its epoch,
+/// SLURM, the running summary and the output.
+struct Allocator<'a, 'o> {
+    source: &'a mut Source,
+    cfg: &'a Config,
     epoch: u64,
+    slurm: &'a mut Slurm,
+    sum: &'a mut Summary,
+    out: &'a mut Output<'o>,
+}
+
+async fn tick_once(
+    a: &mut Allocator<'_, '_>,
     mut view: goodbody_coordinator::records::AllocatorView,
-    slurm: &mut Slurm,
-    sum: &mut Summary,
     backoff_said: &mut Option<i64>,
-    out: &mut Output<'_>,
 ) -> anyhow::Result<Tick> {
+    let Allocator {
+        source,
+        cfg,
+        epoch,
+        slurm,
+        sum,
+        out,
+    } = a;
+    let (cfg, epoch) = (*cfg, *epoch);
     // What SLURM's queue holds of our open arrays: one squeue for all.
     let names: Vec<&str> = view.open.iter().map(|a| a.name.as_str()).collect();
     let queue = if names.is_empty() {
@@ -354,7 +376,15 @@ async fn tick_once(
     match (plan.submit, plan.backoff_until_ms) {
         (Some(tasks), _) => {
             *backoff_said = None;
-            submit(source, cfg, epoch, tasks, slurm, sum, &plan, out).await?;
+            let mut a = Allocator {
+                source,
+                cfg,
+                epoch,
+                slurm,
+                sum,
+                out,
+            };
+            submit(&mut a, tasks, &plan).await?;
         }
         (None, Some(until)) if *backoff_said != Some(until) => {
             *backoff_said = Some(until);
@@ -415,17 +445,16 @@ fn reconcile(a: &Allocation, q: Option<&Queued>, now: i64) -> Allocation {
     next
 }
 
-#[allow(clippy::too_many_arguments)]
-async fn submit(
-    source: &mut Source,
-    cfg: &Config,
-    epoch: u64,
-    tasks: u32,
-    slurm: &mut Slurm,
-    sum: &mut Summary,
-    plan: &plan::Plan,
-    out: &mut Output<'_>,
-) -> anyhow::Result<()> {
+async fn submit(a: &mut Allocator<'_, '_>, tasks: u32, plan: &plan::Plan) -> anyhow::Result<()> {
+    let Allocator {
+        source,
+        cfg,
+        epoch,
+        slurm,
+        sum,
+        out,
+    } = a;
+    let (cfg, epoch) = (*cfg, *epoch);
     let intent = Allocation {
         id: 0,
         name: String::new(),
