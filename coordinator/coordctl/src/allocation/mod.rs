@@ -238,35 +238,31 @@ struct Allocator<'a, 'o> {
 }
 
 async fn tick_once(
-    a: &mut Allocator<'_, '_>,
+    alloc: &mut Allocator<'_, '_>,
     mut view: goodbody_coordinator::records::AllocatorView,
     backoff_said: &mut Option<i64>,
 ) -> anyhow::Result<Tick> {
-    let Allocator {
-        source,
-        cfg,
-        epoch,
-        slurm,
-        sum,
-        out,
-    } = a;
-    let (cfg, epoch) = (*cfg, *epoch);
+    let (cfg, epoch) = (alloc.cfg, alloc.epoch);
     // What SLURM's queue holds of our open arrays: one squeue for all.
     let names: Vec<&str> = view.open.iter().map(|a| a.name.as_str()).collect();
     let queue = if names.is_empty() {
         Default::default()
     } else {
-        slurm.queue(&names).await.map_err(anyhow::Error::msg)?
+        alloc
+            .slurm
+            .queue(&names)
+            .await
+            .map_err(anyhow::Error::msg)?
     };
     let mut changed = false;
     for a in &view.open {
         let next = reconcile(a, queue.get(&a.name), now_ms());
         if next != *a {
-            let stored = source.put_allocation(epoch, next).await?;
+            let stored = alloc.source.put_allocation(epoch, next).await?;
             changed = true;
             match stored.state {
                 AllocationState::FailedToStart | AllocationState::SubmitFailed => {
-                    sum.failed += 1;
+                    alloc.sum.failed += 1;
                     let why = format!(
                         "{} (SLURM {}) {}: {}",
                         stored.name,
@@ -275,11 +271,13 @@ async fn tick_once(
                         stored.message
                     );
                     tracing::warn!("allocation produced no worker: {why}");
-                    out.note(format_args!("allocation produced no worker: {why}"))?;
-                    sum.last_failure = Some(why);
+                    alloc
+                        .out
+                        .note(format_args!("allocation produced no worker: {why}"))?;
+                    alloc.sum.last_failure = Some(why);
                 }
                 AllocationState::Ended => event(
-                    out,
+                    alloc.out,
                     format_args!(
                         "{} (SLURM {}) ended; {} workers ran in it",
                         stored.name, stored.slurm_job_id, stored.workers
@@ -292,7 +290,7 @@ async fn tick_once(
                         format!(" ({})", stored.message)
                     };
                     event(
-                        out,
+                        alloc.out,
                         format_args!(
                             "{} (SLURM {}) {}{why}",
                             stored.name,
@@ -306,7 +304,7 @@ async fn tick_once(
         }
     }
     if changed {
-        view = source.allocator_view(epoch).await?;
+        view = alloc.source.allocator_view(epoch).await?;
     }
     let now = now_ms();
     let seen = Seen {
@@ -344,10 +342,14 @@ async fn tick_once(
             .map(|(job, tasks)| plan::task_spec(job, tasks))
             .collect();
         let n: usize = plan.cancel.iter().map(|(_, t)| t.len()).sum();
-        slurm.cancel(&specs).await.map_err(anyhow::Error::msg)?;
-        sum.cancelled_tasks += n as u64;
+        alloc
+            .slurm
+            .cancel(&specs)
+            .await
+            .map_err(anyhow::Error::msg)?;
+        alloc.sum.cancelled_tasks += n as u64;
         event(
-            out,
+            alloc.out,
             format_args!(
                 "cancelled {n} queued tasks no longer needed ({}); want {}, had {}",
                 specs.join(" "),
@@ -369,22 +371,14 @@ async fn tick_once(
                     message: "no longer needed".into(),
                     ..a.clone()
                 };
-                source.put_allocation(epoch, done).await?;
+                alloc.source.put_allocation(epoch, done).await?;
             }
         }
     }
     match (plan.submit, plan.backoff_until_ms) {
         (Some(tasks), _) => {
             *backoff_said = None;
-            let mut a = Allocator {
-                source,
-                cfg,
-                epoch,
-                slurm,
-                sum,
-                out,
-            };
-            submit(&mut a, tasks, &plan).await?;
+            submit(alloc, tasks, &plan).await?;
         }
         (None, Some(until)) if *backoff_said != Some(until) => {
             *backoff_said = Some(until);
@@ -394,7 +388,7 @@ async fn tick_once(
                 (until - now).max(0) / 1000
             );
             tracing::warn!("{msg}");
-            out.note(format_args!("{msg}"))?;
+            alloc.out.note(format_args!("{msg}"))?;
         }
         _ => {}
     }
