@@ -171,6 +171,7 @@ fn the_dependency_list_is_the_one_the_manifests_declare() {
         ("coordctl", "coordinator/coordctl"),
         ("coordinator", "coordinator"),
         ("worker", "worker"),
+        ("process", "proto/process"),
         ("proto", "proto"),
         ("common", "common"),
         ("tests", "tests"),
@@ -405,16 +406,68 @@ fn no_crate_has_an_import_circle_between_its_modules() {
     for src in [
         "common/src",
         "proto/src",
+        "proto/process/src",
         "coordinator/src",
         "coordinator/coordctl/src",
         "worker/src",
         "python/src",
     ] {
         assert!(
-            import_graph(&root.join(src)).len() > 3,
+            import_graph(&root.join(src)).len() > 2,
             "{src}: found its modules"
         );
         let found = circles(&root.join(src));
         assert!(found.is_empty(), "{src}: import circles between {found:?}");
+    }
+}
+
+/// The coordinator executable's package links neither the worker nor plotting nor
+/// progress bars (issue 31): its dependency tree as `cargo tree` resolves it, default
+/// features on, the binary's included.
+#[test]
+fn the_coordinator_package_links_neither_the_worker_nor_plotting() {
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let out = std::process::Command::new(cargo)
+        .current_dir(repo())
+        .args([
+            "tree",
+            "--offline",
+            "-p",
+            "goodbody-coordinator",
+            "-e",
+            "normal",
+            "--prefix",
+            "none",
+            "--format",
+            "{p}",
+        ])
+        .output()
+        .expect("cargo tree runs");
+    assert!(
+        out.status.success(),
+        "cargo tree: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let tree = String::from_utf8(out.stdout).unwrap();
+    let packages: BTreeSet<&str> = tree
+        .lines()
+        .filter_map(|l| l.split_whitespace().next())
+        .collect();
+    assert!(
+        packages.contains("goodbody-coordinator") && packages.contains("goodbody-common"),
+        "the tree was read: {packages:?}"
+    );
+    for banned in [
+        "goodbody-worker",
+        "goodbody-coordctl",
+        "plotters",
+        "indicatif",
+        "parquet",
+        "image",
+    ] {
+        assert!(
+            !packages.contains(banned),
+            "the coordinator's package depends on {banned}"
+        );
     }
 }

@@ -41,11 +41,12 @@ pub fn bin(name: &str) -> PathBuf {
         .expect("binary's modification time");
     // The crates each binary is built from (folders under the workspace root).
     let crates: &[&str] = match name {
-        "worker" => &["common", "proto", "worker"],
-        // `coordinator` is built in coordctl's package (with the report's figures).
+        "worker" => &["common", "proto", "proto/process", "worker"],
+        "coordinator" => &["common", "proto", "proto/process", "coordinator"],
         _ => &[
             "common",
             "proto",
+            "proto/process",
             "worker",
             "coordinator",
             "coordinator/coordctl",

@@ -4,6 +4,7 @@
 //! Everything here is pure computation: no I/O, no async, no clocks. Every result is
 //! a deterministic function of its inputs, whatever the thread count.
 
+pub mod analysis;
 pub mod arithmetic;
 pub mod attempt;
 pub mod campaign;

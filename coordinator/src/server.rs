@@ -54,8 +54,6 @@ pub struct ServerConfig {
     pub dashboard: Option<SocketAddr>,
     /// How often to ask SLURM why lost attempts' workers went silent (`None`: never).
     pub slurm_poll: Option<Duration>,
-    /// The dashboard's results figures (the report's, handed in by the binary).
-    pub figures: Option<Arc<dyn crate::dashboard::Figures>>,
     /// The dashboard's own token, which opens the dashboard and the metrics but no RPC.
     pub dashboard_token: Option<String>,
     /// Serve the dashboard off loopback over plain HTTP (the login then sends the token
@@ -98,7 +96,6 @@ impl Default for ServerConfig {
             metrics: None,
             dashboard: None,
             slurm_poll: None,
-            figures: None,
             dashboard_token: None,
             insecure_http: false,
         }
@@ -205,7 +202,6 @@ pub async fn run(
             clock.clone(),
             3 * config.policy.ttl_ms,
         )
-        .with_figures(config.figures.clone())
         .with_guesses(guesses.clone())
         .with_dashboard_token(config.dashboard_token.clone())
         .with_tls(match &config.tls {

@@ -181,7 +181,7 @@ fn history_result(lease_id: LeaseId, answer: &Result<bool, CoordError>) {
         Err(CoordError::Fenced { .. }) => "fenced",
         Err(_) => "failed",
     };
-    tracing::debug!(target: goodbody_proto::flags::HISTORY, lease = lease_id.get(), "{what}");
+    tracing::debug!(target: goodbody_proto::HISTORY, lease = lease_id.get(), "{what}");
 }
 
 fn item_result(lease_id: u64, r: Result<bool, Status>) -> pb::ItemResult {
@@ -265,9 +265,9 @@ impl Worker for Coordinator {
                 self.now().await?,
             )
             .await?;
-        if tracing::enabled!(target: goodbody_proto::flags::HISTORY, tracing::Level::DEBUG) {
+        if tracing::enabled!(target: goodbody_proto::HISTORY, tracing::Level::DEBUG) {
             for g in &grants {
-                tracing::debug!(target: goodbody_proto::flags::HISTORY, lease = g.lease_id, job = g.job_id, worker = r.worker_id, resumed_from = %goodbody_common::checkpoint::digest(&g.checkpoint), "granted");
+                tracing::debug!(target: goodbody_proto::HISTORY, lease = g.lease_id, job = g.job_id, worker = r.worker_id, resumed_from = %goodbody_common::checkpoint::digest(&g.checkpoint), "granted");
             }
         }
         Metrics::add(&self.metrics.leases_granted, grants.len() as u64);
@@ -331,7 +331,7 @@ impl Worker for Coordinator {
                 self.now().await?,
             )
             .await?;
-        tracing::debug!(target: goodbody_proto::flags::HISTORY, lease = r.lease_id, hash = %goodbody_common::checkpoint::digest(&r.data), "checkpoint");
+        tracing::debug!(target: goodbody_proto::HISTORY, lease = r.lease_id, hash = %goodbody_common::checkpoint::digest(&r.data), "checkpoint");
         Ok(Response::new(pb::Ack { duplicate: false }))
     }
 

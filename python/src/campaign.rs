@@ -97,7 +97,7 @@ impl Campaign {
             return Err(crate::Error::new_err("give token or token_file, not both"));
         }
         // The flags coordctl reads a token file and a CA file from, read as it reads them.
-        let conn = goodbody_proto::flags::ConnArgs {
+        let conn = goodbody_process::flags::ConnArgs {
             coordinator: Some(url.clone()),
             token_file,
             tls_ca,

@@ -161,7 +161,7 @@ impl Lifecycle {
     /// cancelled, or already completed by an upload whose answer was lost): stop its
     /// job and deliver nothing of it, since fencing would refuse it.
     pub fn revoke(&mut self, lease_id: u64, why: &str) {
-        tracing::debug!(target: goodbody_proto::flags::HISTORY, lease = lease_id, "revoked");
+        tracing::debug!(target: goodbody_proto::HISTORY, lease = lease_id, "revoked");
         if let Some(r) = self.running.get_mut(&lease_id) {
             tracing::warn!(
                 lease = lease_id,

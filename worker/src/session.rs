@@ -415,11 +415,11 @@ impl<'a> Session<'a> {
             for (lease_id, r) in answers {
                 match r {
                     Ok(()) => {
-                        tracing::debug!(target: goodbody_proto::flags::HISTORY, lease = lease_id, "accepted");
+                        tracing::debug!(target: goodbody_proto::HISTORY, lease = lease_id, "accepted");
                         self.state.settle(lease_id);
                     }
                     Err(e) if rpc::is_final(&e) => {
-                        tracing::debug!(target: goodbody_proto::flags::HISTORY, lease = lease_id, "refused");
+                        tracing::debug!(target: goodbody_proto::HISTORY, lease = lease_id, "refused");
                         tracing::warn!(lease = lease_id, error = %e.message(), "coordinator refused a result; dropping it");
                         self.state.settle(lease_id);
                     }
@@ -446,7 +446,7 @@ impl<'a> Session<'a> {
             .await
             {
                 Ok(()) => {
-                    tracing::debug!(target: goodbody_proto::flags::HISTORY, lease = lease_id, hash = %hash, "checkpointed");
+                    tracing::debug!(target: goodbody_proto::HISTORY, lease = lease_id, hash = %hash, "checkpointed");
                     self.state.checkpoint_stored(lease_id);
                 }
                 Err(e) if rpc::is_final(&e) => {
@@ -503,7 +503,7 @@ impl<'a> Session<'a> {
                         resumed = !lease.checkpoint.is_empty(),
                         "starting job"
                     );
-                    tracing::debug!(target: goodbody_proto::flags::HISTORY, lease = lease_id, job = lease.job_id, resumed_from = %goodbody_common::checkpoint::digest(&lease.checkpoint), "leased");
+                    tracing::debug!(target: goodbody_proto::HISTORY, lease = lease_id, job = lease.job_id, resumed_from = %goodbody_common::checkpoint::digest(&lease.checkpoint), "leased");
                     match runner::spawn(lease, control.clone(), self.events.0.clone()) {
                         Ok(()) => self.state.started(lease_id, control),
                         Err(e) => self

@@ -8,7 +8,7 @@ use clap::Args;
 use goodbody_common::engine::Engine;
 use goodbody_common::kernel::Isa;
 use goodbody_common::sim::{Design, Preset, SimParams, Vec2};
-use goodbody_proto::flags::ConnArgs;
+use goodbody_process::flags::ConnArgs;
 
 /// A coordinator, or a database file read directly.
 #[derive(Debug, Args, Clone)]

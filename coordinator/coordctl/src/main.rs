@@ -8,7 +8,7 @@ use goodbody_coordctl::output::Output;
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    goodbody_proto::flags::init_logging("warn");
+    goodbody_process::logging::init_logging("warn");
     // `run` and `dashboard` serve connections (issue 28, finding 3).
     if let Err(e) = goodbody_coordinator::limits::raise_open_files() {
         tracing::warn!(error = %e, "cannot raise the open-files limit");

@@ -135,7 +135,7 @@ impl Source {
     }
 
     /// A running coordinator (`--coordinator`, else `GOODBODY_COORDINATOR`).
-    pub fn connect(conn: &goodbody_proto::flags::ConnArgs) -> anyhow::Result<Self> {
+    pub fn connect(conn: &goodbody_process::flags::ConnArgs) -> anyhow::Result<Self> {
         let url = conn
             .url()
             .ok_or_else(|| anyhow::anyhow!("name a coordinator with --coordinator URL (or GOODBODY_COORDINATOR), or a database with --db PATH"))?;

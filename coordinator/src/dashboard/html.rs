@@ -1,5 +1,5 @@
 //! The dashboard's HTML: the page frame every page shares, escaping, the login page,
-//! a bar chart as inline SVG, and the embedded style sheet and script.
+//! and the embedded style sheet and script.
 
 use axum::http::{header, StatusCode};
 use axum::response::{Html, IntoResponse, Response};
@@ -68,28 +68,6 @@ pub(super) fn login_page(error: Option<&str>) -> String {
          <form method=\"post\" action=\"/login\"><label>Token <input type=\"password\" name=\"token\" autocomplete=\"current-password\" required autofocus></label>\
          <button type=\"submit\">Log in</button></form></main></body></html>\n"
     )
-}
-
-/// A bar chart of `(label, value)` as inline SVG, bars left to right.
-pub(super) fn bars(points: &[(String, f64)], width: u32, height: u32) -> String {
-    let max = points.iter().map(|p| p.1).fold(0.0_f64, f64::max);
-    if points.is_empty() || max <= 0.0 {
-        return "<p class=\"muted\">Nothing yet.</p>".into();
-    }
-    let w = f64::from(width) / points.len() as f64;
-    let mut svg = format!("<svg class=\"bars\" viewBox=\"0 0 {width} {height}\" role=\"img\" aria-label=\"bar chart\">");
-    for (i, (label, v)) in points.iter().enumerate() {
-        let h = v / max * f64::from(height - 2);
-        svg.push_str(&format!(
-            "<rect x=\"{:.1}\" y=\"{:.1}\" width=\"{:.1}\" height=\"{h:.1}\"><title>{}: {v}</title></rect>",
-            i as f64 * w,
-            f64::from(height) - h,
-            (w - 1.0).max(1.0),
-            escape(label)
-        ));
-    }
-    svg.push_str("</svg>");
-    svg
 }
 
 /// `GET /assets/dashboard.css`.

@@ -22,6 +22,8 @@
 //!   the token is never put in a URL and never logged.
 
 mod auth;
+mod charts;
+mod figures;
 mod fresh;
 mod headers;
 mod html;
@@ -41,7 +43,6 @@ use crate::store::Reader;
 
 pub use self::auth::may_serve;
 pub(crate) use self::fresh::Slot;
-pub use self::results::{Figure, Figures};
 
 /// What the dashboard serves from.
 pub struct Dashboard {
@@ -50,7 +51,7 @@ pub struct Dashboard {
     alive_within_ms: i64,
     gate: auth::Gate,
     fresh: fresh::Fresh,
-    live: Option<results::Live>,
+    live: results::Live,
     tls: Option<Arc<rustls::ServerConfig>>,
 }
 
@@ -69,7 +70,7 @@ impl Dashboard {
             alive_within_ms,
             gate: auth::Gate::new(token),
             fresh: fresh::Fresh::new(),
-            live: None,
+            live: results::Live::new(),
             tls: None,
         }
     }
@@ -93,12 +94,6 @@ impl Dashboard {
     /// who hold it see every page and act on nothing, since nothing here acts.
     pub fn with_dashboard_token(mut self, token: Option<String>) -> Self {
         self.gate.set_viewer(token);
-        self
-    }
-
-    /// The results page drawn by `figures` (the report's figure code).
-    pub fn with_figures(mut self, figures: Option<Arc<dyn Figures>>) -> Self {
-        self.live = figures.map(results::Live::new);
         self
     }
 }

@@ -10,7 +10,8 @@ use axum::extract::{Path, Query, State};
 use axum::http::{header, StatusCode};
 use axum::response::{Html, IntoResponse, Response};
 
-use super::html::{bars, escape, page};
+use super::charts::bars;
+use super::html::{escape, page};
 use super::Dashboard;
 use crate::error::CoordError;
 use crate::records::{GroupBy, StateCounts, StatusSummary};

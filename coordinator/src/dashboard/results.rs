@@ -2,8 +2,8 @@
 //! `M_CI` over the sensor positions as it fills, `M_L` against `M_CI`, evaluations to
 //! success against `M_L` per method, the co-optimization curves.
 //!
-//! The figures are the report's own (they live with the report, in coordctl, and are
-//! handed in as a [`Figures`]); this module feeds them. Each request reads at most
+//! The figures are drawn by `figures.rs` from the report's reductions; this module
+//! feeds them. Each request reads at most
 //! [`MAX_RESULTS`](crate::store::views::MAX_RESULTS) results stored since the last one
 //! read (one range of the results' storing order), so the page costs the same at any
 //! campaign size and catches up over a few refreshes; the figures keep what they need of
@@ -17,30 +17,13 @@ use std::sync::Arc;
 use axum::extract::State;
 use axum::response::{IntoResponse, Response};
 
+use super::figures::{Figure, LiveFigures};
 use super::html::{escape, page};
 use super::Dashboard;
 use crate::records::ResultRecord;
 
 /// Results read per request.
 const BATCH: u32 = 5_000;
-
-/// One drawn figure.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Figure {
-    /// What it shows.
-    pub title: String,
-    /// The figure as an SVG document.
-    pub svg: String,
-}
-
-/// Figures drawn from results as they arrive (the report's, from coordctl).
-pub trait Figures: Send + Sync + std::fmt::Debug {
-    /// Takes results stored since the last call, in the order stored; a job that comes
-    /// again (its result stored anew) replaces what it gave before.
-    fn add(&self, results: &[ResultRecord]);
-    /// The figures of everything taken so far, with a line for each that has no data yet.
-    fn draw(&self) -> Vec<Figure>;
-}
 
 /// Where the page is in the results, and the figures last drawn.
 struct Feed {
@@ -51,14 +34,14 @@ struct Feed {
 
 /// The results page's state.
 pub(super) struct Live {
-    figures: Arc<dyn Figures>,
+    figures: Arc<LiveFigures>,
     feed: tokio::sync::Mutex<Feed>,
 }
 
 impl Live {
-    pub(super) fn new(figures: Arc<dyn Figures>) -> Self {
+    pub(super) fn new() -> Self {
         Self {
-            figures,
+            figures: Arc::new(LiveFigures::new()),
             feed: tokio::sync::Mutex::new(Feed {
                 cursor: 0,
                 taken: 0,
@@ -70,14 +53,7 @@ impl Live {
 
 /// `GET /results`.
 pub(super) async fn results(State(d): State<Arc<Dashboard>>) -> Response {
-    let Some(live) = &d.live else {
-        return page(
-            "Results",
-            "/results",
-            "<p class=\"muted\">This dashboard was started without the report's figures.</p>",
-        )
-        .into_response();
-    };
+    let live = &d.live;
     let mut feed = live.feed.lock().await;
     let batch = match d.store.results_since(feed.cursor, BATCH).await {
         Ok(b) => b,

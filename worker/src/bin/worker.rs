@@ -4,7 +4,9 @@ use std::process::ExitCode;
 use std::time::Duration;
 
 use clap::Parser;
-use goodbody_proto::flags::{init_logging, parse_duration, stop_signal, ConnArgs};
+use goodbody_process::flags::{parse_duration, ConnArgs};
+use goodbody_process::logging::init_logging;
+use goodbody_process::signals::stop_signal;
 use goodbody_worker::{ExitReason, WorkerConfig};
 
 /// A stateless goodbody worker.

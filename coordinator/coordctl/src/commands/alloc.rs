@@ -11,7 +11,7 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use clap::Args;
-use goodbody_proto::flags::{parse_duration, ConnArgs};
+use goodbody_process::flags::{parse_duration, ConnArgs};
 
 use crate::allocation::plan::Limits;
 use crate::allocation::slurm::Submission;
@@ -188,8 +188,13 @@ fn print_summary(out: &mut dyn Write, s: &Summary) -> std::io::Result<()> {
 pub async fn run(args: &AllocArgs, out: &mut Output<'_>) -> anyhow::Result<bool> {
     let cfg = args.config()?;
     let mut source = Source::connect(&args.conn)?;
-    let summary =
-        allocation::run(&mut source, &cfg, goodbody_proto::flags::stop_signal(), out).await?;
+    let summary = allocation::run(
+        &mut source,
+        &cfg,
+        goodbody_process::signals::stop_signal(),
+        out,
+    )
+    .await?;
     out.print(&summary, print_summary)?;
     Ok(summary.ended == "interrupted")
 }

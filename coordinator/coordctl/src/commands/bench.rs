@@ -433,8 +433,7 @@ pub async fn run(args: &BenchArgs, out: &mut Output<'_>) -> anyhow::Result<()> {
                     None,
                     Arc::new(SystemClock),
                     90_000,
-                )
-                .with_figures(Some(crate::report::live::LiveFigures::shared()));
+                );
                 let mut rx = dashboard_stopped.clone();
                 tokio::spawn(goodbody_coordinator::dashboard::serve(web, d, async move {
                     let _ = rx.wait_for(|s| *s).await;

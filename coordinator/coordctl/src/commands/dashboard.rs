@@ -11,7 +11,7 @@ use clap::Args;
 use goodbody_coordinator::dashboard::{self, Dashboard};
 use goodbody_coordinator::lease::SystemClock;
 use goodbody_coordinator::store::Reader;
-use goodbody_proto::flags::read_serving_token;
+use goodbody_process::token::read_serving_token;
 
 use crate::output::Output;
 
@@ -93,10 +93,9 @@ pub async fn run(args: &DashboardArgs, _out: &mut Output<'_>) -> anyhow::Result<
         "dashboard on {}://{addr} (Ctrl-C to stop)",
         if tls.is_some() { "https" } else { "http" }
     );
-    let d = Dashboard::new(store.clone(), token, Arc::new(SystemClock), ALIVE_WITHIN_MS)
-        .with_figures(Some(crate::report::live::LiveFigures::shared()))
-        .with_tls(tls);
-    dashboard::serve(listener, d, goodbody_proto::flags::stop_signal()).await?;
+    let d =
+        Dashboard::new(store.clone(), token, Arc::new(SystemClock), ALIVE_WITHIN_MS).with_tls(tls);
+    dashboard::serve(listener, d, goodbody_process::signals::stop_signal()).await?;
     store.close().await;
     Ok(())
 }

@@ -35,7 +35,7 @@ pub struct RunArgs {
     #[arg(long)]
     pub out: Option<std::path::PathBuf>,
     /// Checkpoint running jobs this often.
-    #[arg(long, value_parser = goodbody_proto::flags::parse_duration, default_value = "30s")]
+    #[arg(long, value_parser = goodbody_process::flags::parse_duration, default_value = "30s")]
     pub checkpoint_every: std::time::Duration,
     /// Do not show progress bars.
     #[arg(long)]
@@ -123,7 +123,7 @@ pub async fn run_until(
     let (text, campaign) = read_campaign(args)?;
     // Refused before anything is created (the dashboard checks again when it starts).
     if let Some(addr) = args.http_listen {
-        let token = goodbody_proto::flags::read_serving_token(args.token_file.as_deref())?;
+        let token = goodbody_process::token::read_serving_token(args.token_file.as_deref())?;
         args.exposure.check(addr, token.as_deref())?;
         args.exposure.tls()?;
     }
@@ -314,7 +314,7 @@ async fn serve_dashboard(
     mut interrupted: watch::Receiver<bool>,
 ) -> anyhow::Result<(String, tokio::task::JoinHandle<()>)> {
     use goodbody_coordinator::dashboard::{self, Dashboard};
-    let token = goodbody_proto::flags::read_serving_token(token_file)?;
+    let token = goodbody_process::token::read_serving_token(token_file)?;
     exposure.check(addr, token.as_deref())?;
     let tls = exposure.tls()?;
     let scheme = if tls.is_some() { "https" } else { "http" };
@@ -324,9 +324,7 @@ async fn serve_dashboard(
         .map_err(|e| anyhow::anyhow!("--http-listen {addr}: {e}"))?;
     let url = format!("{scheme}://{}", listener.local_addr()?);
     eprintln!("dashboard on {url}");
-    let d = Dashboard::new(reader, token, clock, 3 * LeasePolicy::default().ttl_ms)
-        .with_figures(Some(crate::report::live::LiveFigures::shared()))
-        .with_tls(tls);
+    let d = Dashboard::new(reader, token, clock, 3 * LeasePolicy::default().ttl_ms).with_tls(tls);
     let served = tokio::spawn(async move {
         // Ctrl-C during the run stops it; once the run's own Ctrl-C watch is gone (the
         // campaign over), only the abort after the second Ctrl-C does.

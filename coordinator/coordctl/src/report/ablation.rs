@@ -13,8 +13,8 @@ use goodbody_common::sim::{SimParams, Vec2};
 use goodbody_common::stats::{self, Correlation};
 use serde::Serialize;
 
-use super::analysis::{best_by, key, summary, DesignSummary};
 use super::reproduction::{PAPER_BASELINE_G, PAPER_BEST_MCI, PAPER_BEST_ML};
+use goodbody_common::analysis::{best_by, key, summary, DesignSummary};
 
 /// One simulation setting's sweep.
 #[derive(Debug, Clone, PartialEq, Serialize)]

@@ -14,14 +14,13 @@ use goodbody_common::stats;
 use serde::Serialize;
 
 use super::ablation::{self, AblationReport};
-use super::analysis::{
-    best_by, coopt_report, key, method_report, summary, Completeness, CooptReport, MethodReport,
-    SweepReport,
-};
 use super::general::{self, GeneralCooptReport, GeneralSweepReport, GeneralTrainingReport};
 use super::reproduction::{self, Reproduction};
 use crate::tables::output_of;
-use goodbody_coordinator::records::{ResultRecord, StatusSummary};
+use goodbody_common::analysis::{
+    best_by, coopt_report, key, method_report, summary, CooptReport, MethodReport, SweepReport,
+};
+use goodbody_coordinator::records::{ResultRecord, StateCounts, StatusSummary};
 
 /// Everything `report.json` holds.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -197,4 +196,16 @@ pub fn analyze(records: &[ResultRecord], status: &StatusSummary) -> anyhow::Resu
         figures: Vec::new(),
         provenance: None,
     })
+}
+
+/// What the campaign has and has not finished.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Completeness {
+    /// Per-phase counts.
+    pub phases: Vec<StateCounts>,
+    /// Plain statements of what is missing.
+    pub missing: Vec<String>,
+    /// What the counts cannot show (a Parquet table holds finished runs only).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub caveats: Vec<String>,
 }

@@ -7,8 +7,8 @@ use goodbody_common::sweep::Grid;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use super::analysis::{Curve, DesignSummary};
 use super::document::Report;
+use goodbody_common::analysis::{Curve, DesignSummary};
 
 /// Figure size in pixels.
 const SIZE: (u32, u32) = (1500, 520);
@@ -253,7 +253,7 @@ pub fn overlap_figure(
     }
 }
 
-pub(crate) fn scatter<DB: DrawingBackend>(
+fn scatter<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     title: &str,
     xdesc: &str,
@@ -306,7 +306,7 @@ pub(crate) fn setting_label(dt: f64, steps: u32) -> String {
     format!("dt {dt} × {steps} steps")
 }
 
-pub(crate) fn corr_text(c: &Option<goodbody_common::stats::Correlation>) -> String {
+fn corr_text(c: &Option<goodbody_common::stats::Correlation>) -> String {
     match c {
         Some(c) => format!("r = {:.3}, p = {:.2e}, n = {}", c.r, c.p, c.n),
         None => "r undefined (too few or constant values)".into(),
@@ -314,7 +314,7 @@ pub(crate) fn corr_text(c: &Option<goodbody_common::stats::Correlation>) -> Stri
 }
 
 /// Mean curves with their bands; values are clipped to `limits` (what the quantity can be).
-pub(crate) fn band<DB: DrawingBackend>(
+fn band<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     title: &str,
     ydesc: &str,
@@ -396,84 +396,11 @@ pub(crate) fn band<DB: DrawingBackend>(
     Ok(())
 }
 
-/// One figure drawn into an SVG document in memory (the dashboard's results page).
-pub(crate) fn svg(
-    size: (u32, u32),
-    draw: impl FnOnce(&DrawingArea<SVGBackend<'_>, Shift>) -> anyhow::Result<()>,
-) -> anyhow::Result<String> {
-    fonts();
-    let mut out = String::new();
-    {
-        let root = SVGBackend::with_string(&mut out, size).into_drawing_area();
-        e(root.fill(&WHITE))?;
-        draw(&root)?;
-        e(root.present())?;
-    }
-    Ok(out)
-}
-
-/// A value on a light-to-dark blue scale (`t` in 0..=1).
-fn blues(t: f64) -> RGBColor {
-    let t = if t.is_finite() {
-        t.clamp(0.0, 1.0)
-    } else {
-        0.0
-    };
-    let mix = |a: u8, b: u8| (f64::from(a) + (f64::from(b) - f64::from(a)) * t).round() as u8;
-    RGBColor(mix(239, 8), mix(243, 48), mix(255, 107))
-}
-
-/// A map over the sensor positions of `grid`: one square per position, shaded by its
-/// value (0 to `max`), grey where there is none yet.
-pub(crate) fn sensor_map<DB: DrawingBackend>(
-    area: &DrawingArea<DB, Shift>,
-    title: &str,
-    grid: &Grid,
-    values: &[Option<f64>],
-    max: f64,
-) -> anyhow::Result<()> {
-    let n = grid.sensor_points.max(1);
-    let step = if n > 1 {
-        grid.sensor_value(1) - grid.sensor_value(0)
-    } else {
-        1.0
-    };
-    let lo = grid.sensor_value(0) - step / 2.0;
-    let hi = grid.sensor_value(n - 1) + step / 2.0;
-    let mut c = e(ChartBuilder::on(area)
-        .caption(title, ("sans-serif", 16))
-        .margin(10)
-        .x_label_area_size(35)
-        .y_label_area_size(45)
-        .build_cartesian_2d(lo..hi, lo..hi))?;
-    e(c.configure_mesh()
-        .disable_mesh()
-        .x_desc("x")
-        .y_desc("y")
-        .draw())?;
-    let cells = (0..grid.positions()).map(|i| {
-        let p = grid.position(i);
-        let colour = match values.get(i).copied().flatten() {
-            Some(v) => blues(if max > 0.0 { v / max } else { 0.0 }).filled(),
-            None => RGBColor(225, 225, 225).filled(),
-        };
-        Rectangle::new(
-            [
-                (p.x - step / 2.0, p.y - step / 2.0),
-                (p.x + step / 2.0, p.y + step / 2.0),
-            ],
-            colour,
-        )
-    });
-    e(c.draw_series(cells))?;
-    Ok(())
-}
-
 /// Draws every figure the report has data for into `dir`; returns their relative paths.
 /// A co-optimization section's two figures: environments solved and the DTW trend.
 fn coopt_figures(
     dir: &Path,
-    c: &crate::report::analysis::CooptReport,
+    c: &goodbody_common::analysis::CooptReport,
     k: usize,
     prefix: &str,
     title: &str,
@@ -670,8 +597,8 @@ pub fn render_all(report: &Report, dir: &Path) -> anyhow::Result<Vec<String>> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::report::analysis::SweepReport;
     use crate::report::document::Report;
+    use goodbody_common::analysis::SweepReport;
 
     fn png_size(bytes: &[u8]) -> (u32, u32) {
         assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "PNG signature");
@@ -698,7 +625,7 @@ mod tests {
             },
         };
         let report = Report {
-            completeness: crate::report::analysis::Completeness {
+            completeness: crate::report::document::Completeness {
                 phases: vec![],
                 missing: vec![],
                 caveats: vec![],

@@ -11,7 +11,7 @@ use goodbody_common::job::{
 use goodbody_common::stats::{self, Correlation};
 use serde::Serialize;
 
-use super::analysis::{coopt_report, method_report, CooptReport, MethodReport};
+use goodbody_common::analysis::{coopt_report, method_report, CooptReport, MethodReport};
 
 /// One design of a general sweep, as the report shows it.
 #[derive(Debug, Clone, PartialEq, Serialize)]

@@ -4,8 +4,8 @@ use std::fmt::Write;
 
 use goodbody_common::stats::Correlation;
 
-use super::analysis::{p_value, DesignSummary};
 use super::document::Report;
+use goodbody_common::analysis::{p_value, DesignSummary};
 
 fn corr(c: &Option<Correlation>) -> String {
     match c {
@@ -214,7 +214,13 @@ fn ablation(s: &mut String, r: &Report, a: &super::ablation::AblationReport) {
 
 /// A co-optimization section: variants, tests, DTW trends and figures (`{prefix}_solved`,
 /// `{prefix}_dtw`) for `k` environments.
-fn coopt(s: &mut String, r: &Report, c: &super::analysis::CooptReport, k: usize, prefix: &str) {
+fn coopt(
+    s: &mut String,
+    r: &Report,
+    c: &goodbody_common::analysis::CooptReport,
+    k: usize,
+    prefix: &str,
+) {
     let all = if k == 4 {
         "all four".to_string()
     } else {

@@ -2,11 +2,9 @@
 //! stored results — `report.md`, `report.json` (every number) and `figures/`.
 
 pub mod ablation;
-pub mod analysis;
 pub mod document;
 pub mod figures;
 pub mod general;
-pub mod live;
 pub mod markdown;
 pub mod provenance;
 pub mod reproduction;

@@ -80,7 +80,7 @@ pub(super) fn claims(i: &Inputs, claims: &mut Vec<Claim>) {
                     mean(&a),
                     mean(&b),
                     m.u,
-                    super::super::analysis::p_value(m.p)
+                    goodbody_common::analysis::p_value(m.p)
                 ),
             )
         }
@@ -146,7 +146,7 @@ pub(super) fn claims(i: &Inputs, claims: &mut Vec<Claim>) {
                 .map(|m| {
                     format!(
                         "; co-optimization's falls against the control's: Mann–Whitney {}",
-                        super::super::analysis::p_value(m.p)
+                        goodbody_common::analysis::p_value(m.p)
                     )
                 })
                 .unwrap_or_default();

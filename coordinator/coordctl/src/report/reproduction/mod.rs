@@ -20,7 +20,7 @@ use goodbody_common::sim::{Design, SimParams, Vec2};
 use goodbody_common::stats::{self, Correlation};
 use serde::Serialize;
 
-use super::analysis::{CooptReport, MethodReport, SweepReport};
+use goodbody_common::analysis::{CooptReport, MethodReport, SweepReport};
 
 /// A claim's verdict.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -215,7 +215,7 @@ fn correlation_claim(
         .map(|p| {
             format!(
                 "; the paper's statistic (n fixed at 6561): {}",
-                super::analysis::p_value(p)
+                goodbody_common::analysis::p_value(p)
             )
         })
         .unwrap_or_default();
@@ -227,7 +227,7 @@ fn correlation_claim(
         format!(
             "r = {:.3}{ci}, {}, n = {}{paper_p}{rho}",
             c.r,
-            super::analysis::p_value(c.p),
+            goodbody_common::analysis::p_value(c.p),
             c.n
         ),
     )

@@ -101,7 +101,7 @@ pub(super) fn claims(i: &Inputs, claims: &mut Vec<Claim>) {
 
     // The best values, within the model's own last-bit sensitivity.
     let best =
-        |f: fn(&SweepOutput) -> f64| super::super::analysis::best_by(paper.iter().copied(), f);
+        |f: fn(&SweepOutput) -> f64| goodbody_common::analysis::best_by(paper.iter().copied(), f);
     let reference_note = format!(
         "the reference's own published per-design metrics (metrics/80.csv) give design 79 M_L = {:.4} and M_CI = {:.4}, as ours do: the paper's printed 0.1206 / 0.6479 are not what its published code and data produce",
         REFERENCE_DESIGN_79.0, REFERENCE_DESIGN_79.1

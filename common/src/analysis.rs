@@ -2,13 +2,17 @@
 //! recomputed from an export): sweep metrics and their correlation, training sample
 //! efficiency against the metrics, co-optimization against the fixed baseline, and
 //! the homeostasis (DTW) trend.
+//!
+//! They live in `common`, as pure computation over the jobs' outputs, because two
+//! edges draw them: the report's files (coordctl) and the dashboard's live figures
+//! (the coordinator), which must not depend on each other.
 
 use std::collections::BTreeMap;
 
-use goodbody_common::job::{CooptOutput, SweepOutput};
-use goodbody_common::sim::Vec2;
-use goodbody_common::stats::{self, Correlation, MannWhitney, MeanCi};
-use goodbody_common::sweep;
+use crate::job::{CooptOutput, SweepOutput};
+use crate::sim::Vec2;
+use crate::stats::{self, Correlation, MannWhitney, MeanCi};
+use crate::sweep;
 use serde::Serialize;
 
 /// One design of the sweep, as the report shows it.
@@ -17,10 +21,10 @@ pub struct DesignSummary {
     /// Design index.
     pub design: usize,
     /// Sensor 1 offset.
-    #[serde(with = "goodbody_common::sim::pair")]
+    #[serde(with = "crate::sim::pair")]
     pub l1: Vec2,
     /// Sensor 2 offset.
-    #[serde(with = "goodbody_common::sim::pair")]
+    #[serde(with = "crate::sim::pair")]
     pub l2: Vec2,
     /// `g_0..g_4`.
     pub g: [u64; 5],
@@ -35,7 +39,7 @@ pub struct DesignSummary {
     pub overlap: Vec<u8>,
     /// Simulation parameters of the sweep.
     #[serde(skip)]
-    pub params: goodbody_common::sim::SimParams,
+    pub params: crate::sim::SimParams,
 }
 
 /// The sweep section.
@@ -136,19 +140,8 @@ pub struct CooptReport {
     pub dtw_trend: BTreeMap<String, DtwTrend>,
 }
 
-/// What the campaign has and has not finished.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct Completeness {
-    /// Per-phase counts.
-    pub phases: Vec<goodbody_coordinator::records::StateCounts>,
-    /// Plain statements of what is missing.
-    pub missing: Vec<String>,
-    /// What the counts cannot show (a Parquet table holds finished runs only).
-    #[serde(skip_serializing_if = "Vec::is_empty")]
-    pub caveats: Vec<String>,
-}
-
-pub(crate) fn key(l1: Vec2, l2: Vec2) -> [u64; 4] {
+/// A design's exact key: the bits of its two sensor positions.
+pub fn key(l1: Vec2, l2: Vec2) -> [u64; 4] {
     [
         l1.x.to_bits(),
         l1.y.to_bits(),
@@ -157,7 +150,7 @@ pub(crate) fn key(l1: Vec2, l2: Vec2) -> [u64; 4] {
     ]
 }
 
-pub(super) fn summary(s: &SweepOutput) -> DesignSummary {
+pub fn summary(s: &SweepOutput) -> DesignSummary {
     DesignSummary {
         design: s.design,
         l1: s.l1,
@@ -173,7 +166,7 @@ pub(super) fn summary(s: &SweepOutput) -> DesignSummary {
 }
 
 /// The design with the highest `f` (the lowest index on ties); `None` without designs.
-pub(super) fn best_by<'a>(
+pub fn best_by<'a>(
     sweeps: impl IntoIterator<Item = &'a SweepOutput>,
     f: impl Fn(&SweepOutput) -> f64,
 ) -> Option<&'a SweepOutput> {
@@ -189,7 +182,7 @@ pub(super) fn best_by<'a>(
 /// One method's training section from its runs — each `(design, evaluations to success
 /// or at the budget, censored)` — and the sweep's `(M_L, M_CI)` by design: the per-design
 /// mean over seeds correlated with each metric over the designs that have both.
-pub(crate) fn method_report<K: Ord + Clone>(
+pub fn method_report<K: Ord + Clone>(
     runs: &[(K, f64, bool)],
     metrics: &BTreeMap<K, (f64, f64)>,
 ) -> MethodReport {
@@ -267,11 +260,11 @@ fn curve(runs: &[Vec<(u64, f64)>], step: u64) -> Curve {
 /// The co-optimization section of runs in `k` environments. Evaluations to success are
 /// the reference's (model.md §5): the first step whose best candidate solves all `k`,
 /// else the budget.
-pub(crate) fn coopt_report(runs: &[CooptOutput], k: usize) -> CooptReport {
+pub fn coopt_report(runs: &[CooptOutput], k: usize) -> CooptReport {
     let mut variants = BTreeMap::new();
     let mut dtw_trend = BTreeMap::new();
     let mut samples: BTreeMap<String, Vec<f64>> = BTreeMap::new();
-    for variant in goodbody_common::job::coopt::Variant::ALL.map(|v| v.name()) {
+    for variant in crate::job::coopt::Variant::ALL.map(|v| v.name()) {
         let mine: Vec<&CooptOutput> = runs
             .iter()
             .filter(|c| c.variant.name() == variant)

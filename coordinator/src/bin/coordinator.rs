@@ -1,7 +1,6 @@
-//! `coordinator`: the goodbody gRPC coordinator over one SQLite file.
-//!
-//! The server is the coordinator crate's; it is assembled here, in coordctl's package,
-//! so that its dashboard's results page can draw with the report's figure code.
+//! `coordinator`: the goodbody gRPC coordinator over one SQLite file, with its dashboard
+//! and metrics when asked for. Its package links neither the worker nor a plotting
+//! library: the dashboard draws its own charts.
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
@@ -13,7 +12,9 @@ use clap::Parser;
 use goodbody_coordinator::lease::{LeasePolicy, SystemClock};
 use goodbody_coordinator::server::{self, ServerConfig};
 use goodbody_coordinator::store::Store;
-use goodbody_proto::flags::{init_logging, parse_duration, read_serving_token};
+use goodbody_process::flags::parse_duration;
+use goodbody_process::logging::init_logging;
+use goodbody_process::token::read_serving_token;
 
 /// The goodbody coordinator.
 #[derive(Debug, Parser)]
@@ -75,7 +76,7 @@ struct Args {
 }
 
 async fn shutdown_signal() {
-    goodbody_proto::flags::stop_signal().await;
+    goodbody_process::signals::stop_signal().await;
     tracing::info!("shutting down");
 }
 
@@ -105,9 +106,6 @@ async fn serve(args: Args) -> anyhow::Result<()> {
             .transpose()?
             .flatten(),
         insecure_http: args.insecure_http,
-        figures: args
-            .http_listen
-            .map(|_| goodbody_coordctl::report::live::LiveFigures::shared()),
         ..ServerConfig::default()
     };
     // Every refusal to listen comes before the database is opened or created.

@@ -1,8 +1,8 @@
-//! The report's figures for the dashboard's results page, drawn from results as they
-//! arrive ([`goodbody_coordinator::dashboard::Figures`]): the sweep's `M_L` and `M_CI`
-//! over the sensor positions as it fills, `M_L` against `M_CI`, mean evaluations to
-//! success against `M_L` per method, and the co-optimization curves — with the report's
-//! own drawing functions (`figures.rs`) and its own reductions (`analysis.rs`).
+//! The results page's figures, drawn from results as they arrive: the sweep's `M_L`
+//! and `M_CI` over the sensor positions as it fills, `M_L` against `M_CI`, mean
+//! evaluations to success against `M_L` per method, and the co-optimization curves —
+//! the report's reductions (`goodbody_common::analysis`) drawn by the dashboard's own
+//! charts (`charts.rs`).
 //!
 //! What each result gives is kept per job (a few numbers; a co-optimization run whole,
 //! there are 60 at the paper's size), so a result stored again replaces its earlier one
@@ -11,16 +11,23 @@
 use std::collections::{BTreeMap, HashMap};
 use std::sync::Mutex;
 
+use goodbody_common::analysis::{coopt_report, key, Curve};
 use goodbody_common::job::{CooptOutput, JobOutput};
 use goodbody_common::sim::Vec2;
-use goodbody_common::stats;
+use goodbody_common::stats::{self, Correlation};
 use goodbody_common::sweep::Grid;
-use goodbody_coordinator::dashboard::{Figure, Figures};
-use goodbody_coordinator::records::ResultRecord;
 
-use super::analysis::{coopt_report, key, Curve};
-use super::figures::{band, corr_text, scatter, sensor_map, svg};
-use crate::tables::output_of;
+use super::charts::{band, scatter, sensor_maps};
+use crate::records::ResultRecord;
+
+/// One drawn figure.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Figure {
+    /// What it shows.
+    pub title: String,
+    /// The figure as inline SVG (empty when there is nothing to draw yet).
+    pub svg: String,
+}
 
 /// One design's sweep numbers.
 #[derive(Debug, Clone, Copy)]
@@ -55,17 +62,13 @@ impl LiveFigures {
     pub fn new() -> Self {
         Self::default()
     }
-
-    /// Figures of nothing yet, ready to hand to a dashboard.
-    pub fn shared() -> std::sync::Arc<dyn Figures> {
-        std::sync::Arc::new(Self::new())
-    }
 }
 
-fn failed(title: &str, e: anyhow::Error) -> Figure {
-    Figure {
-        title: format!("{title}: not drawn ({e})"),
-        svg: String::new(),
+/// A correlation as a figure's title gives it.
+fn corr_text(c: Option<&Correlation>) -> String {
+    match c {
+        Some(c) => format!("r = {:.3}, p = {:.2e}, n = {}", c.r, c.p, c.n),
+        None => "r undefined (too few or constant values)".into(),
     }
 }
 
@@ -76,11 +79,13 @@ fn note(title: &str, why: &str) -> Figure {
     }
 }
 
-impl Figures for LiveFigures {
-    fn add(&self, results: &[ResultRecord]) {
+impl LiveFigures {
+    /// Takes results stored since the last call, in the order stored; a job that comes
+    /// again (its result stored anew) replaces what it gave before.
+    pub fn add(&self, results: &[ResultRecord]) {
         let Ok(mut t) = self.taken.lock() else { return };
         for r in results {
-            match output_of(r) {
+            match serde_json::from_str::<JobOutput>(&r.result_json) {
                 Ok(JobOutput::Sweep(s)) => {
                     let own = Swept {
                         l1: s.l1,
@@ -119,7 +124,8 @@ impl Figures for LiveFigures {
         }
     }
 
-    fn draw(&self) -> Vec<Figure> {
+    /// The figures of everything taken so far, with a line for each that has no data yet.
+    pub fn draw(&self) -> Vec<Figure> {
         let Ok(t) = self.taken.lock() else {
             return Vec::new();
         };
@@ -129,10 +135,7 @@ impl Figures for LiveFigures {
         for d in t.sweep.values().flatten() {
             designs.insert(key(d.l1, d.l2), *d);
         }
-        match sweep_figures(&designs) {
-            Ok(mut f) => out.append(&mut f),
-            Err(e) => out.push(failed("the sweep", e)),
-        }
+        out.append(&mut sweep_figures(&designs));
         // Mean evaluations to success per method and design, against the design's M_L.
         let mut runs: BTreeMap<&str, BTreeMap<[u64; 4], Vec<f64>>> = BTreeMap::new();
         for (method, k, evals) in t.training.values() {
@@ -156,13 +159,14 @@ impl Figures for LiveFigures {
                 })
                 .collect();
             let (x, y): (Vec<f64>, Vec<f64>) = pts.iter().copied().unzip();
-            let title = format!("{method}: {}", corr_text(&stats::pearson(&x, &y)));
-            out.push(match svg((700, 480), |root| scatter(root, &title, "M_L", "mean evaluations to success", &pts)) {
-                Ok(s) => Figure {
-                    title: format!("{method}: mean evaluations to success against M_L ({} designs trained, {} with M_L known)", per_design.len(), pts.len()),
-                    svg: s,
-                },
-                Err(e) => failed(method, e),
+            let title = format!("{method}: {}", corr_text(stats::pearson(&x, &y).as_ref()));
+            out.push(Figure {
+                title: format!(
+                    "{method}: mean evaluations to success against M_L ({} designs trained, {} with M_L known)",
+                    per_design.len(),
+                    pts.len()
+                ),
+                svg: scatter(&title, "M_L", "mean evaluations to success", &pts),
             });
         }
         // Co-optimization, as the report draws it.
@@ -180,20 +184,13 @@ impl Figures for LiveFigures {
                 "co-optimization against the fixed baseline body ({} runs)",
                 coopt.len()
             );
-            out.push(
-                match svg((900, 560), |root| {
-                    band(
-                        root,
-                        &title,
-                        "environments solved by the best candidate",
-                        &solved,
-                        (0.0, 4.0),
-                    )
-                }) {
-                    Ok(s) => Figure { title, svg: s },
-                    Err(e) => failed("co-optimization", e),
-                },
+            let svg = band(
+                &title,
+                "environments solved by the best candidate",
+                &solved,
+                (0.0, 4.0),
             );
+            out.push(Figure { title, svg });
             let dtw: Vec<(&str, &Curve)> = c
                 .variants
                 .iter()
@@ -202,20 +199,13 @@ impl Figures for LiveFigures {
                 .collect();
             if !dtw.is_empty() {
                 let title = "sensor homeostasis: DTW between environments".to_string();
-                out.push(
-                    match svg((900, 560), |root| {
-                        band(
-                            root,
-                            &title,
-                            "mean normalised DTW distance (sensor units)",
-                            &dtw,
-                            (0.0, f64::INFINITY),
-                        )
-                    }) {
-                        Ok(s) => Figure { title, svg: s },
-                        Err(e) => failed("homeostasis", e),
-                    },
+                let svg = band(
+                    &title,
+                    "mean normalised DTW distance (sensor units)",
+                    &dtw,
+                    (0.0, f64::INFINITY),
                 );
+                out.push(Figure { title, svg });
             }
         }
         if t.unreadable > 0 {
@@ -232,9 +222,9 @@ impl Figures for LiveFigures {
 }
 
 /// The maps over the sensor positions and `M_L` against `M_CI`.
-fn sweep_figures(designs: &BTreeMap<[u64; 4], Swept>) -> anyhow::Result<Vec<Figure>> {
+fn sweep_figures(designs: &BTreeMap<[u64; 4], Swept>) -> Vec<Figure> {
     let Some(first) = designs.values().next() else {
-        return Ok(vec![note("the sweep", "no design swept yet")]);
+        return vec![note("the sweep", "no design swept yet")];
     };
     let grid = Grid {
         sensor_points: first.sensor_points.max(1),
@@ -277,37 +267,21 @@ fn sweep_figures(designs: &BTreeMap<[u64; 4], Swept>) -> anyhow::Result<Vec<Figu
         on_grid.len(),
         grid.designs()
     );
-    let map_svg = svg((1000, 900), |root| {
-        let panels = root.split_evenly((2, 2));
-        for ((name, values), area) in maps.iter().zip(panels.iter()) {
-            let max = values.iter().flatten().fold(0.0_f64, |a, &b| a.max(b));
-            sensor_map(
-                area,
-                &format!("{name} (darkest {max:.3})"),
-                &grid,
-                values,
-                max,
-            )?;
-        }
-        Ok(())
-    })?;
+    let map_svg = sensor_maps(&title, &grid, &maps);
     let pts: Vec<(f64, f64)> = on_grid.iter().map(|d| (d.m_l, d.m_ci)).collect();
     let (x, y): (Vec<f64>, Vec<f64>) = pts.iter().copied().unzip();
     let scatter_title = format!(
         "M_L against M_CI over {} designs: {}",
         pts.len(),
-        corr_text(&stats::pearson(&x, &y))
+        corr_text(stats::pearson(&x, &y).as_ref())
     );
-    let scatter_svg = svg((800, 650), |root| {
-        scatter(
-            root,
-            &scatter_title,
-            "M_L (fraction of policies solving all 4)",
-            "M_CI (g4 / (g1+g2+g3+g4))",
-            &pts,
-        )
-    })?;
-    Ok(vec![
+    let scatter_svg = scatter(
+        &scatter_title,
+        "M_L (fraction of policies solving all 4)",
+        "M_CI (g4 / (g1+g2+g3+g4))",
+        &pts,
+    );
+    vec![
         Figure {
             title,
             svg: map_svg,
@@ -316,27 +290,29 @@ fn sweep_figures(designs: &BTreeMap<[u64; 4], Swept>) -> anyhow::Result<Vec<Figu
             title: "M_L against M_CI".into(),
             svg: scatter_svg,
         },
-    ])
+    ]
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::commands::bench::synthetic;
+    use goodbody_common::job::JobState;
 
     const CAMPAIGN: &str = "name = \"live\"\nseed = 2\n[sweep]\nsensor_points = 3\nweight_points = 5\ndesigns = [8, 13, 40]\n\
         [training]\nmethods = [\"random_search\", \"separable_nes\"]\nseeds = 2\ndesigns = [8, 13, 40]\nmax_steps = 8\n\
         [coopt]\nvariants = [\"coopt\", \"baseline\"]\nseeds = 2\nmax_evals = 80\ndtw_stride = 20\n";
 
-    /// Every job of the campaign with a made-up result of its kind, as stored.
+    /// Every job of the campaign run to its end, its result as stored.
     fn records() -> Vec<ResultRecord> {
         let c = goodbody_common::campaign::parse(CAMPAIGN, "live.toml").unwrap();
         c.jobs
             .iter()
             .enumerate()
             .map(|(i, j)| {
-                let spec = serde_json::to_string(&j.spec).unwrap();
-                let (result_json, blob) = synthetic::result(&j.identity, &spec).unwrap();
+                let mut state = JobState::start(&j.spec, c.seed, &j.identity).unwrap();
+                while !state.step() {}
+                let output = state.output().expect("a finished job's output");
+                let (result_json, blob) = (serde_json::to_string(&output).unwrap(), output.blob());
                 ResultRecord {
                     job_id: (i as u64 + 1).try_into().unwrap(),
                     job_key: format!("live:{}", j.identity),
@@ -428,7 +404,7 @@ mod tests {
     }
 
     fn synthetic_partners(r: &ResultRecord) -> usize {
-        match output_of(r).unwrap() {
+        match serde_json::from_str::<JobOutput>(&r.result_json).unwrap() {
             JobOutput::Sweep(s) => s.symmetric.len(),
             _ => 0,
         }
