@@ -180,6 +180,37 @@ fn logs_written_to_files_carry_no_colour_codes() {
 }
 
 #[test]
+fn a_goodbody_log_that_does_not_parse_is_refused_by_every_binary_before_anything_runs() {
+    let s = Scratch::new("bad-log");
+    for (binary, args) in [
+        (
+            "coordctl",
+            vec!["design", "--l1", "0.5,0.5", "--l2", "0.5,-0.5"],
+        ),
+        ("worker", vec!["--coordinator", "http://127.0.0.1:1"]),
+        (
+            "coordinator",
+            vec!["--db", "never.db", "--listen", "127.0.0.1:0"],
+        ),
+    ] {
+        let out = Command::new(bin(binary))
+            .args(&args)
+            .current_dir(s.path(""))
+            .env("GOODBODY_LOG", "info,goodbody=loud")
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{binary}: {err}");
+        assert!(
+            err.contains("GOODBODY_LOG=\"info,goodbody=loud\"") && err.contains("level"),
+            "{binary} names the variable and what is wrong: {err}"
+        );
+        assert!(out.stdout.is_empty(), "{binary} ran nothing");
+    }
+    assert!(!s.path("never.db").exists(), "no database was created");
+}
+
+#[test]
 fn a_campaign_type_error_names_the_dotted_key_line_and_column_and_shows_the_line() {
     let s = Scratch::new("campaign-error");
     let bad = s.write("bad.toml", "name = \"x\"\n[sim]\ndt = \"fast\"\n");

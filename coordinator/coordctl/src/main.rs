@@ -8,7 +8,10 @@ use goodbody_coordctl::output::Output;
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    goodbody_process::logging::init_logging("warn");
+    if let Err(e) = goodbody_process::logging::init_logging("warn") {
+        eprintln!("coordctl: error: {e}");
+        return ExitCode::from(2);
+    }
     // `run` and `dashboard` serve connections (issue 28, finding 3).
     if let Err(e) = goodbody_coordinator::limits::raise_open_files() {
         tracing::warn!(error = %e, "cannot raise the open-files limit");

@@ -157,7 +157,10 @@ async fn serve(args: Args) -> anyhow::Result<()> {
 
 fn main() -> ExitCode {
     let args = Args::parse();
-    init_logging("info");
+    if let Err(e) = init_logging("info") {
+        eprintln!("coordinator: error: {e}");
+        return ExitCode::from(2);
+    }
     if let Err(e) = goodbody_coordinator::limits::raise_open_files() {
         tracing::warn!(error = %e, "cannot raise the open-files limit");
     }

@@ -32,7 +32,10 @@ struct Args {
 
 fn main() -> ExitCode {
     let args = Args::parse();
-    init_logging("info");
+    if let Err(e) = init_logging("info") {
+        eprintln!("worker: error: {e}");
+        return ExitCode::from(2);
+    }
     let result = (|| -> anyhow::Result<ExitReason> {
         let url = args.conn.url().ok_or_else(|| {
             anyhow::anyhow!("name the coordinator with --coordinator URL (or GOODBODY_COORDINATOR)")

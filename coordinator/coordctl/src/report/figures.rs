@@ -48,6 +48,23 @@ fn e<T, E: std::fmt::Debug>(r: Result<T, E>) -> anyhow::Result<T> {
     r.map_err(|err| anyhow::anyhow!("drawing failed: {err:?}"))
 }
 
+/// Writes RGB pixels, row by row, as a PNG file: 8-bit RGB, fast compression,
+/// adaptive filtering from `Sub` — what the `image` crate's encoder chose when plotters
+/// saved through it, so that figures keep their bytes (`coordctl verify` compares them).
+fn write_png(path: &Path, (width, height): (u32, u32), pixels: &[u8]) -> anyhow::Result<()> {
+    let fail = |e: &dyn std::fmt::Display| anyhow::anyhow!("{}: {e}", path.display());
+    let file = std::fs::File::create(path).map_err(|e| fail(&e))?;
+    let mut encoder = png::Encoder::new(std::io::BufWriter::new(file), width, height);
+    encoder.set_color(png::ColorType::Rgb);
+    encoder.set_depth(png::BitDepth::Eight);
+    encoder.set_compression(png::Compression::Fast);
+    encoder.set_filter(png::FilterType::Sub);
+    encoder.set_adaptive_filter(png::AdaptiveFilterType::Adaptive);
+    let mut writer = encoder.write_header().map_err(|e| fail(&e))?;
+    writer.write_image_data(pixels).map_err(|e| fail(&e))?;
+    writer.finish().map_err(|e| fail(&e))
+}
+
 /// Draws one figure into `<dir>/<name>.png` and `<dir>/<name>.svg`; evaluates to the
 /// two relative file names.
 macro_rules! render {
@@ -56,10 +73,14 @@ macro_rules! render {
         let png = $dir.join(format!("{}.png", $name));
         let svg = $dir.join(format!("{}.svg", $name));
         {
-            let $root = BitMapBackend::new(&png, $size).into_drawing_area();
-            e($root.fill(&WHITE))?;
-            $body
-            e($root.present())?;
+            let mut pixels = vec![0u8; $size.0 as usize * $size.1 as usize * 3];
+            {
+                let $root = BitMapBackend::with_buffer(&mut pixels, $size).into_drawing_area();
+                e($root.fill(&WHITE))?;
+                $body
+                e($root.present())?;
+            }
+            write_png(&png, $size, &pixels)?;
         }
         {
             let $root = SVGBackend::new(&svg, $size).into_drawing_area();
@@ -238,10 +259,14 @@ pub fn overlap_figure(
     let size = (700, 650);
     match path.extension().and_then(|e| e.to_str()) {
         Some("png") => {
-            let root = BitMapBackend::new(path, size).into_drawing_area();
-            e(root.fill(&WHITE))?;
-            overlap_panel(&root, title, weight_points, overlap)?;
-            e(root.present())
+            let mut pixels = vec![0u8; size.0 as usize * size.1 as usize * 3];
+            {
+                let root = BitMapBackend::with_buffer(&mut pixels, size).into_drawing_area();
+                e(root.fill(&WHITE))?;
+                overlap_panel(&root, title, weight_points, overlap)?;
+                e(root.present())?;
+            }
+            write_png(path, size, &pixels)
         }
         Some("svg") => {
             let root = SVGBackend::new(path, size).into_drawing_area();
