@@ -8,6 +8,7 @@
 pub mod content;
 pub mod coopt;
 pub mod general;
+pub mod kinds;
 pub mod scoring;
 mod stored;
 pub mod sweep;
@@ -20,6 +21,7 @@ pub use general::{
     GeneralCooptJob, GeneralCooptOutput, GeneralCooptSpec, GeneralSweepOutput, GeneralSweepSpec,
     GeneralSweepState, GeneralTrainingJob, GeneralTrainingOutput, GeneralTrainingSpec,
 };
+pub use kinds::Job;
 pub use sweep::{SweepOutput, SweepState, SWEEP_ROWS_PER_STEP};
 pub use training::TrainingOutput;
 
@@ -27,7 +29,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::checkpoint::{self, CheckpointError};
 use crate::error::SpecError;
-use crate::job::coopt::{CooptJob, CooptSpec, FinalBody};
+use crate::job::coopt::{CooptJob, CooptSpec};
 use crate::job::training::{Protocol, TrainingJob, TrainingSpec};
 use crate::rng::Rng;
 use crate::sim::SimParams;
@@ -303,67 +305,22 @@ pub enum JobState {
     Sweep(SweepState),
     /// A training job of the prose protocol, in the checkpoint form it had before
     /// protocols existed.
-    Training {
-        /// Design index on the training grid.
-        design_index: usize,
-        /// The run's seed.
-        seed: u64,
-        /// The optimizer run.
-        #[serde(with = "training::prose_form")]
-        job: Box<TrainingJob>,
-    },
+    Training(kinds::ProseTraining),
     /// A co-optimization job.
-    Coopt {
-        /// The run's seed.
-        seed: u64,
-        /// The Borg run.
-        job: Box<CooptJob>,
-    },
+    Coopt(kinds::Coopt),
     /// A sweep under the general model (appended: checkpoints of the others keep their tags).
     GeneralSweep(Box<GeneralSweepState>),
     /// A training job of the prose protocol under the general model.
-    GeneralTraining {
-        /// The run's seed.
-        seed: u64,
-        /// The optimizer run.
-        #[serde(with = "general::training::prose_form")]
-        job: Box<GeneralTrainingJob>,
-    },
+    GeneralTraining(kinds::GeneralProseTraining),
     /// A co-optimization job under the general model.
-    GeneralCoopt {
-        /// The run's seed.
-        seed: u64,
-        /// The Borg run.
-        job: Box<GeneralCooptJob>,
-    },
+    GeneralCoopt(kinds::GeneralCoopt),
     /// A training job of the reference protocol (appended, as every later variant).
-    ReferenceTraining {
-        /// Design index on the training grid.
-        design_index: usize,
-        /// The run's seed.
-        seed: u64,
-        /// The optimizer run.
-        job: Box<TrainingJob>,
-    },
+    ReferenceTraining(kinds::ReferenceTraining),
     /// A training job of the reference protocol under the general model.
-    GeneralReferenceTraining {
-        /// The run's seed.
-        seed: u64,
-        /// The optimizer run.
-        job: Box<GeneralTrainingJob>,
-    },
+    GeneralReferenceTraining(kinds::GeneralReferenceTraining),
     /// A co-optimization job that ends by sweeping its final body's weight grid
     /// (model.md §5; appended).
-    CooptFinalBody {
-        /// The run's seed.
-        seed: u64,
-        /// The grid whose weights the final body is swept on.
-        grid: Grid,
-        /// The Borg run.
-        job: Box<CooptJob>,
-        /// The final body's sweep, once done.
-        body: Option<FinalBody>,
-    },
+    CooptFinalBody(kinds::CooptFinalBody),
 }
 
 /// The checkpoint kind of job states.
@@ -414,16 +371,23 @@ impl JobState {
                 JobState::GeneralSweep(Box::new(GeneralSweepState::start(spec)?))
             }
             JobSpec::GeneralTraining { seed, spec } => {
-                let job = Box::new(GeneralTrainingJob::new(spec.clone(), rng)?);
+                let (seed, job) = (*seed, Box::new(GeneralTrainingJob::new(spec.clone(), rng)?));
                 match spec.protocol {
-                    Protocol::Prose => JobState::GeneralTraining { seed: *seed, job },
-                    Protocol::Reference => JobState::GeneralReferenceTraining { seed: *seed, job },
+                    Protocol::Prose => {
+                        JobState::GeneralTraining(kinds::GeneralProseTraining { seed, job })
+                    }
+                    Protocol::Reference => {
+                        JobState::GeneralReferenceTraining(kinds::GeneralReferenceTraining {
+                            seed,
+                            job,
+                        })
+                    }
                 }
             }
-            JobSpec::GeneralCoopt { seed, spec } => JobState::GeneralCoopt {
+            JobSpec::GeneralCoopt { seed, spec } => JobState::GeneralCoopt(kinds::GeneralCoopt {
                 seed: *seed,
                 job: Box::new(GeneralCooptJob::new(spec.clone(), rng)?),
-            },
+            }),
             JobSpec::Training {
                 design_index,
                 seed,
@@ -433,16 +397,16 @@ impl JobState {
                 let (design_index, seed) = (*design_index, *seed);
                 let job = Box::new(TrainingJob::new(spec.clone(), rng)?);
                 match spec.protocol {
-                    Protocol::Prose => JobState::Training {
+                    Protocol::Prose => JobState::Training(kinds::ProseTraining {
                         design_index,
                         seed,
                         job,
-                    },
-                    Protocol::Reference => JobState::ReferenceTraining {
+                    }),
+                    Protocol::Reference => JobState::ReferenceTraining(kinds::ReferenceTraining {
                         design_index,
                         seed,
                         job,
-                    },
+                    }),
                 }
             }
             JobSpec::Coopt {
@@ -450,15 +414,15 @@ impl JobState {
                 spec,
                 sweep_final_body,
             } => {
-                let job = Box::new(CooptJob::new(spec.clone(), rng)?);
+                let (seed, job) = (*seed, Box::new(CooptJob::new(spec.clone(), rng)?));
                 match sweep_final_body {
-                    None => JobState::Coopt { seed: *seed, job },
-                    Some(grid) => JobState::CooptFinalBody {
-                        seed: *seed,
+                    None => JobState::Coopt(kinds::Coopt { seed, job }),
+                    Some(grid) => JobState::CooptFinalBody(kinds::CooptFinalBody {
+                        seed,
                         grid: *grid,
                         job,
                         body: None,
-                    },
+                    }),
                 }
             }
             JobSpec::Noop { .. } => return Err(JobError::Noop),
@@ -477,43 +441,38 @@ impl JobState {
         Ok(state)
     }
 
-    fn matches(&self, spec: &JobSpec) -> bool {
-        match (self, spec) {
-            (JobState::Sweep(s), _) => s.matches(spec),
-            (JobState::GeneralSweep(s), JobSpec::GeneralSweep(spec)) => s.matches(spec),
-            (
-                JobState::GeneralTraining { seed: a, job }
-                | JobState::GeneralReferenceTraining { seed: a, job },
-                JobSpec::GeneralTraining { seed: b, spec },
-            ) => a == b && job.spec() == spec,
-            (JobState::GeneralCoopt { seed: a, job }, JobSpec::GeneralCoopt { seed: b, spec }) => {
-                a == b && job.spec() == spec
-            }
-            (
-                JobState::Training { seed: a, job, .. }
-                | JobState::ReferenceTraining { seed: a, job, .. },
-                JobSpec::Training { seed: b, spec, .. },
-            ) => a == b && job.spec() == spec,
-            (
-                JobState::Coopt { seed: a, job },
-                JobSpec::Coopt {
-                    seed: b,
-                    spec,
-                    sweep_final_body: None,
-                },
-            ) => a == b && job.spec() == spec,
-            (
-                JobState::CooptFinalBody {
-                    seed: a, job, grid, ..
-                },
-                JobSpec::Coopt {
-                    seed: b,
-                    spec,
-                    sweep_final_body: Some(g),
-                },
-            ) => a == b && job.spec() == spec && grid == g,
-            _ => false,
+    /// The job, whatever its kind (the one dispatch over the kinds).
+    fn job(&self) -> &dyn Job {
+        match self {
+            JobState::Sweep(j) => j,
+            JobState::Training(j) => j,
+            JobState::Coopt(j) => j,
+            JobState::GeneralSweep(j) => j.as_ref(),
+            JobState::GeneralTraining(j) => j,
+            JobState::GeneralCoopt(j) => j,
+            JobState::ReferenceTraining(j) => j,
+            JobState::GeneralReferenceTraining(j) => j,
+            JobState::CooptFinalBody(j) => j,
         }
+    }
+
+    /// The job, to step.
+    fn job_mut(&mut self) -> &mut dyn Job {
+        match self {
+            JobState::Sweep(j) => j,
+            JobState::Training(j) => j,
+            JobState::Coopt(j) => j,
+            JobState::GeneralSweep(j) => j.as_mut(),
+            JobState::GeneralTraining(j) => j,
+            JobState::GeneralCoopt(j) => j,
+            JobState::ReferenceTraining(j) => j,
+            JobState::GeneralReferenceTraining(j) => j,
+            JobState::CooptFinalBody(j) => j,
+        }
+    }
+
+    fn matches(&self, spec: &JobSpec) -> bool {
+        self.job().spec_matches(spec)
     }
 
     /// The state as checkpoint bytes.
@@ -523,103 +482,17 @@ impl JobState {
 
     /// Runs one step. Returns true once the job is finished.
     pub fn step(&mut self) -> bool {
-        match self {
-            JobState::Sweep(s) => s.step(),
-            JobState::GeneralSweep(s) => s.step(),
-            JobState::GeneralTraining { job, .. }
-            | JobState::GeneralReferenceTraining { job, .. } => job.step(),
-            JobState::GeneralCoopt { job, .. } => job.step(),
-            JobState::Training { job, .. } | JobState::ReferenceTraining { job, .. } => job.step(),
-            JobState::Coopt { job, .. } => job.step(),
-            JobState::CooptFinalBody {
-                job, grid, body, ..
-            } => {
-                if !job.is_done() {
-                    // The Borg run's last step is checkpointed before the sweep starts.
-                    job.step();
-                    return false;
-                }
-                if body.is_none() {
-                    *body = job.sweep_final_body(grid);
-                }
-                body.is_some()
-            }
-        }
+        self.job_mut().step()
     }
 
     /// Whether the job is finished.
     pub fn is_done(&self) -> bool {
-        match self {
-            JobState::Sweep(s) => s.is_done(),
-            JobState::GeneralSweep(s) => s.is_done(),
-            JobState::GeneralTraining { job, .. }
-            | JobState::GeneralReferenceTraining { job, .. } => job.is_done(),
-            JobState::GeneralCoopt { job, .. } => job.is_done(),
-            JobState::Training { job, .. } | JobState::ReferenceTraining { job, .. } => {
-                job.is_done()
-            }
-            JobState::Coopt { job, .. } => job.is_done(),
-            JobState::CooptFinalBody { job, body, .. } => job.is_done() && body.is_some(),
-        }
+        self.job().is_done()
     }
 
     /// The output, once finished.
     pub fn output(&self) -> Option<JobOutput> {
-        if !self.is_done() {
-            return None;
-        }
-        Some(match self {
-            JobState::Sweep(s) => JobOutput::Sweep(s.output()),
-            JobState::GeneralSweep(s) => JobOutput::GeneralSweep(s.output()),
-            JobState::GeneralTraining { seed, job }
-            | JobState::GeneralReferenceTraining { seed, job } => {
-                JobOutput::GeneralTraining(GeneralTrainingOutput {
-                    design: job.spec().design,
-                    sensors: job.sensors().iter().map(|l| [l.x, l.y]).collect(),
-                    method: job.spec().method,
-                    seed: *seed,
-                    model: job.spec().model.clone(),
-                    result: job.result()?,
-                })
-            }
-            JobState::GeneralCoopt { seed, job } => JobOutput::GeneralCoopt(GeneralCooptOutput {
-                variant: job.spec().variant,
-                seed: *seed,
-                model: job.spec().model.clone(),
-                result: job.result()?,
-            }),
-            JobState::Training {
-                design_index,
-                seed,
-                job,
-            }
-            | JobState::ReferenceTraining {
-                design_index,
-                seed,
-                job,
-            } => JobOutput::Training(TrainingOutput {
-                design: *design_index,
-                l1: job.spec().design.l1,
-                l2: job.spec().design.l2,
-                method: job.spec().method,
-                seed: *seed,
-                result: job.result()?,
-            }),
-            JobState::Coopt { seed, job } => JobOutput::Coopt(CooptOutput {
-                variant: job.spec().variant,
-                seed: *seed,
-                result: job.result()?,
-                final_body: None,
-            }),
-            JobState::CooptFinalBody {
-                seed, job, body, ..
-            } => JobOutput::Coopt(CooptOutput {
-                variant: job.spec().variant,
-                seed: *seed,
-                result: job.result()?,
-                final_body: body.clone(),
-            }),
-        })
+        self.job().output()
     }
 }
 
