@@ -20,7 +20,7 @@ pub mod provenance;
 /// coordinator logs each lease granted with the checkpoint it carries, each result
 /// stored, repeated or fenced and each checkpoint stored, before answering; a worker each
 /// lease taken with the checkpoint it resumes from, each result accepted or refused, each
-/// checkpoint acknowledged. `tests/history.rs` proves its invariants over them.
+/// checkpoint acknowledged. `tests/harness/history.rs` proves its invariants over them.
 pub const HISTORY: &str = "goodbody::history";
 
 /// Protocol version a worker announces at registration; the coordinator refuses others.

@@ -9,8 +9,8 @@ use std::sync::{Arc, Mutex};
 
 use clap::ValueEnum;
 use goodbody_coordctl::source::Source;
-use goodbody_coordctl::tables::{self, What};
 use goodbody_coordinator::records::GroupBy;
+use goodbody_report::tables::{self, What};
 use pyo3::prelude::*;
 use pyo3::types::PyBytes;
 

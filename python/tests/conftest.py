@@ -1,5 +1,5 @@
 """Fixtures of goodbody's Python tests: the workspace's own coordctl, coordinator and
-worker binaries (``GOODBODY_BIN_DIR``, which tests/python.rs sets to the test build's
+worker binaries (``GOODBODY_BIN_DIR``, which tests/cli/python.rs sets to the test build's
 folder; else the newest of target/release and target/debug), run as real processes, so
 that every check compares the package with the command line it stands for."""
 

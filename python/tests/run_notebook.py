@@ -1,5 +1,5 @@
 """Executes a notebook with nbclient in this interpreter's own kernel and fails (exit 1)
-on the first cell that raised, printing it: how tests/python.rs runs
+on the first cell that raised, printing it: how tests/cli/python.rs runs
 examples/reproduce.ipynb.
 
     python run_notebook.py NOTEBOOK [EXECUTED_COPY]

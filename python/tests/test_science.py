@@ -80,7 +80,7 @@ def test_numpy_floats_are_passed_exactly(cli):
 
 
 def test_the_package_under_test_is_the_installed_one():
-    # tests/python.rs runs this suite against the wheel `pip install ./python` built;
+    # tests/cli/python.rs runs this suite against the wheel `pip install ./python` built;
     # an editable install (maturin develop) says so in its path.
     import pathlib
 

@@ -1,4 +1,4 @@
-"""Validates results folders' RO-Crates (tests/metadata.rs runs it in a throwaway venv).
+"""Validates results folders' RO-Crates (tests/results/metadata.rs runs it in a throwaway venv).
 
 For each folder: ro-crate-py loads the crate; the Workflow Run Crate profile's
 structure is checked (the campaign file as the main workflow, a CreateAction using

@@ -9,10 +9,9 @@
 pub mod allocation;
 pub mod args;
 pub mod commands;
+pub mod gather;
 pub mod manifest;
 pub mod output;
-pub mod report;
 pub mod reuse;
 pub mod ro_crate;
 pub mod source;
-pub mod tables;

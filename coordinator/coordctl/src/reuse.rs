@@ -3,7 +3,7 @@
 //! database takes that result instead of being computed, stored with its origin. A key
 //! names the job's kind and science version, its spec and, for kinds that draw random
 //! numbers, the campaign seed and identity, so a reused result is the bits this job would
-//! compute (tests/reuse.rs recomputes them).
+//! compute (tests/results/reuse.rs recomputes them).
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};

@@ -8,13 +8,14 @@ use goodbody_coordinator::convert;
 use goodbody_coordinator::ids::JobId;
 use goodbody_coordinator::lease::{Clock, SystemClock};
 use goodbody_coordinator::records::{
-    Allocation, AllocatorView, CampaignRecord, GroupBy, JobHistory, ResultRecord, Selector,
-    StatusSummary, SubmitSummary, WorkerRecord,
+    Allocation, AllocatorView, GroupBy, JobHistory, ResultRecord, Selector, StatusSummary,
+    SubmitSummary, WorkerRecord,
 };
 use goodbody_coordinator::store::{Reader, Store};
 use goodbody_proto::channel::BearerToken;
 use goodbody_proto::v1 as pb;
 use goodbody_proto::v1::admin_client::AdminClient;
+use goodbody_report::{file_name, Stored};
 use tonic::service::interceptor::InterceptedService;
 use tonic::transport::Channel;
 
@@ -431,21 +432,4 @@ impl Source {
             Source::Local(db) => Ok(db.write()?.release_allocator(epoch).await?),
         }
     }
-}
-
-/// What a database adds to its results' provenance.
-#[derive(Debug, Clone, Default)]
-pub struct Stored {
-    /// Its campaigns.
-    pub campaigns: Vec<CampaignRecord>,
-    /// When its first and last result were stored, ms since the epoch.
-    pub span: Option<(i64, i64)>,
-}
-
-/// A path's last component, as a report names its sources.
-pub fn file_name(path: &Path) -> String {
-    path.file_name().map_or_else(
-        || path.display().to_string(),
-        |n| n.to_string_lossy().into_owned(),
-    )
 }

@@ -49,7 +49,7 @@ use crate::records::{Completion, Lease, SubmitSummary, WorkerRegistration};
 /// ROLLBACK then fails, there being nothing to roll back). The next `begin` would become
 /// a SAVEPOINT, the next rollback a `ROLLBACK TO` that leaves the transaction open, and
 /// every later commit would only release a nested savepoint: acknowledged results that no
-/// other connection saw and a restart lost (issue 18, `tests/disk_full.rs`). Such a
+/// other connection saw and a restart lost (issue 18, `tests/cluster/disk_full.rs`). Such a
 /// connection is closed instead — SQLite rolls back whatever it still held, which nobody
 /// was told was stored — and the pool opens a fresh one. The ping first lets the rollback
 /// of a dropped transaction, queued on the connection, run.

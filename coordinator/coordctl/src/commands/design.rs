@@ -82,7 +82,12 @@ pub fn run(args: &DesignArgs, out: &mut Output) -> Result<()> {
                     "l1=({}, {}) l2=({}, {}): environments solved (red 0 .. blue 4)",
                     design.l1.x, design.l1.y, design.l2.x, design.l2.y
                 );
-                crate::report::figures::overlap_figure(path, &title, grid.weight_points, &r.overlap)
+                goodbody_report::figures::overlap_figure(
+                    path,
+                    &title,
+                    grid.weight_points,
+                    &r.overlap,
+                )
             }
             _ => write_matrix(path, &grid, &r),
         }

@@ -7,7 +7,7 @@ use clap::Args;
 use crate::args::SourceArgs;
 use crate::output::Output;
 use crate::source::Source;
-use crate::tables::{self, What};
+use goodbody_report::tables::{self, What};
 
 /// The file format of an export.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]

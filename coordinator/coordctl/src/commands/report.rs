@@ -35,8 +35,8 @@ pub struct Written {
 
 /// Runs `coordctl report`.
 pub async fn run(args: &ReportArgs, out: &mut Output<'_>) -> anyhow::Result<()> {
-    let (mut sources, tables) = crate::report::open_merged(&args.source, &args.merge).await?;
-    let report = crate::report::write(&mut sources, tables, &args.out).await?;
+    let (mut sources, tables) = crate::gather::open_merged(&args.source, &args.merge).await?;
+    let report = crate::gather::write(&mut sources, tables, &args.out).await?;
     out.print(&Written { report }, |w, r| {
         writeln!(w, "report: {}", r.report.display())
     })

@@ -269,7 +269,7 @@ pub async fn run_until(
             "finished: {} done, {} failed, {:.0} CPU-seconds",
             summary.done, summary.failed, summary.cpu_seconds
         ))?;
-        let report = crate::report::write(
+        let report = crate::gather::write(
             &mut [Source::Local(Database::Writable(store.clone()))],
             Vec::new(),
             &out_dir,

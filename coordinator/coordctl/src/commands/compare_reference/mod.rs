@@ -181,11 +181,11 @@ pub async fn run(args: &CompareReferenceArgs, out: &mut Output<'_>) -> anyhow::R
         return print(out, &c);
     }
     // Our results, as `report` gathers them.
-    let (mut sources, tables) = crate::report::open_merged(&args.source, &args.merge).await?;
-    let records = crate::report::gather(&mut sources, tables).await?.records;
+    let (mut sources, tables) = crate::gather::open_merged(&args.source, &args.merge).await?;
+    let records = crate::gather::gather(&mut sources, tables).await?.records;
     let (mut sweep, mut training, mut coopt) = (BTreeMap::new(), BTreeMap::new(), BTreeMap::new());
     for r in &records {
-        match crate::tables::output_of(r)? {
+        match goodbody_report::tables::output_of(r)? {
             JobOutput::Sweep(s) => {
                 for d in s.expand() {
                     if d.sensor_points == 9

@@ -10,9 +10,10 @@ use clap::ValueEnum;
 use goodbody_coordinator::records::ResultRecord;
 use serde_json::Value;
 
-use crate::report::{self, MergedTable};
+use crate::gather;
 use crate::source::Source;
-use crate::tables::{self, What};
+use goodbody_report::tables::{self, What};
+use goodbody_report::{self as report, MergedTable};
 
 /// What the rebuild found.
 pub struct Rebuilt {
@@ -145,7 +146,7 @@ pub async fn rebuild(dir: &Path) -> anyhow::Result<Rebuilt> {
         }
     }
     let tables_read = tables.len();
-    let gathered = report::gather(&mut databases, tables).await?;
+    let gathered = gather::gather(&mut databases, tables).await?;
     let records = gathered.records.clone();
     let scratch = tempdir()?;
     let result = async {

@@ -12,7 +12,7 @@ use goodbody_coordinator::records::ResultRecord;
 use rayon::prelude::*;
 use serde_json::Value;
 
-use crate::tables::{self, What};
+use goodbody_report::tables::{self, What};
 
 /// Which jobs to recompute.
 #[derive(Debug, Clone, Copy)]

@@ -1,33 +1,16 @@
-//! `coordctl report`: the paper's statistics and figures, recomputed from a campaign's
-//! stored results — `report.md`, `report.json` (every number) and `figures/`.
-
-pub mod ablation;
-pub mod document;
-pub mod figures;
-pub mod general;
-pub mod markdown;
-pub mod provenance;
-pub mod reproduction;
+//! Gathering a report's results from its sources: the database or coordinator a
+//! command's flags name and the `--merge` files (databases, or Parquet tables read back),
+//! merged so that a job counts once; and writing the report of them
+//! ([`goodbody_report::write_gathered`]).
 
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
+use goodbody_coordinator::records::{GroupBy, ResultRecord, StatusSummary};
+use goodbody_report::{file_name, provenance, tables, Gathered, MergedTable};
 
 use crate::args::SourceArgs;
-use crate::source::{file_name, Source};
-use goodbody_coordinator::records::{GroupBy, ResultRecord, StatusSummary};
-
-/// A Parquet table read back for `--merge`: its file name, the results it holds and
-/// the status they make.
-#[derive(Debug, Clone)]
-pub struct MergedTable {
-    /// The file name it was read from.
-    pub name: String,
-    /// Its results.
-    pub records: Vec<ResultRecord>,
-    /// Every row a finished job.
-    pub status: StatusSummary,
-}
+use crate::source::Source;
 
 /// The sources a command's flags name: the database or coordinator of `source` (none
 /// when only `--merge` files are named), then each `--merge` file — a database, or
@@ -46,8 +29,8 @@ pub async fn open_merged(
     for path in merge {
         let named = |e: anyhow::Error| anyhow::anyhow!("--merge {}: {e:#}", path.display());
         if path.extension().is_some_and(|e| e == "parquet") {
-            let table = crate::tables::read::from_parquet(path).map_err(named)?;
-            let (records, status) = crate::tables::read::records(&table).map_err(named)?;
+            let table = tables::read::from_parquet(path).map_err(named)?;
+            let (records, status) = tables::read::records(&table).map_err(named)?;
             tables.push(MergedTable {
                 name: file_name(path),
                 records,
@@ -58,17 +41,6 @@ pub async fn open_merged(
         }
     }
     Ok((sources, tables))
-}
-
-/// Everything the sources and the tables hold, merged.
-#[derive(Debug, Clone)]
-pub struct Gathered {
-    /// Every job's result once.
-    pub records: Vec<ResultRecord>,
-    /// The statuses added up.
-    pub status: StatusSummary,
-    /// Each source's provenance: the tables first, then the sources, as they are read.
-    pub provenance: Vec<provenance::SourceProvenance>,
 }
 
 /// Everything the result tables and the sources hold, merged: a job's key names its
@@ -126,41 +98,5 @@ pub async fn write(
 ) -> anyhow::Result<PathBuf> {
     let tables_read = tables.len();
     let gathered = gather(sources, tables).await?;
-    write_gathered(gathered, tables_read, out).await
-}
-
-/// Writes the report of what [`gather`] merged from `tables_read` tables and sources.
-pub async fn write_gathered(
-    gathered: Gathered,
-    tables_read: usize,
-    out: &Path,
-) -> anyhow::Result<PathBuf> {
-    let caveat = (tables_read > 0).then(|| {
-        format!(
-            "{tables_read} of the merged sources are Parquet tables, which hold finished runs only: jobs of those parts that never finished are not counted above (check each part's status before exporting it)"
-        )
-    });
-    let Gathered {
-        records,
-        status,
-        provenance: origins,
-    } = gathered;
-    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    let out_owned = out.to_path_buf();
-    // Figures redraw trajectories and encode images: CPU work, off the async runtime.
-    let report = tokio::task::spawn_blocking(move || -> anyhow::Result<document::Report> {
-        let mut report = document::analyze(&records, &status)?;
-        report.completeness.caveats.extend(caveat);
-        report.provenance = Some(provenance::report(origins));
-        report.figures = figures::render_all(&report, &out_owned.join("figures"))?;
-        Ok(report)
-    })
-    .await??;
-    std::fs::write(
-        out.join("report.json"),
-        serde_json::to_string_pretty(&report)? + "\n",
-    )?;
-    let md = out.join("report.md");
-    std::fs::write(&md, markdown::render(&report))?;
-    Ok(md)
+    goodbody_report::write_gathered(gathered, tables_read, out).await
 }

@@ -622,7 +622,7 @@ pub fn render_all(report: &Report, dir: &Path) -> anyhow::Result<Vec<String>> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::report::document::Report;
+    use crate::document::Report;
     use goodbody_common::analysis::SweepReport;
 
     fn png_size(bytes: &[u8]) -> (u32, u32) {
@@ -650,7 +650,7 @@ mod tests {
             },
         };
         let report = Report {
-            completeness: crate::report::document::Completeness {
+            completeness: crate::document::Completeness {
                 phases: vec![],
                 missing: vec![],
                 caveats: vec![],
@@ -671,7 +671,7 @@ mod tests {
             general_training: vec![],
             general_coopt: vec![],
             ablation: None,
-            reproduction: crate::report::reproduction::Reproduction {
+            reproduction: crate::reproduction::Reproduction {
                 rules: vec![],
                 claims: vec![],
             },

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::OnceLock;
 
-use goodbody_coordctl::tables::{parquet::to_parquet, read::from_parquet};
+use goodbody_report::tables::{parquet::to_parquet, read::from_parquet};
 use goodbody_tests::*;
 use serde_json::Value;
 

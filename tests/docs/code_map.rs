@@ -169,6 +169,7 @@ fn the_dependency_list_is_the_one_the_manifests_declare() {
     let manifests: BTreeMap<&str, &str> = [
         ("python", "python"),
         ("coordctl", "coordinator/coordctl"),
+        ("report", "coordinator/report"),
         ("coordinator", "coordinator"),
         ("worker", "worker"),
         ("process", "proto/process"),
@@ -409,6 +410,7 @@ fn no_crate_has_an_import_circle_between_its_modules() {
         "proto/process/src",
         "coordinator/src",
         "coordinator/coordctl/src",
+        "coordinator/report/src",
         "worker/src",
         "python/src",
     ] {

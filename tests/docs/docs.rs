@@ -9,7 +9,7 @@
 //! dashboards' ports become port 0),
 //! `/local/` becomes the scratch folder, `cargo run --release --bin coordctl --` becomes
 //! the binary it builds, and `sbatch SCRIPT` runs the script with bash (its `#SBATCH`
-//! lines are comments; `tests/slurm.rs` submits it to a real SLURM). Every line must match
+//! lines are comments; `tests/slurm/slurm.rs` submits it to a real SLURM). Every line must match
 //! one rule of [`rule`]; a new kind of command in a document fails this test until it
 //! gets one.
 
@@ -57,11 +57,11 @@ fn rule(line: &str) -> Rule {
         ["cargo", "build", ..] => Rule::Skip("builds the workspace, whose binaries this test runs"),
         ["cargo", "test", ..] => Rule::Skip("the test suite this test is part of"),
         ["pip", "install", ..] => {
-            Rule::Skip("builds the Python package: tests/python.rs installs it in a virtualenv")
+            Rule::Skip("builds the Python package: tests/cli/python.rs installs it in a virtualenv")
         }
-        ["python", ..] => {
-            Rule::Skip("the installed package: tests/python.rs runs this line after pip install")
-        }
+        ["python", ..] => Rule::Skip(
+            "the installed package: tests/cli/python.rs runs this line after pip install",
+        ),
         ["coordinator", ..] => Rule::Server,
         ["bash", script, ..] if script.ends_with("coordinator.sbatch") => Rule::Server,
         // Workers drain on SIGTERM: checkpoint, release, exit 0.
@@ -116,7 +116,9 @@ fn rule(line: &str) -> Rule {
             code: None,
         },
         ["coordctl" | "head", ..] => Rule::Run,
-        _ => panic!("no rule for the documented command line `{line}`: add one to tests/docs.rs"),
+        _ => panic!(
+            "no rule for the documented command line `{line}`: add one to tests/docs/docs.rs"
+        ),
     }
 }
 
@@ -441,7 +443,7 @@ fn every_command_line_of_the_readme_runs() {
         );
     }
     // Only the test command itself and the Python package's two lines (which
-    // tests/python.rs runs in a virtualenv) are skipped.
+    // tests/cli/python.rs runs in a virtualenv) are skipped.
     let skipped: Vec<&String> = log.iter().filter(|l| l.starts_with("Skip")).collect();
     assert_eq!(
         skipped.len(),

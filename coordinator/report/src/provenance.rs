@@ -12,7 +12,7 @@ use std::collections::BTreeMap;
 use goodbody_coordinator::digest::sha256_hex;
 use goodbody_coordinator::records::ResultRecord;
 
-use crate::source::Stored;
+use crate::Stored;
 use goodbody_worker::build_info::{BuildInfo, BUILD};
 use serde::Serialize;
 

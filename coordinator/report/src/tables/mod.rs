@@ -11,7 +11,8 @@ use serde_json::{json, Value};
 use goodbody_coordinator::records::ResultRecord;
 
 /// What to export.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 pub enum What {
     /// Per-design sweep metrics.
     Sweep,
