@@ -62,8 +62,9 @@ fn a_result_is_stored_once_repeated_harmlessly_and_refused_from_a_fenced_lease()
             refused.contains("lease"),
             "the fenced one names its lease: {refused}"
         );
-        let (state, attempts, ..) = store.job_summary(leases[0].job()).await.unwrap();
-        assert_eq!((state.name(), attempts), ("done", 1));
+        // Done, with no failed attempt counted against it.
+        let (state, failed, ..) = store.job_summary(leases[0].job()).await.unwrap();
+        assert_eq!((state.name(), failed), ("done", 0));
         let (state, ..) = store.job_summary(leases[1].job()).await.unwrap();
         assert_eq!(state.name(), "pending");
         let stored = store.results_since(0, 10).await.unwrap();
