@@ -50,6 +50,7 @@ pub fn bin(name: &str) -> PathBuf {
             "worker",
             "coordinator",
             "coordinator/coordctl",
+            "coordinator/report",
         ],
     };
     if let Some((newest, source)) = newest_source(crates) {
