@@ -142,14 +142,67 @@ impl tonic::service::Interceptor for Auth {
     }
 }
 
-/// Serves until `shutdown` resolves. Live leases first get the restart grace window.
+/// The listeners a coordinator serves on, bound by its caller (mini-redis's injected
+/// listener): gRPC, and the metrics and the dashboard when the configuration asks for
+/// them. The caller learns every bound address from them and tells whom it must (the
+/// binary prints them); the library prints nothing.
+#[derive(Debug)]
+pub struct Listeners {
+    /// The gRPC services.
+    pub grpc: TcpListener,
+    /// `GET /metrics` ([`ServerConfig::metrics`]).
+    pub metrics: Option<TcpListener>,
+    /// The web dashboard ([`ServerConfig::dashboard`]).
+    pub dashboard: Option<TcpListener>,
+}
+
+impl Listeners {
+    /// Binds gRPC on `listen`, and the metrics and dashboard addresses `config` names.
+    pub async fn bind(listen: SocketAddr, config: &ServerConfig) -> anyhow::Result<Self> {
+        let bind = |addr: SocketAddr, what: &'static str| async move {
+            TcpListener::bind(addr)
+                .await
+                .map_err(|e| anyhow::anyhow!("{what} {addr}: {e}"))
+        };
+        Ok(Self {
+            grpc: bind(listen, "--listen").await?,
+            metrics: match config.metrics {
+                Some(addr) => Some(bind(addr, "metrics address").await?),
+                None => None,
+            },
+            dashboard: match config.dashboard {
+                Some(addr) => Some(bind(addr, "dashboard address").await?),
+                None => None,
+            },
+        })
+    }
+}
+
+impl From<TcpListener> for Listeners {
+    /// gRPC alone.
+    fn from(grpc: TcpListener) -> Self {
+        Self {
+            grpc,
+            metrics: None,
+            dashboard: None,
+        }
+    }
+}
+
+/// Serves on `listeners` until `shutdown` resolves. Live leases first get the restart
+/// grace window.
 pub async fn run(
-    listener: TcpListener,
+    listeners: Listeners,
     store: Store,
     config: ServerConfig,
     clock: Arc<dyn Clock>,
     shutdown: impl Future<Output = ()> + Send,
 ) -> anyhow::Result<()> {
+    let Listeners {
+        grpc: listener,
+        metrics: metrics_listener,
+        dashboard: dashboard_listener,
+    } = listeners;
     config
         .check(listener.local_addr()?)
         .map_err(|e| anyhow::anyhow!(e))?;
@@ -173,12 +226,8 @@ pub async fn run(
     };
     let (stop_tasks, stopping) = watch::channel(false);
     let mut tasks = Vec::new();
-    if let Some(addr) = config.metrics {
-        let l = TcpListener::bind(addr)
-            .await
-            .map_err(|e| anyhow::anyhow!("metrics address {addr}: {e}"))?;
+    if let Some(l) = metrics_listener {
         tracing::info!(addr = %l.local_addr()?, "metrics at /metrics");
-        println!("metrics on {}", l.local_addr()?);
         let scrape = crate::metrics::Scrape::new(
             metrics.clone(),
             store.clone(),
@@ -191,10 +240,7 @@ pub async fn run(
         let serve = crate::metrics::serve(l, scrape, stopping.clone());
         tasks.push(tokio::spawn(serve));
     }
-    if let Some(addr) = config.dashboard {
-        let l = TcpListener::bind(addr)
-            .await
-            .map_err(|e| anyhow::anyhow!("dashboard address {addr}: {e}"))?;
+    if let Some(l) = dashboard_listener {
         let reader = store.reader().await?;
         let dashboard = crate::dashboard::Dashboard::new(
             reader,
@@ -211,12 +257,6 @@ pub async fn run(
             None => None,
         });
         tracing::info!(addr = %l.local_addr()?, "dashboard at /");
-        let scheme = if config.tls.is_some() {
-            "https"
-        } else {
-            "http"
-        };
-        println!("dashboard on {scheme}://{}", l.local_addr()?);
         let mut stop = stopping.clone();
         tasks.push(tokio::spawn(async move {
             let until = async move {

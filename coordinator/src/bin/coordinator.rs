@@ -133,18 +133,28 @@ async fn serve(args: Args) -> anyhow::Result<()> {
         store.close().await;
         anyhow::bail!("--db {} is damaged (SQLite's quick check: {check}); restore a backup, and see coordctl doctor --db FILE", args.db.display());
     }
-    let listener = tokio::net::TcpListener::bind(args.listen)
-        .await
-        .map_err(|e| anyhow::anyhow!("--listen {}: {e}", args.listen))?;
-    let addr = listener.local_addr()?;
+    let listeners = server::Listeners::bind(args.listen, &config).await?;
+    let addr = listeners.grpc.local_addr()?;
+    // The bound addresses on standard output, one line each, for scripts and tests.
     println!("listening on {addr}");
+    if let Some(l) = &listeners.metrics {
+        println!("metrics on {}", l.local_addr()?);
+    }
+    if let Some(l) = &listeners.dashboard {
+        let scheme = if config.tls.is_some() {
+            "https"
+        } else {
+            "http"
+        };
+        println!("dashboard on {scheme}://{}", l.local_addr()?);
+    }
     if let Some(f) = &args.addr_file {
         std::fs::write(f, format!("{addr}\n"))
             .map_err(|e| anyhow::anyhow!("--addr-file {}: {e}", f.display()))?;
     }
     tracing::info!(%addr, db = %args.db.display(), "coordinator ready");
     let served = server::run(
-        listener,
+        listeners,
         store.clone(),
         config,
         Arc::new(SystemClock),

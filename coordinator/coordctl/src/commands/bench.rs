@@ -416,7 +416,7 @@ pub async fn run(args: &BenchArgs, out: &mut Output<'_>) -> anyhow::Result<()> {
             };
             let mut rx = stopped.clone();
             let server = tokio::spawn(server::run(
-                listener,
+                listener.into(),
                 store.clone(),
                 config,
                 clock.clone(),

@@ -185,7 +185,7 @@ pub async fn run_until(
         };
         let mut rx = server_stopped.clone();
         tokio::spawn(async move {
-            server::run(listener, store, config, clock, async move {
+            server::run(listener.into(), store, config, clock, async move {
                 let _ = rx.wait_for(|s| *s).await;
             })
             .await
