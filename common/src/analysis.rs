@@ -94,7 +94,7 @@ pub struct Curve {
 /// One co-optimization variant.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct VariantReport {
-    /// Runs.
+    /// Runs of the variant that finished.
     pub runs: usize,
     /// Runs that solved all four environments.
     pub successes: usize,

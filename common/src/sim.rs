@@ -482,7 +482,7 @@ pub fn simulate_all(
 /// One kept state of a recorded trajectory, with the sensor readings at that state.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct TracePoint {
-    /// The state.
+    /// The robot's position and heading at this point.
     pub state: State,
     /// Sensor readings `[s1, s2]` at the state.
     pub sensors: [f64; 2],

@@ -234,7 +234,7 @@ pub fn mann_whitney(x: &[f64], y: &[f64]) -> Option<MannWhitney> {
 /// A mean with its 95% Student-t confidence interval.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct MeanCi {
-    /// The mean.
+    /// The sample mean.
     pub mean: f64,
     /// Lower end of the 95% interval (the mean itself for a single value).
     pub lo: f64,

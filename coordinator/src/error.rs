@@ -13,7 +13,7 @@ pub enum CoordError {
     /// A lease may not act on its job (fencing).
     #[error("lease {lease}: {reason}")]
     Fenced {
-        /// The lease.
+        /// The lease the request named (a result, checkpoint, heartbeat or release).
         lease: crate::ids::LeaseId,
         /// Why.
         reason: Fenced,

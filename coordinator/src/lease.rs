@@ -14,7 +14,7 @@ pub trait Clock: Send + Sync {
     fn now_ms(&self) -> i64;
 }
 
-/// The system clock.
+/// Wall-clock time, as a running coordinator reads it (tests pass their own clock).
 #[derive(Debug, Clone, Copy, Default)]
 pub struct SystemClock;
 

@@ -32,7 +32,7 @@ pub struct WorkerRegistration {
 /// The answer to one heartbeat of one lease.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct LeaseCheck {
-    /// Lease id.
+    /// The lease asked about.
     pub lease_id: LeaseId,
     /// Still valid (and extended).
     pub valid: bool,
@@ -53,7 +53,7 @@ pub struct Completion {
     pub payload: String,
     /// Its binary side-car.
     pub blob: Vec<u8>,
-    /// Provenance.
+    /// Where and how the result was computed (host, build, CPU, SLURM ids).
     pub provenance: Provenance,
 }
 
@@ -104,16 +104,16 @@ pub struct StatusSummary {
 /// How many attempts ended for one reason.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize)]
 pub struct ReasonCount {
-    /// The reason.
+    /// Why the attempts ended.
     pub reason: Reason,
-    /// Attempts.
+    /// How many attempts ended for that reason.
     pub attempts: u64,
 }
 
 /// One attempt at a job (one lease), as the job's history shows it.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct AttemptRecord {
-    /// Lease id.
+    /// The lease this attempt ran under.
     pub lease_id: LeaseId,
     /// Which attempt of the job's error budget it ran under.
     pub attempt: u64,
@@ -138,11 +138,11 @@ pub struct AttemptRecord {
 /// One job and every attempt at it (`coordctl jobs show`).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct JobHistory {
-    /// Job id.
+    /// The job whose attempts these are.
     pub job_id: JobId,
     /// `campaign:identity`.
     pub key: String,
-    /// Phase.
+    /// The job's phase.
     pub phase: Phase,
     /// Where it is in its life.
     pub state: JobStatus,
@@ -163,11 +163,11 @@ pub struct JobHistory {
 /// One stored result.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ResultRecord {
-    /// Job id.
+    /// The job the result belongs to.
     pub job_id: JobId,
     /// Job key: `campaign:identity`, unique over every campaign of a database.
     pub job_key: String,
-    /// Phase.
+    /// The job's phase, which tells how to read `result_json`.
     pub phase: Phase,
     /// The output, JSON.
     pub result_json: String,
@@ -178,7 +178,7 @@ pub struct ResultRecord {
     pub attempt: u32,
     /// Worker that produced it.
     pub worker_id: WorkerId,
-    /// Provenance.
+    /// Where and how the result was computed (host, build, CPU, SLURM ids).
     pub provenance: Provenance,
     /// When it was stored, ms since the epoch (0 where a table did not keep it).
     pub stored_ms: i64,
@@ -221,9 +221,9 @@ impl StatusSummary {
 /// A registered worker.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct WorkerRecord {
-    /// Worker id.
+    /// The worker's id, given at registration.
     pub worker_id: WorkerId,
-    /// Registration.
+    /// What the worker announced when it registered.
     pub registration: WorkerRegistration,
     /// Last contact.
     pub last_seen_ms: i64,
@@ -236,7 +236,7 @@ pub struct WorkerRecord {
 /// What `coordctl submit` reports per phase.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize)]
 pub struct PhaseCount {
-    /// Phase.
+    /// The phase counted.
     pub phase: Phase,
     /// Jobs of the campaign in this phase.
     pub total: u64,
@@ -247,7 +247,7 @@ pub struct PhaseCount {
 /// The outcome of a submission.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize)]
 pub struct SubmitSummary {
-    /// Campaign id.
+    /// The campaign's id in the database.
     pub campaign_id: u64,
     /// Campaign name.
     pub name: String,
@@ -387,7 +387,7 @@ pub struct Allocation {
 /// How many allocations are in one state.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 pub struct AllocationCount {
-    /// The state.
+    /// The allocations' state.
     pub state: AllocationState,
     /// Allocations in it.
     pub count: u64,
@@ -429,7 +429,7 @@ pub struct MinuteCount {
 /// A worker with the jobs it holds now (the dashboard's workers page).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct WorkerView {
-    /// The worker.
+    /// The worker as registered.
     pub worker: WorkerRecord,
     /// Jobs of its live leases, lowest first (at most twenty).
     pub jobs: Vec<JobId>,
@@ -449,7 +449,7 @@ pub struct ErrorGroup {
 /// One job in a list (the dashboard's failures page).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct JobLine {
-    /// Job id.
+    /// The job's id (what `coordctl jobs show` takes).
     pub job_id: JobId,
     /// `campaign:identity`.
     pub key: String,

@@ -31,7 +31,7 @@ pub const MAX_CAMPAIGN_BYTES: usize = 1 << 20;
 /// Shared state of both services.
 #[derive(Clone)]
 pub struct Coordinator {
-    /// The store.
+    /// The database every RPC reads and writes through.
     pub store: Store,
     /// Read-only connections of the same file for the reads that follow a campaign
     /// (`ResultsSince`): in WAL mode they neither wait for the writer nor hold it up, as

@@ -8,7 +8,7 @@ use crate::v1 as pb;
 pub struct Lease {
     /// Lease id (what every heartbeat, checkpoint and result is fenced by).
     pub lease_id: u64,
-    /// Job id.
+    /// The job's id in the coordinator's database.
     pub job_id: u64,
     /// The job's identity within its campaign (its random stream's key).
     pub identity: String,
@@ -20,7 +20,7 @@ pub struct Lease {
     pub checkpoint: Vec<u8>,
     /// Expiry, milliseconds since the Unix epoch on the coordinator's clock.
     pub expires_ms: i64,
-    /// The campaign seed.
+    /// The campaign's seed, which with the job's identity keys its random stream.
     pub campaign_seed: u64,
 }
 

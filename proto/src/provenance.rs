@@ -34,7 +34,7 @@ impl SlurmIds {
 /// Provenance of a result.
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct Provenance {
-    /// Host.
+    /// The host the worker ran on.
     pub host: String,
     /// SLURM identity.
     pub slurm: SlurmIds,

@@ -27,7 +27,7 @@ pub enum Mode {
     Reset,
 }
 
-/// The proxy.
+/// A TCP proxy between a worker and its coordinator that injects the faults of its `Mode`.
 pub struct Proxy {
     /// Where clients connect.
     pub addr: SocketAddr,

@@ -20,9 +20,9 @@ use tonic::{Code, Status};
 pub struct Registered {
     /// Our id.
     pub worker_id: u64,
-    /// Lease TTL.
+    /// How long a lease lives without a heartbeat, as the coordinator grants it.
     pub lease_ttl: Duration,
-    /// Heartbeat interval.
+    /// How often to heartbeat, as the coordinator asks.
     pub heartbeat_interval: Duration,
 }
 

@@ -73,7 +73,7 @@ pub enum Event {
         /// CPU seconds so far in this attempt.
         cpu_seconds: f64,
     },
-    /// Finished.
+    /// The job finished with its output.
     Finished {
         /// Lease.
         lease_id: u64,

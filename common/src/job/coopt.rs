@@ -95,7 +95,8 @@ impl std::fmt::Display for Variant {
 /// What a co-optimization job computes.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CooptSpec {
-    /// The variant.
+    /// Which variant runs: `coopt` (body and policy), `baseline` (the fixed body) or
+    /// `coopt_homeostasis`.
     pub variant: Variant,
     /// Borg's options; the paper's budget is 500 evaluations.
     pub borg: BorgOptions,
@@ -427,7 +428,7 @@ impl CooptJob {
         self.run.evaluations()
     }
 
-    /// The spec.
+    /// The spec this run was started from (a checkpoint must match it to resume).
     pub fn spec(&self) -> &CooptSpec {
         &self.spec
     }
@@ -490,7 +491,7 @@ pub struct FinalBody {
 /// The result of a co-optimization job.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CooptOutput {
-    /// The variant.
+    /// The variant that ran.
     pub variant: Variant,
     /// The run's seed.
     pub seed: u64,

@@ -540,7 +540,7 @@ impl TrainingJob {
         (self.ahead.predicted, self.ahead.used)
     }
 
-    /// The spec.
+    /// The spec this run was started from (a checkpoint must match it to resume).
     pub fn spec(&self) -> &TrainingSpec {
         &self.spec
     }

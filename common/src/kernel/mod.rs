@@ -42,7 +42,7 @@ const CHECK_INTERVAL: u32 = 64;
 /// One trajectory to run: a policy from a start state.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Trajectory {
-    /// The policy.
+    /// The weights this trajectory is driven by.
     pub policy: Policy,
     /// The start state.
     pub start: State,

@@ -231,7 +231,7 @@ impl SingleRun {
         self.stopped.get_or_insert(reason);
     }
 
-    /// The method.
+    /// Which optimizer this run is.
     pub fn method(&self) -> Method {
         self.method
     }

@@ -23,7 +23,7 @@ use crate::sim::{Design, Outcome, SimParams, Stop, Vec2, SENSOR_LIMIT, WEIGHT_LI
 pub struct GeneralCooptSpec {
     /// Body plan and world.
     pub model: Model,
-    /// The variant.
+    /// Which variant runs, as for the paper's model.
     pub variant: Variant,
     /// The fixed body of the `baseline` variant, one offset `[x, y]` per sensor.
     pub baseline: Vec<[f64; 2]>,
@@ -275,7 +275,7 @@ impl GeneralCooptJob {
         self.run.stopped().is_some() && self.pending_dtw().is_none()
     }
 
-    /// The spec.
+    /// The spec this run was started from (a checkpoint must match it to resume).
     pub fn spec(&self) -> &GeneralCooptSpec {
         &self.spec
     }
@@ -306,7 +306,7 @@ impl GeneralCooptJob {
 /// The result of a general co-optimization job.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct GeneralCooptOutput {
-    /// The variant.
+    /// The variant that ran.
     pub variant: Variant,
     /// The run's seed.
     pub seed: u64,

@@ -329,7 +329,7 @@ impl GeneralTrainingJob {
         self.run.stopped().is_some()
     }
 
-    /// The spec.
+    /// The spec this run was started from (a checkpoint must match it to resume).
     pub fn spec(&self) -> &GeneralTrainingSpec {
         &self.spec
     }

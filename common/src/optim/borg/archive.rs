@@ -109,7 +109,7 @@ impl EpsBoxArchive {
         outcome
     }
 
-    /// The frontier.
+    /// The non-dominated elements kept, one per occupied ε-box.
     pub fn frontier(&self) -> &[Element] {
         &self.frontier
     }

@@ -16,7 +16,7 @@ use crate::output::Output;
 /// Arguments of `coordctl design`.
 #[derive(Debug, Args)]
 pub struct DesignArgs {
-    /// The body.
+    /// Where the sensors sit (`--l1`, `--l2`, or a general body's sensors).
     #[command(flatten)]
     pub body: BodyArgs,
     /// Values per weight on the policy grid (121 in the paper).

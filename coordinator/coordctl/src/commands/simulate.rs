@@ -14,7 +14,7 @@ use crate::output::Output;
 /// Arguments of `coordctl simulate`.
 #[derive(Debug, Args)]
 pub struct SimulateArgs {
-    /// The body.
+    /// Where the sensors sit (`--l1`, `--l2`, or a general body's sensors).
     #[command(flatten)]
     pub body: BodyArgs,
     /// Weight from sensor 2 to motor 1, in [-1, 1].

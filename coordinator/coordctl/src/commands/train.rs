@@ -14,7 +14,7 @@ use crate::output::Output;
 /// Arguments of `coordctl train`.
 #[derive(Debug, Args)]
 pub struct TrainArgs {
-    /// The body.
+    /// Where the sensors sit (`--l1`, `--l2`, or a general body's sensors).
     #[command(flatten)]
     pub body: BodyArgs,
     /// Optimizer (a single-objective one).

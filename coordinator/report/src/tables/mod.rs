@@ -56,7 +56,7 @@ pub enum ColumnType {
     Float,
     /// True or false.
     Bool,
-    /// Text.
+    /// Text (UTF-8).
     Text,
 }
 
@@ -69,7 +69,7 @@ pub struct Table {
     pub header: Vec<String>,
     /// Column types, one per name.
     pub types: Vec<ColumnType>,
-    /// Rows.
+    /// One row per result (or per design a sweep result delivers), cells in column order.
     pub rows: Vec<Vec<Value>>,
 }
 

@@ -47,7 +47,7 @@ pub struct VerifyArgs {
 /// One check's verdict.
 #[derive(Debug, Clone, Serialize)]
 pub struct Verdict {
-    /// The check.
+    /// What was checked, as the verdict table names it.
     pub check: String,
     /// Whether it passed.
     pub pass: bool,
