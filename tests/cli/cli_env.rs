@@ -180,6 +180,41 @@ fn logs_written_to_files_carry_no_colour_codes() {
 }
 
 #[test]
+fn goodbody_log_asks_for_one_target_at_debug_and_gets_its_events_alone() {
+    let s = Scratch::new("log-targets");
+    let campaign = s.write("c.toml", "name = \"l\"\n[noop]\ncount = 3\nmillis = 5\n");
+    let out = Command::new(bin("coordctl"))
+        .args(["run", campaign.to_str().unwrap(), "--out"])
+        .arg(s.path("out"))
+        .env("GOODBODY_LOG", "warn,goodbody::history=debug")
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let err = String::from_utf8_lossy(&out.stderr);
+    let history: Vec<&str> = err
+        .lines()
+        .filter(|l| l.contains("goodbody::history: "))
+        .collect();
+    for event in ["granted", "leased", "accepted"] {
+        assert!(
+            history
+                .iter()
+                .any(|l| l.contains(&format!("goodbody::history: {event} "))),
+            "the history's {event} events at debug: {err}"
+        );
+    }
+    assert!(
+        !err.lines()
+            .any(|l| l.contains(" DEBUG ") && !l.contains("goodbody::history")),
+        "no other target's debug events: {err}"
+    );
+}
+
+#[test]
 fn a_goodbody_log_that_does_not_parse_is_refused_by_every_binary_before_anything_runs() {
     let s = Scratch::new("bad-log");
     for (binary, args) in [

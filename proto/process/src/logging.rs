@@ -17,10 +17,15 @@ pub fn init_logging(default_level: &str) -> Result<(), String> {
     let filter = filter(std::env::var("GOODBODY_LOG").ok().as_deref(), default_level)?;
     let colour =
         std::io::stderr().is_terminal() && wants_colour(std::env::var_os("NO_COLOR").as_deref());
-    tracing_subscriber::fmt()
-        .with_ansi(colour)
-        .with_writer(std::io::stderr)
-        .finish()
+    // The registry with the formatting layer and the filter beside it: `fmt()`'s own
+    // builder would also keep its default INFO ceiling, dropping the debug events a
+    // target asks for.
+    tracing_subscriber::registry()
+        .with(
+            tracing_subscriber::fmt::layer()
+                .with_ansi(colour)
+                .with_writer(std::io::stderr),
+        )
         .with(filter)
         .try_init()
         .map_err(|e| format!("logging: {e}"))
