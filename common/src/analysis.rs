@@ -140,6 +140,15 @@ pub struct CooptReport {
     pub dtw_trend: BTreeMap<String, DtwTrend>,
 }
 
+/// A correlation as figures title it: `r = 0.412, p = 3.10e-5, n = 81`, or why there is
+/// none.
+pub fn correlation_text(c: Option<&Correlation>) -> String {
+    match c {
+        Some(c) => format!("r = {:.3}, p = {:.2e}, n = {}", c.r, c.p, c.n),
+        None => "r undefined (too few or constant values)".into(),
+    }
+}
+
 /// A design's exact key: the bits of its two sensor positions.
 pub fn key(l1: Vec2, l2: Vec2) -> [u64; 4] {
     [

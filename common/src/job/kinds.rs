@@ -197,6 +197,16 @@ macro_rules! general_training_job {
 general_training_job!(GeneralProseTraining);
 general_training_job!(GeneralReferenceTraining);
 
+/// What a finished co-optimization run gives, with its final body's sweep when it made one.
+fn coopt_output(seed: u64, job: &CooptJob, final_body: Option<FinalBody>) -> Option<JobOutput> {
+    Some(JobOutput::Coopt(CooptOutput {
+        variant: job.spec().variant,
+        seed,
+        result: job.result()?,
+        final_body,
+    }))
+}
+
 /// A co-optimization run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Coopt {
@@ -219,12 +229,7 @@ impl Job for Coopt {
         if !self.job.is_done() {
             return None;
         }
-        Some(JobOutput::Coopt(CooptOutput {
-            variant: self.job.spec().variant,
-            seed: self.seed,
-            result: self.job.result()?,
-            final_body: None,
-        }))
+        coopt_output(self.seed, &self.job, None)
     }
 
     fn spec_matches(&self, spec: &JobSpec) -> bool {
@@ -267,12 +272,7 @@ impl Job for CooptFinalBody {
         if !self.is_done() {
             return None;
         }
-        Some(JobOutput::Coopt(CooptOutput {
-            variant: self.job.spec().variant,
-            seed: self.seed,
-            result: self.job.result()?,
-            final_body: self.body.clone(),
-        }))
+        coopt_output(self.seed, &self.job, self.body.clone())
     }
 
     fn spec_matches(&self, spec: &JobSpec) -> bool {

@@ -8,7 +8,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use super::document::Report;
-use goodbody_common::analysis::{Curve, DesignSummary};
+use goodbody_common::analysis::{correlation_text, Curve, DesignSummary};
 
 /// Figure size in pixels.
 const SIZE: (u32, u32) = (1500, 520);
@@ -331,13 +331,6 @@ pub(crate) fn setting_label(dt: f64, steps: u32) -> String {
     format!("dt {dt} × {steps} steps")
 }
 
-fn corr_text(c: &Option<goodbody_common::stats::Correlation>) -> String {
-    match c {
-        Some(c) => format!("r = {:.3}, p = {:.2e}, n = {}", c.r, c.p, c.n),
-        None => "r undefined (too few or constant values)".into(),
-    }
-}
-
 /// Mean curves with their bands; values are clipped to `limits` (what the quantity can be).
 fn band<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
@@ -488,7 +481,7 @@ pub fn render_all(report: &Report, dir: &Path) -> anyhow::Result<Vec<String>> {
         let title = format!(
             "M_L against M_CI over {} designs: {}",
             s.designs,
-            corr_text(&s.corr_ml_mci)
+            correlation_text(s.corr_ml_mci.as_ref())
         );
         files.extend(render!(dir, "ml_vs_mci", (800, 650), |root| {
             scatter(
@@ -506,7 +499,7 @@ pub fn render_all(report: &Report, dir: &Path) -> anyhow::Result<Vec<String>> {
             g.sensors,
             g.environments,
             g.designs,
-            corr_text(&g.corr_ml_mci)
+            correlation_text(g.corr_ml_mci.as_ref())
         );
         files.extend(render!(
             dir,
@@ -535,14 +528,14 @@ pub fn render_all(report: &Report, dir: &Path) -> anyhow::Result<Vec<String>> {
                     let halves = root.split_evenly((1, 2));
                     scatter(
                         &halves[0],
-                        &format!("{method}: M_L, {}", corr_text(&m.ml)),
+                        &format!("{method}: M_L, {}", correlation_text(m.ml.as_ref())),
                         "M_L",
                         "mean evaluations to success",
                         &a,
                     )?;
                     scatter(
                         &halves[1],
-                        &format!("{method}: M_CI, {}", corr_text(&m.mci)),
+                        &format!("{method}: M_CI, {}", correlation_text(m.mci.as_ref())),
                         "M_CI",
                         "mean evaluations to success",
                         &b,
@@ -566,14 +559,14 @@ pub fn render_all(report: &Report, dir: &Path) -> anyhow::Result<Vec<String>> {
                     let halves = root.split_evenly((1, 2));
                     scatter(
                         &halves[0],
-                        &format!("M_L: {}", corr_text(&st.ml_vs_first)),
+                        &format!("M_L: {}", correlation_text(st.ml_vs_first.as_ref())),
                         &format!("M_L, {first}"),
                         &format!("M_L, {label}"),
                         &ml,
                     )?;
                     scatter(
                         &halves[1],
-                        &format!("M_CI: {}", corr_text(&st.mci_vs_first)),
+                        &format!("M_CI: {}", correlation_text(st.mci_vs_first.as_ref())),
                         &format!("M_CI, {first}"),
                         &format!("M_CI, {label}"),
                         &mci,
@@ -588,8 +581,8 @@ pub fn render_all(report: &Report, dir: &Path) -> anyhow::Result<Vec<String>> {
         let b: Vec<(f64, f64)> = m.points.iter().map(|p| (p.1, p.2)).collect();
         files.extend(render!(dir, &name, (1300, 560), |root| {
             let halves = root.split_evenly((1, 2));
-            let ta = format!("{method}: M_L, {}", corr_text(&m.ml));
-            let tb = format!("{method}: M_CI, {}", corr_text(&m.mci));
+            let ta = format!("{method}: M_L, {}", correlation_text(m.ml.as_ref()));
+            let tb = format!("{method}: M_CI, {}", correlation_text(m.mci.as_ref()));
             scatter(&halves[0], &ta, "M_L", "mean evaluations to success", &a)?;
             scatter(&halves[1], &tb, "M_CI", "mean evaluations to success", &b)?;
         }));

@@ -11,10 +11,10 @@
 use std::collections::{BTreeMap, HashMap};
 use std::sync::Mutex;
 
-use goodbody_common::analysis::{coopt_report, key, Curve};
+use goodbody_common::analysis::{coopt_report, correlation_text, key, Curve};
 use goodbody_common::job::{CooptOutput, JobOutput};
 use goodbody_common::sim::Vec2;
-use goodbody_common::stats::{self, Correlation};
+use goodbody_common::stats;
 use goodbody_common::sweep::Grid;
 
 use super::charts::{band, scatter, sensor_maps};
@@ -61,14 +61,6 @@ impl LiveFigures {
     /// Figures of nothing yet.
     pub fn new() -> Self {
         Self::default()
-    }
-}
-
-/// A correlation as a figure's title gives it.
-fn corr_text(c: Option<&Correlation>) -> String {
-    match c {
-        Some(c) => format!("r = {:.3}, p = {:.2e}, n = {}", c.r, c.p, c.n),
-        None => "r undefined (too few or constant values)".into(),
     }
 }
 
@@ -159,7 +151,10 @@ impl LiveFigures {
                 })
                 .collect();
             let (x, y): (Vec<f64>, Vec<f64>) = pts.iter().copied().unzip();
-            let title = format!("{method}: {}", corr_text(stats::pearson(&x, &y).as_ref()));
+            let title = format!(
+                "{method}: {}",
+                correlation_text(stats::pearson(&x, &y).as_ref())
+            );
             out.push(Figure {
                 title: format!(
                     "{method}: mean evaluations to success against M_L ({} designs trained, {} with M_L known)",
@@ -273,7 +268,7 @@ fn sweep_figures(designs: &BTreeMap<[u64; 4], Swept>) -> Vec<Figure> {
     let scatter_title = format!(
         "M_L against M_CI over {} designs: {}",
         pts.len(),
-        corr_text(stats::pearson(&x, &y).as_ref())
+        correlation_text(stats::pearson(&x, &y).as_ref())
     );
     let scatter_svg = scatter(
         &scatter_title,
