@@ -173,7 +173,7 @@ pub fn lease_check_to(c: LeaseCheck) -> pb::LeaseState {
         lease_id: c.lease_id.get(),
         valid: c.valid,
         reason: c.reason,
-        expires_at_ms: c.expires_ms.max(0) as u64,
+        expires_at_ms: c.expires_ms.get().max(0) as u64,
     }
 }
 

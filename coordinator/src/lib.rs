@@ -14,6 +14,7 @@ pub mod ids;
 pub mod lease;
 pub mod limits;
 pub mod metrics;
+pub mod millis;
 pub mod records;
 pub mod server;
 pub mod service;

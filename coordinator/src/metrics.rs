@@ -19,6 +19,7 @@ use tokio::net::TcpListener;
 use crate::connections::{Capped, Limits};
 use crate::dashboard::Slot;
 use crate::lease::Clock;
+use crate::millis::Millis;
 use crate::records::{GroupBy, StatusSummary};
 use crate::store::{GroupStats, Reader, Store};
 use crate::token::{Check, Guesses};
@@ -220,7 +221,7 @@ pub struct Scrape {
     writer: Store,
     reader: Reader,
     clock: Arc<dyn Clock>,
-    alive_within_ms: i64,
+    alive_within_ms: Millis,
     /// `Bearer` and each token that may scrape (the admin's, the dashboard's).
     tokens: Vec<Vec<u8>>,
     guesses: Arc<Guesses>,
@@ -237,7 +238,7 @@ impl Scrape {
         tokens: [Option<String>; 2],
         guesses: Arc<Guesses>,
         clock: Arc<dyn Clock>,
-        alive_within_ms: i64,
+        alive_within_ms: Millis,
     ) -> Self {
         Self {
             metrics,

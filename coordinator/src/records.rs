@@ -39,7 +39,7 @@ pub struct LeaseCheck {
     /// Why not.
     pub reason: String,
     /// New expiry.
-    pub expires_ms: i64,
+    pub expires_ms: crate::millis::Millis,
 }
 
 /// One result a worker hands in.

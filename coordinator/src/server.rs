@@ -235,7 +235,7 @@ pub async fn run(
             [config.token.clone(), config.dashboard_token.clone()],
             guesses.clone(),
             clock.clone(),
-            3 * config.policy.ttl_ms,
+            config.policy.ttl_ms * 3,
         );
         let serve = crate::metrics::serve(l, scrape, stopping.clone());
         tasks.push(tokio::spawn(serve));
@@ -246,7 +246,7 @@ pub async fn run(
             reader,
             config.token.clone(),
             clock.clone(),
-            3 * config.policy.ttl_ms,
+            config.policy.ttl_ms * 3,
         )
         .with_guesses(guesses.clone())
         .with_dashboard_token(config.dashboard_token.clone())

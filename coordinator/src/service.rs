@@ -17,6 +17,7 @@ use crate::error::{CoordError, CoordResult};
 use crate::ids::{JobId, LeaseId, WorkerId};
 use crate::lease::{Clock, LeasePolicy};
 use crate::metrics::Metrics;
+use crate::millis::Millis;
 use crate::records::{Completion, Selector};
 use crate::stall::StallGate;
 use crate::store::{Reader, Store};
@@ -53,7 +54,7 @@ pub struct Coordinator {
 impl Coordinator {
     /// The time as the coordinator judges leases by it — requests, the reaper, the stall
     /// ticker: after a pause of the process, first the leases' grace ([`StallGate`]).
-    pub async fn time(&self) -> crate::error::CoordResult<i64> {
+    pub async fn time(&self) -> crate::error::CoordResult<Millis> {
         self.stall
             .now(
                 self.clock.as_ref(),
@@ -65,7 +66,7 @@ impl Coordinator {
     }
 
     /// The time of a request.
-    async fn now(&self) -> Result<i64, Status> {
+    async fn now(&self) -> Result<Millis, Status> {
         Ok(self.time().await?)
     }
 
@@ -77,8 +78,8 @@ impl Coordinator {
         Ok(worker)
     }
 
-    fn alive_window(&self) -> i64 {
-        3 * self.policy.ttl_ms
+    fn alive_window(&self) -> Millis {
+        self.policy.ttl_ms * 3
     }
 }
 
@@ -237,8 +238,8 @@ impl Worker for Coordinator {
         self.credentials.remember(id, issued.sha256);
         Ok(Response::new(pb::RegisterReply {
             worker_id: id.get(),
-            lease_ttl_ms: self.policy.ttl_ms as u64,
-            heartbeat_interval_ms: self.policy.heartbeat_interval_ms() as u64,
+            lease_ttl_ms: self.policy.ttl_ms.get().max(0) as u64,
+            heartbeat_interval_ms: self.policy.heartbeat_interval_ms().get().max(0) as u64,
             worker_secret: issued.secret,
         }))
     }
@@ -633,7 +634,12 @@ impl Admin for Coordinator {
         })?;
         let epoch = self
             .store
-            .claim_allocator(&r.holder, stale_ms, r.take_over, self.now().await?)
+            .claim_allocator(
+                &r.holder,
+                Millis::new(stale_ms),
+                r.take_over,
+                self.now().await?,
+            )
             .await?;
         Ok(Response::new(pb::AllocatorClaimReply { epoch }))
     }

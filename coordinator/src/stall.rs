@@ -21,6 +21,7 @@ use tokio::sync::Mutex;
 use crate::error::CoordResult;
 use crate::lease::{Clock, LeasePolicy};
 use crate::metrics::Metrics;
+use crate::millis::Millis;
 use crate::store::Store;
 
 /// How often the time is taken when no request comes.
@@ -29,16 +30,17 @@ pub const TICK: Duration = Duration::from_millis(250);
 /// The time as requests see it, with pauses of the process detected.
 #[derive(Debug)]
 pub struct StallGate {
-    last: Mutex<i64>,
-    threshold_ms: i64,
+    /// The latest time taken (none yet at the start).
+    last: Mutex<Option<Millis>>,
+    threshold_ms: Millis,
 }
 
 impl StallGate {
     /// A gate for leases of `policy` (threshold: half the TTL, between 0.5 s and 3 s).
     pub fn new(policy: &LeasePolicy) -> Self {
         Self {
-            last: Mutex::new(i64::MIN),
-            threshold_ms: (policy.ttl_ms / 2).clamp(500, 3_000),
+            last: Mutex::new(None),
+            threshold_ms: (policy.ttl_ms / 2).clamp(Millis::new(500), Millis::new(3_000)),
         }
     }
 
@@ -49,19 +51,19 @@ impl StallGate {
         store: &Store,
         policy: &LeasePolicy,
         metrics: &Metrics,
-    ) -> CoordResult<i64> {
+    ) -> CoordResult<Millis> {
         let mut last = self.last.lock().await;
         let now = clock.now_ms();
-        if *last != i64::MIN && now - *last > self.threshold_ms {
+        if let Some(before) = (*last).filter(|&before| now - before > self.threshold_ms) {
             let graced = store.grant_restart_grace(policy, now).await?;
             Metrics::add(&metrics.stalls, 1);
             tracing::warn!(
-                paused_ms = now - *last,
+                paused_ms = (now - before).get(),
                 leases = graced,
                 "the coordinator was paused; gave live leases a grace window so healthy workers keep their jobs"
             );
         }
-        *last = (*last).max(now);
+        *last = Some(last.map_or(now, |before| before.max(now)));
         Ok(now)
     }
 }

@@ -4,6 +4,7 @@
 //! failed allocations in a row.
 
 use goodbody_coordinator::lease::LeasePolicy;
+use goodbody_coordinator::millis::Millis;
 use goodbody_coordinator::records::{Allocation, AllocationState, SlurmIds, WorkerRegistration};
 use goodbody_coordinator::store::Store;
 use goodbody_test_support::{noop_campaign, rt, Scratch};
@@ -30,53 +31,59 @@ fn one_allocator_at_a_time_and_a_superseded_one_is_fenced() {
         let scratch = Scratch::new("alloc-claim");
         let store = Store::open(&scratch.path("c.db")).await.unwrap();
         let first = store
-            .claim_allocator("login1:100", 6_000, false, 1_000)
+            .claim_allocator("login1:100", Millis::new(6_000), false, Millis::new(1_000))
             .await
             .unwrap();
-        store.allocator_view(first, 2_000).await.unwrap();
+        store
+            .allocator_view(first, Millis::new(2_000))
+            .await
+            .unwrap();
         // Seen 3 s ago with a 6 s window: another is refused, naming the holder.
         let e = store
-            .claim_allocator("login2:200", 6_000, false, 5_000)
+            .claim_allocator("login2:200", Millis::new(6_000), false, Millis::new(5_000))
             .await
             .unwrap_err()
             .to_string();
         assert!(e.contains("login1:100") && e.contains("--take-over"), "{e}");
         // Once stale it may claim; or at once with take_over.
         let second = store
-            .claim_allocator("login2:200", 6_000, true, 5_000)
+            .claim_allocator("login2:200", Millis::new(6_000), true, Millis::new(5_000))
             .await
             .unwrap();
         assert!(second > first);
         // The superseded allocator can neither look nor write.
         assert!(store
-            .allocator_view(first, 5_100)
+            .allocator_view(first, Millis::new(5_100))
             .await
             .unwrap_err()
             .to_string()
             .contains("superseded"));
         assert!(store
-            .put_allocation(first, &intent(1), 5_100)
+            .put_allocation(first, &intent(1), Millis::new(5_100))
             .await
             .is_err());
         // A superseded allocator's release changes nothing; the holder's frees the claim.
         store.release_allocator(first).await.unwrap();
         assert!(store
-            .claim_allocator("login3:300", 6_000, false, 6_000)
+            .claim_allocator("login3:300", Millis::new(6_000), false, Millis::new(6_000))
             .await
             .is_err());
         store.release_allocator(second).await.unwrap();
         let third = store
-            .claim_allocator("login3:300", 6_000, false, 6_000)
+            .claim_allocator("login3:300", Millis::new(6_000), false, Millis::new(6_000))
             .await
             .unwrap();
         // Stale without a release: the next claims after the window.
-        store.allocator_view(third, 7_000).await.unwrap();
+        store
+            .allocator_view(third, Millis::new(7_000))
+            .await
+            .unwrap();
         assert!(store
-            .claim_allocator("login4:400", 6_000, false, 12_999)
+            .claim_allocator("login4:400", Millis::new(6_000), false, Millis::new(12_999))
             .await
             .is_err());
         assert!(store
-            .claim_allocator("login4:400", 6_000, false, 13_000)
+            .claim_allocator("login4:400", Millis::new(6_000), false, Millis::new(13_000))
             .await
             .is_ok());
         store.close().await;
@@ -88,12 +95,15 @@ fn allocations_carry_their_workers_leases_and_failures_in_a_row() {
     rt().block_on(async {
         let scratch = Scratch::new("alloc-rows");
         let store = Store::open(&scratch.path("c.db")).await.unwrap();
-        store.submit(&noop_campaign("a", 5), "", 0).await.unwrap();
-        let epoch = store
-            .claim_allocator("login:1", 10_000, false, 0)
+        store
+            .submit(&noop_campaign("a", 5), "", Millis::new(0))
             .await
             .unwrap();
-        let view = store.allocator_view(epoch, 0).await.unwrap();
+        let epoch = store
+            .claim_allocator("login:1", Millis::new(10_000), false, Millis::new(0))
+            .await
+            .unwrap();
+        let view = store.allocator_view(epoch, Millis::new(0)).await.unwrap();
         assert_eq!(
             (
                 view.pending,
@@ -104,7 +114,10 @@ fn allocations_carry_their_workers_leases_and_failures_in_a_row() {
             (5, 0, false, 0)
         );
         // Recorded before its sbatch: named from the database's tag and its id.
-        let a = store.put_allocation(epoch, &intent(3), 100).await.unwrap();
+        let a = store
+            .put_allocation(epoch, &intent(3), Millis::new(100))
+            .await
+            .unwrap();
         assert_eq!(a.name, format!("goodbody-{}-{}", view.tag, a.id));
         assert_eq!(
             (a.state, a.submitted_ms),
@@ -118,7 +131,7 @@ fn allocations_carry_their_workers_leases_and_failures_in_a_row() {
                     state: AllocationState::Queued,
                     ..a
                 },
-                200,
+                Millis::new(200),
             )
             .await
             .unwrap();
@@ -136,7 +149,7 @@ fn allocations_carry_their_workers_leases_and_failures_in_a_row() {
                     slurm: slurm.clone(),
                     ..Default::default()
                 },
-                300,
+                Millis::new(300),
             )
             .await
             .unwrap();
@@ -150,15 +163,15 @@ fn allocations_carry_their_workers_leases_and_failures_in_a_row() {
                     },
                     ..Default::default()
                 },
-                300,
+                Millis::new(300),
             )
             .await
             .unwrap();
         store
-            .acquire(w, 2, 0, &LeasePolicy::default(), 400)
+            .acquire(w, 2, 0, &LeasePolicy::default(), Millis::new(400))
             .await
             .unwrap();
-        let view = store.allocator_view(epoch, 500).await.unwrap();
+        let view = store.allocator_view(epoch, Millis::new(500)).await.unwrap();
         assert_eq!((view.pending, view.leased), (3, 2));
         assert_eq!(
             (view.open[0].workers, view.open[0].leases),
@@ -168,7 +181,10 @@ fn allocations_carry_their_workers_leases_and_failures_in_a_row() {
         );
         // Two allocations that start no worker in a row: counted, with the latest's time;
         // the one that did start does not count, and reset the count when it ended.
-        let f1 = store.put_allocation(epoch, &intent(1), 600).await.unwrap();
+        let f1 = store
+            .put_allocation(epoch, &intent(1), Millis::new(600))
+            .await
+            .unwrap();
         store
             .put_allocation(
                 epoch,
@@ -177,11 +193,14 @@ fn allocations_carry_their_workers_leases_and_failures_in_a_row() {
                     message: "sbatch: error".into(),
                     ..f1
                 },
-                610,
+                Millis::new(610),
             )
             .await
             .unwrap();
-        let f2 = store.put_allocation(epoch, &intent(1), 700).await.unwrap();
+        let f2 = store
+            .put_allocation(epoch, &intent(1), Millis::new(700))
+            .await
+            .unwrap();
         store
             .put_allocation(
                 epoch,
@@ -190,11 +209,11 @@ fn allocations_carry_their_workers_leases_and_failures_in_a_row() {
                     state: AllocationState::FailedToStart,
                     ..f2
                 },
-                710,
+                Millis::new(710),
             )
             .await
             .unwrap();
-        let view = store.allocator_view(epoch, 800).await.unwrap();
+        let view = store.allocator_view(epoch, Millis::new(800)).await.unwrap();
         assert_eq!(
             (
                 view.failures_in_a_row,
@@ -204,7 +223,10 @@ fn allocations_carry_their_workers_leases_and_failures_in_a_row() {
             (2, 700, 1)
         );
         // A later allocation whose worker registers ends the run of failures.
-        let ok = store.put_allocation(epoch, &intent(1), 900).await.unwrap();
+        let ok = store
+            .put_allocation(epoch, &intent(1), Millis::new(900))
+            .await
+            .unwrap();
         store
             .put_allocation(
                 epoch,
@@ -213,13 +235,13 @@ fn allocations_carry_their_workers_leases_and_failures_in_a_row() {
                     state: AllocationState::Running,
                     ..ok
                 },
-                910,
+                Millis::new(910),
             )
             .await
             .unwrap();
         assert_eq!(
             store
-                .allocator_view(epoch, 920)
+                .allocator_view(epoch, Millis::new(920))
                 .await
                 .unwrap()
                 .failures_in_a_row,
@@ -239,13 +261,13 @@ fn allocations_carry_their_workers_leases_and_failures_in_a_row() {
                     slurm: s,
                     ..Default::default()
                 },
-                930,
+                Millis::new(930),
             )
             .await
             .unwrap();
         assert_eq!(
             store
-                .allocator_view(epoch, 940)
+                .allocator_view(epoch, Millis::new(940))
                 .await
                 .unwrap()
                 .failures_in_a_row,
@@ -253,7 +275,7 @@ fn allocations_carry_their_workers_leases_and_failures_in_a_row() {
         );
         // Status counts allocations per state.
         let st = store
-            .status(Default::default(), 90_000, 1_000)
+            .status(Default::default(), Millis::new(90_000), Millis::new(1_000))
             .await
             .unwrap();
         let counts: Vec<(String, u64)> = st
@@ -273,7 +295,7 @@ fn allocations_carry_their_workers_leases_and_failures_in_a_row() {
         // Bad writes are refused.
         assert!(
             store
-                .put_allocation(epoch, &intent(0), 1_000)
+                .put_allocation(epoch, &intent(0), Millis::new(1_000))
                 .await
                 .is_err(),
             "no tasks"
@@ -286,7 +308,7 @@ fn allocations_carry_their_workers_leases_and_failures_in_a_row() {
                         id: 9_999,
                         ..intent(1)
                     },
-                    1_000
+                    Millis::new(1_000)
                 )
                 .await
                 .is_err(),

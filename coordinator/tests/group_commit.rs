@@ -6,6 +6,7 @@ use std::collections::HashSet;
 
 use goodbody_coordinator::error::CoordError;
 use goodbody_coordinator::lease::LeasePolicy;
+use goodbody_coordinator::millis::Millis;
 use goodbody_coordinator::records::{Completion, GroupBy, Provenance, WorkerRegistration};
 use goodbody_coordinator::store::Store;
 use sqlx::Connection;
@@ -35,7 +36,10 @@ fn concurrent_workers_get_disjoint_leases_and_every_job_is_done_once() {
         let scratch = Scratch::new("group-concurrent");
         let path = scratch.path("c.db");
         let store = Store::open(&path).await.unwrap();
-        store.submit(&noop_campaign("g", 600), "", 0).await.unwrap();
+        store
+            .submit(&noop_campaign("g", 600), "", Millis::new(0))
+            .await
+            .unwrap();
         let mut tasks = Vec::new();
         for w in 0..24u64 {
             let store = store.clone();
@@ -47,14 +51,14 @@ fn concurrent_workers_get_disjoint_leases_and_every_job_is_done_once() {
                             threads: 1,
                             ..Default::default()
                         },
-                        0,
+                        Millis::new(0),
                     )
                     .await
                     .unwrap();
                 let (mut leases, mut jobs) = (Vec::new(), Vec::new());
                 loop {
                     let grants = store
-                        .acquire(id, 1 + (w % 7) as u32, 0, &policy, 1_000)
+                        .acquire(id, 1 + (w % 7) as u32, 0, &policy, Millis::new(1_000))
                         .await
                         .unwrap();
                     if grants.is_empty() {
@@ -64,7 +68,10 @@ fn concurrent_workers_get_disjoint_leases_and_every_job_is_done_once() {
                         grants.iter().map(|g| result(g.lease_id)).collect();
                     // The first result twice in one request: the repeat is a harmless duplicate.
                     items.push(result(grants[0].lease_id));
-                    let answers = store.complete_many(id, items, 2_000).await.unwrap();
+                    let answers = store
+                        .complete_many(id, items, Millis::new(2_000))
+                        .await
+                        .unwrap();
                     assert!(
                         answers[..grants.len()]
                             .iter()
@@ -98,7 +105,7 @@ fn concurrent_workers_get_disjoint_leases_and_every_job_is_done_once() {
         let (a, a_leases) = &workers[0];
         let (b, _) = &workers[1];
         let unknown = store
-            .complete_many(*b, vec![result(1_000_000)], 3_000)
+            .complete_many(*b, vec![result(1_000_000)], Millis::new(3_000))
             .await
             .unwrap();
         assert!(
@@ -107,7 +114,7 @@ fn concurrent_workers_get_disjoint_leases_and_every_job_is_done_once() {
         );
         for w in [a, b] {
             let again = store
-                .complete_many(*w, vec![result(a_leases[0])], 3_000)
+                .complete_many(*w, vec![result(a_leases[0])], Millis::new(3_000))
                 .await
                 .unwrap();
             assert!(matches!(again[0], Ok(true)), "{again:?}");
@@ -124,7 +131,10 @@ fn concurrent_workers_get_disjoint_leases_and_every_job_is_done_once() {
             a_leases.len(),
             "results stay with the worker that computed them"
         );
-        let status = store.status(GroupBy::Phase, 60_000, 3_000).await.unwrap();
+        let status = store
+            .status(GroupBy::Phase, Millis::new(60_000), Millis::new(3_000))
+            .await
+            .unwrap();
         assert_eq!(
             (status.jobs.done, status.jobs.pending, status.jobs.leased),
             (600, 0, 0)
@@ -153,10 +163,10 @@ fn a_request_that_breaks_its_group_fails_alone() {
         let scratch = Scratch::new("group-alone");
     let path = scratch.path("c.db");
         let store = Store::open(&path).await.unwrap();
-        store.submit(&noop_campaign("g", 3), "", 0).await.unwrap();
+        store.submit(&noop_campaign("g", 3), "", Millis::new(0)).await.unwrap();
         let policy = LeasePolicy::default();
-        let w = store.register_worker(&WorkerRegistration { threads: 1, ..Default::default() }, 0).await.unwrap();
-        let grants = store.acquire(w, 3, 0, &policy, 1_000).await.unwrap();
+        let w = store.register_worker(&WorkerRegistration { threads: 1, ..Default::default() }, Millis::new(0)).await.unwrap();
+        let grants = store.acquire(w, 3, 0, &policy, Millis::new(1_000)).await.unwrap();
         assert_eq!(grants.len(), 3);
         // Sabotage: a result row already exists for the second job, so storing its result
         // violates the primary key and aborts whatever transaction tries.
@@ -177,7 +187,7 @@ fn a_request_that_breaks_its_group_fails_alone() {
             .map(|g| {
                 let store = store.clone();
                 let lease = g.lease_id;
-                tokio::spawn(async move { store.complete_many(w, vec![result(lease)], 2_000).await })
+                tokio::spawn(async move { store.complete_many(w, vec![result(lease)], Millis::new(2_000)).await })
             })
             .collect();
         let mut answers = Vec::new();
@@ -189,7 +199,7 @@ fn a_request_that_breaks_its_group_fails_alone() {
         assert!(matches!(answers[2].as_deref(), Ok([Ok(false)])), "{:?}", answers[2]);
         let stats = store.group_stats();
         assert_eq!(stats.retried_alone, 1, "{stats:?}");
-        let status = store.status(GroupBy::Phase, 60_000, 3_000).await.unwrap();
+        let status = store.status(GroupBy::Phase, Millis::new(60_000), Millis::new(3_000)).await.unwrap();
         assert_eq!((status.jobs.done, status.jobs.leased), (2, 1));
         assert_eq!(store.integrity_check().await.unwrap(), "ok");
         store.close().await;

@@ -2,6 +2,7 @@
 //! general one, and the migration that labels the jobs stored before the labels had
 //! columns: both from common's `JobSpec::labels`, never from a spec's JSON.
 
+use goodbody_coordinator::millis::Millis;
 use goodbody_coordinator::records::GroupBy;
 use goodbody_coordinator::store::Store;
 use goodbody_test_support::{rt, Scratch};
@@ -44,7 +45,10 @@ seeds = 2
 
 /// `(group, total)` per group, in the status's order.
 async fn counts(store: &Store, by: GroupBy) -> Vec<(String, u64)> {
-    let s = store.status(by, 1_000, 0).await.unwrap();
+    let s = store
+        .status(by, Millis::new(1_000), Millis::new(0))
+        .await
+        .unwrap();
     s.groups
         .iter()
         .map(|g| (g.group.clone(), g.pending + g.leased + g.done + g.failed))
@@ -65,7 +69,7 @@ async fn submitted(scratch: &Scratch) -> (Store, std::path::PathBuf) {
     let store = Store::open(&path).await.unwrap();
     for (i, text) in CAMPAIGNS.iter().enumerate() {
         let c = goodbody_common::campaign::parse(text, &format!("c{i}.toml")).unwrap();
-        store.submit(&c, text, 0).await.unwrap();
+        store.submit(&c, text, Millis::new(0)).await.unwrap();
     }
     (store, path)
 }

@@ -8,6 +8,7 @@ use std::sync::Arc;
 use goodbody_common::campaign;
 use goodbody_common::job::{JobSpec, JobState};
 use goodbody_coordinator::lease::{LeasePolicy, SystemClock};
+use goodbody_coordinator::millis::Millis;
 use goodbody_coordinator::service::Coordinator as Service;
 use goodbody_coordinator::store::Store;
 use goodbody_proto::v1 as pb;
@@ -384,7 +385,7 @@ proptest! {
                 apply(&c, call, &secrets, right).await;
             }
             assert_eq!(store.integrity_check().await.unwrap(), "ok");
-            let st = store.status(goodbody_coordinator::records::GroupBy::Phase, 60_000, 0).await.unwrap();
+            let st = store.status(goodbody_coordinator::records::GroupBy::Phase, Millis::new(60_000), Millis::new(0)).await.unwrap();
             let results = store.export(None).await.unwrap();
             assert_eq!(st.jobs.done as usize, results.len(), "done jobs and stored results agree");
             store.close().await;

@@ -9,6 +9,7 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 use goodbody_coordinator::ids::JobId;
+use goodbody_coordinator::millis::Millis;
 use goodbody_coordinator::records::ResultRecord;
 use goodbody_coordinator::store::{Reader, Store};
 use serde::Serialize;
@@ -42,7 +43,11 @@ pub fn databases(flags: &[PathBuf], campaign: &Path, listed: &[String]) -> Vec<P
 
 /// Takes, for every pending job of `store`, the result of the first of `databases`
 /// holding its content key.
-pub async fn reuse(store: &Store, databases: &[PathBuf], now: i64) -> anyhow::Result<Vec<Reused>> {
+pub async fn reuse(
+    store: &Store,
+    databases: &[PathBuf],
+    now: Millis,
+) -> anyhow::Result<Vec<Reused>> {
     let mut pending: HashMap<String, JobId> = store
         .job_contents(true)
         .await?

@@ -7,6 +7,7 @@ use goodbody_common::job::Phase;
 use goodbody_coordinator::convert;
 use goodbody_coordinator::ids::JobId;
 use goodbody_coordinator::lease::{Clock, SystemClock};
+use goodbody_coordinator::millis::Millis;
 use goodbody_coordinator::records::{
     Allocation, AllocatorView, GroupBy, JobHistory, ResultRecord, Selector, StatusSummary,
     SubmitSummary, WorkerRecord,
@@ -89,7 +90,7 @@ fn status_err(s: tonic::Status) -> anyhow::Error {
 }
 
 /// The liveness window for offline status (three default lease TTLs).
-const OFFLINE_ALIVE_MS: i64 = 90_000;
+const OFFLINE_ALIVE_MS: Millis = Millis::from_secs(90);
 
 impl Source {
     /// The source the flags name: `--db`, else a coordinator (`--coordinator`, else
@@ -373,7 +374,12 @@ impl Source {
                 .epoch),
             Source::Local(db) => Ok(db
                 .write()?
-                .claim_allocator(holder, stale_ms as i64, take_over, SystemClock.now_ms())
+                .claim_allocator(
+                    holder,
+                    Millis::new(stale_ms as i64),
+                    take_over,
+                    SystemClock.now_ms(),
+                )
                 .await?),
         }
     }

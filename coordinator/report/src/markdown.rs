@@ -1,11 +1,12 @@
 //! `report.md`: the report as a document readable on its own.
 
+use std::collections::BTreeMap;
 use std::fmt::Write;
 
 use goodbody_common::stats::Correlation;
 
 use super::document::Report;
-use goodbody_common::analysis::{p_value, DesignSummary};
+use goodbody_common::analysis::{p_value, DesignSummary, MethodReport};
 
 fn corr(c: &Option<Correlation>) -> String {
     match c {
@@ -320,6 +321,27 @@ pub fn render(r: &Report) -> String {
         s,
         "Every number here is in `report.json`, computed from the stored results alone.\n"
     );
+    completeness(&mut s, r);
+    sweep(&mut s, r);
+    for (i, g) in r.general.iter().enumerate() {
+        general(&mut s, r, i + 1, g);
+    }
+    general_training(&mut s, r);
+    if let Some(a) = &r.ablation {
+        ablation(&mut s, r, a);
+    }
+    training(&mut s, r);
+    coopts(&mut s, r);
+    reproduction(&mut s, &r.reproduction);
+    run_statistics(&mut s, r);
+    if let Some(p) = &r.provenance {
+        provenance(&mut s, p);
+    }
+    s
+}
+
+/// The completeness section: per phase, and what is missing.
+fn completeness(s: &mut String, r: &Report) {
     let _ = writeln!(s, "## Completeness\n");
     let _ = writeln!(
         s,
@@ -347,6 +369,10 @@ pub fn render(r: &Report) -> String {
     for c in &r.completeness.caveats {
         let _ = writeln!(s, "*{c}.*\n");
     }
+}
+
+/// The paper's sweep: its best designs and the correlation of the metrics.
+fn sweep(s: &mut String, r: &Report) {
     let _ = writeln!(s, "## Exhaustive sweep (model.md §2)\n");
     match &r.sweep {
         None => {
@@ -383,20 +409,20 @@ pub fn render(r: &Report) -> String {
                 corr(&sw.corr_ml_mci)
             );
             figure(
-                &mut s,
+                s,
                 r,
                 "design_baseline",
                 "Baseline body: sensors, four trajectories of its best grid policy, overlap matrix",
             );
-            figure(&mut s, r, "design_best_ml", "Best-M_L body");
-            figure(&mut s, r, "design_best_mci", "Best-M_CI body");
-            figure(&mut s, r, "ml_vs_mci", "M_L against M_CI over all designs");
+            figure(s, r, "design_best_ml", "Best-M_L body");
+            figure(s, r, "design_best_mci", "Best-M_CI body");
+            figure(s, r, "ml_vs_mci", "M_L against M_CI over all designs");
         }
     }
+}
 
-    for (i, g) in r.general.iter().enumerate() {
-        general(&mut s, r, i + 1, g);
-    }
+/// One section per model of other bodies and worlds trained.
+fn general_training(s: &mut String, r: &Report) {
     for (i, g) in r.general_training.iter().enumerate() {
         let _ = writeln!(
             s,
@@ -410,33 +436,21 @@ pub fn render(r: &Report) -> String {
             "Wiring {}. Mean evaluations to success over seeds (censored runs at their evaluations), correlated over designs with the same model's sweep metrics.\n",
             g.wiring.join(", ")
         );
-        let _ = writeln!(s, "| method | runs | censored | designs | mean evals | vs M_L | vs M_CI |\n|---|---|---|---|---|---|---|");
-        for (m, t) in &g.methods {
-            let _ = writeln!(
-                s,
-                "| {m} | {} | {} | {} | {:.1} | {} | {} |",
-                t.runs,
-                t.censored,
-                t.designs,
-                t.mean_evals_to_success,
-                corr(&t.ml),
-                corr(&t.mci)
-            );
-        }
+        methods(s, &g.methods);
         s.push('\n');
         for m in g.methods.keys() {
             figure(
-                &mut s,
+                s,
                 r,
                 &format!("general_training_{}_{m}", i + 1),
                 &format!("{m}: evaluations to success against M_L and M_CI"),
             );
         }
     }
-    if let Some(a) = &r.ablation {
-        ablation(&mut s, r, a);
-    }
+}
 
+/// The sample efficiency of the paper's training.
+fn training(s: &mut String, r: &Report) {
     let _ = writeln!(s, "## Sample efficiency of training (model.md §4)\n");
     if r.training.is_empty() {
         let _ = writeln!(
@@ -453,30 +467,21 @@ pub fn render(r: &Report) -> String {
             s,
             "Mean evaluations to success over seeds (a run without success counted at its protocol's cap: 500 evaluations under the reference protocol, its evaluations under the prose protocol), correlated over designs with each metric.\n"
         );
-        let _ = writeln!(s, "| method | runs | censored | designs | mean evals | vs M_L | vs M_CI |\n|---|---|---|---|---|---|---|");
-        for (m, t) in &r.training {
-            let _ = writeln!(
-                s,
-                "| {m} | {} | {} | {} | {:.1} | {} | {} |",
-                t.runs,
-                t.censored,
-                t.designs,
-                t.mean_evals_to_success,
-                corr(&t.ml),
-                corr(&t.mci)
-            );
-        }
+        methods(s, &r.training);
         s.push('\n');
         for m in r.training.keys() {
             figure(
-                &mut s,
+                s,
                 r,
                 &format!("training_{m}"),
                 &format!("{m}: evaluations to success against M_L and M_CI"),
             );
         }
     }
+}
 
+/// The co-optimization sections, the paper's and each other model's.
+fn coopts(s: &mut String, r: &Report) {
     let _ = writeln!(
         s,
         "## Co-optimization against the fixed baseline (model.md §5–6)\n"
@@ -493,7 +498,7 @@ pub fn render(r: &Report) -> String {
                 }
             );
         }
-        Some(c) => coopt(&mut s, r, c, 4, "coopt"),
+        Some(c) => coopt(s, r, c, 4, "coopt"),
     }
     for (i, g) in r.general_coopt.iter().enumerate() {
         let _ = writeln!(
@@ -505,16 +510,17 @@ pub fn render(r: &Report) -> String {
         );
         let _ = writeln!(s, "Wiring {}; genomes are the body's {} coordinates and the {} weights (the weights only for the baseline).\n", g.wiring.join(", "), 2 * g.sensors, g.wiring.len());
         coopt(
-            &mut s,
+            s,
             r,
             &g.report,
             g.environments,
             &format!("general_coopt_{}", i + 1),
         );
     }
+}
 
-    reproduction(&mut s, &r.reproduction);
-
+/// What the runs cost and lost.
+fn run_statistics(s: &mut String, r: &Report) {
     let _ = writeln!(s, "## Run statistics\n");
     let _ = writeln!(
         s,
@@ -531,10 +537,23 @@ pub fn render(r: &Report) -> String {
         "- preemptions: {}, expired leases: {}, error attempts: {}",
         r.run.preemptions, r.run.expirations, r.run.attempts
     );
-    if let Some(p) = &r.provenance {
-        provenance(&mut s, p);
+}
+
+/// Per method: runs, censored runs, mean evaluations to success and their correlations.
+fn methods(s: &mut String, methods: &BTreeMap<String, MethodReport>) {
+    let _ = writeln!(s, "| method | runs | censored | designs | mean evals | vs M_L | vs M_CI |\n|---|---|---|---|---|---|---|");
+    for (m, t) in methods {
+        let _ = writeln!(
+            s,
+            "| {m} | {} | {} | {} | {:.1} | {} | {} |",
+            t.runs,
+            t.censored,
+            t.designs,
+            t.mean_evals_to_success,
+            corr(&t.ml),
+            corr(&t.mci)
+        );
     }
-    s
 }
 
 /// The start of the one line a rebuilt report cannot repeat (the writer and the date):

@@ -10,6 +10,7 @@ use std::time::Duration;
 
 use clap::Parser;
 use goodbody_coordinator::lease::{LeasePolicy, SystemClock};
+use goodbody_coordinator::millis::Millis;
 use goodbody_coordinator::server::{self, ServerConfig};
 use goodbody_coordinator::store::Store;
 use goodbody_process::flags::parse_duration;
@@ -91,8 +92,8 @@ async fn serve(args: Args) -> anyhow::Result<()> {
     };
     let config = ServerConfig {
         policy: LeasePolicy {
-            ttl_ms: args.lease_ttl.as_millis() as i64,
-            restart_grace_ms: args.restart_grace.as_millis() as i64,
+            ttl_ms: Millis::new(args.lease_ttl.as_millis() as i64),
+            restart_grace_ms: Millis::new(args.restart_grace.as_millis() as i64),
         },
         token,
         tls,

@@ -8,28 +8,29 @@
 use std::sync::Mutex;
 
 use crate::error::CoordResult;
+use crate::millis::Millis;
 use crate::records::{GroupBy, MinuteCount, StatusSummary};
 use crate::store::Reader;
 
 /// How old a count may be when it is shown, in milliseconds.
-pub const FRESH_MS: i64 = 1_000;
+pub const FRESH_MS: Millis = Millis::from_secs(1);
 
 /// One value and when it was computed (also the metrics endpoint's job counts).
-pub(crate) struct Slot<T>(Mutex<Option<(i64, T)>>);
+pub(crate) struct Slot<T>(Mutex<Option<(Millis, T)>>);
 
 impl<T: Clone> Slot<T> {
     pub(crate) fn new() -> Self {
         Slot(Mutex::new(None))
     }
 
-    pub(crate) fn get(&self, now: i64) -> Option<T> {
+    pub(crate) fn get(&self, now: Millis) -> Option<T> {
         let slot = self.0.lock().ok()?;
         slot.as_ref()
-            .filter(|(at, _)| (0..FRESH_MS).contains(&(now - at)))
+            .filter(|(at, _)| (Millis::ZERO..FRESH_MS).contains(&(now - *at)))
             .map(|(_, v)| v.clone())
     }
 
-    pub(crate) fn put(&self, now: i64, v: &T) {
+    pub(crate) fn put(&self, now: Millis, v: &T) {
         if let Ok(mut slot) = self.0.lock() {
             *slot = Some((now, v.clone()));
         }
@@ -61,8 +62,8 @@ impl Fresh {
         &self,
         store: &Reader,
         by: GroupBy,
-        alive_within_ms: i64,
-        now: i64,
+        alive_within_ms: Millis,
+        now: Millis,
     ) -> CoordResult<StatusSummary> {
         let slot = match by {
             GroupBy::Phase => &self.by_phase,
@@ -83,7 +84,7 @@ impl Fresh {
         &self,
         store: &Reader,
         minutes: u32,
-        now: i64,
+        now: Millis,
     ) -> CoordResult<Vec<MinuteCount>> {
         if let Some(m) = self.minutes.get(now) {
             return Ok(m);
@@ -102,24 +103,28 @@ mod tests {
     fn a_value_is_served_for_a_second_then_recomputed() {
         let slot: Slot<u32> = Slot::new();
         assert_eq!(
-            slot.get(1_000),
+            slot.get(Millis::new(1_000)),
             None,
             "nothing before the first computation"
         );
-        slot.put(1_000, &7);
-        assert_eq!(slot.get(1_000), Some(7));
+        slot.put(Millis::new(1_000), &7);
+        assert_eq!(slot.get(Millis::new(1_000)), Some(7));
         assert_eq!(
-            slot.get(1_999),
+            slot.get(Millis::new(1_999)),
             Some(7),
             "still fresh just under a second later"
         );
-        assert_eq!(slot.get(2_000), None, "a second old: recomputed");
         assert_eq!(
-            slot.get(999),
+            slot.get(Millis::new(2_000)),
+            None,
+            "a second old: recomputed"
+        );
+        assert_eq!(
+            slot.get(Millis::new(999)),
             None,
             "a clock that went back does not serve a value from its future"
         );
-        slot.put(2_000, &8);
-        assert_eq!(slot.get(2_500), Some(8));
+        slot.put(Millis::new(2_000), &8);
+        assert_eq!(slot.get(Millis::new(2_500)), Some(8));
     }
 }

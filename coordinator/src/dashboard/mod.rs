@@ -39,6 +39,7 @@ use tokio::net::TcpListener;
 
 use crate::connections::{Capped, Limits};
 use crate::lease::Clock;
+use crate::millis::Millis;
 use crate::store::Reader;
 
 pub use self::auth::may_serve;
@@ -48,7 +49,7 @@ pub(crate) use self::fresh::Slot;
 pub struct Dashboard {
     store: Reader,
     clock: Arc<dyn Clock>,
-    alive_within_ms: i64,
+    alive_within_ms: Millis,
     gate: auth::Gate,
     fresh: fresh::Fresh,
     live: results::Live,
@@ -62,7 +63,7 @@ impl Dashboard {
         store: Reader,
         token: Option<String>,
         clock: Arc<dyn Clock>,
-        alive_within_ms: i64,
+        alive_within_ms: Millis,
     ) -> Self {
         Self {
             store,

@@ -14,6 +14,7 @@ use super::charts::bars;
 use super::html::{escape, page};
 use super::Dashboard;
 use crate::error::CoordError;
+use crate::millis::Millis;
 use crate::records::{GroupBy, StateCounts, StatusSummary};
 
 /// Rows per page of a list.
@@ -110,8 +111,8 @@ fn eta(s: &StatusSummary) -> String {
 }
 
 /// How long ago `then_ms` was, in words.
-fn ago(now: i64, then_ms: i64) -> String {
-    let s = ((now - then_ms).max(0) / 1000) as u64;
+fn ago(now: Millis, then_ms: i64) -> String {
+    let s = ((now - Millis::new(then_ms)).get().max(0) / 1000) as u64;
     match s {
         0..=119 => format!("{s} s ago"),
         120..=7199 => format!("{} min ago", s / 60),
@@ -174,7 +175,7 @@ pub(super) async fn overview(State(d): State<Arc<Dashboard>>) -> Response {
         &by_method.jobs,
     ));
     body.push_str("<h2>Results per minute, last hour</h2>");
-    let first_minute = (now / 60_000 - i64::from(THROUGHPUT_MINUTES) + 1) * 60_000;
+    let first_minute = (now.get() / 60_000 - i64::from(THROUGHPUT_MINUTES) + 1) * 60_000;
     let points: Vec<(String, f64)> = (0..THROUGHPUT_MINUTES)
         .map(|i| {
             let m = first_minute + i64::from(i) * 60_000;

@@ -10,6 +10,7 @@ use sqlx::{Row, Sqlite, Transaction};
 
 use crate::error::{CoordError, CoordResult};
 use crate::ids::{JobId, LeaseId, WorkerId};
+use crate::millis::Millis;
 use crate::records::Lease;
 
 /// The most bytes of specs and checkpoints one acquire reply carries, a quarter of what a
@@ -29,9 +30,9 @@ pub(super) struct AcquireRequest {
     /// Seconds the worker has left (0: no limit).
     pub remaining_s: u64,
     /// When the request arrived.
-    pub now: i64,
+    pub now: Millis,
     /// Expiry of the leases it is granted.
-    pub expires_ms: i64,
+    pub expires_ms: Millis,
 }
 
 /// A JSON array of `values`. Id lists and per-row values travel to SQLite as one JSON text
@@ -128,7 +129,7 @@ async fn known_workers(
     .await?
     .into_iter()
     .collect();
-    let mut last_seen: HashMap<WorkerId, i64> = HashMap::new();
+    let mut last_seen: HashMap<WorkerId, Millis> = HashMap::new();
     for r in reqs.iter().filter(|r| known.contains(&r.worker_id)) {
         let t = last_seen.entry(r.worker_id).or_insert(r.now);
         *t = (*t).max(r.now);
@@ -150,32 +151,7 @@ pub(super) async fn acquire_group(
     let known = known_workers(tx, reqs).await?;
     let averages =
         too_long_phases(tx, &reqs.iter().map(|r| r.remaining_s).collect::<Vec<_>>()).await?;
-    let wanted: i64 = reqs
-        .iter()
-        .filter(|r| known.contains(&r.worker_id))
-        .map(|r| r.max as i64)
-        .sum();
-    // Requests that skip phases may pass over some rows; read a margin beyond what is wanted.
-    let margin = if averages.is_empty() {
-        0
-    } else {
-        64 * averages.len() as i64 * reqs.len() as i64
-    };
-    let since = reqs.iter().map(|r| r.now).min().unwrap_or(0);
-    let pending: Vec<SqliteRow> = if wanted == 0 {
-        Vec::new()
-    } else {
-        sqlx::query(
-            "SELECT j.id, j.identity, j.phase, j.spec, j.leases, c.seed,
-                    length(j.spec) + length(j.identity) + COALESCE((SELECT length(k.data) FROM checkpoints k WHERE k.job_id = j.id), 0) AS bytes
-             FROM jobs j JOIN campaigns c ON c.id = j.campaign_id
-             WHERE j.state = 'pending' AND j.not_before_ms <= ? ORDER BY j.id LIMIT ?",
-        )
-        .bind(since)
-        .bind((wanted + margin).min(200_000))
-        .fetch_all(&mut **tx)
-        .await?
-    };
+    let pending = pending_jobs(tx, reqs, &known, averages.len()).await?;
     let candidates: Vec<Candidate> = pending
         .iter()
         .map(|row| {
@@ -194,101 +170,161 @@ pub(super) async fn acquire_group(
         })
         .collect();
     let dealt = deal(&candidates, &asks, &averages);
-    let chosen: Vec<(usize, usize)> = dealt
-        .iter()
-        .enumerate()
-        .flat_map(|(q, rows)| rows.iter().map(move |&i| (q, i)))
-        .collect();
-    // (job, attempt, worker, granted, expires) per lease, in dealing order.
-    let rows: Vec<(JobId, i64, WorkerId, i64, i64)> = chosen
-        .iter()
-        .map(|&(q, i)| {
-            let (r, row) = (&reqs[q], &pending[i]);
-            (
-                row.get("id"),
-                row.get::<i64, _>("leases") + 1,
-                r.worker_id,
-                r.now,
-                r.expires_ms,
-            )
-        })
-        .collect();
-    let mut lease_of: HashMap<JobId, LeaseId> = HashMap::new();
-    let mut checkpoints: HashMap<JobId, Vec<u8>> = HashMap::new();
-    if !rows.is_empty() {
-        let rows = json(&rows);
-        let inserted = sqlx::query(
-            "INSERT INTO leases (job_id, attempt, worker_id, granted_ms, expires_ms, last_heartbeat_ms, state)
-             SELECT value->>0, value->>1, value->>2, value->>3, value->>4, value->>3, 'live' FROM json_each(?)
-             RETURNING id, job_id",
-        )
-        .bind(&rows)
-        .fetch_all(&mut **tx)
-        .await?;
-        for row in inserted {
-            lease_of.insert(row.try_get("job_id")?, row.try_get("id")?);
-        }
-        if lease_of.len() != chosen.len() {
-            return Err(CoordError::Internal(format!(
-                "{} leases inserted for {} jobs",
-                lease_of.len(),
-                chosen.len()
-            )));
-        }
-        let granted: Vec<(JobId, Option<LeaseId>, i64)> = chosen
-            .iter()
-            .map(|&(q, i)| {
-                let job: JobId = pending[i].get("id");
-                (job, lease_of.get(&job).copied(), reqs[q].now)
-            })
-            .collect();
-        sqlx::query(
-            "UPDATE jobs SET state = 'leased', leases = leases + 1, current_lease = v.value->>1, updated_ms = v.value->>2
-             FROM json_each(?) v WHERE jobs.id = v.value->>0",
-        )
-        .bind(json(&granted))
-        .execute(&mut **tx)
-        .await?;
-        let jobs: Vec<JobId> = lease_of.keys().copied().collect();
-        for r in sqlx::query(
-            "SELECT job_id, data FROM checkpoints WHERE job_id IN (SELECT value FROM json_each(?))",
-        )
-        .bind(json(&jobs))
-        .fetch_all(&mut **tx)
-        .await?
-        {
-            checkpoints.insert(r.try_get("job_id")?, r.try_get("data")?);
-        }
-    }
-    Ok(reqs
-        .iter()
+    let granted = grant(tx, reqs, &pending, &dealt).await?;
+    reqs.iter()
         .zip(dealt)
         .map(|(r, rows)| {
             if !known.contains(&r.worker_id) {
-                return Err(CoordError::NotFound(format!(
+                return Ok(Err(CoordError::NotFound(format!(
                     "worker {} (register first)",
                     r.worker_id
-                )));
+                ))));
             }
-            Ok(rows
-                .into_iter()
-                .map(|i| {
-                    let row = &pending[i];
-                    let job_id: JobId = row.get("id");
-                    Lease {
-                        lease_id: lease_of[&job_id].get(),
-                        job_id: job_id.get(),
-                        identity: row.get("identity"),
-                        attempt: (row.get::<i64, _>("leases") + 1) as u32,
-                        spec_json: row.get("spec"),
-                        checkpoint: checkpoints.get(&job_id).cloned().unwrap_or_default(),
-                        expires_ms: r.expires_ms,
-                        campaign_seed: row.get::<i64, _>("seed") as u64,
-                    }
-                })
-                .collect())
+            let leases = rows.into_iter().map(|i| granted.lease(r, &pending[i]));
+            Ok(Ok(leases.collect::<CoordResult<_>>()?))
         })
-        .collect())
+        .collect()
+}
+
+/// The pending jobs the group may be dealt, oldest first, with their size in a reply
+/// (spec, identity and checkpoint): as many as the known workers want, and a margin for
+/// requests that skip the phases of `skipped_phases` (they may pass over some rows).
+async fn pending_jobs(
+    tx: &mut Transaction<'_, Sqlite>,
+    reqs: &[AcquireRequest],
+    known: &HashSet<WorkerId>,
+    skipped_phases: usize,
+) -> CoordResult<Vec<SqliteRow>> {
+    let wanted: i64 = reqs
+        .iter()
+        .filter(|r| known.contains(&r.worker_id))
+        .map(|r| i64::from(r.max))
+        .sum();
+    if wanted == 0 {
+        return Ok(Vec::new());
+    }
+    let margin = 64 * skipped_phases as i64 * reqs.len() as i64;
+    let since = reqs.iter().map(|r| r.now).min().unwrap_or(Millis::ZERO);
+    Ok(sqlx::query(
+        "SELECT j.id, j.identity, j.phase, j.spec, j.leases, c.seed,
+                length(j.spec) + length(j.identity) + COALESCE((SELECT length(k.data) FROM \
+         checkpoints k WHERE k.job_id = j.id), 0) AS bytes
+         FROM jobs j JOIN campaigns c ON c.id = j.campaign_id
+         WHERE j.state = 'pending' AND j.not_before_ms <= ? ORDER BY j.id LIMIT ?",
+    )
+    .bind(since)
+    .bind((wanted + margin).min(200_000))
+    .fetch_all(&mut **tx)
+    .await?)
+}
+
+/// The leases granted to a group: each dealt job's lease and its checkpoint, if any.
+struct Granted {
+    lease_of: HashMap<JobId, LeaseId>,
+    checkpoints: HashMap<JobId, Vec<u8>>,
+}
+
+impl Granted {
+    /// The lease of the pending job `row` as its request `r` is answered.
+    fn lease(&self, r: &AcquireRequest, row: &SqliteRow) -> CoordResult<Lease> {
+        let job_id: JobId = row.try_get("id")?;
+        let lease_id = self.lease_of.get(&job_id).ok_or_else(|| {
+            CoordError::Internal(format!("job {job_id} was dealt but granted no lease"))
+        })?;
+        Ok(Lease {
+            lease_id: lease_id.get(),
+            job_id: job_id.get(),
+            identity: row.try_get("identity")?,
+            attempt: (row.try_get::<i64, _>("leases")? + 1) as u32,
+            spec_json: row.try_get("spec")?,
+            checkpoint: self.checkpoints.get(&job_id).cloned().unwrap_or_default(),
+            expires_ms: r.expires_ms.get(),
+            campaign_seed: row.try_get::<i64, _>("seed")? as u64,
+        })
+    }
+}
+
+/// Writes the leases of `dealt` (the rows of `pending` each request was dealt): one
+/// INSERT of every lease, one UPDATE of every job, one SELECT of their checkpoints.
+async fn grant(
+    tx: &mut Transaction<'_, Sqlite>,
+    reqs: &[AcquireRequest],
+    pending: &[SqliteRow],
+    dealt: &[Vec<usize>],
+) -> CoordResult<Granted> {
+    let mut granted = Granted {
+        lease_of: HashMap::new(),
+        checkpoints: HashMap::new(),
+    };
+    // (request, row) per lease, in dealing order.
+    let chosen: Vec<(&AcquireRequest, &SqliteRow)> = dealt
+        .iter()
+        .enumerate()
+        .flat_map(|(q, rows)| rows.iter().map(move |&i| (&reqs[q], &pending[i])))
+        .collect();
+    if chosen.is_empty() {
+        return Ok(granted);
+    }
+    // (job, attempt, worker, granted, expires) per lease.
+    let rows: Vec<(JobId, i64, WorkerId, Millis, Millis)> = chosen
+        .iter()
+        .map(|&(r, row)| {
+            Ok((
+                row.try_get("id")?,
+                row.try_get::<i64, _>("leases")? + 1,
+                r.worker_id,
+                r.now,
+                r.expires_ms,
+            ))
+        })
+        .collect::<CoordResult<_>>()?;
+    let inserted = sqlx::query(
+        "INSERT INTO leases (job_id, attempt, worker_id, granted_ms, expires_ms, \
+         last_heartbeat_ms, state)
+         SELECT value->>0, value->>1, value->>2, value->>3, value->>4, value->>3, 'live' FROM \
+         json_each(?)
+         RETURNING id, job_id",
+    )
+    .bind(json(&rows))
+    .fetch_all(&mut **tx)
+    .await?;
+    for row in inserted {
+        granted
+            .lease_of
+            .insert(row.try_get("job_id")?, row.try_get("id")?);
+    }
+    if granted.lease_of.len() != chosen.len() {
+        return Err(CoordError::Internal(format!(
+            "{} leases inserted for {} jobs",
+            granted.lease_of.len(),
+            chosen.len()
+        )));
+    }
+    let leased: Vec<(JobId, Option<LeaseId>, Millis)> = rows
+        .iter()
+        .map(|&(job, _, _, now, _)| (job, granted.lease_of.get(&job).copied(), now))
+        .collect();
+    sqlx::query(
+        "UPDATE jobs SET state = 'leased', leases = leases + 1, current_lease = v.value->>1, \
+         updated_ms = v.value->>2
+         FROM json_each(?) v WHERE jobs.id = v.value->>0",
+    )
+    .bind(json(&leased))
+    .execute(&mut **tx)
+    .await?;
+    let jobs: Vec<JobId> = granted.lease_of.keys().copied().collect();
+    for r in sqlx::query(
+        "SELECT job_id, data FROM checkpoints WHERE job_id IN (SELECT value FROM json_each(?))",
+    )
+    .bind(json(&jobs))
+    .fetch_all(&mut **tx)
+    .await?
+    {
+        granted
+            .checkpoints
+            .insert(r.try_get("job_id")?, r.try_get("data")?);
+    }
+    Ok(granted)
 }
 
 #[cfg(test)]

@@ -11,6 +11,7 @@ use sqlx::Row;
 
 use super::{Reader, Store};
 use crate::error::{CoordError, CoordResult};
+use crate::millis::Millis;
 use crate::records::{Allocation, AllocationCount, AllocationState, AllocatorView};
 
 fn superseded(epoch: u64, current: i64) -> CoordError {
@@ -68,22 +69,22 @@ impl Store {
     pub async fn claim_allocator(
         &self,
         holder: &str,
-        stale_ms: i64,
+        stale_ms: Millis,
         take_over: bool,
-        now: i64,
+        now: Millis,
     ) -> CoordResult<u64> {
         let mut tx = self.pool.begin().await?;
         let r = sqlx::query("SELECT epoch, holder, seen_ms, stale_ms FROM allocator WHERE id = 1")
             .fetch_one(&mut *tx)
             .await?;
-        let (epoch, old, seen, old_stale): (i64, String, i64, i64) =
+        let (epoch, old, seen, old_stale): (i64, String, Millis, Millis) =
             (r.get(0), r.get(1), r.get(2), r.get(3));
         let ago = now - seen;
         if epoch > 0 && !old.is_empty() && ago < old_stale && !take_over {
             return Err(CoordError::FailedPrecondition(format!(
                 "another coordctl alloc ({old}) is running: it was seen {:.0} s ago; stop it, wait {:.0} s, or pass --take-over",
-                ago as f64 / 1000.0,
-                (old_stale - ago) as f64 / 1000.0
+                ago.as_secs_f64(),
+                (old_stale - ago).as_secs_f64()
             )));
         }
         let next = epoch + 1;
@@ -102,7 +103,7 @@ impl Store {
 
     /// The allocator's view (its open arrays, recent failures, the backlog), recording
     /// that it was seen; refused to a superseded allocator.
-    pub async fn allocator_view(&self, epoch: u64, now: i64) -> CoordResult<AllocatorView> {
+    pub async fn allocator_view(&self, epoch: u64, now: Millis) -> CoordResult<AllocatorView> {
         let mut tx = self.pool.begin().await?;
         let r = sqlx::query("SELECT epoch, tag FROM allocator WHERE id = 1")
             .fetch_one(&mut *tx)
@@ -164,7 +165,7 @@ impl Store {
         &self,
         epoch: u64,
         a: &Allocation,
-        now: i64,
+        now: Millis,
     ) -> CoordResult<Allocation> {
         if a.tasks == 0 || a.cpus_per_task == 0 {
             return Err(CoordError::InvalidArgument(

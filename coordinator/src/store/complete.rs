@@ -13,6 +13,7 @@ use super::leases::view_of;
 use crate::error::{CoordError, CoordResult};
 use crate::ids::{JobId, LeaseId, WorkerId};
 use crate::lease;
+use crate::millis::Millis;
 use crate::records::Completion;
 
 /// Results per multi-row INSERT (16 bound values each, far below SQLite's limit).
@@ -26,7 +27,7 @@ pub(super) struct CompleteItem {
     /// The result.
     pub completion: Completion,
     /// When the request arrived.
-    pub now: i64,
+    pub now: Millis,
 }
 
 /// A result that passed fencing: the item, its job and the lease's attempt number.
@@ -167,7 +168,7 @@ async fn store_chunk(tx: &mut Transaction<'_, Sqlite>, chunk: &[Accepted<'_>]) -
             .push_bind(order);
     });
     insert.build().persistent(false).execute(&mut **tx).await?;
-    let done: Vec<(JobId, i64)> = chunk.iter().map(|a| (a.job, a.item.now)).collect();
+    let done: Vec<(JobId, Millis)> = chunk.iter().map(|a| (a.job, a.item.now)).collect();
     sqlx::query(
         "UPDATE jobs SET state = 'done', current_lease = NULL, updated_ms = v.value->>1 FROM json_each(?) v WHERE jobs.id = v.value->>0",
     )

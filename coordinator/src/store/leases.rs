@@ -8,6 +8,7 @@ use super::{Reader, Store};
 use crate::error::{CoordError, CoordResult};
 use crate::ids::{JobId, LeaseId, WorkerId};
 use crate::lease::{self, AfterError, LeasePolicy, LeaseView};
+use crate::millis::Millis;
 use crate::records::LeaseCheck;
 use crate::states::{JobStatus, LeaseStatus};
 use goodbody_common::attempt::Reason;
@@ -42,7 +43,7 @@ async fn fenced(
     tx: &mut Transaction<'_, Sqlite>,
     lease_id: LeaseId,
     worker_id: WorkerId,
-    now: i64,
+    now: Millis,
 ) -> CoordResult<()> {
     let view = lease_view(tx, lease_id).await?;
     lease::fence(view.as_ref(), worker_id, now).map_err(|reason| CoordError::Fenced {
@@ -65,7 +66,7 @@ async fn end_lease(
     state: LeaseStatus,
     reason: Reason,
     message: Option<&str>,
-    now: i64,
+    now: Millis,
 ) -> CoordResult<()> {
     sqlx::query("UPDATE leases SET state = ?, reason = ?, message = ?, ended_ms = ? WHERE id = ?")
         .bind(state)
@@ -81,7 +82,7 @@ async fn end_lease(
 async fn touch_worker(
     tx: &mut Transaction<'_, Sqlite>,
     worker_id: WorkerId,
-    now: i64,
+    now: Millis,
 ) -> CoordResult<()> {
     sqlx::query("UPDATE workers SET last_seen_ms = ? WHERE id = ?")
         .bind(now)
@@ -109,7 +110,7 @@ impl Store {
         worker_id: WorkerId,
         lease_ids: &[LeaseId],
         policy: &LeasePolicy,
-        now: i64,
+        now: Millis,
     ) -> CoordResult<Vec<LeaseCheck>> {
         let mut tx = self.pool.begin().await?;
         touch_worker(&mut tx, worker_id, now).await?;
@@ -137,7 +138,7 @@ impl Store {
                     lease_id: id,
                     valid: false,
                     reason: reason.to_string(),
-                    expires_ms: 0,
+                    expires_ms: Millis::ZERO,
                 }),
                 Err(e) => return Err(e),
             }
@@ -154,7 +155,7 @@ impl Store {
         version: u32,
         data: &[u8],
         cpu_seconds: f64,
-        now: i64,
+        now: Millis,
     ) -> CoordResult<()> {
         self.space.check()?;
         let mut tx = self.pool.begin().await?;
@@ -210,7 +211,7 @@ impl Store {
         lease_id: LeaseId,
         reason: Reason,
         error: &str,
-        now: i64,
+        now: Millis,
     ) -> CoordResult<()> {
         let mut tx = self.pool.begin().await?;
         fenced(&mut tx, lease_id, worker_id, now).await?;
@@ -222,7 +223,7 @@ impl Store {
         let attempts = r.get::<i64, _>("attempts") + 1;
         let (state, not_before) =
             match lease::after_error(attempts, r.get("max_attempts"), r.get("backoff_ms"), now) {
-                AfterError::Fail => (JobStatus::Failed, 0),
+                AfterError::Fail => (JobStatus::Failed, Millis::ZERO),
                 AfterError::Retry { not_before_ms } => (JobStatus::Pending, not_before_ms),
             };
         let error: String = error.chars().take(4000).collect();
@@ -260,7 +261,7 @@ impl Store {
         worker_id: WorkerId,
         lease_ids: &[LeaseId],
         reason: Reason,
-        now: i64,
+        now: Millis,
     ) -> CoordResult<u64> {
         let mut tx = self.pool.begin().await?;
         let mut released = 0;
@@ -307,7 +308,7 @@ impl Store {
 
     /// Returns the jobs of expired leases to pending (failing those that lost more than
     /// their `max_lost`); each such attempt ends `lost`.
-    pub async fn reap(&self, now: i64) -> CoordResult<u64> {
+    pub async fn reap(&self, now: Millis) -> CoordResult<u64> {
         let mut tx = self.pool.begin().await?;
         let rows = sqlx::query(
             "SELECT l.id, l.job_id, l.granted_ms, l.last_checkpoint_ms, l.last_heartbeat_ms, j.expirations, j.max_lost
@@ -372,7 +373,7 @@ impl Store {
         &self,
         lease_id: LeaseId,
         reason: Reason,
-        now: i64,
+        now: Millis,
     ) -> CoordResult<bool> {
         let mut tx = self.pool.begin().await?;
         let r = sqlx::query(
@@ -443,10 +444,10 @@ impl Store {
 
     /// On coordinator start: gives every live lease a grace window so that connected
     /// workers re-attach instead of losing their work.
-    pub async fn grant_restart_grace(&self, policy: &LeasePolicy, now: i64) -> CoordResult<u64> {
+    pub async fn grant_restart_grace(&self, policy: &LeasePolicy, now: Millis) -> CoordResult<u64> {
         let r =
             sqlx::query("UPDATE leases SET expires_ms = MAX(expires_ms, ?) WHERE state = 'live'")
-                .bind(policy.after_restart(0, now))
+                .bind(policy.after_restart(Millis::ZERO, now))
                 .execute(&self.pool)
                 .await?;
         Ok(r.rows_affected())

@@ -41,6 +41,7 @@ pub use self::views::MAX_PAGE;
 use crate::error::{CoordError, CoordResult};
 use crate::ids::WorkerId;
 use crate::lease::LeasePolicy;
+use crate::millis::Millis;
 use crate::records::{Completion, Lease, SubmitSummary, WorkerRegistration};
 
 /// Whether a connection handed back to the pool may be used again: only if no transaction
@@ -257,7 +258,12 @@ impl Store {
 
     /// Stores a campaign and its jobs. Re-submitting the same campaign adds nothing;
     /// a different campaign under an existing name is refused.
-    pub async fn submit(&self, c: &Campaign, source: &str, now: i64) -> CoordResult<SubmitSummary> {
+    pub async fn submit(
+        &self,
+        c: &Campaign,
+        source: &str,
+        now: Millis,
+    ) -> CoordResult<SubmitSummary> {
         self.space.check()?;
         let mut tx = self.pool.begin().await?;
         let summary = submit::submit(&mut tx, c, source, now).await?;
@@ -274,7 +280,7 @@ impl Store {
         max: u32,
         remaining_s: u64,
         policy: &LeasePolicy,
-        now: i64,
+        now: Millis,
     ) -> CoordResult<Vec<Lease>> {
         self.space.check()?;
         let request = AcquireRequest {
@@ -299,7 +305,7 @@ impl Store {
         &self,
         worker_id: WorkerId,
         items: Vec<Completion>,
-        now: i64,
+        now: Millis,
     ) -> CoordResult<Vec<CoordResult<bool>>> {
         if items.is_empty() {
             return Ok(Vec::new());
@@ -326,7 +332,7 @@ impl Store {
         &self,
         worker_id: WorkerId,
         c: Completion,
-        now: i64,
+        now: Millis,
     ) -> CoordResult<bool> {
         self.complete_many(worker_id, vec![c], now)
             .await?
@@ -345,7 +351,11 @@ impl Store {
     }
 
     /// Registers a worker and returns its id.
-    pub async fn register_worker(&self, w: &WorkerRegistration, now: i64) -> CoordResult<WorkerId> {
+    pub async fn register_worker(
+        &self,
+        w: &WorkerRegistration,
+        now: Millis,
+    ) -> CoordResult<WorkerId> {
         Ok(sqlx::query_scalar(
             "INSERT INTO workers (host, pid, threads, slurm_job_id, slurm_array_job_id, slurm_array_task_id,
              slurm_restart_count, build, registered_ms, last_seen_ms, secret_sha256)

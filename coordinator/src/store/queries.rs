@@ -8,6 +8,7 @@ use sqlx::Row;
 use super::{Reader, Store};
 use crate::error::{CoordError, CoordResult};
 use crate::ids::JobId;
+use crate::millis::Millis;
 use crate::records::{
     AttemptRecord, GroupBy, JobHistory, Provenance, ReasonCount, ResultRecord, Selector, SlurmIds,
     StateCounts, StatusSummary, WorkerRecord, WorkerRegistration,
@@ -29,8 +30,8 @@ impl Reader {
     pub async fn status(
         &self,
         by: GroupBy,
-        alive_within_ms: i64,
-        now: i64,
+        alive_within_ms: Millis,
+        now: Millis,
     ) -> CoordResult<StatusSummary> {
         // Per phase and per method: one walk of the `jobs(phase, method, state)` index in
         // its own order, counting as it goes (12 ms for the paper's 132,981 jobs, where
@@ -114,24 +115,24 @@ impl Reader {
         .await?;
         let last_minute: i64 =
             sqlx::query_scalar("SELECT COUNT(*) FROM results WHERE created_ms > ?")
-                .bind(now - 60_000)
+                .bind(now - Millis::from_secs(60))
                 .fetch_one(&self.pool)
                 .await?;
         s.completions_per_minute = last_minute as f64;
         let last5: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM results WHERE created_ms > ?")
-            .bind(now - 300_000)
+            .bind(now - Millis::from_secs(300))
             .fetch_one(&self.pool)
             .await?;
         let remaining = s.jobs.pending + s.jobs.leased;
         s.eta_seconds = if remaining == 0 {
             Some(0.0)
         } else if last5 > 0 {
-            let first: i64 =
+            let first: Millis =
                 sqlx::query_scalar("SELECT MIN(created_ms) FROM results WHERE created_ms > ?")
-                    .bind(now - 300_000)
+                    .bind(now - Millis::from_secs(300))
                     .fetch_one(&self.pool)
                     .await?;
-            let span = ((now - first).max(1_000)) as f64 / 1000.0;
+            let span = (now - first).max(Millis::from_secs(1)).as_secs_f64();
             Some(remaining as f64 / (last5 as f64 / span))
         } else {
             None
@@ -160,7 +161,11 @@ impl Reader {
     }
 
     /// Registered workers, most recent first.
-    pub async fn workers(&self, alive_within_ms: i64, now: i64) -> CoordResult<Vec<WorkerRecord>> {
+    pub async fn workers(
+        &self,
+        alive_within_ms: Millis,
+        now: Millis,
+    ) -> CoordResult<Vec<WorkerRecord>> {
         let rows = sqlx::query(
             "SELECT w.*, (SELECT COUNT(*) FROM leases l WHERE l.worker_id = w.id AND l.state = 'live') AS live
              FROM workers w ORDER BY w.id DESC LIMIT 10000",
@@ -217,7 +222,7 @@ impl Store {
         &self,
         sel: &Selector,
         dry_run: bool,
-        now: i64,
+        now: Millis,
     ) -> CoordResult<Vec<JobId>> {
         let ids = self.select(sel).await?;
         if !dry_run {
@@ -248,7 +253,7 @@ impl Store {
     }
 
     /// Cancels jobs that are not finished (their leases are revoked).
-    pub async fn cancel(&self, sel: &Selector, now: i64) -> CoordResult<Vec<JobId>> {
+    pub async fn cancel(&self, sel: &Selector, now: Millis) -> CoordResult<Vec<JobId>> {
         let ids = self.select(sel).await?;
         let mut tx = self.pool.begin().await?;
         let mut done = Vec::new();
@@ -370,8 +375,8 @@ pub(super) fn reason_of(name: Option<String>) -> CoordResult<Option<Reason>> {
 pub(super) fn worker_of(
     r: &SqliteRow,
     leases: u64,
-    alive_within_ms: i64,
-    now: i64,
+    alive_within_ms: Millis,
+    now: Millis,
 ) -> WorkerRecord {
     let last: i64 = r.get("last_seen_ms");
     WorkerRecord {
@@ -385,7 +390,7 @@ pub(super) fn worker_of(
             secret_sha256: None,
         },
         last_seen_ms: last,
-        alive: last > now - alive_within_ms,
+        alive: Millis::new(last) > now - alive_within_ms,
         leases,
     }
 }

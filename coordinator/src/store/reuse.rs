@@ -11,6 +11,7 @@ use super::{Reader, Store};
 use crate::digest::content_key;
 use crate::error::{CoordError, CoordResult};
 use crate::ids::JobId;
+use crate::millis::Millis;
 use crate::records::ResultRecord;
 use goodbody_common::job::JobSpec;
 
@@ -91,7 +92,7 @@ impl Store {
         &self,
         found: &[(JobId, &ResultRecord)],
         origin: &str,
-        now: i64,
+        now: Millis,
     ) -> CoordResult<u64> {
         self.space.check()?;
         let mut tx = self.pool.begin().await?;

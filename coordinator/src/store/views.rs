@@ -9,6 +9,7 @@ use super::queries::{reason_of, record_of, worker_of};
 use super::Reader;
 use crate::error::CoordResult;
 use crate::ids::{JobId, WorkerId};
+use crate::millis::Millis;
 use crate::records::{ErrorGroup, JobLine, MinuteCount, ResultRecord, WorkerView};
 
 /// The most rows one page may ask for.
@@ -52,9 +53,9 @@ impl Reader {
     pub async fn results_per_minute(
         &self,
         minutes: u32,
-        now: i64,
+        now: Millis,
     ) -> CoordResult<Vec<MinuteCount>> {
-        let since = now - i64::from(minutes.min(24 * 60)) * 60_000;
+        let since = now - Millis::from_secs(60) * i64::from(minutes.min(24 * 60));
         let rows: Vec<(i64, i64)> = sqlx::query_as(
             "SELECT created_ms / 60000 AS m, COUNT(*) FROM results WHERE created_ms > ? GROUP BY m ORDER BY m",
         )
@@ -76,8 +77,8 @@ impl Reader {
         &self,
         offset: u32,
         limit: u32,
-        alive_within_ms: i64,
-        now: i64,
+        alive_within_ms: Millis,
+        now: Millis,
     ) -> CoordResult<(Vec<WorkerView>, u64)> {
         let total: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM workers")
             .fetch_one(&self.pool)

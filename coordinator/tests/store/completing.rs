@@ -2,24 +2,32 @@
 
 use super::*;
 
+use goodbody_coordinator::millis::Millis;
+
 /// Two noop jobs leased to one worker: the store, the worker and both grants.
 async fn two_leased(
     scratch: &Scratch,
     policy: &LeasePolicy,
 ) -> (Store, goodbody_coordinator::ids::WorkerId, Vec<Lease>) {
     let store = Store::open(&scratch.path("c.db")).await.unwrap();
-    store.submit(&noop_campaign("c", 2), "", 0).await.unwrap();
+    store
+        .submit(&noop_campaign("c", 2), "", Millis::new(0))
+        .await
+        .unwrap();
     let w = store
         .register_worker(
             &WorkerRegistration {
                 threads: 2,
                 ..Default::default()
             },
-            0,
+            Millis::new(0),
         )
         .await
         .unwrap();
-    let mut leases = store.acquire(w, 2, 0, policy, 1_000).await.unwrap();
+    let mut leases = store
+        .acquire(w, 2, 0, policy, Millis::new(1_000))
+        .await
+        .unwrap();
     leases.sort_by_key(|l| l.job_id);
     (store, w, leases)
 }
@@ -29,8 +37,8 @@ fn a_result_is_stored_once_repeated_harmlessly_and_refused_from_a_fenced_lease()
     rt().block_on(async {
         let scratch = Scratch::new("store-complete");
         let policy = LeasePolicy {
-            ttl_ms: 1_000,
-            restart_grace_ms: 0,
+            ttl_ms: Millis::new(1_000),
+            restart_grace_ms: Millis::new(0),
         };
         let (store, w, leases) = two_leased(&scratch, &policy).await;
         let output = serde_json::to_string(&goodbody_common::job::JobOutput::Noop).unwrap();
@@ -38,21 +46,21 @@ fn a_result_is_stored_once_repeated_harmlessly_and_refused_from_a_fenced_lease()
         let (a, b) = (leases[0].lease(), leases[1].lease());
         // Stored anew, then the same lease's result again: a harmless duplicate.
         assert!(!store
-            .complete(w, noop(a, &output, &prov), 1_500)
+            .complete(w, noop(a, &output, &prov), Millis::new(1_500))
             .await
             .unwrap());
         assert!(store
-            .complete(w, noop(a, &output, &prov), 1_600)
+            .complete(w, noop(a, &output, &prov), Millis::new(1_600))
             .await
             .unwrap());
         // The second lease expires and is reaped: its result is fenced, and its job is
         // pending again, with no result.
-        assert_eq!(store.reap(5_000).await.unwrap(), 1);
+        assert_eq!(store.reap(Millis::new(5_000)).await.unwrap(), 1);
         let answers = store
             .complete_many(
                 w,
                 vec![noop(a, &output, &prov), noop(b, &output, &prov)],
-                5_100,
+                Millis::new(5_100),
             )
             .await
             .unwrap();
@@ -73,7 +81,7 @@ fn a_result_is_stored_once_repeated_harmlessly_and_refused_from_a_fenced_lease()
         // A result of a lease never granted is refused too, and stores nothing.
         let never = id::<LeaseId>(999);
         assert!(store
-            .complete(w, noop(never, &output, &prov), 5_200)
+            .complete(w, noop(never, &output, &prov), Millis::new(5_200))
             .await
             .is_err());
         assert_eq!(store.results_since(0, 10).await.unwrap().len(), 1);
@@ -87,18 +95,24 @@ fn a_follower_of_the_results_misses_none_stored_out_of_time_and_id_order() {
         let scratch = Scratch::new("store-order");
         let store = Store::open(&scratch.path("c.db")).await.unwrap();
         let policy = LeasePolicy::default();
-        store.submit(&noop_campaign("o", 3), "", 0).await.unwrap();
+        store
+            .submit(&noop_campaign("o", 3), "", Millis::new(0))
+            .await
+            .unwrap();
         let w = store
             .register_worker(
                 &WorkerRegistration {
                     threads: 3,
                     ..Default::default()
                 },
-                0,
+                Millis::new(0),
             )
             .await
             .unwrap();
-        let mut leases = store.acquire(w, 3, 0, &policy, 1_000).await.unwrap();
+        let mut leases = store
+            .acquire(w, 3, 0, &policy, Millis::new(1_000))
+            .await
+            .unwrap();
         leases.sort_by_key(|l| l.job_id);
         let output = serde_json::to_string(&goodbody_common::job::JobOutput::Noop).unwrap();
         let prov = Provenance::default();
@@ -106,7 +120,7 @@ fn a_follower_of_the_results_misses_none_stored_out_of_time_and_id_order() {
             let (store, lease, output, prov) = (&store, leases[i].lease(), &output, &prov);
             async move {
                 store
-                    .complete(w, noop(lease, output, prov), now)
+                    .complete(w, noop(lease, output, prov), Millis::new(now))
                     .await
                     .unwrap();
             }

@@ -1,6 +1,7 @@
 //! The diagnosis (`coordctl doctor`): what a file is, and whether its counts agree.
 
 use super::*;
+use goodbody_coordinator::millis::Millis;
 use goodbody_coordinator::store::doctor::diagnose;
 use sqlx::Connection;
 
@@ -15,19 +16,25 @@ fn the_diagnosis_tells_an_empty_file_a_sound_database_and_one_whose_counts_disag
         // A campaign with one job done: sound, counted by state.
         let path = scratch.path("c.db");
         let store = Store::open(&path).await.unwrap();
-        store.submit(&noop_campaign("d", 3), "", 0).await.unwrap();
+        store
+            .submit(&noop_campaign("d", 3), "", Millis::new(0))
+            .await
+            .unwrap();
         let w = store
-            .register_worker(&WorkerRegistration::default(), 0)
+            .register_worker(&WorkerRegistration::default(), Millis::new(0))
             .await
             .unwrap();
         let policy = LeasePolicy::default();
-        let g = store.acquire(w, 1, 0, &policy, 1_000).await.unwrap();
+        let g = store
+            .acquire(w, 1, 0, &policy, Millis::new(1_000))
+            .await
+            .unwrap();
         let output = serde_json::to_string(&goodbody_common::job::JobOutput::Noop).unwrap();
         store
             .complete(
                 w,
                 noop(g[0].lease(), &output, &Provenance::default()),
-                2_000,
+                Millis::new(2_000),
             )
             .await
             .unwrap();

@@ -3,6 +3,8 @@
 
 use super::*;
 
+use goodbody_coordinator::millis::Millis;
+
 #[test]
 fn expiry_grace_release_and_fencing_through_the_store() {
     rt().block_on(async {
@@ -10,49 +12,78 @@ fn expiry_grace_release_and_fencing_through_the_store() {
         let path = scratch.path("c.db");
         let store = Store::open(&path).await.unwrap();
         let policy = LeasePolicy {
-            ttl_ms: 1_000,
-            restart_grace_ms: 5_000,
+            ttl_ms: Millis::new(1_000),
+            restart_grace_ms: Millis::new(5_000),
         };
         let campaign = goodbody_common::campaign::parse(
             "name = \"l\"\n[noop]\ncount = 1\nmillis = 1\n[jobs]\nmax_lost = 2\n",
             "test",
         )
         .unwrap();
-        store.submit(&campaign, "", 0).await.unwrap();
+        store.submit(&campaign, "", Millis::new(0)).await.unwrap();
         let w = store
             .register_worker(
                 &WorkerRegistration {
                     threads: 1,
                     ..Default::default()
                 },
-                0,
+                Millis::new(0),
             )
             .await
             .unwrap();
-        let a = store.acquire(w, 1, 0, &policy, 0).await.unwrap()[0].lease();
+        let a = store
+            .acquire(w, 1, 0, &policy, Millis::new(0))
+            .await
+            .unwrap()[0]
+            .lease();
         // A heartbeat before expiry extends the lease; reaping before the new expiry does nothing.
-        assert!(store.heartbeat(w, &[a], &policy, 900).await.unwrap()[0].valid);
-        assert_eq!(store.reap(1_500).await.unwrap(), 0);
+        assert!(
+            store
+                .heartbeat(w, &[a], &policy, Millis::new(900))
+                .await
+                .unwrap()[0]
+                .valid
+        );
+        assert_eq!(store.reap(Millis::new(1_500)).await.unwrap(), 0);
         // A coordinator restart at 1,800 gives it until 6,800.
-        store.grant_restart_grace(&policy, 1_800).await.unwrap();
-        assert_eq!(store.reap(6_000).await.unwrap(), 0);
-        assert!(store.heartbeat(w, &[a], &policy, 6_500).await.unwrap()[0].valid);
+        store
+            .grant_restart_grace(&policy, Millis::new(1_800))
+            .await
+            .unwrap();
+        assert_eq!(store.reap(Millis::new(6_000)).await.unwrap(), 0);
+        assert!(
+            store
+                .heartbeat(w, &[a], &policy, Millis::new(6_500))
+                .await
+                .unwrap()[0]
+                .valid
+        );
         // Expired: reaped, and the lease is fenced from then on.
-        assert_eq!(store.reap(8_000).await.unwrap(), 1);
-        assert!(!store.heartbeat(w, &[a], &policy, 8_001).await.unwrap()[0].valid);
+        assert_eq!(store.reap(Millis::new(8_000)).await.unwrap(), 1);
+        assert!(
+            !store
+                .heartbeat(w, &[a], &policy, Millis::new(8_001))
+                .await
+                .unwrap()[0]
+                .valid
+        );
         assert!(store
-            .put_checkpoint(w, a, 1, b"x", 0.0, 8_001)
+            .put_checkpoint(w, a, 1, b"x", 0.0, Millis::new(8_001))
             .await
             .is_err());
         // A second lost lease fails the job (max_lost = 2).
-        let b = store.acquire(w, 1, 0, &policy, 9_000).await.unwrap()[0].lease();
-        assert_eq!(store.reap(20_000).await.unwrap(), 1);
+        let b = store
+            .acquire(w, 1, 0, &policy, Millis::new(9_000))
+            .await
+            .unwrap()[0]
+            .lease();
+        assert_eq!(store.reap(Millis::new(20_000)).await.unwrap(), 1);
         let (state, attempts, _, expirations, error) = store.job_summary(id(1)).await.unwrap();
         assert_eq!((state.name(), attempts, expirations), ("failed", 0, 2));
         assert!(error.unwrap().contains("lost its lease"));
         assert!(
             store
-                .release(w, &[b], Reason::Preempted, 20_001)
+                .release(w, &[b], Reason::Preempted, Millis::new(20_001))
                 .await
                 .unwrap()
                 == 0,
@@ -70,26 +101,26 @@ fn every_attempt_without_a_result_keeps_its_reason_in_history_status_and_resubmi
         let scratch = Scratch::new("store-reasons");
         let path = scratch.path("c.db");
         let store = Store::open(&path).await.unwrap();
-        let policy = LeasePolicy { ttl_ms: 1_000, restart_grace_ms: 1_000 };
+        let policy = LeasePolicy { ttl_ms: Millis::new(1_000), restart_grace_ms: Millis::new(1_000) };
         let campaign = goodbody_common::campaign::parse(
             "name = \"why\"\n[noop]\ncount = 4\nmillis = 1\n[jobs]\nmax_attempts = 2\nretry_backoff_ms = 10\n",
             "test",
         )
         .unwrap();
-        store.submit(&campaign, "", 0).await.unwrap();
+        store.submit(&campaign, "", Millis::new(0)).await.unwrap();
         let slurm = SlurmIds { job_id: "42".into(), array_job_id: "40".into(), array_task_id: "2".into(), restart_count: 1 };
         let reg = WorkerRegistration { host: "node7".into(), threads: 4, slurm, ..Default::default() };
-        let w = store.register_worker(&reg, 0).await.unwrap();
-        let g = store.acquire(w, 4, 0, &policy, 0).await.unwrap();
+        let w = store.register_worker(&reg, Millis::new(0)).await.unwrap();
+        let g = store.acquire(w, 4, 0, &policy, Millis::new(0)).await.unwrap();
         assert_eq!(g.len(), 4);
         let job = |i: usize| g[i].job();
-        store.fail(w, g[0].lease(), Reason::AppError, "bad input", 100).await.unwrap();
-        store.fail(w, g[1].lease(), Reason::Panic, "job panicked: boom", 100).await.unwrap();
-        assert_eq!(store.release(w, &[g[2].lease()], Reason::Preempted, 100).await.unwrap(), 1);
+        store.fail(w, g[0].lease(), Reason::AppError, "bad input", Millis::new(100)).await.unwrap();
+        store.fail(w, g[1].lease(), Reason::Panic, "job panicked: boom", Millis::new(100)).await.unwrap();
+        assert_eq!(store.release(w, &[g[2].lease()], Reason::Preempted, Millis::new(100)).await.unwrap(), 1);
         // The fourth goes silent: its lease expires.
-        assert_eq!(store.reap(2_000).await.unwrap(), 1);
+        assert_eq!(store.reap(Millis::new(2_000)).await.unwrap(), 1);
 
-        let st = store.status(GroupBy::Reason, 0, 2_000).await.unwrap();
+        let st = store.status(GroupBy::Reason, Millis::new(0), Millis::new(2_000)).await.unwrap();
         let count = |r: Reason| st.reasons.iter().find(|c| c.reason == r).unwrap().attempts;
         assert_eq!(st.reasons.len(), Reason::ALL.len(), "every reason is listed, zeros included");
         for (r, n) in [(Reason::AppError, 1), (Reason::Panic, 1), (Reason::Preempted, 1), (Reason::Lost, 1), (Reason::Oom, 0), (Reason::Timeout, 0)] {
@@ -112,14 +143,14 @@ fn every_attempt_without_a_result_keeps_its_reason_in_history_status_and_resubmi
 
         // The app error's job fails again and is failed for good (max_attempts = 2); its
         // history shows both attempts; resubmitting by reason picks it and only it.
-        let again = store.acquire(w, 4, 0, &policy, 3_000).await.unwrap();
+        let again = store.acquire(w, 4, 0, &policy, Millis::new(3_000)).await.unwrap();
         let retry = again.iter().find(|l| l.job() == job(0)).expect("the app error's job is retried after its backoff");
-        store.fail(w, retry.lease(), Reason::AppError, "bad input again", 3_100).await.unwrap();
+        store.fail(w, retry.lease(), Reason::AppError, "bad input again", Millis::new(3_100)).await.unwrap();
         let h = store.job_history(job(0)).await.unwrap();
         assert_eq!((h.state.name(), h.attempts, h.history.len()), ("failed", 2, 2));
         assert_eq!(h.history[1].message.as_deref(), Some("bad input again"));
-        assert_eq!(store.resubmit(&Selector::Reason(Reason::Panic), true, 3_200).await.unwrap(), Vec::<JobId>::new(), "the panicked job is pending, not failed");
-        assert_eq!(store.resubmit(&Selector::Reason(Reason::AppError), false, 3_200).await.unwrap(), vec![job(0)]);
+        assert_eq!(store.resubmit(&Selector::Reason(Reason::Panic), true, Millis::new(3_200)).await.unwrap(), Vec::<JobId>::new(), "the panicked job is pending, not failed");
+        assert_eq!(store.resubmit(&Selector::Reason(Reason::AppError), false, Millis::new(3_200)).await.unwrap(), vec![job(0)]);
         assert_eq!(store.job_history(job(0)).await.unwrap().state.name(), "pending");
         assert!(store.job_history(id(999)).await.is_err(), "an unknown job is an error, not an empty history");
         store.close().await;
@@ -134,47 +165,47 @@ fn time_limits_and_ooms_have_their_own_caps_and_a_lost_attempt_is_refined_from_s
         let scratch = Scratch::new("store-caps");
         let path = scratch.path("c.db");
         let store = Store::open(&path).await.unwrap();
-        let policy = LeasePolicy { ttl_ms: 1_000, restart_grace_ms: 1_000 };
+        let policy = LeasePolicy { ttl_ms: Millis::new(1_000), restart_grace_ms: Millis::new(1_000) };
         let campaign = goodbody_common::campaign::parse(
             "name = \"caps\"\n[noop]\ncount = 2\nmillis = 1\n[jobs]\nmax_timeout = 2\nmax_oom = 1\n",
             "test",
         )
         .unwrap();
-        store.submit(&campaign, "", 0).await.unwrap();
+        store.submit(&campaign, "", Millis::new(0)).await.unwrap();
         let reg = WorkerRegistration { threads: 1, slurm: SlurmIds { job_id: "77".into(), ..Default::default() }, ..Default::default() };
-        let w = store.register_worker(&reg, 0).await.unwrap();
+        let w = store.register_worker(&reg, Millis::new(0)).await.unwrap();
         // Job A reaches its time limit twice (max_timeout = 2): quarantined, with why.
-        let a = store.acquire(w, 1, 0, &policy, 0).await.unwrap()[0].clone();
-        store.release(w, &[a.lease()], Reason::Timeout, 10).await.unwrap();
+        let a = store.acquire(w, 1, 0, &policy, Millis::new(0)).await.unwrap()[0].clone();
+        store.release(w, &[a.lease()], Reason::Timeout, Millis::new(10)).await.unwrap();
         assert_eq!(store.job_history(a.job()).await.unwrap().state.name(), "pending", "one time limit: retried");
-        let again = store.acquire(w, 1, 0, &policy, 20).await.unwrap()[0].clone();
+        let again = store.acquire(w, 1, 0, &policy, Millis::new(20)).await.unwrap()[0].clone();
         assert_eq!(again.job_id, a.job_id);
-        store.release(w, &[again.lease()], Reason::Timeout, 30).await.unwrap();
+        store.release(w, &[again.lease()], Reason::Timeout, Millis::new(30)).await.unwrap();
         let h = store.job_history(a.job()).await.unwrap();
         assert_eq!((h.state.name(), h.attempts, h.last_reason), ("failed", 0, Some(Reason::Timeout)));
         assert!(h.last_error.unwrap().contains("max_timeout"));
         // Job B's worker goes silent; SLURM later says OUT_OF_MEMORY: the attempt becomes
         // oom, and with max_oom = 1 the waiting job is quarantined.
-        let b = store.acquire(w, 1, 0, &policy, 40).await.unwrap()[0].clone();
+        let b = store.acquire(w, 1, 0, &policy, Millis::new(40)).await.unwrap()[0].clone();
         assert_ne!(b.job_id, a.job_id);
-        assert_eq!(store.reap(5_000).await.unwrap(), 1);
+        assert_eq!(store.reap(Millis::new(5_000)).await.unwrap(), 1);
         assert_eq!(store.lost_slurm_attempts(10).await.unwrap(), vec![(b.lease(), "77".to_string())], "what the SLURM poller asks about");
-        assert!(!store.refine_lost(a.lease(), Reason::Oom, 5_001).await.unwrap(), "a released attempt was not lost: nothing to refine");
+        assert!(!store.refine_lost(a.lease(), Reason::Oom, Millis::new(5_001)).await.unwrap(), "a released attempt was not lost: nothing to refine");
         let refined = Reason::from_slurm_state("OUT_OF_MEMORY").unwrap();
-        assert!(store.refine_lost(b.lease(), refined, 5_001).await.unwrap());
-        assert!(!store.refine_lost(b.lease(), Reason::Oom, 5_002).await.unwrap(), "refined once");
+        assert!(store.refine_lost(b.lease(), refined, Millis::new(5_001)).await.unwrap());
+        assert!(!store.refine_lost(b.lease(), Reason::Oom, Millis::new(5_002)).await.unwrap(), "refined once");
         assert!(store.lost_slurm_attempts(10).await.unwrap().is_empty(), "a refined attempt is not asked about again");
         let h = store.job_history(b.job()).await.unwrap();
         assert_eq!((h.state.name(), h.last_reason, h.history[0].reason), ("failed", Some(Reason::Oom), Some(Reason::Oom)));
         assert!(h.last_error.unwrap().contains("max_oom"));
-        let st = store.status(goodbody_coordinator::records::GroupBy::Reason, 0, 6_000).await.unwrap();
+        let st = store.status(goodbody_coordinator::records::GroupBy::Reason, Millis::new(0), Millis::new(6_000)).await.unwrap();
         let n = |r: Reason| st.reasons.iter().find(|c| c.reason == r).unwrap().attempts;
         assert_eq!((n(Reason::Timeout), n(Reason::Oom), n(Reason::Lost)), (2, 1, 0), "the lost attempt now counts as oom");
         // Resubmission gives a fresh set of every count: one more time limit is one.
-        assert_eq!(store.resubmit(&Selector::Reason(Reason::Timeout), false, 7_000).await.unwrap(), vec![a.job()]);
-        let third = store.acquire(w, 1, 0, &policy, 7_100).await.unwrap()[0].clone();
+        assert_eq!(store.resubmit(&Selector::Reason(Reason::Timeout), false, Millis::new(7_000)).await.unwrap(), vec![a.job()]);
+        let third = store.acquire(w, 1, 0, &policy, Millis::new(7_100)).await.unwrap()[0].clone();
         assert_eq!(third.job_id, a.job_id);
-        store.release(w, &[third.lease()], Reason::Timeout, 7_200).await.unwrap();
+        store.release(w, &[third.lease()], Reason::Timeout, Millis::new(7_200)).await.unwrap();
         assert_eq!(store.job_history(a.job()).await.unwrap().state.name(), "pending", "the count started again at the resubmission");
         store.close().await;
         let _ = std::fs::remove_file(&path);
@@ -189,17 +220,20 @@ fn a_lost_attempt_slurm_says_nothing_about_is_asked_about_once() {
         let path = scratch.path("c.db");
         let store = Store::open(&path).await.unwrap();
         let policy = LeasePolicy {
-            ttl_ms: 1_000,
-            restart_grace_ms: 1_000,
+            ttl_ms: Millis::new(1_000),
+            restart_grace_ms: Millis::new(1_000),
         };
-        store.submit(&noop_campaign("chk", 2), "", 0).await.unwrap();
+        store
+            .submit(&noop_campaign("chk", 2), "", Millis::new(0))
+            .await
+            .unwrap();
         let local = store
             .register_worker(
                 &WorkerRegistration {
                     threads: 1,
                     ..Default::default()
                 },
-                0,
+                Millis::new(0),
             )
             .await
             .unwrap();
@@ -211,10 +245,18 @@ fn a_lost_attempt_slurm_says_nothing_about_is_asked_about_once() {
             },
             ..Default::default()
         };
-        let in_slurm = store.register_worker(&slurm, 0).await.unwrap();
-        let a = store.acquire(local, 1, 0, &policy, 0).await.unwrap()[0].lease();
-        let b = store.acquire(in_slurm, 1, 0, &policy, 0).await.unwrap()[0].lease();
-        assert_eq!(store.reap(5_000).await.unwrap(), 2);
+        let in_slurm = store.register_worker(&slurm, Millis::new(0)).await.unwrap();
+        let a = store
+            .acquire(local, 1, 0, &policy, Millis::new(0))
+            .await
+            .unwrap()[0]
+            .lease();
+        let b = store
+            .acquire(in_slurm, 1, 0, &policy, Millis::new(0))
+            .await
+            .unwrap()[0]
+            .lease();
+        assert_eq!(store.reap(Millis::new(5_000)).await.unwrap(), 2);
         assert_eq!(
             store.lost_slurm_attempts(10).await.unwrap(),
             vec![(b, "5".to_string())],

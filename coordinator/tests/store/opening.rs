@@ -3,6 +3,8 @@
 
 use super::*;
 
+use goodbody_coordinator::millis::Millis;
+
 #[test]
 fn every_migration_file_is_applied() {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("migrations");
@@ -37,7 +39,11 @@ fn closing_folds_in_and_removes_the_write_ahead_log_whenever_it_comes() {
             let path = scratch.path(&format!("c{round}.db"));
             let store = Store::open(&path).await.unwrap();
             store
-                .submit(&noop_campaign(&format!("r{round}"), 5_000), "", 0)
+                .submit(
+                    &noop_campaign(&format!("r{round}"), 5_000),
+                    "",
+                    Millis::new(0),
+                )
                 .await
                 .unwrap();
             // Across one 250 ms tick of the checkpointer.
@@ -54,7 +60,11 @@ fn closing_folds_in_and_removes_the_write_ahead_log_whenever_it_comes() {
                 .await
                 .unwrap();
             let status = again
-                .status(goodbody_coordinator::records::GroupBy::Phase, 60_000, 0)
+                .status(
+                    goodbody_coordinator::records::GroupBy::Phase,
+                    Millis::new(60_000),
+                    Millis::new(0),
+                )
                 .await
                 .unwrap();
             assert_eq!(status.jobs.pending, 5_000, "round {round}");

@@ -2,6 +2,8 @@
 
 use super::*;
 
+use goodbody_coordinator::millis::Millis;
+
 #[test]
 fn a_campaign_is_stored_once_in_its_order_and_a_changed_job_refuses_the_whole_submission() {
     use goodbody_common::job::JobSpec;
@@ -18,17 +20,17 @@ fn a_campaign_is_stored_once_in_its_order_and_a_changed_job_refuses_the_whole_su
         // More jobs than one statement takes, so the chunks must join up.
         let first = noop_campaign("s", 4_500);
         assert_eq!(
-            counts(&store.submit(&first, "", 0).await.unwrap()),
+            counts(&store.submit(&first, "", Millis::new(0)).await.unwrap()),
             vec![(Phase::Noop, 4_500, 4_500)]
         );
         assert_eq!(
-            counts(&store.submit(&first, "", 0).await.unwrap()),
+            counts(&store.submit(&first, "", Millis::new(0)).await.unwrap()),
             vec![(Phase::Noop, 4_500, 0)],
             "the same file again adds nothing"
         );
         let longer = noop_campaign("s", 5_000);
         assert_eq!(
-            counts(&store.submit(&longer, "", 0).await.unwrap()),
+            counts(&store.submit(&longer, "", Millis::new(0)).await.unwrap()),
             vec![(Phase::Noop, 5_000, 500)],
             "only the new jobs are added"
         );
@@ -37,7 +39,7 @@ fn a_campaign_is_stored_once_in_its_order_and_a_changed_job_refuses_the_whole_su
         let mut twice = noop_campaign("t", 3);
         twice.jobs.push(twice.jobs[1].clone());
         assert_eq!(
-            counts(&store.submit(&twice, "", 0).await.unwrap()),
+            counts(&store.submit(&twice, "", Millis::new(0)).await.unwrap()),
             vec![(Phase::Noop, 4, 3)]
         );
         let mut clash = noop_campaign("u", 3);
@@ -49,7 +51,11 @@ fn a_campaign_is_stored_once_in_its_order_and_a_changed_job_refuses_the_whole_su
             alloc_mb: 0,
         };
         clash.jobs.push(other);
-        let err = store.submit(&clash, "", 0).await.unwrap_err().to_string();
+        let err = store
+            .submit(&clash, "", Millis::new(0))
+            .await
+            .unwrap_err()
+            .to_string();
         assert!(
             err.contains("u:") && err.contains("different settings"),
             "{err}"
@@ -60,7 +66,7 @@ fn a_campaign_is_stored_once_in_its_order_and_a_changed_job_refuses_the_whole_su
         let full = noop_campaign("v", 4_001);
         let mut last = full.clone();
         last.jobs = vec![full.jobs[4_000].clone()];
-        store.submit(&last, "", 0).await.unwrap();
+        store.submit(&last, "", Millis::new(0)).await.unwrap();
         let mut changed = full.clone();
         changed.jobs[4_000].spec = JobSpec::Noop {
             millis: 7,
@@ -68,14 +74,18 @@ fn a_campaign_is_stored_once_in_its_order_and_a_changed_job_refuses_the_whole_su
             panic: false,
             alloc_mb: 0,
         };
-        let err = store.submit(&changed, "", 0).await.unwrap_err().to_string();
+        let err = store
+            .submit(&changed, "", Millis::new(0))
+            .await
+            .unwrap_err()
+            .to_string();
         assert!(
             err.contains(&format!("v:{}", full.jobs[4_000].identity))
                 && err.contains("different settings"),
             "{err}"
         );
         assert_eq!(
-            counts(&store.submit(&full, "", 0).await.unwrap()),
+            counts(&store.submit(&full, "", Millis::new(0)).await.unwrap()),
             vec![(Phase::Noop, 4_001, 4_000)],
             "the refused submission added nothing"
         );
@@ -87,12 +97,12 @@ fn a_campaign_is_stored_once_in_its_order_and_a_changed_job_refuses_the_whole_su
                     threads: 1,
                     ..Default::default()
                 },
-                0,
+                Millis::new(0),
             )
             .await
             .unwrap();
         let leased: Vec<String> = store
-            .acquire(w, 8, 0, &LeasePolicy::default(), 1_000)
+            .acquire(w, 8, 0, &LeasePolicy::default(), Millis::new(1_000))
             .await
             .unwrap()
             .into_iter()

@@ -15,23 +15,26 @@
 //! `--follow-poll HZ` follows the results as Python's `Campaign.stream` does (`follow`),
 //! to measure what that costs the campaign and how soon a result is seen.
 
+mod coordinator;
+mod dashboard;
 mod follow;
 mod process;
 pub(crate) mod synthetic;
+mod workers;
 
-use std::path::PathBuf;
-use std::sync::{Arc, Mutex};
-use std::time::{Duration, Instant};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
 
 use clap::Args;
-use goodbody_worker::rpc::{self, BearerToken, Client, Provenance, SlurmIds};
+use goodbody_common::campaign::{self, Campaign};
 use serde::Serialize;
 use tokio::sync::watch;
 
 use crate::output::Output;
-use goodbody_coordinator::lease::{Clock, LeasePolicy, SystemClock};
-use goodbody_coordinator::server::{self, ServerConfig};
+use coordinator::Coordinator;
+use goodbody_coordinator::lease::{Clock, SystemClock};
 use goodbody_coordinator::store::Store;
+use workers::Plan;
 
 /// Arguments of `coordctl bench`.
 #[derive(Debug, Args)]
@@ -139,203 +142,6 @@ pub struct BenchReport {
     pub peak_fds: usize,
 }
 
-/// Fetches `path` from `addr` over HTTP/1.1 and checks it is answered 200.
-async fn fetch(addr: std::net::SocketAddr, path: &str) -> anyhow::Result<()> {
-    use tokio::io::{AsyncReadExt, AsyncWriteExt};
-    let mut s = tokio::net::TcpStream::connect(addr).await?;
-    s.write_all(
-        format!("GET {path} HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\n\r\n").as_bytes(),
-    )
-    .await?;
-    let mut answer = Vec::new();
-    s.read_to_end(&mut answer).await?;
-    anyhow::ensure!(
-        answer.starts_with(b"HTTP/1.1 200"),
-        "dashboard {path}: {}",
-        String::from_utf8_lossy(&answer[..answer.len().min(80)])
-    );
-    Ok(())
-}
-
-/// Fetches the overview and `/api/status`, `hz` times a second each, until `stop`; the
-/// time each fetch took, in ms.
-async fn poll_dashboard(
-    addr: std::net::SocketAddr,
-    hz: f64,
-    mut stop: watch::Receiver<bool>,
-) -> anyhow::Result<Vec<f64>> {
-    let mut tick = tokio::time::interval(Duration::from_secs_f64(1.0 / hz));
-    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
-    let mut took = Vec::new();
-    loop {
-        tokio::select! {
-            _ = tick.tick() => {}
-            _ = stop.wait_for(|s| *s) => return Ok(took),
-        }
-        for path in ["/", "/api/status"] {
-            let t = Instant::now();
-            fetch(addr, path).await?;
-            took.push(t.elapsed().as_secs_f64() * 1e3);
-        }
-    }
-}
-
-/// What a simulated worker does besides leasing and completing.
-#[derive(Clone)]
-struct Plan {
-    url: String,
-    batch: u32,
-    /// Made-up results of the leased job's kind (`--campaign`), else noop results.
-    synthetic: bool,
-    heartbeats: bool,
-}
-
-/// The leases a worker holds, heartbeated at the interval the coordinator gave it until
-/// `stop`; the heartbeats sent.
-async fn heartbeat(
-    mut c: Client,
-    worker_id: u64,
-    every: Duration,
-    held: Arc<Mutex<Vec<u64>>>,
-    mut stop: watch::Receiver<bool>,
-) -> u64 {
-    let mut tick = tokio::time::interval_at(tokio::time::Instant::now() + every, every);
-    let mut sent = 0;
-    loop {
-        tokio::select! {
-            _ = tick.tick() => {}
-            _ = stop.wait_for(|s| *s) => return sent,
-        }
-        let leases = held.lock().map(|h| h.clone()).unwrap_or_default();
-        if c.heartbeat(worker_id, leases).await.is_ok() {
-            sent += 1;
-        }
-    }
-}
-
-/// Consecutive failed RPCs after which a simulated worker gives up.
-const MAX_FAILURES: u32 = 50;
-
-/// What one simulated worker did.
-struct WorkerRun {
-    completed: u64,
-    latencies: Vec<f64>,
-    last: Instant,
-    heartbeats: u64,
-    failures: u64,
-}
-
-/// Counts a failed RPC and waits before the retry, as a real worker does (a transport
-/// error or an overloaded coordinator is "try again"); an error after
-/// [`MAX_FAILURES`] in a row ends the run.
-async fn failed(e: tonic::Status, failures: &mut u64, in_a_row: &mut u32) -> anyhow::Result<()> {
-    *failures += 1;
-    *in_a_row += 1;
-    anyhow::ensure!(
-        *in_a_row < MAX_FAILURES,
-        "{MAX_FAILURES} RPCs in a row failed, the last: {e}"
-    );
-    tokio::time::sleep(Duration::from_millis(50 * u64::from((*in_a_row).min(10)))).await;
-    Ok(())
-}
-
-/// One simulated worker; with a schedule `(start, period)` its k-th cycle starts at
-/// `start + k * period`. Failed RPCs are retried (the results of a completion that
-/// failed are sent again: a repeat is answered as a duplicate).
-async fn simulated_worker(
-    plan: Plan,
-    schedule: Option<(tokio::time::Instant, Duration)>,
-) -> anyhow::Result<WorkerRun> {
-    let mut c = Client::new(rpc::channel(&plan.url, None)?, BearerToken::new(None)?);
-    let (mut failures, mut in_a_row) = (0u64, 0u32);
-    let reg = loop {
-        match c.register("bench", 1, &SlurmIds::default(), "bench").await {
-            Ok(r) => break r,
-            Err(e) => failed(e, &mut failures, &mut in_a_row).await?,
-        }
-    };
-    let held = Arc::new(Mutex::new(Vec::new()));
-    let (stop, stopped) = watch::channel(false);
-    let beats = plan.heartbeats.then(|| {
-        tokio::spawn(heartbeat(
-            c.clone(),
-            reg.worker_id,
-            reg.heartbeat_interval,
-            held.clone(),
-            stopped,
-        ))
-    });
-    let noop = serde_json::to_string(&goodbody_common::job::JobOutput::Noop)?;
-    let mut latencies = Vec::new();
-    let mut done = 0;
-    let mut last = Instant::now();
-    for cycle in 0u32.. {
-        if let Some((start, period)) = schedule {
-            tokio::time::sleep_until(start + period * cycle).await;
-        }
-        let t = Instant::now();
-        let (leases, left) = match c.acquire(reg.worker_id, plan.batch, 0).await {
-            Ok(v) => v,
-            Err(e) => {
-                failed(e, &mut failures, &mut in_a_row).await?;
-                continue;
-            }
-        };
-        in_a_row = 0;
-        latencies.push(t.elapsed().as_secs_f64() * 1e3);
-        if leases.is_empty() {
-            if left == 0 {
-                break;
-            }
-            tokio::time::sleep(Duration::from_millis(5)).await;
-            continue;
-        }
-        if let Ok(mut h) = held.lock() {
-            *h = leases.iter().map(|l| l.lease_id).collect();
-        }
-        let mut items = Vec::with_capacity(leases.len());
-        for l in &leases {
-            let (output, blob) = if plan.synthetic {
-                synthetic::result(&l.identity, &l.spec_json)?
-            } else {
-                (noop.clone(), Vec::new())
-            };
-            items.push((l.lease_id, output, blob, Provenance::default()));
-        }
-        let answers = loop {
-            let t = Instant::now();
-            match c.complete_many(reg.worker_id, items.clone()).await {
-                Ok(a) => {
-                    latencies.push(t.elapsed().as_secs_f64() * 1e3);
-                    in_a_row = 0;
-                    break a;
-                }
-                Err(e) => failed(e, &mut failures, &mut in_a_row).await?,
-            }
-        };
-        for (lease, r) in answers {
-            r.map_err(|e| anyhow::anyhow!("lease {lease} refused: {}", e.message()))?;
-            done += 1;
-        }
-        if let Ok(mut h) = held.lock() {
-            h.clear();
-        }
-        last = Instant::now();
-    }
-    let _ = stop.send(true);
-    let sent = match beats {
-        Some(b) => b.await?,
-        None => 0,
-    };
-    Ok(WorkerRun {
-        completed: done,
-        latencies,
-        last,
-        heartbeats: sent,
-        failures,
-    })
-}
-
 fn percentile(sorted: &[f64], q: f64) -> f64 {
     if sorted.is_empty() {
         return 0.0;
@@ -345,6 +151,26 @@ fn percentile(sorted: &[f64], q: f64) -> f64 {
 
 /// Runs the load test.
 pub async fn run(args: &BenchArgs, out: &mut Output<'_>) -> anyhow::Result<()> {
+    check(args)?;
+    let campaign = campaign_of(args)?;
+    if let Some(keep) = &args.keep_db {
+        anyhow::ensure!(
+            !keep.exists(),
+            "--keep-db {}: the file exists (the bench needs a fresh database)",
+            keep.display()
+        );
+    }
+    let dir = std::env::temp_dir().join(format!("goodbody-bench-{}", std::process::id()));
+    std::fs::create_dir_all(&dir)?;
+    let db = args.keep_db.clone().unwrap_or_else(|| dir.join("bench.db"));
+    let result = measure(args, &campaign, &db).await;
+    let _ = std::fs::remove_dir_all(&dir);
+    let r = result?;
+    out.print(&r, print)
+}
+
+/// Refuses flags out of their ranges.
+fn check(args: &BenchArgs) -> anyhow::Result<()> {
     anyhow::ensure!(
         args.jobs >= 1 && args.jobs <= 10_000_000,
         "--jobs must be between 1 and 10,000,000"
@@ -369,226 +195,174 @@ pub async fn run(args: &BenchArgs, out: &mut Output<'_>) -> anyhow::Result<()> {
         args.follow_poll.is_finite() && (0.0..=1000.0).contains(&args.follow_poll),
         "--follow-poll must be between 0 and 1000 ticks per second"
     );
-    let campaign = match &args.campaign {
+    Ok(())
+}
+
+/// The campaign pushed through: `--campaign`'s, or `--jobs` noop jobs.
+fn campaign_of(args: &BenchArgs) -> anyhow::Result<Campaign> {
+    Ok(match &args.campaign {
         Some(path) => {
             let text = std::fs::read_to_string(path)
                 .map_err(|e| anyhow::anyhow!("--campaign {}: {e}", path.display()))?;
-            goodbody_common::campaign::parse(&text, &path.display().to_string())?
+            campaign::parse(&text, &path.display().to_string())?
         }
-        None => goodbody_common::campaign::parse(
+        None => campaign::parse(
             &format!(
                 "name = \"bench\"\n[noop]\ncount = {}\nmillis = 0\n",
                 args.jobs
             ),
             "bench",
         )?,
-    };
-    if let Some(keep) = &args.keep_db {
-        anyhow::ensure!(
-            !keep.exists(),
-            "--keep-db {}: the file exists (the bench needs a fresh database)",
-            keep.display()
-        );
-    }
-    let dir = std::env::temp_dir().join(format!("goodbody-bench-{}", std::process::id()));
-    std::fs::create_dir_all(&dir)?;
-    let db = args.keep_db.clone().unwrap_or_else(|| dir.join("bench.db"));
-    let result = async {
-        let clock: Arc<dyn Clock> = Arc::new(SystemClock);
-        let store = Store::open(&db).await?;
-        let t = Instant::now();
-        let submitted = store.submit(&campaign, "", clock.now_ms()).await?;
-        let submit_s = t.elapsed().as_secs_f64();
-        let jobs: u64 = submitted.phases.iter().map(|p| p.added).sum();
-        // The coordinator: in this process, or its own (the store handed over to it).
-        let (stop, stopped) = watch::channel(false);
-        let (stop_dashboard, dashboard_stopped) = watch::channel(false);
-        let (url, web, server, external) = if args.coordinator_process {
-            store.close().await;
-            let p = process::CoordinatorProcess::start(&db, args.dashboard_poll > 0.0).await?;
-            (p.url.clone(), p.dashboard, None, Some(p))
-        } else {
-            let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
-            let url = format!("http://{}", listener.local_addr()?);
-            let config = ServerConfig {
-                policy: LeasePolicy::default(),
-                ..ServerConfig::default()
-            };
-            let mut rx = stopped.clone();
-            let server = tokio::spawn(server::run(
-                listener.into(),
-                store.clone(),
-                config,
-                clock.clone(),
-                async move {
-                    let _ = rx.wait_for(|s| *s).await;
-                },
-            ));
-            // The dashboard, as the coordinator serves it.
-            let web = if args.dashboard_poll > 0.0 {
-                let web = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
-                let addr = web.local_addr()?;
-                let d = goodbody_coordinator::dashboard::Dashboard::new(
-                    store.reader().await?,
-                    None,
-                    Arc::new(SystemClock),
-                    90_000,
-                );
-                let mut rx = dashboard_stopped.clone();
-                tokio::spawn(goodbody_coordinator::dashboard::serve(web, d, async move {
-                    let _ = rx.wait_for(|s| *s).await;
-                }));
-                Some(addr)
-            } else {
-                None
-            };
-            (url, web, Some(server), None)
-        };
-        let measured_pid = external.as_ref().map_or(std::process::id(), |p| p.pid());
-        let (stop_sampling, sampling_stopped) = watch::channel(false);
-        let sampler = tokio::spawn(process::sample(measured_pid, sampling_stopped));
-        let (stop_polling, polling_stopped) = watch::channel(false);
-        let poller = web.map(|addr| {
-            tokio::spawn(poll_dashboard(
-                addr,
-                args.dashboard_poll,
-                polling_stopped.clone(),
-            ))
-        });
-        let follower = (args.follow_poll > 0.0).then(|| {
-            tokio::spawn(follow::follow(
-                url.clone(),
-                args.follow_poll,
-                polling_stopped.clone(),
-            ))
-        });
-        // Paced workers share the offered load evenly, their schedules staggered.
-        let period = (args.rate > 0.0)
-            .then(|| Duration::from_secs_f64(args.workers as f64 * args.batch as f64 / args.rate));
-        let start = tokio::time::Instant::now() + Duration::from_millis(50);
-        let t0 = start.into_std();
-        let plan = Plan {
-            url: url.clone(),
-            batch: args.batch,
-            synthetic: args.campaign.is_some(),
-            heartbeats: args.heartbeats,
-        };
-        let tasks: Vec<_> = (0..args.workers)
-            .map(|w| {
-                let schedule =
-                    period.map(|p| (start + p.mul_f64(w as f64 / args.workers as f64), p));
-                tokio::spawn(simulated_worker(plan.clone(), schedule))
-            })
-            .collect();
-        let mut completed = 0;
-        let mut latencies = Vec::new();
-        let mut end = t0;
-        let mut heartbeats = 0;
-        let mut failures = 0;
-        for t in tasks {
-            let w = t.await??;
-            completed += w.completed;
-            latencies.extend(w.latencies);
-            end = end.max(w.last);
-            heartbeats += w.heartbeats;
-            failures += w.failures;
-        }
-        // From the first scheduled request to the last result taken.
-        let elapsed = end.saturating_duration_since(t0).as_secs_f64().max(1e-9);
-        let _ = stop_polling.send(true);
-        let mut fetches = match poller {
-            Some(p) => p.await??,
-            None => Vec::new(),
-        };
-        fetches.sort_by(f64::total_cmp);
-        let followed = match follower {
-            Some(f) => f.await??,
-            None => follow::Followed::default(),
-        };
-        anyhow::ensure!(
-            follower_ok(args.follow_poll, followed.rows, jobs),
-            "the follower read {} results of {jobs}",
-            followed.rows
-        );
-        let _ = stop_sampling.send(true);
-        let peaks = sampler.await?;
-        let _ = stop_dashboard.send(true);
-        let _ = stop.send(true);
-        if let Some(server) = server {
-            server.await??;
-            store.close().await;
-        }
-        if let Some(p) = external {
-            p.stop().await?;
-        }
-        anyhow::ensure!(completed == jobs, "completed {completed} of {jobs} jobs");
-        latencies.sort_by(f64::total_cmp);
-        Ok::<_, anyhow::Error>(BenchReport {
-            jobs: completed,
-            workers: args.workers,
-            batch: args.batch,
-            offered_per_s: args.rate,
-            elapsed_s: elapsed,
-            completions_per_s: completed as f64 / elapsed,
-            rpc_p50_ms: percentile(&latencies, 0.5),
-            rpc_p99_ms: percentile(&latencies, 0.99),
-            rpcs: latencies.len(),
-            sqlite_synchronous: "NORMAL (WAL)",
-            dashboard_poll_per_s: args.dashboard_poll,
-            dashboard_fetches: fetches.len(),
-            dashboard_p50_ms: percentile(&fetches, 0.5),
-            dashboard_p99_ms: percentile(&fetches, 0.99),
-            follow_poll_per_s: args.follow_poll,
-            follow_polls: followed.polls,
-            follow_statuses: followed.statuses,
-            follow_rows: followed.rows,
-            follow_lag_p50_ms: percentile(&followed.lag_ms, 0.5),
-            follow_lag_p99_ms: percentile(&followed.lag_ms, 0.99),
-            follow_lag_max_ms: followed.lag_ms.last().copied().unwrap_or(0.0),
-            campaign: campaign.name.clone(),
-            submit_s,
-            heartbeats,
-            rpc_failures: failures,
-            measured: if args.coordinator_process {
-                "coordinator"
-            } else {
-                "bench"
-            },
-            peak_rss_mb: peaks.rss_mb,
-            peak_fds: peaks.fds,
-        })
-    }
-    .await;
-    let _ = std::fs::remove_dir_all(&dir);
-    let r = result?;
-    out.print(&r, |out, r| {
-        let mode = if r.offered_per_s > 0.0 { format!("offered {:.0}/s", r.offered_per_s) } else { "closed loop".into() };
-        writeln!(
-            out,
-            "{} jobs of {} (submitted in {:.2} s), {} workers, batch {}, {mode}: {:.0} completions/s, RPC p50 {:.2} ms, p99 {:.2} ms ({} RPCs, {:.2} s)",
-            r.jobs, r.campaign, r.submit_s, r.workers, r.batch, r.completions_per_s, r.rpc_p50_ms, r.rpc_p99_ms, r.rpcs, r.elapsed_s
-        )?;
-        writeln!(
-            out,
-            "{}: peak memory {:.1} MiB, peak open descriptors {}; {} heartbeats; {} RPCs failed and retried",
-            r.measured, r.peak_rss_mb, r.peak_fds, r.heartbeats, r.rpc_failures
-        )?;
-        if r.dashboard_poll_per_s > 0.0 {
-            writeln!(
-                out,
-                "dashboard polled {}/s (overview and API each): {} fetches, p50 {:.2} ms, p99 {:.2} ms",
-                r.dashboard_poll_per_s, r.dashboard_fetches, r.dashboard_p50_ms, r.dashboard_p99_ms
-            )?;
-        }
-        if r.follow_poll_per_s > 0.0 {
-            writeln!(
-                out,
-                "results followed {}/s: {} ticks, {} statuses, {} results, lag p50 {:.0} ms, p99 {:.0} ms, max {:.0} ms",
-                r.follow_poll_per_s, r.follow_polls, r.follow_statuses, r.follow_rows, r.follow_lag_p50_ms, r.follow_lag_p99_ms, r.follow_lag_max_ms
-            )?;
-        }
-        Ok(())
     })
+}
+
+/// Submits `campaign` to a fresh store at `db`, serves it, drives the simulated workers
+/// through it with the asked observers beside them (the memory sampler always, the
+/// dashboard poller and the follower when asked), and says what it took.
+async fn measure(args: &BenchArgs, campaign: &Campaign, db: &Path) -> anyhow::Result<BenchReport> {
+    let store = Store::open(db).await?;
+    let t = Instant::now();
+    let submitted = store.submit(campaign, "", SystemClock.now_ms()).await?;
+    let submit_s = t.elapsed().as_secs_f64();
+    let jobs: u64 = submitted.phases.iter().map(|p| p.added).sum();
+    let coordinator = Coordinator::start(
+        store,
+        db,
+        args.coordinator_process,
+        args.dashboard_poll > 0.0,
+    )
+    .await?;
+    let (stop_sampling, sampling_stopped) = watch::channel(false);
+    let sampler = tokio::spawn(process::sample(coordinator.pid(), sampling_stopped));
+    let (stop_polling, polling_stopped) = watch::channel(false);
+    let poller = coordinator.dashboard.map(|addr| {
+        tokio::spawn(dashboard::poll_dashboard(
+            addr,
+            args.dashboard_poll,
+            polling_stopped.clone(),
+        ))
+    });
+    let follower = (args.follow_poll > 0.0).then(|| {
+        tokio::spawn(follow::follow(
+            coordinator.url.clone(),
+            args.follow_poll,
+            polling_stopped.clone(),
+        ))
+    });
+    let plan = Plan {
+        url: coordinator.url.clone(),
+        batch: args.batch,
+        synthetic: args.campaign.is_some(),
+        heartbeats: args.heartbeats,
+    };
+    let totals = workers::drive(plan, args.workers, args.rate).await?;
+    let _ = stop_polling.send(true);
+    let mut fetches = match poller {
+        Some(p) => p.await??,
+        None => Vec::new(),
+    };
+    fetches.sort_by(f64::total_cmp);
+    let followed = match follower {
+        Some(f) => f.await??,
+        None => follow::Followed::default(),
+    };
+    anyhow::ensure!(
+        follower_ok(args.follow_poll, followed.rows, jobs),
+        "the follower read {} results of {jobs}",
+        followed.rows
+    );
+    let _ = stop_sampling.send(true);
+    let peaks = sampler.await?;
+    coordinator.stop().await?;
+    let completed = totals.completed;
+    anyhow::ensure!(completed == jobs, "completed {completed} of {jobs} jobs");
+    let latencies = &totals.latencies;
+    Ok(BenchReport {
+        jobs: completed,
+        workers: args.workers,
+        batch: args.batch,
+        offered_per_s: args.rate,
+        elapsed_s: totals.elapsed_s,
+        completions_per_s: completed as f64 / totals.elapsed_s,
+        rpc_p50_ms: percentile(latencies, 0.5),
+        rpc_p99_ms: percentile(latencies, 0.99),
+        rpcs: latencies.len(),
+        sqlite_synchronous: "NORMAL (WAL)",
+        dashboard_poll_per_s: args.dashboard_poll,
+        dashboard_fetches: fetches.len(),
+        dashboard_p50_ms: percentile(&fetches, 0.5),
+        dashboard_p99_ms: percentile(&fetches, 0.99),
+        follow_poll_per_s: args.follow_poll,
+        follow_polls: followed.polls,
+        follow_statuses: followed.statuses,
+        follow_rows: followed.rows,
+        follow_lag_p50_ms: percentile(&followed.lag_ms, 0.5),
+        follow_lag_p99_ms: percentile(&followed.lag_ms, 0.99),
+        follow_lag_max_ms: followed.lag_ms.last().copied().unwrap_or(0.0),
+        campaign: campaign.name.clone(),
+        submit_s,
+        heartbeats: totals.heartbeats,
+        rpc_failures: totals.failures,
+        measured: if args.coordinator_process {
+            "coordinator"
+        } else {
+            "bench"
+        },
+        peak_rss_mb: peaks.rss_mb,
+        peak_fds: peaks.fds,
+    })
+}
+
+/// The report as text.
+fn print(out: &mut dyn std::io::Write, r: &BenchReport) -> std::io::Result<()> {
+    let mode = if r.offered_per_s > 0.0 {
+        format!("offered {:.0}/s", r.offered_per_s)
+    } else {
+        "closed loop".into()
+    };
+    writeln!(
+        out,
+        "{} jobs of {} (submitted in {:.2} s), {} workers, batch {}, {mode}: {:.0} completions/s, \
+         RPC p50 {:.2} ms, p99 {:.2} ms ({} RPCs, {:.2} s)",
+        r.jobs,
+        r.campaign,
+        r.submit_s,
+        r.workers,
+        r.batch,
+        r.completions_per_s,
+        r.rpc_p50_ms,
+        r.rpc_p99_ms,
+        r.rpcs,
+        r.elapsed_s
+    )?;
+    writeln!(
+        out,
+        "{}: peak memory {:.1} MiB, peak open descriptors {}; {} heartbeats; {} RPCs failed and \
+         retried",
+        r.measured, r.peak_rss_mb, r.peak_fds, r.heartbeats, r.rpc_failures
+    )?;
+    if r.dashboard_poll_per_s > 0.0 {
+        writeln!(
+            out,
+            "dashboard polled {}/s (overview and API each): {} fetches, p50 {:.2} ms, p99 {:.2} ms",
+            r.dashboard_poll_per_s, r.dashboard_fetches, r.dashboard_p50_ms, r.dashboard_p99_ms
+        )?;
+    }
+    if r.follow_poll_per_s > 0.0 {
+        writeln!(
+            out,
+            "results followed {}/s: {} ticks, {} statuses, {} results, lag p50 {:.0} ms, p99 {:.0} \
+             ms, max {:.0} ms",
+            r.follow_poll_per_s,
+            r.follow_polls,
+            r.follow_statuses,
+            r.follow_rows,
+            r.follow_lag_p50_ms,
+            r.follow_lag_p99_ms,
+            r.follow_lag_max_ms
+        )?;
+    }
+    Ok(())
 }
 
 /// Whether the follower, when there was one, read every result stored.

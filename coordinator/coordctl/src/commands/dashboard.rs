@@ -10,13 +10,14 @@ use std::sync::Arc;
 use clap::Args;
 use goodbody_coordinator::dashboard::{self, Dashboard};
 use goodbody_coordinator::lease::SystemClock;
+use goodbody_coordinator::millis::Millis;
 use goodbody_coordinator::store::Reader;
 use goodbody_process::token::read_serving_token;
 
 use crate::output::Output;
 
 /// Workers count as alive when seen this recently (three default lease TTLs).
-const ALIVE_WITHIN_MS: i64 = 90_000;
+const ALIVE_WITHIN_MS: Millis = Millis::from_secs(90);
 
 /// Arguments of `coordctl dashboard`.
 #[derive(Debug, Args)]

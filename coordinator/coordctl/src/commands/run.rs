@@ -16,6 +16,7 @@ use super::Exit;
 use crate::output::Output;
 use crate::source::{Database, Source};
 use goodbody_coordinator::lease::{Clock, LeasePolicy, SystemClock};
+use goodbody_coordinator::millis::Millis;
 use goodbody_coordinator::records::GroupBy;
 use goodbody_coordinator::server::{self, ServerConfig};
 use goodbody_coordinator::store::Store;
@@ -133,11 +134,6 @@ pub async fn run_until(
         .await
         .map_err(|e| anyhow::anyhow!("--db {}: {e}", db.display()))?;
     let clock: Arc<dyn Clock> = Arc::new(SystemClock);
-    // Leases left by an earlier run of this command belong to workers that are gone.
-    let policy = LeasePolicy {
-        restart_grace_ms: 0,
-        ..LeasePolicy::default()
-    };
     // Ctrl-C is heard from here on, so that one during a long submission (the paper's
     // 264,201 jobs take seconds) ends the command cleanly once the submission's
     // transaction is in, as at any later moment.
@@ -146,52 +142,8 @@ pub async fn run_until(
         interrupt.await;
         let _ = interrupt_tx.send(true);
     });
-    let orphans = store.reap(i64::MAX).await?;
-    let summary = store.submit(&campaign, &text, clock.now_ms()).await?;
-    let total: u64 = summary.phases.iter().map(|p| p.total).sum();
-    let added: u64 = summary.phases.iter().map(|p| p.added).sum();
-    out.note(format_args!(
-        "campaign '{}': {total} jobs ({added} new), database {}",
-        summary.name,
-        db.display()
-    ))?;
-    if orphans > 0 {
-        out.note(format_args!(
-            "recovered {orphans} jobs interrupted by an earlier run"
-        ))?;
-    }
-    let reuse = crate::reuse::databases(&args.reuse, &args.campaign, &campaign.reuse);
-    for r in crate::reuse::reuse(&store, &reuse, clock.now_ms()).await? {
-        out.note(format_args!(
-            "reused {} results ({:.0} CPU-seconds) from {}",
-            r.jobs, r.cpu_seconds, r.origin
-        ))?;
-    }
-
-    // The embedded coordinator listens on loopback, where every local user can reach
-    // it: a random token of this run, known only to its own workers, keeps them out
-    // (issue 28, finding 2: without it anyone could cancel, submit or complete leases).
-    let run_token = goodbody_coordinator::token::random_secret()
-        .context("drawing the run's token from /dev/urandom")?;
-    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
-    let url = format!("http://{}", listener.local_addr()?);
-    let (stop_server, server_stopped) = watch::channel(false);
-    let server = {
-        let (store, clock) = (store.clone(), clock.clone());
-        let config = ServerConfig {
-            policy,
-            token: Some(run_token.clone()),
-            ..ServerConfig::default()
-        };
-        let mut rx = server_stopped.clone();
-        tokio::spawn(async move {
-            server::run(listener.into(), store, config, clock, async move {
-                let _ = rx.wait_for(|s| *s).await;
-            })
-            .await
-        })
-    };
-
+    let (name, total) = submit(args, out, &store, &campaign, &text, &db, &clock).await?;
+    let coordinator = Embedded::start(&store, &clock).await?;
     let dashboard = match args.http_listen {
         Some(addr) => Some(
             serve_dashboard(
@@ -206,50 +158,14 @@ pub async fn run_until(
         ),
         None => None,
     };
-    let workers = args
-        .workers
-        .unwrap_or_else(|| {
-            std::thread::available_parallelism()
-                .map(|n| n.get())
-                .unwrap_or(1)
-        })
-        .max(1);
-    let mut handles = Vec::new();
-    for _ in 0..workers {
-        let mut config = goodbody_worker::WorkerConfig::new(url.clone());
-        config.threads = 1;
-        config.token = Some(run_token.clone());
-        config.exit_when_idle = true;
-        config.checkpoint_every = args.checkpoint_every;
-        let mut rx = interrupted.clone();
-        handles.push(tokio::spawn(goodbody_worker::run(config, async move {
-            let _ = rx.wait_for(|s| *s).await;
-        })));
-    }
-    let progress = if args.quiet {
-        None
-    } else {
-        let mut src = Source::Local(Database::Writable(store.clone()));
-        Some(tokio::spawn(async move {
-            super::status::watch(&mut src, GroupBy::Phase).await
-        }))
-    };
-    for h in handles {
-        match h.await {
-            Ok(Ok(_)) => {}
-            Ok(Err(e)) => tracing::warn!(error = %e, "a local worker stopped with an error"),
-            Err(e) => tracing::warn!(error = %e, "a local worker panicked"),
-        }
-    }
-    if let Some(p) = progress {
-        p.abort();
-    }
+    run_workers(args, &coordinator, &store, &interrupted).await;
     let was_interrupted = *interrupted.borrow();
-    let _ = stop_server.send(true);
-    server.await.context("coordinator task")??;
-    let status = store.status(GroupBy::Phase, 0, clock.now_ms()).await?;
+    coordinator.stop().await?;
+    let status = store
+        .status(GroupBy::Phase, Millis::ZERO, clock.now_ms())
+        .await?;
     let mut summary = RunSummary {
-        campaign: summary.name,
+        campaign: name,
         db: db.clone(),
         jobs: total,
         done: status.jobs.done,
@@ -303,6 +219,138 @@ pub async fn run_until(
     Ok(exit)
 }
 
+/// Takes back the jobs an earlier run left leased, submits the campaign and takes what
+/// the reuse databases hold, saying so; its name and its number of jobs.
+async fn submit(
+    args: &RunArgs,
+    out: &mut Output<'_>,
+    store: &Store,
+    campaign: &Campaign,
+    text: &str,
+    db: &std::path::Path,
+    clock: &Arc<dyn Clock>,
+) -> anyhow::Result<(String, u64)> {
+    let orphans = store.reap(Millis::MAX).await?;
+    let summary = store.submit(campaign, text, clock.now_ms()).await?;
+    let total: u64 = summary.phases.iter().map(|p| p.total).sum();
+    let added: u64 = summary.phases.iter().map(|p| p.added).sum();
+    out.note(format_args!(
+        "campaign '{}': {total} jobs ({added} new), database {}",
+        summary.name,
+        db.display()
+    ))?;
+    if orphans > 0 {
+        out.note(format_args!(
+            "recovered {orphans} jobs interrupted by an earlier run"
+        ))?;
+    }
+    let reuse = crate::reuse::databases(&args.reuse, &args.campaign, &campaign.reuse);
+    for r in crate::reuse::reuse(store, &reuse, clock.now_ms()).await? {
+        out.note(format_args!(
+            "reused {} results ({:.0} CPU-seconds) from {}",
+            r.jobs, r.cpu_seconds, r.origin
+        ))?;
+    }
+    Ok((summary.name, total))
+}
+
+/// The coordinator inside this process, on a loopback port.
+struct Embedded {
+    url: String,
+    /// The embedded coordinator listens on loopback, where every local user can reach
+    /// it: a random token of this run, known only to its own workers, keeps them out
+    /// (issue 28, finding 2: without it anyone could cancel, submit or complete leases).
+    token: String,
+    stop: watch::Sender<bool>,
+    server: tokio::task::JoinHandle<anyhow::Result<()>>,
+}
+
+impl Embedded {
+    async fn start(store: &Store, clock: &Arc<dyn Clock>) -> anyhow::Result<Embedded> {
+        let token = goodbody_coordinator::token::random_secret()
+            .context("drawing the run's token from /dev/urandom")?;
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
+        let url = format!("http://{}", listener.local_addr()?);
+        let config = ServerConfig {
+            // Leases left by an earlier run of this command belong to workers that are gone.
+            policy: LeasePolicy {
+                restart_grace_ms: Millis::ZERO,
+                ..LeasePolicy::default()
+            },
+            token: Some(token.clone()),
+            ..ServerConfig::default()
+        };
+        let (stop, stopped) = watch::channel(false);
+        let (store, clock) = (store.clone(), clock.clone());
+        let server = tokio::spawn(async move {
+            let mut rx = stopped;
+            server::run(listener.into(), store, config, clock, async move {
+                let _ = rx.wait_for(|s| *s).await;
+            })
+            .await
+        });
+        Ok(Embedded {
+            url,
+            token,
+            stop,
+            server,
+        })
+    }
+
+    async fn stop(self) -> anyhow::Result<()> {
+        let _ = self.stop.send(true);
+        self.server.await.context("coordinator task")?
+    }
+}
+
+/// Runs the local workers (`--workers`, else one per core) until the campaign is done or
+/// interrupted, with the progress bars unless `--quiet`.
+async fn run_workers(
+    args: &RunArgs,
+    coordinator: &Embedded,
+    store: &Store,
+    interrupted: &watch::Receiver<bool>,
+) {
+    let workers = args
+        .workers
+        .unwrap_or_else(|| {
+            std::thread::available_parallelism()
+                .map(|n| n.get())
+                .unwrap_or(1)
+        })
+        .max(1);
+    let mut handles = Vec::new();
+    for _ in 0..workers {
+        let mut config = goodbody_worker::WorkerConfig::new(coordinator.url.clone());
+        config.threads = 1;
+        config.token = Some(coordinator.token.clone());
+        config.exit_when_idle = true;
+        config.checkpoint_every = args.checkpoint_every;
+        let mut rx = interrupted.clone();
+        handles.push(tokio::spawn(goodbody_worker::run(config, async move {
+            let _ = rx.wait_for(|s| *s).await;
+        })));
+    }
+    let progress = if args.quiet {
+        None
+    } else {
+        let mut src = Source::Local(Database::Writable(store.clone()));
+        Some(tokio::spawn(async move {
+            super::status::watch(&mut src, GroupBy::Phase).await
+        }))
+    };
+    for h in handles {
+        match h.await {
+            Ok(Ok(_)) => {}
+            Ok(Err(e)) => tracing::warn!(error = %e, "a local worker stopped with an error"),
+            Err(e) => tracing::warn!(error = %e, "a local worker panicked"),
+        }
+    }
+    if let Some(p) = progress {
+        p.abort();
+    }
+}
+
 /// Starts the dashboard over the campaign's database on `addr` (its own read-only
 /// connections); it stops at Ctrl-C during the run, or when its task is aborted.
 async fn serve_dashboard(
@@ -324,7 +372,7 @@ async fn serve_dashboard(
         .map_err(|e| anyhow::anyhow!("--http-listen {addr}: {e}"))?;
     let url = format!("{scheme}://{}", listener.local_addr()?);
     eprintln!("dashboard on {url}");
-    let d = Dashboard::new(reader, token, clock, 3 * LeasePolicy::default().ttl_ms).with_tls(tls);
+    let d = Dashboard::new(reader, token, clock, LeasePolicy::default().ttl_ms * 3).with_tls(tls);
     let served = tokio::spawn(async move {
         // Ctrl-C during the run stops it; once the run's own Ctrl-C watch is gone (the
         // campaign over), only the abort after the second Ctrl-C does.

@@ -8,6 +8,8 @@ use crate::args::SourceArgs;
 use crate::output::Output;
 use crate::source::Source;
 
+use goodbody_coordinator::millis::Millis;
+
 /// Arguments of `coordctl submit`.
 #[derive(Debug, Args)]
 pub struct SubmitArgs {
@@ -39,7 +41,7 @@ pub async fn run(args: &SubmitArgs, out: &mut Output<'_>) -> anyhow::Result<()> 
         let now = std::time::SystemTime::now()
             .duration_since(std::time::UNIX_EPOCH)
             .map_or(0, |d| d.as_millis() as i64);
-        for r in crate::reuse::reuse(store.write()?, &reuse, now).await? {
+        for r in crate::reuse::reuse(store.write()?, &reuse, Millis::new(now)).await? {
             out.note(format_args!(
                 "reused {} results ({:.0} CPU-seconds) from {}",
                 r.jobs, r.cpu_seconds, r.origin

@@ -51,8 +51,11 @@ pub async fn follow(
             let now = SystemClock.now_ms();
             // Lag counts only what arrived while the run went on.
             if !stopping {
-                seen.lag_ms
-                    .extend(batch.iter().map(|(_, r)| (now - r.stored_ms).max(0) as f64));
+                seen.lag_ms.extend(
+                    batch
+                        .iter()
+                        .map(|(_, r)| (now.get() - r.stored_ms).max(0) as f64),
+                );
             }
             seen.rows += batch.len();
             new += batch.len();
