@@ -16,11 +16,11 @@
 //! to measure what that costs the campaign and how soon a result is seen.
 
 mod coordinator;
-mod dashboard;
 mod follow;
+mod poller;
 mod process;
+mod simulated;
 pub(crate) mod synthetic;
-mod workers;
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -34,7 +34,7 @@ use crate::output::Output;
 use coordinator::Coordinator;
 use goodbody_coordinator::lease::{Clock, SystemClock};
 use goodbody_coordinator::store::Store;
-use workers::Plan;
+use simulated::Plan;
 
 /// Arguments of `coordctl bench`.
 #[derive(Debug, Args)]
@@ -236,7 +236,7 @@ async fn measure(args: &BenchArgs, campaign: &Campaign, db: &Path) -> anyhow::Re
     let sampler = tokio::spawn(process::sample(coordinator.pid(), sampling_stopped));
     let (stop_polling, polling_stopped) = watch::channel(false);
     let poller = coordinator.dashboard.map(|addr| {
-        tokio::spawn(dashboard::poll_dashboard(
+        tokio::spawn(poller::poll_dashboard(
             addr,
             args.dashboard_poll,
             polling_stopped.clone(),
@@ -255,7 +255,7 @@ async fn measure(args: &BenchArgs, campaign: &Campaign, db: &Path) -> anyhow::Re
         synthetic: args.campaign.is_some(),
         heartbeats: args.heartbeats,
     };
-    let totals = workers::drive(plan, args.workers, args.rate).await?;
+    let totals = simulated::drive(plan, args.workers, args.rate).await?;
     let _ = stop_polling.send(true);
     let mut fetches = match poller {
         Some(p) => p.await??,

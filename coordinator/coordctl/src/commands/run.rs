@@ -161,38 +161,16 @@ pub async fn run_until(
     run_workers(args, &coordinator, &store, &interrupted).await;
     let was_interrupted = *interrupted.borrow();
     coordinator.stop().await?;
-    let status = store
-        .status(GroupBy::Phase, Millis::ZERO, clock.now_ms())
-        .await?;
-    let mut summary = RunSummary {
-        campaign: name,
-        db: db.clone(),
-        jobs: total,
-        done: status.jobs.done,
-        failed: status.jobs.failed,
-        cpu_seconds: status.cpu_seconds,
-        interrupted: was_interrupted || status.jobs.pending + status.jobs.leased > 0,
-        report: None,
-    };
-    if summary.interrupted {
-        out.note(format_args!(
-            "interrupted with {} of {} jobs finished; run the same command again to resume",
-            summary.done + summary.failed,
-            total
-        ))?;
-    } else {
-        out.note(format_args!(
-            "finished: {} done, {} failed, {:.0} CPU-seconds",
-            summary.done, summary.failed, summary.cpu_seconds
-        ))?;
-        let report = crate::gather::write(
-            &mut [Source::Local(Database::Writable(store.clone()))],
-            Vec::new(),
-            &out_dir,
-        )
-        .await;
-        summary.report = Some(report?);
-    }
+    let summary = finish(
+        out,
+        &store,
+        &clock,
+        (name, total),
+        &db,
+        &out_dir,
+        was_interrupted,
+    )
+    .await?;
     if let Some((url, served)) = dashboard {
         if !was_interrupted {
             // The listener installed at the start hears this Ctrl-C too: a new
@@ -217,6 +195,51 @@ pub async fn run_until(
         None => Ok(()),
     })?;
     Ok(exit)
+}
+
+/// What the run left: its summary, said, and the report once every job is finished.
+async fn finish(
+    out: &mut Output<'_>,
+    store: &Store,
+    clock: &Arc<dyn Clock>,
+    (name, total): (String, u64),
+    db: &std::path::Path,
+    out_dir: &std::path::Path,
+    was_interrupted: bool,
+) -> anyhow::Result<RunSummary> {
+    let status = store
+        .status(GroupBy::Phase, Millis::ZERO, clock.now_ms())
+        .await?;
+    let mut summary = RunSummary {
+        campaign: name,
+        db: db.to_path_buf(),
+        jobs: total,
+        done: status.jobs.done,
+        failed: status.jobs.failed,
+        cpu_seconds: status.cpu_seconds,
+        interrupted: was_interrupted || status.jobs.pending + status.jobs.leased > 0,
+        report: None,
+    };
+    if summary.interrupted {
+        out.note(format_args!(
+            "interrupted with {} of {} jobs finished; run the same command again to resume",
+            summary.done + summary.failed,
+            total
+        ))?;
+    } else {
+        out.note(format_args!(
+            "finished: {} done, {} failed, {:.0} CPU-seconds",
+            summary.done, summary.failed, summary.cpu_seconds
+        ))?;
+        let report = crate::gather::write(
+            &mut [Source::Local(Database::Writable(store.clone()))],
+            Vec::new(),
+            out_dir,
+        )
+        .await;
+        summary.report = Some(report?);
+    }
+    Ok(summary)
 }
 
 /// Takes back the jobs an earlier run left leased, submits the campaign and takes what
