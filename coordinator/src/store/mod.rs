@@ -101,7 +101,7 @@ pub const MIGRATION_COUNT: usize = MIGRATIONS.len();
 ///
 /// ```compile_fail
 /// async fn reap(reader: &goodbody_coordinator::store::Reader) {
-///     let _ = reader.reap(0).await;
+///     let _ = reader.reap(goodbody_coordinator::millis::Millis::ZERO).await;
 /// }
 /// ```
 ///
@@ -109,7 +109,7 @@ pub const MIGRATION_COUNT: usize = MIGRATIONS.len();
 ///
 /// ```
 /// async fn reap(store: &goodbody_coordinator::store::Store) {
-///     let _ = store.reap(0).await;
+///     let _ = store.reap(goodbody_coordinator::millis::Millis::ZERO).await;
 /// }
 /// ```
 #[derive(Debug, Clone)]
