@@ -198,3 +198,60 @@ fn every_state_keeps_its_checkpoint_bytes() {
         seen.join("\n")
     );
 }
+
+/// Every kind of output reads back through `JobOutput::from_json` as through serde's
+/// tagged enum, whether its tag comes first (as this build writes it: the variant's
+/// struct read directly) or later (serde's own path), and a broken text fails with
+/// serde's own error.
+#[test]
+fn every_output_reads_back_by_its_tag_as_through_serde() {
+    use goodbody_common::job::JobOutput;
+    let mut kinds = Vec::new();
+    for (_, c) in campaigns() {
+        for kind in [
+            "sweep",
+            "training",
+            "coopt",
+            "general_sweep",
+            "general_training",
+        ]
+        .into_iter()
+        .chain(["general_coopt"])
+        {
+            let Some(job) = c.jobs.iter().find(|j| j.spec.kind() == kind) else {
+                continue;
+            };
+            let mut state = JobState::start(&job.spec, c.seed, &job.identity).unwrap();
+            while !state.is_done() {
+                state.step();
+            }
+            let output = state.output().unwrap();
+            let text = serde_json::to_string(&output).unwrap();
+            let serde = |t: &str| serde_json::from_str::<JobOutput>(t);
+            assert!(
+                text.starts_with(&format!("{{\"kind\":\"{kind}\",")),
+                "{text}"
+            );
+            assert_eq!(JobOutput::from_json(&text).unwrap(), output, "{kind}");
+            // The keys sorted: the tag elsewhere than first for most kinds.
+            let sorted = serde_json::from_str::<serde_json::Value>(&text)
+                .unwrap()
+                .to_string();
+            assert_eq!(
+                JobOutput::from_json(&sorted).unwrap(),
+                serde(&sorted).unwrap()
+            );
+            for broken in [&text[..text.len() - 1], &text.replace(":[", ":[\"x\",")] {
+                assert_eq!(
+                    JobOutput::from_json(broken).unwrap_err().to_string(),
+                    serde(broken).unwrap_err().to_string(),
+                    "{kind}: {broken}"
+                );
+            }
+            kinds.push(kind);
+        }
+    }
+    kinds.sort();
+    kinds.dedup();
+    assert_eq!(kinds.len(), 6, "every kind of output was read: {kinds:?}");
+}

@@ -69,6 +69,15 @@ macro_rules! define_id_type {
             }
         }
 
+        // Read by the bulk reader (`store::bulk`), which reads through rusqlite.
+        impl rusqlite::types::FromSql for $name {
+            fn column_result(
+                value: rusqlite::types::ValueRef<'_>,
+            ) -> rusqlite::types::FromSqlResult<Self> {
+                i64::column_result(value).map($name)
+            }
+        }
+
         impl<'r> Decode<'r, Sqlite> for $name {
             fn decode(value: SqliteValueRef<'r>) -> Result<Self, BoxDynError> {
                 Ok($name(<i64 as Decode<'r, Sqlite>>::decode(value)?))

@@ -146,7 +146,7 @@ fn completion(r: pb::CompleteRequest) -> Result<Completion, Status> {
             "result larger than {MAX_RESULT_BYTES} bytes"
         )));
     }
-    let output: JobOutput = serde_json::from_str(&r.result_json)
+    let output = JobOutput::from_json(&r.result_json)
         .map_err(|e| invalid(format!("result is not a job output: {e}")))?;
     output
         .validate()

@@ -536,6 +536,38 @@ impl JobOutput {
         }
     }
 
+    /// Reads a stored output: the same value as `serde_json::from_str::<JobOutput>`, and
+    /// the same error for text that is not one. When the text starts with its tag as
+    /// this build writes it (`{"kind":"training",…`), the variant's own struct is read
+    /// straight from the text, its tag skipped as an unknown field: serde reads an
+    /// internally tagged enum by first copying the whole document into a tree of its own,
+    /// which cost about half the time of reading the paper's 262,440 training results
+    /// (BENCHMARKS.md, "Loading a table"). Any other text takes serde's path.
+    pub fn from_json(text: &str) -> Result<JobOutput, serde_json::Error> {
+        fn direct<T: serde::de::DeserializeOwned>(
+            text: &str,
+            variant: fn(T) -> JobOutput,
+        ) -> Option<JobOutput> {
+            serde_json::from_str(text).ok().map(variant)
+        }
+        let tag = text
+            .strip_prefix("{\"kind\":\"")
+            .and_then(|rest| rest.split_once('"'))
+            .filter(|(_, after)| after.starts_with(','));
+        let fast = match tag.map(|(kind, _)| kind) {
+            Some("sweep") => direct(text, JobOutput::Sweep),
+            Some("training") => direct(text, JobOutput::Training),
+            Some("coopt") => direct(text, JobOutput::Coopt),
+            Some("general_sweep") => direct(text, JobOutput::GeneralSweep),
+            Some("general_training") => direct(text, JobOutput::GeneralTraining),
+            Some("general_coopt") => direct(text, JobOutput::GeneralCoopt),
+            _ => None,
+        };
+        // A text the variant's struct refuses (a field repeated as the tag, say) gets
+        // serde's own answer, error or value.
+        fast.map_or_else(|| serde_json::from_str(text), Ok)
+    }
+
     /// Checks that every number is finite (results must not carry NaN).
     pub fn validate(&self) -> Result<(), SpecError> {
         let bad = |name: &str| {

@@ -77,7 +77,7 @@ impl LiveFigures {
     pub fn add(&self, results: &[ResultRecord]) {
         let Ok(mut t) = self.taken.lock() else { return };
         for r in results {
-            match serde_json::from_str::<JobOutput>(&r.result_json) {
+            match JobOutput::from_json(&r.result_json) {
                 Ok(JobOutput::Sweep(s)) => {
                     let own = Swept {
                         l1: s.l1,

@@ -11,6 +11,7 @@
 
 mod acquire;
 mod allocations;
+mod bulk;
 mod campaigns;
 mod reuse;
 pub use reuse::JobContent;

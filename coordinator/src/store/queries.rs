@@ -145,56 +145,13 @@ impl Reader {
         Ok(s)
     }
 
-    /// Every stored result of `phase` (of every phase: `None`), in job order.
-    ///
-    /// Read in two halves of the job ids at once, one on each of the reader's
-    /// connections: sqlx hands every row over from its connection's own thread, so one
-    /// query is bound by that thread (3.3 s of 4.5 for the paper's 262,440 training
-    /// results, BENCHMARKS.md "Loading a table"), and two threads hand rows over side by
-    /// side. `results.job_id` is the rowid, so each half is a range scan (halves of the
-    /// ids, not of the phase's rows: a phase's jobs are mostly contiguous).
+    /// Every stored result of `phase` (of every phase: `None`), in job order, read in
+    /// one statement on a connection of its own (`bulk`), on a blocking thread.
     pub async fn export(&self, phase: Option<Phase>) -> CoordResult<Vec<ResultRecord>> {
-        let phase = phase.map(Phase::name);
-        // The ends of the rowid tree: no scan.
-        let (first, last): (Option<i64>, Option<i64>) =
-            sqlx::query_as("SELECT MIN(job_id), MAX(job_id) FROM results")
-                .fetch_one(&self.pool)
-                .await?;
-        let (Some(first), Some(last)) = (first, last) else {
-            return Ok(Vec::new());
-        };
-        let middle = first + (last - first) / 2;
-        let (mut records, rest) = tokio::try_join!(
-            self.export_range(phase, first, middle),
-            self.export_range(phase, middle + 1, last)
-        )?;
-        records.extend(rest);
-        Ok(records)
-    }
-
-    /// The results of `phase` whose job ids are in `first..=last`, in job order.
-    async fn export_range(
-        &self,
-        phase: Option<&str>,
-        first: i64,
-        last: i64,
-    ) -> CoordResult<Vec<ResultRecord>> {
-        if first > last {
-            return Ok(Vec::new());
-        }
-        let rows = sqlx::query(
-            "SELECT j.id, j.key, r.phase, r.payload, r.blob, r.attempt, r.worker_id, r.host, r.slurm_job_id, r.slurm_array_job_id,
-             r.slurm_array_task_id, r.slurm_restart_count, r.cpu_seconds, r.wall_seconds, r.build, r.cpu, r.isa, r.created_ms, r.origin
-             FROM results r JOIN jobs j ON j.id = r.job_id
-             WHERE r.job_id BETWEEN ? AND ? AND (? IS NULL OR r.phase = ?) ORDER BY r.job_id",
-        )
-        .bind(first)
-        .bind(last)
-        .bind(phase)
-        .bind(phase)
-        .fetch_all(&self.pool)
-        .await?;
-        rows.iter().map(record_of).collect()
+        let path = self.path.clone();
+        tokio::task::spawn_blocking(move || super::bulk::export(&path, phase))
+            .await
+            .map_err(|e| CoordError::Internal(format!("reading results: {e}")))?
     }
 
     /// Registered workers, most recent first.

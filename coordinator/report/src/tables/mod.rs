@@ -78,7 +78,7 @@ pub struct Table {
 
 /// Decodes a stored result.
 pub fn output_of(r: &ResultRecord) -> anyhow::Result<JobOutput> {
-    serde_json::from_str(&r.result_json)
+    JobOutput::from_json(&r.result_json)
         .map_err(|e| anyhow::anyhow!("stored result of job {} is unreadable: {e}", r.job_id))
 }
 

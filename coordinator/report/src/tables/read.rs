@@ -218,7 +218,7 @@ fn archive_records(table: &Table) -> anyhow::Result<(Vec<ResultRecord>, StatusSu
         let phase = Phase::parse(r.text("phase")?).map_err(|e| anyhow!("row {}: {e}", i + 1))?;
         let result_json = r.text("payload")?.to_string();
         // Checked here, so that a damaged archive is named by row, not by a later reader.
-        let output: JobOutput = serde_json::from_str(&result_json)
+        let output = JobOutput::from_json(&result_json)
             .map_err(|e| anyhow!("row {}: payload is not a job output: {e}", i + 1))?;
         if output.phase() != phase {
             bail!(

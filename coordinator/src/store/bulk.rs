@@ -1,0 +1,82 @@
+//! Every stored result of a phase read at once (`export`: the tables, the report,
+//! Python's frames) on a connection of its own, through rusqlite on a blocking thread.
+//!
+//! Why not sqlx: it hands every row over from its connection's worker thread to the
+//! reading task with a wake-up, and for the paper's 262,440 training results that
+//! hand-off was most of the 3.3 s its query took, where the same query on one plain
+//! connection takes about 1 s (BENCHMARKS.md, "Loading a table"). Reading the two halves
+//! of the job ids on two sqlx connections at once gained 7 %, and gave up the snapshot.
+//! One connection and one statement here: the records are one snapshot of the database,
+//! as before. This module only reads; every write stays with sqlx and the group writer.
+
+use std::path::Path;
+use std::time::Duration;
+
+use goodbody_common::job::Phase;
+use rusqlite::{Connection, OpenFlags, Row};
+
+use crate::error::{CoordError, CoordResult};
+use crate::records::{Provenance, ResultRecord, SlurmIds};
+
+/// The results of `phase` (of every phase: `None`) in the database at `path`, in job
+/// order. Blocks: run it on a blocking thread.
+pub(super) fn export(path: &Path, phase: Option<Phase>) -> CoordResult<Vec<ResultRecord>> {
+    let flags = OpenFlags::SQLITE_OPEN_READ_ONLY | OpenFlags::SQLITE_OPEN_NO_MUTEX;
+    let conn = Connection::open_with_flags(path, flags).map_err(failed)?;
+    conn.busy_timeout(Duration::from_secs(5)).map_err(failed)?;
+    let mut statement = conn
+        .prepare(
+            "SELECT j.id, j.key, r.phase, r.payload, r.blob, r.attempt, r.worker_id, r.host,
+                    r.slurm_job_id, r.slurm_array_job_id, r.slurm_array_task_id,
+                    r.slurm_restart_count, r.cpu_seconds, r.wall_seconds, r.build, r.cpu, r.isa,
+                    r.created_ms, r.origin
+             FROM results r JOIN jobs j ON j.id = r.job_id
+             WHERE (?1 IS NULL OR r.phase = ?1) ORDER BY j.id",
+        )
+        .map_err(failed)?;
+    let mut rows = statement.query([phase.map(Phase::name)]).map_err(failed)?;
+    let mut records = Vec::new();
+    while let Some(row) = rows.next().map_err(failed)? {
+        records.push(record(row).map_err(failed)??);
+    }
+    Ok(records)
+}
+
+/// One row as a record (its phase checked: the store wrote it).
+fn record(r: &Row<'_>) -> rusqlite::Result<CoordResult<ResultRecord>> {
+    let phase: String = r.get(2)?;
+    let phase = match Phase::parse(&phase) {
+        Ok(p) => p,
+        Err(e) => return Ok(Err(CoordError::Internal(format!("stored row: {e}")))),
+    };
+    Ok(Ok(ResultRecord {
+        job_id: r.get(0)?,
+        job_key: r.get(1)?,
+        phase,
+        result_json: r.get(3)?,
+        blob: r.get(4)?,
+        attempt: r.get::<_, i64>(5)? as u32,
+        worker_id: r.get(6)?,
+        provenance: Provenance {
+            host: r.get(7)?,
+            slurm: SlurmIds {
+                job_id: r.get(8)?,
+                array_job_id: r.get(9)?,
+                array_task_id: r.get(10)?,
+                restart_count: r.get::<_, i64>(11)? as u32,
+            },
+            cpu_seconds: r.get(12)?,
+            wall_seconds: r.get(13)?,
+            build: r.get(14)?,
+            cpu: r.get(15)?,
+            isa: r.get(16)?,
+        },
+        stored_ms: r.get(17)?,
+        origin: r.get(18)?,
+    }))
+}
+
+/// A failure of the read, as the store's other reads report theirs.
+fn failed(e: rusqlite::Error) -> CoordError {
+    CoordError::Internal(format!("store error (reading results): {e}"))
+}
