@@ -232,7 +232,13 @@ fn every_output_reads_back_by_its_tag_as_through_serde() {
                 text.starts_with(&format!("{{\"kind\":\"{kind}\",")),
                 "{text}"
             );
-            assert_eq!(JobOutput::from_json(&text).unwrap(), output, "{kind}");
+            // The value serde reads back (a sweep's packed matrix travels beside its text,
+            // so it is not the output itself).
+            assert_eq!(
+                JobOutput::from_json(&text).unwrap(),
+                serde(&text).unwrap(),
+                "{kind}"
+            );
             // The keys sorted: the tag elsewhere than first for most kinds.
             let sorted = serde_json::from_str::<serde_json::Value>(&text)
                 .unwrap()

@@ -550,11 +550,7 @@ impl JobOutput {
         ) -> Option<JobOutput> {
             serde_json::from_str(text).ok().map(variant)
         }
-        let tag = text
-            .strip_prefix("{\"kind\":\"")
-            .and_then(|rest| rest.split_once('"'))
-            .filter(|(_, after)| after.starts_with(','));
-        let fast = match tag.map(|(kind, _)| kind) {
+        let fast = match JobOutput::tag(text) {
             Some("sweep") => direct(text, JobOutput::Sweep),
             Some("training") => direct(text, JobOutput::Training),
             Some("coopt") => direct(text, JobOutput::Coopt),
@@ -566,6 +562,15 @@ impl JobOutput {
         // A text the variant's struct refuses (a field repeated as the tag, say) gets
         // serde's own answer, error or value.
         fast.map_or_else(|| serde_json::from_str(text), Ok)
+    }
+
+    /// The tag of a stored output's text when the text starts with it, as this build
+    /// writes every output (`{"kind":"training",…` gives `training`); `None` otherwise.
+    pub fn tag(text: &str) -> Option<&str> {
+        text.strip_prefix("{\"kind\":\"")
+            .and_then(|rest| rest.split_once('"'))
+            .filter(|(_, after)| after.starts_with(','))
+            .map(|(kind, _)| kind)
     }
 
     /// Checks that every number is finite (results must not carry NaN).

@@ -5,9 +5,9 @@
 //! reading task with a wake-up, and for the paper's 262,440 training results that
 //! hand-off was most of the 3.3 s its query took, where the same query on one plain
 //! connection takes about 1 s (BENCHMARKS.md, "Loading a table"). Reading the two halves
-//! of the job ids on two sqlx connections at once gained 7 %, and gave up the snapshot.
-//! One connection and one statement here: the records are one snapshot of the database,
-//! as before. This module only reads; every write stays with sqlx and the group writer.
+//! of the job ids on two sqlx connections at once gained 7 %.
+//! Here each half is one statement on its own plain connection, on its own thread. This
+//! module only reads; every write stays with sqlx and the group writer.
 
 use std::path::Path;
 use std::time::Duration;
@@ -19,11 +19,50 @@ use crate::error::{CoordError, CoordResult};
 use crate::records::{Provenance, ResultRecord, SlurmIds};
 
 /// The results of `phase` (of every phase: `None`) in the database at `path`, in job
-/// order. Blocks: run it on a blocking thread.
+/// order: the two halves of the job ids read at once, on two connections and two
+/// threads. Each half is one snapshot, and the second is taken as the first begins, so
+/// every result stored before the read began is in it, and one stored while it ran may
+/// be (a finished campaign's export is exact). Blocks: run it on a blocking thread.
 pub(super) fn export(path: &Path, phase: Option<Phase>) -> CoordResult<Vec<ResultRecord>> {
+    // The ends of the rowid tree: no scan.
+    let (first, last): (Option<i64>, Option<i64>) = open(path)?
+        .query_row("SELECT MIN(job_id), MAX(job_id) FROM results", [], |r| {
+            Ok((r.get(0)?, r.get(1)?))
+        })
+        .map_err(failed)?;
+    let (Some(first), Some(last)) = (first, last) else {
+        return Ok(Vec::new());
+    };
+    let middle = first + (last - first) / 2;
+    let (records, rest) = std::thread::scope(|s| {
+        let second = s.spawn(|| range(path, phase, middle + 1, last));
+        let first = range(path, phase, first, middle);
+        let second = second
+            .join()
+            .map_err(|_| CoordError::Internal("the second reader stopped".into()));
+        (first, second)
+    });
+    let (mut records, rest) = (records?, rest??);
+    records.extend(rest);
+    Ok(records)
+}
+
+/// A read-only connection to the database at `path`.
+fn open(path: &Path) -> CoordResult<Connection> {
     let flags = OpenFlags::SQLITE_OPEN_READ_ONLY | OpenFlags::SQLITE_OPEN_NO_MUTEX;
     let conn = Connection::open_with_flags(path, flags).map_err(failed)?;
     conn.busy_timeout(Duration::from_secs(5)).map_err(failed)?;
+    Ok(conn)
+}
+
+/// The results of `phase` whose job ids are in `first..=last`, in job order.
+fn range(
+    path: &Path,
+    phase: Option<Phase>,
+    first: i64,
+    last: i64,
+) -> CoordResult<Vec<ResultRecord>> {
+    let conn = open(path)?;
     let mut statement = conn
         .prepare(
             "SELECT j.id, j.key, r.phase, r.payload, r.blob, r.attempt, r.worker_id, r.host,
@@ -31,10 +70,13 @@ pub(super) fn export(path: &Path, phase: Option<Phase>) -> CoordResult<Vec<Resul
                     r.slurm_restart_count, r.cpu_seconds, r.wall_seconds, r.build, r.cpu, r.isa,
                     r.created_ms, r.origin
              FROM results r JOIN jobs j ON j.id = r.job_id
-             WHERE (?1 IS NULL OR r.phase = ?1) ORDER BY j.id",
+             WHERE r.job_id BETWEEN ?1 AND ?2 AND (?3 IS NULL OR r.phase = ?3)
+             ORDER BY r.job_id",
         )
         .map_err(failed)?;
-    let mut rows = statement.query([phase.map(Phase::name)]).map_err(failed)?;
+    let mut rows = statement
+        .query(rusqlite::params![first, last, phase.map(Phase::name)])
+        .map_err(failed)?;
     let mut records = Vec::new();
     while let Some(row) = rows.next().map_err(failed)? {
         records.push(record(row).map_err(failed)??);

@@ -7,6 +7,7 @@ use goodbody_common::job::general::{
     GeneralCooptOutput, GeneralSweepOutput, GeneralTrainingOutput,
 };
 use goodbody_common::job::{SweepOutput, TrainingOutput};
+use goodbody_common::optim::{Method, StopReason};
 use serde_json::{json, Value};
 
 use goodbody_coordinator::records::ResultRecord;
@@ -90,11 +91,64 @@ pub static SWEEP: &[Column<SweepOutput>] = &[
     column("steps", Int, |s| json!(s.params.steps)),
 ];
 
+/// A training result as its table reads it: the fields of `TrainingOutput` that have
+/// columns, read from the stored text with the same types and defaults, its trace and
+/// best log skipped unread. They are most of the text, and reading them was three
+/// quarters of the time to parse the paper's 262,440 training results (BENCHMARKS.md,
+/// "Loading a table"). `tables::table` reads stored texts through it only when they
+/// start with the training tag, and `tests/tables.rs` checks that the rows are the full
+/// output's.
+#[derive(Debug, serde::Deserialize)]
+pub struct TrainingRow {
+    design: usize,
+    method: Method,
+    seed: u64,
+    result: TrainingRowResult,
+}
+
+/// The columns' part of a `TrainingResult`.
+#[derive(Debug, serde::Deserialize)]
+struct TrainingRowResult {
+    evaluations: u64,
+    evals_to_success: Option<u64>,
+    censored: bool,
+    best_loss: f64,
+    best_weights: [f64; 2],
+    steps: u64,
+    stop_reason: StopReason,
+    #[serde(default)]
+    first_candidate_success: Option<u64>,
+    #[serde(default)]
+    censored_as: Option<u64>,
+}
+
+impl From<&TrainingOutput> for TrainingRow {
+    fn from(t: &TrainingOutput) -> TrainingRow {
+        let r = &t.result;
+        TrainingRow {
+            design: t.design,
+            method: t.method,
+            seed: t.seed,
+            result: TrainingRowResult {
+                evaluations: r.evaluations,
+                evals_to_success: r.evals_to_success,
+                censored: r.censored,
+                best_loss: r.best_loss,
+                best_weights: r.best_weights,
+                steps: r.steps,
+                stop_reason: r.stop_reason,
+                first_candidate_success: r.first_candidate_success,
+                censored_as: r.censored_as,
+            },
+        }
+    }
+}
+
 /// A training run. `evals_to_success` is the run's protocol's statistic (the reference's:
 /// the first step whose best candidate solves all four); under the reference protocol
 /// `first_candidate_success` is the prose's statistic beside it and `censored_as` what a
 /// run without success counts as (500); both are empty for prose runs.
-pub static TRAINING: &[Column<TrainingOutput>] = &[
+pub static TRAINING: &[Column<TrainingRow>] = &[
     column("design", Int, |t| json!(t.design)),
     column("method", Text, |t| json!(t.method.name())),
     column("seed", Int, |t| json!(t.seed)),

@@ -11,7 +11,7 @@ use std::borrow::Borrow;
 use goodbody_common::job::{JobOutput, Phase};
 use serde_json::Value;
 
-use columns::{Column, DtwRow};
+use columns::{Column, DtwRow, TrainingRow};
 
 use goodbody_coordinator::records::ResultRecord;
 
@@ -113,10 +113,7 @@ pub fn table(what: What, records: &[ResultRecord], with_provenance: bool) -> any
             JobOutput::Sweep(s) => Some(s.clone().expand()),
             _ => None,
         })?,
-        What::Training => tabulate(columns::TRAINING, prov, &parsed()?, |o| match o {
-            JobOutput::Training(t) => Some(vec![t]),
-            _ => None,
-        })?,
+        What::Training => training(records, prov)?,
         What::Coopt => tabulate(&columns::coopt(), prov, &parsed()?, |o| match o {
             JobOutput::Coopt(c) => Some(vec![c]),
             _ => None,
@@ -159,6 +156,45 @@ pub fn table(what: What, records: &[ResultRecord], with_provenance: bool) -> any
             .sort_by_key(|r| r.first().and_then(Value::as_u64));
     }
     Ok(table)
+}
+
+/// The training table, each stored text read through [`TrainingRow`] when it starts
+/// with the training tag (its trace and best log skipped unread), else whole. Every
+/// stored text was read whole once already, when it was stored (the service refuses a
+/// result that does not read, as the archive reader refuses a row), so the row reads
+/// only what its columns show.
+fn training(records: &[ResultRecord], with_provenance: bool) -> anyhow::Result<Table> {
+    use rayon::prelude::*;
+    let records: Vec<&ResultRecord> = records
+        .iter()
+        .filter(|r| r.phase == Phase::Training)
+        .collect();
+    let rows: Vec<Option<(&ResultRecord, TrainingRow)>> = records
+        .par_iter()
+        .map(|r| {
+            if JobOutput::tag(&r.result_json) == Some("training") {
+                if let Ok(row) = serde_json::from_str::<TrainingRow>(&r.result_json) {
+                    return Ok(Some((*r, row)));
+                }
+            }
+            match output_of(r)? {
+                JobOutput::Training(t) => Ok(Some((*r, TrainingRow::from(&t)))),
+                // The general model's training has a table of its own.
+                out if out.phase() == r.phase => Ok(None),
+                out => anyhow::bail!(
+                    "job {} of phase {} holds a {:?} result",
+                    r.job_id,
+                    r.phase,
+                    out.phase()
+                ),
+            }
+        })
+        .collect::<anyhow::Result<_>>()?;
+    Ok(build(
+        columns::TRAINING,
+        with_provenance,
+        rows.into_iter().flatten(),
+    ))
 }
 
 /// The rows each output gives (`pick` returns `None` for an output not of this table).

@@ -12,7 +12,7 @@ use ::parquet::basic::Compression;
 
 use ::parquet::basic::{LogicalType, Repetition, Type as Physical};
 use ::parquet::data_type::{BoolType, ByteArray, ByteArrayType, DoubleType, Int64Type};
-use ::parquet::file::properties::WriterProperties;
+use ::parquet::file::properties::{EnabledStatistics, WriterProperties};
 use ::parquet::file::writer::SerializedFileWriter;
 use ::parquet::schema::types::Type;
 use serde_json::Value;
@@ -69,23 +69,26 @@ fn column<T>(
 
 /// The Parquet file of `table`, compressed with GZIP (files that are kept and shared).
 pub fn to_parquet(table: &Table) -> anyhow::Result<Vec<u8>> {
-    write_parquet(table, Compression::GZIP(Default::default()))
+    let props = WriterProperties::builder()
+        .set_created_by(format!("goodbody {}", env!("CARGO_PKG_VERSION")))
+        .set_compression(Compression::GZIP(Default::default()));
+    write_parquet(table, props.build())
 }
 
-/// The Parquet file of `table` uncompressed: the same columns and values, for bytes
-/// that are read at once in memory (Python's frames) and never stored, where
-/// compressing would only cost time.
+/// The Parquet file of `table` for bytes that are read at once in memory (Python's
+/// frames) and never stored: the same columns and values, plainly encoded — no
+/// compression, no dictionaries, no statistics, which would only cost time here.
 pub fn to_parquet_uncompressed(table: &Table) -> anyhow::Result<Vec<u8>> {
-    write_parquet(table, Compression::UNCOMPRESSED)
+    let props = WriterProperties::builder()
+        .set_created_by(format!("goodbody {}", env!("CARGO_PKG_VERSION")))
+        .set_compression(Compression::UNCOMPRESSED)
+        .set_dictionary_enabled(false)
+        .set_statistics_enabled(EnabledStatistics::None);
+    write_parquet(table, props.build())
 }
 
-fn write_parquet(table: &Table, compression: Compression) -> anyhow::Result<Vec<u8>> {
-    let props = Arc::new(
-        WriterProperties::builder()
-            .set_created_by(format!("goodbody {}", env!("CARGO_PKG_VERSION")))
-            .set_compression(compression)
-            .build(),
-    );
+fn write_parquet(table: &Table, props: WriterProperties) -> anyhow::Result<Vec<u8>> {
+    let props = Arc::new(props);
     let mut out = Vec::new();
     let mut writer = SerializedFileWriter::new(&mut out, Arc::new(schema(table)?), props)?;
     for rows in table.rows.chunks(ROW_GROUP) {
