@@ -177,17 +177,12 @@ fn training(records: &[ResultRecord], with_provenance: bool) -> anyhow::Result<T
                     return Ok(Some((*r, row)));
                 }
             }
-            match output_of(r)? {
-                JobOutput::Training(t) => Ok(Some((*r, TrainingRow::from(&t)))),
-                // The general model's training has a table of its own.
-                out if out.phase() == r.phase => Ok(None),
-                out => anyhow::bail!(
-                    "job {} of phase {} holds a {:?} result",
-                    r.job_id,
-                    r.phase,
-                    out.phase()
-                ),
-            }
+            let out = output_of(r)?;
+            let row = match &out {
+                JobOutput::Training(t) => Some(TrainingRow::from(t)),
+                _ => None,
+            };
+            Ok(picked(r, &out, row)?.map(|row| (*r, row)))
         })
         .collect::<anyhow::Result<_>>()?;
     Ok(build(
@@ -197,26 +192,33 @@ fn training(records: &[ResultRecord], with_provenance: bool) -> anyhow::Result<T
     ))
 }
 
-/// The rows each output gives (`pick` returns `None` for an output not of this table).
-/// An output of the table's phase but of the other model's table gives none: the
-/// paper's and the general model's results have tables of their own (the DTW
+/// What a table made of `r`'s output `out` (`items`: `None` for an output not of the
+/// table). An output of the table's phase but of the other model's table gives nothing:
+/// the paper's and the general model's results have tables of their own (the DTW
 /// progression of general runs is in their stored results only). An output of another
 /// phase is an error: its job's record is inconsistent.
+fn picked<S>(r: &ResultRecord, out: &JobOutput, items: Option<S>) -> anyhow::Result<Option<S>> {
+    match items {
+        Some(items) => Ok(Some(items)),
+        None if out.phase() == r.phase => Ok(None),
+        None => anyhow::bail!(
+            "job {} of phase {} holds a {:?} result",
+            r.job_id,
+            r.phase,
+            out.phase()
+        ),
+    }
+}
+
+/// The rows each output gives, by [`picked`]'s rule.
 fn rows<'a, S>(
     outputs: &'a [(&'a ResultRecord, JobOutput)],
     pick: impl Fn(&'a JobOutput) -> Option<Vec<S>>,
 ) -> anyhow::Result<Vec<(&'a ResultRecord, S)>> {
     let mut rows = Vec::with_capacity(outputs.len());
     for (r, out) in outputs {
-        match pick(out) {
-            Some(items) => rows.extend(items.into_iter().map(|s| (*r, s))),
-            None if out.phase() == r.phase => {}
-            None => anyhow::bail!(
-                "job {} of phase {} holds a {:?} result",
-                r.job_id,
-                r.phase,
-                out.phase()
-            ),
+        if let Some(items) = picked(r, out, pick(out))? {
+            rows.extend(items.into_iter().map(|s| (*r, s)));
         }
     }
     Ok(rows)
