@@ -215,6 +215,13 @@ pub async fn run(
     let metrics = Arc::new(Metrics::default());
     let guesses = Arc::new(Guesses::default());
     let stall = Arc::new(StallGate::new(&config.policy));
+    // Requests that wait (a follower's `ResultsSince`) hear the shutdown begin, so that
+    // the graceful drain does not wait for them.
+    let (drain, draining) = watch::channel(false);
+    let shutdown = async move {
+        shutdown.await;
+        let _ = drain.send(true);
+    };
     let coordinator = Coordinator {
         store: store.clone(),
         reader: store.reader().await?,
@@ -223,6 +230,7 @@ pub async fn run(
         metrics: metrics.clone(),
         stall,
         credentials: Arc::new(crate::credentials::Credentials::default()),
+        draining,
     };
     let (stop_tasks, stopping) = watch::channel(false);
     let mut tasks = Vec::new();

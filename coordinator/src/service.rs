@@ -28,6 +28,8 @@ pub const MAX_LEASES_PER_REQUEST: usize = 4096;
 pub const MAX_RESULT_BYTES: usize = 16 << 20;
 /// Largest campaign file accepted.
 pub const MAX_CAMPAIGN_BYTES: usize = 1 << 20;
+/// Longest a `ResultsSince` waits for the next result (a longer wait asked is cut to it).
+pub const MAX_RESULTS_WAIT: Millis = Millis::from_secs(10);
 
 /// Shared state of both services.
 #[derive(Clone)]
@@ -49,6 +51,9 @@ pub struct Coordinator {
     pub stall: Arc<StallGate>,
     /// The registrations' secrets, which every lease RPC must carry.
     pub credentials: Arc<Credentials>,
+    /// Turns true when the server begins to shut down: a request that waits (a
+    /// `ResultsSince` with `wait_ms`) answers then rather than hold the shutdown up.
+    pub draining: tokio::sync::watch::Receiver<bool>,
 }
 
 impl Coordinator {
@@ -68,6 +73,42 @@ impl Coordinator {
     /// The time of a request.
     async fn now(&self) -> Result<Millis, Status> {
         Ok(self.time().await?)
+    }
+
+    /// Up to `limit` results stored after `after`; when there are none, waits up to
+    /// `wait` for the next commit that stores one (or the shutdown), then reads again.
+    /// The receiver is marked seen before each read, so a commit between the read and
+    /// the wait is not missed: it shows as a change at once.
+    async fn results_waiting(
+        &self,
+        after: u64,
+        limit: u32,
+        wait: Millis,
+    ) -> CoordResult<Vec<(u64, crate::records::ResultRecord)>> {
+        let deadline = tokio::time::Instant::now() + wait.as_duration();
+        let mut stored = self.store.results_stored();
+        let mut draining = self.draining.clone();
+        loop {
+            stored.borrow_and_update();
+            let rows = self.reader.results_since(after, limit).await?;
+            if !rows.is_empty() || *draining.borrow() {
+                return Ok(rows);
+            }
+            // A drain signal whose sender is gone (no server) never comes.
+            let shutdown = async {
+                if draining.wait_for(|d| *d).await.is_err() {
+                    std::future::pending::<()>().await;
+                }
+            };
+            tokio::select! {
+                changed = tokio::time::timeout_at(deadline, stored.changed()) => {
+                    if !matches!(changed, Ok(Ok(()))) {
+                        return Ok(rows);
+                    }
+                }
+                () = shutdown => return Ok(rows),
+            }
+        }
     }
 
     /// Refuses a lease RPC whose secret is not `worker_id`'s registration's.
@@ -560,7 +601,8 @@ impl Admin for Coordinator {
             0 => crate::store::views::MAX_RESULTS,
             n => n,
         };
-        let rows = self.reader.results_since(r.after, limit).await?;
+        let wait = Millis::new(i64::from(r.wait_ms)).min(MAX_RESULTS_WAIT);
+        let rows = self.results_waiting(r.after, limit, wait).await?;
         Ok(Response::new(pb::ExportReply {
             rows: rows
                 .into_iter()

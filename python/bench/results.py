@@ -4,7 +4,7 @@
         Times Campaign.results(TABLE) from a database file or a coordinator's URL in
         every kind (arrow, pandas, polars), interleaved, and prints the medians.
 
-    python results.py stream CAMPAIGN.toml --bin-dir DIR [--workers 2] [--poll 0.25]
+    python results.py stream CAMPAIGN.toml --bin-dir DIR [--workers 2] [--poll 1.0]
         Starts DIR's coordinator on a fresh database with a token, submits the campaign
         with DIR's coordctl, starts its workers, and follows the results with
         Campaign.stream until the campaign is done: per result, the lag from its storing
@@ -89,7 +89,7 @@ def main() -> None:
     s.add_argument("campaign")
     s.add_argument("--bin-dir", required=True)
     s.add_argument("--workers", type=int, default=2)
-    s.add_argument("--poll", type=float, default=0.25)
+    s.add_argument("--poll", type=float, default=1.0)
     args = p.parse_args()
     {"load": load, "stream": stream}[args.what](args)
 

@@ -17,6 +17,7 @@ and stop at Ctrl-C with ``KeyboardInterrupt``.
 from __future__ import annotations
 
 import json
+import math
 import os
 import sys
 import time
@@ -256,7 +257,7 @@ class Campaign:
         since: Optional[Position] = None,
         *,
         kind: str = "pandas",
-        poll: float = 0.25,
+        poll: float = 1.0,
         until_done: bool = True,
         timeout: Optional[float] = None,
         provenance: bool = True,
@@ -264,13 +265,17 @@ class Campaign:
         """The table's new results as they are stored, one frame per arrival.
 
         Iterating yields frames of the rows stored after ``since`` (``None``: from the
-        start), in the order stored, reading every ``poll`` seconds; a result stored
-        again after a resubmission comes again. The stream's ``position`` after a frame
+        start), in the order stored; a result stored again after a resubmission comes
+        again. When nothing new is there, a read waits up to ``poll`` seconds for the
+        next result: a coordinator answers as soon as one is stored (a long poll), a
+        database file is read again every 0.1 s. The stream's ``position`` after a frame
         resumes it: ``campaign.stream(table, since=s.position)``. It ends once every
         job is finished and everything is read (``until_done``), or after ``timeout``
         seconds; else it follows the campaign for ever.
         """
         _check_kind(kind)
+        if not (isinstance(poll, (int, float)) and math.isfinite(poll) and poll > 0):
+            raise Error(f"poll must be a positive number of seconds (got {poll!r})")
         return Stream(self, table, since, kind, poll, until_done, timeout, provenance)
 
     def close(self) -> None:
@@ -294,7 +299,8 @@ class Stream:
         self._campaign = campaign
         self._table = table
         self._kind = kind
-        self._poll = max(float(poll), 0.01)
+        # A coordinator waits at most 10 s per read.
+        self._poll = min(float(poll), 10.0)
         self._until_done = until_done
         self._deadline = None if timeout is None else time.monotonic() + timeout
         self._provenance = provenance
@@ -313,19 +319,21 @@ class Stream:
         jobs = self._campaign.status()["jobs"]
         return jobs["pending"] + jobs["leased"] == 0
 
-    def _read(self):
+    def _read(self, wait: float):
         data, rows, self.position, full = self._campaign._native.since(
-            self._table, self.position, 5000, self._provenance
+            self._table, self.position, 5000, self._provenance, int(wait * 1000)
         )
         return data, rows, full
 
     def __next__(self):
+        wait = 0.0
         while True:
-            data, rows, full = self._read()
+            data, rows, full = self._read(wait)
             if data is not None:
                 self.rows += rows
                 return _frame(data, self._kind)
             if full:
+                wait = 0.0
                 continue  # a full read of other tables' results: more are waiting
             if self._everything_stored:
                 raise StopIteration
@@ -338,10 +346,14 @@ class Stream:
                 self._asked = now
                 if self._finished():
                     self._everything_stored = True
+                    wait = 0.0
                     continue
             if self._deadline is not None and now >= self._deadline:
                 raise StopIteration
-            time.sleep(self._poll)
+            # The next read waits for a result, up to the poll and the deadline.
+            wait = self._poll
+            if self._deadline is not None:
+                wait = min(wait, max(self._deadline - now, 0.0))
 
 
 def open(

@@ -162,10 +162,12 @@ impl Campaign {
     }
 
     /// The rows of table `what` among the next results stored after `cursor` (at most
-    /// `limit` results read, one bounded read of the time index as the dashboard makes):
-    /// the Parquet bytes (`None` when none of them belong to the table), their rows, the
-    /// cursor after them, and whether the read was full (more are waiting).
-    #[pyo3(signature = (what, cursor, limit = 5000, provenance = true))]
+    /// `limit` results read, one bounded read of the storing order as the dashboard
+    /// makes), waiting up to `wait_ms` for the next when none is there yet (a long poll
+    /// of the coordinator; a database file is read again every 100 ms): the Parquet
+    /// bytes (`None` when none of them belong to the table), their rows, the cursor
+    /// after them, and whether the read was full (more are waiting).
+    #[pyo3(signature = (what, cursor, limit = 5000, provenance = true, wait_ms = 0))]
     #[allow(clippy::type_complexity)]
     fn since<'py>(
         &self,
@@ -174,12 +176,14 @@ impl Campaign {
         cursor: u64,
         limit: u32,
         provenance: bool,
+        wait_ms: u32,
     ) -> PyResult<(Option<Bound<'py, PyBytes>>, usize, u64, bool)> {
         let what: What = named("table", &what)?;
         let limit = limit.clamp(1, goodbody_coordinator::store::views::MAX_RESULTS);
         let (bytes, rows, next, full) = self.with_source(py, move |s| {
             Box::pin(async move {
-                let numbered = s.results_since(cursor, limit).await?;
+                let wait = std::time::Duration::from_millis(u64::from(wait_ms));
+                let numbered = s.results_since(cursor, limit, wait).await?;
                 let next = numbered.last().map_or(cursor, |(order, _)| *order);
                 let full = numbered.len() as u32 == limit;
                 let records: Vec<_> = numbered.into_iter().map(|(_, r)| r).collect();

@@ -2,9 +2,11 @@
 status's counts; a run runs, resumes, and streams."""
 
 import subprocess
+import time
 
 import pyarrow as pa
 import pyarrow.parquet as pq
+
 import pytest
 
 import goodbody
@@ -87,6 +89,27 @@ def test_a_live_coordinator_serves_the_same_tables_and_stream(cli, coordinator, 
     c2 = goodbody.open(coordinator.url, token=coordinator.token_file.read_text())
     assert c2.results("sweep", kind="arrow").equals(export_table(cli, coordinator.auth(), "sweep"))
     assert c2.status()["jobs"] == cli.json("status", *coordinator.auth())["jobs"]
+
+
+def test_a_stream_waits_on_the_coordinator_and_wakes_at_the_first_result(cli, coordinator, tiny):
+    cli.run("submit", tiny, *coordinator.auth())
+    c = goodbody.open(coordinator.url, token_file=coordinator.token_file)
+    # Each read that finds nothing waits up to 10 s on the coordinator (a long poll); the
+    # first result stored ends the wait, so it comes long before the 10 s are out.
+    s = c.stream("results", kind="arrow", poll=10.0)
+    coordinator.worker("--exit-when-idle")
+    first = next(s)
+    lag = time.time() * 1000 - min(first.column("stored_ms").to_pylist())
+    assert first.num_rows > 0
+    assert lag < 5000, f"the first frame came {lag:.0f} ms after its result was stored"
+    rest = sum(t.num_rows for t in s)
+    assert first.num_rows + rest == c.results("results", kind="arrow").num_rows
+
+
+def test_a_stream_refuses_a_poll_that_is_not_a_positive_number(finished):
+    for poll in [0, -1, float("nan"), float("inf")]:
+        with pytest.raises(goodbody.Error, match="poll"):
+            finished.stream("results", poll=poll)
 
 
 def test_a_stream_resumes_where_it_stopped(finished):

@@ -18,12 +18,14 @@ def python(script: str) -> subprocess.Popen:
 
 
 def test_ctrl_c_stops_a_call_that_would_take_hours():
-    # 10,000 random-search steps on the prose preset's 100,000-step trajectories,
-    # never stopping at success: hours of work.
+    # Ten million random-search evaluations on the prose preset's 100,000-step
+    # trajectories, never stopping at success: hours of work (the prose protocol's own
+    # 10,000 took 1.5 s on an AVX-512 Zen 5, too little to interrupt for sure).
     p = python(
         "import goodbody\n"
         "try:\n"
-        "    goodbody.train((0.5, 0.5), (0.5, -0.5), 'random_search', 1, protocol='prose', no_stop_at_success=True)\n"
+        "    goodbody.train((0.5, 0.5), (0.5, -0.5), 'random_search', 1, protocol='prose',\n"
+        "                   no_stop_at_success=True, max_evals=10_000_000)\n"
         "    print('finished')\n"
         "except KeyboardInterrupt:\n"
         "    print('interrupted')\n"

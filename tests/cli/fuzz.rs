@@ -98,7 +98,7 @@ enum Call {
     Release(u64, Vec<u64>, i32),
     Submit(String),
     Status(i32),
-    ResultsSince(u64, u32),
+    ResultsSince(u64, u32, u32),
     Resubmit(bool, Vec<u64>, i32, bool, i32),
     Export(i32),
     Cancel(Vec<u64>, i32),
@@ -174,7 +174,9 @@ fn arb_call() -> impl Strategy<Value = Call> {
         )
             .prop_map(|(f, j, p, d, r)| Call::Resubmit(f, j, p, d, r)),
         arb_enum().prop_map(Call::Export),
-        (any::<u64>(), any::<u32>()).prop_map(|(after, limit)| Call::ResultsSince(after, limit)),
+        // A short wait: one past the last result waits it out whole.
+        (any::<u64>(), any::<u32>(), 0..20u32)
+            .prop_map(|(after, limit, wait)| Call::ResultsSince(after, limit, wait)),
         (proptest::collection::vec(ids(), 0..3), arb_enum()).prop_map(|(j, p)| Call::Cancel(j, p)),
         (
             arb_string(),
@@ -317,9 +319,13 @@ async fn apply(c: &Service, call: Call, secrets: &Secrets, right: bool) {
             .await,
         ),
         Call::Export(p) => drop(c.export(Request::new(pb::ExportRequest { phase: p })).await),
-        Call::ResultsSince(after, limit) => drop(
-            c.results_since(Request::new(pb::ResultsSinceRequest { after, limit }))
-                .await,
+        Call::ResultsSince(after, limit, wait_ms) => drop(
+            c.results_since(Request::new(pb::ResultsSinceRequest {
+                after,
+                limit,
+                wait_ms,
+            }))
+            .await,
         ),
         Call::Cancel(j, p) => drop(
             c.cancel(Request::new(pb::CancelRequest {
@@ -376,7 +382,7 @@ proptest! {
             let store = Store::open(&s.path("f.db")).await.unwrap();
             let policy = LeasePolicy::default();
             let stall = Arc::new(goodbody_coordinator::stall::StallGate::new(&policy));
-            let c = Service { store: store.clone(), reader: store.reader().await.unwrap(), clock: Arc::new(SystemClock), policy, metrics: Default::default(), stall, credentials: Default::default() };
+            let c = Service { store: store.clone(), reader: store.reader().await.unwrap(), clock: Arc::new(SystemClock), policy, metrics: Default::default(), stall, credentials: Default::default(), draining: tokio::sync::watch::channel(false).1 };
             // A campaign and a registered worker, so that many calls reach real state.
             let secrets = Secrets::default();
             apply(&c, Call::Submit("name = \"seed\"\n[noop]\ncount = 5\nmillis = 1\n".into()), &secrets, true).await;

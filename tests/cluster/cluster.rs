@@ -297,3 +297,73 @@ fn coordctl_run_is_interrupted_by_ctrl_c_and_resumes_without_redoing_finished_jo
     }
     assert_eq!(export_all(&db), reference_export(&campaign, &s));
 }
+
+/// A `ResultsSince` with a wait (a follower's long poll, as Python's stream makes it) on
+/// a real coordinator process: with nothing stored it waits its time out and answers
+/// empty; waiting when a worker stores the first result, it answers with that result
+/// (on a timeout it would answer empty: it reads again only when told of a commit); and
+/// a coordinator told to stop (SIGTERM) answers a waiting one at once and exits, rather
+/// than hold its shutdown up for the rest of the wait.
+#[test]
+fn a_waiting_results_since_answers_at_the_first_result_and_at_shutdown() {
+    use goodbody_proto::v1 as pb;
+    use goodbody_proto::v1::admin_client::AdminClient;
+    use std::time::Instant;
+
+    let s = Scratch::new("follow");
+    let mut coord = Coordinator::start(&s.path("c.db"), &[]);
+    let url = coord.url();
+    let campaign = s.write(
+        "c.toml",
+        "name = \"follow\"\n[noop]\ncount = 2\nmillis = 10\n",
+    );
+    coordctl_ok(&["submit", campaign.to_str().unwrap(), "--coordinator", &url]);
+    let ask = |after, wait_ms| pb::ResultsSinceRequest {
+        after,
+        limit: 0,
+        wait_ms,
+    };
+    let rt = tokio::runtime::Runtime::new().unwrap();
+    rt.block_on(async {
+        let mut a = AdminClient::connect(url.clone()).await.unwrap();
+        let t = Instant::now();
+        let empty = a.results_since(ask(0, 300)).await.unwrap().into_inner();
+        assert!(empty.rows.is_empty());
+        assert!(t.elapsed() >= Duration::from_millis(300), "it waited");
+
+        let mut b = a.clone();
+        let waiting = tokio::spawn(async move { b.results_since(ask(0, 10_000)).await });
+        tokio::time::sleep(Duration::from_millis(300)).await;
+        let mut w = KillOnDrop(worker(&url, &["--exit-when-idle"]));
+        let first = waiting.await.unwrap().unwrap().into_inner().rows;
+        assert!(
+            !first.is_empty(),
+            "the wait ended with the result a worker stored"
+        );
+        assert!(first.iter().all(|r| r.stored_order > 0));
+        assert!(w.0.wait().unwrap().success());
+        let all = a.results_since(ask(0, 0)).await.unwrap().into_inner().rows;
+        assert_eq!(all.len(), 2);
+        let last = all.last().unwrap().stored_order;
+
+        let mut b = a.clone();
+        let waiting = tokio::spawn(async move {
+            let t = Instant::now();
+            (b.results_since(ask(last, 10_000)).await, t.elapsed())
+        });
+        tokio::time::sleep(Duration::from_millis(300)).await;
+        let pid = coord.child.id() as i32;
+        // SAFETY: a signal to the child this test started and has not reaped.
+        assert_eq!(unsafe { libc::kill(pid, libc::SIGTERM) }, 0);
+        let (answer, took) = waiting.await.unwrap();
+        assert!(answer.unwrap().into_inner().rows.is_empty());
+        assert!(
+            took < Duration::from_secs(9),
+            "the shutdown answered the wait ({took:?} of 10 s)"
+        );
+        let code = wait_for("the coordinator to exit", Duration::from_secs(9), || {
+            coord.child.try_wait().unwrap()
+        });
+        assert!(code.success(), "the coordinator exited cleanly: {code:?}");
+    });
+}

@@ -553,6 +553,8 @@ fn bench_pushes_a_real_campaign_through_a_coordinator_process_with_made_up_resul
         "6",
         "--coordinator-process",
         "--heartbeats",
+        "--follow-wait",
+        "500",
         "--json",
     ]);
     assert!(
@@ -561,6 +563,9 @@ fn bench_pushes_a_real_campaign_through_a_coordinator_process_with_made_up_resul
         String::from_utf8_lossy(&out.stderr)
     );
     let v = json(&out);
+    // A long-polling follower beside it read every result once.
+    assert_eq!(v["follow_wait_ms"], 500);
+    assert_eq!(v["follow_rows"], v["jobs"]);
     let st: serde_json::Value = serde_json::from_str(&coordctl_ok(&[
         "status",
         "--db",
@@ -632,6 +637,22 @@ fn bench_pushes_a_real_campaign_through_a_coordinator_process_with_made_up_resul
     assert!(
         !again.status.success() && String::from_utf8_lossy(&again.stderr).contains("--keep-db")
     );
+    // Two ways to follow at once, or a wait no coordinator makes, are refused by name.
+    for (flags, says) in [
+        (
+            &["--follow-poll", "4", "--follow-wait", "100"][..],
+            "give one",
+        ),
+        (&["--follow-wait", "10001"][..], "--follow-wait"),
+    ] {
+        let out = coordctl(&[&["bench", "--jobs", "10"][..], flags].concat());
+        assert!(!out.status.success());
+        assert!(
+            String::from_utf8_lossy(&out.stderr).contains(says),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
 }
 
 /// A campaign of another body and world, every phase: three sensors wired fully, three

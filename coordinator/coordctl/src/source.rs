@@ -2,6 +2,7 @@
 //! directly. Both give the same records.
 
 use std::path::Path;
+use std::time::Duration;
 
 use goodbody_common::job::Phase;
 use goodbody_coordinator::convert;
@@ -91,6 +92,9 @@ fn status_err(s: tonic::Status) -> anyhow::Error {
 
 /// The liveness window for offline status (three default lease TTLs).
 const OFFLINE_ALIVE_MS: Millis = Millis::from_secs(90);
+
+/// How often a follower of a database file reads it again while it waits for a result.
+pub const FILE_FOLLOW_POLL: Duration = Duration::from_millis(100);
 
 impl Source {
     /// The source the flags name: `--db`, else a coordinator (`--coordinator`, else
@@ -252,15 +256,23 @@ impl Source {
     /// Up to `limit` results in the order they were stored, after the one numbered
     /// `after` in that order (0 from the start), each with its number: one bounded read
     /// of the results' storing order, the dashboard's cost, for following a running
-    /// campaign.
+    /// campaign. When none is there yet, it waits up to `wait` for the next: a
+    /// coordinator answers as soon as a commit stores one (`wait_ms`, a long poll); a
+    /// database file, which another process writes, is read again every
+    /// [`FILE_FOLLOW_POLL`] until one comes or the wait is over.
     pub async fn results_since(
         &mut self,
         after: u64,
         limit: u32,
+        wait: Duration,
     ) -> anyhow::Result<Vec<(u64, ResultRecord)>> {
         match self {
             Source::Remote(c) => c
-                .results_since(pb::ResultsSinceRequest { after, limit })
+                .results_since(pb::ResultsSinceRequest {
+                    after,
+                    limit,
+                    wait_ms: u32::try_from(wait.as_millis()).unwrap_or(u32::MAX),
+                })
                 .await
                 .map_err(status_err)?
                 .into_inner()
@@ -268,7 +280,17 @@ impl Source {
                 .into_iter()
                 .map(|row| Ok((row.stored_order, convert::result_from(row)?)))
                 .collect(),
-            Source::Local(db) => Ok(db.read().results_since(after, limit).await?),
+            Source::Local(db) => {
+                let deadline = tokio::time::Instant::now() + wait;
+                loop {
+                    let rows = db.read().results_since(after, limit).await?;
+                    let now = tokio::time::Instant::now();
+                    if !rows.is_empty() || now >= deadline {
+                        return Ok(rows);
+                    }
+                    tokio::time::sleep((deadline - now).min(FILE_FOLLOW_POLL)).await;
+                }
+            }
         }
     }
 

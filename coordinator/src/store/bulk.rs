@@ -1,5 +1,7 @@
 //! Every stored result of a phase read at once (`export`: the tables, the report,
-//! Python's frames) on a connection of its own, through rusqlite on a blocking thread.
+//! Python's frames) on a connection of its own, through rusqlite on a blocking thread;
+//! and the results stored after a position (`since`: a follower's reads, `ResultsSince`,
+//! the dashboard's feed) on one plain connection a reader keeps.
 //!
 //! Why not sqlx: it hands every row over from its connection's worker thread to the
 //! reading task with a wake-up, and for the paper's 262,440 training results that
@@ -44,6 +46,52 @@ pub(super) fn export(path: &Path, phase: Option<Phase>) -> CoordResult<Vec<Resul
     });
     let (mut records, rest) = (records?, rest??);
     records.extend(rest);
+    Ok(records)
+}
+
+/// A reader's plain connection for [`since`], opened at its first use and kept (a
+/// follower reads many times a second; opening a connection parses the schema).
+pub(super) type FollowConnection = std::sync::Arc<std::sync::Mutex<Option<Connection>>>;
+
+/// Up to `limit` results stored after the one numbered `after` in the storing order,
+/// each with its number, read on `slot`'s connection (opened on the file at `path` when
+/// there is none). The follower's reads went through sqlx before: at 22,000 results a
+/// second its per-row hand-off cost the campaign about 10 % (BENCHMARKS.md,
+/// "Streaming"). Blocks: run it on a blocking thread.
+pub(super) fn since(
+    slot: &FollowConnection,
+    path: &Path,
+    after: u64,
+    limit: u32,
+) -> CoordResult<Vec<(u64, ResultRecord)>> {
+    let mut guard = slot
+        .lock()
+        .map_err(|_| CoordError::Internal("a follower's read panicked".into()))?;
+    let conn = match guard.as_mut() {
+        Some(conn) => conn,
+        None => guard.insert(open(path)?),
+    };
+    let mut statement = conn
+        .prepare_cached(
+            "SELECT j.id, j.key, r.phase, r.payload, r.blob, r.attempt, r.worker_id, r.host,
+                    r.slurm_job_id, r.slurm_array_job_id, r.slurm_array_task_id,
+                    r.slurm_restart_count, r.cpu_seconds, r.wall_seconds, r.build, r.cpu, r.isa,
+                    r.created_ms, r.origin, r.stored_order
+             FROM results r INDEXED BY results_in_order JOIN jobs j ON j.id = r.job_id
+             WHERE r.stored_order > ?1 ORDER BY r.stored_order LIMIT ?2",
+        )
+        .map_err(failed)?;
+    let mut rows = statement
+        .query(rusqlite::params![
+            i64::try_from(after).unwrap_or(i64::MAX),
+            i64::from(limit)
+        ])
+        .map_err(failed)?;
+    let mut records = Vec::new();
+    while let Some(row) = rows.next().map_err(failed)? {
+        let order: i64 = row.get(19).map_err(failed)?;
+        records.push((order as u64, record(row).map_err(failed)??));
+    }
     Ok(records)
 }
 

@@ -12,7 +12,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 
 use sqlx::SqlitePool;
-use tokio::sync::{mpsc, oneshot};
+use tokio::sync::{mpsc, oneshot, watch};
 
 use super::acquire::{acquire_group, AcquireRequest};
 use super::complete::{complete_group, CompleteItem};
@@ -84,11 +84,12 @@ pub(super) struct GroupWriter {
 }
 
 impl GroupWriter {
-    /// Starts the writer task on the current runtime; it ends when the last sender is dropped.
-    pub(super) fn spawn(pool: SqlitePool) -> Self {
+    /// Starts the writer task on the current runtime; it ends when the last sender is
+    /// dropped. After each commit that stored a result it bumps `stored`.
+    pub(super) fn spawn(pool: SqlitePool, stored: Arc<watch::Sender<u64>>) -> Self {
         let (tx, rx) = mpsc::channel(QUEUE);
         let counters = Arc::new(Counters::default());
-        tokio::spawn(run(pool, rx, counters.clone()));
+        tokio::spawn(run(pool, rx, counters.clone(), stored));
         Self { tx, counters }
     }
 
@@ -114,7 +115,12 @@ impl GroupWriter {
     }
 }
 
-async fn run(pool: SqlitePool, mut rx: mpsc::Receiver<Op>, counters: Arc<Counters>) {
+async fn run(
+    pool: SqlitePool,
+    mut rx: mpsc::Receiver<Op>,
+    counters: Arc<Counters>,
+    stored: Arc<watch::Sender<u64>>,
+) {
     while let Some(first) = rx.recv().await {
         let mut size = first.request.weight();
         let mut ops = vec![first];
@@ -134,6 +140,9 @@ async fn run(pool: SqlitePool, mut rx: mpsc::Receiver<Op>, counters: Arc<Counter
         let requests: Vec<&Request> = ops.iter().map(|o| &o.request).collect();
         match execute(&pool, &requests).await {
             Ok(answers) => {
+                if answers.iter().any(stores_a_result) {
+                    stored.send_modify(|n| *n += 1);
+                }
                 for (op, answer) in ops.into_iter().zip(answers) {
                     let _ = op.reply.send(Ok(answer));
                 }
@@ -151,11 +160,20 @@ async fn run(pool: SqlitePool, mut rx: mpsc::Receiver<Op>, counters: Arc<Counter
                     let answer = execute(&pool, &[&op.request])
                         .await
                         .map(|mut a| a.pop().expect("one answer"));
+                    if answer.as_ref().is_ok_and(stores_a_result) {
+                        stored.send_modify(|n| *n += 1);
+                    }
                     let _ = op.reply.send(answer);
                 }
             }
         }
     }
+}
+
+/// Whether a committed answer stored a new result (`Ok(false)`: newly stored; a
+/// duplicate is `Ok(true)`), which followers of the results are told of.
+fn stores_a_result(answer: &Answer) -> bool {
+    matches!(answer, Answer::Complete(c) if c.iter().any(|r| matches!(r, Ok(false))))
 }
 
 /// Executes `requests` in one transaction and returns their answers in order.

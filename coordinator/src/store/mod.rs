@@ -117,6 +117,8 @@ pub const MIGRATION_COUNT: usize = MIGRATIONS.len();
 pub struct Reader {
     pool: SqlitePool,
     path: std::sync::Arc<std::path::PathBuf>,
+    /// The plain connection the follower's reads use ([`Reader::results_since`]).
+    follow: bulk::FollowConnection,
 }
 
 impl Reader {
@@ -139,6 +141,7 @@ impl Reader {
         Ok(Self {
             pool,
             path: std::sync::Arc::new(path.to_path_buf()),
+            follow: Default::default(),
         })
     }
 
@@ -156,6 +159,9 @@ impl Reader {
 
     /// Closes its connections.
     pub async fn close(&self) {
+        if let Ok(mut follow) = self.follow.lock() {
+            follow.take();
+        }
         self.pool.close().await;
     }
 }
@@ -169,6 +175,8 @@ pub struct Store {
     space: std::sync::Arc<space::Space>,
     /// The WAL checkpointer, stopped before the last checkpoint.
     checkpointer: std::sync::Arc<wal::Checkpointer>,
+    /// Counts the commits that stored results ([`Store::results_stored`]).
+    stored: std::sync::Arc<tokio::sync::watch::Sender<u64>>,
 }
 
 impl std::ops::Deref for Store {
@@ -204,18 +212,30 @@ impl Store {
             .map_err(|e| doctor::open_error(path, e))?;
         let space = std::sync::Arc::new(space::Space::new(path));
         let checkpointer = wal::spawn(opts, pool.clone(), space.clone()).await?;
-        let group = GroupWriter::spawn(pool.clone());
+        let stored = std::sync::Arc::new(tokio::sync::watch::Sender::new(0));
+        let group = GroupWriter::spawn(pool.clone(), stored.clone());
         let store = Self {
             read: Reader {
                 pool,
                 path: std::sync::Arc::new(path.to_path_buf()),
+                follow: Default::default(),
             },
             group,
             space,
             checkpointer: std::sync::Arc::new(checkpointer),
+            stored,
         };
         store.migrate().await?;
         Ok(store)
+    }
+
+    /// Changes after every commit that stored a result (the group writer's, an
+    /// adoption's): a follower of the results (`ResultsSince` with a wait) waits on it
+    /// for the next commit instead of reading again and again. Its value counts those
+    /// commits since the store was opened; only the change means anything. A result
+    /// written by another process is not seen here.
+    pub fn results_stored(&self) -> tokio::sync::watch::Receiver<u64> {
+        self.stored.subscribe()
     }
 
     /// A reader of this store's database, with connections of its own ([`Reader::open`]).

@@ -140,6 +140,9 @@ impl Store {
             adopted += 1;
         }
         tx.commit().await?;
+        if adopted > 0 {
+            self.stored.send_modify(|n| *n += 1);
+        }
         Ok(adopted)
     }
 }

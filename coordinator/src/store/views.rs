@@ -5,9 +5,9 @@
 
 use sqlx::Row;
 
-use super::queries::{reason_of, record_of, worker_of};
+use super::queries::{reason_of, worker_of};
 use super::Reader;
-use crate::error::CoordResult;
+use crate::error::{CoordError, CoordResult};
 use crate::ids::{JobId, WorkerId};
 use crate::millis::Millis;
 use crate::records::{ErrorGroup, JobLine, MinuteCount, ResultRecord, WorkerView};
@@ -33,19 +33,11 @@ impl Reader {
         after: u64,
         limit: u32,
     ) -> CoordResult<Vec<(u64, ResultRecord)>> {
-        let rows = sqlx::query(
-            "SELECT j.id, j.key, r.created_ms, r.stored_order, r.phase, r.payload, r.blob, r.attempt, r.worker_id, r.host, r.slurm_job_id,
-             r.slurm_array_job_id, r.slurm_array_task_id, r.slurm_restart_count, r.cpu_seconds, r.wall_seconds, r.build, r.cpu, r.isa, r.origin
-             FROM results r INDEXED BY results_in_order JOIN jobs j ON j.id = r.job_id
-             WHERE r.stored_order > ? ORDER BY r.stored_order LIMIT ?",
-        )
-        .bind(i64::try_from(after).unwrap_or(i64::MAX))
-        .bind(i64::from(limit.min(MAX_RESULTS)))
-        .fetch_all(&self.pool)
-        .await?;
-        rows.iter()
-            .map(|r| Ok((r.get::<i64, _>("stored_order") as u64, record_of(r)?)))
-            .collect()
+        let (slot, path) = (self.follow.clone(), self.path.clone());
+        let limit = limit.min(MAX_RESULTS);
+        tokio::task::spawn_blocking(move || super::bulk::since(&slot, &path, after, limit))
+            .await
+            .map_err(|e| CoordError::Internal(format!("reading results: {e}")))?
     }
 
     /// Results stored per minute over the `minutes` minutes before `now`, oldest first;

@@ -78,6 +78,11 @@ pub struct BenchArgs {
     /// 0: no follower.
     #[arg(long, default_value_t = 0.0)]
     pub follow_poll: f64,
+    /// Follow the results as Python's `Campaign.stream` does since it long-polls: read
+    /// after read, each waiting up to this many ms on the coordinator for the next
+    /// result (`ResultsSince`'s `wait_ms`). 0: no such follower; not with `--follow-poll`.
+    #[arg(long, default_value_t = 0, value_name = "MS")]
+    pub follow_wait: u32,
 }
 
 /// What `coordctl bench --json` prints.
@@ -113,6 +118,8 @@ pub struct BenchReport {
     pub dashboard_p99_ms: f64,
     /// Follower ticks asked per second (`--follow-poll`; 0: none).
     pub follow_poll_per_s: f64,
+    /// The longest each of the follower's reads waited (`--follow-wait`; 0: none).
+    pub follow_wait_ms: u32,
     /// Follower ticks made.
     pub follow_polls: usize,
     /// Statuses the follower asked.
@@ -195,6 +202,14 @@ fn check(args: &BenchArgs) -> anyhow::Result<()> {
         args.follow_poll.is_finite() && (0.0..=1000.0).contains(&args.follow_poll),
         "--follow-poll must be between 0 and 1000 ticks per second"
     );
+    anyhow::ensure!(
+        args.follow_wait <= 10_000,
+        "--follow-wait must be at most 10,000 ms (the longest a coordinator waits)"
+    );
+    anyhow::ensure!(
+        args.follow_poll == 0.0 || args.follow_wait == 0,
+        "--follow-poll and --follow-wait are two ways to follow: give one"
+    );
     Ok(())
 }
 
@@ -242,10 +257,19 @@ async fn measure(args: &BenchArgs, campaign: &Campaign, db: &Path) -> anyhow::Re
             polling_stopped.clone(),
         ))
     });
-    let follower = (args.follow_poll > 0.0).then(|| {
+    let pace = if args.follow_wait > 0 {
+        Some(follow::Pace::Wait(std::time::Duration::from_millis(
+            args.follow_wait.into(),
+        )))
+    } else {
+        (args.follow_poll > 0.0).then(|| {
+            follow::Pace::Every(std::time::Duration::from_secs_f64(1.0 / args.follow_poll))
+        })
+    };
+    let follower = pace.map(|pace| {
         tokio::spawn(follow::follow(
             coordinator.url.clone(),
-            args.follow_poll,
+            pace,
             polling_stopped.clone(),
         ))
     });
@@ -267,7 +291,7 @@ async fn measure(args: &BenchArgs, campaign: &Campaign, db: &Path) -> anyhow::Re
         None => follow::Followed::default(),
     };
     anyhow::ensure!(
-        follower_ok(args.follow_poll, followed.rows, jobs),
+        follower_ok(pace.is_some(), followed.rows, jobs),
         "the follower read {} results of {jobs}",
         followed.rows
     );
@@ -293,6 +317,7 @@ async fn measure(args: &BenchArgs, campaign: &Campaign, db: &Path) -> anyhow::Re
         dashboard_p50_ms: percentile(&fetches, 0.5),
         dashboard_p99_ms: percentile(&fetches, 0.99),
         follow_poll_per_s: args.follow_poll,
+        follow_wait_ms: args.follow_wait,
         follow_polls: followed.polls,
         follow_statuses: followed.statuses,
         follow_rows: followed.rows,
@@ -348,12 +373,17 @@ fn print(out: &mut dyn std::io::Write, r: &BenchReport) -> std::io::Result<()> {
             r.dashboard_poll_per_s, r.dashboard_fetches, r.dashboard_p50_ms, r.dashboard_p99_ms
         )?;
     }
-    if r.follow_poll_per_s > 0.0 {
+    if r.follow_poll_per_s > 0.0 || r.follow_wait_ms > 0 {
+        let pace = if r.follow_wait_ms > 0 {
+            format!("with reads waiting up to {} ms", r.follow_wait_ms)
+        } else {
+            format!("{}/s", r.follow_poll_per_s)
+        };
         writeln!(
             out,
-            "results followed {}/s: {} ticks, {} statuses, {} results, lag p50 {:.0} ms, p99 {:.0} \
+            "results followed {}: {} ticks, {} statuses, {} results, lag p50 {:.0} ms, p99 {:.0} \
              ms, max {:.0} ms",
-            r.follow_poll_per_s,
+            pace,
             r.follow_polls,
             r.follow_statuses,
             r.follow_rows,
@@ -366,6 +396,6 @@ fn print(out: &mut dyn std::io::Write, r: &BenchReport) -> std::io::Result<()> {
 }
 
 /// Whether the follower, when there was one, read every result stored.
-fn follower_ok(hz: f64, rows: usize, jobs: u64) -> bool {
-    hz == 0.0 || rows as u64 == jobs
+fn follower_ok(followed: bool, rows: usize, jobs: u64) -> bool {
+    !followed || rows as u64 == jobs
 }

@@ -1,5 +1,7 @@
 //! A follower of the results, as Python's `Campaign.stream` follows a running campaign:
-//! at every tick `ResultsSince` from its position until a read comes back short, and,
+//! `ResultsSince` from its position until a read comes back short, either at every tick
+//! ([`Pace::Every`], the stream before it long-polled) or at once again, each read
+//! waiting on the coordinator for the next commit ([`Pace::Wait`], the stream now); and,
 //! when nothing new came, at most once a second a `Status` (the stream asks whether the
 //! campaign is done). What it costs the
 //! coordinator is the bench's completions per second against a run without it; how
@@ -27,27 +29,54 @@ pub struct Followed {
     pub lag_ms: Vec<f64>,
 }
 
-/// Follows the coordinator at `url` `hz` times a second until `stop`, then reads what is
-/// left, so that every result stored is counted once.
+/// How the follower paces its reads.
+#[derive(Debug, Clone, Copy)]
+pub enum Pace {
+    /// A tick every so often, each reading at once (`--follow-poll`).
+    Every(Duration),
+    /// Reads one after another, each waiting up to this long for the next result
+    /// (`--follow-wait`).
+    Wait(Duration),
+}
+
+/// Follows the coordinator at `url` at `pace` until `stop`, then reads what is left
+/// (without waiting), so that every result stored is counted once.
 pub async fn follow(
     url: String,
-    hz: f64,
+    pace: Pace,
     mut stop: watch::Receiver<bool>,
 ) -> anyhow::Result<Followed> {
     let mut source = Source::connect_to(&url, None, None)?;
-    let mut tick = tokio::time::interval(Duration::from_secs_f64(1.0 / hz));
-    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    let mut tick = match pace {
+        Pace::Every(period) => {
+            let mut t = tokio::time::interval(period);
+            t.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+            Some(t)
+        }
+        Pace::Wait(_) => None,
+    };
     let mut seen = Followed::default();
     let mut cursor = 0;
     let mut asked = None;
-    loop {
-        let stopping = tokio::select! {
-            _ = tick.tick() => false,
-            _ = stop.wait_for(|s| *s) => true,
+    'reads: loop {
+        let stopping = match tick.as_mut() {
+            Some(tick) => tokio::select! {
+                _ = tick.tick() => false,
+                _ = stop.wait_for(|s| *s) => true,
+            },
+            None => *stop.borrow(),
+        };
+        let wait = match pace {
+            Pace::Wait(wait) if !stopping => wait,
+            _ => Duration::ZERO,
         };
         let mut new = 0;
         loop {
-            let batch = source.results_since(cursor, MAX_RESULTS).await?;
+            let batch = tokio::select! {
+                batch = source.results_since(cursor, MAX_RESULTS, wait) => batch?,
+                // A read waiting when the run ends is dropped; the last read follows.
+                _ = stop.wait_for(|s| *s), if !stopping => continue 'reads,
+            };
             let now = SystemClock.now_ms();
             // Lag counts only what arrived while the run went on.
             if !stopping {
