@@ -1,6 +1,6 @@
 //! The command line against the environment, as processes: flags win over environment
-//! defaults, logs redirected to files carry no terminal colour codes, and campaign errors
-//! read like cargo's.
+//! defaults, logs redirected to files carry no terminal colour codes, campaign errors
+//! read like cargo's, and the kernel's build is chosen by timing it on this CPU.
 
 use std::process::{Command, Stdio};
 use std::time::Duration;
@@ -442,4 +442,44 @@ fn coordctl_alloc_refuses_bad_flags_by_name_and_an_unreachable_coordinator_is_tr
         "{sum}"
     );
     assert!(sum["retries"].as_u64().unwrap() >= 1, "{sum}");
+}
+
+#[test]
+fn verify_kernel_shows_the_builds_timed_on_this_cpu_and_runs_the_chosen_one() {
+    let v: serde_json::Value = serde_json::from_str(&coordctl_ok(&[
+        "verify-kernel",
+        "--designs",
+        "1",
+        "--weights",
+        "5",
+        "--json",
+    ]))
+    .unwrap();
+    assert_eq!(v["passed"], true);
+    let c = &v["choice"];
+    assert!(c["forced"].is_null());
+    let timings = c["timings"].as_array().unwrap();
+    // Every shape was timed on the baseline build, which every CPU runs, and more.
+    for shape in [4, 16, 24, 64, 480] {
+        let at: Vec<_> = timings
+            .iter()
+            .filter(|t| t["trajectories"] == shape)
+            .collect();
+        assert!(at.iter().any(|t| t["isa"] == "baseline"), "{shape}");
+        assert!(at
+            .iter()
+            .all(|t| t["ns_per_lane_step"].as_f64().unwrap() > 0.0));
+    }
+    // A row of the 5-point grid is 20 trajectories: the 16-trajectory shape's fastest.
+    let fastest = timings
+        .iter()
+        .filter(|t| t["trajectories"] == 16)
+        .min_by(|a, b| {
+            a["ns_per_lane_step"]
+                .as_f64()
+                .unwrap()
+                .total_cmp(&b["ns_per_lane_step"].as_f64().unwrap())
+        })
+        .unwrap();
+    assert_eq!(v["isa"], fastest["isa"]);
 }

@@ -46,8 +46,19 @@ fn three_workers_complete_a_campaign_and_match_coordctl_run() {
         .unwrap()
         .iter()
         .all(|p| p["added"] == 0));
-    let mut workers: Vec<_> = (0..3)
-        .map(|_| worker(&coord.url(), &["--exit-when-idle"]))
+    // One worker on the builds it measured fastest, two on builds forced: every build
+    // gives the same bits, so the export is the same whichever ran which job.
+    let mut workers: Vec<_> = [&[][..], &["--isa", "baseline"], &["--isa", "avx2"]]
+        .iter()
+        .map(|isa| {
+            let avx2 = goodbody_common::kernel::Isa::Avx2.available();
+            let isa = if isa.contains(&"avx2") && !avx2 {
+                &[][..]
+            } else {
+                isa
+            };
+            worker(&coord.url(), &[&["--exit-when-idle"][..], isa].concat())
+        })
         .collect();
     for w in workers.iter_mut() {
         assert!(

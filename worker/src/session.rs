@@ -52,8 +52,9 @@ pub struct WorkerConfig {
     pub build: String,
     /// CPU model name for provenance.
     pub cpu: String,
-    /// The kernel's instruction-set build, for provenance (the best this CPU runs: the
-    /// one every job's kernel picks).
+    /// The kernel's instruction-set builds, for provenance: those the process's
+    /// installed choice runs (`Choice::summary`, e.g. `avx512` or `avx512+avx2`), else
+    /// the best this CPU runs, which the kernel then picks.
     pub isa: String,
 }
 

@@ -27,6 +27,7 @@
 //! own count, so the figure is still a function of the trajectory alone). [`Stop::Never`] is served by the scalar reference itself.
 
 pub mod bound;
+pub mod choice;
 
 use crate::arithmetic::Arithmetic;
 use crate::julia_order::{self, Fusion};
@@ -127,6 +128,8 @@ pub fn simulate_batch(
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Options {
     /// The instruction set (one the CPU lacks falls back to the best available one).
+    /// In a process that installed a measured [`choice`], that choice decides instead,
+    /// unless `lanes` forces a width.
     pub isa: Isa,
     /// Stop provably hopeless trajectories early ([`bound`]); never changes an outcome.
     pub prune: bool,
@@ -134,9 +137,9 @@ pub struct Options {
     /// sine and cosine from the platform's libm, slow but the `reference-libm` engine's
     /// bits; or the reference code's order of operations ([`crate::julia_order`]).
     pub arithmetic: Arithmetic,
-    /// Lanes per group: 0 lets [`lane_group`] choose for the batch; any width of
-    /// [`Isa::lane_widths`] may be forced (for measurements; every width gives the same
-    /// bits). Another value is treated as 0.
+    /// Lanes per group: 0 lets the installed [`choice`] or else [`lane_group`] choose
+    /// for the batch; any width of [`Isa::lane_widths`] may be forced, with `isa` (for
+    /// measurements; every width gives the same bits). Another value is treated as 0.
     pub lanes: usize,
 }
 
@@ -222,7 +225,6 @@ pub fn simulate_batch_opts(
     items: &[Trajectory],
     out: &mut [Outcome],
 ) {
-    let isa = opts.isa;
     assert!(out.len() >= items.len(), "one outcome slot per trajectory");
     if stop == Stop::Never {
         for (o, t) in out.iter_mut().zip(items) {
@@ -232,17 +234,12 @@ pub fn simulate_batch_opts(
         }
         return;
     }
-    let isa = if isa.available() { isa } else { Isa::detect() };
     let job = Job {
         prune: opts.prune,
         arithmetic: opts.arithmetic,
         ..Job::new(design, params, stop)
     };
-    let lanes = if isa.lane_widths().iter().any(|&(w, _)| w == opts.lanes) {
-        opts.lanes
-    } else {
-        lane_group(isa, items.len())
-    };
+    let (isa, lanes) = build_for(opts, items.len());
     match isa {
         #[cfg(target_arch = "x86_64")]
         // SAFETY: the CPU supports AVX-512F (checked by `available`/`detect`).
@@ -251,6 +248,25 @@ pub fn simulate_batch_opts(
         // SAFETY: the CPU supports AVX2 (checked by `available`/`detect`).
         Isa::Avx2 => unsafe { run_avx2(&job, lanes, items, out) },
         _ => run_lanes::<4>(&job, items, out),
+    }
+}
+
+/// The build and lane width a batch of `n` trajectories runs with: a width forced in
+/// `opts` on `opts.isa` (or the best build available when the CPU lacks it); else this
+/// process's measured [`choice`] when one is installed; else `opts.isa` at
+/// [`lane_group`]'s width. Every answer gives the same bits.
+fn build_for(opts: Options, n: usize) -> (Isa, usize) {
+    let isa = if opts.isa.available() {
+        opts.isa
+    } else {
+        Isa::detect()
+    };
+    if isa.lane_widths().iter().any(|&(w, _)| w == opts.lanes) {
+        return (isa, opts.lanes);
+    }
+    match choice::installed().and_then(|c| c.for_batch(n)) {
+        Some((chosen, lanes)) if chosen.available() => (chosen, lanes),
+        _ => (isa, lane_group(isa, n)),
     }
 }
 

@@ -4,10 +4,13 @@ use std::process::ExitCode;
 use std::time::Duration;
 
 use clap::Parser;
+use goodbody_common::kernel::choice::SHAPES;
+use goodbody_common::kernel::Isa;
+use goodbody_common::names::Named;
 use goodbody_process::flags::{parse_duration, ConnArgs};
 use goodbody_process::logging::init_logging;
 use goodbody_process::signals::stop_signal;
-use goodbody_worker::{ExitReason, WorkerConfig};
+use goodbody_worker::{calibration, ExitReason, WorkerConfig};
 
 /// A stateless goodbody worker.
 #[derive(Debug, Parser)]
@@ -28,6 +31,24 @@ struct Args {
     /// Checkpoint running jobs this often, e.g. 60s.
     #[arg(long, value_parser = parse_duration, default_value = "60s")]
     checkpoint_every: Duration,
+    /// Run every kernel batch on this instruction set's build (`avx512`, `avx2`,
+    /// `baseline`). Default: each batch shape on the build measured fastest at start
+    /// (about a second). Every build gives the same bits.
+    #[arg(long, value_parser = parse_isa)]
+    isa: Option<Isa>,
+}
+
+/// An instruction set this CPU can run, by name.
+fn parse_isa(name: &str) -> Result<Isa, String> {
+    let isa = Isa::parse(name).map_err(|e| e.to_string())?;
+    if !isa.available() {
+        return Err(format!(
+            "this CPU cannot run the {} build (it has {})",
+            isa.name(),
+            Isa::detect().name()
+        ));
+    }
+    Ok(isa)
 }
 
 fn main() -> ExitCode {
@@ -53,6 +74,20 @@ fn main() -> ExitCode {
         config.exit_when_idle = args.exit_when_idle;
         config.max_runtime = args.max_runtime;
         config.checkpoint_every = args.checkpoint_every;
+        let choice = calibration::install(args.isa, &SHAPES, calibration::BUDGET);
+        config.isa = choice.summary();
+        for t in choice.chosen() {
+            tracing::info!(
+                trajectories = t.trajectories,
+                isa = t.isa.name(),
+                lanes = t.lanes,
+                ns_per_lane_step = format!("{:.2}", t.ns_per_lane_step),
+                "kernel build chosen by measurement"
+            );
+        }
+        if let Some(isa) = choice.forced {
+            tracing::info!(isa = isa.name(), "kernel build forced by --isa");
+        }
         let rt = tokio::runtime::Builder::new_multi_thread()
             .worker_threads(2)
             .enable_all()

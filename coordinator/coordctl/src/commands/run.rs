@@ -342,9 +342,22 @@ async fn run_workers(
                 .unwrap_or(1)
         })
         .max(1);
+    // The kernel's builds timed once for all the local workers, as a worker process
+    // times them at its start (about a second; `worker --isa` forces one instead).
+    let isa = tokio::task::spawn_blocking(|| {
+        goodbody_worker::calibration::install(
+            None,
+            &goodbody_common::kernel::choice::SHAPES,
+            goodbody_worker::calibration::BUDGET,
+        )
+        .summary()
+    })
+    .await
+    .unwrap_or_else(|_| goodbody_common::kernel::Isa::detect().name().to_string());
     let mut handles = Vec::new();
     for _ in 0..workers {
         let mut config = goodbody_worker::WorkerConfig::new(coordinator.url.clone());
+        config.isa = isa.clone();
         config.threads = 1;
         config.token = Some(coordinator.token.clone());
         config.exit_when_idle = true;

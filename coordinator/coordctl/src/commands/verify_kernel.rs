@@ -11,6 +11,7 @@ use std::time::Instant;
 use anyhow::{bail, Result};
 use clap::Args;
 use goodbody_common::engine::Engine;
+use goodbody_common::kernel::choice::{Choice, SHAPES};
 use goodbody_common::kernel::Isa;
 use goodbody_common::rng::Rng;
 use goodbody_common::sim::{Design, Vec2};
@@ -79,8 +80,12 @@ pub struct DesignCheck {
 /// The whole comparison.
 #[derive(Debug, Serialize)]
 pub struct Verification {
-    /// Instruction set of the fast kernel.
+    /// Instruction set of the fast kernel (the one measured fastest for a row of the
+    /// sweep: `choice`).
     pub isa: &'static str,
+    /// The kernel's builds timed on this CPU at each batch shape, and the one each
+    /// shape runs, as a worker chooses them at its start (the sweeps here run them).
+    pub choice: Choice,
     /// The kernel engine (`fast`, or `julia-order` against its scalar form).
     pub kernel: &'static str,
     /// The engine compared with.
@@ -128,6 +133,11 @@ pub fn run(args: &VerifyKernelArgs, out: &mut Output) -> Result<()> {
     let params = args.sim.params()?;
     let grid = Grid::new(Grid::paper().sensor_points, args.weights)
         .map_err(|e| anyhow::anyhow!("--weights: {e}"))?;
+    let choice =
+        goodbody_worker::calibration::install(None, &SHAPES, goodbody_worker::calibration::BUDGET);
+    let isa = choice
+        .for_batch(4 * grid.weight_points)
+        .map_or(Isa::detect(), |(isa, _)| isa);
     let baseline = grid.design_index(&Design::baseline());
     let mut designs = Vec::new();
     for d in sample(&grid, args.designs, args.seed) {
@@ -175,7 +185,8 @@ pub fn run(args: &VerifyKernelArgs, out: &mut Output) -> Result<()> {
     let passed =
         min_agreement >= MIN_AGREEMENT && max_g_difference <= MAX_G_DIFFERENCE && baseline_exact;
     let v = Verification {
-        isa: Isa::detect().name(),
+        isa: isa.name(),
+        choice: choice.clone(),
         kernel: kernel.name(),
         against: args.against.name(),
         designs,
@@ -185,6 +196,7 @@ pub fn run(args: &VerifyKernelArgs, out: &mut Output) -> Result<()> {
         passed,
     };
     out.print(&v, |out, v| {
+        write_choice(out, &v.choice)?;
         writeln!(out, "{} kernel ({}) against {}, {}x{} policies", v.kernel, v.isa, v.against, grid.weight_points, grid.weight_points)?;
         writeln!(out, "{:>6}  {:>16} {:>16}  {:>9} {:>5}  {:>32}  {:>32}  {:>4}  {:>7} {:>7}", "design", "l1", "l2", "agree", "diff", "g fast", "g reference", "|dg|", "fast s", "ref s")?;
         for c in &v.designs {
@@ -218,6 +230,35 @@ pub fn run(args: &VerifyKernelArgs, out: &mut Output) -> Result<()> {
     })?;
     if !v.passed {
         bail!("the fast kernel does not meet the fidelity criteria");
+    }
+    Ok(())
+}
+
+/// The measured choice: per batch shape, the build and width chosen, then every timing.
+fn write_choice(out: &mut dyn std::io::Write, c: &Choice) -> std::io::Result<()> {
+    if let Some(isa) = c.forced {
+        return writeln!(out, "kernel build forced: {}", isa.name());
+    }
+    writeln!(
+        out,
+        "kernel builds by measurement, ns per lane-step (the chosen first):"
+    )?;
+    for chosen in c.chosen() {
+        let others: Vec<String> = c
+            .timings
+            .iter()
+            .filter(|t| t.trajectories == chosen.trajectories && **t != chosen)
+            .map(|t| format!("{}x{} {:.2}", t.isa.name(), t.lanes, t.ns_per_lane_step))
+            .collect();
+        writeln!(
+            out,
+            "  {:>3} trajectories: {}x{} {:.2}   ({})",
+            chosen.trajectories,
+            chosen.isa.name(),
+            chosen.lanes,
+            chosen.ns_per_lane_step,
+            others.join(", ")
+        )?;
     }
     Ok(())
 }
