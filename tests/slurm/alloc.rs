@@ -39,13 +39,39 @@ weight_points = 5
 designs = [8, 78]
 "#;
 
-/// One job of about 38 s (`LONG_TRAINING` with a longer budget): longer than the 30 s a
-/// worker gives itself in a two-minute allocation (the script's margin), so it times out
-/// once and finishes in the next.
+/// One job of about a minute of this machine's core (`LONG_TRAINING` with a longer
+/// budget): longer than the 30 s a worker gives itself in a two-minute allocation (the
+/// script's margin), so it times out at least once and finishes in a later one. The
+/// budget is sized by timing 50,000 steps of the same run first: a fixed 700,000 took 38 s
+/// on a Zen 3 EPYC and 18 s on a Zen 5, which then finished inside its first allocation.
 fn long_campaign() -> String {
+    let probe = 50_000u64;
+    let t = Instant::now();
+    coordctl_ok(&[
+        "train",
+        "--l1",
+        "0,0",
+        "--l2",
+        "0,0",
+        "--method",
+        "random_search",
+        "--seed",
+        "1",
+        "--steps",
+        "3000",
+        "--max-steps",
+        &probe.to_string(),
+        "--json",
+    ]);
+    let per_step = t.elapsed().as_secs_f64() / probe as f64;
+    let steps = ((60.0 / per_step) as u64).clamp(400_000, 6_000_000);
+    eprintln!(
+        "the long job: {steps} steps ({:.1} s of 50,000)",
+        t.elapsed().as_secs_f64()
+    );
     LONG_TRAINING
         .replace("name = \"long\"", "name = \"alloc-long\"")
-        .replace("max_steps = 120000", "max_steps = 700000")
+        .replace("max_steps = 120000", &format!("max_steps = {steps}"))
 }
 
 const POLL: &str = "2s";
@@ -441,7 +467,13 @@ fn auto_allocation_runs_a_campaign_through_kills_restarts_and_time_limits() {
         Duration::from_secs(30),
         || (!our_tasks().is_empty()).then_some(()),
     );
-    let mut by_hand = worker(&url, &["--token-file", tok, "--exit-when-idle"]);
+    // Its build forced, the worker by hand skips the second a worker spends timing the
+    // kernel's builds: it must take the backlog before the allocator's next poll.
+    let widest = goodbody_common::kernel::Isa::detect().name();
+    let mut by_hand = worker(
+        &url,
+        &["--token-file", tok, "--exit-when-idle", "--isa", widest],
+    );
     let (sum4, err4) = finish(fourth, Duration::from_secs(60));
     let _ = wait_exit(&mut by_hand, Duration::from_secs(30));
     eprintln!("fourth allocator: {sum4}");
