@@ -463,6 +463,13 @@ pub fn sweep_design_with(
     )
 }
 
+/// Trajectories in one kernel batch of a design's sweep on `grid` (its first task's
+/// rows, four environments each): the batch shape by which a measured choice of build
+/// ([`kernel::choice`]) is looked up for a sweep.
+pub fn sweep_batch(grid: &Grid) -> usize {
+    ROWS_PER_TASK.min(grid.weight_points) * grid.weight_points * ENVIRONMENTS
+}
+
 /// [`sweep_design`] in any arithmetic (for measurements such as the reference order's
 /// fusion choices), on the scalar loop (`build` None) or the kernel built for an
 /// instruction set (one the CPU lacks falls back to the best it has).

@@ -470,10 +470,11 @@ fn verify_kernel_shows_the_builds_timed_on_this_cpu_and_runs_the_chosen_one() {
             .iter()
             .all(|t| t["ns_per_lane_step"].as_f64().unwrap() > 0.0));
     }
-    // A row of the 5-point grid is 20 trajectories: the 16-trajectory shape's fastest.
+    // A sweep's batch on the 5-point grid is its 5 rows, 100 trajectories: the build
+    // fastest at the 64-trajectory shape runs it.
     let fastest = timings
         .iter()
-        .filter(|t| t["trajectories"] == 16)
+        .filter(|t| t["trajectories"] == 64)
         .min_by(|a, b| {
             a["ns_per_lane_step"]
                 .as_f64()
@@ -482,4 +483,43 @@ fn verify_kernel_shows_the_builds_timed_on_this_cpu_and_runs_the_chosen_one() {
         })
         .unwrap();
     assert_eq!(v["isa"], fastest["isa"]);
+}
+
+#[test]
+fn design_calibrate_times_the_builds_at_its_batch_shape_and_changes_no_count() {
+    let base = [
+        "design",
+        "--l1",
+        "0.5,0.5",
+        "--l2",
+        "0.5,-0.5",
+        "--weights",
+        "5",
+    ];
+    let json = |extra: &[&str]| -> serde_json::Value {
+        serde_json::from_str(&coordctl_ok(&[&base[..], extra, &["--json"]].concat())).unwrap()
+    };
+    let plain = json(&[]);
+    assert!(plain.get("choice").is_none());
+    let measured = json(&["--calibrate"]);
+    assert_eq!(measured["g"], plain["g"]);
+    assert_eq!(measured["steps_executed"], plain["steps_executed"]);
+    let timings = measured["choice"]["timings"].as_array().unwrap();
+    // Five rows of five policies, four environments each: the 64-trajectory shape alone.
+    assert!(!timings.is_empty());
+    assert!(timings.iter().all(|t| t["trajectories"] == 64));
+    let fastest = timings
+        .iter()
+        .min_by(|a, b| {
+            a["ns_per_lane_step"]
+                .as_f64()
+                .unwrap()
+                .total_cmp(&b["ns_per_lane_step"].as_f64().unwrap())
+        })
+        .unwrap();
+    assert_eq!(measured["isa"], fastest["isa"]);
+    // A build forced and a build measured are two answers to one question.
+    let out = coordctl_env(&[&base[..], &["--calibrate", "--isa", "baseline"]].concat());
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--calibrate"));
 }

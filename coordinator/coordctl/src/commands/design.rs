@@ -6,8 +6,9 @@ use std::path::Path;
 
 use anyhow::{Context, Result};
 use clap::Args;
+use goodbody_common::kernel::choice::{self, Choice};
 use goodbody_common::sim::Vec2;
-use goodbody_common::sweep::{sweep_design_in, DesignSweep, Grid};
+use goodbody_common::sweep::{sweep_batch, sweep_design_in, DesignSweep, Grid};
 use serde::Serialize;
 
 use crate::args::{BodyArgs, EngineArgs, SimArgs};
@@ -32,6 +33,11 @@ pub struct DesignArgs {
     /// The simulator.
     #[command(flatten)]
     pub engine: EngineArgs,
+    /// Time the kernel's builds on this CPU first (about a second, as a worker does at
+    /// its start) and run the sweep on the fastest at its batch shape; the JSON then
+    /// shows the timings and the choice (`choice`). Not with `--isa` or a scalar engine.
+    #[arg(long)]
+    pub calibrate: bool,
 }
 
 /// The JSON printed by `coordctl design --json`.
@@ -63,6 +69,9 @@ pub struct DesignReport {
     pub engine: &'static str,
     /// The instruction set the fast kernel ran with.
     pub isa: &'static str,
+    /// With `--calibrate`: the builds timed and the one each batch shape runs.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub choice: Option<Choice>,
 }
 
 /// Runs `coordctl design`.
@@ -72,7 +81,24 @@ pub fn run(args: &DesignArgs, out: &mut Output) -> Result<()> {
     let grid = Grid::new(Grid::paper().sensor_points, args.weights)
         .map_err(|e| anyhow::anyhow!("--weights: {e}"))?;
     let engine = args.engine.engine;
-    let isa = args.engine.isa()?;
+    let mut isa = args.engine.isa()?;
+    let choice = if args.calibrate {
+        anyhow::ensure!(
+            args.engine.isa.is_none() && !engine.is_scalar(),
+            "--calibrate chooses the kernel's build: not with --isa or a scalar engine"
+        );
+        let c = goodbody_worker::calibration::install(
+            None,
+            &[choice::shape_of(sweep_batch(&grid))],
+            goodbody_worker::calibration::BUDGET / 4,
+        );
+        if let Some((chosen, _)) = c.for_batch(sweep_batch(&grid)) {
+            isa = chosen;
+        }
+        Some(c.clone())
+    } else {
+        None
+    };
     let build = (!engine.is_scalar()).then_some(isa);
     let r = sweep_design_in(engine.arithmetic(), build, &design, &grid, &params);
     if let Some(path) = &args.matrix {
@@ -106,6 +132,7 @@ pub fn run(args: &DesignArgs, out: &mut Output) -> Result<()> {
         steps: params.steps,
         engine: args.engine.engine.name(),
         isa: isa.name(),
+        choice,
     };
     out.print(&report, |w, r| {
         let index = r
@@ -121,7 +148,23 @@ pub fn run(args: &DesignArgs, out: &mut Output) -> Result<()> {
         writeln!(w, "g0..g4       {:?}", r.g)?;
         writeln!(w, "M_L          {:.6}", r.m_l)?;
         writeln!(w, "M_CI         {:.6}", r.m_ci)?;
-        writeln!(w, "Euler steps  {}", r.steps_executed)
+        writeln!(w, "Euler steps  {}", r.steps_executed)?;
+        match &r.choice {
+            Some(c) => {
+                let timed: Vec<String> = c
+                    .timings
+                    .iter()
+                    .map(|t| format!("{}x{} {:.2}", t.isa.name(), t.lanes, t.ns_per_lane_step))
+                    .collect();
+                writeln!(
+                    w,
+                    "kernel       {} (ns per lane-step: {})",
+                    r.isa,
+                    timed.join(", ")
+                )
+            }
+            None => Ok(()),
+        }
     })
 }
 

@@ -15,7 +15,7 @@ use goodbody_common::kernel::choice::{Choice, SHAPES};
 use goodbody_common::kernel::Isa;
 use goodbody_common::rng::Rng;
 use goodbody_common::sim::{Design, Vec2};
-use goodbody_common::sweep::{sweep_design_with, GCounts, Grid};
+use goodbody_common::sweep::{sweep_batch, sweep_design_with, GCounts, Grid};
 use serde::Serialize;
 
 use crate::args::SimArgs;
@@ -80,8 +80,8 @@ pub struct DesignCheck {
 /// The whole comparison.
 #[derive(Debug, Serialize)]
 pub struct Verification {
-    /// Instruction set of the fast kernel (the one measured fastest for a row of the
-    /// sweep: `choice`).
+    /// Instruction set of the fast kernel (the one measured fastest for a batch of the
+    /// sweep, `sweep_batch`: `choice`).
     pub isa: &'static str,
     /// The kernel's builds timed on this CPU at each batch shape, and the one each
     /// shape runs, as a worker chooses them at its start (the sweeps here run them).
@@ -136,7 +136,7 @@ pub fn run(args: &VerifyKernelArgs, out: &mut Output) -> Result<()> {
     let choice =
         goodbody_worker::calibration::install(None, &SHAPES, goodbody_worker::calibration::BUDGET);
     let isa = choice
-        .for_batch(4 * grid.weight_points)
+        .for_batch(sweep_batch(&grid))
         .map_or(Isa::detect(), |(isa, _)| isa);
     let baseline = grid.design_index(&Design::baseline());
     let mut designs = Vec::new();
