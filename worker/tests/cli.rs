@@ -50,3 +50,26 @@ fn bad_flags_and_an_unreachable_setup_fail_clearly() {
         "{err}"
     );
 }
+
+#[test]
+fn a_sigterm_while_the_kernel_is_being_timed_ends_the_worker_cleanly() {
+    // The calibration takes about a second at start; a preemption then has nothing to
+    // hand back and must still be a clean exit, not a death by the signal.
+    let mut w = Command::new(env!("CARGO_BIN_EXE_worker"))
+        .args(["--coordinator", "http://127.0.0.1:1"])
+        .env("GOODBODY_LOG", "info")
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    // SAFETY: a signal to the child this test started and has not reaped.
+    assert_eq!(unsafe { libc::kill(w.id() as i32, libc::SIGTERM) }, 0);
+    let status = w.wait().unwrap();
+    let mut err = String::new();
+    std::io::Read::read_to_string(&mut w.stderr.take().unwrap(), &mut err).unwrap();
+    assert!(status.success(), "{status:?}\n{err}");
+    assert!(
+        !err.contains("kernel build chosen"),
+        "stopped before the choice was made:\n{err}"
+    );
+}

@@ -74,25 +74,33 @@ fn main() -> ExitCode {
         config.exit_when_idle = args.exit_when_idle;
         config.max_runtime = args.max_runtime;
         config.checkpoint_every = args.checkpoint_every;
-        let choice = calibration::install(args.isa, &SHAPES, calibration::BUDGET);
-        config.isa = choice.summary();
-        for t in choice.chosen() {
-            tracing::info!(
-                trajectories = t.trajectories,
-                isa = t.isa.name(),
-                lanes = t.lanes,
-                ns_per_lane_step = format!("{:.2}", t.ns_per_lane_step),
-                "kernel build chosen by measurement"
-            );
-        }
-        if let Some(isa) = choice.forced {
-            tracing::info!(isa = isa.name(), "kernel build forced by --isa");
-        }
         let rt = tokio::runtime::Builder::new_multi_thread()
             .worker_threads(2)
             .enable_all()
             .build()?;
-        rt.block_on(goodbody_worker::run(config, stop_signal()))
+        let isa = args.isa;
+        rt.block_on(async move {
+            let stop = stop_signal();
+            tokio::pin!(stop);
+            // The stop signal's handlers first, then the calibration (about a second):
+            // a SIGTERM during it (a preemption at start) ends the worker at once, exit 0,
+            // with nothing yet to hand back.
+            tokio::select! {
+                biased;
+                () = &mut stop => return Ok(ExitReason::Stopped),
+                () = std::future::ready(()) => {}
+            }
+            let calibrating = tokio::task::spawn_blocking(move || {
+                calibration::install(isa, &SHAPES, calibration::BUDGET)
+            });
+            let choice = tokio::select! {
+                c = calibrating => c?,
+                () = &mut stop => return Ok(ExitReason::Stopped),
+            };
+            config.isa = choice.summary();
+            log_choice(choice);
+            goodbody_worker::run(config, stop).await
+        })
     })();
     match result {
         Ok(reason) => {
@@ -103,5 +111,21 @@ fn main() -> ExitCode {
             eprintln!("worker: error: {e:#}");
             ExitCode::FAILURE
         }
+    }
+}
+
+/// The kernel's builds this worker runs, in its log.
+fn log_choice(choice: &goodbody_common::kernel::choice::Choice) {
+    for t in choice.chosen() {
+        tracing::info!(
+            trajectories = t.trajectories,
+            isa = t.isa.name(),
+            lanes = t.lanes,
+            ns_per_lane_step = format!("{:.2}", t.ns_per_lane_step),
+            "kernel build chosen by measurement"
+        );
+    }
+    if let Some(isa) = choice.forced {
+        tracing::info!(isa = isa.name(), "kernel build forced by --isa");
     }
 }
