@@ -444,6 +444,18 @@ fn coordctl_alloc_refuses_bad_flags_by_name_and_an_unreachable_coordinator_is_tr
     assert!(sum["retries"].as_u64().unwrap() >= 1, "{sum}");
 }
 
+/// The first of the fastest timings at `shape` (the choice's rule: ties to the first).
+fn fastest_at(timings: &[serde_json::Value], shape: u64) -> &serde_json::Value {
+    timings
+        .iter()
+        .filter(|t| t["trajectories"] == shape)
+        .min_by(|a, b| {
+            let ns = |t: &serde_json::Value| t["ns_per_lane_step"].as_f64().unwrap();
+            ns(a).total_cmp(&ns(b))
+        })
+        .expect("a timing at the shape")
+}
+
 #[test]
 fn verify_kernel_shows_the_builds_timed_on_this_cpu_and_runs_the_chosen_one() {
     let v: serde_json::Value = serde_json::from_str(&coordctl_ok(&[
@@ -472,17 +484,7 @@ fn verify_kernel_shows_the_builds_timed_on_this_cpu_and_runs_the_chosen_one() {
     }
     // A sweep's batch on the 5-point grid is its 5 rows, 100 trajectories: the build
     // fastest at the 64-trajectory shape runs it.
-    let fastest = timings
-        .iter()
-        .filter(|t| t["trajectories"] == 64)
-        .min_by(|a, b| {
-            a["ns_per_lane_step"]
-                .as_f64()
-                .unwrap()
-                .total_cmp(&b["ns_per_lane_step"].as_f64().unwrap())
-        })
-        .unwrap();
-    assert_eq!(v["isa"], fastest["isa"]);
+    assert_eq!(v["isa"], fastest_at(timings, 64)["isa"]);
 }
 
 #[test]
@@ -508,16 +510,7 @@ fn design_calibrate_times_the_builds_at_its_batch_shape_and_changes_no_count() {
     // Five rows of five policies, four environments each: the 64-trajectory shape alone.
     assert!(!timings.is_empty());
     assert!(timings.iter().all(|t| t["trajectories"] == 64));
-    let fastest = timings
-        .iter()
-        .min_by(|a, b| {
-            a["ns_per_lane_step"]
-                .as_f64()
-                .unwrap()
-                .total_cmp(&b["ns_per_lane_step"].as_f64().unwrap())
-        })
-        .unwrap();
-    assert_eq!(measured["isa"], fastest["isa"]);
+    assert_eq!(measured["isa"], fastest_at(timings, 64)["isa"]);
     // A build forced and a build measured are two answers to one question.
     let out = coordctl_env(&[&base[..], &["--calibrate", "--isa", "baseline"]].concat());
     assert!(!out.status.success());
