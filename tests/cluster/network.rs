@@ -34,7 +34,34 @@ const CAMPAIGN: &str =
                         [sweep]\nsensor_points = 3\nweight_points = 5\ndesigns = [0, 13, 40]\n";
 
 /// One training job of about five seconds (it never succeeds early).
-const TRAINING: &str = "[training]\nmethods = [\"random_search\"]\nseeds = [1]\nsensor_points = 3\ndesigns = [40]\nmax_steps = 100000\n";
+const TRAINING: &str = "[training]\nmethods = [\"random_search\"]\nseeds = [1]\nsensor_points = 3\ndesigns = [40]\nmax_steps = STEPS\n";
+
+/// The training job's budget: about 4.5 s of this machine's core, timed on 20,000 steps
+/// of the same run first. It must still run at the cut (after its first checkpoint and
+/// group 2's start) and be done within the cut's first 5 s; a fixed 100,000 steps took
+/// 5 s on a Zen 3 and 2 s on a Zen 5, done before the cut.
+fn training_steps() -> String {
+    let probe = 20_000u64;
+    let t = Instant::now();
+    coordctl_ok(&[
+        "train",
+        "--l1",
+        "0,0",
+        "--l2",
+        "0,0",
+        "--method",
+        "random_search",
+        "--seed",
+        "1",
+        "--steps",
+        "1500",
+        "--max-steps",
+        &probe.to_string(),
+        "--json",
+    ]);
+    let per_step = t.elapsed().as_secs_f64() / probe as f64;
+    ((4.5 / per_step) as u64).clamp(50_000, 400_000).to_string()
+}
 
 struct Proc(std::process::Child);
 
@@ -133,9 +160,10 @@ fn a_partitioned_worker_group_is_fenced_neither_crashes_nor_spins_and_rejoins() 
         &s.path("coordinator.log"),
     );
     let local = format!("http://127.0.0.1:{port}");
-    // With one training job of ~5 s that checkpoints every second: cut off with group 1,
-    // it must resume elsewhere from its newest acknowledged checkpoint.
-    let text = format!("{CAMPAIGN}{TRAINING}");
+    // With one training job of several seconds that checkpoints every second: cut off
+    // with group 1, it must resume elsewhere from its newest acknowledged checkpoint. (At
+    // 100,000 steps it took about 2 s on a Zen 5 and was done before the cut.)
+    let text = format!("{CAMPAIGN}{}", TRAINING.replace("STEPS", &training_steps()));
     let campaign = s.write("part.toml", &text);
     in_ns(
         &c,
