@@ -41,25 +41,7 @@ const TRAINING: &str = "[training]\nmethods = [\"random_search\"]\nseeds = [1]\n
 /// group 2's start) and be done within the cut's first 5 s; a fixed 100,000 steps took
 /// 5 s on a Zen 3 and 2 s on a Zen 5, done before the cut.
 fn training_steps() -> String {
-    let probe = 20_000u64;
-    let t = Instant::now();
-    coordctl_ok(&[
-        "train",
-        "--l1",
-        "0,0",
-        "--l2",
-        "0,0",
-        "--method",
-        "random_search",
-        "--seed",
-        "1",
-        "--steps",
-        "1500",
-        "--max-steps",
-        &probe.to_string(),
-        "--json",
-    ]);
-    let per_step = t.elapsed().as_secs_f64() / probe as f64;
+    let per_step = seconds_per_training_step(1500, 20_000);
     ((4.5 / per_step) as u64).clamp(50_000, 400_000).to_string()
 }
 

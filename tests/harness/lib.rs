@@ -364,6 +364,31 @@ pub fn reference_export(campaign: &Path, scratch: &Scratch) -> String {
     export_all(&out.join("campaign.db"))
 }
 
+/// Seconds per optimizer step of a random search on the body that never succeeds
+/// (`l1 = l2 = (0, 0)`) with `sim_steps`-step trajectories, timed on `probe` steps of it:
+/// what tests whose jobs must outlast a time window size their budgets by, since a fixed
+/// budget's time differs several-fold between CPUs.
+pub fn seconds_per_training_step(sim_steps: u32, probe: u64) -> f64 {
+    let t = Instant::now();
+    coordctl_ok(&[
+        "train",
+        "--l1",
+        "0,0",
+        "--l2",
+        "0,0",
+        "--method",
+        "random_search",
+        "--seed",
+        "1",
+        "--steps",
+        &sim_steps.to_string(),
+        "--max-steps",
+        &probe.to_string(),
+        "--json",
+    ]);
+    t.elapsed().as_secs_f64() / probe as f64
+}
+
 /// One training job long enough to be interrupted mid-run (about 12 s with the fast
 /// kernel, scoring 16 candidates per batch): by SIGTERM, by a worker's own time limit.
 pub const LONG_TRAINING: &str = r#"

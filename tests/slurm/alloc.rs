@@ -45,29 +45,11 @@ designs = [8, 78]
 /// budget is sized by timing 50,000 steps of the same run first: a fixed 700,000 took 38 s
 /// on a Zen 3 EPYC and 18 s on a Zen 5, which then finished inside its first allocation.
 fn long_campaign() -> String {
-    let probe = 50_000u64;
-    let t = Instant::now();
-    coordctl_ok(&[
-        "train",
-        "--l1",
-        "0,0",
-        "--l2",
-        "0,0",
-        "--method",
-        "random_search",
-        "--seed",
-        "1",
-        "--steps",
-        "3000",
-        "--max-steps",
-        &probe.to_string(),
-        "--json",
-    ]);
-    let per_step = t.elapsed().as_secs_f64() / probe as f64;
+    let per_step = seconds_per_training_step(3000, 50_000);
     let steps = ((60.0 / per_step) as u64).clamp(400_000, 6_000_000);
     eprintln!(
         "the long job: {steps} steps ({:.1} s of 50,000)",
-        t.elapsed().as_secs_f64()
+        per_step * 50_000.0
     );
     LONG_TRAINING
         .replace("name = \"long\"", "name = \"alloc-long\"")
