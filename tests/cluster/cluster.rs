@@ -183,7 +183,8 @@ fn a_sigkilled_coordinator_restarts_on_its_database_and_loses_nothing() {
 #[test]
 fn sigterm_checkpoints_releases_and_the_job_resumes_bit_identically() {
     let s = Scratch::new("sigterm");
-    let campaign = s.write("long.toml", LONG_TRAINING);
+    // About 12 s of work: SIGTERM comes 2.5 s after its lease.
+    let campaign = s.write("long.toml", &long_training("long", 12.0));
     let db = s.path("c.db");
     let coord = Coordinator::start(&db, &[]);
     coordctl_ok(&[

@@ -33,16 +33,19 @@ const CAMPAIGN: &str =
     "name = \"part\"\nseed = 9\n[sim]\nsteps = 1500\n[noop]\ncount = 36\nmillis = 2500\n\
                         [sweep]\nsensor_points = 3\nweight_points = 5\ndesigns = [0, 13, 40]\n";
 
-/// One training job of about five seconds (it never succeeds early).
+/// One training job of about ten seconds (it never succeeds early).
 const TRAINING: &str = "[training]\nmethods = [\"random_search\"]\nseeds = [1]\nsensor_points = 3\ndesigns = [40]\nmax_steps = STEPS\n";
 
-/// The training job's budget: about 4.5 s of this machine's core, timed on 20,000 steps
-/// of the same run first. It must still run at the cut (after its first checkpoint and
-/// group 2's start) and be done within the cut's first 5 s; a fixed 100,000 steps took
-/// 5 s on a Zen 3 and 2 s on a Zen 5, done before the cut.
+/// The training job's budget: about 10 s of this machine's core, timed on 20,000 steps of
+/// the same run first. It must still run at the cut, which comes after its first
+/// checkpoint and group 2's start (2–3 s in); a fixed 100,000 steps took 5 s on a Zen 3
+/// and 2 s on a Zen 5, done before the cut. How long it runs after the cut does not
+/// matter: "not spinning" is measured once it is done.
 fn training_steps() -> String {
     let per_step = seconds_per_training_step(1500, 20_000);
-    ((4.5 / per_step) as u64).clamp(50_000, 400_000).to_string()
+    ((10.0 / per_step) as u64)
+        .clamp(100_000, 2_000_000)
+        .to_string()
 }
 
 struct Proc(std::process::Child);
@@ -240,12 +243,24 @@ fn a_partitioned_worker_group_is_fenced_neither_crashes_nor_spins_and_rejoins() 
         (worker_of(w2.0.id())["leases"].as_u64().unwrap_or(0) > 0).then_some(())
     });
 
-    // Cut group 1 off for four TTLs. It finishes the training job it holds (it cannot know
-    // the lease is gone), so "not spinning" is measured over the cut's last 3 s.
+    // Cut group 1 off. It finishes the training job it holds (it cannot know the lease is
+    // gone), so "not spinning" is measured over 3 s once that job is done: when its worker
+    // first uses less than a third of a core over a second. A worker that retried without
+    // pause would never get there.
     hosts.link(1, false);
-    std::thread::sleep(Duration::from_secs(5));
-    let cpu_before = cpu_seconds(w1.0.id());
     let cut = Instant::now();
+    let mut cpu_before = cpu_seconds(w1.0.id());
+    wait_for(
+        "the cut-off worker to finish its job and idle",
+        Duration::from_secs(90),
+        || {
+            std::thread::sleep(Duration::from_secs(1));
+            let now = cpu_seconds(w1.0.id());
+            let used = now - std::mem::replace(&mut cpu_before, now);
+            (used < 0.33).then_some(())
+        },
+    );
+    let idle = Instant::now();
     std::thread::sleep(Duration::from_secs(3));
     let during = status();
     let cpu_cut = cpu_seconds(w1.0.id()) - cpu_before;
@@ -259,7 +274,8 @@ fn a_partitioned_worker_group_is_fenced_neither_crashes_nor_spins_and_rejoins() 
     );
     assert!(
         cpu_cut < 1.0,
-        "the cut-off worker does not spin: {cpu_cut:.2} CPU-s in {:?}",
+        "the cut-off worker does not spin: {cpu_cut:.2} CPU-s in {:?} ({:?} after the cut)",
+        idle.elapsed(),
         cut.elapsed()
     );
     let healed_ms = std::time::SystemTime::now()

@@ -389,20 +389,25 @@ pub fn seconds_per_training_step(sim_steps: u32, probe: u64) -> f64 {
     t.elapsed().as_secs_f64() / probe as f64
 }
 
-/// One training job long enough to be interrupted mid-run (about 12 s with the fast
-/// kernel, scoring 16 candidates per batch): by SIGTERM, by a worker's own time limit.
-pub const LONG_TRAINING: &str = r#"
-name = "long"
-seed = 3
-[sim]
-steps = 3000
-[training]
-methods = ["random_search"]
-seeds = [1]
-sensor_points = 3
-designs = [40]
-max_steps = 120000
-"#;
+/// One training job of about `seconds` of this machine's core, long enough to be
+/// interrupted mid-run (by SIGTERM, by a worker's own time limit, by an allocation's end):
+/// a random search on the body that never succeeds, with a budget sized by timing 20,000
+/// steps of the same run first. A fixed budget's time differs several-fold between CPUs:
+/// 120,000 steps took 12 s on a Zen 3 EPYC and 3.5 s on a Zen 5, which then finished
+/// inside a 4 s time limit.
+pub fn long_training(name: &str, seconds: f64) -> String {
+    let per_step = seconds_per_training_step(3000, 20_000);
+    let steps = ((seconds / per_step) as u64).clamp(100_000, 20_000_000);
+    eprintln!(
+        "{name}: a job of {steps} steps ({:.2} s of 20,000)",
+        per_step * 20_000.0
+    );
+    format!(
+        "name = \"{name}\"\nseed = 3\n[sim]\nsteps = 3000\n[training]\n\
+         methods = [\"random_search\"]\nseeds = [1]\nsensor_points = 3\ndesigns = [40]\n\
+         max_steps = {steps}\n"
+    )
+}
 
 /// A small campaign with every phase, quick to run.
 pub const SMALL_CAMPAIGN: &str = r#"

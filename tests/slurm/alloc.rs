@@ -39,21 +39,12 @@ weight_points = 5
 designs = [8, 78]
 "#;
 
-/// One job of about a minute of this machine's core (`LONG_TRAINING` with a longer
-/// budget): longer than the 30 s a worker gives itself in a two-minute allocation (the
-/// script's margin), so it times out at least once and finishes in a later one. The
-/// budget is sized by timing 50,000 steps of the same run first: a fixed 700,000 took 38 s
-/// on a Zen 3 EPYC and 18 s on a Zen 5, which then finished inside its first allocation.
+/// One job of about a minute of this machine's core: longer than the 30 s a worker gives
+/// itself in a two-minute allocation (the script's margin), so it times out at least once
+/// and finishes in a later one (a fixed 700,000 steps took 38 s on a Zen 3 EPYC and 18 s
+/// on a Zen 5, which then finished inside its first allocation).
 fn long_campaign() -> String {
-    let per_step = seconds_per_training_step(3000, 50_000);
-    let steps = ((60.0 / per_step) as u64).clamp(400_000, 6_000_000);
-    eprintln!(
-        "the long job: {steps} steps ({:.1} s of 50,000)",
-        per_step * 50_000.0
-    );
-    LONG_TRAINING
-        .replace("name = \"long\"", "name = \"alloc-long\"")
-        .replace("max_steps = 120000", &format!("max_steps = {steps}"))
+    long_training("alloc-long", 60.0)
 }
 
 const POLL: &str = "2s";

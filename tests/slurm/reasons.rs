@@ -218,7 +218,9 @@ fn panics_errors_preemptions_and_lost_workers_each_get_their_reason() {
 fn a_worker_whose_time_runs_out_hands_its_job_back_as_timeout_and_the_job_resumes_bit_identically()
 {
     let s = Scratch::new("reasons-timeout");
-    let campaign = s.write("limit.toml", LONG_TRAINING);
+    // About 12 s of work: the 4 s limit (which includes the worker's calibration) comes
+    // while it runs.
+    let campaign = s.write("limit.toml", &long_training("limit", 12.0));
     let db = s.path("c.db");
     let coord = Coordinator::start(&db, &[]);
     let url = coord.url();
