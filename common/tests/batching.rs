@@ -6,6 +6,7 @@
 
 use goodbody_common::checkpoint;
 use goodbody_common::engine::Engine;
+use goodbody_common::job::cohort;
 use goodbody_common::job::scoring::Scoring;
 use goodbody_common::job::training::{self, Protocol, TrainingJob, TrainingSpec, CHECKPOINT_KIND};
 use goodbody_common::kernel::Isa;
@@ -219,4 +220,85 @@ fn every_instruction_set_and_the_reference_engine_give_the_same_batched_run() {
             );
         }
     }
+}
+
+/// Several runs stepped as one cohort (issue 33, point 3): every case above, two runs
+/// of another body and two of the reference protocol share lane groups, and each run is
+/// its one-at-a-time run after every round of steps, in its checkpoints and its result;
+/// a run cut out of the cohort by a checkpoint finishes alone as the same run.
+#[test]
+fn runs_scored_together_in_a_cohort_are_each_the_one_at_a_time_run() {
+    let other = Design::new(Vec2::new(-0.25, 0.125), Vec2::new(0.375, -0.5));
+    let mut specs: Vec<(TrainingSpec, u64)> = CASES
+        .iter()
+        .flat_map(|(method, seeds)| {
+            seeds
+                .iter()
+                .map(move |&seed| (spec(*method, Budget::steps(150)), seed))
+        })
+        .collect();
+    for method in [Method::SeparableNes, Method::DeRand1Bin] {
+        specs.push((
+            TrainingSpec {
+                budget: Budget::steps(60),
+                ..TrainingSpec::new(other, method)
+            },
+            4,
+        ));
+    }
+    for method in [Method::RandomSearch, Method::DeRand2Bin] {
+        specs.push((
+            TrainingSpec::of_protocol(Design::baseline(), method, Protocol::Reference),
+            2,
+        ));
+    }
+    let mut alone: Vec<TrainingJob> = specs.iter().map(|(s, seed)| job(s, *seed, 1)).collect();
+    let mut together: Vec<TrainingJob> = specs.iter().map(|(s, seed)| job(s, *seed, 16)).collect();
+    let mut cut = None;
+    let mut rounds = 0;
+    loop {
+        let mut members: Vec<&mut TrainingJob> = together.iter_mut().collect();
+        let calls = cohort::prepare(&mut members).calls;
+        assert!(
+            calls <= 2,
+            "one kernel call per body, not per run: {calls} in round {rounds}"
+        );
+        let finished = cohort::step(&mut members);
+        rounds += 1;
+        for (k, (a, b)) in alone.iter_mut().zip(&together).enumerate() {
+            if !a.is_done() {
+                a.step();
+            }
+            assert!(*a == *b, "run {k}: state differs after round {rounds}");
+            if rounds % 16 == 5 {
+                assert_eq!(
+                    checkpoint::encode(CHECKPOINT_KIND, a),
+                    checkpoint::encode(CHECKPOINT_KIND, b),
+                    "run {k}: checkpoint after round {rounds}"
+                );
+            }
+        }
+        if rounds == 7 {
+            cut = Some(checkpoint::encode(CHECKPOINT_KIND, &together[13]));
+        }
+        if finished {
+            break;
+        }
+    }
+    assert!(alone.iter().all(TrainingJob::is_done));
+    for (k, (a, b)) in alone.iter().zip(&together).enumerate() {
+        assert_eq!(a.result(), b.result(), "run {k}");
+        let (predicted, used) = b.lookahead_use();
+        assert!(
+            used > 0 && predicted >= used,
+            "run {k} used scores computed together ({predicted} ahead, {used} used)"
+        );
+    }
+    let mut resumed: TrainingJob =
+        checkpoint::decode(CHECKPOINT_KIND, &cut.expect("cut in round 7")).unwrap();
+    assert_eq!(
+        resumed.run_to_end(),
+        alone[13].result().unwrap(),
+        "a run resumed alone from a checkpoint taken inside the cohort"
+    );
 }

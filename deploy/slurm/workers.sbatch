@@ -6,6 +6,7 @@
 #   export GOODBODY_COORDINATOR=http://service-node:50051
 #   export GOODBODY_TOKEN_FILE=$HOME/.goodbody/token      # optional: the shared token
 #   export GOODBODY_WORKER=$HOME/goodbody/target/release/worker   # optional: the binary
+#   export GOODBODY_COHORT=10       # optional: jobs per thread whose training runs share lane groups (worker --cohort)
 #   sbatch deploy/slurm/workers.sbatch                    # or --array=0-199%50 etc.
 # or let `coordctl alloc` submit and size the arrays (deploy/slurm/README.md).
 #
@@ -53,6 +54,9 @@ if [ -n "${GOODBODY_TOKEN_FILE:-}" ]; then
 fi
 if [ -n "${GOODBODY_TLS_CA:-}" ]; then
   args+=(--tls-ca "$GOODBODY_TLS_CA")
+fi
+if [ -n "${GOODBODY_COHORT:-}" ]; then
+  args+=(--cohort "$GOODBODY_COHORT")
 fi
 left=$(seconds_left)
 if [ "$left" -gt 0 ]; then

@@ -229,6 +229,62 @@ fn sigterm_checkpoints_releases_and_the_job_resumes_bit_identically() {
 }
 
 #[test]
+fn a_cohort_preempted_mid_run_hands_back_every_job_and_each_resumes_bit_identically() {
+    let s = Scratch::new("cohort");
+    // Four runs of one body, about 3 s of work each alone: one thread holds all four and
+    // scores their candidates together.
+    let text = long_training("cohort", 3.0).replace("seeds = [1]", "seeds = [1, 2, 3, 4]");
+    let campaign = s.write("cohort.toml", &text);
+    let db = s.path("c.db");
+    let coord = Coordinator::start(&db, &[]);
+    let url = coord.url();
+    coordctl_ok(&["submit", campaign.to_str().unwrap(), "--coordinator", &url]);
+    // (The harness's workers run one thread and checkpoint every second.)
+    let mut first = worker(&url, &["--cohort", "4"]);
+    wait_for(
+        "the cohort to lease all four",
+        Duration::from_secs(20),
+        || (status(&url)["jobs"]["leased"] == 4).then_some(()),
+    );
+    std::thread::sleep(Duration::from_millis(2500));
+    signal(&first, libc::SIGTERM);
+    let code = wait_exit(&mut first, Duration::from_secs(30));
+    assert!(code.success(), "SIGTERM: exit 0, got {code:?}");
+    let st = status(&url);
+    assert_eq!(
+        (
+            st["jobs"]["pending"].as_u64(),
+            st["preemptions"].as_u64(),
+            st["attempts"].as_u64()
+        ),
+        (Some(4), Some(4), Some(0)),
+        "every job of the cohort went back, preempted, no attempt charged: {st}"
+    );
+    // Resumed by a worker that runs them two by two on its two threads.
+    let mut second = worker(&url, &["--exit-when-idle", "--cohort", "2"]);
+    assert!(wait_exit(&mut second, Duration::from_secs(120)).success());
+    let mut log = String::new();
+    std::io::Read::read_to_string(second.stderr.as_mut().unwrap(), &mut log).unwrap();
+    assert_eq!(
+        log.matches("resuming job from checkpoint").count(),
+        4,
+        "each job resumed from its own checkpoint:\n{log}"
+    );
+    let st = done(&url).unwrap();
+    assert_eq!(st["jobs"]["done"], 4);
+    assert!(
+        st["cpu_seconds"].as_f64().unwrap() > 1.0,
+        "the cohort's CPU time is shared out among its jobs: {st}"
+    );
+    drop(coord);
+    assert_eq!(
+        export_all(&db),
+        reference_export(&campaign, &s),
+        "bit-identical to runs one at a time, uninterrupted"
+    );
+}
+
+#[test]
 fn coordctl_run_is_interrupted_by_ctrl_c_and_resumes_without_redoing_finished_jobs() {
     let s = Scratch::new("resume-run");
     let campaign = s.write("small.toml", SMALL_CAMPAIGN);

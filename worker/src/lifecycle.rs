@@ -12,8 +12,8 @@ use std::sync::Arc;
 use goodbody_common::attempt::Reason;
 use tokio::time::Instant;
 
+use crate::control::{Control, Event};
 use crate::rpc::Provenance;
-use crate::runner::{Control, Event};
 
 /// Why the worker stopped.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

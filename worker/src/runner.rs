@@ -1,120 +1,27 @@
-//! Running one leased job away from the async runtime.
+//! Starting one leased job away from the async runtime, and what its job reports.
 //!
-//! A computing job runs on its own OS thread, inside a one-thread rayon pool, so the
-//! science's internal parallelism stays on this thread (jobs run side by side, one per
-//! thread) and the thread's CPU clock measures exactly the job's CPU time. Between steps
-//! the job looks at its control flags: stop (checkpoint and hand back) or checkpoint now.
+//! A computing job goes to the worker's computing threads ([`crate::pool`]), which step
+//! it beside the others they hold.
 //!
 //! A noop job only waits, so it waits as a task on Tokio's clock instead of holding an OS
 //! thread: it costs nothing while it waits, answers a stop at once, and follows a paused
 //! clock in tests exactly.
 
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use goodbody_common::attempt::Reason;
-use goodbody_common::job::{JobOutput, JobSpec, JobState};
+use goodbody_common::job::{JobOutput, JobSpec};
 use tokio::sync::mpsc::UnboundedSender;
-use tokio::sync::Notify;
 
+use crate::control::{Control, Event};
+use crate::pool::{Member, Pool};
 use crate::rpc::Lease;
 
-/// Flags the async side sets for a running job.
-#[derive(Debug, Default)]
-pub struct Control {
-    /// Stop at the next step boundary and hand the state back (set through
-    /// [`Control::request_stop`], which also wakes a waiting job).
-    pub stop: AtomicBool,
-    /// Send a checkpoint at the next step boundary.
-    pub checkpoint: AtomicBool,
-    wake: Notify,
-}
-
-impl Control {
-    /// Asks the job to stop at its next step boundary.
-    pub fn request_stop(&self) {
-        self.stop.store(true, Ordering::Relaxed);
-        self.wake.notify_waiters();
-    }
-
-    /// Resolves once a stop was requested.
-    async fn stopped(&self) {
-        loop {
-            let notified = self.wake.notified();
-            tokio::pin!(notified);
-            notified.as_mut().enable();
-            if self.stop.load(Ordering::Relaxed) {
-                return;
-            }
-            notified.await;
-        }
-    }
-}
-
-/// What a job thread reports.
-#[derive(Debug)]
-pub enum Event {
-    /// A periodic checkpoint.
-    Checkpoint {
-        /// Lease.
-        lease_id: u64,
-        /// State bytes.
-        data: Vec<u8>,
-        /// CPU seconds so far in this attempt.
-        cpu_seconds: f64,
-    },
-    /// Stopped on request; `data` is the checkpoint (empty for noop jobs).
-    Stopped {
-        /// Lease.
-        lease_id: u64,
-        /// State bytes.
-        data: Vec<u8>,
-        /// CPU seconds so far in this attempt.
-        cpu_seconds: f64,
-    },
-    /// The job finished with its output.
-    Finished {
-        /// Lease.
-        lease_id: u64,
-        /// The output, JSON.
-        result_json: String,
-        /// The output's binary side-car.
-        blob: Vec<u8>,
-        /// CPU seconds of this attempt.
-        cpu_seconds: f64,
-        /// Wall seconds of this attempt.
-        wall_seconds: f64,
-    },
-    /// Could not run: the job's error (`app_error`) or its panic (`panic`).
-    Failed {
-        /// Lease.
-        lease_id: u64,
-        /// `app_error` or `panic`.
-        reason: Reason,
-        /// Why.
-        error: String,
-    },
-}
-
-/// CPU time of the calling thread, in seconds.
-pub fn thread_cpu_seconds() -> f64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: clock_gettime writes into the timespec we own; CLOCK_THREAD_CPUTIME_ID is valid on Linux.
-    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
-    if rc == 0 {
-        ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9
-    } else {
-        0.0
-    }
-}
-
 /// Starts the job of `lease`: a noop job as a task on the current runtime, any other on
-/// a new thread.
+/// one of `pool`'s computing threads.
 pub fn spawn(
+    pool: &Pool,
     lease: Lease,
     control: Arc<Control>,
     events: UnboundedSender<Event>,
@@ -164,8 +71,11 @@ pub fn spawn(
             });
             Ok(())
         }
-        spec => on_thread(lease, events, move |lease, events| {
-            compute(lease, spec, &control, events);
+        spec => pool.submit(Member {
+            lease,
+            spec,
+            control,
+            events,
         }),
     }
 }
@@ -228,69 +138,6 @@ async fn wait(
             blob: Vec::new(),
             cpu_seconds: 0.0,
             wall_seconds: started.elapsed().as_secs_f64(),
-        }
-    });
-}
-
-/// A computing job, on its own thread, from its start or its checkpoint to its output.
-fn compute(lease: &Lease, spec: JobSpec, control: &Control, events: &UnboundedSender<Event>) {
-    let lease_id = lease.lease_id;
-    let fail = |error: String| {
-        let _ = events.send(Event::Failed {
-            lease_id,
-            reason: Reason::AppError,
-            error,
-        });
-    };
-    let pool = match rayon::ThreadPoolBuilder::new()
-        .num_threads(1)
-        .thread_name(move |_| format!("job-{lease_id}-pool"))
-        .build()
-    {
-        Ok(p) => p,
-        Err(e) => return fail(format!("cannot start a thread pool: {e}")),
-    };
-    pool.install(|| {
-        let cpu0 = thread_cpu_seconds();
-        let wall0 = Instant::now();
-        let cpu = || thread_cpu_seconds() - cpu0;
-        let mut state = if lease.checkpoint.is_empty() {
-            JobState::start(&spec, lease.campaign_seed, &lease.identity)
-        } else {
-            tracing::info!(job = lease.job_id, bytes = lease.checkpoint.len(), "resuming job from checkpoint");
-            JobState::resume(&spec, &lease.checkpoint).or_else(|e| {
-                tracing::warn!(job = lease.job_id, error = %e, "checkpoint unusable; starting the job over");
-                JobState::start(&spec, lease.campaign_seed, &lease.identity)
-            })
-        };
-        let state = match &mut state {
-            Ok(s) => s,
-            Err(e) => return fail(e.to_string()),
-        };
-        loop {
-            if control.stop.load(Ordering::Relaxed) {
-                let _ = events.send(Event::Stopped { lease_id, data: state.checkpoint(), cpu_seconds: cpu() });
-                return;
-            }
-            if control.checkpoint.swap(false, Ordering::Relaxed) {
-                let _ = events.send(Event::Checkpoint { lease_id, data: state.checkpoint(), cpu_seconds: cpu() });
-            }
-            if state.is_done() || state.step() {
-                break;
-            }
-        }
-        let Some(output) = state.output() else { return fail("job ended without an output".into()) };
-        match serde_json::to_string(&output) {
-            Ok(json) => {
-                let _ = events.send(Event::Finished {
-                    lease_id,
-                    result_json: json,
-                    blob: output.blob(),
-                    cpu_seconds: cpu(),
-                    wall_seconds: wall0.elapsed().as_secs_f64(),
-                });
-            }
-            Err(e) => fail(format!("cannot encode the output: {e}")),
         }
     });
 }

@@ -15,9 +15,11 @@ use std::time::Duration;
 use tokio::sync::{mpsc, watch};
 use tokio::time::{sleep_until, Instant};
 
+use crate::control::{Control, Event};
 use crate::lifecycle::{ExitReason, Lifecycle};
+use crate::pool::Pool;
 use crate::rpc::{self, BearerToken, Client, Provenance, SlurmIds};
-use crate::runner::{self, Control, Event};
+use crate::runner;
 
 /// Everything a worker needs to know (built from flags, or directly by tests).
 #[derive(Debug, Clone)]
@@ -28,8 +30,12 @@ pub struct WorkerConfig {
     pub token: Option<String>,
     /// PEM CA certificate to trust for TLS.
     pub tls_ca: Option<Vec<u8>>,
-    /// Jobs run at once (the `--threads` flag).
+    /// Computing threads (the `--threads` flag).
     pub threads: usize,
+    /// Jobs each computing thread holds at once (the `--cohort` flag): a thread's
+    /// training runs of one body share the kernel's lane groups. 1 runs one job per
+    /// thread.
+    pub cohort: usize,
     /// Exit once the coordinator has no pending or leased jobs left.
     pub exit_when_idle: bool,
     /// Stop (checkpoint, release, exit) after this long.
@@ -68,6 +74,7 @@ impl WorkerConfig {
             threads: std::thread::available_parallelism()
                 .map(|n| n.get())
                 .unwrap_or(1),
+            cohort: 1,
             exit_when_idle: false,
             max_runtime: None,
             checkpoint_every: Duration::from_secs(60),
@@ -227,8 +234,14 @@ pub async fn run_on(
         let Some(reg) = register(&mut client, &config, &mut stopped).await? else {
             return Ok(ExitReason::Stopped);
         };
-        tracing::info!(worker = reg.worker_id, threads, "registered");
-        Session::new(&config, client, reg, started)
+        tracing::info!(
+            worker = reg.worker_id,
+            threads,
+            cohort = config.cohort.max(1),
+            "registered"
+        );
+        let pool = Pool::new(threads)?;
+        Session::new(&config, client, reg, started, pool)
             .run(&mut stopped)
             .await
     };
@@ -252,6 +265,7 @@ struct Session<'a> {
     leases: watch::Sender<Vec<u64>>,
     revoked: mpsc::UnboundedReceiver<(u64, String)>,
     heartbeat: tokio::task::JoinHandle<()>,
+    pool: Pool,
     prov: Provenance,
     next_acquire: Instant,
     next_delivery: Instant,
@@ -271,6 +285,7 @@ impl<'a> Session<'a> {
         client: Client,
         reg: rpc::Registered,
         started: Instant,
+        pool: Pool,
     ) -> Self {
         let (worker_id, worker_rx) = watch::channel(reg.worker_id);
         let (leases, leases_rx) = watch::channel(Vec::new());
@@ -303,6 +318,7 @@ impl<'a> Session<'a> {
             leases,
             revoked,
             heartbeat,
+            pool,
             prov,
             next_acquire: now,
             next_delivery: now,
@@ -465,7 +481,8 @@ impl<'a> Session<'a> {
     /// nothing left and the worker was asked to exit when idle.
     async fn acquire(&mut self) -> Option<ExitReason> {
         let config = self.config;
-        let free = config.threads.max(1).saturating_sub(self.state.running());
+        let free =
+            (config.threads.max(1) * config.cohort.max(1)).saturating_sub(self.state.running());
         let remaining = config
             .max_runtime
             .map(|m| m.saturating_sub(self.started.elapsed()).as_secs().max(1))
@@ -505,7 +522,7 @@ impl<'a> Session<'a> {
                         "starting job"
                     );
                     tracing::debug!(target: goodbody_proto::HISTORY, lease = lease_id, job = lease.job_id, resumed_from = %goodbody_common::checkpoint::digest(&lease.checkpoint), "leased");
-                    match runner::spawn(lease, control.clone(), self.events.0.clone()) {
+                    match runner::spawn(&self.pool, lease, control.clone(), self.events.0.clone()) {
                         Ok(()) => self.state.started(lease_id, control),
                         Err(e) => self
                             .state

@@ -49,6 +49,16 @@ fn bad_flags_and_an_unreachable_setup_fail_clearly() {
         err.contains("--isa") && err.contains("sse9") && err.contains("avx512, avx2, baseline"),
         "{err}"
     );
+    // A cohort outside 1–256 is refused by name.
+    for bad in ["0", "257", "many"] {
+        let out = Command::new(w)
+            .args(["--coordinator", "http://127.0.0.1:1", "--cohort", bad])
+            .output()
+            .unwrap();
+        assert!(!out.status.success());
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains("--cohort") && err.contains(bad), "{err}");
+    }
 }
 
 #[test]

@@ -5,6 +5,7 @@
 //! step by step, checkpointing it between steps; the same spec, seed and identity give
 //! the same output however often the job is interrupted and resumed.
 
+pub mod cohort;
 pub mod content;
 pub mod coopt;
 pub mod general;
@@ -493,6 +494,16 @@ impl JobState {
     /// The output, once finished.
     pub fn output(&self) -> Option<JobOutput> {
         self.job().output()
+    }
+
+    /// The optimizer run of a training job of the paper's model (either protocol), which
+    /// a [`cohort`] can step together with others; none for every other kind.
+    pub fn training_mut(&mut self) -> Option<&mut TrainingJob> {
+        match self {
+            JobState::Training(j) => Some(&mut j.job),
+            JobState::ReferenceTraining(j) => Some(&mut j.job),
+            _ => None,
+        }
     }
 }
 

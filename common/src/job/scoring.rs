@@ -89,10 +89,25 @@ pub struct Ahead {
     pub predicted: u64,
     /// How many predicted scores a step used.
     pub used: u64,
+    /// Trajectory steps the kernel ran for the scores computed ahead (for measurements:
+    /// set against the CPU time, nanoseconds per lane-step).
+    pub lane_steps: u64,
 }
 
 fn bits(x: &[f64]) -> Vec<u64> {
     x.iter().map(|v| v.to_bits()).collect()
+}
+
+/// The points a run wants scored before its next step ([`Ahead::wanted`]): scored
+/// together with other runs' by [`crate::job::cohort`], or alone by [`Ahead::prepare`].
+#[derive(Debug)]
+pub struct Wanted {
+    /// Scores already held for points still in the lookahead, in its order.
+    kept: Vec<(Vec<u64>, [Outcome; ENVIRONMENTS])>,
+    /// The points to score, by their bits, in the lookahead's order.
+    keys: Vec<Vec<u64>>,
+    /// The policies to score, one per key.
+    pub policies: Vec<Policy>,
 }
 
 impl Ahead {
@@ -108,33 +123,65 @@ impl Ahead {
         params: &SimParams,
         policy: impl Fn(&[f64]) -> Policy,
     ) {
-        if scoring.batch <= 1 {
+        let Some(wanted) = self.wanted(run, scoring.batch, policy) else {
             return;
-        }
-        if run
-            .lookahead(1)
-            .iter()
-            .all(|x| self.position(&bits(x)).is_some())
+        };
+        let mut outcomes = Vec::with_capacity(wanted.policies.len());
+        scoring.score(design, &wanted.policies, params, &mut outcomes);
+        self.fill(wanted, outcomes);
+    }
+
+    /// What must be scored before the run's next step, or `None` when every point the
+    /// next step asks is scored already (or `batch` is 1: nothing is scored ahead). The
+    /// scores held for points no longer in the lookahead of `batch` are dropped; the
+    /// caller scores the policies and hands them to [`Ahead::fill`].
+    pub fn wanted(
+        &mut self,
+        run: &SingleRun,
+        batch: usize,
+        policy: impl Fn(&[f64]) -> Policy,
+    ) -> Option<Wanted> {
+        if batch <= 1
+            || run
+                .lookahead(1)
+                .iter()
+                .all(|x| self.position(&bits(x)).is_some())
         {
-            return;
+            return None;
         }
-        let mut kept = Vec::new();
-        let mut missing = Vec::new();
-        for x in run.lookahead(scoring.batch) {
+        let mut wanted = Wanted {
+            kept: Vec::new(),
+            keys: Vec::new(),
+            policies: Vec::new(),
+        };
+        for x in run.lookahead(batch) {
             let key = bits(&x);
             match self.position(&key) {
-                Some(at) => kept.push(self.scored.remove(at).expect("a found position")),
-                None => missing.push((key, policy(&x))),
+                Some(at) => wanted
+                    .kept
+                    .push(self.scored.remove(at).expect("a found position")),
+                None => {
+                    wanted.policies.push(policy(&x));
+                    wanted.keys.push(key);
+                }
             }
         }
-        let policies: Vec<Policy> = missing.iter().map(|(_, p)| *p).collect();
-        let mut outcomes = Vec::with_capacity(policies.len());
-        scoring.score(design, &policies, params, &mut outcomes);
-        self.predicted += policies.len() as u64;
-        self.scored = kept
-            .into_iter()
-            .chain(missing.into_iter().map(|(k, _)| k).zip(outcomes))
-            .collect();
+        Some(wanted)
+    }
+
+    /// Holds the scores of `wanted`'s policies, one per policy in its order, beside the
+    /// ones it kept.
+    pub fn fill(
+        &mut self,
+        wanted: Wanted,
+        outcomes: impl IntoIterator<Item = [Outcome; ENVIRONMENTS]>,
+    ) {
+        self.predicted += wanted.keys.len() as u64;
+        let lane_steps = &mut self.lane_steps;
+        let fresh = wanted.keys.into_iter().zip(outcomes).inspect(|(_, o)| {
+            *lane_steps += o.iter().map(|t| u64::from(t.steps_executed)).sum::<u64>();
+        });
+        self.scored = wanted.kept.into_iter().chain(fresh).collect();
     }
 
     fn position(&self, key: &[u64]) -> Option<usize> {

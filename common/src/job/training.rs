@@ -18,7 +18,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::coopt::CooptTracePoint;
-use super::scoring::{Ahead, Scoring};
+use super::scoring::{Ahead, Scoring, Wanted};
 use crate::engine::Engine;
 use crate::error::SpecError;
 use crate::optim::{Budget, Method, SearchSpace, SingleOptions, SingleRun, StopReason};
@@ -508,6 +508,31 @@ impl TrainingJob {
         self.is_done()
     }
 
+    /// What must be scored before the next step (none when the job is finished, scores
+    /// one at a time, or has every point of its next step scored): what a cohort
+    /// gathers from its runs.
+    pub(crate) fn wanted(&mut self) -> Option<Wanted> {
+        if self.run.stopped().is_some() {
+            return None;
+        }
+        self.ahead.wanted(&self.run, self.scoring.batch, policy)
+    }
+
+    /// Holds the scores of what [`TrainingJob::wanted`] asked for.
+    pub(crate) fn fill(
+        &mut self,
+        wanted: Wanted,
+        outcomes: impl IntoIterator<Item = [crate::sim::Outcome; crate::sim::ENVIRONMENTS]>,
+    ) {
+        self.ahead.fill(wanted, outcomes);
+    }
+
+    /// How this job's candidates are scored: its body, its simulation and its scoring
+    /// (runs that agree on all three can share a kernel batch).
+    pub(crate) fn scored_as(&self) -> (&Design, &SimParams, &Scoring) {
+        (&self.spec.design, &self.spec.params, &self.scoring)
+    }
+
     /// Runs to the end.
     pub fn run_to_end(&mut self) -> TrainingResult {
         while !self.step() {}
@@ -538,6 +563,11 @@ impl TrainingJob {
     /// Candidates scored ahead so far, and how many of them the run used.
     pub fn lookahead_use(&self) -> (u64, u64) {
         (self.ahead.predicted, self.ahead.used)
+    }
+
+    /// Trajectory steps the kernel ran for the candidates scored ahead so far.
+    pub fn lookahead_lane_steps(&self) -> u64 {
+        self.ahead.lane_steps
     }
 
     /// The spec this run was started from (a checkpoint must match it to resume).

@@ -22,6 +22,11 @@ struct Args {
     /// Jobs to run at once (default: the number of cores).
     #[arg(long)]
     threads: Option<usize>,
+    /// Jobs each thread holds at once (1–256): a thread's training runs of one body
+    /// have their candidates scored together, sharing the kernel's lane groups. The
+    /// results are the same bits; only the time differs (BENCHMARKS.md, "Cohorts").
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=256))]
+    cohort: u32,
     /// Exit once the coordinator has no pending or leased jobs left.
     #[arg(long)]
     exit_when_idle: bool,
@@ -71,6 +76,7 @@ fn main() -> ExitCode {
             );
             config.threads = t;
         }
+        config.cohort = args.cohort as usize;
         config.exit_when_idle = args.exit_when_idle;
         config.max_runtime = args.max_runtime;
         config.checkpoint_every = args.checkpoint_every;

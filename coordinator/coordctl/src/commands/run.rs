@@ -32,6 +32,10 @@ pub struct RunArgs {
     /// Local workers (default: the number of cores).
     #[arg(long)]
     pub workers: Option<usize>,
+    /// Jobs each local worker holds at once: its training runs of one body share the
+    /// kernel's lane groups (the same results; see `worker --cohort`).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=256))]
+    pub cohort: u32,
     /// Output folder for the database and the report (default: out/NAME).
     #[arg(long)]
     pub out: Option<std::path::PathBuf>,
@@ -359,6 +363,7 @@ async fn run_workers(
         let mut config = goodbody_worker::WorkerConfig::new(coordinator.url.clone());
         config.isa = isa.clone();
         config.threads = 1;
+        config.cohort = args.cohort as usize;
         config.token = Some(coordinator.token.clone());
         config.exit_when_idle = true;
         config.checkpoint_every = args.checkpoint_every;
