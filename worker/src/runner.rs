@@ -1,4 +1,4 @@
-//! Starting one leased job away from the async runtime, and what its job reports.
+//! Starting one leased job away from the async runtime.
 //!
 //! A computing job goes to the worker's computing threads ([`crate::pool`]), which step
 //! it beside the others they hold.
