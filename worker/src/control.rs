@@ -1,6 +1,6 @@
 //! What a running job and the worker's session tell each other: the control flags the
-//! session sets (stop, checkpoint now), the events a job reports, and the thread CPU
-//! clock that times each job.
+//! session sets (stop, checkpoint now), the events a job reports (a panic's error
+//! among them), and the thread CPU clock that times each job.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -97,4 +97,14 @@ pub fn thread_cpu_seconds() -> f64 {
     } else {
         0.0
     }
+}
+
+/// The error a job's panic is reported with (`job panicked: MESSAGE`).
+pub(crate) fn panic_error(panic: &(dyn std::any::Any + Send)) -> String {
+    let msg = panic
+        .downcast_ref::<String>()
+        .cloned()
+        .or_else(|| panic.downcast_ref::<&str>().map(|s| s.to_string()))
+        .unwrap_or_else(|| "unknown panic".into());
+    format!("job panicked: {msg}")
 }

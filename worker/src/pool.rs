@@ -24,7 +24,7 @@ use goodbody_common::attempt::Reason;
 use goodbody_common::job::{cohort, JobSpec, JobState};
 use tokio::sync::mpsc::UnboundedSender;
 
-use crate::control::{thread_cpu_seconds, Control, Event};
+use crate::control::{panic_error, thread_cpu_seconds, Control, Event};
 use crate::rpc::Lease;
 
 /// A leased computing job handed to a thread.
@@ -184,7 +184,7 @@ fn start(m: Member) -> Option<Running> {
             wall0,
         }),
         Ok(Err(e)) => fail(Reason::AppError, e.to_string()),
-        Err(panic) => fail(Reason::Panic, format!("job panicked: {}", message(&*panic))),
+        Err(panic) => fail(Reason::Panic, panic_error(&*panic)),
     }
 }
 
@@ -224,7 +224,7 @@ fn round(jobs: &mut Vec<Running>) {
                 false
             }
             Err(panic) => {
-                j.fail(Reason::Panic, format!("job panicked: {}", message(&*panic)));
+                j.fail(Reason::Panic, panic_error(&*panic));
                 false
             }
         }
@@ -276,13 +276,4 @@ fn finish(j: &Running) {
         }),
         Err(e) => j.fail(Reason::AppError, format!("cannot encode the output: {e}")),
     }
-}
-
-/// A panic's message.
-fn message(panic: &(dyn std::any::Any + Send)) -> String {
-    panic
-        .downcast_ref::<String>()
-        .cloned()
-        .or_else(|| panic.downcast_ref::<&str>().map(|s| s.to_string()))
-        .unwrap_or_else(|| "unknown panic".into())
 }

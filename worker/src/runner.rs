@@ -14,7 +14,7 @@ use goodbody_common::attempt::Reason;
 use goodbody_common::job::{JobOutput, JobSpec};
 use tokio::sync::mpsc::UnboundedSender;
 
-use crate::control::{Control, Event};
+use crate::control::{panic_error, Control, Event};
 use crate::pool::{Member, Pool};
 use crate::rpc::Lease;
 
@@ -93,15 +93,10 @@ fn on_thread(
             let outcome =
                 std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| job(&lease, &events)));
             if let Err(panic) = outcome {
-                let msg = panic
-                    .downcast_ref::<String>()
-                    .cloned()
-                    .or_else(|| panic.downcast_ref::<&str>().map(|s| s.to_string()))
-                    .unwrap_or_else(|| "unknown panic".into());
                 let _ = events.send(Event::Failed {
                     lease_id,
                     reason: Reason::Panic,
-                    error: format!("job panicked: {msg}"),
+                    error: panic_error(&*panic),
                 });
             }
         })?;
