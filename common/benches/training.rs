@@ -13,7 +13,7 @@
 //!
 //! Run: `cargo bench -p goodbody-common --bench training -- [--steps N] [--designs K]
 //! [--projection J [--projection-batch B] [--projection-isa I]] [--skip-reference]
-//! [--kernel-only]`.
+//! [--kernel-only [--isa I] [--lanes N]]`.
 
 use std::hint::black_box;
 use std::time::Instant;
@@ -199,14 +199,30 @@ fn main() {
     );
     let ghz = clock_ghz();
     println!("clock estimate: {ghz:.2} GHz (dependent double multiplications, 4 cycles each)");
-    for &isa in &isas {
+    // `--isa NAME` and `--lanes N` keep one build's or one width's rows (for A/B timing
+    // of one shape across builds of the code).
+    let only_isa = args
+        .iter()
+        .position(|a| a == "--isa")
+        .and_then(|i| args.get(i + 1))
+        .map(|name| {
+            <Isa as goodbody_common::names::Named>::parse(name).expect("--isa: an instruction set")
+        });
+    let only_lanes = arg(&args, "--lanes", 0);
+    for &isa in isas.iter().filter(|i| only_isa.is_none_or(|o| o == **i)) {
         // Every width on 120 candidates (480 trajectories: whole groups for each width).
         for &(lanes, _) in isa.lane_widths() {
+            if only_lanes != 0 && lanes != only_lanes {
+                continue;
+            }
             let ns = ns_per_lane_step(isa, lanes, &designs[0], 120);
             println!("isa={:<7} lanes={lanes:<2} candidates=120 ns/lane-step={ns:.2} cycles/lane-step={:.1}", isa.name(), ns * ghz);
         }
         // What training batches get (the kernel's own choice of width).
         for candidates in [1, 4, 6, DEFAULT_BATCH] {
+            if only_lanes != 0 && kernel::lane_group(isa, 4 * candidates) != only_lanes {
+                continue;
+            }
             let ns = ns_per_lane_step(isa, 0, &designs[0], candidates);
             println!(
                 "isa={:<7} lanes={:<2} candidates={candidates:<3} trajectories={:<3} ns/lane-step={ns:.2} cycles/lane-step={:.1}",

@@ -100,7 +100,7 @@ pub fn simulate_batch_lanes(
         #[cfg(target_arch = "x86_64")]
         // SAFETY: the CPU supports AVX2 (checked by `available`/`detect`).
         Isa::Avx2 => unsafe { run_avx2(&job, lanes, items, out) },
-        _ => run_lanes::<4>(&job, items, out),
+        _ => run_lanes::<4, false>(&job, items, out),
     }
 }
 
@@ -179,7 +179,11 @@ const IDLE: State = State {
 };
 
 #[inline(always)]
-fn run_lanes<const N: usize>(job: &Job, items: &[Trajectory], out: &mut [Outcome]) {
+fn run_lanes<const N: usize, const UNMASKED: bool>(
+    job: &Job,
+    items: &[Trajectory],
+    out: &mut [Outcome],
+) {
     let mut lanes = Lanes::<N> {
         x: F::splat(IDLE.x),
         y: F::splat(IDLE.y),
@@ -217,7 +221,7 @@ fn run_lanes<const N: usize>(job: &Job, items: &[Trajectory], out: &mut [Outcome
         if active == 0 {
             return;
         }
-        advance(job, &mut lanes);
+        advance::<N, UNMASKED>(job, &mut lanes);
         for i in 0..N {
             if lanes.item[i] != usize::MAX {
                 retire_lane(job, &mut lanes, i, out);
@@ -228,9 +232,8 @@ fn run_lanes<const N: usize>(job: &Job, items: &[Trajectory], out: &mut [Outcome
 
 /// One chunk of `CHECK_INTERVAL` steps on every lane (see the paper kernel's `advance`).
 #[inline(always)]
-fn advance<const N: usize>(job: &Job, lanes: &mut Lanes<N>) {
+fn advance<const N: usize, const UNMASKED: bool>(job: &Job, lanes: &mut Lanes<N>) {
     let p = &job.params;
-    let dt = p.dt;
     let thr = F::<N>::splat(job.success_q);
     let (mut x, mut y, mut a, mut qmin) = (lanes.x, lanes.y, lanes.a, lanes.qmin);
     let w = lanes.w;
@@ -241,29 +244,28 @@ fn advance<const N: usize>(job: &Job, lanes: &mut Lanes<N>) {
         }
     }
     let mut counted = budget;
-    let mut k = 0.0;
     let mut live = F::<N>::splat(0.0).lt(budget);
+    // The shared steps without masks in the AVX-512 build, then the masked ones (the
+    // paper kernel's `advance_with` says why this is exact).
+    let shared = crate::kernel::shared_steps::<N, UNMASKED>(&budget);
+    let mut k = 0.0;
+    while k < shared {
+        (x, y, a) = step(job, (x, y, a), &w);
+        let q = x * x + y * y;
+        qmin = q.lt(qmin).select(q, qmin);
+        k += 1.0;
+        if job.early && qmin.lt(thr).and(live).any() {
+            break;
+        }
+    }
+    if job.early {
+        let hit = qmin.lt(thr).and(live);
+        counted = hit.select(F::splat(k), counted);
+        live = live.and_not(hit);
+    }
+    live = live.and(F::splat(k).lt(budget));
     while k < CHECK_INTERVAL as f64 && live.any() {
-        let (sin, cos) = trig::sin_cos_any(a);
-        let mut s = [F::<N>::splat(0.0); MAX_SENSORS];
-        for (r, l) in s.iter_mut().zip(&job.sensors[..job.n_sensors]) {
-            let px = x + cos * l.x - sin * l.y;
-            let py = y + sin * l.x + cos * l.y;
-            *r = F::splat(1.0) / (px * px + py * py);
-        }
-        let mut m: [Option<F<N>>; 2] = [None, None];
-        for (&(sensor, motor), wk) in job.wiring[..job.n_synapses].iter().zip(&w) {
-            let term = *wk * s[sensor];
-            m[motor] = Some(match m[motor] {
-                None => term,
-                Some(acc) => acc + term,
-            });
-        }
-        let (m1, m2) = (m[0].unwrap_or(F::splat(0.0)), m[1].unwrap_or(F::splat(0.0)));
-        let v = (m1 + m2) * 0.5;
-        x = x + (v * cos) * dt;
-        y = y + (v * sin) * dt;
-        a = a + (m2 - m1) * dt;
+        (x, y, a) = step(job, (x, y, a), &w);
         let q = x * x + y * y;
         qmin = q.lt(qmin).and(live).select(q, qmin);
         k += 1.0;
@@ -284,6 +286,34 @@ fn advance<const N: usize>(job: &Job, lanes: &mut Lanes<N>) {
     lanes.y = y;
     lanes.a = a;
     lanes.qmin = qmin;
+}
+
+/// One Euler step on every lane.
+#[inline(always)]
+fn step<const N: usize>(
+    job: &Job,
+    (x, y, a): (F<N>, F<N>, F<N>),
+    w: &[F<N>; MAX_SYNAPSES],
+) -> (F<N>, F<N>, F<N>) {
+    let dt = job.params.dt;
+    let (sin, cos) = trig::sin_cos_any(a);
+    let mut s = [F::<N>::splat(0.0); MAX_SENSORS];
+    for (r, l) in s.iter_mut().zip(&job.sensors[..job.n_sensors]) {
+        let px = x + cos * l.x - sin * l.y;
+        let py = y + sin * l.x + cos * l.y;
+        *r = F::splat(1.0) / (px * px + py * py);
+    }
+    let mut m: [Option<F<N>>; 2] = [None, None];
+    for (&(sensor, motor), wk) in job.wiring[..job.n_synapses].iter().zip(w) {
+        let term = *wk * s[sensor];
+        m[motor] = Some(match m[motor] {
+            None => term,
+            Some(acc) => acc + term,
+        });
+    }
+    let (m1, m2) = (m[0].unwrap_or(F::splat(0.0)), m[1].unwrap_or(F::splat(0.0)));
+    let v = (m1 + m2) * 0.5;
+    (x + (v * cos) * dt, y + (v * sin) * dt, a + (m2 - m1) * dt)
 }
 
 /// Writes lane `i`'s outcome and idles it if its trajectory is over.

@@ -247,7 +247,7 @@ pub fn simulate_batch_opts(
         #[cfg(target_arch = "x86_64")]
         // SAFETY: the CPU supports AVX2 (checked by `available`/`detect`).
         Isa::Avx2 => unsafe { run_avx2(&job, lanes, items, out) },
-        _ => run_lanes::<4>(&job, items, out),
+        _ => run_lanes::<4, false>(&job, items, out),
     }
 }
 
@@ -292,8 +292,13 @@ pub fn score_policy(
 }
 
 /// Defines a lane kernel's instruction-set builds: `$avx512` and `$avx2` run the generic
-/// `$run::<N>` at each lane width of [`Isa::lane_widths`], compiled for that instruction
-/// set (the paper kernel's and the general model's, `general/kernel.rs`, share it).
+/// `$run::<N, UNMASKED>` at each lane width of [`Isa::lane_widths`], compiled for that
+/// instruction set (the paper kernel's and the general model's, `general/kernel.rs`, share
+/// it). `UNMASKED` is whether a chunk's shared steps run without lane masks ([`advance`]):
+/// so in the AVX-512 build's groups of 16 or more lanes, where it was measured faster
+/// (0.82× the time per lane-step at 24 lanes, 0.96× at 16, even at 32), and not in its
+/// 4- and 8-lane groups (1.10× and 1.15×) nor in the AVX2 build (1.03–1.08×): BENCHMARKS.md,
+/// issue 33 point 2.
 ///
 /// # Safety of the defined functions
 /// Callable only on a CPU with the instruction set (checked by `Isa::available`).
@@ -303,11 +308,11 @@ macro_rules! isa_builds {
         #[target_feature(enable = "avx512f,fma")]
         unsafe fn $avx512(job: &$job, lanes: usize, items: &[$item], out: &mut [Outcome]) {
             match lanes {
-                4 => $run::<4>(job, items, out),
-                8 => $run::<8>(job, items, out),
-                16 => $run::<16>(job, items, out),
-                24 => $run::<24>(job, items, out),
-                _ => $run::<32>(job, items, out),
+                4 => $run::<4, false>(job, items, out),
+                8 => $run::<8, false>(job, items, out),
+                16 => $run::<16, true>(job, items, out),
+                24 => $run::<24, true>(job, items, out),
+                _ => $run::<32, true>(job, items, out),
             }
         }
 
@@ -315,10 +320,10 @@ macro_rules! isa_builds {
         #[target_feature(enable = "avx2,fma")]
         unsafe fn $avx2(job: &$job, lanes: usize, items: &[$item], out: &mut [Outcome]) {
             match lanes {
-                4 => $run::<4>(job, items, out),
-                8 => $run::<8>(job, items, out),
-                12 => $run::<12>(job, items, out),
-                _ => $run::<16>(job, items, out),
+                4 => $run::<4, false>(job, items, out),
+                8 => $run::<8, false>(job, items, out),
+                12 => $run::<12, false>(job, items, out),
+                _ => $run::<16, false>(job, items, out),
             }
         }
     };
@@ -397,7 +402,11 @@ const IDLE: State = State {
 };
 
 #[inline(always)]
-fn run_lanes<const N: usize>(job: &Job, items: &[Trajectory], out: &mut [Outcome]) {
+fn run_lanes<const N: usize, const UNMASKED: bool>(
+    job: &Job,
+    items: &[Trajectory],
+    out: &mut [Outcome],
+) {
     let p = &job.params;
     let mut lanes = Lanes::<N> {
         x: F::splat(IDLE.x),
@@ -437,7 +446,7 @@ fn run_lanes<const N: usize>(job: &Job, items: &[Trajectory], out: &mut [Outcome
         if active == 0 {
             return;
         }
-        advance(job, &mut lanes);
+        advance::<N, UNMASKED>(job, &mut lanes);
         for i in 0..N {
             if lanes.item[i] != usize::MAX {
                 retire_lane(job, &mut lanes, i, out);
@@ -452,11 +461,11 @@ fn run_lanes<const N: usize>(job: &Job, items: &[Trajectory], out: &mut [Outcome
 /// Every lane starts its trajectory at a chunk boundary, so each trajectory's checks
 /// fall on multiples of `CHECK_INTERVAL` of its own steps whatever its neighbours do.
 #[inline(always)]
-fn advance<const N: usize>(job: &Job, lanes: &mut Lanes<N>) {
+fn advance<const N: usize, const UNMASKED: bool>(job: &Job, lanes: &mut Lanes<N>) {
     match job.arithmetic {
-        Arithmetic::Goodbody => advance_with(job, lanes, GoodbodyRule),
-        Arithmetic::Libm => advance_with(job, lanes, LibmRule),
-        Arithmetic::Julia(f) => advance_with(job, lanes, JuliaRule(f)),
+        Arithmetic::Goodbody => advance_with::<N, UNMASKED>(job, lanes, GoodbodyRule),
+        Arithmetic::Libm => advance_with::<N, UNMASKED>(job, lanes, LibmRule),
+        Arithmetic::Julia(f) => advance_with::<N, UNMASKED>(job, lanes, JuliaRule(f)),
     }
 }
 
@@ -499,7 +508,11 @@ impl StepRule for JuliaRule {
 
 /// [`advance`] with one step's arithmetic.
 #[inline(always)]
-fn advance_with<const N: usize>(job: &Job, lanes: &mut Lanes<N>, rule: impl StepRule) {
+fn advance_with<const N: usize, const UNMASKED: bool>(
+    job: &Job,
+    lanes: &mut Lanes<N>,
+    rule: impl StepRule,
+) {
     let d = &job.design;
     let dt = job.params.dt;
     let p = &job.params;
@@ -516,8 +529,29 @@ fn advance_with<const N: usize>(job: &Job, lanes: &mut Lanes<N>, rule: impl Step
     }
     // Step (1-based) at which a lane succeeded in this chunk, else its budget.
     let mut counted = budget;
-    let mut k = 0.0;
     let mut live = F::<N>::splat(0.0).lt(budget);
+    // In the AVX-512 build, first the steps every working lane counts (the smallest
+    // budget among them) without masks: an idle lane steps harmlessly in place and its
+    // minimum is reset at its refill. With `Stop::Early` the first step at which any
+    // lane succeeds ends this phase (a working lane cannot have succeeded before the
+    // chunk: it would have retired). Then the masked steps, as every build had them.
+    let shared = shared_steps::<N, UNMASKED>(&budget);
+    let mut k = 0.0;
+    while k < shared {
+        (x, y, a) = rule.step(d, dt, (x, y, a), (w1, w2));
+        let q = x * x + y * y;
+        qmin = q.lt(qmin).select(q, qmin);
+        k += 1.0;
+        if early && qmin.lt(thr).and(live).any() {
+            break;
+        }
+    }
+    if early {
+        let hit = qmin.lt(thr).and(live);
+        counted = hit.select(F::splat(k), counted);
+        live = live.and_not(hit);
+    }
+    live = live.and(F::splat(k).lt(budget));
     while k < CHECK_INTERVAL as f64 && live.any() {
         (x, y, a) = rule.step(d, dt, (x, y, a), (w1, w2));
         let q = x * x + y * y;
@@ -540,6 +574,23 @@ fn advance_with<const N: usize>(job: &Job, lanes: &mut Lanes<N>, rule: impl Step
     lanes.y = y;
     lanes.a = a;
     lanes.qmin = qmin;
+}
+
+/// The steps of a chunk that every working lane counts, to run without masks: the
+/// smallest nonzero budget, or 0 (no unmasked steps) in a build without them or when no
+/// lane works.
+#[inline(always)]
+pub(crate) fn shared_steps<const N: usize, const UNMASKED: bool>(budget: &F<N>) -> f64 {
+    if !UNMASKED {
+        return 0.0;
+    }
+    budget
+        .0
+        .iter()
+        .copied()
+        .filter(|&b| b > 0.0)
+        .reduce(f64::min)
+        .unwrap_or(0.0)
 }
 
 /// Every lane's `(x, y, a)`.
