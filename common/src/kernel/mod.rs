@@ -296,9 +296,9 @@ pub fn score_policy(
 /// instruction set (the paper kernel's and the general model's, `general/kernel.rs`, share
 /// it). `UNMASKED` is whether a chunk's shared steps run without lane masks ([`advance`]):
 /// so in the AVX-512 build's groups of 16 or more lanes, where it was measured faster
-/// (0.82× the time per lane-step at 24 lanes, 0.96× at 16, even at 32), and not in its
-/// 4- and 8-lane groups (1.10× and 1.15×) nor in the AVX2 build (1.03–1.08×): BENCHMARKS.md,
-/// issue 33 point 2.
+/// (0.82× the time per lane-step at 24 lanes, 0.96× at 16, 1.00× at 32), and not in its
+/// 4- and 8-lane groups (1.10× and 1.15×) nor in the AVX2 build (no gain shown: 1.03–1.08×,
+/// within what identical code measured): BENCHMARKS.md, issue 33 point 2.
 ///
 /// # Safety of the defined functions
 /// Callable only on a CPU with the instruction set (checked by `Isa::available`).
