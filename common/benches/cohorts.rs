@@ -32,7 +32,7 @@ use goodbody_common::sim::Design;
 use goodbody_common::sweep::Grid;
 
 mod support;
-use support::arg;
+use support::{arg, isa_arg};
 
 /// Training jobs of `campaigns/paper.toml` (6561 designs × 4 methods × 10 seeds).
 const PAPER_TRAINING_JOBS: f64 = 262_440.0;
@@ -108,19 +108,13 @@ fn main() {
     let args: Vec<String> = std::env::args().collect();
     let n = arg(&args, "--designs", 12);
     let rounds = arg(&args, "--rounds", 2).max(1);
-    let isas: Vec<Isa> =
-        match args
-            .iter()
-            .position(|a| a == "--isa")
-            .and_then(|i| args.get(i + 1))
-        {
-            Some(name) => vec![<Isa as goodbody_common::names::Named>::parse(name)
-                .expect("--isa: an instruction set")],
-            None => Isa::ALL
-                .into_iter()
-                .filter(|i| i.available() && *i != Isa::Baseline)
-                .collect(),
-        };
+    let isas: Vec<Isa> = match isa_arg(&args, "--isa") {
+        Some(isa) => vec![isa],
+        None => Isa::ALL
+            .into_iter()
+            .filter(|i| i.available() && *i != Isa::Baseline)
+            .collect(),
+    };
     let grid = Grid::paper();
     let mut rng = Rng::seed(33);
     // A sample drawn with a fixed seed, or the designs from `--first` on (a slice of a

@@ -28,7 +28,7 @@ use goodbody_common::sim::{Design, Outcome, Policy, SimParams, Stop, WEIGHT_LIMI
 use goodbody_common::sweep::Grid;
 
 mod support;
-use support::arg;
+use support::{arg, isa_arg};
 
 /// Training jobs of `campaigns/paper.toml` (6561 designs × 4 methods × 5 seeds).
 const PAPER_TRAINING_JOBS: f64 = 131_220.0;
@@ -117,15 +117,7 @@ fn main() {
     let skip_reference = args.iter().any(|a| a == "--skip-reference");
     let only_kernel = args.iter().any(|a| a == "--kernel-only");
     let projection_batch = arg(&args, "--projection-batch", DEFAULT_BATCH);
-    let projection_isas: Vec<Isa> = match args
-        .iter()
-        .position(|a| a == "--projection-isa")
-        .and_then(|i| args.get(i + 1))
-    {
-        Some(name) => vec![<Isa as goodbody_common::names::Named>::parse(name)
-            .expect("--projection-isa: an instruction set")],
-        None => Vec::new(),
-    };
+    let projection_isas: Vec<Isa> = isa_arg(&args, "--projection-isa").into_iter().collect();
     let isas: Vec<Isa> = Isa::ALL
         .into_iter()
         .filter(|i| i.available() && *i != Isa::Baseline)
@@ -201,13 +193,7 @@ fn main() {
     println!("clock estimate: {ghz:.2} GHz (dependent double multiplications, 4 cycles each)");
     // `--isa NAME` and `--lanes N` keep one build's or one width's rows (for A/B timing
     // of one shape across builds of the code).
-    let only_isa = args
-        .iter()
-        .position(|a| a == "--isa")
-        .and_then(|i| args.get(i + 1))
-        .map(|name| {
-            <Isa as goodbody_common::names::Named>::parse(name).expect("--isa: an instruction set")
-        });
+    let only_isa = isa_arg(&args, "--isa");
     let only_lanes = arg(&args, "--lanes", 0);
     for &isa in isas.iter().filter(|i| only_isa.is_none_or(|o| o == **i)) {
         // Every width on 120 candidates (480 trajectories: whole groups for each width).

@@ -3,6 +3,21 @@
 //! Each bench binary compiles this module and uses some of it.
 #![allow(dead_code)]
 
+/// The instruction set named after flag `name`, or `None` when the flag is absent.
+///
+/// # Panics
+/// If the name is not an instruction set's (a bench binary's usage error).
+pub fn isa_arg(args: &[String], name: &str) -> Option<goodbody_common::kernel::Isa> {
+    use goodbody_common::names::Named;
+    args.iter()
+        .position(|a| a == name)
+        .and_then(|i| args.get(i + 1))
+        .map(|v| {
+            goodbody_common::kernel::Isa::parse(v)
+                .unwrap_or_else(|_| panic!("{name} takes an instruction set, got {v}"))
+        })
+}
+
 /// The whole number after flag `name`, or `default` when the flag is absent.
 ///
 /// # Panics
