@@ -58,6 +58,10 @@ pub enum CoordError {
         /// The floor.
         min: u64,
     },
+    /// The replica on the shared filesystem could not be written (or another
+    /// coordinator took it over): nothing is acknowledged until it is.
+    #[error("the replica could not be written ({0}); nothing is acknowledged until it is (workers keep their results and retry)")]
+    Replica(String),
     /// The database failed.
     #[error("store error: {0}")]
     Store(#[from] sqlx::Error),
@@ -81,6 +85,7 @@ impl From<CoordError> for tonic::Status {
             CoordError::Unauthenticated | CoordError::WorkerSecret { .. } => {
                 tonic::Status::unauthenticated(msg)
             }
+            CoordError::Replica(_) => tonic::Status::unavailable(msg),
             CoordError::Store(_) | CoordError::Internal(_) => tonic::Status::internal(msg),
         }
     }

@@ -3,7 +3,8 @@
 # leases from the coordinator until no work is left or its allocation ends.
 #
 # Submit (the environment is passed through to the tasks):
-#   export GOODBODY_COORDINATOR=http://service-node:50051
+#   export GOODBODY_COORDINATOR_FILE=$HOME/.goodbody/coordinator.url  # followed as it changes
+#   (or GOODBODY_COORDINATOR=http://service-node:50051, a URL that never moves)
 #   export GOODBODY_TOKEN_FILE=$HOME/.goodbody/token      # optional: the shared token
 #   export GOODBODY_WORKER=$HOME/goodbody/target/release/worker   # optional: the binary
 #   export GOODBODY_COHORT=10       # optional: jobs per thread whose training runs share lane groups (worker --cohort)
@@ -26,7 +27,11 @@
 #SBATCH --output=goodbody-worker-%A_%a.out
 set -euo pipefail
 
-: "${GOODBODY_COORDINATOR:?set GOODBODY_COORDINATOR to the coordinator URL, e.g. http://host:50051}"
+if [ -z "${GOODBODY_COORDINATOR:-}" ] && [ -z "${GOODBODY_COORDINATOR_FILE:-}" ]; then
+  echo "set GOODBODY_COORDINATOR_FILE to the file coordinator.sbatch publishes the URL in" \
+    "(e.g. \$HOME/.goodbody/coordinator.url), or GOODBODY_COORDINATOR to the URL" >&2
+  exit 2
+fi
 WORKER=${GOODBODY_WORKER:-worker}
 THREADS=${SLURM_CPUS_PER_TASK:-1}
 MARGIN=${GOODBODY_RUNTIME_MARGIN:-150}
@@ -48,7 +53,13 @@ seconds_left() {
   echo $(( 10#$d * 86400 + 10#$h * 3600 + 10#$m * 60 + 10#$s ))
 }
 
-args=(--coordinator "$GOODBODY_COORDINATOR" --threads "$THREADS" --exit-when-idle)
+# The file first: a worker following it finds the coordinator wherever it restarts.
+if [ -n "${GOODBODY_COORDINATOR_FILE:-}" ]; then
+  args=(--coordinator-file "$GOODBODY_COORDINATOR_FILE")
+else
+  args=(--coordinator "$GOODBODY_COORDINATOR")
+fi
+args+=(--threads "$THREADS" --exit-when-idle)
 if [ -n "${GOODBODY_TOKEN_FILE:-}" ]; then
   args+=(--token-file "$GOODBODY_TOKEN_FILE")
 fi

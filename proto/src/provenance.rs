@@ -31,6 +31,13 @@ impl SlurmIds {
     }
 }
 
+/// The machine's host name (the kernel's; "unknown" when it cannot be read).
+pub fn host_name() -> String {
+    std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .map(|s| s.trim().to_string())
+        .unwrap_or_else(|_| "unknown".into())
+}
+
 /// Provenance of a result.
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct Provenance {

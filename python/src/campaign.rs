@@ -99,6 +99,7 @@ impl Campaign {
         // The flags coordctl reads a token file and a CA file from, read as it reads them.
         let conn = goodbody_process::flags::ConnArgs {
             coordinator: Some(url.clone()),
+            coordinator_file: None,
             token_file,
             tls_ca,
         };

@@ -26,7 +26,7 @@
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use goodbody_tests::hosts::{cpu_seconds, Hosts};
+use goodbody_tests::hosts::{coordctl_in, cpu_seconds, Hosts};
 use goodbody_tests::*;
 
 const CAMPAIGN: &str =
@@ -110,20 +110,6 @@ fn worker_in(hosts: &Hosts, k: u32, port: &str, token: &str, log: &Path) -> Proc
     Proc(Hosts::spawn(&hosts.group_ns(k), &bin("worker"), &args, log))
 }
 
-fn in_ns(ns: &str, args: &[&str]) -> String {
-    let out = Hosts::command(ns, &bin("coordctl"))
-        .args(args)
-        .env("GOODBODY_LOG", "warn")
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "coordctl {args:?} in {ns}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8(out.stdout).unwrap()
-}
-
 #[test]
 fn a_partitioned_worker_group_is_fenced_neither_crashes_nor_spins_and_rejoins() {
     if let Err(why) = Hosts::available() {
@@ -150,7 +136,7 @@ fn a_partitioned_worker_group_is_fenced_neither_crashes_nor_spins_and_rejoins() 
     // 100,000 steps it took about 2 s on a Zen 5 and was done before the cut.)
     let text = format!("{CAMPAIGN}{}", TRAINING.replace("STEPS", &training_steps()));
     let campaign = s.write("part.toml", &text);
-    in_ns(
+    coordctl_in(
         &c,
         &[
             "submit",
@@ -165,7 +151,7 @@ fn a_partitioned_worker_group_is_fenced_neither_crashes_nor_spins_and_rejoins() 
         |k: u32| worker_in(&hosts, k, &port, tok, &s.path(&format!("worker{k}.log")));
     let mut w1 = start_worker(1);
     let status = || -> serde_json::Value {
-        serde_json::from_str(&in_ns(
+        serde_json::from_str(&coordctl_in(
             &c,
             &[
                 "status",
@@ -179,7 +165,7 @@ fn a_partitioned_worker_group_is_fenced_neither_crashes_nor_spins_and_rejoins() 
         .unwrap()
     };
     let worker_of = |pid: u32| -> serde_json::Value {
-        let w: serde_json::Value = serde_json::from_str(&in_ns(
+        let w: serde_json::Value = serde_json::from_str(&coordctl_in(
             &c,
             &[
                 "workers",
@@ -201,7 +187,7 @@ fn a_partitioned_worker_group_is_fenced_neither_crashes_nor_spins_and_rejoins() 
     // Group 1 alone first, until it runs the training job (job 4, after the 3 sweep jobs)
     // and has checkpointed it; then group 2 joins.
     let job4 = || -> serde_json::Value {
-        serde_json::from_str(&in_ns(
+        serde_json::from_str(&coordctl_in(
             &c,
             &[
                 "jobs",
@@ -306,7 +292,7 @@ fn a_partitioned_worker_group_is_fenced_neither_crashes_nor_spins_and_rejoins() 
     // It rejoined: it was granted leases after the link came back.
     let mut after_heal = 0;
     for id in 1..=40 {
-        let h: serde_json::Value = serde_json::from_str(&in_ns(
+        let h: serde_json::Value = serde_json::from_str(&coordctl_in(
             &c,
             &[
                 "jobs",
@@ -409,7 +395,7 @@ fn workers_outlive_a_vanished_coordinator_host_and_deliver_what_they_kept() {
     let (mut coord, port) = start("0");
     let local = format!("http://127.0.0.1:{port}");
     let campaign = s.write("vanish.toml", &CAMPAIGN.replace("\"part\"", "\"vanish\""));
-    in_ns(
+    coordctl_in(
         &c,
         &[
             "submit",
@@ -549,7 +535,7 @@ fn a_campaign_finishes_exactly_once_through_a_minute_of_flapping_links() {
         .replace("\"part\"", "\"flap\"")
         .replace("count = 36", "count = 60");
     let campaign = s.write("flap.toml", &text);
-    in_ns(
+    coordctl_in(
         &c,
         &[
             "submit",
@@ -579,7 +565,7 @@ fn a_campaign_finishes_exactly_once_through_a_minute_of_flapping_links() {
         hosts.one_way(2, false);
     }
     let status = || -> serde_json::Value {
-        serde_json::from_str(&in_ns(
+        serde_json::from_str(&coordctl_in(
             &c,
             &[
                 "status",
@@ -681,7 +667,7 @@ fn a_one_way_link_stores_what_arrives_once_and_the_group_rejoins() {
     let local = format!("http://127.0.0.1:{port}");
     let text = CAMPAIGN.replace("\"part\"", "\"one-way\"");
     let campaign = s.write("one-way.toml", &text);
-    in_ns(
+    coordctl_in(
         &c,
         &[
             "submit",
@@ -697,7 +683,7 @@ fn a_one_way_link_stores_what_arrives_once_and_the_group_rejoins() {
         .map(|k| worker_in(&hosts, k, &port, tok, &logs[k as usize - 1]))
         .collect();
     let status = || -> serde_json::Value {
-        serde_json::from_str(&in_ns(
+        serde_json::from_str(&coordctl_in(
             &c,
             &[
                 "status",

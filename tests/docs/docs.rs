@@ -253,6 +253,9 @@ impl Session {
         unsafe {
             c.pre_exec(|| {
                 libc::signal(libc::SIGINT, libc::SIG_DFL);
+                // Its own process group, so that a server that is a script with children
+                // (coordinator.sbatch waits on its coordinator) is stopped whole.
+                libc::setpgid(0, 0);
                 Ok(())
             });
         }
@@ -408,6 +411,10 @@ impl Session {
 impl Drop for Session {
     fn drop(&mut self) {
         for c in &mut self.servers {
+            // SAFETY: kill(2) on the process group the child leads (set in `command`).
+            unsafe {
+                libc::kill(-(c.id() as i32), libc::SIGKILL);
+            }
             let _ = c.kill();
             let _ = c.wait();
         }

@@ -8,7 +8,9 @@
 //! checkpoint they resume from, results accepted or refused, checkpoints acknowledged,
 //! leases the coordinator said were no longer theirs (workers) — and the campaign
 //! database. The invariants:
-//! 1. every job is done exactly once: one result per job, one `stored` per job;
+//! 1. every job is done exactly once: one result per job, one `stored` per job (or, for a
+//!    result made durable by a coordinator killed before it answered, none, and its
+//!    worker's repeat answered as a duplicate, or the worker told the lease is settled);
 //! 2. no result is accepted from a lease that was not current: each job's result is from
 //!    its newest lease, and nothing was stored from any other;
 //! 3. no acknowledged result is lost: every result a worker saw accepted is the stored one;
@@ -162,11 +164,24 @@ pub fn check(db: &Path, coordinator_logs: &[PathBuf], worker_logs: &[PathBuf]) -
             .unwrap();
         assert_eq!(lease, newest, "invariant 2: job {job}'s result came from lease {lease}, not its newest lease {newest}");
     }
+    // A result made durable whose answer never went out (its coordinator killed between
+    // the commit, or the replica's flush, and the answer) is logged by no one as
+    // stored; its worker sends it again and the next coordinator answers "duplicate",
+    // or a heartbeat first tells the worker the lease is settled ("revoked").
+    let duplicated: BTreeSet<u64> = c
+        .iter()
+        .filter(|e| e.name == "duplicate")
+        .chain(w.iter().filter(|e| e.name == "revoked"))
+        .map(|e| e.u64("lease"))
+        .collect();
     for (id, _) in &jobs {
-        assert_eq!(
-            stored_per_job.get(&(*id as u64)).copied().unwrap_or(0),
-            1,
-            "invariant 1: job {id} stored once"
+        let stored = stored_per_job.get(&(*id as u64)).copied().unwrap_or(0);
+        let lease = result_of[&(*id as u64)];
+        assert!(
+            stored == 1 || (stored == 0 && duplicated.contains(&lease)),
+            "invariant 1: job {id} stored once (stored {stored} times; its result lease {lease} \
+             answered as a duplicate or revoked: {})",
+            duplicated.contains(&lease)
         );
     }
     // 3. Every accepted result is the stored one.

@@ -29,6 +29,8 @@ fn ip(args: &[&str]) {
 pub struct Hosts {
     prefix: String,
     groups: u32,
+    /// Whether a second coordinator host was added ([`Hosts::add_second_coordinator_host`]).
+    second: bool,
 }
 
 impl Hosts {
@@ -52,7 +54,11 @@ impl Hosts {
             std::process::id() % 100_000,
             N.fetch_add(1, Ordering::Relaxed)
         );
-        let h = Hosts { prefix, groups };
+        let h = Hosts {
+            prefix,
+            groups,
+            second: false,
+        };
         let c = h.coordinator_ns();
         ip(&["netns", "add", &c]);
         ip(&["-n", &c, "link", "set", "lo", "up"]);
@@ -60,32 +66,78 @@ impl Hosts {
             let w = h.group_ns(k);
             ip(&["netns", "add", &w]);
             ip(&["-n", &w, "link", "set", "lo", "up"]);
-            let (a, b) = (format!("{}c{k}", h.prefix), format!("{}w{k}", h.prefix));
-            ip(&[
-                "link", "add", &a, "netns", &c, "type", "veth", "peer", "name", &b, "netns", &w,
-            ]);
-            ip(&[
-                "-n",
+            h.join(
                 &c,
-                "addr",
-                "add",
-                &format!("10.231.{k}.1/24"),
-                "dev",
-                &a,
-            ]);
-            ip(&[
-                "-n",
-                &w,
-                "addr",
-                "add",
-                &format!("10.231.{k}.2/24"),
-                "dev",
-                &b,
-            ]);
-            ip(&["-n", &c, "link", "set", &a, "up"]);
-            ip(&["-n", &w, "link", "set", &b, "up"]);
+                &format!("{}c{k}", h.prefix),
+                &format!("{}w{k}", h.prefix),
+                k,
+                231,
+            );
         }
         h
+    }
+
+    /// Adds a second coordinator host, joined to every group by a veth pair of its own
+    /// (its side `10.232.K.1`, the group's `10.232.K.2`): where a coordinator restored
+    /// from a replica carries on once the first host is gone.
+    pub fn add_second_coordinator_host(&mut self) {
+        let d = self.second_coordinator_ns();
+        ip(&["netns", "add", &d]);
+        ip(&["-n", &d, "link", "set", "lo", "up"]);
+        self.second = true;
+        for k in 1..=self.groups {
+            let (a, b) = (
+                format!("{}d{k}", self.prefix),
+                format!("{}v{k}", self.prefix),
+            );
+            self.join(&d, &a, &b, k, 232);
+        }
+    }
+
+    /// The second coordinator host's namespace.
+    pub fn second_coordinator_ns(&self) -> String {
+        format!("{}d", self.prefix)
+    }
+
+    /// The second coordinator host's address as group `k` reaches it.
+    pub fn second_coordinator_ip(&self, k: u32) -> String {
+        format!("10.232.{k}.1")
+    }
+
+    /// Tears the first coordinator host down: its namespace deleted, and with it its end
+    /// of every link (kill its processes first).
+    pub fn tear_down_coordinator_host(&self) {
+        ip(&["netns", "del", &self.coordinator_ns()]);
+    }
+
+    /// Joins coordinator host `host` to group `k` by a veth pair (`host_dev` on its side
+    /// at `10.NET.K.1`, `group_dev` on the group's at `10.NET.K.2`), both ends up.
+    fn join(&self, host: &str, host_dev: &str, group_dev: &str, k: u32, net: u8) {
+        let w = self.group_ns(k);
+        ip(&[
+            "link", "add", host_dev, "netns", host, "type", "veth", "peer", "name", group_dev,
+            "netns", &w,
+        ]);
+        ip(&[
+            "-n",
+            host,
+            "addr",
+            "add",
+            &format!("10.{net}.{k}.1/24"),
+            "dev",
+            host_dev,
+        ]);
+        ip(&[
+            "-n",
+            &w,
+            "addr",
+            "add",
+            &format!("10.{net}.{k}.2/24"),
+            "dev",
+            group_dev,
+        ]);
+        ip(&["-n", host, "link", "set", host_dev, "up"]);
+        ip(&["-n", &w, "link", "set", group_dev, "up"]);
     }
 
     /// The coordinator's namespace.
@@ -186,7 +238,28 @@ impl Drop for Hosts {
         let _ = Command::new("ip")
             .args(["netns", "del", &self.coordinator_ns()])
             .output();
+        if self.second {
+            let _ = Command::new("ip")
+                .args(["netns", "del", &self.second_coordinator_ns()])
+                .output();
+        }
     }
+}
+
+/// Runs coordctl inside namespace `ns` to completion; its standard output (a failure
+/// panics, naming the arguments and coordctl's error output).
+pub fn coordctl_in(ns: &str, args: &[&str]) -> String {
+    let out = Hosts::command(ns, &crate::bin("coordctl"))
+        .args(args)
+        .env("GOODBODY_LOG", "warn")
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "coordctl {args:?} in {ns}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout).unwrap()
 }
 
 /// CPU seconds (user + system) a process has used, from `/proc/PID/stat`.

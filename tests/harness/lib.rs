@@ -172,16 +172,27 @@ impl Coordinator {
 
     /// Starts a coordinator on a given address.
     pub fn start_on(db: &Path, listen: &str, extra: &[&str]) -> Self {
-        Self::spawn(db, listen, extra, None)
+        Self::spawn(db, listen, extra, None, &[])
     }
 
     /// Starts a coordinator whose log, with its history events (`history.rs`), goes to
     /// `log`.
     pub fn start_logged(db: &Path, extra: &[&str], log: &Path) -> Self {
-        Self::spawn(db, "127.0.0.1:0", extra, Some(log))
+        Self::spawn(db, "127.0.0.1:0", extra, Some(log), &[])
     }
 
-    fn spawn(db: &Path, listen: &str, extra: &[&str], log: Option<&Path>) -> Self {
+    /// Starts a logged coordinator with extra environment variables.
+    pub fn start_logged_env(db: &Path, extra: &[&str], log: &Path, env: &[(&str, &str)]) -> Self {
+        Self::spawn(db, "127.0.0.1:0", extra, Some(log), env)
+    }
+
+    fn spawn(
+        db: &Path,
+        listen: &str,
+        extra: &[&str],
+        log: Option<&Path>,
+        env: &[(&str, &str)],
+    ) -> Self {
         let mut args = vec!["--db", db.to_str().unwrap(), "--listen", listen];
         if !extra.contains(&"--lease-ttl") {
             args.extend(["--lease-ttl", "2s"]);
@@ -191,6 +202,7 @@ impl Coordinator {
         }
         let mut cmd = Command::new(bin("coordinator"));
         cmd.args(&args).args(extra).stdout(Stdio::piped());
+        cmd.envs(env.iter().copied());
         match log {
             Some(path) => cmd
                 .env("GOODBODY_LOG", "warn,goodbody::history=debug")
@@ -260,6 +272,20 @@ pub fn worker(url: &str, extra: &[&str]) -> Child {
 /// Starts a worker process whose log, with its history events, goes to `log`.
 pub fn worker_logged(url: &str, extra: &[&str], log: &Path) -> Child {
     worker_command(url, extra, "info,goodbody::history=debug")
+        .stderr(std::fs::File::create(log).expect("worker log"))
+        .spawn()
+        .expect("start worker")
+}
+
+/// Starts a worker process that follows the coordinator's URL in `file`
+/// (`--coordinator-file`), its log with its history events going to `log`.
+pub fn worker_following(file: &Path, extra: &[&str], log: &Path) -> Child {
+    Command::new(bin("worker"))
+        .args(["--coordinator-file", file.to_str().unwrap()])
+        .args(["--threads", "1", "--checkpoint-every", "1s"])
+        .args(extra)
+        .env("GOODBODY_LOG", "info,goodbody::history=debug")
+        .stdout(Stdio::null())
         .stderr(std::fs::File::create(log).expect("worker log"))
         .spawn()
         .expect("start worker")

@@ -105,6 +105,11 @@ impl Drop for Cluster {
     }
 }
 
+/// The coordinator batch script of `deploy/slurm/`.
+pub fn coordinator_script() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/slurm/coordinator.sbatch")
+}
+
 /// The worker batch script of `deploy/slurm/`.
 pub fn workers_script() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/slurm/workers.sbatch")

@@ -24,8 +24,11 @@ use crate::runner;
 /// Everything a worker needs to know (built from flags, or directly by tests).
 #[derive(Debug, Clone)]
 pub struct WorkerConfig {
-    /// Coordinator URL.
+    /// Coordinator URL (with `coordinator_file`, that file's name, for messages).
     pub coordinator: String,
+    /// A file holding the coordinator's URL, followed as it changes
+    /// (`--coordinator-file`; `goodbody_proto::channel::followed`).
+    pub coordinator_file: Option<std::path::PathBuf>,
     /// Shared token.
     pub token: Option<String>,
     /// PEM CA certificate to trust for TLS.
@@ -69,6 +72,7 @@ impl WorkerConfig {
     pub fn new(coordinator: impl Into<String>) -> Self {
         Self {
             coordinator: coordinator.into(),
+            coordinator_file: None,
             token: None,
             tls_ca: None,
             threads: std::thread::available_parallelism()
@@ -90,12 +94,7 @@ impl WorkerConfig {
     }
 }
 
-/// The machine's host name.
-pub fn hostname() -> String {
-    std::fs::read_to_string("/proc/sys/kernel/hostname")
-        .map(|s| s.trim().to_string())
-        .unwrap_or_else(|_| "unknown".into())
-}
+pub use goodbody_proto::provenance::host_name as hostname;
 
 /// The CPU's model name from `/proc/cpuinfo` (the first "model name" line), or "".
 pub fn cpu_model() -> String {
@@ -209,7 +208,10 @@ pub async fn run(
     config: WorkerConfig,
     stop: impl Future<Output = ()>,
 ) -> anyhow::Result<ExitReason> {
-    let channel = rpc::channel(&config.coordinator, config.tls_ca.as_deref())?;
+    let channel = match &config.coordinator_file {
+        Some(file) => goodbody_proto::channel::followed(file, config.tls_ca.as_deref())?,
+        None => rpc::channel(&config.coordinator, config.tls_ca.as_deref())?,
+    };
     run_on(config, channel, stop).await
 }
 

@@ -20,7 +20,10 @@ pub async fn open_merged(
     source: &SourceArgs,
     merge: &[PathBuf],
 ) -> anyhow::Result<(Vec<Source>, Vec<MergedTable>)> {
-    let tables_only = source.db.is_none() && source.conn.url().is_none() && !merge.is_empty();
+    let tables_only = source.db.is_none()
+        && source.conn.url().is_none()
+        && source.conn.url_file().is_none()
+        && !merge.is_empty();
     let mut sources = Vec::new();
     if !tables_only {
         sources.push(Source::open_to_read(source).await?);

@@ -142,14 +142,13 @@ impl Source {
 
     /// A running coordinator (`--coordinator`, else `GOODBODY_COORDINATOR`).
     pub fn connect(conn: &goodbody_process::flags::ConnArgs) -> anyhow::Result<Self> {
-        let url = conn
-            .url()
-            .ok_or_else(|| anyhow::anyhow!("name a coordinator with --coordinator URL (or GOODBODY_COORDINATOR), or a database with --db PATH"))?;
-        Self::connect_to(
-            &url,
-            conn.token()?.as_deref(),
-            conn.tls_ca_pem()?.as_deref(),
-        )
+        let channel = conn
+            .channel()?
+            .ok_or_else(|| anyhow::anyhow!("name a coordinator with --coordinator URL (or GOODBODY_COORDINATOR) or --coordinator-file FILE, or a database with --db PATH"))?;
+        let token = BearerToken::new(conn.token()?.as_deref())?;
+        Ok(Self::Remote(
+            AdminClient::with_interceptor(channel, token).max_decoding_message_size(1 << 30),
+        ))
     }
 
     /// The coordinator at `url`, with a token and a CA certificate (PEM) to trust given

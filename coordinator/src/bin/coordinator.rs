@@ -9,9 +9,10 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use clap::Parser;
-use goodbody_coordinator::lease::{LeasePolicy, SystemClock};
+use goodbody_coordinator::lease::{Clock, LeasePolicy, SystemClock};
 use goodbody_coordinator::millis::Millis;
 use goodbody_coordinator::server::{self, ServerConfig};
+use goodbody_coordinator::store::replica::{write_whole, ReplicaConfig};
 use goodbody_coordinator::store::Store;
 use goodbody_process::flags::parse_duration;
 use goodbody_process::logging::init_logging;
@@ -21,7 +22,8 @@ use goodbody_process::token::read_serving_token;
 #[derive(Debug, Parser)]
 #[command(name = "coordinator", version, about)]
 struct Args {
-    /// The campaign database (created if missing). Keep it on node-local disk.
+    /// The campaign database (created if missing). Keep it on node-local disk (with
+    /// --replica, a copy on shared disk lets another node carry on).
     #[arg(long)]
     db: PathBuf,
     /// Address to listen on, e.g. 127.0.0.1:50051 (port 0 picks a free port).
@@ -74,11 +76,56 @@ struct Args {
     /// this, in MiB; heartbeats, releases and reads go on. 0 turns it off.
     #[arg(long, default_value_t = 64)]
     min_free_mb: u64,
+    /// Keep a replica of the database in this folder, on a filesystem other nodes see
+    /// (NFS, Lustre, GPFS): a snapshot and a journal, written only whole-file-and-rename
+    /// and append-and-fsync. Nothing is acknowledged before it is in the replica; another
+    /// node's coordinator carries on from it with --restore.
+    #[arg(long)]
+    replica: Option<PathBuf>,
+    /// Rebuild --db, which must not exist, from --replica, then carry on (a new epoch).
+    #[arg(long, requires = "replica")]
+    restore: bool,
+    /// Take --replica over from a coordinator that did not release it (killed, or its
+    /// node lost), once its heartbeat is older than --replica-stale.
+    #[arg(long, requires = "replica")]
+    take_over: bool,
+    /// How old the replica owner's heartbeat must be for its coordinator to count as gone.
+    #[arg(long, value_parser = parse_duration, default_value = "10s", requires = "replica")]
+    replica_stale: Duration,
+    /// Journal size, in MiB, past which (and past the last snapshot's size) the replica
+    /// takes a new snapshot and drops the journal before it; 0 takes one after every
+    /// record (for tests: every flush then copies the whole database).
+    #[arg(long, default_value_t = 256, requires = "replica")]
+    replica_compact_mb: u64,
+    /// Write this coordinator's URL to this file (whole, by rename) once listening:
+    /// workers and coordctl given --coordinator-file follow it wherever it restarts.
+    #[arg(long)]
+    publish_url: Option<PathBuf>,
+    /// The host name --publish-url writes when listening on every interface (default:
+    /// this machine's name).
+    #[arg(long, requires = "publish_url")]
+    publish_host: Option<String>,
 }
 
-async fn shutdown_signal() {
-    goodbody_process::signals::stop_signal().await;
-    tracing::info!("shutting down");
+/// The URL workers reach a listener at: its address, or this host's name when it
+/// listens on every interface.
+fn reachable_url(addr: SocketAddr, tls: bool, host: Option<&str>) -> String {
+    let scheme = if tls { "https" } else { "http" };
+    if addr.ip().is_unspecified() {
+        let host = host.map_or_else(goodbody_proto::provenance::host_name, str::to_string);
+        format!("{scheme}://{host}:{}", addr.port())
+    } else {
+        format!("{scheme}://{addr}")
+    }
+}
+
+/// The stop signal, its handlers installed now (before the address is printed).
+fn shutdown_signal() -> impl std::future::Future<Output = ()> {
+    let signal = goodbody_process::signals::stop_signal();
+    async move {
+        signal.await;
+        tracing::info!("shutting down");
+    }
 }
 
 async fn serve(args: Args) -> anyhow::Result<()> {
@@ -121,9 +168,34 @@ async fn serve(args: Args) -> anyhow::Result<()> {
             )
         })?;
     }
-    let store = Store::open(&args.db)
-        .await
-        .map_err(|e| anyhow::anyhow!("--db {}: {e}", args.db.display()))?;
+    let store = match &args.replica {
+        None => Store::open(&args.db)
+            .await
+            .map_err(|e| anyhow::anyhow!("--db {}: {e}", args.db.display()))?,
+        Some(dir) => {
+            let replica = ReplicaConfig {
+                dir: dir.clone(),
+                restore: args.restore,
+                take_over: args.take_over,
+                stale: args.replica_stale,
+                compact_bytes: args.replica_compact_mb.saturating_mul(1 << 20),
+            };
+            let (store, start) = Store::open_replicated(&args.db, &replica, SystemClock.now_ms())
+                .await
+                .map_err(|e| anyhow::anyhow!("--replica {}: {e}", dir.display()))?;
+            match &start.restored {
+                Some(r) => tracing::info!(
+                    epoch = start.epoch,
+                    snapshot = r.snapshot_seq,
+                    records = r.records,
+                    torn_tail = r.torn_tail,
+                    "restored from the replica; a new epoch begins"
+                ),
+                None => tracing::info!(epoch = start.epoch, "replica ready"),
+            }
+            store
+        }
+    };
     store.set_min_free(args.min_free_mb.saturating_mul(1 << 20));
     // A damaged file is refused before any worker is served from it.
     let check = store
@@ -134,6 +206,7 @@ async fn serve(args: Args) -> anyhow::Result<()> {
         store.close().await;
         anyhow::bail!("--db {} is damaged (SQLite's quick check: {check}); restore a backup, and see coordctl doctor --db FILE", args.db.display());
     }
+    let signal = shutdown_signal();
     let listeners = server::Listeners::bind(args.listen, &config).await?;
     let addr = listeners.grpc.local_addr()?;
     // The bound addresses on standard output, one line each, for scripts and tests.
@@ -153,17 +226,45 @@ async fn serve(args: Args) -> anyhow::Result<()> {
         std::fs::write(f, format!("{addr}\n"))
             .map_err(|e| anyhow::anyhow!("--addr-file {}: {e}", f.display()))?;
     }
+    if let Some(f) = &args.publish_url {
+        write_whole(
+            f,
+            format!(
+                "{}\n",
+                reachable_url(addr, config.tls.is_some(), args.publish_host.as_deref())
+            ),
+        )
+        .map_err(|e| anyhow::anyhow!("--publish-url {}: {e}", f.display()))?;
+    }
     tracing::info!(%addr, db = %args.db.display(), "coordinator ready");
+    let lost = store.clone();
+    let stop = async move {
+        tokio::select! {
+            () = signal => false,
+            () = lost.replica_lost() => true,
+        }
+    };
+    let taken = Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let flag = taken.clone();
     let served = server::run(
         listeners,
         store.clone(),
         config,
         Arc::new(SystemClock),
-        shutdown_signal(),
+        async move {
+            flag.store(stop.await, std::sync::atomic::Ordering::SeqCst);
+        },
     )
     .await;
     store.close().await;
-    served
+    if let Some(stats) = store.replica_stats() {
+        tracing::info!(?stats, "the replica's writes");
+    }
+    served?;
+    if taken.load(std::sync::atomic::Ordering::SeqCst) {
+        anyhow::bail!("another coordinator took over the replica; this one stopped");
+    }
+    Ok(())
 }
 
 fn main() -> ExitCode {

@@ -280,9 +280,9 @@ async fn grant(
         .collect::<CoordResult<_>>()?;
     let inserted = sqlx::query(
         "INSERT INTO leases (job_id, attempt, worker_id, granted_ms, expires_ms, \
-         last_heartbeat_ms, state)
-         SELECT value->>0, value->>1, value->>2, value->>3, value->>4, value->>3, 'live' FROM \
-         json_each(?)
+         last_heartbeat_ms, state, granted_epoch, epoch)
+         SELECT value->>0, value->>1, value->>2, value->>3, value->>4, value->>3, 'live', e.n, e.n \
+         FROM json_each(?), (SELECT COALESCE(MAX(epoch), 0) AS n FROM epochs) e
          RETURNING id, job_id",
     )
     .bind(json(&rows))

@@ -98,6 +98,7 @@ impl Store {
         .execute(&mut *tx)
         .await?;
         tx.commit().await?;
+        self.durable().await?;
         Ok(next as u64)
     }
 
@@ -145,6 +146,7 @@ impl Store {
         .fetch_one(&mut *tx)
         .await?;
         tx.commit().await?;
+        self.durable().await?;
         Ok(AllocatorView {
             epoch,
             tag,
@@ -228,6 +230,7 @@ impl Store {
                 .await?,
         )?;
         tx.commit().await?;
+        self.durable().await?;
         Ok(stored)
     }
 

@@ -180,6 +180,14 @@ async fn store_chunk(tx: &mut Transaction<'_, Sqlite>, chunk: &[Accepted<'_>]) -
         .bind(json(&leases))
         .execute(&mut **tx)
         .await?;
+    super::epochs::adopt(tx, &leases).await?;
+    sqlx::query(
+        "UPDATE results SET epoch = (SELECT COALESCE(MAX(epoch), 0) FROM epochs) \
+         WHERE job_id IN (SELECT value FROM json_each(?))",
+    )
+    .bind(json(&jobs))
+    .execute(&mut **tx)
+    .await?;
     if !prior.is_empty() {
         let gone: Vec<JobId> = prior.keys().copied().collect();
         sqlx::query("DELETE FROM checkpoints WHERE job_id IN (SELECT value FROM json_each(?))")

@@ -16,6 +16,7 @@ use tokio::sync::{mpsc, oneshot, watch};
 
 use super::acquire::{acquire_group, AcquireRequest};
 use super::complete::{complete_group, CompleteItem};
+use super::replica::Replica;
 use crate::error::{CoordError, CoordResult};
 use crate::records::Lease;
 
@@ -86,10 +87,14 @@ pub(super) struct GroupWriter {
 impl GroupWriter {
     /// Starts the writer task on the current runtime; it ends when the last sender is
     /// dropped. After each commit that stored a result it bumps `stored`.
-    pub(super) fn spawn(pool: SqlitePool, stored: Arc<watch::Sender<u64>>) -> Self {
+    pub(super) fn spawn(
+        pool: SqlitePool,
+        stored: Arc<watch::Sender<u64>>,
+        replica: Option<Arc<Replica>>,
+    ) -> Self {
         let (tx, rx) = mpsc::channel(QUEUE);
         let counters = Arc::new(Counters::default());
-        tokio::spawn(run(pool, rx, counters.clone(), stored));
+        tokio::spawn(run(pool, rx, counters.clone(), stored, replica));
         Self { tx, counters }
     }
 
@@ -120,7 +125,16 @@ async fn run(
     mut rx: mpsc::Receiver<Op>,
     counters: Arc<Counters>,
     stored: Arc<watch::Sender<u64>>,
+    replica: Option<Arc<Replica>>,
 ) {
+    // With a replica, a group's answers wait for the flush that makes it durable there;
+    // the flush is the replica's group commit too (see `replica`).
+    let durable = |pool: SqlitePool, replica: Option<Arc<Replica>>| async move {
+        match replica {
+            Some(r) => r.flush(&pool).await,
+            None => Ok(()),
+        }
+    };
     while let Some(first) = rx.recv().await {
         let mut size = first.request.weight();
         let mut ops = vec![first];
@@ -138,7 +152,33 @@ async fn run(
             .requests
             .fetch_add(ops.len() as u64, Ordering::Relaxed);
         let requests: Vec<&Request> = ops.iter().map(|o| &o.request).collect();
-        match execute(&pool, &requests).await {
+        let executed = execute(&pool, &requests).await;
+        match executed {
+            // With a replica the answers go out once a flush after this commit returns,
+            // from a task of their own: the writer runs the next group meanwhile, and
+            // that group's changes join the next record (the flushes are serialized,
+            // and any that begins after this commit carries it).
+            Ok(answers) if replica.is_some() => {
+                let (pool, replica, stored) = (pool.clone(), replica.clone(), stored.clone());
+                tokio::spawn(async move {
+                    match durable(pool, replica).await {
+                        Ok(()) => {
+                            if answers.iter().any(stores_a_result) {
+                                stored.send_modify(|n| *n += 1);
+                            }
+                            for (op, answer) in ops.into_iter().zip(answers) {
+                                let _ = op.reply.send(Ok(answer));
+                            }
+                        }
+                        Err(e) => {
+                            let msg = e.to_string();
+                            for op in ops {
+                                let _ = op.reply.send(Err(CoordError::Replica(msg.clone())));
+                            }
+                        }
+                    }
+                });
+            }
             Ok(answers) => {
                 if answers.iter().any(stores_a_result) {
                     stored.send_modify(|n| *n += 1);
@@ -157,9 +197,14 @@ async fn run(
                 );
                 counters.retried_alone.fetch_add(1, Ordering::Relaxed);
                 for op in ops {
-                    let answer = execute(&pool, &[&op.request])
+                    let mut answer = execute(&pool, &[&op.request])
                         .await
                         .map(|mut a| a.pop().expect("one answer"));
+                    if answer.is_ok() {
+                        if let Err(e) = durable(pool.clone(), replica.clone()).await {
+                            answer = Err(e);
+                        }
+                    }
                     if answer.as_ref().is_ok_and(stores_a_result) {
                         stored.send_modify(|n| *n += 1);
                     }

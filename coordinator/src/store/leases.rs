@@ -49,7 +49,8 @@ async fn fenced(
     lease::fence(view.as_ref(), worker_id, now).map_err(|reason| CoordError::Fenced {
         lease: lease_id,
         reason,
-    })
+    })?;
+    super::epochs::adopt(tx, &[lease_id]).await
 }
 
 async fn job_of(tx: &mut Transaction<'_, Sqlite>, lease_id: LeaseId) -> CoordResult<JobId> {
@@ -200,6 +201,7 @@ impl Store {
             .execute(&mut *tx)
             .await?;
         tx.commit().await?;
+        self.durable().await?;
         Ok(())
     }
 
@@ -250,6 +252,7 @@ impl Store {
         )
         .await?;
         tx.commit().await?;
+        self.durable().await?;
         Ok(())
     }
 
@@ -303,6 +306,7 @@ impl Store {
             released += 1;
         }
         tx.commit().await?;
+        self.durable().await?;
         Ok(released)
     }
 

@@ -17,10 +17,12 @@ mod reuse;
 pub use reuse::JobContent;
 mod complete;
 pub mod doctor;
+pub mod epochs;
 mod group;
 mod labels;
 mod leases;
 mod queries;
+pub mod replica;
 pub mod space;
 mod submit;
 pub mod views;
@@ -82,6 +84,7 @@ const MIGRATIONS: &[(i64, &str)] = &[
     (10, include_str!("../../migrations/0010_result_origin.sql")),
     (11, include_str!("../../migrations/0011_result_order.sql")),
     (12, include_str!("../../migrations/0012_job_labels.sql")),
+    (13, include_str!("../../migrations/0013_epochs.sql")),
 ];
 
 /// The migration after whose SQL the jobs already stored are labelled from their specs
@@ -177,6 +180,8 @@ pub struct Store {
     checkpointer: std::sync::Arc<wal::Checkpointer>,
     /// Counts the commits that stored results ([`Store::results_stored`]).
     stored: std::sync::Arc<tokio::sync::watch::Sender<u64>>,
+    /// The replica on a shared filesystem, if the coordinator keeps one (`replica`).
+    replica: Option<std::sync::Arc<replica::Replica>>,
 }
 
 impl std::ops::Deref for Store {
@@ -192,6 +197,16 @@ impl Store {
     /// group writer and the WAL checkpointer run as tasks of the calling Tokio runtime,
     /// so the store is used within the runtime that opened it.
     pub async fn open(path: &Path) -> CoordResult<Self> {
+        Self::open_with(path, None).await
+    }
+
+    /// Opens the store, its connections noting changed rows for `replica` once it is
+    /// active (a connection opened later than the first gets the notes' triggers too,
+    /// and makes the next flush a snapshot: the old connection's notes went with it).
+    async fn open_with(
+        path: &Path,
+        replica: Option<std::sync::Arc<replica::Replica>>,
+    ) -> CoordResult<Self> {
         // Another program's database, a newer goodbody's or a file that is not SQLite is
         // refused before anything writes to it (even switching it to WAL would).
         doctor::recognise(path).await?;
@@ -207,13 +222,22 @@ impl Store {
             .min_connections(1)
             .acquire_timeout(Duration::from_secs(60))
             .after_release(|conn, _| Box::pin(released_idle(conn)))
+            .after_connect({
+                let replica = replica.clone();
+                move |_, _| {
+                    if let Some(r) = &replica {
+                        r.connected();
+                    }
+                    Box::pin(async { Ok(()) })
+                }
+            })
             .connect_with(opts.clone().pragma("wal_autocheckpoint", "0"))
             .await
             .map_err(|e| doctor::open_error(path, e))?;
         let space = std::sync::Arc::new(space::Space::new(path));
         let checkpointer = wal::spawn(opts, pool.clone(), space.clone()).await?;
         let stored = std::sync::Arc::new(tokio::sync::watch::Sender::new(0));
-        let group = GroupWriter::spawn(pool.clone(), stored.clone());
+        let group = GroupWriter::spawn(pool.clone(), stored.clone(), replica.clone());
         let store = Self {
             read: Reader {
                 pool,
@@ -224,6 +248,7 @@ impl Store {
             space,
             checkpointer: std::sync::Arc::new(checkpointer),
             stored,
+            replica,
         };
         store.migrate().await?;
         Ok(store)
@@ -289,6 +314,7 @@ impl Store {
         let mut tx = self.pool.begin().await?;
         let summary = submit::submit(&mut tx, c, source, now).await?;
         tx.commit().await?;
+        self.durable().await?;
         Ok(summary)
     }
 
@@ -377,7 +403,7 @@ impl Store {
         w: &WorkerRegistration,
         now: Millis,
     ) -> CoordResult<WorkerId> {
-        Ok(sqlx::query_scalar(
+        let id = sqlx::query_scalar(
             "INSERT INTO workers (host, pid, threads, slurm_job_id, slurm_array_job_id, slurm_array_task_id,
              slurm_restart_count, build, registered_ms, last_seen_ms, secret_sha256)
              VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?) RETURNING id",
@@ -394,7 +420,9 @@ impl Store {
         .bind(now)
         .bind(w.secret_sha256.as_deref())
         .fetch_one(&self.pool)
-        .await?)
+        .await?;
+        self.durable().await?;
+        Ok(id)
     }
 }
 
@@ -458,6 +486,7 @@ impl Store {
         // process to open the file (0.6 s for a `coordctl status`). The checkpointer is
         // stopped first, since SQLite answers a checkpoint begun while another runs with
         // "busy" at once. A failure (a full disk) leaves the log as it is, still correct.
+        self.close_replica().await;
         self.checkpointer.stop().await;
         if self.pool.is_closed() {
             self.pool.close().await;

@@ -242,6 +242,7 @@ impl Store {
                 .await?;
             }
             tx.commit().await?;
+            self.durable().await?;
         }
         Ok(ids)
     }
@@ -270,6 +271,7 @@ impl Store {
             }
         }
         tx.commit().await?;
+        self.durable().await?;
         Ok(done)
     }
 }

@@ -140,6 +140,7 @@ impl Store {
             adopted += 1;
         }
         tx.commit().await?;
+        self.durable().await?;
         if adopted > 0 {
             self.stored.send_modify(|n| *n += 1);
         }

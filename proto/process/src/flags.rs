@@ -21,6 +21,11 @@ pub struct ConnArgs {
     /// when no flag names another source].
     #[arg(long)]
     pub coordinator: Option<String>,
+    /// File holding the coordinator's URL, as `coordinator --publish-url` writes it: read
+    /// again every half second, so that a coordinator restarted elsewhere is followed
+    /// [env: GOODBODY_COORDINATOR_FILE, used only when no flag names another source].
+    #[arg(long, conflicts_with = "coordinator")]
+    pub coordinator_file: Option<PathBuf>,
     /// File holding the shared token (else GOODBODY_TOKEN_FILE, else GOODBODY_TOKEN).
     #[arg(long)]
     pub token_file: Option<PathBuf>,
@@ -30,13 +35,43 @@ pub struct ConnArgs {
 }
 
 impl ConnArgs {
-    /// The coordinator's URL: `--coordinator`, else `GOODBODY_COORDINATOR`.
+    /// The coordinator's URL: `--coordinator`, else `GOODBODY_COORDINATOR` when no
+    /// `--coordinator-file` is given.
     pub fn url(&self) -> Option<String> {
+        if self.coordinator.is_none() && self.coordinator_file.is_some() {
+            return None;
+        }
         self.coordinator.clone().or_else(|| {
             std::env::var("GOODBODY_COORDINATOR")
                 .ok()
                 .filter(|u| !u.is_empty())
         })
+    }
+
+    /// The file to follow for the coordinator's URL: `--coordinator-file`, else
+    /// `GOODBODY_COORDINATOR_FILE` when no URL is named by flag or environment.
+    pub fn url_file(&self) -> Option<PathBuf> {
+        if self.coordinator_file.is_some() {
+            return self.coordinator_file.clone();
+        }
+        if self.url().is_some() {
+            return None;
+        }
+        std::env::var_os("GOODBODY_COORDINATOR_FILE")
+            .filter(|f| !f.is_empty())
+            .map(PathBuf::from)
+    }
+
+    /// A channel to the named coordinator: followed through its file, else at its URL;
+    /// `None` when neither is named.
+    pub fn channel(&self) -> anyhow::Result<Option<Channel>> {
+        let ca = self.tls_ca_pem()?;
+        if let Some(f) = self.url_file() {
+            return Ok(Some(channel::followed(&f, ca.as_deref())?));
+        }
+        self.url()
+            .map(|u| channel::channel(&u, ca.as_deref()))
+            .transpose()
     }
 
     /// The token, from `--token-file` or the environment ([`read_token`]).

@@ -63,10 +63,15 @@ fn main() -> ExitCode {
         return ExitCode::from(2);
     }
     let result = (|| -> anyhow::Result<ExitReason> {
-        let url = args.conn.url().ok_or_else(|| {
-            anyhow::anyhow!("name the coordinator with --coordinator URL (or GOODBODY_COORDINATOR)")
-        })?;
+        let file = args.conn.url_file();
+        let url = match &file {
+            Some(f) => f.display().to_string(),
+            None => args.conn.url().ok_or_else(|| {
+                anyhow::anyhow!("name the coordinator with --coordinator URL (or GOODBODY_COORDINATOR) or --coordinator-file FILE")
+            })?,
+        };
         let mut config = WorkerConfig::new(url);
+        config.coordinator_file = file;
         config.token = args.conn.token()?;
         config.tls_ca = args.conn.tls_ca_pem()?;
         if let Some(t) = args.threads {

@@ -111,17 +111,28 @@ impl AllocArgs {
         );
         let script = std::fs::canonicalize(&self.script)
             .map_err(|e| anyhow::anyhow!("--script {}: {e}", self.script.display()))?;
-        let url = self.conn.url().ok_or_else(|| {
-            anyhow::anyhow!("name the coordinator with --coordinator URL (or GOODBODY_COORDINATOR)")
-        })?;
-        no_comma("the coordinator URL", &url)?;
-        let mut export = vec![("GOODBODY_COORDINATOR".to_string(), url)];
         let absolute = |p: &std::path::Path, flag: &str| -> anyhow::Result<String> {
             let p = std::fs::canonicalize(p)
                 .map_err(|e| anyhow::anyhow!("{flag} {}: {e}", p.display()))?;
             let s = p.display().to_string();
             no_comma(flag, &s)?;
             Ok(s)
+        };
+        // The workers follow the coordinator's file when this process does, so that a
+        // coordinator restarted on another node keeps its arrays.
+        let mut export = match (self.conn.url(), self.conn.url_file()) {
+            (Some(url), _) => {
+                no_comma("the coordinator URL", &url)?;
+                vec![("GOODBODY_COORDINATOR".to_string(), url)]
+            }
+            (None, Some(file)) => vec![(
+                "GOODBODY_COORDINATOR_FILE".to_string(),
+                absolute(&file, "--coordinator-file")?,
+            )],
+            (None, None) => anyhow::bail!(
+                "name the coordinator with --coordinator URL (or GOODBODY_COORDINATOR) or \
+                 --coordinator-file FILE"
+            ),
         };
         if let Some(t) = &self.conn.token_file {
             export.push(("GOODBODY_TOKEN_FILE".into(), absolute(t, "--token-file")?));
@@ -140,9 +151,7 @@ impl AllocArgs {
                 );
             }
         }
-        let host = std::fs::read_to_string("/proc/sys/kernel/hostname")
-            .map(|s| s.trim().to_string())
-            .unwrap_or_else(|_| "unknown".into());
+        let host = goodbody_proto::provenance::host_name();
         Ok(Config {
             limits: Limits {
                 max_workers: self.max_workers,

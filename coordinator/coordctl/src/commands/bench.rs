@@ -33,6 +33,7 @@ use tokio::sync::watch;
 use crate::output::Output;
 use coordinator::Coordinator;
 use goodbody_coordinator::lease::{Clock, SystemClock};
+use goodbody_coordinator::store::replica::ReplicaConfig;
 use goodbody_coordinator::store::Store;
 use simulated::Plan;
 
@@ -83,6 +84,11 @@ pub struct BenchArgs {
     /// result (`ResultsSince`'s `wait_ms`). 0: no such follower; not with `--follow-poll`.
     #[arg(long, default_value_t = 0, value_name = "MS")]
     pub follow_wait: u32,
+    /// Keep a replica in this folder (which must be empty or absent), as `coordinator
+    /// --replica` does: every answer waits for its journal flush. Measures what the
+    /// replica costs the campaign and how large it grows.
+    #[arg(long, value_name = "DIR", conflicts_with = "coordinator_process")]
+    pub replica: Option<PathBuf>,
 }
 
 /// What `coordctl bench --json` prints.
@@ -147,6 +153,37 @@ pub struct BenchReport {
     pub peak_rss_mb: f64,
     /// Peak open file descriptors of that process.
     pub peak_fds: usize,
+    /// What the replica wrote (`--replica`; absent without).
+    pub replica: Option<ReplicaCost>,
+}
+
+/// What a replica cost a bench run.
+#[derive(Debug, Serialize)]
+pub struct ReplicaCost {
+    /// Journal records flushed (each one fsync).
+    pub records: u64,
+    /// Bytes of them.
+    pub journal_bytes: u64,
+    /// Snapshots written (the first, at start, included).
+    pub snapshots: u64,
+    /// The replica folder's size at the end, MiB.
+    pub folder_mb: f64,
+    /// The database's size at the end (after its close), MiB.
+    pub db_mb: f64,
+}
+
+/// The bytes of the files in a folder (not below it).
+fn folder_bytes(dir: &Path) -> u64 {
+    std::fs::read_dir(dir)
+        .map(|entries| {
+            entries
+                .flatten()
+                .filter_map(|e| e.metadata().ok())
+                .filter(|m| m.is_file())
+                .map(|m| m.len())
+                .sum()
+        })
+        .unwrap_or(0)
 }
 
 fn percentile(sorted: &[f64], q: f64) -> f64 {
@@ -235,7 +272,28 @@ fn campaign_of(args: &BenchArgs) -> anyhow::Result<Campaign> {
 /// through it with the asked observers beside them (the memory sampler always, the
 /// dashboard poller and the follower when asked), and says what it took.
 async fn measure(args: &BenchArgs, campaign: &Campaign, db: &Path) -> anyhow::Result<BenchReport> {
-    let store = Store::open(db).await?;
+    let store = match &args.replica {
+        None => Store::open(db).await?,
+        Some(dir) => {
+            anyhow::ensure!(
+                std::fs::read_dir(dir).map_or(true, |mut d| d.next().is_none()),
+                "--replica {}: the folder is not empty (the bench needs a fresh replica)",
+                dir.display()
+            );
+            let config = ReplicaConfig {
+                dir: dir.clone(),
+                restore: false,
+                take_over: false,
+                stale: std::time::Duration::from_secs(10),
+                compact_bytes: 256 << 20,
+            };
+            Store::open_replicated(db, &config, SystemClock.now_ms())
+                .await
+                .map_err(|e| anyhow::anyhow!("--replica {}: {e}", dir.display()))?
+                .0
+        }
+    };
+    let replicated = store.clone();
     let t = Instant::now();
     let submitted = store.submit(campaign, "", SystemClock.now_ms()).await?;
     let submit_s = t.elapsed().as_secs_f64();
@@ -298,6 +356,17 @@ async fn measure(args: &BenchArgs, campaign: &Campaign, db: &Path) -> anyhow::Re
     let _ = stop_sampling.send(true);
     let peaks = sampler.await?;
     coordinator.stop().await?;
+    let replica = match (&args.replica, replicated.replica_stats()) {
+        (Some(dir), Some(stats)) => Some(ReplicaCost {
+            records: stats.records,
+            journal_bytes: stats.journal_bytes,
+            snapshots: stats.snapshots,
+            folder_mb: folder_bytes(dir) as f64 / (1 << 20) as f64,
+            db_mb: std::fs::metadata(db).map_or(0, |m| m.len()) as f64 / (1 << 20) as f64,
+        }),
+        _ => None,
+    };
+    drop(replicated);
     let completed = totals.completed;
     anyhow::ensure!(completed == jobs, "completed {completed} of {jobs} jobs");
     let latencies = &totals.latencies;
@@ -335,6 +404,7 @@ async fn measure(args: &BenchArgs, campaign: &Campaign, db: &Path) -> anyhow::Re
         },
         peak_rss_mb: peaks.rss_mb,
         peak_fds: peaks.fds,
+        replica,
     })
 }
 
@@ -366,6 +436,17 @@ fn print(out: &mut dyn std::io::Write, r: &BenchReport) -> std::io::Result<()> {
          retried",
         r.measured, r.peak_rss_mb, r.peak_fds, r.heartbeats, r.rpc_failures
     )?;
+    if let Some(c) = &r.replica {
+        writeln!(
+            out,
+            "replica: {} journal records ({:.1} MiB), {} snapshots; folder {:.1} MiB for a database of {:.1} MiB",
+            c.records,
+            c.journal_bytes as f64 / (1 << 20) as f64,
+            c.snapshots,
+            c.folder_mb,
+            c.db_mb
+        )?;
+    }
     if r.dashboard_poll_per_s > 0.0 {
         writeln!(
             out,
