@@ -16,7 +16,7 @@ use tokio::sync::{mpsc, oneshot, watch};
 
 use super::acquire::{acquire_group, AcquireRequest};
 use super::complete::{complete_group, CompleteItem};
-use super::replica::Replica;
+use super::replica::{Notes, Replica};
 use crate::error::{CoordError, CoordResult};
 use crate::records::Lease;
 
@@ -127,12 +127,15 @@ async fn run(
     stored: Arc<watch::Sender<u64>>,
     replica: Option<Arc<Replica>>,
 ) {
-    // With a replica, a group's answers wait for the flush that makes it durable there;
-    // the flush is the replica's group commit too (see `replica`).
-    let durable = |pool: SqlitePool, replica: Option<Arc<Replica>>| async move {
-        match replica {
-            Some(r) => r.flush(&pool).await,
-            None => Ok(()),
+    // With a replica, a group's answers wait until its commit is durable there: its
+    // record (read inside its transaction) appended in turn, or a flush after it.
+    let durable = |pool: SqlitePool,
+                   replica: Option<Arc<Replica>>,
+                   record: Option<(u64, Notes)>| async move {
+        match (replica, record) {
+            (Some(r), Some((ticket, notes))) => r.settle(ticket, notes, &pool).await,
+            (Some(r), None) => r.flush(&pool).await,
+            (None, _) => Ok(()),
         }
     };
     while let Some(first) = rx.recv().await {
@@ -152,16 +155,15 @@ async fn run(
             .requests
             .fetch_add(ops.len() as u64, Ordering::Relaxed);
         let requests: Vec<&Request> = ops.iter().map(|o| &o.request).collect();
-        let executed = execute(&pool, &requests).await;
+        let executed = execute(&pool, &requests, replica.as_deref()).await;
         match executed {
-            // With a replica the answers go out once a flush after this commit returns,
-            // from a task of their own: the writer runs the next group meanwhile, and
-            // that group's changes join the next record (the flushes are serialized,
-            // and any that begins after this commit carries it).
-            Ok(answers) if replica.is_some() => {
+            // With a replica the answers go out once the commit is durable there, from a
+            // task of their own: the writer runs the next group meanwhile, and the
+            // records that are ready together share one write and one fsync.
+            Ok((answers, record)) if replica.is_some() => {
                 let (pool, replica, stored) = (pool.clone(), replica.clone(), stored.clone());
                 tokio::spawn(async move {
-                    match durable(pool, replica).await {
+                    match durable(pool, replica, record).await {
                         Ok(()) => {
                             if answers.iter().any(stores_a_result) {
                                 stored.send_modify(|n| *n += 1);
@@ -179,7 +181,7 @@ async fn run(
                     }
                 });
             }
-            Ok(answers) => {
+            Ok((answers, _)) => {
                 if answers.iter().any(stores_a_result) {
                     stored.send_modify(|n| *n += 1);
                 }
@@ -197,14 +199,16 @@ async fn run(
                 );
                 counters.retried_alone.fetch_add(1, Ordering::Relaxed);
                 for op in ops {
-                    let mut answer = execute(&pool, &[&op.request])
-                        .await
-                        .map(|mut a| a.pop().expect("one answer"));
-                    if answer.is_ok() {
-                        if let Err(e) = durable(pool.clone(), replica.clone()).await {
-                            answer = Err(e);
+                    let executed = execute(&pool, &[&op.request], replica.as_deref()).await;
+                    let answer = match executed {
+                        Ok((mut a, record)) => {
+                            match durable(pool.clone(), replica.clone(), record).await {
+                                Ok(()) => Ok(a.pop().expect("one answer")),
+                                Err(e) => Err(e),
+                            }
                         }
-                    }
+                        Err(e) => Err(e),
+                    };
                     if answer.as_ref().is_ok_and(stores_a_result) {
                         stored.send_modify(|n| *n += 1);
                     }
@@ -221,8 +225,17 @@ fn stores_a_result(answer: &Answer) -> bool {
     matches!(answer, Answer::Complete(c) if c.iter().any(|r| matches!(r, Ok(false))))
 }
 
-/// Executes `requests` in one transaction and returns their answers in order.
-async fn execute(pool: &SqlitePool, requests: &[&Request]) -> CoordResult<Vec<Answer>> {
+/// What a group's transaction read for the replica: its record's ticket and rows.
+type Record = Option<(u64, Notes)>;
+
+/// Executes `requests` in one transaction and returns their answers in order, and, with
+/// a replica that is not behind, the transaction's changed rows read just before it
+/// commits (so that the writer never waits behind itself for the connection).
+async fn execute(
+    pool: &SqlitePool,
+    requests: &[&Request],
+    replica: Option<&Replica>,
+) -> CoordResult<(Vec<Answer>, Record)> {
     let mut tx = pool.begin().await?;
     let items: Vec<&CompleteItem> = requests
         .iter()
@@ -248,12 +261,23 @@ async fn execute(pool: &SqlitePool, requests: &[&Request]) -> CoordResult<Vec<An
     // Results first, so that a group's results are stored even before its new leases.
     let mut stored = complete_group(&mut tx, &items).await?.into_iter();
     let mut granted = acquire_group(&mut tx, &acquires).await?.into_iter();
-    tx.commit().await?;
-    Ok(requests
+    let record = match replica {
+        Some(r) if r.reads_inline() => Some(r.read_in(&mut tx).await?),
+        _ => None,
+    };
+    if let Err(e) = tx.commit().await {
+        if let (Some(r), Some((ticket, _))) = (replica, &record) {
+            // The rollback brought the notes back: the ticket goes by with no record.
+            r.abandon(*ticket);
+        }
+        return Err(e.into());
+    }
+    let answers = requests
         .iter()
         .map(|r| match r {
             Request::Acquire(_) => Answer::Acquire(granted.next().expect("one answer per acquire")),
             Request::Complete(i) => Answer::Complete(stored.by_ref().take(i.len()).collect()),
         })
-        .collect())
+        .collect();
+    Ok((answers, record))
 }

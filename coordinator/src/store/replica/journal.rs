@@ -61,14 +61,24 @@ fn put_str(out: &mut Vec<u8>, s: &str) {
 impl Record {
     /// The record as it is appended: length, checksum, body.
     pub fn encode(&self) -> Vec<u8> {
-        let mut body = Vec::new();
-        body.extend_from_slice(&self.seq.to_le_bytes());
-        body.extend_from_slice(&(self.tables.len() as u32).to_le_bytes());
-        for t in &self.tables {
-            put_str(&mut body, &t.name);
+        let mut out = Vec::new();
+        Self::encode_into(self.seq, &self.tables, &mut out);
+        out
+    }
+
+    /// Appends the encoding of the record `seq` of `tables` to `out` (several records
+    /// go out in one write).
+    pub fn encode_into(seq: u64, tables: &[TableChanges], out: &mut Vec<u8>) {
+        let start = out.len();
+        out.extend_from_slice(&[0; 8]);
+        let body = out;
+        body.extend_from_slice(&seq.to_le_bytes());
+        body.extend_from_slice(&(tables.len() as u32).to_le_bytes());
+        for t in tables {
+            put_str(body, &t.name);
             body.extend_from_slice(&(t.columns.len() as u16).to_le_bytes());
             for c in &t.columns {
-                put_str(&mut body, c);
+                put_str(body, c);
             }
             body.extend_from_slice(&(t.rows.len() as u32).to_le_bytes());
             for (rowid, values) in &t.rows {
@@ -86,7 +96,7 @@ impl Record {
                         }
                         Value::Text(s) => {
                             body.push(3);
-                            put_str(&mut body, s);
+                            put_str(body, s);
                         }
                         Value::Blob(b) => {
                             body.push(4);
@@ -101,11 +111,10 @@ impl Record {
                 body.extend_from_slice(&rowid.to_le_bytes());
             }
         }
-        let mut out = Vec::with_capacity(body.len() + 8);
-        out.extend_from_slice(&(body.len() as u32).to_le_bytes());
-        out.extend_from_slice(&crc32fast::hash(&body).to_le_bytes());
-        out.extend_from_slice(&body);
-        out
+        let len = body.len() - start - 8;
+        let crc = crc32fast::hash(&body[start + 8..]);
+        body[start..start + 4].copy_from_slice(&(len as u32).to_le_bytes());
+        body[start + 4..start + 8].copy_from_slice(&crc.to_le_bytes());
     }
 
     /// Decodes a body whose checksum was checked; `None` if it does not parse.

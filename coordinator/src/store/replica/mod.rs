@@ -8,25 +8,31 @@
 //! `VACUUM INTO` writes it, copied in whole and renamed) and a **journal** after it
 //! (`journal.rs`: segments of records, each every row the commits since the one before
 //! changed, as the rows then stood). Temporary triggers on the one writing connection note
-//! which rows each commit touches (`temp.replica_changes`, outside the database file);
-//! a **flush** reads those rows, clears the notes and appends one record, fsynced. A
-//! result, a lease, a checkpoint or any state change a worker or `coordctl` is told of is
-//! told only after the flush that carries it (`Store::durable`, and the group writer
-//! before it answers); heartbeats and the reaper's changes are flushed within a second
-//! by a background task, since losing them costs only a lease's grace. Flushes are
-//! serialized, and the connection is free while a record is fsynced, so the commits
-//! that arrive meanwhile share the next record: group commit of the journal.
+//! which rows each commit touches (`temp.replica_changes`, outside the database file).
+//! The group writer reads those rows inside the transaction it is about to commit, and
+//! any other write's flush reads them after it (`notes.rs`); either way the record takes
+//! a ticket while the connection is held, and records are appended in ticket order —
+//! commit order — however their readers reach the folder (`order.rs`). The records that
+//! are ready when a flush comes to the tail go out in one write and one fsync, while the
+//! writer runs its next group: group commit of the journal. A result, a lease, a
+//! checkpoint or any state change a worker or `coordctl` is told of is told only once
+//! its record is appended or covered by a snapshot (`Store::durable`, and the group
+//! writer before it answers); heartbeats and the reaper's changes are flushed within a
+//! second by a background task, since losing them costs only a lease's grace.
 //!
 //! The journal is bounded: once its segment outgrows both `compact_bytes` and the last
-//! snapshot a new snapshot is taken, and older snapshots and segments are removed. A flush that fails (the folder
-//! unreachable, a full disk) leaves the replica behind the database, so the next flush
-//! takes a whole snapshot instead; until one succeeds nothing is acknowledged (workers
-//! are answered UNAVAILABLE and keep their results). `owner.rs` keeps two coordinators
+//! snapshot a new snapshot is taken, and older snapshots and segments are removed. A
+//! write that fails (the folder unreachable, a full disk) fails every record not yet
+//! durable and leaves the replica behind the database, so the next flush takes a whole
+//! snapshot instead; until one succeeds nothing is acknowledged (workers are answered
+//! UNAVAILABLE and keep their results). `owner.rs` keeps two coordinators
 //! off one folder; `restore.rs` rebuilds a database from it. Every coordinator over a
 //! replica begins an epoch (`epochs.rs`), recorded in the folder's manifest.
 
 mod files;
 pub mod journal;
+mod notes;
+mod order;
 pub mod owner;
 mod restore;
 
@@ -39,7 +45,10 @@ use serde::{Deserialize, Serialize};
 use sqlx::SqlitePool;
 
 pub use self::files::write_whole;
-use self::journal::{Record, Segment, TableChanges, Value};
+use self::journal::{Record, Segment};
+pub(super) use self::notes::Notes;
+use self::notes::{changed_rows, collect_notes, with_raw};
+use self::order::Order;
 use self::owner::Owner;
 pub use self::restore::{rebuild, Restored};
 use super::Store;
@@ -151,13 +160,11 @@ struct Counters {
     snapshot_bytes: AtomicU64,
 }
 
-/// The flush lock's state: the last sequence number written, the open segment, and the
-/// newest flush request the folder already covers.
+/// The flush lock's state: the last sequence number written and the open segment.
 #[derive(Debug, Default)]
 struct Tail {
     seq: u64,
     segment: Option<Segment>,
-    covered: u64,
 }
 
 /// A store's replica (see the module's doc).
@@ -173,11 +180,8 @@ pub(crate) struct Replica {
     /// Set when the replica fell behind the database: the next flush takes a snapshot.
     behind: AtomicBool,
     tail: tokio::sync::Mutex<Tail>,
-    /// Flush requests so far, each numbered when made (after its caller's commit). A
-    /// flush reads this once it holds the connection: every request numbered up to
-    /// that value was made after a commit the notes it reads hold, so one record covers
-    /// them all, and their own flushes return at once (the journal's group commit).
-    requests: AtomicU64,
+    /// The records' tickets, and the records waiting for their turn (`order.rs`).
+    order: Order,
     counters: Counters,
     closing: tokio::sync::watch::Sender<bool>,
     lost: tokio::sync::watch::Sender<bool>,
@@ -285,30 +289,126 @@ impl Replica {
         if !self.active.load(Ordering::SeqCst) {
             return Ok(());
         }
-        let need = self.requests.fetch_add(1, Ordering::SeqCst) + 1;
-        let mut tail = self.tail.lock().await;
-        if tail.covered >= need && !self.behind.load(Ordering::SeqCst) {
-            return Ok(());
+        if self.behind.load(Ordering::SeqCst) {
+            // Only a snapshot catches up; it holds every commit made before it.
+            let mut tail = self.tail.lock().await;
+            return self.drain(&mut tail, pool).await;
         }
+        let (ticket, notes) = changed_rows(pool, &self.order).await?;
+        self.settle(ticket, notes, pool).await
+    }
+
+    /// Whether the group writer reads its own commits' rows inside its transaction
+    /// ([`Replica::read_in`]); otherwise it flushes after committing.
+    pub(super) fn reads_inline(&self) -> bool {
+        self.active.load(Ordering::SeqCst) && !self.behind.load(Ordering::SeqCst)
+    }
+
+    /// Reads and clears the notes on the writer's open transaction, just before it
+    /// commits, and takes the record's ticket: the rows are the group's commit as it will
+    /// stand. The writer hands both to [`Replica::settle`] once it has committed (or,
+    /// should the commit fail, the ticket alone: the notes come back with the rollback).
+    pub(super) async fn read_in(
+        &self,
+        conn: &mut sqlx::SqliteConnection,
+    ) -> CoordResult<(u64, Notes)> {
+        let notes = with_raw(conn, collect_notes).await?;
+        Ok((self.order.ticket(), notes))
+    }
+
+    /// Lets a ticket go by with no record (its commit failed and rolled back); the
+    /// records queued after it would otherwise wait for it.
+    pub(super) fn abandon(&self, ticket: u64) {
+        drop(self.order.queue(ticket, None));
+    }
+
+    /// Queues a ticket's record, appends what is ready, and returns once the record is
+    /// durable in the folder (appended, or covered by a snapshot).
+    pub(super) async fn settle(
+        &self,
+        ticket: u64,
+        notes: Notes,
+        pool: &SqlitePool,
+    ) -> CoordResult<()> {
+        let tables = match notes {
+            Notes::Unchanged => None,
+            Notes::Many => {
+                self.behind.store(true, Ordering::SeqCst);
+                None
+            }
+            Notes::Rows(tables) => Some(tables),
+        };
+        let receiver = self.order.queue(ticket, tables);
+        {
+            let mut tail = self.tail.lock().await;
+            if let Err(e) = self.drain(&mut tail, pool).await {
+                tracing::debug!(error = %e, "the replica's flush failed");
+            }
+        }
+        order::outcome(receiver).await
+    }
+
+    /// Appends every record next in order, in one write and one fsync (a snapshot first
+    /// if the replica is behind, and after, if the journal outgrew its bound).
+    async fn drain(&self, tail: &mut Tail, pool: &SqlitePool) -> CoordResult<()> {
+        loop {
+            if self.behind.load(Ordering::SeqCst) {
+                if let Err(e) = self.snapshot_locked(tail, pool).await {
+                    self.order.fail_all(&e.to_string());
+                    return Err(e);
+                }
+            }
+            let ready = self.order.take_ready();
+            if ready.is_empty() {
+                return Ok(());
+            }
+            if let Err(e) = self.append(tail, &ready).await {
+                // The notes are gone and the records not whole: only a snapshot catches up.
+                self.behind.store(true, Ordering::SeqCst);
+                let why = e.to_string();
+                for entry in ready {
+                    entry.finish(Err(why.clone()));
+                }
+                self.order.fail_all(&why);
+                return Err(e);
+            }
+            for entry in ready {
+                entry.finish(Ok(()));
+            }
+            // Compacted once the journal outgrows both the floor and the last snapshot: a
+            // snapshot costs about the database's size, so taking one per database-size
+            // of journal keeps its cost under the journal's own and the folder under
+            // about twice the database.
+            let limit = match self.compact_bytes {
+                0 => 0,
+                floor => floor.max(self.counters.snapshot_bytes.load(Ordering::Relaxed)),
+            };
+            if tail.segment.as_ref().is_some_and(|s| s.bytes() > limit) {
+                // A failed compaction leaves the replica whole (the records are in), just
+                // long, and marked behind: the next flush retries.
+                if let Err(e) = self.snapshot_locked(tail, pool).await {
+                    tracing::warn!(error = %e, "the replica's compaction failed; will retry");
+                }
+            }
+        }
+    }
+
+    /// Writes the ready records (those with rows) to the open segment, fsynced.
+    async fn append(&self, tail: &mut Tail, ready: &[order::Entry]) -> CoordResult<()> {
         if !self.owner.fresh()? {
             let owner = self.owner.clone();
             blocking(move || owner.renew()).await?;
         }
-        if self.behind.load(Ordering::SeqCst) || many_notes(pool).await? {
-            return self.snapshot_locked(&mut tail, pool).await;
+        let mut encoded = Vec::new();
+        let mut seq = tail.seq;
+        for tables in ready.iter().filter_map(|e| e.tables.as_ref()) {
+            seq += 1;
+            Record::encode_into(seq, tables, &mut encoded);
         }
-        let (covered, tables) = changed_rows(pool, &self.requests).await?;
-        let Some(tables) = tables else {
-            tail.covered = covered;
+        if seq == tail.seq {
             return Ok(());
-        };
-        let record = Record {
-            seq: tail.seq + 1,
-            tables,
-        };
-        let encoded = record.encode();
+        }
         let Some(mut segment) = tail.segment.take() else {
-            self.behind.store(true, Ordering::SeqCst);
             return Err(CoordError::Replica("no journal segment is open".into()));
         };
         let n = encoded.len() as u64;
@@ -323,34 +423,16 @@ impl Replica {
         .await
         .map_err(|e| CoordError::Internal(format!("replica task: {e}")))?;
         if let Err(e) = appended {
-            // The notes are gone and the record is not whole: only a snapshot catches up.
-            self.behind.store(true, Ordering::SeqCst);
-            return Err(replica_error(
-                &format!("cannot append to {}", segment.path().display()),
-                e,
-            ));
+            let path = segment.path().display().to_string();
+            tail.segment = Some(segment);
+            return Err(replica_error(&format!("cannot append to {path}"), e));
         }
-        tail.seq = record.seq;
-        tail.covered = covered;
-        self.counters.records.fetch_add(1, Ordering::Relaxed);
-        self.counters.journal_bytes.fetch_add(n, Ordering::Relaxed);
-        // Compacted once the journal outgrows both the floor and the last snapshot: a
-        // snapshot costs about the database's size, so taking one per database-size of
-        // journal keeps its cost under the journal's own and the folder under about
-        // twice the database.
-        let limit = match self.compact_bytes {
-            0 => 0,
-            floor => floor.max(self.counters.snapshot_bytes.load(Ordering::Relaxed)),
-        };
-        let full = segment.bytes() > limit;
         tail.segment = Some(segment);
-        if full {
-            // Compaction failing leaves the replica whole (the record is in), just long.
-            // A failed compaction leaves the replica marked behind: the next flush retries.
-            if let Err(e) = self.snapshot_locked(&mut tail, pool).await {
-                tracing::warn!(error = %e, "the replica's compaction failed; will retry");
-            }
-        }
+        self.counters
+            .records
+            .fetch_add(seq - tail.seq, Ordering::Relaxed);
+        self.counters.journal_bytes.fetch_add(n, Ordering::Relaxed);
+        tail.seq = seq;
         Ok(())
     }
 
@@ -363,18 +445,18 @@ impl Replica {
     async fn snapshot_locked(&self, tail: &mut Tail, pool: &SqlitePool) -> CoordResult<()> {
         self.behind.store(true, Ordering::SeqCst);
         let seq = tail.seq + 1;
-        let covered;
+        let ticket;
         let scratch = self.scratch.clone();
         let _ = std::fs::remove_file(&scratch);
         {
             // The notes cleared and the copy written on one held connection: nothing
             // commits between them, so the snapshot is exactly the state they covered.
             let mut conn = pool.acquire().await?;
-            covered = self.requests.load(Ordering::SeqCst);
             self.install(&mut conn).await?;
             sqlx::query("DELETE FROM temp.replica_changes")
                 .execute(&mut *conn)
                 .await?;
+            ticket = self.order.ticket();
             sqlx::query("VACUUM INTO ?")
                 .bind(scratch.display().to_string())
                 .execute(&mut *conn)
@@ -408,8 +490,8 @@ impl Replica {
         .await?;
         tail.seq = seq;
         tail.segment = Some(segment);
-        tail.covered = covered;
         self.behind.store(false, Ordering::SeqCst);
+        self.order.covered(ticket);
         self.counters.snapshots.fetch_add(1, Ordering::Relaxed);
         self.counters.snapshot_bytes.store(bytes, Ordering::Relaxed);
         tracing::info!(replica = %self.dir.display(), seq, bytes, "replica snapshot written");
@@ -424,130 +506,6 @@ impl Replica {
             snapshot_bytes: self.counters.snapshot_bytes.load(Ordering::Relaxed),
         }
     }
-}
-
-/// Changed rows past which a snapshot is cheaper than a record: a submission of the paper
-/// campaign (264,201 new jobs) is one `VACUUM INTO` in SQLite's C instead of a record of
-/// every row through Rust (which took the debug build past the RPC's 30 s deadline).
-const SNAPSHOT_OVER_ROWS: i64 = 50_000;
-
-/// Whether the notes hold more rows than [`SNAPSHOT_OVER_ROWS`].
-async fn many_notes(pool: &SqlitePool) -> CoordResult<bool> {
-    let n: i64 =
-        sqlx::query_scalar("SELECT COUNT(*) FROM (SELECT 1 FROM temp.replica_changes LIMIT ?)")
-            .bind(SNAPSHOT_OVER_ROWS + 1)
-            .fetch_one(pool)
-            .await?;
-    Ok(n > SNAPSHOT_OVER_ROWS)
-}
-
-/// Reads and clears the notes of changed rows, with the rows as they now stand (`None`
-/// when nothing changed), and the flush requests they cover. `sqlite_sequence`
-/// (AUTOINCREMENT's counters) rides along whole.
-///
-/// The notes live in the writing connection's temporary schema, so they are read on that
-/// connection, which the writer waits for meanwhile: through rusqlite on its raw handle
-/// (the same SQLite library sqlx links), at about a microsecond a row where sqlx's
-/// per-row hand-off took some 30 (measured in `coordctl bench --replica`: 2.9 s of a
-/// 3.7 s run went to reading rows). It runs on the calling task's thread, for the rows
-/// of one flush's commits: a millisecond or so.
-async fn changed_rows(
-    pool: &SqlitePool,
-    requests: &AtomicU64,
-) -> CoordResult<(u64, Option<Vec<TableChanges>>)> {
-    let mut conn = pool.acquire().await?;
-    let covered = requests.load(Ordering::SeqCst);
-    let mut handle = conn.lock_handle().await?;
-    // SAFETY: the handle is sqlx's open connection, locked for this scope (its worker
-    // thread runs nothing meanwhile); the rusqlite wrapper borrows it without closing it
-    // on drop and is dropped before the lock is released. Both crates link the one
-    // libsqlite3-sys build, so the handle's type is rusqlite's own.
-    let raw = unsafe { rusqlite::Connection::from_handle(handle.as_raw_handle().as_ptr()) };
-    let raw = raw.map_err(|e| replica_error("reading changed rows", e))?;
-    let read = read_notes(&raw).map_err(|e| replica_error("reading changed rows", e));
-    drop(raw);
-    drop(handle);
-    Ok((covered, read?))
-}
-
-/// [`changed_rows`]'s reads, in one transaction with the notes' deletion.
-fn read_notes(conn: &rusqlite::Connection) -> rusqlite::Result<Option<Vec<TableChanges>>> {
-    use rusqlite::types::ValueRef as V;
-    conn.execute_batch("BEGIN")?;
-    let result = (|| {
-        let mut by_table: Vec<(String, Vec<i64>)> = Vec::new();
-        {
-            let mut notes =
-                conn.prepare("SELECT tbl, rid FROM temp.replica_changes ORDER BY tbl, rid")?;
-            let mut rows = notes.query([])?;
-            while let Some(r) = rows.next()? {
-                let (t, rid): (String, i64) = (r.get(0)?, r.get(1)?);
-                match by_table.last_mut() {
-                    Some((name, ids)) if *name == t => ids.push(rid),
-                    _ => by_table.push((t, vec![rid])),
-                }
-            }
-        }
-        if by_table.is_empty() {
-            return Ok(None);
-        }
-        by_table.push(("sqlite_sequence".into(), Vec::new()));
-        let mut tables = Vec::with_capacity(by_table.len());
-        for (name, ids) in by_table {
-            let q = name.replace('"', "\"\"");
-            let sql = if name == "sqlite_sequence" {
-                "SELECT rowid, * FROM main.sqlite_sequence".to_string()
-            } else {
-                format!("SELECT rowid, * FROM main.\"{q}\" WHERE rowid IN (SELECT value FROM json_each(?1))")
-            };
-            let mut stmt = conn.prepare(&sql)?;
-            let columns: Vec<String> = stmt.column_names()[1..]
-                .iter()
-                .map(|c| c.to_string())
-                .collect();
-            let ids_json = format!(
-                "[{}]",
-                ids.iter().map(i64::to_string).collect::<Vec<_>>().join(",")
-            );
-            let mut rows = if name == "sqlite_sequence" {
-                stmt.query([])?
-            } else {
-                stmt.query([&ids_json])?
-            };
-            let mut changes = TableChanges {
-                name: name.clone(),
-                columns,
-                ..TableChanges::default()
-            };
-            let mut present = std::collections::HashSet::new();
-            while let Some(r) = rows.next()? {
-                let rowid: i64 = r.get(0)?;
-                present.insert(rowid);
-                let mut values = Vec::with_capacity(changes.columns.len());
-                for i in 1..=changes.columns.len() {
-                    values.push(match r.get_ref(i)? {
-                        V::Null => Value::Null,
-                        V::Integer(n) => Value::Integer(n),
-                        V::Real(x) => Value::Real(x),
-                        V::Text(t) => Value::Text(String::from_utf8_lossy(t).into_owned()),
-                        V::Blob(b) => Value::Blob(b.to_vec()),
-                    });
-                }
-                changes.rows.push((rowid, values));
-            }
-            changes.deleted = ids.into_iter().filter(|id| !present.contains(id)).collect();
-            tables.push(changes);
-        }
-        conn.execute("DELETE FROM temp.replica_changes", [])?;
-        Ok(Some(tables))
-    })();
-    match &result {
-        Ok(_) => conn.execute_batch("COMMIT")?,
-        Err(_) => {
-            let _ = conn.execute_batch("ROLLBACK");
-        }
-    }
-    result
 }
 
 /// What a coordinator found and did when it opened its replica.
@@ -644,7 +602,7 @@ impl Store {
                 seq: high,
                 ..Tail::default()
             }),
-            requests: AtomicU64::new(0),
+            order: Order::default(),
             counters: Counters::default(),
             closing: tokio::sync::watch::Sender::new(false),
             lost: tokio::sync::watch::Sender::new(false),

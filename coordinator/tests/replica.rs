@@ -1,0 +1,197 @@
+//! The replica against real files: many workers acquiring, checkpointing and completing
+//! at once — the group writer's records read inside its transactions, the other writes'
+//! records read by flushes, all appended in commit order — and a database rebuilt from
+//! a copy of the folder taken once every answer is in holds exactly what the live one
+//! holds, row for row, whether the journal is compacted after every record or never.
+
+use std::path::Path;
+use std::time::Duration;
+
+use goodbody_coordinator::lease::LeasePolicy;
+use goodbody_coordinator::millis::Millis;
+use goodbody_coordinator::records::{Completion, Provenance, WorkerRegistration};
+use goodbody_coordinator::store::replica::{rebuild, ReplicaConfig};
+use goodbody_coordinator::store::Store;
+
+use goodbody_common::job::Phase;
+use goodbody_test_support::{noop_campaign, Scratch};
+
+fn result(lease_id: u64) -> Completion {
+    let payload = serde_json::to_string(&goodbody_common::job::JobOutput::Noop).unwrap();
+    Completion {
+        lease_id: lease_id.try_into().unwrap(),
+        phase: Phase::Noop,
+        payload,
+        blob: Vec::new(),
+        provenance: Provenance::default(),
+    }
+}
+
+/// Every table's rows in rowid order, as text: what two databases must share.
+fn dump(db: &Path) -> Vec<(String, Vec<String>)> {
+    let conn = rusqlite::Connection::open(db).unwrap();
+    let mut names: Vec<String> = conn
+        .prepare("SELECT name FROM sqlite_master WHERE type = 'table' ORDER BY name")
+        .unwrap()
+        .query_map([], |r| r.get(0))
+        .unwrap()
+        .collect::<Result<_, _>>()
+        .unwrap();
+    names.retain(|n| n != "sqlite_stat1");
+    names
+        .into_iter()
+        .map(|name| {
+            let mut stmt = conn
+                .prepare(&format!("SELECT rowid, * FROM \"{name}\" ORDER BY rowid"))
+                .unwrap();
+            let width = stmt.column_count();
+            let rows = stmt
+                .query_map([], |r| {
+                    let mut row = String::new();
+                    for i in 0..width {
+                        row.push_str(&format!("{:?}|", r.get_ref(i)?));
+                    }
+                    Ok(row)
+                })
+                .unwrap()
+                .collect::<Result<Vec<_>, _>>()
+                .unwrap();
+            (name, rows)
+        })
+        .collect()
+}
+
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let e = e.unwrap();
+        std::fs::copy(e.path(), to.join(e.file_name())).unwrap();
+    }
+}
+
+fn run_campaign_and_rebuild(compact_bytes: u64, tag: &str) {
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .unwrap();
+    rt.block_on(async {
+        let scratch = Scratch::new(tag);
+        let (db, dir) = (scratch.path("live.db"), scratch.path("replica"));
+        let config = ReplicaConfig {
+            dir: dir.clone(),
+            restore: false,
+            take_over: false,
+            stale: Duration::from_secs(30),
+            compact_bytes,
+        };
+        let (store, _) = Store::open_replicated(&db, &config, Millis::new(0))
+            .await
+            .unwrap();
+        store
+            .submit(&noop_campaign("r", 300), "", Millis::new(0))
+            .await
+            .unwrap();
+        let mut tasks = Vec::new();
+        for w in 0..12u64 {
+            let store = store.clone();
+            tasks.push(tokio::spawn(async move {
+                let policy = LeasePolicy::default();
+                let id = store
+                    .register_worker(
+                        &WorkerRegistration {
+                            threads: 1,
+                            ..Default::default()
+                        },
+                        Millis::new(0),
+                    )
+                    .await
+                    .unwrap();
+                let mut done = 0;
+                loop {
+                    let grants = store
+                        .acquire(id, 1 + (w % 4) as u32, 0, &policy, Millis::new(1_000))
+                        .await
+                        .unwrap();
+                    if grants.is_empty() {
+                        return done;
+                    }
+                    // A checkpoint of the first lease: a write outside the group writer,
+                    // made durable by a flush of its own among the groups' records.
+                    let data = format!("worker {w} at {done}").into_bytes();
+                    store
+                        .put_checkpoint(
+                            id,
+                            grants[0].lease_id.try_into().unwrap(),
+                            1,
+                            &data,
+                            0.5,
+                            Millis::new(1_500),
+                        )
+                        .await
+                        .unwrap();
+                    let items: Vec<Completion> =
+                        grants.iter().map(|g| result(g.lease_id)).collect();
+                    done += items.len();
+                    let answers = store
+                        .complete_many(id, items, Millis::new(2_000))
+                        .await
+                        .unwrap();
+                    assert!(
+                        answers.iter().all(|a| matches!(a, Ok(false))),
+                        "{answers:?}"
+                    );
+                }
+            }));
+        }
+        let mut done = 0;
+        for t in tasks {
+            done += t.await.unwrap();
+        }
+        assert_eq!(done, 300);
+        // Every answer is in: whatever compaction the last record began is finished
+        // before this flush returns, so the folder is still while it is copied.
+        store.durable().await.unwrap();
+        let stats = store.replica_stats().unwrap();
+        let copy = scratch.path("copy");
+        copy_dir(&dir, &copy);
+        let rebuilt = scratch.path("rebuilt.db");
+        rebuild(&copy, &rebuilt).unwrap();
+        let (live, again) = (dump(&db), dump(&rebuilt));
+        assert_eq!(
+            live.iter().map(|(n, _)| n).collect::<Vec<_>>(),
+            again.iter().map(|(n, _)| n).collect::<Vec<_>>()
+        );
+        for ((name, a), (_, b)) in live.iter().zip(&again) {
+            assert_eq!(a.len(), b.len(), "table {name}: row counts differ");
+            for (x, y) in a.iter().zip(b) {
+                assert_eq!(x, y, "table {name}");
+            }
+        }
+        assert!(
+            live.iter()
+                .any(|(n, rows)| n == "results" && rows.len() == 300),
+            "the comparison covered the results"
+        );
+        store.close().await;
+        eprintln!("{tag}: {stats:?}");
+        if compact_bytes == 0 {
+            assert!(
+                stats.snapshots > 10,
+                "compaction after every record: {stats:?}"
+            );
+        } else {
+            assert!(stats.records > 10 && stats.snapshots <= 2, "{stats:?}");
+        }
+    });
+}
+
+#[test]
+fn a_database_rebuilt_from_the_journal_equals_the_live_one_row_for_row() {
+    run_campaign_and_rebuild(256 << 20, "replica-journal");
+}
+
+#[test]
+fn a_database_rebuilt_with_a_snapshot_after_every_record_equals_the_live_one() {
+    run_campaign_and_rebuild(0, "replica-compacted");
+}
