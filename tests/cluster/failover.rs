@@ -53,15 +53,34 @@ struct Epochs {
     results_by_epoch: Vec<(i64, i64)>,
 }
 
+/// What every failover must leave: exports equal to an undisturbed run's, the history
+/// checker's invariants, and no result taken on a lease its epoch had not granted or
+/// adopted; the history checker's findings and the epochs, for the caller's own checks.
+fn exports_history_and_epochs(
+    db: &Path,
+    reference: &str,
+    coordinator_logs: &[PathBuf],
+    worker_logs: &[PathBuf],
+) -> (history::Checked, Epochs) {
+    assert_eq!(
+        export_all(db),
+        reference,
+        "exports equal an undisturbed run's"
+    );
+    let checked = history::check(db, coordinator_logs, worker_logs);
+    eprintln!("{checked:?}");
+    let e = epochs(db);
+    assert_eq!(
+        e.mismatched, 0,
+        "no result was taken on a lease its epoch had not granted or adopted"
+    );
+    (checked, e)
+}
+
 fn epochs(db: &Path) -> Epochs {
     use sqlx::Connection;
     rt().block_on(async {
-        let opts = sqlx::sqlite::SqliteConnectOptions::new()
-            .filename(db)
-            .read_only(true);
-        let mut c = sqlx::sqlite::SqliteConnection::connect_with(&opts)
-            .await
-            .unwrap();
+        let mut c = read_only(db).await;
         let begun = sqlx::query_as("SELECT epoch, restored FROM epochs ORDER BY epoch")
             .fetch_all(&mut c)
             .await
@@ -193,22 +212,11 @@ fn a_coordinator_killed_and_wiped_twice_is_restored_elsewhere_and_nothing_acknow
         first.map(|f| f - killed_ms),
         second.map(|f| f - second_kill_ms)
     );
-    assert_eq!(
-        export_all(&db),
-        reference,
-        "exports equal an undisturbed run's"
-    );
-    let checked = history::check(&db, &coord_logs, &worker_logs);
-    eprintln!("{checked:?}");
-    let e = epochs(&db);
+    let (_, e) = exports_history_and_epochs(&db, &reference, &coord_logs, &worker_logs);
     assert_eq!(
         e.begun,
         vec![(1, false), (2, true), (3, true)],
         "each coordinator began an epoch"
-    );
-    assert_eq!(
-        e.mismatched, 0,
-        "no result was taken on a lease its epoch had not granted or adopted"
     );
     assert!(
         e.adopted >= 1,
@@ -398,16 +406,9 @@ fn twenty_kills_inside_replica_writes_lose_nothing_acknowledged() {
     wait_workers(&mut workers);
     stop(c, coord_logs.last().unwrap());
     let db = last_node.join("c.db");
-    assert_eq!(
-        export_all(&db),
-        reference,
-        "exports equal an undisturbed run's"
-    );
-    let checked = history::check(&db, &coord_logs, &worker_logs);
+    let (checked, e) = exports_history_and_epochs(&db, &reference, &coord_logs, &worker_logs);
     let (extra_leases, wasted, _) = fault_figures(&db, 0);
-    let e = epochs(&db);
     assert_eq!(e.begun.len(), 21, "one epoch per coordinator");
-    assert_eq!(e.mismatched, 0);
     let torn = coord_logs
         .iter()
         .filter(|l| {
@@ -561,14 +562,6 @@ fn the_coordinators_host_torn_down_and_its_disk_wiped_moves_to_another_host() {
          lost, first result {:?} ms after the kill (with the 1.2 s wait for the 1 s stale time)",
         first.map(|f| f - killed_ms)
     );
-    assert_eq!(
-        export_all(&db),
-        reference,
-        "exports equal an undisturbed run's"
-    );
-    let checked = history::check(&db, &coord_logs, &worker_logs);
-    eprintln!("{checked:?}");
-    let e = epochs(&db);
+    let (_, e) = exports_history_and_epochs(&db, &reference, &coord_logs, &worker_logs);
     assert_eq!(e.begun, vec![(1, false), (2, true)]);
-    assert_eq!(e.mismatched, 0);
 }

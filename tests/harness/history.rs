@@ -94,12 +94,7 @@ pub fn check(db: &Path, coordinator_logs: &[PathBuf], worker_logs: &[PathBuf]) -
     use sqlx::Connection;
     // The database: jobs, their leases (id order is grant order), their results.
     let (jobs, lease_job, results) = crate::rt().block_on(async {
-        let opts = sqlx::sqlite::SqliteConnectOptions::new()
-            .filename(db)
-            .read_only(true);
-        let mut c = sqlx::sqlite::SqliteConnection::connect_with(&opts)
-            .await
-            .unwrap();
+        let mut c = crate::read_only(db).await;
         let jobs: Vec<(i64, String)> = sqlx::query_as("SELECT id, state FROM jobs")
             .fetch_all(&mut c)
             .await

@@ -470,18 +470,24 @@ max_attempts = 3
 retry_backoff_ms = 100
 "#;
 
+/// A read-only connection to a campaign's database, for checking what a run left.
+pub async fn read_only(db: &Path) -> sqlx::sqlite::SqliteConnection {
+    use sqlx::Connection;
+    let opts = sqlx::sqlite::SqliteConnectOptions::new()
+        .filename(db)
+        .read_only(true);
+    sqlx::sqlite::SqliteConnection::connect_with(&opts)
+        .await
+        .unwrap()
+}
+
 /// What a fault cost a campaign, from its database once the coordinator is gone: leases
 /// granted beyond one per job (jobs re-run or resumed), CPU-seconds lost to expired
 /// leases, and the first result stored after `since_ms` (Unix ms), if any.
 pub fn fault_figures(db: &Path, since_ms: i64) -> (u64, f64, Option<i64>) {
     use sqlx::Connection;
     rt().block_on(async {
-        let opts = sqlx::sqlite::SqliteConnectOptions::new()
-            .filename(db)
-            .read_only(true);
-        let mut c = sqlx::sqlite::SqliteConnection::connect_with(&opts)
-            .await
-            .unwrap();
+        let mut c = crate::read_only(db).await;
         let leases: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM leases")
             .fetch_one(&mut c)
             .await

@@ -1,7 +1,7 @@
 //! The store against a real SQLite file, with time given explicitly: one module per
 //! path of `coordinator/src/store/`: acquiring (`acquire.rs`), leasing (`leases.rs`),
-//! submitting (`submit.rs`), completing (`complete.rs`), opening (`mod.rs`) and the
-//! diagnosis (`doctor.rs`).
+//! submitting (`submit.rs`), completing (`complete.rs`), opening (`mod.rs`), the
+//! diagnosis (`doctor.rs`) and replicating (`replica/`).
 
 pub(crate) use goodbody_common::attempt::Reason;
 pub(crate) use goodbody_coordinator::lease::LeasePolicy;
@@ -9,7 +9,7 @@ pub(crate) use goodbody_coordinator::records::{Completion, Provenance, WorkerReg
 pub(crate) use goodbody_coordinator::store::Store;
 
 pub(crate) use goodbody_common::job::Phase;
-pub(crate) use goodbody_coordinator::ids::{JobId, LeaseId};
+pub(crate) use goodbody_coordinator::ids::{JobId, LeaseId, WorkerId};
 pub(crate) use goodbody_coordinator::records::Lease;
 pub(crate) use goodbody_test_support::{noop_campaign, rt, Scratch};
 
@@ -18,6 +18,7 @@ mod completing;
 mod diagnosing;
 mod leasing;
 mod opening;
+mod replicating;
 mod submitting;
 
 /// A grant's ids as the store takes them (the wire's `Lease` carries them as `u64`).
@@ -33,6 +34,18 @@ impl Grant for Lease {
     fn job(&self) -> JobId {
         id(self.job_id)
     }
+}
+
+/// Registers a worker of one thread at time 0.
+pub(crate) async fn worker(store: &Store) -> WorkerId {
+    let registration = WorkerRegistration {
+        threads: 1,
+        ..Default::default()
+    };
+    store
+        .register_worker(&registration, goodbody_coordinator::millis::Millis::new(0))
+        .await
+        .unwrap()
 }
 
 /// A noop job's result under `lease`.

@@ -7,25 +7,10 @@
 use std::path::Path;
 use std::time::Duration;
 
-use goodbody_coordinator::lease::LeasePolicy;
 use goodbody_coordinator::millis::Millis;
-use goodbody_coordinator::records::{Completion, Provenance, WorkerRegistration};
 use goodbody_coordinator::store::replica::{rebuild, ReplicaConfig};
-use goodbody_coordinator::store::Store;
 
-use goodbody_common::job::Phase;
-use goodbody_test_support::{noop_campaign, Scratch};
-
-fn result(lease_id: u64) -> Completion {
-    let payload = serde_json::to_string(&goodbody_common::job::JobOutput::Noop).unwrap();
-    Completion {
-        lease_id: lease_id.try_into().unwrap(),
-        phase: Phase::Noop,
-        payload,
-        blob: Vec::new(),
-        provenance: Provenance::default(),
-    }
-}
+use crate::{noop, noop_campaign, worker, Grant, LeasePolicy, Provenance, Scratch, Store};
 
 /// Every table's rows in rowid order, as text: what two databases must share.
 fn dump(db: &Path) -> Vec<(String, Vec<String>)> {
@@ -97,16 +82,8 @@ fn run_campaign_and_rebuild(compact_bytes: u64, tag: &str) {
             let store = store.clone();
             tasks.push(tokio::spawn(async move {
                 let policy = LeasePolicy::default();
-                let id = store
-                    .register_worker(
-                        &WorkerRegistration {
-                            threads: 1,
-                            ..Default::default()
-                        },
-                        Millis::new(0),
-                    )
-                    .await
-                    .unwrap();
+                let output = serde_json::to_string(&goodbody_common::job::JobOutput::Noop).unwrap();
+                let id = worker(&store).await;
                 let mut done = 0;
                 loop {
                     let grants = store
@@ -120,18 +97,13 @@ fn run_campaign_and_rebuild(compact_bytes: u64, tag: &str) {
                     // made durable by a flush of its own among the groups' records.
                     let data = format!("worker {w} at {done}").into_bytes();
                     store
-                        .put_checkpoint(
-                            id,
-                            grants[0].lease_id.try_into().unwrap(),
-                            1,
-                            &data,
-                            0.5,
-                            Millis::new(1_500),
-                        )
+                        .put_checkpoint(id, grants[0].lease(), 1, &data, 0.5, Millis::new(1_500))
                         .await
                         .unwrap();
-                    let items: Vec<Completion> =
-                        grants.iter().map(|g| result(g.lease_id)).collect();
+                    let items: Vec<_> = grants
+                        .iter()
+                        .map(|g| noop(g.lease(), &output, &Provenance::default()))
+                        .collect();
                     done += items.len();
                     let answers = store
                         .complete_many(id, items, Millis::new(2_000))
