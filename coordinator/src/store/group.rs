@@ -199,14 +199,10 @@ async fn run(
                 );
                 counters.retried_alone.fetch_add(1, Ordering::Relaxed);
                 for op in ops {
-                    let executed = execute(&pool, &[&op.request], replica.as_deref()).await;
-                    let answer = match executed {
-                        Ok((mut a, record)) => {
-                            match durable(pool.clone(), replica.clone(), record).await {
-                                Ok(()) => Ok(a.pop().expect("one answer")),
-                                Err(e) => Err(e),
-                            }
-                        }
+                    let answer = match execute(&pool, &[&op.request], replica.as_deref()).await {
+                        Ok((mut a, record)) => durable(pool.clone(), replica.clone(), record)
+                            .await
+                            .map(|()| a.pop().expect("one answer")),
                         Err(e) => Err(e),
                     };
                     if answer.as_ref().is_ok_and(stores_a_result) {

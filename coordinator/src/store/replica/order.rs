@@ -25,15 +25,13 @@ pub(super) type Outcome = Result<(), String>;
 /// after its ticket was taken) and its waiter.
 pub(super) struct Entry {
     pub(super) tables: Option<Vec<TableChanges>>,
-    pub(super) done: Option<oneshot::Sender<Outcome>>,
+    done: oneshot::Sender<Outcome>,
 }
 
 impl Entry {
-    /// Tells the waiter, if any is left.
+    /// Tells the waiter, if it still waits.
     pub(super) fn finish(self, outcome: Outcome) {
-        if let Some(done) = self.done {
-            let _ = done.send(outcome);
-        }
+        let _ = self.done.send(outcome);
     }
 }
 
@@ -96,10 +94,7 @@ impl Order {
     ) -> oneshot::Receiver<Outcome> {
         let (done, receiver) = oneshot::channel();
         let mut q = lock(&self.queue);
-        let entry = Entry {
-            tables,
-            done: Some(done),
-        };
+        let entry = Entry { tables, done };
         if ticket < q.next {
             let outcome = if ticket < q.floor {
                 Ok(())
