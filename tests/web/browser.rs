@@ -20,10 +20,10 @@ use serde_json::Value;
 
 const TOKEN: &str = "browser-secret-51c9-0a1b2c3d4e5f";
 
-/// A sweep of two designs and noop jobs slow enough (one worker, 40 × 0.6 s) for the
+/// A sweep of two designs and noop jobs slow enough (one worker, 40 × 0.75 s) for the
 /// overview to be seen changing.
 const CAMPAIGN: &str =
-    "name = \"browse\"\nseed = 3\n[sim]\nsteps = 1500\n[noop]\ncount = 40\nmillis = 600\n\
+    "name = \"browse\"\nseed = 3\n[sim]\nsteps = 1500\n[noop]\ncount = 40\nmillis = 750\n\
                         [sweep]\nsensor_points = 3\nweight_points = 5\ndesigns = [0, 13]\n";
 
 /// `coordctl status --json` of the run's database file.
@@ -115,6 +115,9 @@ fn every_page_in_a_real_browser_shows_what_status_shows_and_needs_the_token() {
         .local_addr()
         .unwrap()
         .to_string();
+    // The browser is up before the campaign starts, and the refusals are checked after
+    // it ends, so that how long Chromium takes to start never eats the running campaign.
+    let b = Browser::start(&s.path("profile"), 1280, 1400);
     let (child, said, err) = coordctl_until(
         &[
             "run",
@@ -133,38 +136,19 @@ fn every_page_in_a_real_browser_shows_what_status_shows_and_needs_the_token() {
         Duration::from_secs(60),
     );
     let mut run = KillOnDrop(child);
+    let serving = Instant::now();
     let lines = std::thread::spawn(move || err.lines().map_while(Result::ok).collect::<Vec<_>>());
     let db = s.path("out/campaign.db");
     let base = format!("http://{web}");
-    let b = Browser::start(&s.path("profile"), 1280, 1400);
 
-    // Without the token: every page and the API are refused, and nothing is shown.
-    for path in ["/", "/workers", "/failures", "/jobs/1"] {
-        b.goto(&format!("{base}{path}"));
-        assert!(
-            b.url().ends_with("/login"),
-            "{path} without the token lands on the login form: {}",
-            b.url()
-        );
-        assert!(b.fields().is_empty(), "{path}: no number without the token");
-    }
-    b.screenshot(&shots.join("login.png"));
-    b.goto(&format!("{base}/api/status"));
-    let refused = b.text();
+    // Without a session the overview sends the browser to the login form; the right
+    // token, through the form, lands on the overview.
+    b.goto(&format!("{base}/"));
     assert!(
-        !refused.contains("\"jobs\"") && !refused.contains("workers_alive"),
-        "/api/status without the token: {refused}"
+        b.url().ends_with("/login"),
+        "/ without the token lands on the login form: {}",
+        b.url()
     );
-    // A wrong token: still the form, with the refusal said.
-    b.goto(&format!("{base}/login"));
-    b.type_into("input[type=password]", "not-the-token");
-    b.click("button[type=submit]");
-    assert!(
-        b.fields().is_empty() && b.text().contains("Log in"),
-        "a wrong token: {}",
-        b.text()
-    );
-    // The right one, through the form.
     b.type_into("input[type=password]", TOKEN);
     b.click("button[type=submit]");
     wait_for(
@@ -183,6 +167,10 @@ fn every_page_in_a_real_browser_shows_what_status_shows_and_needs_the_token() {
     let first = agrees(&b, &db, "the overview while running");
     b.screenshot(&shots.join("overview-running.png"));
     let done_then = done(&first);
+    eprintln!(
+        "the overview read {:.1} s after the dashboard started: {done_then} done",
+        serving.elapsed().as_secs_f64()
+    );
     let total: u64 = status(&db)["jobs"]
         .as_object()
         .unwrap()
@@ -191,7 +179,9 @@ fn every_page_in_a_real_browser_shows_what_status_shows_and_needs_the_token() {
         .sum();
     assert!(
         done_then < total,
-        "the campaign is still running ({done_then} of {total}): lengthen it"
+        "the campaign is still running ({done_then} of {total} done {:.1} s after the \
+         dashboard started): lengthen it",
+        serving.elapsed().as_secs_f64()
     );
     wait_for(
         "the overview to change without a reload",
@@ -302,11 +292,32 @@ fn every_page_in_a_real_browser_shows_what_status_shows_and_needs_the_token() {
         Duration::from_secs(20),
         || b.url().ends_with("/login").then_some(()),
     );
-    b.goto(&format!("{base}/"));
+    // Without the token (after logging out): every page and the API are refused, and
+    // nothing is shown.
+    for path in ["/", "/workers", "/failures", "/jobs/1"] {
+        b.goto(&format!("{base}{path}"));
+        assert!(
+            b.url().ends_with("/login"),
+            "{path} without the token lands on the login form: {}",
+            b.url()
+        );
+        assert!(b.fields().is_empty(), "{path}: no number without the token");
+    }
+    b.screenshot(&shots.join("login.png"));
+    b.goto(&format!("{base}/api/status"));
+    let refused = b.text();
     assert!(
-        b.url().ends_with("/login"),
-        "after logging out: {}",
-        b.url()
+        !refused.contains("\"jobs\"") && !refused.contains("workers_alive"),
+        "/api/status without the token: {refused}"
+    );
+    // A wrong token: still the form, with the refusal said.
+    b.goto(&format!("{base}/login"));
+    b.type_into("input[type=password]", "not-the-token");
+    b.click("button[type=submit]");
+    assert!(
+        b.fields().is_empty() && b.text().contains("Log in"),
+        "a wrong token: {}",
+        b.text()
     );
     drop(b);
 
