@@ -370,6 +370,27 @@ mod tests {
         assert_eq!(t.len(), 2, "{t:?}");
         assert!(!t[0].partial && t[0].rows.is_empty() && t[0].deleted == vec![1]);
         assert!(t[1].partial && t[1].columns == vec!["x".to_string(), "u".to_string()]);
+        // An outer statement's conflict policy does not override the notes' upsert: an
+        // `UPDATE OR REPLACE` adds its columns to the row's earlier ones, and a row deleted
+        // and put back by `INSERT OR IGNORE` is whole.
+        conn.execute_batch(
+            "UPDATE t SET s = 'f' WHERE id = 2; UPDATE OR REPLACE t SET b = x'02' WHERE id = 2; \
+             INSERT INTO t (id, n) VALUES (3, 1)",
+        )
+        .unwrap();
+        let t = tables(&conn);
+        // (The untyped column holds a real, so it is carried too.)
+        let changed: Vec<&str> = t[1].columns.iter().map(String::as_str).collect();
+        assert_eq!(changed, ["s", "x", "b", "u"], "{t:?}");
+        conn.execute_batch(
+            "DELETE FROM t WHERE id = 3; INSERT OR IGNORE INTO t (id, n) VALUES (3, 2)",
+        )
+        .unwrap();
+        let t = tables(&conn);
+        assert_eq!(t.len(), 1, "{t:?}");
+        assert!(!t[0].partial && t[0].deleted.is_empty() && t[0].rows[0].0 == 3);
+        conn.execute_batch("DELETE FROM t WHERE id = 3").unwrap();
+        tables(&conn);
         // A row moved to a new rowid: gone from the old, whole at the new.
         conn.execute_batch("UPDATE t SET id = 7 WHERE id = 2")
             .unwrap();
