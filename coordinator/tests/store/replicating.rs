@@ -8,7 +8,6 @@ use std::path::Path;
 use std::time::Duration;
 
 use goodbody_coordinator::millis::Millis;
-use goodbody_coordinator::store::replica::journal::{self, Record, Segment, TableChanges, Value};
 use goodbody_coordinator::store::replica::{rebuild, ReplicaConfig};
 
 use crate::{noop, noop_campaign, worker, Grant, LeasePolicy, Provenance, Scratch, Store};
@@ -146,10 +145,6 @@ fn run_campaign_and_rebuild(compact_bytes: u64, tag: &str) {
                 .any(|(n, rows)| n == "results" && rows.len() == 300),
             "the comparison covered the results"
         );
-        if compact_bytes != 0 {
-            journal_carries_changes_not_specifications(&copy);
-            a_change_to_a_row_never_put_there_refuses_the_restore(&copy, &scratch.path("bad.db"));
-        }
         store.close().await;
         eprintln!("{tag}: {stats:?}");
         if compact_bytes == 0 {
@@ -161,82 +156,6 @@ fn run_campaign_and_rebuild(compact_bytes: u64, tag: &str) {
             assert!(stats.records > 10 && stats.snapshots <= 2, "{stats:?}");
         }
     });
-}
-
-/// The journal's segments in a folder, in order.
-fn segments(dir: &Path) -> Vec<std::path::PathBuf> {
-    let mut paths: Vec<_> = std::fs::read_dir(dir)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|x| x == "log"))
-        .collect();
-    paths.sort();
-    paths
-}
-
-/// A job's row is written whole when it is submitted (the first record of jobs) and
-/// afterwards only by the columns its lease and completion change: no later record
-/// carries its specification again.
-fn journal_carries_changes_not_specifications(dir: &Path) {
-    let records: Vec<Vec<TableChanges>> = segments(dir)
-        .iter()
-        .flat_map(|p| journal::read_segment(p).unwrap().records)
-        .map(|r| r.tables.into_iter().filter(|t| t.name == "jobs").collect())
-        .filter(|t: &Vec<TableChanges>| !t.is_empty())
-        .collect();
-    assert!(records.len() > 10, "{} records of jobs", records.len());
-    assert!(
-        records[0].iter().any(|t| !t.partial && t.rows.len() == 300),
-        "the submission is one record of whole rows"
-    );
-    for t in records[1..].iter().flatten() {
-        assert!(
-            t.partial && !t.columns.iter().any(|c| c == "spec"),
-            "a later record of jobs carries {:?} (partial: {})",
-            t.columns,
-            t.partial
-        );
-    }
-    assert!(
-        records[1..]
-            .iter()
-            .flatten()
-            .any(|t| t.columns.iter().any(|c| c == "state")),
-        "the jobs' states are journalled"
-    );
-}
-
-/// A record that changes a row nothing put there (a partial image of a job that does
-/// not exist) is damage: the restore names it and writes no database.
-fn a_change_to_a_row_never_put_there_refuses_the_restore(dir: &Path, db: &Path) {
-    let bad = std::env::temp_dir().join(format!("gb-bad-replica-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&bad);
-    copy_dir(dir, &bad);
-    let last = segments(&bad)
-        .iter()
-        .flat_map(|p| journal::read_segment(p).unwrap().records)
-        .map(|r| r.seq)
-        .max()
-        .unwrap();
-    let mut segment = Segment::create(&bad, last + 1).unwrap();
-    let record = Record {
-        seq: last + 1,
-        tables: vec![TableChanges {
-            name: "jobs".into(),
-            columns: vec!["state".into()],
-            rows: vec![(999_999, vec![Value::Text("done".into())])],
-            deleted: vec![],
-            partial: true,
-        }],
-    };
-    segment.append(&record.encode()).unwrap();
-    let e = rebuild(&bad, db).unwrap_err().to_string();
-    assert!(
-        e.contains("changes row 999999 of jobs, which is not there"),
-        "{e}"
-    );
-    assert!(!db.exists(), "no database is written");
-    std::fs::remove_dir_all(&bad).unwrap();
 }
 
 #[test]

@@ -1,30 +1,20 @@
 //! The replica's journal: append-only segment files of records, each record every row a
-//! run of commits changed, as the rows stood after the last of them (row images — whole,
-//! or of the changed columns — not statements, so that replaying needs no code of the
-//! build that wrote them).
+//! run of commits changed, as the rows stood after the last of them (row images, not
+//! statements, so that replaying needs no code of the build that wrote them).
 //!
 //! A segment is `journal-SEQ.log`, SEQ (20 digits) the sequence number of its first
 //! record; it starts with [`MAGIC`] and holds records one after another:
 //! `u32 length | u32 CRC-32 of the body | body`, little-endian. A body is `u64 seq`, then
 //! its tables: `str name | u16 columns | str column… | u32 rows | (i64 rowid, value…)… |
 //! u32 deletions | i64 rowid…`. A value is a tag (0 null, 1 integer, 2 real, 3 text,
-//! 4 blob) and its bytes. The top bit of a table's column count marks a *partial* table:
-//! its rows already stand and the columns named are those that changed (a job's
-//! specification is not written again each time its state moves). A table may appear more
-//! than once in a record, whole first. One process appends to a segment and fsyncs after
-//! each record, so only a segment's last record can be torn by a crash: a reader stops
-//! there.
+//! 4 blob) and its bytes. One process appends to a segment and fsyncs after each record,
+//! so only a segment's last record can be torn by a crash: a reader stops there.
 
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 
 /// The first bytes of every segment.
-pub const MAGIC: &[u8; 8] = b"GBREPL02";
-/// The first bytes of a segment written before partial tables (read as well: it has
-/// none).
-const MAGIC_WHOLE_ROWS: &[u8; 8] = b"GBREPL01";
-/// The column count's bit that marks a partial table.
-const PARTIAL: u16 = 0x8000;
+pub const MAGIC: &[u8; 8] = b"GBREPL01";
 
 /// One column's value, as SQLite stores it.
 #[derive(Debug, Clone, PartialEq)]
@@ -52,9 +42,6 @@ pub struct TableChanges {
     pub rows: Vec<(i64, Vec<Value>)>,
     /// Rowids no longer there.
     pub deleted: Vec<i64>,
-    /// Whether the rows already stand and `columns` are only those that changed (put by
-    /// an update of those columns), rather than whole rows (put in place by rowid).
-    pub partial: bool,
 }
 
 /// One record: the changes of the commits since the one before.
@@ -89,8 +76,7 @@ impl Record {
         body.extend_from_slice(&(tables.len() as u32).to_le_bytes());
         for t in tables {
             put_str(body, &t.name);
-            let count = t.columns.len() as u16 | if t.partial { PARTIAL } else { 0 };
-            body.extend_from_slice(&count.to_le_bytes());
+            body.extend_from_slice(&(t.columns.len() as u16).to_le_bytes());
             for c in &t.columns {
                 put_str(body, c);
             }
@@ -138,8 +124,7 @@ impl Record {
         let mut tables = Vec::new();
         for _ in 0..r.u32()? {
             let name = r.str()?;
-            let count = r.u16()?;
-            let ncols = (count & !PARTIAL) as usize;
+            let ncols = r.u16()? as usize;
             let columns = (0..ncols).map(|_| r.str()).collect::<Option<Vec<_>>>()?;
             let mut rows = Vec::new();
             for _ in 0..r.u32()? {
@@ -168,7 +153,6 @@ impl Record {
                 columns,
                 rows,
                 deleted,
-                partial: count & PARTIAL != 0,
             });
         }
         (r.at == body.len()).then_some(Self { seq, tables })
@@ -229,9 +213,7 @@ pub struct SegmentRead {
 pub fn read_segment(path: &Path) -> std::io::Result<SegmentRead> {
     let mut bytes = Vec::new();
     std::fs::File::open(path)?.read_to_end(&mut bytes)?;
-    if bytes.len() < MAGIC.len()
-        || (&bytes[..MAGIC.len()] != MAGIC && &bytes[..MAGIC.len()] != MAGIC_WHOLE_ROWS)
-    {
+    if bytes.len() < MAGIC.len() || &bytes[..MAGIC.len()] != MAGIC {
         return Ok(SegmentRead {
             records: Vec::new(),
             torn_at: Some(0),
@@ -321,31 +303,21 @@ mod tests {
     fn record(seq: u64) -> Record {
         Record {
             seq,
-            tables: vec![
-                TableChanges {
-                    name: "jobs".into(),
-                    columns: vec!["id".into(), "x".into(), "s".into(), "b".into(), "n".into()],
-                    rows: vec![(
-                        7,
-                        vec![
-                            Value::Integer(7),
-                            Value::Real(-0.0),
-                            Value::Text("é".into()),
-                            Value::Blob(vec![0, 255]),
-                            Value::Null,
-                        ],
-                    )],
-                    deleted: vec![3, 9],
-                    partial: false,
-                },
-                TableChanges {
-                    name: "jobs".into(),
-                    columns: vec!["x".into()],
-                    rows: vec![(8, vec![Value::Real(1.5)])],
-                    deleted: vec![],
-                    partial: true,
-                },
-            ],
+            tables: vec![TableChanges {
+                name: "jobs".into(),
+                columns: vec!["id".into(), "x".into(), "s".into(), "b".into(), "n".into()],
+                rows: vec![(
+                    7,
+                    vec![
+                        Value::Integer(7),
+                        Value::Real(-0.0),
+                        Value::Text("é".into()),
+                        Value::Blob(vec![0, 255]),
+                        Value::Null,
+                    ],
+                )],
+                deleted: vec![3, 9],
+            }],
         }
     }
 

@@ -7,9 +7,8 @@
 //! NFS and Lustre). The folder gets a **snapshot** (`snapshot-SEQ.db`, the database as
 //! `VACUUM INTO` writes it, copied in whole and renamed) and a **journal** after it
 //! (`journal.rs`: segments of records, each every row the commits since the one before
-//! changed, as the rows then stood: whole if inserted, else the columns that changed).
-//! Temporary triggers on the one writing connection note which rows each commit touches
-//! and which of their columns (`temp.replica_changes`, outside the database file).
+//! changed, as the rows then stood). Temporary triggers on the one writing connection note
+//! which rows each commit touches (`temp.replica_changes`, outside the database file).
 //! The group writer reads those rows inside the transaction it is about to commit, and
 //! any other write's flush reads them after it (`notes.rs`); either way the record takes
 //! a ticket while the connection is held, and records are appended in ticket order —
@@ -228,23 +227,37 @@ async fn blocking<T: Send + 'static>(
 
 impl Replica {
     /// Creates the connection's notes of changed rows, if it has none yet: the temporary
-    /// table and one trigger per table and change. A note keeps the bits of the columns
-    /// its row's updates changed (`notes::ALL` for an insert), so that a record carries a
-    /// job's new state without its specification again.
+    /// table and one trigger per table and change.
     pub(super) async fn install(&self, conn: &mut sqlx::SqliteConnection) -> sqlx::Result<()> {
-        let mut statements: Vec<String> = notes::SCHEMA.iter().map(|s| s.to_string()).collect();
+        let mut statements = vec![
+            "PRAGMA recursive_triggers = ON".to_string(),
+            "PRAGMA temp_store = MEMORY".to_string(),
+            "CREATE TEMP TABLE IF NOT EXISTS replica_changes (tbl TEXT NOT NULL, rid INTEGER NOT NULL, \
+             PRIMARY KEY (tbl, rid)) WITHOUT ROWID"
+                .to_string(),
+        ];
         let tables: Vec<String> = sqlx::query_scalar(
             "SELECT name FROM main.sqlite_master WHERE type = 'table' AND name NOT LIKE 'sqlite_%'",
         )
         .fetch_all(&mut *conn)
         .await?;
         for t in tables {
-            let columns: Vec<(String, String)> =
-                sqlx::query_as("SELECT name, type FROM pragma_table_info(?1) ORDER BY cid")
-                    .bind(&t)
-                    .fetch_all(&mut *conn)
-                    .await?;
-            statements.extend(notes::triggers(&t, &columns));
+            let q = t.replace('"', "\"\"");
+            let lit = t.replace('\'', "''");
+            for (tag, event, rows) in [
+                ("i", "INSERT", format!("('{lit}', NEW.rowid)")),
+                (
+                    "u",
+                    "UPDATE",
+                    format!("('{lit}', OLD.rowid), ('{lit}', NEW.rowid)"),
+                ),
+                ("d", "DELETE", format!("('{lit}', OLD.rowid)")),
+            ] {
+                statements.push(format!(
+                    "CREATE TEMP TRIGGER IF NOT EXISTS \"replica_{tag}_{q}\" AFTER {event} ON main.\"{q}\" \
+                     BEGIN INSERT OR IGNORE INTO replica_changes VALUES {rows}; END"
+                ));
+            }
         }
         for sql in &statements {
             sqlx::query(sql).execute(&mut *conn).await?;

@@ -1,7 +1,6 @@
 //! Rebuilding a database from a replica folder (`coordinator --restore`): the newest
 //! snapshot copied beside the database's path, every journal record after it replayed in
-//! order (deletions, then each row's image put in place by rowid, or a partial image's
-//! changed columns updated in a row that must already stand), checked, and renamed
+//! order (deletions, then each row's image put in place by rowid), checked, and renamed
 //! to the database's path only when whole. A record torn by a crash can only be the last
 //! of the last segment (one writer, fsync after each): replay stops before it, and since
 //! its flush never finished, nothing in it was acknowledged. A gap in the sequence, or
@@ -56,37 +55,17 @@ fn apply(conn: &rusqlite::Connection, record: &Record) -> rusqlite::Result<()> {
             continue;
         }
         let cols: Vec<String> = t.columns.iter().map(|c| quoted(c)).collect();
-        let sql = if t.partial {
-            let sets: Vec<String> = cols
-                .iter()
-                .enumerate()
-                .map(|(i, c)| format!("{c} = ?{}", i + 2))
-                .collect();
-            format!("UPDATE {table} SET {} WHERE rowid = ?1", sets.join(", "))
-        } else {
-            let marks: Vec<String> = (0..=cols.len()).map(|i| format!("?{}", i + 1)).collect();
-            format!(
-                "INSERT OR REPLACE INTO {table} (rowid, {}) VALUES ({})",
-                cols.join(", "),
-                marks.join(", ")
-            )
-        };
-        let mut put = conn.prepare_cached(&sql)?;
+        let marks: Vec<String> = (0..=cols.len()).map(|i| format!("?{}", i + 1)).collect();
+        let mut put = conn.prepare_cached(&format!(
+            "INSERT OR REPLACE INTO {table} (rowid, {}) VALUES ({})",
+            cols.join(", "),
+            marks.join(", ")
+        ))?;
         for (rowid, values) in &t.rows {
             let mut params = Vec::with_capacity(values.len() + 1);
             params.push(SqlValue::Integer(*rowid));
             params.extend(values.iter().map(sql_value));
-            let changed = put.execute(rusqlite::params_from_iter(params))?;
-            if t.partial && changed != 1 {
-                // A change to a row the snapshot and the records before never put there.
-                return Err(rusqlite::Error::SqliteFailure(
-                    rusqlite::ffi::Error::new(rusqlite::ffi::SQLITE_CORRUPT),
-                    Some(format!(
-                        "record {} changes row {rowid} of {}, which is not there",
-                        record.seq, t.name
-                    )),
-                ));
-            }
+            put.execute(rusqlite::params_from_iter(params))?;
         }
     }
     Ok(())
