@@ -121,10 +121,36 @@ fn stop(mut c: Coordinator, log: &Path) {
     );
 }
 
-/// Waits for every worker to exit on its own (they exit once the campaign is done).
-fn wait_workers(workers: &mut [Child]) {
+/// Waits for every worker to exit on its own (they exit once the campaign is done); if
+/// one does not, the failure shows the ends of the coordinator's and workers' logs.
+fn wait_workers(workers: &mut [Child], logs: &[&Path]) {
+    let limit = Duration::from_secs(180);
+    let start = std::time::Instant::now();
+    for w in workers.iter_mut() {
+        while w.try_wait().expect("wait").is_none() {
+            if start.elapsed() > limit {
+                let tails: Vec<String> = logs
+                    .iter()
+                    .map(|l| {
+                        let text = std::fs::read_to_string(l).unwrap_or_default();
+                        let lines: Vec<&str> = text.lines().collect();
+                        let tail = lines[lines.len().saturating_sub(15)..].join("\n");
+                        format!("--- {}:\n{tail}", l.display())
+                    })
+                    .collect();
+                for w in workers.iter_mut() {
+                    let _ = w.kill();
+                }
+                panic!(
+                    "a worker did not exit within {limit:?}\n{}",
+                    tails.join("\n")
+                );
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
     for w in workers {
-        assert!(wait_exit(w, Duration::from_secs(180)).success());
+        assert!(w.wait().expect("wait").success());
     }
 }
 
@@ -198,7 +224,10 @@ fn a_coordinator_killed_and_wiped_twice_is_restored_elsewhere_and_nothing_acknow
     b.kill9();
     std::fs::remove_dir_all(&nodes[1]).unwrap();
     let c = restore_on(&nodes[2], &shared, &url_file, &coord_logs[2]);
-    wait_workers(&mut workers);
+    let logs: Vec<&Path> = std::iter::once(coord_logs[2].as_path())
+        .chain(worker_logs.iter().map(PathBuf::as_path))
+        .collect();
+    wait_workers(&mut workers, &logs);
     let st = status(&c.url());
     assert_eq!(st["jobs"]["done"].as_u64(), Some(total), "{st}");
     stop(c, &coord_logs[2]);
@@ -403,7 +432,10 @@ fn twenty_kills_inside_replica_writes_lose_nothing_acknowledged() {
     let c = Coordinator::start_logged(&last_node.join("c.db"), &flags, &last_log);
     std::fs::remove_dir_all(&node).ok();
     coord_logs.push(last_log);
-    wait_workers(&mut workers);
+    let logs: Vec<&Path> = std::iter::once(coord_logs.last().unwrap().as_path())
+        .chain(worker_logs.iter().map(PathBuf::as_path))
+        .collect();
+    wait_workers(&mut workers, &logs);
     stop(c, coord_logs.last().unwrap());
     let db = last_node.join("c.db");
     let (checked, e) = exports_history_and_epochs(&db, &reference, &coord_logs, &worker_logs);

@@ -52,7 +52,12 @@ impl Scratch {
 }
 
 impl Drop for Scratch {
+    /// Removes the folder, unless a test failed: then it is kept for its logs.
     fn drop(&mut self) {
+        if std::thread::panicking() {
+            eprintln!("kept for a failed test: {}", self.0.display());
+            return;
+        }
         let _ = std::fs::remove_dir_all(&self.0);
     }
 }

@@ -179,6 +179,7 @@ async fn serve(args: Args) -> anyhow::Result<()> {
                 take_over: args.take_over,
                 stale: args.replica_stale,
                 compact_bytes: args.replica_compact_mb.saturating_mul(1 << 20),
+                snapshot_pause: std::time::Duration::ZERO,
             };
             let (store, start) = Store::open_replicated(&args.db, &replica, SystemClock.now_ms())
                 .await

@@ -263,8 +263,9 @@ async fn execute(
     };
     if let Err(e) = tx.commit().await {
         if let (Some(r), Some((ticket, _))) = (replica, &record) {
-            // The rollback brought the notes back: the ticket goes by with no record.
-            r.abandon(*ticket);
+            // The ticket goes by with no record, and the replica is behind: the notes
+            // taken held earlier commits' rows too.
+            r.abandon(*ticket, pool).await;
         }
         return Err(e.into());
     }

@@ -201,8 +201,8 @@ impl Store {
     }
 
     /// Opens the store, its connections noting changed rows for `replica` once it is
-    /// active (a connection opened later than the first gets the notes' triggers too,
-    /// and makes the next flush a snapshot: the old connection's notes went with it).
+    /// active (a connection opened later than the first gets the update hook too, and
+    /// makes the next flush a snapshot: what it wrote before that went unnoted).
     async fn open_with(
         path: &Path,
         replica: Option<std::sync::Arc<replica::Replica>>,

@@ -1,7 +1,7 @@
 //! The store against a real SQLite file, with time given explicitly: one module per
 //! path of `coordinator/src/store/`: acquiring (`acquire.rs`), leasing (`leases.rs`),
-//! submitting (`submit.rs`), completing (`complete.rs`), opening (`mod.rs`), the
-//! diagnosis (`doctor.rs`) and replicating (`replica/`).
+//! submitting (`submit.rs`), completing (`complete.rs`), group commit (`group.rs`),
+//! opening (`mod.rs`), the diagnosis (`doctor.rs`) and replicating (`replica/`).
 
 pub(crate) use goodbody_common::attempt::Reason;
 pub(crate) use goodbody_coordinator::lease::LeasePolicy;
@@ -16,6 +16,7 @@ pub(crate) use goodbody_test_support::{noop_campaign, rt, Scratch};
 mod acquiring;
 mod completing;
 mod diagnosing;
+mod grouping;
 mod leasing;
 mod opening;
 mod replicating;

@@ -69,6 +69,7 @@ fn run_campaign_and_rebuild(compact_bytes: u64, tag: &str) {
             take_over: false,
             stale: Duration::from_secs(30),
             compact_bytes,
+            snapshot_pause: Duration::ZERO,
         };
         let (store, _) = Store::open_replicated(&db, &config, Millis::new(0))
             .await
@@ -166,4 +167,150 @@ fn a_database_rebuilt_from_the_journal_equals_the_live_one_row_for_row() {
 #[test]
 fn a_database_rebuilt_with_a_snapshot_after_every_record_equals_the_live_one() {
     run_campaign_and_rebuild(0, "replica-compacted");
+}
+
+/// The SQL a coordinator runs on its database: the migrations and the coordinator's
+/// sources, comment lines left out. `replica/restore.rs` is not among them: it writes
+/// only a database being rebuilt, whose connection has no update hook.
+fn coordinator_sql() -> Vec<(String, String)> {
+    fn walk(dir: &Path, out: &mut Vec<(String, String)>) {
+        for e in std::fs::read_dir(dir).unwrap() {
+            let path = e.unwrap().path();
+            if path.is_dir() {
+                walk(&path, out);
+            } else if path.extension().is_some_and(|x| x == "rs" || x == "sql")
+                && !path.ends_with("replica/restore.rs")
+            {
+                let text = std::fs::read_to_string(&path).unwrap();
+                let code: Vec<&str> = text
+                    .lines()
+                    .filter(|l| {
+                        !l.trim_start().starts_with("//") && !l.trim_start().starts_with("--")
+                    })
+                    .collect();
+                out.push((path.display().to_string(), code.join("\n")));
+            }
+        }
+    }
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut out = Vec::new();
+    walk(&root.join("migrations"), &mut out);
+    walk(&root.join("src"), &mut out);
+    assert!(out.len() > 20, "the sources were found: {}", out.len());
+    out
+}
+
+#[test]
+fn the_update_hook_sees_every_change_the_coordinator_makes() {
+    // SQLite's update hook, which notes the rows a record carries (`replica/notes.rs`), is
+    // not called for rows of WITHOUT ROWID tables, for rows a REPLACE conflict resolution
+    // deletes, or for a DELETE without WHERE (the truncation): none may appear.
+    for (file, code) in coordinator_sql() {
+        let upper = code.to_uppercase();
+        assert!(
+            !upper.contains("WITHOUT ROWID"),
+            "{file}: a WITHOUT ROWID table"
+        );
+        for phrase in ["OR REPLACE", "REPLACE INTO", "CONFLICT REPLACE"] {
+            assert!(!upper.contains(phrase), "{file}: {phrase}");
+        }
+        let mut rest = upper.as_str();
+        while let Some(at) = rest.find("DELETE FROM") {
+            let statement = &rest[at..];
+            let end = statement[1..]
+                .find(['"', ';'])
+                .map_or(statement.len(), |e| e + 1);
+            assert!(
+                statement[..end].contains("WHERE"),
+                "{file}: a DELETE without WHERE: {}",
+                &statement[..end]
+            );
+            rest = &statement[end..];
+        }
+    }
+}
+
+/// Copies a folder that a live coordinator is writing, as a crash would leave it: files
+/// removed while it is copied (superseded by a newer snapshot) make it start again.
+fn copy_live(from: &Path, to: &Path) {
+    'again: loop {
+        let _ = std::fs::remove_dir_all(to);
+        std::fs::create_dir_all(to).unwrap();
+        for e in std::fs::read_dir(from).unwrap() {
+            let e = e.unwrap();
+            match std::fs::copy(e.path(), to.join(e.file_name())) {
+                Ok(_) => {}
+                Err(err) if err.kind() == std::io::ErrorKind::NotFound => continue 'again,
+                Err(err) => panic!("{}: {err}", e.path().display()),
+            }
+        }
+        return;
+    }
+}
+
+#[test]
+fn a_result_acknowledged_during_a_compaction_is_in_the_folder() {
+    // A snapshot after every record, each held open 300 ms after its VACUUM INTO. One
+    // result's record starts a compaction; a second result, committed 100 ms later
+    // while that compaction is under way (and so not in its snapshot), is acknowledged
+    // once it ends. It must be in the folder then, not only in the next record: the
+    // folder is copied right after the answer, as a crash would leave it, and rebuilt.
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .unwrap();
+    rt.block_on(async {
+        let scratch = Scratch::new("replica-acknowledged");
+        let (db, dir) = (scratch.path("live.db"), scratch.path("replica"));
+        let config = ReplicaConfig {
+            dir: dir.clone(),
+            restore: false,
+            take_over: false,
+            stale: Duration::from_secs(30),
+            compact_bytes: 0,
+            snapshot_pause: Duration::from_millis(300),
+        };
+        let (store, _) = Store::open_replicated(&db, &config, Millis::new(0))
+            .await
+            .unwrap();
+        store
+            .submit(&noop_campaign("a", 2), "", Millis::new(0))
+            .await
+            .unwrap();
+        let id = worker(&store).await;
+        let grants = store
+            .acquire(id, 2, 0, &LeasePolicy::default(), Millis::new(1_000))
+            .await
+            .unwrap();
+        assert_eq!(grants.len(), 2);
+        let output = serde_json::to_string(&goodbody_common::job::JobOutput::Noop).unwrap();
+        let result = |k: usize| vec![noop(grants[k].lease(), &output, &Provenance::default())];
+        let first = {
+            let (store, items) = (store.clone(), result(0));
+            tokio::spawn(async move { store.complete_many(id, items, Millis::new(2_000)).await })
+        };
+        tokio::time::sleep(Duration::from_millis(100)).await;
+        store
+            .complete_many(id, result(1), Millis::new(2_000))
+            .await
+            .unwrap();
+        let (copy, rebuilt) = (scratch.path("copy"), scratch.path("rebuilt.db"));
+        copy_live(&dir, &copy);
+        rebuild(&copy, &rebuilt).unwrap();
+        first.await.unwrap().unwrap();
+        let conn = rusqlite::Connection::open(&rebuilt).unwrap();
+        let kept: i64 = conn
+            .query_row(
+                "SELECT COUNT(*) FROM results WHERE lease_id = ?1",
+                [grants[1].lease().get() as i64],
+                |r| r.get(0),
+            )
+            .unwrap();
+        assert_eq!(
+            kept, 1,
+            "the second result was acknowledged, but is not in the folder"
+        );
+        store.close().await;
+    });
 }

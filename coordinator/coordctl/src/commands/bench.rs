@@ -286,6 +286,7 @@ async fn measure(args: &BenchArgs, campaign: &Campaign, db: &Path) -> anyhow::Re
                 take_over: false,
                 stale: std::time::Duration::from_secs(10),
                 compact_bytes: 256 << 20,
+                snapshot_pause: std::time::Duration::ZERO,
             };
             Store::open_replicated(db, &config, SystemClock.now_ms())
                 .await

@@ -7,8 +7,8 @@
 //! NFS and Lustre). The folder gets a **snapshot** (`snapshot-SEQ.db`, the database as
 //! `VACUUM INTO` writes it, copied in whole and renamed) and a **journal** after it
 //! (`journal.rs`: segments of records, each every row the commits since the one before
-//! changed, as the rows then stood). Temporary triggers on the one writing connection note
-//! which rows each commit touches (`temp.replica_changes`, outside the database file).
+//! changed, as the rows then stood). SQLite's update hook on the one writing connection
+//! notes which rows each commit touches (`notes.rs`, in the coordinator's memory).
 //! The group writer reads those rows inside the transaction it is about to commit, and
 //! any other write's flush reads them after it (`notes.rs`); either way the record takes
 //! a ticket while the connection is held, and records are appended in ticket order —
@@ -25,7 +25,18 @@
 //! write that fails (the folder unreachable, a full disk) fails every record not yet
 //! durable and leaves the replica behind the database, so the next flush takes a whole
 //! snapshot instead; until one succeeds nothing is acknowledged (workers are answered
-//! UNAVAILABLE and keep their results). `owner.rs` keeps two coordinators
+//! UNAVAILABLE and keep their results).
+//!
+//! **Invariant:** a commit is acknowledged only once a record holding its rows is
+//! appended, or a snapshot whose `VACUUM INTO` ran after it is in. "The replica is
+//! behind" is set and acted on under the tail lock wherever acknowledgements depend on
+//! it: a snapshot under way (a compaction's) may have begun before a commit that waits
+//! for it, so a flush that finds the replica no longer behind once it holds the tail
+//! sends its commits as a record, and a record that needs a snapshot is queued only after
+//! marking the replica behind under the tail. (Before session 28 such a flush returned
+//! on the finished snapshot: a result acknowledged during a compaction could be lost if
+//! the coordinator died before the next record, as `tests/cluster/failover.rs` caught
+//! about once in seven runs.) `owner.rs` keeps two coordinators
 //! off one folder; `restore.rs` rebuilds a database from it. Every coordinator over a
 //! replica begins an epoch (`epochs.rs`), recorded in the folder's manifest.
 
@@ -47,7 +58,7 @@ use sqlx::SqlitePool;
 pub use self::files::write_whole;
 use self::journal::{Record, Segment};
 pub(super) use self::notes::Notes;
-use self::notes::{changed_rows, collect_notes, with_raw};
+use self::notes::{changed_rows, collect_notes, with_raw, Noted};
 use self::order::Order;
 use self::owner::Owner;
 pub use self::restore::{rebuild, Restored};
@@ -76,6 +87,9 @@ pub struct ReplicaConfig {
     /// The journal size past which (and past the last snapshot's size) a new snapshot is
     /// taken (`--replica-compact-mb`); 0 takes one after every record (for tests).
     pub compact_bytes: u64,
+    /// How long a snapshot waits between its `VACUUM INTO` and copying it in: zero but in
+    /// tests, which hold compactions open with it so that commits land inside them.
+    pub snapshot_pause: Duration,
 }
 
 /// Which replica a folder holds and the newest epoch begun on it.
@@ -175,13 +189,17 @@ pub(crate) struct Replica {
     scratch: PathBuf,
     owner: Arc<Owner>,
     compact_bytes: u64,
-    /// Set once the triggers are installed and the first snapshot taken.
+    snapshot_pause: Duration,
+    /// Set once the update hook is set and the first snapshot taken.
     active: AtomicBool,
     /// Set when the replica fell behind the database: the next flush takes a snapshot.
     behind: AtomicBool,
     tail: tokio::sync::Mutex<Tail>,
     /// The records' tickets, and the records waiting for their turn (`order.rs`).
     order: Order,
+    /// The rows changed since the last record, noted by the writing connection's update
+    /// hook (`notes.rs`).
+    noted: Arc<Noted>,
     counters: Counters,
     closing: tokio::sync::watch::Sender<bool>,
     lost: tokio::sync::watch::Sender<bool>,
@@ -226,49 +244,22 @@ async fn blocking<T: Send + 'static>(
 }
 
 impl Replica {
-    /// Creates the connection's notes of changed rows, if it has none yet: the temporary
-    /// table and one trigger per table and change.
+    /// Sets the connection's update hook, which notes every row of the main database a
+    /// statement changes (replacing any hook set before).
     pub(super) async fn install(&self, conn: &mut sqlx::SqliteConnection) -> sqlx::Result<()> {
-        let mut statements = vec![
-            "PRAGMA recursive_triggers = ON".to_string(),
-            "PRAGMA temp_store = MEMORY".to_string(),
-            "CREATE TEMP TABLE IF NOT EXISTS replica_changes (tbl TEXT NOT NULL, rid INTEGER NOT NULL, \
-             PRIMARY KEY (tbl, rid)) WITHOUT ROWID"
-                .to_string(),
-        ];
-        let tables: Vec<String> = sqlx::query_scalar(
-            "SELECT name FROM main.sqlite_master WHERE type = 'table' AND name NOT LIKE 'sqlite_%'",
-        )
-        .fetch_all(&mut *conn)
-        .await?;
-        for t in tables {
-            let q = t.replace('"', "\"\"");
-            let lit = t.replace('\'', "''");
-            for (tag, event, rows) in [
-                ("i", "INSERT", format!("('{lit}', NEW.rowid)")),
-                (
-                    "u",
-                    "UPDATE",
-                    format!("('{lit}', OLD.rowid), ('{lit}', NEW.rowid)"),
-                ),
-                ("d", "DELETE", format!("('{lit}', OLD.rowid)")),
-            ] {
-                statements.push(format!(
-                    "CREATE TEMP TRIGGER IF NOT EXISTS \"replica_{tag}_{q}\" AFTER {event} ON main.\"{q}\" \
-                     BEGIN INSERT OR IGNORE INTO replica_changes VALUES {rows}; END"
-                ));
+        let noted = self.noted.clone();
+        conn.lock_handle().await?.set_update_hook(move |change| {
+            if change.database == "main" {
+                noted.note(change.table, change.rowid);
             }
-        }
-        for sql in &statements {
-            sqlx::query(sql).execute(&mut *conn).await?;
-        }
+        });
         Ok(())
     }
 
-    /// A new connection of the store's pool: once the replica is active it has no
-    /// triggers yet, and the notes of the connection it replaces went with that one, so
-    /// the replica is marked behind. The next flush takes a snapshot, which covers what
-    /// was written meanwhile and installs the triggers on the connection first.
+    /// A new connection of the store's pool: once the replica is active it has no update
+    /// hook yet, so what it writes goes unnoted and the replica is marked behind. The
+    /// next flush takes a snapshot, which covers what was written meanwhile and sets the
+    /// hook on the connection first.
     pub(super) fn connected(&self) {
         if self.active.load(Ordering::SeqCst) {
             self.behind.store(true, Ordering::SeqCst);
@@ -290,11 +281,17 @@ impl Replica {
             return Ok(());
         }
         if self.behind.load(Ordering::SeqCst) {
-            // Only a snapshot catches up; it holds every commit made before it.
+            // Only a snapshot catches up; it holds every commit made before it. But one
+            // that ends while this waits for the tail may have begun before this flush's
+            // commits (a compaction's does), so once behind is cleared under the tail the
+            // commits go as a record, like any other flush's.
             let mut tail = self.tail.lock().await;
-            return self.drain(&mut tail, pool).await;
+            if self.behind.load(Ordering::SeqCst) {
+                return self.drain(&mut tail, pool).await;
+            }
         }
-        let (ticket, notes) = changed_rows(pool, &self.order).await?;
+        // A read that fails puts the notes back and takes no ticket: nothing is lost.
+        let (ticket, notes) = changed_rows(pool, &self.order, &self.noted).await?;
         self.settle(ticket, notes, pool).await
     }
 
@@ -307,19 +304,24 @@ impl Replica {
     /// Reads and clears the notes on the writer's open transaction, just before it
     /// commits, and takes the record's ticket: the rows are the group's commit as it will
     /// stand. The writer hands both to [`Replica::settle`] once it has committed (or,
-    /// should the commit fail, the ticket alone: the notes come back with the rollback).
+    /// should the commit fail, the ticket alone: see [`Replica::abandon`]).
     pub(super) async fn read_in(
         &self,
         conn: &mut sqlx::SqliteConnection,
     ) -> CoordResult<(u64, Notes)> {
-        let notes = with_raw(conn, collect_notes).await?;
+        let notes = with_raw(conn, |raw| collect_notes(raw, &self.noted)).await?;
         Ok((self.order.ticket(), notes))
     }
 
     /// Lets a ticket go by with no record (its commit failed and rolled back); the
-    /// records queued after it would otherwise wait for it.
-    pub(super) fn abandon(&self, ticket: u64) {
+    /// records queued after it would otherwise wait for it. The notes it took held
+    /// earlier commits' rows too, so a snapshot must come before any later ticket is
+    /// acknowledged: the replica is marked behind under the tail and drained.
+    pub(super) async fn abandon(&self, ticket: u64, pool: &SqlitePool) {
+        let mut tail = self.tail.lock().await;
+        self.behind.store(true, Ordering::SeqCst);
         drop(self.order.queue(ticket, None));
+        self.drain_logged(&mut tail, pool).await;
     }
 
     /// Queues a ticket's record, appends what is ready, and returns once the record is
@@ -330,22 +332,42 @@ impl Replica {
         notes: Notes,
         pool: &SqlitePool,
     ) -> CoordResult<()> {
-        let tables = match notes {
-            Notes::Unchanged => None,
+        let receiver = match notes {
+            // A record that needs a snapshot is queued only once behind is set under the
+            // tail, so that the snapshot covering it is taken after its ticket (one
+            // already under way may not hold its rows).
             Notes::Many => {
+                let mut tail = self.tail.lock().await;
                 self.behind.store(true, Ordering::SeqCst);
-                None
+                let receiver = self.order.queue(ticket, None);
+                self.drain_logged(&mut tail, pool).await;
+                receiver
             }
-            Notes::Rows(tables) => Some(tables),
+            // Queued before the tail is taken, so that whoever holds it appends this
+            // record with its own.
+            Notes::Unchanged => self.queue_and_drain(ticket, None, pool).await,
+            Notes::Rows(tables) => self.queue_and_drain(ticket, Some(tables), pool).await,
         };
-        let receiver = self.order.queue(ticket, tables);
-        {
-            let mut tail = self.tail.lock().await;
-            if let Err(e) = self.drain(&mut tail, pool).await {
-                tracing::debug!(error = %e, "the replica's flush failed");
-            }
-        }
         order::outcome(receiver).await
+    }
+
+    /// Queues a record and appends what is ready.
+    async fn queue_and_drain(
+        &self,
+        ticket: u64,
+        tables: Option<Vec<journal::TableChanges>>,
+        pool: &SqlitePool,
+    ) -> tokio::sync::oneshot::Receiver<order::Outcome> {
+        let receiver = self.order.queue(ticket, tables);
+        self.drain_logged(&mut *self.tail.lock().await, pool).await;
+        receiver
+    }
+
+    /// [`Replica::drain`], for callers whose own outcome comes from their ticket.
+    async fn drain_logged(&self, tail: &mut Tail, pool: &SqlitePool) {
+        if let Err(e) = self.drain(tail, pool).await {
+            tracing::debug!(error = %e, "the replica's flush failed");
+        }
     }
 
     /// Appends every record next in order, in one write and one fsync (a snapshot first
@@ -453,9 +475,7 @@ impl Replica {
             // commits between them, so the snapshot is exactly the state they covered.
             let mut conn = pool.acquire().await?;
             self.install(&mut conn).await?;
-            sqlx::query("DELETE FROM temp.replica_changes")
-                .execute(&mut *conn)
-                .await?;
+            self.noted.clear();
             ticket = self.order.ticket();
             sqlx::query("VACUUM INTO ?")
                 .bind(scratch.display().to_string())
@@ -464,7 +484,9 @@ impl Replica {
         }
         tail.segment = None;
         let dir = self.dir.clone();
+        let pause = self.snapshot_pause;
         let (bytes, segment) = blocking(move || {
+            std::thread::sleep(pause);
             let name = format!("{}{seq:020}{}", SNAPSHOT.0, SNAPSHOT.1);
             if stalls_here("snapshot") {
                 let whole = std::fs::read(&scratch).unwrap_or_default();
@@ -596,6 +618,7 @@ impl Store {
             dir: dir.clone(),
             owner,
             compact_bytes: config.compact_bytes,
+            snapshot_pause: config.snapshot_pause,
             active: AtomicBool::new(false),
             behind: AtomicBool::new(false),
             tail: tokio::sync::Mutex::new(Tail {
@@ -603,6 +626,7 @@ impl Store {
                 ..Tail::default()
             }),
             order: Order::default(),
+            noted: Arc::default(),
             counters: Counters::default(),
             closing: tokio::sync::watch::Sender::new(false),
             lost: tokio::sync::watch::Sender::new(false),

@@ -1,7 +1,22 @@
-//! The notes of changed rows and the rows they name, read on the one writing connection
-//! (its temporary schema holds the notes, which the triggers of `Replica::install` fill):
-//! by a flush in a transaction of its own, or by the group writer inside the transaction
-//! it is about to commit, so that it never queues behind itself for the connection.
+//! The notes of changed rows and the rows they name. SQLite's update hook on the one
+//! writing connection notes every row a statement inserts, updates or deletes in the main
+//! database ([`Noted`], filled by the hook `Replica::install` sets); the rows are read on
+//! that connection by a flush while it holds it, or by the group writer inside the
+//! transaction it is about to commit, so that it never queues behind itself for the
+//! connection. A read that fails puts its notes back.
+//!
+//! The hook sees every change the store makes because of what its SQL does not do: every
+//! table has a rowid (no `WITHOUT ROWID`), no statement resolves a conflict by `REPLACE`
+//! (whose deletions the hook is not told of), and every `DELETE` has a `WHERE` (a bare
+//! one is SQLite's truncation, which skips the hook). `tests/store/replicating.rs`
+//! checks the migrations and the store's SQL for all three. Noting in Rust instead of by
+//! temporary triggers into a temporary table costs a few tens of nanoseconds a row
+//! instead of about a microsecond and a half (measured in BENCHMARKS.md); notes of a
+//! change that is then rolled back are harmless, since a record carries the row as it
+//! stands.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::sync::Mutex;
 
 use sqlx::SqlitePool;
 
@@ -13,7 +28,7 @@ use crate::error::CoordResult;
 /// Changed rows past which a snapshot is cheaper than a record: a submission of the paper
 /// campaign (264,201 new jobs) is one `VACUUM INTO` in SQLite's C instead of a record of
 /// every row through Rust (which took the debug build past the RPC's 30 s deadline).
-const SNAPSHOT_OVER_ROWS: i64 = 50_000;
+const SNAPSHOT_OVER_ROWS: usize = 50_000;
 
 /// What a flush finds in the notes of changed rows.
 pub(in crate::store) enum Notes {
@@ -26,22 +41,83 @@ pub(in crate::store) enum Notes {
     Rows(Vec<TableChanges>),
 }
 
-/// Reads and clears the notes of changed rows on the writing connection, with the rows
-/// as they now stand, in a transaction of its own, and takes the record's ticket.
-pub(super) async fn changed_rows(pool: &SqlitePool, order: &Order) -> CoordResult<(u64, Notes)> {
-    let mut conn = pool.acquire().await?;
-    let notes = with_raw(&mut conn, |raw| {
-        raw.execute_batch("BEGIN")?;
-        let read = collect_notes(raw);
-        match &read {
-            Ok(_) => raw.execute_batch("COMMIT")?,
-            Err(_) => {
-                let _ = raw.execute_batch("ROLLBACK");
+/// The rowids the update hook noted since the last record, by table.
+#[derive(Debug, Default)]
+pub(in crate::store) struct Noted(Mutex<NotedRows>);
+
+#[derive(Debug, Default)]
+struct NotedRows {
+    tables: BTreeMap<String, BTreeSet<i64>>,
+    count: usize,
+}
+
+/// What [`Noted::take`] found.
+enum Taken {
+    Nothing,
+    Over,
+    Rows(BTreeMap<String, BTreeSet<i64>>),
+}
+
+impl Noted {
+    /// Notes a changed row (the update hook's callback: it runs inside SQLite's step).
+    pub(super) fn note(&self, table: &str, rowid: i64) {
+        let mut rows = self
+            .0
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        let fresh = match rows.tables.get_mut(table) {
+            Some(set) => set.insert(rowid),
+            None => {
+                rows.tables
+                    .insert(table.to_string(), BTreeSet::from([rowid]));
+                true
+            }
+        };
+        rows.count += usize::from(fresh);
+    }
+
+    /// Forgets every note (a snapshot covers them).
+    pub(super) fn clear(&self) {
+        let mut rows = self
+            .0
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        *rows = NotedRows::default();
+    }
+
+    /// Takes the notes, unless there are none or more than `limit` (left for a snapshot).
+    fn take(&self, limit: usize) -> Taken {
+        let mut rows = self
+            .0
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        match rows.count {
+            0 => Taken::Nothing,
+            n if n > limit => Taken::Over,
+            _ => Taken::Rows(std::mem::take(&mut *rows).tables),
+        }
+    }
+
+    /// Puts back notes taken by a read that failed.
+    fn put_back(&self, taken: BTreeMap<String, BTreeSet<i64>>) {
+        for (table, rowids) in taken {
+            for rowid in rowids {
+                self.note(&table, rowid);
             }
         }
-        read
-    })
-    .await?;
+    }
+}
+
+/// Takes the notes of changed rows on the writing connection, with the rows as they now
+/// stand, and the record's ticket. No transaction is needed: nothing else writes while
+/// the one writing connection is held.
+pub(super) async fn changed_rows(
+    pool: &SqlitePool,
+    order: &Order,
+    noted: &Noted,
+) -> CoordResult<(u64, Notes)> {
+    let mut conn = pool.acquire().await?;
+    let notes = with_raw(&mut conn, |raw| collect_notes(raw, noted)).await?;
     Ok((order.ticket(), notes))
 }
 
@@ -68,44 +144,55 @@ pub(super) async fn with_raw<T>(
     read
 }
 
-/// The notes' rows and their deletion, in the caller's transaction. `sqlite_sequence`
-/// (AUTOINCREMENT's counters) rides along whole.
-pub(super) fn collect_notes(conn: &rusqlite::Connection) -> rusqlite::Result<Notes> {
-    let noted: i64 = conn.query_row(
-        "SELECT COUNT(*) FROM (SELECT 1 FROM temp.replica_changes LIMIT ?1)",
-        [SNAPSHOT_OVER_ROWS + 1],
-        |r| r.get(0),
-    )?;
-    if noted > SNAPSHOT_OVER_ROWS {
-        return Ok(Notes::Many);
-    }
-    if noted == 0 {
-        return Ok(Notes::Unchanged);
-    }
-    let mut names: Vec<String> = {
-        let mut stmt =
-            conn.prepare("SELECT DISTINCT tbl FROM temp.replica_changes ORDER BY tbl")?;
-        let names = stmt.query_map([], |r| r.get(0))?;
-        names.collect::<rusqlite::Result<_>>()?
+/// Takes the notes and reads their rows, in the caller's transaction. `sqlite_sequence`
+/// (AUTOINCREMENT's counters) rides along whole. Should the read fail, the notes are put
+/// back for the next one.
+pub(super) fn collect_notes(conn: &rusqlite::Connection, noted: &Noted) -> rusqlite::Result<Notes> {
+    let taken = match noted.take(SNAPSHOT_OVER_ROWS) {
+        Taken::Nothing => return Ok(Notes::Unchanged),
+        Taken::Over => return Ok(Notes::Many),
+        Taken::Rows(taken) => taken,
     };
-    names.push("sqlite_sequence".into());
-    let mut tables = Vec::with_capacity(names.len());
-    for name in names {
-        tables.push(if name == "sqlite_sequence" {
-            let mut stmt = conn.prepare("SELECT rowid, rowid, * FROM main.sqlite_sequence")?;
-            table_changes(&name, &mut stmt, [])?
-        } else {
-            // Each noted row joined to what stands at its rowid: none there, it was deleted.
-            let q = name.replace('"', "\"\"");
-            let mut stmt = conn.prepare(&format!(
-                "SELECT n.rid, t.rowid, t.* FROM temp.replica_changes n \
-                 LEFT JOIN main.\"{q}\" t ON t.rowid = n.rid WHERE n.tbl = ?1 ORDER BY n.rid"
-            ))?;
-            table_changes(&name, &mut stmt, [&name])?
-        });
+    match read_rows(conn, &taken) {
+        Ok(tables) => Ok(Notes::Rows(tables)),
+        Err(e) => {
+            noted.put_back(taken);
+            Err(e)
+        }
     }
-    conn.execute("DELETE FROM temp.replica_changes", [])?;
-    Ok(Notes::Rows(tables))
+}
+
+/// The noted rows of each table as they now stand, and `sqlite_sequence` whole.
+fn read_rows(
+    conn: &rusqlite::Connection,
+    taken: &BTreeMap<String, BTreeSet<i64>>,
+) -> rusqlite::Result<Vec<TableChanges>> {
+    let mut tables = Vec::with_capacity(taken.len() + 1);
+    let mut rowids = String::new();
+    for (name, noted) in taken {
+        if name == "sqlite_sequence" {
+            continue;
+        }
+        rowids.clear();
+        rowids.push('[');
+        for (k, rowid) in noted.iter().enumerate() {
+            if k > 0 {
+                rowids.push(',');
+            }
+            rowids.push_str(&rowid.to_string());
+        }
+        rowids.push(']');
+        // Each noted row joined to what stands at its rowid: none there, it was deleted.
+        let q = name.replace('"', "\"\"");
+        let mut stmt = conn.prepare(&format!(
+            "SELECT n.value, t.rowid, t.* FROM json_each(?1) n \
+             LEFT JOIN main.\"{q}\" t ON t.rowid = n.value ORDER BY n.key"
+        ))?;
+        tables.push(table_changes(name, &mut stmt, [&rowids])?);
+    }
+    let mut stmt = conn.prepare("SELECT rowid, rowid, * FROM main.sqlite_sequence")?;
+    tables.push(table_changes("sqlite_sequence", &mut stmt, [])?);
+    Ok(tables)
 }
 
 /// One table's changes from a query of `noted rowid, rowid standing (NULL: deleted),

@@ -5,24 +5,16 @@
 use std::collections::HashSet;
 
 use goodbody_coordinator::error::CoordError;
-use goodbody_coordinator::lease::LeasePolicy;
 use goodbody_coordinator::millis::Millis;
-use goodbody_coordinator::records::{Completion, GroupBy, Provenance, WorkerRegistration};
-use goodbody_coordinator::store::Store;
+use goodbody_coordinator::records::GroupBy;
 use sqlx::Connection;
 
-use goodbody_common::job::Phase;
-use goodbody_test_support::{noop_campaign, Scratch};
+use crate::{id, noop, noop_campaign, worker, Completion, LeasePolicy, Provenance, Scratch, Store};
 
+/// A noop result under the lease numbered `lease_id`.
 fn result(lease_id: u64) -> Completion {
     let payload = serde_json::to_string(&goodbody_common::job::JobOutput::Noop).unwrap();
-    Completion {
-        lease_id: lease_id.try_into().unwrap(),
-        phase: Phase::Noop,
-        payload,
-        blob: Vec::new(),
-        provenance: Provenance::default(),
-    }
+    noop(id(lease_id), &payload, &Provenance::default())
 }
 
 #[test]
@@ -45,16 +37,7 @@ fn concurrent_workers_get_disjoint_leases_and_every_job_is_done_once() {
             let store = store.clone();
             tasks.push(tokio::spawn(async move {
                 let policy = LeasePolicy::default();
-                let id = store
-                    .register_worker(
-                        &WorkerRegistration {
-                            threads: 1,
-                            ..Default::default()
-                        },
-                        Millis::new(0),
-                    )
-                    .await
-                    .unwrap();
+                let id = worker(&store).await;
                 let (mut leases, mut jobs) = (Vec::new(), Vec::new());
                 loop {
                     let grants = store
@@ -165,7 +148,7 @@ fn a_request_that_breaks_its_group_fails_alone() {
         let store = Store::open(&path).await.unwrap();
         store.submit(&noop_campaign("g", 3), "", Millis::new(0)).await.unwrap();
         let policy = LeasePolicy::default();
-        let w = store.register_worker(&WorkerRegistration { threads: 1, ..Default::default() }, Millis::new(0)).await.unwrap();
+        let w = worker(&store).await;
         let grants = store.acquire(w, 3, 0, &policy, Millis::new(1_000)).await.unwrap();
         assert_eq!(grants.len(), 3);
         // Sabotage: a result row already exists for the second job, so storing its result
