@@ -181,6 +181,57 @@ fn a_sigkilled_coordinator_restarts_on_its_database_and_loses_nothing() {
 }
 
 #[test]
+fn a_worker_whose_registration_the_database_lost_registers_again() {
+    // A coordinator restored from a copy that lost a registration can give its id to a
+    // later one (whose answer may never have reached its worker): the worker is then
+    // refused as holding another registration's secret, and must register again rather
+    // than retry for ever.
+    let s = Scratch::new("lost-registration");
+    let campaign = s.write("small.toml", SMALL_CAMPAIGN);
+    let db = s.path("c.db");
+    let mut coord = Coordinator::start(&db, &[]);
+    let addr = coord.addr.clone();
+    coordctl_ok(&[
+        "submit",
+        campaign.to_str().unwrap(),
+        "--coordinator",
+        &coord.url(),
+    ]);
+    let url = coord.url();
+    let mut w = worker(&url, &["--exit-when-idle"]);
+    wait_for("a result", Duration::from_secs(60), || {
+        (status(&url)["jobs"]["done"].as_u64().unwrap() >= 1).then_some(())
+    });
+    coord.kill9();
+    let changed = rt().block_on(async {
+        use sqlx::Connection;
+        let opts = sqlx::sqlite::SqliteConnectOptions::new().filename(&db);
+        let mut c = sqlx::sqlite::SqliteConnection::connect_with(&opts)
+            .await
+            .unwrap();
+        let r = sqlx::query("UPDATE workers SET secret_sha256 = printf('%064d', 0)")
+            .execute(&mut c)
+            .await
+            .unwrap();
+        c.close().await.unwrap();
+        r.rows_affected()
+    });
+    assert_eq!(changed, 1);
+    let coord = Coordinator::start_on(&db, &addr, &[]);
+    assert!(wait_exit(&mut w, Duration::from_secs(120)).success());
+    let mut log = String::new();
+    std::io::Read::read_to_string(w.stderr.as_mut().unwrap(), &mut log).unwrap();
+    assert!(log.contains("registering again"), "{log}");
+    let st = done(&coord.url()).expect("finished by the worker registered again");
+    assert_eq!(st["jobs"]["failed"], 0);
+    drop(coord);
+    assert_eq!(
+        export_all(&db).lines().count(),
+        reference_export(&campaign, &s).lines().count()
+    );
+}
+
+#[test]
 fn sigterm_checkpoints_releases_and_the_job_resumes_bit_identically() {
     let s = Scratch::new("sigterm");
     // About 12 s of work: SIGTERM comes 2.5 s after its lease.

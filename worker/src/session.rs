@@ -533,8 +533,16 @@ impl<'a> Session<'a> {
                 }
                 self.publish_leases();
             }
-            Err(e) if e.code() == tonic::Code::NotFound => {
-                tracing::warn!("coordinator does not know this worker; registering again");
+            // Unknown, or known under another registration's secret: the coordinator's
+            // database lost this registration (restored from a backup, say) and may
+            // have given its id to a registration whose answer never came back.
+            Err(e)
+                if matches!(
+                    e.code(),
+                    tonic::Code::NotFound | tonic::Code::Unauthenticated
+                ) =>
+            {
+                tracing::warn!(error = %e.message(), "coordinator does not know this registration; registering again");
                 if let Ok(r) = timed(
                     config.rpc_timeout,
                     self.client.register(
