@@ -2,6 +2,7 @@
 //! ways a cluster disturbs it: SIGKILLed workers, a SIGKILLed coordinator, SIGTERM
 //! preemption. Every run must export exactly what an undisturbed `coordctl run` does.
 
+use std::path::PathBuf;
 use std::time::Duration;
 
 use goodbody_tests::*;
@@ -143,13 +144,17 @@ fn a_sigkilled_worker_loses_its_lease_and_the_job_reruns_once() {
     assert_eq!(ids.len(), 3, "one result per job, none duplicated");
 }
 
-#[test]
-fn a_sigkilled_coordinator_restarts_on_its_database_and_loses_nothing() {
-    let s = Scratch::new("kill-coordinator");
+/// The small campaign submitted to a new coordinator on `c.db`, `workers` workers that
+/// exit when idle at work on it, once `done` of its jobs are done: the campaign file, the
+/// database, the coordinator and the workers.
+fn small_campaign_under_way(
+    s: &Scratch,
+    workers: usize,
+    done: u64,
+) -> (PathBuf, PathBuf, Coordinator, Vec<std::process::Child>) {
     let campaign = s.write("small.toml", SMALL_CAMPAIGN);
     let db = s.path("c.db");
-    let mut coord = Coordinator::start(&db, &[]);
-    let addr = coord.addr.clone();
+    let coord = Coordinator::start(&db, &[]);
     coordctl_ok(&[
         "submit",
         campaign.to_str().unwrap(),
@@ -157,12 +162,20 @@ fn a_sigkilled_coordinator_restarts_on_its_database_and_loses_nothing() {
         &coord.url(),
     ]);
     let url = coord.url();
-    let mut workers: Vec<_> = (0..2)
+    let workers: Vec<_> = (0..workers)
         .map(|_| worker(&url, &["--exit-when-idle"]))
         .collect();
     wait_for("some results", Duration::from_secs(60), || {
-        (status(&url)["jobs"]["done"].as_u64().unwrap() >= 3).then_some(())
+        (status(&url)["jobs"]["done"].as_u64().unwrap() >= done).then_some(())
     });
+    (campaign, db, coord, workers)
+}
+
+#[test]
+fn a_sigkilled_coordinator_restarts_on_its_database_and_loses_nothing() {
+    let s = Scratch::new("kill-coordinator");
+    let (campaign, db, mut coord, mut workers) = small_campaign_under_way(&s, 2, 3);
+    let addr = coord.addr.clone();
     coord.kill9();
     std::thread::sleep(Duration::from_millis(1500));
     // Same address, so the workers re-attach by themselves.
@@ -187,21 +200,9 @@ fn a_worker_whose_registration_the_database_lost_registers_again() {
     // refused as holding another registration's secret, and must register again rather
     // than retry for ever.
     let s = Scratch::new("lost-registration");
-    let campaign = s.write("small.toml", SMALL_CAMPAIGN);
-    let db = s.path("c.db");
-    let mut coord = Coordinator::start(&db, &[]);
+    let (campaign, db, mut coord, mut workers) = small_campaign_under_way(&s, 1, 1);
+    let mut w = workers.pop().unwrap();
     let addr = coord.addr.clone();
-    coordctl_ok(&[
-        "submit",
-        campaign.to_str().unwrap(),
-        "--coordinator",
-        &coord.url(),
-    ]);
-    let url = coord.url();
-    let mut w = worker(&url, &["--exit-when-idle"]);
-    wait_for("a result", Duration::from_secs(60), || {
-        (status(&url)["jobs"]["done"].as_u64().unwrap() >= 1).then_some(())
-    });
     coord.kill9();
     let changed = rt().block_on(async {
         use sqlx::Connection;

@@ -13,6 +13,15 @@ pub fn rt() -> tokio::runtime::Runtime {
         .expect("test runtime")
 }
 
+/// A runtime of two worker threads, for tests of many tasks at once.
+pub fn rt2() -> tokio::runtime::Runtime {
+    tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .expect("test runtime")
+}
+
 /// A fresh scratch folder, removed on drop.
 pub struct Scratch(pub PathBuf);
 

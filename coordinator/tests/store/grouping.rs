@@ -19,11 +19,7 @@ fn result(lease_id: u64) -> Completion {
 
 #[test]
 fn concurrent_workers_get_disjoint_leases_and_every_job_is_done_once() {
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .unwrap();
+    let rt = crate::rt2();
     rt.block_on(async {
         let scratch = Scratch::new("group-concurrent");
         let path = scratch.path("c.db");

@@ -11,7 +11,7 @@ pub(crate) use goodbody_coordinator::store::Store;
 pub(crate) use goodbody_common::job::Phase;
 pub(crate) use goodbody_coordinator::ids::{JobId, LeaseId, WorkerId};
 pub(crate) use goodbody_coordinator::records::Lease;
-pub(crate) use goodbody_test_support::{noop_campaign, rt, Scratch};
+pub(crate) use goodbody_test_support::{noop_campaign, rt, rt2, Scratch};
 
 mod acquiring;
 mod completing;

@@ -4,7 +4,7 @@
 //! a copy of the folder taken once every answer is in holds exactly what the live one
 //! holds, row for row, whether the journal is compacted after every record or never.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use goodbody_coordinator::millis::Millis;
@@ -54,30 +54,39 @@ fn copy_dir(from: &Path, to: &Path) {
     }
 }
 
-fn run_campaign_and_rebuild(compact_bytes: u64, tag: &str) {
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
+/// A store on `live.db` in `scratch` with its replica in `replica/` (compacted past
+/// `compact_bytes`, each snapshot held open `snapshot_pause`), `jobs` no-op jobs
+/// submitted; the store, the database and the folder.
+async fn replicated(
+    scratch: &Scratch,
+    compact_bytes: u64,
+    snapshot_pause: Duration,
+    jobs: u32,
+) -> (Store, PathBuf, PathBuf) {
+    let (db, dir) = (scratch.path("live.db"), scratch.path("replica"));
+    let config = ReplicaConfig {
+        dir: dir.clone(),
+        restore: false,
+        take_over: false,
+        stale: Duration::from_secs(30),
+        compact_bytes,
+        snapshot_pause,
+    };
+    let (store, _) = Store::open_replicated(&db, &config, Millis::new(0))
+        .await
         .unwrap();
+    store
+        .submit(&noop_campaign("r", jobs), "", Millis::new(0))
+        .await
+        .unwrap();
+    (store, db, dir)
+}
+
+fn run_campaign_and_rebuild(compact_bytes: u64, tag: &str) {
+    let rt = crate::rt2();
     rt.block_on(async {
         let scratch = Scratch::new(tag);
-        let (db, dir) = (scratch.path("live.db"), scratch.path("replica"));
-        let config = ReplicaConfig {
-            dir: dir.clone(),
-            restore: false,
-            take_over: false,
-            stale: Duration::from_secs(30),
-            compact_bytes,
-            snapshot_pause: Duration::ZERO,
-        };
-        let (store, _) = Store::open_replicated(&db, &config, Millis::new(0))
-            .await
-            .unwrap();
-        store
-            .submit(&noop_campaign("r", 300), "", Millis::new(0))
-            .await
-            .unwrap();
+        let (store, db, dir) = replicated(&scratch, compact_bytes, Duration::ZERO, 300).await;
         let mut tasks = Vec::new();
         for w in 0..12u64 {
             let store = store.clone();
@@ -255,29 +264,10 @@ fn a_result_acknowledged_during_a_compaction_is_in_the_folder() {
     // while that compaction is under way (and so not in its snapshot), is acknowledged
     // once it ends. It must be in the folder then, not only in the next record: the
     // folder is copied right after the answer, as a crash would leave it, and rebuilt.
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .unwrap();
+    let rt = crate::rt2();
     rt.block_on(async {
         let scratch = Scratch::new("replica-acknowledged");
-        let (db, dir) = (scratch.path("live.db"), scratch.path("replica"));
-        let config = ReplicaConfig {
-            dir: dir.clone(),
-            restore: false,
-            take_over: false,
-            stale: Duration::from_secs(30),
-            compact_bytes: 0,
-            snapshot_pause: Duration::from_millis(300),
-        };
-        let (store, _) = Store::open_replicated(&db, &config, Millis::new(0))
-            .await
-            .unwrap();
-        store
-            .submit(&noop_campaign("a", 2), "", Millis::new(0))
-            .await
-            .unwrap();
+        let (store, _, dir) = replicated(&scratch, 0, Duration::from_millis(300), 2).await;
         let id = worker(&store).await;
         let grants = store
             .acquire(id, 2, 0, &LeasePolicy::default(), Millis::new(1_000))
