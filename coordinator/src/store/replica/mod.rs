@@ -36,7 +36,7 @@
 //! marking the replica behind under the tail. (Before session 28 such a flush returned
 //! on the finished snapshot: a result acknowledged during a compaction could be lost if
 //! the coordinator died before the next record, as `tests/cluster/failover.rs` caught
-//! about once in seven runs.) `owner.rs` keeps two coordinators
+//! in 3 of 14 runs.) `owner.rs` keeps two coordinators
 //! off one folder; `restore.rs` rebuilds a database from it. Every coordinator over a
 //! replica begins an epoch (`epochs.rs`), recorded in the folder's manifest.
 
