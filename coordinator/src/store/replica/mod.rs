@@ -318,10 +318,7 @@ impl Replica {
     /// earlier commits' rows too, so a snapshot must come before any later ticket is
     /// acknowledged: the replica is marked behind under the tail and drained.
     pub(super) async fn abandon(&self, ticket: u64, pool: &SqlitePool) {
-        let mut tail = self.tail.lock().await;
-        self.behind.store(true, Ordering::SeqCst);
-        drop(self.order.queue(ticket, None));
-        self.drain_logged(&mut tail, pool).await;
+        drop(self.queue_behind(ticket, pool).await);
     }
 
     /// Queues a ticket's record, appends what is ready, and returns once the record is
@@ -333,22 +330,29 @@ impl Replica {
         pool: &SqlitePool,
     ) -> CoordResult<()> {
         let receiver = match notes {
-            // A record that needs a snapshot is queued only once behind is set under the
-            // tail, so that the snapshot covering it is taken after its ticket (one
-            // already under way may not hold its rows).
-            Notes::Many => {
-                let mut tail = self.tail.lock().await;
-                self.behind.store(true, Ordering::SeqCst);
-                let receiver = self.order.queue(ticket, None);
-                self.drain_logged(&mut tail, pool).await;
-                receiver
-            }
+            Notes::Many => self.queue_behind(ticket, pool).await,
             // Queued before the tail is taken, so that whoever holds it appends this
             // record with its own.
             Notes::Unchanged => self.queue_and_drain(ticket, None, pool).await,
             Notes::Rows(tables) => self.queue_and_drain(ticket, Some(tables), pool).await,
         };
         order::outcome(receiver).await
+    }
+
+    /// Queues a ticket whose commits only a snapshot can carry (too many rows, or notes
+    /// lost with a failed commit) and drains. It is queued only once behind is set under
+    /// the tail, so that the snapshot covering it is taken after its ticket (one already
+    /// under way may not hold its rows).
+    async fn queue_behind(
+        &self,
+        ticket: u64,
+        pool: &SqlitePool,
+    ) -> tokio::sync::oneshot::Receiver<order::Outcome> {
+        let mut tail = self.tail.lock().await;
+        self.behind.store(true, Ordering::SeqCst);
+        let receiver = self.order.queue(ticket, None);
+        self.drain_logged(&mut tail, pool).await;
+        receiver
     }
 
     /// Queues a record and appends what is ready.

@@ -16,6 +16,7 @@
 //! stands.
 
 use std::collections::{BTreeMap, BTreeSet};
+use std::fmt::Write;
 use std::sync::Mutex;
 
 use sqlx::SqlitePool;
@@ -58,39 +59,41 @@ enum Taken {
     Rows(BTreeMap<String, BTreeSet<i64>>),
 }
 
-impl Noted {
-    /// Notes a changed row (the update hook's callback: it runs inside SQLite's step).
-    pub(super) fn note(&self, table: &str, rowid: i64) {
-        let mut rows = self
-            .0
-            .lock()
-            .unwrap_or_else(std::sync::PoisonError::into_inner);
-        let fresh = match rows.tables.get_mut(table) {
+impl NotedRows {
+    fn note(&mut self, table: &str, rowid: i64) {
+        let fresh = match self.tables.get_mut(table) {
             Some(set) => set.insert(rowid),
             None => {
-                rows.tables
+                self.tables
                     .insert(table.to_string(), BTreeSet::from([rowid]));
                 true
             }
         };
-        rows.count += usize::from(fresh);
+        self.count += usize::from(fresh);
+    }
+}
+
+impl Noted {
+    fn rows(&self) -> std::sync::MutexGuard<'_, NotedRows> {
+        // A panic elsewhere while holding it leaves plain data behind: still usable.
+        self.0
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+    }
+
+    /// Notes a changed row (the update hook's callback: it runs inside SQLite's step).
+    pub(super) fn note(&self, table: &str, rowid: i64) {
+        self.rows().note(table, rowid);
     }
 
     /// Forgets every note (a snapshot covers them).
     pub(super) fn clear(&self) {
-        let mut rows = self
-            .0
-            .lock()
-            .unwrap_or_else(std::sync::PoisonError::into_inner);
-        *rows = NotedRows::default();
+        *self.rows() = NotedRows::default();
     }
 
     /// Takes the notes, unless there are none or more than `limit` (left for a snapshot).
     fn take(&self, limit: usize) -> Taken {
-        let mut rows = self
-            .0
-            .lock()
-            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        let mut rows = self.rows();
         match rows.count {
             0 => Taken::Nothing,
             n if n > limit => Taken::Over,
@@ -100,9 +103,10 @@ impl Noted {
 
     /// Puts back notes taken by a read that failed.
     fn put_back(&self, taken: BTreeMap<String, BTreeSet<i64>>) {
+        let mut rows = self.rows();
         for (table, rowids) in taken {
             for rowid in rowids {
-                self.note(&table, rowid);
+                rows.note(&table, rowid);
             }
         }
     }
@@ -122,8 +126,8 @@ pub(super) async fn changed_rows(
 }
 
 /// Runs `f` on the connection's raw handle through rusqlite (the same SQLite library sqlx
-/// links): the notes live in the writing connection's temporary schema, so they are read
-/// on that connection, at about a microsecond a row where sqlx's per-row hand-off took
+/// links): the rows are read on the one writing connection that changed them, at about a
+/// microsecond a row where sqlx's per-row hand-off took
 /// some 30 (measured in `coordctl bench --replica`: 2.9 s of a 3.7 s run went to reading
 /// rows). It runs on the calling task's thread, for the rows of a few commits: a
 /// millisecond or so.
@@ -144,7 +148,8 @@ pub(super) async fn with_raw<T>(
     read
 }
 
-/// Takes the notes and reads their rows, in the caller's transaction. `sqlite_sequence`
+/// Takes the notes and reads their rows (inside the group writer's transaction, or on
+/// the connection a flush holds). `sqlite_sequence`
 /// (AUTOINCREMENT's counters) rides along whole. Should the read fail, the notes are put
 /// back for the next one.
 pub(super) fn collect_notes(conn: &rusqlite::Connection, noted: &Noted) -> rusqlite::Result<Notes> {
@@ -176,10 +181,8 @@ fn read_rows(
         rowids.clear();
         rowids.push('[');
         for (k, rowid) in noted.iter().enumerate() {
-            if k > 0 {
-                rowids.push(',');
-            }
-            rowids.push_str(&rowid.to_string());
+            let sep = if k > 0 { "," } else { "" };
+            let _ = write!(rowids, "{sep}{rowid}");
         }
         rowids.push(']');
         // Each noted row joined to what stands at its rowid: none there, it was deleted.
